@@ -1,0 +1,3 @@
+from vsc_ros.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,74 @@
+"""The arm interface every controller and the simulator talk to.
+
+An arm obeys the rigid-body equation
+
+    M(q) q_ddot + h(q, q_dot) + g(q) = tau                                   (1)
+
+with ``mass_matrix`` = M, ``bias`` = h + g (Coriolis/centrifugal plus gravity), ``gravity`` = g.
+Everything is SI: rad, rad/s, N m (or N), kg m^2.
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Sequence
+
+import numpy as np
+
+
+class ArmModel(ABC):
+    """Abstract serial arm with ``n`` actuated revolute joints."""
+
+    #: joint names, in the order of every vector this model takes or returns
+    joint_names: tuple[str, ...]
+    #: per-joint effort limits (N m); ``inf`` where the model sets none
+    effort_limits: np.ndarray
+    #: indices of the joints that M and h + g actually depend on (the look-up table axes)
+    configuration_joints: tuple[int, ...]
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+    @abstractmethod
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Joint-space inertia matrix M(q), (n, n), symmetric positive definite."""
+
+    @abstractmethod
+    def bias(self, q: np.ndarray, q_dot: np.ndarray) -> np.ndarray:
+        """Coriolis, centrifugal and gravity torques h(q, q_dot) + g(q), (n,)."""
+
+    @abstractmethod
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Gravity torques g(q), (n,)."""
+
+    def forward_dynamics(self, q: np.ndarray, q_dot: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Joint accelerations q_ddot = M^-1 (tau - h - g) from (1)."""
+        return np.linalg.solve(self.mass_matrix(q), tau - self.bias(q, q_dot))
+
+    def potential_energy(self, q: np.ndarray) -> float:
+        """Gravitational potential energy (J), with dV/dq = g(q). Optional."""
+        raise NotImplementedError(f"{type(self).__name__} has no potential energy")
+
+    def kinetic_energy(self, q: np.ndarray, q_dot: np.ndarray) -> float:
+        """Kinetic energy 0.5 q_dot^T M(q) q_dot (J)."""
+        return 0.5 * float(q_dot @ self.mass_matrix(q) @ q_dot)
+
+    def joint_index(self, names: Sequence[str]) -> np.ndarray:
+        """Indices that reorder a message's joints into this model's order.
+
+        Raises ``ValueError`` naming the unknown or missing joints.
+        """
+        names = list(names)
+        unknown = [n for n in names if n not in self.joint_names]
+        missing = [n for n in self.joint_names if n not in names]
+        if unknown or missing or len(set(names)) != len(names):
+            parts = []
+            if unknown:
+                parts.append(f"unknown joints {unknown}")
+            if missing:
+                parts.append(f"missing joints {missing}")
+            if len(set(names)) != len(names):
+                parts.append("duplicate joint names")
+            raise ValueError(f"joint names {names} do not match {list(self.joint_names)}: "
+                             + ", ".join(parts))
+        return np.array([names.index(n) for n in self.joint_names], dtype=int)
