@@ -1,0 +1,38 @@
+# Cross pairing: TVSC on the PUMA 560 with paper 003's step [1 1 1] rad.
+/**:
+  ros__parameters:
+    scenario: tvsc_puma560
+    arm: puma560
+    controller: tvsc
+    duration: 2.0                  # s
+    control_period: 0.001          # s
+    plant:
+      substeps: 1                  # RK4 steps per control period
+      load: none                   # none | paper (m3 = 15.03 kg, k3^2 x 6; applied to the plant only)
+      initial_position_deg: [0.0, 0.0, 0.0]
+      initial_velocity: [0.0, 0.0, 0.0]    # rad/s
+      effort_limit: [0.0, 0.0, 0.0]        # N m, 0 = unlimited (the paper applies none)
+      disturbance_constant: [0.0, 0.0, 0.0]
+      disturbance_amplitude: [0.0, 0.0, 0.0]
+      disturbance_frequency: [0.0, 0.0, 0.0]
+    reference:
+      type: step                   # paper 003: theta_d = [1 1 1] rad at t = 0
+      initial_deg: [0.0, 0.0, 0.0]
+      final_deg: [57.29577951308232, 57.29577951308232, 57.29577951308232]   # 1 rad
+      step_time: 0.0
+      offset_deg: [0.0, 0.0, 0.0]
+      amplitude_deg: [0.0, 0.0, 0.0]
+      angular_frequency: [0.0, 0.0, 0.0]
+      phase_deg: [0.0, 0.0, 0.0]
+    sliding_mode:
+      c: [10.0, 10.0, 10.0]        # 1/s (no paper value for this pairing)
+      beta: [45.0, 45.0, 45.0]     # rad/s^2
+      boundary_layer: [0.05, 0.05, 0.05]
+      velocity_source: difference
+    table:
+      step_deg: 10.0               # tables over q2, q3 only: M, h + g of the PUMA do not depend on q1
+      min_deg: -180.0
+      max_deg: 180.0
+      mean_velocity: [1.5707963267948966, 1.5707963267948966, 1.5707963267948966]
+      interpolation: nearest
+      averaging: true

@@ -1,0 +1,55 @@
+"""Per-joint metrics of a run, the same whether it comes from a simulation or a recorded bag.
+
+* reaching time: first t with |sigma| <= boundary-layer width (0 when sigma starts inside it)
+* settling time: end of the last interval with |e| > ``settle_tolerance`` (0 if there is none)
+* final error: max |e| over the last ``final_window`` seconds
+* effort total variation: sum_k |tau_k - tau_(k-1)|, a chattering measure
+"""
+from __future__ import annotations
+
+import numpy as np
+
+SETTLE_TOLERANCE_RAD = 0.01
+FINAL_WINDOW_S = 0.5
+
+
+def joint_metrics(joint_names, t, q, q_ref, effort, sliding_surface=None, boundary_layer=None,
+                  settle_tolerance: float = SETTLE_TOLERANCE_RAD,
+                  final_window: float = FINAL_WINDOW_S) -> list[dict]:
+    """One dict per joint in the ``simulate --json`` schema. Arrays are (samples, joints)."""
+    t = np.asarray(t, dtype=float)
+    error = np.abs(np.asarray(q) - np.asarray(q_ref))
+    effort = np.asarray(effort, dtype=float)
+    if len(t) == 0:
+        raise ValueError("no samples to compute metrics from")
+    period = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    end_time = t[-1] + period
+    final = t >= end_time - final_window - 1e-12
+    rows = []
+    for j, name in enumerate(joint_names):
+        reaching = None
+        if sliding_surface is not None and boundary_layer is not None:
+            inside = np.nonzero(np.abs(sliding_surface[:, j]) <= boundary_layer[j])[0]
+            reaching = float(t[inside[0]] - t[0]) if len(inside) else None
+        outside = np.nonzero(error[:, j] > settle_tolerance)[0]
+        if len(outside) == 0:
+            settling = 0.0
+        else:
+            last = outside[-1]
+            settling = float((t[last + 1] if last + 1 < len(t) else end_time) - t[0])
+        rows.append({
+            "name": name,
+            "reaching_time_s": reaching,
+            "settling_time_s": settling,
+            "final_abs_error_rad": float(error[final, j].max()),
+            "rms_error_rad": float(np.sqrt(np.mean(error[:, j] ** 2))),
+            "peak_abs_effort": float(np.abs(effort[:, j]).max()),
+            "effort_total_variation": float(np.abs(np.diff(effort[:, j])).sum()),
+        })
+    return rows
+
+
+def result_metrics(result) -> list[dict]:
+    """Metrics of a :class:`vsc_ros.simulation.SimulationResult`."""
+    return joint_metrics(result.joint_names, result.t, result.q, result.q_ref, result.effort,
+                         result.signals.get("sliding_surface"), result.boundary_layer)

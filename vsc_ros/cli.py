@@ -1,0 +1,182 @@
+"""``vsc-ros``: tables, simulations, benchmarks, ROS runs and bag analysis from one command."""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+
+import numpy as np
+
+
+class CliError(Exception):
+    """An error the user can fix; printed as one line, exit status 2."""
+
+
+def _scenarios():
+    from vsc_ros import scenarios
+    return scenarios
+
+
+# --- vsc-ros table ------------------------------------------------------------------------------
+def cmd_table(args) -> int:
+    scenarios = _scenarios()
+    from vsc_ros.control.tables import TorqueTables
+
+    if args.load:
+        try:
+            tables = TorqueTables.load(args.load)
+        except ValueError as error:
+            raise CliError(str(error)) from None
+    else:
+        params = scenarios.load(f"tvsc_{args.arm}")
+        model = scenarios.build_arm(params, nominal=True)
+        overrides = []
+        if args.c:
+            overrides.append(f"sliding_mode.c={list(args.c)}")
+        if args.velocity:
+            overrides.append(f"table.mean_velocity={list(args.velocity)}")
+        if args.step_deg is not None:
+            overrides.append(f"table.step_deg={args.step_deg}")
+        params = scenarios.apply_overrides(params, overrides)
+        tables = scenarios.build_tables(params, model)
+    if args.out and args.out.endswith(".npz"):
+        tables.save(args.out)
+        print(f"tables saved to {args.out}")
+        return 0
+    text = {"text": tables.to_text, "csv": tables.to_csv, "json": tables.to_json}[args.format]()
+    if args.out:
+        with open(args.out, "w") as handle:
+            handle.write(text if text.endswith("\n") else text + "\n")
+        print(f"tables written to {args.out}")
+    else:
+        print(text)
+    return 0
+
+
+# --- vsc-ros simulate ---------------------------------------------------------------------------
+def write_csv(path: str, result) -> None:
+    """One row per control sample: t, q.<joint>, q_ref.<joint>, effort.<joint>, sigma.<joint>."""
+    names = result.joint_names
+    columns = [("q", result.q), ("q_ref", result.q_ref), ("effort", result.effort)]
+    if "sliding_surface" in result.signals:
+        columns.append(("sigma", result.signals["sliding_surface"]))
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["t"] + [f"{label}.{j}" for label, _ in columns for j in names])
+        for k, t in enumerate(result.t):
+            writer.writerow([f"{t:.6f}"] + [repr(float(data[k, i])) for _, data in columns
+                                             for i in range(len(names))])
+
+
+def format_summary(title: str, joints: list[dict]) -> str:
+    def cell(value, fmt):
+        return "-" if value is None else format(value, fmt)
+
+    lines = [title, f"{'joint':<14}{'reach s':>9}{'settle s':>10}{'final |e| rad':>15}{'rms e rad':>11}"
+             f"{'peak |tau|':>12}{'tau TV':>11}"]
+    for row in joints:
+        lines.append(f"{row['name']:<14}{cell(row['reaching_time_s'], '.3f'):>9}"
+                     f"{cell(row['settling_time_s'], '.3f'):>10}{row['final_abs_error_rad']:>15.2e}"
+                     f"{row['rms_error_rad']:>11.2e}{row['peak_abs_effort']:>12.2f}"
+                     f"{row['effort_total_variation']:>11.1f}")
+    return "\n".join(lines)
+
+
+def cmd_simulate(args) -> int:
+    import time
+
+    scenarios = _scenarios()
+    from vsc_ros.analysis.metrics import result_metrics
+
+    params = scenarios.apply_overrides(scenarios.load(args.scenario), args.set)
+    if args.duration is not None:
+        params = scenarios.apply_overrides(params, [f"duration={args.duration}"])
+    scenario = scenarios.build(params)
+    start = time.perf_counter()
+    try:
+        result = scenarios.run_simulation(scenario)
+    except FloatingPointError as error:
+        raise CliError(str(error)) from None
+    wall = time.perf_counter() - start
+    joints = result_metrics(result)
+    if args.csv:
+        write_csv(args.csv, result)
+    if args.json:
+        print(json.dumps({"scenario": scenario.name, "joints": joints}))
+    else:
+        print(format_summary(f"{scenario.name}: {scenario.duration:g} s simulated in {wall:.2f} s "
+                             f"({scenario.duration / wall:.1f} simulated s per wall s)", joints))
+        if args.csv:
+            print(f"samples written to {args.csv}")
+    return 0
+
+
+# --- vsc-ros bench ------------------------------------------------------------------------------
+def cmd_bench(args) -> int:
+    from vsc_ros.benchmark import benchmark_controllers, format_controller_table
+
+    report = benchmark_controllers(args.arm, samples=args.samples, rounds=args.rounds)
+    print(json.dumps(report) if args.json else format_controller_table(report))
+    return 0
+
+
+# --- parser -------------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="vsc-ros", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    table = sub.add_parser("table", help="build and print the TVSC look-up tables (paper 000 Tables 1-2)")
+    table.add_argument("--arm", default="two_link", choices=("two_link", "puma560"))
+    table.add_argument("--c", type=float, nargs="+", help="sliding-surface slopes (default: the scenario's)")
+    table.add_argument("--velocity", type=float, nargs="+", help="mean joint velocity (rad/s), default pi/2")
+    table.add_argument("--step-deg", type=float, help="grid step (deg), default 10")
+    table.add_argument("--format", default="text", choices=("text", "csv", "json"))
+    table.add_argument("--out", help="write to FILE (.npz: binary tables for table.file)")
+    table.add_argument("--load", metavar="NPZ", help="show tables saved with --out FILE.npz")
+    table.set_defaults(func=cmd_table)
+
+    simulate = sub.add_parser("simulate", help="ROS-free simulation of a scenario")
+    simulate.add_argument("scenario", help="scenario name (config/NAME.yaml) or a YAML file")
+    simulate.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
+    simulate.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                          help="override a parameter, e.g. beta=60 or switching_function=sign")
+    simulate.add_argument("--csv", help="write one row per control sample to FILE")
+    simulate.add_argument("--json", action="store_true", help="print metrics as JSON")
+    simulate.set_defaults(func=cmd_simulate)
+
+    bench = sub.add_parser("bench", help="benchmarks, with baselines measured in the same run")
+    bench.add_argument("what", choices=("controllers",))
+    bench.add_argument("--arm", default="two_link", choices=("two_link", "puma560"))
+    bench.add_argument("--samples", type=int, default=2000, help="states per round")
+    bench.add_argument("--rounds", type=int, default=7, help="interleaved rounds (median reported)")
+    bench.add_argument("--json", action="store_true")
+    bench.set_defaults(func=cmd_bench)
+
+    try:
+        from vsc_ros import bringup_cli
+        bringup_cli.add_commands(sub)
+    except ImportError:
+        pass
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from vsc_ros.scenarios import ScenarioError
+
+    try:
+        return args.func(args) or 0
+    except (CliError, ScenarioError) as error:
+        print(f"vsc-ros {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"vsc-ros {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,217 @@
+"""Look-up tables of tau* and mu* for TVSC (paper 000, Tables 1 and 2).
+
+With the plant written as x_dot = A x + B tau + G, x = [q, q_dot], and alpha = [C I] (5):
+
+    tau* = -(alpha B)^-1 (alpha A x + alpha G)       (9), Table 1
+    mu*  =  (alpha B)^-1                            (9), Table 2
+
+alpha B is the lower block of B, i.e. M(q)^-1, and alpha A x + alpha G = C q_dot - M^-1 (h + g), so
+
+    mu*  = M(q)
+    tau* = h(q, q_dot) + g(q) - M(q) C q_dot
+
+evaluated offline on a joint-angle grid with q_dot fixed at the assumed mean joint velocity
+(paper 000: pi/2 rad/s for both links). The table axes are the joints the dynamics depend on
+(both joints of the two-link arm; q2, q3 of the PUMA 560, whose joint 1 turns about gravity).
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from itertools import product
+from pathlib import Path
+
+import numpy as np
+
+from vsc_ros.models.base import ArmModel
+
+from .base import per_joint
+
+INTERPOLATIONS = ("nearest", "linear")
+
+
+class TorqueTables:
+    """tau* and mu* on a regular grid over ``axes`` (joint indices), in radians inside."""
+
+    def __init__(self, axes, grid, tau, mu, joint_names, c, mean_velocity):
+        self.axes = tuple(int(a) for a in axes)
+        self.grid = [np.asarray(g, dtype=float) for g in grid]
+        self.tau = np.asarray(tau, dtype=float)
+        self.mu = np.asarray(mu, dtype=float)
+        self.joint_names = tuple(joint_names)
+        self.c = np.asarray(c, dtype=float)
+        self.mean_velocity = np.asarray(mean_velocity, dtype=float)
+        n = len(self.joint_names)
+        shape = tuple(len(g) for g in self.grid)
+        if self.tau.shape != shape + (n,) or self.mu.shape != shape + (n, n):
+            raise ValueError(f"table shapes {self.tau.shape}, {self.mu.shape} do not fit grid {shape}"
+                             f" and {n} joints")
+        self._lower = np.array([g[0] for g in self.grid])
+        self._step = np.array([g[1] - g[0] if len(g) > 1 else 1.0 for g in self.grid])
+        self._size = np.array(shape)
+        # A grid spanning the full circle wraps; any other range clamps at its ends.
+        self._wraps = [len(g) > 1 and math.isclose(g[-1] - g[0], 2 * math.pi, abs_tol=1e-9)
+                       for g in self.grid]
+
+    # --- building ------------------------------------------------------------------------------
+    @classmethod
+    def build(cls, model: ArmModel, c, mean_velocity=math.pi / 2, step_deg: float = 10.0,
+              range_deg=(-180.0, 180.0), axes=None) -> "TorqueTables":
+        """Tabulate tau* and mu* of ``model`` (paper 000 (9)) every ``step_deg`` over ``range_deg``."""
+        n = model.n_joints
+        c = per_joint(c, n, "c", positive=True)
+        mean_velocity = per_joint(mean_velocity, n, "mean_velocity")
+        lo, hi = (float(v) for v in range_deg)
+        if not (step_deg > 0 and math.isfinite(step_deg)):
+            raise ValueError(f"table step must be > 0 degrees, got {step_deg}")
+        if not hi > lo:
+            raise ValueError(f"table range must have max > min, got [{lo}, {hi}] deg")
+        cells = (hi - lo) / step_deg
+        if abs(cells - round(cells)) > 1e-9:
+            raise ValueError(f"table step {step_deg} deg does not divide the range [{lo}, {hi}] deg")
+        axes = tuple(model.configuration_joints if axes is None else axes)
+        if any(not 0 <= a < n for a in axes) or len(set(axes)) != len(axes):
+            raise ValueError(f"table axes {axes} must be distinct joint indices below {n}")
+        axis_grid = np.radians(lo + step_deg * np.arange(int(round(cells)) + 1))
+        grid = [axis_grid] * len(axes)
+        shape = tuple(len(g) for g in grid)
+        tau = np.empty(shape + (n,))
+        mu = np.empty(shape + (n, n))
+        q = np.zeros(n)
+        for cell in product(*(range(s) for s in shape)):
+            for axis, index in zip(axes, cell):
+                q[axis] = grid[0][index]
+            inertia = model.mass_matrix(q)
+            mu[cell] = inertia                                                   # (9): mu* = (alpha B)^-1
+            tau[cell] = model.bias(q, mean_velocity) - inertia @ (c * mean_velocity)  # (9): tau*
+        return cls(axes, grid, tau, mu, model.joint_names, c, mean_velocity)
+
+    # --- pick-up at run time -------------------------------------------------------------------
+    def _fractional_index(self, q: np.ndarray) -> np.ndarray:
+        angles = np.array([q[a] for a in self.axes], dtype=float)
+        for i, wraps in enumerate(self._wraps):
+            if wraps:
+                angles[i] = (angles[i] - self._lower[i]) % (2 * math.pi) + self._lower[i]
+        return np.clip((angles - self._lower) / self._step, 0.0, self._size - 1)
+
+    def nearest(self, q: np.ndarray):
+        """(tau~, mu^) of the nearest grid cell, as paper 000 picks them. Views: do not modify."""
+        cell = tuple(int(i + 0.5) for i in self._fractional_index(q))
+        return self.tau[cell], self.mu[cell]
+
+    def linear(self, q: np.ndarray):
+        """(tau~, mu^) multilinearly interpolated between the surrounding grid points."""
+        index = self._fractional_index(q)
+        base = np.minimum(np.floor(index).astype(int), self._size - 2).clip(0)
+        weight = index - base
+        tau = np.zeros(self.tau.shape[-1])
+        mu = np.zeros(self.mu.shape[-2:])
+        for corner in product((0, 1), repeat=len(self.axes)):
+            w = 1.0
+            for frac, bit in zip(weight, corner):
+                w *= frac if bit else 1.0 - frac
+            if w == 0.0:
+                continue
+            cell = tuple(base + np.array(corner))
+            tau += w * self.tau[cell]
+            mu += w * self.mu[cell]
+        return tau, mu
+
+    def lookup(self, q: np.ndarray, interpolation: str = "nearest"):
+        if interpolation == "nearest":
+            return self.nearest(q)
+        if interpolation == "linear":
+            return self.linear(q)
+        raise ValueError(f"interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}")
+
+    # --- files -----------------------------------------------------------------------------------
+    def save(self, path) -> None:
+        """Write an ``.npz`` file that :meth:`load` reads back."""
+        np.savez(path, axes=np.array(self.axes), grid=np.array(self.grid), tau=self.tau, mu=self.mu,
+                 joint_names=np.array(self.joint_names), c=self.c, mean_velocity=self.mean_velocity)
+
+    @classmethod
+    def load(cls, path) -> "TorqueTables":
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                return cls(data["axes"], list(data["grid"]), data["tau"], data["mu"],
+                           [str(n) for n in data["joint_names"]], data["c"], data["mean_velocity"])
+        except FileNotFoundError:
+            raise ValueError(f"table file {path} does not exist") from None
+        except (OSError, KeyError, ValueError) as error:
+            raise ValueError(f"table file {path} is not a vsc_ros table (.npz): {error}") from None
+
+    # --- shown to people (degrees) ---------------------------------------------------------------
+    def grid_deg(self) -> list[list[float]]:
+        return [[round(float(v), 6) for v in np.degrees(g)] for g in self.grid]
+
+    def to_json_dict(self) -> dict:
+        return {
+            "joints": list(self.joint_names),
+            "axes": [self.joint_names[a] for a in self.axes],
+            "c": self.c.tolist(),
+            "mean_velocity": self.mean_velocity.tolist(),
+            "grid_deg": self.grid_deg(),
+            "tau": self.tau.tolist(),
+            "mu": self.mu.tolist(),
+        }
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_json_dict())
+
+    def to_csv(self) -> str:
+        """One row per grid cell: axis angles (deg), tau per joint, mu row-major."""
+        out = io.StringIO()
+        writer = csv.writer(out)
+        n = len(self.joint_names)
+        writer.writerow([f"{self.joint_names[a]}_deg" for a in self.axes]
+                        + [f"tau.{j}" for j in self.joint_names]
+                        + [f"mu.{r}{c}" for r in range(1, n + 1) for c in range(1, n + 1)])
+        degrees = self.grid_deg()
+        for cell in product(*(range(len(g)) for g in self.grid)):
+            writer.writerow([degrees[i][k] for i, k in enumerate(cell)]
+                            + [f"{v:.6g}" for v in self.tau[cell]]
+                            + [f"{v:.6g}" for v in self.mu[cell].ravel()])
+        return out.getvalue()
+
+    def to_text(self, max_columns: int = 3) -> str:
+        """Tables 1 and 2 in the paper's layout (rows: first axis, columns: second axis, degrees).
+
+        Shows the first ``max_columns - 1`` columns and the last one, as the paper does; for a one-axis
+        table rows are the grid, for more than two axes the remaining axes are held at their first value.
+        """
+        degrees = self.grid_deg()
+        rows = degrees[0]
+        columns = degrees[1] if len(degrees) > 1 else [None]
+        shown = list(range(len(columns)))
+        if len(shown) > max_columns:
+            shown = shown[: max_columns - 1] + [shown[-1]]
+        row_shown = list(range(len(rows)))
+        if len(row_shown) > max_columns:
+            row_shown = row_shown[: max_columns - 1] + [row_shown[-1]]
+        n = len(self.joint_names)
+        head_row = self.joint_names[self.axes[0]]
+        head_col = self.joint_names[self.axes[1]] if len(self.axes) > 1 else ""
+
+        def cell_of(i, j):
+            cell = [i] + ([j] if len(self.axes) > 1 else []) + [0] * max(0, len(self.axes) - 2)
+            return tuple(cell)
+
+        lines = [f"Table 1: tau* (N m) at q_dot = {self.mean_velocity.tolist()} rad/s, c = {self.c.tolist()}",
+                 f"{head_row} \\ {head_col}".ljust(12) + "".join(
+                     f"{columns[j]:>{9 * n}.0f}" if columns[j] is not None else " " * 9 * n for j in shown)]
+        for i in row_shown:
+            lines.append(f"{rows[i]:>8.0f}    " + "".join(
+                "".join(f"{v:9.2f}" for v in self.tau[cell_of(i, j)]) for j in shown))
+        lines += ["", "Table 2: mu* = M(q) (kg m^2)",
+                  f"{head_row} \\ {head_col}".ljust(12) + "".join(
+                      f"{columns[j]:>{9 * n}.0f}" if columns[j] is not None else " " * 9 * n for j in shown)]
+        for i in row_shown:
+            for r in range(n):
+                label = f"{rows[i]:>8.0f}    " if r == 0 else " " * 12
+                lines.append(label + "".join(
+                    "".join(f"{v:9.2f}" for v in self.mu[cell_of(i, j)][r]) for j in shown))
+        return "\n".join(lines)

@@ -1,0 +1,158 @@
+"""Every scenario parameter in one table: type, unit, range, and whether it may change at run time.
+
+The scenario files in ``config/`` (ROS 2 parameter-file YAML), ``vsc-ros simulate --set``, and the
+ROS nodes' parameter declarations (descriptors with ranges, read-only flags) all use this table, so a
+name or range is defined once.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+KINDS = ("double", "double_array", "integer", "string", "bool")
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    name: str
+    kind: str
+    description: str
+    minimum: float | None = None       # inclusive bounds for numbers and every array element
+    maximum: float | None = None
+    exclusive_minimum: bool = False
+    choices: tuple[str, ...] = ()
+    read_only: bool = False            # changing it at run time would be unsafe or meaningless
+
+    def check(self, value):
+        """Return ``value`` converted to this parameter's kind, or raise ValueError saying why."""
+        kind = self.kind
+        if kind == "bool":
+            if not isinstance(value, bool):
+                raise ValueError(f"{self.name} must be true or false, got {value!r}")
+            return value
+        if kind == "string":
+            if not isinstance(value, str):
+                raise ValueError(f"{self.name} must be a string, got {value!r}")
+            if self.choices and value not in self.choices:
+                raise ValueError(f"{self.name} must be one of {list(self.choices)}, got {value!r}")
+            return value
+        if kind == "integer":
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ValueError(f"{self.name} must be an integer, got {value!r}")
+            self._check_range(value)
+            return value
+        if kind == "double":
+            number = self._number(value)
+            self._check_range(number)
+            return number
+        # double_array
+        items = value if isinstance(value, (list, tuple)) else [value]
+        numbers = [self._number(v) for v in items]
+        if not numbers:
+            raise ValueError(f"{self.name} must not be empty")
+        for number in numbers:
+            self._check_range(number)
+        return numbers
+
+    def _number(self, value) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{self.name} must be a number, got {value!r}")
+        number = float(value)
+        if not math.isfinite(number):
+            raise ValueError(f"{self.name} must be finite, got {value!r}")
+        return number
+
+    def _check_range(self, number) -> None:
+        if self.minimum is not None:
+            if number < self.minimum or (self.exclusive_minimum and number == self.minimum):
+                bound = ">" if self.exclusive_minimum else ">="
+                raise ValueError(f"{self.name} must be {bound} {self.minimum}, got {number}")
+        if self.maximum is not None and number > self.maximum:
+            raise ValueError(f"{self.name} must be <= {self.maximum}, got {number}")
+
+
+def _p(name, kind, description, **kw):
+    return ParameterSpec(name, kind, description, **kw)
+
+
+VELOCITY_CHOICES = ("difference", "measured")
+
+PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in [
+    _p("scenario", "string", "scenario name", read_only=True),
+    _p("arm", "string", "arm model", choices=("two_link", "two_link_urdf", "puma560"), read_only=True),
+    _p("controller", "string", "control law",
+       choices=("tvsc", "ivsc", "model_smc", "computed_torque"), read_only=True),
+    _p("duration", "double", "run length (s)", minimum=0.0, exclusive_minimum=True),
+    _p("control_period", "double", "control and plant period Ts (s)", minimum=1e-5, maximum=1.0,
+       read_only=True),
+    # plant
+    _p("plant.substeps", "integer", "RK4 steps per control period", minimum=1, maximum=1000, read_only=True),
+    _p("plant.load", "string", "load variation of the plant only (PUMA 560: paper = m3 15.03 kg, k3^2 x 6)",
+       choices=("none", "paper"), read_only=True),
+    _p("plant.coriolis_sign", "string", "two-link closed form: sign of the printed A33 term",
+       choices=("paper", "christoffel"), read_only=True),
+    _p("plant.initial_position_deg", "double_array", "initial joint angles (deg)", read_only=True),
+    _p("plant.initial_velocity", "double_array", "initial joint velocities (rad/s)", read_only=True),
+    _p("plant.effort_limit", "double_array", "per-joint effort limit (N m), 0 = unlimited", minimum=0.0),
+    _p("plant.disturbance_constant", "double_array", "constant disturbance torque (N m)"),
+    _p("plant.disturbance_amplitude", "double_array", "sinusoidal disturbance amplitude (N m)"),
+    _p("plant.disturbance_frequency", "double_array", "sinusoidal disturbance frequency (rad/s)", minimum=0.0),
+    # reference
+    _p("reference.type", "string", "reference kind", choices=("sinusoid", "step", "hold")),
+    _p("reference.offset_deg", "double_array", "sinusoid offset (deg)"),
+    _p("reference.amplitude_deg", "double_array", "sinusoid amplitude (deg)"),
+    _p("reference.angular_frequency", "double_array", "sinusoid angular frequency (rad/s)"),
+    _p("reference.phase_deg", "double_array", "sinusoid phase (deg): offset + amplitude cos(w t + phase)"),
+    _p("reference.initial_deg", "double_array", "step: angles before step_time (deg)"),
+    _p("reference.final_deg", "double_array", "step: angles from step_time on; hold: the angles (deg)"),
+    _p("reference.step_time", "double", "step time (s)", minimum=0.0),
+    # sliding mode (TVSC and the full-model SMC baseline)
+    _p("sliding_mode.c", "double_array", "sliding-surface slopes c_i (1/s), sigma = c e + e_dot",
+       minimum=0.0, exclusive_minimum=True),
+    _p("sliding_mode.beta", "double_array", "switching gain beta (rad/s^2)", minimum=0.0, exclusive_minimum=True),
+    _p("sliding_mode.boundary_layer", "double_array", "boundary-layer width Phi (rad/s)",
+       minimum=0.0, exclusive_minimum=True),
+    _p("sliding_mode.velocity_source", "string", "joint velocity: backward difference or measured",
+       choices=VELOCITY_CHOICES),
+    # TVSC tables
+    _p("table.step_deg", "double", "table grid step (deg)", minimum=0.0, maximum=180.0, exclusive_minimum=True),
+    _p("table.min_deg", "double", "table grid start (deg)", minimum=-360.0, maximum=360.0),
+    _p("table.max_deg", "double", "table grid end (deg)", minimum=-360.0, maximum=360.0),
+    _p("table.mean_velocity", "double_array", "joint velocity the tables assume (rad/s)"),
+    _p("table.interpolation", "string", "table pick-up", choices=("nearest", "linear")),
+    _p("table.averaging", "bool", "buffer averaging (22) of consecutive table torques"),
+    _p("table.file", "string", "load tables from this .npz (vsc-ros table --out) instead of building them",
+       read_only=True),
+    # IVSC
+    _p("ivsc.gains_from", "string", "poles: c, k from pole_real +/- j pole_imag (29); direct: ivsc.c, ivsc.k",
+       choices=("poles", "direct")),
+    _p("ivsc.pole_real", "double_array", "real part of the desired poles (1/s)", maximum=0.0),
+    _p("ivsc.pole_imag", "double_array", "imaginary part of the desired poles (1/s)", minimum=0.0),
+    _p("ivsc.c", "double_array", "switching-plane slope c_i (1/s) when gains_from = direct",
+       minimum=0.0, exclusive_minimum=True),
+    _p("ivsc.k", "double_array", "integral gain k_i when gains_from = direct", minimum=0.0, exclusive_minimum=True),
+    _p("ivsc.position_gain", "double_array", "Psi of (17) (1/s^2), <= 0", maximum=0.0),
+    _p("ivsc.velocity_gain", "double_array", "Phi of (17) (1/s), <= 0", maximum=0.0),
+    _p("ivsc.constant_gain", "double_array", "phi of (17) (rad/s^2), <= 0", maximum=0.0),
+    _p("ivsc.delta_constant", "double_array", "delta_1 of (19) (rad/s)", minimum=0.0, exclusive_minimum=True),
+    _p("ivsc.delta_error_gain", "double_array", "delta_2 of (19) (1/s)", minimum=0.0),
+    _p("ivsc.switching_function", "string", "P of (18) or sign of (17)", choices=("continuous", "sign")),
+    _p("ivsc.velocity_source", "string", "joint velocity: measured or backward difference",
+       choices=VELOCITY_CHOICES),
+    # computed torque
+    _p("computed_torque.kp", "double_array", "proportional gain (1/s^2)", minimum=0.0, exclusive_minimum=True),
+    _p("computed_torque.kd", "double_array", "derivative gain (1/s)", minimum=0.0, exclusive_minimum=True),
+    _p("computed_torque.velocity_source", "string", "joint velocity source", choices=VELOCITY_CHOICES),
+]}
+
+
+def resolve_name(name: str) -> str:
+    """The full parameter name for ``name`` or a unique last component of one (``beta``)."""
+    if name in PARAMETERS:
+        return name
+    matches = [full for full in PARAMETERS if full.rsplit(".", 1)[-1] == name]
+    if len(matches) == 1:
+        return matches[0]
+    if matches:
+        raise ValueError(f"parameter {name!r} is ambiguous: use one of {matches}")
+    raise ValueError(f"unknown parameter {name!r}")

@@ -1,0 +1,297 @@
+"""Named scenarios: ROS 2 parameter files in ``config/`` turned into plant, controller and reference.
+
+A scenario file is ``{"/**": {"ros__parameters": {...}}}`` with nested groups (``plant``,
+``reference``, ``sliding_mode``, ``table``, ``ivsc``, ``computed_torque``); inside the project it is
+flattened to dotted names (``sliding_mode.beta``), exactly the names the ROS nodes declare.
+Angles are in degrees in the files (``*_deg``) and radians everywhere after :func:`build`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from vsc_ros.control.baselines import ComputedTorque, ModelSMC
+from vsc_ros.control.ivsc import IVSC, gains_from_poles
+from vsc_ros.control.tables import TorqueTables
+from vsc_ros.control.tvsc import TVSC
+from vsc_ros.models import make_arm
+from vsc_ros.parameters import PARAMETERS, resolve_name
+from vsc_ros.simulation import Disturbance
+from vsc_ros.trajectory import make_reference
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be loaded or built; the message says which and why."""
+
+
+def config_dir() -> Path:
+    """``config/`` of a source checkout, else ``share/vsc_ros/config`` of an install."""
+    candidates = [Path(__file__).resolve().parent.parent / "config"]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        candidates.append(Path(get_package_share_directory("vsc_ros")) / "config")
+    except Exception:  # noqa: BLE001 - not installed with ament, or no AMENT_PREFIX_PATH
+        pass
+    for candidate in candidates:
+        if candidate.is_dir():
+            return candidate
+    raise ScenarioError(f"no scenario directory found (looked in {[str(c) for c in candidates]})")
+
+
+def scenario_names() -> list[str]:
+    return sorted(p.stem for p in config_dir().glob("*.yaml"))
+
+
+def scenario_path(name_or_path: str) -> Path:
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml"):
+        if not path.is_file():
+            raise ScenarioError(f"scenario file {path} does not exist")
+        return path
+    path = config_dir() / f"{name_or_path}.yaml"
+    if not path.is_file():
+        raise ScenarioError(f"unknown scenario {name_or_path!r}; known: {', '.join(scenario_names())}")
+    return path
+
+
+def _flatten(tree: dict, prefix: str = "") -> dict:
+    flat = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(_flatten(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def validate(params: dict) -> dict:
+    """Check every name and value against :data:`PARAMETERS`; return converted values."""
+    checked = {}
+    for name, value in params.items():
+        if name not in PARAMETERS:
+            raise ScenarioError(f"unknown parameter {name!r}")
+        try:
+            checked[name] = PARAMETERS[name].check(value)
+        except ValueError as error:
+            raise ScenarioError(str(error)) from None
+    for required in ("arm", "controller", "duration", "control_period"):
+        if required not in checked:
+            raise ScenarioError(f"scenario lacks the parameter {required!r}")
+    return checked
+
+
+def load(name_or_path: str) -> dict:
+    """The flattened, validated parameters of a scenario file."""
+    path = scenario_path(name_or_path)
+    try:
+        document = yaml.safe_load(path.read_text())
+        tree = document["/**"]["ros__parameters"]
+    except (yaml.YAMLError, KeyError, TypeError) as error:
+        raise ScenarioError(f"{path} is not a ROS 2 parameter file with a '/**: ros__parameters' "
+                            f"section ({error})") from None
+    params = validate(_flatten(tree))
+    params.setdefault("scenario", path.stem)
+    return params
+
+
+def apply_overrides(params: dict, assignments) -> dict:
+    """``NAME=VALUE`` strings applied to a copy of ``params``; VALUE is YAML (``60``, ``[4, 3]``, ``sign``).
+
+    NAME is a full parameter name or a last component unique among the scenario's parameters
+    (``beta`` = ``sliding_mode.beta``). A scalar given for a per-joint list is used for every joint.
+    """
+    result = dict(params)
+    for assignment in assignments or ():
+        if "=" not in assignment:
+            raise ScenarioError(f"--set needs NAME=VALUE, got {assignment!r}")
+        name, text = assignment.split("=", 1)
+        name = name.strip()
+        present = [full for full in result if full.rsplit(".", 1)[-1] == name]
+        if name in PARAMETERS:
+            full = name
+        elif len(present) == 1:
+            full = present[0]
+        else:
+            try:
+                full = resolve_name(name)
+            except ValueError as error:
+                raise ScenarioError(str(error)) from None
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise ScenarioError(f"--set {name}: cannot parse value {text!r}") from None
+        spec = PARAMETERS[full]
+        if spec.kind == "double_array" and not isinstance(value, list) and full in result:
+            value = [value] * len(result[full])
+        if spec.kind == "double" and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        try:
+            result[full] = spec.check(value)
+        except ValueError as error:
+            raise ScenarioError(f"--set {name}: {error}") from None
+    return result
+
+
+# --- building the pieces ------------------------------------------------------------------------
+def _get(params: dict, name: str):
+    if name not in params:
+        raise ScenarioError(f"scenario {params.get('scenario', '?')!r} lacks the parameter {name!r}")
+    return params[name]
+
+
+def build_arm(params: dict, nominal: bool):
+    """The plant model (with its load variation) or, with ``nominal``, the controller's model."""
+    options = {}
+    name = _get(params, "arm")
+    if name == "two_link" and "plant.coriolis_sign" in params:
+        options["coriolis_sign"] = params["plant.coriolis_sign"]
+    if name == "puma560" and not nominal and params.get("plant.load", "none") != "none":
+        options["load"] = params["plant.load"]
+    try:
+        return make_arm(name, **options)
+    except (ValueError, FileNotFoundError) as error:
+        raise ScenarioError(str(error)) from None
+
+
+def build_reference(params: dict, n: int):
+    kind = _get(params, "reference.type")
+    rad = lambda name: np.radians(_get(params, name))  # noqa: E731
+    if kind == "sinusoid":
+        options = dict(offset=rad("reference.offset_deg"), amplitude=rad("reference.amplitude_deg"),
+                       angular_frequency=_get(params, "reference.angular_frequency"),
+                       phase=rad("reference.phase_deg"))
+    elif kind == "step":
+        options = dict(initial=rad("reference.initial_deg"), final=rad("reference.final_deg"),
+                       step_time=_get(params, "reference.step_time"))
+    else:
+        options = dict(position=rad("reference.final_deg"))
+    try:
+        return make_reference(kind, n, **options)
+    except ValueError as error:
+        raise ScenarioError(f"reference: {error}") from None
+
+
+def build_tables(params: dict, model) -> TorqueTables:
+    """The TVSC tables: loaded from ``table.file`` when set, else built from the nominal model."""
+    if params.get("table.file"):
+        try:
+            tables = TorqueTables.load(params["table.file"])
+        except ValueError as error:
+            raise ScenarioError(str(error)) from None
+        if tables.joint_names != model.joint_names:
+            raise ScenarioError(f"table file {params['table.file']} is for joints {list(tables.joint_names)},"
+                                f" not {list(model.joint_names)}")
+        return tables
+    try:
+        return TorqueTables.build(model, c=_get(params, "sliding_mode.c"),
+                                  mean_velocity=_get(params, "table.mean_velocity"),
+                                  step_deg=_get(params, "table.step_deg"),
+                                  range_deg=(_get(params, "table.min_deg"), _get(params, "table.max_deg")))
+    except ValueError as error:
+        raise ScenarioError(f"table: {error}") from None
+
+
+def ivsc_gains(params: dict, n: int):
+    if _get(params, "ivsc.gains_from") == "direct":
+        return _get(params, "ivsc.c"), _get(params, "ivsc.k")
+    real = np.resize(np.asarray(_get(params, "ivsc.pole_real")), n)
+    imag = np.resize(np.asarray(_get(params, "ivsc.pole_imag")), n)
+    return gains_from_poles([(r + 1j * i, r - 1j * i) for r, i in zip(real, imag)])
+
+
+def build_controller(params: dict, model, tables: TorqueTables | None = None):
+    """The scenario's controller around the nominal ``model`` (tables built unless given)."""
+    kind = _get(params, "controller")
+    period = _get(params, "control_period")
+    try:
+        if kind == "tvsc":
+            tables = tables if tables is not None else build_tables(params, model)
+            return TVSC(tables, beta=_get(params, "sliding_mode.beta"),
+                        boundary_layer=_get(params, "sliding_mode.boundary_layer"), control_period=period,
+                        interpolation=_get(params, "table.interpolation"),
+                        averaging=_get(params, "table.averaging"),
+                        velocity_source=_get(params, "sliding_mode.velocity_source"))
+        if kind == "model_smc":
+            return ModelSMC(model, c=_get(params, "sliding_mode.c"), beta=_get(params, "sliding_mode.beta"),
+                            boundary_layer=_get(params, "sliding_mode.boundary_layer"), control_period=period,
+                            velocity_source=_get(params, "sliding_mode.velocity_source"))
+        if kind == "ivsc":
+            c, k = ivsc_gains(params, model.n_joints)
+            return IVSC(model, c, k, position_gain=_get(params, "ivsc.position_gain"),
+                        velocity_gain=_get(params, "ivsc.velocity_gain"),
+                        constant_gain=_get(params, "ivsc.constant_gain"),
+                        delta_constant=_get(params, "ivsc.delta_constant"),
+                        delta_error_gain=_get(params, "ivsc.delta_error_gain"),
+                        switching_function=_get(params, "ivsc.switching_function"),
+                        control_period=period, velocity_source=_get(params, "ivsc.velocity_source"))
+        return ComputedTorque(model, kp=_get(params, "computed_torque.kp"), kd=_get(params, "computed_torque.kd"),
+                              control_period=period,
+                              velocity_source=_get(params, "computed_torque.velocity_source"))
+    except ScenarioError:
+        raise
+    except ValueError as error:
+        raise ScenarioError(f"{kind}: {error}") from None
+
+
+def _joint_vector(params, name, n, default=0.0, scale=1.0):
+    value = np.asarray(params.get(name, [default] * n), dtype=float) * scale
+    if value.size == 1:
+        value = np.full(n, value[0])
+    if value.shape != (n,):
+        raise ScenarioError(f"{name} needs {n} values (one per joint), got {value.size}")
+    return value
+
+
+def plant_options(params: dict, n: int) -> dict:
+    """Keyword arguments for :class:`vsc_ros.simulation.PlantIntegrator`."""
+    disturbance = Disturbance(_joint_vector(params, "plant.disturbance_constant", n),
+                              _joint_vector(params, "plant.disturbance_amplitude", n),
+                              _joint_vector(params, "plant.disturbance_frequency", n))
+    return dict(control_period=_get(params, "control_period"),
+                substeps=params.get("plant.substeps", 1),
+                initial_position=_joint_vector(params, "plant.initial_position_deg", n, scale=math.pi / 180),
+                initial_velocity=_joint_vector(params, "plant.initial_velocity", n),
+                effort_limits=_joint_vector(params, "plant.effort_limit", n),
+                disturbance=disturbance if disturbance.active else None)
+
+
+@dataclass
+class Scenario:
+    """Everything one run needs, built from validated parameters."""
+
+    params: dict
+    plant: object
+    model: object
+    controller: object
+    reference: object
+    plant_options: dict
+
+    @property
+    def name(self) -> str:
+        return self.params.get("scenario", "?")
+
+    @property
+    def duration(self) -> float:
+        return self.params["duration"]
+
+
+def build(params: dict) -> Scenario:
+    plant = build_arm(params, nominal=False)
+    model = build_arm(params, nominal=True)
+    reference = build_reference(params, model.n_joints)
+    controller = build_controller(params, model)
+    return Scenario(params, plant, model, controller, reference, plant_options(params, model.n_joints))
+
+
+def run_simulation(scenario: Scenario, duration: float | None = None):
+    from vsc_ros.simulation import simulate
+
+    return simulate(scenario.plant, scenario.controller, scenario.reference,
+                    scenario.duration if duration is None else duration, **scenario.plant_options)
+
+

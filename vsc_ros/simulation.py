@@ -1,0 +1,147 @@
+"""ROS-free closed-loop simulation: a sampled controller driving a continuous plant.
+
+The controller runs every ``control_period`` (default 1 ms) on the sampled state; its effort is held
+(zero-order hold) while the plant M q_ddot + h + g = tau + d(t) is integrated with ``substeps``
+classical Runge-Kutta (RK4) steps per period. Effort limits clip the command before it is applied.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vsc_ros.models.base import ArmModel
+
+
+@dataclass
+class Disturbance:
+    """Additive joint torque d(t) = constant + amplitude sin(angular_frequency t)."""
+
+    constant: np.ndarray
+    amplitude: np.ndarray
+    angular_frequency: np.ndarray
+
+    def __call__(self, t: float) -> np.ndarray:
+        return self.constant + self.amplitude * np.sin(self.angular_frequency * t)
+
+    @property
+    def active(self) -> bool:
+        return bool(np.any(self.constant) or np.any(self.amplitude))
+
+
+@dataclass
+class SimulationResult:
+    """Time series, one row per control sample k (t_k = k Ts): the sampled state, the reference, the
+    effort applied over [t_k, t_k+1), and every internal signal of the controller."""
+
+    joint_names: tuple[str, ...]
+    t: np.ndarray
+    q: np.ndarray
+    q_dot: np.ndarray
+    q_ref: np.ndarray
+    q_ref_dot: np.ndarray
+    effort: np.ndarray
+    commanded_effort: np.ndarray
+    signals: dict[str, np.ndarray] = field(default_factory=dict)
+    boundary_layer: np.ndarray | None = None
+
+
+def rk4_step(plant: ArmModel, q, q_dot, tau, dt):
+    """One classical Runge-Kutta step of q_ddot = forward_dynamics(q, q_dot, tau), tau held."""
+    def f(position, velocity):
+        return velocity, plant.forward_dynamics(position, velocity, tau)
+
+    k1q, k1v = f(q, q_dot)
+    k2q, k2v = f(q + 0.5 * dt * k1q, q_dot + 0.5 * dt * k1v)
+    k3q, k3v = f(q + 0.5 * dt * k2q, q_dot + 0.5 * dt * k2v)
+    k4q, k4v = f(q + dt * k3q, q_dot + dt * k3v)
+    return (q + dt / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q),
+            q_dot + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v))
+
+
+class PlantIntegrator:
+    """The plant's side of the loop: holds the state and advances it one control period.
+
+    Shared by :func:`simulate` and the ROS ``plant_sim`` node so both integrate identically.
+    """
+
+    def __init__(self, plant: ArmModel, control_period: float = 1e-3, substeps: int = 1,
+                 initial_position=None, initial_velocity=None, effort_limits=None,
+                 disturbance: Disturbance | None = None):
+        n = plant.n_joints
+        if not control_period > 0:
+            raise ValueError(f"control_period must be > 0, got {control_period}")
+        if int(substeps) < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        self.plant = plant
+        self.control_period = float(control_period)
+        self.substeps = int(substeps)
+        self.q = np.zeros(n) if initial_position is None else np.array(initial_position, dtype=float)
+        self.q_dot = np.zeros(n) if initial_velocity is None else np.array(initial_velocity, dtype=float)
+        if self.q.shape != (n,) or self.q_dot.shape != (n,):
+            raise ValueError(f"initial state needs {n} positions and {n} velocities")
+        limits = plant.effort_limits if effort_limits is None else np.asarray(effort_limits, dtype=float)
+        self.effort_limits = np.where(np.asarray(limits) > 0, limits, np.inf) * np.ones(n)
+        self.disturbance = disturbance
+        self.step_index = 0
+        self.limited_count = 0
+
+    @property
+    def time(self) -> float:
+        return self.step_index * self.control_period
+
+    def clip(self, effort: np.ndarray) -> np.ndarray:
+        """Enforce the effort limits; counts the samples where a limit was hit."""
+        clipped = np.clip(effort, -self.effort_limits, self.effort_limits)
+        if np.any(clipped != effort):
+            self.limited_count += 1
+        return clipped
+
+    def advance(self, applied_effort: np.ndarray) -> None:
+        """Integrate one control period with ``applied_effort`` held (zero-order hold)."""
+        dt = self.control_period / self.substeps
+        q, q_dot = self.q, self.q_dot
+        t0 = self.time
+        for i in range(self.substeps):
+            tau = applied_effort
+            if self.disturbance is not None and self.disturbance.active:
+                tau = applied_effort + self.disturbance(t0 + i * dt)
+            q, q_dot = rk4_step(self.plant, q, q_dot, tau, dt)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(q_dot))):
+            raise FloatingPointError(f"plant state diverged at t = {t0:.4f} s (q = {q}, q_dot = {q_dot})")
+        self.q, self.q_dot = q, q_dot
+        self.step_index += 1
+
+
+def simulate(plant: ArmModel, controller, reference, duration: float, control_period: float = 1e-3,
+             substeps: int = 1, initial_position=None, initial_velocity=None, effort_limits=None,
+             disturbance: Disturbance | None = None) -> SimulationResult:
+    """Run ``controller`` against ``plant`` for ``duration`` seconds and record every sample."""
+    integrator = PlantIntegrator(plant, control_period, substeps, initial_position, initial_velocity,
+                                 effort_limits, disturbance)
+    steps = int(round(duration / control_period))
+    if steps < 1:
+        raise ValueError(f"duration {duration} s is shorter than one control period")
+    n = plant.n_joints
+    controller.reset()
+    t = np.arange(steps) * control_period
+    rows = {name: np.empty((steps, n)) for name in ("q", "q_dot", "q_ref", "q_ref_dot", "effort", "commanded")}
+    signals: dict[str, np.ndarray] = {}
+    for k in range(steps):
+        q_ref, q_ref_dot, q_ref_ddot = reference(t[k])
+        step = controller.update(integrator.q, integrator.q_dot, q_ref, q_ref_dot, q_ref_ddot)
+        applied = integrator.clip(step.effort)
+        rows["q"][k] = integrator.q
+        rows["q_dot"][k] = integrator.q_dot
+        rows["q_ref"][k] = q_ref
+        rows["q_ref_dot"][k] = q_ref_dot
+        rows["commanded"][k] = step.effort
+        rows["effort"][k] = applied
+        for name, value in step.signals.items():
+            if name not in signals:
+                signals[name] = np.empty((steps, n))
+            signals[name][k] = value
+        integrator.advance(applied)
+    return SimulationResult(plant.joint_names, t, rows["q"], rows["q_dot"], rows["q_ref"],
+                            rows["q_ref_dot"], rows["effort"], rows["commanded"], signals,
+                            getattr(controller, "boundary_layer", None))
