@@ -54,6 +54,8 @@ class TorqueTables:
         # A grid spanning the full circle wraps; any other range clamps at its ends.
         self._wraps = [len(g) > 1 and math.isclose(g[-1] - g[0], 2 * math.pi, abs_tol=1e-9)
                        for g in self.grid]
+        self._axis_info = [(axis, float(g[0]), float(step), len(g), wraps) for axis, g, step, wraps
+                           in zip(self.axes, self.grid, self._step, self._wraps)]
 
     # --- building ------------------------------------------------------------------------------
     @classmethod
@@ -89,12 +91,20 @@ class TorqueTables:
         return cls(axes, grid, tau, mu, model.joint_names, c, mean_velocity)
 
     # --- pick-up at run time -------------------------------------------------------------------
-    def _fractional_index(self, q: np.ndarray) -> np.ndarray:
-        angles = np.array([q[a] for a in self.axes], dtype=float)
-        for i, wraps in enumerate(self._wraps):
+    def _fractional_index(self, q: np.ndarray) -> list[float]:
+        """Grid coordinates of q along each axis, wrapped (full circle) or clamped to the grid.
+
+        Plain float arithmetic: this runs every control step, where numpy's per-call overhead on
+        two or three numbers would cost more than the arithmetic.
+        """
+        index = []
+        for axis, lower, step, size, wraps in self._axis_info:
+            offset = float(q[axis]) - lower
             if wraps:
-                angles[i] = (angles[i] - self._lower[i]) % (2 * math.pi) + self._lower[i]
-        return np.clip((angles - self._lower) / self._step, 0.0, self._size - 1)
+                offset %= 2 * math.pi
+            position = offset / step
+            index.append(0.0 if position < 0.0 else size - 1.0 if position > size - 1 else position)
+        return index
 
     def nearest(self, q: np.ndarray):
         """(tau~, mu^) of the nearest grid cell, as paper 000 picks them. Views: do not modify."""
@@ -103,7 +113,7 @@ class TorqueTables:
 
     def linear(self, q: np.ndarray):
         """(tau~, mu^) multilinearly interpolated between the surrounding grid points."""
-        index = self._fractional_index(q)
+        index = np.array(self._fractional_index(q))
         base = np.minimum(np.floor(index).astype(int), self._size - 2).clip(0)
         weight = index - base
         tau = np.zeros(self.tau.shape[-1])
