@@ -1,0 +1,204 @@
+"""Full ROS 2 message definitions in rosbag2's concatenated ``ros2msg`` form.
+
+``ros2 bag record`` (rosbag2_storage_mcap's ``MessageDefinitionCache::get_full_text``) stores, as
+the MCAP schema of each topic type, the top-level ``.msg`` text followed by every (transitive)
+dependency exactly once, each introduced by::
+
+    \\n
+    ================================================================================\\n
+    MSG: pkg/Name\\n
+    <text of pkg/msg/Name.msg>
+
+Dependencies are visited depth first, in sorted order per message, as rosbag2 does (it keeps them
+in a ``std::set``). The ``MSG:`` names are the ones written in the ``.msg`` files
+(``std_msgs/Header``), with same-package references qualified by the package.
+
+This module is ROS-free: it only reads ``.msg`` files from the share directories, found through
+``ament_index_python`` (``AMENT_PREFIX_PATH``) with ``sys.prefix/share`` as a fallback.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import re
+import sys
+
+__all__ = [
+    "MessageDefinitionError",
+    "SEPARATOR",
+    "full_definition",
+    "find_msg_file",
+    "normalize_type",
+    "type_hash",
+]
+
+SEPARATOR = "=" * 80
+
+# rosidl primitive types (plus the ROS 1 names rosbag2 also treats as built in).
+PRIMITIVE_TYPES = frozenset(
+    {
+        "bool",
+        "byte",
+        "char",
+        "float32",
+        "float64",
+        "int8",
+        "uint8",
+        "int16",
+        "uint16",
+        "int32",
+        "uint32",
+        "int64",
+        "uint64",
+        "string",
+        "wstring",
+    }
+)
+
+_TYPE_RE = re.compile(r"^([A-Za-z][A-Za-z0-9_]*)/(?:(msg)/)?([A-Za-z][A-Za-z0-9_]*)$")
+_MAX_DEPTH = 50
+
+
+class MessageDefinitionError(LookupError):
+    """A message type could not be resolved to .msg files."""
+
+
+def normalize_type(type_name: str) -> tuple[str, str]:
+    """``'pkg/msg/Name'`` or ``'pkg/Name'`` -> ``('pkg', 'Name')``."""
+    m = _TYPE_RE.match(type_name.strip()) if isinstance(type_name, str) else None
+    if m is None:
+        raise MessageDefinitionError(
+            f"message type {type_name!r} is not of the form 'pkg/msg/Name' or 'pkg/Name'"
+        )
+    return m.group(1), m.group(3)
+
+
+def _share_dirs(package: str) -> list[str]:
+    """Candidate share directories of ``package``, most authoritative first."""
+    dirs: list[str] = []
+    try:
+        from ament_index_python.packages import (  # noqa: PLC0415
+            PackageNotFoundError,
+            get_package_share_directory,
+        )
+
+        try:
+            dirs.append(get_package_share_directory(package))
+        except (PackageNotFoundError, LookupError, OSError, ValueError):
+            pass
+    except ImportError:
+        pass
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix:
+            dirs.append(os.path.join(prefix, "share", package))
+    dirs.append(os.path.join(sys.prefix, "share", package))
+    seen: set[str] = set()
+    out = []
+    for d in dirs:
+        if d not in seen:
+            seen.add(d)
+            out.append(d)
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def find_msg_file(type_name: str, ext: str = ".msg") -> str:
+    """Path of the interface file of ``type_name`` (``.msg`` by default)."""
+    package, name = normalize_type(type_name)
+    tried = []
+    for share in _share_dirs(package):
+        path = os.path.join(share, "msg", name + ext)
+        tried.append(path)
+        if os.path.isfile(path):
+            return path
+    raise MessageDefinitionError(
+        f"unknown message type {package}/msg/{name}: no {name}{ext} in "
+        + ", ".join(tried)
+        + " (is AMENT_PREFIX_PATH set and the package installed?)"
+    )
+
+
+@functools.lru_cache(maxsize=None)
+def _load(type_name: str) -> tuple[str, tuple[str, ...]]:
+    """(text, sorted dependency names as written 'pkg/Name') of one message."""
+    package, _ = normalize_type(type_name)
+    path = find_msg_file(type_name)
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
+    return text, tuple(sorted(_dependencies(text, package)))
+
+
+def _dependencies(text: str, package: str) -> set[str]:
+    deps: set[str] = set()
+    for raw in text.splitlines():
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        field_type = line.split()[0]
+        field_type = field_type.split("[", 1)[0]  # arrays: T[], T[3], T[<=3]
+        field_type = field_type.split("<=", 1)[0]  # bounded strings: string<=10
+        if field_type in PRIMITIVE_TYPES:
+            continue
+        if "/" not in field_type:
+            field_type = f"{package}/{field_type}"
+        else:
+            pkg, name = normalize_type(field_type)
+            field_type = f"{pkg}/{name}"
+        deps.add(field_type)
+    return deps
+
+
+@functools.lru_cache(maxsize=None)
+def full_definition(type_name: str) -> str:
+    """The concatenated definition of ``type_name`` as rosbag2 stores it (encoding ``ros2msg``).
+
+    Raises :class:`MessageDefinitionError` for unknown types or malformed names.
+    """
+    package, name = normalize_type(type_name)
+    seen: set[str] = set()
+
+    def append(tname: str, depth: int) -> str:
+        if depth <= 0:
+            raise MessageDefinitionError(
+                f"maximum recursion depth reached resolving {package}/msg/{name}"
+            )
+        try:
+            text, deps = _load(tname)
+        except MessageDefinitionError as exc:
+            if tname == f"{package}/{name}":
+                raise
+            raise MessageDefinitionError(
+                f"cannot resolve dependency {tname} of {package}/msg/{name}: {exc}"
+            ) from None
+        out = [text]
+        for dep in deps:
+            if dep not in seen:
+                seen.add(dep)
+                out.append(f"\n{SEPARATOR}\nMSG: {dep}\n")
+                out.append(append(dep, depth - 1))
+        return "".join(out)
+
+    return append(f"{package}/{name}", _MAX_DEPTH)
+
+
+@functools.lru_cache(maxsize=None)
+def type_hash(type_name: str) -> str:
+    """The ``RIHS01_...`` type description hash from the installed ``.json``, or ``''``.
+
+    rosbag2 stores it as ``type_description_hash`` (metadata.yaml) and ``topic_type_hash``
+    (MCAP channel metadata). Missing or unreadable type description files give ``''``.
+    """
+    package, name = normalize_type(type_name)
+    try:
+        path = find_msg_file(f"{package}/{name}", ext=".json")
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except (MessageDefinitionError, OSError, ValueError):
+        return ""
+    full = f"{package}/msg/{name}"
+    for entry in data.get("type_hashes", []):
+        if entry.get("type_name") == full:
+            return str(entry.get("hash_string", ""))
+    return ""

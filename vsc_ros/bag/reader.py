@@ -1,0 +1,360 @@
+"""Read rosbag2 MCAP bags (closed, or cut short by a crash).
+
+``open_bag(path)`` takes a bag directory (``metadata.yaml`` + ``*.mcap``) or one ``.mcap`` file.
+A complete file is read through its summary and indexes (``mcap.reader.make_reader``); a file
+without a valid summary/footer (killed recorder, truncated copy) is read by a linear scan that
+stops cleanly at the last complete record, so every message of every complete chunk is
+recovered. Messages are decoded with ``mcap_ros2.decoder.DecoderFactory`` from the schemas in the
+file, so no ROS installation is needed to read.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Iterator
+
+import yaml
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.reader import make_reader
+from mcap.records import (
+    Channel,
+    Chunk,
+    Footer,
+    Message,
+    Schema,
+)
+from mcap.stream_reader import breakup_chunk
+from mcap_ros2.decoder import DecoderFactory
+
+__all__ = ["Bag", "BagError", "McapFile", "TopicInfo", "open_bag"]
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+_FOOTER_RECORD_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
+
+
+class BagError(ValueError):
+    """A bag cannot be opened or read. The message is one line naming the path and the cause."""
+
+
+@dataclass
+class TopicInfo:
+    type: str
+    count: int
+
+
+@dataclass
+class McapFile:
+    """What was found in one .mcap file of a bag."""
+
+    path: Path
+    indexed: bool  # valid footer + summary (the file was finished)
+    message_count: int = 0  # messages readable from this file
+    start_time_ns: int | None = None
+    end_time_ns: int | None = None
+    readable_bytes: int = 0  # for an unindexed file: end offset of the last complete record
+    stop_reason: str = ""  # for an unindexed file: why the scan stopped
+    topics: dict[str, TopicInfo] = field(default_factory=dict)
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
+
+def open_bag(path: str | os.PathLike) -> "Bag":
+    """Open a bag directory or an ``.mcap`` file. Raises :class:`BagError`."""
+    return Bag(path)
+
+
+class Bag:
+    """An opened bag.
+
+    Attributes: ``path`` (what was opened), ``files`` (:class:`McapFile` per .mcap), ``metadata``
+    (the ``rosbag2_bagfile_information`` dict, or ``None``), ``topics`` (name ->
+    :class:`TopicInfo` with the readable message count), ``closed``, ``message_count``,
+    ``start_time_ns``, ``end_time_ns``.
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        p = Path(path)
+        self.path = p
+        if not p.exists():
+            raise BagError(f"bag path does not exist: {p}")
+        self.metadata: dict[str, Any] | None = None
+        bag_dir = p if p.is_dir() else p.parent
+        meta_path = bag_dir / "metadata.yaml"
+        if meta_path.is_file():
+            self.metadata = self._load_metadata(meta_path)
+
+        if p.is_dir():
+            mcaps = self._files_from_dir(p)
+        else:
+            mcaps = [p]
+        self.files = [self._inspect(m) for m in mcaps]
+
+        self.topics: dict[str, TopicInfo] = {}
+        for f in self.files:
+            for name, info in f.topics.items():
+                cur = self.topics.get(name)
+                if cur is None:
+                    self.topics[name] = TopicInfo(info.type, info.count)
+                else:
+                    cur.count += info.count
+        # Topics declared in metadata.yaml but without any channel in the readable data.
+        if self.metadata:
+            for entry in self.metadata.get("topics_with_message_count") or []:
+                tm = entry.get("topic_metadata") or {}
+                if tm.get("name") and tm["name"] not in self.topics:
+                    self.topics[tm["name"]] = TopicInfo(str(tm.get("type", "")), 0)
+        self.message_count = sum(f.message_count for f in self.files)
+        starts = [f.start_time_ns for f in self.files if f.start_time_ns is not None]
+        ends = [f.end_time_ns for f in self.files if f.end_time_ns is not None]
+        self.start_time_ns = min(starts) if starts else None
+        self.end_time_ns = max(ends) if ends else None
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def metadata_closed(self) -> bool:
+        """metadata.yaml says the recording was closed (no metadata.yaml: taken as closed)."""
+        if self.metadata is None:
+            return True
+        custom = self.metadata.get("custom_data") or {}
+        return str(custom.get("closed", "true")).lower() == "true"
+
+    @property
+    def indexed(self) -> bool:
+        return all(f.indexed for f in self.files)
+
+    @property
+    def closed(self) -> bool:
+        """metadata.yaml says closed AND every .mcap has a valid summary and footer."""
+        return self.metadata_closed and self.indexed
+
+    @property
+    def metadata_message_count(self) -> int | None:
+        return None if self.metadata is None else int(self.metadata.get("message_count", 0))
+
+    def __repr__(self) -> str:
+        return (
+            f"Bag({str(self.path)!r}, closed={self.closed}, messages={self.message_count}, "
+            f"topics={ {k: (v.type, v.count) for k, v in self.topics.items()} })"
+        )
+
+    # ------------------------------------------------------------------ reading
+    def messages(self, topics: Iterable[str] | str | None = None) -> Iterator[tuple[str, int, Any]]:
+        """Yield ``(topic, log_time_ns, decoded message)``, in log-time order per file."""
+        factory = DecoderFactory()
+        decoders: dict[int, Any] = {}
+        for topic, log_time, schema, channel, data in self._raw(topics):
+            dec = decoders.get(channel.id)
+            if dec is None:
+                dec = factory.decoder_for(channel.message_encoding, schema)
+                if dec is None:
+                    raise BagError(
+                        f"{self.path}: no decoder for topic {topic} "
+                        f"(encoding {channel.message_encoding!r})"
+                    )
+                decoders[channel.id] = dec
+            yield topic, log_time, dec(data)
+
+    def raw_messages(
+        self, topics: Iterable[str] | str | None = None
+    ) -> Iterator[tuple[str, int, bytes]]:
+        """Yield ``(topic, log_time_ns, CDR bytes)``."""
+        for topic, log_time, _schema, _channel, data in self._raw(topics):
+            yield topic, log_time, data
+
+    def _raw(self, topics):
+        if isinstance(topics, str):
+            topics = [topics]
+        wanted = None if topics is None else set(topics)
+        for f in self.files:
+            if f.indexed:
+                try:
+                    with open(f.path, "rb") as fh:
+                        reader = make_reader(fh)
+                        for schema, channel, msg in reader.iter_messages(
+                            topics=None if wanted is None else list(wanted), log_time_order=True
+                        ):
+                            yield channel.topic, msg.log_time, schema, channel, msg.data
+                except BagError:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - one clear error for any decode failure
+                    raise BagError(f"cannot read {f.path}: {_one_line(exc)}") from exc
+            else:
+                for schema, channel, msg in _scan(f.path)[0]:
+                    if wanted is None or channel.topic in wanted:
+                        yield channel.topic, msg.log_time, schema, channel, msg.data
+
+    # ------------------------------------------------------------------ opening
+    @staticmethod
+    def _load_metadata(meta_path: Path) -> dict[str, Any] | None:
+        try:
+            with open(meta_path, encoding="utf-8") as f:
+                doc = yaml.safe_load(f)
+        except OSError as exc:
+            raise BagError(f"cannot read {meta_path}: {_one_line(exc)}") from exc
+        except yaml.YAMLError as exc:
+            raise BagError(f"{meta_path} is not valid YAML: {_one_line(exc)}") from exc
+        if not isinstance(doc, dict) or not isinstance(doc.get("rosbag2_bagfile_information"), dict):
+            raise BagError(f"{meta_path} has no rosbag2_bagfile_information mapping")
+        return doc["rosbag2_bagfile_information"]
+
+    def _files_from_dir(self, d: Path) -> list[Path]:
+        listed: list[Path] = []
+        if self.metadata:
+            for rel in self.metadata.get("relative_file_paths") or []:
+                cand = d / str(rel)
+                if cand.suffix == ".mcap" and cand.is_file():
+                    listed.append(cand)
+        if listed:
+            return listed
+        found = sorted(x for x in d.glob("*.mcap") if x.is_file())
+        if not found:
+            raise BagError(f"no .mcap file in bag directory {d}")
+        return found
+
+    def _inspect(self, path: Path) -> McapFile:
+        try:
+            with open(path, "rb") as fh:
+                head = fh.read(8)
+                fh.seek(0, io.SEEK_END)
+                size = fh.tell()
+        except OSError as exc:
+            raise BagError(f"cannot read {path}: {_one_line(exc)}") from exc
+        if len(head) == 0:
+            raise BagError(f"not an MCAP file (empty): {path}")
+        if head != MCAP_MAGIC[: len(head)] or len(head) < 8:
+            if head == MCAP_MAGIC[: len(head)]:
+                return McapFile(path, indexed=False, stop_reason="file shorter than the magic")
+            raise BagError(f"not an MCAP file (bad magic {head!r}): {path}")
+
+        summary = _read_summary(path, size)
+        if summary is not None:
+            info = McapFile(path, indexed=True, readable_bytes=size)
+            stats = summary.statistics
+            for cid, ch in summary.channels.items():
+                sch = summary.schemas.get(ch.schema_id)
+                info.topics[ch.topic] = TopicInfo(
+                    sch.name if sch else "", int(stats.channel_message_counts.get(cid, 0))
+                )
+            info.message_count = int(stats.message_count)
+            if stats.message_count:
+                info.start_time_ns = int(stats.message_start_time)
+                info.end_time_ns = int(stats.message_end_time)
+            return info
+
+        # No valid summary: linear scan up to the last complete record.
+        info = McapFile(path, indexed=False)
+        it, state = _scan(path)
+        for schema, channel, msg in it:
+            t = info.topics.get(channel.topic)
+            if t is None:
+                info.topics[channel.topic] = TopicInfo(schema.name if schema else "", 1)
+            else:
+                t.count += 1
+            info.message_count += 1
+            lt = msg.log_time
+            info.start_time_ns = lt if info.start_time_ns is None else min(info.start_time_ns, lt)
+            info.end_time_ns = lt if info.end_time_ns is None else max(info.end_time_ns, lt)
+        for ch in state["channels"].values():  # channels without messages
+            if ch.topic not in info.topics:
+                sch = state["schemas"].get(ch.schema_id)
+                info.topics[ch.topic] = TopicInfo(sch.name if sch else "", 0)
+        info.readable_bytes = state["offset"]
+        info.stop_reason = state["reason"]
+        return info
+
+
+def _read_summary(path: Path, size: int):
+    """The summary of a finished MCAP (valid footer, trailing magic, statistics), else ``None``."""
+    if size < 8 + _FOOTER_RECORD_SIZE + 8:
+        return None
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(-8, io.SEEK_END)
+            if fh.read(8) != MCAP_MAGIC:
+                return None
+            fh.seek(-(8 + _FOOTER_RECORD_SIZE), io.SEEK_END)
+            rec = fh.read(_FOOTER_RECORD_SIZE)
+            if rec[0] != Opcode.FOOTER or struct.unpack_from("<Q", rec, 1)[0] != 20:
+                return None
+            fh.seek(0)
+            summary = make_reader(fh).get_summary()
+    except Exception:  # noqa: BLE001 - anything wrong with the tail means "not finished"
+        return None
+    if summary is None or summary.statistics is None:
+        return None
+    return summary
+
+
+def _scan(path: Path):
+    """Linear, non-seeking read of an MCAP that may be cut anywhere.
+
+    Returns ``(iterator of (schema, channel, message), state)``; ``state`` is filled while
+    iterating: ``offset`` (end of the last complete record), ``reason`` (why it stopped),
+    ``schemas``, ``channels``.
+    """
+    state: dict[str, Any] = {"offset": 0, "reason": "", "schemas": {}, "channels": {}}
+
+    def handle(record, out):
+        if isinstance(record, Schema):
+            state["schemas"][record.id] = record
+        elif isinstance(record, Channel):
+            state["channels"][record.id] = record
+        elif isinstance(record, Message):
+            ch = state["channels"].get(record.channel_id)
+            if ch is None:
+                raise ValueError(f"message on unknown channel {record.channel_id}")
+            out.append((state["schemas"].get(ch.schema_id), ch, record))
+
+    def gen():
+        try:
+            fh = open(path, "rb")
+        except OSError as exc:
+            raise BagError(f"cannot read {path}: {_one_line(exc)}") from exc
+        with fh:
+            if fh.read(8) != MCAP_MAGIC:
+                state["reason"] = "file shorter than the magic"
+                return
+            state["offset"] = 8
+            while True:
+                head = fh.read(9)
+                if len(head) < 9:
+                    state["reason"] = "end of file" if not head else "truncated record header"
+                    return
+                opcode, length = struct.unpack("<BQ", head)
+                body = fh.read(length) if length else b""
+                if len(body) < length:
+                    state["reason"] = f"truncated record (opcode {opcode:#x})"
+                    return
+                out: list = []
+                try:
+                    stream = ReadDataStream(io.BytesIO(body))
+                    if opcode == Opcode.CHUNK:
+                        chunk = Chunk.read(stream)
+                        for rec in breakup_chunk(chunk, validate_crc=True):
+                            handle(rec, out)
+                    elif opcode == Opcode.SCHEMA:
+                        handle(Schema.read(stream), out)
+                    elif opcode == Opcode.CHANNEL:
+                        handle(Channel.read(stream), out)
+                    elif opcode == Opcode.MESSAGE:
+                        handle(Message.read(stream, length), out)
+                    elif opcode == Opcode.FOOTER:
+                        Footer.read(stream)
+                        state["offset"] = fh.tell()
+                        state["reason"] = "footer"
+                        return
+                except Exception as exc:  # noqa: BLE001 - a corrupt last record ends the scan
+                    state["reason"] = f"corrupt record (opcode {opcode:#x}): {_one_line(exc)}"
+                    return
+                state["offset"] = fh.tell()
+                yield from out
+
+    return gen(), state
