@@ -9,7 +9,7 @@
     plant:
       substeps: 1                  # RK4 steps per control period
       load: none                   # none | paper (PUMA 560 only)
-      coriolis_sign: paper         # paper | christoffel
+      coriolis_sign: paper         # paper (as printed, physical) | flipped
       initial_position_deg: [0.0, 0.0]   # paper: "initially resting at q1 = q2 = 0"
       initial_velocity: [0.0, 0.0]       # rad/s
       effort_limit: [0.0, 0.0]           # N m, 0 = unlimited (paper assumes "a huge torque can be supplied")

@@ -19,7 +19,7 @@ from vsc_ros.models.two_link import JOINT_NAMES as TWO_LINK_JOINTS, TwoLinkPaper
 # every arm with the options it is tested under; "closed_form" marks the rounded paper model
 ARMS = {
     "two_link_paper": ("two_link", {"coriolis_sign": "paper"}, True),
-    "two_link_christoffel": ("two_link", {"coriolis_sign": "christoffel"}, True),
+    "two_link_flipped": ("two_link", {"coriolis_sign": "flipped"}, True),
     "two_link_urdf": ("two_link_urdf", {}, False),
     "puma560": ("puma560", {}, False),
     "puma560_paper_load": ("puma560", {"load": "paper"}, False),
@@ -120,7 +120,7 @@ def test_pinocchio_free_motion_conserves_energy(key):
 def test_two_link_closed_form_energy_paper_sign_only():
     """Paper sign: drift only from the printed rounding (measured <= 0.3 J in 2 s); flipped sign: no."""
     drift = {}
-    for sign in ("paper", "christoffel"):
+    for sign in ("paper", "flipped"):
         arm = TwoLinkPaperArm(sign)
         d = []
         for q, v in random_states(2, 6, 6, v_scale=2.0):
@@ -128,7 +128,7 @@ def test_two_link_closed_form_energy_paper_sign_only():
             d.append(abs(energy(arm, q1, v1) - energy(arm, q, v)))
         drift[sign] = max(d)
     assert drift["paper"] < 0.5
-    assert drift["christoffel"] > 10.0
+    assert drift["flipped"] > 10.0
 
 
 # --- the paper's two-link arm against its URDF ----------------------------------------------
@@ -159,11 +159,11 @@ def test_printed_a33_sign_is_the_physical_one():
     """Coriolis/centrifugal part h = bias - gravity against Pinocchio's RNEA of urdf/two_link.urdf.
 
     The printed sign agrees up to the rounded coefficients (0.49 for 0.4896, 0.24 for 0.2448: measured
-    |dh| <= 0.011 |q_dot|^2); the flipped one ('christoffel' in two_link.py) is off by up to 1.4 |q_dot|^2.
+    |dh| <= 0.011 |q_dot|^2); the flipped one ('flipped' in two_link.py) is off by up to 1.4 |q_dot|^2.
     """
     urdf = make_arm("two_link_urdf")
     worst = {}
-    for sign in ("paper", "christoffel"):
+    for sign in ("paper", "flipped"):
         arm = TwoLinkPaperArm(sign)
         w = 0.0
         for q, v in random_states(2, 500, 9):
@@ -172,7 +172,7 @@ def test_printed_a33_sign_is_the_physical_one():
             w = max(w, float(np.abs(h - h_ref).max() / (v @ v)))
         worst[sign] = w
     assert worst["paper"] < 0.02
-    assert worst["christoffel"] > 0.5
+    assert worst["flipped"] > 0.5
 
 
 def test_printed_velocity_terms_equal_exact_physics_before_rounding():
@@ -329,7 +329,7 @@ def test_make_arm_names_and_errors():
     assert set(ARM_NAMES) == {"two_link", "two_link_urdf", "puma560"}
     for name in ARM_NAMES:
         assert isinstance(make_arm(name), ArmModel)
-    assert isinstance(make_arm("two_link", coriolis_sign="christoffel"), TwoLinkPaperArm)
+    assert isinstance(make_arm("two_link", coriolis_sign="flipped"), TwoLinkPaperArm)
     with pytest.raises(ValueError, match="valid names: two_link, two_link_urdf, puma560"):
         make_arm("puma")
     with pytest.raises(ValueError, match="valid options: coriolis_sign"):

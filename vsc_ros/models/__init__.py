@@ -58,7 +58,7 @@ def urdf_path(name: str) -> Path:
 def make_arm(name: str, **options) -> ArmModel:
     """A new arm model by name (see ``ARM_NAMES``).
 
-    - ``two_link``: options ``coriolis_sign`` ('paper' or 'christoffel', see two_link.py)
+    - ``two_link``: options ``coriolis_sign`` ('paper' or 'flipped', see two_link.py)
     - ``two_link_urdf``: no options
     - ``puma560``: ``load`` ('paper') or ``load_mass_3`` / ``gyration_scale_3``, ``inertia_reference``
       ('com' or 'origin'), ``effort_limits``

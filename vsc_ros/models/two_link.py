@@ -9,9 +9,10 @@ In the interface of :class:`ArmModel` that is M = B^-1, h + g = -M (A_v q_dot + 
 
 The printed model is a physical arm (two 2 kg links, l1 = 0.6 m, centre of mass at 0.3 m,
 I_com = 0.5 kg m^2, g = 9.81 m/s^2; ``urdf/two_link.urdf``) up to the rounding of its printed
-coefficients. ``coriolis_sign="christoffel"`` flips the sign of the printed A33 term
-``(0.68 + 0.36 cos x2)(0.36 sin x2 x3)`` (see the project notes and ``test_models.py`` for which one the
-Christoffel symbols of M give); the paper-reproduction default keeps it as printed.
+coefficients. The printed A33 term ``(0.68 + 0.36 cos x2)(0.36 sin x2 x3)`` has the sign the
+Christoffel symbols of M give (``test_models.py`` checks it against Pinocchio on the URDF arm; the
+project notes claimed the opposite). ``coriolis_sign="flipped"`` reverses that term, the variant the
+notes suspected, so its effect can be measured; it does not conserve energy.
 """
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ import numpy as np
 from .base import ArmModel
 
 JOINT_NAMES = ("joint1", "joint2")
+CORIOLIS_SIGNS = ("paper", "flipped")
 
 
 class TwoLinkPaperArm(ArmModel):
@@ -30,8 +32,8 @@ class TwoLinkPaperArm(ArmModel):
     configuration_joints = (0, 1)
 
     def __init__(self, coriolis_sign: str = "paper", effort_limits=None):
-        if coriolis_sign not in ("paper", "christoffel"):
-            raise ValueError(f"coriolis_sign must be 'paper' or 'christoffel', got {coriolis_sign!r}")
+        if coriolis_sign not in CORIOLIS_SIGNS:
+            raise ValueError(f"coriolis_sign must be one of {CORIOLIS_SIGNS}, got {coriolis_sign!r}")
         self.coriolis_sign = coriolis_sign
         self._a33_sign = 1.0 if coriolis_sign == "paper" else -1.0
         self.joint_names = JOINT_NAMES
