@@ -1,0 +1,72 @@
+"""Topic names, message types and QoS of the vsc_ros graph (one place; nodes and analysis import it).
+
+All names are relative, so a namespace or ``--ros-args -r`` remaps them. Per control sample k, with
+t_k = k Ts the plant's (simulated) time, stamped on every message of that sample:
+
+================================  ==========================  ===============================================
+topic                             type                        content
+================================  ==========================  ===============================================
+``joint_states``                  sensor_msgs/JointState      plant: q(t_k), q_dot(t_k), effort applied over
+                                                              [t_(k-1), t_k) (zero at k = 0)
+``reference``                     trajectory_msgs/            trajectory_publisher: one point, q_d, q_d_dot,
+                                  JointTrajectory             q_d_ddot at t_k
+``effort_command``                sensor_msgs/JointState      controller: effort for the state stamped t_k
+                                                              (``effort`` field; the stamp says which state)
+``effort_controller/commands``    std_msgs/Float64MultiArray  controller: the same effort in joint order, as
+                                                              ros2_control's JointGroupEffortController takes it
+``plant_sim/applied_effort``      sensor_msgs/JointState      plant: effort applied over [t_k, t_(k+1)) after
+                                                              limits (``effort`` field)
+``<controller>/signals``          sensor_msgs/JointState      controller internals at t_k: ``name`` holds
+                                                              ``<signal>.<joint>`` (and ``compute_time_us``),
+                                                              ``position`` the values
+``run_info``                      std_msgs/String             plant: JSON of the scenario parameters
+                                                              (transient local, so late joiners get it)
+``/clock``                        rosgraph_msgs/Clock         plant: t_k (all nodes use sim time)
+``/diagnostics``                  diagnostic_msgs/            every node, 1 Hz wall time
+                                  DiagnosticArray
+================================  ==========================  ===============================================
+
+QoS: the per-sample topics are reliable, keep-last ``SAMPLE_DEPTH``, volatile: reliable because
+lockstep must not lose a sample and the recorder must see every one; the depth covers a recorder or
+analyser that falls a few hundred samples behind at 1 kHz. ``run_info`` is reliable + transient local,
+depth 1. ``/clock`` and ``/diagnostics`` use the ROS defaults for them (reliable, depth 10).
+"""
+from __future__ import annotations
+
+JOINT_STATES = "joint_states"
+REFERENCE = "reference"
+EFFORT_COMMAND = "effort_command"
+EFFORT_COMMANDS_ROS2_CONTROL = "effort_controller/commands"
+APPLIED_EFFORT = "plant_sim/applied_effort"
+SIGNALS = "~/signals"
+RUN_INFO = "run_info"
+CLOCK = "/clock"
+DIAGNOSTICS = "/diagnostics"
+
+#: node names of the executables (``ros2 run vsc_ros <executable>``)
+CONTROLLER_NODES = {"tvsc": "tvsc_controller", "ivsc": "ivsc_controller",
+                    "model_smc": "baseline_controller", "computed_torque": "baseline_controller"}
+PLANT_NODE = "plant_sim"
+TRAJECTORY_NODE = "trajectory_publisher"
+RECORDER_NODE = "mcap_recorder"
+
+SAMPLE_DEPTH = 1000
+
+
+def signals_topic(controller_node: str) -> str:
+    """Absolute-in-namespace name of a controller's ``~/signals`` topic."""
+    return f"{controller_node}/signals"
+
+
+def sample_qos():
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SAMPLE_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def latched_qos():
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
