@@ -121,6 +121,56 @@ def cmd_bench(args) -> int:
     return 0
 
 
+# --- vsc-ros run -------------------------------------------------------------------------------
+def cmd_run(args) -> int:
+    from vsc_ros import bringup
+
+    def progress(now, total):
+        if not args.json and total > 3.0:
+            print(f"\r  simulated {now:6.2f} / {total:.2f} s", end="", file=sys.stderr, flush=True)
+
+    try:
+        outcome = bringup.run(args.scenario, duration=args.duration, mode=args.mode, out=args.out,
+                              overrides=args.set, domain_id=args.domain_id, record=not args.no_record,
+                              progress=progress)
+    except bringup.RunError as error:
+        raise CliError(str(error)) from None
+    finally:
+        if not args.json:
+            print("", file=sys.stderr)
+    report = {"scenario": outcome.scenario, "joints": [], "timing": outcome.timing}
+    figures = []
+    if outcome.bag is not None:
+        from vsc_ros.analysis.bagdata import load_run
+
+        run_data = load_run(outcome.bag)
+        report["joints"] = run_data.metrics()
+        report["bag"] = str(outcome.bag)
+        report["counts"] = bringup.count_check(outcome.reports)
+        if not args.no_figures:
+            from vsc_ros.analysis.figures import write_figures
+            figures = write_figures(run_data, outcome.bag / "figures")
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    timing = outcome.timing
+    latency = timing.get("latency_ms", {})
+    title = (f"{outcome.scenario}: ROS {timing.get('mode')} run, {timing.get('steps')} steps in "
+             f"{outcome.wall_s:.1f} s wall; deadline misses {timing.get('deadline_miss_ratio', 0):.2%}; "
+             f"state-to-command latency p50 {latency.get('p50') or 0:.2f} ms, p99 {latency.get('p99') or 0:.2f} ms")
+    if report["joints"]:
+        print(format_summary(title, report["joints"]))
+    else:
+        print(title)
+    if outcome.bag is not None:
+        lost = {t: c for t, c in report["counts"].items() if c["recorded"] != c["published"]}
+        print(f"bag: {outcome.bag}" + (f"  (recorded != published on {lost})" if lost else
+                                       "  (every published message recorded)"))
+    if figures:
+        print(f"figures: {outcome.bag / 'figures'} ({len(figures)} PNG)")
+    return 0
+
+
 # --- parser -------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vsc-ros", description=__doc__)
@@ -153,11 +203,20 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=cmd_bench)
 
-    try:
-        from vsc_ros import bringup_cli
-        bringup_cli.add_commands(sub)
-    except ImportError:
-        pass
+    run = sub.add_parser("run", help="run a scenario through ROS 2 (separate node processes), recorded")
+    run.add_argument("scenario", help="scenario name (config/NAME.yaml) or a YAML file")
+    run.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
+    run.add_argument("--mode", default="lockstep", choices=("lockstep", "realtime"))
+    run.add_argument("--out", help="bag directory (default runs/<scenario>-<timestamp>/)")
+    run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
+    run.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: a random free-looking one)")
+    run.add_argument("--no-record", action="store_true", help="do not record (no bag, no metrics)")
+    run.add_argument("--no-figures", action="store_true", help="record and analyse, but draw no figures")
+    run.add_argument("--json", action="store_true", help="print metrics, timing and bag as JSON")
+    run.set_defaults(func=cmd_run)
+
+    from vsc_ros.analysis.cli_commands import add_commands
+    add_commands(sub)
     return parser
 
 

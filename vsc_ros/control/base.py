@@ -64,3 +64,21 @@ def per_joint(value, n: int, name: str, positive: bool = False) -> np.ndarray:
     if positive and not np.all(array > 0):
         raise ValueError(f"{name} must be > 0, got {array.tolist()}")
     return array
+
+
+#: attributes that hold a controller's memory between samples (everything else is configuration)
+_STATE_ATTRIBUTES = ("integral_state", "_previous_table_torque")
+
+
+def transfer_state(old, new) -> None:
+    """Carry the sample-to-sample memory of ``old`` into a rebuilt ``new`` controller.
+
+    Lets a parameter change (new gains, new tables) take effect at the next sample without a
+    restart: the integral state, velocity history and averaging buffer continue.
+    """
+    for name in _STATE_ATTRIBUTES:
+        if hasattr(old, name) and hasattr(new, name):
+            value = getattr(old, name)
+            setattr(new, name, None if value is None else np.array(value, copy=True))
+    if hasattr(old, "velocity") and hasattr(new, "velocity") and old.velocity.source == new.velocity.source:
+        new.velocity._previous = old.velocity._previous

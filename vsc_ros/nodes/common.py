@@ -1,0 +1,244 @@
+"""What every vsc_ros node shares: scenario parameters with descriptors, message checks, diagnostics.
+
+No control math here; nodes translate messages and parameters and hand off to the core.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections import Counter
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from vsc_ros import scenarios
+from vsc_ros.parameters import PARAMETERS, ParameterSpec
+
+_ROS_TYPES = {"double": ParameterType.PARAMETER_DOUBLE, "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY,
+              "integer": ParameterType.PARAMETER_INTEGER, "string": ParameterType.PARAMETER_STRING,
+              "bool": ParameterType.PARAMETER_BOOL}
+_RCLPY_TYPES = {"double": Parameter.Type.DOUBLE, "double_array": Parameter.Type.DOUBLE_ARRAY,
+                "integer": Parameter.Type.INTEGER, "string": Parameter.Type.STRING, "bool": Parameter.Type.BOOL}
+_BIG = 1e300
+
+
+def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
+    extra = f" (one of: {', '.join(spec.choices)})" if spec.choices else ""
+    descriptor = ParameterDescriptor(type=_ROS_TYPES[spec.kind], description=spec.description + extra,
+                                     read_only=spec.read_only)
+    low = -_BIG if spec.minimum is None else spec.minimum
+    high = _BIG if spec.maximum is None else spec.maximum
+    if spec.kind == "double" and (spec.minimum is not None or spec.maximum is not None):
+        descriptor.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high))]
+    if spec.kind == "integer" and (spec.minimum is not None or spec.maximum is not None):
+        descriptor.integer_range = [IntegerRange(from_value=int(max(low, -2 ** 62)),
+                                                 to_value=int(min(high, 2 ** 62)), step=1)]
+    return descriptor
+
+
+class ScenarioParameters:
+    """Declares the scenario parameters a node uses, validates changes, and reads them as a dict.
+
+    Values come from ``--ros-args --params-file config/<scenario>.yaml``; with only
+    ``-p scenario:=NAME`` the shipped scenario file supplies the defaults.
+    """
+
+    def __init__(self, node: Node, groups: tuple[str, ...]):
+        self.node = node
+        node.declare_parameter("scenario", "", descriptor_for(PARAMETERS["scenario"]))
+        name = node.get_parameter("scenario").value
+        defaults = {}
+        if name:
+            try:
+                defaults = scenarios.load(name)
+            except scenarios.ScenarioError as error:
+                raise SystemExit(f"{node.get_name()}: {error}") from None
+        self.names = [n for n in PARAMETERS if n != "scenario" and (
+            "." not in n or n.split(".", 1)[0] in groups)]
+        missing = []
+        for full in self.names:
+            spec = PARAMETERS[full]
+            if full in defaults:
+                node.declare_parameter(full, defaults[full], descriptor_for(spec))
+            else:
+                node.declare_parameter(full, _RCLPY_TYPES[spec.kind], descriptor_for(spec))
+        for full in self.names:
+            try:
+                node.get_parameter(full).value
+            except rclpy.exceptions.ParameterUninitializedException:
+                missing.append(full)
+        self.optional_missing = missing
+
+    def values(self) -> dict:
+        params = {"scenario": self.node.get_parameter("scenario").value or "custom"}
+        for full in self.names:
+            try:
+                value = self.node.get_parameter(full).value
+            except rclpy.exceptions.ParameterUninitializedException:
+                continue
+            params[full] = list(value) if PARAMETERS[full].kind == "double_array" else value
+        return params
+
+    @staticmethod
+    def merged(current: dict, changes) -> dict:
+        """``current`` with rclpy ``Parameter`` changes applied and checked against the spec table."""
+        merged = dict(current)
+        for parameter in changes:
+            if parameter.name not in PARAMETERS:
+                continue
+            value = parameter.value
+            if PARAMETERS[parameter.name].kind == "double_array":
+                value = list(value)
+            merged[parameter.name] = PARAMETERS[parameter.name].check(value)
+        return merged
+
+
+def require(params: dict, names, node_name: str) -> None:
+    """Exit with one clear line if the node lacks parameters it cannot run without."""
+    missing = [n for n in names if n not in params]
+    if missing:
+        raise SystemExit(f"{node_name}: missing parameters {missing}: pass --ros-args --params-file "
+                         f"config/<scenario>.yaml or -p scenario:=<name>")
+
+
+def stamp_to_ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int, stamp) -> None:
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
+def finite_vector(values, expected: int, what: str) -> np.ndarray:
+    """``values`` as a float array of length ``expected``; ValueError naming what is wrong."""
+    array = np.asarray(values, dtype=float)
+    if array.shape != (expected,):
+        raise ValueError(f"{what} has {array.size} values, expected {expected}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{what} contains NaN or Inf: {array.tolist()}")
+    return array
+
+
+class RejectCounter:
+    """Counts rejected messages by reason and logs them throttled (at most once a second per reason)."""
+
+    def __init__(self, node: Node, period_s: float = 1.0):
+        self.node = node
+        self.counts: Counter = Counter()
+        self._last_log: dict[str, float] = {}
+        self._period = period_s
+
+    def reject(self, topic: str, reason: str) -> None:
+        key = f"{topic}: {reason.split(':')[0]}"
+        self.counts[key] += 1
+        now = time.monotonic()
+        if now - self._last_log.get(key, -math.inf) >= self._period:
+            self._last_log[key] = now
+            self.node.get_logger().warning(f"rejected message on {topic}: {reason} "
+                                           f"({self.counts[key]} so far)")
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+
+class DurationStats:
+    """Running statistics of per-step durations (microseconds) for diagnostics."""
+
+    def __init__(self, keep: int = 10000):
+        self.values: list[float] = []
+        self.keep = keep
+        self.count = 0
+
+    def add(self, value_us: float) -> None:
+        self.count += 1
+        self.values.append(value_us)
+        if len(self.values) > self.keep:
+            del self.values[: len(self.values) - self.keep]
+
+    def summary(self) -> dict:
+        if not self.values:
+            return {}
+        data = np.asarray(self.values)
+        return {"mean_us": float(data.mean()), "p99_us": float(np.percentile(data, 99)),
+                "max_us": float(data.max())}
+
+
+def steady_clock() -> Clock:
+    """Wall-time clock for watchdogs and 1 Hz diagnostics, independent of /clock (sim time)."""
+    return Clock(clock_type=ClockType.STEADY_TIME)
+
+
+class DiagnosticsPublisher:
+    """Publishes one DiagnosticStatus for the node on /diagnostics at 1 Hz (wall time)."""
+
+    def __init__(self, node: Node, collect, period_s: float = 1.0):
+        self.node = node
+        self.collect = collect  # () -> (level, message, dict of key -> value)
+        self.publisher = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.published = 0
+        self.timer = node.create_timer(period_s, self.publish, clock=steady_clock())
+
+    def publish(self) -> None:
+        level, message, values = self.collect()
+        status = DiagnosticStatus(level=level, name=f"{self.node.get_fully_qualified_name()}",
+                                  message=message, hardware_id="vsc_ros")
+        status.values = [KeyValue(key=str(k), value=_format_value(v)) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.node.get_clock().now().to_msg()
+        self.publisher.publish(array)
+        self.published += 1
+
+
+def _format_value(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, dict):
+        return json.dumps(value)
+    return str(value)
+
+
+def report_counts(node_name: str, published: dict, received: dict | None = None, extra: dict | None = None):
+    """The shutdown report: one JSON line on stdout that ``vsc-ros run`` collects."""
+    record = {"node": node_name, "published": published, "received": received or {}}
+    if extra:
+        record.update(extra)
+    print("VSC_ROS_REPORT " + json.dumps(record), flush=True)
+
+
+def run_node(node_factory, args=None) -> int:
+    """Init, spin until shutdown or Ctrl-C, clean up: the ``main()`` of every executable."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = node_factory()
+        node.spin()
+        code = getattr(node, "exit_code", 0)
+    except KeyboardInterrupt:
+        pass
+    except SystemExit as error:
+        if isinstance(error.code, str):
+            print(error.code, file=sys.stderr, flush=True)
+            code = 1
+        else:
+            code = error.code or 0
+    except rclpy.executors.ExternalShutdownException:
+        pass
+    finally:
+        if node is not None:
+            try:
+                node.on_shutdown()
+            except Exception as error:  # noqa: BLE001 - still destroy the node
+                print(f"shutdown report failed: {error}", file=sys.stderr)
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code

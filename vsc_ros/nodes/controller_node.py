@@ -1,0 +1,276 @@
+"""The node shell shared by ``tvsc_controller``, ``ivsc_controller`` and ``baseline_controller``.
+
+It only translates: joint_states + reference in, the core controller's ``update()``, effort out on
+``effort_command`` (stamped) and ``effort_controller/commands`` (ros2_control), internals on
+``~/signals``. Inputs are checked at the boundary (names, sizes, NaN/Inf, stamp order); a bad message
+is rejected, counted, reported and logged, and never reaches the control law.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import JointTrajectory
+
+from vsc_ros import scenarios, topics
+from vsc_ros.control.base import transfer_state
+
+from .common import (DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters, finite_vector,
+                     report_counts, require, stamp_to_ns, steady_clock)
+
+# parameters whose change needs new TVSC tables
+_TABLE_PARAMETERS = ("sliding_mode.c", "table.step_deg", "table.min_deg", "table.max_deg",
+                     "table.mean_velocity", "table.file")
+
+
+class ControllerNode(Node):
+    """A controller of ``kinds`` (scenario parameter ``controller``) around the scenario's nominal arm."""
+
+    def __init__(self, node_name: str, kinds: tuple[str, ...], groups: tuple[str, ...]):
+        super().__init__(node_name)
+        self.scenario_parameters = ScenarioParameters(self, groups)
+        self.declare_parameter("mode", "lockstep", ParameterDescriptor(
+            description="lockstep: answer each state once its reference (same stamp) is there; "
+                        "realtime: answer each state at once with the latest reference", read_only=True))
+        self.declare_parameter("stale_periods", 50, ParameterDescriptor(
+            description="state older than this many control periods (wall time) is stale"))
+        self.declare_parameter("stale_action", "zero", ParameterDescriptor(
+            description="on stale state: zero (publish zero effort) | hold (repeat the last effort)"))
+        params = self.scenario_parameters.values()
+        require(params, ("arm", "controller", "control_period"), node_name)
+        if params["controller"] not in kinds:
+            raise SystemExit(f"{node_name}: controller {params['controller']!r} is not one of {list(kinds)}")
+        self.mode = self.get_parameter("mode").value
+        try:
+            self.model = scenarios.build_arm(params, nominal=True)
+            self.controller = scenarios.build_controller(params, self.model)
+        except scenarios.ScenarioError as error:
+            raise SystemExit(f"{node_name}: {error}") from None
+        self.params = params
+        self.joint_names = list(self.model.joint_names)
+        self.n = len(self.joint_names)
+        self.period = params["control_period"]
+        self.exit_code = 0
+
+        qos = topics.sample_qos()
+        self.command_publisher = self.create_publisher(JointState, topics.EFFORT_COMMAND, qos)
+        self.array_publisher = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL, qos)
+        self.signals_publisher = self.create_publisher(JointState, topics.SIGNALS, qos)
+        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, qos)
+        self.create_subscription(JointTrajectory, topics.REFERENCE, self.on_reference, qos)
+        self.add_on_set_parameters_callback(self.on_parameters)
+
+        self.references: dict[int, tuple] = {}
+        self.latest_reference = None
+        self.waiting_state = None          # lockstep: state waiting for its reference
+        self.last_state_stamp = -1
+        self.last_answer = None            # (stamp, effort): re-sent if the plant re-sends a state
+        self.last_effort = np.zeros(self.n)
+        self.last_state_wall = None
+        self.stale = False
+        self.stale_events = 0
+        self.nonfinite_efforts = 0
+        self.pending_controller = None
+        self.compute = DurationStats()
+        self.rejects = RejectCounter(self)
+        self.published = {"effort_command": 0, "effort_controller/commands": 0, "signals": 0}
+        self.received = {"joint_states": 0, "reference": 0}
+        self.started_wall = time.monotonic()
+        self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
+        self.watchdog = self.create_timer(self.period, self.check_stale, clock=steady_clock())
+
+    # --- inputs ---------------------------------------------------------------------------------
+    def _reorder(self, names, what: str) -> np.ndarray | None:
+        names = list(names)
+        if names == self.joint_names:
+            return None
+        return self.model.joint_index(names)  # ValueError names unknown/missing joints
+
+    def on_state(self, msg: JointState) -> None:
+        self.received["joint_states"] += 1
+        stamp = stamp_to_ns(msg.header.stamp)
+        try:
+            order = self._reorder(msg.name, "joint_states")
+            q = finite_vector(msg.position, self.n, "position")
+            velocity_needed = len(msg.velocity) > 0
+            q_dot = finite_vector(msg.velocity, self.n, "velocity") if velocity_needed else None
+            if order is not None:
+                q = q[order]
+                q_dot = None if q_dot is None else q_dot[order]
+            if stamp == self.last_state_stamp and self.last_answer is not None:
+                self.publish_effort(*self.last_answer, signals=None)  # the plant re-sent this state
+                return
+            if stamp < self.last_state_stamp:
+                raise ValueError(f"stamp {stamp} ns is older than the last state ({self.last_state_stamp} ns)")
+        except ValueError as error:
+            self.rejects.reject(topics.JOINT_STATES, str(error))
+            return
+        self.last_state_wall = time.monotonic()
+        if self.stale:
+            self.stale = False
+            self.get_logger().info("state is fresh again; commanding")
+        if self.mode == "lockstep":
+            self.waiting_state = (stamp, q, q_dot)
+            self.try_lockstep()
+        else:
+            if self.latest_reference is None:
+                self.rejects.reject(topics.JOINT_STATES, "no reference yet: state not answered")
+                return
+            self.step(stamp, q, q_dot, self.latest_reference)
+
+    def on_reference(self, msg: JointTrajectory) -> None:
+        self.received["reference"] += 1
+        try:
+            if len(msg.points) != 1:
+                raise ValueError(f"expected one trajectory point, got {len(msg.points)}")
+            point = msg.points[0]
+            order = self._reorder(msg.joint_names, "reference")
+            position = finite_vector(point.positions, self.n, "positions")
+            velocity = (finite_vector(point.velocities, self.n, "velocities") if len(point.velocities)
+                        else np.zeros(self.n))
+            acceleration = (finite_vector(point.accelerations, self.n, "accelerations")
+                            if len(point.accelerations) else np.zeros(self.n))
+            if order is not None:
+                position, velocity, acceleration = position[order], velocity[order], acceleration[order]
+        except ValueError as error:
+            self.rejects.reject(topics.REFERENCE, str(error))
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        reference = (position, velocity, acceleration)
+        self.latest_reference = reference
+        if self.mode == "lockstep":
+            self.references[stamp] = reference
+            if len(self.references) > 1000:
+                for old in sorted(self.references)[:-100]:
+                    del self.references[old]
+            self.try_lockstep()
+
+    def try_lockstep(self) -> None:
+        if self.waiting_state is None:
+            return
+        stamp, q, q_dot = self.waiting_state
+        reference = self.references.pop(stamp, None)
+        if reference is None:
+            return
+        self.waiting_state = None
+        for old in [s for s in self.references if s < stamp]:
+            del self.references[old]
+        self.step(stamp, q, q_dot, reference)
+
+    # --- the control step -----------------------------------------------------------------------
+    def step(self, stamp: int, q, q_dot, reference) -> None:
+        if self.pending_controller is not None:
+            transfer_state(self.controller, self.pending_controller)
+            self.controller, self.pending_controller = self.pending_controller, None
+        start = time.perf_counter()
+        try:
+            result = self.controller.update(q, q_dot, *reference)
+        except ValueError as error:  # e.g. velocity_source 'measured' without a velocity
+            self.rejects.reject(topics.JOINT_STATES, str(error))
+            return
+        compute_us = (time.perf_counter() - start) * 1e6
+        self.compute.add(compute_us)
+        effort = result.effort
+        if not np.all(np.isfinite(effort)):
+            self.nonfinite_efforts += 1
+            self.get_logger().error(f"control law produced a non-finite effort {effort.tolist()} at "
+                                    f"t = {stamp / 1e9:.3f} s; sending zero effort")
+            effort = np.zeros(self.n)
+        self.last_state_stamp = stamp
+        self.last_answer = (stamp, effort)
+        self.publish_effort(stamp, effort, signals=(result.signals, compute_us))
+
+    def publish_effort(self, stamp: int, effort, signals) -> None:
+        command = JointState(name=self.joint_names, effort=effort.tolist(),
+                             position=[0.0] * self.n, velocity=[0.0] * self.n)
+        command.header.stamp.sec, command.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        self.command_publisher.publish(command)
+        array = Float64MultiArray(data=effort.tolist())
+        array.layout.dim = [MultiArrayDimension(label="joints", size=self.n, stride=self.n)]
+        self.array_publisher.publish(array)
+        self.published["effort_command"] += 1
+        self.published["effort_controller/commands"] += 1
+        self.last_effort = effort
+        if signals is None:
+            return
+        values, compute_us = signals
+        names, data = [], []
+        for name, vector in values.items():
+            names += [f"{name}.{joint}" for joint in self.joint_names]
+            data += [float(v) for v in vector]
+        names.append("compute_time_us")
+        data.append(compute_us)
+        message = JointState(name=names, position=data, velocity=[0.0] * len(data), effort=[0.0] * len(data))
+        message.header.stamp = command.header.stamp
+        self.signals_publisher.publish(message)
+        self.published["signals"] += 1
+
+    def check_stale(self) -> None:
+        if self.last_state_wall is None:
+            return
+        limit = self.get_parameter("stale_periods").value * self.period
+        if time.monotonic() - self.last_state_wall <= limit:
+            return
+        if not self.stale:
+            self.stale = True
+            self.stale_events += 1
+            action = ("lockstep: waiting for the plant" if self.mode == "lockstep"
+                      else f"{self.get_parameter('stale_action').value} effort until it returns")
+            self.get_logger().warning(f"no joint_states for more than {limit:.3f} s: {action}")
+        if self.mode == "lockstep":
+            return  # the plant owns time: it applies nothing unasked, so there is nothing to stop
+        if self.get_parameter("stale_action").value == "zero":
+            effort = np.zeros(self.n)
+        else:
+            effort = self.last_effort
+        self.publish_effort(self.last_state_stamp if self.last_state_stamp >= 0 else 0, effort, signals=None)
+
+    # --- parameters -----------------------------------------------------------------------------
+    def on_parameters(self, changes) -> SetParametersResult:
+        """Validate, rebuild the controller (tables only when needed), swap it in at the next sample."""
+        for change in changes:
+            if change.name == "stale_action" and change.value not in ("zero", "hold"):
+                return SetParametersResult(successful=False, reason="stale_action must be zero or hold")
+            if change.name == "stale_periods" and (not isinstance(change.value, int) or change.value < 1):
+                return SetParametersResult(successful=False, reason="stale_periods must be an integer >= 1")
+        scenario_changes = [c for c in changes if c.name in self.params or "." in c.name]
+        if not scenario_changes:
+            return SetParametersResult(successful=True)
+        try:
+            merged = ScenarioParameters.merged(self.params, scenario_changes)
+            rebuild_tables = any(c.name in _TABLE_PARAMETERS for c in scenario_changes)
+            tables = None if rebuild_tables else getattr(self.controller, "tables", None)
+            controller = scenarios.build_controller(merged, self.model, tables=tables)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self.params = merged
+        self.pending_controller = controller
+        return SetParametersResult(successful=True)
+
+    # --- reporting ------------------------------------------------------------------------------
+    def collect_diagnostics(self):
+        elapsed = time.monotonic() - self.started_wall
+        level, message = DiagnosticStatus.OK, "running"
+        if self.stale:
+            level, message = DiagnosticStatus.WARN, "stale joint_states: not commanding the law's effort"
+        elif self.rejects.total or self.nonfinite_efforts:
+            level, message = DiagnosticStatus.WARN, f"{self.rejects.total} rejected messages"
+        return level, message, {
+            "controller": self.params["controller"], "mode": self.mode,
+            "rate_hz": self.compute.count / elapsed if elapsed > 0 else 0.0,
+            "steps": self.compute.count, "compute_time": self.compute.summary(),
+            "rejected_total": self.rejects.total, "rejected": dict(self.rejects.counts),
+            "stale_events": self.stale_events, "nonfinite_efforts": self.nonfinite_efforts}
+
+    def spin(self) -> None:
+        rclpy.spin(self)
+
+    def on_shutdown(self) -> None:
+        report_counts(self.get_name(), self.published, self.received,
+                      {"rejected": dict(self.rejects.counts), "compute_time": self.compute.summary()})

@@ -1,0 +1,125 @@
+"""``mcap_recorder``: records the graph's topics to a rosbag2-compatible MCAP bag.
+
+Raw (serialized) subscriptions: the CDR bytes go to :class:`vsc_ros.bag.writer.BagWriter` untouched,
+nothing is deserialized on the hot path. Log time = receive time (wall clock); publish time = the
+message's header stamp where the type has one (read from the first 8 bytes after the CDR header),
+else the receive time. When every subscription sees a publisher it publishes ``~/ready`` (latched),
+which ``plant_sim`` can wait for so the first sample is recorded too.
+"""
+from __future__ import annotations
+
+import struct
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+from trajectory_msgs.msg import JointTrajectory
+
+from vsc_ros import topics
+from vsc_ros.bag.writer import BagWriter
+
+from .common import DiagnosticsPublisher, report_counts, run_node
+
+_TYPES = {JointState: "sensor_msgs/msg/JointState", JointTrajectory: "trajectory_msgs/msg/JointTrajectory",
+          Float64MultiArray: "std_msgs/msg/Float64MultiArray", String: "std_msgs/msg/String",
+          Clock: "rosgraph_msgs/msg/Clock", DiagnosticArray: "diagnostic_msgs/msg/DiagnosticArray"}
+# types whose serialized form starts with a builtin_interfaces/Time stamp (header.stamp or clock)
+_STAMPED = (JointState, JointTrajectory, Clock, DiagnosticArray)
+
+
+def graph_topics(controller_node: str) -> list[tuple[str, type]]:
+    """Every topic the scenario graph publishes, with its message class."""
+    return [(topics.JOINT_STATES, JointState), (topics.REFERENCE, JointTrajectory),
+            (topics.EFFORT_COMMAND, JointState), (topics.EFFORT_COMMANDS_ROS2_CONTROL, Float64MultiArray),
+            (topics.APPLIED_EFFORT, JointState), (topics.signals_topic(controller_node), JointState),
+            (topics.RUN_INFO, String), (topics.CLOCK, Clock), (topics.DIAGNOSTICS, DiagnosticArray)]
+
+
+class McapRecorder(Node):
+    def __init__(self):
+        super().__init__(topics.RECORDER_NODE)
+        self.declare_parameter("bag_dir", "", ParameterDescriptor(
+            description="bag directory to create (must not exist or be empty)", read_only=True))
+        self.declare_parameter("controller", "tvsc", ParameterDescriptor(
+            description="scenario controller: chooses the <controller>/signals topic", read_only=True))
+        self.declare_parameter("topics", [""], ParameterDescriptor(
+            description="topics to record (default: every topic of the scenario graph)", read_only=True))
+        bag_dir = self.get_parameter("bag_dir").value
+        if not bag_dir:
+            raise SystemExit(f"{self.get_name()}: parameter bag_dir is required")
+        controller = self.get_parameter("controller").value
+        if controller not in topics.CONTROLLER_NODES:
+            raise SystemExit(f"{self.get_name()}: unknown controller {controller!r}")
+        wanted = [t for t in self.get_parameter("topics").value if t]
+        available = graph_topics(topics.CONTROLLER_NODES[controller])
+        if wanted:
+            unknown = sorted(set(wanted) - {name for name, _ in available})
+            if unknown:
+                raise SystemExit(f"{self.get_name()}: cannot record unknown topics {unknown}")
+            available = [(name, cls) for name, cls in available if name in wanted]
+        try:
+            self.writer = BagWriter(bag_dir)
+        except (FileExistsError, OSError) as error:
+            raise SystemExit(f"{self.get_name()}: cannot create bag {bag_dir}: {error}") from None
+        self.received: dict[str, int] = {}
+        self.subscriptions_by_topic = {}
+        for name, cls in available:
+            qos = topics.latched_qos() if name == topics.RUN_INFO else (
+                10 if name in (topics.CLOCK, topics.DIAGNOSTICS) else topics.sample_qos())
+            resolved = self.resolve_topic_name(name)
+            self.writer.add_topic(resolved, _TYPES[cls], qos if not isinstance(qos, int) else None)
+            self.received[resolved] = 0
+            self.subscriptions_by_topic[resolved] = self.create_subscription(
+                cls, name, self._callback(resolved, cls in _STAMPED), qos, raw=True)
+        self.ready_publisher = self.create_publisher(String, "~/ready", topics.latched_qos())
+        self.ready = False
+        self.ready_timer = self.create_timer(0.05, self.check_ready)
+        self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
+        self.exit_code = 0
+        self.get_logger().info(f"recording {len(self.received)} topics to {bag_dir}")
+
+    def _callback(self, topic: str, stamped: bool):
+        write = self.writer.write
+        received = self.received
+
+        def on_message(data: bytes) -> None:
+            log_time = time.time_ns()
+            publish_time = log_time
+            if stamped and len(data) >= 12:
+                sec, nanosec = struct.unpack_from("<iI", data, 4)  # after the 4-byte CDR header
+                publish_time = sec * 1_000_000_000 + nanosec
+            write(topic, data, log_time, publish_time)
+            received[topic] += 1
+        return on_message
+
+    def check_ready(self) -> None:
+        required = [t for t in self.subscriptions_by_topic
+                    if not t.endswith(topics.DIAGNOSTICS) and not t.endswith(topics.EFFORT_COMMANDS_ROS2_CONTROL)]
+        if all(self.subscriptions_by_topic[t].get_publisher_count() > 0 for t in required):
+            self.ready = True
+            self.ready_publisher.publish(String(data="ready"))
+            self.ready_timer.cancel()
+
+    def collect_diagnostics(self):
+        return 0, "recording", {"messages": self.writer.message_count, "ready": self.ready}
+
+    def spin(self) -> None:
+        rclpy.spin(self)
+
+    def on_shutdown(self) -> None:
+        self.writer.close()
+        report_counts(self.get_name(), {}, dict(self.received), {"bag": str(self.writer.bag_dir)
+                                                                   if hasattr(self.writer, "bag_dir") else ""})
+
+
+def main(args=None) -> int:
+    return run_node(McapRecorder, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

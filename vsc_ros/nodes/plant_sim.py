@@ -1,0 +1,333 @@
+"""``plant_sim``: the simulated arm. Publishes joint_states and /clock, applies effort commands.
+
+lockstep (default): the plant owns simulated time; it publishes the state at t_k and advances one
+period only after the effort command stamped t_k arrives (re-sending the state if nothing comes
+back within ``resend_interval``; a ``command_timeout`` without a command is an error naming the
+missing node). realtime: a 1 kHz wall-clock timer; each tick applies the latest command (a command
+not there by the tick is a deadline miss), and zero effort after ``command_timeout`` without one.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+
+from vsc_ros import scenarios, topics
+from vsc_ros.simulation import PlantIntegrator
+
+from .common import (DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters, finite_vector,
+                     ns_to_stamp, report_counts, require, run_node, stamp_to_ns, steady_clock)
+
+MODES = ("lockstep", "realtime")
+
+
+class PlantSim(Node):
+    def __init__(self):
+        super().__init__(topics.PLANT_NODE)
+        # all groups: run_info then documents the whole scenario for analysis from the bag alone
+        self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", "sliding_mode", "table",
+                                                             "ivsc", "computed_torque"))
+        self.declare_parameter("mode", "lockstep", ParameterDescriptor(
+            description="lockstep | realtime", read_only=True))
+        self.declare_parameter("command_timeout", 2.0, ParameterDescriptor(
+            description="lockstep: error after this long (s, wall) without the command; realtime: "
+                        "apply zero effort after this long without a command"))
+        self.declare_parameter("resend_interval", 0.2, ParameterDescriptor(
+            description="lockstep: re-send the state after this long (s) without an answer", read_only=True))
+        self.declare_parameter("start_timeout", 20.0, ParameterDescriptor(
+            description="s to wait for the controller and trajectory nodes at start", read_only=True))
+        self.declare_parameter("wait_for_recorder", False, ParameterDescriptor(
+            description="start only after mcap_recorder/ready, so the first sample is recorded",
+            read_only=True))
+        self.declare_parameter("progress", False, ParameterDescriptor(
+            description="print a progress line to stdout every wall second", read_only=True))
+        params = self.scenario_parameters.values()
+        require(params, ("arm", "control_period", "duration"), self.get_name())
+        self.mode = self.get_parameter("mode").value
+        if self.mode not in MODES:
+            raise SystemExit(f"{self.get_name()}: mode must be one of {MODES}, got {self.mode!r}")
+        try:
+            self.arm = scenarios.build_arm(params, nominal=False)
+            self.integrator = PlantIntegrator(self.arm, **scenarios.plant_options(params, self.arm.n_joints))
+        except (scenarios.ScenarioError, ValueError) as error:
+            raise SystemExit(f"{self.get_name()}: {error}") from None
+        self.params = params
+        self.period_ns = int(round(params["control_period"] * 1e9))
+        self.steps = int(round(params["duration"] / params["control_period"]))
+        self.joint_names = list(self.arm.joint_names)
+        self.n = len(self.joint_names)
+        self.exit_code = 0
+
+        qos = topics.sample_qos()
+        self.clock_publisher = self.create_publisher(Clock, topics.CLOCK, 10)
+        self.state_publisher = self.create_publisher(JointState, topics.JOINT_STATES, qos)
+        self.applied_publisher = self.create_publisher(JointState, topics.APPLIED_EFFORT, qos)
+        self.info_publisher = self.create_publisher(String, topics.RUN_INFO, topics.latched_qos())
+        self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_stamped_command, qos)
+        self.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL,
+                                 self.on_array_command, qos)
+        self.add_on_set_parameters_callback(self.on_parameters)
+        self.recorder_ready = not self.get_parameter("wait_for_recorder").value
+        if not self.recorder_ready:
+            self.create_subscription(String, f"{topics.RECORDER_NODE}/ready", self.on_recorder_ready,
+                                     topics.latched_qos())
+
+        self.rejects = RejectCounter(self)
+        self.published = {"joint_states": 0, "applied_effort": 0, "clock": 0}
+        self.received = {"effort_command": 0, "effort_controller/commands": 0}
+        self.pending: dict[int, np.ndarray] = {}   # stamped commands by state stamp (lockstep)
+        self.latest_command = np.zeros(self.n)
+        self.latest_command_wall = None
+        self.state_sent_wall: dict[int, float] = {}
+        self.latency = DurationStats(keep=100000)
+        self.deadline_misses = 0
+        self.zeroed_samples = 0
+        self.last_applied = np.zeros(self.n)
+        self.last_applied_stamp = None
+        self.status = "starting"
+        self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
+        self.info_publisher.publish(String(data=json.dumps(params)))
+
+    # --- commands -----------------------------------------------------------------------------
+    def on_stamped_command(self, msg: JointState) -> None:
+        self.received["effort_command"] += 1
+        try:
+            effort = finite_vector(msg.effort, self.n, "effort")
+            if list(msg.name) != self.joint_names:
+                if sorted(msg.name) != sorted(self.joint_names):
+                    raise ValueError(f"joint names {list(msg.name)} do not match {self.joint_names}")
+                effort = effort[[list(msg.name).index(j) for j in self.joint_names]]
+        except ValueError as error:
+            self.rejects.reject(topics.EFFORT_COMMAND, str(error))
+            return
+        self._accept(stamp_to_ns(msg.header.stamp), effort)
+
+    def on_array_command(self, msg: Float64MultiArray) -> None:
+        """ros2_control-style command (no stamp): used in realtime mode only."""
+        self.received["effort_controller/commands"] += 1
+        if self.mode == "lockstep":
+            return  # lockstep pairs commands with states by stamp; the stamped topic carries them
+        try:
+            effort = finite_vector(msg.data, self.n, "data")
+        except ValueError as error:
+            self.rejects.reject(topics.EFFORT_COMMANDS_ROS2_CONTROL, str(error))
+            return
+        self._accept(None, effort)
+
+    def _accept(self, stamp_ns, effort) -> None:
+        now = time.monotonic()
+        if stamp_ns is not None:
+            if stamp_ns == self.last_applied_stamp:
+                return  # a second answer to a re-sent state: already applied
+            sent = self.state_sent_wall.pop(stamp_ns, None)
+            if sent is None and self.mode == "lockstep" and stamp_ns not in self.expected_stamps():
+                self.rejects.reject(topics.EFFORT_COMMAND, f"stale or unknown stamp {stamp_ns} ns")
+                return
+            if sent is not None:
+                self.latency.add((now - sent) * 1e6)
+            self.pending[stamp_ns] = effort
+        self.latest_command = effort
+        self.latest_command_wall = now
+
+    def expected_stamps(self):
+        return {self.integrator.step_index * self.period_ns}
+
+    def on_recorder_ready(self, msg: String) -> None:
+        self.recorder_ready = True
+
+    # --- parameters ------------------------------------------------------------------------------
+    def on_parameters(self, changes) -> SetParametersResult:
+        try:
+            merged = ScenarioParameters.merged(self.params, changes)
+            if "plant.effort_limit" in merged:
+                limits = finite_vector(merged["plant.effort_limit"], self.n, "plant.effort_limit")
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        for change in changes:
+            if change.name == "plant.effort_limit":
+                self.integrator.effort_limits = np.where(limits > 0, limits, np.inf)
+        self.params = merged
+        return SetParametersResult(successful=True)
+
+    # --- stepping --------------------------------------------------------------------------------
+    def publish_state(self) -> int:
+        stamp_ns = self.integrator.step_index * self.period_ns
+        clock = Clock()
+        ns_to_stamp(stamp_ns, clock.clock)
+        self.clock_publisher.publish(clock)
+        state = JointState(name=self.joint_names, position=self.integrator.q.tolist(),
+                           velocity=self.integrator.q_dot.tolist(), effort=self.last_applied.tolist())
+        state.header.stamp = clock.clock
+        self.state_sent_wall[stamp_ns] = time.monotonic()
+        self.state_publisher.publish(state)
+        self.published["clock"] += 1
+        self.published["joint_states"] += 1
+        return stamp_ns
+
+    def apply(self, stamp_ns: int, effort) -> None:
+        applied = self.integrator.clip(effort)
+        msg = JointState(name=self.joint_names, position=self.integrator.q.tolist(),
+                         velocity=self.integrator.q_dot.tolist(), effort=applied.tolist())
+        ns_to_stamp(stamp_ns, msg.header.stamp)
+        self.applied_publisher.publish(msg)
+        self.published["applied_effort"] += 1
+        try:
+            self.integrator.advance(applied)
+        except FloatingPointError as error:
+            raise SystemExit(f"{self.get_name()}: {error}") from None
+        self.last_applied = applied
+        self.last_applied_stamp = stamp_ns
+        if len(self.state_sent_wall) > 100:  # states never answered (realtime misses)
+            for old in [k for k in self.state_sent_wall if k < stamp_ns]:
+                del self.state_sent_wall[old]
+
+    def missing_node_hint(self) -> str:
+        def publishers(topic):
+            return sorted({i.node_name for i in self.get_publishers_info_by_topic(self._resolve(topic))})
+
+        command, reference = publishers(topics.EFFORT_COMMAND), publishers(topics.REFERENCE)
+        if not command:
+            return "no controller node publishes effort_command (is the controller running?)"
+        if not reference:
+            return (f"no trajectory_publisher publishes reference; the controller ({', '.join(command)}) "
+                    "waits for it")
+        return f"the controller ({', '.join(command)}) did not answer"
+
+    def _resolve(self, topic: str) -> str:
+        return self.resolve_topic_name(topic)
+
+    def wait_for_graph(self) -> None:
+        """Lockstep start: wait until a controller listens to the state and publishes commands."""
+        deadline = time.monotonic() + self.get_parameter("start_timeout").value
+        while rclpy.ok():
+            ready = (self.state_publisher.get_subscription_count() >= 1
+                     and self.count_publishers(topics.EFFORT_COMMAND) >= 1
+                     and self.count_publishers(topics.REFERENCE) >= 1 and self.recorder_ready)
+            if ready:
+                # the subscribers' side of discovery can trail ours by a little
+                settle = time.monotonic() + 0.3
+                while rclpy.ok() and time.monotonic() < settle:
+                    rclpy.spin_once(self, timeout_sec=0.05)
+                return
+            if time.monotonic() > deadline:
+                hint = self.missing_node_hint() if self.recorder_ready else "mcap_recorder is not ready"
+                raise SystemExit(f"{self.get_name()}: graph not connected after start_timeout: {hint}")
+            rclpy.spin_once(self, timeout_sec=0.05)
+
+    def report_progress(self) -> None:
+        if not self.get_parameter("progress").value:
+            return
+        now = time.monotonic()
+        if now >= getattr(self, "_next_progress", 0.0):
+            self._next_progress = now + 1.0
+            print(f"VSC_ROS_PROGRESS {self.integrator.time:.3f} {self.steps * self.period_ns / 1e9:.3f}",
+                  flush=True)
+
+    def run_lockstep(self) -> None:
+        self.wait_for_graph()
+        self.status = "running"
+        timeout = self.get_parameter("command_timeout").value
+        resend = self.get_parameter("resend_interval").value
+        for _ in range(self.steps):
+            self.report_progress()
+            stamp_ns = self.publish_state()
+            started = last_sent = time.monotonic()
+            while stamp_ns not in self.pending:
+                rclpy.spin_once(self, timeout_sec=resend / 4)
+                now = time.monotonic()
+                if not rclpy.ok():
+                    return
+                if now - started > timeout:
+                    raise SystemExit(f"{self.get_name()}: no effort command for t = {stamp_ns / 1e9:.3f} s "
+                                     f"within {timeout} s: {self.missing_node_hint()}")
+                if now - last_sent > resend:
+                    self.publish_state()  # a first message can be lost before discovery settles
+                    last_sent = now
+            self.apply(stamp_ns, self.pending.pop(stamp_ns))
+            self.pending.clear()
+        self.status = "done"
+
+    def run_realtime(self) -> None:
+        self.wait_for_graph()
+        self.status = "running"
+        timeout = self.get_parameter("command_timeout").value
+        period = self.period_ns / 1e9
+        self.previous_stamp = None
+        done = []
+
+        def tick():
+            if self.previous_stamp is not None:
+                effort = self.pending.pop(self.previous_stamp, None)
+                if effort is None:
+                    self.deadline_misses += 1
+                    effort = self.latest_command
+                    if self.latest_command_wall is None or time.monotonic() - self.latest_command_wall > timeout:
+                        effort = np.zeros(self.n)  # ros2_control convention: stop when commands stop
+                        self.zeroed_samples += 1
+                self.pending.clear()
+                self.apply(self.previous_stamp, effort)
+            self.report_progress()
+            if self.integrator.step_index >= self.steps:
+                done.append(True)
+                return
+            self.previous_stamp = self.publish_state()
+
+        self.timer = self.create_timer(period, tick, clock=steady_clock())
+        while rclpy.ok() and not done:
+            rclpy.spin_once(self, timeout_sec=0.1)
+        self.timer.cancel()
+        self.status = "done"
+
+    def spin(self) -> None:
+        if self.mode == "lockstep":
+            self.run_lockstep()
+        else:
+            self.run_realtime()
+        # let subscribers (recorder) drain before the process goes away
+        end = time.monotonic() + 0.3
+        while rclpy.ok() and time.monotonic() < end:
+            rclpy.spin_once(self, timeout_sec=0.05)
+
+    # --- reporting -------------------------------------------------------------------------------
+    def timing(self) -> dict:
+        data = np.asarray(self.latency.values)
+        latency = ({"p50": float(np.percentile(data, 50)) / 1e3, "p99": float(np.percentile(data, 99)) / 1e3,
+                    "max": float(data.max()) / 1e3} if data.size else {"p50": None, "p99": None, "max": None})
+        steps = self.integrator.step_index
+        return {"mode": self.mode, "steps": steps,
+                "deadline_miss_ratio": (self.deadline_misses / steps) if steps else 0.0,
+                "latency_ms": latency}
+
+    def collect_diagnostics(self):
+        level = DiagnosticStatus.OK
+        message = self.status
+        if self.rejects.total or self.zeroed_samples:
+            level = DiagnosticStatus.WARN
+            message = f"{self.status}; {self.rejects.total} rejected commands, {self.zeroed_samples} zeroed samples"
+        return level, message, {
+            "sim_time_s": self.integrator.time, "steps": self.integrator.step_index, "mode": self.mode,
+            "deadline_misses": self.deadline_misses, "effort_limited_samples": self.integrator.limited_count,
+            "zero_effort_samples": self.zeroed_samples, "rejected": dict(self.rejects.counts),
+            "latency": self.latency.summary()}
+
+    def on_shutdown(self) -> None:
+        report_counts(self.get_name(), self.published, self.received, {
+            "timing": self.timing(), "rejected": dict(self.rejects.counts),
+            "effort_limited_samples": self.integrator.limited_count, "zero_effort_samples": self.zeroed_samples,
+            "status": self.status})
+
+
+def main(args=None) -> int:
+    return run_node(PlantSim, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
