@@ -1,0 +1,303 @@
+"""The launch files: one per scenario, and each names only executables and parameter files that exist.
+
+The real launch API (``launch``, ``launch_ros``; ``ros2 launch``) is not on PyPI, so it is not
+installable here. These tests stand in for it with a tiny fake ``launch`` / ``launch_ros`` module tree,
+put into ``sys.modules`` for the duration of a test, whose classes record the arguments they are given
+(``Node(...)`` keyword arguments, ``DeclareLaunchArgument``, ``IfCondition``, ...). Each launch file
+is loaded by path, as ``ros2 launch`` loads it, and its ``generate_launch_description()`` is called:
+the real code path (``vsc_ros.launch_description``) runs, and the executables and parameter files it
+names are checked against ``setup.py``'s entry points and ``config/``. The fake ``Node`` accepts only
+keyword arguments the real ``launch_ros.actions.Node`` accepts, so a misspelt argument fails here too.
+The share directory is found by the real ``ament_index_python``, through a temporary ament prefix
+that holds the package marker and this checkout's ``config/``.
+
+What this does not test: that the real launch API accepts the description (types of substitutions,
+condition evaluation) and that the nodes start; that needs a ROS 2 install (``ros2 launch``).
+"""
+from __future__ import annotations
+
+import ast
+import importlib.util
+import sys
+import types
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+LAUNCH_DIR = REPO / "launch"
+CONFIG_DIR = REPO / "config"
+GENERIC = "vsc_scenario"
+
+SCENARIOS = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+LAUNCH_FILES = sorted(LAUNCH_DIR.glob("*.launch.py"))
+SCENARIO_LAUNCH_FILES = [p for p in LAUNCH_FILES if p.name != f"{GENERIC}.launch.py"]
+
+#: the controller parameter -> executable, as the package documents it (vsc_ros/topics.py)
+EXPECTED_CONTROLLER = {"tvsc": "tvsc_controller", "ivsc": "ivsc_controller",
+                       "model_smc": "baseline_controller", "computed_torque": "baseline_controller"}
+ALWAYS = {"plant_sim", "trajectory_publisher", "mcap_recorder"}
+
+
+def _setup_py_executables() -> set[str]:
+    """setup.py's NODE_EXECUTABLES (each one a console script), read without running setup()."""
+    tree = ast.parse((REPO / "setup.py").read_text())
+    for stmt in tree.body:
+        if isinstance(stmt, ast.Assign) and any(getattr(t, "id", None) == "NODE_EXECUTABLES" for t in stmt.targets):
+            assert "NODE_EXECUTABLES.items()" in ast.unparse(tree), "NODE_EXECUTABLES not in entry_points"
+            return set(ast.literal_eval(stmt.value))
+    raise AssertionError("setup.py defines no NODE_EXECUTABLES dict literal")
+
+
+EXECUTABLES = _setup_py_executables()
+
+
+# --------------------------------------------------------------------------------------------------
+# the fake launch API
+
+
+class _Recorded:
+    """Base of the fakes: keeps its arguments."""
+
+    def __repr__(self):
+        return f"{type(self).__name__}({self.__dict__})"
+
+
+class LaunchDescription(_Recorded):
+    def __init__(self, initial_entities=None, *, deprecated_reason=None):
+        self.entities = list(initial_entities or [])
+
+
+class DeclareLaunchArgument(_Recorded):
+    def __init__(self, name, *, default_value=None, description=None, choices=None, **kwargs):
+        assert not kwargs, kwargs
+        self.name, self.default_value, self.description, self.choices = name, default_value, description, choices
+        if choices is not None and default_value is not None:
+            # the real class raises too
+            assert default_value in choices, (name, default_value, choices)
+
+
+class OpaqueFunction(_Recorded):
+    def __init__(self, *, function, args=None, kwargs=None, **action_kwargs):
+        assert callable(function)
+        self.function, self.args, self.kwargs = function, args or [], kwargs or {}
+
+
+class LaunchConfiguration(_Recorded):
+    def __init__(self, variable_name, *, default=None):
+        self.variable_name, self.default = variable_name, default
+
+    def perform(self, context):
+        try:
+            return context.launch_configurations[self.variable_name]
+        except KeyError:
+            if self.default is None:
+                raise
+            return self.default
+
+    def __eq__(self, other):
+        return isinstance(other, LaunchConfiguration) and other.variable_name == self.variable_name
+
+    __hash__ = None
+
+
+class IfCondition(_Recorded):
+    def __init__(self, predicate_expression):
+        self.predicate_expression = predicate_expression
+
+
+class UnlessCondition(IfCondition):
+    pass
+
+
+#: what launch_ros.actions.Node passes on to ExecuteProcess / Action (the **kwargs of Node)
+_EXECUTE_PROCESS_KWARGS = {"output", "condition", "emulate_tty", "respawn", "respawn_delay", "additional_env",
+                           "cwd", "env", "prefix", "sigterm_timeout", "sigkill_timeout", "on_exit",
+                           "log_cmd", "cached_output", "shell", "output_format"}
+
+
+class Node(_Recorded):
+    def __init__(self, *, executable, package=None, name=None, namespace=None, exec_name=None,
+                 parameters=None, remappings=None, ros_arguments=None, arguments=None, **kwargs):
+        unknown = set(kwargs) - _EXECUTE_PROCESS_KWARGS
+        assert not unknown, f"launch_ros Node takes no {sorted(unknown)}"
+        self.executable, self.package, self.name, self.namespace = executable, package, name, namespace
+        self.parameters, self.remappings, self.arguments = parameters, remappings, arguments
+        self.output, self.condition = kwargs.get("output"), kwargs.get("condition")
+
+
+class FakeContext:
+    def __init__(self, **configurations):
+        self.launch_configurations = dict(configurations)
+
+
+def _module(name, **attrs):
+    module = types.ModuleType(name)
+    module.__dict__.update(attrs)
+    module.__fake__ = True
+    return module
+
+
+@pytest.fixture
+def fake_launch(monkeypatch):
+    """The fake launch / launch_ros tree in sys.modules (removed after the test)."""
+    actions = _module("launch.actions", DeclareLaunchArgument=DeclareLaunchArgument, OpaqueFunction=OpaqueFunction)
+    substitutions = _module("launch.substitutions", LaunchConfiguration=LaunchConfiguration)
+    conditions = _module("launch.conditions", IfCondition=IfCondition, UnlessCondition=UnlessCondition)
+    launch = _module("launch", LaunchDescription=LaunchDescription, actions=actions,
+                     substitutions=substitutions, conditions=conditions, __path__=[])
+    ros_actions = _module("launch_ros.actions", Node=Node)
+    launch_ros = _module("launch_ros", actions=ros_actions, __path__=[])
+    for module in (launch, actions, substitutions, conditions, launch_ros, ros_actions):
+        monkeypatch.setitem(sys.modules, module.__name__, module)
+
+
+@pytest.fixture
+def share(tmp_path, monkeypatch):
+    """An ament prefix whose share/vsc_ros/config is this checkout's config/ (found by ament_index)."""
+    prefix = tmp_path / "prefix"
+    index = prefix / "share" / "ament_index" / "resource_index" / "packages"
+    index.mkdir(parents=True)
+    (index / "vsc_ros").write_text("")
+    share = prefix / "share" / "vsc_ros"
+    share.mkdir(parents=True)
+    (share / "config").symlink_to(CONFIG_DIR, target_is_directory=True)
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(prefix))
+    return share
+
+
+def _load(path: Path):
+    """Load a launch file by path, as ``ros2 launch`` does."""
+    spec = importlib.util.spec_from_file_location(f"_launch_{path.name.replace('.', '_')}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+# --------------------------------------------------------------------------------------------------
+# files, without running anything
+
+
+def test_one_launch_file_per_scenario():
+    assert SCENARIOS, "no config/*.yaml"
+    assert sorted(p.name[: -len(".launch.py")] for p in SCENARIO_LAUNCH_FILES) == SCENARIOS
+    assert (LAUNCH_DIR / f"{GENERIC}.launch.py").is_file()
+    assert GENERIC not in SCENARIOS
+
+
+@pytest.mark.parametrize("path", LAUNCH_FILES, ids=lambda p: p.name)
+def test_launch_file_parses_and_defines_generate_launch_description(path):
+    source = path.read_text()
+    tree = ast.parse(source, filename=str(path))
+    compile(tree, str(path), "exec")
+    functions = {stmt.name: stmt for stmt in tree.body if isinstance(stmt, ast.FunctionDef)}
+    assert "generate_launch_description" in functions
+    args = functions["generate_launch_description"].args
+    assert not args.args and not args.posonlyargs and not args.kwonlyargs, "must be callable without arguments"
+    for stmt in tree.body:  # launch is imported inside functions only
+        if isinstance(stmt, ast.Import):
+            names = [alias.name for alias in stmt.names]
+        elif isinstance(stmt, ast.ImportFrom):
+            names = [stmt.module or ""]
+        else:
+            continue
+        assert not any(n.split(".")[0] in {"launch", "launch_ros"} for n in names), ast.unparse(stmt)
+
+
+@pytest.mark.parametrize("path", LAUNCH_FILES, ids=lambda p: p.name)
+def test_launch_file_imports_without_launch_installed(path, monkeypatch):
+    for name in ("launch", "launch_ros"):
+        monkeypatch.setitem(sys.modules, name, None)  # `import launch` raises ImportError
+    assert callable(_load(path).generate_launch_description)
+
+
+def test_config_scenario_parameter_matches_file_name():
+    for scenario in SCENARIOS:
+        params = yaml.safe_load((CONFIG_DIR / f"{scenario}.yaml").read_text())["/**"]["ros__parameters"]
+        assert params["scenario"] == scenario
+        assert params["controller"] in EXPECTED_CONTROLLER
+
+
+# --------------------------------------------------------------------------------------------------
+# generate_launch_description() on the fake launch API
+
+
+def _arguments(description) -> dict:
+    return {e.name: e for e in description.entities if isinstance(e, DeclareLaunchArgument)}
+
+
+def _check_arguments(arguments):
+    assert arguments["mode"].default_value == "lockstep"
+    assert set(arguments["mode"].choices) == {"lockstep", "realtime"}
+    assert arguments["record"].default_value == "true"
+    assert set(arguments["record"].choices) == {"true", "false"}
+    assert "bag_dir" in arguments
+
+
+def _check_nodes(nodes, scenario, share, bag_dir):
+    assert all(isinstance(n, Node) for n in nodes), nodes
+    params = yaml.safe_load((CONFIG_DIR / f"{scenario}.yaml").read_text())["/**"]["ros__parameters"]
+    executables = [n.executable for n in nodes]
+    assert sorted(executables) == sorted(ALWAYS | {EXPECTED_CONTROLLER[params["controller"]]})
+    assert set(executables) <= EXECUTABLES, f"not in setup.py entry points: {set(executables) - EXECUTABLES}"
+    for node in nodes:
+        assert node.package == "vsc_ros"
+        assert node.output == "screen"
+        assert len(node.parameters) == 2, node.parameters
+        parameter_file, overrides = node.parameters
+        assert Path(parameter_file) == share / "config" / f"{scenario}.yaml"
+        assert Path(parameter_file).resolve() == (CONFIG_DIR / f"{scenario}.yaml").resolve()
+        assert node.name == node.executable  # the node names of vsc_ros/topics.py
+        expected = {"use_sim_time": True, "mode": LaunchConfiguration("mode")}
+        if node.executable == "plant_sim":
+            expected["wait_for_recorder"] = LaunchConfiguration("record")
+        if node.executable == "mcap_recorder":
+            # wall time: its ready timer must tick before the plant publishes the first /clock
+            expected.update(use_sim_time=False, bag_dir=bag_dir)
+            assert isinstance(node.condition, IfCondition) and type(node.condition) is IfCondition
+            assert node.condition.predicate_expression == LaunchConfiguration("record")
+        else:
+            assert node.condition is None, node
+        assert overrides == expected, node.executable
+
+
+@pytest.mark.parametrize("path", SCENARIO_LAUNCH_FILES, ids=lambda p: p.name)
+def test_scenario_launch_description(path, fake_launch, share):
+    scenario = path.name[: -len(".launch.py")]
+    description = _load(path).generate_launch_description()
+    assert isinstance(description, LaunchDescription)
+    _check_arguments(_arguments(description))
+    nodes = [e for e in description.entities if not isinstance(e, DeclareLaunchArgument)]
+    _check_nodes(nodes, scenario, share, LaunchConfiguration("bag_dir"))
+    default_bag = Path(_arguments(description)["bag_dir"].default_value)
+    assert default_bag.is_absolute() and default_bag.parent.name == "runs"
+    assert default_bag.name.startswith(f"{scenario}-")
+
+
+def test_generic_launch_description_every_scenario(fake_launch, share):
+    description = _load(LAUNCH_DIR / f"{GENERIC}.launch.py").generate_launch_description()
+    assert isinstance(description, LaunchDescription)
+    arguments = _arguments(description)
+    _check_arguments(arguments)
+    assert sorted(arguments["scenario"].choices) == SCENARIOS
+    assert arguments["scenario"].default_value in SCENARIOS
+    opaque = [e for e in description.entities if isinstance(e, OpaqueFunction)]
+    assert len(opaque) == 1 and len(description.entities) == len(arguments) + 1
+    assert arguments["bag_dir"].default_value == ""
+    for scenario in SCENARIOS:
+        context = FakeContext(scenario=scenario, mode="lockstep", record="true", bag_dir="/tmp/given")
+        nodes = opaque[0].function(context, *opaque[0].args, **opaque[0].kwargs)
+        _check_nodes(nodes, scenario, share, "/tmp/given")
+    # no bag_dir given: runs/<scenario>-<time> under the cwd
+    nodes = opaque[0].function(FakeContext(scenario="ivsc_puma560", mode="realtime", record="true", bag_dir=""))
+    bag_dir = next(n for n in nodes if n.executable == "mcap_recorder").parameters[1]["bag_dir"]
+    assert Path(bag_dir).parent == Path.cwd() / "runs" and Path(bag_dir).name.startswith("ivsc_puma560-")
+
+
+def test_unknown_scenario_names_the_known_ones(fake_launch, share):
+    from vsc_ros.launch_description import scenario_launch_description
+
+    with pytest.raises(FileNotFoundError, match="tvsc_two_link"):
+        scenario_launch_description("no_such_scenario")
+
