@@ -1,0 +1,353 @@
+"""Tests of the bag analysis (vsc_ros.analysis: bagdata, figures, compare, cli_commands).
+
+Bags are built without ROS nodes: a ROS-free simulation of a scenario, every sample serialized as the
+real messages of the topics.py contract (rclpy.serialization) and written with BagWriter
+(vsc_ros.analysis.synthetic). The metrics read back from the bag must equal the simulation's.
+"""
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vsc_ros import scenarios
+from vsc_ros import topics as T
+from vsc_ros.analysis.bagdata import AnalysisError, RunData, load_run
+from vsc_ros.analysis.compare import METRICS, compare_runs
+from vsc_ros.analysis.metrics import result_metrics
+from vsc_ros.analysis.synthetic import write_simulation_bag
+from vsc_ros.bag.reader import BagError
+
+REPO = Path(__file__).resolve().parents[1]
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+CASES = {"tvsc_two_link": 1.0, "ivsc_puma560": 0.5}
+
+
+def simulate(name, duration, overrides=()):
+    params = scenarios.load(name)
+    params = scenarios.apply_overrides(params, [f"duration={duration}", *overrides])
+    result = scenarios.run_simulation(scenarios.build(params))
+    return params, result
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """name -> (params, result, bag path, compute_time_us)."""
+    root = tmp_path_factory.mktemp("bags")
+    out = {}
+    for name, duration in CASES.items():
+        params, result = simulate(name, duration)
+        ct = np.random.default_rng(1).gamma(4.0, 20.0, len(result.t))
+        bag = root / name
+        write_simulation_bag(result, params, bag, compute_time_us=ct)
+        out[name] = (params, result, bag, ct)
+    return out
+
+
+def run_cli(argv):
+    """What vsc_ros.cli.main does with our commands: parse, run, CliError -> one line, exit 2."""
+    from vsc_ros.analysis.cli_commands import add_commands
+    from vsc_ros.cli import CliError
+
+    parser = argparse.ArgumentParser(prog="vsc-ros")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_commands(sub)
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args) or 0
+    except CliError as error:
+        print(f"vsc-ros {args.command}: error: {error}", file=sys.stderr)
+        return 2
+
+
+def assert_metrics_equal(got, want, rel=1e-9):
+    assert [r["name"] for r in got] == [r["name"] for r in want]
+    for g, w in zip(got, want):
+        assert set(g) == set(w)
+        for key, value in w.items():
+            if value is None or isinstance(value, str):
+                assert g[key] == value, key
+            else:
+                assert g[key] == pytest.approx(value, rel=rel, abs=1e-12), (g["name"], key)
+
+
+# ----------------------------------------------------------------------------- load_run
+@pytest.mark.parametrize("name", list(CASES))
+def test_metrics_from_bag_equal_simulation(runs, name):
+    params, result, bag, ct = runs[name]
+    run = load_run(bag)
+    assert run.closed and run.warnings == []
+    assert_metrics_equal(run.metrics(), result_metrics(result))
+    assert_metrics_equal(RunData.from_simulation(result, params).metrics(), result_metrics(result))
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_arrays_joined_by_stamp(runs, name):
+    params, result, bag, ct = runs[name]
+    run = load_run(bag)
+    assert run.joint_names == tuple(result.joint_names)
+    assert run.scenario == name and run.controller == params["controller"]
+    np.testing.assert_allclose(run.t, result.t, rtol=0, atol=1e-12)
+    for field in ("q", "q_dot", "q_ref", "q_ref_dot", "effort"):
+        np.testing.assert_array_equal(getattr(run, field), getattr(result, field), err_msg=field)
+    assert set(run.signals) == set(result.signals) | {"compute_time_us"}
+    for key, value in result.signals.items():
+        np.testing.assert_array_equal(run.signals[key], value, err_msg=key)
+    np.testing.assert_array_equal(run.signals["compute_time_us"], ct)
+    expected_bl = params["sliding_mode.boundary_layer"] if params["controller"] == "tvsc" \
+        else params["ivsc.delta_constant"]
+    np.testing.assert_array_equal(run.boundary_layer, expected_bl)
+    assert run.params["control_period"] == params["control_period"]
+    assert run.topics["signals"] == "/" + T.signals_topic(T.CONTROLLER_NODES[params["controller"]])
+    timing = run.timing()
+    assert timing["samples"] == len(ct) and timing["median_us"] == pytest.approx(np.median(ct))
+    # the synthetic bag's 1 Hz DiagnosticArray key/values (numbers and JSON objects) were parsed
+    (status,) = run.diagnostics.values()
+    assert status["compute_time.max_us"]["max"] == pytest.approx(ct.max(), rel=1e-9)
+    assert status["samples"]["last"] == len(ct)
+
+
+def test_rosbags_reads_the_same_bag(runs):
+    from rosbags.highlevel import AnyReader
+
+    params, result, bag, _ = runs["tvsc_two_link"]
+    n_samples = len(result.t)
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        for rel in (T.JOINT_STATES, T.REFERENCE, T.APPLIED_EFFORT, T.EFFORT_COMMAND,
+                    T.EFFORT_COMMANDS_ROS2_CONTROL, T.signals_topic("tvsc_controller")):
+            assert counts["/" + rel] == n_samples, rel
+        assert counts["/" + T.RUN_INFO] == 1
+        conns = [c for c in reader.connections if c.topic == "/tvsc_controller/signals"]
+        conn, ts, raw = next(iter(reader.messages(connections=conns)))
+        msg = reader.deserialize(raw, conn.msgtype)
+        assert list(msg.name)[:2] == ["sliding_surface.joint1", "sliding_surface.joint2"]
+        assert msg.name[-1] == "compute_time_us"
+        np.testing.assert_array_equal(msg.position[:2], result.signals["sliding_surface"][0])
+
+
+def test_from_simulation_without_bag():
+    params, result = simulate("computed_torque_two_link", 0.2)
+    run = RunData.from_simulation(result, params)
+    assert run.boundary_layer is None
+    assert all(r["reaching_time_s"] is None for r in run.metrics())
+    assert_metrics_equal(run.metrics(), result_metrics(result))
+
+
+# ----------------------------------------------------------------------------- figures
+@pytest.mark.parametrize("name,expected", [
+    ("tvsc_two_link", {"paper000_fig2_joint_angles.png", "paper000_fig3_sliding_variables.png",
+                       "paper000_fig4_table_torque.png", "paper000_fig5_angular_errors.png"}),
+    ("ivsc_puma560", {"paper003_fig2_angle_responses.png", "paper003_fig4-6_control_signals.png"}),
+])
+def test_figures(runs, tmp_path, name, expected):
+    from vsc_ros.analysis.figures import write_figures
+
+    run = load_run(runs[name][2])
+    paths = write_figures(run, tmp_path / "fig")
+    names = {p.name for p in paths}
+    assert expected | {"effort.png", "error.png", "timing.png"} <= names
+    for p in paths:
+        assert p.is_file() and p.stat().st_size > 10_000, p
+        assert p.read_bytes()[:8] == PNG_MAGIC
+
+
+def test_ideal_step_response_matches_ivsc_run(runs):
+    """The nominal IVSC run follows c k/(s^2 + c s + c k) (NOTES: within 0.003 rad)."""
+    from vsc_ros.analysis.figures import ideal_step_response
+
+    run = load_run(runs["ivsc_puma560"][2])
+    ideal = ideal_step_response(run)
+    assert ideal.shape == run.q.shape
+    assert ideal[0] == pytest.approx(0.0, abs=1e-12)
+    assert np.max(np.abs(run.q - ideal)) < 0.01
+    assert ideal_step_response(load_run(runs["tvsc_two_link"][2])) is None  # sinusoid reference
+
+
+# ----------------------------------------------------------------------------- compare
+def test_compare_runs(runs, tmp_path):
+    params, result, bag, _ = runs["tvsc_two_link"]
+    p2, r2 = simulate("tvsc_two_link", 1.0, ["beta=60"])
+    runs_ = [load_run(bag), RunData.from_simulation(r2, p2)]
+    table, csv_path, md_path, figures = compare_runs(runs_, ["beta 45", "beta 60"], tmp_path / "cmp")
+    lines = table.splitlines()
+    assert lines[0] == "| metric | joint | beta 45 | beta 60 |"
+    assert len(lines) == 2 + len(METRICS) * 2
+    import csv
+
+    with open(csv_path) as handle:
+        rows = list(csv.reader(handle))
+    assert rows[0] == ["metric", "joint", "beta 45", "beta 60"]
+    assert [r[:2] for r in rows[1:3]] == [["reaching_time_s", "joint1"], ["reaching_time_s", "joint2"]]
+    want = {(m, r["name"]): r[m] for r in result_metrics(result) for m in METRICS}
+    for row in rows[1:]:
+        assert float(row[2]) == pytest.approx(want[(row[0], row[1])], rel=1e-9)
+    assert "beta 60" in md_path.read_text()
+    assert len(figures) == 3 and all(f.stat().st_size > 10_000 for f in figures)
+
+
+# ----------------------------------------------------------------------------- CLI
+def test_cli_analyze_json(runs, tmp_path, capsys):
+    params, result, bag, _ = runs["ivsc_puma560"]
+    assert run_cli(["analyze", str(bag), "--json", "--out", str(tmp_path / "f")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["scenario"] == "ivsc_puma560" and out["bag"] == str(bag)
+    assert out["closed"] is True and out["warnings"] == []
+    assert_metrics_equal(out["joints"], result_metrics(result))
+    assert all(Path(f).is_file() for f in out["figures"])
+
+
+def test_cli_analyze_summary_default_out(runs, tmp_path, capsys):
+    bag = tmp_path / "copy"
+    shutil.copytree(runs["tvsc_two_link"][2], bag)
+    assert run_cli(["analyze", str(bag)]) == 0
+    text = capsys.readouterr().out
+    assert "tvsc_two_link (tvsc)" in text and "joint1" in text and "reach s" in text
+    assert (bag / "figures" / "paper000_fig2_joint_angles.png").is_file()
+    assert load_run(bag).closed  # the figures directory does not disturb the bag
+
+
+def test_cli_compare(runs, tmp_path, capsys):
+    a, b = runs["tvsc_two_link"][2], runs["ivsc_puma560"][2]
+    assert run_cli(["compare", str(a), str(b), "--out", str(tmp_path / "c"), "--labels", "A", "B"]) == 0
+    out = capsys.readouterr().out
+    assert "| metric | joint | A | B |" in out
+    assert (tmp_path / "c" / "metrics.csv").is_file() and (tmp_path / "c" / "metrics.md").is_file()
+    assert run_cli(["compare", str(a)]) == 2
+    assert "at least two" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- bad input
+def _one_error_line(capsys, *needles):
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("vsc-ros analyze: error: "), err
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    return lines[0]
+
+
+def test_missing_directory(tmp_path, capsys):
+    assert run_cli(["analyze", str(tmp_path / "nope")]) == 2
+    _one_error_line(capsys, "does not exist")
+
+
+def test_not_an_mcap_file(tmp_path, capsys):
+    f = tmp_path / "notes.mcap"
+    f.write_text("hello, this is not a bag\n")
+    assert run_cli(["analyze", str(f)]) == 2
+    _one_error_line(capsys, "not an MCAP file")
+    with pytest.raises(BagError):
+        load_run(f)
+
+
+def test_bag_without_needed_topics(tmp_path, capsys):
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from vsc_ros.bag.writer import BagWriter
+
+    bag = tmp_path / "partial"
+    with BagWriter(bag) as w:
+        w.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        w.write("/joint_states", serialize_message(JointState(name=["a"], position=[1.0], velocity=[0.0],
+                                                              effort=[0.0])), 0)
+    with pytest.raises(AnalysisError, match="reference, plant_sim/applied_effort"):
+        load_run(bag)
+    assert run_cli(["analyze", str(bag)]) == 2
+    _one_error_line(capsys, "lacks the topic(s) reference, plant_sim/applied_effort")
+
+
+def test_bag_with_topics_but_no_samples(tmp_path, capsys):
+    params, result = simulate("tvsc_two_link", 0.01)
+    bag = tmp_path / "empty"
+    write_simulation_bag(result, params, bag, stop_after=0)
+    assert run_cli(["analyze", str(bag)]) == 2
+    _one_error_line(capsys, "no samples")
+
+
+def test_truncated_file_warns_and_analyses_the_part_present(runs, tmp_path, capsys):
+    params, result, src, _ = runs["tvsc_two_link"]
+    bag = tmp_path / "cut"
+    shutil.copytree(src, bag)
+    (mcap,) = bag.glob("*.mcap")
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: len(data) // 2])
+    run = load_run(bag)
+    assert not run.closed
+    assert any("not closed" in w for w in run.warnings)
+    assert 0 < len(run.t) < len(result.t)
+    np.testing.assert_array_equal(run.q, result.q[: len(run.t)])  # a prefix of the run, unchanged
+    assert run.metrics()[0]["rms_error_rad"] > 0
+    assert run_cli(["analyze", str(bag), "--json", "--out", str(tmp_path / "f")]) == 0
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err
+    assert "warning" in captured.err and "not closed" in captured.err
+    out = json.loads(captured.out)
+    assert out["closed"] is False and any("not closed" in w for w in out["warnings"])
+
+
+def test_unclosed_recording(runs, tmp_path, capsys):
+    """A recorder killed mid-run: flushed chunks are on disk, metadata.yaml says closed: false."""
+    params, result = simulate("ivsc_puma560", 0.3)
+    bag = tmp_path / "killed"
+    w = write_simulation_bag(result, params, bag, stop_after=200, close=False, autoflush_period_s=None)
+    w.flush()  # the chunks a crash leaves behind
+    run = load_run(bag)
+    assert not run.closed and len(run.t) == 200
+    assert any("metadata.yaml says the recording was not closed" in x for x in run.warnings)
+    assert run_cli(["analyze", str(bag), "--no-figures"]) == 0
+    captured = capsys.readouterr()
+    assert "not closed" in captured.err and "Traceback" not in captured.err
+    assert "[bag not closed]" in captured.out
+
+
+def test_missing_samples_are_reported(runs, tmp_path):
+    """Samples missing on one topic: dropped from the join, and the warning says how many."""
+    from vsc_ros.bag.reader import open_bag
+    from vsc_ros.bag.writer import BagWriter
+
+    src = open_bag(runs["tvsc_two_link"][2])
+    bag = tmp_path / "holes"
+    with BagWriter(bag) as w:
+        for name, info in src.topics.items():
+            w.add_topic(name, info.type)
+        dropped = 0
+        for topic, log_time, raw in src.raw_messages():
+            if topic == "/" + T.APPLIED_EFFORT and 100 <= log_time // 1_000_000 < 110:
+                dropped += 1
+                continue
+            w.write(topic, raw, log_time)
+    assert dropped == 10
+    run = load_run(bag)
+    assert len(run.t) == len(runs["tvsc_two_link"][1].t) - 10
+    assert any("10 sample(s) dropped" in x and "/joint_states" in x for x in run.warnings)
+
+
+def test_cli_in_a_subprocess_prints_no_traceback(tmp_path):
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 3)  # magic, then a cut record header
+    junk = tmp_path / "junk"
+    junk.mkdir()
+    (junk / "x.mcap").write_bytes(b"PK\x03\x04 zip, not mcap")
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(REPO)!r})
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from test_analysis import run_cli
+        codes = [run_cli(["analyze", p]) for p in sys.argv[1:]]
+        print(codes)
+    """)
+    env = dict(os.environ, AMENT_PREFIX_PATH=os.environ.get("AMENT_PREFIX_PATH", sys.prefix))
+    proc = subprocess.run([sys.executable, "-c", script, str(tmp_path / "missing"), str(bad), str(junk)],
+                          capture_output=True, text=True, env=env, timeout=120, cwd=tmp_path)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "[2, 2, 2]", proc.stdout + proc.stderr
+    assert len([x for x in proc.stderr.splitlines() if "error:" in x]) == 3, proc.stderr

@@ -1,0 +1,118 @@
+"""``vsc-ros analyze`` and ``vsc-ros compare``: metrics and figures from recorded bags alone.
+
+``add_commands(subparsers)`` registers both on the ``vsc-ros`` parser. User errors (missing bag,
+not an MCAP file, topics missing, no samples) raise :class:`vsc_ros.cli.CliError` (one line, exit 2);
+warnings (bag not closed, samples missing on a topic) go to stderr, one line each, and the run is
+still analysed.
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+
+def _load(path: str):
+    from vsc_ros.analysis.bagdata import AnalysisError, load_run
+    from vsc_ros.bag.reader import BagError
+    from vsc_ros.cli import CliError
+
+    try:
+        return load_run(path)
+    except (BagError, AnalysisError) as error:
+        raise CliError(str(error)) from None
+    except OSError as error:
+        raise CliError(f"cannot read {path}: {error}") from None
+
+
+def _warn(command: str, run) -> None:
+    for warning in run.warnings:
+        print(f"vsc-ros {command}: warning: {run.source}: {warning}", file=sys.stderr)
+
+
+def cmd_analyze(args) -> int:
+    from vsc_ros.analysis.bagdata import default_figures_dir
+    from vsc_ros.cli import CliError, format_summary
+
+    run = _load(args.bag)
+    _warn("analyze", run)
+    try:
+        joints = run.metrics()
+    except ValueError as error:
+        raise CliError(f"{args.bag}: {error}") from None
+    figures = []
+    if not args.no_figures:
+        from vsc_ros.analysis.figures import write_figures
+
+        out = Path(args.out) if args.out else default_figures_dir(args.bag)
+        try:
+            figures = write_figures(run, out)
+        except OSError as error:
+            raise CliError(f"cannot write figures to {out}: {error}") from None
+    timing = run.timing()
+    if args.json:
+        print(json.dumps({"scenario": run.scenario, "joints": joints, "bag": str(args.bag),
+                          "closed": run.closed, "warnings": run.warnings,
+                          "controller": run.controller, "samples": int(len(run.t)),
+                          "timing": timing, "figures": [str(p) for p in figures]}))
+        return 0
+    duration = (run.t[-1] - run.t[0] + run.control_period) if len(run.t) else 0.0
+    title = (f"{run.scenario} ({run.controller}) from {args.bag}: {len(run.t)} samples, "
+             f"{duration:g} s" + ("" if run.closed else " [bag not closed]"))
+    print(format_summary(title, joints))
+    if timing:
+        print(f"compute time per step: median {timing['median_us']:.1f} us, p99 {timing['p99_us']:.1f} us, "
+              f"max {timing['max_us']:.1f} us, {timing['over_period']} of {timing['samples']} over the "
+              f"control period")
+    if figures:
+        print(f"figures ({len(figures)}):")
+        for path in figures:
+            print(f"  {path}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from vsc_ros.analysis.bagdata import AnalysisError
+    from vsc_ros.analysis.compare import compare_runs
+    from vsc_ros.cli import CliError
+
+    if len(args.bags) < 2:
+        raise CliError("compare needs at least two bags")
+    if args.labels and len(args.labels) != len(args.bags):
+        raise CliError(f"{len(args.labels)} label(s) for {len(args.bags)} bag(s)")
+    runs = []
+    for path in args.bags:
+        run = _load(path)
+        _warn("compare", run)
+        runs.append(run)
+    labels = args.labels or [Path(p).name.rstrip("/") or str(p) for p in args.bags]
+    out = Path(args.out) if args.out else Path("compare")
+    try:
+        table, csv_path, md_path, figures = compare_runs(runs, labels, out)
+    except (AnalysisError, ValueError) as error:
+        raise CliError(str(error)) from None
+    except OSError as error:
+        raise CliError(f"cannot write to {out}: {error}") from None
+    print(table)
+    print(f"table written to {md_path} and {csv_path}")
+    print(f"figures ({len(figures)}):")
+    for path in figures:
+        print(f"  {path}")
+    return 0
+
+
+def add_commands(subparsers) -> None:
+    """Register ``analyze`` and ``compare`` on the ``vsc-ros`` subparsers."""
+    analyze = subparsers.add_parser("analyze", help="metrics and figures from a recorded bag")
+    analyze.add_argument("bag", help="bag directory (metadata.yaml + .mcap) or one .mcap file")
+    analyze.add_argument("--out", help="figure directory (default: BAG/figures; for a .mcap file FILE_figures next to it)")
+    analyze.add_argument("--json", action="store_true",
+                         help="print metrics as JSON (the simulate --json schema plus bag, closed, warnings)")
+    analyze.add_argument("--no-figures", action="store_true", help="metrics only")
+    analyze.set_defaults(func=cmd_analyze)
+
+    compare = subparsers.add_parser("compare", help="overlay figures and a metrics table of several bags")
+    compare.add_argument("bags", nargs="+", metavar="BAG", help="two or more bags")
+    compare.add_argument("--out", help="output directory (default: ./compare)")
+    compare.add_argument("--labels", nargs="+", help="one label per bag (default: the bag names)")
+    compare.set_defaults(func=cmd_compare)
