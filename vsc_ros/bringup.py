@@ -98,13 +98,13 @@ class Graph:
         return None
 
     def stop(self, grace_s: float = 5.0) -> None:
-        for process in self.processes.values():
+        """SIGINT in reverse start order, the recorder last so it sees every node's final messages."""
+        for node in reversed(list(self.processes)):
+            process = self.processes[node]
             if process.poll() is None:
                 process.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + grace_s
-        for process in self.processes.values():
             try:
-                process.wait(timeout=max(0.1, deadline - time.monotonic()))
+                process.wait(timeout=grace_s)
             except subprocess.TimeoutExpired:
                 process.terminate()
                 try:

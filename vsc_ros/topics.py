@@ -29,7 +29,8 @@ topic                             type                        content
 QoS: the per-sample topics are reliable, keep-last ``SAMPLE_DEPTH``, volatile: reliable because
 lockstep must not lose a sample and the recorder must see every one; the depth covers a recorder or
 analyser that falls a few hundred samples behind at 1 kHz. ``run_info`` is reliable + transient local,
-depth 1. ``/clock`` and ``/diagnostics`` use the ROS defaults for them (reliable, depth 10).
+depth 1. ``/clock`` is published like the sample topics (so a recorder keeps every tick); ``/diagnostics`` uses
+reliable, depth 10.
 """
 from __future__ import annotations
 

@@ -70,7 +70,7 @@ class McapRecorder(Node):
         self.subscriptions_by_topic = {}
         for name, cls in available:
             qos = topics.latched_qos() if name == topics.RUN_INFO else (
-                10 if name in (topics.CLOCK, topics.DIAGNOSTICS) else topics.sample_qos())
+                10 if name == topics.DIAGNOSTICS else topics.sample_qos())
             resolved = self.resolve_topic_name(name)
             self.writer.add_topic(resolved, _TYPES[cls], qos if not isinstance(qos, int) else None)
             self.received[resolved] = 0

@@ -67,7 +67,7 @@ class PlantSim(Node):
         self.exit_code = 0
 
         qos = topics.sample_qos()
-        self.clock_publisher = self.create_publisher(Clock, topics.CLOCK, 10)
+        self.clock_publisher = self.create_publisher(Clock, topics.CLOCK, qos)
         self.state_publisher = self.create_publisher(JointState, topics.JOINT_STATES, qos)
         self.applied_publisher = self.create_publisher(JointState, topics.APPLIED_EFFORT, qos)
         self.info_publisher = self.create_publisher(String, topics.RUN_INFO, topics.latched_qos())

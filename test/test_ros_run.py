@@ -1,0 +1,159 @@
+"""Full ROS runs through ``vsc-ros run``: real node processes over DDS on loopback, recorded to MCAP.
+
+Each run gets its own ROS_DOMAIN_ID (bring-up picks one unless --domain-id is given) and
+localhost-only discovery.
+"""
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from vsc_ros.bag.reader import open_bag
+
+VSC = [sys.executable, "-m", "vsc_ros"]
+_domain = iter(range(60, 100))
+
+
+def vsc(*args, timeout=300):
+    return subprocess.run(VSC + list(args), capture_output=True, text=True, timeout=timeout)
+
+
+def run_json(scenario, out, *extra, duration):
+    result = vsc("run", scenario, "--duration", str(duration), "--out", str(out), "--json",
+                 "--domain-id", str(next(_domain)), "--no-figures", *extra)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)
+
+
+def simulate_json(scenario, *extra, duration):
+    result = vsc("simulate", scenario, "--duration", str(duration), "--json", *extra)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)
+
+
+def assert_metrics_equal(ros, sim, rel=1e-6):
+    assert [j["name"] for j in ros["joints"]] == [j["name"] for j in sim["joints"]]
+    for ros_joint, sim_joint in zip(ros["joints"], sim["joints"]):
+        for key, expected in sim_joint.items():
+            if key == "name":
+                continue
+            actual = ros_joint[key]
+            if expected is None:
+                assert actual is None, key
+            else:
+                assert actual == pytest.approx(expected, rel=rel, abs=1e-12), (ros_joint["name"], key)
+
+
+def assert_bag_complete(bag, report, samples):
+    """Both independent readers see every message the nodes published."""
+    from rosbags.highlevel import AnyReader
+
+    counts = report["counts"]
+    for topic in ("/joint_states", "/reference", "/plant_sim/applied_effort", "/clock"):
+        assert counts[topic]["published"] == samples
+    for topic, count in counts.items():
+        assert count["recorded"] == count["published"], topic
+    with AnyReader([Path(bag)]) as reader:
+        by_topic = {c.topic: c.msgcount for c in reader.connections}
+    for topic, count in counts.items():
+        assert by_topic[topic] == count["published"], topic
+    ours = open_bag(bag)
+    assert ours.closed
+    decoded = {}
+    for topic, _, _ in ours.messages():
+        decoded[topic] = decoded.get(topic, 0) + 1
+    for topic, count in counts.items():
+        assert decoded[topic] == count["published"], topic
+
+
+@pytest.mark.parametrize("scenario,duration", [("tvsc_two_link", 1.0), ("ivsc_puma560", 0.5)])
+def test_lockstep_equals_simulate_and_records_everything(tmp_path, scenario, duration):
+    ros = run_json(scenario, tmp_path / "bag", duration=duration)
+    sim = simulate_json(scenario, duration=duration)
+    assert ros["scenario"] == scenario
+    assert_metrics_equal(ros, sim)
+    assert ros["timing"]["mode"] == "lockstep" and ros["timing"]["steps"] == int(round(duration * 1000))
+    assert ros["timing"]["deadline_miss_ratio"] == 0.0
+    assert_bag_complete(ros["bag"], ros, int(round(duration * 1000)))
+
+
+def test_two_lockstep_runs_are_identical(tmp_path):
+    first = run_json("tvsc_two_link", tmp_path / "a", "--set", "beta=60", duration=0.4)
+    second = run_json("tvsc_two_link", tmp_path / "b", "--set", "beta=60", duration=0.4)
+    assert first["joints"] == second["joints"]
+    sim = simulate_json("tvsc_two_link", "--set", "beta=60", duration=0.4)
+    assert_metrics_equal(first, sim)
+
+
+def test_realtime_run_measures_deadlines_and_latency(tmp_path):
+    ros = run_json("tvsc_two_link", tmp_path / "rt", "--mode", "realtime", duration=2.0)
+    timing = ros["timing"]
+    assert timing["mode"] == "realtime" and timing["steps"] == 2000
+    assert 0.0 <= timing["deadline_miss_ratio"] <= 1.0
+    assert timing["latency_ms"]["p50"] > 0 and timing["latency_ms"]["p99"] >= timing["latency_ms"]["p50"]
+    for topic, count in ros["counts"].items():
+        assert count["recorded"] == count["published"], topic
+    # the controller still tracks in real time (commands may arrive a period late)
+    assert all(j["rms_error_rad"] < 1.0 for j in ros["joints"])
+
+
+def test_run_rejects_bad_parameters_with_one_line():
+    result = vsc("run", "tvsc_two_link", "--set", "beta=-3", "--no-record")
+    assert result.returncode == 2
+    assert "beta" in result.stderr and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    result = vsc("run", "no_such_scenario", "--no-record")
+    assert result.returncode == 2 and "unknown scenario" in result.stderr
+
+
+def _wait_for(predicate, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.2)
+    return False
+
+
+def test_sigint_stops_every_node_and_closes_the_bag(tmp_path):
+    bag = tmp_path / "interrupted"
+    process = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--duration", "60", "--out", str(bag),
+                                      "--domain-id", str(next(_domain)), "--no-figures"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert _wait_for(lambda: (bag / "metadata.yaml").exists() and any(bag.glob("*.mcap"))
+                     and any(bag.glob("*.mcap")).__bool__() and open_bag(bag).message_count > 500, 60)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    recorded = open_bag(bag)
+    assert recorded.closed and recorded.topics["/joint_states"].count > 0
+    children = subprocess.run(["pgrep", "-f", f"bag_dir:={bag}"], capture_output=True, text=True)
+    assert children.stdout.strip() == ""  # no node left behind
+
+
+def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
+    bag = tmp_path / "killed"
+    process = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--duration", "4", "--out", str(bag),
+                                      "--domain-id", str(next(_domain)), "--no-figures"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert _wait_for(lambda: any(bag.glob("*.mcap")) and open_bag(bag).message_count > 3000, 60)
+    pids = subprocess.run(["pgrep", "-f", f"mcap_recorder.*bag_dir:={bag}"], capture_output=True,
+                          text=True).stdout.split()
+    assert pids
+    for pid in pids:
+        os.kill(int(pid), signal.SIGKILL)
+    process.communicate(timeout=120)
+    recorded = open_bag(bag)
+    assert not recorded.closed
+    analysis = vsc("analyze", str(bag), "--json")
+    assert analysis.returncode == 0, analysis.stderr
+    assert "not closed" in analysis.stderr.lower() or "not closed" in analysis.stdout.lower()
+    report = json.loads(analysis.stdout)
+    assert report["closed"] is False and report["joints"]
