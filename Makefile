@@ -14,9 +14,10 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 
 setup: $(STAMP)
 
-# Main job on shipped defaults: the paper-000 scenario (TVSC, two-link arm).
+# Main job on shipped defaults: the paper-000 scenario (TVSC, two-link arm) through ROS 2, recorded
+# to MCAP under runs/, analysed into the paper figures.
 run: $(STAMP)
-	$(VENV)/bin/vsc-ros simulate tvsc_two_link
+	$(VENV)/bin/vsc-ros run tvsc_two_link
 
 test: $(STAMP)
 	$(VENV)/bin/python -m pytest test -q
