@@ -114,10 +114,44 @@ def cmd_simulate(args) -> int:
 
 # --- vsc-ros bench ------------------------------------------------------------------------------
 def cmd_bench(args) -> int:
+    if args.what == "ros":
+        return bench_ros(args)
     from vsc_ros.benchmark import benchmark_controllers, format_controller_table
 
     report = benchmark_controllers(args.arm, samples=args.samples, rounds=args.rounds)
     print(json.dumps(report) if args.json else format_controller_table(report))
+    return 0
+
+
+def bench_ros(args) -> int:
+    """A real-time run next to a bare rclpy ping-pong measured in the same invocation, and lockstep speed."""
+    import tempfile
+    import time
+
+    from vsc_ros import bringup
+    from vsc_ros.pingpong import measure
+
+    baseline = measure(args.samples)
+    with tempfile.TemporaryDirectory() as tmp:
+        realtime = bringup.run("tvsc_two_link", duration=args.duration, mode="realtime", out=f"{tmp}/rt")
+        start = time.monotonic()
+        lockstep = bringup.run("tvsc_two_link", duration=args.duration, mode="lockstep", out=f"{tmp}/ls")
+        lockstep_wall = time.monotonic() - start
+    report = {"pingpong_ms": baseline, "realtime": realtime.timing,
+              "lockstep": {**lockstep.timing, "wall_s": lockstep_wall,
+                           "simulated_s_per_wall_s": args.duration / lockstep_wall}}
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    rt = realtime.timing["latency_ms"]
+    print(f"ROS loop on tvsc_two_link, {args.duration:g} s\n"
+          f"{'':<34}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}\n"
+          f"{'bare rclpy ping-pong (baseline)':<34}{baseline['p50']:>9.3f}{baseline['p99']:>9.3f}{baseline['max']:>9.2f}\n"
+          f"{'realtime state -> command':<34}{rt['p50']:>9.3f}{rt['p99']:>9.3f}{rt['max']:>9.2f}\n"
+          f"realtime deadline-miss ratio: {realtime.timing['deadline_miss_ratio']:.2%} "
+          f"of {realtime.timing['steps']} periods\n"
+          f"lockstep: {lockstep.timing['steps']} steps in {lockstep_wall:.1f} s wall = "
+          f"{args.duration / lockstep_wall:.2f} simulated s per wall s")
     return 0
 
 
@@ -196,7 +230,9 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.set_defaults(func=cmd_simulate)
 
     bench = sub.add_parser("bench", help="benchmarks, with baselines measured in the same run")
-    bench.add_argument("what", choices=("controllers",))
+    bench.add_argument("what", choices=("controllers", "ros"),
+                       help="controllers: per-step cost; ros: real-time loop vs bare ping-pong, lockstep speed")
+    bench.add_argument("--duration", type=float, default=10.0, help="ros: seconds per run")
     bench.add_argument("--arm", default="two_link", choices=("two_link", "puma560"))
     bench.add_argument("--samples", type=int, default=2000, help="states per round")
     bench.add_argument("--rounds", type=int, default=7, help="interleaved rounds (median reported)")

@@ -28,7 +28,9 @@ topic                             type                        content
 
 QoS: the per-sample topics are reliable, keep-last ``SAMPLE_DEPTH``, volatile: reliable because
 lockstep must not lose a sample and the recorder must see every one; the depth covers a recorder or
-analyser that falls a few hundred samples behind at 1 kHz. ``run_info`` is reliable + transient local,
+analyser that falls a few hundred samples behind at 1 kHz. In realtime mode the loop's inputs
+(controller: joint_states, reference; plant: effort_command) are depth 1 instead: the newest sample
+wins and a late node never answers a backlog. ``run_info`` is reliable + transient local,
 depth 1. ``/clock`` is published like the sample topics (so a recorder keeps every tick); ``/diagnostics`` uses
 reliable, depth 10.
 """
@@ -63,6 +65,14 @@ def sample_qos():
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SAMPLE_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def realtime_input_qos():
+    """Inputs of a real-time loop: newest sample wins (depth 1), so a late node never works off a backlog."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 

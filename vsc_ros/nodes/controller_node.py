@@ -62,8 +62,9 @@ class ControllerNode(Node):
         self.command_publisher = self.create_publisher(JointState, topics.EFFORT_COMMAND, qos)
         self.array_publisher = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL, qos)
         self.signals_publisher = self.create_publisher(JointState, topics.SIGNALS, qos)
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, qos)
-        self.create_subscription(JointTrajectory, topics.REFERENCE, self.on_reference, qos)
+        inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos()
+        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, inputs)
+        self.create_subscription(JointTrajectory, topics.REFERENCE, self.on_reference, inputs)
         self.add_on_set_parameters_callback(self.on_parameters)
 
         self.references: dict[int, tuple] = {}
@@ -245,7 +246,9 @@ class ControllerNode(Node):
         try:
             merged = ScenarioParameters.merged(self.params, scenario_changes)
             rebuild_tables = any(c.name in _TABLE_PARAMETERS for c in scenario_changes)
-            tables = None if rebuild_tables else getattr(self.controller, "tables", None)
+            # a change not yet applied (pending) may have rebuilt the tables: build on those
+            current = self.pending_controller if self.pending_controller is not None else self.controller
+            tables = None if rebuild_tables else getattr(current, "tables", None)
             controller = scenarios.build_controller(merged, self.model, tables=tables)
         except ValueError as error:
             return SetParametersResult(successful=False, reason=str(error))

@@ -71,9 +71,10 @@ class PlantSim(Node):
         self.state_publisher = self.create_publisher(JointState, topics.JOINT_STATES, qos)
         self.applied_publisher = self.create_publisher(JointState, topics.APPLIED_EFFORT, qos)
         self.info_publisher = self.create_publisher(String, topics.RUN_INFO, topics.latched_qos())
-        self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_stamped_command, qos)
+        inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos()
+        self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_stamped_command, inputs)
         self.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL,
-                                 self.on_array_command, qos)
+                                 self.on_array_command, inputs)
         self.add_on_set_parameters_callback(self.on_parameters)
         self.recorder_ready = not self.get_parameter("wait_for_recorder").value
         if not self.recorder_ready:
