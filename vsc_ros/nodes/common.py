@@ -214,7 +214,15 @@ def report_counts(node_name: str, published: dict, received: dict | None = None,
 
 
 def run_node(node_factory, args=None) -> int:
-    """Init, spin until shutdown or Ctrl-C, clean up: the ``main()`` of every executable."""
+    """Init, spin until shutdown or Ctrl-C, clean up: the ``main()`` of every executable.
+
+    SIGINT/SIGTERM end the spin through rclpy's own handler (an orderly shutdown of the context)
+    instead of a KeyboardInterrupt that could land between a publish and its counter.
+    """
+    import signal
+
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: None)  # rclpy's handler, installed by init, does the shutdown
     rclpy.init(args=args)
     node = None
     code = 0
@@ -232,6 +240,11 @@ def run_node(node_factory, args=None) -> int:
             code = error.code or 0
     except rclpy.executors.ExternalShutdownException:
         pass
+    except RuntimeError:
+        # rclpy's SIGINT handler shuts the context down from another thread; a spin that creates its
+        # wait set just then raises RCLError "the given context is not valid": that is a shutdown too
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             try:
