@@ -58,12 +58,13 @@ def scenario_path(name_or_path: str) -> Path:
     return path
 
 
-def _flatten(tree: dict, prefix: str = "") -> dict:
+def flatten(tree: dict, prefix: str = "") -> dict:
+    """Nested parameter groups to dotted names: ``{"table": {"step_deg": 10}}`` -> ``table.step_deg``."""
     flat = {}
     for key, value in tree.items():
         name = f"{prefix}{key}"
         if isinstance(value, dict):
-            flat.update(_flatten(value, name + "."))
+            flat.update(flatten(value, name + "."))
         else:
             flat[name] = value
     return flat
@@ -94,7 +95,7 @@ def load(name_or_path: str) -> dict:
     except (yaml.YAMLError, KeyError, TypeError) as error:
         raise ScenarioError(f"{path} is not a ROS 2 parameter file with a '/**: ros__parameters' "
                             f"section ({error})") from None
-    params = validate(_flatten(tree))
+    params = validate(flatten(tree))
     params.setdefault("scenario", path.stem)
     return params
 

@@ -137,22 +137,17 @@ class RunData:
 
 
 # ---------------------------------------------------------------------------------- helpers
-def flatten_params(tree: Any, prefix: str = "") -> dict:
+def flatten_params(tree: Any) -> dict:
     """Nested dicts to dotted names; a ``{"/**": {"ros__parameters": ...}}`` wrapper is unwrapped."""
+    from vsc_ros.scenarios import flatten
+
     if not isinstance(tree, dict):
         return {}
-    if prefix == "" and len(tree) == 1:
+    if len(tree) == 1:
         (only,) = tree.values()
         if isinstance(only, dict) and "ros__parameters" in only:
             tree = only["ros__parameters"]
-    flat: dict = {}
-    for key, value in tree.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict):
-            flat.update(flatten_params(value, name + "."))
-        else:
-            flat[name] = value
-    return flat
+    return flatten(tree)
 
 
 def boundary_layer_from_params(params: dict, n: int) -> np.ndarray | None:
@@ -454,7 +449,9 @@ def _numeric_items(key: str, text):
         doc = json.loads(text)
     except json.JSONDecodeError:
         return
-    for sub, value in flatten_params(doc, key + ".").items():
+    from vsc_ros.scenarios import flatten
+
+    for sub, value in (flatten(doc, key + ".") if isinstance(doc, dict) else {}).items():
         if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
             yield sub, float(value)
 
