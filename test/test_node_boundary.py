@@ -1,0 +1,685 @@
+"""The nodes at their ROS boundary: real node processes, talked to over DDS from an rclpy node here.
+
+Every test gets its own ROS_DOMAIN_ID (localhost-only discovery), starts the node processes it
+needs with the shipped scenario file, waits for discovery by polling the graph (never by fixed
+sleeps), and stops the processes with SIGINT at the end, checking that they exit cleanly.
+"""
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+
+from vsc_ros import scenarios, topics  # noqa: E402
+from vsc_ros.control.base import transfer_state  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "config" / "tvsc_two_link.yaml"
+SCENARIO = "tvsc_two_link"
+JOINTS = ["joint1", "joint2"]
+PERIOD_NS = 1_000_000          # control_period 0.001 s of the scenario
+DISCOVERY_S = 10.0
+
+_domains = itertools.count(150)
+
+
+# --- processes and the test-side node ----------------------------------------------------------
+class NodeProcess:
+    def __init__(self, module: str, args, env: dict, log_dir: Path):
+        self.name = module
+        self.out_path = log_dir / f"{module}.{id(self)}.out"
+        self.err_path = log_dir / f"{module}.{id(self)}.err"
+        command = [sys.executable, "-m", f"vsc_ros.nodes.{module}", "--ros-args",
+                   "--params-file", str(CONFIG), *args]
+        self._out, self._err = open(self.out_path, "w"), open(self.err_path, "w")
+        self.popen = subprocess.Popen(command, stdout=self._out, stderr=self._err, stdin=subprocess.DEVNULL,
+                                      env=env, cwd=str(ROOT))
+        self.started = time.monotonic()
+        self.expect_failure = False
+
+    def stderr(self) -> str:
+        self._err.flush()
+        return self.err_path.read_text(errors="replace")
+
+    def stdout(self) -> str:
+        self._out.flush()
+        return self.out_path.read_text(errors="replace")
+
+    def stop(self) -> str | None:
+        """SIGINT, then wait; returns a complaint unless the node exited cleanly."""
+        complaint = None
+        if self.popen.poll() is None:
+            self.popen.send_signal(signal.SIGINT)
+            try:
+                self.popen.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait()
+                complaint = f"{self.name} did not exit within 10 s of SIGINT"
+        self._out.close()
+        self._err.close()
+        if complaint is None and not self.expect_failure:
+            if self.popen.returncode != 0:
+                complaint = f"{self.name} exited with {self.popen.returncode}"
+            elif "VSC_ROS_REPORT" not in self.out_path.read_text(errors="replace"):
+                complaint = f"{self.name} exited without its shutdown report"
+        if complaint:
+            tail = self.err_path.read_text(errors="replace").strip().splitlines()[-15:]
+            complaint += ":\n" + "\n".join(tail)
+        return complaint
+
+
+class Harness:
+    """One ROS domain: the node processes of a test and the rclpy node that talks to them."""
+
+    def __init__(self, domain: int, log_dir: Path):
+        self.domain = domain
+        self.log_dir = log_dir
+        self.env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                        AMENT_PREFIX_PATH=sys.prefix, PYTHONUNBUFFERED="1")
+        self.processes: list[NodeProcess] = []
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("boundary_test", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.diagnostics: list[tuple[float, DiagnosticStatus]] = []
+        self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics, 10)
+
+    def start(self, module: str, *args: str) -> NodeProcess:
+        process = NodeProcess(module, list(args), self.env, self.log_dir)
+        self.processes.append(process)
+        return process
+
+    def close(self) -> list[str]:
+        complaints = [c for c in (p.stop() for p in self.processes) if c]
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+        return complaints
+
+    # spinning
+    def spin_until(self, predicate, timeout: float, what: str):
+        deadline = time.monotonic() + timeout
+        while True:
+            value = predicate()
+            if value:
+                return value
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+            for process in self.processes:
+                if process.popen.poll() is not None and not process.expect_failure:
+                    raise AssertionError(f"{process.name} exited with {process.popen.returncode} while "
+                                         f"waiting for {what}:\n{process.stderr()[-3000:]}")
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def collect(self, msg_type, topic: str, qos=None) -> list:
+        """Subscribe and keep every message as (receive wall time, message)."""
+        received: list = []
+        self.node.create_subscription(msg_type, topic, lambda m: received.append((time.monotonic(), m)),
+                                      qos if qos is not None else topics.sample_qos())
+        return received
+
+    # diagnostics
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            self.diagnostics.append((time.monotonic(), status))
+
+    def wait_diagnostics(self, node_name: str, predicate=lambda status, values: True, after: float = 0.0,
+                         timeout: float = 5.0, what: str = "diagnostics"):
+        """The first status of ``node_name`` received after ``after`` (wall) that satisfies ``predicate``."""
+        def find():
+            for received, status in self.diagnostics:
+                if received > after and status.name == f"/{node_name}" and predicate(status, values_of(status)):
+                    return status, values_of(status)
+            return None
+        return self.spin_until(find, timeout, f"{node_name} {what}")
+
+
+def values_of(status: DiagnosticStatus) -> dict:
+    return {kv.key: kv.value for kv in status.values}
+
+
+@pytest.fixture
+def ros(tmp_path, monkeypatch):
+    domain = next(_domains)
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)
+    harness = Harness(domain, tmp_path)
+    yield harness
+    complaints = harness.close()
+    if complaints:
+        pytest.fail("node processes did not shut down cleanly:\n" + "\n\n".join(complaints))
+
+
+# --- messages ------------------------------------------------------------------------------------
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def stamp_of(k: int) -> int:
+    """The stamp of sample k: (k + 1) Ts, so that no sample is stamped 0, the stamp the controller's
+    stale watchdog uses before it has answered any state."""
+    return (k + 1) * PERIOD_NS
+
+
+def state_msg(k: int, position, velocity=(), names=JOINTS, stamp: int | None = None) -> JointState:
+    msg = JointState(name=list(names), position=[float(v) for v in position],
+                     velocity=[float(v) for v in velocity])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_of(k) if stamp is None else stamp,
+                                                            1_000_000_000)
+    return msg
+
+
+def reference_msg(k: int, position, velocity, acceleration, names=JOINTS) -> JointTrajectory:
+    msg = JointTrajectory(joint_names=list(names), points=[JointTrajectoryPoint(
+        positions=[float(v) for v in position], velocities=[float(v) for v in velocity],
+        accelerations=[float(v) for v in acceleration])])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_of(k), 1_000_000_000)
+    return msg
+
+
+def scenario_params(**overrides) -> dict:
+    params = scenarios.load(SCENARIO)
+    params.update(overrides)
+    return params
+
+
+def core_controller(params: dict, tables=None):
+    return scenarios.build_controller(params, scenarios.build_arm(params, nominal=True), tables=tables)
+
+
+# --- talking to a controller ---------------------------------------------------------------------
+class ControllerLink:
+    """joint_states + reference out, effort_command + effort_controller/commands in."""
+
+    def __init__(self, ros: Harness, node_name: str = "tvsc_controller"):
+        self.ros = ros
+        self.node_name = node_name
+        qos = topics.sample_qos()
+        self.state_pub = ros.node.create_publisher(JointState, topics.JOINT_STATES, qos)
+        self.reference_pub = ros.node.create_publisher(JointTrajectory, topics.REFERENCE, qos)
+        self.commands = []
+        self.arrays = []
+        self.command_sub = ros.node.create_subscription(
+            JointState, topics.EFFORT_COMMAND, lambda m: self.commands.append((time.monotonic(), m)), qos)
+        self.array_sub = ros.node.create_subscription(
+            Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL,
+            lambda m: self.arrays.append((time.monotonic(), m)), qos)
+
+    def wait_connected(self) -> None:
+        node = self.ros.node
+        self.ros.spin_until(lambda: (node.count_subscribers(topics.JOINT_STATES) >= 1
+                                     and node.count_subscribers(topics.REFERENCE) >= 1
+                                     and node.count_publishers(topics.EFFORT_COMMAND) >= 1
+                                     and node.count_publishers(topics.EFFORT_COMMANDS_ROS2_CONTROL) >= 1),
+                            DISCOVERY_S + 10, f"{self.node_name} in the graph")
+        # the endpoints matched (not only discovered): nothing sent from now on is lost
+        self.ros.spin_until(lambda: (self.state_pub.get_subscription_count() >= 1
+                                     and self.reference_pub.get_subscription_count() >= 1
+                                     and self.command_sub.get_publisher_count() >= 1
+                                     and self.array_sub.get_publisher_count() >= 1),
+                            DISCOVERY_S, f"{self.node_name}'s endpoints matched")
+
+    def answer_to(self, stamp: int, since: int):
+        for _, msg in self.commands[since:]:
+            if stamp_ns(msg) == stamp:
+                return msg
+        return None
+
+    def ask(self, state: JointState, timeout: float = 5.0) -> np.ndarray:
+        """Publish a state; the effort of the controller's answer (the effort_command with its stamp)."""
+        since = len(self.commands)
+        self.last_sent = time.monotonic()
+        self.state_pub.publish(state)
+        answer = self.ros.spin_until(lambda: self.answer_to(stamp_ns(state), since), timeout,
+                                     f"the answer to the state stamped {stamp_ns(state)} ns")
+        assert list(answer.name) == JOINTS
+        return np.array(answer.effort)
+
+    def first_answer(self, reference: JointTrajectory, state: JointState) -> np.ndarray:
+        """The first exchange: the reference must be in before the state (realtime answers with the latest
+        reference), so re-send both until the state is answered (a state without a reference is rejected
+        and changes nothing in the controller)."""
+        since = len(self.commands)
+        deadline = time.monotonic() + DISCOVERY_S
+        while True:
+            self.reference_pub.publish(reference)
+            self.ros.spin_for(0.05)
+            self.state_pub.publish(state)
+            try:
+                return np.array(self.ros.spin_until(lambda: self.answer_to(stamp_ns(state), since), 1.0,
+                                                    "the first answer").effort)
+            except AssertionError:
+                if time.monotonic() > deadline:
+                    raise
+
+    def all_efforts(self):
+        return ([np.array(m.effort) for _, m in self.commands], [np.array(m.data) for _, m in self.arrays])
+
+
+def start_controller(ros: Harness, *args: str) -> tuple[NodeProcess, ControllerLink]:
+    process = ros.start("tvsc_controller", "-p", "mode:=realtime", *args)
+    link = ControllerLink(ros)
+    link.wait_connected()
+    return process, link
+
+
+# A constant reference and states that move at a constant rate: the backward-difference velocity is
+# then (2, -1) rad/s, and both sliding variables are far outside the boundary layer (sat = -1, +1).
+REFERENCE = ([0.6, -0.2], [0.3, -0.1], [0.0, 0.5])
+
+
+def moving_q(k: int) -> np.ndarray:
+    return np.array([0.1 + 0.002 * k, 0.3 - 0.001 * k])
+
+
+# --- 1. parameter services --------------------------------------------------------------------------
+def _set(ros: Harness, client: AsyncParameterClient, name: str, kind, value):
+    future = client.set_parameters([Parameter(name, kind, value)])
+    ros.spin_until(future.done, 10.0, f"set_parameters {name}")
+    (result,) = future.result().results
+    return result
+
+
+def test_parameter_changes_take_effect_at_the_next_sample(ros):
+    process, link = start_controller(ros, "-p", "stale_periods:=100000")
+    client = AsyncParameterClient(ros.node, "tvsc_controller")
+    assert client.wait_for_services(timeout_sec=DISCOVERY_S), "parameter services of tvsc_controller"
+
+    params = scenario_params()
+    core = core_controller(params)
+    q_ref, q_ref_dot, q_ref_ddot = (np.array(v) for v in REFERENCE)
+
+    def expected(controller, k):
+        return controller.update(moving_q(k), None, q_ref, q_ref_dot, q_ref_ddot)
+
+    reference = reference_msg(0, *REFERENCE)
+    answer = link.first_answer(reference, state_msg(0, moving_q(0)))
+    np.testing.assert_allclose(answer, expected(core, 0).effort, rtol=1e-12, atol=1e-9)
+    for k in range(1, 4):
+        np.testing.assert_allclose(link.ask(state_msg(k, moving_q(k))), expected(core, k).effort,
+                                   rtol=1e-12, atol=1e-9)
+
+    # beta 45 -> 60: accepted, in effect at the very next sample, by exactly -M^ (delta beta) sat(sigma/Phi)
+    result = _set(ros, client, "sliding_mode.beta", Parameter.Type.DOUBLE_ARRAY, [60.0, 60.0])
+    assert result.successful, result.reason
+    unchanged = core_controller(params, tables=core.tables)
+    transfer_state(core, unchanged)
+    params = scenario_params(**{"sliding_mode.beta": [60.0, 60.0]})
+    new = core_controller(params, tables=core.tables)
+    transfer_state(core, new)
+    core = new
+    answer = link.ask(state_msg(4, moving_q(4)))
+    step60, step45 = expected(core, 4), expected(unchanged, 4)
+    np.testing.assert_allclose(answer, step60.effort, rtol=1e-12, atol=1e-9)
+    np.testing.assert_array_equal(np.abs(step60.signals["switching"]), [1.0, 1.0])  # saturated: a real change
+    _, inertia = core.tables.lookup(moving_q(4), "nearest")
+    np.testing.assert_allclose(answer - step45.effort, inertia @ (-15.0 * step60.signals["switching"]),
+                               rtol=1e-9, atol=1e-9)
+    assert np.max(np.abs(answer - step45.effort)) > 0.1
+
+    # an invalid beta is refused with the reason and changes nothing
+    result = _set(ros, client, "sliding_mode.beta", Parameter.Type.DOUBLE_ARRAY, [-1.0, -1.0])
+    assert not result.successful
+    assert "beta" in result.reason
+    np.testing.assert_allclose(link.ask(state_msg(5, moving_q(5))), expected(core, 5).effort,
+                               rtol=1e-12, atol=1e-9)
+
+    # read-only: refused
+    result = _set(ros, client, "control_period", Parameter.Type.DOUBLE, 0.002)
+    assert not result.successful
+    assert "control_period" in result.reason or "read-only" in result.reason, result.reason
+
+    # c: accepted, tables rebuilt for the new c; a beta change right after (no sample in between)
+    # must not bring back the tables of the old c
+    result = _set(ros, client, "sliding_mode.c", Parameter.Type.DOUBLE_ARRAY, [5.0, 2.0])
+    assert result.successful, result.reason
+    result = _set(ros, client, "sliding_mode.beta", Parameter.Type.DOUBLE_ARRAY, [50.0, 50.0])
+    assert result.successful, result.reason
+    params = scenario_params(**{"sliding_mode.beta": [50.0, 50.0], "sliding_mode.c": [5.0, 2.0]})
+    new = core_controller(params)
+    np.testing.assert_array_equal(new.c, [5.0, 2.0])
+    transfer_state(core, new)
+    old_c = core_controller(scenario_params(**{"sliding_mode.beta": [50.0, 50.0]}), tables=core.tables)
+    transfer_state(core, old_c)
+    core = new
+    answer = link.ask(state_msg(6, moving_q(6)))
+    np.testing.assert_allclose(answer, expected(core, 6).effort, rtol=1e-12, atol=1e-9)
+    assert np.max(np.abs(answer - expected(old_c, 6).effort)) > 0.1  # the c change shows
+    future = client.get_parameters(["sliding_mode.c", "sliding_mode.beta", "control_period"])
+    ros.spin_until(future.done, 10.0, "get_parameters")
+    got = [list(v.double_array_value) or v.double_value for v in future.result().values]
+    assert got == [[5.0, 2.0], [50.0, 50.0], 0.001]
+
+
+# --- 2. bad input at the controller -----------------------------------------------------------------
+def test_bad_states_are_rejected_counted_and_reported(ros):
+    process, link = start_controller(ros, "-p", "stale_periods:=100000",
+                                     "-p", "sliding_mode.velocity_source:=measured")
+    params = scenario_params(**{"sliding_mode.velocity_source": "measured"})
+    core = core_controller(params)
+    q_ref, q_ref_dot, q_ref_ddot = (np.array(v) for v in REFERENCE)
+    velocity = np.array([0.4, -0.7])
+
+    def expected(k):
+        return core.update(moving_q(k), velocity, q_ref, q_ref_dot, q_ref_ddot).effort
+
+    def valid(k):
+        return state_msg(k, moving_q(k), velocity)
+
+    np.testing.assert_allclose(link.first_answer(reference_msg(0, *REFERENCE), valid(0)), expected(0),
+                               rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(link.ask(valid(10)), expected(10), rtol=1e-12, atol=1e-9)
+
+    nan = float("nan")
+    bad = {  # stamp (in periods) -> (message, the diagnostics key of its rejection)
+        11: (state_msg(11, [nan, 0.3], velocity), "joint_states: position contains NaN or Inf"),
+        13: (state_msg(13, moving_q(13), [0.4, float("inf")]), "joint_states: velocity contains NaN or Inf"),
+        15: (state_msg(15, [0.1, 0.2, 0.3], [0.0, 0.0, 0.0]), "joint_states: position has 3 values, expected 2"),
+        17: (state_msg(17, moving_q(17), velocity, names=["joint1", "wrist"]),
+             "joint_states: joint names ['joint1', 'wrist'] do not match ['joint1', 'joint2']"),
+        19: (state_msg(19, [0.1], [0.0], names=["joint1"]),
+             "joint_states: joint names ['joint1'] do not match ['joint1', 'joint2']"),
+        21: (state_msg(21, moving_q(21), velocity, names=["joint2", "joint2"]),
+             "joint_states: joint names ['joint2', 'joint2'] do not match ['joint1', 'joint2']"),
+        23: (state_msg(0, moving_q(23), velocity, stamp=stamp_of(5)),
+             f"joint_states: stamp {stamp_of(5)} ns is older than the last state ({stamp_of(22)} ns)"),
+    }
+    for k, (message, key) in bad.items():
+        since = len(link.commands)
+        sent = time.monotonic()
+        link.state_pub.publish(message)
+        # realtime inputs are depth 1 (newest wins): let the controller report this one before the next
+        ros.wait_diagnostics("tvsc_controller", lambda s, v: json.loads(v["rejected"]).get(key) == 1,
+                             after=sent, timeout=5.0, what=f"counting {key!r}")
+        assert link.answer_to(stamp_ns(message), since) is None, f"state {k} was answered"
+        # the next valid state is answered, exactly as if the bad one had never come
+        np.testing.assert_allclose(link.ask(valid(k + 1)), expected(k + 1), rtol=1e-12, atol=1e-9)
+        assert link.answer_to(stamp_ns(message), since) is None, f"state {k} was answered"
+        assert process.popen.poll() is None
+
+    # names in another order are reordered by name (velocity too): the answer is the law's answer to
+    # the same state in model order, and equals the answer to it in the right order with the same history
+    q = moving_q(30)
+    reversed_state = state_msg(30, q[::-1], velocity[::-1], names=JOINTS[::-1])
+    np.testing.assert_allclose(link.ask(reversed_state), expected(30), rtol=1e-12, atol=1e-9)
+    right_order = link.ask(state_msg(31, q, velocity))
+    np.testing.assert_allclose(right_order, core.update(q, velocity, q_ref, q_ref_dot, q_ref_ddot).effort,
+                               rtol=1e-12, atol=1e-9)
+    reversed_again = link.ask(state_msg(32, q[::-1], velocity[::-1], names=JOINTS[::-1]))
+    np.testing.assert_array_equal(reversed_again, right_order)
+    core.update(q, velocity, q_ref, q_ref_dot, q_ref_ddot)
+
+    # the reference too: a new reference with its joints reversed
+    q_ref, q_ref_dot, q_ref_ddot = np.array([0.2, 0.5]), np.array([-0.4, 0.2]), np.array([1.0, 0.0])
+    link.reference_pub.publish(reference_msg(33, q_ref[::-1], q_ref_dot[::-1], q_ref_ddot[::-1],
+                                             names=JOINTS[::-1]))
+    ros.spin_for(0.3)  # not discovery: lets the controller take the reference before the next state
+    np.testing.assert_allclose(link.ask(valid(33)), expected(33), rtol=1e-12, atol=1e-9)
+
+    keys = [key for _, key in bad.values()]
+
+    def all_counted(status, values):
+        rejected = json.loads(values["rejected"])
+        return all(rejected.get(key) == 1 for key in keys)
+
+    status, values = ros.wait_diagnostics("tvsc_controller", all_counted, timeout=5.0,
+                                          what="with every rejection counted")
+    rejected = json.loads(values["rejected"])
+    before_reference = rejected.pop("joint_states: no reference yet", 0)  # the first exchange may retry
+    assert sorted(rejected) == sorted(keys), rejected
+    assert int(values["rejected_total"]) == len(keys) + before_reference
+    assert status.level == DiagnosticStatus.WARN and "rejected" in status.message
+
+    efforts, arrays = link.all_efforts()
+    assert efforts and arrays
+    assert all(np.all(np.isfinite(e)) and e.shape == (2,) for e in efforts + arrays)
+    assert process.popen.poll() is None
+
+
+# --- 3. stale state -------------------------------------------------------------------------------
+@pytest.mark.parametrize("action", ["zero", "hold"])
+def test_stale_state_zero_or_hold(ros, action):
+    args = ["-p", "stale_periods:=20"] + (["-p", f"stale_action:={action}"] if action == "hold" else [])
+    process, link = start_controller(ros, *args)
+    core = core_controller(scenario_params())
+    q_ref, q_ref_dot, q_ref_ddot = (np.array(v) for v in REFERENCE)
+    link.first_answer(reference_msg(0, *REFERENCE), state_msg(0, moving_q(0)))
+    core.update(moving_q(0), None, q_ref, q_ref_dot, q_ref_ddot)
+    for k in range(1, 5):
+        last = link.ask(state_msg(k, moving_q(k)))
+        np.testing.assert_allclose(last, core.update(moving_q(k), None, q_ref, q_ref_dot, q_ref_ddot).effort,
+                                   rtol=1e-12, atol=1e-9)
+    assert np.min(np.abs(last)) > 1.0
+    stopped = time.monotonic()
+    last_answer_index = max(i for i, (_, m) in enumerate(link.commands) if stamp_ns(m) == stamp_of(4))
+    array_index = len(link.arrays)
+
+    # the state stops: after 20 periods the watchdog commands zero (or the last effort) every period
+    ros.spin_until(lambda: len(link.commands) - last_answer_index > 50, 5.0, "stale efforts")
+    stale = [np.array(m.effort) for _, m in link.commands[last_answer_index + 1:]]
+    target = np.zeros(2) if action == "zero" else last
+    for effort in stale:
+        np.testing.assert_array_equal(effort, target)
+    assert all(stamp_ns(m) == stamp_of(4) for _, m in link.commands[last_answer_index + 1:])
+    ros.spin_until(lambda: len(link.arrays) - array_index > 50, 5.0, "stale effort arrays")
+    # the array topic: the law's answer to the last state may still be in flight, then the stale ones
+    arrays = [np.array(m.data) for _, m in link.arrays[array_index:]]
+    for effort in arrays[1:]:
+        np.testing.assert_array_equal(effort, target)
+    first_stale_wall = link.commands[last_answer_index + 1][0]
+    assert first_stale_wall - link.last_sent > 0.02, "stale before 20 control periods"
+
+    status, values = ros.wait_diagnostics(
+        "tvsc_controller", lambda s, v: s.level == DiagnosticStatus.WARN and "stale" in s.message,
+        after=stopped, timeout=5.0, what="WARN stale")
+    assert int(values["stale_events"]) >= 1
+
+    # a fresh state is answered with the law again
+    answer = link.ask(state_msg(5, moving_q(5)))
+    np.testing.assert_allclose(answer, core.update(moving_q(5), None, q_ref, q_ref_dot, q_ref_ddot).effort,
+                               rtol=1e-12, atol=1e-9)
+    assert process.popen.poll() is None
+
+
+# --- the plant ------------------------------------------------------------------------------------
+class PlantLink:
+    """What the realtime plant waits for (a joint_states listener, effort_command and reference talkers)
+    and what it publishes."""
+
+    def __init__(self, ros: Harness):
+        self.ros = ros
+        qos = topics.sample_qos()
+        self.states = 0
+
+        def on_state(_):
+            self.states += 1
+
+        self.state_sub = ros.node.create_subscription(JointState, topics.JOINT_STATES, on_state, qos)
+        self.command_pub = ros.node.create_publisher(JointState, topics.EFFORT_COMMAND, qos)
+        self.array_pub = ros.node.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL, qos)
+        self.reference_pub = ros.node.create_publisher(JointTrajectory, topics.REFERENCE, qos)
+        self.applied = ros.collect(JointState, topics.APPLIED_EFFORT)
+
+    def wait_running(self) -> None:
+        self.ros.spin_until(lambda: (self.command_pub.get_subscription_count() >= 1
+                                     and self.array_pub.get_subscription_count() >= 1
+                                     and self.state_sub.get_publisher_count() >= 1),
+                            DISCOVERY_S + 10, "plant_sim's endpoints matched")
+        self.ros.spin_until(lambda: len(self.applied) > 10, DISCOVERY_S, "plant_sim applying effort")
+
+    def command(self, effort, k: int = 0) -> None:
+        msg = JointState(name=JOINTS, effort=[float(v) for v in effort])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * PERIOD_NS, 1_000_000_000)
+        self.command_pub.publish(msg)
+
+    def command_array(self, effort) -> None:
+        self.array_pub.publish(Float64MultiArray(data=[float(v) for v in effort]))
+
+
+def start_plant(ros: Harness, *args: str) -> tuple[NodeProcess, PlantLink]:
+    process = ros.start("plant_sim", "-p", "mode:=realtime", "-p", "duration:=30.0", *args)
+    link = PlantLink(ros)
+    link.wait_running()
+    return process, link
+
+
+def test_plant_zero_effort_on_command_timeout_and_nan_commands_never_applied(ros):
+    process, link = start_plant(ros, "-p", "command_timeout:=0.2")
+    nan, inf = float("nan"), float("inf")
+    good = np.array([1.0, -2.0])
+    stamped_key = "effort_command: effort contains NaN or Inf"
+    array_key = "effort_controller/commands: data contains NaN or Inf"
+
+    def rejected(values) -> dict:
+        return json.loads(values["rejected"])
+
+    def send_bad(k: int) -> None:
+        # the plant's realtime inputs are depth 1 (newest wins): space the bad commands out
+        link.command([nan, 5.0], k)
+        ros.spin_for(0.01)
+        link.command_array([7.0, inf])
+        ros.spin_for(0.01)
+        link.command_array([nan, nan])
+        ros.spin_for(0.01)
+
+    # A: NaN/Inf commands before any valid one: rejected, counted, never applied (accepted, the plant
+    # would apply them at once, being the latest command within command_timeout)
+    sent = time.monotonic()
+    k = 0
+    while True:
+        k += 1
+        send_bad(k)
+        found = [v for t, s in ros.diagnostics if t > sent and s.name == "/plant_sim"
+                 for v in [values_of(s)] if rejected(v).get(stamped_key) and rejected(v).get(array_key)]
+        if found:
+            break
+        assert time.monotonic() - sent < 10.0, "plant_sim did not report the rejected commands"
+        ros.spin_for(0.05)
+
+    # B: valid commands until applied, and diagnostics reported while they were in effect
+    def commanded_and_reported():
+        nonzero = [t for t, m in link.applied if np.any(np.array(m.effort) != 0.0)]
+        return nonzero and any(t > nonzero[0] and s.name == "/plant_sim" for t, s in ros.diagnostics)
+
+    deadline = time.monotonic() + 10.0
+    while not commanded_and_reported():
+        assert time.monotonic() < deadline, "plant_sim did not apply the commands"
+        k += 1
+        link.command(good, k)
+        ros.spin_for(0.02)
+    during = [values_of(s) for t, s in ros.diagnostics if s.name == "/plant_sim"][-1]
+
+    # C: bad commands while a valid one is in effect: still rejected, the valid one stays applied
+    sent = time.monotonic()
+    for _ in range(4):
+        k += 1
+        link.command(good, k)
+        ros.spin_for(0.02)
+        send_bad(k)
+    link.command(good, k + 1)
+    last_command = time.monotonic()
+
+    # D: no commands: zero effort once command_timeout has passed, and from then on
+    def zero_after_last_effort():
+        efforts = [np.array(m.effort) for _, m in link.applied]
+        last = max(i for i, e in enumerate(efforts) if np.any(e != 0.0))
+        later = [i for i in range(last + 1, len(efforts))]
+        return link.applied[later[0]][0] if later else None
+
+    first_zero = ros.spin_until(zero_after_last_effort, 5.0, "zero applied effort after the command timeout")
+    assert 0.19 <= first_zero - last_command <= 2.0, first_zero - last_command
+    ros.spin_for(0.5)
+    after_zero = [np.array(m.effort) for t, m in link.applied if t >= first_zero]
+    assert len(after_zero) > 20
+    assert all(np.all(e == 0.0) for e in after_zero)
+
+    applied = [np.array(m.effort) for _, m in link.applied]
+    assert any(np.array_equal(e, good) for e in applied)
+    assert all(np.array_equal(e, good) or np.all(e == 0.0) for e in applied), "a NaN/Inf command was applied"
+
+    _, values = ros.wait_diagnostics(
+        "plant_sim", lambda s, v: (int(v["zero_effort_samples"]) > int(during["zero_effort_samples"])
+                                   and rejected(v).get(stamped_key, 0) > rejected(during).get(stamped_key, 0)
+                                   and rejected(v).get(array_key, 0) > rejected(during).get(array_key, 0)),
+        after=first_zero, timeout=5.0, what="zero_effort_samples counting the timeout, phase C rejections")
+    assert int(values["zero_effort_samples"]) > 0
+    assert process.popen.poll() is None
+
+
+def test_plant_effort_limit(ros):
+    process, link = start_plant(ros, "-p", "plant.effort_limit:=[5.0,5.0]")
+    since = len(link.applied)
+
+    def limited():
+        return any(np.array_equal(np.array(m.effort), [5.0, -5.0]) for _, m in link.applied[since:])
+
+    deadline = time.monotonic() + 10.0
+    k = 0
+    while not limited():
+        assert time.monotonic() < deadline, "plant_sim did not apply the limited command"
+        k += 1
+        link.command([100.0, -100.0], k)
+        ros.spin_for(0.02)
+    commanded = time.monotonic()
+    for _ in range(10):
+        link.command([100.0, -100.0], k)
+        ros.spin_for(0.02)
+    applied = np.array([m.effort for _, m in link.applied])
+    assert np.max(np.abs(applied)) <= 5.0
+    _, values = ros.wait_diagnostics("plant_sim", lambda s, v: int(v["effort_limited_samples"]) > 0,
+                                     after=commanded, timeout=5.0, what="effort_limited_samples > 0")
+    assert process.popen.poll() is None
+
+
+# --- 6. lockstep start without a trajectory_publisher -----------------------------------------------
+def test_lockstep_start_timeout_names_the_missing_node(ros):
+    controller = ros.start("tvsc_controller")
+    plant = ros.start("plant_sim", "-p", "start_timeout:=3.0")
+    plant.expect_failure = True
+    try:
+        code = plant.popen.wait(timeout=15.0)
+    except subprocess.TimeoutExpired:
+        pytest.fail("plant_sim still waiting 15 s after start with start_timeout 3 s")
+    elapsed = time.monotonic() - plant.started
+    assert code != 0
+    assert 3.0 <= elapsed <= 10.0, elapsed
+    error = plant.stderr()
+    assert "trajectory_publisher" in error, error
+    assert "tvsc_controller" in error, error  # it says which controller waits for the reference
+    assert controller.popen.poll() is None
+
+
+def test_lockstep_start_timeout_without_controller(ros):
+    plant = ros.start("plant_sim", "-p", "start_timeout:=2.0")
+    plant.expect_failure = True
+    code = plant.popen.wait(timeout=15.0)
+    assert code != 0
+    assert "controller" in plant.stderr()
