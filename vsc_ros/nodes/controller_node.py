@@ -191,11 +191,12 @@ class ControllerNode(Node):
         command = JointState(name=self.joint_names, effort=effort.tolist(),
                              position=[0.0] * self.n, velocity=[0.0] * self.n)
         command.header.stamp.sec, command.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        # count each message right after its publish: a shutdown can interrupt between the two
         self.command_publisher.publish(command)
+        self.published["effort_command"] += 1
         array = Float64MultiArray(data=effort.tolist())
         array.layout.dim = [MultiArrayDimension(label="joints", size=self.n, stride=self.n)]
         self.array_publisher.publish(array)
-        self.published["effort_command"] += 1
         self.published["effort_controller/commands"] += 1
         self.last_effort = effort
         if signals is None:

@@ -164,12 +164,12 @@ class PlantSim(Node):
         clock = Clock()
         ns_to_stamp(stamp_ns, clock.clock)
         self.clock_publisher.publish(clock)
+        self.published["clock"] += 1  # counted right after each publish (shutdown can interrupt)
         state = JointState(name=self.joint_names, position=self.integrator.q.tolist(),
                            velocity=self.integrator.q_dot.tolist(), effort=self.last_applied.tolist())
         state.header.stamp = clock.clock
         self.state_sent_wall[stamp_ns] = time.monotonic()
         self.state_publisher.publish(state)
-        self.published["clock"] += 1
         self.published["joint_states"] += 1
         return stamp_ns
 
