@@ -514,8 +514,9 @@ class PlantLink:
     """What the realtime plant waits for (a joint_states listener, effort_command and reference talkers)
     and what it publishes."""
 
-    def __init__(self, ros: Harness):
+    def __init__(self, ros: Harness, interface: str = "stamped"):
         self.ros = ros
+        self.interface = interface
         qos = topics.sample_qos()
         self.states = 0
 
@@ -529,8 +530,8 @@ class PlantLink:
         self.applied = ros.collect(JointState, topics.APPLIED_EFFORT)
 
     def wait_running(self) -> None:
-        self.ros.spin_until(lambda: (self.command_pub.get_subscription_count() >= 1
-                                     and self.array_pub.get_subscription_count() >= 1
+        command_pub = self.command_pub if self.interface == "stamped" else self.array_pub
+        self.ros.spin_until(lambda: (command_pub.get_subscription_count() >= 1
                                      and self.state_sub.get_publisher_count() >= 1),
                             DISCOVERY_S + 10, "plant_sim's endpoints matched")
         self.ros.spin_until(lambda: len(self.applied) > 10, DISCOVERY_S, "plant_sim applying effort")
@@ -543,31 +544,40 @@ class PlantLink:
     def command_array(self, effort) -> None:
         self.array_pub.publish(Float64MultiArray(data=[float(v) for v in effort]))
 
+    def send(self, effort, k: int = 0) -> None:
+        """A command through the interface the plant listens to."""
+        if self.interface == "stamped":
+            self.command(effort, k)
+        else:
+            self.command_array(effort)
 
-def start_plant(ros: Harness, *args: str) -> tuple[NodeProcess, PlantLink]:
-    process = ros.start("plant_sim", "-p", "mode:=realtime", "-p", "duration:=30.0", *args)
-    link = PlantLink(ros)
+
+def start_plant(ros: Harness, *args: str, interface: str = "stamped") -> tuple[NodeProcess, PlantLink]:
+    process = ros.start("plant_sim", "-p", "mode:=realtime", "-p", "duration:=30.0",
+                        "-p", f"command_interface:={interface}", *args)
+    link = PlantLink(ros, interface)
     link.wait_running()
     return process, link
 
 
-def test_plant_zero_effort_on_command_timeout_and_nan_commands_never_applied(ros):
-    process, link = start_plant(ros, "-p", "command_timeout:=0.2")
+@pytest.mark.parametrize("interface", ["stamped", "array"])
+def test_plant_zero_effort_on_command_timeout_and_nan_commands_never_applied(ros, interface):
+    process, link = start_plant(ros, "-p", "command_timeout:=0.2", interface=interface)
     nan, inf = float("nan"), float("inf")
     good = np.array([1.0, -2.0])
-    stamped_key = "effort_command: effort contains NaN or Inf"
-    array_key = "effort_controller/commands: data contains NaN or Inf"
+    key = ("effort_command: effort contains NaN or Inf" if interface == "stamped"
+           else "effort_controller/commands: data contains NaN or Inf")
 
     def rejected(values) -> dict:
         return json.loads(values["rejected"])
 
     def send_bad(k: int) -> None:
         # the plant's realtime inputs are depth 1 (newest wins): space the bad commands out
-        link.command([nan, 5.0], k)
+        link.send([nan, 5.0], k)
         ros.spin_for(0.01)
-        link.command_array([7.0, inf])
+        link.send([7.0, inf], k)
         ros.spin_for(0.01)
-        link.command_array([nan, nan])
+        link.send([nan, nan], k)
         ros.spin_for(0.01)
 
     # A: NaN/Inf commands before any valid one: rejected, counted, never applied (accepted, the plant
@@ -578,7 +588,7 @@ def test_plant_zero_effort_on_command_timeout_and_nan_commands_never_applied(ros
         k += 1
         send_bad(k)
         found = [v for t, s in ros.diagnostics if t > sent and s.name == "/plant_sim"
-                 for v in [values_of(s)] if rejected(v).get(stamped_key) and rejected(v).get(array_key)]
+                 for v in [values_of(s)] if rejected(v).get(key)]
         if found:
             break
         assert time.monotonic() - sent < 10.0, "plant_sim did not report the rejected commands"
@@ -593,7 +603,7 @@ def test_plant_zero_effort_on_command_timeout_and_nan_commands_never_applied(ros
     while not commanded_and_reported():
         assert time.monotonic() < deadline, "plant_sim did not apply the commands"
         k += 1
-        link.command(good, k)
+        link.send(good, k)
         ros.spin_for(0.02)
     during = [values_of(s) for t, s in ros.diagnostics if s.name == "/plant_sim"][-1]
 
@@ -601,10 +611,10 @@ def test_plant_zero_effort_on_command_timeout_and_nan_commands_never_applied(ros
     sent = time.monotonic()
     for _ in range(4):
         k += 1
-        link.command(good, k)
+        link.send(good, k)
         ros.spin_for(0.02)
         send_bad(k)
-    link.command(good, k + 1)
+    link.send(good, k + 1)
     last_command = time.monotonic()
 
     # D: no commands: zero effort once command_timeout has passed, and from then on
@@ -627,8 +637,7 @@ def test_plant_zero_effort_on_command_timeout_and_nan_commands_never_applied(ros
 
     _, values = ros.wait_diagnostics(
         "plant_sim", lambda s, v: (int(v["zero_effort_samples"]) > int(during["zero_effort_samples"])
-                                   and rejected(v).get(stamped_key, 0) > rejected(during).get(stamped_key, 0)
-                                   and rejected(v).get(array_key, 0) > rejected(during).get(array_key, 0)),
+                                   and rejected(v).get(key, 0) > rejected(during).get(key, 0)),
         after=first_zero, timeout=5.0, what="zero_effort_samples counting the timeout, phase C rejections")
     assert int(values["zero_effort_samples"]) > 0
     assert process.popen.poll() is None

@@ -161,11 +161,15 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
         if record:
             graph.start(topics.RECORDER_NODE, path, {"bag_dir": str(bag.resolve()),
                                                      "controller": params["controller"]})
-        graph.start(controller_node, path, {"mode": mode, "use_sim_time": True})
-        graph.start(topics.TRAJECTORY_NODE, path, {"use_sim_time": True})
+        # lockstep: every node on the plant's simulated time; realtime: the plant runs on wall time,
+        # so sim time would only add a /clock callback per period to every node
+        sim_time = mode == "lockstep"
+        graph.start(controller_node, path, {"mode": mode, "use_sim_time": sim_time})
+        graph.start(topics.TRAJECTORY_NODE, path, {"use_sim_time": sim_time})
         graph.start(topics.PLANT_NODE, path, {"mode": mode, "wait_for_recorder": record,
                                               "start_timeout": start_timeout, "progress": True})
         plant = graph.processes[topics.PLANT_NODE]
+        last_progress = None
         while plant.poll() is None:
             failure = graph.failed()
             if failure:
@@ -173,8 +177,9 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
                 raise RunError(f"node {node} exited with status {code}: {graph.error_text(node)}")
             if progress is not None:
                 state = graph.progress()
-                if state:
+                if state and state != last_progress:
                     progress(*state)
+                    last_progress = state
             time.sleep(0.2)
         if plant.returncode != 0:
             raise RunError(f"node {topics.PLANT_NODE} exited with status {plant.returncode}: "

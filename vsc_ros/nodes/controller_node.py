@@ -84,7 +84,8 @@ class ControllerNode(Node):
         self.received = {"joint_states": 0, "reference": 0}
         self.started_wall = time.monotonic()
         self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
-        self.watchdog = self.create_timer(self.period, self.check_stale, clock=steady_clock())
+        # 200 Hz at most: a 1 kHz watchdog would cost as much CPU as the control loop itself
+        self.watchdog = self.create_timer(max(self.period, 0.005), self.check_stale, clock=steady_clock())
 
     # --- inputs ---------------------------------------------------------------------------------
     def _reorder(self, names, what: str) -> np.ndarray | None:

@@ -44,6 +44,9 @@ class PlantSim(Node):
             description="lockstep: re-send the state after this long (s) without an answer", read_only=True))
         self.declare_parameter("start_timeout", 20.0, ParameterDescriptor(
             description="s to wait for the controller and trajectory nodes at start", read_only=True))
+        self.declare_parameter("command_interface", "stamped", ParameterDescriptor(
+            description="stamped: effort_command (JointState); array: effort_controller/commands "
+                        "(Float64MultiArray, ros2_control style, realtime only)", read_only=True))
         self.declare_parameter("wait_for_recorder", False, ParameterDescriptor(
             description="start only after mcap_recorder/ready, so the first sample is recorded",
             read_only=True))
@@ -72,9 +75,17 @@ class PlantSim(Node):
         self.applied_publisher = self.create_publisher(JointState, topics.APPLIED_EFFORT, qos)
         self.info_publisher = self.create_publisher(String, topics.RUN_INFO, topics.latched_qos())
         inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos()
-        self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_stamped_command, inputs)
-        self.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL,
-                                 self.on_array_command, inputs)
+        # one command input only: every subscription costs a Python callback per period
+        self.command_interface = self.get_parameter("command_interface").value
+        if self.command_interface == "stamped":
+            self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_stamped_command, inputs)
+        elif self.command_interface == "array" and self.mode == "realtime":
+            self.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL,
+                                     self.on_array_command, inputs)
+        else:
+            raise SystemExit(f"{self.get_name()}: command_interface must be 'stamped', or 'array' in realtime "
+                             f"mode (lockstep pairs commands with states by stamp), got "
+                             f"{self.command_interface!r} in {self.mode}")
         self.add_on_set_parameters_callback(self.on_parameters)
         self.recorder_ready = not self.get_parameter("wait_for_recorder").value
         if not self.recorder_ready:
@@ -83,7 +94,7 @@ class PlantSim(Node):
 
         self.rejects = RejectCounter(self)
         self.published = {"joint_states": 0, "applied_effort": 0, "clock": 0}
-        self.received = {"effort_command": 0, "effort_controller/commands": 0}
+        self.received = {"effort_command": 0, "effort_controller/commands": 0}  # only one is subscribed
         self.pending: dict[int, np.ndarray] = {}   # stamped commands by state stamp (lockstep)
         self.latest_command = np.zeros(self.n)
         self.latest_command_wall = None
@@ -112,10 +123,8 @@ class PlantSim(Node):
         self._accept(stamp_to_ns(msg.header.stamp), effort)
 
     def on_array_command(self, msg: Float64MultiArray) -> None:
-        """ros2_control-style command (no stamp): used in realtime mode only."""
+        """ros2_control-style command (no stamp), ``command_interface: array`` in realtime mode."""
         self.received["effort_controller/commands"] += 1
-        if self.mode == "lockstep":
-            return  # lockstep pairs commands with states by stamp; the stamped topic carries them
         try:
             effort = finite_vector(msg.data, self.n, "data")
         except ValueError as error:
@@ -209,8 +218,10 @@ class PlantSim(Node):
         """Lockstep start: wait until a controller listens to the state and publishes commands."""
         deadline = time.monotonic() + self.get_parameter("start_timeout").value
         while rclpy.ok():
+            command_topic = (topics.EFFORT_COMMAND if self.command_interface == "stamped"
+                             else topics.EFFORT_COMMANDS_ROS2_CONTROL)
             ready = (self.state_publisher.get_subscription_count() >= 1
-                     and self.count_publishers(topics.EFFORT_COMMAND) >= 1
+                     and self.count_publishers(command_topic) >= 1
                      and self.count_publishers(topics.REFERENCE) >= 1 and self.recorder_ready)
             if ready:
                 # the subscribers' side of discovery can trail ours by a little
