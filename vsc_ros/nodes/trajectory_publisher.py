@@ -1,7 +1,11 @@
-"""``trajectory_publisher``: the reference q_d, q_d_dot, q_d_ddot at every /clock tick.
+"""``trajectory_publisher``: the reference q_d, q_d_dot, q_d_ddot, one sample ahead of the plant.
 
-Publishes ``reference`` (trajectory_msgs/JointTrajectory with one point, stamped with the tick's
-time) so that the controller gets exactly one reference per plant sample, in lockstep and realtime.
+Publishes ``reference`` (trajectory_msgs/JointTrajectory with one point, stamped with its sample
+time t_k = k Ts): one message per plant sample over the run. On the /clock tick t_k it publishes
+the sample t_(k+1) (and t_0 on the first tick), so the reference of the next state is already at
+the controller when that state arrives: the trajectory node is off the loop's critical path
+(lockstep then needs two DDS hops per step instead of three). A repeated tick (the plant re-sends a
+state nobody answered) re-publishes its samples.
 """
 from __future__ import annotations
 
@@ -20,7 +24,7 @@ class TrajectoryPublisher(Node):
         super().__init__(topics.TRAJECTORY_NODE)
         self.scenario_parameters = ScenarioParameters(self, ("reference",))
         params = self.scenario_parameters.values()
-        require(params, ("arm", "reference.type"), self.get_name())
+        require(params, ("arm", "reference.type", "control_period", "duration"), self.get_name())
         try:
             self.joint_names = list(scenarios.build_arm(params, nominal=True).joint_names)
             self.reference = scenarios.build_reference(params, len(self.joint_names))
@@ -31,6 +35,7 @@ class TrajectoryPublisher(Node):
         self.create_subscription(Clock, topics.CLOCK, self.on_clock, 10)
         self.add_on_set_parameters_callback(self.on_parameters)
         self.published = 0
+        self.last_sample = -1    # index of the last reference sample published
         self.exit_code = 0
 
     def on_parameters(self, changes) -> SetParametersResult:
@@ -44,12 +49,24 @@ class TrajectoryPublisher(Node):
         return SetParametersResult(successful=True)
 
     def on_clock(self, msg: Clock) -> None:
-        t = stamp_to_ns(msg.clock) * 1e-9
-        position, velocity, acceleration = self.reference(t)
+        period_ns = int(round(self.params["control_period"] * 1e9))
+        samples = int(round(self.params["duration"] / self.params["control_period"]))
+        tick = int(round(stamp_to_ns(msg.clock) / period_ns))
+        if tick < self.last_sample:   # a re-sent tick: its state may have gone unanswered
+            wanted = [tick, tick + 1]
+        else:                         # the usual tick (tick == last_sample), or the first one
+            wanted = [k for k in (tick, tick + 1) if k > self.last_sample]
+        for k in wanted:
+            if k < samples:
+                self.publish_sample(k, k * period_ns)
+                self.last_sample = max(self.last_sample, k)
+
+    def publish_sample(self, k: int, stamp_ns: int) -> None:
+        position, velocity, acceleration = self.reference(stamp_ns * 1e-9)
         trajectory = JointTrajectory(joint_names=self.joint_names, points=[JointTrajectoryPoint(
             positions=position.tolist(), velocities=velocity.tolist(), accelerations=acceleration.tolist(),
             effort=[0.0] * len(self.joint_names))])
-        trajectory.header.stamp = msg.clock
+        trajectory.header.stamp.sec, trajectory.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
         self.publisher.publish(trajectory)
         self.published += 1
 
