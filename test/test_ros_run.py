@@ -121,14 +121,15 @@ def _wait_for(predicate, timeout=30.0):
     return False
 
 
-def test_sigint_stops_every_node_and_closes_the_bag(tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_interrupt_stops_every_node_and_closes_the_bag(tmp_path, signum):
     bag = tmp_path / "interrupted"
     process = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--duration", "60", "--out", str(bag),
                                       "--domain-id", str(next(_domain)), "--no-figures"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert _wait_for(lambda: (bag / "metadata.yaml").exists() and any(bag.glob("*.mcap"))
                      and any(bag.glob("*.mcap")).__bool__() and open_bag(bag).message_count > 500, 60)
-    process.send_signal(signal.SIGINT)
+    process.send_signal(signum)
     _, stderr = process.communicate(timeout=30)
     assert process.returncode == 130, stderr
     assert "Traceback" not in stderr
@@ -157,3 +158,30 @@ def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
     assert "not closed" in analysis.stderr.lower() or "not closed" in analysis.stdout.lower()
     report = json.loads(analysis.stdout)
     assert report["closed"] is False and report["joints"]
+
+
+def test_sigterm_of_the_recorder_closes_the_bag(tmp_path):
+    bag = tmp_path / "terminated"
+    process = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--duration", "3", "--out", str(bag),
+                                      "--domain-id", str(next(_domain)), "--no-figures", "--json"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert _wait_for(lambda: any(bag.glob("*.mcap")) and open_bag(bag).message_count > 2000, 60)
+    pids = subprocess.run(["pgrep", "-f", f"mcap_recorder.*bag_dir:={bag}"], capture_output=True,
+                          text=True).stdout.split()
+    for pid in pids:
+        os.kill(int(pid), signal.SIGTERM)
+    stdout, stderr = process.communicate(timeout=120)
+    recorded = open_bag(bag)
+    assert recorded.closed  # SIGTERM: a complete, indexed file and final metadata
+    assert recorded.topics["/joint_states"].count > 0
+    if process.returncode == 0:  # the run went on without its recorder: the count check says so
+        counts = json.loads(stdout)["counts"]
+        assert counts["/joint_states"]["recorded"] < counts["/joint_states"]["published"]
+
+
+def test_a_failing_node_is_named(tmp_path):
+    result = vsc("run", "tvsc_two_link", "--duration", "1", "--no-record", "--domain-id", str(next(_domain)),
+                 "--set", "disturbance_constant=[1e300, 0.0]")
+    assert result.returncode == 2
+    assert "plant_sim" in result.stderr and "diverged" in result.stderr
+    assert "Traceback" not in result.stderr

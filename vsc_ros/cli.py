@@ -256,11 +256,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
+    import signal
+
     parser = build_parser()
     args = parser.parse_args(argv)
     from vsc_ros.scenarios import ScenarioError
 
+    # SIGTERM (a service manager, a CI timeout) stops a run as Ctrl-C does: every node, bag closed
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         return args.func(args) or 0
     except (CliError, ScenarioError) as error:

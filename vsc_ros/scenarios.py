@@ -127,6 +127,8 @@ def apply_overrides(params: dict, assignments) -> dict:
         except yaml.YAMLError:
             raise ScenarioError(f"--set {name}: cannot parse value {text!r}") from None
         spec = PARAMETERS[full]
+        if spec.kind in ("double", "double_array"):
+            value = _numbers_from_text(value)
         if spec.kind == "double_array" and not isinstance(value, list) and full in result:
             value = [value] * len(result[full])
         if spec.kind == "double" and isinstance(value, int) and not isinstance(value, bool):
@@ -136,6 +138,18 @@ def apply_overrides(params: dict, assignments) -> dict:
         except ValueError as error:
             raise ScenarioError(f"--set {name}: {error}") from None
     return result
+
+
+def _numbers_from_text(value):
+    """YAML 1.1 reads ``1e300`` (no dot) as a string; take such strings as the numbers they spell."""
+    if isinstance(value, list):
+        return [_numbers_from_text(v) for v in value]
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
 
 
 # --- building the pieces ------------------------------------------------------------------------

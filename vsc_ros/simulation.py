@@ -102,11 +102,16 @@ class PlantIntegrator:
         dt = self.control_period / self.substeps
         q, q_dot = self.q, self.q_dot
         t0 = self.time
-        for i in range(self.substeps):
-            tau = applied_effort
-            if self.disturbance is not None and self.disturbance.active:
-                tau = applied_effort + self.disturbance(t0 + i * dt)
-            q, q_dot = rk4_step(self.plant, q, q_dot, tau, dt)
+        # a diverging state is detected below and reported once, not as a stream of numpy warnings
+        with np.errstate(all="ignore"):
+            try:
+                for i in range(self.substeps):
+                    tau = applied_effort
+                    if self.disturbance is not None and self.disturbance.active:
+                        tau = applied_effort + self.disturbance(t0 + i * dt)
+                    q, q_dot = rk4_step(self.plant, q, q_dot, tau, dt)
+            except (ValueError, OverflowError):  # math.cos(inf) and the like
+                q = q_dot = np.full(len(self.q), np.nan)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(q_dot))):
             raise FloatingPointError(f"plant state diverged at t = {t0:.4f} s (q = {q}, q_dot = {q_dot})")
         self.q, self.q_dot = q, q_dot

@@ -1,0 +1,94 @@
+"""The vsc-ros command line: outputs in their documented schemas, and one-line errors."""
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+VSC = [sys.executable, "-m", "vsc_ros"]
+
+
+def vsc(*args, timeout=120):
+    return subprocess.run(VSC + list(args), capture_output=True, text=True, timeout=timeout)
+
+
+def test_table_text_shows_paper_layout():
+    result = vsc("table", "--arm", "two_link")
+    assert result.returncode == 0, result.stderr
+    assert "Table 1" in result.stdout and "Table 2" in result.stdout
+    assert "-21.76" in result.stdout and "0.69" in result.stdout   # (q1, q2) = (-180, -180) deg
+
+
+def test_table_json_schema_and_options():
+    result = vsc("table", "--arm", "two_link", "--c", "4", "3", "--velocity", "1.5708", "1.5708",
+                 "--step-deg", "20", "--format", "json")
+    data = json.loads(result.stdout)
+    assert len(data["grid_deg"]) == 2 and len(data["grid_deg"][0]) == 19
+    assert len(data["tau"]) == 19 and len(data["tau"][0]) == 19 and len(data["tau"][0][0]) == 2
+    assert len(data["mu"][0][0]) == 2 and len(data["mu"][0][0][0]) == 2
+    puma = json.loads(vsc("table", "--arm", "puma560", "--format", "json").stdout)
+    assert puma["axes"] == ["puma_joint2", "puma_joint3"] and len(puma["tau"][0][0]) == 3
+
+
+def test_table_csv_and_npz_round_trip(tmp_path):
+    out = tmp_path / "tables.csv"
+    assert vsc("table", "--format", "csv", "--out", str(out)).returncode == 0
+    rows = list(csv.reader(out.open()))
+    assert rows[0][:4] == ["joint1_deg", "joint2_deg", "tau.joint1", "tau.joint2"] and len(rows) == 1 + 37 * 37
+    npz = tmp_path / "tables.npz"
+    assert vsc("table", "--out", str(npz)).returncode == 0
+    shown = vsc("table", "--load", str(npz))
+    assert shown.returncode == 0 and "-21.76" in shown.stdout
+    sim = vsc("simulate", "tvsc_two_link", "--duration", "0.2", "--json", "--set", f"table.file={npz}")
+    assert sim.returncode == 0, sim.stderr
+
+
+def test_simulate_json_schema_and_csv(tmp_path):
+    out = tmp_path / "run.csv"
+    result = vsc("simulate", "tvsc_two_link", "--duration", "0.5", "--json", "--csv", str(out))
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["scenario"] == "tvsc_two_link"
+    keys = {"name", "reaching_time_s", "settling_time_s", "final_abs_error_rad", "rms_error_rad",
+            "peak_abs_effort", "effort_total_variation"}
+    assert [set(j) for j in report["joints"]] == [keys, keys]
+    rows = list(csv.reader(out.open()))
+    assert rows[0] == ["t", "q.joint1", "q.joint2", "q_ref.joint1", "q_ref.joint2", "effort.joint1",
+                       "effort.joint2", "sigma.joint1", "sigma.joint2"]
+    assert len(rows) == 1 + 500 and float(rows[1][0]) == 0.0
+
+
+def test_simulate_readable_summary_and_overrides():
+    result = vsc("simulate", "ivsc_puma560", "--duration", "0.3", "--set", "switching_function=sign",
+                 "--set", "ivsc.position_gain=-400")
+    assert result.returncode == 0, result.stderr
+    assert "simulated s per wall s" in result.stdout and "puma_joint3" in result.stdout
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["simulate", "no_such_scenario"], "unknown scenario"),
+    (["simulate", "tvsc_two_link", "--set", "no_such_parameter=1"], "unknown parameter"),
+    (["simulate", "tvsc_two_link", "--set", "beta=-1"], "beta"),
+    (["simulate", "tvsc_two_link", "--set", "beta=[1, 2, 3]"], "beta"),
+    (["simulate", "tvsc_two_link", "--set", "interpolation=cubic"], "interpolation"),
+    (["simulate", "tvsc_two_link", "--set", "c=.nan"], "finite"),
+    (["simulate", "tvsc_two_link", "--set", "beta"], "NAME=VALUE"),
+    (["simulate", "tvsc_two_link", "--set", "table.file=/no/such/file.npz"], "does not exist"),
+    (["table", "--load", "/no/such/file.npz"], "does not exist"),
+    (["simulate", "tvsc_two_link", "--duration", "0.5", "--set", "disturbance_constant=[1e300, 0.0]"],
+     "diverged"),
+])
+def test_errors_are_one_clear_line(args, needle):
+    result = vsc(*args)
+    assert result.returncode == 2, result.stdout
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], result.stderr
+
+
+def test_unreadable_table_file(tmp_path):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"this is not numpy")
+    result = vsc("table", "--load", str(bad))
+    assert result.returncode == 2 and "not a vsc_ros table" in result.stderr and "Traceback" not in result.stderr
