@@ -92,3 +92,20 @@ def test_unreadable_table_file(tmp_path):
     bad.write_bytes(b"this is not numpy")
     result = vsc("table", "--load", str(bad))
     assert result.returncode == 2 and "not a vsc_ros table" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_sweep_runs_the_grid():
+    result = vsc("sweep", "ivsc_puma560_loaded", "--duration", "0.5", "--vary", "position_gain=-500",
+                 "--vary", "position_gain=-5000", "--vary", "velocity_gain=-10", "--vary", "velocity_gain=-100",
+                 "--json")
+    assert result.returncode == 0, result.stderr
+    runs = json.loads(result.stdout)["runs"]
+    assert [r["set"] for r in runs] == [{"position_gain": a, "velocity_gain": b}
+                                        for a in ("-500", "-5000") for b in ("-10", "-100")]
+    deviation = [r["joints"][2]["max_ideal_deviation_rad"] for r in runs]
+    assert deviation[-1] < deviation[0]   # larger switching gains keep joint 3 closer to the ideal
+    tvsc = json.loads(vsc("sweep", "tvsc_two_link", "--duration", "0.2", "--vary", "beta=30",
+                          "--json").stdout)["runs"]
+    assert "max_ideal_deviation_rad" not in tvsc[0]["joints"][0]
+    bad = vsc("sweep", "tvsc_two_link", "--vary", "beta=-1")
+    assert bad.returncode == 2 and "beta" in bad.stderr and "Traceback" not in bad.stderr

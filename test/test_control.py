@@ -205,3 +205,15 @@ def test_effort_limits_clip_applied_effort():
 def test_linear_interpolation_and_measured_velocity_options():
     _, metrics = _run("tvsc_two_link", "interpolation=linear", "sliding_mode.velocity_source=measured")
     assert all(row["final_abs_error_rad"] <= 0.01 for row in metrics.values())
+
+
+def test_ideal_step_response_matches_second_order_formula():
+    from vsc_ros.control.ivsc import ideal_step_response
+
+    t = np.linspace(0, 1, 501)
+    response = ideal_step_response(t, [40.0, 40.0], [15.625, 10.0], [0.0, 0.5], [1.0, -0.5])
+    np.testing.assert_allclose(response[:, 0], _ideal_step(t), atol=1e-12)
+    # a double root (c = 4 k): critically damped, monotone to the final value
+    critical = ideal_step_response(t, [40.0], [10.0], [0.0], [1.0])[:, 0]
+    assert np.all(np.diff(critical) >= -1e-12) and critical[-1] == pytest.approx(1.0, abs=1e-6)
+    assert response[0, 1] == pytest.approx(0.5) and response[-1, 1] == pytest.approx(-0.5, abs=1e-6)

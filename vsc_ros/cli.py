@@ -112,6 +112,18 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+# --- vsc-ros sweep -----------------------------------------------------------------------------
+def cmd_sweep(args) -> int:
+    from vsc_ros.analysis.sweep import format_sweep, parse_variations, sweep
+
+    try:
+        rows = sweep(args.scenario, parse_variations(args.vary), args.set, args.duration)
+    except FloatingPointError as error:
+        raise CliError(str(error)) from None
+    print(json.dumps({"scenario": args.scenario, "runs": rows}) if args.json else format_sweep(args.scenario, rows))
+    return 0
+
+
 # --- vsc-ros bench ------------------------------------------------------------------------------
 def cmd_bench(args) -> int:
     if args.what == "ros":
@@ -228,6 +240,15 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--csv", help="write one row per control sample to FILE")
     simulate.add_argument("--json", action="store_true", help="print metrics as JSON")
     simulate.set_defaults(func=cmd_simulate)
+
+    sweep = sub.add_parser("sweep", help="ROS-free simulations over a grid of parameter values")
+    sweep.add_argument("scenario")
+    sweep.add_argument("--vary", action="append", default=[], metavar="NAME=VALUE", required=True,
+                       help="one value of a swept parameter; repeat NAME for more values (grid = product)")
+    sweep.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="fixed override")
+    sweep.add_argument("--duration", type=float)
+    sweep.add_argument("--json", action="store_true")
+    sweep.set_defaults(func=cmd_sweep)
 
     bench = sub.add_parser("bench", help="benchmarks, with baselines measured in the same run")
     bench.add_argument("what", choices=("controllers", "ros"),

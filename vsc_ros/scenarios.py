@@ -15,7 +15,7 @@ import numpy as np
 import yaml
 
 from vsc_ros.control.baselines import ComputedTorque, ModelSMC
-from vsc_ros.control.ivsc import IVSC, gains_from_poles
+from vsc_ros.control.ivsc import IVSC, gains_from_poles, ideal_step_response
 from vsc_ros.control.tables import TorqueTables
 from vsc_ros.control.tvsc import TVSC
 from vsc_ros.models import make_arm
@@ -217,6 +217,23 @@ def ivsc_gains(params: dict, n: int):
     real = np.resize(np.asarray(_get(params, "ivsc.pole_real")), n)
     imag = np.resize(np.asarray(_get(params, "ivsc.pole_imag")), n)
     return gains_from_poles([(r + 1j * i, r - 1j * i) for r, i in zip(real, imag)])
+
+
+def ideal_response(params: dict, t, n: int):
+    """The IVSC sliding-mode response (14) to the scenario's step, (N, n) rad, or ``None``.
+
+    Defined for a step reference and IVSC gains (from poles or direct); the yardstick of paper 003
+    Figs. 2-3 ("the response can almost be maintained").
+    """
+    if params.get("reference.type") != "step" or "ivsc.gains_from" not in params:
+        return None
+    try:
+        c, k = ivsc_gains(params, n)
+        return ideal_step_response(t, c, k, np.radians(_get(params, "reference.initial_deg")),
+                                   np.radians(_get(params, "reference.final_deg")),
+                                   _get(params, "reference.step_time"))
+    except (ScenarioError, ValueError):
+        return None
 
 
 def build_controller(params: dict, model, tables: TorqueTables | None = None):

@@ -55,35 +55,9 @@ def _joint_label(run, j: int) -> str:
 
 def ideal_step_response(run) -> np.ndarray | None:
     """theta/theta_d = c k / (s^2 + c s + c k) driven by the scenario's step, (N, n) rad; else ``None``."""
-    p = run.params
-    if p.get("reference.type") != "step" or "reference.final_deg" not in p:
-        return None
-    n = run.n_joints
-    try:
-        if p.get("ivsc.gains_from") == "direct":
-            c = np.resize(np.asarray(p["ivsc.c"], dtype=float), n)
-            k = np.resize(np.asarray(p["ivsc.k"], dtype=float), n)
-        else:
-            from vsc_ros.control.ivsc import gains_from_poles
+    from vsc_ros.scenarios import ideal_response
 
-            real = np.resize(np.asarray(p["ivsc.pole_real"], dtype=float), n)
-            imag = np.resize(np.asarray(p["ivsc.pole_imag"], dtype=float), n)
-            c, k = gains_from_poles([(r + 1j * i, r - 1j * i) for r, i in zip(real, imag)])
-        final = np.radians(np.resize(np.asarray(p["reference.final_deg"], dtype=float), n))
-        initial = np.radians(np.resize(np.asarray(p.get("reference.initial_deg", [0.0]), dtype=float), n))
-        step_time = float(p.get("reference.step_time", 0.0))
-    except (KeyError, ValueError, TypeError):
-        return None
-    tau = np.maximum(run.t - step_time, 0.0)
-    out = np.empty((len(run.t), n))
-    for j in range(n):
-        p1, p2 = np.roots([1.0, c[j], c[j] * k[j]]).astype(complex)
-        if abs(p1 - p2) < 1e-9 * max(1.0, abs(p1)):
-            y = 1.0 - (1.0 - p1.real * tau) * np.exp(p1.real * tau)
-        else:
-            y = (1.0 + (p2 * np.exp(p1 * tau) - p1 * np.exp(p2 * tau)) / (p1 - p2)).real
-        out[:, j] = initial[j] + (final[j] - initial[j]) * y
-    return out
+    return ideal_response(run.params, run.t, run.n_joints)
 
 
 # ------------------------------------------------------------------------------ single plots

@@ -40,6 +40,27 @@ def gains_from_poles(poles) -> tuple[np.ndarray, np.ndarray]:
     return c, ck / c                                         # (29b)
 
 
+def ideal_step_response(t, c, k, initial, final, step_time: float = 0.0) -> np.ndarray:
+    """theta(t) in sliding mode, theta/theta_d = c k / (s^2 + c s + c k) (14), for a step at ``step_time``.
+
+    ``t`` is (N,), the gains and step ends per joint; returns (N, n) rad. With the roots p1, p2 of
+    s^2 + c s + c k: y = 1 + (p2 e^(p1 t) - p1 e^(p2 t)) / (p1 - p2), or 1 - (1 - p t) e^(p t) for a double root.
+    """
+    t = np.asarray(t, dtype=float)
+    c, k = np.asarray(c, dtype=float), np.asarray(k, dtype=float)
+    initial, final = np.asarray(initial, dtype=float), np.asarray(final, dtype=float)
+    elapsed = np.maximum(t - step_time, 0.0)
+    response = np.empty((len(t), len(c)))
+    for j in range(len(c)):
+        p1, p2 = np.roots([1.0, c[j], c[j] * k[j]]).astype(complex)
+        if abs(p1 - p2) < 1e-9 * max(1.0, abs(p1)):
+            y = 1.0 - (1.0 - p1.real * elapsed) * np.exp(p1.real * elapsed)
+        else:
+            y = (1.0 + (p2 * np.exp(p1 * elapsed) - p1 * np.exp(p2 * elapsed)) / (p1 - p2)).real
+        response[:, j] = initial[j] + (final[j] - initial[j]) * y
+    return response
+
+
 class IVSC:
     """Integral sliding-mode controller of paper 003 around a nominal :class:`ArmModel`."""
 
