@@ -668,6 +668,27 @@ def test_plant_effort_limit(ros):
     assert process.popen.poll() is None
 
 
+def test_plant_effort_limit_changes_at_run_time_and_foreign_parameters_are_refused(ros):
+    process, link = start_plant(ros, "-p", "plant.effort_limit:=[5.0,5.0]")
+    client = AsyncParameterClient(ros.node, "plant_sim")
+    assert client.wait_for_services(timeout_sec=10.0)
+    result = _set(ros, client, "plant.effort_limit", Parameter.Type.DOUBLE_ARRAY, [2.0, 3.0])
+    assert result.successful, result.reason
+    since = len(link.applied)
+    deadline = time.monotonic() + 10.0
+    k = 0
+    while not any(np.array_equal(np.array(m.effort), [2.0, -3.0]) for _, m in link.applied[since:]):
+        assert time.monotonic() < deadline, "the new effort limit was not applied"
+        k += 1
+        link.command([100.0, -100.0], k)
+        ros.spin_for(0.02)
+    refused = _set(ros, client, "sliding_mode.beta", Parameter.Type.DOUBLE_ARRAY, [60.0, 60.0])
+    assert not refused.successful and "controller" in refused.reason
+    negative = _set(ros, client, "plant.effort_limit", Parameter.Type.DOUBLE_ARRAY, [-1.0, 3.0])
+    assert not negative.successful and "effort_limit" in negative.reason
+    assert process.popen.poll() is None
+
+
 # --- 6. lockstep start without a trajectory_publisher -----------------------------------------------
 def test_lockstep_start_timeout_names_the_missing_node(ros):
     controller = ros.start("tvsc_controller")

@@ -72,7 +72,7 @@ class PlantSim(Node):
         qos = topics.sample_qos()
         self.clock_publisher = self.create_publisher(Clock, topics.CLOCK, qos)
         self.state_publisher = self.create_publisher(JointState, topics.JOINT_STATES, qos)
-        self.applied_publisher = self.create_publisher(JointState, topics.APPLIED_EFFORT, qos)
+        self.applied_publisher = self.create_publisher(JointState, "~/applied_effort", qos)
         self.info_publisher = self.create_publisher(String, topics.RUN_INFO, topics.latched_qos())
         inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos()
         # one command input only: every subscription costs a Python callback per period
@@ -155,16 +155,25 @@ class PlantSim(Node):
 
     # --- parameters ------------------------------------------------------------------------------
     def on_parameters(self, changes) -> SetParametersResult:
+        """Effort limits and the disturbance change at the next period; the controller's and the
+        reference's parameters are declared here only to document the run (``run_info``)."""
+        plant_changes = [c for c in changes if c.name.startswith("plant.") or c.name == "duration"]
+        others = [c.name for c in changes if c.name in self.params and c not in plant_changes]
+        if others:
+            return SetParametersResult(successful=False, reason=(
+                f"{', '.join(others)}: plant_sim only records these in run_info; set them on the node "
+                "that uses them (controller or trajectory_publisher)"))
         try:
-            merged = ScenarioParameters.merged(self.params, changes)
-            if "plant.effort_limit" in merged:
-                limits = finite_vector(merged["plant.effort_limit"], self.n, "plant.effort_limit")
+            merged = ScenarioParameters.merged(self.params, plant_changes)
+            options = scenarios.plant_options(merged, self.n)
         except ValueError as error:
             return SetParametersResult(successful=False, reason=str(error))
-        for change in changes:
-            if change.name == "plant.effort_limit":
-                self.integrator.effort_limits = np.where(limits > 0, limits, np.inf)
+        self.integrator.effort_limits = np.where(options["effort_limits"] > 0, options["effort_limits"], np.inf)
+        self.integrator.disturbance = options["disturbance"]
+        if any(c.name == "duration" for c in plant_changes):
+            self.steps = int(round(merged["duration"] / merged["control_period"]))
         self.params = merged
+        self.info_publisher.publish(String(data=json.dumps(merged)))
         return SetParametersResult(successful=True)
 
     # --- stepping --------------------------------------------------------------------------------
