@@ -208,5 +208,6 @@ def count_check(reports: dict) -> dict:
             published["/" + topics.EFFORT_COMMAND] = sent.get("effort_command")
             published["/" + topics.EFFORT_COMMANDS_ROS2_CONTROL] = sent.get("effort_controller/commands")
             published["/" + topics.signals_topic(node)] = sent.get("signals")
-    return {topic: {"published": count, "recorded": recorded.get(topic, 0)}
+    lost = reports.get(topics.RECORDER_NODE, {}).get("lost", {})
+    return {topic: {"published": count, "recorded": recorded.get(topic, 0), "lost": lost.get(topic, 0)}
             for topic, count in published.items() if count is not None}

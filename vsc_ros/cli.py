@@ -209,9 +209,12 @@ def cmd_run(args) -> int:
     else:
         print(title)
     if outcome.bag is not None:
-        lost = {t: c for t, c in report["counts"].items() if c["recorded"] != c["published"]}
-        print(f"bag: {outcome.bag}" + (f"  (recorded != published on {lost})" if lost else
-                                       "  (every published message recorded)"))
+        missing = {t: c["published"] - c["recorded"] for t, c in report["counts"].items()
+                   if c["recorded"] != c["published"]}
+        print(f"bag: {outcome.bag}" + (
+            f"  (NOT every message recorded: published - recorded = {missing}; the middleware reported "
+            f"{ {t: c['lost'] for t, c in report['counts'].items() if c['lost']} } lost)" if missing
+            else "  (every published message recorded)"))
     if figures:
         print(f"figures: {outcome.bag / 'figures'} ({len(figures)} PNG)")
     return 0

@@ -14,6 +14,7 @@ import time
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -67,6 +68,7 @@ class McapRecorder(Node):
         except (FileExistsError, OSError) as error:
             raise SystemExit(f"{self.get_name()}: cannot create bag {bag_dir}: {error}") from None
         self.received: dict[str, int] = {}
+        self.lost: dict[str, int] = {}   # messages the middleware reports lost before they reached us
         self.subscriptions_by_topic = {}
         for name, cls in available:
             qos = topics.latched_qos() if name == topics.RUN_INFO else (
@@ -74,8 +76,10 @@ class McapRecorder(Node):
             resolved = self.resolve_topic_name(name)
             self.writer.add_topic(resolved, _TYPES[cls], qos if not isinstance(qos, int) else None)
             self.received[resolved] = 0
+            self.lost[resolved] = 0
             self.subscriptions_by_topic[resolved] = self.create_subscription(
-                cls, name, self._callback(resolved, cls in _STAMPED), qos, raw=True)
+                cls, name, self._callback(resolved, cls in _STAMPED), qos, raw=True,
+                event_callbacks=SubscriptionEventCallbacks(message_lost=self._lost_callback(resolved)))
         self.ready_publisher = self.create_publisher(String, "~/ready", topics.latched_qos())
         self.ready = False
         self.ready_timer = self.create_timer(0.05, self.check_ready)
@@ -97,6 +101,13 @@ class McapRecorder(Node):
             received[topic] += 1
         return on_message
 
+    def _lost_callback(self, topic: str):
+        def on_lost(status) -> None:
+            self.lost[topic] += status.total_count_change
+            self.get_logger().error(f"{status.total_count_change} messages on {topic} lost before recording "
+                                    f"({self.lost[topic]} so far)")
+        return on_lost
+
     def check_ready(self) -> None:
         required = [t for t in self.subscriptions_by_topic
                     if not t.endswith(topics.DIAGNOSTICS) and not t.endswith(topics.EFFORT_COMMANDS_ROS2_CONTROL)]
@@ -106,15 +117,18 @@ class McapRecorder(Node):
             self.ready_timer.cancel()
 
     def collect_diagnostics(self):
-        return 0, "recording", {"messages": self.writer.message_count, "ready": self.ready}
+        lost = {t: n for t, n in self.lost.items() if n}
+        level = 1 if lost else 0  # WARN when the middleware reported lost messages
+        return level, ("recording" if not lost else f"lost messages: {lost}"), {
+            "messages": self.writer.message_count, "ready": self.ready, "lost": lost}
 
     def spin(self) -> None:
         rclpy.spin(self)
 
     def on_shutdown(self) -> None:
         self.writer.close()
-        report_counts(self.get_name(), {}, dict(self.received), {"bag": str(self.writer.bag_dir)
-                                                                   if hasattr(self.writer, "bag_dir") else ""})
+        report_counts(self.get_name(), {}, dict(self.received),
+                      {"bag": str(self.writer.bag_dir), "lost": {t: n for t, n in self.lost.items() if n}})
 
 
 def main(args=None) -> int:
