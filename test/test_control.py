@@ -217,3 +217,27 @@ def test_ideal_step_response_matches_second_order_formula():
     critical = ideal_step_response(t, [40.0], [10.0], [0.0], [1.0])[:, 0]
     assert np.all(np.diff(critical) >= -1e-12) and critical[-1] == pytest.approx(1.0, abs=1e-6)
     assert response[0, 1] == pytest.approx(0.5) and response[-1, 1] == pytest.approx(-0.5, abs=1e-6)
+
+
+def test_own_arm_from_urdf_matches_the_paper_arm(tvsc_run, tmp_path):
+    """arm: urdf drives any URDF; the shipped two-link URDF is the paper's arm up to its rounding."""
+    _, paper = tvsc_run
+    _, urdf = _run("tvsc_two_link_urdf")
+    for name, row in paper.items():
+        assert urdf[name]["settling_time_s"] == pytest.approx(row["settling_time_s"], abs=0.02)
+        assert urdf[name]["final_abs_error_rad"] <= 0.01
+    # a copy of the URDF given by path, tables over one joint only
+    import shutil
+
+    from vsc_ros.models import urdf_path
+
+    own = tmp_path / "my_arm.urdf"
+    shutil.copy(urdf_path("two_link"), own)
+    params = scenarios.apply_overrides(scenarios.load("tvsc_two_link_urdf"),
+                                       [f"urdf_file={own}", "table.joints=[joint2]"])
+    built = scenarios.build(params)
+    assert built.controller.tables.axes == (1,) and built.controller.tables.tau.shape == (37, 2)
+    with pytest.raises(scenarios.ScenarioError, match="not all joints"):
+        scenarios.build(scenarios.apply_overrides(params, ["table.joints=[elbow]"]))
+    with pytest.raises(scenarios.ScenarioError, match="not found"):
+        scenarios.build(scenarios.apply_overrides(params, [f"urdf_file={tmp_path / 'missing.urdf'}"]))

@@ -72,7 +72,8 @@ def assert_bag_complete(bag, report, samples):
         assert decoded[topic] == count["published"], topic
 
 
-@pytest.mark.parametrize("scenario,duration", [("tvsc_two_link", 1.0), ("ivsc_puma560", 0.5)])
+@pytest.mark.parametrize("scenario,duration", [("tvsc_two_link", 1.0), ("ivsc_puma560", 0.5),
+                                               ("tvsc_two_link_urdf", 0.3)])
 def test_lockstep_equals_simulate_and_records_everything(tmp_path, scenario, duration):
     ros = run_json(scenario, tmp_path / "bag", duration=duration)
     sim = simulate_json(scenario, duration=duration)

@@ -145,6 +145,8 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
     params = scenarios.apply_overrides(scenarios.load(scenario), list(overrides))
     if duration is not None:
         params = scenarios.apply_overrides(params, [f"duration={float(duration)}"])
+    if params.get("urdf_file") and os.path.isfile(params["urdf_file"]):
+        params["urdf_file"] = os.path.abspath(params["urdf_file"])  # the nodes may run elsewhere
     scenarios.build(params)  # every parameter error surfaces here, before any process starts
     controller_node = topics.CONTROLLER_NODES[params["controller"]]
     log_dir = Path(tempfile.mkdtemp(prefix=f"vsc_ros-{params['scenario']}-"))

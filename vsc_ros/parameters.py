@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-KINDS = ("double", "double_array", "integer", "string", "bool")
+KINDS = ("double", "double_array", "integer", "string", "string_array", "bool")
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,11 @@ class ParameterSpec:
             if self.choices and value not in self.choices:
                 raise ValueError(f"{self.name} must be one of {list(self.choices)}, got {value!r}")
             return value
+        if kind == "string_array":
+            items = value if isinstance(value, (list, tuple)) else [value]
+            if not all(isinstance(v, str) for v in items):
+                raise ValueError(f"{self.name} must be a list of strings, got {value!r}")
+            return [v for v in items if v]  # [''] is how an empty list is written in a ROS parameter file
         if kind == "integer":
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ValueError(f"{self.name} must be an integer, got {value!r}")
@@ -79,7 +84,10 @@ VELOCITY_CHOICES = ("difference", "measured")
 
 PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in [
     _p("scenario", "string", "scenario name", read_only=True),
-    _p("arm", "string", "arm model", choices=("two_link", "two_link_urdf", "puma560"), read_only=True),
+    _p("arm", "string", "arm model (urdf: your own arm from urdf_file)",
+       choices=("two_link", "two_link_urdf", "puma560", "urdf"), read_only=True),
+    _p("urdf_file", "string", "arm: urdf: the URDF (a path, or the name of a file shipped in urdf/)",
+       read_only=True),
     _p("controller", "string", "control law",
        choices=("tvsc", "ivsc", "model_smc", "computed_torque"), read_only=True),
     _p("duration", "double", "run length (s)", minimum=0.0, exclusive_minimum=True),
@@ -121,6 +129,8 @@ PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in [
     _p("table.mean_velocity", "double_array", "joint velocity the tables assume (rad/s)"),
     _p("table.interpolation", "string", "table pick-up", choices=("nearest", "linear")),
     _p("table.averaging", "bool", "buffer averaging (22) of consecutive table torques"),
+    _p("table.joints", "string_array", "joints the tables span (default: those M and h + g depend on)",
+       read_only=True),
     _p("table.file", "string", "load tables from this .npz (vsc-ros table --out) instead of building them",
        read_only=True),
     # IVSC

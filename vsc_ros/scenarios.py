@@ -167,6 +167,8 @@ def build_arm(params: dict, nominal: bool):
         options["coriolis_sign"] = params["plant.coriolis_sign"]
     if name == "puma560" and not nominal and params.get("plant.load", "none") != "none":
         options["load"] = params["plant.load"]
+    if name == "urdf":
+        options["path"] = params.get("urdf_file", "")
     try:
         return make_arm(name, **options)
     except (ValueError, FileNotFoundError) as error:
@@ -202,11 +204,19 @@ def build_tables(params: dict, model) -> TorqueTables:
             raise ScenarioError(f"table file {params['table.file']} is for joints {list(tables.joint_names)},"
                                 f" not {list(model.joint_names)}")
         return tables
+    axes = None
+    if params.get("table.joints"):
+        try:
+            axes = [model.joint_names.index(j) for j in params["table.joints"]]
+        except ValueError:
+            raise ScenarioError(f"table.joints {params['table.joints']} are not all joints of the arm "
+                                f"{list(model.joint_names)}") from None
     try:
         return TorqueTables.build(model, c=_get(params, "sliding_mode.c"),
                                   mean_velocity=_get(params, "table.mean_velocity"),
                                   step_deg=_get(params, "table.step_deg"),
-                                  range_deg=(_get(params, "table.min_deg"), _get(params, "table.max_deg")))
+                                  range_deg=(_get(params, "table.min_deg"), _get(params, "table.max_deg")),
+                                  axes=axes)
     except ValueError as error:
         raise ScenarioError(f"table: {error}") from None
 

@@ -77,6 +77,10 @@ class TorqueTables:
         if any(not 0 <= a < n for a in axes) or len(set(axes)) != len(axes):
             raise ValueError(f"table axes {axes} must be distinct joint indices below {n}")
         axis_grid = np.radians(lo + step_deg * np.arange(int(round(cells)) + 1))
+        if len(axis_grid) ** len(axes) > 2_000_000:
+            raise ValueError(f"{len(axis_grid)}^{len(axes)} table cells over joints "
+                             f"{[model.joint_names[a] for a in axes]}: too many; span fewer joints "
+                             "(table.joints: those the dynamics really depend on) or a coarser step")
         grid = [axis_grid] * len(axes)
         shape = tuple(len(g) for g in grid)
         tau = np.empty(shape + (n,))

@@ -18,6 +18,7 @@ PACKAGE_NAME = "vsc_ros"
 _ARMS = {
     "two_link": ("paper 000's closed-form two-link arm (TwoLinkPaperArm)", ("coriolis_sign",)),
     "two_link_urdf": ("the same arm from urdf/two_link.urdf via Pinocchio", ()),
+    "urdf": ("your own arm: any fixed-base URDF with one-dof joints, via Pinocchio", ("path",)),
     "puma560": ("first three PUMA 560 links, paper 003 Table 1, via Pinocchio",
                 ("load", "load_mass_3", "gyration_scale_3", "inertia_reference", "effort_limits")),
 }
@@ -60,6 +61,7 @@ def make_arm(name: str, **options) -> ArmModel:
 
     - ``two_link``: options ``coriolis_sign`` ('paper' or 'flipped', see two_link.py)
     - ``two_link_urdf``: no options
+    - ``urdf``: ``path`` of a URDF (or the name of one in ``urdf/``)
     - ``puma560``: ``load`` ('paper') or ``load_mass_3`` / ``gyration_scale_3``, ``inertia_reference``
       ('com' or 'origin'), ``effort_limits``
 
@@ -78,5 +80,13 @@ def make_arm(name: str, **options) -> ArmModel:
     if name == "two_link_urdf":
         from .pinocchio_arm import PinocchioArm
         return PinocchioArm.from_urdf(urdf_path("two_link"))
+    if name == "urdf":
+        from .pinocchio_arm import PinocchioArm
+        path = options.get("path")
+        if not path:
+            raise ValueError("arm 'urdf' needs a URDF file (parameter urdf_file)")
+        if not os.path.isfile(path) and os.sep not in path:
+            path = urdf_path(path)  # the name of a shipped file
+        return PinocchioArm.from_urdf(path)
     from .puma560 import make_puma560
     return make_puma560(**options)

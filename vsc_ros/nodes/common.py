@@ -23,9 +23,10 @@ from vsc_ros.parameters import PARAMETERS, ParameterSpec
 
 _ROS_TYPES = {"double": ParameterType.PARAMETER_DOUBLE, "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY,
               "integer": ParameterType.PARAMETER_INTEGER, "string": ParameterType.PARAMETER_STRING,
-              "bool": ParameterType.PARAMETER_BOOL}
+              "string_array": ParameterType.PARAMETER_STRING_ARRAY, "bool": ParameterType.PARAMETER_BOOL}
 _RCLPY_TYPES = {"double": Parameter.Type.DOUBLE, "double_array": Parameter.Type.DOUBLE_ARRAY,
-                "integer": Parameter.Type.INTEGER, "string": Parameter.Type.STRING, "bool": Parameter.Type.BOOL}
+                "integer": Parameter.Type.INTEGER, "string": Parameter.Type.STRING,
+                "string_array": Parameter.Type.STRING_ARRAY, "bool": Parameter.Type.BOOL}
 _BIG = 1e300
 
 
@@ -83,7 +84,7 @@ class ScenarioParameters:
                 value = self.node.get_parameter(full).value
             except rclpy.exceptions.ParameterUninitializedException:
                 continue
-            params[full] = list(value) if PARAMETERS[full].kind == "double_array" else value
+            params[full] = list(value) if PARAMETERS[full].kind.endswith("_array") else value
         return params
 
     @staticmethod
@@ -94,7 +95,7 @@ class ScenarioParameters:
             if parameter.name not in PARAMETERS:
                 continue
             value = parameter.value
-            if PARAMETERS[parameter.name].kind == "double_array":
+            if PARAMETERS[parameter.name].kind.endswith("_array"):
                 value = list(value)
             merged[parameter.name] = PARAMETERS[parameter.name].check(value)
         return merged

@@ -1,0 +1,9 @@
+"""Scenario tvsc_two_link_urdf (config/tvsc_two_link_urdf.yaml): plant, reference, controller and recorder.
+
+    ros2 launch vsc_ros tvsc_two_link_urdf.launch.py [mode:=lockstep|realtime] [record:=true|false] [bag_dir:=DIR]
+"""
+from vsc_ros.launch_description import scenario_launch_description
+
+
+def generate_launch_description():
+    return scenario_launch_description("tvsc_two_link_urdf")
