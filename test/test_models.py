@@ -326,11 +326,14 @@ def test_pinocchio_arm_joint_names_and_limits():
 
 # --- registry -----------------------------------------------------------------------------
 def test_make_arm_names_and_errors():
-    assert set(ARM_NAMES) == {"two_link", "two_link_urdf", "puma560"}
+    assert set(ARM_NAMES) == {"two_link", "two_link_urdf", "urdf", "puma560"}
     for name in ARM_NAMES:
-        assert isinstance(make_arm(name), ArmModel)
+        options = {"path": "two_link.urdf"} if name == "urdf" else {}
+        assert isinstance(make_arm(name, **options), ArmModel)
     assert isinstance(make_arm("two_link", coriolis_sign="flipped"), TwoLinkPaperArm)
-    with pytest.raises(ValueError, match="valid names: two_link, two_link_urdf, puma560"):
+    with pytest.raises(ValueError, match="needs a URDF file"):
+        make_arm("urdf")
+    with pytest.raises(ValueError, match="valid names: two_link, two_link_urdf, urdf, puma560"):
         make_arm("puma")
     with pytest.raises(ValueError, match="valid options: coriolis_sign"):
         make_arm("two_link", load="paper")

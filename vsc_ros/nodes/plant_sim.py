@@ -98,6 +98,7 @@ class PlantSim(Node):
         self.pending: dict[int, np.ndarray] = {}   # stamped commands by state stamp (lockstep)
         self.latest_command = np.zeros(self.n)
         self.latest_command_wall = None
+        self.fresh_array_command = False
         self.state_sent_wall: dict[int, float] = {}
         self.latency = DurationStats(keep=100000)
         self.deadline_misses = 0
@@ -134,6 +135,10 @@ class PlantSim(Node):
 
     def _accept(self, stamp_ns, effort) -> None:
         now = time.monotonic()
+        if stamp_ns is None:  # ros2_control-style: answers the latest state, whichever it was
+            self.fresh_array_command = True
+            if self.state_sent_wall:
+                self.latency.add((now - self.state_sent_wall[max(self.state_sent_wall)]) * 1e6)
         if stamp_ns is not None:
             if stamp_ns == self.last_applied_stamp:
                 return  # a second answer to a re-sent state: already applied
@@ -287,6 +292,9 @@ class PlantSim(Node):
         def tick():
             if self.previous_stamp is not None:
                 effort = self.pending.pop(self.previous_stamp, None)
+                if effort is None and self.fresh_array_command:
+                    effort = self.latest_command  # an unstamped command that came in since the last tick
+                self.fresh_array_command = False
                 if effort is None:
                     self.deadline_misses += 1
                     effort = self.latest_command
