@@ -241,12 +241,12 @@ class PlantSim(Node):
                 # the subscribers' side of discovery can trail ours by a little
                 settle = time.monotonic() + 0.3
                 while rclpy.ok() and time.monotonic() < settle:
-                    rclpy.spin_once(self, timeout_sec=0.05)
+                    self.loop_executor.spin_once(timeout_sec=0.05)
                 return
             if time.monotonic() > deadline:
                 hint = self.missing_node_hint() if self.recorder_ready else "mcap_recorder is not ready"
                 raise SystemExit(f"{self.get_name()}: graph not connected after start_timeout: {hint}")
-            rclpy.spin_once(self, timeout_sec=0.05)
+            self.loop_executor.spin_once(timeout_sec=0.05)
 
     def report_progress(self) -> None:
         if not self.get_parameter("progress").value:
@@ -267,7 +267,7 @@ class PlantSim(Node):
             stamp_ns = self.publish_state()
             started = last_sent = time.monotonic()
             while stamp_ns not in self.pending:
-                rclpy.spin_once(self, timeout_sec=resend / 4)
+                self.loop_executor.spin_once(timeout_sec=resend / 4)
                 now = time.monotonic()
                 if not rclpy.ok():
                     return
@@ -311,11 +311,15 @@ class PlantSim(Node):
 
         self.timer = self.create_timer(period, tick, clock=steady_clock())
         while rclpy.ok() and not done:
-            rclpy.spin_once(self, timeout_sec=0.1)
+            self.loop_executor.spin_once(timeout_sec=0.1)
         self.timer.cancel()
         self.status = "done"
 
     def spin(self) -> None:
+        # one executor for the whole run: rclpy.spin_once(node) would add and remove the node (and
+        # rebuild its wait set) on every call, a large part of a 1 ms period
+        self.loop_executor = rclpy.executors.SingleThreadedExecutor()
+        self.loop_executor.add_node(self)
         if self.mode == "lockstep":
             self.run_lockstep()
         else:
@@ -323,7 +327,7 @@ class PlantSim(Node):
         # let subscribers (recorder) drain before the process goes away
         end = time.monotonic() + 0.3
         while rclpy.ok() and time.monotonic() < end:
-            rclpy.spin_once(self, timeout_sec=0.05)
+            self.loop_executor.spin_once(timeout_sec=0.05)
 
     # --- reporting -------------------------------------------------------------------------------
     def timing(self) -> dict:
