@@ -183,6 +183,8 @@ class PlantSim(Node):
 
     # --- stepping --------------------------------------------------------------------------------
     def publish_state(self) -> int:
+        """/clock first: the trajectory node answers it with the *next* reference sample, which must be
+        at the controller before the next state (measured: state first costs 0.7 ms more per step)."""
         stamp_ns = self.integrator.step_index * self.period_ns
         clock = Clock()
         ns_to_stamp(stamp_ns, clock.clock)
