@@ -6,6 +6,7 @@ classical Runge-Kutta (RK4) steps per period. Effort limits clip the command bef
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,16 +48,19 @@ class SimulationResult:
 
 
 def rk4_step(plant: ArmModel, q, q_dot, tau, dt):
-    """One classical Runge-Kutta step of q_ddot = forward_dynamics(q, q_dot, tau), tau held."""
-    def f(position, velocity):
-        return velocity, plant.forward_dynamics(position, velocity, tau)
+    """One classical Runge-Kutta step of x_dot = (q_dot, forward_dynamics(q, q_dot, tau)), tau held."""
+    n = len(q)
 
-    k1q, k1v = f(q, q_dot)
-    k2q, k2v = f(q + 0.5 * dt * k1q, q_dot + 0.5 * dt * k1v)
-    k3q, k3v = f(q + 0.5 * dt * k2q, q_dot + 0.5 * dt * k2v)
-    k4q, k4v = f(q + dt * k3q, q_dot + dt * k3v)
-    return (q + dt / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q),
-            q_dot + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v))
+    def f(x):
+        return np.concatenate((x[n:], plant.forward_dynamics(x[:n], x[n:], tau)))
+
+    x = np.concatenate((q, q_dot))
+    k1 = f(x)
+    k2 = f(x + (0.5 * dt) * k1)
+    k3 = f(x + (0.5 * dt) * k2)
+    k4 = f(x + dt * k3)
+    x = x + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+    return x[:n], x[n:]
 
 
 class PlantIntegrator:
@@ -92,10 +96,11 @@ class PlantIntegrator:
 
     def clip(self, effort: np.ndarray) -> np.ndarray:
         """Enforce the effort limits; counts the samples where a limit was hit."""
-        clipped = np.clip(effort, -self.effort_limits, self.effort_limits)
-        if np.any(clipped != effort):
+        limits = self.effort_limits
+        if np.any(np.abs(effort) > limits):
             self.limited_count += 1
-        return clipped
+            return np.minimum(np.maximum(effort, -limits), limits)
+        return effort
 
     def advance(self, applied_effort: np.ndarray) -> None:
         """Integrate one control period with ``applied_effort`` held (zero-order hold)."""
@@ -112,7 +117,7 @@ class PlantIntegrator:
                     q, q_dot = rk4_step(self.plant, q, q_dot, tau, dt)
             except (ValueError, OverflowError):  # math.cos(inf) and the like
                 q = q_dot = np.full(len(self.q), np.nan)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(q_dot))):
+        if not math.isfinite(float(q @ q + q_dot @ q_dot)):  # NaN or Inf anywhere (or |x| > 1e154)
             raise FloatingPointError(f"plant state diverged at t = {t0:.4f} s (q = {q}, q_dot = {q_dot})")
         self.q, self.q_dot = q, q_dot
         self.step_index += 1

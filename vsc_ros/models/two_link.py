@@ -45,38 +45,49 @@ class TwoLinkPaperArm(ArmModel):
     def _den(c2: float) -> float:
         return 1.41 + 0.49 * c2 - (0.68 + 0.36 * c2) ** 2
 
-    def _input_matrix(self, q: np.ndarray) -> np.ndarray:
-        """B(q) of (19): [[B31, B32], [B41, B42]]."""
-        c2 = math.cos(q[1])
-        den = self._den(c2)
-        m12 = 0.68 + 0.36 * c2
-        return np.array([[0.68, -m12], [-m12, 2.08 + 0.72 * c2]]) / den
+    def _appendix(self, q, q_dot):
+        """The Appendix's entries as floats: (A33, A34, A43, A44, B31, B32, B42, G3, G4); B41 = B32.
 
-    def _velocity_matrix(self, q: np.ndarray, q_dot: np.ndarray) -> np.ndarray:
-        """A_v(q, q_dot) of (19): [[A33, A34], [A43, A44]]."""
-        c2, s2 = math.cos(q[1]), math.sin(q[1])
-        x3, x4 = q_dot
+        Plain float arithmetic: forward dynamics runs four times per RK4 step, and building small
+        numpy matrices would cost more than the formulas.
+        """
+        c1, c2, s2 = math.cos(q[0]), math.cos(q[1]), math.sin(q[1])
+        c12 = math.cos(q[0] + q[1])
+        x3, x4 = float(q_dot[0]), float(q_dot[1])
         den = self._den(c2)
         m12 = 0.68 + 0.36 * c2
         a33 = (0.49 * s2 * x4 + self._a33_sign * m12 * (0.36 * s2 * x3)) / den
         a34 = (0.24 * s2 * x4) / den
         a43 = (-m12 * (0.72 * s2 * x4) + (2.08 + 0.72 * c2) * (-0.36 * s2 * x3)) / den
         a44 = (-m12 * (0.36 * s2 * x4)) / den
+        b31, b32, b42 = 0.68 / den, -m12 / den, (2.08 + 0.72 * c2) / den
+        g3 = (-12.0 * c1 + 2.12 * c2 * c12) / den
+        g4 = (12.0 * c1 + 6.35 * c1 * c2 - c12 * (8.23 + 2.12 * c2)) / den
+        return a33, a34, a43, a44, b31, b32, b42, g3, g4
+
+    def _input_matrix(self, q: np.ndarray) -> np.ndarray:
+        """B(q) of (19): [[B31, B32], [B41, B42]]."""
+        _, _, _, _, b31, b32, b42, _, _ = self._appendix(q, (0.0, 0.0))
+        return np.array([[b31, b32], [b32, b42]])
+
+    def _velocity_matrix(self, q: np.ndarray, q_dot: np.ndarray) -> np.ndarray:
+        """A_v(q, q_dot) of (19): [[A33, A34], [A43, A44]]."""
+        a33, a34, a43, a44 = self._appendix(q, q_dot)[:4]
         return np.array([[a33, a34], [a43, a44]])
 
     def _gravity_term(self, q: np.ndarray) -> np.ndarray:
         """G(q) of (19): [G3, G4] (an acceleration)."""
-        c1, c2, c12 = math.cos(q[0]), math.cos(q[1]), math.cos(q[0] + q[1])
-        den = self._den(c2)
-        g3 = (-12.0 * c1 + 2.12 * c2 * c12) / den
-        g4 = (12.0 * c1 + 6.35 * c1 * c2 - c12 * (8.23 + 2.12 * c2)) / den
+        g3, g4 = self._appendix(q, (0.0, 0.0))[7:]
         return np.array([g3, g4])
 
     # --- ArmModel ------------------------------------------------------------------------------
     def forward_dynamics(self, q, q_dot, tau):
         """q_ddot = A_v q_dot + B tau + G, eqn (19) with the Appendix."""
-        return (self._velocity_matrix(q, q_dot) @ q_dot + self._input_matrix(q) @ tau
-                + self._gravity_term(q))
+        a33, a34, a43, a44, b31, b32, b42, g3, g4 = self._appendix(q, q_dot)
+        x3, x4 = float(q_dot[0]), float(q_dot[1])
+        t1, t2 = float(tau[0]), float(tau[1])
+        return np.array([a33 * x3 + a34 * x4 + b31 * t1 + b32 * t2 + g3,
+                         a43 * x3 + a44 * x4 + b32 * t1 + b42 * t2 + g4])
 
     def mass_matrix(self, q):
         """M = B^-1 (the Appendix's B is M^-1 with a rounded determinant)."""
@@ -86,7 +97,10 @@ class TwoLinkPaperArm(ArmModel):
         return scale * np.array([[m11, m12], [m12, m22]])
 
     def bias(self, q, q_dot):
-        return -self.mass_matrix(q) @ (self._velocity_matrix(q, q_dot) @ q_dot + self._gravity_term(q))
+        """h + g = -M (A_v q_dot + G)."""
+        a33, a34, a43, a44, _, _, _, g3, g4 = self._appendix(q, q_dot)
+        x3, x4 = float(q_dot[0]), float(q_dot[1])
+        return -self.mass_matrix(q) @ np.array([a33 * x3 + a34 * x4 + g3, a43 * x3 + a44 * x4 + g4])
 
     def gravity(self, q):
         return -self.mass_matrix(q) @ self._gravity_term(q)
