@@ -241,3 +241,40 @@ def test_own_arm_from_urdf_matches_the_paper_arm(tvsc_run, tmp_path):
         scenarios.build(scenarios.apply_overrides(params, ["table.joints=[elbow]"]))
     with pytest.raises(scenarios.ScenarioError, match="not found"):
         scenarios.build(scenarios.apply_overrides(params, [f"urdf_file={tmp_path / 'missing.urdf'}"]))
+
+
+def test_sliding_mode_rejects_a_disturbance_computed_torque_does_not():
+    """Paper 000's claim that TVSC "can deal with external disturbance very well", against computed torque."""
+    disturbance = ["disturbance_constant=10", "disturbance_amplitude=10",
+                   f"disturbance_frequency={2 * math.pi}"]
+    _, tvsc = _run("tvsc_two_link", *disturbance)
+    _, computed_torque = _run("computed_torque_two_link", *disturbance)
+    assert all(row["final_abs_error_rad"] <= 0.01 for row in tvsc.values())
+    assert computed_torque["joint2"]["final_abs_error_rad"] > 0.02
+
+
+def test_trajectories_have_analytic_derivatives():
+    from vsc_ros.trajectory import make_reference
+
+    sinusoid = make_reference("sinusoid", 2, offset=[1.0, 0.2], amplitude=[0.3, 0.7],
+                              angular_frequency=[math.pi, 2.0], phase=[0.0, -math.pi / 2])
+    for t in (0.0, 0.37, 1.9):
+        h = 1e-6
+        q_minus, q_dot_minus, _ = sinusoid(t - h)
+        q_plus, q_dot_plus, _ = sinusoid(t + h)
+        _, q_dot, q_ddot = sinusoid(t)
+        np.testing.assert_allclose(q_dot, (q_plus - q_minus) / (2 * h), atol=1e-6)
+        np.testing.assert_allclose(q_ddot, (q_dot_plus - q_dot_minus) / (2 * h), atol=1e-5)
+    step = make_reference("step", 3, initial=[0.0] * 3, final=[1.0] * 3, step_time=0.5)
+    assert step(0.49)[0].tolist() == [0.0] * 3 and step(0.5)[0].tolist() == [1.0] * 3
+    hold = make_reference("hold", 2, position=[0.4, -0.1])
+    assert hold(3.0)[0].tolist() == [0.4, -0.1] and not hold(3.0)[1].any()
+    with pytest.raises(ValueError, match="reference type"):
+        make_reference("ramp", 2)
+
+
+def test_ivsc_gains_given_directly_equal_the_pole_placement():
+    _, from_poles = _run("ivsc_puma560", duration=0.5)
+    _, direct = _run("ivsc_puma560", "gains_from=direct", "ivsc.c=40", "ivsc.k=15.625", duration=0.5)
+    for name, row in from_poles.items():
+        assert direct[name]["rms_error_rad"] == pytest.approx(row["rms_error_rad"], rel=1e-9)
