@@ -141,27 +141,30 @@ def bench_ros(args) -> int:
     import time
 
     from vsc_ros import bringup
-    from vsc_ros.pingpong import measure
+    from vsc_ros.pingpong import measure, plant_with_echo
 
     baseline = measure(args.samples)
+    echo = plant_with_echo(args.duration)
     with tempfile.TemporaryDirectory() as tmp:
         realtime = bringup.run("tvsc_two_link", duration=args.duration, mode="realtime", out=f"{tmp}/rt")
         start = time.monotonic()
         lockstep = bringup.run("tvsc_two_link", duration=args.duration, mode="lockstep", out=f"{tmp}/ls")
         lockstep_wall = time.monotonic() - start
-    report = {"pingpong_ms": baseline, "realtime": realtime.timing,
+    report = {"pingpong_ms": baseline, "plant_with_echo_controller": echo, "realtime": realtime.timing,
               "lockstep": {**lockstep.timing, "wall_s": lockstep_wall,
                            "simulated_s_per_wall_s": args.duration / lockstep_wall}}
     if args.json:
         print(json.dumps(report))
         return 0
     rt = realtime.timing["latency_ms"]
-    print(f"ROS loop on tvsc_two_link, {args.duration:g} s\n"
+    el = echo["latency_ms"]
+    print(f"ROS loop on tvsc_two_link, {args.duration:g} s; latency = state published -> command received\n"
           f"{'':<34}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}\n"
           f"{'bare rclpy ping-pong (baseline)':<34}{baseline['p50']:>9.3f}{baseline['p99']:>9.3f}{baseline['max']:>9.2f}\n"
-          f"{'realtime state -> command':<34}{rt['p50']:>9.3f}{rt['p99']:>9.3f}{rt['max']:>9.2f}\n"
-          f"realtime deadline-miss ratio: {realtime.timing['deadline_miss_ratio']:.2%} "
-          f"of {realtime.timing['steps']} periods\n"
+          f"{'plant_sim + echo controller':<34}{el['p50']:>9.3f}{el['p99']:>9.3f}{el['max']:>9.2f}"
+          f"   deadline misses {echo['deadline_miss_ratio']:.2%}\n"
+          f"{'full graph (tvsc, recorder)':<34}{rt['p50']:>9.3f}{rt['p99']:>9.3f}{rt['max']:>9.2f}"
+          f"   deadline misses {realtime.timing['deadline_miss_ratio']:.2%}\n"
           f"lockstep: {lockstep.timing['steps']} steps in {lockstep_wall:.1f} s wall = "
           f"{args.duration / lockstep_wall:.2f} simulated s per wall s")
     return 0

@@ -3,6 +3,9 @@
 ``python -m vsc_ros.pingpong echo`` answers every ``ping`` (sensor_msgs/JointState) with a
 ``pong`` (std_msgs/Float64MultiArray); :func:`measure` sends ``count`` pings one at a time and
 returns the round-trip times. Same QoS as the graph's sample topics, default executor.
+
+:func:`plant_with_echo` runs the real ``plant_sim`` in realtime mode against an echo controller (zero
+effort, answered at once, no trajectory node, no recorder): the floor of the real-time loop itself.
 """
 from __future__ import annotations
 
@@ -90,6 +93,61 @@ def measure(count: int = 2000, domain_id: int = 77) -> dict:
                 os.environ[key] = value
 
 
+def _echo_controller() -> None:
+    """Answers each joint_states with a zero effort_command of the same stamp; offers a reference topic."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    from vsc_ros import topics
+
+    rclpy.init()
+    node = rclpy.create_node("echo_controller")
+    commands = node.create_publisher(JointState, topics.EFFORT_COMMAND, topics.realtime_input_qos())
+    node.create_publisher(JointTrajectory, topics.REFERENCE, topics.sample_qos())  # the plant waits for one
+
+    def answer(state):
+        command = JointState(name=list(state.name), effort=[0.0] * len(state.name),
+                             position=[0.0] * len(state.name), velocity=[0.0] * len(state.name))
+        command.header.stamp = state.header.stamp
+        commands.publish(command)
+
+    node.create_subscription(JointState, topics.JOINT_STATES, answer, topics.realtime_input_qos())
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+def plant_with_echo(duration: float = 10.0, domain_id: int = 78) -> dict:
+    """Timing report of plant_sim (realtime, tvsc_two_link) driven by :func:`_echo_controller`."""
+    import json
+    import signal
+
+    from vsc_ros.scenarios import scenario_path
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    echo = subprocess.Popen([sys.executable, "-m", "vsc_ros.pingpong", "echo-controller"], env=env)
+    try:
+        plant = subprocess.run([sys.executable, "-m", "vsc_ros.nodes.plant_sim", "--ros-args", "--params-file",
+                                str(scenario_path("tvsc_two_link")), "-p", "mode:=realtime",
+                                "-p", f"duration:={float(duration)}"],
+                               env=env, capture_output=True, text=True, timeout=duration + 60)
+    finally:
+        echo.send_signal(signal.SIGINT)
+        echo.wait(timeout=10)
+    for line in plant.stdout.splitlines():
+        if line.startswith("VSC_ROS_REPORT "):
+            return json.loads(line[len("VSC_ROS_REPORT "):])["timing"]
+    raise RuntimeError(f"plant_sim gave no report: {plant.stderr.strip()[-300:]}")
+
+
 if __name__ == "__main__":
     if sys.argv[1:] == ["echo"]:
         _echo()
+    elif sys.argv[1:] == ["echo-controller"]:
+        _echo_controller()

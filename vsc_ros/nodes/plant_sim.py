@@ -198,13 +198,13 @@ class PlantSim(Node):
         self.published["joint_states"] += 1
         return stamp_ns
 
-    def apply(self, stamp_ns: int, effort) -> None:
+    def apply(self, stamp_ns: int, effort) -> JointState:
+        """Clip and apply ``effort`` for one period; returns the ``~/applied_effort`` message, which the
+        caller publishes after the next state (the loop waits for the state, not for this record)."""
         applied = self.integrator.clip(effort)
         msg = JointState(name=self.joint_names, position=self.integrator.q.tolist(),
                          velocity=self.integrator.q_dot.tolist(), effort=applied.tolist())
         ns_to_stamp(stamp_ns, msg.header.stamp)
-        self.applied_publisher.publish(msg)
-        self.published["applied_effort"] += 1
         try:
             self.integrator.advance(applied)
         except FloatingPointError as error:
@@ -214,6 +214,12 @@ class PlantSim(Node):
         if len(self.state_sent_wall) > 100:  # states never answered (realtime misses)
             for old in [k for k in self.state_sent_wall if k < stamp_ns]:
                 del self.state_sent_wall[old]
+        return msg
+
+    def publish_applied(self, msg: JointState | None) -> None:
+        if msg is not None:
+            self.applied_publisher.publish(msg)
+            self.published["applied_effort"] += 1
 
     def missing_node_hint(self) -> str:
         def publishers(topic):
@@ -264,9 +270,11 @@ class PlantSim(Node):
         self.status = "running"
         timeout = self.get_parameter("command_timeout").value
         resend = self.get_parameter("resend_interval").value
+        applied = None
         for _ in range(self.steps):
             self.report_progress()
             stamp_ns = self.publish_state()
+            self.publish_applied(applied)
             started = last_sent = time.monotonic()
             while stamp_ns not in self.pending:
                 self.loop_executor.spin_once(timeout_sec=resend / 4)
@@ -279,8 +287,9 @@ class PlantSim(Node):
                 if now - last_sent > resend:
                     self.publish_state()  # a first message can be lost before discovery settles
                     last_sent = now
-            self.apply(stamp_ns, self.pending.pop(stamp_ns))
+            applied = self.apply(stamp_ns, self.pending.pop(stamp_ns))
             self.pending.clear()
+        self.publish_applied(applied)
         self.status = "done"
 
     def run_realtime(self) -> None:
@@ -292,6 +301,7 @@ class PlantSim(Node):
         done = []
 
         def tick():
+            applied = None
             if self.previous_stamp is not None:
                 effort = self.pending.pop(self.previous_stamp, None)
                 if effort is None and self.fresh_array_command:
@@ -304,12 +314,14 @@ class PlantSim(Node):
                         effort = np.zeros(self.n)  # ros2_control convention: stop when commands stop
                         self.zeroed_samples += 1
                 self.pending.clear()
-                self.apply(self.previous_stamp, effort)
+                applied = self.apply(self.previous_stamp, effort)
             self.report_progress()
             if self.integrator.step_index >= self.steps:
+                self.publish_applied(applied)
                 done.append(True)
                 return
             self.previous_stamp = self.publish_state()
+            self.publish_applied(applied)
 
         self.timer = self.create_timer(period, tick, clock=steady_clock())
         while rclpy.ok() and not done:
