@@ -713,3 +713,15 @@ def test_lockstep_start_timeout_without_controller(ros):
     code = plant.popen.wait(timeout=15.0)
     assert code != 0
     assert "controller" in plant.stderr()
+
+
+def test_realtime_priority_puts_the_loop_on_sched_fifo(ros):
+    """ros2_control's thread_priority convention: the plant's process runs SCHED_FIFO when asked."""
+    process, _ = start_plant(ros, "-p", "realtime_priority:=10")
+    pid = process.popen.pid
+    if os.geteuid() == 0:
+        assert os.sched_getscheduler(pid) == os.SCHED_FIFO
+        assert os.sched_getparam(pid).sched_priority == 10
+    else:  # without the right the node keeps running on normal scheduling and says so
+        assert os.sched_getscheduler(pid) == os.SCHED_OTHER
+    assert process.popen.poll() is None

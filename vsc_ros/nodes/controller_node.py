@@ -21,7 +21,8 @@ from trajectory_msgs.msg import JointTrajectory
 from vsc_ros import scenarios, topics
 from vsc_ros.control.base import transfer_state
 
-from .common import (DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters, finite_vector,
+from .common import (DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters,
+                     declare_realtime_priority, finite_vector,
                      report_counts, require, stamp_to_ns, steady_clock)
 
 # parameters whose change needs new TVSC tables
@@ -38,6 +39,7 @@ class ControllerNode(Node):
         self.declare_parameter("mode", "lockstep", ParameterDescriptor(
             description="lockstep: answer each state once its reference (same stamp) is there; "
                         "realtime: answer each state at once with the latest reference", read_only=True))
+        declare_realtime_priority(self)
         self.declare_parameter("stale_periods", 50, ParameterDescriptor(
             description="state older than this many control periods (wall time) is stale"))
         self.declare_parameter("stale_action", "zero", ParameterDescriptor(

@@ -23,7 +23,8 @@ from std_msgs.msg import Float64MultiArray, String
 from vsc_ros import scenarios, topics
 from vsc_ros.simulation import PlantIntegrator
 
-from .common import (DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters, finite_vector,
+from .common import (DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters,
+                     declare_realtime_priority, finite_vector,
                      ns_to_stamp, report_counts, require, run_node, stamp_to_ns, steady_clock)
 
 MODES = ("lockstep", "realtime")
@@ -44,6 +45,7 @@ class PlantSim(Node):
             description="lockstep: re-send the state after this long (s) without an answer", read_only=True))
         self.declare_parameter("start_timeout", 20.0, ParameterDescriptor(
             description="s to wait for the controller and trajectory nodes at start", read_only=True))
+        declare_realtime_priority(self)
         self.declare_parameter("command_interface", "stamped", ParameterDescriptor(
             description="stamped: effort_command (JointState); array: effort_controller/commands "
                         "(Float64MultiArray, ros2_control style, realtime only)", read_only=True))
