@@ -186,3 +186,14 @@ def test_a_failing_node_is_named(tmp_path):
     assert result.returncode == 2
     assert "plant_sim" in result.stderr and "diverged" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_the_ros_benchmark_baselines_run():
+    """`vsc-ros bench ros` baselines (no timing asserted: speed is for the benchmark to print)."""
+    from vsc_ros.pingpong import measure, plant_with_echo
+
+    pingpong = measure(200, domain_id=next(_domain))
+    assert pingpong["round_trips"] == 200 and 0 < pingpong["p50"] <= pingpong["p99"] <= pingpong["max"]
+    echo = plant_with_echo(1.0, domain_id=next(_domain))
+    assert echo["mode"] == "realtime" and echo["steps"] == 1000
+    assert 0.0 <= echo["deadline_miss_ratio"] <= 1.0 and echo["latency_ms"]["p50"] > 0

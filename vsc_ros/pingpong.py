@@ -17,6 +17,20 @@ import time
 import numpy as np
 
 
+def _serve(node) -> None:
+    """Spin ``node`` until Ctrl-C or shutdown, then clean up."""
+    import rclpy
+
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
 def _echo() -> None:
     import rclpy
     from sensor_msgs.msg import JointState
@@ -30,14 +44,7 @@ def _echo() -> None:
     node.create_subscription(JointState, "ping",
                              lambda msg: publisher.publish(Float64MultiArray(data=list(msg.position))),
                              topics.sample_qos())
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    _serve(node)
 
 
 def measure(count: int = 2000, domain_id: int = 77) -> dict:
@@ -113,14 +120,7 @@ def _echo_controller() -> None:
         commands.publish(command)
 
     node.create_subscription(JointState, topics.JOINT_STATES, answer, topics.realtime_input_qos())
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    _serve(node)
 
 
 def plant_with_echo(duration: float = 10.0, domain_id: int = 78) -> dict:
