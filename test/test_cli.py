@@ -109,3 +109,13 @@ def test_sweep_runs_the_grid():
     assert "max_ideal_deviation_rad" not in tvsc[0]["joints"][0]
     bad = vsc("sweep", "tvsc_two_link", "--vary", "beta=-1")
     assert bad.returncode == 2 and "beta" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_bench_controllers_reports_every_law_and_the_parts():
+    result = vsc("bench", "controllers", "--samples", "200", "--rounds", "1", "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert set(report["per_step_us"]) == {"tvsc", "model_smc", "ivsc", "computed_torque"}
+    assert all(v > 0 for v in report["per_step_us"].values())
+    assert set(report["parts_us"]) == {"table_lookup", "averaging", "model_tau_mu"}
+    assert 0 < report["ratio_with_free_lookup"] < report["tvsc_over_model_smc"]

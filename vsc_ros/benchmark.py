@@ -41,13 +41,43 @@ def benchmark_controllers(arm: str = "two_link", samples: int = 2000, rounds: in
                 update(q, q_dot, q_ref, q_ref_dot, q_ref_ddot)
             timings[name].append((time.perf_counter() - start) / len(states) * 1e6)
     per_step = {name: float(np.median(values)) for name, values in timings.items()}
+    parts = _law_parts(controllers["tvsc"], controllers["model_smc"], states, rounds)
     return {
         "arm": arm,
         "samples": len(states),
         "rounds": rounds,
         "per_step_us": per_step,
         "tvsc_over_model_smc": per_step["tvsc"] / per_step["model_smc"],
+        # what TVSC replaces (tau*, mu* from the model) against what replaces it (look-up + averaging);
+        # the rest of the law is common to both, so even a free look-up leaves this ratio:
+        "parts_us": parts,
+        "ratio_with_free_lookup": (per_step["tvsc"] - parts["table_lookup"] - parts["averaging"])
+        / per_step["model_smc"],
     }
+
+
+def _law_parts(tvsc, model_smc, states, rounds: int) -> dict:
+    """Median per-call cost (us) of the table look-up, the averaging (22) and the model's tau*, mu*."""
+    tables, model, c = tvsc.tables, model_smc.model, model_smc.c
+    previous = tables.nearest(states[0][0])[0]
+
+    def model_terms(q, q_dot):
+        inertia = model.mass_matrix(q)
+        return model.bias(q, q_dot) - inertia @ (c * q_dot), inertia
+
+    parts = {"table_lookup": lambda q, q_dot: tables.nearest(q),
+             "averaging": lambda q, q_dot: 0.5 * (previous + previous),
+             "model_tau_mu": model_terms}
+    result = {}
+    for name, part in parts.items():
+        runs = []
+        for _ in range(rounds):
+            start = time.perf_counter()
+            for q, q_dot in states:
+                part(q, q_dot)
+            runs.append((time.perf_counter() - start) / len(states) * 1e6)
+        result[name] = float(np.median(runs))
+    return result
 
 
 def format_controller_table(report: dict) -> str:
@@ -56,4 +86,8 @@ def format_controller_table(report: dict) -> str:
     base = report["per_step_us"]["model_smc"]
     for name, value in report["per_step_us"].items():
         lines.append(f"{name:<18}{value:>10.1f}{value / base:>14.2f}")
+    parts = report["parts_us"]
+    lines.append(f"inside: table look-up {parts['table_lookup']:.1f} us + averaging {parts['averaging']:.1f} us "
+                 f"replace the model's tau*, mu* ({parts['model_tau_mu']:.1f} us); the rest of the law is common, "
+                 f"so a free look-up would still give {report['ratio_with_free_lookup']:.2f}")
     return "\n".join(lines)
