@@ -59,8 +59,8 @@ def _ignore(directory, names):
 @pytest.fixture(scope="module")
 def colcon_install(tmp_path_factory):
     """Run colcon build once for the module; the install base."""
-    if not COLCON.is_file():
-        pytest.skip(f"colcon not installed in this environment ({COLCON})")
+    # colcon is a pinned test dependency (requirements.txt): its absence is a setup error, not a skip
+    assert COLCON.is_file(), f"colcon not installed in this environment ({COLCON})"
     work = tmp_path_factory.mktemp("colcon")
     src = work / "src" / PACKAGE
     shutil.copytree(REPO, src, ignore=_ignore, symlinks=True)
