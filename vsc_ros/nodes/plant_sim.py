@@ -3,8 +3,9 @@
 lockstep (default): the plant owns simulated time; it publishes the state at t_k and advances one
 period only after the effort command stamped t_k arrives (re-sending the state if nothing comes
 back within ``resend_interval``; a ``command_timeout`` without a command is an error naming the
-missing node). realtime: a 1 kHz wall-clock timer; each tick applies the latest command (a command
-not there by the tick is a deadline miss), and zero effort after ``command_timeout`` without one.
+missing node). realtime: a 1 kHz wall-clock deadline loop (not an rclpy timer: measured, it misses
+fewer periods); each tick applies the latest command (a command not there by the tick is a deadline
+miss), and zero effort after ``command_timeout`` without one.
 """
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ from vsc_ros.simulation import PlantIntegrator
 
 from .common import (DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters,
                      declare_realtime_priority, finite_vector,
-                     ns_to_stamp, report_counts, require, run_node, stamp_to_ns, steady_clock)
+                     ns_to_stamp, report_counts, require, run_node, stamp_to_ns)
 
 MODES = ("lockstep", "realtime")
 
@@ -325,10 +326,18 @@ class PlantSim(Node):
             self.previous_stamp = self.publish_state()
             self.publish_applied(applied)
 
-        self.timer = self.create_timer(period, tick, clock=steady_clock())
+        # a deadline loop instead of an rclpy timer: wait for commands until the next tick is due,
+        # then tick; the timer would add its own pass through the executor every period
+        next_tick = time.monotonic()
         while rclpy.ok() and not done:
-            self.loop_executor.spin_once(timeout_sec=0.1)
-        self.timer.cancel()
+            remaining = next_tick - time.monotonic()
+            if remaining > 0:
+                self.loop_executor.spin_once(timeout_sec=remaining)
+                continue
+            tick()
+            next_tick += period
+            if time.monotonic() - next_tick > 10 * period:  # hopelessly late: do not burst to catch up
+                next_tick = time.monotonic()
         self.status = "done"
 
     def spin(self) -> None:
