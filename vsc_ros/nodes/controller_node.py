@@ -86,8 +86,8 @@ class ControllerNode(Node):
         self.received = {"joint_states": 0, "reference": 0}
         self.started_wall = time.monotonic()
         self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
-        # 200 Hz at most: a 1 kHz watchdog would cost as much CPU as the control loop itself
-        self.watchdog = self.create_timer(max(self.period, 0.005), self.check_stale, clock=steady_clock())
+        self.watchdog = None
+        self.start_watchdog(self.get_parameter("stale_periods").value)
 
     # --- inputs ---------------------------------------------------------------------------------
     def _reorder(self, names, what: str) -> np.ndarray | None:
@@ -216,6 +216,14 @@ class ControllerNode(Node):
         self.signals_publisher.publish(message)
         self.published["signals"] += 1
 
+    def start_watchdog(self, stale_periods: int) -> None:
+        """Check for stale state four times per stale limit (a 1 kHz watchdog would cost as much CPU as
+        the control loop itself); while stale, zero/hold efforts go out at that rate."""
+        if self.watchdog is not None:
+            self.destroy_timer(self.watchdog)
+        period = max(self.period, stale_periods * self.period / 4)
+        self.watchdog = self.create_timer(period, self.check_stale, clock=steady_clock())
+
     def check_stale(self) -> None:
         if self.last_state_wall is None:
             return
@@ -244,6 +252,9 @@ class ControllerNode(Node):
                 return SetParametersResult(successful=False, reason="stale_action must be zero or hold")
             if change.name == "stale_periods" and (not isinstance(change.value, int) or change.value < 1):
                 return SetParametersResult(successful=False, reason="stale_periods must be an integer >= 1")
+        for change in changes:
+            if change.name == "stale_periods":
+                self.start_watchdog(change.value)
         scenario_changes = [c for c in changes if c.name in self.params or "." in c.name]
         if not scenario_changes:
             return SetParametersResult(successful=True)
