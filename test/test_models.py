@@ -41,21 +41,15 @@ def random_states(n, count, seed, v_scale=3.0):
 
 
 def rk4_free(arm, q, v, dt, steps):
-    """Classic RK4 of q_ddot = forward_dynamics(q, q_dot, 0)."""
-    n = arm.n_joints
-    tau = np.zeros(n)
+    """Free motion (tau = 0) under the project's own integrator (the one simulate and plant_sim use)."""
+    from vsc_ros.simulation import PlantIntegrator
 
-    def f(x):
-        return np.concatenate([x[n:], arm.forward_dynamics(x[:n], x[n:], tau)])
-
-    x = np.concatenate([q, v])
+    plant = PlantIntegrator(arm, control_period=dt, initial_position=q, initial_velocity=v,
+                            effort_limits=np.zeros(arm.n_joints))
+    zero = np.zeros(arm.n_joints)
     for _ in range(steps):
-        k1 = f(x)
-        k2 = f(x + 0.5 * dt * k1)
-        k3 = f(x + 0.5 * dt * k2)
-        k4 = f(x + dt * k3)
-        x = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return x[:n], x[n:]
+        plant.advance(zero)
+    return plant.q, plant.q_dot
 
 
 def energy(arm, q, v):
