@@ -50,6 +50,22 @@ def assert_metrics_equal(ros, sim, rel=1e-6):
                 assert actual == pytest.approx(expected, rel=rel, abs=1e-12), (ros_joint["name"], key)
 
 
+def counts_by_both_readers(bag) -> dict:
+    """Per-topic message counts from rosbags (AnyReader) and from mcap-ros2-support (decoding every
+    message); the two must agree."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([Path(bag)]) as reader:
+        by_rosbags = {c.topic: c.msgcount for c in reader.connections}
+        decoded_rosbags = sum(1 for _ in reader.messages())
+    decoded = {}
+    for topic, _, _ in open_bag(bag).messages():
+        decoded[topic] = decoded.get(topic, 0) + 1
+    assert {t: n for t, n in by_rosbags.items() if n} == decoded
+    assert decoded_rosbags == sum(decoded.values())
+    return decoded
+
+
 def assert_bag_complete(bag, report, samples):
     """Both independent readers see every message the nodes published."""
     from rosbags.highlevel import AnyReader
@@ -99,8 +115,9 @@ def test_realtime_run_measures_deadlines_and_latency(tmp_path):
     assert timing["mode"] == "realtime" and timing["steps"] == 2000
     assert 0.0 <= timing["deadline_miss_ratio"] <= 1.0
     assert timing["latency_ms"]["p50"] > 0 and timing["latency_ms"]["p99"] >= timing["latency_ms"]["p50"]
+    both = counts_by_both_readers(ros["bag"])
     for topic, count in ros["counts"].items():
-        assert count["recorded"] == count["published"], topic
+        assert count["recorded"] == count["published"] == both[topic], topic
     # the controller still tracks in real time (commands may arrive a period late)
     assert all(j["rms_error_rad"] < 1.0 for j in ros["joints"])
 
@@ -137,11 +154,14 @@ def test_interrupt_stops_every_node_and_closes_the_bag(tmp_path, signum):
     assert "Traceback" not in stderr
     recorded = open_bag(bag)
     assert recorded.closed and recorded.topics["/joint_states"].count > 0
+    assert counts_by_both_readers(bag)["/joint_states"] == recorded.topics["/joint_states"].count
     children = subprocess.run(["pgrep", "-f", f"bag_dir:={bag}"], capture_output=True, text=True)
     assert children.stdout.strip() == ""  # no node left behind
 
 
 def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
+    """Our reader recovers every complete chunk. (rosbags refuses an MCAP without its end magic:
+    "File end magic is invalid", so it is not asked here.)"""
     bag = tmp_path / "killed"
     process = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--duration", "4", "--out", str(bag),
                                       "--domain-id", str(next(_domain)), "--no-figures"],
@@ -176,6 +196,7 @@ def test_sigterm_of_the_recorder_closes_the_bag(tmp_path):
     recorded = open_bag(bag)
     assert recorded.closed  # SIGTERM: a complete, indexed file and final metadata
     assert recorded.topics["/joint_states"].count > 0
+    assert counts_by_both_readers(bag)["/joint_states"] == recorded.topics["/joint_states"].count
     if process.returncode == 0:  # the run went on without its recorder: the count check says so
         counts = json.loads(stdout)["counts"]
         assert counts["/joint_states"]["recorded"] < counts["/joint_states"]["published"]
