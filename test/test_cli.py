@@ -119,3 +119,16 @@ def test_bench_controllers_reports_every_law_and_the_parts():
     assert all(v > 0 for v in report["per_step_us"].values())
     assert set(report["parts_us"]) == {"table_lookup", "averaging", "model_tau_mu"}
     assert 0 < report["ratio_with_free_lookup"] < report["tvsc_over_model_smc"]
+
+
+def test_params_lists_and_writes_a_parameter_file(tmp_path):
+    listing = vsc("params", "ivsc_puma560")
+    assert listing.returncode == 0 and "ivsc.position_gain" in listing.stdout and "(read-only)" in listing.stdout
+    written = vsc("params", "tvsc_two_link", "--set", "beta=60", "--yaml")
+    path = tmp_path / "mine.yaml"
+    path.write_text(written.stdout)
+    from_file = json.loads(vsc("simulate", str(path), "--duration", "0.3", "--json").stdout)
+    with_set = json.loads(vsc("simulate", "tvsc_two_link", "--set", "beta=60", "--duration", "0.3", "--json").stdout)
+    assert from_file["joints"] == with_set["joints"]
+    bad = vsc("params", "tvsc_two_link", "--set", "beta=0")
+    assert bad.returncode == 2 and "beta" in bad.stderr

@@ -46,8 +46,8 @@ class RunOutcome:
         return self.reports.get(topics.PLANT_NODE, {}).get("timing", {})
 
 
-def params_file(params: dict, path: Path) -> Path:
-    """Write flattened parameters back as a ROS 2 parameter file (nested groups)."""
+def parameter_tree(params: dict) -> dict:
+    """Flattened parameters back in ROS 2 parameter-file form (nested groups under ``/**``)."""
     tree: dict = {}
     for name, value in params.items():
         node = tree
@@ -55,7 +55,12 @@ def params_file(params: dict, path: Path) -> Path:
         for part in parts[:-1]:
             node = node.setdefault(part, {})
         node[parts[-1]] = value
-    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": tree}}, sort_keys=False))
+    return {"/**": {"ros__parameters": tree}}
+
+
+def params_file(params: dict, path: Path) -> Path:
+    """Write flattened parameters as a ROS 2 parameter file."""
+    path.write_text(yaml.safe_dump(parameter_tree(params), sort_keys=False))
     return path
 
 

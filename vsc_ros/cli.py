@@ -112,6 +112,28 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+# --- vsc-ros params ----------------------------------------------------------------------------
+def cmd_params(args) -> int:
+    """A scenario's parameters (with --set applied): a readable list, or a ROS 2 parameter file."""
+    from vsc_ros import scenarios
+    from vsc_ros.parameters import PARAMETERS
+
+    params = scenarios.apply_overrides(scenarios.load(args.scenario), args.set)
+    scenarios.build(params)  # refuse what the nodes would refuse
+    if args.yaml:
+        import yaml
+
+        from vsc_ros.bringup import parameter_tree
+        print(yaml.safe_dump(parameter_tree(params), sort_keys=False), end="")
+        return 0
+    width = max(len(name) for name in params)
+    for name, value in params.items():
+        spec = PARAMETERS[name]
+        flag = " (read-only)" if spec.read_only else ""
+        print(f"{name:<{width}}  {value!s:<40} {spec.description}{flag}")
+    return 0
+
+
 # --- vsc-ros sweep -----------------------------------------------------------------------------
 def cmd_sweep(args) -> int:
     from vsc_ros.analysis.sweep import format_sweep, parse_variations, sweep
@@ -246,6 +268,13 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--csv", help="write one row per control sample to FILE")
     simulate.add_argument("--json", action="store_true", help="print metrics as JSON")
     simulate.set_defaults(func=cmd_simulate)
+
+    params = sub.add_parser("params", help="a scenario's parameters, or a ROS 2 parameter file of them")
+    params.add_argument("scenario")
+    params.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
+    params.add_argument("--yaml", action="store_true",
+                        help="print a parameter file for --ros-args --params-file (with the overrides)")
+    params.set_defaults(func=cmd_params)
 
     sweep = sub.add_parser("sweep", help="ROS-free simulations over a grid of parameter values")
     sweep.add_argument("scenario")
