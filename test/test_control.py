@@ -278,3 +278,21 @@ def test_ivsc_gains_given_directly_equal_the_pole_placement():
     _, direct = _run("ivsc_puma560", "gains_from=direct", "ivsc.c=40", "ivsc.k=15.625", duration=0.5)
     for name, row in from_poles.items():
         assert direct[name]["rms_error_rad"] == pytest.approx(row["rms_error_rad"], rel=1e-9)
+
+
+def test_skipped_samples_use_the_elapsed_time():
+    """A real-time loop may skip states: velocity and integral then span the time that really passed."""
+    from vsc_ros.control.base import VelocityEstimate
+
+    estimate = VelocityEstimate("difference", 1e-3)
+    estimate(np.array([0.0, 1.0]), None)
+    np.testing.assert_allclose(estimate(np.array([0.002, 1.0]), None, elapsed=2e-3), [1.0, 0.0])
+    every = scenarios.build(scenarios.load("ivsc_puma560")).controller
+    skipping = scenarios.build(scenarios.load("ivsc_puma560")).controller
+    q, q_dot, ref = np.full(3, 0.2), np.zeros(3), (np.ones(3), np.zeros(3), np.zeros(3))
+    for _ in range(3):
+        last_every = every.update(q, q_dot, *ref)
+    skipping.update(q, q_dot, *ref)
+    last_skipping = skipping.update(q, q_dot, *ref, elapsed=2e-3)
+    np.testing.assert_allclose(last_skipping.signals["integral_state"], last_every.signals["integral_state"])
+    np.testing.assert_allclose(last_skipping.effort, last_every.effort)

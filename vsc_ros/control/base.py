@@ -24,7 +24,8 @@ class VelocityEstimate:
     """Joint velocity for a controller: measured, or from backward differences of sampled angles.
 
     ``difference`` (paper 000: "joint angular velocities are not necessary to measure"):
-    q_dot(k) = (q(k) - q(k-1)) / Ts, and 0 at the first sample.
+    q_dot(k) = (q(k) - q(k-1)) / Ts, and 0 at the first sample. ``elapsed`` replaces Ts when the
+    previous sample is not one period back (a real-time loop that skipped states).
     """
 
     def __init__(self, source: str, control_period: float):
@@ -39,7 +40,7 @@ class VelocityEstimate:
     def reset(self) -> None:
         self._previous = None
 
-    def __call__(self, q: np.ndarray, measured: np.ndarray | None) -> np.ndarray:
+    def __call__(self, q: np.ndarray, measured: np.ndarray | None, elapsed: float | None = None) -> np.ndarray:
         if self.source == "measured":
             if measured is None:
                 raise ValueError("velocity_source 'measured' needs a measured joint velocity")
@@ -47,7 +48,7 @@ class VelocityEstimate:
         if self._previous is None:
             velocity = np.zeros(len(q))
         else:
-            velocity = (q - self._previous) / self.control_period
+            velocity = (q - self._previous) / (self.control_period if elapsed is None else elapsed)
         self._previous = np.array(q, dtype=float)
         return velocity
 
@@ -67,7 +68,7 @@ def per_joint(value, n: int, name: str, positive: bool = False) -> np.ndarray:
 
 
 #: attributes that hold a controller's memory between samples (everything else is configuration)
-_STATE_ATTRIBUTES = ("integral_state", "_previous_table_torque")
+_STATE_ATTRIBUTES = ("integral_state", "_previous_error", "_previous_table_torque")
 
 
 def transfer_state(old, new) -> None:

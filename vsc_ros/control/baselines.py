@@ -33,8 +33,9 @@ class ModelSMC:
     def reset(self) -> None:
         self.velocity.reset()
 
-    def update(self, q, q_dot_measured, q_ref, q_ref_dot, q_ref_ddot) -> ControlStep:
-        q_dot = self.velocity(q, q_dot_measured)
+    def update(self, q, q_dot_measured, q_ref, q_ref_dot, q_ref_ddot, elapsed=None) -> ControlStep:
+        """One sample; ``elapsed`` is the time since the previous one when it is not one period."""
+        q_dot = self.velocity(q, q_dot_measured, elapsed)
         error = q - q_ref
         error_rate = q_dot - q_ref_dot
         sliding_surface = self.c * error + error_rate                           # paper 000 (21)
@@ -69,8 +70,9 @@ class ComputedTorque:
     def reset(self) -> None:
         self.velocity.reset()
 
-    def update(self, q, q_dot_measured, q_ref, q_ref_dot, q_ref_ddot) -> ControlStep:
-        q_dot = self.velocity(q, q_dot_measured)
+    def update(self, q, q_dot_measured, q_ref, q_ref_dot, q_ref_ddot, elapsed=None) -> ControlStep:
+        """One sample; ``elapsed`` is the time since the previous one when it is not one period."""
+        q_dot = self.velocity(q, q_dot_measured, elapsed)
         error = q - q_ref
         error_rate = q_dot - q_ref_dot
         acceleration = q_ref_ddot - self.kd * error_rate - self.kp * error

@@ -95,9 +95,14 @@ class IVSC:
     def reset(self) -> None:
         self.velocity.reset()
         self.integral_state = np.zeros(self.model.n_joints)
+        self._previous_error = None
 
-    def update(self, q, q_dot_measured, q_ref, q_ref_dot, q_ref_ddot) -> ControlStep:
-        q_dot = self.velocity(q, q_dot_measured)
+    def update(self, q, q_dot_measured, q_ref, q_ref_dot, q_ref_ddot, elapsed=None) -> ControlStep:
+        """One sample; ``elapsed`` is the time since the previous one when it is not one period."""
+        q_dot = self.velocity(q, q_dot_measured, elapsed)
+        if self._previous_error is not None:  # (2): z_dot = theta_d - theta, held since the last sample
+            step = self.control_period if elapsed is None else elapsed
+            self.integral_state = self.integral_state - step * self._previous_error
         position_error = q - q_ref
         plane_position = q - self.k * self.integral_state
         sliding_surface = self.c * plane_position + q_dot                          # (4b)
@@ -113,7 +118,7 @@ class IVSC:
                             + self.velocity_gain * np.abs(q_dot)
                             + self.constant_gain) * switching                       # (17), (22)
         effort = equivalent_control + inertia @ switching_torque                    # (6a), (6c)
-        self.integral_state = self.integral_state - self.control_period * position_error  # (2): z_dot = theta_d - theta
+        self._previous_error = position_error
         return ControlStep(effort, {
             "sliding_surface": sliding_surface,
             "error": position_error,

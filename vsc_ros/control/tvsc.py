@@ -43,8 +43,9 @@ class TVSC:
         self.velocity.reset()
         self._previous_table_torque = None
 
-    def update(self, q, q_dot_measured, q_ref, q_ref_dot, q_ref_ddot) -> ControlStep:
-        q_dot = self.velocity(q, q_dot_measured)
+    def update(self, q, q_dot_measured, q_ref, q_ref_dot, q_ref_ddot, elapsed=None) -> ControlStep:
+        """One sample; ``elapsed`` is the time since the previous one when it is not one period."""
+        q_dot = self.velocity(q, q_dot_measured, elapsed)
         error = q - q_ref
         error_rate = q_dot - q_ref_dot
         sliding_surface = self.c * error + error_rate                       # (21)

@@ -64,9 +64,11 @@ class ControllerNode(Node):
         self.command_publisher = self.create_publisher(JointState, topics.EFFORT_COMMAND, qos)
         self.array_publisher = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL, qos)
         self.signals_publisher = self.create_publisher(JointState, topics.SIGNALS, qos)
+        # realtime: the newest state wins (depth 1); references stay deep, since the one for the state's
+        # own sample must not be overwritten by the next one, published a sample ahead
         inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos()
         self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, inputs)
-        self.create_subscription(JointTrajectory, topics.REFERENCE, self.on_reference, inputs)
+        self.create_subscription(JointTrajectory, topics.REFERENCE, self.on_reference, qos)
         self.add_on_set_parameters_callback(self.on_parameters)
 
         self.references: dict[int, tuple] = {}
@@ -123,10 +125,11 @@ class ControllerNode(Node):
             self.waiting_state = (stamp, q, q_dot)
             self.try_lockstep()
         else:
-            if self.latest_reference is None:
+            reference = self.reference_for(stamp)
+            if reference is None:
                 self.rejects.reject(topics.JOINT_STATES, "no reference yet: state not answered")
                 return
-            self.step(stamp, q, q_dot, self.latest_reference)
+            self.step(stamp, q, q_dot, reference)
 
     def on_reference(self, msg: JointTrajectory) -> None:
         self.received["reference"] += 1
@@ -148,12 +151,24 @@ class ControllerNode(Node):
         stamp = stamp_to_ns(msg.header.stamp)
         reference = (position, velocity, acceleration)
         self.latest_reference = reference
+        self.references[stamp] = reference
+        if len(self.references) > 1000:
+            for old in sorted(self.references)[:-100]:
+                del self.references[old]
         if self.mode == "lockstep":
-            self.references[stamp] = reference
-            if len(self.references) > 1000:
-                for old in sorted(self.references)[:-100]:
-                    del self.references[old]
             self.try_lockstep()
+
+    def reference_for(self, stamp: int):
+        """realtime: the reference of the state's own sample, else the newest one not after it, else the
+        newest received (a reference source on another time base)."""
+        earlier = [s for s in self.references if s <= stamp]
+        if not earlier:
+            return self.latest_reference
+        chosen = max(earlier)
+        for old in earlier:
+            if old < chosen:
+                del self.references[old]
+        return self.references[chosen]
 
     def try_lockstep(self) -> None:
         if self.waiting_state is None:
@@ -172,9 +187,16 @@ class ControllerNode(Node):
         if self.pending_controller is not None:
             transfer_state(self.controller, self.pending_controller)
             self.controller, self.pending_controller = self.pending_controller, None
+        # a real-time loop may skip states: then the backward difference and the integral must span the
+        # time actually elapsed, not one period (lockstep never skips: elapsed stays None)
+        elapsed = None
+        if self.last_state_stamp >= 0:
+            periods = round((stamp - self.last_state_stamp) / (self.period * 1e9))
+            if periods > 1:
+                elapsed = periods * self.period
         start = time.perf_counter()
         try:
-            result = self.controller.update(q, q_dot, *reference)
+            result = self.controller.update(q, q_dot, *reference, elapsed=elapsed)
         except ValueError as error:  # e.g. velocity_source 'measured' without a velocity
             self.rejects.reject(topics.JOINT_STATES, str(error))
             return
