@@ -56,6 +56,11 @@ RECORDER_NODE = "mcap_recorder"
 SAMPLE_DEPTH = 1000
 
 
+def stamp_to_ns(stamp) -> int:
+    """A builtin_interfaces/Time (from rclpy or decoded from a bag) as integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
 def signals_topic(controller_node: str) -> str:
     """Absolute-in-namespace name of a controller's ``~/signals`` topic."""
     return f"{controller_node}/signals"

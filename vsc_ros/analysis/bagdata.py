@@ -168,10 +168,6 @@ def boundary_layer_from_params(params: dict, n: int) -> np.ndarray | None:
     return value
 
 
-def _stamp_ns(header) -> int:
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
-
-
 def _match_topic(bag_topics: dict, relative: str) -> list[str]:
     rel = relative.strip("/")
     return [name for name in bag_topics
@@ -284,7 +280,7 @@ def load_run(bag_path: str | os.PathLike) -> RunData:
         target = store.get(topic)
         if target is None:
             continue
-        stamp = _stamp_ns(msg.header)
+        stamp = T.stamp_to_ns(msg.header.stamp)
         if stamp in target:
             dup[topic] = dup.get(topic, 0) + 1
         target[stamp] = msg

@@ -22,8 +22,6 @@ from .tables import INTERPOLATIONS, TorqueTables
 class TVSC:
     """Table look-up sliding-mode controller over prebuilt :class:`TorqueTables`."""
 
-    boundary_layer_name = "boundary_layer"
-
     def __init__(self, tables: TorqueTables, beta=45.0, boundary_layer=0.05, control_period=1e-3,
                  interpolation: str = "nearest", averaging: bool = True,
                  velocity_source: str = "difference"):

@@ -19,6 +19,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from vsc_ros import scenarios
+from vsc_ros.topics import stamp_to_ns  # noqa: F401  (re-exported for the nodes)
 from vsc_ros.parameters import PARAMETERS, ParameterSpec
 
 _ROS_TYPES = {"double": ParameterType.PARAMETER_DOUBLE, "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY,
@@ -109,12 +110,17 @@ def require(params: dict, names, node_name: str) -> None:
                          f"config/<scenario>.yaml or -p scenario:=<name>")
 
 
-def stamp_to_ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
 def ns_to_stamp(ns: int, stamp) -> None:
     stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
+def joint_order(model, names) -> np.ndarray | None:
+    """Indices that put a message's joints in ``model``'s order; ``None`` when they already are.
+
+    ValueError (from :meth:`ArmModel.joint_index`) names unknown, missing or duplicate joints.
+    """
+    names = list(names)
+    return None if names == list(model.joint_names) else model.joint_index(names)
 
 
 def finite_vector(values, expected: int, what: str) -> np.ndarray:

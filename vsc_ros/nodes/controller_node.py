@@ -22,7 +22,7 @@ from vsc_ros import scenarios, topics
 from vsc_ros.control.base import transfer_state
 
 from .common import (DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters,
-                     declare_realtime_priority, finite_vector,
+                     declare_realtime_priority, finite_vector, joint_order, ns_to_stamp,
                      report_counts, require, stamp_to_ns, steady_clock)
 
 # parameters whose change needs new TVSC tables
@@ -92,17 +92,11 @@ class ControllerNode(Node):
         self.start_watchdog(self.get_parameter("stale_periods").value)
 
     # --- inputs ---------------------------------------------------------------------------------
-    def _reorder(self, names, what: str) -> np.ndarray | None:
-        names = list(names)
-        if names == self.joint_names:
-            return None
-        return self.model.joint_index(names)  # ValueError names unknown/missing joints
-
     def on_state(self, msg: JointState) -> None:
         self.received["joint_states"] += 1
         stamp = stamp_to_ns(msg.header.stamp)
         try:
-            order = self._reorder(msg.name, "joint_states")
+            order = joint_order(self.model, msg.name)
             q = finite_vector(msg.position, self.n, "position")
             velocity_needed = len(msg.velocity) > 0
             q_dot = finite_vector(msg.velocity, self.n, "velocity") if velocity_needed else None
@@ -137,7 +131,7 @@ class ControllerNode(Node):
             if len(msg.points) != 1:
                 raise ValueError(f"expected one trajectory point, got {len(msg.points)}")
             point = msg.points[0]
-            order = self._reorder(msg.joint_names, "reference")
+            order = joint_order(self.model, msg.joint_names)
             position = finite_vector(point.positions, self.n, "positions")
             velocity = (finite_vector(point.velocities, self.n, "velocities") if len(point.velocities)
                         else np.zeros(self.n))
@@ -215,7 +209,7 @@ class ControllerNode(Node):
     def publish_effort(self, stamp: int, effort, signals) -> None:
         command = JointState(name=self.joint_names, effort=effort.tolist(),
                              position=[0.0] * self.n, velocity=[0.0] * self.n)
-        command.header.stamp.sec, command.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        ns_to_stamp(stamp, command.header.stamp)
         # count each message right after its publish: a shutdown can interrupt between the two
         self.command_publisher.publish(command)
         self.published["effort_command"] += 1

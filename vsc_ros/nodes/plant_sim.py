@@ -25,7 +25,7 @@ from vsc_ros import scenarios, topics
 from vsc_ros.simulation import PlantIntegrator
 
 from .common import (DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters,
-                     declare_realtime_priority, finite_vector,
+                     declare_realtime_priority, finite_vector, joint_order,
                      ns_to_stamp, report_counts, require, run_node, stamp_to_ns)
 
 MODES = ("lockstep", "realtime")
@@ -116,11 +116,10 @@ class PlantSim(Node):
     def on_stamped_command(self, msg: JointState) -> None:
         self.received["effort_command"] += 1
         try:
+            order = joint_order(self.arm, msg.name)
             effort = finite_vector(msg.effort, self.n, "effort")
-            if list(msg.name) != self.joint_names:
-                if sorted(msg.name) != sorted(self.joint_names):
-                    raise ValueError(f"joint names {list(msg.name)} do not match {self.joint_names}")
-                effort = effort[[list(msg.name).index(j) for j in self.joint_names]]
+            if order is not None:
+                effort = effort[order]
         except ValueError as error:
             self.rejects.reject(topics.EFFORT_COMMAND, str(error))
             return
@@ -142,11 +141,12 @@ class PlantSim(Node):
             self.fresh_array_command = True
             if self.state_sent_wall:
                 self.latency.add((now - self.state_sent_wall[max(self.state_sent_wall)]) * 1e6)
-        if stamp_ns is not None:
+        else:
             if stamp_ns == self.last_applied_stamp:
                 return  # a second answer to a re-sent state: already applied
             sent = self.state_sent_wall.pop(stamp_ns, None)
-            if sent is None and self.mode == "lockstep" and stamp_ns not in self.expected_stamps():
+            current = self.integrator.step_index * self.period_ns
+            if sent is None and self.mode == "lockstep" and stamp_ns != current:
                 self.rejects.reject(topics.EFFORT_COMMAND, f"stale or unknown stamp {stamp_ns} ns")
                 return
             if sent is not None:
@@ -154,9 +154,6 @@ class PlantSim(Node):
             self.pending[stamp_ns] = effort
         self.latest_command = effort
         self.latest_command_wall = now
-
-    def expected_stamps(self):
-        return {self.integrator.step_index * self.period_ns}
 
     def on_recorder_ready(self, msg: String) -> None:
         self.recorder_ready = True
@@ -226,7 +223,7 @@ class PlantSim(Node):
 
     def missing_node_hint(self) -> str:
         def publishers(topic):
-            return sorted({i.node_name for i in self.get_publishers_info_by_topic(self._resolve(topic))})
+            return sorted({i.node_name for i in self.get_publishers_info_by_topic(self.resolve_topic_name(topic))})
 
         command, reference = publishers(topics.EFFORT_COMMAND), publishers(topics.REFERENCE)
         if not command:
@@ -235,9 +232,6 @@ class PlantSim(Node):
             return (f"no trajectory_publisher publishes reference; the controller ({', '.join(command)}) "
                     "waits for it")
         return f"the controller ({', '.join(command)}) did not answer"
-
-    def _resolve(self, topic: str) -> str:
-        return self.resolve_topic_name(topic)
 
     def wait_for_graph(self) -> None:
         """Lockstep start: wait until a controller listens to the state and publishes commands."""

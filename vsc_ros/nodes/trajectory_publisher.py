@@ -16,7 +16,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from vsc_ros import scenarios, topics
 
-from .common import ScenarioParameters, report_counts, require, run_node, stamp_to_ns
+from .common import ScenarioParameters, ns_to_stamp, report_counts, require, run_node, stamp_to_ns
 
 
 class TrajectoryPublisher(Node):
@@ -66,7 +66,7 @@ class TrajectoryPublisher(Node):
         trajectory = JointTrajectory(joint_names=self.joint_names, points=[JointTrajectoryPoint(
             positions=position.tolist(), velocities=velocity.tolist(), accelerations=acceleration.tolist(),
             effort=[0.0] * len(self.joint_names))])
-        trajectory.header.stamp.sec, trajectory.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        ns_to_stamp(stamp_ns, trajectory.header.stamp)
         self.publisher.publish(trajectory)
         self.published += 1
 
