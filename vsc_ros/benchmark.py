@@ -14,11 +14,6 @@ import numpy as np
 CONTROLLERS = ("tvsc", "model_smc", "ivsc", "computed_torque")
 
 
-def _scenario_for(arm: str, controller: str) -> str:
-    names = {"tvsc": "tvsc", "model_smc": "model_smc", "ivsc": "ivsc", "computed_torque": "computed_torque"}
-    return f"{names[controller]}_{arm}"
-
-
 def benchmark_controllers(arm: str = "two_link", samples: int = 2000, rounds: int = 7) -> dict:
     from vsc_ros import scenarios
 
@@ -27,7 +22,7 @@ def benchmark_controllers(arm: str = "two_link", samples: int = 2000, rounds: in
     result = scenarios.run_simulation(source, duration)
     references = [source.reference(t) for t in result.t]
     states = list(zip(result.q, result.q_dot))
-    controllers = {name: scenarios.build(scenarios.load(_scenario_for(arm, name))).controller
+    controllers = {name: scenarios.build(scenarios.load(f"{name}_{arm}")).controller
                    for name in CONTROLLERS}
     timings: dict[str, list[float]] = {name: [] for name in CONTROLLERS}
     for round_index in range(rounds):

@@ -84,8 +84,7 @@ class PlantIntegrator:
         self.q_dot = np.zeros(n) if initial_velocity is None else np.array(initial_velocity, dtype=float)
         if self.q.shape != (n,) or self.q_dot.shape != (n,):
             raise ValueError(f"initial state needs {n} positions and {n} velocities")
-        limits = plant.effort_limits if effort_limits is None else np.asarray(effort_limits, dtype=float)
-        self.effort_limits = np.where(np.asarray(limits) > 0, limits, np.inf) * np.ones(n)
+        self.set_effort_limits(plant.effort_limits if effort_limits is None else effort_limits)
         self.disturbance = disturbance
         self.step_index = 0
         self.limited_count = 0
@@ -93,6 +92,11 @@ class PlantIntegrator:
     @property
     def time(self) -> float:
         return self.step_index * self.control_period
+
+    def set_effort_limits(self, limits) -> None:
+        """Per-joint limits (N m); 0 (or less) means unlimited."""
+        limits = np.asarray(limits, dtype=float) * np.ones(len(self.q))
+        self.effort_limits = np.where(limits > 0, limits, np.inf)
 
     def clip(self, effort: np.ndarray) -> np.ndarray:
         """Enforce the effort limits; counts the samples where a limit was hit."""

@@ -173,7 +173,7 @@ class PlantSim(Node):
             options = scenarios.plant_options(merged, self.n)
         except ValueError as error:
             return SetParametersResult(successful=False, reason=str(error))
-        self.integrator.effort_limits = np.where(options["effort_limits"] > 0, options["effort_limits"], np.inf)
+        self.integrator.set_effort_limits(options["effort_limits"])
         self.integrator.disturbance = options["disturbance"]
         if any(c.name == "duration" for c in plant_changes):
             self.steps = int(round(merged["duration"] / merged["control_period"]))
