@@ -58,10 +58,10 @@ class TrajectoryPublisher(Node):
             wanted = [k for k in (tick, tick + 1) if k > self.last_sample]
         for k in wanted:
             if k < samples:
-                self.publish_sample(k, k * period_ns)
+                self.publish_sample(k * period_ns)
                 self.last_sample = max(self.last_sample, k)
 
-    def publish_sample(self, k: int, stamp_ns: int) -> None:
+    def publish_sample(self, stamp_ns: int) -> None:
         position, velocity, acceleration = self.reference(stamp_ns * 1e-9)
         trajectory = JointTrajectory(joint_names=self.joint_names, points=[JointTrajectoryPoint(
             positions=position.tolist(), velocities=velocity.tolist(), accelerations=acceleration.tolist(),
