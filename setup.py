@@ -13,6 +13,7 @@ NODE_EXECUTABLES = {
     "ivsc_controller": "vsc_ros.nodes.ivsc_controller:main",
     "baseline_controller": "vsc_ros.nodes.baseline_controller:main",
     "mcap_recorder": "vsc_ros.nodes.mcap_recorder:main",
+    "vsc_container": "vsc_ros.nodes.container:main",
 }
 
 setup(

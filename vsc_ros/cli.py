@@ -158,37 +158,13 @@ def cmd_bench(args) -> int:
 
 
 def bench_ros(args) -> int:
-    """A real-time run next to a bare rclpy ping-pong measured in the same invocation, and lockstep speed."""
-    import tempfile
-    import time
+    """The ROS graph's timing next to a bare rclpy ping-pong measured in the same invocation."""
+    from vsc_ros.ros_benchmark import bench_ros as measure, format_bench_ros
 
-    from vsc_ros import bringup
-    from vsc_ros.pingpong import measure, plant_with_echo
-
-    baseline = measure(args.samples)
-    echo = plant_with_echo(args.duration)
-    with tempfile.TemporaryDirectory() as tmp:
-        realtime = bringup.run("tvsc_two_link", duration=args.duration, mode="realtime", out=f"{tmp}/rt")
-        start = time.monotonic()
-        lockstep = bringup.run("tvsc_two_link", duration=args.duration, mode="lockstep", out=f"{tmp}/ls")
-        lockstep_wall = time.monotonic() - start
-    report = {"pingpong_ms": baseline, "plant_with_echo_controller": echo, "realtime": realtime.timing,
-              "lockstep": {**lockstep.timing, "wall_s": lockstep_wall,
-                           "simulated_s_per_wall_s": args.duration / lockstep_wall}}
-    if args.json:
-        print(json.dumps(report))
-        return 0
-    rt = realtime.timing["latency_ms"]
-    el = echo["latency_ms"]
-    print(f"ROS loop on tvsc_two_link, {args.duration:g} s; latency = state published -> command received\n"
-          f"{'':<34}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}\n"
-          f"{'bare rclpy ping-pong (baseline)':<34}{baseline['p50']:>9.3f}{baseline['p99']:>9.3f}{baseline['max']:>9.2f}\n"
-          f"{'plant_sim + echo controller':<34}{el['p50']:>9.3f}{el['p99']:>9.3f}{el['max']:>9.2f}"
-          f"   deadline misses {echo['deadline_miss_ratio']:.2%}\n"
-          f"{'full graph (tvsc, recorder)':<34}{rt['p50']:>9.3f}{rt['p99']:>9.3f}{rt['max']:>9.2f}"
-          f"   deadline misses {realtime.timing['deadline_miss_ratio']:.2%}\n"
-          f"lockstep: {lockstep.timing['steps']} steps in {lockstep_wall:.1f} s wall = "
-          f"{args.duration / lockstep_wall:.2f} simulated s per wall s")
+    rates = [float(r) for r in args.rates.split(",") if r.strip()] if args.rates else []
+    report = measure(args.duration, samples=args.samples, rates=rates,
+                     progress=None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr))
+    print(json.dumps(report) if args.json else format_bench_ros(report))
     return 0
 
 
@@ -203,13 +179,14 @@ def cmd_run(args) -> int:
     try:
         outcome = bringup.run(args.scenario, duration=args.duration, mode=args.mode, out=args.out,
                               overrides=args.set, domain_id=args.domain_id, record=not args.no_record,
-                              progress=progress)
+                              progress=progress, compose=args.compose)
     except bringup.RunError as error:
         raise CliError(str(error)) from None
     finally:
         if not args.json:
             print("", file=sys.stderr)
-    report = {"scenario": outcome.scenario, "joints": [], "timing": outcome.timing}
+    report = {"scenario": outcome.scenario, "joints": [], "layout": "composed" if args.compose else "separate",
+              "timing": {**outcome.timing, "cpu_cores": outcome.cpu_cores}}
     figures = []
     if outcome.bag is not None:
         from vsc_ros.analysis.bagdata import load_run
@@ -292,6 +269,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--arm", default="two_link", choices=("two_link", "puma560"))
     bench.add_argument("--samples", type=int, default=2000, help="states per round")
     bench.add_argument("--rounds", type=int, default=7, help="interleaved rounds (median reported)")
+    bench.add_argument("--rates", default="500,200",
+                       help="ros: further control rates (Hz) for the composed graph, comma-separated")
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=cmd_bench)
 
@@ -305,6 +284,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-record", action="store_true", help="do not record (no bag, no metrics)")
     run.add_argument("--no-figures", action="store_true", help="record and analyse, but draw no figures")
     run.add_argument("--json", action="store_true", help="print metrics, timing and bag as JSON")
+    run.add_argument("--compose", action="store_true",
+                     help="run the nodes composed in one process on one executor (vsc_container)")
     run.set_defaults(func=cmd_run)
 
     from vsc_ros.analysis.cli_commands import add_commands

@@ -2,7 +2,8 @@
 
 ``python -m vsc_ros.pingpong echo`` answers every ``ping`` (sensor_msgs/JointState) with a
 ``pong`` (std_msgs/Float64MultiArray); :func:`measure` sends ``count`` pings one at a time and
-returns the round-trip times. Same QoS as the graph's sample topics, default executor.
+returns the round-trip times. Same QoS as the graph's sample topics, on the executor kind given
+(``events`` or ``single``, both sides), so the baseline uses what the graph it is compared with uses.
 
 :func:`plant_with_echo` runs the real ``plant_sim`` in realtime mode against an echo controller (zero
 effort, answered at once, no trajectory node, no recorder): the floor of the real-time loop itself.
@@ -18,14 +19,19 @@ import numpy as np
 
 
 def _serve(node) -> None:
-    """Spin ``node`` until Ctrl-C or shutdown, then clean up."""
+    """Spin ``node`` (the process's executor kind, ``VSC_ROS_EXECUTOR``) until Ctrl-C or shutdown."""
     import rclpy
 
+    from vsc_ros.nodes.common import make_executor, spin_until_shutdown
+
+    executor = make_executor()
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
+        spin_until_shutdown(executor)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
     finally:
+        executor.shutdown()
         node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
@@ -47,13 +53,17 @@ def _echo() -> None:
     _serve(node)
 
 
-def measure(count: int = 2000, domain_id: int = 77) -> dict:
-    """Round trips (ms) through an echo process, in an isolated domain."""
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+def measure(count: int = 2000, domain_id: int = 77, executor: str = "events") -> dict:
+    """Round trips (ms) through an echo process, in an isolated domain, both sides on ``executor``."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               VSC_ROS_EXECUTOR=executor)
     echo = subprocess.Popen([sys.executable, "-m", "vsc_ros.pingpong", "echo"], env=env)
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
-    os.environ.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "VSC_ROS_EXECUTOR")}
+    os.environ.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                      VSC_ROS_EXECUTOR=executor)
     import rclpy
+
+    from vsc_ros.nodes.common import make_executor
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
@@ -62,8 +72,8 @@ def measure(count: int = 2000, domain_id: int = 77) -> dict:
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("pingpong", context=context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    executor.add_node(node)
+    spinner = make_executor(context=context)
+    spinner.add_node(node)
     answers = []
     node.create_subscription(Float64MultiArray, "pong", lambda msg: answers.append(time.perf_counter()),
                              topics.sample_qos())
@@ -71,7 +81,7 @@ def measure(count: int = 2000, domain_id: int = 77) -> dict:
     try:
         deadline = time.monotonic() + 20
         while publisher.get_subscription_count() == 0 or node.count_publishers("pong") == 0:
-            executor.spin_once(timeout_sec=0.05)
+            spinner.spin_once(timeout_sec=0.05)
             if time.monotonic() > deadline:
                 raise RuntimeError("ping-pong echo process did not connect")
         time.sleep(0.5)
@@ -82,13 +92,13 @@ def measure(count: int = 2000, domain_id: int = 77) -> dict:
             sent = time.perf_counter()
             publisher.publish(message)
             while not answers:
-                executor.spin_once(timeout_sec=1.0)
+                spinner.spin_once(timeout_sec=1.0)
             rtts.append((answers[0] - sent) * 1e3)
         data = np.asarray(rtts[50:])  # the first round trips still settle discovery
-        return {"round_trips": count, "p50": float(np.percentile(data, 50)),
+        return {"round_trips": count, "executor": executor, "p50": float(np.percentile(data, 50)),
                 "p99": float(np.percentile(data, 99)), "max": float(data.max())}
     finally:
-        executor.shutdown()
+        spinner.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=context)
         echo.terminate()
@@ -111,7 +121,7 @@ def _echo_controller() -> None:
     rclpy.init()
     node = rclpy.create_node("echo_controller")
     commands = node.create_publisher(JointState, topics.EFFORT_COMMAND, topics.realtime_input_qos())
-    node.create_publisher(JointTrajectory, topics.REFERENCE, topics.sample_qos())  # the plant waits for one
+    node.create_publisher(JointTrajectory, topics.REFERENCE, topics.reference_qos())  # the plant waits for one
 
     def answer(state):
         command = JointState(name=list(state.name), effort=[0.0] * len(state.name),
@@ -123,14 +133,15 @@ def _echo_controller() -> None:
     _serve(node)
 
 
-def plant_with_echo(duration: float = 10.0, domain_id: int = 78) -> dict:
+def plant_with_echo(duration: float = 10.0, domain_id: int = 78, executor: str = "events") -> dict:
     """Timing report of plant_sim (realtime, tvsc_two_link) driven by :func:`_echo_controller`."""
     import json
     import signal
 
     from vsc_ros.scenarios import scenario_path
 
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               VSC_ROS_EXECUTOR=executor)
     echo = subprocess.Popen([sys.executable, "-m", "vsc_ros.pingpong", "echo-controller"], env=env)
     try:
         plant = subprocess.run([sys.executable, "-m", "vsc_ros.nodes.plant_sim", "--ros-args", "--params-file",

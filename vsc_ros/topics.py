@@ -8,20 +8,27 @@ topic                             type                        content
 ================================  ==========================  ===============================================
 ``joint_states``                  sensor_msgs/JointState      plant: q(t_k), q_dot(t_k), effort applied over
                                                               [t_(k-1), t_k) (zero at k = 0)
-``reference``                     trajectory_msgs/            trajectory_publisher: one point, q_d, q_d_dot,
-                                  JointTrajectory             q_d_ddot at t_k
+``reference``                     trajectory_msgs/            trajectory_publisher: the reference ahead of need,
+                                  JointTrajectory             in chunks of points (q_d, q_d_dot, q_d_ddot at the
+                                                              control samples; point time = header.stamp +
+                                                              time_from_start); a chunk replaces what the
+                                                              controller holds from its first point on
 ``effort_command``                sensor_msgs/JointState      controller: effort for the state stamped t_k
                                                               (``effort`` field; the stamp says which state)
 ``effort_controller/commands``    std_msgs/Float64MultiArray  controller: the same effort in joint order, as
                                                               ros2_control's JointGroupEffortController takes it
 ``plant_sim/applied_effort``      sensor_msgs/JointState      plant: effort applied over [t_k, t_(k+1)) after
-                                                              limits (``effort`` field)
-``<controller>/signals``          sensor_msgs/JointState      controller internals at t_k: ``name`` holds
+                                                              limits (``effort`` field); every
+                                                              ``applied_effort_every``-th sample and the last one
+                                                              (``joint_states`` at t_(k+1) carries it anyway)
+``<controller>/signals``          sensor_msgs/JointState      controller internals at t_k, every
+                                                              ``signals_every``-th sample: ``name`` holds
                                                               ``<signal>.<joint>`` (and ``compute_time_us``),
                                                               ``position`` the values
 ``run_info``                      std_msgs/String             plant: JSON of the scenario parameters
                                                               (transient local, so late joiners get it)
-``/clock``                        rosgraph_msgs/Clock         plant: t_k (all nodes use sim time)
+``/clock``                        rosgraph_msgs/Clock         plant, lockstep only: t_k every ``clock_every``-th
+                                                              sample (nodes on sim time); none in realtime
 ``/diagnostics``                  diagnostic_msgs/            every node, 1 Hz wall time
                                   DiagnosticArray
 ================================  ==========================  ===============================================
@@ -31,8 +38,13 @@ lockstep must not lose a sample and the recorder must see every one; the depth c
 analyser that falls a few hundred samples behind at 1 kHz. In realtime mode the loop's inputs
 (controller: joint_states, reference; plant: effort_command) are depth 1 instead: the newest sample
 wins and a late node never answers a backlog. ``run_info`` is reliable + transient local,
-depth 1. ``/clock`` is published like the sample topics (so a recorder keeps every tick); ``/diagnostics`` uses
-reliable, depth 10.
+depth 1. ``reference`` is reliable + transient local, keep last ``REFERENCE_DEPTH`` chunks, so a controller
+that starts (or restarts) late still receives the reference around the present. ``/clock`` is published like
+the sample topics; ``/diagnostics`` uses reliable, depth 10.
+
+Per control step in realtime only two messages are on the loop: ``joint_states`` in, one effort command
+out (the bring-up picks the stamped or the ros2_control form); the reference arrives about 20 times a
+second in chunks, signals and applied effort at the rates their parameters set.
 """
 from __future__ import annotations
 
@@ -54,6 +66,8 @@ TRAJECTORY_NODE = "trajectory_publisher"
 RECORDER_NODE = "mcap_recorder"
 
 SAMPLE_DEPTH = 1000
+#: chunks of the reference a late joiner receives (40 chunks of 50 points = 2 s at 1 kHz)
+REFERENCE_DEPTH = 40
 
 
 def stamp_to_ns(stamp) -> int:
@@ -85,4 +99,12 @@ def latched_qos():
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def reference_qos(depth: int = REFERENCE_DEPTH):
+    """The reference chunks: reliable, transient local (late joiners get the last ``depth`` chunks)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

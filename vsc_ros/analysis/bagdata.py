@@ -1,11 +1,15 @@
 """A recorded run read back from its bag: samples joined by header stamp into arrays.
 
 ``load_run(bag)`` reads the topics of :mod:`vsc_ros.topics` with :func:`vsc_ros.bag.reader.open_bag`
-(mcap-ros2-support decodes the CDR) and joins ``joint_states``, ``reference`` and
-``plant_sim/applied_effort`` (required) and ``<controller_node>/signals`` (optional) on the header
-stamp (integer nanoseconds). Only stamps present on all three required topics are kept; anything else
-(samples missing on a topic, duplicates, a bag that was not closed, no ``run_info``) is reported in
-``RunData.warnings``. ``RunData.metrics()`` gives the per-joint dicts of ``vsc-ros simulate --json``.
+(mcap-ros2-support decodes the CDR). The samples are the ``joint_states`` (header stamp, integer
+nanoseconds). The reference at each is sampled, as the controller samples it, from the ``reference``
+chunks spliced in the order recorded (:class:`vsc_ros.trajectory.SampledTrajectory`; a bag of one-point
+references per sample reads the same way). The applied effort of sample k is the
+``plant_sim/applied_effort`` message of that stamp where there is one, else the ``effort`` field of the
+next state (the plant puts the effort applied over the period before into each state).
+``<controller_node>/signals`` (optional, possibly every N-th sample) joins on the stamp. States the
+reference does not cover, or without a known applied effort, are dropped; that and anything else
+(duplicates, a bag that was not closed, no ``run_info``) is reported in ``RunData.warnings``. ``RunData.metrics()`` gives the per-joint dicts of ``vsc-ros simulate --json``.
 
 Topic names are matched with or without a namespace: ``/joint_states`` and ``/robot1/joint_states``
 both match ``joint_states`` (with several candidates the one with the most messages is used and a
@@ -27,7 +31,7 @@ from vsc_ros.analysis.metrics import joint_metrics
 
 __all__ = ["AnalysisError", "RunData", "load_run", "boundary_layer_from_params", "flatten_params"]
 
-REQUIRED = (T.JOINT_STATES, T.REFERENCE, T.APPLIED_EFFORT)
+REQUIRED = (T.JOINT_STATES, T.REFERENCE)
 COMPUTE_TIME = "compute_time_us"
 
 
@@ -229,6 +233,7 @@ def load_run(bag_path: str | os.PathLike) -> RunData:
     if missing:
         raise AnalysisError(f"{bag.path}: bag lacks the topic(s) {', '.join(missing)} "
                             f"(has: {', '.join(sorted(bag.topics)) or 'none'})")
+    roles[T.APPLIED_EFFORT] = _pick(bag.topics, T.APPLIED_EFFORT, warnings)
     run_info_topic = _pick(bag.topics, T.RUN_INFO, warnings)
     diag_topic = _pick(bag.topics, T.DIAGNOSTICS, warnings)
 
@@ -264,18 +269,23 @@ def load_run(bag_path: str | os.PathLike) -> RunData:
         warnings.append("no controller signals topic: no sliding variables, no reaching time")
 
     js: dict[int, Any] = {}
-    ref: dict[int, Any] = {}
     eff: dict[int, Any] = {}
     sig: dict[int, Any] = {}
+    references: list = []
     dup: dict[str, int] = {}
-    store = {roles[T.JOINT_STATES]: js, roles[T.REFERENCE]: ref, roles[T.APPLIED_EFFORT]: eff}
+    store = {roles[T.JOINT_STATES]: js}
+    if roles[T.APPLIED_EFFORT] is not None:
+        store[roles[T.APPLIED_EFFORT]] = eff
     if signals_topic is not None:
         store[signals_topic] = sig
     diag: dict[str, dict[str, dict[str, float]]] = {}
-    wanted = list(store) + ([diag_topic] if diag_topic else [])
+    wanted = list(store) + [roles[T.REFERENCE]] + ([diag_topic] if diag_topic else [])
     for topic, _lt, msg in bag.messages(wanted):
         if topic == diag_topic:
             _collect_diagnostics(msg, diag)
+            continue
+        if topic == roles[T.REFERENCE]:
+            references.append(msg)
             continue
         target = store.get(topic)
         if target is None:
@@ -287,31 +297,52 @@ def load_run(bag_path: str | os.PathLike) -> RunData:
     for topic, count in dup.items():
         warnings.append(f"{topic}: {count} duplicate stamp(s); the last message of each was used")
 
-    for rel in REQUIRED:
-        if not _store_len(store, roles[rel]):
-            raise AnalysisError(f"{bag.path}: no samples on {roles[rel]}")
-    stamps = set(js) & set(ref) & set(eff)
-    if not stamps:
-        raise AnalysisError(f"{bag.path}: no stamp common to {', '.join(roles[r] for r in REQUIRED)} "
-                            f"(no samples to analyse)")
-    for topic, target in store.items():
-        extra = len(set(target) - stamps)
-        if topic == signals_topic:
-            lacking = len(stamps - set(target))
-            if lacking:
-                warnings.append(f"{topic}: {lacking} of {len(stamps)} samples have no signals message "
-                                f"(NaN there)")
-        elif extra:
-            warnings.append(f"{topic}: {extra} sample(s) dropped (no matching stamp on all of "
-                            f"{', '.join(roles[r] for r in REQUIRED)})")
-    order = np.array(sorted(stamps), dtype=np.int64)
-
-    first = js[int(order[0])]
+    if not js:
+        raise AnalysisError(f"{bag.path}: no samples on {roles[T.JOINT_STATES]}")
+    if not references:
+        raise AnalysisError(f"{bag.path}: no samples on {roles[T.REFERENCE]}")
+    state_stamps = sorted(js)
+    first = js[state_stamps[0]]
     joint_names = tuple(first.name)
     n = len(joint_names)
     if n == 0:
         n = len(first.position)
         joint_names = tuple(f"joint{i + 1}" for i in range(n))
+    trajectory, have_ddot = _spliced_reference(references, joint_names, roles[T.REFERENCE])
+
+    sampled_ref: dict[int, tuple] = {}
+    effort_of: dict[int, np.ndarray] = {}
+    uncovered = no_effort = 0
+    for index, s in enumerate(state_stamps):
+        reference = trajectory.sample(s)
+        if reference is None:
+            uncovered += 1
+            continue
+        if s in eff:
+            effort_of[s] = _reorder(eff[s].name, eff[s].effort, joint_names, roles[T.APPLIED_EFFORT])
+        elif index + 1 < len(state_stamps) and len(js[state_stamps[index + 1]].effort):
+            after = js[state_stamps[index + 1]]
+            effort_of[s] = _reorder(after.name, after.effort, joint_names, f"{roles[T.JOINT_STATES]} effort")
+        else:
+            no_effort += 1
+            continue
+        sampled_ref[s] = reference
+    if uncovered:
+        warnings.append(f"{roles[T.JOINT_STATES]}: {uncovered} state(s) outside the reference "
+                        f"({trajectory.start_ns / 1e9:.3f}-{trajectory.end_ns / 1e9:.3f} s) dropped")
+    if no_effort:
+        warnings.append(f"{roles[T.JOINT_STATES]}: {no_effort} state(s) without a known applied effort "
+                        f"(no applied_effort message, no next state) dropped")
+    if not sampled_ref:
+        raise AnalysisError(f"{bag.path}: no state is covered by the reference and has a known applied "
+                            f"effort (no samples to analyse)")
+    stamps = set(sampled_ref)
+    if signals_topic is not None:
+        lacking = len(stamps - set(sig))
+        if lacking:
+            warnings.append(f"{signals_topic}: {lacking} of {len(stamps)} samples have no signals message "
+                            f"(NaN there; a controller publishes every signals_every-th)")
+    order = np.array(sorted(stamps), dtype=np.int64)
     N = len(order)
     q = np.empty((N, n))
     q_dot = np.empty((N, n))
@@ -319,7 +350,6 @@ def load_run(bag_path: str | os.PathLike) -> RunData:
     q_ref_dot = np.zeros((N, n))
     q_ref_ddot = np.zeros((N, n))
     effort = np.empty((N, n))
-    have_ddot = True
     for k, s in enumerate(order.tolist()):
         m = js[s]
         q[k] = _reorder(m.name, m.position, joint_names, f"{roles[T.JOINT_STATES]} position")
@@ -327,19 +357,8 @@ def load_run(bag_path: str | os.PathLike) -> RunData:
             q_dot[k] = _reorder(m.name, m.velocity, joint_names, f"{roles[T.JOINT_STATES]} velocity")
         else:
             q_dot[k] = np.nan
-        r = ref[s]
-        if not r.points:
-            raise AnalysisError(f"{roles[T.REFERENCE]}: message at stamp {s} ns has no point")
-        p = r.points[0]
-        q_ref[k] = _reorder(r.joint_names, p.positions, joint_names, roles[T.REFERENCE])
-        if len(p.velocities):
-            q_ref_dot[k] = _reorder(r.joint_names, p.velocities, joint_names, roles[T.REFERENCE])
-        if len(p.accelerations):
-            q_ref_ddot[k] = _reorder(r.joint_names, p.accelerations, joint_names, roles[T.REFERENCE])
-        else:
-            have_ddot = False
-        e = eff[s]
-        effort[k] = _reorder(e.name, e.effort, joint_names, roles[T.APPLIED_EFFORT])
+        q_ref[k], q_ref_dot[k], q_ref_ddot[k] = sampled_ref[s]
+        effort[k] = effort_of[s]
 
     signals = _signals_arrays(sig, order, joint_names, warnings, signals_topic)
 
@@ -359,14 +378,52 @@ def load_run(bag_path: str | os.PathLike) -> RunData:
         closed=bool(bag.closed), warnings=warnings, source=str(bag.path),
         stamps_ns=order, q_ref_ddot=q_ref_ddot if have_ddot else None,
         topics={"joint_states": roles[T.JOINT_STATES], "reference": roles[T.REFERENCE],
-                "applied_effort": roles[T.APPLIED_EFFORT], "signals": signals_topic or "",
+                "applied_effort": roles[T.APPLIED_EFFORT] or "", "signals": signals_topic or "",
                 "run_info": run_info_topic or "", "diagnostics": diag_topic or ""},
         diagnostics=diag,
     )
 
 
-def _store_len(store: dict, topic: str) -> int:
-    return len(store.get(topic) or ())
+def _spliced_reference(messages, joint_names, topic: str):
+    """The recorded reference chunks, spliced in order as the controller splices them.
+
+    Point time = header.stamp + time_from_start; a chunk replaces everything from its first point on.
+    Missing velocities or accelerations count as zero (the second value says whether every point
+    had accelerations). AnalysisError for a chunk that is not a valid trajectory.
+    """
+    from bisect import bisect_left
+
+    from vsc_ros.trajectory import SampledTrajectory
+
+    times: list[int] = []
+    values: list[tuple] = []
+    have_ddot = True
+    for index, msg in enumerate(messages):
+        if not msg.points:
+            raise AnalysisError(f"{topic}: message {index} has no point")
+        origin = T.stamp_to_ns(msg.header.stamp)
+        chunk_times = [origin + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
+                       for p in msg.points]
+        if any(b <= a for a, b in zip(chunk_times, chunk_times[1:])):
+            raise AnalysisError(f"{topic}: message {index} has point times that do not increase")
+        del times[bisect_left(times, chunk_times[0]):]
+        del values[len(times):]
+        zeros = np.zeros(len(joint_names))
+        for t, p in zip(chunk_times, msg.points):
+            position = _reorder(msg.joint_names, p.positions, joint_names, topic)
+            velocity = _reorder(msg.joint_names, p.velocities, joint_names, topic) if len(p.velocities) else zeros
+            if len(p.accelerations):
+                acceleration = _reorder(msg.joint_names, p.accelerations, joint_names, topic)
+            else:
+                acceleration, have_ddot = zeros, False
+            times.append(t)
+            values.append((position, velocity, acceleration))
+    try:
+        trajectory = SampledTrajectory(times, [v[0] for v in values], [v[1] for v in values],
+                                       [v[2] for v in values])
+    except ValueError as error:
+        raise AnalysisError(f"{topic}: {error}") from None
+    return trajectory, have_ddot
 
 
 def _signals_arrays(sig: dict, order: np.ndarray, joint_names, warnings, topic) -> dict[str, np.ndarray]:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import time
 from collections import Counter
@@ -43,6 +44,22 @@ def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
         descriptor.integer_range = [IntegerRange(from_value=int(max(low, -2 ** 62)),
                                                  to_value=int(min(high, 2 ** 62)), step=1)]
     return descriptor
+
+
+_KIND_OF = {bool: "bool", int: "integer", float: "double", str: "string"}
+
+
+def declare_node_parameter(node: Node, name: str, default, description: str, minimum=None, maximum=None,
+                           choices: tuple[str, ...] = (), read_only: bool = True):
+    """Declare a node's own (non-scenario) parameter with a descriptor that carries its range or choices;
+    returns its value, checked (a value out of range ends the node with one line saying why)."""
+    spec = ParameterSpec(name, _KIND_OF[type(default)], description, minimum=minimum, maximum=maximum,
+                         choices=tuple(choices), read_only=read_only)
+    node.declare_parameter(name, default, descriptor_for(spec))
+    try:
+        return spec.check(node.get_parameter(name).value)
+    except ValueError as error:
+        raise SystemExit(f"{node.get_name()}: {error}") from None
 
 
 class ScenarioParameters:
@@ -174,7 +191,7 @@ class DurationStats:
         if not self.values:
             return {}
         data = np.asarray(self.values)
-        return {"mean_us": float(data.mean()), "p99_us": float(np.percentile(data, 99)),
+        return {"mean_us": float(data.mean()), "p50_us": float(np.median(data)), "p99_us": float(np.percentile(data, 99)),
                 "max_us": float(data.max())}
 
 
@@ -240,23 +257,71 @@ def report_counts(node_name: str, published: dict, received: dict | None = None,
     print("VSC_ROS_REPORT " + json.dumps(record), flush=True)
 
 
-def run_node(node_factory, args=None) -> int:
-    """Init, spin until shutdown or Ctrl-C, clean up: the ``main()`` of every executable.
+#: executors a node process can run on (environment variable ``VSC_ROS_EXECUTOR``; default ``events``)
+EXECUTORS = ("events", "single")
 
-    SIGINT/SIGTERM end the spin through rclpy's own handler (an orderly shutdown of the context)
-    instead of a KeyboardInterrupt that could land between a publish and its counter.
+
+def executor_kind() -> str:
+    kind = os.environ.get("VSC_ROS_EXECUTOR", "events") or "events"
+    if kind not in EXECUTORS:
+        raise SystemExit(f"VSC_ROS_EXECUTOR must be one of {EXECUTORS}, got {kind!r}")
+    return kind
+
+
+def make_executor(context=None):
+    """The process's executor: rclpy's EventsExecutor (default) or the SingleThreadedExecutor.
+
+    Measured here (rclpy 7.1, two nodes answering each other in one process): EventsExecutor p50 0.038 ms
+    per round trip against 0.27 ms. Its ``spin()`` busy-spins on an idle node and does not return after
+    shutdown, so nodes never call it: :func:`spin_until_shutdown` loops on ``spin_once(timeout)``.
+    """
+    if executor_kind() == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    return rclpy.executors.SingleThreadedExecutor(context=context)
+
+
+def spin_until_shutdown(executor, context=None, timeout_s: float = 0.1) -> None:
+    """``spin_once`` until the context shuts down (SIGINT/SIGTERM, or a node's request)."""
+    context = context or rclpy.get_default_context()
+    while context.ok():
+        executor.spin_once(timeout_sec=timeout_s)
+
+
+def run_nodes(node_factories, args=None) -> int:
+    """Init, run the nodes on one executor until shutdown or Ctrl-C, clean up: every ``main()``.
+
+    One factory is a node process (``ros2 run vsc_ros plant_sim``); several are a composed process
+    (:mod:`vsc_ros.nodes.container`), each still its own ROS node. A node with a ``drive(executor)``
+    method (``plant_sim``) owns the loop: the process spins the shared executor inside it and ends when it
+    returns; otherwise the process spins until shutdown. SIGINT/SIGTERM end the spin through rclpy's own
+    handler (an orderly shutdown of the context) instead of a KeyboardInterrupt that could land between a
+    publish and its counter.
     """
     import signal
 
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: None)  # rclpy's handler, installed by init, does the shutdown
     rclpy.init(args=args)
-    node = None
+    nodes = []
     code = 0
+    executor = None
     try:
-        node = node_factory()
-        node.spin()
-        code = getattr(node, "exit_code", 0)
+        executor = make_executor()
+        for factory in node_factories:
+            node = factory()
+            nodes.append(node)
+            executor.add_node(node)
+        drivers = [node for node in nodes if hasattr(node, "drive")]
+        if len(drivers) > 1:
+            raise SystemExit("one process can hold one loop-driving node (plant_sim), got "
+                             + ", ".join(node.get_name() for node in drivers))
+        if drivers:
+            drivers[0].drive(executor)
+        else:
+            spin_until_shutdown(executor)
+        code = max((getattr(node, "exit_code", 0) for node in nodes), default=0)
     except KeyboardInterrupt:
         pass
     except SystemExit as error:
@@ -273,12 +338,20 @@ def run_node(node_factory, args=None) -> int:
         if rclpy.ok():
             raise
     finally:
-        if node is not None:
+        for node in nodes:
             try:
                 node.on_shutdown()
             except Exception as error:  # noqa: BLE001 - still destroy the node
-                print(f"shutdown report failed: {error}", file=sys.stderr)
+                print(f"{node.get_name()}: shutdown report failed: {error}", file=sys.stderr)
+        if executor is not None:
+            executor.shutdown()
+        for node in nodes:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+def run_node(node_factory, args=None) -> int:
+    """The ``main()`` of a one-node executable: :func:`run_nodes` with that node."""
+    return run_nodes([node_factory], args)

@@ -1,16 +1,21 @@
 """The node shell shared by ``tvsc_controller``, ``ivsc_controller`` and ``baseline_controller``.
 
-It only translates: joint_states + reference in, the core controller's ``update()``, effort out on
-``effort_command`` (stamped) and ``effort_controller/commands`` (ros2_control), internals on
-``~/signals``. Inputs are checked at the boundary (names, sizes, NaN/Inf, stamp order); a bad message
-is rejected, counted, reported and logged, and never reaches the control law.
+It only translates: joint_states in, the core controller's ``update()``, effort out on ``effort_command``
+(stamped) and/or ``effort_controller/commands`` (ros2_control), per ``command_interface``; internals on
+``~/signals`` every ``signals_every``-th sample. The reference is not on the loop: it arrives in chunks of
+points (``reference``, transient local), kept as one :class:`vsc_ros.trajectory.SampledTrajectory`
+(a newer chunk replaces it from its own first point on) and sampled at each state's stamp: the point
+itself at a control sample, interpolated between points. A state the reference does not cover waits for
+it (lockstep) or gets the stale policy (realtime: ``stale_action`` zero = zero effort, hold = the
+reference held at its nearest end), counted and reported in diagnostics. Inputs are checked at the
+boundary (names, sizes, NaN/Inf, stamp order, point times); a bad message is rejected, counted, reported
+and logged, and never reaches the control law.
 """
 from __future__ import annotations
 
 import time
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
@@ -20,10 +25,13 @@ from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros import scenarios, topics
 from vsc_ros.control.base import transfer_state
+from vsc_ros.trajectory import SampledTrajectory
 
 from .common import (DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters,
-                     declare_realtime_priority, finite_vector, joint_order, ns_to_stamp,
-                     report_counts, require, stamp_to_ns, steady_clock)
+                     declare_node_parameter, declare_realtime_priority, finite_vector, joint_order,
+                     ns_to_stamp, report_counts, require, stamp_to_ns, steady_clock)
+
+COMMAND_INTERFACES = ("stamped", "array", "both")
 
 # parameters whose change needs new TVSC tables
 _TABLE_PARAMETERS = ("sliding_mode.c", "table.step_deg", "table.min_deg", "table.max_deg",
@@ -36,19 +44,26 @@ class ControllerNode(Node):
     def __init__(self, node_name: str, kinds: tuple[str, ...], groups: tuple[str, ...]):
         super().__init__(node_name)
         self.scenario_parameters = ScenarioParameters(self, groups)
-        self.declare_parameter("mode", "lockstep", ParameterDescriptor(
-            description="lockstep: answer each state once its reference (same stamp) is there; "
-                        "realtime: answer each state at once with the latest reference", read_only=True))
+        self.mode = declare_node_parameter(
+            self, "mode", "lockstep", "lockstep: answer each state once the reference covers it; realtime: "
+            "answer each state at once", choices=("lockstep", "realtime"))
         declare_realtime_priority(self)
         self.declare_parameter("stale_periods", 50, ParameterDescriptor(
             description="state older than this many control periods (wall time) is stale"))
         self.declare_parameter("stale_action", "zero", ParameterDescriptor(
-            description="on stale state: zero (publish zero effort) | hold (repeat the last effort)"))
+            description="on stale state or a reference that does not cover the state: zero (publish zero "
+                        "effort) | hold (repeat the last effort; hold the reference at its nearest end)"))
+        self.command_interface = declare_node_parameter(
+            self, "command_interface", "both", "effort out on effort_command (stamped JointState), "
+            "effort_controller/commands (ros2_control Float64MultiArray), or both",
+            choices=COMMAND_INTERFACES)
+        self.signals_every = declare_node_parameter(
+            self, "signals_every", 1, "publish ~/signals every N-th answered state (0: never)",
+            minimum=0, maximum=1_000_000)
         params = self.scenario_parameters.values()
         require(params, ("arm", "controller", "control_period"), node_name)
         if params["controller"] not in kinds:
             raise SystemExit(f"{node_name}: controller {params['controller']!r} is not one of {list(kinds)}")
-        self.mode = self.get_parameter("mode").value
         try:
             self.model = scenarios.build_arm(params, nominal=True)
             self.controller = scenarios.build_controller(params, self.model)
@@ -61,18 +76,23 @@ class ControllerNode(Node):
         self.exit_code = 0
 
         qos = topics.sample_qos()
-        self.command_publisher = self.create_publisher(JointState, topics.EFFORT_COMMAND, qos)
-        self.array_publisher = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL, qos)
-        self.signals_publisher = self.create_publisher(JointState, topics.SIGNALS, qos)
-        # realtime: the newest state wins (depth 1); references stay deep, since the one for the state's
-        # own sample must not be overwritten by the next one, published a sample ahead
+        self.command_publisher = self.array_publisher = self.signals_publisher = None
+        if self.command_interface in ("stamped", "both"):
+            self.command_publisher = self.create_publisher(JointState, topics.EFFORT_COMMAND, qos)
+        if self.command_interface in ("array", "both"):
+            self.array_publisher = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL,
+                                                         qos)
+        if self.signals_every:
+            self.signals_publisher = self.create_publisher(JointState, topics.SIGNALS, qos)
+        # realtime: the newest state wins (depth 1)
         inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos()
         self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, inputs)
-        self.create_subscription(JointTrajectory, topics.REFERENCE, self.on_reference, qos)
+        self.create_subscription(JointTrajectory, topics.REFERENCE, self.on_reference, topics.reference_qos())
         self.add_on_set_parameters_callback(self.on_parameters)
 
-        self.references: dict[int, tuple] = {}
-        self.latest_reference = None
+        self.trajectory: SampledTrajectory | None = None
+        self.uncovered = {"before_start": 0, "after_end": 0, "none_yet": 0}   # states the reference missed
+        self.answered = 0
         self.waiting_state = None          # lockstep: state waiting for its reference
         self.last_state_stamp = -1
         self.last_answer = None            # (stamp, effort): re-sent if the plant re-sends a state
@@ -82,9 +102,13 @@ class ControllerNode(Node):
         self.stale_events = 0
         self.nonfinite_efforts = 0
         self.pending_controller = None
-        self.compute = DurationStats()
+        self.compute = DurationStats()     # the control law alone (us)
+        self.step_time = DurationStats()   # state callback entry to the last publish (us)
         self.rejects = RejectCounter(self)
         self.published = {"effort_command": 0, "effort_controller/commands": 0, "signals": 0}
+        self._array = Float64MultiArray()
+        self._array.layout.dim = [MultiArrayDimension(label="joints", size=self.n, stride=self.n)]
+        self._zeros = [0.0] * self.n
         self.received = {"joint_states": 0, "reference": 0}
         self.started_wall = time.monotonic()
         self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
@@ -93,6 +117,7 @@ class ControllerNode(Node):
 
     # --- inputs ---------------------------------------------------------------------------------
     def on_state(self, msg: JointState) -> None:
+        entered = time.perf_counter()
         self.received["joint_states"] += 1
         stamp = stamp_to_ns(msg.header.stamp)
         try:
@@ -117,67 +142,91 @@ class ControllerNode(Node):
             self.get_logger().info("state is fresh again; commanding")
         if self.mode == "lockstep":
             self.waiting_state = (stamp, q, q_dot)
-            self.try_lockstep()
-        else:
-            reference = self.reference_for(stamp)
-            if reference is None:
-                self.rejects.reject(topics.JOINT_STATES, "no reference yet: state not answered")
+            self.try_lockstep(entered)
+            return
+        reference = self.reference_for(stamp)
+        if reference is None:
+            if self.get_parameter("stale_action").value == "hold" and self.trajectory is not None:
+                index = 0 if stamp < self.trajectory.start_ns else len(self.trajectory) - 1
+                position = self.trajectory.point(index)[0]
+                reference = (position, np.zeros(self.n), np.zeros(self.n))
+            else:
+                self.last_state_stamp = stamp
+                self.publish_effort(stamp, np.zeros(self.n), signals=None)
                 return
-            self.step(stamp, q, q_dot, reference)
+        self.step(stamp, q, q_dot, reference, entered)
 
     def on_reference(self, msg: JointTrajectory) -> None:
+        """A chunk of reference points: checked, then it replaces the held trajectory from its first point."""
         self.received["reference"] += 1
         try:
-            if len(msg.points) != 1:
-                raise ValueError(f"expected one trajectory point, got {len(msg.points)}")
-            point = msg.points[0]
+            if not msg.points:
+                raise ValueError("trajectory has no points")
             order = joint_order(self.model, msg.joint_names)
-            position = finite_vector(point.positions, self.n, "positions")
-            velocity = (finite_vector(point.velocities, self.n, "velocities") if len(point.velocities)
-                        else np.zeros(self.n))
-            acceleration = (finite_vector(point.accelerations, self.n, "accelerations")
-                            if len(point.accelerations) else np.zeros(self.n))
+            origin = stamp_to_ns(msg.header.stamp)
+            times = [origin + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
+                     for p in msg.points]
+            positions = [finite_vector(p.positions, self.n, f"positions of point {i}")
+                         for i, p in enumerate(msg.points)]
+            velocities = self._derivative(msg.points, "velocities")
+            accelerations = self._derivative(msg.points, "accelerations")
+            chunk = SampledTrajectory(times, positions, velocities, accelerations)
             if order is not None:
-                position, velocity, acceleration = position[order], velocity[order], acceleration[order]
+                chunk = SampledTrajectory(chunk.times_ns, chunk.positions[:, order],
+                                          None if velocities is None else chunk.velocities[:, order],
+                                          None if accelerations is None else chunk.accelerations[:, order])
+            trajectory = chunk if self.trajectory is None else self.trajectory.spliced(chunk)
         except ValueError as error:
             self.rejects.reject(topics.REFERENCE, str(error))
             return
-        stamp = stamp_to_ns(msg.header.stamp)
-        reference = (position, velocity, acceleration)
-        self.latest_reference = reference
-        self.references[stamp] = reference
-        if len(self.references) > 1000:
-            for old in sorted(self.references)[:-100]:
-                del self.references[old]
+        if self.last_state_stamp >= 0:
+            trajectory = trajectory.dropped_before(self.last_state_stamp)
+        self.trajectory = trajectory
         if self.mode == "lockstep":
-            self.try_lockstep()
+            self.try_lockstep(None)
+
+    def _derivative(self, points, field: str):
+        """Velocities or accelerations: on every point (n values each) or on none."""
+        given = [len(getattr(p, field)) > 0 for p in points]
+        if not any(given):
+            return None
+        if not all(given):
+            raise ValueError(f"{field} on {sum(given)} of {len(points)} points: give them on every point or none")
+        return [finite_vector(getattr(p, field), self.n, f"{field} of point {i}") for i, p in enumerate(points)]
 
     def reference_for(self, stamp: int):
-        """realtime: the reference of the state's own sample, else the newest one not after it, else the
-        newest received (a reference source on another time base)."""
-        earlier = [s for s in self.references if s <= stamp]
-        if not earlier:
-            return self.latest_reference
-        chosen = max(earlier)
-        for old in earlier:
-            if old < chosen:
-                del self.references[old]
-        return self.references[chosen]
+        """The reference at ``stamp``, or ``None`` (counted by why) when the held trajectory misses it."""
+        if self.trajectory is None:
+            self.uncovered["none_yet"] += 1
+            self._warn_uncovered(stamp, "no reference received yet")
+            return None
+        reference = self.trajectory.sample(stamp)
+        if reference is None:
+            before = stamp < self.trajectory.start_ns
+            self.uncovered["before_start" if before else "after_end"] += 1
+            self._warn_uncovered(stamp, f"the reference covers {self.trajectory.start_ns / 1e9:.3f}-"
+                                        f"{self.trajectory.end_ns / 1e9:.3f} s")
+        return reference
 
-    def try_lockstep(self) -> None:
-        if self.waiting_state is None:
+    def _warn_uncovered(self, stamp: int, why: str) -> None:
+        action = ("waiting for it" if self.mode == "lockstep"
+                  else f"stale_action {self.get_parameter('stale_action').value}")
+        self.get_logger().warning(f"no reference for the state at {stamp / 1e9:.3f} s ({why}): {action} "
+                                  f"({sum(self.uncovered.values())} such states so far)",
+                                  throttle_duration_sec=1.0)
+
+    def try_lockstep(self, entered) -> None:
+        if self.waiting_state is None or self.trajectory is None:
             return
         stamp, q, q_dot = self.waiting_state
-        reference = self.references.pop(stamp, None)
+        reference = self.trajectory.sample(stamp)
         if reference is None:
             return
         self.waiting_state = None
-        for old in [s for s in self.references if s < stamp]:
-            del self.references[old]
-        self.step(stamp, q, q_dot, reference)
+        self.step(stamp, q, q_dot, reference, entered)
 
     # --- the control step -----------------------------------------------------------------------
-    def step(self, stamp: int, q, q_dot, reference) -> None:
+    def step(self, stamp: int, q, q_dot, reference, entered=None) -> None:
         if self.pending_controller is not None:
             transfer_state(self.controller, self.pending_controller)
             self.controller, self.pending_controller = self.pending_controller, None
@@ -204,21 +253,27 @@ class ControllerNode(Node):
             effort = np.zeros(self.n)
         self.last_state_stamp = stamp
         self.last_answer = (stamp, effort)
-        self.publish_effort(stamp, effort, signals=(result.signals, compute_us))
+        self.answered += 1
+        every = self.signals_every
+        signals = (result.signals, compute_us) if every and (self.answered - 1) % every == 0 else None
+        self.publish_effort(stamp, effort, signals=signals)
+        if entered is not None:
+            self.step_time.add((time.perf_counter() - entered) * 1e6)
 
     def publish_effort(self, stamp: int, effort, signals) -> None:
-        command = JointState(name=self.joint_names, effort=effort.tolist(),
-                             position=[0.0] * self.n, velocity=[0.0] * self.n)
-        ns_to_stamp(stamp, command.header.stamp)
+        values = effort.tolist()
         # count each message right after its publish: a shutdown can interrupt between the two
-        self.command_publisher.publish(command)
-        self.published["effort_command"] += 1
-        array = Float64MultiArray(data=effort.tolist())
-        array.layout.dim = [MultiArrayDimension(label="joints", size=self.n, stride=self.n)]
-        self.array_publisher.publish(array)
-        self.published["effort_controller/commands"] += 1
+        if self.command_publisher is not None:
+            command = JointState(name=self.joint_names, effort=values, position=self._zeros, velocity=self._zeros)
+            ns_to_stamp(stamp, command.header.stamp)
+            self.command_publisher.publish(command)
+            self.published["effort_command"] += 1
+        if self.array_publisher is not None:
+            self._array.data = values
+            self.array_publisher.publish(self._array)
+            self.published["effort_controller/commands"] += 1
         self.last_effort = effort
-        if signals is None:
+        if signals is None or self.signals_publisher is None:
             return
         values, compute_us = signals
         names, data = [], []
@@ -228,7 +283,7 @@ class ControllerNode(Node):
         names.append("compute_time_us")
         data.append(compute_us)
         message = JointState(name=names, position=data, velocity=[0.0] * len(data), effort=[0.0] * len(data))
-        message.header.stamp = command.header.stamp
+        ns_to_stamp(stamp, message.header.stamp)
         self.signals_publisher.publish(message)
         self.published["signals"] += 1
 
@@ -295,16 +350,19 @@ class ControllerNode(Node):
             level, message = DiagnosticStatus.WARN, "stale joint_states: not commanding the law's effort"
         elif self.rejects.total or self.nonfinite_efforts:
             level, message = DiagnosticStatus.WARN, f"{self.rejects.total} rejected messages"
+        if any(self.uncovered.values()) and level == DiagnosticStatus.OK:
+            level, message = DiagnosticStatus.WARN, "states the reference did not cover"
         return level, message, {
             "controller": self.params["controller"], "mode": self.mode,
             "rate_hz": self.compute.count / elapsed if elapsed > 0 else 0.0,
             "steps": self.compute.count, "compute_time": self.compute.summary(),
+            "step_time": self.step_time.summary(), "reference_not_covering": dict(self.uncovered),
+            "reference_span_s": (None if self.trajectory is None else
+                                 f"{self.trajectory.start_ns / 1e9:.3f}-{self.trajectory.end_ns / 1e9:.3f}"),
             "rejected_total": self.rejects.total, "rejected": dict(self.rejects.counts),
             "stale_events": self.stale_events, "nonfinite_efforts": self.nonfinite_efforts}
 
-    def spin(self) -> None:
-        rclpy.spin(self)
-
     def on_shutdown(self) -> None:
         report_counts(self.get_name(), self.published, self.received,
-                      {"rejected": dict(self.rejects.counts), "compute_time": self.compute.summary()})
+                      {"rejected": dict(self.rejects.counts), "compute_time": self.compute.summary(),
+                       "step_time": self.step_time.summary(), "reference_not_covering": dict(self.uncovered)})

@@ -3,15 +3,16 @@
 Raw (serialized) subscriptions: the CDR bytes go to :class:`vsc_ros.bag.writer.BagWriter` untouched,
 nothing is deserialized on the hot path. Log time = receive time (wall clock); publish time = the
 message's header stamp where the type has one (read from the first 8 bytes after the CDR header),
-else the receive time. When every subscription sees a publisher it publishes ``~/ready`` (latched),
-which ``plant_sim`` can wait for so the first sample is recorded too.
+else the receive time. When every subscription it needs sees a publisher it publishes ``~/ready``
+(latched), which ``plant_sim`` can wait for so the first sample is recorded too: with ``topics`` given
+(``vsc-ros run`` gives the exact list of the run) every one of them but ``/diagnostics``; without, the
+loop's own (``joint_states``, ``reference``, ``run_info`` and one effort command form).
 """
 from __future__ import annotations
 
 import struct
 import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -49,7 +50,8 @@ class McapRecorder(Node):
         self.declare_parameter("controller", "tvsc", ParameterDescriptor(
             description="scenario controller: chooses the <controller>/signals topic", read_only=True))
         self.declare_parameter("topics", [""], ParameterDescriptor(
-            description="topics to record (default: every topic of the scenario graph)", read_only=True))
+            description="topics to record, each required before ~/ready (default: every topic of the "
+                        "scenario graph, the loop's required)", read_only=True))
         bag_dir = self.get_parameter("bag_dir").value
         if not bag_dir:
             raise SystemExit(f"{self.get_name()}: parameter bag_dir is required")
@@ -63,6 +65,7 @@ class McapRecorder(Node):
             if unknown:
                 raise SystemExit(f"{self.get_name()}: cannot record unknown topics {unknown}")
             available = [(name, cls) for name, cls in available if name in wanted]
+        self.explicit_topics = bool(wanted)
         try:
             self.writer = BagWriter(bag_dir)
         except (FileExistsError, OSError) as error:
@@ -71,8 +74,8 @@ class McapRecorder(Node):
         self.lost: dict[str, int] = {}   # messages the middleware reports lost before they reached us
         self.subscriptions_by_topic = {}
         for name, cls in available:
-            qos = topics.latched_qos() if name == topics.RUN_INFO else (
-                10 if name == topics.DIAGNOSTICS else topics.sample_qos())
+            qos = {topics.RUN_INFO: topics.latched_qos(), topics.DIAGNOSTICS: 10,
+                   topics.REFERENCE: topics.reference_qos(topics.SAMPLE_DEPTH)}.get(name, topics.sample_qos())
             resolved = self.resolve_topic_name(name)
             self.writer.add_topic(resolved, _TYPES[cls], qos if not isinstance(qos, int) else None)
             self.received[resolved] = 0
@@ -109,9 +112,18 @@ class McapRecorder(Node):
         return on_lost
 
     def check_ready(self) -> None:
-        required = [t for t in self.subscriptions_by_topic
-                    if not t.endswith(topics.DIAGNOSTICS) and not t.endswith(topics.EFFORT_COMMANDS_ROS2_CONTROL)]
-        if all(self.subscriptions_by_topic[t].get_publisher_count() > 0 for t in required):
+        def matched(topic: str) -> bool:
+            return self.subscriptions_by_topic[topic].get_publisher_count() > 0
+
+        by_relative = {name: self.resolve_topic_name(name) for name, _ in
+                       graph_topics(topics.CONTROLLER_NODES[self.get_parameter("controller").value])}
+        if self.explicit_topics:
+            ready = all(matched(t) for t in self.subscriptions_by_topic if not t.endswith(topics.DIAGNOSTICS))
+        else:
+            loop = [by_relative[name] for name in (topics.JOINT_STATES, topics.REFERENCE, topics.RUN_INFO)]
+            commands = [by_relative[name] for name in (topics.EFFORT_COMMAND, topics.EFFORT_COMMANDS_ROS2_CONTROL)]
+            ready = all(matched(t) for t in loop) and any(matched(t) for t in commands)
+        if ready:
             self.ready = True
             self.ready_publisher.publish(String(data="ready"))
             self.ready_timer.cancel()
@@ -121,9 +133,6 @@ class McapRecorder(Node):
         level = 1 if lost else 0  # WARN when the middleware reported lost messages
         return level, ("recording" if not lost else f"lost messages: {lost}"), {
             "messages": self.writer.message_count, "ready": self.ready, "lost": lost}
-
-    def spin(self) -> None:
-        rclpy.spin(self)
 
     def on_shutdown(self) -> None:
         self.writer.close()

@@ -3,9 +3,16 @@
 lockstep (default): the plant owns simulated time; it publishes the state at t_k and advances one
 period only after the effort command stamped t_k arrives (re-sending the state if nothing comes
 back within ``resend_interval``; a ``command_timeout`` without a command is an error naming the
-missing node). realtime: a 1 kHz wall-clock deadline loop (not an rclpy timer: measured, it misses
-fewer periods); each tick applies the latest command (a command not there by the tick is a deadline
-miss), and zero effort after ``command_timeout`` without one.
+missing node); ``/clock`` every ``clock_every``-th sample. realtime: a 1 kHz wall-clock deadline loop
+(not an rclpy timer: measured, it misses fewer periods) on wall time, no ``/clock``; state k is stamped
+t_0 + k Ts, t_0 (``start_time_ns`` in ``run_info``) a moment after the graph connected; each tick applies
+the latest command (a command not there by the tick is a deadline miss), and zero effort after
+``command_timeout`` without one.
+
+Per step the plant publishes only ``joint_states`` (its ``effort`` field is the effort applied over the
+period before); ``~/applied_effort`` goes out every ``applied_effort_every``-th sample and for the last
+one. ``run_info`` (latched) carries the scenario, the run's ``duration`` (the plant owns the run length:
+the trajectory node follows it) and ``start_time_ns``.
 """
 from __future__ import annotations
 
@@ -25,7 +32,7 @@ from vsc_ros import scenarios, topics
 from vsc_ros.simulation import PlantIntegrator
 
 from .common import (DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters,
-                     declare_realtime_priority, finite_vector, joint_order,
+                     declare_node_parameter, declare_realtime_priority, finite_vector, joint_order,
                      ns_to_stamp, report_counts, require, run_node, stamp_to_ns)
 
 MODES = ("lockstep", "realtime")
@@ -55,6 +62,15 @@ class PlantSim(Node):
             read_only=True))
         self.declare_parameter("progress", False, ParameterDescriptor(
             description="print a progress line to stdout every wall second", read_only=True))
+        self.clock_every = declare_node_parameter(
+            self, "clock_every", 10, "lockstep: publish /clock every N-th sample (0: never; realtime: never)",
+            minimum=0, maximum=1_000_000)
+        self.applied_effort_every = declare_node_parameter(
+            self, "applied_effort_every", 0, "publish ~/applied_effort every N-th sample (0: the last only; "
+            "joint_states carries the applied effort anyway)", minimum=0, maximum=1_000_000)
+        self.start_lead = declare_node_parameter(
+            self, "start_lead", 0.3, "realtime: s between announcing t_0 in run_info and the first state "
+            "(lets the trajectory node publish the reference first)", minimum=0.0, maximum=60.0)
         params = self.scenario_parameters.values()
         require(params, ("arm", "control_period", "duration"), self.get_name())
         self.mode = self.get_parameter("mode").value
@@ -73,7 +89,8 @@ class PlantSim(Node):
         self.exit_code = 0
 
         qos = topics.sample_qos()
-        self.clock_publisher = self.create_publisher(Clock, topics.CLOCK, qos)
+        self.clock_publisher = (self.create_publisher(Clock, topics.CLOCK, qos)
+                                if self.mode == "lockstep" and self.clock_every else None)
         self.state_publisher = self.create_publisher(JointState, topics.JOINT_STATES, qos)
         self.applied_publisher = self.create_publisher(JointState, "~/applied_effort", qos)
         self.info_publisher = self.create_publisher(String, topics.RUN_INFO, topics.latched_qos())
@@ -109,8 +126,10 @@ class PlantSim(Node):
         self.last_applied = np.zeros(self.n)
         self.last_applied_stamp = None
         self.status = "starting"
+        self.start_ns = 0 if self.mode == "lockstep" else None   # stamp of state 0
+        self.loop_cpu = {}
         self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
-        self.info_publisher.publish(String(data=json.dumps(params)))
+        self.publish_run_info()
 
     # --- commands -----------------------------------------------------------------------------
     def on_stamped_command(self, msg: JointState) -> None:
@@ -145,7 +164,7 @@ class PlantSim(Node):
             if stamp_ns == self.last_applied_stamp:
                 return  # a second answer to a re-sent state: already applied
             sent = self.state_sent_wall.pop(stamp_ns, None)
-            current = self.integrator.step_index * self.period_ns
+            current = self.stamp_of(self.integrator.step_index)
             if sent is None and self.mode == "lockstep" and stamp_ns != current:
                 self.rejects.reject(topics.EFFORT_COMMAND, f"stale or unknown stamp {stamp_ns} ns")
                 return
@@ -178,21 +197,26 @@ class PlantSim(Node):
         if any(c.name == "duration" for c in plant_changes):
             self.steps = int(round(merged["duration"] / merged["control_period"]))
         self.params = merged
-        self.info_publisher.publish(String(data=json.dumps(merged)))
+        self.publish_run_info()
         return SetParametersResult(successful=True)
 
+    def publish_run_info(self) -> None:
+        self.info_publisher.publish(String(data=json.dumps({**self.params, "start_time_ns": self.start_ns})))
+
     # --- stepping --------------------------------------------------------------------------------
+    def stamp_of(self, step: int) -> int:
+        return self.start_ns + step * self.period_ns
+
     def publish_state(self) -> int:
-        """/clock first: the trajectory node answers it with the *next* reference sample, which must be
-        at the controller before the next state (measured: state first costs 0.7 ms more per step)."""
-        stamp_ns = self.integrator.step_index * self.period_ns
-        clock = Clock()
-        ns_to_stamp(stamp_ns, clock.clock)
-        self.clock_publisher.publish(clock)
-        self.published["clock"] += 1  # counted right after each publish (shutdown can interrupt)
+        """/clock first (lockstep, every ``clock_every``-th sample), then the state."""
+        step = self.integrator.step_index
+        stamp_ns = self.stamp_of(step)
         state = JointState(name=self.joint_names, position=self.integrator.q.tolist(),
                            velocity=self.integrator.q_dot.tolist(), effort=self.last_applied.tolist())
-        state.header.stamp = clock.clock
+        ns_to_stamp(stamp_ns, state.header.stamp)
+        if self.mode == "lockstep" and self.clock_every and step % self.clock_every == 0:
+            self.clock_publisher.publish(Clock(clock=state.header.stamp))
+            self.published["clock"] += 1  # counted right after each publish (shutdown can interrupt)
         self.state_sent_wall[stamp_ns] = time.monotonic()
         self.state_publisher.publish(state)
         self.published["joint_states"] += 1
@@ -216,8 +240,9 @@ class PlantSim(Node):
                 del self.state_sent_wall[old]
         return msg
 
-    def publish_applied(self, msg: JointState | None) -> None:
-        if msg is not None:
+    def publish_applied(self, msg: JointState | None, last: bool = False) -> None:
+        every = self.applied_effort_every
+        if msg is not None and (last or (every and (self.integrator.step_index - 1) % every == 0)):
             self.applied_publisher.publish(msg)
             self.published["applied_effort"] += 1
 
@@ -262,9 +287,16 @@ class PlantSim(Node):
             print(f"VSC_ROS_PROGRESS {self.integrator.time:.3f} {self.steps * self.period_ns / 1e9:.3f}",
                   flush=True)
 
+    def mark_loop(self, event: str) -> None:
+        """Loop start/end with this process's CPU time, for the bring-up's CPU-per-wall-second figure."""
+        self.loop_cpu[event] = (time.process_time(), time.monotonic())
+        if self.get_parameter("progress").value:
+            print(f"VSC_ROS_LOOP {event} {self.loop_cpu[event][0]:.6f} {self.loop_cpu[event][1]:.6f}", flush=True)
+
     def run_lockstep(self) -> None:
         self.wait_for_graph()
         self.status = "running"
+        self.mark_loop("start")
         timeout = self.get_parameter("command_timeout").value
         resend = self.get_parameter("resend_interval").value
         applied = None
@@ -286,7 +318,8 @@ class PlantSim(Node):
                     last_sent = now
             applied = self.apply(stamp_ns, self.pending.pop(stamp_ns))
             self.pending.clear()
-        self.publish_applied(applied)
+        self.mark_loop("end")
+        self.publish_applied(applied, last=True)
         self.status = "done"
 
     def run_realtime(self) -> None:
@@ -296,6 +329,13 @@ class PlantSim(Node):
         period = self.period_ns / 1e9
         self.previous_stamp = None
         done = []
+        # announce t_0 a moment ahead, so the reference around it is at the controller before state 0
+        lead = self.start_lead
+        self.start_ns = self.get_clock().now().nanoseconds + int(lead * 1e9)
+        self.publish_run_info()
+        first_tick = time.monotonic() + lead
+        while rclpy.ok() and time.monotonic() < first_tick:
+            self.loop_executor.spin_once(timeout_sec=first_tick - time.monotonic())
 
         def tick():
             applied = None
@@ -314,7 +354,7 @@ class PlantSim(Node):
                 applied = self.apply(self.previous_stamp, effort)
             self.report_progress()
             if self.integrator.step_index >= self.steps:
-                self.publish_applied(applied)
+                self.publish_applied(applied, last=True)
                 done.append(True)
                 return
             self.previous_stamp = self.publish_state()
@@ -322,7 +362,8 @@ class PlantSim(Node):
 
         # a deadline loop instead of an rclpy timer: wait for commands until the next tick is due,
         # then tick; the timer would add its own pass through the executor every period
-        next_tick = time.monotonic()
+        next_tick = first_tick
+        self.mark_loop("start")
         while rclpy.ok() and not done:
             remaining = next_tick - time.monotonic()
             if remaining > 0:
@@ -332,13 +373,12 @@ class PlantSim(Node):
             next_tick += period
             if time.monotonic() - next_tick > 10 * period:  # hopelessly late: do not burst to catch up
                 next_tick = time.monotonic()
+        self.mark_loop("end")
         self.status = "done"
 
-    def spin(self) -> None:
-        # one executor for the whole run: rclpy.spin_once(node) would add and remove the node (and
-        # rebuild its wait set) on every call, a large part of a 1 ms period
-        self.loop_executor = rclpy.executors.SingleThreadedExecutor()
-        self.loop_executor.add_node(self)
+    def drive(self, executor) -> None:
+        """Run the loop on ``executor`` (this process's, shared with any composed nodes) to the end."""
+        self.loop_executor = executor
         if self.mode == "lockstep":
             self.run_lockstep()
         else:
@@ -354,9 +394,13 @@ class PlantSim(Node):
         latency = ({"p50": float(np.percentile(data, 50)) / 1e3, "p99": float(np.percentile(data, 99)) / 1e3,
                     "max": float(data.max()) / 1e3} if data.size else {"p50": None, "p99": None, "max": None})
         steps = self.integrator.step_index
+        cpu = {}
+        if "start" in self.loop_cpu and "end" in self.loop_cpu:
+            (cpu0, wall0), (cpu1, wall1) = self.loop_cpu["start"], self.loop_cpu["end"]
+            cpu = {"loop_wall_s": wall1 - wall0, "loop_cpu_s": cpu1 - cpu0}
         return {"mode": self.mode, "steps": steps,
                 "deadline_miss_ratio": (self.deadline_misses / steps) if steps else 0.0,
-                "latency_ms": latency}
+                "latency_ms": latency, **cpu}
 
     def collect_diagnostics(self):
         level = DiagnosticStatus.OK
