@@ -43,7 +43,7 @@ that starts (or restarts) late still receives the reference around the present. 
 the sample topics; ``/diagnostics`` uses reliable, depth 10.
 
 Per control step in realtime only two messages are on the loop: ``joint_states`` in, one effort command
-out (the bring-up picks the stamped or the ros2_control form); the reference arrives about 20 times a
+out (the bring-up picks the stamped or the ros2_control form); the reference arrives about 50 times a
 second in chunks, signals and applied effort at the rates their parameters set.
 """
 from __future__ import annotations
@@ -66,8 +66,8 @@ TRAJECTORY_NODE = "trajectory_publisher"
 RECORDER_NODE = "mcap_recorder"
 
 SAMPLE_DEPTH = 1000
-#: chunks of the reference a late joiner receives (40 chunks of 50 points = 2 s at 1 kHz)
-REFERENCE_DEPTH = 40
+#: chunks of the reference a late joiner receives (100 chunks of 20 points = 2 s at 1 kHz)
+REFERENCE_DEPTH = 100
 
 
 def stamp_to_ns(stamp) -> int:

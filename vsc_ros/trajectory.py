@@ -125,6 +125,7 @@ class SampledTrajectory:
         self.velocities = velocities
         self.accelerations = accelerations
         self._zeros = np.zeros(shape[1])
+        self._index_of = None   # point time -> index, built at the first exact look-up
 
     @property
     def start_ns(self) -> int:
@@ -181,6 +182,11 @@ class SampledTrajectory:
 
     def sample(self, t_ns: int):
         """(q_d, q_d_dot, q_d_ddot) at ``t_ns``; the point itself at a point's time; ``None`` outside."""
+        if self._index_of is None:   # a controller samples at its points: a dict beats a binary search
+            self._index_of = {t: i for i, t in enumerate(self.times_ns.tolist())}
+        exact = self._index_of.get(t_ns)
+        if exact is not None:
+            return self.point(exact)
         times = self.times_ns
         index = int(np.searchsorted(times, t_ns, side="right")) - 1
         if index < 0 or t_ns > times[-1]:

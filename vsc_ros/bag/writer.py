@@ -445,3 +445,56 @@ class BagWriter:
 def _dump_yaml(obj: Any) -> str:
     return yaml.safe_dump(obj, sort_keys=False, default_flow_style=False, allow_unicode=True)
 
+
+
+class BackgroundWriter:
+    """Hands messages to a :class:`BagWriter` on a thread of its own.
+
+    A recorder callback then only enqueues (``queue.SimpleQueue.put``, well under a microsecond), and
+    never waits while a chunk is compressed and written or ``metadata.yaml`` is refreshed, which takes
+    milliseconds: measured in a composed graph, those waits held up the control loop by up to 68 ms.
+    An error of the writing thread (disk full, say) is kept in :attr:`error` and raised by :meth:`close`.
+    """
+
+    def __init__(self, writer: BagWriter):
+        import queue
+
+        self.writer = writer
+        self.error: BaseException | None = None
+        self._queue: "queue.SimpleQueue" = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._drain, name="BagWriter-background", daemon=True)
+        self._thread.start()
+
+    def add_topic(self, name: str, type_name: str, qos: Any = None) -> int:
+        return self.writer.add_topic(name, type_name, qos)
+
+    def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
+        self._queue.put((topic, data, log_time_ns, publish_time_ns))
+
+    def _drain(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self.error is None:
+                try:
+                    self.writer.write(*item)
+                except BaseException as error:  # noqa: BLE001 - reported by close()
+                    self.error = error
+
+    @property
+    def bag_dir(self) -> Path:
+        return self.writer.bag_dir
+
+    @property
+    def message_count(self) -> int:
+        return self.writer.message_count
+
+    def close(self) -> None:
+        """Write everything queued, then close the bag."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        self.writer.close()
+        if self.error is not None:
+            raise self.error

@@ -141,12 +141,32 @@ def joint_order(model, names) -> np.ndarray | None:
 
 
 def finite_vector(values, expected: int, what: str) -> np.ndarray:
-    """``values`` as a float array of length ``expected``; ValueError naming what is wrong."""
-    array = np.asarray(values, dtype=float)
-    if array.shape != (expected,):
-        raise ValueError(f"{what} has {array.size} values, expected {expected}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{what} contains NaN or Inf: {array.tolist()}")
+    """``values`` as a float array of length ``expected``; ValueError naming what is wrong.
+
+    On the per-sample path: for a handful of joints, ``math.isfinite`` over the message's own sequence
+    costs a fraction of numpy's reductions.
+    """
+    if len(values) != expected:
+        raise ValueError(f"{what} has {len(values)} values, expected {expected}")
+    try:
+        finite = all(map(math.isfinite, values))
+    except TypeError:
+        raise ValueError(f"{what} is not a list of numbers: {list(values)!r}") from None
+    if not finite:
+        raise ValueError(f"{what} contains NaN or Inf: {list(values)}")
+    return np.array(values, dtype=float)
+
+
+def finite_matrix(rows, expected: int, what: str) -> np.ndarray:
+    """A sequence of ``expected``-long rows (e.g. a trajectory's points) as a (len, expected) float array."""
+    lengths = {len(row) for row in rows}
+    if lengths != {expected}:
+        bad = next(i for i, row in enumerate(rows) if len(row) != expected)
+        raise ValueError(f"{what} of point {bad} has {len(rows[bad])} values, expected {expected}")
+    array = np.array(rows, dtype=float).reshape(len(rows), expected)
+    if not np.isfinite(array).all():
+        bad = int(np.nonzero(~np.isfinite(array).all(axis=1))[0][0])
+        raise ValueError(f"{what} of point {bad} contain NaN or Inf: {array[bad].tolist()}")
     return array
 
 
@@ -289,6 +309,17 @@ def spin_until_shutdown(executor, context=None, timeout_s: float = 0.1) -> None:
         executor.spin_once(timeout_sec=timeout_s)
 
 
+def _tight_timer_slack() -> None:
+    """Linux wakes a thread from a timed wait up to its timer slack late (50 us by default); 1 us lets
+    a deadline loop's ``spin_once(timeout)`` return on time. Not fatal where prctl is missing."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(29, 1000, 0, 0, 0)   # PR_SET_TIMERSLACK, ns
+    except (OSError, AttributeError):
+        pass
+
+
 def run_nodes(node_factories, args=None) -> int:
     """Init, run the nodes on one executor until shutdown or Ctrl-C, clean up: every ``main()``.
 
@@ -301,8 +332,13 @@ def run_nodes(node_factories, args=None) -> int:
     """
     import signal
 
+    import gc
+
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: None)  # rclpy's handler, installed by init, does the shutdown
+    # a thread holding the GIL (the recorder's bag writer) hands it to the loop within 0.5 ms, not 5 ms
+    sys.setswitchinterval(5e-4)
+    _tight_timer_slack()
     rclpy.init(args=args)
     nodes = []
     code = 0
@@ -313,6 +349,8 @@ def run_nodes(node_factories, args=None) -> int:
             node = factory()
             nodes.append(node)
             executor.add_node(node)
+        # what start-up made stays: the collector no longer walks it (shorter pauses in the loop)
+        gc.freeze()
         drivers = [node for node in nodes if hasattr(node, "drive")]
         if len(drivers) > 1:
             raise SystemExit("one process can hold one loop-driving node (plant_sim), got "

@@ -13,6 +13,7 @@ and logged, and never reaches the control law.
 """
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -28,7 +29,8 @@ from vsc_ros.control.base import transfer_state
 from vsc_ros.trajectory import SampledTrajectory
 
 from .common import (DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters,
-                     declare_node_parameter, declare_realtime_priority, finite_vector, joint_order,
+                     declare_node_parameter, declare_realtime_priority, finite_matrix, finite_vector,
+                     joint_order,
                      ns_to_stamp, report_counts, require, stamp_to_ns, steady_clock)
 
 COMMAND_INTERFACES = ("stamped", "array", "both")
@@ -106,9 +108,13 @@ class ControllerNode(Node):
         self.step_time = DurationStats()   # state callback entry to the last publish (us)
         self.rejects = RejectCounter(self)
         self.published = {"effort_command": 0, "effort_controller/commands": 0, "signals": 0}
+        # one message of each form, refilled per sample: building a rosidl message runs its property
+        # setters' checks for every field (measured here: a third of the node's per-state overhead)
         self._array = Float64MultiArray()
         self._array.layout.dim = [MultiArrayDimension(label="joints", size=self.n, stride=self.n)]
-        self._zeros = [0.0] * self.n
+        self._command = JointState(name=self.joint_names, position=[0.0] * self.n, velocity=[0.0] * self.n,
+                                   effort=[0.0] * self.n)
+        self._signals: dict[tuple, JointState] = {}
         self.received = {"joint_states": 0, "reference": 0}
         self.started_wall = time.monotonic()
         self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
@@ -166,8 +172,7 @@ class ControllerNode(Node):
             origin = stamp_to_ns(msg.header.stamp)
             times = [origin + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
                      for p in msg.points]
-            positions = [finite_vector(p.positions, self.n, f"positions of point {i}")
-                         for i, p in enumerate(msg.points)]
+            positions = finite_matrix([p.positions for p in msg.points], self.n, "positions")
             velocities = self._derivative(msg.points, "velocities")
             accelerations = self._derivative(msg.points, "accelerations")
             chunk = SampledTrajectory(times, positions, velocities, accelerations)
@@ -192,7 +197,7 @@ class ControllerNode(Node):
             return None
         if not all(given):
             raise ValueError(f"{field} on {sum(given)} of {len(points)} points: give them on every point or none")
-        return [finite_vector(getattr(p, field), self.n, f"{field} of point {i}") for i, p in enumerate(points)]
+        return finite_matrix([getattr(p, field) for p in points], self.n, field)
 
     def reference_for(self, stamp: int):
         """The reference at ``stamp``, or ``None`` (counted by why) when the held trajectory misses it."""
@@ -246,7 +251,7 @@ class ControllerNode(Node):
         compute_us = (time.perf_counter() - start) * 1e6
         self.compute.add(compute_us)
         effort = result.effort
-        if not np.all(np.isfinite(effort)):
+        if not all(map(math.isfinite, effort.tolist())):
             self.nonfinite_efforts += 1
             self.get_logger().error(f"control law produced a non-finite effort {effort.tolist()} at "
                                     f"t = {stamp / 1e9:.3f} s; sending zero effort")
@@ -264,7 +269,8 @@ class ControllerNode(Node):
         values = effort.tolist()
         # count each message right after its publish: a shutdown can interrupt between the two
         if self.command_publisher is not None:
-            command = JointState(name=self.joint_names, effort=values, position=self._zeros, velocity=self._zeros)
+            command = self._command
+            command.effort = values
             ns_to_stamp(stamp, command.header.stamp)
             self.command_publisher.publish(command)
             self.published["effort_command"] += 1
@@ -276,13 +282,14 @@ class ControllerNode(Node):
         if signals is None or self.signals_publisher is None:
             return
         values, compute_us = signals
-        names, data = [], []
-        for name, vector in values.items():
-            names += [f"{name}.{joint}" for joint in self.joint_names]
-            data += [float(v) for v in vector]
-        names.append("compute_time_us")
-        data.append(compute_us)
-        message = JointState(name=names, position=data, velocity=[0.0] * len(data), effort=[0.0] * len(data))
+        layout = tuple(values)
+        message = self._signals.get(layout)
+        if message is None:   # one message per set of signal names, its names and padding built once
+            names = [f"{name}.{joint}" for name in layout for joint in self.joint_names] + ["compute_time_us"]
+            message = JointState(name=names, velocity=[0.0] * len(names), effort=[0.0] * len(names))
+            self._signals[layout] = message
+        data = np.concatenate([*values.values(), [compute_us]]).tolist()
+        message.position = data
         ns_to_stamp(stamp, message.header.stamp)
         self.signals_publisher.publish(message)
         self.published["signals"] += 1

@@ -1,7 +1,8 @@
 """``mcap_recorder``: records the graph's topics to a rosbag2-compatible MCAP bag.
 
 Raw (serialized) subscriptions: the CDR bytes go to :class:`vsc_ros.bag.writer.BagWriter` untouched,
-nothing is deserialized on the hot path. Log time = receive time (wall clock); publish time = the
+nothing is deserialized on the hot path, and through a :class:`~vsc_ros.bag.writer.BackgroundWriter`, so a
+callback never waits for a chunk to be compressed and written. Log time = receive time (wall clock); publish time = the
 message's header stamp where the type has one (read from the first 8 bytes after the CDR header),
 else the receive time. When every subscription it needs sees a publisher it publishes ``~/ready``
 (latched), which ``plant_sim`` can wait for so the first sample is recorded too: with ``topics`` given
@@ -23,7 +24,7 @@ from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros import topics
-from vsc_ros.bag.writer import BagWriter
+from vsc_ros.bag.writer import BackgroundWriter, BagWriter
 
 from .common import DiagnosticsPublisher, report_counts, run_node
 
@@ -67,7 +68,7 @@ class McapRecorder(Node):
             available = [(name, cls) for name, cls in available if name in wanted]
         self.explicit_topics = bool(wanted)
         try:
-            self.writer = BagWriter(bag_dir)
+            self.writer = BackgroundWriter(BagWriter(bag_dir))
         except (FileExistsError, OSError) as error:
             raise SystemExit(f"{self.get_name()}: cannot create bag {bag_dir}: {error}") from None
         self.received: dict[str, int] = {}

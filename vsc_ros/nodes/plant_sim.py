@@ -62,6 +62,7 @@ class PlantSim(Node):
             read_only=True))
         self.declare_parameter("progress", False, ParameterDescriptor(
             description="print a progress line to stdout every wall second", read_only=True))
+        self.progress = self.get_parameter("progress").value
         self.clock_every = declare_node_parameter(
             self, "clock_every", 10, "lockstep: publish /clock every N-th sample (0: never; realtime: never)",
             minimum=0, maximum=1_000_000)
@@ -121,10 +122,13 @@ class PlantSim(Node):
         self.fresh_array_command = False
         self.state_sent_wall: dict[int, float] = {}
         self.latency = DurationStats(keep=100000)
+        self.tick_lateness = DurationStats(keep=100000)   # realtime: how late each tick started (us)
         self.deadline_misses = 0
+        self.overruns = 0   # realtime periods that ended after the next tick was due
         self.zeroed_samples = 0
         self.last_applied = np.zeros(self.n)
         self.last_applied_stamp = None
+        self._state = JointState(name=self.joint_names)
         self.status = "starting"
         self.start_ns = 0 if self.mode == "lockstep" else None   # stamp of state 0
         self.loop_cpu = {}
@@ -211,24 +215,26 @@ class PlantSim(Node):
         """/clock first (lockstep, every ``clock_every``-th sample), then the state."""
         step = self.integrator.step_index
         stamp_ns = self.stamp_of(step)
-        state = JointState(name=self.joint_names, position=self.integrator.q.tolist(),
-                           velocity=self.integrator.q_dot.tolist(), effort=self.last_applied.tolist())
+        state = self._state   # refilled, not rebuilt: a rosidl constructor checks every field
+        state.position = self.integrator.q.tolist()
+        state.velocity = self.integrator.q_dot.tolist()
+        state.effort = self.last_applied.tolist()
         ns_to_stamp(stamp_ns, state.header.stamp)
         if self.mode == "lockstep" and self.clock_every and step % self.clock_every == 0:
-            self.clock_publisher.publish(Clock(clock=state.header.stamp))
+            clock = Clock()
+            ns_to_stamp(stamp_ns, clock.clock)
+            self.clock_publisher.publish(clock)
             self.published["clock"] += 1  # counted right after each publish (shutdown can interrupt)
         self.state_sent_wall[stamp_ns] = time.monotonic()
         self.state_publisher.publish(state)
         self.published["joint_states"] += 1
         return stamp_ns
 
-    def apply(self, stamp_ns: int, effort) -> JointState:
-        """Clip and apply ``effort`` for one period; returns the ``~/applied_effort`` message, which the
-        caller publishes after the next state (the loop waits for the state, not for this record)."""
+    def apply(self, stamp_ns: int, effort) -> tuple:
+        """Clip and apply ``effort`` for one period; returns what ``~/applied_effort`` would say of it, which
+        the caller publishes (if due) after the next state (the loop waits for the state, not this record)."""
         applied = self.integrator.clip(effort)
-        msg = JointState(name=self.joint_names, position=self.integrator.q.tolist(),
-                         velocity=self.integrator.q_dot.tolist(), effort=applied.tolist())
-        ns_to_stamp(stamp_ns, msg.header.stamp)
+        record = (stamp_ns, self.integrator.q, self.integrator.q_dot, applied)
         try:
             self.integrator.advance(applied)
         except FloatingPointError as error:
@@ -238,11 +244,15 @@ class PlantSim(Node):
         if len(self.state_sent_wall) > 100:  # states never answered (realtime misses)
             for old in [k for k in self.state_sent_wall if k < stamp_ns]:
                 del self.state_sent_wall[old]
-        return msg
+        return record
 
-    def publish_applied(self, msg: JointState | None, last: bool = False) -> None:
+    def publish_applied(self, record: tuple | None, last: bool = False) -> None:
         every = self.applied_effort_every
-        if msg is not None and (last or (every and (self.integrator.step_index - 1) % every == 0)):
+        if record is not None and (last or (every and (self.integrator.step_index - 1) % every == 0)):
+            stamp_ns, q, q_dot, applied = record
+            msg = JointState(name=self.joint_names, position=q.tolist(), velocity=q_dot.tolist(),
+                             effort=applied.tolist())
+            ns_to_stamp(stamp_ns, msg.header.stamp)
             self.applied_publisher.publish(msg)
             self.published["applied_effort"] += 1
 
@@ -279,7 +289,7 @@ class PlantSim(Node):
             self.loop_executor.spin_once(timeout_sec=0.05)
 
     def report_progress(self) -> None:
-        if not self.get_parameter("progress").value:
+        if not self.progress:
             return
         now = time.monotonic()
         if now >= getattr(self, "_next_progress", 0.0):
@@ -290,7 +300,7 @@ class PlantSim(Node):
     def mark_loop(self, event: str) -> None:
         """Loop start/end with this process's CPU time, for the bring-up's CPU-per-wall-second figure."""
         self.loop_cpu[event] = (time.process_time(), time.monotonic())
-        if self.get_parameter("progress").value:
+        if self.progress:
             print(f"VSC_ROS_LOOP {event} {self.loop_cpu[event][0]:.6f} {self.loop_cpu[event][1]:.6f}", flush=True)
 
     def run_lockstep(self) -> None:
@@ -364,15 +374,25 @@ class PlantSim(Node):
         # then tick; the timer would add its own pass through the executor every period
         next_tick = first_tick
         self.mark_loop("start")
-        while rclpy.ok() and not done:
+        context = self.context
+        while not done:
             remaining = next_tick - time.monotonic()
             if remaining > 0:
                 self.loop_executor.spin_once(timeout_sec=remaining)
                 continue
+            if not context.ok():   # once per tick: the check takes a lock, a few us
+                break
+            self.tick_lateness.add(-remaining * 1e6)
             tick()
             next_tick += period
-            if time.monotonic() - next_tick > 10 * period:  # hopelessly late: do not burst to catch up
-                next_tick = time.monotonic()
+            now = time.monotonic()
+            if now > next_tick:
+                # overrun: the next tick is already due. Ticking at once would publish the next state
+                # before the controller could answer this one (a miss, and with depth-1 inputs this state
+                # would never be answered); like ros2_control's loop, start the next period from now
+                # instead (the simulated arm then runs behind wall time; reported as overruns)
+                self.overruns += 1
+                next_tick = now + period
         self.mark_loop("end")
         self.status = "done"
 
@@ -398,9 +418,14 @@ class PlantSim(Node):
         if "start" in self.loop_cpu and "end" in self.loop_cpu:
             (cpu0, wall0), (cpu1, wall1) = self.loop_cpu["start"], self.loop_cpu["end"]
             cpu = {"loop_wall_s": wall1 - wall0, "loop_cpu_s": cpu1 - cpu0}
+        lateness = self.tick_lateness.summary()
+        if self.mode == "realtime" and cpu.get("loop_wall_s"):
+            cpu["overruns"] = self.overruns
+            cpu["realtime_factor"] = steps * self.period_ns / 1e9 / cpu["loop_wall_s"]
         return {"mode": self.mode, "steps": steps,
                 "deadline_miss_ratio": (self.deadline_misses / steps) if steps else 0.0,
-                "latency_ms": latency, **cpu}
+                "latency_ms": latency, **cpu,
+                **({"tick_lateness_us": lateness} if lateness else {})}
 
     def collect_diagnostics(self):
         level = DiagnosticStatus.OK
@@ -410,7 +435,7 @@ class PlantSim(Node):
             message = f"{self.status}; {self.rejects.total} rejected commands, {self.zeroed_samples} zeroed samples"
         return level, message, {
             "sim_time_s": self.integrator.time, "steps": self.integrator.step_index, "mode": self.mode,
-            "deadline_misses": self.deadline_misses, "effort_limited_samples": self.integrator.limited_count,
+            "deadline_misses": self.deadline_misses, "overruns": self.overruns, "effort_limited_samples": self.integrator.limited_count,
             "zero_effort_samples": self.zeroed_samples, "rejected": dict(self.rejects.counts),
             "latency": self.latency.summary()}
 

@@ -42,7 +42,7 @@ class TrajectoryPublisher(Node):
             self, "trajectory.horizon", 0.5, "s of reference kept published ahead of the run's present",
             minimum=1e-3, maximum=60.0)
         self.chunk = declare_node_parameter(
-            self, "trajectory.points_per_message", 50, "control samples per reference chunk",
+            self, "trajectory.points_per_message", 20, "control samples per reference chunk",
             minimum=1, maximum=1000)
         publish_samples = declare_node_parameter(
             self, "trajectory.publish_samples", False, "also publish every control sample on ~/sampled")
