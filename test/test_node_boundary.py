@@ -28,6 +28,7 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
+from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from vsc_ros import scenarios, topics  # noqa: E402
@@ -197,12 +198,15 @@ def state_msg(k: int, position, velocity=(), names=JOINTS, stamp: int | None = N
     return msg
 
 
-def reference_msg(k: int, position, velocity, acceleration, names=JOINTS) -> JointTrajectory:
-    msg = JointTrajectory(joint_names=list(names), points=[JointTrajectoryPoint(
-        positions=[float(v) for v in position], velocities=[float(v) for v in velocity],
-        accelerations=[float(v) for v in acceleration])])
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_of(k), 1_000_000_000)
-    return msg
+def reference_msg(k: int, position, velocity, acceleration, names=JOINTS, points: int = 200) -> JointTrajectory:
+    """A constant reference (the same point values) at the control samples k ... k + points - 1, in the
+    form trajectory_publisher sends: header.stamp = the time origin, time_from_start = t_k."""
+    def point(i):
+        sec, nanosec = divmod(stamp_of(k + i), 1_000_000_000)
+        return JointTrajectoryPoint(positions=[float(v) for v in position], velocities=[float(v) for v in velocity],
+                                    accelerations=[float(v) for v in acceleration],
+                                    time_from_start=Duration(sec=sec, nanosec=nanosec))
+    return JointTrajectory(joint_names=list(names), points=[point(i) for i in range(points)])
 
 
 def scenario_params(**overrides) -> dict:
@@ -224,7 +228,7 @@ class ControllerLink:
         self.node_name = node_name
         qos = topics.sample_qos()
         self.state_pub = ros.node.create_publisher(JointState, topics.JOINT_STATES, qos)
-        self.reference_pub = ros.node.create_publisher(JointTrajectory, topics.REFERENCE, qos)
+        self.reference_pub = ros.node.create_publisher(JointTrajectory, topics.REFERENCE, topics.reference_qos())
         self.commands = []
         self.arrays = []
         self.command_sub = ros.node.create_subscription(
@@ -264,21 +268,14 @@ class ControllerLink:
         return np.array(answer.effort)
 
     def first_answer(self, reference: JointTrajectory, state: JointState) -> np.ndarray:
-        """The first exchange: the reference must be in before the state (realtime answers with the latest
-        reference), so re-send both until the state is answered (a state without a reference is rejected
-        and changes nothing in the controller)."""
-        since = len(self.commands)
-        deadline = time.monotonic() + DISCOVERY_S
-        while True:
-            self.reference_pub.publish(reference)
-            self.ros.spin_for(0.05)
-            self.state_pub.publish(state)
-            try:
-                return np.array(self.ros.spin_until(lambda: self.answer_to(stamp_ns(state), since), 1.0,
-                                                    "the first answer").effort)
-            except AssertionError:
-                if time.monotonic() > deadline:
-                    raise
+        """The first exchange: the reference must be in before the state (realtime answers a state the
+        reference does not cover with its stale action), so wait until the controller's diagnostics show
+        the reference it holds, then ask."""
+        sent = time.monotonic()
+        self.reference_pub.publish(reference)
+        self.ros.wait_diagnostics(self.node_name, lambda s, v: v.get("reference_span_s", "None") != "None",
+                                  after=sent, timeout=DISCOVERY_S, what="holding the reference")
+        return self.ask(state)
 
     def all_efforts(self):
         return ([np.array(m.effort) for _, m in self.commands], [np.array(m.data) for _, m in self.arrays])
@@ -453,9 +450,8 @@ def test_bad_states_are_rejected_counted_and_reported(ros):
     status, values = ros.wait_diagnostics("tvsc_controller", all_counted, timeout=5.0,
                                           what="with every rejection counted")
     rejected = json.loads(values["rejected"])
-    before_reference = rejected.pop("joint_states: no reference yet", 0)  # the first exchange may retry
     assert sorted(rejected) == sorted(keys), rejected
-    assert int(values["rejected_total"]) == len(keys) + before_reference
+    assert int(values["rejected_total"]) == len(keys)
     assert status.level == DiagnosticStatus.WARN and "rejected" in status.message
 
     efforts, arrays = link.all_efforts()
@@ -490,9 +486,14 @@ def test_stale_state_zero_or_hold(ros, action):
         np.testing.assert_array_equal(effort, target)
     assert all(stamp_ns(m) == stamp_of(4) for _, m in link.commands[last_answer_index + 1:])
     ros.spin_until(lambda: len(link.arrays) - array_index > 50, 5.0, "stale effort arrays")
-    # the array topic: the law's answer to the last state may still be in flight, then the stale ones
+    # the array topic: the law's answers to the last states may still be in flight (they carry no stamp
+    # to tell), then only the stale ones
     arrays = [np.array(m.data) for _, m in link.arrays[array_index:]]
-    for effort in arrays[1:]:
+    laws = [core_answer for core_answer in (np.array(m.effort) for _, m in link.commands[:last_answer_index + 1])]
+    while arrays and not np.array_equal(arrays[0], target) and any(np.array_equal(arrays[0], a) for a in laws):
+        arrays.pop(0)
+    assert len(arrays) > 40
+    for effort in arrays:
         np.testing.assert_array_equal(effort, target)
     first_stale_wall = link.commands[last_answer_index + 1][0]
     assert first_stale_wall - link.last_sent > 0.02, "stale before 20 control periods"
@@ -526,7 +527,7 @@ class PlantLink:
         self.state_sub = ros.node.create_subscription(JointState, topics.JOINT_STATES, on_state, qos)
         self.command_pub = ros.node.create_publisher(JointState, topics.EFFORT_COMMAND, qos)
         self.array_pub = ros.node.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL, qos)
-        self.reference_pub = ros.node.create_publisher(JointTrajectory, topics.REFERENCE, qos)
+        self.reference_pub = ros.node.create_publisher(JointTrajectory, topics.REFERENCE, topics.reference_qos())
         self.applied = ros.collect(JointState, topics.APPLIED_EFFORT)
 
     def wait_running(self) -> None:
@@ -553,7 +554,7 @@ class PlantLink:
 
 
 def start_plant(ros: Harness, *args: str, interface: str = "stamped") -> tuple[NodeProcess, PlantLink]:
-    process = ros.start("plant_sim", "-p", "mode:=realtime", "-p", "duration:=30.0",
+    process = ros.start("plant_sim", "-p", "mode:=realtime", "-p", "duration:=30.0", "-p", "applied_effort_every:=1",
                         "-p", f"command_interface:={interface}", *args)
     link = PlantLink(ros, interface)
     link.wait_running()
