@@ -71,9 +71,10 @@ def assert_bag_complete(bag, report, samples):
     from rosbags.highlevel import AnyReader
 
     counts = report["counts"]
-    assert counts["/plant_sim/applied_effort"]["published"] == samples  # exactly one per step
-    for topic in ("/joint_states", "/reference", "/clock"):  # + any re-sent while discovery settles
-        assert counts[topic]["published"] >= samples
+    assert counts["/plant_sim/applied_effort"]["published"] == 1  # the last sample's (states carry the rest)
+    assert counts["/joint_states"]["published"] >= samples  # + any re-sent while discovery settles
+    assert counts["/reference"]["published"] >= math.ceil(samples / 20)  # chunks of 20 points
+    assert counts["/clock"]["published"] >= samples // 10  # every 10th sample
     for topic, count in counts.items():
         assert count["recorded"] == count["published"], topic
     with AnyReader([Path(bag)]) as reader:
@@ -89,12 +90,14 @@ def assert_bag_complete(bag, report, samples):
         assert decoded[topic] == count["published"], topic
 
 
-@pytest.mark.parametrize("scenario,duration", [("tvsc_two_link", 1.0), ("ivsc_puma560", 0.5),
-                                               ("tvsc_two_link_urdf", 0.3)])
-def test_lockstep_equals_simulate_and_records_everything(tmp_path, scenario, duration):
-    ros = run_json(scenario, tmp_path / "bag", duration=duration)
+@pytest.mark.parametrize("scenario,duration,layout", [
+    ("tvsc_two_link", 1.0, "separate"), ("ivsc_puma560", 0.5, "separate"), ("tvsc_two_link_urdf", 0.3, "separate"),
+    ("tvsc_two_link", 1.0, "composed"), ("ivsc_puma560", 0.5, "composed")])
+def test_lockstep_equals_simulate_and_records_everything(tmp_path, scenario, duration, layout):
+    extra = ["--compose"] if layout == "composed" else []
+    ros = run_json(scenario, tmp_path / "bag", *extra, duration=duration)
     sim = simulate_json(scenario, duration=duration)
-    assert ros["scenario"] == scenario
+    assert ros["scenario"] == scenario and ros["layout"] == layout
     assert_metrics_equal(ros, sim)
     assert ros["timing"]["mode"] == "lockstep" and ros["timing"]["steps"] == int(round(duration * 1000))
     assert ros["timing"]["deadline_miss_ratio"] == 0.0
@@ -109,9 +112,13 @@ def test_two_lockstep_runs_are_identical(tmp_path):
     assert_metrics_equal(first, sim)
 
 
-def test_realtime_run_measures_deadlines_and_latency(tmp_path):
-    ros = run_json("tvsc_two_link", tmp_path / "rt", "--mode", "realtime", duration=2.0)
+@pytest.mark.parametrize("layout", ["separate", "composed"])
+def test_realtime_run_measures_deadlines_and_latency(tmp_path, layout):
+    extra = ["--compose"] if layout == "composed" else []
+    ros = run_json("tvsc_two_link", tmp_path / "rt", "--mode", "realtime", *extra, duration=2.0)
     timing = ros["timing"]
+    assert ros["layout"] == layout and timing["cpu_cores"] > 0
+    assert "/clock" not in ros["counts"]  # nodes on wall time in realtime: no /clock at all
     assert timing["mode"] == "realtime" and timing["steps"] == 2000
     assert 0.0 <= timing["deadline_miss_ratio"] <= 1.0
     assert timing["latency_ms"]["p50"] > 0 and timing["latency_ms"]["p99"] >= timing["latency_ms"]["p50"]

@@ -120,9 +120,14 @@ class Graph:
         self.processes: dict[str, subprocess.Popen] = {}
         self.driver = topics.PLANT_NODE   # the process whose output carries progress and loop marks
 
-    def start(self, name: str, params_path: Path, module: str | None = None, arguments=()) -> None:
+    def start(self, name: str, params_path: Path, extra: dict | None = None, module: str | None = None,
+              arguments=()) -> None:
+        """Start one process; ``extra`` parameters go on its command line (``-p``), so ``ps`` shows them."""
         command = [sys.executable, "-m", module or NODE_MODULES[name], *arguments,
                    "--ros-args", "--params-file", str(params_path)]
+        for key, value in (extra or {}).items():
+            text = json.dumps(value) if not isinstance(value, str) else value
+            command += ["-p", f"{key}:={text}"]
         out = open(self.log_dir / f"{name}.out", "w")
         err = open(self.log_dir / f"{name}.err", "w")
         self.processes[name] = subprocess.Popen(command, stdout=out, stderr=err, env=self.env,
@@ -251,7 +256,8 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
         per_node[topics.RECORDER_NODE] = {
             "bag_dir": str(bag.resolve()), "controller": params["controller"], "use_sim_time": False,
             "topics": recorded_topics(mode, controller_node, signals_every, clock_every)}
-    path = params_file(params, log_dir / "params.yaml", per_node)
+    # composed: one process, so the per-node values go into per-node sections of its parameter file
+    path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
     graph = Graph(log_dir, isolated_environment(domain_id))
     meter = CpuMeter(graph)
     started = time.monotonic()
@@ -261,7 +267,7 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
             graph.start(CONTAINER, path, module="vsc_ros.nodes.container", arguments=list(per_node))
         else:
             for node in reversed(list(per_node)):   # the recorder first, the plant last
-                graph.start(node, path)
+                graph.start(node, path, per_node[node])
         driver = graph.processes[graph.driver]
         last_progress = None
         while driver.poll() is None:
