@@ -259,10 +259,11 @@ def test_bag_without_needed_topics(tmp_path, capsys):
         w.add_topic("/joint_states", "sensor_msgs/msg/JointState")
         w.write("/joint_states", serialize_message(JointState(name=["a"], position=[1.0], velocity=[0.0],
                                                               effort=[0.0])), 0)
-    with pytest.raises(AnalysisError, match="reference, plant_sim/applied_effort"):
+    # the applied effort is optional (the next state's effort field carries it); the reference is not
+    with pytest.raises(AnalysisError, match=r"lacks the topic\(s\) reference \(has"):
         load_run(bag)
     assert run_cli(["analyze", str(bag)]) == 2
-    _one_error_line(capsys, "lacks the topic(s) reference, plant_sim/applied_effort")
+    _one_error_line(capsys, "lacks the topic(s) reference (has")
 
 
 def test_bag_with_topics_but_no_samples(tmp_path, capsys):
@@ -309,26 +310,47 @@ def test_unclosed_recording(runs, tmp_path, capsys):
     assert "[bag not closed]" in captured.out
 
 
-def test_missing_samples_are_reported(runs, tmp_path):
-    """Samples missing on one topic: dropped from the join, and the warning says how many."""
+def _copy_bag_without(src_bag, bag, drop):
+    """Copy ``src_bag`` to ``bag`` leaving out the messages ``drop(topic, log_time)`` picks; how many."""
     from vsc_ros.bag.reader import open_bag
     from vsc_ros.bag.writer import BagWriter
 
-    src = open_bag(runs["tvsc_two_link"][2])
-    bag = tmp_path / "holes"
+    src = open_bag(src_bag)
+    dropped = 0
     with BagWriter(bag) as w:
         for name, info in src.topics.items():
             w.add_topic(name, info.type)
-        dropped = 0
         for topic, log_time, raw in src.raw_messages():
-            if topic == "/" + T.APPLIED_EFFORT and 100 <= log_time // 1_000_000 < 110:
+            if drop(topic, log_time):
                 dropped += 1
                 continue
             w.write(topic, raw, log_time)
+    return dropped
+
+
+def test_missing_states_are_reported(runs, tmp_path):
+    """States missing: those samples are gone, and the warning says there is a gap."""
+    bag = tmp_path / "holes"
+    dropped = _copy_bag_without(runs["tvsc_two_link"][2], bag, lambda topic, log_time: (
+        topic == "/" + T.JOINT_STATES and 100 <= log_time // 1_000_000 < 110))
     assert dropped == 10
     run = load_run(bag)
     assert len(run.t) == len(runs["tvsc_two_link"][1].t) - 10
-    assert any("10 sample(s) dropped" in x and "/joint_states" in x for x in run.warnings)
+    assert any("1 gap(s)" in x for x in run.warnings)
+
+
+def test_applied_effort_comes_from_the_next_state_where_not_published(runs, tmp_path):
+    """A plant that publishes ~/applied_effort only now and then: each state's effort field (the effort
+    applied over the period before it) gives the rest, the same values."""
+    full = load_run(runs["tvsc_two_link"][2])
+    bag = tmp_path / "sparse_effort"
+    dropped = _copy_bag_without(runs["tvsc_two_link"][2], bag, lambda topic, log_time: (
+        topic == "/" + T.APPLIED_EFFORT and log_time // 1_000_000 % 7 != 0
+        and log_time // 1_000_000 != len(full.t) - 1))   # the plant always publishes the last one
+    assert dropped > 800
+    run = load_run(bag)
+    np.testing.assert_array_equal(run.t, full.t)
+    np.testing.assert_array_equal(run.effort, full.effort)
 
 
 def test_cli_in_a_subprocess_prints_no_traceback(tmp_path):
