@@ -3,6 +3,8 @@
   ros__parameters:
     scenario: ivsc_puma560
     arm: puma560
+    puma560:
+      inertia_reference: link_frame   # link_frame (Lagrange-Euler, default) | com: how Table 1's k^2 is read
     controller: ivsc
     duration: 2.0                  # s
     control_period: 0.001          # s
@@ -36,4 +38,6 @@
       delta_constant: [0.1, 0.1, 0.1]           # delta_1 of (19)
       delta_error_gain: [10.0, 10.0, 10.0]      # delta_2 of (19)
       switching_function: continuous            # continuous (18) | sign (17)
+      coriolis_term: true                       # B0 theta_dot in U_eq as (22); false: section 4's law without it
+      integral_start: plane                     # z(0) on sigma = 0 (no reaching phase) | zero
       velocity_source: measured

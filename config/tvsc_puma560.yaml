@@ -3,6 +3,8 @@
   ros__parameters:
     scenario: tvsc_puma560
     arm: puma560
+    puma560:
+      inertia_reference: link_frame   # link_frame (Lagrange-Euler, default) | com: how Table 1's k^2 is read
     controller: tvsc
     duration: 2.0                  # s
     control_period: 0.001          # s

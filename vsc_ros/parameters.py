@@ -85,7 +85,7 @@ VELOCITY_CHOICES = ("difference", "measured")
 PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in [
     _p("scenario", "string", "scenario name", read_only=True),
     _p("arm", "string", "arm model (urdf: your own arm from urdf_file)",
-       choices=("two_link", "two_link_urdf", "puma560", "urdf"), read_only=True),
+       choices=("two_link", "two_link_urdf", "puma560", "puma560_armstrong", "urdf"), read_only=True),
     _p("urdf_file", "string", "arm: urdf: the URDF (a path, or the name of a file shipped in urdf/)",
        read_only=True),
     _p("controller", "string", "control law",
@@ -93,9 +93,13 @@ PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in [
     _p("duration", "double", "run length (s)", minimum=0.0, exclusive_minimum=True),
     _p("control_period", "double", "control and plant period Ts (s)", minimum=1e-5, maximum=1.0,
        read_only=True),
+    _p("puma560.inertia_reference", "string", "arm puma560: Table 1's k^2 about the link frame (Lagrange-Euler, "
+       "default) or about the centre of mass; plant and controller model alike",
+       choices=("link_frame", "com"), read_only=True),
     # plant
     _p("plant.substeps", "integer", "RK4 steps per control period", minimum=1, maximum=1000, read_only=True),
-    _p("plant.load", "string", "load variation of the plant only (PUMA 560: paper = m3 15.03 kg, k3^2 x 6)",
+    _p("plant.load", "string", "load variation of the plant only (puma560: paper = m3 15.03 kg, "
+       "k3^2 x 6; puma560_armstrong: the same relative change)",
        choices=("none", "paper"), read_only=True),
     _p("plant.coriolis_sign", "string", "two-link closed form: A33 term as printed (physical) or flipped",
        choices=("paper", "flipped"), read_only=True),
@@ -147,6 +151,10 @@ PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in [
     _p("ivsc.delta_constant", "double_array", "delta_1 of (19) (rad/s)", minimum=0.0, exclusive_minimum=True),
     _p("ivsc.delta_error_gain", "double_array", "delta_2 of (19) (1/s)", minimum=0.0),
     _p("ivsc.switching_function", "string", "P of (18) or sign of (17)", choices=("continuous", "sign")),
+    _p("ivsc.coriolis_term", "bool", "U_eq includes B^0 theta_dot (nominal Coriolis/centrifugal torque) "
+       "as (22) does; false: the law printed in paper 003 section 4, without it"),
+    _p("ivsc.integral_start", "string", "z(0): plane = on sigma = 0 (no reaching phase; 0 from rest at 0), "
+       "zero = 0", choices=("plane", "zero"), read_only=True),
     _p("ivsc.velocity_source", "string", "joint velocity: measured or backward difference",
        choices=VELOCITY_CHOICES),
     # computed torque

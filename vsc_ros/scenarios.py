@@ -15,7 +15,7 @@ import numpy as np
 import yaml
 
 from vsc_ros.control.baselines import ComputedTorque, ModelSMC
-from vsc_ros.control.ivsc import IVSC, gains_from_poles, ideal_step_response
+from vsc_ros.control.ivsc import IVSC, gains_from_poles, ideal_step_response, initial_integral_state
 from vsc_ros.control.tables import TorqueTables
 from vsc_ros.control.tvsc import TVSC
 from vsc_ros.models import make_arm
@@ -165,8 +165,10 @@ def build_arm(params: dict, nominal: bool):
     name = _get(params, "arm")
     if name == "two_link" and "plant.coriolis_sign" in params:
         options["coriolis_sign"] = params["plant.coriolis_sign"]
-    if name == "puma560" and not nominal and params.get("plant.load", "none") != "none":
+    if name in ("puma560", "puma560_armstrong") and not nominal and params.get("plant.load", "none") != "none":
         options["load"] = params["plant.load"]
+    if name == "puma560" and "puma560.inertia_reference" in params:
+        options["inertia_reference"] = params["puma560.inertia_reference"]
     if name == "urdf":
         options["path"] = params.get("urdf_file", "")
     try:
@@ -203,6 +205,14 @@ def build_tables(params: dict, model) -> TorqueTables:
         if tables.joint_names != model.joint_names:
             raise ScenarioError(f"table file {params['table.file']} is for joints {list(tables.joint_names)},"
                                 f" not {list(model.joint_names)}")
+        # tau* of (9) depends on c, and TVSC's sliding surface uses the tables' c: a different
+        # sliding_mode.c would be silently ignored
+        if "sliding_mode.c" in params:
+            wanted = np.resize(np.asarray(params["sliding_mode.c"], dtype=float), len(tables.c))
+            if not np.allclose(wanted, tables.c, rtol=1e-12, atol=0.0):
+                raise ScenarioError(f"table file {params['table.file']} was built with c = {tables.c.tolist()}, "
+                                    f"but sliding_mode.c = {list(params['sliding_mode.c'])}: set sliding_mode.c "
+                                    "to the file's c or rebuild the file (vsc-ros table --c ...)")
         return tables
     axes = None
     if params.get("table.joints"):
@@ -230,18 +240,26 @@ def ivsc_gains(params: dict, n: int):
 
 
 def ideal_response(params: dict, t, n: int):
-    """The IVSC sliding-mode response (14) to the scenario's step, (N, n) rad, or ``None``.
+    """The IVSC sliding-mode response (13)-(14) to the scenario's step, (N, n) rad, or ``None``.
 
     Defined for a step reference and IVSC gains (from poles or direct); the yardstick of paper 003
-    Figs. 2-3 ("the response can almost be maintained").
+    Figs. 2-3 ("the response can almost be maintained"). It starts where the run starts: theta(0) =
+    ``plant.initial_position_deg`` and the controller's z(0) (``ivsc.integral_start``), not at rest at
+    the initial reference.
     """
     if params.get("reference.type") != "step" or "ivsc.gains_from" not in params:
         return None
     try:
         c, k = ivsc_gains(params, n)
+        position0 = _joint_vector(params, "plant.initial_position_deg", n, scale=math.pi / 180)
+        # the controller's first velocity: measured, or 0 from a backward difference without history
+        velocity0 = (_joint_vector(params, "plant.initial_velocity", n)
+                     if params.get("ivsc.velocity_source", "measured") == "measured" else np.zeros(n))
+        integral0 = initial_integral_state(position0, velocity0, c, k, params.get("ivsc.integral_start", "plane"))
         return ideal_step_response(t, c, k, np.radians(_get(params, "reference.initial_deg")),
                                    np.radians(_get(params, "reference.final_deg")),
-                                   _get(params, "reference.step_time"))
+                                   _get(params, "reference.step_time"),
+                                   position0=position0, integral0=integral0)
     except (ScenarioError, ValueError):
         return None
 
@@ -270,6 +288,8 @@ def build_controller(params: dict, model, tables: TorqueTables | None = None):
                         delta_constant=_get(params, "ivsc.delta_constant"),
                         delta_error_gain=_get(params, "ivsc.delta_error_gain"),
                         switching_function=_get(params, "ivsc.switching_function"),
+                        coriolis_term=params.get("ivsc.coriolis_term", True),
+                        integral_start=params.get("ivsc.integral_start", "plane"),
                         control_period=period, velocity_source=_get(params, "ivsc.velocity_source"))
         return ComputedTorque(model, kp=_get(params, "computed_torque.kp"), kd=_get(params, "computed_torque.kd"),
                               control_period=period,

@@ -10,6 +10,18 @@ Per sample, with the integral state z (z_dot = theta_d - theta, (2)) and gains C
 with P(sigma) = sigma / (|sigma| + delta1 + delta2 |theta - theta_d|) (18)-(19), or sign(sigma).
 M0, h0 + g0 come from the controller's nominal model (paper (20): B0 theta_dot - W0 = h0 + g0).
 Gains from desired poles lambda1, lambda2 (29): c = -(lambda1 + lambda2), k = -lambda1 lambda2 / (lambda1 + lambda2).
+
+Paper 003 prints the law twice, and the two differ: (22) has B0 theta_dot (h0, the nominal
+Coriolis/centrifugal torque) in U_eq, the control function written out in section 4 drops it. The
+default follows (22), which is what the derivation (6b) gives; ``coriolis_term=False`` is the
+section-4 variant, U_eq = g0 + M0 (...). Measured on ``ivsc_puma560`` (README "PUMA 560 inertia"):
+without the term the largest deviation from the ideal response (14) grows from 0.0034 to 0.0095 rad
+(link-frame reading, joint 1; centre-of-mass reading 0.0035 to 0.015 rad; ``puma560_armstrong``
+0.0037 to 0.021 rad).
+
+The paper leaves z(0) open. ``integral_start="plane"`` (default) starts z where sigma(0) = 0, so the
+run has no reaching phase wherever it starts; from rest at theta = 0 that is z(0) = 0, paper 003's
+case. ``"zero"`` always starts at 0 (see :func:`initial_integral_state`).
 """
 from __future__ import annotations
 
@@ -21,6 +33,7 @@ from .base import ControlStep, VelocityEstimate, per_joint
 from .switching import continuous, sign
 
 SWITCHING_FUNCTIONS = ("continuous", "sign")
+INTEGRAL_STARTS = ("zero", "plane")
 
 
 def gains_from_poles(poles) -> tuple[np.ndarray, np.ndarray]:
@@ -40,25 +53,73 @@ def gains_from_poles(poles) -> tuple[np.ndarray, np.ndarray]:
     return c, ck / c                                         # (29b)
 
 
-def ideal_step_response(t, c, k, initial, final, step_time: float = 0.0) -> np.ndarray:
-    """theta(t) in sliding mode, theta/theta_d = c k / (s^2 + c s + c k) (14), for a step at ``step_time``.
+def ideal_step_response(t, c, k, initial, final, step_time: float = 0.0, position0=None,
+                        integral0=None) -> np.ndarray:
+    """theta(t) of the sliding-mode dynamics (13) for a step of theta_d at ``step_time``, (N, n) rad.
 
-    ``t`` is (N,), the gains and step ends per joint; returns (N, n) rad. With the roots p1, p2 of
-    s^2 + c s + c k: y = 1 + (p2 e^(p1 t) - p1 e^(p2 t)) / (p1 - p2), or 1 - (1 - p t) e^(p t) for a double root.
+    In sliding mode theta_dot = -c (theta - k z), z_dot = theta_d - theta (12)-(13), i.e.
+    theta/theta_d = c k / (s^2 + c s + c k) (14). The transfer function alone assumes a start at rest at
+    the equilibrium of the initial reference; here the motion starts where the run starts:
+    theta(0) = ``position0`` (default ``initial``) and z(0) = ``integral0`` (default 0, where
+    :meth:`IVSC.reset` starts the integral), with theta_d = ``initial`` before ``step_time`` and
+    ``final`` from then on. With theta(0) = 0, z(0) = 0 and initial = 0 this is the textbook step
+    response 1 + (p2 e^(p1 t) - p1 e^(p2 t)) / (p1 - p2) of the roots p1, p2 of s^2 + c s + c k.
+    (The reaching phase before sigma = 0, from the plant's initial velocity, is not part of it.)
     """
     t = np.asarray(t, dtype=float)
     c, k = np.asarray(c, dtype=float), np.asarray(k, dtype=float)
     initial, final = np.asarray(initial, dtype=float), np.asarray(final, dtype=float)
-    elapsed = np.maximum(t - step_time, 0.0)
+    position0 = initial if position0 is None else np.asarray(position0, dtype=float)
+    integral0 = np.zeros(len(c)) if integral0 is None else np.asarray(integral0, dtype=float)
     response = np.empty((len(t), len(c)))
+    before = t < step_time
     for j in range(len(c)):
-        p1, p2 = np.roots([1.0, c[j], c[j] * k[j]]).astype(complex)
-        if abs(p1 - p2) < 1e-9 * max(1.0, abs(p1)):
-            y = 1.0 - (1.0 - p1.real * elapsed) * np.exp(p1.real * elapsed)
-        else:
-            y = (1.0 + (p2 * np.exp(p1 * elapsed) - p1 * np.exp(p2 * elapsed)) / (p1 - p2)).real
-        response[:, j] = initial[j] + (final[j] - initial[j]) * y
+        state0 = np.array([position0[j], integral0[j]])
+        # theta_d = initial on [0, step_time), from theta(0), z(0)
+        at_step = _sliding_mode_motion(np.array([step_time]), c[j], k[j], state0, initial[j])[0] \
+            if step_time > 0 else state0
+        response[before, j] = _sliding_mode_motion(np.maximum(t[before], 0.0), c[j], k[j], state0,
+                                                   initial[j])[:, 0]
+        response[~before, j] = _sliding_mode_motion(t[~before] - step_time, c[j], k[j], at_step,
+                                                    final[j])[:, 0]
     return response
+
+
+def _sliding_mode_motion(elapsed, c: float, k: float, state0, reference: float) -> np.ndarray:
+    """[theta, z](elapsed) of (13) with a constant theta_d from ``state0``, (N, 2).
+
+    x = x_eq + e^(A t) (x0 - x_eq), A = [[-c, c k], [-1, 0]], x_eq = [theta_d, theta_d / k]; for the roots
+    p1 != p2 of s^2 + c s + c k, e^(A t) = (e^(p1 t) (A - p2 I) - e^(p2 t) (A - p1 I)) / (p1 - p2), for a
+    double root p, e^(p t) (I + (A - p I) t).
+    """
+    A = np.array([[-c, c * k], [-1.0, 0.0]])
+    offset = np.asarray(state0, dtype=float) - np.array([reference, reference / k])
+    p1, p2 = np.roots([1.0, c, c * k]).astype(complex)
+    tt = np.asarray(elapsed, dtype=float)[:, None, None]
+    identity = np.eye(2)
+    if abs(p1 - p2) < 1e-9 * max(1.0, abs(p1)):
+        p = p1.real
+        transition = np.exp(p * tt) * (identity + (A - p * identity) * tt)
+    else:
+        transition = ((np.exp(p1 * tt) * (A - p2 * identity) - np.exp(p2 * tt) * (A - p1 * identity))
+                      / (p1 - p2)).real
+    return np.array([reference, reference / k]) + transition @ offset
+
+
+def initial_integral_state(position, velocity, c, k, integral_start: str = "plane") -> np.ndarray:
+    """z(0) of the integral (2): 0, or with ``"plane"`` the value that puts the start on sigma = 0 (4b).
+
+    sigma(0) = c (theta(0) - k z(0)) + theta_dot(0) = 0 gives z(0) = (theta(0) + theta_dot(0) / c) / k. From
+    theta(0) = 0 at rest both are 0 (paper 003's case, no reaching phase). Elsewhere z(0) = 0 leaves
+    sigma(0) = c theta(0): measured on ``ivsc_puma560`` at rest at a 30 deg reference, the arm then swings
+    0.22 rad away before the integral brings it back; from the plane it stays put.
+    """
+    if integral_start not in INTEGRAL_STARTS:
+        raise ValueError(f"integral_start must be one of {INTEGRAL_STARTS}, got {integral_start!r}")
+    position = np.asarray(position, dtype=float)
+    if integral_start == "zero":
+        return np.zeros(len(position))
+    return (position + np.asarray(velocity, dtype=float) / c) / k
 
 
 class IVSC:
@@ -67,7 +128,8 @@ class IVSC:
     def __init__(self, model: ArmModel, c, k, position_gain=-500.0, velocity_gain=-10.0,
                  constant_gain=-1.0, delta_constant=0.1, delta_error_gain=10.0,
                  switching_function: str = "continuous", control_period=1e-3,
-                 velocity_source: str = "measured"):
+                 velocity_source: str = "measured", coriolis_term: bool = True,
+                 integral_start: str = "plane"):
         n = model.n_joints
         self.model = model
         self.c = per_joint(c, n, "c", positive=True)
@@ -87,6 +149,12 @@ class IVSC:
             raise ValueError(f"switching_function must be one of {SWITCHING_FUNCTIONS}, "
                              f"got {switching_function!r}")
         self.switching_function = switching_function
+        if not isinstance(coriolis_term, (bool, np.bool_)):
+            raise ValueError(f"coriolis_term must be true or false, got {coriolis_term!r}")
+        self.coriolis_term = bool(coriolis_term)
+        if integral_start not in INTEGRAL_STARTS:
+            raise ValueError(f"integral_start must be one of {INTEGRAL_STARTS}, got {integral_start!r}")
+        self.integral_start = integral_start
         self.control_period = float(control_period)
         self.velocity = VelocityEstimate(velocity_source, control_period)
         self.boundary_layer = self.delta_constant  # width used for the reaching-time metric
@@ -103,11 +171,15 @@ class IVSC:
         if self._previous_error is not None:  # (2): z_dot = theta_d - theta, held since the last sample
             step = self.control_period if elapsed is None else elapsed
             self.integral_state = self.integral_state - step * self._previous_error
+        else:  # first sample: z(0)
+            self.integral_state = initial_integral_state(q, q_dot, self.c, self.k, self.integral_start)
         position_error = q - q_ref
         plane_position = q - self.k * self.integral_state
         sliding_surface = self.c * plane_position + q_dot                          # (4b)
         inertia = self.model.mass_matrix(q)
-        equivalent_control = self.model.bias(q, q_dot) + inertia @ (
+        # (22): B0 theta_dot - W0 = h0 + g0; section 4's printed law keeps only -W0 = g0
+        nominal_torque = self.model.bias(q, q_dot) if self.coriolis_term else self.model.gravity(q)
+        equivalent_control = nominal_torque + inertia @ (
             -self.c * q_dot - self.c * self.k * position_error)                     # (22)
         if self.switching_function == "continuous":
             delta = self.delta_constant + self.delta_error_gain * np.abs(position_error)  # (19)

@@ -13,6 +13,11 @@ alpha B is the lower block of B, i.e. M(q)^-1, and alpha A x + alpha G = C q_dot
 evaluated offline on a joint-angle grid with q_dot fixed at the assumed mean joint velocity
 (paper 000: pi/2 rad/s for both links). The table axes are the joints the dynamics depend on
 (both joints of the two-link arm; q2, q3 of the PUMA 560, whose joint 1 turns about gravity).
+
+A grid over the full circle wraps (190 deg is -170 deg). Any other grid clamps a joint angle outside
+it to the nearest edge: the look-up then returns the edge's values (on a -90..90 deg two-link grid,
+q1 = 100 deg is 4.1 N m off). That is counted in :attr:`TorqueTables.clamped_lookups` (for a
+controller's diagnostics) and warned about once per table.
 """
 from __future__ import annotations
 
@@ -20,6 +25,7 @@ import csv
 import io
 import json
 import math
+import warnings
 from itertools import product
 from pathlib import Path
 
@@ -56,6 +62,9 @@ class TorqueTables:
                        for g in self.grid]
         self._axis_info = [(axis, float(g[0]), float(step), len(g), wraps) for axis, g, step, wraps
                            in zip(self.axes, self.grid, self._step, self._wraps)]
+        #: look-ups with a joint angle outside a grid that does not wrap (answered from the edge)
+        self.clamped_lookups = 0
+        self._warned_clamp = False
 
     # --- building ------------------------------------------------------------------------------
     @classmethod
@@ -102,13 +111,31 @@ class TorqueTables:
         two or three numbers would cost more than the arithmetic.
         """
         index = []
+        clamped = False
         for axis, lower, step, size, wraps in self._axis_info:
             offset = float(q[axis]) - lower
             if wraps:
                 offset %= 2 * math.pi
             position = offset / step
+            if position < -1e-9 or position > size - 1 + 1e-9:
+                clamped = True
             index.append(0.0 if position < 0.0 else size - 1.0 if position > size - 1 else position)
+        if clamped:
+            self._count_clamped(q)
         return index
+
+    def _count_clamped(self, q) -> None:
+        self.clamped_lookups += 1
+        if not self._warned_clamp:
+            self._warned_clamp = True
+            outside = [f"{self.joint_names[axis]} = {math.degrees(float(q[axis])):.1f} deg"
+                       for axis, lower, step, size, _ in self._axis_info
+                       if not lower - 1e-9 <= float(q[axis]) <= lower + step * (size - 1) + 1e-9]
+            ranges = ", ".join(f"{self.joint_names[a]} [{g[0]:g}, {g[-1]:g}] deg"
+                               for a, g in zip(self.axes, self.grid_deg()))
+            warnings.warn(f"table look-up outside the grid ({', '.join(outside)}; grid {ranges}): the edge "
+                          "value is used; further clamped look-ups are only counted (clamped_lookups)",
+                          UserWarning, stacklevel=4)
 
     def nearest(self, q: np.ndarray):
         """(tau~, mu^) of the nearest grid cell, as paper 000 picks them. Views: do not modify."""

@@ -21,6 +21,8 @@ _ARMS = {
     "urdf": ("your own arm: any fixed-base URDF with one-dof joints, via Pinocchio", ("path",)),
     "puma560": ("first three PUMA 560 links, paper 003 Table 1, via Pinocchio",
                 ("load", "load_mass_3", "gyration_scale_3", "inertia_reference", "effort_limits")),
+    "puma560_armstrong": ("first three PUMA 560 links, Armstrong, Khatib & Burdick 1986 (Corke's mdl_puma560)",
+                          ("load", "load_mass_3", "gyration_scale_3", "effort_limits")),
 }
 ARM_NAMES = tuple(_ARMS)
 
@@ -63,7 +65,9 @@ def make_arm(name: str, **options) -> ArmModel:
     - ``two_link_urdf``: no options
     - ``urdf``: ``path`` of a URDF (or the name of one in ``urdf/``)
     - ``puma560``: ``load`` ('paper') or ``load_mass_3`` / ``gyration_scale_3``, ``inertia_reference``
-      ('com' or 'origin'), ``effort_limits``
+      ('link_frame' or 'com', see puma560.py), ``effort_limits``
+    - ``puma560_armstrong``: ``load`` ('paper': the same relative change) or ``load_mass_3`` /
+      ``gyration_scale_3``, ``effort_limits``
 
     Raises ``ValueError`` for an unknown name or option.
     """
@@ -88,5 +92,8 @@ def make_arm(name: str, **options) -> ArmModel:
         if not os.path.isfile(path) and os.sep not in path:
             path = urdf_path(path)  # the name of a shipped file
         return PinocchioArm.from_urdf(path)
+    if name == "puma560_armstrong":
+        from .puma560_armstrong import make_puma560_armstrong
+        return make_puma560_armstrong(**options)
     from .puma560 import make_puma560
     return make_puma560(**options)

@@ -1,38 +1,53 @@
 """First three links of the PUMA 560, from paper 003 (Chern & Wu 1992), Appendix Table 1.
 
-Kinematics: standard (distal) Denavit-Hartenberg, link i's frame {i} at the distal end of link i,
-
-    0T_i = prod_k  Rz(theta_k) Tz(d_k) Tx(a_k) Rx(alpha_k),
+Kinematics: standard (distal) Denavit-Hartenberg (:mod:`.dh_chain`),
 
     link | alpha     | a (m)    | d (m)  | theta
     1    | -90 deg   | 0        | 0      | q1
     2    |   0       | 0.4318   | 0      | q2
     3    | +90 deg   | -0.0191  | 0.1505 | q3
 
-Base frame {0}: z up (joint-1 axis), gravity (0, 0, -9.81) m/s^2. Joint i rotates about z_{i-1}. In the
-Pinocchio model joint i's frame is {i-1} turned by q_i about z_{i-1}; link i's body frame {i} sits at
-the constant placement Tz(d_i) Tx(a_i) Rx(alpha_i) in it. q = 0 is the DH zero of this table (upper
-arm horizontal along x_0, forearm offset per a3, d3). d4 = 0.4331 (wrist) is not part of the model.
+Base frame {0}: z up (joint-1 axis), gravity (0, 0, -9.81) m/s^2. q = 0 is the DH zero of this table
+(upper arm horizontal along x_0, forearm up, offset per a3, d3). d4 = 0.4331 (wrist) is not part of the
+model.
 
 Inertia: Table 1 gives, per link, the mass m_i, the centre of mass c_i in frame {i} and squared radii
-of gyration (k_xx^2, k_yy^2, k_zz^2) in frame {i}; it does not say about which point. This module's
-default (``inertia_reference="com"``) reads them as the principal inertia about the centre of mass,
-I_c = m diag(k^2), axes parallel to frame {i}. The alternative ``"origin"`` reads them about the
-frame-{i} origin, I_o = m diag(k^2), converted for Pinocchio's ``Inertia(m, c, I_c)`` by the parallel
-axis theorem I_c = I_o - m (|c|^2 1 - c c^T). Measured here: with ``"origin"`` link 2's I_c is NOT
-positive definite (eigenvalues about -0.84, 0.97, 2.21 kg m^2; its diagonal I_o cannot hold its
-off-axis centre of mass x = -0.3289, z = 0.2038), so that reading describes no physical body; M(q) of
-the three-joint chain is still positive definite and the model still integrates, which is why it is
-kept as an option (a ``UserWarning`` is issued). Links 1 and 3 are valid either way, and link 3's
-centre of mass is so close to the joint-3 axis that the joint-3 inertia hardly depends on the choice.
+of gyration (k_xx^2, k_yy^2, k_zz^2) in frame {i}; it does not say about which point. Two readings,
+``inertia_reference``:
 
-Reflected motor inertia I_a (Table 1, printed in "kg/m^2", meant kg m^2) is joint armature: it adds
-diag(I_a) to M(q) and nothing to the Coriolis or gravity terms.
+- ``"link_frame"`` (default): moments about the origin of frame {i}, I_o = m diag(k^2), as a
+  Lagrange-Euler derivation uses them. Paper 003 takes Table 1 from Tarn, Bejczy et al. (1985), a
+  Lagrange-Euler model, whose links enter through the pseudo-inertia (Fu, Gonzalez & Lee, eqn 3.2-18)
+
+      J_i = [[(-kxx^2 + kyy^2 + kzz^2)/2 m,  0,  0,  m x],
+             [0,  (kxx^2 - kyy^2 + kzz^2)/2 m,  0,  m y],
+             [0,  0,  (kxx^2 + kyy^2 - kzz^2)/2 m,  m z],
+             [m x,  m y,  m z,  m]]                        (second moments about the frame origin)
+
+  :func:`pseudo_inertia` builds exactly this and Pinocchio's ``Inertia.FromPseudoInertia`` turns it
+  into the link's spatial inertia. This reading is NOT a physical rigid body for link 2: its inertia
+  about the centre of mass has eigenvalues about -0.84, 0.97, 2.21 kg m^2 (J_2 is indefinite). The
+  rigid-body part of M(q) is then indefinite over about 29 % of the (q2, q3) circle (smallest
+  eigenvalue -0.41 kg m^2 at q2 = q3 = -90 deg); with Table 1's motor inertia added, M(q) is
+  positive definite everywhere (smallest eigenvalue 0.65 kg m^2, nominal and loaded; measured on a
+  5 deg grid, ``test_models.py``). :func:`make_puma560` checks this on a 10 deg grid and refuses a
+  model whose M(q) is not positive definite (e.g. this reading without armature).
+- ``"com"``: principal moments about the centre of mass, I_c = m diag(k^2), axes parallel to frame
+  {i}. Physical for every link, but the radii are implausible for the body: link 2's k_yy = 0.44 m
+  about its own centre would need a 1.5 m long bar, while the upper arm is 0.43 m between joints.
+
+Why ``link_frame`` is the default (the question stays open; README "PUMA 560 inertia"): it is the
+form Table 1's data have in the paper's source, and it lands next to the consensus PUMA 560
+(Armstrong, Khatib & Burdick 1986, :mod:`.puma560_armstrong`): M(0) diagonal 4.19 / 4.58 / 0.66
+kg m^2 against 3.68 / 3.95 / 0.69, where ``com`` gives 7.56 / 7.00 / 0.66.
+
+Reflected motor inertia I_a (Table 1, printed in "kg/m^2", meant kg m^2) is joint armature.
 
 Load case (paper section 4): a load makes link 3's total mass m3 = 15.03 kg (3 x 5.01) and its squared
 radii of gyration k3^2 = (0.0906, 0.093, 0.0126) m^2 (6 x Table 1's); the paper calls that "200 % in
 mass and 500 % in gyration radius". Here ``load_mass_3`` replaces m3 and ``gyration_scale_3`` multiplies
-link 3's k^2 values (squared radii); the centre of mass is kept. :data:`PAPER_LOAD` is that case.
+link 3's k^2 values (squared radii, about the point the reading uses); the centre of mass is kept.
+:data:`PAPER_LOAD` is that case.
 
 Effort limits: the paper applies none, so the default is inf. Pass ``effort_limits`` for a saturated
 plant (the often quoted PUMA 560 peak joint torques are not from this paper and not built in).
@@ -42,14 +57,14 @@ plant (the often quoted PUMA 560 peak joint torques are not from this paper and 
 from __future__ import annotations
 
 import math
-import warnings
 from types import MappingProxyType
 from typing import Sequence
 
 import numpy as np
 import pinocchio as pin
 
-from .pinocchio_arm import ARMATURE_TAG, PinocchioArm
+from .dh_chain import build_dh_model, dh_urdf
+from .pinocchio_arm import PinocchioArm
 
 JOINT_NAMES = ("puma_joint1", "puma_joint2", "puma_joint3")
 LINK_NAMES = ("puma_link1", "puma_link2", "puma_link3")
@@ -81,75 +96,73 @@ ARMATURE = (0.7766, 2.3616, 0.5827)
 #: the paper's load case: m3 = 15.03 kg, k3^2 x 6 -> (0.0906, 0.093, 0.0126) m^2
 PAPER_LOAD = MappingProxyType({"load_mass_3": 15.03, "gyration_scale_3": 6.0})
 
-INERTIA_REFERENCES = ("com", "origin")
-
-#: placeholder position limits written to the URDF (the dynamics ignore them; the paper gives none)
-_POSITION_LIMIT = 2.0 * math.pi
+INERTIA_REFERENCES = ("link_frame", "com")
+DEFAULT_INERTIA_REFERENCE = "link_frame"
 
 
-def dh_transform(alpha: float, a: float, d: float) -> pin.SE3:
-    """Constant part Tz(d) Tx(a) Rx(alpha) of a standard DH link transform."""
-    ca, sa = math.cos(alpha), math.sin(alpha)
-    R = np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
-    return pin.SE3(R, np.array([a, 0.0, d]))
+def pseudo_inertia(mass: float, com, gyration_sq) -> np.ndarray:
+    """Lagrange-Euler pseudo-inertia J = integral of [r; 1][r; 1]^T dm about the link-frame origin.
 
-
-def link_parameters(load_mass_3: float | None = None, gyration_scale_3: float = 1.0,
-                    inertia_reference: str = "com"):
-    """Per-link (mass, centre of mass c, inertia about the CoM I_c), all in the DH link frames.
-
-    Warns (``UserWarning``) for each link whose I_c is not positive definite.
+    From a mass, a centre of mass and squared radii of gyration about the frame axes through the
+    frame origin (no products of inertia, as in Table 1): the diagonal second moments are
+    integral x^2 dm = m (-kxx^2 + kyy^2 + kzz^2) / 2 and cyclically (Fu, Gonzalez & Lee, eqn 3.2-18).
     """
+    kxx, kyy, kzz = (float(v) for v in gyration_sq)
+    m = float(mass)
+    J = np.zeros((4, 4))
+    J[:3, :3] = np.diag([(-kxx + kyy + kzz) / 2, (kxx - kyy + kzz) / 2, (kxx + kyy - kzz) / 2]) * m
+    J[:3, 3] = J[3, :3] = m * np.asarray(com, dtype=float)
+    J[3, 3] = m
+    return J
+
+
+def resolve_load(load: str | None, load_mass_3: float | None, gyration_scale_3: float,
+                 paper_load) -> tuple[float | None, float]:
+    """(load_mass_3, gyration_scale_3) from the ``load`` name or the explicit values, checked."""
+    if load is not None:
+        if load != "paper":
+            raise ValueError(f"unknown PUMA 560 load {load!r}; valid: 'paper' (or None)")
+        if load_mass_3 is not None or gyration_scale_3 != 1.0:
+            raise ValueError("load='paper' cannot be combined with load_mass_3 / gyration_scale_3")
+        return paper_load["load_mass_3"], paper_load["gyration_scale_3"]
+    if load_mass_3 is not None and not load_mass_3 > 0.0:
+        raise ValueError(f"load_mass_3 must be positive, got {load_mass_3}")
+    if not gyration_scale_3 > 0.0:
+        raise ValueError(f"gyration_scale_3 must be positive, got {gyration_scale_3}")
+    return load_mass_3, float(gyration_scale_3)
+
+
+def link_inertias(load_mass_3: float | None = None, gyration_scale_3: float = 1.0,
+                  inertia_reference: str = DEFAULT_INERTIA_REFERENCE) -> list[pin.Inertia]:
+    """Per-link spatial inertia (``pin.Inertia``: mass, centre of mass, inertia about it) in the DH frames."""
     if inertia_reference not in INERTIA_REFERENCES:
         raise ValueError(f"inertia_reference must be one of {INERTIA_REFERENCES}, got {inertia_reference!r}")
+    load_mass_3, gyration_scale_3 = resolve_load(None, load_mass_3, gyration_scale_3, PAPER_LOAD)
     masses = list(MASSES)
     ksq = [np.array(k, dtype=float) for k in GYRATION_SQ]
     if load_mass_3 is not None:
-        if not load_mass_3 > 0.0:
-            raise ValueError(f"load_mass_3 must be positive, got {load_mass_3}")
         masses[2] = float(load_mass_3)
-    if not gyration_scale_3 > 0.0:
-        raise ValueError(f"gyration_scale_3 must be positive, got {gyration_scale_3}")
-    ksq[2] = ksq[2] * float(gyration_scale_3)
+    ksq[2] = ksq[2] * gyration_scale_3
     out = []
-    for i, (m, c, k2) in enumerate(zip(masses, COMS, ksq)):
-        c = np.array(c, dtype=float)
-        I = m * np.diag(k2)
-        if inertia_reference == "origin":
-            I = I - m * (float(c @ c) * np.eye(3) - np.outer(c, c))
-        lam = np.linalg.eigvalsh(I)
-        if lam[0] <= 0.0:
-            warnings.warn(f"PUMA 560 link {i + 1}: inertia about the centre of mass is not positive "
-                          f"definite with inertia_reference={inertia_reference!r} (eigenvalues "
-                          f"{np.round(lam, 4).tolist()} kg m^2): not a physical body", UserWarning,
-                          stacklevel=3)
-        out.append((m, c, I))
+    for m, c, k2 in zip(masses, COMS, ksq):
+        if inertia_reference == "link_frame":
+            J = pseudo_inertia(m, c, k2)
+            out.append(pin.Inertia.FromPseudoInertia(pin.PseudoInertia.FromMatrix(J)))
+        else:
+            out.append(pin.Inertia(m, np.array(c, dtype=float), m * np.diag(k2)))
     return out
 
 
 def build_puma560_model(load_mass_3: float | None = None, gyration_scale_3: float = 1.0,
-                        inertia_reference: str = "com", armature: Sequence[float] | None = ARMATURE,
-                        gravity: float = GRAVITY) -> pin.Model:
+                        inertia_reference: str = DEFAULT_INERTIA_REFERENCE,
+                        armature: Sequence[float] | None = ARMATURE, gravity: float = GRAVITY) -> pin.Model:
     """The ``pin.Model`` of the first three PUMA 560 links (see the module docstring)."""
-    links = link_parameters(load_mass_3, gyration_scale_3, inertia_reference)
-    model = pin.Model()
-    model.name = "puma560_3link"
-    parent = 0
-    placement = pin.SE3.Identity()  # joint 1 at the base origin, axis z_0
-    for i, ((alpha, a, d), (m, c, Ic)) in enumerate(zip(DH, links)):
-        jid = model.addJoint(parent, pin.JointModelRZ(), placement, JOINT_NAMES[i])
-        X = dh_transform(alpha, a, d)  # link frame {i} in joint i's frame
-        model.appendBodyToJoint(jid, X.act(pin.Inertia(m, c, Ic)), pin.SE3.Identity())
-        model.addBodyFrame(LINK_NAMES[i], jid, X, model.addJointFrame(jid))
-        parent, placement = jid, X
-    model.effortLimit = np.full(model.nv, np.inf)
-    model.armature = np.zeros(model.nv) if armature is None else np.asarray(armature, dtype=float).reshape(3)
-    model.gravity = pin.Motion(np.array([0.0, 0.0, -float(gravity)]), np.zeros(3))
-    return model
+    return build_dh_model("puma560_3link", DH, link_inertias(load_mass_3, gyration_scale_3, inertia_reference),
+                          JOINT_NAMES, LINK_NAMES, armature, gravity)
 
 
 def make_puma560(load_mass_3: float | None = None, gyration_scale_3: float = 1.0, *,
-                 load: str | None = None, inertia_reference: str = "com",
+                 load: str | None = None, inertia_reference: str = DEFAULT_INERTIA_REFERENCE,
                  armature: Sequence[float] | None = ARMATURE, effort_limits=None) -> PinocchioArm:
     """A fresh :class:`PinocchioArm` of the three-link PUMA 560 (nominal unless a load is given).
 
@@ -157,75 +170,46 @@ def make_puma560(load_mass_3: float | None = None, gyration_scale_3: float = 1.0
     ``load_mass_3`` / ``gyration_scale_3``. Every call builds a new model: loading never mutates
     another instance. ``effort_limits`` default inf (the paper applies none).
     """
-    if load is not None:
-        if load != "paper":
-            raise ValueError(f"unknown PUMA 560 load {load!r}; valid: 'paper' (or None)")
-        if load_mass_3 is not None or gyration_scale_3 != 1.0:
-            raise ValueError("load='paper' cannot be combined with load_mass_3 / gyration_scale_3")
-        load_mass_3, gyration_scale_3 = PAPER_LOAD["load_mass_3"], PAPER_LOAD["gyration_scale_3"]
+    load_mass_3, gyration_scale_3 = resolve_load(load, load_mass_3, gyration_scale_3, PAPER_LOAD)
     model = build_puma560_model(load_mass_3, gyration_scale_3, inertia_reference, armature)
-    return PinocchioArm(model, JOINT_NAMES,
-                        effort_limits=np.full(3, np.inf) if effort_limits is None else effort_limits,
-                        configuration_joints=(1, 2))
+    arm = PinocchioArm(model, JOINT_NAMES,
+                       effort_limits=np.full(3, np.inf) if effort_limits is None else effort_limits,
+                       configuration_joints=(1, 2))
+    check_positive_definite(arm, f"PUMA 560 with inertia_reference={inertia_reference!r}")
+    return arm
 
 
-def _fmt(x: float) -> str:
-    """15 significant digits (error < 1e-15 relative); round-off below 1e-12 (-0.0, 1e-16 products) is 0."""
-    x = float(x)
-    return "0" if abs(x) < 1e-12 else f"{x:.15g}"
+def check_positive_definite(arm: PinocchioArm, what: str, step_deg: float = 10.0) -> None:
+    """Raise ``ValueError`` unless M(q) is positive definite on a grid over the configuration joints.
+
+    A grid, not a proof: a cheap guard (a few ms) against models that do not describe a body.
+    """
+    axis = np.radians(np.arange(-180.0, 180.0, step_deg))
+    cells = np.stack(np.meshgrid(*([axis] * len(arm.configuration_joints))), -1).reshape(
+        -1, len(arm.configuration_joints))
+    configurations = np.zeros((len(cells), arm.n_joints))
+    configurations[:, list(arm.configuration_joints)] = cells
+    smallest = np.linalg.eigvalsh(np.array([arm.mass_matrix(q) for q in configurations]))[:, 0]
+    worst, worst_q = smallest.min(), configurations[smallest.argmin()]
+    if not worst > 0.0:
+        raise ValueError(f"{what}: M(q) is not positive definite (smallest eigenvalue {worst:.3f} kg m^2 at "
+                         f"q = {np.round(np.degrees(worst_q), 1).tolist()} deg)")
 
 
 def puma560_urdf(load_mass_3: float | None = None, gyration_scale_3: float = 1.0,
-                 inertia_reference: str = "com", armature: Sequence[float] | None = ARMATURE) -> str:
-    """The same model as URDF text.
-
-    Each DH link frame {i} becomes URDF link ``puma_link<i>``; joint i (axis z of its frame) sits at the
-    previous link's frame with ``origin`` = the previous row's Tz(d) Tx(a) Rx(alpha), so URDF link
-    frame i equals Pinocchio joint i's frame and the link's inertial block is the DH-frame inertia
-    moved by Tz(d_i) Tx(a_i) Rx(alpha_i). Armature goes in this project's ``<vsc_ros_armature>``
-    extension (read by :meth:`PinocchioArm.from_urdf`, ignored by other URDF tools). Effort ``0``
-    means "no limit" (the paper applies none; :class:`PinocchioArm` maps 0 to inf); position limits
-    are +-2 pi placeholders.
-    """
-    links = link_parameters(load_mass_3, gyration_scale_3, inertia_reference)
-    lines = [
-        '<?xml version="1.0"?>',
-        "<!-- Generated by vsc_ros.models.puma560.puma560_urdf(): do not edit by hand;",
-        "     test/test_models.py checks it against the DH-built model. First three links of the",
-        "     PUMA 560, paper 003 Table 1; standard DH, base z up; inertia_reference="
+                 inertia_reference: str = DEFAULT_INERTIA_REFERENCE,
+                 armature: Sequence[float] | None = ARMATURE) -> str:
+    """The same model as URDF text (:func:`.dh_chain.dh_urdf`)."""
+    comment = [
+        "Generated by vsc_ros.models.puma560.puma560_urdf(): do not edit by hand;",
+        "test/test_models.py checks it against a hand-derived Lagrangian. First three links of the",
+        "PUMA 560, paper 003 Table 1; standard DH, base z up; inertia_reference="
         f"{inertia_reference}, load_mass_3={load_mass_3}, gyration_scale_3={gyration_scale_3}.",
-        "     effort=\"0\" means no limit; position limits are placeholders. -->",
-        '<robot name="puma560_3link">',
-        '  <link name="base_link"/>',
     ]
-    parent, placement = "base_link", pin.SE3.Identity()
-    for i, ((alpha, a, d), (m, c, Ic)) in enumerate(zip(DH, links)):
-        X = dh_transform(alpha, a, d)
-        inertia = X.act(pin.Inertia(m, c, Ic))  # in the joint frame
-        com = inertia.lever
-        Ij = inertia.inertia  # about the CoM, joint-frame axes
-        rpy = pin.rpy.matrixToRpy(placement.rotation)
-        xyz = placement.translation
-        lines += [
-            f'  <joint name="{JOINT_NAMES[i]}" type="revolute">',
-            f'    <parent link="{parent}"/>',
-            f'    <child link="{LINK_NAMES[i]}"/>',
-            f'    <origin xyz="{" ".join(_fmt(v) for v in xyz)}" rpy="{" ".join(_fmt(v) for v in rpy)}"/>',
-            '    <axis xyz="0 0 1"/>',
-            f'    <limit lower="{_fmt(-_POSITION_LIMIT)}" upper="{_fmt(_POSITION_LIMIT)}" effort="0" velocity="10"/>',
-            "  </joint>",
-            f'  <link name="{LINK_NAMES[i]}">',
-            "    <inertial>",
-            f'      <origin xyz="{" ".join(_fmt(v) for v in com)}" rpy="0 0 0"/>',
-            f'      <mass value="{_fmt(m)}"/>',
-            f'      <inertia ixx="{_fmt(Ij[0, 0])}" ixy="{_fmt(Ij[0, 1])}" ixz="{_fmt(Ij[0, 2])}" '
-            f'iyy="{_fmt(Ij[1, 1])}" iyz="{_fmt(Ij[1, 2])}" izz="{_fmt(Ij[2, 2])}"/>',
-            "    </inertial>",
-            "  </link>",
-        ]
-        parent, placement = LINK_NAMES[i], X
-    arm = (0.0, 0.0, 0.0) if armature is None else tuple(armature)
-    for name, value in zip(JOINT_NAMES, arm):
-        lines.append(f'  <{ARMATURE_TAG} joint="{name}" value="{_fmt(value)}"/>')
-    lines.append("</robot>")
-    return "\n".join(lines) + "\n"
+    if inertia_reference == "link_frame":
+        comment += ["Table 1's k^2 read about the link frames (Lagrange-Euler): link 2's inertia about its",
+                    "centre of mass is NOT positive definite (no physical body; physics engines that check",
+                    "inertias will refuse it). urdf/puma560_armstrong.urdf is a physical PUMA 560."]
+    comment.append("effort=\"0\" means no limit; position limits are placeholders.")
+    return dh_urdf("puma560_3link", DH, link_inertias(load_mass_3, gyration_scale_3, inertia_reference),
+                   JOINT_NAMES, LINK_NAMES, armature, comment)

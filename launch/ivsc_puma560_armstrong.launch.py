@@ -1,0 +1,9 @@
+"""Scenario ivsc_puma560_armstrong (config/ivsc_puma560_armstrong.yaml): plant, reference, controller and recorder.
+
+    ros2 launch vsc_ros ivsc_puma560_armstrong.launch.py [mode:=lockstep|realtime] [record:=true|false] [bag_dir:=DIR]
+"""
+from vsc_ros.launch_description import scenario_launch_description
+
+
+def generate_launch_description():
+    return scenario_launch_description("ivsc_puma560_armstrong")
