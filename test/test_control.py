@@ -21,22 +21,48 @@ def _cell(deg):
     return tuple(int(round((d + 180) / 10)) for d in deg)
 
 
-# paper 000 Table 1 (tau~1, tau~2) and Table 2 (mu) as printed
-TABLE_1 = {(-180, -180): (-21.81, 0.67), (-180, -170): (-21.53, 0.39),
-           (-170, -180): (-21.63, 0.58), (-170, -170): (-21.53, 0.12)}
-TABLE_2 = {-180: [[1.36, 0.32], [0.32, 0.68]], -170: [[1.37, 0.33], [0.33, 0.68]]}
+# paper 000 Table 1 (tau~1, tau~2) and Table 2 (mu) as printed: rows q1 = -180, -170, 180 deg,
+# columns q2 = -180, -170, 180 deg (the rows print alike: M and tau* at q_dot fixed hardly depend on q1
+# there, the 180 column repeats -180)
+TABLE_1 = {}
+for _q1, _row in ((-180, ((-21.81, 0.67), (-21.53, 0.39), (-21.81, 0.67))),
+                  (-170, ((-21.63, 0.58), (-21.53, 0.12), (-21.63, 0.58))),
+                  (180, ((-21.81, 0.67), (-21.53, 0.39), (-21.81, 0.67)))):
+    for _q2, _printed in zip((-180, -170, 180), _row):
+        TABLE_1[(_q1, _q2)] = _printed
+TABLE_2 = {-180: [[1.36, 0.32], [0.32, 0.68]], -170: [[1.37, 0.33], [0.33, 0.68]],
+           180: [[1.36, 0.32], [0.32, 0.68]]}
+#: README "Table note": the printed Appendix reproduces Table 1 to 0.053 N and Table 2 to 0.008, the
+#: unrounded physical arm to 0.016 N and 0.0045; the tests hold them to these bounds
+TABLE_TOLERANCES = {"two_link": (0.06, 0.01), "two_link_urdf": (0.02, 0.005)}
 
 
-def test_table_1_reproduced(paper_tables):
-    assert paper_tables.tau.shape == (37, 37, 2)
+@pytest.mark.parametrize("arm", list(TABLE_TOLERANCES))
+def test_tables_1_and_2_reproduced_as_printed(arm):
+    from vsc_ros.models import make_arm
+
+    tables = TorqueTables.build(make_arm(arm), c=[4.0, 3.0])
+    assert tables.tau.shape == (37, 37, 2)
+    tau_tol, mu_tol = TABLE_TOLERANCES[arm]
     for angles, printed in TABLE_1.items():
-        assert paper_tables.tau[_cell(angles)] == pytest.approx(printed, abs=0.1), angles
-
-
-def test_table_2_reproduced(paper_tables):
+        np.testing.assert_allclose(tables.tau[_cell(angles)], printed, rtol=0, atol=tau_tol, err_msg=str(angles))
     for q2, printed in TABLE_2.items():
         for q1 in (-180, -170, 180):
-            np.testing.assert_allclose(paper_tables.mu[_cell((q1, q2))], printed, atol=0.01)
+            np.testing.assert_allclose(tables.mu[_cell((q1, q2))], printed, rtol=0, atol=mu_tol)
+
+
+def test_unrounded_arm_is_closer_to_table_1_than_the_printed_appendix():
+    """The paper's tables came from the unrounded model: measured 0.053 -> 0.016 N, 0.008 -> 0.0045."""
+    from vsc_ros.models import make_arm
+
+    errors = {}
+    for arm in ("two_link", "two_link_urdf"):
+        tables = TorqueTables.build(make_arm(arm), c=[4.0, 3.0])
+        errors[arm] = (max(np.abs(tables.tau[_cell(a)] - p).max() for a, p in TABLE_1.items()),
+                       max(np.abs(tables.mu[_cell((q1, q2))] - p).max() for q2, p in TABLE_2.items()
+                           for q1 in (-180, -170, 180)))
+    np.testing.assert_allclose(errors["two_link"], (0.0529, 0.0079), atol=5e-4)
+    np.testing.assert_allclose(errors["two_link_urdf"], (0.0163, 0.0045), atol=5e-4)
 
 
 def test_c_3_4_does_not_reproduce_table_1():
@@ -82,7 +108,11 @@ def test_table_save_load_and_formats(tmp_path, paper_tables):
     data = paper_tables.to_json_dict()
     assert len(data["grid_deg"]) == 2 and data["grid_deg"][0][0] == -180.0
     assert np.array(data["tau"]).shape == (37, 37, 2) and np.array(data["mu"]).shape == (37, 37, 2, 2)
-    assert "-21.76" in paper_tables.to_text()
+    # the text layout's first row against the printed Table 1 row q1 = -180 deg (README tolerance 0.06 N)
+    first_row = loaded.to_text().splitlines()[2].split()
+    assert float(first_row[0]) == -180.0
+    np.testing.assert_allclose([float(v) for v in first_row[1:]], [-21.81, 0.67, -21.53, 0.39, -21.81, 0.67],
+                               rtol=0, atol=0.06)
     (tmp_path / "bad.npz").write_text("not numpy")
     with pytest.raises(ValueError, match="not a vsc_ros table"):
         TorqueTables.load(tmp_path / "bad.npz")
@@ -94,8 +124,59 @@ def test_switching_functions():
     sigma = np.array([-1.0, -0.01, 0.0, 0.02, 3.0])
     np.testing.assert_allclose(saturation(sigma, 0.05), [-1, -0.2, 0, 0.4, 1])
     np.testing.assert_allclose(sign(sigma), [-1, -1, 0, 1, 1])
-    p = continuous(sigma, 0.1)
-    assert np.all(np.abs(p) < 1) and np.all(np.sign(p) == np.sign(sigma))
+
+
+def test_continuous_switch_is_eqns_18_19_at_chosen_points():
+    """P = sigma / (|sigma| + delta1 + delta2 |theta - theta_d|), paper 003 (18)-(19), delta1 = 0.1, delta2 = 10."""
+    points = [  # (sigma, theta - theta_d, P by hand)
+        (0.3, 0.5, 0.3 / 5.4),
+        (-2.0, -0.01, -2.0 / 2.2),
+        (0.05, 0.0, 0.05 / 0.15),
+        (-0.5, 0.2, -0.5 / 2.6),
+    ]
+    sigma = np.array([p[0] for p in points])
+    delta = 0.1 + 10.0 * np.abs([p[1] for p in points])
+    np.testing.assert_allclose(continuous(sigma, delta), [0.0555556, -0.9090909, 0.3333333, -0.1923077],
+                               rtol=0, atol=1e-7)
+
+
+class _ToyArm:
+    """M = diag(2, 3), g = (1, -1), h = 0.5 q_dot: every term of (22) computable by hand."""
+
+    joint_names = ("a", "b")
+    n_joints = 2
+    configuration_joints = (0, 1)
+
+    def mass_matrix(self, q):
+        return np.diag([2.0, 3.0])
+
+    def gravity(self, q):
+        return np.array([1.0, -1.0])
+
+    def bias(self, q, q_dot):
+        return self.gravity(q) + 0.5 * np.asarray(q_dot)
+
+
+@pytest.mark.parametrize("coriolis_term,switching_function,expected", [
+    (True, "continuous", [852.6958, 1980.9362]),
+    (False, "continuous", [852.4458, 1980.4362]),
+    (True, "sign", [749.25, 2125.0]),
+])
+def test_ivsc_law_22_by_hand(coriolis_term, switching_function, expected):
+    """One sample of (4b), (17)-(19), (22) at theta = (0.2, -0.1), theta_dot = (0.5, 1), theta_d = (1, 1), z = 0.
+
+    sigma = 40 theta + theta_dot = (8.5, -3); U_eq = h + g + M (-40 theta_dot + 625 (theta_d - theta))
+    = (1.25 + 960, -0.5 + 1942.5); Psi|theta| + Phi|theta_dot| + phi = (-106, -61); delta = 0.1 + 10 |e|
+    = (8.1, 11.1); P = (8.5 / 16.6, -3 / 14.1); U = U_eq + M dtau. Without B0 theta_dot, h drops
+    (-0.25, -0.5); with sign(sigma), dtau = (-106, 61).
+    """
+    from vsc_ros.control.ivsc import IVSC
+
+    controller = IVSC(_ToyArm(), c=40.0, k=15.625, coriolis_term=coriolis_term,
+                      switching_function=switching_function, integral_start="zero")
+    step = controller.update(np.array([0.2, -0.1]), np.array([0.5, 1.0]), np.ones(2), np.zeros(2), np.zeros(2))
+    np.testing.assert_allclose(step.signals["sliding_surface"], [8.5, -3.0], atol=1e-12)
+    np.testing.assert_allclose(step.effort, expected, rtol=0, atol=1e-4)
 
 
 def test_gains_from_poles_paper_values():
@@ -174,12 +255,143 @@ def test_ivsc_load_applies_to_plant_only():
     np.testing.assert_allclose(loaded.model.mass_matrix(q), nominal.plant.mass_matrix(q))
 
 
-def test_ivsc_loaded_converges_but_leaves_ideal_response():
-    """Measured, not the paper's claim: the loaded joint 3 converges yet leaves the ideal response."""
-    result, metrics = _run("ivsc_puma560_loaded")
-    assert all(row["final_abs_error_rad"] < 0.01 for row in metrics.values())
-    deviation = np.abs(result.q - _ideal_step(result.t)[:, None]).max(axis=0)
-    assert deviation[2] > 0.05  # the paper's "almost maintained" does not hold here (see README)
+#: measured here (README "PUMA 560 inertia"), max |q - ideal| per joint against the ideal step response
+#: written out above, peak |tau| and max |e| over the last 0.5 s. Pinned, not bounded: a model change
+#: that moves them (e.g. one that brings the paper's "almost maintained" back) must be explained here.
+IVSC_MEASURED = {
+    ("ivsc_puma560", ()): ((0.00319, 0.00319, 0.00344), (2615.5, 2866.3, 458.6), None),
+    ("ivsc_puma560", ("puma560.inertia_reference=com",)): ((0.00351, 0.00325, 0.00343), (4736.7, 4395.9, 461.1),
+                                                          None),
+    ("ivsc_puma560", ("coriolis_term=false",)): ((0.00946, 0.00445, 0.00555), (2615.5, 2866.3, 458.6), None),
+    ("ivsc_puma560", ("coriolis_term=false", "puma560.inertia_reference=com")): (
+        (0.01516, 0.00715, 0.00625), (4736.7, 4395.9, 461.1), None),
+    ("ivsc_puma560_loaded", ()): ((0.07152, 0.11249, 0.57187), (2615.5, 2866.3, 581.9), (0.00115, 0.00145, 0.00549)),
+    ("ivsc_puma560_loaded", ("puma560.inertia_reference=com",)): (
+        (0.03943, 0.05967, 0.5831), (4736.7, 4395.9, 587.9), (2.14e-05, 0.000215, 0.00207)),
+    ("ivsc_puma560_armstrong", ()): ((0.00369, 0.00345, 0.00332), (2213.6, 2519.4, 463.0), None),
+    ("ivsc_puma560_armstrong", ("coriolis_term=false",)): ((0.02141, 0.00452, 0.00878), (2213.6, 2519.4, 463.0),
+                                                           None),
+    ("ivsc_puma560_armstrong_loaded", ()): ((0.05951, 0.11802, 0.64262), (2213.6, 2519.4, 582.3),
+                                            (0.000302, 0.0021, 0.0123)),
+}
+
+
+@pytest.mark.parametrize("scenario,overrides", list(IVSC_MEASURED))
+def test_ivsc_puma_deviation_from_ideal_response_pinned(scenario, overrides):
+    """Nominal: every reading within 0.004 rad of (14) (0.01-0.02 rad without B0 theta_dot). Loaded: the
+    joints converge but joint 3 leaves the ideal response by 0.57-0.64 rad on all three PUMA models;
+    the paper's "almost maintained" is not reproduced with its gains."""
+    deviation, peak, final = IVSC_MEASURED[(scenario, overrides)]
+    result, metrics = _run(scenario, *overrides)
+    measured = np.abs(result.q - _ideal_step(result.t)[:, None]).max(axis=0)
+    np.testing.assert_allclose(measured, deviation, rtol=0.01, atol=2e-5)
+    np.testing.assert_allclose([row["peak_abs_effort"] for row in metrics.values()], peak, rtol=1e-3)
+    if final is not None:
+        np.testing.assert_allclose([row["final_abs_error_rad"] for row in metrics.values()], final, rtol=0.02)
+
+
+def test_ideal_response_starts_where_the_run_starts():
+    """From rest at 30 deg (plant and reference) to 1 rad. With z(0) on the plane (default) the run is in
+    sliding mode from the start and follows (13) from theta(0), z(0) within 0.0016 rad (measured). With
+    z(0) = 0 it is not (sigma(0) = c theta(0) = 20.9 rad/s): 0.165 rad off the transfer-function curve
+    (start at rest at theta_d = 30 deg, the old yardstick), 0.279 rad off (13) from its own start (the
+    velocity jump of a sliding mode that does not exist yet)."""
+    from vsc_ros.control.ivsc import ideal_step_response
+
+    start = ["initial_position_deg=[30, 30, 30]", "reference.initial_deg=[30, 30, 30]"]
+    params = scenarios.apply_overrides(scenarios.load("ivsc_puma560"), start)
+    result = scenarios.run_simulation(scenarios.build(params))
+    ideal = scenarios.ideal_response(params, result.t, 3)
+    np.testing.assert_allclose(ideal[0], np.radians(30.0), atol=1e-12)
+    assert np.abs(result.q - ideal).max() == pytest.approx(0.0016, abs=2e-4)
+    zero = scenarios.apply_overrides(params, ["integral_start=zero"])
+    result_zero = scenarios.run_simulation(scenarios.build(zero))
+    assert result_zero.signals["sliding_surface"][0] == pytest.approx(np.full(3, 40 * math.radians(30)))
+    assert np.abs(result_zero.q - scenarios.ideal_response(zero, result_zero.t, 3)).max() == pytest.approx(
+        0.279, abs=0.002)
+    theta0 = np.full(3, math.radians(30))
+    at_rest = ideal_step_response(result.t, [40.0] * 3, [15.625] * 3, theta0, np.ones(3),
+                                  position0=theta0, integral0=theta0 / 15.625)
+    assert np.abs(result_zero.q - at_rest).max() == pytest.approx(0.165, abs=0.002)
+
+
+def test_integral_start_on_the_plane_holds_an_arm_at_rest():
+    """At rest at a 30 deg reference: z(0) on sigma = 0 keeps the arm there; z(0) = 0 swings it 0.22 rad."""
+    hold = ["initial_position_deg=[30, 30, 30]", "reference.initial_deg=[30, 30, 30]",
+            "reference.final_deg=[30, 30, 30]"]
+    plane, _ = _run("ivsc_puma560", *hold, duration=1.0)
+    zero, _ = _run("ivsc_puma560", *hold, "integral_start=zero", duration=1.0)
+    assert np.abs(plane.q - math.radians(30)).max() < 1e-9
+    assert np.abs(zero.q - math.radians(30)).max() == pytest.approx(0.2249, abs=1e-3)
+
+
+def test_ideal_step_response_solves_the_sliding_mode_dynamics():
+    """Against a fine RK4 of (13) written here, from theta(0), z(0) off the equilibrium, step at 0.2 s."""
+    from vsc_ros.control.ivsc import ideal_step_response
+
+    c, k, theta0, z0, before, after, step_time = 40.0, 15.625, 0.4, 0.01, 0.3, 1.0, 0.2
+    dt = 1e-5
+    x = np.array([theta0, z0])
+    samples = {}
+    for i in range(int(round(0.6 / dt)) + 1):
+        if i % 10000 == 0:
+            samples[round(i * dt, 6)] = x[0]
+        ref = before if i * dt < step_time - 1e-12 else after
+
+        def f(state):
+            return np.array([-c * (state[0] - k * state[1]), ref - state[0]])
+
+        k1 = f(x); k2 = f(x + dt / 2 * k1); k3 = f(x + dt / 2 * k2); k4 = f(x + dt * k3)  # noqa: E702
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    t = np.array(sorted(samples))
+    response = ideal_step_response(t, [c], [k], [before], [after], step_time, position0=[theta0], integral0=[z0])
+    np.testing.assert_allclose(response[:, 0], [samples[v] for v in t], atol=1e-6)
+
+
+def test_table_file_c_must_match_sliding_mode_c(tmp_path):
+    path = tmp_path / "c34.npz"
+    TorqueTables.build(TwoLinkPaperArm(), c=[3.0, 4.0]).save(path)
+    params = scenarios.apply_overrides(scenarios.load("tvsc_two_link"), [f"table.file={path}"])
+    with pytest.raises(scenarios.ScenarioError, match=r"built with c = \[3.0, 4.0\], but sliding_mode.c = \[4.0, 3.0\]"):
+        scenarios.build(params)
+    matching = scenarios.build(scenarios.apply_overrides(params, ["sliding_mode.c=[3, 4]"]))
+    np.testing.assert_array_equal(matching.controller.c, [3.0, 4.0])
+
+
+def test_table_grid_not_spanning_the_circle_warns_once_and_counts():
+    """q1 = 100 deg on a -90..90 deg grid answers from the 90 deg edge: 4.05 N m off the full-circle table."""
+    half = TorqueTables.build(TwoLinkPaperArm(), c=[4, 3], range_deg=(-90, 90))
+    full = TorqueTables.build(TwoLinkPaperArm(), c=[4, 3])
+    q = np.radians([100.0, 10.0])
+    with pytest.warns(UserWarning, match=r"joint1 = 100.0 deg.*clamped_lookups"):
+        tau, _ = half.nearest(q)
+    assert half.clamped_lookups == 1
+    np.testing.assert_allclose(tau, half.nearest(np.radians([90.0, 10.0]))[0])
+    assert abs(tau[0] - full.nearest(q)[0][0]) == pytest.approx(4.05, abs=0.01)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # warned once: later clamps are only counted
+        half.linear(np.radians([-120.0, 10.0]))
+        half.nearest(np.radians([0.0, 95.0]))
+        half.nearest(np.radians([90.0, -90.0]))  # on the edge: not clamped
+        full.nearest(np.radians([190.0, -200.0]))  # a full circle wraps
+    assert half.clamped_lookups == 3 and full.clamped_lookups == 0
+
+
+def test_inertia_reference_and_armstrong_load_through_scenarios():
+    """puma560.inertia_reference reaches plant and controller model alike; the load only the plant."""
+    q = np.zeros(3)
+    for reading, joint1 in (("link_frame", 4.19), ("com", 7.56)):
+        built = scenarios.build(scenarios.apply_overrides(scenarios.load("ivsc_puma560_loaded"),
+                                                          [f"inertia_reference={reading}"]))
+        assert built.model.mass_matrix(q)[0, 0] == pytest.approx(joint1, abs=0.005)
+        assert built.plant.mass_matrix(q)[0, 0] > built.model.mass_matrix(q)[0, 0]  # link 3 loaded
+    with pytest.raises(scenarios.ScenarioError, match="must be one of"):
+        scenarios.apply_overrides(scenarios.load("ivsc_puma560"), ["inertia_reference=origin"])
+    armstrong = scenarios.build(scenarios.load("ivsc_puma560_armstrong_loaded"))
+    assert armstrong.model.mass_matrix(q)[2, 2] == pytest.approx(0.686, abs=0.001)
+    assert armstrong.plant.model.inertias[3].mass == pytest.approx(14.4)
+    assert armstrong.model.model.inertias[3].mass == pytest.approx(4.8)
 
 
 def test_model_smc_is_at_least_as_accurate_as_tvsc(tvsc_run):
@@ -211,12 +423,14 @@ def test_ideal_step_response_matches_second_order_formula():
     from vsc_ros.control.ivsc import ideal_step_response
 
     t = np.linspace(0, 1, 501)
-    response = ideal_step_response(t, [40.0, 40.0], [15.625, 10.0], [0.0, 0.5], [1.0, -0.5])
+    # joint 2 at rest at the equilibrium of theta_d = 0.5 (z = 0.5 / k) before the step to -0.5
+    response = ideal_step_response(t, [40.0, 40.0], [15.625, 10.0], [0.0, 0.5], [1.0, -0.5],
+                                   position0=[0.0, 0.5], integral0=[0.0, 0.05])
     np.testing.assert_allclose(response[:, 0], _ideal_step(t), atol=1e-12)
-    # a double root (c = 4 k): critically damped, monotone to the final value
-    critical = ideal_step_response(t, [40.0], [10.0], [0.0], [1.0])[:, 0]
-    assert np.all(np.diff(critical) >= -1e-12) and critical[-1] == pytest.approx(1.0, abs=1e-6)
-    assert response[0, 1] == pytest.approx(0.5) and response[-1, 1] == pytest.approx(-0.5, abs=1e-6)
+    # a double root (c = 4 k, p = -20): critically damped, 1 - (1 + 20 t) e^(-20 t)
+    critical = 1.0 - (1.0 + 20.0 * t) * np.exp(-20.0 * t)
+    np.testing.assert_allclose(ideal_step_response(t, [40.0], [10.0], [0.0], [1.0])[:, 0], critical, atol=1e-12)
+    np.testing.assert_allclose(response[:, 1], 0.5 - critical, atol=1e-12)
 
 
 def test_own_arm_from_urdf_matches_the_paper_arm(tvsc_run, tmp_path):
