@@ -62,6 +62,10 @@ def declare_node_parameter(node: Node, name: str, default, description: str, min
         raise SystemExit(f"{node.get_name()}: {error}") from None
 
 
+#: parameter groups of the arm model itself, declared by every node with scenario parameters
+ARM_GROUPS = ("puma560",)
+
+
 class ScenarioParameters:
     """Declares the scenario parameters a node uses, validates changes, and reads them as a dict.
 
@@ -79,6 +83,7 @@ class ScenarioParameters:
                 defaults = scenarios.load(name)
             except scenarios.ScenarioError as error:
                 raise SystemExit(f"{node.get_name()}: {error}") from None
+        groups = tuple(groups) + ARM_GROUPS   # every node that builds the arm needs how it is built
         self.names = [n for n in PARAMETERS if n != "scenario" and (
             "." not in n or n.split(".", 1)[0] in groups)]
         missing = []

@@ -367,7 +367,9 @@ class ControllerNode(Node):
             "reference_span_s": (None if self.trajectory is None else
                                  f"{self.trajectory.start_ns / 1e9:.3f}-{self.trajectory.end_ns / 1e9:.3f}"),
             "rejected_total": self.rejects.total, "rejected": dict(self.rejects.counts),
-            "stale_events": self.stale_events, "nonfinite_efforts": self.nonfinite_efforts}
+            "stale_events": self.stale_events, "nonfinite_efforts": self.nonfinite_efforts,
+            # TVSC: look-ups outside the table grid, clamped to its edge (a grid that does not span the arm's motion)
+            "table_clamped_lookups": getattr(getattr(self.controller, "tables", None), "clamped_lookups", 0)}
 
     def on_shutdown(self) -> None:
         report_counts(self.get_name(), self.published, self.received,
