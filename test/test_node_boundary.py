@@ -46,11 +46,11 @@ _domains = itertools.count(150)
 
 # --- processes and the test-side node ----------------------------------------------------------
 class NodeProcess:
-    def __init__(self, module: str, args, env: dict, log_dir: Path):
+    def __init__(self, module: str, args, env: dict, log_dir: Path, positional=()):
         self.name = module
         self.out_path = log_dir / f"{module}.{id(self)}.out"
         self.err_path = log_dir / f"{module}.{id(self)}.err"
-        command = [sys.executable, "-m", f"vsc_ros.nodes.{module}", "--ros-args",
+        command = [sys.executable, "-m", f"vsc_ros.nodes.{module}", *positional, "--ros-args",
                    "--params-file", str(CONFIG), *args]
         self._out, self._err = open(self.out_path, "w"), open(self.err_path, "w")
         self.popen = subprocess.Popen(command, stdout=self._out, stderr=self._err, stdin=subprocess.DEVNULL,
@@ -109,6 +109,12 @@ class Harness:
 
     def start(self, module: str, *args: str) -> NodeProcess:
         process = NodeProcess(module, list(args), self.env, self.log_dir)
+        self.processes.append(process)
+        return process
+
+    def start_container(self, nodes, *args: str) -> NodeProcess:
+        """``vsc_container`` composing ``nodes`` (one process, one executor)."""
+        process = NodeProcess("container", list(args), self.env, self.log_dir, positional=list(nodes))
         self.processes.append(process)
         return process
 
@@ -726,3 +732,160 @@ def test_realtime_priority_puts_the_loop_on_sched_fifo(ros):
     else:  # without the right the node keeps running on normal scheduling and says so
         assert os.sched_getscheduler(pid) == os.SCHED_OTHER
     assert process.popen.poll() is None
+
+
+# --- the reference path: trajectories in, sampled locally ------------------------------------------
+def trajectory_msg(times_ns, positions, velocities=None, accelerations=None, names=JOINTS, origin_ns=0):
+    points = []
+    for i, t in enumerate(times_ns):
+        sec, nanosec = divmod(int(t) - origin_ns, 1_000_000_000)
+        point = JointTrajectoryPoint(positions=[float(v) for v in positions[i]],
+                                     time_from_start=Duration(sec=sec, nanosec=nanosec))
+        if velocities is not None and velocities[i] is not None:
+            point.velocities = [float(v) for v in velocities[i]]
+        if accelerations is not None and accelerations[i] is not None:
+            point.accelerations = [float(v) for v in accelerations[i]]
+        points.append(point)
+    msg = JointTrajectory(joint_names=list(names), points=points)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(origin_ns, 1_000_000_000)
+    return msg
+
+
+def test_bad_trajectories_are_rejected_and_never_reach_the_law(ros):
+    process, link = start_controller(ros, "-p", "stale_periods:=100000")
+    core = core_controller(scenario_params())
+    q_ref, q_ref_dot, q_ref_ddot = (np.array(v) for v in REFERENCE)
+    np.testing.assert_allclose(link.first_answer(reference_msg(0, *REFERENCE), state_msg(0, moving_q(0))),
+                               core.update(moving_q(0), None, q_ref, q_ref_dot, q_ref_ddot).effort,
+                               rtol=1e-12, atol=1e-9)
+    nan = float("nan")
+    k0 = 50   # each bad trajectory would replace the held one from sample 50 on
+    times = [stamp_of(k0 + i) for i in range(3)]
+    good = [[0.9, 0.9]] * 3
+    bad = {
+        "reference: point times must increase strictly":
+            trajectory_msg([times[0], times[2], times[1]], good, good, good),
+        "reference: positions of point 1 contain NaN or Inf":
+            trajectory_msg(times, [[0.9, 0.9], [nan, 0.9], [0.9, 0.9]], good, good),
+        "reference: velocities of point 2 contain NaN or Inf":
+            trajectory_msg(times, good, [[0.0, 0.0], [0.0, 0.0], [0.0, float("inf")]], good),
+        "reference: positions of point 0 has 3 values, expected 2":
+            trajectory_msg(times, [[0.9, 0.9, 0.9]] * 3, good, good),
+        "reference: joint names ['joint1', 'elbow'] do not match ['joint1', 'joint2']":
+            trajectory_msg(times, good, good, good, names=["joint1", "elbow"]),
+        "reference: velocities on 2 of 3 points": trajectory_msg(times, good, [[0.0, 0.0], None, [0.0, 0.0]]),
+        "reference: trajectory has no points": trajectory_msg([], []),
+    }
+    for key, message in bad.items():
+        sent = time.monotonic()
+        link.reference_pub.publish(message)
+        ros.wait_diagnostics("tvsc_controller", lambda s, v: json.loads(v["rejected"]).get(key) == 1,
+                             after=sent, timeout=5.0, what=f"counting {key!r}")
+    # none of them replaced the held reference: states at and after sample 50 get the law on REFERENCE
+    for k in range(1, 4):
+        core.update(moving_q(k), None, q_ref, q_ref_dot, q_ref_ddot)
+        link.ask(state_msg(k, moving_q(k)))
+    for k in (k0, k0 + 1, k0 + 2):
+        np.testing.assert_allclose(link.ask(state_msg(k, moving_q(k))),
+                                   core.update(moving_q(k), None, q_ref, q_ref_dot, q_ref_ddot,
+                                               elapsed=(k0 - 3) * 1e-3 if k == k0 else None).effort,
+                                   rtol=1e-12, atol=1e-9)
+    assert process.popen.poll() is None
+
+
+@pytest.mark.parametrize("action", ["zero", "hold"])
+def test_a_state_the_reference_does_not_cover_gets_the_stale_action(ros, action):
+    process, link = start_controller(ros, "-p", "stale_periods:=100000", "-p", f"stale_action:={action}")
+    core = core_controller(scenario_params())
+    q_ref, q_ref_dot, q_ref_ddot = (np.array(v) for v in REFERENCE)
+    reference = reference_msg(0, *REFERENCE, points=10)   # covers samples 0 ... 9
+    link.first_answer(reference, state_msg(0, moving_q(0)))
+    core.update(moving_q(0), None, q_ref, q_ref_dot, q_ref_ddot)
+    beyond = link.ask(state_msg(12, moving_q(12)))
+    if action == "zero":
+        np.testing.assert_array_equal(beyond, [0.0, 0.0])
+    else:   # the reference held at its last point, at rest
+        expected = core.update(moving_q(12), None, q_ref, np.zeros(2), np.zeros(2), elapsed=12e-3).effort
+        np.testing.assert_allclose(beyond, expected, rtol=1e-12, atol=1e-9)
+        assert np.min(np.abs(beyond)) > 1.0
+    status, values = ros.wait_diagnostics(
+        "tvsc_controller", lambda s, v: json.loads(v["reference_not_covering"])["after_end"] == 1,
+        timeout=5.0, what="counting the uncovered state")
+    assert status.level == DiagnosticStatus.WARN
+
+
+def test_a_late_or_restarted_controller_picks_the_reference_up_by_itself(ros):
+    """trajectory_publisher first (it follows the run_info published here, as the plant's), the controller
+    later: transient local hands it the reference around the present; and again after a SIGKILL."""
+    from std_msgs.msg import String
+
+    info = ros.node.create_publisher(String, topics.RUN_INFO, topics.latched_qos())
+    params = scenario_params()
+    origin = time.time_ns()   # a realtime run's t_0 (the nodes run on wall time here)
+    info.publish(String(data=json.dumps({**params, "start_time_ns": origin, "duration": 60.0})))
+    chunks = ros.collect(JointTrajectory, topics.REFERENCE, topics.reference_qos())
+    ros.start("trajectory_publisher")
+    ros.spin_until(lambda: len(chunks) >= 25, DISCOVERY_S + 10, "the reference published ahead")
+    for attempt in ("late", "restarted"):
+        process = ros.start("tvsc_controller", "-p", "mode:=realtime")
+        started = time.monotonic()
+        status, values = ros.wait_diagnostics(
+            "tvsc_controller", lambda s, v: v.get("reference_span_s", "None") != "None", after=started,
+            timeout=DISCOVERY_S + 10, what=f"holding the reference ({attempt})")
+        present = (time.time_ns() - origin) / 1e9
+        first, last = (float(x) - origin / 1e9 for x in values["reference_span_s"].split("-"))
+        # it holds the reference around the present, and the horizon (0.5 s) ahead of it
+        assert first <= present and last >= present + 0.2, (attempt, first, last, present)
+        if attempt == "late":
+            process.popen.kill()
+            process.popen.wait()
+            process.expect_failure = True
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def test_every_node_idles_at_low_cpu_and_exits_on_sigint_and_sigterm(ros, tmp_path):
+    """Each executable on the EventsExecutor (spin_once loop), nothing to do: CPU well under 5 % of a core;
+    SIGINT and SIGTERM each end it within seconds with its shutdown report (the recorder: a closed bag)."""
+    from vsc_ros.bag.reader import open_bag
+
+    domains = itertools.count(210)   # each process alone on a domain: nothing to talk to, nothing to do
+
+    def alone(process_starter, *args):
+        saved = ros.env
+        ros.env = dict(saved, ROS_DOMAIN_ID=str(next(domains)))
+        try:
+            return process_starter(*args)
+        finally:
+            ros.env = saved
+
+    def start_all(round_name):
+        return {
+            # the plant waits for a graph that never comes
+            "plant_sim": alone(ros.start, "plant_sim", "-p", "start_timeout:=600.0"),
+            "trajectory_publisher": alone(ros.start, "trajectory_publisher"),
+            "tvsc_controller": alone(ros.start, "tvsc_controller", "-p", "mode:=realtime"),
+            "mcap_recorder": alone(ros.start, "mcap_recorder", "-p", f"bag_dir:={tmp_path / round_name}"),
+            "vsc_container": alone(ros.start_container, ["trajectory_publisher", "tvsc_controller"]),
+        }
+
+    for round_name, signum in (("sigint", signal.SIGINT), ("sigterm", signal.SIGTERM)):
+        processes = start_all(round_name)
+        ros.spin_for(6.0)   # past start-up work (imports, tables)
+        before = {name: _cpu_seconds(p.popen.pid) for name, p in processes.items()}
+        ros.spin_for(3.0)
+        idle = {name: (_cpu_seconds(p.popen.pid) - before[name]) / 3.0 for name, p in processes.items()}
+        assert all(cores < 0.05 for cores in idle.values()), idle
+        for process in processes.values():
+            process.popen.send_signal(signum)
+        for name, process in processes.items():
+            try:
+                code = process.popen.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                raise AssertionError(f"{name} did not exit within 10 s of {signal.Signals(signum).name}")
+            assert code == 0, (name, code, process.stderr()[-2000:])
+            assert "VSC_ROS_REPORT" in process.stdout(), name
+        assert open_bag(tmp_path / round_name).closed

@@ -325,6 +325,19 @@ def _tight_timer_slack() -> None:
         pass
 
 
+def _drain(executor, nodes, seconds: float = 0.3) -> None:
+    """The loop is over: no node acts on its own any more (timers cancelled: watchdogs, diagnostics), and
+    what is still in flight reaches its subscribers (a recorder in this process or another) before the
+    process ends, so every message published is also recorded."""
+    for node in nodes:
+        if not getattr(node, "records", False):
+            for timer in node.timers:
+                timer.cancel()
+    end = time.monotonic() + seconds
+    while rclpy.ok() and time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+
+
 def run_nodes(node_factories, args=None) -> int:
     """Init, run the nodes on one executor until shutdown or Ctrl-C, clean up: every ``main()``.
 
@@ -362,6 +375,7 @@ def run_nodes(node_factories, args=None) -> int:
                              + ", ".join(node.get_name() for node in drivers))
         if drivers:
             drivers[0].drive(executor)
+            _drain(executor, nodes)
         else:
             spin_until_shutdown(executor)
         code = max((getattr(node, "exit_code", 0) for node in nodes), default=0)

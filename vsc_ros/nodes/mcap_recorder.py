@@ -44,6 +44,7 @@ def graph_topics(controller_node: str) -> list[tuple[str, type]]:
 
 
 class McapRecorder(Node):
+    records = True   # a composed process keeps it running until everything in flight is written
     def __init__(self):
         super().__init__(topics.RECORDER_NODE)
         self.declare_parameter("bag_dir", "", ParameterDescriptor(

@@ -170,7 +170,7 @@ class PlantSim(Node):
             sent = self.state_sent_wall.pop(stamp_ns, None)
             current = self.stamp_of(self.integrator.step_index)
             if sent is None and self.mode == "lockstep" and stamp_ns != current:
-                self.rejects.reject(topics.EFFORT_COMMAND, f"stale or unknown stamp {stamp_ns} ns")
+                self.rejects.reject(topics.EFFORT_COMMAND, f"stale or unknown stamp: {stamp_ns} ns")
                 return
             if sent is not None:
                 self.latency.add((now - sent) * 1e6)
@@ -403,10 +403,6 @@ class PlantSim(Node):
             self.run_lockstep()
         else:
             self.run_realtime()
-        # let subscribers (recorder) drain before the process goes away
-        end = time.monotonic() + 0.3
-        while rclpy.ok() and time.monotonic() < end:
-            self.loop_executor.spin_once(timeout_sec=0.05)
 
     # --- reporting -------------------------------------------------------------------------------
     def timing(self) -> dict:
