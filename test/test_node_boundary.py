@@ -889,3 +889,45 @@ def test_every_node_idles_at_low_cpu_and_exits_on_sigint_and_sigterm(ros, tmp_pa
             assert code == 0, (name, code, process.stderr()[-2000:])
             assert "VSC_ROS_REPORT" in process.stdout(), name
         assert open_bag(tmp_path / round_name).closed
+
+
+def _graph_as_seen(ros: Harness, names) -> dict:
+    """What ``ros2 node list``, ``ros2 topic list -t`` and ``ros2 param list`` would show of ``names``."""
+    from rcl_interfaces.srv import ListParameters
+
+    node = ros.node
+    ros.spin_until(lambda: set(names) <= {n for n, _ in node.get_node_names_and_namespaces()},
+                   DISCOVERY_S + 10, f"nodes {names}")
+    view = {"nodes": sorted(n for n, _ in node.get_node_names_and_namespaces() if n in names)}
+    ros.spin_for(1.0)   # every endpoint of the nodes discovered, not only the first
+    for name in names:
+        ros.spin_until(lambda: node.get_publisher_names_and_types_by_node(name, "/"), DISCOVERY_S, name)
+        view[f"{name} publishes"] = sorted((t, tuple(ty)) for t, ty in
+                                           node.get_publisher_names_and_types_by_node(name, "/"))
+        view[f"{name} subscribes"] = sorted((t, tuple(ty)) for t, ty in
+                                            node.get_subscriber_names_and_types_by_node(name, "/"))
+        client = node.create_client(ListParameters, f"/{name}/list_parameters")
+        assert client.wait_for_service(timeout_sec=DISCOVERY_S), name
+        future = client.call_async(ListParameters.Request())
+        ros.spin_until(future.done, 10.0, f"{name} list_parameters")
+        view[f"{name} parameters"] = sorted(future.result().result.names)
+        node.destroy_client(client)
+    return view
+
+
+def test_composed_nodes_look_exactly_like_separate_processes(ros):
+    """``vsc_container`` composing trajectory_publisher and tvsc_controller: the same node names, topics
+    (with types) and parameters as the two executables started on their own."""
+    names = ["trajectory_publisher", "tvsc_controller"]
+    separate = [ros.start(name) for name in names]
+    seen_separate = _graph_as_seen(ros, names)
+    for process in separate:
+        assert process.stop() is None
+    ros.processes.clear()
+    ros.spin_until(lambda: not {n for n, _ in ros.node.get_node_names_and_namespaces()} & set(names),
+                   DISCOVERY_S + 10, "the separate nodes gone from the graph")
+    ros.start_container(names)
+    seen_composed = _graph_as_seen(ros, names)
+    assert seen_composed == seen_separate
+    assert ("/reference", ("trajectory_msgs/msg/JointTrajectory",)) in seen_composed["tvsc_controller subscribes"]
+    assert ("/effort_command", ("sensor_msgs/msg/JointState",)) in seen_composed["tvsc_controller publishes"]
