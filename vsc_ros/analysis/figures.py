@@ -80,6 +80,13 @@ def _angles(run, out_dir, out, name, what, unit="deg", ideal=None):
     _save(fig, out_dir / name, out)
 
 
+def _finite(t, values):
+    """The samples that have a value: a controller publishes its signals every N-th sample
+    (``signals_every``), so the rest are NaN, and a line through NaN draws nothing."""
+    ok = np.isfinite(values)
+    return t[ok], values[ok]
+
+
 def _sliding(run, out_dir, out, name, what, band):
     """Full range (left) and zoom on the band (right); ``band`` is (N, n) or (n,) or None."""
     sigma = run.signals["sliding_surface"]
@@ -89,9 +96,10 @@ def _sliding(run, out_dir, out, name, what, band):
         b = None if band is None else (band[:, j] if np.ndim(band) == 2 else np.full(len(run.t), band[j]))
         for col in range(2):
             ax = axes[j, col]
-            ax.plot(run.t, sigma[:, j], lw=1.0, label=f"sigma{j + 1}")
+            ax.plot(*_finite(run.t, sigma[:, j]), lw=1.0, label=f"sigma{j + 1}")
             if b is not None:
-                ax.fill_between(run.t, -b, b, color="tab:orange", alpha=0.25, lw=0,
+                tb, bb = _finite(run.t, b)
+                ax.fill_between(tb, -bb, bb, color="tab:orange", alpha=0.25, lw=0,
                                 label="+/- boundary layer")
             ax.axhline(0.0, color="k", lw=0.5)
             ax.grid(alpha=0.3)
@@ -112,7 +120,7 @@ def _per_joint(run, out_dir, out, name, what, data, ylabel, scale=1.0, titles=No
     fig, axes = _figure(n)
     for j in range(n):
         ax = axes[j, 0]
-        ax.plot(run.t, data[:, j] * scale, lw=1.0)
+        ax.plot(*_finite(run.t, data[:, j] * scale), lw=1.0)
         ax.axhline(0.0, color="k", lw=0.5)
         ax.set_ylabel(f"{_joint_label(run, j)}\n{ylabel}")
         ax.grid(alpha=0.3)
