@@ -205,7 +205,8 @@ class PlantSim(Node):
         return SetParametersResult(successful=True)
 
     def publish_run_info(self) -> None:
-        self.info_publisher.publish(String(data=json.dumps({**self.params, "start_time_ns": self.start_ns})))
+        self.info_publisher.publish(String(data=json.dumps({**self.params, "start_time_ns": self.start_ns,
+                                                            "mode": self.mode})))
 
     # --- stepping --------------------------------------------------------------------------------
     def stamp_of(self, step: int) -> int:

@@ -10,8 +10,10 @@ the controller samples the reference locally and no reference message is on the 
 transient local (keep last ``REFERENCE_DEPTH`` chunks): a controller that starts late, or restarts, gets
 the reference around the present by itself.
 
-The run's time origin and length come from the plant's latched ``run_info`` (``start_time_ns``,
-``duration``): the plant owns the run length and the others follow it. A parameter change re-publishes
+The run's time origin, length and pace come from the plant's latched ``run_info`` (``start_time_ns``,
+``duration``, ``mode``): the plant owns the run length and the others follow it. The present is the
+plant's ``/clock`` in lockstep (0 until its first tick; whatever this node's ``use_sim_time``) and this
+node's clock minus ``start_time_ns`` in realtime. A parameter change re-publishes
 from the present on, replacing what the controller holds from there.
 
 ``trajectory.publish_samples: true`` also publishes each control sample as a one-point trajectory on
@@ -25,13 +27,15 @@ import math
 from builtin_interfaces.msg import Duration
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from vsc_ros import scenarios, topics
 from vsc_ros.trajectory import reference_points
 
-from .common import ScenarioParameters, declare_node_parameter, ns_to_stamp, report_counts, require, run_node
+from .common import (ScenarioParameters, declare_node_parameter, ns_to_stamp, report_counts, require, run_node,
+                     stamp_to_ns)
 
 
 class TrajectoryPublisher(Node):
@@ -67,6 +71,9 @@ class TrajectoryPublisher(Node):
             self.sampled_publisher = self.create_publisher(JointTrajectory, "~/sampled", topics.sample_qos())
             self.create_timer(self.period, self.publish_present_sample)
         self.create_subscription(String, topics.RUN_INFO, self.on_run_info, topics.latched_qos())
+        self.lockstep = False
+        self.plant_clock_ns = 0   # lockstep: the plant's time, from /clock
+        self.create_subscription(Clock, topics.CLOCK, self.on_clock, 10)
         # check at half a chunk's duration, so each check publishes about one chunk (no bursts that
         # would hold up a composed process's executor)
         self.create_timer(min(self.horizon / 4, self.chunk * self.period / 2), self.publish_ahead)
@@ -79,6 +86,7 @@ class TrajectoryPublisher(Node):
             info = json.loads(msg.data)
             start = info.get("start_time_ns")
             duration = float(info.get("duration", self.params["duration"]))
+            self.lockstep = info.get("mode", "lockstep") == "lockstep"
         except (ValueError, TypeError, AttributeError) as error:
             self.get_logger().error(f"run_info is not the plant's JSON ({error}); ignored")
             return
@@ -104,9 +112,12 @@ class TrajectoryPublisher(Node):
         return SetParametersResult(successful=True)
 
     # --- publishing -------------------------------------------------------------------------------
+    def on_clock(self, msg: Clock) -> None:
+        self.plant_clock_ns = stamp_to_ns(msg.clock)
+
     def present_sample(self) -> int:
-        now = self.get_clock().now().nanoseconds - self.start_ns
-        return max(0, now // self.period_ns)
+        now = self.plant_clock_ns if self.lockstep else self.get_clock().now().nanoseconds
+        return max(0, (now - self.start_ns) // self.period_ns)
 
     def publish_ahead(self) -> None:
         """Publish chunks until the reference reaches ``horizon`` past the present (or the run's end)."""
