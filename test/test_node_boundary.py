@@ -822,7 +822,7 @@ def test_a_late_or_restarted_controller_picks_the_reference_up_by_itself(ros):
     info = ros.node.create_publisher(String, topics.RUN_INFO, topics.latched_qos())
     params = scenario_params()
     origin = time.time_ns()   # a realtime run's t_0 (the nodes run on wall time here)
-    info.publish(String(data=json.dumps({**params, "start_time_ns": origin, "duration": 60.0})))
+    info.publish(String(data=json.dumps({**params, "start_time_ns": origin, "duration": 60.0, "mode": "realtime"})))
     chunks = ros.collect(JointTrajectory, topics.REFERENCE, topics.reference_qos())
     ros.start("trajectory_publisher")
     ros.spin_until(lambda: len(chunks) >= 25, DISCOVERY_S + 10, "the reference published ahead")
