@@ -1,4 +1,8 @@
-"""What every controller returns per sample, and the velocity sources they share."""
+"""What every controller returns per sample, and the velocity sources they share.
+
+Every law takes one state (q of shape (n,)) or a batch of B states ((B, n)): the same numpy code,
+broadcasting over the leading axis, advances B controllers at once (each row keeps its own memory).
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -46,7 +50,7 @@ class VelocityEstimate:
                 raise ValueError("velocity_source 'measured' needs a measured joint velocity")
             return measured
         if self._previous is None:
-            velocity = np.zeros(len(q))
+            velocity = np.zeros(np.shape(q))
         else:
             velocity = (q - self._previous) / (self.control_period if elapsed is None else elapsed)
         self._previous = np.array(q, dtype=float)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vsc_ros.models.base import ArmModel
+from vsc_ros.models.base import ArmModel, matvec
 
 from .base import ControlStep, VelocityEstimate, per_joint
 from .switching import saturation
@@ -40,10 +40,10 @@ class ModelSMC:
         error_rate = q_dot - q_ref_dot
         sliding_surface = self.c * error + error_rate                           # paper 000 (21)
         inertia = self.model.mass_matrix(q)
-        model_torque = self.model.bias(q, q_dot) - inertia @ (self.c * q_dot)   # tau* of (9)
+        model_torque = self.model.bias(q, q_dot) - matvec(inertia, self.c * q_dot)   # tau* of (9)
         switching = saturation(sliding_surface, self.boundary_layer)
-        effort = model_torque + inertia @ (self.c * q_ref_dot + q_ref_ddot
-                                           - self.beta * switching)             # (17) with mu* = M
+        effort = model_torque + matvec(inertia, self.c * q_ref_dot + q_ref_ddot
+                                              - self.beta * switching)             # (17) with mu* = M
         return ControlStep(effort, {
             "sliding_surface": sliding_surface,
             "error": error,
@@ -76,5 +76,5 @@ class ComputedTorque:
         error = q - q_ref
         error_rate = q_dot - q_ref_dot
         acceleration = q_ref_ddot - self.kd * error_rate - self.kp * error
-        effort = self.model.mass_matrix(q) @ acceleration + self.model.bias(q, q_dot)
+        effort = matvec(self.model.mass_matrix(q), acceleration) + self.model.bias(q, q_dot)
         return ControlStep(effort, {"error": error, "error_rate": error_rate})

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vsc_ros.models.base import ArmModel
+from vsc_ros.models.base import ArmModel, matvec
 
 from .base import ControlStep, VelocityEstimate, per_joint
 from .switching import continuous, sign
@@ -118,7 +118,7 @@ def initial_integral_state(position, velocity, c, k, integral_start: str = "plan
         raise ValueError(f"integral_start must be one of {INTEGRAL_STARTS}, got {integral_start!r}")
     position = np.asarray(position, dtype=float)
     if integral_start == "zero":
-        return np.zeros(len(position))
+        return np.zeros(position.shape)
     return (position + np.asarray(velocity, dtype=float) / c) / k
 
 
@@ -179,7 +179,7 @@ class IVSC:
         inertia = self.model.mass_matrix(q)
         # (22): B0 theta_dot - W0 = h0 + g0; section 4's printed law keeps only -W0 = g0
         nominal_torque = self.model.bias(q, q_dot) if self.coriolis_term else self.model.gravity(q)
-        equivalent_control = nominal_torque + inertia @ (
+        equivalent_control = nominal_torque + matvec(inertia,
             -self.c * q_dot - self.c * self.k * position_error)                     # (22)
         if self.switching_function == "continuous":
             delta = self.delta_constant + self.delta_error_gain * np.abs(position_error)  # (19)
@@ -189,13 +189,13 @@ class IVSC:
         switching_torque = (self.position_gain * np.abs(plane_position)
                             + self.velocity_gain * np.abs(q_dot)
                             + self.constant_gain) * switching                       # (17), (22)
-        effort = equivalent_control + inertia @ switching_torque                    # (6a), (6c)
+        effort = equivalent_control + matvec(inertia, switching_torque)            # (6a), (6c)
         self._previous_error = position_error
         return ControlStep(effort, {
             "sliding_surface": sliding_surface,
             "error": position_error,
             "error_rate": q_dot - q_ref_dot,
             "equivalent_control": equivalent_control,
-            "switching_torque": inertia @ switching_torque,
+            "switching_torque": matvec(inertia, switching_torque),
             "integral_state": self.integral_state.copy(),
         })

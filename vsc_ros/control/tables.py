@@ -31,11 +31,18 @@ from pathlib import Path
 
 import numpy as np
 
-from vsc_ros.models.base import ArmModel
+from vsc_ros.models.base import ArmModel, joint_columns
 
 from .base import per_joint
 
 INTERPOLATIONS = ("nearest", "linear")
+
+
+def _clamp(x, lower: float, upper: float):
+    """x limited to [lower, upper]: a float (builtins, fast on one state) or an array."""
+    if isinstance(x, float):
+        return lower if x < lower else upper if x > upper else x
+    return np.minimum(np.maximum(x, lower), upper)
 
 
 class TorqueTables:
@@ -104,22 +111,24 @@ class TorqueTables:
         return cls(axes, grid, tau, mu, model.joint_names, c, mean_velocity)
 
     # --- pick-up at run time -------------------------------------------------------------------
-    def _fractional_index(self, q: np.ndarray) -> list[float]:
+    def _fractional_index(self, q: np.ndarray) -> list:
         """Grid coordinates of q along each axis, wrapped (full circle) or clamped to the grid.
 
-        Plain float arithmetic: this runs every control step, where numpy's per-call overhead on
-        two or three numbers would cost more than the arithmetic.
+        Floats for one state (this runs every control step, where numpy's per-call overhead on two
+        or three numbers would cost more than the arithmetic), (B,) arrays for a batch of states.
         """
+        columns = joint_columns(q)
         index = []
         clamped = False
         for axis, lower, step, size, wraps in self._axis_info:
-            offset = float(q[axis]) - lower
+            offset = columns[axis] - lower
             if wraps:
                 offset %= 2 * math.pi
             position = offset / step
-            if position < -1e-9 or position > size - 1 + 1e-9:
+            if (position < -1e-9 or position > size - 1 + 1e-9) if isinstance(position, float) \
+                    else bool(np.any((position < -1e-9) | (position > size - 1 + 1e-9))):
                 clamped = True
-            index.append(0.0 if position < 0.0 else size - 1.0 if position > size - 1 else position)
+            index.append(_clamp(position, 0.0, size - 1.0))
         if clamped:
             self._count_clamped(q)
         return index
@@ -127,6 +136,10 @@ class TorqueTables:
     def _count_clamped(self, q) -> None:
         self.clamped_lookups += 1
         if not self._warned_clamp:
+            if np.ndim(q) == 2:  # a batch: the first row outside the grid
+                q = next(row for row in q if any(
+                    not lower - 1e-9 <= float(row[axis]) <= lower + step * (size - 1) + 1e-9
+                    for axis, lower, step, size, _ in self._axis_info))
             self._warned_clamp = True
             outside = [f"{self.joint_names[axis]} = {math.degrees(float(q[axis])):.1f} deg"
                        for axis, lower, step, size, _ in self._axis_info
@@ -139,25 +152,28 @@ class TorqueTables:
 
     def nearest(self, q: np.ndarray):
         """(tau~, mu^) of the nearest grid cell, as paper 000 picks them. Views: do not modify."""
-        cell = tuple(int(i + 0.5) for i in self._fractional_index(q))
+        cell = tuple(int(i + 0.5) if isinstance(i, float) else (i + 0.5).astype(np.intp)
+                     for i in self._fractional_index(q))
         return self.tau[cell], self.mu[cell]
 
     def linear(self, q: np.ndarray):
         """(tau~, mu^) multilinearly interpolated between the surrounding grid points."""
-        index = np.array(self._fractional_index(q))
-        base = np.minimum(np.floor(index).astype(int), self._size - 2).clip(0)
+        index = np.array(self._fractional_index(q))                    # (axes,) or (axes, B)
+        size = self._size.reshape((-1,) + (1,) * (index.ndim - 1))
+        base = np.minimum(np.floor(index).astype(int), size - 2).clip(0)
         weight = index - base
-        tau = np.zeros(self.tau.shape[-1])
-        mu = np.zeros(self.mu.shape[-2:])
+        tau = np.zeros(index.shape[1:] + self.tau.shape[-1:])
+        mu = np.zeros(index.shape[1:] + self.mu.shape[-2:])
         for corner in product((0, 1), repeat=len(self.axes)):
             w = 1.0
             for frac, bit in zip(weight, corner):
-                w *= frac if bit else 1.0 - frac
-            if w == 0.0:
+                w = w * (frac if bit else 1.0 - frac)
+            if np.ndim(w) == 0 and w == 0.0:
                 continue
-            cell = tuple(base + np.array(corner))
+            cell = tuple(b + bit for b, bit in zip(base, corner))
+            w = np.asarray(w)[..., None]
             tau += w * self.tau[cell]
-            mu += w * self.mu[cell]
+            mu += w[..., None] * self.mu[cell]
         return tau, mu
 
     def lookup(self, q: np.ndarray, interpolation: str = "nearest"):

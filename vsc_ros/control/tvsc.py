@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from vsc_ros.models.base import matvec
+
 from .base import ControlStep, VelocityEstimate, per_joint
 from .switching import saturation
 from .tables import INTERPOLATIONS, TorqueTables
@@ -54,7 +56,7 @@ class TVSC:
             averaged_torque = table_torque
         self._previous_table_torque = table_torque
         switching = saturation(sliding_surface, self.boundary_layer)
-        effort = averaged_torque + table_inertia @ (
+        effort = averaged_torque + matvec(table_inertia,
             self.c * q_ref_dot + q_ref_ddot - self.beta * switching)        # (23)
         return ControlStep(effort, {
             "sliding_surface": sliding_surface,

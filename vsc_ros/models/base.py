@@ -6,13 +6,53 @@ An arm obeys the rigid-body equation
 
 with ``mass_matrix`` = M, ``bias`` = h + g (Coriolis/centrifugal plus gravity), ``gravity`` = g.
 Everything is SI: rad, rad/s, N m (or N), kg m^2.
+
+Batch axis: every method takes one state, ``q`` of shape (n,), or a batch of B states, (B, n), and
+returns the same leading shape ((n,) -> (n, n) for M; (B, n) -> (B, n, n)). An arm whose
+``batch_shape`` is (B,) holds B parameter sets (B plants advanced at once, one per row); an arm with
+``batch_shape`` () applies its one parameter set to every row.
 """
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from typing import Sequence
 
 import numpy as np
+
+
+def matvec(matrix: np.ndarray, vector: np.ndarray) -> np.ndarray:
+    """M v for one (n, n) and (n,) or a stack (B, n, n) and (B, n); bit for bit ``M @ v`` per row."""
+    return np.matvec(matrix, vector)
+
+
+def joint_columns(x) -> list:
+    """The joint components of a state: Python floats for (n,), (B,) arrays for (B, n).
+
+    Lets one closed-form formula serve one state and a batch (floats keep the single state fast).
+    """
+    x = np.asarray(x, dtype=float)
+    return x.tolist() if x.ndim == 1 else list(x.T)
+
+
+def cos(x):
+    """cos of a float (math: fast on one state) or an array (numpy); the two agree bit for bit."""
+    return math.cos(x) if isinstance(x, float) else np.cos(x)
+
+
+def sin(x):
+    """sin of a float or an array, as :func:`cos`."""
+    return math.sin(x) if isinstance(x, float) else np.sin(x)
+
+
+def joint_stack(components) -> np.ndarray:
+    """Components (floats or (B,) arrays; a list of rows for a matrix) back to (n,) / (n, n) or (B, n) / (B, n, n)."""
+    matrix = isinstance(components[0], (list, tuple))
+    flat = [c for row in components for c in row] if matrix else components
+    if not any(isinstance(c, np.ndarray) for c in flat):
+        return np.array(components, dtype=float)
+    stacked = np.stack(np.broadcast_arrays(*flat), axis=-1)
+    return stacked.reshape(stacked.shape[:-1] + (len(components), -1)) if matrix else stacked
 
 
 class ArmModel(ABC):
@@ -24,6 +64,8 @@ class ArmModel(ABC):
     effort_limits: np.ndarray
     #: indices of the joints that M and h + g actually depend on (the look-up table axes)
     configuration_joints: tuple[int, ...]
+    #: () for one parameter set; (B,) for B plants with their own parameters, one per state row
+    batch_shape: tuple[int, ...] = ()
 
     @property
     def n_joints(self) -> int:
@@ -43,7 +85,7 @@ class ArmModel(ABC):
 
     def forward_dynamics(self, q: np.ndarray, q_dot: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Joint accelerations q_ddot = M^-1 (tau - h - g) from (1)."""
-        return np.linalg.solve(self.mass_matrix(q), tau - self.bias(q, q_dot))
+        return np.linalg.solve(self.mass_matrix(q), (tau - self.bias(q, q_dot))[..., None])[..., 0]
 
     def potential_energy(self, q: np.ndarray) -> float:
         """Gravitational potential energy (J), with dV/dq = g(q). Optional."""

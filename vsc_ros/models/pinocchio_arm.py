@@ -16,11 +16,17 @@ Speed: every method makes one Pinocchio call on the model's own ``Data`` and ret
 Pinocchio's binding returns, which is already a fresh copy (the caller may keep it; it does not alias
 ``Data``). Inputs are only converted when they are not already float64 arrays. The instance is
 therefore not thread-safe (one ``Data``); use one instance per thread.
+
+Batches: a (B, n) state is computed row by row (Pinocchio has no batched algorithm over different
+models; its ``abaInParallel`` runs one model). :meth:`PinocchioArm.stack` makes one arm of B
+models, row b computed with model b: B plants with their own parameters advanced at once.
 """
 from __future__ import annotations
 
+import copy
 import os
 import xml.etree.ElementTree as ET
+from itertools import repeat
 from typing import Sequence
 
 import numpy as np
@@ -98,6 +104,27 @@ class PinocchioArm(ArmModel):
         q_probe = np.random.default_rng(12345).uniform(-1.0, 1.0, model.nq)  # nq == nv: any vector
         M_probe = pin.crba(model, self.data, q_probe)
         self._mirror = not np.array_equal(M_probe, M_probe.T)
+        self._pairs = None  # (model, data) per batch row, see stack()
+
+    @classmethod
+    def stack(cls, arms: Sequence["PinocchioArm"]) -> "PinocchioArm":
+        """One arm whose batch row b is ``arms[b]`` (same joints, own inertial parameters)."""
+        arms = list(arms)
+        if not arms or any(arm.joint_names != arms[0].joint_names for arm in arms):
+            raise ValueError("stack needs one or more arms with the same joints")
+        stacked = copy.copy(arms[0])
+        stacked._pairs = [(arm.model, arm.data) for arm in arms]
+        stacked.batch_shape = (len(arms),)
+        return stacked
+
+    def _rows(self, algorithm, *vectors):
+        """``algorithm(model, data, *vectors)`` for one state; for a batch, row by row (model b for row b)."""
+        vectors = [_as_vec(v) for v in vectors]
+        if vectors[0].ndim == 1 and self._pairs is None:
+            return algorithm(self.model, self.data, *vectors)
+        vectors = np.broadcast_arrays(*vectors)
+        pairs = repeat((self.model, self.data)) if self._pairs is None else self._pairs
+        return np.array([algorithm(model, data, *row) for (model, data), *row in zip(pairs, *vectors)])
 
     @classmethod
     def from_urdf(cls, path: str | os.PathLike, armature: Sequence[float] | None = None,
@@ -133,23 +160,23 @@ class PinocchioArm(ArmModel):
     # --- ArmModel -----------------------------------------------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q) + diag(armature) by the composite-rigid-body algorithm, symmetric (both triangles)."""
-        M = pin.crba(self.model, self.data, _as_vec(q))  # a fresh array, not a view of data.M
+        M = self._rows(pin.crba, q)  # a fresh array, not a view of data.M
         if self._mirror:
-            il = self._il
-            M[il] = M.T[il]  # (M.T is a view; the fancy-indexed read copies before the write)
+            il = (Ellipsis,) + self._il
+            M[il] = M.swapaxes(-1, -2)[il]  # (a view; the fancy-indexed read copies before the write)
         return M
 
     def bias(self, q: np.ndarray, q_dot: np.ndarray) -> np.ndarray:
         """h + g = C(q, q_dot) q_dot + g(q) = Pinocchio's nonLinearEffects (RNEA with q_ddot = 0)."""
-        return pin.nonLinearEffects(self.model, self.data, _as_vec(q), _as_vec(q_dot))
+        return self._rows(pin.nonLinearEffects, q, q_dot)
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """g(q) = RNEA(q, 0, 0)."""
-        return pin.computeGeneralizedGravity(self.model, self.data, _as_vec(q))
+        return self._rows(pin.computeGeneralizedGravity, q)
 
     def forward_dynamics(self, q: np.ndarray, q_dot: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q_ddot = (M + diag(armature))^-1 (tau - h - g) by the articulated-body algorithm."""
-        return pin.aba(self.model, self.data, _as_vec(q), _as_vec(q_dot), _as_vec(tau))
+        return self._rows(pin.aba, q, q_dot, tau)
 
     def potential_energy(self, q: np.ndarray) -> float:
         """V(q) = -sum_i m_i g0 . c_i(q) (J), so dV/dq = g(q)."""
