@@ -159,8 +159,21 @@ def _get(params: dict, name: str):
     return params[name]
 
 
-def build_arm(params: dict, nominal: bool):
-    """The plant model (with its load variation) or, with ``nominal``, the controller's model."""
+def plant_uncertainty(params: dict):
+    """The plant's point of the uncertainty space (scale factors, friction, payload), on top of ``plant.load``."""
+    from vsc_ros.models.uncertainty import FIELD_NAMES, PlantUncertainty
+
+    values = {name: params[f"plant.{name}"] for name in FIELD_NAMES if f"plant.{name}" in params}
+    return PlantUncertainty(**{name: (tuple(v) if isinstance(v, list) else v) for name, v in values.items()})
+
+
+def build_arm(params: dict, nominal: bool, uncertainties=None):
+    """The controller's model (``nominal``) or the plant: the model with the plant's uncertainty applied.
+
+    ``uncertainties``: a list of B points for a batch of B plants (default: the scenario's own point).
+    """
+    from vsc_ros.models.uncertainty import uncertain_plant
+
     options = {}
     name = _get(params, "arm")
     if name == "two_link" and "plant.coriolis_sign" in params:
@@ -172,7 +185,10 @@ def build_arm(params: dict, nominal: bool):
     if name == "urdf":
         options["path"] = params.get("urdf_file", "")
     try:
-        return make_arm(name, **options)
+        arm = make_arm(name, **options)
+        if nominal:
+            return arm
+        return uncertain_plant(arm, plant_uncertainty(params) if uncertainties is None else uncertainties)
     except (ValueError, FileNotFoundError) as error:
         raise ScenarioError(str(error)) from None
 
