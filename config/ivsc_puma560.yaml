@@ -41,3 +41,7 @@
       coriolis_term: true                       # B0 theta_dot in U_eq as (22); false: section 4's law without it
       integral_start: plane                     # z(0) on sigma = 0 (no reaching phase) | zero
       velocity_source: measured
+    montecarlo:
+      # paper 003 Fig. 3: "random deviations of m3 from 0 to 200 %, gyration radius from 0 to 500 %"
+      # (read as k3^2, as its load case k3^2 x 6): plant only, the rest nominal
+      vary: ["plant.mass_scale[3]=uniform(1, 3)", "plant.gyration_scale[3]=uniform(1, 6)"]

@@ -42,3 +42,7 @@
       mean_velocity: [1.5707963267948966, 1.5707963267948966]   # rad/s (paper: pi/2)
       interpolation: nearest       # nearest (paper) | linear
       averaging: true              # buffer averaging (22)
+    montecarlo:
+      # paper 000 has no random study: paper 003's deviations on the last link (m2 up to +200 %,
+      # k2^2 up to +500 %), plant only
+      vary: ["plant.mass_scale[2]=uniform(1, 3)", "plant.gyration_scale[2]=uniform(1, 6)"]

@@ -290,6 +290,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     from vsc_ros.analysis.cli_commands import add_commands
     add_commands(sub)
+    from vsc_ros.analysis.study_cli import add_engine_options, add_montecarlo_command
+    add_engine_options(sweep)
+    add_montecarlo_command(sub)
     return parser
 
 

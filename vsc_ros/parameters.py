@@ -125,6 +125,8 @@ PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in [
     _p("plant.disturbance_constant", "double_array", "constant disturbance torque (N m)"),
     _p("plant.disturbance_amplitude", "double_array", "sinusoidal disturbance amplitude (N m)"),
     _p("plant.disturbance_frequency", "double_array", "sinusoidal disturbance frequency (rad/s)", minimum=0.0),
+    _p("montecarlo.vary", "string_array", "default uncertainty of vsc-ros montecarlo: NAME=uniform(a,b) | "
+       "normal(m,s) | choice(v,...), NAME[i] for link i", read_only=True),
     # reference
     _p("reference.type", "string", "reference kind", choices=("sinusoid", "step", "hold")),
     _p("reference.offset_deg", "double_array", "sinusoid offset (deg)"),

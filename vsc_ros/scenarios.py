@@ -366,10 +366,54 @@ def build(params: dict) -> Scenario:
     return Scenario(params, plant, model, controller, reference, plant_options(params, model.n_joints))
 
 
-def run_simulation(scenario: Scenario, duration: float | None = None):
+#: parameters that may differ between the rows of one batch (the plant's: its uncertainty, its state,
+#: its limits and disturbance); rows that agree on everything else share one batched simulation
+ROW_PARAMETERS = ("plant.mass_scale", "plant.gyration_scale", "plant.com_scale", "plant.armature_scale",
+                  "plant.viscous_friction", "plant.coulomb_friction", "plant.payload_mass",
+                  "plant.payload_position", "plant.initial_position_deg", "plant.initial_velocity",
+                  "plant.effort_limit", "plant.disturbance_constant", "plant.disturbance_amplitude",
+                  "plant.disturbance_frequency")
+
+
+def batch_key(params: dict) -> str:
+    """Equal for rows that can share one batched simulation: every other parameter, and the plant's kind
+    (the two-link plant is the printed arm when nominal, the physical arm otherwise)."""
+    fixed = {name: value for name, value in params.items() if name not in ROW_PARAMETERS}
+    if params.get("arm") == "two_link":
+        fixed["plant kind"] = plant_uncertainty(params).is_nominal(2)
+    return yaml.safe_dump(fixed, sort_keys=True)
+
+
+def build_batch(rows: list[dict]) -> Scenario:
+    """One :class:`Scenario` advancing ``len(rows)`` plants at once: row b has the plant of ``rows[b]``.
+
+    The rows must agree on :func:`batch_key` (controller, reference, arm); the controller and reference
+    are built once, from ``rows[0]``.
+    """
+    if len({batch_key(row) for row in rows}) != 1:
+        raise ScenarioError("build_batch: the rows differ in more than their plant parameters")
+    params = rows[0]
+    model = build_arm(params, nominal=True)
+    n = model.n_joints
+    plant = build_arm(params, nominal=False, uncertainties=[plant_uncertainty(row) for row in rows])
+    options = [plant_options(row, n) for row in rows]
+    stacked = dict(options[0])
+    for name in ("initial_position", "initial_velocity", "effort_limits"):
+        stacked[name] = np.array([option[name] for option in options])
+    disturbances = [option["disturbance"] for option in options]
+    if any(d is not None for d in disturbances):
+        parts = [_joint_vector(row, f"plant.disturbance_{part}", n) for part in ("constant", "amplitude", "frequency")
+                 for row in rows]
+        stacked["disturbance"] = Disturbance(*(np.array(parts[i * len(rows):(i + 1) * len(rows)]) for i in range(3)))
+    return Scenario(params, plant, model, build_controller(params, model), build_reference(params, n), stacked)
+
+
+def run_simulation(scenario: Scenario, duration: float | None = None, signals=None):
+    """Simulate ``scenario`` (one run, or a batch from :func:`build_batch`); ``signals``: those to keep."""
     from vsc_ros.simulation import simulate
 
     return simulate(scenario.plant, scenario.controller, scenario.reference,
-                    scenario.duration if duration is None else duration, **scenario.plant_options)
+                    scenario.duration if duration is None else duration, signals=signals,
+                    **scenario.plant_options)
 
 
