@@ -86,3 +86,93 @@ def format_controller_table(report: dict) -> str:
                  f"replace the model's tau*, mu* ({parts['model_tau_mu']:.1f} us); the rest of the law is common, "
                  f"so a free look-up would still give {report['ratio_with_free_lookup']:.2f}")
     return "\n".join(lines)
+
+
+# --- Monte Carlo throughput -----------------------------------------------------------------------
+#: per scenario: samples of the study (the scenario's default uncertainty, seed 0), seconds per sample,
+#: samples of the one-at-a-time baseline
+MONTECARLO_CASES = {"tvsc_two_link": (4096, 1.0, 6), "ivsc_puma560": (256, 1.0, 6)}
+
+
+def benchmark_montecarlo(workers: int | None = None, scale: float = 1.0, rounds: int = 3) -> dict:
+    """Simulated s per wall s of a study on the Dask engine next to a plain loop of
+    ``scenarios.run_simulation`` (one sample after another, this process, one core), same samples.
+
+    The engine's figure is the study's wall time with the cluster up (its start-up is reported apart);
+    the baseline times ``run_simulation`` only (building each scenario is not counted against it).
+    ``two_over_one_worker``: the PUMA study on a 2-worker cluster over the same on a 1-worker cluster,
+    both clusters up, runs alternated. Every figure is the median of ``rounds`` interleaved rounds (the
+    machines here are shared and noisy); the rounds are in ``*_rounds``.
+    """
+    import os
+    import time
+
+    from vsc_ros import scenarios
+    from vsc_ros.analysis import montecarlo
+    from vsc_ros.analysis.engine import Engine
+
+    def rows_of(name, samples, duration):
+        base = montecarlo.study_rows_base(name, (), duration)
+        variations = [montecarlo.parse_variation(t) for t in base["montecarlo.vary"]]
+        return montecarlo.sample_rows(base, montecarlo.draw_samples(base, variations, samples, 0), samples)
+
+    def engine_rate(engine, rows, duration):
+        start = time.perf_counter()
+        engine.run(rows, duration)
+        return len(rows) * duration / (time.perf_counter() - start)
+
+    def loop_rate(built, duration):
+        start = time.perf_counter()
+        for scenario in built:
+            scenarios.run_simulation(scenario, duration)
+        return len(built) * duration / (time.perf_counter() - start)
+
+    report: dict = {"load_average_before": list(os.getloadavg()), "cores": os.cpu_count(), "rounds": rounds}
+    cases = {name: (max(1, int(samples * scale)), duration, baseline)
+             for name, (samples, duration, baseline) in MONTECARLO_CASES.items()}
+    studies = {name: rows_of(name, samples, duration) for name, (samples, duration, _) in cases.items()}
+    start = time.perf_counter()
+    with Engine(workers=workers) as engine, Engine(workers=1) as one, Engine(workers=2) as two:
+        for each in (engine, one, two):
+            each.wait_for_workers(each.requested_workers if not each.scheduler else 1)
+            for rows in studies.values():
+                engine_rate(each, rows[: max(1, len(rows) // 16)], 0.1)  # every worker imports and runs once
+        report["cluster_start_s"] = time.perf_counter() - start
+        for name, (samples, duration, baseline_samples) in cases.items():
+            rows = studies[name]
+            built = [scenarios.build(row) for row in rows[:baseline_samples]]
+            baseline, rate = [], []
+            for _ in range(rounds):
+                baseline.append(loop_rate(built, duration))
+                rate.append(engine_rate(engine, rows, duration))
+            report[name] = {"baseline_sim_s_per_wall_s": float(np.median(baseline)),
+                            "sim_s_per_wall_s": float(np.median(rate)), "workers": engine.workers,
+                            "samples": samples, "duration_s": duration,
+                            "baseline_rounds": baseline, "sim_s_per_wall_s_rounds": rate}
+        rows, duration = studies["ivsc_puma560"], cases["ivsc_puma560"][1]
+        rates = {1: [], 2: []}
+        for _ in range(rounds):
+            rates[1].append(engine_rate(one, rows, duration))
+            rates[2].append(engine_rate(two, rows, duration))
+    puma = report["ivsc_puma560"]
+    puma["one_worker_sim_s_per_wall_s"], puma["two_workers_sim_s_per_wall_s"] = (float(np.median(rates[k])) for k in (1, 2))
+    puma["one_worker_rounds"], puma["two_workers_rounds"] = rates[1], rates[2]
+    report["two_over_one_worker"] = puma["two_workers_sim_s_per_wall_s"] / puma["one_worker_sim_s_per_wall_s"]
+    report["load_average_after"] = list(os.getloadavg())
+    return report
+
+
+def format_montecarlo_table(report: dict) -> str:
+    lines = [f"Monte Carlo throughput (simulated s per wall s), {report['cores']} cores; load average "
+             f"{report['load_average_before'][0]:.2f} before, {report['load_average_after'][0]:.2f} after",
+             f"{'study':<16}{'samples':>8}{'one-at-a-time loop':>20}{'Dask engine':>13}{'workers':>9}{'speed-up':>10}"]
+    for name in MONTECARLO_CASES:
+        case = report[name]
+        lines.append(f"{name:<16}{case['samples']:>8}{case['baseline_sim_s_per_wall_s']:>20.1f}"
+                     f"{case['sim_s_per_wall_s']:>13.1f}{case['workers']:>9}"
+                     f"{case['sim_s_per_wall_s'] / case['baseline_sim_s_per_wall_s']:>9.1f}x")
+    puma = report["ivsc_puma560"]
+    lines.append(f"ivsc_puma560 on 1 worker {puma['one_worker_sim_s_per_wall_s']:.1f}, on 2 workers "
+                 f"{puma['two_workers_sim_s_per_wall_s']:.1f}: two over one = {report['two_over_one_worker']:.2f}x"
+                 f"; cluster start-up {report['cluster_start_s']:.1f} s (not counted); medians of {report['rounds']} rounds")
+    return "\n".join(lines)

@@ -136,11 +136,14 @@ def cmd_params(args) -> int:
 
 # --- vsc-ros sweep -----------------------------------------------------------------------------
 def cmd_sweep(args) -> int:
+    from vsc_ros.analysis.engine import EngineError
+    from vsc_ros.analysis.study_cli import engine_from
     from vsc_ros.analysis.sweep import format_sweep, parse_variations, sweep
 
     try:
-        rows = sweep(args.scenario, parse_variations(args.vary), args.set, args.duration)
-    except FloatingPointError as error:
+        with engine_from(args) as engine:
+            rows = sweep(args.scenario, parse_variations(args.vary), args.set, args.duration, engine)
+    except (FloatingPointError, EngineError) as error:
         raise CliError(str(error)) from None
     print(json.dumps({"scenario": args.scenario, "runs": rows}) if args.json else format_sweep(args.scenario, rows))
     return 0
@@ -150,6 +153,12 @@ def cmd_sweep(args) -> int:
 def cmd_bench(args) -> int:
     if args.what == "ros":
         return bench_ros(args)
+    if args.what == "montecarlo":
+        from vsc_ros.benchmark import benchmark_montecarlo, format_montecarlo_table
+
+        report = benchmark_montecarlo(args.workers, args.scale)
+        print(json.dumps(report) if args.json else format_montecarlo_table(report))
+        return 0
     from vsc_ros.benchmark import benchmark_controllers, format_controller_table
 
     report = benchmark_controllers(args.arm, samples=args.samples, rounds=args.rounds)
@@ -263,8 +272,11 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.set_defaults(func=cmd_sweep)
 
     bench = sub.add_parser("bench", help="benchmarks, with baselines measured in the same run")
-    bench.add_argument("what", choices=("controllers", "ros"),
-                       help="controllers: per-step cost; ros: real-time loop vs bare ping-pong, lockstep speed")
+    bench.add_argument("what", choices=("controllers", "ros", "montecarlo"),
+                       help="controllers: per-step cost; ros: real-time loop vs bare ping-pong, lockstep speed; "
+                            "montecarlo: study throughput on Dask vs a one-at-a-time loop")
+    bench.add_argument("--workers", type=int, help="montecarlo: workers (default: the machine's cores)")
+    bench.add_argument("--scale", type=float, default=1.0, help="montecarlo: study size factor")
     bench.add_argument("--duration", type=float, default=10.0, help="ros: seconds per run")
     bench.add_argument("--arm", default="two_link", choices=("two_link", "puma560"))
     bench.add_argument("--samples", type=int, default=2000, help="states per round")

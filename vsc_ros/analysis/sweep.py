@@ -2,15 +2,13 @@
 
 For each combination: the per-joint metrics of :mod:`vsc_ros.analysis.metrics` and, for IVSC step
 scenarios, the largest deviation from the ideal sliding-mode response (14) (paper 003's robustness claim).
+The runs go through the study engine (Dask), as ``vsc-ros montecarlo``'s do.
 """
 from __future__ import annotations
 
 from itertools import product
 
-import numpy as np
-
 from vsc_ros import scenarios
-from vsc_ros.analysis.metrics import result_metrics
 
 
 def parse_variations(assignments) -> dict[str, list[str]]:
@@ -24,24 +22,28 @@ def parse_variations(assignments) -> dict[str, list[str]]:
     return variations
 
 
-def sweep(scenario: str, variations: dict[str, list[str]], fixed=(), duration: float | None = None) -> list[dict]:
+def sweep(scenario: str, variations: dict[str, list[str]], fixed=(), duration: float | None = None,
+          engine=None) -> list[dict]:
+    """Every combination of ``variations`` (grid order), run on ``engine`` (:mod:`vsc_ros.analysis.engine`).
+
+    Combinations that differ only in plant parameters share one batched simulation; the others run as
+    separate tasks, in parallel on the engine's workers.
+    """
     base = scenarios.apply_overrides(scenarios.load(scenario), list(fixed))
     if duration is not None:
         base = scenarios.apply_overrides(base, [f"duration={duration}"])
     names = list(variations)
+    combinations = list(product(*(variations[n] for n in names)))
+    grid = [scenarios.apply_overrides(base, [f"{n}={v}" for n, v in zip(names, values)]) for values in combinations]
+    for params in grid:
+        scenarios.build(params)  # refuse a bad combination before any work
+    results = engine.run(grid, base["duration"]) if grid else []
     rows = []
-    for values in product(*(variations[n] for n in names)):
-        assignments = [f"{n}={v}" for n, v in zip(names, values)]
-        params = scenarios.apply_overrides(base, assignments)
-        built = scenarios.build(params)
-        result = scenarios.run_simulation(built)
-        joints = result_metrics(result)
-        ideal = scenarios.ideal_response(params, result.t, len(result.joint_names))
-        if ideal is not None:
-            deviation = np.abs(result.q - ideal).max(axis=0)
-            for row, value in zip(joints, deviation):
-                row["max_ideal_deviation_rad"] = float(value)
-        rows.append({"set": dict(zip(names, values)), "joints": joints})
+    for values, params, result in zip(combinations, grid, results):
+        if result["diverged_at_s"] is not None:
+            raise FloatingPointError(f"{dict(zip(names, values))}: plant state diverged at t = "
+                                     f"{result['diverged_at_s']:.4f} s")
+        rows.append({"set": dict(zip(names, values)), "joints": result["joints"]})
     return rows
 
 
