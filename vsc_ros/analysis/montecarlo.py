@@ -166,9 +166,9 @@ def sample_rows(base: dict, columns: dict[str, np.ndarray], samples: int) -> lis
                 value = [value]
             params[name] = value
         try:
+            scenarios.plant_uncertainty(params).check(n)  # first: it says why a value is not physical
             for name in {c.partition("[")[0] for c in columns}:
                 params[name] = PARAMETERS[name].check(params[name])
-            scenarios.plant_uncertainty(params).check(n)
         except (ValueError, scenarios.ScenarioError) as error:
             problems.append((index, str(error)))
             continue
