@@ -381,7 +381,7 @@ def batch_key(params: dict) -> str:
     fixed = {name: value for name, value in params.items() if name not in ROW_PARAMETERS}
     if params.get("arm") == "two_link":
         fixed["plant kind"] = plant_uncertainty(params).is_nominal(2)
-    return yaml.safe_dump(fixed, sort_keys=True)
+    return repr(sorted(fixed.items()))  # values are numbers, strings, booleans and lists of them
 
 
 def build_batch(rows: list[dict]) -> Scenario:

@@ -125,8 +125,8 @@ class Engine:
                 raise EngineError(f"cannot reach the Dask scheduler at {self.scheduler}: {error}") from None
         else:
             self.cluster = LocalCluster(n_workers=self.requested_workers, threads_per_worker=1, processes=True,
-                                        dashboard_address=None, worker_dashboard_address=None,
-                                        silence_logs=logging.ERROR)
+                                        dashboard_address=":0", worker_dashboard_address=":0",
+                                        silence_logs=logging.ERROR)  # ":0": any free port, no clash
             self.client = Client(self.cluster)
         return self
 

@@ -135,8 +135,7 @@ def uncertain_pinocchio_arm(arm: PinocchioArm, uncertainty: PlantUncertainty) ->
 
 
 def _two_link_parameters(uncertainty: PlantUncertainty):
-    """(mass, com_x, com_y, inertia_zz) per link of the physical two-link arm with the uncertainty."""
-    uncertainty.check(2)
+    """(mass, com_x, com_y, inertia_zz) per link of the physical two-link arm with the (checked) uncertainty."""
     if np.any(uncertainty.vector("armature_scale", 2) != 1.0):
         raise ValueError("plant.armature_scale: paper 000's two-link arm has no motor inertia to scale")
     nominal = [pin.Inertia(m, np.array(c), np.diag([0.0, 0.0, izz])) for m, c, izz in PHYSICAL_LINKS]
