@@ -46,14 +46,17 @@ def test_batch_rows_are_the_single_runs_bit_for_bit(name, assignments):
 
 
 def test_paper_load_is_a_named_point_of_the_uncertainty_space():
-    loaded = make_arm("puma560", load="paper")
-    point = uncertain_plant(make_arm("puma560"), PAPER_LOAD_POINT)
+    """With k^2 about the centre of mass (the reading in which the scales are Table 1's own)."""
+    loaded = make_arm("puma560", load="paper", inertia_reference="com")
+    point = uncertain_plant(make_arm("puma560", inertia_reference="com"), PAPER_LOAD_POINT)
     q, q_dot = np.array([0.2, 0.9, -0.5]), np.array([0.4, -1.0, 2.0])
     assert np.allclose(point.mass_matrix(q), loaded.mass_matrix(q), rtol=1e-14, atol=1e-14)
     assert np.allclose(point.bias(q, q_dot), loaded.bias(q, q_dot), rtol=1e-14, atol=1e-13)
-    by_name = scenarios.run_simulation(scenarios.build(scenarios.load("ivsc_puma560_loaded")), 0.3)
+    com = "puma560.inertia_reference=com"
+    by_name = scenarios.run_simulation(scenarios.build(scenarios.apply_overrides(
+        scenarios.load("ivsc_puma560_loaded"), [com])), 0.3)
     by_scale = scenarios.run_simulation(scenarios.build(scenarios.apply_overrides(
-        scenarios.load("ivsc_puma560"), ["mass_scale=[1,1,3]", "gyration_scale=[1,1,6]"])), 0.3)
+        scenarios.load("ivsc_puma560"), [com, "mass_scale=[1,1,3]", "gyration_scale=[1,1,6]"])), 0.3)
     assert np.allclose(by_name.q, by_scale.q, rtol=0, atol=1e-12)
 
 
