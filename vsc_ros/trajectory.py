@@ -127,6 +127,16 @@ class SampledTrajectory:
         self._zeros = np.zeros(shape[1])
         self._index_of = None   # point time -> index, built at the first exact look-up
 
+    @classmethod
+    def _checked(cls, times_ns, positions, velocities, accelerations) -> "SampledTrajectory":
+        """From arrays already checked (pieces of checked trajectories): no second pass over the points."""
+        trajectory = cls.__new__(cls)
+        trajectory.times_ns, trajectory.positions = times_ns, positions
+        trajectory.velocities, trajectory.accelerations = velocities, accelerations
+        trajectory._zeros = np.zeros(positions.shape[1])
+        trajectory._index_of = None
+        return trajectory
+
     @property
     def start_ns(self) -> int:
         return int(self.times_ns[0])
@@ -157,10 +167,11 @@ class SampledTrajectory:
         def join(old, new):
             return None if old is None or new is None else np.concatenate([old[:keep], new])
 
-        return SampledTrajectory(np.concatenate([self.times_ns[:keep], newer.times_ns]),
-                                 np.concatenate([self.positions[:keep], newer.positions]),
-                                 join(self.velocities, newer.velocities),
-                                 join(self.accelerations, newer.accelerations))
+        # both sides are checked, and the kept points all come before newer's first one
+        return SampledTrajectory._checked(np.concatenate([self.times_ns[:keep], newer.times_ns]),
+                                          np.concatenate([self.positions[:keep], newer.positions]),
+                                          join(self.velocities, newer.velocities),
+                                          join(self.accelerations, newer.accelerations))
 
     def dropped_before(self, t_ns: int) -> "SampledTrajectory":
         """Without the points no sample at or after ``t_ns`` can need (keeps the one just before)."""
@@ -171,8 +182,8 @@ class SampledTrajectory:
         def cut(array):
             return None if array is None else array[first:]
 
-        return SampledTrajectory(self.times_ns[first:], self.positions[first:], cut(self.velocities),
-                                 cut(self.accelerations))
+        return SampledTrajectory._checked(self.times_ns[first:], self.positions[first:], cut(self.velocities),
+                                          cut(self.accelerations))
 
     def point(self, index: int):
         """Point ``index`` as (q, q_dot, q_ddot); missing derivatives are zero."""

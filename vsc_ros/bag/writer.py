@@ -165,6 +165,8 @@ class BagWriter:
         name, as rosbag2 does).
     :param custom_data: extra ``custom_data`` string entries for ``metadata.yaml``.
     :param fsync: also ``os.fsync`` after every chunk (survives power loss, not only SIGKILL).
+    :param metadata_refresh_s: refresh the provisional ``metadata.yaml`` at a chunk flush only if the last
+        refresh is this old (0: at every flush; :meth:`flush` always refreshes).
     """
 
     def __init__(
@@ -177,6 +179,7 @@ class BagWriter:
         basename: str | None = None,
         custom_data: Mapping[str, str] | None = None,
         fsync: bool = False,
+        metadata_refresh_s: float = 0.0,
     ):
         if compression not in _COMPRESSION:
             raise ValueError(f"compression must be one of 'zstd', 'lz4', 'none', got {compression!r}")
@@ -200,6 +203,8 @@ class BagWriter:
         self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
 
         self._lock = threading.RLock()
+        self._metadata_written = 0.0
+        self.metadata_refresh_s = float(metadata_refresh_s)
         self._topics: dict[str, _Topic] = {}
         self._schemas: dict[str, int] = {}
         self._message_count = 0
@@ -324,6 +329,7 @@ class BagWriter:
         with self._lock:
             if not self._closed:
                 self._flush_chunk()
+                self._write_metadata_yaml(closed=False)
 
     def close(self) -> None:
         """Finish the MCAP (summary, indexes, footer) and write the final metadata.yaml."""
@@ -379,7 +385,9 @@ class BagWriter:
         self._chunk_msgs = 0
         self._chunk_bytes = 0
         self.chunks_flushed += 1
-        if update_metadata:
+        # the provisional metadata.yaml (message counts so far) at most every metadata_refresh_s: dumping
+        # it is pure-Python YAML, milliseconds that a recorder composed with the control loop holds the GIL for
+        if update_metadata and time.monotonic() - self._metadata_written >= self.metadata_refresh_s:
             self._write_metadata_yaml(closed=False)
 
     def _autoflush_loop(self) -> None:
@@ -432,6 +440,7 @@ class BagWriter:
         }
 
     def _write_metadata_yaml(self, closed: bool) -> None:
+        self._metadata_written = time.monotonic()
         text = _dump_yaml({"rosbag2_bagfile_information": self._bag_info(closed)})
         tmp = self.metadata_path.with_name("metadata.yaml.tmp")
         with open(tmp, "w", encoding="utf-8") as f:
@@ -448,39 +457,46 @@ def _dump_yaml(obj: Any) -> str:
 
 
 class BackgroundWriter:
-    """Hands messages to a :class:`BagWriter` on a thread of its own.
+    """Hands messages to a :class:`BagWriter` on a thread of its own, in batches.
 
-    A recorder callback then only enqueues (``queue.SimpleQueue.put``, well under a microsecond), and
+    A recorder callback then only appends to a deque (well under a microsecond, no thread woken), and
     never waits while a chunk is compressed and written or ``metadata.yaml`` is refreshed, which takes
     milliseconds: measured in a composed graph, those waits held up the control loop by up to 68 ms.
-    An error of the writing thread (disk full, say) is kept in :attr:`error` and raised by :meth:`close`.
+    The thread wakes every ``period_s`` and writes what has queued up: waking it per message (a blocking
+    queue) cost more than the write itself on this machine. An error of the writing thread (disk full,
+    say) is kept in :attr:`error` and raised by :meth:`close`.
     """
 
-    def __init__(self, writer: BagWriter):
-        import queue
+    def __init__(self, writer: BagWriter, period_s: float = 0.01):
+        from collections import deque
 
         self.writer = writer
         self.error: BaseException | None = None
-        self._queue: "queue.SimpleQueue" = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._drain, name="BagWriter-background", daemon=True)
+        self._pending: "deque" = deque()
+        self._period_s = float(period_s)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._drain_loop, name="BagWriter-background", daemon=True)
         self._thread.start()
 
     def add_topic(self, name: str, type_name: str, qos: Any = None) -> int:
         return self.writer.add_topic(name, type_name, qos)
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
-        self._queue.put((topic, data, log_time_ns, publish_time_ns))
+        self._pending.append((topic, data, log_time_ns, publish_time_ns))   # deque.append: thread-safe
 
     def _drain(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is None:
-                return
+        pending, write = self._pending, self.writer.write
+        while pending:
+            item = pending.popleft()
             if self.error is None:
                 try:
-                    self.writer.write(*item)
+                    write(*item)
                 except BaseException as error:  # noqa: BLE001 - reported by close()
                     self.error = error
+
+    def _drain_loop(self) -> None:
+        while not self._stop.wait(self._period_s):
+            self._drain()
 
     @property
     def bag_dir(self) -> Path:
@@ -492,9 +508,9 @@ class BackgroundWriter:
 
     def close(self) -> None:
         """Write everything queued, then close the bag."""
-        if self._thread.is_alive():
-            self._queue.put(None)
-            self._thread.join()
+        self._stop.set()
+        self._thread.join()
+        self._drain()
         self.writer.close()
         if self.error is not None:
             raise self.error

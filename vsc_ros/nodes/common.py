@@ -199,24 +199,39 @@ class RejectCounter:
 
 
 class DurationStats:
-    """Running statistics of per-step durations (microseconds) for diagnostics."""
+    """Per-step durations (microseconds): every value of the run kept (an ``array('d')``: appending is
+    cheap, no list of floats), statistics over the last ``window`` for diagnostics or over all of them
+    for the shutdown report. A 1 Hz diagnostics call over 100,000 values took milliseconds inside the
+    control loop; over the last 2,000 it takes tens of microseconds."""
 
-    def __init__(self, keep: int = 10000):
-        self.values: list[float] = []
+    WINDOW = 2000
+
+    def __init__(self, keep: int = 2_000_000):
+        from array import array
+
+        # numpy imports a module on the first percentile (18 ms, measured): at start-up, not in the loop
+        np.percentile(np.zeros(2), (50, 99))
+        self._values = array("d")
         self.keep = keep
         self.count = 0
 
+    @property
+    def values(self) -> np.ndarray:
+        return np.frombuffer(self._values, dtype=float) if len(self._values) else np.empty(0)
+
     def add(self, value_us: float) -> None:
         self.count += 1
-        self.values.append(value_us)
-        if len(self.values) > self.keep:
-            del self.values[: len(self.values) - self.keep]
+        self._values.append(value_us)
+        if len(self._values) > self.keep:   # a very long run: keep the newest half
+            del self._values[: self.keep // 2]
 
-    def summary(self) -> dict:
-        if not self.values:
+    def summary(self, window: int | None = WINDOW) -> dict:
+        """mean, p50, p99, max over the last ``window`` values (``None``: all of them)."""
+        data = self.values if window is None else self.values[-window:]
+        if not data.size:
             return {}
-        data = np.asarray(self.values)
-        return {"mean_us": float(data.mean()), "p50_us": float(np.median(data)), "p99_us": float(np.percentile(data, 99)),
+        p50, p99 = np.percentile(data, (50, 99))
+        return {"mean_us": float(data.mean()), "p50_us": float(p50), "p99_us": float(p99),
                 "max_us": float(data.max())}
 
 
@@ -253,6 +268,11 @@ class DiagnosticsPublisher:
         self.collect = collect  # () -> (level, message, dict of key -> value)
         self.publisher = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.published = 0
+        # the first conversion of a DiagnosticArray loads its type support (about 9 ms, measured): do it
+        # now, not one second into the run
+        from rclpy.serialization import serialize_message
+
+        serialize_message(DiagnosticArray(status=[DiagnosticStatus(values=[KeyValue(key="k", value="v")])]))
         self.timer = node.create_timer(period_s, self.publish, clock=steady_clock())
 
     def publish(self) -> None:

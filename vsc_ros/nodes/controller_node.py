@@ -20,6 +20,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory
@@ -89,7 +90,16 @@ class ControllerNode(Node):
         # realtime: the newest state wins (depth 1)
         inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos()
         self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, inputs)
-        self.create_subscription(JointTrajectory, topics.REFERENCE, self.on_reference, topics.reference_qos())
+        # raw: a chunk is only queued on arrival and taken in (deserialized, checked, spliced) right after the
+        # next command went out, so its few hundred microseconds never sit between a state and its answer
+        self.create_subscription(JointTrajectory, topics.REFERENCE, self.on_reference_bytes, topics.reference_qos(),
+                                 raw=True)
+        self._chunks: list[bytes] = []
+        # taking chunks in is a timer event of its own, a fifth of a period after an answer: in a composed
+        # process the plant has taken the command by then, and the next state is most of a period away
+        # (rclpy's EventsExecutor has no guard conditions)
+        self._take_timer = self.create_timer(self.period / 5, self._take_reference_once, clock=steady_clock())
+        self._take_timer.cancel()
         self.add_on_set_parameters_callback(self.on_parameters)
 
         self.trajectory: SampledTrajectory | None = None
@@ -149,6 +159,8 @@ class ControllerNode(Node):
         if self.mode == "lockstep":
             self.waiting_state = (stamp, q, q_dot)
             self.try_lockstep(entered)
+            if self._chunks:
+                self._take_timer.reset()
             return
         reference = self.reference_for(stamp)
         if reference is None:
@@ -161,10 +173,28 @@ class ControllerNode(Node):
                 self.publish_effort(stamp, np.zeros(self.n), signals=None)
                 return
         self.step(stamp, q, q_dot, reference, entered)
+        if self._chunks:
+            self._take_timer.reset()   # after the answer: off the state-to-command path
+
+    def on_reference_bytes(self, data: bytes) -> None:
+        self.received["reference"] += 1
+        self._chunks.append(data)
+        if self.mode == "lockstep":
+            self.try_lockstep(None)
+        if self.last_state_wall is None or time.monotonic() - self.last_state_wall > 2 * self.period:
+            self._take_timer.reset()   # no loop running: no answer will take it in soon
+
+    def _take_reference_once(self) -> None:
+        self._take_timer.cancel()
+        self.take_reference()
+
+    def take_reference(self) -> None:
+        """Take in the chunks queued since the last call, in the order they came."""
+        while self._chunks:
+            self.on_reference(deserialize_message(self._chunks.pop(0), JointTrajectory))
 
     def on_reference(self, msg: JointTrajectory) -> None:
         """A chunk of reference points: checked, then it replaces the held trajectory from its first point."""
-        self.received["reference"] += 1
         try:
             if not msg.points:
                 raise ValueError("trajectory has no points")
@@ -187,8 +217,6 @@ class ControllerNode(Node):
         if self.last_state_stamp >= 0:
             trajectory = trajectory.dropped_before(self.last_state_stamp)
         self.trajectory = trajectory
-        if self.mode == "lockstep":
-            self.try_lockstep(None)
 
     def _derivative(self, points, field: str):
         """Velocities or accelerations: on every point (n values each) or on none."""
@@ -201,6 +229,8 @@ class ControllerNode(Node):
 
     def reference_for(self, stamp: int):
         """The reference at ``stamp``, or ``None`` (counted by why) when the held trajectory misses it."""
+        if self._chunks and (self.trajectory is None or not self.trajectory.covers(stamp)):
+            self.take_reference()   # what came in may cover it
         if self.trajectory is None:
             self.uncovered["none_yet"] += 1
             self._warn_uncovered(stamp, "no reference received yet")
@@ -221,9 +251,13 @@ class ControllerNode(Node):
                                   throttle_duration_sec=1.0)
 
     def try_lockstep(self, entered) -> None:
-        if self.waiting_state is None or self.trajectory is None:
+        if self.waiting_state is None:
             return
         stamp, q, q_dot = self.waiting_state
+        if self._chunks and (self.trajectory is None or not self.trajectory.covers(stamp)):
+            self.take_reference()
+        if self.trajectory is None:
+            return
         reference = self.trajectory.sample(stamp)
         if reference is None:
             return
@@ -303,6 +337,7 @@ class ControllerNode(Node):
         self.watchdog = self.create_timer(period, self.check_stale, clock=steady_clock())
 
     def check_stale(self) -> None:
+        self.take_reference()   # no states coming (yet): the chunks are still taken in
         if self.last_state_wall is None:
             return
         limit = self.get_parameter("stale_periods").value * self.period
@@ -373,5 +408,5 @@ class ControllerNode(Node):
 
     def on_shutdown(self) -> None:
         report_counts(self.get_name(), self.published, self.received,
-                      {"rejected": dict(self.rejects.counts), "compute_time": self.compute.summary(),
-                       "step_time": self.step_time.summary(), "reference_not_covering": dict(self.uncovered)})
+                      {"rejected": dict(self.rejects.counts), "compute_time": self.compute.summary(None),
+                       "step_time": self.step_time.summary(None), "reference_not_covering": dict(self.uncovered)})

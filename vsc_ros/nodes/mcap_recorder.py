@@ -69,7 +69,8 @@ class McapRecorder(Node):
             available = [(name, cls) for name, cls in available if name in wanted]
         self.explicit_topics = bool(wanted)
         try:
-            self.writer = BackgroundWriter(BagWriter(bag_dir))
+            # provisional metadata every 5 s, not at each chunk (0.5 s): `vsc-ros bag recover` rebuilds it anyway
+            self.writer = BackgroundWriter(BagWriter(bag_dir, metadata_refresh_s=5.0))
         except (FileExistsError, OSError) as error:
             raise SystemExit(f"{self.get_name()}: cannot create bag {bag_dir}: {error}") from None
         self.received: dict[str, int] = {}

@@ -121,8 +121,8 @@ class PlantSim(Node):
         self.latest_command_wall = None
         self.fresh_array_command = False
         self.state_sent_wall: dict[int, float] = {}
-        self.latency = DurationStats(keep=100000)
-        self.tick_lateness = DurationStats(keep=100000)   # realtime: how late each tick started (us)
+        self.latency = DurationStats()
+        self.tick_lateness = DurationStats()   # realtime: how late each tick started (us)
         self.deadline_misses = 0
         self.overruns = 0   # realtime periods that ended after the next tick was due
         self.zeroed_samples = 0
@@ -415,7 +415,7 @@ class PlantSim(Node):
         if "start" in self.loop_cpu and "end" in self.loop_cpu:
             (cpu0, wall0), (cpu1, wall1) = self.loop_cpu["start"], self.loop_cpu["end"]
             cpu = {"loop_wall_s": wall1 - wall0, "loop_cpu_s": cpu1 - cpu0}
-        lateness = self.tick_lateness.summary()
+        lateness = self.tick_lateness.summary(None)
         if self.mode == "realtime" and cpu.get("loop_wall_s"):
             cpu["overruns"] = self.overruns
             cpu["realtime_factor"] = steps * self.period_ns / 1e9 / cpu["loop_wall_s"]
