@@ -217,12 +217,24 @@ def test_a_failing_node_is_named(tmp_path):
     assert "Traceback" not in result.stderr
 
 
-def test_the_ros_benchmark_baselines_run():
-    """`vsc-ros bench ros` baselines (no timing asserted: speed is for the benchmark to print)."""
-    from vsc_ros.pingpong import measure, plant_with_echo
+def test_the_ros_benchmark_reports_every_figure(capsys):
+    """`vsc-ros bench ros` in one short invocation: every entry with the keys the README and the JSON
+    promise (no timing asserted: speed is for the benchmark to print, not for a test)."""
+    from vsc_ros.ros_benchmark import bench_ros, format_bench_ros
 
-    pingpong = measure(200, domain_id=next(_domain))
-    assert pingpong["round_trips"] == 200 and 0 < pingpong["p50"] <= pingpong["p99"] <= pingpong["max"]
-    echo = plant_with_echo(1.0, domain_id=next(_domain))
-    assert echo["mode"] == "realtime" and echo["steps"] == 1000
-    assert 0.0 <= echo["deadline_miss_ratio"] <= 1.0 and echo["latency_ms"]["p50"] > 0
+    report = bench_ros(duration=0.5, samples=100, rates=(200.0,), domain_id=next(_domain))
+    assert {"pingpong_ms", "pingpong_default_executor_ms", "realtime", "realtime_composed",
+            "realtime_default_executor", "realtime_composed_rates", "lockstep", "lockstep_composed"} <= set(report)
+    assert report["pingpong_ms"]["round_trips"] == 100
+    assert 0 < report["pingpong_ms"]["p50"] <= report["pingpong_ms"]["p99"] <= report["pingpong_ms"]["max"]
+    for key in ("realtime", "realtime_composed", "realtime_default_executor"):
+        entry = report[key]
+        assert entry["steps"] == 500 and 0.0 <= entry["deadline_miss_ratio"] <= 1.0, key
+        assert set(entry["latency_ms"]) == {"p50", "p99", "max"} and entry["cpu_cores"] > 0, key
+        assert entry["every_message_recorded"], key
+    assert report["realtime_composed_rates"]["200"]["steps"] == 100
+    for key in ("lockstep", "lockstep_composed"):
+        assert report[key]["simulated_s_per_wall_s"] > 0 and report[key]["every_message_recorded"], key
+    assert report["realtime_composed"]["layout"] == "composed" and report["realtime"]["layout"] == "separate"
+    text = format_bench_ros(report)
+    assert "full graph 1 kHz, composed" in text and "lockstep, composed" in text

@@ -323,7 +323,16 @@ def make_executor(context=None):
     if executor_kind() == "events":
         from rclpy.experimental import EventsExecutor
 
-        return EventsExecutor(context=context)
+        # it calls faulthandler.enable(), which needs a real stderr (not, say, pytest's capture)
+        saved = sys.stderr
+        try:
+            sys.stderr.fileno()
+        except (AttributeError, OSError, ValueError):
+            sys.stderr = sys.__stderr__
+        try:
+            return EventsExecutor(context=context)
+        finally:
+            sys.stderr = saved
     return rclpy.executors.SingleThreadedExecutor(context=context)
 
 
