@@ -78,6 +78,23 @@ def test_simulate_readable_summary_and_overrides():
     (["table", "--load", "/no/such/file.npz"], "does not exist"),
     (["simulate", "tvsc_two_link", "--duration", "0.5", "--set", "disturbance_constant=[1e300, 0.0]"],
      "diverged"),
+    # issue 8, 3: an override that does nothing is refused, not run as if it were the scenario itself
+    (["simulate", "tvsc_two_link", "--set", "plant.load=paper"], "plant.load acts only with arm puma560"),
+    (["simulate", "tvsc_two_link", "--set", "ivsc.position_gain=-400"], "acts only with controller ivsc"),
+    (["simulate", "ivsc_puma560", "--set", "ivsc.c=[1, 1, 1]"], "acts only with ivsc.gains_from direct"),
+    (["simulate", "tvsc_two_link", "--set", "reference.step_time=1"], "acts only with reference.type step"),
+    (["sweep", "tvsc_two_link", "--vary", "position_gain=-400"], "no effect"),
+    # issue 8, 5 and its tracebacks: durations that are no whole number of periods, or none at all
+    (["simulate", "tvsc_two_link", "--duration", "1.0005"], "not a whole number of control periods"),
+    (["simulate", "tvsc_two_link", "--duration", "1e-9"], "shorter than one control period"),
+    (["sweep", "tvsc_two_link", "--vary", "beta=30", "--duration", "1e-9"], "shorter than one control period"),
+    (["simulate", "tvsc_two_link", "--duration", "1e6", "--set", "control_period=1e-5"], "GB available"),
+    # output files that cannot be written: refused before any work is done
+    (["simulate", "tvsc_two_link", "--duration", "0.1", "--csv", "/sys/vsc_ros_test.csv"], "cannot write there"),
+    (["simulate", "tvsc_two_link", "--duration", "0.1", "--csv", "/"], "is a directory"),
+    (["simulate", "tvsc_two_link", "--duration", "0.1", "--csv", "/no/such/dir/x.csv"], "does not exist"),
+    (["table", "--out", "/sys/vsc_ros_table.txt"], "cannot write there"),
+    (["table", "--out", "/no/such/dir/tables.npz"], "does not exist"),
 ])
 def test_errors_are_one_clear_line(args, needle):
     result = vsc(*args)
@@ -85,6 +102,64 @@ def test_errors_are_one_clear_line(args, needle):
     assert "Traceback" not in result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], result.stderr
+
+
+def test_output_file_is_checked_before_the_simulation_runs(tmp_path):
+    """A simulation that would fail (diverge) is never started when its --csv cannot be written, and one
+    that fails leaves no file behind."""
+    diverging = ["simulate", "tvsc_two_link", "--duration", "0.5", "--set", "disturbance_constant=[1e300, 0.0]"]
+    result = vsc(*diverging, "--csv", "/sys/vsc_ros_test.csv")
+    assert result.returncode == 2 and "cannot write there" in result.stderr and "diverged" not in result.stderr
+    target = tmp_path / "run.csv"
+    result = vsc(*diverging, "--csv", str(target))
+    assert result.returncode == 2 and "diverged" in result.stderr
+    assert list(tmp_path.iterdir()) == []  # no CSV, no temporary file
+
+
+def test_a_joint_that_never_settles_has_no_settling_time():
+    """An effort limit of 1 N m cannot hold the arm against gravity: |e| never stays under 0.01 rad.
+    Its settling time is null (text: "-"), not the run's duration."""
+    result = vsc("simulate", "tvsc_two_link", "--duration", "0.5", "--set", "effort_limit=1", "--json")
+    assert result.returncode == 0, result.stderr
+    joints = json.loads(result.stdout)["joints"]
+    assert [j["settling_time_s"] for j in joints] == [None, None]
+    assert all(j["final_abs_error_rad"] > 0.01 for j in joints)
+    text = vsc("simulate", "tvsc_two_link", "--duration", "0.5", "--set", "effort_limit=1").stdout
+    assert [line.split()[2] for line in text.splitlines()[2:]] == ["-", "-"]
+    settled = json.loads(vsc("simulate", "tvsc_two_link", "--duration", "2", "--json").stdout)["joints"]
+    assert all(0.5 < j["settling_time_s"] < 2.0 for j in settled)
+
+
+def test_no_import_cycles_in_the_package():
+    """Every import between vsc_ros modules (also those inside functions) forms no cycle."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    modules = {}
+    for path in (root / "vsc_ros").rglob("*.py"):
+        name = ".".join(path.relative_to(root).with_suffix("").parts)
+        modules[name.removesuffix(".__init__")] = path
+    graph = {}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+        targets = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                targets.update(alias.name for alias in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1] + [base]).strip(".")
+                targets.update([base] + [f"{base}.{alias.name}" for alias in node.names])
+        graph[name] = {t for t in targets if t in modules and t != name and t != "vsc_ros"}
+
+    def reaches(start, goal, seen):
+        return any(t == goal or (t not in seen and not seen.add(t) and reaches(t, goal, seen))
+                   for t in graph[start])
+
+    cycles = sorted(name for name in graph if reaches(name, name, set()))
+    assert cycles == [], f"modules in an import cycle: {cycles}"
 
 
 def test_unreadable_table_file(tmp_path):

@@ -11,6 +11,7 @@ Run: ``cd <repo> && .venv/bin/python -m pytest test/test_models.py -q``
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -524,3 +525,37 @@ def test_urdf_path():
     assert urdf_path("two_link").is_file()
     with pytest.raises(FileNotFoundError, match="looked in"):
         urdf_path("no_such_arm")
+
+
+def _two_link_urdf_with(joint2_type: str, tmp_path: Path) -> Path:
+    """urdf/two_link.urdf with joint2 of another type (prismatic: along the link; continuous: no limits)."""
+    text = urdf_path("two_link").read_text()
+    head, tail = text.split('<joint name="joint2" type="revolute">', 1)
+    if joint2_type == "continuous":
+        tail = tail.replace('<limit lower="-6.283185307179586" upper="6.283185307179586"', "<limit", 1)
+    path = tmp_path / f"two_link_{joint2_type}.urdf"
+    path.write_text(f'{head}<joint name="joint2" type="{joint2_type}">{tail}')
+    return path
+
+
+@pytest.mark.parametrize("joint2_type,needle", [("prismatic", "prismatic (it moves in metres)"),
+                                                ("continuous", "continuous")])
+def test_non_revolute_urdf_joints_are_refused_by_name(tmp_path, joint2_type, needle):
+    """Issue 8, 4: a prismatic joint was run as if it were revolute (degrees, 2 pi wrap); now the arm, and
+    `vsc-ros simulate` of a scenario on it, refuse it naming the joint."""
+    import subprocess
+    import sys
+
+    import yaml
+
+    path = _two_link_urdf_with(joint2_type, tmp_path)
+    with pytest.raises(ValueError, match=rf"joint .joint2. is {re.escape(needle)}.*revolute joints only"):
+        PinocchioArm.from_urdf(path)
+    scenario = yaml.safe_load((Path(__file__).resolve().parents[1] / "config" / "tvsc_two_link_urdf.yaml").read_text())
+    scenario["/**"]["ros__parameters"]["urdf_file"] = str(path)
+    scenario_file = tmp_path / "mine.yaml"
+    scenario_file.write_text(yaml.safe_dump(scenario))
+    result = subprocess.run([sys.executable, "-m", "vsc_ros", "simulate", str(scenario_file), "--duration", "0.1"],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and "joint 'joint2'" in result.stderr, result.stderr

@@ -5,12 +5,9 @@ import argparse
 import csv
 import json
 import sys
+from pathlib import Path
 
-import numpy as np
-
-
-class CliError(Exception):
-    """An error the user can fix; printed as one line, exit status 2."""
+from vsc_ros.cli_support import CliError, atomic_output, check_output_file, format_summary
 
 
 def _scenarios():
@@ -23,6 +20,7 @@ def cmd_table(args) -> int:
     scenarios = _scenarios()
     from vsc_ros.control.tables import TorqueTables
 
+    out = check_output_file(args.out, "--out") if args.out else None
     if args.load:
         try:
             tables = TorqueTables.load(args.load)
@@ -40,13 +38,14 @@ def cmd_table(args) -> int:
             overrides.append(f"table.step_deg={args.step_deg}")
         params = scenarios.apply_overrides(params, overrides)
         tables = scenarios.build_tables(params, model)
-    if args.out and args.out.endswith(".npz"):
-        tables.save(args.out)
+    if out and out.suffix == ".npz":
+        with atomic_output(out, "wb") as handle:
+            tables.save(handle)
         print(f"tables saved to {args.out}")
         return 0
     text = {"text": tables.to_text, "csv": tables.to_csv, "json": tables.to_json}[args.format]()
-    if args.out:
-        with open(args.out, "w") as handle:
+    if out:
+        with atomic_output(out) as handle:
             handle.write(text if text.endswith("\n") else text + "\n")
         print(f"tables written to {args.out}")
     else:
@@ -55,32 +54,18 @@ def cmd_table(args) -> int:
 
 
 # --- vsc-ros simulate ---------------------------------------------------------------------------
-def write_csv(path: str, result) -> None:
+def write_csv(path, result) -> None:
     """One row per control sample: t, q.<joint>, q_ref.<joint>, effort.<joint>, sigma.<joint>."""
     names = result.joint_names
     columns = [("q", result.q), ("q_ref", result.q_ref), ("effort", result.effort)]
     if "sliding_surface" in result.signals:
         columns.append(("sigma", result.signals["sliding_surface"]))
-    with open(path, "w", newline="") as handle:
+    with atomic_output(Path(path), newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["t"] + [f"{label}.{j}" for label, _ in columns for j in names])
         for k, t in enumerate(result.t):
             writer.writerow([f"{t:.6f}"] + [repr(float(data[k, i])) for _, data in columns
                                              for i in range(len(names))])
-
-
-def format_summary(title: str, joints: list[dict]) -> str:
-    def cell(value, fmt):
-        return "-" if value is None else format(value, fmt)
-
-    lines = [title, f"{'joint':<14}{'reach s':>9}{'settle s':>10}{'final |e| rad':>15}{'rms e rad':>11}"
-             f"{'peak |tau|':>12}{'tau TV':>11}"]
-    for row in joints:
-        lines.append(f"{row['name']:<14}{cell(row['reaching_time_s'], '.3f'):>9}"
-                     f"{cell(row['settling_time_s'], '.3f'):>10}{row['final_abs_error_rad']:>15.2e}"
-                     f"{row['rms_error_rad']:>11.2e}{row['peak_abs_effort']:>12.2f}"
-                     f"{row['effort_total_variation']:>11.1f}")
-    return "\n".join(lines)
 
 
 def cmd_simulate(args) -> int:
@@ -93,6 +78,7 @@ def cmd_simulate(args) -> int:
     if args.duration is not None:
         params = scenarios.apply_overrides(params, [f"duration={args.duration}"])
     scenario = scenarios.build(params)
+    csv_path = check_output_file(args.csv, "--csv") if args.csv else None  # before the simulation
     start = time.perf_counter()
     try:
         result = scenarios.run_simulation(scenario)
@@ -100,8 +86,8 @@ def cmd_simulate(args) -> int:
         raise CliError(str(error)) from None
     wall = time.perf_counter() - start
     joints = result_metrics(result)
-    if args.csv:
-        write_csv(args.csv, result)
+    if csv_path:
+        write_csv(csv_path, result)
     if args.json:
         print(json.dumps({"scenario": scenario.name, "joints": joints}))
     else:

@@ -8,6 +8,7 @@ Angles are in degrees in the files (``*_deg``) and radians everywhere after :fun
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -105,8 +106,10 @@ def apply_overrides(params: dict, assignments) -> dict:
 
     NAME is a full parameter name or a last component unique among the scenario's parameters
     (``beta`` = ``sliding_mode.beta``). A scalar given for a per-joint list is used for every joint.
+    An override that would not act on the run (:func:`inert_reason`) is refused.
     """
     result = dict(params)
+    changed = []
     for assignment in assignments or ():
         if "=" not in assignment:
             raise ScenarioError(f"--set needs NAME=VALUE, got {assignment!r}")
@@ -137,7 +140,52 @@ def apply_overrides(params: dict, assignments) -> dict:
             result[full] = spec.check(value)
         except ValueError as error:
             raise ScenarioError(f"--set {name}: {error}") from None
+        changed.append((name, full))
+    for name, full in changed:  # once all are in: --set controller=ivsc makes ivsc.* act
+        reason = inert_reason(full, result)
+        if reason:
+            raise ScenarioError(f"--set {name}: no effect on scenario {result.get('scenario', '?')!r}: {reason}")
     return result
+
+
+#: parameters (or groups, ending in ".") that act only under a condition: the parameter that decides
+#: and the values under which they act. An override of one that does not act is refused: it would
+#: give a run identical to the one without it.
+_ACTS_ONLY_WHEN = (
+    ("sliding_mode.", "controller", ("tvsc", "model_smc")),
+    ("table.", "controller", ("tvsc",)),
+    ("ivsc.", "controller", ("ivsc",)),
+    ("computed_torque.", "controller", ("computed_torque",)),
+    ("ivsc.c", "ivsc.gains_from", ("direct",)),
+    ("ivsc.k", "ivsc.gains_from", ("direct",)),
+    ("ivsc.pole_real", "ivsc.gains_from", ("poles",)),
+    ("ivsc.pole_imag", "ivsc.gains_from", ("poles",)),
+    ("plant.load", "arm", ("puma560",)),
+    ("plant.coriolis_sign", "arm", ("two_link",)),
+    ("urdf_file", "arm", ("urdf",)),
+    ("reference.offset_deg", "reference.type", ("sinusoid",)),
+    ("reference.amplitude_deg", "reference.type", ("sinusoid",)),
+    ("reference.angular_frequency", "reference.type", ("sinusoid",)),
+    ("reference.phase_deg", "reference.type", ("sinusoid",)),
+    ("reference.initial_deg", "reference.type", ("step",)),
+    ("reference.step_time", "reference.type", ("step",)),
+    ("reference.final_deg", "reference.type", ("step", "hold")),
+)
+#: TVSC with ``table.file``: the tables (and the c they were built with) come from the file
+_FROM_TABLE_FILE = ("sliding_mode.c", "table.step_deg", "table.min_deg", "table.max_deg",
+                    "table.mean_velocity", "table.joints")
+
+
+def inert_reason(name: str, params: dict) -> str | None:
+    """Why parameter ``name`` has no effect on a run of ``params``, or ``None`` when it acts."""
+    for target, decider, values in _ACTS_ONLY_WHEN:
+        if name == target or (target.endswith(".") and name.startswith(target)):
+            if params.get(decider) not in values:
+                return (f"{name} acts only with {decider} {' or '.join(values)}, "
+                        f"and this one has {decider} {params.get(decider)!r}")
+    if name in _FROM_TABLE_FILE and params.get("controller") == "tvsc" and params.get("table.file"):
+        return f"the tables (and their c) come from table.file {params['table.file']}"
+    return None
 
 
 def _numbers_from_text(value):
@@ -338,6 +386,37 @@ def plant_options(params: dict, n: int) -> dict:
                 disturbance=disturbance if disturbance.active else None)
 
 
+def sample_count(params: dict) -> int:
+    """Control samples of a run, duration / control_period: a whole number >= 1, or ScenarioError."""
+    duration, period = _get(params, "duration"), _get(params, "control_period")
+    ratio = duration / period
+    steps = round(ratio)
+    if steps < 1:
+        raise ScenarioError(f"duration {duration:g} s is shorter than one control period ({period:g} s)")
+    if abs(ratio - steps) > 1e-9 * ratio:
+        below = math.floor(ratio)
+        raise ScenarioError(f"duration {duration:g} s is not a whole number of control periods "
+                            f"({period:g} s): use {below * period:.10g} or {(below + 1) * period:.10g}")
+    return steps
+
+
+#: float64 arrays per joint and sample a simulation keeps (q, q_dot, references, efforts, signals)
+_ARRAYS_PER_SAMPLE = 16
+
+
+def check_memory(steps: int, n_joints: int) -> None:
+    """ScenarioError when keeping ``steps`` samples would not fit in the memory available now."""
+    needed = steps * n_joints * 8 * _ARRAYS_PER_SAMPLE
+    try:
+        with open("/proc/meminfo") as meminfo:
+            available = next(int(line.split()[1]) * 1024 for line in meminfo if line.startswith("MemAvailable:"))
+    except (OSError, StopIteration, ValueError):
+        available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    if needed > available:
+        raise ScenarioError(f"{steps:.3g} samples of {n_joints} joints need about {needed / 1e9:.3g} GB, more than "
+                            f"the {available / 1e9:.3g} GB available: shorten the duration or lengthen control_period")
+
+
 @dataclass
 class Scenario:
     """Everything one run needs, built from validated parameters."""
@@ -357,8 +436,13 @@ class Scenario:
     def duration(self) -> float:
         return self.params["duration"]
 
+    @property
+    def steps(self) -> int:
+        return sample_count(self.params)
+
 
 def build(params: dict) -> Scenario:
+    sample_count(params)
     plant = build_arm(params, nominal=False)
     model = build_arm(params, nominal=True)
     reference = build_reference(params, model.n_joints)
@@ -412,6 +496,8 @@ def run_simulation(scenario: Scenario, duration: float | None = None, signals=No
     """Simulate ``scenario`` (one run, or a batch from :func:`build_batch`); ``signals``: those to keep."""
     from vsc_ros.simulation import simulate
 
+    steps = scenario.steps if duration is None else sample_count({**scenario.params, "duration": duration})
+    check_memory(steps, scenario.model.n_joints)
     return simulate(scenario.plant, scenario.controller, scenario.reference,
                     scenario.duration if duration is None else duration, signals=signals,
                     **scenario.plant_options)

@@ -1,7 +1,7 @@
 """``vsc-ros analyze`` and ``vsc-ros compare``: metrics and figures from recorded bags alone.
 
 ``add_commands(subparsers)`` registers both on the ``vsc-ros`` parser. User errors (missing bag,
-not an MCAP file, topics missing, no samples) raise :class:`vsc_ros.cli.CliError` (one line, exit 2);
+not an MCAP file, topics missing, no samples) raise :class:`vsc_ros.cli_support.CliError` (one line, exit 2);
 warnings (bag not closed, samples missing on a topic) go to stderr, one line each, and the run is
 still analysed.
 """
@@ -15,7 +15,7 @@ from pathlib import Path
 def _load(path: str):
     from vsc_ros.analysis.bagdata import AnalysisError, load_run
     from vsc_ros.bag.reader import BagError
-    from vsc_ros.cli import CliError
+    from vsc_ros.cli_support import CliError
 
     try:
         return load_run(path)
@@ -32,7 +32,7 @@ def _warn(command: str, run) -> None:
 
 def cmd_analyze(args) -> int:
     from vsc_ros.analysis.bagdata import default_figures_dir
-    from vsc_ros.cli import CliError, format_summary
+    from vsc_ros.cli_support import CliError, format_summary
 
     run = _load(args.bag)
     _warn("analyze", run)
@@ -74,7 +74,7 @@ def cmd_analyze(args) -> int:
 def cmd_compare(args) -> int:
     from vsc_ros.analysis.bagdata import AnalysisError
     from vsc_ros.analysis.compare import compare_runs
-    from vsc_ros.cli import CliError
+    from vsc_ros.cli_support import CliError
 
     if len(args.bags) < 2:
         raise CliError("compare needs at least two bags")

@@ -1,7 +1,8 @@
 """Per-joint metrics of a run, the same whether it comes from a simulation or a recorded bag.
 
 * reaching time: first t with |sigma| <= boundary-layer width (0 when sigma starts inside it)
-* settling time: end of the last interval with |e| > ``settle_tolerance`` (0 if there is none)
+* settling time: end of the last interval with |e| > ``settle_tolerance`` (0 if there is none;
+  ``None`` when |e| is still above the tolerance at the last sample: the joint never settled)
 * final error: max |e| over the last ``final_window`` seconds
 * effort total variation: sum_k |tau_k - tau_(k-1)|, a chattering measure
 """
@@ -34,9 +35,11 @@ def joint_metrics(joint_names, t, q, q_ref, effort, sliding_surface=None, bounda
         outside = np.nonzero(error[:, j] > settle_tolerance)[0]
         if len(outside) == 0:
             settling = 0.0
+        elif outside[-1] == len(t) - 1:
+            settling = None  # still outside at the end: reporting the duration would read as "settled"
         else:
             last = outside[-1]
-            settling = float((t[last + 1] if last + 1 < len(t) else end_time) - t[0])
+            settling = float(t[last + 1] - t[0])
         rows.append({
             "name": name,
             "reaching_time_s": reaching,

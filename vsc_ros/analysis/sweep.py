@@ -56,7 +56,8 @@ def format_sweep(scenario: str, rows: list[dict]) -> str:
     for row in rows:
         for i, joint in enumerate(row["joints"]):
             prefix = "".join(f"{v if i == 0 else '':>22}" for v in row["set"].values())
-            line = (f"{prefix}  {joint['name']:<12}{joint['settling_time_s']:>9.3f}"
+            settle = joint['settling_time_s']
+            line = (f"{prefix}  {joint['name']:<12}{'-' if settle is None else format(settle, '.3f'):>9}"
                     f"{joint['final_abs_error_rad']:>11.2e}{joint['rms_error_rad']:>10.3f}"
                     f"{joint['peak_abs_effort']:>11.1f}{joint['effort_total_variation']:>11.0f}")
             if has_ideal:

@@ -185,7 +185,7 @@ class TorqueTables:
 
     # --- files -----------------------------------------------------------------------------------
     def save(self, path) -> None:
-        """Write an ``.npz`` file that :meth:`load` reads back."""
+        """Write an ``.npz`` file (``path``: a file name or an open binary file) that :meth:`load` reads back."""
         np.savez(path, axes=np.array(self.axes), grid=np.array(self.grid), tau=self.tau, mu=self.mu,
                  joint_names=np.array(self.joint_names), c=self.c, mean_velocity=self.mean_velocity)
 

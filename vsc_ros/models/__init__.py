@@ -18,7 +18,7 @@ PACKAGE_NAME = "vsc_ros"
 _ARMS = {
     "two_link": ("paper 000's closed-form two-link arm (TwoLinkPaperArm)", ("coriolis_sign",)),
     "two_link_urdf": ("the same arm from urdf/two_link.urdf via Pinocchio", ()),
-    "urdf": ("your own arm: any fixed-base URDF with one-dof joints, via Pinocchio", ("path",)),
+    "urdf": ("your own arm: any fixed-base URDF with revolute joints, via Pinocchio", ("path",)),
     "puma560": ("first three PUMA 560 links, paper 003 Table 1, via Pinocchio",
                 ("load", "load_mass_3", "gyration_scale_3", "inertia_reference", "effort_limits")),
     "puma560_armstrong": ("first three PUMA 560 links, Armstrong, Khatib & Burdick 1986 (Corke's mdl_puma560)",

@@ -9,8 +9,10 @@ so ``mass_matrix`` = CRBA, ``bias`` = nonLinearEffects, ``gravity`` = computeGen
 inertia is ``model.armature``: CRBA and ABA add it to the diagonal of M, i.e. the model is
 (M(q) + diag(armature)) q_ddot + nle = tau.
 
-Only models whose every joint has one position and one velocity coordinate (revolute / prismatic,
-``nq == nv``) are accepted, so ``q`` and ``q_dot`` are plain joint vectors in ``joint_names`` order.
+Only models whose every joint is revolute (one angle, with limits: not URDF ``continuous``, which
+Pinocchio stores as cos/sin) are accepted, so ``q`` and ``q_dot`` are plain joint-angle vectors in
+``joint_names`` order. Prismatic joints are refused: the rest of the project takes every joint as an
+angle (degrees in scenario files, 2 pi table wrap, radian metrics), which would be wrong in metres.
 
 Speed: every method makes one Pinocchio call on the model's own ``Data`` and returns the array
 Pinocchio's binding returns, which is already a fresh copy (the caller may keep it; it does not alias
@@ -33,6 +35,10 @@ import numpy as np
 import pinocchio as pin
 
 from .base import ArmModel
+
+#: Pinocchio's one-angle revolute joints (about x, y, z, or any unit axis)
+_REVOLUTE = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
+_PRISMATIC = ("JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned")
 
 #: effort limits at or above this are treated as "no limit" (Pinocchio's default is DBL_MAX)
 _UNSET_EFFORT = 1e300
@@ -73,12 +79,15 @@ class PinocchioArm(ArmModel):
 
     def __init__(self, model: pin.Model, joint_names: Sequence[str] | None = None,
                  effort_limits=None, configuration_joints: Sequence[int] | None = None):
-        if model.nq != model.nv:
-            raise ValueError(f"PinocchioArm needs nq == nv (revolute/prismatic joints only); "
-                             f"model has nq={model.nq}, nv={model.nv}")
         names = tuple(model.names[j] for j in range(1, model.njoints))
-        if any(model.joints[j].nv != 1 for j in range(1, model.njoints)):
-            raise ValueError("PinocchioArm needs one-degree-of-freedom joints only")
+        for j, name in enumerate(names, start=1):
+            kind = model.joints[j].shortname()
+            if kind not in _REVOLUTE:
+                what = ("prismatic (it moves in metres)" if kind in _PRISMATIC
+                        else "continuous (Pinocchio stores it as cos/sin; give it limits and type revolute)"
+                        if kind.startswith("JointModelRUB") or "Unbounded" in kind else f"a {kind} joint")
+                raise ValueError(f"model {model.name!r}: joint {name!r} is {what}; vsc_ros drives revolute "
+                                 f"joints only (angles throughout: degrees in scenario files, 2 pi table wrap)")
         if joint_names is not None and tuple(joint_names) != names:
             raise ValueError(f"joint_names {list(joint_names)} do not match the model's joints "
                              f"{list(names)} (same names, same order required)")
