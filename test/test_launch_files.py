@@ -12,7 +12,8 @@ The share directory is found by the real ``ament_index_python``, through a tempo
 that holds the package marker and this checkout's ``config/``.
 
 What this does not test: that the real launch API accepts the description (types of substitutions,
-condition evaluation) and that the nodes start; that needs a ROS 2 install (``ros2 launch``).
+condition evaluation), that the nodes start and that the plant's exit ends the launch; that needs
+launch / launch_ros (``ros2 launch``), which are not on PyPI.
 """
 from __future__ import annotations
 
@@ -84,6 +85,23 @@ class OpaqueFunction(_Recorded):
         self.function, self.args, self.kwargs = function, args or [], kwargs or {}
 
 
+class RegisterEventHandler(_Recorded):
+    def __init__(self, event_handler, **kwargs):
+        assert isinstance(event_handler, OnProcessExit), event_handler
+        self.event_handler = event_handler
+
+
+class OnProcessExit(_Recorded):
+    def __init__(self, *, target_action=None, on_exit, **kwargs):
+        self.target_action, self.on_exit = target_action, on_exit
+
+
+class Shutdown(_Recorded):
+    def __init__(self, *, reason="reason not given", **kwargs):
+        assert isinstance(reason, str)
+        self.reason = reason
+
+
 class LaunchConfiguration(_Recorded):
     def __init__(self, variable_name, *, default=None):
         self.variable_name, self.default = variable_name, default
@@ -142,14 +160,17 @@ def _module(name, **attrs):
 @pytest.fixture
 def fake_launch(monkeypatch):
     """The fake launch / launch_ros tree in sys.modules (removed after the test)."""
-    actions = _module("launch.actions", DeclareLaunchArgument=DeclareLaunchArgument, OpaqueFunction=OpaqueFunction)
+    actions = _module("launch.actions", DeclareLaunchArgument=DeclareLaunchArgument, OpaqueFunction=OpaqueFunction,
+                      RegisterEventHandler=RegisterEventHandler, Shutdown=Shutdown)
     substitutions = _module("launch.substitutions", LaunchConfiguration=LaunchConfiguration)
     conditions = _module("launch.conditions", IfCondition=IfCondition, UnlessCondition=UnlessCondition)
+    event_handlers = _module("launch.event_handlers", OnProcessExit=OnProcessExit)
     launch = _module("launch", LaunchDescription=LaunchDescription, actions=actions,
-                     substitutions=substitutions, conditions=conditions, __path__=[])
+                     substitutions=substitutions, conditions=conditions, event_handlers=event_handlers,
+                     __path__=[])
     ros_actions = _module("launch_ros.actions", Node=Node)
     launch_ros = _module("launch_ros", actions=ros_actions, __path__=[])
-    for module in (launch, actions, substitutions, conditions, launch_ros, ros_actions):
+    for module in (launch, actions, substitutions, conditions, event_handlers, launch_ros, ros_actions):
         monkeypatch.setitem(sys.modules, module.__name__, module)
 
 
@@ -235,6 +256,21 @@ def _check_arguments(arguments):
     assert "bag_dir" in arguments
 
 
+def _check_actions(entities, scenario, share, bag_dir):
+    """The scenario's nodes, and one handler that shuts the launch down when the plant exits (issue 8, 7:
+    the plant finished its steps and the launch ran on until Ctrl-C)."""
+    nodes = [e for e in entities if isinstance(e, Node)]
+    handlers = [e for e in entities if isinstance(e, RegisterEventHandler)]
+    assert len(nodes) + len(handlers) == len(entities), entities
+    _check_nodes(nodes, scenario, share, bag_dir)
+    assert len(handlers) == 1, handlers
+    handler = handlers[0].event_handler
+    plant = next(n for n in nodes if n.executable == "plant_sim")
+    assert handler.target_action is plant
+    assert len(handler.on_exit) == 1 and isinstance(handler.on_exit[0], Shutdown)
+    assert "plant_sim" in handler.on_exit[0].reason
+
+
 def _check_nodes(nodes, scenario, share, bag_dir):
     assert all(isinstance(n, Node) for n in nodes), nodes
     params = yaml.safe_load((CONFIG_DIR / f"{scenario}.yaml").read_text())["/**"]["ros__parameters"]
@@ -268,8 +304,8 @@ def test_scenario_launch_description(path, fake_launch, share):
     description = _load(path).generate_launch_description()
     assert isinstance(description, LaunchDescription)
     _check_arguments(_arguments(description))
-    nodes = [e for e in description.entities if not isinstance(e, DeclareLaunchArgument)]
-    _check_nodes(nodes, scenario, share, LaunchConfiguration("bag_dir"))
+    actions = [e for e in description.entities if not isinstance(e, DeclareLaunchArgument)]
+    _check_actions(actions, scenario, share, LaunchConfiguration("bag_dir"))
     default_bag = Path(_arguments(description)["bag_dir"].default_value)
     assert default_bag.is_absolute() and default_bag.parent.name == "runs"
     assert default_bag.name.startswith(f"{scenario}-")
@@ -287,11 +323,11 @@ def test_generic_launch_description_every_scenario(fake_launch, share):
     assert arguments["bag_dir"].default_value == ""
     for scenario in SCENARIOS:
         context = FakeContext(scenario=scenario, mode="lockstep", record="true", bag_dir="/tmp/given")
-        nodes = opaque[0].function(context, *opaque[0].args, **opaque[0].kwargs)
-        _check_nodes(nodes, scenario, share, "/tmp/given")
+        actions = opaque[0].function(context, *opaque[0].args, **opaque[0].kwargs)
+        _check_actions(actions, scenario, share, "/tmp/given")
     # no bag_dir given: runs/<scenario>-<time> under the cwd
-    nodes = opaque[0].function(FakeContext(scenario="ivsc_puma560", mode="realtime", record="true", bag_dir=""))
-    bag_dir = next(n for n in nodes if n.executable == "mcap_recorder").parameters[1]["bag_dir"]
+    actions = opaque[0].function(FakeContext(scenario="ivsc_puma560", mode="realtime", record="true", bag_dir=""))
+    bag_dir = next(n for n in actions if getattr(n, "executable", None) == "mcap_recorder").parameters[1]["bag_dir"]
     assert Path(bag_dir).parent == Path.cwd() / "runs" and Path(bag_dir).name.startswith("ivsc_puma560-")
 
 

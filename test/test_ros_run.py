@@ -1,7 +1,7 @@
 """Full ROS runs through ``vsc-ros run``: real node processes over DDS on loopback, recorded to MCAP.
 
-Each run gets its own ROS_DOMAIN_ID (bring-up picks one unless --domain-id is given) and
-localhost-only discovery.
+Each run gets its own ROS_DOMAIN_ID (bring-up reserves a free one: no --domain-id is given, and an
+exported ROS_DOMAIN_ID is removed from the runs' environment) and localhost-only discovery.
 """
 import json
 import math
@@ -17,16 +17,16 @@ import pytest
 from vsc_ros.bag.reader import open_bag
 
 VSC = [sys.executable, "-m", "vsc_ros"]
-_domain = iter(range(60, 100))
+ENV = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}  # each run reserves a free domain
 
 
 def vsc(*args, timeout=300):
-    return subprocess.run(VSC + list(args), capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(VSC + list(args), capture_output=True, text=True, timeout=timeout, env=ENV)
 
 
 def run_json(scenario, out, *extra, duration):
     result = vsc("run", scenario, "--duration", str(duration), "--out", str(out), "--json",
-                 "--domain-id", str(next(_domain)), "--no-figures", *extra)
+                 "--no-figures", *extra)
     assert result.returncode == 0, result.stderr
     return json.loads(result.stdout)
 
@@ -151,8 +151,8 @@ def _wait_for(predicate, timeout=30.0):
 def test_interrupt_stops_every_node_and_closes_the_bag(tmp_path, signum):
     bag = tmp_path / "interrupted"
     process = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--duration", "60", "--out", str(bag),
-                                      "--domain-id", str(next(_domain)), "--no-figures"],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                      "--no-figures"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
     assert _wait_for(lambda: (bag / "metadata.yaml").exists() and any(bag.glob("*.mcap"))
                      and any(bag.glob("*.mcap")).__bool__() and open_bag(bag).message_count > 500, 60)
     process.send_signal(signum)
@@ -171,8 +171,8 @@ def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
     "File end magic is invalid", so it is not asked here.)"""
     bag = tmp_path / "killed"
     process = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--duration", "4", "--out", str(bag),
-                                      "--domain-id", str(next(_domain)), "--no-figures"],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                      "--no-figures"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
     assert _wait_for(lambda: any(bag.glob("*.mcap")) and open_bag(bag).message_count > 3000, 60)
     pids = subprocess.run(["pgrep", "-f", f"mcap_recorder.*bag_dir:={bag}"], capture_output=True,
                           text=True).stdout.split()
@@ -192,8 +192,8 @@ def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
 def test_sigterm_of_the_recorder_closes_the_bag(tmp_path):
     bag = tmp_path / "terminated"
     process = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--duration", "3", "--out", str(bag),
-                                      "--domain-id", str(next(_domain)), "--no-figures", "--json"],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                      "--no-figures", "--json"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
     assert _wait_for(lambda: any(bag.glob("*.mcap")) and open_bag(bag).message_count > 2000, 60)
     pids = subprocess.run(["pgrep", "-f", f"mcap_recorder.*bag_dir:={bag}"], capture_output=True,
                           text=True).stdout.split()
@@ -210,11 +210,14 @@ def test_sigterm_of_the_recorder_closes_the_bag(tmp_path):
 
 
 def test_a_failing_node_is_named(tmp_path):
-    result = vsc("run", "tvsc_two_link", "--duration", "1", "--no-record", "--domain-id", str(next(_domain)),
-                 "--set", "disturbance_constant=[1e300, 0.0]")
+    result = subprocess.run(VSC + ["run", "tvsc_two_link", "--duration", "1", "--no-record",
+                                   "--set", "disturbance_constant=[1e300, 0.0]"],
+                            capture_output=True, text=True, timeout=300, env={**ENV, "TMPDIR": str(tmp_path)})
     assert result.returncode == 2
     assert "plant_sim" in result.stderr and "diverged" in result.stderr
     assert "Traceback" not in result.stderr
+    logs = Path(result.stderr.strip().rsplit("logs in ", 1)[1].rstrip(")"))  # kept for a failed run, and named
+    assert logs.parent == tmp_path and "diverged" in (logs / "plant_sim.err").read_text()
 
 
 def test_the_ros_benchmark_reports_every_figure(capsys):
@@ -222,7 +225,7 @@ def test_the_ros_benchmark_reports_every_figure(capsys):
     promise (no timing asserted: speed is for the benchmark to print, not for a test)."""
     from vsc_ros.ros_benchmark import bench_ros, format_bench_ros
 
-    report = bench_ros(duration=0.5, samples=100, rates=(200.0,), domain_id=next(_domain))
+    report = bench_ros(duration=0.5, samples=100, rates=(200.0,))  # a free domain
     assert {"pingpong_ms", "pingpong_default_executor_ms", "realtime", "realtime_composed",
             "realtime_default_executor", "realtime_composed_rates", "lockstep", "lockstep_composed"} <= set(report)
     assert report["pingpong_ms"]["round_trips"] == 100

@@ -1,30 +1,43 @@
 """``vsc-ros run``: start a scenario's nodes as separate processes (as ``ros2 launch`` would), or
 composed in one process (``--compose``: :mod:`vsc_ros.nodes.container`, as a component container).
 
-Each run is isolated (its own ROS_DOMAIN_ID unless one is given, localhost-only discovery), waits for
-the graph to connect (the plant does), runs to the scenario's duration, stops every process with
-SIGINT (then SIGTERM, SIGKILL if a node hangs), and fails naming the node that failed and why.
+Each run is isolated: a ROS domain of its own for as long as it lasts (:mod:`vsc_ros.ros_domain`:
+``--domain-id``, else an exported ROS_DOMAIN_ID, else a free one; refused if another run holds it),
+localhost-only discovery. It waits for the graph to connect (the plant does), runs to the scenario's
+duration, stops every process with SIGINT (then SIGTERM, SIGKILL if a node hangs), and fails naming
+the node that failed, why, and where its logs are.
+
+The nodes' lives are tied to the bring-up: each gets the Linux parent-death signal (SIGTERM, which
+every node takes as an orderly shutdown, the recorder closing its bag) so that even a ``kill -9`` of
+``vsc-ros run`` leaves no node behind, and all run in one process group of their own (a terminal's
+Ctrl-C reaches the bring-up only, which stops them in order). Their logs (stdout, stderr and ROS's
+own log files, ``ROS_LOG_DIR``) go to ``<out>/log/`` next to the bag; a run without a bag keeps them
+in a temporary directory that is removed unless the run fails (the error names it). A refused run
+(bad parameters, output not empty, domain in use) creates nothing.
 What each node publishes is picked per mode: in realtime only ``joint_states`` and one effort command
 form per step, ``~/signals`` every ``REALTIME_SIGNALS_EVERY``-th sample, no ``/clock``; the recorder is
 given the exact topic list, so it is ready only when it hears every one of them.
 """
 from __future__ import annotations
 
+import ctypes
 import json
 import os
-import random
+import shutil
 import signal
 import subprocess
 import sys
 import tempfile
 import time
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 
 import yaml
 
-from vsc_ros import scenarios, topics
+from vsc_ros import ros_domain, scenarios, topics
+from vsc_ros.bag.writer import RUN_LOG_DIR
 
 NODE_MODULES = {"plant_sim": "vsc_ros.nodes.plant_sim", "trajectory_publisher": "vsc_ros.nodes.trajectory_publisher",
                 "tvsc_controller": "vsc_ros.nodes.tvsc_controller", "ivsc_controller": "vsc_ros.nodes.ivsc_controller",
@@ -48,9 +61,10 @@ class RunOutcome:
     mode: str
     bag: Path | None
     reports: dict = field(default_factory=dict)   # node -> its shutdown report
-    log_dir: Path | None = None
+    log_dir: Path | None = None                   # None: removed after a clean run without a bag
     wall_s: float = 0.0
     cpu_cores: float | None = None   # CPU seconds of all the run's processes per wall second of its loop
+    domain_id: int | None = None
 
     @property
     def timing(self) -> dict:
@@ -89,13 +103,31 @@ def recorded_topics(mode: str, controller_node: str, signals_every: int, clock_e
     return names
 
 
-def isolated_environment(domain_id: int | None) -> dict:
+def isolated_environment(domain_id: int, log_dir: Path) -> dict:
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else random.randint(1, 100))
+    env["ROS_DOMAIN_ID"] = str(domain_id)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_LOG_DIR"] = str(log_dir)  # rcl's own log files too, instead of ~/.ros/log
     env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
     env["PYTHONUNBUFFERED"] = "1"
     return env
+
+
+_libc = ctypes.CDLL(None, use_errno=True)
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _tie_to(parent_pid: int, group: int):
+    """``preexec_fn`` of a node: SIGTERM when the bring-up dies, and the run's process group."""
+    def in_child() -> None:
+        _libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+        if os.getppid() != parent_pid:  # the bring-up died before prctl took effect
+            os._exit(1)
+        try:
+            os.setpgid(0, group)
+        except OSError:  # the group's processes have all exited: start a new one
+            os.setpgid(0, 0)
+    return in_child
 
 
 def default_bag_dir(scenario: str) -> Path:
@@ -119,6 +151,7 @@ class Graph:
         self.env = env
         self.processes: dict[str, subprocess.Popen] = {}
         self.driver = topics.PLANT_NODE   # the process whose output carries progress and loop marks
+        self.group = 0  # process group of the nodes: the first node's pid
 
     def start(self, name: str, params_path: Path, extra: dict | None = None, module: str | None = None,
               arguments=()) -> None:
@@ -128,10 +161,11 @@ class Graph:
         for key, value in (extra or {}).items():
             text = json.dumps(value) if not isinstance(value, str) else value
             command += ["-p", f"{key}:={text}"]
-        out = open(self.log_dir / f"{name}.out", "w")
-        err = open(self.log_dir / f"{name}.err", "w")
-        self.processes[name] = subprocess.Popen(command, stdout=out, stderr=err, env=self.env,
-                                                stdin=subprocess.DEVNULL)
+        with open(self.log_dir / f"{name}.out", "w") as out, open(self.log_dir / f"{name}.err", "w") as err:
+            process = subprocess.Popen(command, stdout=out, stderr=err, env=self.env, stdin=subprocess.DEVNULL,
+                                       preexec_fn=_tie_to(os.getpid(), self.group))
+        self.processes[name] = process
+        self.group = self.group or process.pid
 
     def failed(self) -> tuple[str, int] | None:
         for node, process in self.processes.items():
@@ -155,6 +189,11 @@ class Graph:
                 except subprocess.TimeoutExpired:
                     process.kill()
                     process.wait()
+        if self.group:
+            try:
+                os.killpg(self.group, signal.SIGKILL)  # anything a node left in the group
+            except (ProcessLookupError, PermissionError):
+                pass
 
     def error_text(self, node: str, lines: int = 5) -> str:
         text = (self.log_dir / f"{node}.err").read_text(errors="replace").strip().splitlines()
@@ -221,26 +260,73 @@ class CpuMeter:
         return cpu / wall if wall > 0 else None
 
 
+def _check_run_dir(path: Path) -> None:
+    """RunError unless ``path`` can become the run's directory (absent or empty, creatable)."""
+    if path.exists() and not path.is_dir():
+        raise RunError(f"output {path} exists and is not a directory")
+    if path.is_dir() and any(path.iterdir()):
+        raise RunError(f"output directory {path} exists and is not empty")
+    ancestor = path.absolute()
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise RunError(f"output {path}: {ancestor} is not a directory")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise RunError(f"output {path}: cannot create it in {ancestor} (permission denied)")
+
+
 def run(scenario: str, duration: float | None = None, mode: str = "lockstep", out: str | None = None,
         overrides=(), domain_id: int | None = None, record: bool = True, progress=None,
-        start_timeout: float = 30.0, compose: bool = False) -> RunOutcome:
-    """Run a scenario through ROS; returns the outcome or raises :class:`RunError`/``ScenarioError``."""
+        start_timeout: float = 30.0, compose: bool = False, warn=None) -> RunOutcome:
+    """Run a scenario through ROS; returns the outcome or raises :class:`RunError`/``ScenarioError``.
+
+    ``domain_id``: see :func:`vsc_ros.ros_domain.reserved_domain`; ``warn(text)`` hears about a
+    requested domain that other processes use too.
+    """
     if mode not in ("lockstep", "realtime"):
         raise scenarios.ScenarioError(f"mode must be lockstep or realtime, got {mode!r}")
     params = scenarios.apply_overrides(scenarios.load(scenario), list(overrides))
     if duration is not None:
         params = scenarios.apply_overrides(params, [f"duration={float(duration)}"])
-    if params.get("urdf_file") and os.path.isfile(params["urdf_file"]):
-        params["urdf_file"] = os.path.abspath(params["urdf_file"])  # the nodes may run elsewhere
+    for name in ("urdf_file", "table.file"):  # the nodes may run elsewhere
+        if params.get(name) and os.path.isfile(params[name]):
+            params[name] = os.path.abspath(params[name])
     scenarios.build(params)  # every parameter error surfaces here, before any process starts
+    run_dir = Path(out) if out else (default_bag_dir(params["scenario"]) if record else None)
+    if run_dir is not None:
+        _check_run_dir(run_dir)
+    with ExitStack() as stack:
+        try:
+            domain = stack.enter_context(ros_domain.reserved_domain(domain_id, warn=warn))
+        except ros_domain.DomainError as error:
+            raise RunError(str(error)) from None
+        try:
+            if run_dir is not None:
+                log_dir = run_dir / RUN_LOG_DIR
+                log_dir.mkdir(parents=True)
+            else:
+                log_dir = Path(tempfile.mkdtemp(prefix=f"vsc_ros-{params['scenario']}-log-"))
+        except OSError as error:
+            raise RunError(f"cannot create the run directory {run_dir}: {error.strerror or error}") from None
+        try:
+            outcome = _run_graph(params, mode, run_dir if record else None, log_dir, domain, progress,
+                                 start_timeout, compose)
+        except RunError:
+            raise  # the logs stay: the error names them
+        except BaseException:
+            if run_dir is None:
+                shutil.rmtree(log_dir, ignore_errors=True)
+            raise
+        if run_dir is None:
+            shutil.rmtree(log_dir, ignore_errors=True)
+            outcome.log_dir = None
+        return outcome
+
+
+def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain: int, progress,
+               start_timeout: float, compose: bool) -> RunOutcome:
     controller_node = topics.CONTROLLER_NODES[params["controller"]]
-    log_dir = Path(tempfile.mkdtemp(prefix=f"vsc_ros-{params['scenario']}-"))
-    bag = None
-    if record:
-        bag = Path(out) if out else default_bag_dir(params["scenario"])
-        if bag.exists() and any(bag.iterdir()):
-            raise RunError(f"output directory {bag} exists and is not empty")
-        bag.parent.mkdir(parents=True, exist_ok=True)
+    record = bag is not None
     # lockstep: every node on the plant's simulated time; realtime: on wall time, no /clock at all
     sim_time = mode == "lockstep"
     signals_every = SIGNALS_EVERY[mode]
@@ -258,9 +344,14 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
             "topics": recorded_topics(mode, controller_node, signals_every, clock_every)}
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
-    graph = Graph(log_dir, isolated_environment(domain_id))
+    graph = Graph(log_dir, isolated_environment(domain, log_dir))
     meter = CpuMeter(graph)
     started = time.monotonic()
+
+    def failed(node: str, code: int, when: str = "") -> RunError:
+        return RunError(f"node {node} exited with status {code}{when}: {graph.error_text(node)} "
+                        f"(ROS domain {domain}; logs in {log_dir})")
+
     try:
         if compose:
             graph.driver = CONTAINER
@@ -273,8 +364,7 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
         while driver.poll() is None:
             failure = graph.failed()
             if failure:
-                node, code = failure
-                raise RunError(f"node {node} exited with status {code}: {graph.error_text(node)}")
+                raise failed(*failure)
             meter.poll()
             if progress is not None:
                 state = graph.progress()
@@ -284,15 +374,14 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
             time.sleep(CpuMeter.POLL_S)
         meter.poll()
         if driver.returncode != 0:
-            raise RunError(f"node {graph.driver} exited with status {driver.returncode}: "
-                           f"{graph.error_text(graph.driver)}")
+            raise failed(graph.driver, driver.returncode)
     finally:
         graph.stop()
     failure = graph.failed()
     if failure and failure[1] not in (-signal.SIGINT, -signal.SIGTERM, 130):
-        node, code = failure
-        raise RunError(f"node {node} exited with status {code} at shutdown: {graph.error_text(node)}")
-    outcome = RunOutcome(params["scenario"], mode, bag, graph.reports(), log_dir, time.monotonic() - started)
+        raise failed(*failure, " at shutdown")
+    outcome = RunOutcome(params["scenario"], mode, bag, graph.reports(), log_dir, time.monotonic() - started,
+                         domain_id=domain)
     outcome.cpu_cores = meter.cores()
     return outcome
 

@@ -154,11 +154,16 @@ def cmd_bench(args) -> int:
 
 def bench_ros(args) -> int:
     """The ROS graph's timing next to a bare rclpy ping-pong measured in the same invocation."""
+    from vsc_ros import bringup, ros_domain
     from vsc_ros.ros_benchmark import bench_ros as measure, format_bench_ros
 
     rates = [float(r) for r in args.rates.split(",") if r.strip()] if args.rates else []
-    report = measure(args.duration, samples=args.samples, rates=rates,
-                     progress=None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr))
+    try:
+        report = measure(args.duration, samples=args.samples, rates=rates, domain_id=args.domain_id,
+                         progress=None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr),
+                         warn=_warner("bench"))
+    except (ros_domain.DomainError, bringup.RunError) as error:
+        raise CliError(str(error)) from None
     print(json.dumps(report) if args.json else format_bench_ros(report))
     return 0
 
@@ -167,21 +172,24 @@ def bench_ros(args) -> int:
 def cmd_run(args) -> int:
     from vsc_ros import bringup
 
+    shown = []
+
     def progress(now, total):
         if not args.json and total > 3.0:
             print(f"\r  simulated {now:6.2f} / {total:.2f} s", end="", file=sys.stderr, flush=True)
+            shown.append(True)
 
     try:
         outcome = bringup.run(args.scenario, duration=args.duration, mode=args.mode, out=args.out,
                               overrides=args.set, domain_id=args.domain_id, record=not args.no_record,
-                              progress=progress, compose=args.compose)
+                              progress=progress, compose=args.compose, warn=_warner("run"))
     except bringup.RunError as error:
         raise CliError(str(error)) from None
     finally:
-        if not args.json:
-            print("", file=sys.stderr)
+        if shown:
+            print("", file=sys.stderr)  # end the progress line
     report = {"scenario": outcome.scenario, "joints": [], "layout": "composed" if args.compose else "separate",
-              "timing": {**outcome.timing, "cpu_cores": outcome.cpu_cores}}
+              "timing": {**outcome.timing, "cpu_cores": outcome.cpu_cores}, "domain_id": outcome.domain_id}
     figures = []
     if outcome.bag is not None:
         from vsc_ros.analysis.bagdata import load_run
@@ -189,6 +197,7 @@ def cmd_run(args) -> int:
         run_data = load_run(outcome.bag)
         report["joints"] = run_data.metrics()
         report["bag"] = str(outcome.bag)
+        report["log_dir"] = str(outcome.log_dir)
         report["counts"] = bringup.count_check(outcome.reports)
         if not args.no_figures:
             from vsc_ros.analysis.figures import write_figures
@@ -198,7 +207,8 @@ def cmd_run(args) -> int:
         return 0
     timing = outcome.timing
     latency = timing.get("latency_ms", {})
-    title = (f"{outcome.scenario}: ROS {timing.get('mode')} run, {timing.get('steps')} steps in "
+    title = (f"{outcome.scenario}: ROS {timing.get('mode')} run (domain {outcome.domain_id}), "
+             f"{timing.get('steps')} steps in "
              f"{outcome.wall_s:.1f} s wall; deadline misses {timing.get('deadline_miss_ratio', 0):.2%}; "
              f"state-to-command latency p50 {latency.get('p50') or 0:.2f} ms, p99 {latency.get('p99') or 0:.2f} ms")
     if report["joints"]:
@@ -211,13 +221,23 @@ def cmd_run(args) -> int:
         print(f"bag: {outcome.bag}" + (
             f"  (NOT every message recorded: published - recorded = {missing}; the middleware reported "
             f"{ {t: c['lost'] for t, c in report['counts'].items() if c['lost']} } lost)" if missing
-            else "  (every published message recorded)"))
+            else "  (every published message recorded)") + f"; node logs: {outcome.log_dir}")
     if figures:
         print(f"figures: {outcome.bag / 'figures'} ({len(figures)} PNG)")
     return 0
 
 
+def _warner(command: str):
+    def warn(text: str) -> None:
+        print(f"vsc-ros {command}: warning: {text}", file=sys.stderr, flush=True)
+    return warn
+
+
 # --- parser -------------------------------------------------------------------------------------
+DOMAIN_HELP = ("0-232, reserved for the run (default: an exported ROS_DOMAIN_ID, else a free one; "
+               "refused while another run holds it)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vsc-ros", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -269,6 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--rounds", type=int, default=7, help="interleaved rounds (median reported)")
     bench.add_argument("--rates", default="500,200",
                        help="ros: further control rates (Hz) for the composed graph, comma-separated")
+    bench.add_argument("--domain-id", type=int, help=f"ros: ROS_DOMAIN_ID {DOMAIN_HELP}")
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=cmd_bench)
 
@@ -278,7 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--mode", default="lockstep", choices=("lockstep", "realtime"))
     run.add_argument("--out", help="bag directory (default runs/<scenario>-<timestamp>/)")
     run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
-    run.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: a random free-looking one)")
+    run.add_argument("--domain-id", type=int, help=f"ROS_DOMAIN_ID {DOMAIN_HELP}")
     run.add_argument("--no-record", action="store_true", help="do not record (no bag, no metrics)")
     run.add_argument("--no-figures", action="store_true", help="record and analyse, but draw no figures")
     run.add_argument("--json", action="store_true", help="print metrics, timing and bag as JSON")

@@ -9,6 +9,10 @@ four nodes, each given that file and the ``mode`` launch argument:
 * ``mcap_recorder`` (on wall time, see :func:`scenario_nodes`) writing ``bag_dir``, unless
   ``record:=false``.
 
+The plant owns the run: when it exits (its last step done, or an error) the launch shuts down, so the
+other nodes get SIGINT and the recorder closes its bag (:func:`scenario_actions`), as ``vsc-ros run``
+does.
+
 Usage on a colcon install::
 
     ros2 launch vsc_ros tvsc_two_link.launch.py [mode:=lockstep|realtime] [record:=true|false] [bag_dir:=DIR]
@@ -101,7 +105,7 @@ def _arguments(bag_dir_default: str) -> list:
 
 
 def scenario_nodes(scenario: str, bag_dir=None) -> list:
-    """The ``launch_ros`` Node actions of one scenario (needs the launch API).
+    """The ``launch_ros`` Node actions of one scenario, the plant first (needs the launch API).
 
     Every node gets the scenario file, then ``use_sim_time`` and ``mode``; the plant also
     ``wait_for_recorder := record``, the recorder ``bag_dir``. The recorder runs on wall time
@@ -131,12 +135,24 @@ def scenario_nodes(scenario: str, bag_dir=None) -> list:
     ]
 
 
+def scenario_actions(scenario: str, bag_dir=None) -> list:
+    """The nodes of :func:`scenario_nodes` and the handler that ends the launch when the plant exits."""
+    from launch.actions import RegisterEventHandler, Shutdown
+    from launch.event_handlers import OnProcessExit
+
+    nodes = scenario_nodes(scenario, bag_dir)
+    plant = nodes[0]  # scenario_nodes puts the plant first
+    return [*nodes, RegisterEventHandler(OnProcessExit(
+        target_action=plant, on_exit=[Shutdown(reason=f"{PLANT_NODE} finished the run (or failed): "
+                                                       f"stopping the other nodes, closing the bag")]))]
+
+
 def scenario_launch_description(scenario: str):
     """LaunchDescription of one fixed scenario (the per-scenario ``launch/<scenario>.launch.py``)."""
     from launch import LaunchDescription
 
     scenario_parameter_file(scenario)  # an unknown scenario fails before anything is declared
-    return LaunchDescription([*_arguments(default_bag_dir(scenario)), *scenario_nodes(scenario)])
+    return LaunchDescription([*_arguments(default_bag_dir(scenario)), *scenario_actions(scenario)])
 
 
 def _scenario_from_context(context, *args, **kwargs) -> list:
@@ -144,7 +160,7 @@ def _scenario_from_context(context, *args, **kwargs) -> list:
 
     scenario = LaunchConfiguration("scenario").perform(context)
     bag_dir = LaunchConfiguration("bag_dir").perform(context) or default_bag_dir(scenario)
-    return scenario_nodes(scenario, bag_dir)
+    return scenario_actions(scenario, bag_dir)
 
 
 def any_scenario_launch_description():

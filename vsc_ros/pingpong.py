@@ -53,8 +53,16 @@ def _echo() -> None:
     _serve(node)
 
 
-def measure(count: int = 2000, domain_id: int = 77, executor: str = "events") -> dict:
-    """Round trips (ms) through an echo process, in an isolated domain, both sides on ``executor``."""
+def measure(count: int = 2000, domain_id: int | None = None, executor: str = "events") -> dict:
+    """Round trips (ms) through an echo process, in an isolated domain (a free one unless given), both
+    sides on ``executor``."""
+    from vsc_ros.ros_domain import reserved_domain
+
+    with reserved_domain(domain_id, environ={}) as domain:
+        return _measure(count, domain, executor)
+
+
+def _measure(count: int, domain_id: int, executor: str) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                VSC_ROS_EXECUTOR=executor)
     echo = subprocess.Popen([sys.executable, "-m", "vsc_ros.pingpong", "echo"], env=env)
@@ -133,8 +141,15 @@ def _echo_controller() -> None:
     _serve(node)
 
 
-def plant_with_echo(duration: float = 10.0, domain_id: int = 78, executor: str = "events") -> dict:
+def plant_with_echo(duration: float = 10.0, domain_id: int | None = None, executor: str = "events") -> dict:
     """Timing report of plant_sim (realtime, tvsc_two_link) driven by :func:`_echo_controller`."""
+    from vsc_ros.ros_domain import reserved_domain
+
+    with reserved_domain(domain_id, environ={}) as domain:
+        return _plant_with_echo(duration, domain, executor)
+
+
+def _plant_with_echo(duration: float, domain_id: int, executor: str) -> dict:
     import json
     import signal
 

@@ -54,35 +54,45 @@ def _graph_run(mode: str, duration: float, compose: bool, domain_id: int, rate_h
     return entry
 
 
-def bench_ros(duration: float = 10.0, samples: int = 2000, rates=(500.0, 200.0), domain_id: int = 60,
-              progress=None) -> dict:
-    """Every figure of the module docstring; ``progress(text)`` is told what runs next."""
+def bench_ros(duration: float = 10.0, samples: int = 2000, rates=(500.0, 200.0), domain_id: int | None = None,
+              progress=None, warn=None) -> dict:
+    """Every figure of the module docstring; ``progress(text)`` is told what runs next. All parts run one
+    after the other on one ROS domain, reserved for the whole benchmark (``domain_id``, else a free one:
+    :func:`vsc_ros.ros_domain.reserved_domain`; DomainError if it is taken)."""
+    from vsc_ros.ros_domain import reserved_domain
+
+    with reserved_domain(domain_id, environ={}, warn=warn) as domain:
+        return _bench_ros(duration, samples, rates, domain, progress)
+
+
+def _bench_ros(duration: float, samples: int, rates, domain: int, progress) -> dict:
     from vsc_ros.pingpong import measure
 
     def say(text):
         if progress is not None:
             progress(text)
 
-    report = {"duration_s": duration}
+    domain_id = domain
+    report = {"duration_s": duration, "domain_id": domain}
     say("bare ping-pong (events executor)")
     report["pingpong_ms"] = measure(samples, domain_id=domain_id, executor="events")
     say("bare ping-pong (default executor)")
-    report["pingpong_default_executor_ms"] = measure(samples, domain_id=domain_id + 1, executor="single")
+    report["pingpong_default_executor_ms"] = measure(samples, domain_id=domain_id, executor="single")
     say("realtime, separate processes")
-    report["realtime"] = _graph_run("realtime", duration, False, domain_id + 2)
+    report["realtime"] = _graph_run("realtime", duration, False, domain_id)
     say("realtime, composed")
-    report["realtime_composed"] = _graph_run("realtime", duration, True, domain_id + 3)
+    report["realtime_composed"] = _graph_run("realtime", duration, True, domain_id)
     say("realtime, separate processes, default executor")
-    report["realtime_default_executor"] = _graph_run("realtime", duration, False, domain_id + 4, executor="single")
+    report["realtime_default_executor"] = _graph_run("realtime", duration, False, domain_id, executor="single")
     report["realtime_composed_rates"] = {}
-    for index, rate in enumerate(rates):
+    for rate in rates:
         say(f"realtime, composed, {rate:g} Hz")
         report["realtime_composed_rates"][f"{rate:g}"] = _graph_run("realtime", duration, True,
-                                                                    domain_id + 5 + index, rate_hz=rate)
+                                                                    domain_id, rate_hz=rate)
     say("lockstep, separate processes")
-    report["lockstep"] = _graph_run("lockstep", duration, False, domain_id + 10)
+    report["lockstep"] = _graph_run("lockstep", duration, False, domain_id)
     say("lockstep, composed")
-    report["lockstep_composed"] = _graph_run("lockstep", duration, True, domain_id + 11)
+    report["lockstep_composed"] = _graph_run("lockstep", duration, True, domain_id)
     return report
 
 
@@ -99,7 +109,7 @@ def format_bench_ros(report: dict) -> str:
             text += f"{cpu:>8.2f}"
         return text
 
-    lines = [f"ROS loop on tvsc_two_link, {report['duration_s']:g} s per run; latency = state published -> command "
+    lines = [f"ROS loop on tvsc_two_link, {report['duration_s']:g} s per run, ROS domain {report['domain_id']}; latency = state published -> command "
              f"received (ms); cpu = cores used by all the graph's processes",
              f"{'':<44}{'p50':>9}{'p99':>9}{'max':>9}{'misses':>10}{'cpu':>8}",
              row("bare ping-pong, events executor (baseline)", report["pingpong_ms"]),

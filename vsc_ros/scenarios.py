@@ -71,6 +71,10 @@ def flatten(tree: dict, prefix: str = "") -> dict:
     return flat
 
 
+#: what every scenario file must give
+REQUIRED_PARAMETERS = ("arm", "controller", "duration", "control_period")
+
+
 def validate(params: dict) -> dict:
     """Check every name and value against :data:`PARAMETERS`; return converted values."""
     checked = {}
@@ -81,7 +85,7 @@ def validate(params: dict) -> dict:
             checked[name] = PARAMETERS[name].check(value)
         except ValueError as error:
             raise ScenarioError(str(error)) from None
-    for required in ("arm", "controller", "duration", "control_period"):
+    for required in REQUIRED_PARAMETERS:
         if required not in checked:
             raise ScenarioError(f"scenario lacks the parameter {required!r}")
     return checked

@@ -152,10 +152,15 @@ class _Topic:
         self.count = 0
 
 
+#: the directory inside a bag directory where ``vsc-ros run`` keeps the nodes' logs (the one entry a new
+#: bag's directory may already hold)
+RUN_LOG_DIR = "log"
+
+
 class BagWriter:
     """Write a rosbag2-compatible MCAP bag directory from serialized (CDR) messages.
 
-    :param bag_dir: directory to create; it must not exist or be empty.
+    :param bag_dir: directory to create; it must not exist or be empty (but for :data:`RUN_LOG_DIR`).
     :param chunk_size: close a chunk once its uncompressed size exceeds this many bytes.
     :param compression: ``'zstd'`` (default), ``'lz4'`` or ``'none'``.
     :param max_chunk_duration_ns: close a chunk once its messages' log times span more than this.
@@ -189,7 +194,7 @@ class BagWriter:
         if self.bag_dir.exists():
             if not self.bag_dir.is_dir():
                 raise FileExistsError(f"bag path {self.bag_dir} exists and is not a directory")
-            if any(self.bag_dir.iterdir()):
+            if any(entry.name != RUN_LOG_DIR for entry in self.bag_dir.iterdir()):
                 raise FileExistsError(f"bag directory {self.bag_dir} exists and is not empty")
         self.bag_dir.mkdir(parents=True, exist_ok=True)
         name = basename if basename is not None else (self.bag_dir.resolve().name or "bag")

@@ -13,6 +13,7 @@ and logged, and never reaches the control law.
 """
 from __future__ import annotations
 
+import json
 import math
 import time
 
@@ -22,14 +23,14 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros import scenarios, topics
 from vsc_ros.control.base import transfer_state
 from vsc_ros.trajectory import SampledTrajectory
 
-from .common import (DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters,
+from .common import (LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters,
                      declare_node_parameter, declare_realtime_priority, finite_matrix, finite_vector,
                      joint_order,
                      ns_to_stamp, report_counts, require, stamp_to_ns, steady_clock)
@@ -100,6 +101,7 @@ class ControllerNode(Node):
         # (rclpy's EventsExecutor has no guard conditions)
         self._take_timer = self.create_timer(self.period / 5, self._take_reference_once, clock=steady_clock())
         self._take_timer.cancel()
+        self.create_subscription(String, topics.RUN_INFO, self.on_run_info, topics.latched_qos())
         self.add_on_set_parameters_callback(self.on_parameters)
 
         self.trajectory: SampledTrajectory | None = None
@@ -132,6 +134,16 @@ class ControllerNode(Node):
         self.start_watchdog(self.get_parameter("stale_periods").value)
 
     # --- inputs ---------------------------------------------------------------------------------
+    def on_run_info(self, msg: String) -> None:
+        """The plant owns the period: a law discretised for another one would be silently wrong."""
+        try:
+            period = float(json.loads(msg.data)["control_period"])
+        except (ValueError, KeyError, TypeError):
+            return
+        if period != self.period:
+            raise SystemExit(f"{self.get_name()}: {topics.PLANT_NODE} runs at control_period {period:g} s, this "
+                             f"controller was built for {self.period:g} s: give both the same scenario file")
+
     def on_state(self, msg: JointState) -> None:
         entered = time.perf_counter()
         self.received["joint_states"] += 1
@@ -155,7 +167,7 @@ class ControllerNode(Node):
         self.last_state_wall = time.monotonic()
         if self.stale:
             self.stale = False
-            self.get_logger().info("state is fresh again; commanding")
+            self.get_logger().info("state is fresh again; commanding", throttle_duration_sec=LOG_THROTTLE_S)
         if self.mode == "lockstep":
             self.waiting_state = (stamp, q, q_dot)
             self.try_lockstep(entered)
@@ -288,7 +300,8 @@ class ControllerNode(Node):
         if not all(map(math.isfinite, effort.tolist())):
             self.nonfinite_efforts += 1
             self.get_logger().error(f"control law produced a non-finite effort {effort.tolist()} at "
-                                    f"t = {stamp / 1e9:.3f} s; sending zero effort")
+                                    f"t = {stamp / 1e9:.3f} s; sending zero effort "
+                                    f"({self.nonfinite_efforts} so far)", throttle_duration_sec=LOG_THROTTLE_S)
             effort = np.zeros(self.n)
         self.last_state_stamp = stamp
         self.last_answer = (stamp, effort)
@@ -348,7 +361,8 @@ class ControllerNode(Node):
             self.stale_events += 1
             action = ("lockstep: waiting for the plant" if self.mode == "lockstep"
                       else f"{self.get_parameter('stale_action').value} effort until it returns")
-            self.get_logger().warning(f"no joint_states for more than {limit:.3f} s: {action}")
+            self.get_logger().warning(f"no joint_states for more than {limit:.3f} s: {action} "
+                                      f"({self.stale_events} times so far)", throttle_duration_sec=LOG_THROTTLE_S)
         if self.mode == "lockstep":
             return  # the plant owns time: it applies nothing unasked, so there is nothing to stop
         if self.get_parameter("stale_action").value == "zero":

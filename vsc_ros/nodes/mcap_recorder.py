@@ -26,7 +26,7 @@ from trajectory_msgs.msg import JointTrajectory
 from vsc_ros import topics
 from vsc_ros.bag.writer import BackgroundWriter, BagWriter
 
-from .common import DiagnosticsPublisher, report_counts, run_node
+from .common import LOG_THROTTLE_S, DiagnosticsPublisher, report_counts, run_node
 
 _TYPES = {JointState: "sensor_msgs/msg/JointState", JointTrajectory: "trajectory_msgs/msg/JointTrajectory",
           Float64MultiArray: "std_msgs/msg/Float64MultiArray", String: "std_msgs/msg/String",
@@ -111,7 +111,7 @@ class McapRecorder(Node):
         def on_lost(status) -> None:
             self.lost[topic] += status.total_count_change
             self.get_logger().error(f"{status.total_count_change} messages on {topic} lost before recording "
-                                    f"({self.lost[topic]} so far)")
+                                    f"({self.lost[topic]} so far)", throttle_duration_sec=LOG_THROTTLE_S)
         return on_lost
 
     def check_ready(self) -> None:

@@ -31,7 +31,7 @@ from std_msgs.msg import Float64MultiArray, String
 from vsc_ros import scenarios, topics
 from vsc_ros.simulation import PlantIntegrator
 
-from .common import (DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters,
+from .common import (DiagnosticsPublisher, DurationStats, ExclusiveGraph, RejectCounter, ScenarioParameters,
                      declare_node_parameter, declare_realtime_priority, finite_vector, joint_order,
                      ns_to_stamp, report_counts, require, run_node, stamp_to_ns)
 
@@ -134,6 +134,10 @@ class PlantSim(Node):
         self.loop_cpu = {}
         self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
         self.publish_run_info()
+        # one run: this plant, one controller, one trajectory node (a second is another run on the domain)
+        self.exclusive = ExclusiveGraph(self, {topics.JOINT_STATES: 1, topics.CLOCK: 1, topics.RUN_INFO: 1,
+                                               topics.EFFORT_COMMAND: 1, topics.EFFORT_COMMANDS_ROS2_CONTROL: 1,
+                                               topics.REFERENCE: 1})
 
     # --- commands -----------------------------------------------------------------------------
     def on_stamped_command(self, msg: JointState) -> None:
@@ -283,6 +287,7 @@ class PlantSim(Node):
                 settle = time.monotonic() + 0.3
                 while rclpy.ok() and time.monotonic() < settle:
                     self.loop_executor.spin_once(timeout_sec=0.05)
+                self.exclusive.check(force=True)
                 return
             if time.monotonic() > deadline:
                 hint = self.missing_node_hint() if self.recorder_ready else "mcap_recorder is not ready"
@@ -313,6 +318,7 @@ class PlantSim(Node):
         applied = None
         for _ in range(self.steps):
             self.report_progress()
+            self.exclusive.check()
             stamp_ns = self.publish_state()
             self.publish_applied(applied)
             started = last_sent = time.monotonic()
@@ -379,6 +385,8 @@ class PlantSim(Node):
         while not done:
             remaining = next_tick - time.monotonic()
             if remaining > 0:
+                if remaining > 5e-4:
+                    self.exclusive.check()  # at most once a second, and only with time to spare
                 self.loop_executor.spin_once(timeout_sec=remaining)
                 continue
             if not context.ok():   # once per tick: the check takes a lock, a few us
