@@ -187,7 +187,8 @@ def test_compare_runs(runs, tmp_path):
     assert [r[:2] for r in rows[1:3]] == [["reaching_time_s", "joint1"], ["reaching_time_s", "joint2"]]
     want = {(m, r["name"]): r[m] for r in result_metrics(result) for m in METRICS}
     for row in rows[1:]:
-        assert float(row[2]) == pytest.approx(want[(row[0], row[1])], rel=1e-9)
+        expected = want[(row[0], row[1])]  # None: joint 1 settles after 1.3 s, later than this 1 s run
+        assert (row[2] == "") if expected is None else (float(row[2]) == pytest.approx(expected, rel=1e-9))
     assert "beta 60" in md_path.read_text()
     assert len(figures) == 3 and all(f.stat().st_size > 10_000 for f in figures)
 

@@ -285,7 +285,9 @@ def _check_nodes(nodes, scenario, share, bag_dir):
         assert Path(parameter_file) == share / "config" / f"{scenario}.yaml"
         assert Path(parameter_file).resolve() == (CONFIG_DIR / f"{scenario}.yaml").resolve()
         assert node.name == node.executable  # the node names of vsc_ros/topics.py
-        expected = {"use_sim_time": True, "mode": LaunchConfiguration("mode")}
+        expected = {"use_sim_time": True}
+        if node.executable in ("plant_sim", EXPECTED_CONTROLLER[params["controller"]]):
+            expected["mode"] = LaunchConfiguration("mode")  # the nodes that declare it; others refuse it
         if node.executable == "plant_sim":
             expected["wait_for_recorder"] = LaunchConfiguration("record")
         if node.executable == "mcap_recorder":

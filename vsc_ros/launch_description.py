@@ -2,7 +2,7 @@
 
 A scenario is one ROS 2 parameter file, ``<share>/config/<scenario>.yaml``; its ``controller``
 parameter picks the controller executable (:data:`vsc_ros.topics.CONTROLLER_NODES`). A scenario runs
-four nodes, each given that file and the ``mode`` launch argument:
+four nodes, each given that file (plant and controller also the ``mode`` launch argument):
 
 * ``plant_sim``, ``trajectory_publisher``, the controller (``tvsc_controller``, ``ivsc_controller``
   or ``baseline_controller``), with ``use_sim_time: true`` (the plant publishes ``/clock``), and
@@ -107,7 +107,8 @@ def _arguments(bag_dir_default: str) -> list:
 def scenario_nodes(scenario: str, bag_dir=None) -> list:
     """The ``launch_ros`` Node actions of one scenario, the plant first (needs the launch API).
 
-    Every node gets the scenario file, then ``use_sim_time`` and ``mode``; the plant also
+    Every node gets the scenario file, then ``use_sim_time``; the plant and the controller ``mode``
+    (the others do not declare it, and a node refuses a parameter it does not know), the plant also
     ``wait_for_recorder := record``, the recorder ``bag_dir``. The recorder runs on wall time
     (``use_sim_time: false``): its readiness timer is on the node clock, which under sim time does
     not tick before the first ``/clock``, and the plant publishes none before the recorder is ready.
@@ -121,14 +122,15 @@ def scenario_nodes(scenario: str, bag_dir=None) -> list:
     record = LaunchConfiguration("record")
 
     def node(executable: str, use_sim_time: bool = True, extra: dict | None = None, **kwargs):
-        overrides = {"use_sim_time": use_sim_time, "mode": LaunchConfiguration("mode"), **(extra or {})}
+        overrides = {"use_sim_time": use_sim_time, **(extra or {})}
         return Node(package=PACKAGE, executable=executable, name=executable, output="screen",
                     parameters=[parameter_file, overrides], **kwargs)
 
+    mode = LaunchConfiguration("mode")  # only for the nodes that declare it: the others refuse it
     return [
-        node(PLANT_NODE, extra={"wait_for_recorder": record}),
+        node(PLANT_NODE, extra={"mode": mode, "wait_for_recorder": record}),
         node(TRAJECTORY_NODE),
-        node(controller),
+        node(controller, extra={"mode": mode}),
         node(RECORDER_NODE, use_sim_time=False,
              extra={"bag_dir": bag_dir if bag_dir is not None else LaunchConfiguration("bag_dir")},
              condition=IfCondition(record)),
