@@ -79,7 +79,8 @@ def test_simulate_readable_summary_and_overrides():
     (["simulate", "tvsc_two_link", "--duration", "0.5", "--set", "disturbance_constant=[1e300, 0.0]"],
      "diverged"),
     # issue 8, 3: an override that does nothing is refused, not run as if it were the scenario itself
-    (["simulate", "tvsc_two_link", "--set", "plant.load=paper"], "plant.load acts only with arm puma560"),
+    (["simulate", "tvsc_two_link", "--set", "plant.load=paper"],
+     "plant.load acts only with arm puma560 or puma560_armstrong"),
     (["simulate", "tvsc_two_link", "--set", "ivsc.position_gain=-400"], "acts only with controller ivsc"),
     (["simulate", "ivsc_puma560", "--set", "ivsc.c=[1, 1, 1]"], "acts only with ivsc.gains_from direct"),
     (["simulate", "tvsc_two_link", "--set", "reference.step_time=1"], "acts only with reference.type step"),

@@ -316,7 +316,7 @@ def test_the_trajectory_follows_the_plants_run_length(tmp_path):
         report = next(json.loads(line.split(" ", 1)[1]) for line in plant.stdout().splitlines()
                       if line.startswith("VSC_ROS_REPORT"))
         assert report["timing"]["steps"] == 600
-        assert "following plant_sim's run_info: duration 0.6 s (this node's parameters: duration 0.3 s)" \
+        assert "run length 0.6 s from the plant (own parameter 0.3 s): following the plant" \
             in trajectory.stderr()
         assert controller.popen.poll() is None
     finally:

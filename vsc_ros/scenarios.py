@@ -164,7 +164,8 @@ _ACTS_ONLY_WHEN = (
     ("ivsc.k", "ivsc.gains_from", ("direct",)),
     ("ivsc.pole_real", "ivsc.gains_from", ("poles",)),
     ("ivsc.pole_imag", "ivsc.gains_from", ("poles",)),
-    ("plant.load", "arm", ("puma560",)),
+    ("plant.load", "arm", ("puma560", "puma560_armstrong")),
+    ("puma560.", "arm", ("puma560",)),
     ("plant.coriolis_sign", "arm", ("two_link",)),
     ("urdf_file", "arm", ("urdf",)),
     ("reference.offset_deg", "reference.type", ("sinusoid",)),
@@ -175,9 +176,8 @@ _ACTS_ONLY_WHEN = (
     ("reference.step_time", "reference.type", ("step",)),
     ("reference.final_deg", "reference.type", ("step", "hold")),
 )
-#: TVSC with ``table.file``: the tables (and the c they were built with) come from the file
-_FROM_TABLE_FILE = ("sliding_mode.c", "table.step_deg", "table.min_deg", "table.max_deg",
-                    "table.mean_velocity", "table.joints")
+#: TVSC with ``table.file``: the tables' grid and velocity come from the file (its c must equal sliding_mode.c)
+_FROM_TABLE_FILE = ("table.step_deg", "table.min_deg", "table.max_deg", "table.mean_velocity", "table.joints")
 
 
 def inert_reason(name: str, params: dict) -> str | None:
@@ -188,7 +188,7 @@ def inert_reason(name: str, params: dict) -> str | None:
                 return (f"{name} acts only with {decider} {' or '.join(values)}, "
                         f"and this one has {decider} {params.get(decider)!r}")
     if name in _FROM_TABLE_FILE and params.get("controller") == "tvsc" and params.get("table.file"):
-        return f"the tables (and their c) come from table.file {params['table.file']}"
+        return f"the tables come from table.file {params['table.file']}"
     return None
 
 
