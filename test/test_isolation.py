@@ -17,12 +17,12 @@ import time
 from pathlib import Path
 
 import pytest
-import rclpy
 import yaml
 from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 
-from test_node_boundary import (CONFIG, DISCOVERY_S, Harness, ControllerLink, state_msg, moving_q, values_of)
+from test_node_boundary import CONFIG, DISCOVERY_S, ControllerLink, Harness, moving_q, state_msg
+from test_ros_run import _wait_for
 from vsc_ros import ros_domain, topics
 from vsc_ros.bag.reader import open_bag
 
@@ -71,15 +71,6 @@ def one_line_error(result, *needles):
     for needle in needles:
         assert needle in lines[0], lines[0]
     return lines[0]
-
-
-def _wait_for(predicate, timeout=60.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.1)
-    return False
 
 
 # --- 1. ROS domains ----------------------------------------------------------------------------------
