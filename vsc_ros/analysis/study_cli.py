@@ -44,7 +44,7 @@ def cmd_montecarlo(args) -> int:
     from vsc_ros import scenarios
     from vsc_ros.analysis import montecarlo
     from vsc_ros.analysis.engine import EngineError
-    from vsc_ros.cli import CliError
+    from vsc_ros.cli_support import CliError
 
     names = [args.scenario]
     if args.controllers:
