@@ -335,6 +335,7 @@ class PlantSim(Node):
                     last_sent = now
             applied = self.apply(stamp_ns, self.pending.pop(stamp_ns))
             self.pending.clear()
+        self.exclusive.check(force=True)  # a graph discovered late still voids the run
         self.mark_loop("end")
         self.publish_applied(applied, last=True)
         self.status = "done"
@@ -402,6 +403,7 @@ class PlantSim(Node):
                 # instead (the simulated arm then runs behind wall time; reported as overruns)
                 self.overruns += 1
                 next_tick = now + period
+        self.exclusive.check(force=True)  # a graph discovered late still voids the run
         self.mark_loop("end")
         self.status = "done"
 
