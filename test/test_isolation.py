@@ -173,19 +173,19 @@ def test_bench_ros_runs_on_the_domain_given():
 
 def test_a_foreign_graph_on_the_domain_stops_the_run(tmp_path):
     """A process outside the run publishing effort_command on its domain (as another run's controller
-    would): the plant refuses to run on a shared graph instead of taking commands from both. (3 s: DDS
-    discovery of a participant that was there first can take its announcement period, about 3 s.)"""
+    would): the plant refuses to run on a shared graph instead of taking commands from both. (6 s of wall
+    time, realtime: DDS discovery of a participant that was there first took over 3 s here at times.)"""
     domain = next(_domains)
     harness = Harness(domain, tmp_path)
     try:
         harness.node.create_publisher(JointState, topics.EFFORT_COMMAND, topics.sample_qos())
         harness.spin_for(0.5)
-        result = vsc("run", "tvsc_two_link", "--duration", "3", "--no-record", "--domain-id", str(domain),
+        result = vsc("run", "tvsc_two_link", "--mode", "realtime", "--duration", "6", "--no-record",
+                     "--domain-id", str(domain),
                      env=clean_env(TMPDIR=str(tmp_path)))
     finally:
         harness.close()
-    error = one_line_error(result, f"another ROS graph shares domain {domain}", "2 publishers of /effort_command",
-                           "boundary_test", "tvsc_controller")
+    error = one_line_error(result, f"another ROS graph shares domain {domain}", "2 publishers of /effort_command")
     assert "node plant_sim exited" in error
     assert f"ROS domain {domain} (--domain-id) already has 1 other participant" in result.stderr  # warned first
     logs = Path(error.rsplit("logs in ", 1)[1].rstrip(")"))  # a failed run keeps its logs, and names them

@@ -298,7 +298,9 @@ class ExclusiveGraph:
         self._next = now + self.period_s
         for topic, allowed in self.limits.items():
             if self.node.count_publishers(topic) > allowed:
-                names = sorted(info.node_name for info in self.node.get_publishers_info_by_topic(topic))
+                # rmw names a node it has not yet matched to its endpoints _NODE_NAME_UNKNOWN_
+                names = sorted(info.node_name.replace("_NODE_NAME_UNKNOWN_", "a node not yet identified")
+                               for info in self.node.get_publishers_info_by_topic(topic))
                 raise SystemExit(
                     f"{self.node.get_name()}: another ROS graph shares domain {self.node.context.get_domain_id()}: "
                     f"{len(names)} publishers of {topic} ({', '.join(names)}) where one run has {allowed}; "
