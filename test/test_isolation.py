@@ -180,7 +180,7 @@ def test_a_foreign_graph_on_the_domain_stops_the_run(tmp_path):
     try:
         harness.node.create_publisher(JointState, topics.EFFORT_COMMAND, topics.sample_qos())
         harness.spin_for(0.5)
-        result = vsc("run", "tvsc_two_link", "--mode", "realtime", "--duration", "6", "--no-record",
+        result = vsc("run", "tvsc_two_link", "--mode", "realtime", "--duration", "6", "--no-record", "--json",
                      "--domain-id", str(domain),
                      env=clean_env(TMPDIR=str(tmp_path)))
     finally:
