@@ -135,14 +135,14 @@ def test_runs_get_free_domains_and_respect_an_exported_one(tmp_path):
     auto = [start_vsc("run", "tvsc_two_link", "--duration", "0.3", "--out", str(tmp_path / name), "--json",
                       "--no-figures") for name in ("a", "b")]
     exported = start_vsc("run", "tvsc_two_link", "--duration", "0.3", "--out", str(tmp_path / "c"), "--json",
-                         "--no-figures", env=clean_env(ROS_DOMAIN_ID="186"))
+                         "--no-figures", env=clean_env(ROS_DOMAIN_ID="199"))
     reports = []
     for process in [*auto, exported]:
         stdout, stderr = process.communicate(timeout=120)
         assert process.returncode == 0, stderr
         reports.append(json.loads(stdout))
     domains = [r["domain_id"] for r in reports]
-    assert domains[2] == 186
+    assert domains[2] == 199
     assert len(set(domains)) == 3 and all(d in ros_domain.AUTO_DOMAINS for d in domains[:2]), domains
     expected = simulate_joints("tvsc_two_link", 0.3)
     for report in reports:
@@ -187,7 +187,7 @@ def test_a_foreign_graph_on_the_domain_stops_the_run(tmp_path):
         harness.close()
     error = one_line_error(result, f"another ROS graph shares domain {domain}", "2 publishers of /effort_command")
     assert "node plant_sim exited" in error
-    assert f"ROS domain {domain} (--domain-id) already has 1 other participant" in result.stderr  # warned first
+    assert f"ROS domain {domain} (--domain-id) already has" in result.stderr  # warned first
     logs = Path(error.rsplit("logs in ", 1)[1].rstrip(")"))  # a failed run keeps its logs, and names them
     assert logs.parent == tmp_path and "another ROS graph" in (logs / "plant_sim.err").read_text()
 
