@@ -253,6 +253,8 @@ def _check_arguments(arguments):
     assert set(arguments["mode"].choices) == {"lockstep", "realtime"}
     assert arguments["record"].default_value == "true"
     assert set(arguments["record"].choices) == {"true", "false"}
+    assert arguments["compose"].default_value == "false"
+    assert set(arguments["compose"].choices) == {"true", "false"}
     assert "bag_dir" in arguments
 
 
@@ -300,17 +302,48 @@ def _check_nodes(nodes, scenario, share, bag_dir):
         assert overrides == expected, node.executable
 
 
+def _check_composed(actions, scenario, share, mode, record, bag_dir):
+    """compose:=true: one vsc_container naming the scenario's nodes, the scenario file for all of them and
+    per-node sections for the per-node values; the launch ends when the container does."""
+    containers = [e for e in actions if isinstance(e, Node)]
+    handlers = [e for e in actions if isinstance(e, RegisterEventHandler)]
+    assert len(containers) == 1 and len(handlers) == 1 and len(actions) == 2, actions
+    container = containers[0]
+    assert container.executable == "vsc_container" and container.executable in EXECUTABLES
+    assert container.name is None   # a name would remap every node of the process to it
+    params = yaml.safe_load((CONFIG_DIR / f"{scenario}.yaml").read_text())["/**"]["ros__parameters"]
+    controller = EXPECTED_CONTROLLER[params["controller"]]
+    expected_nodes = {"plant_sim", "trajectory_publisher", controller} | ({"mcap_recorder"} if record else set())
+    assert set(container.arguments) == expected_nodes
+    parameter_file, sections_file = container.parameters
+    assert Path(parameter_file) == share / "config" / f"{scenario}.yaml"
+    sections = yaml.safe_load(Path(sections_file).read_text())
+    assert sections["plant_sim"]["ros__parameters"] == {"use_sim_time": True, "mode": mode, "wait_for_recorder": record}
+    assert sections[controller]["ros__parameters"] == {"use_sim_time": True, "mode": mode}
+    assert sections["trajectory_publisher"]["ros__parameters"] == {"use_sim_time": True}
+    if record:
+        assert sections["mcap_recorder"]["ros__parameters"] == {"use_sim_time": False, "bag_dir": bag_dir}
+    assert handlers[0].event_handler.target_action is container
+
+
 @pytest.mark.parametrize("path", SCENARIO_LAUNCH_FILES, ids=lambda p: p.name)
 def test_scenario_launch_description(path, fake_launch, share):
     scenario = path.name[: -len(".launch.py")]
     description = _load(path).generate_launch_description()
     assert isinstance(description, LaunchDescription)
     _check_arguments(_arguments(description))
-    actions = [e for e in description.entities if not isinstance(e, DeclareLaunchArgument)]
-    _check_actions(actions, scenario, share, LaunchConfiguration("bag_dir"))
+    opaque = [e for e in description.entities if isinstance(e, OpaqueFunction)]
+    assert len(opaque) == 1 and len(description.entities) == len(_arguments(description)) + 1
     default_bag = Path(_arguments(description)["bag_dir"].default_value)
     assert default_bag.is_absolute() and default_bag.parent.name == "runs"
     assert default_bag.name.startswith(f"{scenario}-")
+    context = FakeContext(mode="lockstep", record="true", bag_dir=str(default_bag), compose="false")
+    _check_actions(opaque[0].function(context, *opaque[0].args, **opaque[0].kwargs), scenario, share,
+                   str(default_bag))
+    for record in ("true", "false"):
+        context = FakeContext(mode="realtime", record=record, bag_dir="/tmp/given", compose="true")
+        _check_composed(opaque[0].function(context, *opaque[0].args, **opaque[0].kwargs), scenario, share,
+                        "realtime", record == "true", "/tmp/given")
 
 
 def test_generic_launch_description_every_scenario(fake_launch, share):
@@ -324,11 +357,12 @@ def test_generic_launch_description_every_scenario(fake_launch, share):
     assert len(opaque) == 1 and len(description.entities) == len(arguments) + 1
     assert arguments["bag_dir"].default_value == ""
     for scenario in SCENARIOS:
-        context = FakeContext(scenario=scenario, mode="lockstep", record="true", bag_dir="/tmp/given")
+        context = FakeContext(scenario=scenario, mode="lockstep", record="true", bag_dir="/tmp/given", compose="false")
         actions = opaque[0].function(context, *opaque[0].args, **opaque[0].kwargs)
         _check_actions(actions, scenario, share, "/tmp/given")
     # no bag_dir given: runs/<scenario>-<time> under the cwd
-    actions = opaque[0].function(FakeContext(scenario="ivsc_puma560", mode="realtime", record="true", bag_dir=""))
+    actions = opaque[0].function(FakeContext(scenario="ivsc_puma560", mode="realtime", record="true", bag_dir="",
+                                             compose="false"))
     bag_dir = next(n for n in actions if getattr(n, "executable", None) == "mcap_recorder").parameters[1]["bag_dir"]
     assert Path(bag_dir).parent == Path.cwd() / "runs" and Path(bag_dir).name.startswith("ivsc_puma560-")
 

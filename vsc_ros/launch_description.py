@@ -16,7 +16,10 @@ does.
 Usage on a colcon install::
 
     ros2 launch vsc_ros tvsc_two_link.launch.py [mode:=lockstep|realtime] [record:=true|false] [bag_dir:=DIR]
+        [compose:=true|false]
     ros2 launch vsc_ros vsc_scenario.launch.py scenario:=ivsc_puma560 [mode:=...] [record:=...] [bag_dir:=...]
+
+``compose:=true`` runs the same nodes composed in one ``vsc_container`` process (one executor).
 
 The launch files are loaded by path, so they import this module rather than each other. The
 ``launch`` / ``launch_ros`` imports are inside the functions: this module imports (and its
@@ -28,6 +31,9 @@ import os
 from datetime import datetime
 
 from vsc_ros.topics import CONTROLLER_NODES, PLANT_NODE, RECORDER_NODE, TRAJECTORY_NODE
+
+#: the executable that composes nodes in one process (vsc_ros/nodes/container.py)
+CONTAINER = "vsc_container"
 
 PACKAGE = "vsc_ros"
 #: values of the ``mode`` launch argument (the nodes' ``mode`` parameter)
@@ -98,6 +104,10 @@ def _arguments(bag_dir_default: str) -> list:
             "record", default_value=DEFAULT_RECORD, choices=["true", "false"],
             description="start mcap_recorder (and make the plant wait for it)"),
         DeclareLaunchArgument(
+            "compose", default_value="false", choices=["true", "false"],
+            description="true: the nodes composed in one vsc_container process on one executor "
+                        "(same node names, topics and parameters); false: one process per node"),
+        DeclareLaunchArgument(
             "bag_dir", default_value=bag_dir_default,
             description="bag directory mcap_recorder creates (must not exist or be empty)"
                         + ("" if bag_dir_default else "; empty: runs/<scenario>-<time> under the cwd")),
@@ -137,32 +147,72 @@ def scenario_nodes(scenario: str, bag_dir=None) -> list:
     ]
 
 
-def scenario_actions(scenario: str, bag_dir=None) -> list:
-    """The nodes of :func:`scenario_nodes` and the handler that ends the launch when the plant exits."""
+def _ends_the_launch(process) -> object:
+    """The handler that shuts the launch down when ``process`` (the plant, or the container) exits."""
     from launch.actions import RegisterEventHandler, Shutdown
     from launch.event_handlers import OnProcessExit
 
+    return RegisterEventHandler(OnProcessExit(
+        target_action=process, on_exit=[Shutdown(reason=f"{PLANT_NODE} finished the run (or failed): "
+                                                         f"stopping the other nodes, closing the bag")]))
+
+
+def scenario_actions(scenario: str, bag_dir=None) -> list:
+    """The nodes of :func:`scenario_nodes` and the handler that ends the launch when the plant exits."""
     nodes = scenario_nodes(scenario, bag_dir)
     plant = nodes[0]  # scenario_nodes puts the plant first
-    return [*nodes, RegisterEventHandler(OnProcessExit(
-        target_action=plant, on_exit=[Shutdown(reason=f"{PLANT_NODE} finished the run (or failed): "
-                                                       f"stopping the other nodes, closing the bag")]))]
+    return [*nodes, _ends_the_launch(plant)]
+
+
+def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str) -> list:
+    """The scenario's nodes composed in one ``vsc_container`` process, and the handler that ends the launch.
+
+    A parameter dict of launch_ros goes to every node of a process (``/**``), and a node refuses a
+    parameter it does not declare, so the per-node values (``mode`` for plant and controller, the
+    recorder's ``bag_dir``, ...) go into per-node sections of a parameter file written here.
+    """
+    import tempfile
+
+    import yaml
+    from launch_ros.actions import Node
+
+    parameter_file = scenario_parameter_file(scenario)
+    controller = controller_executable(parameter_file)
+    per_node = {PLANT_NODE: {"use_sim_time": True, "mode": mode, "wait_for_recorder": record},
+                TRAJECTORY_NODE: {"use_sim_time": True},
+                controller: {"use_sim_time": True, "mode": mode}}
+    if record:
+        per_node[RECORDER_NODE] = {"use_sim_time": False, "bag_dir": bag_dir}
+    sections = tempfile.NamedTemporaryFile("w", prefix=f"vsc_container-{scenario}-", suffix=".yaml", delete=False)
+    with sections:
+        yaml.safe_dump({node: {"ros__parameters": values} for node, values in per_node.items()}, sections)
+    container = Node(package=PACKAGE, executable=CONTAINER, arguments=list(per_node), output="screen",
+                     parameters=[parameter_file, sections.name])
+    return [container, _ends_the_launch(container)]
+
+
+def _actions_from_context(context, scenario: str | None = None) -> list:
+    """Separate nodes or the composed process, per the ``compose`` launch argument."""
+    from launch.substitutions import LaunchConfiguration
+
+    scenario = scenario or LaunchConfiguration("scenario").perform(context)
+    bag_dir = LaunchConfiguration("bag_dir").perform(context) or default_bag_dir(scenario)
+    if LaunchConfiguration("compose").perform(context) == "true":
+        return composed_actions(scenario, LaunchConfiguration("mode").perform(context),
+                                LaunchConfiguration("record").perform(context) == "true", bag_dir)
+    return scenario_actions(scenario, bag_dir)
 
 
 def scenario_launch_description(scenario: str):
     """LaunchDescription of one fixed scenario (the per-scenario ``launch/<scenario>.launch.py``)."""
     from launch import LaunchDescription
 
+    from launch.actions import OpaqueFunction
+
     scenario_parameter_file(scenario)  # an unknown scenario fails before anything is declared
-    return LaunchDescription([*_arguments(default_bag_dir(scenario)), *scenario_actions(scenario)])
-
-
-def _scenario_from_context(context, *args, **kwargs) -> list:
-    from launch.substitutions import LaunchConfiguration
-
-    scenario = LaunchConfiguration("scenario").perform(context)
-    bag_dir = LaunchConfiguration("bag_dir").perform(context) or default_bag_dir(scenario)
-    return scenario_actions(scenario, bag_dir)
+    # the nodes are made when the arguments are known: ``compose`` picks separate processes or one
+    return LaunchDescription([*_arguments(default_bag_dir(scenario)),
+                              OpaqueFunction(function=_actions_from_context, kwargs={"scenario": scenario})])
 
 
 def any_scenario_launch_description():
@@ -179,5 +229,5 @@ def any_scenario_launch_description():
             "scenario", default_value=DEFAULT_SCENARIO, choices=available_scenarios(),
             description="scenario name: a config/<scenario>.yaml of vsc_ros"),
         *_arguments(""),
-        OpaqueFunction(function=_scenario_from_context),
+        OpaqueFunction(function=_actions_from_context),
     ])
