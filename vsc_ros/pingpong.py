@@ -80,7 +80,12 @@ def _measure(count: int, domain_id: int, executor: str) -> dict:
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("pingpong", context=context)
-    spinner = make_executor(context=context)
+    try:
+        spinner = make_executor(context=context)
+    except BaseException:   # the echo process must not outlive this call
+        echo.terminate()
+        echo.wait(timeout=10)
+        raise
     spinner.add_node(node)
     answers = []
     node.create_subscription(Float64MultiArray, "pong", lambda msg: answers.append(time.perf_counter()),
