@@ -1,6 +1,7 @@
-"""``vsc-ros analyze`` and ``vsc-ros compare``: metrics and figures from recorded bags alone.
+"""``vsc-ros analyze``, ``vsc-ros compare`` and ``vsc-ros bag``: metrics and figures from recorded bags
+alone, and the bags themselves (``bag info``, ``bag recover`` of a bag whose recorder was killed).
 
-``add_commands(subparsers)`` registers both on the ``vsc-ros`` parser. User errors (missing bag,
+``add_commands(subparsers)`` registers them on the ``vsc-ros`` parser. User errors (missing bag,
 not an MCAP file, topics missing, no samples) raise :class:`vsc_ros.cli_support.CliError` (one line, exit 2);
 warnings (bag not closed, samples missing on a topic) go to stderr, one line each, and the run is
 still analysed.
@@ -30,12 +31,44 @@ def _warn(command: str, run) -> None:
         print(f"vsc-ros {command}: warning: {run.source}: {warning}", file=sys.stderr)
 
 
+def _recover(path: str, keep_original: bool = False):
+    from vsc_ros.bag.reader import BagError
+    from vsc_ros.bag.recover import recover_bag
+    from vsc_ros.cli_support import CliError
+
+    try:
+        return recover_bag(path, keep_original=keep_original)
+    except BagError as error:
+        raise CliError(str(error)) from None
+    except OSError as error:
+        raise CliError(f"cannot recover {path}: {error}") from None
+
+
+def _offer_recovery(args, run) -> bool:
+    """For a bag that was not closed: recover it with ``--recover``, or when asked on a terminal."""
+    if run.closed:
+        return False
+    if not args.recover:
+        hint = (f"`vsc-ros bag recover {args.bag}` (or `vsc-ros analyze --recover`) rewrites it as a closed "
+                f"bag that rosbags and ros2 bag read, keeping every message read here")
+        if not (sys.stdin.isatty() and sys.stderr.isatty()):
+            print(f"vsc-ros analyze: note: {hint}", file=sys.stderr)
+            return False
+        print(f"vsc-ros analyze: {hint}. Recover it now? [y/N] ", end="", file=sys.stderr, flush=True)
+        if sys.stdin.readline().strip().lower() not in ("y", "yes"):
+            return False
+    print(f"vsc-ros analyze: {_recover(args.bag).summary()}", file=sys.stderr)
+    return True
+
+
 def cmd_analyze(args) -> int:
     from vsc_ros.analysis.bagdata import default_figures_dir
     from vsc_ros.cli_support import CliError, format_summary
 
     run = _load(args.bag)
     _warn("analyze", run)
+    if _offer_recovery(args, run):
+        run = _load(args.bag)
     try:
         joints = run.metrics()
     except ValueError as error:
@@ -101,14 +134,48 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_bag_recover(args) -> int:
+    outcome = _recover(args.bag, args.keep_original)
+    print(json.dumps(outcome.to_dict()) if args.json else outcome.summary())
+    return 0
+
+
+def cmd_bag_info(args) -> int:
+    from vsc_ros.bag.reader import BagError, open_bag
+    from vsc_ros.cli_support import CliError
+
+    try:
+        bag = open_bag(args.bag)
+    except BagError as error:
+        raise CliError(str(error)) from None
+    files = [{"file": f.path.name, "finished": f.indexed, "messages": f.message_count,
+              "start_ns": f.start_time_ns, "end_ns": f.end_time_ns} for f in bag.files]
+    if args.json:
+        print(json.dumps({"bag": str(bag.path), "closed": bag.closed, "message_count": bag.message_count,
+                          "start_ns": bag.start_time_ns, "end_ns": bag.end_time_ns, "files": files,
+                          "topics": {name: {"type": t.type, "count": t.count} for name, t in bag.topics.items()}}))
+        return 0
+    span = ((bag.end_time_ns - bag.start_time_ns) / 1e9) if bag.message_count else 0.0
+    print(f"{bag.path}: {'closed' if bag.closed else 'NOT closed (vsc-ros bag recover makes it whole)'}, "
+          f"{bag.message_count} messages over {span:.3f} s in {len(files)} file(s)")
+    for f in files:
+        print(f"  {f['file']}: {f['messages']} messages{'' if f['finished'] else ' (no summary/footer)'}")
+    width = max((len(name) for name in bag.topics), default=0)
+    for name, t in bag.topics.items():
+        print(f"  {name:<{width}}  {t.count:>9}  {t.type}")
+    return 0
+
+
 def add_commands(subparsers) -> None:
-    """Register ``analyze`` and ``compare`` on the ``vsc-ros`` subparsers."""
+    """Register ``analyze``, ``compare`` and ``bag`` on the ``vsc-ros`` subparsers."""
     analyze = subparsers.add_parser("analyze", help="metrics and figures from a recorded bag")
     analyze.add_argument("bag", help="bag directory (metadata.yaml + .mcap) or one .mcap file")
     analyze.add_argument("--out", help="figure directory (default: BAG/figures; for a .mcap file FILE_figures next to it)")
     analyze.add_argument("--json", action="store_true",
                          help="print metrics as JSON (the simulate --json schema plus bag, closed, warnings)")
     analyze.add_argument("--no-figures", action="store_true", help="metrics only")
+    analyze.add_argument("--recover", action="store_true",
+                         help="a bag that was not closed is first rewritten as a closed one (vsc-ros bag recover)")
     analyze.set_defaults(func=cmd_analyze)
 
     compare = subparsers.add_parser("compare", help="overlay figures and a metrics table of several bags")
@@ -116,3 +183,17 @@ def add_commands(subparsers) -> None:
     compare.add_argument("--out", help="output directory (default: ./compare)")
     compare.add_argument("--labels", nargs="+", help="one label per bag (default: the bag names)")
     compare.set_defaults(func=cmd_compare)
+
+    bag = subparsers.add_parser("bag", help="inspect a bag, or recover one whose recorder was killed")
+    bag_sub = bag.add_subparsers(dest="bag_command", required=True)
+    recover = bag_sub.add_parser("recover", help="rewrite a bag that was not closed into a closed one, in place "
+                                                 "(every message that reached the disk; original kept until done)")
+    recover.add_argument("bag", help="bag directory (metadata.yaml + .mcap files) or one .mcap file")
+    recover.add_argument("--keep-original", action="store_true",
+                         help="keep each rewritten file's original beside it as FILE.unrecovered")
+    recover.add_argument("--json", action="store_true")
+    recover.set_defaults(func=cmd_bag_recover)
+    info = bag_sub.add_parser("info", help="files, topics and counts of a bag (split bags as one)")
+    info.add_argument("bag")
+    info.add_argument("--json", action="store_true")
+    info.set_defaults(func=cmd_bag_info)

@@ -1,6 +1,7 @@
 """Read rosbag2 MCAP bags (closed, or cut short by a crash).
 
-``open_bag(path)`` takes a bag directory (``metadata.yaml`` + ``*.mcap``) or one ``.mcap`` file.
+``open_bag(path)`` takes a bag directory (``metadata.yaml`` + ``*.mcap``) or one ``.mcap`` file. A bag
+split into several files (``<name>_0.mcap``, ``<name>_1.mcap``, ...) reads as one, file after file.
 A complete file is read through its summary and indexes (``mcap.reader.make_reader``); a file
 without a valid summary/footer (killed recorder, truncated copy) is read by a linear scan that
 stops cleanly at the last complete record, so every message of every complete chunk is
@@ -31,7 +32,7 @@ from mcap.records import (
 from mcap.stream_reader import breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 
-__all__ = ["Bag", "BagError", "McapFile", "TopicInfo", "open_bag"]
+__all__ = ["Bag", "BagError", "McapFile", "TopicInfo", "open_bag", "split_order"]
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_RECORD_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
@@ -149,9 +150,11 @@ class Bag:
     def messages(self, topics: Iterable[str] | str | None = None) -> Iterator[tuple[str, int, Any]]:
         """Yield ``(topic, log_time_ns, decoded message)``, in log-time order per file."""
         factory = DecoderFactory()
-        decoders: dict[int, Any] = {}
+        decoders: dict[tuple, Any] = {}
         for topic, log_time, schema, channel, data in self._raw(topics):
-            dec = decoders.get(channel.id)
+            # by topic and schema, not channel id: the files of a split bag may number channels differently
+            key = (topic, channel.message_encoding, None if schema is None else (schema.name, schema.data))
+            dec = decoders.get(key)
             if dec is None:
                 dec = factory.decoder_for(channel.message_encoding, schema)
                 if dec is None:
@@ -159,7 +162,7 @@ class Bag:
                         f"{self.path}: no decoder for topic {topic} "
                         f"(encoding {channel.message_encoding!r})"
                     )
-                decoders[channel.id] = dec
+                decoders[key] = dec
             yield topic, log_time, dec(data)
 
     def raw_messages(
@@ -206,15 +209,22 @@ class Bag:
         return doc["rosbag2_bagfile_information"]
 
     def _files_from_dir(self, d: Path) -> list[Path]:
+        """The bag's .mcap files in split order: as ``metadata.yaml`` lists them (a listed file that
+        is missing is an error: the bag would be read short), plus, while the bag is not closed, any
+        file the recorder started after it last wrote ``metadata.yaml``."""
         listed: list[Path] = []
         if self.metadata:
             for rel in self.metadata.get("relative_file_paths") or []:
                 cand = d / str(rel)
-                if cand.suffix == ".mcap" and cand.is_file():
-                    listed.append(cand)
-        if listed:
+                if cand.suffix != ".mcap":
+                    continue
+                if not cand.is_file():
+                    raise BagError(f"{d / 'metadata.yaml'} lists {rel}, which is missing from {d}")
+                listed.append(cand)
+        if listed and self.metadata_closed:
             return listed
-        found = sorted(x for x in d.glob("*.mcap") if x.is_file())
+        extra = [x for x in d.glob("*.mcap") if x.is_file() and x not in listed]
+        found = listed + sorted(extra, key=split_order)
         if not found:
             raise BagError(f"no .mcap file in bag directory {d}")
         return found
@@ -269,6 +279,12 @@ class Bag:
         info.readable_bytes = state["offset"]
         info.stop_reason = state["reason"]
         return info
+
+
+def split_order(path: Path) -> tuple:
+    """Sort key of a bag's files: ``x_2.mcap`` before ``x_10.mcap`` (the split index as a number)."""
+    stem, _, index = path.stem.rpartition("_")
+    return (stem, int(index)) if index.isdigit() else (path.stem, -1)
 
 
 def _read_summary(path: Path, size: int):

@@ -1,8 +1,9 @@
 """Crash-tolerant rosbag2-compatible MCAP writer fed with raw CDR bytes.
 
-A bag is a directory ``<bag_dir>`` holding ``<basename>_0.mcap`` and ``metadata.yaml``, laid out as
-rosbag2 (Jazzy, ``storage_identifier: mcap``) writes them, so ``ros2 bag info/play``, rosbags and
-the mcap tools read it:
+A bag is a directory ``<bag_dir>`` holding ``<basename>_0.mcap`` (``_1``, ``_2``, ... when it is split
+by size or duration, as rosbag2's ``--max-bag-size`` / ``--max-bag-duration``) and ``metadata.yaml``,
+laid out as rosbag2 (Jazzy, ``storage_identifier: mcap``) writes them, so ``ros2 bag info/play``,
+rosbags and the mcap tools read it:
 
 * MCAP header profile ``ros2``; one schema per message type (encoding ``ros2msg``, the
   concatenated definition of :mod:`vsc_ros.bag.msgdefs`); one channel per topic (message encoding
@@ -18,7 +19,8 @@ its uncompressed size passes ``chunk_size`` bytes, when its log times span more 
 ``max_chunk_duration_ns``, or (background thread) when it has been open longer than
 ``autoflush_period_s`` of wall time. A SIGKILL therefore loses at most the open chunk. A
 provisional ``metadata.yaml`` (``custom_data.closed: "false"``) is written at open and refreshed
-when topics are added and at chunk flushes; the final one says ``closed: "true"``.
+when topics are added, at chunk flushes and splits; the final one says ``closed: "true"``. A bag left
+unclosed is made whole again by :func:`vsc_ros.bag.recover.recover_bag` (``vsc-ros bag recover``).
 
 All public methods take one lock, so the writer may be used from several callback threads.
 """
@@ -38,7 +40,12 @@ from mcap.writer import LIBRARY_IDENTIFIER as _MCAP_LIBRARY
 from . import msgdefs
 
 __all__ = [
+    "BackgroundWriter",
     "BagWriter",
+    "FileRecord",
+    "TopicRecord",
+    "bag_info",
+    "write_metadata_yaml",
     "DEFAULT_QOS",
     "METADATA_VERSION",
     "ROS_DISTRO",
@@ -140,16 +147,124 @@ _COMPRESSION = {
 }
 
 
-class _Topic:
-    __slots__ = ("name", "type", "channel_id", "qos", "type_hash", "count")
+class TopicRecord:
+    """One topic of a bag as ``metadata.yaml`` lists it (and, in a writer, its MCAP channel)."""
 
-    def __init__(self, name, type_name, channel_id, qos, type_hash):
+    __slots__ = ("name", "type", "qos", "type_hash", "count", "channel_id", "channel_metadata")
+
+    def __init__(self, name, type_name, qos, type_hash, count=0, channel_id=0, channel_metadata=None):
         self.name = name
         self.type = type_name
-        self.channel_id = channel_id
-        self.qos = qos
+        self.qos = qos                  # list of QoS dicts (qos_to_dict form)
         self.type_hash = type_hash
-        self.count = 0
+        self.count = count
+        self.channel_id = channel_id
+        self.channel_metadata = channel_metadata or {}
+
+
+class FileRecord:
+    """One ``.mcap`` file of a bag: its path relative to the bag directory and its messages' log times."""
+
+    __slots__ = ("relative", "start_ns", "end_ns", "count")
+
+    def __init__(self, relative, start_ns=None, end_ns=None, count=0):
+        self.relative = relative
+        self.start_ns = start_ns
+        self.end_ns = end_ns
+        self.count = count
+
+    def add(self, log_time_ns: int) -> None:
+        self.count += 1
+        if self.start_ns is None or log_time_ns < self.start_ns:
+            self.start_ns = log_time_ns
+        if self.end_ns is None or log_time_ns > self.end_ns:
+            self.end_ns = log_time_ns
+
+    @property
+    def duration_ns(self) -> int:
+        return (self.end_ns - self.start_ns) if self.count else 0
+
+
+def bag_info(topics, files, custom_data: Mapping[str, str] | None, closed: bool) -> dict[str, Any]:
+    """``rosbag2_bagfile_information`` (metadata version 9) of a bag made of ``files``.
+
+    :param topics: :class:`TopicRecord` per topic (``count`` = messages over all files).
+    :param files: :class:`FileRecord` per ``.mcap``, in split order (``relative_file_paths``).
+    """
+    files = list(files)
+    starts = [f.start_ns for f in files if f.count]
+    ends = [f.end_ns for f in files if f.count]
+    start = min(starts) if starts else 0
+    duration = (max(ends) - start) if starts else 0
+    custom = {str(k): str(v) for k, v in (custom_data or {}).items()}
+    custom["closed"] = "true" if closed else "false"
+    return {
+        "version": METADATA_VERSION,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": duration},
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": sum(f.count for f in files),
+        "topics_with_message_count": [
+            {
+                "topic_metadata": {
+                    "name": t.name,
+                    "type": t.type,
+                    "serialization_format": "cdr",
+                    "offered_qos_profiles": t.qos,
+                    "type_description_hash": t.type_hash,
+                },
+                "message_count": t.count,
+            }
+            for t in topics
+        ],
+        # Chunk compression is MCAP storage-level; rosbag2 leaves these empty then.
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [f.relative for f in files],
+        "files": [
+            {
+                "path": f.relative,
+                "starting_time": {"nanoseconds_since_epoch": f.start_ns if f.count else 0},
+                "duration": {"nanoseconds": f.duration_ns},
+                "message_count": f.count,
+            }
+            for f in files
+        ],
+        "custom_data": custom,
+        "ros_distro": ROS_DISTRO,
+    }
+
+
+def write_metadata_yaml(bag_dir: str | os.PathLike, info: Mapping[str, Any], fsync: bool = False) -> Path:
+    """Write ``bag_dir/metadata.yaml`` atomically (a temporary file, then ``os.replace``)."""
+    path = Path(bag_dir) / "metadata.yaml"
+    text = dump_yaml({"rosbag2_bagfile_information": dict(info)})
+    tmp = path.with_name("metadata.yaml.tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(text)
+        f.flush()
+        if fsync:
+            os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
+
+
+def new_mcap_writer(stream, compression: str | None = "zstd", chunk_size: int = 2**62) -> Writer:
+    """An MCAP writer laid out as rosbag2's (indexes, statistics, repeated schemas and channels).
+
+    The default ``chunk_size`` means chunks are closed by the caller (``flush``), never by the writer.
+    """
+    return Writer(
+        stream,
+        chunk_size=chunk_size,
+        compression=_COMPRESSION[compression],
+        index_types=IndexType.ALL,
+        repeat_channels=True,
+        repeat_schemas=True,
+        use_chunking=True,
+        use_statistics=True,
+        use_summary_offsets=True,
+    )
 
 
 #: the directory inside a bag directory where ``vsc-ros run`` keeps the nodes' logs (the one entry a new
@@ -166,12 +281,21 @@ class BagWriter:
     :param max_chunk_duration_ns: close a chunk once its messages' log times span more than this.
     :param autoflush_period_s: a background thread closes a chunk that has been open this long in
         wall time (covers topics that go quiet); ``None`` or ``0`` disables the thread.
-    :param basename: file name stem; the file is ``<basename>_0.mcap`` (default: the directory
+    :param basename: file name stem; the files are ``<basename>_<i>.mcap`` (default: the directory
         name, as rosbag2 does).
     :param custom_data: extra ``custom_data`` string entries for ``metadata.yaml``.
     :param fsync: also ``os.fsync`` after every chunk (survives power loss, not only SIGKILL).
     :param metadata_refresh_s: refresh the provisional ``metadata.yaml`` at a chunk flush only if the last
         refresh is this old (0: at every flush; :meth:`flush` always refreshes).
+    :param max_bag_size: split: start the next file before a message once the current file holds
+        this many bytes (0: never), as rosbag2's ``--max-bag-size``. Sizes count what is on disk,
+        so a file ends at the first chunk boundary past the limit (as with rosbag2's MCAP storage).
+    :param max_bag_duration_ns: split: start the next file before a message whose log time is more
+        than this after the current file's first message (0: never), as ``--max-bag-duration``.
+
+    Every file of a split bag is a finished MCAP of its own (all schemas and channels, summary,
+    footer); ``metadata.yaml`` lists them in order, so rosbag2, rosbags and :mod:`vsc_ros.bag.reader`
+    read the bag as one.
     """
 
     def __init__(
@@ -185,11 +309,17 @@ class BagWriter:
         custom_data: Mapping[str, str] | None = None,
         fsync: bool = False,
         metadata_refresh_s: float = 0.0,
+        max_bag_size: int = 0,
+        max_bag_duration_ns: int = 0,
     ):
         if compression not in _COMPRESSION:
             raise ValueError(f"compression must be one of 'zstd', 'lz4', 'none', got {compression!r}")
         if int(chunk_size) <= 0:
             raise ValueError("chunk_size must be positive")
+        if int(max_bag_size) < 0:
+            raise ValueError(f"max_bag_size must be 0 (no split) or a positive number of bytes, got {max_bag_size}")
+        if int(max_bag_duration_ns) < 0:
+            raise ValueError(f"max_bag_duration_ns must be 0 (no split) or positive, got {max_bag_duration_ns}")
         self.bag_dir = Path(bag_dir)
         if self.bag_dir.exists():
             if not self.bag_dir.is_dir():
@@ -197,12 +327,12 @@ class BagWriter:
             if any(entry.name != RUN_LOG_DIR for entry in self.bag_dir.iterdir()):
                 raise FileExistsError(f"bag directory {self.bag_dir} exists and is not empty")
         self.bag_dir.mkdir(parents=True, exist_ok=True)
-        name = basename if basename is not None else (self.bag_dir.resolve().name or "bag")
-        self.relative_file = f"{name}_0.mcap"
-        self.mcap_path = self.bag_dir / self.relative_file
+        self.basename = basename if basename is not None else (self.bag_dir.resolve().name or "bag")
         self.metadata_path = self.bag_dir / "metadata.yaml"
         self.chunk_size = int(chunk_size)
         self.max_chunk_duration_ns = int(max_chunk_duration_ns)
+        self.max_bag_size = int(max_bag_size)
+        self.max_bag_duration_ns = int(max_bag_duration_ns)
         self.compression = compression or "none"
         self.fsync = bool(fsync)
         self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
@@ -210,11 +340,10 @@ class BagWriter:
         self._lock = threading.RLock()
         self._metadata_written = 0.0
         self.metadata_refresh_s = float(metadata_refresh_s)
-        self._topics: dict[str, _Topic] = {}
-        self._schemas: dict[str, int] = {}
+        self._topics: dict[str, TopicRecord] = {}
+        self._schemas: dict[str, tuple[int, bytes]] = {}   # type -> (schema id, definition)
+        self._files: list[FileRecord] = []
         self._message_count = 0
-        self._start_ns: int | None = None
-        self._end_ns: int | None = None
         self._chunk_bytes = 0
         self._chunk_msgs = 0
         self._chunk_min_ns = 0
@@ -223,21 +352,7 @@ class BagWriter:
         self.chunks_flushed = 0
         self._closed = False
 
-        self._file = open(self.mcap_path, "wb")
-        self._writer = Writer(
-            self._file,
-            # Chunks are closed by this class (size and time), never by the mcap Writer itself.
-            chunk_size=2**62,
-            compression=_COMPRESSION[compression],
-            index_types=IndexType.ALL,
-            repeat_channels=True,
-            repeat_schemas=True,
-            use_chunking=True,
-            use_statistics=True,
-            use_summary_offsets=True,
-        )
-        self._writer.start(profile="ros2", library=LIBRARY)
-        self._file.flush()
+        self._open_file()
         self._write_metadata_yaml(closed=False)
 
         self._stop = threading.Event()
@@ -263,23 +378,16 @@ class BagWriter:
                 return t.channel_id
             qos_list = _qos_list(qos)
             thash = msgdefs.type_hash(full_type)
-            schema_id = self._schemas.get(full_type)
-            if schema_id is None:
-                text = msgdefs.full_definition(full_type)
-                schema_id = self._writer.register_schema(
-                    name=full_type, encoding="ros2msg", data=text.encode("utf-8")
-                )
-                self._schemas[full_type] = schema_id
+            if full_type not in self._schemas:
+                text = msgdefs.full_definition(full_type).encode("utf-8")
+                schema_id = self._writer.register_schema(name=full_type, encoding="ros2msg", data=text)
+                self._schemas[full_type] = (schema_id, text)
+            metadata = {"offered_qos_profiles": dump_yaml(qos_list).rstrip("\n"), "topic_type_hash": thash}
             channel_id = self._writer.register_channel(
-                topic=name,
-                message_encoding="cdr",
-                schema_id=schema_id,
-                metadata={
-                    "offered_qos_profiles": _dump_yaml(qos_list).rstrip("\n"),
-                    "topic_type_hash": thash,
-                },
+                topic=name, message_encoding="cdr", schema_id=self._schemas[full_type][0], metadata=metadata
             )
-            self._topics[name] = _Topic(name, full_type, channel_id, qos_list, thash)
+            self._topics[name] = TopicRecord(name, full_type, qos_list, thash, channel_id=channel_id,
+                                             channel_metadata=metadata)
             self._write_metadata_yaml(closed=False)
             return channel_id
 
@@ -300,7 +408,9 @@ class BagWriter:
             t = self._topics.get(topic)
             if t is None:
                 raise KeyError(f"topic {topic!r} was not added; call add_topic() first")
-            if self._chunk_msgs and (
+            if self._split_due(log_time_ns):
+                self._split()
+            elif self._chunk_msgs and (
                 max(self._chunk_max_ns, log_time_ns) - min(self._chunk_min_ns, log_time_ns)
                 > self.max_chunk_duration_ns
             ):
@@ -314,10 +424,7 @@ class BagWriter:
             )
             t.count += 1
             self._message_count += 1
-            if self._start_ns is None or log_time_ns < self._start_ns:
-                self._start_ns = log_time_ns
-            if self._end_ns is None or log_time_ns > self._end_ns:
-                self._end_ns = log_time_ns
+            self._files[-1].add(log_time_ns)
             if self._chunk_msgs == 0:
                 self._chunk_min_ns = self._chunk_max_ns = log_time_ns
                 self._chunk_opened_wall = time.monotonic()
@@ -337,21 +444,12 @@ class BagWriter:
                 self._write_metadata_yaml(closed=False)
 
     def close(self) -> None:
-        """Finish the MCAP (summary, indexes, footer) and write the final metadata.yaml."""
+        """Finish the MCAP file (summary, indexes, footer) and write the final metadata.yaml."""
         with self._lock:
             if self._closed:
                 return
             self._stop.set()
-            self._flush_chunk(update_metadata=False)
-            info = self._bag_info(closed=True)
-            self._writer.add_metadata(
-                "rosbag2", {"serialized_metadata": _dump_yaml(info)}
-            )
-            self._writer.finish()
-            self._file.flush()
-            if self.fsync:
-                os.fsync(self._file.fileno())
-            self._file.close()
+            self._finish_file(closed=True)
             self._closed = True
             self._write_metadata_yaml(closed=True)
         if self._thread is not None and self._thread is not threading.current_thread():
@@ -370,6 +468,21 @@ class BagWriter:
         with self._lock:
             return {name: t.count for name, t in self._topics.items()}
 
+    @property
+    def files(self) -> list[str]:
+        """The bag's ``.mcap`` files so far, relative to :attr:`bag_dir`, in split order."""
+        with self._lock:
+            return [f.relative for f in self._files]
+
+    @property
+    def relative_file(self) -> str:
+        """The file being written (the last one of a split bag)."""
+        return self._files[-1].relative
+
+    @property
+    def mcap_path(self) -> Path:
+        return self.bag_dir / self.relative_file
+
     def __enter__(self) -> "BagWriter":
         return self
 
@@ -380,6 +493,48 @@ class BagWriter:
     def _check_open(self) -> None:
         if self._closed:
             raise ValueError(f"bag {self.bag_dir} is closed")
+
+    def _open_file(self) -> None:
+        """Start ``<basename>_<i>.mcap`` with every schema and channel registered so far (same ids)."""
+        record = FileRecord(f"{self.basename}_{len(self._files)}.mcap")
+        self._file = open(self.bag_dir / record.relative, "xb")   # never overwrite a file of the bag
+        self._writer = new_mcap_writer(self._file, self.compression)
+        self._writer.start(profile="ros2", library=LIBRARY)
+        for full_type, (schema_id, text) in self._schemas.items():
+            if self._writer.register_schema(name=full_type, encoding="ros2msg", data=text) != schema_id:
+                raise RuntimeError("schema ids differ between the files of a split bag")
+        for t in self._topics.values():
+            channel_id = self._writer.register_channel(topic=t.name, message_encoding="cdr",
+                                                       schema_id=self._schemas[t.type][0],
+                                                       metadata=t.channel_metadata)
+            if channel_id != t.channel_id:
+                raise RuntimeError("channel ids differ between the files of a split bag")
+        self._file.flush()
+        self._files.append(record)
+
+    def _finish_file(self, closed: bool) -> None:
+        """Summary, indexes and footer of the current file; the rosbag2 metadata record as of now."""
+        self._flush_chunk(update_metadata=False)
+        info = self._bag_info(closed=closed)
+        self._writer.add_metadata("rosbag2", {"serialized_metadata": dump_yaml(info)})
+        self._writer.finish()
+        self._file.flush()
+        if self.fsync:
+            os.fsync(self._file.fileno())
+        self._file.close()
+
+    def _split_due(self, log_time_ns: int) -> bool:
+        current = self._files[-1]
+        if not current.count:
+            return False
+        if self.max_bag_size and self._file.tell() >= self.max_bag_size:
+            return True
+        return bool(self.max_bag_duration_ns) and log_time_ns - current.start_ns > self.max_bag_duration_ns
+
+    def _split(self) -> None:
+        self._finish_file(closed=False)
+        self._open_file()
+        self._write_metadata_yaml(closed=False)
 
     def _flush_chunk(self, update_metadata: bool = True) -> None:
         if self._chunk_msgs == 0:
@@ -405,60 +560,15 @@ class BagWriter:
                     self._flush_chunk()
 
     def _bag_info(self, closed: bool) -> dict[str, Any]:
-        start = self._start_ns or 0
-        duration = (self._end_ns - self._start_ns) if self._message_count else 0
-        custom = dict(self.custom_data)
-        custom["closed"] = "true" if closed else "false"
-        return {
-            "version": METADATA_VERSION,
-            "storage_identifier": "mcap",
-            "duration": {"nanoseconds": duration},
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": self._message_count,
-            "topics_with_message_count": [
-                {
-                    "topic_metadata": {
-                        "name": t.name,
-                        "type": t.type,
-                        "serialization_format": "cdr",
-                        "offered_qos_profiles": t.qos,
-                        "type_description_hash": t.type_hash,
-                    },
-                    "message_count": t.count,
-                }
-                for t in self._topics.values()
-            ],
-            # Chunk compression is MCAP storage-level; rosbag2 leaves these empty then.
-            "compression_format": "",
-            "compression_mode": "",
-            "relative_file_paths": [self.relative_file],
-            "files": [
-                {
-                    "path": self.relative_file,
-                    "starting_time": {"nanoseconds_since_epoch": start},
-                    "duration": {"nanoseconds": duration},
-                    "message_count": self._message_count,
-                }
-            ],
-            "custom_data": custom,
-            "ros_distro": ROS_DISTRO,
-        }
+        return bag_info(self._topics.values(), self._files, self.custom_data, closed)
 
     def _write_metadata_yaml(self, closed: bool) -> None:
         self._metadata_written = time.monotonic()
-        text = _dump_yaml({"rosbag2_bagfile_information": self._bag_info(closed)})
-        tmp = self.metadata_path.with_name("metadata.yaml.tmp")
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            if self.fsync:
-                os.fsync(f.fileno())
-        os.replace(tmp, self.metadata_path)
+        write_metadata_yaml(self.bag_dir, self._bag_info(closed), fsync=self.fsync)
 
 
-def _dump_yaml(obj: Any) -> str:
+def dump_yaml(obj: Any) -> str:
     return yaml.safe_dump(obj, sort_keys=False, default_flow_style=False, allow_unicode=True)
-
 
 
 class BackgroundWriter:

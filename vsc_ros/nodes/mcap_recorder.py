@@ -7,7 +7,8 @@ message's header stamp where the type has one (read from the first 8 bytes after
 else the receive time. When every subscription it needs sees a publisher it publishes ``~/ready``
 (latched), which ``plant_sim`` can wait for so the first sample is recorded too: with ``topics`` given
 (``vsc-ros run`` gives the exact list of the run) every one of them but ``/diagnostics``; without, the
-loop's own (``joint_states``, ``reference``, ``run_info`` and one effort command form).
+loop's own (``joint_states``, ``reference``, ``run_info`` and one effort command form). ``max_bag_size``
+(bytes) and ``max_bag_duration`` (s) split the bag into several files as rosbag2's recorder does.
 """
 from __future__ import annotations
 
@@ -54,7 +55,18 @@ class McapRecorder(Node):
         self.declare_parameter("topics", [""], ParameterDescriptor(
             description="topics to record, each required before ~/ready (default: every topic of the "
                         "scenario graph, the loop's required)", read_only=True))
+        self.declare_parameter("max_bag_size", 0, ParameterDescriptor(
+            description="split: start the next .mcap once the current one holds this many bytes "
+                        "(0: never; rosbag2's --max-bag-size)", read_only=True))
+        self.declare_parameter("max_bag_duration", 0.0, ParameterDescriptor(
+            description="split: start the next .mcap once the current one spans this many seconds of "
+                        "receive time (0: never; rosbag2's --max-bag-duration)", read_only=True))
         bag_dir = self.get_parameter("bag_dir").value
+        max_bag_size = self.get_parameter("max_bag_size").value
+        max_bag_duration = self.get_parameter("max_bag_duration").value
+        if max_bag_size < 0 or not max_bag_duration >= 0 or max_bag_duration == float("inf"):
+            raise SystemExit(f"{self.get_name()}: max_bag_size and max_bag_duration must be 0 (no split) or "
+                             f"positive and finite, got {max_bag_size} and {max_bag_duration}")
         if not bag_dir:
             raise SystemExit(f"{self.get_name()}: parameter bag_dir is required")
         controller = self.get_parameter("controller").value
@@ -70,7 +82,8 @@ class McapRecorder(Node):
         self.explicit_topics = bool(wanted)
         try:
             # provisional metadata every 5 s, not at each chunk (0.5 s): `vsc-ros bag recover` rebuilds it anyway
-            self.writer = BackgroundWriter(BagWriter(bag_dir, metadata_refresh_s=5.0))
+            self.writer = BackgroundWriter(BagWriter(bag_dir, metadata_refresh_s=5.0, max_bag_size=max_bag_size,
+                                                     max_bag_duration_ns=round(max_bag_duration * 1e9)))
         except (FileExistsError, OSError) as error:
             raise SystemExit(f"{self.get_name()}: cannot create bag {bag_dir}: {error}") from None
         self.received: dict[str, int] = {}
