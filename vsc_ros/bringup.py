@@ -277,11 +277,14 @@ def _check_run_dir(path: Path) -> None:
 
 def run(scenario: str, duration: float | None = None, mode: str = "lockstep", out: str | None = None,
         overrides=(), domain_id: int | None = None, record: bool = True, progress=None,
-        start_timeout: float = 30.0, compose: bool = False, warn=None) -> RunOutcome:
+        start_timeout: float = 30.0, compose: bool = False, warn=None, recorder_parameters: dict | None = None,
+        monitor=None) -> RunOutcome:
     """Run a scenario through ROS; returns the outcome or raises :class:`RunError`/``ScenarioError``.
 
     ``domain_id``: see :func:`vsc_ros.ros_domain.reserved_domain`; ``warn(text)`` hears about a
-    requested domain that other processes use too.
+    requested domain that other processes use too. ``recorder_parameters``: more parameters of
+    ``mcap_recorder`` (``max_bag_size``, ``max_bag_duration``); ``monitor(graph)`` is called at every poll
+    of the running graph (every ``CpuMeter.POLL_S``).
     """
     if mode not in ("lockstep", "realtime"):
         raise scenarios.ScenarioError(f"mode must be lockstep or realtime, got {mode!r}")
@@ -310,7 +313,8 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
             raise RunError(f"cannot create the run directory {run_dir}: {error.strerror or error}") from None
         try:
             outcome = _run_graph(params, mode, run_dir if record else None, log_dir, domain, progress,
-                                 start_timeout, compose)
+                                 start_timeout, compose,
+                                 recorder_parameters=recorder_parameters, monitor=monitor)
         except RunError:
             raise  # the logs stay: the error names them
         except BaseException:
@@ -324,7 +328,8 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
 
 
 def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain: int, progress,
-               start_timeout: float, compose: bool) -> RunOutcome:
+               start_timeout: float, compose: bool, recorder_parameters: dict | None = None,
+               monitor=None) -> RunOutcome:
     controller_node = topics.CONTROLLER_NODES[params["controller"]]
     record = bag is not None
     # lockstep: every node on the plant's simulated time; realtime: on wall time, no /clock at all
@@ -341,7 +346,8 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
     if record:
         per_node[topics.RECORDER_NODE] = {
             "bag_dir": str(bag.resolve()), "controller": params["controller"], "use_sim_time": False,
-            "topics": recorded_topics(mode, controller_node, signals_every, clock_every)}
+            "topics": recorded_topics(mode, controller_node, signals_every, clock_every),
+            **(recorder_parameters or {})}
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
     graph = Graph(log_dir, isolated_environment(domain, log_dir))
@@ -366,6 +372,8 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
             if failure:
                 raise failed(*failure)
             meter.poll()
+            if monitor is not None:
+                monitor(graph)
             if progress is not None:
                 state = graph.progress()
                 if state and state != last_progress:

@@ -139,6 +139,13 @@ def cmd_sweep(args) -> int:
 def cmd_bench(args) -> int:
     if args.what == "ros":
         return bench_ros(args)
+    if args.what == "soak":
+        from vsc_ros.soak import format_soak, soak
+
+        report = soak(args.duration, out=args.out, max_bag_duration=args.max_bag_duration,
+                      max_bag_size=args.max_bag_size)
+        print(json.dumps(report) if args.json else format_soak(report))
+        return 0 if report["within_limits"] else 1
     if args.what == "montecarlo":
         from vsc_ros.benchmark import benchmark_montecarlo, format_montecarlo_table
 
@@ -278,12 +285,18 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.set_defaults(func=cmd_sweep)
 
     bench = sub.add_parser("bench", help="benchmarks, with baselines measured in the same run")
-    bench.add_argument("what", choices=("controllers", "ros", "montecarlo"),
+    bench.add_argument("what", choices=("controllers", "ros", "montecarlo", "soak"),
                        help="controllers: per-step cost; ros: real-time loop vs bare ping-pong, lockstep speed; "
-                            "montecarlo: study throughput on Dask vs a one-at-a-time loop")
+                            "montecarlo: study throughput on Dask vs a one-at-a-time loop; soak: a long realtime "
+                            "run, recorded: RSS per node, published vs recorded, deadline misses (exit 1 "
+                            "if RSS grew by more than 10 MB or a message was lost)")
     bench.add_argument("--workers", type=int, help="montecarlo: workers (default: the machine's cores)")
     bench.add_argument("--scale", type=float, default=1.0, help="montecarlo: study size factor")
-    bench.add_argument("--duration", type=float, default=10.0, help="ros: seconds per run")
+    bench.add_argument("--duration", type=float, default=10.0, help="ros: seconds per run; soak: seconds")
+    bench.add_argument("--out", help="soak: keep the bag in this directory (default: a temporary one)")
+    bench.add_argument("--max-bag-duration", type=float, default=60.0,
+                       help="soak: split the bag every this many seconds (0: never)")
+    bench.add_argument("--max-bag-size", type=int, default=0, help="soak: split the bag at this many bytes (0: never)")
     bench.add_argument("--arm", default="two_link", choices=("two_link", "puma560"))
     bench.add_argument("--samples", type=int, default=2000, help="states per round")
     bench.add_argument("--rounds", type=int, default=7, help="interleaved rounds (median reported)")

@@ -1,0 +1,46 @@
+"""A short soak (``vsc-ros bench soak``): the full realtime graph for 20 s, recorded into a split bag.
+
+Real node processes over DDS on loopback; the bag read back (every split file) for the counts. The
+10-minute figure of the README is measured by hand (``vsc-ros bench soak --duration 600``).
+"""
+import json
+import os
+import sys
+
+import pytest
+
+from vsc_ros import cli
+from vsc_ros.soak import RSS_GROWTH_LIMIT_MB, format_soak, soak
+
+NODES = {"plant_sim", "trajectory_publisher", "tvsc_controller", "mcap_recorder"}
+
+
+@pytest.fixture(autouse=True)
+def _ros_env(monkeypatch):
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if not os.environ.get("AMENT_PREFIX_PATH"):
+        monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)
+
+
+def test_short_soak_loses_nothing_and_splits_the_bag(tmp_path, capsys):
+    report = soak(20.0, out=str(tmp_path / "bag"), max_bag_duration=5.0, domain_id=211)
+    print("\n" + format_soak(report))
+    json.dumps(report)   # the --json form
+    assert set(report["nodes"]) == NODES
+    for name, node in report["nodes"].items():
+        assert 10 < node["rss_start_mb"] < 1000 and 10 < node["rss_end_mb"] < 1000, (name, node)
+        assert node["rss_end_mb"] - node["rss_start_mb"] <= RSS_GROWTH_LIMIT_MB, (name, node)
+    assert report["steps"] == 20000
+    # nothing lost: every message a node says it published was received and is in the (split) bag
+    assert report["lost"] == {}
+    assert report["published"] == report["recorded"] == report["in_bag"] > 40000
+    for topic in ("/joint_states", "/effort_command", "/reference", "/tvsc_controller/signals"):
+        counts = report["per_topic"][topic]
+        assert counts["published"] == counts["recorded"] == counts["in_bag"] > 0, (topic, counts)
+    assert report["per_topic"]["/joint_states"]["published"] == 20000
+    assert report["bag_closed"] and 4 <= report["bag_files"] <= 5
+    assert 0.0 <= report["deadline_miss_ratio"] < 0.5   # measured 10.8 % once here (load 2.9 on 2 cores)
+    assert report["within_limits"]
+    args = cli.build_parser().parse_args(["bench", "soak", "--duration", "600", "--json", "--max-bag-size",
+                                          "1000000"])
+    assert (args.what, args.duration, args.max_bag_size, args.max_bag_duration) == ("soak", 600.0, 1000000, 60.0)
