@@ -20,7 +20,7 @@ run: $(STAMP)
 	$(VENV)/bin/vsc-ros run tvsc_two_link
 
 test: $(STAMP)
-	$(VENV)/bin/python -m pytest test -q
+	$(VENV)/bin/python -m pytest test -q -rs   # -rs: every skipped test with its reason
 
 bench: $(STAMP)
 	$(VENV)/bin/vsc-ros bench controllers

@@ -103,10 +103,10 @@ def recorded_topics(mode: str, controller_node: str, signals_every: int, clock_e
     return names
 
 
-def isolated_environment(domain_id: int, log_dir: Path) -> dict:
+def isolated_environment(domain_id: int, log_dir: Path, discovery_range: str = "LOCALHOST") -> dict:
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery_range
     env["ROS_LOG_DIR"] = str(log_dir)  # rcl's own log files too, instead of ~/.ros/log
     env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
     env["PYTHONUNBUFFERED"] = "1"
@@ -154,9 +154,10 @@ class Graph:
         self.group = 0  # process group of the nodes: the first node's pid
 
     def start(self, name: str, params_path: Path, extra: dict | None = None, module: str | None = None,
-              arguments=()) -> None:
-        """Start one process; ``extra`` parameters go on its command line (``-p``), so ``ps`` shows them."""
-        command = [sys.executable, "-m", module or NODE_MODULES[name], *arguments,
+              arguments=(), prefix=()) -> None:
+        """Start one process; ``extra`` parameters go on its command line (``-p``), so ``ps`` shows them;
+        ``prefix`` goes before the command (as launch's ``prefix``: e.g. ``ip netns exec NAME``)."""
+        command = [*prefix, sys.executable, "-m", module or NODE_MODULES[name], *arguments,
                    "--ros-args", "--params-file", str(params_path)]
         for key, value in (extra or {}).items():
             text = json.dumps(value) if not isinstance(value, str) else value
@@ -278,13 +279,15 @@ def _check_run_dir(path: Path) -> None:
 def run(scenario: str, duration: float | None = None, mode: str = "lockstep", out: str | None = None,
         overrides=(), domain_id: int | None = None, record: bool = True, progress=None,
         start_timeout: float = 30.0, compose: bool = False, warn=None, recorder_parameters: dict | None = None,
-        monitor=None) -> RunOutcome:
+        monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST") -> RunOutcome:
     """Run a scenario through ROS; returns the outcome or raises :class:`RunError`/``ScenarioError``.
 
     ``domain_id``: see :func:`vsc_ros.ros_domain.reserved_domain`; ``warn(text)`` hears about a
     requested domain that other processes use too. ``recorder_parameters``: more parameters of
     ``mcap_recorder`` (``max_bag_size``, ``max_bag_duration``); ``monitor(graph)`` is called at every poll
-    of the running graph (every ``CpuMeter.POLL_S``).
+    of the running graph (every ``CpuMeter.POLL_S``); ``node_prefix``: node -> command prefix
+    (``["ip", "netns", "exec", "hostA"]`` puts it on another network); ``discovery_range``:
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` of every node (``SUBNET`` across hosts).
     """
     if mode not in ("lockstep", "realtime"):
         raise scenarios.ScenarioError(f"mode must be lockstep or realtime, got {mode!r}")
@@ -314,7 +317,8 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
         try:
             outcome = _run_graph(params, mode, run_dir if record else None, log_dir, domain, progress,
                                  start_timeout, compose,
-                                 recorder_parameters=recorder_parameters, monitor=monitor)
+                                 recorder_parameters=recorder_parameters, monitor=monitor,
+                                 node_prefix=node_prefix, discovery_range=discovery_range)
         except RunError:
             raise  # the logs stay: the error names them
         except BaseException:
@@ -329,7 +333,7 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
 
 def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain: int, progress,
                start_timeout: float, compose: bool, recorder_parameters: dict | None = None,
-               monitor=None) -> RunOutcome:
+               monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST") -> RunOutcome:
     controller_node = topics.CONTROLLER_NODES[params["controller"]]
     record = bag is not None
     # lockstep: every node on the plant's simulated time; realtime: on wall time, no /clock at all
@@ -350,7 +354,7 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
             **(recorder_parameters or {})}
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
-    graph = Graph(log_dir, isolated_environment(domain, log_dir))
+    graph = Graph(log_dir, isolated_environment(domain, log_dir, discovery_range))
     meter = CpuMeter(graph)
     started = time.monotonic()
 
@@ -364,7 +368,7 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
             graph.start(CONTAINER, path, module="vsc_ros.nodes.container", arguments=list(per_node))
         else:
             for node in reversed(list(per_node)):   # the recorder first, the plant last
-                graph.start(node, path, per_node[node])
+                graph.start(node, path, per_node[node], prefix=(node_prefix or {}).get(node, ()))
         driver = graph.processes[graph.driver]
         last_progress = None
         while driver.poll() is None:

@@ -140,10 +140,14 @@ def cmd_bench(args) -> int:
     if args.what == "ros":
         return bench_ros(args)
     if args.what == "soak":
+        from vsc_ros import bringup
         from vsc_ros.soak import format_soak, soak
 
-        report = soak(args.duration, out=args.out, max_bag_duration=args.max_bag_duration,
-                      max_bag_size=args.max_bag_size)
+        try:
+            report = soak(args.duration, out=args.out, max_bag_duration=args.max_bag_duration,
+                          max_bag_size=args.max_bag_size, domain_id=args.domain_id)
+        except bringup.RunError as error:
+            raise CliError(str(error)) from None
         print(json.dumps(report) if args.json else format_soak(report))
         return 0 if report["within_limits"] else 1
     if args.what == "montecarlo":
@@ -293,6 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--workers", type=int, help="montecarlo: workers (default: the machine's cores)")
     bench.add_argument("--scale", type=float, default=1.0, help="montecarlo: study size factor")
     bench.add_argument("--duration", type=float, default=10.0, help="ros: seconds per run; soak: seconds")
+    bench.add_argument("--domain-id", type=int, help="soak: ROS_DOMAIN_ID (default: as vsc-ros run)")
     bench.add_argument("--out", help="soak: keep the bag in this directory (default: a temporary one)")
     bench.add_argument("--max-bag-duration", type=float, default=60.0,
                        help="soak: split the bag every this many seconds (0: never)")

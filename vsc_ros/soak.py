@@ -8,7 +8,9 @@ processes, as ``vsc-ros run --mode realtime``), its bag split every ``max_bag_du
   read once a second), and the growth in between, next to the limit ``RSS_GROWTH_LIMIT_MB``;
 * messages published (the nodes' own counts), received by the recorder, and in the bag (read back as one,
   every split file), per topic and in total;
-* the plant's deadline misses (command not there by the next tick) per step, and overruns;
+* the plant's deadline misses (command not there by the next tick) per step, and overruns; how far the
+  simulated arm fell behind wall time (an overrun restarts the period from now, so each one delays it);
+* RSS of every process every 30 s of the loop (``rss_series_mb``: growth that levels off or keeps on);
 * the machine's 1-minute load average before and after (the figures depend on what else runs).
 """
 from __future__ import annotations
@@ -37,11 +39,14 @@ def process_rss_mb(pid: int) -> float | None:
 class RssSampler:
     """``bringup.run(monitor=...)``: RSS of every node process while the plant's loop runs."""
 
-    def __init__(self, every_s: float = 1.0):
+    def __init__(self, every_s: float = 1.0, series_every_s: float = 30.0):
         self.every_s = every_s
+        self.series_every_s = series_every_s
         self.start: dict[str, float] = {}
         self.end: dict[str, float] = {}
+        self.series: list[dict] = []   # {"t_s", node: MB} every series_every_s of the loop
         self._next = 0.0
+        self._loop_start = None
 
     def __call__(self, graph) -> None:
         now = time.monotonic()
@@ -51,11 +56,18 @@ class RssSampler:
         if "start" not in marks or "end" in marks:
             return
         self._next = now + self.every_s
+        if self._loop_start is None:
+            self._loop_start = now
+        sample = {}
         for name, process in graph.processes.items():
             rss = process_rss_mb(process.pid)
             if rss is not None:
                 self.start.setdefault(name, rss)
                 self.end[name] = rss
+                sample[name] = round(rss, 2)
+        t_s = now - self._loop_start
+        if not self.series or t_s - self.series[-1]["t_s"] >= self.series_every_s:
+            self.series.append({"t_s": round(t_s, 1), **sample})
 
 
 def soak(duration: float, out: str | None = None, max_bag_duration: float = 60.0, max_bag_size: int = 0,
@@ -79,6 +91,7 @@ def soak(duration: float, out: str | None = None, max_bag_duration: float = 60.0
         bag_closed = bag.closed
     load_after = os.getloadavg()[0]
     timing = outcome.timing
+    period = float(scenarios.load(SCENARIO)["control_period"])
     nodes = {}
     for name in sampler.start:
         start, end = sampler.start[name], sampler.end[name]
@@ -91,8 +104,12 @@ def soak(duration: float, out: str | None = None, max_bag_duration: float = 60.0
             if c["in_bag"] != c["published"] or c["recorded"] != c["published"]}
     return {
         "scenario": SCENARIO, "mode": "realtime", "duration_s": duration,
-        "rate_hz": 1.0 / float(scenarios.load(SCENARIO)["control_period"]),
+        "rate_hz": 1.0 / period,
         "steps": timing.get("steps"), "loop_wall_s": timing.get("loop_wall_s"),
+        # overruns restart the period from now: the simulated arm falls behind wall time by this much
+        "plant_behind_wall_s": ((timing["loop_wall_s"] - timing["steps"] * period)
+                                if timing.get("loop_wall_s") and timing.get("steps") else None),
+        "rss_series_mb": sampler.series,
         "nodes": nodes,
         "published": published, "recorded": recorded, "in_bag": sum(c["in_bag"] for c in per_topic.values()),
         "per_topic": per_topic, "lost": lost,
@@ -126,6 +143,9 @@ def format_soak(report: dict) -> str:
     lines.append(f"deadline misses {report['deadline_miss_ratio']:.4%} of steps, overruns {report['overruns']}, "
                  f"state-to-command latency p50 {latency.get('p50') or 0:.2f} ms, p99 {latency.get('p99') or 0:.2f} ms,"
                  f" max {latency.get('max') or 0:.2f} ms; graph CPU {report['cpu_cores'] or 0:.2f} cores")
+    if report.get("plant_behind_wall_s") is not None:
+        lines.append(f"the simulated arm ended {report['plant_behind_wall_s']:.1f} s behind wall time (overruns "
+                     f"restart the period from now)")
     lines.append(f"bag: {report['bag_files']} file(s) (split every {report['max_bag_duration_s']:g} s), "
                  f"{'closed' if report['bag_closed'] else 'NOT closed'}"
                  + (f", kept in {report['bag']}" if report["bag"] else ", removed"))
