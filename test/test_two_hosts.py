@@ -90,3 +90,8 @@ def test_lockstep_across_a_link_equals_simulate(two_hosts, tmp_path, monkeypatch
     counts = bringup.count_check(outcome.reports)
     assert all(c["recorded"] == c["published"] for c in counts.values()), counts
     assert open_bag(outcome.bag).closed
+
+    # the control: with discovery kept to each host's loopback the two sides never meet
+    with pytest.raises(bringup.RunError, match="plant_sim"):
+        bringup.run("tvsc_two_link", duration=duration, mode="lockstep", out=str(tmp_path / "alone"),
+                    domain_id=213, node_prefix=prefix, discovery_range="LOCALHOST", start_timeout=4.0)
