@@ -143,6 +143,7 @@ class Node(_Recorded):
         self.executable, self.package, self.name, self.namespace = executable, package, name, namespace
         self.parameters, self.remappings, self.arguments = parameters, remappings, arguments
         self.output, self.condition = kwargs.get("output"), kwargs.get("condition")
+        self.respawn = kwargs.get("respawn")
 
 
 class FakeContext:
@@ -256,6 +257,8 @@ def _check_arguments(arguments):
     assert arguments["compose"].default_value == "false"
     assert set(arguments["compose"].choices) == {"true", "false"}
     assert "bag_dir" in arguments
+    assert arguments["respawn"].default_value == "false"
+    assert set(arguments["respawn"].choices) == {"true", "false"}
 
 
 def _check_actions(entities, scenario, share, bag_dir):
@@ -300,6 +303,10 @@ def _check_nodes(nodes, scenario, share, bag_dir):
         else:
             assert node.condition is None, node
         assert overrides == expected, node.executable
+        # respawn:=true restarts what may be restarted mid-run (as vsc-ros run --respawn): not the plant,
+        # which owns the run, nor the recorder, whose bag would need a new file
+        restartable = node.executable not in ("plant_sim", "mcap_recorder")
+        assert node.respawn == (LaunchConfiguration("respawn") if restartable else None), node.executable
 
 
 def _check_composed(actions, scenario, share, mode, record, bag_dir):

@@ -38,6 +38,7 @@ import yaml
 
 from vsc_ros import ros_domain, scenarios, topics
 from vsc_ros.bag.writer import RUN_LOG_DIR
+from vsc_ros.faults import ACTIVE_MARK, Supervisor, fault_message, fault_summary
 
 NODE_MODULES = {"plant_sim": "vsc_ros.nodes.plant_sim", "trajectory_publisher": "vsc_ros.nodes.trajectory_publisher",
                 "tvsc_controller": "vsc_ros.nodes.tvsc_controller", "ivsc_controller": "vsc_ros.nodes.ivsc_controller",
@@ -49,6 +50,13 @@ NODE_MODULES = {"plant_sim": "vsc_ros.nodes.plant_sim", "trajectory_publisher": 
 #: 10th in realtime (at 1 kHz a signals message per sample costs as much as the loop's own messages)
 SIGNALS_EVERY = {"lockstep": 1, "realtime": 10}
 CONTAINER = "vsc_container"
+#: plant_sim's ``command_timeout`` in a run: realtime, zero effort after this long without a command;
+#: lockstep, an error (with ``--respawn``: ``RESPAWN_COMMAND_TIMEOUT_S``, time for a restarted node)
+PLANT_COMMAND_TIMEOUT_S = 2.0
+RESPAWN_COMMAND_TIMEOUT_S = 30.0
+#: after a node died mid-run, the rest runs on this long past the plant's command timeout (the plant
+#: then applies zero effort, the controller its stale action), so the bag shows the fail-safe state
+FAULT_GRACE_S = 0.5
 
 
 class RunError(RuntimeError):
@@ -65,6 +73,12 @@ class RunOutcome:
     wall_s: float = 0.0
     cpu_cores: float | None = None   # CPU seconds of all the run's processes per wall second of its loop
     domain_id: int | None = None
+    faults: list = field(default_factory=list)   # Fault.to_dict() of each death, stall or restart
+    fault_lines: list = field(default_factory=list)   # what happened, one line each, for the summary
+
+    @property
+    def restarted_nodes(self) -> set:
+        return {fault["node"] for fault in self.faults if fault.get("restarted")}
 
     @property
     def timing(self) -> dict:
@@ -150,13 +164,18 @@ class Graph:
         self.log_dir = log_dir
         self.env = env
         self.processes: dict[str, subprocess.Popen] = {}
+        self.dead: dict[str, subprocess.Popen] = {}   # ended mid-run, not restarted
         self.driver = topics.PLANT_NODE   # the process whose output carries progress and loop marks
         self.group = 0  # process group of the nodes: the first node's pid
+        self._launches: dict[str, dict] = {}
+        self._incarnation: dict[str, int] = {}
 
     def start(self, name: str, params_path: Path, extra: dict | None = None, module: str | None = None,
               arguments=(), prefix=()) -> None:
         """Start one process; ``extra`` parameters go on its command line (``-p``), so ``ps`` shows them;
         ``prefix`` goes before the command (as launch's ``prefix``: e.g. ``ip netns exec NAME``)."""
+        self._launches[name] = dict(params_path=params_path, extra=extra, module=module, arguments=arguments,
+                                    prefix=prefix)
         command = [*prefix, sys.executable, "-m", module or NODE_MODULES[name], *arguments,
                    "--ros-args", "--params-file", str(params_path)]
         for key, value in (extra or {}).items():
@@ -167,6 +186,23 @@ class Graph:
                                        preexec_fn=_tie_to(os.getpid(), self.group))
         self.processes[name] = process
         self.group = self.group or process.pid
+
+    def restart(self, name: str) -> None:
+        """Start a node again with its command; the ended one's logs are kept as ``<name>.<n>.out/.err``."""
+        n = self._incarnation[name] = self._incarnation.get(name, 0) + 1
+        for suffix in (".out", ".err"):
+            (self.log_dir / f"{name}{suffix}").replace(self.log_dir / f"{name}.{n}{suffix}")
+        self.start(name, **self._launches[name])
+
+    def active_since(self, name: str) -> float | None:
+        """When the node's process first published (its ``VSC_ROS_ACTIVE`` line), on CLOCK_MONOTONIC."""
+        marks = self._lines(name, ACTIVE_MARK + " ")
+        return float(marks[0][0]) if marks else None
+
+    def _lines(self, name: str, prefix: str) -> list[list[str]]:
+        path = self.log_dir / f"{name}.out"
+        return [line.split()[1:] for line in path.read_text(errors="replace").splitlines()
+                if line.startswith(prefix)]
 
     def failed(self) -> tuple[str, int] | None:
         for node, process in self.processes.items():
@@ -211,9 +247,7 @@ class Graph:
         return reports
 
     def _driver_lines(self, prefix: str) -> list[list[str]]:
-        path = self.log_dir / f"{self.driver}.out"
-        return [line.split()[1:] for line in path.read_text(errors="replace").splitlines()
-                if line.startswith(prefix)]
+        return self._lines(self.driver, prefix)
 
     def progress(self) -> tuple[float, float] | None:
         lines = self._driver_lines("VSC_ROS_PROGRESS ")
@@ -279,7 +313,8 @@ def _check_run_dir(path: Path) -> None:
 def run(scenario: str, duration: float | None = None, mode: str = "lockstep", out: str | None = None,
         overrides=(), domain_id: int | None = None, record: bool = True, progress=None,
         start_timeout: float = 30.0, compose: bool = False, warn=None, recorder_parameters: dict | None = None,
-        monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST") -> RunOutcome:
+        monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST",
+        respawn: bool = False) -> RunOutcome:
     """Run a scenario through ROS; returns the outcome or raises :class:`RunError`/``ScenarioError``.
 
     ``domain_id``: see :func:`vsc_ros.ros_domain.reserved_domain`; ``warn(text)`` hears about a
@@ -287,7 +322,10 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
     ``mcap_recorder`` (``max_bag_size``, ``max_bag_duration``); ``monitor(graph)`` is called at every poll
     of the running graph (every ``CpuMeter.POLL_S``); ``node_prefix``: node -> command prefix
     (``["ip", "netns", "exec", "hostA"]`` puts it on another network); ``discovery_range``:
-    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` of every node (``SUBNET`` across hosts).
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` of every node (``SUBNET`` across hosts); ``respawn``: a controller
+    or trajectory node that dies mid-run is started again (:mod:`vsc_ros.faults`). Any other death mid-run
+    ends the run after the plant's command timeout (+ ``FAULT_GRACE_S``), with a :class:`RunError` naming
+    the node and the time (the bag is closed).
     """
     if mode not in ("lockstep", "realtime"):
         raise scenarios.ScenarioError(f"mode must be lockstep or realtime, got {mode!r}")
@@ -318,7 +356,7 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
             outcome = _run_graph(params, mode, run_dir if record else None, log_dir, domain, progress,
                                  start_timeout, compose,
                                  recorder_parameters=recorder_parameters, monitor=monitor,
-                                 node_prefix=node_prefix, discovery_range=discovery_range)
+                                 node_prefix=node_prefix, discovery_range=discovery_range, respawn=respawn)
         except RunError:
             raise  # the logs stay: the error names them
         except BaseException:
@@ -333,7 +371,8 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
 
 def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain: int, progress,
                start_timeout: float, compose: bool, recorder_parameters: dict | None = None,
-               monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST") -> RunOutcome:
+               monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST",
+               respawn: bool = False) -> RunOutcome:
     controller_node = topics.CONTROLLER_NODES[params["controller"]]
     record = bag is not None
     # lockstep: every node on the plant's simulated time; realtime: on wall time, no /clock at all
@@ -345,7 +384,9 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
                           "signals_every": signals_every},
         topics.TRAJECTORY_NODE: {"use_sim_time": sim_time},
         topics.PLANT_NODE: {"mode": mode, "wait_for_recorder": record, "start_timeout": start_timeout,
-                            "progress": True, "clock_every": clock_every, "use_sim_time": False},
+                            "progress": True, "clock_every": clock_every, "use_sim_time": False,
+                            "command_timeout": (RESPAWN_COMMAND_TIMEOUT_S if respawn and mode == "lockstep"
+                                                else PLANT_COMMAND_TIMEOUT_S)},
     }
     if record:
         per_node[topics.RECORDER_NODE] = {
@@ -370,11 +411,20 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
             for node in reversed(list(per_node)):   # the recorder first, the plant last
                 graph.start(node, path, per_node[node], prefix=(node_prefix or {}).get(node, ()))
         driver = graph.processes[graph.driver]
+        supervisor = Supervisor(graph, respawn, respawnable=(controller_node, topics.TRAJECTORY_NODE))
+        fatal = None
         last_progress = None
         while driver.poll() is None:
-            failure = graph.failed()
-            if failure:
-                raise failed(*failure)
+            fatal = supervisor.poll()
+            if fatal is not None:
+                if fatal.event == "exited" and fatal.status != 0 or "start" not in graph.loop_marks():
+                    raise failed(fatal.node, graph.dead[fatal.node].returncode)
+                # the rest runs on into its fail-safe state (zero effort after the command timeout)
+                until = time.monotonic() + PLANT_COMMAND_TIMEOUT_S + FAULT_GRACE_S
+                while driver.poll() is None and time.monotonic() < until:
+                    supervisor.poll(restart=False)
+                    time.sleep(CpuMeter.POLL_S)
+                break
             meter.poll()
             if monitor is not None:
                 monitor(graph)
@@ -384,35 +434,55 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
                     progress(*state)
                     last_progress = state
             time.sleep(CpuMeter.POLL_S)
+        supervisor.poll(restart=False)
         meter.poll()
-        if driver.returncode != 0:
-            raise failed(graph.driver, driver.returncode)
+        if fatal is None and driver.returncode not in (None, 0):
+            fatal = supervisor.driver_fault()
+            if fatal is None:
+                raise failed(graph.driver, driver.returncode)
     finally:
         graph.stop()
+    if fatal is not None:
+        raise RunError(f"{fault_message(fatal, supervisor.faults, graph.reports(), bag)} "
+                       f"(ROS domain {domain}; logs in {log_dir})")
     failure = graph.failed()
     if failure and failure[1] not in (-signal.SIGINT, -signal.SIGTERM, 130):
         raise failed(*failure, " at shutdown")
     outcome = RunOutcome(params["scenario"], mode, bag, graph.reports(), log_dir, time.monotonic() - started,
                          domain_id=domain)
     outcome.cpu_cores = meter.cores()
+    outcome.faults = [fault.to_dict() for fault in supervisor.faults]
+    outcome.fault_lines = fault_summary(supervisor.faults, outcome.reports)
     return outcome
 
 
-def count_check(reports: dict) -> dict:
-    """Per topic: messages the nodes say they published against messages the recorder received."""
+def count_check(reports: dict, restarted=()) -> dict:
+    """Per topic: messages the nodes say they published against messages the recorder received.
+
+    ``restarted``: nodes restarted mid-run; the process that died never reported its counts, so their
+    topics say ``"published_by_last_process": true`` (the recorder then holds more).
+    """
     recorded = reports.get(topics.RECORDER_NODE, {}).get("received", {})
     published = {}
+    owners = {}
     plant = reports.get(topics.PLANT_NODE, {}).get("published", {})
     published["/" + topics.JOINT_STATES] = plant.get("joint_states")
     published["/" + topics.APPLIED_EFFORT] = plant.get("applied_effort")
     published[topics.CLOCK] = plant.get("clock") or None
     published["/" + topics.REFERENCE] = reports.get(topics.TRAJECTORY_NODE, {}).get("published", {}).get("reference")
+    owners["/" + topics.REFERENCE] = topics.TRAJECTORY_NODE
     for node in set(topics.CONTROLLER_NODES.values()):
         if node in reports:
             sent = reports[node]["published"]
-            published["/" + topics.EFFORT_COMMAND] = sent.get("effort_command") or None
-            published["/" + topics.EFFORT_COMMANDS_ROS2_CONTROL] = sent.get("effort_controller/commands") or None
-            published["/" + topics.signals_topic(node)] = sent.get("signals") or None
+            for topic, key in ((topics.EFFORT_COMMAND, "effort_command"),
+                               (topics.EFFORT_COMMANDS_ROS2_CONTROL, "effort_controller/commands"),
+                               (topics.signals_topic(node), "signals")):
+                published["/" + topic] = sent.get(key) or None
+                owners["/" + topic] = node
     lost = reports.get(topics.RECORDER_NODE, {}).get("lost", {})
-    return {topic: {"published": count, "recorded": recorded.get(topic, 0), "lost": lost.get(topic, 0)}
-            for topic, count in published.items() if count is not None}
+    counts = {topic: {"published": count, "recorded": recorded.get(topic, 0), "lost": lost.get(topic, 0)}
+              for topic, count in published.items() if count is not None}
+    for topic, entry in counts.items():
+        if owners.get(topic) in restarted:
+            entry["published_by_last_process"] = True
+    return counts

@@ -193,14 +193,16 @@ def cmd_run(args) -> int:
     try:
         outcome = bringup.run(args.scenario, duration=args.duration, mode=args.mode, out=args.out,
                               overrides=args.set, domain_id=args.domain_id, record=not args.no_record,
-                              progress=progress, compose=args.compose, warn=_warner("run"))
+                              progress=progress, compose=args.compose, warn=_warner("run"),
+                              respawn=args.respawn)
     except bringup.RunError as error:
         raise CliError(str(error)) from None
     finally:
         if shown:
             print("", file=sys.stderr)  # end the progress line
     report = {"scenario": outcome.scenario, "joints": [], "layout": "composed" if args.compose else "separate",
-              "timing": {**outcome.timing, "cpu_cores": outcome.cpu_cores}, "domain_id": outcome.domain_id}
+              "timing": {**outcome.timing, "cpu_cores": outcome.cpu_cores}, "domain_id": outcome.domain_id,
+              "faults": outcome.faults}
     figures = []
     if outcome.bag is not None:
         from vsc_ros.analysis.bagdata import load_run
@@ -209,7 +211,7 @@ def cmd_run(args) -> int:
         report["joints"] = run_data.metrics()
         report["bag"] = str(outcome.bag)
         report["log_dir"] = str(outcome.log_dir)
-        report["counts"] = bringup.count_check(outcome.reports)
+        report["counts"] = bringup.count_check(outcome.reports, outcome.restarted_nodes)
         if not args.no_figures:
             from vsc_ros.analysis.figures import write_figures
             figures = write_figures(run_data, outcome.bag / "figures")
@@ -226,9 +228,12 @@ def cmd_run(args) -> int:
         print(format_summary(title, report["joints"]))
     else:
         print(title)
+    for line in outcome.fault_lines:
+        print(f"fault: {line}")
     if outcome.bag is not None:
         missing = {t: c["published"] - c["recorded"] for t, c in report["counts"].items()
-                   if c["recorded"] != c["published"]}
+                   if c["recorded"] != c["published"]
+                   and not (c.get("published_by_last_process") and c["recorded"] > c["published"])}
         print(f"bag: {outcome.bag}" + (
             f"  (NOT every message recorded: published - recorded = {missing}; the middleware reported "
             f"{ {t: c['lost'] for t, c in report['counts'].items() if c['lost']} } lost)" if missing
@@ -321,6 +326,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-record", action="store_true", help="do not record (no bag, no metrics)")
     run.add_argument("--no-figures", action="store_true", help="record and analyse, but draw no figures")
     run.add_argument("--json", action="store_true", help="print metrics, timing and bag as JSON")
+    run.add_argument("--respawn", action="store_true",
+                     help="restart the controller or trajectory node if it dies mid-run (as launch's respawn)")
     run.add_argument("--compose", action="store_true",
                      help="run the nodes composed in one process on one executor (vsc_container)")
     run.set_defaults(func=cmd_run)

@@ -16,7 +16,7 @@ does.
 Usage on a colcon install::
 
     ros2 launch vsc_ros tvsc_two_link.launch.py [mode:=lockstep|realtime] [record:=true|false] [bag_dir:=DIR]
-        [compose:=true|false]
+        [compose:=true|false] [respawn:=false|true]
     ros2 launch vsc_ros vsc_scenario.launch.py scenario:=ivsc_puma560 [mode:=...] [record:=...] [bag_dir:=...]
 
 ``compose:=true`` runs the same nodes composed in one ``vsc_container`` process (one executor).
@@ -40,6 +40,7 @@ PACKAGE = "vsc_ros"
 MODES = ("lockstep", "realtime")
 DEFAULT_MODE = "lockstep"
 DEFAULT_RECORD = "true"
+DEFAULT_RESPAWN = "false"
 #: scenario of ``vsc_scenario.launch.py`` when no ``scenario:=`` is given (paper 000, as ``make run``)
 DEFAULT_SCENARIO = "tvsc_two_link"
 
@@ -108,6 +109,11 @@ def _arguments(bag_dir_default: str) -> list:
             description="true: the nodes composed in one vsc_container process on one executor "
                         "(same node names, topics and parameters); false: one process per node"),
         DeclareLaunchArgument(
+            "respawn", default_value=DEFAULT_RESPAWN, choices=["true", "false"],
+            description="restart the controller and the trajectory node if they die (as vsc-ros run --respawn; "
+                        "separate processes only; in lockstep the plant's command_timeout must outlast the "
+                        "restart)"),
+        DeclareLaunchArgument(
             "bag_dir", default_value=bag_dir_default,
             description="bag directory mcap_recorder creates (must not exist or be empty)"
                         + ("" if bag_dir_default else "; empty: runs/<scenario>-<time> under the cwd")),
@@ -137,10 +143,11 @@ def scenario_nodes(scenario: str, bag_dir=None) -> list:
                     parameters=[parameter_file, overrides], **kwargs)
 
     mode = LaunchConfiguration("mode")  # only for the nodes that declare it: the others refuse it
+    respawn = LaunchConfiguration("respawn")
     return [
         node(PLANT_NODE, extra={"mode": mode, "wait_for_recorder": record}),
-        node(TRAJECTORY_NODE),
-        node(controller, extra={"mode": mode}),
+        node(TRAJECTORY_NODE, respawn=respawn),
+        node(controller, extra={"mode": mode}, respawn=respawn),
         node(RECORDER_NODE, use_sim_time=False,
              extra={"bag_dir": bag_dir if bag_dir is not None else LaunchConfiguration("bag_dir")},
              condition=IfCondition(record)),

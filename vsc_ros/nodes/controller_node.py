@@ -28,6 +28,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros import scenarios, topics
 from vsc_ros.control.base import transfer_state
+from vsc_ros.faults import mark_active
 from vsc_ros.trajectory import SampledTrajectory
 
 from .common import (LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters,
@@ -120,6 +121,7 @@ class ControllerNode(Node):
         self.step_time = DurationStats()   # state callback entry to the last publish (us)
         self.rejects = RejectCounter(self)
         self.published = {"effort_command": 0, "effort_controller/commands": 0, "signals": 0}
+        self.first_command_sent = False
         # one message of each form, refilled per sample: building a rosidl message runs its property
         # setters' checks for every field (measured here: a third of the node's per-state overhead)
         self._array = Float64MultiArray()
@@ -313,6 +315,9 @@ class ControllerNode(Node):
             self.step_time.add((time.perf_counter() - entered) * 1e6)
 
     def publish_effort(self, stamp: int, effort, signals) -> None:
+        if not self.first_command_sent:
+            self.first_command_sent = True
+            mark_active()   # the bring-up times a restarted controller by it
         values = effort.tolist()
         # count each message right after its publish: a shutdown can interrupt between the two
         if self.command_publisher is not None:
@@ -423,4 +428,7 @@ class ControllerNode(Node):
     def on_shutdown(self) -> None:
         report_counts(self.get_name(), self.published, self.received,
                       {"rejected": dict(self.rejects.counts), "compute_time": self.compute.summary(None),
-                       "step_time": self.step_time.summary(None), "reference_not_covering": dict(self.uncovered)})
+                       "step_time": self.step_time.summary(None), "reference_not_covering": dict(self.uncovered),
+                       "stale_events": self.stale_events,
+                       # stale at shutdown: the plant stopped first (the end of the run, no fault)
+                       "stale_events_recovered": self.stale_events - int(self.stale), "stale_action": self.get_parameter("stale_action").value})

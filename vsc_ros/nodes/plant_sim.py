@@ -126,6 +126,7 @@ class PlantSim(Node):
         self.deadline_misses = 0
         self.overruns = 0   # realtime periods that ended after the next tick was due
         self.zeroed_samples = 0
+        self.zeroed_before_first_command = 0   # of those, before any command came (the start of a run)
         self.last_applied = np.zeros(self.n)
         self.last_applied_stamp = None
         self._state = JointState(name=self.joint_names)
@@ -368,6 +369,7 @@ class PlantSim(Node):
                     if self.latest_command_wall is None or time.monotonic() - self.latest_command_wall > timeout:
                         effort = np.zeros(self.n)  # ros2_control convention: stop when commands stop
                         self.zeroed_samples += 1
+                        self.zeroed_before_first_command += self.latest_command_wall is None
                 self.pending.clear()
                 applied = self.apply(self.previous_stamp, effort)
             self.report_progress()
@@ -450,7 +452,7 @@ class PlantSim(Node):
         report_counts(self.get_name(), self.published, self.received, {
             "timing": self.timing(), "rejected": dict(self.rejects.counts),
             "effort_limited_samples": self.integrator.limited_count, "zero_effort_samples": self.zeroed_samples,
-            "status": self.status})
+            "zero_effort_before_first_command": self.zeroed_before_first_command, "status": self.status})
 
 
 def main(args=None) -> int:

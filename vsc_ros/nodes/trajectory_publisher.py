@@ -32,6 +32,7 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from vsc_ros import scenarios, topics
+from vsc_ros.faults import mark_active
 from vsc_ros.trajectory import reference_points
 
 from .common import (ScenarioParameters, declare_node_parameter, ns_to_stamp, report_counts, require, run_node,
@@ -140,6 +141,8 @@ class TrajectoryPublisher(Node):
         trajectory = JointTrajectory(joint_names=self.joint_names, points=points)
         ns_to_stamp(self.start_ns, trajectory.header.stamp)
         self.publisher.publish(trajectory)
+        if not self.published["reference"]:
+            mark_active()   # the bring-up times a restarted trajectory node by it
         self.published["reference"] += 1
 
     def publish_present_sample(self) -> None:

@@ -1,0 +1,191 @@
+"""Faults in a running graph: real node processes of ``vsc-ros run --mode realtime``, real signals, real time.
+
+Each test starts a run, waits until the plant's loop has run a while (states in the bag), then signals one
+node process (SIGKILL, SIGSTOP/SIGCONT) found among the run's own children, and checks what ``vsc-ros run``
+says (message, ``faults`` in the JSON, printed summary) against what the bag holds, read back independently.
+"""
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from rosbags.highlevel import AnyReader
+
+from vsc_ros.bag.reader import open_bag
+
+VSC = [sys.executable, "-m", "vsc_ros"]
+_domain = iter(range(215, 229))
+PERIOD_NS = 1_000_000   # tvsc_two_link: 1 kHz
+COMMAND_TIMEOUT_S = 2.0   # the plant's in a run (bringup.PLANT_COMMAND_TIMEOUT_S)
+
+
+def children(pid: int) -> dict[int, str]:
+    """Child processes of ``pid``: pid -> command line."""
+    found = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+            if ppid == pid:
+                found[int(stat.parent.name)] = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, IndexError, ValueError):
+            continue
+    return found
+
+
+class Run:
+    """``vsc-ros run tvsc_two_link --mode realtime`` in the background."""
+
+    def __init__(self, tmp_path, *extra, duration=8.0):
+        self.bag = tmp_path / "bag"
+        self.process = subprocess.Popen(
+            VSC + ["run", "tvsc_two_link", "--mode", "realtime", "--duration", str(duration), "--out", str(self.bag),
+                   "--domain-id", str(next(_domain)), "--no-figures", *extra],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def wait_for_states(self, count: int, timeout: float = 60.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            assert self.process.poll() is None, self.process.communicate()
+            try:
+                if "/joint_states" in (bag := open_bag(self.bag)).topics and bag.topics["/joint_states"].count >= count:
+                    return
+            except ValueError:
+                pass   # not created yet
+            time.sleep(0.2)
+        raise AssertionError(f"fewer than {count} states recorded within {timeout} s")
+
+    def node_pid(self, node: str) -> int:
+        pids = [pid for pid, command in children(self.process.pid).items() if f"vsc_ros.nodes.{node} " in command]
+        assert len(pids) == 1, children(self.process.pid)
+        return pids[0]
+
+    def finish(self, timeout: float = 120.0):
+        stdout, stderr = self.process.communicate(timeout=timeout)
+        return self.process.returncode, stdout, stderr
+
+
+def stamp_ns(message) -> int:
+    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+
+
+def by_topic(bag: Path, *topics) -> dict:
+    """Decoded messages per topic, read with rosbags (metadata.yaml + MCAP summary), as (log time, message)."""
+    out = {topic: [] for topic in topics}
+    with AnyReader([bag]) as reader:
+        connections = [c for c in reader.connections if c.topic in out]
+        for connection, log_time, raw in reader.messages(connections=connections):
+            out[connection.topic].append((log_time, reader.deserialize(raw, connection.msgtype)))
+    return out
+
+
+def test_controller_killed_plant_zeroes_effort_and_the_run_ends_naming_it(tmp_path):
+    run = Run(tmp_path, duration=20.0)
+    run.wait_for_states(1500)
+    os.kill(run.node_pid("tvsc_controller"), signal.SIGKILL)
+    killed_ns = time.time_ns()
+    code, stdout, stderr = run.finish()
+    assert code == 2, stderr
+    error = stderr.strip().splitlines()[-1]
+    print("\n" + error)
+    assert re.search(r"error: tvsc_controller was killed \(SIGKILL\) at t = \d+\.\d{3} s \(not restarted\)", error)
+    zeroed = int(re.search(r"plant_sim applied zero effort on (\d+) samples", error).group(1))
+    assert f"bag closed: {run.bag}" in error and "Traceback" not in stderr
+    t_s = float(re.search(r"at t = (\d+\.\d+) s", error).group(1))
+    assert 1.0 < t_s < 10.0
+
+    # the bag, read by rosbags: closed, and the plant's applied effort (in the next state) is exactly zero
+    # from its command timeout after the last command on
+    assert open_bag(run.bag).closed
+    messages = by_topic(run.bag, "/joint_states", "/effort_command")
+    last_command_ns = max(log_time for log_time, _ in messages["/effort_command"])
+    assert last_command_ns <= killed_ns
+    after = [m for log_time, m in messages["/joint_states"]
+             if log_time > last_command_ns + int((COMMAND_TIMEOUT_S + 0.05) * 1e9)]
+    assert len(after) >= 200   # the run went on FAULT_GRACE_S (0.5 s) past the timeout, at 1 kHz or less
+    assert all(list(m.effort) == [0.0, 0.0] for m in after)
+    zero_states = sum(list(m.effort) == [0.0, 0.0] for _, m in messages["/joint_states"])
+    assert zeroed <= zero_states   # the plant's count, every one of them in the bag (plus the first state's)
+
+
+def test_respawn_restarts_the_controller_and_the_run_completes(tmp_path):
+    run = Run(tmp_path, "--respawn", "--json", duration=8.0)
+    run.wait_for_states(1500)
+    os.kill(run.node_pid("tvsc_controller"), signal.SIGKILL)
+    killed_ns = time.time_ns()
+    code, stdout, stderr = run.finish()
+    assert code == 0, stderr
+    report = json.loads(stdout)
+    print(f"\nfaults: {report['faults']}")
+    (fault,) = report["faults"]
+    assert {k: fault[k] for k in ("node", "event", "signal", "restarted")} == {
+        "node": "tvsc_controller", "event": "killed", "signal": "SIGKILL", "restarted": True}
+    assert 1.0 < fault["t_s"] < 7.0 and 0.0 < fault["restarted_after_s"] < 6.0
+    assert report["timing"]["steps"] == 8000   # the run completed
+    assert report["counts"]["/effort_command"]["published_by_last_process"]
+    # control resumed: the restarted controller's commands are in the bag, for states after its restart
+    commands = by_topic(run.bag, "/effort_command")["/effort_command"]
+    resumed_ns = killed_ns + int(fault["restarted_after_s"] * 1e9)
+    later = [m for log_time, m in commands if log_time > resumed_ns]
+    assert len(later) > 500 and any(list(m.effort) != [0.0, 0.0] for m in later)
+    assert open_bag(run.bag).closed
+
+
+def test_controller_stall_and_trajectory_node_killed_are_handled_and_reported(tmp_path):
+    run = Run(tmp_path, "--respawn", duration=10.0)
+    run.wait_for_states(1500)
+    controller = run.node_pid("tvsc_controller")
+    os.kill(controller, signal.SIGSTOP)
+    time.sleep(0.2)
+    os.kill(controller, signal.SIGCONT)
+    time.sleep(1.0)
+    os.kill(run.node_pid("trajectory_publisher"), signal.SIGKILL)
+    killed_ns = time.time_ns()
+    code, stdout, stderr = run.finish()
+    assert code == 0, stderr
+    print("\n" + stdout)
+    faults = [line for line in stdout.splitlines() if line.startswith("fault: ")]
+    stall = re.fullmatch(r"fault: tvsc_controller was stopped \(SIGSTOP\) at t = (\d+\.\d+) s, resumed after "
+                         r"(\d+\.\d+) s", faults[0])
+    assert stall and 0.15 <= float(stall.group(2)) <= 0.6, faults
+    killed = re.fullmatch(r"fault: trajectory_publisher was killed \(SIGKILL\) at t = (\d+\.\d+) s, restarted, "
+                          r"publishing again after (\d+\.\d+) s", faults[1])
+    assert killed and float(killed.group(1)) > float(stall.group(1)), faults
+    # the controller says what it did without a reference: its stale action, zero effort
+    uncovered = re.search(r"fault: tvsc_controller: (\d+) states without a reference, given the stale action "
+                          r"\(zero\)", stdout)
+    assert uncovered and int(uncovered.group(1)) > 100, faults
+    # what the bag shows: zero commands while the reference was missing, then control again
+    commands = by_topic(run.bag, "/effort_command")["/effort_command"]
+    back_ns = killed_ns + int(float(killed.group(2)) * 1e9)
+    gap = [m for log_time, m in commands if killed_ns < log_time < back_ns]
+    assert sum(list(m.effort) == [0.0, 0.0] for m in gap) > 100
+    assert sum(list(m.effort) != [0.0, 0.0] for log_time, m in commands if log_time > back_ns) > 500
+    # the plant held the last command through the stall: deadline misses, no zero effort (0.2 s < 2 s)
+    assert "applied zero effort" not in stdout
+    assert open_bag(run.bag).closed
+
+
+def test_recorder_killed_the_run_says_so_and_recover_makes_the_bag_whole(tmp_path):
+    run = Run(tmp_path, duration=20.0)
+    run.wait_for_states(2000)
+    os.kill(run.node_pid("mcap_recorder"), signal.SIGKILL)
+    code, _, stderr = run.finish()
+    assert code == 2
+    error = stderr.strip().splitlines()[-1]
+    assert "mcap_recorder was killed (SIGKILL) at t = " in error
+    assert f"bag NOT closed: `vsc-ros bag recover {run.bag}` makes it whole" in error
+    readable = open_bag(run.bag).message_count
+    with pytest.raises(Exception, match="magic"):
+        by_topic(run.bag, "/joint_states")
+    result = subprocess.run(VSC + ["bag", "recover", str(run.bag)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert f"recovered {readable} messages" in result.stdout
+    states = by_topic(run.bag, "/joint_states")["/joint_states"]
+    stamps = [stamp_ns(m) for _, m in states]
+    assert len(states) >= 2000 and stamps == sorted(stamps)
+    assert set(b - a for a, b in zip(stamps, stamps[1:])) <= {PERIOD_NS}   # every state up to the kill's chunk
