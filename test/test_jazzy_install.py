@@ -45,7 +45,8 @@ def install(tmp_path_factory):
                              "--merge-install"], cwd=work, capture_output=True, text=True, timeout=600,
                             env=_environment(None))
     assert result.returncode == 0, result.stdout + result.stderr
-    return work / "install"
+    yield work / "install"
+    ros(work / "install", "ros2 daemon stop")   # `ros2 topic echo` / `param` start one for the domain
 
 
 def _environment(install: Path | None) -> dict:
@@ -133,10 +134,11 @@ def test_topics_and_parameters_of_a_running_graph(install, tmp_path):
     graph.append(start(install, f"ros2 run vsc_ros plant_sim {run} -p wait_for_recorder:=false",
                        tmp_path / "plant_sim.log"))
     try:
-        wait_until(lambda: "/joint_states" in ros(install, "ros2 topic list --no-daemon").stdout, what="topics")
-        listed = set(ros(install, "ros2 topic list --no-daemon").stdout.split())
-        assert {"/joint_states", "/reference", "/effort_command", "/run_info", "/diagnostics"} <= listed, listed
-        echo = ros(install, "ros2 topic echo --once /joint_states", timeout=30)
+        wanted = {"/joint_states", "/reference", "/effort_command", "/run_info", "/diagnostics"}
+        # each `ros2 topic list --no-daemon` discovers the graph anew: ask until one listing has them all
+        wait_until(lambda: wanted <= set(ros(install, "ros2 topic list --no-daemon").stdout.split()),
+                   what=f"topics {sorted(wanted)}")
+        echo = ros(install, "ros2 topic echo --once /joint_states sensor_msgs/msg/JointState", timeout=30)
         assert echo.returncode == 0 and "joint1" in echo.stdout and "position:" in echo.stdout, echo.stdout
         hz = ros(install, "timeout -s INT 6 ros2 topic hz /joint_states", timeout=30)
         rates = [float(r) for r in re.findall(r"average rate: ([0-9.]+)", hz.stdout)]
@@ -144,7 +146,8 @@ def test_topics_and_parameters_of_a_running_graph(install, tmp_path):
         ok = ros(install, "ros2 param set /tvsc_controller stale_action hold")
         assert "Set parameter successful" in ok.stdout, ok.stdout + ok.stderr
         refused = ros(install, "ros2 param set /tvsc_controller stale_action sideways")
-        assert "Setting parameter failed" in refused.stdout and "zero or hold" in refused.stdout, refused.stdout
+        said = refused.stdout + refused.stderr   # ros2param prints the refusal on stderr
+        assert "Setting parameter failed: stale_action must be zero or hold" in said, said
         got = ros(install, "ros2 param get /tvsc_controller stale_action")
         assert "hold" in got.stdout, got.stdout
     finally:
@@ -155,8 +158,12 @@ def test_topics_and_parameters_of_a_running_graph(install, tmp_path):
 
 def test_ros2_launch_ends_by_itself_with_a_closed_bag(install, tmp_path):
     bag = tmp_path / "bag"
-    result = ros(install, f"ros2 launch vsc_ros {SCENARIO}.launch.py bag_dir:={bag}", timeout=180)
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    launch = start(install, f"ros2 launch vsc_ros {SCENARIO}.launch.py bag_dir:={bag}", tmp_path / "launch.log")
+    try:
+        code = launch.wait(timeout=180)
+    except subprocess.TimeoutExpired:
+        code = f"still running after 180 s (stopped with SIGINT: {stop(launch)})"
+    assert code == 0, (tmp_path / "launch.log").read_text()[-3000:]
     recorded = open_bag(bag)
     parameters = scenarios.load(SCENARIO)
     assert recorded.closed
