@@ -97,7 +97,9 @@ class TrajectoryPublisher(Node):
         self.samples = int(round(duration / self.period))
         if start is not None and int(start) != self.start_ns:
             self.start_ns = int(start)
-            self.next_sample = 0
+            # realtime: from the present on (0 at the start; a restarted node does not re-send the past,
+            # which the controller no longer needs); lockstep: from 0, the plant waits for it anyway
+            self.next_sample = 0 if self.lockstep else self.present_sample()
             self.publish_ahead()
 
     def on_parameters(self, changes) -> SetParametersResult:
