@@ -54,6 +54,8 @@ CONTAINER = "vsc_container"
 #: lockstep, an error (with ``--respawn``: ``RESPAWN_COMMAND_TIMEOUT_S``, time for a restarted node)
 PLANT_COMMAND_TIMEOUT_S = 2.0
 RESPAWN_COMMAND_TIMEOUT_S = 30.0
+#: restarts of one node in a run with ``respawn`` (then its death ends the run, as launch's respawn would not)
+MAX_RESTARTS = 3
 #: after a node died mid-run, the rest runs on this long past the plant's command timeout (the plant
 #: then applies zero effort, the controller its stale action), so the bag shows the fail-safe state
 FAULT_GRACE_S = 0.5
@@ -386,7 +388,8 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
         topics.PLANT_NODE: {"mode": mode, "wait_for_recorder": record, "start_timeout": start_timeout,
                             "progress": True, "clock_every": clock_every, "use_sim_time": False,
                             "command_timeout": (RESPAWN_COMMAND_TIMEOUT_S if respawn and mode == "lockstep"
-                                                else PLANT_COMMAND_TIMEOUT_S)},
+                                                else PLANT_COMMAND_TIMEOUT_S),
+                            "respawn_allowance": MAX_RESTARTS if respawn else 0},
     }
     if record:
         per_node[topics.RECORDER_NODE] = {
@@ -411,7 +414,8 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
             for node in reversed(list(per_node)):   # the recorder first, the plant last
                 graph.start(node, path, per_node[node], prefix=(node_prefix or {}).get(node, ()))
         driver = graph.processes[graph.driver]
-        supervisor = Supervisor(graph, respawn, respawnable=(controller_node, topics.TRAJECTORY_NODE))
+        supervisor = Supervisor(graph, respawn, respawnable=(controller_node, topics.TRAJECTORY_NODE),
+                                max_restarts=MAX_RESTARTS)
         fatal = None
         last_progress = None
         while driver.poll() is None:

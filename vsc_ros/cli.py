@@ -302,7 +302,6 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--workers", type=int, help="montecarlo: workers (default: the machine's cores)")
     bench.add_argument("--scale", type=float, default=1.0, help="montecarlo: study size factor")
     bench.add_argument("--duration", type=float, default=10.0, help="ros: seconds per run; soak: seconds")
-    bench.add_argument("--domain-id", type=int, help="soak: ROS_DOMAIN_ID (default: as vsc-ros run)")
     bench.add_argument("--out", help="soak: keep the bag in this directory (default: a temporary one)")
     bench.add_argument("--max-bag-duration", type=float, default=60.0,
                        help="soak: split the bag every this many seconds (0: never)")
@@ -312,7 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--rounds", type=int, default=7, help="interleaved rounds (median reported)")
     bench.add_argument("--rates", default="500,200",
                        help="ros: further control rates (Hz) for the composed graph, comma-separated")
-    bench.add_argument("--domain-id", type=int, help=f"ros: ROS_DOMAIN_ID {DOMAIN_HELP}")
+    bench.add_argument("--domain-id", type=int, help=f"ros, soak: ROS_DOMAIN_ID {DOMAIN_HELP}")
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=cmd_bench)
 

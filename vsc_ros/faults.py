@@ -7,7 +7,7 @@
   with its status): with ``respawn`` a controller or the trajectory node is started again with the
   same command (as launch's ``respawn``); its ``restarted_after_s`` is the time from the death until
   the new process published again (its first effort command or reference chunk, the
-  ``VSC_ROS_ACTIVE`` line of its output). Any other death ends the run;
+  ``VSC_ROS_ACTIVE`` line of its output), at most ``max_restarts`` times. Any other death ends the run;
 * a node process stopped (``SIGSTOP``, state ``T`` in ``/proc/<pid>/stat``): ``event`` ``stopped``,
   ``resumed_after_s`` once it runs again.
 
@@ -81,10 +81,12 @@ class Supervisor:
     :param respawnable: nodes that ``respawn`` restarts.
     """
 
-    def __init__(self, graph, respawn: bool, respawnable=()):
+    def __init__(self, graph, respawn: bool, respawnable=(), max_restarts: int = 3):
         self.graph = graph
         self.respawn = respawn
         self.respawnable = set(respawnable)
+        self.max_restarts = max_restarts
+        self.restarts: dict[str, int] = {}
         self.faults: list[Fault] = []
         self._stopped: dict[str, Fault] = {}
         self._awaiting: dict[str, Fault] = {}   # restarted, not publishing yet
@@ -111,7 +113,9 @@ class Supervisor:
             fault = Fault(name, "killed" if code < 0 else "exited", self.t_s(now), at_monotonic=now,
                           signal=_signal_name(-code) if code < 0 else None, status=code if code >= 0 else None)
             self.faults.append(fault)
-            if restart and self.respawn and name in self.respawnable:
+            if (restart and self.respawn and name in self.respawnable
+                    and self.restarts.get(name, 0) < self.max_restarts):
+                self.restarts[name] = self.restarts.get(name, 0) + 1
                 self.graph.restart(name)
                 fault.restarted = True
                 self._awaiting[name] = fault

@@ -69,6 +69,10 @@ class PlantSim(Node):
         self.applied_effort_every = declare_node_parameter(
             self, "applied_effort_every", 0, "publish ~/applied_effort every N-th sample (0: the last only; "
             "joint_states carries the applied effort anyway)", minimum=0, maximum=1_000_000)
+        self.respawn_allowance = declare_node_parameter(
+            self, "respawn_allowance", 0, "extra publishers tolerated on the controller's and the trajectory "
+            "node's topics: a killed node's endpoints stay in the DDS graph until its lease runs out (about "
+            "20 s), so a respawned one counts twice (vsc-ros run --respawn sets it)", minimum=0, maximum=100)
         self.start_lead = declare_node_parameter(
             self, "start_lead", 0.3, "realtime: s between announcing t_0 in run_info and the first state "
             "(lets the trajectory node publish the reference first)", minimum=0.0, maximum=60.0)
@@ -136,9 +140,11 @@ class PlantSim(Node):
         self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
         self.publish_run_info()
         # one run: this plant, one controller, one trajectory node (a second is another run on the domain)
+        restartable = 1 + self.respawn_allowance   # the plant's own topics stay at one: a second plant is a second run
         self.exclusive = ExclusiveGraph(self, {topics.JOINT_STATES: 1, topics.CLOCK: 1, topics.RUN_INFO: 1,
-                                               topics.EFFORT_COMMAND: 1, topics.EFFORT_COMMANDS_ROS2_CONTROL: 1,
-                                               topics.REFERENCE: 1})
+                                               topics.EFFORT_COMMAND: restartable,
+                                               topics.EFFORT_COMMANDS_ROS2_CONTROL: restartable,
+                                               topics.REFERENCE: restartable})
 
     # --- commands -----------------------------------------------------------------------------
     def on_stamped_command(self, msg: JointState) -> None:
