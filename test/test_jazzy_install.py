@@ -128,11 +128,12 @@ def test_ros2_run_each_node(install, tmp_path, executable, extra, names):
 
 
 def test_topics_and_parameters_of_a_running_graph(install, tmp_path):
-    run = f"--ros-args --params-file {params(install)} -p mode:=realtime -p use_sim_time:=false -p duration:=60.0"
-    graph = [start(install, f"ros2 run vsc_ros {node} {run}", tmp_path / f"{node}.log")
-             for node in ("tvsc_controller", "trajectory_publisher")]
-    graph.append(start(install, f"ros2 run vsc_ros plant_sim {run} -p wait_for_recorder:=false",
-                       tmp_path / "plant_sim.log"))
+    run = f"--ros-args --params-file {params(install)} -p use_sim_time:=false -p duration:=60.0"
+    realtime = "-p mode:=realtime"   # only the plant and the controller declare mode (the others refuse it)
+    graph = [start(install, f"ros2 run vsc_ros tvsc_controller {run} {realtime}", tmp_path / "tvsc_controller.log"),
+             start(install, f"ros2 run vsc_ros trajectory_publisher {run}", tmp_path / "trajectory_publisher.log"),
+             start(install, f"ros2 run vsc_ros plant_sim {run} {realtime} -p wait_for_recorder:=false",
+                   tmp_path / "plant_sim.log")]
     try:
         wanted = {"/joint_states", "/reference", "/effort_command", "/run_info", "/diagnostics"}
         # each `ros2 topic list --no-daemon` discovers the graph anew: ask until one listing has them all
