@@ -107,8 +107,7 @@ class Supervisor:
             if code is None:
                 self._watch_running(name, process.pid, now)
                 continue
-            if self._stopped.pop(name, None) is not None:
-                pass   # killed while stopped: the death is the news
+            self._stopped.pop(name, None)    # killed while stopped: the death is the news
             self._awaiting.pop(name, None)
             fault = Fault(name, "killed" if code < 0 else "exited", self.t_s(now), at_monotonic=now,
                           signal=_signal_name(-code) if code < 0 else None, status=code if code >= 0 else None)
