@@ -102,6 +102,10 @@ class ControllerNode(Node):
         # (rclpy's EventsExecutor has no guard conditions)
         self._take_timer = self.create_timer(self.period / 5, self._take_reference_once, clock=steady_clock())
         self._take_timer.cancel()
+        # ... and in any case within 20 periods of arrival (nothing to do if an answer took it in first)
+        self._fallback_take_timer = self.create_timer(20 * self.period, self._take_reference_once,
+                                                      clock=steady_clock())
+        self._fallback_take_timer.cancel()
         self.create_subscription(String, topics.RUN_INFO, self.on_run_info, topics.latched_qos())
         self.add_on_set_parameters_callback(self.on_parameters)
 
@@ -197,9 +201,12 @@ class ControllerNode(Node):
             self.try_lockstep(None)
         if self.last_state_wall is None or time.monotonic() - self.last_state_wall > 2 * self.period:
             self._take_timer.reset()   # no loop running: no answer will take it in soon
+        else:
+            self._fallback_take_timer.reset()   # the loop may stop before the next answer: take it anyway
 
     def _take_reference_once(self) -> None:
         self._take_timer.cancel()
+        self._fallback_take_timer.cancel()
         self.take_reference()
 
     def take_reference(self) -> None:
