@@ -37,7 +37,9 @@ def test_short_soak_loses_nothing_and_splits_the_bag(tmp_path, capsys):
     for topic in ("/joint_states", "/effort_command", "/reference", "/tvsc_controller/signals"):
         counts = report["per_topic"][topic]
         assert counts["published"] == counts["recorded"] == counts["in_bag"] > 0, (topic, counts)
-    assert report["per_topic"]["/joint_states"]["published"] == 20000
+    # one state per period, but for the periods skipped after overruns (the arm stays on wall time)
+    assert report["per_topic"]["/joint_states"]["published"] == 20000 - report["skipped_periods"]
+    assert report["plant_behind_wall_s"] < 0.5
     assert report["bag_closed"] and 4 <= report["bag_files"] <= 5
     assert 0.0 <= report["deadline_miss_ratio"] < 0.5   # measured 10.8 % once here (load 2.9 on 2 cores)
     assert report["within_limits"]

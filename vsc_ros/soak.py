@@ -106,7 +106,8 @@ def soak(duration: float, out: str | None = None, max_bag_duration: float = 60.0
         "scenario": SCENARIO, "mode": "realtime", "duration_s": duration,
         "rate_hz": 1.0 / period,
         "steps": timing.get("steps"), "loop_wall_s": timing.get("loop_wall_s"),
-        # overruns restart the period from now: the simulated arm falls behind wall time by this much
+        # after an overrun the plant skips to the next tick of the wall-time grid (skipped_periods go by
+        # without a state), so the simulated arm stays on wall time: this is about zero
         "plant_behind_wall_s": ((timing["loop_wall_s"] - timing["steps"] * period)
                                 if timing.get("loop_wall_s") and timing.get("steps") else None),
         "rss_series_mb": sampler.series,
@@ -114,6 +115,7 @@ def soak(duration: float, out: str | None = None, max_bag_duration: float = 60.0
         "published": published, "recorded": recorded, "in_bag": sum(c["in_bag"] for c in per_topic.values()),
         "per_topic": per_topic, "lost": lost,
         "deadline_miss_ratio": timing.get("deadline_miss_ratio"), "overruns": timing.get("overruns"),
+        "skipped_periods": timing.get("skipped_periods"),
         "latency_ms": timing.get("latency_ms"), "cpu_cores": outcome.cpu_cores,
         "bag": str(outcome.bag) if out else None, "bag_files": bag_files, "bag_closed": bag_closed,
         "max_bag_duration_s": max_bag_duration, "max_bag_size": max_bag_size,

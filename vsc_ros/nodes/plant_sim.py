@@ -129,6 +129,8 @@ class PlantSim(Node):
         self.tick_lateness = DurationStats()   # realtime: how late each tick started (us)
         self.deadline_misses = 0
         self.overruns = 0   # realtime periods that ended after the next tick was due
+        self.skip_periods = 0      # periods to go by without a state at the next tick (after an overrun)
+        self.skipped_periods = 0   # all such periods of the run
         self.zeroed_samples = 0
         self.zeroed_before_first_command = 0   # of those, before any command came (the start of a run)
         self.last_applied = np.zeros(self.n)
@@ -378,6 +380,10 @@ class PlantSim(Node):
                         self.zeroed_before_first_command += self.latest_command_wall is None
                 self.pending.clear()
                 applied = self.apply(self.previous_stamp, effort)
+                # periods that went by without a tick (an overrun): the arm went on under this effort
+                for _ in range(min(self.skip_periods, self.steps - self.integrator.step_index)):
+                    applied = self.apply(self.stamp_of(self.integrator.step_index), effort)
+            self.skip_periods = 0
             self.report_progress()
             if self.integrator.step_index >= self.steps:
                 self.publish_applied(applied, last=True)
@@ -407,10 +413,15 @@ class PlantSim(Node):
             if now > next_tick:
                 # overrun: the next tick is already due. Ticking at once would publish the next state
                 # before the controller could answer this one (a miss, and with depth-1 inputs this state
-                # would never be answered); like ros2_control's loop, start the next period from now
-                # instead (the simulated arm then runs behind wall time; reported as overruns)
+                # would never be answered). Instead the next tick is the next one of the wall-time grid,
+                # and the periods in between go by without a state, the arm under the effort it has (a
+                # real arm does not wait for a late driver): the plant's time stays on wall time, so the
+                # reference published ahead of wall time does not run away from it
                 self.overruns += 1
-                next_tick = now + period
+                behind = int((now - next_tick) / period) + 1
+                self.skip_periods = behind
+                self.skipped_periods += behind
+                next_tick += behind * period
         self.exclusive.check(force=True)  # a graph discovered late still voids the run
         self.mark_loop("end")
         self.status = "done"
@@ -436,6 +447,7 @@ class PlantSim(Node):
         lateness = self.tick_lateness.summary(None)
         if self.mode == "realtime" and cpu.get("loop_wall_s"):
             cpu["overruns"] = self.overruns
+            cpu["skipped_periods"] = self.skipped_periods
             cpu["realtime_factor"] = steps * self.period_ns / 1e9 / cpu["loop_wall_s"]
         return {"mode": self.mode, "steps": steps,
                 "deadline_miss_ratio": (self.deadline_misses / steps) if steps else 0.0,
