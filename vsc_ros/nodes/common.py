@@ -308,14 +308,16 @@ class ExclusiveGraph:
 
 
 class DurationStats:
-    """Per-step durations (microseconds): every value of the run kept (an ``array('d')``: appending is
-    cheap, no list of floats), statistics over the last ``window`` for diagnostics or over all of them
-    for the shutdown report. A 1 Hz diagnostics call over 100,000 values took milliseconds inside the
-    control loop; over the last 2,000 it takes tens of microseconds."""
+    """Per-step durations (microseconds) in an ``array('d')`` (appending is cheap, no list of floats):
+    statistics over the last ``window`` for diagnostics, or over everything kept for the shutdown report.
+    A 1 Hz diagnostics call over 100,000 values took milliseconds inside the control loop; over the last
+    2,000 it takes tens of microseconds. At most ``keep`` values are kept (then the older half goes), so a
+    run of hours holds about 1 MB per statistic, and its report covers its last 60,000-120,000 samples
+    (measured: keeping all of a 10-minute run grew the controller by 9.6 MB, two statistics of 600,000)."""
 
     WINDOW = 2000
 
-    def __init__(self, keep: int = 2_000_000):
+    def __init__(self, keep: int = 120_000):
         from array import array
 
         # numpy imports a module on the first percentile (18 ms, measured): at start-up, not in the loop
@@ -331,7 +333,7 @@ class DurationStats:
     def add(self, value_us: float) -> None:
         self.count += 1
         self._values.append(value_us)
-        if len(self._values) > self.keep:   # a very long run: keep the newest half
+        if len(self._values) > self.keep:   # a long run: keep the newest half
             del self._values[: self.keep // 2]
 
     def summary(self, window: int | None = WINDOW) -> dict:
