@@ -209,6 +209,11 @@ class ControllerNode(Node):
         self._fallback_take_timer.cancel()
         self.take_reference()
 
+    def take_reference_for(self, stamp: int) -> None:
+        """Take in the queued chunks now if the held trajectory does not cover ``stamp``: they may."""
+        if self._chunks and (self.trajectory is None or not self.trajectory.covers(stamp)):
+            self.take_reference()
+
     def take_reference(self) -> None:
         """Take in the chunks queued since the last call, in the order they came."""
         while self._chunks:
@@ -250,8 +255,7 @@ class ControllerNode(Node):
 
     def reference_for(self, stamp: int):
         """The reference at ``stamp``, or ``None`` (counted by why) when the held trajectory misses it."""
-        if self._chunks and (self.trajectory is None or not self.trajectory.covers(stamp)):
-            self.take_reference()   # what came in may cover it
+        self.take_reference_for(stamp)
         if self.trajectory is None:
             self.uncovered["none_yet"] += 1
             self._warn_uncovered(stamp, "no reference received yet")
@@ -275,8 +279,7 @@ class ControllerNode(Node):
         if self.waiting_state is None:
             return
         stamp, q, q_dot = self.waiting_state
-        if self._chunks and (self.trajectory is None or not self.trajectory.covers(stamp)):
-            self.take_reference()
+        self.take_reference_for(stamp)
         if self.trajectory is None:
             return
         reference = self.trajectory.sample(stamp)
