@@ -7,13 +7,13 @@ package_name = "vsc_ros"
 
 # Every node executable: `ros2 run vsc_ros <name>` on a colcon install, a console script on pip.
 NODE_EXECUTABLES = {
-    "plant_sim": "vsc_ros.nodes.plant_sim:main",
-    "trajectory_publisher": "vsc_ros.nodes.trajectory_publisher:main",
-    "tvsc_controller": "vsc_ros.nodes.tvsc_controller:main",
-    "ivsc_controller": "vsc_ros.nodes.ivsc_controller:main",
-    "baseline_controller": "vsc_ros.nodes.baseline_controller:main",
-    "mcap_recorder": "vsc_ros.nodes.mcap_recorder:main",
-    "vsc_container": "vsc_ros.nodes.container:main",
+    "plant_sim": "vsc_ros.ros.nodes.plant_sim:main",
+    "trajectory_publisher": "vsc_ros.ros.nodes.trajectory_publisher:main",
+    "tvsc_controller": "vsc_ros.ros.nodes.tvsc_controller:main",
+    "ivsc_controller": "vsc_ros.ros.nodes.ivsc_controller:main",
+    "baseline_controller": "vsc_ros.ros.nodes.baseline_controller:main",
+    "mcap_recorder": "vsc_ros.ros.nodes.mcap_recorder:main",
+    "vsc_container": "vsc_ros.ros.nodes.container:main",
 }
 
 setup(
@@ -35,7 +35,7 @@ setup(
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={
-        "console_scripts": ["vsc-ros = vsc_ros.cli:main"]
+        "console_scripts": ["vsc-ros = vsc_ros.cli.main:main"]
         + [f"{name} = {target}" for name, target in NODE_EXECUTABLES.items()],
     },
 )

@@ -2,7 +2,7 @@
 
     ros2 launch vsc_ros tvsc_two_link.launch.py [mode:=lockstep|realtime] [record:=true|false] [bag_dir:=DIR]
 """
-from vsc_ros.launch_description import scenario_launch_description
+from vsc_ros.orchestration.launch_description import scenario_launch_description
 
 
 def generate_launch_description():

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from vsc_ros import scenarios
-from vsc_ros import topics as T
-from vsc_ros.analysis.bagdata import AnalysisError, RunData, load_run
+from vsc_ros.ros import interface as T
+from vsc_ros.analysis.run_data import AnalysisError, RunData, load_run
 from vsc_ros.analysis.compare import METRICS, compare_runs
 from vsc_ros.analysis.metrics import result_metrics
 from vsc_ros.analysis.synthetic import write_simulation_bag
@@ -51,9 +51,9 @@ def runs(tmp_path_factory):
 
 
 def run_cli(argv):
-    """What vsc_ros.cli.main does with our commands: parse, run, CliError -> one line, exit 2."""
-    from vsc_ros.analysis.cli_commands import add_commands
-    from vsc_ros.cli import CliError
+    """What vsc_ros.cli.main.main does with our commands: parse, run, CliError -> one line, exit 2."""
+    from vsc_ros.cli.analysis import add_commands
+    from vsc_ros.cli.main import CliError
 
     parser = argparse.ArgumentParser(prog="vsc-ros")
     sub = parser.add_subparsers(dest="command", required=True)

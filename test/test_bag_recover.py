@@ -31,7 +31,7 @@ from rclpy.serialization import serialize_message  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from vsc_ros import cli  # noqa: E402
+from vsc_ros.cli import main as cli  # noqa: E402
 from vsc_ros.bag import recover as recover_module  # noqa: E402
 from vsc_ros.bag.reader import open_bag  # noqa: E402
 from vsc_ros.bag.writer import BagWriter  # noqa: E402

@@ -122,7 +122,7 @@ def test_install_is_usable_on_its_own(colcon_install):
 import importlib.metadata, json
 import vsc_ros
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
-from vsc_ros.launch_description import available_scenarios
+from vsc_ros.orchestration.launch_description import available_scenarios
 dist = importlib.metadata.distribution("vsc_ros")
 print(json.dumps({
     "file": vsc_ros.__file__,
@@ -141,7 +141,7 @@ print(json.dumps({
     assert Path(found["prefix"]) == colcon_install
     assert Path(found["share"]) == colcon_install / "share" / PACKAGE
     assert found["scenarios"] == sorted(p.stem for p in (REPO / "config").glob("*.yaml"))
-    assert found["entry_points"] == {**NODE_EXECUTABLES, "vsc-ros": "vsc_ros.cli:main"}
+    assert found["entry_points"] == {**NODE_EXECUTABLES, "vsc-ros": "vsc_ros.cli.main:main"}
 
     cli = subprocess.run([str(colcon_install / "lib" / PACKAGE / "vsc-ros"), "--help"], env=env,
                          cwd=colcon_install.parent, capture_output=True, text=True, timeout=60)

@@ -6,10 +6,10 @@ import pytest
 
 from vsc_ros import scenarios
 from vsc_ros.analysis.metrics import result_metrics
-from vsc_ros.control.ivsc import gains_from_poles
-from vsc_ros.control.switching import continuous, saturation, sign
-from vsc_ros.control.tables import TorqueTables
-from vsc_ros.models.two_link import TwoLinkPaperArm
+from vsc_ros.core.control.ivsc import gains_from_poles
+from vsc_ros.core.control.switching import continuous, saturation, sign
+from vsc_ros.core.control.tables import TorqueTables
+from vsc_ros.core.models.two_link import TwoLinkPaperArm
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +39,7 @@ TABLE_TOLERANCES = {"two_link": (0.06, 0.01), "two_link_urdf": (0.02, 0.005)}
 
 @pytest.mark.parametrize("arm", list(TABLE_TOLERANCES))
 def test_tables_1_and_2_reproduced_as_printed(arm):
-    from vsc_ros.models import make_arm
+    from vsc_ros.core.models import make_arm
 
     tables = TorqueTables.build(make_arm(arm), c=[4.0, 3.0])
     assert tables.tau.shape == (37, 37, 2)
@@ -53,7 +53,7 @@ def test_tables_1_and_2_reproduced_as_printed(arm):
 
 def test_unrounded_arm_is_closer_to_table_1_than_the_printed_appendix():
     """The paper's tables came from the unrounded model: measured 0.053 -> 0.016 N, 0.008 -> 0.0045."""
-    from vsc_ros.models import make_arm
+    from vsc_ros.core.models import make_arm
 
     errors = {}
     for arm in ("two_link", "two_link_urdf"):
@@ -170,7 +170,7 @@ def test_ivsc_law_22_by_hand(coriolis_term, switching_function, expected):
     = (8.1, 11.1); P = (8.5 / 16.6, -3 / 14.1); U = U_eq + M dtau. Without B0 theta_dot, h drops
     (-0.25, -0.5); with sign(sigma), dtau = (-106, 61).
     """
-    from vsc_ros.control.ivsc import IVSC
+    from vsc_ros.core.control.ivsc import IVSC
 
     controller = IVSC(_ToyArm(), c=40.0, k=15.625, coriolis_term=coriolis_term,
                       switching_function=switching_function, integral_start="zero")
@@ -296,7 +296,7 @@ def test_ideal_response_starts_where_the_run_starts():
     z(0) = 0 it is not (sigma(0) = c theta(0) = 20.9 rad/s): 0.165 rad off the transfer-function curve
     (start at rest at theta_d = 30 deg, the old yardstick), 0.279 rad off (13) from its own start (the
     velocity jump of a sliding mode that does not exist yet)."""
-    from vsc_ros.control.ivsc import ideal_step_response
+    from vsc_ros.core.control.ivsc import ideal_step_response
 
     start = ["initial_position_deg=[30, 30, 30]", "reference.initial_deg=[30, 30, 30]"]
     params = scenarios.apply_overrides(scenarios.load("ivsc_puma560"), start)
@@ -327,7 +327,7 @@ def test_integral_start_on_the_plane_holds_an_arm_at_rest():
 
 def test_ideal_step_response_solves_the_sliding_mode_dynamics():
     """Against a fine RK4 of (13) written here, from theta(0), z(0) off the equilibrium, step at 0.2 s."""
-    from vsc_ros.control.ivsc import ideal_step_response
+    from vsc_ros.core.control.ivsc import ideal_step_response
 
     c, k, theta0, z0, before, after, step_time = 40.0, 15.625, 0.4, 0.01, 0.3, 1.0, 0.2
     dt = 1e-5
@@ -420,7 +420,7 @@ def test_linear_interpolation_and_measured_velocity_options():
 
 
 def test_ideal_step_response_matches_second_order_formula():
-    from vsc_ros.control.ivsc import ideal_step_response
+    from vsc_ros.core.control.ivsc import ideal_step_response
 
     t = np.linspace(0, 1, 501)
     # joint 2 at rest at the equilibrium of theta_d = 0.5 (z = 0.5 / k) before the step to -0.5
@@ -443,7 +443,7 @@ def test_own_arm_from_urdf_matches_the_paper_arm(tvsc_run, tmp_path):
     # a copy of the URDF given by path, tables over one joint only
     import shutil
 
-    from vsc_ros.models import urdf_path
+    from vsc_ros.core.models import urdf_path
 
     own = tmp_path / "my_arm.urdf"
     shutil.copy(urdf_path("two_link"), own)
@@ -468,7 +468,7 @@ def test_sliding_mode_rejects_a_disturbance_computed_torque_does_not():
 
 
 def test_trajectories_have_analytic_derivatives():
-    from vsc_ros.trajectory import make_reference
+    from vsc_ros.core.reference import make_reference
 
     sinusoid = make_reference("sinusoid", 2, offset=[1.0, 0.2], amplitude=[0.3, 0.7],
                               angular_frequency=[math.pi, 2.0], phase=[0.0, -math.pi / 2])
@@ -496,7 +496,7 @@ def test_ivsc_gains_given_directly_equal_the_pole_placement():
 
 def test_skipped_samples_use_the_elapsed_time():
     """A real-time loop may skip states: velocity and integral then span the time that really passed."""
-    from vsc_ros.control.base import VelocityEstimate
+    from vsc_ros.core.control.base import VelocityEstimate
 
     estimate = VelocityEstimate("difference", 1e-3)
     estimate(np.array([0.0, 1.0]), None)

@@ -60,7 +60,7 @@ class Run:
         raise AssertionError(f"fewer than {count} states recorded within {timeout} s")
 
     def node_pid(self, node: str) -> int:
-        pids = [pid for pid, command in children(self.process.pid).items() if f"vsc_ros.nodes.{node} " in command]
+        pids = [pid for pid, command in children(self.process.pid).items() if f"vsc_ros.ros.nodes.{node} " in command]
         assert len(pids) == 1, children(self.process.pid)
         return pids[0]
 

@@ -23,7 +23,8 @@ from sensor_msgs.msg import JointState
 
 from test_node_boundary import CONFIG, DISCOVERY_S, ControllerLink, Harness, moving_q, state_msg
 from test_ros_run import _wait_for
-from vsc_ros import ros_domain, topics
+from vsc_ros.orchestration import domain as ros_domain
+from vsc_ros.ros import interface as topics
 from vsc_ros.bag.reader import open_bag
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -200,7 +201,7 @@ def node_env(domain: int) -> dict:
 def run_node_until_exit(executable: str, tmp_path, parameters: dict | None, *args, timeout=30.0):
     """Start a node with the shipped scenario file plus ``parameters`` (a second --params-file);
     returns (exit code, stderr) once it exits, or None if it still runs after ``timeout``."""
-    command = [sys.executable, "-m", f"vsc_ros.nodes.{executable}", "--ros-args", "--params-file", str(CONFIG)]
+    command = [sys.executable, "-m", f"vsc_ros.ros.nodes.{executable}", "--ros-args", "--params-file", str(CONFIG)]
     if parameters is not None:
         path = tmp_path / "mine.yaml"
         path.write_text(yaml.safe_dump({"/**": {"ros__parameters": parameters}}))

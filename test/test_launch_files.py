@@ -5,7 +5,7 @@ installable here. These tests stand in for it with a tiny fake ``launch`` / ``la
 put into ``sys.modules`` for the duration of a test, whose classes record the arguments they are given
 (``Node(...)`` keyword arguments, ``DeclareLaunchArgument``, ``IfCondition``, ...). Each launch file
 is loaded by path, as ``ros2 launch`` loads it, and its ``generate_launch_description()`` is called:
-the real code path (``vsc_ros.launch_description``) runs, and the executables and parameter files it
+the real code path (``vsc_ros.orchestration.launch_description``) runs, and the executables and parameter files it
 names are checked against ``setup.py``'s entry points and ``config/``. The fake ``Node`` accepts only
 keyword arguments the real ``launch_ros.actions.Node`` accepts, so a misspelt argument fails here too.
 The share directory is found by the real ``ament_index_python``, through a temporary ament prefix
@@ -375,7 +375,7 @@ def test_generic_launch_description_every_scenario(fake_launch, share):
 
 
 def test_unknown_scenario_names_the_known_ones(fake_launch, share):
-    from vsc_ros.launch_description import scenario_launch_description
+    from vsc_ros.orchestration.launch_description import scenario_launch_description
 
     with pytest.raises(FileNotFoundError, match="tvsc_two_link"):
         scenario_launch_description("no_such_scenario")

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vsc_ros.models import ARM_NAMES, ArmModel, make_arm, urdf_path
-from vsc_ros.models.pinocchio_arm import PinocchioArm
-from vsc_ros.models import puma560, puma560_armstrong
-from vsc_ros.models.two_link import JOINT_NAMES as TWO_LINK_JOINTS, TwoLinkPaperArm
+from vsc_ros.core.models import ARM_NAMES, ArmModel, make_arm, urdf_path
+from vsc_ros.core.models.pinocchio_arm import PinocchioArm
+from vsc_ros.core.models import puma560, puma560_armstrong
+from vsc_ros.core.models.two_link import JOINT_NAMES as TWO_LINK_JOINTS, TwoLinkPaperArm
 
 # every arm with the options it is tested under; "closed_form" marks the rounded paper model
 ARMS = {
@@ -50,7 +50,7 @@ def random_states(n, count, seed, v_scale=3.0):
 
 def rk4_free(arm, q, v, dt, steps):
     """Free motion (tau = 0) under the project's own integrator (the one simulate and plant_sim use)."""
-    from vsc_ros.simulation import PlantIntegrator
+    from vsc_ros.core.simulation import PlantIntegrator
 
     plant = PlantIntegrator(arm, control_period=dt, initial_position=q, initial_velocity=v,
                             effort_limits=np.zeros(arm.n_joints))

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from vsc_ros import scenarios
-from vsc_ros.analysis import montecarlo
-from vsc_ros.analysis.engine import Engine, EngineError, evaluate_batch
-from vsc_ros.models import make_arm
-from vsc_ros.models.uncertainty import PAPER_LOAD_POINT, JointFriction, PlantUncertainty, uncertain_plant
+from vsc_ros.studies import montecarlo
+from vsc_ros.studies.engine import Engine, EngineError, evaluate_batch
+from vsc_ros.core.models import make_arm
+from vsc_ros.core.models.uncertainty import PAPER_LOAD_POINT, JointFriction, PlantUncertainty, uncertain_plant
 
 BIN = Path(sys.executable).parent
 

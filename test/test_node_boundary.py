@@ -31,8 +31,10 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
-from vsc_ros import scenarios, topics  # noqa: E402
-from vsc_ros.control.base import transfer_state  # noqa: E402
+from vsc_ros import scenarios  # noqa: E402
+
+from vsc_ros.ros import interface as topics
+from vsc_ros.core.control.base import transfer_state  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config" / "tvsc_two_link.yaml"
@@ -50,7 +52,7 @@ class NodeProcess:
         self.name = module
         self.out_path = log_dir / f"{module}.{id(self)}.out"
         self.err_path = log_dir / f"{module}.{id(self)}.err"
-        command = [sys.executable, "-m", f"vsc_ros.nodes.{module}", *positional, "--ros-args",
+        command = [sys.executable, "-m", f"vsc_ros.ros.nodes.{module}", *positional, "--ros-args",
                    "--params-file", str(CONFIG), *args]
         self._out, self._err = open(self.out_path, "w"), open(self.err_path, "w")
         self.popen = subprocess.Popen(command, stdout=self._out, stderr=self._err, stdin=subprocess.DEVNULL,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from vsc_ros import scenarios
-from vsc_ros.trajectory import SampledTrajectory, reference_points
+from vsc_ros.core.reference import SampledTrajectory, reference_points
 
 MS = 1_000_000
 

@@ -223,7 +223,7 @@ def test_a_failing_node_is_named(tmp_path):
 def test_the_ros_benchmark_reports_every_figure(capsys):
     """`vsc-ros bench ros` in one short invocation: every entry with the keys the README and the JSON
     promise (no timing asserted: speed is for the benchmark to print, not for a test)."""
-    from vsc_ros.ros_benchmark import bench_ros, format_bench_ros
+    from vsc_ros.bench.ros import bench_ros, format_bench_ros
 
     report = bench_ros(duration=0.5, samples=100, rates=(200.0,))  # a free domain
     assert {"pingpong_ms", "pingpong_default_executor_ms", "realtime", "realtime_composed",

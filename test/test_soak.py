@@ -9,8 +9,8 @@ import sys
 
 import pytest
 
-from vsc_ros import cli
-from vsc_ros.soak import RSS_GROWTH_LIMIT_MB, format_soak, soak
+from vsc_ros.cli import main as cli
+from vsc_ros.bench.soak import RSS_GROWTH_LIMIT_MB, format_soak, soak
 
 NODES = {"plant_sim", "trajectory_publisher", "tvsc_controller", "mcap_recorder"}
 

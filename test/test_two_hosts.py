@@ -14,8 +14,10 @@ import sys
 
 import pytest
 
-from vsc_ros import bringup, topics
-from vsc_ros.analysis.bagdata import load_run
+from vsc_ros.orchestration import bringup
+
+from vsc_ros.ros import interface as topics
+from vsc_ros.analysis.run_data import load_run
 from vsc_ros.bag.reader import open_bag
 
 SUFFIX = str(os.getpid())[-5:]

@@ -1,3 +1,3 @@
-from vsc_ros.cli import main
+from vsc_ros.cli.main import main
 
 raise SystemExit(main())

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vsc_ros.analysis.bagdata import AnalysisError
+from vsc_ros.analysis.run_data import AnalysisError
 
 __all__ = ["compare_runs", "metrics_table", "METRICS"]
 

@@ -55,7 +55,7 @@ def _joint_label(run, j: int) -> str:
 
 def ideal_step_response(run) -> np.ndarray | None:
     """theta/theta_d = c k / (s^2 + c s + c k) driven by the scenario's step, (N, n) rad; else ``None``."""
-    from vsc_ros.scenarios import ideal_response
+    from vsc_ros.scenarios.factories import ideal_response
 
     return ideal_response(run.params, run.t, run.n_joints)
 

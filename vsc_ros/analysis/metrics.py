@@ -53,6 +53,6 @@ def joint_metrics(joint_names, t, q, q_ref, effort, sliding_surface=None, bounda
 
 
 def result_metrics(result) -> list[dict]:
-    """Metrics of a :class:`vsc_ros.simulation.SimulationResult`."""
+    """Metrics of a :class:`vsc_ros.core.simulation.SimulationResult`."""
     return joint_metrics(result.joint_names, result.t, result.q, result.q_ref, result.effort,
                          result.signals.get("sliding_surface"), result.boundary_layer)

@@ -1,7 +1,7 @@
 """A bag of a ROS-free simulation, message for message as the ROS graph records it (topics.py).
 
 ``write_simulation_bag(result, params, bag_dir)`` serializes every control sample k of a
-:class:`vsc_ros.simulation.SimulationResult` as the real messages (``rclpy.serialization``), stamped
+:class:`vsc_ros.core.simulation.SimulationResult` as the real messages (``rclpy.serialization``), stamped
 t_k = k Ts (sim time), log time = stamp, and writes them with :class:`vsc_ros.bag.writer.BagWriter`.
 Used by the tests and for analysing or comparing simulations with the bag tools. Needs the ROS
 message packages (``sensor_msgs``, ``trajectory_msgs``, ``std_msgs``, ``diagnostic_msgs``).
@@ -17,7 +17,7 @@ import os
 
 import numpy as np
 
-from vsc_ros import topics as T
+from vsc_ros.ros import interface as T
 
 __all__ = ["write_simulation_bag"]
 

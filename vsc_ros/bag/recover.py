@@ -24,9 +24,9 @@ from typing import Any
 import yaml
 from mcap.records import Schema
 
-from . import msgdefs
-from .reader import BagError, _read_summary, _scan, open_bag
-from .writer import (DEFAULT_QOS, LIBRARY, FileRecord, TopicRecord, bag_info, dump_yaml, new_mcap_writer,
+from vsc_ros.bag import msgdefs
+from vsc_ros.bag.reader import BagError, _read_summary, _scan, open_bag
+from vsc_ros.bag.writer import (DEFAULT_QOS, LIBRARY, FileRecord, TopicRecord, bag_info, dump_yaml, new_mcap_writer,
                      write_metadata_yaml)
 
 __all__ = ["FileRecovery", "Recovery", "recover_bag", "BACKUP_SUFFIX"]

@@ -37,7 +37,7 @@ import yaml
 from mcap.writer import CompressionType, IndexType, Writer
 from mcap.writer import LIBRARY_IDENTIFIER as _MCAP_LIBRARY
 
-from . import msgdefs
+from vsc_ros.bag import msgdefs
 
 __all__ = [
     "BackgroundWriter",

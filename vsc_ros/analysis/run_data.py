@@ -1,0 +1,515 @@
+"""A recorded run read back from its bag: samples joined by header stamp into arrays.
+
+``load_run(bag)`` reads the topics of :mod:`vsc_ros.ros.interface` with :func:`vsc_ros.bag.reader.open_bag`
+(mcap-ros2-support decodes the CDR). The samples are the ``joint_states`` (header stamp, integer
+nanoseconds). The reference at each is sampled, as the controller samples it, from the ``reference``
+chunks spliced in the order recorded (:class:`vsc_ros.core.reference.SampledTrajectory`; a bag of one-point
+references per sample reads the same way). The applied effort of sample k is the
+``plant_sim/applied_effort`` message of that stamp where there is one, else the ``effort`` field of the
+next state (the plant puts the effort applied over the period before into each state).
+``<controller_node>/signals`` (optional, possibly every N-th sample) joins on the stamp. States the
+reference does not cover, or without a known applied effort, are dropped; that and anything else
+(duplicates, a bag that was not closed, no ``run_info``) is reported in ``RunData.warnings``. ``RunData.metrics()`` gives the per-joint dicts of ``vsc-ros simulate --json``.
+
+Topic names are matched with or without a namespace: ``/joint_states`` and ``/robot1/joint_states``
+both match ``joint_states`` (with several candidates the one with the most messages is used and a
+warning says so).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vsc_ros.ros import interface as T
+from vsc_ros.analysis.metrics import joint_metrics
+
+__all__ = ["AnalysisError", "RunData", "load_run", "boundary_layer_from_params", "flatten_params"]
+
+REQUIRED = (T.JOINT_STATES, T.REFERENCE)
+COMPUTE_TIME = "compute_time_us"
+
+
+class AnalysisError(ValueError):
+    """A bag (or run) that cannot be analysed; the message is one line saying why."""
+
+
+@dataclass
+class RunData:
+    """One run as arrays, one row per control sample k (joined on the header stamp t_k).
+
+    ``effort`` is the effort applied over [t_k, t_k+1) (``plant_sim/applied_effort``), ``signals``
+    maps a controller signal name to an (N, n) array (NaN where a sample had no signals message)
+    and ``compute_time_us`` to an (N,) array. ``boundary_layer`` is the width used for the reaching
+    time (``sliding_mode.boundary_layer`` or ``ivsc.delta_constant``), ``None`` for computed torque.
+    """
+
+    joint_names: tuple[str, ...]
+    t: np.ndarray
+    q: np.ndarray
+    q_dot: np.ndarray
+    q_ref: np.ndarray
+    q_ref_dot: np.ndarray
+    effort: np.ndarray
+    signals: dict[str, np.ndarray] = field(default_factory=dict)
+    params: dict[str, Any] = field(default_factory=dict)
+    boundary_layer: np.ndarray | None = None
+    closed: bool = True
+    warnings: list[str] = field(default_factory=list)
+    source: str = ""
+    stamps_ns: np.ndarray | None = None
+    q_ref_ddot: np.ndarray | None = None
+    topics: dict[str, str] = field(default_factory=dict)  # role -> topic name used
+    diagnostics: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ convenience
+    @property
+    def scenario(self) -> str:
+        return str(self.params.get("scenario", "?"))
+
+    @property
+    def controller(self) -> str:
+        return str(self.params.get("controller", "?"))
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def error(self) -> np.ndarray:
+        return self.q - self.q_ref
+
+    @property
+    def control_period(self) -> float:
+        if "control_period" in self.params:
+            return float(self.params["control_period"])
+        return float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.0
+
+    def metrics(self) -> list[dict]:
+        """Per-joint metrics in the ``vsc-ros simulate --json`` schema."""
+        return joint_metrics(self.joint_names, self.t, self.q, self.q_ref, self.effort,
+                             self.signals.get("sliding_surface"), self.boundary_layer)
+
+    def timing(self) -> dict | None:
+        """Statistics of the controller's compute time per step (us), or ``None``."""
+        ct = self.signals.get(COMPUTE_TIME)
+        if ct is None:
+            return None
+        ct = np.asarray(ct, dtype=float)
+        ct = ct[np.isfinite(ct)]
+        if ct.size == 0:
+            return None
+        period_us = self.control_period * 1e6
+        return {
+            "samples": int(ct.size),
+            "median_us": float(np.median(ct)),
+            "p99_us": float(np.percentile(ct, 99)),
+            "max_us": float(ct.max()),
+            "mean_us": float(ct.mean()),
+            "over_period": int(np.count_nonzero(ct > period_us)) if period_us > 0 else 0,
+        }
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def from_simulation(cls, result, params: dict | None = None, source: str = "simulation") -> "RunData":
+        """The same arrays from a :class:`vsc_ros.core.simulation.SimulationResult` (no bag)."""
+        params = dict(params or {})
+        n = len(result.joint_names)
+        bl = result.boundary_layer
+        if bl is None:
+            bl = boundary_layer_from_params(params, n)
+        return cls(
+            joint_names=tuple(result.joint_names),
+            t=np.asarray(result.t, dtype=float),
+            q=np.asarray(result.q, dtype=float),
+            q_dot=np.asarray(result.q_dot, dtype=float),
+            q_ref=np.asarray(result.q_ref, dtype=float),
+            q_ref_dot=np.asarray(result.q_ref_dot, dtype=float),
+            effort=np.asarray(result.effort, dtype=float),
+            signals={k: np.asarray(v, dtype=float) for k, v in result.signals.items()},
+            params=params,
+            boundary_layer=None if bl is None else np.asarray(bl, dtype=float),
+            closed=True,
+            warnings=[],
+            source=source,
+        )
+
+
+# ---------------------------------------------------------------------------------- helpers
+def flatten_params(tree: Any) -> dict:
+    """Nested dicts to dotted names; a ``{"/**": {"ros__parameters": ...}}`` wrapper is unwrapped."""
+    from vsc_ros.scenarios.factories import flatten
+
+    if not isinstance(tree, dict):
+        return {}
+    if len(tree) == 1:
+        (only,) = tree.values()
+        if isinstance(only, dict) and "ros__parameters" in only:
+            tree = only["ros__parameters"]
+    return flatten(tree)
+
+
+def boundary_layer_from_params(params: dict, n: int) -> np.ndarray | None:
+    """The reaching-time width of the scenario's controller, per joint (``None`` if it has none)."""
+    kind = params.get("controller")
+    name = {"tvsc": "sliding_mode.boundary_layer", "model_smc": "sliding_mode.boundary_layer",
+            "ivsc": "ivsc.delta_constant"}.get(kind)
+    if name is None or name not in params:
+        return None
+    try:
+        value = np.asarray(params[name], dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        return None
+    if value.size == 1:
+        value = np.full(n, value[0])
+    if value.size != n:
+        return None
+    return value
+
+
+def _match_topic(bag_topics: dict, relative: str) -> list[str]:
+    rel = relative.strip("/")
+    return [name for name in bag_topics
+            if name.strip("/") == rel or name.endswith("/" + rel)]
+
+
+def _pick(bag_topics: dict, relative: str, warnings: list[str]) -> str | None:
+    cands = _match_topic(bag_topics, relative)
+    if not cands:
+        return None
+    if len(cands) > 1:
+        cands.sort(key=lambda n: (-bag_topics[n].count, len(n)))
+        warnings.append(f"several topics match {relative!r} ({', '.join(cands)}); using {cands[0]}")
+    return cands[0]
+
+
+def _reorder(names, values, joint_names, what: str) -> np.ndarray:
+    """``values`` (one per name) in ``joint_names`` order; without names, taken as already ordered."""
+    values = np.asarray(values, dtype=float)
+    n = len(joint_names)
+    names = list(names)
+    if names and names != list(joint_names):
+        index = {name: i for i, name in enumerate(names)}
+        try:
+            return values[[index[j] for j in joint_names]]
+        except (KeyError, IndexError):
+            raise AnalysisError(f"{what}: joint names {names} do not match joint_states' "
+                                f"{list(joint_names)}") from None
+    if values.size < n:
+        raise AnalysisError(f"{what}: {values.size} values for {n} joints")
+    return values[:n]
+
+
+# ---------------------------------------------------------------------------------- loading
+def load_run(bag_path: str | os.PathLike) -> RunData:
+    """Read a recorded run. Raises :class:`AnalysisError` or :class:`vsc_ros.bag.reader.BagError`."""
+    from vsc_ros.bag.reader import open_bag
+
+    bag = open_bag(bag_path)
+    warnings: list[str] = []
+    if not bag.closed:
+        why = []
+        if not bag.metadata_closed:
+            why.append("metadata.yaml says the recording was not closed")
+        for f in bag.files:
+            if not f.indexed:
+                why.append(f"{f.path.name} has no summary/footer (read up to byte {f.readable_bytes}: "
+                           f"{f.stop_reason or 'unknown'})")
+        warnings.append("bag was not closed (recorder stopped early?): " + "; ".join(why)
+                        + f"; analysing the {bag.message_count} readable messages")
+
+    roles = {}
+    missing = []
+    for rel in REQUIRED:
+        name = _pick(bag.topics, rel, warnings)
+        if name is None:
+            missing.append(rel)
+        roles[rel] = name
+    if missing:
+        raise AnalysisError(f"{bag.path}: bag lacks the topic(s) {', '.join(missing)} "
+                            f"(has: {', '.join(sorted(bag.topics)) or 'none'})")
+    roles[T.APPLIED_EFFORT] = _pick(bag.topics, T.APPLIED_EFFORT, warnings)
+    run_info_topic = _pick(bag.topics, T.RUN_INFO, warnings)
+    diag_topic = _pick(bag.topics, T.DIAGNOSTICS, warnings)
+
+    # run_info first: it says which controller (and so which signals topic) to read
+    params: dict = {}
+    if run_info_topic is not None:
+        for _topic, _lt, msg in bag.messages([run_info_topic]):
+            try:
+                doc = json.loads(msg.data)
+            except (json.JSONDecodeError, TypeError) as exc:
+                warnings.append(f"{run_info_topic}: not JSON ({exc}); parameters unknown")
+                continue
+            params = flatten_params(doc) if isinstance(doc, dict) else {}
+        if not params:
+            warnings.append(f"{run_info_topic} has no message: scenario parameters unknown")
+    else:
+        warnings.append("no run_info topic: scenario parameters unknown "
+                        "(no boundary layer, no paper-specific figures)")
+
+    controller = params.get("controller")
+    signals_topic = None
+    if controller in T.CONTROLLER_NODES:
+        signals_topic = _pick(bag.topics, T.signals_topic(T.CONTROLLER_NODES[controller]), warnings)
+    if signals_topic is None:  # controller unknown or node renamed: any */signals topic
+        cands = sorted((n for n in bag.topics if n.endswith("/signals")),
+                       key=lambda n: -bag.topics[n].count)
+        if cands:
+            signals_topic = cands[0]
+            if controller in T.CONTROLLER_NODES:
+                warnings.append(f"no {T.signals_topic(T.CONTROLLER_NODES[controller])} topic; "
+                                f"using {signals_topic}")
+    if signals_topic is None:
+        warnings.append("no controller signals topic: no sliding variables, no reaching time")
+
+    js: dict[int, Any] = {}
+    eff: dict[int, Any] = {}
+    sig: dict[int, Any] = {}
+    references: list = []
+    dup: dict[str, int] = {}
+    store = {roles[T.JOINT_STATES]: js}
+    if roles[T.APPLIED_EFFORT] is not None:
+        store[roles[T.APPLIED_EFFORT]] = eff
+    if signals_topic is not None:
+        store[signals_topic] = sig
+    diag: dict[str, dict[str, dict[str, float]]] = {}
+    wanted = list(store) + [roles[T.REFERENCE]] + ([diag_topic] if diag_topic else [])
+    for topic, _lt, msg in bag.messages(wanted):
+        if topic == diag_topic:
+            _collect_diagnostics(msg, diag)
+            continue
+        if topic == roles[T.REFERENCE]:
+            references.append(msg)
+            continue
+        target = store.get(topic)
+        if target is None:
+            continue
+        stamp = T.stamp_to_ns(msg.header.stamp)
+        if stamp in target:
+            dup[topic] = dup.get(topic, 0) + 1
+        target[stamp] = msg
+    for topic, count in dup.items():
+        warnings.append(f"{topic}: {count} duplicate stamp(s); the last message of each was used")
+
+    if not js:
+        raise AnalysisError(f"{bag.path}: no samples on {roles[T.JOINT_STATES]}")
+    if not references:
+        raise AnalysisError(f"{bag.path}: no samples on {roles[T.REFERENCE]}")
+    state_stamps = sorted(js)
+    first = js[state_stamps[0]]
+    joint_names = tuple(first.name)
+    n = len(joint_names)
+    if n == 0:
+        n = len(first.position)
+        joint_names = tuple(f"joint{i + 1}" for i in range(n))
+    trajectory, have_ddot = _spliced_reference(references, joint_names, roles[T.REFERENCE])
+
+    sampled_ref: dict[int, tuple] = {}
+    effort_of: dict[int, np.ndarray] = {}
+    uncovered = no_effort = 0
+    for index, s in enumerate(state_stamps):
+        reference = trajectory.sample(s)
+        if reference is None:
+            uncovered += 1
+            continue
+        if s in eff:
+            effort_of[s] = _reorder(eff[s].name, eff[s].effort, joint_names, roles[T.APPLIED_EFFORT])
+        elif index + 1 < len(state_stamps) and len(js[state_stamps[index + 1]].effort):
+            after = js[state_stamps[index + 1]]
+            effort_of[s] = _reorder(after.name, after.effort, joint_names, f"{roles[T.JOINT_STATES]} effort")
+        else:
+            no_effort += 1
+            continue
+        sampled_ref[s] = reference
+    if uncovered:
+        warnings.append(f"{roles[T.JOINT_STATES]}: {uncovered} state(s) outside the reference "
+                        f"({trajectory.start_ns / 1e9:.3f}-{trajectory.end_ns / 1e9:.3f} s) dropped")
+    if no_effort:
+        warnings.append(f"{roles[T.JOINT_STATES]}: {no_effort} state(s) without a known applied effort "
+                        f"(no applied_effort message, no next state) dropped")
+    if not sampled_ref:
+        raise AnalysisError(f"{bag.path}: no state is covered by the reference and has a known applied "
+                            f"effort (no samples to analyse)")
+    stamps = set(sampled_ref)
+    if signals_topic is not None:
+        lacking = len(stamps - set(sig))
+        if lacking:
+            warnings.append(f"{signals_topic}: {lacking} of {len(stamps)} samples have no signals message "
+                            f"(NaN there; a controller publishes every signals_every-th)")
+    order = np.array(sorted(stamps), dtype=np.int64)
+    N = len(order)
+    q = np.empty((N, n))
+    q_dot = np.empty((N, n))
+    q_ref = np.empty((N, n))
+    q_ref_dot = np.zeros((N, n))
+    q_ref_ddot = np.zeros((N, n))
+    effort = np.empty((N, n))
+    for k, s in enumerate(order.tolist()):
+        m = js[s]
+        q[k] = _reorder(m.name, m.position, joint_names, f"{roles[T.JOINT_STATES]} position")
+        if len(m.velocity):
+            q_dot[k] = _reorder(m.name, m.velocity, joint_names, f"{roles[T.JOINT_STATES]} velocity")
+        else:
+            q_dot[k] = np.nan
+        q_ref[k], q_ref_dot[k], q_ref_ddot[k] = sampled_ref[s]
+        effort[k] = effort_of[s]
+
+    signals = _signals_arrays(sig, order, joint_names, warnings, signals_topic)
+
+    if "control_period" in params and N > 1:
+        expected = float(params["control_period"]) * 1e9
+        gaps = int(np.count_nonzero(np.diff(order) > 1.5 * expected))
+        if gaps:
+            warnings.append(f"{gaps} gap(s) in the joined samples longer than 1.5 control periods")
+
+    t0 = 0 if order[0] < 86_400 * 1_000_000_000 else int(order[0])  # sim time as is, wall time relative
+    return RunData(
+        joint_names=joint_names,
+        t=(order - t0).astype(float) / 1e9,  # division: correctly rounded (k Ts exact)
+        q=q, q_dot=q_dot, q_ref=q_ref, q_ref_dot=q_ref_dot, effort=effort,
+        signals=signals, params=params,
+        boundary_layer=boundary_layer_from_params(params, n),
+        closed=bool(bag.closed), warnings=warnings, source=str(bag.path),
+        stamps_ns=order, q_ref_ddot=q_ref_ddot if have_ddot else None,
+        topics={"joint_states": roles[T.JOINT_STATES], "reference": roles[T.REFERENCE],
+                "applied_effort": roles[T.APPLIED_EFFORT] or "", "signals": signals_topic or "",
+                "run_info": run_info_topic or "", "diagnostics": diag_topic or ""},
+        diagnostics=diag,
+    )
+
+
+def _spliced_reference(messages, joint_names, topic: str):
+    """The recorded reference chunks, spliced in order as the controller splices them.
+
+    Point time = header.stamp + time_from_start; a chunk replaces everything from its first point on.
+    Missing velocities or accelerations count as zero (the second value says whether every point
+    had accelerations). AnalysisError for a chunk that is not a valid trajectory.
+    """
+    from bisect import bisect_left
+
+    from vsc_ros.core.reference import SampledTrajectory
+
+    times: list[int] = []
+    values: list[tuple] = []
+    have_ddot = True
+    for index, msg in enumerate(messages):
+        if not msg.points:
+            raise AnalysisError(f"{topic}: message {index} has no point")
+        origin = T.stamp_to_ns(msg.header.stamp)
+        chunk_times = [origin + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
+                       for p in msg.points]
+        if any(b <= a for a, b in zip(chunk_times, chunk_times[1:])):
+            raise AnalysisError(f"{topic}: message {index} has point times that do not increase")
+        del times[bisect_left(times, chunk_times[0]):]
+        del values[len(times):]
+        zeros = np.zeros(len(joint_names))
+        for t, p in zip(chunk_times, msg.points):
+            position = _reorder(msg.joint_names, p.positions, joint_names, topic)
+            velocity = _reorder(msg.joint_names, p.velocities, joint_names, topic) if len(p.velocities) else zeros
+            if len(p.accelerations):
+                acceleration = _reorder(msg.joint_names, p.accelerations, joint_names, topic)
+            else:
+                acceleration, have_ddot = zeros, False
+            times.append(t)
+            values.append((position, velocity, acceleration))
+    try:
+        trajectory = SampledTrajectory(times, [v[0] for v in values], [v[1] for v in values],
+                                       [v[2] for v in values])
+    except ValueError as error:
+        raise AnalysisError(f"{topic}: {error}") from None
+    return trajectory, have_ddot
+
+
+def _signals_arrays(sig: dict, order: np.ndarray, joint_names, warnings, topic) -> dict[str, np.ndarray]:
+    """``<signal>.<joint>`` names -> (N, n) arrays; ``compute_time_us`` -> (N,)."""
+    if not sig:
+        return {}
+    N, n = len(order), len(joint_names)
+    jindex = {j: i for i, j in enumerate(joint_names)}
+    layout_cache: dict[tuple, list] = {}
+    out: dict[str, np.ndarray] = {}
+    unknown: set[str] = set()
+    for k, s in enumerate(order.tolist()):
+        m = sig.get(s)
+        if m is None:
+            continue
+        names = tuple(m.name)
+        layout = layout_cache.get(names)
+        if layout is None:
+            layout = []
+            for i, full in enumerate(names):
+                if full == COMPUTE_TIME:
+                    layout.append((i, COMPUTE_TIME, None))
+                    continue
+                signal, dot, joint = full.partition(".")
+                if not dot or joint not in jindex:
+                    unknown.add(full)
+                    continue
+                layout.append((i, signal, jindex[joint]))
+            layout_cache[names] = layout
+        values = m.position
+        for i, signal, j in layout:
+            arr = out.get(signal)
+            if arr is None:
+                arr = np.full((N,) if j is None else (N, n), np.nan)
+                out[signal] = arr
+            if i < len(values):
+                if j is None:
+                    arr[k] = values[i]
+                else:
+                    arr[k, j] = values[i]
+    if unknown:
+        shown = sorted(unknown)[:5]
+        warnings.append(f"{topic}: ignored {len(unknown)} signal name(s) not of the form "
+                        f"<signal>.<joint> ({', '.join(shown)})")
+    return out
+
+
+def _collect_diagnostics(msg, diag: dict) -> None:
+    """Numeric key/values of a DiagnosticArray: status name -> key -> {last, min, max, count}."""
+    for status in getattr(msg, "status", ()) or ():
+        entry = diag.setdefault(str(status.name), {})
+        for kv in status.values or ():
+            for key, value in _numeric_items(str(kv.key), kv.value):
+                stats = entry.get(key)
+                if stats is None:
+                    entry[key] = {"last": value, "min": value, "max": value, "count": 1}
+                else:
+                    stats["last"] = value
+                    stats["min"] = min(stats["min"], value)
+                    stats["max"] = max(stats["max"], value)
+                    stats["count"] += 1
+
+
+def _numeric_items(key: str, text):
+    """A number, or the numbers of a JSON object (``compute_time`` -> ``compute_time.p99_us``)."""
+    try:
+        value = float(text)
+        if math.isfinite(value):
+            yield key, value
+        return
+    except (TypeError, ValueError):
+        pass
+    if not isinstance(text, str) or not text.startswith("{"):
+        return
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError:
+        return
+    from vsc_ros.scenarios.factories import flatten
+
+    for sub, value in (flatten(doc, key + ".") if isinstance(doc, dict) else {}).items():
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+            yield sub, float(value)
+
+
+def default_figures_dir(bag_path: str | os.PathLike) -> Path:
+    """``<BAG>/figures`` for a bag directory, ``<stem>_figures`` next to a single .mcap file."""
+    p = Path(bag_path)
+    return p / "figures" if p.is_dir() else p.with_name(p.stem + "_figures")

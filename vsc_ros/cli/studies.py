@@ -1,0 +1,119 @@
+"""``vsc-ros montecarlo`` and the engine options it shares with ``vsc-ros sweep`` (--workers, --scheduler)."""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+
+def add_engine_options(parser) -> None:
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--workers", type=int, help="Dask LocalCluster worker processes (default: this machine's cores)")
+    group.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster, e.g. tcp://HOST:8786")
+
+
+def engine_from(args):
+    from vsc_ros.studies.engine import Engine
+
+    return Engine(workers=args.workers, scheduler=args.scheduler)
+
+
+class Progress:
+    """``samples done / total, rate, time left`` on stderr while a study runs (one line, redrawn)."""
+
+    def __init__(self, label: str, every_s: float = 0.5):
+        self.label = label
+        self.every_s = every_s
+        self.last = 0.0
+        self.tty = sys.stderr.isatty()
+
+    def __call__(self, done: int, total: int, elapsed: float) -> None:
+        now = time.monotonic()
+        if done < total and now - self.last < self.every_s:
+            return
+        self.last = now
+        rate = done / elapsed if elapsed > 0 else 0.0
+        left = (total - done) / rate if rate > 0 else float("nan")
+        line = f"{self.label}: {done}/{total} samples, {rate:.1f} samples/s, {left:.0f} s left"
+        print(("\r" + line) if self.tty else line, end="" if self.tty and done < total else "\n",
+              file=sys.stderr, flush=True)
+
+
+def cmd_montecarlo(args) -> int:
+    from vsc_ros import scenarios
+    from vsc_ros.studies import montecarlo
+    from vsc_ros.studies.engine import EngineError
+    from vsc_ros.cli.support import CliError
+
+    names = [args.scenario]
+    if args.controllers:
+        arm = scenarios.load(args.scenario)["arm"]
+        names = [f"{controller.strip()}_{arm}" for controller in args.controllers.split(",") if controller.strip()]
+        for name in names:
+            scenarios.scenario_path(name)  # unknown controller -> the list of scenarios
+    metric = args.metric or ("final_abs_error_rad" if len(names) > 1 else None)
+    if args.samples < 1:
+        raise montecarlo.StudyError(f"--samples must be >= 1, got {args.samples}")
+    total = args.samples * len(names) * (args.duration or max(scenarios.load(n)["duration"] for n in names))
+    if total > args.max_simulated_s:
+        raise montecarlo.StudyError(f"{args.samples} samples x {len(names)} scenario(s) = {total:g} simulated s is "
+                                    f"more than --max-simulated-s {args.max_simulated_s:g}; refused before starting")
+    for name in names:  # every input checked (names, distributions, draws) before the cluster starts
+        base = montecarlo.study_rows_base(name, args.set, args.duration)
+        terms = args.vary or scenarios.load(args.scenario).get("montecarlo.vary") or []
+        variations = [montecarlo.parse_variation(t) for t in terms]
+        montecarlo.sample_rows(base, montecarlo.draw_samples(base, variations, args.samples, args.seed), args.samples)
+    out = Path(args.out or f"runs/montecarlo-{args.scenario}-{time.strftime('%Y%m%d-%H%M%S')}")
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise CliError(f"--out {out}: exists and is not an empty directory")
+    studies = []
+    try:
+        with engine_from(args) as engine:
+            for name in names:
+                studies.append(montecarlo.run_study(
+                    name, args.samples, args.seed, args.vary, args.set, args.duration, engine, args.tolerance, metric,
+                    args.max_simulated_s, trajectories=not args.no_figures, progress=Progress(name),
+                    base_for_vary=args.scenario))
+    except EngineError as error:
+        raise CliError(str(error)) from None
+    written = montecarlo.write_outputs(studies, out, args.format, figures=not args.no_figures)
+    if args.json:
+        documents = [montecarlo.without_trajectories(s) for s in studies]
+        print(json.dumps(documents[0] if len(documents) == 1 else {"studies": documents}))
+        return 0
+    for study in studies:
+        print(montecarlo.format_study(study))
+        print()
+    if len(studies) > 1:
+        print(montecarlo.format_comparison(studies))
+        print()
+    print(f"written to {out}/: " + ", ".join(str(p.relative_to(out)) for p in written))
+    return 0
+
+
+def add_montecarlo_command(sub) -> None:
+    from vsc_ros.studies import montecarlo
+    parser = sub.add_parser("montecarlo", help="Monte Carlo over the plant's uncertainty (paper 003 Fig. 3), on Dask")
+    parser.add_argument("scenario", help="scenario name or YAML file; with --controllers, the arm's scenarios")
+    parser.add_argument("--samples", type=int, required=True, help="number of sampled plants")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the one Generator every sample is drawn from")
+    parser.add_argument("--vary", action="append", default=[], metavar="NAME=DIST",
+                        help="uniform(a,b) | normal(m,s) | choice(v,...); NAME[i] is link i (from 1); "
+                             "default: the scenario's montecarlo.vary")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="fixed override")
+    parser.add_argument("--duration", type=float, help="seconds per sample (default: the scenario's)")
+    parser.add_argument("--controllers", help="compare these on the same samples, e.g. tvsc,ivsc,model_smc,"
+                                              "computed_torque (scenarios CONTROLLER_ARM)")
+    parser.add_argument("--tolerance", type=float, default=montecarlo.DEFAULT_TOLERANCE_RAD,
+                        help="success: metric <= this (rad), default %(default)s")
+    parser.add_argument("--metric", help="metric the tolerance applies to (default: max_ideal_deviation_rad where "
+                                         "the scenario defines an ideal response, else final_abs_error_rad)")
+    add_engine_options(parser)
+    parser.add_argument("--out", help="output directory (default runs/montecarlo-<scenario>-<time>/)")
+    parser.add_argument("--format", default="parquet", choices=("parquet", "csv"), help="rows file format")
+    parser.add_argument("--no-figures", action="store_true")
+    parser.add_argument("--max-simulated-s", type=float, default=montecarlo.DEFAULT_MAX_SIMULATED_S,
+                        help="refuse larger studies before starting (default %(default)g)")
+    parser.add_argument("--json", action="store_true", help="print the study as JSON")
+    parser.set_defaults(func=cmd_montecarlo)

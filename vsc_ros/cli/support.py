@@ -1,0 +1,73 @@
+"""What every ``vsc-ros`` command shares: the user-error type, the metrics table, output files.
+
+Imported by :mod:`vsc_ros.cli.main` and :mod:`vsc_ros.cli.analysis` alike (neither imports the
+other for these). Output files are checked before the work that fills them starts, and written
+through a temporary file renamed into place, so a failure never leaves a half-written file.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+
+class CliError(Exception):
+    """An error the user can fix; printed as one line, exit status 2."""
+
+
+def format_summary(title: str, joints: list[dict]) -> str:
+    """The per-joint metrics table of ``simulate``, ``run`` and ``analyze``; ``-`` for a metric that
+    does not exist (no boundary layer to reach, a joint that never settled)."""
+    def cell(value, fmt):
+        return "-" if value is None else format(value, fmt)
+
+    lines = [title, f"{'joint':<14}{'reach s':>9}{'settle s':>10}{'final |e| rad':>15}{'rms e rad':>11}"
+             f"{'peak |tau|':>12}{'tau TV':>11}"]
+    for row in joints:
+        lines.append(f"{row['name']:<14}{cell(row['reaching_time_s'], '.3f'):>9}"
+                     f"{cell(row['settling_time_s'], '.3f'):>10}{row['final_abs_error_rad']:>15.2e}"
+                     f"{row['rms_error_rad']:>11.2e}{row['peak_abs_effort']:>12.2f}"
+                     f"{row['effort_total_variation']:>11.1f}")
+    return "\n".join(lines)
+
+
+def check_output_file(path: str, option: str) -> Path:
+    """``path`` if a file can be written there, else :class:`CliError` saying why (checked by writing a
+    probe file next to it, which also covers root on a read-only file system)."""
+    target = Path(path)
+    if target.is_dir():
+        raise CliError(f"{option} {path}: is a directory, not a file")
+    parent = target.parent
+    if not parent.is_dir():
+        what = "does not exist" if not parent.exists() else "is not a directory"
+        raise CliError(f"{option} {path}: directory {parent} {what}")
+    try:
+        with tempfile.NamedTemporaryFile(dir=parent, prefix=f".{target.name}.", suffix=".probe"):
+            pass
+        if target.exists() and not os.access(target, os.W_OK):
+            raise PermissionError(f"{target} is read-only")
+    except OSError as error:
+        raise CliError(f"{option} {path}: cannot write there ({error.strerror or error})") from None
+    return target
+
+
+@contextmanager
+def atomic_output(path: Path, mode: str = "w", **open_args):
+    """An open temporary file next to ``path``, renamed to ``path`` when the block succeeds (removed when
+    it fails): readers never see a half-written file."""
+    handle = tempfile.NamedTemporaryFile(mode, dir=path.parent, prefix=f".{path.name}.", suffix=".part",
+                                         delete=False, **open_args)
+    try:
+        with handle:
+            yield handle
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(handle.name, 0o666 & ~umask)  # as open() would have made it, not the temp file's 0600
+        os.replace(handle.name, path)
+    except BaseException:
+        try:
+            os.unlink(handle.name)
+        except FileNotFoundError:
+            pass
+        raise

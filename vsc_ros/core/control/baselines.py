@@ -1,0 +1,80 @@
+"""Baselines for fair comparison with TVSC and IVSC.
+
+* :class:`ModelSMC`: the full-model sliding-mode law TVSC approximates (paper 000 (9), (17)) with the
+  same sigma, beta and Phi, but tau* and mu* computed from the model at the current state every step:
+
+      tau = h(q, q_dot) + g(q) - M(q) C q_dot + M(q) (C q_d_dot + q_d_ddot - beta sat(sigma/Phi))
+
+* :class:`ComputedTorque`: computed-torque PD, tau = M(q) (q_d_ddot - Kd e_dot - Kp e) + h + g.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from vsc_ros.core.models.base import ArmModel, matvec
+
+from vsc_ros.core.control.base import ControlStep, VelocityEstimate, per_joint
+from vsc_ros.core.control.switching import saturation
+
+
+class ModelSMC:
+    """Sliding-mode control with the exact equivalent control of the nominal model."""
+
+    def __init__(self, model: ArmModel, c, beta=45.0, boundary_layer=0.05, control_period=1e-3,
+                 velocity_source: str = "difference"):
+        n = model.n_joints
+        self.model = model
+        self.c = per_joint(c, n, "c", positive=True)
+        self.beta = per_joint(beta, n, "beta", positive=True)
+        self.boundary_layer = per_joint(boundary_layer, n, "boundary_layer", positive=True)
+        self.velocity = VelocityEstimate(velocity_source, control_period)
+        self.reset()
+
+    def reset(self) -> None:
+        self.velocity.reset()
+
+    def update(self, q, q_dot_measured, q_ref, q_ref_dot, q_ref_ddot, elapsed=None) -> ControlStep:
+        """One sample; ``elapsed`` is the time since the previous one when it is not one period."""
+        q_dot = self.velocity(q, q_dot_measured, elapsed)
+        error = q - q_ref
+        error_rate = q_dot - q_ref_dot
+        sliding_surface = self.c * error + error_rate                           # paper 000 (21)
+        inertia = self.model.mass_matrix(q)
+        model_torque = self.model.bias(q, q_dot) - matvec(inertia, self.c * q_dot)   # tau* of (9)
+        switching = saturation(sliding_surface, self.boundary_layer)
+        effort = model_torque + matvec(inertia, self.c * q_ref_dot + q_ref_ddot
+                                              - self.beta * switching)             # (17) with mu* = M
+        return ControlStep(effort, {
+            "sliding_surface": sliding_surface,
+            "error": error,
+            "error_rate": error_rate,
+            "table_torque": model_torque,
+            "switching": switching,
+        })
+
+
+class ComputedTorque:
+    """Computed-torque PD control around the nominal model (no sliding variable)."""
+
+    boundary_layer = None
+
+    def __init__(self, model: ArmModel, kp=400.0, kd=40.0, control_period=1e-3,
+                 velocity_source: str = "measured"):
+        n = model.n_joints
+        self.model = model
+        self.kp = per_joint(kp, n, "kp", positive=True)
+        self.kd = per_joint(kd, n, "kd", positive=True)
+        self.velocity = VelocityEstimate(velocity_source, control_period)
+        self.reset()
+
+    def reset(self) -> None:
+        self.velocity.reset()
+
+    def update(self, q, q_dot_measured, q_ref, q_ref_dot, q_ref_ddot, elapsed=None) -> ControlStep:
+        """One sample; ``elapsed`` is the time since the previous one when it is not one period."""
+        q_dot = self.velocity(q, q_dot_measured, elapsed)
+        error = q - q_ref
+        error_rate = q_dot - q_ref_dot
+        acceleration = q_ref_ddot - self.kd * error_rate - self.kp * error
+        effort = matvec(self.model.mass_matrix(q), acceleration) + self.model.bias(q, q_dot)
+        return ControlStep(effort, {"error": error, "error_rate": error_rate})

@@ -1,0 +1,496 @@
+"""``vsc-ros run``: start a scenario's nodes as separate processes (as ``ros2 launch`` would), or
+composed in one process (``--compose``: :mod:`vsc_ros.ros.nodes.container`, as a component container).
+
+Each run is isolated: a ROS domain of its own for as long as it lasts (:mod:`vsc_ros.orchestration.domain`:
+``--domain-id``, else an exported ROS_DOMAIN_ID, else a free one; refused if another run holds it),
+localhost-only discovery. It waits for the graph to connect (the plant does), runs to the scenario's
+duration, stops every process with SIGINT (then SIGTERM, SIGKILL if a node hangs), and fails naming
+the node that failed, why, and where its logs are.
+
+The nodes' lives are tied to the bring-up: each gets the Linux parent-death signal (SIGTERM, which
+every node takes as an orderly shutdown, the recorder closing its bag) so that even a ``kill -9`` of
+``vsc-ros run`` leaves no node behind, and all run in one process group of their own (a terminal's
+Ctrl-C reaches the bring-up only, which stops them in order). Their logs (stdout, stderr and ROS's
+own log files, ``ROS_LOG_DIR``) go to ``<out>/log/`` next to the bag; a run without a bag keeps them
+in a temporary directory that is removed unless the run fails (the error names it). A refused run
+(bad parameters, output not empty, domain in use) creates nothing.
+What each node publishes is picked per mode: in realtime only ``joint_states`` and one effort command
+form per step, ``~/signals`` every ``REALTIME_SIGNALS_EVERY``-th sample, no ``/clock``; the recorder is
+given the exact topic list, so it is ready only when it hears every one of them.
+"""
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from contextlib import ExitStack
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+
+import yaml
+
+from vsc_ros.orchestration import domain as ros_domain
+
+from vsc_ros import scenarios
+
+from vsc_ros.ros import interface as topics
+from vsc_ros.bag.writer import RUN_LOG_DIR
+from vsc_ros.orchestration.supervisor import ACTIVE_MARK, Supervisor, fault_message, fault_summary
+
+NODE_MODULES = {"plant_sim": "vsc_ros.ros.nodes.plant_sim", "trajectory_publisher": "vsc_ros.ros.nodes.trajectory_publisher",
+                "tvsc_controller": "vsc_ros.ros.nodes.tvsc_controller", "ivsc_controller": "vsc_ros.ros.nodes.ivsc_controller",
+                "baseline_controller": "vsc_ros.ros.nodes.baseline_controller",
+                "mcap_recorder": "vsc_ros.ros.nodes.mcap_recorder"}
+
+
+#: ``signals_every`` of the controller per mode: every sample in lockstep (the papers' figures), every
+#: 10th in realtime (at 1 kHz a signals message per sample costs as much as the loop's own messages)
+SIGNALS_EVERY = {"lockstep": 1, "realtime": 10}
+CONTAINER = "vsc_container"
+#: plant_sim's ``command_timeout`` in a run: realtime, zero effort after this long without a command;
+#: lockstep, an error (with ``--respawn``: ``RESPAWN_COMMAND_TIMEOUT_S``, time for a restarted node)
+PLANT_COMMAND_TIMEOUT_S = 2.0
+RESPAWN_COMMAND_TIMEOUT_S = 30.0
+#: restarts of one node in a run with ``respawn`` (then its death ends the run, as launch's respawn would not)
+MAX_RESTARTS = 3
+#: after a node died mid-run, the rest runs on this long past the plant's command timeout (the plant
+#: then applies zero effort, the controller its stale action), so the bag shows the fail-safe state
+FAULT_GRACE_S = 0.5
+
+
+class RunError(RuntimeError):
+    """A run that failed; the message names the node and the reason."""
+
+
+@dataclass
+class RunOutcome:
+    scenario: str
+    mode: str
+    bag: Path | None
+    reports: dict = field(default_factory=dict)   # node -> its shutdown report
+    log_dir: Path | None = None                   # None: removed after a clean run without a bag
+    wall_s: float = 0.0
+    cpu_cores: float | None = None   # CPU seconds of all the run's processes per wall second of its loop
+    domain_id: int | None = None
+    faults: list = field(default_factory=list)   # Fault.to_dict() of each death, stall or restart
+    fault_lines: list = field(default_factory=list)   # what happened, one line each, for the summary
+
+    @property
+    def restarted_nodes(self) -> set:
+        return {fault["node"] for fault in self.faults if fault.get("restarted")}
+
+    @property
+    def timing(self) -> dict:
+        return self.reports.get(topics.PLANT_NODE, {}).get("timing", {})
+
+
+def parameter_tree(params: dict) -> dict:
+    """Flattened parameters back in ROS 2 parameter-file form (nested groups under ``/**``)."""
+    tree: dict = {}
+    for name, value in params.items():
+        node = tree
+        parts = name.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return {"/**": {"ros__parameters": tree}}
+
+
+def params_file(params: dict, path: Path, per_node: dict | None = None) -> Path:
+    """Write flattened parameters as a ROS 2 parameter file (``/**``), then ``per_node`` sections."""
+    tree = parameter_tree(params)
+    for node, values in (per_node or {}).items():
+        tree[node] = {"ros__parameters": values}
+    path.write_text(yaml.safe_dump(tree, sort_keys=False))
+    return path
+
+
+def recorded_topics(mode: str, controller_node: str, signals_every: int, clock_every: int) -> list[str]:
+    """What the graph of one run publishes (the recorder records, and waits for, exactly these)."""
+    names = [topics.JOINT_STATES, topics.REFERENCE, topics.EFFORT_COMMAND, topics.APPLIED_EFFORT,
+             topics.RUN_INFO, topics.DIAGNOSTICS]
+    if signals_every:
+        names.append(topics.signals_topic(controller_node))
+    if mode == "lockstep" and clock_every:
+        names.append(topics.CLOCK)
+    return names
+
+
+def isolated_environment(domain_id: int, log_dir: Path, discovery_range: str = "LOCALHOST") -> dict:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery_range
+    env["ROS_LOG_DIR"] = str(log_dir)  # rcl's own log files too, instead of ~/.ros/log
+    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+_libc = ctypes.CDLL(None, use_errno=True)
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _tie_to(parent_pid: int, group: int):
+    """``preexec_fn`` of a node: SIGTERM when the bring-up dies, and the run's process group."""
+    def in_child() -> None:
+        _libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+        if os.getppid() != parent_pid:  # the bring-up died before prctl took effect
+            os._exit(1)
+        try:
+            os.setpgid(0, group)
+        except OSError:  # the group's processes have all exited: start a new one
+            os.setpgid(0, 0)
+    return in_child
+
+
+def default_bag_dir(scenario: str) -> Path:
+    return Path("runs") / f"{scenario}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
+
+
+def process_cpu_seconds(pid: int) -> float | None:
+    """User + system CPU seconds of a live process (``/proc/<pid>/stat``), ``None`` once it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+class Graph:
+    """The node processes of one run."""
+
+    def __init__(self, log_dir: Path, env: dict):
+        self.log_dir = log_dir
+        self.env = env
+        self.processes: dict[str, subprocess.Popen] = {}
+        self.dead: dict[str, subprocess.Popen] = {}   # ended mid-run, not restarted
+        self.driver = topics.PLANT_NODE   # the process whose output carries progress and loop marks
+        self.group = 0  # process group of the nodes: the first node's pid
+        self._launches: dict[str, dict] = {}
+        self._incarnation: dict[str, int] = {}
+
+    def start(self, name: str, params_path: Path, extra: dict | None = None, module: str | None = None,
+              arguments=(), prefix=()) -> None:
+        """Start one process; ``extra`` parameters go on its command line (``-p``), so ``ps`` shows them;
+        ``prefix`` goes before the command (as launch's ``prefix``: e.g. ``ip netns exec NAME``)."""
+        self._launches[name] = dict(params_path=params_path, extra=extra, module=module, arguments=arguments,
+                                    prefix=prefix)
+        command = [*prefix, sys.executable, "-m", module or NODE_MODULES[name], *arguments,
+                   "--ros-args", "--params-file", str(params_path)]
+        for key, value in (extra or {}).items():
+            text = json.dumps(value) if not isinstance(value, str) else value
+            command += ["-p", f"{key}:={text}"]
+        with open(self.log_dir / f"{name}.out", "w") as out, open(self.log_dir / f"{name}.err", "w") as err:
+            process = subprocess.Popen(command, stdout=out, stderr=err, env=self.env, stdin=subprocess.DEVNULL,
+                                       preexec_fn=_tie_to(os.getpid(), self.group))
+        self.processes[name] = process
+        self.group = self.group or process.pid
+
+    def restart(self, name: str) -> None:
+        """Start a node again with its command; the ended one's logs are kept as ``<name>.<n>.out/.err``."""
+        n = self._incarnation[name] = self._incarnation.get(name, 0) + 1
+        for suffix in (".out", ".err"):
+            (self.log_dir / f"{name}{suffix}").replace(self.log_dir / f"{name}.{n}{suffix}")
+        self.start(name, **self._launches[name])
+
+    def active_since(self, name: str) -> float | None:
+        """When the node's process first published (its ``VSC_ROS_ACTIVE`` line), on CLOCK_MONOTONIC."""
+        marks = self._lines(name, ACTIVE_MARK + " ")
+        return float(marks[0][0]) if marks else None
+
+    def _lines(self, name: str, prefix: str) -> list[list[str]]:
+        path = self.log_dir / f"{name}.out"
+        return [line.split()[1:] for line in path.read_text(errors="replace").splitlines()
+                if line.startswith(prefix)]
+
+    def failed(self) -> tuple[str, int] | None:
+        for node, process in self.processes.items():
+            code = process.poll()
+            if code not in (None, 0):
+                return node, code
+        return None
+
+    def stop(self, grace_s: float = 5.0) -> None:
+        """SIGINT in reverse start order, the recorder last so it sees every node's final messages."""
+        for node in reversed(list(self.processes)):
+            process = self.processes[node]
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+            try:
+                process.wait(timeout=grace_s)
+            except subprocess.TimeoutExpired:
+                process.terminate()
+                try:
+                    process.wait(timeout=2)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait()
+        if self.group:
+            try:
+                os.killpg(self.group, signal.SIGKILL)  # anything a node left in the group
+            except (ProcessLookupError, PermissionError):
+                pass
+
+    def error_text(self, node: str, lines: int = 5) -> str:
+        text = (self.log_dir / f"{node}.err").read_text(errors="replace").strip().splitlines()
+        useful = [line for line in text if line.strip()][-lines:]
+        return " | ".join(useful) if useful else "(no error output)"
+
+    def reports(self) -> dict:
+        reports = {}
+        for node in self.processes:
+            for line in (self.log_dir / f"{node}.out").read_text(errors="replace").splitlines():
+                if line.startswith("VSC_ROS_REPORT "):
+                    record = json.loads(line[len("VSC_ROS_REPORT "):])
+                    reports[record["node"]] = record
+        return reports
+
+    def _driver_lines(self, prefix: str) -> list[list[str]]:
+        return self._lines(self.driver, prefix)
+
+    def progress(self) -> tuple[float, float] | None:
+        lines = self._driver_lines("VSC_ROS_PROGRESS ")
+        if not lines:
+            return None
+        now, total = lines[-1]
+        return float(now), float(total)
+
+    def loop_marks(self) -> dict:
+        """The driver's loop start/end marks: event -> (its process CPU s, monotonic s)."""
+        return {event: (float(cpu), float(wall)) for event, cpu, wall in self._driver_lines("VSC_ROS_LOOP ")}
+
+
+class CpuMeter:
+    """CPU seconds of every process of a run between the loop's start and end marks, per wall second.
+
+    The driver (plant or container) marks the loop with its own CPU time; the other processes are read
+    from ``/proc`` when the bring-up sees each mark (it polls every ``POLL_S``, so a mark is read late by
+    at most that, while the nodes are idle or steady).
+    """
+
+    POLL_S = 0.05
+
+    def __init__(self, graph: Graph):
+        self.graph = graph
+        self.others: dict[str, dict[str, float | None]] = {}
+
+    def poll(self) -> None:
+        marks = self.graph.loop_marks()
+        for event in marks:
+            if event not in self.others:
+                self.others[event] = {name: process_cpu_seconds(process.pid)
+                                      for name, process in self.graph.processes.items() if name != self.graph.driver}
+
+    def cores(self) -> float | None:
+        marks = self.graph.loop_marks()
+        if not {"start", "end"} <= marks.keys() or not {"start", "end"} <= self.others.keys():
+            return None
+        wall = marks["end"][1] - marks["start"][1]
+        cpu = marks["end"][0] - marks["start"][0]
+        for name, start in self.others["start"].items():
+            end = self.others["end"].get(name)
+            if start is not None and end is not None:
+                cpu += end - start
+        return cpu / wall if wall > 0 else None
+
+
+def _check_run_dir(path: Path) -> None:
+    """RunError unless ``path`` can become the run's directory (absent or empty, creatable)."""
+    if path.exists() and not path.is_dir():
+        raise RunError(f"output {path} exists and is not a directory")
+    if path.is_dir() and any(path.iterdir()):
+        raise RunError(f"output directory {path} exists and is not empty")
+    ancestor = path.absolute()
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise RunError(f"output {path}: {ancestor} is not a directory")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise RunError(f"output {path}: cannot create it in {ancestor} (permission denied)")
+
+
+def run(scenario: str, duration: float | None = None, mode: str = "lockstep", out: str | None = None,
+        overrides=(), domain_id: int | None = None, record: bool = True, progress=None,
+        start_timeout: float = 30.0, compose: bool = False, warn=None, recorder_parameters: dict | None = None,
+        monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST",
+        respawn: bool = False) -> RunOutcome:
+    """Run a scenario through ROS; returns the outcome or raises :class:`RunError`/``ScenarioError``.
+
+    ``domain_id``: see :func:`vsc_ros.orchestration.domain.reserved_domain`; ``warn(text)`` hears about a
+    requested domain that other processes use too. ``recorder_parameters``: more parameters of
+    ``mcap_recorder`` (``max_bag_size``, ``max_bag_duration``); ``monitor(graph)`` is called at every poll
+    of the running graph (every ``CpuMeter.POLL_S``); ``node_prefix``: node -> command prefix
+    (``["ip", "netns", "exec", "hostA"]`` puts it on another network); ``discovery_range``:
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` of every node (``SUBNET`` across hosts); ``respawn``: a controller
+    or trajectory node that dies mid-run is started again (:mod:`vsc_ros.orchestration.supervisor`). Any other death mid-run
+    ends the run after the plant's command timeout (+ ``FAULT_GRACE_S``), with a :class:`RunError` naming
+    the node and the time (the bag is closed).
+    """
+    if mode not in ("lockstep", "realtime"):
+        raise scenarios.ScenarioError(f"mode must be lockstep or realtime, got {mode!r}")
+    params = scenarios.apply_overrides(scenarios.load(scenario), list(overrides))
+    if duration is not None:
+        params = scenarios.apply_overrides(params, [f"duration={float(duration)}"])
+    for name in ("urdf_file", "table.file"):  # the nodes may run elsewhere
+        if params.get(name) and os.path.isfile(params[name]):
+            params[name] = os.path.abspath(params[name])
+    scenarios.build(params)  # every parameter error surfaces here, before any process starts
+    run_dir = Path(out) if out else (default_bag_dir(params["scenario"]) if record else None)
+    if run_dir is not None:
+        _check_run_dir(run_dir)
+    with ExitStack() as stack:
+        try:
+            domain = stack.enter_context(ros_domain.reserved_domain(domain_id, warn=warn))
+        except ros_domain.DomainError as error:
+            raise RunError(str(error)) from None
+        try:
+            if run_dir is not None:
+                log_dir = run_dir / RUN_LOG_DIR
+                log_dir.mkdir(parents=True)
+            else:
+                log_dir = Path(tempfile.mkdtemp(prefix=f"vsc_ros-{params['scenario']}-log-"))
+        except OSError as error:
+            raise RunError(f"cannot create the run directory {run_dir}: {error.strerror or error}") from None
+        try:
+            outcome = _run_graph(params, mode, run_dir if record else None, log_dir, domain, progress,
+                                 start_timeout, compose,
+                                 recorder_parameters=recorder_parameters, monitor=monitor,
+                                 node_prefix=node_prefix, discovery_range=discovery_range, respawn=respawn)
+        except RunError:
+            raise  # the logs stay: the error names them
+        except BaseException:
+            if run_dir is None:
+                shutil.rmtree(log_dir, ignore_errors=True)
+            raise
+        if run_dir is None:
+            shutil.rmtree(log_dir, ignore_errors=True)
+            outcome.log_dir = None
+        return outcome
+
+
+def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain: int, progress,
+               start_timeout: float, compose: bool, recorder_parameters: dict | None = None,
+               monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST",
+               respawn: bool = False) -> RunOutcome:
+    controller_node = topics.CONTROLLER_NODES[params["controller"]]
+    record = bag is not None
+    # lockstep: every node on the plant's simulated time; realtime: on wall time, no /clock at all
+    sim_time = mode == "lockstep"
+    signals_every = SIGNALS_EVERY[mode]
+    clock_every = 10
+    per_node = {
+        controller_node: {"mode": mode, "use_sim_time": sim_time, "command_interface": "stamped",
+                          "signals_every": signals_every},
+        topics.TRAJECTORY_NODE: {"use_sim_time": sim_time},
+        topics.PLANT_NODE: {"mode": mode, "wait_for_recorder": record, "start_timeout": start_timeout,
+                            "progress": True, "clock_every": clock_every, "use_sim_time": False,
+                            "command_timeout": (RESPAWN_COMMAND_TIMEOUT_S if respawn and mode == "lockstep"
+                                                else PLANT_COMMAND_TIMEOUT_S),
+                            "respawn_allowance": MAX_RESTARTS if respawn else 0},
+    }
+    if record:
+        per_node[topics.RECORDER_NODE] = {
+            "bag_dir": str(bag.resolve()), "controller": params["controller"], "use_sim_time": False,
+            "topics": recorded_topics(mode, controller_node, signals_every, clock_every),
+            **(recorder_parameters or {})}
+    # composed: one process, so the per-node values go into per-node sections of its parameter file
+    path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
+    graph = Graph(log_dir, isolated_environment(domain, log_dir, discovery_range))
+    meter = CpuMeter(graph)
+    started = time.monotonic()
+
+    def failed(node: str, code: int, when: str = "") -> RunError:
+        return RunError(f"node {node} exited with status {code}{when}: {graph.error_text(node)} "
+                        f"(ROS domain {domain}; logs in {log_dir})")
+
+    try:
+        if compose:
+            graph.driver = CONTAINER
+            graph.start(CONTAINER, path, module="vsc_ros.ros.nodes.container", arguments=list(per_node))
+        else:
+            for node in reversed(list(per_node)):   # the recorder first, the plant last
+                graph.start(node, path, per_node[node], prefix=(node_prefix or {}).get(node, ()))
+        driver = graph.processes[graph.driver]
+        supervisor = Supervisor(graph, respawn, respawnable=(controller_node, topics.TRAJECTORY_NODE),
+                                max_restarts=MAX_RESTARTS)
+        fatal = None
+        last_progress = None
+        while driver.poll() is None:
+            fatal = supervisor.poll()
+            if fatal is not None:
+                if fatal.event == "exited" and fatal.status != 0 or "start" not in graph.loop_marks():
+                    raise failed(fatal.node, graph.dead[fatal.node].returncode)
+                # the rest runs on into its fail-safe state (zero effort after the command timeout)
+                until = time.monotonic() + PLANT_COMMAND_TIMEOUT_S + FAULT_GRACE_S
+                while driver.poll() is None and time.monotonic() < until:
+                    supervisor.poll(restart=False)
+                    time.sleep(CpuMeter.POLL_S)
+                break
+            meter.poll()
+            if monitor is not None:
+                monitor(graph)
+            if progress is not None:
+                state = graph.progress()
+                if state and state != last_progress:
+                    progress(*state)
+                    last_progress = state
+            time.sleep(CpuMeter.POLL_S)
+        supervisor.poll(restart=False)
+        meter.poll()
+        if fatal is None and driver.returncode not in (None, 0):
+            fatal = supervisor.driver_fault()
+            if fatal is None:
+                raise failed(graph.driver, driver.returncode)
+    finally:
+        graph.stop()
+    if fatal is not None:
+        raise RunError(f"{fault_message(fatal, supervisor.faults, graph.reports(), bag)} "
+                       f"(ROS domain {domain}; logs in {log_dir})")
+    failure = graph.failed()
+    if failure and failure[1] not in (-signal.SIGINT, -signal.SIGTERM, 130):
+        raise failed(*failure, " at shutdown")
+    outcome = RunOutcome(params["scenario"], mode, bag, graph.reports(), log_dir, time.monotonic() - started,
+                         domain_id=domain)
+    outcome.cpu_cores = meter.cores()
+    outcome.faults = [fault.to_dict() for fault in supervisor.faults]
+    outcome.fault_lines = fault_summary(supervisor.faults, outcome.reports)
+    return outcome
+
+
+def count_check(reports: dict, restarted=()) -> dict:
+    """Per topic: messages the nodes say they published against messages the recorder received.
+
+    ``restarted``: nodes restarted mid-run; the process that died never reported its counts, so their
+    topics say ``"published_by_last_process": true`` (the recorder then holds more).
+    """
+    recorded = reports.get(topics.RECORDER_NODE, {}).get("received", {})
+    published = {}
+    owners = {}
+    plant = reports.get(topics.PLANT_NODE, {}).get("published", {})
+    published["/" + topics.JOINT_STATES] = plant.get("joint_states")
+    published["/" + topics.APPLIED_EFFORT] = plant.get("applied_effort")
+    published[topics.CLOCK] = plant.get("clock") or None
+    published["/" + topics.REFERENCE] = reports.get(topics.TRAJECTORY_NODE, {}).get("published", {}).get("reference")
+    owners["/" + topics.REFERENCE] = topics.TRAJECTORY_NODE
+    for node in set(topics.CONTROLLER_NODES.values()):
+        if node in reports:
+            sent = reports[node]["published"]
+            for topic, key in ((topics.EFFORT_COMMAND, "effort_command"),
+                               (topics.EFFORT_COMMANDS_ROS2_CONTROL, "effort_controller/commands"),
+                               (topics.signals_topic(node), "signals")):
+                published["/" + topic] = sent.get(key) or None
+                owners["/" + topic] = node
+    lost = reports.get(topics.RECORDER_NODE, {}).get("lost", {})
+    counts = {topic: {"published": count, "recorded": recorded.get(topic, 0), "lost": lost.get(topic, 0)}
+              for topic, count in published.items() if count is not None}
+    for topic, entry in counts.items():
+        if owners.get(topic) in restarted:
+            entry["published_by_last_process"] = True
+    return counts

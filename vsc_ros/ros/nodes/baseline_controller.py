@@ -1,0 +1,16 @@
+"""``baseline_controller``: Baselines: full-model sliding-mode control or computed torque (parameter controller)."""
+from vsc_ros.ros.runtime import run_node
+from vsc_ros.ros.nodes.controller_node import ControllerNode
+
+
+class BaselineController(ControllerNode):
+    def __init__(self):
+        super().__init__("baseline_controller", kinds=("model_smc", "computed_torque"), groups=("sliding_mode", "computed_torque"))
+
+
+def main(args=None) -> int:
+    return run_node(BaselineController, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

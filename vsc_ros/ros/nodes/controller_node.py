@@ -1,0 +1,446 @@
+"""The node shell shared by ``tvsc_controller``, ``ivsc_controller`` and ``baseline_controller``.
+
+It only translates: joint_states in, the core controller's ``update()``, effort out on ``effort_command``
+(stamped) and/or ``effort_controller/commands`` (ros2_control), per ``command_interface``; internals on
+``~/signals`` every ``signals_every``-th sample. The reference is not on the loop: it arrives in chunks of
+points (``reference``, transient local), kept as one :class:`vsc_ros.core.reference.SampledTrajectory`
+(a newer chunk replaces it from its own first point on) and sampled at each state's stamp: the point
+itself at a control sample, interpolated between points. A state the reference does not cover waits for
+it (lockstep) or gets the stale policy (realtime: ``stale_action`` zero = zero effort, hold = the
+reference held at its nearest end), counted and reported in diagnostics. Inputs are checked at the
+boundary (names, sizes, NaN/Inf, stamp order, point times); a bad message is rejected, counted, reported
+and logged, and never reaches the control law.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from trajectory_msgs.msg import JointTrajectory
+
+from vsc_ros import scenarios
+
+from vsc_ros.ros import interface as topics
+from vsc_ros.core.control.base import transfer_state
+from vsc_ros.orchestration.supervisor import mark_active
+from vsc_ros.core.reference import SampledTrajectory
+
+from vsc_ros.ros.runtime import (LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters,
+                     declare_node_parameter, declare_realtime_priority, finite_matrix, finite_vector,
+                     joint_order,
+                     ns_to_stamp, report_counts, require, stamp_to_ns, steady_clock)
+
+COMMAND_INTERFACES = ("stamped", "array", "both")
+
+# parameters whose change needs new TVSC tables
+_TABLE_PARAMETERS = ("sliding_mode.c", "table.step_deg", "table.min_deg", "table.max_deg",
+                     "table.mean_velocity", "table.file")
+
+
+class ControllerNode(Node):
+    """A controller of ``kinds`` (scenario parameter ``controller``) around the scenario's nominal arm."""
+
+    def __init__(self, node_name: str, kinds: tuple[str, ...], groups: tuple[str, ...]):
+        super().__init__(node_name)
+        self.scenario_parameters = ScenarioParameters(self, groups)
+        self.mode = declare_node_parameter(
+            self, "mode", "lockstep", "lockstep: answer each state once the reference covers it; realtime: "
+            "answer each state at once", choices=("lockstep", "realtime"))
+        declare_realtime_priority(self)
+        self.declare_parameter("stale_periods", 50, ParameterDescriptor(
+            description="state older than this many control periods (wall time) is stale"))
+        self.declare_parameter("stale_action", "zero", ParameterDescriptor(
+            description="on stale state or a reference that does not cover the state: zero (publish zero "
+                        "effort) | hold (repeat the last effort; hold the reference at its nearest end)"))
+        self.command_interface = declare_node_parameter(
+            self, "command_interface", "both", "effort out on effort_command (stamped JointState), "
+            "effort_controller/commands (ros2_control Float64MultiArray), or both",
+            choices=COMMAND_INTERFACES)
+        self.signals_every = declare_node_parameter(
+            self, "signals_every", 1, "publish ~/signals every N-th answered state (0: never)",
+            minimum=0, maximum=1_000_000)
+        params = self.scenario_parameters.values()
+        require(params, ("arm", "controller", "control_period"), node_name)
+        if params["controller"] not in kinds:
+            raise SystemExit(f"{node_name}: controller {params['controller']!r} is not one of {list(kinds)}")
+        try:
+            self.model = scenarios.build_arm(params, nominal=True)
+            self.controller = scenarios.build_controller(params, self.model)
+        except scenarios.ScenarioError as error:
+            raise SystemExit(f"{node_name}: {error}") from None
+        self.params = params
+        self.joint_names = list(self.model.joint_names)
+        self.n = len(self.joint_names)
+        self.period = params["control_period"]
+        self.exit_code = 0
+
+        qos = topics.sample_qos()
+        self.command_publisher = self.array_publisher = self.signals_publisher = None
+        if self.command_interface in ("stamped", "both"):
+            self.command_publisher = self.create_publisher(JointState, topics.EFFORT_COMMAND, qos)
+        if self.command_interface in ("array", "both"):
+            self.array_publisher = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL,
+                                                         qos)
+        if self.signals_every:
+            self.signals_publisher = self.create_publisher(JointState, topics.SIGNALS, qos)
+        # realtime: the newest state wins (depth 1)
+        inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos()
+        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, inputs)
+        # raw: a chunk is only queued on arrival and taken in (deserialized, checked, spliced) right after the
+        # next command went out, so its few hundred microseconds never sit between a state and its answer
+        self.create_subscription(JointTrajectory, topics.REFERENCE, self.on_reference_bytes, topics.reference_qos(),
+                                 raw=True)
+        self._chunks: list[bytes] = []
+        # taking chunks in is a timer event of its own, a fifth of a period after an answer: in a composed
+        # process the plant has taken the command by then, and the next state is most of a period away
+        # (rclpy's EventsExecutor has no guard conditions)
+        self._take_timer = self.create_timer(self.period / 5, self._take_reference_once, clock=steady_clock())
+        self._take_timer.cancel()
+        # ... and in any case within 20 periods of arrival (nothing to do if an answer took it in first)
+        self._fallback_take_timer = self.create_timer(20 * self.period, self._take_reference_once,
+                                                      clock=steady_clock())
+        self._fallback_take_timer.cancel()
+        self.create_subscription(String, topics.RUN_INFO, self.on_run_info, topics.latched_qos())
+        self.add_on_set_parameters_callback(self.on_parameters)
+
+        self.trajectory: SampledTrajectory | None = None
+        self.uncovered = {"before_start": 0, "after_end": 0, "none_yet": 0}   # states the reference missed
+        self.answered = 0
+        self.waiting_state = None          # lockstep: state waiting for its reference
+        self.last_state_stamp = -1
+        self.last_answer = None            # (stamp, effort): re-sent if the plant re-sends a state
+        self.last_effort = np.zeros(self.n)
+        self.last_state_wall = None
+        self.stale = False
+        self.stale_events = 0
+        self.nonfinite_efforts = 0
+        self.pending_controller = None
+        self.compute = DurationStats()     # the control law alone (us)
+        self.step_time = DurationStats()   # state callback entry to the last publish (us)
+        self.rejects = RejectCounter(self)
+        self.published = {"effort_command": 0, "effort_controller/commands": 0, "signals": 0}
+        self.first_command_sent = False
+        # one message of each form, refilled per sample: building a rosidl message runs its property
+        # setters' checks for every field (measured here: a third of the node's per-state overhead)
+        self._array = Float64MultiArray()
+        self._array.layout.dim = [MultiArrayDimension(label="joints", size=self.n, stride=self.n)]
+        self._command = JointState(name=self.joint_names, position=[0.0] * self.n, velocity=[0.0] * self.n,
+                                   effort=[0.0] * self.n)
+        self._signals: dict[tuple, JointState] = {}
+        self.received = {"joint_states": 0, "reference": 0}
+        self.started_wall = time.monotonic()
+        self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
+        self.watchdog = None
+        self.start_watchdog(self.get_parameter("stale_periods").value)
+
+    # --- inputs ---------------------------------------------------------------------------------
+    def on_run_info(self, msg: String) -> None:
+        """The plant owns the period: a law discretised for another one would be silently wrong."""
+        try:
+            period = float(json.loads(msg.data)["control_period"])
+        except (ValueError, KeyError, TypeError):
+            return
+        if period != self.period:
+            raise SystemExit(f"{self.get_name()}: {topics.PLANT_NODE} runs at control_period {period:g} s, this "
+                             f"controller was built for {self.period:g} s: give both the same scenario file")
+
+    def on_state(self, msg: JointState) -> None:
+        entered = time.perf_counter()
+        self.received["joint_states"] += 1
+        stamp = stamp_to_ns(msg.header.stamp)
+        try:
+            order = joint_order(self.model, msg.name)
+            q = finite_vector(msg.position, self.n, "position")
+            velocity_needed = len(msg.velocity) > 0
+            q_dot = finite_vector(msg.velocity, self.n, "velocity") if velocity_needed else None
+            if order is not None:
+                q = q[order]
+                q_dot = None if q_dot is None else q_dot[order]
+            if stamp == self.last_state_stamp and self.last_answer is not None:
+                self.publish_effort(*self.last_answer, signals=None)  # the plant re-sent this state
+                return
+            if stamp < self.last_state_stamp:
+                raise ValueError(f"stamp {stamp} ns is older than the last state ({self.last_state_stamp} ns)")
+        except ValueError as error:
+            self.rejects.reject(topics.JOINT_STATES, str(error))
+            return
+        self.last_state_wall = time.monotonic()
+        if self.stale:
+            self.stale = False
+            self.get_logger().info("state is fresh again; commanding", throttle_duration_sec=LOG_THROTTLE_S)
+        if self.mode == "lockstep":
+            self.waiting_state = (stamp, q, q_dot)
+            self.try_lockstep(entered)
+            if self._chunks:
+                self._take_timer.reset()
+            return
+        reference = self.reference_for(stamp)
+        if reference is None:
+            if self.get_parameter("stale_action").value == "hold" and self.trajectory is not None:
+                index = 0 if stamp < self.trajectory.start_ns else len(self.trajectory) - 1
+                position = self.trajectory.point(index)[0]
+                reference = (position, np.zeros(self.n), np.zeros(self.n))
+            else:
+                self.last_state_stamp = stamp
+                self.publish_effort(stamp, np.zeros(self.n), signals=None)
+                return
+        self.step(stamp, q, q_dot, reference, entered)
+        if self._chunks:
+            self._take_timer.reset()   # after the answer: off the state-to-command path
+
+    def on_reference_bytes(self, data: bytes) -> None:
+        self.received["reference"] += 1
+        self._chunks.append(data)
+        if self.mode == "lockstep":
+            self.try_lockstep(None)
+        if self.last_state_wall is None or time.monotonic() - self.last_state_wall > 2 * self.period:
+            self._take_timer.reset()   # no loop running: no answer will take it in soon
+        else:
+            self._fallback_take_timer.reset()   # the loop may stop before the next answer: take it anyway
+
+    def _take_reference_once(self) -> None:
+        self._take_timer.cancel()
+        self._fallback_take_timer.cancel()
+        self.take_reference()
+
+    def take_reference_for(self, stamp: int) -> None:
+        """Take in the queued chunks now if the held trajectory does not cover ``stamp``: they may."""
+        if self._chunks and (self.trajectory is None or not self.trajectory.covers(stamp)):
+            self.take_reference()
+
+    def take_reference(self) -> None:
+        """Take in the chunks queued since the last call, in the order they came."""
+        while self._chunks:
+            self.on_reference(deserialize_message(self._chunks.pop(0), JointTrajectory))
+
+    def on_reference(self, msg: JointTrajectory) -> None:
+        """A chunk of reference points: checked, then it replaces the held trajectory from its first point."""
+        try:
+            if not msg.points:
+                raise ValueError("trajectory has no points")
+            order = joint_order(self.model, msg.joint_names)
+            origin = stamp_to_ns(msg.header.stamp)
+            times = [origin + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
+                     for p in msg.points]
+            positions = finite_matrix([p.positions for p in msg.points], self.n, "positions")
+            velocities = self._derivative(msg.points, "velocities")
+            accelerations = self._derivative(msg.points, "accelerations")
+            chunk = SampledTrajectory(times, positions, velocities, accelerations)
+            if order is not None:
+                chunk = SampledTrajectory(chunk.times_ns, chunk.positions[:, order],
+                                          None if velocities is None else chunk.velocities[:, order],
+                                          None if accelerations is None else chunk.accelerations[:, order])
+            trajectory = chunk if self.trajectory is None else self.trajectory.spliced(chunk)
+        except ValueError as error:
+            self.rejects.reject(topics.REFERENCE, str(error))
+            return
+        if self.last_state_stamp >= 0:
+            trajectory = trajectory.dropped_before(self.last_state_stamp)
+        self.trajectory = trajectory
+
+    def _derivative(self, points, field: str):
+        """Velocities or accelerations: on every point (n values each) or on none."""
+        given = [len(getattr(p, field)) > 0 for p in points]
+        if not any(given):
+            return None
+        if not all(given):
+            raise ValueError(f"{field} on {sum(given)} of {len(points)} points: give them on every point or none")
+        return finite_matrix([getattr(p, field) for p in points], self.n, field)
+
+    def reference_for(self, stamp: int):
+        """The reference at ``stamp``, or ``None`` (counted by why) when the held trajectory misses it."""
+        self.take_reference_for(stamp)
+        if self.trajectory is None:
+            self.uncovered["none_yet"] += 1
+            self._warn_uncovered(stamp, "no reference received yet")
+            return None
+        reference = self.trajectory.sample(stamp)
+        if reference is None:
+            before = stamp < self.trajectory.start_ns
+            self.uncovered["before_start" if before else "after_end"] += 1
+            self._warn_uncovered(stamp, f"the reference covers {self.trajectory.start_ns / 1e9:.3f}-"
+                                        f"{self.trajectory.end_ns / 1e9:.3f} s")
+        return reference
+
+    def _warn_uncovered(self, stamp: int, why: str) -> None:
+        action = ("waiting for it" if self.mode == "lockstep"
+                  else f"stale_action {self.get_parameter('stale_action').value}")
+        self.get_logger().warning(f"no reference for the state at {stamp / 1e9:.3f} s ({why}): {action} "
+                                  f"({sum(self.uncovered.values())} such states so far)",
+                                  throttle_duration_sec=1.0)
+
+    def try_lockstep(self, entered) -> None:
+        if self.waiting_state is None:
+            return
+        stamp, q, q_dot = self.waiting_state
+        self.take_reference_for(stamp)
+        if self.trajectory is None:
+            return
+        reference = self.trajectory.sample(stamp)
+        if reference is None:
+            return
+        self.waiting_state = None
+        self.step(stamp, q, q_dot, reference, entered)
+
+    # --- the control step -----------------------------------------------------------------------
+    def step(self, stamp: int, q, q_dot, reference, entered=None) -> None:
+        if self.pending_controller is not None:
+            transfer_state(self.controller, self.pending_controller)
+            self.controller, self.pending_controller = self.pending_controller, None
+        # a real-time loop may skip states: then the backward difference and the integral must span the
+        # time actually elapsed, not one period (lockstep never skips: elapsed stays None)
+        elapsed = None
+        if self.last_state_stamp >= 0:
+            periods = round((stamp - self.last_state_stamp) / (self.period * 1e9))
+            if periods > 1:
+                elapsed = periods * self.period
+        start = time.perf_counter()
+        try:
+            result = self.controller.update(q, q_dot, *reference, elapsed=elapsed)
+        except ValueError as error:  # e.g. velocity_source 'measured' without a velocity
+            self.rejects.reject(topics.JOINT_STATES, str(error))
+            return
+        compute_us = (time.perf_counter() - start) * 1e6
+        self.compute.add(compute_us)
+        effort = result.effort
+        if not all(map(math.isfinite, effort.tolist())):
+            self.nonfinite_efforts += 1
+            self.get_logger().error(f"control law produced a non-finite effort {effort.tolist()} at "
+                                    f"t = {stamp / 1e9:.3f} s; sending zero effort "
+                                    f"({self.nonfinite_efforts} so far)", throttle_duration_sec=LOG_THROTTLE_S)
+            effort = np.zeros(self.n)
+        self.last_state_stamp = stamp
+        self.last_answer = (stamp, effort)
+        self.answered += 1
+        every = self.signals_every
+        signals = (result.signals, compute_us) if every and (self.answered - 1) % every == 0 else None
+        self.publish_effort(stamp, effort, signals=signals)
+        if entered is not None:
+            self.step_time.add((time.perf_counter() - entered) * 1e6)
+
+    def publish_effort(self, stamp: int, effort, signals) -> None:
+        if not self.first_command_sent:
+            self.first_command_sent = True
+            mark_active()   # the bring-up times a restarted controller by it
+        values = effort.tolist()
+        # count each message right after its publish: a shutdown can interrupt between the two
+        if self.command_publisher is not None:
+            command = self._command
+            command.effort = values
+            ns_to_stamp(stamp, command.header.stamp)
+            self.command_publisher.publish(command)
+            self.published["effort_command"] += 1
+        if self.array_publisher is not None:
+            self._array.data = values
+            self.array_publisher.publish(self._array)
+            self.published["effort_controller/commands"] += 1
+        self.last_effort = effort
+        if signals is None or self.signals_publisher is None:
+            return
+        values, compute_us = signals
+        layout = tuple(values)
+        message = self._signals.get(layout)
+        if message is None:   # one message per set of signal names, its names and padding built once
+            names = [f"{name}.{joint}" for name in layout for joint in self.joint_names] + ["compute_time_us"]
+            message = JointState(name=names, velocity=[0.0] * len(names), effort=[0.0] * len(names))
+            self._signals[layout] = message
+        data = np.concatenate([*values.values(), [compute_us]]).tolist()
+        message.position = data
+        ns_to_stamp(stamp, message.header.stamp)
+        self.signals_publisher.publish(message)
+        self.published["signals"] += 1
+
+    def start_watchdog(self, stale_periods: int) -> None:
+        """Check for stale state four times per stale limit (a 1 kHz watchdog would cost as much CPU as
+        the control loop itself); while stale, zero/hold efforts go out at that rate."""
+        if self.watchdog is not None:
+            self.destroy_timer(self.watchdog)
+        period = max(self.period, stale_periods * self.period / 4)
+        self.watchdog = self.create_timer(period, self.check_stale, clock=steady_clock())
+
+    def check_stale(self) -> None:
+        self.take_reference()   # no states coming (yet): the chunks are still taken in
+        if self.last_state_wall is None:
+            return
+        limit = self.get_parameter("stale_periods").value * self.period
+        if time.monotonic() - self.last_state_wall <= limit:
+            return
+        if not self.stale:
+            self.stale = True
+            self.stale_events += 1
+            action = ("lockstep: waiting for the plant" if self.mode == "lockstep"
+                      else f"{self.get_parameter('stale_action').value} effort until it returns")
+            self.get_logger().warning(f"no joint_states for more than {limit:.3f} s: {action} "
+                                      f"({self.stale_events} times so far)", throttle_duration_sec=LOG_THROTTLE_S)
+        if self.mode == "lockstep":
+            return  # the plant owns time: it applies nothing unasked, so there is nothing to stop
+        if self.get_parameter("stale_action").value == "zero":
+            effort = np.zeros(self.n)
+        else:
+            effort = self.last_effort
+        self.publish_effort(self.last_state_stamp if self.last_state_stamp >= 0 else 0, effort, signals=None)
+
+    # --- parameters -----------------------------------------------------------------------------
+    def on_parameters(self, changes) -> SetParametersResult:
+        """Validate, rebuild the controller (tables only when needed), swap it in at the next sample."""
+        for change in changes:
+            if change.name == "stale_action" and change.value not in ("zero", "hold"):
+                return SetParametersResult(successful=False, reason="stale_action must be zero or hold")
+            if change.name == "stale_periods" and (not isinstance(change.value, int) or change.value < 1):
+                return SetParametersResult(successful=False, reason="stale_periods must be an integer >= 1")
+        for change in changes:
+            if change.name == "stale_periods":
+                self.start_watchdog(change.value)
+        scenario_changes = [c for c in changes if c.name in self.params or "." in c.name]
+        if not scenario_changes:
+            return SetParametersResult(successful=True)
+        try:
+            merged = ScenarioParameters.merged(self.params, scenario_changes)
+            rebuild_tables = any(c.name in _TABLE_PARAMETERS for c in scenario_changes)
+            # a change not yet applied (pending) may have rebuilt the tables: build on those
+            current = self.pending_controller if self.pending_controller is not None else self.controller
+            tables = None if rebuild_tables else getattr(current, "tables", None)
+            controller = scenarios.build_controller(merged, self.model, tables=tables)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self.params = merged
+        self.pending_controller = controller
+        return SetParametersResult(successful=True)
+
+    # --- reporting ------------------------------------------------------------------------------
+    def collect_diagnostics(self):
+        elapsed = time.monotonic() - self.started_wall
+        level, message = DiagnosticStatus.OK, "running"
+        if self.stale:
+            level, message = DiagnosticStatus.WARN, "stale joint_states: not commanding the law's effort"
+        elif self.rejects.total or self.nonfinite_efforts:
+            level, message = DiagnosticStatus.WARN, f"{self.rejects.total} rejected messages"
+        if any(self.uncovered.values()) and level == DiagnosticStatus.OK:
+            level, message = DiagnosticStatus.WARN, "states the reference did not cover"
+        return level, message, {
+            "controller": self.params["controller"], "mode": self.mode,
+            "rate_hz": self.compute.count / elapsed if elapsed > 0 else 0.0,
+            "steps": self.compute.count, "compute_time": self.compute.summary(),
+            "step_time": self.step_time.summary(), "reference_not_covering": dict(self.uncovered),
+            "reference_span_s": (None if self.trajectory is None else
+                                 f"{self.trajectory.start_ns / 1e9:.3f}-{self.trajectory.end_ns / 1e9:.3f}"),
+            "rejected_total": self.rejects.total, "rejected": dict(self.rejects.counts),
+            "stale_events": self.stale_events, "nonfinite_efforts": self.nonfinite_efforts,
+            # TVSC: look-ups outside the table grid, clamped to its edge (a grid that does not span the arm's motion)
+            "table_clamped_lookups": getattr(getattr(self.controller, "tables", None), "clamped_lookups", 0)}
+
+    def on_shutdown(self) -> None:
+        report_counts(self.get_name(), self.published, self.received,
+                      {"rejected": dict(self.rejects.counts), "compute_time": self.compute.summary(None),
+                       "step_time": self.step_time.summary(None), "reference_not_covering": dict(self.uncovered),
+                       "stale_events": self.stale_events,
+                       # stale at shutdown: the plant stopped first (the end of the run, no fault)
+                       "stale_events_recovered": self.stale_events - int(self.stale), "stale_action": self.get_parameter("stale_action").value})

@@ -1,0 +1,164 @@
+"""``mcap_recorder``: records the graph's topics to a rosbag2-compatible MCAP bag.
+
+Raw (serialized) subscriptions: the CDR bytes go to :class:`vsc_ros.bag.writer.BagWriter` untouched,
+nothing is deserialized on the hot path, and through a :class:`~vsc_ros.bag.writer.BackgroundWriter`, so a
+callback never waits for a chunk to be compressed and written. Log time = receive time (wall clock); publish time = the
+message's header stamp where the type has one (read from the first 8 bytes after the CDR header),
+else the receive time. When every subscription it needs sees a publisher it publishes ``~/ready``
+(latched), which ``plant_sim`` can wait for so the first sample is recorded too: with ``topics`` given
+(``vsc-ros run`` gives the exact list of the run) every one of them but ``/diagnostics``; without, the
+loop's own (``joint_states``, ``reference``, ``run_info`` and one effort command form). ``max_bag_size``
+(bytes) and ``max_bag_duration`` (s) split the bag into several files as rosbag2's recorder does.
+"""
+from __future__ import annotations
+
+import struct
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+from trajectory_msgs.msg import JointTrajectory
+
+from vsc_ros.ros import interface as topics
+from vsc_ros.bag.writer import BackgroundWriter, BagWriter
+
+from vsc_ros.ros.runtime import LOG_THROTTLE_S, DiagnosticsPublisher, report_counts, run_node
+
+_TYPES = {JointState: "sensor_msgs/msg/JointState", JointTrajectory: "trajectory_msgs/msg/JointTrajectory",
+          Float64MultiArray: "std_msgs/msg/Float64MultiArray", String: "std_msgs/msg/String",
+          Clock: "rosgraph_msgs/msg/Clock", DiagnosticArray: "diagnostic_msgs/msg/DiagnosticArray"}
+# types whose serialized form starts with a builtin_interfaces/Time stamp (header.stamp or clock)
+_STAMPED = (JointState, JointTrajectory, Clock, DiagnosticArray)
+
+
+def graph_topics(controller_node: str) -> list[tuple[str, type]]:
+    """Every topic the scenario graph publishes, with its message class."""
+    return [(topics.JOINT_STATES, JointState), (topics.REFERENCE, JointTrajectory),
+            (topics.EFFORT_COMMAND, JointState), (topics.EFFORT_COMMANDS_ROS2_CONTROL, Float64MultiArray),
+            (topics.APPLIED_EFFORT, JointState), (topics.signals_topic(controller_node), JointState),
+            (topics.RUN_INFO, String), (topics.CLOCK, Clock), (topics.DIAGNOSTICS, DiagnosticArray)]
+
+
+class McapRecorder(Node):
+    records = True   # a composed process keeps it running until everything in flight is written
+    def __init__(self):
+        super().__init__(topics.RECORDER_NODE)
+        self.declare_parameter("bag_dir", "", ParameterDescriptor(
+            description="bag directory to create (must not exist or be empty)", read_only=True))
+        self.declare_parameter("controller", "tvsc", ParameterDescriptor(
+            description="scenario controller: chooses the <controller>/signals topic", read_only=True))
+        self.declare_parameter("topics", [""], ParameterDescriptor(
+            description="topics to record, each required before ~/ready (default: every topic of the "
+                        "scenario graph, the loop's required)", read_only=True))
+        self.declare_parameter("max_bag_size", 0, ParameterDescriptor(
+            description="split: start the next .mcap once the current one holds this many bytes "
+                        "(0: never; rosbag2's --max-bag-size)", read_only=True))
+        self.declare_parameter("max_bag_duration", 0.0, ParameterDescriptor(
+            description="split: start the next .mcap once the current one spans this many seconds of "
+                        "receive time (0: never; rosbag2's --max-bag-duration)", read_only=True))
+        bag_dir = self.get_parameter("bag_dir").value
+        max_bag_size = self.get_parameter("max_bag_size").value
+        max_bag_duration = self.get_parameter("max_bag_duration").value
+        if max_bag_size < 0 or not max_bag_duration >= 0 or max_bag_duration == float("inf"):
+            raise SystemExit(f"{self.get_name()}: max_bag_size and max_bag_duration must be 0 (no split) or "
+                             f"positive and finite, got {max_bag_size} and {max_bag_duration}")
+        if not bag_dir:
+            raise SystemExit(f"{self.get_name()}: parameter bag_dir is required")
+        controller = self.get_parameter("controller").value
+        if controller not in topics.CONTROLLER_NODES:
+            raise SystemExit(f"{self.get_name()}: unknown controller {controller!r}")
+        wanted = [t for t in self.get_parameter("topics").value if t]
+        available = graph_topics(topics.CONTROLLER_NODES[controller])
+        if wanted:
+            unknown = sorted(set(wanted) - {name for name, _ in available})
+            if unknown:
+                raise SystemExit(f"{self.get_name()}: cannot record unknown topics {unknown}")
+            available = [(name, cls) for name, cls in available if name in wanted]
+        self.explicit_topics = bool(wanted)
+        try:
+            # provisional metadata every 5 s, not at each chunk (0.5 s): `vsc-ros bag recover` rebuilds it anyway
+            self.writer = BackgroundWriter(BagWriter(bag_dir, metadata_refresh_s=5.0, max_bag_size=max_bag_size,
+                                                     max_bag_duration_ns=round(max_bag_duration * 1e9)))
+        except (FileExistsError, OSError) as error:
+            raise SystemExit(f"{self.get_name()}: cannot create bag {bag_dir}: {error}") from None
+        self.received: dict[str, int] = {}
+        self.lost: dict[str, int] = {}   # messages the middleware reports lost before they reached us
+        self.subscriptions_by_topic = {}
+        for name, cls in available:
+            qos = {topics.RUN_INFO: topics.latched_qos(), topics.DIAGNOSTICS: 10,
+                   topics.REFERENCE: topics.reference_qos(topics.SAMPLE_DEPTH)}.get(name, topics.sample_qos())
+            resolved = self.resolve_topic_name(name)
+            self.writer.add_topic(resolved, _TYPES[cls], qos if not isinstance(qos, int) else None)
+            self.received[resolved] = 0
+            self.lost[resolved] = 0
+            self.subscriptions_by_topic[resolved] = self.create_subscription(
+                cls, name, self._callback(resolved, cls in _STAMPED), qos, raw=True,
+                event_callbacks=SubscriptionEventCallbacks(message_lost=self._lost_callback(resolved)))
+        self.ready_publisher = self.create_publisher(String, "~/ready", topics.latched_qos())
+        self.ready = False
+        self.ready_timer = self.create_timer(0.05, self.check_ready)
+        self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
+        self.exit_code = 0
+        self.get_logger().info(f"recording {len(self.received)} topics to {bag_dir}")
+
+    def _callback(self, topic: str, stamped: bool):
+        write = self.writer.write
+        received = self.received
+
+        def on_message(data: bytes) -> None:
+            log_time = time.time_ns()
+            publish_time = log_time
+            if stamped and len(data) >= 12:
+                sec, nanosec = struct.unpack_from("<iI", data, 4)  # after the 4-byte CDR header
+                publish_time = sec * 1_000_000_000 + nanosec
+            write(topic, data, log_time, publish_time)
+            received[topic] += 1
+        return on_message
+
+    def _lost_callback(self, topic: str):
+        def on_lost(status) -> None:
+            self.lost[topic] += status.total_count_change
+            self.get_logger().error(f"{status.total_count_change} messages on {topic} lost before recording "
+                                    f"({self.lost[topic]} so far)", throttle_duration_sec=LOG_THROTTLE_S)
+        return on_lost
+
+    def check_ready(self) -> None:
+        def matched(topic: str) -> bool:
+            return self.subscriptions_by_topic[topic].get_publisher_count() > 0
+
+        by_relative = {name: self.resolve_topic_name(name) for name, _ in
+                       graph_topics(topics.CONTROLLER_NODES[self.get_parameter("controller").value])}
+        if self.explicit_topics:
+            ready = all(matched(t) for t in self.subscriptions_by_topic if not t.endswith(topics.DIAGNOSTICS))
+        else:
+            loop = [by_relative[name] for name in (topics.JOINT_STATES, topics.REFERENCE, topics.RUN_INFO)]
+            commands = [by_relative[name] for name in (topics.EFFORT_COMMAND, topics.EFFORT_COMMANDS_ROS2_CONTROL)]
+            ready = all(matched(t) for t in loop) and any(matched(t) for t in commands)
+        if ready:
+            self.ready = True
+            self.ready_publisher.publish(String(data="ready"))
+            self.ready_timer.cancel()
+
+    def collect_diagnostics(self):
+        lost = {t: n for t, n in self.lost.items() if n}
+        level = 1 if lost else 0  # WARN when the middleware reported lost messages
+        return level, ("recording" if not lost else f"lost messages: {lost}"), {
+            "messages": self.writer.message_count, "ready": self.ready, "lost": lost}
+
+    def on_shutdown(self) -> None:
+        self.writer.close()
+        report_counts(self.get_name(), {}, dict(self.received),
+                      {"bag": str(self.writer.bag_dir), "lost": {t: n for t, n in self.lost.items() if n}})
+
+
+def main(args=None) -> int:
+    return run_node(McapRecorder, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

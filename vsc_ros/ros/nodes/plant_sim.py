@@ -1,0 +1,483 @@
+"""``plant_sim``: the simulated arm. Publishes joint_states and /clock, applies effort commands.
+
+lockstep (default): the plant owns simulated time; it publishes the state at t_k and advances one
+period only after the effort command stamped t_k arrives (re-sending the state if nothing comes
+back within ``resend_interval``; a ``command_timeout`` without a command is an error naming the
+missing node); ``/clock`` every ``clock_every``-th sample. realtime: a 1 kHz wall-clock deadline loop
+(not an rclpy timer: measured, it misses fewer periods) on wall time, no ``/clock``; state k is stamped
+t_0 + k Ts, t_0 (``start_time_ns`` in ``run_info``) a moment after the graph connected; each tick applies
+the latest command (a command not there by the tick is a deadline miss), and zero effort after
+``command_timeout`` without one.
+
+Per step the plant publishes only ``joint_states`` (its ``effort`` field is the effort applied over the
+period before); ``~/applied_effort`` goes out every ``applied_effort_every``-th sample and for the last
+one. ``run_info`` (latched) carries the scenario, the run's ``duration`` (the plant owns the run length:
+the trajectory node follows it) and ``start_time_ns``.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+
+from vsc_ros import scenarios
+
+from vsc_ros.ros import interface as topics
+from vsc_ros.core.simulation import PlantIntegrator
+
+from vsc_ros.ros.runtime import (DiagnosticsPublisher, DurationStats, ExclusiveGraph, RejectCounter, ScenarioParameters,
+                     declare_node_parameter, declare_realtime_priority, finite_vector, joint_order,
+                     ns_to_stamp, report_counts, require, run_node, stamp_to_ns)
+
+MODES = ("lockstep", "realtime")
+
+
+class PlantSim(Node):
+    def __init__(self):
+        super().__init__(topics.PLANT_NODE)
+        # all groups: run_info then documents the whole scenario for analysis from the bag alone
+        self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", "sliding_mode", "table",
+                                                             "ivsc", "computed_torque"))
+        self.declare_parameter("mode", "lockstep", ParameterDescriptor(
+            description="lockstep | realtime", read_only=True))
+        self.declare_parameter("command_timeout", 2.0, ParameterDescriptor(
+            description="lockstep: error after this long (s, wall) without the command; realtime: "
+                        "apply zero effort after this long without a command"))
+        self.declare_parameter("resend_interval", 0.2, ParameterDescriptor(
+            description="lockstep: re-send the state after this long (s) without an answer", read_only=True))
+        self.declare_parameter("start_timeout", 20.0, ParameterDescriptor(
+            description="s to wait for the controller and trajectory nodes at start", read_only=True))
+        declare_realtime_priority(self)
+        self.declare_parameter("command_interface", "stamped", ParameterDescriptor(
+            description="stamped: effort_command (JointState); array: effort_controller/commands "
+                        "(Float64MultiArray, ros2_control style, realtime only)", read_only=True))
+        self.declare_parameter("wait_for_recorder", False, ParameterDescriptor(
+            description="start only after mcap_recorder/ready, so the first sample is recorded",
+            read_only=True))
+        self.declare_parameter("progress", False, ParameterDescriptor(
+            description="print a progress line to stdout every wall second", read_only=True))
+        self.progress = self.get_parameter("progress").value
+        self.clock_every = declare_node_parameter(
+            self, "clock_every", 10, "lockstep: publish /clock every N-th sample (0: never; realtime: never)",
+            minimum=0, maximum=1_000_000)
+        self.applied_effort_every = declare_node_parameter(
+            self, "applied_effort_every", 0, "publish ~/applied_effort every N-th sample (0: the last only; "
+            "joint_states carries the applied effort anyway)", minimum=0, maximum=1_000_000)
+        self.respawn_allowance = declare_node_parameter(
+            self, "respawn_allowance", 0, "extra publishers tolerated on the controller's and the trajectory "
+            "node's topics: a killed node's endpoints stay in the DDS graph until its lease runs out (about "
+            "20 s), so a respawned one counts twice (vsc-ros run --respawn sets it)", minimum=0, maximum=100)
+        self.start_lead = declare_node_parameter(
+            self, "start_lead", 0.3, "realtime: s between announcing t_0 in run_info and the first state "
+            "(lets the trajectory node publish the reference first)", minimum=0.0, maximum=60.0)
+        params = self.scenario_parameters.values()
+        require(params, ("arm", "control_period", "duration"), self.get_name())
+        self.mode = self.get_parameter("mode").value
+        if self.mode not in MODES:
+            raise SystemExit(f"{self.get_name()}: mode must be one of {MODES}, got {self.mode!r}")
+        try:
+            self.arm = scenarios.build_arm(params, nominal=False)
+            self.integrator = PlantIntegrator(self.arm, **scenarios.plant_options(params, self.arm.n_joints))
+        except (scenarios.ScenarioError, ValueError) as error:
+            raise SystemExit(f"{self.get_name()}: {error}") from None
+        self.params = params
+        self.period_ns = int(round(params["control_period"] * 1e9))
+        self.steps = int(round(params["duration"] / params["control_period"]))
+        self.joint_names = list(self.arm.joint_names)
+        self.n = len(self.joint_names)
+        self.exit_code = 0
+
+        qos = topics.sample_qos()
+        self.clock_publisher = (self.create_publisher(Clock, topics.CLOCK, qos)
+                                if self.mode == "lockstep" and self.clock_every else None)
+        self.state_publisher = self.create_publisher(JointState, topics.JOINT_STATES, qos)
+        self.applied_publisher = self.create_publisher(JointState, "~/applied_effort", qos)
+        self.info_publisher = self.create_publisher(String, topics.RUN_INFO, topics.latched_qos())
+        inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos()
+        # one command input only: every subscription costs a Python callback per period
+        self.command_interface = self.get_parameter("command_interface").value
+        if self.command_interface == "stamped":
+            self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_stamped_command, inputs)
+        elif self.command_interface == "array" and self.mode == "realtime":
+            self.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL,
+                                     self.on_array_command, inputs)
+        else:
+            raise SystemExit(f"{self.get_name()}: command_interface must be 'stamped', or 'array' in realtime "
+                             f"mode (lockstep pairs commands with states by stamp), got "
+                             f"{self.command_interface!r} in {self.mode}")
+        self.add_on_set_parameters_callback(self.on_parameters)
+        self.recorder_ready = not self.get_parameter("wait_for_recorder").value
+        if not self.recorder_ready:
+            self.create_subscription(String, f"{topics.RECORDER_NODE}/ready", self.on_recorder_ready,
+                                     topics.latched_qos())
+
+        self.rejects = RejectCounter(self)
+        self.published = {"joint_states": 0, "applied_effort": 0, "clock": 0}
+        self.received = {"effort_command": 0, "effort_controller/commands": 0}  # only one is subscribed
+        self.pending: dict[int, np.ndarray] = {}   # stamped commands by state stamp (lockstep)
+        self.latest_command = np.zeros(self.n)
+        self.latest_command_wall = None
+        self.fresh_array_command = False
+        self.state_sent_wall: dict[int, float] = {}
+        self.latency = DurationStats()
+        self.tick_lateness = DurationStats()   # realtime: how late each tick started (us)
+        self.deadline_misses = 0
+        self.overruns = 0   # realtime periods that ended after the next tick was due
+        self.skip_periods = 0      # periods to go by without a state at the next tick (after an overrun)
+        self.skipped_periods = 0   # all such periods of the run
+        self.zeroed_samples = 0
+        self.zeroed_before_first_command = 0   # of those, before any command came (the start of a run)
+        self.last_applied = np.zeros(self.n)
+        self.last_applied_stamp = None
+        self._state = JointState(name=self.joint_names)
+        self.status = "starting"
+        self.start_ns = 0 if self.mode == "lockstep" else None   # stamp of state 0
+        self.loop_cpu = {}
+        self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
+        self.publish_run_info()
+        # one run: this plant, one controller, one trajectory node (a second is another run on the domain)
+        restartable = 1 + self.respawn_allowance   # the plant's own topics stay at one: a second plant is a second run
+        self.exclusive = ExclusiveGraph(self, {topics.JOINT_STATES: 1, topics.CLOCK: 1, topics.RUN_INFO: 1,
+                                               topics.EFFORT_COMMAND: restartable,
+                                               topics.EFFORT_COMMANDS_ROS2_CONTROL: restartable,
+                                               topics.REFERENCE: restartable})
+
+    # --- commands -----------------------------------------------------------------------------
+    def on_stamped_command(self, msg: JointState) -> None:
+        self.received["effort_command"] += 1
+        try:
+            order = joint_order(self.arm, msg.name)
+            effort = finite_vector(msg.effort, self.n, "effort")
+            if order is not None:
+                effort = effort[order]
+        except ValueError as error:
+            self.rejects.reject(topics.EFFORT_COMMAND, str(error))
+            return
+        self._accept(stamp_to_ns(msg.header.stamp), effort)
+
+    def on_array_command(self, msg: Float64MultiArray) -> None:
+        """ros2_control-style command (no stamp), ``command_interface: array`` in realtime mode."""
+        self.received["effort_controller/commands"] += 1
+        try:
+            effort = finite_vector(msg.data, self.n, "data")
+        except ValueError as error:
+            self.rejects.reject(topics.EFFORT_COMMANDS_ROS2_CONTROL, str(error))
+            return
+        self._accept(None, effort)
+
+    def _accept(self, stamp_ns, effort) -> None:
+        now = time.monotonic()
+        if stamp_ns is None:  # ros2_control-style: answers the latest state, whichever it was
+            self.fresh_array_command = True
+            if self.state_sent_wall:
+                self.latency.add((now - self.state_sent_wall[max(self.state_sent_wall)]) * 1e6)
+        else:
+            if stamp_ns == self.last_applied_stamp:
+                return  # a second answer to a re-sent state: already applied
+            sent = self.state_sent_wall.pop(stamp_ns, None)
+            current = self.stamp_of(self.integrator.step_index)
+            if sent is None and self.mode == "lockstep" and stamp_ns != current:
+                self.rejects.reject(topics.EFFORT_COMMAND, f"stale or unknown stamp: {stamp_ns} ns")
+                return
+            if sent is not None:
+                self.latency.add((now - sent) * 1e6)
+            self.pending[stamp_ns] = effort
+        self.latest_command = effort
+        self.latest_command_wall = now
+
+    def on_recorder_ready(self, msg: String) -> None:
+        self.recorder_ready = True
+
+    # --- parameters ------------------------------------------------------------------------------
+    def on_parameters(self, changes) -> SetParametersResult:
+        """Effort limits and the disturbance change at the next period; the controller's and the
+        reference's parameters are declared here only to document the run (``run_info``)."""
+        plant_changes = [c for c in changes if c.name.startswith("plant.") or c.name == "duration"]
+        others = [c.name for c in changes if c.name in self.params and c not in plant_changes]
+        if others:
+            return SetParametersResult(successful=False, reason=(
+                f"{', '.join(others)}: plant_sim only records these in run_info; set them on the node "
+                "that uses them (controller or trajectory_publisher)"))
+        try:
+            merged = ScenarioParameters.merged(self.params, plant_changes)
+            options = scenarios.plant_options(merged, self.n)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self.integrator.set_effort_limits(options["effort_limits"])
+        self.integrator.disturbance = options["disturbance"]
+        if any(c.name == "duration" for c in plant_changes):
+            self.steps = int(round(merged["duration"] / merged["control_period"]))
+        self.params = merged
+        self.publish_run_info()
+        return SetParametersResult(successful=True)
+
+    def publish_run_info(self) -> None:
+        self.info_publisher.publish(String(data=json.dumps({**self.params, "start_time_ns": self.start_ns,
+                                                            "mode": self.mode})))
+
+    # --- stepping --------------------------------------------------------------------------------
+    def stamp_of(self, step: int) -> int:
+        return self.start_ns + step * self.period_ns
+
+    def publish_state(self) -> int:
+        """/clock first (lockstep, every ``clock_every``-th sample), then the state."""
+        step = self.integrator.step_index
+        stamp_ns = self.stamp_of(step)
+        state = self._state   # refilled, not rebuilt: a rosidl constructor checks every field
+        state.position = self.integrator.q.tolist()
+        state.velocity = self.integrator.q_dot.tolist()
+        state.effort = self.last_applied.tolist()
+        ns_to_stamp(stamp_ns, state.header.stamp)
+        if self.mode == "lockstep" and self.clock_every and step % self.clock_every == 0:
+            clock = Clock()
+            ns_to_stamp(stamp_ns, clock.clock)
+            self.clock_publisher.publish(clock)
+            self.published["clock"] += 1  # counted right after each publish (shutdown can interrupt)
+        self.state_sent_wall[stamp_ns] = time.monotonic()
+        self.state_publisher.publish(state)
+        self.published["joint_states"] += 1
+        return stamp_ns
+
+    def apply(self, stamp_ns: int, effort) -> tuple:
+        """Clip and apply ``effort`` for one period; returns what ``~/applied_effort`` would say of it, which
+        the caller publishes (if due) after the next state (the loop waits for the state, not this record)."""
+        applied = self.integrator.clip(effort)
+        record = (stamp_ns, self.integrator.q, self.integrator.q_dot, applied)
+        try:
+            self.integrator.advance(applied)
+        except FloatingPointError as error:
+            raise SystemExit(f"{self.get_name()}: {error}") from None
+        self.last_applied = applied
+        self.last_applied_stamp = stamp_ns
+        if len(self.state_sent_wall) > 100:  # states never answered (realtime misses)
+            for old in [k for k in self.state_sent_wall if k < stamp_ns]:
+                del self.state_sent_wall[old]
+        return record
+
+    def publish_applied(self, record: tuple | None, last: bool = False) -> None:
+        every = self.applied_effort_every
+        if record is not None and (last or (every and (self.integrator.step_index - 1) % every == 0)):
+            stamp_ns, q, q_dot, applied = record
+            msg = JointState(name=self.joint_names, position=q.tolist(), velocity=q_dot.tolist(),
+                             effort=applied.tolist())
+            ns_to_stamp(stamp_ns, msg.header.stamp)
+            self.applied_publisher.publish(msg)
+            self.published["applied_effort"] += 1
+
+    def missing_node_hint(self) -> str:
+        def publishers(topic):
+            return sorted({i.node_name for i in self.get_publishers_info_by_topic(self.resolve_topic_name(topic))})
+
+        command, reference = publishers(topics.EFFORT_COMMAND), publishers(topics.REFERENCE)
+        if not command:
+            return "no controller node publishes effort_command (is the controller running?)"
+        if not reference:
+            return (f"no trajectory_publisher publishes reference; the controller ({', '.join(command)}) "
+                    "waits for it")
+        return f"the controller ({', '.join(command)}) did not answer"
+
+    def wait_for_graph(self) -> None:
+        """Lockstep start: wait until a controller listens to the state and publishes commands."""
+        deadline = time.monotonic() + self.get_parameter("start_timeout").value
+        while rclpy.ok():
+            command_topic = (topics.EFFORT_COMMAND if self.command_interface == "stamped"
+                             else topics.EFFORT_COMMANDS_ROS2_CONTROL)
+            ready = (self.state_publisher.get_subscription_count() >= 1
+                     and self.count_publishers(command_topic) >= 1
+                     and self.count_publishers(topics.REFERENCE) >= 1 and self.recorder_ready)
+            if ready:
+                # the subscribers' side of discovery can trail ours by a little
+                settle = time.monotonic() + 0.3
+                while rclpy.ok() and time.monotonic() < settle:
+                    self.loop_executor.spin_once(timeout_sec=0.05)
+                self.exclusive.check(force=True)
+                return
+            if time.monotonic() > deadline:
+                hint = self.missing_node_hint() if self.recorder_ready else "mcap_recorder is not ready"
+                raise SystemExit(f"{self.get_name()}: graph not connected after start_timeout: {hint}")
+            self.loop_executor.spin_once(timeout_sec=0.05)
+
+    def report_progress(self) -> None:
+        if not self.progress:
+            return
+        now = time.monotonic()
+        if now >= getattr(self, "_next_progress", 0.0):
+            self._next_progress = now + 1.0
+            print(f"VSC_ROS_PROGRESS {self.integrator.time:.3f} {self.steps * self.period_ns / 1e9:.3f}",
+                  flush=True)
+
+    def mark_loop(self, event: str) -> None:
+        """Loop start/end with this process's CPU time, for the bring-up's CPU-per-wall-second figure."""
+        self.loop_cpu[event] = (time.process_time(), time.monotonic())
+        if self.progress:
+            print(f"VSC_ROS_LOOP {event} {self.loop_cpu[event][0]:.6f} {self.loop_cpu[event][1]:.6f}", flush=True)
+
+    def run_lockstep(self) -> None:
+        self.wait_for_graph()
+        self.status = "running"
+        self.mark_loop("start")
+        timeout = self.get_parameter("command_timeout").value
+        resend = self.get_parameter("resend_interval").value
+        applied = None
+        for _ in range(self.steps):
+            self.report_progress()
+            self.exclusive.check()
+            stamp_ns = self.publish_state()
+            self.publish_applied(applied)
+            started = last_sent = time.monotonic()
+            while stamp_ns not in self.pending:
+                self.loop_executor.spin_once(timeout_sec=resend / 4)
+                now = time.monotonic()
+                if not rclpy.ok():
+                    return
+                if now - started > timeout:
+                    raise SystemExit(f"{self.get_name()}: no effort command for t = {stamp_ns / 1e9:.3f} s "
+                                     f"within {timeout} s: {self.missing_node_hint()}")
+                if now - last_sent > resend:
+                    self.publish_state()  # a first message can be lost before discovery settles
+                    last_sent = now
+            applied = self.apply(stamp_ns, self.pending.pop(stamp_ns))
+            self.pending.clear()
+        self.exclusive.check(force=True)  # a graph discovered late still voids the run
+        self.mark_loop("end")
+        self.publish_applied(applied, last=True)
+        self.status = "done"
+
+    def run_realtime(self) -> None:
+        self.wait_for_graph()
+        self.status = "running"
+        timeout = self.get_parameter("command_timeout").value
+        period = self.period_ns / 1e9
+        self.previous_stamp = None
+        done = []
+        # announce t_0 a moment ahead, so the reference around it is at the controller before state 0
+        lead = self.start_lead
+        self.start_ns = self.get_clock().now().nanoseconds + int(lead * 1e9)
+        self.publish_run_info()
+        first_tick = time.monotonic() + lead
+        while rclpy.ok() and time.monotonic() < first_tick:
+            self.loop_executor.spin_once(timeout_sec=first_tick - time.monotonic())
+
+        def tick():
+            applied = None
+            if self.previous_stamp is not None:
+                effort = self.pending.pop(self.previous_stamp, None)
+                if effort is None and self.fresh_array_command:
+                    effort = self.latest_command  # an unstamped command that came in since the last tick
+                self.fresh_array_command = False
+                if effort is None:
+                    self.deadline_misses += 1
+                    effort = self.latest_command
+                    if self.latest_command_wall is None or time.monotonic() - self.latest_command_wall > timeout:
+                        effort = np.zeros(self.n)  # ros2_control convention: stop when commands stop
+                        self.zeroed_samples += 1
+                        self.zeroed_before_first_command += self.latest_command_wall is None
+                self.pending.clear()
+                applied = self.apply(self.previous_stamp, effort)
+                # periods that went by without a tick (an overrun): the arm went on under this effort
+                for _ in range(min(self.skip_periods, self.steps - self.integrator.step_index)):
+                    applied = self.apply(self.stamp_of(self.integrator.step_index), effort)
+            self.skip_periods = 0
+            self.report_progress()
+            if self.integrator.step_index >= self.steps:
+                self.publish_applied(applied, last=True)
+                done.append(True)
+                return
+            self.previous_stamp = self.publish_state()
+            self.publish_applied(applied)
+
+        # a deadline loop instead of an rclpy timer: wait for commands until the next tick is due,
+        # then tick; the timer would add its own pass through the executor every period
+        next_tick = first_tick
+        self.mark_loop("start")
+        context = self.context
+        while not done:
+            remaining = next_tick - time.monotonic()
+            if remaining > 0:
+                if remaining > 5e-4:
+                    self.exclusive.check()  # at most once a second, and only with time to spare
+                self.loop_executor.spin_once(timeout_sec=remaining)
+                continue
+            if not context.ok():   # once per tick: the check takes a lock, a few us
+                break
+            self.tick_lateness.add(-remaining * 1e6)
+            tick()
+            next_tick += period
+            now = time.monotonic()
+            if now > next_tick:
+                # overrun: the next tick is already due. Ticking at once would publish the next state
+                # before the controller could answer this one (a miss, and with depth-1 inputs this state
+                # would never be answered). Instead the next tick is the next one of the wall-time grid,
+                # and the periods in between go by without a state, the arm under the effort it has (a
+                # real arm does not wait for a late driver): the plant's time stays on wall time, so the
+                # reference published ahead of wall time does not run away from it
+                self.overruns += 1
+                behind = int((now - next_tick) / period) + 1
+                self.skip_periods = behind
+                self.skipped_periods += behind
+                next_tick += behind * period
+        self.exclusive.check(force=True)  # a graph discovered late still voids the run
+        self.mark_loop("end")
+        self.status = "done"
+
+    def drive(self, executor) -> None:
+        """Run the loop on ``executor`` (this process's, shared with any composed nodes) to the end."""
+        self.loop_executor = executor
+        if self.mode == "lockstep":
+            self.run_lockstep()
+        else:
+            self.run_realtime()
+
+    # --- reporting -------------------------------------------------------------------------------
+    def timing(self) -> dict:
+        data = np.asarray(self.latency.values)
+        latency = ({"p50": float(np.percentile(data, 50)) / 1e3, "p99": float(np.percentile(data, 99)) / 1e3,
+                    "max": float(data.max()) / 1e3} if data.size else {"p50": None, "p99": None, "max": None})
+        steps = self.integrator.step_index
+        cpu = {}
+        if "start" in self.loop_cpu and "end" in self.loop_cpu:
+            (cpu0, wall0), (cpu1, wall1) = self.loop_cpu["start"], self.loop_cpu["end"]
+            cpu = {"loop_wall_s": wall1 - wall0, "loop_cpu_s": cpu1 - cpu0}
+        lateness = self.tick_lateness.summary(None)
+        if self.mode == "realtime" and cpu.get("loop_wall_s"):
+            cpu["overruns"] = self.overruns
+            cpu["skipped_periods"] = self.skipped_periods
+            cpu["realtime_factor"] = steps * self.period_ns / 1e9 / cpu["loop_wall_s"]
+        return {"mode": self.mode, "steps": steps,
+                "deadline_miss_ratio": (self.deadline_misses / steps) if steps else 0.0,
+                "latency_ms": latency, **cpu,
+                **({"tick_lateness_us": lateness} if lateness else {})}
+
+    def collect_diagnostics(self):
+        level = DiagnosticStatus.OK
+        message = self.status
+        if self.rejects.total or self.zeroed_samples:
+            level = DiagnosticStatus.WARN
+            message = f"{self.status}; {self.rejects.total} rejected commands, {self.zeroed_samples} zeroed samples"
+        return level, message, {
+            "sim_time_s": self.integrator.time, "steps": self.integrator.step_index, "mode": self.mode,
+            "deadline_misses": self.deadline_misses, "overruns": self.overruns, "effort_limited_samples": self.integrator.limited_count,
+            "zero_effort_samples": self.zeroed_samples, "rejected": dict(self.rejects.counts),
+            "latency": self.latency.summary()}
+
+    def on_shutdown(self) -> None:
+        report_counts(self.get_name(), self.published, self.received, {
+            "timing": self.timing(), "rejected": dict(self.rejects.counts),
+            "effort_limited_samples": self.integrator.limited_count, "zero_effort_samples": self.zeroed_samples,
+            "zero_effort_before_first_command": self.zeroed_before_first_command, "status": self.status})
+
+
+def main(args=None) -> int:
+    return run_node(PlantSim, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

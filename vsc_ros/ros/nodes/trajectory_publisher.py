@@ -1,0 +1,175 @@
+"""``trajectory_publisher``: the reference q_d, q_d_dot, q_d_ddot, published ahead of need in chunks.
+
+The reference goes out the way ros2_control's JointTrajectoryController takes one: a
+``trajectory_msgs/JointTrajectory`` on ``reference`` whose points are the reference at the control
+samples t_k = k Ts (positions, velocities, accelerations), point time = ``header.stamp`` (the run's
+time origin) + ``time_from_start`` (t_k). A chunk holds ``trajectory.points_per_message`` points; the
+node keeps the published points ``trajectory.horizon`` seconds ahead of the run's present, checking
+every half chunk on its clock (sim time in lockstep, wall time in realtime), so
+the controller samples the reference locally and no reference message is on the control loop. The topic is
+transient local (keep last ``REFERENCE_DEPTH`` chunks): a controller that starts late, or restarts, gets
+the reference around the present by itself.
+
+The run's time origin, length and pace come from the plant's latched ``run_info`` (``start_time_ns``,
+``duration``, ``mode``): the plant owns the run length and the others follow it. The present is the
+plant's ``/clock`` in lockstep (0 until its first tick; whatever this node's ``use_sim_time``) and this
+node's clock minus ``start_time_ns`` in realtime. A parameter change re-publishes
+from the present on, replacing what the controller holds from there.
+
+``trajectory.publish_samples: true`` also publishes each control sample as a one-point trajectory on
+``~/sampled`` (introspection only; off by default: it costs a message per sample).
+"""
+from __future__ import annotations
+
+import json
+import math
+
+from builtin_interfaces.msg import Duration
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from vsc_ros import scenarios
+
+from vsc_ros.ros import interface as topics
+from vsc_ros.orchestration.supervisor import mark_active
+from vsc_ros.core.reference import reference_points
+
+from vsc_ros.ros.runtime import (ScenarioParameters, declare_node_parameter, ns_to_stamp, report_counts, require, run_node,
+                     stamp_to_ns)
+
+
+class TrajectoryPublisher(Node):
+    def __init__(self):
+        super().__init__(topics.TRAJECTORY_NODE)
+        self.scenario_parameters = ScenarioParameters(self, ("reference",))
+        self.horizon = declare_node_parameter(
+            self, "trajectory.horizon", 0.5, "s of reference kept published ahead of the run's present",
+            minimum=1e-3, maximum=60.0)
+        self.chunk = declare_node_parameter(
+            self, "trajectory.points_per_message", 20, "control samples per reference chunk",
+            minimum=1, maximum=1000)
+        publish_samples = declare_node_parameter(
+            self, "trajectory.publish_samples", False, "also publish every control sample on ~/sampled")
+        params = self.scenario_parameters.values()
+        require(params, ("arm", "reference.type", "control_period", "duration"), self.get_name())
+        try:
+            self.joint_names = list(scenarios.build_arm(params, nominal=True).joint_names)
+            self.reference = scenarios.build_reference(params, len(self.joint_names))
+        except scenarios.ScenarioError as error:
+            raise SystemExit(f"{self.get_name()}: {error}") from None
+        self.params = params
+        self.period = float(params["control_period"])
+        self.period_ns = int(round(self.period * 1e9))
+        self.samples = int(round(params["duration"] / self.period))   # until the plant says otherwise
+        self.start_ns = None           # the run's time origin, from run_info
+        self.next_sample = 0           # first control sample not yet published
+        self.published = {"reference": 0, "sampled": 0}
+        self.exit_code = 0
+        self.publisher = self.create_publisher(JointTrajectory, topics.REFERENCE, topics.reference_qos())
+        self.sampled_publisher = None
+        if publish_samples:
+            self.sampled_publisher = self.create_publisher(JointTrajectory, "~/sampled", topics.sample_qos())
+            self.create_timer(self.period, self.publish_present_sample)
+        self.create_subscription(String, topics.RUN_INFO, self.on_run_info, topics.latched_qos())
+        self.lockstep = False
+        self.plant_clock_ns = 0   # lockstep: the plant's time, from /clock
+        self.create_subscription(Clock, topics.CLOCK, self.on_clock, 10)
+        # check at half a chunk's duration, so each check publishes about one chunk (no bursts that
+        # would hold up a composed process's executor)
+        self.create_timer(min(self.horizon / 4, self.chunk * self.period / 2), self.publish_ahead)
+        self.add_on_set_parameters_callback(self.on_parameters)
+
+    # --- inputs -----------------------------------------------------------------------------------
+    def on_run_info(self, msg: String) -> None:
+        """The plant's run: time origin (once its loop is about to start) and run length."""
+        try:
+            info = json.loads(msg.data)
+            start = info.get("start_time_ns")
+            duration = float(info.get("duration", self.params["duration"]))
+            self.lockstep = info.get("mode", "lockstep") == "lockstep"
+        except (ValueError, TypeError, AttributeError) as error:
+            self.get_logger().error(f"run_info is not the plant's JSON ({error}); ignored")
+            return
+        if duration != self.params["duration"]:
+            self.get_logger().info(f"run length {duration} s from the plant (own parameter "
+                                   f"{self.params['duration']} s): following the plant")
+        self.samples = int(round(duration / self.period))
+        if start is not None and int(start) != self.start_ns:
+            self.start_ns = int(start)
+            # realtime: from the present on (0 at the start; a restarted node does not re-send the past,
+            # which the controller no longer needs); lockstep: from 0, the plant waits for it anyway
+            self.next_sample = 0 if self.lockstep else self.present_sample()
+            self.publish_ahead()
+
+    def on_parameters(self, changes) -> SetParametersResult:
+        """A new reference is re-published from the present on (it replaces the controller's from there)."""
+        try:
+            merged = ScenarioParameters.merged(self.params, changes)
+            reference = scenarios.build_reference(merged, len(self.joint_names))
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self.params, self.reference = merged, reference
+        if any(c.name.startswith("reference.") for c in changes) and self.start_ns is not None:
+            self.next_sample = min(self.next_sample, self.present_sample())
+        return SetParametersResult(successful=True)
+
+    # --- publishing -------------------------------------------------------------------------------
+    def on_clock(self, msg: Clock) -> None:
+        self.plant_clock_ns = stamp_to_ns(msg.clock)
+
+    def present_sample(self) -> int:
+        now = self.plant_clock_ns if self.lockstep else self.get_clock().now().nanoseconds
+        return max(0, (now - self.start_ns) // self.period_ns)
+
+    def publish_ahead(self) -> None:
+        """Publish chunks until the reference reaches ``horizon`` past the present (or the run's end)."""
+        if self.start_ns is None:
+            return
+        wanted = min(self.samples, self.present_sample() + int(math.ceil(self.horizon / self.period)) + 1)
+        while self.next_sample < wanted:
+            count = min(self.chunk, self.samples - self.next_sample)
+            self.publish_chunk(self.next_sample, count)
+            self.next_sample += count
+
+    def publish_chunk(self, first: int, count: int) -> None:
+        samples, positions, velocities, accelerations = reference_points(self.reference, first, count, self.period)
+        points = []
+        for k, q, q_dot, q_ddot in zip(samples.tolist(), positions.tolist(), velocities.tolist(),
+                                       accelerations.tolist()):
+            sec, nanosec = divmod(k * self.period_ns, 1_000_000_000)
+            points.append(JointTrajectoryPoint(positions=q, velocities=q_dot, accelerations=q_ddot,
+                                               time_from_start=Duration(sec=sec, nanosec=nanosec)))
+        trajectory = JointTrajectory(joint_names=self.joint_names, points=points)
+        ns_to_stamp(self.start_ns, trajectory.header.stamp)
+        self.publisher.publish(trajectory)
+        if not self.published["reference"]:
+            mark_active()   # the bring-up times a restarted trajectory node by it
+        self.published["reference"] += 1
+
+    def publish_present_sample(self) -> None:
+        if self.start_ns is None:
+            return
+        k = self.present_sample()
+        if k >= self.samples:
+            return
+        _, positions, velocities, accelerations = reference_points(self.reference, k, 1, self.period)
+        trajectory = JointTrajectory(joint_names=self.joint_names, points=[JointTrajectoryPoint(
+            positions=positions[0].tolist(), velocities=velocities[0].tolist(),
+            accelerations=accelerations[0].tolist())])
+        ns_to_stamp(self.start_ns + k * self.period_ns, trajectory.header.stamp)
+        self.sampled_publisher.publish(trajectory)
+        self.published["sampled"] += 1
+
+    def on_shutdown(self) -> None:
+        report_counts(self.get_name(), dict(self.published))
+
+
+def main(args=None) -> int:
+    return run_node(TrajectoryPublisher, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

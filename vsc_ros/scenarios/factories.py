@@ -1,0 +1,509 @@
+"""Named scenarios: ROS 2 parameter files in ``config/`` turned into plant, controller and reference.
+
+A scenario file is ``{"/**": {"ros__parameters": {...}}}`` with nested groups (``plant``,
+``reference``, ``sliding_mode``, ``table``, ``ivsc``, ``computed_torque``); inside the project it is
+flattened to dotted names (``sliding_mode.beta``), exactly the names the ROS nodes declare.
+Angles are in degrees in the files (``*_deg``) and radians everywhere after :func:`build`.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from vsc_ros.core.control.baselines import ComputedTorque, ModelSMC
+from vsc_ros.core.control.ivsc import IVSC, gains_from_poles, ideal_step_response, initial_integral_state
+from vsc_ros.core.control.tables import TorqueTables
+from vsc_ros.core.control.tvsc import TVSC
+from vsc_ros.core.models import make_arm
+from vsc_ros.scenarios.schema import PARAMETERS, resolve_name
+from vsc_ros.core.simulation import Disturbance
+from vsc_ros.core.reference import make_reference
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be loaded or built; the message says which and why."""
+
+
+def config_dir() -> Path:
+    """``config/`` of a source checkout, else ``share/vsc_ros/config`` of an install."""
+    candidates = [Path(__file__).resolve().parent.parent / "config"]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        candidates.append(Path(get_package_share_directory("vsc_ros")) / "config")
+    except Exception:  # noqa: BLE001 - not installed with ament, or no AMENT_PREFIX_PATH
+        pass
+    for candidate in candidates:
+        if candidate.is_dir():
+            return candidate
+    raise ScenarioError(f"no scenario directory found (looked in {[str(c) for c in candidates]})")
+
+
+def scenario_names() -> list[str]:
+    return sorted(p.stem for p in config_dir().glob("*.yaml"))
+
+
+def scenario_path(name_or_path: str) -> Path:
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml"):
+        if not path.is_file():
+            raise ScenarioError(f"scenario file {path} does not exist")
+        return path
+    path = config_dir() / f"{name_or_path}.yaml"
+    if not path.is_file():
+        raise ScenarioError(f"unknown scenario {name_or_path!r}; known: {', '.join(scenario_names())}")
+    return path
+
+
+def flatten(tree: dict, prefix: str = "") -> dict:
+    """Nested parameter groups to dotted names: ``{"table": {"step_deg": 10}}`` -> ``table.step_deg``."""
+    flat = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(flatten(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+#: what every scenario file must give
+REQUIRED_PARAMETERS = ("arm", "controller", "duration", "control_period")
+
+
+def validate(params: dict) -> dict:
+    """Check every name and value against :data:`PARAMETERS`; return converted values."""
+    checked = {}
+    for name, value in params.items():
+        if name not in PARAMETERS:
+            raise ScenarioError(f"unknown parameter {name!r}")
+        try:
+            checked[name] = PARAMETERS[name].check(value)
+        except ValueError as error:
+            raise ScenarioError(str(error)) from None
+    for required in REQUIRED_PARAMETERS:
+        if required not in checked:
+            raise ScenarioError(f"scenario lacks the parameter {required!r}")
+    return checked
+
+
+def load(name_or_path: str) -> dict:
+    """The flattened, validated parameters of a scenario file."""
+    path = scenario_path(name_or_path)
+    try:
+        document = yaml.safe_load(path.read_text())
+        tree = document["/**"]["ros__parameters"]
+    except (yaml.YAMLError, KeyError, TypeError) as error:
+        raise ScenarioError(f"{path} is not a ROS 2 parameter file with a '/**: ros__parameters' "
+                            f"section ({error})") from None
+    params = validate(flatten(tree))
+    params.setdefault("scenario", path.stem)
+    return params
+
+
+def apply_overrides(params: dict, assignments) -> dict:
+    """``NAME=VALUE`` strings applied to a copy of ``params``; VALUE is YAML (``60``, ``[4, 3]``, ``sign``).
+
+    NAME is a full parameter name or a last component unique among the scenario's parameters
+    (``beta`` = ``sliding_mode.beta``). A scalar given for a per-joint list is used for every joint.
+    An override that would not act on the run (:func:`inert_reason`) is refused.
+    """
+    result = dict(params)
+    changed = []
+    for assignment in assignments or ():
+        if "=" not in assignment:
+            raise ScenarioError(f"--set needs NAME=VALUE, got {assignment!r}")
+        name, text = assignment.split("=", 1)
+        name = name.strip()
+        present = [full for full in result if full.rsplit(".", 1)[-1] == name]
+        if name in PARAMETERS:
+            full = name
+        elif len(present) == 1:
+            full = present[0]
+        else:
+            try:
+                full = resolve_name(name)
+            except ValueError as error:
+                raise ScenarioError(str(error)) from None
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise ScenarioError(f"--set {name}: cannot parse value {text!r}") from None
+        spec = PARAMETERS[full]
+        if spec.kind in ("double", "double_array"):
+            value = _numbers_from_text(value)
+        if spec.kind == "double_array" and not isinstance(value, list) and full in result:
+            value = [value] * len(result[full])
+        if spec.kind == "double" and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        try:
+            result[full] = spec.check(value)
+        except ValueError as error:
+            raise ScenarioError(f"--set {name}: {error}") from None
+        changed.append((name, full))
+    for name, full in changed:  # once all are in: --set controller=ivsc makes ivsc.* act
+        reason = inert_reason(full, result)
+        if reason:
+            raise ScenarioError(f"--set {name}: no effect on scenario {result.get('scenario', '?')!r}: {reason}")
+    return result
+
+
+#: parameters (or groups, ending in ".") that act only under a condition: the parameter that decides
+#: and the values under which they act. An override of one that does not act is refused: it would
+#: give a run identical to the one without it.
+_ACTS_ONLY_WHEN = (
+    ("sliding_mode.", "controller", ("tvsc", "model_smc")),
+    ("table.", "controller", ("tvsc",)),
+    ("ivsc.", "controller", ("ivsc",)),
+    ("computed_torque.", "controller", ("computed_torque",)),
+    ("ivsc.c", "ivsc.gains_from", ("direct",)),
+    ("ivsc.k", "ivsc.gains_from", ("direct",)),
+    ("ivsc.pole_real", "ivsc.gains_from", ("poles",)),
+    ("ivsc.pole_imag", "ivsc.gains_from", ("poles",)),
+    ("plant.load", "arm", ("puma560", "puma560_armstrong")),
+    ("puma560.", "arm", ("puma560",)),
+    ("plant.coriolis_sign", "arm", ("two_link",)),
+    ("urdf_file", "arm", ("urdf",)),
+    ("reference.offset_deg", "reference.type", ("sinusoid",)),
+    ("reference.amplitude_deg", "reference.type", ("sinusoid",)),
+    ("reference.angular_frequency", "reference.type", ("sinusoid",)),
+    ("reference.phase_deg", "reference.type", ("sinusoid",)),
+    ("reference.initial_deg", "reference.type", ("step",)),
+    ("reference.step_time", "reference.type", ("step",)),
+    ("reference.final_deg", "reference.type", ("step", "hold")),
+)
+#: TVSC with ``table.file``: the tables' grid and velocity come from the file (its c must equal sliding_mode.c)
+_FROM_TABLE_FILE = ("table.step_deg", "table.min_deg", "table.max_deg", "table.mean_velocity", "table.joints")
+
+
+def inert_reason(name: str, params: dict) -> str | None:
+    """Why parameter ``name`` has no effect on a run of ``params``, or ``None`` when it acts."""
+    for target, decider, values in _ACTS_ONLY_WHEN:
+        if name == target or (target.endswith(".") and name.startswith(target)):
+            if params.get(decider) not in values:
+                return (f"{name} acts only with {decider} {' or '.join(values)}, "
+                        f"and this one has {decider} {params.get(decider)!r}")
+    if name in _FROM_TABLE_FILE and params.get("controller") == "tvsc" and params.get("table.file"):
+        return f"the tables come from table.file {params['table.file']}"
+    return None
+
+
+def _numbers_from_text(value):
+    """YAML 1.1 reads ``1e300`` (no dot) as a string; take such strings as the numbers they spell."""
+    if isinstance(value, list):
+        return [_numbers_from_text(v) for v in value]
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
+# --- building the pieces ------------------------------------------------------------------------
+def _get(params: dict, name: str):
+    if name not in params:
+        raise ScenarioError(f"scenario {params.get('scenario', '?')!r} lacks the parameter {name!r}")
+    return params[name]
+
+
+def plant_uncertainty(params: dict):
+    """The plant's point of the uncertainty space (scale factors, friction, payload), on top of ``plant.load``."""
+    from vsc_ros.core.models.uncertainty import FIELD_NAMES, PlantUncertainty
+
+    values = {name: params[f"plant.{name}"] for name in FIELD_NAMES if f"plant.{name}" in params}
+    return PlantUncertainty(**{name: (tuple(v) if isinstance(v, list) else v) for name, v in values.items()})
+
+
+def build_arm(params: dict, nominal: bool, uncertainties=None):
+    """The controller's model (``nominal``) or the plant: the model with the plant's uncertainty applied.
+
+    ``uncertainties``: a list of B points for a batch of B plants (default: the scenario's own point).
+    """
+    from vsc_ros.core.models.uncertainty import uncertain_plant
+
+    options = {}
+    name = _get(params, "arm")
+    if name == "two_link" and "plant.coriolis_sign" in params:
+        options["coriolis_sign"] = params["plant.coriolis_sign"]
+    if name in ("puma560", "puma560_armstrong") and not nominal and params.get("plant.load", "none") != "none":
+        options["load"] = params["plant.load"]
+    if name == "puma560" and "puma560.inertia_reference" in params:
+        options["inertia_reference"] = params["puma560.inertia_reference"]
+    if name == "urdf":
+        options["path"] = params.get("urdf_file", "")
+    try:
+        arm = make_arm(name, **options)
+        if nominal:
+            return arm
+        return uncertain_plant(arm, plant_uncertainty(params) if uncertainties is None else uncertainties)
+    except (ValueError, FileNotFoundError) as error:
+        raise ScenarioError(str(error)) from None
+
+
+def build_reference(params: dict, n: int):
+    kind = _get(params, "reference.type")
+    rad = lambda name: np.radians(_get(params, name))  # noqa: E731
+    if kind == "sinusoid":
+        options = dict(offset=rad("reference.offset_deg"), amplitude=rad("reference.amplitude_deg"),
+                       angular_frequency=_get(params, "reference.angular_frequency"),
+                       phase=rad("reference.phase_deg"))
+    elif kind == "step":
+        options = dict(initial=rad("reference.initial_deg"), final=rad("reference.final_deg"),
+                       step_time=_get(params, "reference.step_time"))
+    else:
+        options = dict(position=rad("reference.final_deg"))
+    try:
+        return make_reference(kind, n, **options)
+    except ValueError as error:
+        raise ScenarioError(f"reference: {error}") from None
+
+
+def build_tables(params: dict, model) -> TorqueTables:
+    """The TVSC tables: loaded from ``table.file`` when set, else built from the nominal model."""
+    if params.get("table.file"):
+        try:
+            tables = TorqueTables.load(params["table.file"])
+        except ValueError as error:
+            raise ScenarioError(str(error)) from None
+        if tables.joint_names != model.joint_names:
+            raise ScenarioError(f"table file {params['table.file']} is for joints {list(tables.joint_names)},"
+                                f" not {list(model.joint_names)}")
+        # tau* of (9) depends on c, and TVSC's sliding surface uses the tables' c: a different
+        # sliding_mode.c would be silently ignored
+        if "sliding_mode.c" in params:
+            wanted = np.resize(np.asarray(params["sliding_mode.c"], dtype=float), len(tables.c))
+            if not np.allclose(wanted, tables.c, rtol=1e-12, atol=0.0):
+                raise ScenarioError(f"table file {params['table.file']} was built with c = {tables.c.tolist()}, "
+                                    f"but sliding_mode.c = {list(params['sliding_mode.c'])}: set sliding_mode.c "
+                                    "to the file's c or rebuild the file (vsc-ros table --c ...)")
+        return tables
+    axes = None
+    if params.get("table.joints"):
+        try:
+            axes = [model.joint_names.index(j) for j in params["table.joints"]]
+        except ValueError:
+            raise ScenarioError(f"table.joints {params['table.joints']} are not all joints of the arm "
+                                f"{list(model.joint_names)}") from None
+    try:
+        return TorqueTables.build(model, c=_get(params, "sliding_mode.c"),
+                                  mean_velocity=_get(params, "table.mean_velocity"),
+                                  step_deg=_get(params, "table.step_deg"),
+                                  range_deg=(_get(params, "table.min_deg"), _get(params, "table.max_deg")),
+                                  axes=axes)
+    except ValueError as error:
+        raise ScenarioError(f"table: {error}") from None
+
+
+def ivsc_gains(params: dict, n: int):
+    if _get(params, "ivsc.gains_from") == "direct":
+        return _get(params, "ivsc.c"), _get(params, "ivsc.k")
+    real = np.resize(np.asarray(_get(params, "ivsc.pole_real")), n)
+    imag = np.resize(np.asarray(_get(params, "ivsc.pole_imag")), n)
+    return gains_from_poles([(r + 1j * i, r - 1j * i) for r, i in zip(real, imag)])
+
+
+def ideal_response(params: dict, t, n: int):
+    """The IVSC sliding-mode response (13)-(14) to the scenario's step, (N, n) rad, or ``None``.
+
+    Defined for a step reference and IVSC gains (from poles or direct); the yardstick of paper 003
+    Figs. 2-3 ("the response can almost be maintained"). It starts where the run starts: theta(0) =
+    ``plant.initial_position_deg`` and the controller's z(0) (``ivsc.integral_start``), not at rest at
+    the initial reference.
+    """
+    if params.get("reference.type") != "step" or "ivsc.gains_from" not in params:
+        return None
+    try:
+        c, k = ivsc_gains(params, n)
+        position0 = _joint_vector(params, "plant.initial_position_deg", n, scale=math.pi / 180)
+        # the controller's first velocity: measured, or 0 from a backward difference without history
+        velocity0 = (_joint_vector(params, "plant.initial_velocity", n)
+                     if params.get("ivsc.velocity_source", "measured") == "measured" else np.zeros(n))
+        integral0 = initial_integral_state(position0, velocity0, c, k, params.get("ivsc.integral_start", "plane"))
+        return ideal_step_response(t, c, k, np.radians(_get(params, "reference.initial_deg")),
+                                   np.radians(_get(params, "reference.final_deg")),
+                                   _get(params, "reference.step_time"),
+                                   position0=position0, integral0=integral0)
+    except (ScenarioError, ValueError):
+        return None
+
+
+def build_controller(params: dict, model, tables: TorqueTables | None = None):
+    """The scenario's controller around the nominal ``model`` (tables built unless given)."""
+    kind = _get(params, "controller")
+    period = _get(params, "control_period")
+    try:
+        if kind == "tvsc":
+            tables = tables if tables is not None else build_tables(params, model)
+            return TVSC(tables, beta=_get(params, "sliding_mode.beta"),
+                        boundary_layer=_get(params, "sliding_mode.boundary_layer"), control_period=period,
+                        interpolation=_get(params, "table.interpolation"),
+                        averaging=_get(params, "table.averaging"),
+                        velocity_source=_get(params, "sliding_mode.velocity_source"))
+        if kind == "model_smc":
+            return ModelSMC(model, c=_get(params, "sliding_mode.c"), beta=_get(params, "sliding_mode.beta"),
+                            boundary_layer=_get(params, "sliding_mode.boundary_layer"), control_period=period,
+                            velocity_source=_get(params, "sliding_mode.velocity_source"))
+        if kind == "ivsc":
+            c, k = ivsc_gains(params, model.n_joints)
+            return IVSC(model, c, k, position_gain=_get(params, "ivsc.position_gain"),
+                        velocity_gain=_get(params, "ivsc.velocity_gain"),
+                        constant_gain=_get(params, "ivsc.constant_gain"),
+                        delta_constant=_get(params, "ivsc.delta_constant"),
+                        delta_error_gain=_get(params, "ivsc.delta_error_gain"),
+                        switching_function=_get(params, "ivsc.switching_function"),
+                        coriolis_term=params.get("ivsc.coriolis_term", True),
+                        integral_start=params.get("ivsc.integral_start", "plane"),
+                        control_period=period, velocity_source=_get(params, "ivsc.velocity_source"))
+        return ComputedTorque(model, kp=_get(params, "computed_torque.kp"), kd=_get(params, "computed_torque.kd"),
+                              control_period=period,
+                              velocity_source=_get(params, "computed_torque.velocity_source"))
+    except ScenarioError:
+        raise
+    except ValueError as error:
+        raise ScenarioError(f"{kind}: {error}") from None
+
+
+def _joint_vector(params, name, n, default=0.0, scale=1.0):
+    value = np.asarray(params.get(name, [default] * n), dtype=float) * scale
+    if value.size == 1:
+        value = np.full(n, value[0])
+    if value.shape != (n,):
+        raise ScenarioError(f"{name} needs {n} values (one per joint), got {value.size}")
+    return value
+
+
+def plant_options(params: dict, n: int) -> dict:
+    """Keyword arguments for :class:`vsc_ros.core.simulation.PlantIntegrator`."""
+    disturbance = Disturbance(_joint_vector(params, "plant.disturbance_constant", n),
+                              _joint_vector(params, "plant.disturbance_amplitude", n),
+                              _joint_vector(params, "plant.disturbance_frequency", n))
+    return dict(control_period=_get(params, "control_period"),
+                substeps=params.get("plant.substeps", 1),
+                initial_position=_joint_vector(params, "plant.initial_position_deg", n, scale=math.pi / 180),
+                initial_velocity=_joint_vector(params, "plant.initial_velocity", n),
+                effort_limits=_joint_vector(params, "plant.effort_limit", n),
+                disturbance=disturbance if disturbance.active else None)
+
+
+def sample_count(params: dict) -> int:
+    """Control samples of a run, duration / control_period: a whole number >= 1, or ScenarioError."""
+    duration, period = _get(params, "duration"), _get(params, "control_period")
+    ratio = duration / period
+    steps = round(ratio)
+    if steps < 1:
+        raise ScenarioError(f"duration {duration:g} s is shorter than one control period ({period:g} s)")
+    if abs(ratio - steps) > 1e-9 * ratio:
+        below = math.floor(ratio)
+        raise ScenarioError(f"duration {duration:g} s is not a whole number of control periods "
+                            f"({period:g} s): use {below * period:.10g} or {(below + 1) * period:.10g}")
+    return steps
+
+
+#: float64 arrays per joint and sample a simulation keeps (q, q_dot, references, efforts, signals)
+_ARRAYS_PER_SAMPLE = 16
+
+
+def check_memory(steps: int, n_joints: int) -> None:
+    """ScenarioError when keeping ``steps`` samples would not fit in the memory available now."""
+    needed = steps * n_joints * 8 * _ARRAYS_PER_SAMPLE
+    try:
+        with open("/proc/meminfo") as meminfo:
+            available = next(int(line.split()[1]) * 1024 for line in meminfo if line.startswith("MemAvailable:"))
+    except (OSError, StopIteration, ValueError):
+        available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    if needed > available:
+        raise ScenarioError(f"{steps:.3g} samples of {n_joints} joints need about {needed / 1e9:.3g} GB, more than "
+                            f"the {available / 1e9:.3g} GB available: shorten the duration or lengthen control_period")
+
+
+@dataclass
+class Scenario:
+    """Everything one run needs, built from validated parameters."""
+
+    params: dict
+    plant: object
+    model: object
+    controller: object
+    reference: object
+    plant_options: dict
+
+    @property
+    def name(self) -> str:
+        return self.params.get("scenario", "?")
+
+    @property
+    def duration(self) -> float:
+        return self.params["duration"]
+
+    @property
+    def steps(self) -> int:
+        return sample_count(self.params)
+
+
+def build(params: dict) -> Scenario:
+    sample_count(params)
+    plant = build_arm(params, nominal=False)
+    model = build_arm(params, nominal=True)
+    reference = build_reference(params, model.n_joints)
+    controller = build_controller(params, model)
+    return Scenario(params, plant, model, controller, reference, plant_options(params, model.n_joints))
+
+
+#: parameters that may differ between the rows of one batch (the plant's: its uncertainty, its state,
+#: its limits and disturbance); rows that agree on everything else share one batched simulation
+ROW_PARAMETERS = ("plant.mass_scale", "plant.gyration_scale", "plant.com_scale", "plant.armature_scale",
+                  "plant.viscous_friction", "plant.coulomb_friction", "plant.payload_mass",
+                  "plant.payload_position", "plant.initial_position_deg", "plant.initial_velocity",
+                  "plant.effort_limit", "plant.disturbance_constant", "plant.disturbance_amplitude",
+                  "plant.disturbance_frequency")
+
+
+def batch_key(params: dict) -> str:
+    """Equal for rows that can share one batched simulation: every other parameter, and the plant's kind
+    (the two-link plant is the printed arm when nominal, the physical arm otherwise)."""
+    fixed = {name: value for name, value in params.items() if name not in ROW_PARAMETERS}
+    if params.get("arm") == "two_link":
+        fixed["plant kind"] = plant_uncertainty(params).is_nominal(2)
+    return repr(sorted(fixed.items()))  # values are numbers, strings, booleans and lists of them
+
+
+def build_batch(rows: list[dict]) -> Scenario:
+    """One :class:`Scenario` advancing ``len(rows)`` plants at once: row b has the plant of ``rows[b]``.
+
+    The rows must agree on :func:`batch_key` (controller, reference, arm); the controller and reference
+    are built once, from ``rows[0]``.
+    """
+    if len({batch_key(row) for row in rows}) != 1:
+        raise ScenarioError("build_batch: the rows differ in more than their plant parameters")
+    params = rows[0]
+    model = build_arm(params, nominal=True)
+    n = model.n_joints
+    plant = build_arm(params, nominal=False, uncertainties=[plant_uncertainty(row) for row in rows])
+    options = [plant_options(row, n) for row in rows]
+    stacked = dict(options[0])
+    for name in ("initial_position", "initial_velocity", "effort_limits"):
+        stacked[name] = np.array([option[name] for option in options])
+    disturbances = [option["disturbance"] for option in options]
+    if any(d is not None for d in disturbances):
+        parts = [_joint_vector(row, f"plant.disturbance_{part}", n) for part in ("constant", "amplitude", "frequency")
+                 for row in rows]
+        stacked["disturbance"] = Disturbance(*(np.array(parts[i * len(rows):(i + 1) * len(rows)]) for i in range(3)))
+    return Scenario(params, plant, model, build_controller(params, model), build_reference(params, n), stacked)
+
+
+def run_simulation(scenario: Scenario, duration: float | None = None, signals=None):
+    """Simulate ``scenario`` (one run, or a batch from :func:`build_batch`); ``signals``: those to keep."""
+    from vsc_ros.core.simulation import simulate
+
+    steps = scenario.steps if duration is None else sample_count({**scenario.params, "duration": duration})
+    check_memory(steps, scenario.model.n_joints)
+    return simulate(scenario.plant, scenario.controller, scenario.reference,
+                    scenario.duration if duration is None else duration, signals=signals,
+                    **scenario.plant_options)
+
+
