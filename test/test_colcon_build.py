@@ -116,7 +116,7 @@ def test_install_is_usable_on_its_own(colcon_install):
     purelib = sysconfig.get_path("purelib", vars={"base": str(colcon_install)})
     site = Path(purelib)
     assert (site / PACKAGE / "__init__.py").is_file(), purelib
-    assert (site / PACKAGE / "launch_description.py").is_file()
+    assert (site / PACKAGE / "orchestration" / "launch_description.py").is_file()
     env = dict(os.environ, PYTHONPATH=str(site), AMENT_PREFIX_PATH=str(colcon_install))
     probe = """
 import importlib.metadata, json

@@ -510,3 +510,53 @@ def test_skipped_samples_use_the_elapsed_time():
     last_skipping = skipping.update(q, q_dot, *ref, elapsed=2e-3)
     np.testing.assert_allclose(last_skipping.signals["integral_state"], last_every.signals["integral_state"])
     np.testing.assert_allclose(last_skipping.effort, last_every.effort)
+
+
+# --- controller memory: state() / restore() ----------------------------------------------------
+def _controller_and_samples(name):
+    """A scenario's controller and 12 states that flip between two 10-degree table cells (5 deg +- 2e-5 rad),
+    with the reference 1e-4 rad behind: |sigma| stays inside TVSC's boundary layer, so the velocity memory,
+    the averaging (22) and the integral (2) all show in the effort."""
+    params = scenarios.load(name)
+    scenario = scenarios.build(params)
+    n = scenario.model.n_joints
+    flips = np.array([(-1.0) ** k for k in range(12)])[:, None]
+    q = np.radians(5.0) + 2e-5 * flips * np.ones(n)
+    q_dot = 0.04 * flips * np.ones(n)
+    refs = [(q[k] - 1e-4, np.zeros(n), np.zeros(n)) for k in range(12)]
+    return params, scenario, q, q_dot, refs
+
+
+@pytest.mark.parametrize("name", ["tvsc_two_link", "ivsc_puma560", "model_smc_two_link", "computed_torque_two_link"])
+def test_restored_controller_continues_exactly_and_a_fresh_one_does_not(name):
+    """A controller rebuilt from the same parameters and given ``state()`` of one that ran 6 samples
+    produces, sample for sample, what the original produces; without restore (a fresh start) TVSC's
+    averaging (22), IVSC's integral (2) and the velocity differences make it differ."""
+    params, scenario, q, q_dot, refs = _controller_and_samples(name)
+    original = scenario.controller
+    for k in range(6):
+        original.update(q[k], q_dot[k], *refs[k])
+    restored = scenarios.build(params).controller
+    fresh = scenarios.build(params).controller
+    restored.restore(original.state())
+    differs = False
+    for k in range(6, 12):
+        expected = original.update(q[k], q_dot[k], *refs[k]).effort
+        np.testing.assert_array_equal(restored.update(q[k], q_dot[k], *refs[k]).effort, expected)
+        differs |= not np.allclose(fresh.update(q[k], q_dot[k], *refs[k]).effort, expected, rtol=0, atol=1e-12)
+    memoryless = not type(fresh).MEMORY and fresh.velocity.source == "measured"   # nothing to carry
+    assert differs or memoryless, "a fresh controller matched the original: state() holds nothing that matters"
+
+
+def test_state_is_a_copy_and_foreign_keys_are_ignored():
+    _, scenario, q, q_dot, refs = _controller_and_samples("ivsc_puma560")
+    controller = scenario.controller
+    controller.update(q[0], q_dot[0], *refs[0])
+    controller.update(q[1], q_dot[1], *refs[1])
+    saved = controller.state()
+    before = saved["integral_state"].copy()
+    controller.update(q[2], q_dot[2], *refs[2])
+    np.testing.assert_array_equal(saved["integral_state"], before)   # not aliased to the live array
+    tvsc = scenarios.build(scenarios.load("tvsc_two_link")).controller
+    tvsc.restore({"controller": "IVSC", "integral_state": np.ones(3)})  # nothing TVSC holds: no change
+    assert tvsc.state()["_previous_table_torque"] is None

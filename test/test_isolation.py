@@ -78,7 +78,7 @@ def one_line_error(result, *needles):
 def _hold_in_child(domain: int) -> subprocess.Popen:
     """Another process that reserved ``domain`` (as another vsc-ros run does) until told to stop."""
     child = subprocess.Popen([sys.executable, "-c", (
-        "import sys; from vsc_ros import ros_domain\n"
+        "import sys; from vsc_ros.orchestration import domain as ros_domain\n"
         f"with ros_domain.reserved_domain({domain}):\n"
         "    print('held', flush=True); sys.stdin.read()")],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=clean_env())

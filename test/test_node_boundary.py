@@ -34,7 +34,6 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 from vsc_ros import scenarios  # noqa: E402
 
 from vsc_ros.ros import interface as topics
-from vsc_ros.core.control.base import transfer_state  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config" / "tvsc_two_link.yaml"
@@ -336,10 +335,10 @@ def test_parameter_changes_take_effect_at_the_next_sample(ros):
     result = _set(ros, client, "sliding_mode.beta", Parameter.Type.DOUBLE_ARRAY, [60.0, 60.0])
     assert result.successful, result.reason
     unchanged = core_controller(params, tables=core.tables)
-    transfer_state(core, unchanged)
+    unchanged.restore(core.state())
     params = scenario_params(**{"sliding_mode.beta": [60.0, 60.0]})
     new = core_controller(params, tables=core.tables)
-    transfer_state(core, new)
+    new.restore(core.state())
     core = new
     answer = link.ask(state_msg(4, moving_q(4)))
     step60, step45 = expected(core, 4), expected(unchanged, 4)
@@ -371,9 +370,9 @@ def test_parameter_changes_take_effect_at_the_next_sample(ros):
     params = scenario_params(**{"sliding_mode.beta": [50.0, 50.0], "sliding_mode.c": [5.0, 2.0]})
     new = core_controller(params)
     np.testing.assert_array_equal(new.c, [5.0, 2.0])
-    transfer_state(core, new)
+    new.restore(core.state())
     old_c = core_controller(scenario_params(**{"sliding_mode.beta": [50.0, 50.0]}), tables=core.tables)
-    transfer_state(core, old_c)
+    old_c.restore(core.state())
     core = new
     answer = link.ask(state_msg(6, moving_q(6)))
     np.testing.assert_allclose(answer, expected(core, 6).effort, rtol=1e-12, atol=1e-9)

@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from vsc_ros.ros import interface as T
 from vsc_ros.analysis.metrics import joint_metrics
+from vsc_ros.ros import interface as T
 
 __all__ = ["AnalysisError", "RunData", "load_run", "boundary_layer_from_params", "flatten_params"]
 
@@ -143,7 +143,7 @@ class RunData:
 # ---------------------------------------------------------------------------------- helpers
 def flatten_params(tree: Any) -> dict:
     """Nested dicts to dotted names; a ``{"/**": {"ros__parameters": ...}}`` wrapper is unwrapped."""
-    from vsc_ros.scenarios.factories import flatten
+    from vsc_ros.scenarios.files import flatten
 
     if not isinstance(tree, dict):
         return {}
@@ -502,7 +502,7 @@ def _numeric_items(key: str, text):
         doc = json.loads(text)
     except json.JSONDecodeError:
         return
-    from vsc_ros.scenarios.factories import flatten
+    from vsc_ros.scenarios.files import flatten
 
     for sub, value in (flatten(doc, key + ".") if isinstance(doc, dict) else {}).items():
         if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):

@@ -26,8 +26,16 @@ from mcap.records import Schema
 
 from vsc_ros.bag import msgdefs
 from vsc_ros.bag.reader import BagError, _read_summary, _scan, open_bag
-from vsc_ros.bag.writer import (DEFAULT_QOS, LIBRARY, FileRecord, TopicRecord, bag_info, dump_yaml, new_mcap_writer,
-                     write_metadata_yaml)
+from vsc_ros.bag.writer import (
+    DEFAULT_QOS,
+    LIBRARY,
+    FileRecord,
+    TopicRecord,
+    bag_info,
+    dump_yaml,
+    new_mcap_writer,
+    write_metadata_yaml,
+)
 
 __all__ = ["FileRecovery", "Recovery", "recover_bag", "BACKUP_SUFFIX"]
 

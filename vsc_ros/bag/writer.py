@@ -34,8 +34,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import yaml
-from mcap.writer import CompressionType, IndexType, Writer
 from mcap.writer import LIBRARY_IDENTIFIER as _MCAP_LIBRARY
+from mcap.writer import CompressionType, IndexType, Writer
 
 from vsc_ros.bag import msgdefs
 

@@ -17,6 +17,8 @@ import time
 
 import numpy as np
 
+from vsc_ros.ros import protocol
+
 
 def _serve(node) -> None:
     """Spin ``node`` (the process's executor kind, ``VSC_ROS_EXECUTOR``) until Ctrl-C or shutdown."""
@@ -70,12 +72,11 @@ def _measure(count: int, domain_id: int, executor: str) -> dict:
     os.environ.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                       VSC_ROS_EXECUTOR=executor)
     import rclpy
-
-    from vsc_ros.ros.runtime import make_executor
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
     from vsc_ros.ros import interface as topics
+    from vsc_ros.ros.runtime import make_executor
 
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -155,10 +156,9 @@ def plant_with_echo(duration: float = 10.0, domain_id: int | None = None, execut
 
 
 def _plant_with_echo(duration: float, domain_id: int, executor: str) -> dict:
-    import json
     import signal
 
-    from vsc_ros.scenarios.factories import scenario_path
+    from vsc_ros.scenarios.files import scenario_path
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                VSC_ROS_EXECUTOR=executor)
@@ -171,9 +171,8 @@ def _plant_with_echo(duration: float, domain_id: int, executor: str) -> dict:
     finally:
         echo.send_signal(signal.SIGINT)
         echo.wait(timeout=10)
-    for line in plant.stdout.splitlines():
-        if line.startswith("VSC_ROS_REPORT "):
-            return json.loads(line[len("VSC_ROS_REPORT "):])["timing"]
+    for record in protocol.reports(plant.stdout):
+        return record["timing"]
     raise RuntimeError(f"plant_sim gave no report: {plant.stderr.strip()[-300:]}")
 
 

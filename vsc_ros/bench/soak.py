@@ -73,9 +73,9 @@ class RssSampler:
 def soak(duration: float, out: str | None = None, max_bag_duration: float = 60.0, max_bag_size: int = 0,
          domain_id: int | None = None) -> dict:
     """Run the soak; returns the report (the ``--json`` schema of ``vsc-ros bench soak``)."""
-    from vsc_ros.orchestration import bringup
     from vsc_ros import scenarios
     from vsc_ros.bag.reader import open_bag
+    from vsc_ros.orchestration import bringup
 
     sampler = RssSampler()
     load_before = os.getloadavg()[0]

@@ -105,8 +105,8 @@ def cmd_analyze(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from vsc_ros.analysis.run_data import AnalysisError
     from vsc_ros.analysis.compare import compare_runs
+    from vsc_ros.analysis.run_data import AnalysisError
     from vsc_ros.cli.support import CliError
 
     if len(args.bags) < 2:

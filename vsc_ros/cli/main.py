@@ -122,8 +122,8 @@ def cmd_params(args) -> int:
 
 # --- vsc-ros sweep -----------------------------------------------------------------------------
 def cmd_sweep(args) -> int:
-    from vsc_ros.studies.engine import EngineError
     from vsc_ros.cli.studies import engine_from
+    from vsc_ros.studies.engine import EngineError
     from vsc_ros.studies.sweep import format_sweep, parse_variations, sweep
 
     try:
@@ -140,8 +140,8 @@ def cmd_bench(args) -> int:
     if args.what == "ros":
         return bench_ros(args)
     if args.what == "soak":
-        from vsc_ros.orchestration import bringup
         from vsc_ros.bench.soak import format_soak, soak
+        from vsc_ros.orchestration import bringup
 
         try:
             report = soak(args.duration, out=args.out, max_bag_duration=args.max_bag_duration,
@@ -165,9 +165,10 @@ def cmd_bench(args) -> int:
 
 def bench_ros(args) -> int:
     """The ROS graph's timing next to a bare rclpy ping-pong measured in the same invocation."""
+    from vsc_ros.bench.ros import bench_ros as measure
+    from vsc_ros.bench.ros import format_bench_ros
     from vsc_ros.orchestration import bringup
     from vsc_ros.orchestration import domain as ros_domain
-    from vsc_ros.bench.ros import bench_ros as measure, format_bench_ros
 
     rates = [float(r) for r in args.rates.split(",") if r.strip()] if args.rates else []
     try:
@@ -349,7 +350,7 @@ def main(argv=None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    from vsc_ros.scenarios.factories import ScenarioError
+    from vsc_ros.scenarios.files import ScenarioError
 
     # SIGTERM (a service manager, a CI timeout) stops a run as Ctrl-C does: every node, bag closed
     signal.signal(signal.SIGTERM, _interrupt)

@@ -42,9 +42,9 @@ class Progress:
 
 def cmd_montecarlo(args) -> int:
     from vsc_ros import scenarios
+    from vsc_ros.cli.support import CliError
     from vsc_ros.studies import montecarlo
     from vsc_ros.studies.engine import EngineError
-    from vsc_ros.cli.support import CliError
 
     names = [args.scenario]
     if args.controllers:

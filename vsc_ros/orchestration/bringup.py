@@ -36,13 +36,12 @@ from pathlib import Path
 
 import yaml
 
-from vsc_ros.orchestration import domain as ros_domain
-
 from vsc_ros import scenarios
-
-from vsc_ros.ros import interface as topics
 from vsc_ros.bag.writer import RUN_LOG_DIR
-from vsc_ros.orchestration.supervisor import ACTIVE_MARK, Supervisor, fault_message, fault_summary
+from vsc_ros.orchestration import domain as ros_domain
+from vsc_ros.orchestration.supervisor import Supervisor, fault_message, fault_summary
+from vsc_ros.ros import interface as topics
+from vsc_ros.ros import protocol
 
 NODE_MODULES = {"plant_sim": "vsc_ros.ros.nodes.plant_sim", "trajectory_publisher": "vsc_ros.ros.nodes.trajectory_publisher",
                 "tvsc_controller": "vsc_ros.ros.nodes.tvsc_controller", "ivsc_controller": "vsc_ros.ros.nodes.ivsc_controller",
@@ -202,13 +201,11 @@ class Graph:
 
     def active_since(self, name: str) -> float | None:
         """When the node's process first published (its ``VSC_ROS_ACTIVE`` line), on CLOCK_MONOTONIC."""
-        marks = self._lines(name, ACTIVE_MARK + " ")
+        marks = self._lines(name, protocol.ACTIVE)
         return float(marks[0][0]) if marks else None
 
-    def _lines(self, name: str, prefix: str) -> list[list[str]]:
-        path = self.log_dir / f"{name}.out"
-        return [line.split()[1:] for line in path.read_text(errors="replace").splitlines()
-                if line.startswith(prefix)]
+    def _lines(self, name: str, mark: str) -> list[list[str]]:
+        return protocol.fields((self.log_dir / f"{name}.out").read_text(errors="replace"), mark)
 
     def failed(self) -> tuple[str, int] | None:
         for node, process in self.processes.items():
@@ -246,17 +243,15 @@ class Graph:
     def reports(self) -> dict:
         reports = {}
         for node in self.processes:
-            for line in (self.log_dir / f"{node}.out").read_text(errors="replace").splitlines():
-                if line.startswith("VSC_ROS_REPORT "):
-                    record = json.loads(line[len("VSC_ROS_REPORT "):])
-                    reports[record["node"]] = record
+            for record in protocol.reports((self.log_dir / f"{node}.out").read_text(errors="replace")):
+                reports[record["node"]] = record
         return reports
 
     def _driver_lines(self, prefix: str) -> list[list[str]]:
         return self._lines(self.driver, prefix)
 
     def progress(self) -> tuple[float, float] | None:
-        lines = self._driver_lines("VSC_ROS_PROGRESS ")
+        lines = self._driver_lines(protocol.PROGRESS)
         if not lines:
             return None
         now, total = lines[-1]
@@ -264,7 +259,7 @@ class Graph:
 
     def loop_marks(self) -> dict:
         """The driver's loop start/end marks: event -> (its process CPU s, monotonic s)."""
-        return {event: (float(cpu), float(wall)) for event, cpu, wall in self._driver_lines("VSC_ROS_LOOP ")}
+        return {event: (float(cpu), float(wall)) for event, cpu, wall in self._driver_lines(protocol.LOOP)}
 
 
 class CpuMeter:

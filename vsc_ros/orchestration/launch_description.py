@@ -212,9 +212,9 @@ def _actions_from_context(context, scenario: str | None = None) -> list:
 
 def scenario_launch_description(scenario: str):
     """LaunchDescription of one fixed scenario (the per-scenario ``launch/<scenario>.launch.py``)."""
-    from launch import LaunchDescription
-
     from launch.actions import OpaqueFunction
+
+    from launch import LaunchDescription
 
     scenario_parameter_file(scenario)  # an unknown scenario fails before anything is declared
     # the nodes are made when the arguments are known: ``compose`` picks separate processes or one
@@ -228,8 +228,9 @@ def any_scenario_launch_description():
     The controller executable depends on the scenario's file, so the nodes are made when the
     argument is known, in an OpaqueFunction.
     """
-    from launch import LaunchDescription
     from launch.actions import DeclareLaunchArgument, OpaqueFunction
+
+    from launch import LaunchDescription
 
     return LaunchDescription([
         DeclareLaunchArgument(

@@ -21,14 +21,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-#: a node process writes this line (with its time.monotonic()) when it first publishes its output
-ACTIVE_MARK = "VSC_ROS_ACTIVE"
-
-
-def mark_active() -> None:
-    """Called by a node at its first output: lets the bring-up time a restart (see :mod:`vsc_ros.orchestration.supervisor`)."""
-    print(f"{ACTIVE_MARK} {time.monotonic():.6f}", flush=True)
-
 
 @dataclass
 class Fault:

@@ -1,207 +1,25 @@
-"""Named scenarios: ROS 2 parameter files in ``config/`` turned into plant, controller and reference.
+"""Scenario parameters (flattened, validated: :mod:`vsc_ros.scenarios.files`) turned into plant, controller
+and reference, for one run (:func:`build`) or a batch of plants (:func:`build_batch`).
 
-A scenario file is ``{"/**": {"ros__parameters": {...}}}`` with nested groups (``plant``,
-``reference``, ``sliding_mode``, ``table``, ``ivsc``, ``computed_torque``); inside the project it is
-flattened to dotted names (``sliding_mode.beta``), exactly the names the ROS nodes declare.
 Angles are in degrees in the files (``*_deg``) and radians everywhere after :func:`build`.
 """
+
 from __future__ import annotations
 
 import math
 import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
-import yaml
 
 from vsc_ros.core.control.baselines import ComputedTorque, ModelSMC
 from vsc_ros.core.control.ivsc import IVSC, gains_from_poles, ideal_step_response, initial_integral_state
 from vsc_ros.core.control.tables import TorqueTables
 from vsc_ros.core.control.tvsc import TVSC
 from vsc_ros.core.models import make_arm
-from vsc_ros.scenarios.schema import PARAMETERS, resolve_name
-from vsc_ros.core.simulation import Disturbance
 from vsc_ros.core.reference import make_reference
-
-
-class ScenarioError(ValueError):
-    """A scenario that cannot be loaded or built; the message says which and why."""
-
-
-def config_dir() -> Path:
-    """``config/`` of a source checkout, else ``share/vsc_ros/config`` of an install."""
-    candidates = [Path(__file__).resolve().parent.parent / "config"]
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        candidates.append(Path(get_package_share_directory("vsc_ros")) / "config")
-    except Exception:  # noqa: BLE001 - not installed with ament, or no AMENT_PREFIX_PATH
-        pass
-    for candidate in candidates:
-        if candidate.is_dir():
-            return candidate
-    raise ScenarioError(f"no scenario directory found (looked in {[str(c) for c in candidates]})")
-
-
-def scenario_names() -> list[str]:
-    return sorted(p.stem for p in config_dir().glob("*.yaml"))
-
-
-def scenario_path(name_or_path: str) -> Path:
-    path = Path(name_or_path)
-    if path.suffix in (".yaml", ".yml"):
-        if not path.is_file():
-            raise ScenarioError(f"scenario file {path} does not exist")
-        return path
-    path = config_dir() / f"{name_or_path}.yaml"
-    if not path.is_file():
-        raise ScenarioError(f"unknown scenario {name_or_path!r}; known: {', '.join(scenario_names())}")
-    return path
-
-
-def flatten(tree: dict, prefix: str = "") -> dict:
-    """Nested parameter groups to dotted names: ``{"table": {"step_deg": 10}}`` -> ``table.step_deg``."""
-    flat = {}
-    for key, value in tree.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict):
-            flat.update(flatten(value, name + "."))
-        else:
-            flat[name] = value
-    return flat
-
-
-#: what every scenario file must give
-REQUIRED_PARAMETERS = ("arm", "controller", "duration", "control_period")
-
-
-def validate(params: dict) -> dict:
-    """Check every name and value against :data:`PARAMETERS`; return converted values."""
-    checked = {}
-    for name, value in params.items():
-        if name not in PARAMETERS:
-            raise ScenarioError(f"unknown parameter {name!r}")
-        try:
-            checked[name] = PARAMETERS[name].check(value)
-        except ValueError as error:
-            raise ScenarioError(str(error)) from None
-    for required in REQUIRED_PARAMETERS:
-        if required not in checked:
-            raise ScenarioError(f"scenario lacks the parameter {required!r}")
-    return checked
-
-
-def load(name_or_path: str) -> dict:
-    """The flattened, validated parameters of a scenario file."""
-    path = scenario_path(name_or_path)
-    try:
-        document = yaml.safe_load(path.read_text())
-        tree = document["/**"]["ros__parameters"]
-    except (yaml.YAMLError, KeyError, TypeError) as error:
-        raise ScenarioError(f"{path} is not a ROS 2 parameter file with a '/**: ros__parameters' "
-                            f"section ({error})") from None
-    params = validate(flatten(tree))
-    params.setdefault("scenario", path.stem)
-    return params
-
-
-def apply_overrides(params: dict, assignments) -> dict:
-    """``NAME=VALUE`` strings applied to a copy of ``params``; VALUE is YAML (``60``, ``[4, 3]``, ``sign``).
-
-    NAME is a full parameter name or a last component unique among the scenario's parameters
-    (``beta`` = ``sliding_mode.beta``). A scalar given for a per-joint list is used for every joint.
-    An override that would not act on the run (:func:`inert_reason`) is refused.
-    """
-    result = dict(params)
-    changed = []
-    for assignment in assignments or ():
-        if "=" not in assignment:
-            raise ScenarioError(f"--set needs NAME=VALUE, got {assignment!r}")
-        name, text = assignment.split("=", 1)
-        name = name.strip()
-        present = [full for full in result if full.rsplit(".", 1)[-1] == name]
-        if name in PARAMETERS:
-            full = name
-        elif len(present) == 1:
-            full = present[0]
-        else:
-            try:
-                full = resolve_name(name)
-            except ValueError as error:
-                raise ScenarioError(str(error)) from None
-        try:
-            value = yaml.safe_load(text)
-        except yaml.YAMLError:
-            raise ScenarioError(f"--set {name}: cannot parse value {text!r}") from None
-        spec = PARAMETERS[full]
-        if spec.kind in ("double", "double_array"):
-            value = _numbers_from_text(value)
-        if spec.kind == "double_array" and not isinstance(value, list) and full in result:
-            value = [value] * len(result[full])
-        if spec.kind == "double" and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        try:
-            result[full] = spec.check(value)
-        except ValueError as error:
-            raise ScenarioError(f"--set {name}: {error}") from None
-        changed.append((name, full))
-    for name, full in changed:  # once all are in: --set controller=ivsc makes ivsc.* act
-        reason = inert_reason(full, result)
-        if reason:
-            raise ScenarioError(f"--set {name}: no effect on scenario {result.get('scenario', '?')!r}: {reason}")
-    return result
-
-
-#: parameters (or groups, ending in ".") that act only under a condition: the parameter that decides
-#: and the values under which they act. An override of one that does not act is refused: it would
-#: give a run identical to the one without it.
-_ACTS_ONLY_WHEN = (
-    ("sliding_mode.", "controller", ("tvsc", "model_smc")),
-    ("table.", "controller", ("tvsc",)),
-    ("ivsc.", "controller", ("ivsc",)),
-    ("computed_torque.", "controller", ("computed_torque",)),
-    ("ivsc.c", "ivsc.gains_from", ("direct",)),
-    ("ivsc.k", "ivsc.gains_from", ("direct",)),
-    ("ivsc.pole_real", "ivsc.gains_from", ("poles",)),
-    ("ivsc.pole_imag", "ivsc.gains_from", ("poles",)),
-    ("plant.load", "arm", ("puma560", "puma560_armstrong")),
-    ("puma560.", "arm", ("puma560",)),
-    ("plant.coriolis_sign", "arm", ("two_link",)),
-    ("urdf_file", "arm", ("urdf",)),
-    ("reference.offset_deg", "reference.type", ("sinusoid",)),
-    ("reference.amplitude_deg", "reference.type", ("sinusoid",)),
-    ("reference.angular_frequency", "reference.type", ("sinusoid",)),
-    ("reference.phase_deg", "reference.type", ("sinusoid",)),
-    ("reference.initial_deg", "reference.type", ("step",)),
-    ("reference.step_time", "reference.type", ("step",)),
-    ("reference.final_deg", "reference.type", ("step", "hold")),
-)
-#: TVSC with ``table.file``: the tables' grid and velocity come from the file (its c must equal sliding_mode.c)
-_FROM_TABLE_FILE = ("table.step_deg", "table.min_deg", "table.max_deg", "table.mean_velocity", "table.joints")
-
-
-def inert_reason(name: str, params: dict) -> str | None:
-    """Why parameter ``name`` has no effect on a run of ``params``, or ``None`` when it acts."""
-    for target, decider, values in _ACTS_ONLY_WHEN:
-        if name == target or (target.endswith(".") and name.startswith(target)):
-            if params.get(decider) not in values:
-                return (f"{name} acts only with {decider} {' or '.join(values)}, "
-                        f"and this one has {decider} {params.get(decider)!r}")
-    if name in _FROM_TABLE_FILE and params.get("controller") == "tvsc" and params.get("table.file"):
-        return f"the tables come from table.file {params['table.file']}"
-    return None
-
-
-def _numbers_from_text(value):
-    """YAML 1.1 reads ``1e300`` (no dot) as a string; take such strings as the numbers they spell."""
-    if isinstance(value, list):
-        return [_numbers_from_text(v) for v in value]
-    if isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            return value
-    return value
+from vsc_ros.core.simulation import Disturbance
+from vsc_ros.scenarios.files import ScenarioError
 
 
 # --- building the pieces ------------------------------------------------------------------------
@@ -505,5 +323,3 @@ def run_simulation(scenario: Scenario, duration: float | None = None, signals=No
     return simulate(scenario.plant, scenario.controller, scenario.reference,
                     scenario.duration if duration is None else duration, signals=signals,
                     **scenario.plant_options)
-
-

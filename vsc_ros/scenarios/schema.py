@@ -192,3 +192,45 @@ def resolve_name(name: str) -> str:
     if matches:
         raise ValueError(f"parameter {name!r} is ambiguous: use one of {matches}")
     raise ValueError(f"unknown parameter {name!r}")
+
+
+#: parameters (or groups, ending in ".") that act only under a condition: the parameter that decides
+#: and the values under which they act. An override of one that does not act is refused: it would
+#: give a run identical to the one without it.
+_ACTS_ONLY_WHEN = (
+    ("sliding_mode.", "controller", ("tvsc", "model_smc")),
+    ("table.", "controller", ("tvsc",)),
+    ("ivsc.", "controller", ("ivsc",)),
+    ("computed_torque.", "controller", ("computed_torque",)),
+    ("ivsc.c", "ivsc.gains_from", ("direct",)),
+    ("ivsc.k", "ivsc.gains_from", ("direct",)),
+    ("ivsc.pole_real", "ivsc.gains_from", ("poles",)),
+    ("ivsc.pole_imag", "ivsc.gains_from", ("poles",)),
+    ("plant.load", "arm", ("puma560", "puma560_armstrong")),
+    ("puma560.", "arm", ("puma560",)),
+    ("plant.coriolis_sign", "arm", ("two_link",)),
+    ("urdf_file", "arm", ("urdf",)),
+    ("reference.offset_deg", "reference.type", ("sinusoid",)),
+    ("reference.amplitude_deg", "reference.type", ("sinusoid",)),
+    ("reference.angular_frequency", "reference.type", ("sinusoid",)),
+    ("reference.phase_deg", "reference.type", ("sinusoid",)),
+    ("reference.initial_deg", "reference.type", ("step",)),
+    ("reference.step_time", "reference.type", ("step",)),
+    ("reference.final_deg", "reference.type", ("step", "hold")),
+)
+
+
+#: TVSC with ``table.file``: the tables' grid and velocity come from the file (its c must equal sliding_mode.c)
+_FROM_TABLE_FILE = ("table.step_deg", "table.min_deg", "table.max_deg", "table.mean_velocity", "table.joints")
+
+
+def inert_reason(name: str, params: dict) -> str | None:
+    """Why parameter ``name`` has no effect on a run of ``params``, or ``None`` when it acts."""
+    for target, decider, values in _ACTS_ONLY_WHEN:
+        if name == target or (target.endswith(".") and name.startswith(target)):
+            if params.get(decider) not in values:
+                return (f"{name} acts only with {decider} {' or '.join(values)}, "
+                        f"and this one has {decider} {params.get(decider)!r}")
+    if name in _FROM_TABLE_FILE and params.get("controller") == "tvsc" and params.get("table.file"):
+        return f"the tables come from table.file {params['table.file']}"
+    return None

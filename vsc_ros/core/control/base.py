@@ -44,6 +44,14 @@ class VelocityEstimate:
     def reset(self) -> None:
         self._previous = None
 
+    def state(self) -> dict:
+        """The sample-to-sample memory (the previous sampled angles), copied."""
+        return {"previous_q": None if self._previous is None else np.array(self._previous, copy=True)}
+
+    def restore(self, state: dict) -> None:
+        previous = state.get("previous_q")
+        self._previous = None if previous is None else np.array(previous, dtype=float, copy=True)
+
     def __call__(self, q: np.ndarray, measured: np.ndarray | None, elapsed: float | None = None) -> np.ndarray:
         if self.source == "measured":
             if measured is None:
@@ -71,19 +79,34 @@ def per_joint(value, n: int, name: str, positive: bool = False) -> np.ndarray:
     return array
 
 
-#: attributes that hold a controller's memory between samples (everything else is configuration)
-_STATE_ATTRIBUTES = ("integral_state", "_previous_error", "_previous_table_torque")
+class ControllerMemory:
+    """``state()`` / ``restore(state)``: a controller's sample-to-sample memory, apart from its configuration.
 
-
-def transfer_state(old, new) -> None:
-    """Carry the sample-to-sample memory of ``old`` into a rebuilt ``new`` controller.
-
-    Lets a parameter change (new gains, new tables) take effect at the next sample without a
-    restart: the integral state, velocity history and averaging buffer continue.
+    A controller lists the attributes that hold its memory in ``MEMORY`` (the integral state of IVSC,
+    the previous table torque of TVSC's averaging (22), ...); its velocity estimate's memory comes along.
+    ``restore`` of a state taken from a controller of the same class continues exactly where that one
+    was (a rebuilt controller after a parameter change, a standby taking over); keys another class
+    does not hold are ignored, so a switch between laws carries what both share (the velocity history).
     """
-    for name in _STATE_ATTRIBUTES:
-        if hasattr(old, name) and hasattr(new, name):
-            value = getattr(old, name)
-            setattr(new, name, None if value is None else np.array(value, copy=True))
-    if hasattr(old, "velocity") and hasattr(new, "velocity") and old.velocity.source == new.velocity.source:
-        new.velocity._previous = old.velocity._previous
+
+    MEMORY: tuple[str, ...] = ()
+
+    def state(self) -> dict:
+        memory = {name: _copied(getattr(self, name)) for name in self.MEMORY}
+        velocity = getattr(self, "velocity", None)
+        if velocity is not None:
+            memory["velocity"] = {"source": velocity.source, **velocity.state()}
+        return {"controller": type(self).__name__, **memory}
+
+    def restore(self, state: dict) -> None:
+        for name in self.MEMORY:
+            if name in state:
+                setattr(self, name, _copied(state[name]))
+        velocity = getattr(self, "velocity", None)
+        saved = state.get("velocity")
+        if velocity is not None and saved is not None and saved["source"] == velocity.source:
+            velocity.restore(saved)
+
+
+def _copied(value):
+    return None if value is None else np.array(value, dtype=float, copy=True)

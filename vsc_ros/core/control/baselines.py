@@ -9,15 +9,12 @@
 """
 from __future__ import annotations
 
-import numpy as np
-
+from vsc_ros.core.control.base import ControllerMemory, ControlStep, VelocityEstimate, per_joint
+from vsc_ros.core.control.switching import saturation
 from vsc_ros.core.models.base import ArmModel, matvec
 
-from vsc_ros.core.control.base import ControlStep, VelocityEstimate, per_joint
-from vsc_ros.core.control.switching import saturation
 
-
-class ModelSMC:
+class ModelSMC(ControllerMemory):
     """Sliding-mode control with the exact equivalent control of the nominal model."""
 
     def __init__(self, model: ArmModel, c, beta=45.0, boundary_layer=0.05, control_period=1e-3,
@@ -53,7 +50,7 @@ class ModelSMC:
         })
 
 
-class ComputedTorque:
+class ComputedTorque(ControllerMemory):
     """Computed-torque PD control around the nominal model (no sliding variable)."""
 
     boundary_layer = None

@@ -27,10 +27,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from vsc_ros.core.models.base import ArmModel, matvec
-
-from vsc_ros.core.control.base import ControlStep, VelocityEstimate, per_joint
+from vsc_ros.core.control.base import ControllerMemory, ControlStep, VelocityEstimate, per_joint
 from vsc_ros.core.control.switching import continuous, sign
+from vsc_ros.core.models.base import ArmModel, matvec
 
 SWITCHING_FUNCTIONS = ("continuous", "sign")
 INTEGRAL_STARTS = ("zero", "plane")
@@ -122,8 +121,10 @@ def initial_integral_state(position, velocity, c, k, integral_start: str = "plan
     return (position + np.asarray(velocity, dtype=float) / c) / k
 
 
-class IVSC:
+class IVSC(ControllerMemory):
     """Integral sliding-mode controller of paper 003 around a nominal :class:`ArmModel`."""
+
+    MEMORY = ("integral_state", "_previous_error")
 
     def __init__(self, model: ArmModel, c, k, position_gain=-500.0, velocity_gain=-10.0,
                  constant_gain=-1.0, delta_constant=0.1, delta_error_gain=10.0,

@@ -31,9 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vsc_ros.core.models.base import ArmModel, joint_columns
-
 from vsc_ros.core.control.base import per_joint
+from vsc_ros.core.models.base import ArmModel, joint_columns
 
 INTERPOLATIONS = ("nearest", "linear")
 

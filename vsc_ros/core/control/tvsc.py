@@ -12,17 +12,16 @@ alpha x_d-dot = C q_d_dot + q_d_ddot, which is what is implemented.
 """
 from __future__ import annotations
 
-import numpy as np
-
-from vsc_ros.core.models.base import matvec
-
-from vsc_ros.core.control.base import ControlStep, VelocityEstimate, per_joint
+from vsc_ros.core.control.base import ControllerMemory, ControlStep, VelocityEstimate, per_joint
 from vsc_ros.core.control.switching import saturation
 from vsc_ros.core.control.tables import INTERPOLATIONS, TorqueTables
+from vsc_ros.core.models.base import matvec
 
 
-class TVSC:
+class TVSC(ControllerMemory):
     """Table look-up sliding-mode controller over prebuilt :class:`TorqueTables`."""
+
+    MEMORY = ("_previous_table_torque",)
 
     def __init__(self, tables: TorqueTables, beta=45.0, boundary_layer=0.05, control_period=1e-3,
                  interpolation: str = "nearest", averaging: bool = True,

@@ -29,7 +29,7 @@ ARM_NAMES = tuple(_ARMS)
 
 def _urdf_dirs() -> list[Path]:
     """Candidate URDF directories, in search order."""
-    dirs = [Path(__file__).resolve().parents[2] / "urdf"]  # <repo>/vsc_ros/models/__init__.py
+    dirs = [Path(__file__).resolve().parents[3] / "urdf"]  # <repo>/vsc_ros/core/models/__init__.py
     try:
         from ament_index_python.packages import get_package_share_directory
         dirs.append(Path(get_package_share_directory(PACKAGE_NAME)) / "urdf")

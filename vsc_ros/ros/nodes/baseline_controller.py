@@ -1,6 +1,6 @@
 """``baseline_controller``: Baselines: full-model sliding-mode control or computed torque (parameter controller)."""
-from vsc_ros.ros.runtime import run_node
 from vsc_ros.ros.nodes.controller_node import ControllerNode
+from vsc_ros.ros.runtime import run_node
 
 
 class BaselineController(ControllerNode):

@@ -27,16 +27,14 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros import scenarios
-
-from vsc_ros.ros import interface as topics
-from vsc_ros.core.control.base import transfer_state
-from vsc_ros.orchestration.supervisor import mark_active
 from vsc_ros.core.reference import SampledTrajectory
-
-from vsc_ros.ros.runtime import (LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, RejectCounter, ScenarioParameters,
-                     declare_node_parameter, declare_realtime_priority, finite_matrix, finite_vector,
-                     joint_order,
-                     ns_to_stamp, report_counts, require, stamp_to_ns, steady_clock)
+from vsc_ros.ros import interface as topics
+from vsc_ros.ros import protocol
+from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, report_counts
+from vsc_ros.ros.interface import stamp_to_ns
+from vsc_ros.ros.messages import RejectCounter, finite_matrix, finite_vector, joint_order, ns_to_stamp
+from vsc_ros.ros.params import ScenarioParameters, declare_node_parameter, require
+from vsc_ros.ros.runtime import declare_realtime_priority, steady_clock
 
 COMMAND_INTERFACES = ("stamped", "array", "both")
 
@@ -293,7 +291,7 @@ class ControllerNode(Node):
     # --- the control step -----------------------------------------------------------------------
     def step(self, stamp: int, q, q_dot, reference, entered=None) -> None:
         if self.pending_controller is not None:
-            transfer_state(self.controller, self.pending_controller)
+            self.pending_controller.restore(self.controller.state())
             self.controller, self.pending_controller = self.pending_controller, None
         # a real-time loop may skip states: then the backward difference and the integral must span the
         # time actually elapsed, not one period (lockstep never skips: elapsed stays None)
@@ -329,7 +327,7 @@ class ControllerNode(Node):
     def publish_effort(self, stamp: int, effort, signals) -> None:
         if not self.first_command_sent:
             self.first_command_sent = True
-            mark_active()   # the bring-up times a restarted controller by it
+            protocol.write_active()   # the bring-up times a restarted controller by it
         values = effort.tolist()
         # count each message right after its publish: a shutdown can interrupt between the two
         if self.command_publisher is not None:

@@ -1,6 +1,6 @@
 """``ivsc_controller``: IVSC (paper 003): integral sliding-mode control."""
-from vsc_ros.ros.runtime import run_node
 from vsc_ros.ros.nodes.controller_node import ControllerNode
+from vsc_ros.ros.runtime import run_node
 
 
 class IvscController(ControllerNode):

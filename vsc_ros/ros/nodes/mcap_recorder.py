@@ -24,10 +24,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
-from vsc_ros.ros import interface as topics
 from vsc_ros.bag.writer import BackgroundWriter, BagWriter
-
-from vsc_ros.ros.runtime import LOG_THROTTLE_S, DiagnosticsPublisher, report_counts, run_node
+from vsc_ros.ros import interface as topics
+from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, report_counts
+from vsc_ros.ros.runtime import run_node
 
 _TYPES = {JointState: "sensor_msgs/msg/JointState", JointTrajectory: "trajectory_msgs/msg/JointTrajectory",
           Float64MultiArray: "std_msgs/msg/Float64MultiArray", String: "std_msgs/msg/String",

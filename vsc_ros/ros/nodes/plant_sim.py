@@ -29,13 +29,14 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from vsc_ros import scenarios
-
-from vsc_ros.ros import interface as topics
 from vsc_ros.core.simulation import PlantIntegrator
-
-from vsc_ros.ros.runtime import (DiagnosticsPublisher, DurationStats, ExclusiveGraph, RejectCounter, ScenarioParameters,
-                     declare_node_parameter, declare_realtime_priority, finite_vector, joint_order,
-                     ns_to_stamp, report_counts, require, run_node, stamp_to_ns)
+from vsc_ros.ros import interface as topics
+from vsc_ros.ros import protocol
+from vsc_ros.ros.diagnostics import DiagnosticsPublisher, DurationStats, ExclusiveGraph, report_counts
+from vsc_ros.ros.interface import stamp_to_ns
+from vsc_ros.ros.messages import RejectCounter, finite_vector, joint_order, ns_to_stamp
+from vsc_ros.ros.params import ScenarioParameters, declare_node_parameter, require
+from vsc_ros.ros.runtime import declare_realtime_priority, run_node
 
 MODES = ("lockstep", "realtime")
 
@@ -311,14 +312,13 @@ class PlantSim(Node):
         now = time.monotonic()
         if now >= getattr(self, "_next_progress", 0.0):
             self._next_progress = now + 1.0
-            print(f"VSC_ROS_PROGRESS {self.integrator.time:.3f} {self.steps * self.period_ns / 1e9:.3f}",
-                  flush=True)
+            protocol.write_progress(self.integrator.time, self.steps * self.period_ns / 1e9)
 
     def mark_loop(self, event: str) -> None:
         """Loop start/end with this process's CPU time, for the bring-up's CPU-per-wall-second figure."""
         self.loop_cpu[event] = (time.process_time(), time.monotonic())
         if self.progress:
-            print(f"VSC_ROS_LOOP {event} {self.loop_cpu[event][0]:.6f} {self.loop_cpu[event][1]:.6f}", flush=True)
+            protocol.write_loop(event, *self.loop_cpu[event])
 
     def run_lockstep(self) -> None:
         self.wait_for_graph()

@@ -32,13 +32,14 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from vsc_ros import scenarios
-
-from vsc_ros.ros import interface as topics
-from vsc_ros.orchestration.supervisor import mark_active
 from vsc_ros.core.reference import reference_points
-
-from vsc_ros.ros.runtime import (ScenarioParameters, declare_node_parameter, ns_to_stamp, report_counts, require, run_node,
-                     stamp_to_ns)
+from vsc_ros.ros import interface as topics
+from vsc_ros.ros import protocol
+from vsc_ros.ros.diagnostics import report_counts
+from vsc_ros.ros.interface import stamp_to_ns
+from vsc_ros.ros.messages import ns_to_stamp
+from vsc_ros.ros.params import ScenarioParameters, declare_node_parameter, require
+from vsc_ros.ros.runtime import run_node
 
 
 class TrajectoryPublisher(Node):
@@ -146,7 +147,7 @@ class TrajectoryPublisher(Node):
         ns_to_stamp(self.start_ns, trajectory.header.stamp)
         self.publisher.publish(trajectory)
         if not self.published["reference"]:
-            mark_active()   # the bring-up times a restarted trajectory node by it
+            protocol.write_active()   # the bring-up times a restarted trajectory node by it
         self.published["reference"] += 1
 
     def publish_present_sample(self) -> None:

@@ -1,6 +1,6 @@
 """``tvsc_controller``: TVSC (paper 000): table look-up sliding-mode control."""
-from vsc_ros.ros.runtime import run_node
 from vsc_ros.ros.nodes.controller_node import ControllerNode
+from vsc_ros.ros.runtime import run_node
 
 
 class TvscController(ControllerNode):

@@ -1,0 +1,204 @@
+"""Node parameters: the scenario schema declared on an rclpy node, with descriptors, ranges and checks.
+
+Every node declares its parameters here (scenario ones through :class:`ScenarioParameters`, its own
+through :func:`declare_node_parameter`), so no node validates a value by hand.
+"""
+from __future__ import annotations
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from vsc_ros import scenarios
+from vsc_ros.scenarios.schema import PARAMETERS, ParameterSpec
+
+_ROS_TYPES = {"double": ParameterType.PARAMETER_DOUBLE, "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY,
+              "integer": ParameterType.PARAMETER_INTEGER, "string": ParameterType.PARAMETER_STRING,
+              "string_array": ParameterType.PARAMETER_STRING_ARRAY, "bool": ParameterType.PARAMETER_BOOL}
+
+
+_RCLPY_TYPES = {"double": Parameter.Type.DOUBLE, "double_array": Parameter.Type.DOUBLE_ARRAY,
+                "integer": Parameter.Type.INTEGER, "string": Parameter.Type.STRING,
+                "string_array": Parameter.Type.STRING_ARRAY, "bool": Parameter.Type.BOOL}
+
+
+_BIG = 1e300
+
+
+def constraint_text(spec: ParameterSpec) -> str:
+    """The bounds of ``spec`` in words (``every element > 0``), for ``additional_constraints``: a
+    descriptor's ranges hold one scalar each, so an array's bounds (and an exclusive bound) live here."""
+    bounds = []
+    if spec.minimum is not None:
+        bounds.append(f"{'>' if spec.exclusive_minimum else '>='} {spec.minimum:g}")
+    if spec.maximum is not None:
+        bounds.append(f"<= {spec.maximum:g}")
+    text = " and ".join(bounds)
+    if text and spec.kind.endswith("_array"):
+        text = f"every element {text}"
+    if spec.choices:
+        text = "; ".join(filter(None, [text, f"one of: {', '.join(spec.choices)}"]))
+    return text
+
+
+def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
+    extra = f" (one of: {', '.join(spec.choices)})" if spec.choices else ""
+    descriptor = ParameterDescriptor(type=_ROS_TYPES[spec.kind], description=spec.description + extra,
+                                     read_only=spec.read_only, additional_constraints=constraint_text(spec))
+    low = -_BIG if spec.minimum is None else spec.minimum
+    high = _BIG if spec.maximum is None else spec.maximum
+    if spec.kind == "double" and (spec.minimum is not None or spec.maximum is not None):
+        descriptor.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high))]
+    if spec.kind == "integer" and (spec.minimum is not None or spec.maximum is not None):
+        descriptor.integer_range = [IntegerRange(from_value=int(max(low, -2 ** 62)),
+                                                 to_value=int(min(high, 2 ** 62)), step=1)]
+    return descriptor
+
+
+_KIND_OF = {bool: "bool", int: "integer", float: "double", str: "string"}
+
+
+def declare_node_parameter(node: Node, name: str, default, description: str, minimum=None, maximum=None,
+                           choices: tuple[str, ...] = (), read_only: bool = True):
+    """Declare a node's own (non-scenario) parameter with a descriptor that carries its range or choices;
+    returns its value, checked (a value out of range ends the node with one line saying why)."""
+    spec = ParameterSpec(name, _KIND_OF[type(default)], description, minimum=minimum, maximum=maximum,
+                         choices=tuple(choices), read_only=read_only)
+    return declare_checked(node, spec, default)
+
+
+def parameter_overrides(node: Node) -> dict:
+    """name -> value of the parameters given to ``node`` (``--params-file``, ``-p``), declared or not.
+
+    rclpy keeps them in ``Node._parameter_overrides`` and has no public accessor (rclcpp's is
+    ``NodeOptions::parameter_overrides()``).
+    """
+    return {name: parameter.value for name, parameter in node._parameter_overrides.items()}
+
+
+def declare_checked(node: Node, spec: ParameterSpec, default=None):
+    """Declare ``spec`` with its given value, checked and converted as the CLI converts it (``60`` for a
+    double is fine), else ``default``; returns the value. A given value of the wrong type or out of
+    range ends the node with one line naming the parameter (rclpy would raise InvalidParameterType)."""
+    value = default
+    given = parameter_overrides(node)
+    if spec.name in given:
+        value = given[spec.name]
+        if value is None and spec.kind.endswith("_array"):
+            value = []  # how rclpy reads `name: []` from a parameter file
+        try:
+            value = spec.check(value)
+        except ValueError as error:
+            raise SystemExit(f"{node.get_name()}: parameter {error}") from None
+    if value is None or (isinstance(value, list) and not value):  # empty list: no type to declare with
+        node.declare_parameter(spec.name, _RCLPY_TYPES[spec.kind], descriptor_for(spec), ignore_override=True)
+        return None
+    node.declare_parameter(spec.name, value, descriptor_for(spec), ignore_override=True)
+    return value
+
+
+#: parameter groups of the arm model itself, declared by every node with scenario parameters
+ARM_GROUPS = ("puma560",)
+
+
+class ScenarioParameters:
+    """Declares the scenario parameters a node uses, validates changes, and reads them as a dict.
+
+    Values come from ``--ros-args --params-file config/<scenario>.yaml`` (or any file ``vsc-ros
+    simulate`` accepts); with only ``-p scenario:=NAME`` the shipped scenario file supplies the
+    defaults. Given values are checked and converted as the CLI does it (:func:`declare_checked`), and
+    a duration that is no whole number of control periods ends the node with one line too.
+    """
+
+    def __init__(self, node: Node, groups: tuple[str, ...]):
+        self.node = node
+        name = declare_checked(node, PARAMETERS["scenario"], "")
+        defaults = {}
+        if name:
+            try:
+                defaults = scenarios.load(name)
+            except scenarios.ScenarioError as error:
+                # a user's own scenario file, passed whole (vsc-ros run my_arm.yaml): its name is a label
+                given = parameter_overrides(node)
+                if not all(required in given for required in scenarios.REQUIRED_PARAMETERS):
+                    raise SystemExit(f"{node.get_name()}: {error}") from None
+        groups = tuple(groups) + ARM_GROUPS   # every node that builds the arm needs how it is built
+        self.names = [n for n in PARAMETERS if n != "scenario" and (
+            "." not in n or n.split(".", 1)[0] in groups)]
+        missing = []
+        for full in self.names:
+            declare_checked(node, PARAMETERS[full], defaults.get(full))
+        for full in self.names:
+            try:
+                node.get_parameter(full).value
+            except rclpy.exceptions.ParameterUninitializedException:
+                missing.append(full)
+        self.optional_missing = missing
+        try:
+            _check_run_length(self.values())
+        except scenarios.ScenarioError as error:
+            raise SystemExit(f"{node.get_name()}: {error}") from None
+
+    def values(self) -> dict:
+        params = {"scenario": self.node.get_parameter("scenario").value or "custom"}
+        for full in self.names:
+            try:
+                value = self.node.get_parameter(full).value
+            except rclpy.exceptions.ParameterUninitializedException:
+                continue
+            params[full] = list(value) if PARAMETERS[full].kind.endswith("_array") else value
+        return params
+
+    @staticmethod
+    def merged(current: dict, changes) -> dict:
+        """``current`` with rclpy ``Parameter`` changes applied and checked against the spec table."""
+        merged = dict(current)
+        for parameter in changes:
+            if parameter.name not in PARAMETERS:
+                continue
+            value = parameter.value
+            if PARAMETERS[parameter.name].kind.endswith("_array"):
+                value = list(value)
+            merged[parameter.name] = PARAMETERS[parameter.name].check(value)
+        if any(p.name in ("duration", "control_period") for p in changes):
+            _check_run_length(merged)
+        return merged
+
+
+def _check_run_length(params: dict) -> None:
+    """ScenarioError unless the run is a whole number (>= 1) of control periods."""
+    if "duration" in params and "control_period" in params:
+        scenarios.sample_count(params)
+
+
+def refuse_unknown_parameters(node: Node) -> None:
+    """Exit with one line if ``node`` was given a parameter that neither it nor the scenario table knows
+    (as ros2_control nodes do), naming the nearest known name; call once every parameter is declared.
+
+    Scenario parameters the node does not use are fine: every node gets the whole scenario file.
+    """
+    from difflib import get_close_matches
+
+    known = set(PARAMETERS) | {name for name in node._parameters}
+    unknown = sorted(name for name in parameter_overrides(node) if name not in known)
+    if not unknown:
+        return
+    by_leaf = {}
+    for name in sorted(known):
+        by_leaf.setdefault(name.rsplit(".", 1)[-1], name)
+    hints = []
+    for name in unknown:
+        close = get_close_matches(name, sorted(known), n=1) or [
+            by_leaf[leaf] for leaf in get_close_matches(name.rsplit(".", 1)[-1], sorted(by_leaf), n=1)]
+        hints.append(f"{name!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+    raise SystemExit(f"{node.get_name()}: unknown parameter{'s' if len(unknown) > 1 else ''} "
+                     f"{', '.join(hints)}: `vsc-ros params <scenario>` lists the scenario's parameters")
+
+
+def require(params: dict, names, node_name: str) -> None:
+    """Exit with one clear line if the node lacks parameters it cannot run without."""
+    missing = [n for n in names if n not in params]
+    if missing:
+        raise SystemExit(f"{node_name}: missing parameters {missing}: pass --ros-args --params-file "
+                         f"config/<scenario>.yaml or -p scenario:=<name>")
