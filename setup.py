@@ -1,20 +1,27 @@
+import importlib.util
 import os
+import sys
 from glob import glob
 
 from setuptools import find_packages, setup
 
 package_name = "vsc_ros"
 
-# Every node executable: `ros2 run vsc_ros <name>` on a colcon install, a console script on pip.
-NODE_EXECUTABLES = {
-    "plant_sim": "vsc_ros.ros.nodes.plant_sim:main",
-    "trajectory_publisher": "vsc_ros.ros.nodes.trajectory_publisher:main",
-    "tvsc_controller": "vsc_ros.ros.nodes.tvsc_controller:main",
-    "ivsc_controller": "vsc_ros.ros.nodes.ivsc_controller:main",
-    "baseline_controller": "vsc_ros.ros.nodes.baseline_controller:main",
-    "mcap_recorder": "vsc_ros.ros.nodes.mcap_recorder:main",
-    "vsc_container": "vsc_ros.ros.nodes.container:main",
-}
+
+
+def _node_executables() -> dict:
+    """Every node executable, from THE node table (vsc_ros/ros/interface.py), read by path: setup.py must not
+    import the package (its dependencies need not be installed when it is built)."""
+    spec = importlib.util.spec_from_file_location("_vsc_ros_interface", os.path.join(
+        os.path.dirname(os.path.abspath(__file__)), "vsc_ros", "ros", "interface.py"))
+    interface = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = interface   # dataclasses look the module up while the class is made
+    spec.loader.exec_module(interface)
+    return {node.executable: f"{node.module}:main" for node in interface.EXECUTABLES}
+
+
+# `ros2 run vsc_ros <name>` on a colcon install, a console script on pip
+NODE_EXECUTABLES = _node_executables()
 
 setup(
     name=package_name,

@@ -9,7 +9,7 @@ and runs ``setup.py`` with ``setup.cfg``'s ``install_scripts=$base/lib/vsc_ros``
 ament index lives; colcon warns that it holds no ``local_setup.*`` (harmless).
 
 Checked: the build succeeds with the ament_python build type; every executable of setup.py's
-``NODE_EXECUTABLES`` and ``vsc-ros`` is an executable file in ``install/lib/vsc_ros/`` (where
+the node table (``vsc_ros.ros.interface.EXECUTABLES``) and ``vsc-ros`` is an executable file in ``install/lib/vsc_ros/`` (where
 ``ros2 run vsc_ros <exe>`` looks); config/*.yaml, urdf/*.urdf, launch/*.launch.py and package.xml
 are in ``install/share/vsc_ros/``; the ament index marker is there; and, from the install alone
 (``PYTHONPATH`` = its site-packages, ``AMENT_PREFIX_PATH`` = the install), the package imports from the
@@ -18,7 +18,6 @@ install, ament_index finds its share and prefix, the installed entry points matc
 """
 from __future__ import annotations
 
-import ast
 import json
 import os
 import shutil
@@ -38,11 +37,10 @@ TIMEOUT = 600  # s; the build takes a few seconds
 
 
 def _node_executables() -> dict[str, str]:
-    tree = ast.parse((REPO / "setup.py").read_text())
-    for stmt in tree.body:
-        if isinstance(stmt, ast.Assign) and any(getattr(t, "id", None) == "NODE_EXECUTABLES" for t in stmt.targets):
-            return ast.literal_eval(stmt.value)
-    raise AssertionError("setup.py defines no NODE_EXECUTABLES dict literal")
+    """Every executable of the node table (vsc_ros/ros/interface.py), which setup.py must install."""
+    from vsc_ros.ros.interface import EXECUTABLES as TABLE
+
+    return {spec.executable: f"{spec.module}:main" for spec in TABLE}
 
 
 NODE_EXECUTABLES = _node_executables()

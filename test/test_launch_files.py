@@ -18,6 +18,7 @@ launch / launch_ros (``ros2 launch``), which are not on PyPI.
 from __future__ import annotations
 
 import ast
+
 import importlib.util
 import sys
 import types
@@ -42,13 +43,13 @@ ALWAYS = {"plant_sim", "trajectory_publisher", "mcap_recorder"}
 
 
 def _setup_py_executables() -> set[str]:
-    """setup.py's NODE_EXECUTABLES (each one a console script), read without running setup()."""
-    tree = ast.parse((REPO / "setup.py").read_text())
-    for stmt in tree.body:
-        if isinstance(stmt, ast.Assign) and any(getattr(t, "id", None) == "NODE_EXECUTABLES" for t in stmt.targets):
-            assert "NODE_EXECUTABLES.items()" in ast.unparse(tree), "NODE_EXECUTABLES not in entry_points"
-            return set(ast.literal_eval(stmt.value))
-    raise AssertionError("setup.py defines no NODE_EXECUTABLES dict literal")
+    """The console scripts the installed vsc_ros distribution declares (setup.py's entry points, as pip
+    installed them), but ``vsc-ros``."""
+    from importlib.metadata import distribution
+
+    scripts = {e.name for e in distribution("vsc_ros").entry_points if e.group == "console_scripts"}
+    assert "vsc-ros" in scripts, scripts
+    return scripts - {"vsc-ros"}
 
 
 EXECUTABLES = _setup_py_executables()
@@ -261,13 +262,13 @@ def _check_arguments(arguments):
     assert set(arguments["respawn"].choices) == {"true", "false"}
 
 
-def _check_actions(entities, scenario, share, bag_dir):
+def _check_actions(entities, scenario, share, bag_dir, mode="lockstep", respawn=False):
     """The scenario's nodes, and one handler that shuts the launch down when the plant exits (issue 8, 7:
     the plant finished its steps and the launch ran on until Ctrl-C)."""
     nodes = [e for e in entities if isinstance(e, Node)]
     handlers = [e for e in entities if isinstance(e, RegisterEventHandler)]
     assert len(nodes) + len(handlers) == len(entities), entities
-    _check_nodes(nodes, scenario, share, bag_dir)
+    _check_nodes(nodes, scenario, share, bag_dir, mode, respawn)
     assert len(handlers) == 1, handlers
     handler = handlers[0].event_handler
     plant = next(n for n in nodes if n.executable == "plant_sim")
@@ -276,37 +277,48 @@ def _check_actions(entities, scenario, share, bag_dir):
     assert "plant_sim" in handler.on_exit[0].reason
 
 
-def _check_nodes(nodes, scenario, share, bag_dir):
+def _check_run_parameters(name, overrides, mode, record, bag_dir, controller):
+    """What a node gets beyond the scenario file, as ``vsc-ros run`` gives it: sim time only in lockstep
+    (where the plant publishes /clock; in realtime nothing does, and a node on sim time never sees time
+    pass), never for the plant (it makes the time) or the recorder (its ready timer must tick before the
+    first /clock); ``mode`` for the nodes that declare it; the plant waits for the recorder iff recording."""
+    assert overrides["use_sim_time"] is (mode == "lockstep" and name not in ("plant_sim", "mcap_recorder")), name
+    assert ("mode" in overrides) == (name in ("plant_sim", controller)), name
+    if "mode" in overrides:
+        assert overrides["mode"] == mode
+    if name == "plant_sim":
+        assert overrides["wait_for_recorder"] is record
+        assert overrides["command_timeout"] == 2.0 and overrides["clock_every"] == 10
+    if name == controller:
+        assert overrides["signals_every"] == (1 if mode == "lockstep" else 10)
+        assert overrides["command_interface"] == "stamped"
+    if name == "mcap_recorder":
+        assert overrides["bag_dir"] == bag_dir
+        assert ("/clock" in overrides["topics"]) == (mode == "lockstep")
+
+
+def _check_nodes(nodes, scenario, share, bag_dir, mode, respawn):
     assert all(isinstance(n, Node) for n in nodes), nodes
     params = yaml.safe_load((CONFIG_DIR / f"{scenario}.yaml").read_text())["/**"]["ros__parameters"]
+    controller = EXPECTED_CONTROLLER[params["controller"]]
     executables = [n.executable for n in nodes]
-    assert sorted(executables) == sorted(ALWAYS | {EXPECTED_CONTROLLER[params["controller"]]})
+    assert sorted(executables) == sorted(ALWAYS | {controller})
     assert set(executables) <= EXECUTABLES, f"not in setup.py entry points: {set(executables) - EXECUTABLES}"
+    assert executables[0] == "mcap_recorder" and executables[-1] == "plant_sim"   # start order
     for node in nodes:
         assert node.package == "vsc_ros"
         assert node.output == "screen"
         assert len(node.parameters) == 2, node.parameters
         parameter_file, overrides = node.parameters
-        assert Path(parameter_file) == share / "config" / f"{scenario}.yaml"
+        assert Path(parameter_file).name == f"{scenario}.yaml"   # found as vsc-ros run finds it
         assert Path(parameter_file).resolve() == (CONFIG_DIR / f"{scenario}.yaml").resolve()
-        assert node.name == node.executable  # the node names of vsc_ros/topics.py
-        expected = {"use_sim_time": True}
-        if node.executable in ("plant_sim", EXPECTED_CONTROLLER[params["controller"]]):
-            expected["mode"] = LaunchConfiguration("mode")  # the nodes that declare it; others refuse it
-        if node.executable == "plant_sim":
-            expected["wait_for_recorder"] = LaunchConfiguration("record")
-        if node.executable == "mcap_recorder":
-            # wall time: its ready timer must tick before the plant publishes the first /clock
-            expected.update(use_sim_time=False, bag_dir=bag_dir)
-            assert isinstance(node.condition, IfCondition) and type(node.condition) is IfCondition
-            assert node.condition.predicate_expression == LaunchConfiguration("record")
-        else:
-            assert node.condition is None, node
-        assert overrides == expected, node.executable
+        assert node.name == node.executable  # the node names of vsc_ros/ros/interface.py
+        _check_run_parameters(node.executable, overrides, mode, True, bag_dir, controller)
+        assert node.condition is None, node
         # respawn:=true restarts what may be restarted mid-run (as vsc-ros run --respawn): not the plant,
         # which owns the run, nor the recorder, whose bag would need a new file
         restartable = node.executable not in ("plant_sim", "mcap_recorder")
-        assert node.respawn == (LaunchConfiguration("respawn") if restartable else None), node.executable
+        assert node.respawn is (respawn and restartable), node.executable
 
 
 def _check_composed(actions, scenario, share, mode, record, bag_dir):
@@ -323,13 +335,11 @@ def _check_composed(actions, scenario, share, mode, record, bag_dir):
     expected_nodes = {"plant_sim", "trajectory_publisher", controller} | ({"mcap_recorder"} if record else set())
     assert set(container.arguments) == expected_nodes
     parameter_file, sections_file = container.parameters
-    assert Path(parameter_file) == share / "config" / f"{scenario}.yaml"
+    assert Path(parameter_file).resolve() == (CONFIG_DIR / f"{scenario}.yaml").resolve()
     sections = yaml.safe_load(Path(sections_file).read_text())
-    assert sections["plant_sim"]["ros__parameters"] == {"use_sim_time": True, "mode": mode, "wait_for_recorder": record}
-    assert sections[controller]["ros__parameters"] == {"use_sim_time": True, "mode": mode}
-    assert sections["trajectory_publisher"]["ros__parameters"] == {"use_sim_time": True}
-    if record:
-        assert sections["mcap_recorder"]["ros__parameters"] == {"use_sim_time": False, "bag_dir": bag_dir}
+    assert set(sections) == expected_nodes
+    for name, section in sections.items():
+        _check_run_parameters(name, section["ros__parameters"], mode, record, bag_dir, controller)
     assert handlers[0].event_handler.target_action is container
 
 
@@ -344,11 +354,12 @@ def test_scenario_launch_description(path, fake_launch, share):
     default_bag = Path(_arguments(description)["bag_dir"].default_value)
     assert default_bag.is_absolute() and default_bag.parent.name == "runs"
     assert default_bag.name.startswith(f"{scenario}-")
-    context = FakeContext(mode="lockstep", record="true", bag_dir=str(default_bag), compose="false")
-    _check_actions(opaque[0].function(context, *opaque[0].args, **opaque[0].kwargs), scenario, share,
-                   str(default_bag))
+    for mode, respawn in (("lockstep", "false"), ("realtime", "true")):
+        context = FakeContext(mode=mode, record="true", bag_dir=str(default_bag), compose="false", respawn=respawn)
+        _check_actions(opaque[0].function(context, *opaque[0].args, **opaque[0].kwargs), scenario, share,
+                       str(default_bag), mode, respawn == "true")
     for record in ("true", "false"):
-        context = FakeContext(mode="realtime", record=record, bag_dir="/tmp/given", compose="true")
+        context = FakeContext(mode="realtime", record=record, bag_dir="/tmp/given", compose="true", respawn="false")
         _check_composed(opaque[0].function(context, *opaque[0].args, **opaque[0].kwargs), scenario, share,
                         "realtime", record == "true", "/tmp/given")
 
@@ -364,12 +375,13 @@ def test_generic_launch_description_every_scenario(fake_launch, share):
     assert len(opaque) == 1 and len(description.entities) == len(arguments) + 1
     assert arguments["bag_dir"].default_value == ""
     for scenario in SCENARIOS:
-        context = FakeContext(scenario=scenario, mode="lockstep", record="true", bag_dir="/tmp/given", compose="false")
+        context = FakeContext(scenario=scenario, mode="lockstep", record="true", bag_dir="/tmp/given", compose="false",
+                              respawn="false")
         actions = opaque[0].function(context, *opaque[0].args, **opaque[0].kwargs)
         _check_actions(actions, scenario, share, "/tmp/given")
     # no bag_dir given: runs/<scenario>-<time> under the cwd
     actions = opaque[0].function(FakeContext(scenario="ivsc_puma560", mode="realtime", record="true", bag_dir="",
-                                             compose="false"))
+                                             compose="false", respawn="false"))
     bag_dir = next(n for n in actions if getattr(n, "executable", None) == "mcap_recorder").parameters[1]["bag_dir"]
     assert Path(bag_dir).parent == Path.cwd() / "runs" and Path(bag_dir).name.startswith("ivsc_puma560-")
 
@@ -377,6 +389,6 @@ def test_generic_launch_description_every_scenario(fake_launch, share):
 def test_unknown_scenario_names_the_known_ones(fake_launch, share):
     from vsc_ros.orchestration.launch_description import scenario_launch_description
 
-    with pytest.raises(FileNotFoundError, match="tvsc_two_link"):
+    with pytest.raises(ValueError, match="tvsc_two_link"):   # ScenarioError, as vsc-ros run says it
         scenario_launch_description("no_such_scenario")
 

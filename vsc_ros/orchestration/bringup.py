@@ -14,8 +14,9 @@ Ctrl-C reaches the bring-up only, which stops them in order). Their logs (stdout
 own log files, ``ROS_LOG_DIR``) go to ``<out>/log/`` next to the bag; a run without a bag keeps them
 in a temporary directory that is removed unless the run fails (the error names it). A refused run
 (bad parameters, output not empty, domain in use) creates nothing.
-What each node publishes is picked per mode: in realtime only ``joint_states`` and one effort command
-form per step, ``~/signals`` every ``REALTIME_SIGNALS_EVERY``-th sample, no ``/clock``; the recorder is
+What each node publishes is picked per mode (:mod:`vsc_ros.orchestration.plan`, shared with the launch
+files): in realtime only ``joint_states`` and one effort command
+form per step, ``~/signals`` every ``plan.SIGNALS_EVERY["realtime"]``-th sample, no ``/clock``; the recorder is
 given the exact topic list, so it is ready only when it hears every one of them.
 """
 from __future__ import annotations
@@ -31,7 +32,6 @@ import tempfile
 import time
 from contextlib import ExitStack
 from dataclasses import dataclass, field
-from datetime import datetime
 from pathlib import Path
 
 import yaml
@@ -39,26 +39,11 @@ import yaml
 from vsc_ros import scenarios
 from vsc_ros.bag.writer import RUN_LOG_DIR
 from vsc_ros.orchestration import domain as ros_domain
+from vsc_ros.orchestration import plan
 from vsc_ros.orchestration.supervisor import Supervisor, fault_message, fault_summary
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
 
-NODE_MODULES = {"plant_sim": "vsc_ros.ros.nodes.plant_sim", "trajectory_publisher": "vsc_ros.ros.nodes.trajectory_publisher",
-                "tvsc_controller": "vsc_ros.ros.nodes.tvsc_controller", "ivsc_controller": "vsc_ros.ros.nodes.ivsc_controller",
-                "baseline_controller": "vsc_ros.ros.nodes.baseline_controller",
-                "mcap_recorder": "vsc_ros.ros.nodes.mcap_recorder"}
-
-
-#: ``signals_every`` of the controller per mode: every sample in lockstep (the papers' figures), every
-#: 10th in realtime (at 1 kHz a signals message per sample costs as much as the loop's own messages)
-SIGNALS_EVERY = {"lockstep": 1, "realtime": 10}
-CONTAINER = "vsc_container"
-#: plant_sim's ``command_timeout`` in a run: realtime, zero effort after this long without a command;
-#: lockstep, an error (with ``--respawn``: ``RESPAWN_COMMAND_TIMEOUT_S``, time for a restarted node)
-PLANT_COMMAND_TIMEOUT_S = 2.0
-RESPAWN_COMMAND_TIMEOUT_S = 30.0
-#: restarts of one node in a run with ``respawn`` (then its death ends the run, as launch's respawn would not)
-MAX_RESTARTS = 3
 #: after a node died mid-run, the rest runs on this long past the plant's command timeout (the plant
 #: then applies zero effort, the controller its stale action), so the bag shows the fail-safe state
 FAULT_GRACE_S = 0.5
@@ -111,17 +96,6 @@ def params_file(params: dict, path: Path, per_node: dict | None = None) -> Path:
     return path
 
 
-def recorded_topics(mode: str, controller_node: str, signals_every: int, clock_every: int) -> list[str]:
-    """What the graph of one run publishes (the recorder records, and waits for, exactly these)."""
-    names = [topics.JOINT_STATES, topics.REFERENCE, topics.EFFORT_COMMAND, topics.APPLIED_EFFORT,
-             topics.RUN_INFO, topics.DIAGNOSTICS]
-    if signals_every:
-        names.append(topics.signals_topic(controller_node))
-    if mode == "lockstep" and clock_every:
-        names.append(topics.CLOCK)
-    return names
-
-
 def isolated_environment(domain_id: int, log_dir: Path, discovery_range: str = "LOCALHOST") -> dict:
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(domain_id)
@@ -147,10 +121,6 @@ def _tie_to(parent_pid: int, group: int):
         except OSError:  # the group's processes have all exited: start a new one
             os.setpgid(0, 0)
     return in_child
-
-
-def default_bag_dir(scenario: str) -> Path:
-    return Path("runs") / f"{scenario}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
 
 
 def process_cpu_seconds(pid: int) -> float | None:
@@ -181,7 +151,7 @@ class Graph:
         ``prefix`` goes before the command (as launch's ``prefix``: e.g. ``ip netns exec NAME``)."""
         self._launches[name] = dict(params_path=params_path, extra=extra, module=module, arguments=arguments,
                                     prefix=prefix)
-        command = [*prefix, sys.executable, "-m", module or NODE_MODULES[name], *arguments,
+        command = [*prefix, sys.executable, "-m", module or topics.NODE[name].module, *arguments,
                    "--ros-args", "--params-file", str(params_path)]
         for key, value in (extra or {}).items():
             text = json.dumps(value) if not isinstance(value, str) else value
@@ -328,8 +298,10 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
     ends the run after the plant's command timeout (+ ``FAULT_GRACE_S``), with a :class:`RunError` naming
     the node and the time (the bag is closed).
     """
-    if mode not in ("lockstep", "realtime"):
-        raise scenarios.ScenarioError(f"mode must be lockstep or realtime, got {mode!r}")
+    try:
+        plan.check_mode(mode)
+    except ValueError as error:
+        raise scenarios.ScenarioError(str(error)) from None
     params = scenarios.apply_overrides(scenarios.load(scenario), list(overrides))
     if duration is not None:
         params = scenarios.apply_overrides(params, [f"duration={float(duration)}"])
@@ -337,7 +309,7 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
         if params.get(name) and os.path.isfile(params[name]):
             params[name] = os.path.abspath(params[name])
     scenarios.build(params)  # every parameter error surfaces here, before any process starts
-    run_dir = Path(out) if out else (default_bag_dir(params["scenario"]) if record else None)
+    run_dir = Path(out) if out else (plan.default_bag_dir(params["scenario"]) if record else None)
     if run_dir is not None:
         _check_run_dir(run_dir)
     with ExitStack() as stack:
@@ -374,27 +346,9 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
                start_timeout: float, compose: bool, recorder_parameters: dict | None = None,
                monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST",
                respawn: bool = False) -> RunOutcome:
-    controller_node = topics.CONTROLLER_NODES[params["controller"]]
-    record = bag is not None
-    # lockstep: every node on the plant's simulated time; realtime: on wall time, no /clock at all
-    sim_time = mode == "lockstep"
-    signals_every = SIGNALS_EVERY[mode]
-    clock_every = 10
-    per_node = {
-        controller_node: {"mode": mode, "use_sim_time": sim_time, "command_interface": "stamped",
-                          "signals_every": signals_every},
-        topics.TRAJECTORY_NODE: {"use_sim_time": sim_time},
-        topics.PLANT_NODE: {"mode": mode, "wait_for_recorder": record, "start_timeout": start_timeout,
-                            "progress": True, "clock_every": clock_every, "use_sim_time": False,
-                            "command_timeout": (RESPAWN_COMMAND_TIMEOUT_S if respawn and mode == "lockstep"
-                                                else PLANT_COMMAND_TIMEOUT_S),
-                            "respawn_allowance": MAX_RESTARTS if respawn else 0},
-    }
-    if record:
-        per_node[topics.RECORDER_NODE] = {
-            "bag_dir": str(bag.resolve()), "controller": params["controller"], "use_sim_time": False,
-            "topics": recorded_topics(mode, controller_node, signals_every, clock_every),
-            **(recorder_parameters or {})}
+    per_node = plan.node_parameters(params["controller"], mode, None if bag is None else bag.resolve(),
+                                    respawn=respawn, start_timeout=start_timeout, progress=True,
+                                    recorder_parameters=recorder_parameters)
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
     graph = Graph(log_dir, isolated_environment(domain, log_dir, discovery_range))
@@ -407,14 +361,14 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
 
     try:
         if compose:
-            graph.driver = CONTAINER
-            graph.start(CONTAINER, path, module="vsc_ros.ros.nodes.container", arguments=list(per_node))
+            graph.driver = topics.CONTAINER.executable
+            graph.start(graph.driver, path, module=topics.CONTAINER.module, arguments=list(per_node))
         else:
-            for node in reversed(list(per_node)):   # the recorder first, the plant last
+            for node in per_node:   # the node table's order: the recorder first, the plant last
                 graph.start(node, path, per_node[node], prefix=(node_prefix or {}).get(node, ()))
         driver = graph.processes[graph.driver]
-        supervisor = Supervisor(graph, respawn, respawnable=(controller_node, topics.TRAJECTORY_NODE),
-                                max_restarts=MAX_RESTARTS)
+        supervisor = Supervisor(graph, respawn, respawnable=plan.respawnable(per_node),
+                                max_restarts=plan.MAX_RESTARTS)
         fatal = None
         last_progress = None
         while driver.poll() is None:
@@ -423,7 +377,7 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
                 if fatal.event == "exited" and fatal.status != 0 or "start" not in graph.loop_marks():
                     raise failed(fatal.node, graph.dead[fatal.node].returncode)
                 # the rest runs on into its fail-safe state (zero effort after the command timeout)
-                until = time.monotonic() + PLANT_COMMAND_TIMEOUT_S + FAULT_GRACE_S
+                until = time.monotonic() + plan.PLANT_COMMAND_TIMEOUT_S + FAULT_GRACE_S
                 while driver.poll() is None and time.monotonic() < until:
                     supervisor.poll(restart=False)
                     time.sleep(CpuMeter.POLL_S)

@@ -2,12 +2,10 @@
 
 A scenario is one ROS 2 parameter file, ``<share>/config/<scenario>.yaml``; its ``controller``
 parameter picks the controller executable (:data:`vsc_ros.ros.interface.CONTROLLER_NODES`). A scenario runs
-four nodes, each given that file (plant and controller also the ``mode`` launch argument):
-
-* ``plant_sim``, ``trajectory_publisher``, the controller (``tvsc_controller``, ``ivsc_controller``
-  or ``baseline_controller``), with ``use_sim_time: true`` (the plant publishes ``/clock``), and
-* ``mcap_recorder`` (on wall time, see :func:`scenario_nodes`) writing ``bag_dir``, unless
-  ``record:=false``.
+the nodes of :func:`vsc_ros.orchestration.plan.run_nodes`, each given that file and then the parameters
+:func:`vsc_ros.orchestration.plan.node_parameters` gives it, the same as ``vsc-ros run`` with the same
+options: ``plant_sim``, ``trajectory_publisher``, the controller (``tvsc_controller``, ``ivsc_controller``
+or ``baseline_controller``), and ``mcap_recorder`` writing ``bag_dir``, unless ``record:=false``.
 
 The plant owns the run: when it exits (its last step done, or an error) the launch shuts down, so the
 other nodes get SIGINT and the recorder closes its bag (:func:`scenario_actions`), as ``vsc-ros run``
@@ -28,70 +26,36 @@ scenario/file logic is testable) where the launch API is not installed.
 from __future__ import annotations
 
 import os
-from datetime import datetime
 
-from vsc_ros.ros.interface import CONTROLLER_NODES, PLANT_NODE, RECORDER_NODE, TRAJECTORY_NODE
+from vsc_ros import scenarios
+from vsc_ros.orchestration import plan
+from vsc_ros.ros.interface import CONTAINER, DEFAULT_MODE, MODES, PACKAGE, PLANT_NODE
 
-#: the executable that composes nodes in one process (vsc_ros/nodes/container.py)
-CONTAINER = "vsc_container"
-
-PACKAGE = "vsc_ros"
-#: values of the ``mode`` launch argument (the nodes' ``mode`` parameter)
-MODES = ("lockstep", "realtime")
-DEFAULT_MODE = "lockstep"
 DEFAULT_RECORD = "true"
 DEFAULT_RESPAWN = "false"
 #: scenario of ``vsc_scenario.launch.py`` when no ``scenario:=`` is given (paper 000, as ``make run``)
 DEFAULT_SCENARIO = "tvsc_two_link"
 
 
-def share_directory() -> str:
-    """``share/vsc_ros`` of the install (via the ament index)."""
-    from ament_index_python.packages import get_package_share_directory
-
-    return get_package_share_directory(PACKAGE)
+def available_scenarios() -> list[str]:
+    """Scenario names: the ``config/*.yaml`` stems (:func:`vsc_ros.scenarios.scenario_names`)."""
+    return scenarios.scenario_names()
 
 
-def available_scenarios(share: str | None = None) -> list[str]:
-    """Scenario names: the ``config/*.yaml`` stems of the install, sorted."""
-    config = os.path.join(share or share_directory(), "config")
-    return sorted(name[: -len(".yaml")] for name in os.listdir(config) if name.endswith(".yaml"))
+def scenario_parameter_file(scenario: str) -> str:
+    """Path of ``config/<scenario>.yaml``; ``ScenarioError`` naming the known scenarios if absent."""
+    return str(scenarios.scenario_path(scenario))
 
 
-def scenario_parameter_file(scenario: str, share: str | None = None) -> str:
-    """Path of ``config/<scenario>.yaml``; ``FileNotFoundError`` naming the known scenarios if absent."""
-    share = share or share_directory()
-    path = os.path.join(share, "config", f"{scenario}.yaml")
-    if not os.path.isfile(path):
-        raise FileNotFoundError(
-            f"no parameter file for scenario {scenario!r}: {path} "
-            f"(known: {', '.join(available_scenarios(share))})")
-    return path
-
-
-def controller_executable(parameter_file: str) -> str:
-    """Controller executable of a scenario file, from its ``controller`` parameter."""
-    import yaml
-
-    with open(parameter_file, encoding="utf-8") as stream:
-        document = yaml.safe_load(stream) or {}
-    controllers = {params["controller"] for params in
-                   (section.get("ros__parameters", {}) for section in document.values()
-                    if isinstance(section, dict))
-                   if "controller" in params}
-    if len(controllers) != 1:
-        raise ValueError(f"{parameter_file}: expected one 'controller' parameter, found {sorted(controllers)}")
-    controller = controllers.pop()
-    try:
-        return CONTROLLER_NODES[controller]
-    except KeyError:
-        raise ValueError(f"{parameter_file}: unknown controller {controller!r} "
-                         f"(known: {', '.join(sorted(CONTROLLER_NODES))})") from None
+def _controller(parameter_file: str) -> str:
+    """The scenario's ``controller`` (the file loaded and validated as ``vsc-ros run`` loads it)."""
+    return scenarios.load(parameter_file)["controller"]
 
 
 def default_bag_dir(scenario: str) -> str:
-    """``<cwd>/runs/<scenario>-<YYYYmmdd-HHMMSS>``, as ``vsc-ros run`` names a run's bag."""
-    return os.path.abspath(os.path.join("runs", f"{scenario}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"))
+    """:func:`vsc_ros.orchestration.plan.default_bag_dir` under the launch's working directory, absolute (the
+    recorder may run elsewhere)."""
+    return os.path.abspath(plan.default_bag_dir(scenario))
 
 
 def _arguments(bag_dir_default: str) -> list:
@@ -120,38 +84,25 @@ def _arguments(bag_dir_default: str) -> list:
     ]
 
 
-def scenario_nodes(scenario: str, bag_dir=None) -> list:
-    """The ``launch_ros`` Node actions of one scenario, the plant first (needs the launch API).
+def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
+                   respawn: bool = False) -> list:
+    """The ``launch_ros`` Node actions of one scenario in the node table's start order, the plant last.
 
-    Every node gets the scenario file, then ``use_sim_time``; the plant and the controller ``mode``
-    (the others do not declare it, and a node refuses a parameter it does not know), the plant also
-    ``wait_for_recorder := record``, the recorder ``bag_dir``. The recorder runs on wall time
-    (``use_sim_time: false``): its readiness timer is on the node clock, which under sim time does
-    not tick before the first ``/clock``, and the plant publishes none before the recorder is ready.
+    Every node gets the scenario file, then its run parameters from
+    :func:`vsc_ros.orchestration.plan.node_parameters`, the very values ``vsc-ros run`` gives it (``mode``
+    only to the nodes that declare it; ``use_sim_time`` only in lockstep, where the plant publishes
+    ``/clock``).
     """
-    from launch.conditions import IfCondition
-    from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
     parameter_file = scenario_parameter_file(scenario)
-    controller = controller_executable(parameter_file)
-    record = LaunchConfiguration("record")
-
-    def node(executable: str, use_sim_time: bool = True, extra: dict | None = None, **kwargs):
-        overrides = {"use_sim_time": use_sim_time, **(extra or {})}
-        return Node(package=PACKAGE, executable=executable, name=executable, output="screen",
-                    parameters=[parameter_file, overrides], **kwargs)
-
-    mode = LaunchConfiguration("mode")  # only for the nodes that declare it: the others refuse it
-    respawn = LaunchConfiguration("respawn")
-    return [
-        node(PLANT_NODE, extra={"mode": mode, "wait_for_recorder": record}),
-        node(TRAJECTORY_NODE, respawn=respawn),
-        node(controller, extra={"mode": mode}, respawn=respawn),
-        node(RECORDER_NODE, use_sim_time=False,
-             extra={"bag_dir": bag_dir if bag_dir is not None else LaunchConfiguration("bag_dir")},
-             condition=IfCondition(record)),
-    ]
+    controller = _controller(parameter_file)
+    per_node = plan.node_parameters(controller, mode, (bag_dir or default_bag_dir(scenario)) if record else None,
+                                    respawn=respawn)
+    restarted = set(plan.respawnable(per_node)) if respawn else set()
+    return [Node(package=PACKAGE, executable=name, name=name, output="screen",
+                 parameters=[parameter_file, values], respawn=name in restarted)
+            for name, values in per_node.items()]
 
 
 def _ends_the_launch(process) -> object:
@@ -164,10 +115,11 @@ def _ends_the_launch(process) -> object:
                                                          f"stopping the other nodes, closing the bag")]))
 
 
-def scenario_actions(scenario: str, bag_dir=None) -> list:
+def scenario_actions(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
+                     respawn: bool = False) -> list:
     """The nodes of :func:`scenario_nodes` and the handler that ends the launch when the plant exits."""
-    nodes = scenario_nodes(scenario, bag_dir)
-    plant = nodes[0]  # scenario_nodes puts the plant first
+    nodes = scenario_nodes(scenario, mode, record, bag_dir, respawn)
+    plant = nodes[-1]  # the node table starts the plant last
     return [*nodes, _ends_the_launch(plant)]
 
 
@@ -184,16 +136,11 @@ def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str) -> li
     from launch_ros.actions import Node
 
     parameter_file = scenario_parameter_file(scenario)
-    controller = controller_executable(parameter_file)
-    per_node = {PLANT_NODE: {"use_sim_time": True, "mode": mode, "wait_for_recorder": record},
-                TRAJECTORY_NODE: {"use_sim_time": True},
-                controller: {"use_sim_time": True, "mode": mode}}
-    if record:
-        per_node[RECORDER_NODE] = {"use_sim_time": False, "bag_dir": bag_dir}
+    per_node = plan.node_parameters(_controller(parameter_file), mode, bag_dir if record else None)
     sections = tempfile.NamedTemporaryFile("w", prefix=f"vsc_container-{scenario}-", suffix=".yaml", delete=False)
     with sections:
         yaml.safe_dump({node: {"ros__parameters": values} for node, values in per_node.items()}, sections)
-    container = Node(package=PACKAGE, executable=CONTAINER, arguments=list(per_node), output="screen",
+    container = Node(package=PACKAGE, executable=CONTAINER.executable, arguments=list(per_node), output="screen",
                      parameters=[parameter_file, sections.name])
     return [container, _ends_the_launch(container)]
 
@@ -204,10 +151,11 @@ def _actions_from_context(context, scenario: str | None = None) -> list:
 
     scenario = scenario or LaunchConfiguration("scenario").perform(context)
     bag_dir = LaunchConfiguration("bag_dir").perform(context) or default_bag_dir(scenario)
+    mode = LaunchConfiguration("mode").perform(context)
+    record = LaunchConfiguration("record").perform(context) == "true"
     if LaunchConfiguration("compose").perform(context) == "true":
-        return composed_actions(scenario, LaunchConfiguration("mode").perform(context),
-                                LaunchConfiguration("record").perform(context) == "true", bag_dir)
-    return scenario_actions(scenario, bag_dir)
+        return composed_actions(scenario, mode, record, bag_dir)
+    return scenario_actions(scenario, mode, record, bag_dir, LaunchConfiguration("respawn").perform(context) == "true")
 
 
 def scenario_launch_description(scenario: str):

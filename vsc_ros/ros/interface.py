@@ -1,4 +1,7 @@
-"""Topic names, message types and QoS of the vsc_ros graph (one place; nodes and analysis import it).
+"""The vsc_ros graph's interface: topic names, message types, QoS, the node table and the modes (one place).
+
+Importable without rclpy (the QoS profiles import it when called): setup.py, analysis and the launch
+descriptions read it too.
 
 All names are relative, so a namespace or ``--ros-args -r`` remaps them. Per control sample k, with
 t_k = k Ts the plant's (simulated) time, stamped on every message of that sample:
@@ -48,6 +51,8 @@ second in chunks, signals and applied effort at the rates their parameters set.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 JOINT_STATES = "joint_states"
 REFERENCE = "reference"
 EFFORT_COMMAND = "effort_command"
@@ -58,12 +63,53 @@ RUN_INFO = "run_info"
 CLOCK = "/clock"
 DIAGNOSTICS = "/diagnostics"
 
-#: node names of the executables (``ros2 run vsc_ros <executable>``)
-CONTROLLER_NODES = {"tvsc": "tvsc_controller", "ivsc": "ivsc_controller",
-                    "model_smc": "baseline_controller", "computed_torque": "baseline_controller"}
-PLANT_NODE = "plant_sim"
-TRAJECTORY_NODE = "trajectory_publisher"
-RECORDER_NODE = "mcap_recorder"
+PACKAGE = "vsc_ros"
+#: how a graph is paced (the ``mode`` parameter of the nodes that take it, ``--mode``, ``mode:=``):
+#: lockstep = on the plant's simulated time, each step waits for its command; realtime = on wall time
+MODES = ("lockstep", "realtime")
+DEFAULT_MODE = "lockstep"
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One vsc_ros node executable (its node name is the executable's name)."""
+
+    executable: str
+    module: str                    # ``main()`` of the executable, and the node class, live here
+    class_name: str
+    role: str                      # plant | trajectory | controller | recorder
+    takes_mode: bool = False       # declares the ``mode`` parameter (the others refuse it)
+    controllers: tuple[str, ...] = ()   # role controller: the ``controller`` parameter values it serves
+
+    @property
+    def entry_point(self) -> str:
+        return f"{self.executable} = {self.module}:main"
+
+
+#: THE node table, in start order: the recorder first (it must hear the others' first messages), the
+#: plant last (it starts the run). ``setup.py`` (entry points), the container, the bring-up and the
+#: launch descriptions all read it.
+NODES = (
+    NodeSpec("mcap_recorder", "vsc_ros.ros.nodes.mcap_recorder", "McapRecorder", "recorder"),
+    NodeSpec("tvsc_controller", "vsc_ros.ros.nodes.tvsc_controller", "TvscController", "controller",
+             takes_mode=True, controllers=("tvsc",)),
+    NodeSpec("ivsc_controller", "vsc_ros.ros.nodes.ivsc_controller", "IvscController", "controller",
+             takes_mode=True, controllers=("ivsc",)),
+    NodeSpec("baseline_controller", "vsc_ros.ros.nodes.baseline_controller", "BaselineController", "controller",
+             takes_mode=True, controllers=("model_smc", "computed_torque")),
+    NodeSpec("trajectory_publisher", "vsc_ros.ros.nodes.trajectory_publisher", "TrajectoryPublisher", "trajectory"),
+    NodeSpec("plant_sim", "vsc_ros.ros.nodes.plant_sim", "PlantSim", "plant", takes_mode=True),
+)
+NODE = {spec.executable: spec for spec in NODES}
+#: the executable that composes several of the nodes above in one process (one executor)
+CONTAINER = NodeSpec("vsc_container", "vsc_ros.ros.nodes.container", "", "container")
+EXECUTABLES = (*NODES, CONTAINER)
+
+#: controller kind (the scenario's ``controller``) -> the executable that runs it
+CONTROLLER_NODES = {kind: spec.executable for spec in NODES for kind in spec.controllers}
+PLANT_NODE = next(spec.executable for spec in NODES if spec.role == "plant")
+TRAJECTORY_NODE = next(spec.executable for spec in NODES if spec.role == "trajectory")
+RECORDER_NODE = next(spec.executable for spec in NODES if spec.role == "recorder")
 
 SAMPLE_DEPTH = 1000
 #: chunks of the reference a late joiner receives (100 chunks of 20 points = 2 s at 1 kHz)

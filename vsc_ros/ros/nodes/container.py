@@ -17,34 +17,21 @@ from __future__ import annotations
 import importlib
 import sys
 
+from vsc_ros.ros.interface import CONTAINER, NODE, NODES
 from vsc_ros.ros.runtime import run_nodes
-
-#: node name -> (module, class) of every composable vsc_ros node
-NODE_CLASSES = {
-    "plant_sim": ("vsc_ros.ros.nodes.plant_sim", "PlantSim"),
-    "trajectory_publisher": ("vsc_ros.ros.nodes.trajectory_publisher", "TrajectoryPublisher"),
-    "tvsc_controller": ("vsc_ros.ros.nodes.tvsc_controller", "TvscController"),
-    "ivsc_controller": ("vsc_ros.ros.nodes.ivsc_controller", "IvscController"),
-    "baseline_controller": ("vsc_ros.ros.nodes.baseline_controller", "BaselineController"),
-    "mcap_recorder": ("vsc_ros.ros.nodes.mcap_recorder", "McapRecorder"),
-}
-#: construction order: the recorder first (it must hear the others' first messages), the plant last
-_ORDER = ("mcap_recorder", "tvsc_controller", "ivsc_controller", "baseline_controller",
-          "trajectory_publisher", "plant_sim")
 
 
 def node_factories(names) -> list:
-    """The classes of ``names`` in construction order; SystemExit naming an unknown or repeated node."""
+    """The classes of ``names`` in the node table's start order; SystemExit naming an unknown or repeated node."""
     names = list(names)
-    unknown = [n for n in names if n not in NODE_CLASSES]
+    unknown = [n for n in names if n not in NODE]
     if unknown or not names:
-        raise SystemExit(f"vsc_container: unknown node(s) {unknown}; composable: {', '.join(NODE_CLASSES)}"
-                         if unknown else "vsc_container: name the nodes to compose, e.g. plant_sim "
+        raise SystemExit(f"{CONTAINER.executable}: unknown node(s) {unknown}; composable: {', '.join(NODE)}"
+                         if unknown else f"{CONTAINER.executable}: name the nodes to compose, e.g. plant_sim "
                          "trajectory_publisher tvsc_controller mcap_recorder")
     if len(set(names)) != len(names):
-        raise SystemExit(f"vsc_container: a node named twice in {names}")
-    return [getattr(importlib.import_module(NODE_CLASSES[n][0]), NODE_CLASSES[n][1])
-            for n in sorted(names, key=_ORDER.index)]
+        raise SystemExit(f"{CONTAINER.executable}: a node named twice in {names}")
+    return [getattr(importlib.import_module(spec.module), spec.class_name) for spec in NODES if spec.executable in names]
 
 
 def main(args=None) -> int:

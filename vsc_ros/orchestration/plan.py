@@ -1,0 +1,96 @@
+"""What one run starts: its nodes, in start order, and the parameters each gets on top of the scenario file.
+
+One definition for every way a run is started: ``vsc-ros run`` (:mod:`vsc_ros.orchestration.bringup`) and
+``ros2 launch`` (:mod:`vsc_ros.orchestration.launch_description`), separate processes or composed, either
+mode. A difference between them would be a run that behaves differently depending on how it was started.
+
+Per mode: lockstep puts every node but the recorder on the plant's simulated time (``use_sim_time``; the
+plant publishes ``/clock``); realtime puts every node on wall time and nothing publishes ``/clock``.
+"""
+from __future__ import annotations
+
+from datetime import datetime
+from pathlib import Path
+
+from vsc_ros.ros import interface
+
+#: ``signals_every`` of the controller per mode: every sample in lockstep (the papers' figures), every
+#: 10th in realtime (at 1 kHz a signals message per sample costs as much as the loop's own messages)
+SIGNALS_EVERY = {"lockstep": 1, "realtime": 10}
+#: the plant's ``clock_every`` (lockstep): /clock every 10th sample
+CLOCK_EVERY = 10
+#: plant_sim's ``command_timeout`` in a run: realtime, zero effort after this long without a command;
+#: lockstep, an error (with ``respawn``: ``RESPAWN_COMMAND_TIMEOUT_S``, time for a restarted node)
+PLANT_COMMAND_TIMEOUT_S = 2.0
+RESPAWN_COMMAND_TIMEOUT_S = 30.0
+#: restarts of one node in a run with ``respawn`` (then its death ends the run, as launch's respawn would not)
+MAX_RESTARTS = 3
+#: the nodes ``respawn`` restarts
+RESPAWNABLE_ROLES = ("controller", "trajectory")
+
+
+def default_bag_dir(scenario: str) -> Path:
+    """``runs/<scenario>-<YYYYmmdd-HHMMSS>`` (relative to the working directory): a run's directory."""
+    return Path("runs") / f"{scenario}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
+
+
+def check_mode(mode: str) -> str:
+    if mode not in interface.MODES:
+        raise ValueError(f"mode must be one of {', '.join(interface.MODES)}, got {mode!r}")
+    return mode
+
+
+def run_nodes(controller: str, record: bool) -> list[str]:
+    """The executables of a run of ``controller`` (a scenario's ``controller``), in the node table's start
+    order (the recorder first, the plant last)."""
+    if controller not in interface.CONTROLLER_NODES:
+        raise ValueError(f"unknown controller {controller!r} (known: {', '.join(sorted(interface.CONTROLLER_NODES))})")
+    chosen = interface.CONTROLLER_NODES[controller]
+    return [spec.executable for spec in interface.NODES
+            if (spec.role != "controller" or spec.executable == chosen) and (record or spec.role != "recorder")]
+
+
+def recorded_topics(mode: str, controller_node: str, signals_every: int, clock_every: int) -> list[str]:
+    """What the graph of one run publishes (the recorder records, and waits for, exactly these)."""
+    names = [interface.JOINT_STATES, interface.REFERENCE, interface.EFFORT_COMMAND, interface.APPLIED_EFFORT,
+             interface.RUN_INFO, interface.DIAGNOSTICS]
+    if signals_every:
+        names.append(interface.signals_topic(controller_node))
+    if mode == "lockstep" and clock_every:
+        names.append(interface.CLOCK)
+    return names
+
+
+def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bool = False,
+                    start_timeout: float = 30.0, progress: bool = False,
+                    recorder_parameters: dict | None = None) -> dict[str, dict]:
+    """executable -> its run parameters (beyond the scenario file), in start order; ``bag_dir`` None: no recorder.
+
+    ``progress``: the plant prints its progress (``vsc-ros run`` shows it); ``recorder_parameters``: more of
+    ``mcap_recorder`` (``max_bag_size``, ``max_bag_duration``).
+    """
+    check_mode(mode)
+    record = bag_dir is not None
+    controller_node = interface.CONTROLLER_NODES.get(controller)
+    sim_time = mode == "lockstep"
+    signals_every = SIGNALS_EVERY[mode]
+    by_role = {
+        "controller": {"mode": mode, "use_sim_time": sim_time, "command_interface": "stamped",
+                       "signals_every": signals_every},
+        "trajectory": {"use_sim_time": sim_time},
+        # the plant makes the time: on wall time in both modes
+        "plant": {"mode": mode, "wait_for_recorder": record, "start_timeout": start_timeout,
+                  "progress": progress, "clock_every": CLOCK_EVERY, "use_sim_time": False,
+                  "command_timeout": (RESPAWN_COMMAND_TIMEOUT_S if respawn and mode == "lockstep"
+                                      else PLANT_COMMAND_TIMEOUT_S),
+                  "respawn_allowance": MAX_RESTARTS if respawn else 0},
+        # on wall time: its readiness timer must tick before the first /clock (the plant waits for it)
+        "recorder": {"bag_dir": str(bag_dir), "controller": controller, "use_sim_time": False,
+                     "topics": recorded_topics(mode, controller_node, signals_every, CLOCK_EVERY),
+                     **(recorder_parameters or {})},
+    }
+    return {name: dict(by_role[interface.NODE[name].role]) for name in run_nodes(controller, record)}
+
+
+def respawnable(names) -> list[str]:
+    return [name for name in names if interface.NODE[name].role in RESPAWNABLE_ROLES]
