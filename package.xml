@@ -8,7 +8,11 @@
   <maintainer email="vsc_ros@example.org">vsc_ros developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- ROS 2 packages (vsc_ros/ros, vsc_ros/orchestration/launch_description.py) -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
@@ -21,6 +25,14 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
+  <!-- no Debian/rosdep key yet: PyPI (requirements.txt pins them) -->
+  <exec_depend>python3-mcap-ros2-support</exec_depend>
+  <exec_depend>python3-rosbags</exec_depend>
+  <exec_depend>python3-psutil</exec_depend>
+  <!-- the Dask studies (setup.py extra "studies") -->
+  <exec_depend>python3-dask</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
+  <exec_depend>python3-pyarrow</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

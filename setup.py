@@ -34,7 +34,12 @@ setup(
         (os.path.join("share", package_name, "urdf"), glob("urdf/*.urdf")),
         (os.path.join("share", package_name, "launch"), glob("launch/*.launch.py")),
     ],
-    install_requires=["setuptools"],
+    # PyPI names of what the code imports (pinned versions: requirements.txt); the ROS 2 packages
+    # (rclpy, the message packages, launch) come through package.xml, as on any ROS install
+    install_requires=["setuptools", "numpy", "pin", "pyyaml", "matplotlib", "mcap", "mcap-ros2-support", "rosbags",
+                      "psutil"],
+    # the Monte Carlo and sweep studies on Dask (vsc-ros montecarlo / sweep)
+    extras_require={"studies": ["dask", "distributed", "pyarrow"]},
     zip_safe=True,
     maintainer="vsc_ros developers",
     maintainer_email="vsc_ros@example.org",

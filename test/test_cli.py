@@ -131,38 +131,6 @@ def test_a_joint_that_never_settles_has_no_settling_time():
     assert all(0.5 < j["settling_time_s"] < 2.0 for j in settled)
 
 
-def test_no_import_cycles_in_the_package():
-    """Every import between vsc_ros modules (also those inside functions) forms no cycle."""
-    import ast
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parents[1]
-    modules = {}
-    for path in (root / "vsc_ros").rglob("*.py"):
-        name = ".".join(path.relative_to(root).with_suffix("").parts)
-        modules[name.removesuffix(".__init__")] = path
-    graph = {}
-    for name, path in modules.items():
-        package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
-        targets = set()
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Import):
-                targets.update(alias.name for alias in node.names)
-            elif isinstance(node, ast.ImportFrom):
-                base = node.module or ""
-                if node.level:
-                    base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1] + [base]).strip(".")
-                targets.update([base] + [f"{base}.{alias.name}" for alias in node.names])
-        graph[name] = {t for t in targets if t in modules and t != name and t != "vsc_ros"}
-
-    def reaches(start, goal, seen):
-        return any(t == goal or (t not in seen and not seen.add(t) and reaches(t, goal, seen))
-                   for t in graph[start])
-
-    cycles = sorted(name for name in graph if reaches(name, name, set()))
-    assert cycles == [], f"modules in an import cycle: {cycles}"
-
-
 def test_unreadable_table_file(tmp_path):
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"this is not numpy")

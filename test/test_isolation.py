@@ -225,7 +225,10 @@ def run_node_until_exit(executable: str, tmp_path, parameters: dict | None, *arg
     ({"sliding_mode": {"beta": "sixty"}}, "sliding_mode.beta must be a number, got 'sixty'"),
     ({"sliding_mode": {"beta": [-1.0, 60.0]}}, "sliding_mode.beta must be > 0.0, got -1.0"),
     ({"duration": 1.0005}, "not a whole number of control periods"),
-    ({"stale_periods": 1.5}, "parameter error: Trying to set parameter 'stale_periods' to '1.5' of type 'DOUBLE'"),
+    ({"stale_periods": 1.5}, "tvsc_controller: parameter stale_periods must be an integer, got 1.5"),
+    ({"stale_periods": 0}, "tvsc_controller: parameter stale_periods must be >= 1, got 0"),
+    ({"stale_action": "brake"}, "tvsc_controller: parameter stale_action must be one of ['zero', 'hold'], got 'brake'"),
+    ({"mode": "fast"}, "tvsc_controller: parameter mode must be one of ['lockstep', 'realtime'], got 'fast'"),
 ])
 def test_a_node_refuses_unknown_or_invalid_parameters_in_one_line(tmp_path, parameters, needle):
     outcome = run_node_until_exit("tvsc_controller", tmp_path, parameters)

@@ -3,7 +3,7 @@
 One run of ``tvsc_two_link`` in realtime mode (1 kHz, plant, trajectory, controller and recorder in separate
 processes, as ``vsc-ros run --mode realtime``), its bag split every ``max_bag_duration`` seconds, measures:
 
-* per node process, the resident set size (``VmRSS`` of ``/proc/<pid>/status``) at the first poll after
+* per node process, the resident set size (psutil; the kernel's ``VmRSS``) at the first poll after
   the plant's loop started and at the last poll before it ended (the bring-up polls every 50 ms; RSS is
   read once a second), and the growth in between, next to the limit ``RSS_GROWTH_LIMIT_MB``;
 * messages published (the nodes' own counts), received by the recorder, and in the bag (read back as one,
@@ -20,6 +20,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import psutil
+
 #: the issue's acceptance: RSS growth per node over a 10-minute run at 1 kHz
 RSS_GROWTH_LIMIT_MB = 10.0
 SCENARIO = "tvsc_two_link"
@@ -28,12 +30,9 @@ SCENARIO = "tvsc_two_link"
 def process_rss_mb(pid: int) -> float | None:
     """Resident set size of a live process in MiB, ``None`` once it is gone."""
     try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    except (OSError, ValueError, IndexError):
+        return psutil.Process(pid).memory_info().rss / 2 ** 20
+    except psutil.Error:
         return None
-    return None
 
 
 class RssSampler:

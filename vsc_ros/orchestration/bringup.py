@@ -34,6 +34,7 @@ from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import psutil
 import yaml
 
 from vsc_ros import scenarios
@@ -124,12 +125,12 @@ def _tie_to(parent_pid: int, group: int):
 
 
 def process_cpu_seconds(pid: int) -> float | None:
-    """User + system CPU seconds of a live process (``/proc/<pid>/stat``), ``None`` once it is gone."""
+    """User + system CPU seconds of a live process, ``None`` once it is gone."""
     try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except (OSError, IndexError):
+        times = psutil.Process(pid).cpu_times()
+    except psutil.Error:
         return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return times.user + times.system
 
 
 class Graph:

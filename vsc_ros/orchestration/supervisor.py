@@ -19,7 +19,8 @@ from __future__ import annotations
 import signal
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
+
+import psutil
 
 
 @dataclass
@@ -60,9 +61,16 @@ class Fault:
 def process_state(pid: int) -> str | None:
     """The state letter of a live process (R, S, D, T stopped, t traced, Z zombie), ``None`` if gone."""
     try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (OSError, IndexError):
+        status = psutil.Process(pid).status()
+    except psutil.Error:
         return None
+    return _STATE_LETTER.get(status, "?")
+
+
+#: psutil's status names -> the kernel's state letters (``/proc/<pid>/stat``)
+_STATE_LETTER = {psutil.STATUS_RUNNING: "R", psutil.STATUS_SLEEPING: "S", psutil.STATUS_DISK_SLEEP: "D",
+                 psutil.STATUS_STOPPED: "T", psutil.STATUS_TRACING_STOP: "t", psutil.STATUS_ZOMBIE: "Z",
+                 psutil.STATUS_DEAD: "X", psutil.STATUS_IDLE: "I", psutil.STATUS_PARKED: "P"}
 
 
 class Supervisor:

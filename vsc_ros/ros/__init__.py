@@ -1,0 +1,9 @@
+"""The ROS 2 layer: thin rclpy nodes that translate messages and parameters for the core.
+
+Imports :mod:`vsc_ros.core`, :mod:`vsc_ros.scenarios` and :mod:`vsc_ros.bag` (the recorder), never
+:mod:`vsc_ros.orchestration` or anything above. ``interface`` (topics, QoS, THE node table, the modes),
+``node_parameters`` (every node's own parameters), ``messages`` (message checks and conversions) and
+``protocol`` (the stdout lines for the starting process) import no rclpy, so analysis and the launch files
+can read them; ``params``, ``diagnostics`` and ``runtime`` (executor, ``run_nodes``) are what every node
+shares; ``nodes/`` has one module per executable.
+"""

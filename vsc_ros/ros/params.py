@@ -1,7 +1,8 @@
 """Node parameters: the scenario schema declared on an rclpy node, with descriptors, ranges and checks.
 
 Every node declares its parameters here (scenario ones through :class:`ScenarioParameters`, its own
-through :func:`declare_node_parameter`), so no node validates a value by hand.
+through :func:`declare_own_parameters`, from :mod:`vsc_ros.ros.node_parameters`), so no node validates
+a value by hand.
 """
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from vsc_ros import scenarios
+from vsc_ros.ros import rclpy_compat
+from vsc_ros.ros.node_parameters import NODE_PARAMETERS
 from vsc_ros.scenarios.schema import PARAMETERS, ParameterSpec
 
 _ROS_TYPES = {"double": ParameterType.PARAMETER_DOUBLE, "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY,
@@ -56,25 +59,31 @@ def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
     return descriptor
 
 
-_KIND_OF = {bool: "bool", int: "integer", float: "double", str: "string"}
+def declare_own_parameters(node: Node, role: str) -> dict:
+    """Declare every own parameter of a node of ``role`` (:data:`vsc_ros.ros.node_parameters.NODE_PARAMETERS`)
+    with its descriptor; returns name -> value, each given value checked (a bad one ends the node with one
+    line saying why)."""
+    return {name: declare_checked(node, own.spec, own.default) for name, own in NODE_PARAMETERS[role].items()}
 
 
-def declare_node_parameter(node: Node, name: str, default, description: str, minimum=None, maximum=None,
-                           choices: tuple[str, ...] = (), read_only: bool = True):
-    """Declare a node's own (non-scenario) parameter with a descriptor that carries its range or choices;
-    returns its value, checked (a value out of range ends the node with one line saying why)."""
-    spec = ParameterSpec(name, _KIND_OF[type(default)], description, minimum=minimum, maximum=maximum,
-                         choices=tuple(choices), read_only=read_only)
-    return declare_checked(node, spec, default)
+def own_change_error(role: str, changes) -> str | None:
+    """Why a run-time change of a node's own parameters is refused (the schema's check), or ``None``."""
+    for change in changes:
+        own = NODE_PARAMETERS[role].get(change.name)
+        if own is None:
+            continue
+        if own.spec.read_only:
+            return f"{change.name} is read-only"
+        try:
+            own.spec.check(change.value)
+        except ValueError as error:
+            return str(error)
+    return None
 
 
 def parameter_overrides(node: Node) -> dict:
-    """name -> value of the parameters given to ``node`` (``--params-file``, ``-p``), declared or not.
-
-    rclpy keeps them in ``Node._parameter_overrides`` and has no public accessor (rclcpp's is
-    ``NodeOptions::parameter_overrides()``).
-    """
-    return {name: parameter.value for name, parameter in node._parameter_overrides.items()}
+    """name -> value of the parameters given to ``node`` (``--params-file``, ``-p``), declared or not."""
+    return {name: parameter.value for name, parameter in rclpy_compat.parameter_overrides(node).items()}
 
 
 def declare_checked(node: Node, spec: ParameterSpec, default=None):
@@ -180,7 +189,7 @@ def refuse_unknown_parameters(node: Node) -> None:
     """
     from difflib import get_close_matches
 
-    known = set(PARAMETERS) | {name for name in node._parameters}
+    known = set(PARAMETERS) | set(rclpy_compat.declared_parameter_names(node))
     unknown = sorted(name for name in parameter_overrides(node) if name not in known)
     if not unknown:
         return

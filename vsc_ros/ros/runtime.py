@@ -10,26 +10,19 @@ import sys
 import time
 
 import rclpy
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from vsc_ros.ros.params import refuse_unknown_parameters
 
 
-def declare_realtime_priority(node: Node) -> None:
+def apply_realtime_priority(node: Node, priority: int) -> None:
     """``realtime_priority`` (0 = normal scheduling; 1-99 = SCHED_FIFO, as ros2_control's ``thread_priority``).
 
     Applied at once to the whole process; a refusal (no permission) is logged, not fatal. Not set by
     ``vsc-ros run``: on the 2-core machine here, SCHED_FIFO for plant and controller starved the recorder
     (3,533 of 5,000 samples lost) and raised the p99 latency to 41 ms; it is for machines with cores to spare.
     """
-    import os
-
-    node.declare_parameter("realtime_priority", 0, ParameterDescriptor(
-        description="0: normal scheduling; 1-99: SCHED_FIFO priority for the real-time loop",
-        read_only=True, integer_range=[IntegerRange(from_value=0, to_value=99, step=1)]))
-    priority = node.get_parameter("realtime_priority").value
     if priority > 0:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))

@@ -7,10 +7,10 @@ Angles are in degrees in the files (``*_deg``) and radians everywhere after :fun
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
 
 import numpy as np
+import psutil
 
 from vsc_ros.core.control.baselines import ComputedTorque, ModelSMC
 from vsc_ros.core.control.ivsc import IVSC, gains_from_poles, ideal_step_response, initial_integral_state
@@ -229,11 +229,7 @@ _ARRAYS_PER_SAMPLE = 16
 def check_memory(steps: int, n_joints: int) -> None:
     """ScenarioError when keeping ``steps`` samples would not fit in the memory available now."""
     needed = steps * n_joints * 8 * _ARRAYS_PER_SAMPLE
-    try:
-        with open("/proc/meminfo") as meminfo:
-            available = next(int(line.split()[1]) * 1024 for line in meminfo if line.startswith("MemAvailable:"))
-    except (OSError, StopIteration, ValueError):
-        available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    available = psutil.virtual_memory().available
     if needed > available:
         raise ScenarioError(f"{steps:.3g} samples of {n_joints} joints need about {needed / 1e9:.3g} GB, more than "
                             f"the {available / 1e9:.3g} GB available: shorten the duration or lengthen control_period")

@@ -1,4 +1,4 @@
-"""Arm models: the :class:`ArmModel` interface and the arms this project ships.
+"""Arm models: the :class:`ArmModel` interface and the arms this project ships (imports numpy and pinocchio only).
 
 ``make_arm(name, **options)`` builds one by name (``ARM_NAMES``); ``urdf_path(name)`` finds a shipped
 URDF in a repository checkout (``<repo>/urdf``) or a colcon install (``share/vsc_ros/urdf``).

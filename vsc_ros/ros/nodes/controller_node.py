@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -33,10 +33,8 @@ from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
 from vsc_ros.ros.messages import RejectCounter, finite_matrix, finite_vector, joint_order, ns_to_stamp
-from vsc_ros.ros.params import ScenarioParameters, declare_node_parameter, require
-from vsc_ros.ros.runtime import declare_realtime_priority, steady_clock
-
-COMMAND_INTERFACES = ("stamped", "array", "both")
+from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
+from vsc_ros.ros.runtime import apply_realtime_priority, steady_clock
 
 # parameters whose change needs new TVSC tables
 _TABLE_PARAMETERS = ("sliding_mode.c", "table.step_deg", "table.min_deg", "table.max_deg",
@@ -49,22 +47,10 @@ class ControllerNode(Node):
     def __init__(self, node_name: str, kinds: tuple[str, ...], groups: tuple[str, ...]):
         super().__init__(node_name)
         self.scenario_parameters = ScenarioParameters(self, groups)
-        self.mode = declare_node_parameter(
-            self, "mode", "lockstep", "lockstep: answer each state once the reference covers it; realtime: "
-            "answer each state at once", choices=("lockstep", "realtime"))
-        declare_realtime_priority(self)
-        self.declare_parameter("stale_periods", 50, ParameterDescriptor(
-            description="state older than this many control periods (wall time) is stale"))
-        self.declare_parameter("stale_action", "zero", ParameterDescriptor(
-            description="on stale state or a reference that does not cover the state: zero (publish zero "
-                        "effort) | hold (repeat the last effort; hold the reference at its nearest end)"))
-        self.command_interface = declare_node_parameter(
-            self, "command_interface", "both", "effort out on effort_command (stamped JointState), "
-            "effort_controller/commands (ros2_control Float64MultiArray), or both",
-            choices=COMMAND_INTERFACES)
-        self.signals_every = declare_node_parameter(
-            self, "signals_every", 1, "publish ~/signals every N-th answered state (0: never)",
-            minimum=0, maximum=1_000_000)
+        own = declare_own_parameters(self, "controller")
+        apply_realtime_priority(self, own["realtime_priority"])
+        self.mode, self.command_interface, self.signals_every = (
+            own["mode"], own["command_interface"], own["signals_every"])
         params = self.scenario_parameters.values()
         require(params, ("arm", "controller", "control_period"), node_name)
         if params["controller"] not in kinds:
@@ -389,11 +375,9 @@ class ControllerNode(Node):
     # --- parameters -----------------------------------------------------------------------------
     def on_parameters(self, changes) -> SetParametersResult:
         """Validate, rebuild the controller (tables only when needed), swap it in at the next sample."""
-        for change in changes:
-            if change.name == "stale_action" and change.value not in ("zero", "hold"):
-                return SetParametersResult(successful=False, reason="stale_action must be zero or hold")
-            if change.name == "stale_periods" and (not isinstance(change.value, int) or change.value < 1):
-                return SetParametersResult(successful=False, reason="stale_periods must be an integer >= 1")
+        refused = own_change_error("controller", changes)
+        if refused:
+            return SetParametersResult(successful=False, reason=refused)
         for change in changes:
             if change.name == "stale_periods":
                 self.start_watchdog(change.value)

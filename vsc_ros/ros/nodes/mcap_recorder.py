@@ -16,7 +16,6 @@ import struct
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -27,6 +26,7 @@ from trajectory_msgs.msg import JointTrajectory
 from vsc_ros.bag.writer import BackgroundWriter, BagWriter
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, report_counts
+from vsc_ros.ros.params import declare_own_parameters
 from vsc_ros.ros.runtime import run_node
 
 _TYPES = {JointState: "sensor_msgs/msg/JointState", JointTrajectory: "trajectory_msgs/msg/JointTrajectory",
@@ -48,30 +48,13 @@ class McapRecorder(Node):
     records = True   # a composed process keeps it running until everything in flight is written
     def __init__(self):
         super().__init__(topics.RECORDER_NODE)
-        self.declare_parameter("bag_dir", "", ParameterDescriptor(
-            description="bag directory to create (must not exist or be empty)", read_only=True))
-        self.declare_parameter("controller", "tvsc", ParameterDescriptor(
-            description="scenario controller: chooses the <controller>/signals topic", read_only=True))
-        self.declare_parameter("topics", [""], ParameterDescriptor(
-            description="topics to record, each required before ~/ready (default: every topic of the "
-                        "scenario graph, the loop's required)", read_only=True))
-        self.declare_parameter("max_bag_size", 0, ParameterDescriptor(
-            description="split: start the next .mcap once the current one holds this many bytes "
-                        "(0: never; rosbag2's --max-bag-size)", read_only=True))
-        self.declare_parameter("max_bag_duration", 0.0, ParameterDescriptor(
-            description="split: start the next .mcap once the current one spans this many seconds of "
-                        "receive time (0: never; rosbag2's --max-bag-duration)", read_only=True))
+        declare_own_parameters(self, "recorder")
         bag_dir = self.get_parameter("bag_dir").value
         max_bag_size = self.get_parameter("max_bag_size").value
         max_bag_duration = self.get_parameter("max_bag_duration").value
-        if max_bag_size < 0 or not max_bag_duration >= 0 or max_bag_duration == float("inf"):
-            raise SystemExit(f"{self.get_name()}: max_bag_size and max_bag_duration must be 0 (no split) or "
-                             f"positive and finite, got {max_bag_size} and {max_bag_duration}")
         if not bag_dir:
             raise SystemExit(f"{self.get_name()}: parameter bag_dir is required")
         controller = self.get_parameter("controller").value
-        if controller not in topics.CONTROLLER_NODES:
-            raise SystemExit(f"{self.get_name()}: unknown controller {controller!r}")
         wanted = [t for t in self.get_parameter("topics").value if t]
         available = graph_topics(topics.CONTROLLER_NODES[controller])
         if wanted:

@@ -22,7 +22,7 @@ import time
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -35,10 +35,8 @@ from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import DiagnosticsPublisher, DurationStats, ExclusiveGraph, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
 from vsc_ros.ros.messages import RejectCounter, finite_vector, joint_order, ns_to_stamp
-from vsc_ros.ros.params import ScenarioParameters, declare_node_parameter, require
-from vsc_ros.ros.runtime import declare_realtime_priority, run_node
-
-MODES = ("lockstep", "realtime")
+from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
+from vsc_ros.ros.runtime import apply_realtime_priority, run_node
 
 
 class PlantSim(Node):
@@ -47,43 +45,14 @@ class PlantSim(Node):
         # all groups: run_info then documents the whole scenario for analysis from the bag alone
         self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", "sliding_mode", "table",
                                                              "ivsc", "computed_torque"))
-        self.declare_parameter("mode", "lockstep", ParameterDescriptor(
-            description="lockstep | realtime", read_only=True))
-        self.declare_parameter("command_timeout", 2.0, ParameterDescriptor(
-            description="lockstep: error after this long (s, wall) without the command; realtime: "
-                        "apply zero effort after this long without a command"))
-        self.declare_parameter("resend_interval", 0.2, ParameterDescriptor(
-            description="lockstep: re-send the state after this long (s) without an answer", read_only=True))
-        self.declare_parameter("start_timeout", 20.0, ParameterDescriptor(
-            description="s to wait for the controller and trajectory nodes at start", read_only=True))
-        declare_realtime_priority(self)
-        self.declare_parameter("command_interface", "stamped", ParameterDescriptor(
-            description="stamped: effort_command (JointState); array: effort_controller/commands "
-                        "(Float64MultiArray, ros2_control style, realtime only)", read_only=True))
-        self.declare_parameter("wait_for_recorder", False, ParameterDescriptor(
-            description="start only after mcap_recorder/ready, so the first sample is recorded",
-            read_only=True))
-        self.declare_parameter("progress", False, ParameterDescriptor(
-            description="print a progress line to stdout every wall second", read_only=True))
-        self.progress = self.get_parameter("progress").value
-        self.clock_every = declare_node_parameter(
-            self, "clock_every", 10, "lockstep: publish /clock every N-th sample (0: never; realtime: never)",
-            minimum=0, maximum=1_000_000)
-        self.applied_effort_every = declare_node_parameter(
-            self, "applied_effort_every", 0, "publish ~/applied_effort every N-th sample (0: the last only; "
-            "joint_states carries the applied effort anyway)", minimum=0, maximum=1_000_000)
-        self.respawn_allowance = declare_node_parameter(
-            self, "respawn_allowance", 0, "extra publishers tolerated on the controller's and the trajectory "
-            "node's topics: a killed node's endpoints stay in the DDS graph until its lease runs out (about "
-            "20 s), so a respawned one counts twice (vsc-ros run --respawn sets it)", minimum=0, maximum=100)
-        self.start_lead = declare_node_parameter(
-            self, "start_lead", 0.3, "realtime: s between announcing t_0 in run_info and the first state "
-            "(lets the trajectory node publish the reference first)", minimum=0.0, maximum=60.0)
+        own = declare_own_parameters(self, "plant")
+        apply_realtime_priority(self, own["realtime_priority"])
+        self.progress, self.clock_every, self.applied_effort_every = (
+            own["progress"], own["clock_every"], own["applied_effort_every"])
+        self.respawn_allowance, self.start_lead = own["respawn_allowance"], own["start_lead"]
         params = self.scenario_parameters.values()
         require(params, ("arm", "control_period", "duration"), self.get_name())
-        self.mode = self.get_parameter("mode").value
-        if self.mode not in MODES:
-            raise SystemExit(f"{self.get_name()}: mode must be one of {MODES}, got {self.mode!r}")
+        self.mode = own["mode"]
         try:
             self.arm = scenarios.build_arm(params, nominal=False)
             self.integrator = PlantIntegrator(self.arm, **scenarios.plant_options(params, self.arm.n_joints))
@@ -91,7 +60,7 @@ class PlantSim(Node):
             raise SystemExit(f"{self.get_name()}: {error}") from None
         self.params = params
         self.period_ns = int(round(params["control_period"] * 1e9))
-        self.steps = int(round(params["duration"] / params["control_period"]))
+        self.steps = scenarios.sample_count(params)
         self.joint_names = list(self.arm.joint_names)
         self.n = len(self.joint_names)
         self.exit_code = 0
@@ -201,6 +170,9 @@ class PlantSim(Node):
     def on_parameters(self, changes) -> SetParametersResult:
         """Effort limits and the disturbance change at the next period; the controller's and the
         reference's parameters are declared here only to document the run (``run_info``)."""
+        refused = own_change_error("plant", changes)
+        if refused:
+            return SetParametersResult(successful=False, reason=refused)
         plant_changes = [c for c in changes if c.name.startswith("plant.") or c.name == "duration"]
         others = [c.name for c in changes if c.name in self.params and c not in plant_changes]
         if others:
@@ -215,7 +187,7 @@ class PlantSim(Node):
         self.integrator.set_effort_limits(options["effort_limits"])
         self.integrator.disturbance = options["disturbance"]
         if any(c.name == "duration" for c in plant_changes):
-            self.steps = int(round(merged["duration"] / merged["control_period"]))
+            self.steps = scenarios.sample_count(merged)
         self.params = merged
         self.publish_run_info()
         return SetParametersResult(successful=True)

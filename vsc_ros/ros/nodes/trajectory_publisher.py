@@ -38,7 +38,7 @@ from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import report_counts
 from vsc_ros.ros.interface import stamp_to_ns
 from vsc_ros.ros.messages import ns_to_stamp
-from vsc_ros.ros.params import ScenarioParameters, declare_node_parameter, require
+from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, require
 from vsc_ros.ros.runtime import run_node
 
 
@@ -46,14 +46,9 @@ class TrajectoryPublisher(Node):
     def __init__(self):
         super().__init__(topics.TRAJECTORY_NODE)
         self.scenario_parameters = ScenarioParameters(self, ("reference",))
-        self.horizon = declare_node_parameter(
-            self, "trajectory.horizon", 0.5, "s of reference kept published ahead of the run's present",
-            minimum=1e-3, maximum=60.0)
-        self.chunk = declare_node_parameter(
-            self, "trajectory.points_per_message", 20, "control samples per reference chunk",
-            minimum=1, maximum=1000)
-        publish_samples = declare_node_parameter(
-            self, "trajectory.publish_samples", False, "also publish every control sample on ~/sampled")
+        own = declare_own_parameters(self, "trajectory")
+        self.horizon, self.chunk = own["trajectory.horizon"], own["trajectory.points_per_message"]
+        publish_samples = own["trajectory.publish_samples"]
         params = self.scenario_parameters.values()
         require(params, ("arm", "reference.type", "control_period", "duration"), self.get_name())
         try:
@@ -64,7 +59,7 @@ class TrajectoryPublisher(Node):
         self.params = params
         self.period = float(params["control_period"])
         self.period_ns = int(round(self.period * 1e9))
-        self.samples = int(round(params["duration"] / self.period))   # until the plant says otherwise
+        self.samples = scenarios.sample_count(params)   # until the plant says otherwise
         self.start_ns = None           # the run's time origin, from run_info
         self.next_sample = 0           # first control sample not yet published
         self.published = {"reference": 0, "sampled": 0}

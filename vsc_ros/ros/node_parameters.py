@@ -1,0 +1,103 @@
+"""Every node's own parameters (beyond the scenario's), in the same schema as the scenario's.
+
+Each is a :class:`~vsc_ros.scenarios.schema.ParameterSpec` (type, range, choices, read-only) with its
+default, per node role (:data:`vsc_ros.ros.interface.NODES`). A node declares them with
+:func:`vsc_ros.ros.params.declare_own_parameters` (descriptors with ranges and choices, given values checked
+at start) and checks a change at run time with :func:`vsc_ros.ros.params.own_change_error`: no node
+validates one by hand.
+
+ROS-free (no rclpy): a table only.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from vsc_ros.ros.interface import DEFAULT_MODE, MODES
+from vsc_ros.scenarios.schema import ParameterSpec
+
+#: effort outputs of a controller node: the stamped JointState, ros2_control's Float64MultiArray, or both
+COMMAND_INTERFACES = ("stamped", "array", "both")
+#: what a controller sends on stale state or an uncovered reference
+STALE_ACTIONS = ("zero", "hold")
+#: a message rate divisor: publish every N-th sample
+_EVERY = dict(minimum=0, maximum=1_000_000)
+
+
+@dataclass(frozen=True)
+class NodeParameter:
+    spec: ParameterSpec
+    default: object
+
+
+def _own(name, kind, default, description, **kw) -> NodeParameter:
+    return NodeParameter(ParameterSpec(name, kind, description, **kw), default)
+
+
+_PRIORITY = _own("realtime_priority", "integer", 0, "0: normal scheduling; 1-99: SCHED_FIFO priority for the "
+                 "real-time loop (as ros2_control's thread_priority)", minimum=0, maximum=99, read_only=True)
+
+NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p for p in parameters} for role, parameters in {
+    "controller": [
+        _own("mode", "string", DEFAULT_MODE, "lockstep: answer each state once the reference covers it; "
+             "realtime: answer each state at once", choices=MODES, read_only=True),
+        _PRIORITY,
+        _own("stale_periods", "integer", 50, "state older than this many control periods (wall time) is stale",
+             minimum=1, maximum=1_000_000),
+        _own("stale_action", "string", "zero", "on stale state or a reference that does not cover the state: "
+             "zero (publish zero effort) | hold (repeat the last effort; hold the reference at its nearest end)",
+             choices=STALE_ACTIONS),
+        _own("command_interface", "string", "both", "effort out on effort_command (stamped JointState), "
+             "effort_controller/commands (ros2_control Float64MultiArray), or both",
+             choices=COMMAND_INTERFACES, read_only=True),
+        _own("signals_every", "integer", 1, "publish ~/signals every N-th answered state (0: never)",
+             read_only=True, **_EVERY),
+    ],
+    "plant": [
+        _own("mode", "string", DEFAULT_MODE, "lockstep: each step waits for its command, on simulated time; "
+             "realtime: steps on wall time", choices=MODES, read_only=True),
+        _own("command_timeout", "double", 2.0, "lockstep: error after this long (s, wall) without the command; "
+             "realtime: apply zero effort after this long without a command", minimum=0.0, exclusive_minimum=True,
+             maximum=3600.0),
+        _own("resend_interval", "double", 0.2, "lockstep: re-send the state after this long (s) without an answer",
+             minimum=0.0, exclusive_minimum=True, maximum=60.0, read_only=True),
+        _own("start_timeout", "double", 20.0, "s to wait for the controller and trajectory nodes at start",
+             minimum=0.0, exclusive_minimum=True, maximum=3600.0, read_only=True),
+        _PRIORITY,
+        _own("command_interface", "string", "stamped", "stamped: effort_command (JointState); array: "
+             "effort_controller/commands (Float64MultiArray, ros2_control style, realtime only)",
+             choices=("stamped", "array"), read_only=True),
+        _own("wait_for_recorder", "bool", False, "start only after mcap_recorder/ready, so the first sample is "
+             "recorded", read_only=True),
+        _own("progress", "bool", False, "print a progress line to stdout every wall second", read_only=True),
+        _own("clock_every", "integer", 10, "lockstep: publish /clock every N-th sample (0: never; realtime: never)",
+             read_only=True, **_EVERY),
+        _own("applied_effort_every", "integer", 0, "publish ~/applied_effort every N-th sample (0: the last only; "
+             "joint_states carries the applied effort anyway)", read_only=True, **_EVERY),
+        _own("respawn_allowance", "integer", 0, "extra publishers tolerated on the controller's and the trajectory "
+             "node's topics: a killed node's endpoints stay in the DDS graph until its lease runs out (about "
+             "20 s), so a respawned one counts twice (vsc-ros run --respawn sets it)", minimum=0, maximum=100,
+             read_only=True),
+        _own("start_lead", "double", 0.3, "realtime: s between announcing t_0 in run_info and the first state "
+             "(lets the trajectory node publish the reference first)", minimum=0.0, maximum=60.0, read_only=True),
+    ],
+    "trajectory": [
+        _own("trajectory.horizon", "double", 0.5, "s of reference kept published ahead of the run's present",
+             minimum=1e-3, maximum=60.0, read_only=True),
+        _own("trajectory.points_per_message", "integer", 20, "control samples per reference chunk",
+             minimum=1, maximum=1000, read_only=True),
+        _own("trajectory.publish_samples", "bool", False, "also publish every control sample on ~/sampled",
+             read_only=True),
+    ],
+    "recorder": [
+        _own("bag_dir", "string", "", "bag directory to create (must not exist or be empty)", read_only=True),
+        _own("controller", "string", "tvsc", "scenario controller: chooses the <controller>/signals topic",
+             choices=("tvsc", "ivsc", "model_smc", "computed_torque"), read_only=True),
+        _own("topics", "string_array", [""], "topics to record, each required before ~/ready (default: every "
+             "topic of the scenario graph, the loop's required)", read_only=True),
+        _own("max_bag_size", "integer", 0, "split: start the next .mcap once the current one holds this many "
+             "bytes (0: never; rosbag2's --max-bag-size)", minimum=0, maximum=2 ** 62, read_only=True),
+        _own("max_bag_duration", "double", 0.0, "split: start the next .mcap once the current one spans this many "
+             "seconds of receive time (0: never; rosbag2's --max-bag-duration)", minimum=0.0, maximum=1e9,
+             read_only=True),
+    ],
+}.items()}
