@@ -8,12 +8,14 @@ from pathlib import Path
 
 
 def add_engine_options(parser) -> None:
+    """--workers or --scheduler: where a study's simulations run (see :func:`engine_from`)."""
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--workers", type=int, help="Dask LocalCluster worker processes (default: this machine's cores)")
     group.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster, e.g. tcp://HOST:8786")
 
 
 def engine_from(args):
+    """The :class:`vsc_ros.studies.engine.Engine` the --workers / --scheduler options ask for."""
     from vsc_ros.studies.engine import Engine
 
     return Engine(workers=args.workers, scheduler=args.scheduler)
@@ -92,9 +94,10 @@ def cmd_montecarlo(args) -> int:
     return 0
 
 
-def add_montecarlo_command(sub) -> None:
+def add_commands(subparsers) -> None:
+    """Register ``montecarlo`` on the ``vsc-ros`` subparsers."""
     from vsc_ros.studies import montecarlo
-    parser = sub.add_parser("montecarlo", help="Monte Carlo over the plant's uncertainty (paper 003 Fig. 3), on Dask")
+    parser = subparsers.add_parser("montecarlo", help="Monte Carlo over the plant's uncertainty (paper 003 Fig. 3), on Dask")
     parser.add_argument("scenario", help="scenario name or YAML file; with --controllers, the arm's scenarios")
     parser.add_argument("--samples", type=int, required=True, help="number of sampled plants")
     parser.add_argument("--seed", type=int, default=0, help="seed of the one Generator every sample is drawn from")

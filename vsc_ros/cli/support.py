@@ -1,12 +1,14 @@
-"""What every ``vsc-ros`` command shares: the user-error type, the metrics table, output files.
+"""What every ``vsc-ros`` command shares: the user-error type, warnings, the metrics table, output files.
 
-Imported by :mod:`vsc_ros.cli.main` and :mod:`vsc_ros.cli.analysis` alike (neither imports the
-other for these). Output files are checked before the work that fills them starts, and written
-through a temporary file renamed into place, so a failure never leaves a half-written file.
+Imported by every command group module (:mod:`vsc_ros.cli.simulate`, ``run``, ``bench``, ``analysis``,
+``studies``) and by :mod:`vsc_ros.cli.main`; it imports none of them. Output files are checked before
+the work that fills them starts, and written through a temporary file renamed into place, so a
+failure never leaves a half-written file.
 """
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -14,6 +16,18 @@ from pathlib import Path
 
 class CliError(Exception):
     """An error the user can fix; printed as one line, exit status 2."""
+
+
+#: the help of every ``--domain-id`` option
+DOMAIN_HELP = ("0-232, reserved for the run (default: an exported ROS_DOMAIN_ID, else a free one; "
+               "refused while another run holds it)")
+
+
+def warner(command: str):
+    """A ``warn(text)`` callback that prints ``vsc-ros COMMAND: warning: text`` on stderr."""
+    def warn(text: str) -> None:
+        print(f"vsc-ros {command}: warning: {text}", file=sys.stderr, flush=True)
+    return warn
 
 
 def format_summary(title: str, joints: list[dict]) -> str:

@@ -1,0 +1,93 @@
+"""``vsc-ros bench controllers | ros | montecarlo | soak``: benchmarks, with baselines measured in the same run.
+
+``add_commands(subparsers)`` registers ``bench`` on the ``vsc-ros`` parser; ``cmd_bench`` runs the one
+asked for (``bench_controllers``, ``bench_ros``, ``bench_montecarlo``, ``bench_soak``).
+"""
+from __future__ import annotations
+
+import json
+import sys
+
+from vsc_ros.cli.support import DOMAIN_HELP, CliError, warner
+
+
+def bench_controllers(args) -> int:
+    """Per-step cost of each controller on ``--arm``."""
+    from vsc_ros.bench.controllers import benchmark_controllers, format_controller_table
+
+    report = benchmark_controllers(args.arm, samples=args.samples, rounds=args.rounds)
+    print(json.dumps(report) if args.json else format_controller_table(report))
+    return 0
+
+
+def bench_ros(args) -> int:
+    """The ROS graph's timing next to a bare rclpy ping-pong measured in the same invocation."""
+    from vsc_ros.bench.ros import bench_ros as measure
+    from vsc_ros.bench.ros import format_bench_ros
+    from vsc_ros.orchestration import bringup
+    from vsc_ros.orchestration import domain as ros_domain
+
+    rates = [float(r) for r in args.rates.split(",") if r.strip()] if args.rates else []
+    try:
+        report = measure(args.duration, samples=args.samples, rates=rates, domain_id=args.domain_id,
+                         progress=None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr),
+                         warn=warner("bench"))
+    except (ros_domain.DomainError, bringup.RunError) as error:
+        raise CliError(str(error)) from None
+    print(json.dumps(report) if args.json else format_bench_ros(report))
+    return 0
+
+
+def bench_montecarlo(args) -> int:
+    """Study throughput on Dask next to a one-at-a-time loop."""
+    from vsc_ros.bench.controllers import benchmark_montecarlo, format_montecarlo_table
+
+    report = benchmark_montecarlo(args.workers, args.scale)
+    print(json.dumps(report) if args.json else format_montecarlo_table(report))
+    return 0
+
+
+def bench_soak(args) -> int:
+    """A long realtime run, recorded; exit 1 when it went beyond the limits."""
+    from vsc_ros.bench.soak import format_soak, soak
+    from vsc_ros.orchestration import bringup
+
+    try:
+        report = soak(args.duration, out=args.out, max_bag_duration=args.max_bag_duration,
+                      max_bag_size=args.max_bag_size, domain_id=args.domain_id)
+    except bringup.RunError as error:
+        raise CliError(str(error)) from None
+    print(json.dumps(report) if args.json else format_soak(report))
+    return 0 if report["within_limits"] else 1
+
+
+BENCHMARKS = {"controllers": bench_controllers, "ros": bench_ros, "montecarlo": bench_montecarlo, "soak": bench_soak}
+
+
+def cmd_bench(args) -> int:
+    return BENCHMARKS[args.what](args)
+
+
+def add_commands(subparsers) -> None:
+    """Register ``bench`` on the ``vsc-ros`` subparsers."""
+    bench = subparsers.add_parser("bench", help="benchmarks, with baselines measured in the same run")
+    bench.add_argument("what", choices=tuple(BENCHMARKS),
+                       help="controllers: per-step cost; ros: real-time loop vs bare ping-pong, lockstep speed; "
+                            "montecarlo: study throughput on Dask vs a one-at-a-time loop; soak: a long realtime "
+                            "run, recorded: RSS per node, published vs recorded, deadline misses (exit 1 "
+                            "if RSS grew by more than 10 MB or a message was lost)")
+    bench.add_argument("--workers", type=int, help="montecarlo: workers (default: the machine's cores)")
+    bench.add_argument("--scale", type=float, default=1.0, help="montecarlo: study size factor")
+    bench.add_argument("--duration", type=float, default=10.0, help="ros: seconds per run; soak: seconds")
+    bench.add_argument("--out", help="soak: keep the bag in this directory (default: a temporary one)")
+    bench.add_argument("--max-bag-duration", type=float, default=60.0,
+                       help="soak: split the bag every this many seconds (0: never)")
+    bench.add_argument("--max-bag-size", type=int, default=0, help="soak: split the bag at this many bytes (0: never)")
+    bench.add_argument("--arm", default="two_link", choices=("two_link", "puma560"))
+    bench.add_argument("--samples", type=int, default=2000, help="states per round")
+    bench.add_argument("--rounds", type=int, default=7, help="interleaved rounds (median reported)")
+    bench.add_argument("--rates", default="500,200",
+                       help="ros: further control rates (Hz) for the composed graph, comma-separated")
+    bench.add_argument("--domain-id", type=int, help=f"ros, soak: ROS_DOMAIN_ID {DOMAIN_HELP}")
+    bench.add_argument("--json", action="store_true")
+    bench.set_defaults(func=cmd_bench)

@@ -1,0 +1,120 @@
+"""``vsc-ros run``: a scenario through ROS 2 (separate node processes, or composed), recorded and analysed.
+
+``add_commands(subparsers)`` registers it on the ``vsc-ros`` parser; ``cmd_run`` runs it.
+"""
+from __future__ import annotations
+
+import json
+import sys
+
+from vsc_ros.cli.support import DOMAIN_HELP, CliError, format_summary, warner
+
+
+class ProgressLine:
+    """``simulated now / total s`` on stderr, redrawn, for runs longer than 3 s (not with --json)."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self.shown = False
+
+    def __call__(self, now: float, total: float) -> None:
+        if not self.quiet and total > 3.0:
+            print(f"\r  simulated {now:6.2f} / {total:.2f} s", end="", file=sys.stderr, flush=True)
+            self.shown = True
+
+    def end(self) -> None:
+        if self.shown:
+            print("", file=sys.stderr)  # end the progress line
+
+
+def _run_report(args, outcome) -> tuple[dict, list]:
+    """The run's JSON report (metrics and counts from its bag, when recorded) and the figures drawn."""
+    from vsc_ros.orchestration import bringup
+
+    report = {"scenario": outcome.scenario, "joints": [], "layout": "composed" if args.compose else "separate",
+              "timing": {**outcome.timing, "cpu_cores": outcome.cpu_cores}, "domain_id": outcome.domain_id,
+              "faults": outcome.faults}
+    figures = []
+    if outcome.bag is not None:
+        from vsc_ros.analysis.run_data import load_run
+
+        run_data = load_run(outcome.bag)
+        report["joints"] = run_data.metrics()
+        report["bag"] = str(outcome.bag)
+        report["log_dir"] = str(outcome.log_dir)
+        report["counts"] = bringup.count_check(outcome.reports, outcome.restarted_nodes)
+        if not args.no_figures:
+            from vsc_ros.analysis.figures import write_figures
+            figures = write_figures(run_data, outcome.bag / "figures")
+    return report, figures
+
+
+def _bag_line(outcome, counts: dict) -> str:
+    """Where the bag is, and whether every published message reached it."""
+    missing = {t: c["published"] - c["recorded"] for t, c in counts.items()
+               if c["recorded"] != c["published"]
+               and not (c.get("published_by_last_process") and c["recorded"] > c["published"])}
+    return f"bag: {outcome.bag}" + (
+        f"  (NOT every message recorded: published - recorded = {missing}; the middleware reported "
+        f"{ {t: c['lost'] for t, c in counts.items() if c['lost']} } lost)" if missing
+        else "  (every published message recorded)") + f"; node logs: {outcome.log_dir}"
+
+
+def _print_run(outcome, report: dict, figures: list) -> None:
+    """The text report: title with the timing, metrics table, faults, bag, figures."""
+    timing = outcome.timing
+    latency = timing.get("latency_ms", {})
+    title = (f"{outcome.scenario}: ROS {timing.get('mode')} run (domain {outcome.domain_id}), "
+             f"{timing.get('steps')} steps in "
+             f"{outcome.wall_s:.1f} s wall; deadline misses {timing.get('deadline_miss_ratio', 0):.2%}; "
+             f"state-to-command latency p50 {latency.get('p50') or 0:.2f} ms, p99 {latency.get('p99') or 0:.2f} ms")
+    if report["joints"]:
+        print(format_summary(title, report["joints"]))
+    else:
+        print(title)
+    for line in outcome.fault_lines:
+        print(f"fault: {line}")
+    if outcome.bag is not None:
+        print(_bag_line(outcome, report["counts"]))
+    if figures:
+        print(f"figures: {outcome.bag / 'figures'} ({len(figures)} PNG)")
+
+
+def cmd_run(args) -> int:
+    from vsc_ros.orchestration import bringup
+
+    progress = ProgressLine(quiet=args.json)
+    try:
+        outcome = bringup.run(args.scenario, duration=args.duration, mode=args.mode, out=args.out,
+                              overrides=args.set, domain_id=args.domain_id, record=not args.no_record,
+                              progress=progress, compose=args.compose, warn=warner("run"),
+                              respawn=args.respawn)
+    except bringup.RunError as error:
+        raise CliError(str(error)) from None
+    finally:
+        progress.end()
+    report, figures = _run_report(args, outcome)
+    if args.json:
+        print(json.dumps(report))
+    else:
+        _print_run(outcome, report, figures)
+    return 0
+
+
+def add_commands(subparsers) -> None:
+    """Register ``run`` on the ``vsc-ros`` subparsers."""
+    run = subparsers.add_parser("run", help="run a scenario through ROS 2 (separate node processes), recorded")
+    run.add_argument("scenario", help="scenario name (config/NAME.yaml) or a YAML file")
+    run.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
+    run.add_argument("--mode", default="lockstep", choices=("lockstep", "realtime"))
+    run.add_argument("--out", help="bag directory (default runs/<scenario>-<timestamp>/)")
+    run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
+    run.add_argument("--domain-id", type=int, help=f"ROS_DOMAIN_ID {DOMAIN_HELP}")
+    run.add_argument("--no-record", action="store_true", help="do not record (no bag, no metrics)")
+    run.add_argument("--no-figures", action="store_true", help="record and analyse, but draw no figures")
+    run.add_argument("--json", action="store_true", help="print metrics, timing and bag as JSON")
+    run.add_argument("--respawn", action="store_true",
+                     help="restart the controller or trajectory node if it dies mid-run (as launch's respawn)")
+    run.add_argument("--compose", action="store_true",
+                     help="run the nodes composed in one process on one executor (vsc_container)")
+    run.set_defaults(func=cmd_run)

@@ -1,0 +1,190 @@
+"""``vsc-ros table``, ``simulate``, ``params`` and ``sweep``: the ROS-free commands on one scenario.
+
+``add_commands(subparsers)`` registers them on the ``vsc-ros`` parser; ``cmd_*`` run them.
+"""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+from vsc_ros.cli.support import CliError, atomic_output, check_output_file, format_summary
+
+
+# --- vsc-ros table ------------------------------------------------------------------------------
+def _build_tables(args):
+    """The TVSC tables of ``--arm`` with the ``--c``, ``--velocity`` and ``--step-deg`` overrides."""
+    from vsc_ros import scenarios
+
+    params = scenarios.load(f"tvsc_{args.arm}")
+    model = scenarios.build_arm(params, nominal=True)
+    overrides = []
+    if args.c:
+        overrides.append(f"sliding_mode.c={list(args.c)}")
+    if args.velocity:
+        overrides.append(f"table.mean_velocity={list(args.velocity)}")
+    if args.step_deg is not None:
+        overrides.append(f"table.step_deg={args.step_deg}")
+    params = scenarios.apply_overrides(params, overrides)
+    return scenarios.build_tables(params, model)
+
+
+def cmd_table(args) -> int:
+    from vsc_ros.core.control.tables import TorqueTables
+
+    out = check_output_file(args.out, "--out") if args.out else None
+    if args.load:
+        try:
+            tables = TorqueTables.load(args.load)
+        except ValueError as error:
+            raise CliError(str(error)) from None
+    else:
+        tables = _build_tables(args)
+    if out and out.suffix == ".npz":
+        with atomic_output(out, "wb") as handle:
+            tables.save(handle)
+        print(f"tables saved to {args.out}")
+        return 0
+    text = {"text": tables.to_text, "csv": tables.to_csv, "json": tables.to_json}[args.format]()
+    if out:
+        with atomic_output(out) as handle:
+            handle.write(text if text.endswith("\n") else text + "\n")
+        print(f"tables written to {args.out}")
+    else:
+        print(text)
+    return 0
+
+
+# --- vsc-ros simulate ---------------------------------------------------------------------------
+def write_csv(path, result) -> None:
+    """One row per control sample: t, q.<joint>, q_ref.<joint>, effort.<joint>, sigma.<joint>."""
+    names = result.joint_names
+    columns = [("q", result.q), ("q_ref", result.q_ref), ("effort", result.effort)]
+    if "sliding_surface" in result.signals:
+        columns.append(("sigma", result.signals["sliding_surface"]))
+    with atomic_output(Path(path), newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["t"] + [f"{label}.{j}" for label, _ in columns for j in names])
+        for k, t in enumerate(result.t):
+            writer.writerow([f"{t:.6f}"] + [repr(float(data[k, i])) for _, data in columns
+                                             for i in range(len(names))])
+
+
+def cmd_simulate(args) -> int:
+    import time
+
+    from vsc_ros import scenarios
+    from vsc_ros.analysis.metrics import result_metrics
+
+    params = scenarios.apply_overrides(scenarios.load(args.scenario), args.set)
+    if args.duration is not None:
+        params = scenarios.apply_overrides(params, [f"duration={args.duration}"])
+    scenario = scenarios.build(params)
+    csv_path = check_output_file(args.csv, "--csv") if args.csv else None  # before the simulation
+    start = time.perf_counter()
+    try:
+        result = scenarios.run_simulation(scenario)
+    except FloatingPointError as error:
+        raise CliError(str(error)) from None
+    wall = time.perf_counter() - start
+    joints = result_metrics(result)
+    if csv_path:
+        write_csv(csv_path, result)
+    if args.json:
+        print(json.dumps({"scenario": scenario.name, "joints": joints}))
+    else:
+        print(format_summary(f"{scenario.name}: {scenario.duration:g} s simulated in {wall:.2f} s "
+                             f"({scenario.duration / wall:.1f} simulated s per wall s)", joints))
+        if args.csv:
+            print(f"samples written to {args.csv}")
+    return 0
+
+
+# --- vsc-ros params ----------------------------------------------------------------------------
+def cmd_params(args) -> int:
+    """A scenario's parameters (with --set applied): a readable list, or a ROS 2 parameter file."""
+    from vsc_ros import scenarios
+    from vsc_ros.scenarios.schema import PARAMETERS
+
+    params = scenarios.apply_overrides(scenarios.load(args.scenario), args.set)
+    scenarios.build(params)  # refuse what the nodes would refuse
+    if args.yaml:
+        import yaml
+
+        from vsc_ros.orchestration.bringup import parameter_tree
+        print(yaml.safe_dump(parameter_tree(params), sort_keys=False), end="")
+        return 0
+    width = max(len(name) for name in params)
+    for name, value in params.items():
+        spec = PARAMETERS[name]
+        flag = " (read-only)" if spec.read_only else ""
+        print(f"{name:<{width}}  {value!s:<40} {spec.description}{flag}")
+    return 0
+
+
+# --- vsc-ros sweep -----------------------------------------------------------------------------
+def cmd_sweep(args) -> int:
+    from vsc_ros.cli.studies import engine_from
+    from vsc_ros.studies.engine import EngineError
+    from vsc_ros.studies.sweep import format_sweep, parse_variations, sweep
+
+    try:
+        with engine_from(args) as engine:
+            rows = sweep(args.scenario, parse_variations(args.vary), args.set, args.duration, engine)
+    except (FloatingPointError, EngineError) as error:
+        raise CliError(str(error)) from None
+    print(json.dumps({"scenario": args.scenario, "runs": rows}) if args.json else format_sweep(args.scenario, rows))
+    return 0
+
+
+# --- parsers ------------------------------------------------------------------------------------
+def _add_table(subparsers) -> None:
+    table = subparsers.add_parser("table", help="build and print the TVSC look-up tables (paper 000 Tables 1-2)")
+    table.add_argument("--arm", default="two_link", choices=("two_link", "puma560"))
+    table.add_argument("--c", type=float, nargs="+", help="sliding-surface slopes (default: the scenario's)")
+    table.add_argument("--velocity", type=float, nargs="+", help="mean joint velocity (rad/s), default pi/2")
+    table.add_argument("--step-deg", type=float, help="grid step (deg), default 10")
+    table.add_argument("--format", default="text", choices=("text", "csv", "json"))
+    table.add_argument("--out", help="write to FILE (.npz: binary tables for table.file)")
+    table.add_argument("--load", metavar="NPZ", help="show tables saved with --out FILE.npz")
+    table.set_defaults(func=cmd_table)
+
+
+def _add_simulate(subparsers) -> None:
+    simulate = subparsers.add_parser("simulate", help="ROS-free simulation of a scenario")
+    simulate.add_argument("scenario", help="scenario name (config/NAME.yaml) or a YAML file")
+    simulate.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
+    simulate.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                          help="override a parameter, e.g. beta=60 or switching_function=sign")
+    simulate.add_argument("--csv", help="write one row per control sample to FILE")
+    simulate.add_argument("--json", action="store_true", help="print metrics as JSON")
+    simulate.set_defaults(func=cmd_simulate)
+
+
+def _add_params(subparsers) -> None:
+    params = subparsers.add_parser("params", help="a scenario's parameters, or a ROS 2 parameter file of them")
+    params.add_argument("scenario")
+    params.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
+    params.add_argument("--yaml", action="store_true",
+                        help="print a parameter file for --ros-args --params-file (with the overrides)")
+    params.set_defaults(func=cmd_params)
+
+
+def _add_sweep(subparsers) -> None:
+    from vsc_ros.cli.studies import add_engine_options
+
+    sweep = subparsers.add_parser("sweep", help="ROS-free simulations over a grid of parameter values")
+    sweep.add_argument("scenario")
+    sweep.add_argument("--vary", action="append", default=[], metavar="NAME=VALUE", required=True,
+                       help="one value of a swept parameter; repeat NAME for more values (grid = product)")
+    sweep.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="fixed override")
+    sweep.add_argument("--duration", type=float)
+    sweep.add_argument("--json", action="store_true")
+    add_engine_options(sweep)
+    sweep.set_defaults(func=cmd_sweep)
+
+
+def add_commands(subparsers) -> None:
+    """Register ``table``, ``simulate``, ``params`` and ``sweep`` on the ``vsc-ros`` subparsers."""
+    for add in (_add_table, _add_simulate, _add_params, _add_sweep):
+        add(subparsers)
