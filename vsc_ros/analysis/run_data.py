@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from vsc_ros.analysis.metrics import joint_metrics
+from vsc_ros.core.statistics import summary
 from vsc_ros.ros import interface as T
 
 __all__ = ["AnalysisError", "RunData", "load_run", "boundary_layer_from_params", "flatten_params"]
@@ -105,12 +106,13 @@ class RunData:
         if ct.size == 0:
             return None
         period_us = self.control_period * 1e6
+        stats = summary(ct, (50, 99), mean=True, suffix="_us")
         return {
             "samples": int(ct.size),
-            "median_us": float(np.median(ct)),
-            "p99_us": float(np.percentile(ct, 99)),
-            "max_us": float(ct.max()),
-            "mean_us": float(ct.mean()),
+            "median_us": stats["p50_us"],
+            "p99_us": stats["p99_us"],
+            "max_us": stats["max_us"],
+            "mean_us": stats["mean_us"],
             "over_period": int(np.count_nonzero(ct > period_us)) if period_us > 0 else 0,
         }
 

@@ -17,6 +17,7 @@ import os
 
 import numpy as np
 
+from vsc_ros.core.statistics import summary
 from vsc_ros.ros import interface as T
 
 __all__ = ["write_simulation_bag"]
@@ -119,8 +120,7 @@ def write_simulation_bag(result, params: dict, bag_dir: str | os.PathLike, *,
                                           KeyValue(key="compute_time_max_us", value=f"{window.max():.3f}"),
                                           KeyValue(key="samples", value=str(k + 1)),
                                           KeyValue(key="compute_time", value=json.dumps(
-                                              {"mean_us": float(window.mean()),
-                                               "max_us": float(window.max())}))])
+                                              summary(window, (), mean=True, suffix="_us")))])
             arr = DiagnosticArray(status=[status])
             arr.header.stamp = st
             w.write(T.DIAGNOSTICS, serialize_message(arr), ns)

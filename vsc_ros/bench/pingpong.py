@@ -15,8 +15,7 @@ import subprocess
 import sys
 import time
 
-import numpy as np
-
+from vsc_ros.core.statistics import summary
 from vsc_ros.ros import protocol
 
 
@@ -108,9 +107,8 @@ def _measure(count: int, domain_id: int, executor: str) -> dict:
             while not answers:
                 spinner.spin_once(timeout_sec=1.0)
             rtts.append((answers[0] - sent) * 1e3)
-        data = np.asarray(rtts[50:])  # the first round trips still settle discovery
-        return {"round_trips": count, "executor": executor, "p50": float(np.percentile(data, 50)),
-                "p99": float(np.percentile(data, 99)), "max": float(data.max())}
+        # the first round trips still settle discovery
+        return {"round_trips": count, "executor": executor, **summary(rtts[50:], (50, 99))}
     finally:
         spinner.shutdown()
         node.destroy_node()

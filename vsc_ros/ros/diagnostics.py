@@ -10,6 +10,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
+from vsc_ros.core.statistics import summary
 from vsc_ros.ros import protocol
 from vsc_ros.ros.runtime import steady_clock
 
@@ -60,7 +61,7 @@ class DurationStats:
         from array import array
 
         # numpy imports a module on the first percentile (18 ms, measured): at start-up, not in the loop
-        np.percentile(np.zeros(2), (50, 99))
+        summary(np.zeros(2))
         self._values = array("d")
         self.keep = keep
         self.count = 0
@@ -78,11 +79,7 @@ class DurationStats:
     def summary(self, window: int | None = WINDOW) -> dict:
         """mean, p50, p99, max over the last ``window`` values (``None``: all of them)."""
         data = self.values if window is None else self.values[-window:]
-        if not data.size:
-            return {}
-        p50, p99 = np.percentile(data, (50, 99))
-        return {"mean_us": float(data.mean()), "p50_us": float(p50), "p99_us": float(p99),
-                "max_us": float(data.max())}
+        return summary(data, (50, 99), mean=True, suffix="_us") if data.size else {}
 
 
 class DiagnosticsPublisher:

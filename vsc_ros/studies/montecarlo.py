@@ -30,12 +30,15 @@ from pathlib import Path
 import numpy as np
 
 from vsc_ros import scenarios
+from vsc_ros.core.statistics import summary, summary_keys
 from vsc_ros.scenarios.schema import PARAMETERS, resolve_name
 
 DISTRIBUTIONS = ("uniform", "normal", "choice")
 METRICS = ("reaching_time_s", "settling_time_s", "final_abs_error_rad", "rms_error_rad", "peak_abs_effort",
            "effort_total_variation", "max_ideal_deviation_rad")
-QUANTILES = {"min": 0.0, "p05": 0.05, "p50": 0.5, "p95": 0.95, "max": 1.0}
+#: the percentiles of each metric a study reports, between its min and max
+QUANTILE_PERCENTILES = (5, 50, 95)
+QUANTILES = tuple(summary_keys(QUANTILE_PERCENTILES, minimum=True))  # min, p05, p50, p95, max
 DEFAULT_TOLERANCE_RAD = 0.01
 #: a study larger than this many simulated seconds is refused before it starts (--max-simulated-s)
 DEFAULT_MAX_SIMULATED_S = 100_000.0
@@ -194,10 +197,7 @@ def rerun_command(scenario: str, fixed: list[str], row: dict, columns, duration:
 
 
 def _quantiles(values: np.ndarray) -> dict:
-    finite = values[np.isfinite(values)]
-    if finite.size == 0:
-        return dict.fromkeys(QUANTILES)
-    return {key: float(np.quantile(finite, q)) for key, q in QUANTILES.items()}
+    return summary(values[np.isfinite(values)], QUANTILE_PERCENTILES, minimum=True)
 
 
 def summarize(runs: list[dict], metric: str, tolerance: float, commands: list[str]) -> dict:

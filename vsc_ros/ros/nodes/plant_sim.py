@@ -30,6 +30,7 @@ from std_msgs.msg import Float64MultiArray, String
 
 from vsc_ros import scenarios
 from vsc_ros.core.simulation import PlantIntegrator
+from vsc_ros.core.statistics import summary
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import DiagnosticsPublisher, DurationStats, ExclusiveGraph, report_counts
@@ -438,9 +439,7 @@ class PlantSim(Node):
 
     # --- reporting -------------------------------------------------------------------------------
     def timing(self) -> dict:
-        data = np.asarray(self.latency.values)
-        latency = ({"p50": float(np.percentile(data, 50)) / 1e3, "p99": float(np.percentile(data, 99)) / 1e3,
-                    "max": float(data.max()) / 1e3} if data.size else {"p50": None, "p99": None, "max": None})
+        latency = summary(self.latency.values, (50, 99), unit=1e3)  # us -> ms
         steps = self.integrator.step_index
         cpu = {}
         if "start" in self.loop_cpu and "end" in self.loop_cpu:
