@@ -374,3 +374,61 @@ def test_cli_in_a_subprocess_prints_no_traceback(tmp_path):
     assert "Traceback" not in proc.stderr, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == "[2, 2, 2]", proc.stdout + proc.stderr
     assert len([x for x in proc.stderr.splitlines() if "error:" in x]) == 3, proc.stderr
+
+
+def test_pairwise_splice_keeps_the_points_of_the_left_fold():
+    """Recorded chunks overlap, restart earlier, and replace each other: the points kept are those of
+    each chunk before every later chunk's first point, listed here by hand."""
+    from vsc_ros.analysis.run_data import splice_in_order
+    from vsc_ros.core.reference import SampledTrajectory
+
+    def chunk(first, count, value):
+        times = list(range(first, first + count))
+        return SampledTrajectory(times, [[value + t] for t in times], [[1.0]] * count, [[0.0]] * count)
+
+    starts = [(0, 5, 0.0), (3, 5, 100.0), (6, 2, 200.0), (2, 3, 300.0), (4, 6, 400.0), (9, 4, 500.0),
+              (12, 1, 600.0)]
+    chunks = [chunk(*s) for s in starts]
+    # by hand: chunk 0 keeps t < 2 (chunk 3 starts at 2), chunk 3 keeps t < 4, chunk 4 keeps t < 9,
+    # chunk 5 keeps t < 12; chunks 1 and 2 are replaced entirely
+    expected_times = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12]
+    expected = [0, 1, 302, 303, 404, 405, 406, 407, 408, 509, 510, 511, 612]
+    for count in range(1, len(chunks) + 1):
+        left_fold = chunks[0]
+        for newer in chunks[1:count]:
+            left_fold = left_fold.spliced(newer)
+        pairwise = splice_in_order(chunks[:count])
+        assert pairwise.times_ns.tolist() == left_fold.times_ns.tolist()
+        np.testing.assert_array_equal(pairwise.positions, left_fold.positions)
+    assert pairwise.times_ns.tolist() == expected_times
+    assert pairwise.positions[:, 0].tolist() == expected
+    assert pairwise.accelerations is not None
+
+
+def test_analysis_and_messages_import_without_rclpy():
+    """The analysis reads bags with mcap_ros2 alone: rclpy made unimportable must not matter."""
+    code = ("import sys; sys.modules['rclpy'] = None\n"
+            "import vsc_ros.ros.messages, vsc_ros.analysis.run_data, vsc_ros.analysis.compare\n"
+            "import vsc_ros.analysis.figures, vsc_ros.analysis.metrics\n"
+            "assert sys.modules['rclpy'] is None\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+
+
+def test_reference_chunks_read_back_as_the_controller_reads_them(runs, tmp_path):
+    """The decoded reference (mcap_ros2) and the same message built with rclpy give one trajectory."""
+    from rclpy.serialization import deserialize_message
+    from trajectory_msgs.msg import JointTrajectory
+
+    from vsc_ros.bag.reader import open_bag
+    from vsc_ros.ros.messages import trajectory_from_message
+
+    bag = open_bag(runs["tvsc_two_link"][2])
+    decoded = [m for _t, _lt, m in bag.messages(["/" + T.REFERENCE])][:5]
+    raw = [deserialize_message(d, JointTrajectory) for _t, _lt, d in bag.raw_messages(["/" + T.REFERENCE])][:5]
+    names = list(raw[0].joint_names)
+    for a, b in zip(decoded, raw):
+        ta, tb = trajectory_from_message(a, names), trajectory_from_message(b, names[::-1])
+        assert ta.times_ns.tolist() == tb.times_ns.tolist() == [T.stamp_to_ns(b.header.stamp)]
+        np.testing.assert_array_equal(ta.positions, [list(b.points[0].positions)])
+        np.testing.assert_array_equal(tb.positions, [list(b.points[0].positions)[::-1]])

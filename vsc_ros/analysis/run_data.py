@@ -27,7 +27,9 @@ from typing import Any
 import numpy as np
 
 from vsc_ros.analysis.metrics import joint_metrics
+from vsc_ros.core.reference import SampledTrajectory
 from vsc_ros.ros import interface as T
+from vsc_ros.ros.messages import joint_order, trajectory_from_message
 
 __all__ = ["AnalysisError", "RunData", "load_run", "boundary_layer_from_params", "flatten_params"]
 
@@ -188,24 +190,35 @@ def _pick(bag_topics: dict, relative: str, warnings: list[str]) -> str | None:
     return cands[0]
 
 
-def _reorder(names, values, joint_names, what: str) -> np.ndarray:
+def _in_order(names, values, joint_names, what: str) -> np.ndarray:
     """``values`` (one per name) in ``joint_names`` order; without names, taken as already ordered."""
     values = np.asarray(values, dtype=float)
-    n = len(joint_names)
     names = list(names)
-    if names and names != list(joint_names):
-        index = {name: i for i, name in enumerate(names)}
+    if names:
         try:
-            return values[[index[j] for j in joint_names]]
-        except (KeyError, IndexError):
-            raise AnalysisError(f"{what}: joint names {names} do not match joint_states' "
-                                f"{list(joint_names)}") from None
-    if values.size < n:
-        raise AnalysisError(f"{what}: {values.size} values for {n} joints")
-    return values[:n]
+            order = joint_order(joint_names, names)
+        except ValueError as error:
+            raise AnalysisError(f"{what}: {error} (joint_states' names)") from None
+        if values.size != len(names):
+            raise AnalysisError(f"{what}: {values.size} values for {len(names)} joints")
+        return values if order is None else values[order]
+    if values.size < len(joint_names):
+        raise AnalysisError(f"{what}: {values.size} values for {len(joint_names)} joints")
+    return values[:len(joint_names)]
 
 
 # ---------------------------------------------------------------------------------- loading
+@dataclass
+class _Recorded:
+    """The messages of one run, by role: stamp (ns) -> message, the reference chunks in recorded order."""
+
+    states: dict[int, Any] = field(default_factory=dict)
+    applied: dict[int, Any] = field(default_factory=dict)
+    signals: dict[int, Any] = field(default_factory=dict)
+    references: list = field(default_factory=list)
+    diagnostics: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+
+
 def load_run(bag_path: str | os.PathLike) -> RunData:
     """Read a recorded run. Raises :class:`AnalysisError` or :class:`vsc_ros.bag.reader.BagError`."""
     from vsc_ros.bag.reader import open_bag
@@ -213,217 +226,218 @@ def load_run(bag_path: str | os.PathLike) -> RunData:
     bag = open_bag(bag_path)
     warnings: list[str] = []
     if not bag.closed:
-        why = []
-        if not bag.metadata_closed:
-            why.append("metadata.yaml says the recording was not closed")
-        for f in bag.files:
-            if not f.indexed:
-                why.append(f"{f.path.name} has no summary/footer (read up to byte {f.readable_bytes}: "
-                           f"{f.stop_reason or 'unknown'})")
-        warnings.append("bag was not closed (recorder stopped early?): " + "; ".join(why)
-                        + f"; analysing the {bag.message_count} readable messages")
+        warnings.append(_not_closed_warning(bag))
+    roles = _required_topics(bag, warnings)
+    params = _run_params(bag, roles[T.RUN_INFO], warnings)
+    roles["signals"] = _signals_topic(bag, params.get("controller"), warnings)
+    recorded = _read_messages(bag, roles, warnings)
+    joint_names = _joint_names(recorded.states[min(recorded.states)])
+    trajectory = _spliced_reference(recorded.references, joint_names, roles[T.REFERENCE])
+    joined = _join_on_states(recorded, trajectory, joint_names, roles, warnings)
+    if not joined:
+        raise AnalysisError(f"{bag.path}: no state is covered by the reference and has a known applied "
+                            f"effort (no samples to analyse)")
+    return _run_data(bag, recorded, joined, trajectory, joint_names, roles, params, warnings)
 
-    roles = {}
-    missing = []
-    for rel in REQUIRED:
-        name = _pick(bag.topics, rel, warnings)
-        if name is None:
-            missing.append(rel)
-        roles[rel] = name
+
+def _not_closed_warning(bag) -> str:
+    why = []
+    if not bag.metadata_closed:
+        why.append("metadata.yaml says the recording was not closed")
+    for f in bag.files:
+        if not f.indexed:
+            why.append(f"{f.path.name} has no summary/footer (read up to byte {f.readable_bytes}: "
+                       f"{f.stop_reason or 'unknown'})")
+    return ("bag was not closed (recorder stopped early?): " + "; ".join(why)
+            + f"; analysing the {bag.message_count} readable messages")
+
+
+def _required_topics(bag, warnings: list[str]) -> dict[str, str | None]:
+    """Role (relative topic name) -> the bag's topic; AnalysisError when a required one is missing."""
+    roles = {rel: _pick(bag.topics, rel, warnings) for rel in REQUIRED}
+    missing = [rel for rel, name in roles.items() if name is None]
     if missing:
         raise AnalysisError(f"{bag.path}: bag lacks the topic(s) {', '.join(missing)} "
                             f"(has: {', '.join(sorted(bag.topics)) or 'none'})")
-    roles[T.APPLIED_EFFORT] = _pick(bag.topics, T.APPLIED_EFFORT, warnings)
-    run_info_topic = _pick(bag.topics, T.RUN_INFO, warnings)
-    diag_topic = _pick(bag.topics, T.DIAGNOSTICS, warnings)
+    for optional in (T.APPLIED_EFFORT, T.RUN_INFO, T.DIAGNOSTICS):
+        roles[optional] = _pick(bag.topics, optional, warnings)
+    return roles
 
-    # run_info first: it says which controller (and so which signals topic) to read
-    params: dict = {}
-    if run_info_topic is not None:
-        for _topic, _lt, msg in bag.messages([run_info_topic]):
-            try:
-                doc = json.loads(msg.data)
-            except (json.JSONDecodeError, TypeError) as exc:
-                warnings.append(f"{run_info_topic}: not JSON ({exc}); parameters unknown")
-                continue
-            params = flatten_params(doc) if isinstance(doc, dict) else {}
-        if not params:
-            warnings.append(f"{run_info_topic} has no message: scenario parameters unknown")
-    else:
+
+def _run_params(bag, run_info_topic: str | None, warnings: list[str]) -> dict:
+    """The scenario parameters of the last ``run_info`` message (it says which controller ran)."""
+    if run_info_topic is None:
         warnings.append("no run_info topic: scenario parameters unknown "
                         "(no boundary layer, no paper-specific figures)")
+        return {}
+    params: dict = {}
+    for _topic, _lt, msg in bag.messages([run_info_topic]):
+        try:
+            doc = json.loads(msg.data)
+        except (json.JSONDecodeError, TypeError) as exc:
+            warnings.append(f"{run_info_topic}: not JSON ({exc}); parameters unknown")
+            continue
+        params = flatten_params(doc) if isinstance(doc, dict) else {}
+    if not params:
+        warnings.append(f"{run_info_topic} has no message: scenario parameters unknown")
+    return params
 
-    controller = params.get("controller")
-    signals_topic = None
-    if controller in T.CONTROLLER_NODES:
-        signals_topic = _pick(bag.topics, T.signals_topic(T.CONTROLLER_NODES[controller]), warnings)
-    if signals_topic is None:  # controller unknown or node renamed: any */signals topic
-        cands = sorted((n for n in bag.topics if n.endswith("/signals")),
-                       key=lambda n: -bag.topics[n].count)
+
+def _signals_topic(bag, controller, warnings: list[str]) -> str | None:
+    """The controller's ``signals`` topic; if its node is unknown or renamed, any ``*/signals`` topic."""
+    expected = T.signals_topic(T.CONTROLLER_NODES[controller]) if controller in T.CONTROLLER_NODES else None
+    topic = _pick(bag.topics, expected, warnings) if expected else None
+    if topic is None:
+        cands = sorted((n for n in bag.topics if n.endswith("/signals")), key=lambda n: -bag.topics[n].count)
         if cands:
-            signals_topic = cands[0]
-            if controller in T.CONTROLLER_NODES:
-                warnings.append(f"no {T.signals_topic(T.CONTROLLER_NODES[controller])} topic; "
-                                f"using {signals_topic}")
-    if signals_topic is None:
+            topic = cands[0]
+            if expected:
+                warnings.append(f"no {expected} topic; using {topic}")
+    if topic is None:
         warnings.append("no controller signals topic: no sliding variables, no reaching time")
+    return topic
 
-    js: dict[int, Any] = {}
-    eff: dict[int, Any] = {}
-    sig: dict[int, Any] = {}
-    references: list = []
-    dup: dict[str, int] = {}
-    store = {roles[T.JOINT_STATES]: js}
-    if roles[T.APPLIED_EFFORT] is not None:
-        store[roles[T.APPLIED_EFFORT]] = eff
-    if signals_topic is not None:
-        store[signals_topic] = sig
-    diag: dict[str, dict[str, dict[str, float]]] = {}
-    wanted = list(store) + [roles[T.REFERENCE]] + ([diag_topic] if diag_topic else [])
+
+def _read_messages(bag, roles: dict, warnings: list[str]) -> _Recorded:
+    """One pass over the bag; stamped messages by stamp (the last of duplicates, with a warning)."""
+    recorded = _Recorded()
+    by_stamp = {roles[T.JOINT_STATES]: recorded.states, roles[T.APPLIED_EFFORT]: recorded.applied,
+                roles["signals"]: recorded.signals}
+    by_stamp.pop(None, None)
+    diag_topic = roles[T.DIAGNOSTICS]
+    duplicates: dict[str, int] = {}
+    wanted = list(by_stamp) + [roles[T.REFERENCE]] + ([diag_topic] if diag_topic else [])
     for topic, _lt, msg in bag.messages(wanted):
         if topic == diag_topic:
-            _collect_diagnostics(msg, diag)
-            continue
-        if topic == roles[T.REFERENCE]:
-            references.append(msg)
-            continue
-        target = store.get(topic)
-        if target is None:
-            continue
-        stamp = T.stamp_to_ns(msg.header.stamp)
-        if stamp in target:
-            dup[topic] = dup.get(topic, 0) + 1
-        target[stamp] = msg
-    for topic, count in dup.items():
+            _collect_diagnostics(msg, recorded.diagnostics)
+        elif topic == roles[T.REFERENCE]:
+            recorded.references.append(msg)
+        elif topic in by_stamp:
+            target = by_stamp[topic]
+            stamp = T.stamp_to_ns(msg.header.stamp)
+            if stamp in target:
+                duplicates[topic] = duplicates.get(topic, 0) + 1
+            target[stamp] = msg
+    for topic, count in duplicates.items():
         warnings.append(f"{topic}: {count} duplicate stamp(s); the last message of each was used")
-
-    if not js:
+    if not recorded.states:
         raise AnalysisError(f"{bag.path}: no samples on {roles[T.JOINT_STATES]}")
-    if not references:
+    if not recorded.references:
         raise AnalysisError(f"{bag.path}: no samples on {roles[T.REFERENCE]}")
-    state_stamps = sorted(js)
-    first = js[state_stamps[0]]
-    joint_names = tuple(first.name)
-    n = len(joint_names)
-    if n == 0:
-        n = len(first.position)
-        joint_names = tuple(f"joint{i + 1}" for i in range(n))
-    trajectory, have_ddot = _spliced_reference(references, joint_names, roles[T.REFERENCE])
+    return recorded
 
-    sampled_ref: dict[int, tuple] = {}
-    effort_of: dict[int, np.ndarray] = {}
+
+def _joint_names(first_state) -> tuple[str, ...]:
+    """The joints of the run: the first state's names (``joint1`` ... when it has none)."""
+    if len(first_state.name):
+        return tuple(first_state.name)
+    return tuple(f"joint{i + 1}" for i in range(len(first_state.position)))
+
+
+def _join_on_states(recorded: _Recorded, trajectory, joint_names, roles: dict, warnings: list[str]) -> dict:
+    """Stamp -> (reference sample, applied effort) for each state the reference covers and whose applied
+    effort is known (its ``applied_effort`` message, else the next state's ``effort``)."""
+    states, applied = recorded.states, recorded.applied
+    stamps = sorted(states)
+    joined: dict[int, tuple] = {}
     uncovered = no_effort = 0
-    for index, s in enumerate(state_stamps):
+    for index, s in enumerate(stamps):
         reference = trajectory.sample(s)
         if reference is None:
             uncovered += 1
-            continue
-        if s in eff:
-            effort_of[s] = _reorder(eff[s].name, eff[s].effort, joint_names, roles[T.APPLIED_EFFORT])
-        elif index + 1 < len(state_stamps) and len(js[state_stamps[index + 1]].effort):
-            after = js[state_stamps[index + 1]]
-            effort_of[s] = _reorder(after.name, after.effort, joint_names, f"{roles[T.JOINT_STATES]} effort")
+        elif s in applied:
+            joined[s] = (reference, _in_order(applied[s].name, applied[s].effort, joint_names,
+                                              roles[T.APPLIED_EFFORT]))
+        elif index + 1 < len(stamps) and len(states[stamps[index + 1]].effort):
+            after = states[stamps[index + 1]]
+            joined[s] = (reference, _in_order(after.name, after.effort, joint_names,
+                                              f"{roles[T.JOINT_STATES]} effort"))
         else:
             no_effort += 1
-            continue
-        sampled_ref[s] = reference
     if uncovered:
         warnings.append(f"{roles[T.JOINT_STATES]}: {uncovered} state(s) outside the reference "
                         f"({trajectory.start_ns / 1e9:.3f}-{trajectory.end_ns / 1e9:.3f} s) dropped")
     if no_effort:
         warnings.append(f"{roles[T.JOINT_STATES]}: {no_effort} state(s) without a known applied effort "
                         f"(no applied_effort message, no next state) dropped")
-    if not sampled_ref:
-        raise AnalysisError(f"{bag.path}: no state is covered by the reference and has a known applied "
-                            f"effort (no samples to analyse)")
-    stamps = set(sampled_ref)
-    if signals_topic is not None:
-        lacking = len(stamps - set(sig))
-        if lacking:
-            warnings.append(f"{signals_topic}: {lacking} of {len(stamps)} samples have no signals message "
-                            f"(NaN there; a controller publishes every signals_every-th)")
-    order = np.array(sorted(stamps), dtype=np.int64)
-    N = len(order)
-    q = np.empty((N, n))
-    q_dot = np.empty((N, n))
-    q_ref = np.empty((N, n))
-    q_ref_dot = np.zeros((N, n))
-    q_ref_ddot = np.zeros((N, n))
-    effort = np.empty((N, n))
+    return joined
+
+
+def _state_arrays(recorded: _Recorded, joined: dict, order, joint_names, topic: str) -> dict[str, np.ndarray]:
+    """q, q_dot (NaN where a state has no velocity), the reference and the applied effort, (N, n) each."""
+    N, n = len(order), len(joint_names)
+    out = {name: np.empty((N, n)) for name in ("q", "q_dot", "q_ref", "q_ref_dot", "q_ref_ddot", "effort")}
     for k, s in enumerate(order.tolist()):
-        m = js[s]
-        q[k] = _reorder(m.name, m.position, joint_names, f"{roles[T.JOINT_STATES]} position")
-        if len(m.velocity):
-            q_dot[k] = _reorder(m.name, m.velocity, joint_names, f"{roles[T.JOINT_STATES]} velocity")
-        else:
-            q_dot[k] = np.nan
-        q_ref[k], q_ref_dot[k], q_ref_ddot[k] = sampled_ref[s]
-        effort[k] = effort_of[s]
+        m = recorded.states[s]
+        out["q"][k] = _in_order(m.name, m.position, joint_names, f"{topic} position")
+        out["q_dot"][k] = (_in_order(m.name, m.velocity, joint_names, f"{topic} velocity")
+                           if len(m.velocity) else np.nan)
+        (out["q_ref"][k], out["q_ref_dot"][k], out["q_ref_ddot"][k]), out["effort"][k] = joined[s]
+    return out
 
-    signals = _signals_arrays(sig, order, joint_names, warnings, signals_topic)
 
-    if "control_period" in params and N > 1:
-        expected = float(params["control_period"]) * 1e9
-        gaps = int(np.count_nonzero(np.diff(order) > 1.5 * expected))
+def _run_data(bag, recorded: _Recorded, joined: dict, trajectory, joint_names, roles: dict, params: dict,
+              warnings: list[str]) -> RunData:
+    """The joined samples as :class:`RunData` (warnings for missing signals and gaps added)."""
+    order = np.array(sorted(joined), dtype=np.int64)
+    signals_topic = roles["signals"]
+    if signals_topic is not None:
+        lacking = len(set(joined) - set(recorded.signals))
+        if lacking:
+            warnings.append(f"{signals_topic}: {lacking} of {len(joined)} samples have no signals message "
+                            f"(NaN there; a controller publishes every signals_every-th)")
+    arrays = _state_arrays(recorded, joined, order, joint_names, roles[T.JOINT_STATES])
+    signals = _signals_arrays(recorded.signals, order, joint_names, warnings, signals_topic)
+    if "control_period" in params and len(order) > 1:
+        gaps = int(np.count_nonzero(np.diff(order) > 1.5 * float(params["control_period"]) * 1e9))
         if gaps:
             warnings.append(f"{gaps} gap(s) in the joined samples longer than 1.5 control periods")
-
     t0 = 0 if order[0] < 86_400 * 1_000_000_000 else int(order[0])  # sim time as is, wall time relative
+    have_ddot = trajectory.accelerations is not None
     return RunData(
         joint_names=joint_names,
         t=(order - t0).astype(float) / 1e9,  # division: correctly rounded (k Ts exact)
-        q=q, q_dot=q_dot, q_ref=q_ref, q_ref_dot=q_ref_dot, effort=effort,
-        signals=signals, params=params,
-        boundary_layer=boundary_layer_from_params(params, n),
+        q=arrays["q"], q_dot=arrays["q_dot"], q_ref=arrays["q_ref"], q_ref_dot=arrays["q_ref_dot"],
+        effort=arrays["effort"], signals=signals, params=params,
+        boundary_layer=boundary_layer_from_params(params, len(joint_names)),
         closed=bool(bag.closed), warnings=warnings, source=str(bag.path),
-        stamps_ns=order, q_ref_ddot=q_ref_ddot if have_ddot else None,
+        stamps_ns=order, q_ref_ddot=arrays["q_ref_ddot"] if have_ddot else None,
         topics={"joint_states": roles[T.JOINT_STATES], "reference": roles[T.REFERENCE],
                 "applied_effort": roles[T.APPLIED_EFFORT] or "", "signals": signals_topic or "",
-                "run_info": run_info_topic or "", "diagnostics": diag_topic or ""},
-        diagnostics=diag,
+                "run_info": roles[T.RUN_INFO] or "", "diagnostics": roles[T.DIAGNOSTICS] or ""},
+        diagnostics=recorded.diagnostics,
     )
 
 
-def _spliced_reference(messages, joint_names, topic: str):
+def _spliced_reference(messages, joint_names, topic: str) -> SampledTrajectory:
     """The recorded reference chunks, spliced in order as the controller splices them.
 
-    Point time = header.stamp + time_from_start; a chunk replaces everything from its first point on.
-    Missing velocities or accelerations count as zero (the second value says whether every point
-    had accelerations). AnalysisError for a chunk that is not a valid trajectory.
+    Each chunk becomes a trajectory by :func:`vsc_ros.ros.messages.trajectory_from_message` (the
+    controller's own conversion); AnalysisError for one that is not a valid trajectory.
     """
-    from bisect import bisect_left
-
-    from vsc_ros.core.reference import SampledTrajectory
-
-    times: list[int] = []
-    values: list[tuple] = []
-    have_ddot = True
+    chunks = []
     for index, msg in enumerate(messages):
-        if not msg.points:
-            raise AnalysisError(f"{topic}: message {index} has no point")
-        origin = T.stamp_to_ns(msg.header.stamp)
-        chunk_times = [origin + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
-                       for p in msg.points]
-        if any(b <= a for a, b in zip(chunk_times, chunk_times[1:])):
-            raise AnalysisError(f"{topic}: message {index} has point times that do not increase")
-        del times[bisect_left(times, chunk_times[0]):]
-        del values[len(times):]
-        zeros = np.zeros(len(joint_names))
-        for t, p in zip(chunk_times, msg.points):
-            position = _reorder(msg.joint_names, p.positions, joint_names, topic)
-            velocity = _reorder(msg.joint_names, p.velocities, joint_names, topic) if len(p.velocities) else zeros
-            if len(p.accelerations):
-                acceleration = _reorder(msg.joint_names, p.accelerations, joint_names, topic)
-            else:
-                acceleration, have_ddot = zeros, False
-            times.append(t)
-            values.append((position, velocity, acceleration))
-    try:
-        trajectory = SampledTrajectory(times, [v[0] for v in values], [v[1] for v in values],
-                                       [v[2] for v in values])
-    except ValueError as error:
-        raise AnalysisError(f"{topic}: {error}") from None
-    return trajectory, have_ddot
+        try:
+            chunks.append(trajectory_from_message(msg, joint_names))
+        except ValueError as error:
+            raise AnalysisError(f"{topic}: message {index}: {error}") from None
+    return splice_in_order(chunks)
+
+
+def splice_in_order(chunks: list[SampledTrajectory]) -> SampledTrajectory:
+    """``chunks[0].spliced(chunks[1]).spliced(chunks[2])...``, computed pairwise.
+
+    Splicing keeps the points of a chunk that come before every later chunk's first point, so it is
+    associative in the points it keeps: pairing neighbours costs n log n copies where the left fold
+    costs n^2 (30,000 chunks in a 600 s run). Derivatives are dropped where either side of a splice
+    lacks them, as in :meth:`SampledTrajectory.spliced`.
+    """
+    if not chunks:
+        raise ValueError("no trajectory to splice")
+    while len(chunks) > 1:
+        paired = [older.spliced(newer) for older, newer in zip(chunks[0::2], chunks[1::2])]
+        chunks = paired + chunks[len(paired) * 2:]
+    return chunks[0]
 
 
 def _signals_arrays(sig: dict, order: np.ndarray, joint_names, warnings, topic) -> dict[str, np.ndarray]:

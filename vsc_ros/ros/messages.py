@@ -1,27 +1,39 @@
 """Messages in and out of the nodes: checks that turn a message's fields into numpy arrays (or say what
-is wrong), stamps, joint order, and the counter of rejected messages.
+is wrong), stamps, joint order, a JointTrajectory as a :class:`SampledTrajectory`, and the counter of
+rejected messages.
+
+Importable without rclpy (analysis reads the same messages decoded by mcap_ros2): messages are used
+by attribute access only, ``Node`` is a type hint.
 """
 from __future__ import annotations
 
 import math
 import time
 from collections import Counter
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
-from rclpy.node import Node
+
+from vsc_ros.core.models.base import joint_index
+from vsc_ros.core.reference import SampledTrajectory
+from vsc_ros.ros.interface import stamp_to_ns
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
 
 
 def ns_to_stamp(ns: int, stamp) -> None:
     stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
 
 
-def joint_order(model, names) -> np.ndarray | None:
-    """Indices that put a message's joints in ``model``'s order; ``None`` when they already are.
+def joint_order(joint_names: Sequence[str], names) -> np.ndarray | None:
+    """Indices that put a message's joints (``names``) in the order ``joint_names``; ``None`` when they
+    already are.
 
-    ValueError (from :meth:`ArmModel.joint_index`) names unknown, missing or duplicate joints.
+    ValueError (from :func:`vsc_ros.core.models.base.joint_index`) names unknown, missing or duplicate joints.
     """
     names = list(names)
-    return None if names == list(model.joint_names) else model.joint_index(names)
+    return None if names == list(joint_names) else joint_index(joint_names, names)
 
 
 def finite_vector(values, expected: int, what: str) -> np.ndarray:
@@ -54,10 +66,44 @@ def finite_matrix(rows, expected: int, what: str) -> np.ndarray:
     return array
 
 
+def point_derivatives(points, field: str, expected: int) -> np.ndarray | None:
+    """Velocities or accelerations of trajectory points: on every point (``expected`` values each) or on none
+    (``None``); ValueError otherwise."""
+    given = [len(getattr(p, field)) > 0 for p in points]
+    if not any(given):
+        return None
+    if not all(given):
+        raise ValueError(f"{field} on {sum(given)} of {len(points)} points: give them on every point or none")
+    return finite_matrix([getattr(p, field) for p in points], expected, field)
+
+
+def trajectory_from_message(msg, joint_names: Sequence[str]) -> SampledTrajectory:
+    """A JointTrajectory-shaped message as a :class:`SampledTrajectory` in the order ``joint_names``.
+
+    Attribute access only (an rclpy message or one decoded by mcap_ros2). Point time =
+    ``header.stamp + time_from_start`` (integer ns). ValueError naming what is wrong: no points, joint
+    names, sizes, NaN/Inf, derivatives on only some points, times that do not increase.
+    """
+    if not msg.points:
+        raise ValueError("trajectory has no points")
+    n = len(joint_names)
+    order = joint_order(joint_names, msg.joint_names)
+    origin = stamp_to_ns(msg.header.stamp)
+    times = [origin + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec for p in msg.points]
+    positions = finite_matrix([p.positions for p in msg.points], n, "positions")
+    velocities = point_derivatives(msg.points, "velocities", n)
+    accelerations = point_derivatives(msg.points, "accelerations", n)
+    if order is not None:
+        positions = positions[:, order]
+        velocities = None if velocities is None else velocities[:, order]
+        accelerations = None if accelerations is None else accelerations[:, order]
+    return SampledTrajectory(times, positions, velocities, accelerations)
+
+
 class RejectCounter:
     """Counts rejected messages by reason and logs them throttled (at most once a second per reason)."""
 
-    def __init__(self, node: Node, period_s: float = 1.0):
+    def __init__(self, node: "Node", period_s: float = 1.0):
         self.node = node
         self.counts: Counter = Counter()
         self._last_log: dict[str, float] = {}

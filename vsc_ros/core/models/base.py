@@ -96,21 +96,25 @@ class ArmModel(ABC):
         return 0.5 * float(q_dot @ self.mass_matrix(q) @ q_dot)
 
     def joint_index(self, names: Sequence[str]) -> np.ndarray:
-        """Indices that reorder a message's joints into this model's order.
+        """Indices that reorder a message's joints into this model's order (see :func:`joint_index`)."""
+        return joint_index(self.joint_names, names)
 
-        Raises ``ValueError`` naming the unknown or missing joints.
-        """
-        names = list(names)
-        unknown = [n for n in names if n not in self.joint_names]
-        missing = [n for n in self.joint_names if n not in names]
-        if unknown or missing or len(set(names)) != len(names):
-            parts = []
-            if unknown:
-                parts.append(f"unknown joints {unknown}")
-            if missing:
-                parts.append(f"missing joints {missing}")
-            if len(set(names)) != len(names):
-                parts.append("duplicate joint names")
-            raise ValueError(f"joint names {names} do not match {list(self.joint_names)}: "
-                             + ", ".join(parts))
-        return np.array([names.index(n) for n in self.joint_names], dtype=int)
+
+def joint_index(expected: Sequence[str], names: Sequence[str]) -> np.ndarray:
+    """Indices that reorder values given for ``names`` into the order ``expected``.
+
+    Raises ``ValueError`` naming the unknown or missing joints.
+    """
+    names, expected = list(names), list(expected)
+    unknown = [n for n in names if n not in expected]
+    missing = [n for n in expected if n not in names]
+    if unknown or missing or len(set(names)) != len(names):
+        parts = []
+        if unknown:
+            parts.append(f"unknown joints {unknown}")
+        if missing:
+            parts.append(f"missing joints {missing}")
+        if len(set(names)) != len(names):
+            parts.append("duplicate joint names")
+        raise ValueError(f"joint names {names} do not match {expected}: " + ", ".join(parts))
+    return np.array([names.index(n) for n in expected], dtype=int)

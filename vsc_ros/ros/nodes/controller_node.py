@@ -32,7 +32,8 @@ from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
-from vsc_ros.ros.messages import RejectCounter, finite_matrix, finite_vector, joint_order, ns_to_stamp
+from vsc_ros.ros.messages import (RejectCounter, finite_vector, joint_order, ns_to_stamp,
+                                  trajectory_from_message)
 from vsc_ros.ros.params import ScenarioParameters, declare_node_parameter, require
 from vsc_ros.ros.runtime import declare_realtime_priority, steady_clock
 
@@ -155,7 +156,7 @@ class ControllerNode(Node):
         self.received["joint_states"] += 1
         stamp = stamp_to_ns(msg.header.stamp)
         try:
-            order = joint_order(self.model, msg.name)
+            order = joint_order(self.model.joint_names, msg.name)
             q = finite_vector(msg.position, self.n, "position")
             velocity_needed = len(msg.velocity) > 0
             q_dot = finite_vector(msg.velocity, self.n, "velocity") if velocity_needed else None
@@ -222,20 +223,7 @@ class ControllerNode(Node):
     def on_reference(self, msg: JointTrajectory) -> None:
         """A chunk of reference points: checked, then it replaces the held trajectory from its first point."""
         try:
-            if not msg.points:
-                raise ValueError("trajectory has no points")
-            order = joint_order(self.model, msg.joint_names)
-            origin = stamp_to_ns(msg.header.stamp)
-            times = [origin + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
-                     for p in msg.points]
-            positions = finite_matrix([p.positions for p in msg.points], self.n, "positions")
-            velocities = self._derivative(msg.points, "velocities")
-            accelerations = self._derivative(msg.points, "accelerations")
-            chunk = SampledTrajectory(times, positions, velocities, accelerations)
-            if order is not None:
-                chunk = SampledTrajectory(chunk.times_ns, chunk.positions[:, order],
-                                          None if velocities is None else chunk.velocities[:, order],
-                                          None if accelerations is None else chunk.accelerations[:, order])
+            chunk = trajectory_from_message(msg, self.model.joint_names)
             trajectory = chunk if self.trajectory is None else self.trajectory.spliced(chunk)
         except ValueError as error:
             self.rejects.reject(topics.REFERENCE, str(error))
@@ -243,15 +231,6 @@ class ControllerNode(Node):
         if self.last_state_stamp >= 0:
             trajectory = trajectory.dropped_before(self.last_state_stamp)
         self.trajectory = trajectory
-
-    def _derivative(self, points, field: str):
-        """Velocities or accelerations: on every point (n values each) or on none."""
-        given = [len(getattr(p, field)) > 0 for p in points]
-        if not any(given):
-            return None
-        if not all(given):
-            raise ValueError(f"{field} on {sum(given)} of {len(points)} points: give them on every point or none")
-        return finite_matrix([getattr(p, field) for p in points], self.n, field)
 
     def reference_for(self, stamp: int):
         """The reference at ``stamp``, or ``None`` (counted by why) when the held trajectory misses it."""

@@ -155,7 +155,7 @@ class PlantSim(Node):
     def on_stamped_command(self, msg: JointState) -> None:
         self.received["effort_command"] += 1
         try:
-            order = joint_order(self.arm, msg.name)
+            order = joint_order(self.arm.joint_names, msg.name)
             effort = finite_vector(msg.effort, self.n, "effort")
             if order is not None:
                 effort = effort[order]
