@@ -4,6 +4,7 @@ Bags are written with real CDR bytes from rclpy.serialization and read back with
 parses metadata.yaml and the MCAP summary independently) and with mcap-ros2-support.
 """
 
+import json
 import os
 import signal
 import subprocess
@@ -164,16 +165,35 @@ def test_msgdef_parses_with_rosbags_and_mcap_ros2(typ):
     assert dec is not None
 
 
-def test_msgdef_format_matches_rosbag2_layout():
-    text = msgdefs.full_definition("sensor_msgs/msg/JointState")
-    js = Path(msgdefs.find_msg_file("sensor_msgs/msg/JointState")).read_text()
-    header = Path(msgdefs.find_msg_file("std_msgs/Header")).read_text()
-    time_msg = Path(msgdefs.find_msg_file("builtin_interfaces/Time")).read_text()
+# dependencies as rosbag2 lists them (depth first, sorted per message), written out by hand
+RECORDED_TYPE_DEPENDENCIES = {
+    "sensor_msgs/msg/JointState": ["std_msgs/Header", "builtin_interfaces/Time"],
+    "trajectory_msgs/msg/JointTrajectory": ["std_msgs/Header", "builtin_interfaces/Time",
+                                            "trajectory_msgs/JointTrajectoryPoint", "builtin_interfaces/Duration"],
+    "std_msgs/msg/Float64MultiArray": ["std_msgs/MultiArrayLayout", "std_msgs/MultiArrayDimension"],
+    "std_msgs/msg/String": [],
+    "diagnostic_msgs/msg/DiagnosticArray": ["diagnostic_msgs/DiagnosticStatus", "diagnostic_msgs/KeyValue",
+                                            "std_msgs/Header", "builtin_interfaces/Time"],
+    "rosgraph_msgs/msg/Clock": ["builtin_interfaces/Time"],
+}
+
+
+def _share_msg_text(name):
+    """The installed .msg file, found here without msgdefs: <venv>/share/<pkg>/msg/<Name>.msg."""
+    package, _, short = name.replace("/msg/", "/").partition("/")
+    return (Path(sys.prefix) / "share" / package / "msg" / f"{short}.msg").read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize("typ", sorted(RECORDED_TYPE_DEPENDENCIES))
+def test_msgdef_text_is_the_share_files_in_rosbag2_layout(typ):
     sep = "\n" + "=" * 80 + "\n"
-    assert text == js + sep + "MSG: std_msgs/Header\n" + header + sep + (
-        "MSG: builtin_interfaces/Time\n" + time_msg
-    )
-    # both spellings, cached
+    expected = _share_msg_text(typ) + "".join(sep + f"MSG: {dep}\n" + _share_msg_text(dep)
+                                             for dep in RECORDED_TYPE_DEPENDENCIES[typ])
+    assert msgdefs.full_definition(typ) == expected
+
+
+def test_msgdef_both_spellings_cached():
+    text = msgdefs.full_definition("sensor_msgs/msg/JointState")
     assert msgdefs.full_definition("sensor_msgs/JointState") == text
     assert msgdefs.full_definition("sensor_msgs/msg/JointState") is text
 
@@ -185,14 +205,38 @@ def test_msgdef_unknown_type_is_clear():
         msgdefs.full_definition("JointState")
 
 
-def test_type_hash_matches_rosbags():
-    from rosbags.typesys import Stores, get_typestore
+RCLPY_TYPE_HASHES = """
+import importlib, json, sys
+import rclpy
+from rclpy.node import Node
+rclpy.init()
+node = Node("type_hash_probe")
+hashes = {}
+for i, typ in enumerate(sys.argv[1:]):
+    package, _, name = typ.split("/")
+    cls = getattr(importlib.import_module(f"{package}.msg"), name)
+    node.create_publisher(cls, f"probe_{i}", 1)
+    (info,) = node.get_publishers_info_by_topic(f"probe_{i}")
+    hashes[typ] = str(info.topic_type_hash)
+print(json.dumps(hashes))
+"""
 
-    store = get_typestore(Stores.ROS2_JAZZY)
-    for typ in set(TYPES.values()):
-        h = msgdefs.type_hash(typ)
-        assert h.startswith("RIHS01_")
-        assert h == store.hash_rihs01(typ)
+
+def test_type_hash_is_rclpys_and_rosidls():
+    """The hash rclpy gives a publisher of each recorded type, and the one in rosidl's installed .json."""
+    types = sorted(RECORDED_TYPE_DEPENDENCIES)
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="OFF")
+    done = subprocess.run([sys.executable, "-c", RCLPY_TYPE_HASHES, *types], capture_output=True, text=True,
+                          timeout=120, env=env)
+    assert done.returncode == 0, done.stderr
+    from_rclpy = json.loads(done.stdout.strip().splitlines()[-1])
+    for typ in types:
+        package, _, name = typ.split("/")
+        description = json.loads((Path(sys.prefix) / "share" / package / "msg" / f"{name}.json").read_text())
+        from_json = next(e["hash_string"] for e in description["type_hashes"] if e["type_name"] == typ)
+        assert msgdefs.type_hash(typ).startswith("RIHS01_")
+        assert msgdefs.type_hash(typ) == from_rclpy[typ] == from_json, typ
+    assert msgdefs.type_hash("nope_msgs/msg/X") == ""
 
 
 # --------------------------------------------------------------------------- round trip

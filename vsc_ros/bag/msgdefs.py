@@ -15,6 +15,13 @@ in a ``std::set``). The ``MSG:`` names are the ones written in the ``.msg`` file
 
 This module is ROS-free: it only reads ``.msg`` files from the share directories, found through
 ``ament_index_python`` (``AMENT_PREFIX_PATH``) with ``sys.prefix/share`` as a fallback.
+
+Why the text is built here and not by ``rosbags.typesys`` (``Typestore.generate_msgdef``): the typestore
+regenerates a definition from its parsed fields (comments and blank lines gone, constants reformatted,
+dependencies in first-use order, no blank line before each separator), so its bytes differ from what
+rosbag2 stores for every type this project records. Both decode the same, but a bag's schema should be
+rosbag2's. The type hash is the typestore's (``Typestore.hash_rihs01``, equal to rosidl's for every type
+recorded here, see test_bag.py); the installed ``.json`` remains for types the typestore does not ship.
 """
 
 from __future__ import annotations
@@ -183,14 +190,30 @@ def full_definition(type_name: str) -> str:
     return append(f"{package}/{name}", _MAX_DEPTH)
 
 
+@functools.lru_cache(maxsize=1)
+def _jazzy_typestore():
+    from rosbags.typesys import Stores, get_typestore  # noqa: PLC0415 - loading it takes a while
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
 @functools.lru_cache(maxsize=None)
 def type_hash(type_name: str) -> str:
-    """The ``RIHS01_...`` type description hash from the installed ``.json``, or ``''``.
+    """The ``RIHS01_...`` type description hash, or ``''`` when it cannot be known.
 
     rosbag2 stores it as ``type_description_hash`` (metadata.yaml) and ``topic_type_hash``
-    (MCAP channel metadata). Missing or unreadable type description files give ``''``.
+    (MCAP channel metadata). From the rosbags Jazzy typestore; a type it does not ship is looked up
+    in its installed type description (``.json``); neither gives ``''``.
     """
     package, name = normalize_type(type_name)
+    store = _jazzy_typestore()
+    if f"{package}/msg/{name}" in store.fielddefs:
+        return store.hash_rihs01(f"{package}/msg/{name}")
+    return _installed_type_hash(package, name)
+
+
+def _installed_type_hash(package: str, name: str) -> str:
+    """The hash in ``share/<package>/msg/<name>.json`` (written by rosidl), or ``''``."""
     try:
         path = find_msg_file(f"{package}/{name}", ext=".json")
         with open(path, encoding="utf-8") as f:
