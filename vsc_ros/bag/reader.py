@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator
 
 import yaml
-from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import (
@@ -29,7 +28,7 @@ from mcap.records import (
     Message,
     Schema,
 )
-from mcap.stream_reader import breakup_chunk
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 
 __all__ = ["Bag", "BagError", "McapFile", "TopicInfo", "open_bag", "split_order"]
@@ -315,19 +314,14 @@ def _scan(path: Path):
     Returns ``(iterator of (schema, channel, message), state)``; ``state`` is filled while
     iterating: ``offset`` (end of the last complete record), ``reason`` (why it stopped),
     ``schemas``, ``channels``.
+
+    The top-level records come from ``mcap``'s :class:`~mcap.stream_reader.StreamReader` (chunks
+    emitted whole, split here with ``breakup_chunk`` and their CRC checked, so a chunk yields all its
+    messages or none). It reads exactly each record's bytes from the file, so ``fh.tell()`` after a
+    record is that record's end: the offset recovery keeps. A record cut short ends its read with
+    an error (``EndOfFile``, the reader reading the missing padding) before anything of it is yielded.
     """
     state: dict[str, Any] = {"offset": 0, "reason": "", "schemas": {}, "channels": {}}
-
-    def handle(record, out):
-        if isinstance(record, Schema):
-            state["schemas"][record.id] = record
-        elif isinstance(record, Channel):
-            state["channels"][record.id] = record
-        elif isinstance(record, Message):
-            ch = state["channels"].get(record.channel_id)
-            if ch is None:
-                raise ValueError(f"message on unknown channel {record.channel_id}")
-            out.append((state["schemas"].get(ch.schema_id), ch, record))
 
     def gen():
         try:
@@ -339,38 +333,49 @@ def _scan(path: Path):
                 state["reason"] = "file shorter than the magic"
                 return
             state["offset"] = 8
+            records = StreamReader(fh, skip_magic=True, emit_chunks=True).records
             while True:
-                head = fh.read(9)
-                if len(head) < 9:
-                    state["reason"] = "end of file" if not head else "truncated record header"
-                    return
-                opcode, length = struct.unpack("<BQ", head)
-                body = fh.read(length) if length else b""
-                if len(body) < length:
-                    state["reason"] = f"truncated record (opcode {opcode:#x})"
-                    return
-                out: list = []
                 try:
-                    stream = ReadDataStream(io.BytesIO(body))
-                    if opcode == Opcode.CHUNK:
-                        chunk = Chunk.read(stream)
-                        for rec in breakup_chunk(chunk, validate_crc=True):
-                            handle(rec, out)
-                    elif opcode == Opcode.SCHEMA:
-                        handle(Schema.read(stream), out)
-                    elif opcode == Opcode.CHANNEL:
-                        handle(Channel.read(stream), out)
-                    elif opcode == Opcode.MESSAGE:
-                        handle(Message.read(stream, length), out)
-                    elif opcode == Opcode.FOOTER:
-                        Footer.read(stream)
-                        state["offset"] = fh.tell()
-                        state["reason"] = "footer"
-                        return
-                except Exception as exc:  # noqa: BLE001 - a corrupt last record ends the scan
-                    state["reason"] = f"corrupt record (opcode {opcode:#x}): {_one_line(exc)}"
+                    record = next(records, None)
+                    out = [] if record is None else _messages_of(record, state)
+                except Exception as exc:  # noqa: BLE001 - a cut or corrupt last record ends the scan
+                    state["reason"] = _stop_reason(fh, state["offset"], exc)
+                    return
+                if record is None:
+                    state["reason"] = "end of file"
                     return
                 state["offset"] = fh.tell()
+                if isinstance(record, Footer):
+                    state["reason"] = "footer"
+                    return
                 yield from out
 
     return gen(), state
+
+
+def _messages_of(record, state: dict) -> list:
+    """(schema, channel, message) of one top-level record; its schemas and channels go into ``state``."""
+    out: list = []
+    for rec in breakup_chunk(record, validate_crc=True) if isinstance(record, Chunk) else (record,):
+        if isinstance(rec, Schema):
+            state["schemas"][rec.id] = rec
+        elif isinstance(rec, Channel):
+            state["channels"][rec.id] = rec
+        elif isinstance(rec, Message):
+            ch = state["channels"].get(rec.channel_id)
+            if ch is None:
+                raise ValueError(f"message on unknown channel {rec.channel_id}")
+            out.append((state["schemas"].get(ch.schema_id), ch, rec))
+    return out
+
+
+def _stop_reason(fh, offset: int, exc: BaseException) -> str:
+    """Why the record starting at ``offset`` could not be read: cut short, or corrupt."""
+    size = os.fstat(fh.fileno()).st_size
+    if size - offset < 9:
+        return "end of file" if size == offset else "truncated record header"
+    fh.seek(offset)
+    opcode, length = struct.unpack("<BQ", fh.read(9))
+    if offset + 9 + length > size:
+        return f"truncated record (opcode {opcode:#x})"
+    return f"corrupt record (opcode {opcode:#x}): {_one_line(exc)}"
