@@ -111,24 +111,55 @@ def recover_bag(path: str | os.PathLike, keep_original: bool = False) -> Recover
                         files=[FileRecovery(f.path, False, f.message_count, f.readable_bytes, f.readable_bytes)
                                for f in bag.files],
                         topics={name: t.count for name, t in bag.topics.items()})
+    _check_recoverable(p, bag)
+    old = bag.metadata or {}
+    custom = {k: v for k, v in (old.get("custom_data") or {}).items() if k != "closed"}
+    outcome = Recovery(p, was_closed=False)
+    topics, files, rewritten, notes = _rewrite_unfinished(bag, _declared_topics(old), custom, outcome)
+    backups = _commit(rewritten, p if p.is_dir() else p.parent)
+    if p.is_dir():
+        custom["recovered"] = (f"{datetime.now(timezone.utc).isoformat(timespec='seconds')} by vsc-ros bag "
+                               f"recover: " + "; ".join(notes))
+        write_metadata_yaml(p, bag_info(topics.values(), files, custom, closed=True), fsync=True)
+        _fsync_dir(p)
+    if keep_original:
+        outcome.kept_originals = backups
+    else:
+        for backup in backups:
+            backup.unlink(missing_ok=True)
+    outcome.topics = {name: t.count for name, t in topics.items()}
+    return outcome
+
+
+def _check_recoverable(p: Path, bag) -> None:
+    """BagError when a file's directory is not writable or a process still writes one of the files."""
     for f in bag.files:
         if not os.access(f.path.parent, os.W_OK):
             raise BagError(f"cannot recover {p}: {f.path.parent} is not writable")
     for pid, command in writers_of([f.path for f in bag.files]):
         raise BagError(f"cannot recover {p}: it is still being written by process {pid} ({command}); "
                        f"stop the recorder first")
-    old = bag.metadata or {}
-    declared = {}   # topic -> its topic_metadata in the provisional metadata.yaml
-    for entry in old.get("topics_with_message_count") or []:
+
+
+def _declared_topics(metadata: dict) -> dict[str, dict]:
+    """Topic -> its ``topic_metadata`` in the provisional ``metadata.yaml``."""
+    declared = {}
+    for entry in metadata.get("topics_with_message_count") or []:
         tm = entry.get("topic_metadata") or {}
         if tm.get("name"):
             declared[tm["name"]] = tm
+    return declared
 
+
+def _rewrite_unfinished(bag, declared: dict, custom: dict, outcome: Recovery):
+    """Each unfinished file rewritten beside itself (``<file>.recovering``), finished ones counted.
+
+    Returns (topics, file records, [(original, rewrite)], notes); on any error the rewrites are removed.
+    Declared topics never seen in any file are listed with no messages.
+    """
     topics: dict[str, TopicRecord] = {}
     files: list[FileRecord] = []
-    outcome = Recovery(p, was_closed=False)
     rewritten: list[tuple[Path, Path]] = []
-    custom = {k: v for k, v in (old.get("custom_data") or {}).items() if k != "closed"}
     notes = []
     try:
         for f in bag.files:
@@ -149,12 +180,18 @@ def recover_bag(path: str | os.PathLike, keep_original: bool = False) -> Recover
         for _, tmp in rewritten:
             tmp.unlink(missing_ok=True)
         raise
-    for name, tm in declared.items():   # declared, never seen in any file: listed with no messages
+    for name, tm in declared.items():
         if name not in topics:
             topics[name] = _declared_topic(name, tm)
+    return topics, files, rewritten, notes
 
-    # Commit: each original gets a second name before the finished rewrite takes its place, so at
-    # every instant the file's name holds a complete file (the old or the new one).
+
+def _commit(rewritten: list[tuple[Path, Path]], directory: Path) -> list[Path]:
+    """Put each finished rewrite in its original's place; returns the originals' second names.
+
+    Each original gets a second name before the rewrite takes its place, so at every instant the
+    file's name holds a complete file (the old or the new one).
+    """
     backups = []
     for original, tmp in rewritten:
         backup = original.with_name(original.name + BACKUP_SUFFIX)
@@ -165,19 +202,8 @@ def recover_bag(path: str | os.PathLike, keep_original: bool = False) -> Recover
                 shutil.copy2(original, backup)
         backups.append(backup)
         os.replace(tmp, original)
-    _fsync_dir(p if p.is_dir() else p.parent)
-    if p.is_dir():
-        custom["recovered"] = (f"{datetime.now(timezone.utc).isoformat(timespec='seconds')} by vsc-ros bag "
-                               f"recover: " + "; ".join(notes))
-        write_metadata_yaml(p, bag_info(topics.values(), files, custom, closed=True), fsync=True)
-        _fsync_dir(p)
-    if keep_original:
-        outcome.kept_originals = backups
-    else:
-        for backup in backups:
-            backup.unlink(missing_ok=True)
-    outcome.topics = {name: t.count for name, t in topics.items()}
-    return outcome
+    _fsync_dir(directory)
+    return backups
 
 
 # ---------------------------------------------------------------------------------- internals
