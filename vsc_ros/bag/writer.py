@@ -272,6 +272,29 @@ def new_mcap_writer(stream, compression: str | None = "zstd", chunk_size: int = 
 RUN_LOG_DIR = "log"
 
 
+def _check_options(compression, chunk_size, max_bag_size, max_bag_duration_ns) -> None:
+    """ValueError for a BagWriter option out of range."""
+    if compression not in _COMPRESSION:
+        raise ValueError(f"compression must be one of 'zstd', 'lz4', 'none', got {compression!r}")
+    if int(chunk_size) <= 0:
+        raise ValueError("chunk_size must be positive")
+    if int(max_bag_size) < 0:
+        raise ValueError(f"max_bag_size must be 0 (no split) or a positive number of bytes, got {max_bag_size}")
+    if int(max_bag_duration_ns) < 0:
+        raise ValueError(f"max_bag_duration_ns must be 0 (no split) or positive, got {max_bag_duration_ns}")
+
+
+def _new_bag_directory(bag_dir: Path) -> Path:
+    """``bag_dir``, created; FileExistsError if it is a file or holds anything but the run log."""
+    if bag_dir.exists():
+        if not bag_dir.is_dir():
+            raise FileExistsError(f"bag path {bag_dir} exists and is not a directory")
+        if any(entry.name != RUN_LOG_DIR for entry in bag_dir.iterdir()):
+            raise FileExistsError(f"bag directory {bag_dir} exists and is not empty")
+    bag_dir.mkdir(parents=True, exist_ok=True)
+    return bag_dir
+
+
 class BagWriter:
     """Write a rosbag2-compatible MCAP bag directory from serialized (CDR) messages.
 
@@ -312,21 +335,8 @@ class BagWriter:
         max_bag_size: int = 0,
         max_bag_duration_ns: int = 0,
     ):
-        if compression not in _COMPRESSION:
-            raise ValueError(f"compression must be one of 'zstd', 'lz4', 'none', got {compression!r}")
-        if int(chunk_size) <= 0:
-            raise ValueError("chunk_size must be positive")
-        if int(max_bag_size) < 0:
-            raise ValueError(f"max_bag_size must be 0 (no split) or a positive number of bytes, got {max_bag_size}")
-        if int(max_bag_duration_ns) < 0:
-            raise ValueError(f"max_bag_duration_ns must be 0 (no split) or positive, got {max_bag_duration_ns}")
-        self.bag_dir = Path(bag_dir)
-        if self.bag_dir.exists():
-            if not self.bag_dir.is_dir():
-                raise FileExistsError(f"bag path {self.bag_dir} exists and is not a directory")
-            if any(entry.name != RUN_LOG_DIR for entry in self.bag_dir.iterdir()):
-                raise FileExistsError(f"bag directory {self.bag_dir} exists and is not empty")
-        self.bag_dir.mkdir(parents=True, exist_ok=True)
+        _check_options(compression, chunk_size, max_bag_size, max_bag_duration_ns)
+        self.bag_dir = _new_bag_directory(Path(bag_dir))
         self.basename = basename if basename is not None else (self.bag_dir.resolve().name or "bag")
         self.metadata_path = self.bag_dir / "metadata.yaml"
         self.chunk_size = int(chunk_size)
