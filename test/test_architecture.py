@@ -101,7 +101,7 @@ def test_every_package_says_what_it_is_for_and_what_it_may_import():
         doc = ast.get_docstring(ast.parse(init.read_text()))
         assert doc and len(doc) > 60, f"{init.relative_to(ROOT)} has no docstring saying what the package is for"
         if init.parent.parent == PACKAGE:
-            assert "import" in doc, f"{init.relative_to(ROOT)}: say what the package may import"
+            assert "import" in doc.lower(), f"{init.relative_to(ROOT)}: say what the package may import"
 
 
 @pytest.mark.parametrize("modules", [
