@@ -176,3 +176,32 @@ def test_every_imported_dependency_is_declared():
         if ROSDEP_KEY.get(dist) not in xml:
             missing.append(f"{module} ({dist}): package.xml exec_depend {ROSDEP_KEY.get(dist, '?')}")
     assert missing == [], "undeclared dependencies:\n" + "\n".join(missing)
+
+
+# --- the documented layout matches the tree ---------------------------------------------------------
+def _layout_section() -> str:
+    readme = (ROOT / "README.md").read_text()
+    start = readme.index("### Code layout")
+    return readme[start:readme.index("\n## ", start)]
+
+
+def test_readme_layout_names_every_module_and_only_existing_paths():
+    section = _layout_section()
+    unnamed = sorted(str(p.relative_to(ROOT)) for p in PACKAGE.rglob("*.py")
+                     if p.name not in ("__init__.py", "__main__.py") and f"`{p.name}`" not in section
+                     and f"{p.stem}.py" not in section)
+    assert unnamed == [], f"README's code layout does not name: {unnamed}"
+    import re
+
+    for path in re.findall(r"vsc_ros/[\w/]+(?:\.py)?", section + (ROOT / "docs" / "architecture.md").read_text()):
+        assert (ROOT / path.rstrip("/")).exists(), f"documented path {path} does not exist"
+
+
+def test_architecture_picture_shows_every_layer_and_its_allowed_imports():
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    picture = text[text.index("```mermaid"):text.index("```", text.index("```mermaid") + 3)]
+    for layer, allowed in ALLOWED.items():
+        assert f'{layer}["{layer}/' in picture, f"the picture has no box for {layer}/"
+        arrows = [line.strip() for line in picture.splitlines() if line.strip().startswith(f"{layer} -->")]
+        drawn = {target.strip() for line in arrows for target in line.split("-->", 1)[1].split("&")}
+        assert drawn == allowed, f"{layer}: the picture draws {sorted(drawn)}, the rule is {sorted(allowed)}"

@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from vsc_ros.analysis.metrics import joint_metrics
-from vsc_ros.core.statistics import summary
 from vsc_ros.core.reference import SampledTrajectory
+from vsc_ros.core.statistics import summary
 from vsc_ros.ros import interface as T
 from vsc_ros.ros.messages import joint_order, trajectory_from_message
 

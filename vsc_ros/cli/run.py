@@ -8,6 +8,7 @@ import json
 import sys
 
 from vsc_ros.cli.support import DOMAIN_HELP, CliError, format_summary, warner
+from vsc_ros.ros.interface import DEFAULT_MODE, MODES
 
 
 class ProgressLine:
@@ -106,7 +107,7 @@ def add_commands(subparsers) -> None:
     run = subparsers.add_parser("run", help="run a scenario through ROS 2 (separate node processes), recorded")
     run.add_argument("scenario", help="scenario name (config/NAME.yaml) or a YAML file")
     run.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
-    run.add_argument("--mode", default="lockstep", choices=("lockstep", "realtime"))
+    run.add_argument("--mode", default=DEFAULT_MODE, choices=MODES)
     run.add_argument("--out", help="bag directory (default runs/<scenario>-<timestamp>/)")
     run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
     run.add_argument("--domain-id", type=int, help=f"ROS_DOMAIN_ID {DOMAIN_HELP}")

@@ -370,28 +370,9 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
         driver = graph.processes[graph.driver]
         supervisor = Supervisor(graph, respawn, respawnable=plan.respawnable(per_node),
                                 max_restarts=plan.MAX_RESTARTS)
-        fatal = None
-        last_progress = None
-        while driver.poll() is None:
-            fatal = supervisor.poll()
-            if fatal is not None:
-                if fatal.event == "exited" and fatal.status != 0 or "start" not in graph.loop_marks():
-                    raise failed(fatal.node, graph.dead[fatal.node].returncode)
-                # the rest runs on into its fail-safe state (zero effort after the command timeout)
-                until = time.monotonic() + plan.PLANT_COMMAND_TIMEOUT_S + FAULT_GRACE_S
-                while driver.poll() is None and time.monotonic() < until:
-                    supervisor.poll(restart=False)
-                    time.sleep(CpuMeter.POLL_S)
-                break
-            meter.poll()
-            if monitor is not None:
-                monitor(graph)
-            if progress is not None:
-                state = graph.progress()
-                if state and state != last_progress:
-                    progress(*state)
-                    last_progress = state
-            time.sleep(CpuMeter.POLL_S)
+        fatal = _watch(graph, driver, supervisor, meter, monitor, progress)
+        if fatal is not None and (fatal.event == "exited" and fatal.status != 0 or "start" not in graph.loop_marks()):
+            raise failed(fatal.node, graph.dead[fatal.node].returncode)
         supervisor.poll(restart=False)
         meter.poll()
         if fatal is None and driver.returncode not in (None, 0):
@@ -412,6 +393,33 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
     outcome.faults = [fault.to_dict() for fault in supervisor.faults]
     outcome.fault_lines = fault_summary(supervisor.faults, outcome.reports)
     return outcome
+
+
+def _watch(graph: Graph, driver, supervisor: Supervisor, meter: CpuMeter, monitor, progress):
+    """Poll the running graph until the driver (the plant) exits, or a node dies: then the rest runs on
+    into its fail-safe state (zero effort after the command timeout) for ``FAULT_GRACE_S`` and the fault is
+    returned. ``monitor(graph)`` and ``progress(now, total)`` are called as the run goes."""
+    last_progress = None
+    while driver.poll() is None:
+        fatal = supervisor.poll()
+        if fatal is not None:
+            if fatal.event == "exited" and fatal.status != 0 or "start" not in graph.loop_marks():
+                return fatal
+            until = time.monotonic() + plan.PLANT_COMMAND_TIMEOUT_S + FAULT_GRACE_S
+            while driver.poll() is None and time.monotonic() < until:
+                supervisor.poll(restart=False)
+                time.sleep(CpuMeter.POLL_S)
+            return fatal
+        meter.poll()
+        if monitor is not None:
+            monitor(graph)
+        if progress is not None:
+            state = graph.progress()
+            if state and state != last_progress:
+                progress(*state)
+                last_progress = state
+        time.sleep(CpuMeter.POLL_S)
+    return None
 
 
 def count_check(reports: dict, restarted=()) -> dict:

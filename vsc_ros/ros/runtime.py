@@ -141,26 +141,10 @@ def run_nodes(node_factories, args=None) -> int:
         else:
             spin_until_shutdown(executor)
         code = max((getattr(node, "exit_code", 0) for node in nodes), default=0)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
-    except rclpy.exceptions.ParameterException as error:  # rclpy's own checks (e.g. a wrong type for a range)
-        text = " ".join(str(error).split())
-        print(f"{os.path.basename(sys.argv[0]).removesuffix('.py')}: parameter error: {text}",
-              file=sys.stderr, flush=True)
-        code = 1
-    except SystemExit as error:
-        if isinstance(error.code, str):
-            print(error.code, file=sys.stderr, flush=True)
-            code = 1
-        else:
-            code = error.code or 0
-    except rclpy.executors.ExternalShutdownException:
-        pass
-    except RuntimeError:
-        # rclpy's SIGINT handler shuts the context down from another thread; a spin that creates its
-        # wait set just then raises RCLError "the given context is not valid": that is a shutdown too
-        if rclpy.ok():
-            raise
+    except (rclpy.exceptions.ParameterException, SystemExit, RuntimeError) as error:
+        code = _exit_code(error)
     finally:
         for node in nodes:
             try:
@@ -174,6 +158,25 @@ def run_nodes(node_factories, args=None) -> int:
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+def _exit_code(error: BaseException) -> int:
+    """The process's exit status for what ended it, its one line on stderr where it has one."""
+    if isinstance(error, rclpy.exceptions.ParameterException):   # rclpy's own checks (a wrong type for a range)
+        text = " ".join(str(error).split())
+        print(f"{os.path.basename(sys.argv[0]).removesuffix('.py')}: parameter error: {text}",
+              file=sys.stderr, flush=True)
+        return 1
+    if isinstance(error, SystemExit):
+        if isinstance(error.code, str):
+            print(error.code, file=sys.stderr, flush=True)
+            return 1
+        return error.code or 0
+    # rclpy's SIGINT handler shuts the context down from another thread; a spin that creates its wait set
+    # just then raises RCLError "the given context is not valid": that is a shutdown too
+    if rclpy.ok():
+        raise error
+    return 0
 
 
 def run_node(node_factory, args=None) -> int:

@@ -32,8 +32,7 @@ from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
-from vsc_ros.ros.messages import (RejectCounter, finite_vector, joint_order, ns_to_stamp,
-                                  trajectory_from_message)
+from vsc_ros.ros.messages import RejectCounter, finite_vector, joint_order, ns_to_stamp, trajectory_from_message
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
 from vsc_ros.ros.runtime import apply_realtime_priority, steady_clock
 
@@ -67,6 +66,14 @@ class ControllerNode(Node):
         self.period = params["control_period"]
         self.exit_code = 0
 
+        self._create_interfaces()
+        self._reset_counters()
+        self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
+        self.watchdog = None
+        self.start_watchdog(self.get_parameter("stale_periods").value)
+
+    def _create_interfaces(self) -> None:
+        """Effort outputs per ``command_interface``, the inputs (state, reference chunks, run_info)."""
         qos = topics.sample_qos()
         self.command_publisher = self.array_publisher = self.signals_publisher = None
         if self.command_interface in ("stamped", "both"):
@@ -96,6 +103,8 @@ class ControllerNode(Node):
         self.create_subscription(String, topics.RUN_INFO, self.on_run_info, topics.latched_qos())
         self.add_on_set_parameters_callback(self.on_parameters)
 
+    def _reset_counters(self) -> None:
+        """The controller's run state and what it counts (the shutdown report and /diagnostics read them)."""
         self.trajectory: SampledTrajectory | None = None
         self.uncovered = {"before_start": 0, "after_end": 0, "none_yet": 0}   # states the reference missed
         self.answered = 0
@@ -122,9 +131,6 @@ class ControllerNode(Node):
         self._signals: dict[tuple, JointState] = {}
         self.received = {"joint_states": 0, "reference": 0}
         self.started_wall = time.monotonic()
-        self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
-        self.watchdog = None
-        self.start_watchdog(self.get_parameter("stale_periods").value)
 
     # --- inputs ---------------------------------------------------------------------------------
     def on_run_info(self, msg: String) -> None:

@@ -65,7 +65,19 @@ class PlantSim(Node):
         self.joint_names = list(self.arm.joint_names)
         self.n = len(self.joint_names)
         self.exit_code = 0
+        self._create_interfaces(own)
+        self._reset_counters()
+        self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
+        self.publish_run_info()
+        # one run: this plant, one controller, one trajectory node (a second is another run on the domain)
+        restartable = 1 + self.respawn_allowance   # the plant's own topics stay at one: a second plant is a second run
+        self.exclusive = ExclusiveGraph(self, {topics.JOINT_STATES: 1, topics.CLOCK: 1, topics.RUN_INFO: 1,
+                                               topics.EFFORT_COMMAND: restartable,
+                                               topics.EFFORT_COMMANDS_ROS2_CONTROL: restartable,
+                                               topics.REFERENCE: restartable})
 
+    def _create_interfaces(self, own: dict) -> None:
+        """Publishers and subscriptions per mode and command interface."""
         qos = topics.sample_qos()
         self.clock_publisher = (self.create_publisher(Clock, topics.CLOCK, qos)
                                 if self.mode == "lockstep" and self.clock_every else None)
@@ -74,7 +86,7 @@ class PlantSim(Node):
         self.info_publisher = self.create_publisher(String, topics.RUN_INFO, topics.latched_qos())
         inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos()
         # one command input only: every subscription costs a Python callback per period
-        self.command_interface = self.get_parameter("command_interface").value
+        self.command_interface = own["command_interface"]
         if self.command_interface == "stamped":
             self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_stamped_command, inputs)
         elif self.command_interface == "array" and self.mode == "realtime":
@@ -85,11 +97,13 @@ class PlantSim(Node):
                              f"mode (lockstep pairs commands with states by stamp), got "
                              f"{self.command_interface!r} in {self.mode}")
         self.add_on_set_parameters_callback(self.on_parameters)
-        self.recorder_ready = not self.get_parameter("wait_for_recorder").value
+        self.recorder_ready = not own["wait_for_recorder"]
         if not self.recorder_ready:
             self.create_subscription(String, f"{topics.RECORDER_NODE}/ready", self.on_recorder_ready,
                                      topics.latched_qos())
 
+    def _reset_counters(self) -> None:
+        """What the run counts and measures (the shutdown report and /diagnostics read them)."""
         self.rejects = RejectCounter(self)
         self.published = {"joint_states": 0, "applied_effort": 0, "clock": 0}
         self.received = {"effort_command": 0, "effort_controller/commands": 0}  # only one is subscribed
@@ -112,14 +126,6 @@ class PlantSim(Node):
         self.status = "starting"
         self.start_ns = 0 if self.mode == "lockstep" else None   # stamp of state 0
         self.loop_cpu = {}
-        self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
-        self.publish_run_info()
-        # one run: this plant, one controller, one trajectory node (a second is another run on the domain)
-        restartable = 1 + self.respawn_allowance   # the plant's own topics stay at one: a second plant is a second run
-        self.exclusive = ExclusiveGraph(self, {topics.JOINT_STATES: 1, topics.CLOCK: 1, topics.RUN_INFO: 1,
-                                               topics.EFFORT_COMMAND: restartable,
-                                               topics.EFFORT_COMMANDS_ROS2_CONTROL: restartable,
-                                               topics.REFERENCE: restartable})
 
     # --- commands -----------------------------------------------------------------------------
     def on_stamped_command(self, msg: JointState) -> None:
@@ -325,6 +331,11 @@ class PlantSim(Node):
         self.status = "done"
 
     def run_realtime(self) -> None:
+        """The real-time loop: one state per tick of the wall-time grid, the latest command applied.
+
+        One function of about 75 lines on purpose: it is the per-period path, read top to bottom as one
+        period runs, and every call it would be split into costs a Python call per period at 1 kHz.
+        """
         self.wait_for_graph()
         self.status = "running"
         timeout = self.get_parameter("command_timeout").value
