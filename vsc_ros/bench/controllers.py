@@ -94,6 +94,36 @@ def format_controller_table(report: dict) -> str:
 MONTECARLO_CASES = {"tvsc_two_link": (4096, 1.0, 6), "ivsc_puma560": (256, 1.0, 6)}
 
 
+def _study_rows(name: str, samples: int, duration: float) -> list[dict]:
+    """The scenario's shipped Monte Carlo study (its ``montecarlo.vary``), ``samples`` rows, seed 0."""
+    from vsc_ros.studies import montecarlo
+
+    base = montecarlo.study_rows_base(name, (), duration)
+    variations = [montecarlo.parse_variation(t) for t in base["montecarlo.vary"]]
+    return montecarlo.sample_rows(base, montecarlo.draw_samples(base, variations, samples, 0), samples)
+
+
+def _engine_rate(engine, rows, duration: float) -> float:
+    """Simulated seconds per wall second of ``rows`` on the Dask ``engine``."""
+    import time
+
+    start = time.perf_counter()
+    engine.run(rows, duration)
+    return len(rows) * duration / (time.perf_counter() - start)
+
+
+def _loop_rate(built, duration: float) -> float:
+    """Simulated seconds per wall second of built scenarios run one after another in this process."""
+    import time
+
+    from vsc_ros import scenarios
+
+    start = time.perf_counter()
+    for scenario in built:
+        scenarios.run_simulation(scenario, duration)
+    return len(built) * duration / (time.perf_counter() - start)
+
+
 def benchmark_montecarlo(workers: int | None = None, scale: float = 1.0, rounds: int = 3) -> dict:
     """Simulated s per wall s of a study on the Dask engine next to a plain loop of
     ``scenarios.run_simulation`` (one sample after another, this process, one core), same samples.
@@ -105,46 +135,28 @@ def benchmark_montecarlo(workers: int | None = None, scale: float = 1.0, rounds:
     machines here are shared and noisy); the rounds are in ``*_rounds``.
     """
     import os
-    import time
 
     from vsc_ros import scenarios
-    from vsc_ros.studies import montecarlo
     from vsc_ros.studies.engine import Engine
-
-    def rows_of(name, samples, duration):
-        base = montecarlo.study_rows_base(name, (), duration)
-        variations = [montecarlo.parse_variation(t) for t in base["montecarlo.vary"]]
-        return montecarlo.sample_rows(base, montecarlo.draw_samples(base, variations, samples, 0), samples)
-
-    def engine_rate(engine, rows, duration):
-        start = time.perf_counter()
-        engine.run(rows, duration)
-        return len(rows) * duration / (time.perf_counter() - start)
-
-    def loop_rate(built, duration):
-        start = time.perf_counter()
-        for scenario in built:
-            scenarios.run_simulation(scenario, duration)
-        return len(built) * duration / (time.perf_counter() - start)
 
     report: dict = {"load_average_before": list(os.getloadavg()), "cores": os.cpu_count(), "rounds": rounds}
     cases = {name: (max(1, int(samples * scale)), duration, baseline)
              for name, (samples, duration, baseline) in MONTECARLO_CASES.items()}
-    studies = {name: rows_of(name, samples, duration) for name, (samples, duration, _) in cases.items()}
+    studies = {name: _study_rows(name, samples, duration) for name, (samples, duration, _) in cases.items()}
     start = time.perf_counter()
     with Engine(workers=workers) as engine, Engine(workers=1) as one, Engine(workers=2) as two:
         for each in (engine, one, two):
             each.wait_for_workers(each.requested_workers if not each.scheduler else 1)
             for rows in studies.values():
-                engine_rate(each, rows[: max(1, len(rows) // 16)], 0.1)  # every worker imports and runs once
+                _engine_rate(each, rows[: max(1, len(rows) // 16)], 0.1)  # every worker imports and runs once
         report["cluster_start_s"] = time.perf_counter() - start
         for name, (samples, duration, baseline_samples) in cases.items():
             rows = studies[name]
             built = [scenarios.build(row) for row in rows[:baseline_samples]]
             baseline, rate = [], []
             for _ in range(rounds):
-                baseline.append(loop_rate(built, duration))
-                rate.append(engine_rate(engine, rows, duration))
+                baseline.append(_loop_rate(built, duration))
+                rate.append(_engine_rate(engine, rows, duration))
             report[name] = {"baseline_sim_s_per_wall_s": float(np.median(baseline)),
                             "sim_s_per_wall_s": float(np.median(rate)), "workers": engine.workers,
                             "samples": samples, "duration_s": duration,
@@ -152,8 +164,8 @@ def benchmark_montecarlo(workers: int | None = None, scale: float = 1.0, rounds:
         rows, duration = studies["ivsc_puma560"], cases["ivsc_puma560"][1]
         rates = {1: [], 2: []}
         for _ in range(rounds):
-            rates[1].append(engine_rate(one, rows, duration))
-            rates[2].append(engine_rate(two, rows, duration))
+            rates[1].append(_engine_rate(one, rows, duration))
+            rates[2].append(_engine_rate(two, rows, duration))
     puma = report["ivsc_puma560"]
     puma["one_worker_sim_s_per_wall_s"], puma["two_workers_sim_s_per_wall_s"] = (float(np.median(rates[k])) for k in (1, 2))
     puma["one_worker_rounds"], puma["two_workers_rounds"] = rates[1], rates[2]

@@ -20,6 +20,9 @@ def _metric_values(study: dict, joint: int, metric: str) -> np.ndarray:
 
 
 def write_study_figures(study: dict, out: Path) -> list[Path]:
+    """The study's figures in ``out`` (the sampled trajectories, the metric's distribution, the metric
+    against each varied parameter); the paths written. About 65 lines: three figures drawn one after
+    another from the same caption and data, each block reading as the figure it draws."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
