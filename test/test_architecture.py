@@ -123,12 +123,12 @@ def test_ros_free_layers_import_without_rclpy(modules):
 # --- declared dependencies ----------------------------------------------------------------------
 #: import name -> the PyPI distribution that provides it, where importlib.metadata cannot tell
 #: (pinocchio's wheel installs its module outside the distribution's top-level list)
-PROVIDED_BY = {"pinocchio": "pin"}
+PROVIDED_BY = {"pinocchio": "pin", "mujoco": "mujoco"}  # mujoco-studio (a dependency) ships a mujoco module too
 #: PyPI distribution -> its package.xml key (rosdep's Debian key, or the ROS package itself)
 ROSDEP_KEY = {"numpy": "python3-numpy", "pyyaml": "python3-yaml", "matplotlib": "python3-matplotlib",
               "pin": "pinocchio", "mcap": "python3-mcap", "mcap-ros2-support": "python3-mcap-ros2-support",
               "rosbags": "python3-rosbags", "dask": "python3-dask", "distributed": "python3-distributed",
-              "pyarrow": "python3-pyarrow", "psutil": "python3-psutil"}
+              "pyarrow": "python3-pyarrow", "psutil": "python3-psutil", "mujoco": "python3-mujoco"}
 #: ROS packages that are not installable from PyPI (launch and launch_ros: ros2 launch brings them)
 ROS_ONLY = {"launch", "launch_ros"}
 

@@ -164,16 +164,34 @@ class PlantIntegrator:
         self.step_index += 1
 
 
+ENGINES = ("rk4", "mujoco")
+
+
+def make_integrator(plant: ArmModel, engine: str = "rk4", joint_limits: bool = False, **options):
+    """The plant's integrator on ``engine``: :class:`PlantIntegrator` (rk4, this module) or
+    :class:`vsc_ros.core.mujoco_plant.MujocoIntegrator` (MuJoCo; ``joint_limits`` acts there only).
+    ``options``: PlantIntegrator's keyword arguments."""
+    if engine == "rk4":
+        return PlantIntegrator(plant, **options)
+    if engine == "mujoco":
+        from vsc_ros.core.mujoco_plant import MujocoIntegrator
+        return MujocoIntegrator(PlantIntegrator(plant, **options), joint_limits)
+    raise ValueError(f"unknown plant engine {engine!r}; valid: {', '.join(ENGINES)}")
+
+
 def simulate(plant: ArmModel, controller, reference, duration: float, control_period: float = 1e-3,
              substeps: int = 1, initial_position=None, initial_velocity=None, effort_limits=None,
-             disturbance: Disturbance | None = None, signals=None) -> SimulationResult:
+             disturbance: Disturbance | None = None, signals=None, engine: str = "rk4",
+             joint_limits: bool = False) -> SimulationResult:
     """Run ``controller`` against ``plant`` for ``duration`` seconds and record every sample.
 
     One run, or a batch when the plant or the initial state has a batch axis (see the module
-    docstring). ``signals``: names of the controller signals to keep (default: all).
+    docstring). ``signals``: names of the controller signals to keep (default: all). ``engine``:
+    the plant's integrator (:func:`make_integrator`).
     """
-    integrator = PlantIntegrator(plant, control_period, substeps, initial_position, initial_velocity,
-                                 effort_limits, disturbance)
+    integrator = make_integrator(plant, engine, joint_limits, control_period=control_period, substeps=substeps,
+                                 initial_position=initial_position, initial_velocity=initial_velocity,
+                                 effort_limits=effort_limits, disturbance=disturbance)
     steps = int(round(duration / control_period))
     if steps < 1:
         raise ValueError(f"duration {duration} s is shorter than one control period")

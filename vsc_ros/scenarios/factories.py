@@ -58,6 +58,12 @@ def build_arm(params: dict, nominal: bool, uncertainties=None):
         arm = make_arm(name, **options)
         if nominal:
             return arm
+        if params.get("plant.balance_inertia", False):
+            from vsc_ros.core.models.pinocchio_arm import PinocchioArm
+            from vsc_ros.core.models.uncertainty import balanced_plant
+            if not isinstance(arm, PinocchioArm):
+                raise ValueError(f"plant.balance_inertia: arm {name} is a closed form with no link inertias")
+            arm = balanced_plant(arm)
         return uncertain_plant(arm, plant_uncertainty(params) if uncertainties is None else uncertainties)
     except (ValueError, FileNotFoundError) as error:
         raise ScenarioError(str(error)) from None
@@ -196,12 +202,13 @@ def _joint_vector(params, name, n, default=0.0, scale=1.0):
 
 
 def plant_options(params: dict, n: int) -> dict:
-    """Keyword arguments for :class:`vsc_ros.core.simulation.PlantIntegrator`."""
+    """Keyword arguments for :func:`vsc_ros.core.simulation.make_integrator` (the engine, PlantIntegrator's)."""
     disturbance = Disturbance(_joint_vector(params, "plant.disturbance_constant", n),
                               _joint_vector(params, "plant.disturbance_amplitude", n),
                               _joint_vector(params, "plant.disturbance_frequency", n))
     return dict(control_period=_get(params, "control_period"),
                 substeps=params.get("plant.substeps", 1),
+                engine=params.get("plant.engine", "rk4"), joint_limits=params.get("plant.joint_limits", False),
                 initial_position=_joint_vector(params, "plant.initial_position_deg", n, scale=math.pi / 180),
                 initial_velocity=_joint_vector(params, "plant.initial_velocity", n),
                 effort_limits=_joint_vector(params, "plant.effort_limit", n),
@@ -259,13 +266,28 @@ class Scenario:
         return sample_count(self.params)
 
 
+def check_engine(plant, options: dict) -> None:
+    """ScenarioError (the engine's reason) when ``options['engine']`` cannot simulate ``plant``: MuJoCo
+    refuses arms that are no rigid-body model or no physical rigid body (vsc_ros/core/mujoco_plant.py)."""
+    if options.get("engine", "rk4") == "rk4":
+        return
+    from vsc_ros.core.simulation import make_integrator
+
+    try:
+        make_integrator(plant, **options)
+    except ValueError as error:
+        raise ScenarioError(str(error)) from None
+
+
 def build(params: dict) -> Scenario:
     sample_count(params)
     plant = build_arm(params, nominal=False)
     model = build_arm(params, nominal=True)
     reference = build_reference(params, model.n_joints)
     controller = build_controller(params, model)
-    return Scenario(params, plant, model, controller, reference, plant_options(params, model.n_joints))
+    options = plant_options(params, model.n_joints)
+    check_engine(plant, options)
+    return Scenario(params, plant, model, controller, reference, options)
 
 
 #: parameters that may differ between the rows of one batch (the plant's: its uncertainty, its state,
@@ -307,6 +329,7 @@ def build_batch(rows: list[dict]) -> Scenario:
         parts = [_joint_vector(row, f"plant.disturbance_{part}", n) for part in ("constant", "amplitude", "frequency")
                  for row in rows]
         stacked["disturbance"] = Disturbance(*(np.array(parts[i * len(rows):(i + 1) * len(rows)]) for i in range(3)))
+    check_engine(plant, stacked)
     return Scenario(params, plant, model, build_controller(params, model), build_reference(params, n), stacked)
 
 

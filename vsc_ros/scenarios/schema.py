@@ -98,6 +98,14 @@ PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in [
        choices=("link_frame", "com"), read_only=True),
     # plant
     _p("plant.substeps", "integer", "RK4 steps per control period", minimum=1, maximum=1000, read_only=True),
+    _p("plant.engine", "string", "plant integrator: rk4 (this project's RK4 over the arm model) or mujoco (MuJoCo's "
+       "RK4 over the same rigid bodies; arms with a rigid-body model only: vsc_ros/core/mujoco_plant.py)",
+       choices=("rk4", "mujoco"), read_only=True),
+    _p("plant.balance_inertia", "bool", "plant only, either engine: each link's central principal moments raised "
+       "to obey A + B >= C (MuJoCo's balanceinertia; Corke's PUMA links 1 and 3 need it for MuJoCo)",
+       read_only=True),
+    _p("plant.joint_limits", "bool", "mujoco: the URDF's joint position limits as MuJoCo limited joints",
+       read_only=True),
     _p("plant.load", "string", "load variation of the plant only (puma560: paper = m3 15.03 kg, "
        "k3^2 x 6; puma560_armstrong: the same relative change)",
        choices=("none", "paper"), read_only=True),
@@ -209,6 +217,7 @@ _ACTS_ONLY_WHEN = (
     ("plant.load", "arm", ("puma560", "puma560_armstrong")),
     ("puma560.", "arm", ("puma560",)),
     ("plant.coriolis_sign", "arm", ("two_link",)),
+    ("plant.joint_limits", "plant.engine", ("mujoco",)),
     ("urdf_file", "arm", ("urdf",)),
     ("reference.offset_deg", "reference.type", ("sinusoid",)),
     ("reference.amplitude_deg", "reference.type", ("sinusoid",)),

@@ -172,6 +172,30 @@ class JointFriction(ArmModel):
         return self.arm.forward_dynamics(q, q_dot, tau - self.friction(q_dot))
 
 
+def balanced_inertia(inertia: pin.Inertia) -> pin.Inertia:
+    """``inertia`` with principal central moments A <= B <= C raised to obey A + B >= C, or itself when it does.
+
+    MuJoCo's ``balanceinertia`` rule: when A + B < C, A and B are both raised by (C - A - B) / 2 (same
+    principal axes, mass and centre of mass). A rigid body has A + B >= C; Corke's PUMA 560 link 3
+    (0.066 + 0.0125 < 0.086 kg m^2) and link 1 (0 + 0 < 0.35) do not.
+    """
+    moments, axes = np.linalg.eigh(np.array(inertia.inertia))
+    deficit = moments[2] - moments[0] - moments[1]
+    if deficit <= 0:
+        return inertia
+    moments[:2] += 0.5 * deficit
+    return pin.Inertia(inertia.mass, np.array(inertia.lever), axes @ np.diag(moments) @ axes.T)
+
+
+def balanced_plant(arm: PinocchioArm) -> PinocchioArm:
+    """``arm`` with every link's inertia :func:`balanced_inertia` (``plant.balance_inertia``, plant only)."""
+    model = pin.Model(arm.model)
+    for j in range(1, model.njoints):
+        model.inertias[j] = balanced_inertia(model.inertias[j])
+    return PinocchioArm(model, arm.joint_names, effort_limits=arm.effort_limits,
+                        configuration_joints=arm.configuration_joints)
+
+
 def uncertain_plant(nominal: ArmModel, uncertainties) -> ArmModel:
     """The plant for one uncertainty point, or a batch (``batch_shape`` (B,)) for a list of B points.
 

@@ -29,7 +29,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from vsc_ros import scenarios
-from vsc_ros.core.simulation import PlantIntegrator
+from vsc_ros.core.simulation import make_integrator
 from vsc_ros.core.statistics import summary
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
@@ -56,7 +56,7 @@ class PlantSim(Node):
         self.mode = own["mode"]
         try:
             self.arm = scenarios.build_arm(params, nominal=False)
-            self.integrator = PlantIntegrator(self.arm, **scenarios.plant_options(params, self.arm.n_joints))
+            self.integrator = make_integrator(self.arm, **scenarios.plant_options(params, self.arm.n_joints))
         except (scenarios.ScenarioError, ValueError) as error:
             raise SystemExit(f"{self.get_name()}: {error}") from None
         self.params = params
