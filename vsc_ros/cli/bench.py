@@ -1,4 +1,4 @@
-"""``vsc-ros bench controllers | ros | montecarlo | soak``: benchmarks, with baselines measured in the same run.
+"""``vsc-ros bench controllers | ros | montecarlo | soak | plant``: benchmarks, with baselines measured in the same run.
 
 ``add_commands(subparsers)`` registers ``bench`` on the ``vsc-ros`` parser; ``cmd_bench`` runs the one
 asked for (``bench_controllers``, ``bench_ros``, ``bench_montecarlo``, ``bench_soak``).
@@ -61,7 +61,17 @@ def bench_soak(args) -> int:
     return 0 if report["within_limits"] else 1
 
 
-BENCHMARKS = {"controllers": bench_controllers, "ros": bench_ros, "montecarlo": bench_montecarlo, "soak": bench_soak}
+def bench_plant(args) -> int:
+    """The two plant engines on every arm MuJoCo takes: agreement and step cost."""
+    from vsc_ros.bench.plant import benchmark_plant, format_plant_table
+
+    report = benchmark_plant(rounds=min(args.rounds, 3))
+    print(json.dumps(report) if args.json else format_plant_table(report))
+    return 0
+
+
+BENCHMARKS = {"controllers": bench_controllers, "ros": bench_ros, "montecarlo": bench_montecarlo, "soak": bench_soak,
+              "plant": bench_plant}
 
 
 def cmd_bench(args) -> int:
@@ -75,7 +85,8 @@ def add_commands(subparsers) -> None:
                        help="controllers: per-step cost; ros: real-time loop vs bare ping-pong, lockstep speed; "
                             "montecarlo: study throughput on Dask vs a one-at-a-time loop; soak: a long realtime "
                             "run, recorded: RSS per node, published vs recorded, deadline misses (exit 1 "
-                            "if RSS grew by more than 10 MB or a message was lost)")
+                            "if RSS grew by more than 10 MB or a message was lost); plant: the rk4 and mujoco "
+                            "engines: agreement (fall, closed loop) and step cost per arm")
     bench.add_argument("--workers", type=int, help="montecarlo: workers (default: the machine's cores)")
     bench.add_argument("--scale", type=float, default=1.0, help="montecarlo: study size factor")
     bench.add_argument("--duration", type=float, default=10.0, help="ros: seconds per run; soak: seconds")
