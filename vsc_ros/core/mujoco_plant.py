@@ -70,6 +70,7 @@ def _spec(model: pin.Model, timestep: float, damping, frictionloss, joint_limits
     spec.option.gravity = np.array(model.gravity.linear, dtype=float)
     spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.compiler.degree = False  # joint ranges in radians (MJCF's default is degrees)
     bodies = {0: spec.worldbody}
     for j in range(1, model.njoints):
         placement, inertia = model.jointPlacements[j], model.inertias[j]
