@@ -1,5 +1,5 @@
-"""``vsc-ros analyze``, ``vsc-ros compare`` and ``vsc-ros bag``: metrics and figures from recorded bags
-alone, and the bags themselves (``bag info``, ``bag recover`` of a bag whose recorder was killed).
+"""``vsc-ros analyze``, ``vsc-ros compare``, ``vsc-ros animate`` and ``vsc-ros bag``: metrics, figures and the
+arm's motion from recorded bags alone, and the bags themselves (``bag info``, ``bag recover`` of a bag whose recorder was killed).
 
 ``add_commands(subparsers)`` registers them on the ``vsc-ros`` parser. User errors (missing bag,
 not an MCAP file, topics missing, no samples) raise :class:`vsc_ros.cli.support.CliError` (one line, exit 2);
@@ -134,6 +134,24 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_animate(args) -> int:
+    from vsc_ros.analysis.animation import animate_run
+    from vsc_ros.cli.support import CliError, check_output_file
+    from vsc_ros.scenarios.files import ScenarioError
+
+    run = _load(args.bag)
+    _warn("animate", run)
+    out = check_output_file(args.out or str(Path(args.bag.rstrip("/")).with_suffix("")) + "_arm.gif", "--out")
+    try:
+        written = animate_run(run, out, fps=args.fps, strip_frames=args.frames)
+    except (ValueError, ScenarioError) as error:
+        raise CliError(str(error)) from None
+    except OSError as error:
+        raise CliError(f"cannot write {out}: {error}") from None
+    print(f"{run.scenario}: arm motion ({len(run.t)} samples) written to {written}")
+    return 0
+
+
 def cmd_bag_recover(args) -> int:
     outcome = _recover(args.bag, args.keep_original)
     print(json.dumps(outcome.to_dict()) if args.json else outcome.summary())
@@ -167,7 +185,7 @@ def cmd_bag_info(args) -> int:
 
 
 def add_commands(subparsers) -> None:
-    """Register ``analyze``, ``compare`` and ``bag`` on the ``vsc-ros`` subparsers."""
+    """Register ``analyze``, ``compare``, ``animate`` and ``bag`` on the ``vsc-ros`` subparsers."""
     analyze = subparsers.add_parser("analyze", help="metrics and figures from a recorded bag")
     analyze.add_argument("bag", help="bag directory (metadata.yaml + .mcap) or one .mcap file")
     analyze.add_argument("--out", help="figure directory (default: BAG/figures; for a .mcap file FILE_figures next to it)")
@@ -183,6 +201,15 @@ def add_commands(subparsers) -> None:
     compare.add_argument("--out", help="output directory (default: ./compare)")
     compare.add_argument("--labels", nargs="+", help="one label per bag (default: the bag names)")
     compare.set_defaults(func=cmd_compare)
+
+    animate = subparsers.add_parser("animate", help="the arm's motion from a bag (forward kinematics of the recorded "
+                                                    "angles, the reference as a ghost), headless")
+    animate.add_argument("bag", help="bag directory (metadata.yaml + .mcap) or one .mcap file")
+    animate.add_argument("--out", help="FILE.gif | FILE.mp4 (needs ffmpeg) | FILE.png (a strip of --frames frames); "
+                                       "default: BAG_arm.gif")
+    animate.add_argument("--fps", type=float, default=25.0, help="gif/mp4: frames per second of run time")
+    animate.add_argument("--frames", type=int, default=6, help="png: frames in the strip")
+    animate.set_defaults(func=cmd_animate)
 
     bag = subparsers.add_parser("bag", help="inspect a bag, or recover one whose recorder was killed")
     bag_sub = bag.add_subparsers(dest="bag_command", required=True)

@@ -1,0 +1,136 @@
+"""The arm's motion from a recorded run, drawn headless (matplotlib, Agg): ``vsc-ros animate BAG``.
+
+Forward kinematics of the recorded joint angles q(t), and of the reference q_ref(t) as a ghost, through the
+run's own arm model (Pinocchio; MuJoCo is not needed, so every arm is drawn): the points drawn are the base,
+each joint's origin, and a tip at twice the last link's centre of mass from its joint (a URDF gives no link
+length; on the two-link arm that is the 0.6 m link end). The printed two-link arm (a closed form, no frames)
+is drawn with ``two_link_urdf``, the physical arm it rounds. A planar arm (every point stays in the x-z
+plane) is drawn in x-z, any other in 3-D.
+
+Outputs by extension: ``.gif`` (Pillow, matplotlib's dependency), ``.mp4`` (needs ffmpeg on PATH), ``.png``
+(a strip of ``strip_frames`` frames side by side, for a README).
+"""
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+FORMATS = (".gif", ".mp4", ".png")
+
+
+def kinematic_arm(params: dict):
+    """The run's arm model with frames (a :class:`~vsc_ros.core.models.pinocchio_arm.PinocchioArm`)."""
+    from vsc_ros.core.models import make_arm
+    from vsc_ros.core.models.pinocchio_arm import PinocchioArm
+    from vsc_ros.scenarios import build_arm
+
+    arm = build_arm(params, nominal=True)
+    return arm if isinstance(arm, PinocchioArm) else make_arm("two_link_urdf")
+
+
+def chain_points(arm, q: np.ndarray) -> np.ndarray:
+    """(samples, n + 2, 3): base, the n joint origins, the tip, in the base frame, for q of shape (samples, n)."""
+    import pinocchio as pin
+
+    model, data = arm.model, arm.model.createData()
+    tip_lever = 2.0 * np.array(model.inertias[model.njoints - 1].lever)
+    out = np.empty((len(q), model.njoints + 1, 3))
+    for k, angles in enumerate(np.asarray(q, dtype=float)):
+        pin.forwardKinematics(model, data, angles)
+        out[k, 0] = 0.0
+        for j in range(1, model.njoints):
+            out[k, j] = data.oMi[j].translation
+        out[k, -1] = data.oMi[model.njoints - 1].act(tip_lever)
+    return out
+
+
+def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
+    """Sample indices one frame period (1 / fps) apart, from the first sample to the last."""
+    times = np.arange(t[0], t[-1] + 1e-12, 1.0 / fps)
+    return np.unique(np.clip(np.searchsorted(t, times), 0, len(t) - 1))
+
+
+def _axes_setup(figure, points, planar: bool, count: int):
+    """``count`` axes with equal limits around every point of the run."""
+    low, high = points.reshape(-1, 3).min(axis=0), points.reshape(-1, 3).max(axis=0)
+    centre, half = (low + high) / 2, max(float(np.max(high - low)) / 2 * 1.1, 0.05)
+    axes = []
+    for i in range(count):
+        if planar:
+            ax = figure.add_subplot(1, count, i + 1)
+            ax.set_xlim(centre[0] - half, centre[0] + half)
+            ax.set_ylim(centre[2] - half, centre[2] + half)
+            ax.set_aspect("equal")
+            ax.set_xlabel("x (m)")
+            ax.set_ylabel("z (m)")
+        else:
+            ax = figure.add_subplot(1, count, i + 1, projection="3d")
+            for axis, c in zip("xyz", centre):
+                getattr(ax, f"set_{axis}lim")(c - half, c + half)
+                getattr(ax, f"set_{axis}label")(f"{axis} (m)")
+        axes.append(ax)
+    return axes
+
+
+def _draw(ax, actual, ghost, planar: bool, title: str):
+    """Lines for one frame: the reference ghost (dashed, faint) under the arm."""
+    ax.set_title(title, fontsize=8)
+    pick = (lambda p: (p[:, 0], p[:, 2])) if planar else (lambda p: (p[:, 0], p[:, 1], p[:, 2]))
+    (ghost_line,) = ax.plot(*pick(ghost), "--o", color="0.6", alpha=0.6, lw=2, ms=3, label="reference")
+    (arm_line,) = ax.plot(*pick(actual), "-o", color="tab:blue", lw=3, ms=5, label="arm")
+    return arm_line, ghost_line, pick
+
+
+def animate_run(run, out: str | Path, fps: float = 25.0, strip_frames: int = 6, dpi: int = 80) -> Path:
+    """Write the animation (or the frame strip) of ``run`` (:class:`~vsc_ros.analysis.run_data.RunData`) to ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+
+    out = Path(out)
+    if out.suffix not in FORMATS:
+        raise ValueError(f"{out}: the format is chosen by the extension, one of {', '.join(FORMATS)}")
+    if out.suffix == ".mp4" and shutil.which("ffmpeg") is None:
+        raise ValueError(f"{out}: mp4 needs ffmpeg on PATH, and there is none here: write a .gif instead")
+    if len(run.t) < 1:
+        raise ValueError("the run has no samples to draw")
+    arm = kinematic_arm(run.params)
+    actual, ghost = chain_points(arm, run.q), chain_points(arm, run.q_ref)
+    planar = bool(np.all(np.abs(np.concatenate([actual, ghost])[:, :, 1]) < 1e-9))
+    label = f"{run.scenario} ({run.controller})"
+    if out.suffix == ".png":
+        indices = np.unique(np.linspace(0, len(run.t) - 1, max(strip_frames, 1)).round().astype(int))
+        figure = plt.figure(figsize=(2.4 * len(indices), 2.8))
+        for ax, k in zip(_axes_setup(figure, np.concatenate([actual, ghost]), planar, len(indices)), indices):
+            _draw(ax, actual[k], ghost[k], planar, f"t = {run.t[k] - run.t[0]:.2f} s")
+        figure.suptitle(label + ": arm (blue), reference (grey, dashed)", fontsize=9)
+        figure.tight_layout()
+        figure.savefig(out, dpi=dpi)
+        plt.close(figure)
+        return out
+    indices = frame_indices(run.t, fps)
+    figure = plt.figure(figsize=(4.5, 4.5))
+    (ax,) = _axes_setup(figure, np.concatenate([actual, ghost]), planar, 1)
+    arm_line, ghost_line, pick = _draw(ax, actual[indices[0]], ghost[indices[0]], planar, label)
+    ax.legend(loc="upper right", fontsize=7)
+    clock = ax.text2D(0.02, 0.95, "", transform=ax.transAxes) if not planar else ax.text(
+        0.02, 0.95, "", transform=ax.transAxes)
+
+    def update(k):
+        for line, points in ((arm_line, actual[k]), (ghost_line, ghost[k])):
+            coordinates = pick(points)
+            line.set_data(coordinates[0], coordinates[1])
+            if not planar:
+                line.set_3d_properties(coordinates[2])
+        clock.set_text(f"t = {run.t[k] - run.t[0]:.2f} s")
+        return arm_line, ghost_line, clock
+
+    animation = FuncAnimation(figure, update, frames=indices, blit=False)
+    writer = PillowWriter(fps=fps) if out.suffix == ".gif" else FFMpegWriter(fps=fps)
+    animation.save(out, writer=writer, dpi=dpi)
+    plt.close(figure)
+    return out
