@@ -227,3 +227,21 @@ def test_ros_run_with_the_mujoco_plant_is_recorded_and_analysed(tmp_path):
         info = [c for c in reader.connections if c.topic == "/run_info"]
         (connection, _, raw), = list(reader.messages(connections=info))
         assert json.loads(reader.deserialize(raw, connection.msgtype).data)["plant.engine"] == "mujoco"
+
+
+def test_bad_values_are_divergence_not_a_silent_reset(capfd):
+    """MuJoCo answers a NaN or huge control with zero control, and a huge acceleration with a reset to q0 (a
+    warning on stdout): the engine reports both as divergence instead, as the rk4 engine reports a NaN state."""
+    arm = make_arm("two_link_urdf")
+    single = make_integrator(arm, "mujoco", effort_limits=[0.0, 0.0])
+    with pytest.raises(FloatingPointError, match="diverged"):
+        single.advance(np.array([np.nan, 0.0]))
+    batch = make_integrator(PinocchioArm.stack([arm, arm]), "mujoco", effort_limits=[0.0, 0.0])
+    for _ in range(3):
+        batch.advance(np.array([[1e300, 0.0], [0.0, 0.0]]))
+    assert batch.diverged_at[0] == 0.0 and np.isnan(batch.diverged_at[1])
+    assert np.array_equal(batch.q[0], [0.0, 0.0]) and batch.q[1, 0] < 0  # row 0 frozen, row 1 falls on
+    blown_up = make_integrator(arm, "mujoco", effort_limits=[0.0, 0.0], initial_velocity=[1e12, 0.0])
+    with pytest.raises(FloatingPointError):
+        blown_up.advance(np.zeros(2))
+    assert "WARNING" not in capfd.readouterr().out  # MuJoCo's own print is silenced: one report, ours

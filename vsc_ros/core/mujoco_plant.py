@@ -35,6 +35,11 @@ from vsc_ros.core.models.base import ArmModel
 
 #: mass given to a root body with none (kg); it sits on the fixed hinge axis and never moves
 REGULARISED_MASS = 1e-6
+#: MuJoCo's mjMAXVAL: a control, position, velocity or acceleration beyond it is "huge", and MuJoCo resets it
+HUGE = 1e10
+#: the warnings with which MuJoCo replaces a bad value (zero control, reset state) instead of failing
+_BAD_VALUE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADCTRL, mujoco.mjtWarning.mjWARN_BADQACC,
+                                             mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL))
 
 
 class MujocoModelError(ValueError):
@@ -153,6 +158,8 @@ class MujocoIntegrator:
                         np.broadcast_to(viscous, (rows, plant.n_joints)),
                         np.broadcast_to(coulomb, (rows, plant.n_joints)))]
         self.models = compiled
+        # MuJoCo prints its warnings to stdout; they are counted per MjData and reported here as divergence
+        mujoco.set_mju_user_warning(lambda text: None)
         self.datas = [mujoco.MjData(m) for m in compiled]
         for b, data in enumerate(self.datas):
             data.qpos[:] = self._state.q.reshape(rows, -1)[b]
@@ -190,16 +197,18 @@ class MujocoIntegrator:
     def _advance_row(self, b: int, effort, t0: float) -> bool:
         """Row b: ``substeps`` MuJoCo steps with ``effort`` held; False when its state stopped being finite."""
         model, data = self.models[b], self.datas[b]
+        if not np.all(np.abs(effort) <= HUGE):  # NaN or huge: MuJoCo would zero it and go on
+            return False
         data.ctrl[:] = effort
         dt = model.opt.timestep
         disturbance = self._state.disturbance
-        bad = data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        bad = sum(data.warning[w].number for w in _BAD_VALUE_WARNINGS)
         for i in range(self.substeps):
             if disturbance is not None and disturbance.active:
                 torque = disturbance(t0 + i * dt)
                 data.qfrc_applied[:] = torque if torque.ndim == 1 else torque[b]
             mujoco.mj_step(model, data)
-        return (data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number == bad
+        return (sum(data.warning[w].number for w in _BAD_VALUE_WARNINGS) == bad
                 and bool(np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))))
 
     def advance(self, applied_effort: np.ndarray) -> None:
