@@ -245,3 +245,34 @@ def test_bad_values_are_divergence_not_a_silent_reset(capfd):
     with pytest.raises(FloatingPointError):
         blown_up.advance(np.zeros(2))
     assert "WARNING" not in capfd.readouterr().out  # MuJoCo's own print is silenced: one report, ours
+
+
+def test_payload_body_by_hand_on_both_engines():
+    """A 1 kg payload with moments 0.05 kg m^2 at the end of link 2 (0.6 m), arm stretched (q = 0): by hand
+    (parallel axes, 1.2 m and 0.6 m from joints 1 and 2) M gains [[1.44 + 0.05, 0.72 + 0.05], [., 0.36 + 0.05]]."""
+    sets = ["plant.payload_mass=1", "plant.payload_position=[0.6,0,0]", "plant.payload_inertia=[0.05,0.05,0.05]"]
+    params = params_of("tvsc_two_link_urdf", sets, "mujoco")
+    plant, nominal = scenarios.build_arm(params, nominal=False), scenarios.build_arm(params, nominal=True)
+    expected = nominal.mass_matrix(np.zeros(2)) + np.array([[1.49, 0.77], [0.77, 0.41]])
+    assert np.allclose(plant.mass_matrix(np.zeros(2)), expected, rtol=0, atol=1e-12)
+    integrator = make_integrator(plant, "mujoco")
+    model, data = integrator.models[0], integrator.datas[0]
+    mujoco.mj_forward(model, data)
+    M = np.zeros((2, 2))
+    mujoco.mj_fullM(model, data, M)
+    assert np.allclose(M, expected, rtol=0, atol=1e-12)
+    assert np.max(np.abs(fall(plant, "mujoco") - fall(plant, "rk4"))) <= 1e-9
+
+
+@pytest.mark.parametrize("sets, reason", [
+    (["plant.payload_mass=1", "plant.payload_inertia=[0.01,0.01,0.05]"], "A + B >= C"),
+    (["plant.payload_inertia=[0.05,0.05,0.05]"], "needs plant.payload_mass > 0"),
+])
+def test_a_payload_that_is_no_rigid_body_is_refused(sets, reason):
+    args = [item for s in sets for item in ("--set", s)]
+    assert reason in one_line_error("tvsc_two_link_urdf", *args)
+
+
+def test_payload_inertia_acts_only_on_arms_with_link_frames():
+    line = one_line_error("tvsc_two_link", "--set", "plant.payload_inertia=[0.05,0.05,0.05]")
+    assert "plant.payload_inertia acts only with arm" in line

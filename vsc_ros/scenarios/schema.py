@@ -125,6 +125,8 @@ PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in [
     _p("plant.payload_mass", "double", "point payload on the last link (kg)", minimum=0.0, read_only=True),
     _p("plant.payload_position", "double_array", "payload position in the last link's frame (x y z, m)",
        read_only=True),
+    _p("plant.payload_inertia", "double_array", "payload as a body: principal moments about its centre, along the "
+       "last link frame's axes (kg m^2; 0 0 0 = a point mass)", minimum=0.0, read_only=True),
     _p("plant.coriolis_sign", "string", "two-link closed form: A33 term as printed (physical) or flipped",
        choices=("paper", "flipped"), read_only=True),
     _p("plant.initial_position_deg", "double_array", "initial joint angles (deg)", read_only=True),
@@ -218,6 +220,7 @@ _ACTS_ONLY_WHEN = (
     ("puma560.", "arm", ("puma560",)),
     ("plant.coriolis_sign", "arm", ("two_link",)),
     ("plant.joint_limits", "plant.engine", ("mujoco",)),
+    ("plant.payload_inertia", "arm", ("two_link_urdf", "puma560", "puma560_armstrong", "urdf")),
     ("urdf_file", "arm", ("urdf",)),
     ("reference.offset_deg", "reference.type", ("sinusoid",)),
     ("reference.amplitude_deg", "reference.type", ("sinusoid",)),

@@ -120,7 +120,7 @@ def parse_variation(text: str) -> Variation:
 
 def _size(name: str, n: int) -> int:
     """Elements of a per-joint plant parameter (the payload position has x, y, z)."""
-    return 3 if name == "plant.payload_position" else n
+    return 3 if name in ("plant.payload_position", "plant.payload_inertia") else n
 
 
 def _current(params: dict, name: str, size: int) -> list[float]:

@@ -6,7 +6,8 @@ with mass m, centre of mass c (in the link's own frame) and inertia I_c about th
     m' = s_m m,   c' = s_c c,   I_c' = s_m s_k I_c        (k^2 = I_c / m, scaled by s_k)
     armature' = s_a armature                              (reflected motor inertia)
 
-plus a point payload m_p at p (last link's frame) and joint friction opposing the motion,
+plus a payload on the last link, a rigid body of mass m_p at p (last link's frame) with principal moments
+I_p (about its centre, along the link frame's axes; 0: a point mass), and joint friction opposing the motion,
 
     tau_f = b q_dot + f_c sgn(q_dot)                      (viscous b, Coulomb f_c)
 
@@ -48,6 +49,7 @@ class PlantUncertainty:
     coulomb_friction: tuple = ()    # N m per joint, >= 0
     payload_mass: float = 0.0       # kg, a point mass on the last link
     payload_position: tuple = (0.0, 0.0, 0.0)  # m, in the last link's frame
+    payload_inertia: tuple = (0.0, 0.0, 0.0)   # kg m^2, principal moments about its centre (link-frame axes)
 
     def vector(self, name: str, n: int) -> np.ndarray:
         """Field ``name`` as n values (a single value is used for every joint)."""
@@ -78,6 +80,19 @@ class PlantUncertainty:
             raise ValueError(f"plant.payload_mass = {self.payload_mass:g} is not physical: it must be >= 0")
         if np.shape(self.payload_position) != (3,) or not np.all(np.isfinite(self.payload_position)):
             raise ValueError(f"plant.payload_position needs 3 finite values (x y z, m), got {self.payload_position}")
+        self._check_payload_inertia()
+
+    def _check_payload_inertia(self) -> None:
+        """A rigid payload: 3 moments >= 0 obeying the triangle inequality, and a mass if it has inertia."""
+        moments = np.asarray(self.payload_inertia, dtype=float).reshape(-1)
+        if moments.shape != (3,) or not np.all(np.isfinite(moments)) or np.any(moments < 0):
+            raise ValueError(f"plant.payload_inertia needs 3 finite moments >= 0 (kg m^2), got {self.payload_inertia}")
+        a, b, c = np.sort(moments)
+        if a + b < c * (1 - 1e-12):
+            raise ValueError(f"plant.payload_inertia {list(moments)} is no rigid body: the two smaller moments must "
+                             "add up to at least the largest (A + B >= C)")
+        if np.any(moments > 0) and not self.payload_mass > 0:
+            raise ValueError("plant.payload_inertia needs plant.payload_mass > 0 (a body with inertia has mass)")
 
     def is_nominal(self, n: int) -> bool:
         return (all(np.all(self.vector(name, n) == (0.0 if name.endswith("friction") else 1.0))
@@ -107,7 +122,8 @@ def _scaled_links(links, uncertainty: PlantUncertainty):
     scaled = [scale_inertia(link, mass[i], com[i], gyration[i]) for i, link in enumerate(links)]
     if uncertainty.payload_mass > 0:
         scaled[-1] = scaled[-1] + pin.Inertia(float(uncertainty.payload_mass),
-                                              np.asarray(uncertainty.payload_position, dtype=float), np.zeros((3, 3)))
+                                              np.asarray(uncertainty.payload_position, dtype=float),
+                                              np.diag(np.asarray(uncertainty.payload_inertia, dtype=float)))
     return scaled
 
 
@@ -138,6 +154,9 @@ def _two_link_parameters(uncertainty: PlantUncertainty):
     """(mass, com_x, com_y, inertia_zz) per link of the physical two-link arm with the (checked) uncertainty."""
     if np.any(uncertainty.vector("armature_scale", 2) != 1.0):
         raise ValueError("plant.armature_scale: paper 000's two-link arm has no motor inertia to scale")
+    if np.any(np.asarray(uncertainty.payload_inertia) != 0):
+        raise ValueError("plant.payload_inertia: the closed-form two-link arm takes a point payload only; "
+                         "use arm two_link_urdf for a payload body")
     nominal = [pin.Inertia(m, np.array(c), np.diag([0.0, 0.0, izz])) for m, c, izz in PHYSICAL_LINKS]
     links = _scaled_links(nominal, uncertainty)
     return ([y.mass for y in links], [y.lever[0] for y in links], [y.lever[1] for y in links],
