@@ -276,3 +276,24 @@ def test_a_payload_that_is_no_rigid_body_is_refused(sets, reason):
 def test_payload_inertia_acts_only_on_arms_with_link_frames():
     line = one_line_error("tvsc_two_link", "--set", "plant.payload_inertia=[0.05,0.05,0.05]")
     assert "plant.payload_inertia acts only with arm" in line
+
+
+def test_montecarlo_runs_on_mujoco(tmp_path):
+    """A real Dask study on the MuJoCo plant: each sample's metrics are those of a one-off MuJoCo simulation of
+    its plant, and with dry friction (where the engines differ) not those of the rk4 engine."""
+    result = vsc("montecarlo", "tvsc_two_link_urdf", "--samples", "3", "--seed", "5", "--duration", "0.3",
+                 "--set", "plant.engine=mujoco", "--vary", "coulomb_friction[1]=uniform(1,4)",
+                 "--vary", "payload_mass=uniform(0,2)", "--workers", "1", "--no-figures",
+                 "--out", str(tmp_path / "mc"), "--json", timeout=600)
+    assert result.returncode == 0, result.stderr
+    runs = json.loads(result.stdout)["runs"]
+    assert len(runs) == 3
+    for run in runs:
+        values = run["parameters"]
+        point = [f"plant.coulomb_friction=[{values['plant.coulomb_friction[1]']!r},0]",
+                 f"plant.payload_mass={values['plant.payload_mass']!r}", "duration=0.3"]
+        engines = {engine: result_metrics(scenarios.run_simulation(scenarios.build(
+            params_of("tvsc_two_link_urdf", point, engine)))) for engine in ("mujoco", "rk4")}
+        study = [{k: v for k, v in joint.items() if k in engines["mujoco"][0]} for joint in run["joints"]]
+        assert relative_metric_difference(study, engines["mujoco"]) <= 1e-9
+        assert relative_metric_difference(study, engines["rk4"]) > 1e-6
