@@ -1,6 +1,6 @@
 """The ROS-free core: arm models, control laws, look-up tables, references and the simulation.
 
-Layer: the bottom one. Imports numpy and pinocchio only, never rclpy nor any other vsc_ros package, so
+Layer: the bottom one. Imports numpy, pinocchio and mujoco (the optional plant engine) only, never rclpy nor any other vsc_ros package, so
 the papers' laws can be read, tested and run without ROS:
 
 * :mod:`vsc_ros.core.models`: the :class:`~vsc_ros.core.models.base.ArmModel` interface, the two-link arm of
@@ -10,5 +10,5 @@ the papers' laws can be read, tested and run without ROS:
 * :mod:`vsc_ros.core.reference`: reference trajectories (the papers' 60 + 20 cos(pi t), steps) and the
   sampled trajectory a controller holds;
 * :mod:`vsc_ros.core.simulation`: the plant integrator (RK4, effort held over a control period) and the
-  closed loop.
+  closed loop; :mod:`vsc_ros.core.mujoco_plant`: the same plant on MuJoCo (``plant.engine: mujoco``).
 """
