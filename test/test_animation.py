@@ -62,3 +62,17 @@ def test_png_strip_and_refusals(bag, tmp_path):
             continue  # a machine with ffmpeg writes the mp4
         assert result.returncode == 2 and reason in result.stderr and len(result.stderr.splitlines()) == 1
         assert not out.exists()
+
+
+def test_mujoco_offscreen_renderer_draws_the_arm_and_its_ghost(bag, tmp_path):
+    """MuJoCo's renderer (EGL, present on this machine): one image per frame period, the arm moving, not black."""
+    out = tmp_path / "arm.gif"
+    result = animate(bag, "--renderer", "mujoco", "--out", out, "--fps", "20")
+    assert result.returncode == 0, result.stderr
+    with Image.open(out) as image:
+        assert image.n_frames == 8
+        first = np.asarray(image.convert("RGB")).astype(int)
+        image.seek(7)
+        last = np.asarray(image.convert("RGB")).astype(int)
+    assert np.abs(first - last).sum() > 0
+    assert first.mean() > 5  # not a black (failed) render

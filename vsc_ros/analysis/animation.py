@@ -9,6 +9,11 @@ plane) is drawn in x-z, any other in 3-D.
 
 Outputs by extension: ``.gif`` (Pillow, matplotlib's dependency), ``.mp4`` (needs ffmpeg on PATH), ``.png``
 (a strip of ``strip_frames`` frames side by side, for a README).
+
+``renderer="mujoco"``: the same frames rendered by MuJoCo's offscreen renderer (EGL or OSMesa, chosen by
+``MUJOCO_GL`` before MuJoCo is imported) from :func:`vsc_ros.core.mujoco_plant.visual_model`: capsules along
+the links, the reference as a translucent ghost arm; joint angles still from the bag. Arms MuJoCo refuses as
+bodies (the link-frame PUMA) cannot be drawn this way.
 """
 from __future__ import annotations
 
@@ -83,7 +88,52 @@ def _draw(ax, actual, ghost, planar: bool, title: str):
     return arm_line, ghost_line, pick
 
 
-def animate_run(run, out: str | Path, fps: float = 25.0, strip_frames: int = 6, dpi: int = 80) -> Path:
+def mujoco_frames(arm, q, q_ref, indices, points, width: int = 400, height: int = 320) -> list[np.ndarray]:
+    """RGB images (height, width, 3) of samples ``indices`` by MuJoCo's renderer, the camera on every point."""
+    import mujoco
+
+    from vsc_ros.core.mujoco_plant import visual_model
+
+    model = visual_model(arm.model)
+    data = mujoco.MjData(model)
+    try:
+        renderer = mujoco.Renderer(model, height, width)
+    except Exception as error:  # no EGL / OSMesa, or MUJOCO_GL set too late
+        raise ValueError(f"MuJoCo's offscreen renderer is not available here ({type(error).__name__}: "
+                         f"{str(error).splitlines()[0] if str(error) else ''}): set MUJOCO_GL=egl or osmesa, "
+                         "or draw with --renderer matplotlib") from None
+    low, high = points.reshape(-1, 3).min(axis=0), points.reshape(-1, 3).max(axis=0)
+    camera = mujoco.MjvCamera()
+    camera.lookat[:] = (low + high) / 2
+    camera.distance = 1.7 * max(float(np.max(high - low)), 0.2)
+    camera.azimuth, camera.elevation = 90.0, -15.0
+    n = q.shape[1]
+    images = []
+    try:
+        for k in indices:
+            data.qpos[:n], data.qpos[n:] = q[k], q_ref[k]
+            mujoco.mj_kinematics(model, data)
+            renderer.update_scene(data, camera)
+            images.append(renderer.render().copy())
+    finally:
+        renderer.close()
+    return images
+
+
+def _save_images(images: list[np.ndarray], out: Path, fps: float) -> None:
+    from PIL import Image
+
+    frames = [Image.fromarray(image) for image in images]
+    if out.suffix == ".png":
+        Image.fromarray(np.concatenate(images, axis=1)).save(out)
+    elif out.suffix == ".gif":
+        frames[0].save(out, save_all=True, append_images=frames[1:], duration=int(round(1000 / fps)), loop=0)
+    else:
+        raise ValueError(f"{out}: the MuJoCo renderer writes .gif or .png")
+
+
+def animate_run(run, out: str | Path, fps: float = 25.0, strip_frames: int = 6, dpi: int = 80,
+                renderer: str = "matplotlib") -> Path:
     """Write the animation (or the frame strip) of ``run`` (:class:`~vsc_ros.analysis.run_data.RunData`) to ``out``."""
     import matplotlib
 
@@ -102,6 +152,11 @@ def animate_run(run, out: str | Path, fps: float = 25.0, strip_frames: int = 6, 
     actual, ghost = chain_points(arm, run.q), chain_points(arm, run.q_ref)
     planar = bool(np.all(np.abs(np.concatenate([actual, ghost])[:, :, 1]) < 1e-9))
     label = f"{run.scenario} ({run.controller})"
+    if renderer == "mujoco":
+        indices = (np.unique(np.linspace(0, len(run.t) - 1, max(strip_frames, 1)).round().astype(int))
+                   if out.suffix == ".png" else frame_indices(run.t, fps))
+        _save_images(mujoco_frames(arm, run.q, run.q_ref, indices, np.concatenate([actual, ghost])), out, fps)
+        return out
     if out.suffix == ".png":
         indices = np.unique(np.linspace(0, len(run.t) - 1, max(strip_frames, 1)).round().astype(int))
         figure = plt.figure(figsize=(2.4 * len(indices), 2.8))

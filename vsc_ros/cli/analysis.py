@@ -139,11 +139,14 @@ def cmd_animate(args) -> int:
     from vsc_ros.cli.support import CliError, check_output_file
     from vsc_ros.scenarios.files import ScenarioError
 
+    if args.renderer == "mujoco":
+        import os
+        os.environ.setdefault("MUJOCO_GL", "egl")  # read when MuJoCo is imported: before any import of it
     run = _load(args.bag)
     _warn("animate", run)
     out = check_output_file(args.out or str(Path(args.bag.rstrip("/")).with_suffix("")) + "_arm.gif", "--out")
     try:
-        written = animate_run(run, out, fps=args.fps, strip_frames=args.frames)
+        written = animate_run(run, out, fps=args.fps, strip_frames=args.frames, renderer=args.renderer)
     except (ValueError, ScenarioError) as error:
         raise CliError(str(error)) from None
     except OSError as error:
@@ -209,6 +212,9 @@ def add_commands(subparsers) -> None:
                                        "default: BAG_arm.gif")
     animate.add_argument("--fps", type=float, default=25.0, help="gif/mp4: frames per second of run time")
     animate.add_argument("--frames", type=int, default=6, help="png: frames in the strip")
+    animate.add_argument("--renderer", choices=("matplotlib", "mujoco"), default="matplotlib",
+                         help="mujoco: MuJoCo's offscreen renderer (EGL by default, MUJOCO_GL=osmesa for OSMesa; "
+                              ".gif or .png)")
     animate.set_defaults(func=cmd_animate)
 
     bag = subparsers.add_parser("bag", help="inspect a bag, or recover one whose recorder was killed")

@@ -66,17 +66,33 @@ def _regularised(mass: float, com: np.ndarray, inertia: np.ndarray, axis: np.nda
     return max(mass, REGULARISED_MASS), inertia + k * (np.eye(3) - np.outer(axis, axis))
 
 
-def _spec(model: pin.Model, timestep: float, damping, frictionloss, joint_limits: bool) -> mujoco.MjSpec:
-    """An ``MjSpec`` of ``model`` (see the module docstring)."""
+def _empty_spec(name: str, timestep: float, gravity) -> mujoco.MjSpec:
     spec = mujoco.MjSpec()
-    spec.modelname = model.name or "arm"
+    spec.modelname = name or "arm"
     spec.option.timestep = timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
-    spec.option.gravity = np.array(model.gravity.linear, dtype=float)
+    spec.option.gravity = np.array(gravity, dtype=float)
     spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
     spec.compiler.degree = False  # joint ranges in radians (MJCF's default is degrees)
+    return spec
+
+
+def _link_segment(model: pin.Model, j: int) -> np.ndarray:
+    """End of body j's drawn segment in its frame: its (first) child joint's origin, else twice its centre of mass."""
+    children = [c for c in range(j + 1, model.njoints) if model.parents[c] == j]
+    return (np.array(model.jointPlacements[children[0]].translation) if children
+            else 2.0 * np.array(model.inertias[j].lever))
+
+
+def add_arm(spec: mujoco.MjSpec, model: pin.Model, damping, frictionloss, joint_limits: bool = False,
+            prefix: str = "", rgba=None) -> None:
+    """Bodies, hinges and motors of ``model`` under the world body of ``spec`` (see the module docstring).
+
+    ``rgba``: also visual capsules along the links (no contact, no inertia), for MuJoCo's renderer.
+    """
     bodies = {0: spec.worldbody}
+    limited = mujoco.mjtLimited.mjLIMITED_TRUE if joint_limits else mujoco.mjtLimited.mjLIMITED_FALSE
     for j in range(1, model.njoints):
         placement, inertia = model.jointPlacements[j], model.inertias[j]
         axis = _hinge_axis(model, j)
@@ -85,21 +101,56 @@ def _spec(model: pin.Model, timestep: float, damping, frictionloss, joint_limits
             mass, rotational = _regularised(mass, np.array(inertia.lever), rotational, axis)
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, np.ascontiguousarray(placement.rotation).reshape(9))
-        body = bodies[model.parents[j]].add_body(name=f"{model.names[j]}_body", pos=placement.translation,
+        body = bodies[model.parents[j]].add_body(name=f"{prefix}{model.names[j]}_body", pos=placement.translation,
                                                  quat=quat, mass=mass, ipos=np.array(inertia.lever),
                                                  fullinertia=[rotational[0, 0], rotational[1, 1], rotational[2, 2],
                                                               rotational[0, 1], rotational[0, 2], rotational[1, 2]],
                                                  explicitinertial=True)
         i = model.joints[j].idx_v
-        limited = mujoco.mjtLimited.mjLIMITED_TRUE if joint_limits else mujoco.mjtLimited.mjLIMITED_FALSE
-        body.add_joint(name=model.names[j], type=mujoco.mjtJoint.mjJNT_HINGE, axis=axis,
+        body.add_joint(name=f"{prefix}{model.names[j]}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=axis,
                        armature=float(model.armature[i]), damping=float(damping[i]),
                        frictionloss=float(frictionloss[i]), limited=limited,
                        range=[float(model.lowerPositionLimit[i]), float(model.upperPositionLimit[i])])
-        spec.add_actuator(name=f"{model.names[j]}_motor", target=model.names[j],
+        spec.add_actuator(name=f"{prefix}{model.names[j]}_motor", target=f"{prefix}{model.names[j]}",
                           trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        end = _link_segment(model, j)
+        if rgba is not None and np.linalg.norm(end) > 1e-6:
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=np.concatenate([np.zeros(3), end]),
+                          size=[0.035, 0, 0], rgba=rgba, contype=0, conaffinity=0)
         bodies[j] = body
+
+
+def _spec(model: pin.Model, timestep: float, damping, frictionloss, joint_limits: bool) -> mujoco.MjSpec:
+    """An ``MjSpec`` of ``model`` (see the module docstring)."""
+    spec = _empty_spec(model.name, timestep, model.gravity.linear)
+    add_arm(spec, model, damping, frictionloss, joint_limits)
     return spec
+
+
+#: the arm (blue) and the reference ghost (grey, translucent) of :func:`visual_model`
+VISUAL_COPIES = (("", (0.12, 0.47, 0.71, 1.0)), ("ghost_", (0.6, 0.6, 0.6, 0.35)))
+
+
+def visual_model(model: pin.Model, copies=VISUAL_COPIES) -> mujoco.MjModel:
+    """``model`` once per copy (name prefix, colour) with capsules along the links, for MuJoCo's renderer; the
+    state of copy i is qpos[i n:(i + 1) n]. A ground plane (drawn only) sits at the base. Only the kinematics
+    matter, so every body gets 1 kg and 1e-3 kg m^2 (an arm MuJoCo refuses as bodies is still drawn)."""
+    model = pin.Model(model)
+    for j in range(1, model.njoints):
+        model.inertias[j] = pin.Inertia(1.0, np.array(model.inertias[j].lever), 1e-3 * np.eye(3))
+    spec = _empty_spec(model.name, 1e-3, model.gravity.linear)
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2, 2, 0.1], rgba=[0.9, 0.9, 0.9, 1],
+                            contype=0, conaffinity=0)
+    spec.worldbody.add_light(pos=[0.0, -3.0, 3.0], dir=[0.0, 0.7, -0.7], diffuse=[0.8, 0.8, 0.8])
+    spec.worldbody.add_light(pos=[0.0, 0.0, 4.0], dir=[0.0, 0.0, -1.0], diffuse=[0.5, 0.5, 0.5])
+    zeros = np.zeros(model.nv)
+    for prefix, rgba in copies:
+        add_arm(spec, model, zeros, zeros, prefix=prefix, rgba=rgba)
+    try:
+        return spec.compile()
+    except ValueError as error:
+        reason = str(error).strip().replace("\n", " ")
+        raise MujocoModelError(f"MuJoCo cannot draw arm {model.name!r}: {reason}") from None
 
 
 def compile_arm(model: pin.Model, timestep: float, damping=None, frictionloss=None,
