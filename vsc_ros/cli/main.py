@@ -4,11 +4,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from vsc_ros.cli import analysis, bench, run, simulate, studies
+from vsc_ros.cli import analysis, bench, design, run, simulate, studies
 from vsc_ros.cli.support import CliError
 
 #: the command group modules, in the order their subcommands appear in ``vsc-ros --help``
-COMMAND_GROUPS = (simulate, bench, run, analysis, studies)
+COMMAND_GROUPS = (simulate, bench, run, analysis, studies, design)
 
 
 def build_parser() -> argparse.ArgumentParser:

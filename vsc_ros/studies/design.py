@@ -1,0 +1,379 @@
+"""Gain design from the papers' own conditions: paper 000 (11), (13) and paper 003 (23a-c), over a box.
+
+The box is the Monte Carlo's ``--vary`` terms (:mod:`vsc_ros.studies.montecarlo`): ``uniform(a, b)``
+spans [a, b], ``choice(...)`` its smallest to largest value, ``normal(m, s)`` m +/- 3 s. The states are
+those the scenario's reference visits plus a tube around them:
+
+* TVSC / full-model SMC: q = q_d(t) + dq, q_dot = q_d_dot(t) + dv, |dq_i| <= ``tube_rad``,
+  |dv_i| <= ``tube_velocity`` (rad/s), at ``time_points`` instants over the run;
+* IVSC: the ideal response (13)-(14) theta(t) and its rate, the same tube, z on the plane sigma = 0
+  (the condition (8) is a limit sigma -> 0): z = (theta + theta_dot / c) / k.
+
+Each tube instant takes its centre and ``tube_samples`` uniform draws. A supremum over the box is
+estimated from the box's corners, ``samples`` random draws from the ``--vary`` distributions (clipped
+to the box), then a coordinate search (step halved when no neighbour is worse) from the worst point
+of each quantity. :func:`design` reports how each estimate moved with the number of points.
+
+The terms themselves are :mod:`vsc_ros.core.control.conditions`.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from vsc_ros import scenarios
+from vsc_ros.core.control import conditions
+from vsc_ros.studies import montecarlo
+
+DEFAULT_MARGIN = 1.2
+DEFAULT_SAMPLES = 64
+DEFAULT_TUBE_RAD = 0.05
+DEFAULT_TUBE_VELOCITY = 0.5
+TIME_POINTS = 60
+TUBE_SAMPLES = 4
+SEARCH_ROUNDS = 6
+#: the switching gains each controller has, per paper condition
+GAINS = {"tvsc": ("sliding_mode.beta",), "model_smc": ("sliding_mode.beta",),
+         "ivsc": ("ivsc.position_gain", "ivsc.velocity_gain", "ivsc.constant_gain")}
+
+
+class DesignError(montecarlo.StudyError):
+    """Bad design input (a controller without a switching gain, an empty box); one line."""
+
+
+# --- the box --------------------------------------------------------------------------------------
+def variation_interval(variation: montecarlo.Variation) -> tuple[float, float]:
+    """[low, high] a ``--vary`` distribution spans: uniform's ends, choice's extremes, normal's mean +/- 3 sd."""
+    a = variation.arguments
+    if variation.kind == "uniform":
+        return a[0], a[1]
+    if variation.kind == "choice":
+        return min(a), max(a)
+    return a[0] - 3 * a[1], a[0] + 3 * a[1]
+
+
+def box_columns(base: dict, variations) -> dict[str, tuple[float, float, montecarlo.Variation]]:
+    """{column: (low, high, variation)} for every element the terms vary (``plant.mass_scale[2]``)."""
+    n = scenarios.build_arm(base, nominal=True).n_joints
+    box = {}
+    for variation in variations:
+        size = 3 if variation.name == "plant.payload_position" else n
+        for column in variation.columns(size):
+            if column in box:
+                raise DesignError(f"--vary {variation.text!r}: {column} is varied twice")
+            box[column] = (*variation_interval(variation), variation)
+    return box
+
+
+def box_points(box: dict, samples: int, seed: int) -> dict[str, np.ndarray]:
+    """The box's 2^d corners, then ``samples`` draws of the distributions clipped to the box: {column: (P,)}."""
+    names = list(box)
+    corners = np.array(list(itertools.product(*[(box[c][0], box[c][1]) for c in names]))).reshape(-1, len(names))
+    rng = np.random.default_rng(seed)
+    draws = np.column_stack([np.clip(box[c][2].draw(rng, samples), box[c][0], box[c][1]) for c in names]) \
+        if samples else np.empty((0, len(names)))
+    points = np.vstack([corners, draws])
+    return {c: points[:, i] for i, c in enumerate(names)}
+
+
+def rows_for(base: dict, points: dict[str, np.ndarray]) -> list[dict]:
+    """Validated full parameters per point (the Monte Carlo's rows: non-physical values refused)."""
+    count = len(next(iter(points.values())))
+    return montecarlo.sample_rows(base, points, count)
+
+
+# --- the states -----------------------------------------------------------------------------------
+def _tube(centre_q, centre_v, tube_rad: float, tube_velocity: float, draws: int, rng):
+    """Centre plus ``draws`` uniform offsets per instant: (T (1 + draws), n) positions and velocities."""
+    t, n = centre_q.shape
+    offsets_q = np.concatenate([np.zeros((t, 1, n)), rng.uniform(-tube_rad, tube_rad, (t, draws, n))], axis=1)
+    offsets_v = np.concatenate([np.zeros((t, 1, n)), rng.uniform(-tube_velocity, tube_velocity, (t, draws, n))],
+                               axis=1)
+    return ((centre_q[:, None] + offsets_q).reshape(-1, n), (centre_v[:, None] + offsets_v).reshape(-1, n))
+
+
+def visited_states(base: dict, tube_rad: float, tube_velocity: float, time_points: int = TIME_POINTS,
+                   tube_samples: int = TUBE_SAMPLES, seed: int = 0) -> dict:
+    """The states the conditions are evaluated at (module docstring), with what each law needs of them."""
+    n = scenarios.build_arm(base, nominal=True).n_joints
+    t = np.linspace(0.0, base["duration"], time_points, endpoint=False)
+    rng = np.random.default_rng(seed)
+    reference = scenarios.build_reference(base, n)
+    samples = [reference(tk) for tk in t]
+    q_ref, q_ref_dot, q_ref_ddot = (np.array([s[i] for s in samples]) for i in range(3))
+    repeat = 1 + tube_samples
+    if base["controller"] == "ivsc":
+        fine = np.linspace(0.0, base["duration"], 20 * time_points + 1)
+        ideal = scenarios.ideal_response(base, fine, n)
+        if ideal is None:
+            raise DesignError("IVSC design needs a step reference (the ideal response (14) is the path)")
+        rate = np.gradient(ideal, fine, axis=0)
+        centre_q, centre_v = ideal[::20][:time_points], rate[::20][:time_points]
+        q, q_dot = _tube(centre_q, centre_v, tube_rad, tube_velocity, tube_samples, rng)
+        c, k = scenarios.ivsc_gains(base, n)
+        return {"q": q, "q_dot": q_dot, "q_ref": np.repeat(q_ref, repeat, axis=0),
+                "integral": (q + q_dot / c) / k, "c": c, "k": k}
+    q, q_dot = _tube(q_ref, q_ref_dot, tube_rad, tube_velocity, tube_samples, rng)
+    c = np.resize(np.asarray(base["sliding_mode.c"], dtype=float), n)
+    return {"q": q, "q_dot": q_dot, "c": c,
+            "reference_rate": np.repeat(c * q_ref_dot + q_ref_ddot, repeat, axis=0)}
+
+
+# --- the conditions at one point of the box -------------------------------------------------------
+class ConditionEvaluator:
+    """The condition terms of the scenario's law over the visited states, for one plant point at a time."""
+
+    def __init__(self, base: dict, states: dict):
+        self.base = base
+        self.states = states
+        self.controller = base["controller"]
+        if self.controller not in GAINS:
+            raise DesignError(f"controller {self.controller!r} has no switching gain to design "
+                              f"(paper 000 (13) and paper 003 (23) are for {', '.join(GAINS)})")
+        self.model = scenarios.build_arm(base, nominal=True)
+        q, q_dot = states["q"], states["q_dot"]
+        if self.controller == "tvsc":
+            tables = scenarios.build_tables(base, self.model)
+            tau_hat, mu_hat = tables.lookup(q, base["table.interpolation"])
+            self.estimates = (np.array(tau_hat), np.array(mu_hat))     # copies: look-ups may be views
+        elif self.controller == "model_smc":
+            inertia = self.model.mass_matrix(q)
+            self.estimates = (self.model.bias(q, q_dot) - np.matvec(inertia, states["c"] * q_dot), inertia)
+
+    def quantities(self) -> tuple[str, ...]:
+        if self.controller == "ivsc":
+            return ("position_term", "velocity_term", "constant_term", "inertia_deviation")
+        return ("row_sum", "diagonal_loss", "coupling", "table_term", "inertia_term", "disturbance_term")
+
+    def __call__(self, row: dict, gains=None) -> dict[str, np.ndarray]:
+        """{quantity: (n,) max over the states} at the plant of ``row`` (IVSC: g_i bounded with ``gains``)."""
+        plant = scenarios.build_arm(row, nominal=False)
+        n = self.model.n_joints
+        disturbance = np.abs(_vector(row, "plant.disturbance_constant", n)) + np.abs(
+            _vector(row, "plant.disturbance_amplitude", n))
+        s = self.states
+        with np.errstate(all="ignore"):
+            if self.controller == "ivsc":
+                gains = gains if gains is not None else current_ivsc_gains(row, n)
+                terms = conditions.ivsc_terms(plant, self.model, s["q"], s["q_dot"], s["integral"], s["q_ref"],
+                                              s["c"], s["k"], gains, disturbance)
+            else:
+                terms = conditions.tvsc_terms(plant, *self.estimates, s["q"], s["q_dot"], s["c"],
+                                              s["reference_rate"], disturbance)
+        return {name: np.max(values, axis=0) for name, values in terms.items()}
+
+
+def _vector(params: dict, name: str, n: int) -> np.ndarray:
+    return np.resize(np.asarray(params.get(name) or [0.0], dtype=float), n)
+
+
+def current_ivsc_gains(params: dict, n: int):
+    """(Psi, Phi, phi) per joint of the scenario."""
+    return tuple(_vector(params, name, n) for name in GAINS["ivsc"])
+
+
+# --- suprema over the box -------------------------------------------------------------------------
+def _search(evaluate, base, box, start: dict, quantity: str, joint: int, best: float, rounds: int):
+    """Coordinate search from ``start`` for a larger ``quantity`` at flat index ``joint``: (point, value, evaluations)."""
+    point, count = dict(start), 0
+    step = {c: (box[c][1] - box[c][0]) / 4 for c in box}
+    for _ in range(rounds):
+        improved = False
+        for column in box:
+            for sign in (1.0, -1.0):
+                trial = dict(point, **{column: float(np.clip(point[column] + sign * step[column],
+                                                             box[column][0], box[column][1]))})
+                if trial[column] == point[column]:
+                    continue
+                value = float(np.ravel(evaluate(rows_for(base, {c: np.array([v]) for c, v in trial.items()})[0])
+                                       [quantity])[joint])
+                count += 1
+                if value > best:
+                    point, best, improved = trial, value, True
+        if not improved:
+            step = {c: s / 2 for c, s in step.items()}
+    return point, best, count
+
+
+def suprema(evaluate: ConditionEvaluator, base: dict, box: dict, samples: int, seed: int,
+            rounds: int = SEARCH_ROUNDS, gains=None) -> dict:
+    """Sup of every quantity per joint over the box, with the estimate after each stage (convergence).
+
+    Returns ``{"sup": {quantity: (n,)}, "worst": {quantity: [point per joint]}, "convergence": [...]}``;
+    ``convergence`` lists {"points", "sup"} after the corners, a quarter, half and all the draws, and the
+    local search.
+    """
+    points = box_points(box, samples, seed)
+    rows = rows_for(base, points)
+    values = [evaluate(row, gains) for row in rows]
+    corners = 2 ** len(box)
+    stages = sorted({corners, corners + samples // 4, corners + samples // 2, len(rows)})
+    convergence = [{"points": m, "sup": {q: np.max([v[q] for v in values[:m]], axis=0).tolist()
+                                         for q in values[0]}} for m in stages if m >= 1]
+    sup = {q: np.max([v[q] for v in values], axis=0) for q in values[0]}
+    worst = {}
+    evaluations = len(rows)
+    for quantity in sup:
+        worst[quantity] = []
+        flat = sup[quantity].reshape(-1)         # a view: (n,) terms, or the (n, n) coupling
+        for entry in range(flat.size):
+            index = int(np.argmax([np.ravel(v[quantity])[entry] for v in values]))
+            start = {c: float(points[c][index]) for c in box}
+            if flat[entry] == 0.0 or not box:    # nothing varies it (no disturbance, the diagonal of coupling)
+                worst[quantity].append(start)
+                continue
+            point, value, count = _search(lambda row: evaluate(row, gains), base, box, start, quantity, entry,
+                                          float(flat[entry]), rounds)
+            evaluations += count
+            flat[entry] = max(value, flat[entry])
+            worst[quantity].append(point)
+    convergence.append({"points": evaluations, "sup": {q: v.tolist() for q, v in sup.items()}, "search": True})
+    return {"sup": sup, "worst": worst, "convergence": convergence}
+
+
+# --- the design -----------------------------------------------------------------------------------
+def _tvsc_conditions(sup: dict, current: np.ndarray, margin: float) -> dict:
+    """Paper 000: epsilon of (11), the bound of (13), the per-joint bound of (15), current and proposed beta."""
+    terms = sup["table_term"] + sup["inertia_term"] + sup["disturbance_term"]
+    paper = conditions.tvsc_gain_bound(sup["row_sum"], sup["table_term"], sup["inertia_term"],
+                                       sup["disturbance_term"])
+    per_joint = conditions.tvsc_per_joint_gain_bound(sup["diagonal_loss"], sup["coupling"], terms)
+    bound = per_joint if np.all(np.isfinite(per_joint)) else paper
+    return {"epsilon": 1.0 - float(np.max(sup["row_sum"])), "condition_11": bool(np.max(sup["row_sum"]) < 1.0),
+            "min_gain_diagonal": (1.0 - sup["diagonal_loss"]).tolist(), "terms_sum": terms.tolist(),
+            "bound_13": paper.tolist(), "bound_15": per_joint.tolist(),
+            "gains": {"sliding_mode.beta": _gain_row(current, bound, margin, sign=1.0)}}
+
+
+def _gain_row(current, bound, margin: float, sign: float) -> dict:
+    """Current gain, the bound on its magnitude, whether it meets it, the proposed gain sign x margin x bound."""
+    bound = np.asarray(bound, dtype=float)
+    feasible = bool(np.all(np.isfinite(bound)))
+    return {"current": np.asarray(current, dtype=float).tolist(), "bound": bound.tolist(),
+            "satisfied": (np.abs(current) > bound).tolist(),
+            "proposed": (sign * margin * bound).tolist() if feasible else None}
+
+
+def _ivsc_conditions(evaluate, base, box, samples, seed, sup, current, margin, rounds) -> dict:
+    """Paper 003: (23a), (23b) from their sups; (23c)'s bound on |g_i| holds the switching torque (and phi
+    itself), so phi is the solution of |phi| = margin (A + D |phi|) with A = sup |g_i| at the proposed
+    Psi, Phi and phi = 0 (:func:`conditions.ivsc_constant_gain_bound`)."""
+    psi = _gain_row(current[0], sup["position_term"], margin, -1.0)
+    velocity = _gain_row(current[1], sup["velocity_term"], margin, -1.0)
+    constant = _gain_row(current[2], sup["constant_term"], margin, -1.0)
+    at_zero = suprema(evaluate, base, box, samples, seed, rounds,
+                      gains=(np.array(psi["proposed"]), np.array(velocity["proposed"]), np.zeros(len(current[2]))))
+    magnitude = conditions.ivsc_constant_gain_bound(at_zero["sup"]["constant_term"], sup["inertia_deviation"], margin)
+    constant["bound_at_proposed_psi_phi"] = (magnitude / margin).tolist()
+    constant["proposed"] = (-magnitude).tolist() if np.all(np.isfinite(magnitude)) else None
+    return {"gains": {"ivsc.position_gain": psi, "ivsc.velocity_gain": velocity, "ivsc.constant_gain": constant}}
+
+
+def gain_assignments(report: dict, which: str) -> list[str]:
+    """``--set`` strings for the ``current`` or ``proposed`` gains of a report (empty when none proposed)."""
+    out = []
+    for name, row in report["conditions"]["gains"].items():
+        if row[which] is None:
+            return []
+        out.append(f"{name}=[{', '.join(repr(float(v)) for v in row[which])}]")
+    return out
+
+
+def nominal_effort(base: dict, assignments: list[str]) -> list[dict]:
+    """Per joint the metrics (peak |tau|, total variation, final error) of the nominal run with the gains."""
+    from vsc_ros.analysis.metrics import result_metrics
+
+    params = scenarios.apply_overrides(base, assignments)
+    return result_metrics(scenarios.run_simulation(scenarios.build(params)))
+
+
+def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFAULT_SAMPLES, seed: int = 0,
+           tube_rad: float = DEFAULT_TUBE_RAD, tube_velocity: float = DEFAULT_TUBE_VELOCITY,
+           rounds: int = SEARCH_ROUNDS) -> dict:
+    """The report of ``vsc-ros design``: box, states, every term's sup and convergence, bounds and gains."""
+    if not margin >= 1.0 or not math.isfinite(margin):
+        raise DesignError(f"--margin must be a finite number >= 1 (the bound x margin), got {margin}")
+    if samples < 0:
+        raise DesignError(f"--samples must be >= 0, got {samples}")
+    for name, value in (("--tube-rad", tube_rad), ("--tube-velocity", tube_velocity)):
+        if not (math.isfinite(value) and value >= 0):
+            raise DesignError(f"{name} must be a finite number >= 0, got {value}")
+    terms = list(vary) or list(base.get("montecarlo.vary") or [])
+    if not terms:
+        raise DesignError("no uncertainty box: give --vary NAME=uniform(a,b) (the scenario has no montecarlo.vary)")
+    box = box_columns(base, [montecarlo.parse_variation(t) for t in terms])
+    states = visited_states(base, tube_rad, tube_velocity, seed=seed)
+    evaluate = ConditionEvaluator(base, states)
+    n = evaluate.model.n_joints
+    result = suprema(evaluate, base, box, samples, seed, rounds)
+    sup = result["sup"]
+    if base["controller"] == "ivsc":
+        found = _ivsc_conditions(evaluate, base, box, samples, seed, sup, current_ivsc_gains(base, n), margin, rounds)
+    else:
+        found = _tvsc_conditions(sup, _vector(base, "sliding_mode.beta", n), margin)
+    report = {"scenario": base.get("scenario", "?"), "controller": base["controller"], "vary": terms,
+              "box": {c: [lo, hi] for c, (lo, hi, _) in box.items()}, "margin": margin, "samples": samples,
+              "seed": seed, "tube": {"position_rad": tube_rad, "velocity_rad_s": tube_velocity},
+              "states": len(states["q"]), "joints": list(evaluate.model.joint_names),
+              "sup": {q: v.tolist() for q, v in sup.items()}, "worst": result["worst"],
+              "convergence": result["convergence"], "conditions": found}
+    report["effort"] = {which: nominal_effort(base, gain_assignments(report, which))
+                        for which in ("current", "proposed") if gain_assignments(report, which)}
+    return report
+
+
+# --- output ---------------------------------------------------------------------------------------
+def _cells(values, fmt="{:>11.4g}") -> str:
+    return "".join("          -" if v is None else fmt.format(v) for v in values)
+
+
+def format_report(report: dict) -> str:
+    """The text report: box, convergence of the sups, per gain the bound, current, satisfied, proposed."""
+    joints = report["joints"]
+    lines = [f"{report['scenario']} ({report['controller']}): box {', '.join(report['vary'])}; "
+             f"{report['states']} states (reference path + tube |dq| <= {report['tube']['position_rad']:g} rad, "
+             f"|dv| <= {report['tube']['velocity_rad_s']:g} rad/s); margin {report['margin']:g}",
+             "sup estimate per joint as the points grow (corners, draws, then local search):"]
+    for stage in report["convergence"]:
+        shown = {q: v for q, v in stage["sup"].items() if np.ndim(v) == 1}
+        lines.append(f"  {stage['points']:>5} points{' (search)' if stage.get('search') else ''}: " + "; ".join(
+            f"{q} " + " ".join(f"{x:.4g}" for x in v) for q, v in shown.items()))
+    found = report["conditions"]
+    if "epsilon" in found:
+        lines.append(f"(11): sup row sum {max(report['sup']['row_sum']):.4g} -> epsilon {found['epsilon']:.4g}"
+                     f" ({'holds' if found['condition_11'] else 'FAILS'}); inf K_ii = "
+                     + " ".join(f"{v:.4g}" for v in found["min_gain_diagonal"]))
+        lines.append("(13) bound: " + " ".join(f"{v:.4g}" for v in found["bound_13"])
+                     + "; per-joint bound of (15): " + " ".join(f"{v:.4g}" for v in found["bound_15"]))
+        if "grid" in found:
+            lines.append(found["grid"])
+    lines.append(f"{'gain':<22}{'joint':<14}{'sup/bound':>11}{'current':>11}{'ok':>5}{'proposed':>11}")
+    for name, row in found["gains"].items():
+        for j, joint in enumerate(joints):
+            proposed = None if row["proposed"] is None else row["proposed"][j]
+            lines.append(f"{name:<22}{joint:<14}{_cells([row['bound'][j]])}{_cells([row['current'][j]])}"
+                         f"{'yes' if row['satisfied'][j] else 'NO':>5}{_cells([proposed])}")
+    for which, metrics in report["effort"].items():
+        lines.append(f"nominal run, {which} gains: peak |tau| " + " ".join(f"{m['peak_abs_effort']:.4g}" for m in metrics)
+                     + "; tau TV " + " ".join(f"{m['effort_total_variation']:.4g}" for m in metrics)
+                     + "; final |e| " + " ".join(f"{m['final_abs_error_rad']:.2e}" for m in metrics))
+    if "proposed" not in report["effort"]:
+        lines.append("no gain satisfies the conditions over this box: nothing proposed")
+    return "\n".join(lines)
+
+
+def designed_scenario(path, report: dict) -> str:
+    """The scenario file at ``path`` with the proposed gains (a ROS 2 parameter file, YAML text)."""
+    import yaml
+
+    document = yaml.safe_load(open(path).read())
+    tree = document["/**"]["ros__parameters"]
+    for name, row in report["conditions"]["gains"].items():
+        group, key = name.split(".")
+        tree[group][key] = [float(v) for v in row["proposed"]]
+    tree["scenario"] = f"{tree.get('scenario', 'scenario')}_designed"
+    header = (f"# Gains designed by vsc-ros design {report['scenario']} (box {', '.join(report['vary'])}, "
+              f"margin {report['margin']:g}) from paper {'003 (23a-c)' if report['controller'] == 'ivsc' else '000 (13)'}\n")
+    return header + yaml.safe_dump(document, sort_keys=False)
