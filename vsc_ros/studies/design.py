@@ -129,9 +129,6 @@ class ConditionEvaluator:
         self.base = base
         self.states = states
         self.controller = base["controller"]
-        if self.controller not in GAINS:
-            raise DesignError(f"controller {self.controller!r} has no switching gain to design "
-                              f"(paper 000 (13) and paper 003 (23) are for {', '.join(GAINS)})")
         self.model = scenarios.build_arm(base, nominal=True)
         q, q_dot = states["q"], states["q_dot"]
         if self.controller == "tvsc":
@@ -271,6 +268,42 @@ def _ivsc_conditions(evaluate, base, box, samples, seed, sup, current, margin, r
     return {"gains": {"ivsc.position_gain": psi, "ivsc.velocity_gain": velocity, "ivsc.constant_gain": constant}}
 
 
+def grid_verdict(base: dict, box: dict, states: dict, samples: int, seed: int, rounds: int,
+                 finest_deg: float = 1.25) -> str:
+    """When (11) fails for TVSC: does it hold with the exact nominal inertia (a grid step -> 0), and if so
+    from which table step on (the step halved from the scenario's down to ``finest_deg``)?"""
+    def holds(params, controller):
+        evaluate = ConditionEvaluator(dict(params, controller=controller), states)
+        return float(np.max(suprema(evaluate, params, box, samples, seed, rounds)["sup"]["row_sum"])) < 1.0
+
+    if not holds(base, "model_smc"):
+        return ("(11) fails with the exact nominal inertia too (mu^ = M0(q), any grid step): the box's plants are "
+                "too far from the nominal model, no table step passes")
+    step = base["table.step_deg"] / 2
+    while step >= finest_deg:
+        if holds(dict(base, **{"table.step_deg": step}), "tvsc"):
+            return f"(11) holds with table.step_deg = {step:g} (the scenario has {base['table.step_deg']:g})"
+        step /= 2
+    return f"(11) holds with the exact nominal inertia but with no table step down to {finest_deg:g} deg"
+
+
+def sampling_gain(report: dict, base: dict, which: str) -> list[float] | None:
+    """Switching gain per sample over the boundary layer: beta Ts / Phi (TVSC, SMC), |phi| Ts / delta_1 (IVSC).
+
+    Not a condition of either paper (both are continuous-time); above about 1 the switching term alone
+    overshoots the layer within one sample and the law chatters (a heuristic, stated as such)."""
+    n = len(report["joints"])
+    assignments = gain_assignments(report, which)
+    if not assignments:
+        return None
+    params = scenarios.apply_overrides(base, assignments)
+    if base["controller"] == "ivsc":
+        gain, layer = _vector(params, "ivsc.constant_gain", n), _vector(params, "ivsc.delta_constant", n)
+    else:
+        gain, layer = _vector(params, "sliding_mode.beta", n), _vector(params, "sliding_mode.boundary_layer", n)
+    return (np.abs(gain) * base["control_period"] / layer).tolist()
+
+
 def gain_assignments(report: dict, which: str) -> list[str]:
     """``--set`` strings for the ``current`` or ``proposed`` gains of a report (empty when none proposed)."""
     out = []
@@ -293,6 +326,9 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
            tube_rad: float = DEFAULT_TUBE_RAD, tube_velocity: float = DEFAULT_TUBE_VELOCITY,
            rounds: int = SEARCH_ROUNDS) -> dict:
     """The report of ``vsc-ros design``: box, states, every term's sup and convergence, bounds and gains."""
+    if base["controller"] not in GAINS:
+        raise DesignError(f"controller {base['controller']!r} has no switching gain to design "
+                          f"(paper 000 (13) and paper 003 (23) are for {', '.join(GAINS)})")
     if not margin >= 1.0 or not math.isfinite(margin):
         raise DesignError(f"--margin must be a finite number >= 1 (the bound x margin), got {margin}")
     if samples < 0:
@@ -313,6 +349,8 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
         found = _ivsc_conditions(evaluate, base, box, samples, seed, sup, current_ivsc_gains(base, n), margin, rounds)
     else:
         found = _tvsc_conditions(sup, _vector(base, "sliding_mode.beta", n), margin)
+        if base["controller"] == "tvsc" and not found["condition_11"]:
+            found["grid"] = grid_verdict(base, box, states, samples, seed, rounds)
     report = {"scenario": base.get("scenario", "?"), "controller": base["controller"], "vary": terms,
               "box": {c: [lo, hi] for c, (lo, hi, _) in box.items()}, "margin": margin, "samples": samples,
               "seed": seed, "tube": {"position_rad": tube_rad, "velocity_rad_s": tube_velocity},
@@ -321,6 +359,7 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
               "convergence": result["convergence"], "conditions": found}
     report["effort"] = {which: nominal_effort(base, gain_assignments(report, which))
                         for which in ("current", "proposed") if gain_assignments(report, which)}
+    report["sampling_gain"] = {which: sampling_gain(report, base, which) for which in report["effort"]}
     return report
 
 
@@ -359,6 +398,9 @@ def format_report(report: dict) -> str:
         lines.append(f"nominal run, {which} gains: peak |tau| " + " ".join(f"{m['peak_abs_effort']:.4g}" for m in metrics)
                      + "; tau TV " + " ".join(f"{m['effort_total_variation']:.4g}" for m in metrics)
                      + "; final |e| " + " ".join(f"{m['final_abs_error_rad']:.2e}" for m in metrics))
+    for which, values in report["sampling_gain"].items():
+        lines.append(f"switching gain per sample over the boundary layer ({which}): " + " ".join(f"{v:.3g}" for v in values)
+                     + ("  (> 1: expect chattering at the 1-sample scale; not a paper condition)" if max(values) > 1 else ""))
     if "proposed" not in report["effort"]:
         lines.append("no gain satisfies the conditions over this box: nothing proposed")
     return "\n".join(lines)

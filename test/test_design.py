@@ -1,0 +1,155 @@
+"""Gain design (vsc-ros design): the papers' condition terms against hand computations and Pinocchio."""
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import yaml
+
+from vsc_ros import scenarios
+from vsc_ros.core.control import conditions
+from vsc_ros.core.models import make_arm
+from vsc_ros.core.models.uncertainty import PlantUncertainty, uncertain_plant
+from vsc_ros.studies import design
+
+BIN = Path(sys.executable).parent
+
+#: a one-joint pendulum: 2 kg, centre of mass 0.3 m out, 0.5 kg m^2 about it, so M0 = 0.5 + 2 * 0.3^2
+#: = 0.68 kg m^2 and g0(q) = 2 * 9.81 * 0.3 cos q = 5.886 cos q N m (q = 0 horizontal)
+PENDULUM = """<?xml version="1.0"?>
+<robot name="pendulum">
+  <link name="base_link"/>
+  <joint name="joint1" type="revolute">
+    <parent link="base_link"/><child link="link1"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 -1 0"/>
+    <limit lower="-6.3" upper="6.3" effort="200" velocity="20"/>
+  </joint>
+  <link name="link1">
+    <inertial><origin xyz="0.3 0 0" rpy="0 0 0"/><mass value="2.0"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.5" iyz="0" izz="0.5"/></inertial>
+  </link>
+</robot>
+"""
+
+
+def _pendulum_scenario(tmp_path, controller):
+    urdf = tmp_path / "pendulum.urdf"
+    urdf.write_text(PENDULUM)
+    common = {"arm": "urdf", "urdf_file": str(urdf), "controller": controller, "duration": 0.5,
+              "control_period": 0.001,
+              "plant": {"initial_position_deg": [0.0], "initial_velocity": [0.0], "effort_limit": [0.0],
+                        "disturbance_constant": [0.0], "disturbance_amplitude": [0.0],
+                        "disturbance_frequency": [0.0]}}
+    if controller == "tvsc":
+        common.update(reference={"type": "hold", "final_deg": [0.0]},
+                      sliding_mode={"c": [4.0], "beta": [45.0], "boundary_layer": [0.05],
+                                    "velocity_source": "difference"},
+                      table={"step_deg": 10.0, "min_deg": -180.0, "max_deg": 180.0,
+                             "mean_velocity": [np.pi / 2], "interpolation": "nearest", "averaging": True,
+                             "joints": ["joint1"]})
+    else:
+        common.update(reference={"type": "step", "initial_deg": [0.0], "final_deg": [57.29577951308232],
+                                 "step_time": 0.0},
+                      ivsc={"gains_from": "poles", "pole_real": [-20.0], "pole_imag": [15.0],
+                            "position_gain": [-500.0], "velocity_gain": [-10.0], "constant_gain": [-1.0],
+                            "delta_constant": [0.1], "delta_error_gain": [10.0],
+                            "switching_function": "continuous", "velocity_source": "measured"})
+    path = tmp_path / f"pendulum_{controller}.yaml"
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": common}}))
+    return path
+
+
+def test_ivsc_position_condition_sup_is_the_hand_computation(tmp_path):
+    """(23a) on one joint with m scaled by s in [1, 3]: M = s M0, Delta i = 1/s - 1, so
+    sup |Delta i| c (1 + k) = (2/3) 40 (1 + 15.625) = 443.33 (c = 40, k = 15.625 from poles -20 +/- 15j)."""
+    base = scenarios.load(str(_pendulum_scenario(tmp_path, "ivsc")))
+    report = design.design(base, ["mass_scale[1]=uniform(1, 3)"], samples=4, tube_rad=0.05)
+    row = report["conditions"]["gains"]["ivsc.position_gain"]
+    assert row["bound"][0] == pytest.approx(2 / 3 * 40 * 16.625, rel=1e-9)
+    assert row["satisfied"] == [True]                        # |Psi| = 500 > 443.33
+    assert row["proposed"][0] == pytest.approx(-1.2 * 443.333333, rel=1e-6)
+    # one joint: no Coriolis matrix, so (23b)'s Delta b = 0 at every point
+    assert report["conditions"]["gains"]["ivsc.velocity_gain"]["bound"] == [0.0]
+
+
+def test_tvsc_conditions_are_the_hand_computation(tmp_path):
+    """Paper 000 on the pendulum held at q = 0 (a grid point), tube 0, mass scale s in [1, 3]:
+    mu* = 0.68 s, mu^ = 0.68, so (11)'s row sum is |1/s - 1| -> sup 2/3, epsilon = 1/3;
+    tau* = 5.886 s (at rest), tau^ = 5.886 - 0.68 c v (c = 4, v = pi/2), so the table term
+    |5.886 (s - 1) + 0.68 c v| / (0.68 s) is largest at s = 3: 7.8649; beta of (13) = 7.8649 / (1/3)."""
+    base = scenarios.load(str(_pendulum_scenario(tmp_path, "tvsc")))
+    report = design.design(base, ["mass_scale[1]=uniform(1, 3)"], samples=4, tube_rad=0.0, tube_velocity=0.0)
+    table_term = (5.886 * 2 + 0.68 * 4 * np.pi / 2) / (0.68 * 3)
+    assert report["sup"]["row_sum"][0] == pytest.approx(2 / 3, rel=1e-9)
+    assert report["conditions"]["epsilon"] == pytest.approx(1 / 3, rel=1e-9)
+    assert report["sup"]["table_term"][0] == pytest.approx(table_term, rel=1e-9)
+    assert report["sup"]["inertia_term"] == [0.0]            # a held reference: alpha x_d_dot = 0
+    assert report["conditions"]["bound_13"][0] == pytest.approx(3 * table_term, rel=1e-9)
+    assert report["conditions"]["bound_15"][0] == pytest.approx(3 * table_term, rel=1e-9)  # one joint: the same
+    assert report["conditions"]["gains"]["sliding_mode.beta"]["satisfied"] == [True]  # 45 > 23.6
+
+
+def test_coriolis_matrix_is_pinocchios():
+    """C of h = C q_dot (Christoffel) against pinocchio.computeCoriolisMatrix on the PUMA 560 and a loaded one."""
+    for arm in (make_arm("puma560"), uncertain_plant(make_arm("puma560"), PlantUncertainty(mass_scale=(1, 1, 3)))):
+        q, q_dot = np.array([0.3, -0.7, 1.1]), np.array([1.2, -0.4, 2.0])
+        data = arm.model.createData()
+        expected = pin.computeCoriolisMatrix(arm.model, data, q, q_dot)
+        assert np.allclose(conditions.coriolis_matrix(arm, q, q_dot), expected, rtol=1e-9, atol=1e-9)
+
+
+def test_per_joint_gain_bound_solves_the_worst_case_system():
+    """K_ii beta_i - sum |K_ij| beta_j = T_i with inf K = (0.5, 0.8), coupling 0.2 / 0.1, T = (1, 2):
+    0.5 b1 - 0.2 b2 = 1, -0.1 b1 + 0.8 b2 = 2 -> b2 = 2.1 / 0.76 * ..., solved by hand: det = 0.38,
+    b1 = (0.8 * 1 + 0.2 * 2) / 0.38 = 3.1579, b2 = (0.1 * 1 + 0.5 * 2) / 0.38 = 2.8947."""
+    beta = conditions.tvsc_per_joint_gain_bound([0.5, 0.2], [[0.0, 0.2], [0.1, 0.0]], [1.0, 2.0])
+    assert beta == pytest.approx([1.2 / 0.38, 1.1 / 0.38], rel=1e-12)
+    # a joint whose own switching gain acts against it (inf K_22 <= 0): no beta
+    assert np.all(np.isinf(conditions.tvsc_per_joint_gain_bound([0.5, 1.05], [[0, 0.2], [1.0, 0]], [1.0, 2.0])))
+
+
+def test_paper_000_box_fails_condition_11_with_the_exact_model_too():
+    """The README box (m2 x U(1,3), k2^2 x U(1,6)) at its corner m2 x 1, k2^2 x 6, q2 = 0: by hand from
+    M0 = [[2.08 + 0.72, 1.04], [1.04, 0.68]] and the plant's I2 = 3, M = [[4.58 + 0.72, 3.54], [3.54, 3.18]]:
+    K_22 = [M^-1 M0]_22 = (M11 * 0.68 - M12 * 1.04) / det M = (3.604 - 3.6816) / 4.3224 = -0.01795 < 0."""
+    base = scenarios.load("model_smc_two_link")
+    plant = scenarios.build_arm(scenarios.apply_overrides(base, ["mass_scale=[1,1]", "gyration_scale=[1,6]"]),
+                                nominal=False)
+    model = scenarios.build_arm(base, nominal=True)
+    q = np.array([0.5, 0.0])
+    terms = conditions.tvsc_terms(plant, model.bias(q, np.zeros(2)), model.mass_matrix(q), q, np.zeros(2),
+                                  np.array([4.0, 3.0]), np.zeros(2))
+    det = 5.30 * 3.18 - 3.54 ** 2
+    assert 1 - terms["diagonal_loss"][1] == pytest.approx((5.30 * 0.68 - 3.54 * 1.04) / det, abs=2e-3)
+    assert terms["row_sum"][1] > 1                           # (11) fails: no grid step can pass it
+
+
+def _vsc(*args, timeout=300):
+    return subprocess.run([str(BIN / "vsc-ros"), *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_design_writes_a_scenario_with_the_proposed_gains(tmp_path):
+    scenario = _pendulum_scenario(tmp_path, "ivsc")
+    out = tmp_path / "designed.yaml"
+    result = _vsc("design", str(scenario), "--vary", "mass_scale[1]=uniform(1, 3)", "--samples", "2", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    designed = scenarios.load(str(out))
+    assert designed["ivsc.position_gain"][0] == pytest.approx(-1.2 * 443.333333, rel=1e-6)
+    assert designed["ivsc.constant_gain"][0] < 0 and designed["scenario"].endswith("_designed")
+    assert "ivsc.position_gain" in result.stdout and "written" in result.stdout
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["tvsc_two_link", "--margin", "0.5"], "--margin must be"),
+    (["computed_torque_two_link", "--vary", "mass_scale[2]=uniform(1,3)"], "has no switching gain"),
+    (["tvsc_two_link", "--vary", "beta=uniform(1,3)"], "not a plant parameter"),
+    (["tvsc_two_link", "--samples", "2"], "no gain satisfies"),   # with --out: the box admits no beta
+])
+def test_bad_design_input_is_one_line_and_writes_nothing(tmp_path, args, needle):
+    out = tmp_path / "designed.yaml"
+    result = _vsc("design", *args, "--out", str(out))
+    assert result.returncode == 2
+    assert needle in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
