@@ -304,10 +304,35 @@ def sampling_gain(report: dict, base: dict, which: str) -> list[float] | None:
     return (np.abs(gain) * base["control_period"] / layer).tolist()
 
 
+#: the boundary layer each law's switching gain acts over (sat(sigma / Phi), P(sigma) with delta_1)
+LAYERS = {"tvsc": ("sliding_mode.beta", "sliding_mode.boundary_layer"),
+          "model_smc": ("sliding_mode.beta", "sliding_mode.boundary_layer"),
+          "ivsc": ("ivsc.constant_gain", "ivsc.delta_constant")}
+
+
+def scaled_layer(base: dict, report: dict) -> dict | None:
+    """The boundary layer widened so the proposed gain's per-sample gain (:func:`sampling_gain`) is no more
+    than max(1, the current one's): layer' = max(layer, |gain'| Ts / max(1, |gain| Ts / layer)). Not from
+    the papers: a rule for the sampled loop, applied only when asked (``--scale-layer``)."""
+    gain_name, layer_name = LAYERS[base["controller"]]
+    proposed = report["conditions"]["gains"][gain_name]["proposed"]
+    if proposed is None:
+        return None
+    n = len(report["joints"])
+    layer, gain = _vector(base, layer_name, n), _vector(base, gain_name, n)
+    allowed = np.maximum(1.0, np.abs(gain) * base["control_period"] / layer)
+    widened = np.maximum(layer, np.abs(np.asarray(proposed)) * base["control_period"] / allowed)
+    return {"name": layer_name, "current": layer.tolist(), "proposed": widened.tolist()}
+
+
 def gain_assignments(report: dict, which: str) -> list[str]:
-    """``--set`` strings for the ``current`` or ``proposed`` gains of a report (empty when none proposed)."""
+    """``--set`` strings for the ``current`` or ``proposed`` gains of a report (empty when none proposed);
+    the proposed ones include the widened boundary layer when the report has one."""
     out = []
-    for name, row in report["conditions"]["gains"].items():
+    rows = dict(report["conditions"]["gains"])
+    if which == "proposed" and report.get("layer"):
+        rows[report["layer"]["name"]] = report["layer"]
+    for name, row in rows.items():
         if row[which] is None:
             return []
         out.append(f"{name}=[{', '.join(repr(float(v)) for v in row[which])}]")
@@ -324,7 +349,7 @@ def nominal_effort(base: dict, assignments: list[str]) -> list[dict]:
 
 def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFAULT_SAMPLES, seed: int = 0,
            tube_rad: float = DEFAULT_TUBE_RAD, tube_velocity: float = DEFAULT_TUBE_VELOCITY,
-           rounds: int = SEARCH_ROUNDS) -> dict:
+           rounds: int = SEARCH_ROUNDS, scale_layer: bool = False) -> dict:
     """The report of ``vsc-ros design``: box, states, every term's sup and convergence, bounds and gains."""
     if base["controller"] not in GAINS:
         raise DesignError(f"controller {base['controller']!r} has no switching gain to design "
@@ -357,6 +382,7 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
               "states": len(states["q"]), "joints": list(evaluate.model.joint_names),
               "sup": {q: v.tolist() for q, v in sup.items()}, "worst": result["worst"],
               "convergence": result["convergence"], "conditions": found}
+    report["layer"] = scaled_layer(base, report) if scale_layer else None
     report["effort"] = {which: nominal_effort(base, gain_assignments(report, which))
                         for which in ("current", "proposed") if gain_assignments(report, which)}
     report["sampling_gain"] = {which: sampling_gain(report, base, which) for which in report["effort"]}
@@ -398,6 +424,9 @@ def format_report(report: dict) -> str:
         lines.append(f"nominal run, {which} gains: peak |tau| " + " ".join(f"{m['peak_abs_effort']:.4g}" for m in metrics)
                      + "; tau TV " + " ".join(f"{m['effort_total_variation']:.4g}" for m in metrics)
                      + "; final |e| " + " ".join(f"{m['final_abs_error_rad']:.2e}" for m in metrics))
+    if report.get("layer"):
+        lines.append(f"{report['layer']['name']} widened (--scale-layer): " + " ".join(
+            f"{v:.4g}" for v in report["layer"]["proposed"]))
     for which, values in report["sampling_gain"].items():
         lines.append(f"switching gain per sample over the boundary layer ({which}): " + " ".join(f"{v:.3g}" for v in values)
                      + ("  (> 1: expect chattering at the 1-sample scale; not a paper condition)" if max(values) > 1 else ""))
@@ -412,9 +441,10 @@ def designed_scenario(path, report: dict) -> str:
 
     document = yaml.safe_load(open(path).read())
     tree = document["/**"]["ros__parameters"]
-    for name, row in report["conditions"]["gains"].items():
+    for assignment in gain_assignments(report, "proposed"):
+        name, value = assignment.split("=", 1)
         group, key = name.split(".")
-        tree[group][key] = [float(v) for v in row["proposed"]]
+        tree[group][key] = yaml.safe_load(value)
     tree["scenario"] = f"{tree.get('scenario', 'scenario')}_designed"
     header = (f"# Gains designed by vsc-ros design {report['scenario']} (box {', '.join(report['vary'])}, "
               f"margin {report['margin']:g}) from paper {'003 (23a-c)' if report['controller'] == 'ivsc' else '000 (13)'}\n")
