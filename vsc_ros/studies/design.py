@@ -227,12 +227,26 @@ def suprema(evaluate: ConditionEvaluator, base: dict, box: dict, samples: int, s
             flat[entry] = max(value, flat[entry])
             worst[quantity].append(point)
     convergence.append({"points": evaluations, "sup": {q: v.tolist() for q, v in sup.items()}, "search": True})
-    return {"sup": sup, "worst": worst, "convergence": convergence}
+    return {"sup": sup, "worst": worst, "convergence": convergence, "per_point": values[corners:]}
 
 
 # --- the design -----------------------------------------------------------------------------------
-def _tvsc_conditions(sup: dict, current: np.ndarray, margin: float) -> dict:
-    """Paper 000: epsilon of (11), the bound of (13), the per-joint bound of (15), current and proposed beta."""
+def _feasible_part(per_point: list[dict], margin: float) -> dict | None:
+    """Over the random draws: the share where some beta satisfies (15) for that plant (sup over the states
+    only), and margin x the largest such bound (no local search): a beta for the feasible part of the box."""
+    bounds = [conditions.tvsc_per_joint_gain_bound(v["diagonal_loss"], v["coupling"],
+                                                   v["table_term"] + v["inertia_term"] + v["disturbance_term"])
+              for v in per_point]
+    finite = [b for b in bounds if np.all(np.isfinite(b))]
+    if not bounds:
+        return None
+    return {"draws": len(bounds), "feasible_fraction": len(finite) / len(bounds),
+            "proposed": (margin * np.max(finite, axis=0)).tolist() if finite else None}
+
+
+def _tvsc_conditions(sup: dict, current: np.ndarray, margin: float, per_point=()) -> dict:
+    """Paper 000: epsilon of (11), the bound of (13), the per-joint bound of (15), current and proposed beta;
+    when the box admits none, what its feasible part would need (:func:`_feasible_part`)."""
     terms = sup["table_term"] + sup["inertia_term"] + sup["disturbance_term"]
     paper = conditions.tvsc_gain_bound(sup["row_sum"], sup["table_term"], sup["inertia_term"],
                                        sup["disturbance_term"])
@@ -241,7 +255,8 @@ def _tvsc_conditions(sup: dict, current: np.ndarray, margin: float) -> dict:
     return {"epsilon": 1.0 - float(np.max(sup["row_sum"])), "condition_11": bool(np.max(sup["row_sum"]) < 1.0),
             "min_gain_diagonal": (1.0 - sup["diagonal_loss"]).tolist(), "terms_sum": terms.tolist(),
             "bound_13": paper.tolist(), "bound_15": per_joint.tolist(),
-            "gains": {"sliding_mode.beta": _gain_row(current, bound, margin, sign=1.0)}}
+            "gains": {"sliding_mode.beta": _gain_row(current, bound, margin, sign=1.0)},
+            "feasible_part": None if np.all(np.isfinite(bound)) else _feasible_part(list(per_point), margin)}
 
 
 def _gain_row(current, bound, margin: float, sign: float) -> dict:
@@ -373,7 +388,7 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
     if base["controller"] == "ivsc":
         found = _ivsc_conditions(evaluate, base, box, samples, seed, sup, current_ivsc_gains(base, n), margin, rounds)
     else:
-        found = _tvsc_conditions(sup, _vector(base, "sliding_mode.beta", n), margin)
+        found = _tvsc_conditions(sup, _vector(base, "sliding_mode.beta", n), margin, result["per_point"])
         if base["controller"] == "tvsc" and not found["condition_11"]:
             found["grid"] = grid_verdict(base, box, states, samples, seed, rounds)
     report = {"scenario": base.get("scenario", "?"), "controller": base["controller"], "vary": terms,
@@ -414,6 +429,11 @@ def format_report(report: dict) -> str:
                      + "; per-joint bound of (15): " + " ".join(f"{v:.4g}" for v in found["bound_15"]))
         if "grid" in found:
             lines.append(found["grid"])
+        part = found.get("feasible_part")
+        if part:
+            lines.append(f"some beta satisfies (15) for {part['feasible_fraction']:.0%} of {part['draws']} random plants"
+                         + (f"; margin x their largest bound: beta = " + " ".join(f"{v:.4g}" for v in part["proposed"])
+                            + " (for that part of the box only; not proposed)" if part["proposed"] else ""))
     lines.append(f"{'gain':<22}{'joint':<14}{'sup/bound':>11}{'current':>11}{'ok':>5}{'proposed':>11}")
     for name, row in found["gains"].items():
         for j, joint in enumerate(joints):
