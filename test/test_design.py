@@ -153,3 +153,21 @@ def test_bad_design_input_is_one_line_and_writes_nothing(tmp_path, args, needle)
     assert result.returncode == 2
     assert needle in result.stderr and len(result.stderr.strip().splitlines()) == 1
     assert list(tmp_path.iterdir()) == []
+
+
+def test_verify_runs_current_and_proposed_gains_on_the_same_plants(tmp_path):
+    """--verify K: the Monte Carlo engine on the box's K samples, once with the scenario's gains, once with the
+    proposed ones (the same drawn plants: the same seed and --vary terms)."""
+    import json
+
+    scenario = _pendulum_scenario(tmp_path, "ivsc")
+    result = _vsc("design", str(scenario), "--vary", "mass_scale[1]=uniform(1, 3)", "--samples", "2",
+                  "--verify", "3", "--workers", "1", "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    current, proposed = report["verification"]
+    assert [r["parameters"] for r in current["runs"]] == [r["parameters"] for r in proposed["runs"]]
+    assert len(current["runs"]) == 3
+    psi = report["conditions"]["gains"]["ivsc.position_gain"]["proposed"][0]
+    assert any(s.startswith("ivsc.position_gain=") and repr(psi) in s for s in proposed["set"])
+    assert "ivsc.position_gain=[-500.0]" in current["set"]      # the scenario's own gain

@@ -6,8 +6,9 @@ those the scenario's reference visits plus a tube around them:
 
 * TVSC / full-model SMC: q = q_d(t) + dq, q_dot = q_d_dot(t) + dv, |dq_i| <= ``tube_rad``,
   |dv_i| <= ``tube_velocity`` (rad/s), at ``time_points`` instants over the run;
-* IVSC: the ideal response (13)-(14) theta(t) and its rate, the same tube, z on the plane sigma = 0
-  (the condition (8) is a limit sigma -> 0): z = (theta + theta_dot / c) / k.
+* IVSC: the ideal response (13)-(14) theta(t) and its rate (for a step reference; else the reference
+  path), the same tube, z on the plane sigma = 0 (the condition (8) is a limit sigma -> 0):
+  z = (theta + theta_dot / c) / k.
 
 Each tube instant takes its centre and ``tube_samples`` uniform draws. A supremum over the box is
 estimated from the box's corners, ``samples`` random draws from the ``--vary`` distributions (clipped
@@ -107,10 +108,11 @@ def visited_states(base: dict, tube_rad: float, tube_velocity: float, time_point
     if base["controller"] == "ivsc":
         fine = np.linspace(0.0, base["duration"], 20 * time_points + 1)
         ideal = scenarios.ideal_response(base, fine, n)
-        if ideal is None:
-            raise DesignError("IVSC design needs a step reference (the ideal response (14) is the path)")
-        rate = np.gradient(ideal, fine, axis=0)
-        centre_q, centre_v = ideal[::20][:time_points], rate[::20][:time_points]
+        if ideal is None:   # no step: the reference path itself is the centre of the tube
+            centre_q, centre_v = q_ref, q_ref_dot
+        else:
+            rate = np.gradient(ideal, fine, axis=0)
+            centre_q, centre_v = ideal[::20][:time_points], rate[::20][:time_points]
         q, q_dot = _tube(centre_q, centre_v, tube_rad, tube_velocity, tube_samples, rng)
         c, k = scenarios.ivsc_gains(base, n)
         return {"q": q, "q_dot": q_dot, "q_ref": np.repeat(q_ref, repeat, axis=0),
