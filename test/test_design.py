@@ -171,3 +171,18 @@ def test_verify_runs_current_and_proposed_gains_on_the_same_plants(tmp_path):
     psi = report["conditions"]["gains"]["ivsc.position_gain"]["proposed"][0]
     assert any(s.startswith("ivsc.position_gain=") and repr(psi) in s for s in proposed["set"])
     assert "ivsc.position_gain=[-500.0]" in current["set"]      # the scenario's own gain
+
+
+def test_ivsc_sliding_deficit_is_the_hand_computation(tmp_path):
+    """(8) with sign(sigma) on the pendulum, mass x 3, at rest at theta = 0, z = 0 (sigma = 0), theta_d = 1 rad:
+    Delta i = 1/3 - 1, f = Delta i c k (theta_d - theta) + M^-1 Delta W = -(2/3) 625 - (2 * 5.886) / (3 * 0.68),
+    a = |phi| (theta - k z = 0, theta_dot = 0), deficit = |f| - (1 + Delta i) |phi|."""
+    base = scenarios.load(str(_pendulum_scenario(tmp_path, "ivsc")))
+    model = scenarios.build_arm(base, nominal=True)
+    plant = uncertain_plant(model, PlantUncertainty(mass_scale=(3.0,)))
+    zero = np.zeros((1, 1))
+    for phi in (-1.0, -3000.0):
+        terms = conditions.ivsc_terms(plant, model, zero, zero, zero, np.ones((1, 1)), np.array([40.0]),
+                                      np.array([15.625]), (np.array([-500.0]), np.array([-10.0]), np.array([phi])))
+        drift = 2 / 3 * 625 + 2 * 9.81 * 0.3 * 2 / (3 * 0.68)
+        assert terms["sliding_deficit"][0, 0] == pytest.approx(drift - abs(phi) / 3, rel=1e-9)

@@ -143,7 +143,7 @@ class ConditionEvaluator:
 
     def quantities(self) -> tuple[str, ...]:
         if self.controller == "ivsc":
-            return ("position_term", "velocity_term", "constant_term", "inertia_deviation")
+            return ("position_term", "velocity_term", "constant_term", "inertia_deviation", "sliding_deficit")
         return ("row_sum", "diagonal_loss", "coupling", "table_term", "inertia_term", "disturbance_term")
 
     def __call__(self, row: dict, gains=None) -> dict[str, np.ndarray]:
@@ -282,7 +282,13 @@ def _ivsc_conditions(evaluate, base, box, samples, seed, sup, current, margin, r
     magnitude = conditions.ivsc_constant_gain_bound(at_zero["sup"]["constant_term"], sup["inertia_deviation"], margin)
     constant["bound_at_proposed_psi_phi"] = (magnitude / margin).tolist()
     constant["proposed"] = (-magnitude).tolist() if np.all(np.isfinite(magnitude)) else None
-    return {"gains": {"ivsc.position_gain": psi, "ivsc.velocity_gain": velocity, "ivsc.constant_gain": constant}}
+    deficit = {"current": sup["sliding_deficit"].tolist(), "proposed": None}
+    if constant["proposed"] is not None:
+        proposed = tuple(np.array(row["proposed"]) for row in (psi, velocity, constant))
+        deficit["proposed"] = suprema(evaluate, base, box, samples, seed, rounds,
+                                      gains=proposed)["sup"]["sliding_deficit"].tolist()
+    return {"gains": {"ivsc.position_gain": psi, "ivsc.velocity_gain": velocity, "ivsc.constant_gain": constant},
+            "sliding_deficit": deficit}
 
 
 def grid_verdict(base: dict, box: dict, states: dict, samples: int, seed: int, rounds: int,
@@ -436,6 +442,12 @@ def format_report(report: dict) -> str:
             lines.append(f"some beta satisfies (15) for {part['feasible_fraction']:.0%} of {part['draws']} random plants"
                          + (f"; margin x their largest bound: beta = " + " ".join(f"{v:.4g}" for v in part["proposed"])
                             + " (for that part of the box only; not proposed)" if part["proposed"] else ""))
+    if "sliding_deficit" in found:
+        for which, values in found["sliding_deficit"].items():
+            if values is not None:
+                lines.append(f"(8) with sign(sigma), {which} gains: sup deficit " + " ".join(f"{v:.4g}" for v in values)
+                             + (" (> 0: the sliding condition fails somewhere in the box)" if max(values) > 0
+                                else " (<= 0: holds at every point evaluated)"))
     lines.append(f"{'gain':<22}{'joint':<14}{'sup/bound':>11}{'current':>11}{'ok':>5}{'proposed':>11}")
     for name, row in found["gains"].items():
         for j, joint in enumerate(joints):

@@ -43,6 +43,16 @@ g_i depends on the switching torque Delta tau itself; it is bounded here with |P
 sign of a disturbance by |d_j|max: |g_i| <= |g_i (Delta tau = 0, d = 0)| + sum_j |Delta i_ij| |Delta tau_j|max
 + sum_j |[M^-1]_ij| |d_j|max. The terms are computed as (9b) prints them; (9a)'s grouping of the
 C theta_dot term with (theta_i - k_i z_i) is the paper's, not re-derived here.
+
+Next to them, the sliding condition (8) itself with sign(sigma) (17), from the law as implemented
+(:mod:`vsc_ros.core.control.ivsc`, U_eq with B0 theta_dot): substituting it in (5),
+
+    sigma_dot = f + (I + Delta I) Delta tau,
+    f = -M^-1 Delta B theta_dot + M^-1 Delta W - Delta I C theta_dot + Delta I C K_I (theta_d - theta)
+
+and Delta tau_j = -a_j sgn(sigma_j), a_j = |Psi_j| |theta_j - k_j z_j| + |Phi_j| |theta_dot_j| + |phi_j| (gains <= 0).
+For every sign of the other sigma_j it holds when (1 + Delta i_ii) a_i > |f_i| + sum_{j!=i} |Delta i_ij| a_j
+(+ sum_j |[M^-1]_ij| |d_j|max); ``sliding_deficit`` is the right side minus the left (> 0: (8) fails there).
 """
 from __future__ import annotations
 
@@ -170,7 +180,12 @@ def ivsc_terms(plant: ArmModel, model: ArmModel, q, q_dot, integral, q_ref, c, k
     position_gain, velocity_gain, constant_gain = gains
     tau_bound = switching_torque_bound(q - k * integral, q_dot, position_gain, velocity_gain, constant_gain)
     bound = np.zeros(n) if disturbance_bound is None else np.asarray(disturbance_bound, float)
+    drift = (-matvec(delta_b, q_dot) + matvec(inverse, delta_w) - matvec(delta_i, c * q_dot)
+             + matvec(delta_i, c * k * (np.asarray(q_ref) - q)))                     # f of (5) with the law
+    deficit = (np.abs(drift) + matvec(np.abs(off_i), tau_bound) + np.abs(inverse) @ bound
+               - (1.0 + diagonal_i) * tau_bound)                                      # (8) with sgn: <= 0
     return {
+        "sliding_deficit": deficit,
         "position_term": np.abs(diagonal_i) * c * (1 + k),                            # (23a)
         "velocity_term": np.abs(np.diagonal(delta_b, axis1=-2, axis2=-1)),             # (23b)
         "constant_term": np.abs(g_known) + matvec(np.abs(delta_i), tau_bound) + np.abs(inverse) @ bound,  # (23c)
