@@ -49,7 +49,7 @@ def cmd_design(args) -> int:
     out = check_output_file(args.out, "--out") if args.out else None
     base = scenarios.apply_overrides(scenarios.load(args.scenario), list(args.set))
     report = design.design(base, args.vary, args.margin, args.samples, args.seed, args.tube_rad, args.tube_velocity,
-                           scale_layer=args.scale_layer)
+                           scale_layer=args.scale_layer, tube_samples=args.tube_samples)
     if out is not None and not design.gain_assignments(report, "proposed"):
         print(design.format_report(report))
         raise CliError(f"--out {args.out}: no gain satisfies the conditions over this box, nothing written")
@@ -93,6 +93,8 @@ def add_commands(subparsers) -> None:
                         help="position half-width of the tube around the reference (rad, default %(default)s)")
     parser.add_argument("--tube-velocity", type=float, default=design.DEFAULT_TUBE_VELOCITY,
                         help="velocity half-width of the tube (rad/s, default %(default)s)")
+    parser.add_argument("--tube-samples", type=int, default=design.TUBE_SAMPLES,
+                        help="random tube points per reference instant besides its centre (default %(default)s)")
     parser.add_argument("--scale-layer", action="store_true",
                         help="also widen the boundary layer (Phi, IVSC delta_1) so the proposed gain's per-sample "
                              "gain stays at max(1, the current one's); a rule for the sampled loop, not a paper's")

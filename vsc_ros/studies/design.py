@@ -372,7 +372,7 @@ def nominal_effort(base: dict, assignments: list[str]) -> list[dict]:
 
 def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFAULT_SAMPLES, seed: int = 0,
            tube_rad: float = DEFAULT_TUBE_RAD, tube_velocity: float = DEFAULT_TUBE_VELOCITY,
-           rounds: int = SEARCH_ROUNDS, scale_layer: bool = False) -> dict:
+           rounds: int = SEARCH_ROUNDS, scale_layer: bool = False, tube_samples: int = TUBE_SAMPLES) -> dict:
     """The report of ``vsc-ros design``: box, states, every term's sup and convergence, bounds and gains."""
     if base["controller"] not in GAINS:
         raise DesignError(f"controller {base['controller']!r} has no switching gain to design "
@@ -381,6 +381,8 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
         raise DesignError(f"--margin must be a finite number >= 1 (the bound x margin), got {margin}")
     if samples < 0:
         raise DesignError(f"--samples must be >= 0, got {samples}")
+    if tube_samples < 0:
+        raise DesignError(f"--tube-samples must be >= 0, got {tube_samples}")
     for name, value in (("--tube-rad", tube_rad), ("--tube-velocity", tube_velocity)):
         if not (math.isfinite(value) and value >= 0):
             raise DesignError(f"{name} must be a finite number >= 0, got {value}")
@@ -388,7 +390,7 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
     if not terms:
         raise DesignError("no uncertainty box: give --vary NAME=uniform(a,b) (the scenario has no montecarlo.vary)")
     box = box_columns(base, [montecarlo.parse_variation(t) for t in terms])
-    states = visited_states(base, tube_rad, tube_velocity, seed=seed)
+    states = visited_states(base, tube_rad, tube_velocity, tube_samples=tube_samples)  # the same states for any --seed
     evaluate = ConditionEvaluator(base, states)
     n = evaluate.model.n_joints
     result = suprema(evaluate, base, box, samples, seed, rounds)
@@ -401,7 +403,8 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
             found["grid"] = grid_verdict(base, box, states, samples, seed, rounds)
     report = {"scenario": base.get("scenario", "?"), "controller": base["controller"], "vary": terms,
               "box": {c: [lo, hi] for c, (lo, hi, _) in box.items()}, "margin": margin, "samples": samples,
-              "seed": seed, "tube": {"position_rad": tube_rad, "velocity_rad_s": tube_velocity},
+              "seed": seed, "tube": {"position_rad": tube_rad, "velocity_rad_s": tube_velocity,
+                                     "draws_per_instant": tube_samples},
               "states": len(states["q"]), "joints": list(evaluate.model.joint_names),
               "sup": {q: v.tolist() for q, v in sup.items()}, "worst": result["worst"],
               "convergence": result["convergence"], "conditions": found}
@@ -422,7 +425,8 @@ def format_report(report: dict) -> str:
     joints = report["joints"]
     lines = [f"{report['scenario']} ({report['controller']}): box {', '.join(report['vary'])}; "
              f"{report['states']} states (reference path + tube |dq| <= {report['tube']['position_rad']:g} rad, "
-             f"|dv| <= {report['tube']['velocity_rad_s']:g} rad/s); margin {report['margin']:g}",
+             f"|dv| <= {report['tube']['velocity_rad_s']:g} rad/s, {report['tube']['draws_per_instant']} draws per instant); "
+             f"margin {report['margin']:g}",
              "sup estimate per joint as the points grow (corners, draws, then local search):"]
     for stage in report["convergence"]:
         shown = {q: v for q, v in stage["sup"].items() if np.ndim(v) == 1}
