@@ -141,11 +141,6 @@ class ConditionEvaluator:
             inertia = self.model.mass_matrix(q)
             self.estimates = (self.model.bias(q, q_dot) - np.matvec(inertia, states["c"] * q_dot), inertia)
 
-    def quantities(self) -> tuple[str, ...]:
-        if self.controller == "ivsc":
-            return ("position_term", "velocity_term", "constant_term", "inertia_deviation", "sliding_deficit")
-        return ("row_sum", "diagonal_loss", "coupling", "table_term", "inertia_term", "disturbance_term")
-
     def __call__(self, row: dict, gains=None) -> dict[str, np.ndarray]:
         """{quantity: (n,) max over the states} at the plant of ``row`` (IVSC: g_i bounded with ``gains``)."""
         plant = scenarios.build_arm(row, nominal=False)
