@@ -14,16 +14,19 @@ from __future__ import annotations
 import io
 import os
 import struct
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator
 
 import yaml
 from mcap.opcode import Opcode
+from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import (
     Channel,
     Chunk,
+    DataEnd,
     Footer,
     Message,
     Schema,
@@ -31,7 +34,7 @@ from mcap.records import (
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 
-__all__ = ["Bag", "BagError", "McapFile", "TopicInfo", "open_bag", "split_order"]
+__all__ = ["Bag", "BagError", "McapFile", "TopicInfo", "open_bag", "path_inside", "split_order"]
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_RECORD_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
@@ -59,6 +62,8 @@ class McapFile:
     readable_bytes: int = 0  # for an unindexed file: end offset of the last complete record
     stop_reason: str = ""  # for an unindexed file: why the scan stopped
     topics: dict[str, TopicInfo] = field(default_factory=dict)
+    failed_chunks: list[str] = field(default_factory=list)  # a finished file's chunks that fail their CRC
+    chunk_count: int = 0
 
 
 def _one_line(exc: BaseException) -> str:
@@ -96,6 +101,7 @@ class Bag:
         else:
             mcaps = [p]
         self.files = [self._inspect(m) for m in mcaps]
+        _refuse_failed_chunks(self.files)
 
         self.topics: dict[str, TopicInfo] = {}
         for f in self.files:
@@ -179,7 +185,7 @@ class Bag:
             if f.indexed:
                 try:
                     with open(f.path, "rb") as fh:
-                        reader = make_reader(fh)
+                        reader = make_reader(fh, validate_crcs=True)
                         for schema, channel, msg in reader.iter_messages(
                             topics=None if wanted is None else list(wanted), log_time_order=True
                         ):
@@ -214,7 +220,7 @@ class Bag:
         listed: list[Path] = []
         if self.metadata:
             for rel in self.metadata.get("relative_file_paths") or []:
-                cand = d / str(rel)
+                cand = path_inside(d, str(rel), f"{d / 'metadata.yaml'} lists")
                 if cand.suffix != ".mcap":
                     continue
                 if not cand.is_file():
@@ -222,7 +228,8 @@ class Bag:
                 listed.append(cand)
         if listed and self.metadata_closed:
             return listed
-        extra = [x for x in d.glob("*.mcap") if x.is_file() and x not in listed]
+        extra = [path_inside(d, x.name, "the bag holds") for x in d.glob("*.mcap") if x.is_file()]
+        extra = [x for x in extra if x not in listed]
         found = listed + sorted(extra, key=split_order)
         if not found:
             raise BagError(f"no .mcap file in bag directory {d}")
@@ -245,7 +252,8 @@ class Bag:
 
         summary = _read_summary(path, size)
         if summary is not None:
-            info = McapFile(path, indexed=True, readable_bytes=size)
+            info = McapFile(path, indexed=True, readable_bytes=size, failed_chunks=_failed_chunks(path, summary),
+                            chunk_count=len(summary.chunk_indexes))
             stats = summary.statistics
             for cid, ch in summary.channels.items():
                 sch = summary.schemas.get(ch.schema_id)
@@ -299,13 +307,65 @@ def _read_summary(path: Path, size: int):
             rec = fh.read(_FOOTER_RECORD_SIZE)
             if rec[0] != Opcode.FOOTER or struct.unpack_from("<Q", rec, 1)[0] != 20:
                 return None
+            summary_crc_ok = _summary_crc_ok(fh, rec, size)
             fh.seek(0)
             summary = make_reader(fh).get_summary()
     except Exception:  # noqa: BLE001 - anything wrong with the tail means "not finished"
         return None
+    if not summary_crc_ok:
+        raise BagError(f"{path}: its summary section fails its CRC check: the file is corrupt")
     if summary is None or summary.statistics is None:
         return None
     return summary
+
+
+def _summary_crc_ok(fh, footer: bytes, size: int) -> bool:
+    """The footer's summary CRC (over summary start .. the footer's summary_offset_start) holds, or is 0 (none)."""
+    summary_start = struct.unpack_from("<Q", footer, 9)[0]
+    summary_crc = struct.unpack_from("<I", footer, 25)[0]
+    if summary_start == 0 or summary_crc == 0:
+        return True
+    end = size - 8 - 4
+    if not 8 <= summary_start <= end:
+        return False
+    fh.seek(summary_start)
+    return zlib.crc32(fh.read(end - summary_start)) == summary_crc
+
+
+def _failed_chunks(path: Path, summary) -> list[str]:
+    """Each chunk of a finished file read whole and its CRC checked: a description of each that fails."""
+    failed = []
+    with open(path, "rb") as fh:
+        for index in summary.chunk_indexes:
+            try:
+                fh.seek(index.chunk_start_offset)
+                opcode, _length = struct.unpack("<BQ", fh.read(9))
+                if opcode != Opcode.CHUNK:
+                    raise ValueError(f"opcode {opcode:#x} where the index has a chunk")
+                for _ in breakup_chunk(Chunk.read(ReadDataStream(fh)), validate_crc=True):
+                    pass
+            except Exception as exc:  # noqa: BLE001 - any failure means the chunk cannot be trusted
+                failed.append(f"chunk at byte {index.chunk_start_offset} ({_one_line(exc)})")
+    return failed
+
+
+def _refuse_failed_chunks(files: list[McapFile]) -> None:
+    """One error naming the chunks of finished files that fail their CRC: their messages would be read wrong."""
+    for f in files:
+        if f.failed_chunks:
+            more = f" and {len(f.failed_chunks) - 1} more" if len(f.failed_chunks) > 1 else ""
+            raise BagError(f"{f.path}: {len(f.failed_chunks)} of {f.chunk_count} chunks fail their CRC check, "
+                           f"the bag is corrupt: {f.failed_chunks[0]}{more}")
+
+
+def path_inside(directory: Path, name: str, what: str) -> Path:
+    """``directory / name`` when that names a file inside ``directory`` (symbolic links resolved), else
+    :class:`BagError`: a bag is data from elsewhere, nothing in it may name a file outside it."""
+    candidate = directory / name
+    base = directory.resolve()
+    if Path(name).is_absolute() or not candidate.resolve().is_relative_to(base):
+        raise BagError(f"{what} {name}, which is outside the bag directory {directory}: refused")
+    return candidate
 
 
 def _scan(path: Path):
@@ -345,8 +405,9 @@ def _scan(path: Path):
                     state["reason"] = "end of file"
                     return
                 state["offset"] = fh.tell()
-                if isinstance(record, Footer):
-                    state["reason"] = "footer"
+                if isinstance(record, (DataEnd, Footer)):  # the summary after DataEnd only repeats the data
+                    state["reason"] = "footer" if isinstance(record, Footer) else "data end"
+                    yield from out
                     return
                 yield from out
 
