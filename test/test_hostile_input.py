@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from test_node_boundary import ros  # noqa: F401  (the fixture: one ROS domain, real node processes)
+
 VSC = [sys.executable, "-m", "vsc_ros"]
 
 
@@ -129,3 +131,39 @@ def test_metadata_naming_a_file_outside_the_bag_is_refused(good_bag, tmp_path, h
     for command in (["bag", "recover", bag], ["bag", "info", bag], ["analyze", bag], ["analyze", "--recover", bag]):
         assert_one_line_refusal(vsc(*command), "outside the bag directory")
     assert tree(tmp_path) == before   # the victim untouched, nothing written into the bag either
+
+
+# -- 3. non-finite efforts: gains bounded in the schema; a controller that produced any fails the run ------
+
+@pytest.mark.parametrize("setting", ["beta=1e308", "c=[1e6,1]", "boundary_layer=1e300"])
+def test_absurd_gains_are_refused_by_simulate_and_run_alike(tmp_path, setting):
+    for command in (["simulate", "tvsc_two_link", "--duration", "0.2"],
+                    ["run", "tvsc_two_link", "--duration", "0.2", "--out", tmp_path / "run"]):
+        assert_one_line_refusal(vsc(*command, "--set", setting, cwd=tmp_path), "must be <=")
+    assert list(tmp_path.iterdir()) == []   # no run folder, nothing else
+
+
+def test_a_controller_that_sent_zero_for_non_finite_efforts_fails_the_run_with_the_count(ros, monkeypatch):
+    """A finite state IVSC's law overflows on (1e308 rad/s, as a broken driver could send): the real node
+    answers zero, counts it, reports the count at shutdown, and the run's check fails on that report."""
+    import numpy as np
+    import test_node_boundary
+    from test_node_boundary import REFERENCE, ControllerLink, reference_msg, state_msg
+    from vsc_ros.orchestration.bringup import nonfinite_effort_failure
+    from vsc_ros.ros import protocol
+
+    monkeypatch.setattr(test_node_boundary, "CONFIG", test_node_boundary.ROOT / "config" / "ivsc_two_link.yaml")
+    process = ros.start("ivsc_controller", "-p", "mode:=realtime", "-p", "stale_periods:=100000")
+    link = ControllerLink(ros, "ivsc_controller")
+    link.wait_connected()
+    good = link.first_answer(reference_msg(0, *REFERENCE), state_msg(0, [0.1, 0.3], [0.4, -0.7]))
+    assert np.all(np.isfinite(good)) and np.any(good != 0)
+    for k in (1, 2, 3):
+        np.testing.assert_array_equal(link.ask(state_msg(k, [0.1, 0.3], [1e308, -1e308])), [0.0, 0.0])
+    assert process.stop() is None
+    (report,) = protocol.reports(process.out_path.read_text())
+    assert report["nonfinite_efforts"] == 3 and report["first_nonfinite_s"] == pytest.approx(0.002)
+    reason = nonfinite_effort_failure({report["node"]: report})
+    assert reason == ("the control law diverged: ivsc_controller produced 3 non-finite efforts "
+                      "(first at t = 0.0020 s) and sent zero effort instead")
+    assert nonfinite_effort_failure({report["node"]: dict(report, nonfinite_efforts=0)}) is None

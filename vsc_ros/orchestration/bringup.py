@@ -406,12 +406,26 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
     failure = graph.failed()
     if failure and failure[1] not in (-signal.SIGINT, -signal.SIGTERM, 130):
         raise failed(*failure, " at shutdown")
+    diverged = nonfinite_effort_failure(graph.reports())
+    if diverged:
+        raise RunError(f"{diverged} (bag: {bag}; ROS domain {domain}; logs in {log_dir})")
     outcome = RunOutcome(params["scenario"], mode, bag, graph.reports(), log_dir, time.monotonic() - started,
                          domain_id=domain)
     outcome.cpu_cores = meter.cores()
     outcome.faults = [fault.to_dict() for fault in supervisor.faults]
     outcome.fault_lines = fault_summary(supervisor.faults, outcome.reports)
     return outcome
+
+
+def nonfinite_effort_failure(reports: dict) -> str | None:
+    """Why the run failed if a controller's law produced non-finite efforts (it sent zero instead, so the
+    arm went on unactuated): ``vsc-ros simulate`` calls the same run diverged."""
+    for node, report in reports.items():
+        count = report.get("nonfinite_efforts") or 0
+        if count:
+            return (f"the control law diverged: {node} produced {count} non-finite efforts (first at "
+                    f"t = {report.get('first_nonfinite_s') or 0.0:.4f} s) and sent zero effort instead")
+    return None
 
 
 def count_check(reports: dict, restarted=()) -> dict:

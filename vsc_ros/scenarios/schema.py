@@ -82,6 +82,13 @@ def _p(name, kind, description, **kw):
 
 VELOCITY_CHOICES = ("difference", "measured")
 
+#: Upper bounds of the gains, by unit. A rate (1/s) above 1/Ts at the shortest control period (1e-5 s) has
+#: no meaning for a sampled law; accelerations and velocities are bounded where a law's output stays far
+#: from float overflow (1e308) on any arm here, so a typed 1e308 is refused rather than turned into inf.
+MAX_RATE = 1e5            # 1/s
+MAX_ACCELERATION = 1e6    # rad/s^2
+MAX_VELOCITY = 1e4        # rad/s
+
 PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in [
     _p("scenario", "string", "scenario name", read_only=True),
     _p("arm", "string", "arm model (urdf: your own arm from urdf_file)",
@@ -138,10 +145,11 @@ PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in [
     _p("reference.step_time", "double", "step time (s)", minimum=0.0),
     # sliding mode (TVSC and the full-model SMC baseline)
     _p("sliding_mode.c", "double_array", "sliding-surface slopes c_i (1/s), sigma = c e + e_dot",
-       minimum=0.0, exclusive_minimum=True),
-    _p("sliding_mode.beta", "double_array", "switching gain beta (rad/s^2)", minimum=0.0, exclusive_minimum=True),
+       minimum=0.0, maximum=MAX_RATE, exclusive_minimum=True),
+    _p("sliding_mode.beta", "double_array", "switching gain beta (rad/s^2)", minimum=0.0,
+       maximum=MAX_ACCELERATION, exclusive_minimum=True),
     _p("sliding_mode.boundary_layer", "double_array", "boundary-layer width Phi (rad/s)",
-       minimum=0.0, exclusive_minimum=True),
+       minimum=0.0, maximum=MAX_VELOCITY, exclusive_minimum=True),
     _p("sliding_mode.velocity_source", "string", "joint velocity: backward difference or measured",
        choices=VELOCITY_CHOICES),
     # TVSC tables
@@ -158,16 +166,20 @@ PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in [
     # IVSC
     _p("ivsc.gains_from", "string", "poles: c, k from pole_real +/- j pole_imag (29); direct: ivsc.c, ivsc.k",
        choices=("poles", "direct")),
-    _p("ivsc.pole_real", "double_array", "real part of the desired poles (1/s)", maximum=0.0),
-    _p("ivsc.pole_imag", "double_array", "imaginary part of the desired poles (1/s)", minimum=0.0),
+    _p("ivsc.pole_real", "double_array", "real part of the desired poles (1/s)", minimum=-MAX_RATE, maximum=0.0),
+    _p("ivsc.pole_imag", "double_array", "imaginary part of the desired poles (1/s)", minimum=0.0,
+       maximum=MAX_RATE),
     _p("ivsc.c", "double_array", "switching-plane slope c_i (1/s) when gains_from = direct",
-       minimum=0.0, exclusive_minimum=True),
-    _p("ivsc.k", "double_array", "integral gain k_i when gains_from = direct", minimum=0.0, exclusive_minimum=True),
-    _p("ivsc.position_gain", "double_array", "Psi of (17) (1/s^2), <= 0", maximum=0.0),
-    _p("ivsc.velocity_gain", "double_array", "Phi of (17) (1/s), <= 0", maximum=0.0),
-    _p("ivsc.constant_gain", "double_array", "phi of (17) (rad/s^2), <= 0", maximum=0.0),
-    _p("ivsc.delta_constant", "double_array", "delta_1 of (19) (rad/s)", minimum=0.0, exclusive_minimum=True),
-    _p("ivsc.delta_error_gain", "double_array", "delta_2 of (19) (1/s)", minimum=0.0),
+       minimum=0.0, maximum=MAX_RATE, exclusive_minimum=True),
+    _p("ivsc.k", "double_array", "integral gain k_i (1/s) when gains_from = direct", minimum=0.0,
+       maximum=MAX_RATE, exclusive_minimum=True),
+    _p("ivsc.position_gain", "double_array", "Psi of (17) (1/s^2), <= 0", minimum=-MAX_RATE ** 2, maximum=0.0),
+    _p("ivsc.velocity_gain", "double_array", "Phi of (17) (1/s), <= 0", minimum=-MAX_RATE, maximum=0.0),
+    _p("ivsc.constant_gain", "double_array", "phi of (17) (rad/s^2), <= 0", minimum=-MAX_ACCELERATION,
+       maximum=0.0),
+    _p("ivsc.delta_constant", "double_array", "delta_1 of (19) (rad/s)", minimum=0.0, maximum=MAX_VELOCITY,
+       exclusive_minimum=True),
+    _p("ivsc.delta_error_gain", "double_array", "delta_2 of (19) (1/s)", minimum=0.0, maximum=MAX_RATE),
     _p("ivsc.switching_function", "string", "P of (18) or sign of (17)", choices=("continuous", "sign")),
     _p("ivsc.coriolis_term", "bool", "U_eq includes B^0 theta_dot (nominal Coriolis/centrifugal torque) "
        "as (22) does; false: the law printed in paper 003 section 4, without it"),
@@ -176,8 +188,10 @@ PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in [
     _p("ivsc.velocity_source", "string", "joint velocity: measured or backward difference",
        choices=VELOCITY_CHOICES),
     # computed torque
-    _p("computed_torque.kp", "double_array", "proportional gain (1/s^2)", minimum=0.0, exclusive_minimum=True),
-    _p("computed_torque.kd", "double_array", "derivative gain (1/s)", minimum=0.0, exclusive_minimum=True),
+    _p("computed_torque.kp", "double_array", "proportional gain (1/s^2)", minimum=0.0, maximum=MAX_RATE ** 2,
+       exclusive_minimum=True),
+    _p("computed_torque.kd", "double_array", "derivative gain (1/s)", minimum=0.0, maximum=MAX_RATE,
+       exclusive_minimum=True),
     _p("computed_torque.velocity_source", "string", "joint velocity source", choices=VELOCITY_CHOICES),
 ]}
 

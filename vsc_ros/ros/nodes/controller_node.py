@@ -107,6 +107,7 @@ class ControllerNode(Node):
         self.stale = False
         self.stale_events = 0
         self.nonfinite_efforts = 0
+        self.first_nonfinite_s = None   # state stamp (s) of the first one
         self.pending_controller = None
         self.compute = DurationStats()     # the control law alone (us)
         self.step_time = DurationStats()   # state callback entry to the last publish (us)
@@ -276,6 +277,8 @@ class ControllerNode(Node):
         effort = result.effort
         if not all(map(math.isfinite, effort.tolist())):
             self.nonfinite_efforts += 1
+            if self.first_nonfinite_s is None:
+                self.first_nonfinite_s = stamp / 1e9
             self.get_logger().error(f"control law produced a non-finite effort {effort.tolist()} at "
                                     f"t = {stamp / 1e9:.3f} s; sending zero effort "
                                     f"({self.nonfinite_efforts} so far)", throttle_duration_sec=LOG_THROTTLE_S)
@@ -382,7 +385,9 @@ class ControllerNode(Node):
         level, message = DiagnosticStatus.OK, "running"
         if self.stale:
             level, message = DiagnosticStatus.WARN, "stale joint_states: not commanding the law's effort"
-        elif self.rejects.total or self.nonfinite_efforts:
+        elif self.nonfinite_efforts:
+            level, message = DiagnosticStatus.ERROR, f"{self.nonfinite_efforts} non-finite efforts (sent zero)"
+        elif self.rejects.total:
             level, message = DiagnosticStatus.WARN, f"{self.rejects.total} rejected messages"
         if any(self.uncovered.values()) and level == DiagnosticStatus.OK:
             level, message = DiagnosticStatus.WARN, "states the reference did not cover"
@@ -403,5 +408,7 @@ class ControllerNode(Node):
                       {"rejected": dict(self.rejects.counts), "compute_time": self.compute.summary(None),
                        "step_time": self.step_time.summary(None), "reference_not_covering": dict(self.uncovered),
                        "stale_events": self.stale_events,
+                       # a run with any fails (vsc_ros.orchestration.bringup): zero was sent instead of the law's effort
+                       "nonfinite_efforts": self.nonfinite_efforts, "first_nonfinite_s": self.first_nonfinite_s,
                        # stale at shutdown: the plant stopped first (the end of the run, no fault)
                        "stale_events_recovered": self.stale_events - int(self.stale), "stale_action": self.get_parameter("stale_action").value})
