@@ -6,6 +6,7 @@ import shutil
 import struct
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -167,3 +168,41 @@ def test_a_controller_that_sent_zero_for_non_finite_efforts_fails_the_run_with_t
     assert reason == ("the control law diverged: ivsc_controller produced 3 non-finite efforts "
                       "(first at t = 0.0020 s) and sent zero effort instead")
     assert nonfinite_effort_failure({report["node"]: dict(report, nonfinite_efforts=0)}) is None
+
+
+# -- 4. sizes: tables --------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("step, words", [("1e-6", "must be >= 0.01"), ("1e-7", "must be >= 0.01"),
+                                         ("0.01", "36001^2 = 1.3e+09 table cells"),
+                                         ("0.1", "3601^2 = 1.3e+07 table cells")])
+def test_table_step_is_bounded_before_any_allocation(tmp_path, step, words):
+    out = tmp_path / "tables.npz"
+    # 1.5 GB of address space: the 5.7 GB this once allocated would end in MemoryError, not the refusal
+    limited = ["bash", "-c", 'ulimit -v 1500000 && exec "$@"', "bash", *VSC, "table", "--step-deg", step,
+               "--out", str(out)]
+    result = subprocess.run(limited, capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert_one_line_refusal(result, words)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_running_controller_refuses_a_live_table_it_cannot_build_in_time(ros):
+    from rclpy.parameter import Parameter
+    from test_node_boundary import REFERENCE, _set, moving_q, reference_msg, start_controller, state_msg
+    from rclpy.parameter_client import AsyncParameterClient
+
+    process, link = start_controller(ros, "-p", "stale_periods:=100000")
+    client = AsyncParameterClient(ros.node, "tvsc_controller")
+    assert client.wait_for_services(timeout_sec=10.0)
+    link.first_answer(reference_msg(0, *REFERENCE), state_msg(0, moving_q(0)))
+    double = Parameter.Type.DOUBLE
+    refused = _set(ros, client, "table.step_deg", double, 1e-6)
+    assert not refused.successful and "out of range Min: 0.01" in refused.reason
+    for step, cells in ((0.1, "3601^2 = 1.3e+07"), (1.0, "361^2 = 1.3e+05")):
+        asked = time.monotonic()
+        refused = _set(ros, client, "table.step_deg", double, step)
+        assert not refused.successful and f"{cells} table cells" in refused.reason and "40,000" in refused.reason
+        assert time.monotonic() - asked < 1.0, "refused only after building"
+    link.ask(state_msg(1, moving_q(1)), timeout=1.0)          # the loop goes on
+    assert _set(ros, client, "table.step_deg", double, 5.0).successful   # 73^2 cells: built live
+    link.ask(state_msg(2, moving_q(2)), timeout=5.0)
+    assert process.popen.poll() is None

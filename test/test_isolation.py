@@ -289,10 +289,10 @@ def test_array_parameters_describe_their_bounds(tmp_path):
     finally:
         complaints = harness.close()
     assert not complaints, complaints
-    assert boundary.additional_constraints == "every element > 0"
+    assert boundary.additional_constraints == "every element > 0 and <= 10000"
     assert not boundary.floating_point_range  # a range is for one scalar
-    assert step.additional_constraints == "> 0 and <= 180"
-    assert [(r.from_value, r.to_value) for r in step.floating_point_range] == [(0.0, 180.0)]
+    assert step.additional_constraints == ">= 0.01 and <= 180"
+    assert [(r.from_value, r.to_value) for r in step.floating_point_range] == [(0.01, 180.0)]
     assert interpolation.additional_constraints == "one of: nearest, linear"
 
 

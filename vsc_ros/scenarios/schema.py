@@ -153,7 +153,7 @@ PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in [
     _p("sliding_mode.velocity_source", "string", "joint velocity: backward difference or measured",
        choices=VELOCITY_CHOICES),
     # TVSC tables
-    _p("table.step_deg", "double", "table grid step (deg)", minimum=0.0, maximum=180.0, exclusive_minimum=True),
+    _p("table.step_deg", "double", "table grid step (deg)", minimum=0.01, maximum=180.0),
     _p("table.min_deg", "double", "table grid start (deg)", minimum=-360.0, maximum=360.0),
     _p("table.max_deg", "double", "table grid end (deg)", minimum=-360.0, maximum=360.0),
     _p("table.mean_velocity", "double_array", "joint velocity the tables assume (rad/s)"),

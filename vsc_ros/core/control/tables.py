@@ -37,6 +37,35 @@ from vsc_ros.core.models.base import ArmModel, joint_columns
 INTERPOLATIONS = ("nearest", "linear")
 
 
+#: the most cells :meth:`TorqueTables.build` tabulates (about 35 s at the ~60,000 cells/s measured for the
+#: two-link arm; tau* and mu* of a 3-joint arm take 96 bytes a cell)
+TABLE_CELLS_MAX = 2_000_000
+
+
+def grid_points(step_deg: float, range_deg) -> int:
+    """Grid points along one axis of a table every ``step_deg`` over ``range_deg``; ValueError when the
+    step is not positive and finite or does not divide the range."""
+    lo, hi = (float(v) for v in range_deg)
+    if not (step_deg > 0 and math.isfinite(step_deg)):
+        raise ValueError(f"table step must be > 0 degrees, got {step_deg}")
+    if not hi > lo:
+        raise ValueError(f"table range must have max > min, got [{lo}, {hi}] deg")
+    cells = (hi - lo) / step_deg
+    if not math.isfinite(cells) or abs(cells - round(cells)) > 1e-9:
+        raise ValueError(f"table step {step_deg} deg does not divide the range [{lo}, {hi}] deg")
+    return int(round(cells)) + 1
+
+
+def check_cells(points: int, joints, n_joints: int, limit: int) -> None:
+    """ValueError, with the figures, when a table of ``points`` per axis over ``joints`` exceeds ``limit`` cells."""
+    cells = points ** len(joints)
+    if cells > limit:
+        size = cells * (n_joints + n_joints ** 2) * 8
+        raise ValueError(f"{points}^{len(joints)} = {cells:.3g} table cells over joints {list(joints)} "
+                         f"(about {size / 1e9:.3g} GB) is more than the {limit:,} allowed: span fewer joints "
+                         "(table.joints: those the dynamics really depend on) or a coarser step")
+
+
 def _clamp(x, lower: float, upper: float):
     """x limited to [lower, upper]: a float (builtins, fast on one state) or an array."""
     if isinstance(x, float):
@@ -81,21 +110,12 @@ class TorqueTables:
         c = per_joint(c, n, "c", positive=True)
         mean_velocity = per_joint(mean_velocity, n, "mean_velocity")
         lo, hi = (float(v) for v in range_deg)
-        if not (step_deg > 0 and math.isfinite(step_deg)):
-            raise ValueError(f"table step must be > 0 degrees, got {step_deg}")
-        if not hi > lo:
-            raise ValueError(f"table range must have max > min, got [{lo}, {hi}] deg")
-        cells = (hi - lo) / step_deg
-        if abs(cells - round(cells)) > 1e-9:
-            raise ValueError(f"table step {step_deg} deg does not divide the range [{lo}, {hi}] deg")
         axes = tuple(model.configuration_joints if axes is None else axes)
         if any(not 0 <= a < n for a in axes) or len(set(axes)) != len(axes):
             raise ValueError(f"table axes {axes} must be distinct joint indices below {n}")
-        axis_grid = np.radians(lo + step_deg * np.arange(int(round(cells)) + 1))
-        if len(axis_grid) ** len(axes) > 2_000_000:
-            raise ValueError(f"{len(axis_grid)}^{len(axes)} table cells over joints "
-                             f"{[model.joint_names[a] for a in axes]}: too many; span fewer joints "
-                             "(table.joints: those the dynamics really depend on) or a coarser step")
+        points = grid_points(step_deg, (lo, hi))
+        check_cells(points, [model.joint_names[a] for a in axes], n, TABLE_CELLS_MAX)   # before any allocation
+        axis_grid = np.radians(lo + step_deg * np.arange(points))
         grid = [axis_grid] * len(axes)
         shape = tuple(len(g) for g in grid)
         tau = np.empty(shape + (n,))

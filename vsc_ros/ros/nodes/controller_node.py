@@ -27,6 +27,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros import scenarios
+from vsc_ros.core.control.tables import check_cells, grid_points
 from vsc_ros.core.reference import SampledTrajectory
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
@@ -38,6 +39,11 @@ from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_c
 from vsc_ros.ros.runtime import apply_realtime_priority, steady_clock
 
 # parameters whose change needs new TVSC tables
+#: the most table cells a running controller rebuilds in its parameter callback, which holds its loop
+#: meanwhile: at the ~60,000 cells/s measured for the two-link arm about 0.7 s, inside the plant's 2 s
+#: command timeout (a finer table: build it offline, ``vsc-ros table --out`` and ``table.file``)
+LIVE_TABLE_CELLS_MAX = 40_000
+
 _TABLE_PARAMETERS = ("sliding_mode.c", "table.step_deg", "table.min_deg", "table.max_deg",
                      "table.mean_velocity", "table.file")
 
@@ -372,12 +378,21 @@ class ControllerNode(Node):
             # a change not yet applied (pending) may have rebuilt the tables: build on those
             current = self.pending_controller if self.pending_controller is not None else self.controller
             tables = None if rebuild_tables else getattr(current, "tables", None)
+            if rebuild_tables and merged.get("controller") == "tvsc" and not merged.get("table.file"):
+                self.check_live_table(merged)
             controller = scenarios.build_controller(merged, self.model, tables=tables)
         except ValueError as error:
             return SetParametersResult(successful=False, reason=str(error))
         self.params = merged
         self.pending_controller = controller
         return SetParametersResult(successful=True)
+
+    def check_live_table(self, params: dict) -> None:
+        """ValueError before building when new tables would take the node away from its loop for long:
+        the rebuild runs in this callback, so its cells are bounded to :data:`LIVE_TABLE_CELLS_MAX`."""
+        joints = params.get("table.joints") or [self.model.joint_names[a] for a in self.model.configuration_joints]
+        points = grid_points(params["table.step_deg"], (params["table.min_deg"], params["table.max_deg"]))
+        check_cells(points, joints, self.n, LIVE_TABLE_CELLS_MAX)
 
     # --- reporting ------------------------------------------------------------------------------
     def collect_diagnostics(self):
