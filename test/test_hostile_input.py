@@ -206,3 +206,76 @@ def test_a_running_controller_refuses_a_live_table_it_cannot_build_in_time(ros):
     assert _set(ros, client, "table.step_deg", double, 5.0).successful   # 73^2 cells: built live
     link.ask(state_msg(2, moving_q(2)), timeout=5.0)
     assert process.popen.poll() is None
+
+
+# -- 4, 5, 6. study sizes, endpoints and options: refused before any work ---------------------------------
+
+@pytest.mark.parametrize("options, words", [
+    (["--samples", "4", "--workers", "1000"], "--workers 1000 is more than the study's 4 simulation(s)"),
+    (["--samples", "2000", "--workers", "1000"], "more than 4 per core of this machine"),
+    (["--samples", "0"], "--samples must be >= 1"),
+    (["--samples", "100000000", "--duration", "0.001"], "100000000 samples x 1 scenario(s) need about 800 GB"),
+    (["--samples", "4", "--metric", "bogus"], "--metric bogus: not a metric"),
+    (["--samples", "4", "--controllers", "tvsc", "--metric", "max_ideal_deviation_rad"], "defines no ideal response"),
+    (["--samples", "4", "--tolerance", "nan"], "--tolerance must be a finite number > 0"),
+    (["--samples", "4", "--tolerance", "-1"], "--tolerance must be a finite number > 0"),
+    (["--samples", "4", "--seed", "-3"], "--seed must be >= 0"),
+    (["--samples", "4", "--controllers", ","], "names no controller"),
+    (["--samples", "4", "--out", "/proc/vsc-ros-study"], "--out /proc/vsc-ros-study: cannot create it"),
+    (["--samples", "4", "--out", "not-a-dir/study"], "not-a-dir is not a directory"),
+])
+def test_montecarlo_options_are_refused_before_any_work(tmp_path, options, words):
+    (tmp_path / "not-a-dir").write_text("a file")
+    before = tree(tmp_path)
+    result = vsc("montecarlo", "tvsc_two_link", *options, cwd=tmp_path, timeout=60)
+    assert_one_line_refusal(result, words)
+    assert tree(tmp_path) == before   # no runs/, no staging folder
+
+
+@pytest.mark.parametrize("speaks", [False, True])
+def test_a_scheduler_address_that_is_no_dask_scheduler_fails_within_the_connect_timeout(tmp_path, speaks):
+    import socket
+    import threading
+
+    listener = socket.create_server(("127.0.0.1", 0))
+    port = listener.getsockname()[1]
+    accepted = []
+
+    def serve():
+        try:
+            while True:
+                connection, _ = listener.accept()
+                accepted.append(connection)
+                if speaks:
+                    connection.sendall(b"HTTP/1.0 200 OK\r\n\r\nhello\r\n")
+        except OSError:
+            return
+
+    threading.Thread(target=serve, daemon=True).start()
+    try:
+        for command in (["montecarlo", "tvsc_two_link", "--samples", "2"], ["sweep", "tvsc_two_link", "--vary", "beta=30"]):
+            result = vsc(*command, "--scheduler", f"tcp://127.0.0.1:{port}", cwd=tmp_path, timeout=90)
+            assert_one_line_refusal(result, f"tcp://127.0.0.1:{port}")
+            assert "Dask" in result.stderr
+    finally:
+        listener.close()
+        for connection in accepted:
+            connection.close()
+    assert accepted, "the study never tried the address"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sweep_workers_are_bounded_by_its_grid(tmp_path):
+    result = vsc("sweep", "tvsc_two_link", "--vary", "beta=30", "--vary", "beta=60", "--workers", "3", cwd=tmp_path)
+    assert_one_line_refusal(result, "--workers 3 is more than the study's 2 simulation(s)")
+
+
+def test_a_study_writes_its_folder_as_a_run_folder_and_leaves_nothing_beside_it(tmp_path):
+    out = tmp_path / "studies" / "mc"
+    result = vsc("montecarlo", "tvsc_two_link", "--samples", "2", "--duration", "0.05", "--workers", "1",
+                 "--no-figures", "--out", out, cwd=tmp_path, timeout=180)
+    assert result.returncode == 0, result.stderr
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o777 & ~umask    # 0755 under umask 022, as run folders
+    assert sorted(p.name for p in out.parent.iterdir()) == ["mc"]   # no hidden staging folder

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 
 from vsc_ros.cli.support import CliError, atomic_output, check_output_file, format_summary
@@ -129,8 +130,9 @@ def cmd_sweep(args) -> int:
     from vsc_ros.studies.sweep import format_sweep, parse_variations, sweep
 
     try:
-        with engine_from(args) as engine:
-            rows = sweep(args.scenario, parse_variations(args.vary), args.set, args.duration, engine)
+        variations = parse_variations(args.vary)
+        with engine_from(args, tasks=math.prod(len(values) for values in variations.values())) as engine:
+            rows = sweep(args.scenario, variations, args.set, args.duration, engine)
     except (FloatingPointError, EngineError) as error:
         raise CliError(str(error)) from None
     print(json.dumps({"scenario": args.scenario, "runs": rows}) if args.json else format_sweep(args.scenario, rows))

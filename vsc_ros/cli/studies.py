@@ -14,10 +14,13 @@ def add_engine_options(parser) -> None:
     group.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster, e.g. tcp://HOST:8786")
 
 
-def engine_from(args):
-    """The :class:`vsc_ros.studies.engine.Engine` the --workers / --scheduler options ask for."""
-    from vsc_ros.studies.engine import Engine
+def engine_from(args, tasks: int | None = None):
+    """The :class:`vsc_ros.studies.engine.Engine` the --workers / --scheduler options ask for; with
+    ``tasks`` (the study's simulations) --workers is first checked against them and the machine."""
+    from vsc_ros.studies.engine import Engine, check_workers
 
+    if tasks is not None:
+        check_workers(args.workers, tasks)
     return Engine(workers=args.workers, scheduler=args.scheduler)
 
 
@@ -42,18 +45,28 @@ class Progress:
               file=sys.stderr, flush=True)
 
 
-def cmd_montecarlo(args) -> int:
+def _study_input(args) -> tuple[list[str], str | None, Path]:
+    """The scenario names, metric and output directory of ``vsc-ros montecarlo``: every option (names,
+    sizes, distributions, draws, metric, tolerance, seed, workers, --out) checked before any work."""
+    import math
+
     from vsc_ros import scenarios
-    from vsc_ros.cli.support import CliError
+    from vsc_ros.cli.support import CliError, check_output_dir
     from vsc_ros.studies import montecarlo
-    from vsc_ros.studies.engine import EngineError
+    from vsc_ros.studies.engine import EngineError, check_workers
 
     names = [args.scenario]
-    if args.controllers:
+    if args.controllers is not None:
         arm = scenarios.load(args.scenario)["arm"]
         names = [f"{controller.strip()}_{arm}" for controller in args.controllers.split(",") if controller.strip()]
+        if not names:
+            raise CliError(f"--controllers {args.controllers!r}: names no controller (e.g. tvsc,ivsc)")
         for name in names:
             scenarios.scenario_path(name)  # unknown controller -> the list of scenarios
+    if args.seed < 0:
+        raise CliError(f"--seed must be >= 0 (numpy's Generator takes no negative seed), got {args.seed}")
+    if not (math.isfinite(args.tolerance) and args.tolerance > 0):
+        raise CliError(f"--tolerance must be a finite number > 0 (rad), got {args.tolerance}")
     metric = args.metric or ("final_abs_error_rad" if len(names) > 1 else None)
     if args.samples < 1:
         raise montecarlo.StudyError(f"--samples must be >= 1, got {args.samples}")
@@ -61,14 +74,28 @@ def cmd_montecarlo(args) -> int:
     if total > args.max_simulated_s:
         raise montecarlo.StudyError(f"{args.samples} samples x {len(names)} scenario(s) = {total:g} simulated s is "
                                     f"more than --max-simulated-s {args.max_simulated_s:g}; refused before starting")
+    montecarlo.check_study_size(args.samples, len(names))   # short samples pass the guard above: memory
+    try:
+        check_workers(args.workers, args.samples)
+    except EngineError as error:
+        raise CliError(str(error)) from None
     for name in names:  # every input checked (names, distributions, draws) before the cluster starts
         base = montecarlo.study_rows_base(name, args.set, args.duration)
+        if metric:
+            montecarlo.check_metric(metric, base)
         terms = args.vary or scenarios.load(args.scenario).get("montecarlo.vary") or []
         variations = [montecarlo.parse_variation(t) for t in terms]
         montecarlo.sample_rows(base, montecarlo.draw_samples(base, variations, args.samples, args.seed), args.samples)
     out = Path(args.out or f"runs/montecarlo-{args.scenario}-{time.strftime('%Y%m%d-%H%M%S')}")
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise CliError(f"--out {out}: exists and is not an empty directory")
+    return names, metric, check_output_dir(out, "--out")
+
+
+def cmd_montecarlo(args) -> int:
+    from vsc_ros.cli.support import CliError
+    from vsc_ros.studies import montecarlo
+    from vsc_ros.studies.engine import EngineError
+
+    names, metric, out = _study_input(args)
     studies = []
     try:
         with engine_from(args) as engine:

@@ -66,6 +66,24 @@ def check_output_file(path: str, option: str) -> Path:
     return target
 
 
+def check_output_dir(path: Path, option: str) -> Path:
+    """``path`` if it is an empty directory or can be created (its first existing ancestor is a directory
+    this process can write: probed by making and removing a directory there), else :class:`CliError`."""
+    target = Path(path)
+    if target.exists() and (not target.is_dir() or any(target.iterdir())):
+        raise CliError(f"{option} {path}: exists and is not an empty directory")
+    ancestor = target if target.exists() else target.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise CliError(f"{option} {path}: {ancestor} is not a directory")
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=ancestor, prefix=".probe-"))
+    except OSError as error:
+        raise CliError(f"{option} {path}: cannot create it in {ancestor} ({error.strerror or error})") from None
+    return target
+
+
 @contextmanager
 def atomic_output(path: Path, mode: str = "w", **open_args):
     """An open temporary file next to ``path``, renamed to ``path`` when the block succeeds (removed when

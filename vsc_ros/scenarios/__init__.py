@@ -18,6 +18,7 @@ from vsc_ros.scenarios.factories import (
                                          build_controller,
                                          build_reference,
                                          build_tables,
+                                         check_fits,
                                          check_memory,
                                          ideal_response,
                                          ivsc_gains,
@@ -41,6 +42,6 @@ from vsc_ros.scenarios.schema import PARAMETERS, ParameterSpec, inert_reason, re
 
 __all__ = ["PARAMETERS", "REQUIRED_PARAMETERS", "ROW_PARAMETERS", "ParameterSpec", "Scenario", "ScenarioError",
            "apply_overrides", "batch_key", "build", "build_arm", "build_batch", "build_controller",
-           "build_reference", "build_tables", "check_memory", "config_dir", "flatten", "ideal_response",
+           "build_reference", "build_tables", "check_fits", "check_memory", "config_dir", "flatten", "ideal_response",
            "inert_reason", "ivsc_gains", "load", "plant_options", "plant_uncertainty", "resolve_name",
            "run_simulation", "sample_count", "scenario_names", "scenario_path", "validate"]

@@ -228,11 +228,17 @@ _ARRAYS_PER_SAMPLE = 16
 
 def check_memory(steps: int, n_joints: int) -> None:
     """ScenarioError when keeping ``steps`` samples would not fit in the memory available now."""
-    needed = steps * n_joints * 8 * _ARRAYS_PER_SAMPLE
+    check_fits(steps * n_joints * 8 * _ARRAYS_PER_SAMPLE, f"{steps:.3g} samples of {n_joints} joints",
+               "shorten the duration or lengthen control_period")
+
+
+def check_fits(needed_bytes: float, what: str, remedy: str) -> None:
+    """ScenarioError, with both figures, when ``needed_bytes`` exceed the memory available now: the one
+    memory check every size a user can type goes through before any work."""
     available = psutil.virtual_memory().available
-    if needed > available:
-        raise ScenarioError(f"{steps:.3g} samples of {n_joints} joints need about {needed / 1e9:.3g} GB, more than "
-                            f"the {available / 1e9:.3g} GB available: shorten the duration or lengthen control_period")
+    if needed_bytes > available:
+        raise ScenarioError(f"{what} need about {needed_bytes / 1e9:.3g} GB, more than the {available / 1e9:.3g} GB "
+                            f"available: {remedy}")
 
 
 @dataclass

@@ -36,6 +36,58 @@ MAX_BATCH_BYTES = 256e6
 STUDY_SIGNALS = ("sliding_surface",)
 
 
+#: worker processes per core at most: a study's tasks are CPU-bound, more workers only add processes
+MAX_WORKERS_PER_CORE = 4
+#: memory of one LocalCluster worker process with the models imported (measured: about 160 MB RSS)
+WORKER_BYTES = 170e6
+
+
+def check_workers(workers: int | None, tasks: int) -> None:
+    """EngineError, with the figures, unless ``workers`` is between 1 and the study's ``tasks`` (samples),
+    at most :data:`MAX_WORKERS_PER_CORE` per core of this machine, and their processes fit in memory."""
+    if workers is None:
+        return
+    cores = os.cpu_count() or 1
+    if workers < 1:
+        raise EngineError(f"--workers must be >= 1, got {workers}")
+    if workers > max(1, tasks):
+        raise EngineError(f"--workers {workers} is more than the study's {tasks} simulation(s): "
+                          f"at most {max(1, tasks)} would ever have work")
+    if workers > MAX_WORKERS_PER_CORE * cores:
+        raise EngineError(f"--workers {workers} is more than {MAX_WORKERS_PER_CORE} per core of this machine "
+                          f"({cores} cores: at most {MAX_WORKERS_PER_CORE * cores})")
+    try:
+        scenarios.check_fits(workers * WORKER_BYTES, f"{workers} worker processes", "use fewer --workers")
+    except scenarios.ScenarioError as error:
+        raise EngineError(str(error)) from None
+
+
+def probe_scheduler(address: str, timeout: float) -> None:
+    """EngineError unless a Dask scheduler answers at ``address`` within ``timeout`` s: a closed port, a
+    host that does not answer and a listener that is not a Dask scheduler (never says anything) alike."""
+    import asyncio
+
+    from distributed.comm import connect
+    from distributed.core import send_recv
+
+    async def identity():
+        comm = await asyncio.wait_for(connect(address, timeout=timeout), timeout)
+        try:
+            return await asyncio.wait_for(send_recv(comm, op="identity"), timeout)
+        finally:
+            comm.abort()
+
+    try:
+        answer = asyncio.run(identity())
+    except (OSError, TimeoutError, ValueError) as error:
+        reason = str(error) or f"no Dask answer within {timeout:g} s"
+        raise EngineError(f"cannot reach the Dask scheduler at {address}: {reason}") from None
+    except Exception as error:  # noqa: BLE001 - whatever a foreign server answers: not a scheduler
+        raise EngineError(f"{address} is not a Dask scheduler ({type(error).__name__}: {error})") from None
+    if not isinstance(answer, dict) or answer.get("type") != "Scheduler":
+        raise EngineError(f"{address} is not a Dask scheduler (it answered {str(answer)[:80]!r})")
+
+
 def _import_core() -> None:
     import vsc_ros.analysis.metrics  # noqa: F401
     import vsc_ros.core.models.pinocchio_arm  # noqa: F401
@@ -119,6 +171,7 @@ class Engine:
         from dask.distributed import Client, LocalCluster
 
         if self.scheduler:
+            probe_scheduler(self.scheduler, self.connect_timeout)
             try:
                 self.client = Client(self.scheduler, timeout=f"{self.connect_timeout}s")
             except (OSError, TimeoutError, ValueError) as error:

@@ -51,6 +51,32 @@ class StudyError(scenarios.ScenarioError):
     """Bad study input (unknown parameter, bad distribution, non-physical draws, too large)."""
 
 
+#: memory a study keeps per sample and scenario until it is written (rows, results, runs, rerun commands;
+#: measured: peak 6.8 kB with trajectories, plus the JSON written at the end)
+STUDY_BYTES_PER_SAMPLE = 8e3
+
+
+def check_study_size(samples: int, studies: int) -> None:
+    """StudyError, with the figures, when ``samples`` per study of ``studies`` would not fit in memory:
+    checked before anything is drawn (drawing and checking alone take about 1 ms and 1.4 kB a sample)."""
+    if samples < 1:
+        raise StudyError(f"--samples must be >= 1, got {samples}")
+    try:
+        scenarios.check_fits(samples * studies * STUDY_BYTES_PER_SAMPLE, f"{samples} samples x {studies} "
+                             "scenario(s)", "fewer --samples")
+    except scenarios.ScenarioError as error:
+        raise StudyError(str(error)) from None
+
+
+def check_metric(metric: str, base: dict) -> None:
+    """StudyError unless ``metric`` is one a study of ``base`` computes (checked before the study)."""
+    if metric not in METRICS:
+        raise StudyError(f"--metric {metric}: not a metric; one of {', '.join(METRICS)}")
+    n = scenarios.build_arm(base, nominal=True).n_joints
+    if metric == "max_ideal_deviation_rad" and scenarios.ideal_response(base, np.zeros(1), n) is None:
+        raise StudyError(f"--metric {metric}: scenario {base.get('scenario')} defines no ideal response")
+
+
 @dataclass(frozen=True)
 class Variation:
     """One ``--vary`` term: parameter, element (0-based, None = all / scalar), distribution."""
@@ -349,6 +375,9 @@ def write_outputs(studies: list[dict], out: Path, table_format: str = "parquet",
         if len(studies) > 1:
             (staging / "comparison.md").write_text(format_comparison(studies) + "\n")
             written.append(staging / "comparison.md")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(staging, 0o777 & ~umask)  # as mkdir would have made it (a run folder), not mkdtemp's 0700
         if out.exists():
             out.rmdir()
         os.replace(staging, out)
