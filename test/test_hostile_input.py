@@ -279,3 +279,14 @@ def test_a_study_writes_its_folder_as_a_run_folder_and_leaves_nothing_beside_it(
     os.umask(umask)
     assert out.stat().st_mode & 0o777 == 0o777 & ~umask    # 0755 under umask 022, as run folders
     assert sorted(p.name for p in out.parent.iterdir()) == ["mc"]   # no hidden staging folder
+
+
+@pytest.mark.parametrize("rates, words", [("0", "a rate must be a finite number > 0 Hz, got 0"),
+                                          ("abc", "'abc' is not a number (Hz)"),
+                                          ("500,nan", "a rate must be a finite number > 0 Hz, got nan"),
+                                          ("1e-9", "control_period must be <= 1.0"),
+                                          ("7", "not a whole number of control periods")])
+def test_bench_ros_rates_are_refused_before_any_run(tmp_path, rates, words):
+    result = vsc("bench", "ros", "--rates", rates, "--duration", "0.5", cwd=tmp_path, timeout=60)
+    assert_one_line_refusal(result, f"--rates {rates!r}", words)
+    assert "running:" not in result.stderr and list(tmp_path.iterdir()) == []

@@ -146,8 +146,8 @@ def format_soak(report: dict) -> str:
                  f"state-to-command latency p50 {latency.get('p50') or 0:.2f} ms, p99 {latency.get('p99') or 0:.2f} ms,"
                  f" max {latency.get('max') or 0:.2f} ms; graph CPU {report['cpu_cores'] or 0:.2f} cores")
     if report.get("plant_behind_wall_s") is not None:
-        lines.append(f"the simulated arm ended {report['plant_behind_wall_s']:.1f} s behind wall time (overruns "
-                     f"restart the period from now)")
+        lines.append(f"the simulated arm ended {report['plant_behind_wall_s']:.1f} s behind wall time (an overrun "
+                     f"skips the periods it overran, skipped_periods: the plant stays on the wall-time grid)")
     lines.append(f"bag: {report['bag_files']} file(s) (split every {report['max_bag_duration_s']:g} s), "
                  f"{'closed' if report['bag_closed'] else 'NOT closed'}"
                  + (f", kept in {report['bag']}" if report["bag"] else ", removed"))

@@ -27,7 +27,7 @@ def bench_ros(args) -> int:
     from vsc_ros.orchestration import bringup
     from vsc_ros.orchestration import domain as ros_domain
 
-    rates = [float(r) for r in args.rates.split(",") if r.strip()] if args.rates else []
+    rates = _rates(args.rates, args.duration)
     try:
         report = measure(args.duration, samples=args.samples, rates=rates, domain_id=args.domain_id,
                          progress=None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr),
@@ -36,6 +36,32 @@ def bench_ros(args) -> int:
         raise CliError(str(error)) from None
     print(json.dumps(report) if args.json else format_bench_ros(report))
     return 0
+
+
+def _rates(text: str | None, duration: float) -> list[float]:
+    """The --rates of ``bench ros``, each checked before any run as the scenario checks its period: a
+    positive number whose period the schema takes and that divides ``duration`` (CliError otherwise)."""
+    import math
+
+    from vsc_ros import scenarios
+
+    rates = []
+    for item in (text or "").split(","):
+        if not item.strip():
+            continue
+        try:
+            rate = float(item)
+        except ValueError:
+            raise CliError(f"--rates {text!r}: {item.strip()!r} is not a number (Hz)") from None
+        if not (math.isfinite(rate) and rate > 0):
+            raise CliError(f"--rates {text!r}: a rate must be a finite number > 0 Hz, got {item.strip()}")
+        try:
+            scenarios.apply_overrides(scenarios.load("tvsc_two_link"),
+                                      [f"duration={duration!r}", f"control_period={1.0 / rate!r}"])
+        except (ValueError, scenarios.ScenarioError) as error:
+            raise CliError(f"--rates {text!r}: {rate:g} Hz: {error}") from None
+        rates.append(rate)
+    return rates
 
 
 def bench_montecarlo(args) -> int:
