@@ -56,8 +56,8 @@ def _rates(text: str | None, duration: float) -> list[float]:
         if not (math.isfinite(rate) and rate > 0):
             raise CliError(f"--rates {text!r}: a rate must be a finite number > 0 Hz, got {item.strip()}")
         try:
-            scenarios.apply_overrides(scenarios.load("tvsc_two_link"),
-                                      [f"duration={duration!r}", f"control_period={1.0 / rate!r}"])
+            scenarios.sample_count(scenarios.apply_overrides(
+                scenarios.load("tvsc_two_link"), [f"duration={duration!r}", f"control_period={1.0 / rate!r}"]))
         except (ValueError, scenarios.ScenarioError) as error:
             raise CliError(f"--rates {text!r}: {rate:g} Hz: {error}") from None
         rates.append(rate)
