@@ -215,7 +215,10 @@ def test_cli_analyze_summary_default_out(runs, tmp_path, capsys):
 
 
 def test_cli_compare(runs, tmp_path, capsys):
-    a, b = runs["tvsc_two_link"][2], runs["ivsc_puma560"][2]
+    params, result, a, _ = runs["tvsc_two_link"]
+    p2, r2 = simulate("tvsc_two_link", 1.0, ["beta=60"])
+    b = tmp_path / "beta60"
+    write_simulation_bag(r2, p2, b)
     assert run_cli(["compare", str(a), str(b), "--out", str(tmp_path / "c"), "--labels", "A", "B"]) == 0
     out = capsys.readouterr().out
     assert "| metric | joint | A | B |" in out

@@ -290,3 +290,36 @@ def test_bench_ros_rates_are_refused_before_any_run(tmp_path, rates, words):
     result = vsc("bench", "ros", "--rates", rates, "--duration", "0.5", cwd=tmp_path, timeout=60)
     assert_one_line_refusal(result, f"--rates {rates!r}", words)
     assert "running:" not in result.stderr and list(tmp_path.iterdir()) == []
+
+
+# -- 7. quiet mismatches ------------------------------------------------------------------------------------
+
+def test_compare_refuses_runs_of_different_arms(good_bag, tmp_path):
+    from vsc_ros import scenarios
+    from vsc_ros.analysis.synthetic import write_simulation_bag
+
+    params = scenarios.apply_overrides(scenarios.load("ivsc_puma560"), ["duration=0.2"])
+    puma = tmp_path / "puma"
+    write_simulation_bag(scenarios.run_simulation(scenarios.build(params)), params, puma)
+    before = tree(tmp_path)
+    result = vsc("compare", good_bag, puma, "--out", tmp_path / "cmp", "--labels", "two", "puma")
+    assert_one_line_refusal(result, "puma has joints puma_joint1, puma_joint2, puma_joint3 and two has "
+                                    "joint1, joint2", "only runs of one arm")
+    assert tree(tmp_path) == before   # no compare folder
+
+
+def test_a_vary_or_set_that_acts_on_nothing_is_refused(tmp_path):
+    term = "plant.payload_position[1]=uniform(0,0.1)"
+    assert_one_line_refusal(vsc("montecarlo", "ivsc_puma560", "--samples", "2", "--vary", term, cwd=tmp_path),
+                            "varies nothing", "plant.payload_mass > 0")
+    assert_one_line_refusal(vsc("simulate", "ivsc_puma560", "--duration", "0.1", "--set",
+                                "plant.payload_position=[0.1,0,0]", cwd=tmp_path), "no effect", "payload_mass > 0")
+    assert list(tmp_path.iterdir()) == []
+    # with a payload, or with its mass varied too, the position acts and is taken
+    with_mass = vsc("simulate", "ivsc_puma560", "--duration", "0.1", "--set", "plant.payload_mass=1",
+                    "--set", "plant.payload_position=[0.1,0,0]", cwd=tmp_path)
+    assert with_mass.returncode == 0, with_mass.stderr
+    from vsc_ros.studies import montecarlo
+    base = montecarlo.study_rows_base("ivsc_puma560", [], 0.1)
+    montecarlo.check_variations_act(base, [montecarlo.parse_variation(term),
+                                           montecarlo.parse_variation("plant.payload_mass=uniform(0.5,1)")])

@@ -3,8 +3,7 @@
 ``compare_runs(runs, labels, out_dir)`` overlays joint angles, errors and applied effort of the runs
 (e.g. nominal vs loaded, TVSC vs full-model SMC, continuous vs sign switching) and tabulates the
 per-joint metrics of :func:`vsc_ros.analysis.metrics.joint_metrics`: one row per (metric, joint), one
-column per run. Runs are matched joint by joint by position (link 1, link 2, ...); joint names are
-taken from the first run.
+column per run. Runs are matched joint by joint, so they must have the same joints (one arm).
 """
 from __future__ import annotations
 
@@ -37,6 +36,15 @@ def _unique_labels(runs, labels) -> list[str]:
             seen[label] = 1
         out.append(label)
     return out
+
+
+def _check_same_joints(runs, labels) -> None:
+    """AnalysisError unless every run has the first one's joints: runs are compared joint by joint."""
+    first = list(runs[0].joint_names)
+    for run, label in zip(runs[1:], labels[1:]):
+        if list(run.joint_names) != first:
+            raise AnalysisError(f"{label} has joints {', '.join(run.joint_names)} and {labels[0]} has "
+                                f"{', '.join(first)}: runs are compared joint by joint, so only runs of one arm")
 
 
 def _fmt(value) -> str:
@@ -108,6 +116,7 @@ def compare_runs(runs, labels=None, out_dir: str | os.PathLike = "compare"):
     if not runs:
         raise AnalysisError("no runs to compare")
     labels = _unique_labels(runs, labels)
+    _check_same_joints(runs, labels)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
 

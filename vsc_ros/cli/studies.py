@@ -85,6 +85,7 @@ def _study_input(args) -> tuple[list[str], str | None, Path]:
             montecarlo.check_metric(metric, base)
         terms = args.vary or scenarios.load(args.scenario).get("montecarlo.vary") or []
         variations = [montecarlo.parse_variation(t) for t in terms]
+        montecarlo.check_variations_act(base, variations)
         montecarlo.sample_rows(base, montecarlo.draw_samples(base, variations, args.samples, args.seed), args.samples)
     out = Path(args.out or f"runs/montecarlo-{args.scenario}-{time.strftime('%Y%m%d-%H%M%S')}")
     return names, metric, check_output_dir(out, "--out")

@@ -247,4 +247,6 @@ def inert_reason(name: str, params: dict) -> str | None:
                         f"and this one has {decider} {params.get(decider)!r}")
     if name in _FROM_TABLE_FILE and params.get("controller") == "tvsc" and params.get("table.file"):
         return f"the tables come from table.file {params['table.file']}"
+    if name == "plant.payload_position" and not params.get("plant.payload_mass"):
+        return "plant.payload_position acts only with plant.payload_mass > 0, and this one has no payload"
     return None

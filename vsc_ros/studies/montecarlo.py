@@ -144,6 +144,20 @@ def parse_variation(text: str) -> Variation:
     return Variation(text, full, index, kind, arguments)
 
 
+def check_variations_act(base: dict, variations: list[Variation]) -> None:
+    """StudyError for a ``--vary`` that would vary nothing on ``base`` (as ``--set`` refuses an override
+    without effect): judged with the other varied parameters set, so varying the payload mass too counts."""
+    from vsc_ros.scenarios.schema import inert_reason
+
+    varied = {v.name for v in variations}
+    acting = dict(base, **{name: 1.0 for name in varied if PARAMETERS[name].kind == "double"})
+    for variation in variations:
+        reason = inert_reason(variation.name, acting)
+        if reason:
+            raise StudyError(f"--vary {variation.text!r}: varies nothing on scenario {base.get('scenario', '?')!r}: "
+                             f"{reason}")
+
+
 def _size(name: str, n: int) -> int:
     """Elements of a per-joint plant parameter (the payload position has x, y, z)."""
     return 3 if name == "plant.payload_position" else n
@@ -285,6 +299,7 @@ def run_study(scenario: str, samples: int, seed: int = 0, vary=(), fixed=(), dur
         raise StudyError(f"scenario {scenario} carries no default uncertainty (montecarlo.vary): give --vary "
                          "NAME=uniform(a,b), e.g. --vary 'mass_scale[2]=uniform(1,3)'")
     variations = [parse_variation(t) for t in terms]
+    check_variations_act(base, variations)
     length = base["duration"]
     if samples * length > max_simulated_s:
         raise StudyError(f"{samples} samples x {length:g} s = {samples * length:g} simulated s is more than "
