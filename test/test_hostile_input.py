@@ -272,13 +272,21 @@ def test_sweep_workers_are_bounded_by_its_grid(tmp_path):
 
 def test_a_study_writes_its_folder_as_a_run_folder_and_leaves_nothing_beside_it(tmp_path):
     out = tmp_path / "studies" / "mc"
+    # what a study SIGKILLed while writing leaves: its staging folder, named with its (now dead) pid
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    killed = out.parent / f".mc-staging-{dead.pid}-k1ll3d"
+    (killed / "figures").mkdir(parents=True)
+    (killed / "tvsc_two_link.json").write_text("{}")
+    live = out.parent / f".other-staging-{os.getpid()}-l1ve"   # a live process's: kept
+    live.mkdir()
     result = vsc("montecarlo", "tvsc_two_link", "--samples", "2", "--duration", "0.05", "--workers", "1",
                  "--no-figures", "--out", out, cwd=tmp_path, timeout=180)
     assert result.returncode == 0, result.stderr
     umask = os.umask(0)
     os.umask(umask)
     assert out.stat().st_mode & 0o777 == 0o777 & ~umask    # 0755 under umask 022, as run folders
-    assert sorted(p.name for p in out.parent.iterdir()) == ["mc"]   # no hidden staging folder
+    assert sorted(p.name for p in out.parent.iterdir()) == [live.name, "mc"]   # the dead one's removed, no new one
 
 
 @pytest.mark.parametrize("rates, words", [("0", "a rate must be a finite number > 0 Hz, got 0"),

@@ -364,6 +364,25 @@ def write_table(table: dict[str, list], path: Path) -> None:
         pq.write_table(arrow, path)
 
 
+#: in a staging folder's name, before the writing process's pid: ``.<out>-staging-<pid>-<random>``
+_STAGING = "-staging-"
+_STAGING_NAME = re.compile(r"^\..+" + _STAGING + r"(\d+)-[^/]+$")
+
+
+def remove_dead_staging(parent: Path) -> list[Path]:
+    """Remove the staging folders in ``parent`` of studies whose process is gone (killed while writing,
+    SIGKILL leaves no chance to clean up); a live process's are kept. Returns what was removed."""
+    import psutil
+
+    removed = []
+    for entry in parent.iterdir():
+        match = _STAGING_NAME.match(entry.name)
+        if match and entry.is_dir() and not entry.is_symlink() and not psutil.pid_exists(int(match.group(1))):
+            shutil.rmtree(entry, ignore_errors=True)
+            removed.append(entry)
+    return removed
+
+
 def write_outputs(studies: list[dict], out: Path, table_format: str = "parquet", figures: bool = True) -> list[Path]:
     """Rows (Parquet or CSV), the JSON and the figures of every study, written whole or not at all.
 
@@ -373,7 +392,8 @@ def write_outputs(studies: list[dict], out: Path, table_format: str = "parquet",
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise StudyError(f"--out {out}: exists and is not an empty directory")
     out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
+    remove_dead_staging(out.parent)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}{_STAGING}{os.getpid()}-", dir=out.parent))
     try:
         written = []
         for study in studies:
