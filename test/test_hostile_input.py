@@ -1,6 +1,7 @@
 """Hostile input (issue 20): each input is refused in one line with a non-zero exit, writes nothing outside
 its output and leaves nothing behind. The real ``vsc-ros`` executable is run in its own process."""
 import hashlib
+import io
 import os
 import shutil
 import struct
@@ -331,3 +332,43 @@ def test_a_vary_or_set_that_acts_on_nothing_is_refused(tmp_path):
     base = montecarlo.study_rows_base("ivsc_puma560", [], 0.1)
     montecarlo.check_variations_act(base, [montecarlo.parse_variation(term),
                                            montecarlo.parse_variation("plant.payload_mass=uniform(0.5,1)")])
+
+
+def test_an_unfinished_bag_with_a_corrupt_chunk_skips_it_by_name_and_recovers_the_rest(tmp_path):
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader, breakup_chunk
+    from rosbags.highlevel import AnyReader
+    from vsc_ros import scenarios
+    from vsc_ros.analysis.synthetic import write_simulation_bag
+    from vsc_ros.bag.reader import open_bag
+
+    params = scenarios.apply_overrides(scenarios.load("tvsc_two_link"), ["duration=1"])
+    open_one = tmp_path / "open"
+    writer = write_simulation_bag(scenarios.run_simulation(scenarios.build(params)), params, open_one,
+                                  stop_after=900, close=False, autoflush_period_s=None)
+    writer.flush()   # then abandoned, as a killed recorder's writer is: what is on disk is a killed recording
+    cut = tmp_path / "cut"
+    shutil.copytree(open_one, cut)
+    (mcap,) = cut.glob("*.mcap")
+    data = mcap.read_bytes()
+    chunks = [start - 9 for opcode, start, _end in top_level_records(data) if opcode == 0x06]
+    assert len(chunks) >= 3
+    offset = chunks[1]
+    chunk = next(StreamReader(io.BytesIO(data[offset:]), skip_magic=True, emit_chunks=True).records)
+    in_chunk = sum(isinstance(r, Message) for r in breakup_chunk(chunk, validate_crc=True))
+    readable = open_bag(cut).message_count
+    flipped = bytearray(data)
+    flipped[offset + 9 + 60] ^= 0x10
+    mcap.write_bytes(bytes(flipped))
+
+    info = vsc("bag", "info", cut)
+    assert info.returncode == 0 and f"skipped chunk at byte {offset}" in info.stdout, info.stdout + info.stderr
+    analyzed = vsc("analyze", cut, "--no-figures")
+    assert analyzed.returncode == 0 and f"chunk at byte {offset}" in analyzed.stderr, analyzed.stderr
+    recovered = vsc("bag", "recover", cut)
+    assert recovered.returncode == 0, recovered.stderr
+    assert f"failed their CRC check and were skipped: chunk at byte {offset}" in recovered.stdout
+    bag = open_bag(cut)
+    assert bag.closed and bag.message_count == readable - in_chunk
+    with AnyReader([cut]) as reader:   # an independent reader reads the rewritten bag whole
+        assert reader.message_count == readable - in_chunk

@@ -62,7 +62,7 @@ class McapFile:
     readable_bytes: int = 0  # for an unindexed file: end offset of the last complete record
     stop_reason: str = ""  # for an unindexed file: why the scan stopped
     topics: dict[str, TopicInfo] = field(default_factory=dict)
-    failed_chunks: list[str] = field(default_factory=list)  # a finished file's chunks that fail their CRC
+    failed_chunks: list[str] = field(default_factory=list)  # chunks failing their CRC (finished file: refused; else skipped)
     chunk_count: int = 0
 
 
@@ -285,6 +285,7 @@ class Bag:
                 info.topics[ch.topic] = TopicInfo(sch.name if sch else "", 0)
         info.readable_bytes = state["offset"]
         info.stop_reason = state["reason"]
+        info.failed_chunks = state["failed_chunks"]
         return info
 
 
@@ -352,7 +353,7 @@ def _failed_chunks(path: Path, summary) -> list[str]:
 def _refuse_failed_chunks(files: list[McapFile]) -> None:
     """One error naming the chunks of finished files that fail their CRC: their messages would be read wrong."""
     for f in files:
-        if f.failed_chunks:
+        if f.indexed and f.failed_chunks:   # an unfinished file's are skipped and named in its stop reason
             more = f" and {len(f.failed_chunks) - 1} more" if len(f.failed_chunks) > 1 else ""
             raise BagError(f"{f.path}: {len(f.failed_chunks)} of {f.chunk_count} chunks fail their CRC check, "
                            f"the bag is corrupt: {f.failed_chunks[0]}{more}")
@@ -372,8 +373,9 @@ def _scan(path: Path):
     """Linear, non-seeking read of an MCAP that may be cut anywhere.
 
     Returns ``(iterator of (schema, channel, message), state)``; ``state`` is filled while
-    iterating: ``offset`` (end of the last complete record), ``reason`` (why it stopped),
-    ``schemas``, ``channels``.
+    iterating: ``offset`` (end of the last complete record), ``reason`` (why it stopped, naming the
+    chunks skipped), ``schemas``, ``channels``, ``failed_chunks`` (complete chunks that fail their CRC:
+    skipped, the rest read on, as recovery keeps every message that can be trusted).
 
     The top-level records come from ``mcap``'s :class:`~mcap.stream_reader.StreamReader` (chunks
     emitted whole, split here with ``breakup_chunk`` and their CRC checked, so a chunk yields all its
@@ -381,7 +383,7 @@ def _scan(path: Path):
     record is that record's end: the offset recovery keeps. A record cut short ends its read with
     an error (``EndOfFile``, the reader reading the missing padding) before anything of it is yielded.
     """
-    state: dict[str, Any] = {"offset": 0, "reason": "", "schemas": {}, "channels": {}}
+    state: dict[str, Any] = {"offset": 0, "reason": "", "schemas": {}, "channels": {}, "failed_chunks": []}
 
     def gen():
         try:
@@ -393,25 +395,42 @@ def _scan(path: Path):
                 state["reason"] = "file shorter than the magic"
                 return
             state["offset"] = 8
-            records = StreamReader(fh, skip_magic=True, emit_chunks=True).records
-            while True:
-                try:
-                    record = next(records, None)
-                    out = [] if record is None else _messages_of(record, state)
-                except Exception as exc:  # noqa: BLE001 - a cut or corrupt last record ends the scan
-                    state["reason"] = _stop_reason(fh, state["offset"], exc)
-                    return
-                if record is None:
-                    state["reason"] = "end of file"
-                    return
-                state["offset"] = fh.tell()
-                if isinstance(record, (DataEnd, Footer)):  # the summary after DataEnd only repeats the data
-                    state["reason"] = "footer" if isinstance(record, Footer) else "data end"
-                    yield from out
-                    return
-                yield from out
+            try:
+                yield from _scan_records(fh, state)
+            finally:
+                if state["failed_chunks"]:
+                    state["reason"] += (f"; {len(state['failed_chunks'])} chunk(s) failed their CRC check and were "
+                                        f"skipped: {', '.join(state['failed_chunks'])}")
 
     return gen(), state
+
+
+def _scan_records(fh, state: dict):
+    """The scan's loop: a complete chunk that fails its CRC is skipped and named in
+    ``state["failed_chunks"]``, the rest read on; a cut or corrupt record ends the scan."""
+    records = StreamReader(fh, skip_magic=True, emit_chunks=True).records
+    while True:
+        try:
+            record = next(records, None)
+        except Exception as exc:  # noqa: BLE001 - a cut or corrupt record ends the scan
+            state["reason"] = _stop_reason(fh, state["offset"], exc)
+            return
+        if record is None:
+            state["reason"] = "end of file"
+            return
+        try:
+            out = _messages_of(record, state)
+        except Exception as exc:  # noqa: BLE001 - complete but corrupt: a chunk is skipped, else the scan ends
+            if not isinstance(record, Chunk):
+                state["reason"] = _stop_reason(fh, state["offset"], exc)
+                return
+            state["failed_chunks"].append(f"chunk at byte {state['offset']} ({_one_line(exc)})")
+            out = []
+        state["offset"] = fh.tell()
+        if isinstance(record, (DataEnd, Footer)):  # the summary after DataEnd only repeats the data
+            state["reason"] = "footer" if isinstance(record, Footer) else "data end"
+            return
+        yield from out
 
 
 def _messages_of(record, state: dict) -> list:

@@ -149,7 +149,8 @@ def cmd_bag_info(args) -> int:
     except BagError as error:
         raise CliError(str(error)) from None
     files = [{"file": f.path.name, "finished": f.indexed, "messages": f.message_count,
-              "start_ns": f.start_time_ns, "end_ns": f.end_time_ns} for f in bag.files]
+              "start_ns": f.start_time_ns, "end_ns": f.end_time_ns, "failed_chunks": f.failed_chunks}
+             for f in bag.files]
     if args.json:
         print(json.dumps({"bag": str(bag.path), "closed": bag.closed, "message_count": bag.message_count,
                           "start_ns": bag.start_time_ns, "end_ns": bag.end_time_ns, "files": files,
@@ -159,7 +160,8 @@ def cmd_bag_info(args) -> int:
     print(f"{bag.path}: {'closed' if bag.closed else 'NOT closed (vsc-ros bag recover makes it whole)'}, "
           f"{bag.message_count} messages over {span:.3f} s in {len(files)} file(s)")
     for f in files:
-        print(f"  {f['file']}: {f['messages']} messages{'' if f['finished'] else ' (no summary/footer)'}")
+        failed = f"; skipped {', '.join(f['failed_chunks'])}: CRC check failed" if f["failed_chunks"] else ""
+        print(f"  {f['file']}: {f['messages']} messages{'' if f['finished'] else f' (no summary/footer{failed})'}")
     width = max((len(name) for name in bag.topics), default=0)
     for name, t in bag.topics.items():
         print(f"  {name:<{width}}  {t.count:>9}  {t.type}")
