@@ -372,3 +372,13 @@ def test_an_unfinished_bag_with_a_corrupt_chunk_skips_it_by_name_and_recovers_th
     assert bag.closed and bag.message_count == readable - in_chunk
     with AnyReader([cut]) as reader:   # an independent reader reads the rewritten bag whole
         assert reader.message_count == readable - in_chunk
+
+
+def test_lockstep_and_simulate_agree_on_a_law_that_diverges_within_the_bounds(tmp_path):
+    setting = "c=[1e5,1e5]"   # in the schema's bounds, but 100 / Ts: the sampled loop is unstable
+    simulated = vsc("simulate", "tvsc_two_link", "--duration", "0.2", "--set", setting, cwd=tmp_path)
+    assert_one_line_refusal(simulated, "plant state diverged at t = 0.0270 s")
+    ran = vsc("run", "tvsc_two_link", "--duration", "0.2", "--set", setting, "--out", tmp_path / "run",
+              cwd=tmp_path, timeout=180)
+    assert_one_line_refusal(ran, "plant state diverged at t = 0.0270 s")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
