@@ -382,3 +382,12 @@ def test_lockstep_and_simulate_agree_on_a_law_that_diverges_within_the_bounds(tm
               cwd=tmp_path, timeout=180)
     assert_one_line_refusal(ran, "plant state diverged at t = 0.0270 s")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+@pytest.mark.parametrize("options, words", [(["--scale", "1e9"], "need about 6.55e+07 GB"),
+                                            (["--scale", "nan"], "--scale must be a finite number > 0"),
+                                            (["--workers", "1000"], "--workers 1000 is more than the study's 256"),
+                                            (["--workers", "0"], "--workers must be >= 1")])
+def test_bench_montecarlo_sizes_are_refused_before_any_cluster(tmp_path, options, words):
+    assert_one_line_refusal(vsc("bench", "montecarlo", *options, cwd=tmp_path, timeout=60), words)
+    assert list(tmp_path.iterdir()) == []

@@ -66,8 +66,20 @@ def _rates(text: str | None, duration: float) -> list[float]:
 
 def bench_montecarlo(args) -> int:
     """Study throughput on Dask next to a one-at-a-time loop."""
-    from vsc_ros.bench.controllers import benchmark_montecarlo, format_montecarlo_table
+    import math
 
+    from vsc_ros.bench.controllers import MONTECARLO_CASES, benchmark_montecarlo, format_montecarlo_table
+    from vsc_ros.studies.engine import EngineError, check_workers
+    from vsc_ros.studies.montecarlo import StudyError, check_study_size
+
+    if not (math.isfinite(args.scale) and args.scale > 0):
+        raise CliError(f"--scale must be a finite number > 0, got {args.scale}")
+    samples = [max(1, int(case[0] * args.scale)) for case in MONTECARLO_CASES.values()]
+    try:   # the studies' sizes and the workers, as montecarlo checks them, before any cluster starts
+        check_study_size(max(samples), len(samples), "a smaller --scale")
+        check_workers(args.workers, min(samples))
+    except (StudyError, EngineError) as error:
+        raise CliError(str(error)) from None
     report = benchmark_montecarlo(args.workers, args.scale)
     print(json.dumps(report) if args.json else format_montecarlo_table(report))
     return 0

@@ -56,14 +56,14 @@ class StudyError(scenarios.ScenarioError):
 STUDY_BYTES_PER_SAMPLE = 8e3
 
 
-def check_study_size(samples: int, studies: int) -> None:
+def check_study_size(samples: int, studies: int, remedy: str = "fewer --samples") -> None:
     """StudyError, with the figures, when ``samples`` per study of ``studies`` would not fit in memory:
     checked before anything is drawn (drawing and checking alone take about 1 ms and 1.4 kB a sample)."""
     if samples < 1:
         raise StudyError(f"--samples must be >= 1, got {samples}")
     try:
         scenarios.check_fits(samples * studies * STUDY_BYTES_PER_SAMPLE, f"{samples} samples x {studies} "
-                             "scenario(s)", "fewer --samples")
+                             "scenario(s)", remedy)
     except scenarios.ScenarioError as error:
         raise StudyError(str(error)) from None
 
