@@ -391,3 +391,28 @@ def test_lockstep_and_simulate_agree_on_a_law_that_diverges_within_the_bounds(tm
 def test_bench_montecarlo_sizes_are_refused_before_any_cluster(tmp_path, options, words):
     assert_one_line_refusal(vsc("bench", "montecarlo", *options, cwd=tmp_path, timeout=60), words)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_table_file_with_non_finite_or_oversized_arrays_is_refused(tmp_path):
+    import zipfile
+
+    import numpy as np
+
+    good = tmp_path / "good.npz"
+    assert vsc("table", "--out", good, cwd=tmp_path).returncode == 0
+    with np.load(good) as data:
+        arrays = {name: data[name] for name in data.files}
+    arrays["tau"][3, 4, 1] = np.inf
+    bad = tmp_path / "inf.npz"
+    np.savez(bad, **arrays)
+    big = tmp_path / "big.npz"   # 1.1 GB of zeros, written and compressed piecewise (never in memory)
+    with zipfile.ZipFile(big, "w", zipfile.ZIP_DEFLATED) as archive:
+        with archive.open("tau.npy", "w", force_zip64=True) as member:
+            for _ in range(1100):
+                member.write(bytes(1_000_000))
+    before = tree(tmp_path)
+    for path, words in ((bad, "table tau holds NaN or Inf"), (big, "unpack to 1.1 GB, more than the 1 GB")):
+        assert_one_line_refusal(vsc("table", "--load", path, cwd=tmp_path), words)
+        assert_one_line_refusal(vsc("simulate", "tvsc_two_link", "--duration", "0.1", "--set", f"table.file={path}",
+                                    cwd=tmp_path), words)
+    assert tree(tmp_path) == before

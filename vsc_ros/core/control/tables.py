@@ -66,6 +66,25 @@ def check_cells(points: int, joints, n_joints: int, limit: int) -> None:
                          "(table.joints: those the dynamics really depend on) or a coarser step")
 
 
+#: the most bytes a table file may unpack to: the largest table :meth:`TorqueTables.build` makes (its
+#: cell limit, a six-joint arm: 42 floats a cell) with room to spare
+TABLE_FILE_BYTES_MAX = 1e9
+
+
+def _check_file_size(path: Path) -> None:
+    """ValueError when the arrays in the .npz ``path`` would unpack to more than :data:`TABLE_FILE_BYTES_MAX`
+    (read from the zip directory, before anything is unpacked)."""
+    import zipfile
+
+    if not zipfile.is_zipfile(path):
+        return   # np.load says what it is not
+    with zipfile.ZipFile(path) as archive:
+        size = sum(member.file_size for member in archive.infolist())
+    if size > TABLE_FILE_BYTES_MAX:
+        raise ValueError(f"its arrays unpack to {size / 1e9:.3g} GB, more than the {TABLE_FILE_BYTES_MAX / 1e9:g} GB "
+                         f"a table takes")
+
+
 def _clamp(x, lower: float, upper: float):
     """x limited to [lower, upper]: a float (builtins, fast on one state) or an array."""
     if isinstance(x, float):
@@ -86,6 +105,10 @@ class TorqueTables:
         self.mean_velocity = np.asarray(mean_velocity, dtype=float)
         n = len(self.joint_names)
         shape = tuple(len(g) for g in self.grid)
+        for name, values in (("tau", self.tau), ("mu", self.mu), ("c", self.c), ("mean_velocity", self.mean_velocity),
+                             *(("grid", g) for g in self.grid)):
+            if not np.all(np.isfinite(values)):
+                raise ValueError(f"table {name} holds NaN or Inf: every entry must be finite")
         if self.tau.shape != shape + (n,) or self.mu.shape != shape + (n, n):
             raise ValueError(f"table shapes {self.tau.shape}, {self.mu.shape} do not fit grid {shape}"
                              f" and {n} joints")
@@ -212,6 +235,7 @@ class TorqueTables:
     def load(cls, path) -> "TorqueTables":
         path = Path(path)
         try:
+            _check_file_size(path)
             with np.load(path, allow_pickle=False) as data:
                 return cls(data["axes"], list(data["grid"]), data["tau"], data["mu"],
                            [str(n) for n in data["joint_names"]], data["c"], data["mean_velocity"])
