@@ -27,7 +27,7 @@ def bench_ros(args) -> int:
     from vsc_ros.orchestration import bringup
     from vsc_ros.orchestration import domain as ros_domain
 
-    rates = [float(r) for r in args.rates.split(",") if r.strip()] if args.rates else []
+    rates = _rates(args.rates, args.duration)
     try:
         report = measure(args.duration, samples=args.samples, rates=rates, domain_id=args.domain_id,
                          progress=None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr),
@@ -38,10 +38,48 @@ def bench_ros(args) -> int:
     return 0
 
 
+def _rates(text: str | None, duration: float) -> list[float]:
+    """The --rates of ``bench ros``, each checked before any run as the scenario checks its period: a
+    positive number whose period the schema takes and that divides ``duration`` (CliError otherwise)."""
+    import math
+
+    from vsc_ros import scenarios
+
+    rates = []
+    for item in (text or "").split(","):
+        if not item.strip():
+            continue
+        try:
+            rate = float(item)
+        except ValueError:
+            raise CliError(f"--rates {text!r}: {item.strip()!r} is not a number (Hz)") from None
+        if not (math.isfinite(rate) and rate > 0):
+            raise CliError(f"--rates {text!r}: a rate must be a finite number > 0 Hz, got {item.strip()}")
+        try:
+            scenarios.sample_count(scenarios.apply_overrides(
+                scenarios.load("tvsc_two_link"), [f"duration={duration!r}", f"control_period={1.0 / rate!r}"]))
+        except (ValueError, scenarios.ScenarioError) as error:
+            raise CliError(f"--rates {text!r}: {rate:g} Hz: {error}") from None
+        rates.append(rate)
+    return rates
+
+
 def bench_montecarlo(args) -> int:
     """Study throughput on Dask next to a one-at-a-time loop."""
-    from vsc_ros.bench.controllers import benchmark_montecarlo, format_montecarlo_table
+    import math
 
+    from vsc_ros.bench.controllers import MONTECARLO_CASES, benchmark_montecarlo, format_montecarlo_table
+    from vsc_ros.studies.engine import EngineError, check_workers
+    from vsc_ros.studies.montecarlo import StudyError, check_study_size
+
+    if not (math.isfinite(args.scale) and args.scale > 0):
+        raise CliError(f"--scale must be a finite number > 0, got {args.scale}")
+    samples = [max(1, int(case[0] * args.scale)) for case in MONTECARLO_CASES.values()]
+    try:   # the studies' sizes and the workers, as montecarlo checks them, before any cluster starts
+        check_study_size(max(samples), len(samples), "a smaller --scale")
+        check_workers(args.workers, min(samples))
+    except (StudyError, EngineError) as error:
+        raise CliError(str(error)) from None
     report = benchmark_montecarlo(args.workers, args.scale)
     print(json.dumps(report) if args.json else format_montecarlo_table(report))
     return 0
