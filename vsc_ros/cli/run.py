@@ -9,6 +9,7 @@ import sys
 
 from vsc_ros.cli.support import DOMAIN_HELP, CliError, format_summary, warner
 from vsc_ros.ros.interface import DEFAULT_MODE, MODES
+from vsc_ros.ros.node_parameters import ON_COMMAND_TIMEOUT
 
 
 class ProgressLine:
@@ -28,13 +29,22 @@ class ProgressLine:
             print("", file=sys.stderr)  # end the progress line
 
 
+def _plant_safety(reports: dict) -> dict:
+    """What the plant did when commands stopped: its rule, the zero-effort samples, the brakes."""
+    from vsc_ros.ros.interface import PLANT_NODE
+
+    plant = reports.get(PLANT_NODE, {})
+    return {key: plant.get(key) for key in ("on_command_timeout", "zero_effort_samples",
+                                            "zero_effort_before_first_command", "brakes")}
+
+
 def _run_report(args, outcome) -> tuple[dict, list]:
     """The run's JSON report (metrics and counts from its bag, when recorded) and the figures drawn."""
     from vsc_ros.orchestration import bringup
 
     report = {"scenario": outcome.scenario, "joints": [], "layout": "composed" if args.compose else "separate",
               "timing": {**outcome.timing, "cpu_cores": outcome.cpu_cores}, "domain_id": outcome.domain_id,
-              "faults": outcome.faults}
+              "faults": outcome.faults, "plant": _plant_safety(outcome.reports)}
     figures = []
     if outcome.bag is not None:
         from vsc_ros.analysis.run_data import load_run
@@ -89,7 +99,7 @@ def cmd_run(args) -> int:
         outcome = bringup.run(args.scenario, duration=args.duration, mode=args.mode, out=args.out,
                               overrides=args.set, domain_id=args.domain_id, record=not args.no_record,
                               progress=progress, compose=args.compose, warn=warner("run"),
-                              respawn=args.respawn)
+                              respawn=args.respawn, on_command_timeout=args.on_command_timeout)
     except bringup.RunError as error:
         raise CliError(str(error)) from None
     finally:
@@ -114,6 +124,9 @@ def add_commands(subparsers) -> None:
     run.add_argument("--no-record", action="store_true", help="do not record (no bag, no metrics)")
     run.add_argument("--no-figures", action="store_true", help="record and analyse, but draw no figures")
     run.add_argument("--json", action="store_true", help="print metrics, timing and bag as JSON")
+    run.add_argument("--on-command-timeout", choices=ON_COMMAND_TIMEOUT, default=None,
+                     help="realtime: what the plant does when commands stop: zero effort after 2 s (default), hold the "
+                          "last command, or brake (lock the joints after 50 periods; the default with --respawn)")
     run.add_argument("--respawn", action="store_true",
                      help="restart the controller or trajectory node if it dies mid-run (as launch's respawn)")
     run.add_argument("--compose", action="store_true",

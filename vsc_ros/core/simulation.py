@@ -164,6 +164,21 @@ class PlantIntegrator:
         self.step_index += 1
 
 
+    def advance_braked(self) -> np.ndarray:
+        """One control period with the joints' brakes engaged: velocity zero, position held, no motor effort.
+
+        Locked joints have q_ddot = q_dot = 0, so M q_ddot + h(q, q_dot) + g(q) = tau + d(t) + tau_brake
+        leaves the brakes the torque tau_brake = g(q) - d(t) (tau = 0); returned, per joint (N m), taken at
+        the period's start (the state does not move, only the disturbance does).
+        """
+        self.q_dot = np.zeros(self.q.shape)
+        brake_torque = self.plant.gravity(self.q)
+        if self.disturbance is not None and self.disturbance.active:
+            brake_torque = brake_torque - self.disturbance(self.time)
+        self.step_index += 1
+        return brake_torque
+
+
 def simulate(plant: ArmModel, controller, reference, duration: float, control_period: float = 1e-3,
              substeps: int = 1, initial_position=None, initial_velocity=None, effort_limits=None,
              disturbance: Disturbance | None = None, signals=None) -> SimulationResult:

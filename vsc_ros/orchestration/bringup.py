@@ -286,7 +286,7 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
         overrides=(), domain_id: int | None = None, record: bool = True, progress=None,
         start_timeout: float = 30.0, compose: bool = False, warn=None, recorder_parameters: dict | None = None,
         monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST",
-        respawn: bool = False) -> RunOutcome:
+        respawn: bool = False, on_command_timeout: str | None = None) -> RunOutcome:
     """Run a scenario through ROS; returns the outcome or raises :class:`RunError`/``ScenarioError``.
 
     ``domain_id``: see :func:`vsc_ros.orchestration.domain.reserved_domain`; ``warn(text)`` hears about a
@@ -295,7 +295,9 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
     of the running graph (every ``CpuMeter.POLL_S``); ``node_prefix``: node -> command prefix
     (``["ip", "netns", "exec", "hostA"]`` puts it on another network); ``discovery_range``:
     ``ROS_AUTOMATIC_DISCOVERY_RANGE`` of every node (``SUBNET`` across hosts); ``respawn``: a controller
-    or trajectory node that dies mid-run is started again (:mod:`vsc_ros.orchestration.supervisor`). Any other death mid-run
+    or trajectory node that dies mid-run is started again (:mod:`vsc_ros.orchestration.supervisor`);
+    ``on_command_timeout``: what the plant does when commands stop (zero | hold | brake; brake by default with
+    ``respawn``). Any other death mid-run
     ends the run after the plant's command timeout (+ ``FAULT_GRACE_S``), with a :class:`RunError` naming
     the node and the time (the bag is closed).
     """
@@ -330,7 +332,8 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
             outcome = _run_graph(params, mode, run_dir if record else None, log_dir, domain, progress,
                                  start_timeout, compose,
                                  recorder_parameters=recorder_parameters, monitor=monitor,
-                                 node_prefix=node_prefix, discovery_range=discovery_range, respawn=respawn)
+                                 node_prefix=node_prefix, discovery_range=discovery_range, respawn=respawn,
+                                 on_command_timeout=on_command_timeout)
         except RunError:
             raise  # the logs stay: the error names them
         except BaseException:
@@ -346,10 +349,10 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
 def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain: int, progress,
                start_timeout: float, compose: bool, recorder_parameters: dict | None = None,
                monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST",
-               respawn: bool = False) -> RunOutcome:
+               respawn: bool = False, on_command_timeout: str | None = None) -> RunOutcome:
     per_node = plan.node_parameters(params["controller"], mode, None if bag is None else bag.resolve(),
                                     respawn=respawn, start_timeout=start_timeout, progress=True,
-                                    recorder_parameters=recorder_parameters)
+                                    recorder_parameters=recorder_parameters, on_command_timeout=on_command_timeout)
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
     graph = Graph(log_dir, isolated_environment(domain, log_dir, discovery_range))

@@ -63,11 +63,12 @@ def recorded_topics(mode: str, controller_node: str, signals_every: int, clock_e
 
 def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bool = False,
                     start_timeout: float = 30.0, progress: bool = False,
-                    recorder_parameters: dict | None = None) -> dict[str, dict]:
+                    recorder_parameters: dict | None = None, on_command_timeout: str | None = None) -> dict[str, dict]:
     """executable -> its run parameters (beyond the scenario file), in start order; ``bag_dir`` None: no recorder.
 
     ``progress``: the plant prints its progress (``vsc-ros run`` shows it); ``recorder_parameters``: more of
-    ``mcap_recorder`` (``max_bag_size``, ``max_bag_duration``).
+    ``mcap_recorder`` (``max_bag_size``, ``max_bag_duration``); ``on_command_timeout``: the plant's
+    (zero | hold | brake; default brake with ``respawn``, else zero).
     """
     check_mode(mode)
     record = bag_dir is not None
@@ -83,7 +84,9 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
                   "progress": progress, "clock_every": CLOCK_EVERY, "use_sim_time": False,
                   "command_timeout": (RESPAWN_COMMAND_TIMEOUT_S if respawn and mode == "lockstep"
                                       else PLANT_COMMAND_TIMEOUT_S),
-                  "respawn_allowance": MAX_RESTARTS if respawn else 0},
+                  "respawn_allowance": MAX_RESTARTS if respawn else 0,
+                  # a restart takes longer than the command timeout: hold the arm meanwhile (issue 21)
+                  "on_command_timeout": on_command_timeout or ("brake" if respawn else "zero")},
         # on wall time: its readiness timer must tick before the first /clock (the plant waits for it)
         "recorder": {"bag_dir": str(bag_dir), "controller": controller, "use_sim_time": False,
                      "topics": recorded_topics(mode, controller_node, signals_every, CLOCK_EVERY),

@@ -170,6 +170,14 @@ def consequences(reports: dict) -> list[str]:
     if zeroed:
         lines.append(f"{topics.PLANT_NODE} applied zero effort on {zeroed} samples (no command within its "
                      f"command timeout)")
+    brakes = plant.get("brakes") or {}
+    if brakes.get("engaged"):
+        held = ", ".join(f"{e['engaged_at_s']:.3f}-" + (f"{e['released_at_s']:.3f} s" if e.get("released_at_s")
+                                                         is not None else "end")
+                         for e in brakes["events"])
+        torque = ", ".join(f"{t:.1f}" for t in brakes["max_brake_torque_nm"])
+        lines.append(f"{topics.PLANT_NODE} braked the joints {brakes['engaged']} time(s) ({held}; "
+                     f"{brakes['braked_samples']} periods, brake torque up to [{torque}] N m)")
     for node in sorted(set(topics.CONTROLLER_NODES.values())):
         report = reports.get(node)
         if not report:

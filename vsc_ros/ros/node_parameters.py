@@ -19,6 +19,8 @@ from vsc_ros.scenarios.schema import ParameterSpec
 COMMAND_INTERFACES = ("stamped", "array", "both")
 #: what a controller sends on stale state or an uncovered reference
 STALE_ACTIONS = ("zero", "hold")
+#: what the plant does when commands stop coming (realtime)
+ON_COMMAND_TIMEOUT = ("zero", "hold", "brake")
 #: a message rate divisor: publish every N-th sample
 _EVERY = dict(minimum=0, maximum=1_000_000)
 
@@ -58,6 +60,12 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
         _own("command_timeout", "double", 2.0, "lockstep: error after this long (s, wall) without the command; "
              "realtime: apply zero effort after this long without a command", minimum=0.0, exclusive_minimum=True,
              maximum=3600.0),
+        _own("on_command_timeout", "string", "zero", "realtime, no fresh command: zero = zero effort after "
+             "command_timeout (ros2_control's stop); hold = keep applying the last command; brake = lock the joints "
+             "(zero velocity, position held, the brakes take the load) after brake_timeout_periods; the first fresh "
+             "command releases them", choices=ON_COMMAND_TIMEOUT),
+        _own("brake_timeout_periods", "integer", 50, "on_command_timeout brake: control periods without a fresh "
+             "command before the brakes engage", minimum=1, maximum=1_000_000),
         _own("resend_interval", "double", 0.2, "lockstep: re-send the state after this long (s) without an answer",
              minimum=0.0, exclusive_minimum=True, maximum=60.0, read_only=True),
         _own("start_timeout", "double", 20.0, "s to wait for the controller and trajectory nodes at start",

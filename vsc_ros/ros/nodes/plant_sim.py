@@ -51,6 +51,7 @@ class PlantSim(Node):
         self.progress, self.clock_every, self.applied_effort_every = (
             own["progress"], own["clock_every"], own["applied_effort_every"])
         self.respawn_allowance, self.start_lead = own["respawn_allowance"], own["start_lead"]
+        self.on_command_timeout, self.brake_timeout_periods = own["on_command_timeout"], own["brake_timeout_periods"]
         params = self.scenario_parameters.values()
         require(params, ("arm", "control_period", "duration"), self.get_name())
         self.mode = own["mode"]
@@ -119,6 +120,9 @@ class PlantSim(Node):
         self.skip_periods = 0      # periods to go by without a state at the next tick (after an overrun)
         self.skipped_periods = 0   # all such periods of the run
         self.zeroed_samples = 0
+        self.missed_in_a_row = 0   # realtime periods since the last fresh command
+        self.braked = False
+        self.brakes = {"engaged": 0, "samples": 0, "max_torque": np.zeros(self.n), "events": []}
         self.zeroed_before_first_command = 0   # of those, before any command came (the start of a run)
         self.last_applied = np.zeros(self.n)
         self.last_applied_stamp = None
@@ -242,6 +246,48 @@ class PlantSim(Node):
                 del self.state_sent_wall[old]
         return record
 
+    def on_missing_command(self, timeout: float):
+        """The effort of a period that got no fresh command (realtime), per ``on_command_timeout``:
+        the last command until the timeout, then zero effort (``zero``), the last command still (``hold``),
+        or, after ``brake_timeout_periods`` periods, the brakes (``brake``; returns None: no motor effort)."""
+        if self.on_command_timeout == "brake" and self.missed_in_a_row >= self.brake_timeout_periods:
+            if not self.braked:
+                self.engage_brakes()
+            return None
+        effort = self.latest_command
+        expired = self.latest_command_wall is None or time.monotonic() - self.latest_command_wall > timeout
+        if self.on_command_timeout == "zero" and expired:
+            effort = np.zeros(self.n)  # ros2_control convention: stop when commands stop
+            self.zeroed_samples += 1
+            self.zeroed_before_first_command += self.latest_command_wall is None
+        return effort
+
+    def engage_brakes(self) -> None:
+        self.braked = True
+        self.brakes["engaged"] += 1
+        self.brakes["events"].append({"engaged_at_s": round(self.integrator.time, 6),
+                                      "position": self.integrator.q.tolist()})
+        self.get_logger().warning(f"no fresh command for {self.missed_in_a_row} periods: brakes engaged at "
+                                  f"t = {self.integrator.time:.3f} s")
+
+    def release_brakes(self) -> None:
+        """A fresh command came: the joints are free again, from the held position at rest."""
+        self.braked = False
+        event = self.brakes["events"][-1]
+        event["released_at_s"] = round(self.integrator.time, 6)
+        event["moved_while_braked_rad"] = float(np.max(np.abs(self.integrator.q - np.asarray(event["position"]))))
+        self.get_logger().info(f"fresh command: brakes released at t = {self.integrator.time:.3f} s")
+
+    def apply_braked(self, stamp_ns: int, _effort=None) -> tuple:
+        """One period braked: no motor effort; the torque the brakes hold is counted (max per joint)."""
+        record = (stamp_ns, self.integrator.q, self.integrator.q_dot, np.zeros(self.n))
+        brake_torque = self.integrator.advance_braked()
+        self.brakes["samples"] += 1
+        self.brakes["max_torque"] = np.maximum(self.brakes["max_torque"], np.abs(brake_torque))
+        self.last_applied = np.zeros(self.n)
+        self.last_applied_stamp = stamp_ns
+        return record
+
     def publish_applied(self, record: tuple | None, last: bool = False) -> None:
         every = self.applied_effort_every
         if record is not None and (last or (every and (self.integrator.step_index - 1) % every == 0)):
@@ -359,16 +405,23 @@ class PlantSim(Node):
                 self.fresh_array_command = False
                 if effort is None:
                     self.deadline_misses += 1
-                    effort = self.latest_command
-                    if self.latest_command_wall is None or time.monotonic() - self.latest_command_wall > timeout:
-                        effort = np.zeros(self.n)  # ros2_control convention: stop when commands stop
-                        self.zeroed_samples += 1
-                        self.zeroed_before_first_command += self.latest_command_wall is None
+                    self.missed_in_a_row += 1
+                    effort = self.on_missing_command(timeout)
+                else:
+                    self.missed_in_a_row = 0
+                    if self.braked:
+                        self.release_brakes()
                 self.pending.clear()
-                applied = self.apply(self.previous_stamp, effort)
-                # periods that went by without a tick (an overrun): the arm went on under this effort
+                applied = (self.apply_braked if self.braked else self.apply)(self.previous_stamp, effort)
+                # periods that went by without a tick (an overrun): the arm went on under this effort, and
+                # none of them had a fresh command (a drive's brakes do not wait for a late plant loop)
                 for _ in range(min(self.skip_periods, self.steps - self.integrator.step_index)):
-                    applied = self.apply(self.stamp_of(self.integrator.step_index), effort)
+                    self.missed_in_a_row += 1
+                    if self.on_command_timeout == "brake" and self.missed_in_a_row >= self.brake_timeout_periods \
+                            and not self.braked:
+                        self.engage_brakes()
+                    applied = (self.apply_braked if self.braked else self.apply)(
+                        self.stamp_of(self.integrator.step_index), effort)
             self.skip_periods = 0
             self.report_progress()
             if self.integrator.step_index >= self.steps:
@@ -454,7 +507,16 @@ class PlantSim(Node):
         report_counts(self.get_name(), self.published, self.received, {
             "timing": self.timing(), "rejected": dict(self.rejects.counts),
             "effort_limited_samples": self.integrator.limited_count, "zero_effort_samples": self.zeroed_samples,
-            "zero_effort_before_first_command": self.zeroed_before_first_command, "status": self.status})
+            "zero_effort_before_first_command": self.zeroed_before_first_command, "status": self.status,
+            "on_command_timeout": self.on_command_timeout, "brakes": self.brake_report()})
+
+    def brake_report(self) -> dict:
+        """How often the brakes engaged, how many periods they held, the largest torque they took, and per
+        engagement when, until when and how far the arm moved while braked (0 by construction)."""
+        if self.braked:   # still braked at the end of the run
+            self.brakes["events"][-1]["released_at_s"] = None
+        return {"engaged": self.brakes["engaged"], "braked_samples": self.brakes["samples"],
+                "max_brake_torque_nm": self.brakes["max_torque"].tolist(), "events": self.brakes["events"]}
 
 
 def main(args=None) -> int:
