@@ -281,3 +281,12 @@ class MujocoIntegrator:
                     state.diverged_at[b] = t0
             state.q, state.q_dot = q, q_dot
         state.step_index += 1
+
+    def advance_braked(self) -> np.ndarray:
+        """One period with the brakes engaged (see :meth:`PlantIntegrator.advance_braked`): the arm held at
+        rest in MuJoCo's state too, so the first period after the release starts from it."""
+        torque = self._state.advance_braked()
+        for data in self.datas:
+            data.qvel[:] = 0.0
+            data.time += self.control_period
+        return torque
