@@ -14,10 +14,12 @@ does.
 Usage on a colcon install::
 
     ros2 launch vsc_ros tvsc_two_link.launch.py [mode:=lockstep|realtime] [record:=true|false] [bag_dir:=DIR]
-        [compose:=true|false] [respawn:=false|true]
+        [compose:=true|false] [respawn:=false|true] [duration:=S]
     ros2 launch vsc_ros vsc_scenario.launch.py scenario:=ivsc_puma560 [mode:=...] [record:=...] [bag_dir:=...]
 
-``compose:=true`` runs the same nodes composed in one ``vsc_container`` process (one executor).
+``compose:=true`` runs the same nodes composed in one ``vsc_container`` process (one executor); its
+per-node values go on its command line (node-name-prefixed ``-p NODE:NAME:=VALUE`` rules), so the launch
+leaves no file behind.
 
 The launch files are loaded by path, so they import this module rather than each other. The
 ``launch`` / ``launch_ros`` imports are inside the functions: this module imports (and its
@@ -29,6 +31,7 @@ import os
 
 from vsc_ros import scenarios
 from vsc_ros.orchestration import plan
+from vsc_ros.ros import interface
 from vsc_ros.ros.interface import CONTAINER, DEFAULT_MODE, MODES, PACKAGE, PLANT_NODE
 
 DEFAULT_RECORD = "true"
@@ -45,11 +48,6 @@ def available_scenarios() -> list[str]:
 def scenario_parameter_file(scenario: str) -> str:
     """Path of ``config/<scenario>.yaml``; ``ScenarioError`` naming the known scenarios if absent."""
     return str(scenarios.scenario_path(scenario))
-
-
-def _controller(parameter_file: str) -> str:
-    """The scenario's ``controller`` (the file loaded and validated as ``vsc-ros run`` loads it)."""
-    return scenarios.load(parameter_file)["controller"]
 
 
 def default_bag_dir(scenario: str) -> str:
@@ -78,27 +76,49 @@ def _arguments(bag_dir_default: str) -> list:
                         "separate processes only; in lockstep the plant's command_timeout must outlast the "
                         "restart)"),
         DeclareLaunchArgument(
+            "duration", default_value="",
+            description="run length in s, a whole number of control periods (as vsc-ros run --duration); "
+                        "empty: the scenario's"),
+        DeclareLaunchArgument(
             "bag_dir", default_value=bag_dir_default,
             description="bag directory mcap_recorder creates (must not exist or be empty)"
                         + ("" if bag_dir_default else "; empty: runs/<scenario>-<time> under the cwd")),
     ]
 
 
+def run_parameters(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
+                   respawn: bool = False, duration: str = "") -> tuple[str, dict[str, dict]]:
+    """The scenario file and node -> its run parameters (:func:`vsc_ros.orchestration.plan.node_parameters`).
+
+    ``duration`` (s, as text; empty: the scenario's) is checked as ``vsc-ros run --duration`` checks it
+    (``ScenarioError``: not a number, or no whole number of control periods) and given to every node that
+    declares the scenario's parameters, as ``vsc-ros run`` writes it into their parameter file.
+    """
+    parameter_file = scenario_parameter_file(scenario)
+    loaded = scenarios.load(parameter_file)
+    per_node = plan.node_parameters(loaded["controller"], mode,
+                                    (bag_dir or default_bag_dir(scenario)) if record else None, respawn=respawn)
+    if duration:
+        overridden = scenarios.apply_overrides(loaded, [f"duration={duration}"])
+        scenarios.sample_count(overridden)   # a whole number of control periods, or ScenarioError
+        checked = overridden["duration"]
+        for name, values in per_node.items():
+            if interface.NODE[name].role != "recorder":
+                values["duration"] = float(checked)
+    return parameter_file, per_node
+
+
 def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
-                   respawn: bool = False) -> list:
+                   respawn: bool = False, duration: str = "") -> list:
     """The ``launch_ros`` Node actions of one scenario in the node table's start order, the plant last.
 
-    Every node gets the scenario file, then its run parameters from
-    :func:`vsc_ros.orchestration.plan.node_parameters`, the very values ``vsc-ros run`` gives it (``mode``
-    only to the nodes that declare it; ``use_sim_time`` only in lockstep, where the plant publishes
-    ``/clock``).
+    Every node gets the scenario file, then its run parameters from :func:`run_parameters`, the very
+    values ``vsc-ros run`` gives it (``mode`` only to the nodes that declare it; ``use_sim_time`` only in
+    lockstep, where the plant publishes ``/clock``).
     """
     from launch_ros.actions import Node
 
-    parameter_file = scenario_parameter_file(scenario)
-    controller = _controller(parameter_file)
-    per_node = plan.node_parameters(controller, mode, (bag_dir or default_bag_dir(scenario)) if record else None,
-                                    respawn=respawn)
+    parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration)
     restarted = set(plan.respawnable(per_node)) if respawn else set()
     return [Node(package=PACKAGE, executable=name, name=name, output="screen",
                  parameters=[parameter_file, values], respawn=name in restarted)
@@ -116,32 +136,46 @@ def _ends_the_launch(process) -> object:
 
 
 def scenario_actions(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
-                     respawn: bool = False) -> list:
+                     respawn: bool = False, duration: str = "") -> list:
     """The nodes of :func:`scenario_nodes` and the handler that ends the launch when the plant exits."""
-    nodes = scenario_nodes(scenario, mode, record, bag_dir, respawn)
+    nodes = scenario_nodes(scenario, mode, record, bag_dir, respawn, duration)
     plant = nodes[-1]  # the node table starts the plant last
     return [*nodes, _ends_the_launch(plant)]
 
 
-def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str) -> list:
+def node_parameter_rules(per_node: dict[str, dict]) -> list[str]:
+    """``per_node`` (node -> {parameter: value}) as rcl command-line rules, ``-p NODE:NAME:=VALUE`` each.
+
+    rcl applies a rule with a node-name prefix to that node only (in a process of several nodes too), and
+    reads VALUE as YAML, as a parameter file's value; so the composed process gets the per-node values
+    without a parameter file that would have to outlive the launch description.
+    """
+    import yaml
+
+    rules = []
+    for node, values in per_node.items():
+        for name, value in values.items():
+            text = yaml.safe_dump(value, default_flow_style=True, width=float("inf")).strip()
+            text = text.removesuffix("...").strip()   # a scalar's end-of-document marker
+            rules += ["-p", f"{node}:{name}:={text}"]
+    return rules
+
+
+def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str, respawn: bool = False,
+                     duration: str = "") -> list:
     """The scenario's nodes composed in one ``vsc_container`` process, and the handler that ends the launch.
 
     A parameter dict of launch_ros goes to every node of a process (``/**``), and a node refuses a
     parameter it does not declare, so the per-node values (``mode`` for plant and controller, the
-    recorder's ``bag_dir``, ...) go into per-node sections of a parameter file written here.
+    recorder's ``bag_dir``, ...) go as node-name-prefixed rules (:func:`node_parameter_rules`). ``respawn``
+    gives the plant the same command timeout as ``vsc-ros run --compose --respawn``; the container itself
+    holds the plant and is never restarted.
     """
-    import tempfile
-
-    import yaml
     from launch_ros.actions import Node
 
-    parameter_file = scenario_parameter_file(scenario)
-    per_node = plan.node_parameters(_controller(parameter_file), mode, bag_dir if record else None)
-    sections = tempfile.NamedTemporaryFile("w", prefix=f"vsc_container-{scenario}-", suffix=".yaml", delete=False)
-    with sections:
-        yaml.safe_dump({node: {"ros__parameters": values} for node, values in per_node.items()}, sections)
+    parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration)
     container = Node(package=PACKAGE, executable=CONTAINER.executable, arguments=list(per_node), output="screen",
-                     parameters=[parameter_file, sections.name])
+                     parameters=[parameter_file], ros_arguments=node_parameter_rules(per_node))
     return [container, _ends_the_launch(container)]
 
 
@@ -153,9 +187,11 @@ def _actions_from_context(context, scenario: str | None = None) -> list:
     bag_dir = LaunchConfiguration("bag_dir").perform(context) or default_bag_dir(scenario)
     mode = LaunchConfiguration("mode").perform(context)
     record = LaunchConfiguration("record").perform(context) == "true"
+    respawn = LaunchConfiguration("respawn").perform(context) == "true"
+    duration = LaunchConfiguration("duration").perform(context).strip()
     if LaunchConfiguration("compose").perform(context) == "true":
-        return composed_actions(scenario, mode, record, bag_dir)
-    return scenario_actions(scenario, mode, record, bag_dir, LaunchConfiguration("respawn").perform(context) == "true")
+        return composed_actions(scenario, mode, record, bag_dir, respawn, duration)
+    return scenario_actions(scenario, mode, record, bag_dir, respawn, duration)
 
 
 def scenario_launch_description(scenario: str):
