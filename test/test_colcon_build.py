@@ -1,6 +1,6 @@
 """``colcon build`` of the package into a temporary install, and what lands where.
 
-The checkout (without .venv, .git, runs/, build/, install/, log/, egg-info) is copied into a temporary
+The checkout (without .venv, .venv-jazzy, .git, runs/, build/, install/, log/, egg-info) is copied into a temporary
 directory first, so the build does not touch the work tree. colcon comes from the venv (colcon-core +
 colcon-ros, which identifies the package by ``package.xml``'s ``<build_type>ament_python</build_type>``
 and runs ``setup.py`` with ``setup.cfg``'s ``install_scripts=$base/lib/vsc_ros``). No
@@ -32,7 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "vsc_ros"
 COLCON = Path(sys.executable).parent / "colcon"
 #: top-level entries of the checkout not copied into the build source
-EXCLUDED = {".venv", ".git", "runs", "build", "install", "log", ".pytest_cache", "__pycache__"}
+EXCLUDED = {".venv", ".venv-jazzy", ".git", "runs", "build", "install", "log", ".pytest_cache", "__pycache__"}
 TIMEOUT = 600  # s; the build takes a few seconds
 
 

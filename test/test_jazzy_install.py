@@ -1,11 +1,12 @@
-"""For users with a full ROS 2 Jazzy install: the package through the ros2 command line.
+"""For users with a full ROS 2 Jazzy install: the package through the real ros2 command line and launch.
 
-Runs only where ``ros2`` is on PATH (a sourced ``/opt/ros/jazzy``, or ros2cli + launch installed on top
-of the ROS wheels); skipped with the reason otherwise. After ``colcon build`` into a temporary install:
-``ros2 run`` of every executable (each shows up in ``ros2 node list`` and exits cleanly on SIGINT),
-``ros2 topic list / echo / hz`` on a realtime graph started with ``ros2 run``, ``ros2 param set`` with a
-valid and an invalid value, and ``ros2 launch`` of a scenario that ends by itself (the plant owns the
-run length) with a closed bag.
+The ``ros2`` used: ``$VSC_ROS_JAZZY_ROS2`` (``make test`` sets it to ``.venv-jazzy/bin/ros2`` when that
+virtualenv exists: ros2cli, launch and launch_ros from ``../shared/jazzy-tools``), else ``ros2`` on PATH (a
+sourced ``/opt/ros/jazzy``); skipped with the reason where there is neither. After ``colcon build`` (by
+that environment's colcon) into a temporary install: ``ros2 run`` of every executable (each shows up in
+``ros2 node list`` and exits cleanly on SIGINT), ``ros2 topic list / echo / hz`` on a realtime graph
+started with ``ros2 run``, ``ros2 param set / get / describe``, and ``ros2 launch`` of every scenario
+(test_ros2_launch.py).
 """
 from __future__ import annotations
 
@@ -23,23 +24,50 @@ import pytest
 
 from vsc_ros import scenarios
 from vsc_ros.bag.reader import open_bag
+from vsc_ros.orchestration.domain import reserved_domain
 
-ROS2 = shutil.which("ros2")
-pytestmark = pytest.mark.skipif(ROS2 is None, reason="`ros2` is not on PATH: no full ROS 2 Jazzy install "
-                                                    "(source /opt/ros/jazzy/setup.bash to run this test)")
+#: the agreed contract (issues 15, 17): the path of the Jazzy tools' ``ros2``, set by ``make test``
+JAZZY_ROS2_VARIABLE = "VSC_ROS_JAZZY_ROS2"
+
+
+def _ros2() -> str | None:
+    given = os.environ.get(JAZZY_ROS2_VARIABLE)
+    if given:
+        assert os.access(given, os.X_OK), f"{JAZZY_ROS2_VARIABLE}={given} is not an executable"
+        return given
+    return shutil.which("ros2")
+
+
+ROS2 = _ros2()
+pytestmark = pytest.mark.skipif(ROS2 is None, reason=f"no ros2: ${JAZZY_ROS2_VARIABLE} unset (make test sets it "
+                                                    "when .venv-jazzy exists, from ../shared/jazzy-tools) and "
+                                                    "`ros2` not on PATH (source /opt/ros/jazzy/setup.bash)")
 REPO = Path(__file__).resolve().parents[1]
-DOMAIN = "214"
+#: the ROS domain of this module's graphs: reserved for the module by ``install`` (as ``vsc-ros run`` reserves one)
+DOMAIN = ""
 SCENARIO = "tvsc_two_link"
 
 
 @pytest.fixture(scope="module")
 def install(tmp_path_factory):
-    """``colcon build`` of a copy of the checkout; the install base."""
+    """``colcon build`` of a copy of the checkout; the install base. A free ROS domain is reserved for the
+    module's graphs (another developer's or run's graph on the same domain would void them)."""
     from test_colcon_build import _ignore   # the same copy of the checkout as the colcon test's
 
-    colcon = shutil.which("colcon") or str(Path(sys.executable).parent / "colcon")
+    global DOMAIN
+    environ = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    with reserved_domain(environ=environ) as domain:
+        DOMAIN = str(domain)
+        yield from _built(tmp_path_factory, _ignore)
+
+
+def _built(tmp_path_factory, ignore):
+    """colcon build into a temporary directory; yields the install base, stops the ros2 daemon after."""
+    # the colcon of the ros2 environment (its python runs the installed nodes), else this one's
+    beside = Path(ROS2).parent / "colcon"
+    colcon = str(beside) if beside.is_file() else shutil.which("colcon") or str(Path(sys.executable).parent / "colcon")
     work = tmp_path_factory.mktemp("jazzy")
-    shutil.copytree(REPO, work / "src" / "vsc_ros", ignore=_ignore, symlinks=True)
+    shutil.copytree(REPO, work / "src" / "vsc_ros", ignore=ignore, symlinks=True)
     result = subprocess.run([colcon, "--log-base", str(work / "log"), "build", "--base-paths", str(work / "src"),
                              "--build-base", str(work / "build"), "--install-base", str(work / "install"),
                              "--merge-install"], cwd=work, capture_output=True, text=True, timeout=600,
@@ -52,12 +80,20 @@ def install(tmp_path_factory):
 def _environment(install: Path | None) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
     env["PATH"] = os.pathsep.join([str(Path(ROS2).parent), env.get("PATH", "")])
+    if not _ros_setup().is_file():
+        # ros2 of a virtualenv with the ROS wheels: its prefix holds their ament index (no setup.bash)
+        env["AMENT_PREFIX_PATH"] = str(Path(ROS2).parent.parent)
+    env.pop("PYTHONPATH", None)
     return env
+
+
+def _ros_setup() -> Path:
+    return Path(ROS2).resolve().parent.parent / "setup.bash"
 
 
 def _shell(install: Path, command: str) -> list[str]:
     """bash: the ROS install's setup (if ``ros2`` comes with one), then the package's, then ``command``."""
-    ros_setup = Path(ROS2).resolve().parent.parent / "setup.bash"
+    ros_setup = _ros_setup()
     local = install / "local_setup.bash"
     if not local.is_file():
         local = install / "local_setup.sh"
@@ -71,10 +107,11 @@ def ros(install: Path, command: str, timeout: float = 60.0) -> subprocess.Comple
                           env=_environment(install))
 
 
-def start(install: Path, command: str, log: Path) -> subprocess.Popen:
+def start(install: Path, command: str, log: Path, **variables) -> subprocess.Popen:
+    """``command`` in the background (its own session), output to ``log``; ``variables``: more environment."""
     out = open(log, "w")
     return subprocess.Popen(_shell(install, command), stdout=out, stderr=subprocess.STDOUT, text=True,
-                            env=_environment(install), start_new_session=True)
+                            env={**_environment(install), **variables}, start_new_session=True)
 
 
 def stop(process: subprocess.Popen, timeout: float = 15.0) -> int:
@@ -155,17 +192,3 @@ def test_topics_and_parameters_of_a_running_graph(install, tmp_path):
         codes = [stop(process) for process in graph]
     assert codes == [0, 0, 0], [(tmp_path / f"{n}.log").read_text()[-2000:] for n in
                                 ("tvsc_controller", "trajectory_publisher", "plant_sim")]
-
-
-def test_ros2_launch_ends_by_itself_with_a_closed_bag(install, tmp_path):
-    bag = tmp_path / "bag"
-    launch = start(install, f"ros2 launch vsc_ros {SCENARIO}.launch.py bag_dir:={bag}", tmp_path / "launch.log")
-    try:
-        code = launch.wait(timeout=180)
-    except subprocess.TimeoutExpired:
-        code = f"still running after 180 s (stopped with SIGINT: {stop(launch)})"
-    assert code == 0, (tmp_path / "launch.log").read_text()[-3000:]
-    recorded = open_bag(bag)
-    parameters = scenarios.load(SCENARIO)
-    assert recorded.closed
-    assert recorded.topics["/joint_states"].count >= round(parameters["duration"] / parameters["control_period"])

@@ -18,8 +18,9 @@ Usage on a colcon install::
     ros2 launch vsc_ros vsc_scenario.launch.py scenario:=ivsc_puma560 [mode:=...] [record:=...] [bag_dir:=...]
 
 ``compose:=true`` runs the same nodes composed in one ``vsc_container`` process (one executor); its
-per-node values go on its command line (node-name-prefixed ``-p NODE:NAME:=VALUE`` rules), so the launch
-leaves no file behind.
+per-node values go on its command line (node-name-prefixed ``-p NODE:NAME:=VALUE`` rules). No node gets a
+launch_ros parameter dict (launch_ros writes each to a ``/tmp/launch_params_*`` file it never removes), so the
+launch leaves no file behind.
 
 The launch files are loaded by path, so they import this module rather than each other. The
 ``launch`` / ``launch_ros`` imports are inside the functions: this module imports (and its
@@ -112,8 +113,8 @@ def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
                    respawn: bool = False, duration: str = "") -> list:
     """The ``launch_ros`` Node actions of one scenario in the node table's start order, the plant last.
 
-    Every node gets the scenario file, then its run parameters from :func:`run_parameters`, the very
-    values ``vsc-ros run`` gives it (``mode`` only to the nodes that declare it; ``use_sim_time`` only in
+    Every node gets the scenario file, then its run parameters from :func:`run_parameters`
+    (:func:`ros_arguments`), the very values ``vsc-ros run`` gives it (``mode`` only to the nodes that declare it; ``use_sim_time`` only in
     lockstep, where the plant publishes ``/clock``).
     """
     from launch_ros.actions import Node
@@ -121,7 +122,7 @@ def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
     parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration)
     restarted = set(plan.respawnable(per_node)) if respawn else set()
     return [Node(package=PACKAGE, executable=name, name=name, output="screen",
-                 parameters=[parameter_file, values], respawn=name in restarted)
+                 ros_arguments=ros_arguments(parameter_file, {name: values}), respawn=name in restarted)
             for name, values in per_node.items()]
 
 
@@ -147,8 +148,7 @@ def node_parameter_rules(per_node: dict[str, dict]) -> list[str]:
     """``per_node`` (node -> {parameter: value}) as rcl command-line rules, ``-p NODE:NAME:=VALUE`` each.
 
     rcl applies a rule with a node-name prefix to that node only (in a process of several nodes too), and
-    reads VALUE as YAML, as a parameter file's value; so the composed process gets the per-node values
-    without a parameter file that would have to outlive the launch description.
+    reads VALUE as YAML, as a parameter file's value.
     """
     import yaml
 
@@ -161,13 +161,22 @@ def node_parameter_rules(per_node: dict[str, dict]) -> list[str]:
     return rules
 
 
+def ros_arguments(parameter_file: str, per_node: dict[str, dict]) -> list[str]:
+    """The ROS arguments of a node process: the scenario file, then the run parameters of its nodes.
+
+    rcl lets the later of two values of a parameter win, so the run parameters (a ``duration:=`` among
+    them) come after the file. As command-line rules rather than launch_ros ``parameters`` dicts, which
+    launch_ros writes to ``/tmp/launch_params_*`` files that nobody removes: this launch leaves no file.
+    """
+    return ["--params-file", parameter_file, *node_parameter_rules(per_node)]
+
+
 def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str, respawn: bool = False,
                      duration: str = "") -> list:
     """The scenario's nodes composed in one ``vsc_container`` process, and the handler that ends the launch.
 
-    A parameter dict of launch_ros goes to every node of a process (``/**``), and a node refuses a
-    parameter it does not declare, so the per-node values (``mode`` for plant and controller, the
-    recorder's ``bag_dir``, ...) go as node-name-prefixed rules (:func:`node_parameter_rules`). ``respawn``
+    A node refuses a parameter it does not declare, so the per-node values (``mode`` for plant and
+    controller, the recorder's ``bag_dir``, ...) go as node-name-prefixed rules (:func:`ros_arguments`). ``respawn``
     gives the plant the same command timeout as ``vsc-ros run --compose --respawn``; the container itself
     holds the plant and is never restarted.
     """
@@ -175,7 +184,7 @@ def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str, respa
 
     parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration)
     container = Node(package=PACKAGE, executable=CONTAINER.executable, arguments=list(per_node), output="screen",
-                     parameters=[parameter_file], ros_arguments=node_parameter_rules(per_node))
+                     ros_arguments=ros_arguments(parameter_file, per_node))
     return [container, _ends_the_launch(container)]
 
 

@@ -1,0 +1,124 @@
+"""``ros2 launch`` of every scenario with the real Jazzy launch / launch_ros, both modes, both layouts.
+
+Skipped with the reason where there is no ``ros2`` (see test_jazzy_install.py, whose colcon install and
+helpers this uses). Each launch must end by itself (the plant owns the run length) with exit 0 and a
+closed bag in which both independent readers see every message the nodes say they published; then:
+
+- lockstep: the bag's metrics (``vsc-ros analyze``) equal ``vsc-ros simulate`` of the same duration, within
+  1e-6 relative, as ``vsc-ros run`` does (test_ros_run.py);
+- realtime: every state was covered by the reference (the controller's report and the bag agree: no
+  state given the stale action for want of a reference), and on tvsc_two_link over the whole run the
+  final error is <= 0.01 rad on each joint (issue 15: with ``use_sim_time`` in realtime the nodes never saw
+  time pass and the arm ended 1.39 rad off);
+- nothing is left in the launch's temporary directory (``TMPDIR`` of the launch: a composed launch used to
+  leave a ``vsc_container-<scenario>-*.yaml`` per evaluation).
+
+Short runs (0.5 s) for every scenario, each in one of the four mode x layout combinations, and every
+combination on tvsc_two_link; the scenario's full 3 s for the realtime tracking check.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from test_jazzy_install import install, start, stop  # noqa: F401  (install: the module's colcon build)
+from test_jazzy_install import pytestmark  # noqa: F401  (skipped, with the reason, without ros2)
+from test_ros_run import assert_metrics_equal, counts_by_both_readers
+
+from vsc_ros import scenarios
+from vsc_ros.ros.protocol import REPORT
+
+SHORT_S = 0.5
+COMBINATIONS = [("lockstep", "false"), ("realtime", "true"), ("lockstep", "true"), ("realtime", "false")]
+#: every scenario in one combination (cycling), every combination on tvsc_two_link
+CASES = sorted({(name, *COMBINATIONS[i % 4]) for i, name in enumerate(scenarios.scenario_names())}
+               | {("tvsc_two_link", mode, compose) for mode, compose in COMBINATIONS})
+LAUNCH_TIMEOUT_S = 180
+
+
+def vsc_json(*args) -> dict:
+    result = subprocess.run([sys.executable, "-m", "vsc_ros", *args, "--json"], capture_output=True, text=True,
+                            timeout=300)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)
+
+
+def launch(install, tmp_path, scenario, mode, compose, duration=None) -> tuple[Path, dict]:
+    """``ros2 launch vsc_ros <scenario>.launch.py``; the bag and node -> its shutdown report."""
+    bag, temporary, log = tmp_path / "bag", tmp_path / "tmp", tmp_path / "launch.log"
+    temporary.mkdir()
+    arguments = f"mode:={mode} compose:={compose} bag_dir:={bag}" + (f" duration:={duration}" if duration else "")
+    process = start(install, f"ros2 launch vsc_ros {scenario}.launch.py {arguments}", log, TMPDIR=str(temporary))
+    try:
+        code = process.wait(timeout=LAUNCH_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        code = f"still running after {LAUNCH_TIMEOUT_S} s (stopped with SIGINT: {stop(process)})"
+    text = log.read_text()
+    assert code == 0, text[-4000:]
+    assert sorted(p.name for p in temporary.iterdir()) == [], "left behind by the launch"
+    reports = {}
+    for line in text.splitlines():   # launch prefixes each line with "[<process>-<n>] "
+        if REPORT + " " in line:
+            report = json.loads(line.split(REPORT + " ", 1)[1])
+            reports[report["node"]] = report
+    return bag, reports
+
+
+def assert_everything_recorded(bag, reports, controller_node):
+    """What the recorder says it received = what the nodes say they published = what both readers read."""
+    both = counts_by_both_readers(bag)
+    received = reports["mcap_recorder"]["received"]
+    published = {"/joint_states": reports["plant_sim"]["published"]["joint_states"],
+                 "/reference": reports["trajectory_publisher"]["published"]["reference"],
+                 "/effort_command": reports[controller_node]["published"]["effort_command"]}
+    if reports["plant_sim"]["published"]["clock"]:
+        published["/clock"] = reports["plant_sim"]["published"]["clock"]
+    for topic, count in published.items():
+        assert received[topic] == count == both[topic], topic
+    assert reports["mcap_recorder"]["lost"] == {}
+
+
+def assert_every_state_covered(reports, controller_node, analysis):
+    assert reports[controller_node]["reference_not_covering"] == {"before_start": 0, "after_end": 0, "none_yet": 0}
+    assert not [w for w in analysis["warnings"] if "outside the reference" in w], analysis["warnings"]
+
+
+@pytest.mark.parametrize("scenario, mode, compose", CASES)
+def test_launch_ends_by_itself_as_vsc_ros_run_would(install, tmp_path, scenario, mode, compose):
+    controller_node = plan_controller_node(scenario)
+    bag, reports = launch(install, tmp_path, scenario, mode, compose, duration=SHORT_S)
+    samples = round(SHORT_S / scenarios.load(scenario)["control_period"])
+    assert reports["plant_sim"]["timing"]["mode"] == mode and reports["plant_sim"]["timing"]["steps"] == samples
+    assert (reports["plant_sim"]["published"]["clock"] > 0) == (mode == "lockstep")   # no /clock in realtime
+    assert_everything_recorded(bag, reports, controller_node)
+    analysis = vsc_json("analyze", str(bag), "--no-figures")
+    assert analysis["closed"]
+    if mode == "lockstep":
+        assert analysis["samples"] == samples
+        assert_metrics_equal(analysis, vsc_json("simulate", scenario, "--duration", str(SHORT_S)))
+    else:   # an overrun skips periods: fewer states than steps, each one recorded
+        assert analysis["samples"] <= reports["mcap_recorder"]["received"]["/joint_states"]
+        assert_every_state_covered(reports, controller_node, analysis)
+
+
+@pytest.mark.parametrize("compose", ["false", "true"])
+def test_realtime_launch_tracks_the_paper_000_path(install, tmp_path, compose):
+    """The issue's case, over the scenario's whole 3 s: covered, and within 0.01 rad at the end."""
+    bag, reports = launch(install, tmp_path, "tvsc_two_link", "realtime", compose)
+    assert_everything_recorded(bag, reports, "tvsc_controller")
+    analysis = vsc_json("analyze", str(bag), "--no-figures")
+    assert_every_state_covered(reports, "tvsc_controller", analysis)
+    timing = reports["plant_sim"]["timing"]
+    final = [joint["final_abs_error_rad"] for joint in analysis["joints"]]
+    assert max(final) <= 0.01, (f"final |e| {final} rad; deadline misses {timing['deadline_miss_ratio']:.1%}, "
+                                f"overruns {timing.get('overruns')}, controller stale-state events "
+                                f"{reports['tvsc_controller']['stale_events']}")
+
+
+def plan_controller_node(scenario: str) -> str:
+    from vsc_ros.ros.interface import CONTROLLER_NODES
+
+    return CONTROLLER_NODES[scenarios.load(scenario)["controller"]]
