@@ -194,3 +194,28 @@ def test_recorder_killed_the_run_says_so_and_recover_makes_the_bag_whole(tmp_pat
     # every state up to the kill's chunk: one period apart, or whole periods where an overrun skipped some
     assert all(b > a and (b - a) % PERIOD_NS == 0 for a, b in zip(stamps, stamps[1:]))
     assert sum(b - a == PERIOD_NS for a, b in zip(stamps, stamps[1:])) >= 0.5 * (len(stamps) - 1)
+
+
+@pytest.mark.parametrize("allowed", [False, True])
+def test_a_run_left_without_commands_ends_degraded_with_its_reason(tmp_path, allowed):
+    """The controller stopped (SIGSTOP) for longer than the plant's command timeout: the plant applies zero
+    effort, the run still goes to its end, and ``vsc-ros run`` says so in one line and exits 3 (0 with
+    --allow-degraded, the reason then a warning); ``vsc-ros analyze`` of the bag gives the same verdict."""
+    run = Run(tmp_path, *(["--allow-degraded"] if allowed else []), duration=6.0)
+    run.wait_for_states(1500)
+    controller = run.node_pid("tvsc_controller")
+    os.kill(controller, signal.SIGSTOP)
+    time.sleep(COMMAND_TIMEOUT_S + 0.6)
+    os.kill(controller, signal.SIGCONT)
+    code, stdout, stderr = run.finish()
+    lines = [line for line in stderr.splitlines() if "degraded run" in line or "(allowed)" in line]
+    assert len(lines) == 1, stderr
+    assert re.search(r"(\d+) sample\(s\) at zero effort on every joint after the first command", lines[0]), lines
+    assert code == (0 if allowed else 3), stderr
+    assert ("exit status 3" in lines[0]) is not allowed
+    analyze = subprocess.run(VSC + ["analyze", str(run.bag), "--no-figures"], capture_output=True, text=True,
+                             timeout=120)
+    assert analyze.returncode == 3, analyze.stderr
+    said = [line for line in analyze.stderr.splitlines() if "degraded run" in line]
+    zeroed_run = re.search(r"(\d+) sample\(s\) at zero effort", lines[0]).group(1)
+    assert len(said) == 1 and f"{zeroed_run} sample(s) at zero effort" in said[0], (lines, said)

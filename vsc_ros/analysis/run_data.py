@@ -30,6 +30,7 @@ from vsc_ros.analysis.metrics import joint_metrics
 from vsc_ros.core.reference import SampledTrajectory
 from vsc_ros.core.statistics import summary
 from vsc_ros.ros import interface as T
+from vsc_ros.ros.health import RunHealth
 from vsc_ros.ros.messages import joint_order, trajectory_from_message
 
 __all__ = ["AnalysisError", "RunData", "load_run", "boundary_layer_from_params", "flatten_params"]
@@ -69,6 +70,7 @@ class RunData:
     q_ref_ddot: np.ndarray | None = None
     topics: dict[str, str] = field(default_factory=dict)  # role -> topic name used
     diagnostics: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+    uncovered_states: int = 0   # recorded states the reference did not cover (dropped from the arrays)
 
     # ------------------------------------------------------------------ convenience
     @property
@@ -117,6 +119,21 @@ class RunData:
             "mean_us": stats["mean_us"],
             "over_period": int(np.count_nonzero(ct > period_us)) if period_us > 0 else 0,
         }
+
+    def health(self) -> RunHealth:
+        """Whether the run was controlled (:mod:`vsc_ros.ros.health`), from the bag: states the reference
+        did not cover, samples at zero effort on every joint after the first non-zero one (no command for
+        the plant's command timeout), and the share of fresh commands from the plant's last diagnostics."""
+        active = np.flatnonzero(np.any(self.effort != 0.0, axis=1))
+        zeroed = 0 if active.size == 0 else int(np.count_nonzero(~np.any(self.effort[active[0]:] != 0.0, axis=1)))
+        plant = self.diagnostics.get("/" + T.PLANT_NODE, {})
+        fresh = None
+        if "steps" in plant and "deadline_misses" in plant:
+            fresh = int(plant["steps"]["last"] - plant["deadline_misses"]["last"])
+            steps = int(plant["steps"]["last"])
+        else:
+            steps = len(self.t)
+        return RunHealth(steps, self.uncovered_states, zeroed, fresh)
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -219,6 +236,7 @@ class _Recorded:
     signals: dict[int, Any] = field(default_factory=dict)
     references: list = field(default_factory=list)
     diagnostics: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+    uncovered: int = 0   # states the spliced reference does not cover
 
 
 def load_run(bag_path: str | os.PathLike) -> RunData:
@@ -356,6 +374,7 @@ def _join_on_states(recorded: _Recorded, trajectory, joint_names, roles: dict, w
                                               f"{roles[T.JOINT_STATES]} effort"))
         else:
             no_effort += 1
+    recorded.uncovered = uncovered
     if uncovered:
         warnings.append(f"{roles[T.JOINT_STATES]}: {uncovered} state(s) outside the reference "
                         f"({trajectory.start_ns / 1e9:.3f}-{trajectory.end_ns / 1e9:.3f} s) dropped")
@@ -407,7 +426,7 @@ def _run_data(bag, recorded: _Recorded, joined: dict, trajectory, joint_names, r
         topics={"joint_states": roles[T.JOINT_STATES], "reference": roles[T.REFERENCE],
                 "applied_effort": roles[T.APPLIED_EFFORT] or "", "signals": signals_topic or "",
                 "run_info": roles[T.RUN_INFO] or "", "diagnostics": roles[T.DIAGNOSTICS] or ""},
-        diagnostics=recorded.diagnostics,
+        diagnostics=recorded.diagnostics, uncovered_states=recorded.uncovered,
     )
 
 

@@ -12,6 +12,9 @@ import json
 import sys
 from pathlib import Path
 
+from vsc_ros.cli.support import degraded_status
+from vsc_ros.ros.health import DEGRADED_EXIT
+
 
 def _load(path: str):
     from vsc_ros.analysis.run_data import AnalysisError, load_run
@@ -83,12 +86,13 @@ def cmd_analyze(args) -> int:
         except OSError as error:
             raise CliError(f"cannot write figures to {out}: {error}") from None
     timing = run.timing()
+    health = run.health()
     if args.json:
         print(json.dumps({"scenario": run.scenario, "joints": joints, "bag": str(args.bag),
                           "closed": run.closed, "warnings": run.warnings,
                           "controller": run.controller, "samples": int(len(run.t)),
-                          "timing": timing, "figures": [str(p) for p in figures]}))
-        return 0
+                          "timing": timing, "figures": [str(p) for p in figures], "degraded": health.reasons()}))
+        return degraded_status("analyze", health, args.allow_degraded)
     duration = (run.t[-1] - run.t[0] + run.control_period) if len(run.t) else 0.0
     title = (f"{run.scenario} ({run.controller}) from {args.bag}: {len(run.t)} samples, "
              f"{duration:g} s" + ("" if run.closed else " [bag not closed]"))
@@ -101,7 +105,7 @@ def cmd_analyze(args) -> int:
         print(f"figures ({len(figures)}):")
         for path in figures:
             print(f"  {path}")
-    return 0
+    return degraded_status("analyze", health, args.allow_degraded)
 
 
 def cmd_compare(args) -> int:
@@ -174,6 +178,8 @@ def add_commands(subparsers) -> None:
     analyze.add_argument("--json", action="store_true",
                          help="print metrics as JSON (the simulate --json schema plus bag, closed, warnings)")
     analyze.add_argument("--no-figures", action="store_true", help="metrics only")
+    analyze.add_argument("--allow-degraded", action="store_true",
+                         help=f"exit 0 for a run that was not controlled throughout (else {DEGRADED_EXIT})")
     analyze.add_argument("--recover", action="store_true",
                          help="a bag that was not closed is first rewritten as a closed one (vsc-ros bag recover)")
     analyze.set_defaults(func=cmd_analyze)

@@ -7,7 +7,8 @@ from __future__ import annotations
 import json
 import sys
 
-from vsc_ros.cli.support import DOMAIN_HELP, CliError, format_summary, warner
+from vsc_ros.cli.support import DOMAIN_HELP, CliError, degraded_status, format_summary, warner
+from vsc_ros.ros import health as run_health
 from vsc_ros.ros.interface import DEFAULT_MODE, MODES
 
 
@@ -28,18 +29,22 @@ class ProgressLine:
             print("", file=sys.stderr)  # end the progress line
 
 
-def _run_report(args, outcome) -> tuple[dict, list]:
-    """The run's JSON report (metrics and counts from its bag, when recorded) and the figures drawn."""
+def _run_report(args, outcome) -> tuple[dict, list, object]:
+    """The run's JSON report (metrics and counts from its bag, when recorded), the figures drawn and the
+    run's health (:mod:`vsc_ros.ros.health`: from the bag, as ``vsc-ros analyze`` judges it; else from the
+    nodes' reports)."""
     from vsc_ros.orchestration import bringup
 
     report = {"scenario": outcome.scenario, "joints": [], "layout": "composed" if args.compose else "separate",
               "timing": {**outcome.timing, "cpu_cores": outcome.cpu_cores}, "domain_id": outcome.domain_id,
               "faults": outcome.faults}
     figures = []
+    health = run_health.from_reports(outcome.reports)
     if outcome.bag is not None:
         from vsc_ros.analysis.run_data import load_run
 
         run_data = load_run(outcome.bag)
+        health = run_data.health()
         report["joints"] = run_data.metrics()
         report["bag"] = str(outcome.bag)
         report["log_dir"] = str(outcome.log_dir)
@@ -47,7 +52,7 @@ def _run_report(args, outcome) -> tuple[dict, list]:
         if not args.no_figures:
             from vsc_ros.analysis.figures import write_figures
             figures = write_figures(run_data, outcome.bag / "figures")
-    return report, figures
+    return report, figures, health
 
 
 def _bag_line(outcome, counts: dict) -> str:
@@ -94,12 +99,16 @@ def cmd_run(args) -> int:
         raise CliError(str(error)) from None
     finally:
         progress.end()
-    report, figures = _run_report(args, outcome)
+    report, figures, health = _run_report(args, outcome)
+    # a fault run that recovered (--respawn) reports its faults, as it did; any other run is judged
+    report["degraded"] = [] if outcome.restarted_nodes else health.reasons()
     if args.json:
         print(json.dumps(report))
     else:
         _print_run(outcome, report, figures)
-    return 0
+    if outcome.restarted_nodes:
+        return 0
+    return degraded_status("run", health, args.allow_degraded)
 
 
 def add_commands(subparsers) -> None:
@@ -116,6 +125,8 @@ def add_commands(subparsers) -> None:
     run.add_argument("--json", action="store_true", help="print metrics, timing and bag as JSON")
     run.add_argument("--respawn", action="store_true",
                      help="restart the controller or trajectory node if it dies mid-run (as launch's respawn)")
+    run.add_argument("--allow-degraded", action="store_true",
+                     help=f"exit 0 for a run that was not controlled throughout (else {run_health.DEGRADED_EXIT})")
     run.add_argument("--compose", action="store_true",
                      help="run the nodes composed in one process on one executor (vsc_container)")
     run.set_defaults(func=cmd_run)

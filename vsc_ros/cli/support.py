@@ -23,6 +23,22 @@ DOMAIN_HELP = ("0-232, reserved for the run (default: an exported ROS_DOMAIN_ID,
                "refused while another run holds it)")
 
 
+def degraded_status(command: str, health, allowed: bool) -> int:
+    """Exit status of a run or bag that got to its end: 0, or :data:`vsc_ros.ros.health.DEGRADED_EXIT` with
+    one line on stderr naming why it was degraded (as a warning only, status 0, with ``--allow-degraded``)."""
+    from vsc_ros.ros.health import DEGRADED_EXIT, degraded_line
+
+    line = degraded_line(f"vsc-ros {command}", health)
+    if line is None:
+        return 0
+    if allowed:
+        print(f"vsc-ros {command}: warning: {line.split(': ', 1)[1].split(' (exit status')[0]} (allowed)",
+              file=sys.stderr, flush=True)
+        return 0
+    print(line, file=sys.stderr, flush=True)
+    return DEGRADED_EXIT
+
+
 def warner(command: str):
     """A ``warn(text)`` callback that prints ``vsc-ros COMMAND: warning: text`` on stderr."""
     def warn(text: str) -> None:
