@@ -31,7 +31,7 @@ ALLOWED = {
 }
 #: modules of ``ros`` that the layers above may read without rclpy (tables and conversions, no node)
 ROS_WITHOUT_RCLPY = {"vsc_ros.ros.interface", "vsc_ros.ros.messages", "vsc_ros.ros.node_parameters",
-                     "vsc_ros.ros.protocol"}
+                     "vsc_ros.ros.protocol", "vsc_ros.ros.health"}
 
 
 def _modules() -> dict[str, Path]:

@@ -115,18 +115,27 @@ def test_two_lockstep_runs_are_identical(tmp_path):
 @pytest.mark.parametrize("layout", ["separate", "composed"])
 def test_realtime_run_measures_deadlines_and_latency(tmp_path, layout):
     extra = ["--compose"] if layout == "composed" else []
-    ros = run_json("tvsc_two_link", tmp_path / "rt", "--mode", "realtime", *extra, duration=2.0)
+    # --allow-degraded: a stall of the shared machine may degrade the run; what it measures is checked here
+    ros = run_json("tvsc_two_link", tmp_path / "rt", "--mode", "realtime", "--allow-degraded", *extra, duration=2.0)
     timing = ros["timing"]
     assert ros["layout"] == layout and timing["cpu_cores"] > 0
     assert "/clock" not in ros["counts"]  # nodes on wall time in realtime: no /clock at all
     assert timing["mode"] == "realtime" and timing["steps"] == 2000
-    assert 0.0 <= timing["deadline_miss_ratio"] <= 1.0
+    misses = timing["deadline_miss_ratio"] * timing["steps"]
+    assert misses == pytest.approx(round(misses), abs=1e-6)   # a count of periods
+    # every period either published a state or was skipped after an overrun (a state re-sent while the
+    # graph connects adds at most a few)
+    states = ros["counts"]["/joint_states"]["published"]
+    assert 0 <= states + timing["skipped_periods"] - timing["steps"] <= 10, (states, timing)
     assert timing["latency_ms"]["p50"] > 0 and timing["latency_ms"]["p99"] >= timing["latency_ms"]["p50"]
     both = counts_by_both_readers(ros["bag"])
     for topic, count in ros["counts"].items():
         assert count["recorded"] == count["published"] == both[topic], topic
-    # the controller still tracks in real time (commands may arrive a period late)
-    assert all(j["rms_error_rad"] < 1.0 for j in ros["joints"])
+    # a run controlled throughout tracks in real time as in lockstep; a degraded one says why
+    if ros["degraded"]:
+        assert any("zero effort" in reason or "fresh command" in reason for reason in ros["degraded"]), ros["degraded"]
+    else:
+        assert all(j["final_abs_error_rad"] <= 0.01 for j in ros["joints"]), ros["joints"]
 
 
 def test_run_rejects_bad_parameters_with_one_line():
