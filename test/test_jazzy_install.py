@@ -185,9 +185,17 @@ def test_topics_and_parameters_of_a_running_graph(install, tmp_path):
         assert "Set parameter successful" in ok.stdout, ok.stdout + ok.stderr
         refused = ros(install, "ros2 param set /tvsc_controller stale_action sideways")
         said = refused.stdout + refused.stderr   # ros2param prints the refusal on stderr
-        assert "Setting parameter failed: stale_action must be zero or hold" in said, said
+        assert "Setting parameter failed: stale_action must be one of ['zero', 'hold'], got 'sideways'" in said, said
         got = ros(install, "ros2 param get /tvsc_controller stale_action")
         assert "hold" in got.stdout, got.stdout
+        # the descriptor's constraints, as ros2 param describe shows them (vsc_ros/ros/params.py)
+        described = ros(install, "ros2 param describe /tvsc_controller sliding_mode.beta stale_action")
+        print("\n" + described.stdout)
+        assert described.returncode == 0, described.stderr
+        beta, stale = described.stdout.split("Parameter name: stale_action")
+        assert "Parameter name: sliding_mode.beta" in beta and "Type: double array" in beta
+        assert "Additional constraints: every element > 0" in beta, beta   # beta > 0 (paper 000, (23))
+        assert "Type: string" in stale and "Additional constraints: one of: zero, hold" in stale, stale
     finally:
         codes = [stop(process) for process in graph]
     assert codes == [0, 0, 0], [(tmp_path / f"{n}.log").read_text()[-2000:] for n in
