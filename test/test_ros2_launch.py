@@ -19,8 +19,12 @@ combination on tvsc_two_link; the scenario's full 3 s for the realtime tracking 
 from __future__ import annotations
 
 import json
+import os
+import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -59,12 +63,17 @@ def launch(install, tmp_path, scenario, mode, compose, duration=None) -> tuple[P
     text = log.read_text()
     assert code == 0, text[-4000:]
     assert sorted(p.name for p in temporary.iterdir()) == [], "left behind by the launch"
+    return bag, shutdown_reports(text)
+
+
+def shutdown_reports(text: str) -> dict:
+    """node -> its (last) shutdown report in a launch's output."""
     reports = {}
     for line in text.splitlines():   # launch prefixes each line with "[<process>-<n>] "
         if REPORT + " " in line:
             report = json.loads(line.split(REPORT + " ", 1)[1])
             reports[report["node"]] = report
-    return bag, reports
+    return reports
 
 
 def assert_everything_recorded(bag, reports, controller_node, mode):
@@ -136,3 +145,33 @@ def plan_controller_node(scenario: str) -> str:
     from vsc_ros.ros.interface import CONTROLLER_NODES
 
     return CONTROLLER_NODES[scenarios.load(scenario)["controller"]]
+
+
+def test_respawn_restarts_a_killed_controller_and_the_launch_still_ends(install, tmp_path):
+    """respawn:=true (as vsc-ros run --respawn): launch starts the controller again, which picks the state
+    and the transient-local reference up; the plant runs to its end and the launch ends by itself."""
+    bag, log = tmp_path / "bag", tmp_path / "launch.log"
+    process = start(install, f"ros2 launch vsc_ros tvsc_two_link.launch.py mode:=realtime respawn:=true "
+                             f"duration:=6.0 bag_dir:={bag}", log)
+    try:
+        deadline = time.monotonic() + 60
+        started = re.compile(r"\[tvsc_controller-\d+\]: process started with pid \[(\d+)\]")
+        # the controller's first command (protocol.ACTIVE), then well into the 6 s run
+        while time.monotonic() < deadline and "[tvsc_controller-2] VSC_ROS_ACTIVE" not in log.read_text():
+            assert process.poll() is None, log.read_text()[-3000:]
+            time.sleep(0.2)
+        time.sleep(1.5)
+        (pid,) = [int(p) for p in started.findall(log.read_text())]
+        os.kill(pid, signal.SIGKILL)
+        code = process.wait(timeout=LAUNCH_TIMEOUT_S)
+    finally:
+        stop(process)
+    text = log.read_text()
+    assert code == 0, text[-4000:]
+    pids = [int(p) for p in started.findall(text)]
+    assert len(pids) == 2 and pids[0] == pid, pids   # started once more, and only once
+    reports = shutdown_reports(text)
+    assert reports["plant_sim"]["timing"]["steps"] == 6000 and reports["plant_sim"]["status"] == "done"
+    # the restarted controller commanded: it published, and its commands reached the recorder
+    assert reports["tvsc_controller"]["published"]["effort_command"] > 500
+    assert vsc_json("analyze", str(bag), "--no-figures", "--allow-degraded")["closed"]
