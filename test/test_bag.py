@@ -601,8 +601,6 @@ def test_errors_are_bagerrors_with_clear_messages(tmp_path):
         locked.chmod(0)
         with pytest.raises(BagError, match="cannot read"):
             open_bag(locked)
-    for exc in (BagError,):
-        try:
-            open_bag(tmp_path / "missing")
-        except exc as e:
-            assert "\n" not in str(e)
+    with pytest.raises(BagError) as missing:   # raised, and one line
+        open_bag(tmp_path / "missing")
+    assert "\n" not in str(missing.value) and "does not exist" in str(missing.value)

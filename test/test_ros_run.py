@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import psutil
 import pytest
 
 from vsc_ros.bag.reader import open_bag
@@ -164,6 +165,8 @@ def test_interrupt_stops_every_node_and_closes_the_bag(tmp_path, signum):
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
     assert _wait_for(lambda: (bag / "metadata.yaml").exists() and any(bag.glob("*.mcap"))
                      and any(bag.glob("*.mcap")).__bool__() and open_bag(bag).message_count > 500, 60)
+    nodes = psutil.Process(process.pid).children(recursive=True)   # every node process of the run
+    assert len(nodes) >= 4, nodes   # plant, trajectory, controller, recorder
     process.send_signal(signum)
     _, stderr = process.communicate(timeout=30)
     assert process.returncode == 130, stderr
@@ -171,8 +174,8 @@ def test_interrupt_stops_every_node_and_closes_the_bag(tmp_path, signum):
     recorded = open_bag(bag)
     assert recorded.closed and recorded.topics["/joint_states"].count > 0
     assert counts_by_both_readers(bag)["/joint_states"] == recorded.topics["/joint_states"].count
-    children = subprocess.run(["pgrep", "-f", f"bag_dir:={bag}"], capture_output=True, text=True)
-    assert children.stdout.strip() == ""  # no node left behind
+    left = [p for p in nodes if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
+    assert left == [], left  # no node left behind (any of them, not only the recorder)
 
 
 def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
