@@ -62,8 +62,15 @@ def launch(install, tmp_path, scenario, mode, compose, duration=None) -> tuple[P
         code = f"still running after {LAUNCH_TIMEOUT_S} s (stopped with SIGINT: {stop(process)})"
     text = log.read_text()
     assert code == 0, text[-4000:]
+    # ros2 launch exits 0 whatever its processes did: the plant (or the container holding it) must have
+    # ended its run cleanly, the others on the launch's SIGINT
+    driver = "vsc_container" if compose == "true" else "plant_sim"
+    assert re.search(rf"\[{driver}-\d+\]: process has finished cleanly", text), text[-4000:]
+    assert "process has died" not in text, text[-4000:]
     assert sorted(p.name for p in temporary.iterdir()) == [], "left behind by the launch"
-    return bag, shutdown_reports(text)
+    reports = shutdown_reports(text)
+    assert reports["plant_sim"]["status"] == "done", text[-4000:]
+    return bag, reports
 
 
 def shutdown_reports(text: str) -> dict:
