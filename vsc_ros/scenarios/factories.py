@@ -319,3 +319,53 @@ def run_simulation(scenario: Scenario, duration: float | None = None, signals=No
     return simulate(scenario.plant, scenario.controller, scenario.reference,
                     scenario.duration if duration is None else duration, signals=signals,
                     **scenario.plant_options)
+
+
+# --- the one-thread control loop (vsc_manager) ----------------------------------------------------
+#: the parameter groups each controller kind reads (besides arm, control_period, ...)
+CONTROLLER_GROUPS = {"tvsc": ("sliding_mode.", "table."), "model_smc": ("sliding_mode.",),
+                     "ivsc": ("ivsc.",), "computed_torque": ("computed_torque.",)}
+
+
+def controller_params(params: dict, kind: str) -> dict:
+    """``params`` as a scenario of controller ``kind``: its own sections where the scenario has them, the rest
+    (a law the scenario does not run) from the shipped scenario of that controller on the same arm
+    (``config/<kind>_<arm>.yaml``, e.g. computed_torque_puma560); ScenarioError when there is none."""
+    if kind not in CONTROLLER_GROUPS:
+        raise ScenarioError(f"unknown controller {kind!r} (known: {', '.join(CONTROLLER_GROUPS)})")
+    merged = {**params, "controller": kind}
+    groups = CONTROLLER_GROUPS[kind]
+    if kind == params.get("controller") or any(name.startswith(groups) for name in params if name != "controller"):
+        return merged
+    from vsc_ros.scenarios.files import load, scenario_names
+
+    donor_name = f"{kind}_{params.get('arm')}"
+    if donor_name not in scenario_names():
+        raise ScenarioError(f"controller {kind}: the scenario has no {'/'.join(groups)} parameters and there is "
+                            f"no scenario {donor_name} to take them from")
+    donor = load(donor_name)
+    merged.update({name: value for name, value in donor.items() if name.startswith(groups)})
+    return merged
+
+
+def build_control_loop(params: dict, controllers=None, blend_time: float = 0.05, model=None):
+    """The scenario as a :class:`vsc_ros.core.control_loop.ControlLoop`: its plant as simulated hardware,
+    ``controllers`` (kinds; default: the scenario's own) built around the nominal model, the scenario's
+    controller active, the reference sampled in-process."""
+    from vsc_ros.core.control_loop import ControlLoop, SimulatedArm
+    from vsc_ros.core.simulation import PlantIntegrator
+
+    sample_count(params)
+    kinds = list(controllers or [params["controller"]])
+    if params["controller"] not in kinds:
+        raise ScenarioError(f"the scenario's controller {params['controller']!r} is not among the loaded "
+                            f"controllers {kinds}")
+    plant = build_arm(params, nominal=False)
+    model = model if model is not None else build_arm(params, nominal=True)
+    try:
+        hardware = SimulatedArm(PlantIntegrator(plant, **plant_options(params, model.n_joints)))
+        built = {kind: build_controller(controller_params(params, kind), model) for kind in kinds}
+        return ControlLoop(hardware, built, params["controller"], build_reference(params, model.n_joints),
+                           blend_time=blend_time)
+    except ValueError as error:
+        raise ScenarioError(str(error)) from None

@@ -1,0 +1,243 @@
+"""A ros2_control-style control loop in one thread: read -> the active controller's update -> write.
+
+As ``controller_manager`` runs it: per period k (t_k = k Ts) the loop reads the hardware's state
+(q_k, q_dot_k), samples the reference in-process (q_d, q_d_dot, q_d_ddot at t_k), runs the ACTIVE
+controller's ``update()`` and writes its effort u_k to the hardware, which holds it over [t_k, t_k+1)
+(zero-order hold). No middleware is on this path; what the outside world sees leaves through
+``on_period`` (the ROS node hands it to a publisher thread).
+
+Switching (:meth:`ControlLoop.switch`) takes effect at the next period. The handoff is the same for
+every pair, in two parts:
+
+1. memory: ``new.restore(old.state())`` (:class:`vsc_ros.core.control.base.ControllerMemory`): a
+   controller of the same class continues exactly; between classes only what both hold is carried (the
+   velocity estimate's previous sample, when both use backward differences);
+2. bumpless offset: with u_new(t_s) the new law's first output and u_last the last command written,
+   the loop writes u(t) = u_new(t) + (u_last - u_new(t_s)) exp(-(t - t_s) / T_b), T_b =
+   ``blend_time``: the first new output equals the last command (no step at the switch), and the
+   difference fades with time constant T_b (its rate, |offset| Ts / T_b per period, is bounded).
+
+Why both, per pair (the laws of the scenarios): tvsc <-> model_smc share sigma = c e + e_dot and the
+velocity history, but tau* from the tables and the full model's equivalent torque differ by the
+table's cell error (several N m): offset. ivsc -> computed_torque: the IVSC integral state z has no
+counterpart in computed torque (PD + feedforward), nothing to carry but the measured velocity: offset.
+computed_torque -> ivsc: IVSC starts its integral state on its plane (``ivsc.integral_start``), so
+sigma(t_s) = 0 and its first output is its equivalent control: offset for the rest. tvsc -> tvsc (a
+rebuilt controller of the same class): the full memory, and the offset is 0 (same output).
+
+Lockstep = :meth:`ControlLoop.update` called back to back without a clock: with a simulated arm
+(:class:`SimulatedArm`, the plant integrator of :func:`vsc_ros.core.simulation.simulate`) it does the
+same arithmetic as ``simulate`` in the same order, so its result equals it (tested against it).
+Realtime: :class:`DeadlineSchedule` sleeps to absolute deadlines t_0 + k Ts (no drift), measures how
+late each period started, and skips periods after an overrun (the arm advanced under the held effort).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+
+from vsc_ros.core.simulation import PlantIntegrator, SimulationResult
+
+
+class HardwareInterface(Protocol):
+    """ros2_control's hardware interface, reduced to what an effort-controlled arm needs."""
+
+    joint_names: tuple[str, ...]
+
+    def read(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """(t_k in s of the arm's time, q_k, q_dot_k)."""
+
+    def write(self, effort: np.ndarray) -> np.ndarray:
+        """Apply ``effort`` over the coming period; returns the effort actually applied (after limits)."""
+
+
+class SimulatedArm:
+    """A :class:`~vsc_ros.core.simulation.PlantIntegrator` as hardware: ``write`` clips the effort to the
+    limits and integrates one period with it held, so the arm's time is k Ts after k writes."""
+
+    def __init__(self, integrator: PlantIntegrator):
+        self.integrator = integrator
+        self.joint_names = tuple(integrator.plant.joint_names)
+
+    def read(self):
+        return self.integrator.time, self.integrator.q, self.integrator.q_dot
+
+    def write(self, effort):
+        applied = self.integrator.clip(effort)
+        self.integrator.advance(applied)
+        return applied
+
+
+@dataclass
+class SwitchRecord:
+    """One controller switch: when, from and to which controller, the effort before and after."""
+
+    t: float
+    from_controller: str
+    to_controller: str
+    effort_before: list
+    effort_after: list
+    handoff: str   # what was carried: "memory" keys restored, and the offset applied at t_s
+
+    def to_dict(self) -> dict:
+        return {"t_s": self.t, "from": self.from_controller, "to": self.to_controller,
+                "effort_before": self.effort_before, "effort_after": self.effort_after, "handoff": self.handoff}
+
+
+@dataclass
+class Period:
+    """What one period did: the state read, the reference, the command and the effort applied."""
+
+    k: int
+    t: float
+    q: np.ndarray
+    q_dot: np.ndarray
+    reference: tuple
+    command: np.ndarray
+    applied: np.ndarray
+    signals: dict = field(default_factory=dict)
+    controller: str = ""
+
+
+class ControlLoop:
+    """read -> active controller's update -> write, once per :meth:`update`; switches at the next period.
+
+    ``controllers``: name -> a core controller (``update(q, q_dot, q_ref, q_ref_dot, q_ref_ddot)`` returning
+    a :class:`~vsc_ros.core.control.base.ControlStep`); ``reference(t)`` -> (q_d, q_d_dot, q_d_ddot);
+    ``blend_time`` T_b of the bumpless offset (s, > 0).
+    """
+
+    def __init__(self, hardware: HardwareInterface, controllers: dict, active: str, reference,
+                 blend_time: float = 0.05):
+        if active not in controllers:
+            raise ValueError(f"active controller {active!r} is not loaded (loaded: {', '.join(controllers)})")
+        if not blend_time > 0:
+            raise ValueError(f"blend_time must be > 0, got {blend_time}")
+        self.hardware, self.controllers, self.reference = hardware, dict(controllers), reference
+        self.blend_time = float(blend_time)
+        self.active = active
+        self.requested: str | None = None
+        self.switches: list[SwitchRecord] = []
+        self.k = 0
+        self.last_command = None
+        self._offset = None      # (t_s, u_last - u_new(t_s)) of the last switch, while it matters
+        for controller in self.controllers.values():
+            controller.reset()
+
+    def switch(self, name: str) -> None:
+        """Make ``name`` the active controller from the next period on (ValueError if not loaded)."""
+        if name not in self.controllers:
+            raise ValueError(f"controller {name!r} is not loaded (loaded: {', '.join(self.controllers)})")
+        self.requested = name
+
+    def update(self) -> Period:
+        """One period: read, the active controller (after a pending switch), write."""
+        t, q, q_dot = self.hardware.read()
+        reference = self.reference(t)
+        handoff = self._take_switch() if self.requested is not None else None
+        step = self.controllers[self.active].update(q, q_dot, *reference)
+        command = step.effort
+        if handoff is not None:
+            self._offset = (t, self.last_command - command)
+            self.switches.append(SwitchRecord(t, handoff[0], self.active, handoff[1].tolist(),
+                                              self.last_command.tolist(), handoff[2]))
+        if self._offset is not None:
+            command = self._offset_command(t, command)
+        applied = self.hardware.write(command)
+        self.last_command = command
+        period = Period(self.k, t, q, q_dot, reference, command, applied, step.signals, self.active)
+        self.k += 1
+        return period
+
+    def _take_switch(self):
+        """Hand the old controller's memory to the new one; (old name, last command, what was carried)."""
+        old, new = self.active, self.requested
+        self.requested = None
+        if new == old or self.last_command is None:   # nothing to hand over before the first period
+            self.active = new
+            return None
+        state = self.controllers[old].state()
+        self.controllers[new].restore(state)
+        carried = [key for key in state if key != "controller" and key in self._holds(self.controllers[new])]
+        self.active = new
+        return old, np.array(self.last_command), f"memory: {', '.join(carried) or 'none'}; offset"
+
+    @staticmethod
+    def _holds(controller) -> set:
+        return set(controller.state())
+
+    def _offset_command(self, t: float, command: np.ndarray) -> np.ndarray:
+        t_s, offset = self._offset
+        weight = math.exp(-(t - t_s) / self.blend_time)
+        if weight < 1e-12:
+            self._offset = None
+            return command
+        return command + weight * offset
+
+
+def run_lockstep(loop: ControlLoop, steps: int, on_period: Callable[[Period], None] | None = None,
+                 switch_at: dict | None = None) -> SimulationResult:
+    """``steps`` periods back to back (no clock), every one recorded as :func:`simulate` records it.
+
+    ``switch_at``: {k: controller name}, a switch requested before period k.
+    """
+    n = len(loop.hardware.joint_names)
+    rows = {name: np.empty((steps, n)) for name in ("t", "q", "q_dot", "q_ref", "q_ref_dot", "effort", "commanded")}
+    signals: dict[str, np.ndarray] = {}
+    for k in range(steps):
+        if switch_at and k in switch_at:
+            loop.switch(switch_at[k])
+        period = loop.update()
+        for name, value in (("q", period.q), ("q_dot", period.q_dot), ("q_ref", period.reference[0]),
+                            ("q_ref_dot", period.reference[1]), ("effort", period.applied),
+                            ("commanded", period.command)):
+            rows[name][k] = value
+        for name, value in period.signals.items():
+            signals.setdefault(name, np.full((steps, n), np.nan))[k] = value
+        if on_period is not None:
+            on_period(period)
+    active = loop.controllers[loop.active]
+    return SimulationResult(loop.hardware.joint_names, np.arange(steps) * _period_of(loop), rows["q"],
+                            rows["q_dot"], rows["q_ref"], rows["q_ref_dot"], rows["effort"], rows["commanded"],
+                            signals, getattr(active, "boundary_layer", None))
+
+
+def _period_of(loop: ControlLoop) -> float:
+    integrator = getattr(loop.hardware, "integrator", None)
+    return integrator.control_period if integrator is not None else float("nan")
+
+
+class DeadlineSchedule:
+    """Absolute deadlines t_0 + k Ts on the monotonic clock: :meth:`wait` sleeps to the next one and says
+    how late it woke (s) and how many whole periods went by since the one before (1 normally; more after
+    an overrun: the caller advances the arm under the held effort for the extra ones, as a real arm goes on
+    while its driver is late, and the grid stays on wall time: no burst of catch-up periods)."""
+
+    def __init__(self, period: float, start: float | None = None, clock=time.monotonic, sleep=time.sleep):
+        if not period > 0:
+            raise ValueError(f"period must be > 0, got {period}")
+        self.period, self.clock, self.sleep = float(period), clock, sleep
+        self.start = clock() if start is None else float(start)
+        self.index = -1   # the last deadline waited for
+
+    def deadline(self, index: int) -> float:
+        return self.start + index * self.period
+
+    def wait(self) -> tuple[float, int]:
+        """Sleep to the next deadline not yet passed by more than a period; (lateness s, periods advanced)."""
+        now = self.clock()
+        target = self.index + 1
+        behind = int((now - self.deadline(target)) / self.period)   # whole periods already missed
+        if behind > 0:
+            target += behind
+        remaining = self.deadline(target) - now
+        if remaining > 0:
+            self.sleep(remaining)
+        lateness = self.clock() - self.deadline(target)
+        advanced = target - self.index
+        self.index = target
+        return max(lateness, 0.0), advanced
