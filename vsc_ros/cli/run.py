@@ -32,7 +32,7 @@ def _run_report(args, outcome) -> tuple[dict, list]:
     """The run's JSON report (metrics and counts from its bag, when recorded) and the figures drawn."""
     from vsc_ros.orchestration import bringup
 
-    report = {"scenario": outcome.scenario, "joints": [], "layout": "composed" if args.compose else "separate",
+    report = {"scenario": outcome.scenario, "joints": [], "layout": ("manager" if args.manager else "composed" if args.compose else "separate"),
               "timing": {**outcome.timing, "cpu_cores": outcome.cpu_cores}, "domain_id": outcome.domain_id,
               "faults": outcome.faults}
     figures = []
@@ -81,6 +81,21 @@ def _print_run(outcome, report: dict, figures: list) -> None:
         print(f"figures: {outcome.bag / 'figures'} ({len(figures)} PNG)")
 
 
+def _manager_options(args) -> dict | None:
+    """``--manager`` (and ``--switch T=NAME``): vsc_manager's parameters, or None for the separate graph."""
+    if args.switch and not args.manager:
+        raise CliError("--switch needs --manager (switching is the one-thread manager's)")
+    if not args.manager:
+        return None
+    switches = list(args.switch)
+    loaded = []
+    for entry in switches:
+        name = entry.partition("=")[2].strip()
+        if name and name not in loaded:
+            loaded.append(name)
+    return {"controllers": loaded, "switch_schedule": switches} if switches else {}
+
+
 def cmd_run(args) -> int:
     from vsc_ros.orchestration import bringup
 
@@ -89,7 +104,7 @@ def cmd_run(args) -> int:
         outcome = bringup.run(args.scenario, duration=args.duration, mode=args.mode, out=args.out,
                               overrides=args.set, domain_id=args.domain_id, record=not args.no_record,
                               progress=progress, compose=args.compose, warn=warner("run"),
-                              respawn=args.respawn)
+                              respawn=args.respawn, manager=_manager_options(args))
     except bringup.RunError as error:
         raise CliError(str(error)) from None
     finally:
@@ -118,4 +133,8 @@ def add_commands(subparsers) -> None:
                      help="restart the controller or trajectory node if it dies mid-run (as launch's respawn)")
     run.add_argument("--compose", action="store_true",
                      help="run the nodes composed in one process on one executor (vsc_container)")
+    run.add_argument("--manager", action="store_true",
+                     help="run arm, controllers and reference in one loop thread (vsc_manager, ros2_control style)")
+    run.add_argument("--switch", action="append", default=[], metavar="TIME=CONTROLLER",
+                     help="with --manager: switch to CONTROLLER at TIME s of the run (e.g. 1.5=model_smc)")
     run.set_defaults(func=cmd_run)

@@ -153,6 +153,15 @@ class ControlLoop:
         self.k += 1
         return period
 
+    def hold_period(self) -> np.ndarray:
+        """A period that went by without an update (a late realtime loop): the arm advances under the last
+        command, as a real arm goes on while its driver is late; returns the effort applied."""
+        n = len(self.hardware.joint_names)
+        command = np.zeros(n) if self.last_command is None else self.last_command
+        applied = self.hardware.write(command)
+        self.k += 1
+        return applied
+
     def _take_switch(self):
         """Hand the old controller's memory to the new one; (old name, last command, what was carried)."""
         old, new = self.active, self.requested

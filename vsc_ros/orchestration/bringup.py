@@ -73,7 +73,8 @@ class RunOutcome:
 
     @property
     def timing(self) -> dict:
-        return self.reports.get(topics.PLANT_NODE, {}).get("timing", {})
+        driver = topics.MANAGER_NODE if topics.MANAGER_NODE in self.reports else topics.PLANT_NODE
+        return self.reports.get(driver, {}).get("timing", {})
 
 
 def parameter_tree(params: dict) -> dict:
@@ -286,7 +287,7 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
         overrides=(), domain_id: int | None = None, record: bool = True, progress=None,
         start_timeout: float = 30.0, compose: bool = False, warn=None, recorder_parameters: dict | None = None,
         monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST",
-        respawn: bool = False) -> RunOutcome:
+        respawn: bool = False, manager: dict | None = None) -> RunOutcome:
     """Run a scenario through ROS; returns the outcome or raises :class:`RunError`/``ScenarioError``.
 
     ``domain_id``: see :func:`vsc_ros.orchestration.domain.reserved_domain`; ``warn(text)`` hears about a
@@ -297,7 +298,8 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
     ``ROS_AUTOMATIC_DISCOVERY_RANGE`` of every node (``SUBNET`` across hosts); ``respawn``: a controller
     or trajectory node that dies mid-run is started again (:mod:`vsc_ros.orchestration.supervisor`). Any other death mid-run
     ends the run after the plant's command timeout (+ ``FAULT_GRACE_S``), with a :class:`RunError` naming
-    the node and the time (the bag is closed).
+    the node and the time (the bag is closed). ``manager``: run the one-thread ``vsc_manager`` instead of
+    plant, trajectory and controller nodes, with these of its parameters (``controllers``, ``switch_schedule``).
     """
     try:
         plan.check_mode(mode)
@@ -330,7 +332,8 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
             outcome = _run_graph(params, mode, run_dir if record else None, log_dir, domain, progress,
                                  start_timeout, compose,
                                  recorder_parameters=recorder_parameters, monitor=monitor,
-                                 node_prefix=node_prefix, discovery_range=discovery_range, respawn=respawn)
+                                 node_prefix=node_prefix, discovery_range=discovery_range, respawn=respawn,
+                                 manager=manager)
         except RunError:
             raise  # the logs stay: the error names them
         except BaseException:
@@ -346,10 +349,10 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
 def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain: int, progress,
                start_timeout: float, compose: bool, recorder_parameters: dict | None = None,
                monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST",
-               respawn: bool = False) -> RunOutcome:
+               respawn: bool = False, manager: dict | None = None) -> RunOutcome:
     per_node = plan.node_parameters(params["controller"], mode, None if bag is None else bag.resolve(),
                                     respawn=respawn, start_timeout=start_timeout, progress=True,
-                                    recorder_parameters=recorder_parameters)
+                                    recorder_parameters=recorder_parameters, manager=manager)
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
     graph = Graph(log_dir, isolated_environment(domain, log_dir, discovery_range))
@@ -361,6 +364,8 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
                         f"(ROS domain {domain}; logs in {log_dir})")
 
     try:
+        if manager is not None and not compose:
+            graph.driver = topics.MANAGER_NODE
         if compose:
             graph.driver = topics.CONTAINER.executable
             graph.start(graph.driver, path, module=topics.CONTAINER.module, arguments=list(per_node))
@@ -445,6 +450,14 @@ def count_check(reports: dict, restarted=()) -> dict:
                                (topics.signals_topic(node), "signals")):
                 published["/" + topic] = sent.get(key) or None
                 owners["/" + topic] = node
+    if topics.MANAGER_NODE in reports:   # a --manager run: one process publishes them all
+        sent = reports[topics.MANAGER_NODE]["published"]
+        for topic, key in ((topics.JOINT_STATES, "joint_states"), (topics.APPLIED_EFFORT, "applied_effort"),
+                           (topics.REFERENCE, "reference"), (topics.EFFORT_COMMAND, "effort_command"),
+                           (topics.EFFORT_COMMANDS_ROS2_CONTROL, "effort_controller/commands"),
+                           (topics.signals_topic(topics.MANAGER_NODE), "signals"),
+                           (f"{topics.MANAGER_NODE}/switches", "switches")):
+            published["/" + topic] = sent.get(key) or None
     lost = reports.get(topics.RECORDER_NODE, {}).get("lost", {})
     counts = {topic: {"published": count, "recorded": recorded.get(topic, 0), "lost": lost.get(topic, 0)}
               for topic, count in published.items() if count is not None}

@@ -40,14 +40,18 @@ def check_mode(mode: str) -> str:
     return mode
 
 
-def run_nodes(controller: str, record: bool) -> list[str]:
+def run_nodes(controller: str, record: bool, manager: bool = False) -> list[str]:
     """The executables of a run of ``controller`` (a scenario's ``controller``), in the node table's start
-    order (the recorder first, the plant last)."""
+    order (the recorder first, the plant last); ``manager``: the one-thread ``vsc_manager`` (and the
+    recorder) instead of plant, trajectory and controller nodes."""
     if controller not in interface.CONTROLLER_NODES:
         raise ValueError(f"unknown controller {controller!r} (known: {', '.join(sorted(interface.CONTROLLER_NODES))})")
     chosen = interface.CONTROLLER_NODES[controller]
-    return [spec.executable for spec in interface.NODES
-            if (spec.role != "controller" or spec.executable == chosen) and (record or spec.role != "recorder")]
+    if manager:
+        return [spec.executable for spec in interface.NODES
+                if spec.role == "manager" or (record and spec.role == "recorder")]
+    return [spec.executable for spec in interface.NODES if spec.role != "manager"
+            and (spec.role != "controller" or spec.executable == chosen) and (record or spec.role != "recorder")]
 
 
 def recorded_topics(mode: str, controller_node: str, signals_every: int, clock_every: int) -> list[str]:
@@ -61,14 +65,26 @@ def recorded_topics(mode: str, controller_node: str, signals_every: int, clock_e
     return names
 
 
+def manager_topics(signals_every: int) -> list[str]:
+    """What ``vsc_manager`` publishes in a run (the recorder records, and waits for, exactly these)."""
+    names = [interface.JOINT_STATES, interface.REFERENCE, interface.EFFORT_COMMAND, interface.APPLIED_EFFORT,
+             interface.RUN_INFO, interface.DIAGNOSTICS, f"{interface.MANAGER_NODE}/switches"]
+    if signals_every:
+        names.append(interface.signals_topic(interface.MANAGER_NODE))
+    return names
+
+
 def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bool = False,
                     start_timeout: float = 30.0, progress: bool = False,
-                    recorder_parameters: dict | None = None) -> dict[str, dict]:
+                    recorder_parameters: dict | None = None, manager: dict | None = None) -> dict[str, dict]:
     """executable -> its run parameters (beyond the scenario file), in start order; ``bag_dir`` None: no recorder.
 
     ``progress``: the plant prints its progress (``vsc-ros run`` shows it); ``recorder_parameters``: more of
-    ``mcap_recorder`` (``max_bag_size``, ``max_bag_duration``).
+    ``mcap_recorder`` (``max_bag_size``, ``max_bag_duration``); ``manager``: run ``vsc_manager`` instead of
+    the separate graph, with these of its parameters (``controllers``, ``switch_schedule``).
     """
+    if manager is not None:
+        return _manager_parameters(controller, mode, bag_dir, start_timeout, progress, recorder_parameters, manager)
     check_mode(mode)
     record = bag_dir is not None
     controller_node = interface.CONTROLLER_NODES.get(controller)
@@ -90,6 +106,19 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
                      **(recorder_parameters or {})},
     }
     return {name: dict(by_role[interface.NODE[name].role]) for name in run_nodes(controller, record)}
+
+
+def _manager_parameters(controller, mode, bag_dir, start_timeout, progress, recorder_parameters, manager):
+    check_mode(mode)
+    signals_every = SIGNALS_EVERY[mode]
+    parameters = {interface.MANAGER_NODE: {
+        "mode": mode, "autostart": True, "wait_for_recorder": bag_dir is not None, "start_timeout": start_timeout,
+        "progress": progress, "signals_every": signals_every, "use_sim_time": False, **manager}}
+    if bag_dir is None:
+        return parameters
+    return {interface.RECORDER_NODE: {"bag_dir": str(bag_dir), "controller": controller, "use_sim_time": False,
+                                      "topics": manager_topics(signals_every), **(recorder_parameters or {})},
+            **parameters}
 
 
 def respawnable(names) -> list[str]:

@@ -77,7 +77,7 @@ class NodeSpec:
     executable: str
     module: str                    # ``main()`` of the executable, and the node class, live here
     class_name: str
-    role: str                      # plant | trajectory | controller | recorder
+    role: str                      # plant | trajectory | controller | recorder | manager
     takes_mode: bool = False       # declares the ``mode`` parameter (the others refuse it)
     controllers: tuple[str, ...] = ()   # role controller: the ``controller`` parameter values it serves
 
@@ -99,6 +99,9 @@ NODES = (
              takes_mode=True, controllers=("model_smc", "computed_torque")),
     NodeSpec("trajectory_publisher", "vsc_ros.ros.nodes.trajectory_publisher", "TrajectoryPublisher", "trajectory"),
     NodeSpec("plant_sim", "vsc_ros.ros.nodes.plant_sim", "PlantSim", "plant", takes_mode=True),
+    # the one-thread loop (arm + controllers + reference in one process); a run starts it instead of the
+    # plant, trajectory and controller nodes (orchestration.plan), never together with them
+    NodeSpec("vsc_manager", "vsc_ros.ros.nodes.manager", "VscManager", "manager", takes_mode=True),
 )
 NODE = {spec.executable: spec for spec in NODES}
 #: the executable that composes several of the nodes above in one process (one executor)
@@ -110,6 +113,9 @@ CONTROLLER_NODES = {kind: spec.executable for spec in NODES for kind in spec.con
 PLANT_NODE = next(spec.executable for spec in NODES if spec.role == "plant")
 TRAJECTORY_NODE = next(spec.executable for spec in NODES if spec.role == "trajectory")
 RECORDER_NODE = next(spec.executable for spec in NODES if spec.role == "recorder")
+MANAGER_NODE = next(spec.executable for spec in NODES if spec.role == "manager")
+#: the manager's switch log (std_msgs/String, JSON per switch: t_s, from, to, effort before and after)
+SWITCHES = "~/switches"
 
 SAMPLE_DEPTH = 1000
 #: chunks of the reference a late joiner receives (100 chunks of 20 points = 2 s at 1 kHz)

@@ -19,6 +19,8 @@ from vsc_ros.scenarios.schema import ParameterSpec
 COMMAND_INTERFACES = ("stamped", "array", "both")
 #: what a controller sends on stale state or an uncovered reference
 STALE_ACTIONS = ("zero", "hold")
+#: the control laws a manager can load
+CONTROLLER_KINDS = ("tvsc", "ivsc", "model_smc", "computed_torque")
 #: a message rate divisor: publish every N-th sample
 _EVERY = dict(minimum=0, maximum=1_000_000)
 
@@ -79,6 +81,41 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
              read_only=True),
         _own("start_lead", "double", 0.3, "realtime: s between announcing t_0 in run_info and the first state "
              "(lets the trajectory node publish the reference first)", minimum=0.0, maximum=60.0, read_only=True),
+    ],
+    "manager": [
+        _own("mode", "string", DEFAULT_MODE, "lockstep: the loop runs as fast as it can, on the arm's time; "
+             "realtime: one period per control_period of wall time, to absolute deadlines", choices=MODES,
+             read_only=True),
+        _own("controllers", "string_array", [""], "controllers to load (built from the scenario's sections, a law "
+             "it lacks from config/<kind>_<arm>.yaml); default: the scenario's controller only",
+             choices=CONTROLLER_KINDS, read_only=True),
+        _own("active_controller", "string", "", "the controller in the loop (one of the loaded ones; default: the "
+             "scenario's); a change switches at the next period, bumpless", choices=CONTROLLER_KINDS),
+        _own("switch_schedule", "string_array", [""], "switches at given times of the run, TIME=CONTROLLER "
+             "(s of the arm's time; vsc-ros run --switch)", read_only=True),
+        _own("blend_time", "double", 0.05, "s: time constant of the bumpless offset after a switch", minimum=0.0,
+             exclusive_minimum=True, maximum=10.0, read_only=True),
+        _own("thread_priority", "integer", 0, "0: normal scheduling; 1-99: SCHED_FIFO priority of the loop thread "
+             "(ros2_control controller_manager's thread_priority)", minimum=0, maximum=99, read_only=True),
+        _own("cpu_affinity", "integer", -1, "-1: any CPU; else the CPU the loop thread is pinned to "
+             "(controller_manager's cpu_affinity)", minimum=-1, maximum=1023, read_only=True),
+        _own("lock_memory", "bool", False, "mlockall the process's memory (controller_manager's lock_memory)",
+             read_only=True),
+        _own("queue_depth", "integer", 2000, "periods the loop may hand to the publisher thread before a full "
+             "queue drops (and counts) the newest, as realtime_tools' RealtimePublisher", minimum=1,
+             maximum=1_000_000, read_only=True),
+        _own("signals_every", "integer", 1, "publish ~/signals every N-th period (0: never)", read_only=True, **_EVERY),
+        _own("command_interface", "string", "stamped", "the effort command out on effort_command (stamped), "
+             "effort_controller/commands (ros2_control Float64MultiArray), or both", choices=COMMAND_INTERFACES,
+             read_only=True),
+        _own("autostart", "bool", False, "configure and activate at start, and end the process at the run's end "
+             "(vsc-ros run); otherwise `ros2 lifecycle set` drives it", read_only=True),
+        _own("wait_for_recorder", "bool", False, "activate only after mcap_recorder/ready", read_only=True),
+        _own("start_timeout", "double", 20.0, "s to wait for the recorder", minimum=0.0, exclusive_minimum=True,
+             maximum=3600.0, read_only=True),
+        _own("progress", "bool", False, "print progress and loop marks on stdout", read_only=True),
+        _own("start_lead", "double", 0.3, "realtime: s between run_info (t_0) and the first period", minimum=0.0,
+             maximum=60.0, read_only=True),
     ],
     "trajectory": [
         _own("trajectory.horizon", "double", 0.5, "s of reference kept published ahead of the run's present",

@@ -41,7 +41,10 @@ def graph_topics(controller_node: str) -> list[tuple[str, type]]:
     return [(topics.JOINT_STATES, JointState), (topics.REFERENCE, JointTrajectory),
             (topics.EFFORT_COMMAND, JointState), (topics.EFFORT_COMMANDS_ROS2_CONTROL, Float64MultiArray),
             (topics.APPLIED_EFFORT, JointState), (topics.signals_topic(controller_node), JointState),
-            (topics.RUN_INFO, String), (topics.CLOCK, Clock), (topics.DIAGNOSTICS, DiagnosticArray)]
+            (topics.RUN_INFO, String), (topics.CLOCK, Clock), (topics.DIAGNOSTICS, DiagnosticArray),
+            # the one-thread manager's own (vsc-ros run --manager)
+            (topics.signals_topic(topics.MANAGER_NODE), JointState),
+            (f"{topics.MANAGER_NODE}/switches", String)]
 
 
 class McapRecorder(Node):

@@ -1,0 +1,196 @@
+"""The manager's publisher thread: what the loop thread hands over goes out on the graph's topics.
+
+As realtime_tools' RealtimePublisher: the loop never waits on it. :meth:`ManagerPublisher.hand_over` is a
+``put_nowait`` into a bounded queue (``queue_depth`` periods); a full queue drops that period's messages
+and the caller counts it. Lockstep hands over with ``wait=True`` (nothing is lost; the loop then runs at
+the pace of the publisher). Every message is built and published in this thread, refilled rather than
+rebuilt (a rosidl constructor checks every field); messages of one period share its stamp
+t_0 + k Ts. Lockstep publishes at most ``LOCKSTEP_RATE_HZ`` periods per wall second, so a recorder in
+another Python process is not overrun (the topics keep the last ``SAMPLE_DEPTH`` samples: a subscriber
+that falls further behind would lose some). ``wait_for_all_acked`` is no pacing: with Fast DDS it returns
+with the next heartbeat, seconds later (measured: 3,000 periods in 88 s).
+"""
+from __future__ import annotations
+
+import json
+import math
+import queue
+import threading
+import time
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from vsc_ros.core.reference import reference_points
+from vsc_ros.ros import interface as topics
+from vsc_ros.ros.messages import ns_to_stamp
+
+#: reference chunk size and how far ahead of the loop the chunks go (as trajectory_publisher's defaults)
+CHUNK_POINTS = 20
+HORIZON_S = 0.5
+#: lockstep: periods published per wall second at most
+LOCKSTEP_RATE_HZ = 2000.0
+
+
+class ManagerPublisher:
+    """Publishers of the manager's topics and the thread that feeds them from the loop's queue."""
+
+    def __init__(self, node, loop, own: dict, steps: int):
+        self.node, self.loop, self.steps = node, loop, steps
+        self.joint_names = list(loop.hardware.joint_names)
+        self.n = len(self.joint_names)
+        self.period = float(node.period)
+        self.period_ns = int(round(self.period * 1e9))
+        self.signals_every = own["signals_every"]
+        self.lockstep = own["mode"] == "lockstep"
+        qos = topics.sample_qos()
+        interface = own["command_interface"]
+        self.state_pub = node.create_publisher(JointState, topics.JOINT_STATES, qos)
+        self.command_pub = (node.create_publisher(JointState, topics.EFFORT_COMMAND, qos)
+                            if interface in ("stamped", "both") else None)
+        self.array_pub = (node.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL, qos)
+                          if interface in ("array", "both") else None)
+        self.signals_pub = node.create_publisher(JointState, topics.SIGNALS, qos) if self.signals_every else None
+        self.reference_pub = node.create_publisher(JointTrajectory, topics.REFERENCE, topics.reference_qos())
+        self.info_pub = node.create_publisher(String, topics.RUN_INFO, topics.latched_qos())
+        self.applied_pub = node.create_publisher(JointState, topics.APPLIED_EFFORT, qos)
+        self.switch_pub = node.create_publisher(String, topics.SWITCHES, qos)
+        self.queue: queue.Queue = queue.Queue(maxsize=own["queue_depth"])
+        self.published = {"joint_states": 0, "effort_command": 0, "effort_controller/commands": 0, "signals": 0,
+                          "reference": 0, "applied_effort": 0, "switches": 0}
+        self.high_water = 0
+        self._stopping = threading.Event()
+        self._thread = None
+        self._next_reference = 0
+        self._switches_sent = 0
+        self._previous_applied = np.zeros(self.n)
+        self._state = JointState(name=self.joint_names)
+        self._command = JointState(name=self.joint_names)
+        self._array = Float64MultiArray()
+        self._array.layout.dim = [MultiArrayDimension(label="joints", size=self.n, stride=self.n)]
+        self._signals: dict[tuple, JointState] = {}
+
+    # --- the loop's side -------------------------------------------------------------------------
+    def hand_over(self, period, wait: bool = False) -> bool:
+        """Queue one period for publishing; False when the queue is full (the period is dropped)."""
+        try:
+            if wait:
+                self.queue.put(period)
+            else:
+                self.queue.put_nowait(period)
+        except queue.Full:
+            return False
+        return True
+
+    # --- the thread ------------------------------------------------------------------------------
+    def start(self, start_ns: int, params: dict) -> None:
+        self.start_ns = start_ns
+        self.info_pub.publish(String(data=json.dumps({**params, "start_time_ns": start_ns,
+                                                      "mode": "lockstep" if self.lockstep else "realtime",
+                                                      "run_by": topics.MANAGER_NODE})))
+        self.publish_reference_to(0)
+        self._thread = threading.Thread(target=self._run, name="vsc_manager publisher", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Publish what is queued, then end the thread."""
+        self._stopping.set()
+        if self._thread is not None:
+            self._thread.join(timeout=30.0)
+            self._thread = None
+
+    def _run(self) -> None:
+        pace = time.monotonic()
+        while True:
+            try:
+                period = self.queue.get(timeout=0.05)
+            except queue.Empty:
+                if self._stopping.is_set():
+                    return
+                continue
+            self.high_water = max(self.high_water, self.queue.qsize() + 1)
+            self.publish_period(period)
+            if self.lockstep:
+                pace += 1.0 / LOCKSTEP_RATE_HZ
+                ahead = pace - time.monotonic()
+                if ahead > 0:
+                    time.sleep(ahead)
+                else:
+                    pace = time.monotonic()
+
+    def publish_period(self, period) -> None:
+        stamp = self.start_ns + period.k * self.period_ns
+        self.publish_reference_to(period.k)
+        state = self._state
+        state.position, state.velocity = period.q.tolist(), period.q_dot.tolist()
+        state.effort = self._previous_applied.tolist()   # applied over the period before (zero at k = 0)
+        ns_to_stamp(stamp, state.header.stamp)
+        self.state_pub.publish(state)
+        self.published["joint_states"] += 1
+        self._previous_applied = period.applied
+        effort = period.command.tolist()
+        if self.command_pub is not None:
+            self._command.effort = effort
+            ns_to_stamp(stamp, self._command.header.stamp)
+            self.command_pub.publish(self._command)
+            self.published["effort_command"] += 1
+        if self.array_pub is not None:
+            self._array.data = effort
+            self.array_pub.publish(self._array)
+            self.published["effort_controller/commands"] += 1
+        if self.signals_pub is not None and period.k % self.signals_every == 0:
+            self.publish_signals(stamp, period.signals)
+        if len(self.loop.switches) > self._switches_sent:
+            self.publish_switches()
+        if period.k == self.steps - 1:   # the last period's applied effort (no state follows it)
+            msg = JointState(name=self.joint_names, position=period.q.tolist(), velocity=period.q_dot.tolist(),
+                             effort=period.applied.tolist())
+            ns_to_stamp(stamp, msg.header.stamp)
+            self.applied_pub.publish(msg)
+            self.published["applied_effort"] += 1
+
+    def publish_signals(self, stamp: int, values: dict) -> None:
+        layout = tuple(values)
+        message = self._signals.get(layout)
+        if message is None:
+            names = [f"{name}.{joint}" for name in layout for joint in self.joint_names]
+            message = JointState(name=names, velocity=[0.0] * len(names), effort=[0.0] * len(names))
+            self._signals[layout] = message
+        message.position = np.concatenate([np.ravel(v) for v in values.values()]).tolist() if values else []
+        ns_to_stamp(stamp, message.header.stamp)
+        self.signals_pub.publish(message)
+        self.published["signals"] += 1
+
+    def publish_switches(self) -> None:
+        for record in self.loop.switches[self._switches_sent:]:
+            text = json.dumps(record.to_dict())
+            self.switch_pub.publish(String(data=text))
+            self.published["switches"] += 1
+            self.node.get_logger().info(f"switch: {text}")
+        self._switches_sent = len(self.loop.switches)
+
+    def publish_reference_to(self, k: int) -> None:
+        """Reference chunks until they reach ``HORIZON_S`` past period k (or the run's end)."""
+        wanted = min(self.steps, k + int(math.ceil(HORIZON_S / self.period)) + 1)
+        while self._next_reference < wanted:
+            first = self._next_reference
+            count = min(CHUNK_POINTS, self.steps - first)
+            samples, positions, velocities, accelerations = reference_points(self.node.reference, first, count,
+                                                                             self.period)
+            points = []
+            for j, q, q_dot, q_ddot in zip(samples.tolist(), positions.tolist(), velocities.tolist(),
+                                           accelerations.tolist()):
+                sec, nanosec = divmod(j * self.period_ns, 1_000_000_000)
+                points.append(JointTrajectoryPoint(positions=q, velocities=q_dot, accelerations=q_ddot,
+                                                   time_from_start=Duration(sec=sec, nanosec=nanosec)))
+            trajectory = JointTrajectory(joint_names=self.joint_names, points=points)
+            ns_to_stamp(self.start_ns, trajectory.header.stamp)
+            self.reference_pub.publish(trajectory)
+            self.published["reference"] += 1
+            self._next_reference += count
+
+    def queue_report(self) -> dict:
+        return {"depth": self.queue.maxsize, "high_water": self.high_water}
