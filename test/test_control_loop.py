@@ -109,3 +109,21 @@ def test_deadline_schedule_keeps_the_grid_and_skips_after_an_overrun():
     assert advanced == 3 and schedule.index == 4 and lateness == pytest.approx(0.51e-3)
     lateness, advanced = schedule.wait()   # and the grid goes on from there
     assert advanced == 1 and schedule.index == 5 and lateness == pytest.approx(1e-5)
+
+
+def test_held_periods_give_the_controller_the_elapsed_time():
+    """After two periods without an update the backward difference spans 3 Ts, not Ts: its velocity equals
+    the one of an undisturbed controller fed the same two states with elapsed = 3 Ts."""
+    params = scenarios.apply_overrides(scenarios.load("tvsc_two_link"), ["duration=1.0"])
+    loop = scenarios.build_control_loop(params)
+    for _ in range(100):
+        last = loop.update()
+    q_before = last.q   # the last sampled state (t_99): the backward difference's previous sample
+    loop.hold_period()
+    loop.hold_period()
+    period = loop.update()
+    ts = params["control_period"]
+    expected = (period.q - q_before) / (3 * ts)
+    # TVSC's error_rate = q_dot - q_ref_dot (paper 000, sigma = c e + e_dot)
+    assert np.allclose(period.signals["error_rate"] + period.reference[1], expected, rtol=1e-12, atol=1e-12)
+    assert loop.k == 103 and period.t == pytest.approx(102 * ts)

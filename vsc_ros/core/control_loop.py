@@ -125,6 +125,7 @@ class ControlLoop:
         self.k = 0
         self.last_command = None
         self._offset = None      # (t_s, u_last - u_new(t_s)) of the last switch, while it matters
+        self._last_update_t = None   # the arm's time of the last update (elapsed after held periods)
         for controller in self.controllers.values():
             controller.reset()
 
@@ -139,7 +140,14 @@ class ControlLoop:
         t, q, q_dot = self.hardware.read()
         reference = self.reference(t)
         handoff = self._take_switch() if self.requested is not None else None
-        step = self.controllers[self.active].update(q, q_dot, *reference)
+        # after periods that went by without an update (hold_period), the controller's backward difference
+        # spans the time that really elapsed; never in lockstep (elapsed stays None: simulate's arithmetic)
+        elapsed = None
+        period_s = getattr(getattr(self.hardware, "integrator", None), "control_period", None)
+        if self._last_update_t is not None and period_s and t - self._last_update_t > 1.5 * period_s:
+            elapsed = t - self._last_update_t
+        self._last_update_t = t
+        step = self.controllers[self.active].update(q, q_dot, *reference, elapsed=elapsed)
         command = step.effort
         if handoff is not None:
             self._offset = (t, self.last_command - command)

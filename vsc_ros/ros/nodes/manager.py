@@ -42,7 +42,7 @@ from vsc_ros.core.control_loop import DeadlineSchedule
 from vsc_ros.core.statistics import summary
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
-from vsc_ros.ros.diagnostics import DiagnosticsPublisher, DurationStats, report_counts
+from vsc_ros.ros.diagnostics import DiagnosticsPublisher, report_counts
 from vsc_ros.ros.realtime_publisher import ManagerPublisher
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
 from vsc_ros.ros.runtime import run_node
@@ -99,7 +99,10 @@ class VscManager(LifecycleNode):
         self.holding = False
         self.hold_reference = None
         self.reported = False
-        self.lateness = DurationStats()
+        # tick lateness per period (us), written by the loop thread only: preallocated, never resized (a
+        # DurationStats' array would be resized under a reader in another thread)
+        self.lateness = np.full(self.steps, np.nan)
+        self.late_count = 0
         self.counts = {"periods": 0, "updated": 0, "skipped": 0, "dropped": 0}
         self.loop_cpu = {}
         self.start_ns = None
@@ -204,7 +207,8 @@ class VscManager(LifecycleNode):
             while loop.k < self.steps and not self.stop_event.is_set():
                 if schedule is not None:
                     lateness, advanced = schedule.wait()
-                    self.lateness.add(lateness * 1e6)
+                    self.lateness[self.late_count] = lateness * 1e6
+                    self.late_count += 1
                     for _ in range(min(advanced - 1, self.steps - loop.k - 1)):   # periods gone by (overrun)
                         loop.hold_period()
                         counts["skipped"] += 1
@@ -217,10 +221,11 @@ class VscManager(LifecycleNode):
         except FloatingPointError as error:
             self.get_logger().error(str(error))
             self.exit_code = 1
-        self.mark("end")
-        counts["periods"] = loop.k
-        self.status = "done" if loop.k >= self.steps else self.status
-        self.done.set()
+        finally:
+            self.mark("end")
+            counts["periods"] = loop.k
+            self.status = "done" if loop.k >= self.steps else self.status
+            self.done.set()
 
     def mark(self, event: str) -> None:
         self.loop_cpu[event] = (time.thread_time(), time.monotonic(), time.process_time())
@@ -285,8 +290,9 @@ class VscManager(LifecycleNode):
         result = {"mode": self.mode, "steps": counts["periods"], **counts,
                   "fresh_command_ratio": (counts["updated"] / max(1, counts["updated"] + counts["skipped"])),
                   "deadline_miss_ratio": counts["skipped"] / max(1, counts["updated"] + counts["skipped"])}
-        if self.lateness.count:
-            result["tick_lateness_us"] = summary(self.lateness.values, (50, 99), suffix="_us")
+        if self.late_count:
+            result["tick_lateness_us"] = summary(self.lateness[:self.late_count], (50, 99, 99.9), suffix="_us")
+            result["late_over_0.5ms"] = int(np.count_nonzero(self.lateness[:self.late_count] > 500.0))
         if "start" in self.loop_cpu and "end" in self.loop_cpu:
             (thread0, wall0, cpu0), (thread1, wall1, cpu1) = self.loop_cpu["start"], self.loop_cpu["end"]
             result.update(loop_wall_s=wall1 - wall0, loop_cpu_s=cpu1 - cpu0, loop_thread_cpu_s=thread1 - thread0,
@@ -296,7 +302,8 @@ class VscManager(LifecycleNode):
         return result
 
     def collect_diagnostics(self):
-        late = self.lateness.summary()
+        count = self.late_count
+        late = summary(self.lateness[max(0, count - 1000):count], (50, 99), suffix="_us") if count else {}
         level = DiagnosticStatus.WARN if self.counts["dropped"] else DiagnosticStatus.OK
         return level, self.status, {"periods": self.loop.k if self.loop else 0, "mode": self.mode,
                                     "active_controller": self.loop.active if self.loop else "",
