@@ -10,7 +10,8 @@ One invocation measures, on this machine as it is:
   composed graph at the other rates asked for. Each with ``deadline_miss_ratio``, state-to-command
   ``latency_ms`` {p50, p99, max} and ``cpu_cores`` (CPU seconds of all the graph's processes per wall
   second of its loop);
-* ``lockstep`` / ``lockstep_composed``: ``simulated_s_per_wall_s`` of the loop.
+* ``lockstep`` / ``lockstep_composed``: ``simulated_s_per_wall_s`` of the loop;
+* ``manager``: the one-thread ``vsc_manager`` (:mod:`vsc_ros.bench.manager`; alone: ``--manager``).
 """
 from __future__ import annotations
 
@@ -93,6 +94,9 @@ def _bench_ros(duration: float, samples: int, rates, domain: int, progress) -> d
     report["lockstep"] = _graph_run("lockstep", duration, False, domain_id)
     say("lockstep, composed")
     report["lockstep_composed"] = _graph_run("lockstep", duration, True, domain_id)
+    from vsc_ros.bench.manager import bench_manager
+
+    report["manager"] = bench_manager(duration, domain_id, progress=progress)
     return report
 
 
@@ -136,4 +140,8 @@ def format_bench_ros(report: dict) -> str:
     unrecorded = [label for label, entry in graphs if not entry["every_message_recorded"]]
     lines.append("every published message recorded in every run" if not unrecorded
                  else f"NOT every message recorded in: {', '.join(unrecorded)}")
+    if "manager" in report:
+        from vsc_ros.bench.manager import format_bench_manager
+
+        lines.append(format_bench_manager(report["manager"]))
     return "\n".join(lines)

@@ -28,6 +28,17 @@ def bench_ros(args) -> int:
     from vsc_ros.orchestration import domain as ros_domain
 
     rates = [float(r) for r in args.rates.split(",") if r.strip()] if args.rates else []
+    say = None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr)
+    if args.manager:   # the one-thread manager's entries alone
+        from vsc_ros.bench.manager import bench_manager, format_bench_manager
+
+        try:
+            with ros_domain.reserved_domain(args.domain_id, environ={}, warn=warner("bench")) as domain:
+                report = bench_manager(args.duration, domain, progress=say)
+        except (ros_domain.DomainError, bringup.RunError) as error:
+            raise CliError(str(error)) from None
+        print(json.dumps(report) if args.json else format_bench_manager(report))
+        return 0
     try:
         report = measure(args.duration, samples=args.samples, rates=rates, domain_id=args.domain_id,
                          progress=None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr),
@@ -89,5 +100,8 @@ def add_commands(subparsers) -> None:
     bench.add_argument("--rates", default="500,200",
                        help="ros: further control rates (Hz) for the composed graph, comma-separated")
     bench.add_argument("--domain-id", type=int, help=f"ros, soak: ROS_DOMAIN_ID {DOMAIN_HELP}")
+    bench.add_argument("--manager", action="store_true",
+                       help="ros: only the one-thread vsc_manager (separate recorder, composed recorder, a subscriber "
+                            "joining mid-run) next to a bare deadline loop")
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=cmd_bench)

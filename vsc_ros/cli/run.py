@@ -87,12 +87,18 @@ def _manager_options(args) -> dict | None:
         raise CliError("--switch needs --manager (switching is the one-thread manager's)")
     if not args.manager:
         return None
+    from vsc_ros.core.control_loop import parse_switch_schedule
+    from vsc_ros.ros.node_parameters import CONTROLLER_KINDS
+
     switches = list(args.switch)
-    loaded = []
-    for entry in switches:
-        name = entry.partition("=")[2].strip()
-        if name and name not in loaded:
-            loaded.append(name)
+    try:
+        schedule = parse_switch_schedule(switches, 1e-3)
+    except ValueError as error:
+        raise CliError(f"--switch: {error}") from None
+    loaded = list(dict.fromkeys(schedule.values()))
+    unknown = [name for name in loaded if name not in CONTROLLER_KINDS]
+    if unknown:
+        raise CliError(f"--switch: unknown controller {unknown[0]!r} (one of: {', '.join(CONTROLLER_KINDS)})")
     return {"controllers": loaded, "switch_schedule": switches} if switches else {}
 
 

@@ -228,6 +228,23 @@ def _period_of(loop: ControlLoop) -> float:
     return integrator.control_period if integrator is not None else float("nan")
 
 
+def parse_switch_schedule(entries, period: float) -> dict:
+    """``["1.5=model_smc", ...]`` -> {period index: controller}; ValueError with the entry on a bad one."""
+    schedule = {}
+    for entry in entries:
+        if not entry:
+            continue
+        at, sep, name = entry.partition("=")
+        try:
+            t = float(at)
+        except ValueError:
+            t = math.nan
+        if not sep or not name or not math.isfinite(t) or t < 0:
+            raise ValueError(f"switch {entry!r}: needs TIME=CONTROLLER with TIME >= 0 s (e.g. 1.5=model_smc)")
+        schedule[int(round(t / period))] = name.strip()
+    return schedule
+
+
 class DeadlineSchedule:
     """Absolute deadlines t_0 + k Ts on the monotonic clock: :meth:`wait` sleeps to the next one and says
     how late it woke (s) and how many whole periods went by since the one before (1 normally; more after

@@ -112,7 +112,12 @@ class ManagerPublisher:
                     return
                 continue
             self.high_water = max(self.high_water, self.queue.qsize() + 1)
-            self.publish_period(period)
+            try:
+                self.publish_period(period)
+            except Exception:   # noqa: BLE001 - rclpy's RCLError / InvalidHandle once the process shuts down
+                if self.node.context.ok():
+                    raise
+                return
             if self.lockstep:
                 pace += 1.0 / LOCKSTEP_RATE_HZ
                 ahead = pace - time.monotonic()

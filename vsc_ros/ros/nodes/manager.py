@@ -25,7 +25,6 @@ handoff per pair); ``switch_schedule`` (``TIME=CONTROLLER``) switches at given t
 """
 from __future__ import annotations
 
-import math
 import os
 import threading
 import time
@@ -38,7 +37,7 @@ from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from std_msgs.msg import String
 
 from vsc_ros import scenarios
-from vsc_ros.core.control_loop import DeadlineSchedule
+from vsc_ros.core.control_loop import DeadlineSchedule, parse_switch_schedule
 from vsc_ros.core.statistics import summary
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
@@ -48,23 +47,6 @@ from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_c
 from vsc_ros.ros.runtime import run_node
 
 _OK = TransitionCallbackReturn.SUCCESS
-
-
-def parse_switch_schedule(entries, period: float) -> dict:
-    """``["1.5=model_smc", ...]`` -> {period index: controller}; ValueError with the entry on a bad one."""
-    schedule = {}
-    for entry in entries:
-        if not entry:
-            continue
-        at, sep, name = entry.partition("=")
-        try:
-            t = float(at)
-        except ValueError:
-            t = math.nan
-        if not sep or not name or not math.isfinite(t) or t < 0:
-            raise ValueError(f"switch {entry!r}: needs TIME=CONTROLLER with TIME >= 0 s (e.g. 1.5=model_smc)")
-        schedule[int(round(t / period))] = name.strip()
-    return schedule
 
 
 class VscManager(LifecycleNode):
@@ -105,6 +87,7 @@ class VscManager(LifecycleNode):
         self.late_count = 0
         self.counts = {"periods": 0, "updated": 0, "skipped": 0, "dropped": 0}
         self.loop_cpu = {}
+        self._marks_written = set()
         self.start_ns = None
         self.status = "unconfigured"
         self.add_on_set_parameters_callback(self.on_parameters)
@@ -228,9 +211,17 @@ class VscManager(LifecycleNode):
             self.done.set()
 
     def mark(self, event: str) -> None:
+        """Loop start/end (thread CPU, monotonic, process CPU); the main thread writes the stdout line (two
+        threads printing at once would interleave their lines)."""
         self.loop_cpu[event] = (time.thread_time(), time.monotonic(), time.process_time())
-        if self.own["progress"]:
-            protocol.write_loop(event, self.loop_cpu[event][2], self.loop_cpu[event][1])
+
+    def write_marks(self) -> None:
+        if not self.own["progress"]:
+            return
+        for event in ("start", "end"):
+            if event in self.loop_cpu and event not in self._marks_written:
+                self._marks_written.add(event)
+                protocol.write_loop(event, self.loop_cpu[event][2], self.loop_cpu[event][1])
 
     # --- parameters, running the process -----------------------------------------------------------
     def on_parameters(self, changes) -> SetParametersResult:
@@ -262,8 +253,14 @@ class VscManager(LifecycleNode):
             self.wait_for_recorder(executor)
             if self.trigger_activate() != _OK:
                 raise SystemExit(f"{self.get_name()}: could not activate (see the log)")
+        next_progress = 0.0
         while rclpy.ok() and not (self.own["autostart"] and self.done.is_set()):
             executor.spin_once(timeout_sec=0.05)
+            self.write_marks()
+            if self.own["progress"] and self.loop is not None and time.monotonic() >= next_progress:
+                next_progress = time.monotonic() + 1.0
+                protocol.write_progress(self.loop.k * self.period, self.steps * self.period)
+        self.write_marks()
         if self.publisher is not None:
             self.publisher.stop()   # everything handed over is published before the process drains
 
@@ -292,7 +289,11 @@ class VscManager(LifecycleNode):
                   "deadline_miss_ratio": counts["skipped"] / max(1, counts["updated"] + counts["skipped"])}
         if self.late_count:
             result["tick_lateness_us"] = summary(self.lateness[:self.late_count], (50, 99, 99.9), suffix="_us")
-            result["late_over_0.5ms"] = int(np.count_nonzero(self.lateness[:self.late_count] > 500.0))
+            late = self.lateness[:self.late_count]
+            result["late_over_0.5ms"] = int(np.count_nonzero(late > 500.0))
+            per_second = int(round(1.0 / self.period))   # the worst lateness in each second of the loop
+            result["tick_lateness_max_per_s_us"] = [float(late[i:i + per_second].max())
+                                                    for i in range(0, len(late), per_second)]
         if "start" in self.loop_cpu and "end" in self.loop_cpu:
             (thread0, wall0, cpu0), (thread1, wall1, cpu1) = self.loop_cpu["start"], self.loop_cpu["end"]
             result.update(loop_wall_s=wall1 - wall0, loop_cpu_s=cpu1 - cpu0, loop_thread_cpu_s=thread1 - thread0,
