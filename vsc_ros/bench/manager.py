@@ -91,6 +91,7 @@ def manager_run(duration: float, domain_id: int, compose: bool = False, late_sub
              "tick_lateness_us": timing.get("tick_lateness_us"), "late_over_0.5ms": timing.get("late_over_0.5ms"),
              "loop_thread_cores": timing.get("loop_thread_cores"), "queue_drops": timing.get("dropped"),
              "queue_high_water": (timing.get("queue") or {}).get("high_water"), "cpu_cores": outcome.cpu_cores,
+             "longest_period_publish_ms": (timing.get("queue") or {}).get("longest_period_publish_ms"),
              "every_message_recorded": all(c["published"] == c["recorded"] for c in counts.values())}
     if late_subscriber and "process" in state:
         received = state["process"].communicate(timeout=60)[0].strip()
@@ -140,5 +141,6 @@ def format_bench_manager(report: dict) -> str:
     if "subscriber_joined_s" in late:
         lines.append(f"late subscriber joined at {late['subscriber_joined_s']:.2f} s, received "
                      f"{late['subscriber_received']} states; worst tick lateness in that second and the next: "
-                     f"{late['worst_lateness_in_join_second_us'] or 0:.0f} us")
+                     f"{late['worst_lateness_in_join_second_us'] or 0:.0f} us; longest publishing of one period "
+                     f"{late.get('longest_period_publish_ms') or 0:.1f} ms (publisher thread)")
     return "\n".join(lines)

@@ -78,6 +78,10 @@ def _arguments(bag_dir_default: str) -> list:
                         "separate processes only; in lockstep the plant's command_timeout must outlast the "
                         "restart)"),
         DeclareLaunchArgument(
+            "manager", default_value="false", choices=["true", "false"],
+            description="true: arm, controller and reference in the one-thread vsc_manager (lifecycle node, "
+                        "autostarted; as vsc-ros run --manager) instead of plant, trajectory and controller nodes"),
+        DeclareLaunchArgument(
             "bag_dir", default_value=bag_dir_default,
             description="bag directory mcap_recorder creates (must not exist or be empty)"
                         + ("" if bag_dir_default else "; empty: runs/<scenario>-<time> under the cwd")),
@@ -85,7 +89,7 @@ def _arguments(bag_dir_default: str) -> list:
 
 
 def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
-                   respawn: bool = False) -> list:
+                   respawn: bool = False, manager: bool = False) -> list:
     """The ``launch_ros`` Node actions of one scenario in the node table's start order, the plant last.
 
     Every node gets the scenario file, then its run parameters from
@@ -98,7 +102,7 @@ def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
     parameter_file = scenario_parameter_file(scenario)
     controller = _controller(parameter_file)
     per_node = plan.node_parameters(controller, mode, (bag_dir or default_bag_dir(scenario)) if record else None,
-                                    respawn=respawn)
+                                    respawn=respawn, manager={} if manager else None)
     restarted = set(plan.respawnable(per_node)) if respawn else set()
     return [Node(package=PACKAGE, executable=name, name=name, output="screen",
                  parameters=[parameter_file, values], respawn=name in restarted)
@@ -116,14 +120,15 @@ def _ends_the_launch(process) -> object:
 
 
 def scenario_actions(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
-                     respawn: bool = False) -> list:
-    """The nodes of :func:`scenario_nodes` and the handler that ends the launch when the plant exits."""
-    nodes = scenario_nodes(scenario, mode, record, bag_dir, respawn)
-    plant = nodes[-1]  # the node table starts the plant last
+                     respawn: bool = False, manager: bool = False) -> list:
+    """The nodes of :func:`scenario_nodes` and the handler that ends the launch when the plant (or the
+    manager) exits."""
+    nodes = scenario_nodes(scenario, mode, record, bag_dir, respawn, manager)
+    plant = nodes[-1]  # the node table starts the plant (the manager) last
     return [*nodes, _ends_the_launch(plant)]
 
 
-def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str) -> list:
+def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str, manager: bool = False) -> list:
     """The scenario's nodes composed in one ``vsc_container`` process, and the handler that ends the launch.
 
     A parameter dict of launch_ros goes to every node of a process (``/**``), and a node refuses a
@@ -136,7 +141,8 @@ def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str) -> li
     from launch_ros.actions import Node
 
     parameter_file = scenario_parameter_file(scenario)
-    per_node = plan.node_parameters(_controller(parameter_file), mode, bag_dir if record else None)
+    per_node = plan.node_parameters(_controller(parameter_file), mode, bag_dir if record else None,
+                                    manager={} if manager else None)
     sections = tempfile.NamedTemporaryFile("w", prefix=f"vsc_container-{scenario}-", suffix=".yaml", delete=False)
     with sections:
         yaml.safe_dump({node: {"ros__parameters": values} for node, values in per_node.items()}, sections)
@@ -153,9 +159,11 @@ def _actions_from_context(context, scenario: str | None = None) -> list:
     bag_dir = LaunchConfiguration("bag_dir").perform(context) or default_bag_dir(scenario)
     mode = LaunchConfiguration("mode").perform(context)
     record = LaunchConfiguration("record").perform(context) == "true"
+    manager = context.launch_configurations.get("manager", "false") == "true"   # declared by _arguments
     if LaunchConfiguration("compose").perform(context) == "true":
-        return composed_actions(scenario, mode, record, bag_dir)
-    return scenario_actions(scenario, mode, record, bag_dir, LaunchConfiguration("respawn").perform(context) == "true")
+        return composed_actions(scenario, mode, record, bag_dir, manager)
+    return scenario_actions(scenario, mode, record, bag_dir, LaunchConfiguration("respawn").perform(context) == "true",
+                            manager)
 
 
 def scenario_launch_description(scenario: str):

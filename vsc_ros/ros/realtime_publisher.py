@@ -62,6 +62,7 @@ class ManagerPublisher:
         self.published = {"joint_states": 0, "effort_command": 0, "effort_controller/commands": 0, "signals": 0,
                           "reference": 0, "applied_effort": 0, "switches": 0}
         self.high_water = 0
+        self.publish_max_s = 0.0   # the longest one period's publishing took (a publish blocked in DDS?)
         self._stopping = threading.Event()
         self._thread = None
         self._next_reference = 0
@@ -113,7 +114,9 @@ class ManagerPublisher:
                 continue
             self.high_water = max(self.high_water, self.queue.qsize() + 1)
             try:
+                began = time.perf_counter()
                 self.publish_period(period)
+                self.publish_max_s = max(self.publish_max_s, time.perf_counter() - began)
             except Exception:   # noqa: BLE001 - rclpy's RCLError / InvalidHandle once the process shuts down
                 if self.node.context.ok():
                     raise
@@ -198,4 +201,5 @@ class ManagerPublisher:
             self._next_reference += count
 
     def queue_report(self) -> dict:
-        return {"depth": self.queue.maxsize, "high_water": self.high_water}
+        return {"depth": self.queue.maxsize, "high_water": self.high_water,
+                "longest_period_publish_ms": self.publish_max_s * 1e3}
