@@ -121,3 +121,24 @@ class RejectCounter:
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+
+def reference_chunk(reference, joint_names, start_ns: int, first: int, count: int, period_s: float):
+    """The analytic ``reference`` at control samples first ... first + count - 1 as a trajectory_msgs/
+    JointTrajectory: point time = ``header.stamp`` (the run's t_0, ``start_ns``) + ``time_from_start`` (k Ts).
+    Shared by ``trajectory_publisher`` and ``vsc_manager`` (the message classes imported when called)."""
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from vsc_ros.core.reference import reference_points
+
+    period_ns = int(round(period_s * 1e9))
+    samples, positions, velocities, accelerations = reference_points(reference, first, count, period_s)
+    points = []
+    for k, q, q_dot, q_ddot in zip(samples.tolist(), positions.tolist(), velocities.tolist(), accelerations.tolist()):
+        sec, nanosec = divmod(k * period_ns, 1_000_000_000)
+        points.append(JointTrajectoryPoint(positions=q, velocities=q_dot, accelerations=q_ddot,
+                                           time_from_start=Duration(sec=sec, nanosec=nanosec)))
+    trajectory = JointTrajectory(joint_names=list(joint_names), points=points)
+    ns_to_stamp(start_ns, trajectory.header.stamp)
+    return trajectory

@@ -19,14 +19,12 @@ import threading
 import time
 
 import numpy as np
-from builtin_interfaces.msg import Duration
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
-from vsc_ros.core.reference import reference_points
 from vsc_ros.ros import interface as topics
-from vsc_ros.ros.messages import ns_to_stamp
+from vsc_ros.ros.messages import ns_to_stamp, reference_chunk
 
 #: reference chunk size and how far ahead of the loop the chunks go (as trajectory_publisher's defaults)
 CHUNK_POINTS = 20
@@ -186,16 +184,8 @@ class ManagerPublisher:
         while self._next_reference < wanted:
             first = self._next_reference
             count = min(CHUNK_POINTS, self.steps - first)
-            samples, positions, velocities, accelerations = reference_points(self.node.reference, first, count,
-                                                                             self.period)
-            points = []
-            for j, q, q_dot, q_ddot in zip(samples.tolist(), positions.tolist(), velocities.tolist(),
-                                           accelerations.tolist()):
-                sec, nanosec = divmod(j * self.period_ns, 1_000_000_000)
-                points.append(JointTrajectoryPoint(positions=q, velocities=q_dot, accelerations=q_ddot,
-                                                   time_from_start=Duration(sec=sec, nanosec=nanosec)))
-            trajectory = JointTrajectory(joint_names=self.joint_names, points=points)
-            ns_to_stamp(self.start_ns, trajectory.header.stamp)
+            trajectory = reference_chunk(self.node.reference, self.joint_names, self.start_ns, first, count,
+                                         self.period)
             self.reference_pub.publish(trajectory)
             self.published["reference"] += 1
             self._next_reference += count

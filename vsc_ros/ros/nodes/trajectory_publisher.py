@@ -24,7 +24,6 @@ from __future__ import annotations
 import json
 import math
 
-from builtin_interfaces.msg import Duration
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -37,7 +36,7 @@ from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import report_counts
 from vsc_ros.ros.interface import stamp_to_ns
-from vsc_ros.ros.messages import ns_to_stamp
+from vsc_ros.ros.messages import ns_to_stamp, reference_chunk
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, require
 from vsc_ros.ros.runtime import run_node
 
@@ -131,16 +130,8 @@ class TrajectoryPublisher(Node):
             self.next_sample += count
 
     def publish_chunk(self, first: int, count: int) -> None:
-        samples, positions, velocities, accelerations = reference_points(self.reference, first, count, self.period)
-        points = []
-        for k, q, q_dot, q_ddot in zip(samples.tolist(), positions.tolist(), velocities.tolist(),
-                                       accelerations.tolist()):
-            sec, nanosec = divmod(k * self.period_ns, 1_000_000_000)
-            points.append(JointTrajectoryPoint(positions=q, velocities=q_dot, accelerations=q_ddot,
-                                               time_from_start=Duration(sec=sec, nanosec=nanosec)))
-        trajectory = JointTrajectory(joint_names=self.joint_names, points=points)
-        ns_to_stamp(self.start_ns, trajectory.header.stamp)
-        self.publisher.publish(trajectory)
+        self.publisher.publish(reference_chunk(self.reference, self.joint_names, self.start_ns, first, count,
+                                               self.period))
         if not self.published["reference"]:
             protocol.write_active()   # the bring-up times a restarted trajectory node by it
         self.published["reference"] += 1
