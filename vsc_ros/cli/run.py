@@ -35,6 +35,9 @@ def _run_report(args, outcome) -> tuple[dict, list]:
     report = {"scenario": outcome.scenario, "joints": [], "layout": ("manager" if args.manager else "composed" if args.compose else "separate"),
               "timing": {**outcome.timing, "cpu_cores": outcome.cpu_cores}, "domain_id": outcome.domain_id,
               "faults": outcome.faults}
+    manager = outcome.reports.get("vsc_manager")
+    if manager is not None:
+        report["switches"] = manager.get("switches", [])
     figures = []
     if outcome.bag is not None:
         from vsc_ros.analysis.run_data import load_run
@@ -65,16 +68,22 @@ def _print_run(outcome, report: dict, figures: list) -> None:
     """The text report: title with the timing, metrics table, faults, bag, figures."""
     timing = outcome.timing
     latency = timing.get("latency_ms", {})
-    title = (f"{outcome.scenario}: ROS {timing.get('mode')} run (domain {outcome.domain_id}), "
-             f"{timing.get('steps')} steps in "
-             f"{outcome.wall_s:.1f} s wall; deadline misses {timing.get('deadline_miss_ratio', 0):.2%}; "
-             f"state-to-command latency p50 {latency.get('p50') or 0:.2f} ms, p99 {latency.get('p99') or 0:.2f} ms")
+    if "fresh_command_ratio" in timing:   # a --manager run: the one loop thread's figures
+        title = _manager_title(outcome, timing)
+    else:
+        title = (f"{outcome.scenario}: ROS {timing.get('mode')} run (domain {outcome.domain_id}), "
+                 f"{timing.get('steps')} steps in "
+                 f"{outcome.wall_s:.1f} s wall; deadline misses {timing.get('deadline_miss_ratio', 0):.2%}; "
+                 f"state-to-command latency p50 {latency.get('p50') or 0:.2f} ms, p99 {latency.get('p99') or 0:.2f} ms")
     if report["joints"]:
         print(format_summary(title, report["joints"]))
     else:
         print(title)
     for line in outcome.fault_lines:
         print(f"fault: {line}")
+    for switch in report.get("switches", []):
+        print(f"switch at {switch['t_s']:.3f} s: {switch['from']} -> {switch['to']}, effort before "
+              f"{[round(v, 3) for v in switch['effort_before']]}, after {[round(v, 3) for v in switch['effort_after']]}")
     if outcome.bag is not None:
         print(_bag_line(outcome, report["counts"]))
     if figures:
@@ -100,6 +109,17 @@ def _manager_options(args) -> dict | None:
     if unknown:
         raise CliError(f"--switch: unknown controller {unknown[0]!r} (one of: {', '.join(CONTROLLER_KINDS)})")
     return {"controllers": loaded, "switch_schedule": switches} if switches else {}
+
+
+def _manager_title(outcome, timing: dict) -> str:
+    late = timing.get("tick_lateness_us") or {}
+    text = (f"{outcome.scenario}: vsc_manager {timing.get('mode')} run (domain {outcome.domain_id}), "
+            f"{timing.get('steps')} periods in {outcome.wall_s:.1f} s wall; fresh commands "
+            f"{timing.get('fresh_command_ratio', 0):.2%}, queue drops {timing.get('dropped')}, loop thread "
+            f"{timing.get('loop_thread_cores') or 0:.2f} cores")
+    if late:
+        text += f"; tick lateness p50 {late['p50_us']:.0f} us, p99 {late['p99_us']:.0f} us, max {late['max_us']:.0f} us"
+    return text
 
 
 def cmd_run(args) -> int:
