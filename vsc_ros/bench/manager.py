@@ -92,6 +92,7 @@ def manager_run(duration: float, domain_id: int, compose: bool = False, late_sub
              "loop_thread_cores": timing.get("loop_thread_cores"), "queue_drops": timing.get("dropped"),
              "queue_high_water": (timing.get("queue") or {}).get("high_water"), "cpu_cores": outcome.cpu_cores,
              "longest_period_publish_ms": (timing.get("queue") or {}).get("longest_period_publish_ms"),
+             "worst_tick_during_longest_publish": timing.get("worst_tick_during_longest_publish"),
              "every_message_recorded": all(c["published"] == c["recorded"] for c in counts.values())}
     if late_subscriber and "process" in state:
         received = state["process"].communicate(timeout=60)[0].strip()

@@ -60,7 +60,10 @@ class ManagerPublisher:
         self.published = {"joint_states": 0, "effort_command": 0, "effort_controller/commands": 0, "signals": 0,
                           "reference": 0, "applied_effort": 0, "switches": 0}
         self.high_water = 0
-        self.publish_max_s = 0.0   # the longest one period's publishing took (a publish blocked in DDS?)
+        # the longest one period's publishing took, and when it began (monotonic s): rclpy's publish holds the
+        # GIL while rcl_publish runs (it does not release it), so a publish blocked inside DDS stalls every
+        # other Python thread of the process, the loop thread too
+        self.publish_max_s, self.publish_max_at = 0.0, None
         self._stopping = threading.Event()
         self._thread = None
         self._next_reference = 0
@@ -112,9 +115,11 @@ class ManagerPublisher:
                 continue
             self.high_water = max(self.high_water, self.queue.qsize() + 1)
             try:
-                began = time.perf_counter()
+                began = time.monotonic()
                 self.publish_period(period)
-                self.publish_max_s = max(self.publish_max_s, time.perf_counter() - began)
+                took = time.monotonic() - began
+                if took > self.publish_max_s:
+                    self.publish_max_s, self.publish_max_at = took, began
             except Exception:   # noqa: BLE001 - rclpy's RCLError / InvalidHandle once the process shuts down
                 if self.node.context.ok():
                     raise
@@ -192,4 +197,4 @@ class ManagerPublisher:
 
     def queue_report(self) -> dict:
         return {"depth": self.queue.maxsize, "high_water": self.high_water,
-                "longest_period_publish_ms": self.publish_max_s * 1e3}
+                "longest_period_publish_ms": self.publish_max_s * 1e3, "longest_publish_at": self.publish_max_at}

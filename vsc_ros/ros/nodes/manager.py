@@ -85,6 +85,7 @@ class VscManager(LifecycleNode):
         # DurationStats' array would be resized under a reader in another thread)
         self.lateness = np.full(self.steps, np.nan)
         self.late_count = 0
+        self.worst = (0.0, None)   # the worst lateness (s) and its deadline (monotonic s)
         self.counts = {"periods": 0, "updated": 0, "skipped": 0, "dropped": 0}
         self.loop_cpu = {}
         self._marks_written = set()
@@ -192,6 +193,8 @@ class VscManager(LifecycleNode):
                     lateness, advanced = schedule.wait()
                     self.lateness[self.late_count] = lateness * 1e6
                     self.late_count += 1
+                    if lateness > self.worst[0]:
+                        self.worst = (lateness, schedule.deadline(schedule.index))
                     for _ in range(min(advanced - 1, self.steps - loop.k - 1)):   # periods gone by (overrun)
                         loop.hold_period()
                         counts["skipped"] += 1
@@ -299,7 +302,13 @@ class VscManager(LifecycleNode):
             result.update(loop_wall_s=wall1 - wall0, loop_cpu_s=cpu1 - cpu0, loop_thread_cpu_s=thread1 - thread0,
                           loop_thread_cores=(thread1 - thread0) / (wall1 - wall0) if wall1 > wall0 else None)
         if self.publisher is not None:
-            result["queue"] = self.publisher.queue_report()
+            result["queue"] = queue = self.publisher.queue_report()
+            late_s, deadline = self.worst
+            began = queue.pop("longest_publish_at")
+            if deadline is not None and began is not None:
+                # did the loop's worst tick fall inside the publisher thread's longest publish?
+                result["worst_tick_during_longest_publish"] = bool(
+                    began <= deadline + late_s and deadline <= began + queue["longest_period_publish_ms"] / 1e3)
         return result
 
     def collect_diagnostics(self):
