@@ -71,8 +71,9 @@ def test_switch_at_1_5_s_is_recorded_bumpless_and_settles(tmp_path):
     assert all(j["final_abs_error_rad"] <= 0.01 for j in report["joints"]), report["joints"]
 
 
-def test_realtime_manager_counts_add_up(tmp_path):
-    report = _run(tmp_path, "--mode", "realtime", "--duration", "2")
+@pytest.mark.parametrize("layout", [[], ["--compose"]], ids=["recorder_apart", "recorder_composed"])
+def test_realtime_manager_counts_add_up(tmp_path, layout):
+    report = _run(tmp_path, "--mode", "realtime", "--duration", "2", *layout)
     timing, counts = report["timing"], report["counts"]
     assert timing["periods"] == 2000 == timing["updated"] + timing["skipped"]
     # every period updated is published unless the queue dropped it, and every published one is recorded

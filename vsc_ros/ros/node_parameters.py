@@ -116,6 +116,10 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
         _own("progress", "bool", False, "print progress and loop marks on stdout", read_only=True),
         _own("start_lead", "double", 0.3, "realtime: s between run_info (t_0) and the first period", minimum=0.0,
              maximum=60.0, read_only=True),
+        _own("lockstep_rate", "double", 2000.0, "lockstep: periods published per wall second at most (a recorder "
+             "that falls more than the topics' depth behind loses samples; 2000: none lost with the recorder in its "
+             "own process, measured)", minimum=1.0, maximum=1e6,
+             read_only=True),
     ],
     "trajectory": [
         _own("trajectory.horizon", "double", 0.5, "s of reference kept published ahead of the run's present",

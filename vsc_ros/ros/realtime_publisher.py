@@ -5,8 +5,8 @@ As realtime_tools' RealtimePublisher: the loop never waits on it. :meth:`Manager
 and the caller counts it. Lockstep hands over with ``wait=True`` (nothing is lost; the loop then runs at
 the pace of the publisher). Every message is built and published in this thread, refilled rather than
 rebuilt (a rosidl constructor checks every field); messages of one period share its stamp
-t_0 + k Ts. Lockstep publishes at most ``LOCKSTEP_RATE_HZ`` periods per wall second, so a recorder in
-another Python process is not overrun (the topics keep the last ``SAMPLE_DEPTH`` samples: a subscriber
+t_0 + k Ts. Lockstep publishes at most ``lockstep_rate`` periods per wall second, so a recorder is not
+overrun (the topics keep the last ``SAMPLE_DEPTH`` samples: a subscriber
 that falls further behind would lose some). ``wait_for_all_acked`` is no pacing: with Fast DDS it returns
 with the next heartbeat, seconds later (measured: 3,000 periods in 88 s).
 """
@@ -29,8 +29,6 @@ from vsc_ros.ros.messages import ns_to_stamp, reference_chunk
 #: reference chunk size and how far ahead of the loop the chunks go (as trajectory_publisher's defaults)
 CHUNK_POINTS = 20
 HORIZON_S = 0.5
-#: lockstep: periods published per wall second at most
-LOCKSTEP_RATE_HZ = 2000.0
 
 
 class ManagerPublisher:
@@ -44,6 +42,7 @@ class ManagerPublisher:
         self.period_ns = int(round(self.period * 1e9))
         self.signals_every = own["signals_every"]
         self.lockstep = own["mode"] == "lockstep"
+        self.lockstep_rate = own["lockstep_rate"]
         qos = topics.sample_qos()
         interface = own["command_interface"]
         self.state_pub = node.create_publisher(JointState, topics.JOINT_STATES, qos)
@@ -125,7 +124,7 @@ class ManagerPublisher:
                     raise
                 return
             if self.lockstep:
-                pace += 1.0 / LOCKSTEP_RATE_HZ
+                pace += 1.0 / self.lockstep_rate
                 ahead = pace - time.monotonic()
                 if ahead > 0:
                     time.sleep(ahead)

@@ -266,6 +266,19 @@ class VscManager(LifecycleNode):
         self.write_marks()
         if self.publisher is not None:
             self.publisher.stop()   # everything handed over is published before the process drains
+        self.spin_until_idle(executor)
+
+    @staticmethod
+    def spin_until_idle(executor, idle_s: float = 0.5, timeout_s: float = 60.0) -> None:
+        """Spin until ``idle_s`` without an event: a node composed in this process (the recorder) takes in
+        everything still queued for it, however far behind the loop it fell."""
+        end = time.monotonic() + timeout_s
+        idle_since = time.monotonic()
+        while rclpy.ok() and time.monotonic() < end and time.monotonic() - idle_since < idle_s:
+            began = time.monotonic()
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() - began < 0.045:   # returned before its timeout: it ran a callback
+                idle_since = time.monotonic()
 
     def wait_for_recorder(self, executor) -> None:
         if not self.own["wait_for_recorder"]:
