@@ -127,3 +127,25 @@ def test_held_periods_give_the_controller_the_elapsed_time():
     # TVSC's error_rate = q_dot - q_ref_dot (paper 000, sigma = c e + e_dot)
     assert np.allclose(period.signals["error_rate"] + period.reference[1], expected, rtol=1e-12, atol=1e-12)
     assert loop.k == 103 and period.t == pytest.approx(102 * ts)
+
+
+def test_hold_position_keeps_the_arm_where_it_was_and_resume_returns_to_the_reference():
+    """Deactivate's rule: the arm, moving at up to 2 rad/s when held, stops and comes back to the position of
+    that moment (under gravity), and after resume it follows the reference again."""
+    params = scenarios.apply_overrides(scenarios.load("tvsc_two_link"), ["duration=3.0"])
+    loop = scenarios.build_control_loop(params)
+    for _ in range(1000):
+        loop.update()
+    held = loop.hardware.read()[1].copy()
+    loop.hold_position()
+    assert loop.holding
+    periods = [loop.update() for _ in range(1000)]
+    deviation = np.abs(np.array([p.q for p in periods]) - held).max(axis=1)
+    assert deviation.max() < 0.1                       # it stops within a few degrees of where it was held
+    assert deviation[-1] < 0.01 and deviation[-1] < 0.3 * deviation.max()   # ... and returns there
+    assert np.abs(periods[-1].q_dot).max() < 0.05      # at rest
+    reference_now = loop.reference(loop.hardware.read()[0])[0]
+    assert np.abs(reference_now - held).max() > 0.05   # the reference went on: holding is not tracking
+    loop.resume()
+    last = [loop.update() for _ in range(1500)][-1]
+    assert np.abs(last.q - last.reference[0]).max() <= 0.01

@@ -126,8 +126,24 @@ class ControlLoop:
         self.last_command = None
         self._offset = None      # (t_s, u_last - u_new(t_s)) of the last switch, while it matters
         self._last_update_t = None   # the arm's time of the last update (elapsed after held periods)
+        self._held = None            # (q, 0, 0) while holding position, else None
         for controller in self.controllers.values():
             controller.reset()
+
+    def hold_position(self) -> None:
+        """From the next period on, the active controller tracks the position read now with zero velocity and
+        acceleration (a lifecycle ``deactivate``: the arm held where it is, not dropped)."""
+        _, q, _ = self.hardware.read()
+        n = len(q)
+        self._held = (np.array(q, dtype=float), np.zeros(n), np.zeros(n))
+
+    def resume(self) -> None:
+        """Back to the reference, at the present time (a lifecycle ``activate`` after ``deactivate``)."""
+        self._held = None
+
+    @property
+    def holding(self) -> bool:
+        return self._held is not None
 
     def switch(self, name: str) -> None:
         """Make ``name`` the active controller from the next period on (ValueError if not loaded)."""
@@ -138,7 +154,7 @@ class ControlLoop:
     def update(self) -> Period:
         """One period: read, the active controller (after a pending switch), write."""
         t, q, q_dot = self.hardware.read()
-        reference = self.reference(t)
+        reference = self.reference(t) if self._held is None else self._held
         handoff = self._take_switch() if self.requested is not None else None
         # after periods that went by without an update (hold_period), the controller's backward difference
         # spans the time that really elapsed; never in lockstep (elapsed stays None: simulate's arithmetic)

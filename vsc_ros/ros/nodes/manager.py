@@ -78,8 +78,6 @@ class VscManager(LifecycleNode):
         self.thread = None
         self.stop_event = threading.Event()
         self.done = threading.Event()
-        self.holding = False
-        self.hold_reference = None
         self.reported = False
         # tick lateness per period (us), written by the loop thread only: preallocated, never resized (a
         # DurationStats' array would be resized under a reader in another thread)
@@ -105,7 +103,6 @@ class VscManager(LifecycleNode):
         if self.initial_controller != self.loop.active:
             self.loop.switch(self.initial_controller)
         self.reference = self.loop.reference
-        self.loop.reference = self.sample_reference
         self.publisher = ManagerPublisher(self, self.loop, self.own, self.steps)
         self.status = "configured"
         return _OK
@@ -118,16 +115,13 @@ class VscManager(LifecycleNode):
             first = time.monotonic() + lead
             self.thread = threading.Thread(target=self.run_loop, args=(first,), name="vsc_manager loop", daemon=True)
             self.thread.start()
-        self.holding = False
+        self.loop.resume()
         self.status = "active"
         return super().on_activate(state)
 
     def on_deactivate(self, state) -> TransitionCallbackReturn:
         if self.loop is not None:
-            _, q, _ = self.loop.hardware.read()
-            n = len(q)
-            self.hold_reference = (np.array(q), np.zeros(n), np.zeros(n))
-            self.holding = True
+            self.loop.hold_position()
         self.status = "inactive (holding position)"
         return super().on_deactivate(state)
 
@@ -160,9 +154,6 @@ class VscManager(LifecycleNode):
             self.publisher.stop()
 
     # --- the loop thread ----------------------------------------------------------------------------
-    def sample_reference(self, t: float):
-        return self.hold_reference if self.holding else self.reference(t)
-
     def _pin_thread(self) -> None:
         """ros2_control's controller_manager options, for this thread (Linux: per thread)."""
         if self.own["cpu_affinity"] >= 0:
