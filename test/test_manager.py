@@ -120,8 +120,10 @@ def test_lifecycle_and_switch_through_ros2cli(tmp_path):
                                  "-p", 'controllers:=["tvsc", "model_smc"]'],
                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
-            def ros2(*args):
-                return subprocess.run([ROS2, *args], env=env, capture_output=True, text=True, timeout=60)
+            def ros2(verb, *args):
+                # no daemon: one left by an earlier graph on this domain can hold a stale node list
+                return subprocess.run([ROS2, verb, *args[:1], "--no-daemon", "--spin-time", "3", *args[1:]], env=env,
+                                      capture_output=True, text=True, timeout=60)
 
             deadline = time.monotonic() + 30
             while "unconfigured" not in (state := ros2("lifecycle", "get", "/vsc_manager")).stdout:
