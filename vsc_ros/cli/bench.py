@@ -1,4 +1,4 @@
-"""``vsc-ros bench controllers | ros | montecarlo | soak``: benchmarks, with baselines measured in the same run.
+"""``vsc-ros bench controllers | ros | montecarlo | soak | plant``: benchmarks, with baselines measured in the same run.
 
 ``add_commands(subparsers)`` registers ``bench`` on the ``vsc-ros`` parser; ``cmd_bench`` runs the one
 asked for (``bench_controllers``, ``bench_ros``, ``bench_montecarlo``, ``bench_soak``).
@@ -27,7 +27,7 @@ def bench_ros(args) -> int:
     from vsc_ros.orchestration import bringup
     from vsc_ros.orchestration import domain as ros_domain
 
-    rates = [float(r) for r in args.rates.split(",") if r.strip()] if args.rates else []
+    rates = _rates(args.rates, args.duration)
     say = None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr)
     if args.manager:   # the one-thread manager's entries alone
         from vsc_ros.bench.manager import bench_manager, format_bench_manager
@@ -49,10 +49,48 @@ def bench_ros(args) -> int:
     return 0
 
 
+def _rates(text: str | None, duration: float) -> list[float]:
+    """The --rates of ``bench ros``, each checked before any run as the scenario checks its period: a
+    positive number whose period the schema takes and that divides ``duration`` (CliError otherwise)."""
+    import math
+
+    from vsc_ros import scenarios
+
+    rates = []
+    for item in (text or "").split(","):
+        if not item.strip():
+            continue
+        try:
+            rate = float(item)
+        except ValueError:
+            raise CliError(f"--rates {text!r}: {item.strip()!r} is not a number (Hz)") from None
+        if not (math.isfinite(rate) and rate > 0):
+            raise CliError(f"--rates {text!r}: a rate must be a finite number > 0 Hz, got {item.strip()}")
+        try:
+            scenarios.sample_count(scenarios.apply_overrides(
+                scenarios.load("tvsc_two_link"), [f"duration={duration!r}", f"control_period={1.0 / rate!r}"]))
+        except (ValueError, scenarios.ScenarioError) as error:
+            raise CliError(f"--rates {text!r}: {rate:g} Hz: {error}") from None
+        rates.append(rate)
+    return rates
+
+
 def bench_montecarlo(args) -> int:
     """Study throughput on Dask next to a one-at-a-time loop."""
-    from vsc_ros.bench.controllers import benchmark_montecarlo, format_montecarlo_table
+    import math
 
+    from vsc_ros.bench.controllers import MONTECARLO_CASES, benchmark_montecarlo, format_montecarlo_table
+    from vsc_ros.studies.engine import EngineError, check_workers
+    from vsc_ros.studies.montecarlo import StudyError, check_study_size
+
+    if not (math.isfinite(args.scale) and args.scale > 0):
+        raise CliError(f"--scale must be a finite number > 0, got {args.scale}")
+    samples = [max(1, int(case[0] * args.scale)) for case in MONTECARLO_CASES.values()]
+    try:   # the studies' sizes and the workers, as montecarlo checks them, before any cluster starts
+        check_study_size(max(samples), len(samples), "a smaller --scale")
+        check_workers(args.workers, min(samples))
+    except (StudyError, EngineError) as error:
+        raise CliError(str(error)) from None
     report = benchmark_montecarlo(args.workers, args.scale)
     print(json.dumps(report) if args.json else format_montecarlo_table(report))
     return 0
@@ -72,7 +110,17 @@ def bench_soak(args) -> int:
     return 0 if report["within_limits"] else 1
 
 
-BENCHMARKS = {"controllers": bench_controllers, "ros": bench_ros, "montecarlo": bench_montecarlo, "soak": bench_soak}
+def bench_plant(args) -> int:
+    """The two plant engines on every arm MuJoCo takes: agreement and step cost."""
+    from vsc_ros.bench.plant import benchmark_plant, format_plant_table
+
+    report = benchmark_plant(rounds=min(args.rounds, 3))
+    print(json.dumps(report) if args.json else format_plant_table(report))
+    return 0
+
+
+BENCHMARKS = {"controllers": bench_controllers, "ros": bench_ros, "montecarlo": bench_montecarlo, "soak": bench_soak,
+              "plant": bench_plant}
 
 
 def cmd_bench(args) -> int:
@@ -86,7 +134,8 @@ def add_commands(subparsers) -> None:
                        help="controllers: per-step cost; ros: real-time loop vs bare ping-pong, lockstep speed; "
                             "montecarlo: study throughput on Dask vs a one-at-a-time loop; soak: a long realtime "
                             "run, recorded: RSS per node, published vs recorded, deadline misses (exit 1 "
-                            "if RSS grew by more than 10 MB or a message was lost)")
+                            "if RSS grew by more than 10 MB or a message was lost); plant: the rk4 and mujoco "
+                            "engines: agreement (fall, closed loop) and step cost per arm")
     bench.add_argument("--workers", type=int, help="montecarlo: workers (default: the machine's cores)")
     bench.add_argument("--scale", type=float, default=1.0, help="montecarlo: study size factor")
     bench.add_argument("--duration", type=float, default=10.0, help="ros: seconds per run; soak: seconds")

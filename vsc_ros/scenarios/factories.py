@@ -58,6 +58,12 @@ def build_arm(params: dict, nominal: bool, uncertainties=None):
         arm = make_arm(name, **options)
         if nominal:
             return arm
+        if params.get("plant.balance_inertia", False):
+            from vsc_ros.core.models.pinocchio_arm import PinocchioArm
+            from vsc_ros.core.models.uncertainty import balanced_plant
+            if not isinstance(arm, PinocchioArm):
+                raise ValueError(f"plant.balance_inertia: arm {name} is a closed form with no link inertias")
+            arm = balanced_plant(arm)
         return uncertain_plant(arm, plant_uncertainty(params) if uncertainties is None else uncertainties)
     except (ValueError, FileNotFoundError) as error:
         raise ScenarioError(str(error)) from None
@@ -196,12 +202,13 @@ def _joint_vector(params, name, n, default=0.0, scale=1.0):
 
 
 def plant_options(params: dict, n: int) -> dict:
-    """Keyword arguments for :class:`vsc_ros.core.simulation.PlantIntegrator`."""
+    """Keyword arguments for :func:`vsc_ros.core.simulation.make_integrator` (the engine, PlantIntegrator's)."""
     disturbance = Disturbance(_joint_vector(params, "plant.disturbance_constant", n),
                               _joint_vector(params, "plant.disturbance_amplitude", n),
                               _joint_vector(params, "plant.disturbance_frequency", n))
     return dict(control_period=_get(params, "control_period"),
                 substeps=params.get("plant.substeps", 1),
+                engine=params.get("plant.engine", "rk4"), joint_limits=params.get("plant.joint_limits", False),
                 initial_position=_joint_vector(params, "plant.initial_position_deg", n, scale=math.pi / 180),
                 initial_velocity=_joint_vector(params, "plant.initial_velocity", n),
                 effort_limits=_joint_vector(params, "plant.effort_limit", n),
@@ -228,11 +235,17 @@ _ARRAYS_PER_SAMPLE = 16
 
 def check_memory(steps: int, n_joints: int) -> None:
     """ScenarioError when keeping ``steps`` samples would not fit in the memory available now."""
-    needed = steps * n_joints * 8 * _ARRAYS_PER_SAMPLE
+    check_fits(steps * n_joints * 8 * _ARRAYS_PER_SAMPLE, f"{steps:.3g} samples of {n_joints} joints",
+               "shorten the duration or lengthen control_period")
+
+
+def check_fits(needed_bytes: float, what: str, remedy: str) -> None:
+    """ScenarioError, with both figures, when ``needed_bytes`` exceed the memory available now: the one
+    memory check every size a user can type goes through before any work."""
     available = psutil.virtual_memory().available
-    if needed > available:
-        raise ScenarioError(f"{steps:.3g} samples of {n_joints} joints need about {needed / 1e9:.3g} GB, more than "
-                            f"the {available / 1e9:.3g} GB available: shorten the duration or lengthen control_period")
+    if needed_bytes > available:
+        raise ScenarioError(f"{what} need about {needed_bytes / 1e9:.3g} GB, more than the {available / 1e9:.3g} GB "
+                            f"available: {remedy}")
 
 
 @dataclass
@@ -259,20 +272,35 @@ class Scenario:
         return sample_count(self.params)
 
 
+def check_engine(plant, options: dict) -> None:
+    """ScenarioError (the engine's reason) when ``options['engine']`` cannot simulate ``plant``: MuJoCo
+    refuses arms that are no rigid-body model or no physical rigid body (vsc_ros/core/mujoco_plant.py)."""
+    if options.get("engine", "rk4") == "rk4":
+        return
+    from vsc_ros.core.simulation import make_integrator
+
+    try:
+        make_integrator(plant, **options)
+    except ValueError as error:
+        raise ScenarioError(str(error)) from None
+
+
 def build(params: dict) -> Scenario:
     sample_count(params)
     plant = build_arm(params, nominal=False)
     model = build_arm(params, nominal=True)
     reference = build_reference(params, model.n_joints)
     controller = build_controller(params, model)
-    return Scenario(params, plant, model, controller, reference, plant_options(params, model.n_joints))
+    options = plant_options(params, model.n_joints)
+    check_engine(plant, options)
+    return Scenario(params, plant, model, controller, reference, options)
 
 
 #: parameters that may differ between the rows of one batch (the plant's: its uncertainty, its state,
 #: its limits and disturbance); rows that agree on everything else share one batched simulation
 ROW_PARAMETERS = ("plant.mass_scale", "plant.gyration_scale", "plant.com_scale", "plant.armature_scale",
                   "plant.viscous_friction", "plant.coulomb_friction", "plant.payload_mass",
-                  "plant.payload_position", "plant.initial_position_deg", "plant.initial_velocity",
+                  "plant.payload_position", "plant.payload_inertia", "plant.initial_position_deg", "plant.initial_velocity",
                   "plant.effort_limit", "plant.disturbance_constant", "plant.disturbance_amplitude",
                   "plant.disturbance_frequency")
 
@@ -307,6 +335,7 @@ def build_batch(rows: list[dict]) -> Scenario:
         parts = [_joint_vector(row, f"plant.disturbance_{part}", n) for part in ("constant", "amplitude", "frequency")
                  for row in rows]
         stacked["disturbance"] = Disturbance(*(np.array(parts[i * len(rows):(i + 1) * len(rows)]) for i in range(3)))
+    check_engine(plant, stacked)
     return Scenario(params, plant, model, build_controller(params, model), build_reference(params, n), stacked)
 
 
@@ -353,7 +382,7 @@ def build_control_loop(params: dict, controllers=None, blend_time: float = 0.05,
     ``controllers`` (kinds; default: the scenario's own) built around the nominal model, the scenario's
     controller active, the reference sampled in-process."""
     from vsc_ros.core.control_loop import ControlLoop, SimulatedArm
-    from vsc_ros.core.simulation import PlantIntegrator
+    from vsc_ros.core.simulation import make_integrator
 
     sample_count(params)
     kinds = list(controllers or [params["controller"]])
@@ -363,7 +392,9 @@ def build_control_loop(params: dict, controllers=None, blend_time: float = 0.05,
     plant = build_arm(params, nominal=False)
     model = model if model is not None else build_arm(params, nominal=True)
     try:
-        hardware = SimulatedArm(PlantIntegrator(plant, **plant_options(params, model.n_joints)))
+        options = plant_options(params, model.n_joints)
+        check_engine(plant, options)
+        hardware = SimulatedArm(make_integrator(plant, **options))   # rk4 or MuJoCo, as simulate
         built = {kind: build_controller(controller_params(params, kind), model) for kind in kinds}
         return ControlLoop(hardware, built, params["controller"], build_reference(params, model.n_joints),
                            blend_time=blend_time)

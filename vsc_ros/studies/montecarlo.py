@@ -51,6 +51,32 @@ class StudyError(scenarios.ScenarioError):
     """Bad study input (unknown parameter, bad distribution, non-physical draws, too large)."""
 
 
+#: memory a study keeps per sample and scenario until it is written (rows, results, runs, rerun commands;
+#: measured: peak 6.8 kB with trajectories, plus the JSON written at the end)
+STUDY_BYTES_PER_SAMPLE = 8e3
+
+
+def check_study_size(samples: int, studies: int, remedy: str = "fewer --samples") -> None:
+    """StudyError, with the figures, when ``samples`` per study of ``studies`` would not fit in memory:
+    checked before anything is drawn (drawing and checking alone take about 1 ms and 1.4 kB a sample)."""
+    if samples < 1:
+        raise StudyError(f"--samples must be >= 1, got {samples}")
+    try:
+        scenarios.check_fits(samples * studies * STUDY_BYTES_PER_SAMPLE, f"{samples} samples x {studies} "
+                             "scenario(s)", remedy)
+    except scenarios.ScenarioError as error:
+        raise StudyError(str(error)) from None
+
+
+def check_metric(metric: str, base: dict) -> None:
+    """StudyError unless ``metric`` is one a study of ``base`` computes (checked before the study)."""
+    if metric not in METRICS:
+        raise StudyError(f"--metric {metric}: not a metric; one of {', '.join(METRICS)}")
+    n = scenarios.build_arm(base, nominal=True).n_joints
+    if metric == "max_ideal_deviation_rad" and scenarios.ideal_response(base, np.zeros(1), n) is None:
+        raise StudyError(f"--metric {metric}: scenario {base.get('scenario')} defines no ideal response")
+
+
 @dataclass(frozen=True)
 class Variation:
     """One ``--vary`` term: parameter, element (0-based, None = all / scalar), distribution."""
@@ -118,9 +144,23 @@ def parse_variation(text: str) -> Variation:
     return Variation(text, full, index, kind, arguments)
 
 
+def check_variations_act(base: dict, variations: list[Variation]) -> None:
+    """StudyError for a ``--vary`` that would vary nothing on ``base`` (as ``--set`` refuses an override
+    without effect): judged with the other varied parameters set, so varying the payload mass too counts."""
+    from vsc_ros.scenarios.schema import inert_reason
+
+    varied = {v.name for v in variations}
+    acting = dict(base, **{name: 1.0 for name in varied if PARAMETERS[name].kind == "double"})
+    for variation in variations:
+        reason = inert_reason(variation.name, acting)
+        if reason:
+            raise StudyError(f"--vary {variation.text!r}: varies nothing on scenario {base.get('scenario', '?')!r}: "
+                             f"{reason}")
+
+
 def _size(name: str, n: int) -> int:
     """Elements of a per-joint plant parameter (the payload position has x, y, z)."""
-    return 3 if name == "plant.payload_position" else n
+    return 3 if name in ("plant.payload_position", "plant.payload_inertia") else n
 
 
 def _current(params: dict, name: str, size: int) -> list[float]:
@@ -259,6 +299,7 @@ def run_study(scenario: str, samples: int, seed: int = 0, vary=(), fixed=(), dur
         raise StudyError(f"scenario {scenario} carries no default uncertainty (montecarlo.vary): give --vary "
                          "NAME=uniform(a,b), e.g. --vary 'mass_scale[2]=uniform(1,3)'")
     variations = [parse_variation(t) for t in terms]
+    check_variations_act(base, variations)
     length = base["duration"]
     if samples * length > max_simulated_s:
         raise StudyError(f"{samples} samples x {length:g} s = {samples * length:g} simulated s is more than "
@@ -323,6 +364,25 @@ def write_table(table: dict[str, list], path: Path) -> None:
         pq.write_table(arrow, path)
 
 
+#: in a staging folder's name, before the writing process's pid: ``.<out>-staging-<pid>-<random>``
+_STAGING = "-staging-"
+_STAGING_NAME = re.compile(r"^\..+" + _STAGING + r"(\d+)-[^/]+$")
+
+
+def remove_dead_staging(parent: Path) -> list[Path]:
+    """Remove the staging folders in ``parent`` of studies whose process is gone (killed while writing,
+    SIGKILL leaves no chance to clean up); a live process's are kept. Returns what was removed."""
+    import psutil
+
+    removed = []
+    for entry in parent.iterdir():
+        match = _STAGING_NAME.match(entry.name)
+        if match and entry.is_dir() and not entry.is_symlink() and not psutil.pid_exists(int(match.group(1))):
+            shutil.rmtree(entry, ignore_errors=True)
+            removed.append(entry)
+    return removed
+
+
 def write_outputs(studies: list[dict], out: Path, table_format: str = "parquet", figures: bool = True) -> list[Path]:
     """Rows (Parquet or CSV), the JSON and the figures of every study, written whole or not at all.
 
@@ -332,7 +392,8 @@ def write_outputs(studies: list[dict], out: Path, table_format: str = "parquet",
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise StudyError(f"--out {out}: exists and is not an empty directory")
     out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
+    remove_dead_staging(out.parent)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}{_STAGING}{os.getpid()}-", dir=out.parent))
     try:
         written = []
         for study in studies:
@@ -349,6 +410,9 @@ def write_outputs(studies: list[dict], out: Path, table_format: str = "parquet",
         if len(studies) > 1:
             (staging / "comparison.md").write_text(format_comparison(studies) + "\n")
             written.append(staging / "comparison.md")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(staging, 0o777 & ~umask)  # as mkdir would have made it (a run folder), not mkdtemp's 0700
         if out.exists():
             out.rmdir()
         os.replace(staging, out)

@@ -27,6 +27,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros import scenarios
+from vsc_ros.core.control.tables import check_cells, grid_points
 from vsc_ros.core.reference import SampledTrajectory
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
@@ -37,6 +38,11 @@ from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_c
 from vsc_ros.ros.runtime import apply_realtime_priority, steady_clock
 
 # parameters whose change needs new TVSC tables
+#: the most table cells a running controller rebuilds in its parameter callback, which holds its loop
+#: meanwhile: at the ~60,000 cells/s measured for the two-link arm about 0.7 s, inside the plant's 2 s
+#: command timeout (a finer table: build it offline, ``vsc-ros table --out`` and ``table.file``)
+LIVE_TABLE_CELLS_MAX = 40_000
+
 _TABLE_PARAMETERS = ("sliding_mode.c", "table.step_deg", "table.min_deg", "table.max_deg",
                      "table.mean_velocity", "table.file")
 
@@ -116,6 +122,7 @@ class ControllerNode(Node):
         self.stale = False
         self.stale_events = 0
         self.nonfinite_efforts = 0
+        self.first_nonfinite_s = None   # state stamp (s) of the first one
         self.pending_controller = None
         self.compute = DurationStats()     # the control law alone (us)
         self.step_time = DurationStats()   # state callback entry to the last publish (us)
@@ -282,6 +289,8 @@ class ControllerNode(Node):
         effort = result.effort
         if not all(map(math.isfinite, effort.tolist())):
             self.nonfinite_efforts += 1
+            if self.first_nonfinite_s is None:
+                self.first_nonfinite_s = stamp / 1e9
             self.get_logger().error(f"control law produced a non-finite effort {effort.tolist()} at "
                                     f"t = {stamp / 1e9:.3f} s; sending zero effort "
                                     f"({self.nonfinite_efforts} so far)", throttle_duration_sec=LOG_THROTTLE_S)
@@ -375,6 +384,8 @@ class ControllerNode(Node):
             # a change not yet applied (pending) may have rebuilt the tables: build on those
             current = self.pending_controller if self.pending_controller is not None else self.controller
             tables = None if rebuild_tables else getattr(current, "tables", None)
+            if rebuild_tables and merged.get("controller") == "tvsc" and not merged.get("table.file"):
+                self.check_live_table(merged)
             controller = scenarios.build_controller(merged, self.model, tables=tables)
         except ValueError as error:
             return SetParametersResult(successful=False, reason=str(error))
@@ -382,13 +393,22 @@ class ControllerNode(Node):
         self.pending_controller = controller
         return SetParametersResult(successful=True)
 
+    def check_live_table(self, params: dict) -> None:
+        """ValueError before building when new tables would take the node away from its loop for long:
+        the rebuild runs in this callback, so its cells are bounded to :data:`LIVE_TABLE_CELLS_MAX`."""
+        joints = params.get("table.joints") or [self.model.joint_names[a] for a in self.model.configuration_joints]
+        points = grid_points(params["table.step_deg"], (params["table.min_deg"], params["table.max_deg"]))
+        check_cells(points, joints, self.n, LIVE_TABLE_CELLS_MAX)
+
     # --- reporting ------------------------------------------------------------------------------
     def collect_diagnostics(self):
         elapsed = time.monotonic() - self.started_wall
         level, message = DiagnosticStatus.OK, "running"
         if self.stale:
             level, message = DiagnosticStatus.WARN, "stale joint_states: not commanding the law's effort"
-        elif self.rejects.total or self.nonfinite_efforts:
+        elif self.nonfinite_efforts:
+            level, message = DiagnosticStatus.ERROR, f"{self.nonfinite_efforts} non-finite efforts (sent zero)"
+        elif self.rejects.total:
             level, message = DiagnosticStatus.WARN, f"{self.rejects.total} rejected messages"
         if any(self.uncovered.values()) and level == DiagnosticStatus.OK:
             level, message = DiagnosticStatus.WARN, "states the reference did not cover"
@@ -409,5 +429,7 @@ class ControllerNode(Node):
                       {"rejected": dict(self.rejects.counts), "compute_time": self.compute.summary(None),
                        "step_time": self.step_time.summary(None), "reference_not_covering": dict(self.uncovered),
                        "stale_events": self.stale_events,
+                       # a run with any fails (vsc_ros.orchestration.bringup): zero was sent instead of the law's effort
+                       "nonfinite_efforts": self.nonfinite_efforts, "first_nonfinite_s": self.first_nonfinite_s,
                        # stale at shutdown: the plant stopped first (the end of the run, no fault)
                        "stale_events_recovered": self.stale_events - int(self.stale), "stale_action": self.get_parameter("stale_action").value})
