@@ -12,9 +12,11 @@ def _simulated(params):
     return scenarios.run_simulation(scenarios.build(params))
 
 
-@pytest.mark.parametrize("name,duration", [("tvsc_two_link", 3.0), ("ivsc_puma560", 1.0), ("computed_torque_two_link", 1.0)])
-def test_lockstep_equals_simulate(name, duration):
-    params = scenarios.apply_overrides(scenarios.load(name), [f"duration={duration}"])
+@pytest.mark.parametrize("name,duration,extra", [("tvsc_two_link", 3.0, []), ("ivsc_puma560", 1.0, []),
+                                                ("computed_torque_two_link", 1.0, []),
+                                                ("tvsc_two_link_urdf", 0.5, ["plant.engine=mujoco"])])
+def test_lockstep_equals_simulate(name, duration, extra):
+    params = scenarios.apply_overrides(scenarios.load(name), [f"duration={duration}", *extra])
     expected = _simulated(params)
     loop = scenarios.build_control_loop(params)
     got = run_lockstep(loop, scenarios.sample_count(params))
