@@ -45,9 +45,12 @@ def _run_report(args, outcome) -> tuple[dict, list, object]:
     nodes' reports)."""
     from vsc_ros.orchestration import bringup
 
-    report = {"scenario": outcome.scenario, "joints": [], "layout": "composed" if args.compose else "separate",
+    report = {"scenario": outcome.scenario, "joints": [], "layout": ("manager" if args.manager else "composed" if args.compose else "separate"),
               "timing": {**outcome.timing, "cpu_cores": outcome.cpu_cores}, "domain_id": outcome.domain_id,
               "faults": outcome.faults, "plant": _plant_safety(outcome.reports)}
+    manager = outcome.reports.get("vsc_manager")
+    if manager is not None:
+        report["switches"] = manager.get("switches", [])
     figures = []
     health = run_health.from_reports(outcome.reports)
     if outcome.bag is not None:
@@ -80,20 +83,58 @@ def _print_run(outcome, report: dict, figures: list) -> None:
     """The text report: title with the timing, metrics table, faults, bag, figures."""
     timing = outcome.timing
     latency = timing.get("latency_ms", {})
-    title = (f"{outcome.scenario}: ROS {timing.get('mode')} run (domain {outcome.domain_id}), "
-             f"{timing.get('steps')} steps in "
-             f"{outcome.wall_s:.1f} s wall; deadline misses {timing.get('deadline_miss_ratio', 0):.2%}; "
-             f"state-to-command latency p50 {latency.get('p50') or 0:.2f} ms, p99 {latency.get('p99') or 0:.2f} ms")
+    if "fresh_command_ratio" in timing:   # a --manager run: the one loop thread's figures
+        title = _manager_title(outcome, timing)
+    else:
+        title = (f"{outcome.scenario}: ROS {timing.get('mode')} run (domain {outcome.domain_id}), "
+                 f"{timing.get('steps')} steps in "
+                 f"{outcome.wall_s:.1f} s wall; deadline misses {timing.get('deadline_miss_ratio', 0):.2%}; "
+                 f"state-to-command latency p50 {latency.get('p50') or 0:.2f} ms, p99 {latency.get('p99') or 0:.2f} ms")
     if report["joints"]:
         print(format_summary(title, report["joints"]))
     else:
         print(title)
     for line in outcome.fault_lines:
         print(f"fault: {line}")
+    for switch in report.get("switches", []):
+        print(f"switch at {switch['t_s']:.3f} s: {switch['from']} -> {switch['to']}, effort before "
+              f"{[round(v, 3) for v in switch['effort_before']]}, after {[round(v, 3) for v in switch['effort_after']]}")
     if outcome.bag is not None:
         print(_bag_line(outcome, report["counts"]))
     if figures:
         print(f"figures: {outcome.bag / 'figures'} ({len(figures)} PNG)")
+
+
+def _manager_options(args) -> dict | None:
+    """``--manager`` (and ``--switch T=NAME``): vsc_manager's parameters, or None for the separate graph."""
+    if args.switch and not args.manager:
+        raise CliError("--switch needs --manager (switching is the one-thread manager's)")
+    if not args.manager:
+        return None
+    from vsc_ros.core.control_loop import parse_switch_schedule
+    from vsc_ros.ros.node_parameters import CONTROLLER_KINDS
+
+    switches = list(args.switch)
+    try:
+        schedule = parse_switch_schedule(switches, 1e-3)
+    except ValueError as error:
+        raise CliError(f"--switch: {error}") from None
+    loaded = list(dict.fromkeys(schedule.values()))
+    unknown = [name for name in loaded if name not in CONTROLLER_KINDS]
+    if unknown:
+        raise CliError(f"--switch: unknown controller {unknown[0]!r} (one of: {', '.join(CONTROLLER_KINDS)})")
+    return {"controllers": loaded, "switch_schedule": switches} if switches else {}
+
+
+def _manager_title(outcome, timing: dict) -> str:
+    late = timing.get("tick_lateness_us") or {}
+    text = (f"{outcome.scenario}: vsc_manager {timing.get('mode')} run (domain {outcome.domain_id}), "
+            f"{timing.get('steps')} periods in {outcome.wall_s:.1f} s wall; fresh commands "
+            f"{timing.get('fresh_command_ratio', 0):.2%}, queue drops {timing.get('dropped')}, loop thread "
+            f"{timing.get('loop_thread_cores') or 0:.2f} cores")
+    if late:
+        text += f"; tick lateness p50 {late['p50_us']:.0f} us, p99 {late['p99_us']:.0f} us, max {late['max_us']:.0f} us"
+    return text
 
 
 def cmd_run(args) -> int:
@@ -104,7 +145,8 @@ def cmd_run(args) -> int:
         outcome = bringup.run(args.scenario, duration=args.duration, mode=args.mode, out=args.out,
                               overrides=args.set, domain_id=args.domain_id, record=not args.no_record,
                               progress=progress, compose=args.compose, warn=warner("run"),
-                              respawn=args.respawn, on_command_timeout=args.on_command_timeout)
+                              respawn=args.respawn, on_command_timeout=args.on_command_timeout,
+                              manager=_manager_options(args))
     except bringup.RunError as error:
         raise CliError(str(error)) from None
     finally:
@@ -142,4 +184,8 @@ def add_commands(subparsers) -> None:
                      help=f"exit 0 for a run that was not controlled throughout (else {run_health.DEGRADED_EXIT})")
     run.add_argument("--compose", action="store_true",
                      help="run the nodes composed in one process on one executor (vsc_container)")
+    run.add_argument("--manager", action="store_true",
+                     help="run arm, controllers and reference in one loop thread (vsc_manager, ros2_control style)")
+    run.add_argument("--switch", action="append", default=[], metavar="TIME=CONTROLLER",
+                     help="with --manager: switch to CONTROLLER at TIME s of the run (e.g. 1.5=model_smc)")
     run.set_defaults(func=cmd_run)

@@ -81,6 +81,10 @@ def _arguments(bag_dir_default: str) -> list:
             description="run length in s, a whole number of control periods (as vsc-ros run --duration); "
                         "empty: the scenario's"),
         DeclareLaunchArgument(
+            "manager", default_value="false", choices=["true", "false"],
+            description="true: arm, controller and reference in the one-thread vsc_manager (lifecycle node, "
+                        "autostarted; as vsc-ros run --manager) instead of plant, trajectory and controller nodes"),
+        DeclareLaunchArgument(
             "bag_dir", default_value=bag_dir_default,
             description="bag directory mcap_recorder creates (must not exist or be empty)"
                         + ("" if bag_dir_default else "; empty: runs/<scenario>-<time> under the cwd")),
@@ -88,7 +92,7 @@ def _arguments(bag_dir_default: str) -> list:
 
 
 def run_parameters(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
-                   respawn: bool = False, duration: str = "") -> tuple[str, dict[str, dict]]:
+                   respawn: bool = False, duration: str = "", manager: bool = False) -> tuple[str, dict[str, dict]]:
     """The scenario file and node -> its run parameters (:func:`vsc_ros.orchestration.plan.node_parameters`).
 
     ``duration`` (s, as text; empty: the scenario's) is checked as ``vsc-ros run --duration`` checks it
@@ -98,7 +102,8 @@ def run_parameters(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
     parameter_file = scenario_parameter_file(scenario)
     loaded = scenarios.load(parameter_file)
     per_node = plan.node_parameters(loaded["controller"], mode,
-                                    (bag_dir or default_bag_dir(scenario)) if record else None, respawn=respawn)
+                                    (bag_dir or default_bag_dir(scenario)) if record else None, respawn=respawn,
+                                    manager={} if manager else None)
     if duration:
         overridden = scenarios.apply_overrides(loaded, [f"duration={duration}"])
         scenarios.sample_count(overridden)   # a whole number of control periods, or ScenarioError
@@ -110,7 +115,7 @@ def run_parameters(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
 
 
 def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
-                   respawn: bool = False, duration: str = "") -> list:
+                   respawn: bool = False, duration: str = "", manager: bool = False) -> list:
     """The ``launch_ros`` Node actions of one scenario in the node table's start order, the plant last.
 
     Every node gets the scenario file, then its run parameters from :func:`run_parameters`
@@ -119,7 +124,7 @@ def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
     """
     from launch_ros.actions import Node
 
-    parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration)
+    parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration, manager)
     restarted = set(plan.respawnable(per_node)) if respawn else set()
     return [Node(package=PACKAGE, executable=name, name=name, output="screen",
                  ros_arguments=ros_arguments(parameter_file, {name: values}), respawn=name in restarted)
@@ -137,10 +142,11 @@ def _ends_the_launch(process) -> object:
 
 
 def scenario_actions(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
-                     respawn: bool = False, duration: str = "") -> list:
-    """The nodes of :func:`scenario_nodes` and the handler that ends the launch when the plant exits."""
-    nodes = scenario_nodes(scenario, mode, record, bag_dir, respawn, duration)
-    plant = nodes[-1]  # the node table starts the plant last
+                     respawn: bool = False, duration: str = "", manager: bool = False) -> list:
+    """The nodes of :func:`scenario_nodes` and the handler that ends the launch when the plant (or the
+    manager) exits."""
+    nodes = scenario_nodes(scenario, mode, record, bag_dir, respawn, duration, manager)
+    plant = nodes[-1]  # the node table starts the plant (the manager) last
     return [*nodes, _ends_the_launch(plant)]
 
 
@@ -172,7 +178,7 @@ def ros_arguments(parameter_file: str, per_node: dict[str, dict]) -> list[str]:
 
 
 def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str, respawn: bool = False,
-                     duration: str = "") -> list:
+                     duration: str = "", manager: bool = False) -> list:
     """The scenario's nodes composed in one ``vsc_container`` process, and the handler that ends the launch.
 
     A node refuses a parameter it does not declare, so the per-node values (``mode`` for plant and
@@ -182,7 +188,7 @@ def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str, respa
     """
     from launch_ros.actions import Node
 
-    parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration)
+    parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration, manager)
     container = Node(package=PACKAGE, executable=CONTAINER.executable, arguments=list(per_node), output="screen",
                      ros_arguments=ros_arguments(parameter_file, per_node))
     return [container, _ends_the_launch(container)]
@@ -198,9 +204,10 @@ def _actions_from_context(context, scenario: str | None = None) -> list:
     record = LaunchConfiguration("record").perform(context) == "true"
     respawn = LaunchConfiguration("respawn").perform(context) == "true"
     duration = LaunchConfiguration("duration").perform(context).strip()
+    manager = LaunchConfiguration("manager").perform(context) == "true"
     if LaunchConfiguration("compose").perform(context) == "true":
-        return composed_actions(scenario, mode, record, bag_dir, respawn, duration)
-    return scenario_actions(scenario, mode, record, bag_dir, respawn, duration)
+        return composed_actions(scenario, mode, record, bag_dir, respawn, duration, manager)
+    return scenario_actions(scenario, mode, record, bag_dir, respawn, duration, manager)
 
 
 def scenario_launch_description(scenario: str):
