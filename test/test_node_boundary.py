@@ -932,3 +932,29 @@ def test_composed_nodes_look_exactly_like_separate_processes(ros):
     assert seen_composed == seen_separate
     assert ("/reference", ("trajectory_msgs/msg/JointTrajectory",)) in seen_composed["tvsc_controller subscribes"]
     assert ("/effort_command", ("sensor_msgs/msg/JointState",)) in seen_composed["tvsc_controller publishes"]
+
+
+@pytest.mark.parametrize("allowed", [False, True])
+def test_plant_that_ends_an_uncontrolled_run_exits_3_with_the_reason(ros, allowed):
+    """A realtime run that gets to its end after commands stopped (zero effort after the command timeout)
+    ends plant_sim with exit status 3 and one line naming why (ros2 run / ros2 launch see it), unless
+    allow_degraded; a run stopped early (SIGINT) is not judged (every other test here stops its plant so)."""
+    process, link = start_plant(ros, "-p", "command_timeout:=0.2", "-p", "duration:=2.0",
+                                "-p", f"allow_degraded:={'true' if allowed else 'false'}")
+    for k in range(1, 50):
+        link.send([1.0, -2.0], k)
+        ros.spin_for(0.005)
+    try:
+        process.popen.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        raise AssertionError("plant_sim did not end its 2 s run") from None
+    process.expect_failure = True   # judged here
+    stderr = process.stderr()
+    if allowed:
+        assert process.popen.returncode == 0, stderr
+        assert "degraded run" in stderr and "(allowed)" in stderr, stderr
+    else:
+        assert process.popen.returncode == 3, stderr
+        lines = [line for line in stderr.splitlines() if "degraded run" in line]
+        assert len(lines) == 1 and "zero effort on every joint after the first command" in lines[0], stderr
+        assert "Traceback" not in stderr

@@ -55,6 +55,8 @@ def launch(install, tmp_path, scenario, mode, compose, duration=None) -> tuple[P
     bag, temporary, log = tmp_path / "bag", tmp_path / "tmp", tmp_path / "launch.log"
     temporary.mkdir()
     arguments = f"mode:={mode} compose:={compose} bag_dir:={bag}" + (f" duration:={duration}" if duration else "")
+    if mode == "realtime":   # a stall of the shared machine may degrade it: judged below from the bag
+        arguments += " allow_degraded:=true"
     process = start(install, f"ros2 launch vsc_ros {scenario}.launch.py {arguments}", log, TMPDIR=str(temporary))
     try:
         code = process.wait(timeout=LAUNCH_TIMEOUT_S)
@@ -158,7 +160,7 @@ def test_respawn_restarts_a_killed_controller_and_the_launch_still_ends(install,
     """respawn:=true (as vsc-ros run --respawn): launch starts the controller again, which picks the state
     and the transient-local reference up; the plant runs to its end and the launch ends by itself."""
     bag, log = tmp_path / "bag", tmp_path / "launch.log"
-    process = start(install, f"ros2 launch vsc_ros tvsc_two_link.launch.py mode:=realtime respawn:=true "
+    process = start(install, f"ros2 launch vsc_ros tvsc_two_link.launch.py mode:=realtime respawn:=true allow_degraded:=true "
                              f"duration:=6.0 bag_dir:={bag}", log)
     try:
         deadline = time.monotonic() + 60

@@ -356,7 +356,7 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
     per_node = plan.node_parameters(params["controller"], mode, None if bag is None else bag.resolve(),
                                     respawn=respawn, start_timeout=start_timeout, progress=True,
                                     recorder_parameters=recorder_parameters, on_command_timeout=on_command_timeout,
-                                    manager=manager)
+                                    manager=manager, allow_degraded=True)
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
     graph = Graph(log_dir, isolated_environment(domain, log_dir, discovery_range))

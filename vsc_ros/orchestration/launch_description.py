@@ -85,6 +85,10 @@ def _arguments(bag_dir_default: str) -> list:
             description="true: arm, controller and reference in the one-thread vsc_manager (lifecycle node, "
                         "autostarted; as vsc-ros run --manager) instead of plant, trajectory and controller nodes"),
         DeclareLaunchArgument(
+            "allow_degraded", default_value="false", choices=["true", "false"],
+            description="true: the plant exits 0 for a run that got to its end without being controlled "
+                        "throughout (else exit status 3 with one line, as vsc-ros run)"),
+        DeclareLaunchArgument(
             "bag_dir", default_value=bag_dir_default,
             description="bag directory mcap_recorder creates (must not exist or be empty)"
                         + ("" if bag_dir_default else "; empty: runs/<scenario>-<time> under the cwd")),
@@ -92,7 +96,8 @@ def _arguments(bag_dir_default: str) -> list:
 
 
 def run_parameters(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
-                   respawn: bool = False, duration: str = "", manager: bool = False) -> tuple[str, dict[str, dict]]:
+                   respawn: bool = False, duration: str = "", manager: bool = False,
+                   allow_degraded: bool = False) -> tuple[str, dict[str, dict]]:
     """The scenario file and node -> its run parameters (:func:`vsc_ros.orchestration.plan.node_parameters`).
 
     ``duration`` (s, as text; empty: the scenario's) is checked as ``vsc-ros run --duration`` checks it
@@ -103,7 +108,7 @@ def run_parameters(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
     loaded = scenarios.load(parameter_file)
     per_node = plan.node_parameters(loaded["controller"], mode,
                                     (bag_dir or default_bag_dir(scenario)) if record else None, respawn=respawn,
-                                    manager={} if manager else None)
+                                    manager={} if manager else None, allow_degraded=allow_degraded)
     if duration:
         overridden = scenarios.apply_overrides(loaded, [f"duration={duration}"])
         scenarios.sample_count(overridden)   # a whole number of control periods, or ScenarioError
@@ -115,7 +120,8 @@ def run_parameters(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
 
 
 def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
-                   respawn: bool = False, duration: str = "", manager: bool = False) -> list:
+                   respawn: bool = False, duration: str = "", manager: bool = False,
+                   allow_degraded: bool = False) -> list:
     """The ``launch_ros`` Node actions of one scenario in the node table's start order, the plant last.
 
     Every node gets the scenario file, then its run parameters from :func:`run_parameters`
@@ -124,7 +130,8 @@ def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
     """
     from launch_ros.actions import Node
 
-    parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration, manager)
+    parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration, manager,
+                                              allow_degraded)
     restarted = set(plan.respawnable(per_node)) if respawn else set()
     return [Node(package=PACKAGE, executable=name, name=name, output="screen",
                  ros_arguments=ros_arguments(parameter_file, {name: values}), respawn=name in restarted)
@@ -142,10 +149,11 @@ def _ends_the_launch(process) -> object:
 
 
 def scenario_actions(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
-                     respawn: bool = False, duration: str = "", manager: bool = False) -> list:
+                     respawn: bool = False, duration: str = "", manager: bool = False,
+                   allow_degraded: bool = False) -> list:
     """The nodes of :func:`scenario_nodes` and the handler that ends the launch when the plant (or the
     manager) exits."""
-    nodes = scenario_nodes(scenario, mode, record, bag_dir, respawn, duration, manager)
+    nodes = scenario_nodes(scenario, mode, record, bag_dir, respawn, duration, manager, allow_degraded)
     plant = nodes[-1]  # the node table starts the plant (the manager) last
     return [*nodes, _ends_the_launch(plant)]
 
@@ -178,7 +186,7 @@ def ros_arguments(parameter_file: str, per_node: dict[str, dict]) -> list[str]:
 
 
 def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str, respawn: bool = False,
-                     duration: str = "", manager: bool = False) -> list:
+                     duration: str = "", manager: bool = False, allow_degraded: bool = False) -> list:
     """The scenario's nodes composed in one ``vsc_container`` process, and the handler that ends the launch.
 
     A node refuses a parameter it does not declare, so the per-node values (``mode`` for plant and
@@ -188,7 +196,8 @@ def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str, respa
     """
     from launch_ros.actions import Node
 
-    parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration, manager)
+    parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration, manager,
+                                              allow_degraded)
     container = Node(package=PACKAGE, executable=CONTAINER.executable, arguments=list(per_node), output="screen",
                      ros_arguments=ros_arguments(parameter_file, per_node))
     return [container, _ends_the_launch(container)]
@@ -205,9 +214,10 @@ def _actions_from_context(context, scenario: str | None = None) -> list:
     respawn = LaunchConfiguration("respawn").perform(context) == "true"
     duration = LaunchConfiguration("duration").perform(context).strip()
     manager = LaunchConfiguration("manager").perform(context) == "true"
+    allowed = LaunchConfiguration("allow_degraded").perform(context) == "true"
     if LaunchConfiguration("compose").perform(context) == "true":
-        return composed_actions(scenario, mode, record, bag_dir, respawn, duration, manager)
-    return scenario_actions(scenario, mode, record, bag_dir, respawn, duration, manager)
+        return composed_actions(scenario, mode, record, bag_dir, respawn, duration, manager, allowed)
+    return scenario_actions(scenario, mode, record, bag_dir, respawn, duration, manager, allowed)
 
 
 def scenario_launch_description(scenario: str):

@@ -77,13 +77,15 @@ def manager_topics(signals_every: int) -> list[str]:
 def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bool = False,
                     start_timeout: float = 30.0, progress: bool = False,
                     recorder_parameters: dict | None = None, on_command_timeout: str | None = None,
-                    manager: dict | None = None) -> dict[str, dict]:
+                    manager: dict | None = None, allow_degraded: bool = False) -> dict[str, dict]:
     """executable -> its run parameters (beyond the scenario file), in start order; ``bag_dir`` None: no recorder.
 
     ``progress``: the plant prints its progress (``vsc-ros run`` shows it); ``recorder_parameters``: more of
     ``mcap_recorder`` (``max_bag_size``, ``max_bag_duration``); ``on_command_timeout``: the plant's
     (zero | hold | brake; default brake with ``respawn``, else zero); ``manager``: run ``vsc_manager`` instead of
-    the separate graph, with these of its parameters (``controllers``, ``switch_schedule``).
+    the separate graph, with these of its parameters (``controllers``, ``switch_schedule``);
+    ``allow_degraded``: the plant exits 0 even when the run was degraded (``vsc-ros run`` judges the run
+    from its bag itself; ``ros2 launch ... allow_degraded:=true``).
     """
     if manager is not None:
         return _manager_parameters(controller, mode, bag_dir, start_timeout, progress, recorder_parameters, manager)
@@ -103,7 +105,8 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
                                       else PLANT_COMMAND_TIMEOUT_S),
                   "respawn_allowance": MAX_RESTARTS if respawn else 0,
                   # a restart takes longer than the command timeout: hold the arm meanwhile (issue 21)
-                  "on_command_timeout": on_command_timeout or ("brake" if respawn else "zero")},
+                  "on_command_timeout": on_command_timeout or ("brake" if respawn else "zero"),
+                  "allow_degraded": allow_degraded},
         # on wall time: its readiness timer must tick before the first /clock (the plant waits for it)
         "recorder": {"bag_dir": str(bag_dir), "controller": controller, "use_sim_time": False,
                      "topics": recorded_topics(mode, controller_node, signals_every, CLOCK_EVERY),

@@ -42,8 +42,8 @@ from vsc_ros.core.statistics import summary
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import DiagnosticsPublisher, report_counts
-from vsc_ros.ros.realtime_publisher import ManagerPublisher
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
+from vsc_ros.ros.realtime_publisher import ManagerPublisher
 from vsc_ros.ros.runtime import run_node
 
 _OK = TransitionCallbackReturn.SUCCESS

@@ -17,6 +17,7 @@ the trajectory node follows it) and ``start_time_ns``.
 from __future__ import annotations
 
 import json
+import sys
 import time
 
 import numpy as np
@@ -31,8 +32,8 @@ from std_msgs.msg import Float64MultiArray, String
 from vsc_ros import scenarios
 from vsc_ros.core.simulation import make_integrator
 from vsc_ros.core.statistics import summary
+from vsc_ros.ros import health, protocol
 from vsc_ros.ros import interface as topics
-from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import DiagnosticsPublisher, DurationStats, ExclusiveGraph, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
 from vsc_ros.ros.messages import RejectCounter, finite_vector, joint_order, ns_to_stamp
@@ -472,6 +473,24 @@ class PlantSim(Node):
             self.run_lockstep()
         else:
             self.run_realtime()
+        self.judge_run()
+
+    def judge_run(self) -> None:
+        """A run that got to its end but was not controlled throughout (:mod:`vsc_ros.ros.health`: zero effort
+        after the first command, far too few fresh commands) ends this process with exit status 3 and one
+        line, as ``vsc-ros run`` would (``ros2 run`` / ``ros2 launch``); ``allow_degraded`` accepts it (and
+        ``vsc-ros run``, which judges the run from its bag, sets it)."""
+        if self.status != "done":
+            return
+        line = health.degraded_line(self.get_name(), health.from_reports(
+            {self.get_name(): self.report()}, plant=self.get_name()))
+        if line is None:
+            return
+        if self.get_parameter("allow_degraded").value:
+            self.get_logger().warning(line.split(" (exit status")[0] + " (allowed)")
+            return
+        print(line, file=sys.stderr, flush=True)
+        self.exit_code = health.DEGRADED_EXIT
 
     # --- reporting -------------------------------------------------------------------------------
     def timing(self) -> dict:
@@ -504,11 +523,15 @@ class PlantSim(Node):
             "latency": self.latency.summary()}
 
     def on_shutdown(self) -> None:
-        report_counts(self.get_name(), self.published, self.received, {
+        report_counts(self.get_name(), self.published, self.received, self.report())
+
+    def report(self) -> dict:
+        """The shutdown report's fields beyond the message counts."""
+        return {
             "timing": self.timing(), "rejected": dict(self.rejects.counts),
             "effort_limited_samples": self.integrator.limited_count, "zero_effort_samples": self.zeroed_samples,
             "zero_effort_before_first_command": self.zeroed_before_first_command, "status": self.status,
-            "on_command_timeout": self.on_command_timeout, "brakes": self.brake_report()})
+            "on_command_timeout": self.on_command_timeout, "brakes": self.brake_report()}
 
     def brake_report(self) -> dict:
         """How often the brakes engaged, how many periods they held, the largest torque they took, and per
