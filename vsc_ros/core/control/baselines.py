@@ -14,27 +14,36 @@ from vsc_ros.core.control.switching import saturation
 from vsc_ros.core.models.base import ArmModel, matvec
 
 
-class ModelSMC(ControllerMemory):
-    """Sliding-mode control with the exact equivalent control of the nominal model."""
+class _NominalModelLaw(ControllerMemory):
+    """What both baselines share: the nominal model, per-joint gains, the velocity estimate (their only memory)."""
 
-    def __init__(self, model: ArmModel, c, beta=45.0, boundary_layer=0.05, control_period=1e-3,
-                 velocity_source: str = "difference"):
+    def __init__(self, model: ArmModel, control_period: float, velocity_source: str, **gains):
         n = model.n_joints
         self.model = model
-        self.c = per_joint(c, n, "c", positive=True)
-        self.beta = per_joint(beta, n, "beta", positive=True)
-        self.boundary_layer = per_joint(boundary_layer, n, "boundary_layer", positive=True)
+        for name, value in gains.items():
+            setattr(self, name, per_joint(value, n, name, positive=True))
         self.velocity = VelocityEstimate(velocity_source, control_period)
         self.reset()
 
     def reset(self) -> None:
         self.velocity.reset()
 
+    def _errors(self, q, q_dot_measured, q_ref, q_ref_dot, elapsed):
+        """(q_dot, e = q - q_d, e_dot = q_dot - q_d_dot) of one sample."""
+        q_dot = self.velocity(q, q_dot_measured, elapsed)
+        return q_dot, q - q_ref, q_dot - q_ref_dot
+
+
+class ModelSMC(_NominalModelLaw):
+    """Sliding-mode control with the exact equivalent control of the nominal model."""
+
+    def __init__(self, model: ArmModel, c, beta=45.0, boundary_layer=0.05, control_period=1e-3,
+                 velocity_source: str = "difference"):
+        super().__init__(model, control_period, velocity_source, c=c, beta=beta, boundary_layer=boundary_layer)
+
     def update(self, q, q_dot_measured, q_ref, q_ref_dot, q_ref_ddot, elapsed=None) -> ControlStep:
         """One sample; ``elapsed`` is the time since the previous one when it is not one period."""
-        q_dot = self.velocity(q, q_dot_measured, elapsed)
-        error = q - q_ref
-        error_rate = q_dot - q_ref_dot
+        q_dot, error, error_rate = self._errors(q, q_dot_measured, q_ref, q_ref_dot, elapsed)
         sliding_surface = self.c * error + error_rate                           # paper 000 (21)
         inertia = self.model.mass_matrix(q)
         model_torque = self.model.bias(q, q_dot) - matvec(inertia, self.c * q_dot)   # tau* of (9)
@@ -50,28 +59,18 @@ class ModelSMC(ControllerMemory):
         })
 
 
-class ComputedTorque(ControllerMemory):
+class ComputedTorque(_NominalModelLaw):
     """Computed-torque PD control around the nominal model (no sliding variable)."""
 
     boundary_layer = None
 
     def __init__(self, model: ArmModel, kp=400.0, kd=40.0, control_period=1e-3,
                  velocity_source: str = "measured"):
-        n = model.n_joints
-        self.model = model
-        self.kp = per_joint(kp, n, "kp", positive=True)
-        self.kd = per_joint(kd, n, "kd", positive=True)
-        self.velocity = VelocityEstimate(velocity_source, control_period)
-        self.reset()
-
-    def reset(self) -> None:
-        self.velocity.reset()
+        super().__init__(model, control_period, velocity_source, kp=kp, kd=kd)
 
     def update(self, q, q_dot_measured, q_ref, q_ref_dot, q_ref_ddot, elapsed=None) -> ControlStep:
         """One sample; ``elapsed`` is the time since the previous one when it is not one period."""
-        q_dot = self.velocity(q, q_dot_measured, elapsed)
-        error = q - q_ref
-        error_rate = q_dot - q_ref_dot
+        q_dot, error, error_rate = self._errors(q, q_dot_measured, q_ref, q_ref_dot, elapsed)
         acceleration = q_ref_ddot - self.kd * error_rate - self.kp * error
         effort = matvec(self.model.mass_matrix(q), acceleration) + self.model.bias(q, q_dot)
         return ControlStep(effort, {"error": error, "error_rate": error_rate})
