@@ -4,8 +4,12 @@ Measured in one invocation, one after the other, with the load average printed n
 machine may be shared):
 
 * ``bare_loop``: a Python thread in this process sleeping to absolute 1 kHz deadlines, nothing else (the
-  floor a Python loop has here now);
-* ``manager``: ``vsc-ros run tvsc_two_link --manager --mode realtime``, the recorder in its own process;
+  floor a Python loop has here now); ``bare_loop_fifo``: the same thread under SCHED_FIFO 50;
+* ``manager``: ``vsc-ros run tvsc_two_link --manager --mode realtime``, the recorder in its own process
+  (defaults: the loop in a process of its own under SCHED_FIFO 50);
+* ``manager_normal_scheduling``: the same with ``thread_priority: 0`` (the loop under the normal scheduler);
+* ``manager_thread``: the loop in a thread of the node's process, normal scheduling (``loop_process:
+  false``, ``thread_priority: 0``: the manager as it was before the loop process);
 * ``manager_composed``: the same with the recorder composed in the manager's process (``vsc_container``);
 * ``manager_late_subscriber``: ``manager`` with a subscriber to ``joint_states`` started in its own
   process a third into the run (DDS discovery mid-run): the worst tick lateness of the run and of the
@@ -13,7 +17,9 @@ machine may be shared):
 
 Each manager entry: fresh-command ratio (periods the loop updated / all periods), tick lateness
 p50/p99/max (:func:`vsc_ros.core.statistics.summary`), the loop thread's CPU (cores), queue drops, and
-whether every published message was recorded.
+whether every published message was recorded. ``repeat`` > 1: every entry run that many times (the
+entries interleaved, so a load that comes and goes hits them alike), each figure the median of the runs,
+with the runs' own values under ``runs``.
 """
 from __future__ import annotations
 
@@ -23,6 +29,8 @@ import sys
 import tempfile
 import threading
 import time
+
+import numpy as np
 
 from vsc_ros.core.statistics import summary
 
@@ -41,11 +49,22 @@ print(len(got), flush=True)
 """
 
 
-def bare_loop(duration: float, period: float = 1e-3) -> dict:
-    """Tick lateness (us) of a thread that only sleeps to absolute deadlines."""
+#: the manager's default loop-thread priority (ros2_control's controller_manager uses 50 as well)
+FIFO_PRIORITY = 50
+
+
+def bare_loop(duration: float, period: float = 1e-3, priority: int = 0) -> dict:
+    """Tick lateness (us) of a thread that only sleeps to absolute deadlines (``priority`` > 0: SCHED_FIFO)."""
     lateness = []
+    applied = {"priority": 0}
 
     def run():
+        if priority > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+                applied["priority"] = priority
+            except OSError:
+                pass
         start = time.monotonic() + 0.01
         for k in range(int(duration / period)):
             deadline = start + k * period
@@ -57,7 +76,7 @@ def bare_loop(duration: float, period: float = 1e-3) -> dict:
     thread = threading.Thread(target=run)
     thread.start()
     thread.join()
-    return {"tick_lateness_us": summary(lateness, (50, 99), suffix="_us"),
+    return {"tick_lateness_us": summary(lateness, (50, 99), suffix="_us"), "priority": applied["priority"],
             "late_over_0.5ms_ratio": sum(v > 500 for v in lateness) / len(lateness)}
 
 
@@ -77,16 +96,18 @@ def _late_subscriber(duration: float, join_at: float):
     return monitor, state
 
 
-def manager_run(duration: float, domain_id: int, compose: bool = False, late_subscriber: bool = False) -> dict:
+def manager_run(duration: float, domain_id: int, compose: bool = False, late_subscriber: bool = False,
+                options: dict | None = None) -> dict:
     from vsc_ros.orchestration import bringup
 
     monitor, state = _late_subscriber(duration / 3, duration / 3) if late_subscriber else (None, {})
     with tempfile.TemporaryDirectory() as tmp:
         outcome = bringup.run("tvsc_two_link", duration=duration, mode="realtime", out=f"{tmp}/bag",
-                              domain_id=domain_id, compose=compose, manager={}, monitor=monitor)
+                              domain_id=domain_id, compose=compose, manager=dict(options or {}), monitor=monitor)
         counts = bringup.count_check(outcome.reports)
     timing = outcome.timing
     entry = {"layout": "composed" if compose else "separate", "steps": timing.get("steps"),
+             "thread_priority": timing.get("thread_priority"), "skipped_periods": timing.get("skipped"),
              "fresh_command_ratio": timing.get("fresh_command_ratio"),
              "tick_lateness_us": timing.get("tick_lateness_us"), "late_over_0.5ms": timing.get("late_over_0.5ms"),
              "loop_thread_cores": timing.get("loop_thread_cores"), "queue_drops": timing.get("dropped"),
@@ -103,20 +124,54 @@ def manager_run(duration: float, domain_id: int, compose: bool = False, late_sub
     return entry
 
 
-def bench_manager(duration: float, domain_id: int, progress=None) -> dict:
+#: entry -> how it runs (bench_manager runs them in this order, ``repeat`` times interleaved)
+ENTRIES = {
+    "bare_loop": lambda d, domain: bare_loop(d),
+    "bare_loop_fifo": lambda d, domain: bare_loop(d, priority=FIFO_PRIORITY),
+    "manager": lambda d, domain: manager_run(d, domain),
+    "manager_normal_scheduling": lambda d, domain: manager_run(d, domain, options={"thread_priority": 0}),
+    "manager_thread": lambda d, domain: manager_run(d, domain, options={"loop_process": False, "thread_priority": 0}),
+    "manager_composed": lambda d, domain: manager_run(d, domain, compose=True),
+    "manager_late_subscriber": lambda d, domain: manager_run(d, domain, late_subscriber=True),
+}
+
+
+def median_entry(runs: list[dict]) -> dict:
+    """One entry from ``runs`` of it: every number the median over the runs (nested dicts alike), every
+    other value the first run's; the runs themselves under ``runs`` when there are several."""
+    def merge(values):
+        first = values[0]
+        if isinstance(first, dict):
+            return {key: merge([v.get(key) for v in values if isinstance(v, dict)]) for key in first}
+        numbers = [v for v in values if isinstance(v, (int, float)) and not isinstance(v, bool)]
+        if numbers and len(numbers) == len(values):
+            return float(np.median(numbers))
+        if all(isinstance(v, bool) for v in values):
+            return all(values)
+        return first
+
+    merged = merge(runs)
+    if len(runs) > 1:
+        merged["runs"] = runs
+    return merged
+
+
+def bench_manager(duration: float, domain_id: int, progress=None, repeat: int = 1) -> dict:
+    if repeat < 1:
+        raise ValueError(f"repeat must be >= 1, got {repeat}")
+
     def say(text):
         if progress is not None:
             progress(text)
 
-    report = {"duration_s": duration, "load_average": os.getloadavg()}
-    say("bare 1 kHz deadline loop (baseline)")
-    report["bare_loop"] = bare_loop(duration)
-    say("manager, recorder in its own process")
-    report["manager"] = manager_run(duration, domain_id)
-    say("manager, recorder composed")
-    report["manager_composed"] = manager_run(duration, domain_id, compose=True)
-    say("manager, a subscriber joins mid-run")
-    report["manager_late_subscriber"] = manager_run(duration, domain_id, late_subscriber=True)
+    report = {"duration_s": duration, "repeat": repeat, "load_average": os.getloadavg()}
+    runs = {name: [] for name in ENTRIES}
+    for round_index in range(repeat):
+        for name, run in ENTRIES.items():
+            say(f"{name} (run {round_index + 1} of {repeat})")
+            runs[name].append(run(duration, domain_id))
+    for name, entries in runs.items():
+        report[name] = median_entry(entries)
     report["load_average_after"] = os.getloadavg()
     return report
 
@@ -126,14 +181,18 @@ def format_bench_manager(report: dict) -> str:
         value = (stats or {}).get(key)
         return f"{value:9.0f}" if isinstance(value, (int, float)) else f"{'-':>9}"
 
-    lines = [f"vsc_manager at 1 kHz, {report['duration_s']:g} s per run; load average before "
+    repeat = report.get("repeat", 1)
+    lines = [f"vsc_manager at 1 kHz, {report['duration_s']:g} s per run"
+             + (f", medians of {repeat} runs" if repeat > 1 else "") + "; load average before "
              f"{', '.join(f'{v:.2f}' for v in report['load_average'])}, after "
              f"{', '.join(f'{v:.2f}' for v in report['load_average_after'])} (2 cores; a shared machine is no quiet one)",
              f"{'':<36}{'late p50':>9}{'p99':>9}{'max us':>9}{'fresh':>9}{'loop cpu':>9}{'drops':>7}  recorded"]
-    bare = report["bare_loop"]
-    lines.append(f"{'bare deadline loop (baseline)':<36}{us(bare['tick_lateness_us'], 'p50_us')}"
-                 f"{us(bare['tick_lateness_us'], 'p99_us')}{us(bare['tick_lateness_us'], 'max_us')}")
-    for key in ("manager", "manager_composed", "manager_late_subscriber"):
+    for key, label in (("bare_loop", "bare deadline loop (baseline)"), ("bare_loop_fifo", "bare loop, SCHED_FIFO 50")):
+        bare = report[key]
+        lines.append(f"{label:<36}{us(bare['tick_lateness_us'], 'p50_us')}"
+                     f"{us(bare['tick_lateness_us'], 'p99_us')}{us(bare['tick_lateness_us'], 'max_us')}"
+                     f"{'':>9}{'':>9}{'':>7}  late > 0.5 ms in {bare['late_over_0.5ms_ratio']:.2%}")
+    for key in ("manager", "manager_normal_scheduling", "manager_thread", "manager_composed", "manager_late_subscriber"):
         e = report[key]
         lines.append(f"{key:<36}{us(e['tick_lateness_us'], 'p50_us')}{us(e['tick_lateness_us'], 'p99_us')}"
                      f"{us(e['tick_lateness_us'], 'max_us')}{(e['fresh_command_ratio'] or 0):>9.2%}"

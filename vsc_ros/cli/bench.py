@@ -29,12 +29,14 @@ def bench_ros(args) -> int:
 
     rates = _rates(args.rates, args.duration)
     say = None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr)
+    if args.repeat < 1:
+        raise CliError(f"--repeat must be >= 1 (runs per entry), got {args.repeat}")
     if args.manager:   # the one-thread manager's entries alone
         from vsc_ros.bench.manager import bench_manager, format_bench_manager
 
         try:
             with ros_domain.reserved_domain(args.domain_id, environ={}, warn=warner("bench")) as domain:
-                report = bench_manager(args.duration, domain, progress=say)
+                report = bench_manager(args.duration, domain, progress=say, repeat=args.repeat)
         except (ros_domain.DomainError, bringup.RunError) as error:
             raise CliError(str(error)) from None
         print(json.dumps(report) if args.json else format_bench_manager(report))
@@ -152,5 +154,7 @@ def add_commands(subparsers) -> None:
     bench.add_argument("--manager", action="store_true",
                        help="ros: only the one-thread vsc_manager (separate recorder, composed recorder, a subscriber "
                             "joining mid-run) next to a bare deadline loop")
+    bench.add_argument("--repeat", type=int, default=1,
+                       help="ros --manager: run every entry N times (interleaved), report medians (default 1)")
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=cmd_bench)

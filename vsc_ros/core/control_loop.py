@@ -30,6 +30,8 @@ Lockstep = :meth:`ControlLoop.update` called back to back without a clock: with 
 same arithmetic as ``simulate`` in the same order, so its result equals it (tested against it).
 Realtime: :class:`DeadlineSchedule` sleeps to absolute deadlines t_0 + k Ts (no drift), measures how
 late each period started, and skips periods after an overrun (the arm advanced under the held effort).
+:class:`LoopRunner` runs a loop to its end either way and keeps its timing (counts, tick lateness); the
+same runner serves a loop thread and a loop process (:mod:`vsc_ros.core.loop_process`).
 """
 from __future__ import annotations
 
@@ -129,6 +131,10 @@ class ControlLoop:
         self._held = None            # (q, 0, 0) while holding position, else None
         for controller in self.controllers.values():
             controller.reset()
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(self.hardware.joint_names)
 
     def hold_position(self) -> None:
         """From the next period on, the active controller tracks the position read now with zero velocity and
@@ -291,3 +297,69 @@ class DeadlineSchedule:
         advanced = target - self.index
         self.index = target
         return max(lateness, 0.0), advanced
+
+
+class LoopRunner:
+    """One run of a :class:`ControlLoop` to period ``steps``: back to back (lockstep) or to the absolute
+    deadlines of a :class:`DeadlineSchedule` from ``first_tick`` (realtime; monotonic s), the periods an
+    overrun let go by held (:meth:`ControlLoop.hold_period`), switches of ``switch_at`` ({k: name}) requested
+    before their period, each period handed over (``hand_over(period, wait)`` -> False when dropped; lockstep
+    waits, realtime never does).
+
+    Its bookkeeping is the loop's timing report (:meth:`report`): periods, updated (a command computed
+    from that period's state: fresh), skipped (held after an overrun: not fresh), dropped (not handed over),
+    the lateness of every tick (us; preallocated, never resized while another thread may read it), the
+    worst tick and its deadline, and CPU marks at start and end.
+    """
+
+    def __init__(self, loop: ControlLoop, steps: int, period: float, realtime: bool,
+                 first_tick: float | None = None, switch_at: dict | None = None):
+        self.loop, self.steps, self.period, self.realtime = loop, int(steps), float(period), bool(realtime)
+        self.first_tick = first_tick
+        self.switch_at = dict(switch_at or {})
+        self.lateness_us = np.full(self.steps, np.nan)
+        self.late_count = 0
+        self.worst = (0.0, None)   # (lateness s, its deadline in monotonic s)
+        self.counts = {"periods": 0, "updated": 0, "skipped": 0, "dropped": 0}
+        self.marks: dict[str, tuple[float, float, float]] = {}
+
+    def run(self, hand_over: Callable, stop: Callable[[], bool], poll: Callable[[], None] | None = None) -> None:
+        """Periods until ``steps`` or ``stop()``; ``poll()`` once per period before the update (commands from
+        outside: switch, hold, resume). A FloatingPointError of a law ends the run (the caller reports it)."""
+        loop, counts = self.loop, self.counts
+        schedule = DeadlineSchedule(self.period, start=self.first_tick) if self.realtime else None
+        self.mark("start")
+        try:
+            while loop.k < self.steps and not stop():
+                if schedule is not None:
+                    lateness, advanced = schedule.wait()
+                    self.lateness_us[self.late_count] = lateness * 1e6
+                    self.late_count += 1
+                    if lateness > self.worst[0]:
+                        self.worst = (lateness, schedule.deadline(schedule.index))
+                    for _ in range(min(advanced - 1, self.steps - loop.k - 1)):   # periods gone by (overrun)
+                        loop.hold_period()
+                        counts["skipped"] += 1
+                if poll is not None:
+                    poll()
+                if loop.k in self.switch_at:
+                    loop.switch(self.switch_at[loop.k])
+                period = loop.update()
+                counts["updated"] += 1
+                if not hand_over(period, schedule is None):
+                    counts["dropped"] += 1
+        finally:
+            self.mark("end")
+            counts["periods"] = loop.k
+
+    def mark(self, event: str) -> None:
+        self.marks[event] = (time.thread_time(), time.monotonic(), time.process_time())
+
+    @property
+    def finished(self) -> bool:
+        return self.loop.k >= self.steps
+
+    def report(self) -> dict:
+        """Plain values (picklable): counts, ``lateness_us`` (an array, one value per tick), ``worst``, ``marks``."""
+        return {"counts": dict(self.counts), "lateness_us": self.lateness_us[:self.late_count].copy(),
+                "worst": self.worst, "marks": dict(self.marks), "finished": self.finished}

@@ -106,8 +106,11 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
              "(s of the arm's time; vsc-ros run --switch)", read_only=True),
         _own("blend_time", "double", 0.05, "s: time constant of the bumpless offset after a switch", minimum=0.0,
              exclusive_minimum=True, maximum=10.0, read_only=True),
-        _own("thread_priority", "integer", 0, "0: normal scheduling; 1-99: SCHED_FIFO priority of the loop thread "
-             "(ros2_control controller_manager's thread_priority)", minimum=0, maximum=99, read_only=True),
+        _own("loop_process", "bool", True, "run the loop in a process of its own (no GIL shared with rclpy's "
+             "publishing); false: a thread of this process", read_only=True),
+        _own("thread_priority", "integer", 50, "0: normal scheduling; 1-99: SCHED_FIFO priority of the loop thread "
+             "(ros2_control controller_manager's thread_priority, 50 there too; not permitted: one warning, normal "
+             "scheduling)", minimum=0, maximum=99, read_only=True),
         _own("cpu_affinity", "integer", -1, "-1: any CPU; else the CPU the loop thread is pinned to "
              "(controller_manager's cpu_affinity)", minimum=-1, maximum=1023, read_only=True),
         _own("lock_memory", "bool", False, "mlockall the process's memory (controller_manager's lock_memory)",

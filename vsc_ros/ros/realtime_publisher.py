@@ -36,7 +36,7 @@ class ManagerPublisher:
 
     def __init__(self, node, loop, own: dict, steps: int):
         self.node, self.loop, self.steps = node, loop, steps
-        self.joint_names = list(loop.hardware.joint_names)
+        self.joint_names = list(loop.joint_names)
         self.n = len(self.joint_names)
         self.period = float(node.period)
         self.period_ns = int(round(self.period * 1e9))
@@ -96,6 +96,10 @@ class ManagerPublisher:
         self._thread = threading.Thread(target=self._run, name="vsc_manager publisher", daemon=True)
         self._thread.start()
 
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
     def stop(self) -> None:
         """Publish what is queued, then end the thread."""
         self._stopping.set()
@@ -103,16 +107,37 @@ class ManagerPublisher:
             self._thread.join(timeout=30.0)
             self._thread = None
 
+    def _periods(self):
+        """Periods as the loop hands them over, until stopped with nothing left: from the loop process's
+        ring (``take``; its events read while waiting) or from the loop thread's queue."""
+        take = getattr(self.loop, "take", None)
+        while True:
+            if take is not None:
+                self.loop.poll(0.0)       # the child's events: switch records (sent before the next period), the end
+                done = self.loop.done     # read before taking: what was written before the end is in the ring
+                periods = take()
+                if not periods:
+                    if self._stopping.is_set() and done:
+                        if len(self.loop.switches) > self._switches_sent:
+                            self.publish_switches()
+                        return
+                    self.loop.poll(0.001)   # the child's events (switch records, the end report), or a pause
+                    continue
+                self.high_water = max(self.high_water, len(periods))
+                yield from periods
+            else:
+                try:
+                    period = self.queue.get(timeout=0.05)
+                except queue.Empty:
+                    if self._stopping.is_set():
+                        return
+                    continue
+                self.high_water = max(self.high_water, self.queue.qsize() + 1)
+                yield period
+
     def _run(self) -> None:
         pace = time.monotonic()
-        while True:
-            try:
-                period = self.queue.get(timeout=0.05)
-            except queue.Empty:
-                if self._stopping.is_set():
-                    return
-                continue
-            self.high_water = max(self.high_water, self.queue.qsize() + 1)
+        for period in self._periods():
             try:
                 began = time.monotonic()
                 self.publish_period(period)
@@ -195,5 +220,6 @@ class ManagerPublisher:
             self._next_reference += count
 
     def queue_report(self) -> dict:
-        return {"depth": self.queue.maxsize, "high_water": self.high_water,
+        ring = getattr(self.loop, "ring", None)
+        return {"depth": ring.capacity if ring is not None else self.queue.maxsize, "high_water": self.high_water,
                 "longest_period_publish_ms": self.publish_max_s * 1e3, "longest_publish_at": self.publish_max_at}

@@ -9,11 +9,15 @@ in time would be no arm; zero effort would let it fall); ``activate`` again resu
 present; ``cleanup``/``shutdown`` stop the loop. ``autostart`` (``vsc-ros run --manager``) configures and
 activates at once and ends the process at the run's end.
 
-The loop thread (realtime: :class:`~vsc_ros.core.control_loop.DeadlineSchedule`, absolute deadlines, no
-executor timer; lockstep: back to back) does read -> update -> write and hands each period to the
-publisher thread through a bounded queue with ``put_nowait``: a full queue drops the period and counts it
-(as realtime_tools' RealtimePublisher skips a publish when its lock is taken); the loop never waits for DDS.
-Lockstep alone waits for queue space, so no sample is lost. The publisher thread sends what the separate graph
+The loop (:class:`~vsc_ros.core.control_loop.LoopRunner`; realtime: absolute deadlines, no executor timer;
+lockstep: back to back) does read -> update -> write and hands each period to the publisher thread without
+waiting: a full hand-over drops the period and counts it (as realtime_tools' RealtimePublisher skips a
+publish when its lock is taken); the loop never waits for DDS. Lockstep alone waits for space, so no sample
+is lost. By default (``loop_process: true``) the loop runs in a process of its own
+(:class:`~vsc_ros.core.loop_process.LoopProcess`, periods through a shared-memory ring) under SCHED_FIFO
+``thread_priority``: in a thread of this process it would share the GIL with rclpy's publishing (which
+holds it inside DDS) and, under SCHED_FIFO, suffer priority inversion. ``loop_process: false`` runs it in a
+thread here, through a bounded queue (the comparison ``vsc-ros bench ros --manager`` prints). The publisher thread sends what the separate graph
 sends, with the same names and types: ``joint_states`` (effort = applied over the period before),
 ``effort_command`` (stamped; and/or ros2_control's ``effort_controller/commands``), ``~/signals``,
 ``reference`` chunks ahead of the loop, latched ``run_info``, ``plant_sim/applied_effort`` for the last
@@ -25,7 +29,7 @@ handoff per pair); ``switch_schedule`` (``TIME=CONTROLLER``) switches at given t
 """
 from __future__ import annotations
 
-import os
+import functools
 import threading
 import time
 
@@ -37,7 +41,8 @@ from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from std_msgs.msg import String
 
 from vsc_ros import scenarios
-from vsc_ros.core.control_loop import DeadlineSchedule, parse_switch_schedule
+from vsc_ros.core.control_loop import LoopRunner, parse_switch_schedule
+from vsc_ros.core.loop_process import LoopProcess, apply_scheduling
 from vsc_ros.core.statistics import summary
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
@@ -75,17 +80,14 @@ class VscManager(LifecycleNode):
         self.exit_code = 0
         self.loop = None
         self.publisher = None
-        self.thread = None
+        self.thread = None      # the loop thread (loop_process: false)
+        self.started = False    # the loop was started (first activation)
         self.stop_event = threading.Event()
         self.done = threading.Event()
         self.reported = False
-        # tick lateness per period (us), written by the loop thread only: preallocated, never resized (a
-        # DurationStats' array would be resized under a reader in another thread)
-        self.lateness = np.full(self.steps, np.nan)
-        self.late_count = 0
-        self.worst = (0.0, None)   # the worst lateness (s) and its deadline (monotonic s)
-        self.counts = {"periods": 0, "updated": 0, "skipped": 0, "dropped": 0}
-        self.loop_cpu = {}
+        self.runner = None          # the loop thread's LoopRunner (loop_process: false)
+        self.loop_cpu = {}          # loop start/end: (loop thread CPU s, monotonic s, CPU s of the loop's processes)
+        self.applied = {"thread_priority": 0}   # the scheduling options as applied to the loop
         self._marks_written = set()
         self.start_ns = None
         self.status = "unconfigured"
@@ -94,27 +96,44 @@ class VscManager(LifecycleNode):
 
     # --- lifecycle ----------------------------------------------------------------------------------
     def on_configure(self, state) -> TransitionCallbackReturn:
+        build = functools.partial(scenarios.build_control_loop, dict(self.params), list(self.loaded),
+                                  blend_time=self.own["blend_time"])
         try:
-            self.loop = scenarios.build_control_loop({**self.params, "controller": self.params["controller"]},
-                                                     self.loaded, blend_time=self.own["blend_time"])
+            local = build()   # here too: a bad scenario fails configure with its reason; the reference chunks
         except scenarios.ScenarioError as error:
             self.get_logger().error(f"configure: {error}")
             return TransitionCallbackReturn.FAILURE
-        if self.initial_controller != self.loop.active:
-            self.loop.switch(self.initial_controller)
-        self.reference = self.loop.reference
+        self.reference = local.reference
+        if self.own["loop_process"]:
+            try:
+                self.loop = LoopProcess(build, self.steps, self.period, realtime=self.mode == "realtime",
+                                        initial=self.initial_controller, switch_at=self.schedule,
+                                        scheduling=self._scheduling(), capacity=self.own["queue_depth"],
+                                        start_timeout=self.own["start_timeout"])
+            except RuntimeError as error:
+                self.get_logger().error(f"configure: the control-loop process: {error}")
+                return TransitionCallbackReturn.FAILURE
+        else:
+            self.loop = local
+            if self.initial_controller != self.loop.active:
+                self.loop.switch(self.initial_controller)
         self.publisher = ManagerPublisher(self, self.loop, self.own, self.steps)
         self.status = "configured"
         return _OK
 
     def on_activate(self, state) -> TransitionCallbackReturn:
-        if self.thread is None:
+        if not self.started:
+            self.started = True
             lead = self.own["start_lead"] if self.mode == "realtime" else 0.0
             self.start_ns = (self.get_clock().now().nanoseconds + int(lead * 1e9)) if self.mode == "realtime" else 0
             self.publisher.start(self.start_ns, self.params)
             first = time.monotonic() + lead
-            self.thread = threading.Thread(target=self.run_loop, args=(first,), name="vsc_manager loop", daemon=True)
-            self.thread.start()
+            if isinstance(self.loop, LoopProcess):
+                self.loop.start(first)
+            else:
+                self.thread = threading.Thread(target=self.run_loop, args=(first,), name="vsc_manager loop",
+                                               daemon=True)
+                self.thread.start()
         self.loop.resume()
         self.status = "active"
         return super().on_activate(state)
@@ -127,7 +146,9 @@ class VscManager(LifecycleNode):
 
     def on_cleanup(self, state) -> TransitionCallbackReturn:
         self.stop_loop()
-        self.loop = self.publisher = self.thread = None
+        self.loop = self.publisher = self.thread = self.runner = None
+        self.started = False
+        self.loop_cpu = {}
         self.done.clear()
         self.stop_event.clear()
         self.status = "unconfigured"
@@ -148,65 +169,79 @@ class VscManager(LifecycleNode):
 
     def stop_loop(self) -> None:
         self.stop_event.set()
-        if self.thread is not None:
+        if isinstance(self.loop, LoopProcess):
+            self.loop.stop_loop()
+        elif isinstance(self.thread, threading.Thread):
             self.thread.join(timeout=5.0)
         if self.publisher is not None:
             self.publisher.stop()
+        if isinstance(self.loop, LoopProcess):
+            self.loop.stop()
+            self.loop_finished()
 
-    # --- the loop thread ----------------------------------------------------------------------------
-    def _pin_thread(self) -> None:
-        """ros2_control's controller_manager options, for this thread (Linux: per thread)."""
-        if self.own["cpu_affinity"] >= 0:
-            try:
-                os.sched_setaffinity(0, {self.own["cpu_affinity"]})
-            except OSError as error:
-                self.get_logger().warning(f"cpu_affinity {self.own['cpu_affinity']} not applied: {error}")
-        if self.own["thread_priority"] > 0:
-            try:
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.own["thread_priority"]))
-            except OSError as error:
-                self.get_logger().warning(f"thread_priority {self.own['thread_priority']} not applied: {error}")
-        if self.own["lock_memory"]:
-            import ctypes
-
-            if ctypes.CDLL(None, use_errno=True).mlockall(3) != 0:   # MCL_CURRENT | MCL_FUTURE
-                self.get_logger().warning(f"lock_memory not applied: {os.strerror(ctypes.get_errno())}")
+    # --- the loop ----------------------------------------------------------------------------------
+    def _scheduling(self) -> dict:
+        return {key: self.own[key] for key in ("thread_priority", "cpu_affinity", "lock_memory")}
 
     def run_loop(self, first_tick: float) -> None:
-        """read -> update -> write per period, each period handed to the publisher thread without waiting."""
-        self._pin_thread()
-        schedule = DeadlineSchedule(self.period, start=first_tick) if self.mode == "realtime" else None
-        loop, hand_over, counts = self.loop, self.publisher.hand_over, self.counts
-        self.mark("start")
+        """``loop_process: false``: the loop in this thread, each period queued for the publisher thread."""
+        self.applied, warnings = apply_scheduling(self._scheduling())
+        for warning in warnings:
+            self.get_logger().warning(warning)
+        self.runner = runner = LoopRunner(self.loop, self.steps, self.period, self.mode == "realtime",
+                                          first_tick=first_tick, switch_at=self.schedule)
+        self.loop_cpu = runner.marks
         try:
-            while loop.k < self.steps and not self.stop_event.is_set():
-                if schedule is not None:
-                    lateness, advanced = schedule.wait()
-                    self.lateness[self.late_count] = lateness * 1e6
-                    self.late_count += 1
-                    if lateness > self.worst[0]:
-                        self.worst = (lateness, schedule.deadline(schedule.index))
-                    for _ in range(min(advanced - 1, self.steps - loop.k - 1)):   # periods gone by (overrun)
-                        loop.hold_period()
-                        counts["skipped"] += 1
-                if loop.k in self.schedule:
-                    loop.switch(self.schedule[loop.k])
-                period = loop.update()
-                counts["updated"] += 1
-                if not hand_over(period, wait=schedule is None):
-                    counts["dropped"] += 1
+            runner.run(self.publisher.hand_over, stop=self.stop_event.is_set)
         except FloatingPointError as error:
             self.get_logger().error(str(error))
             self.exit_code = 1
         finally:
-            self.mark("end")
-            counts["periods"] = loop.k
-            self.status = "done" if loop.k >= self.steps else self.status
+            self.status = "done" if runner.finished else self.status
             self.done.set()
 
+    def loop_finished(self) -> bool:
+        """Whether the loop ended (its thread, or its process's end report); the process's marks and status
+        are taken from that report once."""
+        if not isinstance(self.loop, LoopProcess):
+            return self.done.is_set()
+        loop = self.loop
+        if not isinstance(self.thread, threading.Thread) and self.publisher is not None and not self.publisher.running:
+            loop.poll(0.0)   # the publisher thread (which reads the child's events) is not running
+        if loop.scheduling and self.applied.get("scheduling_read") is None:
+            self.applied = {**loop.scheduling, "scheduling_read": True}
+            for warning in loop.warnings:
+                self.get_logger().warning(warning)
+        if "start" not in self.loop_cpu and loop.k > 0:
+            self.loop_cpu["start"] = (0.0, time.monotonic(), self._processes_cpu())
+        if not self.done.is_set() and loop.done:
+            if loop.error is not None:
+                self.get_logger().error(f"control loop: {loop.error}")
+                self.exit_code = 1
+            result = loop.result or {}
+            marks = result.get("marks", {})
+            if "start" in marks and "end" in marks:
+                # the child's own marks: its loop thread's CPU and monotonic time (one clock for both)
+                cpu = self._processes_cpu()
+                self.loop_cpu = {"start": (marks["start"][0], marks["start"][1], cpu - (marks["end"][2] - marks["start"][2])),
+                                 "end": (marks["end"][0], marks["end"][1], cpu)}
+            self.status = "done" if result.get("finished") else self.status
+            self.done.set()
+        return self.done.is_set()
+
+    def _processes_cpu(self) -> float:
+        """CPU s of this process and the loop's (the bring-up's CPU meter reads the driver's marks)."""
+        import psutil
+
+        cpu = time.process_time()
+        try:
+            times = psutil.Process(self.loop.process.pid).cpu_times()
+            cpu += times.user + times.system
+        except (psutil.Error, AttributeError):
+            pass
+        return cpu
+
     def mark(self, event: str) -> None:
-        """Loop start/end (thread CPU, monotonic, process CPU); the main thread writes the stdout line (two
-        threads printing at once would interleave their lines)."""
         self.loop_cpu[event] = (time.thread_time(), time.monotonic(), time.process_time())
 
     def write_marks(self) -> None:
@@ -248,13 +283,17 @@ class VscManager(LifecycleNode):
             if self.trigger_activate() != _OK:
                 raise SystemExit(f"{self.get_name()}: could not activate (see the log)")
         next_progress = 0.0
-        while rclpy.ok() and not (self.own["autostart"] and self.done.is_set()):
+        while rclpy.ok() and not (self.loop_finished() and self.own["autostart"]):
             executor.spin_once(timeout_sec=0.05)
             self.write_marks()
             if self.own["progress"] and self.loop is not None and time.monotonic() >= next_progress:
                 next_progress = time.monotonic() + 1.0
                 protocol.write_progress(self.loop.k * self.period, self.steps * self.period)
         self.write_marks()
+        if not self.done.is_set():   # a shutdown before the run's end: the loop stops at its next period
+            self.stop_event.set()
+            if isinstance(self.loop, LoopProcess):
+                self.loop.stop_loop()
         if self.publisher is not None:
             self.publisher.stop()   # everything handed over is published before the process drains
         self.spin_until_idle(executor)
@@ -288,26 +327,44 @@ class VscManager(LifecycleNode):
             executor.spin_once(timeout_sec=0.05)
 
     # --- reporting -----------------------------------------------------------------------------------
+    def _loop_report(self) -> dict:
+        """The loop's counts, tick lateness (us), worst tick and marks: live from the loop thread's runner,
+        or the loop process's end report (live counts from its ring while it runs)."""
+        if isinstance(self.loop, LoopProcess):
+            if self.loop.result is not None:
+                return self.loop.result
+            return {"counts": self.loop.counts(), "lateness_us": np.empty(0), "worst": (0.0, None), "marks": {}}
+        if self.runner is not None:
+            runner = self.runner
+            return {"counts": dict(runner.counts), "lateness_us": runner.lateness_us[:runner.late_count],
+                    "worst": runner.worst, "marks": runner.marks}
+        return {"counts": {"periods": 0, "updated": 0, "skipped": 0, "dropped": 0}, "lateness_us": np.empty(0),
+                "worst": (0.0, None), "marks": {}}
+
     def timing(self) -> dict:
-        counts = dict(self.counts)
-        counts["dropped"] = self.counts["dropped"]
+        report = self._loop_report()
+        counts = report["counts"]
+        ticks = counts["updated"] + counts["skipped"]
         result = {"mode": self.mode, "steps": counts["periods"], **counts,
-                  "fresh_command_ratio": (counts["updated"] / max(1, counts["updated"] + counts["skipped"])),
-                  "deadline_miss_ratio": counts["skipped"] / max(1, counts["updated"] + counts["skipped"])}
-        if self.late_count:
-            result["tick_lateness_us"] = summary(self.lateness[:self.late_count], (50, 99, 99.9), suffix="_us")
-            late = self.lateness[:self.late_count]
+                  "loop": "process" if isinstance(self.loop, LoopProcess) else "thread",
+                  "thread_priority": self.applied.get("thread_priority", 0),
+                  "fresh_command_ratio": counts["updated"] / max(1, ticks),
+                  "deadline_miss_ratio": counts["skipped"] / max(1, ticks)}
+        late = report["lateness_us"]
+        if len(late):
+            result["tick_lateness_us"] = summary(late, (50, 99, 99.9), suffix="_us")
             result["late_over_0.5ms"] = int(np.count_nonzero(late > 500.0))
             per_second = int(round(1.0 / self.period))   # the worst lateness in each second of the loop
             result["tick_lateness_max_per_s_us"] = [float(late[i:i + per_second].max())
                                                     for i in range(0, len(late), per_second)]
-        if "start" in self.loop_cpu and "end" in self.loop_cpu:
-            (thread0, wall0, cpu0), (thread1, wall1, cpu1) = self.loop_cpu["start"], self.loop_cpu["end"]
+        marks = report["marks"] or self.loop_cpu
+        if "start" in marks and "end" in marks:
+            (thread0, wall0, cpu0), (thread1, wall1, cpu1) = marks["start"], marks["end"]
             result.update(loop_wall_s=wall1 - wall0, loop_cpu_s=cpu1 - cpu0, loop_thread_cpu_s=thread1 - thread0,
                           loop_thread_cores=(thread1 - thread0) / (wall1 - wall0) if wall1 > wall0 else None)
         if self.publisher is not None:
             result["queue"] = queue = self.publisher.queue_report()
-            late_s, deadline = self.worst
+            late_s, deadline = report["worst"]
             began = queue.pop("longest_publish_at")
             if deadline is not None and began is not None:
                 # did the loop's worst tick fall inside the publisher thread's longest publish?
@@ -316,13 +373,14 @@ class VscManager(LifecycleNode):
         return result
 
     def collect_diagnostics(self):
-        count = self.late_count
-        late = summary(self.lateness[max(0, count - 1000):count], (50, 99), suffix="_us") if count else {}
-        level = DiagnosticStatus.WARN if self.counts["dropped"] else DiagnosticStatus.OK
+        report = self._loop_report()
+        counts, late = report["counts"], report["lateness_us"]
+        recent = summary(late[-1000:], (50, 99), suffix="_us") if len(late) else {}
+        level = DiagnosticStatus.WARN if counts["dropped"] else DiagnosticStatus.OK
         return level, self.status, {"periods": self.loop.k if self.loop else 0, "mode": self.mode,
                                     "active_controller": self.loop.active if self.loop else "",
-                                    "queue_drops": self.counts["dropped"], "skipped_periods": self.counts["skipped"],
-                                    "tick_lateness": late}
+                                    "queue_drops": counts["dropped"], "skipped_periods": counts["skipped"],
+                                    "tick_lateness": recent}
 
 
 def main(args=None) -> int:
