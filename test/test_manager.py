@@ -134,6 +134,9 @@ def test_lifecycle_and_switch_through_ros2cli(tmp_path):
                 assert "Transitioning successful" in result.stdout, result.stdout + result.stderr
             assert "active" in ros2("lifecycle", "get", "/vsc_manager").stdout
             time.sleep(1.0)
+            described = ros2("param", "describe", "/vsc_manager", "active_controller").stdout
+            # the choices are the loaded controllers, not every kind the package knows
+            assert "one of: tvsc, model_smc" in described and "ivsc" not in described, described
             result = ros2("param", "set", "/vsc_manager", "active_controller", "model_smc")
             assert "successful" in result.stdout, result.stdout + result.stderr
             refused = ros2("param", "set", "/vsc_manager", "active_controller", "ivsc")

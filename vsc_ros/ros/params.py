@@ -59,11 +59,12 @@ def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
     return descriptor
 
 
-def declare_own_parameters(node: Node, role: str) -> dict:
+def declare_own_parameters(node: Node, role: str, skip: tuple[str, ...] = ()) -> dict:
     """Declare every own parameter of a node of ``role`` (:data:`vsc_ros.ros.node_parameters.NODE_PARAMETERS`)
     with its descriptor; returns name -> value, each given value checked (a bad one ends the node with one
-    line saying why)."""
-    return {name: declare_checked(node, own.spec, own.default) for name, own in NODE_PARAMETERS[role].items()}
+    line saying why). ``skip``: names the node declares itself (with choices known only once it started)."""
+    return {name: declare_checked(node, own.spec, own.default) for name, own in NODE_PARAMETERS[role].items()
+            if name not in skip}
 
 
 def own_change_error(role: str, changes) -> str | None:

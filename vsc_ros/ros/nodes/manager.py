@@ -29,6 +29,7 @@ handoff per pair); ``switch_schedule`` (``TIME=CONTROLLER``) switches at given t
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import threading
 import time
@@ -47,7 +48,8 @@ from vsc_ros.core.statistics import summary
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import DiagnosticsPublisher, report_counts
-from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
+from vsc_ros.ros.node_parameters import NODE_PARAMETERS
+from vsc_ros.ros.params import ScenarioParameters, declare_checked, declare_own_parameters, own_change_error, require
 from vsc_ros.ros.realtime_publisher import ManagerPublisher
 from vsc_ros.ros.runtime import run_node
 
@@ -59,7 +61,7 @@ class VscManager(LifecycleNode):
         super().__init__(topics.MANAGER_NODE)
         self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", "sliding_mode", "table",
                                                              "ivsc", "computed_torque"))
-        self.own = declare_own_parameters(self, "manager")
+        self.own = declare_own_parameters(self, "manager", skip=("active_controller",))
         params = self.scenario_parameters.values()
         require(params, ("arm", "controller", "control_period", "duration"), self.get_name())
         self.params, self.mode = params, self.own["mode"]
@@ -68,6 +70,9 @@ class VscManager(LifecycleNode):
         self.loaded = [k for k in self.own["controllers"] if k] or [params["controller"]]
         if params["controller"] not in self.loaded:
             self.loaded.insert(0, params["controller"])
+        # active_controller's choices are the controllers loaded here (ros2 param describe lists them)
+        spec = dataclasses.replace(NODE_PARAMETERS["manager"]["active_controller"].spec, choices=tuple(self.loaded))
+        self.own["active_controller"] = declare_checked(self, spec, "")
         self.initial_controller = self.own["active_controller"] or params["controller"]
         try:
             self.schedule = parse_switch_schedule(self.own["switch_schedule"], self.period)
