@@ -40,9 +40,13 @@ def _run(tmp_path, *args):
     return json.loads(result.stdout)
 
 
-def test_lockstep_manager_run_equals_simulate_and_records_everything(tmp_path):
-    report = _run(tmp_path)
+@pytest.mark.parametrize("layout", [[], ["--compose"]], ids=["recorder_apart", "recorder_composed"])
+def test_lockstep_manager_run_equals_simulate_and_records_everything(tmp_path, layout):
+    # composed, the recorder shares the manager's executor and falls behind the loop: lockstep is paced by
+    # the recorder's ~/received counts (before, this layout lost about 1,000 of the 3,000 states)
+    report = _run(tmp_path, *layout)
     assert report["layout"] == "manager"
+    assert report["timing"]["loop"] == "process"
     # every metric equals the ROS-free simulation (a separate code path) to 1e-9 relative
     for ros_joint, sim_joint in zip(report["joints"], simulate_joints("tvsc_two_link", 3.0), strict=True):
         for key, expected in sim_joint.items():
@@ -76,6 +80,7 @@ def test_realtime_manager_counts_add_up(tmp_path, layout):
     report = _run(tmp_path, "--mode", "realtime", "--duration", "2", *layout)
     timing, counts = report["timing"], report["counts"]
     assert timing["periods"] == 2000 == timing["updated"] + timing["skipped"]
+    assert timing["loop"] == "process"
     # every period updated is published unless the queue dropped it, and every published one is recorded
     assert counts["/joint_states"]["published"] == timing["updated"] - timing["dropped"]
     assert all(c["published"] == c["recorded"] for c in counts.values()), counts

@@ -74,7 +74,7 @@ class PeriodRing:
             if not wait:
                 header[DROPPED] += 1
                 return False
-            time.sleep(2e-4)
+            time.sleep(1e-3)
         row = self.rows[header[WRITTEN] % self.capacity]
         n = self.n
         row[0], row[1], row[2] = period.k, period.t, controller_index
@@ -378,7 +378,9 @@ def _child_main(conn) -> None:
         except OSError:
             pass
         return
-    applied, warnings = apply_scheduling(config["scheduling"])
+    # realtime only: a lockstep loop waits on its reader, and at SCHED_FIFO its waiting would preempt the
+    # very processes it waits for
+    applied, warnings = apply_scheduling(config["scheduling"] if config["realtime"] else {})
     conn.send(("scheduling", applied, warnings))
     import gc
 

@@ -130,9 +130,8 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
         _own("progress", "bool", False, "print progress and loop marks on stdout", read_only=True),
         _own("start_lead", "double", 0.3, "realtime: s between run_info (t_0) and the first period", minimum=0.0,
              maximum=60.0, read_only=True),
-        _own("lockstep_rate", "double", 2000.0, "lockstep: periods published per wall second at most (a recorder "
-             "that falls more than the topics' depth behind loses samples; 2000: none lost with the recorder in its "
-             "own process, measured)", minimum=1.0, maximum=1e6,
+        _own("lockstep_rate", "double", 2000.0, "lockstep without wait_for_recorder: periods published per wall "
+             "second at most (with it, the recorder's ~/received counts pace the publishing)", minimum=1.0, maximum=1e6,
              read_only=True),
     ],
     "trajectory": [

@@ -5,10 +5,12 @@ As realtime_tools' RealtimePublisher: the loop never waits on it. :meth:`Manager
 and the caller counts it. Lockstep hands over with ``wait=True`` (nothing is lost; the loop then runs at
 the pace of the publisher). Every message is built and published in this thread, refilled rather than
 rebuilt (a rosidl constructor checks every field); messages of one period share its stamp
-t_0 + k Ts. Lockstep publishes at most ``lockstep_rate`` periods per wall second, so a recorder is not
-overrun (the topics keep the last ``SAMPLE_DEPTH`` samples: a subscriber
-that falls further behind would lose some). ``wait_for_all_acked`` is no pacing: with Fast DDS it returns
-with the next heartbeat, seconds later (measured: 3,000 periods in 88 s).
+t_0 + k Ts. Lockstep with a recorder (``wait_for_recorder``) is flow-controlled: period k goes out only once
+the recorder reported (``mcap_recorder/received``) joint_states up to k - ``RECORDER_WINDOW``, so it never
+falls more than the topics' depth (``SAMPLE_DEPTH``) behind and loses nothing, composed in this process or
+not; without a recorder lockstep publishes at most ``lockstep_rate`` periods per wall second.
+``wait_for_all_acked`` is no pacing: with Fast DDS it returns with the next heartbeat, seconds later
+(measured: 3,000 periods in 88 s).
 """
 from __future__ import annotations
 
@@ -25,6 +27,11 @@ from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros.messages import ns_to_stamp, reference_chunk
+
+#: lockstep: periods the publisher may run ahead of what the recorder has received (half the topics' depth)
+RECORDER_WINDOW = topics.SAMPLE_DEPTH // 2
+#: s without the recorder's count moving before lockstep stops waiting for it (and says so)
+RECORDER_STALL_S = 10.0
 
 #: reference chunk size and how far ahead of the loop the chunks go (as trajectory_publisher's defaults)
 CHUNK_POINTS = 20
@@ -55,6 +62,11 @@ class ManagerPublisher:
         self.info_pub = node.create_publisher(String, topics.RUN_INFO, topics.latched_qos())
         self.applied_pub = node.create_publisher(JointState, topics.APPLIED_EFFORT, qos)
         self.switch_pub = node.create_publisher(String, topics.SWITCHES, qos)
+        self.recorder_received = None   # joint_states the recorder reported received (lockstep flow control)
+        if self.lockstep and own["wait_for_recorder"]:
+            self.recorder_received = 0
+            node.create_subscription(String, f"{topics.RECORDER_NODE}/received", self._on_recorder_received, 10)
+        self.recorder_waits = 0
         self.queue: queue.Queue = queue.Queue(maxsize=own["queue_depth"])
         self.published = {"joint_states": 0, "effort_command": 0, "effort_controller/commands": 0, "signals": 0,
                           "reference": 0, "applied_effort": 0, "switches": 0}
@@ -73,6 +85,34 @@ class ManagerPublisher:
         self._array = Float64MultiArray()
         self._array.layout.dim = [MultiArrayDimension(label="joints", size=self.n, stride=self.n)]
         self._signals: dict[tuple, JointState] = {}
+
+    def _on_recorder_received(self, message: String) -> None:
+        try:
+            counts = json.loads(message.data)
+        except ValueError:
+            return
+        key = next((topic for topic in counts if topic.rsplit("/", 1)[-1] == topics.JOINT_STATES), None)
+        if key is not None:
+            self.recorder_received = max(self.recorder_received, int(counts[key]))
+
+    def _wait_for_recorder(self, k: int) -> None:
+        """Lockstep flow control: hold period k back until the recorder is within ``RECORDER_WINDOW``."""
+        if self.recorder_received is None or self.recorder_received >= k - RECORDER_WINDOW:
+            return
+        self.recorder_waits += 1
+        last, since = self.recorder_received, time.monotonic()
+        while self.recorder_received < k - RECORDER_WINDOW and not self._abandoned():
+            time.sleep(5e-4)
+            if self.recorder_received != last:
+                last, since = self.recorder_received, time.monotonic()
+            elif time.monotonic() - since > RECORDER_STALL_S:
+                self.node.get_logger().error(f"the recorder reported nothing new for {RECORDER_STALL_S:g} s "
+                                             f"(at {last} joint_states): lockstep no longer waits for it")
+                self.recorder_received = None
+                return
+
+    def _abandoned(self) -> bool:
+        return not self.node.context.ok()
 
     # --- the loop's side -------------------------------------------------------------------------
     def hand_over(self, period, wait: bool = False) -> bool:
@@ -148,7 +188,7 @@ class ManagerPublisher:
                 if self.node.context.ok():
                     raise
                 return
-            if self.lockstep:
+            if self.lockstep and self.recorder_received is None:   # no recorder to pace us: at most lockstep_rate
                 pace += 1.0 / self.lockstep_rate
                 ahead = pace - time.monotonic()
                 if ahead > 0:
@@ -157,6 +197,8 @@ class ManagerPublisher:
                     pace = time.monotonic()
 
     def publish_period(self, period) -> None:
+        if self.lockstep:
+            self._wait_for_recorder(period.k)
         stamp = self.start_ns + period.k * self.period_ns
         self.publish_reference_to(period.k)
         state = self._state
@@ -221,5 +263,5 @@ class ManagerPublisher:
 
     def queue_report(self) -> dict:
         ring = getattr(self.loop, "ring", None)
-        return {"depth": ring.capacity if ring is not None else self.queue.maxsize, "high_water": self.high_water,
+        return {"depth": ring.capacity if ring is not None else self.queue.maxsize, "recorder_waits": self.recorder_waits, "high_water": self.high_water,
                 "longest_period_publish_ms": self.publish_max_s * 1e3, "longest_publish_at": self.publish_max_at}

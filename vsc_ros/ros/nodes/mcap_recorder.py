@@ -4,7 +4,8 @@ Raw (serialized) subscriptions: the CDR bytes go to :class:`vsc_ros.bag.writer.B
 nothing is deserialized on the hot path, and through a :class:`~vsc_ros.bag.writer.BackgroundWriter`, so a
 callback never waits for a chunk to be compressed and written. Log time = receive time (wall clock); publish time = the
 message's header stamp where the type has one (read from the first 8 bytes after the CDR header),
-else the receive time. When every subscription it needs sees a publisher it publishes ``~/ready``
+else the receive time. ``~/received`` (JSON, topic -> messages received) goes out every 20 ms while it
+changes (vsc_manager's lockstep paces itself by it). When every subscription it needs sees a publisher it publishes ``~/ready``
 (latched), which ``plant_sim`` can wait for so the first sample is recorded too: with ``topics`` given
 (``vsc-ros run`` gives the exact list of the run) every one of them but ``/diagnostics``; without, the
 loop's own (``joint_states``, ``reference``, ``run_info`` and one effort command form). ``max_bag_size``
@@ -12,6 +13,7 @@ loop's own (``joint_states``, ``reference``, ``run_info`` and one effort command
 """
 from __future__ import annotations
 
+import json
 import struct
 import time
 
@@ -86,6 +88,11 @@ class McapRecorder(Node):
                 cls, name, self._callback(resolved, cls in _STAMPED), qos, raw=True,
                 event_callbacks=SubscriptionEventCallbacks(message_lost=self._lost_callback(resolved)))
         self.ready_publisher = self.create_publisher(String, "~/ready", topics.latched_qos())
+        # what has arrived so far, per topic (JSON), every 20 ms while it changes: a lockstep publisher that
+        # outruns us would lose samples beyond the topics' depth, so vsc_manager paces itself by this
+        self.received_publisher = self.create_publisher(String, "~/received", 10)
+        self._received_sent = None
+        self.received_timer = self.create_timer(0.02, self.publish_received)
         self.ready = False
         self.ready_timer = self.create_timer(0.05, self.check_ready)
         self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
@@ -129,6 +136,11 @@ class McapRecorder(Node):
             self.ready = True
             self.ready_publisher.publish(String(data="ready"))
             self.ready_timer.cancel()
+
+    def publish_received(self) -> None:
+        if self.received != self._received_sent:
+            self._received_sent = dict(self.received)
+            self.received_publisher.publish(String(data=json.dumps(self._received_sent)))
 
     def collect_diagnostics(self):
         lost = {t: n for t, n in self.lost.items() if n}
