@@ -13,7 +13,8 @@ machine may be shared):
 * ``manager_composed``: the same with the recorder composed in the manager's process (``vsc_container``);
 * ``manager_late_subscriber``: ``manager`` with a subscriber to ``joint_states`` started in its own
   process a third into the run (DDS discovery mid-run): the worst tick lateness of the run and of the
-  second the subscriber joined in.
+  second the subscriber joined in; ``manager_thread_late_subscriber``: the same with the loop in a thread
+  (what a publish that holds the GIL inside DDS does to a loop that shares the process).
 
 Each manager entry: fresh-command ratio (periods the loop updated / all periods), tick lateness
 p50/p99/max (:func:`vsc_ros.core.statistics.summary`), the loop thread's CPU (cores), queue drops, and
@@ -107,7 +108,8 @@ def manager_run(duration: float, domain_id: int, compose: bool = False, late_sub
         counts = bringup.count_check(outcome.reports)
     timing = outcome.timing
     entry = {"layout": "composed" if compose else "separate", "steps": timing.get("steps"),
-             "thread_priority": timing.get("thread_priority"), "skipped_periods": timing.get("skipped"),
+             "loop": timing.get("loop"), "thread_priority": timing.get("thread_priority"),
+             "updated_periods": timing.get("updated"), "skipped_periods": timing.get("skipped"),
              "fresh_command_ratio": timing.get("fresh_command_ratio"),
              "tick_lateness_us": timing.get("tick_lateness_us"), "late_over_0.5ms": timing.get("late_over_0.5ms"),
              "loop_thread_cores": timing.get("loop_thread_cores"), "queue_drops": timing.get("dropped"),
@@ -133,6 +135,8 @@ ENTRIES = {
     "manager_thread": lambda d, domain: manager_run(d, domain, options={"loop_process": False, "thread_priority": 0}),
     "manager_composed": lambda d, domain: manager_run(d, domain, compose=True),
     "manager_late_subscriber": lambda d, domain: manager_run(d, domain, late_subscriber=True),
+    "manager_thread_late_subscriber": lambda d, domain: manager_run(
+        d, domain, late_subscriber=True, options={"loop_process": False, "thread_priority": 0}),
 }
 
 
@@ -192,15 +196,17 @@ def format_bench_manager(report: dict) -> str:
         lines.append(f"{label:<36}{us(bare['tick_lateness_us'], 'p50_us')}"
                      f"{us(bare['tick_lateness_us'], 'p99_us')}{us(bare['tick_lateness_us'], 'max_us')}"
                      f"{'':>9}{'':>9}{'':>7}  late > 0.5 ms in {bare['late_over_0.5ms_ratio']:.2%}")
-    for key in ("manager", "manager_normal_scheduling", "manager_thread", "manager_composed", "manager_late_subscriber"):
+    for key in ("manager", "manager_normal_scheduling", "manager_thread", "manager_composed", "manager_late_subscriber",
+                "manager_thread_late_subscriber"):
         e = report[key]
         lines.append(f"{key:<36}{us(e['tick_lateness_us'], 'p50_us')}{us(e['tick_lateness_us'], 'p99_us')}"
                      f"{us(e['tick_lateness_us'], 'max_us')}{(e['fresh_command_ratio'] or 0):>9.2%}"
                      f"{(e['loop_thread_cores'] or 0):>9.2f}{e['queue_drops'] or 0:>7}  {e['every_message_recorded']}")
-    late = report["manager_late_subscriber"]
-    if "subscriber_joined_s" in late:
-        lines.append(f"late subscriber joined at {late['subscriber_joined_s']:.2f} s, received "
-                     f"{late['subscriber_received']} states; worst tick lateness in that second and the next: "
-                     f"{late['worst_lateness_in_join_second_us'] or 0:.0f} us; longest publishing of one period "
-                     f"{late.get('longest_period_publish_ms') or 0:.1f} ms (publisher thread)")
+    for key in ("manager_late_subscriber", "manager_thread_late_subscriber"):
+        late = report[key]
+        if "subscriber_joined_s" in late:
+            lines.append(f"{key}: subscriber joined at {late['subscriber_joined_s']:.2f} s, received "
+                         f"{late['subscriber_received']:.0f} states; worst tick lateness in that second and the next: "
+                         f"{late['worst_lateness_in_join_second_us'] or 0:.0f} us; longest publishing of one period "
+                         f"{late.get('longest_period_publish_ms') or 0:.1f} ms (publisher thread)")
     return "\n".join(lines)
