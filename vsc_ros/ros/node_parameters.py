@@ -108,12 +108,12 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
              exclusive_minimum=True, maximum=10.0, read_only=True),
         _own("loop_process", "bool", True, "run the loop in a process of its own (no GIL shared with rclpy's "
              "publishing); false: a thread of this process", read_only=True),
-        _own("thread_priority", "integer", 50, "0: normal scheduling; 1-99: SCHED_FIFO priority of the loop thread "
+        _own("thread_priority", "integer", 50, "realtime: 0: normal scheduling; 1-99: SCHED_FIFO priority of the loop "
              "(ros2_control controller_manager's thread_priority, 50 there too; not permitted: one warning, normal "
              "scheduling)", minimum=0, maximum=99, read_only=True),
-        _own("cpu_affinity", "integer", -1, "-1: any CPU; else the CPU the loop thread is pinned to "
+        _own("cpu_affinity", "integer", -1, "realtime: -1: any CPU; else the CPU the loop is pinned to "
              "(controller_manager's cpu_affinity)", minimum=-1, maximum=1023, read_only=True),
-        _own("lock_memory", "bool", False, "mlockall the process's memory (controller_manager's lock_memory)",
+        _own("lock_memory", "bool", False, "realtime: mlockall the loop's memory (controller_manager's lock_memory)",
              read_only=True),
         _own("queue_depth", "integer", 2000, "periods the loop may hand to the publisher thread before a full "
              "queue drops (and counts) the newest, as realtime_tools' RealtimePublisher", minimum=1,
