@@ -50,11 +50,12 @@ def vsc_json(*args) -> dict:
     return json.loads(result.stdout)
 
 
-def launch(install, tmp_path, scenario, mode, compose, duration=None) -> tuple[Path, dict]:
+def launch(install, tmp_path, scenario, mode, compose, duration=None, manager=False) -> tuple[Path, dict]:
     """``ros2 launch vsc_ros <scenario>.launch.py``; the bag and node -> its shutdown report."""
     bag, temporary, log = tmp_path / "bag", tmp_path / "tmp", tmp_path / "launch.log"
     temporary.mkdir()
     arguments = f"mode:={mode} compose:={compose} bag_dir:={bag}" + (f" duration:={duration}" if duration else "")
+    arguments += " manager:=true" if manager else ""
     if mode == "realtime":   # a stall of the shared machine may degrade it: judged below from the bag
         arguments += " allow_degraded:=true"
     process = start(install, f"ros2 launch vsc_ros {scenario}.launch.py {arguments}", log, TMPDIR=str(temporary))
@@ -66,12 +67,12 @@ def launch(install, tmp_path, scenario, mode, compose, duration=None) -> tuple[P
     assert code == 0, text[-4000:]
     # ros2 launch exits 0 whatever its processes did: the plant (or the container holding it) must have
     # ended its run cleanly, the others on the launch's SIGINT
-    driver = "vsc_container" if compose == "true" else "plant_sim"
+    driver = "vsc_container" if compose == "true" else "vsc_manager" if manager else "plant_sim"
     assert re.search(rf"\[{driver}-\d+\]: process has finished cleanly", text), text[-4000:]
     assert "process has died" not in text, text[-4000:]
     assert sorted(p.name for p in temporary.iterdir()) == [], "left behind by the launch"
     reports = shutdown_reports(text)
-    assert reports["plant_sim"]["status"] == "done", text[-4000:]
+    assert reports["vsc_manager" if manager else "plant_sim"]["status"] == "done", text[-4000:]
     return bag, reports
 
 
@@ -150,6 +151,23 @@ def test_realtime_launch_tracks_the_paper_000_path(install, tmp_path, compose):
         assert any("zero effort" in r or "fresh command" in r for r in analysis["degraded"]), analysis["degraded"]
     else:
         assert max(final) <= 0.1, final
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_manager_launch_ends_by_itself_and_records_every_period(install, tmp_path, mode):
+    """``manager:=true``: the one-loop vsc_manager (its loop in a process of its own) under the real launch."""
+    bag, reports = launch(install, tmp_path, "tvsc_two_link", mode, "false", duration=SHORT_S, manager=True)
+    timing = reports["vsc_manager"]["timing"]
+    samples = round(SHORT_S / scenarios.load("tvsc_two_link")["control_period"])
+    assert timing["loop"] == "process" and timing["periods"] == samples == timing["updated"] + timing["skipped"]
+    published = reports["vsc_manager"]["published"]["joint_states"]
+    assert published == timing["updated"] - timing["dropped"]
+    assert reports["mcap_recorder"]["received"]["/joint_states"] == counts_by_both_readers(bag)["/joint_states"] \
+        == published
+    analysis = vsc_json("analyze", str(bag), "--no-figures", "--allow-degraded")
+    assert analysis["closed"] and analysis["samples"] == published
+    if mode == "lockstep":
+        assert_metrics_equal(analysis, vsc_json("simulate", "tvsc_two_link", "--duration", str(SHORT_S)))
 
 
 def plan_controller_node(scenario: str) -> str:
