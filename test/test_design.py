@@ -186,3 +186,39 @@ def test_ivsc_sliding_deficit_is_the_hand_computation(tmp_path):
                                       np.array([15.625]), (np.array([-500.0]), np.array([-10.0]), np.array([phi])))
         drift = 2 / 3 * 625 + 2 * 9.81 * 0.3 * 2 / (3 * 0.68)
         assert terms["sliding_deficit"][0, 0] == pytest.approx(drift - abs(phi) / 3, rel=1e-9)
+
+
+def _two_link_inertia_at_q2_zero(gyration_scale_2: float) -> np.ndarray:
+    """The physical two-link arm (2 kg links, centre of mass 0.3 m, I_c 0.5 kg m^2, l1 0.6 m), link 2's I_c x s."""
+    from vsc_ros.core.models.two_link import TwoLinkArm
+
+    arm = TwoLinkArm(mass=(2.0, 2.0), com_x=(0.3, 0.3), com_y=(0.0, 0.0), inertia=(0.5, 0.5 * gyration_scale_2))
+    return arm.mass_matrix(np.array([[0.7, 0.0]]))            # (1, 2, 2): one state, q2 = 0
+
+
+def test_no_table_satisfies_condition_11_on_the_paper_000_box():
+    """The nominal plant A (M_A = [[2.80, 1.04], [1.04, 0.68]] at q2 = 0) and plant B with k2^2 x s
+    (I2 = 0.5 s: M_B = M_A + D e e^T, e = (1, 1), D = 0.5 (s - 1)): M_A^-1 M_B = I + D M_A^-1 e e^T,
+    M_A^-1 e = (0.68 - 1.04, 2.80 - 1.04) / 0.8224 = (-0.36, 1.76) / 0.8224, so row 1 is
+    (1 - 0.36 D / 0.8224, -0.36 D / 0.8224): no positive entry once D >= 0.8224 / 0.36, s >= 5.569.
+    At s = 6 (D = 2.5): (-0.09436, -1.09436): with sgn sigma = (+, +), a switching torque that drives both
+    sigma of B toward 0 drives sigma_1 of A away, whatever mu^ and beta > 0; at s = 5.5 no pair shows it."""
+    nominal = _two_link_inertia_at_q2_zero(1.0)
+    assert nominal[0] == pytest.approx(np.array([[2.80, 1.04], [1.04, 0.68]]), abs=1e-9)
+    found = conditions.switching_sign_obstruction(np.stack([nominal, _two_link_inertia_at_q2_zero(6.0)]))
+    assert found is not None
+    assert found["plants"] == (1, 0) and found["joint"] == 0 and found["signs"] == [1.0, 1.0]
+    assert found["row"] == pytest.approx([1 - 0.36 * 2.5 / 0.8224, -0.36 * 2.5 / 0.8224], rel=1e-9)
+    assert conditions.switching_sign_obstruction(np.stack([nominal, _two_link_inertia_at_q2_zero(5.5)])) is None
+    assert conditions.switching_sign_obstruction(np.stack([nominal, _two_link_inertia_at_q2_zero(5.6)])) is not None
+
+
+def test_design_reports_that_no_table_passes_on_the_monte_carlo_box():
+    """vsc-ros design on the two-link box of the Monte Carlo: (11) fails, the certificate is found, nothing proposed."""
+    base = scenarios.load("tvsc_two_link")
+    report = design.design(base, ["mass_scale[2]=uniform(1,3)", "gyration_scale[2]=uniform(1,6)"], samples=0)
+    found = report["conditions"]
+    assert not found["condition_11"] and found["obstruction"] is not None
+    assert found["obstruction"]["largest"] <= 0
+    assert found["gains"]["sliding_mode.beta"]["proposed"] is None
+    assert "no table at all satisfies (11)" in design.format_report(report)

@@ -286,6 +286,25 @@ def _ivsc_conditions(evaluate, base, box, samples, seed, sup, current, margin, r
             "sliding_deficit": deficit}
 
 
+def table_obstruction(base: dict, box: dict, states: dict, samples: int, seed: int) -> dict | None:
+    """When (11) fails for TVSC: a pair of the box's plants for which no table at all (any mu^, any grid step)
+    and no beta > 0 meets (11) or the per-joint bound of (15) at a visited state
+    (:func:`conditions.switching_sign_obstruction`), over the corners and up to ``samples`` draws; None if
+    no pair shows it (then a better table might pass)."""
+    points = box_points(box, samples, seed)
+    rows = rows_for(base, points)
+    q = states["q"]
+    inertias = np.stack([scenarios.build_arm(row, nominal=False).mass_matrix(q) for row in rows])
+    found = conditions.switching_sign_obstruction(inertias)
+    if found is None:
+        return None
+    a, b = found["plants"]
+    found["plant_points"] = [{c: float(points[c][i]) for c in box} for i in (a, b)]
+    found["q_deg"] = np.degrees(q[found["state"]]).tolist()
+    found["points_searched"] = len(rows)
+    return found
+
+
 def grid_verdict(base: dict, box: dict, states: dict, samples: int, seed: int, rounds: int,
                  finest_deg: float = 1.25) -> str:
     """When (11) fails for TVSC: does it hold with the exact nominal inertia (a grid step -> 0), and if so
@@ -396,6 +415,7 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
         found = _tvsc_conditions(sup, _vector(base, "sliding_mode.beta", n), margin, result["per_point"])
         if base["controller"] == "tvsc" and not found["condition_11"]:
             found["grid"] = grid_verdict(base, box, states, samples, seed, rounds)
+            found["obstruction"] = table_obstruction(base, box, states, min(samples, 28), seed)
     report = {"scenario": base.get("scenario", "?"), "controller": base["controller"], "vary": terms,
               "box": {c: [lo, hi] for c, (lo, hi, _) in box.items()}, "margin": margin, "samples": samples,
               "seed": seed, "tube": {"position_rad": tube_rad, "velocity_rad_s": tube_velocity,
@@ -436,6 +456,17 @@ def format_report(report: dict) -> str:
                      + "; per-joint bound of (15): " + " ".join(f"{v:.4g}" for v in found["bound_15"]))
         if "grid" in found:
             lines.append(found["grid"])
+        if found.get("obstruction"):
+            ob = found["obstruction"]
+            names = lambda point: ", ".join(f"{c} {v:.4g}" for c, v in point.items())  # noqa: E731
+            lines.append(
+                f"no table at all satisfies (11) on this box (any mu^, any grid step; nor the per-joint bound of (15)):"
+                f" at q = ({', '.join(f'{v:.1f}' for v in ob['q_deg'])}) deg, plant A ({names(ob['plant_points'][0])})"
+                f" and plant B ({names(ob['plant_points'][1])}), row {ob['joint'] + 1} of M_B^-1 M_A = ("
+                + ", ".join(f"{v:.4g}" for v in ob["row"]) + f"), sgn sigma = ("
+                + ", ".join("+" if v > 0 else "-" for v in ob["signs"])
+                + f"): a switching torque that moves every joint of A toward its plane moves joint {ob['joint'] + 1}"
+                f" of B away from it ({ob['points_searched']} box points searched)")
         part = found.get("feasible_part")
         if part:
             lines.append(f"some beta satisfies (15) for {part['feasible_fraction']:.0%} of {part['draws']} random plants"

@@ -26,6 +26,18 @@ with beta > 0 exactly when A is a nonsingular M-matrix (A^-1 >= 0): beta = A^-1 
 When some K_ii <= 0 (the nominal inertia turns a joint's own switching torque against it) no beta of
 law (23) satisfies the sliding condition at that state.
 
+Whether *any* table could satisfy (11) over a box (:func:`switching_sign_obstruction`): (15) needs, for
+the sign pattern s = sgn sigma, s_i [K beta s]_i > 0 for every joint i (one beta: 1 + sum_j
+[(mu*)^-1 mu_e]_ij s_j s_i > 0; (11) gives it with eps > 0 for every s). Take two plants A, B of the box at
+the same state and R = M_B^-1 M_A. Whatever mu^ (any matrix) and beta = diag(beta_j) > 0, with
+w = M_A^-1 mu^ beta s the switching acceleration in plant A, plant B's is M_B^-1 mu^ beta s = R w, and
+
+    s_i (R w)_i = sum_j (s_i R_ij s_j) (s_j w_j).
+
+Plant A needs s_j w_j > 0 for every j; if every entry of row i of diag(s) R diag(s) is <= 0, then
+s_i (R w)_i <= 0 and plant B's joint i is pushed away from its plane: no table (no mu^, no grid step)
+and no beta > 0 meets (15), hence (11), for that sign pattern at that state in both plants.
+
 **Paper 003 (IVSC).** With the plant M theta_ddot + B theta_dot = W + U (20): B theta_dot = h (the
 Christoffel Coriolis matrix, :func:`coriolis_matrix`, plus viscous friction), W = -g (- Coulomb friction
 + disturbance); D = 0. M is the plant's, M0, B0, W0 the controller's nominal model:
@@ -55,6 +67,8 @@ For every sign of the other sigma_j it holds when (1 + Delta i_ii) a_i > |f_i| +
 (+ sum_j |[M^-1]_ij| |d_j|max); ``sliding_deficit`` is the right side minus the left (> 0: (8) fails there).
 """
 from __future__ import annotations
+
+import itertools
 
 import numpy as np
 
@@ -147,6 +161,34 @@ def tvsc_per_joint_gain_bound(diagonal_loss_sup, coupling_sup, terms_sup) -> np.
     if np.any(inverse < -1e-12):
         return np.full(terms.shape, np.inf)
     return inverse @ terms
+
+
+def switching_sign_obstruction(inertias) -> dict | None:
+    """A certificate that no mu^ and no beta > 0 satisfy (11) / (15) for every plant (module docstring).
+
+    ``inertias``: (P, S, n, n), the inertia M(q) of P plants at the same S states. Searches every ordered
+    pair (A, B), state, sign pattern s (s_1 = +1; -s is the same test) and row i for a row of
+    diag(s) M_B^-1 M_A diag(s) with no positive entry; returns the one whose largest entry is smallest,
+    ``{"plants": (a, b), "state": index, "signs": s, "joint": i, "row": that row}``, or None.
+    """
+    inertias = np.asarray(inertias, dtype=float)
+    count, _, n = inertias.shape[:3]
+    inverses = np.linalg.inv(inertias)
+    patterns = [np.array((1.0,) + rest) for rest in itertools.product((1.0, -1.0), repeat=n - 1)]
+    best = None
+    for a in range(count):
+        for b in range(count):
+            if a == b:
+                continue
+            ratio = inverses[b] @ inertias[a]                                   # R = M_B^-1 M_A, (S, n, n)
+            for signs in patterns:
+                signed = signs[:, None] * ratio * signs[None, :]                # diag(s) R diag(s)
+                largest = signed.max(axis=-1)                                  # (S, n): per state and row
+                state, joint = np.unravel_index(int(np.argmin(largest)), largest.shape)
+                if largest[state, joint] <= 0 and (best is None or largest[state, joint] < best["largest"]):
+                    best = {"plants": (a, b), "state": int(state), "signs": signs.tolist(), "joint": int(joint),
+                            "row": ratio[state, joint].tolist(), "largest": float(largest[state, joint])}
+    return best
 
 
 def switching_torque_bound(plane_position, q_dot, position_gain, velocity_gain, constant_gain) -> np.ndarray:
