@@ -89,6 +89,10 @@ def test_tvsc_conditions_are_the_hand_computation(tmp_path):
     assert report["conditions"]["bound_13"][0] == pytest.approx(3 * table_term, rel=1e-9)
     assert report["conditions"]["bound_15"][0] == pytest.approx(3 * table_term, rel=1e-9)  # one joint: the same
     assert report["conditions"]["gains"]["sliding_mode.beta"]["satisfied"] == [True]  # 45 > 23.6
+    # the sampled loop: K = mu* ^-1 mu^ = 1/s, largest at s = 1, so lambda Ts = 45 * 0.001 / 0.05 = 0.9, and the
+    # layer for the proposed beta = 1.2 * 3 * table_term: K beta Ts = 1.2 * 3 * 7.8649 * 0.001
+    assert report["sampled_loop"]["current"] == pytest.approx([0.9], rel=1e-9)
+    assert report["sampled_loop"]["layer_needed"] == pytest.approx([1.2 * 3 * table_term * 0.001], rel=1e-9)
 
 
 def test_coriolis_matrix_is_pinocchios():
@@ -222,3 +226,35 @@ def test_design_reports_that_no_table_passes_on_the_monte_carlo_box():
     assert found["obstruction"]["largest"] <= 0
     assert found["gains"]["sliding_mode.beta"]["proposed"] is None
     assert "no table at all satisfies (11)" in design.format_report(report)
+
+
+def test_ivsc_sliding_requirement_and_sampled_gain_are_the_hand_computation(tmp_path):
+    """The pendulum, mass x 3 (Delta i = 1/3 - 1 = -2/3, M = 2.04), at theta = 0.2, theta_dot = 1, z = 0,
+    theta_d = 1, Psi = -500, Phi = -10, phi = -1000, c = 40, k = 15.625, delta = 0.1 + 10 |theta - theta_d|:
+    f = M^-1 Delta W - Delta i c theta_dot + Delta i c k (theta_d - theta)
+      = -2 (5.886 cos 0.2) / 2.04 + (2/3) 40 - (2/3) 625 (0.8); A = 500 (0.2) + 10 (1) = 110, a = 1110;
+    (8) needs (1/3) |phi| >= |f| - (1/3) A (margin 1) or 1.2 |f| - (1/3) A; lambda Ts = (1/3) 1110 0.001 / 8.1."""
+    base = scenarios.load(str(_pendulum_scenario(tmp_path, "ivsc")))
+    model = scenarios.build_arm(base, nominal=True)
+    plant = uncertain_plant(model, PlantUncertainty(mass_scale=(3.0,)))
+    one = lambda v: np.array([[v]])  # noqa: E731
+    terms = conditions.ivsc_terms(plant, model, one(0.2), one(1.0), one(0.0), one(1.0), np.array([40.0]),
+                                  np.array([15.625]), (np.array([-500.0]), np.array([-10.0]), np.array([-1000.0])),
+                                  margin=1.2, layer=(np.array([0.1]), np.array([10.0]), 0.001))
+    drift = abs(-2 * 5.886 * np.cos(0.2) / 2.04 + 2 / 3 * 40 - 2 / 3 * 625 * 0.8)
+    assert terms["sliding_requirement"][0, 0] == pytest.approx(drift - 110 / 3, rel=1e-9)
+    assert terms["sliding_requirement_with_margin"][0, 0] == pytest.approx(1.2 * drift - 110 / 3, rel=1e-9)
+    assert terms["diagonal_loss"][0, 0] == pytest.approx(2 / 3, rel=1e-12)
+    assert terms["sampled_gain"][0, 0] == pytest.approx(1110 / 3 * 0.001 / 8.1, rel=1e-9)
+    assert terms["layer_needed"][0, 0] == pytest.approx(1110 / 3 * 0.001 - 8.0, rel=1e-9)
+
+
+def test_constant_gain_from_sliding_solves_the_worst_case_system():
+    """inf (1 + Delta i_ii) = (0.5, 0.8), sup |Delta i_12| = 0.1, |Delta i_21| = 0.05, margin 1.2, r = (10, 20):
+    0.5 p1 - 0.12 p2 = 10, -0.06 p1 + 0.8 p2 = 20, det 0.3928: p1 = 10.4 / 0.3928, p2 = 10.6 / 0.3928;
+    a requirement <= 0 needs no phi; a joint with 1 + Delta i_ii <= 0 admits none."""
+    deviation = [[0.5, 0.1], [0.05, 0.2]]                     # the diagonal is not used
+    phi = conditions.ivsc_constant_gain_from_sliding([10.0, 20.0], [0.5, 0.2], deviation, 1.2)
+    assert phi == pytest.approx([10.4 / 0.3928, 10.6 / 0.3928], rel=1e-12)
+    assert np.all(conditions.ivsc_constant_gain_from_sliding([-5.0, -1.0], [0.5, 0.2], deviation, 1.2) == 0.0)
+    assert np.all(np.isinf(conditions.ivsc_constant_gain_from_sliding([1.0, 1.0], [1.0, 0.2], deviation, 1.2)))

@@ -141,8 +141,12 @@ class ConditionEvaluator:
             inertia = self.model.mass_matrix(q)
             self.estimates = (self.model.bias(q, q_dot) - np.matvec(inertia, states["c"] * q_dot), inertia)
 
+    #: the margin of (8)'s ``sliding_requirement_with_margin`` (IVSC)
+    margin = 1.0
+
     def __call__(self, row: dict, gains=None) -> dict[str, np.ndarray]:
-        """{quantity: (n,) max over the states} at the plant of ``row`` (IVSC: g_i bounded with ``gains``)."""
+        """{quantity: (n,) max over the states} at the plant of ``row`` (IVSC: g_i bounded with ``gains``,
+        the sampled-loop terms with the row's delta_1, delta_2 and period unless the law switches with sign)."""
         plant = scenarios.build_arm(row, nominal=False)
         n = self.model.n_joints
         disturbance = np.abs(_vector(row, "plant.disturbance_constant", n)) + np.abs(
@@ -151,8 +155,11 @@ class ConditionEvaluator:
         with np.errstate(all="ignore"):
             if self.controller == "ivsc":
                 gains = gains if gains is not None else current_ivsc_gains(row, n)
+                layer = None if row.get("ivsc.switching_function") == "sign" else (
+                    _vector(row, "ivsc.delta_constant", n), _vector(row, "ivsc.delta_error_gain", n),
+                    row["control_period"])
                 terms = conditions.ivsc_terms(plant, self.model, s["q"], s["q_dot"], s["integral"], s["q_ref"],
-                                              s["c"], s["k"], gains, disturbance)
+                                              s["c"], s["k"], gains, disturbance, self.margin, layer)
             else:
                 terms = conditions.tvsc_terms(plant, *self.estimates, s["q"], s["q_dot"], s["c"],
                                               s["reference_rate"], disturbance)
@@ -192,8 +199,11 @@ def _search(evaluate, base, box, start: dict, quantity: str, joint: int, best: f
 
 
 def suprema(evaluate: ConditionEvaluator, base: dict, box: dict, samples: int, seed: int,
-            rounds: int = SEARCH_ROUNDS, gains=None) -> dict:
+            rounds: int = SEARCH_ROUNDS, gains=None, search=None) -> dict:
     """Sup of every quantity per joint over the box, with the estimate after each stage (convergence).
+
+    ``search``: the quantities the local search refines (default every one); the others are the max over
+    the corners and draws.
 
     Returns ``{"sup": {quantity: (n,)}, "worst": {quantity: [point per joint]}, "convergence": [...]}``;
     ``convergence`` lists {"points", "sup"} after the corners, a quarter, half and all the draws, and the
@@ -215,7 +225,8 @@ def suprema(evaluate: ConditionEvaluator, base: dict, box: dict, samples: int, s
         for entry in range(flat.size):
             index = int(np.argmax([np.ravel(v[quantity])[entry] for v in values]))
             start = {c: float(points[c][index]) for c in box}
-            if flat[entry] == 0.0 or not box:    # nothing varies it (no disturbance, the diagonal of coupling)
+            if flat[entry] == 0.0 or not box or (search is not None and quantity not in search):
+                # nothing varies it (no disturbance, the diagonal of coupling), or not asked for
                 worst[quantity].append(start)
                 continue
             point, value, count = _search(lambda row: evaluate(row, gains), base, box, start, quantity, entry,
@@ -265,25 +276,50 @@ def _gain_row(current, bound, margin: float, sign: float) -> dict:
             "proposed": (sign * margin * bound).tolist() if feasible else None}
 
 
+#: the quantities each IVSC pass refines by local search (the others: max over corners and draws)
+IVSC_SEARCH = {"current": ("sliding_deficit", "position_term", "velocity_term", "constant_term", "inertia_deviation",
+                           "sampled_gain"),
+               "at_zero": ("constant_term", "sliding_requirement", "sliding_requirement_with_margin", "diagonal_loss"),
+               "proposed": ("sliding_deficit", "sampled_gain", "layer_needed")}
+
+
 def _ivsc_conditions(evaluate, base, box, samples, seed, sup, current, margin, rounds) -> dict:
-    """Paper 003: (23a), (23b) from their sups; (23c)'s bound on |g_i| holds the switching torque (and phi
-    itself), so phi is the solution of |phi| = margin (A + D |phi|) with A = sup |g_i| at the proposed
-    Psi, Phi and phi = 0 (:func:`conditions.ivsc_constant_gain_bound`)."""
+    """Paper 003: Psi and Phi from (23a), (23b); phi from (8) with the law (the smallest |phi| for which it
+    holds with the margin, :func:`conditions.ivsc_constant_gain_from_sliding`), both at the proposed Psi,
+    Phi; next to it (23c) as printed, whose bound on |g_i| holds the switching torque (and phi itself):
+    |phi| = margin (A + D |phi|), A = sup |g_i| at phi = 0 (:func:`conditions.ivsc_constant_gain_bound`).
+    Then (8) and the sampled loop at the proposed gains."""
+    n = len(current[2])
     psi = _gain_row(current[0], sup["position_term"], margin, -1.0)
     velocity = _gain_row(current[1], sup["velocity_term"], margin, -1.0)
-    constant = _gain_row(current[2], sup["constant_term"], margin, -1.0)
-    at_zero = suprema(evaluate, base, box, samples, seed, rounds,
-                      gains=(np.array(psi["proposed"]), np.array(velocity["proposed"]), np.zeros(len(current[2]))))
-    magnitude = conditions.ivsc_constant_gain_bound(at_zero["sup"]["constant_term"], sup["inertia_deviation"], margin)
-    constant["bound_at_proposed_psi_phi"] = (magnitude / margin).tolist()
-    constant["proposed"] = (-magnitude).tolist() if np.all(np.isfinite(magnitude)) else None
+    printed = _gain_row(current[2], sup["constant_term"], margin, -1.0)
+    evaluate.margin = margin
+    at_zero = suprema(evaluate, base, box, samples, seed, rounds, search=IVSC_SEARCH["at_zero"],
+                      gains=(np.array(psi["proposed"]), np.array(velocity["proposed"]), np.zeros(n)))["sup"]
+    magnitude = conditions.ivsc_constant_gain_bound(at_zero["constant_term"], sup["inertia_deviation"], margin)
+    printed["bound_at_proposed_psi_phi"] = (magnitude / margin).tolist()
+    printed["proposed"] = (-magnitude).tolist() if np.all(np.isfinite(magnitude)) else None
+    bound = conditions.ivsc_constant_gain_from_sliding(at_zero["sliding_requirement"], at_zero["diagonal_loss"],
+                                                      sup["inertia_deviation"], 1.0)
+    needed = conditions.ivsc_constant_gain_from_sliding(at_zero["sliding_requirement_with_margin"],
+                                                       at_zero["diagonal_loss"], sup["inertia_deviation"], margin)
+    constant = {"current": np.asarray(current[2], dtype=float).tolist(), "bound": bound.tolist(),
+                "satisfied": (sup["sliding_deficit"] <= 0).tolist(),
+                "proposed": (-needed).tolist() if np.all(np.isfinite(needed)) else None,
+                "condition_23c": printed}
     deficit = {"current": sup["sliding_deficit"].tolist(), "proposed": None}
+    sampled = {"current": sup["sampled_gain"].tolist() if "sampled_gain" in sup else None, "proposed": None,
+               "layer_needed": None}
     if constant["proposed"] is not None:
         proposed = tuple(np.array(row["proposed"]) for row in (psi, velocity, constant))
-        deficit["proposed"] = suprema(evaluate, base, box, samples, seed, rounds,
-                                      gains=proposed)["sup"]["sliding_deficit"].tolist()
+        at_proposed = suprema(evaluate, base, box, samples, seed, rounds, gains=proposed,
+                              search=IVSC_SEARCH["proposed"])["sup"]
+        deficit["proposed"] = at_proposed["sliding_deficit"].tolist()
+        if "sampled_gain" in at_proposed:
+            sampled.update(proposed=at_proposed["sampled_gain"].tolist(),
+                           layer_needed=at_proposed["layer_needed"].tolist())
     return {"gains": {"ivsc.position_gain": psi, "ivsc.velocity_gain": velocity, "ivsc.constant_gain": constant},
-            "sliding_deficit": deficit}
+            "sliding_deficit": deficit, "sampled": sampled}
 
 
 def table_obstruction(base: dict, box: dict, states: dict, samples: int, seed: int) -> dict | None:
@@ -324,42 +360,44 @@ def grid_verdict(base: dict, box: dict, states: dict, samples: int, seed: int, r
     return f"(11) holds with the exact nominal inertia but with no table step down to {finest_deg:g} deg"
 
 
-def sampling_gain(report: dict, base: dict, which: str) -> list[float] | None:
-    """Switching gain per sample over the boundary layer: beta Ts / Phi (TVSC, SMC), |phi| Ts / delta_1 (IVSC).
-
-    Not a condition of either paper (both are continuous-time); above about 1 the switching term alone
-    overshoots the layer within one sample and the law chatters (a heuristic, stated as such)."""
-    n = len(report["joints"])
-    assignments = gain_assignments(report, which)
-    if not assignments:
-        return None
-    params = scenarios.apply_overrides(base, assignments)
-    if base["controller"] == "ivsc":
-        gain, layer = _vector(params, "ivsc.constant_gain", n), _vector(params, "ivsc.delta_constant", n)
-    else:
-        gain, layer = _vector(params, "sliding_mode.beta", n), _vector(params, "sliding_mode.boundary_layer", n)
-    return (np.abs(gain) * base["control_period"] / layer).tolist()
-
-
 #: the boundary layer each law's switching gain acts over (sat(sigma / Phi), P(sigma) with delta_1)
 LAYERS = {"tvsc": ("sliding_mode.beta", "sliding_mode.boundary_layer"),
           "model_smc": ("sliding_mode.beta", "sliding_mode.boundary_layer"),
           "ivsc": ("ivsc.constant_gain", "ivsc.delta_constant")}
 
 
-def scaled_layer(base: dict, report: dict) -> dict | None:
-    """The boundary layer widened so the proposed gain's per-sample gain (:func:`sampling_gain`) is no more
-    than max(1, the current one's): layer' = max(layer, |gain'| Ts / max(1, |gain| Ts / layer)). Not from
-    the papers: a rule for the sampled loop, applied only when asked (``--scale-layer``)."""
-    gain_name, layer_name = LAYERS[base["controller"]]
-    proposed = report["conditions"]["gains"][gain_name]["proposed"]
-    if proposed is None:
-        return None
+def sampled_loop(report: dict, base: dict) -> dict:
+    """lambda Ts per joint (:mod:`vsc_ros.core.control.conditions`, "the sampled loop") with the current and
+    the proposed gains, and the smallest layer (Phi, IVSC delta_1) that keeps it <= 1 with the proposed ones.
+
+    TVSC / SMC: sup K_ii beta Ts / Phi, layer K_ii beta Ts; IVSC: the sups over the box and the states."""
     n = len(report["joints"])
-    layer, gain = _vector(base, layer_name, n), _vector(base, gain_name, n)
-    allowed = np.maximum(1.0, np.abs(gain) * base["control_period"] / layer)
-    widened = np.maximum(layer, np.abs(np.asarray(proposed)) * base["control_period"] / allowed)
-    return {"name": layer_name, "current": layer.tolist(), "proposed": widened.tolist()}
+    found = report["conditions"]
+    if base["controller"] == "ivsc":
+        sampled = dict(found["sampled"])
+        sampled["layer_needed"] = (None if sampled["layer_needed"] is None else
+                                   np.maximum(np.asarray(sampled["layer_needed"]), 0.0).tolist())
+        return sampled
+    gain_diagonal = np.asarray(report["sup"]["gain_diagonal"])
+    period, layer = base["control_period"], _vector(base, "sliding_mode.boundary_layer", n)
+    row = found["gains"]["sliding_mode.beta"]
+    per_sample = lambda beta: (gain_diagonal * np.abs(beta) * period / layer).tolist()  # noqa: E731
+    return {"current": per_sample(np.asarray(row["current"])),
+            "proposed": None if row["proposed"] is None else per_sample(np.asarray(row["proposed"])),
+            "layer_needed": None if row["proposed"] is None else
+            (gain_diagonal * np.abs(np.asarray(row["proposed"])) * period).tolist()}
+
+
+def scaled_layer(base: dict, report: dict) -> dict | None:
+    """The boundary layer widened to the smallest one that keeps lambda Ts <= 1 with the proposed gains
+    (:func:`sampled_loop`), never narrowed: layer' = max(layer, needed). Not from the papers: a rule for the
+    sampled loop, applied only when asked (``--scale-layer``)."""
+    needed = report["sampled_loop"]["layer_needed"]
+    if needed is None:
+        return None
+    _, layer_name = LAYERS[base["controller"]]
+    layer = _vector(base, layer_name, len(report["joints"]))
+    return {"name": layer_name, "current": layer.tolist(), "proposed": np.maximum(layer, needed).tolist()}
 
 
 def gain_assignments(report: dict, which: str) -> list[str]:
@@ -407,7 +445,8 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
     states = visited_states(base, tube_rad, tube_velocity, tube_samples=tube_samples)  # the same states for any --seed
     evaluate = ConditionEvaluator(base, states)
     n = evaluate.model.n_joints
-    result = suprema(evaluate, base, box, samples, seed, rounds)
+    result = suprema(evaluate, base, box, samples, seed, rounds,
+                     search=IVSC_SEARCH["current"] if base["controller"] == "ivsc" else None)
     sup = result["sup"]
     if base["controller"] == "ivsc":
         found = _ivsc_conditions(evaluate, base, box, samples, seed, sup, current_ivsc_gains(base, n), margin, rounds)
@@ -423,10 +462,10 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
               "states": len(states["q"]), "joints": list(evaluate.model.joint_names),
               "sup": {q: v.tolist() for q, v in sup.items()}, "worst": result["worst"],
               "convergence": result["convergence"], "conditions": found}
+    report["sampled_loop"] = sampled_loop(report, base)
     report["layer"] = scaled_layer(base, report) if scale_layer else None
     report["effort"] = {which: nominal_effort(base, gain_assignments(report, which))
                         for which in ("current", "proposed") if gain_assignments(report, which)}
-    report["sampling_gain"] = {which: sampling_gain(report, base, which) for which in report["effort"]}
     return report
 
 
@@ -484,16 +523,29 @@ def format_report(report: dict) -> str:
             proposed = None if row["proposed"] is None else row["proposed"][j]
             lines.append(f"{name:<22}{joint:<14}{_cells([row['bound'][j]])}{_cells([row['current'][j]])}"
                          f"{'yes' if row['satisfied'][j] else 'NO':>5}{_cells([proposed])}")
+    printed = found["gains"].get("ivsc.constant_gain", {}).get("condition_23c")
+    if printed:
+        lines.append("ivsc.constant_gain above: the smallest |phi| for (8) with the law (bound: margin 1; ok: (8)'s "
+                     "deficit <= 0 with the current gains); (23c) as printed (g_i holds Delta i_ii Delta tau_i): "
+                     "sup |g_i| " + " ".join(f"{v:.4g}" for v in printed["bound"]) + ", current phi "
+                     + ("satisfies it" if all(printed["satisfied"]) else "does NOT satisfy it") + "; its phi "
+                     + ("-" if printed["proposed"] is None else " ".join(f"{v:.4g}" for v in printed["proposed"])))
     for which, metrics in report["effort"].items():
         lines.append(f"nominal run, {which} gains: peak |tau| " + " ".join(f"{m['peak_abs_effort']:.4g}" for m in metrics)
                      + "; tau TV " + " ".join(f"{m['effort_total_variation']:.4g}" for m in metrics)
                      + "; final |e| " + " ".join(f"{m['final_abs_error_rad']:.2e}" for m in metrics))
-    if report.get("layer"):
-        lines.append(f"{report['layer']['name']} widened (--scale-layer): " + " ".join(
-            f"{v:.4g}" for v in report["layer"]["proposed"]))
-    for which, values in report["sampling_gain"].items():
-        lines.append(f"switching gain per sample over the boundary layer ({which}): " + " ".join(f"{v:.3g}" for v in values)
-                     + ("  (> 1: expect chattering at the 1-sample scale; not a paper condition)" if max(values) > 1 else ""))
+    loop = report["sampled_loop"]
+    for which in ("current", "proposed"):
+        if loop.get(which) is not None:
+            lines.append(f"sampled loop (not a paper condition), sup lambda Ts with the {which} gains: "
+                         + " ".join(f"{v:.3g}" for v in loop[which])
+                         + ("  (> 1: sigma crosses the layer within one period, chattering; > 2: diverges inside it)"
+                            if max(loop[which]) > 1 else "  (<= 1: no sign flip per period)"))
+    if loop.get("layer_needed") is not None:
+        name = LAYERS[report["controller"]][1]
+        lines.append(f"smallest {name} for lambda Ts <= 1 with the proposed gains: "
+                     + " ".join(f"{v:.4g}" for v in loop["layer_needed"])
+                     + (" (applied: --scale-layer)" if report.get("layer") else " (not applied; --scale-layer applies it)"))
     if "proposed" not in report["effort"]:
         lines.append("no gain satisfies the conditions over this box: nothing proposed")
     return "\n".join(lines)

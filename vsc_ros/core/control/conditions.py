@@ -65,6 +65,28 @@ Next to them, the sliding condition (8) itself with sign(sigma) (17), from the l
 and Delta tau_j = -a_j sgn(sigma_j), a_j = |Psi_j| |theta_j - k_j z_j| + |Phi_j| |theta_dot_j| + |phi_j| (gains <= 0).
 For every sign of the other sigma_j it holds when (1 + Delta i_ii) a_i > |f_i| + sum_{j!=i} |Delta i_ij| a_j
 (+ sum_j |[M^-1]_ij| |d_j|max); ``sliding_deficit`` is the right side minus the left (> 0: (8) fails there).
+
+**phi from (8) itself** (:func:`ivsc_constant_gain_from_sliding`). (23c) counts Delta i_ii Delta tau_i, the
+joint's own switching term seen through the inertia error, as part of the disturbance g_i; (8) with the law
+puts it on the left, (1 + Delta i_ii) a_i. With a_j = A_j + |phi_j|, A_j = |Psi_j| |theta_j - k_j z_j| +
+|Phi_j| |theta_dot_j|, and the margin m on the side to be overcome, (8) holds when
+
+    (1 + Delta i_ii) |phi_i| - m sum_{j!=i} |Delta i_ij| |phi_j|
+        >= r_i = m (|f_i| + sum_{j!=i} |Delta i_ij| A_j + sum_j |[M^-1]_ij| |d_j|max) - (1 + Delta i_ii) A_i
+
+(``sliding_requirement``, m = 1, and ``sliding_requirement_with_margin``); over the box and the states
+with the worst entries, (diag(inf (1 + Delta i_ii)) - m [sup |Delta i_ij|]_{j!=i}) |phi| = max(sup r, 0),
+solvable with |phi| >= 0 exactly when that matrix is a nonsingular M-matrix.
+
+**The sampled loop** (not in the paper: both papers' conditions are continuous-time). Near sigma_i = 0
+the continuous switch is linear, P(sigma_i) = sigma_i / (|sigma_i| + delta_i) ~ sigma_i / delta_i (18)-(19),
+delta_i = delta_1i + delta_2i |theta_i - theta_d_i|, so the joint's own switching term gives
+sigma_dot_i ~ -lambda_i sigma_i with lambda_i = (1 + Delta i_ii) a_i / delta_i (paper 000: sat(sigma/Phi),
+lambda_i = K_ii beta_i / Phi_i). With the torque held over a period Ts, sigma_(k+1) ~ (1 - lambda_i Ts)
+sigma_k: the layer is crossed within one period (the sign of sigma flips every sample: chattering) when
+lambda_i Ts > 1, and the sampled loop diverges inside the layer when lambda_i Ts > 2. ``sampled_gain`` is
+lambda_i Ts; ``layer_needed`` = (1 + Delta i_ii) a_i Ts - delta_2i |theta_i - theta_d_i| is the smallest
+delta_1i that keeps lambda_i Ts <= 1 at the state.
 """
 from __future__ import annotations
 
@@ -111,7 +133,7 @@ def tvsc_terms(plant: ArmModel, tau_hat, mu_hat, q, q_dot, c, reference_rate, di
     ``reference_rate``: alpha x_d_dot = C q_d_dot + q_d_ddot, (S, n); ``disturbance_bound``: |d_j|max (n,).
     Returns ``row_sum`` (eps_i = 1 - row_sum), ``table_term``, ``inertia_term``, ``disturbance_term``, and
     of K = (mu*)^-1 mu^ the ``diagonal_loss`` 1 - K_ii and the ``coupling`` |K_ij|, j != i ((S, n, n), 0 on
-    the diagonal), for :func:`tvsc_per_joint_gain_bound`.
+    the diagonal), for :func:`tvsc_per_joint_gain_bound`, and K_ii itself (``gain_diagonal``, the sampled loop).
     """
     inertia = plant.mass_matrix(q)                                           # mu* = M(q), (9)
     inverse = np.linalg.inv(inertia)
@@ -123,6 +145,7 @@ def tvsc_terms(plant: ArmModel, tau_hat, mu_hat, q, q_dot, c, reference_rate, di
     return {
         "row_sum": np.abs(relative_error).sum(axis=-1),                      # (11)
         "diagonal_loss": 1.0 - np.diagonal(gain_matrix, axis1=-2, axis2=-1),
+        "gain_diagonal": np.diagonal(gain_matrix, axis1=-2, axis2=-1),          # K_ii: sampled loop
         "coupling": np.abs(gain_matrix) * (1.0 - np.eye(n)),
         "table_term": np.abs(matvec(inverse, tau_star - np.asarray(tau_hat))),   # (13), first
         "inertia_term": np.abs(matvec(relative_error, np.asarray(reference_rate))),  # (13), second
@@ -198,12 +221,15 @@ def switching_torque_bound(plane_position, q_dot, position_gain, velocity_gain, 
 
 
 def ivsc_terms(plant: ArmModel, model: ArmModel, q, q_dot, integral, q_ref, c, k, gains,
-               disturbance_bound=None) -> dict:
-    """Per state and joint: the quantities under the sups of (23a), (23b), (23c) (paper 003).
+               disturbance_bound=None, margin: float = 1.0, layer=None) -> dict:
+    """Per state and joint: the quantities under the sups of (23a), (23b), (23c) (paper 003), of (8) itself
+    and, with ``layer``, of the sampled loop (module docstring).
 
     ``integral``: z, (S, n); ``q_ref``: theta_d; ``gains``: (Psi, Phi, phi) per joint, used in g_i's
-    Delta tau bound. Returns ``position_term`` = |Delta i_ii| c_i (1 + k_i), ``velocity_term`` =
-    |Delta b_ii|, ``constant_term`` = the bound on |g_i| (module docstring).
+    Delta tau bound; ``layer``: (delta_1, delta_2, Ts) of (19) and the control period. Returns
+    ``position_term`` = |Delta i_ii| c_i (1 + k_i), ``velocity_term`` = |Delta b_ii|, ``constant_term`` = the
+    bound on |g_i|, ``sliding_deficit``, ``sliding_requirement`` (``_with_margin``), ``diagonal_loss`` =
+    -Delta i_ii, and with ``layer`` ``sampled_gain`` and ``layer_needed``.
     """
     q, q_dot, integral = (np.asarray(v, dtype=float) for v in (q, q_dot, integral))
     n = q.shape[-1]
@@ -226,7 +252,21 @@ def ivsc_terms(plant: ArmModel, model: ArmModel, q, q_dot, integral, q_ref, c, k
              + matvec(delta_i, c * k * (np.asarray(q_ref) - q)))                     # f of (5) with the law
     deficit = (np.abs(drift) + matvec(np.abs(off_i), tau_bound) + np.abs(inverse) @ bound
                - (1.0 + diagonal_i) * tau_bound)                                      # (8) with sgn: <= 0
+    without_phi = switching_torque_bound(q - k * integral, q_dot, position_gain, velocity_gain, 0.0)  # A_j
+    to_overcome = np.abs(drift) + matvec(np.abs(off_i), without_phi) + np.abs(inverse) @ bound
+    own = (1.0 + diagonal_i) * without_phi
+    sampled = {}
+    if layer is not None:
+        delta_constant, delta_error_gain, period = layer
+        error = np.abs(q - np.asarray(q_ref))
+        switching = (1.0 + diagonal_i) * tau_bound * period                           # lambda_i delta_i Ts
+        sampled = {"sampled_gain": switching / (delta_constant + delta_error_gain * error),
+                   "layer_needed": switching - delta_error_gain * error}
     return {
+        **sampled,
+        "sliding_requirement": to_overcome - own,
+        "sliding_requirement_with_margin": margin * to_overcome - own,
+        "diagonal_loss": -diagonal_i,
         "sliding_deficit": deficit,
         "position_term": np.abs(diagonal_i) * c * (1 + k),                            # (23a)
         "velocity_term": np.abs(np.diagonal(delta_b, axis1=-2, axis2=-1)),             # (23b)
@@ -251,3 +291,22 @@ def ivsc_constant_gain_bound(constant_sup_at_zero, inertia_deviation_sup, margin
     if np.any(np.diagonal(a) <= 0) or np.any(inverse < -1e-12):
         return np.full(len(d), np.inf)
     return inverse @ (margin * np.asarray(constant_sup_at_zero, dtype=float))
+
+
+def ivsc_constant_gain_from_sliding(requirement_sup, diagonal_loss_sup, inertia_deviation_sup,
+                                    margin: float) -> np.ndarray:
+    """|phi| solving (diag(1 - sup(-Delta i_ii)) - margin [sup |Delta i_ij|]_{j!=i}) |phi| = max(sup r, 0),
+    (8) with the law (module docstring); ``inf`` when that matrix is no nonsingular M-matrix."""
+    deviation = np.asarray(inertia_deviation_sup, dtype=float)
+    n = len(deviation)
+    diagonal = 1.0 - np.asarray(diagonal_loss_sup, dtype=float)
+    a = np.diag(diagonal) - margin * deviation * (1.0 - np.eye(n))
+    if np.any(diagonal <= 0):
+        return np.full(n, np.inf)
+    try:
+        inverse = np.linalg.inv(a)
+    except np.linalg.LinAlgError:
+        return np.full(n, np.inf)
+    if np.any(inverse < -1e-12):
+        return np.full(n, np.inf)
+    return inverse @ np.maximum(np.asarray(requirement_sup, dtype=float), 0.0)
