@@ -96,8 +96,9 @@ def add_commands(subparsers) -> None:
     parser.add_argument("--tube-samples", type=int, default=design.TUBE_SAMPLES,
                         help="random tube points per reference instant besides its centre (default %(default)s)")
     parser.add_argument("--scale-layer", action="store_true",
-                        help="also widen the boundary layer (Phi, IVSC delta_1) so the proposed gain's per-sample "
-                             "gain stays at max(1, the current one's); a rule for the sampled loop, not a paper's")
+                        help="also widen the boundary layer (Phi, IVSC delta_1) to the smallest one that keeps the "
+                             "sampled loop's lambda Ts <= 1 with the proposed gains; a rule for the sampled loop, "
+                             "not a paper's")
     parser.add_argument("--verify", type=int, metavar="K", help="K-sample Monte Carlo, current vs proposed gains")
     parser.add_argument("--tolerance", type=float, default=montecarlo.DEFAULT_TOLERANCE_RAD,
                         help="--verify success: metric <= this (rad)")

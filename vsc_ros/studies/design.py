@@ -474,6 +474,10 @@ def _cells(values, fmt="{:>11.4g}") -> str:
     return "".join("          -" if v is None else fmt.format(v) for v in values)
 
 
+#: per-state helpers of a bound, not bounds themselves: left out of the convergence lines (in the JSON)
+NOT_SHOWN = ("sliding_requirement", "sliding_requirement_with_margin", "layer_needed", "gain_diagonal")
+
+
 def format_report(report: dict) -> str:
     """The text report: box, convergence of the sups, per gain the bound, current, satisfied, proposed."""
     joints = report["joints"]
@@ -483,7 +487,7 @@ def format_report(report: dict) -> str:
              f"margin {report['margin']:g}",
              "sup estimate per joint as the points grow (corners, draws, then local search):"]
     for stage in report["convergence"]:
-        shown = {q: v for q, v in stage["sup"].items() if np.ndim(v) == 1}
+        shown = {q: v for q, v in stage["sup"].items() if np.ndim(v) == 1 and q not in NOT_SHOWN}
         lines.append(f"  {stage['points']:>5} points{' (search)' if stage.get('search') else ''}: " + "; ".join(
             f"{q} " + " ".join(f"{x:.4g}" for x in v) for q, v in shown.items()))
     found = report["conditions"]
