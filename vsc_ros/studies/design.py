@@ -566,6 +566,8 @@ def designed_scenario(path, report: dict) -> str:
         group, key = name.split(".")
         tree[group][key] = yaml.safe_load(value)
     tree["scenario"] = f"{tree.get('scenario', 'scenario')}_designed"
+    source = "003 (23a-b), phi from (8)" if report["controller"] == "ivsc" else "000 (13)"
+    layer = f"; {report['layer']['name']} for the sampled loop (lambda Ts <= 1)" if report.get("layer") else ""
     header = (f"# Gains designed by vsc-ros design {report['scenario']} (box {', '.join(report['vary'])}, "
-              f"margin {report['margin']:g}) from paper {'003 (23a-c)' if report['controller'] == 'ivsc' else '000 (13)'}\n")
+              f"margin {report['margin']:g}) from paper {source}{layer}\n")
     return header + yaml.safe_dump(document, sort_keys=False)
