@@ -454,6 +454,7 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
         found = _tvsc_conditions(sup, _vector(base, "sliding_mode.beta", n), margin, result["per_point"])
         if base["controller"] == "tvsc" and not found["condition_11"]:
             found["grid"] = grid_verdict(base, box, states, samples, seed, rounds)
+        if not found["condition_11"]:      # any mu^: the tables' and the full model's alike
             found["obstruction"] = table_obstruction(base, box, states, min(samples, 28), seed)
     report = {"scenario": base.get("scenario", "?"), "controller": base["controller"], "vary": terms,
               "box": {c: [lo, hi] for c, (lo, hi, _) in box.items()}, "margin": margin, "samples": samples,
