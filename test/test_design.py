@@ -89,6 +89,10 @@ def test_tvsc_conditions_are_the_hand_computation(tmp_path):
     assert report["conditions"]["bound_13"][0] == pytest.approx(3 * table_term, rel=1e-9)
     assert report["conditions"]["bound_15"][0] == pytest.approx(3 * table_term, rel=1e-9)  # one joint: the same
     assert report["conditions"]["gains"]["sliding_mode.beta"]["satisfied"] == [True]  # 45 > 23.6
+    # the sampled loop: K = mu* ^-1 mu^ = 1/s, largest at s = 1, so lambda Ts = 45 * 0.001 / 0.05 = 0.9, and the
+    # layer for the proposed beta = 1.2 * 3 * table_term: K beta Ts = 1.2 * 3 * 7.8649 * 0.001
+    assert report["sampled_loop"]["current"] == pytest.approx([0.9], rel=1e-9)
+    assert report["sampled_loop"]["layer_needed"] == pytest.approx([1.2 * 3 * table_term * 0.001], rel=1e-9)
 
 
 def test_coriolis_matrix_is_pinocchios():
@@ -186,3 +190,71 @@ def test_ivsc_sliding_deficit_is_the_hand_computation(tmp_path):
                                       np.array([15.625]), (np.array([-500.0]), np.array([-10.0]), np.array([phi])))
         drift = 2 / 3 * 625 + 2 * 9.81 * 0.3 * 2 / (3 * 0.68)
         assert terms["sliding_deficit"][0, 0] == pytest.approx(drift - abs(phi) / 3, rel=1e-9)
+
+
+def _two_link_inertia_at_q2_zero(gyration_scale_2: float) -> np.ndarray:
+    """The physical two-link arm (2 kg links, centre of mass 0.3 m, I_c 0.5 kg m^2, l1 0.6 m), link 2's I_c x s."""
+    from vsc_ros.core.models.two_link import TwoLinkArm
+
+    arm = TwoLinkArm(mass=(2.0, 2.0), com_x=(0.3, 0.3), com_y=(0.0, 0.0), inertia=(0.5, 0.5 * gyration_scale_2))
+    return arm.mass_matrix(np.array([[0.7, 0.0]]))            # (1, 2, 2): one state, q2 = 0
+
+
+def test_no_table_satisfies_condition_11_on_the_paper_000_box():
+    """The nominal plant A (M_A = [[2.80, 1.04], [1.04, 0.68]] at q2 = 0) and plant B with k2^2 x s
+    (I2 = 0.5 s: M_B = M_A + D e e^T, e = (1, 1), D = 0.5 (s - 1)): M_A^-1 M_B = I + D M_A^-1 e e^T,
+    M_A^-1 e = (0.68 - 1.04, 2.80 - 1.04) / 0.8224 = (-0.36, 1.76) / 0.8224, so row 1 is
+    (1 - 0.36 D / 0.8224, -0.36 D / 0.8224): no positive entry once D >= 0.8224 / 0.36, s >= 5.569.
+    At s = 6 (D = 2.5): (-0.09436, -1.09436): with sgn sigma = (+, +), a switching torque that drives both
+    sigma of B toward 0 drives sigma_1 of A away, whatever mu^ and beta > 0; at s = 5.5 no pair shows it."""
+    nominal = _two_link_inertia_at_q2_zero(1.0)
+    assert nominal[0] == pytest.approx(np.array([[2.80, 1.04], [1.04, 0.68]]), abs=1e-9)
+    found = conditions.switching_sign_obstruction(np.stack([nominal, _two_link_inertia_at_q2_zero(6.0)]))
+    assert found is not None
+    assert found["plants"] == (1, 0) and found["joint"] == 0 and found["signs"] == [1.0, 1.0]
+    assert found["row"] == pytest.approx([1 - 0.36 * 2.5 / 0.8224, -0.36 * 2.5 / 0.8224], rel=1e-9)
+    assert conditions.switching_sign_obstruction(np.stack([nominal, _two_link_inertia_at_q2_zero(5.5)])) is None
+    assert conditions.switching_sign_obstruction(np.stack([nominal, _two_link_inertia_at_q2_zero(5.6)])) is not None
+
+
+def test_design_reports_that_no_table_passes_on_the_monte_carlo_box():
+    """vsc-ros design on the two-link box of the Monte Carlo: (11) fails, the certificate is found, nothing proposed."""
+    base = scenarios.load("tvsc_two_link")
+    report = design.design(base, ["mass_scale[2]=uniform(1,3)", "gyration_scale[2]=uniform(1,6)"], samples=0)
+    found = report["conditions"]
+    assert not found["condition_11"] and found["obstruction"] is not None
+    assert found["obstruction"]["largest"] <= 0
+    assert found["gains"]["sliding_mode.beta"]["proposed"] is None
+    assert "no table at all satisfies (11)" in design.format_report(report)
+
+
+def test_ivsc_sliding_requirement_and_sampled_gain_are_the_hand_computation(tmp_path):
+    """The pendulum, mass x 3 (Delta i = 1/3 - 1 = -2/3, M = 2.04), at theta = 0.2, theta_dot = 1, z = 0,
+    theta_d = 1, Psi = -500, Phi = -10, phi = -1000, c = 40, k = 15.625, delta = 0.1 + 10 |theta - theta_d|:
+    f = M^-1 Delta W - Delta i c theta_dot + Delta i c k (theta_d - theta)
+      = -2 (5.886 cos 0.2) / 2.04 + (2/3) 40 - (2/3) 625 (0.8); A = 500 (0.2) + 10 (1) = 110, a = 1110;
+    (8) needs (1/3) |phi| >= |f| - (1/3) A (margin 1) or 1.2 |f| - (1/3) A; lambda Ts = (1/3) 1110 0.001 / 8.1."""
+    base = scenarios.load(str(_pendulum_scenario(tmp_path, "ivsc")))
+    model = scenarios.build_arm(base, nominal=True)
+    plant = uncertain_plant(model, PlantUncertainty(mass_scale=(3.0,)))
+    one = lambda v: np.array([[v]])  # noqa: E731
+    terms = conditions.ivsc_terms(plant, model, one(0.2), one(1.0), one(0.0), one(1.0), np.array([40.0]),
+                                  np.array([15.625]), (np.array([-500.0]), np.array([-10.0]), np.array([-1000.0])),
+                                  margin=1.2, layer=(np.array([0.1]), np.array([10.0]), 0.001))
+    drift = abs(-2 * 5.886 * np.cos(0.2) / 2.04 + 2 / 3 * 40 - 2 / 3 * 625 * 0.8)
+    assert terms["sliding_requirement"][0, 0] == pytest.approx(drift - 110 / 3, rel=1e-9)
+    assert terms["sliding_requirement_with_margin"][0, 0] == pytest.approx(1.2 * drift - 110 / 3, rel=1e-9)
+    assert terms["diagonal_loss"][0, 0] == pytest.approx(2 / 3, rel=1e-12)
+    assert terms["sampled_gain"][0, 0] == pytest.approx(1110 / 3 * 0.001 / 8.1, rel=1e-9)
+    assert terms["layer_needed"][0, 0] == pytest.approx(1110 / 3 * 0.001 - 8.0, rel=1e-9)
+
+
+def test_constant_gain_from_sliding_solves_the_worst_case_system():
+    """inf (1 + Delta i_ii) = (0.5, 0.8), sup |Delta i_12| = 0.1, |Delta i_21| = 0.05, margin 1.2, r = (10, 20):
+    0.5 p1 - 0.12 p2 = 10, -0.06 p1 + 0.8 p2 = 20, det 0.3928: p1 = 10.4 / 0.3928, p2 = 10.6 / 0.3928;
+    a requirement <= 0 needs no phi; a joint with 1 + Delta i_ii <= 0 admits none."""
+    deviation = [[0.5, 0.1], [0.05, 0.2]]                     # the diagonal is not used
+    phi = conditions.ivsc_constant_gain_from_sliding([10.0, 20.0], [0.5, 0.2], deviation, 1.2)
+    assert phi == pytest.approx([10.4 / 0.3928, 10.6 / 0.3928], rel=1e-12)
+    assert np.all(conditions.ivsc_constant_gain_from_sliding([-5.0, -1.0], [0.5, 0.2], deviation, 1.2) == 0.0)
+    assert np.all(np.isinf(conditions.ivsc_constant_gain_from_sliding([1.0, 1.0], [1.0, 0.2], deviation, 1.2)))
