@@ -115,8 +115,9 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
              "(controller_manager's cpu_affinity)", minimum=-1, maximum=1023, read_only=True),
         _own("lock_memory", "bool", False, "realtime: mlockall the loop's memory (controller_manager's lock_memory)",
              read_only=True),
-        _own("queue_depth", "integer", 2000, "periods the loop may hand to the publisher thread before a full "
-             "queue drops (and counts) the newest, as realtime_tools' RealtimePublisher", minimum=1,
+        _own("queue_depth", "integer", 10000, "periods the loop may hand to the publisher thread before a full "
+             "queue drops (and counts) the newest, as realtime_tools' RealtimePublisher (10 s at 1 kHz: a publisher "
+             "starved for seconds on a loaded machine catches up instead of dropping)", minimum=1,
              maximum=1_000_000, read_only=True),
         _own("signals_every", "integer", 1, "publish ~/signals every N-th period (0: never)", read_only=True, **_EVERY),
         _own("command_interface", "string", "stamped", "the effort command out on effort_command (stamped), "
