@@ -59,6 +59,33 @@ def test_a_quintic_is_not_reproduced_by_a_cubic():
     assert np.max(np.abs(q - expected)) > 1e-3
 
 
+# one segment of arbitrary end values (no polynomial behind them), h = 0.7 s, sampled at its midpoint
+H = 0.7
+Q0, V0, A0, Q1, V1, A1 = 0.3, -1.2, 2.5, 1.1, 0.4, -3.0
+
+
+@pytest.mark.parametrize("derivatives,expected", [
+    # quintic Hermite basis at s = 1/2 (H0 = 1 - 10 s^3 + 15 s^4 - 6 s^5 = 1/2, h H1 = h (s - 6 s^3 + 8 s^4
+    # - 3 s^5) = 5 h / 32, h^2 H2 = h^2 (s^2 - 3 s^3 + 3 s^4 - s^5) / 2 = h^2 / 64, and their mirror images):
+    # q = (q0 + q1) / 2 + 5 h (v0 - v1) / 32 + h^2 (a0 + a1) / 64,
+    # q' = 15 (q1 - q0) / (8 h) - 7 (v0 + v1) / 16 + h (a1 - a0) / 32, q'' = 3 (v1 - v0) / (2 h) - (a0 + a1) / 4
+    (2, ((Q0 + Q1) / 2 + 5 * H * (V0 - V1) / 32 + H ** 2 * (A0 + A1) / 64,
+         15 * (Q1 - Q0) / (8 * H) - 7 * (V0 + V1) / 16 + H * (A1 - A0) / 32,
+         3 * (V1 - V0) / (2 * H) - (A0 + A1) / 4)),
+    # cubic Hermite at s = 1/2: q = (q0 + q1) / 2 + h (v0 - v1) / 8, q' = 3 (q1 - q0) / (2 h) - (v0 + v1) / 4,
+    # q'' = (v1 - v0) / h
+    (1, ((Q0 + Q1) / 2 + H * (V0 - V1) / 8, 3 * (Q1 - Q0) / (2 * H) - (V0 + V1) / 4, (V1 - V0) / H)),
+    # linear: the mean, the chord's slope, no acceleration
+    (0, ((Q0 + Q1) / 2, (Q1 - Q0) / H, 0.0)),
+])
+def test_midpoint_of_a_segment_by_the_hermite_basis(derivatives, expected):
+    velocities = [[V0], [V1]] if derivatives >= 1 else None
+    accelerations = [[A0], [A1]] if derivatives >= 2 else None
+    trajectory = SampledTrajectory([0, int(H * 1e9)], [[Q0], [Q1]], velocities, accelerations)
+    sampled = trajectory.sample(int(H * 1e9) // 2)
+    np.testing.assert_allclose([float(v[0]) for v in sampled], expected, rtol=1e-12, atol=1e-12)
+
+
 def test_exact_at_points_and_none_outside():
     positions = [[0.1, 0.2], [0.3, 0.4], [0.5, 0.7]]
     velocities = [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]]
