@@ -530,7 +530,14 @@ SIGKILL_SCRIPT = textwrap.dedent(
 )
 
 
-def test_sigkill_loses_at_most_about_one_second(tmp_path):
+#: what a SIGKILL may lose (BagWriter defaults): the open chunk, which spans at most max_chunk_duration_ns
+#: (0.5 s) of log time and is closed by the autoflush thread once open 0.5 s of wall time, a thread that
+#: looks every 0.5 / 4 = 0.125 s; plus 75 ms for that thread's wake-up and the writing loop's last
+#: iteration on a loaded machine (here: 358 writes in 1.6 s once, under load 6 on 2 cores)
+MAX_LOST_S = 0.5 + 0.125 + 0.075
+
+
+def test_sigkill_loses_at_most_the_open_chunk(tmp_path):
     script = tmp_path / "rec.py"
     script.write_text(SIGKILL_SCRIPT)
     bag = tmp_path / "killed"
@@ -567,8 +574,9 @@ def test_sigkill_loses_at_most_about_one_second(tmp_path):
     written_s = (last - t_start) / 1e9
     print(f"\nSIGKILL: recovered {len(js)} + {len(per_topic['/cmd'])} msgs, "
           f"{written_s:.3f} s of data, lost the last {lost_s:.3f} s before the kill")
-    assert lost_s <= 1.0
-    assert len(js) >= 500  # >= 0.5 s of 1 kHz data survived (about 1.5 s expected)
+    # every message older than the open chunk is in the bag (the prefix above has no gap), and the open
+    # chunk is at most MAX_LOST_S old; 2 s of writing before the kill, so that is most of what was written
+    assert len(js) > 0 and lost_s <= MAX_LOST_S, (lost_s, len(js))
     # provisional metadata.yaml is there and never claims more than is on disk
     info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert info["custom_data"]["closed"] == "false"
