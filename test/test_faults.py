@@ -109,10 +109,27 @@ def test_controller_killed_plant_zeroes_effort_and_the_run_ends_naming_it(tmp_pa
              if log_time > last_command_ns + int((COMMAND_TIMEOUT_S + 0.05) * 1e9)]
     assert len(after) >= 200   # the run went on FAULT_GRACE_S (0.5 s) past the timeout, at 1 kHz or less
     assert all(list(m.effort) == [0.0, 0.0] for m in after)
-    zero_states = sum(list(m.effort) == [0.0, 0.0] for _, m in messages["/joint_states"])
-    # the plant's count, each in the bag (plus the first state's); a zeroed tick followed by periods skipped
-    # after an overrun (no state for them) is one state for several zeroed periods, so allow a few
-    assert zeroed <= zero_states + 5
+    # counts that must add up: the plant zeroes once per tick (skipped periods after an overrun reuse that
+    # tick's effort and publish no state) and each zeroed tick publishes one state whose effort field says
+    # so; so the zero-effort states after the first commanded one are exactly the plant's count
+    states = messages["/joint_states"]
+    efforts = [list(m.effort) for _, m in states]
+    first_commanded = next(i for i, e in enumerate(efforts) if e != [0.0, 0.0])
+    zero_after = [i for i in range(first_commanded, len(states)) if efforts[i] == [0.0, 0.0]]
+    assert len(zero_after) == zeroed, (len(zero_after), zeroed)
+    # ... they are one block to the end of the run (the plant held the last command until then) ...
+    first_zero = zero_after[0]
+    assert zero_after == list(range(first_zero, len(states)))
+    # ... and it starts where the timeout says: the plant zeroes at the first tick more than
+    # COMMAND_TIMEOUT_S after it received the last command. The recorder received that command, and
+    # each state, within the loopback's delivery time of the plant (its log times, on the same clock as
+    # the plant's ticks): so the expiry falls between the last held state's tick and the first zeroed one's
+    expiry_ns = last_command_ns + int(COMMAND_TIMEOUT_S * 1e9)
+    held_ns, zeroed_ns = states[first_zero - 1][0], states[first_zero][0]
+    print(f"timeout expired {(expiry_ns - held_ns) / 1e6:.3f} ms after the last held state, "
+          f"{(zeroed_ns - expiry_ns) / 1e6:.3f} ms before the first zeroed one; {zeroed} zeroed samples")
+    delivery_ns = 2 * PERIOD_NS
+    assert held_ns - delivery_ns <= expiry_ns <= zeroed_ns + delivery_ns, (held_ns, expiry_ns, zeroed_ns)
 
 
 def test_respawn_restarts_the_controller_and_the_run_completes(tmp_path):
@@ -127,14 +144,27 @@ def test_respawn_restarts_the_controller_and_the_run_completes(tmp_path):
     (fault,) = report["faults"]
     assert {k: fault[k] for k in ("node", "event", "signal", "restarted")} == {
         "node": "tvsc_controller", "event": "killed", "signal": "SIGKILL", "restarted": True}
-    assert 1.0 < fault["t_s"] < 7.0 and 0.0 < fault["restarted_after_s"] < 6.0
+    # restarts = kills: one kill, one fault, restarted once
+    assert 1.0 < fault["t_s"] < 7.0
     assert report["timing"]["steps"] == 8000   # the run completed
     assert report["counts"]["/effort_command"]["published_by_last_process"]
-    # control resumed: the restarted controller's commands are in the bag, for states after its restart
+    # the command stream resumed: in the bag, commands stop at the kill and come again from the restarted
+    # process; the one gap in them is the outage
     commands = by_topic(run.bag, "/effort_command")["/effort_command"]
-    resumed_ns = killed_ns + int(fault["restarted_after_s"] * 1e9)
-    later = [m for log_time, m in commands if log_time > resumed_ns]
+    times = [log_time for log_time, _ in commands]
+    gaps = [(b - a, i) for i, (a, b) in enumerate(zip(times, times[1:])) if b - a > 500_000_000]
+    assert len(gaps) == 1, gaps   # restarts = kills (a second outage would be a second gap)
+    _, before = gaps[0]
+    assert times[before] <= killed_ns + 50_000_000 < times[before + 1]
+    later = [m for _, m in commands[before + 1:]]
     assert len(later) > 500 and any(list(m.effort) != [0.0, 0.0] for m in later)
+    # the restart time is a measurement (printed; how long a Python process takes to start here); what must
+    # hold is that the run's figure agrees with the bag: death (seen within the bring-up's 50 ms poll) to the
+    # new process's first command, against kill to the first command the recorder got after the gap
+    in_bag_s = (times[before + 1] - killed_ns) / 1e9
+    print(f"restarted after {fault['restarted_after_s']:.3f} s (run); first new command {in_bag_s:.3f} s "
+          "after the kill (bag)")
+    assert fault["restarted_after_s"] <= in_bag_s <= fault["restarted_after_s"] + 0.05 + 0.1, (fault, in_bag_s)
     assert open_bag(run.bag).closed
 
 
@@ -188,12 +218,33 @@ def test_recorder_killed_the_run_says_so_and_recover_makes_the_bag_whole(tmp_pat
     result = subprocess.run(VSC + ["bag", "recover", str(run.bag)], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert f"recovered {readable} messages" in result.stdout
-    states = by_topic(run.bag, "/joint_states")["/joint_states"]
+    recovered = by_topic(run.bag, "/joint_states", "/run_info", "/diagnostics")
+    states = recovered["/joint_states"]
     stamps = [stamp_ns(m) for _, m in states]
     assert len(states) >= 2000 and stamps == sorted(stamps)
     # every state up to the kill's chunk: one period apart, or whole periods where an overrun skipped some
     assert all(b > a and (b - a) % PERIOD_NS == 0 for a, b in zip(stamps, stamps[1:]))
-    assert sum(b - a == PERIOD_NS for a, b in zip(stamps, stamps[1:])) >= 0.5 * (len(stamps) - 1)
+    # counts that must add up: each overrun skips to the next tick of the grid, one gap in the stamps; the
+    # plant's /diagnostics (recovered with the rest) give its overruns when its loop had published the state
+    # of step `steps` (published between ticks, after the overrun check of the last one): so the gaps that
+    # start at or before that state are exactly that many
+    # run_info: at start without t_0 (None), then once the loop's t_0 is set
+    (t0,) = {json.loads(info.data)["start_time_ns"] for _, info in recovered["/run_info"]} - {None}
+    steps = [(s - t0) // PERIOD_NS for s in stamps]
+    assert all((s - t0) % PERIOD_NS == 0 for s in stamps) and steps[0] == 0
+    gap_starts = [a for a, b in zip(steps, steps[1:]) if b - a > 1]
+    checked = 0
+    for _, array in recovered["/diagnostics"]:
+        for status in array.status:
+            if status.name.lstrip("/") != "plant_sim":
+                continue
+            values = {kv.key: kv.value for kv in status.values}
+            at_step, overruns = int(values["steps"]), int(values["overruns"])
+            if 0 < at_step < steps[-1]:   # that state and the next one are in the recovered bag
+                assert sum(a <= at_step for a in gap_starts) == overruns, (at_step, overruns, gap_starts)
+                checked += 1
+    print(f"\n{len(gap_starts)} overrun gap(s) in {len(states)} states; {checked} plant diagnostics agree")
+    assert checked >= 1
 
 
 @pytest.mark.parametrize("allowed", [False, True])
