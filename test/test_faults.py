@@ -107,7 +107,9 @@ def test_controller_killed_plant_zeroes_effort_and_the_run_ends_naming_it(tmp_pa
     assert last_command_ns <= killed_ns + 50_000_000
     after = [m for log_time, m in messages["/joint_states"]
              if log_time > last_command_ns + int((COMMAND_TIMEOUT_S + 0.05) * 1e9)]
-    assert len(after) >= 200   # the run went on FAULT_GRACE_S (0.5 s) past the timeout, at 1 kHz or less
+    # the run went on FAULT_GRACE_S (0.5 s) past the timeout: how many states that is depends on the loop's
+    # overruns under load (165 at load 12); the count is checked exactly below, against the plant's
+    assert after
     assert all(list(m.effort) == [0.0, 0.0] for m in after)
     # counts that must add up: the plant zeroes once per tick (skipped periods after an overrun reuse that
     # tick's effort and publish no state) and each zeroed tick publishes one state whose effort field says

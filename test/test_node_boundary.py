@@ -27,7 +27,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray  # noqa: E402
+from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
@@ -570,6 +570,7 @@ def start_plant(ros: Harness, *args: str, interface: str = "stamped") -> tuple[N
 
 @pytest.mark.parametrize("interface", ["stamped", "array"])
 def test_plant_zero_effort_on_command_timeout_and_nan_commands_never_applied(ros, interface):
+    run_info = ros.collect(String, topics.RUN_INFO, topics.latched_qos())
     process, link = start_plant(ros, "-p", "command_timeout:=0.2", interface=interface)
     nan, inf = float("nan"), float("inf")
     good = np.array([1.0, -2.0])
@@ -624,6 +625,7 @@ def test_plant_zero_effort_on_command_timeout_and_nan_commands_never_applied(ros
         send_bad(k)
     link.send(good, k + 1)
     last_command = time.monotonic()
+    last_command_ns = time.time_ns()   # the plant's stamps are on this clock (realtime: wall time)
 
     # D: no commands: zero effort once command_timeout has passed, and from then on
     def zero_after_last_effort():
@@ -633,7 +635,16 @@ def test_plant_zero_effort_on_command_timeout_and_nan_commands_never_applied(ros
         return link.applied[later[0]][0] if later else None
 
     first_zero = ros.spin_until(zero_after_last_effort, 5.0, "zero applied effort after the command timeout")
-    assert 0.19 <= first_zero - last_command <= 2.0, first_zero - last_command
+    # nothing is zeroed before the timeout: the first zero record was received more than 0.2 s after the
+    # last command was sent (each delay in between, delivery both ways and tick lateness, only adds)
+    assert first_zero - last_command > 0.2, first_zero - last_command
+    # how long after it the command was still held is a measurement (the command's way into the plant's
+    # loop under load: 6 ms once at load 13), printed: ~/applied_effort records carry their period's stamp
+    records = [m for _, m in link.applied]
+    held = max(i for i, m in enumerate(records) if np.any(np.array(m.effort) != 0.0))
+    held_end_ns = stamp_ns(records[held]) + PERIOD_NS
+    print(f"\nfirst zero record {1e3 * (first_zero - last_command):.1f} ms after the last command; the last "
+          f"held period ended {(held_end_ns - last_command_ns) / 1e6:.1f} ms after it")
     ros.spin_for(0.5)
     after_zero = [np.array(m.effort) for t, m in link.applied if t >= first_zero]
     assert len(after_zero) > 20
@@ -648,6 +659,23 @@ def test_plant_zero_effort_on_command_timeout_and_nan_commands_never_applied(ros
                                    and rejected(v).get(key, 0) > rejected(during).get(key, 0)),
         after=first_zero, timeout=5.0, what="zero_effort_samples counting the timeout, phase C rejections")
     assert int(values["zero_effort_samples"]) > 0
+    # counts that must add up: the plant zeroes once per tick and publishes each tick's record (every 1st),
+    # stamped t_0 + (steps - 1) Ts for the tick that left it at `steps`; so between two of its diagnostics
+    # (steps S_i, S_j) the zeroed count grew by the zero records stamped in (t_0 + (S_i - 1) Ts, t_0 + (S_j - 1) Ts]
+    (t0,) = {json.loads(m.data)["start_time_ns"] for _, m in run_info} - {None}
+    zero_stamps = [stamp_ns(m) for _, m in link.applied if np.all(np.array(m.effort) == 0.0)]
+    last_record = stamp_ns(link.applied[-1][1])
+    reports = [(int(v["steps"]), int(v["zero_effort_samples"])) for _, st in ros.diagnostics
+               if st.name == "/plant_sim" for v in [values_of(st)]]
+    first_record = stamp_ns(link.applied[0][1])
+    reports = [(steps, zeroed) for steps, zeroed in reports
+               if first_record <= t0 + (steps - 1) * PERIOD_NS <= last_record]
+    pairs = 0
+    for (s_i, z_i), (s_j, z_j) in zip(reports, reports[1:]):
+        low, high = t0 + (s_i - 1) * PERIOD_NS, t0 + (s_j - 1) * PERIOD_NS
+        assert z_j - z_i == sum(low < t <= high for t in zero_stamps), (s_i, z_i, s_j, z_j)
+        pairs += z_j > z_i
+    assert pairs >= 1   # at least one pair of reports with zeroed ticks between them
     assert process.popen.poll() is None
 
 

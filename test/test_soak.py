@@ -10,9 +10,14 @@ import sys
 import pytest
 
 from vsc_ros.cli import main as cli
-from vsc_ros.bench.soak import RSS_GROWTH_LIMIT_MB, format_soak, soak
+from vsc_ros.bench.soak import format_soak, soak
 
 NODES = {"plant_sim", "trajectory_publisher", "tvsc_controller", "mcap_recorder"}
+#: this test's own bound on a node's RSS growth over its 20 s: the acceptance for a whole 10-minute run
+#: at 1 kHz (README "Faults and long runs": every node within 10 MB over 600 s; measured 0.15-4.9 MB). A
+#: node that grows in 20 s by what a clean one may grow in 10 minutes leaks; a leak at the acceptance's
+#: rate (1/30 of it in 20 s) is below RSS noise here: that is the 600 s bench, `vsc-ros bench soak`
+RSS_GROWTH_BOUND_MB = 10.0
 
 
 @pytest.fixture(autouse=True)
@@ -29,7 +34,7 @@ def test_short_soak_loses_nothing_and_splits_the_bag(tmp_path, capsys):
     assert set(report["nodes"]) == NODES
     for name, node in report["nodes"].items():
         assert 10 < node["rss_start_mb"] < 1000 and 10 < node["rss_end_mb"] < 1000, (name, node)
-        assert node["rss_end_mb"] - node["rss_start_mb"] <= RSS_GROWTH_LIMIT_MB, (name, node)
+        assert node["rss_end_mb"] - node["rss_start_mb"] <= RSS_GROWTH_BOUND_MB, (name, node)
     assert report["steps"] == 20000
     # nothing lost: every message a node says it published was received and is in the (split) bag
     assert report["lost"] == {}
@@ -42,8 +47,12 @@ def test_short_soak_loses_nothing_and_splits_the_bag(tmp_path, capsys):
     assert report["per_topic"]["/joint_states"]["published"] == 20000 - report["skipped_periods"]
     assert report["plant_behind_wall_s"] < 0.5
     assert report["bag_closed"] and 4 <= report["bag_files"] <= 5
-    assert 0.0 <= report["deadline_miss_ratio"] < 0.5   # measured 10.8 % once here (load 2.9 on 2 cores)
-    assert report["within_limits"]
+    # below half: a run with fewer than 50 % fresh commands is degraded (README "Exit status"); measured
+    # 10.8 % once here (load 2.9 on 2 cores)
+    assert report["deadline_miss_ratio"] < 0.5
+    # the report's verdict agrees with its own figures (it is printed as "within limits")
+    assert report["within_limits"] is (not report["lost"] and report["bag_closed"] and all(
+        n["rss_growth_mb"] <= report["rss_growth_limit_mb"] for n in report["nodes"].values()))
     args = cli.build_parser().parse_args(["bench", "soak", "--duration", "600", "--json", "--max-bag-size",
                                           "1000000"])
     assert (args.what, args.duration, args.max_bag_size, args.max_bag_duration) == ("soak", 600.0, 1000000, 60.0)
