@@ -38,8 +38,9 @@ def test_short_soak_loses_nothing_and_splits_the_bag(tmp_path, capsys):
     assert report["steps"] == 20000
     # nothing lost: every message a node says it published was received and is in the (split) bag
     assert report["lost"] == {}
-    # about two messages per period (state, command); fewer where overruns skipped periods under load
-    assert report["published"] == report["recorded"] == report["in_bag"] > 30000
+    # how many is the loop's rate (about two per period on a quiet machine, 5,797 in all at load 17): the
+    # state count is checked exactly below, against the periods the plant skipped
+    assert report["published"] == report["recorded"] == report["in_bag"] > 0
     for topic in ("/joint_states", "/effort_command", "/reference", "/tvsc_controller/signals"):
         counts = report["per_topic"][topic]
         assert counts["published"] == counts["recorded"] == counts["in_bag"] > 0, (topic, counts)

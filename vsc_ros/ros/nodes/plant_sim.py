@@ -460,7 +460,8 @@ class PlantSim(Node):
                 self.overruns += 1
                 behind = int((now - next_tick) / period) + 1
                 self.skip_periods = behind
-                self.skipped_periods += behind
+                # the periods the next tick will skip: none beyond the run's end (its skip loop stops there)
+                self.skipped_periods += max(0, min(behind, self.steps - self.integrator.step_index - 1))
                 next_tick += behind * period
         self.exclusive.check(force=True)  # a graph discovered late still voids the run
         self.mark_loop("end")
