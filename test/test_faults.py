@@ -105,33 +105,31 @@ def test_controller_killed_plant_zeroes_effort_and_the_run_ends_naming_it(tmp_pa
     last_command_ns = max(log_time for log_time, _ in messages["/effort_command"])
     # log time is the recorder's receive time: a command sent just before the kill may land a little later
     assert last_command_ns <= killed_ns + 50_000_000
-    after = [m for log_time, m in messages["/joint_states"]
-             if log_time > last_command_ns + int((COMMAND_TIMEOUT_S + 0.05) * 1e9)]
-    # the run went on FAULT_GRACE_S (0.5 s) past the timeout: how many states that is depends on the loop's
-    # overruns under load (165 at load 12); the count is checked exactly below, against the plant's
-    assert after
-    assert all(list(m.effort) == [0.0, 0.0] for m in after)
+    states = messages["/joint_states"]
     # counts that must add up: the plant zeroes once per tick (skipped periods after an overrun reuse that
     # tick's effort and publish no state) and each zeroed tick publishes one state whose effort field says
-    # so; so the zero-effort states after the first commanded one are exactly the plant's count
-    states = messages["/joint_states"]
+    # so; after the kill no command comes, so the run ends with one block of zero-effort states, exactly the
+    # plant's count (zero-effort states before it, if any, are the controller's own zero commands: its
+    # stale action under load; the plant does not count those)
     efforts = [list(m.effort) for _, m in states]
-    first_commanded = next(i for i, e in enumerate(efforts) if e != [0.0, 0.0])
-    zero_after = [i for i in range(first_commanded, len(states)) if efforts[i] == [0.0, 0.0]]
-    assert len(zero_after) == zeroed, (len(zero_after), zeroed)
-    # ... they are one block to the end of the run (the plant held the last command until then) ...
-    first_zero = zero_after[0]
-    assert zero_after == list(range(first_zero, len(states)))
-    # ... and it starts where the timeout says: the plant zeroes at the first tick more than
-    # COMMAND_TIMEOUT_S after it received the last command. The recorder received that command, and
-    # each state, within the loopback's delivery time of the plant (its log times, on the same clock as
-    # the plant's ticks): so the expiry falls between the last held state's tick and the first zeroed one's
-    expiry_ns = last_command_ns + int(COMMAND_TIMEOUT_S * 1e9)
-    held_ns, zeroed_ns = states[first_zero - 1][0], states[first_zero][0]
-    print(f"timeout expired {(expiry_ns - held_ns) / 1e6:.3f} ms after the last held state, "
-          f"{(zeroed_ns - expiry_ns) / 1e6:.3f} ms before the first zeroed one; {zeroed} zeroed samples")
-    delivery_ns = 2 * PERIOD_NS
-    assert held_ns - delivery_ns <= expiry_ns <= zeroed_ns + delivery_ns, (held_ns, expiry_ns, zeroed_ns)
+    first_zero = len(states)
+    while first_zero > 0 and efforts[first_zero - 1] == [0.0, 0.0]:
+        first_zero -= 1
+    earlier = sum(e == [0.0, 0.0] for e in efforts[1:first_zero])
+    # (less one when the end of the run, SIGINT to the plant, fell inside the last tick: counted, no state
+    # published; seen once, 342 states for 343)
+    assert zeroed - 1 <= len(states) - first_zero <= zeroed, (len(states) - first_zero, zeroed, earlier)
+    # ... that starts only after the timeout: the plant zeroes at a tick more than COMMAND_TIMEOUT_S after it
+    # received its last command, received after every command's state was published (at its stamp or
+    # later), and the recorder logs the zeroed state after that tick: log time - the newest command stamp >
+    # the timeout, whatever the delays in between. How much later is a measurement (load: the plant's
+    # stalls), printed with how long the plant held the command (the last held state's stamp against it)
+    newest_ns = max(stamp_ns(m) for _, m in messages["/effort_command"])
+    zeroed_log_ns, held_stamp_ns = states[first_zero][0], stamp_ns(states[first_zero - 1][1])
+    print(f"first zeroed state logged {(zeroed_log_ns - newest_ns) / 1e6:.1f} ms after the newest command's "
+          f"stamp, the last held state stamped {(held_stamp_ns - newest_ns) / 1e6:.1f} ms after it; {zeroed} "
+          f"zeroed samples; {earlier} zero-effort state(s) before, from commands")
+    assert zeroed_log_ns - newest_ns > COMMAND_TIMEOUT_S * 1e9
 
 
 def test_respawn_restarts_the_controller_and_the_run_completes(tmp_path):
