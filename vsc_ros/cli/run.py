@@ -35,8 +35,26 @@ def _plant_safety(reports: dict) -> dict:
     from vsc_ros.ros.interface import PLANT_NODE
 
     plant = reports.get(PLANT_NODE, {})
-    return {key: plant.get(key) for key in ("on_command_timeout", "zero_effort_samples",
-                                            "zero_effort_before_first_command", "brakes")}
+    safety = {key: plant.get(key) for key in ("on_command_timeout", "zero_effort_samples",
+                                              "zero_effort_before_first_command", "brakes")}
+    redundancy = plant.get("redundancy") or {}
+    if redundancy.get("term") is not None:   # a hot-standby run: commands of an older term not applied
+        safety["superseded_commands"] = redundancy.get("superseded_commands")
+        safety["takeover_count"] = redundancy.get("takeover_count")
+    return safety
+
+
+def takeover_line(takeover: dict) -> str:
+    """One takeover of a hot-standby run, for the summary."""
+    text = (f"takeover at t = {takeover['t_s']:.3f} s: {takeover['from']} -> {takeover['to']} (term {takeover['term']}), "
+            f"{takeover['periods_without_command']} period(s) without a command")
+    if "periods_without_fresh_command" in takeover:
+        step, before = max(takeover["effort_step_nm"]), max(takeover["largest_step_before_nm"])
+        text += (f", {takeover['periods_without_fresh_command']} without a fresh one; effort step {step:.3f} N m "
+                 f"(largest period-to-period change in the 100 ms before: {before:.3f} N m)")
+    else:
+        text += "; no fresh command of the new term before the run ended"
+    return text
 
 
 def _run_report(args, outcome) -> tuple[dict, list, object]:
@@ -48,6 +66,8 @@ def _run_report(args, outcome) -> tuple[dict, list, object]:
     report = {"scenario": outcome.scenario, "joints": [], "layout": ("manager" if args.manager else "composed" if args.compose else "separate"),
               "timing": {**outcome.timing, "cpu_cores": outcome.cpu_cores}, "domain_id": outcome.domain_id,
               "faults": outcome.faults, "plant": _plant_safety(outcome.reports)}
+    if args.standby:
+        report["takeovers"] = outcome.takeovers
     manager = outcome.reports.get("vsc_manager")
     if manager is not None:
         report["switches"] = manager.get("switches", [])
@@ -61,7 +81,7 @@ def _run_report(args, outcome) -> tuple[dict, list, object]:
         report["joints"] = run_data.metrics()
         report["bag"] = str(outcome.bag)
         report["log_dir"] = str(outcome.log_dir)
-        report["counts"] = bringup.count_check(outcome.reports, outcome.restarted_nodes)
+        report["counts"] = bringup.count_check(outcome.reports, outcome.unreported_nodes)
         if not args.no_figures:
             from vsc_ros.analysis.figures import write_figures
             figures = write_figures(run_data, outcome.bag / "figures")
@@ -96,6 +116,11 @@ def _print_run(outcome, report: dict, figures: list) -> None:
         print(title)
     for line in outcome.fault_lines:
         print(f"fault: {line}")
+    for takeover in report.get("takeovers", []):
+        print(takeover_line(takeover))
+    count = report["plant"].get("takeover_count")
+    if count is not None and count > len(report.get("takeovers", [])):
+        print(f"takeovers: {count} in all ({len(report['takeovers'])} listed)")
     for switch in report.get("switches", []):
         print(f"switch at {switch['t_s']:.3f} s: {switch['from']} -> {switch['to']}, effort before "
               f"{[round(v, 3) for v in switch['effort_before']]}, after {[round(v, 3) for v in switch['effort_after']]}")
@@ -146,7 +171,7 @@ def cmd_run(args) -> int:
                               overrides=args.set, domain_id=args.domain_id, record=not args.no_record,
                               progress=progress, compose=args.compose, warn=warner("run"),
                               respawn=args.respawn, on_command_timeout=args.on_command_timeout,
-                              manager=_manager_options(args))
+                              manager=_manager_options(args), standby=args.standby)
     except bringup.RunError as error:
         raise CliError(str(error)) from None
     finally:
@@ -180,6 +205,9 @@ def add_commands(subparsers) -> None:
                           "last command, or brake (lock the joints after 50 periods; the default with --respawn)")
     run.add_argument("--respawn", action="store_true",
                      help="restart the controller or trajectory node if it dies mid-run (as launch's respawn)")
+    run.add_argument("--standby", action="store_true",
+                     help="realtime: a hot-standby controller process beside the primary; it runs the law on every state "
+                          "and takes over when commands stop (takeover_periods, 3); see README 'Hot standby'")
     run.add_argument("--allow-degraded", action="store_true",
                      help=f"exit 0 for a run that was not controlled throughout (else {run_health.DEGRADED_EXIT})")
     run.add_argument("--compose", action="store_true",

@@ -10,5 +10,6 @@ the papers' laws can be read, tested and run without ROS:
 * :mod:`vsc_ros.core.reference`: reference trajectories (the papers' 60 + 20 cos(pi t), steps) and the
   sampled trajectory a controller holds;
 * :mod:`vsc_ros.core.simulation`: the plant integrator (RK4, effort held over a control period) and the
-  closed loop; :mod:`vsc_ros.core.mujoco_plant`: the same plant on MuJoCo (``plant.engine: mujoco``).
+  closed loop; :mod:`vsc_ros.core.mujoco_plant`: the same plant on MuJoCo (``plant.engine: mujoco``);
+* :mod:`vsc_ros.core.redundancy`: the hot-standby rules of a controller pair and the plant's term arbitration.
 """

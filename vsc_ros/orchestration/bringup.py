@@ -72,6 +72,16 @@ class RunOutcome:
         return {fault["node"] for fault in self.faults if fault.get("restarted")}
 
     @property
+    def unreported_nodes(self) -> set:
+        """Nodes a process of which ended mid-run (restarted, or covered by a standby): it never reported."""
+        return {fault["node"] for fault in self.faults if fault.get("restarted") or fault.get("covered")}
+
+    @property
+    def takeovers(self) -> list:
+        """The hot standby's takeovers as the plant logged them (:class:`vsc_ros.core.redundancy.CommandArbiter`)."""
+        return (self.reports.get(topics.PLANT_NODE, {}).get("redundancy") or {}).get("takeovers", [])
+
+    @property
     def timing(self) -> dict:
         driver = topics.MANAGER_NODE if topics.MANAGER_NODE in self.reports else topics.PLANT_NODE
         return self.reports.get(driver, {}).get("timing", {})
@@ -153,8 +163,11 @@ class Graph:
         ``prefix`` goes before the command (as launch's ``prefix``: e.g. ``ip netns exec NAME``)."""
         self._launches[name] = dict(params_path=params_path, extra=extra, module=module, arguments=arguments,
                                     prefix=prefix)
-        command = [*prefix, sys.executable, "-m", module or topics.NODE[name].module, *arguments,
+        spec = None if module else topics.spec_of(name)
+        command = [*prefix, sys.executable, "-m", module or spec.module, *arguments,
                    "--ros-args", "--params-file", str(params_path)]
+        if spec is not None and name != spec.executable:   # a standby: its primary's executable, its own name
+            command += ["-r", f"__node:={name}"]
         for key, value in (extra or {}).items():
             text = json.dumps(value) if not isinstance(value, str) else value
             command += ["-p", f"{key}:={text}"]
@@ -172,9 +185,15 @@ class Graph:
         self.start(name, **self._launches[name])
 
     def active_since(self, name: str) -> float | None:
-        """When the node's process first published (its ``VSC_ROS_ACTIVE`` line), on CLOCK_MONOTONIC."""
-        marks = self._lines(name, protocol.ACTIVE)
-        return float(marks[0][0]) if marks else None
+        """When the node's process first published (its ``VSC_ROS_ACTIVE`` line) or, a controller of a
+        hot-standby pair, first took a role (following the state, its ``VSC_ROS_ROLE`` line), on CLOCK_MONOTONIC."""
+        marks = [float(mark[0]) for mark in self._lines(name, protocol.ACTIVE)[:1]]
+        marks += [at for _, _, at in self.roles(name)[:1]]
+        return min(marks) if marks else None
+
+    def roles(self, name: str) -> list[tuple[str, int, float]]:
+        """The role changes of a controller of a hot-standby pair (:func:`vsc_ros.ros.protocol.roles`)."""
+        return protocol.roles((self.log_dir / f"{name}.out").read_text(errors="replace"))
 
     def _lines(self, name: str, mark: str) -> list[list[str]]:
         return protocol.fields((self.log_dir / f"{name}.out").read_text(errors="replace"), mark)
@@ -287,7 +306,8 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
         overrides=(), domain_id: int | None = None, record: bool = True, progress=None,
         start_timeout: float = 30.0, compose: bool = False, warn=None, recorder_parameters: dict | None = None,
         monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST",
-        respawn: bool = False, on_command_timeout: str | None = None, manager: dict | None = None) -> RunOutcome:
+        respawn: bool = False, on_command_timeout: str | None = None, manager: dict | None = None,
+        standby: bool = False) -> RunOutcome:
     """Run a scenario through ROS; returns the outcome or raises :class:`RunError`/``ScenarioError``.
 
     ``domain_id``: see :func:`vsc_ros.orchestration.domain.reserved_domain`; ``warn(text)`` hears about a
@@ -302,9 +322,13 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
     ends the run after the plant's command timeout (+ ``FAULT_GRACE_S``), with a :class:`RunError` naming
     the node and the time (the bag is closed). ``manager``: run the one-thread ``vsc_manager`` instead of
     plant, trajectory and controller nodes, with these of its parameters (``controllers``, ``switch_schedule``).
+    ``standby``: a hot-standby controller beside the primary (:mod:`vsc_ros.core.redundancy`; realtime, separate
+    processes): a controller's death is then covered while the other one lives, restarted with ``respawn``.
     """
     try:
         plan.check_mode(mode)
+        if standby:
+            plan.check_standby(mode, compose, manager is not None)
     except ValueError as error:
         raise scenarios.ScenarioError(str(error)) from None
     params = scenarios.apply_overrides(scenarios.load(scenario), list(overrides))
@@ -335,7 +359,7 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
                                  start_timeout, compose,
                                  recorder_parameters=recorder_parameters, monitor=monitor,
                                  node_prefix=node_prefix, discovery_range=discovery_range, respawn=respawn,
-                                 on_command_timeout=on_command_timeout, manager=manager)
+                                 on_command_timeout=on_command_timeout, manager=manager, standby=standby)
         except RunError:
             raise  # the logs stay: the error names them
         except BaseException:
@@ -352,11 +376,11 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
                start_timeout: float, compose: bool, recorder_parameters: dict | None = None,
                monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST",
                respawn: bool = False, on_command_timeout: str | None = None,
-               manager: dict | None = None) -> RunOutcome:
+               manager: dict | None = None, standby: bool = False) -> RunOutcome:
     per_node = plan.node_parameters(params["controller"], mode, None if bag is None else bag.resolve(),
                                     respawn=respawn, start_timeout=start_timeout, progress=True,
                                     recorder_parameters=recorder_parameters, on_command_timeout=on_command_timeout,
-                                    manager=manager, allow_degraded=True)
+                                    manager=manager, allow_degraded=True, standby=standby)
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
     graph = Graph(log_dir, isolated_environment(domain, log_dir, discovery_range))
@@ -378,7 +402,7 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
                 graph.start(node, path, per_node[node], prefix=(node_prefix or {}).get(node, ()))
         driver = graph.processes[graph.driver]
         supervisor = Supervisor(graph, respawn, respawnable=plan.respawnable(per_node),
-                                max_restarts=plan.MAX_RESTARTS)
+                                max_restarts=plan.MAX_RESTARTS, pair=plan.controller_pair(per_node))
         fatal = _watch(graph, driver, supervisor, meter, monitor, progress)
         if fatal is not None and (fatal.event == "exited" and fatal.status != 0 or "start" not in graph.loop_marks()):
             raise failed(fatal.node, graph.dead[fatal.node].returncode)
@@ -461,13 +485,13 @@ def count_check(reports: dict, restarted=()) -> dict:
     published["/" + topics.REFERENCE] = reports.get(topics.TRAJECTORY_NODE, {}).get("published", {}).get("reference")
     owners["/" + topics.REFERENCE] = topics.TRAJECTORY_NODE
     for node in set(topics.CONTROLLER_NODES.values()):
-        if node in reports:
-            sent = reports[node]["published"]
+        pair = [name for name in (node, topics.standby_name(node)) if name in reports]   # a standby's on the same topics
+        if pair:
             for topic, key in ((topics.EFFORT_COMMAND, "effort_command"),
                                (topics.EFFORT_COMMANDS_ROS2_CONTROL, "effort_controller/commands"),
                                (topics.signals_topic(node), "signals")):
-                published["/" + topic] = sent.get(key) or None
-                owners["/" + topic] = node
+                published["/" + topic] = sum(reports[name]["published"].get(key) or 0 for name in pair) or None
+                owners["/" + topic] = {node, topics.standby_name(node)}
     if topics.MANAGER_NODE in reports:   # a --manager run: one process publishes them all
         sent = reports[topics.MANAGER_NODE]["published"]
         for topic, key in ((topics.JOINT_STATES, "joint_states"), (topics.APPLIED_EFFORT, "applied_effort"),
@@ -480,6 +504,7 @@ def count_check(reports: dict, restarted=()) -> dict:
     counts = {topic: {"published": count, "recorded": recorded.get(topic, 0), "lost": lost.get(topic, 0)}
               for topic, count in published.items() if count is not None}
     for topic, entry in counts.items():
-        if owners.get(topic) in restarted:
+        owner = owners.get(topic)
+        if owner is not None and ({owner} if isinstance(owner, str) else owner) & set(restarted):
             entry["published_by_last_process"] = True
     return counts

@@ -74,10 +74,23 @@ def manager_topics(signals_every: int) -> list[str]:
     return names
 
 
+def check_standby(mode: str, compose: bool = False, manager: bool = False) -> None:
+    """ValueError (one line) unless a hot standby can run: realtime, separate processes, no manager."""
+    if mode != "realtime":
+        raise ValueError("a hot standby needs --mode realtime (mode:=realtime): in lockstep the plant waits for "
+                         "each command, so a missing one never shows")
+    if compose:
+        raise ValueError("a hot standby needs separate processes (not --compose / compose:=true): in one process "
+                         "it would die with its primary")
+    if manager:
+        raise ValueError("a hot standby is a second controller process: not with --manager / manager:=true")
+
+
 def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bool = False,
                     start_timeout: float = 30.0, progress: bool = False,
                     recorder_parameters: dict | None = None, on_command_timeout: str | None = None,
-                    manager: dict | None = None, allow_degraded: bool = False) -> dict[str, dict]:
+                    manager: dict | None = None, allow_degraded: bool = False,
+                    standby: bool = False) -> dict[str, dict]:
     """executable -> its run parameters (beyond the scenario file), in start order; ``bag_dir`` None: no recorder.
 
     ``progress``: the plant prints its progress (``vsc-ros run`` shows it); ``recorder_parameters``: more of
@@ -85,8 +98,13 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
     (zero | hold | brake; default brake with ``respawn``, else zero); ``manager``: run ``vsc_manager`` instead of
     the separate graph, with these of its parameters (``controllers``, ``switch_schedule``);
     ``allow_degraded``: the plant exits 0 even when the run was degraded (``vsc-ros run`` judges the run
-    from its bag itself; ``ros2 launch ... allow_degraded:=true``).
+    from its bag itself; ``ros2 launch ... allow_degraded:=true``); ``standby``: a hot-standby controller
+    ``<controller>_standby`` (the same executable, :func:`vsc_ros.ros.interface.standby_name`) right after
+    the primary, the pair's roles per :mod:`vsc_ros.core.redundancy` (ValueError: not in lockstep, not with
+    ``manager``).
     """
+    if standby:
+        check_standby(mode, manager=manager is not None)
     if manager is not None:
         return _manager_parameters(controller, mode, bag_dir, start_timeout, progress, recorder_parameters, manager)
     check_mode(mode)
@@ -106,13 +124,19 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
                   "respawn_allowance": MAX_RESTARTS if respawn else 0,
                   # a restart takes longer than the command timeout: hold the arm meanwhile (issue 21)
                   "on_command_timeout": on_command_timeout or ("brake" if respawn else "zero"),
-                  "allow_degraded": allow_degraded},
+                  "allow_degraded": allow_degraded, **({"standby": True} if standby else {})},
         # on wall time: its readiness timer must tick before the first /clock (the plant waits for it)
         "recorder": {"bag_dir": str(bag_dir), "controller": controller, "use_sim_time": False,
                      "topics": recorded_topics(mode, controller_node, signals_every, CLOCK_EVERY),
                      **(recorder_parameters or {})},
     }
-    return {name: dict(by_role[interface.NODE[name].role]) for name in run_nodes(controller, record)}
+    per_node = {}
+    for name in run_nodes(controller, record):
+        per_node[name] = dict(by_role[interface.NODE[name].role])
+        if standby and name == controller_node:
+            per_node[name]["redundancy"] = "primary"
+            per_node[interface.standby_name(name)] = {**per_node[name], "redundancy": "standby"}
+    return per_node
 
 
 def _manager_parameters(controller, mode, bag_dir, start_timeout, progress, recorder_parameters, manager):
@@ -129,4 +153,10 @@ def _manager_parameters(controller, mode, bag_dir, start_timeout, progress, reco
 
 
 def respawnable(names) -> list[str]:
-    return [name for name in names if interface.NODE[name].role in RESPAWNABLE_ROLES]
+    return [name for name in names if interface.spec_of(name).role in RESPAWNABLE_ROLES]
+
+
+def controller_pair(names) -> list[str]:
+    """The controllers of a run with a hot standby (primary and standby), else [] (one controller)."""
+    controllers = [name for name in names if interface.spec_of(name).role == "controller"]
+    return controllers if len(controllers) > 1 else []

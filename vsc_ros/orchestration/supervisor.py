@@ -7,7 +7,9 @@
   with its status): with ``respawn`` a controller or the trajectory node is started again with the
   same command (as launch's ``respawn``); its ``restarted_after_s`` is the time from the death until
   the new process published again (its first effort command or reference chunk, the
-  ``VSC_ROS_ACTIVE`` line of its output), at most ``max_restarts`` times. Any other death ends the run;
+  ``VSC_ROS_ACTIVE`` line of its output), at most ``max_restarts`` times. With a hot standby (``pair``) a
+  controller's death that is not restarted does not end the run while the other controller of the pair
+  lives (``covered``: the other one takes over). Any other death ends the run;
 * a node process stopped (``SIGSTOP``, state ``T`` in ``/proc/<pid>/stat``): ``event`` ``stopped``,
   ``resumed_after_s`` once it runs again.
 
@@ -33,12 +35,13 @@ class Fault:
     status: int | None = None         # exited: the exit status
     resumed_after_s: float | None = None   # stopped: how long it was stopped
     restarted: bool = False
+    covered: bool = False             # a controller of a hot-standby pair whose other controller lives on
     at_monotonic: float = field(default=0.0, repr=False)
 
     def to_dict(self) -> dict:
         out = {"node": self.node, "event": self.event, "t_s": round(self.t_s, 3),
                "restarted_after_s": None if self.restarted_after_s is None else round(self.restarted_after_s, 3),
-               "restarted": self.restarted}
+               "restarted": self.restarted, **({"covered": True} if self.covered else {})}
         for key in ("signal", "status", "resumed_after_s"):
             value = getattr(self, key)
             if value is not None:
@@ -52,9 +55,14 @@ class Fault:
         if self.event == "stopped":
             text += (f", resumed after {self.resumed_after_s:.3f} s" if self.resumed_after_s is not None
                      else ", still stopped at the end")
+        elif self.restarted and self.covered:   # it comes back passive: timed by its first role line
+            text += (f", restarted, following as the pair's standby after {self.restarted_after_s:.3f} s"
+                     if self.restarted_after_s is not None else ", restarted, but never followed the state again")
         elif self.restarted:
             text += (f", restarted, publishing again after {self.restarted_after_s:.3f} s"
                      if self.restarted_after_s is not None else ", restarted, but never published again")
+        elif self.covered:
+            text += ", not restarted; the other controller of the pair commands"
         return text
 
 
@@ -81,8 +89,9 @@ class Supervisor:
     :param respawnable: nodes that ``respawn`` restarts.
     """
 
-    def __init__(self, graph, respawn: bool, respawnable=(), max_restarts: int = 3):
+    def __init__(self, graph, respawn: bool, respawnable=(), max_restarts: int = 3, pair=()):
         self.graph = graph
+        self.pair = set(pair)
         self.respawn = respawn
         self.respawnable = set(respawnable)
         self.max_restarts = max_restarts
@@ -112,14 +121,18 @@ class Supervisor:
             fault = Fault(name, "killed" if code < 0 else "exited", self.t_s(now), at_monotonic=now,
                           signal=_signal_name(-code) if code < 0 else None, status=code if code >= 0 else None)
             self.faults.append(fault)
+            fault.covered = name in self.pair and any(
+                other in self.graph.processes and self.graph.processes[other].poll() is None
+                for other in self.pair - {name})
             if (restart and self.respawn and name in self.respawnable
                     and self.restarts.get(name, 0) < self.max_restarts):
                 self.restarts[name] = self.restarts.get(name, 0) + 1
                 self.graph.restart(name)
                 fault.restarted = True
                 self._awaiting[name] = fault
-            elif fatal is None:
-                fatal = fault
+            else:
+                if not fault.covered and fatal is None:
+                    fatal = fault
                 del self.graph.processes[name]   # gone: never stopped or counted again
                 self.graph.dead[name] = process
         return fatal

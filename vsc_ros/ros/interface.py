@@ -18,6 +18,9 @@ topic                             type                        content
                                                               controller holds from its first point on
 ``effort_command``                sensor_msgs/JointState      controller: effort for the state stamped t_k
                                                               (``effort`` field; the stamp says which state)
+                                                              (``header.frame_id``: ``<node>#<term>`` when a
+                                                              hot standby runs, :mod:`vsc_ros.core.redundancy`;
+                                                              empty otherwise)
 ``effort_controller/commands``    std_msgs/Float64MultiArray  controller: the same effort in joint order, as
                                                               ros2_control's JointGroupEffortController takes it
 ``plant_sim/applied_effort``      sensor_msgs/JointState      plant: effort applied over [t_k, t_(k+1)) after
@@ -107,6 +110,26 @@ NODE = {spec.executable: spec for spec in NODES}
 #: the executable that composes several of the nodes above in one process (one executor)
 CONTAINER = NodeSpec("vsc_container", "vsc_ros.ros.nodes.container", "", "container")
 EXECUTABLES = (*NODES, CONTAINER)
+
+#: a hot standby (``vsc-ros run --standby``) is a second process of its primary's executable, named
+#: ``<primary>_standby``, on the same topics (its signals on the primary's ``<primary>/signals``)
+STANDBY_SUFFIX = "_standby"
+
+
+def standby_name(controller_node: str) -> str:
+    """The node name of ``controller_node``'s hot standby."""
+    return controller_node + STANDBY_SUFFIX
+
+
+def spec_of(node_name: str) -> NodeSpec:
+    """The executable's entry of a node name of a run: a standby runs its primary's executable."""
+    if node_name in NODE:
+        return NODE[node_name]
+    primary = node_name.removesuffix(STANDBY_SUFFIX)
+    if node_name.endswith(STANDBY_SUFFIX) and primary in NODE and NODE[primary].role == "controller":
+        return NODE[primary]
+    raise KeyError(f"no vsc_ros node named {node_name!r}")
+
 
 #: controller kind (the scenario's ``controller``) -> the executable that runs it
 CONTROLLER_NODES = {kind: spec.executable for spec in NODES for kind in spec.controllers}

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from vsc_ros.core.redundancy import DEFAULT_TAKEOVER_PERIODS, REDUNDANCY
 from vsc_ros.ros.interface import DEFAULT_MODE, MODES
 from vsc_ros.scenarios.schema import ParameterSpec
 
@@ -55,6 +56,13 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
              choices=COMMAND_INTERFACES, read_only=True),
         _own("signals_every", "integer", 1, "publish ~/signals every N-th answered state (0: never)",
              read_only=True, **_EVERY),
+        _own("redundancy", "string", "none", "hot standby (realtime, stamped commands; vsc-ros run --standby): none = "
+             "the only controller, always commands; primary = commands from the run's start; standby = runs the law "
+             "on every state, publishes nothing until it takes over (vsc_ros.core.redundancy: a controller started "
+             "mid-run starts as standby, one that sees a newer term yields)", choices=REDUNDANCY, read_only=True),
+        _own("takeover_periods", "integer", DEFAULT_TAKEOVER_PERIODS, "redundancy primary/standby: a passive "
+             "controller takes over when the state N periods after one it saw no command for arrives",
+             minimum=1, maximum=10_000, read_only=True),
     ],
     "plant": [
         _own("mode", "string", DEFAULT_MODE, "lockstep: each step waits for its command, on simulated time; "
@@ -92,6 +100,9 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
              read_only=True),
         _own("start_lead", "double", 0.3, "realtime: s between announcing t_0 in run_info and the first state "
              "(lets the trajectory node publish the reference first)", minimum=0.0, maximum=60.0, read_only=True),
+        _own("standby", "bool", False, "a hot-standby controller runs beside the active one (vsc-ros run --standby): "
+             "wait for both at the start, take both as publishers of the command topics; commands of an older term "
+             "are never applied", read_only=True),
     ],
     "manager": [
         _own("mode", "string", DEFAULT_MODE, "lockstep: the loop runs as fast as it can, on the arm's time; "

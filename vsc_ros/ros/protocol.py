@@ -7,7 +7,8 @@ bring-up, :mod:`vsc_ros.orchestration.bringup`; the ping-pong bench) cannot drif
 * ``VSC_ROS_REPORT <json>``: the node's shutdown report (published / received counts, timing);
 * ``VSC_ROS_ACTIVE <monotonic s>``: the node's first output (times a restart);
 * ``VSC_ROS_PROGRESS <simulated s> <total s>``: the loop driver's progress;
-* ``VSC_ROS_LOOP <start|end> <process CPU s> <monotonic s>``: the loop driver's start and end.
+* ``VSC_ROS_LOOP <start|end> <process CPU s> <monotonic s>``: the loop driver's start and end;
+* ``VSC_ROS_ROLE <active|passive> <term> <monotonic s>``: a controller of a hot-standby pair changed its role.
 
 Plain text on stdout rather than a ROS topic: the reader must get it from a node that is shutting down
 or has just died, and from processes of another domain.
@@ -21,6 +22,7 @@ REPORT = "VSC_ROS_REPORT"
 ACTIVE = "VSC_ROS_ACTIVE"
 PROGRESS = "VSC_ROS_PROGRESS"
 LOOP = "VSC_ROS_LOOP"
+ROLE = "VSC_ROS_ROLE"
 
 
 def _emit(mark: str, *fields) -> None:
@@ -42,6 +44,15 @@ def write_progress(simulated_s: float, total_s: float) -> None:
 
 def write_loop(event: str, cpu_s: float, monotonic_s: float) -> None:
     _emit(LOOP, event, f"{cpu_s:.6f}", f"{monotonic_s:.6f}")
+
+
+def write_role(role: str, term: int) -> None:
+    _emit(ROLE, role, term, f"{time.monotonic():.6f}")
+
+
+def roles(text: str) -> list[tuple[str, int, float]]:
+    """(active | passive, term, monotonic s) of every role line of ``text``, in order."""
+    return [(role, int(term), float(at)) for role, term, at in fields(text, ROLE)]
 
 
 def fields(text: str, mark: str) -> list[list[str]]:

@@ -10,6 +10,14 @@ it (lockstep) or gets the stale policy (realtime: ``stale_action`` zero = zero e
 reference held at its nearest end), counted and reported in diagnostics. Inputs are checked at the
 boundary (names, sizes, NaN/Inf, stamp order, point times); a bad message is rejected, counted, reported
 and logged, and never reaches the control law.
+
+Hot standby (``redundancy`` primary | standby, realtime only; :mod:`vsc_ros.core.redundancy`): the node also
+listens to the command topic, runs the law on every state either way, and publishes (commands and signals,
+the latter on the primary's ``<primary>/signals``) only while its :class:`~vsc_ros.core.redundancy.ControllerRole`
+is active; its commands carry ``<node>#<term>`` in ``header.frame_id``. Role changes are logged, written on
+stdout (:func:`vsc_ros.ros.protocol.write_role`) and in the shutdown report. In a pair the stale-state
+watchdog publishes nothing (the plant's ``on_command_timeout`` is the safe stop; two controllers sending
+stale efforts would fight).
 """
 from __future__ import annotations
 
@@ -28,6 +36,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros import scenarios
 from vsc_ros.core.control.tables import check_cells, grid_points
+from vsc_ros.core.redundancy import ControllerRole, parse_tag
 from vsc_ros.core.reference import SampledTrajectory
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
@@ -71,6 +80,17 @@ class ControllerNode(Node):
         self.n = len(self.joint_names)
         self.period = params["control_period"]
         self.exit_code = 0
+        self.role = None
+        if own["redundancy"] != "none":
+            if self.mode != "realtime":
+                raise SystemExit(f"{self.get_name()}: redundancy {own['redundancy']!r} needs mode realtime (in lockstep "
+                                 "the plant waits for each command, so a missing one never shows)")
+            if self.command_interface == "array":
+                raise SystemExit(f"{self.get_name()}: redundancy {own['redundancy']!r} needs stamped commands "
+                                 "(command_interface stamped or both): the pair tells states apart by stamp")
+            self.role = ControllerRole(self.get_name(), own["redundancy"], own["takeover_periods"],
+                                       int(round(self.period * 1e9)))
+        self.signals_topic = topics.SIGNALS if self.role is None else topics.signals_topic(node_name)
 
         self._create_interfaces()
         self._reset_counters()
@@ -87,8 +107,8 @@ class ControllerNode(Node):
         if self.command_interface in ("array", "both"):
             self.array_publisher = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL,
                                                          qos)
-        if self.signals_every:
-            self.signals_publisher = self.create_publisher(JointState, topics.SIGNALS, qos)
+        if self.signals_every:   # a pair publishes on its primary's topic, whichever commands
+            self.signals_publisher = self.create_publisher(JointState, self.signals_topic, qos)
         # realtime: the newest state wins (depth 1)
         inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos()
         self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, inputs)
@@ -107,6 +127,9 @@ class ControllerNode(Node):
                                                       clock=steady_clock())
         self._fallback_take_timer.cancel()
         self.create_subscription(String, topics.RUN_INFO, self.on_run_info, topics.latched_qos())
+        if self.role is not None:   # the other controller's commands (and our own, heard back)
+            self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_command_seen,
+                                     topics.realtime_input_qos())
         self.add_on_set_parameters_callback(self.on_parameters)
 
     def _reset_counters(self) -> None:
@@ -137,15 +160,20 @@ class ControllerNode(Node):
                                    effort=[0.0] * self.n)
         self._signals: dict[tuple, JointState] = {}
         self.received = {"joint_states": 0, "reference": 0}
+        self.passive_states = 0   # hot standby: states answered by the law but not published
+        self._told = 0            # role changes told so far
         self.started_wall = time.monotonic()
 
     # --- inputs ---------------------------------------------------------------------------------
     def on_run_info(self, msg: String) -> None:
         """The plant owns the period: a law discretised for another one would be silently wrong."""
         try:
-            period = float(json.loads(msg.data)["control_period"])
+            info = json.loads(msg.data)
+            period = float(info["control_period"])
         except (ValueError, KeyError, TypeError):
             return
+        if self.role is not None and isinstance(info.get("start_time_ns"), int):
+            self.role.start_ns = info["start_time_ns"]
         if period != self.period:
             raise SystemExit(f"{self.get_name()}: {topics.PLANT_NODE} runs at control_period {period:g} s, this "
                              f"controller was built for {self.period:g} s: give both the same scenario file")
@@ -163,7 +191,8 @@ class ControllerNode(Node):
                 q = q[order]
                 q_dot = None if q_dot is None else q_dot[order]
             if stamp == self.last_state_stamp and self.last_answer is not None:
-                self.publish_effort(*self.last_answer, signals=None)  # the plant re-sent this state
+                if self.role is None or self.role.active:
+                    self.publish_effort(*self.last_answer, signals=None)  # the plant re-sent this state
                 return
             if stamp < self.last_state_stamp:
                 raise ValueError(f"stamp {stamp} ns is older than the last state ({self.last_state_stamp} ns)")
@@ -171,6 +200,11 @@ class ControllerNode(Node):
             self.rejects.reject(topics.JOINT_STATES, str(error))
             return
         self.last_state_wall = time.monotonic()
+        publish = True
+        if self.role is not None:
+            publish = self.role.on_state(stamp)
+            if len(self.role.events) > self._told:
+                self._role_changed()
         if self.stale:
             self.stale = False
             self.get_logger().info("state is fresh again; commanding", throttle_duration_sec=LOG_THROTTLE_S)
@@ -188,9 +222,10 @@ class ControllerNode(Node):
                 reference = (position, np.zeros(self.n), np.zeros(self.n))
             else:
                 self.last_state_stamp = stamp
-                self.publish_effort(stamp, np.zeros(self.n), signals=None)
+                if publish:
+                    self.publish_effort(stamp, np.zeros(self.n), signals=None)
                 return
-        self.step(stamp, q, q_dot, reference, entered)
+        self.step(stamp, q, q_dot, reference, entered, publish)
         if self._chunks:
             self._take_timer.reset()   # after the answer: off the state-to-command path
 
@@ -267,7 +302,7 @@ class ControllerNode(Node):
         self.step(stamp, q, q_dot, reference, entered)
 
     # --- the control step -----------------------------------------------------------------------
-    def step(self, stamp: int, q, q_dot, reference, entered=None) -> None:
+    def step(self, stamp: int, q, q_dot, reference, entered=None, publish: bool = True) -> None:
         if self.pending_controller is not None:
             self.pending_controller.restore(self.controller.state())
             self.controller, self.pending_controller = self.pending_controller, None
@@ -298,6 +333,9 @@ class ControllerNode(Node):
         self.last_state_stamp = stamp
         self.last_answer = (stamp, effort)
         self.answered += 1
+        if not publish:   # a passive controller of a pair: the law ran (its memory is current), nothing goes out
+            self.passive_states += 1
+            return
         every = self.signals_every
         signals = (result.signals, compute_us) if every and (self.answered - 1) % every == 0 else None
         self.publish_effort(stamp, effort, signals=signals)
@@ -336,6 +374,27 @@ class ControllerNode(Node):
         self.signals_publisher.publish(message)
         self.published["signals"] += 1
 
+    # --- hot standby ----------------------------------------------------------------------------
+    def on_command_seen(self, msg: JointState) -> None:
+        """A command on the command topic: the pair's other controller commands (or yields to us)."""
+        parsed = parse_tag(msg.header.frame_id)
+        if parsed is None:
+            return   # an untagged command: no controller of a pair sent it
+        self.role.on_command(stamp_to_ns(msg.header.stamp), *parsed)
+        if len(self.role.events) > self._told:
+            self._role_changed()
+
+    def _role_changed(self) -> None:
+        """Tell the change: the command tag, a log line, the starter's stdout line."""
+        event = self.role.events[-1]
+        self._told = len(self.role.events)
+        if self.role.active:
+            self._command.header.frame_id = self.role.tag
+        protocol.write_role("active" if self.role.active else "passive", self.role.term)
+        text = (f"{'active' if self.role.active else 'passive'} (term {self.role.term}) at the state "
+                f"{event['stamp_ns'] / 1e9:.3f} s: {event['why']}")
+        self.get_logger().info(text)
+
     def start_watchdog(self, stale_periods: int) -> None:
         """Check for stale state four times per stale limit (a 1 kHz watchdog would cost as much CPU as
         the control loop itself); while stale, zero/hold efforts go out at that rate."""
@@ -358,8 +417,8 @@ class ControllerNode(Node):
                       else f"{self.get_parameter('stale_action').value} effort until it returns")
             self.get_logger().warning(f"no joint_states for more than {limit:.3f} s: {action} "
                                       f"({self.stale_events} times so far)", throttle_duration_sec=LOG_THROTTLE_S)
-        if self.mode == "lockstep":
-            return  # the plant owns time: it applies nothing unasked, so there is nothing to stop
+        if self.mode == "lockstep" or self.role is not None:
+            return  # lockstep: the plant applies nothing unasked; a pair: the plant's safe stop, not two voices
         if self.get_parameter("stale_action").value == "zero":
             effort = np.zeros(self.n)
         else:
@@ -421,6 +480,8 @@ class ControllerNode(Node):
                                  f"{self.trajectory.start_ns / 1e9:.3f}-{self.trajectory.end_ns / 1e9:.3f}"),
             "rejected_total": self.rejects.total, "rejected": dict(self.rejects.counts),
             "stale_events": self.stale_events, "nonfinite_efforts": self.nonfinite_efforts,
+            **({} if self.role is None else {"active": self.role.active, "term": self.role.term,
+                                             "passive_states": self.passive_states}),
             # TVSC: look-ups outside the table grid, clamped to its edge (a grid that does not span the arm's motion)
             "table_clamped_lookups": getattr(getattr(self.controller, "tables", None), "clamped_lookups", 0)}
 
@@ -432,4 +493,8 @@ class ControllerNode(Node):
                        # a run with any fails (vsc_ros.orchestration.bringup): zero was sent instead of the law's effort
                        "nonfinite_efforts": self.nonfinite_efforts, "first_nonfinite_s": self.first_nonfinite_s,
                        # stale at shutdown: the plant stopped first (the end of the run, no fault)
-                       "stale_events_recovered": self.stale_events - int(self.stale), "stale_action": self.get_parameter("stale_action").value})
+                       "stale_events_recovered": self.stale_events - int(self.stale), "stale_action": self.get_parameter("stale_action").value,
+                       **({} if self.role is None else {
+                           "redundancy": self.role.redundancy, "active": self.role.active, "term": self.role.term,
+                           "passive_states": self.passive_states,
+                           "role_changes": self.role.events})})

@@ -13,6 +13,9 @@ Per step the plant publishes only ``joint_states`` (its ``effort`` field is the 
 period before); ``~/applied_effort`` goes out every ``applied_effort_every``-th sample and for the last
 one. ``run_info`` (latched) carries the scenario, the run's ``duration`` (the plant owns the run length:
 the trajectory node follows it) and ``start_time_ns``.
+
+With a hot standby (``standby``; :mod:`vsc_ros.core.redundancy`) the plant applies only commands of the newest
+term (``header.frame_id`` ``<node>#<term>``) and logs each takeover in its report (``redundancy``).
 """
 from __future__ import annotations
 
@@ -30,6 +33,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from vsc_ros import scenarios
+from vsc_ros.core.redundancy import CommandArbiter
 from vsc_ros.core.simulation import make_integrator
 from vsc_ros.core.statistics import summary
 from vsc_ros.ros import health, protocol
@@ -53,6 +57,7 @@ class PlantSim(Node):
             own["progress"], own["clock_every"], own["applied_effort_every"])
         self.respawn_allowance, self.start_lead = own["respawn_allowance"], own["start_lead"]
         self.on_command_timeout, self.brake_timeout_periods = own["on_command_timeout"], own["brake_timeout_periods"]
+        self.standby = own["standby"]
         params = self.scenario_parameters.values()
         require(params, ("arm", "control_period", "duration"), self.get_name())
         self.mode = own["mode"]
@@ -72,7 +77,8 @@ class PlantSim(Node):
         self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
         self.publish_run_info()
         # one run: this plant, one controller, one trajectory node (a second is another run on the domain)
-        restartable = 1 + self.respawn_allowance   # the plant's own topics stay at one: a second plant is a second run
+        # the plant's own topics stay at one: a second plant is a second run
+        restartable = 1 + self.respawn_allowance + int(self.standby)
         self.exclusive = ExclusiveGraph(self, {topics.JOINT_STATES: 1, topics.CLOCK: 1, topics.RUN_INFO: 1,
                                                topics.EFFORT_COMMAND: restartable,
                                                topics.EFFORT_COMMANDS_ROS2_CONTROL: restartable,
@@ -127,6 +133,7 @@ class PlantSim(Node):
         self.zeroed_before_first_command = 0   # of those, before any command came (the start of a run)
         self.last_applied = np.zeros(self.n)
         self.last_applied_stamp = None
+        self.arbiter = CommandArbiter(self.period_ns)   # the newest term of a hot-standby pair only
         self._state = JointState(name=self.joint_names)
         self.status = "starting"
         self.start_ns = 0 if self.mode == "lockstep" else None   # stamp of state 0
@@ -143,7 +150,14 @@ class PlantSim(Node):
         except ValueError as error:
             self.rejects.reject(topics.EFFORT_COMMAND, str(error))
             return
-        self._accept(stamp_to_ns(msg.header.stamp), effort)
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        admitted, new_term = self.arbiter.admit(stamp_ns, msg.header.frame_id)
+        if not admitted:
+            return   # an older term's: the other controller of the pair took over (counted)
+        if new_term:
+            self.pending.clear()   # answers of the old term wait no more
+            self.get_logger().info(f"takeover: {self.arbiter.takeovers[-1] if self.arbiter.takeovers else ''}")
+        self._accept(stamp_ns, effort)
 
     def on_array_command(self, msg: Float64MultiArray) -> None:
         """ros2_control-style command (no stamp), ``command_interface: array`` in realtime mode."""
@@ -242,6 +256,7 @@ class PlantSim(Node):
             raise SystemExit(f"{self.get_name()}: {error}") from None
         self.last_applied = applied
         self.last_applied_stamp = stamp_ns
+        self.arbiter.history.append(applied)
         if len(self.state_sent_wall) > 100:  # states never answered (realtime misses)
             for old in [k for k in self.state_sent_wall if k < stamp_ns]:
                 del self.state_sent_wall[old]
@@ -287,6 +302,7 @@ class PlantSim(Node):
         self.brakes["max_torque"] = np.maximum(self.brakes["max_torque"], np.abs(brake_torque))
         self.last_applied = np.zeros(self.n)
         self.last_applied_stamp = stamp_ns
+        self.arbiter.history.append(self.last_applied)
         return record
 
     def publish_applied(self, record: tuple | None, last: bool = False) -> None:
@@ -318,7 +334,7 @@ class PlantSim(Node):
             command_topic = (topics.EFFORT_COMMAND if self.command_interface == "stamped"
                              else topics.EFFORT_COMMANDS_ROS2_CONTROL)
             ready = (self.state_publisher.get_subscription_count() >= 1
-                     and self.count_publishers(command_topic) >= 1
+                     and self.count_publishers(command_topic) >= 1 + int(self.standby)
                      and self.count_publishers(topics.REFERENCE) >= 1 and self.recorder_ready)
             if ready:
                 # the subscribers' side of discovery can trail ours by a little
@@ -392,6 +408,7 @@ class PlantSim(Node):
         # announce t_0 a moment ahead, so the reference around it is at the controller before state 0
         lead = self.start_lead
         self.start_ns = self.get_clock().now().nanoseconds + int(lead * 1e9)
+        self.arbiter.start_ns = self.start_ns
         self.publish_run_info()
         first_tick = time.monotonic() + lead
         while rclpy.ok() and time.monotonic() < first_tick:
@@ -409,6 +426,9 @@ class PlantSim(Node):
                     self.missed_in_a_row += 1
                     effort = self.on_missing_command(timeout)
                 else:
+                    if self.arbiter.awaiting_fresh:   # the new term's first fresh command: complete its takeover
+                        limits = self.integrator.effort_limits
+                        self.arbiter.on_fresh(self.missed_in_a_row, np.clip(effort, -limits, limits), self.last_applied)
                     self.missed_in_a_row = 0
                     if self.braked:
                         self.release_brakes()
@@ -531,7 +551,8 @@ class PlantSim(Node):
             "timing": self.timing(), "rejected": dict(self.rejects.counts),
             "effort_limited_samples": self.integrator.limited_count, "zero_effort_samples": self.zeroed_samples,
             "zero_effort_before_first_command": self.zeroed_before_first_command, "status": self.status,
-            "on_command_timeout": self.on_command_timeout, "brakes": self.brake_report()}
+            "on_command_timeout": self.on_command_timeout, "brakes": self.brake_report(),
+            "redundancy": self.arbiter.report()}
 
     def brake_report(self) -> dict:
         """How often the brakes engaged, how many periods they held, the largest torque they took, and per

@@ -1,0 +1,229 @@
+"""Hot standby (issue 21): a second controller process follows state and reference, runs the law, and takes
+over when the primary's commands stop.
+
+ROS-free: the role rules of :mod:`vsc_ros.core.redundancy` on hand-made stamp sequences (what N periods
+without a command means is counted by hand here), and the plant's term arbitration. With ROS: ``vsc-ros run
+tvsc_two_link --mode realtime --standby``, the *active* controller SIGKILLed at ~1.5 s (found from the
+controllers' own role lines), and the bag read back with rosbags: the command stream goes on, every
+takeover the plant logged is a change of sender in the bag's command stream, the kill's takeover is there
+once with the gap the bag shows, and the run ends controlled.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from rosbags.highlevel import AnyReader
+
+from vsc_ros.core.redundancy import CommandArbiter, ControllerRole, command_tag, parse_tag
+
+MS = 1_000_000   # one 1 kHz period, ns
+
+
+def _role(redundancy: str, start_ns: int | None = 0, n: int = 3) -> ControllerRole:
+    role = ControllerRole(f"ctl_{redundancy}", redundancy, n, MS)
+    role.start_ns = start_ns
+    return role
+
+
+def test_tags_round_trip_and_an_untagged_command_has_none():
+    assert parse_tag(command_tag("tvsc_controller_standby", 12)) == ("tvsc_controller_standby", 12)
+    assert parse_tag("") is None and parse_tag("frame") is None and parse_tag("a#b") is None
+
+
+def test_primary_commands_from_the_start_the_standby_waits_for_n_periods_without_a_command():
+    primary, standby = _role("primary"), _role("standby")
+    assert primary.on_state(0) and primary.term == 1
+    assert not standby.on_state(0)
+    # the primary answers states 0..9; the standby sees each answer before the next state
+    for k in range(1, 10):
+        standby.on_command((k - 1) * MS, primary.node, 1)
+        assert not standby.on_state(k * MS)
+    standby.on_command(9 * MS, primary.node, 1)
+    # the primary dies after answering state 9: states 10, 11, 12 get no command; state 13 is 3 periods after 10
+    assert [standby.on_state(k * MS) for k in (10, 11, 12)] == [False, False, False]
+    assert standby.on_state(13 * MS) and standby.term == 2
+    assert standby.events[-1]["why"] == "no command for 3 periods"
+
+
+def test_skipped_periods_and_a_stalled_plant_are_no_missing_command():
+    standby = _role("standby")
+    standby.on_state(0)
+    standby.on_command(0, "p", 1)
+    # the plant overran: the next state is 50 periods later, answered at once; no takeover
+    assert not standby.on_state(50 * MS)
+    standby.on_command(50 * MS, "p", 1)
+    assert not standby.on_state(51 * MS)
+
+
+def test_a_controller_started_mid_run_is_a_standby_and_listens_before_it_may_take_over():
+    late = _role("primary")
+    assert not late.on_state(5000 * MS)            # a restarted primary: mid-run, so it starts passive
+    assert late.events[0]["why"] == "started mid-run: standby"
+    # no command seen at all (the active one's commands not discovered yet): it listens 100 periods first
+    assert not any(late.on_state((5000 + k) * MS) for k in range(1, 100))
+    assert late.on_state(5100 * MS) and late.term == 1
+
+
+def test_an_active_controller_yields_to_a_newer_term_and_ignores_an_older_one():
+    primary = _role("primary")
+    primary.on_state(0)
+    assert not primary.on_command(0, "other", 1) and primary.active   # same term, "other" sorts after it
+    assert primary.on_command(5 * MS, "other", 2) and not primary.active
+    again = _role("standby")
+    again.on_state(0)
+    for k in range(1, 4):
+        again.on_state(k * MS)
+    assert again.active and again.term == 1
+    assert not again.on_command(4 * MS, "old", 0) and again.active   # an older term does not take it back
+
+
+def test_the_plant_applies_the_newest_term_only_and_logs_the_takeover_with_its_counts():
+    arbiter = CommandArbiter(MS)
+    efforts = {k: np.array([1.0 + 0.01 * k, -2.0]) for k in range(200)}
+    for k in range(150):   # term 1 answers states 0..149, one fresh command per period
+        assert arbiter.admit(k * MS, command_tag("p", 1)) == (True, False)
+        arbiter.history.append(efforts[k])
+    # states 150..153 unanswered; the standby answers 154 in term 2
+    for _ in range(4):
+        arbiter.history.append(efforts[149])   # the plant held the last command
+    assert arbiter.admit(154 * MS, command_tag("s", 2)) == (True, True)
+    assert arbiter.awaiting_fresh
+    arbiter.on_fresh(5, np.array([1.0 + 0.01 * 149 + 0.004, -2.0]), efforts[149])
+    (takeover,) = arbiter.takeovers
+    assert takeover["periods_without_command"] == 4 and takeover["periods_without_fresh_command"] == 5
+    assert takeover["from"] == "p" and takeover["to"] == "s" and takeover["term"] == 2
+    np.testing.assert_allclose(takeover["effort_step_nm"], [0.004, 0.0], atol=1e-12)
+    np.testing.assert_allclose(takeover["largest_step_before_nm"], [0.01, 0.0], atol=1e-12)
+    assert takeover["step_within_history"]
+    # the old primary wakes up and answers: its term is older, never applied
+    assert arbiter.admit(155 * MS, command_tag("p", 1)) == (False, False)
+    assert arbiter.report()["superseded_commands"] == 1 and arbiter.report()["commanding"] == "s"
+
+
+# --- real processes ------------------------------------------------------------------------------------------
+VSC = [sys.executable, "-m", "vsc_ros"]
+ENV = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}   # each run reserves a free domain
+
+
+def _children(pid: int) -> dict[int, str]:
+    found = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                found[int(stat.parent.name)] = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, IndexError, ValueError):
+            continue
+    return found
+
+
+def _controller_pids(run_pid: int) -> dict[str, int]:
+    """node name -> pid of the run's two controller processes (the standby's command line renames it)."""
+    pids = {}
+    for pid, command in _children(run_pid).items():
+        if "vsc_ros.ros.nodes.tvsc_controller " in command:
+            pids["tvsc_controller_standby" if "__node:=tvsc_controller_standby" in command else "tvsc_controller"] = pid
+    return pids
+
+
+def _active(log_dir: Path, node: str) -> bool:
+    """Whether a controller's last role line says active (:func:`vsc_ros.ros.protocol.roles`)."""
+    from vsc_ros.ros import protocol
+
+    path = log_dir / f"{node}.out"
+    lines = protocol.roles(path.read_text(errors="replace")) if path.exists() else []
+    return bool(lines) and lines[-1][0] == "active"
+
+
+def _commands(bag: Path) -> list[tuple[int, str, list]]:
+    """(stamp ns, frame_id, effort) of every recorded command, read with rosbags, in recorded order."""
+    out = []
+    with AnyReader([bag]) as reader:
+        connections = [c for c in reader.connections if c.topic == "/effort_command"]
+        for connection, _, raw in reader.messages(connections=connections):
+            m = reader.deserialize(raw, connection.msgtype)
+            out.append((m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, m.header.frame_id,
+                        list(m.effort)))
+    return out
+
+
+def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_path):
+    bag = tmp_path / "bag"
+    process = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--mode", "realtime", "--standby", "--duration", "4",
+                                      "--out", str(bag), "--no-figures", "--json"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    log_dir = bag / "log"
+    try:
+        deadline = time.monotonic() + 120
+        # the plant's loop start mark, then ~1.5 s of the run
+        while time.monotonic() < deadline:
+            assert process.poll() is None, process.communicate()
+            out = log_dir / "plant_sim.out"
+            if out.exists() and "VSC_ROS_LOOP start" in out.read_text(errors="replace"):
+                break
+            time.sleep(0.05)
+        time.sleep(1.5)
+        pids = _controller_pids(process.pid)
+        assert set(pids) == {"tvsc_controller", "tvsc_controller_standby"}, _children(process.pid)
+        active = [node for node in pids if _active(log_dir, node)]
+        assert len(active) == 1, active   # exactly one commands (the other follows)
+        (killed,) = active
+        survivor = ({"tvsc_controller", "tvsc_controller_standby"} - {killed}).pop()
+        os.kill(pids[killed], signal.SIGKILL)
+        killed_wall_ns = time.time_ns()
+        stdout, stderr = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 0, stderr
+    report = json.loads(stdout)
+    print(f"\nkilled {killed}; takeovers: {report['takeovers']}\nfaults: {report['faults']}\n"
+          f"plant: {report['plant']}\njoints: {report['joints']}\ntiming: {report['timing']}")
+    (fault,) = report["faults"]
+    assert fault["node"] == killed and fault["signal"] == "SIGKILL" and fault["covered"] and not fault["restarted"]
+
+    # the bag, read with rosbags: the command stream, one sender per term
+    commands = _commands(bag)
+    senders = [frame.rpartition("#")[0] for _, frame, _ in commands]
+    terms = [int(frame.rpartition("#")[2]) for _, frame, _ in commands]
+    assert set(senders) <= {"tvsc_controller", "tvsc_controller_standby"}
+    # every change to a newer term in the stream is one takeover the plant logged (counts that add up)
+    newest, changes = terms[0], []
+    for (stamp, frame, _), term in zip(commands, terms):
+        if term > newest:
+            newest = term
+            changes.append((stamp, frame.rpartition("#")[0], term))
+    assert report["plant"]["takeover_count"] == len(changes) == len(report["takeovers"]), (changes, report["takeovers"])
+    # the kill's takeover: the newest term, by the survivor, and nothing after it (one controller left)
+    last = report["takeovers"][-1]
+    assert last["from"] == killed and last["to"] == survivor and last["term"] == terms[-1]
+    # the commands after the kill are the survivor's, for states after the last of the killed one
+    killed_stamps = [stamp for (stamp, _, _), sender in zip(commands, senders) if sender == killed]
+    after = [stamp for (stamp, _, _), sender in zip(commands, senders) if sender == survivor and stamp > max(killed_stamps)]
+    assert len(after) > 500, len(after)   # the stream continued to the end of the run (~2.5 s at >= 20 % of 1 kHz)
+    # the logged gap is the bag's: states between the killed one's last command and the survivor's first
+    first_new = min(stamp for stamp, sender, term in changes[-1:])
+    assert first_new == min(after)
+    assert last["periods_without_command"] == (first_new - max(killed_stamps)) // MS - 1
+    assert abs(first_new - killed_wall_ns) < 1_000_000_000   # within a second of the kill
+    # one command per state after the takeover (no second voice), and never a NaN
+    stamps_after = [stamp for (stamp, _, _) in commands if stamp >= first_new]
+    assert len(stamps_after) == len(set(stamps_after))
+    assert all(np.isfinite(effort).all() for _, _, effort in commands)
+    # the fresh-command count is at least the plain gap, and the step and its reference are per joint
+    assert last["periods_without_fresh_command"] >= last["periods_without_command"]
+    assert len(last["effort_step_nm"]) == len(last["largest_step_before_nm"]) == 2
+    # controlled at the end: far inside what an uncontrolled arm does (it falls by radians in 2.5 s)
+    assert max(j["final_abs_error_rad"] for j in report["joints"]) < 0.1, report["joints"]
+
+    # the bag analysis still works on a standby run's bag
+    analyze = subprocess.run(VSC + ["analyze", str(bag), "--no-figures", "--json"], capture_output=True, text=True,
+                             timeout=120, env=ENV)
+    assert analyze.returncode == 0, analyze.stderr
+    assert json.loads(analyze.stdout)["joints"] == report["joints"]

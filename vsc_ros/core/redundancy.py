@@ -1,0 +1,218 @@
+"""Hot standby (issue 21): which of two controller processes commands the arm, and what the plant applies.
+
+Two controllers of the same kind run on the same state and reference. Both run the law on every state, so
+both hold current memory (velocity difference, sliding surface, integral); only the *active* one publishes.
+Every command of such a pair names its sender and its *term* (:func:`command_tag`, ``<node>#<term>``: the
+stamped command's ``header.frame_id``), so a takeover is visible in the command stream (and in a bag).
+
+The rules (:class:`ControllerRole`, one per controller; :class:`CommandArbiter`, the plant's side):
+
+1. **Start.** The primary (``redundancy: primary``) starts active in term 1 if its first state is one of the
+   run's first ``takeover_periods`` periods (``t_0`` from ``run_info``). Every other controller starts
+   passive: the standby, and any controller that starts mid-run (a restarted one).
+2. **Takeover.** A passive controller takes over when a state arrives ``takeover_periods`` (N) periods or
+   more after the oldest state it received for which it has seen no command (for that state or a later
+   one): it answers that state at once, in the term one above the highest it has seen. The count runs on
+   the states' stamps, so a plant loop that skipped periods or stalled (no states at all) is no missing
+   command; a controller that started mid-run waits ``JOIN_LISTEN_PERIODS`` first (the active one's commands
+   may be discovered a few ms after the state).
+3. **Yield.** An active controller that sees a command of a higher term (or of its own term from a node whose
+   name sorts first) becomes passive; a restarted primary therefore becomes the new standby.
+4. **The plant applies the newest term only** (:class:`CommandArbiter`): a command of a lower term (a
+   controller that woke from a stall and has not yet seen the takeover) is counted and never applied, so
+   two controllers can never both drive the arm. Each change of term is logged as a takeover: when, from
+   and to whom, the periods without a command and without a fresh one, the effort step, and the largest
+   period-to-period change of the applied effort in the ``HISTORY_S`` before.
+
+N (``takeover_periods``, default :data:`DEFAULT_TAKEOVER_PERIODS`): a controller that is alive but late by N
+periods is, for the arm, no different from a dead one, and the other (warm) controller taking over then costs
+nothing the late one would not have cost; so a "false" takeover is a swap between two equivalent controllers,
+and N can be small. It must exceed the usual state-to-command time (about 0.5 ms here, so N >= 2), and
+N + 1 (the first command of the new term may itself be a period late) must stay within the issue's 5
+periods without a fresh command: N = 3.
+
+ROS-free: stamps are integer nanoseconds, efforts numpy arrays.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+TAG_SEPARATOR = "#"
+#: the default N of rule 2 (see the module docstring)
+DEFAULT_TAKEOVER_PERIODS = 3
+#: a controller that starts mid-run listens this many periods before it may take over (rule 2)
+JOIN_LISTEN_PERIODS = 100
+#: the window before a takeover whose largest period-to-period effort change the takeover's step is set against
+HISTORY_S = 0.1
+#: takeovers kept in full per run (later ones are counted only)
+MAX_LOGGED_TAKEOVERS = 200
+REDUNDANCY = ("none", "primary", "standby")
+
+
+def command_tag(node: str, term: int) -> str:
+    """``<node>#<term>``: who sent a command, in which term."""
+    return f"{node}{TAG_SEPARATOR}{term}"
+
+
+def parse_tag(tag: str) -> tuple[str, int] | None:
+    """(sender, term) of a command tag; ``None`` for an untagged command (a controller without a standby)."""
+    if not tag:
+        return None
+    sender, separator, term = tag.rpartition(TAG_SEPARATOR)
+    if not separator or not term.isdigit():
+        return None
+    return sender, int(term)
+
+
+def _outranks(term: int, sender: str, other_term: int, other_sender: str) -> bool:
+    """Whether (term, sender) wins over (other_term, other_sender): the higher term, then the name sorting first."""
+    return term > other_term or (term == other_term and sender < other_sender)
+
+
+class ControllerRole:
+    """One controller's role in a hot-standby pair (rules 1-3 of the module docstring)."""
+
+    def __init__(self, node: str, redundancy: str, takeover_periods: int, period_ns: int):
+        if redundancy not in ("primary", "standby"):
+            raise ValueError(f"redundancy must be 'primary' or 'standby' for a role, got {redundancy!r}")
+        if takeover_periods < 1:
+            raise ValueError(f"takeover_periods must be >= 1, got {takeover_periods}")
+        self.node = node
+        self.redundancy = redundancy
+        self.takeover_ns = takeover_periods * period_ns
+        self.period_ns = period_ns
+        self.start_ns: int | None = None    # t_0 of the run (run_info), once known
+        self.active = False
+        self.term = 0                        # of this controller's commands while active
+        self.seen = (0, "")                  # the highest (term, sender) seen from another controller
+        self.last_command_ns: int | None = None   # newest stamp another controller commanded
+        self.first_state_ns: int | None = None
+        self.listen_until_ns: int | None = None
+        self._unanswered: deque[int] = deque()   # received state stamps with no command seen for them (or later)
+        self.events: list[dict] = []         # role changes: {"stamp_ns", "active", "term", "why"}
+
+    @property
+    def tag(self) -> str:
+        return command_tag(self.node, self.term)
+
+    def _change(self, stamp_ns: int, active: bool, why: str) -> None:
+        self.active = active
+        self.events.append({"stamp_ns": stamp_ns, "active": active, "term": self.term, "why": why})
+
+    def on_state(self, stamp_ns: int) -> bool:
+        """A state arrived: whether this controller publishes its answer to it."""
+        if self.first_state_ns is None:
+            self.first_state_ns = stamp_ns
+            at_start = self.start_ns is not None and stamp_ns - self.start_ns < self.takeover_ns
+            if self.redundancy == "primary" and at_start:
+                self.term = max(1, self.seen[0] + 1)
+                self._change(stamp_ns, True, "primary, at the run's start")
+                return True
+            if not at_start:
+                self.listen_until_ns = stamp_ns + JOIN_LISTEN_PERIODS * self.period_ns
+            self._change(stamp_ns, False, "standby" if at_start else "started mid-run: standby")
+        if self.active:
+            return True
+        self._unanswered.append(stamp_ns)
+        if stamp_ns - self._unanswered[0] < self.takeover_ns:
+            return False
+        if self.listen_until_ns is not None and stamp_ns < self.listen_until_ns:
+            return False
+        missing = (stamp_ns - self._unanswered[0]) // self.period_ns
+        self.term = self.seen[0] + 1
+        self._unanswered.clear()
+        self._change(stamp_ns, True, f"no command for {missing} periods")
+        return True
+
+    def on_command(self, stamp_ns: int, sender: str, term: int) -> bool:
+        """A command on the command topic (its stamp and tag); True if this controller yielded because of it."""
+        if sender == self.node:
+            return False   # our own, heard back
+        if _outranks(term, sender, *self.seen):
+            self.seen = (term, sender)
+        if self.last_command_ns is None or stamp_ns > self.last_command_ns:
+            self.last_command_ns = stamp_ns
+        unanswered = self._unanswered
+        while unanswered and unanswered[0] <= stamp_ns:
+            unanswered.popleft()
+        if self.active and _outranks(term, sender, self.term, self.node):
+            self._unanswered.clear()
+            self._change(stamp_ns, False, f"{sender} commands in term {term}")
+            return True
+        return False
+
+
+class CommandArbiter:
+    """The plant's side of a hot-standby pair: applies the newest term only and logs each takeover.
+
+    :meth:`admit` is called for every stamped command (its tag); :meth:`on_fresh` at every tick that applies
+    a fresh command, with the periods since the previous fresh one, so a takeover's record is completed by
+    the first fresh command of the new term. ``history`` holds the efforts applied over the last
+    ``HISTORY_S`` (the plant appends each period's).
+    """
+
+    def __init__(self, period_ns: int, start_ns: int = 0):
+        self.period_ns = period_ns
+        self.start_ns = start_ns
+        self.current: tuple[int, str] | None = None   # (term, sender) applied
+        self.last_stamp_ns: int | None = None          # newest stamp admitted in the current term
+        self.superseded = 0                            # commands of an older term, not applied
+        self.takeovers: list[dict] = []
+        self.takeover_count = 0
+        self._open: dict | None = None                 # a takeover waiting for its first fresh command
+        self.history: deque = deque(maxlen=max(2, int(round(HISTORY_S * 1e9 / period_ns)) + 1))
+
+    def admit(self, stamp_ns: int, tag: str) -> tuple[bool, bool]:
+        """(apply it, it opened a new term) for a command stamped ``stamp_ns`` with ``tag``."""
+        parsed = parse_tag(tag)
+        if parsed is None:
+            return True, False
+        sender, term = parsed
+        if self.current is None:
+            self.current, self.last_stamp_ns = (term, sender), stamp_ns
+            return True, False
+        current_term, current_sender = self.current
+        if (term, sender) == self.current:
+            if stamp_ns > self.last_stamp_ns:
+                self.last_stamp_ns = stamp_ns
+            return True, False
+        if not _outranks(term, sender, current_term, current_sender):
+            self.superseded += 1
+            return False, False
+        self.takeover_count += 1
+        record = {"t_s": round((stamp_ns - self.start_ns) / 1e9, 6), "from": current_sender, "to": sender,
+                  "term": term, "last_command_t_s": round((self.last_stamp_ns - self.start_ns) / 1e9, 6),
+                  "periods_without_command": max(0, (stamp_ns - self.last_stamp_ns) // self.period_ns - 1)}
+        if len(self.takeovers) < MAX_LOGGED_TAKEOVERS:
+            self.takeovers.append(record)
+            self._open = record
+        self.current, self.last_stamp_ns = (term, sender), stamp_ns
+        return True, True
+
+    @property
+    def awaiting_fresh(self) -> bool:
+        """A takeover is waiting for the first fresh command of its term."""
+        return self._open is not None
+
+    def on_fresh(self, missed_in_a_row: int, applied_now: np.ndarray, applied_before: np.ndarray) -> None:
+        """A tick applied a fresh command (``applied_now``, after limits) after ``missed_in_a_row`` periods
+        without one; ``applied_before`` is what the period before had. Completes an open takeover."""
+        record = self._open
+        if record is None:
+            return
+        self._open = None
+        record["periods_without_fresh_command"] = int(missed_in_a_row)
+        record["effort_step_nm"] = np.abs(applied_now - applied_before).tolist()
+        history = np.asarray(self.history)
+        steps = (np.max(np.abs(np.diff(history, axis=0)), axis=0) if len(history) > 1
+                 else np.zeros_like(applied_now))
+        record["largest_step_before_nm"] = steps.tolist()
+        record["step_within_history"] = bool(np.all(np.abs(applied_now - applied_before) <= steps))
+
+    def report(self) -> dict:
+        return {"takeovers": self.takeovers, "takeover_count": self.takeover_count,
+                "superseded_commands": self.superseded,
+                "term": None if self.current is None else self.current[0],
+                "commanding": None if self.current is None else self.current[1]}
