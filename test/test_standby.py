@@ -48,7 +48,7 @@ def test_primary_commands_from_the_start_the_standby_waits_for_n_periods_without
     standby.on_command(9 * MS, primary.node, 1)
     # the primary dies after answering state 9: states 10, 11, 12 get no command; state 13 is 3 periods after 10
     assert [standby.on_state(k * MS) for k in (10, 11, 12)] == [False, False, False]
-    assert standby.on_state(13 * MS) and standby.term == 2
+    assert standby.on_state(13 * MS) and standby.term == 2   # the standby's terms are even, the primary's odd
     assert standby.events[-1]["why"] == "no command for 3 periods"
 
 
@@ -69,6 +69,12 @@ def test_a_controller_started_mid_run_is_a_standby_and_listens_before_it_may_tak
     # no command seen at all (the active one's commands not discovered yet): it listens 100 periods first
     assert not any(late.on_state((5000 + k) * MS) for k in range(1, 100))
     assert late.on_state(5100 * MS) and late.term == 1
+    # once it has seen the active one (term 4), the plain rule applies, and its next term is odd
+    again = _role("primary")
+    again.on_state(7000 * MS)
+    again.on_command(7000 * MS, "s", 4)
+    assert not any(again.on_state((7000 + k) * MS) for k in (1, 2, 3))
+    assert again.on_state(7004 * MS) and again.term == 5
 
 
 def test_an_active_controller_yields_to_a_newer_term_and_ignores_an_older_one():
@@ -78,10 +84,11 @@ def test_an_active_controller_yields_to_a_newer_term_and_ignores_an_older_one():
     assert primary.on_command(5 * MS, "other", 2) and not primary.active
     again = _role("standby")
     again.on_state(0)
-    for k in range(1, 4):
+    again.on_command(0, "p", 3)
+    for k in range(1, 5):
         again.on_state(k * MS)
-    assert again.active and again.term == 1
-    assert not again.on_command(4 * MS, "old", 0) and again.active   # an older term does not take it back
+    assert again.active and again.term == 4
+    assert not again.on_command(5 * MS, "p", 3) and again.active   # an older term does not take it back
 
 
 def test_the_plant_applies_the_newest_term_only_and_logs_the_takeover_with_its_counts():
@@ -153,6 +160,14 @@ def _commands(bag: Path) -> list[tuple[int, str, list]]:
     return out
 
 
+def _state_stamps(bag: Path) -> list[int]:
+    with AnyReader([bag]) as reader:
+        connections = [c for c in reader.connections if c.topic == "/joint_states"]
+        return sorted(reader.deserialize(raw, c.msgtype).header.stamp.sec * 1_000_000_000
+                      + reader.deserialize(raw, c.msgtype).header.stamp.nanosec
+                      for c, _, raw in reader.messages(connections=connections))
+
+
 def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_path):
     bag = tmp_path / "bag"
     process = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--mode", "realtime", "--standby", "--duration", "4",
@@ -193,22 +208,32 @@ def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_pa
     senders = [frame.rpartition("#")[0] for _, frame, _ in commands]
     terms = [int(frame.rpartition("#")[2]) for _, frame, _ in commands]
     assert set(senders) <= {"tvsc_controller", "tvsc_controller_standby"}
-    # every change to a newer term in the stream is one takeover the plant logged (counts that add up)
-    newest, changes = terms[0], []
-    for (stamp, frame, _), term in zip(commands, terms):
-        if term > newest:
-            newest = term
-            changes.append((stamp, frame.rpartition("#")[0], term))
-    assert report["plant"]["takeover_count"] == len(changes) == len(report["takeovers"]), (changes, report["takeovers"])
+    # no two controllers share a term; the terms the plant applied (its first, then one per takeover it logged,
+    # each newer than the last) are terms of the stream with the senders the plant names, and every other term
+    # of the stream is older than one it applied (superseded or never reached the plant)
+    by_term = {}
+    for sender, term in zip(senders, terms):
+        assert by_term.setdefault(term, sender) == sender, (term, sender, by_term[term])
+    applied = [report["plant"]["first_term"]] + [t["term"] for t in report["takeovers"]]
+    assert report["plant"]["takeover_count"] == len(report["takeovers"])
+    assert applied == sorted(set(applied)) and set(applied) <= set(by_term), (applied, by_term)
+    assert all(by_term[t["term"]] == t["to"] for t in report["takeovers"])
+    assert all(term < applied[-1] for term in set(by_term) - set(applied))
     # the kill's takeover: the newest term, by the survivor, and nothing after it (one controller left)
     last = report["takeovers"][-1]
-    assert last["from"] == killed and last["to"] == survivor and last["term"] == terms[-1]
+    assert last["from"] == killed and last["to"] == survivor and last["term"] == max(terms) == terms[-1]
+    changes = [(min(stamp for (stamp, _, _), term in zip(commands, terms) if term == last["term"]),)]
     # the commands after the kill are the survivor's, for states after the last of the killed one
     killed_stamps = [stamp for (stamp, _, _), sender in zip(commands, senders) if sender == killed]
     after = [stamp for (stamp, _, _), sender in zip(commands, senders) if sender == survivor and stamp > max(killed_stamps)]
-    assert len(after) > 500, len(after)   # the stream continued to the end of the run (~2.5 s at >= 20 % of 1 kHz)
+    # the stream continued to the end of the run: the survivor answered most states after the takeover
+    # (a loaded machine's plant publishes far fewer than 1,000 states a second: skipped periods)
+    states = _state_stamps(bag)
+    later_states = [stamp for stamp in states if stamp >= min(after)]
+    assert len(later_states) > 100 and len(after) >= 0.5 * len(later_states), (len(after), len(later_states))
+    assert max(after) >= states[-2]   # to the end (the last state is never answered: the run ended)
     # the logged gap is the bag's: states between the killed one's last command and the survivor's first
-    first_new = min(stamp for stamp, sender, term in changes[-1:])
+    (first_new,) = changes[-1]
     assert first_new == min(after)
     assert last["periods_without_command"] == (first_new - max(killed_stamps)) // MS - 1
     assert abs(first_new - killed_wall_ns) < 1_000_000_000   # within a second of the kill

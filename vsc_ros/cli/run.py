@@ -41,6 +41,7 @@ def _plant_safety(reports: dict) -> dict:
     if redundancy.get("term") is not None:   # a hot-standby run: commands of an older term not applied
         safety["superseded_commands"] = redundancy.get("superseded_commands")
         safety["takeover_count"] = redundancy.get("takeover_count")
+        safety["first_term"] = redundancy.get("first_term")
     return safety
 
 

@@ -8,14 +8,16 @@ stamped command's ``header.frame_id``), so a takeover is visible in the command 
 The rules (:class:`ControllerRole`, one per controller; :class:`CommandArbiter`, the plant's side):
 
 1. **Start.** The primary (``redundancy: primary``) starts active in term 1 if its first state is one of the
-   run's first ``takeover_periods`` periods (``t_0`` from ``run_info``). Every other controller starts
-   passive: the standby, and any controller that starts mid-run (a restarted one).
+   run's first ``JOIN_LISTEN_PERIODS`` periods (``t_0`` from ``run_info``; a restarted one comes back seconds
+   later). Every other controller starts passive: the standby, and any controller that starts mid-run.
 2. **Takeover.** A passive controller takes over when a state arrives ``takeover_periods`` (N) periods or
    more after the oldest state it received for which it has seen no command (for that state or a later
-   one): it answers that state at once, in the term one above the highest it has seen. The count runs on
-   the states' stamps, so a plant loop that skipped periods or stalled (no states at all) is no missing
-   command; a controller that started mid-run waits ``JOIN_LISTEN_PERIODS`` first (the active one's commands
-   may be discovered a few ms after the state).
+   one): it answers that state at once, in the next term above the highest it has seen (the primary's terms
+   are odd, the standby's even, so no two controllers ever share one). The count runs on the states'
+   stamps, so a plant loop that skipped periods or stalled (no states at all) is no missing command. A
+   controller that has not seen any command yet waits ``JOIN_LISTEN_PERIODS`` first (at the run's start
+   the primary's first answer may be slow; a restarted one may discover the active one's commands a few
+   ms after the state).
 3. **Yield.** An active controller that sees a command of a higher term (or of its own term from a node whose
    name sorts first) becomes passive; a restarted primary therefore becomes the new standby.
 4. **The plant applies the newest term only** (:class:`CommandArbiter`): a command of a lower term (a
@@ -82,6 +84,7 @@ class ControllerRole:
         self.node = node
         self.redundancy = redundancy
         self.takeover_ns = takeover_periods * period_ns
+        self.parity = 1 if redundancy == "primary" else 0   # of its terms: no two controllers share one
         self.period_ns = period_ns
         self.start_ns: int | None = None    # t_0 of the run (run_info), once known
         self.active = False
@@ -105,26 +108,30 @@ class ControllerRole:
         """A state arrived: whether this controller publishes its answer to it."""
         if self.first_state_ns is None:
             self.first_state_ns = stamp_ns
-            at_start = self.start_ns is not None and stamp_ns - self.start_ns < self.takeover_ns
+            at_start = (self.start_ns is not None
+                        and stamp_ns - self.start_ns < JOIN_LISTEN_PERIODS * self.period_ns)
+            self.listen_until_ns = stamp_ns + JOIN_LISTEN_PERIODS * self.period_ns
             if self.redundancy == "primary" and at_start:
-                self.term = max(1, self.seen[0] + 1)
+                self.term = self._next_term()
                 self._change(stamp_ns, True, "primary, at the run's start")
                 return True
-            if not at_start:
-                self.listen_until_ns = stamp_ns + JOIN_LISTEN_PERIODS * self.period_ns
             self._change(stamp_ns, False, "standby" if at_start else "started mid-run: standby")
         if self.active:
             return True
         self._unanswered.append(stamp_ns)
         if stamp_ns - self._unanswered[0] < self.takeover_ns:
             return False
-        if self.listen_until_ns is not None and stamp_ns < self.listen_until_ns:
-            return False
+        if self.last_command_ns is None and stamp_ns < self.listen_until_ns:
+            return False   # no command seen yet: listen first
         missing = (stamp_ns - self._unanswered[0]) // self.period_ns
-        self.term = self.seen[0] + 1
+        self.term = self._next_term()
         self._unanswered.clear()
         self._change(stamp_ns, True, f"no command for {missing} periods")
         return True
+
+    def _next_term(self) -> int:
+        term = self.seen[0] + 1
+        return term if term % 2 == self.parity else term + 1
 
     def on_command(self, stamp_ns: int, sender: str, term: int) -> bool:
         """A command on the command topic (its stamp and tag); True if this controller yielded because of it."""
@@ -157,6 +164,7 @@ class CommandArbiter:
         self.period_ns = period_ns
         self.start_ns = start_ns
         self.current: tuple[int, str] | None = None   # (term, sender) applied
+        self.first: tuple[int, str] | None = None     # the first (term, sender) applied
         self.last_stamp_ns: int | None = None          # newest stamp admitted in the current term
         self.superseded = 0                            # commands of an older term, not applied
         self.takeovers: list[dict] = []
@@ -172,6 +180,7 @@ class CommandArbiter:
         sender, term = parsed
         if self.current is None:
             self.current, self.last_stamp_ns = (term, sender), stamp_ns
+            self.first = (term, sender)
             return True, False
         current_term, current_sender = self.current
         if (term, sender) == self.current:
@@ -214,5 +223,6 @@ class CommandArbiter:
     def report(self) -> dict:
         return {"takeovers": self.takeovers, "takeover_count": self.takeover_count,
                 "superseded_commands": self.superseded,
+                "first_term": None if self.first is None else self.first[0],
                 "term": None if self.current is None else self.current[0],
                 "commanding": None if self.current is None else self.current[1]}
