@@ -1,4 +1,4 @@
-"""``vsc-ros bench controllers | ros | montecarlo | soak | plant``: benchmarks, with baselines measured in the same run.
+"""``vsc-ros bench controllers | ros | montecarlo | soak | plant | faults``: benchmarks, with baselines measured in the same run.
 
 ``add_commands(subparsers)`` registers ``bench`` on the ``vsc-ros`` parser; ``cmd_bench`` runs the one
 asked for (``bench_controllers``, ``bench_ros``, ``bench_montecarlo``, ``bench_soak``).
@@ -27,26 +27,31 @@ def bench_ros(args) -> int:
     from vsc_ros.orchestration import bringup
     from vsc_ros.orchestration import domain as ros_domain
 
-    rates = _rates(args.rates, args.duration)
+    rates = _rates(args.rates, _duration(args))
     say = None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr)
     if args.manager:   # the one-thread manager's entries alone
         from vsc_ros.bench.manager import bench_manager, format_bench_manager
 
         try:
             with ros_domain.reserved_domain(args.domain_id, environ={}, warn=warner("bench")) as domain:
-                report = bench_manager(args.duration, domain, progress=say)
+                report = bench_manager(_duration(args), domain, progress=say)
         except (ros_domain.DomainError, bringup.RunError) as error:
             raise CliError(str(error)) from None
         print(json.dumps(report) if args.json else format_bench_manager(report))
         return 0
     try:
-        report = measure(args.duration, samples=args.samples, rates=rates, domain_id=args.domain_id,
+        report = measure(_duration(args), samples=args.samples, rates=rates, domain_id=args.domain_id,
                          progress=None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr),
                          warn=warner("bench"))
     except (ros_domain.DomainError, bringup.RunError) as error:
         raise CliError(str(error)) from None
     print(json.dumps(report) if args.json else format_bench_ros(report))
     return 0
+
+
+def _duration(args) -> float:
+    """--duration of ``bench ros`` and ``bench soak`` (10 s unless given)."""
+    return 10.0 if args.duration is None else args.duration
 
 
 def _rates(text: str | None, duration: float) -> list[float]:
@@ -102,7 +107,7 @@ def bench_soak(args) -> int:
     from vsc_ros.orchestration import bringup
 
     try:
-        report = soak(args.duration, out=args.out, max_bag_duration=args.max_bag_duration,
+        report = soak(_duration(args), out=args.out, max_bag_duration=args.max_bag_duration,
                       max_bag_size=args.max_bag_size, domain_id=args.domain_id)
     except bringup.RunError as error:
         raise CliError(str(error)) from None
@@ -119,8 +124,38 @@ def bench_plant(args) -> int:
     return 0
 
 
+def _choices(text: str, known, what: str) -> tuple:
+    chosen = tuple(item.strip() for item in text.split(",") if item.strip())
+    unknown = [item for item in chosen if item not in known]
+    if unknown or not chosen:
+        raise CliError(f"--{what} {text!r}: {', '.join(unknown) or 'none given'} (one or more of: {', '.join(known)})")
+    return chosen
+
+
+def bench_faults(args) -> int:
+    """Faults (controller kill / stop, trajectory kill) per recovery mode (respawn + brake, standby)."""
+    from vsc_ros.bench.faults import FAULTS, MODES, format_bench_faults
+    from vsc_ros.bench.faults import bench_faults as measure
+    from vsc_ros.orchestration import bringup
+
+    if args.repeat < 1:
+        raise CliError(f"--repeat must be >= 1, got {args.repeat}")
+    duration = 8.0 if args.duration is None else args.duration
+    if not duration >= 2.5:
+        raise CliError(f"--duration must be >= 2.5 s (the fault comes at 1-2 s), got {duration}")
+    faults = _choices(args.faults, FAULTS, "faults")
+    modes = _choices(args.modes, tuple(MODES), "modes")
+    say = None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr)
+    try:
+        report = measure(args.repeat, duration, faults, modes, seed=args.seed, progress=say, keep=args.out)
+    except bringup.RunError as error:
+        raise CliError(str(error)) from None
+    print(json.dumps(report) if args.json else format_bench_faults(report))
+    return 0
+
+
 BENCHMARKS = {"controllers": bench_controllers, "ros": bench_ros, "montecarlo": bench_montecarlo, "soak": bench_soak,
-              "plant": bench_plant}
+              "plant": bench_plant, "faults": bench_faults}
 
 
 def cmd_bench(args) -> int:
@@ -135,11 +170,19 @@ def add_commands(subparsers) -> None:
                             "montecarlo: study throughput on Dask vs a one-at-a-time loop; soak: a long realtime "
                             "run, recorded: RSS per node, published vs recorded, deadline misses (exit 1 "
                             "if RSS grew by more than 10 MB or a message was lost); plant: the rk4 and mujoco "
-                            "engines: agreement (fall, closed loop) and step cost per arm")
+                            "engines: agreement (fall, closed loop) and step cost per arm; faults: controller kill / "
+                            "stop and trajectory kill per recovery mode (respawn + brake, standby), from the bags")
     bench.add_argument("--workers", type=int, help="montecarlo: workers (default: the machine's cores)")
     bench.add_argument("--scale", type=float, default=1.0, help="montecarlo: study size factor")
-    bench.add_argument("--duration", type=float, default=10.0, help="ros: seconds per run; soak: seconds")
-    bench.add_argument("--out", help="soak: keep the bag in this directory (default: a temporary one)")
+    bench.add_argument("--duration", type=float, default=None,
+                       help="ros: seconds per run (10); soak: seconds (10); faults: seconds per run (8)")
+    bench.add_argument("--out", help="soak: keep the bag in this directory; faults: keep every run's bag under it "
+                                     "(default: a temporary one)")
+    bench.add_argument("--repeat", type=int, default=5, help="faults: runs per fault and mode (medians reported)")
+    bench.add_argument("--faults", default="controller_kill,controller_stop,trajectory_kill",
+                       help="faults: which, comma-separated")
+    bench.add_argument("--modes", default="respawn,standby", help="faults: which recovery modes, comma-separated")
+    bench.add_argument("--seed", type=int, help="faults: seed of the fault times")
     bench.add_argument("--max-bag-duration", type=float, default=60.0,
                        help="soak: split the bag every this many seconds (0: never)")
     bench.add_argument("--max-bag-size", type=int, default=0, help="soak: split the bag at this many bytes (0: never)")
