@@ -205,14 +205,18 @@ class CommandArbiter:
         """A takeover is waiting for the first fresh command of its term."""
         return self._open is not None
 
-    def on_fresh(self, missed_in_a_row: int, applied_now: np.ndarray, applied_before: np.ndarray) -> None:
-        """A tick applied a fresh command (``applied_now``, after limits) after ``missed_in_a_row`` periods
-        without one; ``applied_before`` is what the period before had. Completes an open takeover."""
+    def on_fresh(self, missed_in_a_row: int, applied_now: np.ndarray, applied_before: np.ndarray,
+                 stamp_ns: int | None = None) -> None:
+        """A tick applied a fresh command (``applied_now``, after limits; for the period of the state stamped
+        ``stamp_ns``) after ``missed_in_a_row`` periods without one; ``applied_before`` is what the period
+        before had. Completes an open takeover."""
         record = self._open
         if record is None:
             return
         self._open = None
         record["periods_without_fresh_command"] = int(missed_in_a_row)
+        if stamp_ns is not None:
+            record["fresh_t_s"] = round((stamp_ns - self.start_ns) / 1e9, 6)
         record["effort_step_nm"] = np.abs(applied_now - applied_before).tolist()
         history = np.asarray(self.history)
         steps = (np.max(np.abs(np.diff(history, axis=0)), axis=0) if len(history) > 1

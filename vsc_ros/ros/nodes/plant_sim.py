@@ -428,7 +428,8 @@ class PlantSim(Node):
                 else:
                     if self.arbiter.awaiting_fresh:   # the new term's first fresh command: complete its takeover
                         limits = self.integrator.effort_limits
-                        self.arbiter.on_fresh(self.missed_in_a_row, np.clip(effort, -limits, limits), self.last_applied)
+                        self.arbiter.on_fresh(self.missed_in_a_row, np.clip(effort, -limits, limits), self.last_applied,
+                                             self.previous_stamp)
                     self.missed_in_a_row = 0
                     if self.braked:
                         self.release_brakes()
@@ -436,7 +437,9 @@ class PlantSim(Node):
                 applied = (self.apply_braked if self.braked else self.apply)(self.previous_stamp, effort)
                 # periods that went by without a tick (an overrun): the arm went on under this effort, and
                 # none of them had a fresh command (a drive's brakes do not wait for a late plant loop)
-                for _ in range(min(self.skip_periods, self.steps - self.integrator.step_index)):
+                skipped = min(self.skip_periods, self.steps - self.integrator.step_index)
+                self.skipped_periods += skipped   # those of the run only (an overrun at its end may reach past it)
+                for _ in range(skipped):
                     self.missed_in_a_row += 1
                     if self.on_command_timeout == "brake" and self.missed_in_a_row >= self.brake_timeout_periods \
                             and not self.braked:
@@ -480,7 +483,6 @@ class PlantSim(Node):
                 self.overruns += 1
                 behind = int((now - next_tick) / period) + 1
                 self.skip_periods = behind
-                self.skipped_periods += behind
                 next_tick += behind * period
         self.exclusive.check(force=True)  # a graph discovered late still voids the run
         self.mark_loop("end")

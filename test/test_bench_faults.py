@@ -1,0 +1,47 @@
+"""``vsc-ros bench faults`` (issue 21): one short run, its figures held to what the plant itself counted.
+
+A real realtime run (``--standby --respawn``), the commanding controller stopped with SIGSTOP for 0.2 s then
+SIGCONT (real signals). The bench reads the bag (:mod:`vsc_ros.analysis.command_stream`); the plant counts in
+its own process. The two must add up: the periods without a fresh command in the bag are the plant's deadline
+misses plus its skipped periods, and the takeover's count is the run of such periods in the bag that ends
+where the plant says the new term's first fresh command came. The strict targets (5 periods, 0.01 rad) are
+measured by the bench, not asserted here.
+"""
+import json
+import subprocess
+import sys
+
+from vsc_ros.analysis.command_stream import read_command_stream
+from vsc_ros.bench.faults import bench_faults, format_bench_faults
+
+
+def test_bench_faults_figures_add_up_with_the_plants_own_counts(tmp_path):
+    report = bench_faults(repeat=1, duration=3.0, faults=("controller_stop",), modes=("standby",), seed=7,
+                          keep=str(tmp_path))
+    print("\n" + format_bench_faults(report))
+    (run,) = report["runs"]
+    (summary,) = report["summary"]
+    assert run["target"] in ("tvsc_controller", "tvsc_controller_standby") and 1.0 <= run["fault_t_s"] <= 2.3
+    (bag,) = [path for path in tmp_path.iterdir() if path.name.startswith("controller_stop-standby")]
+    stream = read_command_stream(bag)
+    assert run["periods_without_fresh_command"] == stream.without_fresh
+    plant_count = run["plant_deadline_misses"] + run["skipped_periods"]
+    assert stream.without_fresh <= plant_count <= stream.without_fresh + stream.zero_fresh + 1, (plant_count, stream)
+    # the stop's takeover, as the plant logged it, is a run of periods without a fresh command in the bag
+    assert run["takeovers_after_fault"] >= 1, run
+    takeover = run["takeover"]
+    fresh_index = round(takeover["fresh_t_s"] * 1e9 / stream.period_ns)
+    assert stream.fresh[fresh_index], takeover
+    ending_there = [length for start, length in stream.streaks() if start + length == fresh_index]
+    assert ending_there == [takeover["periods_without_fresh_command"]] or (
+        takeover["periods_without_fresh_command"] == 0 and not ending_there), (ending_there, takeover)
+    assert summary["takeover_runs"] == 1 and summary["runs"] == 1
+    assert run["final_error_rad"] is not None and run["max_error_during_rad"] is not None
+
+
+def test_bench_faults_refuses_unknown_faults_in_one_line():
+    result = subprocess.run([sys.executable, "-m", "vsc_ros", "bench", "faults", "--faults", "controller_kil"],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines()[-1].endswith(
+        "--faults 'controller_kil': controller_kil (one or more of: controller_kill, controller_stop, trajectory_kill)")
