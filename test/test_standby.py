@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from rosbags.highlevel import AnyReader
 
 from vsc_ros.core.redundancy import CommandArbiter, ControllerRole, command_tag, parse_tag
@@ -252,3 +253,23 @@ def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_pa
                              timeout=120, env=ENV)
     assert analyze.returncode == 0, analyze.stderr
     assert json.loads(analyze.stdout)["joints"] == report["joints"]
+
+
+def test_launch_and_run_plan_the_standby_alike_and_refuse_it_where_it_cannot_work():
+    from vsc_ros.orchestration import launch_description, plan
+    from vsc_ros.ros.interface import spec_of
+    from vsc_ros.scenarios import ScenarioError
+
+    _, per_node = launch_description.run_parameters("tvsc_two_link", "realtime", True, "/tmp/bag", standby=True)
+    assert per_node == plan.node_parameters("tvsc", "realtime", "/tmp/bag", standby=True)
+    assert list(per_node)[1:3] == ["tvsc_controller", "tvsc_controller_standby"]
+    assert per_node["tvsc_controller"]["redundancy"] == "primary"
+    assert per_node["tvsc_controller_standby"]["redundancy"] == "standby"
+    assert spec_of("tvsc_controller_standby").executable == "tvsc_controller" and per_node["plant_sim"]["standby"]
+    assert plan.respawnable(per_node) == ["tvsc_controller", "tvsc_controller_standby", "trajectory_publisher"]
+    for mode, compose, why in (("lockstep", False, "needs --mode realtime"), ("realtime", True, "separate processes")):
+        with pytest.raises(ScenarioError, match=why):
+            launch_description.run_parameters("tvsc_two_link", mode, True, "/tmp/bag", standby=True, compose=compose)
+    result = subprocess.run(VSC + ["run", "tvsc_two_link", "--standby", "--no-record"], capture_output=True,
+                            text=True, timeout=60, env=ENV)
+    assert result.returncode == 2 and "a hot standby needs --mode realtime" in result.stderr.strip().splitlines()[-1]

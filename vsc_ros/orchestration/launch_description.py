@@ -14,8 +14,11 @@ does.
 Usage on a colcon install::
 
     ros2 launch vsc_ros tvsc_two_link.launch.py [mode:=lockstep|realtime] [record:=true|false] [bag_dir:=DIR]
-        [compose:=true|false] [respawn:=false|true] [duration:=S]
+        [compose:=true|false] [respawn:=false|true] [standby:=false|true] [duration:=S]
     ros2 launch vsc_ros vsc_scenario.launch.py scenario:=ivsc_puma560 [mode:=...] [record:=...] [bag_dir:=...]
+
+``standby:=true`` (realtime, separate processes) adds the hot-standby controller ``<controller>_standby`` (the
+same executable under its own node name, :mod:`vsc_ros.core.redundancy`), as ``vsc-ros run --standby``.
 
 ``compose:=true`` runs the same nodes composed in one ``vsc_container`` process (one executor); its
 per-node values go on its command line (node-name-prefixed ``-p NODE:NAME:=VALUE`` rules). No node gets a
@@ -77,6 +80,10 @@ def _arguments(bag_dir_default: str) -> list:
                         "separate processes only; in lockstep the plant's command_timeout must outlast the "
                         "restart)"),
         DeclareLaunchArgument(
+            "standby", default_value="false", choices=["true", "false"],
+            description="a hot-standby controller process beside the primary that takes over when its commands stop "
+                        "(as vsc-ros run --standby; mode:=realtime, separate processes)"),
+        DeclareLaunchArgument(
             "duration", default_value="",
             description="run length in s, a whole number of control periods (as vsc-ros run --duration); "
                         "empty: the scenario's"),
@@ -97,31 +104,39 @@ def _arguments(bag_dir_default: str) -> list:
 
 def run_parameters(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
                    respawn: bool = False, duration: str = "", manager: bool = False,
-                   allow_degraded: bool = False) -> tuple[str, dict[str, dict]]:
+                   allow_degraded: bool = False, standby: bool = False,
+                   compose: bool = False) -> tuple[str, dict[str, dict]]:
     """The scenario file and node -> its run parameters (:func:`vsc_ros.orchestration.plan.node_parameters`).
 
     ``duration`` (s, as text; empty: the scenario's) is checked as ``vsc-ros run --duration`` checks it
     (``ScenarioError``: not a number, or no whole number of control periods) and given to every node that
-    declares the scenario's parameters, as ``vsc-ros run`` writes it into their parameter file.
+    declares the scenario's parameters, as ``vsc-ros run`` writes it into their parameter file. ``standby``:
+    the hot-standby controller too (``ScenarioError`` in lockstep, composed or with the manager).
     """
     parameter_file = scenario_parameter_file(scenario)
     loaded = scenarios.load(parameter_file)
-    per_node = plan.node_parameters(loaded["controller"], mode,
-                                    (bag_dir or default_bag_dir(scenario)) if record else None, respawn=respawn,
-                                    manager={} if manager else None, allow_degraded=allow_degraded)
+    try:
+        if standby:
+            plan.check_standby(mode, compose, manager)
+        per_node = plan.node_parameters(loaded["controller"], mode,
+                                        (bag_dir or default_bag_dir(scenario)) if record else None, respawn=respawn,
+                                        manager={} if manager else None, allow_degraded=allow_degraded,
+                                        standby=standby)
+    except ValueError as error:
+        raise scenarios.ScenarioError(f"standby:=true: {error}" if standby else str(error)) from None
     if duration:
         overridden = scenarios.apply_overrides(loaded, [f"duration={duration}"])
         scenarios.sample_count(overridden)   # a whole number of control periods, or ScenarioError
         checked = overridden["duration"]
         for name, values in per_node.items():
-            if interface.NODE[name].role != "recorder":
+            if interface.spec_of(name).role != "recorder":
                 values["duration"] = float(checked)
     return parameter_file, per_node
 
 
 def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
                    respawn: bool = False, duration: str = "", manager: bool = False,
-                   allow_degraded: bool = False) -> list:
+                   allow_degraded: bool = False, standby: bool = False) -> list:
     """The ``launch_ros`` Node actions of one scenario in the node table's start order, the plant last.
 
     Every node gets the scenario file, then its run parameters from :func:`run_parameters`
@@ -131,9 +146,10 @@ def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
     from launch_ros.actions import Node
 
     parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration, manager,
-                                              allow_degraded)
+                                              allow_degraded, standby)
     restarted = set(plan.respawnable(per_node)) if respawn else set()
-    return [Node(package=PACKAGE, executable=name, name=name, output="screen",
+    # a standby runs its primary's executable under its own name (launch_ros remaps __node)
+    return [Node(package=PACKAGE, executable=interface.spec_of(name).executable, name=name, output="screen",
                  ros_arguments=ros_arguments(parameter_file, {name: values}), respawn=name in restarted)
             for name, values in per_node.items()]
 
@@ -150,10 +166,10 @@ def _ends_the_launch(process) -> object:
 
 def scenario_actions(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
                      respawn: bool = False, duration: str = "", manager: bool = False,
-                   allow_degraded: bool = False) -> list:
+                     allow_degraded: bool = False, standby: bool = False) -> list:
     """The nodes of :func:`scenario_nodes` and the handler that ends the launch when the plant (or the
     manager) exits."""
-    nodes = scenario_nodes(scenario, mode, record, bag_dir, respawn, duration, manager, allow_degraded)
+    nodes = scenario_nodes(scenario, mode, record, bag_dir, respawn, duration, manager, allow_degraded, standby)
     plant = nodes[-1]  # the node table starts the plant (the manager) last
     return [*nodes, _ends_the_launch(plant)]
 
@@ -186,7 +202,8 @@ def ros_arguments(parameter_file: str, per_node: dict[str, dict]) -> list[str]:
 
 
 def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str, respawn: bool = False,
-                     duration: str = "", manager: bool = False, allow_degraded: bool = False) -> list:
+                     duration: str = "", manager: bool = False, allow_degraded: bool = False,
+                     standby: bool = False) -> list:
     """The scenario's nodes composed in one ``vsc_container`` process, and the handler that ends the launch.
 
     A node refuses a parameter it does not declare, so the per-node values (``mode`` for plant and
@@ -197,7 +214,7 @@ def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str, respa
     from launch_ros.actions import Node
 
     parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration, manager,
-                                              allow_degraded)
+                                              allow_degraded, standby, compose=True)
     container = Node(package=PACKAGE, executable=CONTAINER.executable, arguments=list(per_node), output="screen",
                      ros_arguments=ros_arguments(parameter_file, per_node))
     return [container, _ends_the_launch(container)]
@@ -215,9 +232,10 @@ def _actions_from_context(context, scenario: str | None = None) -> list:
     duration = LaunchConfiguration("duration").perform(context).strip()
     manager = LaunchConfiguration("manager").perform(context) == "true"
     allowed = LaunchConfiguration("allow_degraded").perform(context) == "true"
+    standby = LaunchConfiguration("standby").perform(context) == "true"
     if LaunchConfiguration("compose").perform(context) == "true":
-        return composed_actions(scenario, mode, record, bag_dir, respawn, duration, manager, allowed)
-    return scenario_actions(scenario, mode, record, bag_dir, respawn, duration, manager, allowed)
+        return composed_actions(scenario, mode, record, bag_dir, respawn, duration, manager, allowed, standby)
+    return scenario_actions(scenario, mode, record, bag_dir, respawn, duration, manager, allowed, standby)
 
 
 def scenario_launch_description(scenario: str):
