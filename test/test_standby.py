@@ -70,6 +70,12 @@ def test_a_controller_started_mid_run_is_a_standby_and_listens_before_it_may_tak
     # no command seen at all (the active one's commands not discovered yet): it listens 100 periods first
     assert not any(late.on_state((5000 + k) * MS) for k in range(1, 100))
     assert late.on_state(5100 * MS) and late.term == 1
+    # a command publisher is known but its commands are not matched yet: it waits (up to 2 s)
+    waiting = _role("standby")
+    waiting.on_state(0)
+    assert waiting.listening
+    assert not any(waiting.on_state(k * MS, other_publishers=True) for k in range(1, 2000))
+    assert waiting.on_state(2000 * MS, other_publishers=True)
     # once it has seen the active one (term 4), the plain rule applies, and its next term is odd
     again = _role("primary")
     again.on_state(7000 * MS)
@@ -187,8 +193,11 @@ def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_pa
         time.sleep(1.5)
         pids = _controller_pids(process.pid)
         assert set(pids) == {"tvsc_controller", "tvsc_controller_standby"}, _children(process.pid)
-        active = [node for node in pids if _active(log_dir, node)]
-        assert len(active) == 1, active   # exactly one commands (the other follows)
+        # exactly one commands, the other follows (during a swap both say active for a moment: wait it out)
+        until = time.monotonic() + 1.0
+        while len(active := [node for node in pids if _active(log_dir, node)]) != 1 and time.monotonic() < until:
+            time.sleep(0.01)
+        assert len(active) == 1, active
         (killed,) = active
         survivor = ({"tvsc_controller", "tvsc_controller_standby"} - {killed}).pop()
         os.kill(pids[killed], signal.SIGKILL)

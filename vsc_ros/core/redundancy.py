@@ -17,7 +17,8 @@ The rules (:class:`ControllerRole`, one per controller; :class:`CommandArbiter`,
    stamps, so a plant loop that skipped periods or stalled (no states at all) is no missing command. A
    controller that has not seen any command yet waits ``JOIN_LISTEN_PERIODS`` first (at the run's start
    the primary's first answer may be slow; a restarted one may discover the active one's commands a few
-   ms after the state).
+   ms after the state), and up to ``DISCOVERY_WAIT_PERIODS`` while another publisher of the command topic is
+   known (its commands come once discovery has matched it to us: seconds on a loaded machine).
 3. **Yield.** An active controller that sees a command of a higher term (or of its own term from a node whose
    name sorts first) becomes passive; a restarted primary therefore becomes the new standby.
 4. **The plant applies the newest term only** (:class:`CommandArbiter`): a command of a lower term (a
@@ -46,6 +47,8 @@ TAG_SEPARATOR = "#"
 DEFAULT_TAKEOVER_PERIODS = 3
 #: a controller that starts mid-run listens this many periods before it may take over (rule 2)
 JOIN_LISTEN_PERIODS = 100
+#: ... and at most this long while another command publisher is known but none of its commands came yet
+DISCOVERY_WAIT_PERIODS = 2000
 #: the window before a takeover whose largest period-to-period effort change the takeover's step is set against
 HISTORY_S = 0.1
 #: takeovers kept in full per run (later ones are counted only)
@@ -104,8 +107,14 @@ class ControllerRole:
         self.active = active
         self.events.append({"stamp_ns": stamp_ns, "active": active, "term": self.term, "why": why})
 
-    def on_state(self, stamp_ns: int) -> bool:
-        """A state arrived: whether this controller publishes its answer to it."""
+    @property
+    def listening(self) -> bool:
+        """Passive, and no command of another controller seen yet."""
+        return not self.active and self.last_command_ns is None
+
+    def on_state(self, stamp_ns: int, other_publishers: bool = False) -> bool:
+        """A state arrived: whether this controller publishes its answer to it. ``other_publishers``: another
+        publisher of the command topic is known (asked only while :attr:`listening`)."""
         if self.first_state_ns is None:
             self.first_state_ns = stamp_ns
             at_start = (self.start_ns is not None
@@ -121,7 +130,9 @@ class ControllerRole:
         self._unanswered.append(stamp_ns)
         if stamp_ns - self._unanswered[0] < self.takeover_ns:
             return False
-        if self.last_command_ns is None and stamp_ns < self.listen_until_ns:
+        if self.last_command_ns is None and (
+                stamp_ns < self.listen_until_ns or other_publishers
+                and stamp_ns < self.first_state_ns + DISCOVERY_WAIT_PERIODS * self.period_ns):
             return False   # no command seen yet: listen first
         missing = (stamp_ns - self._unanswered[0]) // self.period_ns
         self.term = self._next_term()

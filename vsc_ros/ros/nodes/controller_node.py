@@ -202,7 +202,9 @@ class ControllerNode(Node):
         self.last_state_wall = time.monotonic()
         publish = True
         if self.role is not None:
-            publish = self.role.on_state(stamp)
+            # while it has heard no command: is another controller there (discovered, not yet matched)?
+            others = self.role.listening and self.count_publishers(topics.EFFORT_COMMAND) > 1
+            publish = self.role.on_state(stamp, others)
             if len(self.role.events) > self._told:
                 self._role_changed()
         if self.stale:
