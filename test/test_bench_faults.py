@@ -44,4 +44,4 @@ def test_bench_faults_refuses_unknown_faults_in_one_line():
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert result.stderr.strip().splitlines()[-1].endswith(
-        "--faults 'controller_kil': controller_kil (one or more of: controller_kill, controller_stop, trajectory_kill)")
+        "--faults 'controller_kil': controller_kil (one or more of: none, controller_kill, controller_stop, trajectory_kill)")

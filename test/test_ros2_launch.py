@@ -186,3 +186,45 @@ def test_respawn_restarts_a_killed_controller_and_the_launch_still_ends(install,
     # the restarted controller commanded: it published, and its commands reached the recorder
     assert reports["tvsc_controller"]["published"]["effort_command"] > 500
     assert vsc_json("analyze", str(bag), "--no-figures", "--allow-degraded")["closed"]
+
+
+def test_standby_takes_over_a_killed_controller_and_the_launch_still_ends(install, tmp_path):
+    """standby:=true (as vsc-ros run --standby): launch starts the standby under its own node name from the same
+    executable; the commanding controller is killed; the other one takes over, the launch ends by itself."""
+    bag, log = tmp_path / "bag", tmp_path / "launch.log"
+    process = start(install, f"ros2 launch vsc_ros tvsc_two_link.launch.py mode:=realtime standby:=true "
+                             f"allow_degraded:=true duration:=4.0 bag_dir:={bag}", log)
+    started = re.compile(r"\[(tvsc_controller-\d+)\]: process started with pid \[(\d+)\]")
+    role = re.compile(r"\[(tvsc_controller-\d+)\] VSC_ROS_ROLE (active|passive) (\d+)")
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and "VSC_ROS_ROLE active" not in log.read_text():
+            assert process.poll() is None, log.read_text()[-3000:]
+            time.sleep(0.2)
+        time.sleep(1.5)
+        until = time.monotonic() + 2.0
+        while True:   # the one commanding now (both say active for a moment during a swap)
+            last = {}
+            for label, state, _ in role.findall(log.read_text()):
+                last[label] = state
+            active = [label for label, state in last.items() if state == "active"]
+            if len(active) == 1 or time.monotonic() > until:
+                break
+            time.sleep(0.01)
+        assert len(active) == 1, last
+        pids = dict(started.findall(log.read_text()))
+        assert len(pids) == 2, pids   # primary and standby: two processes of the one executable
+        os.kill(int(pids[active[0]]), signal.SIGKILL)
+        code = process.wait(timeout=LAUNCH_TIMEOUT_S)
+    finally:
+        stop(process)
+    text = log.read_text()
+    assert code == 0, text[-4000:]
+    reports = shutdown_reports(text)
+    assert reports["plant_sim"]["status"] == "done" and reports["plant_sim"]["timing"]["steps"] == 4000
+    survivor = [name for name in ("tvsc_controller", "tvsc_controller_standby") if name in reports]
+    assert len(survivor) == 1, list(reports)   # the killed one never reported; the node names are the planned ones
+    redundancy = reports["plant_sim"]["redundancy"]
+    assert redundancy["takeover_count"] >= 1 and redundancy["takeovers"][-1]["to"] == survivor[0], redundancy
+    assert redundancy["commanding"] == survivor[0]
+    assert vsc_json("analyze", str(bag), "--no-figures", "--allow-degraded")["closed"]

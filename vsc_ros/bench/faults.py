@@ -6,6 +6,8 @@ injected at a random time in ``FAULT_WINDOW_S`` (1-2 s) of the plant's loop:
 * ``controller_kill``: SIGKILL of the controller (with a standby: of the one commanding, from its role lines);
 * ``controller_stop``: SIGSTOP of it for ``STOP_S`` (0.2 s), then SIGCONT;
 * ``trajectory_kill``: SIGKILL of the trajectory node;
+* ``none``: no fault, the baseline of the same machine in the same invocation (its "outage" is the longest run
+  without a fresh command in the same window, what the machine's load alone does);
 
 in each mode of :data:`MODES`: ``respawn`` (``--respawn``: a dead node is restarted, the plant brakes after 50
 periods without a fresh command) and ``standby`` (``--standby --respawn``: a hot-standby controller takes over,
@@ -34,7 +36,8 @@ from pathlib import Path
 import numpy as np
 
 SCENARIO = "tvsc_two_link"
-FAULTS = ("controller_kill", "controller_stop", "trajectory_kill")
+#: ``none``: the baseline, the same run without a fault, measured in the same invocation
+FAULTS = ("none", "controller_kill", "controller_stop", "trajectory_kill")
 MODES = {"respawn": {"respawn": True}, "standby": {"respawn": True, "standby": True}}
 FAULT_WINDOW_S = (1.0, 2.0)
 STOP_S = 0.2
@@ -64,6 +67,12 @@ class FaultInjector:
 
     def __call__(self, graph) -> None:
         if self.wall_ns is not None:
+            return
+        if self.fault == "none":   # the baseline: the moment is noted, nothing is signalled
+            marks = graph.loop_marks()
+            if "start" in marks and time.monotonic() - marks["start"][1] >= self.at_s:
+                self.target, self.wall_ns = "-", time.time_ns()
+                self.loop_t_s = time.monotonic() - marks["start"][1]
             return
         marks = graph.loop_marks()
         if "start" not in marks or time.monotonic() - marks["start"][1] < self.at_s:
@@ -117,6 +126,8 @@ def one_run(fault: str, mode: str, duration: float, rng: random.Random, work: Pa
         if np.any(inside):
             braked_motion.append(float(np.max(np.abs(run.q[inside] - np.asarray(event["position"])))))
     takeovers = [t for t in outcome.takeovers if t["t_s"] >= t_fault - 0.01]
+    # the fault's takeover: the first one away from the signalled controller after the signal (others are swaps)
+    taken = [t for t in takeovers if t["from"] == injector.target]
     uncovered = max((sum((report.get("reference_not_covering") or {}).values())
                      for name, report in outcome.reports.items() if name.startswith("tvsc_controller")), default=0)
     result = {
@@ -128,7 +139,7 @@ def one_run(fault: str, mode: str, duration: float, rng: random.Random, work: Pa
         "states_without_reference": uncovered,
         "brake_engagements": brakes.get("engaged", 0), "braked_motion_rad": max(braked_motion, default=None),
         "takeovers_after_fault": len(takeovers), "takeover_count": len(outcome.takeovers),
-        "takeover": takeovers[0] if takeovers else None,
+        "takeover": taken[0] if taken else None,
         "faults": outcome.faults,
         "deadline_miss_ratio": outcome.timing.get("deadline_miss_ratio"),
         "skipped_periods": outcome.timing.get("skipped_periods"),
@@ -194,7 +205,7 @@ def _fmt(value, spec: str) -> str:
 
 
 def format_bench_faults(report: dict) -> str:
-    lines = [f"faults: {report['scenario']} realtime 1 kHz, {report['duration_s']:g} s runs, fault at a random time in "
+    lines = [f"faults (none = no fault, the baseline): {report['scenario']} realtime 1 kHz, {report['duration_s']:g} s runs, fault at a random time in "
              f"{report['fault_window_s'][0]:g}-{report['fault_window_s'][1]:g} s, medians of {report['repeat']} run(s)",
              f"{'fault':<17}{'mode':<9}{'outage':>7}{'|e| during':>11}{'|e| after':>10}{'final |e|':>10}"
              f"{'<=0.01':>7}{'braked still':>13}{'takeover':>9}{'<=5':>5}{'step ok':>8}{'no ref':>8}{'misses':>8}"]

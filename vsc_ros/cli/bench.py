@@ -179,8 +179,8 @@ def add_commands(subparsers) -> None:
     bench.add_argument("--out", help="soak: keep the bag in this directory; faults: keep every run's bag under it "
                                      "(default: a temporary one)")
     bench.add_argument("--repeat", type=int, default=5, help="faults: runs per fault and mode (medians reported)")
-    bench.add_argument("--faults", default="controller_kill,controller_stop,trajectory_kill",
-                       help="faults: which, comma-separated")
+    bench.add_argument("--faults", default="none,controller_kill,controller_stop,trajectory_kill",
+                       help="faults: which, comma-separated (none: the baseline without a fault)")
     bench.add_argument("--modes", default="respawn,standby", help="faults: which recovery modes, comma-separated")
     bench.add_argument("--seed", type=int, help="faults: seed of the fault times")
     bench.add_argument("--max-bag-duration", type=float, default=60.0,
