@@ -28,8 +28,8 @@ def test_bench_faults_figures_add_up_with_the_plants_own_counts(tmp_path):
     plant_count = run["plant_deadline_misses"] + run["skipped_periods"]
     assert stream.without_fresh <= plant_count <= stream.without_fresh + stream.zero_fresh + 1, (plant_count, stream)
     # the stop's takeover, as the plant logged it, is a run of periods without a fresh command in the bag
-    assert run["takeovers_after_fault"] >= 1, run
-    takeover = run["takeover"]
+    takeover = run["takeover"]   # the first one away from the stopped controller
+    assert takeover is not None and "fresh_t_s" in takeover, run
     fresh_index = round(takeover["fresh_t_s"] * 1e9 / stream.period_ns)
     assert stream.fresh[fresh_index], takeover
     ending_there = [length for start, length in stream.streaks() if start + length == fresh_index]
