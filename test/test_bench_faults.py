@@ -26,7 +26,9 @@ def test_bench_faults_figures_add_up_with_the_plants_own_counts(tmp_path):
     stream = read_command_stream(bag)
     assert run["periods_without_fresh_command"] == stream.without_fresh
     plant_count = run["plant_deadline_misses"] + run["skipped_periods"]
-    assert stream.without_fresh <= plant_count <= stream.without_fresh + stream.zero_fresh + 1, (plant_count, stream)
+    # +-1: the run's last period (its applied effort is in ~/applied_effort, stamped with the last applied period,
+    # which may be a skipped one); zero_fresh: late zero commands to braked periods look fresh in the bag
+    assert stream.without_fresh - 1 <= plant_count <= stream.without_fresh + stream.zero_fresh + 1, (plant_count, stream)
     # the stop's takeover, as the plant logged it, is a run of periods without a fresh command in the bag
     takeover = run["takeover"]   # the first one away from the stopped controller
     assert takeover is not None and "fresh_t_s" in takeover, run
