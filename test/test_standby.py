@@ -98,6 +98,23 @@ def test_an_active_controller_yields_to_a_newer_term_and_ignores_an_older_one():
     assert not again.on_command(5 * MS, "p", 3) and again.active   # an older term does not take it back
 
 
+def test_a_controller_that_yielded_takes_over_again_only_after_25_periods_without_a_command():
+    primary = _role("primary")
+    primary.on_state(0)
+    primary.on_command(3 * MS, "ctl_standby", 2)          # the standby took over (the primary was late): yield
+    assert not primary.active and primary.yielded
+    primary.on_command(10 * MS, "ctl_standby", 2)          # the standby answers up to state 10, then stops
+    # 3 periods (the first rule's N) are not enough for a controller that yielded: it waits 25
+    assert not any(primary.on_state(k * MS) for k in range(11, 36))
+    assert primary.on_state(36 * MS) and primary.term == 3
+    assert primary.events[-1]["why"] == "no command for 25 periods"
+    # a standby that never yielded still takes over after N = 3
+    fresh = _role("standby")
+    fresh.on_state(0)
+    fresh.on_command(0, "p", 1)
+    assert not any(fresh.on_state(k * MS) for k in (1, 2, 3)) and fresh.on_state(4 * MS)
+
+
 def test_the_plant_applies_the_newest_term_only_and_logs_the_takeover_with_its_counts():
     arbiter = CommandArbiter(MS)
     efforts = {k: np.array([1.0 + 0.01 * k, -2.0]) for k in range(200)}
