@@ -175,6 +175,11 @@ def _timing(run, out_dir, out):
     if stats:
         ax2.set_title(f"median {stats['median_us']:.1f} us, p99 {stats['p99_us']:.1f} us, "
                       f"max {stats['max_us']:.1f} us", fontsize=9)
+    periods = getattr(run, "periods", None)
+    if periods is not None:   # realtime: what the arm got, from the bag (vsc_ros.ros.health.period_counts)
+        ax1.set_title(f"{periods['steps']} periods: fresh commands {periods['fresh_command_ratio']:.2%}, "
+                      f"stale {periods['deadline_miss_ratio']:.2%}, skipped {periods['skipped_ratio']:.2%}",
+                      fontsize=9)
     _title(fig, run, "controller compute time per step")
     _save(fig, out_dir / "timing.png", out)
 

@@ -71,6 +71,7 @@ class RunData:
     topics: dict[str, str] = field(default_factory=dict)  # role -> topic name used
     diagnostics: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     uncovered_states: int = 0   # recorded states the reference did not cover (dropped from the arrays)
+    periods: dict | None = None   # realtime: health.period_counts from the bag alone (None: not derivable)
 
     # ------------------------------------------------------------------ convenience
     @property
@@ -123,17 +124,12 @@ class RunData:
     def health(self) -> RunHealth:
         """Whether the run was controlled (:mod:`vsc_ros.ros.health`), from the bag: states the reference
         did not cover, samples at zero effort on every joint after the first non-zero one (no command for
-        the plant's command timeout), and the share of fresh commands from the plant's last diagnostics."""
+        the plant's command timeout), and the fresh periods (:attr:`periods`, from the stamps and efforts)."""
         active = np.flatnonzero(np.any(self.effort != 0.0, axis=1))
         zeroed = 0 if active.size == 0 else int(np.count_nonzero(~np.any(self.effort[active[0]:] != 0.0, axis=1)))
-        plant = self.diagnostics.get("/" + T.PLANT_NODE, {})
-        fresh = None
-        if "steps" in plant and "deadline_misses" in plant:
-            fresh = int(plant["steps"]["last"] - plant["deadline_misses"]["last"])
-            steps = int(plant["steps"]["last"])
-        else:
-            steps = len(self.t)
-        return RunHealth(steps, self.uncovered_states, zeroed, fresh)
+        if self.periods is not None:
+            return RunHealth(self.periods["steps"], self.uncovered_states, zeroed, self.periods["fresh_periods"])
+        return RunHealth(len(self.t), self.uncovered_states, zeroed, None)
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -235,6 +231,7 @@ class _Recorded:
     applied: dict[int, Any] = field(default_factory=dict)
     signals: dict[int, Any] = field(default_factory=dict)
     references: list = field(default_factory=list)
+    commands: dict[int, Any] = field(default_factory=dict)   # effort_command by stamp (the first of each)
     diagnostics: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     uncovered: int = 0   # states the spliced reference does not cover
 
@@ -279,7 +276,7 @@ def _required_topics(bag, warnings: list[str]) -> dict[str, str | None]:
     if missing:
         raise AnalysisError(f"{bag.path}: bag lacks the topic(s) {', '.join(missing)} "
                             f"(has: {', '.join(sorted(bag.topics)) or 'none'})")
-    for optional in (T.APPLIED_EFFORT, T.RUN_INFO, T.DIAGNOSTICS):
+    for optional in (T.APPLIED_EFFORT, T.RUN_INFO, T.DIAGNOSTICS, T.EFFORT_COMMAND):
         roles[optional] = _pick(bag.topics, optional, warnings)
     return roles
 
@@ -326,9 +323,15 @@ def _read_messages(bag, roles: dict, warnings: list[str]) -> _Recorded:
     by_stamp.pop(None, None)
     diag_topic = roles[T.DIAGNOSTICS]
     duplicates: dict[str, int] = {}
-    wanted = list(by_stamp) + [roles[T.REFERENCE]] + ([diag_topic] if diag_topic else [])
+    command_topic = roles.get(T.EFFORT_COMMAND)
+    wanted = (list(by_stamp) + [roles[T.REFERENCE]] + ([diag_topic] if diag_topic else [])
+              + ([command_topic] if command_topic else []))
     for topic, _lt, msg in bag.messages(wanted):
-        if topic == diag_topic:
+        if topic == command_topic:
+            # the first command of a stamp is the answer; a later one of the same stamp is a re-send or the
+            # controller's stale-state effort
+            recorded.commands.setdefault(T.stamp_to_ns(msg.header.stamp), msg)
+        elif topic == diag_topic:
             _collect_diagnostics(msg, recorded.diagnostics)
         elif topic == roles[T.REFERENCE]:
             recorded.references.append(msg)
@@ -427,7 +430,58 @@ def _run_data(bag, recorded: _Recorded, joined: dict, trajectory, joint_names, r
                 "applied_effort": roles[T.APPLIED_EFFORT] or "", "signals": signals_topic or "",
                 "run_info": roles[T.RUN_INFO] or "", "diagnostics": roles[T.DIAGNOSTICS] or ""},
         diagnostics=recorded.diagnostics, uncovered_states=recorded.uncovered,
+        periods=period_counts_from_bag(recorded, params, joint_names, warnings),
     )
+
+
+def period_counts_from_bag(recorded: _Recorded, params: dict, joint_names, warnings: list[str]) -> dict | None:
+    """:func:`vsc_ros.ros.health.period_counts` of a realtime run from its bag alone, or None (lockstep, no
+    ``run_info`` t_0, no stamped ``effort_command`` recorded).
+
+    The run's periods: ``duration / control_period`` from ``run_info``, period k starting at t_0 + k Ts.
+    A period without a ``joint_states`` of its stamp was skipped. A period with one was fresh when the
+    command stamped like that state (the state it answers) is the effort the plant applied over it (within
+    the effort limits): the ``effort`` of the next state (the effort applied over the period before it), for
+    the last state the last ``applied_effort``. Otherwise it was stale (the plant applied an older command or
+    its timeout action). Bit-for-bit comparison (CDR doubles): a late command equal to the one applied instead
+    would read fresh; with a continuous law that does not happen (zero efforts before the reference covers
+    the states are the one case).
+    """
+    if params.get("mode") != "realtime" or params.get("start_time_ns") is None or not recorded.commands:
+        return None
+    try:
+        period_ns = int(round(float(params["control_period"]) * 1e9))
+        steps = int(round(float(params["duration"]) / float(params["control_period"])))
+        start = int(params["start_time_ns"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    n = len(joint_names)
+    limits = np.asarray(params.get("plant.effort_limit") or [0.0] * n, dtype=float)
+    limits = np.where(limits > 0, limits, np.inf) if limits.shape == (n,) else np.full(n, np.inf)
+    end = start + steps * period_ns
+    stamps = sorted(s for s in recorded.states if start <= s < end and (s - start) % period_ns == 0)
+    last_applied = max(recorded.applied) if recorded.applied else None
+    fresh = 0
+    for index, stamp in enumerate(stamps):
+        command = recorded.commands.get(stamp)
+        if command is None:
+            continue
+        if index + 1 < len(stamps):
+            after = recorded.states[stamps[index + 1]]
+            applied = after.effort
+            names = after.name
+        elif last_applied is not None and last_applied >= stamp:
+            applied, names = recorded.applied[last_applied].effort, recorded.applied[last_applied].name
+        else:
+            continue
+        if len(applied) != n or len(command.effort) != n:
+            continue
+        commanded = np.clip(_in_order(command.name, command.effort, joint_names, "effort_command"), -limits, limits)
+        if np.array_equal(commanded, _in_order(names, applied, joint_names, "applied effort")):
+            fresh += 1
+    from vsc_ros.ros.health import period_counts
+
+    return {"steps": steps, **period_counts(steps, fresh, len(stamps) - fresh, steps - len(stamps))}
 
 
 def _spliced_reference(messages, joint_names, topic: str) -> SampledTrajectory:

@@ -8,8 +8,9 @@ processes, as ``vsc-ros run --mode realtime``), its bag split every ``max_bag_du
   read once a second), and the growth in between, next to the limit ``RSS_GROWTH_LIMIT_MB``;
 * messages published (the nodes' own counts), received by the recorder, and in the bag (read back as one,
   every split file), per topic and in total;
-* the plant's deadline misses (command not there by the next tick) per step, and overruns; how far the
-  simulated arm fell behind wall time (an overrun restarts the period from now, so each one delays it);
+* the plant's period counts (:func:`vsc_ros.ros.health.period_counts`): the fresh-command ratio, stale periods
+  (deadline misses) and skipped periods (after overruns), and the overruns; how far the simulated arm fell
+  behind wall time (about zero: after an overrun the plant skips to the next tick of the wall-time grid);
 * RSS of every process every 30 s of the loop (``rss_series_mb``: growth that levels off or keeps on);
 * the machine's 1-minute load average before and after (the figures depend on what else runs).
 """
@@ -114,8 +115,10 @@ def soak(duration: float, out: str | None = None, max_bag_duration: float = 60.0
         "nodes": nodes,
         "published": published, "recorded": recorded, "in_bag": sum(c["in_bag"] for c in per_topic.values()),
         "per_topic": per_topic, "lost": lost,
-        "deadline_miss_ratio": timing.get("deadline_miss_ratio"), "overruns": timing.get("overruns"),
-        "skipped_periods": timing.get("skipped_periods"),
+        # the plant's period counts (vsc_ros.ros.health.period_counts): fresh + stale + skipped = steps
+        **{key: timing.get(key) for key in ("fresh_command_ratio", "fresh_periods", "stale_periods",
+                                            "skipped_periods", "deadline_miss_ratio", "skipped_ratio")},
+        "overruns": timing.get("overruns"),
         "latency_ms": timing.get("latency_ms"), "cpu_cores": outcome.cpu_cores,
         "bag": str(outcome.bag) if out else None, "bag_files": bag_files, "bag_closed": bag_closed,
         "max_bag_duration_s": max_bag_duration, "max_bag_size": max_bag_size,
@@ -142,7 +145,9 @@ def format_soak(report: dict) -> str:
     lines.append(f"{'total':<30}{report['published']:>11}{report['recorded']:>10}{report['in_bag']:>10}  "
                  + ("nothing lost" if not report["lost"] else f"LOST: {report['lost']}"))
     latency = report.get("latency_ms") or {}
-    lines.append(f"deadline misses {report['deadline_miss_ratio']:.4%} of steps, overruns {report['overruns']}, "
+    lines.append(f"fresh commands {report['fresh_command_ratio'] or 0:.4%} of periods, stale (deadline misses) "
+                 f"{report['deadline_miss_ratio'] or 0:.4%}, skipped {report['skipped_ratio'] or 0:.4%}, "
+                 f"overruns {report['overruns']}, "
                  f"state-to-command latency p50 {latency.get('p50') or 0:.2f} ms, p99 {latency.get('p99') or 0:.2f} ms,"
                  f" max {latency.get('max') or 0:.2f} ms; graph CPU {report['cpu_cores'] or 0:.2f} cores")
     if report.get("plant_behind_wall_s") is not None:

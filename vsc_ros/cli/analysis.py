@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from vsc_ros.cli.support import degraded_status
+from vsc_ros.cli.support import degraded_status, periods_text
 from vsc_ros.ros.health import DEGRADED_EXIT
 
 
@@ -91,7 +91,7 @@ def cmd_analyze(args) -> int:
         print(json.dumps({"scenario": run.scenario, "joints": joints, "bag": str(args.bag),
                           "closed": run.closed, "warnings": run.warnings,
                           "controller": run.controller, "samples": int(len(run.t)),
-                          "timing": timing, "figures": [str(p) for p in figures], "degraded": health.reasons()}))
+                          "timing": timing, "periods": run.periods, "figures": [str(p) for p in figures], "degraded": health.reasons()}))
         return degraded_status("analyze", health, args.allow_degraded)
     duration = (run.t[-1] - run.t[0] + run.control_period) if len(run.t) else 0.0
     title = (f"{run.scenario} ({run.controller}) from {args.bag}: {len(run.t)} samples, "
@@ -101,6 +101,8 @@ def cmd_analyze(args) -> int:
         print(f"compute time per step: median {timing['median_us']:.1f} us, p99 {timing['p99_us']:.1f} us, "
               f"max {timing['max_us']:.1f} us, {timing['over_period']} of {timing['samples']} over the "
               f"control period")
+    if run.periods is not None:
+        print(f"realtime periods (from the bag): {run.periods['steps']}; {periods_text(run.periods)}")
     if figures:
         print(f"figures ({len(figures)}):")
         for path in figures:

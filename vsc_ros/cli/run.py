@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 import sys
 
-from vsc_ros.cli.support import DOMAIN_HELP, CliError, degraded_status, format_summary, warner
+from vsc_ros.cli.support import DOMAIN_HELP, CliError, degraded_status, format_summary, periods_text, warner
 from vsc_ros.ros import health as run_health
 from vsc_ros.ros.interface import DEFAULT_MODE, MODES
 from vsc_ros.ros.node_parameters import ON_COMMAND_TIMEOUT
@@ -58,6 +58,8 @@ def _run_report(args, outcome) -> tuple[dict, list, object]:
 
         run_data = load_run(outcome.bag)
         health = run_data.health()
+        if run_data.periods is not None:   # the same figures read back from the bag alone
+            report["timing"]["from_bag"] = run_data.periods
         report["joints"] = run_data.metrics()
         report["bag"] = str(outcome.bag)
         report["log_dir"] = str(outcome.log_dir)
@@ -83,12 +85,11 @@ def _print_run(outcome, report: dict, figures: list) -> None:
     """The text report: title with the timing, metrics table, faults, bag, figures."""
     timing = outcome.timing
     latency = timing.get("latency_ms", {})
-    if "fresh_command_ratio" in timing:   # a --manager run: the one loop thread's figures
+    if "dropped" in timing:   # a --manager run: the one loop thread's figures
         title = _manager_title(outcome, timing)
     else:
         title = (f"{outcome.scenario}: ROS {timing.get('mode')} run (domain {outcome.domain_id}), "
-                 f"{timing.get('steps')} steps in "
-                 f"{outcome.wall_s:.1f} s wall; deadline misses {timing.get('deadline_miss_ratio', 0):.2%}; "
+                 f"{timing.get('steps')} periods in {outcome.wall_s:.1f} s wall; {periods_text(timing)}; "
                  f"state-to-command latency p50 {latency.get('p50') or 0:.2f} ms, p99 {latency.get('p99') or 0:.2f} ms")
     if report["joints"]:
         print(format_summary(title, report["joints"]))

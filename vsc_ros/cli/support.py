@@ -119,3 +119,12 @@ def atomic_output(path: Path, mode: str = "w", **open_args):
         except FileNotFoundError:
             pass
         raise
+
+
+def periods_text(timing: dict) -> str:
+    """``fresh commands 97.12 % (stale 2.50 %, skipped 0.38 %, 12 overruns)``: :func:`vsc_ros.ros.health.period_counts`."""
+    if "fresh_periods" not in timing:
+        return f"deadline misses {timing.get('deadline_miss_ratio', 0):.2%}"
+    text = (f"fresh commands {timing['fresh_command_ratio']:.2%} (stale {timing['deadline_miss_ratio']:.2%}, "
+            f"skipped {timing['skipped_ratio']:.2%}")
+    return text + (f", {timing['overruns']} overruns)" if "overruns" in timing else ")")

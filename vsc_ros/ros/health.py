@@ -14,6 +14,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+def period_counts(steps: int, fresh: int, stale: int, skipped: int) -> dict:
+    """THE timing figures of a realtime loop, one definition for the plant's report, ``vsc-ros run``,
+    ``bench ros``, ``bench soak`` and ``vsc-ros analyze`` (from the bag: :func:`fresh_from_bag_arrays`).
+
+    Every control period is one of three: **fresh** (the effort applied over it was computed from the state
+    published at its start), **stale** (a state went out, its command was not there by the next tick: a
+    deadline miss; the plant applied an older command, or its timeout action) or **skipped** (the loop overran:
+    no state at its start, the arm went on under the effort it had). ``fresh_command_ratio`` = fresh / steps;
+    skipped periods count as not fresh.
+    """
+    ratio = (lambda count: count / steps if steps else 0.0)
+    return {"fresh_periods": fresh, "stale_periods": stale, "skipped_periods": skipped,
+            "fresh_command_ratio": ratio(fresh), "deadline_miss_ratio": ratio(stale),
+            "skipped_ratio": ratio(skipped)}
+
+
 #: exit status of a run (or an analysed bag) that ran to its end but was degraded
 DEGRADED_EXIT = 3
 #: below this share of periods with a fresh command, a realtime run is degraded (normal here: 65-100 %
@@ -27,7 +43,7 @@ class RunHealth:
     steps: int                        # control periods of the run
     uncovered_states: int = 0         # states without a reference, beyond the start
     zeroed_after_start: int = 0       # zero-effort samples after the first command
-    fresh_commands: int | None = None  # periods whose command came in time; None: not known
+    fresh_commands: int | None = None  # fresh periods (:func:`period_counts`); None: not known
 
     def reasons(self) -> list[str]:
         """Why the run was degraded, one phrase each; empty: it was controlled throughout."""
@@ -62,6 +78,6 @@ def from_reports(reports: dict, plant: str = "plant_sim") -> RunHealth:
         uncovered += int(missed.get("before_start", 0)) + int(missed.get("after_end", 0))
     zeroed = int(plant_report.get("zero_effort_samples", 0)) - int(plant_report.get("zero_effort_before_first_command", 0))
     fresh = None
-    if timing.get("mode") == "realtime" and steps:
-        fresh = steps - round(float(timing.get("deadline_miss_ratio", 0.0)) * steps)
+    if timing.get("mode") == "realtime" and steps and "fresh_periods" in timing:
+        fresh = int(timing["fresh_periods"])
     return RunHealth(steps, uncovered, zeroed, fresh)

@@ -116,10 +116,12 @@ class PlantSim(Node):
         self.state_sent_wall: dict[int, float] = {}
         self.latency = DurationStats()
         self.tick_lateness = DurationStats()   # realtime: how late each tick started (us)
-        self.deadline_misses = 0
+        # every control period of a realtime run is one of three (fresh + stale + skipped = steps):
+        self.fresh_periods = 0     # the effort applied was computed from the state published at its start
+        self.deadline_misses = 0   # stale: a state went out, its command was not there by the next tick
+        self.skipped_periods = 0   # no state at its start (after an overrun): the arm went on under the last effort
         self.overruns = 0   # realtime periods that ended after the next tick was due
         self.skip_periods = 0      # periods to go by without a state at the next tick (after an overrun)
-        self.skipped_periods = 0   # all such periods of the run
         self.zeroed_samples = 0
         self.missed_in_a_row = 0   # realtime periods since the last fresh command
         self.braked = False
@@ -371,6 +373,7 @@ class PlantSim(Node):
                     self.publish_state()  # a first message can be lost before discovery settles
                     last_sent = now
             applied = self.apply(stamp_ns, self.pending.pop(stamp_ns))
+            self.fresh_periods += 1   # lockstep waits for the command of the state it published
             self.pending.clear()
         self.exclusive.check(force=True)  # a graph discovered late still voids the run
         self.mark_loop("end")
@@ -409,6 +412,7 @@ class PlantSim(Node):
                     self.missed_in_a_row += 1
                     effort = self.on_missing_command(timeout)
                 else:
+                    self.fresh_periods += 1
                     self.missed_in_a_row = 0
                     if self.braked:
                         self.release_brakes()
@@ -417,6 +421,7 @@ class PlantSim(Node):
                 # periods that went by without a tick (an overrun): the arm went on under this effort, and
                 # none of them had a fresh command (a drive's brakes do not wait for a late plant loop)
                 for _ in range(min(self.skip_periods, self.steps - self.integrator.step_index)):
+                    self.skipped_periods += 1   # counted as they go by (the last overrun may end the run)
                     self.missed_in_a_row += 1
                     if self.on_command_timeout == "brake" and self.missed_in_a_row >= self.brake_timeout_periods \
                             and not self.braked:
@@ -460,7 +465,6 @@ class PlantSim(Node):
                 self.overruns += 1
                 behind = int((now - next_tick) / period) + 1
                 self.skip_periods = behind
-                self.skipped_periods += behind
                 next_tick += behind * period
         self.exclusive.check(force=True)  # a graph discovered late still voids the run
         self.mark_loop("end")
@@ -503,10 +507,9 @@ class PlantSim(Node):
         lateness = self.tick_lateness.summary(None)
         if self.mode == "realtime" and cpu.get("loop_wall_s"):
             cpu["overruns"] = self.overruns
-            cpu["skipped_periods"] = self.skipped_periods
             cpu["realtime_factor"] = steps * self.period_ns / 1e9 / cpu["loop_wall_s"]
-        return {"mode": self.mode, "steps": steps,
-                "deadline_miss_ratio": (self.deadline_misses / steps) if steps else 0.0,
+        return {"mode": self.mode, "steps": steps, **health.period_counts(
+                    steps, self.fresh_periods, self.deadline_misses, self.skipped_periods),
                 "latency_ms": latency, **cpu,
                 **({"tick_lateness_us": lateness} if lateness else {})}
 
@@ -518,7 +521,8 @@ class PlantSim(Node):
             message = f"{self.status}; {self.rejects.total} rejected commands, {self.zeroed_samples} zeroed samples"
         return level, message, {
             "sim_time_s": self.integrator.time, "steps": self.integrator.step_index, "mode": self.mode,
-            "deadline_misses": self.deadline_misses, "overruns": self.overruns, "effort_limited_samples": self.integrator.limited_count,
+            "fresh_periods": self.fresh_periods, "deadline_misses": self.deadline_misses,
+            "skipped_periods": self.skipped_periods, "overruns": self.overruns, "effort_limited_samples": self.integrator.limited_count,
             "zero_effort_samples": self.zeroed_samples, "rejected": dict(self.rejects.counts),
             "latency": self.latency.summary()}
 
