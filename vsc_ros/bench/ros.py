@@ -18,6 +18,9 @@ from __future__ import annotations
 import os
 import tempfile
 import time
+from pathlib import Path
+
+import numpy as np
 
 
 def _graph_run(mode: str, duration: float, compose: bool, domain_id: int, rate_hz: float = 1000.0,
@@ -39,15 +42,16 @@ def _graph_run(mode: str, duration: float, compose: bool, domain_id: int, rate_h
             os.environ.pop("VSC_ROS_EXECUTOR", None)
         else:
             os.environ["VSC_ROS_EXECUTOR"] = saved
-    timing = outcome.timing
-    entry = {"layout": "composed" if compose else "separate", "executor": executor, "rate_hz": rate_hz,
-             "steps": timing.get("steps"), "deadline_miss_ratio": timing.get("deadline_miss_ratio"),
-             "latency_ms": timing.get("latency_ms"), "cpu_cores": outcome.cpu_cores,
-             "run_wall_s": wall, "every_message_recorded": all(
-                 c["published"] == c["recorded"] for c in counts.values())}
+    entry = _timing_entry(outcome.timing, compose, executor, rate_hz, outcome.cpu_cores,
+                          outcome.cpu_s_by_process, outcome.driver_thread_cpu_s)
+    entry.update(run_wall_s=wall, every_message_recorded=all(c["published"] == c["recorded"] for c in counts.values()))
     controller = next((r for name, r in outcome.reports.items() if name.endswith("_controller")), {})
     entry["controller_law_us"] = controller.get("compute_time", {})
     entry["controller_step_us"] = controller.get("step_time", {})
+    law, step = entry["controller_law_us"].get("p50_us"), entry["controller_step_us"].get("p50_us")
+    # what the node costs beyond the law, per state (medians): next to the echo node's whole callback
+    entry["controller_overhead_us"] = (step - law) if law is not None and step is not None else None
+    timing = outcome.timing
     loop_wall = timing.get("loop_wall_s")
     if mode == "lockstep" and loop_wall:
         entry["loop_wall_s"] = loop_wall
@@ -55,18 +59,106 @@ def _graph_run(mode: str, duration: float, compose: bool, domain_id: int, rate_h
     return entry
 
 
+#: the realtime figures of an entry that come from the plant's report (vsc_ros.ros.health.period_counts + loop)
+_PERIOD_KEYS = ("steps", "fresh_command_ratio", "fresh_periods", "stale_periods", "skipped_periods",
+                "deadline_miss_ratio", "skipped_ratio", "overruns", "latency_ms", "tick_lateness_us")
+
+
+def _timing_entry(timing: dict, compose: bool, executor: str, rate_hz: float, cpu_cores, cpu_s_by_process: dict,
+                  driver_threads: dict) -> dict:
+    """One realtime (or lockstep) entry: the plant's period counts, latency, CPU in all and per node per step."""
+    entry = {"layout": "composed" if compose else "separate", "executor": executor, "rate_hz": rate_hz,
+             **{key: timing.get(key) for key in _PERIOD_KEYS}, "cpu_cores": cpu_cores}
+    steps = timing.get("steps") or 0
+    per_step = {name: cpu * 1e6 / steps for name, cpu in cpu_s_by_process.items()} if steps else {}
+    if compose and steps:   # one process: its executor thread runs every node's callbacks, the rest is DDS & writer
+        per_step.update({name: cpu * 1e6 / steps for name, cpu in driver_threads.items()})
+    entry["per_node_cpu_us_per_step"] = per_step
+    return entry
+
+
+def _floor_run(duration: float, compose: bool, domain_id: int, rate_hz: float = 1000.0) -> dict:
+    """The same plant loop (the graph's plant parameters) answered by :class:`vsc_ros.bench.echo.EchoController`:
+    no law, no reference, no recorder; in two processes, or composed in one (``compose``)."""
+    from vsc_ros import scenarios
+    from vsc_ros.bench.echo import ECHO_NODE
+    from vsc_ros.orchestration import bringup, plan
+    from vsc_ros.ros.interface import PLANT_NODE
+
+    params = scenarios.apply_overrides(scenarios.load("tvsc_two_link"),
+                                       [f"duration={float(duration)}", f"control_period={1.0 / rate_hz!r}"])
+    plant = plan.node_parameters(params["controller"], "realtime", None, progress=True,
+                                 allow_degraded=True)[PLANT_NODE]
+    with tempfile.TemporaryDirectory() as tmp:
+        log_dir = Path(tmp)
+        graph = bringup.Graph(log_dir, bringup.isolated_environment(domain_id, log_dir))
+        meter = bringup.CpuMeter(graph)
+        try:
+            if compose:
+                path = bringup.params_file(params, log_dir / "params.yaml", {PLANT_NODE: plant})
+                graph.driver = "floor_container"
+                graph.start(graph.driver, path, module="vsc_ros.bench.echo", arguments=["composed"])
+            else:
+                path = bringup.params_file(params, log_dir / "params.yaml")
+                graph.start(ECHO_NODE, path, module="vsc_ros.bench.echo")
+                graph.start(PLANT_NODE, path, plant)
+            driver = graph.processes[graph.driver]
+            deadline = time.monotonic() + duration + 120
+            while driver.poll() is None:
+                meter.poll()
+                if time.monotonic() > deadline:
+                    raise bringup.RunError(f"floor run did not end (logs: {graph.error_text(graph.driver)})")
+                time.sleep(bringup.CpuMeter.POLL_S)
+            meter.poll()
+        finally:
+            graph.stop()
+        reports = graph.reports()
+        if PLANT_NODE not in reports:
+            raise bringup.RunError(f"floor run: plant_sim gave no report: {graph.error_text(graph.driver)}")
+        entry = _timing_entry(reports[PLANT_NODE]["timing"], compose, "events", rate_hz, meter.cores(),
+                              meter.per_process(), meter.driver_thread_split())
+    entry["echo_step_us"] = reports.get(ECHO_NODE, {}).get("step_time", {})
+    return entry
+
+
+def median_report(reports: list[dict]):
+    """The median of each number over runs of the same benchmark (dicts key by key; other values from
+    the first run); a list of one report is that report."""
+    first = reports[0]
+    if isinstance(first, dict):
+        return {key: median_report([r.get(key) for r in reports]) for key in first}
+    if isinstance(first, bool) or not all(isinstance(r, (int, float)) and not isinstance(r, bool) for r in reports):
+        return all(reports) if isinstance(first, bool) else first
+    return float(np.median(reports))
+
+
 def bench_ros(duration: float = 10.0, samples: int = 2000, rates=(500.0, 200.0), domain_id: int | None = None,
-              progress=None, warn=None) -> dict:
+              progress=None, warn=None, repeat: int = 1, realtime_only: bool = False) -> dict:
     """Every figure of the module docstring; ``progress(text)`` is told what runs next. All parts run one
     after the other on one ROS domain, reserved for the whole benchmark (``domain_id``, else a free one:
     :func:`vsc_ros.orchestration.domain.reserved_domain`; DomainError if it is taken)."""
     from vsc_ros.orchestration.domain import reserved_domain
 
     with reserved_domain(domain_id, environ={}, warn=warn) as domain:
-        return _bench_ros(duration, samples, rates, domain, progress)
+        runs = []
+        for index in range(repeat):
+            if progress is not None and repeat > 1:
+                progress(f"repeat {index + 1} of {repeat}")
+            runs.append(_bench_ros(duration, samples, rates, domain, progress, realtime_only))
+    report = median_report(runs)
+    report.update(repeat=repeat, domain_id=domain)
+    # each run's fresh-command ratio, next to the medians
+    report["fresh_command_ratio_runs"] = {key: [run[key]["fresh_command_ratio"] for run in runs]
+                                          for key in REALTIME_ENTRIES if key in runs[0]}
+    report["load_avg_1min"] = os.getloadavg()[0]
+    return report
 
 
-def _bench_ros(duration: float, samples: int, rates, domain: int, progress) -> dict:
+#: the entries the floors stand next to (fresh-command ratio per run reported)
+REALTIME_ENTRIES = ("floor_separate", "realtime", "floor_composed", "realtime_composed")
+
+
+def _bench_ros(duration: float, samples: int, rates, domain: int, progress, realtime_only: bool = False) -> dict:
     from vsc_ros.bench.pingpong import measure
 
     def say(text):
@@ -79,10 +171,16 @@ def _bench_ros(duration: float, samples: int, rates, domain: int, progress) -> d
     report["pingpong_ms"] = measure(samples, domain_id=domain_id, executor="events")
     say("bare ping-pong (default executor)")
     report["pingpong_default_executor_ms"] = measure(samples, domain_id=domain_id, executor="single")
+    say("floor: plant answered by the echo node, separate processes")
+    report["floor_separate"] = _floor_run(duration, False, domain_id)
     say("realtime, separate processes")
     report["realtime"] = _graph_run("realtime", duration, False, domain_id)
+    say("floor: plant answered by the echo node, composed")
+    report["floor_composed"] = _floor_run(duration, True, domain_id)
     say("realtime, composed")
     report["realtime_composed"] = _graph_run("realtime", duration, True, domain_id)
+    if realtime_only:
+        return report
     say("realtime, separate processes, default executor")
     report["realtime_default_executor"] = _graph_run("realtime", duration, False, domain_id, executor="single")
     report["realtime_composed_rates"] = {}
@@ -104,40 +202,71 @@ def format_bench_ros(report: dict) -> str:
     def ms(value):
         return f"{value:9.3f}" if isinstance(value, (int, float)) else f"{'-':>9}"
 
-    def row(label, latency, misses=None, cpu=None):
+    def pct(value):
+        return f"{value:>9.2%}" if isinstance(value, (int, float)) else f"{'-':>9}"
+
+    def row(label, latency, entry=None):
         latency = latency or {}
-        text = f"{label:<44}{ms(latency.get('p50'))}{ms(latency.get('p99'))}{ms(latency.get('max'))}"
-        if misses is not None:
-            text += f"{misses:>10.2%}"
-        if cpu is not None:
-            text += f"{cpu:>8.2f}"
+        text = f"{label:<46}{ms(latency.get('p50'))}{ms(latency.get('p99'))}{ms(latency.get('max'))}"
+        if entry is not None:
+            text += (f"{pct(entry.get('fresh_command_ratio'))}{pct(entry.get('deadline_miss_ratio'))}"
+                     f"{pct(entry.get('skipped_ratio'))}{entry.get('overruns') or 0:>9.0f}{entry.get('cpu_cores') or 0:>7.2f}")
         return text
 
-    lines = [f"ROS loop on tvsc_two_link, {report['duration_s']:g} s per run, ROS domain {report['domain_id']}; latency = state published -> command "
-             f"received (ms); cpu = cores used by all the graph's processes",
-             f"{'':<44}{'p50':>9}{'p99':>9}{'max':>9}{'misses':>10}{'cpu':>8}",
+    repeat = report.get("repeat", 1)
+    lines = [f"ROS loop on tvsc_two_link, {report['duration_s']:g} s per run"
+             + (f", medians of {repeat} runs" if repeat > 1 else "")
+             + f", ROS domain {report['domain_id']}, load average {report.get('load_avg_1min', float('nan')):.2f} at "
+             f"the end; latency = state published -> command received (ms); fresh = periods whose effort was computed "
+             f"from the state published at their start; stale = deadline misses; skipped = no state (after an "
+             f"overrun); cpu = cores used by all the run's processes",
+             f"{'':<46}{'p50':>9}{'p99':>9}{'max':>9}{'fresh':>9}{'stale':>9}{'skipped':>9}{'overruns':>9}{'cpu':>7}",
              row("bare ping-pong, events executor (baseline)", report["pingpong_ms"]),
              row("bare ping-pong, default executor", report["pingpong_default_executor_ms"])]
-    graphs = [("full graph 1 kHz, separate processes", report["realtime"]),
-              ("full graph 1 kHz, composed", report["realtime_composed"]),
-              ("full graph 1 kHz, separate, default executor", report["realtime_default_executor"])]
+    graphs = [("floor 1 kHz: plant + echo node, separate", report.get("floor_separate")),
+              ("full graph 1 kHz, separate processes", report.get("realtime")),
+              ("floor 1 kHz: plant + echo node, composed", report.get("floor_composed")),
+              ("full graph 1 kHz, composed", report.get("realtime_composed")),
+              ("full graph 1 kHz, separate, default executor", report.get("realtime_default_executor"))]
     graphs += [(f"full graph {rate} Hz, composed", entry)
                for rate, entry in report.get("realtime_composed_rates", {}).items()]
+    graphs = [(label, entry) for label, entry in graphs if entry]
     for label, entry in graphs:
-        lines.append(row(label, entry["latency_ms"], entry["deadline_miss_ratio"] or 0.0, entry["cpu_cores"] or 0.0))
+        lines.append(row(label, entry["latency_ms"], entry))
     for label, key in (("separate processes", "lockstep"), ("composed", "lockstep_composed")):
-        entry = report[key]
-        lines.append(f"lockstep, {label}: {entry['steps']} steps, {entry.get('simulated_s_per_wall_s', 0):.2f} "
-                     f"simulated s per wall s")
-    rt, base = report["realtime"], report["pingpong_ms"]
-    law, step = rt.get("controller_law_us") or {}, rt.get("controller_step_us") or {}
-    if law and step:
-        lines.append(f"controller node per state (realtime, separate): callback {step['p50_us']:.1f} us median, "
-                     f"of which the law {law['p50_us']:.1f} us: overhead {step['p50_us'] - law['p50_us']:.1f} us "
-                     f"= {(step['p50_us'] - law['p50_us']) / law['p50_us']:.2f}x the law")
-    if rt["latency_ms"] and rt["latency_ms"].get("p99") and base.get("p99"):
+        entry = report.get(key)
+        if entry:
+            lines.append(f"lockstep, {label}: {entry['steps']:.0f} steps, {entry.get('simulated_s_per_wall_s', 0):.2f} "
+                         f"simulated s per wall s")
+    for label, key in (("separate", "floor_separate"), ("separate", "realtime"), ("composed", "floor_composed"),
+                       ("composed", "realtime_composed")):
+        entry = report.get(key)
+        if entry and entry.get("per_node_cpu_us_per_step"):
+            parts = ", ".join(f"{name} {us:.0f}" for name, us in entry["per_node_cpu_us_per_step"].items())
+            lines.append(f"CPU us per period, {key}: {parts}")
+    for key, floor_key in (("realtime", "floor_separate"), ("realtime_composed", "floor_composed")):
+        entry, floor = report.get(key), report.get(floor_key)
+        if not entry or not floor:
+            continue
+        law, step = entry.get("controller_law_us") or {}, entry.get("controller_step_us") or {}
+        echo = (floor.get("echo_step_us") or {}).get("p50_us")
+        misses, floor_misses = 1 - (entry["fresh_command_ratio"] or 0), 1 - (floor["fresh_command_ratio"] or 0)
+        text = (f"{key}: not fresh {misses:.2%} = {misses / floor_misses:.2f}x the floor's {floor_misses:.2%}"
+                if floor_misses > 0 else f"{key}: not fresh {misses:.2%}, the floor's 0")
+        if law and step and echo:
+            text += (f"; controller callback {step['p50_us']:.1f} us median, law {law['p50_us']:.1f} us: overhead "
+                     f"{entry['controller_overhead_us']:.1f} us = {entry['controller_overhead_us'] / echo:.2f}x the echo "
+                     f"node's {echo:.1f} us per state")
+        lines.append(text)
+    runs = report.get("fresh_command_ratio_runs") or {}
+    if repeat > 1 and runs:
+        lines.append("fresh per run: " + "; ".join(f"{key} " + " / ".join(f"{v:.2%}" for v in values)
+                                                   for key, values in runs.items()))
+    rt, base = report.get("realtime") or {}, report["pingpong_ms"]
+    if rt.get("latency_ms") and rt["latency_ms"].get("p99") and base.get("p99"):
         lines.append(f"separate-process p99 / bare ping-pong p99 = {rt['latency_ms']['p99'] / base['p99']:.2f}")
-    unrecorded = [label for label, entry in graphs if not entry["every_message_recorded"]]
+    recorded = [(label, entry) for label, entry in graphs if "every_message_recorded" in entry]
+    unrecorded = [label for label, entry in recorded if not entry["every_message_recorded"]]
     lines.append("every published message recorded in every run" if not unrecorded
                  else f"NOT every message recorded in: {', '.join(unrecorded)}")
     if "manager" in report:

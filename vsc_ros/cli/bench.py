@@ -40,9 +40,11 @@ def bench_ros(args) -> int:
         print(json.dumps(report) if args.json else format_bench_manager(report))
         return 0
     try:
+        if args.repeat < 1:
+            raise CliError(f"--repeat must be at least 1, got {args.repeat}")
         report = measure(args.duration, samples=args.samples, rates=rates, domain_id=args.domain_id,
                          progress=None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr),
-                         warn=warner("bench"))
+                         warn=warner("bench"), repeat=args.repeat, realtime_only=args.realtime_only)
     except (ros_domain.DomainError, bringup.RunError) as error:
         raise CliError(str(error)) from None
     print(json.dumps(report) if args.json else format_bench_ros(report))
@@ -152,5 +154,8 @@ def add_commands(subparsers) -> None:
     bench.add_argument("--manager", action="store_true",
                        help="ros: only the one-thread vsc_manager (separate recorder, composed recorder, a subscriber "
                             "joining mid-run) next to a bare deadline loop")
+    bench.add_argument("--repeat", type=int, default=1, help="ros: run every entry N times, report the medians")
+    bench.add_argument("--realtime-only", action="store_true",
+                       help="ros: only the ping-pongs, the 1 kHz graph and its floors (separate, composed)")
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=cmd_bench)

@@ -63,6 +63,8 @@ class RunOutcome:
     log_dir: Path | None = None                   # None: removed after a clean run without a bag
     wall_s: float = 0.0
     cpu_cores: float | None = None   # CPU seconds of all the run's processes per wall second of its loop
+    cpu_s_by_process: dict = field(default_factory=dict)   # process -> CPU seconds over the loop
+    driver_thread_cpu_s: dict = field(default_factory=dict)   # the driver's executor thread vs its other threads
     domain_id: int | None = None
     faults: list = field(default_factory=list)   # Fault.to_dict() of each death, stall or restart
     fault_lines: list = field(default_factory=list)   # what happened, one line each, for the summary
@@ -247,6 +249,7 @@ class CpuMeter:
     def __init__(self, graph: Graph):
         self.graph = graph
         self.others: dict[str, dict[str, float | None]] = {}
+        self.driver_threads: dict[str, dict[int, float] | None] = {}   # event -> thread id -> CPU s
 
     def poll(self) -> None:
         marks = self.graph.loop_marks()
@@ -254,18 +257,48 @@ class CpuMeter:
             if event not in self.others:
                 self.others[event] = {name: process_cpu_seconds(process.pid)
                                       for name, process in self.graph.processes.items() if name != self.graph.driver}
+                self.driver_threads[event] = thread_cpu_seconds(self.graph.processes[self.graph.driver].pid)
 
     def cores(self) -> float | None:
+        used = self.per_process()
+        if not used:
+            return None
+        marks = self.graph.loop_marks()
+        wall = marks["end"][1] - marks["start"][1]
+        return sum(used.values()) / wall if wall > 0 else None
+
+    def per_process(self) -> dict[str, float]:
+        """CPU seconds of each process of the run over its loop (the driver's from its own marks)."""
         marks = self.graph.loop_marks()
         if not {"start", "end"} <= marks.keys() or not {"start", "end"} <= self.others.keys():
-            return None
-        wall = marks["end"][1] - marks["start"][1]
-        cpu = marks["end"][0] - marks["start"][0]
+            return {}
+        used = {self.graph.driver: marks["end"][0] - marks["start"][0]}
         for name, start in self.others["start"].items():
             end = self.others["end"].get(name)
             if start is not None and end is not None:
-                cpu += end - start
-        return cpu / wall if wall > 0 else None
+                used[name] = end - start
+        return used
+
+    def driver_thread_split(self) -> dict[str, float]:
+        """The driver process's CPU seconds over the loop by thread: ``executor_thread`` (its main thread,
+        which runs every composed node's callbacks and the plant's loop) and ``other_threads`` (DDS, the
+        recorder's writer), read from ``/proc`` at the polls that saw the loop marks."""
+        start, end = self.driver_threads.get("start"), self.driver_threads.get("end")
+        if not start or not end:
+            return {}
+        main = self.graph.processes[self.graph.driver].pid
+        split = {"executor_thread": 0.0, "other_threads": 0.0}
+        for tid, cpu in end.items():
+            split["executor_thread" if tid == main else "other_threads"] += cpu - start.get(tid, 0.0)
+        return split
+
+
+def thread_cpu_seconds(pid: int) -> dict[int, float] | None:
+    """User + system CPU seconds of each thread of a live process, ``None`` once it is gone."""
+    try:
+        return {t.id: t.user_time + t.system_time for t in psutil.Process(pid).threads()}
+    except psutil.Error:
+        return None
 
 
 def _check_run_dir(path: Path) -> None:
@@ -402,6 +435,8 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
     outcome = RunOutcome(params["scenario"], mode, bag, graph.reports(), log_dir, time.monotonic() - started,
                          domain_id=domain)
     outcome.cpu_cores = meter.cores()
+    outcome.cpu_s_by_process = meter.per_process()
+    outcome.driver_thread_cpu_s = meter.driver_thread_split()
     outcome.faults = [fault.to_dict() for fault in supervisor.faults]
     outcome.fault_lines = fault_summary(supervisor.faults, outcome.reports)
     return outcome
