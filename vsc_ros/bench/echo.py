@@ -23,8 +23,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros.diagnostics import DurationStats, report_counts
-from vsc_ros.ros.params import ScenarioParameters
-from vsc_ros.ros.runtime import run_nodes
+from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters
+from vsc_ros.ros.runtime import apply_realtime_settings, run_nodes
 
 ECHO_NODE = "echo_controller"
 
@@ -33,6 +33,9 @@ class EchoController(Node):
     def __init__(self):
         super().__init__(ECHO_NODE)
         ScenarioParameters(self, ())   # takes the scenario file every node gets, uses none of it
+        # the controller's scheduling parameters (bench ros gives it the controller's): it stands where it does
+        own = declare_own_parameters(self, "controller")
+        self.scheduling = apply_realtime_settings(self, own)
         self._command = JointState()
         self._size = -1
         self.step_time = DurationStats()
@@ -56,7 +59,8 @@ class EchoController(Node):
         self.step_time.add((time.perf_counter() - entered) * 1e6)
 
     def on_shutdown(self) -> None:
-        report_counts(self.get_name(), self.published, self.received, {"step_time": self.step_time.summary(None)})
+        report_counts(self.get_name(), self.published, self.received, {"step_time": self.step_time.summary(None),
+                                                                          "scheduling": self.scheduling})
 
 
 def main(args=None) -> int:

@@ -24,7 +24,7 @@ import numpy as np
 
 
 def _graph_run(mode: str, duration: float, compose: bool, domain_id: int, rate_hz: float = 1000.0,
-               executor: str = "events") -> dict:
+               executor: str = "events", scheduling: dict | None = None) -> dict:
     from vsc_ros.orchestration import bringup
 
     saved = os.environ.get("VSC_ROS_EXECUTOR")
@@ -34,7 +34,7 @@ def _graph_run(mode: str, duration: float, compose: bool, domain_id: int, rate_h
             started = time.monotonic()
             outcome = bringup.run("tvsc_two_link", duration=duration, mode=mode, out=f"{tmp}/bag",
                                   domain_id=domain_id, compose=compose,
-                                  overrides=[f"control_period={1.0 / rate_hz!r}"])
+                                  overrides=[f"control_period={1.0 / rate_hz!r}"], scheduling=scheduling)
             wall = time.monotonic() - started
             counts = bringup.count_check(outcome.reports)
     finally:
@@ -77,30 +77,35 @@ def _timing_entry(timing: dict, compose: bool, executor: str, rate_hz: float, cp
     return entry
 
 
-def _floor_run(duration: float, compose: bool, domain_id: int, rate_hz: float = 1000.0) -> dict:
+def _floor_run(duration: float, compose: bool, domain_id: int, rate_hz: float = 1000.0,
+               scheduling: dict | None = None) -> dict:
     """The same plant loop (the graph's plant parameters) answered by :class:`vsc_ros.bench.echo.EchoController`:
     no law, no reference, no recorder; in two processes, or composed in one (``compose``)."""
     from vsc_ros import scenarios
     from vsc_ros.bench.echo import ECHO_NODE
     from vsc_ros.orchestration import bringup, plan
-    from vsc_ros.ros.interface import PLANT_NODE
+    from vsc_ros.ros.interface import CONTROLLER_NODES, PLANT_NODE
+    from vsc_ros.ros.node_parameters import SCHEDULING
 
     params = scenarios.apply_overrides(scenarios.load("tvsc_two_link"),
                                        [f"duration={float(duration)}", f"control_period={1.0 / rate_hz!r}"])
-    plant = plan.node_parameters(params["controller"], "realtime", None, progress=True,
-                                 allow_degraded=True)[PLANT_NODE]
+    per_node = plan.node_parameters(params["controller"], "realtime", None, progress=True, allow_degraded=True,
+                                    scheduling=scheduling)
+    plant = per_node[PLANT_NODE]
+    # the echo node stands where the controller does: its scheduling
+    echo = {key: value for key, value in per_node[CONTROLLER_NODES[params["controller"]]].items() if key in SCHEDULING}
     with tempfile.TemporaryDirectory() as tmp:
         log_dir = Path(tmp)
         graph = bringup.Graph(log_dir, bringup.isolated_environment(domain_id, log_dir))
         meter = bringup.CpuMeter(graph)
         try:
             if compose:
-                path = bringup.params_file(params, log_dir / "params.yaml", {PLANT_NODE: plant})
+                path = bringup.params_file(params, log_dir / "params.yaml", {PLANT_NODE: plant, ECHO_NODE: echo})
                 graph.driver = "floor_container"
                 graph.start(graph.driver, path, module="vsc_ros.bench.echo", arguments=["composed"])
             else:
                 path = bringup.params_file(params, log_dir / "params.yaml")
-                graph.start(ECHO_NODE, path, module="vsc_ros.bench.echo")
+                graph.start(ECHO_NODE, path, echo, module="vsc_ros.bench.echo")
                 graph.start(PLANT_NODE, path, plant)
             driver = graph.processes[graph.driver]
             deadline = time.monotonic() + duration + 120
@@ -133,7 +138,8 @@ def median_report(reports: list[dict]):
 
 
 def bench_ros(duration: float = 10.0, samples: int = 2000, rates=(500.0, 200.0), domain_id: int | None = None,
-              progress=None, warn=None, repeat: int = 1, realtime_only: bool = False) -> dict:
+              progress=None, warn=None, repeat: int = 1, realtime_only: bool = False,
+              scheduling: dict | None = None) -> dict:
     """Every figure of the module docstring; ``progress(text)`` is told what runs next. All parts run one
     after the other on one ROS domain, reserved for the whole benchmark (``domain_id``, else a free one:
     :func:`vsc_ros.orchestration.domain.reserved_domain`; DomainError if it is taken)."""
@@ -144,9 +150,9 @@ def bench_ros(duration: float = 10.0, samples: int = 2000, rates=(500.0, 200.0),
         for index in range(repeat):
             if progress is not None and repeat > 1:
                 progress(f"repeat {index + 1} of {repeat}")
-            runs.append(_bench_ros(duration, samples, rates, domain, progress, realtime_only))
+            runs.append(_bench_ros(duration, samples, rates, domain, progress, realtime_only, scheduling))
     report = median_report(runs)
-    report.update(repeat=repeat, domain_id=domain)
+    report.update(repeat=repeat, domain_id=domain, scheduling=scheduling)
     # each run's fresh-command ratio, next to the medians
     report["fresh_command_ratio_runs"] = {key: [run[key]["fresh_command_ratio"] for run in runs]
                                           for key in REALTIME_ENTRIES if key in runs[0]}
@@ -158,7 +164,8 @@ def bench_ros(duration: float = 10.0, samples: int = 2000, rates=(500.0, 200.0),
 REALTIME_ENTRIES = ("floor_separate", "realtime", "floor_composed", "realtime_composed")
 
 
-def _bench_ros(duration: float, samples: int, rates, domain: int, progress, realtime_only: bool = False) -> dict:
+def _bench_ros(duration: float, samples: int, rates, domain: int, progress, realtime_only: bool = False,
+               scheduling: dict | None = None) -> dict:
     from vsc_ros.bench.pingpong import measure
 
     def say(text):
@@ -172,13 +179,13 @@ def _bench_ros(duration: float, samples: int, rates, domain: int, progress, real
     say("bare ping-pong (default executor)")
     report["pingpong_default_executor_ms"] = measure(samples, domain_id=domain_id, executor="single")
     say("floor: plant answered by the echo node, separate processes")
-    report["floor_separate"] = _floor_run(duration, False, domain_id)
+    report["floor_separate"] = _floor_run(duration, False, domain_id, scheduling=scheduling)
     say("realtime, separate processes")
-    report["realtime"] = _graph_run("realtime", duration, False, domain_id)
+    report["realtime"] = _graph_run("realtime", duration, False, domain_id, scheduling=scheduling)
     say("floor: plant answered by the echo node, composed")
-    report["floor_composed"] = _floor_run(duration, True, domain_id)
+    report["floor_composed"] = _floor_run(duration, True, domain_id, scheduling=scheduling)
     say("realtime, composed")
-    report["realtime_composed"] = _graph_run("realtime", duration, True, domain_id)
+    report["realtime_composed"] = _graph_run("realtime", duration, True, domain_id, scheduling=scheduling)
     if realtime_only:
         return report
     say("realtime, separate processes, default executor")

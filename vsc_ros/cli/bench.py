@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import sys
 
-from vsc_ros.cli.support import DOMAIN_HELP, CliError, warner
+from vsc_ros.cli.support import DOMAIN_HELP, CliError, add_scheduling_options, scheduling_from_args, warner
 
 
 def bench_controllers(args) -> int:
@@ -44,7 +44,8 @@ def bench_ros(args) -> int:
             raise CliError(f"--repeat must be at least 1, got {args.repeat}")
         report = measure(args.duration, samples=args.samples, rates=rates, domain_id=args.domain_id,
                          progress=None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr),
-                         warn=warner("bench"), repeat=args.repeat, realtime_only=args.realtime_only)
+                         warn=warner("bench"), repeat=args.repeat, realtime_only=args.realtime_only,
+                         scheduling=scheduling_from_args(args))
     except (ros_domain.DomainError, bringup.RunError) as error:
         raise CliError(str(error)) from None
     print(json.dumps(report) if args.json else format_bench_ros(report))
@@ -157,5 +158,6 @@ def add_commands(subparsers) -> None:
     bench.add_argument("--repeat", type=int, default=1, help="ros: run every entry N times, report the medians")
     bench.add_argument("--realtime-only", action="store_true",
                        help="ros: only the ping-pongs, the 1 kHz graph and its floors (separate, composed)")
+    add_scheduling_options(bench)
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=cmd_bench)

@@ -7,7 +7,8 @@ from __future__ import annotations
 import json
 import sys
 
-from vsc_ros.cli.support import DOMAIN_HELP, CliError, degraded_status, format_summary, periods_text, warner
+from vsc_ros.cli.support import DOMAIN_HELP, CliError, degraded_status, format_summary, periods_text, warner,
+                               add_scheduling_options, scheduling_from_args
 from vsc_ros.ros import health as run_health
 from vsc_ros.ros.interface import DEFAULT_MODE, MODES
 from vsc_ros.ros.node_parameters import ON_COMMAND_TIMEOUT
@@ -147,7 +148,7 @@ def cmd_run(args) -> int:
                               overrides=args.set, domain_id=args.domain_id, record=not args.no_record,
                               progress=progress, compose=args.compose, warn=warner("run"),
                               respawn=args.respawn, on_command_timeout=args.on_command_timeout,
-                              manager=_manager_options(args))
+                              manager=_manager_options(args), scheduling=scheduling_from_args(args))
     except bringup.RunError as error:
         raise CliError(str(error)) from None
     finally:
@@ -189,4 +190,5 @@ def add_commands(subparsers) -> None:
                      help="run arm, controllers and reference in one loop thread (vsc_manager, ros2_control style)")
     run.add_argument("--switch", action="append", default=[], metavar="TIME=CONTROLLER",
                      help="with --manager: switch to CONTROLLER at TIME s of the run (e.g. 1.5=model_smc)")
+    add_scheduling_options(run)
     run.set_defaults(func=cmd_run)

@@ -128,3 +128,33 @@ def periods_text(timing: dict) -> str:
     text = (f"fresh commands {timing['fresh_command_ratio']:.2%} (stale {timing['deadline_miss_ratio']:.2%}, "
             f"skipped {timing['skipped_ratio']:.2%}")
     return text + (f", {timing['overruns']} overruns)" if "overruns" in timing else ")")
+
+
+def add_scheduling_options(parser) -> None:
+    """``--realtime-priority ROLE=P``, ``--cpu-affinity ROLE=CPU``, ``--lock-memory`` (``vsc-ros run``, ``bench ros``)."""
+    parser.add_argument("--realtime-priority", action="append", default=[], metavar="ROLE=P",
+                        help="realtime: SCHED_FIFO priority 1-99 (0: normal) of the plant's or the controller's process "
+                             "(ROLE plant or controller; e.g. plant=50)")
+    parser.add_argument("--cpu-affinity", action="append", default=[], metavar="ROLE=CPU",
+                        help="realtime: pin the plant's or the controller's process to one CPU (-1: any)")
+    parser.add_argument("--lock-memory", action="store_true", help="realtime: mlockall in the plant and the controller")
+
+
+def scheduling_from_args(args) -> dict | None:
+    """The ``scheduling`` of :func:`vsc_ros.orchestration.plan.node_parameters` the options ask for (None: the
+    defaults); CliError naming a malformed one."""
+    from vsc_ros.orchestration.plan import DEFAULT_SCHEDULING
+
+    if not (args.realtime_priority or args.cpu_affinity or args.lock_memory):
+        return None
+    scheduling = {role: dict(values) for role, values in DEFAULT_SCHEDULING.items()}
+    for option, key in ((args.realtime_priority, "realtime_priority"), (args.cpu_affinity, "cpu_affinity")):
+        for item in option:
+            role, _, value = item.partition("=")
+            if role not in ("plant", "controller") or not value.lstrip("-").isdigit():
+                raise CliError(f"--{key.replace('_', '-')} {item!r}: give ROLE=INTEGER, ROLE plant or controller")
+            scheduling.setdefault(role, {})[key] = int(value)
+    if args.lock_memory:
+        for role in ("plant", "controller"):
+            scheduling.setdefault(role, {})["lock_memory"] = True
+    return scheduling

@@ -320,7 +320,8 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
         overrides=(), domain_id: int | None = None, record: bool = True, progress=None,
         start_timeout: float = 30.0, compose: bool = False, warn=None, recorder_parameters: dict | None = None,
         monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST",
-        respawn: bool = False, on_command_timeout: str | None = None, manager: dict | None = None) -> RunOutcome:
+        respawn: bool = False, on_command_timeout: str | None = None, manager: dict | None = None,
+        scheduling: dict | None = None) -> RunOutcome:
     """Run a scenario through ROS; returns the outcome or raises :class:`RunError`/``ScenarioError``.
 
     ``domain_id``: see :func:`vsc_ros.orchestration.domain.reserved_domain`; ``warn(text)`` hears about a
@@ -335,6 +336,7 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
     ends the run after the plant's command timeout (+ ``FAULT_GRACE_S``), with a :class:`RunError` naming
     the node and the time (the bag is closed). ``manager``: run the one-thread ``vsc_manager`` instead of
     plant, trajectory and controller nodes, with these of its parameters (``controllers``, ``switch_schedule``).
+    ``scheduling``: role -> realtime_priority / cpu_affinity / lock_memory (:func:`plan.node_parameters`).
     """
     try:
         plan.check_mode(mode)
@@ -368,7 +370,7 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
                                  start_timeout, compose,
                                  recorder_parameters=recorder_parameters, monitor=monitor,
                                  node_prefix=node_prefix, discovery_range=discovery_range, respawn=respawn,
-                                 on_command_timeout=on_command_timeout, manager=manager)
+                                 on_command_timeout=on_command_timeout, manager=manager, scheduling=scheduling)
         except RunError:
             raise  # the logs stay: the error names them
         except BaseException:
@@ -385,11 +387,11 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
                start_timeout: float, compose: bool, recorder_parameters: dict | None = None,
                monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST",
                respawn: bool = False, on_command_timeout: str | None = None,
-               manager: dict | None = None) -> RunOutcome:
+               manager: dict | None = None, scheduling: dict | None = None) -> RunOutcome:
     per_node = plan.node_parameters(params["controller"], mode, None if bag is None else bag.resolve(),
                                     respawn=respawn, start_timeout=start_timeout, progress=True,
                                     recorder_parameters=recorder_parameters, on_command_timeout=on_command_timeout,
-                                    manager=manager, allow_degraded=True)
+                                    manager=manager, allow_degraded=True, scheduling=scheduling)
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
     graph = Graph(log_dir, isolated_environment(domain, log_dir, discovery_range))

@@ -13,6 +13,7 @@ from datetime import datetime
 from pathlib import Path
 
 from vsc_ros.ros import interface
+from vsc_ros.ros.node_parameters import SCHEDULING
 
 #: ``signals_every`` of the controller per mode: every sample in lockstep (the papers' figures), every
 #: 10th in realtime (at 1 kHz a signals message per sample costs as much as the loop's own messages)
@@ -74,10 +75,15 @@ def manager_topics(signals_every: int) -> list[str]:
     return names
 
 
+#: the loop nodes' scheduling in realtime runs unless asked otherwise (measured: README "Real time")
+DEFAULT_SCHEDULING: dict[str, dict] = {}
+
+
 def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bool = False,
                     start_timeout: float = 30.0, progress: bool = False,
                     recorder_parameters: dict | None = None, on_command_timeout: str | None = None,
-                    manager: dict | None = None, allow_degraded: bool = False) -> dict[str, dict]:
+                    manager: dict | None = None, allow_degraded: bool = False,
+                    scheduling: dict | None = None) -> dict[str, dict]:
     """executable -> its run parameters (beyond the scenario file), in start order; ``bag_dir`` None: no recorder.
 
     ``progress``: the plant prints its progress (``vsc-ros run`` shows it); ``recorder_parameters``: more of
@@ -85,7 +91,9 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
     (zero | hold | brake; default brake with ``respawn``, else zero); ``manager``: run ``vsc_manager`` instead of
     the separate graph, with these of its parameters (``controllers``, ``switch_schedule``);
     ``allow_degraded``: the plant exits 0 even when the run was degraded (``vsc-ros run`` judges the run
-    from its bag itself; ``ros2 launch ... allow_degraded:=true``).
+    from its bag itself; ``ros2 launch ... allow_degraded:=true``); ``scheduling``: role (``plant``,
+    ``controller``) -> its ``realtime_priority`` / ``cpu_affinity`` / ``lock_memory`` (``vsc-ros run
+    --realtime-priority / --cpu-affinity / --lock-memory``; :data:`DEFAULT_SCHEDULING` otherwise).
     """
     if manager is not None:
         return _manager_parameters(controller, mode, bag_dir, start_timeout, progress, recorder_parameters, manager)
@@ -112,6 +120,13 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
                      "topics": recorded_topics(mode, controller_node, signals_every, CLOCK_EVERY),
                      **(recorder_parameters or {})},
     }
+    for role, values in (DEFAULT_SCHEDULING if scheduling is None else scheduling).items():
+        unknown = set(values) - set(SCHEDULING)
+        if role not in ("plant", "controller") or unknown:
+            raise ValueError(f"scheduling: {role} {sorted(unknown)}: only the plant's and the controller's "
+                             f"{', '.join(SCHEDULING)}")
+        if mode == "realtime":   # lockstep waits for every command: no deadline to schedule for
+            by_role[role].update(values)
     return {name: dict(by_role[interface.NODE[name].role]) for name in run_nodes(controller, record)}
 
 

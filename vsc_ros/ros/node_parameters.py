@@ -37,14 +37,22 @@ def _own(name, kind, default, description, **kw) -> NodeParameter:
     return NodeParameter(ParameterSpec(name, kind, description, **kw), default)
 
 
-_PRIORITY = _own("realtime_priority", "integer", 0, "0: normal scheduling; 1-99: SCHED_FIFO priority for the "
-                 "real-time loop (as ros2_control's thread_priority)", minimum=0, maximum=99, read_only=True)
+_PRIORITY = _own("realtime_priority", "integer", 0, "0: normal scheduling; 1-99: SCHED_FIFO priority of the "
+                 "process's threads (the loop's and the middleware's; as ros2_control's thread_priority; one warning "
+                 "and normal scheduling where not permitted)", minimum=0, maximum=99, read_only=True)
+_AFFINITY = _own("cpu_affinity", "integer", -1, "-1: any CPU; else the CPU the process's threads are pinned to "
+                 "(controller_manager's cpu_affinity; a CPU this process may not use is refused)", minimum=-1,
+                 maximum=1023, read_only=True)
+_LOCK = _own("lock_memory", "bool", False, "mlockall the process's memory (controller_manager's lock_memory)",
+             read_only=True)
+#: the scheduling parameters of a loop node (plant, controller): runtime.apply_realtime_settings
+SCHEDULING = ("realtime_priority", "cpu_affinity", "lock_memory")
 
 NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p for p in parameters} for role, parameters in {
     "controller": [
         _own("mode", "string", DEFAULT_MODE, "lockstep: answer each state once the reference covers it; "
              "realtime: answer each state at once", choices=MODES, read_only=True),
-        _PRIORITY,
+        _PRIORITY, _AFFINITY, _LOCK,
         _own("stale_periods", "integer", 50, "state older than this many control periods (wall time) is stale",
              minimum=1, maximum=1_000_000),
         _own("stale_action", "string", "zero", "on stale state or a reference that does not cover the state: "
@@ -75,7 +83,7 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
              minimum=0.0, exclusive_minimum=True, maximum=60.0, read_only=True),
         _own("start_timeout", "double", 20.0, "s to wait for the controller and trajectory nodes at start",
              minimum=0.0, exclusive_minimum=True, maximum=3600.0, read_only=True),
-        _PRIORITY,
+        _PRIORITY, _AFFINITY, _LOCK,
         _own("command_interface", "string", "stamped", "stamped: effort_command (JointState); array: "
              "effort_controller/commands (Float64MultiArray, ros2_control style, realtime only)",
              choices=("stamped", "array"), read_only=True),

@@ -16,18 +16,44 @@ from rclpy.node import Node
 from vsc_ros.ros.params import refuse_unknown_parameters
 
 
-def apply_realtime_priority(node: Node, priority: int) -> None:
-    """``realtime_priority`` (0 = normal scheduling; 1-99 = SCHED_FIFO, as ros2_control's ``thread_priority``).
-
-    Applied at once to the whole process; a refusal (no permission) is logged, not fatal. Not set by
-    ``vsc-ros run``: on the 2-core machine here, SCHED_FIFO for plant and controller starved the recorder
-    (3,533 of 5,000 samples lost) and raised the p99 latency to 41 ms; it is for machines with cores to spare.
+def apply_realtime_settings(node: Node, own: dict) -> dict:
+    """A loop node's scheduling parameters, as ros2_control's controller_manager offers them for its loop:
+    ``realtime_priority`` (0 = normal scheduling; 1-99 = SCHED_FIFO at that priority), ``cpu_affinity``
+    (-1 = any CPU; else the CPU to pin to) and ``lock_memory`` (mlockall). Applied to every thread the process
+    has at that moment (the executor's and the middleware's, which delivers the loop's messages; threads
+    started later inherit them); in a composed process the last node's settings win. A CPU this process may
+    not run on is refused (SystemExit, one line); a refusal by the kernel (no permission) is one warning, and
+    the node runs on with normal scheduling. Returns what was applied (the shutdown report's ``scheduling``).
     """
-    if priority > 0:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        except (PermissionError, OSError) as error:
-            node.get_logger().warning(f"realtime_priority {priority} not applied: {error}")
+    name = node.get_name()
+    priority, cpu, lock = own.get("realtime_priority", 0), own.get("cpu_affinity", -1), own.get("lock_memory", False)
+    allowed = sorted(os.sched_getaffinity(0))
+    if cpu >= 0 and cpu not in allowed:
+        raise SystemExit(f"{name}: cpu_affinity {cpu} is not a CPU this process may run on "
+                         f"(allowed: {', '.join(map(str, allowed))}; -1 for any)")
+    applied = {"realtime_priority": 0, "cpu_affinity": -1, "lock_memory": False}
+    threads = [int(tid) for tid in os.listdir("/proc/self/task")] if os.path.isdir("/proc/self/task") else [0]
+    try:
+        if cpu >= 0:
+            for tid in threads:
+                os.sched_setaffinity(tid, {cpu})
+            applied["cpu_affinity"] = cpu
+        if priority > 0:
+            for tid in threads:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            applied["realtime_priority"] = priority
+    except (PermissionError, OSError) as error:
+        node.get_logger().warning(f"{name}: realtime scheduling (realtime_priority {priority}, cpu_affinity {cpu}) "
+                                  f"not applied: {error}; running with normal scheduling")
+    if lock:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.mlockall(3) != 0:   # MCL_CURRENT | MCL_FUTURE
+            node.get_logger().warning(f"{name}: lock_memory not applied: {os.strerror(ctypes.get_errno())}")
+        else:
+            applied["lock_memory"] = True
+    return applied
 
 
 def steady_clock() -> Clock:

@@ -35,7 +35,7 @@ from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, Durati
 from vsc_ros.ros.interface import stamp_to_ns
 from vsc_ros.ros.messages import RejectCounter, finite_vector, joint_order, ns_to_stamp, trajectory_from_message
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
-from vsc_ros.ros.runtime import apply_realtime_priority, steady_clock
+from vsc_ros.ros.runtime import apply_realtime_settings, steady_clock
 
 # parameters whose change needs new TVSC tables
 #: the most table cells a running controller rebuilds in its parameter callback, which holds its loop
@@ -54,7 +54,7 @@ class ControllerNode(Node):
         super().__init__(node_name)
         self.scenario_parameters = ScenarioParameters(self, groups)
         own = declare_own_parameters(self, "controller")
-        apply_realtime_priority(self, own["realtime_priority"])
+        self.scheduling = apply_realtime_settings(self, own)
         self.mode, self.command_interface, self.signals_every = (
             own["mode"], own["command_interface"], own["signals_every"])
         params = self.scenario_parameters.values()
@@ -432,4 +432,5 @@ class ControllerNode(Node):
                        # a run with any fails (vsc_ros.orchestration.bringup): zero was sent instead of the law's effort
                        "nonfinite_efforts": self.nonfinite_efforts, "first_nonfinite_s": self.first_nonfinite_s,
                        # stale at shutdown: the plant stopped first (the end of the run, no fault)
-                       "stale_events_recovered": self.stale_events - int(self.stale), "stale_action": self.get_parameter("stale_action").value})
+                       "stale_events_recovered": self.stale_events - int(self.stale), "stale_action": self.get_parameter("stale_action").value,
+                       "scheduling": self.scheduling})

@@ -38,7 +38,7 @@ from vsc_ros.ros.diagnostics import DiagnosticsPublisher, DurationStats, Exclusi
 from vsc_ros.ros.interface import stamp_to_ns
 from vsc_ros.ros.messages import RejectCounter, finite_vector, joint_order, ns_to_stamp
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
-from vsc_ros.ros.runtime import apply_realtime_priority, run_node
+from vsc_ros.ros.runtime import apply_realtime_settings, run_node
 
 
 class PlantSim(Node):
@@ -48,7 +48,7 @@ class PlantSim(Node):
         self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", "sliding_mode", "table",
                                                              "ivsc", "computed_torque"))
         own = declare_own_parameters(self, "plant")
-        apply_realtime_priority(self, own["realtime_priority"])
+        self.scheduling = apply_realtime_settings(self, own)
         self.progress, self.clock_every, self.applied_effort_every = (
             own["progress"], own["clock_every"], own["applied_effort_every"])
         self.respawn_allowance, self.start_lead = own["respawn_allowance"], own["start_lead"]
@@ -535,7 +535,8 @@ class PlantSim(Node):
             "timing": self.timing(), "rejected": dict(self.rejects.counts),
             "effort_limited_samples": self.integrator.limited_count, "zero_effort_samples": self.zeroed_samples,
             "zero_effort_before_first_command": self.zeroed_before_first_command, "status": self.status,
-            "on_command_timeout": self.on_command_timeout, "brakes": self.brake_report()}
+            "on_command_timeout": self.on_command_timeout, "brakes": self.brake_report(),
+            "scheduling": self.scheduling}
 
     def brake_report(self) -> dict:
         """How often the brakes engaged, how many periods they held, the largest torque they took, and per
