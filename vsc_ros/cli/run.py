@@ -7,8 +7,8 @@ from __future__ import annotations
 import json
 import sys
 
-from vsc_ros.cli.support import DOMAIN_HELP, CliError, degraded_status, format_summary, periods_text, warner,
-                               add_scheduling_options, scheduling_from_args
+from vsc_ros.cli.support import (DOMAIN_HELP, CliError, add_scheduling_options, degraded_status, format_summary,
+                                periods_text, scheduling_from_args, warner)
 from vsc_ros.ros import health as run_health
 from vsc_ros.ros.interface import DEFAULT_MODE, MODES
 from vsc_ros.ros.node_parameters import ON_COMMAND_TIMEOUT
