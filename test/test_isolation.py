@@ -239,6 +239,21 @@ def test_a_node_refuses_unknown_or_invalid_parameters_in_one_line(tmp_path, para
     assert len(lines) == 1 and needle in lines[0], stderr
 
 
+@pytest.mark.parametrize("executable", ["tvsc_controller", "plant_sim"])
+def test_a_loop_node_refuses_a_cpu_it_may_not_run_on_in_one_line(tmp_path, executable):
+    """cpu_affinity (realtime scheduling of the plant and the controller) names a CPU of this machine: one beyond
+    what this process may use is refused at start, naming the allowed ones."""
+    beyond = max(os.sched_getaffinity(0)) + 1
+    outcome = run_node_until_exit(executable, tmp_path, {"cpu_affinity": beyond})
+    assert outcome is not None, f"{executable} ran with cpu_affinity {beyond}"
+    code, stderr = outcome
+    assert code == 1 and "Traceback" not in stderr, stderr
+    lines = [line for line in stderr.strip().splitlines() if line.strip()]
+    allowed = ", ".join(map(str, sorted(os.sched_getaffinity(0))))
+    assert len(lines) == 1 and lines[0] == (f"{executable}: cpu_affinity {beyond} is not a CPU this process may run "
+                                            f"on (allowed: {allowed}; -1 for any)"), stderr
+
+
 def test_a_node_takes_what_simulate_takes(tmp_path):
     """Integers for doubles ([60, 60], duration 1) as vsc-ros simulate takes them, and a user's own scenario
     name: the node runs with the converted values."""

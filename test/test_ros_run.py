@@ -128,6 +128,18 @@ def test_realtime_run_measures_deadlines_and_latency(tmp_path, layout):
     # graph connects adds at most a few)
     states = ros["counts"]["/joint_states"]["published"]
     assert 0 <= states + timing["skipped_periods"] - timing["steps"] <= 10, (states, timing)
+    # every period is fresh, stale (a deadline miss) or skipped; the same counts read back from the bag alone
+    # (joint_states stamps and efforts against each command's stamp) equal the plant's own
+    periods = {key: timing[key] for key in ("fresh_periods", "stale_periods", "skipped_periods")}
+    assert sum(periods.values()) == timing["steps"], timing
+    assert timing["fresh_command_ratio"] == periods["fresh_periods"] / timing["steps"]
+    # (equal counts, but for periods whose command equals what a miss would have applied too, zero after a stale
+    # state say: the bag cannot tell those apart by value, and counts them as ambiguous_periods)
+    from_bag = ros["timing"]["from_bag"]
+    assert from_bag["steps"] == timing["steps"] and from_bag["skipped_periods"] == timing["skipped_periods"]
+    assert abs(from_bag["fresh_periods"] - timing["fresh_periods"]) <= from_bag["ambiguous_periods"], (from_bag, timing)
+    if from_bag["ambiguous_periods"] == 0:
+        assert {key: from_bag[key] for key in periods} == periods, (from_bag, timing)
     assert timing["latency_ms"]["p50"] > 0 and timing["latency_ms"]["p99"] >= timing["latency_ms"]["p50"]
     both = counts_by_both_readers(ros["bag"])
     for topic, count in ros["counts"].items():
@@ -135,8 +147,8 @@ def test_realtime_run_measures_deadlines_and_latency(tmp_path, layout):
     # a run controlled throughout ends on the reference; a degraded one says why. How close it gets depends on
     # this machine's timing (its deadline misses): the 0.01 rad target is measured (README "ROS timing"), not
     # asserted; 0.1 rad still tells a controlled run from one left without a reference or effort (0.2-1.4 rad)
-    print(f"\nfinal |e| {[j['final_abs_error_rad'] for j in ros['joints']]} rad, deadline misses "
-          f"{timing['deadline_miss_ratio']:.1%}")
+    print(f"\nfinal |e| {[j['final_abs_error_rad'] for j in ros['joints']]} rad, fresh {timing['fresh_periods']}, "
+          f"stale {timing['stale_periods']}, skipped {timing['skipped_periods']}; from the bag {from_bag}")
     if ros["degraded"]:
         assert any("zero effort" in reason or "fresh command" in reason for reason in ros["degraded"]), ros["degraded"]
     else:
@@ -255,5 +267,33 @@ def test_the_ros_benchmark_reports_every_figure(capsys):
     for key in ("lockstep", "lockstep_composed"):
         assert report[key]["simulated_s_per_wall_s"] > 0 and report[key]["every_message_recorded"], key
     assert report["realtime_composed"]["layout"] == "composed" and report["realtime"]["layout"] == "separate"
+    # the floors: the same plant loop answered by the echo node, in the same invocation
+    for key, layout in (("floor_separate", "separate"), ("floor_composed", "composed")):
+        floor = report[key]
+        assert floor["layout"] == layout and floor["steps"] == 500, key
+        assert floor["fresh_periods"] + floor["stale_periods"] + floor["skipped_periods"] == 500, key
+        assert floor["echo_step_us"]["p50_us"] > 0 and floor["cpu_cores"] > 0, key
+    assert set(report["floor_separate"]["per_node_cpu_us_per_step"]) == {"plant_sim", "echo_controller"}
+    assert set(report["realtime"]["per_node_cpu_us_per_step"]) == {
+        "plant_sim", "trajectory_publisher", "tvsc_controller", "mcap_recorder"}
+    for key in ("floor_composed", "realtime_composed"):   # one process: its executor thread and the others
+        assert {"executor_thread", "other_threads"} <= set(report[key]["per_node_cpu_us_per_step"]), key
+    for key in ("realtime", "realtime_composed"):
+        entry = report[key]
+        assert entry["controller_overhead_us"] == pytest.approx(
+            entry["controller_step_us"]["p50_us"] - entry["controller_law_us"]["p50_us"]), key
+        assert entry["fresh_periods"] + entry["stale_periods"] + entry["skipped_periods"] == 500, key
     text = format_bench_ros(report)
     assert "full graph 1 kHz, composed" in text and "lockstep, composed" in text
+    assert "floor 1 kHz: plant + echo node, separate" in text and "x the echo node's" in text
+
+
+def test_repeated_benchmarks_report_the_median_of_each_figure():
+    from vsc_ros.bench.ros import median_report
+
+    runs = [{"realtime": {"fresh_command_ratio": r, "latency_ms": {"p99": p}, "layout": "separate",
+                          "every_message_recorded": ok}} for r, p, ok in ((0.9, 3.0, True), (0.99, 1.0, True),
+                                                                           (0.95, 2.0, False))]
+    median = median_report(runs)["realtime"]
+    assert median == {"fresh_command_ratio": 0.95, "latency_ms": {"p99": 2.0}, "layout": "separate",
+                      "every_message_recorded": False}

@@ -232,6 +232,7 @@ class _Recorded:
     signals: dict[int, Any] = field(default_factory=dict)
     references: list = field(default_factory=list)
     commands: dict[int, Any] = field(default_factory=dict)   # effort_command by stamp (the first of each)
+    log_ns: dict[tuple, int] = field(default_factory=dict)   # (role, stamp) -> the recorder's receive time
     diagnostics: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     uncovered: int = 0   # states the spliced reference does not cover
 
@@ -326,11 +327,14 @@ def _read_messages(bag, roles: dict, warnings: list[str]) -> _Recorded:
     command_topic = roles.get(T.EFFORT_COMMAND)
     wanted = (list(by_stamp) + [roles[T.REFERENCE]] + ([diag_topic] if diag_topic else [])
               + ([command_topic] if command_topic else []))
-    for topic, _lt, msg in bag.messages(wanted):
+    for topic, log_time, msg in bag.messages(wanted):
         if topic == command_topic:
             # the first command of a stamp is the answer; a later one of the same stamp is a re-send or the
             # controller's stale-state effort
-            recorded.commands.setdefault(T.stamp_to_ns(msg.header.stamp), msg)
+            stamp = T.stamp_to_ns(msg.header.stamp)
+            if stamp not in recorded.commands:
+                recorded.commands[stamp] = msg
+                recorded.log_ns["command", stamp] = log_time
         elif topic == diag_topic:
             _collect_diagnostics(msg, recorded.diagnostics)
         elif topic == roles[T.REFERENCE]:
@@ -338,6 +342,8 @@ def _read_messages(bag, roles: dict, warnings: list[str]) -> _Recorded:
         elif topic in by_stamp:
             target = by_stamp[topic]
             stamp = T.stamp_to_ns(msg.header.stamp)
+            if target is recorded.states:
+                recorded.log_ns["state", stamp] = log_time
             if stamp in target:
                 duplicates[topic] = duplicates.get(topic, 0) + 1
             target[stamp] = msg
@@ -443,9 +449,12 @@ def period_counts_from_bag(recorded: _Recorded, params: dict, joint_names, warni
     command stamped like that state (the state it answers) is the effort the plant applied over it (within
     the effort limits): the ``effort`` of the next state (the effort applied over the period before it), for
     the last state the last ``applied_effort``. Otherwise it was stale (the plant applied an older command or
-    its timeout action). Bit-for-bit comparison (CDR doubles): a late command equal to the one applied instead
-    would read fresh; with a continuous law that does not happen (zero efforts before the reference covers
-    the states are the one case).
+    its timeout action). Bit-for-bit comparison (CDR doubles). Where that cannot tell (the command equals what
+    a miss would have applied too: zero, the effort of the period before, or the previous state's command, as
+    a controller's stale or saturated output can), the recorder's receive order decides: fresh when it
+    received the command before the next state. That order is the recorder's, not the plant's (composed, one
+    executor takes the recorder's copy of a command before the plant's), so such periods are counted too
+    (``ambiguous_periods``): the plant's own fresh count is within that many of this one, equal without them.
     """
     if params.get("mode") != "realtime" or params.get("start_time_ns") is None or not recorded.commands:
         return None
@@ -461,7 +470,7 @@ def period_counts_from_bag(recorded: _Recorded, params: dict, joint_names, warni
     end = start + steps * period_ns
     stamps = sorted(s for s in recorded.states if start <= s < end and (s - start) % period_ns == 0)
     last_applied = max(recorded.applied) if recorded.applied else None
-    fresh = 0
+    fresh = ambiguous_periods = 0
     for index, stamp in enumerate(stamps):
         command = recorded.commands.get(stamp)
         if command is None:
@@ -477,11 +486,25 @@ def period_counts_from_bag(recorded: _Recorded, params: dict, joint_names, warni
         if len(applied) != n or len(command.effort) != n:
             continue
         commanded = np.clip(_in_order(command.name, command.effort, joint_names, "effort_command"), -limits, limits)
-        if np.array_equal(commanded, _in_order(names, applied, joint_names, "applied effort")):
-            fresh += 1
+        if not np.array_equal(commanded, _in_order(names, applied, joint_names, "applied effort")):
+            continue
+        state = recorded.states[stamp]
+        previous = recorded.commands.get(stamp - period_ns)
+        ambiguous = (not np.any(commanded)
+                     or (len(state.effort) == n
+                         and np.array_equal(commanded, _in_order(state.name, state.effort, joint_names, "effort")))
+                     or (previous is not None and len(previous.effort) == n and np.array_equal(
+                         commanded, np.clip(_in_order(previous.name, previous.effort, joint_names, "effort_command"),
+                                            -limits, limits))))
+        ambiguous_periods += ambiguous
+        if ambiguous and index + 1 < len(stamps) and (
+                recorded.log_ns["command", stamp] > recorded.log_ns["state", stamps[index + 1]]):
+            continue
+        fresh += 1
     from vsc_ros.ros.health import period_counts
 
-    return {"steps": steps, **period_counts(steps, fresh, len(stamps) - fresh, steps - len(stamps))}
+    return {"steps": steps, **period_counts(steps, fresh, len(stamps) - fresh, steps - len(stamps)),
+            "ambiguous_periods": ambiguous_periods}
 
 
 def _spliced_reference(messages, joint_names, topic: str) -> SampledTrajectory:
