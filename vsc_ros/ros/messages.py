@@ -142,3 +142,127 @@ def reference_chunk(reference, joint_names, start_ns: int, first: int, count: in
     trajectory = JointTrajectory(joint_names=list(joint_names), points=points)
     ns_to_stamp(start_ns, trajectory.header.stamp)
     return trajectory
+
+
+# --- sensor_msgs/JointState as CDR bytes, for the loop's raw publishers and subscriptions -------------------
+#: the little-endian plain-CDR encapsulation header every ROS 2 message starts with
+_CDR_LE = b"\x00\x01\x00\x00"
+
+
+class _Stamp:
+    __slots__ = ("sec", "nanosec")
+
+
+class _Header:
+    __slots__ = ("stamp", "frame_id")
+
+
+class JointStateView:
+    """A JointState decoded from CDR bytes (:class:`JointStateCodec`): the attributes the nodes read
+    (``header.stamp.sec/nanosec``, ``header.frame_id``, ``name``, ``position``, ``velocity``, ``effort``; the
+    sequences as tuples), so a node checks it exactly as an rclpy message."""
+
+    __slots__ = ("header", "name", "position", "velocity", "effort")
+
+
+class JointStateCodec:
+    """sensor_msgs/JointState to and from its CDR bytes (what ``rclpy.serialization`` makes of it; tested bit
+    for value against it: its padding bytes are zero where Fast CDR leaves whatever was in memory) without rclpy's conversion to and from a Python message object.
+
+    On the 1 kHz loop a publish of an rclpy message converts every field to C and serializes it there, and a
+    take builds a Python message: measured here, publishing the bytes instead saves about a third of a
+    publish's CPU. The joint names are encoded once (``names``); :meth:`decode` reads any JointState, and
+    reuses the names it last saw when the bytes of the name block are the same.
+    """
+
+    def __init__(self, names: Sequence[str]):
+        import struct
+
+        self._struct = struct
+        self.names = list(names)
+        self._names_block = self._encode_names(self.names)
+        self._last_names = (self._names_block, tuple(self.names))
+        # stamp (8) + empty frame_id (length 1, NUL, 3 padding bytes) = 16 bytes, then the names at offset 16
+        self._prefix_end = 16 + len(self._names_block)
+        self._formats: dict[tuple, object] = {}
+
+    def _encode_names(self, names) -> bytes:
+        out = bytearray(self._struct.pack("<I", len(names)))
+        for name in names:
+            out += b"\x00" * (-len(out) % 4)   # offsets here are relative to 16 bytes (4-aligned already)
+            raw = name.encode() + b"\x00"
+            out += self._struct.pack("<I", len(raw)) + raw
+        return bytes(out)
+
+    def _format(self, sizes: tuple) -> object:
+        """The struct after the names for sequences of ``sizes``, with CDR alignment (4 for a length, 8 for
+        a double) counted from the end of the encapsulation header."""
+        fmt = self._formats.get(sizes)
+        if fmt is None:
+            offset, parts = self._prefix_end, ["<"]
+            for size in sizes:
+                pad = -offset % 4
+                parts.append(f"{pad}xI")
+                offset += pad + 4
+                if size:
+                    pad = -offset % 8
+                    parts.append(f"{pad}x{size}d")
+                    offset += pad + 8 * size
+            fmt = self._formats[sizes] = self._struct.Struct("".join(parts))
+        return fmt
+
+    def encode(self, stamp_ns: int, position, velocity, effort) -> bytes:
+        """The CDR bytes of a JointState of these names, empty frame_id, the three sequences (floats)."""
+        sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        fmt = self._format((len(position), len(velocity), len(effort)))
+        return b"".join((_CDR_LE, self._struct.pack("<iII", sec, nanosec, 1), b"\x00\x00\x00\x00",
+                         self._names_block, fmt.pack(len(position), *position, len(velocity), *velocity,
+                                                     len(effort), *effort)))
+
+    def decode(self, data: bytes) -> JointStateView:
+        """Any JointState's CDR bytes as a :class:`JointStateView`; ValueError on bytes that are not one."""
+        unpack = self._struct.unpack_from
+        try:
+            if bytes(data[:4]) != _CDR_LE:
+                raise ValueError("not little-endian CDR")
+            body = memoryview(data)[4:]
+            sec, nanosec, length = unpack("<iII", body, 0)
+            offset = 12 + length
+            frame_id = bytes(body[12:offset - 1]).decode()
+            offset += -offset % 4
+            block, names = self._last_names
+            if bytes(body[offset:offset + len(block)]) == block:
+                offset += len(block)
+            else:
+                start = offset
+                (count,) = unpack("<I", body, offset)
+                offset += 4
+                decoded = []
+                for _ in range(count):
+                    offset += -offset % 4
+                    (size,) = unpack("<I", body, offset)
+                    decoded.append(bytes(body[offset + 4:offset + 3 + size]).decode())
+                    offset += 4 + size
+                names = tuple(decoded)
+                self._last_names = (bytes(body[start:offset]), names)
+            sequences = []
+            for _ in range(3):
+                offset += -offset % 4
+                (count,) = unpack("<I", body, offset)
+                offset += 4
+                if count:
+                    offset += -offset % 8
+                    sequences.append(unpack(f"<{count}d", body, offset))
+                    offset += 8 * count
+                else:
+                    sequences.append(())
+        except (self._struct.error, UnicodeDecodeError) as error:
+            raise ValueError(f"not a JointState: {error}") from None
+        view = JointStateView()
+        view.header = _Header()
+        view.header.stamp = _Stamp()
+        view.header.stamp.sec, view.header.stamp.nanosec = sec, nanosec
+        view.header.frame_id = frame_id
+        view.name = names
+        view.position, view.velocity, view.effort = sequences
+        return view

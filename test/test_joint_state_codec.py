@@ -1,0 +1,48 @@
+"""The loop's JointState CDR codec (vsc_ros.ros.messages.JointStateCodec) against rclpy's own serialization."""
+import math
+
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+
+from vsc_ros.ros.messages import JointStateCodec
+
+CASES = [(["joint1", "joint2"], [0.1, 0.2], [1.5, -2.0], [3.0, 4.0]),
+         (["a", "bcd", "efghij"], [1.0, 2.0, 3.0], [], [5.0, 6.0, 7.0]),
+         (["puma_joint1"], [], [], []), ([], [], [], []),
+         (["joint1", "joint2"], [math.nan, -math.inf], [1e300, -0.0], [5e-324, 2.0])]
+
+
+def message(names, position, velocity, effort, frame_id=""):
+    msg = JointState(name=names, position=position, velocity=velocity, effort=effort)
+    msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id = 1797706680, 912918849, frame_id
+    return msg
+
+
+@pytest.mark.parametrize("names,position,velocity,effort", CASES)
+def test_encoded_bytes_are_the_message_rclpy_reads(names, position, velocity, effort):
+    encoded = JointStateCodec(names).encode(1797706680 * 10**9 + 912918849, position, velocity, effort)
+    decoded = deserialize_message(encoded, JointState)
+    expected = message(names, position, velocity, effort)
+    assert list(decoded.name) == names and decoded.header == expected.header
+    for field in ("position", "velocity", "effort"):   # NaN != NaN: compared by bits
+        assert [v.hex() for v in getattr(decoded, field)] == [v.hex() for v in getattr(expected, field)], field
+
+
+@pytest.mark.parametrize("names,position,velocity,effort", CASES)
+@pytest.mark.parametrize("codec_names", [["joint1", "joint2"], ["other"]])
+def test_decoding_rclpy_bytes_gives_every_field(names, position, velocity, effort, codec_names):
+    codec = JointStateCodec(codec_names)
+    for frame_id in ("", "base_link"):
+        view = codec.decode(serialize_message(message(names, position, velocity, effort, frame_id)))
+        assert list(view.name) == names and view.header.frame_id == frame_id
+        assert (view.header.stamp.sec, view.header.stamp.nanosec) == (1797706680, 912918849)
+        for field, values in (("position", position), ("velocity", velocity), ("effort", effort)):
+            assert [v.hex() for v in getattr(view, field)] == [v.hex() for v in values], field
+
+
+def test_bytes_that_are_no_joint_state_are_refused():
+    good = serialize_message(message(["joint1"], [1.0], [2.0], [3.0]))
+    for bad in (b"", b"\x00\x01\x00\x00\x01", good[:30], b"\x00\x00\x00\x00" + good[4:]):
+        with pytest.raises(ValueError):
+            JointStateCodec(["joint1"]).decode(bad)
