@@ -2,7 +2,8 @@
 
 :class:`EchoController` (node ``echo_controller``, bench-only: no executable in the node table) answers each
 ``joint_states`` at once with a zero ``effort_command`` of the state's size and stamp: no law, no reference,
-no recorder, the message refilled rather than rebuilt (as the controller node does). It offers a publisher
+no recorder, the state read and the command written as CDR bytes by the codec the plant and the controller
+use (:class:`vsc_ros.ros.messages.JointStateCodec`). It offers a publisher
 of ``reference`` only because the plant waits for one before it starts. Its per-state cost (callback entry
 to the end of the publish, us) is its shutdown report's ``step_time``, the same measure as the controller
 node's, so ``controller_overhead_us`` (callback minus law) stands next to what one rclpy answer costs.
@@ -23,6 +24,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros.diagnostics import DurationStats, report_counts
+from vsc_ros.ros.messages import JointStateCodec
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters
 from vsc_ros.ros.runtime import apply_realtime_settings, run_nodes
 
@@ -36,25 +38,25 @@ class EchoController(Node):
         # the controller's scheduling parameters (bench ros gives it the controller's): it stands where it does
         own = declare_own_parameters(self, "controller")
         self.scheduling = apply_realtime_settings(self, own)
-        self._command = JointState()
-        self._size = -1
+        self._codec = JointStateCodec([])
         self.step_time = DurationStats()
         self.published = {"effort_command": 0}
         self.received = {"joint_states": 0}
         self.commands = self.create_publisher(JointState, topics.EFFORT_COMMAND, topics.sample_qos())
         self.create_publisher(JointTrajectory, topics.REFERENCE, topics.reference_qos())  # the plant waits for one
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, topics.realtime_input_qos())
+        # raw, read and written by the codec the plant and the controller use
+        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, topics.realtime_input_qos(), raw=True)
 
-    def on_state(self, state: JointState) -> None:
+    def on_state(self, data: bytes) -> None:
         entered = time.perf_counter()
         self.received["joint_states"] += 1
-        command = self._command
-        if len(state.name) != self._size:   # the right size: zero effort per joint of the state
-            self._size = len(state.name)
-            command.name = list(state.name)
-            command.effort = [0.0] * self._size
-        command.header.stamp = state.header.stamp
-        self.commands.publish(command)
+        state = self._codec.decode(data)
+        if list(state.name) != self._codec.names:   # the right size: zero effort per joint of the state
+            self._codec = JointStateCodec(state.name)
+            self._zeros = [0.0] * len(state.name)
+        stamp = state.header.stamp
+        self.commands.publish(self._codec.encode(stamp.sec * 1_000_000_000 + stamp.nanosec, self._zeros,
+                                                 self._zeros, self._zeros))
         self.published["effort_command"] += 1
         self.step_time.add((time.perf_counter() - entered) * 1e6)
 

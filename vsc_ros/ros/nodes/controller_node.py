@@ -33,7 +33,8 @@ from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
-from vsc_ros.ros.messages import RejectCounter, finite_vector, joint_order, ns_to_stamp, trajectory_from_message
+from vsc_ros.ros.messages import (JointStateCodec, RejectCounter, finite_vector, joint_order, ns_to_stamp,
+                                  trajectory_from_message)
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
 from vsc_ros.ros.runtime import apply_realtime_settings, steady_clock
 
@@ -91,7 +92,8 @@ class ControllerNode(Node):
             self.signals_publisher = self.create_publisher(JointState, topics.SIGNALS, qos)
         # realtime: the newest state wins (depth 1)
         inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos()
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, inputs)
+        # raw: the state's CDR bytes read by the loop's codec (JointStateCodec), not built into an rclpy message
+        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state_bytes, inputs, raw=True)
         # raw: a chunk is only queued on arrival and taken in (deserialized, checked, spliced) right after the
         # next command went out, so its few hundred microseconds never sit between a state and its answer
         self.create_subscription(JointTrajectory, topics.REFERENCE, self.on_reference_bytes, topics.reference_qos(),
@@ -133,8 +135,8 @@ class ControllerNode(Node):
         # setters' checks for every field (measured here: a third of the node's per-state overhead)
         self._array = Float64MultiArray()
         self._array.layout.dim = [MultiArrayDimension(label="joints", size=self.n, stride=self.n)]
-        self._command = JointState(name=self.joint_names, position=[0.0] * self.n, velocity=[0.0] * self.n,
-                                   effort=[0.0] * self.n)
+        self.codec = JointStateCodec(self.joint_names)   # joint_states in, effort_command out, as CDR bytes
+        self._zeros = [0.0] * self.n
         self._signals: dict[tuple, JointState] = {}
         self.received = {"joint_states": 0, "reference": 0}
         self.started_wall = time.monotonic()
@@ -150,8 +152,18 @@ class ControllerNode(Node):
             raise SystemExit(f"{self.get_name()}: {topics.PLANT_NODE} runs at control_period {period:g} s, this "
                              f"controller was built for {self.period:g} s: give both the same scenario file")
 
-    def on_state(self, msg: JointState) -> None:
+    def on_state_bytes(self, data: bytes) -> None:
         entered = time.perf_counter()
+        try:
+            msg = self.codec.decode(data)
+        except ValueError as error:
+            self.received["joint_states"] += 1
+            self.rejects.reject(topics.JOINT_STATES, str(error))
+            return
+        self.on_state(msg, entered)
+
+    def on_state(self, msg, entered: float | None = None) -> None:
+        entered = time.perf_counter() if entered is None else entered
         self.received["joint_states"] += 1
         stamp = stamp_to_ns(msg.header.stamp)
         try:
@@ -311,10 +323,7 @@ class ControllerNode(Node):
         values = effort.tolist()
         # count each message right after its publish: a shutdown can interrupt between the two
         if self.command_publisher is not None:
-            command = self._command
-            command.effort = values
-            ns_to_stamp(stamp, command.header.stamp)
-            self.command_publisher.publish(command)
+            self.command_publisher.publish(self.codec.encode(stamp, self._zeros, self._zeros, values))
             self.published["effort_command"] += 1
         if self.array_publisher is not None:
             self._array.data = values

@@ -36,7 +36,7 @@ from vsc_ros.ros import health, protocol
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros.diagnostics import DiagnosticsPublisher, DurationStats, ExclusiveGraph, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
-from vsc_ros.ros.messages import RejectCounter, finite_vector, joint_order, ns_to_stamp
+from vsc_ros.ros.messages import JointStateCodec, RejectCounter, finite_vector, joint_order, ns_to_stamp
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
 from vsc_ros.ros.runtime import apply_realtime_settings, run_node
 
@@ -90,7 +90,9 @@ class PlantSim(Node):
         # one command input only: every subscription costs a Python callback per period
         self.command_interface = own["command_interface"]
         if self.command_interface == "stamped":
-            self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_stamped_command, inputs)
+            # raw: the command's CDR bytes read by the loop's codec, not built into an rclpy message first
+            self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_stamped_command_bytes, inputs,
+                                     raw=True)
         elif self.command_interface == "array" and self.mode == "realtime":
             self.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL,
                                      self.on_array_command, inputs)
@@ -129,13 +131,22 @@ class PlantSim(Node):
         self.zeroed_before_first_command = 0   # of those, before any command came (the start of a run)
         self.last_applied = np.zeros(self.n)
         self.last_applied_stamp = None
-        self._state = JointState(name=self.joint_names)
+        self.codec = JointStateCodec(self.joint_names)   # joint_states out, effort_command in, as CDR bytes
         self.status = "starting"
         self.start_ns = 0 if self.mode == "lockstep" else None   # stamp of state 0
         self.loop_cpu = {}
 
     # --- commands -----------------------------------------------------------------------------
-    def on_stamped_command(self, msg: JointState) -> None:
+    def on_stamped_command_bytes(self, data: bytes) -> None:
+        try:
+            msg = self.codec.decode(data)
+        except ValueError as error:
+            self.received["effort_command"] += 1
+            self.rejects.reject(topics.EFFORT_COMMAND, str(error))
+            return
+        self.on_stamped_command(msg)
+
+    def on_stamped_command(self, msg) -> None:
         self.received["effort_command"] += 1
         try:
             order = joint_order(self.arm.joint_names, msg.name)
@@ -218,11 +229,9 @@ class PlantSim(Node):
         """/clock first (lockstep, every ``clock_every``-th sample), then the state."""
         step = self.integrator.step_index
         stamp_ns = self.stamp_of(step)
-        state = self._state   # refilled, not rebuilt: a rosidl constructor checks every field
-        state.position = self.integrator.q.tolist()
-        state.velocity = self.integrator.q_dot.tolist()
-        state.effort = self.last_applied.tolist()
-        ns_to_stamp(stamp_ns, state.header.stamp)
+        # the CDR bytes of the JointState, encoded here: rclpy's conversion of a message object costs more
+        state = self.codec.encode(stamp_ns, self.integrator.q.tolist(), self.integrator.q_dot.tolist(),
+                                  self.last_applied.tolist())
         if self.mode == "lockstep" and self.clock_every and step % self.clock_every == 0:
             clock = Clock()
             ns_to_stamp(stamp_ns, clock.clock)
