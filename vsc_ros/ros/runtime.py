@@ -16,6 +16,10 @@ from rclpy.node import Node
 from vsc_ros.ros.params import refuse_unknown_parameters
 
 
+#: the CPUs this process may run on, as it started (a composed node pinning it first does not narrow the check)
+_START_AFFINITY = sorted(os.sched_getaffinity(0))
+
+
 def apply_realtime_settings(node: Node, own: dict) -> dict:
     """A loop node's scheduling parameters, as ros2_control's controller_manager offers them for its loop:
     ``realtime_priority`` (0 = normal scheduling; 1-99 = SCHED_FIFO at that priority), ``cpu_affinity``
@@ -27,7 +31,7 @@ def apply_realtime_settings(node: Node, own: dict) -> dict:
     """
     name = node.get_name()
     priority, cpu, lock = own.get("realtime_priority", 0), own.get("cpu_affinity", -1), own.get("lock_memory", False)
-    allowed = sorted(os.sched_getaffinity(0))
+    allowed = _START_AFFINITY
     if cpu >= 0 and cpu not in allowed:
         raise SystemExit(f"{name}: cpu_affinity {cpu} is not a CPU this process may run on "
                          f"(allowed: {', '.join(map(str, allowed))}; -1 for any)")
