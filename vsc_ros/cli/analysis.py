@@ -102,7 +102,9 @@ def cmd_analyze(args) -> int:
               f"max {timing['max_us']:.1f} us, {timing['over_period']} of {timing['samples']} over the "
               f"control period")
     if run.periods is not None:
-        print(f"realtime periods (from the bag): {run.periods['steps']}; {periods_text(run.periods)}")
+        ambiguous = run.periods["ambiguous_periods"]
+        print(f"realtime periods (from the bag): {run.periods['steps']}; {periods_text(run.periods)}"
+              + (f"; {ambiguous} told apart by the recorder's receive order only" if ambiguous else ""))
     if figures:
         print(f"figures ({len(figures)}):")
         for path in figures:
