@@ -724,12 +724,18 @@ def test_lockstep_start_timeout_without_controller(ros):
 
 
 def test_realtime_priority_puts_the_loop_on_sched_fifo(ros):
-    """ros2_control's thread_priority convention: the plant's process runs SCHED_FIFO when asked."""
-    process, _ = start_plant(ros, "-p", "realtime_priority:=10")
+    """ros2_control's thread_priority / cpu_affinity convention: the plant's process runs SCHED_FIFO, pinned,
+    when asked."""
+    cpu = min(os.sched_getaffinity(0))
+    process, _ = start_plant(ros, "-p", "realtime_priority:=10", "-p", f"cpu_affinity:={cpu}")
     pid = process.popen.pid
+    # every thread the process has (the middleware's deliver the loop's messages), not only the loop's
+    threads = [int(tid) for tid in os.listdir(f"/proc/{pid}/task")]
+    assert len(threads) > 1
     if os.geteuid() == 0:
-        assert os.sched_getscheduler(pid) == os.SCHED_FIFO
-        assert os.sched_getparam(pid).sched_priority == 10
+        for tid in threads:
+            assert os.sched_getscheduler(tid) == os.SCHED_FIFO and os.sched_getparam(tid).sched_priority == 10, tid
+            assert os.sched_getaffinity(tid) == {cpu}, tid
     else:  # without the right the node keeps running on normal scheduling and says so
         assert os.sched_getscheduler(pid) == os.SCHED_OTHER
     assert process.popen.poll() is None
