@@ -31,6 +31,9 @@ def test_short_soak_loses_nothing_and_splits_the_bag(tmp_path, capsys):
         assert 10 < node["rss_start_mb"] < 1000 and 10 < node["rss_end_mb"] < 1000, (name, node)
         assert node["rss_end_mb"] - node["rss_start_mb"] <= RSS_GROWTH_LIMIT_MB, (name, node)
     assert report["steps"] == 20000
+    # every period fresh, stale or skipped (vsc_ros.ros.health.period_counts)
+    assert report["fresh_periods"] + report["stale_periods"] + report["skipped_periods"] == 20000
+    assert report["fresh_command_ratio"] == report["fresh_periods"] / 20000
     # nothing lost: every message a node says it published was received and is in the (split) bag
     assert report["lost"] == {}
     # about two messages per period (state, command); fewer where overruns skipped periods under load
