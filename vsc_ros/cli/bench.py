@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import sys
 
-from vsc_ros.cli.support import DOMAIN_HELP, CliError, warner
+from vsc_ros.cli.support import DOMAIN_HELP, CliError, add_scheduling_options, scheduling_from_args, warner
 
 
 def bench_controllers(args) -> int:
@@ -43,7 +43,8 @@ def bench_ros(args) -> int:
     try:
         report = measure(_duration(args), samples=args.samples, rates=rates, domain_id=args.domain_id,
                          progress=None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr),
-                         warn=warner("bench"))
+                         warn=warner("bench"), repeat=repeat, realtime_only=args.realtime_only,
+                         scheduling=scheduling_from_args(args))
     except (ros_domain.DomainError, bringup.RunError) as error:
         raise CliError(str(error)) from None
     print(json.dumps(report) if args.json else format_bench_ros(report))
@@ -186,7 +187,7 @@ def add_commands(subparsers) -> None:
                        help="ros: seconds per run (10); soak: seconds (10); faults: seconds per run (8)")
     bench.add_argument("--out", help="soak: keep the bag in this directory; faults: keep every run's bag under it "
                                      "(default: a temporary one)")
-    bench.add_argument("--repeat", type=int, help="faults: runs per fault and mode (5); ros --manager: runs per entry, "
+    bench.add_argument("--repeat", type=int, help="faults: runs per fault and mode (5); ros (and --manager): runs per entry, "
                                                   "interleaved (1); medians reported")
     bench.add_argument("--faults", default="none,controller_kill,controller_stop,trajectory_kill",
                        help="faults: which, comma-separated (none: the baseline without a fault)")
@@ -204,5 +205,8 @@ def add_commands(subparsers) -> None:
     bench.add_argument("--manager", action="store_true",
                        help="ros: only the one-thread vsc_manager (separate recorder, composed recorder, a subscriber "
                             "joining mid-run) next to a bare deadline loop")
+    bench.add_argument("--realtime-only", action="store_true",
+                       help="ros: only the ping-pongs, the 1 kHz graph and its floors (separate, composed)")
+    add_scheduling_options(bench)
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=cmd_bench)

@@ -7,7 +7,8 @@ from __future__ import annotations
 import json
 import sys
 
-from vsc_ros.cli.support import DOMAIN_HELP, CliError, degraded_status, format_summary, warner
+from vsc_ros.cli.support import (DOMAIN_HELP, CliError, add_scheduling_options, degraded_status, format_summary,
+                                periods_text, scheduling_from_args, warner)
 from vsc_ros.ros import health as run_health
 from vsc_ros.ros.interface import DEFAULT_MODE, MODES
 from vsc_ros.ros.node_parameters import ON_COMMAND_TIMEOUT
@@ -79,6 +80,8 @@ def _run_report(args, outcome) -> tuple[dict, list, object]:
 
         run_data = load_run(outcome.bag)
         health = run_data.health()
+        if run_data.periods is not None:   # the same figures read back from the bag alone
+            report["timing"]["from_bag"] = run_data.periods
         report["joints"] = run_data.metrics()
         report["bag"] = str(outcome.bag)
         report["log_dir"] = str(outcome.log_dir)
@@ -104,12 +107,11 @@ def _print_run(outcome, report: dict, figures: list) -> None:
     """The text report: title with the timing, metrics table, faults, bag, figures."""
     timing = outcome.timing
     latency = timing.get("latency_ms", {})
-    if "fresh_command_ratio" in timing:   # a --manager run: the one loop thread's figures
+    if "dropped" in timing:   # a --manager run: the one loop thread's figures
         title = _manager_title(outcome, timing)
     else:
         title = (f"{outcome.scenario}: ROS {timing.get('mode')} run (domain {outcome.domain_id}), "
-                 f"{timing.get('steps')} steps in "
-                 f"{outcome.wall_s:.1f} s wall; deadline misses {timing.get('deadline_miss_ratio', 0):.2%}; "
+                 f"{timing.get('steps')} periods in {outcome.wall_s:.1f} s wall; {periods_text(timing)}; "
                  f"state-to-command latency p50 {latency.get('p50') or 0:.2f} ms, p99 {latency.get('p99') or 0:.2f} ms")
     if report["joints"]:
         print(format_summary(title, report["joints"]))
@@ -172,7 +174,8 @@ def cmd_run(args) -> int:
                               overrides=args.set, domain_id=args.domain_id, record=not args.no_record,
                               progress=progress, compose=args.compose, warn=warner("run"),
                               respawn=args.respawn, on_command_timeout=args.on_command_timeout,
-                              manager=_manager_options(args), standby=args.standby)
+                              manager=_manager_options(args), standby=args.standby,
+                              scheduling=scheduling_from_args(args))
     except bringup.RunError as error:
         raise CliError(str(error)) from None
     finally:
@@ -217,4 +220,5 @@ def add_commands(subparsers) -> None:
                      help="run arm, controllers and reference in one loop thread (vsc_manager, ros2_control style)")
     run.add_argument("--switch", action="append", default=[], metavar="TIME=CONTROLLER",
                      help="with --manager: switch to CONTROLLER at TIME s of the run (e.g. 1.5=model_smc)")
+    add_scheduling_options(run)
     run.set_defaults(func=cmd_run)

@@ -13,6 +13,7 @@ from datetime import datetime
 from pathlib import Path
 
 from vsc_ros.ros import interface
+from vsc_ros.ros.node_parameters import SCHEDULING
 
 #: ``signals_every`` of the controller per mode: every sample in lockstep (the papers' figures), every
 #: 10th in realtime (at 1 kHz a signals message per sample costs as much as the loop's own messages)
@@ -74,6 +75,10 @@ def manager_topics(signals_every: int) -> list[str]:
     return names
 
 
+#: the loop nodes' scheduling in realtime runs unless asked otherwise (measured: README "Real time")
+DEFAULT_SCHEDULING: dict[str, dict] = {}
+
+
 def check_standby(mode: str, compose: bool = False, manager: bool = False) -> None:
     """ValueError (one line) unless a hot standby can run: realtime, separate processes, no manager."""
     if mode != "realtime":
@@ -90,7 +95,7 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
                     start_timeout: float = 30.0, progress: bool = False,
                     recorder_parameters: dict | None = None, on_command_timeout: str | None = None,
                     manager: dict | None = None, allow_degraded: bool = False,
-                    standby: bool = False) -> dict[str, dict]:
+                    standby: bool = False, scheduling: dict | None = None) -> dict[str, dict]:
     """executable -> its run parameters (beyond the scenario file), in start order; ``bag_dir`` None: no recorder.
 
     ``progress``: the plant prints its progress (``vsc-ros run`` shows it); ``recorder_parameters``: more of
@@ -101,7 +106,9 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
     from its bag itself; ``ros2 launch ... allow_degraded:=true``); ``standby``: a hot-standby controller
     ``<controller>_standby`` (the same executable, :func:`vsc_ros.ros.interface.standby_name`) right after
     the primary, the pair's roles per :mod:`vsc_ros.core.redundancy` (ValueError: not in lockstep, not with
-    ``manager``).
+    ``manager``); ``scheduling``: role (``plant``,
+    ``controller``) -> its ``realtime_priority`` / ``cpu_affinity`` / ``lock_memory`` (``vsc-ros run
+    --realtime-priority / --cpu-affinity / --lock-memory``; :data:`DEFAULT_SCHEDULING` otherwise).
     """
     if standby:
         check_standby(mode, manager=manager is not None)
@@ -130,6 +137,13 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
                      "topics": recorded_topics(mode, controller_node, signals_every, CLOCK_EVERY),
                      **(recorder_parameters or {})},
     }
+    for role, values in (DEFAULT_SCHEDULING if scheduling is None else scheduling).items():
+        unknown = set(values) - set(SCHEDULING)
+        if role not in ("plant", "controller") or unknown:
+            raise ValueError(f"scheduling: {role} {sorted(unknown)}: only the plant's and the controller's "
+                             f"{', '.join(SCHEDULING)}")
+        if mode == "realtime":   # lockstep waits for every command: no deadline to schedule for
+            by_role[role].update(values)
     per_node = {}
     for name in run_nodes(controller, record):
         per_node[name] = dict(by_role[interface.NODE[name].role])

@@ -42,9 +42,10 @@ from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
-from vsc_ros.ros.messages import RejectCounter, finite_vector, joint_order, ns_to_stamp, trajectory_from_message
+from vsc_ros.ros.messages import (JointStateCodec, RejectCounter, finite_vector, joint_order, ns_to_stamp,
+                                  trajectory_from_message)
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
-from vsc_ros.ros.runtime import apply_realtime_priority, steady_clock
+from vsc_ros.ros.runtime import apply_realtime_settings, steady_clock
 
 # parameters whose change needs new TVSC tables
 #: the most table cells a running controller rebuilds in its parameter callback, which holds its loop
@@ -63,7 +64,7 @@ class ControllerNode(Node):
         super().__init__(node_name)
         self.scenario_parameters = ScenarioParameters(self, groups)
         own = declare_own_parameters(self, "controller")
-        apply_realtime_priority(self, own["realtime_priority"])
+        self.scheduling = apply_realtime_settings(self, own)
         self.mode, self.command_interface, self.signals_every = (
             own["mode"], own["command_interface"], own["signals_every"])
         params = self.scenario_parameters.values()
@@ -111,7 +112,8 @@ class ControllerNode(Node):
             self.signals_publisher = self.create_publisher(JointState, self.signals_topic, qos)
         # realtime: the newest state wins (depth 1)
         inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos()
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state, inputs)
+        # raw: the state's CDR bytes read by the loop's codec (JointStateCodec), not built into an rclpy message
+        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state_bytes, inputs, raw=True)
         # raw: a chunk is only queued on arrival and taken in (deserialized, checked, spliced) right after the
         # next command went out, so its few hundred microseconds never sit between a state and its answer
         self.create_subscription(JointTrajectory, topics.REFERENCE, self.on_reference_bytes, topics.reference_qos(),
@@ -156,8 +158,8 @@ class ControllerNode(Node):
         # setters' checks for every field (measured here: a third of the node's per-state overhead)
         self._array = Float64MultiArray()
         self._array.layout.dim = [MultiArrayDimension(label="joints", size=self.n, stride=self.n)]
-        self._command = JointState(name=self.joint_names, position=[0.0] * self.n, velocity=[0.0] * self.n,
-                                   effort=[0.0] * self.n)
+        self.codec = JointStateCodec(self.joint_names)   # joint_states in, effort_command out, as CDR bytes
+        self._zeros = [0.0] * self.n
         self._signals: dict[tuple, JointState] = {}
         self.received = {"joint_states": 0, "reference": 0}
         self.passive_states = 0   # hot standby: states answered by the law but not published
@@ -178,8 +180,18 @@ class ControllerNode(Node):
             raise SystemExit(f"{self.get_name()}: {topics.PLANT_NODE} runs at control_period {period:g} s, this "
                              f"controller was built for {self.period:g} s: give both the same scenario file")
 
-    def on_state(self, msg: JointState) -> None:
+    def on_state_bytes(self, data: bytes) -> None:
         entered = time.perf_counter()
+        try:
+            msg = self.codec.decode(data)
+        except ValueError as error:
+            self.received["joint_states"] += 1
+            self.rejects.reject(topics.JOINT_STATES, str(error))
+            return
+        self.on_state(msg, entered)
+
+    def on_state(self, msg, entered: float | None = None) -> None:
+        entered = time.perf_counter() if entered is None else entered
         self.received["joint_states"] += 1
         stamp = stamp_to_ns(msg.header.stamp)
         try:
@@ -351,10 +363,8 @@ class ControllerNode(Node):
         values = effort.tolist()
         # count each message right after its publish: a shutdown can interrupt between the two
         if self.command_publisher is not None:
-            command = self._command
-            command.effort = values
-            ns_to_stamp(stamp, command.header.stamp)
-            self.command_publisher.publish(command)
+            self.command_publisher.publish(self.codec.encode(stamp, self._zeros, self._zeros, values,
+                                                             self.role.tag if self.role is not None else ""))
             self.published["effort_command"] += 1
         if self.array_publisher is not None:
             self._array.data = values
@@ -390,8 +400,6 @@ class ControllerNode(Node):
         """Tell the change: the command tag, a log line, the starter's stdout line."""
         event = self.role.events[-1]
         self._told = len(self.role.events)
-        if self.role.active:
-            self._command.header.frame_id = self.role.tag
         protocol.write_role("active" if self.role.active else "passive", self.role.term)
         text = (f"{'active' if self.role.active else 'passive'} (term {self.role.term}) at the state "
                 f"{event['stamp_ns'] / 1e9:.3f} s: {event['why']}")
@@ -496,6 +504,7 @@ class ControllerNode(Node):
                        "nonfinite_efforts": self.nonfinite_efforts, "first_nonfinite_s": self.first_nonfinite_s,
                        # stale at shutdown: the plant stopped first (the end of the run, no fault)
                        "stale_events_recovered": self.stale_events - int(self.stale), "stale_action": self.get_parameter("stale_action").value,
+                       "scheduling": self.scheduling,
                        **({} if self.role is None else {
                            "redundancy": self.role.redundancy, "active": self.role.active, "term": self.role.term,
                            "passive_states": self.passive_states,

@@ -40,9 +40,9 @@ from vsc_ros.ros import health, protocol
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros.diagnostics import DiagnosticsPublisher, DurationStats, ExclusiveGraph, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
-from vsc_ros.ros.messages import RejectCounter, finite_vector, joint_order, ns_to_stamp
+from vsc_ros.ros.messages import JointStateCodec, RejectCounter, finite_vector, joint_order, ns_to_stamp
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
-from vsc_ros.ros.runtime import apply_realtime_priority, run_node
+from vsc_ros.ros.runtime import apply_realtime_settings, run_node
 
 
 class PlantSim(Node):
@@ -52,7 +52,7 @@ class PlantSim(Node):
         self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", "sliding_mode", "table",
                                                              "ivsc", "computed_torque"))
         own = declare_own_parameters(self, "plant")
-        apply_realtime_priority(self, own["realtime_priority"])
+        self.scheduling = apply_realtime_settings(self, own)
         self.progress, self.clock_every, self.applied_effort_every = (
             own["progress"], own["clock_every"], own["applied_effort_every"])
         self.respawn_allowance, self.start_lead = own["respawn_allowance"], own["start_lead"]
@@ -96,7 +96,9 @@ class PlantSim(Node):
         # one command input only: every subscription costs a Python callback per period
         self.command_interface = own["command_interface"]
         if self.command_interface == "stamped":
-            self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_stamped_command, inputs)
+            # raw: the command's CDR bytes read by the loop's codec, not built into an rclpy message first
+            self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_stamped_command_bytes, inputs,
+                                     raw=True)
         elif self.command_interface == "array" and self.mode == "realtime":
             self.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL,
                                      self.on_array_command, inputs)
@@ -122,10 +124,12 @@ class PlantSim(Node):
         self.state_sent_wall: dict[int, float] = {}
         self.latency = DurationStats()
         self.tick_lateness = DurationStats()   # realtime: how late each tick started (us)
-        self.deadline_misses = 0
+        # every control period of a realtime run is one of three (fresh + stale + skipped = steps):
+        self.fresh_periods = 0     # the effort applied was computed from the state published at its start
+        self.deadline_misses = 0   # stale: a state went out, its command was not there by the next tick
+        self.skipped_periods = 0   # no state at its start (after an overrun): the arm went on under the last effort
         self.overruns = 0   # realtime periods that ended after the next tick was due
         self.skip_periods = 0      # periods to go by without a state at the next tick (after an overrun)
-        self.skipped_periods = 0   # all such periods of the run
         self.zeroed_samples = 0
         self.missed_in_a_row = 0   # realtime periods since the last fresh command
         self.braked = False
@@ -134,13 +138,22 @@ class PlantSim(Node):
         self.last_applied = np.zeros(self.n)
         self.last_applied_stamp = None
         self.arbiter = CommandArbiter(self.period_ns)   # the newest term of a hot-standby pair only
-        self._state = JointState(name=self.joint_names)
+        self.codec = JointStateCodec(self.joint_names)   # joint_states out, effort_command in, as CDR bytes
         self.status = "starting"
         self.start_ns = 0 if self.mode == "lockstep" else None   # stamp of state 0
         self.loop_cpu = {}
 
     # --- commands -----------------------------------------------------------------------------
-    def on_stamped_command(self, msg: JointState) -> None:
+    def on_stamped_command_bytes(self, data: bytes) -> None:
+        try:
+            msg = self.codec.decode(data)
+        except ValueError as error:
+            self.received["effort_command"] += 1
+            self.rejects.reject(topics.EFFORT_COMMAND, str(error))
+            return
+        self.on_stamped_command(msg)
+
+    def on_stamped_command(self, msg) -> None:
         self.received["effort_command"] += 1
         try:
             order = joint_order(self.arm.joint_names, msg.name)
@@ -230,11 +243,9 @@ class PlantSim(Node):
         """/clock first (lockstep, every ``clock_every``-th sample), then the state."""
         step = self.integrator.step_index
         stamp_ns = self.stamp_of(step)
-        state = self._state   # refilled, not rebuilt: a rosidl constructor checks every field
-        state.position = self.integrator.q.tolist()
-        state.velocity = self.integrator.q_dot.tolist()
-        state.effort = self.last_applied.tolist()
-        ns_to_stamp(stamp_ns, state.header.stamp)
+        # the CDR bytes of the JointState, encoded here: rclpy's conversion of a message object costs more
+        state = self.codec.encode(stamp_ns, self.integrator.q.tolist(), self.integrator.q_dot.tolist(),
+                                  self.last_applied.tolist())
         if self.mode == "lockstep" and self.clock_every and step % self.clock_every == 0:
             clock = Clock()
             ns_to_stamp(stamp_ns, clock.clock)
@@ -387,6 +398,7 @@ class PlantSim(Node):
                     self.publish_state()  # a first message can be lost before discovery settles
                     last_sent = now
             applied = self.apply(stamp_ns, self.pending.pop(stamp_ns))
+            self.fresh_periods += 1   # lockstep waits for the command of the state it published
             self.pending.clear()
         self.exclusive.check(force=True)  # a graph discovered late still voids the run
         self.mark_loop("end")
@@ -426,6 +438,7 @@ class PlantSim(Node):
                     self.missed_in_a_row += 1
                     effort = self.on_missing_command(timeout)
                 else:
+                    self.fresh_periods += 1
                     if self.arbiter.awaiting_fresh:   # the new term's first fresh command: complete its takeover
                         limits = self.integrator.effort_limits
                         self.arbiter.on_fresh(self.missed_in_a_row, np.clip(effort, -limits, limits), self.last_applied,
@@ -437,9 +450,8 @@ class PlantSim(Node):
                 applied = (self.apply_braked if self.braked else self.apply)(self.previous_stamp, effort)
                 # periods that went by without a tick (an overrun): the arm went on under this effort, and
                 # none of them had a fresh command (a drive's brakes do not wait for a late plant loop)
-                skipped = min(self.skip_periods, self.steps - self.integrator.step_index)
-                self.skipped_periods += skipped   # those of the run only (an overrun at its end may reach past it)
-                for _ in range(skipped):
+                for _ in range(min(self.skip_periods, self.steps - self.integrator.step_index)):
+                    self.skipped_periods += 1   # counted as they go by (the last overrun may end the run)
                     self.missed_in_a_row += 1
                     if self.on_command_timeout == "brake" and self.missed_in_a_row >= self.brake_timeout_periods \
                             and not self.braked:
@@ -525,10 +537,9 @@ class PlantSim(Node):
         lateness = self.tick_lateness.summary(None)
         if self.mode == "realtime" and cpu.get("loop_wall_s"):
             cpu["overruns"] = self.overruns
-            cpu["skipped_periods"] = self.skipped_periods
             cpu["realtime_factor"] = steps * self.period_ns / 1e9 / cpu["loop_wall_s"]
-        return {"mode": self.mode, "steps": steps,
-                "deadline_miss_ratio": (self.deadline_misses / steps) if steps else 0.0,
+        return {"mode": self.mode, "steps": steps, **health.period_counts(
+                    steps, self.fresh_periods, self.deadline_misses, self.skipped_periods),
                 "latency_ms": latency, **cpu,
                 **({"tick_lateness_us": lateness} if lateness else {})}
 
@@ -540,7 +551,8 @@ class PlantSim(Node):
             message = f"{self.status}; {self.rejects.total} rejected commands, {self.zeroed_samples} zeroed samples"
         return level, message, {
             "sim_time_s": self.integrator.time, "steps": self.integrator.step_index, "mode": self.mode,
-            "deadline_misses": self.deadline_misses, "overruns": self.overruns, "effort_limited_samples": self.integrator.limited_count,
+            "fresh_periods": self.fresh_periods, "deadline_misses": self.deadline_misses,
+            "skipped_periods": self.skipped_periods, "overruns": self.overruns, "effort_limited_samples": self.integrator.limited_count,
             "zero_effort_samples": self.zeroed_samples, "rejected": dict(self.rejects.counts),
             "latency": self.latency.summary()}
 
@@ -554,7 +566,7 @@ class PlantSim(Node):
             "effort_limited_samples": self.integrator.limited_count, "zero_effort_samples": self.zeroed_samples,
             "zero_effort_before_first_command": self.zeroed_before_first_command, "status": self.status,
             "on_command_timeout": self.on_command_timeout, "brakes": self.brake_report(),
-            "redundancy": self.arbiter.report()}
+            "redundancy": self.arbiter.report(), "scheduling": self.scheduling}
 
     def brake_report(self) -> dict:
         """How often the brakes engaged, how many periods they held, the largest torque they took, and per
