@@ -159,12 +159,13 @@ def test_respawn_restarts_the_controller_and_the_run_completes(tmp_path):
     later = [m for _, m in commands[before + 1:]]
     assert len(later) > 500 and any(list(m.effort) != [0.0, 0.0] for m in later)
     # the restart time is a measurement (printed; how long a Python process takes to start here); what must
-    # hold is that the run's figure agrees with the bag: death (seen within the bring-up's 50 ms poll) to the
-    # new process's first command, against kill to the first command the recorder got after the gap
+    # hold is causality between the run's figure and the bag: the recorder cannot log the new process's first
+    # command before the process sent it (death is seen within the bring-up's 50 ms poll). How much later it
+    # logs it is the recorder's discovery of a new publisher: 0.8 s once under load, so no upper bound
     in_bag_s = (times[before + 1] - killed_ns) / 1e9
     print(f"restarted after {fault['restarted_after_s']:.3f} s (run); first new command {in_bag_s:.3f} s "
           "after the kill (bag)")
-    assert fault["restarted_after_s"] <= in_bag_s <= fault["restarted_after_s"] + 0.05 + 0.1, (fault, in_bag_s)
+    assert in_bag_s >= fault["restarted_after_s"] - 0.05, (fault, in_bag_s)
     assert open_bag(run.bag).closed
 
 

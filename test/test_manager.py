@@ -126,9 +126,14 @@ def test_lifecycle_and_switch_through_ros2cli(tmp_path):
                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             def ros2(verb, *args):
-                # no daemon: one left by an earlier graph on this domain can hold a stale node list
-                return subprocess.run([ROS2, verb, *args[:1], "--no-daemon", "--spin-time", "3", *args[1:]], env=env,
-                                      capture_output=True, text=True, timeout=60)
+                # no daemon: one left by an earlier graph on this domain can hold a stale node list; on a loaded
+                # machine discovery can take longer than the 3 s spin: "Node not found" is asked again
+                for _ in range(3):
+                    result = subprocess.run([ROS2, verb, *args[:1], "--no-daemon", "--spin-time", "3", *args[1:]],
+                                            env=env, capture_output=True, text=True, timeout=60)
+                    if "Node not found" not in result.stderr:
+                        break
+                return result
 
             deadline = time.monotonic() + 30
             while "unconfigured" not in (state := ros2("lifecycle", "get", "/vsc_manager")).stdout:

@@ -201,8 +201,13 @@ def test_respawn_restarts_a_killed_controller_and_the_launch_still_ends(install,
     assert len(pids) == 2 and pids[0] == pid, pids   # started once more, and only once
     reports = shutdown_reports(text)
     assert reports["plant_sim"]["timing"]["steps"] == 6000 and reports["plant_sim"]["status"] == "done"
-    # the restarted controller commanded: it published, and its commands reached the recorder
-    assert reports["tvsc_controller"]["published"]["effort_command"] > 500
+    # the restarted controller commanded: it published (how many depends on how fast this machine restarts a
+    # Python node and how many periods the plant skipped: a rate, not asserted), and the recorder got them all
+    # but the few in flight at the launch's shutdown
+    published = reports["tvsc_controller"]["published"]["effort_command"]
+    recorded = counts_by_both_readers(bag)["/effort_command"]
+    print(f"\nrestarted controller published {published} commands; the bag holds {recorded} in all")
+    assert published > 0 and recorded >= published - 10
     assert vsc_json("analyze", str(bag), "--no-figures", "--allow-degraded")["closed"]
 
 
