@@ -246,9 +246,6 @@ class VscManager(LifecycleNode):
             pass
         return cpu
 
-    def mark(self, event: str) -> None:
-        self.loop_cpu[event] = (time.thread_time(), time.monotonic(), time.process_time())
-
     def write_marks(self) -> None:
         if not self.own["progress"]:
             return
