@@ -133,7 +133,9 @@ def test_controller_killed_plant_zeroes_effort_and_the_run_ends_naming_it(tmp_pa
 
 
 def test_respawn_restarts_the_controller_and_the_run_completes(tmp_path):
-    run = Run(tmp_path, "--respawn", "--json", duration=8.0)
+    # 12 s: under load a restart took 2.6 s and the new process then discovered the plant a second before the
+    # trajectory node (CI, 2026-12-19: its first 560 commands were all zero, no reference yet), with 8 s too late
+    run = Run(tmp_path, "--respawn", "--json", duration=12.0)
     run.wait_for_states(1500)
     os.kill(run.node_pid("tvsc_controller"), signal.SIGKILL)
     killed_ns = time.time_ns()
@@ -145,8 +147,8 @@ def test_respawn_restarts_the_controller_and_the_run_completes(tmp_path):
     assert {k: fault[k] for k in ("node", "event", "signal", "restarted")} == {
         "node": "tvsc_controller", "event": "killed", "signal": "SIGKILL", "restarted": True}
     # restarts = kills: one kill, one fault, restarted once
-    assert 1.0 < fault["t_s"] < 7.0
-    assert report["timing"]["steps"] == 8000   # the run completed
+    assert 1.0 < fault["t_s"] < 11.0
+    assert report["timing"]["steps"] == 12000   # the run completed
     assert report["counts"]["/effort_command"]["published_by_last_process"]
     # the command stream resumed: in the bag, commands stop at the kill and come again from the restarted
     # process; the one gap in them is the outage

@@ -265,7 +265,14 @@ def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_pa
     # the logged gap is the bag's: states between the killed one's last command and the survivor's first
     (first_new,) = changes[-1]
     assert first_new == min(after)
-    assert last["periods_without_command"] == (first_new - max(killed_stamps)) // MS - 1
+    # the plant's last command of the killed one is in the bag, and the gap it logged runs from it to the bag's
+    # first command of the new term; the recorder may hold a few later ones of the killed process that never
+    # reached the plant (each reader gets a sample on its own: a SIGKILL between two deliveries; 3 periods under a
+    # CPU hog here, 2026-12-19), never earlier ones
+    plant_last_ns = first_new - round((last["t_s"] - last["last_command_t_s"]) * 1e9)
+    assert min(abs(plant_last_ns - stamp) for stamp in killed_stamps) < MS // 2, (plant_last_ns, killed_stamps[-5:])
+    assert 0 <= max(killed_stamps) - plant_last_ns <= 20 * MS, (plant_last_ns, max(killed_stamps))
+    assert last["periods_without_command"] == round((first_new - plant_last_ns) / MS) - 1
     assert abs(first_new - killed_wall_ns) < 1_000_000_000   # within a second of the kill
     # one command per state after the takeover (no second voice), and never a NaN
     stamps_after = [stamp for (stamp, _, _) in commands if stamp >= first_new]

@@ -92,8 +92,10 @@ class ManagerPublisher:
         except ValueError:
             return
         key = next((topic for topic in counts if topic.rsplit("/", 1)[-1] == topics.JOINT_STATES), None)
-        if key is not None:
-            self.recorder_received = max(self.recorder_received, int(counts[key]))
+        received = self.recorder_received
+        # None: no recorder to wait for, or lockstep gave up on it after RECORDER_STALL_S; late counts change nothing
+        if key is not None and received is not None:
+            self.recorder_received = max(received, int(counts[key]))
 
     def _wait_for_recorder(self, k: int) -> None:
         """Lockstep flow control: hold period k back until the recorder is within ``RECORDER_WINDOW``."""

@@ -324,7 +324,15 @@ class VscManager(LifecycleNode):
                 raise SystemExit(f"{self.get_name()}: mcap_recorder not ready after start_timeout "
                                  f"({self.own['start_timeout']} s)")
             executor.spin_once(timeout_sec=0.05)
-        settle = time.monotonic() + 0.3   # the recorder's side of discovery can trail ours
+        # ready means the recorder's readers matched our writers; ours must match theirs too, or the first
+        # (volatile) samples are lost, and lockstep, which waits for the recorder's counts, would stall on them
+        volatile = [self.publisher.state_pub, self.publisher.command_pub or self.publisher.array_pub]
+        while rclpy.ok() and not all(pub.get_subscription_count() >= 1 for pub in volatile):
+            if time.monotonic() > deadline:
+                raise SystemExit(f"{self.get_name()}: the recorder is ready but our joint_states / effort command "
+                                 f"publishers saw no subscriber within start_timeout ({self.own['start_timeout']} s)")
+            executor.spin_once(timeout_sec=0.05)
+        settle = time.monotonic() + 0.3   # the rest of the recorder's side of discovery can trail ours
         while rclpy.ok() and time.monotonic() < settle:
             executor.spin_once(timeout_sec=0.05)
 
