@@ -944,6 +944,30 @@ def test_every_node_idles_at_low_cpu_and_exits_on_sigint_and_sigterm(ros, tmp_pa
         assert open_bag(tmp_path / round_name).closed
 
 
+
+def test_a_recorder_interrupted_while_it_starts_leaves_a_closed_bag(ros, tmp_path):
+    """SIGINT the moment the bag is on disk, while the recorder still builds its subscriptions and timers:
+    rclpy's handler invalidates the context, the next create_* raises; the bag must still be closed (CI,
+    2026-12-19: a SIGINT 1.0-1.4 s after start left it open and empty, exit 0)."""
+    from vsc_ros.bag.reader import open_bag
+
+    for attempt in range(3):
+        bag = tmp_path / f"bag{attempt}"
+        saved = ros.env
+        ros.env = dict(saved, ROS_DOMAIN_ID=str(230 + attempt))   # alone: nothing to record
+        try:
+            recorder = ros.start("mcap_recorder", "-p", f"bag_dir:={bag}")
+        finally:
+            ros.env = saved
+        deadline = time.monotonic() + 60
+        while not (bag / "metadata.yaml").exists() and recorder.popen.poll() is None:
+            assert time.monotonic() < deadline, "the recorder wrote no metadata.yaml within 60 s"
+            time.sleep(0.001)
+        recorder.popen.send_signal(signal.SIGINT)
+        recorder.expect_failure = True   # its exit status is checked here, not by the harness
+        assert recorder.popen.wait(timeout=20) == 0, recorder.stderr()[-2000:]
+        assert open_bag(bag).closed, (attempt, recorder.stdout()[-1000:], recorder.stderr()[-1000:])
+
 def _graph_as_seen(ros: Harness, names) -> dict:
     """What ``ros2 node list``, ``ros2 topic list -t`` and ``ros2 param list`` would show of ``names``."""
     from rcl_interfaces.srv import ListParameters

@@ -118,6 +118,11 @@ class ControllerNode(Node):
         # next command went out, so its few hundred microseconds never sit between a state and its answer
         self.create_subscription(JointTrajectory, topics.REFERENCE, self.on_reference_bytes, topics.reference_qos(),
                                  raw=True)
+        # latched: the time origin (ns, the chunks' header.stamp) of the reference chunks taken in, each time it
+        # changes; plant_sim's realtime loop starts when every controller holds the reference from its t_0 (our
+        # side of discovery with the trajectory node can trail the plant's by a second under load)
+        self.ready_publisher = self.create_publisher(String, "~/ready", topics.latched_qos())
+        self.ready_origin = None
         self._chunks: list[bytes] = []
         # taking chunks in is a timer event of its own, a fifth of a period after an answer: in a composed
         # process the plant has taken the command by then, and the next state is most of a period away
@@ -279,6 +284,10 @@ class ControllerNode(Node):
         if self.last_state_stamp >= 0:
             trajectory = trajectory.dropped_before(self.last_state_stamp)
         self.trajectory = trajectory
+        origin = stamp_to_ns(msg.header.stamp)
+        if origin != self.ready_origin:
+            self.ready_origin = origin
+            self.ready_publisher.publish(String(data=str(origin)))
 
     def reference_for(self, stamp: int):
         """The reference at ``stamp``, or ``None`` (counted by why) when the held trajectory misses it."""

@@ -74,29 +74,35 @@ class McapRecorder(Node):
                                                      max_bag_duration_ns=round(max_bag_duration * 1e9)))
         except (FileExistsError, OSError) as error:
             raise SystemExit(f"{self.get_name()}: cannot create bag {bag_dir}: {error}") from None
-        self.received: dict[str, int] = {}
-        self.lost: dict[str, int] = {}   # messages the middleware reports lost before they reached us
-        self.subscriptions_by_topic = {}
-        for name, cls in available:
-            qos = {topics.RUN_INFO: topics.latched_qos(), topics.DIAGNOSTICS: 10,
-                   topics.REFERENCE: topics.reference_qos(topics.SAMPLE_DEPTH)}.get(name, topics.sample_qos())
-            resolved = self.resolve_topic_name(name)
-            self.writer.add_topic(resolved, _TYPES[cls], qos if not isinstance(qos, int) else None)
-            self.received[resolved] = 0
-            self.lost[resolved] = 0
-            self.subscriptions_by_topic[resolved] = self.create_subscription(
-                cls, name, self._callback(resolved, cls in _STAMPED), qos, raw=True,
-                event_callbacks=SubscriptionEventCallbacks(message_lost=self._lost_callback(resolved)))
-        self.ready_publisher = self.create_publisher(String, "~/ready", topics.latched_qos())
-        # what has arrived so far, per topic (JSON), every 20 ms while it changes: a lockstep publisher that
-        # outruns us would lose samples beyond the topics' depth, so vsc_manager paces itself by this
-        self.received_publisher = self.create_publisher(String, "~/received", 10)
-        self._received_sent = None
-        self.received_timer = self.create_timer(0.02, self.publish_received)
-        self.ready = False
-        self.ready_timer = self.create_timer(0.05, self.check_ready)
-        self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
-        self.exit_code = 0
+        try:
+            self.received: dict[str, int] = {}
+            self.lost: dict[str, int] = {}   # messages the middleware reports lost before they reached us
+            self.subscriptions_by_topic = {}
+            for name, cls in available:
+                qos = {topics.RUN_INFO: topics.latched_qos(), topics.DIAGNOSTICS: 10,
+                       topics.REFERENCE: topics.reference_qos(topics.SAMPLE_DEPTH)}.get(name, topics.sample_qos())
+                resolved = self.resolve_topic_name(name)
+                self.writer.add_topic(resolved, _TYPES[cls], qos if not isinstance(qos, int) else None)
+                self.received[resolved] = 0
+                self.lost[resolved] = 0
+                self.subscriptions_by_topic[resolved] = self.create_subscription(
+                    cls, name, self._callback(resolved, cls in _STAMPED), qos, raw=True,
+                    event_callbacks=SubscriptionEventCallbacks(message_lost=self._lost_callback(resolved)))
+            self.ready_publisher = self.create_publisher(String, "~/ready", topics.latched_qos())
+            # what has arrived so far, per topic (JSON), every 20 ms while it changes: a lockstep publisher that
+            # outruns us would lose samples beyond the topics' depth, so vsc_manager paces itself by this
+            self.received_publisher = self.create_publisher(String, "~/received", 10)
+            self._received_sent = None
+            self.received_timer = self.create_timer(0.02, self.publish_received)
+            self.ready = False
+            self.ready_timer = self.create_timer(0.05, self.check_ready)
+            self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
+            self.exit_code = 0
+        except BaseException:
+            # a Ctrl-C during start-up (rclpy's handler invalidates the context: the next create_* raises) or any
+            # other failure here: the bag is already on disk, so close it rather than leave it open and empty
+            self.writer.close()
+            raise
         self.get_logger().info(f"recording {len(self.received)} topics to {bag_dir}")
 
     def _callback(self, topic: str, stamped: bool):

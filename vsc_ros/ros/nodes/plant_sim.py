@@ -108,6 +108,7 @@ class PlantSim(Node):
                              f"{self.command_interface!r} in {self.mode}")
         self.add_on_set_parameters_callback(self.on_parameters)
         self.recorder_ready = not own["wait_for_recorder"]
+        self.controller_origin: dict[str, int | None] = {}   # a controller's ~/ready topic -> the t_0 it holds
         if not self.recorder_ready:
             self.create_subscription(String, f"{topics.RECORDER_NODE}/ready", self.on_recorder_ready,
                                      topics.latched_qos())
@@ -336,7 +337,36 @@ class PlantSim(Node):
         if not reference:
             return (f"no trajectory_publisher publishes reference; the controller ({', '.join(command)}) "
                     "waits for it")
+        waiting = self.controllers_without_reference() if self.start_ns is not None else []
+        if waiting:
+            return (f"the controller ({', '.join(waiting)}) received no reference chunk from "
+                    f"{', '.join(reference)}")
         return f"the controller ({', '.join(command)}) did not answer"
+
+    def controllers_without_reference(self) -> list[str]:
+        """The command publishers that announce what they hold (``~/ready``, latched: the time origin of their
+        reference chunks) and do not yet hold this run's t_0 (``start_ns``). A controller without ``~/ready``
+        (not one of ours) is not waited for."""
+        command_topic = (topics.EFFORT_COMMAND if self.command_interface == "stamped"
+                         else topics.EFFORT_COMMANDS_ROS2_CONTROL)
+        waiting = []
+        for info in self.get_publishers_info_by_topic(self.resolve_topic_name(command_topic)):
+            topic = f"{info.node_namespace.rstrip('/')}/{info.node_name}/ready"
+            if topic not in self.controller_origin:
+                if self.count_publishers(topic) == 0:
+                    continue
+                self.controller_origin[topic] = None
+                self.create_subscription(String, topic, lambda msg, t=topic: self._on_controller_ready(t, msg),
+                                         topics.latched_qos())
+            if self.controller_origin[topic] != self.start_ns:
+                waiting.append(info.node_name)
+        return waiting
+
+    def _on_controller_ready(self, topic: str, msg: String) -> None:
+        try:
+            self.controller_origin[topic] = int(msg.data)
+        except ValueError:
+            self.get_logger().error(f"{topic}: {msg.data[:80]!r} is no time origin (ns); ignored")
 
     def wait_for_graph(self) -> None:
         """Lockstep start: wait until a controller listens to the state and publishes commands."""
@@ -418,13 +448,32 @@ class PlantSim(Node):
         self.previous_stamp = None
         done = []
         # announce t_0 a moment ahead, so the reference around it is at the controller before state 0
+        # and wait until every controller that says what it holds (its ~/ready) holds it; if one does not by t_0,
+        # announce a later t_0 (twice the lead each time) rather than start with states it has no reference for
         lead = self.start_lead
-        self.start_ns = self.get_clock().now().nanoseconds + int(lead * 1e9)
-        self.arbiter.start_ns = self.start_ns
-        self.publish_run_info()
-        first_tick = time.monotonic() + lead
-        while rclpy.ok() and time.monotonic() < first_tick:
-            self.loop_executor.spin_once(timeout_sec=first_tick - time.monotonic())
+        deadline = time.monotonic() + self.get_parameter("start_timeout").value
+        while True:
+            self.start_ns = self.get_clock().now().nanoseconds + int(lead * 1e9)
+            self.arbiter.start_ns = self.start_ns
+            self.publish_run_info()
+            first_tick = time.monotonic() + lead
+            while rclpy.ok() and time.monotonic() < first_tick:
+                self.loop_executor.spin_once(timeout_sec=max(0.0, min(0.01, first_tick - time.monotonic())))
+                if not self.controllers_without_reference():
+                    break
+            if not rclpy.ok():
+                return
+            waiting = self.controllers_without_reference()
+            if not waiting:
+                break
+            if time.monotonic() > deadline:
+                raise SystemExit(f"{self.get_name()}: graph not connected after start_timeout: "
+                                 f"{self.missing_node_hint()}")
+            self.get_logger().warning(f"{', '.join(waiting)}: no reference from t_0 = {self.start_ns / 1e9:.3f} s "
+                                      f"after {lead:g} s; announcing a later t_0")
+            lead *= 2
+        while rclpy.ok() and time.monotonic() < first_tick:   # the rest of the lead: t_0 is the announced one
+            self.loop_executor.spin_once(timeout_sec=max(0.0, first_tick - time.monotonic()))
 
         def tick():
             applied = None
