@@ -559,3 +559,24 @@ def test_non_revolute_urdf_joints_are_refused_by_name(tmp_path, joint2_type, nee
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1 and "joint 'joint2'" in result.stderr, result.stderr
+
+
+def test_one_state_float_integration_equals_the_array_integration_bit_for_bit():
+    """A single run integrates on Python floats (TwoLinkPaperArm.forward_dynamics_floats, rk4_step_floats); a
+    batch of one row goes through the numpy path: the same operations, so the same bits, under random efforts
+    and a disturbance, over 3000 periods with 2 substeps."""
+    from vsc_ros.core.models.two_link import TwoLinkPaperArm
+    from vsc_ros.core.simulation import Disturbance, PlantIntegrator
+
+    rng = np.random.default_rng(7)
+    arm = TwoLinkPaperArm()
+    disturbance = Disturbance(np.array([0.5, -0.2]), np.array([3.0, 1.0]), np.array([2.0, 5.0]))
+    one = PlantIntegrator(arm, 1e-3, substeps=2, initial_position=[1.0, 0.3], disturbance=disturbance)
+    batch = PlantIntegrator(arm, 1e-3, substeps=2, initial_position=[[1.0, 0.3]], disturbance=disturbance)
+    assert one.q.shape == (2,) and batch.q.shape == (1, 2)
+    for _ in range(3000):
+        tau = rng.normal(size=2) * 40.0
+        one.advance(tau)
+        batch.advance(tau[None, :])
+        assert np.array_equal(one.q, batch.q[0]) and np.array_equal(one.q_dot, batch.q_dot[0])
+    assert np.all(np.abs(one.q) > 0.1)   # it moved

@@ -40,9 +40,10 @@ import numpy as np
 
 from vsc_ros.core.control_loop import LoopRunner, Period, SwitchRecord
 
-# header cells of the ring (int64): written by the child, except READ (the parent's)
-WRITTEN, READ, DROPPED, UPDATED, SKIPPED, K, ACTIVE, HOLDING = range(8)
-_HEADER = 8
+# header cells of the ring (int64): written by the child, except READ and COMMANDS (the parent's: how many
+# commands it sent, so the child's once-per-period check is one memory read, not a poll of the pipe)
+WRITTEN, READ, DROPPED, UPDATED, SKIPPED, K, ACTIVE, HOLDING, COMMANDS = range(9)
+_HEADER = 9
 _SHM_DIR = "/dev/shm" if os.path.isdir("/dev/shm") else None
 
 
@@ -63,8 +64,11 @@ class PeriodRing:
             with open(path, "wb") as handle:
                 handle.truncate(size)
         self._map = np.memmap(path, dtype=np.float64, mode="r+", shape=(size // 8,))
-        self.header = self._map[:_HEADER].view(np.int64)
-        self.rows = self._map[_HEADER:].reshape(self.capacity, self.width)
+        # plain ndarray views: a slice of an np.memmap is a memmap too, and its bookkeeping made a period's
+        # write cost 70 us here (the same write on ndarray views: under 10 us)
+        flat = self._map.view(np.ndarray)
+        self.header = flat[:_HEADER].view(np.int64)
+        self.rows = flat[_HEADER:].reshape(self.capacity, self.width)
 
     # --- the writer (loop) ---------------------------------------------------------------------------
     def write(self, period: Period, controller_index: int, wait: bool = False) -> bool:
@@ -76,18 +80,15 @@ class PeriodRing:
                 return False
             time.sleep(1e-3)
         row = self.rows[header[WRITTEN] % self.capacity]
-        n = self.n
         row[0], row[1], row[2] = period.k, period.t, controller_index
         q_d, q_d_dot, q_d_ddot = period.reference
-        for index, values in enumerate((period.q, period.q_dot, q_d, q_d_dot, q_d_ddot, period.command,
-                                        period.applied)):
-            row[3 + index * n:3 + (index + 1) * n] = values
-        flat = [np.ravel(v) for v in period.signals.values()]
-        if flat:
-            values = np.concatenate(flat)
-            if values.size > self.signal_width:
-                raise ValueError(f"signals of {values.size} values do not fit the ring's {self.signal_width}")
-            row[3 + 7 * n:3 + 7 * n + values.size] = values
+        # one assignment of one concatenation: each slice assignment costs more than the copy itself
+        values = np.concatenate((period.q, period.q_dot, q_d, q_d_dot, q_d_ddot, period.command, period.applied,
+                                 *[np.ravel(v) for v in period.signals.values()]))
+        if values.size > self.width - 3:
+            raise ValueError(f"signals of {values.size - 7 * self.n} values do not fit the ring's "
+                             f"{self.signal_width}")
+        row[3:3 + values.size] = values
         header[WRITTEN] += 1
         return True
 
@@ -160,6 +161,8 @@ class LoopProcess:
         self.error: str | None = None
         self._eof = False                 # the child's end of the pipe closed (it exited, or was killed)
         self._poll_lock = threading.Lock()   # the publisher thread and the node's main thread both poll
+        self._send_lock = threading.Lock()   # a command and its count go together
+        self.ring = None
         info = self._expect("ready", start_timeout)
         self.controller_names = list(info["controllers"])
         self.layouts = {name: list(layout) for name, layout in info["layouts"].items()}
@@ -218,10 +221,14 @@ class LoopProcess:
         return self.process.poll() is None
 
     def _send(self, message) -> None:
-        try:
-            self._conn.send(message)
-        except (BrokenPipeError, OSError):
-            pass   # the child is gone: its end (or error) was or will be read by poll
+        """A command: sent whole, then counted in the ring's COMMANDS cell, which the child reads each period."""
+        with self._send_lock:
+            try:
+                self._conn.send(message)
+            except (BrokenPipeError, OSError):
+                return   # the child is gone: its end (or error) was or will be read by poll
+            if self.ring is not None:
+                self.ring.header[COMMANDS] += 1
 
     # --- state ---------------------------------------------------------------------------------------
     @property
@@ -348,6 +355,15 @@ def _end_with_parent() -> None:
         pass
 
 
+def _apply_command(loop, command) -> None:
+    if command[0] == "switch":
+        loop.switch(command[1])
+    elif command[0] == "hold":
+        loop.hold_position()
+    elif command[0] == "resume":
+        loop.resume()
+
+
 def _child_main(conn) -> None:
     """The loop process: build, announce, map the ring, wait for start, run, report."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -365,11 +381,18 @@ def _child_main(conn) -> None:
         ring = PeriodRing(path, capacity, n_joints, width)
         ring.header[ACTIVE] = names.index(loop.active)
         conn.send(("attached",))
-        message = conn.recv()
-        if message[0] != "start":
-            conn.send(("end", None))
-            return
+        received = 0   # commands taken (the parent counts those it sent in COMMANDS)
+        while True:   # commands before the start apply to the first period; a stop ends the process
+            message = conn.recv()
+            if message[0] == "start":
+                break
+            received += 1
+            if message[0] == "stop":
+                conn.send(("end", None))
+                return
+            _apply_command(loop, message)
         first_tick = message[1]
+        ring.header[HOLDING] = int(loop.holding)
     except (EOFError, BrokenPipeError, ConnectionResetError):
         return   # the parent is gone (or gave up on us): nothing to report to
     except Exception as error:   # noqa: BLE001 - the parent gets the reason, in one line
@@ -387,20 +410,19 @@ def _child_main(conn) -> None:
     gc.freeze()   # what start-up made stays: shorter collector pauses in the loop
     runner = LoopRunner(loop, config["steps"], config["period"], config["realtime"], first_tick=first_tick,
                         switch_at=config["switch_at"])
-    state = {"stop": False, "switches_sent": 0}
+    state = {"stop": False, "switches_sent": 0, "received": received}
     header = ring.header
 
     def poll():
-        while conn.poll():
+        if header[COMMANDS] == state["received"]:   # the common case: one read of shared memory
+            return
+        while state["received"] < header[COMMANDS]:   # each was sent whole before it was counted
             command = conn.recv()
-            if command[0] == "switch":
-                loop.switch(command[1])
-            elif command[0] == "hold":
-                loop.hold_position()
-            elif command[0] == "resume":
-                loop.resume()
-            elif command[0] == "stop":
+            state["received"] += 1
+            if command[0] == "stop":
                 state["stop"] = True
+            else:
+                _apply_command(loop, command)
         header[HOLDING] = int(loop.holding)
 
     def hand_over(period, wait):

@@ -84,6 +84,22 @@ def rk4_step(plant: ArmModel, q, q_dot, tau, dt):
     return q + sixth * (q_dot + 2.0 * (v2 + v3) + v4), q_dot + sixth * (a1 + 2.0 * (a2 + a3) + a4)
 
 
+def rk4_step_floats(forward_dynamics, q: list, q_dot: list, tau: list, dt: float) -> tuple[list, list]:
+    """:func:`rk4_step` of one state on Python floats (lists), ``forward_dynamics(q, q_dot, tau)`` a model's
+    ``forward_dynamics_floats``: the same operations in the same order, so bit for bit the same result."""
+    half = 0.5 * dt
+    a1 = forward_dynamics(q, q_dot, tau)
+    v2 = [v + half * a for v, a in zip(q_dot, a1)]
+    a2 = forward_dynamics([x + half * v for x, v in zip(q, q_dot)], v2, tau)
+    v3 = [v + half * a for v, a in zip(q_dot, a2)]
+    a3 = forward_dynamics([x + half * v for x, v in zip(q, v2)], v3, tau)
+    v4 = [v + dt * a for v, a in zip(q_dot, a3)]
+    a4 = forward_dynamics([x + dt * v for x, v in zip(q, v3)], v4, tau)
+    sixth = dt / 6.0
+    return ([x + sixth * (v + 2.0 * (b + c) + d) for x, v, b, c, d in zip(q, q_dot, v2, v3, v4)],
+            [v + sixth * (e + 2.0 * (f + g) + h) for v, e, f, g, h in zip(q_dot, a1, a2, a3, a4)])
+
+
 class PlantIntegrator:
     """The plant's side of the loop: holds the state and advances it one control period.
 
@@ -117,6 +133,8 @@ class PlantIntegrator:
         self.limited_count = 0
         #: batch rows: time (s) each row diverged at (NaN: not); a single run raises instead
         self.diverged_at = np.full(shape[:-1], np.nan) if len(shape) == 2 else None
+        # one state and a model with a float form: RK4 on Python floats (the same numbers, a third of the time)
+        self._floats = getattr(plant, "forward_dynamics_floats", None) if self.diverged_at is None else None
 
     @property
     def time(self) -> float:
@@ -141,6 +159,9 @@ class PlantIntegrator:
         dt = self.control_period / self.substeps
         q, q_dot = self.q, self.q_dot
         t0 = self.time
+        if self._floats is not None:
+            self._advance_floats(applied_effort, dt, t0)
+            return
         # a diverging state is detected below and reported once, not as a stream of numpy warnings
         with np.errstate(all="ignore"):
             try:
@@ -163,6 +184,22 @@ class PlantIntegrator:
         self.q, self.q_dot = q, q_dot
         self.step_index += 1
 
+
+    def _advance_floats(self, applied_effort: np.ndarray, dt: float, t0: float) -> None:
+        q, q_dot = self.q.tolist(), self.q_dot.tolist()
+        try:
+            for i in range(self.substeps):
+                tau = applied_effort
+                if self.disturbance is not None and self.disturbance.active:
+                    tau = applied_effort + self.disturbance(t0 + i * dt)
+                q, q_dot = rk4_step_floats(self._floats, q, q_dot, np.asarray(tau, dtype=float).tolist(), dt)
+        except (ValueError, OverflowError, ZeroDivisionError):  # math.cos(inf) and the like
+            q = q_dot = [math.nan] * len(q)
+        if not math.isfinite(sum(x * x for x in q + q_dot)):   # the array path's test: NaN, Inf or |x| > 1e154
+            raise FloatingPointError(f"plant state diverged at t = {t0:.4f} s (q = {np.array(q)}, "
+                                     f"q_dot = {np.array(q_dot)})")
+        self.q, self.q_dot = np.array(q), np.array(q_dot)
+        self.step_index += 1
 
     def advance_braked(self) -> np.ndarray:
         """One control period with the joints' brakes engaged: velocity zero, position held, no motor effort.

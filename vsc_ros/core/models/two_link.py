@@ -58,8 +58,10 @@ class TwoLinkPaperArm(ArmModel):
         Floats for one state (forward dynamics runs four times per RK4 step, and small numpy
         matrices would cost more than the formulas), (B,) arrays for a batch: the same formulas.
         """
-        q1, q2 = joint_columns(q)
-        x3, x4 = joint_columns(q_dot)
+        return self._entries(*joint_columns(q), *joint_columns(q_dot))
+
+    def _entries(self, q1, q2, x3, x4):
+        """:meth:`_appendix` on the components (floats or (B,) arrays)."""
         c1, c2, s2, c12 = cos(q1), cos(q2), sin(q2), cos(q1 + q2)
         den = self._den(c2)
         m12 = 0.68 + 0.36 * c2
@@ -95,6 +97,15 @@ class TwoLinkPaperArm(ArmModel):
         t1, t2 = joint_columns(tau)
         return joint_stack([a33 * x3 + a34 * x4 + b31 * t1 + b32 * t2 + g3,
                             a43 * x3 + a44 * x4 + b32 * t1 + b42 * t2 + g4])
+
+    def forward_dynamics_floats(self, q: list, q_dot: list, tau: list) -> list:
+        """:meth:`forward_dynamics` of one state on Python floats (lists), bit for bit the same: the same
+        operations in the same order, without numpy's per-call cost (the realtime loop integrates one state)."""
+        a33, a34, a43, a44, b31, b32, b42, g3, g4 = self._entries(q[0], q[1], q_dot[0], q_dot[1])
+        x3, x4 = q_dot
+        t1, t2 = tau
+        return [a33 * x3 + a34 * x4 + b31 * t1 + b32 * t2 + g3,
+                a43 * x3 + a44 * x4 + b32 * t1 + b42 * t2 + g4]
 
     def mass_matrix(self, q):
         """M = B^-1 (the Appendix's B is M^-1 with a rounded determinant)."""
