@@ -19,7 +19,7 @@ from rosbags.highlevel import AnyReader
 from vsc_ros.bag.reader import open_bag
 
 VSC = [sys.executable, "-m", "vsc_ros"]
-_domain = iter(range(215, 229))
+_domain = iter(range(102, 116))   # apart from every other test's fixed domains and the free ones (1-101)
 PERIOD_NS = 1_000_000   # tvsc_two_link: 1 kHz
 COMMAND_TIMEOUT_S = 2.0   # the plant's in a run (bringup.PLANT_COMMAND_TIMEOUT_S)
 
