@@ -47,6 +47,11 @@ def test_short_bench_entries_say_what_ran_and_add_up():
         assert entry["fresh_command_ratio"] == pytest.approx(entry["updated_periods"] / 1000), key
         assert entry["every_message_recorded"], key
     assert report["bare_loop_fifo"]["priority"] == fifo and report["bare_loop"]["priority"] == 0
+    # the loop body alone: every period of the second, updated or skipped, its CPU per period from its own marks
+    alone = report["loop_alone"]
+    assert alone["priority"] == fifo
+    assert alone["steps"] == 1000 == alone["updated_periods"] + alone["skipped_periods"]
+    assert alone["cpu_us_per_period"] == pytest.approx(alone["loop_thread_cores"] * 1e3, rel=0.05)
 
 
 def test_repeat_below_one_is_refused_in_one_line():

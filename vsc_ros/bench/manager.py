@@ -5,6 +5,8 @@ machine may be shared):
 
 * ``bare_loop``: a Python thread in this process sleeping to absolute 1 kHz deadlines, nothing else (the
   floor a Python loop has here now); ``bare_loop_fifo``: the same thread under SCHED_FIFO 50;
+* ``loop_alone``: the manager's loop body (arm, TVSC law, reference: :class:`LoopRunner`) to the same
+  deadlines under SCHED_FIFO 50 in a thread, without ROS: the floor of the manager's loop CPU;
 * ``manager``: ``vsc-ros run tvsc_two_link --manager --mode realtime``, the recorder in its own process
   (defaults: the loop in a process of its own under SCHED_FIFO 50);
 * ``manager_normal_scheduling``: the same with ``thread_priority: 0`` (the loop under the normal scheduler);
@@ -81,6 +83,42 @@ def bare_loop(duration: float, period: float = 1e-3, priority: int = 0) -> dict:
             "late_over_0.5ms_ratio": sum(v > 500 for v in lateness) / len(lateness)}
 
 
+def loop_alone(duration: float, scenario: str = "tvsc_two_link", priority: int = 0) -> dict:
+    """The manager's loop body without ROS: :class:`~vsc_ros.core.control_loop.LoopRunner` on the scenario's
+    :class:`~vsc_ros.core.control_loop.ControlLoop` (arm, law, reference) to absolute 1 kHz deadlines in a
+    thread of this process, every period handed to nothing. Its thread CPU is the floor of the manager's loop
+    CPU: what the laws and the arm cost in Python here, sleeping between periods (caches cold at each wake)."""
+    from vsc_ros import scenarios
+    from vsc_ros.core.control_loop import LoopRunner
+    from vsc_ros.scenarios.factories import build_control_loop
+
+    params = scenarios.load(scenario)
+    period = float(params["control_period"])
+    runner = LoopRunner(build_control_loop(params), int(round(duration / period)), period, realtime=True)
+    applied = {"priority": 0}
+
+    def run():
+        if priority > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+                applied["priority"] = priority
+            except OSError:
+                pass
+        runner.first_tick = time.monotonic() + 0.01
+        runner.run(lambda period, wait: True, stop=lambda: False)
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    thread.join()
+    (cpu0, wall0, _), (cpu1, wall1, _) = runner.marks["start"], runner.marks["end"]
+    report = runner.report()
+    return {"tick_lateness_us": summary(report["lateness_us"].tolist(), (50, 99), suffix="_us"),
+            "priority": applied["priority"], "loop_thread_cores": (cpu1 - cpu0) / (wall1 - wall0),
+            "cpu_us_per_period": (cpu1 - cpu0) / max(1, report["counts"]["periods"]) * 1e6,
+            "updated_periods": report["counts"]["updated"], "skipped_periods": report["counts"]["skipped"],
+            "steps": report["counts"]["periods"]}
+
+
 def _late_subscriber(duration: float, join_at: float):
     """A bring-up ``monitor`` that starts the subscriber process once the loop ran ``join_at`` s."""
     state = {}
@@ -130,6 +168,7 @@ def manager_run(duration: float, domain_id: int, compose: bool = False, late_sub
 ENTRIES = {
     "bare_loop": lambda d, domain: bare_loop(d),
     "bare_loop_fifo": lambda d, domain: bare_loop(d, priority=FIFO_PRIORITY),
+    "loop_alone": lambda d, domain: loop_alone(d, priority=FIFO_PRIORITY),
     "manager": lambda d, domain: manager_run(d, domain),
     "manager_normal_scheduling": lambda d, domain: manager_run(d, domain, options={"thread_priority": 0}),
     "manager_thread": lambda d, domain: manager_run(d, domain, options={"loop_process": False, "thread_priority": 0}),
@@ -196,6 +235,12 @@ def format_bench_manager(report: dict) -> str:
         lines.append(f"{label:<36}{us(bare['tick_lateness_us'], 'p50_us')}"
                      f"{us(bare['tick_lateness_us'], 'p99_us')}{us(bare['tick_lateness_us'], 'max_us')}"
                      f"{'':>9}{'':>9}{'':>7}  late > 0.5 ms in {bare['late_over_0.5ms_ratio']:.2%}")
+    alone = report.get("loop_alone")
+    if alone:
+        lines.append(f"{'loop body alone, no ROS, FIFO 50':<36}{us(alone['tick_lateness_us'], 'p50_us')}"
+                     f"{us(alone['tick_lateness_us'], 'p99_us')}{us(alone['tick_lateness_us'], 'max_us')}"
+                     f"{'':>9}{alone['loop_thread_cores']:>9.2f}{'':>7}  {alone['cpu_us_per_period']:.0f} us CPU "
+                     f"per period (the floor of the manager's loop CPU)")
     for key in ("manager", "manager_normal_scheduling", "manager_thread", "manager_composed", "manager_late_subscriber",
                 "manager_thread_late_subscriber"):
         e = report[key]
