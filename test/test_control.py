@@ -560,3 +560,24 @@ def test_state_is_a_copy_and_foreign_keys_are_ignored():
     tvsc = scenarios.build(scenarios.load("tvsc_two_link")).controller
     tvsc.restore({"controller": "IVSC", "integral_state": np.ones(3)})  # nothing TVSC holds: no change
     assert tvsc.state()["_previous_table_torque"] is None
+
+
+def test_effort_step_at_a_switch_against_the_100_ms_before_by_hand():
+    """effort_step_at on a hand-made effort: samples every 10 ms, the switch at t = 0.2 s (sample 20)."""
+    from vsc_ros.analysis.metrics import effort_step_at
+
+    t = np.arange(30) * 0.01
+    effort = np.zeros((30, 2))
+    effort[:, 0] = np.arange(30) * 0.5            # changes of 0.5 every sample
+    effort[5, 1] = 9.0                             # a 9 N m blip at 0.05 s: outside the 100 ms before 0.2 s
+    effort[15, 1] = 2.0                            # inside: changes of 2 at samples 15 and 16
+    effort[20:, 1] = 1.5                           # the step at the switch: 1.5
+    found = effort_step_at(t, effort, 0.2)
+    assert found["t_s"] == pytest.approx(0.2)
+    assert found["effort_step_nm"] == pytest.approx([0.5, 1.5])
+    assert found["largest_step_before_nm"] == pytest.approx([0.5, 2.0])
+    assert found["step_within_history"] is True
+    effort[20:, 1] = 3.0
+    assert effort_step_at(t, effort, 0.2)["step_within_history"] is False
+    with pytest.raises(ValueError, match="no sample before"):
+        effort_step_at(t, effort, 0.0)

@@ -73,6 +73,24 @@ def test_switch_at_1_5_s_is_recorded_bumpless_and_settles(tmp_path):
     before = np.abs(np.diff(effort[k - 100:k], axis=0)).max(axis=0)
     assert np.all(np.abs(effort[k] - effort[k - 1]) <= before)
     assert all(j["final_abs_error_rad"] <= 0.01 for j in report["joints"]), report["joints"]
+    # the run's own figures (from the applied effort in its bag) agree with the commands read here
+    in_bag = report["switches"][0]["in_bag"]
+    assert in_bag["effort_step_nm"] == pytest.approx(np.abs(effort[k] - effort[k - 1]), abs=1e-9)
+    assert in_bag["largest_step_before_nm"] == pytest.approx(before, abs=1e-9) and in_bag["step_within_history"]
+
+
+def test_ivsc_keeps_the_ideal_response_and_switches_to_computed_torque_bumpless(tmp_path):
+    """Paper 003: the IVSC response "can almost be maintained" at the ideal sliding-mode response (13)-(14);
+    issue 17's bound 0.005 rad. Lockstep (the figures do not depend on this machine's timing)."""
+    result = vsc("run", "ivsc_puma560", "--manager", "--switch", "1.0=computed_torque", "--out",
+                 str(tmp_path / "bag"), "--json", "--no-figures")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert len(report["max_abs_deviation_from_ideal_rad"]) == 3
+    assert max(report["max_abs_deviation_from_ideal_rad"]) <= 0.005, report["max_abs_deviation_from_ideal_rad"]
+    (switch,) = report["switches"]
+    assert (switch["from"], switch["to"]) == ("ivsc", "computed_torque") and switch["in_bag"]["step_within_history"]
+    assert all(j["final_abs_error_rad"] <= 0.01 for j in report["joints"]), report["joints"]
 
 
 @pytest.mark.parametrize("layout", [[], ["--compose"]], ids=["recorder_apart", "recorder_composed"])

@@ -52,6 +52,22 @@ def joint_metrics(joint_names, t, q, q_ref, effort, sliding_surface=None, bounda
     return rows
 
 
+def effort_step_at(t, effort, t_switch: float, window_s: float = 0.1) -> dict:
+    """How bumpless a change at ``t_switch`` was: per joint, the step |tau_k - tau_(k-1)| at the first sample
+    t_k >= ``t_switch`` against the largest period-to-period change |tau_i - tau_(i-1)| over the ``window_s``
+    before it (t_switch - window_s <= t_i < t_k). Arrays are (samples, joints); N m."""
+    t = np.asarray(t, dtype=float)
+    effort = np.asarray(effort, dtype=float)
+    k = int(np.searchsorted(t, t_switch - 1e-9))
+    if not 0 < k < len(t):
+        raise ValueError(f"no sample before and at t = {t_switch} s (the run spans {t[0]:.3f}-{t[-1]:.3f} s)")
+    changes = np.abs(np.diff(effort, axis=0))   # changes[i - 1] = |tau_i - tau_(i-1)|
+    before = [i for i in range(1, k) if t[i] >= t_switch - window_s - 1e-9]
+    largest = changes[[i - 1 for i in before]].max(axis=0) if before else np.zeros(effort.shape[1])
+    return {"t_s": float(t[k]), "effort_step_nm": changes[k - 1].tolist(), "largest_step_before_nm": largest.tolist(),
+            "step_within_history": bool(np.all(changes[k - 1] <= largest + 1e-12))}
+
+
 def result_metrics(result) -> list[dict]:
     """Metrics of a :class:`vsc_ros.core.simulation.SimulationResult`."""
     return joint_metrics(result.joint_names, result.t, result.q, result.q_ref, result.effort,

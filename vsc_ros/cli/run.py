@@ -7,6 +7,8 @@ from __future__ import annotations
 import json
 import sys
 
+import numpy as np
+
 from vsc_ros.cli.support import (DOMAIN_HELP, CliError, add_scheduling_options, degraded_status, format_summary,
                                 periods_text, scheduling_from_args, warner)
 from vsc_ros.ros import health as run_health
@@ -83,6 +85,18 @@ def _run_report(args, outcome) -> tuple[dict, list, object]:
         if run_data.periods is not None:   # the same figures read back from the bag alone
             report["timing"]["from_bag"] = run_data.periods
         report["joints"] = run_data.metrics()
+        from vsc_ros.analysis.metrics import effort_step_at
+
+        from vsc_ros.scenarios.factories import ideal_response
+
+        ideal = ideal_response(run_data.params, run_data.t, run_data.q.shape[1])
+        if ideal is not None:   # IVSC on a step: the sliding-mode response (13)-(14) it should keep
+            report["max_abs_deviation_from_ideal_rad"] = np.abs(run_data.q - ideal).max(axis=0).tolist()
+        for switch in report.get("switches", []):   # the bag's applied effort at each switch (issue 17's test)
+            try:
+                switch["in_bag"] = effort_step_at(run_data.t, run_data.effort, switch["t_s"])
+            except ValueError as error:
+                switch["in_bag"] = {"error": str(error)}
         report["bag"] = str(outcome.bag)
         report["log_dir"] = str(outcome.log_dir)
         report["counts"] = bringup.count_check(outcome.reports, outcome.unreported_nodes)
@@ -127,6 +141,14 @@ def _print_run(outcome, report: dict, figures: list) -> None:
     for switch in report.get("switches", []):
         print(f"switch at {switch['t_s']:.3f} s: {switch['from']} -> {switch['to']}, effort before "
               f"{[round(v, 3) for v in switch['effort_before']]}, after {[round(v, 3) for v in switch['effort_after']]}")
+        in_bag = switch.get("in_bag") or {}
+        if "effort_step_nm" in in_bag:
+            print(f"  in the bag: effort step {[round(v, 3) for v in in_bag['effort_step_nm']]} N m at the switch, "
+                  f"largest period-to-period change in the 100 ms before "
+                  f"{[round(v, 3) for v in in_bag['largest_step_before_nm']]} N m")
+    if "max_abs_deviation_from_ideal_rad" in report:
+        print("max |q - ideal sliding-mode response| per joint: "
+              + " / ".join(f"{v:.4f}" for v in report["max_abs_deviation_from_ideal_rad"]) + " rad")
     if outcome.bag is not None:
         print(_bag_line(outcome, report["counts"]))
     if figures:
