@@ -123,3 +123,4 @@ def test_ros_arguments_give_each_node_its_planned_parameters(scenario, mode, res
 
 def scenarios_controller(scenario: str) -> str:
     return yaml.safe_load((CONFIG_DIR / f"{scenario}.yaml").read_text())["/**"]["ros__parameters"]["controller"]
+

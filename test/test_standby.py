@@ -213,6 +213,10 @@ def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_pa
         time.sleep(1.5)
         pids = _controller_pids(process.pid)
         assert set(pids) == {"tvsc_controller", "tvsc_controller_standby"}, _children(process.pid)
+        # a run that must outlive a death keeps Fast DDS off shared memory (plan.fault_tolerant_environment)
+        for pid in pids.values():
+            environ = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+            assert b"FASTDDS_BUILTIN_TRANSPORTS=UDPv4" in environ, pid
         # exactly one commands, the other follows (during a swap both say active for a moment: wait it out)
         until = time.monotonic() + 1.0
         while len(active := [node for node in pids if _active(log_dir, node)]) != 1 and time.monotonic() < until:
@@ -265,13 +269,14 @@ def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_pa
     # the logged gap is the bag's: states between the killed one's last command and the survivor's first
     (first_new,) = changes[-1]
     assert first_new == min(after)
-    # the plant's last command of the killed one is in the bag, and the gap it logged runs from it to the bag's
-    # first command of the new term; the recorder may hold a few later ones of the killed process that never
-    # reached the plant (each reader gets a sample on its own: a SIGKILL between two deliveries; 3 periods under a
-    # CPU hog here, 2026-12-19), never earlier ones
+    # the gap the plant logged runs from its last command of the killed one to the bag's first command of the new
+    # term; that last command is the bag's last of the killed one to within the commands in flight at the kill:
+    # each reader gets a sample on its own, so a SIGKILL between two deliveries leaves one reader a command the
+    # other never got (the recorder 3 periods more than the plant under a CPU hog here, 2026-12-19; once, on UDP,
+    # the plant one the recorder never logged)
     plant_last_ns = first_new - round((last["t_s"] - last["last_command_t_s"]) * 1e9)
-    assert min(abs(plant_last_ns - stamp) for stamp in killed_stamps) < MS // 2, (plant_last_ns, killed_stamps[-5:])
-    assert 0 <= max(killed_stamps) - plant_last_ns <= 20 * MS, (plant_last_ns, max(killed_stamps))
+    assert abs(max(killed_stamps) - plant_last_ns) <= 20 * MS, (plant_last_ns, killed_stamps[-5:])
+    assert plant_last_ns % MS == first_new % MS   # on the state grid
     assert last["periods_without_command"] == round((first_new - plant_last_ns) / MS) - 1
     assert abs(first_new - killed_wall_ns) < 1_000_000_000   # within a second of the kill
     # one command per state after the takeover (no second voice), and never a NaN
@@ -313,3 +318,12 @@ def test_launch_and_run_plan_the_standby_alike_and_refuse_it_where_it_cannot_wor
     result = subprocess.run(VSC + ["run", "tvsc_two_link", "--standby", "--no-record"], capture_output=True,
                             text=True, timeout=60, env=ENV)
     assert result.returncode == 2 and "a hot standby needs --mode realtime" in result.stderr.strip().splitlines()[-1]
+
+
+def test_fault_tolerant_runs_keep_fast_dds_off_shared_memory_unless_the_user_chose():
+    from vsc_ros.orchestration.plan import fault_tolerant_environment
+
+    assert fault_tolerant_environment(False, False, {}) == {}
+    assert fault_tolerant_environment(True, False, {}) == {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+    assert fault_tolerant_environment(False, True, {}) == {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+    assert fault_tolerant_environment(True, True, {"FASTDDS_BUILTIN_TRANSPORTS": "SHM"}) == {}

@@ -420,7 +420,9 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
                                     scheduling=scheduling)
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
-    graph = Graph(log_dir, isolated_environment(domain, log_dir, discovery_range))
+    environment = isolated_environment(domain, log_dir, discovery_range)
+    environment.update(plan.fault_tolerant_environment(respawn, standby, environment))
+    graph = Graph(log_dir, environment)
     meter = CpuMeter(graph)
     started = time.monotonic()
 

@@ -148,9 +148,11 @@ def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
     parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration, manager,
                                               allow_degraded, standby)
     restarted = set(plan.respawnable(per_node)) if respawn else set()
+    environment = plan.fault_tolerant_environment(respawn, standby)
     # a standby runs its primary's executable under its own name (launch_ros remaps __node)
     return [Node(package=PACKAGE, executable=interface.spec_of(name).executable, name=name, output="screen",
-                 ros_arguments=ros_arguments(parameter_file, {name: values}), respawn=name in restarted)
+                 ros_arguments=ros_arguments(parameter_file, {name: values}), respawn=name in restarted,
+                 additional_env=environment or None)
             for name, values in per_node.items()]
 
 

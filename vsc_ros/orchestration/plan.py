@@ -9,6 +9,8 @@ plant publishes ``/clock``); realtime puts every node on wall time and nothing p
 """
 from __future__ import annotations
 
+import os
+
 from datetime import datetime
 from pathlib import Path
 
@@ -164,6 +166,21 @@ def _manager_parameters(controller, mode, bag_dir, start_timeout, progress, reco
     return {interface.RECORDER_NODE: {"bag_dir": str(bag_dir), "controller": controller, "use_sim_time": False,
                                       "topics": manager_topics(signals_every), **(recorder_parameters or {})},
             **parameters}
+
+
+def fault_tolerant_environment(respawn: bool, standby: bool, environ=None) -> dict[str, str]:
+    """Environment variables for the nodes of a run that must outlive a node's death (``respawn``,
+    ``standby``): Fast DDS on UDP alone, unless the user chose its transports (``FASTDDS_BUILTIN_TRANSPORTS``).
+
+    Why: with Fast DDS's default shared-memory transport, a SIGKILLed controller stalled the plant's state
+    stream here for 1.0 s and then 1.3 s more in 2 of 7 runs (the recorder's log times of joint_states,
+    2026-12-19); on UDP alone, 0 of 5 (the longest gap 167 ms). Its shared-memory port checks of a dead
+    reader wait about a second each; a loopback UDP socket does not wait for a dead one.
+    """
+    environ = os.environ if environ is None else environ
+    if (respawn or standby) and not environ.get("FASTDDS_BUILTIN_TRANSPORTS"):
+        return {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+    return {}
 
 
 def respawnable(names) -> list[str]:
