@@ -56,9 +56,9 @@ print(len(got), flush=True)
 FIFO_PRIORITY = 50
 
 
-def bare_loop(duration: float, period: float = 1e-3, priority: int = 0) -> dict:
-    """Tick lateness (us) of a thread that only sleeps to absolute deadlines (``priority`` > 0: SCHED_FIFO)."""
-    lateness = []
+def _run_in_thread(body, priority: int) -> int:
+    """``body()`` in a thread of its own, under SCHED_FIFO ``priority`` if > 0 and permitted; the priority
+    it ran at (0 when none or refused)."""
     applied = {"priority": 0}
 
     def run():
@@ -68,6 +68,19 @@ def bare_loop(duration: float, period: float = 1e-3, priority: int = 0) -> dict:
                 applied["priority"] = priority
             except OSError:
                 pass
+        body()
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    thread.join()
+    return applied["priority"]
+
+
+def bare_loop(duration: float, period: float = 1e-3, priority: int = 0) -> dict:
+    """Tick lateness (us) of a thread that only sleeps to absolute deadlines (``priority`` > 0: SCHED_FIFO)."""
+    lateness = []
+
+    def run():
         start = time.monotonic() + 0.01
         for k in range(int(duration / period)):
             deadline = start + k * period
@@ -76,10 +89,8 @@ def bare_loop(duration: float, period: float = 1e-3, priority: int = 0) -> dict:
                 time.sleep(remaining)
             lateness.append(max(0.0, time.monotonic() - deadline) * 1e6)
 
-    thread = threading.Thread(target=run)
-    thread.start()
-    thread.join()
-    return {"tick_lateness_us": summary(lateness, (50, 99), suffix="_us"), "priority": applied["priority"],
+    applied = _run_in_thread(run, priority)
+    return {"tick_lateness_us": summary(lateness, (50, 99), suffix="_us"), "priority": applied,
             "late_over_0.5ms_ratio": sum(v > 500 for v in lateness) / len(lateness)}
 
 
@@ -95,25 +106,16 @@ def loop_alone(duration: float, scenario: str = "tvsc_two_link", priority: int =
     params = scenarios.load(scenario)
     period = float(params["control_period"])
     runner = LoopRunner(build_control_loop(params), int(round(duration / period)), period, realtime=True)
-    applied = {"priority": 0}
 
     def run():
-        if priority > 0:
-            try:
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-                applied["priority"] = priority
-            except OSError:
-                pass
         runner.first_tick = time.monotonic() + 0.01
         runner.run(lambda period, wait: True, stop=lambda: False)
 
-    thread = threading.Thread(target=run)
-    thread.start()
-    thread.join()
+    applied = _run_in_thread(run, priority)
     (cpu0, wall0, _), (cpu1, wall1, _) = runner.marks["start"], runner.marks["end"]
     report = runner.report()
     return {"tick_lateness_us": summary(report["lateness_us"].tolist(), (50, 99), suffix="_us"),
-            "priority": applied["priority"], "loop_thread_cores": (cpu1 - cpu0) / (wall1 - wall0),
+            "priority": applied, "loop_thread_cores": (cpu1 - cpu0) / (wall1 - wall0),
             "cpu_us_per_period": (cpu1 - cpu0) / max(1, report["counts"]["periods"]) * 1e6,
             "updated_periods": report["counts"]["updated"], "skipped_periods": report["counts"]["skipped"],
             "steps": report["counts"]["periods"]}
