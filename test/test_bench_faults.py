@@ -11,6 +11,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from vsc_ros.analysis.command_stream import read_command_stream
 from vsc_ros.bench.faults import bench_faults, format_bench_faults
 
@@ -39,6 +41,11 @@ def test_bench_faults_figures_add_up_with_the_plants_own_counts(tmp_path):
         takeover["periods_without_fresh_command"] == 0 and not ending_there), (ending_there, takeover)
     assert summary["takeover_runs"] == 1 and summary["runs"] == 1
     assert run["final_error_rad"] is not None and run["max_error_during_rad"] is not None
+    # the longest stretch without a state after the fault: whole periods on the plant's grid, and the periods in
+    # it but one were skipped ones (the plant's own count bounds it)
+    gap = run["longest_state_gap_ms"]
+    assert gap == pytest.approx(round(gap), abs=1e-3) and 1 <= round(gap) <= run["skipped_periods"] + 1, run
+    assert summary["longest_state_gap_ms"] == gap
 
 
 def test_bench_faults_refuses_unknown_faults_in_one_line():

@@ -130,8 +130,13 @@ def one_run(fault: str, mode: str, duration: float, rng: random.Random, work: Pa
     taken = [t for t in takeovers if t["from"] == injector.target]
     uncovered = max((sum((report.get("reference_not_covering") or {}).values())
                      for name, report in outcome.reports.items() if name.startswith("tvsc_controller")), default=0)
+    # the longest the plant went without a state after the fault (stamps: the plant's own grid); a plant loop
+    # that stalls (it did for 1 s + 1.3 s on Fast DDS's shared memory after a SIGKILL) shows here
+    stamps_after = run.stamps_ns[t >= t_fault]
+    longest_gap_ms = float(np.max(np.diff(stamps_after)) / 1e6) if len(stamps_after) > 1 else None
     result = {
         "fault": fault, "mode": mode, "target": injector.target, "fault_t_s": round(t_fault, 4),
+        "longest_state_gap_ms": longest_gap_ms,
         "outage_periods": length, "outage_end_t_s": round(end, 4),
         "max_error_during_rad": float(np.max(during)) if during.size else None,
         "max_error_after_rad": float(np.max(after)) if after.size else None,
@@ -192,6 +197,8 @@ def bench_faults(repeat: int = 5, duration: float = 8.0, faults=FAULTS, modes=tu
                 "takeover_step_within_history": sum(bool(t.get("step_within_history")) for t in takeovers),
                 "states_without_reference": _median(r["states_without_reference"] for r in these),
                 "deadline_miss_ratio": _median(r["deadline_miss_ratio"] for r in these),
+                "longest_state_gap_ms": max((r["longest_state_gap_ms"] for r in these
+                                             if r["longest_state_gap_ms"] is not None), default=None),
             })
     return {"scenario": SCENARIO, "repeat": repeat, "duration_s": duration, "fault_window_s": list(FAULT_WINDOW_S),
             "stop_s": STOP_S, "targets": {"final_error_rad": FINAL_ERROR_RAD, "braked_motion_rad": BRAKED_MOTION_RAD,
@@ -208,7 +215,8 @@ def format_bench_faults(report: dict) -> str:
     lines = [f"faults (none = no fault, the baseline): {report['scenario']} realtime 1 kHz, {report['duration_s']:g} s runs, fault at a random time in "
              f"{report['fault_window_s'][0]:g}-{report['fault_window_s'][1]:g} s, medians of {report['repeat']} run(s)",
              f"{'fault':<17}{'mode':<9}{'outage':>7}{'|e| during':>11}{'|e| after':>10}{'final |e|':>10}"
-             f"{'<=0.01':>7}{'braked still':>13}{'takeover':>9}{'<=5':>5}{'step ok':>8}{'no ref':>8}{'misses':>8}"]
+             f"{'<=0.01':>7}{'braked still':>13}{'takeover':>9}{'<=5':>5}{'step ok':>8}{'no ref':>8}{'misses':>8}"
+             f"{'gap ms':>8}"]
     for s in report["summary"]:
         n = s["runs"]
         lines.append(
@@ -218,12 +226,14 @@ def format_bench_faults(report: dict) -> str:
             f"{s['braked_still']:>10}/{s['braked_runs']}"
             f"{_fmt(s['takeover_periods_without_fresh'], '.0f'):>9}{s['takeover_within_periods']:>3}/{s['takeover_runs']}"
             f"{s['takeover_step_within_history']:>6}/{s['takeover_runs']}"
-            f"{_fmt(s['states_without_reference'], '.0f'):>8}{_fmt(s['deadline_miss_ratio'], '.1%'):>8}")
+            f"{_fmt(s['states_without_reference'], '.0f'):>8}{_fmt(s['deadline_miss_ratio'], '.1%'):>8}"
+            f"{_fmt(s['longest_state_gap_ms'], '.0f'):>8}")
     lines.append("outage: periods without a fresh command (the fault's); |e| in rad, max over joints; braked still: runs "
                  "whose arm moved < 0.01 rad while braked / runs that braked; takeover: periods without a fresh command "
                  "at the standby's takeover (median), <=5 and step ok (effort step <= the largest period-to-period change "
                  "in the 100 ms before, every joint) counted over the runs with a takeover; no ref: states the controller "
-                 "had no reference for; misses: the plant's deadline-miss share")
+                 "had no reference for; misses: the plant's deadline-miss share; gap ms: the longest the plant went "
+                 "without a state after the fault (max over the runs; 1 ms is none)")
     load = report["load_avg"]
     lines.append(f"load average {' '.join(f'{v:.2f}' for v in load['before'])} -> "
                  f"{' '.join(f'{v:.2f}' for v in load['after'])} on {load['cpus']} CPUs (shared machine)")
