@@ -15,8 +15,9 @@ the parent through :class:`PeriodRing`, a single-producer single-consumer ring i
 never blocks the writer (a full ring drops the period and counts it, as RealtimePublisher skips a
 publish; lockstep alone waits for space, so nothing is lost).
 
-Commands go to the child over a pipe it polls once per period without waiting (``switch``, ``hold``,
-``resume``, ``stop``); events come back over the same pipe (``ready``, ``switch`` records, ``end`` with
+Commands go to the child over a pipe (``switch``, ``hold``, ``resume``, ``stop``), each counted by the parent
+in the ring's COMMANDS cell once sent: the child's once-per-period check is one read of that cell, and it
+reads the pipe only when the count moved; events come back over the same pipe (``ready``, ``switch`` records, ``end`` with
 the runner's report, ``error``): rare and small, so the child's writes never fill the pipe. The ring's
 file is unlinked as soon as both sides mapped it: nothing is left in /dev/shm even if both are killed.
 The child ends with its parent (PR_SET_PDEATHSIG) and ignores SIGINT (a Ctrl-C reaches the whole process
