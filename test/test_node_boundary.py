@@ -931,7 +931,10 @@ def test_every_node_idles_at_low_cpu_and_exits_on_sigint_and_sigterm(ros, tmp_pa
         before = {name: _cpu_seconds(p.popen.pid) for name, p in processes.items()}
         ros.spin_for(3.0)
         idle = {name: (_cpu_seconds(p.popen.pid) - before[name]) / 3.0 for name, p in processes.items()}
-        assert all(cores < 0.05 for cores in idle.values()), idle
+        # under 5 % of a core per node: the container holds two (each with its timers: CI, 2026-12-19, 0.030 for
+        # the trajectory node and 0.023 for the controller alone)
+        nodes_in = {"vsc_container": 2}
+        assert all(cores < 0.05 * nodes_in.get(name, 1) for name, cores in idle.items()), idle
         for process in processes.values():
             process.popen.send_signal(signum)
         for name, process in processes.items():

@@ -526,13 +526,10 @@ class PlantSim(Node):
             if remaining > 0:
                 if remaining > 5e-4:
                     self.exclusive.check()  # at most once a second, and only with time to spare
-                if self.previous_stamp in self.pending:
-                    # this period's command is in: sleep to the tick. A spin_once that times out costs the loop
-                    # 30-80 us of CPU here (EventsExecutor, measured), a sleep half that; whatever arrives
-                    # meanwhile is taken next period, before that period's command
-                    time.sleep(remaining)
-                else:
-                    self.loop_executor.spin_once(timeout_sec=remaining)
+                # spin, not sleep, even once this period's command is in: composed, the other nodes' callbacks
+                # (the trajectory node's timer, the recorder) run only here (a sleep starved them: 264 states
+                # after the held reference's end in a composed realtime launch, 2026-12-19)
+                self.loop_executor.spin_once(timeout_sec=remaining)
                 continue
             if not context.ok():   # once per tick: the check takes a lock, a few us
                 break
