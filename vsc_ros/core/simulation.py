@@ -166,10 +166,7 @@ class PlantIntegrator:
         with np.errstate(all="ignore"):
             try:
                 for i in range(self.substeps):
-                    tau = applied_effort
-                    if self.disturbance is not None and self.disturbance.active:
-                        tau = applied_effort + self.disturbance(t0 + i * dt)
-                    q, q_dot = rk4_step(self.plant, q, q_dot, tau, dt)
+                    q, q_dot = rk4_step(self.plant, q, q_dot, self._torque(applied_effort, t0 + i * dt), dt)
             except (ValueError, OverflowError):  # math.cos(inf) and the like
                 q = q_dot = np.full(self.q.shape, np.nan)
         if self.diverged_at is None:
@@ -184,15 +181,18 @@ class PlantIntegrator:
         self.q, self.q_dot = q, q_dot
         self.step_index += 1
 
+    def _torque(self, applied_effort, t: float):
+        """The joint torque over a substep from ``t``: the applied effort plus the disturbance d(t), if any."""
+        if self.disturbance is not None and self.disturbance.active:
+            return applied_effort + self.disturbance(t)
+        return applied_effort
 
     def _advance_floats(self, applied_effort: np.ndarray, dt: float, t0: float) -> None:
         q, q_dot = self.q.tolist(), self.q_dot.tolist()
         try:
             for i in range(self.substeps):
-                tau = applied_effort
-                if self.disturbance is not None and self.disturbance.active:
-                    tau = applied_effort + self.disturbance(t0 + i * dt)
-                q, q_dot = rk4_step_floats(self._floats, q, q_dot, np.asarray(tau, dtype=float).tolist(), dt)
+                tau = np.asarray(self._torque(applied_effort, t0 + i * dt), dtype=float).tolist()
+                q, q_dot = rk4_step_floats(self._floats, q, q_dot, tau, dt)
         except (ValueError, OverflowError, ZeroDivisionError):  # math.cos(inf) and the like
             q = q_dot = [math.nan] * len(q)
         if not math.isfinite(sum(x * x for x in q + q_dot)):   # the array path's test: NaN, Inf or |x| > 1e154

@@ -343,14 +343,17 @@ class PlantSim(Node):
                     f"{', '.join(reference)}")
         return f"the controller ({', '.join(command)}) did not answer"
 
+    @property
+    def command_topic(self) -> str:
+        """The topic the commands come on (``command_interface``: stamped, or ros2_control's array)."""
+        return topics.EFFORT_COMMAND if self.command_interface == "stamped" else topics.EFFORT_COMMANDS_ROS2_CONTROL
+
     def controllers_without_reference(self) -> list[str]:
         """The command publishers that announce what they hold (``~/ready``, latched: the time origin of their
         reference chunks) and do not yet hold this run's t_0 (``start_ns``). A controller without ``~/ready``
         (not one of ours) is not waited for."""
-        command_topic = (topics.EFFORT_COMMAND if self.command_interface == "stamped"
-                         else topics.EFFORT_COMMANDS_ROS2_CONTROL)
         waiting = []
-        for info in self.get_publishers_info_by_topic(self.resolve_topic_name(command_topic)):
+        for info in self.get_publishers_info_by_topic(self.resolve_topic_name(self.command_topic)):
             topic = f"{info.node_namespace.rstrip('/')}/{info.node_name}/ready"
             if topic not in self.controller_origin:
                 if self.count_publishers(topic) == 0:
@@ -372,10 +375,8 @@ class PlantSim(Node):
         """Lockstep start: wait until a controller listens to the state and publishes commands."""
         deadline = time.monotonic() + self.get_parameter("start_timeout").value
         while rclpy.ok():
-            command_topic = (topics.EFFORT_COMMAND if self.command_interface == "stamped"
-                             else topics.EFFORT_COMMANDS_ROS2_CONTROL)
             ready = (self.state_publisher.get_subscription_count() >= 1
-                     and self.count_publishers(command_topic) >= 1 + int(self.standby)
+                     and self.count_publishers(self.command_topic) >= 1 + int(self.standby)
                      and self.count_publishers(topics.REFERENCE) >= 1 and self.recorder_ready)
             if ready:
                 # the subscribers' side of discovery can trail ours by a little
@@ -457,13 +458,12 @@ class PlantSim(Node):
             self.arbiter.start_ns = self.start_ns
             self.publish_run_info()
             first_tick = time.monotonic() + lead
-            while rclpy.ok() and time.monotonic() < first_tick:
+            waiting = self.controllers_without_reference()
+            while waiting and rclpy.ok() and time.monotonic() < first_tick:
                 self.loop_executor.spin_once(timeout_sec=max(0.0, min(0.01, first_tick - time.monotonic())))
-                if not self.controllers_without_reference():
-                    break
+                waiting = self.controllers_without_reference()
             if not rclpy.ok():
                 return
-            waiting = self.controllers_without_reference()
             if not waiting:
                 break
             if time.monotonic() > deadline:
