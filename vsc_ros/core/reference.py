@@ -25,13 +25,23 @@ class Sinusoid:
         self.amplitude = per_joint(amplitude, n, "amplitude")
         self.angular_frequency = per_joint(angular_frequency, n, "angular_frequency")
         self.phase = per_joint(phase, n, "phase")
+        # per joint (offset, amplitude, omega, phase, -A omega, -A omega^2) as floats: a time is one number, so
+        # the reference costs no numpy call per term; -A w sin and -A w^2 cos evaluate left to right as
+        # ((-A) w) sin and ((-A) w^2) cos, so the factors computed once give the same bits as inline
+        self._joint_terms = list(zip(self.offset.tolist(), self.amplitude.tolist(),
+                                     self.angular_frequency.tolist(), self.phase.tolist(),
+                                     (-self.amplitude * self.angular_frequency).tolist(),
+                                     (-self.amplitude * self.angular_frequency ** 2).tolist()))
 
     def __call__(self, t: float):
-        angle = self.angular_frequency * t + self.phase
-        cos, sin = np.cos(angle), np.sin(angle)
-        return (self.offset + self.amplitude * cos,
-                -self.amplitude * self.angular_frequency * sin,
-                -self.amplitude * self.angular_frequency ** 2 * cos)
+        position, rate, acceleration = [], [], []
+        for offset, amplitude, omega, phase, rate_factor, acceleration_factor in self._joint_terms:
+            angle = omega * t + phase
+            cos = math.cos(angle)
+            position.append(offset + amplitude * cos)
+            rate.append(rate_factor * math.sin(angle))
+            acceleration.append(acceleration_factor * cos)
+        return np.array(position), np.array(rate), np.array(acceleration)
 
 
 class Step:

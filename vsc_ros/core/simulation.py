@@ -144,9 +144,12 @@ class PlantIntegrator:
         """Per-joint limits (N m), (n,) or per batch row (B, n); 0 (or less) means unlimited."""
         limits = np.asarray(limits, dtype=float) * np.ones(self.q.shape[-1])
         self.effort_limits = np.where(limits > 0, limits, np.inf)
+        self._unlimited = bool(np.all(np.isinf(self.effort_limits)))   # nothing to clip (the papers' arms)
 
     def clip(self, effort: np.ndarray) -> np.ndarray:
         """Enforce the effort limits; counts the samples (batch rows) where a limit was hit."""
+        if self._unlimited:
+            return effort
         limits = self.effort_limits
         beyond = np.abs(effort) > limits
         if np.any(beyond):

@@ -57,12 +57,14 @@ class VelocityEstimate:
             if measured is None:
                 raise ValueError("velocity_source 'measured' needs a measured joint velocity")
             return measured
-        if self._previous is None:
-            velocity = np.zeros(np.shape(q))
-        else:
-            velocity = (q - self._previous) / (self.control_period if elapsed is None else elapsed)
-        self._previous = np.array(q, dtype=float)
-        return velocity
+        previous, self._previous = self._previous, np.array(q, dtype=float)
+        if previous is None:
+            return np.zeros(np.shape(q))
+        interval = self.control_period if elapsed is None else elapsed
+        if previous.ndim == 1:   # one state: floats (numpy's per-call cost exceeds the arithmetic on 2-6 numbers)
+            return np.array([(now - before) / interval for now, before in zip(self._previous.tolist(),
+                                                                              previous.tolist())])
+        return (self._previous - previous) / interval
 
 
 def per_joint(value, n: int, name: str, positive: bool = False) -> np.ndarray:

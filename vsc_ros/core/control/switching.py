@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from vsc_ros.core.models.base import clamp
+
 
 def sign(sliding_surface: np.ndarray) -> np.ndarray:
     """sgn(sigma): the discontinuous switch of paper 000 (12) and paper 003 (17)."""
@@ -13,9 +15,11 @@ def sign(sliding_surface: np.ndarray) -> np.ndarray:
 
 
 def saturation(sliding_surface: np.ndarray, boundary_layer: np.ndarray) -> np.ndarray:
-    """sat(sigma / Phi) of paper 000 (17)-(18): linear inside the boundary layer |sigma| <= Phi."""
+    """sat(sigma / Phi) of paper 000 (17)-(18): linear inside the boundary layer |sigma| <= Phi.
+
+    Arrays or one joint's floats (the per-joint form of TVSC's law on one state)."""
     # minimum/maximum rather than np.clip: a third of the cost on per-step arrays of 2-3 joints
-    return np.minimum(np.maximum(sliding_surface / boundary_layer, -1.0), 1.0)
+    return clamp(sliding_surface / boundary_layer, -1.0, 1.0)
 
 
 def continuous(sliding_surface: np.ndarray, delta: np.ndarray) -> np.ndarray:

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from vsc_ros.core.control.base import per_joint
-from vsc_ros.core.models.base import ArmModel, joint_columns
+from vsc_ros.core.models.base import ArmModel, clamp, joint_columns
 
 INTERPOLATIONS = ("nearest", "linear")
 
@@ -83,13 +83,6 @@ def _check_file_size(path: Path) -> None:
     if size > TABLE_FILE_BYTES_MAX:
         raise ValueError(f"its arrays unpack to {size / 1e9:.3g} GB, more than the {TABLE_FILE_BYTES_MAX / 1e9:g} GB "
                          f"a table takes")
-
-
-def _clamp(x, lower: float, upper: float):
-    """x limited to [lower, upper]: a float (builtins, fast on one state) or an array."""
-    if isinstance(x, float):
-        return lower if x < lower else upper if x > upper else x
-    return np.minimum(np.maximum(x, lower), upper)
 
 
 class TorqueTables:
@@ -170,7 +163,7 @@ class TorqueTables:
             if (position < -1e-9 or position > size - 1 + 1e-9) if isinstance(position, float) \
                     else bool(np.any((position < -1e-9) | (position > size - 1 + 1e-9))):
                 clamped = True
-            index.append(_clamp(position, 0.0, size - 1.0))
+            index.append(clamp(position, 0.0, size - 1.0))
         if clamped:
             self._count_clamped(q)
         return index

@@ -15,7 +15,7 @@ from __future__ import annotations
 from vsc_ros.core.control.base import ControllerMemory, ControlStep, VelocityEstimate, per_joint
 from vsc_ros.core.control.switching import saturation
 from vsc_ros.core.control.tables import INTERPOLATIONS, TorqueTables
-from vsc_ros.core.models.base import matvec
+from vsc_ros.core.models.base import joint_columns, joint_stack, matrix_entries
 
 
 class TVSC(ControllerMemory):
@@ -36,6 +36,7 @@ class TVSC(ControllerMemory):
         self.interpolation = interpolation
         self.averaging = bool(averaging)
         self.velocity = VelocityEstimate(velocity_source, control_period)
+        self._joint_gains = list(zip(self.c.tolist(), self.beta.tolist(), self.boundary_layer.tolist()))
         self.reset()
 
     def reset(self) -> None:
@@ -43,24 +44,43 @@ class TVSC(ControllerMemory):
         self._previous_table_torque = None
 
     def update(self, q, q_dot_measured, q_ref, q_ref_dot, q_ref_ddot, elapsed=None) -> ControlStep:
-        """One sample; ``elapsed`` is the time since the previous one when it is not one period."""
+        """One sample; ``elapsed`` is the time since the previous one when it is not one period.
+
+        Written per joint on :func:`~vsc_ros.core.models.base.joint_columns` (Python floats for one state,
+        (B,) columns for a batch): the same operations either way, so a batch row equals the single run bit
+        for bit, and one state costs no numpy call per term (the realtime loop runs this every period).
+        """
         q_dot = self.velocity(q, q_dot_measured, elapsed)
-        error = q - q_ref
-        error_rate = q_dot - q_ref_dot
-        sliding_surface = self.c * error + error_rate                       # (21)
         table_torque, table_inertia = self.tables.lookup(q, self.interpolation)
-        if self.averaging and self._previous_table_torque is not None:
-            averaged_torque = 0.5 * (table_torque + self._previous_table_torque)  # (22)
-        else:
-            averaged_torque = table_torque
+        previous = self._previous_table_torque
         self._previous_table_torque = table_torque
-        switching = saturation(sliding_surface, self.boundary_layer)
-        effort = averaged_torque + matvec(table_inertia,
-            self.c * q_ref_dot + q_ref_ddot - self.beta * switching)        # (23)
-        return ControlStep(effort, {
-            "sliding_surface": sliding_surface,
-            "error": error,
-            "error_rate": error_rate,
-            "table_torque": averaged_torque,
-            "switching": switching,
+        if not (self.averaging and previous is not None):
+            previous = None
+        position, velocity = joint_columns(q), joint_columns(q_dot)
+        reference, reference_rate, reference_acceleration = (joint_columns(q_ref), joint_columns(q_ref_dot),
+                                                              joint_columns(q_ref_ddot))
+        torque = joint_columns(table_torque)
+        before = None if previous is None else joint_columns(previous)
+        inertia = matrix_entries(table_inertia)
+        error, error_rate, sliding_surface, switching, averaged_torque, correction = [], [], [], [], [], []
+        for i, (c, beta, phi) in enumerate(self._joint_gains):
+            e = position[i] - reference[i]
+            e_dot = velocity[i] - reference_rate[i]
+            sigma = c * e + e_dot                                               # (21)
+            sat = saturation(sigma, phi)
+            error.append(e), error_rate.append(e_dot), sliding_surface.append(sigma), switching.append(sat)
+            averaged_torque.append(torque[i] if before is None else 0.5 * (torque[i] + before[i]))   # (22)
+            correction.append(c * reference_rate[i] + reference_acceleration[i] - beta * sat)
+        effort = []
+        for i, row in enumerate(inertia):
+            weighted = row[0] * correction[0]
+            for j in range(1, len(row)):
+                weighted = weighted + row[j] * correction[j]
+            effort.append(averaged_torque[i] + weighted)                      # (23)
+        return ControlStep(joint_stack(effort), {
+            "sliding_surface": joint_stack(sliding_surface),
+            "error": joint_stack(error),
+            "error_rate": joint_stack(error_rate),
+            "table_torque": joint_stack(averaged_torque),
+            "switching": joint_stack(switching),
         })

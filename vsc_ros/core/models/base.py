@@ -35,6 +35,22 @@ def joint_columns(x) -> list:
     return x.tolist() if x.ndim == 1 else list(x.T)
 
 
+def matrix_entries(matrix) -> list:
+    """The entries m_ij of one (n, n) matrix as nested lists of Python floats, or of a stack (B, n, n) as
+    nested lists of (B,) arrays: with :func:`joint_columns`, a formula written per entry serves both."""
+    matrix = np.asarray(matrix, dtype=float)
+    if matrix.ndim == 2:
+        return matrix.tolist()
+    return [[matrix[:, i, j] for j in range(matrix.shape[-1])] for i in range(matrix.shape[-2])]
+
+
+def clamp(x, lower, upper):
+    """x limited to [lower, upper] (NaN stays NaN): builtins on a float (fast on one state), numpy on an array."""
+    if isinstance(x, float):
+        return lower if x < lower else upper if x > upper else x
+    return np.minimum(np.maximum(x, lower), upper)
+
+
 def cos(x):
     """cos of a float (math: fast on one state) or an array (numpy); the two agree bit for bit."""
     return math.cos(x) if isinstance(x, float) else np.cos(x)

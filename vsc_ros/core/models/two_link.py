@@ -60,8 +60,9 @@ class TwoLinkPaperArm(ArmModel):
         """
         return self._entries(*joint_columns(q), *joint_columns(q_dot))
 
-    def _entries(self, q1, q2, x3, x4):
-        """:meth:`_appendix` on the components (floats or (B,) arrays)."""
+    def _entries(self, q1, q2, x3, x4, cos=cos, sin=sin):
+        """:meth:`_appendix` on the components (floats or (B,) arrays); the float path passes math's cos and
+        sin (the same values: :func:`vsc_ros.core.models.base.cos` picks math for a float anyway)."""
         c1, c2, s2, c12 = cos(q1), cos(q2), sin(q2), cos(q1 + q2)
         den = self._den(c2)
         m12 = 0.68 + 0.36 * c2
@@ -101,7 +102,7 @@ class TwoLinkPaperArm(ArmModel):
     def forward_dynamics_floats(self, q: list, q_dot: list, tau: list) -> list:
         """:meth:`forward_dynamics` of one state on Python floats (lists), bit for bit the same: the same
         operations in the same order, without numpy's per-call cost (the realtime loop integrates one state)."""
-        a33, a34, a43, a44, b31, b32, b42, g3, g4 = self._entries(q[0], q[1], q_dot[0], q_dot[1])
+        a33, a34, a43, a44, b31, b32, b42, g3, g4 = self._entries(q[0], q[1], q_dot[0], q_dot[1], math.cos, math.sin)
         x3, x4 = q_dot
         t1, t2 = tau
         return [a33 * x3 + a34 * x4 + b31 * t1 + b32 * t2 + g3,
