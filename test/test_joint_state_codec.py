@@ -57,3 +57,69 @@ def test_bytes_that_are_no_joint_state_are_refused():
     for bad in (b"", b"\x00\x01\x00\x00\x01", good[:30], b"\x00\x00\x00\x00" + good[4:]):
         with pytest.raises(ValueError):
             JointStateCodec(["joint1"]).decode(bad)
+
+
+# --- trajectory_msgs/JointTrajectory: the controller's reference chunks ----------------------------------
+def trajectory(names, points, frame_id=""):
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    msg = JointTrajectory(joint_names=names)
+    msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id = 1797706680, 912918849, frame_id
+    for index, (positions, velocities, accelerations, effort) in enumerate(points):
+        msg.points.append(JointTrajectoryPoint(positions=positions, velocities=velocities,
+                                               accelerations=accelerations, effort=effort,
+                                               time_from_start=Duration(sec=index // 3, nanosec=7 * index + 1)))
+    return msg
+
+
+TRAJECTORIES = [
+    (["joint1", "joint2"], [([1.0, 2.0], [0.1, 0.2], [0.3, 0.4], [])] * 20),
+    (["a", "bcd", "efghij"], [([1.0, 2.0, 3.0], [], [], [])] * 3),                  # positions only
+    (["j"], [([0.5], [1.5], [], [9.0]), ([], [], [], []), ([-0.0], [], [2.0], [])]),  # mixed: refused later, read now
+    (["joint1", "joint2"], [([math.nan, -math.inf], [1e300, 5e-324], [], [])]),
+    (["joint1"], []), ([], []),
+]
+
+
+@pytest.mark.parametrize("names,points", TRAJECTORIES)
+@pytest.mark.parametrize("frame_id", ["", "x", "ab#", "base_link"])
+def test_decoding_a_joint_trajectory_gives_what_rclpy_reads(names, points, frame_id):
+    """Every length of frame_id and name modulo 4, empty and non-empty sequences: each shifts the alignment."""
+    from trajectory_msgs.msg import JointTrajectory
+
+    from vsc_ros.ros.messages import decode_joint_trajectory
+
+    data = serialize_message(trajectory(names, points, frame_id))
+    view, expected = decode_joint_trajectory(data), deserialize_message(data, JointTrajectory)
+    assert view.joint_names == list(expected.joint_names) and view.header.frame_id == frame_id
+    assert (view.header.stamp.sec, view.header.stamp.nanosec) == (1797706680, 912918849)
+    assert len(view.points) == len(expected.points)
+    for got, want in zip(view.points, expected.points):
+        assert (got.time_from_start.sec, got.time_from_start.nanosec) == (want.time_from_start.sec,
+                                                                          want.time_from_start.nanosec)
+        for field in ("positions", "velocities", "accelerations", "effort"):
+            assert [v.hex() for v in getattr(got, field)] == [v.hex() for v in getattr(want, field)], field
+
+
+def test_a_decoded_chunk_becomes_the_same_trajectory_as_the_rclpy_message():
+    from trajectory_msgs.msg import JointTrajectory
+
+    from vsc_ros.ros.messages import decode_joint_trajectory, trajectory_from_message
+
+    points = [([0.1 * k, -0.2 * k], [1.0, k / 3], [0.5, -k / 7], []) for k in range(20)]
+    data = serialize_message(trajectory(["joint2", "joint1"], points))
+    ours = trajectory_from_message(decode_joint_trajectory(data), ["joint1", "joint2"])
+    theirs = trajectory_from_message(deserialize_message(data, JointTrajectory), ["joint1", "joint2"])
+    for field in ("times_ns", "positions", "velocities", "accelerations"):
+        assert getattr(ours, field).tobytes() == getattr(theirs, field).tobytes(), field
+    assert ours.positions[3].tolist() == [-0.2 * 3, 0.1 * 3]   # reordered to the controller's joints
+
+
+def test_bytes_that_are_no_joint_trajectory_are_refused():
+    from vsc_ros.ros.messages import decode_joint_trajectory
+
+    good = serialize_message(trajectory(["joint1"], [([1.0], [2.0], [], [])] * 4))
+    for bad in (b"", b"\x00\x01\x00\x00\x01", good[:40], b"\x00\x00\x00\x00" + good[4:]):
+        with pytest.raises(ValueError, match="not"):
+            decode_joint_trajectory(bad)

@@ -275,3 +275,95 @@ class JointStateCodec:
         view.name = names
         view.position, view.velocity, view.effort = sequences
         return view
+
+
+# --- trajectory_msgs/JointTrajectory from CDR bytes, for the controller's reference subscription ----------
+class _Duration:
+    __slots__ = ("sec", "nanosec")
+
+
+class TrajectoryPointView:
+    """One JointTrajectoryPoint of a :class:`JointTrajectoryView` (sequences as tuples)."""
+
+    __slots__ = ("positions", "velocities", "accelerations", "effort", "time_from_start")
+
+
+class JointTrajectoryView:
+    """A JointTrajectory decoded from CDR bytes (:func:`decode_joint_trajectory`): the attributes
+    :func:`trajectory_from_message` reads, so a chunk is checked exactly as an rclpy message is."""
+
+    __slots__ = ("header", "joint_names", "points")
+
+
+def decode_joint_trajectory(data: bytes) -> JointTrajectoryView:
+    """The CDR bytes of any trajectory_msgs/JointTrajectory (as ``rclpy.serialization`` makes them) as a
+    :class:`JointTrajectoryView`; ValueError on bytes that are not one.
+
+    Why not rclpy's ``deserialize_message``: it builds a Python object per point and field, and with
+    :func:`trajectory_from_message` on it a 20-point chunk cost the controller about 1 ms of CPU at once,
+    a whole control period (measured: README "Real time"). Layout (plain CDR, alignment counted from the end
+    of the 4-byte encapsulation header): stamp (int32 sec, uint32 nanosec), frame_id (uint32 length with the
+    NUL, bytes), joint_names (uint32 count; each a 4-aligned string), points (uint32 count; each: positions,
+    velocities, accelerations, effort as a 4-aligned uint32 count and, when not empty, 8-aligned doubles;
+    then a 4-aligned time_from_start: int32 sec, uint32 nanosec). Bytes after the last point are not read:
+    rclpy's buffers are as long as the serializer's size bound, which can exceed what it wrote.
+    """
+    import struct
+
+    unpack = struct.unpack_from
+    try:
+        if bytes(data[:4]) != _CDR_LE:
+            raise ValueError("not little-endian CDR")
+        body = memoryview(data)[4:]
+        sec, nanosec, length = unpack("<iII", body, 0)
+        offset = 12 + length
+        frame_id = bytes(body[12:offset - 1]).decode()
+
+        def strings():
+            nonlocal offset
+            offset += -offset % 4
+            (count,) = unpack("<I", body, offset)
+            offset += 4
+            decoded = []
+            for _ in range(count):
+                offset += -offset % 4
+                (size,) = unpack("<I", body, offset)
+                decoded.append(bytes(body[offset + 4:offset + 3 + size]).decode())
+                offset += 4 + size
+            return decoded
+
+        def doubles():
+            nonlocal offset
+            offset += -offset % 4
+            (count,) = unpack("<I", body, offset)
+            offset += 4
+            if not count:
+                return ()
+            offset += -offset % 8
+            values = unpack(f"<{count}d", body, offset)
+            offset += 8 * count
+            return values
+
+        joint_names = strings()
+        offset += -offset % 4
+        (count,) = unpack("<I", body, offset)
+        offset += 4
+        points = []
+        for _ in range(count):
+            point = TrajectoryPointView()
+            point.positions, point.velocities, point.accelerations, point.effort = (doubles(), doubles(),
+                                                                                     doubles(), doubles())
+            offset += -offset % 4
+            point.time_from_start = _Duration()
+            point.time_from_start.sec, point.time_from_start.nanosec = unpack("<iI", body, offset)
+            offset += 8
+            points.append(point)
+    except (struct.error, UnicodeDecodeError) as error:
+        raise ValueError(f"not a JointTrajectory: {error}") from None
+    view = JointTrajectoryView()
+    view.header = _Header()
+    view.header.stamp = _Stamp()
+    view.header.stamp.sec, view.header.stamp.nanosec = sec, nanosec
+    view.header.frame_id = frame_id
+    view.joint_names, view.points = joint_names, points
+    return view

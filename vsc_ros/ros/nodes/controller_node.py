@@ -29,7 +29,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from trajectory_msgs.msg import JointTrajectory
@@ -42,8 +41,8 @@ from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
-from vsc_ros.ros.messages import (JointStateCodec, RejectCounter, finite_vector, joint_order, ns_to_stamp,
-                                  trajectory_from_message)
+from vsc_ros.ros.messages import (JointStateCodec, RejectCounter, decode_joint_trajectory, finite_vector, joint_order,
+                                  ns_to_stamp, trajectory_from_message)
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
 from vsc_ros.ros.runtime import apply_realtime_settings, steady_clock
 
@@ -271,7 +270,12 @@ class ControllerNode(Node):
     def take_reference(self) -> None:
         """Take in the chunks queued since the last call, in the order they came."""
         while self._chunks:
-            self.on_reference(deserialize_message(self._chunks.pop(0), JointTrajectory))
+            try:
+                msg = decode_joint_trajectory(self._chunks.pop(0))
+            except ValueError as error:
+                self.rejects.reject(topics.REFERENCE, str(error))
+                continue
+            self.on_reference(msg)
 
     def on_reference(self, msg: JointTrajectory) -> None:
         """A chunk of reference points: checked, then it replaces the held trajectory from its first point."""
