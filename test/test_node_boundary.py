@@ -971,6 +971,32 @@ def test_a_recorder_interrupted_while_it_starts_leaves_a_closed_bag(ros, tmp_pat
         assert recorder.popen.wait(timeout=20) == 0, recorder.stderr()[-2000:]
         assert open_bag(bag).closed, (attempt, recorder.stdout()[-1000:], recorder.stderr()[-1000:])
 
+def _thread_niceness(pid: int) -> dict:
+    """tid -> niceness of every thread of ``pid``, as the kernel reports it (field 19 of /proc/PID/task/TID/stat)."""
+    return {int(task.name): int((task / "stat").read_text().rsplit(")", 1)[1].split()[16])
+            for task in Path(f"/proc/{pid}/task").iterdir()}
+
+
+def test_a_background_node_runs_every_thread_at_its_niceness(ros, tmp_path):
+    """``nice`` (recorder, trajectory node: vsc-ros run's realtime graph gives them plan.BACKGROUND_NICE) lowers
+    every thread of the process (the middleware's included, which take its messages), not the main one only."""
+    processes = {"trajectory_publisher": ros.start("trajectory_publisher", "-p", "nice:=7"),
+                 "mcap_recorder": ros.start("mcap_recorder", "-p", f"bag_dir:={tmp_path / 'bag'}", "-p", "nice:=5"),
+                 "plain": ros.start("trajectory_publisher", "-r", "__node:=plain_trajectory")}
+    expected = {"trajectory_publisher": 7, "mcap_recorder": 5, "plain": 0}
+    deadline = time.monotonic() + 60
+    seen = {}
+    while time.monotonic() < deadline:
+        seen = {name: _thread_niceness(p.popen.pid) for name, p in processes.items()}
+        # applied once the node exists: a process of several threads whose values are all the expected one
+        if all(len(seen[name]) > 3 and set(seen[name].values()) == {value} for name, value in expected.items()):
+            break
+        time.sleep(0.2)
+    assert {name: sorted(set(values.values())) for name, values in seen.items()} == \
+        {name: [value] for name, value in expected.items()}, seen
+    assert all(len(values) > 3 for values in seen.values()), seen   # the DDS threads were there to be set
+
+
 def _graph_as_seen(ros: Harness, names) -> dict:
     """What ``ros2 node list``, ``ros2 topic list -t`` and ``ros2 param list`` would show of ``names``."""
     from rcl_interfaces.srv import ListParameters

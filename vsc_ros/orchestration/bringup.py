@@ -417,7 +417,7 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
                                     respawn=respawn, start_timeout=start_timeout, progress=True,
                                     recorder_parameters=recorder_parameters, on_command_timeout=on_command_timeout,
                                     manager=manager, allow_degraded=True, standby=standby,
-                                    scheduling=scheduling)
+                                    scheduling=scheduling, compose=compose)
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
     environment = isolated_environment(domain, log_dir, discovery_range)

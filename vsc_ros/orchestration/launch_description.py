@@ -121,7 +121,7 @@ def run_parameters(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
         per_node = plan.node_parameters(loaded["controller"], mode,
                                         (bag_dir or default_bag_dir(scenario)) if record else None, respawn=respawn,
                                         manager={} if manager else None, allow_degraded=allow_degraded,
-                                        standby=standby)
+                                        standby=standby, compose=compose)
     except ValueError as error:
         raise scenarios.ScenarioError(f"standby:=true: {error}" if standby else str(error)) from None
     if duration:

@@ -79,6 +79,10 @@ def manager_topics(signals_every: int) -> list[str]:
 
 #: the loop nodes' scheduling in realtime runs unless asked otherwise (measured: README "Real time")
 DEFAULT_SCHEDULING: dict[str, dict] = {}
+#: the niceness of the nodes off the loop (recorder, trajectory node) in realtime runs of separate processes:
+#: on 2 cores the recorder woke with the controller on every state and took the CPU the answer needed
+#: (measured: README "Real time"; composed, one process: nothing to set apart)
+BACKGROUND_NICE = 10
 
 
 def check_standby(mode: str, compose: bool = False, manager: bool = False) -> None:
@@ -97,7 +101,8 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
                     start_timeout: float = 30.0, progress: bool = False,
                     recorder_parameters: dict | None = None, on_command_timeout: str | None = None,
                     manager: dict | None = None, allow_degraded: bool = False,
-                    standby: bool = False, scheduling: dict | None = None) -> dict[str, dict]:
+                    standby: bool = False, scheduling: dict | None = None,
+                    compose: bool = False) -> dict[str, dict]:
     """executable -> its run parameters (beyond the scenario file), in start order; ``bag_dir`` None: no recorder.
 
     ``progress``: the plant prints its progress (``vsc-ros run`` shows it); ``recorder_parameters``: more of
@@ -110,7 +115,8 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
     the primary, the pair's roles per :mod:`vsc_ros.core.redundancy` (ValueError: not in lockstep, not with
     ``manager``); ``scheduling``: role (``plant``,
     ``controller``) -> its ``realtime_priority`` / ``cpu_affinity`` / ``lock_memory`` (``vsc-ros run
-    --realtime-priority / --cpu-affinity / --lock-memory``; :data:`DEFAULT_SCHEDULING` otherwise).
+    --realtime-priority / --cpu-affinity / --lock-memory``; :data:`DEFAULT_SCHEDULING` otherwise); ``compose``:
+    the nodes share one process (then no :data:`BACKGROUND_NICE` for the recorder and the trajectory node).
     """
     if standby:
         check_standby(mode, manager=manager is not None)
@@ -146,6 +152,9 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
                              f"{', '.join(SCHEDULING)}")
         if mode == "realtime":   # lockstep waits for every command: no deadline to schedule for
             by_role[role].update(values)
+    if mode == "realtime" and not compose:
+        for role in ("trajectory", "recorder"):
+            by_role[role]["nice"] = BACKGROUND_NICE
     per_node = {}
     for name in run_nodes(controller, record):
         per_node[name] = dict(by_role[interface.NODE[name].role])

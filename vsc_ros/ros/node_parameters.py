@@ -48,6 +48,9 @@ _LOCK = _own("lock_memory", "bool", False, "mlockall the process's memory (contr
              read_only=True)
 #: the scheduling parameters of a loop node (plant, controller): runtime.apply_realtime_settings
 SCHEDULING = ("realtime_priority", "cpu_affinity", "lock_memory")
+_NICE = _own("nice", "integer", 0, "niceness of the process's threads (0: as started; 1-19: yield the CPU to the "
+             "loop's nodes when both want one; applied in a process of its own only: runtime.apply_niceness)",
+             minimum=0, maximum=19, read_only=True)
 
 NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p for p in parameters} for role, parameters in {
     "controller": [
@@ -155,6 +158,7 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
              read_only=True),
     ],
     "trajectory": [
+        _NICE,
         _own("trajectory.horizon", "double", 0.5, "s of reference kept published ahead of the run's present",
              minimum=1e-3, maximum=60.0, read_only=True),
         _own("trajectory.points_per_message", "integer", 20, "control samples per reference chunk",
@@ -163,6 +167,7 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
              read_only=True),
     ],
     "recorder": [
+        _NICE,
         _own("bag_dir", "string", "", "bag directory to create (must not exist or be empty)", read_only=True),
         _own("controller", "string", "tvsc", "scenario controller: chooses the <controller>/signals topic",
              choices=("tvsc", "ivsc", "model_smc", "computed_torque"), read_only=True),

@@ -60,6 +60,28 @@ def apply_realtime_settings(node: Node, own: dict) -> dict:
     return applied
 
 
+def apply_niceness(nodes) -> None:
+    """A background node's ``nice`` (recorder, trajectory node) for every thread of its process (the
+    executor's, the middleware's, a writer's; threads started later inherit it). Only where the node has the
+    process to itself: in a composed process it would slow the loop's node too (one warning there)."""
+    wanted = [(node, node.get_parameter("nice").value) for node in nodes if node.has_parameter("nice")]
+    wanted = [(node, value) for node, value in wanted if value > 0]
+    if not wanted:
+        return
+    if len(nodes) > 1:
+        for node, value in wanted:
+            node.get_logger().warning(f"nice {value} not applied: this process holds {len(nodes)} nodes, and "
+                                      "the loop's would be slowed with it")
+        return
+    node, value = wanted[0]
+    threads = [int(tid) for tid in os.listdir("/proc/self/task")] if os.path.isdir("/proc/self/task") else [0]
+    try:
+        for tid in threads:   # Linux: a thread's niceness is its own; PRIO_PROCESS with a TID sets that thread's
+            os.setpriority(os.PRIO_PROCESS, tid, value)
+    except OSError as error:
+        node.get_logger().warning(f"nice {value} not applied: {error}")
+
+
 def steady_clock() -> Clock:
     """Wall-time clock for watchdogs and 1 Hz diagnostics, independent of /clock (sim time)."""
     return Clock(clock_type=ClockType.STEADY_TIME)
@@ -159,6 +181,7 @@ def run_nodes(node_factories, args=None) -> int:
             nodes.append(node)
             refuse_unknown_parameters(node)
             executor.add_node(node)
+        apply_niceness(nodes)
         # what start-up made stays: the collector no longer walks it (shorter pauses in the loop)
         gc.freeze()
         drivers = [node for node in nodes if hasattr(node, "drive")]
