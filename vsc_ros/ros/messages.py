@@ -8,6 +8,7 @@ by attribute access only, ``Node`` is a type hint.
 from __future__ import annotations
 
 import math
+import struct
 import time
 from collections import Counter
 from typing import TYPE_CHECKING, Sequence
@@ -149,6 +150,48 @@ def reference_chunk(reference, joint_names, start_ns: int, first: int, count: in
 _CDR_LE = b"\x00\x01\x00\x00"
 
 
+def _cdr_header(data: bytes):
+    """A message's body (after the encapsulation header) and its std_msgs/Header: (body, header view, offset
+    after the header). Offsets count from the body's start, as CDR alignment does."""
+    if bytes(data[:4]) != _CDR_LE:
+        raise ValueError("not little-endian CDR")
+    body = memoryview(data)[4:]
+    sec, nanosec, length = struct.unpack_from("<iII", body, 0)
+    offset = 12 + length
+    header = _Header()
+    header.stamp = _Stamp()
+    header.stamp.sec, header.stamp.nanosec = sec, nanosec
+    header.frame_id = bytes(body[12:offset - 1]).decode()
+    return body, header, offset
+
+
+def _cdr_strings(body, offset: int) -> tuple[list, int]:
+    """A sequence of strings at ``offset`` (a 4-aligned uint32 count; each string a 4-aligned uint32 length with
+    its NUL, then its bytes): (the strings, the offset after them)."""
+    offset += -offset % 4
+    (count,) = struct.unpack_from("<I", body, offset)
+    offset += 4
+    strings = []
+    for _ in range(count):
+        offset += -offset % 4
+        (size,) = struct.unpack_from("<I", body, offset)
+        strings.append(bytes(body[offset + 4:offset + 3 + size]).decode())
+        offset += 4 + size
+    return strings, offset
+
+
+def _cdr_doubles(body, offset: int) -> tuple[tuple, int]:
+    """A sequence of float64 at ``offset`` (a 4-aligned uint32 count, then, when not empty, 8-aligned doubles):
+    (the values, the offset after them)."""
+    offset += -offset % 4
+    (count,) = struct.unpack_from("<I", body, offset)
+    offset += 4
+    if not count:
+        return (), offset
+    offset += -offset % 8
+    return struct.unpack_from(f"<{count}d", body, offset), offset + 8 * count
+
+
 class _Stamp:
     __slots__ = ("sec", "nanosec")
 
@@ -176,9 +219,6 @@ class JointStateCodec:
     """
 
     def __init__(self, names: Sequence[str]):
-        import struct
-
-        self._struct = struct
         self.names = list(names)
         self._names_block = self._encode_names(self.names)
         self._last_names = (self._names_block, tuple(self.names))
@@ -187,11 +227,11 @@ class JointStateCodec:
         self._formats: dict[tuple, object] = {}
 
     def _encode_names(self, names) -> bytes:
-        out = bytearray(self._struct.pack("<I", len(names)))
+        out = bytearray(struct.pack("<I", len(names)))
         for name in names:
             out += b"\x00" * (-len(out) % 4)   # offsets here are relative to 16 bytes (4-aligned already)
             raw = name.encode() + b"\x00"
-            out += self._struct.pack("<I", len(raw)) + raw
+            out += struct.pack("<I", len(raw)) + raw
         return bytes(out)
 
     def _format(self, sizes: tuple, prefix_end: int | None = None) -> object:
@@ -209,7 +249,7 @@ class JointStateCodec:
                     pad = -offset % 8
                     parts.append(f"{pad}x{size}d")
                     offset += pad + 8 * size
-            fmt = self._formats[(sizes, prefix_end)] = self._struct.Struct("".join(parts))
+            fmt = self._formats[(sizes, prefix_end)] = struct.Struct("".join(parts))
         return fmt
 
     def encode(self, stamp_ns: int, position, velocity, effort, frame_id: str = "") -> bytes:
@@ -219,59 +259,36 @@ class JointStateCodec:
         sizes = (len(position), len(velocity), len(effort))
         if frame_id:
             raw = frame_id.encode() + b"\x00"
-            header = self._struct.pack("<iII", sec, nanosec, len(raw)) + raw
+            header = struct.pack("<iII", sec, nanosec, len(raw)) + raw
             header += b"\x00" * (-len(header) % 4)
             fmt = self._format(sizes, len(header) + len(self._names_block))
         else:
-            header = self._struct.pack("<iII", sec, nanosec, 1) + b"\x00\x00\x00\x00"
+            header = struct.pack("<iII", sec, nanosec, 1) + b"\x00\x00\x00\x00"
             fmt = self._format(sizes)
         return b"".join((_CDR_LE, header, self._names_block, fmt.pack(len(position), *position, len(velocity),
                                                                        *velocity, len(effort), *effort)))
 
     def decode(self, data: bytes) -> JointStateView:
         """Any JointState's CDR bytes as a :class:`JointStateView`; ValueError on bytes that are not one."""
-        unpack = self._struct.unpack_from
         try:
-            if bytes(data[:4]) != _CDR_LE:
-                raise ValueError("not little-endian CDR")
-            body = memoryview(data)[4:]
-            sec, nanosec, length = unpack("<iII", body, 0)
-            offset = 12 + length
-            frame_id = bytes(body[12:offset - 1]).decode()
+            body, header, offset = _cdr_header(data)
             offset += -offset % 4
             block, names = self._last_names
             if bytes(body[offset:offset + len(block)]) == block:
                 offset += len(block)
             else:
                 start = offset
-                (count,) = unpack("<I", body, offset)
-                offset += 4
-                decoded = []
-                for _ in range(count):
-                    offset += -offset % 4
-                    (size,) = unpack("<I", body, offset)
-                    decoded.append(bytes(body[offset + 4:offset + 3 + size]).decode())
-                    offset += 4 + size
+                decoded, offset = _cdr_strings(body, offset)
                 names = tuple(decoded)
                 self._last_names = (bytes(body[start:offset]), names)
             sequences = []
             for _ in range(3):
-                offset += -offset % 4
-                (count,) = unpack("<I", body, offset)
-                offset += 4
-                if count:
-                    offset += -offset % 8
-                    sequences.append(unpack(f"<{count}d", body, offset))
-                    offset += 8 * count
-                else:
-                    sequences.append(())
-        except (self._struct.error, UnicodeDecodeError) as error:
+                values, offset = _cdr_doubles(body, offset)
+                sequences.append(values)
+        except (struct.error, UnicodeDecodeError) as error:
             raise ValueError(f"not a JointState: {error}") from None
         view = JointStateView()
-        view.header = _Header()
-        view.header.stamp = _Stamp()
-        view.header.stamp.sec, view.header.stamp.nanosec = sec, nanosec
-        view.header.frame_id = frame_id
+        view.header = header
         view.name = names
         view.position, view.velocity, view.effort = sequences
         return view
@@ -308,62 +325,27 @@ def decode_joint_trajectory(data: bytes) -> JointTrajectoryView:
     then a 4-aligned time_from_start: int32 sec, uint32 nanosec). Bytes after the last point are not read:
     rclpy's buffers are as long as the serializer's size bound, which can exceed what it wrote.
     """
-    import struct
-
-    unpack = struct.unpack_from
     try:
-        if bytes(data[:4]) != _CDR_LE:
-            raise ValueError("not little-endian CDR")
-        body = memoryview(data)[4:]
-        sec, nanosec, length = unpack("<iII", body, 0)
-        offset = 12 + length
-        frame_id = bytes(body[12:offset - 1]).decode()
-
-        def strings():
-            nonlocal offset
-            offset += -offset % 4
-            (count,) = unpack("<I", body, offset)
-            offset += 4
-            decoded = []
-            for _ in range(count):
-                offset += -offset % 4
-                (size,) = unpack("<I", body, offset)
-                decoded.append(bytes(body[offset + 4:offset + 3 + size]).decode())
-                offset += 4 + size
-            return decoded
-
-        def doubles():
-            nonlocal offset
-            offset += -offset % 4
-            (count,) = unpack("<I", body, offset)
-            offset += 4
-            if not count:
-                return ()
-            offset += -offset % 8
-            values = unpack(f"<{count}d", body, offset)
-            offset += 8 * count
-            return values
-
-        joint_names = strings()
+        body, header, offset = _cdr_header(data)
+        joint_names, offset = _cdr_strings(body, offset)
         offset += -offset % 4
-        (count,) = unpack("<I", body, offset)
+        (count,) = struct.unpack_from("<I", body, offset)
         offset += 4
         points = []
         for _ in range(count):
             point = TrajectoryPointView()
-            point.positions, point.velocities, point.accelerations, point.effort = (doubles(), doubles(),
-                                                                                     doubles(), doubles())
+            point.positions, offset = _cdr_doubles(body, offset)
+            point.velocities, offset = _cdr_doubles(body, offset)
+            point.accelerations, offset = _cdr_doubles(body, offset)
+            point.effort, offset = _cdr_doubles(body, offset)
             offset += -offset % 4
             point.time_from_start = _Duration()
-            point.time_from_start.sec, point.time_from_start.nanosec = unpack("<iI", body, offset)
+            point.time_from_start.sec, point.time_from_start.nanosec = struct.unpack_from("<iI", body, offset)
             offset += 8
             points.append(point)
     except (struct.error, UnicodeDecodeError) as error:
         raise ValueError(f"not a JointTrajectory: {error}") from None
     view = JointTrajectoryView()
-    view.header = _Header()
-    view.header.stamp = _Stamp()
-    view.header.stamp.sec, view.header.stamp.nanosec = sec, nanosec
-    view.header.frame_id = frame_id
+    view.header = header
     view.joint_names, view.points = joint_names, points
     return view
