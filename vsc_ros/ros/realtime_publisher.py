@@ -142,11 +142,18 @@ class ManagerPublisher:
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
-    def stop(self) -> None:
-        """Publish what is queued, then end the thread."""
+    def stop(self, spin=None, timeout: float = 30.0) -> None:
+        """Publish what is queued, then end the thread. ``spin()``: one turn of the process's executor, called
+        while the thread finishes. Lockstep needs it: the thread may be waiting for the recorder's counts, which
+        arrive (and, composed, are even produced) only while the executor spins; a bare join then waited for
+        them until RECORDER_STALL_S gave up on the recorder, and a composed recorder lost the periods published
+        after that (seen once the loop ran faster than its publishing: the loop ended first)."""
         self._stopping.set()
         if self._thread is not None:
-            self._thread.join(timeout=30.0)
+            end = time.monotonic() + timeout
+            while spin is not None and self._thread.is_alive() and time.monotonic() < end:
+                spin()
+            self._thread.join(timeout=max(0.0, end - time.monotonic()))
             self._thread = None
 
     def _periods(self):

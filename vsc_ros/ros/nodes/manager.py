@@ -297,7 +297,8 @@ class VscManager(LifecycleNode):
             if isinstance(self.loop, LoopProcess):
                 self.loop.stop_loop()
         if self.publisher is not None:
-            self.publisher.stop()   # everything handed over is published before the process drains
+            # everything handed over is published before the process drains; the executor turns meanwhile
+            self.publisher.stop(spin=lambda: executor.spin_once(timeout_sec=0.01))
         self.spin_until_idle(executor)
 
     @staticmethod
