@@ -41,3 +41,11 @@ for _ in range(steps):
 spent["ControlLoop.update"] = clock() - start
 for part, ns in spent.items():
     print(f"{part}: {ns / steps / 1e3:.1f} us")
+
+# the law alone, back to back (timeit), on a state off the reference
+import timeit  # noqa: E402
+
+t, q, q_dot = hardware.read()
+reference, shifted, count = loop.reference(0.1), q + 0.1, 20000
+spent_s = timeit.timeit(lambda: controller.update(shifted, q_dot, *reference), number=count)
+print(f"law alone, back to back: {spent_s / count * 1e6:.1f} us")
