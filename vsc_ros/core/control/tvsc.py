@@ -52,15 +52,12 @@ class TVSC(ControllerMemory):
         """
         q_dot = self.velocity(q, q_dot_measured, elapsed)
         table_torque, table_inertia = self.tables.lookup(q, self.interpolation)
-        previous = self._previous_table_torque
-        self._previous_table_torque = table_torque
-        if not (self.averaging and previous is not None):
-            previous = None
+        previous, self._previous_table_torque = self._previous_table_torque, table_torque
+        before = joint_columns(previous) if self.averaging and previous is not None else None
         position, velocity = joint_columns(q), joint_columns(q_dot)
         reference, reference_rate, reference_acceleration = (joint_columns(q_ref), joint_columns(q_ref_dot),
                                                               joint_columns(q_ref_ddot))
         torque = joint_columns(table_torque)
-        before = None if previous is None else joint_columns(previous)
         inertia = matrix_entries(table_inertia)
         error, error_rate, sliding_surface, switching, averaged_torque, correction = [], [], [], [], [], []
         for i, (c, beta, phi) in enumerate(self._joint_gains):
@@ -68,7 +65,10 @@ class TVSC(ControllerMemory):
             e_dot = velocity[i] - reference_rate[i]
             sigma = c * e + e_dot                                               # (21)
             sat = saturation(sigma, phi)
-            error.append(e), error_rate.append(e_dot), sliding_surface.append(sigma), switching.append(sat)
+            error.append(e)
+            error_rate.append(e_dot)
+            sliding_surface.append(sigma)
+            switching.append(sat)
             averaged_torque.append(torque[i] if before is None else 0.5 * (torque[i] + before[i]))   # (22)
             correction.append(c * reference_rate[i] + reference_acceleration[i] - beta * sat)
         effort = []
