@@ -20,6 +20,11 @@ from vsc_ros.ros.params import refuse_unknown_parameters
 _START_AFFINITY = sorted(os.sched_getaffinity(0))
 
 
+def _process_threads() -> list[int]:
+    """The thread ids this process has now (Linux /proc; elsewhere 0, the calling thread)."""
+    return [int(tid) for tid in os.listdir("/proc/self/task")] if os.path.isdir("/proc/self/task") else [0]
+
+
 def apply_realtime_settings(node: Node, own: dict) -> dict:
     """A loop node's scheduling parameters, as ros2_control's controller_manager offers them for its loop:
     ``realtime_priority`` (0 = normal scheduling; 1-99 = SCHED_FIFO at that priority), ``cpu_affinity``
@@ -36,7 +41,7 @@ def apply_realtime_settings(node: Node, own: dict) -> dict:
         raise SystemExit(f"{name}: cpu_affinity {cpu} is not a CPU this process may run on "
                          f"(allowed: {', '.join(map(str, allowed))}; -1 for any)")
     applied = {"realtime_priority": 0, "cpu_affinity": -1, "lock_memory": False}
-    threads = [int(tid) for tid in os.listdir("/proc/self/task")] if os.path.isdir("/proc/self/task") else [0]
+    threads = _process_threads()
     try:
         if cpu >= 0:
             for tid in threads:
@@ -74,7 +79,7 @@ def apply_niceness(nodes) -> None:
                                       "the loop's would be slowed with it")
         return
     node, value = wanted[0]
-    threads = [int(tid) for tid in os.listdir("/proc/self/task")] if os.path.isdir("/proc/self/task") else [0]
+    threads = _process_threads()
     try:
         for tid in threads:   # Linux: a thread's niceness is its own; PRIO_PROCESS with a TID sets that thread's
             os.setpriority(os.PRIO_PROCESS, tid, value)
