@@ -372,12 +372,17 @@ class PlantSim(Node):
             self.get_logger().error(f"{topic}: {msg.data[:80]!r} is no time origin (ns); ignored")
 
     def wait_for_graph(self) -> None:
-        """Lockstep start: wait until a controller listens to the state and publishes commands."""
+        """Start: wait until a controller listens to the state and publishes commands, the trajectory node
+        publishes and the recorder is ready; in lockstep also until every controller that announces what it
+        holds (``~/ready``) holds the reference from t_0 = 0. Without that last wait, the first state's
+        ``command_timeout`` (2 s) also had to cover the trajectory node's discovery of ``run_info`` and the
+        controller's of ``reference``, which trailed by more than that once in CI."""
         deadline = time.monotonic() + self.get_parameter("start_timeout").value
         while rclpy.ok():
             ready = (self.state_publisher.get_subscription_count() >= 1
                      and self.count_publishers(self.command_topic) >= 1 + int(self.standby)
-                     and self.count_publishers(topics.REFERENCE) >= 1 and self.recorder_ready)
+                     and self.count_publishers(topics.REFERENCE) >= 1 and self.recorder_ready
+                     and not (self.mode == "lockstep" and self.controllers_without_reference()))
             if ready:
                 # the subscribers' side of discovery can trail ours by a little
                 settle = time.monotonic() + 0.3
