@@ -123,3 +123,50 @@ def test_bytes_that_are_no_joint_trajectory_are_refused():
     for bad in (b"", b"\x00\x01\x00\x00\x01", good[:40], b"\x00\x00\x00\x00" + good[4:]):
         with pytest.raises(ValueError, match="not"):
             decode_joint_trajectory(bad)
+
+
+ENCODED_TRAJECTORIES = [
+    (["joint1", "joint2"], [[0.1 * k, -0.2 * k] for k in range(20)]),
+    (["a", "bcd", "efghij"], [[1.0, 2.0, 3.0]] * 3),       # odd joint counts shift the doubles' alignment
+    (["j"], [[0.5], [math.nan], [-0.0], [5e-324], [1e300]]),
+    (["joint1"], []), ([], []),
+]
+
+
+@pytest.mark.parametrize("names,positions", ENCODED_TRAJECTORIES)
+def test_encoded_chunk_bytes_are_the_message_rclpy_serializes(names, positions):
+    """The trajectory node's raw chunks (issue 16) are what rclpy reads back as the message it would have
+    built, and byte for byte what it serializes except padding (zero in ours; rclpy's buffer can also be
+    longer than what it wrote)."""
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from vsc_ros.ros.messages import encode_joint_trajectory
+
+    velocities = [[v + 1.0 for v in row] for row in positions]
+    accelerations = [[-v for v in row] for row in positions]
+    times = [k * 1_000_000 + 3_000_000_007 * (k % 2) for k in range(len(positions))]
+    data = encode_joint_trajectory(names, 1797706680 * 10**9 + 912918849, times, positions, velocities, accelerations)
+    expected = JointTrajectory(joint_names=names, points=[
+        JointTrajectoryPoint(positions=q, velocities=v, accelerations=a,
+                             time_from_start=Duration(sec=t // 10**9, nanosec=t % 10**9))
+        for q, v, a, t in zip(positions, velocities, accelerations, times)])
+    expected.header.stamp.sec, expected.header.stamp.nanosec = 1797706680, 912918849
+    decoded = deserialize_message(data, JointTrajectory)
+    assert list(decoded.joint_names) == names and decoded.header == expected.header
+    assert len(decoded.points) == len(expected.points)
+    for got, want in zip(decoded.points, expected.points):
+        assert got.time_from_start == want.time_from_start and not len(got.effort)
+        for field in ("positions", "velocities", "accelerations"):
+            assert [v.hex() for v in getattr(got, field)] == [v.hex() for v in getattr(want, field)], field
+    reference = serialize_message(expected)
+    assert len(reference) >= len(data)
+    differing = [i for i in range(len(data)) if data[i] != reference[i]]
+    assert all(data[i] == 0 for i in differing), differing[:10]   # only padding may differ
+
+
+def test_a_chunk_with_a_wrong_number_of_values_is_refused():
+    from vsc_ros.ros.messages import encode_joint_trajectory
+
+    with pytest.raises(ValueError, match="2 joints"):
+        encode_joint_trajectory(["joint1", "joint2"], 0, [0], [[1.0]], [[1.0, 2.0]], [[1.0, 2.0]])

@@ -35,6 +35,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 from vsc_ros import scenarios  # noqa: E402
 
 from vsc_ros.ros import interface as topics
+from vsc_ros.ros.messages import ns_to_stamp
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config" / "tvsc_two_link.yaml"
@@ -1063,3 +1064,44 @@ def test_plant_that_ends_an_uncontrolled_run_exits_3_with_the_reason(ros, allowe
         lines = [line for line in stderr.splitlines() if "degraded run" in line]
         assert len(lines) == 1 and "zero effort on every joint after the first command" in lines[0], stderr
         assert "Traceback" not in stderr
+
+
+@pytest.mark.parametrize("take_interval", [0.0, 0.2])
+def test_the_recorder_writes_every_message_at_its_reception_time(ros, tmp_path, take_interval):
+    """The recorder's batched takes (``take_interval``, issue 16) lose nothing, not even what came in since the
+    last take when SIGINT ends it, and give each message its reception time, not the take's: with takes 0.2 s
+    apart a message waits 0.1 s for its take on average, while it reaches the recorder within milliseconds.
+    Read back with the mcap library (not the project's reader); log times in file order never go back."""
+    from mcap.reader import make_reader
+
+    bag = tmp_path / "bag"
+    recorder = ros.start("mcap_recorder", "-p", f"bag_dir:={bag}", "-p", "topics:=[joint_states]",
+                         "-p", f"take_interval:={take_interval}")
+    ready = ros.collect(String, "/mcap_recorder/ready", topics.latched_qos())
+    publisher = ros.node.create_publisher(JointState, topics.JOINT_STATES, topics.sample_qos())
+    ros.spin_until(lambda: ready, DISCOVERY_S + 10, "mcap_recorder/ready")
+    published = 0
+    next_send = time.monotonic()
+    while published < 600:   # 500 Hz for 1.2 s; the last ones go out right before the SIGINT
+        now = time.monotonic()
+        if now < next_send:
+            time.sleep(next_send - now)
+        msg = JointState(name=JOINTS, position=[0.1 * published, 0.0], velocity=[0.0, 0.0])
+        ns_to_stamp(time.time_ns(), msg.header.stamp)
+        publisher.publish(msg)
+        published += 1
+        next_send += 0.002
+    ros.spin_for(0.05)   # in flight: reached the recorder's queue, not necessarily taken
+    assert recorder.stop() is None
+    lags, log_times, positions = [], [], []
+    for path in sorted(bag.glob("*.mcap")):
+        with open(path, "rb") as stream:
+            for _, channel, message in make_reader(stream).iter_messages(log_time_order=False):
+                log_times.append(message.log_time)
+                if channel.topic == "/joint_states":
+                    lags.append((message.log_time - message.publish_time) / 1e6)
+    assert len(lags) == published, f"{len(lags)} of {published} states recorded (take_interval {take_interval})"
+    assert all(b >= a for a, b in zip(log_times, log_times[1:])), "log times go back in file order"
+    # reception within milliseconds of the publish; a take-time log time would lag 100 ms on average
+    assert float(np.median(lags)) < 20.0, (take_interval, np.percentile(lags, [0, 50, 100]))
+    assert min(lags) >= -1.0, min(lags)   # one wall clock: no message is logged before it was stamped

@@ -24,7 +24,8 @@ import numpy as np
 
 
 def _graph_run(mode: str, duration: float, compose: bool, domain_id: int, rate_hz: float = 1000.0,
-               executor: str = "events", scheduling: dict | None = None) -> dict:
+               executor: str = "events", scheduling: dict | None = None,
+               recorder_parameters: dict | None = None) -> dict:
     from vsc_ros.orchestration import bringup
 
     saved = os.environ.get("VSC_ROS_EXECUTOR")
@@ -34,7 +35,8 @@ def _graph_run(mode: str, duration: float, compose: bool, domain_id: int, rate_h
             started = time.monotonic()
             outcome = bringup.run("tvsc_two_link", duration=duration, mode=mode, out=f"{tmp}/bag",
                                   domain_id=domain_id, compose=compose,
-                                  overrides=[f"control_period={1.0 / rate_hz!r}"], scheduling=scheduling)
+                                  overrides=[f"control_period={1.0 / rate_hz!r}"], scheduling=scheduling,
+                                  recorder_parameters=recorder_parameters)
             wall = time.monotonic() - started
             counts = bringup.count_check(outcome.reports)
     finally:
@@ -139,7 +141,7 @@ def median_report(reports: list[dict]):
 
 def bench_ros(duration: float = 10.0, samples: int = 2000, rates=(500.0, 200.0), domain_id: int | None = None,
               progress=None, warn=None, repeat: int = 1, realtime_only: bool = False,
-              scheduling: dict | None = None) -> dict:
+              scheduling: dict | None = None, recorder_parameters: dict | None = None) -> dict:
     """Every figure of the module docstring; ``progress(text)`` is told what runs next. All parts run one
     after the other on one ROS domain, reserved for the whole benchmark (``domain_id``, else a free one:
     :func:`vsc_ros.orchestration.domain.reserved_domain`; DomainError if it is taken)."""
@@ -150,9 +152,10 @@ def bench_ros(duration: float = 10.0, samples: int = 2000, rates=(500.0, 200.0),
         for index in range(repeat):
             if progress is not None and repeat > 1:
                 progress(f"repeat {index + 1} of {repeat}")
-            runs.append(_bench_ros(duration, samples, rates, domain, progress, realtime_only, scheduling))
+            runs.append(_bench_ros(duration, samples, rates, domain, progress, realtime_only, scheduling,
+                                   recorder_parameters))
     report = median_report(runs)
-    report.update(repeat=repeat, domain_id=domain, scheduling=scheduling)
+    report.update(repeat=repeat, domain_id=domain, scheduling=scheduling, recorder_parameters=recorder_parameters)
     # each run's fresh-command ratio, next to the medians
     report["fresh_command_ratio_runs"] = {key: [run[key]["fresh_command_ratio"] for run in runs]
                                           for key in REALTIME_ENTRIES if key in runs[0]}
@@ -165,7 +168,7 @@ REALTIME_ENTRIES = ("floor_separate", "realtime", "floor_composed", "realtime_co
 
 
 def _bench_ros(duration: float, samples: int, rates, domain: int, progress, realtime_only: bool = False,
-               scheduling: dict | None = None) -> dict:
+               scheduling: dict | None = None, recorder_parameters: dict | None = None) -> dict:
     from vsc_ros.bench.pingpong import measure
 
     def say(text):
@@ -181,11 +184,13 @@ def _bench_ros(duration: float, samples: int, rates, domain: int, progress, real
     say("floor: plant answered by the echo node, separate processes")
     report["floor_separate"] = _floor_run(duration, False, domain_id, scheduling=scheduling)
     say("realtime, separate processes")
-    report["realtime"] = _graph_run("realtime", duration, False, domain_id, scheduling=scheduling)
+    report["realtime"] = _graph_run("realtime", duration, False, domain_id, scheduling=scheduling,
+                                    recorder_parameters=recorder_parameters)
     say("floor: plant answered by the echo node, composed")
     report["floor_composed"] = _floor_run(duration, True, domain_id, scheduling=scheduling)
     say("realtime, composed")
-    report["realtime_composed"] = _graph_run("realtime", duration, True, domain_id, scheduling=scheduling)
+    report["realtime_composed"] = _graph_run("realtime", duration, True, domain_id, scheduling=scheduling,
+                                             recorder_parameters=recorder_parameters)
     if realtime_only:
         return report
     say("realtime, separate processes, default executor")
@@ -226,7 +231,8 @@ def format_bench_ros(report: dict) -> str:
              + f", ROS domain {report['domain_id']}, load average {report.get('load_avg_1min', float('nan')):.2f} at "
              f"the end; latency = state published -> command received (ms); fresh = periods whose effort was computed "
              f"from the state published at their start; stale = deadline misses; skipped = no state (after an "
-             f"overrun); cpu = cores used by all the run's processes",
+             f"overrun); cpu = cores used by all the run's processes"
+             + (f"; recorder {report['recorder_parameters']}" if report.get("recorder_parameters") else ""),
              f"{'':<46}{'p50':>9}{'p99':>9}{'max':>9}{'fresh':>9}{'stale':>9}{'skipped':>9}{'overruns':>9}{'cpu':>7}",
              row("bare ping-pong, events executor (baseline)", report["pingpong_ms"]),
              row("bare ping-pong, default executor", report["pingpong_default_executor_ms"])]

@@ -44,7 +44,9 @@ def bench_ros(args) -> int:
         report = measure(_duration(args), samples=args.samples, rates=rates, domain_id=args.domain_id,
                          progress=None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr),
                          warn=warner("bench"), repeat=repeat, realtime_only=args.realtime_only,
-                         scheduling=scheduling_from_args(args))
+                         scheduling=scheduling_from_args(args),
+                         recorder_parameters=(None if args.recorder_take_interval is None
+                                              else {"take_interval": args.recorder_take_interval}))
     except (ros_domain.DomainError, bringup.RunError) as error:
         raise CliError(str(error)) from None
     print(json.dumps(report) if args.json else format_bench_ros(report))
@@ -57,6 +59,20 @@ def _repeat(args, default: int) -> int:
     if repeat < 1:
         raise CliError(f"--repeat must be >= 1 (runs per entry), got {repeat}")
     return repeat
+
+
+def _take_interval(text: str) -> float:
+    """--recorder-take-interval: seconds in the recorder parameter's range (0 to 0.5)."""
+    import argparse
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (math.isfinite(value) and 0.0 <= value <= 0.5):
+        raise argparse.ArgumentTypeError(f"{text!r}: the recorder's take_interval is 0 to 0.5 s")
+    return value
 
 
 def _duration(args) -> float:
@@ -208,5 +224,8 @@ def add_commands(subparsers) -> None:
     bench.add_argument("--realtime-only", action="store_true",
                        help="ros: only the ping-pongs, the 1 kHz graph and its floors (separate, composed)")
     add_scheduling_options(bench)
+    bench.add_argument("--recorder-take-interval", type=_take_interval, metavar="S",
+                       help="ros: the recorder's take_interval in the realtime graphs (s between batched takes; "
+                            "0: a callback per message; default 0.01)")
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=cmd_bench)

@@ -124,25 +124,18 @@ class RejectCounter:
         return sum(self.counts.values())
 
 
-def reference_chunk(reference, joint_names, start_ns: int, first: int, count: int, period_s: float):
-    """The analytic ``reference`` at control samples first ... first + count - 1 as a trajectory_msgs/
-    JointTrajectory: point time = ``header.stamp`` (the run's t_0, ``start_ns``) + ``time_from_start`` (k Ts).
-    Shared by ``trajectory_publisher`` and ``vsc_manager`` (the message classes imported when called)."""
-    from builtin_interfaces.msg import Duration
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-
+def reference_chunk_bytes(reference, joint_names, start_ns: int, first: int, count: int, period_s: float) -> bytes:
+    """The analytic ``reference`` at control samples first ... first + count - 1 as the CDR bytes of a
+    trajectory_msgs/JointTrajectory (:func:`encode_joint_trajectory`): point time = ``header.stamp`` (the run's
+    t_0, ``start_ns``) + ``time_from_start`` (k Ts). Shared by ``trajectory_publisher`` and ``vsc_manager``,
+    published raw: an rclpy message and its serialization cost about 0.4 ms a chunk, these bytes 0.15 ms
+    (``docs/measurements/chunk_encode.py``)."""
     from vsc_ros.core.reference import reference_points
 
     period_ns = int(round(period_s * 1e9))
     samples, positions, velocities, accelerations = reference_points(reference, first, count, period_s)
-    points = []
-    for k, q, q_dot, q_ddot in zip(samples.tolist(), positions.tolist(), velocities.tolist(), accelerations.tolist()):
-        sec, nanosec = divmod(k * period_ns, 1_000_000_000)
-        points.append(JointTrajectoryPoint(positions=q, velocities=q_dot, accelerations=q_ddot,
-                                           time_from_start=Duration(sec=sec, nanosec=nanosec)))
-    trajectory = JointTrajectory(joint_names=list(joint_names), points=points)
-    ns_to_stamp(start_ns, trajectory.header.stamp)
-    return trajectory
+    return encode_joint_trajectory(joint_names, start_ns, [k * period_ns for k in samples.tolist()],
+                                   positions.tolist(), velocities.tolist(), accelerations.tolist())
 
 
 # --- sensor_msgs/JointState as CDR bytes, for the loop's raw publishers and subscriptions -------------------
@@ -292,6 +285,54 @@ class JointStateCodec:
         view.name = names
         view.position, view.velocity, view.effort = sequences
         return view
+
+
+# --- trajectory_msgs/JointTrajectory as CDR bytes: the trajectory node's chunks, the controller's take ----------
+_POINT_FORMATS: dict[tuple[int, int], tuple[struct.Struct, int]] = {}
+
+
+def _point_format(joints: int, offset_mod_8: int) -> tuple[struct.Struct, int]:
+    """The struct of one JointTrajectoryPoint with ``joints`` positions, velocities and accelerations and no
+    effort, starting at a 4-aligned offset that is ``offset_mod_8`` modulo 8, and its size in bytes."""
+    key = (joints, offset_mod_8)
+    cached = _POINT_FORMATS.get(key)
+    if cached is None:
+        offset, parts = offset_mod_8, ["<"]
+        for size in (joints, joints, joints, 0):   # positions, velocities, accelerations, effort
+            parts.append(f"{-offset % 4}xI")
+            offset += -offset % 4 + 4
+            if size:
+                parts.append(f"{-offset % 8}x{size}d")
+                offset += -offset % 8 + 8 * size
+        parts.append(f"{-offset % 4}xiI")          # time_from_start
+        offset += -offset % 4 + 8
+        fmt = struct.Struct("".join(parts))
+        cached = _POINT_FORMATS[key] = (fmt, fmt.size)
+    return cached
+
+
+def encode_joint_trajectory(joint_names, start_ns: int, times_ns, positions, velocities, accelerations) -> bytes:
+    """The CDR bytes of a trajectory_msgs/JointTrajectory (as ``rclpy.serialization`` makes them, padding zero):
+    ``header.stamp`` = ``start_ns``, empty frame_id, the joint names, one point per entry of ``times_ns``
+    (time_from_start, ns) with the positions, velocities and accelerations of that row (lists of floats, one per
+    joint) and no effort. The layout is :func:`decode_joint_trajectory`'s."""
+    sec, nanosec = divmod(int(start_ns), 1_000_000_000)
+    out = bytearray(struct.pack("<iII", sec, nanosec, 1) + b"\x00\x00\x00\x00")   # stamp, frame_id ""
+    out += struct.pack("<I", len(joint_names))
+    for name in joint_names:
+        out += b"\x00" * (-len(out) % 4)
+        raw = name.encode() + b"\x00"
+        out += struct.pack("<I", len(raw)) + raw
+    out += b"\x00" * (-len(out) % 4)
+    out += struct.pack("<I", len(times_ns))
+    joints = len(joint_names)
+    for time_ns, q, q_dot, q_ddot in zip(times_ns, positions, velocities, accelerations):
+        if not len(q) == len(q_dot) == len(q_ddot) == joints:
+            raise ValueError(f"a point has {len(q)}/{len(q_dot)}/{len(q_ddot)} values for {joints} joints")
+        fmt, _ = _point_format(joints, len(out) % 8)
+        point_sec, point_nanosec = divmod(int(time_ns), 1_000_000_000)
+        out += fmt.pack(joints, *q, joints, *q_dot, joints, *q_ddot, 0, point_sec, point_nanosec)
+    return _CDR_LE + bytes(out)
 
 
 # --- trajectory_msgs/JointTrajectory from CDR bytes, for the controller's reference subscription ----------

@@ -175,6 +175,10 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
              "topic of the scenario graph, the loop's required)", read_only=True),
         _own("max_bag_size", "integer", 0, "split: start the next .mcap once the current one holds this many "
              "bytes (0: never; rosbag2's --max-bag-size)", minimum=0, maximum=2 ** 62, read_only=True),
+        _own("take_interval", "double", 0.01, "s between batched takes: every message received since the last "
+             "take is taken and written at once, so the recorder wakes 100 times a second instead of on every "
+             "state beside the controller's answer (0: a callback per message, as rosbag2's recorder)",
+             minimum=0.0, maximum=0.5, read_only=True),
         _own("max_bag_duration", "double", 0.0, "split: start the next .mcap once the current one spans this many "
              "seconds of receive time (0: never; rosbag2's --max-bag-duration)", minimum=0.0, maximum=1e9,
              read_only=True),

@@ -26,7 +26,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros.ros import interface as topics
-from vsc_ros.ros.messages import ns_to_stamp, reference_chunk
+from vsc_ros.ros.messages import ns_to_stamp, reference_chunk_bytes
 
 #: lockstep: periods the publisher may run ahead of what the recorder has received (half the topics' depth)
 RECORDER_WINDOW = topics.SAMPLE_DEPTH // 2
@@ -264,8 +264,8 @@ class ManagerPublisher:
         while self._next_reference < wanted:
             first = self._next_reference
             count = min(CHUNK_POINTS, self.steps - first)
-            trajectory = reference_chunk(self.node.reference, self.joint_names, self.start_ns, first, count,
-                                         self.period)
+            trajectory = reference_chunk_bytes(self.node.reference, self.joint_names, self.start_ns, first, count,
+                                               self.period)
             self.reference_pub.publish(trajectory)
             self.published["reference"] += 1
             self._next_reference += count

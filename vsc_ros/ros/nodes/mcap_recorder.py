@@ -10,6 +10,12 @@ changes (vsc_manager's lockstep paces itself by it). When every subscription it 
 (``vsc-ros run`` gives the exact list of the run) every one of them but ``/diagnostics``; without, the
 loop's own (``joint_states``, ``reference``, ``run_info`` and one effort command form). ``max_bag_size``
 (bytes) and ``max_bag_duration`` (s) split the bag into several files as rosbag2's recorder does.
+
+``take_interval`` (s, default 0.01): the subscriptions belong to a hidden node (``_mcap_recorder_inbox``) that no
+executor spins, so no message wakes the recorder; a timer takes everything received since the last take from
+each subscription's queue (depth ``SAMPLE_DEPTH``, 1 s at 1 kHz) and writes it in receive order, log time = the
+middleware's reception timestamp. On 2 cores a recorder woken by every state competes with the controller for
+the CPU at the moment the answer is due (issue 16); 0 gives rosbag2's callback per message.
 """
 from __future__ import annotations
 
@@ -78,6 +84,14 @@ class McapRecorder(Node):
             self.received: dict[str, int] = {}
             self.lost: dict[str, int] = {}   # messages the middleware reports lost before they reached us
             self.subscriptions_by_topic = {}
+            self.take_interval = self.get_parameter("take_interval").value
+            self.inbox = None   # the hidden node of the batched takes (take_interval > 0)
+            self._batched: list[tuple[str, object, bool]] = []   # (topic, subscription, stamped)
+            self._held: list[tuple[int, str, bytes, bool]] = []     # taken, for the next take to write
+            if self.take_interval > 0:
+                # no node-specific remapping or namespace of ours may apply twice: it takes the resolved names
+                self.inbox = Node(f"_{self.get_name()}_inbox", namespace=self.get_namespace(), context=self.context,
+                                  use_global_arguments=False, enable_rosout=False, start_parameter_services=False)
             for name, cls in available:
                 qos = {topics.RUN_INFO: topics.latched_qos(), topics.DIAGNOSTICS: 10,
                        topics.REFERENCE: topics.reference_qos(topics.SAMPLE_DEPTH)}.get(name, topics.sample_qos())
@@ -85,9 +99,20 @@ class McapRecorder(Node):
                 self.writer.add_topic(resolved, _TYPES[cls], qos if not isinstance(qos, int) else None)
                 self.received[resolved] = 0
                 self.lost[resolved] = 0
-                self.subscriptions_by_topic[resolved] = self.create_subscription(
-                    cls, name, self._callback(resolved, cls in _STAMPED), qos, raw=True,
-                    event_callbacks=SubscriptionEventCallbacks(message_lost=self._lost_callback(resolved)))
+                events = SubscriptionEventCallbacks(message_lost=self._lost_callback(resolved))
+                if self.inbox is None:
+                    subscription = self.create_subscription(cls, name, self._callback(resolved, cls in _STAMPED),
+                                                            qos, raw=True, event_callbacks=events)
+                else:
+                    subscription = self.inbox.create_subscription(cls, resolved, _never_called, qos, raw=True,
+                                                                  event_callbacks=events)
+                    for handler in subscription.event_handlers:   # lost-message reports still reach us
+                        self.inbox.remove_waitable(handler)
+                        self.add_waitable(handler)
+                    self._batched.append((resolved, subscription, cls in _STAMPED))
+                self.subscriptions_by_topic[resolved] = subscription
+            if self.inbox is not None:
+                self.take_timer = self.create_timer(self.take_interval, self.take_batch)
             self.ready_publisher = self.create_publisher(String, "~/ready", topics.latched_qos())
             # what has arrived so far, per topic (JSON), every 20 ms while it changes: a lockstep publisher that
             # outruns us would lose samples beyond the topics' depth, so vsc_manager paces itself by this
@@ -102,22 +127,49 @@ class McapRecorder(Node):
             # a Ctrl-C during start-up (rclpy's handler invalidates the context: the next create_* raises) or any
             # other failure here: the bag is already on disk, so close it rather than leave it open and empty
             self.writer.close()
+            self._destroy_inbox()
             raise
         self.get_logger().info(f"recording {len(self.received)} topics to {bag_dir}")
 
+    def _record(self, topic: str, data: bytes, log_time: int, stamped: bool) -> None:
+        publish_time = log_time
+        if stamped and len(data) >= 12:
+            sec, nanosec = struct.unpack_from("<iI", data, 4)  # after the 4-byte CDR header
+            publish_time = sec * 1_000_000_000 + nanosec
+        self.writer.write(topic, data, log_time, publish_time)
+        self.received[topic] += 1
+
     def _callback(self, topic: str, stamped: bool):
-        write = self.writer.write
-        received = self.received
+        record = self._record
 
         def on_message(data: bytes) -> None:
-            log_time = time.time_ns()
-            publish_time = log_time
-            if stamped and len(data) >= 12:
-                sec, nanosec = struct.unpack_from("<iI", data, 4)  # after the 4-byte CDR header
-                publish_time = sec * 1_000_000_000 + nanosec
-            write(topic, data, log_time, publish_time)
-            received[topic] += 1
+            record(topic, data, time.time_ns(), stamped)
         return on_message
+
+    def take_batch(self, final: bool = False) -> None:
+        """Take every message queued on the inbox's subscriptions and write them in the order they came.
+
+        The bag's log times stay in order across takes: a message received while this take runs (after its
+        topic's queue was emptied, maybe before the last message taken from another topic) waits for the next
+        take, so each take writes only what was received before it started (``final``: everything)."""
+        cutoff = time.time_ns()
+        batch, self._held = self._held, []
+        for topic, subscription, stamped in self._batched:
+            handle, msg_type = subscription.handle, subscription.msg_type
+            with handle:
+                while True:
+                    taken = handle.take_message(msg_type, True)
+                    if taken is None:
+                        break
+                    data, info = taken
+                    # the middleware's reception time: the take itself is up to take_interval later
+                    batch.append((info.get("received_timestamp") or time.time_ns(), topic, data, stamped))
+        batch.sort(key=_first)
+        for item in batch:
+            if item[0] >= cutoff and not final:
+                self._held.append(item)
+                continue
+            self._record(item[1], item[2], item[0], item[3])
 
     def _lost_callback(self, topic: str):
         def on_lost(status) -> None:
@@ -155,9 +207,40 @@ class McapRecorder(Node):
             "messages": self.writer.message_count, "ready": self.ready, "lost": lost}
 
     def on_shutdown(self) -> None:
+        if self.inbox is not None:
+            try:
+                self.take_batch(final=True)   # what arrived since the last take
+            except Exception as error:  # noqa: BLE001 - the bag is closed in any case
+                self.get_logger().error(f"last take before closing the bag failed: {error}")
         self.writer.close()
         report_counts(self.get_name(), {}, dict(self.received),
                       {"bag": str(self.writer.bag_dir), "lost": {t: n for t, n in self.lost.items() if n}})
+
+
+    def destroy_node(self) -> None:
+        self._destroy_inbox()
+        super().destroy_node()
+
+    def _destroy_inbox(self) -> None:
+        """The inbox's subscriptions take their event handlers with them (rclpy removes them from the node
+        that created them): give the handlers back first."""
+        if getattr(self, "inbox", None) is None:
+            return
+        for _, subscription, _ in self._batched:
+            for handler in subscription.event_handlers:
+                if handler in self.waitables:
+                    self.remove_waitable(handler)
+                    self.inbox.add_waitable(handler)
+        self.inbox.destroy_node()
+        self.inbox = None
+
+
+def _never_called(_data: bytes) -> None:
+    """The inbox's subscriptions' callback: no executor spins the inbox (``take_batch`` takes its messages)."""
+
+
+def _first(item: tuple):
+    return item[0]
 
 
 def main(args=None) -> int:

@@ -36,7 +36,7 @@ from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import report_counts
 from vsc_ros.ros.interface import stamp_to_ns
-from vsc_ros.ros.messages import ns_to_stamp, reference_chunk
+from vsc_ros.ros.messages import ns_to_stamp, reference_chunk_bytes
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, require
 from vsc_ros.ros.runtime import run_node
 
@@ -130,8 +130,9 @@ class TrajectoryPublisher(Node):
             self.next_sample += count
 
     def publish_chunk(self, first: int, count: int) -> None:
-        self.publisher.publish(reference_chunk(self.reference, self.joint_names, self.start_ns, first, count,
-                                               self.period))
+        # the chunk's CDR bytes, encoded here: an rclpy message and its serialization cost 2.6x as much
+        self.publisher.publish(reference_chunk_bytes(self.reference, self.joint_names, self.start_ns, first, count,
+                                                     self.period))
         if not self.published["reference"]:
             protocol.write_active()   # the bring-up times a restarted trajectory node by it
         self.published["reference"] += 1
