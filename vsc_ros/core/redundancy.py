@@ -21,13 +21,9 @@ The rules (:class:`ControllerRole`, one per controller; :class:`CommandArbiter`,
    known (its commands come once discovery has matched it to us: seconds on a loaded machine).
 3. **Yield.** An active controller that sees a command of a higher term (or of its own term from a node whose
    name sorts first) becomes passive; a restarted primary therefore becomes the new standby. A controller
-   that yielded takes over again only after ``RETAKE_PERIODS`` periods without a command, for
-   ``RETAKE_WINDOW_PERIODS`` periods after it yielded (hysteresis: on a loaded machine both controllers are
-   late by N periods now and then, and without it the pair swapped roles up to 200 times in an 8 s run with no
-   fault, every swap an effort step). Such swaps come in bursts, while the machine is loaded; after the window
-   the rule-2 N applies again, so a swap at the start does not slow the takeover of a fault seconds later
-   (bench faults, 2026-12-20: every standby takeover after a kill at 1-2 s took 24-28 periods, each time
-   because the pair had swapped once at the start and the survivor was the one that had yielded).
+   that yielded takes over again only after ``RETAKE_PERIODS`` periods without a command (hysteresis: on a
+   loaded machine both controllers are late by N periods now and then, and without it the pair swapped
+   roles up to 200 times in an 8 s run with no fault, every swap an effort step).
 4. **The plant applies the newest term only** (:class:`CommandArbiter`): a command of a lower term (a
    controller that woke from a stall and has not yet seen the takeover) is counted and never applied, so
    two controllers can never both drive the arm. Each change of term is logged as a takeover: when, from
@@ -59,8 +55,6 @@ DISCOVERY_WAIT_PERIODS = 2000
 #: after yielding, a controller waits this many periods without a command before it takes over again (rule 3);
 #: below the plant's brake_timeout_periods (50), so the arm is taken over before it brakes
 RETAKE_PERIODS = 25
-#: ... for this many periods after it yielded (rule 3); then N again
-RETAKE_WINDOW_PERIODS = 500
 #: the window before a takeover whose largest period-to-period effort change the takeover's step is set against
 HISTORY_S = 0.1
 #: takeovers kept in full per run (later ones are counted only)
@@ -108,7 +102,7 @@ class ControllerRole:
         self.last_command_ns: int | None = None   # newest stamp another controller commanded
         self.first_state_ns: int | None = None
         self.listen_until_ns: int | None = None
-        self.yielded_ns: int | None = None   # stamp of the last yield: RETAKE_PERIODS for a window after it
+        self.yielded = False                 # superseded once: takes over again only after RETAKE_PERIODS
         self._unanswered: deque[int] = deque()   # received state stamps with no command seen for them (or later)
         self.events: list[dict] = []         # role changes: {"stamp_ns", "active", "term", "why"}
 
@@ -141,9 +135,7 @@ class ControllerRole:
         if self.active:
             return True
         self._unanswered.append(stamp_ns)
-        threshold = self.takeover_ns
-        if self.yielded_ns is not None and stamp_ns - self.yielded_ns < RETAKE_WINDOW_PERIODS * self.period_ns:
-            threshold = max(threshold, RETAKE_PERIODS * self.period_ns)
+        threshold = max(self.takeover_ns, RETAKE_PERIODS * self.period_ns) if self.yielded else self.takeover_ns
         if stamp_ns - self._unanswered[0] < threshold:
             return False
         if self.last_command_ns is None and (
@@ -173,7 +165,7 @@ class ControllerRole:
             unanswered.popleft()
         if self.active and _outranks(term, sender, self.term, self.node):
             self._unanswered.clear()
-            self.yielded_ns = stamp_ns
+            self.yielded = True
             self._change(stamp_ns, False, f"{sender} commands in term {term}")
             return True
         return False
