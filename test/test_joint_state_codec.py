@@ -170,3 +170,15 @@ def test_a_chunk_with_a_wrong_number_of_values_is_refused():
 
     with pytest.raises(ValueError, match="2 joints"):
         encode_joint_trajectory(["joint1", "joint2"], 0, [0], [[1.0]], [[1.0, 2.0]], [[1.0, 2.0]])
+
+
+@pytest.mark.parametrize("frame_id", ["", "x", "tvsc_controller#1", "tvsc_controller_standby#12"])
+def test_a_command_tag_is_read_from_the_bytes_as_rclpy_reads_it(frame_id):
+    """A hot-standby pair reads the other's command tags from the raw command (header only)."""
+    from vsc_ros.ros.messages import stamp_and_frame_id
+
+    data = serialize_message(message(["joint1", "joint2"], [0.0, 0.0], [], [1.0, 2.0], frame_id))
+    assert stamp_and_frame_id(data) == (1797706680 * 10**9 + 912918849, frame_id)
+    for bad in (b"", b"\x00\x01\x00\x00\x01", b"\x00\x00\x00\x00" + data[4:]):
+        with pytest.raises(ValueError):
+            stamp_and_frame_id(bad)

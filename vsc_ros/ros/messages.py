@@ -185,6 +185,17 @@ def _cdr_doubles(body, offset: int) -> tuple[tuple, int]:
     return struct.unpack_from(f"<{count}d", body, offset), offset + 8 * count
 
 
+def stamp_and_frame_id(data: bytes) -> tuple[int, str]:
+    """``header.stamp`` (ns) and ``header.frame_id`` of the CDR bytes of any message that starts with a
+    std_msgs/Header (a hot-standby pair reads the other's command tags so, without building the message);
+    ValueError on bytes that hold none."""
+    try:
+        _, header, _ = _cdr_header(data)
+    except (struct.error, UnicodeDecodeError) as error:
+        raise ValueError(f"no std_msgs/Header: {error}") from None
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec, header.frame_id
+
+
 class _Stamp:
     __slots__ = ("sec", "nanosec")
 

@@ -42,7 +42,7 @@ from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
 from vsc_ros.ros.messages import (JointStateCodec, RejectCounter, decode_joint_trajectory, finite_vector, joint_order,
-                                  ns_to_stamp, trajectory_from_message)
+                                  ns_to_stamp, stamp_and_frame_id, trajectory_from_message)
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
 from vsc_ros.ros.runtime import apply_realtime_settings, steady_clock
 
@@ -134,8 +134,10 @@ class ControllerNode(Node):
         self._fallback_take_timer.cancel()
         self.create_subscription(String, topics.RUN_INFO, self.on_run_info, topics.latched_qos())
         if self.role is not None:   # the other controller's commands (and our own, heard back)
+            # raw: only the header is read (the tag and stamp), not the whole message built at 1 kHz (every
+            # command of the pair comes here, our own included)
             self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_command_seen,
-                                     topics.realtime_input_qos())
+                                     topics.realtime_input_qos(), raw=True)
         self.add_on_set_parameters_callback(self.on_parameters)
 
     def _reset_counters(self) -> None:
@@ -400,12 +402,17 @@ class ControllerNode(Node):
         self.published["signals"] += 1
 
     # --- hot standby ----------------------------------------------------------------------------
-    def on_command_seen(self, msg: JointState) -> None:
-        """A command on the command topic: the pair's other controller commands (or yields to us)."""
-        parsed = parse_tag(msg.header.frame_id)
+    def on_command_seen(self, data: bytes) -> None:
+        """A command on the command topic (its CDR bytes): the pair's other controller commands (or yields to us)."""
+        try:
+            stamp, tag = stamp_and_frame_id(data)
+        except ValueError as error:
+            self.rejects.reject(topics.EFFORT_COMMAND, str(error))
+            return
+        parsed = parse_tag(tag)
         if parsed is None:
             return   # an untagged command: no controller of a pair sent it
-        self.role.on_command(stamp_to_ns(msg.header.stamp), *parsed)
+        self.role.on_command(stamp, *parsed)
         if len(self.role.events) > self._told:
             self._role_changed()
 
