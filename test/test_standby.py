@@ -115,6 +115,25 @@ def test_a_controller_that_yielded_takes_over_again_only_after_25_periods_withou
     assert not any(fresh.on_state(k * MS) for k in (1, 2, 3)) and fresh.on_state(4 * MS)
 
 
+def test_a_plant_stall_is_no_missing_command_but_a_dead_controller_after_it_is():
+    """Rule 2 counts states as well as stamps: after an 80 ms stall of the plant the first state's stamp is
+    80 periods past the last one, which the active controller may not have answered yet (it stalled too)."""
+    standby = _role("standby")
+    standby.on_state(0)
+    for k in range(1, 200):   # listening is over, the primary answers every state
+        standby.on_command((k - 1) * MS, "p", 1)
+        assert not standby.on_state(k * MS)
+    # state 199 unanswered, then no state for 80 ms: the first after it is no takeover
+    assert not standby.on_state(280 * MS)
+    standby.on_command(280 * MS, "p", 1)       # the primary answers it (and so 199)
+    assert not any(standby.on_state(k * MS) for k in (281, 282))
+    standby.on_command(282 * MS, "p", 1)
+    # a stall, then the primary is dead: N = 3 more states without a command and it takes over
+    assert not standby.on_state(400 * MS)
+    assert not standby.on_state(401 * MS) and not standby.on_state(402 * MS)
+    assert standby.on_state(403 * MS) and standby.active and standby.term == 2
+
+
 def test_the_plant_applies_the_newest_term_only_and_logs_the_takeover_with_its_counts():
     arbiter = CommandArbiter(MS)
     efforts = {k: np.array([1.0 + 0.01 * k, -2.0]) for k in range(200)}

@@ -12,9 +12,13 @@ The rules (:class:`ControllerRole`, one per controller; :class:`CommandArbiter`,
    later). Every other controller starts passive: the standby, and any controller that starts mid-run.
 2. **Takeover.** A passive controller takes over when a state arrives ``takeover_periods`` (N) periods or
    more after the oldest state it received for which it has seen no command (for that state or a later
-   one): it answers that state at once, in the next term above the highest it has seen (the primary's terms
-   are odd, the standby's even, so no two controllers ever share one). The count runs on the states'
-   stamps, so a plant loop that skipped periods or stalled (no states at all) is no missing command. A
+   one), and at least N states have come since that one with no command for any: it answers that state at
+   once, in the next term above the highest it has seen (the primary's terms are odd, the standby's even, so
+   no two controllers ever share one). Both counts matter: the stamps, because a dead controller answers no
+   state however slowly they come; the states received, because after a plant loop that skipped periods or
+   stalled (no states at all) the first state's stamp is far ahead of the last one while the active
+   controller had no more states to answer than we had (with the stamps alone such a stall was a takeover:
+   2026-12-20, the start of every ``bench faults`` standby run). A
    controller that has not seen any command yet waits ``JOIN_LISTEN_PERIODS`` first (at the run's start
    the primary's first answer may be slow; a restarted one may discover the active one's commands a few
    ms after the state), and up to ``DISCOVERY_WAIT_PERIODS`` while another publisher of the command topic is
@@ -93,6 +97,7 @@ class ControllerRole:
         self.node = node
         self.redundancy = redundancy
         self.takeover_ns = takeover_periods * period_ns
+        self.takeover_states = takeover_periods
         self.parity = 1 if redundancy == "primary" else 0   # of its terms: no two controllers share one
         self.period_ns = period_ns
         self.start_ns: int | None = None    # t_0 of the run (run_info), once known
@@ -136,8 +141,8 @@ class ControllerRole:
             return True
         self._unanswered.append(stamp_ns)
         threshold = max(self.takeover_ns, RETAKE_PERIODS * self.period_ns) if self.yielded else self.takeover_ns
-        if stamp_ns - self._unanswered[0] < threshold:
-            return False
+        if stamp_ns - self._unanswered[0] < threshold or len(self._unanswered) <= self.takeover_states:
+            return False   # rule 2: N periods by stamp, and N states since the oldest unanswered one
         if self.last_command_ns is None and (
                 stamp_ns < self.listen_until_ns or other_publishers
                 and stamp_ns < self.first_state_ns + DISCOVERY_WAIT_PERIODS * self.period_ns):
