@@ -124,3 +124,16 @@ def test_ros_arguments_give_each_node_its_planned_parameters(scenario, mode, res
 def scenarios_controller(scenario: str) -> str:
     return yaml.safe_load((CONFIG_DIR / f"{scenario}.yaml").read_text())["/**"]["ros__parameters"]["controller"]
 
+
+
+def test_only_the_recorder_is_niced_and_only_in_a_realtime_graph_of_separate_processes():
+    """The trajectory node's reference is the controller's input: at nice 10 beside other busy processes it fell
+    behind its horizon (2026-12-20); the recorder only writes later."""
+    from vsc_ros.orchestration import plan
+
+    separate = plan.node_parameters("tvsc", "realtime", "/tmp/bag")
+    assert separate["mcap_recorder"]["nice"] == plan.BACKGROUND_NICE == 10
+    assert "nice" not in separate["trajectory_publisher"] and "nice" not in separate["tvsc_controller"]
+    for compose, mode in ((True, "realtime"), (False, "lockstep")):
+        assert all("nice" not in values for values in
+                   plan.node_parameters("tvsc", mode, "/tmp/bag", compose=compose).values()), (compose, mode)

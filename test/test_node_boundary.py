@@ -979,7 +979,7 @@ def _thread_niceness(pid: int) -> dict:
 
 
 def test_a_background_node_runs_every_thread_at_its_niceness(ros, tmp_path):
-    """``nice`` (recorder, trajectory node: vsc-ros run's realtime graph gives them plan.BACKGROUND_NICE) lowers
+    """``nice`` (recorder, trajectory node; vsc-ros run's realtime graph gives the recorder plan.BACKGROUND_NICE) lowers
     every thread of the process (the middleware's included, which take its messages), not the main one only."""
     processes = {"trajectory_publisher": ros.start("trajectory_publisher", "-p", "nice:=7"),
                  "mcap_recorder": ros.start("mcap_recorder", "-p", f"bag_dir:={tmp_path / 'bag'}", "-p", "nice:=5"),

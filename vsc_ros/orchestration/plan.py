@@ -79,9 +79,11 @@ def manager_topics(signals_every: int) -> list[str]:
 
 #: the loop nodes' scheduling in realtime runs unless asked otherwise (measured: README "Real time")
 DEFAULT_SCHEDULING: dict[str, dict] = {}
-#: the niceness of the nodes off the loop (recorder, trajectory node) in realtime runs of separate processes:
-#: on 2 cores the recorder woke with the controller on every state and took the CPU the answer needed
-#: (measured: README "Real time"; composed, one process: nothing to set apart)
+#: the recorder's niceness in realtime runs of separate processes: on 2 cores it woke with the controller on
+#: every state and took the CPU the answer needed (measured: README "Real time"; composed, one process: nothing
+#: to set apart). Not the trajectory node's: its reference is the controller's input, and at nice 10 beside
+#: other busy processes it fell behind its horizon (a bench faults run of 2026-12-20 next to a pip install:
+#: 943 states without a reference, zero effort, the arm 9.8 rad off); it costs 0.08 core
 BACKGROUND_NICE = 10
 
 
@@ -116,7 +118,7 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
     ``manager``); ``scheduling``: role (``plant``,
     ``controller``) -> its ``realtime_priority`` / ``cpu_affinity`` / ``lock_memory`` (``vsc-ros run
     --realtime-priority / --cpu-affinity / --lock-memory``; :data:`DEFAULT_SCHEDULING` otherwise); ``compose``:
-    the nodes share one process (then no :data:`BACKGROUND_NICE` for the recorder and the trajectory node).
+    the nodes share one process (then no :data:`BACKGROUND_NICE` for the recorder).
     """
     if standby:
         check_standby(mode, manager=manager is not None)
@@ -153,8 +155,7 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
         if mode == "realtime":   # lockstep waits for every command: no deadline to schedule for
             by_role[role].update(values)
     if mode == "realtime" and not compose:
-        for role in ("trajectory", "recorder"):
-            by_role[role]["nice"] = BACKGROUND_NICE
+        by_role["recorder"]["nice"] = BACKGROUND_NICE
     per_node = {}
     for name in run_nodes(controller, record):
         per_node[name] = dict(by_role[interface.NODE[name].role])
