@@ -201,7 +201,9 @@ def run_nodes(node_factories, args=None) -> int:
         code = max((getattr(node, "exit_code", 0) for node in nodes), default=0)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
-    except (rclpy.exceptions.ParameterException, SystemExit, RuntimeError) as error:
+    # NotInitializedException: a node that creates a node of its own (the recorder's inbox) after a SIGINT
+    except (rclpy.exceptions.ParameterException, SystemExit, RuntimeError,
+            rclpy.exceptions.NotInitializedException) as error:
         code = _exit_code(error)
     finally:
         for node in nodes:
@@ -231,7 +233,8 @@ def _exit_code(error: BaseException) -> int:
             return 1
         return error.code or 0
     # rclpy's SIGINT handler shuts the context down from another thread; a spin that creates its wait set
-    # just then raises RCLError "the given context is not valid": that is a shutdown too
+    # just then raises RCLError "the given context is not valid", a Node() NotInitializedException: that is a
+    # shutdown too
     if rclpy.ok():
         raise error
     return 0

@@ -112,13 +112,16 @@ class McapRecorder(Node):
                     self._batched.append((resolved, subscription, cls in _STAMPED))
                 self.subscriptions_by_topic[resolved] = subscription
             if self.inbox is not None:
-                self.take_timer = self.create_timer(self.take_interval, self.take_batch)
+                self._empty_takes = 0
+                self.take_timer = self.create_timer(self.take_interval, self._on_take_timer)
             self.ready_publisher = self.create_publisher(String, "~/ready", topics.latched_qos())
-            # what has arrived so far, per topic (JSON), every 20 ms while it changes: a lockstep publisher that
-            # outruns us would lose samples beyond the topics' depth, so vsc_manager paces itself by this
+            # what has arrived so far, per topic (JSON), every 20 ms (batched: after each take) while it changes: a
+            # lockstep publisher that outruns us would lose samples beyond the topics' depth, so vsc_manager paces
+            # itself by this
             self.received_publisher = self.create_publisher(String, "~/received", 10)
             self._received_sent = None
-            self.received_timer = self.create_timer(0.02, self.publish_received)
+            if self.inbox is None:
+                self.received_timer = self.create_timer(0.02, self.publish_received)
             self.ready = False
             self.ready_timer = self.create_timer(0.05, self.check_ready)
             self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
@@ -146,7 +149,23 @@ class McapRecorder(Node):
             record(topic, data, time.time_ns(), stamped)
         return on_message
 
-    def take_batch(self, final: bool = False) -> None:
+    def _on_take_timer(self) -> None:
+        """A take every ``take_interval`` while messages come; idle (``IDLE_AFTER_EMPTY`` empty takes in a row),
+        one every ``IDLE_TAKE_EVERY`` intervals, until a take finds messages again: the timer's own wake-up and a
+        take that asks every subscription cost about 0.03 core at 100 Hz here (an idle recorder 0.06-0.07 core
+        against 0.04 with callbacks). The queues hold 1 s at 1 kHz and log times are the middleware's reception
+        times, so the slower takes lose nothing."""
+        if self.take_batch():
+            self.publish_received()
+            if self._empty_takes >= IDLE_AFTER_EMPTY:
+                self.take_timer.timer_period_ns = round(self.take_interval * 1e9)
+            self._empty_takes = 0
+            return
+        self._empty_takes += 1
+        if self._empty_takes == IDLE_AFTER_EMPTY:
+            self.take_timer.timer_period_ns = round(self.take_interval * IDLE_TAKE_EVERY * 1e9)
+
+    def take_batch(self, final: bool = False) -> int:
         """Take every message queued on the inbox's subscriptions and write them in the order they came.
 
         The bag's log times stay in order across takes: a message received while this take runs (after its
@@ -170,6 +189,7 @@ class McapRecorder(Node):
                 self._held.append(item)
                 continue
             self._record(item[1], item[2], item[0], item[3])
+        return len(batch)
 
     def _lost_callback(self, topic: str):
         def on_lost(status) -> None:
@@ -233,6 +253,12 @@ class McapRecorder(Node):
                     self.inbox.add_waitable(handler)
         self.inbox.destroy_node()
         self.inbox = None
+
+
+#: batched takes: after this many empty takes in a row the recorder counts as idle ...
+IDLE_AFTER_EMPTY = 10
+#: ... and takes at this many times the interval until a take finds messages again
+IDLE_TAKE_EVERY = 10
 
 
 def _never_called(_data: bytes) -> None:
