@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import struct
 import time
+from operator import itemgetter
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -183,7 +184,7 @@ class McapRecorder(Node):
                     data, info = taken
                     # the middleware's reception time: the take itself is up to take_interval later
                     batch.append((info.get("received_timestamp") or time.time_ns(), topic, data, stamped))
-        batch.sort(key=_first)
+        batch.sort(key=itemgetter(0))
         for item in batch:
             if item[0] >= cutoff and not final:
                 self._held.append(item)
@@ -236,7 +237,6 @@ class McapRecorder(Node):
         report_counts(self.get_name(), {}, dict(self.received),
                       {"bag": str(self.writer.bag_dir), "lost": {t: n for t, n in self.lost.items() if n}})
 
-
     def destroy_node(self) -> None:
         self._destroy_inbox()
         super().destroy_node()
@@ -263,10 +263,6 @@ IDLE_TAKE_EVERY = 10
 
 def _never_called(_data: bytes) -> None:
     """The inbox's subscriptions' callback: no executor spins the inbox (``take_batch`` takes its messages)."""
-
-
-def _first(item: tuple):
-    return item[0]
 
 
 def main(args=None) -> int:
