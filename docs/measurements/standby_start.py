@@ -1,6 +1,7 @@
 """How the README's hot-standby figures were read from bags (issue 21): per bag of `vsc-ros bench faults --out DIR`
 or `vsc-ros run --out DIR`, (1) the command stream's tags (who commanded, term) at each change, with the state
-stamp relative to state 0; (2) per 10 ms of the first 300 ms: states answered by term 1 (or an untagged controller)
+stamp relative to state 0; (2) the three largest gaps between consecutive states over the run (ms, at ms);
+(3) per 10 ms of the first 300 ms: states answered by term 1 (or an untagged controller)
 / states published, the largest answer latency (recorder log times) and the largest gap between states.
 Read with the mcap library and mcap-ros2-support, not the project's reader.
 
@@ -38,4 +39,8 @@ for directory in sys.argv[1:]:
             latency = [(commands[s] - states[s]) / 1e6 for s in inside if s in commands]
             gaps = np.diff([(s - t0) / 1e6 for s in inside]) if len(inside) > 1 else [0]
             bins.append(f"{start}:{len(latency)}/{len(inside)} max{max(latency) if latency else -1:.1f} gap{max(gaps):.0f}")
+        times = (np.array(stamps) - t0) / 1e6
+        gaps = np.diff(times)
+        largest = np.argsort(gaps)[-3:]
+        print("  largest gaps (ms, at ms):", [(round(float(gaps[i]), 1), round(float(times[i]))) for i in largest])
         print("  first 300 ms:", " ".join(bins))
