@@ -196,6 +196,17 @@ def stamp_and_frame_id(data: bytes) -> tuple[int, str]:
     return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec, header.frame_id
 
 
+def _cdr_string_sequence(strings) -> bytes:
+    """A sequence of strings as CDR bytes (:func:`_cdr_strings` reads it), for a block that starts at a 4-aligned
+    offset (both messages written here put it at 16: stamp, empty frame_id); no padding after the last string."""
+    out = bytearray(struct.pack("<I", len(strings)))
+    for string in strings:
+        out += b"\x00" * (-len(out) % 4)
+        raw = string.encode() + b"\x00"
+        out += struct.pack("<I", len(raw)) + raw
+    return bytes(out)
+
+
 class _Stamp:
     __slots__ = ("sec", "nanosec")
 
@@ -224,19 +235,11 @@ class JointStateCodec:
 
     def __init__(self, names: Sequence[str]):
         self.names = list(names)
-        self._names_block = self._encode_names(self.names)
+        self._names_block = _cdr_string_sequence(self.names)
         self._last_names = (self._names_block, tuple(self.names))
         # stamp (8) + empty frame_id (length 1, NUL, 3 padding bytes) = 16 bytes, then the names at offset 16
         self._prefix_end = 16 + len(self._names_block)
         self._formats: dict[tuple, object] = {}
-
-    def _encode_names(self, names) -> bytes:
-        out = bytearray(struct.pack("<I", len(names)))
-        for name in names:
-            out += b"\x00" * (-len(out) % 4)   # offsets here are relative to 16 bytes (4-aligned already)
-            raw = name.encode() + b"\x00"
-            out += struct.pack("<I", len(raw)) + raw
-        return bytes(out)
 
     def _format(self, sizes: tuple, prefix_end: int | None = None) -> object:
         """The struct after the names for sequences of ``sizes``, with CDR alignment (4 for a length, 8 for
@@ -299,12 +302,12 @@ class JointStateCodec:
 
 
 # --- trajectory_msgs/JointTrajectory as CDR bytes: the trajectory node's chunks, the controller's take ----------
-_POINT_FORMATS: dict[tuple[int, int], tuple[struct.Struct, int]] = {}
+_POINT_FORMATS: dict[tuple[int, int], struct.Struct] = {}
 
 
-def _point_format(joints: int, offset_mod_8: int) -> tuple[struct.Struct, int]:
+def _point_format(joints: int, offset_mod_8: int) -> struct.Struct:
     """The struct of one JointTrajectoryPoint with ``joints`` positions, velocities and accelerations and no
-    effort, starting at a 4-aligned offset that is ``offset_mod_8`` modulo 8, and its size in bytes."""
+    effort, starting at a 4-aligned offset that is ``offset_mod_8`` modulo 8."""
     key = (joints, offset_mod_8)
     cached = _POINT_FORMATS.get(key)
     if cached is None:
@@ -316,9 +319,7 @@ def _point_format(joints: int, offset_mod_8: int) -> tuple[struct.Struct, int]:
                 parts.append(f"{-offset % 8}x{size}d")
                 offset += -offset % 8 + 8 * size
         parts.append(f"{-offset % 4}xiI")          # time_from_start
-        offset += -offset % 4 + 8
-        fmt = struct.Struct("".join(parts))
-        cached = _POINT_FORMATS[key] = (fmt, fmt.size)
+        cached = _POINT_FORMATS[key] = struct.Struct("".join(parts))
     return cached
 
 
@@ -329,18 +330,14 @@ def encode_joint_trajectory(joint_names, start_ns: int, times_ns, positions, vel
     joint) and no effort. The layout is :func:`decode_joint_trajectory`'s."""
     sec, nanosec = divmod(int(start_ns), 1_000_000_000)
     out = bytearray(struct.pack("<iII", sec, nanosec, 1) + b"\x00\x00\x00\x00")   # stamp, frame_id ""
-    out += struct.pack("<I", len(joint_names))
-    for name in joint_names:
-        out += b"\x00" * (-len(out) % 4)
-        raw = name.encode() + b"\x00"
-        out += struct.pack("<I", len(raw)) + raw
+    out += _cdr_string_sequence(joint_names)
     out += b"\x00" * (-len(out) % 4)
     out += struct.pack("<I", len(times_ns))
     joints = len(joint_names)
     for time_ns, q, q_dot, q_ddot in zip(times_ns, positions, velocities, accelerations):
         if not len(q) == len(q_dot) == len(q_ddot) == joints:
             raise ValueError(f"a point has {len(q)}/{len(q_dot)}/{len(q_ddot)} values for {joints} joints")
-        fmt, _ = _point_format(joints, len(out) % 8)
+        fmt = _point_format(joints, len(out) % 8)
         point_sec, point_nanosec = divmod(int(time_ns), 1_000_000_000)
         out += fmt.pack(joints, *q, joints, *q_dot, joints, *q_ddot, 0, point_sec, point_nanosec)
     return _CDR_LE + bytes(out)
