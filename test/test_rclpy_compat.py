@@ -33,3 +33,57 @@ def test_overrides_and_declared_names_of_a_real_node():
             node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_the_loop_logger_reaches_rosout_with_its_caller_severity_and_throttle():
+    """LoopLogger (rclpy's rcutils call with the caller from sys._getframe, not inspect): its lines reach
+    /rosout as rclpy's own do, with the severity, the node's logger name and the calling function, file and
+    line; a throttled call site logs once per interval; a disabled severity logs nothing."""
+    import inspect
+    import time
+
+    from rcl_interfaces.msg import Log
+    from rclpy.logging import LoggingSeverity
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node("loop_logger_probe", context=context)
+        listener = rclpy.create_node("rosout_listener", context=context)
+        received = []
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        listener.create_subscription(Log, "/rosout", received.append, qos)
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(listener)
+        deadline = time.monotonic() + 10
+        while listener.count_publishers("/rosout") < 2 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        log = rclpy_compat.LoopLogger(node.get_logger())
+
+        def emit():
+            for index in range(3):
+                log.warning(f"throttled {index}", throttle_s=60.0)   # one line: the first
+            log.debug("not enabled")                                  # INFO is the default level
+            line = inspect.currentframe().f_lineno + 1
+            log.error("plain")
+            return line
+
+        error_line = emit()
+        node.get_logger().info("rclpy's own")
+        deadline = time.monotonic() + 10
+        while len([m for m in received if m.name == "loop_logger_probe"]) < 3 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        mine = [m for m in received if m.name == "loop_logger_probe"]
+        assert [(m.msg, m.level) for m in mine] == [
+            ("throttled 0", int(LoggingSeverity.WARN)), ("plain", int(LoggingSeverity.ERROR)),
+            ("rclpy's own", int(LoggingSeverity.INFO))]
+        plain = mine[1]
+        assert plain.function == "emit" and plain.line == error_line and plain.file == __file__
+        assert mine[2].file == mine[0].file == __file__   # the same caller file as rclpy's own lookup gives
+        executor.shutdown()
+        listener.destroy_node()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)

@@ -134,6 +134,49 @@ def test_a_plant_stall_is_no_missing_command_but_a_dead_controller_after_it_is()
     assert standby.on_state(403 * MS) and standby.active and standby.term == 2
 
 
+def test_a_gone_process_is_taken_over_at_the_first_state_after_an_unanswered_one():
+    """Rule 2a: with the kernel's word that the commander's process has ended, a passive controller takes over
+    as soon as a state comes with the previous one unanswered: not after N = 3 periods, and a controller that
+    yielded skips its 25. A live (stopped) or unknown process is left to rule 2."""
+    verdict = {"p": False}
+    standby = ControllerRole("s", "standby", 3, MS, peer_gone=verdict.get)
+    standby.start_ns = 0
+    standby.on_state(0)
+    for k in range(1, 120):   # listening is over; the primary answers each state before the next
+        standby.on_command((k - 1) * MS, "p", 1)
+        assert not standby.on_state(k * MS)
+    standby.on_command(119 * MS, "p", 1)
+    # the primary is SIGSTOPped after answering 119: its lock is held, so rule 2 decides (states 120 + 3)
+    assert [standby.on_state(k * MS) for k in (120, 121, 122)] == [False, False, False]
+    verdict["p"] = None                          # a controller of another host: unknown, rule 2 too
+    assert standby.on_state(123 * MS) and standby.events[-1]["why"] == "no command for 3 periods"
+
+    verdict = {"p": True}                        # now the primary's process has ended
+    gone = ControllerRole("s", "standby", 3, MS, peer_gone=verdict.get)
+    gone.start_ns = 0
+    gone.on_state(0)
+    for k in range(1, 120):
+        gone.on_command((k - 1) * MS, "p", 1)
+        assert not gone.on_state(k * MS)      # answered in time: its process is never asked about
+    gone.on_command(119 * MS, "p", 1)
+    assert not gone.on_state(120 * MS)        # 120 unanswered so far, but no period late yet
+    assert gone.on_state(121 * MS) and gone.active and gone.term == 2
+    assert gone.events[-1]["why"] == "p's process is gone, no command for 1 periods"
+
+    # a controller that yielded waits 25 periods for a late one (rule 3), not for a gone one
+    verdict = {"ctl_standby": False}
+    primary = ControllerRole("ctl_primary", "primary", 3, MS, peer_gone=verdict.get)
+    primary.start_ns = 0
+    primary.on_state(0)
+    primary.on_command(3 * MS, "ctl_standby", 2)
+    assert primary.yielded and not primary.active
+    primary.on_command(10 * MS, "ctl_standby", 2)
+    assert not any(primary.on_state(k * MS) for k in range(11, 20))   # late: no takeover before 25
+    verdict["ctl_standby"] = True
+    assert primary.on_state(20 * MS) and primary.term == 3
+    assert primary.events[-1]["why"] == "ctl_standby's process is gone, no command for 9 periods"
+
+
 def test_the_plant_applies_the_newest_term_only_and_logs_the_takeover_with_its_counts():
     arbiter = CommandArbiter(MS)
     efforts = {k: np.array([1.0 + 0.01 * k, -2.0]) for k in range(200)}
@@ -347,3 +390,49 @@ def test_fault_tolerant_runs_keep_fast_dds_off_shared_memory_unless_the_user_cho
     assert fault_tolerant_environment(True, False, {}) == {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
     assert fault_tolerant_environment(False, True, {}) == {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
     assert fault_tolerant_environment(True, True, {"FASTDDS_BUILTIN_TRANSPORTS": "SHM"}) == {}
+
+
+def _lock_holder(directory: Path, name: str) -> subprocess.Popen:
+    """A real process that takes its liveness lock (as a controller of a pair does) and sleeps."""
+    code = ("import sys, time; from pathlib import Path; from vsc_ros.ros.liveness import ProcessLiveness; "
+            f"ProcessLiveness(Path({str(directory)!r}), {name!r}); print('locked', flush=True); time.sleep(60)")
+    holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert holder.stdout.readline().strip() == "locked"
+    return holder
+
+
+def test_the_kernel_says_at_once_that_a_killed_process_is_gone_and_a_stopped_one_is_not(tmp_path):
+    """vsc_ros.ros.liveness with real processes and real signals: a live holder's lock is held (False), a
+    SIGSTOPped one's too, a SIGKILLed one's is free the moment the process is reaped (True, no lease to
+    expire); a name with no lock file is unknown (None); a restarted holder is alive again; a second process
+    of the same name is refused."""
+    from vsc_ros.ros.liveness import ProcessLiveness, liveness_directory
+
+    assert liveness_directory(7, "/arm/left") == liveness_directory(7, "/") / "arm" / "left"
+    directory = tmp_path / "liveness"
+    observer = ProcessLiveness(directory, "observer")
+    holder = _lock_holder(directory, "primary")
+    try:
+        assert observer.is_gone("primary") is False
+        assert observer.is_gone("nobody") is None and observer.is_gone("observer") is False
+        os.kill(holder.pid, signal.SIGSTOP)
+        assert observer.is_gone("primary") is False     # stopped is not gone: rule 2 decides
+        os.kill(holder.pid, signal.SIGCONT)
+        with pytest.raises(RuntimeError, match="locked by another live process"):
+            ProcessLiveness(directory, "primary")
+        os.kill(holder.pid, signal.SIGKILL)
+        holder.wait(timeout=10)
+        assert observer.is_gone("primary") is True
+        assert observer.is_gone("primary") is True      # the probe gave the lock back
+        restarted = _lock_holder(directory, "primary")  # the same file, locked again
+        try:
+            assert observer.is_gone("primary") is False
+        finally:
+            restarted.kill()
+            restarted.wait(timeout=10)
+        assert observer.is_gone("primary") is True
+    finally:
+        if holder.poll() is None:
+            holder.kill()
+            holder.wait(timeout=10)
+        observer.close()

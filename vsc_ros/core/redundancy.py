@@ -23,6 +23,12 @@ The rules (:class:`ControllerRole`, one per controller; :class:`CommandArbiter`,
    the primary's first answer may be slow; a restarted one may discover the active one's commands a few
    ms after the state), and up to ``DISCOVERY_WAIT_PERIODS`` while another publisher of the command topic is
    known (its commands come once discovery has matched it to us: seconds on a loaded machine).
+2a. **A gone process.** Where the node can ask the kernel whether the commanding controller's process still
+   exists (``peer_gone``: :class:`vsc_ros.ros.liveness.ProcessLiveness`, a lock it holds while it lives; same
+   host only), a passive controller that has seen that controller's commands takes over as soon as a state
+   comes with the one before it still unanswered and the commander's process gone: no N periods, no
+   listening, no hysteresis. A SIGKILLed controller is thus replaced at the first state after its end; a
+   stopped (SIGSTOP) or slow one holds its lock and is left to rule 2, and so is a controller of another host.
 3. **Yield.** An active controller that sees a command of a higher term (or of its own term from a node whose
    name sorts first) becomes passive; a restarted primary therefore becomes the new standby. A controller
    that yielded takes over again only after ``RETAKE_PERIODS`` periods without a command (hysteresis: on a
@@ -46,6 +52,7 @@ ROS-free: stamps are integer nanoseconds, efforts numpy arrays.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 
@@ -89,7 +96,10 @@ def _outranks(term: int, sender: str, other_term: int, other_sender: str) -> boo
 class ControllerRole:
     """One controller's role in a hot-standby pair (rules 1-3 of the module docstring)."""
 
-    def __init__(self, node: str, redundancy: str, takeover_periods: int, period_ns: int):
+    def __init__(self, node: str, redundancy: str, takeover_periods: int, period_ns: int,
+                 peer_gone: Callable[[str], bool | None] | None = None):
+        """``peer_gone(name)``: whether the named controller's process has ended (True), lives (False) or is
+        unknown (None); rule 2a. Without it only the missing commands tell (rule 2)."""
         if redundancy not in ("primary", "standby"):
             raise ValueError(f"redundancy must be 'primary' or 'standby' for a role, got {redundancy!r}")
         if takeover_periods < 1:
@@ -100,6 +110,7 @@ class ControllerRole:
         self.takeover_states = takeover_periods
         self.parity = 1 if redundancy == "primary" else 0   # of its terms: no two controllers share one
         self.period_ns = period_ns
+        self.peer_gone = peer_gone
         self.start_ns: int | None = None    # t_0 of the run (run_info), once known
         self.active = False
         self.term = 0                        # of this controller's commands while active
@@ -140,6 +151,10 @@ class ControllerRole:
         if self.active:
             return True
         self._unanswered.append(stamp_ns)
+        commander = self.seen[1]
+        if (self.peer_gone is not None and commander and stamp_ns - self._unanswered[0] >= self.period_ns
+                and self.peer_gone(commander)):
+            return self._take_over(stamp_ns, f"{commander}'s process is gone, no command for")   # rule 2a
         threshold = max(self.takeover_ns, RETAKE_PERIODS * self.period_ns) if self.yielded else self.takeover_ns
         if stamp_ns - self._unanswered[0] < threshold or len(self._unanswered) <= self.takeover_states:
             return False   # rule 2: N periods by stamp, and N states since the oldest unanswered one
@@ -147,10 +162,14 @@ class ControllerRole:
                 stamp_ns < self.listen_until_ns or other_publishers
                 and stamp_ns < self.first_state_ns + DISCOVERY_WAIT_PERIODS * self.period_ns):
             return False   # no command seen yet: listen first
+        return self._take_over(stamp_ns, "no command for")
+
+    def _take_over(self, stamp_ns: int, why: str) -> bool:
+        """Active from this state on, in the next term; ``why`` ends with the missing periods' count."""
         missing = (stamp_ns - self._unanswered[0]) // self.period_ns
         self.term = self._next_term()
         self._unanswered.clear()
-        self._change(stamp_ns, True, f"no command for {missing} periods")
+        self._change(stamp_ns, True, f"{why} {missing} periods")
         return True
 
     def _next_term(self) -> int:

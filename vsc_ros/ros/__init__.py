@@ -5,5 +5,6 @@ Imports :mod:`vsc_ros.core`, :mod:`vsc_ros.scenarios` and :mod:`vsc_ros.bag` (th
 ``node_parameters`` (every node's own parameters), ``messages`` (message checks and conversions) and
 ``protocol`` (the stdout lines for the starting process) import no rclpy, so analysis and the launch files
 can read them; ``params``, ``diagnostics`` and ``runtime`` (executor, ``run_nodes``) are what every node
-shares; ``nodes/`` has one module per executable.
+shares (``rclpy_compat``: the rclpy internals read, the loop logger among them); ``liveness``: the hot standby's
+word from the kernel on whether the other controller's process still exists; ``nodes/`` has one module per executable.
 """

@@ -4,7 +4,9 @@ throttled logging, and the check that no other graph shares the run's domain.
 from __future__ import annotations
 
 import json
+import math
 import time
+from collections import Counter
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -12,11 +14,36 @@ from rclpy.node import Node
 
 from vsc_ros.core.statistics import summary
 from vsc_ros.ros import protocol
+from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.runtime import steady_clock
 
 #: a repeated log line (same place in the code) at most once per this many seconds (wall time); the
 #: events themselves are counted in the node's diagnostics
 LOG_THROTTLE_S = 1.0
+
+
+class RejectCounter:
+    """Counts rejected messages by reason and logs them throttled (at most once a second per reason)."""
+
+    def __init__(self, node: Node, period_s: float = 1.0):
+        self.node = node
+        self.log = LoopLogger(node.get_logger())   # rejects come while the loop runs
+        self.counts: Counter = Counter()
+        self._last_log: dict[str, float] = {}
+        self._period = period_s
+
+    def reject(self, topic: str, reason: str) -> None:
+        key = f"{topic}: {reason.split(':')[0]}"
+        self.counts[key] += 1
+        now = time.monotonic()
+        if now - self._last_log.get(key, -math.inf) >= self._period:
+            self._last_log[key] = now
+            self.log.warning(f"rejected message on {topic}: {reason} "
+                             f"({self.counts[key]} so far)")
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
 
 
 class ExclusiveGraph:

@@ -1,26 +1,21 @@
 """Messages in and out of the nodes: checks that turn a message's fields into numpy arrays (or say what
-is wrong), stamps, joint order, a JointTrajectory as a :class:`SampledTrajectory`, and the counter of
-rejected messages.
+is wrong), stamps, joint order, a JointTrajectory as a :class:`SampledTrajectory`, the CDR codecs (the
+rejected ones are counted by :class:`vsc_ros.ros.diagnostics.RejectCounter`).
 
 Importable without rclpy (analysis reads the same messages decoded by mcap_ros2): messages are used
-by attribute access only, ``Node`` is a type hint.
+by attribute access only.
 """
 from __future__ import annotations
 
 import math
 import struct
-import time
-from collections import Counter
-from typing import TYPE_CHECKING, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from vsc_ros.core.models.base import joint_index
 from vsc_ros.core.reference import SampledTrajectory
 from vsc_ros.ros.interface import stamp_to_ns
-
-if TYPE_CHECKING:
-    from rclpy.node import Node
 
 
 def ns_to_stamp(ns: int, stamp) -> None:
@@ -99,29 +94,6 @@ def trajectory_from_message(msg, joint_names: Sequence[str]) -> SampledTrajector
         velocities = None if velocities is None else velocities[:, order]
         accelerations = None if accelerations is None else accelerations[:, order]
     return SampledTrajectory(times, positions, velocities, accelerations)
-
-
-class RejectCounter:
-    """Counts rejected messages by reason and logs them throttled (at most once a second per reason)."""
-
-    def __init__(self, node: "Node", period_s: float = 1.0):
-        self.node = node
-        self.counts: Counter = Counter()
-        self._last_log: dict[str, float] = {}
-        self._period = period_s
-
-    def reject(self, topic: str, reason: str) -> None:
-        key = f"{topic}: {reason.split(':')[0]}"
-        self.counts[key] += 1
-        now = time.monotonic()
-        if now - self._last_log.get(key, -math.inf) >= self._period:
-            self._last_log[key] = now
-            self.node.get_logger().warning(f"rejected message on {topic}: {reason} "
-                                           f"({self.counts[key]} so far)")
-
-    @property
-    def total(self) -> int:
-        return sum(self.counts.values())
 
 
 def reference_chunk_bytes(reference, joint_names, start_ns: int, first: int, count: int, period_s: float) -> bytes:

@@ -27,6 +27,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros.messages import ns_to_stamp, reference_chunk_bytes
+from vsc_ros.ros.rclpy_compat import LoopLogger
 
 #: lockstep: periods the publisher may run ahead of what the recorder has received (half the topics' depth)
 RECORDER_WINDOW = topics.SAMPLE_DEPTH // 2
@@ -43,6 +44,7 @@ class ManagerPublisher:
 
     def __init__(self, node, loop, own: dict, steps: int):
         self.node, self.loop, self.steps = node, loop, steps
+        self.log = LoopLogger(node.get_logger())
         self.joint_names = list(loop.joint_names)
         self.n = len(self.joint_names)
         self.period = float(node.period)
@@ -108,8 +110,8 @@ class ManagerPublisher:
             if self.recorder_received != last:
                 last, since = self.recorder_received, time.monotonic()
             elif time.monotonic() - since > RECORDER_STALL_S:
-                self.node.get_logger().error(f"the recorder reported nothing new for {RECORDER_STALL_S:g} s "
-                                             f"(at {last} joint_states): lockstep no longer waits for it")
+                self.log.error(f"the recorder reported nothing new for {RECORDER_STALL_S:g} s "
+                               f"(at {last} joint_states): lockstep no longer waits for it")
                 self.recorder_received = None
                 return
 
@@ -255,7 +257,7 @@ class ManagerPublisher:
             text = json.dumps(record.to_dict())
             self.switch_pub.publish(String(data=text))
             self.published["switches"] += 1
-            self.node.get_logger().info(f"switch: {text}")
+            self.log.info(f"switch: {text}")
         self._switches_sent = len(self.loop.switches)
 
     def publish_reference_to(self, k: int) -> None:

@@ -14,7 +14,8 @@ and logged, and never reaches the control law.
 Hot standby (``redundancy`` primary | standby, realtime only; :mod:`vsc_ros.core.redundancy`): the node also
 listens to the command topic, runs the law on every state either way, and publishes (commands and signals,
 the latter on the primary's ``<primary>/signals``) only while its :class:`~vsc_ros.core.redundancy.ControllerRole`
-is active; its commands carry ``<node>#<term>`` in ``header.frame_id``. Role changes are logged, written on
+is active; its commands carry ``<node>#<term>`` in ``header.frame_id``; it holds a lock while its process
+lives (:mod:`vsc_ros.ros.liveness`), by which the other controller of the pair sees a SIGKILL at once. Role changes are logged, written on
 stdout (:func:`vsc_ros.ros.protocol.write_role`) and in the shutdown report. In a pair the stale-state
 watchdog publishes nothing (the plant's ``on_command_timeout`` is the safe stop; two controllers sending
 stale efforts would fight).
@@ -39,11 +40,13 @@ from vsc_ros.core.redundancy import ControllerRole, parse_tag
 from vsc_ros.core.reference import SampledTrajectory
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
-from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, report_counts
+from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, RejectCounter, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
-from vsc_ros.ros.messages import (JointStateCodec, RejectCounter, decode_joint_trajectory, finite_vector, joint_order,
+from vsc_ros.ros.liveness import ProcessLiveness, liveness_directory
+from vsc_ros.ros.messages import (JointStateCodec, decode_joint_trajectory, finite_vector, joint_order,
                                   ns_to_stamp, stamp_and_frame_id, trajectory_from_message)
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
+from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.runtime import apply_realtime_settings, steady_clock
 
 # parameters whose change needs new TVSC tables
@@ -61,6 +64,7 @@ class ControllerNode(Node):
 
     def __init__(self, node_name: str, kinds: tuple[str, ...], groups: tuple[str, ...]):
         super().__init__(node_name)
+        self.loop_log = LoopLogger(self.get_logger())   # for what runs while the loop runs: 10 us a line, not 1 ms
         self.scenario_parameters = ScenarioParameters(self, groups)
         own = declare_own_parameters(self, "controller")
         self.scheduling = apply_realtime_settings(self, own)
@@ -80,7 +84,7 @@ class ControllerNode(Node):
         self.n = len(self.joint_names)
         self.period = params["control_period"]
         self.exit_code = 0
-        self.role = None
+        self.role = self.liveness = None
         if own["redundancy"] != "none":
             if self.mode != "realtime":
                 raise SystemExit(f"{self.get_name()}: redundancy {own['redundancy']!r} needs mode realtime (in lockstep "
@@ -88,8 +92,14 @@ class ControllerNode(Node):
             if self.command_interface == "array":
                 raise SystemExit(f"{self.get_name()}: redundancy {own['redundancy']!r} needs stamped commands "
                                  "(command_interface stamped or both): the pair tells states apart by stamp")
+            # held while this process lives: the pair's other controller sees at once when it has ended (rule 2a)
+            try:
+                self.liveness = ProcessLiveness(liveness_directory(self.context.get_domain_id(), self.get_namespace()),
+                                                self.get_name())
+            except (OSError, RuntimeError) as error:
+                raise SystemExit(f"{self.get_name()}: {error}") from None
             self.role = ControllerRole(self.get_name(), own["redundancy"], own["takeover_periods"],
-                                       int(round(self.period * 1e9)))
+                                       int(round(self.period * 1e9)), peer_gone=self.liveness.is_gone)
         self.signals_topic = topics.SIGNALS if self.role is None else topics.signals_topic(node_name)
 
         self._create_interfaces()
@@ -227,7 +237,7 @@ class ControllerNode(Node):
                 self._role_changed()
         if self.stale:
             self.stale = False
-            self.get_logger().info("state is fresh again; commanding", throttle_duration_sec=LOG_THROTTLE_S)
+            self.loop_log.info("state is fresh again; commanding", throttle_s=LOG_THROTTLE_S)
         if self.mode == "lockstep":
             self.waiting_state = (stamp, q, q_dot)
             self.try_lockstep(entered)
@@ -313,9 +323,8 @@ class ControllerNode(Node):
     def _warn_uncovered(self, stamp: int, why: str) -> None:
         action = ("waiting for it" if self.mode == "lockstep"
                   else f"stale_action {self.get_parameter('stale_action').value}")
-        self.get_logger().warning(f"no reference for the state at {stamp / 1e9:.3f} s ({why}): {action} "
-                                  f"({sum(self.uncovered.values())} such states so far)",
-                                  throttle_duration_sec=1.0)
+        self.loop_log.warning(f"no reference for the state at {stamp / 1e9:.3f} s ({why}): {action} "
+                              f"({sum(self.uncovered.values())} such states so far)", throttle_s=1.0)
 
     def try_lockstep(self, entered) -> None:
         if self.waiting_state is None:
@@ -355,9 +364,9 @@ class ControllerNode(Node):
             self.nonfinite_efforts += 1
             if self.first_nonfinite_s is None:
                 self.first_nonfinite_s = stamp / 1e9
-            self.get_logger().error(f"control law produced a non-finite effort {effort.tolist()} at "
-                                    f"t = {stamp / 1e9:.3f} s; sending zero effort "
-                                    f"({self.nonfinite_efforts} so far)", throttle_duration_sec=LOG_THROTTLE_S)
+            self.loop_log.error(f"control law produced a non-finite effort {effort.tolist()} at "
+                                f"t = {stamp / 1e9:.3f} s; sending zero effort "
+                                f"({self.nonfinite_efforts} so far)", throttle_s=LOG_THROTTLE_S)
             effort = np.zeros(self.n)
         self.last_state_stamp = stamp
         self.last_answer = (stamp, effort)
@@ -423,7 +432,7 @@ class ControllerNode(Node):
         protocol.write_role("active" if self.role.active else "passive", self.role.term)
         text = (f"{'active' if self.role.active else 'passive'} (term {self.role.term}) at the state "
                 f"{event['stamp_ns'] / 1e9:.3f} s: {event['why']}")
-        self.get_logger().info(text)
+        self.loop_log.info(text)
 
     def start_watchdog(self, stale_periods: int) -> None:
         """Check for stale state four times per stale limit (a 1 kHz watchdog would cost as much CPU as
@@ -445,8 +454,8 @@ class ControllerNode(Node):
             self.stale_events += 1
             action = ("lockstep: waiting for the plant" if self.mode == "lockstep"
                       else f"{self.get_parameter('stale_action').value} effort until it returns")
-            self.get_logger().warning(f"no joint_states for more than {limit:.3f} s: {action} "
-                                      f"({self.stale_events} times so far)", throttle_duration_sec=LOG_THROTTLE_S)
+            self.loop_log.warning(f"no joint_states for more than {limit:.3f} s: {action} "
+                                  f"({self.stale_events} times so far)", throttle_s=LOG_THROTTLE_S)
         if self.mode == "lockstep" or self.role is not None:
             return  # lockstep: the plant applies nothing unasked; a pair: the plant's safe stop, not two voices
         if self.get_parameter("stale_action").value == "zero":
@@ -529,3 +538,5 @@ class ControllerNode(Node):
                            "redundancy": self.role.redundancy, "active": self.role.active, "term": self.role.term,
                            "passive_states": self.passive_states,
                            "role_changes": self.role.events})})
+        if self.liveness is not None:
+            self.liveness.close()   # this node commands no more: its peer may take over at once (rule 2a)

@@ -36,6 +36,7 @@ from vsc_ros.bag.writer import BackgroundWriter, BagWriter
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, report_counts
 from vsc_ros.ros.params import declare_own_parameters
+from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.runtime import run_node
 
 _TYPES = {JointState: "sensor_msgs/msg/JointState", JointTrajectory: "trajectory_msgs/msg/JointTrajectory",
@@ -60,6 +61,7 @@ class McapRecorder(Node):
     records = True   # a composed process keeps it running until everything in flight is written
     def __init__(self):
         super().__init__(topics.RECORDER_NODE)
+        self.loop_log = LoopLogger(self.get_logger())   # for what runs while the graph runs: 10 us a line, not 1 ms
         declare_own_parameters(self, "recorder")
         bag_dir = self.get_parameter("bag_dir").value
         max_bag_size = self.get_parameter("max_bag_size").value
@@ -195,8 +197,8 @@ class McapRecorder(Node):
     def _lost_callback(self, topic: str):
         def on_lost(status) -> None:
             self.lost[topic] += status.total_count_change
-            self.get_logger().error(f"{status.total_count_change} messages on {topic} lost before recording "
-                                    f"({self.lost[topic]} so far)", throttle_duration_sec=LOG_THROTTLE_S)
+            self.loop_log.error(f"{status.total_count_change} messages on {topic} lost before recording "
+                                f"({self.lost[topic]} so far)", throttle_s=LOG_THROTTLE_S)
         return on_lost
 
     def check_ready(self) -> None:
@@ -232,7 +234,7 @@ class McapRecorder(Node):
             try:
                 self.take_batch(final=True)   # what arrived since the last take
             except Exception as error:  # noqa: BLE001 - the bag is closed in any case
-                self.get_logger().error(f"last take before closing the bag failed: {error}")
+                self.loop_log.error(f"last take before closing the bag failed: {error}")
         self.writer.close()
         report_counts(self.get_name(), {}, dict(self.received),
                       {"bag": str(self.writer.bag_dir), "lost": {t: n for t, n in self.lost.items() if n}})

@@ -38,16 +38,18 @@ from vsc_ros.core.simulation import make_integrator
 from vsc_ros.core.statistics import summary
 from vsc_ros.ros import health, protocol
 from vsc_ros.ros import interface as topics
-from vsc_ros.ros.diagnostics import DiagnosticsPublisher, DurationStats, ExclusiveGraph, report_counts
+from vsc_ros.ros.diagnostics import DiagnosticsPublisher, DurationStats, ExclusiveGraph, RejectCounter, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
-from vsc_ros.ros.messages import JointStateCodec, RejectCounter, finite_vector, joint_order, ns_to_stamp
+from vsc_ros.ros.messages import JointStateCodec, finite_vector, joint_order, ns_to_stamp
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
+from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.runtime import apply_realtime_settings, run_node
 
 
 class PlantSim(Node):
     def __init__(self):
         super().__init__(topics.PLANT_NODE)
+        self.loop_log = LoopLogger(self.get_logger())   # for what runs while the loop runs: 10 us a line, not 1 ms
         # all groups: run_info then documents the whole scenario for analysis from the bag alone
         self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", "sliding_mode", "table",
                                                              "ivsc", "computed_torque"))
@@ -170,7 +172,7 @@ class PlantSim(Node):
             return   # an older term's: the other controller of the pair took over (counted)
         if new_term:
             self.pending.clear()   # answers of the old term wait no more
-            self.get_logger().info(f"takeover: {self.arbiter.takeovers[-1] if self.arbiter.takeovers else ''}")
+            self.loop_log.info(f"takeover: {self.arbiter.takeovers[-1] if self.arbiter.takeovers else ''}")
         self._accept(stamp_ns, effort)
 
     def on_array_command(self, msg: Float64MultiArray) -> None:
@@ -295,8 +297,8 @@ class PlantSim(Node):
         self.brakes["engaged"] += 1
         self.brakes["events"].append({"engaged_at_s": round(self.integrator.time, 6),
                                       "position": self.integrator.q.tolist()})
-        self.get_logger().warning(f"no fresh command for {self.missed_in_a_row} periods: brakes engaged at "
-                                  f"t = {self.integrator.time:.3f} s")
+        self.loop_log.warning(f"no fresh command for {self.missed_in_a_row} periods: brakes engaged at "
+                              f"t = {self.integrator.time:.3f} s")
 
     def release_brakes(self) -> None:
         """A fresh command came: the joints are free again, from the held position at rest."""
@@ -304,7 +306,7 @@ class PlantSim(Node):
         event = self.brakes["events"][-1]
         event["released_at_s"] = round(self.integrator.time, 6)
         event["moved_while_braked_rad"] = float(np.max(np.abs(self.integrator.q - np.asarray(event["position"]))))
-        self.get_logger().info(f"fresh command: brakes released at t = {self.integrator.time:.3f} s")
+        self.loop_log.info(f"fresh command: brakes released at t = {self.integrator.time:.3f} s")
 
     def apply_braked(self, stamp_ns: int, _effort=None) -> tuple:
         """One period braked: no motor effort; the torque the brakes hold is counted (max per joint)."""
@@ -369,7 +371,7 @@ class PlantSim(Node):
         try:
             self.controller_origin[topic] = int(msg.data)
         except ValueError:
-            self.get_logger().error(f"{topic}: {msg.data[:80]!r} is no time origin (ns); ignored")
+            self.loop_log.error(f"{topic}: {msg.data[:80]!r} is no time origin (ns); ignored")
 
     def wait_for_graph(self) -> None:
         """Start: wait until a controller listens to the state and publishes commands, the trajectory node

@@ -1,0 +1,139 @@
+"""Whether a controller process of this host is still there, from the kernel (issue 21: hot standby).
+
+Each controller of a hot-standby pair holds an exclusive ``flock(2)`` on a file named after its node, in a
+directory of the run's ROS domain and namespace, for as long as its process lives. The kernel drops a
+process's locks the moment it ends, by SIGKILL too, so the other controller's non-blocking attempt to take
+that lock succeeds at once: the process is gone (:meth:`ProcessLiveness.is_gone`). A stopped (SIGSTOP) or
+merely slow process keeps its lock: for those only the missing commands tell (rule 2 of
+:mod:`vsc_ros.core.redundancy`). A peer on another host has no file here: "unknown", and only the commands
+tell about it too.
+
+The lock alone is late, though: the kernel drops it only when the process's last thread has torn down its
+address space, 8-12 ms after a SIGKILL for an idle controller process here, about 20 ms in a running graph
+(2026-12-20; a Python process with rclpy, numpy and Pinocchio maps some 150 MB). The thread-group leader is
+marked exiting (``PF_EXITING`` in ``/proc/PID/stat``) or a zombie within 0.4-4.5 ms of the signal; so the holder
+writes its PID and start time into its file, and a held lock whose holder is exiting counts as gone too. The
+start time guards against a reused PID (and a holder in another PID namespace: then only the lock tells).
+
+Why not DDS liveliness: a lease (``AUTOMATIC`` or ``MANUAL_BY_TOPIC``) expires for a slow process as for a
+dead one, so it says no more than the missing commands, and a lease of a few periods costs an assertion a
+period; the kernel knows which of the two it is, for free.
+
+Lock files are never removed: a restarted controller locks the same inode again, and a peer's cached
+descriptor keeps pointing at it (checked against the path's inode before a process is called gone).
+"""
+from __future__ import annotations
+
+import fcntl
+import os
+import tempfile
+import time
+from pathlib import Path
+
+#: how long a starting controller tries to take its own lock (a peer's probe holds it for microseconds)
+OWN_LOCK_TIMEOUT_S = 0.5
+#: the kernel's task flag of a process in do_exit (include/linux/sched.h)
+PF_EXITING = 0x4
+
+
+def _proc_stat(pid: int) -> tuple[str, int, int] | None:
+    """(state, flags, start time in clock ticks) of process ``pid`` from ``/proc/PID/stat``; None if none."""
+    try:
+        fd = os.open(f"/proc/{pid}/stat", os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        data = os.read(fd, 1024)
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
+    # the command name (field 2) may hold spaces and parentheses: the fields after it follow the last ')'
+    fields = data[data.rindex(b")") + 2:].split()
+    return fields[0].decode(), int(fields[6]), int(fields[19])
+
+
+def liveness_directory(domain_id: int, namespace: str) -> Path:
+    """The lock files' directory of one ROS domain and namespace on this host (per user)."""
+    parts = [part for part in namespace.split("/") if part]
+    return Path(tempfile.gettempdir(), f"vsc_ros-{os.getuid()}", "liveness", f"domain{domain_id}", *parts)
+
+
+class ProcessLiveness:
+    """This process's own lock (taken at construction, held until the process ends) and probes of others'."""
+
+    def __init__(self, directory: Path, own_name: str):
+        self.directory = Path(directory)
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.own_name = own_name
+        self._own = os.open(self._path(own_name), os.O_RDWR | os.O_CREAT, 0o644)
+        deadline = time.monotonic() + OWN_LOCK_TIMEOUT_S
+        while True:
+            try:
+                fcntl.flock(self._own, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    os.close(self._own)
+                    raise RuntimeError(f"{self._path(own_name)} is locked by another live process: two "
+                                       f"controllers named {own_name!r} in one domain and namespace") from None
+                time.sleep(0.005)
+        own = _proc_stat(os.getpid())
+        os.ftruncate(self._own, 0)
+        os.pwrite(self._own, f"{os.getpid()} {own[2] if own else -1}\n".encode(), 0)
+        self._peers: dict[str, int] = {}
+        self._holders: dict[str, tuple[int, int]] = {}   # name -> (pid, start time) as its file said
+
+    def _path(self, name: str) -> Path:
+        return self.directory / f"{name}.lock"
+
+    def is_gone(self, name: str) -> bool | None:
+        """True: ``name``'s process ran on this host and has ended; False: it holds its lock (alive, perhaps
+        stopped); None: no lock file of that name here (another host, or never started)."""
+        if name == self.own_name:
+            return False
+        fd = self._peers.get(name)
+        if fd is None:
+            try:
+                fd = os.open(self._path(name), os.O_RDWR)
+            except FileNotFoundError:
+                return None
+            self._peers[name] = fd
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return self._exiting(name, fd)
+        fcntl.flock(fd, fcntl.LOCK_UN)   # at once: a restarting peer must get it
+        try:
+            same_file = os.stat(self._path(name)).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same_file = False
+        if not same_file:   # the file was replaced: probe the new one next time
+            os.close(self._peers.pop(name))
+            return None
+        return True
+
+    def _exiting(self, name: str, fd: int) -> bool:
+        """The lock is held: whether its holder is already exiting (a SIGKILL it has not finished dying of)."""
+        for attempt in (0, 1):
+            holder = self._holders.get(name)
+            if holder is None or attempt:   # the file's word, read again once: a restarted holder rewrote it
+                try:
+                    pid, start = (int(field) for field in os.pread(fd, 64, 0).split())
+                except ValueError:
+                    return False   # being written, or not ours: the held lock says alive
+                holder = self._holders[name] = (pid, start)
+            stat = _proc_stat(holder[0])
+            if stat is not None and stat[2] == holder[1]:
+                state, flags, _ = stat
+                return state in ("Z", "X") or bool(flags & PF_EXITING)
+        return False   # no such process here with that start time (another PID namespace): alive, as locked
+
+    def close(self) -> None:
+        """Give up the own lock and the peers' descriptors (the process's end does the same)."""
+        for fd in self._peers.values():
+            os.close(fd)
+        self._peers.clear()
+        if self._own is not None:
+            os.close(self._own)
+            self._own = None
