@@ -698,6 +698,44 @@ def test_plant_zero_effort_on_command_timeout_and_nan_commands_never_applied(ros
     assert process.popen.poll() is None
 
 
+def test_late_commands_do_not_brake_the_arm_missing_ones_do(ros):
+    """on_command_timeout brake: commands that keep coming but never answer the period's state (each one late,
+    as a loaded controller's are) hold the arm with the latest command past brake_timeout_periods; once they
+    stop, the brakes engage after brake_timeout_periods (zero effort applied, zero velocity) and not before.
+    The timeout is 200 periods so that this harness, sending every 5 ms, never pauses that long by itself."""
+    process, link = start_plant(ros, "-p", "on_command_timeout:=brake", "-p", "brake_timeout_periods:=200")
+    late = np.array([1.0, -2.0])   # stamped k = 1, 2, ...: never the stamp of the period's state
+    k = 0
+    until = time.monotonic() + 1.0   # 1,000 periods without a fresh command, 5 times the timeout
+    while time.monotonic() < until:
+        k += 1
+        link.send(late, k)
+        ros.spin_for(0.005)
+    last_command = time.monotonic()
+    records = [m for t, m in link.applied if t <= last_command]
+    first = next(i for i, m in enumerate(records) if np.array_equal(np.array(m.effort), late))
+    during = records[first:]   # from the first period the late command took effect
+    assert len(during) > 100, len(during)
+    # every period held the late command: none braked (the old rule, 200 periods without a fresh command,
+    # braked from 0.2 s on)
+    assert all(np.array_equal(np.array(m.effort), late) for m in during), \
+        sorted({tuple(m.effort) for m in during})
+
+    def braked_after_stop():
+        records = [(t, m) for t, m in link.applied if t > last_command]
+        zero = [t for t, m in records if np.all(np.array(m.effort) == 0.0) and np.all(np.array(m.velocity) == 0.0)]
+        return zero[0] if zero and any(t > zero[0] + 0.05 for t, _ in records) else None
+
+    first_braked = ros.spin_until(braked_after_stop, 5.0, "brakes engaged after the commands stopped")
+    # not before the 200 periods (0.2 s) without any command had gone by (delivery both ways only adds)
+    assert first_braked - last_command > 0.2, first_braked - last_command
+    after = [m for t, m in link.applied if t >= first_braked]
+    assert all(np.all(np.array(m.effort) == 0.0) for m in after)
+    positions = {tuple(m.position) for m in after}
+    assert len(positions) == 1, "the arm moved while braked"
+    assert process.popen.poll() is None
+
+
 def test_plant_effort_limit(ros):
     process, link = start_plant(ros, "-p", "plant.effort_limit:=[5.0,5.0]")
     since = len(link.applied)

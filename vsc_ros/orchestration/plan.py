@@ -109,7 +109,7 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
 
     ``progress``: the plant prints its progress (``vsc-ros run`` shows it); ``recorder_parameters``: more of
     ``mcap_recorder`` (``max_bag_size``, ``max_bag_duration``); ``on_command_timeout``: the plant's
-    (zero | hold | brake; default brake with ``respawn``, else zero); ``manager``: run ``vsc_manager`` instead of
+    (zero | hold | brake; default brake with ``respawn`` or ``standby``, else zero); ``manager``: run ``vsc_manager`` instead of
     the separate graph, with these of its parameters (``controllers``, ``switch_schedule``);
     ``allow_degraded``: the plant exits 0 even when the run was degraded (``vsc-ros run`` judges the run
     from its bag itself; ``ros2 launch ... allow_degraded:=true``); ``standby``: a hot-standby controller
@@ -139,8 +139,10 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
                   "command_timeout": (RESPAWN_COMMAND_TIMEOUT_S if respawn and mode == "lockstep"
                                       else PLANT_COMMAND_TIMEOUT_S),
                   "respawn_allowance": MAX_RESTARTS if respawn else 0,
-                  # a restart takes longer than the command timeout: hold the arm meanwhile (issue 21)
-                  "on_command_timeout": on_command_timeout or ("brake" if respawn else "zero"),
+                  # a restart takes longer than the command timeout: hold the arm meanwhile (issue 21); a pair
+                  # too: the plant's own loop stalled for 1-2 s after a SIGKILL in about 1 of 6 standby runs, and
+                  # its catch-up then ran the arm on a held effort for as long (22 and 118 rad off, 2026-12-20)
+                  "on_command_timeout": on_command_timeout or ("brake" if respawn or standby else "zero"),
                   "allow_degraded": allow_degraded, **({"standby": True} if standby else {})},
         # on wall time: its readiness timer must tick before the first /clock (the plant waits for it)
         "recorder": {"bag_dir": str(bag_dir), "controller": controller, "use_sim_time": False,

@@ -83,13 +83,13 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
              maximum=3600.0),
         _own("on_command_timeout", "string", "zero", "realtime, no fresh command: zero = zero effort after "
              "command_timeout (ros2_control's stop); hold = keep applying the last command; brake = lock the joints "
-             "(zero velocity, position held, the brakes take the load) after brake_timeout_periods; the first fresh "
-             "command releases them", choices=ON_COMMAND_TIMEOUT),
+             "(zero velocity, position held, the brakes take the load) after brake_timeout_periods without a "
+             "command; the first fresh command releases them", choices=ON_COMMAND_TIMEOUT),
         _own("allow_degraded", "bool", False, "exit 0 for a run that got to its end without being controlled "
              "throughout (zero effort after the first command, too few fresh commands); else exit status 3 with "
              "one line (vsc-ros run sets it: it judges the run from its bag)", read_only=True),
-        _own("brake_timeout_periods", "integer", 50, "on_command_timeout brake: control periods without a fresh "
-             "command before the brakes engage", minimum=1, maximum=1_000_000),
+        _own("brake_timeout_periods", "integer", 50, "on_command_timeout brake: control periods without any "
+             "command (and so without a fresh one) before the brakes engage", minimum=1, maximum=1_000_000),
         _own("resend_interval", "double", 0.2, "lockstep: re-send the state after this long (s) without an answer",
              minimum=0.0, exclusive_minimum=True, maximum=60.0, read_only=True),
         _own("start_timeout", "double", 20.0, "s to wait for the controller and trajectory nodes at start",

@@ -15,8 +15,8 @@ Hot standby (``redundancy`` primary | standby, realtime only; :mod:`vsc_ros.core
 listens to the command topic, runs the law on every state either way, and publishes (commands and signals,
 the latter on the primary's ``<primary>/signals``) only while its :class:`~vsc_ros.core.redundancy.ControllerRole`
 is active; its commands carry ``<node>#<term>`` in ``header.frame_id``; it holds a lock while its process
-lives (:mod:`vsc_ros.ros.liveness`), by which the other controller of the pair sees a SIGKILL at once. Role changes are logged, written on
-stdout (:func:`vsc_ros.ros.protocol.write_role`) and in the shutdown report. In a pair the stale-state
+lives (:mod:`vsc_ros.ros.liveness`), by which the other controller of the pair sees a SIGKILL at once. Role
+changes are logged, written on stdout (:func:`vsc_ros.ros.protocol.write_role`) and in the shutdown report. In a pair the stale-state
 watchdog publishes nothing (the plant's ``on_command_timeout`` is the safe stop; two controllers sending
 stale efforts would fight).
 """
@@ -93,13 +93,17 @@ class ControllerNode(Node):
                 raise SystemExit(f"{self.get_name()}: redundancy {own['redundancy']!r} needs stamped commands "
                                  "(command_interface stamped or both): the pair tells states apart by stamp")
             # held while this process lives: the pair's other controller sees at once when it has ended (rule 2a)
+            directory = liveness_directory(self.context.get_domain_id(), self.get_namespace())
             try:
-                self.liveness = ProcessLiveness(liveness_directory(self.context.get_domain_id(), self.get_namespace()),
-                                                self.get_name())
-            except (OSError, RuntimeError) as error:
+                self.liveness = ProcessLiveness(directory, self.get_name())
+            except RuntimeError as error:   # a second live controller of this name: not a pair of two
                 raise SystemExit(f"{self.get_name()}: {error}") from None
+            except OSError as error:
+                self.get_logger().warning(f"no process liveness lock in {directory} ({error}): the other "
+                                          "controller of the pair sees this one's death by its missing commands only")
             self.role = ControllerRole(self.get_name(), own["redundancy"], own["takeover_periods"],
-                                       int(round(self.period * 1e9)), peer_gone=self.liveness.is_gone)
+                                       int(round(self.period * 1e9)),
+                                       peer_gone=None if self.liveness is None else self.liveness.is_gone)
         self.signals_topic = topics.SIGNALS if self.role is None else topics.signals_topic(node_name)
 
         self._create_interfaces()

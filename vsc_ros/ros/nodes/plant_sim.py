@@ -279,8 +279,12 @@ class PlantSim(Node):
     def on_missing_command(self, timeout: float):
         """The effort of a period that got no fresh command (realtime), per ``on_command_timeout``:
         the last command until the timeout, then zero effort (``zero``), the last command still (``hold``),
-        or, after ``brake_timeout_periods`` periods, the brakes (``brake``; returns None: no motor effort)."""
-        if self.on_command_timeout == "brake" and self.missed_in_a_row >= self.brake_timeout_periods:
+        or the brakes (``brake``; returns None: no motor effort) once ``brake_timeout_periods`` periods went by
+        without a fresh command *and* without any command: a controller whose answers come but late (each a
+        period or two after its state, on a loaded machine) still drives the arm with its latest command; braking
+        on lateness alone engaged the brakes 1-31 times in every 8 s hot-standby run here and spoilt the tracking
+        (final |e| up to 0.31 rad, 2026-12-20). Once engaged, only a fresh command releases them."""
+        if self.brake_due():
             if not self.braked:
                 self.engage_brakes()
             return None
@@ -292,12 +296,24 @@ class PlantSim(Node):
             self.zeroed_before_first_command += self.latest_command_wall is None
         return effort
 
+    def brake_due(self, periods_before_now: int = 0) -> bool:
+        """``brake``: whether the period ``periods_before_now`` periods before the current one is braked: after
+        ``brake_timeout_periods`` periods without a fresh command, as long without any command by then (a plant
+        loop that stalled took none in meanwhile), or already braked (only a fresh command releases)."""
+        if self.on_command_timeout != "brake" or self.missed_in_a_row < self.brake_timeout_periods:
+            return False
+        if self.braked or self.latest_command_wall is None:
+            return True
+        period = self.period_ns / 1e9
+        silence = time.monotonic() - self.latest_command_wall - periods_before_now * period
+        return silence >= self.brake_timeout_periods * period
+
     def engage_brakes(self) -> None:
         self.braked = True
         self.brakes["engaged"] += 1
         self.brakes["events"].append({"engaged_at_s": round(self.integrator.time, 6),
                                       "position": self.integrator.q.tolist()})
-        self.loop_log.warning(f"no fresh command for {self.missed_in_a_row} periods: brakes engaged at "
+        self.loop_log.warning(f"no command for {self.brake_timeout_periods} periods: brakes engaged at "
                               f"t = {self.integrator.time:.3f} s")
 
     def release_brakes(self) -> None:
@@ -506,11 +522,11 @@ class PlantSim(Node):
                 applied = (self.apply_braked if self.braked else self.apply)(self.previous_stamp, effort)
                 # periods that went by without a tick (an overrun): the arm went on under this effort, and
                 # none of them had a fresh command (a drive's brakes do not wait for a late plant loop)
-                for _ in range(min(self.skip_periods, self.steps - self.integrator.step_index)):
+                skips = min(self.skip_periods, self.steps - self.integrator.step_index)
+                for index in range(skips):
                     self.skipped_periods += 1   # counted as they go by (the last overrun may end the run)
                     self.missed_in_a_row += 1
-                    if self.on_command_timeout == "brake" and self.missed_in_a_row >= self.brake_timeout_periods \
-                            and not self.braked:
+                    if not self.braked and self.brake_due(periods_before_now=skips - 1 - index):
                         self.engage_brakes()
                     applied = (self.apply_braked if self.braked else self.apply)(
                         self.stamp_of(self.integrator.step_index), effort)
