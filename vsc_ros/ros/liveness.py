@@ -9,9 +9,10 @@ merely slow process keeps its lock: for those only the missing commands tell (ru
 tell about it too.
 
 The lock alone is late, though: the kernel drops it only when the process's last thread has torn down its
-address space, 8-12 ms after a SIGKILL for an idle controller process here, about 20 ms in a running graph
+address space, 7.6-16.8 ms after a SIGKILL for an idle controller process here, about 20 ms in a running graph
 (2026-12-20; a Python process with rclpy, numpy and Pinocchio maps some 150 MB). The thread-group leader is
-marked exiting (``PF_EXITING`` in ``/proc/PID/stat``) or a zombie within 0.4-4.5 ms of the signal; so the holder
+marked exiting (``PF_EXITING`` in ``/proc/PID/stat``) or a zombie within 0.4-5.7 ms of the signal
+(``docs/measurements/process_liveness.py``); so the holder
 writes its PID and start time into its file, and a held lock whose holder is exiting counts as gone too. The
 start time guards against a reused PID (and a holder in another PID namespace: then only the lock tells).
 

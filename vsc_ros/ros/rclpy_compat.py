@@ -11,7 +11,8 @@
   resolved): about 1 ms a call here, and the first call of a process walks every loaded module (42 ms quiet,
   60-90 ms in a running graph). In a 1 kHz loop that is one to ninety lost periods per log line: the 60-90 ms
   stall of both controllers and the plant at the start of every hot-standby run (2026-12-20) was their first
-  log line (the role and takeover lines). The same call with the caller taken from ``sys._getframe``: 10 us.
+  log line (the role and takeover lines). The same call with the caller taken from ``sys._getframe``: 27-68 us,
+console write included (``docs/measurements/log_cost.py``).
 
 ``test_rclpy_compat.py`` checks both against a real node: a newer rclpy whose internals changed fails
 there, loudly, instead of every node quietly accepting misspelt parameters.
@@ -62,7 +63,7 @@ def rcutils_log(logger, severity, message: str, caller) -> bool:
 
 
 class LoopLogger:
-    """A node's logger for what runs while its loop runs: rclpy's severities and output, at 10 us a line instead
+    """A node's logger for what runs while its loop runs: rclpy's severities and output, at tens of us a line instead
     of 1 ms (see the module docstring); ``throttle_s`` keeps at most one line per call site per that many seconds
     (rclpy's ``throttle_duration_sec``, on the steady clock)."""
 

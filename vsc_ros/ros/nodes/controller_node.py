@@ -64,7 +64,7 @@ class ControllerNode(Node):
 
     def __init__(self, node_name: str, kinds: tuple[str, ...], groups: tuple[str, ...]):
         super().__init__(node_name)
-        self.loop_log = LoopLogger(self.get_logger())   # for what runs while the loop runs: 10 us a line, not 1 ms
+        self.loop_log = LoopLogger(self.get_logger())   # for what runs while the loop runs: tens of us a line, not 1 ms
         self.scenario_parameters = ScenarioParameters(self, groups)
         own = declare_own_parameters(self, "controller")
         self.scheduling = apply_realtime_settings(self, own)

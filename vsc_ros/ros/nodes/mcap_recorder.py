@@ -61,7 +61,7 @@ class McapRecorder(Node):
     records = True   # a composed process keeps it running until everything in flight is written
     def __init__(self):
         super().__init__(topics.RECORDER_NODE)
-        self.loop_log = LoopLogger(self.get_logger())   # for what runs while the graph runs: 10 us a line, not 1 ms
+        self.loop_log = LoopLogger(self.get_logger())   # tens of us a line while the graph runs, not 1 ms
         declare_own_parameters(self, "recorder")
         bag_dir = self.get_parameter("bag_dir").value
         max_bag_size = self.get_parameter("max_bag_size").value

@@ -49,7 +49,7 @@ from vsc_ros.ros.runtime import apply_realtime_settings, run_node
 class PlantSim(Node):
     def __init__(self):
         super().__init__(topics.PLANT_NODE)
-        self.loop_log = LoopLogger(self.get_logger())   # for what runs while the loop runs: 10 us a line, not 1 ms
+        self.loop_log = LoopLogger(self.get_logger())   # for what runs while the loop runs: tens of us a line, not 1 ms
         # all groups: run_info then documents the whole scenario for analysis from the bag alone
         self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", "sliding_mode", "table",
                                                              "ivsc", "computed_torque"))
