@@ -22,8 +22,8 @@ from __future__ import annotations
 import sys
 import time
 
-#: rcutils' severities (rcutils/logging.h; rclpy.logging.LoggingSeverity has the same values): this module imports
-#: no rclpy at its top, so ``messages`` (which imports no rclpy) can hold a LoopLogger
+#: rcutils' severities (rcutils/logging.h; rclpy.logging.LoggingSeverity has the same values, checked in
+#: test_rclpy_compat against /rosout)
 DEBUG, INFO, WARN, ERROR = 10, 20, 30, 40
 
 

@@ -16,9 +16,9 @@ listens to the command topic, runs the law on every state either way, and publis
 the latter on the primary's ``<primary>/signals``) only while its :class:`~vsc_ros.core.redundancy.ControllerRole`
 is active; its commands carry ``<node>#<term>`` in ``header.frame_id``; it holds a lock while its process
 lives (:mod:`vsc_ros.ros.liveness`), by which the other controller of the pair sees a SIGKILL at once. Role
-changes are logged, written on stdout (:func:`vsc_ros.ros.protocol.write_role`) and in the shutdown report. In a pair the stale-state
-watchdog publishes nothing (the plant's ``on_command_timeout`` is the safe stop; two controllers sending
-stale efforts would fight).
+changes are logged, written on stdout (:func:`vsc_ros.ros.protocol.write_role`) and in the shutdown report.
+In a pair the stale-state watchdog publishes nothing (the plant's ``on_command_timeout`` is the safe stop; two
+controllers sending stale efforts would fight).
 """
 from __future__ import annotations
 
