@@ -17,6 +17,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from vsc_ros.bag.reader import open_bag
+from vsc_ros.ros import protocol
 
 VSC = [sys.executable, "-m", "vsc_ros"]
 _domain = iter(range(102, 116))   # apart from every other test's fixed domains and the free ones (1-101)
@@ -97,6 +98,10 @@ def test_controller_killed_plant_zeroes_effort_and_the_run_ends_naming_it(tmp_pa
     assert f"bag closed: {run.bag}" in error and "Traceback" not in stderr
     t_s = float(re.search(r"at t = (\d+\.\d+) s", error).group(1))
     assert 1.0 < t_s < 10.0
+    # the plant announced its fail-safe action once, and the run went on until it had (not a fixed time after
+    # the kill: the plant's loop can stall after it)
+    marks = protocol.fields((run.bag / "log" / "plant_sim.out").read_text(), protocol.FAILSAFE)
+    assert [action for action, _, _ in marks] == ["zero"], marks
 
     # the bag, read by rosbags: closed, and the plant's applied effort (in the next state) is exactly zero
     # from its command timeout after the last command on

@@ -1143,3 +1143,21 @@ def test_the_recorder_writes_every_message_at_its_reception_time(ros, tmp_path, 
     # reception within milliseconds of the publish; a take-time log time would lag 100 ms on average
     assert float(np.median(lags)) < 20.0, (take_interval, np.percentile(lags, [0, 50, 100]))
     assert min(lags) >= -1.0, min(lags)   # one wall clock: no message is logged before it was stamped
+
+
+def test_the_recorder_of_a_standby_pair_is_ready_only_once_both_controllers_publish(ros, tmp_path):
+    """``command_publishers:=2`` (a hot-standby run): the recorder says ~/ready only once it has matched two
+    writers on the command topic. With one, the plant started while the recorder had matched only the standby,
+    and the primary's first 150 ms of commands were not in the bag (CI, 2026-12-20)."""
+    bag = tmp_path / "bag"
+    ros.start("mcap_recorder", "-p", f"bag_dir:={bag}", "-p", "topics:=[joint_states, effort_command]",
+              "-p", "command_publishers:=2")
+    ready = ros.collect(String, "/mcap_recorder/ready", topics.latched_qos())
+    writers = [ros.node.create_publisher(JointState, topic, topics.sample_qos())
+               for topic in (topics.JOINT_STATES, topics.EFFORT_COMMAND)]
+    # the recorder has matched both our writers (their subscription counts), then a second more: it waits
+    ros.spin_until(lambda: all(w.get_subscription_count() for w in writers), DISCOVERY_S, "the recorder's readers")
+    ros.spin_for(1.0)
+    assert not ready, "ready with one of the pair's two command publishers"
+    ros.node.create_publisher(JointState, topics.EFFORT_COMMAND, topics.sample_qos())
+    ros.spin_until(lambda: ready, DISCOVERY_S + 10, "mcap_recorder/ready after the second command publisher")

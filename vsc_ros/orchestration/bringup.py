@@ -48,6 +48,11 @@ from vsc_ros.ros import protocol
 #: after a node died mid-run, the rest runs on this long past the plant's command timeout (the plant
 #: then applies zero effort, the controller its stale action), so the bag shows the fail-safe state
 FAULT_GRACE_S = 0.5
+#: ... and when the dead node is a controller, until the plant says it entered its fail-safe action (its
+#: ``VSC_ROS_FAILSAFE`` line) and ``FAULT_GRACE_S`` after, but no longer than this past the timeout and grace: the
+#: plant's own loop stalled 1-2.3 s after a controller's SIGKILL on shared memory (plan.fault_tolerant_environment),
+#: and a fixed 2.5 s had stopped a run before the plant's first zeroed period (CI, 2026-12-20)
+FAILSAFE_WAIT_S = 10.0
 
 
 class RunError(RuntimeError):
@@ -249,6 +254,11 @@ class Graph:
             return None
         now, total = lines[-1]
         return float(now), float(total)
+
+    def failsafe_marks(self) -> list[tuple[str, float, float]]:
+        """The driver's fail-safe announcements: (action, simulated s, monotonic s), in order."""
+        return [(action, float(simulated), float(wall)) for action, simulated, wall in
+                self._driver_lines(protocol.FAILSAFE)]
 
     def loop_marks(self) -> dict:
         """The driver's loop start/end marks: event -> (its process CPU s, monotonic s)."""
@@ -482,10 +492,7 @@ def _watch(graph: Graph, driver, supervisor: Supervisor, meter: CpuMeter, monito
         if fatal is not None:
             if fatal.event == "exited" and fatal.status != 0 or "start" not in graph.loop_marks():
                 return fatal
-            until = time.monotonic() + plan.PLANT_COMMAND_TIMEOUT_S + FAULT_GRACE_S
-            while driver.poll() is None and time.monotonic() < until:
-                supervisor.poll(restart=False)
-                time.sleep(CpuMeter.POLL_S)
+            _run_into_failsafe(graph, driver, supervisor, fatal)
             return fatal
         meter.poll()
         if monitor is not None:
@@ -497,6 +504,25 @@ def _watch(graph: Graph, driver, supervisor: Supervisor, meter: CpuMeter, monito
                 last_progress = state
         time.sleep(CpuMeter.POLL_S)
     return None
+
+
+def _run_into_failsafe(graph: Graph, driver, supervisor: Supervisor, fatal) -> None:
+    """Let the rest of the graph run on after ``fatal`` until the bag shows the fail-safe state: the plant's
+    command timeout and ``FAULT_GRACE_S`` for any node; for a controller, until the plant has announced its
+    fail-safe action (after the fault) and ``FAULT_GRACE_S`` more, ``FAILSAFE_WAIT_S`` at most beyond that."""
+    now = time.monotonic()
+    until = now + plan.PLANT_COMMAND_TIMEOUT_S + FAULT_GRACE_S
+    wait_for_plant = topics.spec_of(fatal.node).role == "controller"
+    latest = until + FAILSAFE_WAIT_S
+    while driver.poll() is None and time.monotonic() < until:
+        supervisor.poll(restart=False)
+        time.sleep(CpuMeter.POLL_S)
+        if wait_for_plant:
+            entered = [at for _, _, at in graph.failsafe_marks() if at >= fatal.at_monotonic]
+            if entered:
+                until, wait_for_plant = entered[0] + FAULT_GRACE_S, False
+            elif time.monotonic() >= until:
+                until = latest
 
 
 def nonfinite_effort_failure(reports: dict) -> str | None:

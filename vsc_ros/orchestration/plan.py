@@ -147,7 +147,7 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
         # on wall time: its readiness timer must tick before the first /clock (the plant waits for it)
         "recorder": {"bag_dir": str(bag_dir), "controller": controller, "use_sim_time": False,
                      "topics": recorded_topics(mode, controller_node, signals_every, CLOCK_EVERY),
-                     **(recorder_parameters or {})},
+                     **({"command_publishers": 2} if standby else {}), **(recorder_parameters or {})},
     }
     for role, values in (DEFAULT_SCHEDULING if scheduling is None else scheduling).items():
         unknown = set(values) - set(SCHEDULING)

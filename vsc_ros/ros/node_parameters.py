@@ -173,6 +173,9 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
              choices=("tvsc", "ivsc", "model_smc", "computed_torque"), read_only=True),
         _own("topics", "string_array", [""], "topics to record, each required before ~/ready (default: every "
              "topic of the scenario graph, the loop's required)", read_only=True),
+        _own("command_publishers", "integer", 1, "publishers the effort command topic must have before ~/ready: "
+             "2 for a hot-standby pair, so that the first commands of both are in the bag",
+             minimum=1, maximum=16, read_only=True),
         _own("max_bag_size", "integer", 0, "split: start the next .mcap once the current one holds this many "
              "bytes (0: never; rosbag2's --max-bag-size)", minimum=0, maximum=2 ** 62, read_only=True),
         _own("take_interval", "double", 0.01, "s between batched takes: every message received since the last "

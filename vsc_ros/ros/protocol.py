@@ -9,6 +9,8 @@ bring-up, :mod:`vsc_ros.orchestration.bringup`; the ping-pong bench) cannot drif
 * ``VSC_ROS_PROGRESS <simulated s> <total s>``: the loop driver's progress;
 * ``VSC_ROS_LOOP <start|end> <process CPU s> <monotonic s>``: the loop driver's start and end;
 * ``VSC_ROS_ROLE <active|passive> <term> <monotonic s>``: a controller of a hot-standby pair changed its role.
+* ``VSC_ROS_FAILSAFE <zero|hold|brake> <simulated s> <monotonic s>``: the plant entered its command-timeout
+  action (once per outage).
 
 Plain text on stdout rather than a ROS topic: the reader must get it from a node that is shutting down
 or has just died, and from processes of another domain.
@@ -23,6 +25,7 @@ ACTIVE = "VSC_ROS_ACTIVE"
 PROGRESS = "VSC_ROS_PROGRESS"
 LOOP = "VSC_ROS_LOOP"
 ROLE = "VSC_ROS_ROLE"
+FAILSAFE = "VSC_ROS_FAILSAFE"
 
 
 def _emit(mark: str, *fields) -> None:
@@ -44,6 +47,10 @@ def write_progress(simulated_s: float, total_s: float) -> None:
 
 def write_loop(event: str, cpu_s: float, monotonic_s: float) -> None:
     _emit(LOOP, event, f"{cpu_s:.6f}", f"{monotonic_s:.6f}")
+
+
+def write_failsafe(action: str, simulated_s: float) -> None:
+    _emit(FAILSAFE, action, f"{simulated_s:.3f}", f"{time.monotonic():.6f}")
 
 
 def write_role(role: str, term: int) -> None:

@@ -202,16 +202,21 @@ class McapRecorder(Node):
         return on_lost
 
     def check_ready(self) -> None:
-        def matched(topic: str) -> bool:
-            return self.subscriptions_by_topic[topic].get_publisher_count() > 0
-
+        # a hot-standby pair's both controllers (command_publishers 2) on the command topics: the plant starts once
+        # it sees both, and a bag that had matched only one missed the other's first term (CI, 2026-12-20: the
+        # primary's 150 ms of term-1 commands absent from the bag)
         by_relative = {name: self.resolve_topic_name(name) for name, _ in
                        graph_topics(topics.CONTROLLER_NODES[self.get_parameter("controller").value])}
+        commands = [by_relative[name] for name in (topics.EFFORT_COMMAND, topics.EFFORT_COMMANDS_ROS2_CONTROL)]
+        wanted = self.get_parameter("command_publishers").value
+
+        def matched(topic: str) -> bool:
+            return self.subscriptions_by_topic[topic].get_publisher_count() >= (wanted if topic in commands else 1)
+
         if self.explicit_topics:
             ready = all(matched(t) for t in self.subscriptions_by_topic if not t.endswith(topics.DIAGNOSTICS))
         else:
             loop = [by_relative[name] for name in (topics.JOINT_STATES, topics.REFERENCE, topics.RUN_INFO)]
-            commands = [by_relative[name] for name in (topics.EFFORT_COMMAND, topics.EFFORT_COMMANDS_ROS2_CONTROL)]
             ready = all(matched(t) for t in loop) and any(matched(t) for t in commands)
         if ready:
             self.ready = True

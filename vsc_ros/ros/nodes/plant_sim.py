@@ -123,6 +123,7 @@ class PlantSim(Node):
         self.pending: dict[int, np.ndarray] = {}   # stamped commands by state stamp (lockstep)
         self.latest_command = np.zeros(self.n)
         self.latest_command_wall = None
+        self.failsafe_for = None   # the latest_command_wall of the outage whose fail-safe was announced
         self.fresh_array_command = False
         self.state_sent_wall: dict[int, float] = {}
         self.latency = DurationStats()
@@ -290,11 +291,20 @@ class PlantSim(Node):
             return None
         effort = self.latest_command
         expired = self.latest_command_wall is None or time.monotonic() - self.latest_command_wall > timeout
+        if expired and self.latest_command_wall is not None and self.failsafe_for != self.latest_command_wall:
+            self.mark_failsafe(self.on_command_timeout)   # once per outage (a command after it starts another)
         if self.on_command_timeout == "zero" and expired:
             effort = np.zeros(self.n)  # ros2_control convention: stop when commands stop
             self.zeroed_samples += 1
             self.zeroed_before_first_command += self.latest_command_wall is None
         return effort
+
+    def mark_failsafe(self, action: str) -> None:
+        """Tell the bring-up that the plant has entered its fail-safe action (after a controller's death it
+        waits for this, not a fixed time: the plant's own loop can stall for seconds after a SIGKILL)."""
+        self.failsafe_for = self.latest_command_wall
+        if self.progress:
+            protocol.write_failsafe(action, self.integrator.time)
 
     def brake_due(self, periods_before_now: int = 0) -> bool:
         """``brake``: whether the period ``periods_before_now`` periods before the current one is braked: after
@@ -315,6 +325,7 @@ class PlantSim(Node):
                                       "position": self.integrator.q.tolist()})
         self.loop_log.warning(f"no command for {self.brake_timeout_periods} periods: brakes engaged at "
                               f"t = {self.integrator.time:.3f} s")
+        self.mark_failsafe("brake")
 
     def release_brakes(self) -> None:
         """A fresh command came: the joints are free again, from the held position at rest."""
