@@ -134,9 +134,9 @@ def test_a_plant_stall_is_no_missing_command_but_a_dead_controller_after_it_is()
     assert standby.on_state(403 * MS) and standby.active and standby.term == 2
 
 
-def test_a_gone_process_is_taken_over_at_the_first_state_after_an_unanswered_one():
+def test_a_gone_process_is_taken_over_at_the_first_state_that_finds_it_gone():
     """Rule 2a: with the kernel's word that the commander's process has ended, a passive controller takes over
-    as soon as a state comes with the previous one unanswered: not after N = 3 periods, and a controller that
+    at the first state that finds it so, that state included: not after N = 3 periods, and a controller that
     yielded skips its 25. A live (stopped) or unknown process is left to rule 2."""
     verdict = {"p": False}
     standby = ControllerRole("s", "standby", 3, MS, peer_gone=verdict.get)
@@ -151,17 +151,22 @@ def test_a_gone_process_is_taken_over_at_the_first_state_after_an_unanswered_one
     verdict["p"] = None                          # a controller of another host: unknown, rule 2 too
     assert standby.on_state(123 * MS) and standby.events[-1]["why"] == "no command for 3 periods"
 
-    verdict = {"p": True}                        # now the primary's process has ended
-    gone = ControllerRole("s", "standby", 3, MS, peer_gone=verdict.get)
-    gone.start_ns = 0
-    gone.on_state(0)
-    for k in range(1, 120):
-        gone.on_command((k - 1) * MS, "p", 1)
-        assert not gone.on_state(k * MS)      # answered in time: its process is never asked about
-    gone.on_command(119 * MS, "p", 1)
-    assert not gone.on_state(120 * MS)        # 120 unanswered so far, but no period late yet
-    assert gone.on_state(121 * MS) and gone.active and gone.term == 2
-    assert gone.events[-1]["why"] == "p's process is gone, no command for 1 periods"
+    for killed_after in (119, 120):   # the primary answered 119, then was killed before or after state 120 came
+        verdict = {"p": False}
+        gone = ControllerRole("s", "standby", 3, MS, peer_gone=verdict.get)
+        gone.start_ns = 0
+        gone.on_state(0)
+        for k in range(1, 120):
+            gone.on_command((k - 1) * MS, "p", 1)
+            assert not gone.on_state(k * MS)      # alive, and answers in time
+        gone.on_command(119 * MS, "p", 1)
+        verdict["p"] = killed_after == 119
+        assert gone.on_state(120 * MS) is (killed_after == 119)   # gone before 120: 120 is ours
+        if killed_after == 120:
+            verdict["p"] = True
+            assert gone.on_state(121 * MS)
+        assert gone.active and gone.term == 2
+        assert gone.events[-1]["why"] == f"p's process is gone, no command for {killed_after - 119} periods"
 
     # a controller that yielded waits 25 periods for a late one (rule 3), not for a gone one
     verdict = {"ctl_standby": False}
@@ -392,10 +397,12 @@ def test_fault_tolerant_runs_keep_fast_dds_off_shared_memory_unless_the_user_cho
     assert fault_tolerant_environment(True, True, {"FASTDDS_BUILTIN_TRANSPORTS": "SHM"}) == {}
 
 
-def _lock_holder(directory: Path, name: str) -> subprocess.Popen:
-    """A real process that takes its liveness lock (as a controller of a pair does) and sleeps."""
-    code = ("import sys, time; from pathlib import Path; from vsc_ros.ros.liveness import ProcessLiveness; "
-            f"ProcessLiveness(Path({str(directory)!r}), {name!r}); print('locked', flush=True); time.sleep(60)")
+def _lock_holder(directory: Path, name: str, setup: str = "pass") -> subprocess.Popen:
+    """A real process that takes its liveness lock (as a controller of a pair does) and sleeps; ``setup``: code
+    it runs first."""
+    code = (f"{setup}; import sys, time; from pathlib import Path; from vsc_ros.ros.liveness import ProcessLiveness; "
+            f"ProcessLiveness(Path({str(directory)!r}), {name!r}); print('locked', flush=True)\n"
+            "while True: time.sleep(0.001)")
     holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     assert holder.stdout.readline().strip() == "locked"
     return holder
@@ -435,4 +442,33 @@ def test_the_kernel_says_at_once_that_a_killed_process_is_gone_and_a_stopped_one
         if holder.poll() is None:
             holder.kill()
             holder.wait(timeout=10)
+        observer.close()
+
+
+def test_a_killed_process_that_has_not_run_since_is_gone_already(tmp_path):
+    """SIGKILL is queued on the victim before kill(2) returns, while the victim marks itself exiting only once
+    it gets a CPU: a holder starved on its CPU (SCHED_IDLE beside a busy loop) is still running, unmarked, and
+    holds its lock right after the kill, and ``is_gone`` says True already (the pending-signal word of its
+    /proc stat). Without that it said False for as long as the victim waited (3 s once here, 2026-12-23)."""
+    from vsc_ros.ros.liveness import PF_EXITING, ProcessLiveness
+
+    cpu = max(os.sched_getaffinity(0))
+    directory = tmp_path / "liveness"
+    observer = ProcessLiveness(directory, "observer")
+    hog = subprocess.Popen([sys.executable, "-c", f"import os; os.sched_setaffinity(0, {{{cpu}}})\nwhile True: pass"])
+    holder = _lock_holder(directory, "primary", setup=f"import os; os.sched_setaffinity(0, {{{cpu}}}); "
+                                                       "os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))")
+    try:
+        assert observer.is_gone("primary") is False
+        time.sleep(0.2)
+        os.kill(holder.pid, signal.SIGKILL)
+        gone = observer.is_gone("primary")
+        data = Path(f"/proc/{holder.pid}/stat").read_bytes()
+        state, flags = data[data.rindex(b")") + 2:].split()[0].decode(), int(data[data.rindex(b")") + 2:].split()[6])
+        assert state not in ("Z", "X") and not flags & PF_EXITING, (state, flags)   # it has not begun to end
+        assert gone is True
+    finally:
+        for process in (hog, holder):
+            process.kill()
+            process.wait(timeout=10)
         observer.close()

@@ -25,10 +25,13 @@ The rules (:class:`ControllerRole`, one per controller; :class:`CommandArbiter`,
    known (its commands come once discovery has matched it to us: seconds on a loaded machine).
 2a. **A gone process.** Where the node can ask the kernel whether the commanding controller's process still
    exists (``peer_gone``: :class:`vsc_ros.ros.liveness.ProcessLiveness`, a lock it holds while it lives; same
-   host only), a passive controller that has seen that controller's commands takes over as soon as a state
-   comes with the one before it still unanswered and the commander's process gone: no N periods, no
-   listening, no hysteresis. A SIGKILLed controller is thus replaced at the first state after its end; a
-   stopped (SIGSTOP) or slow one holds its lock and is left to rule 2, and so is a controller of another host.
+   host only), a passive controller that has seen that controller's commands asks on every state (a probe
+   costs about 6 us) and takes over at the first state that finds the commander's process gone: no N periods,
+   no listening, no hysteresis, and no unanswered state needed first. A controller SIGKILLed before a state
+   came is thus replaced on that very state, one killed while it computed on the next: 0 or 1 periods without
+   a command, where waiting for an unanswered state first cost 1-5 (2026-12-20: its process was not yet seen
+   gone that soon; the kernel now says so from the queued SIGKILL). A stopped (SIGSTOP) or slow one holds its
+   lock and is left to rule 2, and so is a controller of another host.
 3. **Yield.** An active controller that sees a command of a higher term (or of its own term from a node whose
    name sorts first) becomes passive; a restarted primary therefore becomes the new standby. A controller
    that yielded takes over again only after ``RETAKE_PERIODS`` periods without a command (hysteresis: on a
@@ -152,8 +155,7 @@ class ControllerRole:
             return True
         self._unanswered.append(stamp_ns)
         commander = self.seen[1]
-        if (self.peer_gone is not None and commander and stamp_ns - self._unanswered[0] >= self.period_ns
-                and self.peer_gone(commander)):
+        if self.peer_gone is not None and commander and self.peer_gone(commander):
             return self._take_over(stamp_ns, f"{commander}'s process is gone, no command for")   # rule 2a
         threshold = max(self.takeover_ns, RETAKE_PERIODS * self.period_ns) if self.yielded else self.takeover_ns
         if stamp_ns - self._unanswered[0] < threshold or len(self._unanswered) <= self.takeover_states:

@@ -12,9 +12,15 @@ The lock alone is late, though: the kernel drops it only when the process's last
 address space, 7.6-16.8 ms after a SIGKILL for an idle controller process here, about 20 ms in a running graph
 (2026-12-20; a Python process with rclpy, numpy and Pinocchio maps some 150 MB). The thread-group leader is
 marked exiting (``PF_EXITING`` in ``/proc/PID/stat``) or a zombie within 0.4-5.7 ms of the signal
-(``docs/measurements/process_liveness.py``); so the holder
-writes its PID and start time into its file, and a held lock whose holder is exiting counts as gone too. The
-start time guards against a reused PID (and a holder in another PID namespace: then only the lock tells).
+(``docs/measurements/process_liveness.py``), but only once it runs: a killed process that waits for a CPU
+(a loaded 2-core machine) is neither for as long. Earlier still, ``kill(2)`` itself queues SIGKILL on
+every thread of the group before it returns (``complete_signal`` in kernel/signal.c, for any fatal signal):
+the leader's pending-signal word (field 31 of ``/proc/PID/stat``) has it 0.04 ms after the signal, while a
+starved victim stayed running, unmarked, for 3 s (``docs/measurements/process_liveness.py``, 2026-12-23). So
+the holder writes its PID and start time into its file, and a held lock whose holder is exiting or has SIGKILL
+pending counts as gone too. The start time guards against a reused PID (and a holder in another PID namespace:
+then only the lock tells); the holder's ``/proc/PID/stat`` is kept open, so a probe is one ``pread`` (about
+6 us) and a holder reaped meanwhile reads as ESRCH.
 
 Why not DDS liveliness: a lease (``AUTOMATIC`` or ``MANUAL_BY_TOPIC``) expires for a slow process as for a
 dead one, so it says no more than the missing commands, and a lease of a few periods costs an assertion a
@@ -35,23 +41,35 @@ from pathlib import Path
 OWN_LOCK_TIMEOUT_S = 0.5
 #: the kernel's task flag of a process in do_exit (include/linux/sched.h)
 PF_EXITING = 0x4
+#: SIGKILL's bit in a pending-signal word (signal n is bit n - 1)
+SIGKILL_PENDING = 1 << 8
 
 
-def _proc_stat(pid: int) -> tuple[str, int, int] | None:
-    """(state, flags, start time in clock ticks) of process ``pid`` from ``/proc/PID/stat``; None if none."""
+def _parse_stat(data: bytes) -> tuple[str, int, int, int]:
+    """(state, flags, start time in clock ticks, pending signals) from the text of a ``/proc/PID/stat``."""
+    # the command name (field 2) may hold spaces and parentheses: the fields after it follow the last ')'
+    fields = data[data.rindex(b")") + 2:].split()
+    return fields[0].decode(), int(fields[6]), int(fields[19]), int(fields[28])
+
+
+def _proc_stat(pid: int) -> tuple[str, int, int, int] | None:
+    """:func:`_parse_stat` of process ``pid``; None if there is none."""
     try:
         fd = os.open(f"/proc/{pid}/stat", os.O_RDONLY)
     except OSError:
         return None
     try:
-        data = os.read(fd, 1024)
+        return _parse_stat(os.read(fd, 1024))
     except OSError:
         return None
     finally:
         os.close(fd)
-    # the command name (field 2) may hold spaces and parentheses: the fields after it follow the last ')'
-    fields = data[data.rindex(b")") + 2:].split()
-    return fields[0].decode(), int(fields[6]), int(fields[19])
+
+
+def _dying(stat: tuple[str, int, int, int]) -> bool:
+    """A process that has begun to end: a zombie, in do_exit, or with SIGKILL queued (not yet run to it)."""
+    state, flags, _, pending = stat
+    return state in ("Z", "X") or bool(flags & PF_EXITING) or bool(pending & SIGKILL_PENDING)
 
 
 def liveness_directory(domain_id: int, namespace: str) -> Path:
@@ -83,7 +101,7 @@ class ProcessLiveness:
         os.ftruncate(self._own, 0)
         os.pwrite(self._own, f"{os.getpid()} {own[2] if own else -1}\n".encode(), 0)
         self._peers: dict[str, int] = {}
-        self._holders: dict[str, tuple[int, int]] = {}   # name -> (pid, start time) as its file said
+        self._holders: dict[str, tuple[int, int, int]] = {}   # name -> (pid, start time, its /proc stat fd)
 
     def _path(self, name: str) -> Path:
         return self.directory / f"{name}.lock"
@@ -105,6 +123,7 @@ class ProcessLiveness:
         except BlockingIOError:
             return self._exiting(name, fd)
         fcntl.flock(fd, fcntl.LOCK_UN)   # at once: a restarting peer must get it
+        self._forget_holder(name)   # whoever locks it next writes its own PID
         try:
             same_file = os.stat(self._path(name)).st_ino == os.fstat(fd).st_ino
         except FileNotFoundError:
@@ -115,26 +134,41 @@ class ProcessLiveness:
         return True
 
     def _exiting(self, name: str, fd: int) -> bool:
-        """The lock is held: whether its holder is already exiting (a SIGKILL it has not finished dying of)."""
+        """The lock is held: whether its holder has begun to end (:func:`_dying`: SIGKILL queued, exiting, a
+        zombie), read through its ``/proc/PID/stat`` kept open; a holder reaped since reads as gone."""
         for attempt in (0, 1):
             holder = self._holders.get(name)
             if holder is None or attempt:   # the file's word, read again once: a restarted holder rewrote it
+                self._forget_holder(name)
                 try:
                     pid, start = (int(field) for field in os.pread(fd, 64, 0).split())
                 except ValueError:
                     return False   # being written, or not ours: the held lock says alive
-                holder = self._holders[name] = (pid, start)
-            stat = _proc_stat(holder[0])
-            if stat is not None and stat[2] == holder[1]:
-                state, flags, _ = stat
-                return state in ("Z", "X") or bool(flags & PF_EXITING)
+                try:
+                    stat_fd = os.open(f"/proc/{pid}/stat", os.O_RDONLY)
+                except OSError:
+                    continue   # no such process here (reaped, or another PID namespace): read the file again
+                holder = self._holders[name] = (pid, start, stat_fd)
+            try:
+                stat = _parse_stat(os.pread(holder[2], 1024, 0))
+            except OSError:   # ESRCH: reaped while the lock is held, so by another process now: read again
+                continue
+            if stat[2] == holder[1]:
+                return _dying(stat)
         return False   # no such process here with that start time (another PID namespace): alive, as locked
+
+    def _forget_holder(self, name: str) -> None:
+        holder = self._holders.pop(name, None)
+        if holder is not None:
+            os.close(holder[2])
 
     def close(self) -> None:
         """Give up the own lock and the peers' descriptors (the process's end does the same)."""
         for fd in self._peers.values():
             os.close(fd)
         self._peers.clear()
+        for name in list(self._holders):
+            self._forget_holder(name)
         if self._own is not None:
             os.close(self._own)
             self._own = None
