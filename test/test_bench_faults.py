@@ -54,3 +54,25 @@ def test_bench_faults_refuses_unknown_faults_in_one_line():
     assert result.returncode == 2
     assert result.stderr.strip().splitlines()[-1].endswith(
         "--faults 'controller_kil': controller_kil (one or more of: none, controller_kill, controller_stop, trajectory_kill)")
+
+
+def test_the_summary_counts_the_targets_as_the_issue_states_them():
+    """Hand-made runs: a takeover with 0 periods without a fresh command is within the 5 (it was counted a miss),
+    6 is not, a missing count is not; final |e| 0.01 is within its target, braked motion 0.01 is not (< 0.01)."""
+    from vsc_ros.bench.faults import summarize
+
+    def run(final, braked, takeover):
+        return {"fault": "controller_kill", "mode": "standby", "outage_periods": 1, "max_error_during_rad": 0.0,
+                "max_error_after_rad": 0.0, "final_error_rad": final, "braked_motion_rad": braked,
+                "takeover": takeover, "states_without_reference": 0, "deadline_miss_ratio": 0.0,
+                "longest_state_gap_ms": 1.0}
+
+    runs = [run(0.01, None, {"periods_without_fresh_command": 0, "step_within_history": True}),
+            run(0.0101, 0.0099, {"periods_without_fresh_command": 5, "step_within_history": False}),
+            run(0.002, 0.01, {"periods_without_fresh_command": 6, "step_within_history": True}),
+            run(0.002, None, {"step_within_history": False}), run(0.002, None, None)]
+    (row,) = summarize(runs, ["controller_kill"], ["standby"])
+    assert (row["runs"], row["takeover_runs"], row["takeover_within_periods"]) == (5, 4, 2)
+    assert row["takeover_periods_without_fresh"] == 5   # median of 0, 5, 6
+    assert (row["final_within_target"], row["braked_runs"], row["braked_still"]) == (4, 2, 1)
+    assert row["takeover_step_within_history"] == 2

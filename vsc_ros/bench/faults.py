@@ -160,6 +160,37 @@ def _median(values):
     return statistics.median(values) if values else None
 
 
+def summarize(runs: list[dict], faults, modes) -> list[dict]:
+    """Per fault and mode: medians over the runs of :func:`one_run` and the issue's targets counted."""
+    summary = []
+    for fault in faults:
+        for mode in modes:
+            these = [r for r in runs if r["fault"] == fault and r["mode"] == mode]
+            takeovers = [r["takeover"] for r in these if r["takeover"]]
+            without_fresh = [t.get("periods_without_fresh_command") for t in takeovers]
+            summary.append({
+                "fault": fault, "mode": mode, "runs": len(these),
+                "outage_periods": _median(r["outage_periods"] for r in these),
+                "max_error_during_rad": _median(r["max_error_during_rad"] for r in these),
+                "max_error_after_rad": _median(r["max_error_after_rad"] for r in these),
+                "final_error_rad": _median(r["final_error_rad"] for r in these),
+                "final_within_target": sum(r["final_error_rad"] <= FINAL_ERROR_RAD for r in these),
+                "braked_runs": sum(r["braked_motion_rad"] is not None for r in these),
+                "braked_still": sum(r["braked_motion_rad"] is not None and r["braked_motion_rad"] < BRAKED_MOTION_RAD
+                                    for r in these),
+                "takeover_runs": len(takeovers),
+                "takeover_periods_without_fresh": _median(without_fresh),
+                # 0 periods is within the target too (an `or` default once counted it as a miss)
+                "takeover_within_periods": sum(n is not None and n <= TAKEOVER_PERIODS_MAX for n in without_fresh),
+                "takeover_step_within_history": sum(bool(t.get("step_within_history")) for t in takeovers),
+                "states_without_reference": _median(r["states_without_reference"] for r in these),
+                "deadline_miss_ratio": _median(r["deadline_miss_ratio"] for r in these),
+                "longest_state_gap_ms": max((r["longest_state_gap_ms"] for r in these
+                                             if r["longest_state_gap_ms"] is not None), default=None),
+            })
+    return summary
+
+
 def bench_faults(repeat: int = 5, duration: float = 8.0, faults=FAULTS, modes=tuple(MODES), seed: int | None = None,
                  progress=None, keep: str | None = None) -> dict:
     """Every fault in every mode ``repeat`` times; returns the report (``vsc-ros bench faults --json``)."""
@@ -175,31 +206,7 @@ def bench_faults(repeat: int = 5, duration: float = 8.0, faults=FAULTS, modes=tu
                     if progress:
                         progress(f"{fault} / {mode} run {index + 1} of {repeat}")
                     runs.append(one_run(fault, mode, duration, rng, work))
-    summary = []
-    for fault in faults:
-        for mode in modes:
-            these = [r for r in runs if r["fault"] == fault and r["mode"] == mode]
-            takeovers = [r["takeover"] for r in these if r["takeover"]]
-            summary.append({
-                "fault": fault, "mode": mode, "runs": len(these),
-                "outage_periods": _median(r["outage_periods"] for r in these),
-                "max_error_during_rad": _median(r["max_error_during_rad"] for r in these),
-                "max_error_after_rad": _median(r["max_error_after_rad"] for r in these),
-                "final_error_rad": _median(r["final_error_rad"] for r in these),
-                "final_within_target": sum(r["final_error_rad"] <= FINAL_ERROR_RAD for r in these),
-                "braked_runs": sum(r["braked_motion_rad"] is not None for r in these),
-                "braked_still": sum(r["braked_motion_rad"] is not None and r["braked_motion_rad"] < BRAKED_MOTION_RAD
-                                    for r in these),
-                "takeover_runs": len(takeovers),
-                "takeover_periods_without_fresh": _median(t.get("periods_without_fresh_command") for t in takeovers),
-                "takeover_within_periods": sum((t.get("periods_without_fresh_command") or 10 ** 9)
-                                               <= TAKEOVER_PERIODS_MAX for t in takeovers),
-                "takeover_step_within_history": sum(bool(t.get("step_within_history")) for t in takeovers),
-                "states_without_reference": _median(r["states_without_reference"] for r in these),
-                "deadline_miss_ratio": _median(r["deadline_miss_ratio"] for r in these),
-                "longest_state_gap_ms": max((r["longest_state_gap_ms"] for r in these
-                                             if r["longest_state_gap_ms"] is not None), default=None),
-            })
+    summary = summarize(runs, faults, modes)
     return {"scenario": SCENARIO, "repeat": repeat, "duration_s": duration, "fault_window_s": list(FAULT_WINDOW_S),
             "stop_s": STOP_S, "targets": {"final_error_rad": FINAL_ERROR_RAD, "braked_motion_rad": BRAKED_MOTION_RAD,
                                           "takeover_periods_max": TAKEOVER_PERIODS_MAX},
