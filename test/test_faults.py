@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
@@ -198,15 +199,31 @@ def test_controller_stall_and_trajectory_node_killed_are_handled_and_reported(tm
     killed = re.fullmatch(r"fault: trajectory_publisher was killed \(SIGKILL\) at t = (\d+\.\d+) s, restarted, "
                           r"publishing again after (\d+\.\d+) s", faults[1])
     assert killed and float(killed.group(1)) > float(stall.group(1)), faults
-    # the controller says what it did without a reference: its stale action, zero effort
+    # the controller says what it did without a reference: its stale action in a --respawn run, hold (the
+    # reference's end; with zero effort the arm fell 10-11 rad meanwhile, bench faults 2026-12-23)
     uncovered = re.search(r"fault: tvsc_controller: (\d+) states without a reference, given the stale action "
-                          r"\(zero\)", stdout)
+                          r"\(hold\)", stdout)
     assert uncovered and int(uncovered.group(1)) > 100, faults
-    # what the bag shows: zero commands while the reference was missing, then control again
-    commands = by_topic(run.bag, "/effort_command")["/effort_command"]
+    # what the bag shows: the arm held at the last point of the reference the controller had, then control again
+    topics_ = by_topic(run.bag, "/effort_command", "/joint_states", "/reference")
+    commands, states = topics_["/effort_command"], topics_["/joint_states"]
     back_ns = killed_ns + int(float(killed.group(2)) * 1e9)
+    # the last chunk the dead trajectory node sent, its last point: where the reference ended
+    last_chunk = [m for log_time, m in topics_["/reference"] if log_time < killed_ns][-1]
+    end = last_chunk.points[-1]
+    end_ns = stamp_ns(last_chunk) + end.time_from_start.sec * 1_000_000_000 + end.time_from_start.nanosec
+    held = np.asarray(end.positions)
+    # states by their stamps from the reference's end until it came back: the arm stopped there (a reference
+    # that stops dead at up to ~2 rad/s: 0.041 rad of transient here), and from 0.7 s on it holds the point
+    # (0.004 rad at 0.7 s, 0.002 from 0.9 s, 2026-12-23); a restart takes 1.3 s or more, so 0.7 s fits
+    deviation = [(stamp_ns(m) - end_ns, float(np.max(np.abs(np.asarray(m.position) - held))))
+                 for log_time, m in states if stamp_ns(m) >= end_ns and log_time < back_ns]
+    settled = [d for after_ns, d in deviation if after_ns >= 700_000_000]
+    print(f"held {held}: largest deviation {max(d for _, d in deviation):.4f} rad over {len(deviation)} states, "
+          f"{max(settled, default=float('nan')):.4f} rad over the {len(settled)} from 0.7 s on")
+    assert max(d for _, d in deviation) < 0.1 and len(settled) >= 50 and max(settled) < 0.01, deviation[::100]
     gap = [m for log_time, m in commands if killed_ns < log_time < back_ns]
-    assert sum(list(m.effort) == [0.0, 0.0] for m in gap) > 100
+    assert sum(list(m.effort) != [0.0, 0.0] for m in gap) > 100   # holding against gravity, not letting go
     assert sum(list(m.effort) != [0.0, 0.0] for log_time, m in commands if log_time > back_ns) > 500
     # the plant held the last command through the stall: deadline misses, no zero effort (0.2 s < 2 s)
     assert "applied zero effort" not in stdout

@@ -134,50 +134,52 @@ def test_a_plant_stall_is_no_missing_command_but_a_dead_controller_after_it_is()
     assert standby.on_state(403 * MS) and standby.active and standby.term == 2
 
 
-def test_a_gone_process_is_taken_over_at_the_first_state_that_finds_it_gone():
-    """Rule 2a: with the kernel's word that the commander's process has ended, a passive controller takes over
-    at the first state that finds it so, that state included: not after N = 3 periods, and a controller that
-    yielded skips its 25. A live (stopped) or unknown process is left to rule 2."""
-    verdict = {"p": False}
-    standby = ControllerRole("s", "standby", 3, MS, peer_gone=verdict.get)
+def test_a_gone_or_stopped_process_is_taken_over_at_the_first_state_that_finds_it_so():
+    """Rule 2a: with the kernel's word that the commander's process has ended or is stopped, a passive controller
+    takes over at the first state that finds it so, that state included: not after N = 3 periods, and a
+    controller that yielded skips its 25. A live (slow) or unknown process is left to rule 2."""
+    verdict = {"p": "alive"}
+    standby = ControllerRole("s", "standby", 3, MS, peer_state=verdict.get)
     standby.start_ns = 0
     standby.on_state(0)
     for k in range(1, 120):   # listening is over; the primary answers each state before the next
         standby.on_command((k - 1) * MS, "p", 1)
         assert not standby.on_state(k * MS)
     standby.on_command(119 * MS, "p", 1)
-    # the primary is SIGSTOPped after answering 119: its lock is held, so rule 2 decides (states 120 + 3)
+    # the primary is slow after answering 119 (alive, running): rule 2 decides (states 120 + 3)
     assert [standby.on_state(k * MS) for k in (120, 121, 122)] == [False, False, False]
     verdict["p"] = None                          # a controller of another host: unknown, rule 2 too
     assert standby.on_state(123 * MS) and standby.events[-1]["why"] == "no command for 3 periods"
 
-    for killed_after in (119, 120):   # the primary answered 119, then was killed before or after state 120 came
-        verdict = {"p": False}
-        gone = ControllerRole("s", "standby", 3, MS, peer_gone=verdict.get)
-        gone.start_ns = 0
-        gone.on_state(0)
-        for k in range(1, 120):
-            gone.on_command((k - 1) * MS, "p", 1)
-            assert not gone.on_state(k * MS)      # alive, and answers in time
-        gone.on_command(119 * MS, "p", 1)
-        verdict["p"] = killed_after == 119
-        assert gone.on_state(120 * MS) is (killed_after == 119)   # gone before 120: 120 is ours
-        if killed_after == 120:
-            verdict["p"] = True
-            assert gone.on_state(121 * MS)
-        assert gone.active and gone.term == 2
-        assert gone.events[-1]["why"] == f"p's process is gone, no command for {killed_after - 119} periods"
+    for state in ("gone", "stopped"):
+        for killed_after in (119, 120):   # the primary answered 119, then ended or stopped before or after 120 came
+            verdict = {"p": "alive"}
+            role = ControllerRole("s", "standby", 3, MS, peer_state=verdict.get)
+            role.start_ns = 0
+            role.on_state(0)
+            for k in range(1, 120):
+                role.on_command((k - 1) * MS, "p", 1)
+                assert not role.on_state(k * MS)      # alive, and answers in time
+            role.on_command(119 * MS, "p", 1)
+            if killed_after == 119:
+                verdict["p"] = state
+            assert role.on_state(120 * MS) is (killed_after == 119)   # ended or stopped before 120: 120 is ours
+            if killed_after == 120:
+                verdict["p"] = state
+                assert role.on_state(121 * MS)
+            assert role.active and role.term == 2
+            assert role.events[-1]["why"] == f"p's process is {state}, no command for {killed_after - 119} periods"
 
     # a controller that yielded waits 25 periods for a late one (rule 3), not for a gone one
-    verdict = {"ctl_standby": False}
-    primary = ControllerRole("ctl_primary", "primary", 3, MS, peer_gone=verdict.get)
+    verdict = {"ctl_standby": "alive"}
+    primary = ControllerRole("ctl_primary", "primary", 3, MS, peer_state=verdict.get)
     primary.start_ns = 0
     primary.on_state(0)
     primary.on_command(3 * MS, "ctl_standby", 2)
     assert primary.yielded and not primary.active
     primary.on_command(10 * MS, "ctl_standby", 2)
     assert not any(primary.on_state(k * MS) for k in range(11, 20))   # late: no takeover before 25
-    verdict["ctl_standby"] = True
+    verdict["ctl_standby"] = "gone"
     assert primary.on_state(20 * MS) and primary.term == 3
     assert primary.events[-1]["why"] == "ctl_standby's process is gone, no command for 9 periods"
 
@@ -397,11 +399,11 @@ def test_fault_tolerant_runs_keep_fast_dds_off_shared_memory_unless_the_user_cho
     assert fault_tolerant_environment(True, True, {"FASTDDS_BUILTIN_TRANSPORTS": "SHM"}) == {}
 
 
-def _lock_holder(directory: Path, name: str, setup: str = "pass") -> subprocess.Popen:
-    """A real process that takes its liveness lock (as a controller of a pair does) and sleeps; ``setup``: code
-    it runs first."""
-    code = (f"{setup}; import sys, time; from pathlib import Path; from vsc_ros.ros.liveness import ProcessLiveness; "
-            f"ProcessLiveness(Path({str(directory)!r}), {name!r}); print('locked', flush=True)\n"
+def _lock_holder(directory: Path, name: str, then: str = "pass") -> subprocess.Popen:
+    """A real process that takes its liveness lock (as a controller of a pair does) and sleeps; ``then``: code
+    it runs once it holds the lock."""
+    code = ("import os, sys, time; from pathlib import Path; from vsc_ros.ros.liveness import ProcessLiveness; "
+            f"ProcessLiveness(Path({str(directory)!r}), {name!r}); {then}; print('locked', flush=True)\n"
             "while True: time.sleep(0.001)")
     holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     assert holder.stdout.readline().strip() == "locked"
@@ -422,9 +424,18 @@ def test_the_kernel_says_at_once_that_a_killed_process_is_gone_and_a_stopped_one
     try:
         assert observer.is_gone("primary") is False
         assert observer.is_gone("nobody") is None and observer.is_gone("observer") is False
+        assert observer.state("primary") == "alive" and observer.state("nobody") is None
         os.kill(holder.pid, signal.SIGSTOP)
-        assert observer.is_gone("primary") is False     # stopped is not gone: rule 2 decides
+        until = time.monotonic() + 5.0   # the stop takes effect when the holder next runs
+        while observer.state("primary") != "stopped" and time.monotonic() < until:
+            time.sleep(0.001)
+        assert observer.state("primary") == "stopped"
+        assert observer.is_gone("primary") is False     # stopped is not gone: it holds its lock
         os.kill(holder.pid, signal.SIGCONT)
+        until = time.monotonic() + 5.0
+        while observer.state("primary") != "alive" and time.monotonic() < until:
+            time.sleep(0.001)
+        assert observer.state("primary") == "alive"
         with pytest.raises(RuntimeError, match="locked by another live process"):
             ProcessLiveness(directory, "primary")
         os.kill(holder.pid, signal.SIGKILL)
@@ -456,8 +467,8 @@ def test_a_killed_process_that_has_not_run_since_is_gone_already(tmp_path):
     directory = tmp_path / "liveness"
     observer = ProcessLiveness(directory, "observer")
     hog = subprocess.Popen([sys.executable, "-c", f"import os; os.sched_setaffinity(0, {{{cpu}}})\nwhile True: pass"])
-    holder = _lock_holder(directory, "primary", setup=f"import os; os.sched_setaffinity(0, {{{cpu}}}); "
-                                                       "os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))")
+    holder = _lock_holder(directory, "primary", then=f"os.sched_setaffinity(0, {{{cpu}}}); "
+                                                      "os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))")
     try:
         assert observer.is_gone("primary") is False
         time.sleep(0.2)

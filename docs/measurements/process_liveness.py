@@ -39,10 +39,10 @@ for run in range(5):
             stat[0] in ("Z", "X") or stat[1] & liveness.PF_EXITING):
         pass
     exiting_ms = (time.perf_counter() - killed) * 1e3
-    original, liveness.ProcessLiveness._exiting = liveness.ProcessLiveness._exiting, lambda *_: False
+    original, liveness.ProcessLiveness._holder_state = liveness.ProcessLiveness._holder_state, lambda *_: "alive"
     while not observer.is_gone("holder"):   # the lock alone
         pass
-    liveness.ProcessLiveness._exiting = original
+    liveness.ProcessLiveness._holder_state = original
     lock_ms = (time.perf_counter() - killed) * 1e3
     child.wait()
     print(f"alive probe {probe_us:.1f} us; gone after {gone_ms:.3f} ms, marked exiting after {exiting_ms:.2f} ms, "

@@ -23,15 +23,17 @@ The rules (:class:`ControllerRole`, one per controller; :class:`CommandArbiter`,
    the primary's first answer may be slow; a restarted one may discover the active one's commands a few
    ms after the state), and up to ``DISCOVERY_WAIT_PERIODS`` while another publisher of the command topic is
    known (its commands come once discovery has matched it to us: seconds on a loaded machine).
-2a. **A gone process.** Where the node can ask the kernel whether the commanding controller's process still
-   exists (``peer_gone``: :class:`vsc_ros.ros.liveness.ProcessLiveness`, a lock it holds while it lives; same
-   host only), a passive controller that has seen that controller's commands asks on every state (a probe
-   costs about 6 us) and takes over at the first state that finds the commander's process gone: no N periods,
-   no listening, no hysteresis, and no unanswered state needed first. A controller SIGKILLed before a state
-   came is thus replaced on that very state, one killed while it computed on the next: 0 or 1 periods without
-   a command, where waiting for an unanswered state first cost 1-5 (2026-12-20: its process was not yet seen
-   gone that soon; the kernel now says so from the queued SIGKILL). A stopped (SIGSTOP) or slow one holds its
-   lock and is left to rule 2, and so is a controller of another host.
+2a. **A gone or stopped process.** Where the node can ask the kernel about the commanding controller's process
+   (``peer_state``: :class:`vsc_ros.ros.liveness.ProcessLiveness`, a lock it holds while it lives and its
+   ``/proc`` stat; same host only), a passive controller that has seen that controller's commands asks on every
+   state (a probe costs about 7 us) and takes over at the first state that finds the commander's process gone
+   or stopped: no N periods, no listening, no hysteresis, and no unanswered state needed first. A controller
+   SIGKILLed before a state came is thus replaced on that very state, one killed while it computed on the next:
+   0 or 1 periods without a command, where waiting for an unanswered state first cost 1-5 (2026-12-20: its
+   process was not yet seen gone that soon; the kernel now says so from the queued SIGKILL). A stopped one
+   (SIGSTOP, a tracer's stop) answers nothing until continued, then sees the newer term and yields (rule 3);
+   its late commands are never applied (rule 4). A merely slow one runs and holds its lock: rule 2 decides, as
+   for a controller of another host.
 3. **Yield.** An active controller that sees a command of a higher term (or of its own term from a node whose
    name sorts first) becomes passive; a restarted primary therefore becomes the new standby. A controller
    that yielded takes over again only after ``RETAKE_PERIODS`` periods without a command (hysteresis: on a
@@ -74,6 +76,9 @@ HISTORY_S = 0.1
 #: takeovers kept in full per run (later ones are counted only)
 MAX_LOGGED_TAKEOVERS = 200
 REDUNDANCY = ("none", "primary", "standby")
+#: what the kernel says of a peer controller's process (rule 2a; vsc_ros.ros.liveness): it runs, it is stopped
+#: (SIGSTOP or a tracer: it answers nothing until continued), it has ended or begun to
+ALIVE, STOPPED, GONE = "alive", "stopped", "gone"
 
 
 def command_tag(node: str, term: int) -> str:
@@ -100,9 +105,10 @@ class ControllerRole:
     """One controller's role in a hot-standby pair (rules 1-3 of the module docstring)."""
 
     def __init__(self, node: str, redundancy: str, takeover_periods: int, period_ns: int,
-                 peer_gone: Callable[[str], bool | None] | None = None):
-        """``peer_gone(name)``: whether the named controller's process has ended (True), lives (False) or is
-        unknown (None); rule 2a. Without it only the missing commands tell (rule 2)."""
+                 peer_state: Callable[[str], str | None] | None = None):
+        """``peer_state(name)``: what the kernel says of the named controller's process: :data:`ALIVE`,
+        :data:`STOPPED`, :data:`GONE`, or None (unknown); rule 2a. Without it only the missing commands tell
+        (rule 2)."""
         if redundancy not in ("primary", "standby"):
             raise ValueError(f"redundancy must be 'primary' or 'standby' for a role, got {redundancy!r}")
         if takeover_periods < 1:
@@ -113,7 +119,7 @@ class ControllerRole:
         self.takeover_states = takeover_periods
         self.parity = 1 if redundancy == "primary" else 0   # of its terms: no two controllers share one
         self.period_ns = period_ns
-        self.peer_gone = peer_gone
+        self.peer_state = peer_state
         self.start_ns: int | None = None    # t_0 of the run (run_info), once known
         self.active = False
         self.term = 0                        # of this controller's commands while active
@@ -155,8 +161,10 @@ class ControllerRole:
             return True
         self._unanswered.append(stamp_ns)
         commander = self.seen[1]
-        if self.peer_gone is not None and commander and self.peer_gone(commander):
-            return self._take_over(stamp_ns, f"{commander}'s process is gone, no command for")   # rule 2a
+        if self.peer_state is not None and commander:
+            state = self.peer_state(commander)
+            if state in (GONE, STOPPED):   # rule 2a
+                return self._take_over(stamp_ns, f"{commander}'s process is {state}, no command for")
         threshold = max(self.takeover_ns, RETAKE_PERIODS * self.period_ns) if self.yielded else self.takeover_ns
         if stamp_ns - self._unanswered[0] < threshold or len(self._unanswered) <= self.takeover_states:
             return False   # rule 2: N periods by stamp, and N states since the oldest unanswered one

@@ -131,7 +131,11 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
     signals_every = SIGNALS_EVERY[mode]
     by_role = {
         "controller": {"mode": mode, "use_sim_time": sim_time, "command_interface": "stamped",
-                       "signals_every": signals_every},
+                       "signals_every": signals_every,
+                       # a run that must outlive a death holds the reference's end while the trajectory node is
+                       # gone (about 2 s with its restart): with zero effort the arm fell 10-11 rad meanwhile
+                       # (bench faults trajectory_kill, 2026-12-23)
+                       **({"stale_action": "hold"} if respawn or standby else {})},
         "trajectory": {"use_sim_time": sim_time},
         # the plant makes the time: on wall time in both modes
         "plant": {"mode": mode, "wait_for_recorder": record, "start_timeout": start_timeout,

@@ -3,8 +3,9 @@
 Each controller of a hot-standby pair holds an exclusive ``flock(2)`` on a file named after its node, in a
 directory of the run's ROS domain and namespace, for as long as its process lives. The kernel drops a
 process's locks the moment it ends, by SIGKILL too, so the other controller's non-blocking attempt to take
-that lock succeeds at once: the process is gone (:meth:`ProcessLiveness.is_gone`). A stopped (SIGSTOP) or
-merely slow process keeps its lock: for those only the missing commands tell (rule 2 of
+that lock succeeds at once: the process is gone (:meth:`ProcessLiveness.state`). A stopped (SIGSTOP, or a
+tracer's stop) process keeps its lock, and its ``/proc/PID/stat`` says ``T``: stopped, it answers nothing until
+continued. A merely slow process keeps its lock and runs: for it only the missing commands tell (rule 2 of
 :mod:`vsc_ros.core.redundancy`). A peer on another host has no file here: "unknown", and only the commands
 tell about it too.
 
@@ -36,6 +37,8 @@ import os
 import tempfile
 import time
 from pathlib import Path
+
+from vsc_ros.core.redundancy import ALIVE, GONE, STOPPED   # what ProcessLiveness.state says of a peer
 
 #: how long a starting controller tries to take its own lock (a peer's probe holds it for microseconds)
 OWN_LOCK_TIMEOUT_S = 0.5
@@ -109,8 +112,15 @@ class ProcessLiveness:
     def is_gone(self, name: str) -> bool | None:
         """True: ``name``'s process ran on this host and has ended; False: it holds its lock (alive, perhaps
         stopped); None: no lock file of that name here (another host, or never started)."""
+        state = self.state(name)
+        return None if state is None else state == GONE
+
+    def state(self, name: str) -> str | None:
+        """``name``'s process: :data:`GONE` (ran on this host and has ended, or has begun to), :data:`STOPPED`
+        (holds its lock but is stopped: SIGSTOP, or a tracer's stop; it answers nothing until continued),
+        :data:`ALIVE`, or None (no lock file of that name here: another host, or never started)."""
         if name == self.own_name:
-            return False
+            return ALIVE
         fd = self._peers.get(name)
         if fd is None:
             try:
@@ -121,7 +131,7 @@ class ProcessLiveness:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            return self._exiting(name, fd)
+            return self._holder_state(name, fd)
         fcntl.flock(fd, fcntl.LOCK_UN)   # at once: a restarting peer must get it
         self._forget_holder(name)   # whoever locks it next writes its own PID
         try:
@@ -131,11 +141,12 @@ class ProcessLiveness:
         if not same_file:   # the file was replaced: probe the new one next time
             os.close(self._peers.pop(name))
             return None
-        return True
+        return GONE
 
-    def _exiting(self, name: str, fd: int) -> bool:
-        """The lock is held: whether its holder has begun to end (:func:`_dying`: SIGKILL queued, exiting, a
-        zombie), read through its ``/proc/PID/stat`` kept open; a holder reaped since reads as gone."""
+    def _holder_state(self, name: str, fd: int) -> str:
+        """The lock is held: :data:`GONE` if its holder has begun to end (:func:`_dying`: SIGKILL queued,
+        exiting, a zombie), :data:`STOPPED` if it is stopped, else :data:`ALIVE`; read through its
+        ``/proc/PID/stat`` kept open (a holder reaped since: the file is read again)."""
         for attempt in (0, 1):
             holder = self._holders.get(name)
             if holder is None or attempt:   # the file's word, read again once: a restarted holder rewrote it
@@ -143,7 +154,7 @@ class ProcessLiveness:
                 try:
                     pid, start = (int(field) for field in os.pread(fd, 64, 0).split())
                 except ValueError:
-                    return False   # being written, or not ours: the held lock says alive
+                    return ALIVE   # being written, or not ours: the held lock says alive
                 try:
                     stat_fd = os.open(f"/proc/{pid}/stat", os.O_RDONLY)
                 except OSError:
@@ -154,8 +165,8 @@ class ProcessLiveness:
             except OSError:   # ESRCH: reaped while the lock is held, so by another process now: read again
                 continue
             if stat[2] == holder[1]:
-                return _dying(stat)
-        return False   # no such process here with that start time (another PID namespace): alive, as locked
+                return GONE if _dying(stat) else STOPPED if stat[0] in ("T", "t") else ALIVE
+        return ALIVE   # no such process here with that start time (another PID namespace): alive, as locked
 
     def _forget_holder(self, name: str) -> None:
         holder = self._holders.pop(name, None)

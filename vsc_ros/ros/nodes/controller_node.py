@@ -103,7 +103,7 @@ class ControllerNode(Node):
                                           "controller of the pair sees this one's death by its missing commands only")
             self.role = ControllerRole(self.get_name(), own["redundancy"], own["takeover_periods"],
                                        int(round(self.period * 1e9)),
-                                       peer_gone=None if self.liveness is None else self.liveness.is_gone)
+                                       peer_state=None if self.liveness is None else self.liveness.state)
         self.signals_topic = topics.SIGNALS if self.role is None else topics.signals_topic(node_name)
 
         self._create_interfaces()
