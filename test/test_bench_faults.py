@@ -7,7 +7,6 @@ misses plus its skipped periods, and the takeover's count is the run of such per
 where the plant says the new term's first fresh command came. The strict targets (5 periods, 0.01 rad) are
 measured by the bench, not asserted here.
 """
-import json
 import subprocess
 import sys
 
