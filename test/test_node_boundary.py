@@ -1161,3 +1161,49 @@ def test_the_recorder_of_a_standby_pair_is_ready_only_once_both_controllers_publ
     assert not ready, "ready with one of the pair's two command publishers"
     ros.node.create_publisher(JointState, topics.EFFORT_COMMAND, topics.sample_qos())
     ros.spin_until(lambda: ready, DISCOVERY_S + 10, "mcap_recorder/ready after the second command publisher")
+
+
+def test_a_pair_controller_feeds_the_states_queued_behind_the_newest_to_its_law(ros):
+    """A controller of a hot-standby pair (here the primary, active from t_0) that could not run while states
+    came (SIGSTOP) takes every queued state on waking: its answer to the newest is the law's after all of
+    them in order (one-period backward differences), not the law's after a 4-period gap, which is what a
+    depth-1 subscription left it (a 13 N m step at a takeover in bench faults, 2026-12-23). The motion bends
+    (20 rad/s^2) around the reference so the sliding surfaces stay inside the boundary layer, where the two
+    velocity estimates give different efforts; the expected values are the ROS-free law's."""
+    info = ros.node.create_publisher(String, topics.RUN_INFO, topics.latched_qos())
+    params = scenario_params()
+    info.publish(String(data=json.dumps({**params, "start_time_ns": stamp_of(0), "duration": 60.0,
+                                         "mode": "realtime"})))
+    process, link = start_controller(ros, "-p", "redundancy:=primary", "-p", "stale_periods:=100000")
+    q_ref, q_ref_dot, q_ref_ddot = (np.array(v) for v in REFERENCE)
+    last, bend = 40, np.array([20.0, -20.0])
+
+    def q_at(k):   # through the reference point at k = last, with its velocity, bending
+        dt = (k - last) * PERIOD_NS / 1e9
+        return q_ref + q_ref_dot * dt + 0.5 * bend * dt ** 2
+
+    def law(states, gaps):
+        controller = core_controller(params)
+        effort = None
+        for k, gap in zip(states, gaps):
+            effort = controller.update(q_at(k), None, q_ref, q_ref_dot, q_ref_ddot,
+                                       elapsed=None if gap == 1 else gap * PERIOD_NS / 1e9).effort
+        return effort
+
+    link.first_answer(reference_msg(0, *REFERENCE, points=400), state_msg(0, q_at(0)))
+    for k in range(1, last - 3):
+        link.ask(state_msg(k, q_at(k)))
+    queued = list(range(last - 3, last + 1))
+    process.popen.send_signal(signal.SIGSTOP)
+    try:
+        for k in queued:
+            link.state_pub.publish(state_msg(k, q_at(k)))
+        ros.spin_for(0.3)   # delivered to its process's sockets while it is stopped
+    finally:
+        process.popen.send_signal(signal.SIGCONT)
+    answer = ros.spin_until(lambda: link.answer_to(stamp_of(last), 0), 5.0, "the answer to the newest state")
+    caught_up = law(range(last + 1), [1] * (last + 1))
+    after_gap = law(list(range(last - 3)) + [last], [1] * (last - 3) + [4])
+    print(f"\nanswer {list(answer.effort)}; the law over every state {caught_up}, after the gap {after_gap}")
+    assert np.max(np.abs(caught_up - after_gap)) > 5.0   # the two differ: the check below can tell them apart
+    np.testing.assert_allclose(answer.effort, caught_up, rtol=1e-9, atol=1e-9)

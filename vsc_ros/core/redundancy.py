@@ -174,6 +174,12 @@ class ControllerRole:
             return False   # no command seen yet: listen first
         return self._take_over(stamp_ns, "no command for")
 
+    def observe(self, stamp_ns: int) -> None:
+        """A state that arrived behind a newer one (the node caught up on it, answering only the newer): it
+        counts as received and unanswered for rule 2, and decides nothing."""
+        if not self.active and self.first_state_ns is not None:
+            self._unanswered.append(stamp_ns)
+
     def _take_over(self, stamp_ns: int, why: str) -> bool:
         """Active from this state on, in the next term; ``why`` ends with the missing periods' count."""
         missing = (stamp_ns - self._unanswered[0]) // self.period_ns

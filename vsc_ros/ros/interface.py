@@ -162,11 +162,12 @@ def sample_qos():
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
-def realtime_input_qos():
-    """Inputs of a real-time loop: newest sample wins (depth 1), so a late node never works off a backlog."""
+def realtime_input_qos(depth: int = 1):
+    """Inputs of a real-time loop: newest sample wins (depth 1), so a late node never works off a backlog
+    (a hot-standby pair's controllers keep a few more and feed them to the law's memory, not to answers)."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 

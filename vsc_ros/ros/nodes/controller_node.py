@@ -49,12 +49,15 @@ from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_c
 from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.runtime import apply_realtime_settings, steady_clock
 
-# parameters whose change needs new TVSC tables
 #: the most table cells a running controller rebuilds in its parameter callback, which holds its loop
 #: meanwhile: at the ~60,000 cells/s measured for the two-link arm about 0.7 s, inside the plant's 2 s
 #: command timeout (a finer table: build it offline, ``vsc-ros table --out`` and ``table.file``)
 LIVE_TABLE_CELLS_MAX = 40_000
+#: a hot-standby pair's controller (realtime) keeps this many states queued and feeds those behind the newest to
+#: its law before answering the newest (on_state_bytes): at most 7 extra law steps, about 1 ms
+CATCH_UP_DEPTH = 8
 
+# parameters whose change needs new TVSC tables
 _TABLE_PARAMETERS = ("sliding_mode.c", "table.step_deg", "table.min_deg", "table.max_deg",
                      "table.mean_velocity", "table.file")
 
@@ -123,10 +126,13 @@ class ControllerNode(Node):
                                                          qos)
         if self.signals_every:   # a pair publishes on its primary's topic, whichever commands
             self.signals_publisher = self.create_publisher(JointState, self.signals_topic, qos)
-        # realtime: the newest state wins (depth 1)
-        inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos()
+        # realtime: the newest state wins (depth 1); a pair's controller keeps CATCH_UP_DEPTH and feeds the states
+        # that queued up behind the newest to its law before answering that one (on_state_bytes)
+        self.catch_up_depth = CATCH_UP_DEPTH if self.role is not None and self.mode == "realtime" else 0
+        inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos(max(1, self.catch_up_depth))
         # raw: the state's CDR bytes read by the loop's codec (JointStateCodec), not built into an rclpy message
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_state_bytes, inputs, raw=True)
+        self.state_subscription = self.create_subscription(JointState, topics.JOINT_STATES, self.on_state_bytes,
+                                                           inputs, raw=True)
         # raw: a chunk is only queued on arrival and taken in (deserialized, checked, spliced) right after the
         # next command went out, so its few hundred microseconds never sit between a state and its answer
         self.create_subscription(JointTrajectory, topics.REFERENCE, self.on_reference_bytes, topics.reference_qos(),
@@ -183,6 +189,7 @@ class ControllerNode(Node):
         self._signals: dict[tuple, JointState] = {}
         self.received = {"joint_states": 0, "reference": 0}
         self.passive_states = 0   # hot standby: states answered by the law but not published
+        self.caught_up_states = 0   # a pair: older states fed to the law behind a newer one (on_state_bytes)
         self._told = 0            # role changes told so far
         self.started_wall = time.monotonic()
 
@@ -202,15 +209,35 @@ class ControllerNode(Node):
 
     def on_state_bytes(self, data: bytes) -> None:
         entered = time.perf_counter()
+        if self.catch_up_depth:
+            # a pair's controller: the states queued behind this one (it was busy or descheduled: the other's
+            # death costs a CPU for its teardown) go through the law first, unanswered, so that its memory spans
+            # one period at the newest. The law's backward difference over a 4-period gap put a 13 N m step
+            # into a takeover (TVSC: beta / boundary layer = 900 1/s on the velocity's error; bench faults,
+            # 2026-12-23), where over 1 period the step was 0.2 N m
+            backlog = [data]
+            while len(backlog) < self.catch_up_depth:
+                taken = self.state_subscription.handle.take_message(JointState, True)
+                if taken is None:
+                    break
+                backlog.append(taken[0])
+            for older in backlog[:-1]:
+                self._on_state_data(older, None, catch_up=True)
+            data = backlog[-1]
+        self._on_state_data(data, entered)
+
+    def _on_state_data(self, data: bytes, entered: float | None, catch_up: bool = False) -> None:
         try:
             msg = self.codec.decode(data)
         except ValueError as error:
             self.received["joint_states"] += 1
             self.rejects.reject(topics.JOINT_STATES, str(error))
             return
-        self.on_state(msg, entered)
+        self.on_state(msg, entered, catch_up)
 
-    def on_state(self, msg, entered: float | None = None) -> None:
+    def on_state(self, msg, entered: float | None = None, catch_up: bool = False) -> None:
+        """A state: answered (per role and mode), or with ``catch_up`` only fed to the law's memory (an older
+        state taken behind a newer one)."""
         entered = time.perf_counter() if entered is None else entered
         self.received["joint_states"] += 1
         stamp = stamp_to_ns(msg.header.stamp)
@@ -232,6 +259,14 @@ class ControllerNode(Node):
             self.rejects.reject(topics.JOINT_STATES, str(error))
             return
         self.last_state_wall = time.monotonic()
+        if catch_up:
+            if self.role is not None:
+                self.role.observe(stamp)
+            self.take_reference_for(stamp)
+            reference = None if self.trajectory is None else self.trajectory.sample(stamp)
+            if reference is not None:   # else the newer state's elapsed time spans it
+                self.step(stamp, q, q_dot, reference, publish=False, catch_up=True)
+            return
         publish = True
         if self.role is not None:
             # while it has heard no command: is another controller there (discovered, not yet matched)?
@@ -344,7 +379,8 @@ class ControllerNode(Node):
         self.step(stamp, q, q_dot, reference, entered)
 
     # --- the control step -----------------------------------------------------------------------
-    def step(self, stamp: int, q, q_dot, reference, entered=None, publish: bool = True) -> None:
+    def step(self, stamp: int, q, q_dot, reference, entered=None, publish: bool = True,
+             catch_up: bool = False) -> None:
         if self.pending_controller is not None:
             self.pending_controller.restore(self.controller.state())
             self.controller, self.pending_controller = self.pending_controller, None
@@ -373,6 +409,9 @@ class ControllerNode(Node):
                                 f"({self.nonfinite_efforts} so far)", throttle_s=LOG_THROTTLE_S)
             effort = np.zeros(self.n)
         self.last_state_stamp = stamp
+        if catch_up:   # memory only: neither an answer nor a state the law answered
+            self.caught_up_states += 1
+            return
         self.last_answer = (stamp, effort)
         self.answered += 1
         if not publish:   # a passive controller of a pair: the law ran (its memory is current), nothing goes out
@@ -524,7 +563,8 @@ class ControllerNode(Node):
             "rejected_total": self.rejects.total, "rejected": dict(self.rejects.counts),
             "stale_events": self.stale_events, "nonfinite_efforts": self.nonfinite_efforts,
             **({} if self.role is None else {"active": self.role.active, "term": self.role.term,
-                                             "passive_states": self.passive_states}),
+                                             "passive_states": self.passive_states,
+                                             "caught_up_states": self.caught_up_states}),
             # TVSC: look-ups outside the table grid, clamped to its edge (a grid that does not span the arm's motion)
             "table_clamped_lookups": getattr(getattr(self.controller, "tables", None), "clamped_lookups", 0)}
 
@@ -540,7 +580,7 @@ class ControllerNode(Node):
                        "scheduling": self.scheduling,
                        **({} if self.role is None else {
                            "redundancy": self.role.redundancy, "active": self.role.active, "term": self.role.term,
-                           "passive_states": self.passive_states,
+                           "passive_states": self.passive_states, "caught_up_states": self.caught_up_states,
                            "role_changes": self.role.events})})
         if self.liveness is not None:
             self.liveness.close()   # this node commands no more: its peer may take over at once (rule 2a)
