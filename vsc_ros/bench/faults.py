@@ -90,8 +90,10 @@ class FaultInjector:
             os.kill(pid, signal.SIGKILL)
 
 
-def one_run(fault: str, mode: str, duration: float, rng: random.Random, work: Path) -> dict:
-    """One run with one fault; its figures (see the module docstring)."""
+def one_run(fault: str, mode: str, duration: float, rng: random.Random, work: Path,
+            scheduling: dict | None = None) -> dict:
+    """One run with one fault; its figures (see the module docstring). ``scheduling``: as ``vsc-ros run
+    --realtime-priority / --cpu-affinity / --lock-memory`` (None: the run's defaults)."""
     from vsc_ros.analysis.command_stream import read_command_stream
     from vsc_ros.analysis.run_data import load_run
     from vsc_ros.orchestration import bringup
@@ -100,7 +102,7 @@ def one_run(fault: str, mode: str, duration: float, rng: random.Random, work: Pa
     bag = work / f"{fault}-{mode}-{time.time_ns()}"
     load = os.getloadavg()[0]
     outcome = bringup.run(SCENARIO, duration=duration, mode="realtime", out=str(bag), monitor=injector,
-                          **MODES[mode])
+                          scheduling=scheduling, **MODES[mode])
     if injector.wall_ns is None:
         raise bringup.RunError(f"bench faults: the {fault} was never injected (the run ended first)")
     stream = read_command_stream(bag)
@@ -192,7 +194,7 @@ def summarize(runs: list[dict], faults, modes) -> list[dict]:
 
 
 def bench_faults(repeat: int = 5, duration: float = 8.0, faults=FAULTS, modes=tuple(MODES), seed: int | None = None,
-                 progress=None, keep: str | None = None) -> dict:
+                 progress=None, keep: str | None = None, scheduling: dict | None = None) -> dict:
     """Every fault in every mode ``repeat`` times; returns the report (``vsc-ros bench faults --json``)."""
     rng = random.Random(seed)
     load_before = os.getloadavg()
@@ -205,13 +207,13 @@ def bench_faults(repeat: int = 5, duration: float = 8.0, faults=FAULTS, modes=tu
                 for index in range(repeat):
                     if progress:
                         progress(f"{fault} / {mode} run {index + 1} of {repeat}")
-                    runs.append(one_run(fault, mode, duration, rng, work))
+                    runs.append(one_run(fault, mode, duration, rng, work, scheduling))
     summary = summarize(runs, faults, modes)
     return {"scenario": SCENARIO, "repeat": repeat, "duration_s": duration, "fault_window_s": list(FAULT_WINDOW_S),
             "stop_s": STOP_S, "targets": {"final_error_rad": FINAL_ERROR_RAD, "braked_motion_rad": BRAKED_MOTION_RAD,
                                           "takeover_periods_max": TAKEOVER_PERIODS_MAX},
             "load_avg": {"before": list(load_before), "after": list(os.getloadavg()), "cpus": os.cpu_count()},
-            "summary": summary, "runs": runs}
+            "scheduling": scheduling, "summary": summary, "runs": runs}
 
 
 def _fmt(value, spec: str) -> str:

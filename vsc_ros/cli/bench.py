@@ -172,7 +172,8 @@ def bench_faults(args) -> int:
     modes = _choices(args.modes, tuple(MODES), "modes")
     say = None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr)
     try:
-        report = measure(repeat, duration, faults, modes, seed=args.seed, progress=say, keep=args.out)
+        report = measure(repeat, duration, faults, modes, seed=args.seed, progress=say, keep=args.out,
+                         scheduling=scheduling_from_args(args))
     except bringup.RunError as error:
         raise CliError(str(error)) from None
     print(json.dumps(report) if args.json else format_bench_faults(report))
