@@ -460,7 +460,8 @@ def test_a_killed_process_that_has_not_run_since_is_gone_already(tmp_path):
     """SIGKILL is queued on the victim before kill(2) returns, while the victim marks itself exiting only once
     it gets a CPU: a holder starved on its CPU (SCHED_IDLE beside a busy loop) is still running, unmarked, and
     holds its lock right after the kill, and ``is_gone`` says True already (the pending-signal word of its
-    /proc stat). Without that it said False for as long as the victim waited (3 s once here, 2026-12-23)."""
+    /proc stat). Without that it said False for as long as the victim waited (2.9-3.8 ms here, 2026-12-23,
+    docs/measurements/process_liveness.py)."""
     from vsc_ros.ros.liveness import PF_EXITING, ProcessLiveness
 
     cpu = max(os.sched_getaffinity(0))
