@@ -468,19 +468,31 @@ def test_a_killed_process_that_has_not_run_since_is_gone_already(tmp_path):
     directory = tmp_path / "liveness"
     observer = ProcessLiveness(directory, "observer")
     hog = subprocess.Popen([sys.executable, "-c", f"import os; os.sched_setaffinity(0, {{{cpu}}})\nwhile True: pass"])
-    holder = _lock_holder(directory, "primary", then=f"os.sched_setaffinity(0, {{{cpu}}}); "
-                                                      "os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))")
+    caught = []   # attempts in which the victim had not begun to end when is_gone answered
     try:
-        assert observer.is_gone("primary") is False
-        time.sleep(0.2)
-        os.kill(holder.pid, signal.SIGKILL)
-        gone = observer.is_gone("primary")
-        data = Path(f"/proc/{holder.pid}/stat").read_bytes()
-        state, flags = data[data.rindex(b")") + 2:].split()[0].decode(), int(data[data.rindex(b")") + 2:].split()[6])
-        assert state not in ("Z", "X") and not flags & PF_EXITING, (state, flags)   # it has not begun to end
-        assert gone is True
+        # the victim usually waits for its CPU for milliseconds; under load it may run at once and mark itself
+        # exiting before the probe (seen once in a CI rehearsal, 2026-12-23): such an attempt shows nothing, so
+        # try again, up to five times
+        for attempt in range(5):
+            holder = _lock_holder(directory, "primary", then=f"os.sched_setaffinity(0, {{{cpu}}}); "
+                                                              "os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))")
+            try:
+                assert observer.is_gone("primary") is False
+                time.sleep(0.2)
+                os.kill(holder.pid, signal.SIGKILL)
+                gone = observer.is_gone("primary")
+                data = Path(f"/proc/{holder.pid}/stat").read_bytes()
+                fields = data[data.rindex(b")") + 2:].split()
+                state, flags = fields[0].decode(), int(fields[6])
+                assert gone is True   # gone in any case; the attempt counts if the victim had not begun to end
+                if state not in ("Z", "X") and not flags & PF_EXITING:
+                    caught.append(attempt)
+                    break
+            finally:
+                holder.kill()
+                holder.wait(timeout=10)
+        assert caught, "the victim began to end before every probe: no attempt showed the queued SIGKILL alone"
     finally:
-        for process in (hog, holder):
-            process.kill()
-            process.wait(timeout=10)
+        hog.kill()
+        hog.wait(timeout=10)
         observer.close()
