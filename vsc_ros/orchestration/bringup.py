@@ -431,7 +431,7 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
     environment = isolated_environment(domain, log_dir, discovery_range)
-    environment.update(plan.fault_tolerant_environment(respawn, standby, environment))
+    environment.update(plan.fault_tolerant_environment(respawn, standby, environment, profile_dir=log_dir))
     graph = Graph(log_dir, environment)
     meter = CpuMeter(graph)
     started = time.monotonic()

@@ -184,19 +184,82 @@ def _manager_parameters(controller, mode, bag_dir, start_timeout, progress, reco
             **parameters}
 
 
-def fault_tolerant_environment(respawn: bool, standby: bool, environ=None) -> dict[str, str]:
-    """Environment variables for the nodes of a run that must outlive a node's death (``respawn``,
-    ``standby``): Fast DDS on UDP alone, unless the user chose its transports (``FASTDDS_BUILTIN_TRANSPORTS``).
+#: A Fast DDS participant profile (the default one of every participant that loads it): UDPv4 alone, on the
+#: loopback interface alone. What ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` means, without shared memory.
+LOOPBACK_UDP_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
+<!-- written by vsc_ros (vsc_ros/orchestration/plan.py, fault_tolerant_environment): a run that must outlive
+     a node's death keeps Fast DDS off shared memory; UDPv4 on 127.0.0.1 only keeps its graph on this host -->
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <profiles>
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>vsc_ros_udpv4_loopback</transport_id>
+        <type>UDPv4</type>
+        <interfaceWhiteList>
+          <address>127.0.0.1</address>
+        </interfaceWhiteList>
+      </transport_descriptor>
+    </transport_descriptors>
+    <participant profile_name="vsc_ros_udpv4_loopback" is_default_profile="true">
+      <rtps>
+        <userTransports>
+          <transport_id>vsc_ros_udpv4_loopback</transport_id>
+        </userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
+      </rtps>
+    </participant>
+  </profiles>
+</dds>
+"""
+#: the variables by which a user chooses Fast DDS's transports; a run leaves them alone
+USER_TRANSPORT_VARIABLES = ("FASTDDS_BUILTIN_TRANSPORTS", "FASTRTPS_DEFAULT_PROFILES_FILE",
+                            "FASTDDS_DEFAULT_PROFILES_FILE")
 
-    Why: with Fast DDS's default shared-memory transport, a SIGKILLed controller stalled the plant's state
-    stream here for 1.0 s and then 1.3 s more in 2 of 7 runs (the recorder's log times of joint_states,
-    2026-12-19); on UDP alone, 0 of 5 (the longest gap 167 ms). Its shared-memory port checks of a dead
-    reader wait about a second each; a loopback UDP socket does not wait for a dead one.
+
+def loopback_udp_profile(directory: Path) -> Path:
+    """:data:`LOOPBACK_UDP_PROFILE` as a file in ``directory`` (written if it is not there already)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / "fastdds_udpv4_loopback.xml"
+    if not path.exists() or path.read_text() != LOOPBACK_UDP_PROFILE:
+        partial = path.with_name(f".{path.name}.{os.getpid()}")
+        partial.write_text(LOOPBACK_UDP_PROFILE)
+        partial.replace(path)   # atomic: a node starting meanwhile never reads half a profile
+    return path
+
+
+def fault_tolerant_environment(respawn: bool, standby: bool, environ=None,
+                               profile_dir: Path | None = None) -> dict[str, str]:
+    """Environment variables for the nodes of a run that must outlive a node's death (``respawn``,
+    ``standby``): Fast DDS on UDP alone, unless the user chose its transports (:data:`USER_TRANSPORT_VARIABLES`).
+
+    Why: on Fast DDS's shared-memory transport a SIGKILLed node leaves its port in shared memory, and a
+    writer that delivers to it waits for the dead reader (the port's health check, ``healthy_check_timeout_ms``
+    1,000 ms): after a controller's SIGKILL the plant's main thread, or the surviving controller's, sat in a
+    futex for 1.0 s (``/proc/PID/task/PID/stack``, 2026-12-23), 1,001-2,241 periods without a command.
+
+    How, per discovery range (``ROS_AUTOMATIC_DISCOVERY_RANGE`` of ``environ``):
+
+    * ``LOCALHOST`` (what ``vsc-ros run`` gives every graph): rmw_fastrtps 8.4 then builds its own transports,
+      UDP on the loopback *and shared memory*, and ignores ``FASTDDS_BUILTIN_TRANSPORTS`` (measured: the
+      processes of such a "UDP" run mapped ``/dev/shm/fastrtps_*``). So the range becomes ``SUBNET`` and the
+      transports come from :data:`LOOPBACK_UDP_PROFILE` (written into ``profile_dir``): UDPv4 on 127.0.0.1
+      alone, still this host alone; nodes started with ``LOCALHOST`` elsewhere (``ros2 topic echo``) meet it
+      over loopback UDP.
+    * any other range: ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``, which Fast DDS honours there (``SUBNET``: two hosts).
     """
     environ = os.environ if environ is None else environ
-    if (respawn or standby) and not environ.get("FASTDDS_BUILTIN_TRANSPORTS"):
+    if not (respawn or standby) or any(environ.get(name) for name in USER_TRANSPORT_VARIABLES):
+        return {}
+    localhost = (environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
+                 or (not environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") and environ.get("ROS_LOCALHOST_ONLY") == "1"))
+    if not localhost:
         return {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
-    return {}
+    if profile_dir is None:
+        import tempfile
+
+        profile_dir = Path(tempfile.gettempdir()) / f"vsc_ros-{os.getuid()}"
+    return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
+            "FASTRTPS_DEFAULT_PROFILES_FILE": str(loopback_udp_profile(profile_dir))}
 
 
 def respawnable(names) -> list[str]:
