@@ -238,7 +238,8 @@ def test_standby_takes_over_a_killed_controller_and_the_launch_still_ends(instal
         pids = dict(started.findall(log.read_text()))
         assert len(pids) == 2, pids   # primary and standby: two processes of the one executable
         for pid in pids.values():   # standby:=true keeps Fast DDS off shared memory (plan.fault_tolerant_environment)
-            assert b"FASTDDS_BUILTIN_TRANSPORTS=UDPv4" in Path(f"/proc/{pid}/environ").read_bytes().split(b"\0"), pid
+            mapped = [line for line in Path(f"/proc/{pid}/maps").read_text().splitlines() if "/dev/shm/fastrtps" in line]
+            assert not mapped, (pid, mapped[:3])
         os.kill(int(pids[active[0]]), signal.SIGKILL)
         code = process.wait(timeout=LAUNCH_TIMEOUT_S)
     finally:

@@ -232,6 +232,18 @@ def _controller_pids(run_pid: int) -> dict[str, int]:
     return pids
 
 
+def _node_pids(run_pid: int) -> dict[str, int]:
+    """module name -> pid of every node process the run started (the controllers share a module: one of them)."""
+    return {command.split("vsc_ros.ros.nodes.")[1].split()[0]: pid for pid, command in _children(run_pid).items()
+            if "vsc_ros.ros.nodes." in command}
+
+
+def fast_dds_shared_memory(pid: int) -> list[str]:
+    """The Fast DDS shared-memory segments and ports (``/dev/shm/fastrtps_*``) process ``pid`` has mapped."""
+    return sorted({line.split()[-1] for line in Path(f"/proc/{pid}/maps").read_text().splitlines()
+                   if "/dev/shm/fastrtps" in line})
+
+
 def _active(log_dir: Path, node: str) -> bool:
     """Whether a controller's last role line says active (:func:`vsc_ros.ros.protocol.roles`)."""
     from vsc_ros.ros import protocol
@@ -239,6 +251,19 @@ def _active(log_dir: Path, node: str) -> bool:
     path = log_dir / f"{node}.out"
     lines = protocol.roles(path.read_text(errors="replace")) if path.exists() else []
     return bool(lines) and lines[-1][0] == "active"
+
+
+def _start_time_ns(bag: Path) -> int:
+    """The plant's loop start (``start_time_ns`` of the newest ``/run_info`` that has one), read with rosbags."""
+    found = []
+    with AnyReader([bag]) as reader:
+        connections = [c for c in reader.connections if c.topic == "/run_info"]
+        for connection, _, raw in reader.messages(connections=connections):
+            info = json.loads(reader.deserialize(raw, connection.msgtype).data)
+            if isinstance(info.get("start_time_ns"), int):
+                found.append(info["start_time_ns"])
+    assert found, "no /run_info with start_time_ns in the bag"
+    return found[-1]
 
 
 def _commands(bag: Path) -> list[tuple[int, str, list]]:
@@ -282,10 +307,10 @@ def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_pa
         time.sleep(1.5)
         pids = _controller_pids(process.pid)
         assert set(pids) == {"tvsc_controller", "tvsc_controller_standby"}, _children(process.pid)
-        # a run that must outlive a death keeps Fast DDS off shared memory (plan.fault_tolerant_environment)
-        for pid in pids.values():
-            environ = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
-            assert b"FASTDDS_BUILTIN_TRANSPORTS=UDPv4" in environ, pid
+        # a run that must outlive a death keeps Fast DDS off shared memory (plan.fault_tolerant_environment): no
+        # node maps a Fast DDS segment (the environment variable alone did not do it: rmw under LOCALHOST adds it)
+        for node, pid in {**pids, **_node_pids(process.pid)}.items():
+            assert not fast_dds_shared_memory(pid), (node, fast_dds_shared_memory(pid))
         # exactly one commands, the other follows (during a swap both say active for a moment: wait it out)
         until = time.monotonic() + 1.0
         while len(active := [node for node in pids if _active(log_dir, node)]) != 1 and time.monotonic() < until:
@@ -339,15 +364,21 @@ def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_pa
     # the logged gap is the bag's: states between the killed one's last command and the survivor's first
     (first_new,) = changes[-1]
     assert first_new == min(after)
-    # the gap the plant logged runs from its last command of the killed one to the bag's first command of the new
-    # term; that last command is the bag's last of the killed one to within the commands in flight at the kill:
-    # each reader gets a sample on its own, so a SIGKILL between two deliveries leaves one reader a command the
-    # other never got (the recorder 3 periods more than the plant under a CPU hog here, 2026-12-19; once, on UDP,
-    # the plant one the recorder never logged)
-    plant_last_ns = first_new - round((last["t_s"] - last["last_command_t_s"]) * 1e9)
+    # the plant's times are since its start (run_info's start_time_ns, in the bag): its first command of the new
+    # term is one of the survivor's in the bag, the bag's first or a later one (the plant's realtime input keeps
+    # the newest command only, so a newer one can replace the first before the plant takes it); its last command
+    # of the killed one is the bag's last of the killed one to within the commands in flight at the kill: each
+    # reader gets a sample on its own, so a SIGKILL between two deliveries leaves one reader a command the other
+    # never got (the recorder 3 periods more than the plant under a CPU hog here, 2026-12-19; once, on UDP, the
+    # plant one the recorder never logged)
+    start_ns = _start_time_ns(bag)
+    plant_first_ns = start_ns + round(last["t_s"] * 1e9)
+    plant_last_ns = start_ns + round(last["last_command_t_s"] * 1e9)
+    assert plant_first_ns in set(after) and plant_first_ns >= first_new, (plant_first_ns, first_new)
     assert abs(max(killed_stamps) - plant_last_ns) <= 20 * MS, (plant_last_ns, killed_stamps[-5:])
     assert plant_last_ns % MS == first_new % MS   # on the state grid
-    assert last["periods_without_command"] == round((first_new - plant_last_ns) / MS) - 1
+    bag_gap = round((first_new - max(killed_stamps)) / MS) - 1
+    assert abs(last["periods_without_command"] - bag_gap) <= 20, (last["periods_without_command"], bag_gap)
     assert abs(first_new - killed_wall_ns) < 1_000_000_000   # within a second of the kill
     # one command per state after the takeover (no second voice), and never a NaN
     stamps_after = [stamp for (stamp, _, _) in commands if stamp >= first_new]
@@ -390,13 +421,84 @@ def test_launch_and_run_plan_the_standby_alike_and_refuse_it_where_it_cannot_wor
     assert result.returncode == 2 and "a hot standby needs --mode realtime" in result.stderr.strip().splitlines()[-1]
 
 
-def test_fault_tolerant_runs_keep_fast_dds_off_shared_memory_unless_the_user_chose():
+def test_fault_tolerant_runs_keep_fast_dds_off_shared_memory_unless_the_user_chose(tmp_path):
+    import xml.etree.ElementTree as ElementTree
+
     from vsc_ros.orchestration.plan import fault_tolerant_environment
 
-    assert fault_tolerant_environment(False, False, {}) == {}
-    assert fault_tolerant_environment(True, False, {}) == {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+    localhost = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert fault_tolerant_environment(False, False, localhost) == {}
+    assert fault_tolerant_environment(True, False, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}) == \
+        {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
     assert fault_tolerant_environment(False, True, {}) == {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
-    assert fault_tolerant_environment(True, True, {"FASTDDS_BUILTIN_TRANSPORTS": "SHM"}) == {}
+    for chosen in ("FASTDDS_BUILTIN_TRANSPORTS", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
+        assert fault_tolerant_environment(True, True, {**localhost, chosen: "x"}) == {}
+    # LOCALHOST (every vsc-ros run): SUBNET discovery over a profile of UDPv4 on the loopback interface alone
+    for environ in (localhost, {"ROS_LOCALHOST_ONLY": "1"}):
+        env = fault_tolerant_environment(False, True, environ, profile_dir=tmp_path)
+        assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET" and set(env) == {
+            "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"}
+    namespace = {"dds": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    profile = ElementTree.parse(env["FASTRTPS_DEFAULT_PROFILES_FILE"]).getroot()
+    (participant,) = profile.findall(".//dds:participant", namespace)
+    assert participant.get("is_default_profile") == "true"
+    assert participant.find(".//dds:useBuiltinTransports", namespace).text == "false"
+    (transport,) = profile.findall(".//dds:transport_descriptor", namespace)
+    assert transport.find("dds:type", namespace).text == "UDPv4"
+    assert [a.text for a in transport.findall(".//dds:interfaceWhiteList/dds:address", namespace)] == ["127.0.0.1"]
+    assert [t.text for t in participant.findall(".//dds:userTransports/dds:transport_id", namespace)] == \
+        [transport.find("dds:transport_id", namespace).text]
+
+
+_MAPS_SHARED_MEMORY = ("import rclpy; from std_msgs.msg import String; rclpy.init(); node = rclpy.create_node('shm_probe'); "
+                       "node.create_publisher(String, 'probe', 10); "
+                       "print(any('/dev/shm/fastrtps' in line for line in open('/proc/self/maps')))")
+
+
+def test_a_rclpy_process_under_the_fault_tolerant_environment_maps_no_fast_dds_shared_memory(tmp_path):
+    """The real effect, in a real rclpy process: the old environment (LOCALHOST + ``FASTDDS_BUILTIN_TRANSPORTS=
+    UDPv4``) still mapped Fast DDS's shared memory (rmw_fastrtps 8.4 adds it under LOCALHOST); the new one does
+    not, and two such processes still talk."""
+    from vsc_ros.orchestration.domain import reserved_domain
+
+    with reserved_domain(None, environ={}) as domain:
+        _shared_memory_probe(tmp_path, dict(ENV, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+
+
+def _shared_memory_probe(tmp_path: Path, base: dict) -> None:
+    from vsc_ros.orchestration.plan import fault_tolerant_environment
+
+    for key in ("FASTDDS_BUILTIN_TRANSPORTS", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
+        base.pop(key, None)
+
+    def maps_shared_memory(env) -> bool:
+        result = subprocess.run([sys.executable, "-c", _MAPS_SHARED_MEMORY], capture_output=True, text=True,
+                                timeout=60, env=env)
+        assert result.returncode == 0, result.stderr
+        return result.stdout.strip().splitlines()[-1] == "True"
+
+    assert maps_shared_memory(dict(base, FASTDDS_BUILTIN_TRANSPORTS="UDPv4")), \
+        "rmw_fastrtps now honours FASTDDS_BUILTIN_TRANSPORTS under LOCALHOST: plan.fault_tolerant_environment's why is stale"
+    env = dict(base, **fault_tolerant_environment(True, True, base, profile_dir=tmp_path))
+    assert not maps_shared_memory(env)
+    # and a graph still forms on it: a message from one such process to another
+    listener = subprocess.Popen([sys.executable, "-c", (
+        "import rclpy; from std_msgs.msg import String; rclpy.init(); node = rclpy.create_node('listener'); got = [];"
+        "node.create_subscription(String, 'probe', lambda m: got.append(m.data), 10)\n"
+        "while not got: rclpy.spin_once(node, timeout_sec=0.1)\n"
+        "print(got[0], flush=True)")], stdout=subprocess.PIPE, text=True, env=env)
+    talker = subprocess.Popen([sys.executable, "-c", (
+        "import rclpy, time; from std_msgs.msg import String; rclpy.init(); node = rclpy.create_node('talker');"
+        "pub = node.create_publisher(String, 'probe', 10)\n"
+        "while True: pub.publish(String(data='over udp')); time.sleep(0.1)")], env=env)
+    try:
+        out, _ = listener.communicate(timeout=60)
+    finally:
+        talker.kill()
+        talker.wait()
+        if listener.poll() is None:
+            listener.kill()
+    assert out.strip() == "over udp"
 
 
 def _lock_holder(directory: Path, name: str, then: str = "pass") -> subprocess.Popen:
