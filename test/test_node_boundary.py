@@ -906,6 +906,29 @@ def test_a_state_the_reference_does_not_cover_gets_the_stale_action(ros, action)
     assert status.level == DiagnosticStatus.WARN
 
 
+@pytest.mark.parametrize("action", ["zero", "hold"])
+def test_a_controller_that_has_no_reference_yet_sends_no_command_at_all(ros, action):
+    """States before any reference (a restarted controller whose late-joiner chunks are late) get no answer,
+    whatever the stale action: a zero effort would release the plant's brakes (bench faults, 2026-12-23: a
+    restarted controller without the reference for 2.8 s sent zeros and the arm fell 13.7 rad). Its stale-state
+    watchdog sends nothing either. Then the reference comes, and the next state gets the law's answer."""
+    process, link = start_controller(ros, "-p", "stale_periods:=20", "-p", f"stale_action:={action}")
+    for k in range(5):
+        link.state_pub.publish(state_msg(k, moving_q(k)))
+        ros.spin_for(0.01)
+    # (the realtime input keeps the newest state only: one that came right behind another may replace it)
+    ros.wait_diagnostics("tvsc_controller", lambda s, v: json.loads(v["reference_not_covering"])["none_yet"] >= 1,
+                         timeout=DISCOVERY_S, what="counting states without a reference")
+    ros.spin_for(0.5)   # the watchdog: 20 periods without a state are long past
+    assert link.commands == [] and link.arrays == [], (link.commands[:2], link.arrays[:2])
+    core = core_controller(scenario_params())
+    q_ref, q_ref_dot, q_ref_ddot = (np.array(v) for v in REFERENCE)
+    answer = link.first_answer(reference_msg(0, *REFERENCE), state_msg(10, moving_q(10)))
+    np.testing.assert_allclose(answer, core.update(moving_q(10), None, q_ref, q_ref_dot, q_ref_ddot).effort,
+                               rtol=1e-12, atol=1e-9)
+    assert process.popen.poll() is None
+
+
 def test_a_late_or_restarted_controller_picks_the_reference_up_by_itself(ros):
     """trajectory_publisher first (it follows the run_info published here, as the plant's), the controller
     later: transient local hands it the reference around the present; and again after a SIGKILL."""

@@ -7,7 +7,9 @@ points (``reference``, transient local), kept as one :class:`vsc_ros.core.refere
 (a newer chunk replaces it from its own first point on) and sampled at each state's stamp: the point
 itself at a control sample, interpolated between points. A state the reference does not cover waits for
 it (lockstep) or gets the stale policy (realtime: ``stale_action`` zero = zero effort, hold = the
-reference held at its nearest end), counted and reported in diagnostics. Inputs are checked at the
+reference held at its nearest end), counted and reported in diagnostics; before any reference came (a
+restarted controller) it is not answered at all, so the plant's command-timeout action (brake) holds the arm
+rather than a zero effort releasing it. Inputs are checked at the
 boundary (names, sizes, NaN/Inf, stamp order, point times); a bad message is rejected, counted, reported
 and logged, and never reaches the control law.
 
@@ -284,8 +286,14 @@ class ControllerNode(Node):
                 self._take_timer.reset()
             return
         reference = self.reference_for(stamp)
+        if reference is None and self.trajectory is None:
+            # no reference yet (a restarted controller whose late-joiner chunks have not come: 2.8 s once,
+            # bench faults 2026-12-23): no command at all, so the plant keeps its command-timeout action (the
+            # brakes of a --respawn run) instead of being released to a zero effort that drops the arm
+            self.last_state_stamp = stamp   # counted in uncovered["none_yet"] (reference_for)
+            return
         if reference is None:
-            if self.get_parameter("stale_action").value == "hold" and self.trajectory is not None:
+            if self.get_parameter("stale_action").value == "hold":
                 index = 0 if stamp < self.trajectory.start_ns else len(self.trajectory) - 1
                 position = self.trajectory.point(index)[0]
                 reference = (position, np.zeros(self.n), np.zeros(self.n))
@@ -499,8 +507,10 @@ class ControllerNode(Node):
                       else f"{self.get_parameter('stale_action').value} effort until it returns")
             self.loop_log.warning(f"no joint_states for more than {limit:.3f} s: {action} "
                                   f"({self.stale_events} times so far)", throttle_s=LOG_THROTTLE_S)
-        if self.mode == "lockstep" or self.role is not None:
-            return  # lockstep: the plant applies nothing unasked; a pair: the plant's safe stop, not two voices
+        if self.mode == "lockstep" or self.role is not None or not self.first_command_sent:
+            # lockstep: the plant applies nothing unasked; a pair: the plant's safe stop, not two voices; not
+            # commanded yet (no reference yet): nothing to hold, and a zero would release the plant's brakes
+            return
         if self.get_parameter("stale_action").value == "zero":
             effort = np.zeros(self.n)
         else:
