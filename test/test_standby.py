@@ -53,6 +53,30 @@ def test_primary_commands_from_the_start_the_standby_waits_for_n_periods_without
     assert standby.events[-1]["why"] == "no command for 3 periods"
 
 
+def test_a_burst_of_states_missed_while_stopped_is_no_missing_command_until_our_clock_says_so():
+    """A controller that wakes from a stop is handed the states it missed as a burst, ahead of the commands the
+    other one sent for them (bench faults controller_stop, 2026-12-23: 41 states in 2 ms, a takeover from that
+    stale view). Rule 2 also waits N periods on the node's own clock since the oldest unanswered state came."""
+    standby = _role("standby")
+    standby.on_state(0, arrived_ns=0)
+    standby.on_command(0, "tvsc_controller", 1)
+    woke = 500 * MS
+    # states 1..41 all arrive within 2 ms of our clock: no takeover, however far their stamps run
+    assert [standby.on_state(k * MS, arrived_ns=woke + k * 50_000) for k in range(1, 42)] == [False] * 41
+    # the commands for them come right behind: nothing was missing
+    standby.on_command(41 * MS, "tvsc_controller", 1)
+    assert not standby.active and standby.events[-1]["why"] == "standby"
+    # when they really stop, N periods on our clock too: a takeover at the state 3 periods after the first missed
+    clock = woke + 3 * MS
+    assert [standby.on_state(k * MS, arrived_ns=clock + (k - 42) * MS) for k in (42, 43, 44)] == [False] * 3
+    assert standby.on_state(45 * MS, arrived_ns=clock + 3 * MS) and standby.term == 2
+    # by stamps alone (no arrival times told) the burst was a takeover: the rule the clock corrects
+    blind = _role("standby")
+    blind.on_state(0)
+    blind.on_command(0, "tvsc_controller", 1)
+    assert any(blind.on_state(k * MS) for k in range(1, 42))
+
+
 def test_skipped_periods_and_a_stalled_plant_are_no_missing_command():
     standby = _role("standby")
     standby.on_state(0)

@@ -22,7 +22,12 @@ The rules (:class:`ControllerRole`, one per controller; :class:`CommandArbiter`,
    controller that has not seen any command yet waits ``JOIN_LISTEN_PERIODS`` first (at the run's start
    the primary's first answer may be slow; a restarted one may discover the active one's commands a few
    ms after the state), and up to ``DISCOVERY_WAIT_PERIODS`` while another publisher of the command topic is
-   known (its commands come once discovery has matched it to us: seconds on a loaded machine).
+   known (its commands come once discovery has matched it to us: seconds on a loaded machine). Where the
+   node tells when each state arrived (its own monotonic clock), the N periods must also have passed on that
+   clock since the oldest unanswered state arrived: a controller that wakes from a stop is handed the states
+   it missed as a burst (the reliable input's repairs), ahead of the commands sent for them; counted by stamp
+   alone, the burst was "41 periods without a command" after 2 ms, a takeover in term 3 from a stale view and
+   a 192 N m step (bench faults controller_stop, 2026-12-23).
 2a. **A gone or stopped process.** Where the node can ask the kernel about the commanding controller's process
    (``peer_state``: :class:`vsc_ros.ros.liveness.ProcessLiveness`, a lock it holds while it lives and its
    ``/proc`` stat; same host only), a passive controller that has seen that controller's commands asks on every
@@ -129,6 +134,7 @@ class ControllerRole:
         self.listen_until_ns: int | None = None
         self.yielded = False                 # superseded once: takes over again only after RETAKE_PERIODS
         self._unanswered: deque[int] = deque()   # received state stamps with no command seen for them (or later)
+        self._arrived: deque[int | None] = deque()   # when each of them arrived (the node's monotonic ns), if told
         self.events: list[dict] = []         # role changes: {"stamp_ns", "active", "term", "why"}
 
     @property
@@ -144,9 +150,10 @@ class ControllerRole:
         """Passive, and no command of another controller seen yet."""
         return not self.active and self.last_command_ns is None
 
-    def on_state(self, stamp_ns: int, other_publishers: bool = False) -> bool:
+    def on_state(self, stamp_ns: int, other_publishers: bool = False, arrived_ns: int | None = None) -> bool:
         """A state arrived: whether this controller publishes its answer to it. ``other_publishers``: another
-        publisher of the command topic is known (asked only while :attr:`listening`)."""
+        publisher of the command topic is known (asked only while :attr:`listening`). ``arrived_ns``: when it
+        arrived, on the node's monotonic clock (rule 2's wait on that clock; None: by stamp alone)."""
         if self.first_state_ns is None:
             self.first_state_ns = stamp_ns
             at_start = (self.start_ns is not None
@@ -159,7 +166,7 @@ class ControllerRole:
             self._change(stamp_ns, False, "standby" if at_start else "started mid-run: standby")
         if self.active:
             return True
-        self._unanswered.append(stamp_ns)
+        self._remember(stamp_ns, arrived_ns)
         commander = self.seen[1]
         if self.peer_state is not None and commander:
             state = self.peer_state(commander)
@@ -168,23 +175,34 @@ class ControllerRole:
         threshold = max(self.takeover_ns, RETAKE_PERIODS * self.period_ns) if self.yielded else self.takeover_ns
         if stamp_ns - self._unanswered[0] < threshold or len(self._unanswered) <= self.takeover_states:
             return False   # rule 2: N periods by stamp, and N states since the oldest unanswered one
+        first_arrived = self._arrived[0]
+        if arrived_ns is not None and first_arrived is not None and arrived_ns - first_arrived < threshold:
+            return False   # ... and N periods on our own clock: not a burst of missed states handed over at once
         if self.last_command_ns is None and (
                 stamp_ns < self.listen_until_ns or other_publishers
                 and stamp_ns < self.first_state_ns + DISCOVERY_WAIT_PERIODS * self.period_ns):
             return False   # no command seen yet: listen first
         return self._take_over(stamp_ns, "no command for")
 
-    def observe(self, stamp_ns: int) -> None:
+    def observe(self, stamp_ns: int, arrived_ns: int | None = None) -> None:
         """A state that arrived behind a newer one (the node caught up on it, answering only the newer): it
         counts as received and unanswered for rule 2, and decides nothing."""
         if not self.active and self.first_state_ns is not None:
-            self._unanswered.append(stamp_ns)
+            self._remember(stamp_ns, arrived_ns)
+
+    def _remember(self, stamp_ns: int, arrived_ns: int | None) -> None:
+        self._unanswered.append(stamp_ns)
+        self._arrived.append(arrived_ns)
+
+    def _forget_unanswered(self) -> None:
+        self._unanswered.clear()
+        self._arrived.clear()
 
     def _take_over(self, stamp_ns: int, why: str) -> bool:
         """Active from this state on, in the next term; ``why`` ends with the missing periods' count."""
         missing = (stamp_ns - self._unanswered[0]) // self.period_ns
         self.term = self._next_term()
-        self._unanswered.clear()
+        self._forget_unanswered()
         self._change(stamp_ns, True, f"{why} {missing} periods")
         return True
 
@@ -203,8 +221,9 @@ class ControllerRole:
         unanswered = self._unanswered
         while unanswered and unanswered[0] <= stamp_ns:
             unanswered.popleft()
+            self._arrived.popleft()
         if self.active and _outranks(term, sender, self.term, self.node):
-            self._unanswered.clear()
+            self._forget_unanswered()
             self.yielded = True
             self._change(stamp_ns, False, f"{sender} commands in term {term}")
             return True

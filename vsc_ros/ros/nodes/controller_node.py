@@ -194,6 +194,7 @@ class ControllerNode(Node):
         self.caught_up_states = 0   # a pair: older states fed to the law behind a newer one (on_state_bytes)
         self._told = 0            # role changes told so far
         self.started_wall = time.monotonic()
+        self.arrived_ns: int | None = None   # when the states being handled arrived (on_state_bytes)
 
     # --- inputs ---------------------------------------------------------------------------------
     def on_run_info(self, msg: String) -> None:
@@ -211,6 +212,9 @@ class ControllerNode(Node):
 
     def on_state_bytes(self, data: bytes) -> None:
         entered = time.perf_counter()
+        # when these states arrived, on our own clock (rule 2 of a pair waits N periods on it too: a burst of
+        # states missed while stopped is not N periods without a command)
+        self.arrived_ns = time.monotonic_ns()
         if self.catch_up_depth:
             # a pair's controller: the states queued behind this one (it was busy or descheduled: the other's
             # death costs a CPU for its teardown) go through the law first, unanswered, so that its memory spans
@@ -263,7 +267,7 @@ class ControllerNode(Node):
         self.last_state_wall = time.monotonic()
         if catch_up:
             if self.role is not None:
-                self.role.observe(stamp)
+                self.role.observe(stamp, self.arrived_ns)
             self.take_reference_for(stamp)
             reference = None if self.trajectory is None else self.trajectory.sample(stamp)
             if reference is not None:   # else the newer state's elapsed time spans it
@@ -273,7 +277,7 @@ class ControllerNode(Node):
         if self.role is not None:
             # while it has heard no command: is another controller there (discovered, not yet matched)?
             others = self.role.listening and self.count_publishers(topics.EFFORT_COMMAND) > 1
-            publish = self.role.on_state(stamp, others)
+            publish = self.role.on_state(stamp, others, self.arrived_ns)
             if len(self.role.events) > self._told:
                 self._role_changed()
         if self.stale:
