@@ -77,6 +77,22 @@ def test_a_burst_of_states_missed_while_stopped_is_no_missing_command_until_our_
     assert any(blind.on_state(k * MS) for k in range(1, 42))
 
 
+def test_a_controller_started_mid_run_listens_before_it_takes_over_even_after_seeing_a_command():
+    """A restarted controller took over 6 periods after its first state while the survivor commanded on time
+    (its command input had just matched; bench faults, 2026-12-23): one that joins mid-run listens
+    JOIN_LISTEN_PERIODS (100) whether or not it has seen a command; then rule 2 as ever."""
+    from vsc_ros.core.redundancy import JOIN_LISTEN_PERIODS
+
+    late = _role("primary", start_ns=0)
+    first = 5000   # state 5000: five seconds into the run
+    assert not late.on_state(first * MS) and late.events[-1]["why"] == "started mid-run: standby"
+    late.on_command(first * MS, "tvsc_controller_standby", 2)
+    # no command seen for the next 99 states: still listening (the old rule took over at the 4th)
+    assert [late.on_state((first + k) * MS) for k in range(1, JOIN_LISTEN_PERIODS)] == [False] * 99
+    assert late.on_state((first + JOIN_LISTEN_PERIODS) * MS) and late.term == 3
+    assert late.events[-1]["why"] == f"no command for {JOIN_LISTEN_PERIODS - 1} periods"
+
+
 def test_skipped_periods_and_a_stalled_plant_are_no_missing_command():
     standby = _role("standby")
     standby.on_state(0)
@@ -100,12 +116,19 @@ def test_a_controller_started_mid_run_is_a_standby_and_listens_before_it_may_tak
     assert waiting.listening
     assert not any(waiting.on_state(k * MS, other_publishers=True) for k in range(1, 2000))
     assert waiting.on_state(2000 * MS, other_publishers=True)
-    # once it has seen the active one (term 4), the plain rule applies, and its next term is odd
+    # having seen the active one (term 4) it still listens its 100 periods (started mid-run), then the plain
+    # rule applies, and its next term is odd
     again = _role("primary")
     again.on_state(7000 * MS)
     again.on_command(7000 * MS, "s", 4)
-    assert not any(again.on_state((7000 + k) * MS) for k in (1, 2, 3))
-    assert again.on_state(7004 * MS) and again.term == 5
+    assert not any(again.on_state((7000 + k) * MS) for k in range(1, 100))
+    assert again.on_state(7100 * MS) and again.term == 5
+    # at the run's start the standby that has seen the primary's commands needs no listening: the plain rule
+    early = _role("standby")
+    early.on_state(0)
+    early.on_command(0, "p", 1)
+    assert not any(early.on_state(k * MS) for k in (1, 2, 3))
+    assert early.on_state(4 * MS) and early.term == 2
 
 
 def test_an_active_controller_yields_to_a_newer_term_and_ignores_an_older_one():

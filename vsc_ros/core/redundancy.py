@@ -21,7 +21,9 @@ The rules (:class:`ControllerRole`, one per controller; :class:`CommandArbiter`,
    2026-12-20, the start of every ``bench faults`` standby run). A
    controller that has not seen any command yet waits ``JOIN_LISTEN_PERIODS`` first (at the run's start
    the primary's first answer may be slow; a restarted one may discover the active one's commands a few
-   ms after the state), and up to ``DISCOVERY_WAIT_PERIODS`` while another publisher of the command topic is
+   ms after the state), and so does one that started mid-run even once it has seen commands (a restarted
+   controller took over 6 periods after its first state while the survivor commanded on time: its command
+   input had just matched; its cold law stepped the effort by 18 N m, bench faults 2026-12-23), and up to ``DISCOVERY_WAIT_PERIODS`` while another publisher of the command topic is
    known (its commands come once discovery has matched it to us: seconds on a loaded machine). Where the
    node tells when each state arrived (its own monotonic clock), the N periods must also have passed on that
    clock since the oldest unanswered state arrived: a controller that wakes from a stop is handed the states
@@ -132,6 +134,7 @@ class ControllerRole:
         self.last_command_ns: int | None = None   # newest stamp another controller commanded
         self.first_state_ns: int | None = None
         self.listen_until_ns: int | None = None
+        self.joined_mid_run = False          # its first state came after the run's first JOIN_LISTEN_PERIODS
         self.yielded = False                 # superseded once: takes over again only after RETAKE_PERIODS
         self._unanswered: deque[int] = deque()   # received state stamps with no command seen for them (or later)
         self._arrived: deque[int | None] = deque()   # when each of them arrived (the node's monotonic ns), if told
@@ -163,6 +166,7 @@ class ControllerRole:
                 self.term = self._next_term()
                 self._change(stamp_ns, True, "primary, at the run's start")
                 return True
+            self.joined_mid_run = not at_start
             self._change(stamp_ns, False, "standby" if at_start else "started mid-run: standby")
         if self.active:
             return True
@@ -178,10 +182,11 @@ class ControllerRole:
         first_arrived = self._arrived[0]
         if arrived_ns is not None and first_arrived is not None and arrived_ns - first_arrived < threshold:
             return False   # ... and N periods on our own clock: not a burst of missed states handed over at once
-        if self.last_command_ns is None and (
-                stamp_ns < self.listen_until_ns or other_publishers
-                and stamp_ns < self.first_state_ns + DISCOVERY_WAIT_PERIODS * self.period_ns):
-            return False   # no command seen yet: listen first
+        if stamp_ns < self.listen_until_ns and (self.last_command_ns is None or self.joined_mid_run):
+            return False   # no command seen yet, or started mid-run: listen first
+        if self.last_command_ns is None and other_publishers and \
+                stamp_ns < self.first_state_ns + DISCOVERY_WAIT_PERIODS * self.period_ns:
+            return False   # another command publisher is known: its commands come once it is matched
         return self._take_over(stamp_ns, "no command for")
 
     def observe(self, stamp_ns: int, arrived_ns: int | None = None) -> None:

@@ -131,7 +131,8 @@ class ControllerNode(Node):
         # realtime: the newest state wins (depth 1); a pair's controller keeps CATCH_UP_DEPTH and feeds the states
         # that queued up behind the newest to its law before answering that one (on_state_bytes)
         self.catch_up_depth = CATCH_UP_DEPTH if self.role is not None and self.mode == "realtime" else 0
-        inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos(max(1, self.catch_up_depth))
+        inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos(max(1, self.catch_up_depth),
+                                                                             reliable=self.role is None)
         # raw: the state's CDR bytes read by the loop's codec (JointStateCodec), not built into an rclpy message
         self.state_subscription = self.create_subscription(JointState, topics.JOINT_STATES, self.on_state_bytes,
                                                            inputs, raw=True)
@@ -159,7 +160,7 @@ class ControllerNode(Node):
             # raw: only the header is read (the tag and stamp), not the whole message built at 1 kHz (every
             # command of the pair comes here, our own included)
             self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_command_seen,
-                                     topics.realtime_input_qos(), raw=True)
+                                     topics.realtime_input_qos(reliable=False), raw=True)
         self.add_on_set_parameters_callback(self.on_parameters)
 
     def _reset_counters(self) -> None:
