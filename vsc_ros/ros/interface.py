@@ -166,11 +166,12 @@ def realtime_input_qos(depth: int = 1, reliable: bool = True):
     """Inputs of a real-time loop: newest sample wins (depth 1), so a late node never works off a backlog
     (a hot-standby pair's controllers keep a few more and feed them to the law's memory, not to answers).
 
-    ``reliable=False`` (a pair's controllers): best effort, so a controller that could not run for a while
-    (SIGSTOP, a stall) gets the newest samples when it runs again, not the writer's repairs of all it missed
-    in order: woken after 0.2 s, a reliable input handed it 0.3 s of old states and commands, and it took
-    over from that stale view (bench faults controller_stop, 2026-12-23). A best-effort reader of a
-    reliable writer is compatible; the recorder's readers stay reliable."""
+    ``reliable=False`` (a pair's controllers' view of the command topic): best effort, so a controller that
+    could not run for a while (SIGSTOP, a stall) gets the newest commands when it runs again, not the
+    writer's repairs of all it missed in order: woken after 0.2 s, a reliable input handed it the other's
+    commands of the last 0.3 s behind the states, and it took over from that stale view (bench faults
+    controller_stop, 2026-12-23). A best-effort reader of a reliable writer is compatible; the recorder's
+    readers stay reliable."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,

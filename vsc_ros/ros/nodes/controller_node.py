@@ -131,8 +131,9 @@ class ControllerNode(Node):
         # realtime: the newest state wins (depth 1); a pair's controller keeps CATCH_UP_DEPTH and feeds the states
         # that queued up behind the newest to its law before answering that one (on_state_bytes)
         self.catch_up_depth = CATCH_UP_DEPTH if self.role is not None and self.mode == "realtime" else 0
-        inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos(max(1, self.catch_up_depth),
-                                                                             reliable=self.role is None)
+        # (reliable even in a pair: states lost for good while the other's death costs a CPU left the
+        # survivor's law a gap, a 60 N m takeover step in 1 of 10 bench faults runs with best effort)
+        inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos(max(1, self.catch_up_depth))
         # raw: the state's CDR bytes read by the loop's codec (JointStateCodec), not built into an rclpy message
         self.state_subscription = self.create_subscription(JointState, topics.JOINT_STATES, self.on_state_bytes,
                                                            inputs, raw=True)
@@ -158,7 +159,10 @@ class ControllerNode(Node):
         self.create_subscription(String, topics.RUN_INFO, self.on_run_info, topics.latched_qos())
         if self.role is not None:   # the other controller's commands (and our own, heard back)
             # raw: only the header is read (the tag and stamp), not the whole message built at 1 kHz (every
-            # command of the pair comes here, our own included)
+            # command of the pair comes here, our own included). Best effort: the newest command is what the
+            # role needs; woken from a stop, a reliable input handed the controller the other's commands of the
+            # last 0.3 s in order, behind the states, and it took over from that stale view (439 "periods
+            # without a command" while the other commanded on time; bench faults controller_stop, 2026-12-23)
             self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_command_seen,
                                      topics.realtime_input_qos(reliable=False), raw=True)
         self.add_on_set_parameters_callback(self.on_parameters)
