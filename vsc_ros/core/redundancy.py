@@ -23,8 +23,9 @@ The rules (:class:`ControllerRole`, one per controller; :class:`CommandArbiter`,
    the primary's first answer may be slow; a restarted one may discover the active one's commands a few
    ms after the state), and so does one that started mid-run even once it has seen commands (a restarted
    controller took over 6 periods after its first state while the survivor commanded on time: its command
-   input had just matched; its cold law stepped the effort by 18 N m, bench faults 2026-12-23), and up to ``DISCOVERY_WAIT_PERIODS`` while another publisher of the command topic is
-   known (its commands come once discovery has matched it to us: seconds on a loaded machine). Where the
+   input had just matched; its cold law stepped the effort by 18 N m, bench faults 2026-12-23), and up to
+   ``DISCOVERY_WAIT_PERIODS`` while another publisher of the command topic is known (its commands come once
+   discovery has matched it to us: seconds on a loaded machine). Where the
    node tells when each state arrived (its own monotonic clock), the N periods must also have passed on that
    clock since the oldest unanswered state arrived: a controller that wakes from a stop is handed the states
    it missed as a burst (the reliable input's repairs), ahead of the commands sent for them; counted by stamp

@@ -10,6 +10,7 @@ plant publishes ``/clock``); realtime puts every node on wall time and nothing p
 from __future__ import annotations
 
 import os
+import tempfile
 
 from datetime import datetime
 from pathlib import Path
@@ -255,8 +256,6 @@ def fault_tolerant_environment(respawn: bool, standby: bool, environ=None,
     if not localhost:
         return {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
     if profile_dir is None:
-        import tempfile
-
         profile_dir = Path(tempfile.gettempdir()) / f"vsc_ros-{os.getuid()}"
     return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
             "FASTRTPS_DEFAULT_PROFILES_FILE": str(loopback_udp_profile(profile_dir))}
