@@ -157,13 +157,16 @@ def test_respawn_restarts_the_controller_and_the_run_completes(tmp_path):
     assert report["timing"]["steps"] == 12000   # the run completed
     assert report["counts"]["/effort_command"]["published_by_last_process"]
     # the command stream resumed: in the bag, commands stop at the kill and come again from the restarted
-    # process; the one gap in them is the outage
+    # process; the gap across the kill is the outage, and there is no other (a second outage would be a
+    # second gap; restarts = kills). How long the outage is, is this machine's start-up time: 0.38 s in a
+    # rehearsal of 2026-12-23 on UDP, so it is found at the kill, not as the one gap over 0.5 s
     commands = by_topic(run.bag, "/effort_command")["/effort_command"]
     times = [log_time for log_time, _ in commands]
-    gaps = [(b - a, i) for i, (a, b) in enumerate(zip(times, times[1:])) if b - a > 500_000_000]
-    assert len(gaps) == 1, gaps   # restarts = kills (a second outage would be a second gap)
-    _, before = gaps[0]
-    assert times[before] <= killed_ns + 50_000_000 < times[before + 1]
+    before = max(i for i, log_time in enumerate(times) if log_time <= killed_ns + 50_000_000)
+    assert before + 1 < len(times), "no command after the kill"
+    assert killed_ns - times[before] < 500_000_000, (killed_ns - times[before]) / 1e9   # commanding up to the kill
+    gaps = [(b - a, i) for i, (a, b) in enumerate(zip(times, times[1:])) if b - a > 500_000_000 and i != before]
+    assert not gaps, gaps
     later = [m for _, m in commands[before + 1:]]
     # how many is this machine's timing (402 once here under load, with most periods skipped): that it came
     # again, and commanded, is what is asserted
