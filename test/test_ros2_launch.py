@@ -31,6 +31,7 @@ import pytest
 from test_jazzy_install import install, start, stop  # noqa: F401  (install: the module's colcon build)
 from test_jazzy_install import pytestmark  # noqa: F401  (skipped, with the reason, without ros2)
 from test_ros_run import assert_metrics_equal, counts_by_both_readers
+from test_standby import fast_dds_shared_memory
 
 from vsc_ros import scenarios
 from vsc_ros.ros.protocol import REPORT
@@ -238,8 +239,7 @@ def test_standby_takes_over_a_killed_controller_and_the_launch_still_ends(instal
         pids = dict(started.findall(log.read_text()))
         assert len(pids) == 2, pids   # primary and standby: two processes of the one executable
         for pid in pids.values():   # standby:=true keeps Fast DDS off shared memory (plan.fault_tolerant_environment)
-            mapped = [line for line in Path(f"/proc/{pid}/maps").read_text().splitlines() if "/dev/shm/fastrtps" in line]
-            assert not mapped, (pid, mapped[:3])
+            assert not fast_dds_shared_memory(int(pid)), (pid, fast_dds_shared_memory(int(pid))[:3])
         os.kill(int(pids[active[0]]), signal.SIGKILL)
         code = process.wait(timeout=LAUNCH_TIMEOUT_S)
     finally:
