@@ -216,11 +216,15 @@ def test_controller_stall_and_trajectory_node_killed_are_handled_and_reported(tm
     end = last_chunk.points[-1]
     end_ns = stamp_ns(last_chunk) + end.time_from_start.sec * 1_000_000_000 + end.time_from_start.nanosec
     held = np.asarray(end.positions)
-    # states by their stamps from the reference's end until it came back: the arm stopped there (a reference
-    # that stops dead at up to ~2 rad/s: 0.041 rad of transient here), and from 0.7 s on it holds the point
-    # (0.004 rad at 0.7 s, 0.002 from 0.9 s, 2026-12-23); a restart takes 1.3 s or more, so 0.7 s fits
+    # states by their stamps from the reference's end for as long as the controller had none (the states it
+    # reported without a reference: it gets the restarted node's chunks once it has matched the new writer,
+    # which can be later than the node's first publish, 1.4 s later in a rehearsal of 2026-12-23 whose restart
+    # took 0.38 s, before the held reference had even run out): the arm stopped there (a reference that stops
+    # dead at up to ~2 rad/s: 0.041 rad of transient here), and from 0.7 s on it holds the point (0.004 rad at
+    # 0.7 s, 0.002 from 0.9 s, 2026-12-23)
+    hold_end_ns = end_ns + int(uncovered.group(1)) * 1_000_000
     deviation = [(stamp_ns(m) - end_ns, float(np.max(np.abs(np.asarray(m.position) - held))))
-                 for log_time, m in states if stamp_ns(m) >= end_ns and log_time < back_ns]
+                 for _, m in states if end_ns <= stamp_ns(m) < hold_end_ns]
     settled = [d for after_ns, d in deviation if after_ns >= 700_000_000]
     print(f"held {held}: largest deviation {max(d for _, d in deviation):.4f} rad over {len(deviation)} states, "
           f"{max(settled, default=float('nan')):.4f} rad over the {len(settled)} from 0.7 s on")

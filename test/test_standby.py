@@ -400,7 +400,10 @@ def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_pa
     changes = [(min(stamp for (stamp, _, _), term in zip(commands, terms) if term == last["term"]),)]
     # the commands after the kill are the survivor's, for states after the last of the killed one
     killed_stamps = [stamp for (stamp, _, _), sender in zip(commands, senders) if sender == killed]
-    after = [stamp for (stamp, _, _), sender in zip(commands, senders) if sender == survivor and stamp > max(killed_stamps)]
+    # (rule 2a takes over at the first state that finds the commander gone, that state included: the survivor's
+    # first answer may be to the very state the killed one answered last, a rehearsal of 2026-12-23; the plant
+    # applies the newer term)
+    after = [stamp for (stamp, _, _), sender in zip(commands, senders) if sender == survivor and stamp >= max(killed_stamps)]
     # the stream continued to the end of the run: the survivor commanded (over 100 answers), each an answer to a
     # state the plant published, to the end. How MANY of the later states it answered is this machine's timing
     # (a rehearsal on 2026-12-20: 1,022 of 2,236 after a 1 s pause of the survivor), bench faults' figure, not a test's
@@ -424,11 +427,11 @@ def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_pa
     assert plant_first_ns in set(after) and plant_first_ns >= first_new, (plant_first_ns, first_new)
     assert abs(max(killed_stamps) - plant_last_ns) <= 20 * MS, (plant_last_ns, killed_stamps[-5:])
     assert plant_last_ns % MS == first_new % MS   # on the state grid
-    bag_gap = round((first_new - max(killed_stamps)) / MS) - 1
+    bag_gap = max(0, round((first_new - max(killed_stamps)) / MS) - 1)
     assert abs(last["periods_without_command"] - bag_gap) <= 20, (last["periods_without_command"], bag_gap)
     assert abs(first_new - killed_wall_ns) < 1_000_000_000   # within a second of the kill
     # one command per state after the takeover (no second voice), and never a NaN
-    stamps_after = [stamp for (stamp, _, _) in commands if stamp >= first_new]
+    stamps_after = [stamp for (stamp, _, _) in commands if stamp > max(killed_stamps)]
     assert len(stamps_after) == len(set(stamps_after))
     assert all(np.isfinite(effort).all() for _, _, effort in commands)
     # the fresh-command count is at least the plain gap, and the step and its reference are per joint
