@@ -182,7 +182,7 @@ def test_respawn_restarts_the_controller_and_the_run_completes(tmp_path):
     assert open_bag(run.bag).closed
 
 
-def test_controller_stall_and_trajectory_node_killed_are_handled_and_reported(tmp_path):
+def test_controller_stall_and_trajectory_node_stall_and_kill_are_handled_and_reported(tmp_path):
     run = Run(tmp_path, "--respawn", duration=10.0)
     run.wait_for_states(1500)
     controller = run.node_pid("tvsc_controller")
@@ -190,7 +190,18 @@ def test_controller_stall_and_trajectory_node_killed_are_handled_and_reported(tm
     time.sleep(0.2)
     os.kill(controller, signal.SIGCONT)
     time.sleep(1.0)
-    os.kill(run.node_pid("trajectory_publisher"), signal.SIGKILL)
+    # the reference runs out: the trajectory node stopped for longer than its chunks reach ahead (0.5 s). A
+    # stop, not a kill, makes the outage this test's own: a killed node was back after 0.38-1.0 s here
+    # (2026-12-23), sometimes before the held reference ran out, and then there was nothing to hold (a CI run
+    # failed on it). Its writer stays matched, so its chunks reach the controller as soon as it runs again
+    trajectory = run.node_pid("trajectory_publisher")
+    os.kill(trajectory, signal.SIGSTOP)
+    stopped_ns = time.time_ns()
+    time.sleep(1.5)
+    os.kill(trajectory, signal.SIGCONT)
+    resumed_ns = time.time_ns()
+    time.sleep(1.0)
+    os.kill(trajectory, signal.SIGKILL)   # and then it dies: respawned
     killed_ns = time.time_ns()
     code, stdout, stderr = run.finish()
     assert code == 0, stderr
@@ -199,38 +210,42 @@ def test_controller_stall_and_trajectory_node_killed_are_handled_and_reported(tm
     stall = re.fullmatch(r"fault: tvsc_controller was stopped \(SIGSTOP\) at t = (\d+\.\d+) s, resumed after "
                          r"(\d+\.\d+) s", faults[0])
     assert stall and 0.15 <= float(stall.group(2)) <= 0.6, faults
+    trajectory_stall = re.fullmatch(r"fault: trajectory_publisher was stopped \(SIGSTOP\) at t = (\d+\.\d+) s, "
+                                    r"resumed after (\d+\.\d+) s", faults[1])
+    assert trajectory_stall and 1.4 <= float(trajectory_stall.group(2)) <= 1.9, faults
     killed = re.fullmatch(r"fault: trajectory_publisher was killed \(SIGKILL\) at t = (\d+\.\d+) s, restarted, "
-                          r"publishing again after (\d+\.\d+) s", faults[1])
-    assert killed and float(killed.group(1)) > float(stall.group(1)), faults
+                          r"publishing again after (\d+\.\d+) s", faults[2])
+    assert killed and float(killed.group(1)) > float(trajectory_stall.group(1)) > float(stall.group(1)), faults
     # the controller says what it did without a reference: its stale action in a --respawn run, hold (the
-    # reference's end; with zero effort the arm fell 10-11 rad meanwhile, bench faults 2026-12-23)
+    # reference's end; with zero effort the arm fell 10-11 rad meanwhile, bench faults 2026-12-23). The stop
+    # alone leaves 1.5 s - 0.5 s of reach = ~1,000 states without one (the kill may add some)
     uncovered = re.search(r"fault: tvsc_controller: (\d+) states without a reference, given the stale action "
                           r"\(hold\)", stdout)
-    assert uncovered and int(uncovered.group(1)) > 100, faults
+    assert uncovered and int(uncovered.group(1)) > 700, faults
     # what the bag shows: the arm held at the last point of the reference the controller had, then control again
     topics_ = by_topic(run.bag, "/effort_command", "/joint_states", "/reference")
-    commands, states = topics_["/effort_command"], topics_["/joint_states"]
-    back_ns = killed_ns + int(float(killed.group(2)) * 1e9)
-    # the last chunk the dead trajectory node sent, its last point: where the reference ended
-    last_chunk = [m for log_time, m in topics_["/reference"] if log_time < killed_ns][-1]
+    commands, states, chunks = topics_["/effort_command"], topics_["/joint_states"], topics_["/reference"]
+    # the last chunk the stopped trajectory node sent, its last point: where the reference ended; the hold lasts
+    # until its next chunk
+    last_chunk = [m for log_time, m in chunks if log_time < stopped_ns][-1]
     end = last_chunk.points[-1]
     end_ns = stamp_ns(last_chunk) + end.time_from_start.sec * 1_000_000_000 + end.time_from_start.nanosec
+    hold_end_ns = min(log_time for log_time, _ in chunks if log_time > stopped_ns)
+    assert hold_end_ns >= resumed_ns - 50_000_000, "a chunk from a stopped node"
     held = np.asarray(end.positions)
-    # states by their stamps from the reference's end for as long as the controller had none (the states it
-    # reported without a reference: it gets the restarted node's chunks once it has matched the new writer,
-    # which can be later than the node's first publish, 1.4 s later in a rehearsal of 2026-12-23 whose restart
-    # took 0.38 s, before the held reference had even run out): the arm stopped there (a reference that stops
-    # dead at up to ~2 rad/s: 0.041 rad of transient here), and from 0.7 s on it holds the point (0.004 rad at
-    # 0.7 s, 0.002 from 0.9 s, 2026-12-23)
-    hold_end_ns = end_ns + int(uncovered.group(1)) * 1_000_000
+    # states by their stamps over the hold: the arm stopped there (a reference that stops dead at up to
+    # ~2 rad/s: 0.041 rad of transient here), and from 0.7 s on it holds the point (0.004 rad at 0.7 s,
+    # 0.002 from 0.9 s, 2026-12-23)
     deviation = [(stamp_ns(m) - end_ns, float(np.max(np.abs(np.asarray(m.position) - held))))
                  for _, m in states if end_ns <= stamp_ns(m) < hold_end_ns]
     settled = [d for after_ns, d in deviation if after_ns >= 700_000_000]
     print(f"held {held}: largest deviation {max(d for _, d in deviation):.4f} rad over {len(deviation)} states, "
           f"{max(settled, default=float('nan')):.4f} rad over the {len(settled)} from 0.7 s on")
-    assert max(d for _, d in deviation) < 0.1 and len(settled) >= 50 and max(settled) < 0.01, deviation[::100]
-    gap = [m for log_time, m in commands if killed_ns < log_time < back_ns]
-    assert sum(list(m.effort) != [0.0, 0.0] for m in gap) > 100   # holding against gravity, not letting go
+    assert len(deviation) > 700 and max(d for _, d in deviation) < 0.1, deviation[::100]
+    assert len(settled) >= 50 and max(settled) < 0.01, deviation[::100]
+    hold = [m for log_time, m in commands if end_ns < log_time < hold_end_ns]
+    assert sum(list(m.effort) != [0.0, 0.0] for m in hold) > 500   # holding against gravity, not letting go
+    back_ns = killed_ns + int(float(killed.group(2)) * 1e9)
     assert sum(list(m.effort) != [0.0, 0.0] for log_time, m in commands if log_time > back_ns) > 500
     # the plant held the last command through the stall: deadline misses, no zero effort (0.2 s < 2 s)
     assert "applied zero effort" not in stdout
