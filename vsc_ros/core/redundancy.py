@@ -123,8 +123,8 @@ class ControllerRole:
             raise ValueError(f"takeover_periods must be >= 1, got {takeover_periods}")
         self.node = node
         self.redundancy = redundancy
+        self.takeover_periods = takeover_periods   # rule 2's N: as a count of states, and as time below
         self.takeover_ns = takeover_periods * period_ns
-        self.takeover_states = takeover_periods
         self.parity = 1 if redundancy == "primary" else 0   # of its terms: no two controllers share one
         self.period_ns = period_ns
         self.peer_state = peer_state
@@ -178,7 +178,7 @@ class ControllerRole:
             if state in (GONE, STOPPED):   # rule 2a
                 return self._take_over(stamp_ns, f"{commander}'s process is {state}, no command for")
         threshold = max(self.takeover_ns, RETAKE_PERIODS * self.period_ns) if self.yielded else self.takeover_ns
-        if stamp_ns - self._unanswered[0] < threshold or len(self._unanswered) <= self.takeover_states:
+        if stamp_ns - self._unanswered[0] < threshold or len(self._unanswered) <= self.takeover_periods:
             return False   # rule 2: N periods by stamp, and N states since the oldest unanswered one
         first_arrived = self._arrived[0]
         if arrived_ns is not None and first_arrived is not None and arrived_ns - first_arrived < threshold:
