@@ -525,6 +525,9 @@ def _shared_memory_probe(tmp_path: Path, base: dict) -> None:
         result = subprocess.run([sys.executable, "-c", _MAPS_SHARED_MEMORY], capture_output=True, text=True,
                                 timeout=60, env=env)
         assert result.returncode == 0, result.stderr
+        # Fast DDS loads the profile whole or not at all: one element it does not know (a misspelt timing),
+        # and it says so here and falls back to its defaults, shared memory included
+        assert "XMLPARSER" not in result.stderr, result.stderr
         return result.stdout.strip().splitlines()[-1] == "True"
 
     assert maps_shared_memory(dict(base, FASTDDS_BUILTIN_TRANSPORTS="UDPv4")), \

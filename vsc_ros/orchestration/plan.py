@@ -187,6 +187,14 @@ def _manager_parameters(controller, mode, bag_dir, start_timeout, progress, reco
 
 #: A Fast DDS participant profile (the default one of every participant that loads it): UDPv4 alone, on the
 #: loopback interface alone. What ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` means, without shared memory.
+#: And two timings a restarted node waits on, both Fast DDS's 3 s by default. A late joiner in a running
+#: ``--respawn`` graph (15 tries each, 2026-12-24, a /tmp-only probe; process start to its first /joint_states):
+#: 0.29-3.41 s as shipped by Fast DDS (it met the plant's participant only 2.1-3.3 s after its start in 4 of 15,
+#: at the plant's next announcement); 0.44-1.13 s with every participant announcing itself each 0.25 s (met
+#: <= 0.61 s in 15 of 15), the first state 0.3-0.6 s after it had matched the plant's writer (a reliable reader
+#: takes a writer's samples from its first heartbeat on); 0.32-0.66 s with a heartbeat each 0.1 s too (first
+#: state <= 0.09 s after the match). Cost: a few hundred small packets a second. Only this profile has them:
+#: a run on another discovery range keeps Fast DDS's timings.
 LOOPBACK_UDP_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
 <!-- written by vsc_ros (vsc_ros/orchestration/plan.py, fault_tolerant_environment): a run that must outlive
      a node's death keeps Fast DDS off shared memory; UDPv4 on 127.0.0.1 only keeps its graph on this host -->
@@ -207,8 +215,20 @@ LOOPBACK_UDP_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
           <transport_id>vsc_ros_udpv4_loopback</transport_id>
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
+        <builtin>
+          <discovery_config>
+            <!-- a restarted node finds the graph within a period of this (Fast DDS's default 3 s) -->
+            <leaseAnnouncement><sec>0</sec><nanosec>250000000</nanosec></leaseAnnouncement>
+          </discovery_config>
+        </builtin>
       </rtps>
     </participant>
+    <data_writer profile_name="vsc_ros_writer" is_default_profile="true">
+      <!-- a new reader gets a reliable writer's samples from its first heartbeat on (default each 3 s) -->
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>
 """
