@@ -5,9 +5,13 @@ Also the scheduling knobs of a real-time loop (priority, timer slack) and the st
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import sys
+import threading
 import time
+import traceback
+from contextlib import contextmanager
 
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -157,6 +161,53 @@ def _drain(executor, nodes, seconds: float = 0.3) -> None:
         executor.spin_once(timeout_sec=0.05)
 
 
+#: how long the middleware's teardown (executor, nodes, context) may take once the nodes have reported
+TEARDOWN_TIMEOUT_S = 3.0
+#: ... and how much longer before the C-level fallback ends the process (the GIL held by the hung call)
+TEARDOWN_FALLBACK_S = 1.5
+
+
+@contextmanager
+def bounded_teardown(code: int, timeout_s: float = TEARDOWN_TIMEOUT_S, fallback_s: float = TEARDOWN_FALLBACK_S):
+    """The process ends within ``timeout_s`` of its nodes' reports even if rclpy's teardown hangs.
+
+    Why: twice in the fresh-clone rehearsals (an ``ivsc_controller`` on 2026-12-20, a ``trajectory_publisher``
+    on 2026-12-24, both under ``ros2 launch``) a node printed its shutdown report on SIGINT and then never
+    exited, SIGTERM included, until launch's SIGKILL 15 s later: a hang after the report, in the executor's
+    shutdown, a node's destruction or the context's (rare: not reproduced in 40 more launches). The node's
+    work is done by then (reports printed, the bag closed), so a watchdog thread exits with the node's own
+    status after ``timeout_s``, saying so on stderr with the main thread's stack (where it hung, for the
+    next one who looks). If the hung call holds the GIL, no Python thread runs: then faulthandler's C thread
+    dumps every thread's stack and exits with status 1 after ``fallback_s`` more.
+    """
+    finished = threading.Event()
+
+    def watchdog() -> None:
+        if finished.wait(timeout_s):
+            return
+        frame = sys._current_frames().get(threading.main_thread().ident)
+        where = "".join(traceback.format_stack(frame)) if frame is not None else "(no frame)\n"
+        name = os.path.basename(sys.argv[0]).removesuffix(".py")
+        print(f"{name}: rclpy's teardown did not return within {timeout_s:g} s of the shutdown report; exiting "
+              f"with status {code} without it. The main thread was at:\n{where}", file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(code)
+
+    threading.Thread(target=watchdog, name="teardown watchdog", daemon=True).start()
+    armed = False
+    try:
+        faulthandler.dump_traceback_later(timeout_s + fallback_s, exit=True, file=sys.__stderr__)
+        armed = True
+    except (AttributeError, OSError, ValueError):   # no real stderr (an embedding host): the watchdog alone
+        pass
+    try:
+        yield
+    finally:
+        finished.set()
+        if armed:
+            faulthandler.cancel_dump_traceback_later()
+
+
 def run_nodes(node_factories, args=None) -> int:
     """Init, run the nodes on one executor until shutdown or Ctrl-C, clean up: every ``main()``.
 
@@ -211,12 +262,14 @@ def run_nodes(node_factories, args=None) -> int:
                 node.on_shutdown()
             except Exception as error:  # noqa: BLE001 - still destroy the node
                 print(f"{node.get_name()}: shutdown report failed: {error}", file=sys.stderr)
-        if executor is not None:
-            executor.shutdown()
-        for node in nodes:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+        sys.stdout.flush()
+        with bounded_teardown(code):
+            if executor is not None:
+                executor.shutdown()
+            for node in nodes:
+                node.destroy_node()
+            if rclpy.ok():
+                rclpy.shutdown()
     return code
 
 

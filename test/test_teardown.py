@@ -1,0 +1,94 @@
+"""A node process ends after its shutdown report even when rclpy's teardown hangs (runtime.bounded_teardown).
+
+Real rclpy processes on a domain of their own, ended with SIGINT as launch ends them. The hang is made by
+hand: the executor's ``shutdown`` (a SingleThreadedExecutor's; the EventsExecutor is a C++ class) replaced
+by one that never returns, once releasing the GIL (a C++ wait
+that released it) and once holding it (a C call that keeps it: ``ctypes.PyDLL``), the two ways a hang in
+rclpy's bindings can look. Without the watchdog each of these processes runs until SIGKILL.
+"""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from vsc_ros.orchestration.domain import reserved_domain
+
+NODE = r"""
+import ctypes, sys, time
+import rclpy.executors
+from rclpy.node import Node
+from vsc_ros.ros import runtime
+
+def hang(self, *args, **kwargs):
+    print("HANGING", flush=True)
+    if sys.argv[1] == "gil_held":
+        ctypes.PyDLL(None).sleep(120)   # libc sleep with the GIL held: no Python thread can run
+    elif sys.argv[1] == "gil_free":
+        time.sleep(120)
+
+class Hanging(rclpy.executors.SingleThreadedExecutor):
+    shutdown = hang
+
+if sys.argv[1] != "none":   # run_nodes takes its executor from make_executor
+    runtime.make_executor = lambda context=None: Hanging(context=context)
+
+class Idle(Node):
+    exit_code = 0
+    def __init__(self):
+        super().__init__("idle")
+        self.timer = self.create_timer(0.05, self.spinning)
+    def spinning(self):
+        print("SPINNING", flush=True)
+        self.timer.cancel()
+    def on_shutdown(self):
+        print("REPORT", flush=True)
+
+sys.exit(runtime.run_node(Idle))
+"""
+
+
+def _run_and_interrupt(how: str, domain: int) -> tuple[int, str, str, float]:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    process = subprocess.Popen([sys.executable, "-c", NODE, how], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, env=env)
+    try:
+        line = process.stdout.readline()
+        assert line.strip() == "SPINNING", (line, process.stderr.read() if process.poll() is not None else "")
+        os.kill(process.pid, signal.SIGINT)
+        interrupted = time.monotonic()
+        stdout, stderr = process.communicate(timeout=30)   # launch would SIGKILL at 15 s
+        return process.returncode, line + stdout, stderr, time.monotonic() - interrupted
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+
+
+@pytest.mark.parametrize("how", ["none", "gil_free", "gil_held"])
+def test_a_node_whose_teardown_hangs_still_ends_after_its_report(how):
+    from vsc_ros.ros.runtime import TEARDOWN_FALLBACK_S, TEARDOWN_TIMEOUT_S
+
+    with reserved_domain(None, environ={}) as domain:
+        code, stdout, stderr, took = _run_and_interrupt(how, domain)
+    print(f"\n{how}: exit {code} {took:.2f} s after SIGINT; stderr tail: {stderr.strip().splitlines()[-1:]}")
+    assert "REPORT" in stdout, (stdout, stderr)
+    if how == "none":   # the ordinary end: clean, and no watchdog message
+        assert code == 0 and "teardown did not return" not in stderr and "Timeout" not in stderr, stderr
+        assert took < TEARDOWN_TIMEOUT_S, took
+        return
+    assert "HANGING" in stdout, stdout
+    if how == "gil_free":   # the watchdog thread: the node's own status, where it hung
+        assert code == 0, (code, stderr)
+        assert "rclpy's teardown did not return within 3 s of the shutdown report; exiting with status 0" in stderr
+        assert "in hang" in stderr and "executor.shutdown()" in stderr, stderr   # the main thread's stack
+        assert TEARDOWN_TIMEOUT_S <= took < TEARDOWN_TIMEOUT_S + TEARDOWN_FALLBACK_S, took
+    else:               # no Python thread can run: faulthandler's C thread dumps every stack and exits 1
+        assert code == 1, (code, stderr)
+        assert "Timeout (0:00:04" in stderr and re.search(r'File "<string>", line \d+ in hang', stderr), stderr
+        assert TEARDOWN_TIMEOUT_S + TEARDOWN_FALLBACK_S <= took < 15.0, took
