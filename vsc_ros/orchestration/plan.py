@@ -188,7 +188,8 @@ def _manager_parameters(controller, mode, bag_dir, start_timeout, progress, reco
 #: A Fast DDS participant profile (the default one of every participant that loads it): UDPv4 alone, on the
 #: loopback interface alone. What ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` means, without shared memory.
 #: And two timings a restarted node waits on, both Fast DDS's 3 s by default. A late joiner in a running
-#: ``--respawn`` graph (15 tries each, 2026-12-24, a /tmp-only probe; process start to its first /joint_states):
+#: ``--respawn`` graph (15 tries each, 2026-12-24, ``docs/measurements/late_joiner.py``; process start to its first
+#: /joint_states):
 #: 0.29-3.41 s as shipped by Fast DDS (it met the plant's participant only 2.1-3.3 s after its start in 4 of 15,
 #: at the plant's next announcement); 0.44-1.13 s with every participant announcing itself each 0.25 s (met
 #: <= 0.61 s in 15 of 15), the first state 0.3-0.6 s after it had matched the plant's writer (a reliable reader
