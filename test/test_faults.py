@@ -198,8 +198,8 @@ def test_controller_stall_and_trajectory_node_stall_and_kill_are_handled_and_rep
     os.kill(trajectory, signal.SIGSTOP)
     stopped_ns = time.time_ns()
     time.sleep(1.5)
+    resumed_ns = time.time_ns()   # before the signal: whatever is logged from here on was sent after it
     os.kill(trajectory, signal.SIGCONT)
-    resumed_ns = time.time_ns()
     time.sleep(1.0)
     os.kill(trajectory, signal.SIGKILL)   # and then it dies: respawned
     killed_ns = time.time_ns()
@@ -226,12 +226,13 @@ def test_controller_stall_and_trajectory_node_stall_and_kill_are_handled_and_rep
     topics_ = by_topic(run.bag, "/effort_command", "/joint_states", "/reference")
     commands, states, chunks = topics_["/effort_command"], topics_["/joint_states"], topics_["/reference"]
     # the last chunk the stopped trajectory node sent, its last point: where the reference ended; the hold lasts
-    # until its next chunk
-    last_chunk = [m for log_time, m in chunks if log_time < stopped_ns][-1]
+    # until its next chunk. Split at the resume, not the stop: a chunk sent just before the stop can be logged
+    # just after it; a stopped node sends none (none logged from 0.1 s after the stop to the resume)
+    assert not [log_time for log_time, _ in chunks if stopped_ns + 100_000_000 < log_time < resumed_ns]
+    last_chunk = [m for log_time, m in chunks if log_time < resumed_ns][-1]
     end = last_chunk.points[-1]
     end_ns = stamp_ns(last_chunk) + end.time_from_start.sec * 1_000_000_000 + end.time_from_start.nanosec
-    hold_end_ns = min(log_time for log_time, _ in chunks if log_time > stopped_ns)
-    assert hold_end_ns >= resumed_ns - 50_000_000, "a chunk from a stopped node"
+    hold_end_ns = min(log_time for log_time, _ in chunks if log_time >= resumed_ns)
     held = np.asarray(end.positions)
     # states by their stamps over the hold: the arm stopped there (a reference that stops dead at up to
     # ~2 rad/s: 0.041 rad of transient here), and from 0.7 s on it holds the point (0.004 rad at 0.7 s,

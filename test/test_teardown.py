@@ -4,7 +4,8 @@ Real rclpy processes on a domain of their own, ended with SIGINT as launch ends 
 hand: the executor's ``shutdown`` (a SingleThreadedExecutor's; the EventsExecutor is a C++ class) replaced
 by one that never returns, once releasing the GIL (a C++ wait
 that released it) and once holding it (a C call that keeps it: ``ctypes.PyDLL``), the two ways a hang in
-rclpy's bindings can look. Without the watchdog each of these processes runs until SIGKILL.
+rclpy's bindings can look (the one hang caught in a rehearsal held it, in ``destroy_node``). Without the
+bound each of these processes runs until SIGKILL.
 """
 from __future__ import annotations
 
@@ -71,24 +72,21 @@ def _run_and_interrupt(how: str, domain: int) -> tuple[int, str, str, float]:
 
 
 @pytest.mark.parametrize("how", ["none", "gil_free", "gil_held"])
-def test_a_node_whose_teardown_hangs_still_ends_after_its_report(how):
-    from vsc_ros.ros.runtime import TEARDOWN_FALLBACK_S, TEARDOWN_TIMEOUT_S
+def test_a_node_whose_teardown_hangs_still_ends_after_its_report_with_its_own_status(how):
+    from vsc_ros.ros.runtime import TEARDOWN_EXIT_AFTER_DUMP_S, TEARDOWN_TIMEOUT_S
 
     with reserved_domain(None, environ={}) as domain:
         code, stdout, stderr, took = _run_and_interrupt(how, domain)
     print(f"\n{how}: exit {code} {took:.2f} s after SIGINT; stderr tail: {stderr.strip().splitlines()[-1:]}")
     assert "REPORT" in stdout, (stdout, stderr)
-    if how == "none":   # the ordinary end: clean, and no watchdog message
-        assert code == 0 and "teardown did not return" not in stderr and "Timeout" not in stderr, stderr
+    if how == "none":   # the ordinary end: clean, at once, no stack dump
+        assert code == 0 and "Timeout" not in stderr, stderr
         assert took < TEARDOWN_TIMEOUT_S, took
         return
     assert "HANGING" in stdout, stdout
-    if how == "gil_free":   # the watchdog thread: the node's own status, where it hung
-        assert code == 0, (code, stderr)
-        assert "rclpy's teardown did not return within 3 s of the shutdown report; exiting with status 0" in stderr
-        assert "in hang" in stderr and "executor.shutdown()" in stderr, stderr   # the main thread's stack
-        assert TEARDOWN_TIMEOUT_S <= took < TEARDOWN_TIMEOUT_S + TEARDOWN_FALLBACK_S, took
-    else:               # no Python thread can run: faulthandler's C thread dumps every stack and exits 1
-        assert code == 1, (code, stderr)
-        assert "Timeout (0:00:04" in stderr and re.search(r'File "<string>", line \d+ in hang', stderr), stderr
-        assert TEARDOWN_TIMEOUT_S + TEARDOWN_FALLBACK_S <= took < 15.0, took
+    # the GIL free (a C++ wait that released it) or held (then no Python thread runs): either way the
+    # node's own status, after faulthandler's dump of every thread names the hung call
+    assert code == 0, (code, stderr)
+    assert "Timeout (0:00:03)!" in stderr and re.search(r'File "<string>", line \d+ in hang', stderr), stderr
+    assert "in run_nodes" in stderr, stderr
+    assert TEARDOWN_TIMEOUT_S + TEARDOWN_EXIT_AFTER_DUMP_S <= took < 15.0, took   # launch's SIGKILL comes at 15 s

@@ -5,12 +5,11 @@ Also the scheduling knobs of a real-time loop (priority, timer slack) and the st
 
 from __future__ import annotations
 
+import ctypes
 import faulthandler
 import os
 import sys
-import threading
 import time
-import traceback
 from contextlib import contextmanager
 
 import rclpy
@@ -59,8 +58,6 @@ def apply_realtime_settings(node: Node, own: dict) -> dict:
         node.get_logger().warning(f"{name}: realtime scheduling (realtime_priority {priority}, cpu_affinity {cpu}) "
                                   f"not applied: {error}; running with normal scheduling")
     if lock:
-        import ctypes
-
         libc = ctypes.CDLL(None, use_errno=True)
         if libc.mlockall(3) != 0:   # MCL_CURRENT | MCL_FUTURE
             node.get_logger().warning(f"{name}: lock_memory not applied: {os.strerror(ctypes.get_errno())}")
@@ -141,8 +138,6 @@ def _tight_timer_slack() -> None:
     """Linux wakes a thread from a timed wait up to its timer slack late (50 us by default); 1 us lets
     a deadline loop's ``spin_once(timeout)`` return on time. Not fatal where prctl is missing."""
     try:
-        import ctypes
-
         ctypes.CDLL(None, use_errno=True).prctl(29, 1000, 0, 0, 0)   # PR_SET_TIMERSLACK, ns
     except (OSError, AttributeError):
         pass
@@ -163,48 +158,74 @@ def _drain(executor, nodes, seconds: float = 0.3) -> None:
 
 #: how long the middleware's teardown (executor, nodes, context) may take once the nodes have reported
 TEARDOWN_TIMEOUT_S = 3.0
-#: ... and how much longer before the C-level fallback ends the process (the GIL held by the hung call)
-TEARDOWN_FALLBACK_S = 1.5
+#: from faulthandler's stack dump to the process's exit, when the teardown hangs
+TEARDOWN_EXIT_AFTER_DUMP_S = 0.3
+
+
+class _Timespec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+class _Itimerspec(ctypes.Structure):
+    _fields_ = [("it_interval", _Timespec), ("it_value", _Timespec)]
+
+
+class _Sigevent(ctypes.Structure):
+    """glibc's ``struct sigevent`` (64 bytes on 64-bit Linux), the ``SIGEV_THREAD`` member of its union."""
+    _fields_ = [("sigev_value", ctypes.c_void_p), ("sigev_signo", ctypes.c_int), ("sigev_notify", ctypes.c_int),
+                ("sigev_notify_function", ctypes.c_void_p), ("sigev_notify_attributes", ctypes.c_void_p),
+                ("_pad", ctypes.c_byte * 32)]
+
+
+def _exit_timer(code: int, after_s: float):
+    """A POSIX timer whose expiry calls ``_exit(code)`` on a thread of its own (``SIGEV_THREAD``): it needs no
+    GIL, so it ends a process whose main thread hangs in a C call that holds it. The timer, or None where the
+    C library has none (then nothing is armed)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        event = _Sigevent(sigev_value=code or None, sigev_notify=2,   # SIGEV_THREAD: call the function
+                          sigev_notify_function=ctypes.cast(libc._exit, ctypes.c_void_p).value)
+        timer = ctypes.c_void_p()
+        if libc.timer_create(1, ctypes.byref(event), ctypes.byref(timer)) != 0:   # CLOCK_MONOTONIC
+            return None
+        whole = int(after_s)
+        spec = _Itimerspec(_Timespec(0, 0), _Timespec(whole, int(round((after_s - whole) * 1e9))))
+        if libc.timer_settime(timer, 0, ctypes.byref(spec), None) != 0:
+            libc.timer_delete(timer)
+            return None
+        return libc, timer
+    except (OSError, AttributeError):
+        return None
 
 
 @contextmanager
-def bounded_teardown(code: int, timeout_s: float = TEARDOWN_TIMEOUT_S, fallback_s: float = TEARDOWN_FALLBACK_S):
-    """The process ends within ``timeout_s`` of its nodes' reports even if rclpy's teardown hangs.
+def bounded_teardown(code: int, timeout_s: float = TEARDOWN_TIMEOUT_S,
+                     exit_after_dump_s: float = TEARDOWN_EXIT_AFTER_DUMP_S):
+    """The process ends with ``code`` soon after its nodes' reports even if rclpy's teardown hangs.
 
-    Why: twice in the fresh-clone rehearsals (an ``ivsc_controller`` on 2026-12-20, a ``trajectory_publisher``
-    on 2026-12-24, both under ``ros2 launch``) a node printed its shutdown report on SIGINT and then never
-    exited, SIGTERM included, until launch's SIGKILL 15 s later: a hang after the report, in the executor's
-    shutdown, a node's destruction or the context's (rare: not reproduced in 40 more launches). The node's
-    work is done by then (reports printed, the bag closed), so a watchdog thread exits with the node's own
-    status after ``timeout_s``, saying so on stderr with the main thread's stack (where it hung, for the
-    next one who looks). If the hung call holds the GIL, no Python thread runs: then faulthandler's C thread
-    dumps every thread's stack and exits with status 1 after ``fallback_s`` more.
+    Why: in the fresh-clone rehearsals a node under ``ros2 launch`` (an ``ivsc_controller`` 2026-12-20, a
+    ``trajectory_publisher`` and a ``tvsc_controller`` 2026-12-24) printed its shutdown report on SIGINT and
+    then never exited, SIGTERM included, until launch's SIGKILL 15 s later. The one stack caught
+    (2026-12-24): the main thread inside rclpy's ``Node.destroy_node``, at ``destroy_when_not_in_use()`` of
+    the node's handle (rcl/rmw's node teardown), holding the GIL, so no Python thread could run. Cause not
+    found. The node's work is done by then (reports printed, the bag closed), so: after ``timeout_s``
+    faulthandler dumps every thread's stack to stderr (C-level, no GIL needed; for whoever looks next), and
+    ``exit_after_dump_s`` later a POSIX timer's own thread calls ``_exit(code)``: the node's own status.
     """
-    finished = threading.Event()
-
-    def watchdog() -> None:
-        if finished.wait(timeout_s):
-            return
-        frame = sys._current_frames().get(threading.main_thread().ident)
-        where = "".join(traceback.format_stack(frame)) if frame is not None else "(no frame)\n"
-        name = os.path.basename(sys.argv[0]).removesuffix(".py")
-        print(f"{name}: rclpy's teardown did not return within {timeout_s:g} s of the shutdown report; exiting "
-              f"with status {code} without it. The main thread was at:\n{where}", file=sys.stderr, flush=True)
-        sys.stdout.flush()
-        os._exit(code)
-
-    threading.Thread(target=watchdog, name="teardown watchdog", daemon=True).start()
-    armed = False
+    dumping = False
     try:
-        faulthandler.dump_traceback_later(timeout_s + fallback_s, exit=True, file=sys.__stderr__)
-        armed = True
-    except (AttributeError, OSError, ValueError):   # no real stderr (an embedding host): the watchdog alone
+        faulthandler.dump_traceback_later(timeout_s, exit=False, file=sys.__stderr__)
+        dumping = True
+    except (AttributeError, OSError, ValueError):   # no real stderr (an embedding host): the exit alone
         pass
+    armed = _exit_timer(code, timeout_s + exit_after_dump_s)
     try:
         yield
     finally:
-        finished.set()
-        if armed:
+        if armed is not None:
+            libc, timer = armed
+            libc.timer_delete(timer)
+        if dumping:
             faulthandler.cancel_dump_traceback_later()
 
 
