@@ -9,15 +9,14 @@ fault's restart time (s). The 2026-12-24 figures of the README came from:
     .venv/bin/python docs/measurements/profile_ab.py 8 controller_kill standby OUT.json
 """
 import json
-import re
 import sys
 
+from late_joiner import variant   # the profile's variants, one definition (this directory is on sys.path)
 from vsc_ros.bench import faults as bench
 from vsc_ros.orchestration import plan
 
 NEW = plan.LOOPBACK_UDP_PROFILE
-OLD = re.sub(r"\s*<data_writer .*?</data_writer>", "", re.sub(r"\s*<builtin>.*?</builtin>", "", NEW, flags=re.S),
-             flags=re.S)
+OLD = variant("transport-only")
 assert "leaseAnnouncement" not in OLD and "heartbeat" not in OLD and "useBuiltinTransports" in OLD
 
 rounds, fault_list, modes, out = int(sys.argv[1]), sys.argv[2].split(","), sys.argv[3].split(","), sys.argv[4]
