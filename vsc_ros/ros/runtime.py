@@ -19,6 +19,8 @@ from rclpy.node import Node
 from vsc_ros.ros.params import refuse_unknown_parameters
 
 
+#: the C library, for what Python's os module lacks (mlockall, prctl, POSIX timers)
+_libc = ctypes.CDLL(None, use_errno=True)
 #: the CPUs this process may run on, as it started (a composed node pinning it first does not narrow the check)
 _START_AFFINITY = sorted(os.sched_getaffinity(0))
 
@@ -58,8 +60,7 @@ def apply_realtime_settings(node: Node, own: dict) -> dict:
         node.get_logger().warning(f"{name}: realtime scheduling (realtime_priority {priority}, cpu_affinity {cpu}) "
                                   f"not applied: {error}; running with normal scheduling")
     if lock:
-        libc = ctypes.CDLL(None, use_errno=True)
-        if libc.mlockall(3) != 0:   # MCL_CURRENT | MCL_FUTURE
+        if _libc.mlockall(3) != 0:   # MCL_CURRENT | MCL_FUTURE
             node.get_logger().warning(f"{name}: lock_memory not applied: {os.strerror(ctypes.get_errno())}")
         else:
             applied["lock_memory"] = True
@@ -138,7 +139,7 @@ def _tight_timer_slack() -> None:
     """Linux wakes a thread from a timed wait up to its timer slack late (50 us by default); 1 us lets
     a deadline loop's ``spin_once(timeout)`` return on time. Not fatal where prctl is missing."""
     try:
-        ctypes.CDLL(None, use_errno=True).prctl(29, 1000, 0, 0, 0)   # PR_SET_TIMERSLACK, ns
+        _libc.prctl(29, 1000, 0, 0, 0)   # PR_SET_TIMERSLACK, ns
     except (OSError, AttributeError):
         pass
 
@@ -179,21 +180,20 @@ class _Sigevent(ctypes.Structure):
 
 def _exit_timer(code: int, after_s: float):
     """A POSIX timer whose expiry calls ``_exit(code)`` on a thread of its own (``SIGEV_THREAD``): it needs no
-    GIL, so it ends a process whose main thread hangs in a C call that holds it. The timer, or None where the
-    C library has none (then nothing is armed)."""
+    GIL, so it ends a process whose main thread hangs in a C call that holds it. The timer (``timer_delete``
+    disarms it), or None where the C library has none (then nothing is armed)."""
     try:
-        libc = ctypes.CDLL(None, use_errno=True)
         event = _Sigevent(sigev_value=code or None, sigev_notify=2,   # SIGEV_THREAD: call the function
-                          sigev_notify_function=ctypes.cast(libc._exit, ctypes.c_void_p).value)
+                          sigev_notify_function=ctypes.cast(_libc._exit, ctypes.c_void_p).value)
         timer = ctypes.c_void_p()
-        if libc.timer_create(1, ctypes.byref(event), ctypes.byref(timer)) != 0:   # CLOCK_MONOTONIC
+        if _libc.timer_create(1, ctypes.byref(event), ctypes.byref(timer)) != 0:   # CLOCK_MONOTONIC
             return None
         whole = int(after_s)
         spec = _Itimerspec(_Timespec(0, 0), _Timespec(whole, int(round((after_s - whole) * 1e9))))
-        if libc.timer_settime(timer, 0, ctypes.byref(spec), None) != 0:
-            libc.timer_delete(timer)
+        if _libc.timer_settime(timer, 0, ctypes.byref(spec), None) != 0:
+            _libc.timer_delete(timer)
             return None
-        return libc, timer
+        return timer
     except (OSError, AttributeError):
         return None
 
@@ -218,13 +218,12 @@ def bounded_teardown(code: int, timeout_s: float = TEARDOWN_TIMEOUT_S,
         dumping = True
     except (AttributeError, OSError, RuntimeError, ValueError):   # no stderr (a daemon, an embedding host): the exit alone
         pass
-    armed = _exit_timer(code, timeout_s + exit_after_dump_s)
+    timer = _exit_timer(code, timeout_s + exit_after_dump_s)
     try:
         yield
     finally:
-        if armed is not None:
-            libc, timer = armed
-            libc.timer_delete(timer)
+        if timer is not None:
+            _libc.timer_delete(timer)
         if dumping:
             faulthandler.cancel_dump_traceback_later()
 
