@@ -20,14 +20,15 @@ PACKAGE = ROOT / "vsc_ros"
 #: package -> the vsc_ros packages it may import (besides itself): lower layers only
 ALLOWED = {
     "core": set(),
+    "runtime": {"core"},
     "scenarios": {"core"},
     "bag": set(),
-    "ros": {"core", "scenarios", "bag"},
+    "ros": {"core", "runtime", "scenarios", "bag"},
     "analysis": {"core", "scenarios", "bag", "ros"},
     "studies": {"core", "scenarios", "analysis"},
-    "orchestration": {"core", "scenarios", "ros", "bag"},
-    "bench": {"core", "scenarios", "ros", "bag", "analysis", "studies", "orchestration"},
-    "cli": {"core", "scenarios", "ros", "bag", "analysis", "studies", "orchestration", "bench"},
+    "orchestration": {"core", "runtime", "scenarios", "ros", "bag"},
+    "bench": {"core", "runtime", "scenarios", "ros", "bag", "analysis", "studies", "orchestration"},
+    "cli": {"core", "runtime", "scenarios", "ros", "bag", "analysis", "studies", "orchestration", "bench"},
 }
 #: modules of ``ros`` that the layers above may read without rclpy (tables and conversions, no node)
 ROS_WITHOUT_RCLPY = {"vsc_ros.ros.interface", "vsc_ros.ros.messages", "vsc_ros.ros.node_parameters",
@@ -111,6 +112,7 @@ def test_every_package_says_what_it_is_for_and_what_it_may_import():
     "vsc_ros.analysis.run_data, vsc_ros.analysis.metrics, vsc_ros.analysis.figures, vsc_ros.analysis.compare",
     "vsc_ros.bag.reader, vsc_ros.bag.writer, vsc_ros.bag.recover",
     "vsc_ros.studies.montecarlo, vsc_ros.studies.sweep, vsc_ros.studies.engine",
+    "vsc_ros.runtime.loop_process, vsc_ros.runtime.liveness, vsc_ros.runtime.scheduling, vsc_ros.runtime.teardown",
 ])
 def test_ros_free_layers_import_without_rclpy(modules):
     """Importing them loads no rclpy (a fresh interpreter, so nothing else loaded it first)."""

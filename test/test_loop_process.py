@@ -1,4 +1,4 @@
-"""The control loop in a process of its own (:mod:`vsc_ros.core.loop_process`), ROS-free: the same periods as
+"""The control loop in a process of its own (:mod:`vsc_ros.runtime.loop_process`), ROS-free: the same periods as
 the loop run here, commands at the right period, the ring's counting, and nothing left behind."""
 import functools
 import os
@@ -11,7 +11,7 @@ import pytest
 
 from vsc_ros import scenarios
 from vsc_ros.core.control_loop import Period, run_lockstep
-from vsc_ros.core.loop_process import DROPPED, READ, WRITTEN, LoopProcess, PeriodRing
+from vsc_ros.runtime.loop_process import DROPPED, READ, WRITTEN, LoopProcess, PeriodRing
 
 
 def _drain(loop, steps, timeout=120.0):
@@ -119,7 +119,7 @@ def test_the_loop_process_ends_with_its_parent():
     parent = subprocess.Popen([sys.executable, "-c", """
 import functools, sys, time
 from vsc_ros import scenarios
-from vsc_ros.core.loop_process import LoopProcess
+from vsc_ros.runtime.loop_process import LoopProcess
 params = scenarios.load("tvsc_two_link")
 loop = LoopProcess(functools.partial(scenarios.build_control_loop, params), 3000, 1e-3, realtime=True)
 loop.start(time.monotonic() + 0.1)

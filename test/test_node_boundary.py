@@ -808,11 +808,11 @@ def test_lockstep_start_timeout_without_controller(ros):
     assert "controller" in plant.stderr()
 
 
-def test_realtime_priority_puts_the_loop_on_sched_fifo(ros):
+def test_thread_priority_puts_the_loop_on_sched_fifo(ros):
     """ros2_control's thread_priority / cpu_affinity convention: the plant's process runs SCHED_FIFO, pinned,
     when asked."""
     cpu = min(os.sched_getaffinity(0))
-    process, _ = start_plant(ros, "-p", "realtime_priority:=10", "-p", f"cpu_affinity:={cpu}")
+    process, _ = start_plant(ros, "-p", "thread_priority:=10", "-p", f"cpu_affinity:={cpu}")
     pid = process.popen.pid
     # every thread the process has (the middleware's deliver the loop's messages), not only the loop's
     threads = [int(tid) for tid in os.listdir(f"/proc/{pid}/task")]

@@ -557,7 +557,7 @@ def _shared_memory_probe(tmp_path: Path, base: dict) -> None:
 def _lock_holder(directory: Path, name: str, then: str = "pass") -> subprocess.Popen:
     """A real process that takes its liveness lock (as a controller of a pair does) and sleeps; ``then``: code
     it runs once it holds the lock."""
-    code = ("import os, sys, time; from pathlib import Path; from vsc_ros.ros.liveness import ProcessLiveness; "
+    code = ("import os, sys, time; from pathlib import Path; from vsc_ros.runtime.liveness import ProcessLiveness; "
             f"ProcessLiveness(Path({str(directory)!r}), {name!r}); {then}; print('locked', flush=True)\n"
             "while True: time.sleep(0.001)")
     holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
@@ -566,11 +566,11 @@ def _lock_holder(directory: Path, name: str, then: str = "pass") -> subprocess.P
 
 
 def test_the_kernel_says_at_once_that_a_killed_process_is_gone_and_a_stopped_one_is_not(tmp_path):
-    """vsc_ros.ros.liveness with real processes and real signals: a live holder's lock is held (False), a
+    """vsc_ros.runtime.liveness with real processes and real signals: a live holder's lock is held (False), a
     SIGSTOPped one's too, a SIGKILLed one's is free the moment the process is reaped (True, no lease to
     expire); a name with no lock file is unknown (None); a restarted holder is alive again; a second process
     of the same name is refused."""
-    from vsc_ros.ros.liveness import ProcessLiveness, liveness_directory
+    from vsc_ros.runtime.liveness import ProcessLiveness, liveness_directory
 
     assert liveness_directory(7, "/arm/left") == liveness_directory(7, "/") / "arm" / "left"
     directory = tmp_path / "liveness"
@@ -617,7 +617,7 @@ def test_a_killed_process_that_has_not_run_since_is_gone_already(tmp_path):
     holds its lock right after the kill, and ``is_gone`` says True already (the pending-signal word of its
     /proc stat). Without that it said False for as long as the victim waited (2.9-3.8 ms here, 2026-12-23,
     docs/measurements/process_liveness.py)."""
-    from vsc_ros.ros.liveness import PF_EXITING, ProcessLiveness
+    from vsc_ros.runtime.liveness import PF_EXITING, ProcessLiveness
 
     cpu = max(os.sched_getaffinity(0))
     directory = tmp_path / "liveness"

@@ -1,4 +1,4 @@
-"""A node process ends after its shutdown report even when rclpy's teardown hangs (runtime.bounded_teardown).
+"""A node process ends after its shutdown report even when rclpy's teardown hangs (vsc_ros.runtime.teardown.bounded_teardown).
 
 Real rclpy processes on a domain of their own, ended with SIGINT as launch ends them. The hang is made by
 hand: the executor's ``shutdown`` (a SingleThreadedExecutor's; the EventsExecutor is a C++ class) replaced
@@ -73,7 +73,7 @@ def _run_and_interrupt(how: str, domain: int) -> tuple[int, str, str, float]:
 
 @pytest.mark.parametrize("how", ["none", "gil_free", "gil_held"])
 def test_a_node_whose_teardown_hangs_still_ends_after_its_report_with_its_own_status(how):
-    from vsc_ros.ros.runtime import TEARDOWN_EXIT_AFTER_DUMP_S, TEARDOWN_TIMEOUT_S
+    from vsc_ros.runtime.teardown import TEARDOWN_EXIT_AFTER_DUMP_S, TEARDOWN_TIMEOUT_S
 
     with reserved_domain(None, environ={}) as domain:
         code, stdout, stderr, took = _run_and_interrupt(how, domain)

@@ -1,4 +1,4 @@
-"""How soon vsc_ros.ros.liveness sees a SIGKILLed controller-like process gone, and what a probe costs (issue 21).
+"""How soon vsc_ros.runtime.liveness sees a SIGKILLed controller-like process gone, and what a probe costs (issue 21).
 A child imports what a controller imports (rclpy, numpy, Pinocchio via the controller module), creates a node,
 takes its lock; it is killed and probed in a tight loop: gone (the queued SIGKILL, PF_EXITING or the lock), the
 holder marked exiting (PF_EXITING or a zombie: what the probe read before 2026-12-23), the lock alone. Then a
@@ -14,12 +14,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from vsc_ros.ros import liveness
-from vsc_ros.ros.liveness import ProcessLiveness
+from vsc_ros.runtime import liveness
+from vsc_ros.runtime.liveness import ProcessLiveness
 
 directory = Path(tempfile.mkdtemp())
 observer = ProcessLiveness(directory, "observer")
-code = ("import time, rclpy; from pathlib import Path; from vsc_ros.ros.liveness import ProcessLiveness; "
+code = ("import time, rclpy; from pathlib import Path; from vsc_ros.runtime.liveness import ProcessLiveness; "
         "import vsc_ros.ros.nodes.tvsc_controller; rclpy.init(); node = rclpy.create_node('holder'); "
         f"ProcessLiveness(Path({str(directory)!r}), 'holder'); print('locked', flush=True); time.sleep(60)")
 for run in range(5):

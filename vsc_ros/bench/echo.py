@@ -26,7 +26,7 @@ from vsc_ros.ros import interface as topics
 from vsc_ros.ros.diagnostics import DurationStats, report_counts
 from vsc_ros.ros.messages import JointStateCodec
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters
-from vsc_ros.ros.runtime import apply_realtime_settings, run_nodes
+from vsc_ros.ros.runtime import node_scheduling, run_nodes
 
 ECHO_NODE = "echo_controller"
 
@@ -37,7 +37,7 @@ class EchoController(Node):
         ScenarioParameters(self, ())   # takes the scenario file every node gets, uses none of it
         # the controller's scheduling parameters (bench ros gives it the controller's): it stands where it does
         own = declare_own_parameters(self, "controller")
-        self.scheduling = apply_realtime_settings(self, own)
+        self.scheduling = node_scheduling(self, own)
         self._codec = JointStateCodec([])
         self.step_time = DurationStats()
         self.published = {"effort_command": 0}

@@ -36,6 +36,7 @@ import time
 import numpy as np
 
 from vsc_ros.core.statistics import summary
+from vsc_ros.runtime.scheduling import apply_scheduling
 
 _SUBSCRIBER = """
 import sys, time, rclpy
@@ -59,21 +60,16 @@ FIFO_PRIORITY = 50
 def _run_in_thread(body, priority: int) -> int:
     """``body()`` in a thread of its own, under SCHED_FIFO ``priority`` if > 0 and permitted; the priority
     it ran at (0 when none or refused)."""
-    applied = {"priority": 0}
+    applied = {"thread_priority": 0}
 
     def run():
-        if priority > 0:
-            try:
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-                applied["priority"] = priority
-            except OSError:
-                pass
+        applied.update(apply_scheduling({"thread_priority": priority})[0])
         body()
 
     thread = threading.Thread(target=run)
     thread.start()
     thread.join()
-    return applied["priority"]
+    return applied["thread_priority"]
 
 
 def bare_loop(duration: float, period: float = 1e-3, priority: int = 0) -> dict:

@@ -134,7 +134,7 @@ def add_scheduling_options(parser) -> None:
     """``--realtime-priority ROLE=P``, ``--cpu-affinity ROLE=CPU``, ``--lock-memory`` (``vsc-ros run``, ``bench ros``)."""
     parser.add_argument("--realtime-priority", action="append", default=[], metavar="ROLE=P",
                         help="realtime: SCHED_FIFO priority 1-99 (0: normal) of the plant's or the controller's process "
-                             "(ROLE plant or controller; e.g. plant=50)")
+                             "(its thread_priority; ROLE plant or controller; e.g. plant=50)")
     parser.add_argument("--cpu-affinity", action="append", default=[], metavar="ROLE=CPU",
                         help="realtime: pin the plant's or the controller's process to one CPU (-1: any)")
     parser.add_argument("--lock-memory", action="store_true", help="realtime: mlockall in the plant and the controller")
@@ -148,11 +148,13 @@ def scheduling_from_args(args) -> dict | None:
     if not (args.realtime_priority or args.cpu_affinity or args.lock_memory):
         return None
     scheduling = {role: dict(values) for role, values in DEFAULT_SCHEDULING.items()}
-    for option, key in ((args.realtime_priority, "realtime_priority"), (args.cpu_affinity, "cpu_affinity")):
+    # --realtime-priority sets the nodes' thread_priority (ros2_control's name for it)
+    for option, flag, key in ((args.realtime_priority, "--realtime-priority", "thread_priority"),
+                              (args.cpu_affinity, "--cpu-affinity", "cpu_affinity")):
         for item in option:
             role, _, value = item.partition("=")
             if role not in ("plant", "controller") or not value.lstrip("-").isdigit():
-                raise CliError(f"--{key.replace('_', '-')} {item!r}: give ROLE=INTEGER, ROLE plant or controller")
+                raise CliError(f"{flag} {item!r}: give ROLE=INTEGER, ROLE plant or controller")
             scheduling.setdefault(role, {})[key] = int(value)
     if args.lock_memory:
         for role in ("plant", "controller"):

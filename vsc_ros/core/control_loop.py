@@ -31,7 +31,7 @@ same arithmetic as ``simulate`` in the same order, so its result equals it (test
 Realtime: :class:`DeadlineSchedule` sleeps to absolute deadlines t_0 + k Ts (no drift), measures how
 late each period started, and skips periods after an overrun (the arm advanced under the held effort).
 :class:`LoopRunner` runs a loop to its end either way and keeps its timing (counts, tick lateness); the
-same runner serves a loop thread and a loop process (:mod:`vsc_ros.core.loop_process`).
+same runner serves a loop thread and a loop process (:mod:`vsc_ros.runtime.loop_process`).
 """
 from __future__ import annotations
 

@@ -32,7 +32,7 @@ The rules (:class:`ControllerRole`, one per controller; :class:`CommandArbiter`,
    alone, the burst was "41 periods without a command" after 2 ms, a takeover in term 3 from a stale view and
    a 192 N m step (bench faults controller_stop, 2026-12-23).
 2a. **A gone or stopped process.** Where the node can ask the kernel about the commanding controller's process
-   (``peer_state``: :class:`vsc_ros.ros.liveness.ProcessLiveness`, a lock it holds while it lives and its
+   (``peer_state``: :class:`vsc_ros.runtime.liveness.ProcessLiveness`, a lock it holds while it lives and its
    ``/proc`` stat; same host only), a passive controller that has seen that controller's commands asks on every
    state (a probe costs about 7 us) and takes over at the first state that finds the commander's process gone
    or stopped: no N periods, no listening, no hysteresis, and no unanswered state needed first. A controller
@@ -84,7 +84,7 @@ HISTORY_S = 0.1
 #: takeovers kept in full per run (later ones are counted only)
 MAX_LOGGED_TAKEOVERS = 200
 REDUNDANCY = ("none", "primary", "standby")
-#: what the kernel says of a peer controller's process (rule 2a; vsc_ros.ros.liveness): it runs, it is stopped
+#: what the kernel says of a peer controller's process (rule 2a; vsc_ros.runtime.liveness): it runs, it is stopped
 #: (SIGSTOP or a tracer: it answers nothing until continued), it has ended or begun to
 ALIVE, STOPPED, GONE = "alive", "stopped", "gone"
 

@@ -21,7 +21,6 @@ given the exact topic list, so it is ready only when it hears every one of them.
 """
 from __future__ import annotations
 
-import ctypes
 import json
 import os
 import shutil
@@ -44,6 +43,7 @@ from vsc_ros.orchestration import plan
 from vsc_ros.orchestration.supervisor import Supervisor, fault_message, fault_summary
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
+from vsc_ros.runtime.process import end_with_parent
 
 #: after a node died mid-run, the rest runs on this long past the plant's command timeout (the plant
 #: then applies zero effort, the controller its stale action), so the bag shows the fail-safe state
@@ -125,14 +125,10 @@ def isolated_environment(domain_id: int, log_dir: Path, discovery_range: str = "
     return env
 
 
-_libc = ctypes.CDLL(None, use_errno=True)
-_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
-
-
 def _tie_to(parent_pid: int, group: int):
     """``preexec_fn`` of a node: SIGTERM when the bring-up dies, and the run's process group."""
     def in_child() -> None:
-        _libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+        end_with_parent(signal.SIGTERM)
         if os.getppid() != parent_pid:  # the bring-up died before prctl took effect
             os._exit(1)
         try:
@@ -367,7 +363,7 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
     plant, trajectory and controller nodes, with these of its parameters (``controllers``, ``switch_schedule``).
     ``standby``: a hot-standby controller beside the primary (:mod:`vsc_ros.core.redundancy`; realtime, separate
     processes): a controller's death is then covered while the other one lives, restarted with ``respawn``.
-    ``scheduling``: role -> realtime_priority / cpu_affinity / lock_memory (:func:`plan.node_parameters`).
+    ``scheduling``: role -> thread_priority / cpu_affinity / lock_memory (:func:`plan.node_parameters`).
     """
     try:
         plan.check_mode(mode)

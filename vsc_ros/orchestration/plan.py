@@ -117,7 +117,7 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
     ``<controller>_standby`` (the same executable, :func:`vsc_ros.ros.interface.standby_name`) right after
     the primary, the pair's roles per :mod:`vsc_ros.core.redundancy` (ValueError: not in lockstep, not with
     ``manager``); ``scheduling``: role (``plant``,
-    ``controller``) -> its ``realtime_priority`` / ``cpu_affinity`` / ``lock_memory`` (``vsc-ros run
+    ``controller``) -> its ``thread_priority`` / ``cpu_affinity`` / ``lock_memory`` (``vsc-ros run
     --realtime-priority / --cpu-affinity / --lock-memory``; :data:`DEFAULT_SCHEDULING` otherwise); ``compose``:
     the nodes share one process (then no :data:`BACKGROUND_NICE` for the recorder).
     """

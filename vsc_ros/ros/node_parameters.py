@@ -38,16 +38,16 @@ def _own(name, kind, default, description, **kw) -> NodeParameter:
     return NodeParameter(ParameterSpec(name, kind, description, **kw), default)
 
 
-_PRIORITY = _own("realtime_priority", "integer", 0, "0: normal scheduling; 1-99: SCHED_FIFO priority of the "
-                 "process's threads (the loop's and the middleware's; as ros2_control's thread_priority; one warning "
+_PRIORITY = _own("thread_priority", "integer", 0, "0: normal scheduling; 1-99: SCHED_FIFO priority of the "
+                 "process's threads (the loop's and the middleware's; ros2_control's thread_priority; one warning "
                  "and normal scheduling where not permitted)", minimum=0, maximum=99, read_only=True)
 _AFFINITY = _own("cpu_affinity", "integer", -1, "-1: any CPU; else the CPU the process's threads are pinned to "
                  "(controller_manager's cpu_affinity; a CPU this process may not use is refused)", minimum=-1,
                  maximum=1023, read_only=True)
 _LOCK = _own("lock_memory", "bool", False, "mlockall the process's memory (controller_manager's lock_memory)",
              read_only=True)
-#: the scheduling parameters of a loop node (plant, controller): runtime.apply_realtime_settings
-SCHEDULING = ("realtime_priority", "cpu_affinity", "lock_memory")
+#: the scheduling parameters of a loop node (plant, controller): vsc_ros.runtime.scheduling.apply_scheduling
+SCHEDULING = ("thread_priority", "cpu_affinity", "lock_memory")
 _NICE = _own("nice", "integer", 0, "niceness of the process's threads (0: as started; 1-19: yield the CPU to the "
              "loop's nodes when both want one; applied in a process of its own only: runtime.apply_niceness)",
              minimum=0, maximum=19, read_only=True)

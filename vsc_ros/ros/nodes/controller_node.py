@@ -17,7 +17,7 @@ Hot standby (``redundancy`` primary | standby, realtime only; :mod:`vsc_ros.core
 listens to the command topic, runs the law on every state either way, and publishes (commands and signals,
 the latter on the primary's ``<primary>/signals``) only while its :class:`~vsc_ros.core.redundancy.ControllerRole`
 is active; its commands carry ``<node>#<term>`` in ``header.frame_id``; it holds a lock while its process
-lives (:mod:`vsc_ros.ros.liveness`), by which the other controller of the pair sees a SIGKILL at once. Role
+lives (:mod:`vsc_ros.runtime.liveness`), by which the other controller of the pair sees a SIGKILL at once. Role
 changes are logged, written on stdout (:func:`vsc_ros.ros.protocol.write_role`) and in the shutdown report.
 In a pair the stale-state watchdog publishes nothing (the plant's ``on_command_timeout`` is the safe stop; two
 controllers sending stale efforts would fight).
@@ -44,12 +44,12 @@ from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, RejectCounter, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
-from vsc_ros.ros.liveness import ProcessLiveness, liveness_directory
+from vsc_ros.runtime.liveness import ProcessLiveness, liveness_directory
 from vsc_ros.ros.messages import (JointStateCodec, decode_joint_trajectory, finite_vector, joint_order,
                                   ns_to_stamp, stamp_and_frame_id, trajectory_from_message)
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
 from vsc_ros.ros.rclpy_compat import LoopLogger
-from vsc_ros.ros.runtime import apply_realtime_settings, steady_clock
+from vsc_ros.ros.runtime import node_scheduling, steady_clock
 
 #: the most table cells a running controller rebuilds in its parameter callback, which holds its loop
 #: meanwhile: at the ~60,000 cells/s measured for the two-link arm about 0.7 s, inside the plant's 2 s
@@ -72,7 +72,7 @@ class ControllerNode(Node):
         self.loop_log = LoopLogger(self.get_logger())   # for what runs while the loop runs: tens of us a line, not 1 ms
         self.scenario_parameters = ScenarioParameters(self, groups)
         own = declare_own_parameters(self, "controller")
-        self.scheduling = apply_realtime_settings(self, own)
+        self.scheduling = node_scheduling(self, own)
         self.mode, self.command_interface, self.signals_every = (
             own["mode"], own["command_interface"], own["signals_every"])
         params = self.scenario_parameters.values()

@@ -14,7 +14,7 @@ lockstep: back to back) does read -> update -> write and hands each period to th
 waiting: a full hand-over drops the period and counts it (as realtime_tools' RealtimePublisher skips a
 publish when its lock is taken); the loop never waits for DDS. Lockstep alone waits for space, so no sample
 is lost. By default (``loop_process: true``) the loop runs in a process of its own
-(:class:`~vsc_ros.core.loop_process.LoopProcess`, periods through a shared-memory ring) under SCHED_FIFO
+(:class:`~vsc_ros.runtime.loop_process.LoopProcess`, periods through a shared-memory ring) under SCHED_FIFO
 ``thread_priority``: in a thread of this process it would share the GIL with rclpy's publishing (which
 holds it inside DDS) and, under SCHED_FIFO, suffer priority inversion. ``loop_process: false`` runs it in a
 thread here, through a bounded queue (the comparison ``vsc-ros bench ros --manager`` prints). The publisher thread sends what the separate graph
@@ -43,7 +43,6 @@ from std_msgs.msg import String
 
 from vsc_ros import scenarios
 from vsc_ros.core.control_loop import LoopRunner, parse_switch_schedule
-from vsc_ros.core.loop_process import LoopProcess, apply_scheduling
 from vsc_ros.core.statistics import summary
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
@@ -52,6 +51,8 @@ from vsc_ros.ros.node_parameters import NODE_PARAMETERS
 from vsc_ros.ros.params import ScenarioParameters, declare_checked, declare_own_parameters, own_change_error, require
 from vsc_ros.ros.realtime_publisher import ManagerPublisher
 from vsc_ros.ros.runtime import run_node
+from vsc_ros.runtime.loop_process import LoopProcess
+from vsc_ros.runtime.scheduling import apply_scheduling
 
 _OK = TransitionCallbackReturn.SUCCESS
 

@@ -43,7 +43,7 @@ from vsc_ros.ros.interface import stamp_to_ns
 from vsc_ros.ros.messages import JointStateCodec, finite_vector, joint_order, ns_to_stamp
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
 from vsc_ros.ros.rclpy_compat import LoopLogger
-from vsc_ros.ros.runtime import apply_realtime_settings, run_node
+from vsc_ros.ros.runtime import node_scheduling, run_node
 
 
 class PlantSim(Node):
@@ -54,7 +54,7 @@ class PlantSim(Node):
         self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", "sliding_mode", "table",
                                                              "ivsc", "computed_torque"))
         own = declare_own_parameters(self, "plant")
-        self.scheduling = apply_realtime_settings(self, own)
+        self.scheduling = node_scheduling(self, own)
         self.progress, self.clock_every, self.applied_effort_every = (
             own["progress"], own["clock_every"], own["applied_effort_every"])
         self.respawn_allowance, self.start_lead = own["respawn_allowance"], own["start_lead"]

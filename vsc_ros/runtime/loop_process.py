@@ -7,7 +7,7 @@ SCHED_FIFO loop thread that waits for the GIL held by a normal-priority thread t
 a priority inversion (measured here, load 6 on 2 cores: 77 % fresh periods with SCHED_FIFO against 95 %
 without). ros2_control's real-time thread shares nothing with its non-real-time side but realtime_tools'
 try-locks; this module gives the Python loop the same: :class:`LoopProcess` starts a child process
-(``python -m vsc_ros.core.loop_process``: a fresh interpreter that, unlike multiprocessing's ``spawn``, does
+(``python -m vsc_ros.runtime.loop_process``: a fresh interpreter that, unlike multiprocessing's ``spawn``, does
 not re-import the caller's main script) that builds the loop from a picklable factory and runs it with :class:`LoopRunner`
 (absolute deadlines, its own SCHED_FIFO priority, CPU affinity and locked memory, as
 controller_manager's ``thread_priority``, ``cpu_affinity``, ``lock_memory``), and hands every period to
@@ -40,6 +40,8 @@ from typing import Callable
 import numpy as np
 
 from vsc_ros.core.control_loop import LoopRunner, Period, SwitchRecord
+from vsc_ros.runtime.process import end_with_parent, tight_timer_slack
+from vsc_ros.runtime.scheduling import apply_scheduling
 
 # header cells of the ring (int64): written by the child, except READ and COMMANDS (the parent's: how many
 # commands it sent, so the child's once-per-period check is one memory read, not a poll of the pipe)
@@ -150,7 +152,7 @@ class LoopProcess:
         ours, theirs = socket.socketpair()
         config = {"steps": self.steps, "period": self.period, "realtime": self.realtime, "initial": initial,
                   "switch_at": dict(switch_at or {}), "scheduling": dict(scheduling or {})}
-        self.process = subprocess.Popen([sys.executable, "-m", "vsc_ros.core.loop_process", str(theirs.fileno())],
+        self.process = subprocess.Popen([sys.executable, "-m", "vsc_ros.runtime.loop_process", str(theirs.fileno())],
                                         pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL)
         theirs.close()
         self._conn = Connection(ours.detach())
@@ -317,45 +319,6 @@ class LoopProcess:
                            f"(exit code {self.process.poll()})")
 
 
-def apply_scheduling(scheduling: dict) -> tuple[dict, list[str]]:
-    """controller_manager's options for the calling thread: SCHED_FIFO ``thread_priority``, ``cpu_affinity``,
-    ``lock_memory`` (mlockall). What could not be applied is a warning (the loop runs anyway)."""
-    applied, warnings = {"thread_priority": 0, "cpu_affinity": -1, "lock_memory": False}, []
-    cpu = int(scheduling.get("cpu_affinity", -1))
-    if cpu >= 0:
-        try:
-            os.sched_setaffinity(0, {cpu})
-            applied["cpu_affinity"] = cpu
-        except OSError as error:
-            warnings.append(f"cpu_affinity {cpu} not applied: {error}")
-    priority = int(scheduling.get("thread_priority", 0))
-    if priority > 0:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-            applied["thread_priority"] = priority
-        except OSError as error:
-            warnings.append(f"thread_priority {priority} not applied (normal scheduling): {error}")
-    if scheduling.get("lock_memory"):
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        if libc.mlockall(3) != 0:   # MCL_CURRENT | MCL_FUTURE
-            warnings.append(f"lock_memory not applied: {os.strerror(ctypes.get_errno())}")
-        else:
-            applied["lock_memory"] = True
-    return applied, warnings
-
-
-def _end_with_parent() -> None:
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
-        ctypes.CDLL(None, use_errno=True).prctl(29, 1000, 0, 0, 0)    # PR_SET_TIMERSLACK: 1 us
-    except (OSError, AttributeError):
-        pass
-
-
 def _apply_command(loop, command) -> None:
     if command[0] == "switch":
         loop.switch(command[1])
@@ -368,7 +331,8 @@ def _apply_command(loop, command) -> None:
 def _child_main(conn) -> None:
     """The loop process: build, announce, map the ring, wait for start, run, report."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _end_with_parent()
+    end_with_parent(signal.SIGKILL)
+    tight_timer_slack()
     try:
         factory, config = conn.recv()
         loop = factory()

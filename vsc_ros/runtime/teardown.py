@@ -1,0 +1,84 @@
+"""A process that ends with its own status soon after its work, even when its teardown hangs in a C call.
+
+OS-facing, no rclpy: a POSIX timer's own thread calls ``_exit`` (no GIL needed), faulthandler dumps the stacks
+first. :func:`vsc_ros.ros.runtime.run_nodes` wraps the middleware's teardown in :func:`bounded_teardown`.
+"""
+from __future__ import annotations
+
+import ctypes
+import faulthandler
+import sys
+from contextlib import contextmanager
+
+from vsc_ros.runtime.process import LIBC
+
+
+#: how long the middleware's teardown (executor, nodes, context) may take once the nodes have reported
+TEARDOWN_TIMEOUT_S = 3.0
+#: from faulthandler's stack dump to the process's exit, when the teardown hangs
+TEARDOWN_EXIT_AFTER_DUMP_S = 0.3
+
+
+class _Timespec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+class _Itimerspec(ctypes.Structure):
+    _fields_ = [("it_interval", _Timespec), ("it_value", _Timespec)]
+
+
+class _Sigevent(ctypes.Structure):
+    """glibc's ``struct sigevent`` (64 bytes on 64-bit Linux), the ``SIGEV_THREAD`` member of its union."""
+    _fields_ = [("sigev_value", ctypes.c_void_p), ("sigev_signo", ctypes.c_int), ("sigev_notify", ctypes.c_int),
+                ("sigev_notify_function", ctypes.c_void_p), ("sigev_notify_attributes", ctypes.c_void_p),
+                ("_pad", ctypes.c_byte * 32)]
+
+
+def _exit_timer(code: int, after_s: float):
+    """A POSIX timer whose expiry calls ``_exit(code)`` on a thread of its own (``SIGEV_THREAD``): it needs no
+    GIL, so it ends a process whose main thread hangs in a C call that holds it. The timer (``timer_delete``
+    disarms it), or None where the C library has none (then nothing is armed)."""
+    try:
+        event = _Sigevent(sigev_value=code or None, sigev_notify=2,   # SIGEV_THREAD: call the function
+                          sigev_notify_function=ctypes.cast(LIBC._exit, ctypes.c_void_p).value)
+        timer = ctypes.c_void_p()
+        if LIBC.timer_create(1, ctypes.byref(event), ctypes.byref(timer)) != 0:   # CLOCK_MONOTONIC
+            return None
+        whole = int(after_s)
+        spec = _Itimerspec(_Timespec(0, 0), _Timespec(whole, int(round((after_s - whole) * 1e9))))
+        if LIBC.timer_settime(timer, 0, ctypes.byref(spec), None) != 0:
+            LIBC.timer_delete(timer)
+            return None
+        return timer
+    except (OSError, AttributeError):
+        return None
+
+
+@contextmanager
+def bounded_teardown(code: int, timeout_s: float = TEARDOWN_TIMEOUT_S,
+                     exit_after_dump_s: float = TEARDOWN_EXIT_AFTER_DUMP_S):
+    """The process ends with ``code`` soon after its nodes' reports even if rclpy's teardown hangs.
+
+    Why: in the fresh-clone rehearsals a node under ``ros2 launch`` (an ``ivsc_controller`` 2026-12-20, a
+    ``trajectory_publisher`` and a ``tvsc_controller`` 2026-12-24) printed its shutdown report on SIGINT and
+    then never exited, SIGTERM included, until launch's SIGKILL 15 s later. The one stack caught
+    (2026-12-24): the main thread inside rclpy's ``Node.destroy_node``, at ``destroy_when_not_in_use()`` of
+    the node's handle (rcl/rmw's node teardown), holding the GIL, so no Python thread could run. Cause not
+    found. The node's work is done by then (reports printed, the bag closed), so: after ``timeout_s``
+    faulthandler dumps every thread's stack to stderr (C-level, no GIL needed; for whoever looks next), and
+    ``exit_after_dump_s`` later a POSIX timer's own thread calls ``_exit(code)``: the node's own status.
+    """
+    dumping = False
+    try:
+        faulthandler.dump_traceback_later(timeout_s, exit=False, file=sys.__stderr__)
+        dumping = True
+    except (AttributeError, OSError, RuntimeError, ValueError):   # no stderr (a daemon, an embedding host): the exit alone
+        pass
+    timer = _exit_timer(code, timeout_s + exit_after_dump_s)
+    try:
+        yield
+    finally:
+        if timer is not None:
+            LIBC.timer_delete(timer)
+        if dumping:
+            faulthandler.cancel_dump_traceback_later()
