@@ -113,6 +113,7 @@ def test_every_package_says_what_it_is_for_and_what_it_may_import():
     "vsc_ros.bag.reader, vsc_ros.bag.writer, vsc_ros.bag.recover",
     "vsc_ros.studies.montecarlo, vsc_ros.studies.sweep, vsc_ros.studies.engine",
     "vsc_ros.runtime.loop_process, vsc_ros.runtime.liveness, vsc_ros.runtime.scheduling, vsc_ros.runtime.teardown",
+    "vsc_ros.ros.reference_buffer",
 ])
 def test_ros_free_layers_import_without_rclpy(modules):
     """Importing them loads no rclpy (a fresh interpreter, so nothing else loaded it first)."""

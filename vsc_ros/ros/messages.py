@@ -49,6 +49,19 @@ def finite_vector(values, expected: int, what: str) -> np.ndarray:
     return np.array(values, dtype=float)
 
 
+def state_vectors(msg, joint_names: Sequence[str]) -> tuple[np.ndarray, np.ndarray | None]:
+    """A JointState's positions and velocities (None when it has none) in the order ``joint_names``; ValueError
+    naming what is wrong (joints, sizes, NaN/Inf)."""
+    n = len(joint_names)
+    order = joint_order(joint_names, msg.name)
+    q = finite_vector(msg.position, n, "position")
+    q_dot = finite_vector(msg.velocity, n, "velocity") if len(msg.velocity) > 0 else None
+    if order is not None:
+        q = q[order]
+        q_dot = None if q_dot is None else q_dot[order]
+    return q, q_dot
+
+
 def finite_matrix(rows, expected: int, what: str) -> np.ndarray:
     """A sequence of ``expected``-long rows (e.g. a trajectory's points) as a (len, expected) float array."""
     lengths = {len(row) for row in rows}

@@ -2,25 +2,19 @@
 
 It only translates: joint_states in, the core controller's ``update()``, effort out on ``effort_command``
 (stamped) and/or ``effort_controller/commands`` (ros2_control), per ``command_interface``; internals on
-``~/signals`` every ``signals_every``-th sample. The reference is not on the loop: it arrives in chunks of
-points (``reference``, transient local), kept as one :class:`vsc_ros.core.reference.SampledTrajectory`
-(a newer chunk replaces it from its own first point on) and sampled at each state's stamp: the point
-itself at a control sample, interpolated between points. A state the reference does not cover waits for
-it (lockstep) or gets the stale policy (realtime: ``stale_action`` zero = zero effort, hold = the
+``~/signals`` every ``signals_every``-th sample. The node is its set-up and the path state -> step -> publish.
+The reference is not on the loop: its chunks are queued on arrival and taken in off the state-to-command path
+(:class:`vsc_ros.ros.reference_buffer.ReferenceBuffer`), sampled at each state's stamp. A state the reference
+does not cover waits for it (lockstep) or gets the stale policy (realtime: ``stale_action`` zero = zero effort, hold = the
 reference held at its nearest end), counted and reported in diagnostics; before any reference came (a
 restarted controller) it is not answered at all, so the plant's command-timeout action (brake) holds the arm
 rather than a zero effort releasing it. Inputs are checked at the
 boundary (names, sizes, NaN/Inf, stamp order, point times); a bad message is rejected, counted, reported
 and logged, and never reaches the control law.
 
-Hot standby (``redundancy`` primary | standby, realtime only; :mod:`vsc_ros.core.redundancy`): the node also
-listens to the command topic, runs the law on every state either way, and publishes (commands and signals,
-the latter on the primary's ``<primary>/signals``) only while its :class:`~vsc_ros.core.redundancy.ControllerRole`
-is active; its commands carry ``<node>#<term>`` in ``header.frame_id``; it holds a lock while its process
-lives (:mod:`vsc_ros.runtime.liveness`), by which the other controller of the pair sees a SIGKILL at once. Role
-changes are logged, written on stdout (:func:`vsc_ros.ros.protocol.write_role`) and in the shutdown report.
-In a pair the stale-state watchdog publishes nothing (the plant's ``on_command_timeout`` is the safe stop; two
-controllers sending stale efforts would fight).
+Hot standby (``redundancy`` primary | standby, realtime only): the node runs the law on every state and
+publishes only while its role is active (:class:`vsc_ros.ros.standby.StandbyRole`, the rules of
+:mod:`vsc_ros.core.redundancy`).
 """
 from __future__ import annotations
 
@@ -29,7 +23,6 @@ import math
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -38,26 +31,22 @@ from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros import scenarios
 from vsc_ros.core.control.tables import check_cells, grid_points
-from vsc_ros.core.redundancy import ControllerRole, parse_tag
-from vsc_ros.core.reference import SampledTrajectory
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
+from vsc_ros.ros.controller_report import controller_diagnostics, controller_report
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, RejectCounter, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
-from vsc_ros.runtime.liveness import ProcessLiveness, liveness_directory
-from vsc_ros.ros.messages import (JointStateCodec, decode_joint_trajectory, finite_vector, joint_order,
-                                  ns_to_stamp, stamp_and_frame_id, trajectory_from_message)
+from vsc_ros.ros.messages import JointStateCodec, ns_to_stamp, state_vectors
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
 from vsc_ros.ros.rclpy_compat import LoopLogger
+from vsc_ros.ros.reference_buffer import ReferenceBuffer
 from vsc_ros.ros.runtime import node_scheduling, steady_clock
+from vsc_ros.ros.standby import CATCH_UP_DEPTH, StandbyRole
 
 #: the most table cells a running controller rebuilds in its parameter callback, which holds its loop
 #: meanwhile: at the ~60,000 cells/s measured for the two-link arm about 0.7 s, inside the plant's 2 s
 #: command timeout (a finer table: build it offline, ``vsc-ros table --out`` and ``table.file``)
 LIVE_TABLE_CELLS_MAX = 40_000
-#: a hot-standby pair's controller (realtime) keeps this many states queued and feeds those behind the newest to
-#: its law before answering the newest (on_state_bytes): at most 7 extra law steps, about 1 ms
-CATCH_UP_DEPTH = 8
 
 # parameters whose change needs new TVSC tables
 _TABLE_PARAMETERS = ("sliding_mode.c", "table.step_deg", "table.min_deg", "table.max_deg",
@@ -89,26 +78,9 @@ class ControllerNode(Node):
         self.n = len(self.joint_names)
         self.period = params["control_period"]
         self.exit_code = 0
-        self.role = self.liveness = None
-        if own["redundancy"] != "none":
-            if self.mode != "realtime":
-                raise SystemExit(f"{self.get_name()}: redundancy {own['redundancy']!r} needs mode realtime (in lockstep "
-                                 "the plant waits for each command, so a missing one never shows)")
-            if self.command_interface == "array":
-                raise SystemExit(f"{self.get_name()}: redundancy {own['redundancy']!r} needs stamped commands "
-                                 "(command_interface stamped or both): the pair tells states apart by stamp")
-            # held while this process lives: the pair's other controller sees at once when it has ended (rule 2a)
-            directory = liveness_directory(self.context.get_domain_id(), self.get_namespace())
-            try:
-                self.liveness = ProcessLiveness(directory, self.get_name())
-            except RuntimeError as error:   # a second live controller of this name: not a pair of two
-                raise SystemExit(f"{self.get_name()}: {error}") from None
-            except OSError as error:
-                self.get_logger().warning(f"no process liveness lock in {directory} ({error}): the other "
-                                          "controller of the pair sees this one's death by its missing commands only")
-            self.role = ControllerRole(self.get_name(), own["redundancy"], own["takeover_periods"],
-                                       int(round(self.period * 1e9)),
-                                       peer_state=None if self.liveness is None else self.liveness.state)
+        # a hot-standby pair's controller: its role (the core's rules), its liveness lock, the commands it hears
+        self.standby = None if own["redundancy"] == "none" else StandbyRole(self, own, self.period)
+        self.role = None if self.standby is None else self.standby.role
         self.signals_topic = topics.SIGNALS if self.role is None else topics.signals_topic(node_name)
 
         self._create_interfaces()
@@ -145,8 +117,6 @@ class ControllerNode(Node):
         # changes; plant_sim's realtime loop starts when every controller holds the reference from its t_0 (our
         # side of discovery with the trajectory node can trail the plant's by a second under load)
         self.ready_publisher = self.create_publisher(String, "~/ready", topics.latched_qos())
-        self.ready_origin = None
-        self._chunks: list[bytes] = []
         # taking chunks in is a timer event of its own, a fifth of a period after an answer: in a composed
         # process the plant has taken the command by then, and the next state is most of a period away
         # (rclpy's EventsExecutor has no guard conditions)
@@ -157,20 +127,12 @@ class ControllerNode(Node):
                                                       clock=steady_clock())
         self._fallback_take_timer.cancel()
         self.create_subscription(String, topics.RUN_INFO, self.on_run_info, topics.latched_qos())
-        if self.role is not None:   # the other controller's commands (and our own, heard back)
-            # raw: only the header is read (the tag and stamp), not the whole message built at 1 kHz (every
-            # command of the pair comes here, our own included). Best effort: the newest command is what the
-            # role needs; woken from a stop, a reliable input handed the controller the other's commands of the
-            # last 0.3 s in order, behind the states, and it took over from that stale view (439 "periods
-            # without a command" while the other commanded on time; bench faults controller_stop, 2026-12-23)
-            self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_command_seen,
-                                     topics.realtime_input_qos(reliable=False), raw=True)
+        if self.standby is not None:   # the other controller's commands (and our own, heard back)
+            self.standby.listen()
         self.add_on_set_parameters_callback(self.on_parameters)
 
     def _reset_counters(self) -> None:
         """The controller's run state and what it counts (the shutdown report and /diagnostics read them)."""
-        self.trajectory: SampledTrajectory | None = None
-        self.uncovered = {"before_start": 0, "after_end": 0, "none_yet": 0}   # states the reference missed
         self.answered = 0
         self.waiting_state = None          # lockstep: state waiting for its reference
         self.last_state_stamp = -1
@@ -185,6 +147,9 @@ class ControllerNode(Node):
         self.compute = DurationStats()     # the control law alone (us)
         self.step_time = DurationStats()   # state callback entry to the last publish (us)
         self.rejects = RejectCounter(self)
+        # each new time origin of the chunks taken in: latched on ~/ready (the plant waits for it)
+        self.reference = ReferenceBuffer(self.joint_names, lambda why: self.rejects.reject(topics.REFERENCE, why),
+                                         lambda origin: self.ready_publisher.publish(String(data=str(origin))))
         self.published = {"effort_command": 0, "effort_controller/commands": 0, "signals": 0}
         self.first_command_sent = False
         # one message of each form, refilled per sample: building a rosidl message runs its property
@@ -195,9 +160,6 @@ class ControllerNode(Node):
         self._zeros = [0.0] * self.n
         self._signals: dict[tuple, JointState] = {}
         self.received = {"joint_states": 0, "reference": 0}
-        self.passive_states = 0   # hot standby: states answered by the law but not published
-        self.caught_up_states = 0   # a pair: older states fed to the law behind a newer one (on_state_bytes)
-        self._told = 0            # role changes told so far
         self.started_wall = time.monotonic()
         self.arrived_ns: int | None = None   # when the states being handled arrived (on_state_bytes)
 
@@ -220,18 +182,8 @@ class ControllerNode(Node):
         # when these states arrived, on our own clock (rule 2 of a pair waits N periods on it too: a burst of
         # states missed while stopped is not N periods without a command)
         self.arrived_ns = time.monotonic_ns()
-        if self.catch_up_depth:
-            # a pair's controller: the states queued behind this one (it was busy or descheduled: the other's
-            # death costs a CPU for its teardown) go through the law first, unanswered, so that its memory spans
-            # one period at the newest. The law's backward difference over a 4-period gap put a 13 N m step
-            # into a takeover (TVSC: beta / boundary layer = 900 1/s on the velocity's error; bench faults,
-            # 2026-12-23), where over 1 period the step was 0.2 N m
-            backlog = [data]
-            while len(backlog) < self.catch_up_depth:
-                taken = self.state_subscription.handle.take_message(JointState, True)
-                if taken is None:
-                    break
-                backlog.append(taken[0])
+        if self.catch_up_depth:   # a pair's controller: the states queued behind this one first, unanswered
+            backlog = self.standby.backlog(data, self.state_subscription, self.catch_up_depth)
             for older in backlog[:-1]:
                 self._on_state_data(older, None, catch_up=True)
             data = backlog[-1]
@@ -253,13 +205,7 @@ class ControllerNode(Node):
         self.received["joint_states"] += 1
         stamp = stamp_to_ns(msg.header.stamp)
         try:
-            order = joint_order(self.model.joint_names, msg.name)
-            q = finite_vector(msg.position, self.n, "position")
-            velocity_needed = len(msg.velocity) > 0
-            q_dot = finite_vector(msg.velocity, self.n, "velocity") if velocity_needed else None
-            if order is not None:
-                q = q[order]
-                q_dot = None if q_dot is None else q_dot[order]
+            q, q_dot = state_vectors(msg, self.model.joint_names)
             if stamp == self.last_state_stamp and self.last_answer is not None:
                 if self.role is None or self.role.active:
                     self.publish_effort(*self.last_answer, signals=None)  # the plant re-sent this state
@@ -273,29 +219,23 @@ class ControllerNode(Node):
         if catch_up:
             if self.role is not None:
                 self.role.observe(stamp, self.arrived_ns)
-            self.take_reference_for(stamp)
-            reference = None if self.trajectory is None else self.trajectory.sample(stamp)
+            self.reference.take_for(stamp, self.last_state_stamp)
+            reference = self.reference.sample(stamp)
             if reference is not None:   # else the newer state's elapsed time spans it
                 self.step(stamp, q, q_dot, reference, publish=False, catch_up=True)
             return
-        publish = True
-        if self.role is not None:
-            # while it has heard no command: is another controller there (discovered, not yet matched)?
-            others = self.role.listening and self.count_publishers(topics.EFFORT_COMMAND) > 1
-            publish = self.role.on_state(stamp, others, self.arrived_ns)
-            if len(self.role.events) > self._told:
-                self._role_changed()
+        publish = True if self.standby is None else self.standby.on_state(stamp, self.arrived_ns)
         if self.stale:
             self.stale = False
             self.loop_log.info("state is fresh again; commanding", throttle_s=LOG_THROTTLE_S)
         if self.mode == "lockstep":
             self.waiting_state = (stamp, q, q_dot)
             self.try_lockstep(entered)
-            if self._chunks:
+            if self.reference.pending:
                 self._take_timer.reset()
             return
         reference = self.reference_for(stamp)
-        if reference is None and self.trajectory is None:
+        if reference is None and self.reference.trajectory is None:
             # no reference yet (a restarted controller whose late-joiner chunks have not come: 2.8 s once,
             # bench faults 2026-12-23): no command at all, so the plant keeps its command-timeout action (the
             # brakes of a --respawn run) instead of being released to a zero effort that drops the arm
@@ -303,21 +243,19 @@ class ControllerNode(Node):
             return
         if reference is None:
             if self.get_parameter("stale_action").value == "hold":
-                index = 0 if stamp < self.trajectory.start_ns else len(self.trajectory) - 1
-                position = self.trajectory.point(index)[0]
-                reference = (position, np.zeros(self.n), np.zeros(self.n))
+                reference = self.reference.held_at_end(stamp)
             else:
                 self.last_state_stamp = stamp
                 if publish:
                     self.publish_effort(stamp, np.zeros(self.n), signals=None)
                 return
         self.step(stamp, q, q_dot, reference, entered, publish)
-        if self._chunks:
+        if self.reference.pending:
             self._take_timer.reset()   # after the answer: off the state-to-command path
 
     def on_reference_bytes(self, data: bytes) -> None:
         self.received["reference"] += 1
-        self._chunks.append(data)
+        self.reference.queue(data)
         if self.mode == "lockstep":
             self.try_lockstep(None)
         if self.last_state_wall is None or time.monotonic() - self.last_state_wall > 2 * self.period:
@@ -328,68 +266,24 @@ class ControllerNode(Node):
     def _take_reference_once(self) -> None:
         self._take_timer.cancel()
         self._fallback_take_timer.cancel()
-        self.take_reference()
-
-    def take_reference_for(self, stamp: int) -> None:
-        """Take in the queued chunks now if the held trajectory does not cover ``stamp``: they may."""
-        if self._chunks and (self.trajectory is None or not self.trajectory.covers(stamp)):
-            self.take_reference()
-
-    def take_reference(self) -> None:
-        """Take in the chunks queued since the last call, in the order they came."""
-        while self._chunks:
-            try:
-                msg = decode_joint_trajectory(self._chunks.pop(0))
-            except ValueError as error:
-                self.rejects.reject(topics.REFERENCE, str(error))
-                continue
-            self.on_reference(msg)
-
-    def on_reference(self, msg: JointTrajectory) -> None:
-        """A chunk of reference points: checked, then it replaces the held trajectory from its first point."""
-        try:
-            chunk = trajectory_from_message(msg, self.model.joint_names)
-            trajectory = chunk if self.trajectory is None else self.trajectory.spliced(chunk)
-        except ValueError as error:
-            self.rejects.reject(topics.REFERENCE, str(error))
-            return
-        if self.last_state_stamp >= 0:
-            trajectory = trajectory.dropped_before(self.last_state_stamp)
-        self.trajectory = trajectory
-        origin = stamp_to_ns(msg.header.stamp)
-        if origin != self.ready_origin:
-            self.ready_origin = origin
-            self.ready_publisher.publish(String(data=str(origin)))
+        self.reference.take(self.last_state_stamp)
 
     def reference_for(self, stamp: int):
-        """The reference at ``stamp``, or ``None`` (counted by why) when the held trajectory misses it."""
-        self.take_reference_for(stamp)
-        if self.trajectory is None:
-            self.uncovered["none_yet"] += 1
-            self._warn_uncovered(stamp, "no reference received yet")
-            return None
-        reference = self.trajectory.sample(stamp)
-        if reference is None:
-            before = stamp < self.trajectory.start_ns
-            self.uncovered["before_start" if before else "after_end"] += 1
-            self._warn_uncovered(stamp, f"the reference covers {self.trajectory.start_ns / 1e9:.3f}-"
-                                        f"{self.trajectory.end_ns / 1e9:.3f} s")
+        """The reference at ``stamp``, or ``None`` (counted by why, a warning) when the held trajectory misses it."""
+        reference, why = self.reference.reference_for(stamp, self.last_state_stamp)
+        if why is not None:
+            action = ("waiting for it" if self.mode == "lockstep"
+                      else f"stale_action {self.get_parameter('stale_action').value}")
+            self.loop_log.warning(f"no reference for the state at {stamp / 1e9:.3f} s ({why}): {action} "
+                                  f"({sum(self.reference.uncovered.values())} such states so far)", throttle_s=1.0)
         return reference
-
-    def _warn_uncovered(self, stamp: int, why: str) -> None:
-        action = ("waiting for it" if self.mode == "lockstep"
-                  else f"stale_action {self.get_parameter('stale_action').value}")
-        self.loop_log.warning(f"no reference for the state at {stamp / 1e9:.3f} s ({why}): {action} "
-                              f"({sum(self.uncovered.values())} such states so far)", throttle_s=1.0)
 
     def try_lockstep(self, entered) -> None:
         if self.waiting_state is None:
             return
         stamp, q, q_dot = self.waiting_state
-        self.take_reference_for(stamp)
-        if self.trajectory is None:
-            return
-        reference = self.trajectory.sample(stamp)
+        self.reference.take_for(stamp, self.last_state_stamp)
+        reference = self.reference.sample(stamp)
         if reference is None:
             return
         self.waiting_state = None
@@ -427,12 +321,12 @@ class ControllerNode(Node):
             effort = np.zeros(self.n)
         self.last_state_stamp = stamp
         if catch_up:   # memory only: neither an answer nor a state the law answered
-            self.caught_up_states += 1
+            self.standby.caught_up_states += 1
             return
         self.last_answer = (stamp, effort)
         self.answered += 1
         if not publish:   # a passive controller of a pair: the law ran (its memory is current), nothing goes out
-            self.passive_states += 1
+            self.standby.passive_states += 1
             return
         every = self.signals_every
         signals = (result.signals, compute_us) if every and (self.answered - 1) % every == 0 else None
@@ -470,30 +364,7 @@ class ControllerNode(Node):
         self.signals_publisher.publish(message)
         self.published["signals"] += 1
 
-    # --- hot standby ----------------------------------------------------------------------------
-    def on_command_seen(self, data: bytes) -> None:
-        """A command on the command topic (its CDR bytes): the pair's other controller commands (or yields to us)."""
-        try:
-            stamp, tag = stamp_and_frame_id(data)
-        except ValueError as error:
-            self.rejects.reject(topics.EFFORT_COMMAND, str(error))
-            return
-        parsed = parse_tag(tag)
-        if parsed is None:
-            return   # an untagged command: no controller of a pair sent it
-        self.role.on_command(stamp, *parsed)
-        if len(self.role.events) > self._told:
-            self._role_changed()
-
-    def _role_changed(self) -> None:
-        """Tell the change: the command tag, a log line, the starter's stdout line."""
-        event = self.role.events[-1]
-        self._told = len(self.role.events)
-        protocol.write_role("active" if self.role.active else "passive", self.role.term)
-        text = (f"{'active' if self.role.active else 'passive'} (term {self.role.term}) at the state "
-                f"{event['stamp_ns'] / 1e9:.3f} s: {event['why']}")
-        self.loop_log.info(text)
-
+    # --- stale state ----------------------------------------------------------------------------
     def start_watchdog(self, stale_periods: int) -> None:
         """Check for stale state four times per stale limit (a 1 kHz watchdog would cost as much CPU as
         the control loop itself); while stale, zero/hold efforts go out at that rate."""
@@ -503,7 +374,7 @@ class ControllerNode(Node):
         self.watchdog = self.create_timer(period, self.check_stale, clock=steady_clock())
 
     def check_stale(self) -> None:
-        self.take_reference()   # no states coming (yet): the chunks are still taken in
+        self.reference.take(self.last_state_stamp)   # no states coming (yet): the chunks are still taken in
         if self.last_state_wall is None:
             return
         limit = self.get_parameter("stale_periods").value * self.period
@@ -562,44 +433,9 @@ class ControllerNode(Node):
 
     # --- reporting ------------------------------------------------------------------------------
     def collect_diagnostics(self):
-        elapsed = time.monotonic() - self.started_wall
-        level, message = DiagnosticStatus.OK, "running"
-        if self.stale:
-            level, message = DiagnosticStatus.WARN, "stale joint_states: not commanding the law's effort"
-        elif self.nonfinite_efforts:
-            level, message = DiagnosticStatus.ERROR, f"{self.nonfinite_efforts} non-finite efforts (sent zero)"
-        elif self.rejects.total:
-            level, message = DiagnosticStatus.WARN, f"{self.rejects.total} rejected messages"
-        if any(self.uncovered.values()) and level == DiagnosticStatus.OK:
-            level, message = DiagnosticStatus.WARN, "states the reference did not cover"
-        return level, message, {
-            "controller": self.params["controller"], "mode": self.mode,
-            "rate_hz": self.compute.count / elapsed if elapsed > 0 else 0.0,
-            "steps": self.compute.count, "compute_time": self.compute.summary(),
-            "step_time": self.step_time.summary(), "reference_not_covering": dict(self.uncovered),
-            "reference_span_s": (None if self.trajectory is None else
-                                 f"{self.trajectory.start_ns / 1e9:.3f}-{self.trajectory.end_ns / 1e9:.3f}"),
-            "rejected_total": self.rejects.total, "rejected": dict(self.rejects.counts),
-            "stale_events": self.stale_events, "nonfinite_efforts": self.nonfinite_efforts,
-            **({} if self.role is None else {"active": self.role.active, "term": self.role.term,
-                                             "passive_states": self.passive_states,
-                                             "caught_up_states": self.caught_up_states}),
-            # TVSC: look-ups outside the table grid, clamped to its edge (a grid that does not span the arm's motion)
-            "table_clamped_lookups": getattr(getattr(self.controller, "tables", None), "clamped_lookups", 0)}
+        return controller_diagnostics(self)
 
     def on_shutdown(self) -> None:
-        report_counts(self.get_name(), self.published, self.received,
-                      {"rejected": dict(self.rejects.counts), "compute_time": self.compute.summary(None),
-                       "step_time": self.step_time.summary(None), "reference_not_covering": dict(self.uncovered),
-                       "stale_events": self.stale_events,
-                       # a run with any fails (vsc_ros.orchestration.bringup): zero was sent instead of the law's effort
-                       "nonfinite_efforts": self.nonfinite_efforts, "first_nonfinite_s": self.first_nonfinite_s,
-                       # stale at shutdown: the plant stopped first (the end of the run, no fault)
-                       "stale_events_recovered": self.stale_events - int(self.stale), "stale_action": self.get_parameter("stale_action").value,
-                       "scheduling": self.scheduling,
-                       **({} if self.role is None else {
-                           "redundancy": self.role.redundancy, "active": self.role.active, "term": self.role.term,
-                           "passive_states": self.passive_states, "caught_up_states": self.caught_up_states,
-                           "role_changes": self.role.events})})
-        if self.liveness is not None:
-            self.liveness.close()   # this node commands no more: its peer may take over at once (rule 2a)
+        report_counts(self.get_name(), self.published, self.received, controller_report(self))
+        if self.standby is not None:
+            self.standby.close()   # this node commands no more: its peer may take over at once (rule 2a)
