@@ -15,17 +15,16 @@ one. ``run_info`` (latched) carries the scenario, the run's ``duration`` (the pl
 the trajectory node follows it) and ``start_time_ns``.
 
 With a hot standby (``standby``; :mod:`vsc_ros.core.redundancy`) the plant applies only commands of the newest
-term (``header.frame_id`` ``<node>#<term>``) and logs each takeover in its report (``redundancy``).
+term (``header.frame_id`` ``<node>#<term>``) and logs each takeover in its report (``redundancy``). Beside it:
+:mod:`vsc_ros.ros.plant_start` (the start), :mod:`vsc_ros.ros.plant_safe_stop`, :mod:`vsc_ros.ros.plant_report`.
 """
 from __future__ import annotations
 
 import json
-import sys
 import time
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -35,18 +34,20 @@ from std_msgs.msg import Float64MultiArray, String
 from vsc_ros import scenarios
 from vsc_ros.core.redundancy import CommandArbiter
 from vsc_ros.core.simulation import make_integrator
-from vsc_ros.core.statistics import summary
-from vsc_ros.ros import health, protocol
+from vsc_ros.ros import protocol
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros.diagnostics import DiagnosticsPublisher, DurationStats, ExclusiveGraph, RejectCounter, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
 from vsc_ros.ros.messages import JointStateCodec, finite_vector, joint_order, ns_to_stamp
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
+from vsc_ros.ros.plant_report import judge_run, plant_diagnostics, plant_report
+from vsc_ros.ros.plant_safe_stop import PlantSafeStop
+from vsc_ros.ros.plant_start import PlantStart
 from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.runtime import node_scheduling, run_node
 
 
-class PlantSim(Node):
+class PlantSim(PlantSafeStop, Node):
     def __init__(self):
         super().__init__(topics.PLANT_NODE)
         self.loop_log = LoopLogger(self.get_logger())   # for what runs while the loop runs: tens of us a line, not 1 ms
@@ -74,9 +75,10 @@ class PlantSim(Node):
         self.joint_names = list(self.arm.joint_names)
         self.n = len(self.joint_names)
         self.exit_code = 0
+        self.handshake = PlantStart(self)   # waiting for the graph, the realtime t_0 handshake
         self._create_interfaces(own)
         self._reset_counters()
-        self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
+        self.diagnostics = DiagnosticsPublisher(self, lambda: plant_diagnostics(self))
         self.publish_run_info()
         # one run: this plant, one controller, one trajectory node (a second is another run on the domain)
         # the plant's own topics stay at one: a second plant is a second run
@@ -109,11 +111,7 @@ class PlantSim(Node):
                              f"mode (lockstep pairs commands with states by stamp), got "
                              f"{self.command_interface!r} in {self.mode}")
         self.add_on_set_parameters_callback(self.on_parameters)
-        self.recorder_ready = not own["wait_for_recorder"]
-        self.controller_origin: dict[str, int | None] = {}   # a controller's ~/ready topic -> the t_0 it holds
-        if not self.recorder_ready:
-            self.create_subscription(String, f"{topics.RECORDER_NODE}/ready", self.on_recorder_ready,
-                                     topics.latched_qos())
+        self.handshake.listen(own["wait_for_recorder"])
 
     def _reset_counters(self) -> None:
         """What the run counts and measures (the shutdown report and /diagnostics read them)."""
@@ -123,7 +121,6 @@ class PlantSim(Node):
         self.pending: dict[int, np.ndarray] = {}   # stamped commands by state stamp (lockstep)
         self.latest_command = np.zeros(self.n)
         self.latest_command_wall = None
-        self.failsafe_for = None   # the latest_command_wall of the outage whose fail-safe was announced
         self.fresh_array_command = False
         self.state_sent_wall: dict[int, float] = {}
         self.latency = DurationStats()
@@ -134,11 +131,8 @@ class PlantSim(Node):
         self.skipped_periods = 0   # no state at its start (after an overrun): the arm went on under the last effort
         self.overruns = 0   # realtime periods that ended after the next tick was due
         self.skip_periods = 0      # periods to go by without a state at the next tick (after an overrun)
-        self.zeroed_samples = 0
         self.missed_in_a_row = 0   # realtime periods since the last fresh command
-        self.braked = False
-        self.brakes = {"engaged": 0, "samples": 0, "max_torque": np.zeros(self.n), "events": []}
-        self.zeroed_before_first_command = 0   # of those, before any command came (the start of a run)
+        self.reset_safe_stop()
         self.last_applied = np.zeros(self.n)
         self.last_applied_stamp = None
         self.arbiter = CommandArbiter(self.period_ns)   # the newest term of a hot-standby pair only
@@ -205,9 +199,6 @@ class PlantSim(Node):
             self.pending[stamp_ns] = effort
         self.latest_command = effort
         self.latest_command_wall = now
-
-    def on_recorder_ready(self, msg: String) -> None:
-        self.recorder_ready = True
 
     # --- parameters ------------------------------------------------------------------------------
     def on_parameters(self, changes) -> SetParametersResult:
@@ -277,75 +268,6 @@ class PlantSim(Node):
                 del self.state_sent_wall[old]
         return record
 
-    def on_missing_command(self, timeout: float):
-        """The effort of a period that got no fresh command (realtime), per ``on_command_timeout``:
-        the last command until the timeout, then zero effort (``zero``), the last command still (``hold``),
-        or the brakes (``brake``; returns None: no motor effort) once ``brake_timeout_periods`` periods went by
-        without a fresh command *and* without any command: a controller whose answers come but late (each a
-        period or two after its state, on a loaded machine) still drives the arm with its latest command; braking
-        on lateness alone engaged the brakes 1-31 times in every 8 s hot-standby run here and spoilt the tracking
-        (final |e| up to 0.31 rad, 2026-12-20). Once engaged, only a fresh command releases them."""
-        if self.brake_due():
-            if not self.braked:
-                self.engage_brakes()
-            return None
-        effort = self.latest_command
-        expired = self.latest_command_wall is None or time.monotonic() - self.latest_command_wall > timeout
-        if expired and self.latest_command_wall is not None and self.failsafe_for != self.latest_command_wall:
-            self.mark_failsafe(self.on_command_timeout)   # once per outage (a command after it starts another)
-        if self.on_command_timeout == "zero" and expired:
-            effort = np.zeros(self.n)  # ros2_control convention: stop when commands stop
-            self.zeroed_samples += 1
-            self.zeroed_before_first_command += self.latest_command_wall is None
-        return effort
-
-    def mark_failsafe(self, action: str) -> None:
-        """Tell the bring-up that the plant has entered its fail-safe action (after a controller's death it
-        waits for this, not a fixed time: the plant's own loop can stall for seconds after a SIGKILL)."""
-        self.failsafe_for = self.latest_command_wall
-        if self.progress:
-            protocol.write_failsafe(action, self.integrator.time)
-
-    def brake_due(self, periods_before_now: int = 0) -> bool:
-        """``brake``: whether the period ``periods_before_now`` periods before the current one is braked: after
-        ``brake_timeout_periods`` periods without a fresh command, as long without any command by then (a plant
-        loop that stalled took none in meanwhile), or already braked (only a fresh command releases)."""
-        if self.on_command_timeout != "brake" or self.missed_in_a_row < self.brake_timeout_periods:
-            return False
-        if self.braked or self.latest_command_wall is None:
-            return True
-        period = self.period_ns / 1e9
-        silence = time.monotonic() - self.latest_command_wall - periods_before_now * period
-        return silence >= self.brake_timeout_periods * period
-
-    def engage_brakes(self) -> None:
-        self.braked = True
-        self.brakes["engaged"] += 1
-        self.brakes["events"].append({"engaged_at_s": round(self.integrator.time, 6),
-                                      "position": self.integrator.q.tolist()})
-        self.loop_log.warning(f"no command for {self.brake_timeout_periods} periods: brakes engaged at "
-                              f"t = {self.integrator.time:.3f} s")
-        self.mark_failsafe("brake")
-
-    def release_brakes(self) -> None:
-        """A fresh command came: the joints are free again, from the held position at rest."""
-        self.braked = False
-        event = self.brakes["events"][-1]
-        event["released_at_s"] = round(self.integrator.time, 6)
-        event["moved_while_braked_rad"] = float(np.max(np.abs(self.integrator.q - np.asarray(event["position"]))))
-        self.loop_log.info(f"fresh command: brakes released at t = {self.integrator.time:.3f} s")
-
-    def apply_braked(self, stamp_ns: int, _effort=None) -> tuple:
-        """One period braked: no motor effort; the torque the brakes hold is counted (max per joint)."""
-        record = (stamp_ns, self.integrator.q, self.integrator.q_dot, np.zeros(self.n))
-        brake_torque = self.integrator.advance_braked()
-        self.brakes["samples"] += 1
-        self.brakes["max_torque"] = np.maximum(self.brakes["max_torque"], np.abs(brake_torque))
-        self.last_applied = np.zeros(self.n)
-        self.last_applied_stamp = stamp_ns
-        self.arbiter.history.append(self.last_applied)
-        return record
-
     def publish_applied(self, record: tuple | None, last: bool = False) -> None:
         every = self.applied_effort_every
         if record is not None and (last or (every and (self.integrator.step_index - 1) % every == 0)):
@@ -356,73 +278,10 @@ class PlantSim(Node):
             self.applied_publisher.publish(msg)
             self.published["applied_effort"] += 1
 
-    def missing_node_hint(self) -> str:
-        def publishers(topic):
-            return sorted({i.node_name for i in self.get_publishers_info_by_topic(self.resolve_topic_name(topic))})
-
-        command, reference = publishers(topics.EFFORT_COMMAND), publishers(topics.REFERENCE)
-        if not command:
-            return "no controller node publishes effort_command (is the controller running?)"
-        if not reference:
-            return (f"no trajectory_publisher publishes reference; the controller ({', '.join(command)}) "
-                    "waits for it")
-        waiting = self.controllers_without_reference() if self.start_ns is not None else []
-        if waiting:
-            return (f"the controller ({', '.join(waiting)}) received no reference chunk from "
-                    f"{', '.join(reference)}")
-        return f"the controller ({', '.join(command)}) did not answer"
-
     @property
     def command_topic(self) -> str:
         """The topic the commands come on (``command_interface``: stamped, or ros2_control's array)."""
         return topics.EFFORT_COMMAND if self.command_interface == "stamped" else topics.EFFORT_COMMANDS_ROS2_CONTROL
-
-    def controllers_without_reference(self) -> list[str]:
-        """The command publishers that announce what they hold (``~/ready``, latched: the time origin of their
-        reference chunks) and do not yet hold this run's t_0 (``start_ns``). A controller without ``~/ready``
-        (not one of ours) is not waited for."""
-        waiting = []
-        for info in self.get_publishers_info_by_topic(self.resolve_topic_name(self.command_topic)):
-            topic = f"{info.node_namespace.rstrip('/')}/{info.node_name}/ready"
-            if topic not in self.controller_origin:
-                if self.count_publishers(topic) == 0:
-                    continue
-                self.controller_origin[topic] = None
-                self.create_subscription(String, topic, lambda msg, t=topic: self._on_controller_ready(t, msg),
-                                         topics.latched_qos())
-            if self.controller_origin[topic] != self.start_ns:
-                waiting.append(info.node_name)
-        return waiting
-
-    def _on_controller_ready(self, topic: str, msg: String) -> None:
-        try:
-            self.controller_origin[topic] = int(msg.data)
-        except ValueError:
-            self.loop_log.error(f"{topic}: {msg.data[:80]!r} is no time origin (ns); ignored")
-
-    def wait_for_graph(self) -> None:
-        """Start: wait until a controller listens to the state and publishes commands, the trajectory node
-        publishes and the recorder is ready; in lockstep also until every controller that announces what it
-        holds (``~/ready``) holds the reference from t_0 = 0. Without that last wait, the first state's
-        ``command_timeout`` (2 s) also had to cover the trajectory node's discovery of ``run_info`` and the
-        controller's of ``reference``, which trailed by more than that once in CI."""
-        deadline = time.monotonic() + self.get_parameter("start_timeout").value
-        while rclpy.ok():
-            ready = (self.state_publisher.get_subscription_count() >= 1
-                     and self.count_publishers(self.command_topic) >= 1 + int(self.standby)
-                     and self.count_publishers(topics.REFERENCE) >= 1 and self.recorder_ready
-                     and not (self.mode == "lockstep" and self.controllers_without_reference()))
-            if ready:
-                # the subscribers' side of discovery can trail ours by a little
-                settle = time.monotonic() + 0.3
-                while rclpy.ok() and time.monotonic() < settle:
-                    self.loop_executor.spin_once(timeout_sec=0.05)
-                self.exclusive.check(force=True)
-                return
-            if time.monotonic() > deadline:
-                hint = self.missing_node_hint() if self.recorder_ready else "mcap_recorder is not ready"
-                raise SystemExit(f"{self.get_name()}: graph not connected after start_timeout: {hint}")
-            self.loop_executor.spin_once(timeout_sec=0.05)
 
     def report_progress(self) -> None:
         if not self.progress:
@@ -439,7 +298,7 @@ class PlantSim(Node):
             protocol.write_loop(event, *self.loop_cpu[event])
 
     def run_lockstep(self) -> None:
-        self.wait_for_graph()
+        self.handshake.wait_for_graph()
         self.status = "running"
         self.mark_loop("start")
         timeout = self.get_parameter("command_timeout").value
@@ -458,7 +317,7 @@ class PlantSim(Node):
                     return
                 if now - started > timeout:
                     raise SystemExit(f"{self.get_name()}: no effort command for t = {stamp_ns / 1e9:.3f} s "
-                                     f"within {timeout} s: {self.missing_node_hint()}")
+                                     f"within {timeout} s: {self.handshake.missing_node_hint()}")
                 if now - last_sent > resend:
                     self.publish_state()  # a first message can be lost before discovery settles
                     last_sent = now
@@ -476,38 +335,15 @@ class PlantSim(Node):
         One function of about 75 lines on purpose: it is the per-period path, read top to bottom as one
         period runs, and every call it would be split into costs a Python call per period at 1 kHz.
         """
-        self.wait_for_graph()
+        self.handshake.wait_for_graph()
         self.status = "running"
         timeout = self.get_parameter("command_timeout").value
         period = self.period_ns / 1e9
         self.previous_stamp = None
         done = []
-        # announce t_0 a moment ahead, so the reference around it is at the controller before state 0
-        # and wait until every controller that says what it holds (its ~/ready) holds it; if one does not by t_0,
-        # announce a later t_0 (twice the lead each time) rather than start with states it has no reference for
-        lead = self.start_lead
-        deadline = time.monotonic() + self.get_parameter("start_timeout").value
-        while True:
-            self.start_ns = self.get_clock().now().nanoseconds + int(lead * 1e9)
-            self.arbiter.start_ns = self.start_ns
-            self.publish_run_info()
-            first_tick = time.monotonic() + lead
-            waiting = self.controllers_without_reference()
-            while waiting and rclpy.ok() and time.monotonic() < first_tick:
-                self.loop_executor.spin_once(timeout_sec=max(0.0, min(0.01, first_tick - time.monotonic())))
-                waiting = self.controllers_without_reference()
-            if not rclpy.ok():
-                return
-            if not waiting:
-                break
-            if time.monotonic() > deadline:
-                raise SystemExit(f"{self.get_name()}: graph not connected after start_timeout: "
-                                 f"{self.missing_node_hint()}")
-            self.get_logger().warning(f"{', '.join(waiting)}: no reference from t_0 = {self.start_ns / 1e9:.3f} s "
-                                      f"after {lead:g} s; announcing a later t_0")
-            lead *= 2
-        while rclpy.ok() and time.monotonic() < first_tick:   # the rest of the lead: t_0 is the announced one
-            self.loop_executor.spin_once(timeout_sec=max(0.0, first_tick - time.monotonic()))
+        first_tick = self.handshake.announce_t0()   # t_0 once every controller holds the reference from it
+        if first_tick is None:
+            return
 
         def tick():
             applied = None
@@ -593,74 +429,11 @@ class PlantSim(Node):
             self.run_lockstep()
         else:
             self.run_realtime()
-        self.judge_run()
+        judge_run(self)
 
-    def judge_run(self) -> None:
-        """A run that got to its end but was not controlled throughout (:mod:`vsc_ros.ros.health`: zero effort
-        after the first command, far too few fresh commands) ends this process with exit status 3 and one
-        line, as ``vsc-ros run`` would (``ros2 run`` / ``ros2 launch``); ``allow_degraded`` accepts it (and
-        ``vsc-ros run``, which judges the run from its bag, sets it)."""
-        if self.status != "done":
-            return
-        line = health.degraded_line(self.get_name(), health.from_reports(
-            {self.get_name(): self.report()}, plant=self.get_name()))
-        if line is None:
-            return
-        if self.get_parameter("allow_degraded").value:
-            self.get_logger().warning(line.split(" (exit status")[0] + " (allowed)")
-            return
-        print(line, file=sys.stderr, flush=True)
-        self.exit_code = health.DEGRADED_EXIT
-
-    # --- reporting -------------------------------------------------------------------------------
-    def timing(self) -> dict:
-        latency = summary(self.latency.values, (50, 99), unit=1e3)  # us -> ms
-        steps = self.integrator.step_index
-        cpu = {}
-        if "start" in self.loop_cpu and "end" in self.loop_cpu:
-            (cpu0, wall0), (cpu1, wall1) = self.loop_cpu["start"], self.loop_cpu["end"]
-            cpu = {"loop_wall_s": wall1 - wall0, "loop_cpu_s": cpu1 - cpu0}
-        lateness = self.tick_lateness.summary(None)
-        if self.mode == "realtime" and cpu.get("loop_wall_s"):
-            cpu["overruns"] = self.overruns
-            cpu["realtime_factor"] = steps * self.period_ns / 1e9 / cpu["loop_wall_s"]
-        return {"mode": self.mode, "steps": steps, **health.period_counts(
-                    steps, self.fresh_periods, self.deadline_misses, self.skipped_periods),
-                "latency_ms": latency, **cpu,
-                **({"tick_lateness_us": lateness} if lateness else {})}
-
-    def collect_diagnostics(self):
-        level = DiagnosticStatus.OK
-        message = self.status
-        if self.rejects.total or self.zeroed_samples:
-            level = DiagnosticStatus.WARN
-            message = f"{self.status}; {self.rejects.total} rejected commands, {self.zeroed_samples} zeroed samples"
-        return level, message, {
-            "sim_time_s": self.integrator.time, "steps": self.integrator.step_index, "mode": self.mode,
-            "fresh_periods": self.fresh_periods, "deadline_misses": self.deadline_misses,
-            "skipped_periods": self.skipped_periods, "overruns": self.overruns, "effort_limited_samples": self.integrator.limited_count,
-            "zero_effort_samples": self.zeroed_samples, "rejected": dict(self.rejects.counts),
-            "latency": self.latency.summary()}
 
     def on_shutdown(self) -> None:
-        report_counts(self.get_name(), self.published, self.received, self.report())
-
-    def report(self) -> dict:
-        """The shutdown report's fields beyond the message counts."""
-        return {
-            "timing": self.timing(), "rejected": dict(self.rejects.counts),
-            "effort_limited_samples": self.integrator.limited_count, "zero_effort_samples": self.zeroed_samples,
-            "zero_effort_before_first_command": self.zeroed_before_first_command, "status": self.status,
-            "on_command_timeout": self.on_command_timeout, "brakes": self.brake_report(),
-            "redundancy": self.arbiter.report(), "scheduling": self.scheduling}
-
-    def brake_report(self) -> dict:
-        """How often the brakes engaged, how many periods they held, the largest torque they took, and per
-        engagement when, until when and how far the arm moved while braked (0 by construction)."""
-        if self.braked:   # still braked at the end of the run
-            self.brakes["events"][-1]["released_at_s"] = None
-        return {"engaged": self.brakes["engaged"], "braked_samples": self.brakes["samples"],
-                "max_brake_torque_nm": self.brakes["max_torque"].tolist(), "events": self.brakes["events"]}
+        report_counts(self.get_name(), self.published, self.received, plant_report(self))
 
 
 def main(args=None) -> int:
