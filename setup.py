@@ -23,6 +23,15 @@ def _node_executables() -> dict:
 # `ros2 run vsc_ros <name>` on a colcon install, a console script on pip
 NODE_EXECUTABLES = _node_executables()
 
+# The control laws this package ships, registered as any other package registers its own
+# (docs/adding-a-controller.md): a scenario's `controller: NAME` picks one (vsc_ros/core/control/registry.py).
+CONTROLLER_PLUGINS = {
+    "tvsc": "vsc_ros.core.control.tvsc:TVSC",
+    "ivsc": "vsc_ros.core.control.ivsc:IVSC",
+    "model_smc": "vsc_ros.core.control.baselines:ModelSMC",
+    "computed_torque": "vsc_ros.core.control.baselines:ComputedTorque",
+}
+
 setup(
     name=package_name,
     version="0.1.0",
@@ -49,5 +58,6 @@ setup(
     entry_points={
         "console_scripts": ["vsc-ros = vsc_ros.cli.main:main"]
         + [f"{name} = {target}" for name, target in NODE_EXECUTABLES.items()],
+        "vsc_ros.controllers": [f"{name} = {target}" for name, target in CONTROLLER_PLUGINS.items()],
     },
 )

@@ -67,9 +67,13 @@ class Hold(Step):
         super().__init__(position, position, 0.0, n)
 
 
+#: the reference kinds (a scenario's ``reference.type``)
+REFERENCE_KINDS = ("sinusoid", "step", "hold")
+
+
 def make_reference(kind: str, n: int, **options):
-    """Build a reference by name (``sinusoid``, ``step``, ``hold``); options in SI units."""
-    builders = {"sinusoid": Sinusoid, "step": Step, "hold": Hold}
+    """Build a reference by name (:data:`REFERENCE_KINDS`); options in SI units."""
+    builders = dict(zip(REFERENCE_KINDS, (Sinusoid, Step, Hold)))
     if kind not in builders:
         raise ValueError(f"reference type must be one of {REFERENCE_TYPES}, got {kind!r}")
     try:

@@ -281,4 +281,4 @@ def simulate(plant: ArmModel, controller, reference, duration: float, control_pe
             array[after] = np.nan
     return SimulationResult(plant.joint_names, t, rows["q"], rows["q_dot"], references["q_ref"],
                             references["q_ref_dot"], rows["effort"], rows["commanded"], kept,
-                            getattr(controller, "boundary_layer", None), diverged_at)
+                            getattr(controller, "reaching_band", None), diverged_at)

@@ -12,14 +12,15 @@ from dataclasses import dataclass
 import numpy as np
 import psutil
 
-from vsc_ros.core.control.baselines import ComputedTorque, ModelSMC
-from vsc_ros.core.control.ivsc import IVSC, gains_from_poles, ideal_step_response, initial_integral_state
+from vsc_ros.core.control import registry
+from vsc_ros.core.control.ivsc import gains_from_parameters, ideal_step_response, initial_integral_state
 from vsc_ros.core.control.tables import TorqueTables
-from vsc_ros.core.control.tvsc import TVSC
+from vsc_ros.core.control.tvsc import tables_from_parameters
 from vsc_ros.core.models import make_arm
 from vsc_ros.core.reference import make_reference
 from vsc_ros.core.simulation import Disturbance
 from vsc_ros.scenarios.files import ScenarioError
+from vsc_ros.scenarios.schema import value
 
 
 # --- building the pieces ------------------------------------------------------------------------
@@ -46,19 +47,19 @@ def build_arm(params: dict, nominal: bool, uncertainties=None):
 
     options = {}
     name = _get(params, "arm")
-    if name == "two_link" and "plant.coriolis_sign" in params:
-        options["coriolis_sign"] = params["plant.coriolis_sign"]
-    if name in ("puma560", "puma560_armstrong") and not nominal and params.get("plant.load", "none") != "none":
+    if name == "two_link":
+        options["coriolis_sign"] = value(params, "plant.coriolis_sign")
+    if name in ("puma560", "puma560_armstrong") and not nominal and value(params, "plant.load") != "none":
         options["load"] = params["plant.load"]
-    if name == "puma560" and "puma560.inertia_reference" in params:
-        options["inertia_reference"] = params["puma560.inertia_reference"]
+    if name == "puma560":
+        options["inertia_reference"] = value(params, "puma560.inertia_reference")
     if name == "urdf":
-        options["path"] = params.get("urdf_file", "")
+        options["path"] = value(params, "urdf_file")
     try:
         arm = make_arm(name, **options)
         if nominal:
             return arm
-        if params.get("plant.balance_inertia", False):
+        if value(params, "plant.balance_inertia"):
             from vsc_ros.core.models.pinocchio_arm import PinocchioArm
             from vsc_ros.core.models.uncertainty import balanced_plant
             if not isinstance(arm, PinocchioArm):
@@ -89,46 +90,18 @@ def build_reference(params: dict, n: int):
 
 def build_tables(params: dict, model) -> TorqueTables:
     """The TVSC tables: loaded from ``table.file`` when set, else built from the nominal model."""
-    if params.get("table.file"):
-        try:
-            tables = TorqueTables.load(params["table.file"])
-        except ValueError as error:
-            raise ScenarioError(str(error)) from None
-        if tables.joint_names != model.joint_names:
-            raise ScenarioError(f"table file {params['table.file']} is for joints {list(tables.joint_names)},"
-                                f" not {list(model.joint_names)}")
-        # tau* of (9) depends on c, and TVSC's sliding surface uses the tables' c: a different
-        # sliding_mode.c would be silently ignored
-        if "sliding_mode.c" in params:
-            wanted = np.resize(np.asarray(params["sliding_mode.c"], dtype=float), len(tables.c))
-            if not np.allclose(wanted, tables.c, rtol=1e-12, atol=0.0):
-                raise ScenarioError(f"table file {params['table.file']} was built with c = {tables.c.tolist()}, "
-                                    f"but sliding_mode.c = {list(params['sliding_mode.c'])}: set sliding_mode.c "
-                                    "to the file's c or rebuild the file (vsc-ros table --c ...)")
-        return tables
-    axes = None
-    if params.get("table.joints"):
-        try:
-            axes = [model.joint_names.index(j) for j in params["table.joints"]]
-        except ValueError:
-            raise ScenarioError(f"table.joints {params['table.joints']} are not all joints of the arm "
-                                f"{list(model.joint_names)}") from None
     try:
-        return TorqueTables.build(model, c=_get(params, "sliding_mode.c"),
-                                  mean_velocity=_get(params, "table.mean_velocity"),
-                                  step_deg=_get(params, "table.step_deg"),
-                                  range_deg=(_get(params, "table.min_deg"), _get(params, "table.max_deg")),
-                                  axes=axes)
+        return tables_from_parameters(params, model)
     except ValueError as error:
-        raise ScenarioError(f"table: {error}") from None
+        raise ScenarioError(str(error)) from None
 
 
 def ivsc_gains(params: dict, n: int):
-    if _get(params, "ivsc.gains_from") == "direct":
-        return _get(params, "ivsc.c"), _get(params, "ivsc.k")
-    real = np.resize(np.asarray(_get(params, "ivsc.pole_real")), n)
-    imag = np.resize(np.asarray(_get(params, "ivsc.pole_imag")), n)
-    return gains_from_poles([(r + 1j * i, r - 1j * i) for r, i in zip(real, imag)])
+    """IVSC's (c, k) per joint of the scenario (poles (29) or direct)."""
+    try:
+        return gains_from_parameters(params, n)
+    except ValueError as error:
+        raise ScenarioError(f"ivsc: {error}") from None
 
 
 def ideal_response(params: dict, t, n: int):
@@ -139,15 +112,15 @@ def ideal_response(params: dict, t, n: int):
     ``plant.initial_position_deg`` and the controller's z(0) (``ivsc.integral_start``), not at rest at
     the initial reference.
     """
-    if params.get("reference.type") != "step" or "ivsc.gains_from" not in params:
+    if params.get("reference.type") != "step" or params.get("controller") not in registry.readers("ivsc.gains_from"):
         return None
     try:
         c, k = ivsc_gains(params, n)
         position0 = _joint_vector(params, "plant.initial_position_deg", n, scale=math.pi / 180)
         # the controller's first velocity: measured, or 0 from a backward difference without history
         velocity0 = (_joint_vector(params, "plant.initial_velocity", n)
-                     if params.get("ivsc.velocity_source", "measured") == "measured" else np.zeros(n))
-        integral0 = initial_integral_state(position0, velocity0, c, k, params.get("ivsc.integral_start", "plane"))
+                     if value(params, "ivsc.velocity_source") == "measured" else np.zeros(n))
+        integral0 = initial_integral_state(position0, velocity0, c, k, value(params, "ivsc.integral_start"))
         return ideal_step_response(t, c, k, np.radians(_get(params, "reference.initial_deg")),
                                    np.radians(_get(params, "reference.final_deg")),
                                    _get(params, "reference.step_time"),
@@ -156,49 +129,34 @@ def ideal_response(params: dict, t, n: int):
         return None
 
 
-def build_controller(params: dict, model, tables: TorqueTables | None = None):
-    """The scenario's controller around the nominal ``model`` (tables built unless given)."""
+def build_controller(params: dict, model, previous=None):
+    """The scenario's control law (its registered class's ``from_parameters``) around the nominal ``model``.
+
+    ``previous``: the law it replaces at run time (its expensive parts may be reused, e.g. TVSC's tables)."""
     kind = _get(params, "controller")
-    period = _get(params, "control_period")
+    _get(params, "control_period")
     try:
-        if kind == "tvsc":
-            tables = tables if tables is not None else build_tables(params, model)
-            return TVSC(tables, beta=_get(params, "sliding_mode.beta"),
-                        boundary_layer=_get(params, "sliding_mode.boundary_layer"), control_period=period,
-                        interpolation=_get(params, "table.interpolation"),
-                        averaging=_get(params, "table.averaging"),
-                        velocity_source=_get(params, "sliding_mode.velocity_source"))
-        if kind == "model_smc":
-            return ModelSMC(model, c=_get(params, "sliding_mode.c"), beta=_get(params, "sliding_mode.beta"),
-                            boundary_layer=_get(params, "sliding_mode.boundary_layer"), control_period=period,
-                            velocity_source=_get(params, "sliding_mode.velocity_source"))
-        if kind == "ivsc":
-            c, k = ivsc_gains(params, model.n_joints)
-            return IVSC(model, c, k, position_gain=_get(params, "ivsc.position_gain"),
-                        velocity_gain=_get(params, "ivsc.velocity_gain"),
-                        constant_gain=_get(params, "ivsc.constant_gain"),
-                        delta_constant=_get(params, "ivsc.delta_constant"),
-                        delta_error_gain=_get(params, "ivsc.delta_error_gain"),
-                        switching_function=_get(params, "ivsc.switching_function"),
-                        coriolis_term=params.get("ivsc.coriolis_term", True),
-                        integral_start=params.get("ivsc.integral_start", "plane"),
-                        control_period=period, velocity_source=_get(params, "ivsc.velocity_source"))
-        return ComputedTorque(model, kp=_get(params, "computed_torque.kp"), kd=_get(params, "computed_torque.kd"),
-                              control_period=period,
-                              velocity_source=_get(params, "computed_torque.velocity_source"))
+        law_class = registry.law(kind)
+    except KeyError as error:
+        raise ScenarioError(str(error.args[0])) from None
+    try:
+        law = law_class.from_parameters(params, model, previous=previous)
     except ScenarioError:
         raise
     except ValueError as error:
         raise ScenarioError(f"{kind}: {error}") from None
+    if getattr(law, "reaching_band", None) is None:
+        law.reaching_band = law_class.reaching_band_from(params, model.n_joints)
+    return law
 
 
-def _joint_vector(params, name, n, default=0.0, scale=1.0):
-    value = np.asarray(params.get(name, [default] * n), dtype=float) * scale
-    if value.size == 1:
-        value = np.full(n, value[0])
-    if value.shape != (n,):
-        raise ScenarioError(f"{name} needs {n} values (one per joint), got {value.size}")
-    return value
+def _joint_vector(params, name, n, scale=1.0):
+    vector = np.asarray(value(params, name), dtype=float) * scale
+    if vector.size == 1:
+        vector = np.full(n, vector[0])
+    if vector.shape != (n,):
+        raise ScenarioError(f"{name} needs {n} values (one per joint), got {vector.size}")
+    return vector
 
 
 def plant_options(params: dict, n: int) -> dict:
@@ -207,8 +165,8 @@ def plant_options(params: dict, n: int) -> dict:
                               _joint_vector(params, "plant.disturbance_amplitude", n),
                               _joint_vector(params, "plant.disturbance_frequency", n))
     return dict(control_period=_get(params, "control_period"),
-                substeps=params.get("plant.substeps", 1),
-                engine=params.get("plant.engine", "rk4"), joint_limits=params.get("plant.joint_limits", False),
+                substeps=value(params, "plant.substeps"),
+                engine=value(params, "plant.engine"), joint_limits=value(params, "plant.joint_limits"),
                 initial_position=_joint_vector(params, "plant.initial_position_deg", n, scale=math.pi / 180),
                 initial_velocity=_joint_vector(params, "plant.initial_velocity", n),
                 effort_limits=_joint_vector(params, "plant.effort_limit", n),
@@ -351,29 +309,31 @@ def run_simulation(scenario: Scenario, duration: float | None = None, signals=No
 
 
 # --- the one-thread control loop (vsc_manager) ----------------------------------------------------
-#: the parameter groups each controller kind reads (besides arm, control_period, ...)
-CONTROLLER_GROUPS = {"tvsc": ("sliding_mode.", "table."), "model_smc": ("sliding_mode.",),
-                     "ivsc": ("ivsc.",), "computed_torque": ("computed_torque.",)}
-
-
 def controller_params(params: dict, kind: str) -> dict:
     """``params`` as a scenario of controller ``kind``: its own sections where the scenario has them, the rest
     (a law the scenario does not run) from the shipped scenario of that controller on the same arm
-    (``config/<kind>_<arm>.yaml``, e.g. computed_torque_puma560); ScenarioError when there is none."""
-    if kind not in CONTROLLER_GROUPS:
-        raise ScenarioError(f"unknown controller {kind!r} (known: {', '.join(CONTROLLER_GROUPS)})")
+    (``config/<kind>_<arm>.yaml``, e.g. computed_torque_puma560), else the law's defaults; ScenarioError when a
+    parameter without a default is still missing."""
+    try:
+        law_class = registry.law(kind)
+    except KeyError as error:
+        raise ScenarioError(str(error.args[0])) from None
     merged = {**params, "controller": kind}
-    groups = CONTROLLER_GROUPS[kind]
-    if kind == params.get("controller") or any(name.startswith(groups) for name in params if name != "controller"):
+    groups = tuple(f"{group}." for group in law_class.groups())
+    if kind == params.get("controller") or not groups or any(
+            name.startswith(groups) for name in params if name != "controller"):
         return merged
     from vsc_ros.scenarios.files import load, scenario_names
 
     donor_name = f"{kind}_{params.get('arm')}"
-    if donor_name not in scenario_names():
+    if donor_name in scenario_names():
+        donor = load(donor_name)
+        merged.update({name: v for name, v in donor.items() if name.startswith(groups)})
+        return merged
+    missing = [spec.name for spec in law_class.PARAMETERS if spec.default is None and spec.name not in merged]
+    if missing:
         raise ScenarioError(f"controller {kind}: the scenario has no {'/'.join(groups)} parameters and there is "
-                            f"no scenario {donor_name} to take them from")
-    donor = load(donor_name)
-    merged.update({name: value for name, value in donor.items() if name.startswith(groups)})
+                            f"no scenario {donor_name} to take them from (needed: {', '.join(missing)})")
     return merged
 
 

@@ -9,7 +9,28 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vsc_ros.core.parameters import MAX_ACCELERATION, MAX_RATE, MAX_VELOCITY, ParameterSpec
+
 VELOCITY_SOURCES = ("difference", "measured")
+
+
+def velocity_source_spec(group: str, default: str) -> ParameterSpec:
+    """The ``<group>.velocity_source`` parameter of a law (:class:`VelocityEstimate`)."""
+    return ParameterSpec(f"{group}.velocity_source", "string", "joint velocity: backward difference of the sampled "
+                         "angles or the measured velocity", choices=VELOCITY_SOURCES, default=default)
+
+
+#: the sliding surface sigma = c e + e_dot and its switching term beta sat(sigma / Phi) (paper 000 (21), (23)),
+#: shared by TVSC and the full-model SMC (one spec each: both laws list these objects)
+SLIDING_MODE_PARAMETERS = (
+    ParameterSpec("sliding_mode.c", "double_array", "sliding-surface slopes c_i, sigma = c e + e_dot (21)",
+                  minimum=0.0, maximum=MAX_RATE, exclusive_minimum=True, unit="1/s"),
+    ParameterSpec("sliding_mode.beta", "double_array", "switching gain beta of (23)", minimum=0.0,
+                  maximum=MAX_ACCELERATION, exclusive_minimum=True, default=[45.0], unit="rad/s^2"),
+    ParameterSpec("sliding_mode.boundary_layer", "double_array", "boundary-layer width Phi of sat(sigma/Phi)",
+                  minimum=0.0, maximum=MAX_VELOCITY, exclusive_minimum=True, default=[0.05], unit="rad/s"),
+    velocity_source_spec("sliding_mode", "difference"),
+)
 
 
 @dataclass

@@ -9,12 +9,15 @@
 """
 from __future__ import annotations
 
-from vsc_ros.core.control.base import ControllerMemory, ControlStep, VelocityEstimate, per_joint
+from vsc_ros.core.control.base import (SLIDING_MODE_PARAMETERS, ControlStep, VelocityEstimate, per_joint,
+                                       velocity_source_spec)
+from vsc_ros.core.control.law import ControlLaw
 from vsc_ros.core.control.switching import saturation
 from vsc_ros.core.models.base import ArmModel, matvec
+from vsc_ros.core.parameters import MAX_RATE, ParameterSpec
 
 
-class _NominalModelLaw(ControllerMemory):
+class _NominalModelLaw(ControlLaw):
     """What both baselines share: the nominal model, per-joint gains, the velocity estimate (their only memory)."""
 
     def __init__(self, model: ArmModel, control_period: float, velocity_source: str, **gains):
@@ -36,6 +39,17 @@ class _NominalModelLaw(ControllerMemory):
 
 class ModelSMC(_NominalModelLaw):
     """Sliding-mode control with the exact equivalent control of the nominal model."""
+
+    PARAMETERS = SLIDING_MODE_PARAMETERS
+    REACHING_BAND = "sliding_mode.boundary_layer"
+    SWITCHING_GAINS = ("sliding_mode.beta",)
+
+    @classmethod
+    def from_parameters(cls, params: dict, model, previous=None) -> "ModelSMC":
+        value = cls.parameter
+        return cls(model, c=value(params, "sliding_mode.c"), beta=value(params, "sliding_mode.beta"),
+                   boundary_layer=value(params, "sliding_mode.boundary_layer"), control_period=params["control_period"],
+                   velocity_source=value(params, "sliding_mode.velocity_source"))
 
     def __init__(self, model: ArmModel, c, beta=45.0, boundary_layer=0.05, control_period=1e-3,
                  velocity_source: str = "difference"):
@@ -60,9 +74,22 @@ class ModelSMC(_NominalModelLaw):
 
 
 class ComputedTorque(_NominalModelLaw):
-    """Computed-torque PD control around the nominal model (no sliding variable)."""
+    """Computed-torque PD control around the nominal model (no sliding variable, no switching gain)."""
 
-    boundary_layer = None
+    PARAMETERS = (
+        ParameterSpec("computed_torque.kp", "double_array", "proportional gain Kp", minimum=0.0,
+                      maximum=MAX_RATE ** 2, exclusive_minimum=True, default=[400.0], unit="1/s^2"),
+        ParameterSpec("computed_torque.kd", "double_array", "derivative gain Kd", minimum=0.0, maximum=MAX_RATE,
+                      exclusive_minimum=True, default=[40.0], unit="1/s"),
+        velocity_source_spec("computed_torque", "measured"),
+    )
+
+    @classmethod
+    def from_parameters(cls, params: dict, model, previous=None) -> "ComputedTorque":
+        value = cls.parameter
+        return cls(model, kp=value(params, "computed_torque.kp"), kd=value(params, "computed_torque.kd"),
+                   control_period=params["control_period"],
+                   velocity_source=value(params, "computed_torque.velocity_source"))
 
     def __init__(self, model: ArmModel, kp=400.0, kd=40.0, control_period=1e-3,
                  velocity_source: str = "measured"):

@@ -27,12 +27,47 @@ from __future__ import annotations
 
 import numpy as np
 
-from vsc_ros.core.control.base import ControllerMemory, ControlStep, VelocityEstimate, per_joint
+from vsc_ros.core.control.base import ControlStep, VelocityEstimate, per_joint, velocity_source_spec
+from vsc_ros.core.control.law import ControlLaw
 from vsc_ros.core.control.switching import continuous, sign
 from vsc_ros.core.models.base import ArmModel, matvec
+from vsc_ros.core.parameters import MAX_ACCELERATION, MAX_RATE, MAX_VELOCITY, ParameterSpec
 
 SWITCHING_FUNCTIONS = ("continuous", "sign")
 INTEGRAL_STARTS = ("zero", "plane")
+GAINS_FROM = ("poles", "direct")
+
+_DIRECT = (("ivsc.gains_from", ("direct",)),)
+_POLES = (("ivsc.gains_from", ("poles",)),)
+PARAMETERS = (
+    ParameterSpec("ivsc.gains_from", "string", "poles: c, k from pole_real +/- j pole_imag (29); direct: ivsc.c, "
+                  "ivsc.k", choices=GAINS_FROM, default="poles"),
+    ParameterSpec("ivsc.pole_real", "double_array", "real part of the desired poles", minimum=-MAX_RATE,
+                  maximum=0.0, default=[-20.0], unit="1/s", acts_when=_POLES),
+    ParameterSpec("ivsc.pole_imag", "double_array", "imaginary part of the desired poles", minimum=0.0,
+                  maximum=MAX_RATE, default=[15.0], unit="1/s", acts_when=_POLES),
+    ParameterSpec("ivsc.c", "double_array", "switching-plane slope c_i when gains_from = direct", minimum=0.0,
+                  maximum=MAX_RATE, exclusive_minimum=True, default=[40.0], unit="1/s", acts_when=_DIRECT),
+    ParameterSpec("ivsc.k", "double_array", "integral gain k_i when gains_from = direct", minimum=0.0,
+                  maximum=MAX_RATE, exclusive_minimum=True, default=[15.625], unit="1/s", acts_when=_DIRECT),
+    ParameterSpec("ivsc.position_gain", "double_array", "Psi of (17), <= 0", minimum=-MAX_RATE ** 2, maximum=0.0,
+                  default=[-500.0], unit="1/s^2"),
+    ParameterSpec("ivsc.velocity_gain", "double_array", "Phi of (17), <= 0", minimum=-MAX_RATE, maximum=0.0,
+                  default=[-10.0], unit="1/s"),
+    ParameterSpec("ivsc.constant_gain", "double_array", "phi of (17), <= 0", minimum=-MAX_ACCELERATION,
+                  maximum=0.0, default=[-1.0], unit="rad/s^2"),
+    ParameterSpec("ivsc.delta_constant", "double_array", "delta_1 of (19)", minimum=0.0, maximum=MAX_VELOCITY,
+                  exclusive_minimum=True, default=[0.1], unit="rad/s"),
+    ParameterSpec("ivsc.delta_error_gain", "double_array", "delta_2 of (19)", minimum=0.0, maximum=MAX_RATE,
+                  default=[10.0], unit="1/s"),
+    ParameterSpec("ivsc.switching_function", "string", "P of (18) or sign of (17)", choices=SWITCHING_FUNCTIONS,
+                  default="continuous"),
+    ParameterSpec("ivsc.coriolis_term", "bool", "U_eq includes B^0 theta_dot (nominal Coriolis/centrifugal "
+                  "torque) as (22) does; false: the law printed in paper 003 section 4, without it", default=True),
+    ParameterSpec("ivsc.integral_start", "string", "z(0): plane = on sigma = 0 (no reaching phase; 0 from rest at "
+                  "0), zero = 0", choices=INTEGRAL_STARTS, read_only=True, default="plane"),
+    velocity_source_spec("ivsc", "measured"),
+)
 
 
 def gains_from_poles(poles) -> tuple[np.ndarray, np.ndarray]:
@@ -121,10 +156,38 @@ def initial_integral_state(position, velocity, c, k, integral_start: str = "plan
     return (position + np.asarray(velocity, dtype=float) / c) / k
 
 
-class IVSC(ControllerMemory):
+def gains_from_parameters(params: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(c, k) per joint of a scenario: from the poles (29), or ``ivsc.c`` and ``ivsc.k`` directly."""
+    value = IVSC.parameter
+    if value(params, "ivsc.gains_from") == "direct":
+        return value(params, "ivsc.c"), value(params, "ivsc.k")
+    real = np.resize(np.asarray(value(params, "ivsc.pole_real"), dtype=float), n)
+    imag = np.resize(np.asarray(value(params, "ivsc.pole_imag"), dtype=float), n)
+    return gains_from_poles([(r + 1j * i, r - 1j * i) for r, i in zip(real, imag)])
+
+
+class IVSC(ControlLaw):
     """Integral sliding-mode controller of paper 003 around a nominal :class:`ArmModel`."""
 
     MEMORY = ("integral_state", "_previous_error")
+    PARAMETERS = PARAMETERS
+    #: |sigma| <= delta_1 of P(sigma) (19) counts as reached
+    REACHING_BAND = "ivsc.delta_constant"
+    SWITCHING_GAINS = ("ivsc.position_gain", "ivsc.velocity_gain", "ivsc.constant_gain")
+
+    @classmethod
+    def from_parameters(cls, params: dict, model, previous=None) -> "IVSC":
+        value = cls.parameter
+        c, k = gains_from_parameters(params, model.n_joints)
+        return cls(model, c, k, position_gain=value(params, "ivsc.position_gain"),
+                   velocity_gain=value(params, "ivsc.velocity_gain"),
+                   constant_gain=value(params, "ivsc.constant_gain"),
+                   delta_constant=value(params, "ivsc.delta_constant"),
+                   delta_error_gain=value(params, "ivsc.delta_error_gain"),
+                   switching_function=value(params, "ivsc.switching_function"),
+                   coriolis_term=value(params, "ivsc.coriolis_term"),
+                   integral_start=value(params, "ivsc.integral_start"),
+                   control_period=params["control_period"], velocity_source=value(params, "ivsc.velocity_source"))
 
     def __init__(self, model: ArmModel, c, k, position_gain=-500.0, velocity_gain=-10.0,
                  constant_gain=-1.0, delta_constant=0.1, delta_error_gain=10.0,
@@ -158,7 +221,7 @@ class IVSC(ControllerMemory):
         self.integral_start = integral_start
         self.control_period = float(control_period)
         self.velocity = VelocityEstimate(velocity_source, control_period)
-        self.boundary_layer = self.delta_constant  # width used for the reaching-time metric
+        self.reaching_band = self.delta_constant   # |sigma| <= delta_1 counts as reached (metrics)
         self.reset()
 
     def reset(self) -> None:

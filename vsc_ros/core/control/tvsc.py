@@ -12,16 +12,132 @@ alpha x_d-dot = C q_d_dot + q_d_ddot, which is what is implemented.
 """
 from __future__ import annotations
 
-from vsc_ros.core.control.base import ControllerMemory, ControlStep, VelocityEstimate, per_joint
+import numpy as np
+
+from vsc_ros.core.control.base import SLIDING_MODE_PARAMETERS, ControlStep, VelocityEstimate, per_joint
+from vsc_ros.core.control.law import ControlLaw
 from vsc_ros.core.control.switching import saturation
-from vsc_ros.core.control.tables import INTERPOLATIONS, TorqueTables
+from vsc_ros.core.control.tables import INTERPOLATIONS, TorqueTables, check_cells, grid_points
 from vsc_ros.core.models.base import joint_columns, joint_stack, matrix_entries
+from vsc_ros.core.parameters import ParameterSpec
+
+#: the most table cells a running controller rebuilds when a parameter changes, which holds its loop meanwhile:
+#: at the ~60,000 cells/s measured for the two-link arm about 0.7 s, inside the plant's 2 s command timeout (a
+#: finer table: build it offline, ``vsc-ros table --out`` and ``table.file``)
+LIVE_TABLE_CELLS_MAX = 40_000
+
+#: the parameters the tables are built from (their change means new tables)
+TABLE_PARAMETERS = ("sliding_mode.c", "table.step_deg", "table.min_deg", "table.max_deg", "table.mean_velocity",
+                    "table.joints", "table.file")
+#: with ``table.file`` the grid and the velocity come from the file (its c must equal sliding_mode.c)
+FROM_TABLE_FILE = ("table.step_deg", "table.min_deg", "table.max_deg", "table.mean_velocity", "table.joints")
+
+PARAMETERS = SLIDING_MODE_PARAMETERS + (
+    ParameterSpec("table.step_deg", "double", "table grid step", minimum=0.01, maximum=180.0, default=10.0,
+                  unit="deg"),
+    ParameterSpec("table.min_deg", "double", "table grid start", minimum=-360.0, maximum=360.0, default=-180.0,
+                  unit="deg"),
+    ParameterSpec("table.max_deg", "double", "table grid end", minimum=-360.0, maximum=360.0, default=180.0,
+                  unit="deg"),
+    ParameterSpec("table.mean_velocity", "double_array", "joint velocity x3, x4 the tables assume (paper 000: pi/2)",
+                  default=[np.pi / 2], unit="rad/s"),
+    ParameterSpec("table.interpolation", "string", "table pick-up", choices=INTERPOLATIONS, default="nearest"),
+    ParameterSpec("table.averaging", "bool", "buffer averaging (22) of consecutive table torques", default=True),
+    ParameterSpec("table.joints", "string_array", "joints the tables span (empty: those M and h + g depend on)",
+                  read_only=True, default=[]),
+    ParameterSpec("table.file", "string", "load tables from this .npz (vsc-ros table --out) instead of building "
+                  "them (empty: build)", read_only=True, default=""),
+)
 
 
-class TVSC(ControllerMemory):
+def tables_from_parameters(params: dict, model) -> TorqueTables:
+    """The TVSC tables of a scenario: loaded from ``table.file`` when set, else built from the nominal model
+    (Tables 1-2, eqs. 7-11). ValueError saying why not."""
+    value = TVSC.parameter
+    if value(params, "table.file"):
+        path = params["table.file"]
+        tables = TorqueTables.load(path)
+        if tables.joint_names != model.joint_names:
+            raise ValueError(f"table file {path} is for joints {list(tables.joint_names)},"
+                             f" not {list(model.joint_names)}")
+        # tau* of (9) depends on c, and TVSC's sliding surface uses the tables' c: a different
+        # sliding_mode.c would be silently ignored
+        if "sliding_mode.c" in params:
+            wanted = np.resize(np.asarray(params["sliding_mode.c"], dtype=float), len(tables.c))
+            if not np.allclose(wanted, tables.c, rtol=1e-12, atol=0.0):
+                raise ValueError(f"table file {path} was built with c = {tables.c.tolist()}, but sliding_mode.c = "
+                                 f"{list(params['sliding_mode.c'])}: set sliding_mode.c to the file's c or rebuild "
+                                 "the file (vsc-ros table --c ...)")
+        return tables
+    axes = None
+    joints = value(params, "table.joints")
+    if joints:
+        try:
+            axes = [model.joint_names.index(j) for j in joints]
+        except ValueError:
+            raise ValueError(f"table.joints {joints} are not all joints of the arm "
+                             f"{list(model.joint_names)}") from None
+    try:
+        return TorqueTables.build(model, c=value(params, "sliding_mode.c"),
+                                  mean_velocity=value(params, "table.mean_velocity"),
+                                  step_deg=value(params, "table.step_deg"),
+                                  range_deg=(value(params, "table.min_deg"), value(params, "table.max_deg")),
+                                  axes=axes)
+    except ValueError as error:
+        raise ValueError(f"table: {error}") from None
+
+
+def _table_key(params: dict) -> tuple:
+    return tuple(repr(params.get(name)) for name in TABLE_PARAMETERS)
+
+
+class TVSC(ControlLaw):
     """Table look-up sliding-mode controller over prebuilt :class:`TorqueTables`."""
 
     MEMORY = ("_previous_table_torque",)
+    PARAMETERS = PARAMETERS
+    REACHING_BAND = "sliding_mode.boundary_layer"
+    SWITCHING_GAINS = ("sliding_mode.beta",)
+
+    @classmethod
+    def from_parameters(cls, params: dict, model, previous=None) -> "TVSC":
+        """TVSC of a scenario; the tables of ``previous`` (a TVSC) are kept when none of
+        :data:`TABLE_PARAMETERS` changed (a gain changed at run time needs no new tables)."""
+        key = _table_key(params)
+        if isinstance(previous, TVSC) and previous.table_key == key:
+            tables = previous.tables
+        else:
+            tables = tables_from_parameters(params, model)
+        value = cls.parameter
+        law = cls(tables, beta=value(params, "sliding_mode.beta"),
+                  boundary_layer=value(params, "sliding_mode.boundary_layer"),
+                  control_period=params["control_period"], interpolation=value(params, "table.interpolation"),
+                  averaging=value(params, "table.averaging"),
+                  velocity_source=value(params, "sliding_mode.velocity_source"))
+        law.table_key = key
+        return law
+
+    @classmethod
+    def live_change_error(cls, params: dict, model, previous=None) -> str | None:
+        """Why a run-time change to ``params`` is refused: new tables of more than :data:`LIVE_TABLE_CELLS_MAX`
+        cells (the rebuild holds the node's loop)."""
+        if (isinstance(previous, TVSC) and previous.table_key == _table_key(params)) or params.get("table.file"):
+            return None
+        joints = params.get("table.joints") or [model.joint_names[a] for a in model.configuration_joints]
+        value = cls.parameter
+        try:
+            points = grid_points(value(params, "table.step_deg"),
+                                 (value(params, "table.min_deg"), value(params, "table.max_deg")))
+            check_cells(points, joints, model.n_joints, LIVE_TABLE_CELLS_MAX)
+        except ValueError as error:
+            return str(error)
+        return None
+
+    @classmethod
+    def inert_reason(cls, name: str, params: dict) -> str | None:
+        if name in FROM_TABLE_FILE and params.get("table.file"):
+            return f"the tables come from table.file {params['table.file']}"
+        return None
 
     def __init__(self, tables: TorqueTables, beta=45.0, boundary_layer=0.05, control_period=1e-3,
                  interpolation: str = "nearest", averaging: bool = True,
@@ -37,6 +153,7 @@ class TVSC(ControllerMemory):
         self.averaging = bool(averaging)
         self.velocity = VelocityEstimate(velocity_source, control_period)
         self._joint_gains = list(zip(self.c.tolist(), self.beta.tolist(), self.boundary_layer.tolist()))
+        self.table_key = None   # from_parameters: what the tables were built from
         self.reset()
 
     def reset(self) -> None:

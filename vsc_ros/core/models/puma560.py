@@ -97,6 +97,8 @@ ARMATURE = (0.7766, 2.3616, 0.5827)
 PAPER_LOAD = MappingProxyType({"load_mass_3": 15.03, "gyration_scale_3": 6.0})
 
 INERTIA_REFERENCES = ("link_frame", "com")
+#: load variations of the plant (``plant.load``): none, or paper 003's load case (:data:`PAPER_LOAD`)
+LOADS = ("none", "paper")
 DEFAULT_INERTIA_REFERENCE = "link_frame"
 
 
