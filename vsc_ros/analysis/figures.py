@@ -23,7 +23,25 @@ from vsc_ros.analysis.metrics import SETTLE_TOLERANCE_RAD
 
 __all__ = ["write_figures", "ideal_step_response"]
 
-TVSC_FAMILY = ("tvsc", "model_smc")
+
+
+def _paper(kind: str) -> str | None:
+    """The paper whose figure counterparts a run of controller ``kind`` gets (its law's ``PAPER``)."""
+    from vsc_ros.core.control import registry
+
+    try:
+        return registry.law(kind).PAPER
+    except KeyError:
+        return None
+
+
+def _signal_label(kind: str, signal: str, default: str) -> str:
+    from vsc_ros.core.control import registry
+
+    try:
+        return registry.law(kind).SIGNALS.get(signal, default)
+    except KeyError:
+        return default
 DPI = 100
 
 
@@ -191,8 +209,9 @@ def write_figures(run, out_dir: str | os.PathLike) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     out: list[Path] = []
     kind = run.controller
+    paper = _paper(kind)
     deg = 180.0 / np.pi
-    if kind in TVSC_FAMILY:
+    if paper == "000":
         _angles(run, out_dir, out, "paper000_fig2_joint_angles.png",
                 "counterpart of paper 000 Fig. 2: joint angles q1, q2 and their references")
         if "sliding_surface" in run.signals:
@@ -200,16 +219,14 @@ def write_figures(run, out_dir: str | os.PathLike) -> list[Path]:
                      "counterpart of paper 000 Fig. 3: sliding variables sigma = c e + e_dot "
                      "(band: +/- Phi)", run.boundary_layer)
         if "table_torque" in run.signals:
-            label = "tau^ (N m)" if kind == "tvsc" else "model torque tau* (N m)"
+            meaning = _signal_label(kind, "table_torque", "table torque (N m)")
             _per_joint(run, out_dir, out, "paper000_fig4_table_torque.png",
-                       "counterpart of paper 000 Fig. 4: the value of tau^ (table torque after "
-                       "averaging (22))" if kind == "tvsc" else
-                       "counterpart of paper 000 Fig. 4: model torque (full-model SMC, in place of tau^)",
-                       run.signals["table_torque"], label)
+                       f"counterpart of paper 000 Fig. 4: {meaning.rsplit(' (', 1)[0]}",
+                       run.signals["table_torque"], meaning.split(":")[0].split(" of ")[0] + " (N m)")
         _per_joint(run, out_dir, out, "paper000_fig5_angular_errors.png",
                    "counterpart of paper 000 Fig. 5: angular errors e = q - q_d", run.error,
                    "error (deg)", scale=deg)
-    elif kind == "ivsc":
+    elif paper == "003":
         _angles(run, out_dir, out, "paper003_fig2_angle_responses.png",
                 "counterpart of paper 003 Fig. 2: angle responses (dotted: ideal sliding-mode "
                 "response)" if run.params.get("reference.type") == "step" else

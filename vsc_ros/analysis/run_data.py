@@ -172,21 +172,15 @@ def flatten_params(tree: Any) -> dict:
 
 
 def boundary_layer_from_params(params: dict, n: int) -> np.ndarray | None:
-    """The reaching-time width of the scenario's controller, per joint (``None`` if it has none)."""
-    kind = params.get("controller")
-    name = {"tvsc": "sliding_mode.boundary_layer", "model_smc": "sliding_mode.boundary_layer",
-            "ivsc": "ivsc.delta_constant"}.get(kind)
-    if name is None or name not in params:
-        return None
+    """The reaching-time band of the scenario's controller per joint: the parameter its law declares as
+    ``REACHING_BAND`` (``None`` for a law without one, or one not registered here)."""
+    from vsc_ros.core.control import registry
+
     try:
-        value = np.asarray(params[name], dtype=float).reshape(-1)
-    except (TypeError, ValueError):
+        law = registry.law(params.get("controller"))
+    except KeyError:
         return None
-    if value.size == 1:
-        value = np.full(n, value[0])
-    if value.size != n:
-        return None
-    return value
+    return law.reaching_band_from(params, n)
 
 
 def _match_topic(bag_topics: dict, relative: str) -> list[str]:

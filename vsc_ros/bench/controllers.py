@@ -1,6 +1,8 @@
 """Per-step compute cost of the controllers, measured side by side on the same states.
 
-The states come from one simulation of the arm's TVSC scenario. Each round times every controller
+The states come from one simulation of the arm's TVSC scenario. Every registered law is timed
+(:mod:`vsc_ros.core.control.registry`; one without a shipped ``<law>_<arm>`` scenario is built from the TVSC
+scenario with its own defaults, :func:`vsc_ros.scenarios.controller_params`). Each round times every controller
 over all states, in a rotated order so no controller always runs first (machines here are noisy);
 the report gives the median over rounds, in microseconds per control step, and the ratio TVSC /
 full-model SMC, which is the paper-000 claim ("calculation time can be greatly decreased").
@@ -11,7 +13,25 @@ import time
 
 import numpy as np
 
-CONTROLLERS = ("tvsc", "model_smc", "ivsc", "computed_torque")
+
+
+def _controllers(source_params: dict, arm: str) -> dict:
+    """name -> law of every registered controller that can be built for ``arm`` (one line on stderr for one
+    that cannot: it needs parameters without defaults and the arm has no scenario of it)."""
+    import sys
+
+    from vsc_ros import scenarios
+    from vsc_ros.core.control import registry
+
+    built = {}
+    for name in registry.names():
+        try:
+            params = (scenarios.load(f"{name}_{arm}") if f"{name}_{arm}" in scenarios.scenario_names()
+                      else scenarios.controller_params(source_params, name))
+            built[name] = scenarios.build(params).controller
+        except scenarios.ScenarioError as error:
+            print(f"bench controllers: {name} left out on {arm}: {error}", file=sys.stderr)
+    return built
 
 
 def benchmark_controllers(arm: str = "two_link", samples: int = 2000, rounds: int = 7) -> dict:
@@ -22,11 +42,11 @@ def benchmark_controllers(arm: str = "two_link", samples: int = 2000, rounds: in
     result = scenarios.run_simulation(source, duration)
     references = [source.reference(t) for t in result.t]
     states = list(zip(result.q, result.q_dot))
-    controllers = {name: scenarios.build(scenarios.load(f"{name}_{arm}")).controller
-                   for name in CONTROLLERS}
-    timings: dict[str, list[float]] = {name: [] for name in CONTROLLERS}
+    controllers = _controllers(source.params, arm)
+    names = tuple(controllers)
+    timings: dict[str, list[float]] = {name: [] for name in names}
     for round_index in range(rounds):
-        order = CONTROLLERS[round_index % len(CONTROLLERS):] + CONTROLLERS[:round_index % len(CONTROLLERS)]
+        order = names[round_index % len(names):] + names[:round_index % len(names)]
         for name in order:
             controller = controllers[name]
             controller.reset()
@@ -36,19 +56,15 @@ def benchmark_controllers(arm: str = "two_link", samples: int = 2000, rounds: in
                 update(q, q_dot, q_ref, q_ref_dot, q_ref_ddot)
             timings[name].append((time.perf_counter() - start) / len(states) * 1e6)
     per_step = {name: float(np.median(values)) for name, values in timings.items()}
+    report = {"arm": arm, "samples": len(states), "rounds": rounds, "per_step_us": per_step}
+    # paper 000's claim: TVSC against the full-model SMC it approximates; what TVSC replaces (tau*, mu* from the
+    # model) against what replaces it (look-up + averaging); the rest of the law is common to both, so even a
+    # free look-up leaves ratio_with_free_lookup
     parts = _law_parts(controllers["tvsc"], controllers["model_smc"], states, rounds)
-    return {
-        "arm": arm,
-        "samples": len(states),
-        "rounds": rounds,
-        "per_step_us": per_step,
-        "tvsc_over_model_smc": per_step["tvsc"] / per_step["model_smc"],
-        # what TVSC replaces (tau*, mu* from the model) against what replaces it (look-up + averaging);
-        # the rest of the law is common to both, so even a free look-up leaves this ratio:
-        "parts_us": parts,
-        "ratio_with_free_lookup": (per_step["tvsc"] - parts["table_lookup"] - parts["averaging"])
-        / per_step["model_smc"],
-    }
+    report.update(tvsc_over_model_smc=per_step["tvsc"] / per_step["model_smc"], parts_us=parts,
+                  ratio_with_free_lookup=(per_step["tvsc"] - parts["table_lookup"] - parts["averaging"])
+                  / per_step["model_smc"])
+    return report
 
 
 def _law_parts(tvsc, model_smc, states, rounds: int) -> dict:

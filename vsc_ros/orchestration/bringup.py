@@ -551,7 +551,7 @@ def count_check(reports: dict, restarted=()) -> dict:
     published[topics.CLOCK] = plant.get("clock") or None
     published["/" + topics.REFERENCE] = reports.get(topics.TRAJECTORY_NODE, {}).get("published", {}).get("reference")
     owners["/" + topics.REFERENCE] = topics.TRAJECTORY_NODE
-    for node in set(topics.CONTROLLER_NODES.values()):
+    for node in topics.CONTROLLER_EXECUTABLES:
         pair = [name for name in (node, topics.standby_name(node)) if name in reports]   # a standby's on the same topics
         if pair:
             for topic, key in ((topics.EFFORT_COMMAND, "effort_command"),

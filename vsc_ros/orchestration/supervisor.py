@@ -191,7 +191,7 @@ def consequences(reports: dict) -> list[str]:
         torque = ", ".join(f"{t:.1f}" for t in brakes["max_brake_torque_nm"])
         lines.append(f"{topics.PLANT_NODE} braked the joints {brakes['engaged']} time(s) ({held}; "
                      f"{brakes['braked_samples']} periods, brake torque up to [{torque}] N m)")
-    primaries = sorted(set(topics.CONTROLLER_NODES.values()))
+    primaries = list(topics.CONTROLLER_EXECUTABLES)
     for node in primaries + [topics.standby_name(name) for name in primaries]:
         report = reports.get(node)
         if not report:

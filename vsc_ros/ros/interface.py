@@ -54,6 +54,7 @@ second in chunks, signals and applied effort at the rates their parameters set.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 JOINT_STATES = "joint_states"
@@ -73,6 +74,10 @@ MODES = ("lockstep", "realtime")
 DEFAULT_MODE = "lockstep"
 
 
+#: the controller executable that runs any registered law
+GENERIC_CONTROLLER_NODE = "controller_node"
+
+
 @dataclass(frozen=True)
 class NodeSpec:
     """One vsc_ros node executable (its node name is the executable's name)."""
@@ -82,7 +87,8 @@ class NodeSpec:
     class_name: str
     role: str                      # plant | trajectory | controller | recorder | manager
     takes_mode: bool = False       # declares the ``mode`` parameter (the others refuse it)
-    controllers: tuple[str, ...] = ()   # role controller: the ``controller`` parameter values it serves
+    #: role controller: the ``controller`` parameter values it serves (empty: any registered law)
+    controllers: tuple[str, ...] = ()
 
     @property
     def entry_point(self) -> str:
@@ -100,6 +106,10 @@ NODES = (
              takes_mode=True, controllers=("ivsc",)),
     NodeSpec("baseline_controller", "vsc_ros.ros.nodes.baseline_controller", "BaselineController", "controller",
              takes_mode=True, controllers=("model_smc", "computed_torque")),
+    # any registered law (vsc_ros.controllers entry points), chosen by its ``controller`` parameter: what runs a
+    # law another package registers, and any shipped one too
+    NodeSpec(GENERIC_CONTROLLER_NODE, "vsc_ros.ros.nodes.generic_controller", "GenericController", "controller",
+             takes_mode=True),
     NodeSpec("trajectory_publisher", "vsc_ros.ros.nodes.trajectory_publisher", "TrajectoryPublisher", "trajectory"),
     NodeSpec("plant_sim", "vsc_ros.ros.nodes.plant_sim", "PlantSim", "plant", takes_mode=True),
     # the one-thread loop (arm + controllers + reference in one process); a run starts it instead of the
@@ -131,8 +141,33 @@ def spec_of(node_name: str) -> NodeSpec:
     raise KeyError(f"no vsc_ros node named {node_name!r}")
 
 
-#: controller kind (the scenario's ``controller``) -> the executable that runs it
-CONTROLLER_NODES = {kind: spec.executable for spec in NODES for kind in spec.controllers}
+class _ControllerNodes(Mapping):
+    """controller kind (the scenario's ``controller``) -> the executable that runs it: the named node that serves
+    it (``tvsc_controller``, ...), else :data:`GENERIC_CONTROLLER_NODE`. Its keys are the registered laws
+    (:mod:`vsc_ros.core.control.registry`, imported when first asked: setup.py reads this module by path)."""
+
+    _NAMED = {kind: spec.executable for spec in NODES for kind in spec.controllers}
+
+    def _kinds(self) -> tuple[str, ...]:
+        from vsc_ros.core.control import registry
+
+        return registry.names()
+
+    def __getitem__(self, kind: str) -> str:
+        if kind not in self._kinds():
+            raise KeyError(kind)
+        return self._NAMED.get(kind, GENERIC_CONTROLLER_NODE)
+
+    def __iter__(self):
+        return iter(self._kinds())
+
+    def __len__(self) -> int:
+        return len(self._kinds())
+
+
+CONTROLLER_NODES = _ControllerNodes()
+#: every controller executable (the named ones and the generic one)
+CONTROLLER_EXECUTABLES = tuple(spec.executable for spec in NODES if spec.role == "controller")
 PLANT_NODE = next(spec.executable for spec in NODES if spec.role == "plant")
 TRAJECTORY_NODE = next(spec.executable for spec in NODES if spec.role == "trajectory")
 RECORDER_NODE = next(spec.executable for spec in NODES if spec.role == "recorder")

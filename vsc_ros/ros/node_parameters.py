@@ -12,9 +12,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from vsc_ros.core.control import registry
+from vsc_ros.core.parameters import ParameterSpec
 from vsc_ros.core.redundancy import DEFAULT_TAKEOVER_PERIODS, REDUNDANCY
 from vsc_ros.ros.interface import DEFAULT_MODE, MODES
-from vsc_ros.scenarios.schema import ParameterSpec
 
 #: effort outputs of a controller node: the stamped JointState, ros2_control's Float64MultiArray, or both
 COMMAND_INTERFACES = ("stamped", "array", "both")
@@ -22,8 +23,8 @@ COMMAND_INTERFACES = ("stamped", "array", "both")
 STALE_ACTIONS = ("zero", "hold")
 #: what the plant does when commands stop coming (realtime)
 ON_COMMAND_TIMEOUT = ("zero", "hold", "brake")
-#: the control laws a manager can load
-CONTROLLER_KINDS = ("tvsc", "ivsc", "model_smc", "computed_torque")
+#: the control laws a manager can load: every registered one
+CONTROLLER_KINDS = registry.names()
 #: a message rate divisor: publish every N-th sample
 _EVERY = dict(minimum=0, maximum=1_000_000)
 
@@ -170,7 +171,7 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p fo
         _NICE,
         _own("bag_dir", "string", "", "bag directory to create (must not exist or be empty)", read_only=True),
         _own("controller", "string", "tvsc", "scenario controller: chooses the <controller>/signals topic",
-             choices=("tvsc", "ivsc", "model_smc", "computed_torque"), read_only=True),
+             choices=CONTROLLER_KINDS, read_only=True),
         _own("topics", "string_array", [""], "topics to record, each required before ~/ready (default: every "
              "topic of the scenario graph, the loop's required)", read_only=True),
         _own("command_publishers", "integer", 1, "publishers the effort command topic must have before ~/ready: "

@@ -35,9 +35,27 @@ DEFAULT_TUBE_VELOCITY = 0.5
 TIME_POINTS = 60
 TUBE_SAMPLES = 4
 SEARCH_ROUNDS = 6
-#: the switching gains each controller has, per paper condition
-GAINS = {"tvsc": ("sliding_mode.beta",), "model_smc": ("sliding_mode.beta",),
-         "ivsc": ("ivsc.position_gain", "ivsc.velocity_gain", "ivsc.constant_gain")}
+#: the papers whose conditions this module evaluates (a law's ``PAPER``): 000 (11), (13); 003 (23a-c)
+PAPERS = ("000", "003")
+
+
+def law_of(params: dict):
+    """The registered law class of the scenario's controller."""
+    from vsc_ros.core.control import registry
+
+    return registry.law(params["controller"])
+
+
+def paper_of(params: dict) -> str | None:
+    """The paper whose conditions apply to the scenario's law (``None``: none here do)."""
+    return law_of(params).PAPER
+
+
+def layer_of(params: dict) -> tuple[str, str]:
+    """(switching gain, the layer it acts over) of the scenario's law: sat(sigma / Phi)'s beta and Phi, P(sigma)'s
+    phi and delta_1."""
+    law = law_of(params)
+    return law.SWITCHING_GAINS[-1], law.REACHING_BAND
 
 
 class DesignError(montecarlo.StudyError):
@@ -105,7 +123,7 @@ def visited_states(base: dict, tube_rad: float, tube_velocity: float, time_point
     samples = [reference(tk) for tk in t]
     q_ref, q_ref_dot, q_ref_ddot = (np.array([s[i] for s in samples]) for i in range(3))
     repeat = 1 + tube_samples
-    if base["controller"] == "ivsc":
+    if paper_of(base) == "003":
         fine = np.linspace(0.0, base["duration"], 20 * time_points + 1)
         ideal = scenarios.ideal_response(base, fine, n)
         if ideal is None:   # no step: the reference path itself is the centre of the tube
@@ -127,19 +145,21 @@ def visited_states(base: dict, tube_rad: float, tube_velocity: float, time_point
 class ConditionEvaluator:
     """The condition terms of the scenario's law over the visited states, for one plant point at a time."""
 
-    def __init__(self, base: dict, states: dict):
+    def __init__(self, base: dict, states: dict, exact: bool = False):
         self.base = base
         self.states = states
         self.controller = base["controller"]
+        self.paper = paper_of(base)
         self.model = scenarios.build_arm(base, nominal=True)
         q, q_dot = states["q"], states["q_dot"]
-        if self.controller == "tvsc":
-            tables = scenarios.build_tables(base, self.model)
-            tau_hat, mu_hat = tables.lookup(q, base["table.interpolation"])
-            self.estimates = (np.array(tau_hat), np.array(mu_hat))     # copies: look-ups may be views
-        elif self.controller == "model_smc":
-            inertia = self.model.mass_matrix(q)
-            self.estimates = (self.model.bias(q, q_dot) - np.matvec(inertia, states["c"] * q_dot), inertia)
+        if self.paper == "000":
+            if exact:   # mu^ = M0(q), tau^ = tau* of the nominal model: the limit of a table grid step -> 0
+                inertia = self.model.mass_matrix(q)
+                self.estimates = (self.model.bias(q, q_dot) - np.matvec(inertia, states["c"] * q_dot), inertia)
+            else:       # the law's own estimates of tau*, mu* over the states (TVSC: its tables)
+                law = scenarios.build_controller(base, self.model)
+                tau_hat, mu_hat = law.equivalent_control_estimate(q, q_dot)
+                self.estimates = (np.array(tau_hat), np.array(mu_hat))     # copies: look-ups may be views
 
     #: the margin of (8)'s ``sliding_requirement_with_margin`` (IVSC)
     margin = 1.0
@@ -153,7 +173,7 @@ class ConditionEvaluator:
             _vector(row, "plant.disturbance_amplitude", n))
         s = self.states
         with np.errstate(all="ignore"):
-            if self.controller == "ivsc":
+            if self.paper == "003":
                 gains = gains if gains is not None else current_ivsc_gains(row, n)
                 layer = None if row.get("ivsc.switching_function") == "sign" else (
                     _vector(row, "ivsc.delta_constant", n), _vector(row, "ivsc.delta_error_gain", n),
@@ -172,7 +192,7 @@ def _vector(params: dict, name: str, n: int) -> np.ndarray:
 
 def current_ivsc_gains(params: dict, n: int):
     """(Psi, Phi, phi) per joint of the scenario."""
-    return tuple(_vector(params, name, n) for name in GAINS["ivsc"])
+    return tuple(_vector(params, name, n) for name in law_of(params).SWITCHING_GAINS)
 
 
 # --- suprema over the box -------------------------------------------------------------------------
@@ -345,25 +365,21 @@ def grid_verdict(base: dict, box: dict, states: dict, samples: int, seed: int, r
                  finest_deg: float = 1.25) -> str:
     """When (11) fails for TVSC: does it hold with the exact nominal inertia (a grid step -> 0), and if so
     from which table step on (the step halved from the scenario's down to ``finest_deg``)?"""
-    def holds(params, controller):
-        evaluate = ConditionEvaluator(dict(params, controller=controller), states)
+    def holds(params, exact=False):
+        evaluate = ConditionEvaluator(params, states, exact=exact)
         return float(np.max(suprema(evaluate, params, box, samples, seed, rounds)["sup"]["row_sum"])) < 1.0
 
-    if not holds(base, "model_smc"):
+    if not holds(base, exact=True):
         return ("(11) fails with the exact nominal inertia too (mu^ = M0(q), any grid step): the box's plants are "
                 "too far from the nominal model, no table step passes")
     step = base["table.step_deg"] / 2
     while step >= finest_deg:
-        if holds(dict(base, **{"table.step_deg": step}), "tvsc"):
+        if holds(dict(base, **{"table.step_deg": step})):
             return f"(11) holds with table.step_deg = {step:g} (the scenario has {base['table.step_deg']:g})"
         step /= 2
     return f"(11) holds with the exact nominal inertia but with no table step down to {finest_deg:g} deg"
 
 
-#: the boundary layer each law's switching gain acts over (sat(sigma / Phi), P(sigma) with delta_1)
-LAYERS = {"tvsc": ("sliding_mode.beta", "sliding_mode.boundary_layer"),
-          "model_smc": ("sliding_mode.beta", "sliding_mode.boundary_layer"),
-          "ivsc": ("ivsc.constant_gain", "ivsc.delta_constant")}
 
 
 def sampled_loop(report: dict, base: dict) -> dict:
@@ -373,7 +389,7 @@ def sampled_loop(report: dict, base: dict) -> dict:
     TVSC / SMC: sup K_ii beta Ts / Phi, layer K_ii beta Ts; IVSC: the sups over the box and the states."""
     n = len(report["joints"])
     found = report["conditions"]
-    if base["controller"] == "ivsc":
+    if paper_of(base) == "003":
         sampled = dict(found["sampled"])
         sampled["layer_needed"] = (None if sampled["layer_needed"] is None else
                                    np.maximum(np.asarray(sampled["layer_needed"]), 0.0).tolist())
@@ -395,7 +411,7 @@ def scaled_layer(base: dict, report: dict) -> dict | None:
     needed = report["sampled_loop"]["layer_needed"]
     if needed is None:
         return None
-    _, layer_name = LAYERS[base["controller"]]
+    _, layer_name = layer_of(base)
     layer = _vector(base, layer_name, len(report["joints"]))
     return {"name": layer_name, "current": layer.tolist(), "proposed": np.maximum(layer, needed).tolist()}
 
@@ -426,9 +442,11 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
            tube_rad: float = DEFAULT_TUBE_RAD, tube_velocity: float = DEFAULT_TUBE_VELOCITY,
            rounds: int = SEARCH_ROUNDS, scale_layer: bool = False, tube_samples: int = TUBE_SAMPLES) -> dict:
     """The report of ``vsc-ros design``: box, states, every term's sup and convergence, bounds and gains."""
-    if base["controller"] not in GAINS:
-        raise DesignError(f"controller {base['controller']!r} has no switching gain to design "
-                          f"(paper 000 (13) and paper 003 (23) are for {', '.join(GAINS)})")
+    law = law_of(base)
+    if not law.SWITCHING_GAINS or law.PAPER not in PAPERS:
+        what = "has no switching gain (SWITCHING_GAINS)" if not law.SWITCHING_GAINS else f"is of no paper here (PAPER {law.PAPER!r})"
+        raise DesignError(f"controller {base['controller']!r} {what}: vsc-ros design evaluates paper 000 (11), (13) "
+                          "and paper 003 (23), for laws that declare PAPER '000' or '003' and their SWITCHING_GAINS")
     if not margin >= 1.0 or not math.isfinite(margin):
         raise DesignError(f"--margin must be a finite number >= 1 (the bound x margin), got {margin}")
     if samples < 0:
@@ -446,13 +464,13 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
     evaluate = ConditionEvaluator(base, states)
     n = evaluate.model.n_joints
     result = suprema(evaluate, base, box, samples, seed, rounds,
-                     search=IVSC_SEARCH["current"] if base["controller"] == "ivsc" else None)
+                     search=IVSC_SEARCH["current"] if law.PAPER == "003" else None)
     sup = result["sup"]
-    if base["controller"] == "ivsc":
+    if law.PAPER == "003":
         found = _ivsc_conditions(evaluate, base, box, samples, seed, sup, current_ivsc_gains(base, n), margin, rounds)
     else:
         found = _tvsc_conditions(sup, _vector(base, "sliding_mode.beta", n), margin, result["per_point"])
-        if base["controller"] == "tvsc" and not found["condition_11"]:
+        if "table.step_deg" in {spec.name for spec in law.PARAMETERS} and not found["condition_11"]:
             found["grid"] = grid_verdict(base, box, states, samples, seed, rounds)
         if not found["condition_11"]:      # any mu^: the tables' and the full model's alike
             found["obstruction"] = table_obstruction(base, box, states, min(samples, 28), seed)
@@ -547,7 +565,7 @@ def format_report(report: dict) -> str:
                          + ("  (> 1: sigma crosses the layer within one period, chattering; > 2: diverges inside it)"
                             if max(loop[which]) > 1 else "  (<= 1: no sign flip per period)"))
     if loop.get("layer_needed") is not None:
-        name = LAYERS[report["controller"]][1]
+        name = layer_of(report)[1]
         lines.append(f"smallest {name} for lambda Ts <= 1 with the proposed gains: "
                      + " ".join(f"{v:.4g}" for v in loop["layer_needed"])
                      + (" (applied: --scale-layer)" if report.get("layer") else " (not applied; --scale-layer applies it)"))
@@ -567,7 +585,7 @@ def designed_scenario(path, report: dict) -> str:
         group, key = name.split(".")
         tree[group][key] = yaml.safe_load(value)
     tree["scenario"] = f"{tree.get('scenario', 'scenario')}_designed"
-    source = "003 (23a-b), phi from (8)" if report["controller"] == "ivsc" else "000 (13)"
+    source = "003 (23a-b), phi from (8)" if paper_of(report) == "003" else "000 (13)"
     layer = f"; {report['layer']['name']} for the sampled loop (lambda Ts <= 1)" if report.get("layer") else ""
     header = (f"# Gains designed by vsc-ros design {report['scenario']} (box {', '.join(report['vary'])}, "
               f"margin {report['margin']:g}) from paper {source}{layer}\n")

@@ -43,6 +43,10 @@ class ModelSMC(_NominalModelLaw):
     PARAMETERS = SLIDING_MODE_PARAMETERS
     REACHING_BAND = "sliding_mode.boundary_layer"
     SWITCHING_GAINS = ("sliding_mode.beta",)
+    PAPER = "000"
+    SIGNALS = {"sliding_surface": "sigma = c e + e_dot (21) (rad/s)", "error": "e = q - q_d (rad)",
+               "error_rate": "e_dot = q_dot - q_d_dot (rad/s)", "switching": "sat(sigma / Phi) (1)",
+               "table_torque": "model torque tau* of (9) at the current state (in place of TVSC's tau^) (N m)"}
 
     @classmethod
     def from_parameters(cls, params: dict, model, previous=None) -> "ModelSMC":
@@ -54,6 +58,11 @@ class ModelSMC(_NominalModelLaw):
     def __init__(self, model: ArmModel, c, beta=45.0, boundary_layer=0.05, control_period=1e-3,
                  velocity_source: str = "difference"):
         super().__init__(model, control_period, velocity_source, c=c, beta=beta, boundary_layer=boundary_layer)
+
+    def equivalent_control_estimate(self, q, q_dot):
+        """(tau*, mu*) of the nominal model at the states: the exact estimates TVSC's tables approximate."""
+        inertia = self.model.mass_matrix(q)
+        return self.model.bias(q, q_dot) - matvec(inertia, self.c * q_dot), inertia
 
     def update(self, q, q_dot_measured, q_ref, q_ref_dot, q_ref_ddot, elapsed=None) -> ControlStep:
         """One sample; ``elapsed`` is the time since the previous one when it is not one period."""
@@ -83,6 +92,7 @@ class ComputedTorque(_NominalModelLaw):
                       exclusive_minimum=True, default=[40.0], unit="1/s"),
         velocity_source_spec("computed_torque", "measured"),
     )
+    SIGNALS = {"error": "e = q - q_d (rad)", "error_rate": "e_dot = q_dot - q_d_dot (rad/s)"}
 
     @classmethod
     def from_parameters(cls, params: dict, model, previous=None) -> "ComputedTorque":

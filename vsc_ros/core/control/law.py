@@ -14,7 +14,12 @@ A law is a class registered under the entry-point group ``vsc_ros.controllers``
   changed at run time), a hot standby or a bumpless switch continues where the other one was;
 * ``REACHING_BAND``: the name of its parameter that bounds |sigma| for the reaching-time metric (``None``:
   the law has no sliding variable, and ``analyze`` reports no reaching time);
-* ``SWITCHING_GAINS``: its switching-gain parameters, for ``vsc-ros design`` (empty: nothing to design).
+* ``SWITCHING_GAINS``: its switching-gain parameters, for ``vsc-ros design`` (empty: nothing to design);
+* ``PAPER``: the paper whose conditions (``vsc-ros design``) and figure counterparts (``vsc-ros analyze``) apply
+  to it, ``"000"`` (Huang & Chang: sigma = c e + e_dot, an estimate tau^, mu^ of the equivalent control) or
+  ``"003"`` (Chern & Wu: the integral plane); ``None`` for a law of neither;
+* ``SIGNALS``: what each of its ``ControlStep.signals`` means, with the unit (``docs/ros-interface.md``'s
+  ``~/signals``, the figures' labels).
 
 Per sample, a law takes one state (q of shape (n,)) or a batch of B states ((B, n)) and must broadcast
 over the leading axis (``vsc-ros montecarlo`` advances B plants at once through one law).
@@ -35,6 +40,8 @@ class ControlLaw(ControllerMemory):
     PARAMETERS: tuple[ParameterSpec, ...] = ()
     REACHING_BAND: str | None = None
     SWITCHING_GAINS: tuple[str, ...] = ()
+    PAPER: str | None = None
+    SIGNALS: dict[str, str] = {}
     #: the per-joint band |sigma| <= band of the reaching-time metric of a built law (set from ``REACHING_BAND``
     #: by :func:`vsc_ros.scenarios.build_controller` unless the law sets it itself)
     reaching_band: np.ndarray | None = None

@@ -98,6 +98,10 @@ class TVSC(ControlLaw):
     PARAMETERS = PARAMETERS
     REACHING_BAND = "sliding_mode.boundary_layer"
     SWITCHING_GAINS = ("sliding_mode.beta",)
+    PAPER = "000"
+    SIGNALS = {"sliding_surface": "sigma = c e + e_dot (21) (rad/s)", "error": "e = q - q_d (rad)",
+               "error_rate": "e_dot = q_dot - q_d_dot (rad/s)", "switching": "sat(sigma / Phi) (1)",
+               "table_torque": "tau^: the table torque after the averaging (22) (N m)"}
 
     @classmethod
     def from_parameters(cls, params: dict, model, previous=None) -> "TVSC":
@@ -159,6 +163,11 @@ class TVSC(ControlLaw):
     def reset(self) -> None:
         self.velocity.reset()
         self._previous_table_torque = None
+
+    def equivalent_control_estimate(self, q, q_dot):
+        """(tau^, mu^): the tables' estimates of tau* and mu* = M(q) at the states ``q`` (paper 000 (10)-(11);
+        ``q_dot`` is not needed: the tables assume ``table.mean_velocity``)."""
+        return self.tables.lookup(q, self.interpolation)
 
     def update(self, q, q_dot_measured, q_ref, q_ref_dot, q_ref_ddot, elapsed=None) -> ControlStep:
         """One sample; ``elapsed`` is the time since the previous one when it is not one period.

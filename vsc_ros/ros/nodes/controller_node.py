@@ -37,7 +37,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros import scenarios
-from vsc_ros.core.control.tables import check_cells, grid_points
+from vsc_ros.core.control import registry
 from vsc_ros.core.redundancy import ControllerRole, parse_tag
 from vsc_ros.core.reference import SampledTrajectory
 from vsc_ros.ros import interface as topics
@@ -51,26 +51,22 @@ from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_c
 from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.runtime import apply_realtime_settings, steady_clock
 
-#: the most table cells a running controller rebuilds in its parameter callback, which holds its loop
-#: meanwhile: at the ~60,000 cells/s measured for the two-link arm about 0.7 s, inside the plant's 2 s
-#: command timeout (a finer table: build it offline, ``vsc-ros table --out`` and ``table.file``)
-LIVE_TABLE_CELLS_MAX = 40_000
 #: a hot-standby pair's controller (realtime) keeps this many states queued and feeds those behind the newest to
 #: its law before answering the newest (on_state_bytes): at most 7 extra law steps, about 1 ms
 CATCH_UP_DEPTH = 8
 
-# parameters whose change needs new TVSC tables
-_TABLE_PARAMETERS = ("sliding_mode.c", "table.step_deg", "table.min_deg", "table.max_deg",
-                     "table.mean_velocity", "table.file")
 
 
 class ControllerNode(Node):
     """A controller of ``kinds`` (scenario parameter ``controller``) around the scenario's nominal arm."""
 
-    def __init__(self, node_name: str, kinds: tuple[str, ...], groups: tuple[str, ...]):
+    def __init__(self, node_name: str, kinds: tuple[str, ...] | None = None):
+        """``kinds``: the registered laws this executable serves (``None``: any, the generic ``controller_node``);
+        it declares the parameter groups of those laws."""
         super().__init__(node_name)
         self.loop_log = LoopLogger(self.get_logger())   # for what runs while the loop runs: tens of us a line, not 1 ms
-        self.scenario_parameters = ScenarioParameters(self, groups)
+        kinds = registry.names() if kinds is None else kinds
+        self.scenario_parameters = ScenarioParameters(self, registry.groups(kinds))
         own = declare_own_parameters(self, "controller")
         self.scheduling = apply_realtime_settings(self, own)
         self.mode, self.command_interface, self.signals_every = (
@@ -528,7 +524,8 @@ class ControllerNode(Node):
 
     # --- parameters -----------------------------------------------------------------------------
     def on_parameters(self, changes) -> SetParametersResult:
-        """Validate, rebuild the controller (tables only when needed), swap it in at the next sample."""
+        """Validate, rebuild the law (its ``from_parameters``, reusing what did not change, e.g. TVSC's tables),
+        swap it in at the next sample."""
         refused = own_change_error("controller", changes)
         if refused:
             return SetParametersResult(successful=False, reason=refused)
@@ -540,25 +537,17 @@ class ControllerNode(Node):
             return SetParametersResult(successful=True)
         try:
             merged = ScenarioParameters.merged(self.params, scenario_changes)
-            rebuild_tables = any(c.name in _TABLE_PARAMETERS for c in scenario_changes)
-            # a change not yet applied (pending) may have rebuilt the tables: build on those
+            # a change not yet applied (pending) may have rebuilt parts of the law: build on those
             current = self.pending_controller if self.pending_controller is not None else self.controller
-            tables = None if rebuild_tables else getattr(current, "tables", None)
-            if rebuild_tables and merged.get("controller") == "tvsc" and not merged.get("table.file"):
-                self.check_live_table(merged)
-            controller = scenarios.build_controller(merged, self.model, tables=tables)
+            refused = registry.law(merged["controller"]).live_change_error(merged, self.model, previous=current)
+            if refused:
+                return SetParametersResult(successful=False, reason=refused)
+            controller = scenarios.build_controller(merged, self.model, previous=current)
         except ValueError as error:
             return SetParametersResult(successful=False, reason=str(error))
         self.params = merged
         self.pending_controller = controller
         return SetParametersResult(successful=True)
-
-    def check_live_table(self, params: dict) -> None:
-        """ValueError before building when new tables would take the node away from its loop for long:
-        the rebuild runs in this callback, so its cells are bounded to :data:`LIVE_TABLE_CELLS_MAX`."""
-        joints = params.get("table.joints") or [self.model.joint_names[a] for a in self.model.configuration_joints]
-        points = grid_points(params["table.step_deg"], (params["table.min_deg"], params["table.max_deg"]))
-        check_cells(points, joints, self.n, LIVE_TABLE_CELLS_MAX)
 
     # --- reporting ------------------------------------------------------------------------------
     def collect_diagnostics(self):

@@ -5,7 +5,7 @@ from vsc_ros.ros.runtime import run_node
 
 class IvscController(ControllerNode):
     def __init__(self):
-        super().__init__("ivsc_controller", kinds=("ivsc",), groups=("ivsc",))
+        super().__init__("ivsc_controller", kinds=("ivsc",))
 
 
 def main(args=None) -> int:

@@ -45,6 +45,7 @@ from vsc_ros import scenarios
 from vsc_ros.core.control_loop import LoopRunner, parse_switch_schedule
 from vsc_ros.core.loop_process import LoopProcess, apply_scheduling
 from vsc_ros.core.statistics import summary
+from vsc_ros.core.control import registry
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import DiagnosticsPublisher, report_counts
@@ -59,8 +60,7 @@ _OK = TransitionCallbackReturn.SUCCESS
 class VscManager(LifecycleNode):
     def __init__(self):
         super().__init__(topics.MANAGER_NODE)
-        self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", "sliding_mode", "table",
-                                                             "ivsc", "computed_torque"))
+        self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", *registry.groups()))
         self.own = declare_own_parameters(self, "manager", skip=("active_controller",))
         params = self.scenario_parameters.values()
         require(params, ("arm", "controller", "control_period", "duration"), self.get_name())

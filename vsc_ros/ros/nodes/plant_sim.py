@@ -37,6 +37,7 @@ from vsc_ros.core.redundancy import CommandArbiter
 from vsc_ros.core.simulation import make_integrator
 from vsc_ros.core.statistics import summary
 from vsc_ros.ros import health, protocol
+from vsc_ros.core.control import registry
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros.diagnostics import DiagnosticsPublisher, DurationStats, ExclusiveGraph, RejectCounter, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
@@ -51,8 +52,7 @@ class PlantSim(Node):
         super().__init__(topics.PLANT_NODE)
         self.loop_log = LoopLogger(self.get_logger())   # for what runs while the loop runs: tens of us a line, not 1 ms
         # all groups: run_info then documents the whole scenario for analysis from the bag alone
-        self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", "sliding_mode", "table",
-                                                             "ivsc", "computed_torque"))
+        self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", *registry.groups()))
         own = declare_own_parameters(self, "plant")
         self.scheduling = apply_realtime_settings(self, own)
         self.progress, self.clock_every, self.applied_effort_every = (

@@ -5,7 +5,7 @@ from vsc_ros.ros.runtime import run_node
 
 class TvscController(ControllerNode):
     def __init__(self):
-        super().__init__("tvsc_controller", kinds=("tvsc",), groups=("sliding_mode", "table"))
+        super().__init__("tvsc_controller", kinds=("tvsc",))
 
 
 def main(args=None) -> int:
