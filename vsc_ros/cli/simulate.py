@@ -105,7 +105,7 @@ def cmd_simulate(args) -> int:
 def cmd_params(args) -> int:
     """A scenario's parameters (with --set applied): a readable list, or a ROS 2 parameter file."""
     from vsc_ros import scenarios
-    from vsc_ros.scenarios.schema import PARAMETERS
+    from vsc_ros.scenarios.schema import PARAMETERS, acting_parameters
 
     params = scenarios.apply_overrides(scenarios.load(args.scenario), args.set)
     scenarios.build(params)  # refuse what the nodes would refuse
@@ -115,11 +115,13 @@ def cmd_params(args) -> int:
         from vsc_ros.orchestration.bringup import parameter_tree
         print(yaml.safe_dump(parameter_tree(params), sort_keys=False), end="")
         return 0
-    width = max(len(name) for name in params)
-    for name, value in params.items():
+    acting = acting_parameters(params)
+    width = max(len(name) for name in acting)
+    for name, (value, default) in acting.items():
         spec = PARAMETERS[name]
-        flag = " (read-only)" if spec.read_only else ""
-        print(f"{name:<{width}}  {value!s:<40} {spec.description}{flag}")
+        unit = f" ({spec.unit})" if spec.unit else ""
+        flags = "".join(f" ({flag})" for flag, on in (("default", default), ("read-only", spec.read_only)) if on)
+        print(f"{name:<{width}}  {value!s:<40} {spec.description}{unit}{flags}")
     return 0
 
 

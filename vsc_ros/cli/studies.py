@@ -87,7 +87,8 @@ def _study_input(args) -> tuple[list[str], str | None, Path]:
         variations = [montecarlo.parse_variation(t) for t in terms]
         montecarlo.check_variations_act(base, variations)
         montecarlo.sample_rows(base, montecarlo.draw_samples(base, variations, args.samples, args.seed), args.samples)
-    out = Path(args.out or f"runs/montecarlo-{args.scenario}-{time.strftime('%Y%m%d-%H%M%S')}")
+    label = Path(args.scenario).stem   # a scenario file's path names a directory under runs/ by its stem
+    out = Path(args.out or f"runs/montecarlo-{label}-{time.strftime('%Y%m%d-%H%M%S')}")
     return names, metric, check_output_dir(out, "--out")
 
 

@@ -16,6 +16,7 @@ Usage on a colcon install::
     ros2 launch vsc_ros tvsc_two_link.launch.py [mode:=lockstep|realtime] [record:=true|false] [bag_dir:=DIR]
         [compose:=true|false] [respawn:=false|true] [standby:=false|true] [duration:=S]
     ros2 launch vsc_ros vsc_scenario.launch.py scenario:=ivsc_puma560 [mode:=...] [record:=...] [bag_dir:=...]
+    ros2 launch vsc_ros vsc_scenario.launch.py scenario:=/path/to/my_arm.yaml [...]
 
 ``standby:=true`` (realtime, separate processes) adds the hot-standby controller ``<controller>_standby`` (the
 same executable under its own node name, :mod:`vsc_ros.core.redundancy`), as ``vsc-ros run --standby``.
@@ -32,6 +33,7 @@ scenario/file logic is testable) where the launch API is not installed.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 from vsc_ros import scenarios
 from vsc_ros.orchestration import plan
@@ -56,8 +58,9 @@ def scenario_parameter_file(scenario: str) -> str:
 
 def default_bag_dir(scenario: str) -> str:
     """:func:`vsc_ros.orchestration.plan.default_bag_dir` under the launch's working directory, absolute (the
-    recorder may run elsewhere)."""
-    return os.path.abspath(plan.default_bag_dir(scenario))
+    recorder may run elsewhere); a scenario file's bag is named by the file's stem."""
+    name = Path(scenario).stem if scenario.endswith((".yaml", ".yml")) or os.sep in scenario else scenario
+    return os.path.abspath(plan.default_bag_dir(name))
 
 
 def _arguments(bag_dir_default: str) -> list:
@@ -264,8 +267,9 @@ def any_scenario_launch_description():
 
     return LaunchDescription([
         DeclareLaunchArgument(
-            "scenario", default_value=DEFAULT_SCENARIO, choices=available_scenarios(),
-            description="scenario name: a config/<scenario>.yaml of vsc_ros"),
+            "scenario", default_value=DEFAULT_SCENARIO,
+            description="a shipped scenario's name (" + ", ".join(available_scenarios()) + ") or the path of a "
+                        "scenario file of your own (any controller registered under vsc_ros.controllers)"),
         *_arguments(""),
         OpaqueFunction(function=_actions_from_context),
     ])

@@ -17,7 +17,7 @@ from vsc_ros.core.parameters import KINDS, ParameterSpec, value_or_default
 from vsc_ros.core.reference import REFERENCE_KINDS
 from vsc_ros.core.simulation import ENGINES
 
-__all__ = ["KINDS", "PARAMETERS", "ParameterSpec", "inert_reason", "resolve_name", "value"]
+__all__ = ["KINDS", "PARAMETERS", "ParameterSpec", "acting_parameters", "inert_reason", "resolve_name", "value"]
 
 def _p(name, kind, description, **kw):
     return ParameterSpec(name, kind, description, **kw)
@@ -117,6 +117,18 @@ def _law_parameters() -> list[ParameterSpec]:
 
 _SCENARIO_NAMES = {spec.name for spec in SCENARIO_PARAMETERS}
 PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in [*SCENARIO_PARAMETERS, *_law_parameters()]}
+
+
+def acting_parameters(params: dict) -> dict[str, tuple[object, bool]]:
+    """name -> (value, from the default?) of every parameter that acts on a run of ``params``: the scenario's
+    values, and the defaults of those it leaves out (what ``vsc-ros params`` lists, a run uses)."""
+    acting = {}
+    for name, spec in PARAMETERS.items():
+        if name in params:
+            acting[name] = (params[name], False)
+        elif spec.default is not None and inert_reason(name, params) is None:
+            acting[name] = (value_or_default(params, spec), True)
+    return acting
 
 
 def value(params: dict, name: str):
