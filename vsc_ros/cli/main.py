@@ -4,11 +4,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from vsc_ros.cli import analysis, bench, design, run, simulate, studies
+import importlib
+
 from vsc_ros.cli.support import CliError
 
-#: the command group modules, in the order their subcommands appear in ``vsc-ros --help``
-COMMAND_GROUPS = (simulate, bench, run, analysis, studies, design)
+#: the command group modules (``vsc_ros.cli.<name>``), in the order their subcommands appear in ``vsc-ros --help``;
+#: imported by :func:`build_parser`, so that a contradiction among the registered laws they read
+#: (:class:`~vsc_ros.core.control.registry.RegistryError`) is one line, not an import traceback
+COMMAND_GROUPS = ("simulate", "bench", "run", "analysis", "studies", "design")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -16,7 +19,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vsc-ros", description=__doc__)
     subparsers = parser.add_subparsers(dest="command", required=True)
     for group in COMMAND_GROUPS:
-        group.add_commands(subparsers)
+        importlib.import_module(f"vsc_ros.cli.{group}").add_commands(subparsers)
     return parser
 
 
@@ -29,15 +32,21 @@ def main(argv=None) -> int:
     stderr), 130 when interrupted (Ctrl-C or SIGTERM)."""
     import signal
 
-    parser = build_parser()
+    from vsc_ros.core.control.registry import RegistryError
+
+    try:   # the schema takes the registered laws' parameters when first imported (the parser imports it)
+        parser = build_parser()
+        from vsc_ros.scenarios.files import ScenarioError
+    except RegistryError as error:
+        print(f"vsc-ros: error: {error}", file=sys.stderr)
+        return 2
     args = parser.parse_args(argv)
-    from vsc_ros.scenarios.files import ScenarioError
 
     # SIGTERM (a service manager, a CI timeout) stops a run as Ctrl-C does: every node, bag closed
     signal.signal(signal.SIGTERM, _interrupt)
     try:
         return args.func(args) or 0
-    except (CliError, ScenarioError) as error:
+    except (CliError, ScenarioError, RegistryError) as error:
         print(f"vsc-ros {args.command}: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

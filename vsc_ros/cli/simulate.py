@@ -107,6 +107,13 @@ def cmd_params(args) -> int:
     from vsc_ros import scenarios
     from vsc_ros.scenarios.schema import PARAMETERS, acting_parameters
 
+    if args.markdown:
+        from vsc_ros.cli.parameter_reference import markdown
+
+        print(markdown(), end="")
+        return 0
+    if not args.scenario:
+        raise CliError("params: give a scenario (name or file), or --markdown")
     params = scenarios.apply_overrides(scenarios.load(args.scenario), args.set)
     scenarios.build(params)  # refuse what the nodes would refuse
     if args.yaml:
@@ -167,7 +174,9 @@ def _add_simulate(subparsers) -> None:
 
 def _add_params(subparsers) -> None:
     params = subparsers.add_parser("params", help="a scenario's parameters, or a ROS 2 parameter file of them")
-    params.add_argument("scenario")
+    params.add_argument("scenario", nargs="?", help="scenario name or file (not with --markdown)")
+    params.add_argument("--markdown", action="store_true",
+                        help="print the reference of every parameter (docs/parameters.md) instead")
     params.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
     params.add_argument("--yaml", action="store_true",
                         help="print a parameter file for --ros-args --params-file (with the overrides)")

@@ -32,11 +32,14 @@ _EVERY = dict(minimum=0, maximum=1_000_000)
 @dataclass(frozen=True)
 class NodeParameter:
     spec: ParameterSpec
-    default: object
+
+    @property
+    def default(self):
+        return self.spec.default
 
 
 def _own(name, kind, default, description, **kw) -> NodeParameter:
-    return NodeParameter(ParameterSpec(name, kind, description, **kw), default)
+    return NodeParameter(ParameterSpec(name, kind, description, default=default, **kw))
 
 
 _PRIORITY = _own("realtime_priority", "integer", 0, "0: normal scheduling; 1-99: SCHED_FIFO priority of the "

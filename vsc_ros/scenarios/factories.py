@@ -26,7 +26,7 @@ from vsc_ros.scenarios.schema import value
 # --- building the pieces ------------------------------------------------------------------------
 def _get(params: dict, name: str):
     if name not in params:
-        raise ScenarioError(f"scenario {params.get('scenario', '?')!r} lacks the parameter {name!r}")
+        raise ScenarioError(f"scenario {params.get('scenario') or '?'!r} lacks the parameter {name!r}")
     return params[name]
 
 
@@ -219,7 +219,7 @@ class Scenario:
 
     @property
     def name(self) -> str:
-        return self.params.get("scenario", "?")
+        return self.params.get("scenario") or "?"
 
     @property
     def duration(self) -> float:
