@@ -146,6 +146,7 @@ def params(install: Path) -> str:
     ("plant_sim", "-p start_timeout:=120.0", ["/plant_sim"]),
     ("trajectory_publisher", "", ["/trajectory_publisher"]),
     ("tvsc_controller", "", ["/tvsc_controller"]),
+    ("controller_node", "", ["/controller_node"]),   # any registered law: here the scenario's, TVSC
     ("mcap_recorder", "-p bag_dir:={bag}", ["/mcap_recorder"]),
     ("vsc_container", "", ["/trajectory_publisher", "/tvsc_controller"]),
 ])

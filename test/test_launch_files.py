@@ -18,6 +18,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from vsc_ros.core.control import registry
+
 REPO = Path(__file__).resolve().parents[1]
 LAUNCH_DIR = REPO / "launch"
 CONFIG_DIR = REPO / "config"
@@ -27,8 +29,8 @@ SCENARIOS = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
 LAUNCH_FILES = sorted(LAUNCH_DIR.glob("*.launch.py"))
 SCENARIO_LAUNCH_FILES = [p for p in LAUNCH_FILES if p.name != f"{GENERIC}.launch.py"]
 
-#: the controller parameter values the README documents
-CONTROLLERS = {"tvsc", "ivsc", "model_smc", "computed_torque"}
+#: the controller parameter values there are: the registered laws
+CONTROLLERS = set(registry.names())
 
 
 def _load(path: Path):

@@ -224,8 +224,8 @@ def scenario_params(**overrides) -> dict:
     return params
 
 
-def core_controller(params: dict, tables=None):
-    return scenarios.build_controller(params, scenarios.build_arm(params, nominal=True), tables=tables)
+def core_controller(params: dict, previous=None):
+    return scenarios.build_controller(params, scenarios.build_arm(params, nominal=True), previous=previous)
 
 
 # --- talking to a controller ---------------------------------------------------------------------
@@ -336,10 +336,10 @@ def test_parameter_changes_take_effect_at_the_next_sample(ros):
     # beta 45 -> 60: accepted, in effect at the very next sample, by exactly -M^ (delta beta) sat(sigma/Phi)
     result = _set(ros, client, "sliding_mode.beta", Parameter.Type.DOUBLE_ARRAY, [60.0, 60.0])
     assert result.successful, result.reason
-    unchanged = core_controller(params, tables=core.tables)
+    unchanged = core_controller(params, previous=core)
     unchanged.restore(core.state())
     params = scenario_params(**{"sliding_mode.beta": [60.0, 60.0]})
-    new = core_controller(params, tables=core.tables)
+    new = core_controller(params, previous=core)
     new.restore(core.state())
     core = new
     answer = link.ask(state_msg(4, moving_q(4)))
@@ -373,7 +373,7 @@ def test_parameter_changes_take_effect_at_the_next_sample(ros):
     new = core_controller(params)
     np.testing.assert_array_equal(new.c, [5.0, 2.0])
     new.restore(core.state())
-    old_c = core_controller(scenario_params(**{"sliding_mode.beta": [50.0, 50.0]}), tables=core.tables)
+    old_c = core_controller(scenario_params(**{"sliding_mode.beta": [50.0, 50.0]}), previous=core)
     old_c.restore(core.state())
     core = new
     answer = link.ask(state_msg(6, moving_q(6)))

@@ -19,7 +19,6 @@ The terms themselves are :mod:`vsc_ros.core.control.conditions`.
 """
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
@@ -27,120 +26,15 @@ import numpy as np
 from vsc_ros import scenarios
 from vsc_ros.core.control import conditions
 from vsc_ros.studies import montecarlo
+from vsc_ros.studies.design_box import (PAPERS, TIME_POINTS, TUBE_SAMPLES, DesignError, box_columns, box_points,  # noqa: F401
+                                        law_of, layer_of, paper_of, rows_for, variation_interval, visited_states)
+from vsc_ros.studies.design_report import designed_scenario, format_report, gain_assignments  # noqa: F401
 
 DEFAULT_MARGIN = 1.2
 DEFAULT_SAMPLES = 64
 DEFAULT_TUBE_RAD = 0.05
 DEFAULT_TUBE_VELOCITY = 0.5
-TIME_POINTS = 60
-TUBE_SAMPLES = 4
 SEARCH_ROUNDS = 6
-#: the papers whose conditions this module evaluates (a law's ``PAPER``): 000 (11), (13); 003 (23a-c)
-PAPERS = ("000", "003")
-
-
-def law_of(params: dict):
-    """The registered law class of the scenario's controller."""
-    from vsc_ros.core.control import registry
-
-    return registry.law(params["controller"])
-
-
-def paper_of(params: dict) -> str | None:
-    """The paper whose conditions apply to the scenario's law (``None``: none here do)."""
-    return law_of(params).PAPER
-
-
-def layer_of(params: dict) -> tuple[str, str]:
-    """(switching gain, the layer it acts over) of the scenario's law: sat(sigma / Phi)'s beta and Phi, P(sigma)'s
-    phi and delta_1."""
-    law = law_of(params)
-    return law.SWITCHING_GAINS[-1], law.REACHING_BAND
-
-
-class DesignError(montecarlo.StudyError):
-    """Bad design input (a controller without a switching gain, an empty box); one line."""
-
-
-# --- the box --------------------------------------------------------------------------------------
-def variation_interval(variation: montecarlo.Variation) -> tuple[float, float]:
-    """[low, high] a ``--vary`` distribution spans: uniform's ends, choice's extremes, normal's mean +/- 3 sd."""
-    a = variation.arguments
-    if variation.kind == "uniform":
-        return a[0], a[1]
-    if variation.kind == "choice":
-        return min(a), max(a)
-    return a[0] - 3 * a[1], a[0] + 3 * a[1]
-
-
-def box_columns(base: dict, variations) -> dict[str, tuple[float, float, montecarlo.Variation]]:
-    """{column: (low, high, variation)} for every element the terms vary (``plant.mass_scale[2]``)."""
-    n = scenarios.build_arm(base, nominal=True).n_joints
-    box = {}
-    for variation in variations:
-        size = 3 if variation.name == "plant.payload_position" else n
-        for column in variation.columns(size):
-            if column in box:
-                raise DesignError(f"--vary {variation.text!r}: {column} is varied twice")
-            box[column] = (*variation_interval(variation), variation)
-    return box
-
-
-def box_points(box: dict, samples: int, seed: int) -> dict[str, np.ndarray]:
-    """The box's 2^d corners, then ``samples`` draws of the distributions clipped to the box: {column: (P,)}."""
-    names = list(box)
-    corners = np.array(list(itertools.product(*[(box[c][0], box[c][1]) for c in names]))).reshape(-1, len(names))
-    rng = np.random.default_rng(seed)
-    draws = np.column_stack([np.clip(box[c][2].draw(rng, samples), box[c][0], box[c][1]) for c in names]) \
-        if samples else np.empty((0, len(names)))
-    points = np.vstack([corners, draws])
-    return {c: points[:, i] for i, c in enumerate(names)}
-
-
-def rows_for(base: dict, points: dict[str, np.ndarray]) -> list[dict]:
-    """Validated full parameters per point (the Monte Carlo's rows: non-physical values refused)."""
-    count = len(next(iter(points.values())))
-    return montecarlo.sample_rows(base, points, count)
-
-
-# --- the states -----------------------------------------------------------------------------------
-def _tube(centre_q, centre_v, tube_rad: float, tube_velocity: float, draws: int, rng):
-    """Centre plus ``draws`` uniform offsets per instant: (T (1 + draws), n) positions and velocities."""
-    t, n = centre_q.shape
-    offsets_q = np.concatenate([np.zeros((t, 1, n)), rng.uniform(-tube_rad, tube_rad, (t, draws, n))], axis=1)
-    offsets_v = np.concatenate([np.zeros((t, 1, n)), rng.uniform(-tube_velocity, tube_velocity, (t, draws, n))],
-                               axis=1)
-    return ((centre_q[:, None] + offsets_q).reshape(-1, n), (centre_v[:, None] + offsets_v).reshape(-1, n))
-
-
-def visited_states(base: dict, tube_rad: float, tube_velocity: float, time_points: int = TIME_POINTS,
-                   tube_samples: int = TUBE_SAMPLES, seed: int = 0) -> dict:
-    """The states the conditions are evaluated at (module docstring), with what each law needs of them."""
-    n = scenarios.build_arm(base, nominal=True).n_joints
-    t = np.linspace(0.0, base["duration"], time_points, endpoint=False)
-    rng = np.random.default_rng(seed)
-    reference = scenarios.build_reference(base, n)
-    samples = [reference(tk) for tk in t]
-    q_ref, q_ref_dot, q_ref_ddot = (np.array([s[i] for s in samples]) for i in range(3))
-    repeat = 1 + tube_samples
-    if paper_of(base) == "003":
-        fine = np.linspace(0.0, base["duration"], 20 * time_points + 1)
-        ideal = scenarios.ideal_response(base, fine, n)
-        if ideal is None:   # no step: the reference path itself is the centre of the tube
-            centre_q, centre_v = q_ref, q_ref_dot
-        else:
-            rate = np.gradient(ideal, fine, axis=0)
-            centre_q, centre_v = ideal[::20][:time_points], rate[::20][:time_points]
-        q, q_dot = _tube(centre_q, centre_v, tube_rad, tube_velocity, tube_samples, rng)
-        c, k = scenarios.ivsc_gains(base, n)
-        return {"q": q, "q_dot": q_dot, "q_ref": np.repeat(q_ref, repeat, axis=0),
-                "integral": (q + q_dot / c) / k, "c": c, "k": k}
-    q, q_dot = _tube(q_ref, q_ref_dot, tube_rad, tube_velocity, tube_samples, rng)
-    c = np.resize(np.asarray(base["sliding_mode.c"], dtype=float), n)
-    return {"q": q, "q_dot": q_dot, "c": c,
-            "reference_rate": np.repeat(c * q_ref_dot + q_ref_ddot, repeat, axis=0)}
-
-
 # --- the conditions at one point of the box -------------------------------------------------------
 class ConditionEvaluator:
     """The condition terms of the scenario's law over the visited states, for one plant point at a time."""
@@ -416,20 +310,6 @@ def scaled_layer(base: dict, report: dict) -> dict | None:
     return {"name": layer_name, "current": layer.tolist(), "proposed": np.maximum(layer, needed).tolist()}
 
 
-def gain_assignments(report: dict, which: str) -> list[str]:
-    """``--set`` strings for the ``current`` or ``proposed`` gains of a report (empty when none proposed);
-    the proposed ones include the widened boundary layer when the report has one."""
-    out = []
-    rows = dict(report["conditions"]["gains"])
-    if which == "proposed" and report.get("layer"):
-        rows[report["layer"]["name"]] = report["layer"]
-    for name, row in rows.items():
-        if row[which] is None:
-            return []
-        out.append(f"{name}=[{', '.join(repr(float(v)) for v in row[which])}]")
-    return out
-
-
 def nominal_effort(base: dict, assignments: list[str]) -> list[dict]:
     """Per joint the metrics (peak |tau|, total variation, final error) of the nominal run with the gains."""
     from vsc_ros.analysis.metrics import result_metrics
@@ -488,105 +368,3 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
     return report
 
 
-# --- output ---------------------------------------------------------------------------------------
-def _cells(values, fmt="{:>11.4g}") -> str:
-    return "".join("          -" if v is None else fmt.format(v) for v in values)
-
-
-#: per-state helpers of a bound, not bounds themselves: left out of the convergence lines (in the JSON)
-NOT_SHOWN = ("sliding_requirement", "sliding_requirement_with_margin", "layer_needed", "gain_diagonal")
-
-
-def format_report(report: dict) -> str:
-    """The text report: box, convergence of the sups, per gain the bound, current, satisfied, proposed."""
-    joints = report["joints"]
-    lines = [f"{report['scenario']} ({report['controller']}): box {', '.join(report['vary'])}; "
-             f"{report['states']} states (reference path + tube |dq| <= {report['tube']['position_rad']:g} rad, "
-             f"|dv| <= {report['tube']['velocity_rad_s']:g} rad/s, {report['tube']['draws_per_instant']} draws per instant); "
-             f"margin {report['margin']:g}",
-             "sup estimate per joint as the points grow (corners, draws, then local search):"]
-    for stage in report["convergence"]:
-        shown = {q: v for q, v in stage["sup"].items() if np.ndim(v) == 1 and q not in NOT_SHOWN}
-        lines.append(f"  {stage['points']:>5} points{' (search)' if stage.get('search') else ''}: " + "; ".join(
-            f"{q} " + " ".join(f"{x:.4g}" for x in v) for q, v in shown.items()))
-    found = report["conditions"]
-    if "epsilon" in found:
-        lines.append(f"(11): sup row sum {max(report['sup']['row_sum']):.4g} -> epsilon {found['epsilon']:.4g}"
-                     f" ({'holds' if found['condition_11'] else 'FAILS'}); inf K_ii = "
-                     + " ".join(f"{v:.4g}" for v in found["min_gain_diagonal"]))
-        lines.append("(13) bound: " + " ".join(f"{v:.4g}" for v in found["bound_13"])
-                     + "; per-joint bound of (15): " + " ".join(f"{v:.4g}" for v in found["bound_15"]))
-        if "grid" in found:
-            lines.append(found["grid"])
-        if found.get("obstruction"):
-            ob = found["obstruction"]
-            names = lambda point: ", ".join(f"{c} {v:.4g}" for c, v in point.items())  # noqa: E731
-            lines.append(
-                f"no table at all satisfies (11) on this box (any mu^, any grid step; nor the per-joint bound of (15)):"
-                f" at q = ({', '.join(f'{v:.1f}' for v in ob['q_deg'])}) deg, plant A ({names(ob['plant_points'][0])})"
-                f" and plant B ({names(ob['plant_points'][1])}), row {ob['joint'] + 1} of M_B^-1 M_A = ("
-                + ", ".join(f"{v:.4g}" for v in ob["row"]) + f"), sgn sigma = ("
-                + ", ".join("+" if v > 0 else "-" for v in ob["signs"])
-                + f"): a switching torque that moves every joint of A toward its plane moves joint {ob['joint'] + 1}"
-                f" of B away from it ({ob['points_searched']} box points searched)")
-        part = found.get("feasible_part")
-        if part:
-            lines.append(f"some beta satisfies (15) for {part['feasible_fraction']:.0%} of {part['draws']} random plants"
-                         + (f"; margin x their largest bound: beta = " + " ".join(f"{v:.4g}" for v in part["proposed"])
-                            + " (for that part of the box only; not proposed)" if part["proposed"] else ""))
-    if "sliding_deficit" in found:
-        for which, values in found["sliding_deficit"].items():
-            if values is not None:
-                lines.append(f"(8) with sign(sigma), {which} gains: sup deficit " + " ".join(f"{v:.4g}" for v in values)
-                             + (" (> 0: the sliding condition fails somewhere in the box)" if max(values) > 0
-                                else " (<= 0: holds at every point evaluated)"))
-    lines.append(f"{'gain':<22}{'joint':<14}{'sup/bound':>11}{'current':>11}{'ok':>5}{'proposed':>11}")
-    for name, row in found["gains"].items():
-        for j, joint in enumerate(joints):
-            proposed = None if row["proposed"] is None else row["proposed"][j]
-            lines.append(f"{name:<22}{joint:<14}{_cells([row['bound'][j]])}{_cells([row['current'][j]])}"
-                         f"{'yes' if row['satisfied'][j] else 'NO':>5}{_cells([proposed])}")
-    printed = found["gains"].get("ivsc.constant_gain", {}).get("condition_23c")
-    if printed:
-        lines.append("ivsc.constant_gain above: the smallest |phi| for (8) with the law (bound: margin 1; ok: (8)'s "
-                     "deficit <= 0 with the current gains); (23c) as printed (g_i holds Delta i_ii Delta tau_i): "
-                     "sup |g_i| " + " ".join(f"{v:.4g}" for v in printed["bound"]) + ", current phi "
-                     + ("satisfies it" if all(printed["satisfied"]) else "does NOT satisfy it") + "; its phi "
-                     + ("-" if printed["proposed"] is None else " ".join(f"{v:.4g}" for v in printed["proposed"])))
-    for which, metrics in report["effort"].items():
-        lines.append(f"nominal run, {which} gains: peak |tau| " + " ".join(f"{m['peak_abs_effort']:.4g}" for m in metrics)
-                     + "; tau TV " + " ".join(f"{m['effort_total_variation']:.4g}" for m in metrics)
-                     + "; final |e| " + " ".join(f"{m['final_abs_error_rad']:.2e}" for m in metrics))
-    loop = report["sampled_loop"]
-    for which in ("current", "proposed"):
-        if loop.get(which) is not None:
-            lines.append(f"sampled loop (not a paper condition), sup lambda Ts with the {which} gains: "
-                         + " ".join(f"{v:.3g}" for v in loop[which])
-                         + ("  (> 1: sigma crosses the layer within one period, chattering; > 2: diverges inside it)"
-                            if max(loop[which]) > 1 else "  (<= 1: no sign flip per period)"))
-    if loop.get("layer_needed") is not None:
-        name = layer_of(report)[1]
-        lines.append(f"smallest {name} for lambda Ts <= 1 with the proposed gains: "
-                     + " ".join(f"{v:.4g}" for v in loop["layer_needed"])
-                     + (" (applied: --scale-layer)" if report.get("layer") else " (not applied; --scale-layer applies it)"))
-    if "proposed" not in report["effort"]:
-        lines.append("no gain satisfies the conditions over this box: nothing proposed")
-    return "\n".join(lines)
-
-
-def designed_scenario(path, report: dict) -> str:
-    """The scenario file at ``path`` with the proposed gains (a ROS 2 parameter file, YAML text)."""
-    import yaml
-
-    document = yaml.safe_load(open(path).read())
-    tree = document["/**"]["ros__parameters"]
-    for assignment in gain_assignments(report, "proposed"):
-        name, value = assignment.split("=", 1)
-        group, key = name.split(".")
-        tree[group][key] = yaml.safe_load(value)
-    tree["scenario"] = f"{tree.get('scenario', 'scenario')}_designed"
-    source = "003 (23a-b), phi from (8)" if paper_of(report) == "003" else "000 (13)"
-    layer = f"; {report['layer']['name']} for the sampled loop (lambda Ts <= 1)" if report.get("layer") else ""
-    header = (f"# Gains designed by vsc-ros design {report['scenario']} (box {', '.join(report['vary'])}, "
-              f"margin {report['margin']:g}) from paper {source}{layer}\n")
-    return header + yaml.safe_dump(document, sort_keys=False)
