@@ -84,8 +84,15 @@ def test_controller_params_takes_a_missing_law_from_the_arms_scenario():
     shipped = scenarios.load("computed_torque_puma560")
     assert merged["computed_torque.kp"] == shipped["computed_torque.kp"]
     assert merged["ivsc.pole_real"] == params["ivsc.pole_real"] and merged["controller"] == "computed_torque"
-    with pytest.raises(scenarios.ScenarioError, match="no scenario"):
-        scenarios.controller_params(scenarios.load("tvsc_two_link_urdf") | {"arm": "urdf"}, "ivsc")
+    # no donor scenario on this arm: a law whose every parameter has a default is built from its defaults; one
+    # with a parameter that has none (sliding_mode.c: per joint, no universal value) is refused, naming it
+    own_arm = scenarios.load("computed_torque_two_link") | {"arm": "urdf", "urdf_file": "two_link.urdf"}
+    defaults = scenarios.controller_params(own_arm, "ivsc")
+    assert not any(name.startswith("ivsc.") for name in defaults)
+    law = scenarios.build_controller(defaults, scenarios.build_arm(defaults, nominal=True))
+    assert law.position_gain.tolist() == [-500.0, -500.0]   # paper 003 (31a), the spec's default
+    with pytest.raises(scenarios.ScenarioError, match="no scenario model_smc_urdf .*sliding_mode.c"):
+        scenarios.controller_params(own_arm, "model_smc")
 
 
 class _FakeClock:

@@ -242,7 +242,7 @@ def run_lockstep(loop: ControlLoop, steps: int, on_period: Callable[[Period], No
     active = loop.controllers[loop.active]
     return SimulationResult(loop.hardware.joint_names, np.arange(steps) * _period_of(loop), rows["q"],
                             rows["q_dot"], rows["q_ref"], rows["q_ref_dot"], rows["effort"], rows["commanded"],
-                            signals, getattr(active, "boundary_layer", None))
+                            signals, getattr(active, "reaching_band", None))
 
 
 def _period_of(loop: ControlLoop) -> float:
