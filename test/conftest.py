@@ -1,5 +1,27 @@
+"""Test-suite set-up: the ROS wheels' environment, test/helpers.py importable, and the ``ros`` marker.
+
+The fast loop, every test that starts no ROS process (a few minutes)::
+
+    python -m pytest test -m "not ros" -q
+
+``-m ros`` runs only the others; no ``-m`` runs everything (``make test``, CI).
+"""
 import os
 import sys
+from pathlib import Path
 
-# The ROS wheels' ament_index needs AMENT_PREFIX_PATH; the project sets it, never the user.
-os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+# The ROS wheels' ament_index needs AMENT_PREFIX_PATH; the project sets it, never the user (exported empty: unset).
+if not os.environ.get("AMENT_PREFIX_PATH"):
+    os.environ["AMENT_PREFIX_PATH"] = sys.prefix
+
+# helpers.py and the test modules that import each other: importable whatever pytest's import mode
+_TEST_DIR = str(Path(__file__).resolve().parent)
+if _TEST_DIR not in sys.path:
+    sys.path.insert(0, _TEST_DIR)
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers",
+        "ros: starts ROS processes (real rclpy nodes, `vsc-ros run`, ros2 / launch); "
+        'deselect with -m "not ros" for the fast loop')

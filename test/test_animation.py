@@ -1,18 +1,14 @@
 """``vsc-ros animate BAG``: the arm drawn from a recorded run (forward kinematics through the arm model)."""
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 from PIL import Image
 
+from helpers import vsc
 from vsc_ros import scenarios
 from vsc_ros.analysis.animation import chain_points, kinematic_arm
 from vsc_ros.analysis.synthetic import write_simulation_bag
-
-VSC = [sys.executable, "-m", "vsc_ros"]
-
 
 def test_two_link_forward_kinematics_by_hand():
     """urdf/two_link.urdf: l1 = 0.6 m, link 2's centre of mass at 0.3 m (tip drawn at 0.6 m), both joints about
@@ -36,7 +32,7 @@ def bag(tmp_path_factory):
 
 
 def animate(*args):
-    return subprocess.run(VSC + ["animate", *map(str, args)], capture_output=True, text=True, timeout=300)
+    return vsc("animate", *args, timeout=300)
 
 
 def test_gif_has_one_frame_per_frame_period(bag, tmp_path):

@@ -91,7 +91,8 @@ def test_every_package_imports_only_lower_layers():
             other = target.split(".")[1]
             if other != layer and other not in ALLOWED[layer]:
                 wrong.append(f"{name} -> {target}")
-            if layer in ("analysis", "studies") and other == "ros" and target not in ROS_WITHOUT_RCLPY | {"vsc_ros.ros"}:
+            if (layer in ("analysis", "studies") and other == "ros"
+                    and target not in ROS_WITHOUT_RCLPY | {"vsc_ros.ros"}):
                 wrong.append(f"{name} -> {target} (a module that needs rclpy)")
     assert wrong == [], "imports against the layers:\n" + "\n".join(sorted(wrong))
 
@@ -128,7 +129,8 @@ PROVIDED_BY = {"pinocchio": "pin", "mujoco": "mujoco"}  # mujoco-studio (a depen
 ROSDEP_KEY = {"numpy": "python3-numpy", "pyyaml": "python3-yaml", "matplotlib": "python3-matplotlib",
               "pin": "pinocchio", "mcap": "python3-mcap", "mcap-ros2-support": "python3-mcap-ros2-support",
               "rosbags": "python3-rosbags", "dask": "python3-dask", "distributed": "python3-distributed",
-              "pyarrow": "python3-pyarrow", "psutil": "python3-psutil", "mujoco": "python3-mujoco", "pillow": "python3-pil"}
+              "pyarrow": "python3-pyarrow", "psutil": "python3-psutil", "mujoco": "python3-mujoco",
+              "pillow": "python3-pil"}
 #: ROS packages that are not installable from PyPI (launch and launch_ros: ros2 launch brings them)
 ROS_ONLY = {"launch", "launch_ros"}
 

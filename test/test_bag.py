@@ -17,27 +17,20 @@ from pathlib import Path
 import pytest
 import yaml
 
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from mcap.reader import make_reader
+from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from vsc_ros.bag import msgdefs
+from vsc_ros.bag.reader import BagError, open_bag
+from vsc_ros.bag.writer import BagWriter, qos_to_dict
+
 REPO = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(autouse=True)
-def _ament_prefix(monkeypatch):
-    if not os.environ.get("AMENT_PREFIX_PATH"):
-        monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)
-
-
-from builtin_interfaces.msg import Duration, Time  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
-from mcap.reader import make_reader  # noqa: E402
-from rclpy.serialization import serialize_message  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
-
-from vsc_ros.bag import msgdefs  # noqa: E402
-from vsc_ros.bag.reader import BagError, open_bag  # noqa: E402
-from vsc_ros.bag.writer import BagWriter, qos_to_dict  # noqa: E402
 
 TYPES = {
     "/joint_states": "sensor_msgs/msg/JointState",
@@ -222,6 +215,7 @@ print(json.dumps(hashes))
 """
 
 
+@pytest.mark.ros
 def test_type_hash_is_rclpys_and_rosidls():
     """The hash rclpy gives a publisher of each recorded type, and the one in rosidl's installed .json."""
     types = sorted(RECORDED_TYPE_DEPENDENCIES)

@@ -16,25 +16,18 @@ from pathlib import Path
 import pytest
 import yaml
 
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.serialization import serialize_message
+from rosbags.highlevel import AnyReader
+from sensor_msgs.msg import JointState
+
+from vsc_ros.cli import main as cli
+from vsc_ros.bag import recover as recover_module
+from vsc_ros.bag.reader import open_bag
+from vsc_ros.bag.writer import BagWriter
+
 REPO = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(autouse=True)
-def _ament_prefix(monkeypatch):
-    if not os.environ.get("AMENT_PREFIX_PATH"):
-        monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)
-
-
-from mcap.reader import make_reader  # noqa: E402
-from mcap_ros2.decoder import DecoderFactory  # noqa: E402
-from rclpy.serialization import serialize_message  # noqa: E402
-from rosbags.highlevel import AnyReader  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-
-from vsc_ros.cli import main as cli  # noqa: E402
-from vsc_ros.bag import recover as recover_module  # noqa: E402
-from vsc_ros.bag.reader import open_bag  # noqa: E402
-from vsc_ros.bag.writer import BagWriter  # noqa: E402
 
 T0 = 1_700_000_000_000_000_000
 

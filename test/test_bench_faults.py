@@ -7,15 +7,14 @@ misses plus its skipped periods, and the takeover's count is the run of such per
 where the plant says the new term's first fresh command came. The strict targets (5 periods, 0.01 rad) are
 measured by the bench, not asserted here.
 """
-import subprocess
-import sys
-
 import pytest
 
+from helpers import vsc
 from vsc_ros.analysis.command_stream import read_command_stream
 from vsc_ros.bench.faults import bench_faults, format_bench_faults
 
 
+@pytest.mark.ros
 def test_bench_faults_figures_add_up_with_the_plants_own_counts(tmp_path):
     report = bench_faults(repeat=1, duration=3.0, faults=("controller_stop",), modes=("standby",), seed=7,
                           keep=str(tmp_path))
@@ -29,7 +28,8 @@ def test_bench_faults_figures_add_up_with_the_plants_own_counts(tmp_path):
     plant_count = run["plant_deadline_misses"] + run["skipped_periods"]
     # +-1: the run's last period (its applied effort is in ~/applied_effort, stamped with the last applied period,
     # which may be a skipped one); zero_fresh: late zero commands to braked periods look fresh in the bag
-    assert stream.without_fresh - 1 <= plant_count <= stream.without_fresh + stream.zero_fresh + 1, (plant_count, stream)
+    assert stream.without_fresh - 1 <= plant_count <= stream.without_fresh + stream.zero_fresh + 1, \
+        (plant_count, stream)
     # the stop's takeover, as the plant logged it, is a run of periods without a fresh command in the bag
     takeover = run["takeover"]   # the first one away from the stopped controller
     assert takeover is not None and "fresh_t_s" in takeover, run
@@ -48,11 +48,11 @@ def test_bench_faults_figures_add_up_with_the_plants_own_counts(tmp_path):
 
 
 def test_bench_faults_refuses_unknown_faults_in_one_line():
-    result = subprocess.run([sys.executable, "-m", "vsc_ros", "bench", "faults", "--faults", "controller_kil"],
-                            capture_output=True, text=True, timeout=60)
+    result = vsc("bench", "faults", "--faults", "controller_kil", timeout=60)
     assert result.returncode == 2
     assert result.stderr.strip().splitlines()[-1].endswith(
-        "--faults 'controller_kil': controller_kil (one or more of: none, controller_kill, controller_stop, trajectory_kill)")
+        "--faults 'controller_kil': controller_kil (one or more of: none, controller_kill, controller_stop, "
+        "trajectory_kill)")
 
 
 def test_the_summary_counts_the_targets_as_the_issue_states_them():

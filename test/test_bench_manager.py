@@ -32,6 +32,7 @@ def _fifo_permitted() -> bool:
     return os.waitpid(pid, 0)[1] == 0
 
 
+@pytest.mark.ros
 def test_short_bench_entries_say_what_ran_and_add_up():
     result = vsc("bench", "ros", "--manager", "--duration", "1", "--json", timeout=600)
     assert result.returncode == 0, result.stderr

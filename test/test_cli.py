@@ -1,16 +1,10 @@
 """The vsc-ros command line: outputs in their documented schemas, and one-line errors."""
 import csv
 import json
-import subprocess
-import sys
 
 import pytest
 
-VSC = [sys.executable, "-m", "vsc_ros"]
-
-
-def vsc(*args, timeout=120):
-    return subprocess.run(VSC + list(args), capture_output=True, text=True, timeout=timeout)
+from helpers import vsc
 
 
 def test_table_text_shows_paper_layout():

@@ -9,9 +9,9 @@ and runs ``setup.py`` with ``setup.cfg``'s ``install_scripts=$base/lib/vsc_ros``
 ament index lives; colcon warns that it holds no ``local_setup.*`` (harmless).
 
 Checked: the build succeeds with the ament_python build type; every executable of setup.py's
-the node table (``vsc_ros.ros.interface.EXECUTABLES``) and ``vsc-ros`` is an executable file in ``install/lib/vsc_ros/`` (where
-``ros2 run vsc_ros <exe>`` looks); config/*.yaml, urdf/*.urdf, launch/*.launch.py and package.xml
-are in ``install/share/vsc_ros/``; the ament index marker is there; and, from the install alone
+the node table (``vsc_ros.ros.interface.EXECUTABLES``) and ``vsc-ros`` is an executable file in
+``install/lib/vsc_ros/`` (where ``ros2 run vsc_ros <exe>`` looks); config/*.yaml, urdf/*.urdf, launch/*.launch.py
+and package.xml are in ``install/share/vsc_ros/``; the ament index marker is there; and, from the install alone
 (``PYTHONPATH`` = its site-packages, ``AMENT_PREFIX_PATH`` = the install), the package imports from the
 install, ament_index finds its share and prefix, the installed entry points match setup.py, and
 ``vsc-ros --help`` runs. It does not run the nodes (that needs the ROS graph).

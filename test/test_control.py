@@ -341,7 +341,10 @@ def test_ideal_step_response_solves_the_sliding_mode_dynamics():
         def f(state):
             return np.array([-c * (state[0] - k * state[1]), ref - state[0]])
 
-        k1 = f(x); k2 = f(x + dt / 2 * k1); k3 = f(x + dt / 2 * k2); k4 = f(x + dt * k3)  # noqa: E702
+        k1 = f(x)
+        k2 = f(x + dt / 2 * k1)
+        k3 = f(x + dt / 2 * k2)
+        k4 = f(x + dt * k3)
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     t = np.array(sorted(samples))
     response = ideal_step_response(t, [c], [k], [before], [after], step_time, position0=[theta0], integral0=[z0])
@@ -352,7 +355,8 @@ def test_table_file_c_must_match_sliding_mode_c(tmp_path):
     path = tmp_path / "c34.npz"
     TorqueTables.build(TwoLinkPaperArm(), c=[3.0, 4.0]).save(path)
     params = scenarios.apply_overrides(scenarios.load("tvsc_two_link"), [f"table.file={path}"])
-    with pytest.raises(scenarios.ScenarioError, match=r"built with c = \[3.0, 4.0\], but sliding_mode.c = \[4.0, 3.0\]"):
+    with pytest.raises(scenarios.ScenarioError,
+                       match=r"built with c = \[3.0, 4.0\], but sliding_mode.c = \[4.0, 3.0\]"):
         scenarios.build(params)
     matching = scenarios.build(scenarios.apply_overrides(params, ["sliding_mode.c=[3, 4]"]))
     np.testing.assert_array_equal(matching.controller.c, [3.0, 4.0])

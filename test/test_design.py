@@ -1,20 +1,18 @@
 """Gain design (vsc-ros design): the papers' condition terms against hand computations and Pinocchio."""
-import subprocess
-import sys
-from pathlib import Path
+import functools
 
 import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
 
+import helpers
 from vsc_ros import scenarios
 from vsc_ros.core.control import conditions
 from vsc_ros.core.models import make_arm
 from vsc_ros.core.models.uncertainty import PlantUncertainty, uncertain_plant
 from vsc_ros.studies import design
 
-BIN = Path(sys.executable).parent
 
 #: a one-joint pendulum: 2 kg, centre of mass 0.3 m out, 0.5 kg m^2 about it, so M0 = 0.5 + 2 * 0.3^2
 #: = 0.68 kg m^2 and g0(q) = 2 * 9.81 * 0.3 cos q = 5.886 cos q N m (q = 0 horizontal)
@@ -130,8 +128,8 @@ def test_paper_000_box_fails_condition_11_with_the_exact_model_too():
     assert terms["row_sum"][1] > 1                           # (11) fails: no grid step can pass it
 
 
-def _vsc(*args, timeout=300):
-    return subprocess.run([str(BIN / "vsc-ros"), *args], capture_output=True, text=True, timeout=timeout)
+#: the installed console script, as a user runs it
+_vsc = functools.partial(helpers.vsc, command=helpers.VSC_SCRIPT, timeout=300)
 
 
 def test_design_writes_a_scenario_with_the_proposed_gains(tmp_path):
@@ -237,7 +235,10 @@ def test_ivsc_sliding_requirement_and_sampled_gain_are_the_hand_computation(tmp_
     base = scenarios.load(str(_pendulum_scenario(tmp_path, "ivsc")))
     model = scenarios.build_arm(base, nominal=True)
     plant = uncertain_plant(model, PlantUncertainty(mass_scale=(3.0,)))
-    one = lambda v: np.array([[v]])  # noqa: E731
+
+    def one(v):
+        return np.array([[v]])
+
     terms = conditions.ivsc_terms(plant, model, one(0.2), one(1.0), one(0.0), one(1.0), np.array([40.0]),
                                   np.array([15.625]), (np.array([-500.0]), np.array([-10.0]), np.array([-1000.0])),
                                   margin=1.2, layer=(np.array([0.1]), np.array([10.0]), 0.001))

@@ -9,7 +9,6 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -17,26 +16,14 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
+from helpers import VSC, children, vsc
 from vsc_ros.bag.reader import open_bag
 from vsc_ros.ros import protocol
 
-VSC = [sys.executable, "-m", "vsc_ros"]
+pytestmark = pytest.mark.ros   # every test: a realtime `vsc-ros run`
 _domain = iter(range(102, 116))   # apart from every other test's fixed domains and the free ones (1-101)
 PERIOD_NS = 1_000_000   # tvsc_two_link: 1 kHz
 COMMAND_TIMEOUT_S = 2.0   # the plant's in a run (bringup.PLANT_COMMAND_TIMEOUT_S)
-
-
-def children(pid: int) -> dict[int, str]:
-    """Child processes of ``pid``: pid -> command line."""
-    found = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
-            if ppid == pid:
-                found[int(stat.parent.name)] = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except (OSError, IndexError, ValueError):
-            continue
-    return found
 
 
 class Run:
@@ -265,7 +252,7 @@ def test_recorder_killed_the_run_says_so_and_recover_makes_the_bag_whole(tmp_pat
     readable = open_bag(run.bag).message_count
     with pytest.raises(Exception, match="magic"):
         by_topic(run.bag, "/joint_states")
-    result = subprocess.run(VSC + ["bag", "recover", str(run.bag)], capture_output=True, text=True, timeout=120)
+    result = vsc("bag", "recover", run.bag)
     assert result.returncode == 0, result.stderr
     assert f"recovered {readable} messages" in result.stdout
     recovered = by_topic(run.bag, "/joint_states", "/run_info", "/diagnostics")
@@ -315,8 +302,7 @@ def test_a_run_left_without_commands_ends_degraded_with_its_reason(tmp_path, all
     assert re.search(r"(\d+) sample\(s\) at zero effort on every joint after the first command", lines[0]), lines
     assert code == (0 if allowed else 3), stderr
     assert ("exit status 3" in lines[0]) is not allowed
-    analyze = subprocess.run(VSC + ["analyze", str(run.bag), "--no-figures"], capture_output=True, text=True,
-                             timeout=120)
+    analyze = vsc("analyze", run.bag, "--no-figures")
     assert analyze.returncode == 3, analyze.stderr
     said = [line for line in analyze.stderr.splitlines() if "degraded run" in line]
     zeroed_run = re.search(r"(\d+) sample\(s\) at zero effort", lines[0]).group(1)

@@ -6,19 +6,13 @@ import os
 import shutil
 import struct
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
+from helpers import VSC, vsc
 from test_node_boundary import ros  # noqa: F401  (the fixture: one ROS domain, real node processes)
-
-VSC = [sys.executable, "-m", "vsc_ros"]
-
-
-def vsc(*args, timeout=120, cwd=None):
-    return subprocess.run(VSC + [str(a) for a in args], capture_output=True, text=True, timeout=timeout, cwd=cwd)
 
 
 def assert_one_line_refusal(result, *words):
@@ -145,7 +139,8 @@ def test_absurd_gains_are_refused_by_simulate_and_run_alike(tmp_path, setting):
     assert list(tmp_path.iterdir()) == []   # no run folder, nothing else
 
 
-def test_a_controller_that_sent_zero_for_non_finite_efforts_fails_the_run_with_the_count(ros, monkeypatch):
+@pytest.mark.ros
+def test_a_controller_that_sent_zero_for_non_finite_efforts_fails_the_run_with_the_count(ros, monkeypatch):  # noqa: F811  (ros: the fixture imported above)
     """A finite state IVSC's law overflows on (1e308 rad/s, as a broken driver could send): the real node
     answers zero, counts it, reports the count at shutdown, and the run's check fails on that report."""
     import numpy as np
@@ -186,7 +181,8 @@ def test_table_step_is_bounded_before_any_allocation(tmp_path, step, words):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_a_running_controller_refuses_a_live_table_it_cannot_build_in_time(ros):
+@pytest.mark.ros
+def test_a_running_controller_refuses_a_live_table_it_cannot_build_in_time(ros):  # noqa: F811  (ros: the fixture imported above)
     from rclpy.parameter import Parameter
     from test_node_boundary import REFERENCE, _set, moving_q, reference_msg, start_controller, state_msg
     from rclpy.parameter_client import AsyncParameterClient
@@ -254,7 +250,8 @@ def test_a_scheduler_address_that_is_no_dask_scheduler_fails_within_the_connect_
 
     threading.Thread(target=serve, daemon=True).start()
     try:
-        for command in (["montecarlo", "tvsc_two_link", "--samples", "2"], ["sweep", "tvsc_two_link", "--vary", "beta=30"]):
+        for command in (["montecarlo", "tvsc_two_link", "--samples", "2"],
+                        ["sweep", "tvsc_two_link", "--vary", "beta=30"]):
             result = vsc(*command, "--scheduler", f"tcp://127.0.0.1:{port}", cwd=tmp_path, timeout=90)
             assert_one_line_refusal(result, f"tcp://127.0.0.1:{port}")
             assert "Dask" in result.stderr
@@ -374,6 +371,7 @@ def test_an_unfinished_bag_with_a_corrupt_chunk_skips_it_by_name_and_recovers_th
         assert reader.message_count == readable - in_chunk
 
 
+@pytest.mark.ros
 def test_lockstep_and_simulate_agree_on_a_law_that_diverges_within_the_bounds(tmp_path):
     setting = "c=[1e5,1e5]"   # in the schema's bounds, but 100 / Ts: the sampled loop is unstable
     simulated = vsc("simulate", "tvsc_two_link", "--duration", "0.2", "--set", setting, cwd=tmp_path)

@@ -21,27 +21,20 @@ import yaml
 from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 
+import helpers
+from helpers import VSC, clean_env, graph_env, wait_for
 from test_node_boundary import CONFIG, DISCOVERY_S, ControllerLink, Harness, moving_q, state_msg
-from test_ros_run import _wait_for
 from vsc_ros.orchestration import domain as ros_domain
 from vsc_ros.ros import interface as topics
 from vsc_ros.bag.reader import open_bag
 
 ROOT = Path(__file__).resolve().parents[1]
-VSC = [sys.executable, "-m", "vsc_ros"]
 _domains = itertools.count(185)
 
 
-def clean_env(**extra) -> dict:
-    """The environment of a user who exported no ROS_DOMAIN_ID."""
-    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
-    env.update(AMENT_PREFIX_PATH=sys.prefix, **extra)
-    return env
-
-
 def vsc(*args, env=None, timeout=300):
-    return subprocess.run(VSC + list(args), capture_output=True, text=True, timeout=timeout,
-                          env=env or clean_env())
+    """:func:`helpers.vsc` in a user's environment without ROS_DOMAIN_ID (taken at the call) unless ``env``."""
+    return helpers.vsc(*args, timeout=timeout, env=env or clean_env())
 
 
 def start_vsc(*args, env=None):
@@ -114,12 +107,13 @@ def test_free_domains_are_never_shared(monkeypatch):
         assert domain == 190
 
 
+@pytest.mark.ros
 def test_second_run_on_a_busy_domain_is_refused_and_the_first_is_unharmed(tmp_path):
     """The issue's collision: two runs with --domain-id 175 at once. The second is refused (naming the
     first); the first records exactly what it published, and its metrics equal the ROS-free simulation's."""
     first = start_vsc("run", "tvsc_two_link", "--duration", "1", "--out", str(tmp_path / "A"), "--json",
                       "--no-figures", "--domain-id", "175")
-    assert _wait_for(lambda: (tmp_path / "A" / "log").is_dir() or first.poll() is not None)
+    assert wait_for(lambda: (tmp_path / "A" / "log").is_dir() or first.poll() is not None)
     second = vsc("run", "tvsc_two_link", "--duration", "1", "--out", str(tmp_path / "B"), "--json",
                  "--no-figures", "--domain-id", "175")
     one_line_error(second, "ROS domain 175 (--domain-id) is in use by another vsc-ros run", f"pid {first.pid}")
@@ -132,6 +126,7 @@ def test_second_run_on_a_busy_domain_is_refused_and_the_first_is_unharmed(tmp_pa
     assert_same_metrics(report["joints"], simulate_joints("tvsc_two_link", 1.0))
 
 
+@pytest.mark.ros
 def test_runs_get_free_domains_and_respect_an_exported_one(tmp_path):
     auto = [start_vsc("run", "tvsc_two_link", "--duration", "0.3", "--out", str(tmp_path / name), "--json",
                       "--no-figures") for name in ("a", "b")]
@@ -163,6 +158,7 @@ def test_domain_ids_out_of_range_are_refused(args, env, needle, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.ros
 def test_bench_ros_runs_on_the_domain_given():
     domain = next(_domains)
     result = vsc("bench", "ros", "--duration", "0.3", "--samples", "100", "--domain-id", str(domain), "--json")
@@ -172,6 +168,7 @@ def test_bench_ros_runs_on_the_domain_given():
     assert report["realtime"]["steps"] == report["lockstep"]["steps"] == 300
 
 
+@pytest.mark.ros
 def test_a_foreign_graph_on_the_domain_stops_the_run(tmp_path):
     """A process outside the run publishing effort_command on its domain (as another run's controller
     would): the plant refuses to run on a shared graph instead of taking commands from both. (6 s of wall
@@ -194,10 +191,6 @@ def test_a_foreign_graph_on_the_domain_stops_the_run(tmp_path):
 
 
 # --- 2. parameters given to a node -----------------------------------------------------------------
-def node_env(domain: int) -> dict:
-    return clean_env(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-
-
 def run_node_until_exit(executable: str, tmp_path, parameters: dict | None, *args, timeout=30.0):
     """Start a node with the shipped scenario file plus ``parameters`` (a second --params-file);
     returns (exit code, stderr) once it exits, or None if it still runs after ``timeout``."""
@@ -207,7 +200,7 @@ def run_node_until_exit(executable: str, tmp_path, parameters: dict | None, *arg
         path.write_text(yaml.safe_dump({"/**": {"ros__parameters": parameters}}))
         command += ["--params-file", str(path)]
     process = subprocess.Popen(command + list(args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               env=node_env(next(_domains)))
+                               env=graph_env(next(_domains)))
     try:
         _, stderr = process.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -217,6 +210,7 @@ def run_node_until_exit(executable: str, tmp_path, parameters: dict | None, *arg
     return process.returncode, stderr
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("parameters,needle", [
     ({"betta": [60, 60]}, "unknown parameter 'betta' (did you mean 'sliding_mode.beta'?)"),
     ({"sliding_mode": {"betta": [60.0, 60.0]}}, "unknown parameter 'sliding_mode.betta' (did you mean "
@@ -239,6 +233,7 @@ def test_a_node_refuses_unknown_or_invalid_parameters_in_one_line(tmp_path, para
     assert len(lines) == 1 and needle in lines[0], stderr
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("executable", ["tvsc_controller", "plant_sim"])
 def test_a_loop_node_refuses_a_cpu_it_may_not_run_on_in_one_line(tmp_path, executable):
     """cpu_affinity (realtime scheduling of the plant and the controller) names a CPU of this machine: one beyond
@@ -254,6 +249,7 @@ def test_a_loop_node_refuses_a_cpu_it_may_not_run_on_in_one_line(tmp_path, execu
                                             f"on (allowed: {allowed}; -1 for any)"), stderr
 
 
+@pytest.mark.ros
 def test_a_node_takes_what_simulate_takes(tmp_path):
     """Integers for doubles ([60, 60], duration 1) as vsc-ros simulate takes them, and a user's own scenario
     name: the node runs with the converted values."""
@@ -277,6 +273,7 @@ def test_a_node_takes_what_simulate_takes(tmp_path):
     assert not complaints, complaints
 
 
+@pytest.mark.ros
 def test_user_scenario_file_runs_through_ros(tmp_path):
     """Issue 8, 6: `vsc-ros run my_arm.yaml` failed in the nodes with "unknown scenario 'myarm'"."""
     written = vsc("params", "tvsc_two_link", "--set", "beta=60", "--yaml")
@@ -292,6 +289,7 @@ def test_user_scenario_file_runs_through_ros(tmp_path):
 
 
 # --- 11. descriptors -------------------------------------------------------------------------------
+@pytest.mark.ros
 def test_array_parameters_describe_their_bounds(tmp_path):
     harness = Harness(next(_domains), tmp_path)
     process = harness.start("tvsc_controller")
@@ -312,6 +310,7 @@ def test_array_parameters_describe_their_bounds(tmp_path):
 
 
 # --- 8. one run length, the plant's -----------------------------------------------------------------
+@pytest.mark.ros
 def test_the_trajectory_follows_the_plants_run_length(tmp_path):
     """`ros2 run` style: the plant given -p duration:=0.6, the trajectory node -p duration:=0.3. The
     trajectory node follows the plant (and says so), so the lockstep run completes all 600 steps
@@ -335,6 +334,7 @@ def test_the_trajectory_follows_the_plants_run_length(tmp_path):
     assert not complaints, complaints
 
 
+@pytest.mark.ros
 def test_a_controller_refuses_a_plant_on_another_period(tmp_path):
     harness = Harness(next(_domains), tmp_path)
     try:
@@ -362,19 +362,20 @@ def _alive(pid: int) -> bool:
         return False
 
 
+@pytest.mark.ros
 def test_kill_9_of_vsc_ros_run_takes_every_node_with_it(tmp_path):
     bag = tmp_path / "bag"
     run = start_vsc("run", "tvsc_two_link", "--duration", "60", "--out", str(bag), "--no-figures")
     nodes = []
     try:
-        assert _wait_for(lambda: any(bag.glob("*.mcap")) and open_bag(bag).message_count > 500, 60)
+        assert wait_for(lambda: any(bag.glob("*.mcap")) and open_bag(bag).message_count > 500, 60)
         nodes = _children(run.pid)
         assert len(nodes) == 4, nodes
         groups = {os.getpgid(pid) for pid in nodes}
         assert len(groups) == 1 and os.getpgid(run.pid) not in groups  # a process group of their own
         run.kill()
         run.wait()
-        assert _wait_for(lambda: not any(_alive(pid) for pid in nodes), 30), \
+        assert wait_for(lambda: not any(_alive(pid) for pid in nodes), 30), \
             f"nodes still running after kill -9 of vsc-ros run: {[p for p in nodes if _alive(p)]}"
     finally:
         for pid in nodes:  # never leave a node behind, even when the test fails
@@ -388,6 +389,7 @@ def test_kill_9_of_vsc_ros_run_takes_every_node_with_it(tmp_path):
     assert recorded.topics["/joint_states"].count > 100
 
 
+@pytest.mark.ros
 def test_logs_live_with_the_run_and_refused_runs_leave_nothing(tmp_path):
     tmp, home = tmp_path / "tmp", tmp_path / "home"
     tmp.mkdir()
@@ -421,6 +423,7 @@ def test_logs_live_with_the_run_and_refused_runs_leave_nothing(tmp_path):
     assert existing_file.read_text() == "mine" and [p.name for p in not_empty.iterdir()] == ["keep"]
 
 
+@pytest.mark.ros
 def test_repeated_warnings_are_throttled_and_counted(tmp_path):
     """A controller flipping between stale and fresh state (a state every 10 ms, stale after 2 ms) wrote
     two lines per flip; now at most one per second per message, and the flips are in the diagnostics."""

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from vsc_ros import scenarios
+import helpers
 from vsc_ros.bag.reader import open_bag
 from vsc_ros.orchestration.domain import reserved_domain
 
@@ -39,9 +39,10 @@ def _ros2() -> str | None:
 
 
 ROS2 = _ros2()
-pytestmark = pytest.mark.skipif(ROS2 is None, reason=f"no ros2: ${JAZZY_ROS2_VARIABLE} unset (make test sets it "
-                                                    "when .venv-jazzy exists, from ../shared/jazzy-tools) and "
-                                                    "`ros2` not on PATH (source /opt/ros/jazzy/setup.bash)")
+pytestmark = [pytest.mark.ros,
+              pytest.mark.skipif(ROS2 is None, reason=f"no ros2: ${JAZZY_ROS2_VARIABLE} unset (make test sets it "
+                                                       "when .venv-jazzy exists, from ../shared/jazzy-tools) and "
+                                                       "`ros2` not on PATH (source /opt/ros/jazzy/setup.bash)")]
 REPO = Path(__file__).resolve().parents[1]
 #: the ROS domain of this module's graphs: reserved for the module by ``install`` (as ``vsc-ros run`` reserves one)
 DOMAIN = ""
@@ -55,8 +56,7 @@ def install(tmp_path_factory):
     from test_colcon_build import _ignore   # the same copy of the checkout as the colcon test's
 
     global DOMAIN
-    environ = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
-    with reserved_domain(environ=environ) as domain:
+    with reserved_domain(environ=helpers.without_domain_id()) as domain:
         DOMAIN = str(domain)
         yield from _built(tmp_path_factory, _ignore)
 

@@ -87,6 +87,7 @@ def test_config_scenario_parameter_matches_file_name():
 # the run parameters through the real rcl argument parser
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("scenario, mode, respawn", [("tvsc_two_link", "realtime", False),
                                                      ("ivsc_puma560", "lockstep", True)])
 def test_ros_arguments_give_each_node_its_planned_parameters(scenario, mode, respawn, monkeypatch):

@@ -52,7 +52,8 @@ def test_lockstep_in_a_process_equals_the_loop_run_here_bit_for_bit():
 def test_a_switch_sent_to_the_process_lands_as_in_the_loop_here():
     params = _params(duration=0.6)
     steps = scenarios.sample_count(params)
-    here = run_lockstep(scenarios.build_control_loop(params, ["tvsc", "model_smc"]), steps, switch_at={300: "model_smc"})
+    here = run_lockstep(scenarios.build_control_loop(params, ["tvsc", "model_smc"]), steps,
+                        switch_at={300: "model_smc"})
     loop = LoopProcess(functools.partial(scenarios.build_control_loop, params, ["tvsc", "model_smc"]), steps,
                        params["control_period"], realtime=False, switch_at={300: "model_smc"})
     try:

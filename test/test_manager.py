@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test_isolation import assert_same_metrics, clean_env, one_line_error, simulate_joints, vsc
+from helpers import graph_env
+from test_isolation import one_line_error, simulate_joints, vsc
 
 
 def _bag_messages(bag: Path, topic: str) -> list:
@@ -40,6 +41,7 @@ def _run(tmp_path, *args):
     return json.loads(result.stdout)
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("layout", [[], ["--compose"]], ids=["recorder_apart", "recorder_composed"])
 def test_lockstep_manager_run_equals_simulate_and_records_everything(tmp_path, layout):
     # composed, the recorder shares the manager's executor and falls behind the loop: lockstep is paced by
@@ -60,6 +62,7 @@ def test_lockstep_manager_run_equals_simulate_and_records_everything(tmp_path, l
     assert report["timing"]["dropped"] == 0 and report["timing"]["updated"] == 3000
 
 
+@pytest.mark.ros
 def test_switch_at_1_5_s_is_recorded_bumpless_and_settles(tmp_path):
     report = _run(tmp_path, "--switch", "1.5=model_smc")
     bag = tmp_path / "bag"
@@ -79,6 +82,7 @@ def test_switch_at_1_5_s_is_recorded_bumpless_and_settles(tmp_path):
     assert in_bag["largest_step_before_nm"] == pytest.approx(before, abs=1e-9) and in_bag["step_within_history"]
 
 
+@pytest.mark.ros
 def test_ivsc_keeps_the_ideal_response_and_switches_to_computed_torque_bumpless(tmp_path):
     """Paper 003: the IVSC response "can almost be maintained" at the ideal sliding-mode response (13)-(14);
     issue 17's bound 0.005 rad. Lockstep (the figures do not depend on this machine's timing)."""
@@ -93,6 +97,7 @@ def test_ivsc_keeps_the_ideal_response_and_switches_to_computed_torque_bumpless(
     assert all(j["final_abs_error_rad"] <= 0.01 for j in report["joints"]), report["joints"]
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("layout", [[], ["--compose"]], ids=["recorder_apart", "recorder_composed"])
 def test_realtime_manager_counts_add_up(tmp_path, layout):
     report = _run(tmp_path, "--mode", "realtime", "--duration", "2", *layout)
@@ -130,13 +135,14 @@ def _ros2() -> str | None:
 ROS2 = _ros2()
 
 
+@pytest.mark.ros
 @pytest.mark.skipif(ROS2 is None, reason="no ros2 command: set VSC_ROS_JAZZY_ROS2 to a ros2 executable "
                                          "(../shared/jazzy-tools/install.sh VENV installs one) or put ros2 on PATH")
 def test_lifecycle_and_switch_through_ros2cli(tmp_path):
     from vsc_ros.orchestration.domain import reserved_domain
 
     with reserved_domain(None, environ={}) as domain:
-        env = clean_env(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+        env = graph_env(domain)
         config = Path(__file__).resolve().parents[1] / "config" / "tvsc_two_link.yaml"
         node = subprocess.Popen([sys.executable, "-m", "vsc_ros.ros.nodes.manager", "--ros-args", "--params-file",
                                  str(config), "-p", "mode:=realtime", "-p", "duration:=60.0",

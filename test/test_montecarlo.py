@@ -1,4 +1,5 @@
 """Plant uncertainty, the batch axis, and Monte Carlo studies on a real Dask cluster."""
+import functools
 import json
 import os
 import shlex
@@ -11,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import helpers
 from vsc_ros import scenarios
 from vsc_ros.studies import montecarlo
 from vsc_ros.studies.engine import Engine, EngineError, evaluate_batch
@@ -18,10 +20,8 @@ from vsc_ros.core.models import make_arm
 from vsc_ros.core.models.uncertainty import PAPER_LOAD_POINT, JointFriction, PlantUncertainty, uncertain_plant
 
 BIN = Path(sys.executable).parent
-
-
-def vsc(*args, timeout=120):
-    return subprocess.run([str(BIN / "vsc-ros"), *args], capture_output=True, text=True, timeout=timeout)
+#: the installed console script, as a user runs it
+vsc = functools.partial(helpers.vsc, command=helpers.VSC_SCRIPT)
 
 
 def _rows(name, assignments):
@@ -90,7 +90,8 @@ def test_samples_drawn_up_front_from_the_seed_and_bad_input_refused():
     first = montecarlo.draw_samples(base, terms, 50, seed=7)
     assert list(first) == ["plant.mass_scale[3]", "plant.gyration_scale[3]"]
     assert all(np.array_equal(first[c], montecarlo.draw_samples(base, terms, 50, seed=7)[c]) for c in first)
-    assert not np.array_equal(first["plant.mass_scale[3]"], montecarlo.draw_samples(base, terms, 50, 8)["plant.mass_scale[3]"])
+    other_seed = montecarlo.draw_samples(base, terms, 50, 8)
+    assert not np.array_equal(first["plant.mass_scale[3]"], other_seed["plant.mass_scale[3]"])
     assert 1 <= first["plant.mass_scale[3]"].min() and first["plant.gyration_scale[3]"].max() <= 6
     for text, message in [("no_such=uniform(1,2)", "unknown parameter"), ("beta=uniform(1,2)", "not a plant parameter"),
                           ("mass_scale[3]=lognormal(1,2)", "unknown distribution"),

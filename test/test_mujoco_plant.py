@@ -3,16 +3,15 @@
 The yardsticks come from outside the code under test: MuJoCo's own URDF compiler and dynamics, the rk4
 engine (Pinocchio's ABA), hand-computed inertias, and the physics of a limit stop and of dry friction.
 """
+import functools
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 
+import helpers
 from vsc_ros import scenarios
 from vsc_ros.analysis.metrics import result_metrics
 from vsc_ros.bench.plant import relative_metric_difference
@@ -22,8 +21,7 @@ from vsc_ros.core.models.puma560 import puma560_urdf
 from vsc_ros.core.models.uncertainty import balanced_inertia
 from vsc_ros.core.simulation import make_integrator
 
-VSC = [sys.executable, "-m", "vsc_ros"]
-ENV = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}  # each run reserves a free domain
+ENV = helpers.without_domain_id()  # each run reserves a free domain
 
 #: the arms MuJoCo takes, with the override each needs (the same on both engines)
 ARMS = [("tvsc_two_link_urdf", []), ("ivsc_puma560", ["puma560.inertia_reference=com"]),
@@ -32,9 +30,7 @@ ARMS = [("tvsc_two_link_urdf", []), ("ivsc_puma560", ["puma560.inertia_reference
 PAPER_SCENARIOS = ARMS + [("ivsc_puma560_loaded", ["puma560.inertia_reference=com"]),
                           ("ivsc_puma560_armstrong_loaded", ["plant.balance_inertia=true"])]
 
-
-def vsc(*args, timeout=300):
-    return subprocess.run(VSC + list(args), capture_output=True, text=True, timeout=timeout, env=ENV)
+vsc = functools.partial(helpers.vsc, timeout=300, env=ENV)
 
 
 def params_of(name, overrides, engine):
@@ -204,6 +200,7 @@ def test_effort_limits_are_the_actuators_control_ranges():
     assert list(model.actuator_ctrllimited) == [1, 1] and np.array_equal(model.actuator_ctrlrange[1], [-2.0, 2.0])
 
 
+@pytest.mark.ros
 def test_ros_run_with_the_mujoco_plant_is_recorded_and_analysed(tmp_path):
     """Real nodes over DDS (a free domain, loopback): lockstep on MuJoCo equals simulate on MuJoCo, and with
     dry friction (where the engines differ) not simulate on rk4: the node's plant really is MuJoCo."""

@@ -18,24 +18,26 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import rclpy  # noqa: E402  (a hard dependency: no rclpy is a failure, never a skip)
+import rclpy  # a hard dependency: no rclpy is a failure, never a skip
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from rclpy.signals import SignalHandlerOptions  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray, String  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
 from builtin_interfaces.msg import Duration
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from vsc_ros import scenarios  # noqa: E402
-
+from helpers import graph_env
+from vsc_ros import scenarios
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros.messages import ns_to_stamp
+
+pytestmark = pytest.mark.ros   # real node processes, and an rclpy node here
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config" / "tvsc_two_link.yaml"
@@ -99,8 +101,7 @@ class Harness:
     def __init__(self, domain: int, log_dir: Path):
         self.domain = domain
         self.log_dir = log_dir
-        self.env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                        AMENT_PREFIX_PATH=sys.prefix, PYTHONUNBUFFERED="1")
+        self.env = graph_env(domain)
         self.processes: list[NodeProcess] = []
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
@@ -1154,7 +1155,7 @@ def test_the_recorder_writes_every_message_at_its_reception_time(ros, tmp_path, 
         next_send += 0.002
     ros.spin_for(0.05)   # in flight: reached the recorder's queue, not necessarily taken
     assert recorder.stop() is None
-    lags, log_times, positions = [], [], []
+    lags, log_times = [], []
     for path in sorted(bag.glob("*.mcap")):
         with open(path, "rb") as stream:
             for _, channel, message in make_reader(stream).iter_messages(log_time_order=False):

@@ -10,16 +10,14 @@ that the option does not change, checked elsewhere (test_hand_worked.py, test_mo
 from __future__ import annotations
 
 import csv
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from helpers import vsc
 from vsc_ros import scenarios
 from vsc_ros.core.control.tables import TorqueTables
 
-VSC = [sys.executable, "-m", "vsc_ros"]
 TS = 1e-3   # every scenario used here: control_period 0.001 s
 
 
@@ -65,7 +63,10 @@ def test_table_interpolation_option_picks_the_cell_or_the_weighted_neighbours():
     sample (nothing to average)."""
     params = _params("tvsc_two_link")
     tables = scenarios.build_tables(params, scenarios.build_arm(params, nominal=True))
-    cell = lambda q1, q2: (int(round((q1 + 180) / 10)), int(round((q2 + 180) / 10)))  # noqa: E731
+
+    def cell(q1, q2):
+        return int(round((q1 + 180) / 10)), int(round((q2 + 180) / 10))
+
     q = np.radians([64.0, 10.0])
     zero = np.zeros(2)
     for option, expected in (("nearest", tables.tau[cell(60, 10)]),
@@ -146,8 +147,7 @@ def test_ivsc_switching_function_option_sign_against_continuous_by_hand():
 def _simulate_csv(tmp_path, name, *overrides):
     out = tmp_path / f"{name}.csv"
     sets = [arg for override in overrides for arg in ("--set", override)]
-    result = subprocess.run(VSC + ["simulate", "ivsc_puma560", "--duration", "0.005", "--csv", str(out), *sets],
-                            capture_output=True, text=True, timeout=120)
+    result = vsc("simulate", "ivsc_puma560", "--duration", "0.005", "--csv", out, *sets)
     assert result.returncode == 0, result.stderr
     rows = list(csv.DictReader(out.open()))
     joints = ("puma_joint1", "puma_joint2", "puma_joint3")

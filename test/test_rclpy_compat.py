@@ -5,10 +5,13 @@ misspelt parameter silently (refuse_unknown_parameters would see nothing).
 """
 from __future__ import annotations
 
+import pytest
 import rclpy
 from rclpy.parameter import Parameter
 
 from vsc_ros.ros import rclpy_compat
+
+pytestmark = pytest.mark.ros   # a real rclpy node in this process
 
 
 def test_overrides_and_declared_names_of_a_real_node():

@@ -23,13 +23,13 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
+from helpers import vsc
 from test_jazzy_install import install, start, stop  # noqa: F401  (install: the module's colcon build)
-from test_jazzy_install import pytestmark  # noqa: F401  (skipped, with the reason, without ros2)
+from test_jazzy_install import pytestmark  # noqa: F401  (marked ros; skipped, with the reason, without ros2)
 from test_ros_run import assert_metrics_equal, counts_by_both_readers
 from test_standby import fast_dds_shared_memory
 
@@ -45,13 +45,12 @@ LAUNCH_TIMEOUT_S = 180
 
 
 def vsc_json(*args) -> dict:
-    result = subprocess.run([sys.executable, "-m", "vsc_ros", *args, "--json"], capture_output=True, text=True,
-                            timeout=300)
+    result = vsc(*args, "--json", timeout=300)
     assert result.returncode == 0, result.stderr
     return json.loads(result.stdout)
 
 
-def launch(install, tmp_path, scenario, mode, compose, duration=None, manager=False) -> tuple[Path, dict]:
+def launch(install, tmp_path, scenario, mode, compose, duration=None, manager=False) -> tuple[Path, dict]:  # noqa: F811  (install: the fixture's value, given by each test)
     """``ros2 launch vsc_ros <scenario>.launch.py``; the bag and node -> its shutdown report."""
     bag, temporary, log = tmp_path / "bag", tmp_path / "tmp", tmp_path / "launch.log"
     temporary.mkdir()
@@ -114,7 +113,7 @@ def assert_every_state_covered(reports, controller_node, analysis):
 
 
 @pytest.mark.parametrize("scenario, mode, compose", CASES)
-def test_launch_ends_by_itself_as_vsc_ros_run_would(install, tmp_path, scenario, mode, compose):
+def test_launch_ends_by_itself_as_vsc_ros_run_would(install, tmp_path, scenario, mode, compose):  # noqa: F811  (install: the fixture imported above)
     controller_node = plan_controller_node(scenario)
     bag, reports = launch(install, tmp_path, scenario, mode, compose, duration=SHORT_S)
     samples = round(SHORT_S / scenarios.load(scenario)["control_period"])
@@ -133,7 +132,7 @@ def test_launch_ends_by_itself_as_vsc_ros_run_would(install, tmp_path, scenario,
 
 
 @pytest.mark.parametrize("compose", ["false", "true"])
-def test_realtime_launch_tracks_the_paper_000_path(install, tmp_path, compose):
+def test_realtime_launch_tracks_the_paper_000_path(install, tmp_path, compose):  # noqa: F811  (install: the fixture imported above)
     """The issue's case, over the scenario's whole 3 s: covered, and within 0.01 rad at the end."""
     bag, reports = launch(install, tmp_path, "tvsc_two_link", "realtime", compose)
     assert_everything_recorded(bag, reports, "tvsc_controller", "realtime")
@@ -155,7 +154,7 @@ def test_realtime_launch_tracks_the_paper_000_path(install, tmp_path, compose):
 
 
 @pytest.mark.parametrize("mode", ["lockstep", "realtime"])
-def test_manager_launch_ends_by_itself_and_records_every_period(install, tmp_path, mode):
+def test_manager_launch_ends_by_itself_and_records_every_period(install, tmp_path, mode):  # noqa: F811  (install: the fixture imported above)
     """``manager:=true``: the one-loop vsc_manager (its loop in a process of its own) under the real launch."""
     bag, reports = launch(install, tmp_path, "tvsc_two_link", mode, "false", duration=SHORT_S, manager=True)
     timing = reports["vsc_manager"]["timing"]
@@ -177,12 +176,12 @@ def plan_controller_node(scenario: str) -> str:
     return CONTROLLER_NODES[scenarios.load(scenario)["controller"]]
 
 
-def test_respawn_restarts_a_killed_controller_and_the_launch_still_ends(install, tmp_path):
+def test_respawn_restarts_a_killed_controller_and_the_launch_still_ends(install, tmp_path):  # noqa: F811  (install: the fixture imported above)
     """respawn:=true (as vsc-ros run --respawn): launch starts the controller again, which picks the state
     and the transient-local reference up; the plant runs to its end and the launch ends by itself."""
     bag, log = tmp_path / "bag", tmp_path / "launch.log"
-    process = start(install, f"ros2 launch vsc_ros tvsc_two_link.launch.py mode:=realtime respawn:=true allow_degraded:=true "
-                             f"duration:=6.0 bag_dir:={bag}", log)
+    process = start(install, "ros2 launch vsc_ros tvsc_two_link.launch.py mode:=realtime respawn:=true "
+                             f"allow_degraded:=true duration:=6.0 bag_dir:={bag}", log)
     try:
         deadline = time.monotonic() + 60
         started = re.compile(r"\[tvsc_controller-\d+\]: process started with pid \[(\d+)\]")
@@ -212,7 +211,7 @@ def test_respawn_restarts_a_killed_controller_and_the_launch_still_ends(install,
     assert vsc_json("analyze", str(bag), "--no-figures", "--allow-degraded")["closed"]
 
 
-def test_standby_takes_over_a_killed_controller_and_the_launch_still_ends(install, tmp_path):
+def test_standby_takes_over_a_killed_controller_and_the_launch_still_ends(install, tmp_path):  # noqa: F811  (install: the fixture imported above)
     """standby:=true (as vsc-ros run --standby): launch starts the standby under its own node name from the same
     executable; the commanding controller is killed; the other one takes over, the launch ends by itself."""
     bag, log = tmp_path / "bag", tmp_path / "launch.log"

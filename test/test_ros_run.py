@@ -3,26 +3,23 @@
 Each run gets its own ROS_DOMAIN_ID (bring-up reserves a free one: no --domain-id is given, and an
 exported ROS_DOMAIN_ID is removed from the runs' environment) and localhost-only discovery.
 """
+import functools
 import json
 import math
 import os
 import signal
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import psutil
 import pytest
 
+import helpers
+from helpers import VSC, wait_for
 from vsc_ros.bag.reader import open_bag
 
-VSC = [sys.executable, "-m", "vsc_ros"]
-ENV = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}  # each run reserves a free domain
-
-
-def vsc(*args, timeout=300):
-    return subprocess.run(VSC + list(args), capture_output=True, text=True, timeout=timeout, env=ENV)
+ENV = helpers.without_domain_id()  # each run reserves a free domain
+vsc = functools.partial(helpers.vsc, timeout=300, env=ENV)
 
 
 def run_json(scenario, out, *extra, duration):
@@ -91,6 +88,7 @@ def assert_bag_complete(bag, report, samples):
         assert decoded[topic] == count["published"], topic
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("scenario,duration,layout", [
     ("tvsc_two_link", 1.0, "separate"), ("ivsc_puma560", 0.5, "separate"), ("tvsc_two_link_urdf", 0.3, "separate"),
     ("tvsc_two_link", 1.0, "composed"), ("ivsc_puma560", 0.5, "composed")])
@@ -105,6 +103,7 @@ def test_lockstep_equals_simulate_and_records_everything(tmp_path, scenario, dur
     assert_bag_complete(ros["bag"], ros, int(round(duration * 1000)))
 
 
+@pytest.mark.ros
 def test_two_lockstep_runs_are_identical(tmp_path):
     first = run_json("tvsc_two_link", tmp_path / "a", "--set", "beta=60", duration=0.4)
     second = run_json("tvsc_two_link", tmp_path / "b", "--set", "beta=60", duration=0.4)
@@ -113,6 +112,7 @@ def test_two_lockstep_runs_are_identical(tmp_path):
     assert_metrics_equal(first, sim)
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("layout", ["separate", "composed"])
 def test_realtime_run_measures_deadlines_and_latency(tmp_path, layout):
     extra = ["--compose"] if layout == "composed" else []
@@ -164,22 +164,14 @@ def test_run_rejects_bad_parameters_with_one_line():
     assert result.returncode == 2 and "unknown scenario" in result.stderr
 
 
-def _wait_for(predicate, timeout=30.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.2)
-    return False
-
-
+@pytest.mark.ros
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_interrupt_stops_every_node_and_closes_the_bag(tmp_path, signum):
     bag = tmp_path / "interrupted"
     process = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--duration", "60", "--out", str(bag),
                                       "--no-figures"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    assert _wait_for(lambda: (bag / "metadata.yaml").exists() and any(bag.glob("*.mcap"))
+    assert wait_for(lambda: (bag / "metadata.yaml").exists() and any(bag.glob("*.mcap"))
                      and any(bag.glob("*.mcap")).__bool__() and open_bag(bag).message_count > 500, 60)
     nodes = psutil.Process(process.pid).children(recursive=True)   # every node process of the run
     assert len(nodes) >= 4, nodes   # plant, trajectory, controller, recorder
@@ -194,6 +186,7 @@ def test_interrupt_stops_every_node_and_closes_the_bag(tmp_path, signum):
     assert left == [], left  # no node left behind (any of them, not only the recorder)
 
 
+@pytest.mark.ros
 def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
     """Our reader recovers every complete chunk. (rosbags refuses an MCAP without its end magic:
     "File end magic is invalid", so it is not asked here.)"""
@@ -201,7 +194,7 @@ def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
     process = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--duration", "4", "--out", str(bag),
                                       "--no-figures"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    assert _wait_for(lambda: any(bag.glob("*.mcap")) and open_bag(bag).message_count > 3000, 60)
+    assert wait_for(lambda: any(bag.glob("*.mcap")) and open_bag(bag).message_count > 3000, 60)
     pids = subprocess.run(["pgrep", "-f", f"mcap_recorder.*bag_dir:={bag}"], capture_output=True,
                           text=True).stdout.split()
     assert pids
@@ -217,12 +210,13 @@ def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
     assert report["closed"] is False and report["joints"]
 
 
+@pytest.mark.ros
 def test_sigterm_of_the_recorder_closes_the_bag(tmp_path):
     bag = tmp_path / "terminated"
     process = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--duration", "3", "--out", str(bag),
                                       "--no-figures", "--json"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    assert _wait_for(lambda: any(bag.glob("*.mcap")) and open_bag(bag).message_count > 2000, 60)
+    assert wait_for(lambda: any(bag.glob("*.mcap")) and open_bag(bag).message_count > 2000, 60)
     pids = subprocess.run(["pgrep", "-f", f"mcap_recorder.*bag_dir:={bag}"], capture_output=True,
                           text=True).stdout.split()
     for pid in pids:
@@ -237,10 +231,10 @@ def test_sigterm_of_the_recorder_closes_the_bag(tmp_path):
         assert counts["/joint_states"]["recorded"] < counts["/joint_states"]["published"]
 
 
+@pytest.mark.ros
 def test_a_failing_node_is_named(tmp_path):
-    result = subprocess.run(VSC + ["run", "tvsc_two_link", "--duration", "1", "--no-record",
-                                   "--set", "disturbance_constant=[1e300, 0.0]"],
-                            capture_output=True, text=True, timeout=300, env={**ENV, "TMPDIR": str(tmp_path)})
+    result = vsc("run", "tvsc_two_link", "--duration", "1", "--no-record", "--set", "disturbance_constant=[1e300, 0.0]",
+                 env={**ENV, "TMPDIR": str(tmp_path)})
     assert result.returncode == 2
     assert "plant_sim" in result.stderr and "diverged" in result.stderr
     assert "Traceback" not in result.stderr
@@ -248,6 +242,7 @@ def test_a_failing_node_is_named(tmp_path):
     assert logs.parent == tmp_path and "diverged" in (logs / "plant_sim.err").read_text()
 
 
+@pytest.mark.ros
 def test_the_ros_benchmark_reports_every_figure(capsys):
     """`vsc-ros bench ros` in one short invocation: every entry with the keys the README and the JSON
     promise (no timing asserted: speed is for the benchmark to print, not for a test)."""

@@ -12,9 +12,9 @@ import json
 import math
 import os
 import signal
-import time
 
 import numpy as np
+import pytest
 from test_faults import Run, by_topic, stamp_ns
 from vsc_ros.analysis.run_data import load_run
 from vsc_ros.core.models import make_arm
@@ -45,6 +45,7 @@ def test_braked_period_holds_the_arm_and_the_brakes_take_gravity_minus_disturban
     assert np.all(np.abs(plant.q_dot) > 0)
 
 
+@pytest.mark.ros
 def test_killed_controller_respawn_brakes_hold_the_arm_until_control_resumes(tmp_path):
     run = Run(tmp_path, "--respawn", "--json", duration=12.0)
     run.wait_for_states(1500)
@@ -55,7 +56,8 @@ def test_killed_controller_respawn_brakes_hold_the_arm_until_control_resumes(tmp
     brakes = report["plant"]["brakes"]
     print(f"\nbrakes: {brakes}\nmetrics: {report['joints']}")
     assert report["plant"]["on_command_timeout"] == "brake"
-    assert brakes["engaged"] >= 1 and brakes["braked_samples"] > 100, (brakes, report["faults"], report["plant"], report["timing"])   # a restart takes > 0.1 s
+    assert brakes["engaged"] >= 1 and brakes["braked_samples"] > 100, (   # a restart takes > 0.1 s
+        brakes, report["faults"], report["plant"], report["timing"])
     # the outage of the kill is the longest braking (a loaded machine can stall a controller for 20 periods too)
     event = max(brakes["events"], key=lambda e: (e["released_at_s"] or 1e9) - e["engaged_at_s"])
     assert event["released_at_s"] is not None and event["released_at_s"] > event["engaged_at_s"]
@@ -89,7 +91,8 @@ def test_both_engines_hold_and_release_the_arm_alike():
     from vsc_ros.core.simulation import make_integrator
 
     plants = [make_integrator(make_arm("two_link_urdf"), engine, control_period=1e-3,
-                              initial_position=[0.3, 0.5], initial_velocity=[1.0, -2.0]) for engine in ("rk4", "mujoco")]
+                              initial_position=[0.3, 0.5], initial_velocity=[1.0, -2.0])
+              for engine in ("rk4", "mujoco")]
     for plant in plants:
         for _ in range(50):
             plant.advance_braked()

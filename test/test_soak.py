@@ -4,13 +4,13 @@ Real node processes over DDS on loopback; the bag read back (every split file) f
 10-minute figure of the README is measured by hand (``vsc-ros bench soak --duration 600``).
 """
 import json
-import os
-import sys
 
 import pytest
 
 from vsc_ros.cli import main as cli
 from vsc_ros.bench.soak import format_soak, soak
+
+pytestmark = pytest.mark.ros   # the full realtime graph (vsc-ros bench soak)
 
 NODES = {"plant_sim", "trajectory_publisher", "tvsc_controller", "mcap_recorder"}
 #: this test's own bound on a node's RSS growth over its 20 s: the acceptance for a whole 10-minute run
@@ -22,9 +22,7 @@ RSS_GROWTH_BOUND_MB = 10.0
 
 @pytest.fixture(autouse=True)
 def _ros_env(monkeypatch):
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    if not os.environ.get("AMENT_PREFIX_PATH"):
-        monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")   # AMENT_PREFIX_PATH: conftest.py
 
 
 def test_short_soak_loses_nothing_and_splits_the_bag(tmp_path, capsys):

@@ -22,6 +22,8 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
+import helpers
+from helpers import VSC, children, vsc
 from vsc_ros.core.redundancy import CommandArbiter, ControllerRole, command_tag, parse_tag
 
 MS = 1_000_000   # one 1 kHz period, ns
@@ -255,25 +257,13 @@ def test_the_plant_applies_the_newest_term_only_and_logs_the_takeover_with_its_c
 
 
 # --- real processes ------------------------------------------------------------------------------------------
-VSC = [sys.executable, "-m", "vsc_ros"]
-ENV = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}   # each run reserves a free domain
-
-
-def _children(pid: int) -> dict[int, str]:
-    found = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                found[int(stat.parent.name)] = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except (OSError, IndexError, ValueError):
-            continue
-    return found
+ENV = helpers.without_domain_id()   # each run reserves a free domain
 
 
 def _controller_pids(run_pid: int) -> dict[str, int]:
     """node name -> pid of the run's two controller processes (the standby's command line renames it)."""
     pids = {}
-    for pid, command in _children(run_pid).items():
+    for pid, command in children(run_pid).items():
         if "vsc_ros.ros.nodes.tvsc_controller " in command:
             pids["tvsc_controller_standby" if "__node:=tvsc_controller_standby" in command else "tvsc_controller"] = pid
     return pids
@@ -281,7 +271,7 @@ def _controller_pids(run_pid: int) -> dict[str, int]:
 
 def _node_pids(run_pid: int) -> dict[str, int]:
     """module name -> pid of every node process the run started (the controllers share a module: one of them)."""
-    return {command.split("vsc_ros.ros.nodes.")[1].split()[0]: pid for pid, command in _children(run_pid).items()
+    return {command.split("vsc_ros.ros.nodes.")[1].split()[0]: pid for pid, command in children(run_pid).items()
             if "vsc_ros.ros.nodes." in command}
 
 
@@ -333,6 +323,7 @@ def _state_stamps(bag: Path) -> list[int]:
                       for c, _, raw in reader.messages(connections=connections))
 
 
+@pytest.mark.ros
 def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_path):
     bag = tmp_path / "bag"
     # --allow-degraded: how many periods get a fresh command is this machine's timing (12-34 % on the separate
@@ -353,7 +344,7 @@ def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_pa
             time.sleep(0.05)
         time.sleep(1.5)
         pids = _controller_pids(process.pid)
-        assert set(pids) == {"tvsc_controller", "tvsc_controller_standby"}, _children(process.pid)
+        assert set(pids) == {"tvsc_controller", "tvsc_controller_standby"}, children(process.pid)
         # a run that must outlive a death keeps Fast DDS off shared memory (plan.fault_tolerant_environment): no
         # node maps a Fast DDS segment (the environment variable alone did not do it: rmw under LOCALHOST adds it)
         for node, pid in {**pids, **_node_pids(process.pid)}.items():
@@ -403,7 +394,8 @@ def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_pa
     # (rule 2a takes over at the first state that finds the commander gone, that state included: the survivor's
     # first answer may be to the very state the killed one answered last, a rehearsal of 2026-12-23; the plant
     # applies the newer term)
-    after = [stamp for (stamp, _, _), sender in zip(commands, senders) if sender == survivor and stamp >= max(killed_stamps)]
+    after = [stamp for (stamp, _, _), sender in zip(commands, senders)
+             if sender == survivor and stamp >= max(killed_stamps)]
     # the stream continued to the end of the run: the survivor commanded (over 100 answers), each an answer to a
     # state the plant published, to the end. How MANY of the later states it answered is this machine's timing
     # (a rehearsal on 2026-12-20: 1,022 of 2,236 after a 1 s pause of the survivor), bench faults' figure, not a test's
@@ -444,9 +436,7 @@ def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_pa
         assert max(j["final_abs_error_rad"] for j in report["joints"]) < 0.1, report["joints"]
 
     # the bag analysis still works on a standby run's bag
-    analyze = subprocess.run(VSC + ["analyze", str(bag), "--no-figures", "--json", "--allow-degraded"],
-                             capture_output=True, text=True,
-                             timeout=120, env=ENV)
+    analyze = vsc("analyze", bag, "--no-figures", "--json", "--allow-degraded", env=ENV)
     assert analyze.returncode == 0, analyze.stderr
     assert json.loads(analyze.stdout)["joints"] == report["joints"]
 
@@ -466,8 +456,7 @@ def test_launch_and_run_plan_the_standby_alike_and_refuse_it_where_it_cannot_wor
     for mode, compose, why in (("lockstep", False, "needs --mode realtime"), ("realtime", True, "separate processes")):
         with pytest.raises(ScenarioError, match=why):
             launch_description.run_parameters("tvsc_two_link", mode, True, "/tmp/bag", standby=True, compose=compose)
-    result = subprocess.run(VSC + ["run", "tvsc_two_link", "--standby", "--no-record"], capture_output=True,
-                            text=True, timeout=60, env=ENV)
+    result = vsc("run", "tvsc_two_link", "--standby", "--no-record", timeout=60, env=ENV)
     assert result.returncode == 2 and "a hot standby needs --mode realtime" in result.stderr.strip().splitlines()[-1]
 
 
@@ -500,11 +489,12 @@ def test_fault_tolerant_runs_keep_fast_dds_off_shared_memory_unless_the_user_cho
         [transport.find("dds:transport_id", namespace).text]
 
 
-_MAPS_SHARED_MEMORY = ("import rclpy; from std_msgs.msg import String; rclpy.init(); node = rclpy.create_node('shm_probe'); "
-                       "node.create_publisher(String, 'probe', 10); "
+_MAPS_SHARED_MEMORY = ("import rclpy; from std_msgs.msg import String; rclpy.init(); "
+                       "node = rclpy.create_node('shm_probe'); node.create_publisher(String, 'probe', 10); "
                        "print(any('/dev/shm/fastrtps' in line for line in open('/proc/self/maps')))")
 
 
+@pytest.mark.ros
 def test_a_rclpy_process_under_the_fault_tolerant_environment_maps_no_fast_dds_shared_memory(tmp_path):
     """The real effect, in a real rclpy process: the old environment (LOCALHOST + ``FASTDDS_BUILTIN_TRANSPORTS=
     UDPv4``) still mapped Fast DDS's shared memory (rmw_fastrtps 8.4 adds it under LOCALHOST); the new one does
@@ -531,7 +521,8 @@ def _shared_memory_probe(tmp_path: Path, base: dict) -> None:
         return result.stdout.strip().splitlines()[-1] == "True"
 
     assert maps_shared_memory(dict(base, FASTDDS_BUILTIN_TRANSPORTS="UDPv4")), \
-        "rmw_fastrtps now honours FASTDDS_BUILTIN_TRANSPORTS under LOCALHOST: plan.fault_tolerant_environment's why is stale"
+        ("rmw_fastrtps now honours FASTDDS_BUILTIN_TRANSPORTS under LOCALHOST: "
+         "plan.fault_tolerant_environment's why is stale")
     env = dict(base, **fault_tolerant_environment(True, True, base, profile_dir=tmp_path))
     assert not maps_shared_memory(env)
     # and a graph still forms on it: a message from one such process to another
@@ -629,8 +620,9 @@ def test_a_killed_process_that_has_not_run_since_is_gone_already(tmp_path):
         # exiting before the probe (seen once in a CI rehearsal, 2026-12-23): such an attempt shows nothing, so
         # try again, up to five times
         for attempt in range(5):
-            holder = _lock_holder(directory, "primary", then=f"os.sched_setaffinity(0, {{{cpu}}}); "
-                                                              "os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))")
+            holder = _lock_holder(directory, "primary",
+                                  then=f"os.sched_setaffinity(0, {{{cpu}}}); "
+                                       "os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))")
             try:
                 assert observer.is_gone("primary") is False
                 time.sleep(0.2)

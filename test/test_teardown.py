@@ -20,6 +20,8 @@ import pytest
 
 from vsc_ros.orchestration.domain import reserved_domain
 
+pytestmark = pytest.mark.ros   # real rclpy node processes
+
 NODE = r"""
 import ctypes, sys, time
 import rclpy.executors

@@ -20,6 +20,8 @@ from vsc_ros.ros import interface as topics
 from vsc_ros.analysis.run_data import load_run
 from vsc_ros.bag.reader import open_bag
 
+pytestmark = pytest.mark.ros   # a lockstep run across two network namespaces
+
 SUFFIX = str(os.getpid())[-5:]
 ARM_HOST, CONTROL_HOST = f"vsc-arm{SUFFIX}", f"vsc-ctl{SUFFIX}"
 ARM_LINK, CONTROL_LINK = f"varm{SUFFIX}", f"vctl{SUFFIX}"
