@@ -1,6 +1,8 @@
-"""Scenario ivsc_puma560_armstrong_loaded (config/ivsc_puma560_armstrong_loaded.yaml): plant, reference, controller and recorder.
+"""Scenario ivsc_puma560_armstrong_loaded (config/ivsc_puma560_armstrong_loaded.yaml): plant, reference, controller
+and recorder.
 
-    ros2 launch vsc_ros ivsc_puma560_armstrong_loaded.launch.py [mode:=lockstep|realtime] [record:=true|false] [bag_dir:=DIR]
+    ros2 launch vsc_ros ivsc_puma560_armstrong_loaded.launch.py [mode:=lockstep|realtime] [record:=true|false]
+        [bag_dir:=DIR]
 """
 from vsc_ros.orchestration.launch_description import scenario_launch_description
 

@@ -1,6 +1,7 @@
 """Any scenario by name: plant, reference, controller and recorder of config/<scenario>.yaml.
 
-    ros2 launch vsc_ros vsc_scenario.launch.py scenario:=<scenario> [mode:=lockstep|realtime] [record:=true|false] [bag_dir:=DIR]
+    ros2 launch vsc_ros vsc_scenario.launch.py scenario:=<scenario> [mode:=lockstep|realtime] [record:=true|false]
+        [bag_dir:=DIR]
 
 The per-scenario launch files (<scenario>.launch.py) are this with the scenario fixed; all share
 vsc_ros.orchestration.launch_description.

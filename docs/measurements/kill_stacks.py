@@ -11,10 +11,19 @@ made the delay show in about 1 of 8 runs.
     .venv/bin/python docs/measurements/kill_stacks.py OUT_DIR
 """
 
-import os, signal, subprocess, sys, time, json
+import json
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
+
 from vsc_ros.ros import protocol
-out = Path(sys.argv[1]); out.mkdir(parents=True, exist_ok=True)
+
+out = Path(sys.argv[1])
+out.mkdir(parents=True, exist_ok=True)
 bag = out / "bag"
 run = subprocess.Popen([sys.executable, "-m", "vsc_ros", "run", "tvsc_two_link", "--mode", "realtime", "--standby",
                         "--duration", "4", "--out", str(bag), "--no-figures", "--json", "--allow-degraded"],
@@ -32,9 +41,11 @@ for c in Path("/proc").glob("[0-9]*/cmdline"):
     except OSError:
         continue
     if "vsc_ros.ros.nodes.tvsc_controller " in t and str(bag) in t:   # this run's (its params file is in bag/log)
-        pids["tvsc_controller_standby" if "__node:=tvsc_controller_standby" in t else "tvsc_controller"] = int(c.parent.name)
+        name = "tvsc_controller_standby" if "__node:=tvsc_controller_standby" in t else "tvsc_controller"
+        pids[name] = int(c.parent.name)
 active = [n for n in pids if (protocol.roles((log / f"{n}.out").read_text()) or [("x",)])[-1][0] == "active"]
-killed = active[0]; survivor = ({"tvsc_controller", "tvsc_controller_standby"} - {killed}).pop()
+killed = active[0]
+survivor = ({"tvsc_controller", "tvsc_controller_standby"} - {killed}).pop()
 os.kill(pids[killed], signal.SIGKILL)
 t_kill = time.monotonic()
 dumps = []
@@ -53,16 +64,17 @@ while time.monotonic() - t_kill < 1.6:
     row = []
     for k, (fs, stackpath) in files.items():
         try:
-            fs.seek(0); state = fs.read().rsplit(")", 1)[1].split()[0]
+            fs.seek(0)
+            state = fs.read().rsplit(")", 1)[1].split()[0]
             st = open(stackpath).read() if state in "SD" else ""
         except OSError as e:
             state, st = "?", str(e)
-        row.append((k, state, " < ".join(l.split()[1].split("+")[0] for l in st.splitlines()[:8])))
+        row.append((k, state, " < ".join(line.split()[1].split("+")[0] for line in st.splitlines()[:8])))
     dumps.append((t - t_kill, row))
     time.sleep(0.005)
 stdout, stderr = run.communicate(timeout=120)
 rep = json.loads(stdout)
 tk = rep["takeovers"][-1]
 print("killed", killed, "takeover", {k: tk[k] for k in ("t_s", "last_command_t_s", "periods_without_command")})
-import pickle; pickle.dump((procs, dumps), open(out / "dumps.pkl", "wb"))
+pickle.dump((procs, dumps), open(out / "dumps.pkl", "wb"))
 print("dumps", len(dumps))

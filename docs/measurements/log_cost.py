@@ -8,7 +8,7 @@ import sys
 import time
 
 import vsc_ros.ros.nodes.plant_sim  # noqa: F401 - what a node process has loaded
-import vsc_ros.ros.nodes.tvsc_controller  # noqa: F401
+import vsc_ros.ros.nodes.tvsc_controller  # noqa: F401 - the same
 from rclpy.logging import get_logger
 
 from vsc_ros.ros.rclpy_compat import LoopLogger

@@ -6,6 +6,7 @@ as in the real loop) or back to back.
 """
 import sys
 import time
+import timeit
 
 from vsc_ros import scenarios
 from vsc_ros.scenarios.factories import build_control_loop
@@ -29,11 +30,19 @@ def wait():
 
 for _ in range(steps):
     wait()
-    a = clock(); t, q, q_dot = hardware.read(); b = clock()
-    reference = loop.reference(t); c = clock()
-    step = controller.update(q, q_dot, *reference); d = clock()
-    hardware.write(step.effort); e = clock()
-    spent["read"] += b - a; spent["reference"] += c - b; spent["law"] += d - c; spent["write"] += e - d
+    a = clock()
+    t, q, q_dot = hardware.read()
+    b = clock()
+    reference = loop.reference(t)
+    c = clock()
+    step = controller.update(q, q_dot, *reference)
+    d = clock()
+    hardware.write(step.effort)
+    e = clock()
+    spent["read"] += b - a
+    spent["reference"] += c - b
+    spent["law"] += d - c
+    spent["write"] += e - d
 start = clock()
 for _ in range(steps):
     wait()
@@ -43,8 +52,6 @@ for part, ns in spent.items():
     print(f"{part}: {ns / steps / 1e3:.1f} us")
 
 # the law alone, back to back (timeit), on a state off the reference
-import timeit  # noqa: E402
-
 t, q, q_dot = hardware.read()
 reference, shifted, count = loop.reference(0.1), q + 0.1, 20000
 spent_s = timeit.timeit(lambda: controller.update(shifted, q_dot, *reference), number=count)

@@ -19,7 +19,8 @@ for directory in sys.argv[1:]:
         states, commands, changes, last = {}, {}, [], None
         with open(path, "rb") as stream:
             reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-            for _, channel, message, decoded in reader.iter_decoded_messages(topics=["/effort_command", "/joint_states"]):
+            decoded_messages = reader.iter_decoded_messages(topics=["/effort_command", "/joint_states"])
+            for _, channel, message, decoded in decoded_messages:
                 stamp = decoded.header.stamp.sec * 10**9 + decoded.header.stamp.nanosec
                 if channel.topic == "/joint_states":
                     states[stamp] = message.log_time
@@ -38,7 +39,8 @@ for directory in sys.argv[1:]:
             inside = [s for s in stamps if start <= (s - t0) / 1e6 < start + 10]
             latency = [(commands[s] - states[s]) / 1e6 for s in inside if s in commands]
             gaps = np.diff([(s - t0) / 1e6 for s in inside]) if len(inside) > 1 else [0]
-            bins.append(f"{start}:{len(latency)}/{len(inside)} max{max(latency) if latency else -1:.1f} gap{max(gaps):.0f}")
+            bins.append(f"{start}:{len(latency)}/{len(inside)} max{max(latency) if latency else -1:.1f} "
+                        f"gap{max(gaps):.0f}")
         times = (np.array(stamps) - t0) / 1e6
         gaps = np.diff(times)
         largest = np.argsort(gaps)[-3:]

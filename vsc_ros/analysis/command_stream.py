@@ -4,9 +4,9 @@ From the bag alone (:func:`vsc_ros.bag.reader.open_bag`): the plant puts into ea
 over the period before, so the period that starts at state ``s`` had a *fresh* command exactly when a command
 stamped ``s`` is in the bag and the next state's applied effort equals it (the plant applies a fresh command as
 it came; a held, braked or zeroed period applies something else, except that a late zero command to a braked
-or zeroed period cannot be told from a fresh one: ``zero_fresh`` counts those periods). Periods the plant's loop skipped (no state:
-an overrun) had none. Over a run the periods without a fresh command are therefore the plant's deadline misses
-plus its skipped periods (``test/test_bench_faults.py`` holds the two to each other). A hot standby's commands
+or zeroed period cannot be told from a fresh one: ``zero_fresh`` counts those periods). Periods the plant's loop skipped
+(no state: an overrun) had none. Over a run the periods without a fresh command are therefore the plant's deadline
+misses plus its skipped periods (``test/test_bench_faults.py`` holds the two to each other). A hot standby's commands
 carry ``<node>#<term>`` (:mod:`vsc_ros.core.redundancy`); the stream's senders and terms come with them.
 """
 from __future__ import annotations

@@ -9,7 +9,8 @@ references per sample reads the same way). The applied effort of sample k is the
 next state (the plant puts the effort applied over the period before into each state).
 ``<controller_node>/signals`` (optional, possibly every N-th sample) joins on the stamp. States the
 reference does not cover, or without a known applied effort, are dropped; that and anything else
-(duplicates, a bag that was not closed, no ``run_info``) is reported in ``RunData.warnings``. ``RunData.metrics()`` gives the per-joint dicts of ``vsc-ros simulate --json``.
+(duplicates, a bag that was not closed, no ``run_info``) is reported in ``RunData.warnings``. ``RunData.metrics()``
+gives the per-joint dicts of ``vsc-ros simulate --json``.
 
 Topic names are matched with or without a namespace: ``/joint_states`` and ``/robot1/joint_states``
 both match ``joint_states`` (with several candidates the one with the most messages is used and a

@@ -62,7 +62,8 @@ class McapFile:
     readable_bytes: int = 0  # for an unindexed file: end offset of the last complete record
     stop_reason: str = ""  # for an unindexed file: why the scan stopped
     topics: dict[str, TopicInfo] = field(default_factory=dict)
-    failed_chunks: list[str] = field(default_factory=list)  # chunks failing their CRC (finished file: refused; else skipped)
+    # chunks failing their CRC (finished file: refused; else skipped)
+    failed_chunks: list[str] = field(default_factory=list)
     chunk_count: int = 0
 
 

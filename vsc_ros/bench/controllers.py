@@ -167,7 +167,8 @@ def benchmark_montecarlo(workers: int | None = None, scale: float = 1.0, rounds:
             rates[1].append(_engine_rate(one, rows, duration))
             rates[2].append(_engine_rate(two, rows, duration))
     puma = report["ivsc_puma560"]
-    puma["one_worker_sim_s_per_wall_s"], puma["two_workers_sim_s_per_wall_s"] = (float(np.median(rates[k])) for k in (1, 2))
+    puma["one_worker_sim_s_per_wall_s"], puma["two_workers_sim_s_per_wall_s"] = (
+        float(np.median(rates[k])) for k in (1, 2))
     puma["one_worker_rounds"], puma["two_workers_rounds"] = rates[1], rates[2]
     report["two_over_one_worker"] = puma["two_workers_sim_s_per_wall_s"] / puma["one_worker_sim_s_per_wall_s"]
     report["load_average_after"] = list(os.getloadavg())
@@ -186,5 +187,6 @@ def format_montecarlo_table(report: dict) -> str:
     puma = report["ivsc_puma560"]
     lines.append(f"ivsc_puma560 on 1 worker {puma['one_worker_sim_s_per_wall_s']:.1f}, on 2 workers "
                  f"{puma['two_workers_sim_s_per_wall_s']:.1f}: two over one = {report['two_over_one_worker']:.2f}x"
-                 f"; cluster start-up {report['cluster_start_s']:.1f} s (not counted); medians of {report['rounds']} rounds")
+                 f"; cluster start-up {report['cluster_start_s']:.1f} s (not counted); "
+                 f"medians of {report['rounds']} rounds")
     return "\n".join(lines)

@@ -111,7 +111,8 @@ def one_run(fault: str, mode: str, duration: float, rng: random.Random, work: Pa
     start, length = stream.outage(t_fault, t_fault + 0.1)
     end = stream.t_s(start + length) if length else t_fault
     for entry in outcome.faults:
-        if entry["node"] == injector.target and entry.get("restarted_after_s") is not None and fault == "trajectory_kill":
+        if (entry["node"] == injector.target and entry.get("restarted_after_s") is not None
+                and fault == "trajectory_kill"):
             end = max(end, t_fault + entry["restarted_after_s"])
     if fault == "controller_stop":
         end = max(end, t_fault + STOP_S)
@@ -221,7 +222,8 @@ def _fmt(value, spec: str) -> str:
 
 
 def format_bench_faults(report: dict) -> str:
-    lines = [f"faults (none = no fault, the baseline): {report['scenario']} realtime 1 kHz, {report['duration_s']:g} s runs, fault at a random time in "
+    lines = [f"faults (none = no fault, the baseline): {report['scenario']} realtime 1 kHz, "
+             f"{report['duration_s']:g} s runs, fault at a random time in "
              f"{report['fault_window_s'][0]:g}-{report['fault_window_s'][1]:g} s, medians of {report['repeat']} run(s)",
              f"{'fault':<17}{'mode':<9}{'outage':>7}{'|e| during':>11}{'|e| after':>10}{'final |e|':>10}"
              f"{'<=0.01':>7}{'braked still':>13}{'takeover':>9}{'<=5':>5}{'step ok':>8}{'no ref':>8}{'misses':>8}"
@@ -233,16 +235,18 @@ def format_bench_faults(report: dict) -> str:
             f"{_fmt(s['max_error_during_rad'], '.3f'):>11}{_fmt(s['max_error_after_rad'], '.3f'):>10}"
             f"{_fmt(s['final_error_rad'], '.4f'):>10}{s['final_within_target']:>5}/{n}"
             f"{s['braked_still']:>10}/{s['braked_runs']}"
-            f"{_fmt(s['takeover_periods_without_fresh'], '.0f'):>9}{s['takeover_within_periods']:>3}/{s['takeover_runs']}"
+            f"{_fmt(s['takeover_periods_without_fresh'], '.0f'):>9}"
+            f"{s['takeover_within_periods']:>3}/{s['takeover_runs']}"
             f"{s['takeover_step_within_history']:>6}/{s['takeover_runs']}"
             f"{_fmt(s['states_without_reference'], '.0f'):>8}{_fmt(s['deadline_miss_ratio'], '.1%'):>8}"
             f"{_fmt(s['longest_state_gap_ms'], '.0f'):>8}")
-    lines.append("outage: periods without a fresh command (the fault's); |e| in rad, max over joints; braked still: runs "
-                 "whose arm moved < 0.01 rad while braked / runs that braked; takeover: periods without a fresh command "
-                 "at the standby's takeover (median), <=5 and step ok (effort step <= the largest period-to-period change "
-                 "in the 100 ms before, every joint) counted over the runs with a takeover; no ref: states the controller "
-                 "had no reference for; misses: the plant's deadline-miss share; gap ms: the longest the plant went "
-                 "without a state after the fault (max over the runs; 1 ms is none)")
+    lines.append("outage: periods without a fresh command (the fault's); |e| in rad, max over joints; braked still: "
+                 "runs whose arm moved < 0.01 rad while braked / runs that braked; takeover: periods without a fresh "
+                 "command at the standby's takeover (median), <=5 and step ok (effort step <= the largest "
+                 "period-to-period change in the 100 ms before, every joint) counted over the runs with a takeover; "
+                 "no ref: states the controller had no reference for; misses: the plant's deadline-miss share; "
+                 "gap ms: the longest the plant went without a state after the fault (max over the runs; 1 ms is "
+                 "none)")
     load = report["load_avg"]
     lines.append(f"load average {' '.join(f'{v:.2f}' for v in load['before'])} -> "
                  f"{' '.join(f'{v:.2f}' for v in load['after'])} on {load['cpus']} CPUs (shared machine)")

@@ -230,7 +230,8 @@ def format_bench_manager(report: dict) -> str:
     lines = [f"vsc_manager at 1 kHz, {report['duration_s']:g} s per run"
              + (f", medians of {repeat} runs" if repeat > 1 else "") + "; load average before "
              f"{', '.join(f'{v:.2f}' for v in report['load_average'])}, after "
-             f"{', '.join(f'{v:.2f}' for v in report['load_average_after'])} (2 cores; a shared machine is no quiet one)",
+             f"{', '.join(f'{v:.2f}' for v in report['load_average_after'])} "
+             "(2 cores; a shared machine is no quiet one)",
              f"{'':<36}{'late p50':>9}{'p99':>9}{'max us':>9}{'fresh':>9}{'loop cpu':>9}{'drops':>7}  recorded"]
     for key, label in (("bare_loop", "bare deadline loop (baseline)"), ("bare_loop_fifo", "bare loop, SCHED_FIFO 50")):
         bare = report[key]

@@ -222,7 +222,8 @@ def format_bench_ros(report: dict) -> str:
         text = f"{label:<46}{ms(latency.get('p50'))}{ms(latency.get('p99'))}{ms(latency.get('max'))}"
         if entry is not None:
             text += (f"{pct(entry.get('fresh_command_ratio'))}{pct(entry.get('deadline_miss_ratio'))}"
-                     f"{pct(entry.get('skipped_ratio'))}{entry.get('overruns') or 0:>9.0f}{entry.get('cpu_cores') or 0:>7.2f}")
+                     f"{pct(entry.get('skipped_ratio'))}{entry.get('overruns') or 0:>9.0f}"
+                     f"{entry.get('cpu_cores') or 0:>7.2f}")
         return text
 
     repeat = report.get("repeat", 1)
@@ -268,7 +269,8 @@ def format_bench_ros(report: dict) -> str:
                 if floor_misses > 0 else f"{key}: not fresh {misses:.2%}, the floor's 0")
         if law and step and echo:
             text += (f"; controller callback {step['p50_us']:.1f} us median, law {law['p50_us']:.1f} us: overhead "
-                     f"{entry['controller_overhead_us']:.1f} us = {entry['controller_overhead_us'] / echo:.2f}x the echo "
+                     f"{entry['controller_overhead_us']:.1f} us = "
+                     f"{entry['controller_overhead_us'] / echo:.2f}x the echo "
                      f"node's {echo:.1f} us per state")
         lines.append(text)
     runs = report.get("fresh_command_ratio_runs") or {}

@@ -1,5 +1,6 @@
 """``vsc-ros analyze``, ``vsc-ros compare``, ``vsc-ros animate`` and ``vsc-ros bag``: metrics, figures and the
-arm's motion from recorded bags alone, and the bags themselves (``bag info``, ``bag recover`` of a bag whose recorder was killed).
+arm's motion from recorded bags alone, and the bags themselves (``bag info``, ``bag recover`` of a bag whose recorder
+was killed).
 
 ``add_commands(subparsers)`` registers them on the ``vsc-ros`` parser. User errors (missing bag,
 not an MCAP file, topics missing, no samples) raise :class:`vsc_ros.cli.support.CliError` (one line, exit 2);
@@ -91,7 +92,8 @@ def cmd_analyze(args) -> int:
         print(json.dumps({"scenario": run.scenario, "joints": joints, "bag": str(args.bag),
                           "closed": run.closed, "warnings": run.warnings,
                           "controller": run.controller, "samples": int(len(run.t)),
-                          "timing": timing, "periods": run.periods, "figures": [str(p) for p in figures], "degraded": health.reasons()}))
+                          "timing": timing, "periods": run.periods, "figures": [str(p) for p in figures],
+                          "degraded": health.reasons()}))
         return degraded_status("analyze", health, args.allow_degraded)
     duration = (run.t[-1] - run.t[0] + run.control_period) if len(run.t) else 0.0
     title = (f"{run.scenario} ({run.controller}) from {args.bag}: {len(run.t)} samples, "
@@ -201,7 +203,8 @@ def add_commands(subparsers) -> None:
     """Register ``analyze``, ``compare``, ``animate`` and ``bag`` on the ``vsc-ros`` subparsers."""
     analyze = subparsers.add_parser("analyze", help="metrics and figures from a recorded bag")
     analyze.add_argument("bag", help="bag directory (metadata.yaml + .mcap) or one .mcap file")
-    analyze.add_argument("--out", help="figure directory (default: BAG/figures; for a .mcap file FILE_figures next to it)")
+    analyze.add_argument("--out",
+                         help="figure directory (default: BAG/figures; for a .mcap file FILE_figures next to it)")
     analyze.add_argument("--json", action="store_true",
                          help="print metrics as JSON (the simulate --json schema plus bag, closed, warnings)")
     analyze.add_argument("--no-figures", action="store_true", help="metrics only")

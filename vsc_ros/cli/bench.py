@@ -1,4 +1,5 @@
-"""``vsc-ros bench controllers | ros | montecarlo | soak | plant | faults``: benchmarks, with baselines measured in the same run.
+"""``vsc-ros bench controllers | ros | montecarlo | soak | plant | faults``: benchmarks, with baselines measured in the
+same run.
 
 ``add_commands(subparsers)`` registers ``bench`` on the ``vsc-ros`` parser; ``cmd_bench`` runs the one
 asked for (``bench_controllers``, ``bench_ros``, ``bench_montecarlo``, ``bench_soak``).
@@ -204,8 +205,8 @@ def add_commands(subparsers) -> None:
                        help="ros: seconds per run (10); soak: seconds (10); faults: seconds per run (8)")
     bench.add_argument("--out", help="soak: keep the bag in this directory; faults: keep every run's bag under it "
                                      "(default: a temporary one)")
-    bench.add_argument("--repeat", type=int, help="faults: runs per fault and mode (5); ros (and --manager): runs per entry, "
-                                                  "interleaved (1); medians reported")
+    bench.add_argument("--repeat", type=int, help="faults: runs per fault and mode (5); ros (and --manager): runs "
+                                                  "per entry, interleaved (1); medians reported")
     bench.add_argument("--faults", default="none,controller_kill,controller_stop,trajectory_kill",
                        help="faults: which, comma-separated (none: the baseline without a fault)")
     bench.add_argument("--modes", default="respawn,standby", help="faults: which recovery modes, comma-separated")

@@ -50,7 +50,8 @@ def _plant_safety(reports: dict) -> dict:
 
 def takeover_line(takeover: dict) -> str:
     """One takeover of a hot-standby run, for the summary."""
-    text = (f"takeover at t = {takeover['t_s']:.3f} s: {takeover['from']} -> {takeover['to']} (term {takeover['term']}), "
+    text = (f"takeover at t = {takeover['t_s']:.3f} s: {takeover['from']} -> {takeover['to']} "
+            f"(term {takeover['term']}), "
             f"{takeover['periods_without_command']} period(s) without a command")
     if "periods_without_fresh_command" in takeover:
         step, before = max(takeover["effort_step_nm"]), max(takeover["largest_step_before_nm"])
@@ -67,7 +68,8 @@ def _run_report(args, outcome) -> tuple[dict, list, object]:
     nodes' reports)."""
     from vsc_ros.orchestration import bringup
 
-    report = {"scenario": outcome.scenario, "joints": [], "layout": ("manager" if args.manager else "composed" if args.compose else "separate"),
+    report = {"scenario": outcome.scenario, "joints": [],
+              "layout": ("manager" if args.manager else "composed" if args.compose else "separate"),
               "timing": {**outcome.timing, "cpu_cores": outcome.cpu_cores}, "domain_id": outcome.domain_id,
               "faults": outcome.faults, "plant": _plant_safety(outcome.reports)}
     if args.standby:
@@ -140,7 +142,8 @@ def _print_run(outcome, report: dict, figures: list) -> None:
         print(f"takeovers: {count} in all ({len(report['takeovers'])} listed)")
     for switch in report.get("switches", []):
         print(f"switch at {switch['t_s']:.3f} s: {switch['from']} -> {switch['to']}, effort before "
-              f"{[round(v, 3) for v in switch['effort_before']]}, after {[round(v, 3) for v in switch['effort_after']]}")
+              f"{[round(v, 3) for v in switch['effort_before']]}, "
+              f"after {[round(v, 3) for v in switch['effort_after']]}")
         in_bag = switch.get("in_bag") or {}
         if "effort_step_nm" in in_bag:
             print(f"  in the bag: effort step {[round(v, 3) for v in in_bag['effort_step_nm']]} N m at the switch, "
@@ -232,8 +235,8 @@ def add_commands(subparsers) -> None:
     run.add_argument("--respawn", action="store_true",
                      help="restart the controller or trajectory node if it dies mid-run (as launch's respawn)")
     run.add_argument("--standby", action="store_true",
-                     help="realtime: a hot-standby controller process beside the primary; it runs the law on every state "
-                          "and takes over when commands stop (takeover_periods, 3); see README 'Hot standby'")
+                     help="realtime: a hot-standby controller process beside the primary; it runs the law on every "
+                          "state and takes over when commands stop (takeover_periods, 3); see README 'Hot standby'")
     run.add_argument("--allow-degraded", action="store_true",
                      help=f"exit 0 for a run that was not controlled throughout (else {run_health.DEGRADED_EXIT})")
     run.add_argument("--compose", action="store_true",

@@ -125,7 +125,8 @@ def cmd_montecarlo(args) -> int:
 def add_commands(subparsers) -> None:
     """Register ``montecarlo`` on the ``vsc-ros`` subparsers."""
     from vsc_ros.studies import montecarlo
-    parser = subparsers.add_parser("montecarlo", help="Monte Carlo over the plant's uncertainty (paper 003 Fig. 3), on Dask")
+    parser = subparsers.add_parser("montecarlo",
+                                   help="Monte Carlo over the plant's uncertainty (paper 003 Fig. 3), on Dask")
     parser.add_argument("scenario", help="scenario name or YAML file; with --controllers, the arm's scenarios")
     parser.add_argument("--samples", type=int, required=True, help="number of sampled plants")
     parser.add_argument("--seed", type=int, default=0, help="seed of the one Generator every sample is drawn from")

@@ -1,7 +1,7 @@
 """The ROS-free core: arm models, control laws, look-up tables, references and the simulation.
 
-Layer: the bottom one. Imports numpy, pinocchio and mujoco (the optional plant engine) only, never rclpy nor any other vsc_ros package, so
-the papers' laws can be read, tested and run without ROS:
+Layer: the bottom one. Imports numpy, pinocchio and mujoco (the optional plant engine) only, never rclpy nor any other
+vsc_ros package, so the papers' laws can be read, tested and run without ROS:
 
 * :mod:`vsc_ros.core.models`: the :class:`~vsc_ros.core.models.base.ArmModel` interface, the two-link arm of
   paper 000's Appendix, the PUMA 560 links 1-3 of paper 003 (Pinocchio), a user's URDF;

@@ -58,8 +58,9 @@ class HardwareInterface(Protocol):
 
 
 class SimulatedArm:
-    """A :class:`~vsc_ros.core.simulation.PlantIntegrator` (or an engine with its interface, MuJoCo's) as hardware: ``write`` clips the effort to the
-    limits and integrates one period with it held, so the arm's time is k Ts after k writes."""
+    """A :class:`~vsc_ros.core.simulation.PlantIntegrator` (or an engine with its interface, MuJoCo's) as hardware:
+    ``write`` clips the effort to the limits and integrates one period with it held, so the arm's time is k Ts after k
+    writes."""
 
     def __init__(self, integrator: PlantIntegrator):
         self.integrator = integrator

@@ -166,8 +166,8 @@ def compile_arm(model: pin.Model, timestep: float, damping=None, frictionloss=No
         reason = str(error).strip().replace("\n", " ")
         raise MujocoModelError(f"MuJoCo refuses arm {model.name!r}: {reason}. MuJoCo takes physical rigid bodies "
                                "only (positive inertia obeying the triangle inequality); for the PUMA 560 of "
-                               "paper 003 use puma560.inertia_reference: com; where only A + B >= C fails (Corke's PUMA 560), "
-                               "plant.balance_inertia: true; or plant.engine: rk4") from None
+                               "paper 003 use puma560.inertia_reference: com; where only A + B >= C fails "
+                               "(Corke's PUMA 560), plant.balance_inertia: true; or plant.engine: rk4") from None
 
 
 def _unwrap(plant: ArmModel):

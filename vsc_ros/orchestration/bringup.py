@@ -552,7 +552,8 @@ def count_check(reports: dict, restarted=()) -> dict:
     published["/" + topics.REFERENCE] = reports.get(topics.TRAJECTORY_NODE, {}).get("published", {}).get("reference")
     owners["/" + topics.REFERENCE] = topics.TRAJECTORY_NODE
     for node in set(topics.CONTROLLER_NODES.values()):
-        pair = [name for name in (node, topics.standby_name(node)) if name in reports]   # a standby's on the same topics
+        # a standby's on the same topics
+        pair = [name for name in (node, topics.standby_name(node)) if name in reports]
         if pair:
             for topic, key in ((topics.EFFORT_COMMAND, "effort_command"),
                                (topics.EFFORT_COMMANDS_ROS2_CONTROL, "effort_controller/commands"),

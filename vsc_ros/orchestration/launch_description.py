@@ -140,8 +140,8 @@ def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
     """The ``launch_ros`` Node actions of one scenario in the node table's start order, the plant last.
 
     Every node gets the scenario file, then its run parameters from :func:`run_parameters`
-    (:func:`ros_arguments`), the very values ``vsc-ros run`` gives it (``mode`` only to the nodes that declare it; ``use_sim_time`` only in
-    lockstep, where the plant publishes ``/clock``).
+    (:func:`ros_arguments`), the very values ``vsc-ros run`` gives it (``mode`` only to the nodes that declare it;
+    ``use_sim_time`` only in lockstep, where the plant publishes ``/clock``).
     """
     from launch_ros.actions import Node
 

@@ -110,8 +110,8 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
 
     ``progress``: the plant prints its progress (``vsc-ros run`` shows it); ``recorder_parameters``: more of
     ``mcap_recorder`` (``max_bag_size``, ``max_bag_duration``); ``on_command_timeout``: the plant's
-    (zero | hold | brake; default brake with ``respawn`` or ``standby``, else zero); ``manager``: run ``vsc_manager`` instead of
-    the separate graph, with these of its parameters (``controllers``, ``switch_schedule``);
+    (zero | hold | brake; default brake with ``respawn`` or ``standby``, else zero); ``manager``: run ``vsc_manager``
+    instead of the separate graph, with these of its parameters (``controllers``, ``switch_schedule``);
     ``allow_degraded``: the plant exits 0 even when the run was degraded (``vsc-ros run`` judges the run
     from its bag itself; ``ros2 launch ... allow_degraded:=true``); ``standby``: a hot-standby controller
     ``<controller>_standby`` (the same executable, :func:`vsc_ros.ros.interface.standby_name`) right after

@@ -24,7 +24,9 @@ def period_counts(steps: int, fresh: int, stale: int, skipped: int) -> dict:
     no state at its start, the arm went on under the effort it had). ``fresh_command_ratio`` = fresh / steps;
     skipped periods count as not fresh.
     """
-    ratio = (lambda count: count / steps if steps else 0.0)
+    def ratio(count):
+        return count / steps if steps else 0.0
+
     return {"fresh_periods": fresh, "stale_periods": stale, "skipped_periods": skipped,
             "fresh_command_ratio": ratio(fresh), "deadline_miss_ratio": ratio(stale),
             "skipped_ratio": ratio(skipped)}
@@ -76,7 +78,8 @@ def from_reports(reports: dict, plant: str = "plant_sim") -> RunHealth:
     for report in reports.values():
         missed = report.get("reference_not_covering") or {}
         uncovered += int(missed.get("before_start", 0)) + int(missed.get("after_end", 0))
-    zeroed = int(plant_report.get("zero_effort_samples", 0)) - int(plant_report.get("zero_effort_before_first_command", 0))
+    zeroed = (int(plant_report.get("zero_effort_samples", 0))
+              - int(plant_report.get("zero_effort_before_first_command", 0)))
     fresh = None
     if timing.get("mode") == "realtime" and steps and "fresh_periods" in timing:
         fresh = int(timing["fresh_periods"])

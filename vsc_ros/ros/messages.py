@@ -197,7 +197,8 @@ class JointStateView:
 
 class JointStateCodec:
     """sensor_msgs/JointState to and from its CDR bytes (what ``rclpy.serialization`` makes of it; tested bit
-    for value against it: its padding bytes are zero where Fast CDR leaves whatever was in memory) without rclpy's conversion to and from a Python message object.
+    for value against it: its padding bytes are zero where Fast CDR leaves whatever was in memory) without rclpy's
+    conversion to and from a Python message object.
 
     On the 1 kHz loop a publish of an rclpy message converts every field to C and serializes it there, and a
     take builds a Python message: measured here, publishing the bytes instead saves about a third of a

@@ -52,7 +52,8 @@ _NICE = _own("nice", "integer", 0, "niceness of the process's threads (0: as sta
              "loop's nodes when both want one; applied in a process of its own only: runtime.apply_niceness)",
              minimum=0, maximum=19, read_only=True)
 
-NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {role: {p.spec.name: p for p in parameters} for role, parameters in {
+NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {
+    role: {p.spec.name: p for p in parameters} for role, parameters in {
     "controller": [
         _own("mode", "string", DEFAULT_MODE, "lockstep: answer each state once the reference covers it; "
              "realtime: answer each state at once", choices=MODES, read_only=True),

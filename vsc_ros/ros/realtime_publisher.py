@@ -274,5 +274,6 @@ class ManagerPublisher:
 
     def queue_report(self) -> dict:
         ring = getattr(self.loop, "ring", None)
-        return {"depth": ring.capacity if ring is not None else self.queue.maxsize, "recorder_waits": self.recorder_waits, "high_water": self.high_water,
+        return {"depth": ring.capacity if ring is not None else self.queue.maxsize,
+                "recorder_waits": self.recorder_waits, "high_water": self.high_water,
                 "longest_period_publish_ms": self.publish_max_s * 1e3, "longest_publish_at": self.publish_max_at}

@@ -43,8 +43,8 @@ from vsc_ros.scenarios.files import (
 from vsc_ros.scenarios.schema import PARAMETERS, ParameterSpec, inert_reason, resolve_name
 
 __all__ = ["PARAMETERS", "REQUIRED_PARAMETERS", "ROW_PARAMETERS", "ParameterSpec", "Scenario", "ScenarioError",
-           "apply_overrides", "batch_key", "build", "build_arm", "build_batch", "build_control_loop", "build_controller",
-           "build_reference", "build_tables", "check_fits", "check_memory", "config_dir", "controller_params", "flatten",
-           "ideal_response",
+           "apply_overrides", "batch_key", "build", "build_arm", "build_batch", "build_control_loop",
+           "build_controller", "build_reference", "build_tables", "check_fits", "check_memory", "config_dir",
+           "controller_params", "flatten", "ideal_response",
            "inert_reason", "ivsc_gains", "load", "plant_options", "plant_uncertainty", "resolve_name",
            "run_simulation", "sample_count", "scenario_names", "scenario_path", "validate"]

@@ -300,7 +300,8 @@ def build(params: dict) -> Scenario:
 #: its limits and disturbance); rows that agree on everything else share one batched simulation
 ROW_PARAMETERS = ("plant.mass_scale", "plant.gyration_scale", "plant.com_scale", "plant.armature_scale",
                   "plant.viscous_friction", "plant.coulomb_friction", "plant.payload_mass",
-                  "plant.payload_position", "plant.payload_inertia", "plant.initial_position_deg", "plant.initial_velocity",
+                  "plant.payload_position", "plant.payload_inertia", "plant.initial_position_deg",
+                  "plant.initial_velocity",
                   "plant.effort_limit", "plant.disturbance_constant", "plant.disturbance_amplitude",
                   "plant.disturbance_frequency")
 

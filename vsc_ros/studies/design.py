@@ -177,7 +177,8 @@ def current_ivsc_gains(params: dict, n: int):
 
 # --- suprema over the box -------------------------------------------------------------------------
 def _search(evaluate, base, box, start: dict, quantity: str, joint: int, best: float, rounds: int):
-    """Coordinate search from ``start`` for a larger ``quantity`` at flat index ``joint``: (point, value, evaluations)."""
+    """Coordinate search from ``start`` for a larger ``quantity`` at flat index ``joint``: (point, value,
+    evaluations)."""
     point, count = dict(start), 0
     step = {c: (box[c][1] - box[c][0]) / 4 for c in box}
     for _ in range(rounds):
@@ -484,7 +485,8 @@ def format_report(report: dict) -> str:
     joints = report["joints"]
     lines = [f"{report['scenario']} ({report['controller']}): box {', '.join(report['vary'])}; "
              f"{report['states']} states (reference path + tube |dq| <= {report['tube']['position_rad']:g} rad, "
-             f"|dv| <= {report['tube']['velocity_rad_s']:g} rad/s, {report['tube']['draws_per_instant']} draws per instant); "
+             f"|dv| <= {report['tube']['velocity_rad_s']:g} rad/s, "
+             f"{report['tube']['draws_per_instant']} draws per instant); "
              f"margin {report['margin']:g}",
              "sup estimate per joint as the points grow (corners, draws, then local search):"]
     for stage in report["convergence"]:
@@ -507,14 +509,15 @@ def format_report(report: dict) -> str:
                 f"no table at all satisfies (11) on this box (any mu^, any grid step; nor the per-joint bound of (15)):"
                 f" at q = ({', '.join(f'{v:.1f}' for v in ob['q_deg'])}) deg, plant A ({names(ob['plant_points'][0])})"
                 f" and plant B ({names(ob['plant_points'][1])}), row {ob['joint'] + 1} of M_B^-1 M_A = ("
-                + ", ".join(f"{v:.4g}" for v in ob["row"]) + f"), sgn sigma = ("
+                + ", ".join(f"{v:.4g}" for v in ob["row"]) + "), sgn sigma = ("
                 + ", ".join("+" if v > 0 else "-" for v in ob["signs"])
                 + f"): a switching torque that moves every joint of A toward its plane moves joint {ob['joint'] + 1}"
                 f" of B away from it ({ob['points_searched']} box points searched)")
         part = found.get("feasible_part")
         if part:
-            lines.append(f"some beta satisfies (15) for {part['feasible_fraction']:.0%} of {part['draws']} random plants"
-                         + (f"; margin x their largest bound: beta = " + " ".join(f"{v:.4g}" for v in part["proposed"])
+            lines.append(f"some beta satisfies (15) for {part['feasible_fraction']:.0%} of {part['draws']} "
+                         "random plants"
+                         + ("; margin x their largest bound: beta = " + " ".join(f"{v:.4g}" for v in part["proposed"])
                             + " (for that part of the box only; not proposed)" if part["proposed"] else ""))
     if "sliding_deficit" in found:
         for which, values in found["sliding_deficit"].items():
@@ -536,7 +539,8 @@ def format_report(report: dict) -> str:
                      + ("satisfies it" if all(printed["satisfied"]) else "does NOT satisfy it") + "; its phi "
                      + ("-" if printed["proposed"] is None else " ".join(f"{v:.4g}" for v in printed["proposed"])))
     for which, metrics in report["effort"].items():
-        lines.append(f"nominal run, {which} gains: peak |tau| " + " ".join(f"{m['peak_abs_effort']:.4g}" for m in metrics)
+        lines.append(f"nominal run, {which} gains: peak |tau| "
+                     + " ".join(f"{m['peak_abs_effort']:.4g}" for m in metrics)
                      + "; tau TV " + " ".join(f"{m['effort_total_variation']:.4g}" for m in metrics)
                      + "; final |e| " + " ".join(f"{m['final_abs_error_rad']:.2e}" for m in metrics))
     loop = report["sampled_loop"]
@@ -550,7 +554,8 @@ def format_report(report: dict) -> str:
         name = LAYERS[report["controller"]][1]
         lines.append(f"smallest {name} for lambda Ts <= 1 with the proposed gains: "
                      + " ".join(f"{v:.4g}" for v in loop["layer_needed"])
-                     + (" (applied: --scale-layer)" if report.get("layer") else " (not applied; --scale-layer applies it)"))
+                     + (" (applied: --scale-layer)" if report.get("layer")
+                        else " (not applied; --scale-layer applies it)"))
     if "proposed" not in report["effort"]:
         lines.append("no gain satisfies the conditions over this box: nothing proposed")
     return "\n".join(lines)

@@ -89,9 +89,9 @@ def probe_scheduler(address: str, timeout: float) -> None:
 
 
 def _import_core() -> None:
-    import vsc_ros.analysis.metrics  # noqa: F401
-    import vsc_ros.core.models.pinocchio_arm  # noqa: F401
-    import vsc_ros.scenarios.factories  # noqa: F401
+    import vsc_ros.analysis.metrics  # noqa: F401 - imported for its cost alone, before the clock runs
+    import vsc_ros.core.models.pinocchio_arm  # noqa: F401 - the same
+    import vsc_ros.scenarios.factories  # noqa: F401 - the same
 
 
 class EngineError(RuntimeError):

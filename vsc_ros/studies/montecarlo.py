@@ -447,7 +447,8 @@ def format_comparison(studies: list[dict]) -> str:
     metric = studies[0]["summary"]["metric"]
     lines = [f"{studies[0]['samples']} samples, seed {studies[0]['seed']}, {', '.join(studies[0]['vary'])}; "
              f"metric {metric}, success = <= {studies[0]['summary']['tolerance']:g}", "",
-             "| controller | joint | success | p05 | p50 | p95 | max |", "| --- | --- | ---: | ---: | ---: | ---: | ---: |"]
+             "| controller | joint | success | p05 | p50 | p95 | max |",
+             "| --- | --- | ---: | ---: | ---: | ---: | ---: |"]
     for study in studies:
         for joint in study["summary"]["joints"]:
             q = joint["quantiles"][metric]

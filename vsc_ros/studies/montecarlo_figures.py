@@ -31,7 +31,8 @@ def write_study_figures(study: dict, out: Path) -> list[Path]:
     summary = study["summary"]
     metric, tolerance = summary["metric"], summary["tolerance"]
     stem = study["scenario"]
-    caption = f"{stem} ({study['controller']}): {study['samples']} samples, seed {study['seed']}\n{', '.join(study['vary'])}"
+    caption = (f"{stem} ({study['controller']}): {study['samples']} samples, seed {study['seed']}\n"
+               f"{', '.join(study['vary'])}")
 
     data = study.get("figure_data")
     if data is not None:

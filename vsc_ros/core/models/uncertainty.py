@@ -196,8 +196,8 @@ def balanced_inertia(inertia: pin.Inertia) -> pin.Inertia:
 
     MuJoCo's ``balanceinertia`` rule: when A + B < C, A and B are both raised by (C - A - B) / 2 + 1e-9 C
     (same principal axes, mass and centre of mass; the 1e-9 C margin keeps A + B >= C through MuJoCo's own
-    eigendecomposition and through the uncertainty layer's scaling). A rigid body has A + B >= C; Corke's PUMA 560 link 3
-    (0.066 + 0.0125 < 0.086 kg m^2) and link 1 (0 + 0 < 0.35) do not.
+    eigendecomposition and through the uncertainty layer's scaling). A rigid body has A + B >= C; Corke's PUMA 560 link
+    3 (0.066 + 0.0125 < 0.086 kg m^2) and link 1 (0 + 0 < 0.35) do not.
     """
     moments, axes = np.linalg.eigh(np.array(inertia.inertia))
     deficit = moments[2] - moments[0] - moments[1]

@@ -5,7 +5,8 @@ from vsc_ros.ros.runtime import run_node
 
 class BaselineController(ControllerNode):
     def __init__(self):
-        super().__init__("baseline_controller", kinds=("model_smc", "computed_torque"), groups=("sliding_mode", "computed_torque"))
+        super().__init__("baseline_controller", kinds=("model_smc", "computed_torque"),
+                         groups=("sliding_mode", "computed_torque"))
 
 
 def main(args=None) -> int:

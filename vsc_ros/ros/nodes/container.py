@@ -31,7 +31,8 @@ def node_factories(names) -> list:
                          "trajectory_publisher tvsc_controller mcap_recorder")
     if len(set(names)) != len(names):
         raise SystemExit(f"{CONTAINER.executable}: a node named twice in {names}")
-    return [getattr(importlib.import_module(spec.module), spec.class_name) for spec in NODES if spec.executable in names]
+    return [getattr(importlib.import_module(spec.module), spec.class_name)
+            for spec in NODES if spec.executable in names]
 
 
 def main(args=None) -> int:

@@ -92,8 +92,8 @@ class ControllerNode(Node):
         self.role = self.liveness = None
         if own["redundancy"] != "none":
             if self.mode != "realtime":
-                raise SystemExit(f"{self.get_name()}: redundancy {own['redundancy']!r} needs mode realtime (in lockstep "
-                                 "the plant waits for each command, so a missing one never shows)")
+                raise SystemExit(f"{self.get_name()}: redundancy {own['redundancy']!r} needs mode realtime "
+                                 "(in lockstep the plant waits for each command, so a missing one never shows)")
             if self.command_interface == "array":
                 raise SystemExit(f"{self.get_name()}: redundancy {own['redundancy']!r} needs stamped commands "
                                  "(command_interface stamped or both): the pair tells states apart by stamp")
@@ -595,7 +595,8 @@ class ControllerNode(Node):
                        # a run with any fails (vsc_ros.orchestration.bringup): zero was sent instead of the law's effort
                        "nonfinite_efforts": self.nonfinite_efforts, "first_nonfinite_s": self.first_nonfinite_s,
                        # stale at shutdown: the plant stopped first (the end of the run, no fault)
-                       "stale_events_recovered": self.stale_events - int(self.stale), "stale_action": self.get_parameter("stale_action").value,
+                       "stale_events_recovered": self.stale_events - int(self.stale),
+                       "stale_action": self.get_parameter("stale_action").value,
                        "scheduling": self.scheduling,
                        **({} if self.role is None else {
                            "redundancy": self.role.redundancy, "active": self.role.active, "term": self.role.term,

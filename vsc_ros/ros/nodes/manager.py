@@ -17,9 +17,9 @@ is lost. By default (``loop_process: true``) the loop runs in a process of its o
 (:class:`~vsc_ros.core.loop_process.LoopProcess`, periods through a shared-memory ring) under SCHED_FIFO
 ``thread_priority``: in a thread of this process it would share the GIL with rclpy's publishing (which
 holds it inside DDS) and, under SCHED_FIFO, suffer priority inversion. ``loop_process: false`` runs it in a
-thread here, through a bounded queue (the comparison ``vsc-ros bench ros --manager`` prints). The publisher thread sends what the separate graph
-sends, with the same names and types: ``joint_states`` (effort = applied over the period before),
-``effort_command`` (stamped; and/or ros2_control's ``effort_controller/commands``), ``~/signals``,
+thread here, through a bounded queue (the comparison ``vsc-ros bench ros --manager`` prints). The publisher thread sends
+what the separate graph sends, with the same names and types: ``joint_states`` (effort = applied over the period
+before), ``effort_command`` (stamped; and/or ros2_control's ``effort_controller/commands``), ``~/signals``,
 ``reference`` chunks ahead of the loop, latched ``run_info``, ``plant_sim/applied_effort`` for the last
 period, ``~/switches`` (JSON per switch); ``/diagnostics`` at 1 Hz from the executor. So ``mcap_recorder``
 records it and ``vsc-ros analyze`` reads the bag unchanged.
@@ -228,7 +228,8 @@ class VscManager(LifecycleNode):
             if "start" in marks and "end" in marks:
                 # the child's own marks: its loop thread's CPU and monotonic time (one clock for both)
                 cpu = self._processes_cpu()
-                self.loop_cpu = {"start": (marks["start"][0], marks["start"][1], cpu - (marks["end"][2] - marks["start"][2])),
+                self.loop_cpu = {"start": (marks["start"][0], marks["start"][1],
+                                           cpu - (marks["end"][2] - marks["start"][2])),
                                  "end": (marks["end"][0], marks["end"][1], cpu)}
             self.status = "done" if result.get("finished") else self.status
             self.done.set()

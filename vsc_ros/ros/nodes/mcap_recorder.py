@@ -5,8 +5,8 @@ nothing is deserialized on the hot path, and through a :class:`~vsc_ros.bag.writ
 callback never waits for a chunk to be compressed and written. Log time = receive time (wall clock); publish time = the
 message's header stamp where the type has one (read from the first 8 bytes after the CDR header),
 else the receive time. ``~/received`` (JSON, topic -> messages received) goes out every 20 ms while it
-changes (vsc_manager's lockstep paces itself by it). When every subscription it needs sees a publisher it publishes ``~/ready``
-(latched), which ``plant_sim`` can wait for so the first sample is recorded too: with ``topics`` given
+changes (vsc_manager's lockstep paces itself by it). When every subscription it needs sees a publisher it publishes
+``~/ready`` (latched), which ``plant_sim`` can wait for so the first sample is recorded too: with ``topics`` given
 (``vsc-ros run`` gives the exact list of the run) every one of them but ``/diagnostics``; without, the
 loop's own (``joint_states``, ``reference``, ``run_info`` and one effort command form). ``max_bag_size``
 (bytes) and ``max_bag_duration`` (s) split the bag into several files as rosbag2's recorder does.

@@ -638,7 +638,8 @@ class PlantSim(Node):
         return level, message, {
             "sim_time_s": self.integrator.time, "steps": self.integrator.step_index, "mode": self.mode,
             "fresh_periods": self.fresh_periods, "deadline_misses": self.deadline_misses,
-            "skipped_periods": self.skipped_periods, "overruns": self.overruns, "effort_limited_samples": self.integrator.limited_count,
+            "skipped_periods": self.skipped_periods, "overruns": self.overruns,
+            "effort_limited_samples": self.integrator.limited_count,
             "zero_effort_samples": self.zeroed_samples, "rejected": dict(self.rejects.counts),
             "latency": self.latency.summary()}
 
