@@ -1,6 +1,6 @@
 """Test-suite set-up: the ROS wheels' environment, test/helpers.py importable, and the ``ros`` marker.
 
-The fast loop, every test that starts no ROS process (a few minutes)::
+The fast loop, every test that starts no ROS process (about 2 minutes; the README has the measured figure)::
 
     python -m pytest test -m "not ros" -q
 
