@@ -39,10 +39,10 @@ def _ros2() -> str | None:
 
 
 ROS2 = _ros2()
-pytestmark = [pytest.mark.ros,
-              pytest.mark.skipif(ROS2 is None, reason=f"no ros2: ${JAZZY_ROS2_VARIABLE} unset (make test sets it "
-                                                       "when .venv-jazzy exists, from ../shared/jazzy-tools) and "
-                                                       "`ros2` not on PATH (source /opt/ros/jazzy/setup.bash)")]
+#: skipped, with the reason, without ros2 (test_ros2_launch.py and test_outside_law.py take it too)
+pytestmark = pytest.mark.skipif(ROS2 is None, reason=f"no ros2: ${JAZZY_ROS2_VARIABLE} unset (make test sets it "
+                                                    "when .venv-jazzy exists, from ../shared/jazzy-tools) and "
+                                                    "`ros2` not on PATH (source /opt/ros/jazzy/setup.bash)")
 REPO = Path(__file__).resolve().parents[1]
 #: the ROS domain of this module's graphs: reserved for the module by ``install`` (as ``vsc-ros run`` reserves one)
 DOMAIN = ""
@@ -142,6 +142,7 @@ def params(install: Path) -> str:
     return str(install / "share" / "vsc_ros" / "config" / f"{SCENARIO}.yaml")
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("executable, extra, names", [
     ("plant_sim", "-p start_timeout:=120.0", ["/plant_sim"]),
     ("trajectory_publisher", "", ["/trajectory_publisher"]),
@@ -164,6 +165,7 @@ def test_ros2_run_each_node(install, tmp_path, executable, extra, names):
         assert open_bag(tmp_path / "bag").closed
 
 
+@pytest.mark.ros
 def test_topics_and_parameters_of_a_running_graph(install, tmp_path):
     run = f"--ros-args --params-file {params(install)} -p use_sim_time:=false -p duration:=60.0"
     realtime = "-p mode:=realtime"   # only the plant and the controller declare mode (the others refuse it)

@@ -142,7 +142,7 @@ def test_run_manager_switch_analyze_compare_and_montecarlo(outside, tmp_path):
 
 @pytest.mark.ros
 @needs_ros2
-def test_ros2_launch_and_ros2_run_of_the_outside_law(install, outside, tmp_path):
+def test_ros2_launch_and_ros2_run_of_the_outside_law(install, outside, tmp_path):  # noqa: F811  (install: the fixture imported above)
     """The real Jazzy launch with ``scenario:=<file>`` ends by itself with the simulation's metrics; ``ros2 run
     vsc_ros controller_node`` declares the law's parameters."""
     from test_jazzy_install import ros, start, stop

@@ -42,7 +42,8 @@ def python(code: str, path: Path) -> subprocess.CompletedProcess:
 def test_the_shipped_laws_are_registered_by_entry_point_and_listed_nowhere_else():
     assert SHIPPED <= set(registry.names())
     # the list of controller kinds is written once, in setup.py's CONTROLLER_PLUGINS
-    listing = re.compile(r"""["'](tvsc|ivsc|model_smc|computed_torque)["'],\s*["'](tvsc|ivsc|model_smc|computed_torque)["'],"""
+    listing = re.compile(r"""["'](tvsc|ivsc|model_smc|computed_torque)["'],\s*"""
+                         r"""["'](tvsc|ivsc|model_smc|computed_torque)["'],"""
                          r"""\s*["'](tvsc|ivsc|model_smc|computed_torque)["']""")
     found = subprocess.run(["git", "grep", "-n", "-E", listing.pattern, "--", "vsc_ros", "launch", "setup.py"],
                            cwd=REPO, capture_output=True, text=True).stdout

@@ -29,12 +29,14 @@ from pathlib import Path
 import pytest
 from helpers import vsc
 from test_jazzy_install import install, start, stop  # noqa: F401  (install: the module's colcon build)
-from test_jazzy_install import pytestmark  # noqa: F401  (marked ros; skipped, with the reason, without ros2)
+from test_jazzy_install import pytestmark as needs_ros2
 from test_ros_run import assert_metrics_equal, counts_by_both_readers
 from test_standby import fast_dds_shared_memory
 
 from vsc_ros import scenarios
 from vsc_ros.ros.protocol import REPORT
+
+pytestmark = [pytest.mark.ros, needs_ros2]   # ros2 launch; skipped, with the reason, without ros2
 
 SHORT_S = 0.5
 COMBINATIONS = [("lockstep", "false"), ("realtime", "true"), ("lockstep", "true"), ("realtime", "false")]

@@ -40,7 +40,8 @@ SCENARIO_PARAMETERS: tuple[ParameterSpec, ...] = (
        unit="s"),
     _p("puma560.inertia_reference", "string", "arm puma560: Table 1's k^2 about the link frame (Lagrange-Euler, "
        "default) or about the centre of mass; plant and controller model alike",
-       choices=INERTIA_REFERENCES, read_only=True, default=DEFAULT_INERTIA_REFERENCE, acts_when=(("arm", ("puma560",)),)),
+       choices=INERTIA_REFERENCES, read_only=True, default=DEFAULT_INERTIA_REFERENCE,
+       acts_when=(("arm", ("puma560",)),)),
     # plant
     _p("plant.substeps", "integer", "RK4 steps per control period", minimum=1, maximum=1000, read_only=True,
        default=1),

@@ -445,7 +445,8 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
     """The report of ``vsc-ros design``: box, states, every term's sup and convergence, bounds and gains."""
     law = law_of(base)
     if not law.SWITCHING_GAINS or law.PAPER not in PAPERS:
-        what = "has no switching gain (SWITCHING_GAINS)" if not law.SWITCHING_GAINS else f"is of no paper here (PAPER {law.PAPER!r})"
+        what = ("has no switching gain (SWITCHING_GAINS)" if not law.SWITCHING_GAINS
+                else f"is of no paper here (PAPER {law.PAPER!r})")
         raise DesignError(f"controller {base['controller']!r} {what}: vsc-ros design evaluates paper 000 (11), (13) "
                           "and paper 003 (23), for laws that declare PAPER '000' or '003' and their SWITCHING_GAINS")
     if not margin >= 1.0 or not math.isfinite(margin):
