@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from vsc_ros import scenarios
+import helpers
 from vsc_ros.bag.reader import open_bag
 from vsc_ros.orchestration.domain import reserved_domain
 
@@ -39,6 +39,7 @@ def _ros2() -> str | None:
 
 
 ROS2 = _ros2()
+#: skipped, with the reason, without ros2 (test_ros2_launch.py and test_outside_law.py take it too)
 pytestmark = pytest.mark.skipif(ROS2 is None, reason=f"no ros2: ${JAZZY_ROS2_VARIABLE} unset (make test sets it "
                                                     "when .venv-jazzy exists, from ../shared/jazzy-tools) and "
                                                     "`ros2` not on PATH (source /opt/ros/jazzy/setup.bash)")
@@ -55,8 +56,7 @@ def install(tmp_path_factory):
     from test_colcon_build import _ignore   # the same copy of the checkout as the colcon test's
 
     global DOMAIN
-    environ = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
-    with reserved_domain(environ=environ) as domain:
+    with reserved_domain(environ=helpers.without_domain_id()) as domain:
         DOMAIN = str(domain)
         yield from _built(tmp_path_factory, _ignore)
 
@@ -142,6 +142,7 @@ def params(install: Path) -> str:
     return str(install / "share" / "vsc_ros" / "config" / f"{SCENARIO}.yaml")
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("executable, extra, names", [
     ("plant_sim", "-p start_timeout:=120.0", ["/plant_sim"]),
     ("trajectory_publisher", "", ["/trajectory_publisher"]),
@@ -165,6 +166,7 @@ def test_ros2_run_each_node(install, tmp_path, executable, extra, names):
         assert open_bag(tmp_path / "bag").closed
 
 
+@pytest.mark.ros
 def test_topics_and_parameters_of_a_running_graph(install, tmp_path):
     run = f"--ros-args --params-file {params(install)} -p use_sim_time:=false -p duration:=60.0"
     realtime = "-p mode:=realtime"   # only the plant and the controller declare mode (the others refuse it)
