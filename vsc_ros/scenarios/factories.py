@@ -72,7 +72,9 @@ def build_arm(params: dict, nominal: bool, uncertainties=None):
 
 def build_reference(params: dict, n: int):
     kind = _get(params, "reference.type")
-    rad = lambda name: np.radians(_get(params, name))  # noqa: E731
+    def rad(name):
+        return np.radians(_get(params, name))
+
     if kind == "sinusoid":
         options = dict(offset=rad("reference.offset_deg"), amplitude=rad("reference.amplitude_deg"),
                        angular_frequency=_get(params, "reference.angular_frequency"),

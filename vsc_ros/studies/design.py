@@ -91,7 +91,8 @@ def current_ivsc_gains(params: dict, n: int):
 
 # --- suprema over the box -------------------------------------------------------------------------
 def _search(evaluate, base, box, start: dict, quantity: str, joint: int, best: float, rounds: int):
-    """Coordinate search from ``start`` for a larger ``quantity`` at flat index ``joint``: (point, value, evaluations)."""
+    """Coordinate search from ``start`` for a larger ``quantity`` at flat index ``joint``: (point, value,
+    evaluations)."""
     point, count = dict(start), 0
     step = {c: (box[c][1] - box[c][0]) / 4 for c in box}
     for _ in range(rounds):
@@ -291,7 +292,9 @@ def sampled_loop(report: dict, base: dict) -> dict:
     gain_diagonal = np.asarray(report["sup"]["gain_diagonal"])
     period, layer = base["control_period"], _vector(base, "sliding_mode.boundary_layer", n)
     row = found["gains"]["sliding_mode.beta"]
-    per_sample = lambda beta: (gain_diagonal * np.abs(beta) * period / layer).tolist()  # noqa: E731
+    def per_sample(beta):
+        return (gain_diagonal * np.abs(beta) * period / layer).tolist()
+
     return {"current": per_sample(np.asarray(row["current"])),
             "proposed": None if row["proposed"] is None else per_sample(np.asarray(row["proposed"])),
             "layer_needed": None if row["proposed"] is None else
@@ -324,7 +327,8 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
     """The report of ``vsc-ros design``: box, states, every term's sup and convergence, bounds and gains."""
     law = law_of(base)
     if not law.SWITCHING_GAINS or law.PAPER not in PAPERS:
-        what = "has no switching gain (SWITCHING_GAINS)" if not law.SWITCHING_GAINS else f"is of no paper here (PAPER {law.PAPER!r})"
+        what = ("has no switching gain (SWITCHING_GAINS)" if not law.SWITCHING_GAINS
+                else f"is of no paper here (PAPER {law.PAPER!r})")
         raise DesignError(f"controller {base['controller']!r} {what}: vsc-ros design evaluates paper 000 (11), (13) "
                           "and paper 003 (23), for laws that declare PAPER '000' or '003' and their SWITCHING_GAINS")
     if not margin >= 1.0 or not math.isfinite(margin):

@@ -35,7 +35,8 @@ def format_report(report: dict) -> str:
     joints = report["joints"]
     lines = [f"{report['scenario']} ({report['controller']}): box {', '.join(report['vary'])}; "
              f"{report['states']} states (reference path + tube |dq| <= {report['tube']['position_rad']:g} rad, "
-             f"|dv| <= {report['tube']['velocity_rad_s']:g} rad/s, {report['tube']['draws_per_instant']} draws per instant); "
+             f"|dv| <= {report['tube']['velocity_rad_s']:g} rad/s, "
+             f"{report['tube']['draws_per_instant']} draws per instant); "
              f"margin {report['margin']:g}",
              "sup estimate per joint as the points grow (corners, draws, then local search):"]
     for stage in report["convergence"]:
@@ -53,7 +54,9 @@ def format_report(report: dict) -> str:
             lines.append(found["grid"])
         if found.get("obstruction"):
             ob = found["obstruction"]
-            names = lambda point: ", ".join(f"{c} {v:.4g}" for c, v in point.items())  # noqa: E731
+            def names(point):
+                return ", ".join(f"{c} {v:.4g}" for c, v in point.items())
+
             lines.append(
                 f"no table at all satisfies (11) on this box (any mu^, any grid step; nor the per-joint bound of (15)):"
                 f" at q = ({', '.join(f'{v:.1f}' for v in ob['q_deg'])}) deg, plant A ({names(ob['plant_points'][0])})"
@@ -64,7 +67,8 @@ def format_report(report: dict) -> str:
                 f" of B away from it ({ob['points_searched']} box points searched)")
         part = found.get("feasible_part")
         if part:
-            lines.append(f"some beta satisfies (15) for {part['feasible_fraction']:.0%} of {part['draws']} random plants"
+            lines.append(f"some beta satisfies (15) for {part['feasible_fraction']:.0%} of {part['draws']} "
+                         "random plants"
                          + ("; margin x their largest bound: beta = " + " ".join(f"{v:.4g}" for v in part["proposed"])
                             + " (for that part of the box only; not proposed)" if part["proposed"] else ""))
     if "sliding_deficit" in found:
@@ -87,7 +91,8 @@ def format_report(report: dict) -> str:
                      + ("satisfies it" if all(printed["satisfied"]) else "does NOT satisfy it") + "; its phi "
                      + ("-" if printed["proposed"] is None else " ".join(f"{v:.4g}" for v in printed["proposed"])))
     for which, metrics in report["effort"].items():
-        lines.append(f"nominal run, {which} gains: peak |tau| " + " ".join(f"{m['peak_abs_effort']:.4g}" for m in metrics)
+        lines.append(f"nominal run, {which} gains: peak |tau| "
+                     + " ".join(f"{m['peak_abs_effort']:.4g}" for m in metrics)
                      + "; tau TV " + " ".join(f"{m['effort_total_variation']:.4g}" for m in metrics)
                      + "; final |e| " + " ".join(f"{m['final_abs_error_rad']:.2e}" for m in metrics))
     loop = report["sampled_loop"]
@@ -101,7 +106,8 @@ def format_report(report: dict) -> str:
         name = layer_of(report)[1]
         lines.append(f"smallest {name} for lambda Ts <= 1 with the proposed gains: "
                      + " ".join(f"{v:.4g}" for v in loop["layer_needed"])
-                     + (" (applied: --scale-layer)" if report.get("layer") else " (not applied; --scale-layer applies it)"))
+                     + (" (applied: --scale-layer)" if report.get("layer")
+                        else " (not applied; --scale-layer applies it)"))
     if "proposed" not in report["effort"]:
         lines.append("no gain satisfies the conditions over this box: nothing proposed")
     return "\n".join(lines)
