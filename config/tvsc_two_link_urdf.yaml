@@ -32,7 +32,7 @@
     sliding_mode:
       # c = (4, 3), not the (3, 4) the text implies ("e^-3t for link 1, e^-4t for link 2"): only
       # c = (4, 3) reproduces Table 1 (within 0.06 N; (3, 4) is 1.7 N off) and the settling times of
-      # Figs. 3-5. See README "Paper discrepancies".
+      # Figs. 3-5. See docs/paper-discrepancies.md.
       c: [4.0, 3.0]                # 1/s, sigma = c e + e_dot (21)
       beta: [45.0, 45.0]           # rad/s^2, switching gain of (23)
       boundary_layer: [0.05, 0.05] # Phi of sat(sigma/Phi), rad/s

@@ -180,17 +180,19 @@ def test_every_imported_dependency_is_declared():
 
 # --- the documented layout matches the tree ---------------------------------------------------------
 def _layout_section() -> str:
-    readme = (ROOT / "README.md").read_text()
-    start = readme.index("### Code layout")
-    return readme[start:readme.index("\n## ", start)]
+    """The "## Code layout" section of docs/architecture.md (to the next "## " heading or the end)."""
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    start = text.index("## Code layout")
+    end = text.find("\n## ", start)
+    return text[start:] if end < 0 else text[start:end]
 
 
-def test_readme_layout_names_every_module_and_only_existing_paths():
+def test_code_layout_names_every_module_and_only_existing_paths():
     section = _layout_section()
     unnamed = sorted(str(p.relative_to(ROOT)) for p in PACKAGE.rglob("*.py")
                      if p.name not in ("__init__.py", "__main__.py") and f"`{p.name}`" not in section
                      and f"{p.stem}.py" not in section)
-    assert unnamed == [], f"README's code layout does not name: {unnamed}"
+    assert unnamed == [], f"docs/architecture.md's code layout does not name: {unnamed}"
     import re
 
     for path in re.findall(r"vsc_ros/[\w/]+(?:\.py)?", section + (ROOT / "docs" / "architecture.md").read_text()):

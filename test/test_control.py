@@ -32,7 +32,7 @@ for _q1, _row in ((-180, ((-21.81, 0.67), (-21.53, 0.39), (-21.81, 0.67))),
         TABLE_1[(_q1, _q2)] = _printed
 TABLE_2 = {-180: [[1.36, 0.32], [0.32, 0.68]], -170: [[1.37, 0.33], [0.33, 0.68]],
            180: [[1.36, 0.32], [0.32, 0.68]]}
-#: README "Table note": the printed Appendix reproduces Table 1 to 0.053 N and Table 2 to 0.008, the
+#: docs/results-paper000.md "Table note": the printed Appendix reproduces Table 1 to 0.053 N and Table 2 to 0.008, the
 #: unrounded physical arm to 0.016 N and 0.0045; the tests hold them to these bounds
 TABLE_TOLERANCES = {"two_link": (0.06, 0.01), "two_link_urdf": (0.02, 0.005)}
 
@@ -108,7 +108,7 @@ def test_table_save_load_and_formats(tmp_path, paper_tables):
     data = paper_tables.to_json_dict()
     assert len(data["grid_deg"]) == 2 and data["grid_deg"][0][0] == -180.0
     assert np.array(data["tau"]).shape == (37, 37, 2) and np.array(data["mu"]).shape == (37, 37, 2, 2)
-    # the text layout's first row against the printed Table 1 row q1 = -180 deg (README tolerance 0.06 N)
+    # the text layout's first row against the printed Table 1 row q1 = -180 deg (docs/results-paper000.md tolerance 0.06 N)
     first_row = loaded.to_text().splitlines()[2].split()
     assert float(first_row[0]) == -180.0
     np.testing.assert_allclose([float(v) for v in first_row[1:]], [-21.81, 0.67, -21.53, 0.39, -21.81, 0.67],
@@ -255,7 +255,7 @@ def test_ivsc_load_applies_to_plant_only():
     np.testing.assert_allclose(loaded.model.mass_matrix(q), nominal.plant.mass_matrix(q))
 
 
-#: measured here (README "PUMA 560 inertia"), max |q - ideal| per joint against the ideal step response
+#: measured here (docs/results-paper003.md "PUMA 560 inertia"), max |q - ideal| per joint against the ideal step response
 #: written out above, peak |tau| and max |e| over the last 0.5 s. Pinned, not bounded: a model change
 #: that moves them (e.g. one that brings the paper's "almost maintained" back) must be explained here.
 IVSC_MEASURED = {

@@ -115,7 +115,7 @@ def test_per_joint_gain_bound_solves_the_worst_case_system():
 
 
 def test_paper_000_box_fails_condition_11_with_the_exact_model_too():
-    """The README box (m2 x U(1,3), k2^2 x U(1,6)) at its corner m2 x 1, k2^2 x 6, q2 = 0: by hand from
+    """The docs/robustness.md box (m2 x U(1,3), k2^2 x U(1,6)) at its corner m2 x 1, k2^2 x 6, q2 = 0: by hand from
     M0 = [[2.08 + 0.72, 1.04], [1.04, 0.68]] and the plant's I2 = 3, M = [[4.58 + 0.72, 3.54], [3.54, 3.18]]:
     K_22 = [M^-1 M0]_22 = (M11 * 0.68 - M12 * 1.04) / det M = (3.604 - 3.6816) / 4.3224 = -0.01795 < 0."""
     base = scenarios.load("model_smc_two_link")

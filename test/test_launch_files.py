@@ -27,7 +27,7 @@ SCENARIOS = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
 LAUNCH_FILES = sorted(LAUNCH_DIR.glob("*.launch.py"))
 SCENARIO_LAUNCH_FILES = [p for p in LAUNCH_FILES if p.name != f"{GENERIC}.launch.py"]
 
-#: the controller parameter values the README documents
+#: the controller parameter values docs/commands.md and docs/ros-interface.md document
 CONTROLLERS = {"tvsc", "ivsc", "model_smc", "computed_torque"}
 
 

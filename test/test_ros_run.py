@@ -145,7 +145,7 @@ def test_realtime_run_measures_deadlines_and_latency(tmp_path, layout):
     for topic, count in ros["counts"].items():
         assert count["recorded"] == count["published"] == both[topic], topic
     # a run controlled throughout ends on the reference; a degraded one says why. How close it gets depends on
-    # this machine's timing (its deadline misses): the 0.01 rad target is measured (README "ROS timing"), not
+    # this machine's timing (its deadline misses): the 0.01 rad target is measured (docs/realtime-and-faults.md), not
     # asserted; 0.1 rad still tells a controlled run from one left without a reference or effort (0.2-1.4 rad)
     print(f"\nfinal |e| {[j['final_abs_error_rad'] for j in ros['joints']]} rad, fresh {timing['fresh_periods']}, "
           f"stale {timing['stale_periods']}, skipped {timing['skipped_periods']}; from the bag {from_bag}")
@@ -249,7 +249,7 @@ def test_a_failing_node_is_named(tmp_path):
 
 
 def test_the_ros_benchmark_reports_every_figure(capsys):
-    """`vsc-ros bench ros` in one short invocation: every entry with the keys the README and the JSON
+    """`vsc-ros bench ros` in one short invocation: every entry with the keys docs/measurements/ and the JSON
     promise (no timing asserted: speed is for the benchmark to print, not for a test)."""
     from vsc_ros.bench.ros import bench_ros, format_bench_ros
 

@@ -1,7 +1,7 @@
 """A short soak (``vsc-ros bench soak``): the full realtime graph for 20 s, recorded into a split bag.
 
 Real node processes over DDS on loopback; the bag read back (every split file) for the counts. The
-10-minute figure of the README is measured by hand (``vsc-ros bench soak --duration 600``).
+10-minute figure of docs/measurements/README.md is measured by hand (``vsc-ros bench soak --duration 600``).
 """
 import json
 import os
@@ -14,7 +14,7 @@ from vsc_ros.bench.soak import format_soak, soak
 
 NODES = {"plant_sim", "trajectory_publisher", "tvsc_controller", "mcap_recorder"}
 #: this test's own bound on a node's RSS growth over its 20 s: the acceptance for a whole 10-minute run
-#: at 1 kHz (README "Faults and long runs": every node within 10 MB over 600 s; measured 0.15-4.9 MB). A
+#: at 1 kHz (docs/measurements/README.md, 2026-12-14: every node within 10 MB over 600 s; measured 0.15-4.9 MB). A
 #: node that grows in 20 s by what a clean one may grow in 10 minutes leaks; a leak at the acceptance's
 #: rate (1/30 of it in 20 s) is below RSS noise here: that is the 600 s bench, `vsc-ros bench soak`
 RSS_GROWTH_BOUND_MB = 10.0

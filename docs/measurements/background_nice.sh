@@ -1,5 +1,5 @@
 #!/bin/bash
-# How the README's "background nice" figures were printed (2026-12-20, before plan.BACKGROUND_NICE existed):
+# How the "background nice" figures of docs/measurements/README.md were printed (2026-12-20, before plan.BACKGROUND_NICE existed):
 # a realtime run of separate processes with the recorder and the trajectory node reniced as soon as they start.
 #   docs/measurements/background_nice.sh RUNDIR NICE     (from the repo root; NICE 0 = as started)
 # With BACKGROUND_NICE in place, NICE 0 no longer means "not niced": renice to 0 then undoes it.

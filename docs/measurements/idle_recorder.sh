@@ -1,4 +1,4 @@
-# How the README's idle recorder figures were printed (issue 16): the recorder alone on a ROS domain, its CPU
+# How the idle recorder figures of docs/measurements/README.md were printed (issue 16): the recorder alone on a ROS domain, its CPU
 # over 10 s from /proc/PID/stat, batched takes (0.01) against a callback per message (0). Run from the repo root.
 #     bash docs/measurements/idle_recorder.sh
 for ti in 0.01 0.0; do

@@ -3,7 +3,7 @@ plan.py`` ``LOOPBACK_UDP_PROFILE``) against the profile without them, in interle
 process (the module constant swapped between runs; same seed per pair, the order alternating per round).
 One line per run: profile, fault, mode, the plant's deadline-miss share, periods without a fresh command, the
 fault's outage in periods, the longest state gap after the fault (ms), final error within 0.01 rad, and each
-fault's restart time (s). The 2026-12-24 figures of the README came from:
+fault's restart time (s). The 2026-12-24 figures of docs/measurements/README.md came from:
 
     .venv/bin/python docs/measurements/profile_ab.py 4 none,controller_kill respawn,standby OUT.json
     .venv/bin/python docs/measurements/profile_ab.py 8 controller_kill standby OUT.json

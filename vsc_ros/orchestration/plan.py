@@ -78,10 +78,10 @@ def manager_topics(signals_every: int) -> list[str]:
     return names
 
 
-#: the loop nodes' scheduling in realtime runs unless asked otherwise (measured: README "Real time")
+#: the loop nodes' scheduling in realtime runs unless asked otherwise (measured: docs/measurements/README.md)
 DEFAULT_SCHEDULING: dict[str, dict] = {}
 #: the recorder's niceness in realtime runs of separate processes: on 2 cores it woke with the controller on
-#: every state and took the CPU the answer needed (measured: README "Real time"; composed, one process: nothing
+#: every state and took the CPU the answer needed (measured: docs/measurements/README.md; composed, one process: nothing
 #: to set apart). Not the trajectory node's: its reference is the controller's input, and at nice 10 beside
 #: other busy processes it fell behind its horizon (a bench faults run of 2026-12-20 next to a pip install:
 #: 943 states without a reference, zero effort, the arm 9.8 rad off); it costs 0.08 core

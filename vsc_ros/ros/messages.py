@@ -339,7 +339,7 @@ def decode_joint_trajectory(data: bytes) -> JointTrajectoryView:
 
     Why not rclpy's ``deserialize_message``: it builds a Python object per point and field, and with
     :func:`trajectory_from_message` on it a 20-point chunk cost the controller about 1 ms of CPU at once,
-    a whole control period (measured: README "Real time"). Layout (plain CDR, alignment counted from the end
+    a whole control period (measured: docs/measurements/README.md). Layout (plain CDR, alignment counted from the end
     of the 4-byte encapsulation header): stamp (int32 sec, uint32 nanosec), frame_id (uint32 length with the
     NUL, bytes), joint_names (uint32 count; each a 4-aligned string), points (uint32 count; each: positions,
     velocities, accelerations, effort as a 4-aligned uint32 count and, when not empty, 8-aligned doubles;

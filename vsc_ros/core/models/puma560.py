@@ -36,7 +36,7 @@ of gyration (k_xx^2, k_yy^2, k_zz^2) in frame {i}; it does not say about which p
   {i}. Physical for every link, but the radii are implausible for the body: link 2's k_yy = 0.44 m
   about its own centre would need a 1.5 m long bar, while the upper arm is 0.43 m between joints.
 
-Why ``link_frame`` is the default (the question stays open; README "PUMA 560 inertia"): it is the
+Why ``link_frame`` is the default (the question stays open; docs/results-paper003.md): it is the
 form Table 1's data have in the paper's source, and it lands next to the consensus PUMA 560
 (Armstrong, Khatib & Burdick 1986, :mod:`.puma560_armstrong`): M(0) diagonal 4.19 / 4.58 / 0.66
 kg m^2 against 3.68 / 3.95 / 0.69, where ``com`` gives 7.56 / 7.00 / 0.66.
