@@ -108,7 +108,8 @@ def test_table_save_load_and_formats(tmp_path, paper_tables):
     data = paper_tables.to_json_dict()
     assert len(data["grid_deg"]) == 2 and data["grid_deg"][0][0] == -180.0
     assert np.array(data["tau"]).shape == (37, 37, 2) and np.array(data["mu"]).shape == (37, 37, 2, 2)
-    # the text layout's first row against the printed Table 1 row q1 = -180 deg (docs/results-paper000.md tolerance 0.06 N)
+    # the text layout's first row against the printed Table 1 row q1 = -180 deg (docs/results-paper000.md tolerance
+    # 0.06 N)
     first_row = loaded.to_text().splitlines()[2].split()
     assert float(first_row[0]) == -180.0
     np.testing.assert_allclose([float(v) for v in first_row[1:]], [-21.81, 0.67, -21.53, 0.39, -21.81, 0.67],
@@ -255,7 +256,8 @@ def test_ivsc_load_applies_to_plant_only():
     np.testing.assert_allclose(loaded.model.mass_matrix(q), nominal.plant.mass_matrix(q))
 
 
-#: measured here (docs/results-paper003.md "PUMA 560 inertia"), max |q - ideal| per joint against the ideal step response
+#: measured here (docs/results-paper003.md "PUMA 560 inertia"), max |q - ideal| per joint against the ideal step
+#: response
 #: written out above, peak |tau| and max |e| over the last 0.5 s. Pinned, not bounded: a model change
 #: that moves them (e.g. one that brings the paper's "almost maintained" back) must be explained here.
 IVSC_MEASURED = {

@@ -147,7 +147,8 @@ def test_realtime_launch_tracks_the_paper_000_path(install, tmp_path, compose): 
           f"{analysis['degraded']}")
     # controlled throughout, it ends on the reference; a stall of the machine that left the arm without effort
     # is a degraded run, and the bag must say so. How close it gets depends on this machine's timing: the issue's
-    # 0.01 rad is measured (docs/known-limits.md), not asserted; 0.1 rad still tells it from the uncontrolled launch of the
+    # 0.01 rad is measured (docs/known-limits.md), not asserted; 0.1 rad still tells it from the uncontrolled launch
+    # of the
     # issue (final |e| 1.39 / 0.23 rad: nodes on sim time that no /clock drove)
     if analysis["degraded"]:
         assert any("zero effort" in r or "fresh command" in r for r in analysis["degraded"]), analysis["degraded"]

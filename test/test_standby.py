@@ -327,7 +327,8 @@ def _state_stamps(bag: Path) -> list[int]:
 def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_path):
     bag = tmp_path / "bag"
     # --allow-degraded: how many periods get a fresh command is this machine's timing (12-34 % on the separate
-    # graph here on 2026-12-19, quiet: docs/measurements/README.md), a measurement of bench ros; the degraded reasons that
+    # graph here on 2026-12-19, quiet: docs/measurements/README.md), a measurement of bench ros; the degraded reasons
+    # that
     # are no timing (zero effort, states without a reference) are checked below
     process = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--mode", "realtime", "--standby", "--duration", "4",
                                       "--out", str(bag), "--no-figures", "--json", "--allow-degraded"],

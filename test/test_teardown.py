@@ -1,4 +1,5 @@
-"""A node process ends after its shutdown report even when rclpy's teardown hangs (vsc_ros.runtime.teardown.bounded_teardown).
+"""A node process ends after its shutdown report even when rclpy's teardown hangs
+(vsc_ros.runtime.teardown.bounded_teardown).
 
 Real rclpy processes on a domain of their own, ended with SIGINT as launch ends them. The hang is made by
 hand: the executor's ``shutdown`` (a SingleThreadedExecutor's; the EventsExecutor is a C++ class) replaced

@@ -1,4 +1,5 @@
-"""How the reference-chunk figures of docs/measurements/README.md were printed: a 20-point JointTrajectory (as trajectory_publisher
+"""How the reference-chunk figures of docs/measurements/README.md were printed: a 20-point JointTrajectory (as
+trajectory_publisher
 sends it) taken by rclpy's deserialize_message or by messages.decode_joint_trajectory, each then converted by
 trajectory_from_message (what the controller does with every chunk).
 

@@ -1,4 +1,5 @@
-"""How the chunk-encoding figure of docs/measurements/README.md was printed: one 20-point reference chunk of tvsc_two_link, as the
+"""How the chunk-encoding figure of docs/measurements/README.md was printed: one 20-point reference chunk of
+tvsc_two_link, as the
 trajectory node published it before (an rclpy JointTrajectory built point by point, then serialized, as
 rclpy's publish does) and now (``messages.reference_chunk_bytes``: its CDR bytes, published raw).
 

@@ -1,4 +1,5 @@
-"""What a log line costs in a node process (docs/measurements/README.md, "A log line costs a period"): rclpy's Logger.info (the
+"""What a log line costs in a node process (docs/measurements/README.md, "A log line costs a period"): rclpy's
+Logger.info (the
 first call, then the next ones) against vsc_ros.ros.rclpy_compat.LoopLogger, with a controller's and the plant's
 modules imported. Run it in a fresh interpreter: the first rclpy call pays for inspect's walk over the modules.
 

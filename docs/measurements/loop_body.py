@@ -1,4 +1,5 @@
-"""How the loop-body figures of docs/measurements/README.md (read / reference / law / write, us of CPU per period) were printed:
+"""How the loop-body figures of docs/measurements/README.md (read / reference / law / write, us of CPU per period)
+were printed:
 the manager's loop body, ControlLoop.update of a scenario, in a loop that sleeps to 1 kHz deadlines (cold caches,
 as in the real loop) or back to back.
 

@@ -1,4 +1,5 @@
-"""The plant's state stream around a controller's death and restart (issue 21, docs/measurements/README.md, 2026-12-23: the 333 ms
+"""The plant's state stream around a controller's death and restart (issue 21, docs/measurements/README.md,
+2026-12-23: the 333 ms
 stall when the restarted process joins). One ``vsc-ros run tvsc_two_link --mode realtime`` with the given flags
 (default ``--respawn``), the commanding controller SIGKILLed about 2 s into the loop; prints the run's timing and
 the four longest gaps between recorded states.

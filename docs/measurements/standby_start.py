@@ -1,4 +1,5 @@
-"""How the hot-standby figures of docs/measurements/README.md were read from bags (issue 21): per bag of `vsc-ros bench faults --out DIR`
+"""How the hot-standby figures of docs/measurements/README.md were read from bags (issue 21): per bag of `vsc-ros
+bench faults --out DIR`
 or `vsc-ros run --out DIR`, (1) the command stream's tags (who commanded, term) at each change, with the state
 stamp relative to state 0; (2) the three largest gaps between consecutive states over the run (ms, at ms);
 (3) per 10 ms of the first 300 ms: states answered by term 1 (or an untagged controller)

@@ -1,4 +1,5 @@
-"""Replay a hot-standby takeover of a recorded run through the ROS-free law (issue 21, docs/measurements/README.md, 2026-12-23).
+"""Replay a hot-standby takeover of a recorded run through the ROS-free law (issue 21, docs/measurements/README.md,
+2026-12-23).
 
 The recorded states (``/joint_states``) go through the scenario's controller twice: once every state (what a
 standby that saw them all computes), once without the ``missed`` states right before the takeover (what a standby

@@ -236,7 +236,8 @@ def add_commands(subparsers) -> None:
                      help="restart the controller or trajectory node if it dies mid-run (as launch's respawn)")
     run.add_argument("--standby", action="store_true",
                      help="realtime: a hot-standby controller process beside the primary; it runs the law on every "
-                          "state and takes over when commands stop (takeover_periods, 3); see docs/realtime-and-faults.md")
+                          "state and takes over when commands stop (takeover_periods, 3); see "
+                          "docs/realtime-and-faults.md")
     run.add_argument("--allow-degraded", action="store_true",
                      help=f"exit 0 for a run that was not controlled throughout (else {run_health.DEGRADED_EXIT})")
     run.add_argument("--compose", action="store_true",

@@ -122,7 +122,8 @@ def atomic_output(path: Path, mode: str = "w", **open_args):
 
 
 def periods_text(timing: dict) -> str:
-    """``fresh commands 97.12 % (stale 2.50 %, skipped 0.38 %, 12 overruns)``: :func:`vsc_ros.ros.health.period_counts`."""
+    """``fresh commands 97.12 % (stale 2.50 %, skipped 0.38 %, 12 overruns)``:
+    :func:`vsc_ros.ros.health.period_counts`."""
     if "fresh_periods" not in timing:
         return f"deadline misses {timing.get('deadline_miss_ratio', 0):.2%}"
     text = (f"fresh commands {timing['fresh_command_ratio']:.2%} (stale {timing['deadline_miss_ratio']:.2%}, "
@@ -131,10 +132,11 @@ def periods_text(timing: dict) -> str:
 
 
 def add_scheduling_options(parser) -> None:
-    """``--realtime-priority ROLE=P``, ``--cpu-affinity ROLE=CPU``, ``--lock-memory`` (``vsc-ros run``, ``bench ros``)."""
+    """``--realtime-priority ROLE=P``, ``--cpu-affinity ROLE=CPU``, ``--lock-memory`` (``vsc-ros run``, ``bench
+    ros``)."""
     parser.add_argument("--realtime-priority", action="append", default=[], metavar="ROLE=P",
-                        help="realtime: SCHED_FIFO priority 1-99 (0: normal) of the plant's or the controller's process "
-                             "(its thread_priority; ROLE plant or controller; e.g. plant=50)")
+                        help="realtime: SCHED_FIFO priority 1-99 (0: normal) of the plant's or the controller's "
+                             "process (its thread_priority; ROLE plant or controller; e.g. plant=50)")
     parser.add_argument("--cpu-affinity", action="append", default=[], metavar="ROLE=CPU",
                         help="realtime: pin the plant's or the controller's process to one CPU (-1: any)")
     parser.add_argument("--lock-memory", action="store_true", help="realtime: mlockall in the plant and the controller")

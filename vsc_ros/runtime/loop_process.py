@@ -8,7 +8,8 @@ a priority inversion (measured here, load 6 on 2 cores: 77 % fresh periods with 
 without). ros2_control's real-time thread shares nothing with its non-real-time side but realtime_tools'
 try-locks; this module gives the Python loop the same: :class:`LoopProcess` starts a child process
 (``python -m vsc_ros.runtime.loop_process``: a fresh interpreter that, unlike multiprocessing's ``spawn``, does
-not re-import the caller's main script) that builds the loop from a picklable factory and runs it with :class:`LoopRunner`
+not re-import the caller's main script) that builds the loop from a picklable factory and runs it with
+:class:`LoopRunner`
 (absolute deadlines, its own SCHED_FIFO priority, CPU affinity and locked memory, as
 controller_manager's ``thread_priority``, ``cpu_affinity``, ``lock_memory``), and hands every period to
 the parent through :class:`PeriodRing`, a single-producer single-consumer ring in shared memory that
@@ -17,7 +18,8 @@ publish; lockstep alone waits for space, so nothing is lost).
 
 Commands go to the child over a pipe (``switch``, ``hold``, ``resume``, ``stop``), each counted by the parent
 in the ring's COMMANDS cell once sent: the child's once-per-period check is one read of that cell, and it
-reads the pipe only when the count moved; events come back over the same pipe (``ready``, ``switch`` records, ``end`` with
+reads the pipe only when the count moved; events come back over the same pipe (``ready``, ``switch`` records, ``end``
+with
 the runner's report, ``error``): rare and small, so the child's writes never fill the pipe. The ring's
 file is unlinked as soon as both sides mapped it: nothing is left in /dev/shm even if both are killed.
 The child ends with its parent (PR_SET_PDEATHSIG) and ignores SIGINT (a Ctrl-C reaches the whole process

@@ -72,7 +72,8 @@ def bounded_teardown(code: int, timeout_s: float = TEARDOWN_TIMEOUT_S,
     try:
         faulthandler.dump_traceback_later(timeout_s, exit=False, file=sys.__stderr__)
         dumping = True
-    except (AttributeError, OSError, RuntimeError, ValueError):   # no stderr (a daemon, an embedding host): the exit alone
+    # no stderr (a daemon, an embedding host): the exit alone
+    except (AttributeError, OSError, RuntimeError, ValueError):
         pass
     timer = _exit_timer(code, timeout_s + exit_after_dump_s)
     try:

@@ -5,7 +5,8 @@ It only translates: joint_states in, the core controller's ``update()``, effort 
 ``~/signals`` every ``signals_every``-th sample. The node is its set-up and the path state -> step -> publish.
 The reference is not on the loop: its chunks are queued on arrival and taken in off the state-to-command path
 (:class:`vsc_ros.ros.reference_buffer.ReferenceBuffer`), sampled at each state's stamp. A state the reference
-does not cover waits for it (lockstep) or gets the stale policy (realtime: ``stale_action`` zero = zero effort, hold = the
+does not cover waits for it (lockstep) or gets the stale policy (realtime: ``stale_action`` zero = zero effort, hold
+= the
 reference held at its nearest end), counted and reported in diagnostics; before any reference came (a
 restarted controller) it is not answered at all, so the plant's command-timeout action (brake) holds the arm
 rather than a zero effort releasing it. Inputs are checked at the
