@@ -92,7 +92,8 @@ def test_every_package_imports_only_lower_layers():
             other = target.split(".")[1]
             if other != layer and other not in ALLOWED[layer]:
                 wrong.append(f"{name} -> {target}")
-            if layer in ("analysis", "studies") and other == "ros" and target not in ROS_WITHOUT_RCLPY | {"vsc_ros.ros"}:
+            if (layer in ("analysis", "studies") and other == "ros"
+                    and target not in ROS_WITHOUT_RCLPY | {"vsc_ros.ros"}):
                 wrong.append(f"{name} -> {target} (a module that needs rclpy)")
     assert wrong == [], "imports against the layers:\n" + "\n".join(sorted(wrong))
 
@@ -131,7 +132,8 @@ PROVIDED_BY = {"pinocchio": "pin", "mujoco": "mujoco"}  # mujoco-studio (a depen
 ROSDEP_KEY = {"numpy": "python3-numpy", "pyyaml": "python3-yaml", "matplotlib": "python3-matplotlib",
               "pin": "pinocchio", "mcap": "python3-mcap", "mcap-ros2-support": "python3-mcap-ros2-support",
               "rosbags": "python3-rosbags", "dask": "python3-dask", "distributed": "python3-distributed",
-              "pyarrow": "python3-pyarrow", "psutil": "python3-psutil", "mujoco": "python3-mujoco", "pillow": "python3-pil"}
+              "pyarrow": "python3-pyarrow", "psutil": "python3-psutil", "mujoco": "python3-mujoco",
+              "pillow": "python3-pil"}
 #: ROS packages that are not installable from PyPI (launch and launch_ros: ros2 launch brings them)
 ROS_ONLY = {"launch", "launch_ros"}
 
@@ -183,17 +185,19 @@ def test_every_imported_dependency_is_declared():
 
 # --- the documented layout matches the tree ---------------------------------------------------------
 def _layout_section() -> str:
-    readme = (ROOT / "README.md").read_text()
-    start = readme.index("### Code layout")
-    return readme[start:readme.index("\n## ", start)]
+    """The "## Code layout" section of docs/architecture.md (to the next "## " heading or the end)."""
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    start = text.index("## Code layout")
+    end = text.find("\n## ", start)
+    return text[start:] if end < 0 else text[start:end]
 
 
-def test_readme_layout_names_every_module_and_only_existing_paths():
+def test_code_layout_names_every_module_and_only_existing_paths():
     section = _layout_section()
     unnamed = sorted(str(p.relative_to(ROOT)) for p in PACKAGE.rglob("*.py")
                      if p.name not in ("__init__.py", "__main__.py") and f"`{p.name}`" not in section
                      and f"{p.stem}.py" not in section)
-    assert unnamed == [], f"README's code layout does not name: {unnamed}"
+    assert unnamed == [], f"docs/architecture.md's code layout does not name: {unnamed}"
     import re
 
     for path in re.findall(r"vsc_ros/[\w/]+(?:\.py)?", section + (ROOT / "docs" / "architecture.md").read_text()):

@@ -1,4 +1,5 @@
-"""What a log line costs in a node process (the README's "A log line costs a period"): rclpy's Logger.info (the
+"""What a log line costs in a node process (docs/measurements/README.md, "A log line costs a period"): rclpy's
+Logger.info (the
 first call, then the next ones) against vsc_ros.ros.rclpy_compat.LoopLogger, with a controller's and the plant's
 modules imported. Run it in a fresh interpreter: the first rclpy call pays for inspect's walk over the modules.
 
@@ -8,7 +9,7 @@ import sys
 import time
 
 import vsc_ros.ros.nodes.plant_sim  # noqa: F401 - what a node process has loaded
-import vsc_ros.ros.nodes.tvsc_controller  # noqa: F401
+import vsc_ros.ros.nodes.tvsc_controller  # noqa: F401 - the same
 from rclpy.logging import get_logger
 
 from vsc_ros.ros.rclpy_compat import LoopLogger

@@ -1,4 +1,5 @@
-"""How the README's hot-standby figures were read from bags (issue 21): per bag of `vsc-ros bench faults --out DIR`
+"""How the hot-standby figures of docs/measurements/README.md were read from bags (issue 21): per bag of `vsc-ros
+bench faults --out DIR`
 or `vsc-ros run --out DIR`, (1) the command stream's tags (who commanded, term) at each change, with the state
 stamp relative to state 0; (2) the three largest gaps between consecutive states over the run (ms, at ms);
 (3) per 10 ms of the first 300 ms: states answered by term 1 (or an untagged controller)
@@ -19,7 +20,8 @@ for directory in sys.argv[1:]:
         states, commands, changes, last = {}, {}, [], None
         with open(path, "rb") as stream:
             reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-            for _, channel, message, decoded in reader.iter_decoded_messages(topics=["/effort_command", "/joint_states"]):
+            decoded_messages = reader.iter_decoded_messages(topics=["/effort_command", "/joint_states"])
+            for _, channel, message, decoded in decoded_messages:
                 stamp = decoded.header.stamp.sec * 10**9 + decoded.header.stamp.nanosec
                 if channel.topic == "/joint_states":
                     states[stamp] = message.log_time
@@ -38,7 +40,8 @@ for directory in sys.argv[1:]:
             inside = [s for s in stamps if start <= (s - t0) / 1e6 < start + 10]
             latency = [(commands[s] - states[s]) / 1e6 for s in inside if s in commands]
             gaps = np.diff([(s - t0) / 1e6 for s in inside]) if len(inside) > 1 else [0]
-            bins.append(f"{start}:{len(latency)}/{len(inside)} max{max(latency) if latency else -1:.1f} gap{max(gaps):.0f}")
+            bins.append(f"{start}:{len(latency)}/{len(inside)} max{max(latency) if latency else -1:.1f} "
+                        f"gap{max(gaps):.0f}")
         times = (np.array(stamps) - t0) / 1e6
         gaps = np.diff(times)
         largest = np.argsort(gaps)[-3:]

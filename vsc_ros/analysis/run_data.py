@@ -9,7 +9,8 @@ references per sample reads the same way). The applied effort of sample k is the
 next state (the plant puts the effort applied over the period before into each state).
 ``<controller_node>/signals`` (optional, possibly every N-th sample) joins on the stamp. States the
 reference does not cover, or without a known applied effort, are dropped; that and anything else
-(duplicates, a bag that was not closed, no ``run_info``) is reported in ``RunData.warnings``. ``RunData.metrics()`` gives the per-joint dicts of ``vsc-ros simulate --json``.
+(duplicates, a bag that was not closed, no ``run_info``) is reported in ``RunData.warnings``. ``RunData.metrics()``
+gives the per-joint dicts of ``vsc-ros simulate --json``.
 
 Topic names are matched with or without a namespace: ``/joint_states`` and ``/robot1/joint_states``
 both match ``joint_states`` (with several candidates the one with the most messages is used and a
@@ -172,21 +173,15 @@ def flatten_params(tree: Any) -> dict:
 
 
 def boundary_layer_from_params(params: dict, n: int) -> np.ndarray | None:
-    """The reaching-time width of the scenario's controller, per joint (``None`` if it has none)."""
-    kind = params.get("controller")
-    name = {"tvsc": "sliding_mode.boundary_layer", "model_smc": "sliding_mode.boundary_layer",
-            "ivsc": "ivsc.delta_constant"}.get(kind)
-    if name is None or name not in params:
-        return None
+    """The reaching-time band of the scenario's controller per joint: the parameter its law declares as
+    ``REACHING_BAND`` (``None`` for a law without one, or one not registered here)."""
+    from vsc_ros.core.control import registry
+
     try:
-        value = np.asarray(params[name], dtype=float).reshape(-1)
-    except (TypeError, ValueError):
+        law = registry.law(params.get("controller"))
+    except KeyError:
         return None
-    if value.size == 1:
-        value = np.full(n, value[0])
-    if value.size != n:
-        return None
-    return value
+    return law.reaching_band_from(params, n)
 
 
 def _match_topic(bag_topics: dict, relative: str) -> list[str]:

@@ -87,7 +87,8 @@ def _study_input(args) -> tuple[list[str], str | None, Path]:
         variations = [montecarlo.parse_variation(t) for t in terms]
         montecarlo.check_variations_act(base, variations)
         montecarlo.sample_rows(base, montecarlo.draw_samples(base, variations, args.samples, args.seed), args.samples)
-    out = Path(args.out or f"runs/montecarlo-{args.scenario}-{time.strftime('%Y%m%d-%H%M%S')}")
+    label = Path(args.scenario).stem   # a scenario file's path names a directory under runs/ by its stem
+    out = Path(args.out or f"runs/montecarlo-{label}-{time.strftime('%Y%m%d-%H%M%S')}")
     return names, metric, check_output_dir(out, "--out")
 
 
@@ -125,7 +126,8 @@ def cmd_montecarlo(args) -> int:
 def add_commands(subparsers) -> None:
     """Register ``montecarlo`` on the ``vsc-ros`` subparsers."""
     from vsc_ros.studies import montecarlo
-    parser = subparsers.add_parser("montecarlo", help="Monte Carlo over the plant's uncertainty (paper 003 Fig. 3), on Dask")
+    parser = subparsers.add_parser("montecarlo",
+                                   help="Monte Carlo over the plant's uncertainty (paper 003 Fig. 3), on Dask")
     parser.add_argument("scenario", help="scenario name or YAML file; with --controllers, the arm's scenarios")
     parser.add_argument("--samples", type=int, required=True, help="number of sampled plants")
     parser.add_argument("--seed", type=int, default=0, help="seed of the one Generator every sample is drawn from")

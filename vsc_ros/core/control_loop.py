@@ -58,8 +58,9 @@ class HardwareInterface(Protocol):
 
 
 class SimulatedArm:
-    """A :class:`~vsc_ros.core.simulation.PlantIntegrator` (or an engine with its interface, MuJoCo's) as hardware: ``write`` clips the effort to the
-    limits and integrates one period with it held, so the arm's time is k Ts after k writes."""
+    """A :class:`~vsc_ros.core.simulation.PlantIntegrator` (or an engine with its interface, MuJoCo's) as hardware:
+    ``write`` clips the effort to the limits and integrates one period with it held, so the arm's time is k Ts after k
+    writes."""
 
     def __init__(self, integrator: PlantIntegrator):
         self.integrator = integrator
@@ -242,7 +243,7 @@ def run_lockstep(loop: ControlLoop, steps: int, on_period: Callable[[Period], No
     active = loop.controllers[loop.active]
     return SimulationResult(loop.hardware.joint_names, np.arange(steps) * _period_of(loop), rows["q"],
                             rows["q_dot"], rows["q_ref"], rows["q_ref_dot"], rows["effort"], rows["commanded"],
-                            signals, getattr(active, "boundary_layer", None))
+                            signals, getattr(active, "reaching_band", None))
 
 
 def _period_of(loop: ControlLoop) -> float:

@@ -78,10 +78,10 @@ def manager_topics(signals_every: int) -> list[str]:
     return names
 
 
-#: the loop nodes' scheduling in realtime runs unless asked otherwise (measured: README "Real time")
+#: the loop nodes' scheduling in realtime runs unless asked otherwise (measured: docs/measurements/README.md)
 DEFAULT_SCHEDULING: dict[str, dict] = {}
 #: the recorder's niceness in realtime runs of separate processes: on 2 cores it woke with the controller on
-#: every state and took the CPU the answer needed (measured: README "Real time"; composed, one process: nothing
+#: every state and took the CPU the answer needed (measured: docs/measurements/README.md; composed, one process: nothing
 #: to set apart). Not the trajectory node's: its reference is the controller's input, and at nice 10 beside
 #: other busy processes it fell behind its horizon (a bench faults run of 2026-12-20 next to a pip install:
 #: 943 states without a reference, zero effort, the arm 9.8 rad off); it costs 0.08 core
@@ -110,8 +110,8 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
 
     ``progress``: the plant prints its progress (``vsc-ros run`` shows it); ``recorder_parameters``: more of
     ``mcap_recorder`` (``max_bag_size``, ``max_bag_duration``); ``on_command_timeout``: the plant's
-    (zero | hold | brake; default brake with ``respawn`` or ``standby``, else zero); ``manager``: run ``vsc_manager`` instead of
-    the separate graph, with these of its parameters (``controllers``, ``switch_schedule``);
+    (zero | hold | brake; default brake with ``respawn`` or ``standby``, else zero); ``manager``: run ``vsc_manager``
+    instead of the separate graph, with these of its parameters (``controllers``, ``switch_schedule``);
     ``allow_degraded``: the plant exits 0 even when the run was degraded (``vsc-ros run`` judges the run
     from its bag itself; ``ros2 launch ... allow_degraded:=true``); ``standby``: a hot-standby controller
     ``<controller>_standby`` (the same executable, :func:`vsc_ros.ros.interface.standby_name`) right after

@@ -210,7 +210,8 @@ class JointStateView:
 
 class JointStateCodec:
     """sensor_msgs/JointState to and from its CDR bytes (what ``rclpy.serialization`` makes of it; tested bit
-    for value against it: its padding bytes are zero where Fast CDR leaves whatever was in memory) without rclpy's conversion to and from a Python message object.
+    for value against it: its padding bytes are zero where Fast CDR leaves whatever was in memory) without rclpy's
+    conversion to and from a Python message object.
 
     On the 1 kHz loop a publish of an rclpy message converts every field to C and serializes it there, and a
     take builds a Python message: measured here, publishing the bytes instead saves about a third of a
@@ -352,7 +353,7 @@ def decode_joint_trajectory(data: bytes) -> JointTrajectoryView:
 
     Why not rclpy's ``deserialize_message``: it builds a Python object per point and field, and with
     :func:`trajectory_from_message` on it a 20-point chunk cost the controller about 1 ms of CPU at once,
-    a whole control period (measured: README "Real time"). Layout (plain CDR, alignment counted from the end
+    a whole control period (measured: docs/measurements/README.md). Layout (plain CDR, alignment counted from the end
     of the 4-byte encapsulation header): stamp (int32 sec, uint32 nanosec), frame_id (uint32 length with the
     NUL, bytes), joint_names (uint32 count; each a 4-aligned string), points (uint32 count; each: positions,
     velocities, accelerations, effort as a 4-aligned uint32 count and, when not empty, 8-aligned doubles;

@@ -19,7 +19,6 @@ The terms themselves are :mod:`vsc_ros.core.control.conditions`.
 """
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
@@ -27,119 +26,34 @@ import numpy as np
 from vsc_ros import scenarios
 from vsc_ros.core.control import conditions
 from vsc_ros.studies import montecarlo
+from vsc_ros.studies.design_box import (PAPERS, TIME_POINTS, TUBE_SAMPLES, DesignError, box_columns, box_points,  # noqa: F401
+                                        law_of, layer_of, paper_of, rows_for, variation_interval, visited_states)
+from vsc_ros.studies.design_report import designed_scenario, format_report, gain_assignments  # noqa: F401
 
 DEFAULT_MARGIN = 1.2
 DEFAULT_SAMPLES = 64
 DEFAULT_TUBE_RAD = 0.05
 DEFAULT_TUBE_VELOCITY = 0.5
-TIME_POINTS = 60
-TUBE_SAMPLES = 4
 SEARCH_ROUNDS = 6
-#: the switching gains each controller has, per paper condition
-GAINS = {"tvsc": ("sliding_mode.beta",), "model_smc": ("sliding_mode.beta",),
-         "ivsc": ("ivsc.position_gain", "ivsc.velocity_gain", "ivsc.constant_gain")}
-
-
-class DesignError(montecarlo.StudyError):
-    """Bad design input (a controller without a switching gain, an empty box); one line."""
-
-
-# --- the box --------------------------------------------------------------------------------------
-def variation_interval(variation: montecarlo.Variation) -> tuple[float, float]:
-    """[low, high] a ``--vary`` distribution spans: uniform's ends, choice's extremes, normal's mean +/- 3 sd."""
-    a = variation.arguments
-    if variation.kind == "uniform":
-        return a[0], a[1]
-    if variation.kind == "choice":
-        return min(a), max(a)
-    return a[0] - 3 * a[1], a[0] + 3 * a[1]
-
-
-def box_columns(base: dict, variations) -> dict[str, tuple[float, float, montecarlo.Variation]]:
-    """{column: (low, high, variation)} for every element the terms vary (``plant.mass_scale[2]``)."""
-    n = scenarios.build_arm(base, nominal=True).n_joints
-    box = {}
-    for variation in variations:
-        size = 3 if variation.name == "plant.payload_position" else n
-        for column in variation.columns(size):
-            if column in box:
-                raise DesignError(f"--vary {variation.text!r}: {column} is varied twice")
-            box[column] = (*variation_interval(variation), variation)
-    return box
-
-
-def box_points(box: dict, samples: int, seed: int) -> dict[str, np.ndarray]:
-    """The box's 2^d corners, then ``samples`` draws of the distributions clipped to the box: {column: (P,)}."""
-    names = list(box)
-    corners = np.array(list(itertools.product(*[(box[c][0], box[c][1]) for c in names]))).reshape(-1, len(names))
-    rng = np.random.default_rng(seed)
-    draws = np.column_stack([np.clip(box[c][2].draw(rng, samples), box[c][0], box[c][1]) for c in names]) \
-        if samples else np.empty((0, len(names)))
-    points = np.vstack([corners, draws])
-    return {c: points[:, i] for i, c in enumerate(names)}
-
-
-def rows_for(base: dict, points: dict[str, np.ndarray]) -> list[dict]:
-    """Validated full parameters per point (the Monte Carlo's rows: non-physical values refused)."""
-    count = len(next(iter(points.values())))
-    return montecarlo.sample_rows(base, points, count)
-
-
-# --- the states -----------------------------------------------------------------------------------
-def _tube(centre_q, centre_v, tube_rad: float, tube_velocity: float, draws: int, rng):
-    """Centre plus ``draws`` uniform offsets per instant: (T (1 + draws), n) positions and velocities."""
-    t, n = centre_q.shape
-    offsets_q = np.concatenate([np.zeros((t, 1, n)), rng.uniform(-tube_rad, tube_rad, (t, draws, n))], axis=1)
-    offsets_v = np.concatenate([np.zeros((t, 1, n)), rng.uniform(-tube_velocity, tube_velocity, (t, draws, n))],
-                               axis=1)
-    return ((centre_q[:, None] + offsets_q).reshape(-1, n), (centre_v[:, None] + offsets_v).reshape(-1, n))
-
-
-def visited_states(base: dict, tube_rad: float, tube_velocity: float, time_points: int = TIME_POINTS,
-                   tube_samples: int = TUBE_SAMPLES, seed: int = 0) -> dict:
-    """The states the conditions are evaluated at (module docstring), with what each law needs of them."""
-    n = scenarios.build_arm(base, nominal=True).n_joints
-    t = np.linspace(0.0, base["duration"], time_points, endpoint=False)
-    rng = np.random.default_rng(seed)
-    reference = scenarios.build_reference(base, n)
-    samples = [reference(tk) for tk in t]
-    q_ref, q_ref_dot, q_ref_ddot = (np.array([s[i] for s in samples]) for i in range(3))
-    repeat = 1 + tube_samples
-    if base["controller"] == "ivsc":
-        fine = np.linspace(0.0, base["duration"], 20 * time_points + 1)
-        ideal = scenarios.ideal_response(base, fine, n)
-        if ideal is None:   # no step: the reference path itself is the centre of the tube
-            centre_q, centre_v = q_ref, q_ref_dot
-        else:
-            rate = np.gradient(ideal, fine, axis=0)
-            centre_q, centre_v = ideal[::20][:time_points], rate[::20][:time_points]
-        q, q_dot = _tube(centre_q, centre_v, tube_rad, tube_velocity, tube_samples, rng)
-        c, k = scenarios.ivsc_gains(base, n)
-        return {"q": q, "q_dot": q_dot, "q_ref": np.repeat(q_ref, repeat, axis=0),
-                "integral": (q + q_dot / c) / k, "c": c, "k": k}
-    q, q_dot = _tube(q_ref, q_ref_dot, tube_rad, tube_velocity, tube_samples, rng)
-    c = np.resize(np.asarray(base["sliding_mode.c"], dtype=float), n)
-    return {"q": q, "q_dot": q_dot, "c": c,
-            "reference_rate": np.repeat(c * q_ref_dot + q_ref_ddot, repeat, axis=0)}
-
-
 # --- the conditions at one point of the box -------------------------------------------------------
 class ConditionEvaluator:
     """The condition terms of the scenario's law over the visited states, for one plant point at a time."""
 
-    def __init__(self, base: dict, states: dict):
+    def __init__(self, base: dict, states: dict, exact: bool = False):
         self.base = base
         self.states = states
         self.controller = base["controller"]
+        self.paper = paper_of(base)
         self.model = scenarios.build_arm(base, nominal=True)
         q, q_dot = states["q"], states["q_dot"]
-        if self.controller == "tvsc":
-            tables = scenarios.build_tables(base, self.model)
-            tau_hat, mu_hat = tables.lookup(q, base["table.interpolation"])
-            self.estimates = (np.array(tau_hat), np.array(mu_hat))     # copies: look-ups may be views
-        elif self.controller == "model_smc":
-            inertia = self.model.mass_matrix(q)
-            self.estimates = (self.model.bias(q, q_dot) - np.matvec(inertia, states["c"] * q_dot), inertia)
+        if self.paper == "000":
+            if exact:   # mu^ = M0(q), tau^ = tau* of the nominal model: the limit of a table grid step -> 0
+                inertia = self.model.mass_matrix(q)
+                self.estimates = (self.model.bias(q, q_dot) - np.matvec(inertia, states["c"] * q_dot), inertia)
+            else:       # the law's own estimates of tau*, mu* over the states (TVSC: its tables)
+                law = scenarios.build_controller(base, self.model)
+                tau_hat, mu_hat = law.equivalent_control_estimate(q, q_dot)
+                self.estimates = (np.array(tau_hat), np.array(mu_hat))     # copies: look-ups may be views
 
     #: the margin of (8)'s ``sliding_requirement_with_margin`` (IVSC)
     margin = 1.0
@@ -153,7 +67,7 @@ class ConditionEvaluator:
             _vector(row, "plant.disturbance_amplitude", n))
         s = self.states
         with np.errstate(all="ignore"):
-            if self.controller == "ivsc":
+            if self.paper == "003":
                 gains = gains if gains is not None else current_ivsc_gains(row, n)
                 layer = None if row.get("ivsc.switching_function") == "sign" else (
                     _vector(row, "ivsc.delta_constant", n), _vector(row, "ivsc.delta_error_gain", n),
@@ -172,12 +86,13 @@ def _vector(params: dict, name: str, n: int) -> np.ndarray:
 
 def current_ivsc_gains(params: dict, n: int):
     """(Psi, Phi, phi) per joint of the scenario."""
-    return tuple(_vector(params, name, n) for name in GAINS["ivsc"])
+    return tuple(_vector(params, name, n) for name in law_of(params).SWITCHING_GAINS)
 
 
 # --- suprema over the box -------------------------------------------------------------------------
 def _search(evaluate, base, box, start: dict, quantity: str, joint: int, best: float, rounds: int):
-    """Coordinate search from ``start`` for a larger ``quantity`` at flat index ``joint``: (point, value, evaluations)."""
+    """Coordinate search from ``start`` for a larger ``quantity`` at flat index ``joint``: (point, value,
+    evaluations)."""
     point, count = dict(start), 0
     step = {c: (box[c][1] - box[c][0]) / 4 for c in box}
     for _ in range(rounds):
@@ -345,25 +260,21 @@ def grid_verdict(base: dict, box: dict, states: dict, samples: int, seed: int, r
                  finest_deg: float = 1.25) -> str:
     """When (11) fails for TVSC: does it hold with the exact nominal inertia (a grid step -> 0), and if so
     from which table step on (the step halved from the scenario's down to ``finest_deg``)?"""
-    def holds(params, controller):
-        evaluate = ConditionEvaluator(dict(params, controller=controller), states)
+    def holds(params, exact=False):
+        evaluate = ConditionEvaluator(params, states, exact=exact)
         return float(np.max(suprema(evaluate, params, box, samples, seed, rounds)["sup"]["row_sum"])) < 1.0
 
-    if not holds(base, "model_smc"):
+    if not holds(base, exact=True):
         return ("(11) fails with the exact nominal inertia too (mu^ = M0(q), any grid step): the box's plants are "
                 "too far from the nominal model, no table step passes")
     step = base["table.step_deg"] / 2
     while step >= finest_deg:
-        if holds(dict(base, **{"table.step_deg": step}), "tvsc"):
+        if holds(dict(base, **{"table.step_deg": step})):
             return f"(11) holds with table.step_deg = {step:g} (the scenario has {base['table.step_deg']:g})"
         step /= 2
     return f"(11) holds with the exact nominal inertia but with no table step down to {finest_deg:g} deg"
 
 
-#: the boundary layer each law's switching gain acts over (sat(sigma / Phi), P(sigma) with delta_1)
-LAYERS = {"tvsc": ("sliding_mode.beta", "sliding_mode.boundary_layer"),
-          "model_smc": ("sliding_mode.beta", "sliding_mode.boundary_layer"),
-          "ivsc": ("ivsc.constant_gain", "ivsc.delta_constant")}
 
 
 def sampled_loop(report: dict, base: dict) -> dict:
@@ -373,7 +284,7 @@ def sampled_loop(report: dict, base: dict) -> dict:
     TVSC / SMC: sup K_ii beta Ts / Phi, layer K_ii beta Ts; IVSC: the sups over the box and the states."""
     n = len(report["joints"])
     found = report["conditions"]
-    if base["controller"] == "ivsc":
+    if paper_of(base) == "003":
         sampled = dict(found["sampled"])
         sampled["layer_needed"] = (None if sampled["layer_needed"] is None else
                                    np.maximum(np.asarray(sampled["layer_needed"]), 0.0).tolist())
@@ -381,7 +292,9 @@ def sampled_loop(report: dict, base: dict) -> dict:
     gain_diagonal = np.asarray(report["sup"]["gain_diagonal"])
     period, layer = base["control_period"], _vector(base, "sliding_mode.boundary_layer", n)
     row = found["gains"]["sliding_mode.beta"]
-    per_sample = lambda beta: (gain_diagonal * np.abs(beta) * period / layer).tolist()  # noqa: E731
+    def per_sample(beta):
+        return (gain_diagonal * np.abs(beta) * period / layer).tolist()
+
     return {"current": per_sample(np.asarray(row["current"])),
             "proposed": None if row["proposed"] is None else per_sample(np.asarray(row["proposed"])),
             "layer_needed": None if row["proposed"] is None else
@@ -395,23 +308,9 @@ def scaled_layer(base: dict, report: dict) -> dict | None:
     needed = report["sampled_loop"]["layer_needed"]
     if needed is None:
         return None
-    _, layer_name = LAYERS[base["controller"]]
+    _, layer_name = layer_of(base)
     layer = _vector(base, layer_name, len(report["joints"]))
     return {"name": layer_name, "current": layer.tolist(), "proposed": np.maximum(layer, needed).tolist()}
-
-
-def gain_assignments(report: dict, which: str) -> list[str]:
-    """``--set`` strings for the ``current`` or ``proposed`` gains of a report (empty when none proposed);
-    the proposed ones include the widened boundary layer when the report has one."""
-    out = []
-    rows = dict(report["conditions"]["gains"])
-    if which == "proposed" and report.get("layer"):
-        rows[report["layer"]["name"]] = report["layer"]
-    for name, row in rows.items():
-        if row[which] is None:
-            return []
-        out.append(f"{name}=[{', '.join(repr(float(v)) for v in row[which])}]")
-    return out
 
 
 def nominal_effort(base: dict, assignments: list[str]) -> list[dict]:
@@ -426,9 +325,12 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
            tube_rad: float = DEFAULT_TUBE_RAD, tube_velocity: float = DEFAULT_TUBE_VELOCITY,
            rounds: int = SEARCH_ROUNDS, scale_layer: bool = False, tube_samples: int = TUBE_SAMPLES) -> dict:
     """The report of ``vsc-ros design``: box, states, every term's sup and convergence, bounds and gains."""
-    if base["controller"] not in GAINS:
-        raise DesignError(f"controller {base['controller']!r} has no switching gain to design "
-                          f"(paper 000 (13) and paper 003 (23) are for {', '.join(GAINS)})")
+    law = law_of(base)
+    if not law.SWITCHING_GAINS or law.PAPER not in PAPERS:
+        what = ("has no switching gain (SWITCHING_GAINS)" if not law.SWITCHING_GAINS
+                else f"is of no paper here (PAPER {law.PAPER!r})")
+        raise DesignError(f"controller {base['controller']!r} {what}: vsc-ros design evaluates paper 000 (11), (13) "
+                          "and paper 003 (23), for laws that declare PAPER '000' or '003' and their SWITCHING_GAINS")
     if not margin >= 1.0 or not math.isfinite(margin):
         raise DesignError(f"--margin must be a finite number >= 1 (the bound x margin), got {margin}")
     if samples < 0:
@@ -446,13 +348,13 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
     evaluate = ConditionEvaluator(base, states)
     n = evaluate.model.n_joints
     result = suprema(evaluate, base, box, samples, seed, rounds,
-                     search=IVSC_SEARCH["current"] if base["controller"] == "ivsc" else None)
+                     search=IVSC_SEARCH["current"] if law.PAPER == "003" else None)
     sup = result["sup"]
-    if base["controller"] == "ivsc":
+    if law.PAPER == "003":
         found = _ivsc_conditions(evaluate, base, box, samples, seed, sup, current_ivsc_gains(base, n), margin, rounds)
     else:
         found = _tvsc_conditions(sup, _vector(base, "sliding_mode.beta", n), margin, result["per_point"])
-        if base["controller"] == "tvsc" and not found["condition_11"]:
+        if "table.step_deg" in {spec.name for spec in law.PARAMETERS} and not found["condition_11"]:
             found["grid"] = grid_verdict(base, box, states, samples, seed, rounds)
         if not found["condition_11"]:      # any mu^: the tables' and the full model's alike
             found["obstruction"] = table_obstruction(base, box, states, min(samples, 28), seed)
@@ -470,105 +372,3 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
     return report
 
 
-# --- output ---------------------------------------------------------------------------------------
-def _cells(values, fmt="{:>11.4g}") -> str:
-    return "".join("          -" if v is None else fmt.format(v) for v in values)
-
-
-#: per-state helpers of a bound, not bounds themselves: left out of the convergence lines (in the JSON)
-NOT_SHOWN = ("sliding_requirement", "sliding_requirement_with_margin", "layer_needed", "gain_diagonal")
-
-
-def format_report(report: dict) -> str:
-    """The text report: box, convergence of the sups, per gain the bound, current, satisfied, proposed."""
-    joints = report["joints"]
-    lines = [f"{report['scenario']} ({report['controller']}): box {', '.join(report['vary'])}; "
-             f"{report['states']} states (reference path + tube |dq| <= {report['tube']['position_rad']:g} rad, "
-             f"|dv| <= {report['tube']['velocity_rad_s']:g} rad/s, {report['tube']['draws_per_instant']} draws per instant); "
-             f"margin {report['margin']:g}",
-             "sup estimate per joint as the points grow (corners, draws, then local search):"]
-    for stage in report["convergence"]:
-        shown = {q: v for q, v in stage["sup"].items() if np.ndim(v) == 1 and q not in NOT_SHOWN}
-        lines.append(f"  {stage['points']:>5} points{' (search)' if stage.get('search') else ''}: " + "; ".join(
-            f"{q} " + " ".join(f"{x:.4g}" for x in v) for q, v in shown.items()))
-    found = report["conditions"]
-    if "epsilon" in found:
-        lines.append(f"(11): sup row sum {max(report['sup']['row_sum']):.4g} -> epsilon {found['epsilon']:.4g}"
-                     f" ({'holds' if found['condition_11'] else 'FAILS'}); inf K_ii = "
-                     + " ".join(f"{v:.4g}" for v in found["min_gain_diagonal"]))
-        lines.append("(13) bound: " + " ".join(f"{v:.4g}" for v in found["bound_13"])
-                     + "; per-joint bound of (15): " + " ".join(f"{v:.4g}" for v in found["bound_15"]))
-        if "grid" in found:
-            lines.append(found["grid"])
-        if found.get("obstruction"):
-            ob = found["obstruction"]
-            names = lambda point: ", ".join(f"{c} {v:.4g}" for c, v in point.items())  # noqa: E731
-            lines.append(
-                f"no table at all satisfies (11) on this box (any mu^, any grid step; nor the per-joint bound of (15)):"
-                f" at q = ({', '.join(f'{v:.1f}' for v in ob['q_deg'])}) deg, plant A ({names(ob['plant_points'][0])})"
-                f" and plant B ({names(ob['plant_points'][1])}), row {ob['joint'] + 1} of M_B^-1 M_A = ("
-                + ", ".join(f"{v:.4g}" for v in ob["row"]) + f"), sgn sigma = ("
-                + ", ".join("+" if v > 0 else "-" for v in ob["signs"])
-                + f"): a switching torque that moves every joint of A toward its plane moves joint {ob['joint'] + 1}"
-                f" of B away from it ({ob['points_searched']} box points searched)")
-        part = found.get("feasible_part")
-        if part:
-            lines.append(f"some beta satisfies (15) for {part['feasible_fraction']:.0%} of {part['draws']} random plants"
-                         + (f"; margin x their largest bound: beta = " + " ".join(f"{v:.4g}" for v in part["proposed"])
-                            + " (for that part of the box only; not proposed)" if part["proposed"] else ""))
-    if "sliding_deficit" in found:
-        for which, values in found["sliding_deficit"].items():
-            if values is not None:
-                lines.append(f"(8) with sign(sigma), {which} gains: sup deficit " + " ".join(f"{v:.4g}" for v in values)
-                             + (" (> 0: the sliding condition fails somewhere in the box)" if max(values) > 0
-                                else " (<= 0: holds at every point evaluated)"))
-    lines.append(f"{'gain':<22}{'joint':<14}{'sup/bound':>11}{'current':>11}{'ok':>5}{'proposed':>11}")
-    for name, row in found["gains"].items():
-        for j, joint in enumerate(joints):
-            proposed = None if row["proposed"] is None else row["proposed"][j]
-            lines.append(f"{name:<22}{joint:<14}{_cells([row['bound'][j]])}{_cells([row['current'][j]])}"
-                         f"{'yes' if row['satisfied'][j] else 'NO':>5}{_cells([proposed])}")
-    printed = found["gains"].get("ivsc.constant_gain", {}).get("condition_23c")
-    if printed:
-        lines.append("ivsc.constant_gain above: the smallest |phi| for (8) with the law (bound: margin 1; ok: (8)'s "
-                     "deficit <= 0 with the current gains); (23c) as printed (g_i holds Delta i_ii Delta tau_i): "
-                     "sup |g_i| " + " ".join(f"{v:.4g}" for v in printed["bound"]) + ", current phi "
-                     + ("satisfies it" if all(printed["satisfied"]) else "does NOT satisfy it") + "; its phi "
-                     + ("-" if printed["proposed"] is None else " ".join(f"{v:.4g}" for v in printed["proposed"])))
-    for which, metrics in report["effort"].items():
-        lines.append(f"nominal run, {which} gains: peak |tau| " + " ".join(f"{m['peak_abs_effort']:.4g}" for m in metrics)
-                     + "; tau TV " + " ".join(f"{m['effort_total_variation']:.4g}" for m in metrics)
-                     + "; final |e| " + " ".join(f"{m['final_abs_error_rad']:.2e}" for m in metrics))
-    loop = report["sampled_loop"]
-    for which in ("current", "proposed"):
-        if loop.get(which) is not None:
-            lines.append(f"sampled loop (not a paper condition), sup lambda Ts with the {which} gains: "
-                         + " ".join(f"{v:.3g}" for v in loop[which])
-                         + ("  (> 1: sigma crosses the layer within one period, chattering; > 2: diverges inside it)"
-                            if max(loop[which]) > 1 else "  (<= 1: no sign flip per period)"))
-    if loop.get("layer_needed") is not None:
-        name = LAYERS[report["controller"]][1]
-        lines.append(f"smallest {name} for lambda Ts <= 1 with the proposed gains: "
-                     + " ".join(f"{v:.4g}" for v in loop["layer_needed"])
-                     + (" (applied: --scale-layer)" if report.get("layer") else " (not applied; --scale-layer applies it)"))
-    if "proposed" not in report["effort"]:
-        lines.append("no gain satisfies the conditions over this box: nothing proposed")
-    return "\n".join(lines)
-
-
-def designed_scenario(path, report: dict) -> str:
-    """The scenario file at ``path`` with the proposed gains (a ROS 2 parameter file, YAML text)."""
-    import yaml
-
-    document = yaml.safe_load(open(path).read())
-    tree = document["/**"]["ros__parameters"]
-    for assignment in gain_assignments(report, "proposed"):
-        name, value = assignment.split("=", 1)
-        group, key = name.split(".")
-        tree[group][key] = yaml.safe_load(value)
-    tree["scenario"] = f"{tree.get('scenario', 'scenario')}_designed"
-    source = "003 (23a-b), phi from (8)" if report["controller"] == "ivsc" else "000 (13)"
-    layer = f"; {report['layer']['name']} for the sampled loop (lambda Ts <= 1)" if report.get("layer") else ""
-    header = (f"# Gains designed by vsc-ros design {report['scenario']} (box {', '.join(report['vary'])}, "
-              f"margin {report['margin']:g}) from paper {source}{layer}\n")
-    return header + yaml.safe_dump(document, sort_keys=False)

@@ -32,6 +32,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from vsc_ros import scenarios
+from vsc_ros.core.control import registry
 from vsc_ros.core.redundancy import CommandArbiter
 from vsc_ros.core.simulation import make_integrator
 from vsc_ros.ros import protocol
@@ -52,8 +53,7 @@ class PlantSim(PlantSafeStop, Node):
         super().__init__(topics.PLANT_NODE)
         self.loop_log = LoopLogger(self.get_logger())   # for what runs while the loop runs: tens of us a line, not 1 ms
         # all groups: run_info then documents the whole scenario for analysis from the bag alone
-        self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", "sliding_mode", "table",
-                                                             "ivsc", "computed_torque"))
+        self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", *registry.groups()))
         own = declare_own_parameters(self, "plant")
         self.scheduling = node_scheduling(self, own)
         self.progress, self.clock_every, self.applied_effort_every = (
@@ -430,7 +430,6 @@ class PlantSim(PlantSafeStop, Node):
         else:
             self.run_realtime()
         judge_run(self)
-
 
     def on_shutdown(self) -> None:
         report_counts(self.get_name(), self.published, self.received, plant_report(self))
