@@ -1,21 +1,25 @@
 """The command stream of a recorded realtime run: which periods had a fresh command, who sent it, the gaps.
 
-From the bag alone (:func:`vsc_ros.bag.reader.open_bag`): the plant puts into each state the effort it applied
-over the period before, so the period that starts at state ``s`` had a *fresh* command exactly when a command
-stamped ``s`` is in the bag and the next state's applied effort equals it (the plant applies a fresh command as
-it came; a held, braked or zeroed period applies something else, except that a late zero command to a braked
-or zeroed period cannot be told from a fresh one: ``zero_fresh`` counts those periods). Periods the plant's loop skipped
-(no state: an overrun) had none. Over a run the periods without a fresh command are therefore the plant's deadline
-misses plus its skipped periods (``test/test_bench_faults.py`` holds the two to each other). A hot standby's commands
-carry ``<node>#<term>`` (:mod:`vsc_ros.core.redundancy`); the stream's senders and terms come with them.
+From the bag alone: the verdict per period is :func:`vsc_ros.analysis.fresh_periods.fresh_periods`'s (the one
+rule ``vsc-ros run`` and ``vsc-ros analyze`` count by too): the plant puts into each state the effort it applied
+over the period before, so the period that starts at state ``s`` had a *fresh* command when a command stamped
+``s`` is in the bag and the next state's applied effort equals it (clipped to the effort limits as the plant
+clips; where a held, braked or zeroed period would have applied the same, the recorder's receive order decides,
+and a late zero command to a braked or zeroed period that the recorder heard in time still counts: ``zero_fresh``
+counts the fresh periods at zero). Periods the plant's loop skipped (no state: an overrun) had none. Over a run
+the periods without a fresh command are therefore the plant's deadline misses plus its skipped periods
+(``test/test_bench_faults.py`` holds the two to each other). A hot standby's commands carry ``<node>#<term>``
+(:mod:`vsc_ros.core.redundancy`); the stream's senders and terms come with them.
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from vsc_ros.analysis.fresh_periods import fresh_periods
+from vsc_ros.analysis.recorded import (AnalysisError, joint_names_of, pick_topic, read_messages, required_topics,
+                                       run_params)
 from vsc_ros.core.redundancy import parse_tag
 from vsc_ros.ros import interface as T
 
@@ -23,13 +27,13 @@ from vsc_ros.ros import interface as T
 @dataclass
 class CommandStream:
     period_ns: int
-    first_stamp_ns: int
-    fresh: np.ndarray                 # (P,) bool per period of the run, from its first state on
+    first_stamp_ns: int               # t_0: period 0's start (the run's first state)
+    fresh: np.ndarray                 # (P,) bool per period of the run
     senders: dict[int, str] = field(default_factory=dict)   # term -> sender (tagged commands only)
     commands: int = 0
     duplicate_stamps: int = 0         # stamps with more than one command (a superseded one among them)
-    #: periods called fresh whose command and applied effort are both zero: a zero command that came late to
-    #: a braked (or zeroed) period looks the same, so these may be misses the plant counted
+    #: fresh periods whose command and applied effort are both zero: a zero command that came late to a braked
+    #: (or zeroed) period looks the same, so these may be misses the plant counted
     zero_fresh: int = 0
 
     def t_s(self, period_index: int) -> float:
@@ -57,42 +61,26 @@ class CommandStream:
 
 
 def read_command_stream(bag_path, command_topic: str = T.EFFORT_COMMAND) -> CommandStream:
-    """The :class:`CommandStream` of a recorded run (states, commands and the last applied effort)."""
+    """The :class:`CommandStream` of a recorded run (states, commands and the last applied effort);
+    :class:`vsc_ros.analysis.recorded.AnalysisError` for a bag without the run's ``run_info`` t_0."""
     from vsc_ros.bag.reader import open_bag
 
     bag = open_bag(bag_path)
-    states: dict[int, np.ndarray] = {}
-    applied_last: dict[int, np.ndarray] = {}
-    commands: dict[int, list[np.ndarray]] = {}
+    warnings: list[str] = []
+    roles = required_topics(bag, warnings)
+    roles[T.EFFORT_COMMAND] = pick_topic(bag.topics, command_topic, warnings)
+    roles[T.DIAGNOSTICS] = roles["signals"] = None   # the stream needs states, commands and applied efforts only
+    params = run_params(bag, roles[T.RUN_INFO], warnings)
+    recorded = read_messages(bag, roles, warnings, reference=False)
+    verdict = fresh_periods(recorded, params, joint_names_of(recorded.states[min(recorded.states)]))
+    if verdict is None:
+        raise AnalysisError(f"{bag.path}: run_info has no control_period, duration and start_time_ns")
     senders: dict[int, str] = {}
-    count = zero_both = 0
-    wanted = ["/" + T.JOINT_STATES, "/" + command_topic, "/" + T.APPLIED_EFFORT]
-    info = json.loads([m for _, _, m in bag.messages(["/" + T.RUN_INFO])][-1].data)
-    period_ns = int(round(float(info["control_period"]) * 1e9))
-    steps = int(round(float(info["duration"]) * 1e9 / period_ns))
-    for topic, _, msg in bag.messages(wanted):
-        stamp = T.stamp_to_ns(msg.header.stamp)
-        effort = np.asarray(msg.effort, dtype=float)
-        if topic == wanted[0]:
-            states[stamp] = effort
-        elif topic == wanted[1]:
-            count += 1
-            commands.setdefault(stamp, []).append(effort)
-            tag = parse_tag(msg.header.frame_id)
+    for commands in recorded.commands.values():
+        for command, _ in commands:
+            tag = parse_tag(command.header.frame_id)
             if tag is not None:
                 senders.setdefault(tag[1], tag[0])
-        else:
-            applied_last[stamp] = effort
-    stamps = sorted(states)
-    first, last = stamps[0], stamps[-1]
-    # every period of the run: those after the last state went by skipped (a stalled plant at the end)
-    fresh = np.zeros(max(steps, (last - first) // period_ns + 1), dtype=bool)
-    for index, stamp in enumerate(stamps):
-        applied = states[stamps[index + 1]] if index + 1 < len(stamps) else applied_last.get(stamp)
-        if applied is None:
-            continue
-        if any(np.array_equal(command, applied) for command in commands.get(stamp, ())):
-            fresh[(stamp - first) // period_ns] = True
-            zero_both += not np.any(applied)
-    return CommandStream(period_ns, first, fresh, senders, count,
-                         sum(len(c) > 1 for c in commands.values()), zero_both)
+    return CommandStream(verdict.period_ns, verdict.start_ns, verdict.fresh, senders,
+                         sum(len(c) for c in recorded.commands.values()),
+                         sum(len(c) > 1 for c in recorded.commands.values()), verdict.zero_fresh)

@@ -12,14 +12,12 @@ reference does not cover, or without a known applied effort, are dropped; that a
 (duplicates, a bag that was not closed, no ``run_info``) is reported in ``RunData.warnings``. ``RunData.metrics()``
 gives the per-joint dicts of ``vsc-ros simulate --json``.
 
-Topic names are matched with or without a namespace: ``/joint_states`` and ``/robot1/joint_states``
-both match ``joint_states`` (with several candidates the one with the most messages is used and a
-warning says so).
+The messages come from :func:`vsc_ros.analysis.recorded.read_messages` (topic names matched with or without a
+namespace); a realtime run's fresh, stale and skipped periods (``RunData.periods``) from
+:func:`vsc_ros.analysis.fresh_periods.fresh_periods`.
 """
 from __future__ import annotations
 
-import json
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,21 +25,20 @@ from typing import Any
 
 import numpy as np
 
+from vsc_ros.analysis.fresh_periods import fresh_periods
 from vsc_ros.analysis.metrics import joint_metrics
+from vsc_ros.analysis.recorded import (AnalysisError, Recorded, flatten_params, in_order, joint_names_of,
+                                       not_closed_warning, read_messages, required_topics, run_params,
+                                       signals_topic)
 from vsc_ros.core.reference import SampledTrajectory
 from vsc_ros.core.statistics import summary
 from vsc_ros.ros import interface as T
 from vsc_ros.ros.health import RunHealth
-from vsc_ros.ros.messages import joint_order, trajectory_from_message
+from vsc_ros.ros.messages import trajectory_from_message
 
 __all__ = ["AnalysisError", "RunData", "load_run", "boundary_layer_from_params", "flatten_params"]
 
-REQUIRED = (T.JOINT_STATES, T.REFERENCE)
 COMPUTE_TIME = "compute_time_us"
-
-
-class AnalysisError(ValueError):
-    """A bag (or run) that cannot be analysed; the message is one line saying why."""
 
 
 @dataclass
@@ -159,19 +156,6 @@ class RunData:
 
 
 # ---------------------------------------------------------------------------------- helpers
-def flatten_params(tree: Any) -> dict:
-    """Nested dicts to dotted names; a ``{"/**": {"ros__parameters": ...}}`` wrapper is unwrapped."""
-    from vsc_ros.scenarios.files import flatten
-
-    if not isinstance(tree, dict):
-        return {}
-    if len(tree) == 1:
-        (only,) = tree.values()
-        if isinstance(only, dict) and "ros__parameters" in only:
-            tree = only["ros__parameters"]
-    return flatten(tree)
-
-
 def boundary_layer_from_params(params: dict, n: int) -> np.ndarray | None:
     """The reaching-time band of the scenario's controller per joint: the parameter its law declares as
     ``REACHING_BAND`` (``None`` for a law without one, or one not registered here)."""
@@ -184,54 +168,7 @@ def boundary_layer_from_params(params: dict, n: int) -> np.ndarray | None:
     return law.reaching_band_from(params, n)
 
 
-def _match_topic(bag_topics: dict, relative: str) -> list[str]:
-    rel = relative.strip("/")
-    return [name for name in bag_topics
-            if name.strip("/") == rel or name.endswith("/" + rel)]
-
-
-def _pick(bag_topics: dict, relative: str, warnings: list[str]) -> str | None:
-    cands = _match_topic(bag_topics, relative)
-    if not cands:
-        return None
-    if len(cands) > 1:
-        cands.sort(key=lambda n: (-bag_topics[n].count, len(n)))
-        warnings.append(f"several topics match {relative!r} ({', '.join(cands)}); using {cands[0]}")
-    return cands[0]
-
-
-def _in_order(names, values, joint_names, what: str) -> np.ndarray:
-    """``values`` (one per name) in ``joint_names`` order; without names, taken as already ordered."""
-    values = np.asarray(values, dtype=float)
-    names = list(names)
-    if names:
-        try:
-            order = joint_order(joint_names, names)
-        except ValueError as error:
-            raise AnalysisError(f"{what}: {error} (joint_states' names)") from None
-        if values.size != len(names):
-            raise AnalysisError(f"{what}: {values.size} values for {len(names)} joints")
-        return values if order is None else values[order]
-    if values.size < len(joint_names):
-        raise AnalysisError(f"{what}: {values.size} values for {len(joint_names)} joints")
-    return values[:len(joint_names)]
-
-
 # ---------------------------------------------------------------------------------- loading
-@dataclass
-class _Recorded:
-    """The messages of one run, by role: stamp (ns) -> message, the reference chunks in recorded order."""
-
-    states: dict[int, Any] = field(default_factory=dict)
-    applied: dict[int, Any] = field(default_factory=dict)
-    signals: dict[int, Any] = field(default_factory=dict)
-    references: list = field(default_factory=list)
-    commands: dict[int, Any] = field(default_factory=dict)   # effort_command by stamp (the first of each)
-    log_ns: dict[tuple, int] = field(default_factory=dict)   # (role, stamp) -> the recorder's receive time
-    diagnostics: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
-    uncovered: int = 0   # states the spliced reference does not cover
-
-
 def load_run(bag_path: str | os.PathLike) -> RunData:
     """Read a recorded run. Raises :class:`AnalysisError` or :class:`vsc_ros.bag.reader.BagError`."""
     from vsc_ros.bag.reader import open_bag
@@ -239,12 +176,12 @@ def load_run(bag_path: str | os.PathLike) -> RunData:
     bag = open_bag(bag_path)
     warnings: list[str] = []
     if not bag.closed:
-        warnings.append(_not_closed_warning(bag))
-    roles = _required_topics(bag, warnings)
-    params = _run_params(bag, roles[T.RUN_INFO], warnings)
-    roles["signals"] = _signals_topic(bag, params.get("controller"), warnings)
-    recorded = _read_messages(bag, roles, warnings)
-    joint_names = _joint_names(recorded.states[min(recorded.states)])
+        warnings.append(not_closed_warning(bag))
+    roles = required_topics(bag, warnings)
+    params = run_params(bag, roles[T.RUN_INFO], warnings)
+    roles["signals"] = signals_topic(bag, params.get("controller"), warnings)
+    recorded = read_messages(bag, roles, warnings)
+    joint_names = joint_names_of(recorded.states[min(recorded.states)])
     trajectory = _spliced_reference(recorded.references, joint_names, roles[T.REFERENCE])
     joined = _join_on_states(recorded, trajectory, joint_names, roles, warnings)
     if not joined:
@@ -253,112 +190,7 @@ def load_run(bag_path: str | os.PathLike) -> RunData:
     return _run_data(bag, recorded, joined, trajectory, joint_names, roles, params, warnings)
 
 
-def _not_closed_warning(bag) -> str:
-    why = []
-    if not bag.metadata_closed:
-        why.append("metadata.yaml says the recording was not closed")
-    for f in bag.files:
-        if not f.indexed:
-            why.append(f"{f.path.name} has no summary/footer (read up to byte {f.readable_bytes}: "
-                       f"{f.stop_reason or 'unknown'})")
-    return ("bag was not closed (recorder stopped early?): " + "; ".join(why)
-            + f"; analysing the {bag.message_count} readable messages")
-
-
-def _required_topics(bag, warnings: list[str]) -> dict[str, str | None]:
-    """Role (relative topic name) -> the bag's topic; AnalysisError when a required one is missing."""
-    roles = {rel: _pick(bag.topics, rel, warnings) for rel in REQUIRED}
-    missing = [rel for rel, name in roles.items() if name is None]
-    if missing:
-        raise AnalysisError(f"{bag.path}: bag lacks the topic(s) {', '.join(missing)} "
-                            f"(has: {', '.join(sorted(bag.topics)) or 'none'})")
-    for optional in (T.APPLIED_EFFORT, T.RUN_INFO, T.DIAGNOSTICS, T.EFFORT_COMMAND):
-        roles[optional] = _pick(bag.topics, optional, warnings)
-    return roles
-
-
-def _run_params(bag, run_info_topic: str | None, warnings: list[str]) -> dict:
-    """The scenario parameters of the last ``run_info`` message (it says which controller ran)."""
-    if run_info_topic is None:
-        warnings.append("no run_info topic: scenario parameters unknown "
-                        "(no boundary layer, no paper-specific figures)")
-        return {}
-    params: dict = {}
-    for _topic, _lt, msg in bag.messages([run_info_topic]):
-        try:
-            doc = json.loads(msg.data)
-        except (json.JSONDecodeError, TypeError) as exc:
-            warnings.append(f"{run_info_topic}: not JSON ({exc}); parameters unknown")
-            continue
-        params = flatten_params(doc) if isinstance(doc, dict) else {}
-    if not params:
-        warnings.append(f"{run_info_topic} has no message: scenario parameters unknown")
-    return params
-
-
-def _signals_topic(bag, controller, warnings: list[str]) -> str | None:
-    """The controller's ``signals`` topic; if its node is unknown or renamed, any ``*/signals`` topic."""
-    expected = T.signals_topic(T.CONTROLLER_NODES[controller]) if controller in T.CONTROLLER_NODES else None
-    topic = _pick(bag.topics, expected, warnings) if expected else None
-    if topic is None:
-        cands = sorted((n for n in bag.topics if n.endswith("/signals")), key=lambda n: -bag.topics[n].count)
-        if cands:
-            topic = cands[0]
-            if expected:
-                warnings.append(f"no {expected} topic; using {topic}")
-    if topic is None:
-        warnings.append("no controller signals topic: no sliding variables, no reaching time")
-    return topic
-
-
-def _read_messages(bag, roles: dict, warnings: list[str]) -> _Recorded:
-    """One pass over the bag; stamped messages by stamp (the last of duplicates, with a warning)."""
-    recorded = _Recorded()
-    by_stamp = {roles[T.JOINT_STATES]: recorded.states, roles[T.APPLIED_EFFORT]: recorded.applied,
-                roles["signals"]: recorded.signals}
-    by_stamp.pop(None, None)
-    diag_topic = roles[T.DIAGNOSTICS]
-    duplicates: dict[str, int] = {}
-    command_topic = roles.get(T.EFFORT_COMMAND)
-    wanted = (list(by_stamp) + [roles[T.REFERENCE]] + ([diag_topic] if diag_topic else [])
-              + ([command_topic] if command_topic else []))
-    for topic, log_time, msg in bag.messages(wanted):
-        if topic == command_topic:
-            # the first command of a stamp is the answer; a later one of the same stamp is a re-send or the
-            # controller's stale-state effort
-            stamp = T.stamp_to_ns(msg.header.stamp)
-            if stamp not in recorded.commands:
-                recorded.commands[stamp] = msg
-                recorded.log_ns["command", stamp] = log_time
-        elif topic == diag_topic:
-            _collect_diagnostics(msg, recorded.diagnostics)
-        elif topic == roles[T.REFERENCE]:
-            recorded.references.append(msg)
-        elif topic in by_stamp:
-            target = by_stamp[topic]
-            stamp = T.stamp_to_ns(msg.header.stamp)
-            if target is recorded.states:
-                recorded.log_ns["state", stamp] = log_time
-            if stamp in target:
-                duplicates[topic] = duplicates.get(topic, 0) + 1
-            target[stamp] = msg
-    for topic, count in duplicates.items():
-        warnings.append(f"{topic}: {count} duplicate stamp(s); the last message of each was used")
-    if not recorded.states:
-        raise AnalysisError(f"{bag.path}: no samples on {roles[T.JOINT_STATES]}")
-    if not recorded.references:
-        raise AnalysisError(f"{bag.path}: no samples on {roles[T.REFERENCE]}")
-    return recorded
-
-
-def _joint_names(first_state) -> tuple[str, ...]:
-    """The joints of the run: the first state's names (``joint1`` ... when it has none)."""
-    if len(first_state.name):
-        return tuple(first_state.name)
-    return tuple(f"joint{i + 1}" for i in range(len(first_state.position)))
-
-
-def _join_on_states(recorded: _Recorded, trajectory, joint_names, roles: dict, warnings: list[str]) -> dict:
+def _join_on_states(recorded: Recorded, trajectory, joint_names, roles: dict, warnings: list[str]) -> dict:
     """Stamp -> (reference sample, applied effort) for each state the reference covers and whose applied
     effort is known (its ``applied_effort`` message, else the next state's ``effort``)."""
     states, applied = recorded.states, recorded.applied
@@ -370,11 +202,11 @@ def _join_on_states(recorded: _Recorded, trajectory, joint_names, roles: dict, w
         if reference is None:
             uncovered += 1
         elif s in applied:
-            joined[s] = (reference, _in_order(applied[s].name, applied[s].effort, joint_names,
+            joined[s] = (reference, in_order(applied[s].name, applied[s].effort, joint_names,
                                               roles[T.APPLIED_EFFORT]))
         elif index + 1 < len(stamps) and len(states[stamps[index + 1]].effort):
             after = states[stamps[index + 1]]
-            joined[s] = (reference, _in_order(after.name, after.effort, joint_names,
+            joined[s] = (reference, in_order(after.name, after.effort, joint_names,
                                               f"{roles[T.JOINT_STATES]} effort"))
         else:
             no_effort += 1
@@ -388,20 +220,20 @@ def _join_on_states(recorded: _Recorded, trajectory, joint_names, roles: dict, w
     return joined
 
 
-def _state_arrays(recorded: _Recorded, joined: dict, order, joint_names, topic: str) -> dict[str, np.ndarray]:
+def _state_arrays(recorded: Recorded, joined: dict, order, joint_names, topic: str) -> dict[str, np.ndarray]:
     """q, q_dot (NaN where a state has no velocity), the reference and the applied effort, (N, n) each."""
     N, n = len(order), len(joint_names)
     out = {name: np.empty((N, n)) for name in ("q", "q_dot", "q_ref", "q_ref_dot", "q_ref_ddot", "effort")}
     for k, s in enumerate(order.tolist()):
         m = recorded.states[s]
-        out["q"][k] = _in_order(m.name, m.position, joint_names, f"{topic} position")
-        out["q_dot"][k] = (_in_order(m.name, m.velocity, joint_names, f"{topic} velocity")
+        out["q"][k] = in_order(m.name, m.position, joint_names, f"{topic} position")
+        out["q_dot"][k] = (in_order(m.name, m.velocity, joint_names, f"{topic} velocity")
                            if len(m.velocity) else np.nan)
         (out["q_ref"][k], out["q_ref_dot"][k], out["q_ref_ddot"][k]), out["effort"][k] = joined[s]
     return out
 
 
-def _run_data(bag, recorded: _Recorded, joined: dict, trajectory, joint_names, roles: dict, params: dict,
+def _run_data(bag, recorded: Recorded, joined: dict, trajectory, joint_names, roles: dict, params: dict,
               warnings: list[str]) -> RunData:
     """The joined samples as :class:`RunData` (warnings for missing signals and gaps added)."""
     order = np.array(sorted(joined), dtype=np.int64)
@@ -431,75 +263,18 @@ def _run_data(bag, recorded: _Recorded, joined: dict, trajectory, joint_names, r
                 "applied_effort": roles[T.APPLIED_EFFORT] or "", "signals": signals_topic or "",
                 "run_info": roles[T.RUN_INFO] or "", "diagnostics": roles[T.DIAGNOSTICS] or ""},
         diagnostics=recorded.diagnostics, uncovered_states=recorded.uncovered,
-        periods=period_counts_from_bag(recorded, params, joint_names, warnings),
+        periods=_period_counts(recorded, params, joint_names),
     )
 
 
-def period_counts_from_bag(recorded: _Recorded, params: dict, joint_names, warnings: list[str]) -> dict | None:
-    """:func:`vsc_ros.ros.health.period_counts` of a realtime run from its bag alone, or None (lockstep, no
-    ``run_info`` t_0, no stamped ``effort_command`` recorded).
-
-    The run's periods: ``duration / control_period`` from ``run_info``, period k starting at t_0 + k Ts.
-    A period without a ``joint_states`` of its stamp was skipped. A period with one was fresh when the
-    command stamped like that state (the state it answers) is the effort the plant applied over it (within
-    the effort limits): the ``effort`` of the next state (the effort applied over the period before it), for
-    the last state the last ``applied_effort``. Otherwise it was stale (the plant applied an older command or
-    its timeout action). Bit-for-bit comparison (CDR doubles). Where that cannot tell (the command equals what
-    a miss would have applied too: zero, the effort of the period before, or the previous state's command, as
-    a controller's stale or saturated output can), the recorder's receive order decides: fresh when it
-    received the command before the next state. That order is the recorder's, not the plant's (composed, one
-    executor takes the recorder's copy of a command before the plant's), so such periods are counted too
-    (``ambiguous_periods``): the plant's own fresh count is within that many of this one, equal without them.
-    """
+def _period_counts(recorded: Recorded, params: dict, joint_names) -> dict | None:
+    """:func:`vsc_ros.ros.health.period_counts` of a realtime run from its bag alone
+    (:func:`vsc_ros.analysis.fresh_periods.fresh_periods`), or None (lockstep, no ``run_info`` t_0, no stamped
+    ``effort_command`` recorded)."""
     if params.get("mode") != "realtime" or params.get("start_time_ns") is None or not recorded.commands:
         return None
-    try:
-        period_ns = int(round(float(params["control_period"]) * 1e9))
-        steps = int(round(float(params["duration"]) / float(params["control_period"])))
-        start = int(params["start_time_ns"])
-    except (KeyError, TypeError, ValueError):
-        return None
-    n = len(joint_names)
-    limits = np.asarray(params.get("plant.effort_limit") or [0.0] * n, dtype=float)
-    limits = np.where(limits > 0, limits, np.inf) if limits.shape == (n,) else np.full(n, np.inf)
-    end = start + steps * period_ns
-    stamps = sorted(s for s in recorded.states if start <= s < end and (s - start) % period_ns == 0)
-    last_applied = max(recorded.applied) if recorded.applied else None
-    fresh = ambiguous_periods = 0
-    for index, stamp in enumerate(stamps):
-        command = recorded.commands.get(stamp)
-        if command is None:
-            continue
-        if index + 1 < len(stamps):
-            after = recorded.states[stamps[index + 1]]
-            applied = after.effort
-            names = after.name
-        elif last_applied is not None and last_applied >= stamp:
-            applied, names = recorded.applied[last_applied].effort, recorded.applied[last_applied].name
-        else:
-            continue
-        if len(applied) != n or len(command.effort) != n:
-            continue
-        commanded = np.clip(_in_order(command.name, command.effort, joint_names, "effort_command"), -limits, limits)
-        if not np.array_equal(commanded, _in_order(names, applied, joint_names, "applied effort")):
-            continue
-        state = recorded.states[stamp]
-        previous = recorded.commands.get(stamp - period_ns)
-        ambiguous = (not np.any(commanded)
-                     or (len(state.effort) == n
-                         and np.array_equal(commanded, _in_order(state.name, state.effort, joint_names, "effort")))
-                     or (previous is not None and len(previous.effort) == n and np.array_equal(
-                         commanded, np.clip(_in_order(previous.name, previous.effort, joint_names, "effort_command"),
-                                            -limits, limits))))
-        ambiguous_periods += ambiguous
-        if ambiguous and index + 1 < len(stamps) and (
-                recorded.log_ns["command", stamp] > recorded.log_ns["state", stamps[index + 1]]):
-            continue
-        fresh += 1
-    from vsc_ros.ros.health import period_counts
-
-    return {"steps": steps, **period_counts(steps, fresh, len(stamps) - fresh, steps - len(stamps)),
-            "ambiguous_periods": ambiguous_periods}
+    verdict = fresh_periods(recorded, params, joint_names)
+    return None if verdict is None else verdict.counts()
 
 
 def _spliced_reference(messages, joint_names, topic: str) -> SampledTrajectory:
@@ -576,44 +351,6 @@ def _signals_arrays(sig: dict, order: np.ndarray, joint_names, warnings, topic) 
         warnings.append(f"{topic}: ignored {len(unknown)} signal name(s) not of the form "
                         f"<signal>.<joint> ({', '.join(shown)})")
     return out
-
-
-def _collect_diagnostics(msg, diag: dict) -> None:
-    """Numeric key/values of a DiagnosticArray: status name -> key -> {last, min, max, count}."""
-    for status in getattr(msg, "status", ()) or ():
-        entry = diag.setdefault(str(status.name), {})
-        for kv in status.values or ():
-            for key, value in _numeric_items(str(kv.key), kv.value):
-                stats = entry.get(key)
-                if stats is None:
-                    entry[key] = {"last": value, "min": value, "max": value, "count": 1}
-                else:
-                    stats["last"] = value
-                    stats["min"] = min(stats["min"], value)
-                    stats["max"] = max(stats["max"], value)
-                    stats["count"] += 1
-
-
-def _numeric_items(key: str, text):
-    """A number, or the numbers of a JSON object (``compute_time`` -> ``compute_time.p99_us``)."""
-    try:
-        value = float(text)
-        if math.isfinite(value):
-            yield key, value
-        return
-    except (TypeError, ValueError):
-        pass
-    if not isinstance(text, str) or not text.startswith("{"):
-        return
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError:
-        return
-    from vsc_ros.scenarios.files import flatten
-
-    for sub, value in (flatten(doc, key + ".") if isinstance(doc, dict) else {}).items():
-        if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
-            yield sub, float(value)
 
 
 def default_figures_dir(bag_path: str | os.PathLike) -> Path:

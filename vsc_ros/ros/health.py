@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 def period_counts(steps: int, fresh: int, stale: int, skipped: int) -> dict:
     """THE timing figures of a realtime loop, one definition for the plant's report, ``vsc-ros run``,
-    ``bench ros``, ``bench soak`` and ``vsc-ros analyze`` (from the bag: :func:`fresh_from_bag_arrays`).
+    ``bench ros``, ``bench soak`` and ``vsc-ros analyze`` (from the bag:
+    :func:`vsc_ros.analysis.fresh_periods.fresh_periods`).
 
     Every control period is one of three: **fresh** (the effort applied over it was computed from the state
     published at its start), **stale** (a state went out, its command was not there by the next tick: a
