@@ -73,8 +73,9 @@ def test_lockstep_across_a_link_equals_simulate(two_hosts, tmp_path, monkeypatch
     prefix = {topics.PLANT_NODE: on[ARM_HOST], topics.TRAJECTORY_NODE: on[CONTROL_HOST],
               topics.CONTROLLER_NODES["tvsc"]: on[CONTROL_HOST], topics.RECORDER_NODE: on[CONTROL_HOST]}
     before = link_bytes(ARM_HOST, ARM_LINK)
-    outcome = bringup.run("tvsc_two_link", duration=duration, mode="lockstep", out=str(tmp_path / "bag"),
-                          domain_id=213, node_prefix=prefix, discovery_range="SUBNET", start_timeout=60.0)
+    outcome = bringup.run(bringup.RunOptions("tvsc_two_link", duration=duration, mode="lockstep",
+                                             out=str(tmp_path / "bag"), domain_id=213, node_prefix=prefix,
+                                             discovery_range="SUBNET", start_timeout=60.0))
     over_link = link_bytes(ARM_HOST, ARM_LINK) - before
     steps = int(round(duration * 1000))
     assert outcome.timing["steps"] == steps
@@ -97,5 +98,6 @@ def test_lockstep_across_a_link_equals_simulate(two_hosts, tmp_path, monkeypatch
 
     # the control: with discovery kept to each host's loopback the two sides never meet
     with pytest.raises(bringup.RunError, match="plant_sim"):
-        bringup.run("tvsc_two_link", duration=duration, mode="lockstep", out=str(tmp_path / "alone"),
-                    domain_id=213, node_prefix=prefix, discovery_range="LOCALHOST", start_timeout=4.0)
+        bringup.run(bringup.RunOptions("tvsc_two_link", duration=duration, mode="lockstep",
+                                       out=str(tmp_path / "alone"), domain_id=213, node_prefix=prefix,
+                                       discovery_range="LOCALHOST", start_timeout=4.0))

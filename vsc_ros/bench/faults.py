@@ -48,7 +48,8 @@ TAKEOVER_PERIODS_MAX = 5
 
 
 class FaultInjector:
-    """``bringup.run(monitor=...)``: signals one node process once the plant's loop has run ``at_s``."""
+    """A ``monitor`` (:class:`vsc_ros.orchestration.bringup.RunOptions`): signals one node process once the
+    plant's loop has run ``at_s``."""
 
     def __init__(self, fault: str, at_s: float):
         self.fault, self.at_s = fault, at_s
@@ -101,8 +102,8 @@ def one_run(fault: str, mode: str, duration: float, rng: random.Random, work: Pa
     injector = FaultInjector(fault, rng.uniform(*FAULT_WINDOW_S))
     bag = work / f"{fault}-{mode}-{time.time_ns()}"
     load = os.getloadavg()[0]
-    outcome = bringup.run(SCENARIO, duration=duration, mode="realtime", out=str(bag), monitor=injector,
-                          scheduling=scheduling, **MODES[mode])
+    outcome = bringup.run(bringup.RunOptions(SCENARIO, duration=duration, mode="realtime", out=str(bag),
+                                             monitor=injector, scheduling=scheduling, **MODES[mode]))
     if injector.wall_ns is None:
         raise bringup.RunError(f"bench faults: the {fault} was never injected (the run ended first)")
     stream = read_command_stream(bag)

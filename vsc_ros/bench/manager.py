@@ -139,8 +139,9 @@ def manager_run(duration: float, domain_id: int, compose: bool = False, late_sub
 
     monitor, state = _late_subscriber(duration / 3, duration / 3) if late_subscriber else (None, {})
     with tempfile.TemporaryDirectory() as tmp:
-        outcome = bringup.run("tvsc_two_link", duration=duration, mode="realtime", out=f"{tmp}/bag",
-                              domain_id=domain_id, compose=compose, manager=dict(options or {}), monitor=monitor)
+        outcome = bringup.run(bringup.RunOptions("tvsc_two_link", duration=duration, mode="realtime",
+                                                 out=f"{tmp}/bag", domain_id=domain_id, compose=compose,
+                                                 manager=dict(options or {}), monitor=monitor))
         counts = bringup.count_check(outcome.reports)
     timing = outcome.timing
     entry = {"layout": "composed" if compose else "separate", "steps": timing.get("steps"),

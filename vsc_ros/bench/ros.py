@@ -33,10 +33,10 @@ def _graph_run(mode: str, duration: float, compose: bool, domain_id: int, rate_h
     try:
         with tempfile.TemporaryDirectory() as tmp:
             started = time.monotonic()
-            outcome = bringup.run("tvsc_two_link", duration=duration, mode=mode, out=f"{tmp}/bag",
-                                  domain_id=domain_id, compose=compose,
-                                  overrides=[f"control_period={1.0 / rate_hz!r}"], scheduling=scheduling,
-                                  recorder_parameters=recorder_parameters)
+            outcome = bringup.run(bringup.RunOptions(
+                "tvsc_two_link", duration=duration, mode=mode, out=f"{tmp}/bag", domain_id=domain_id,
+                compose=compose, overrides=[f"control_period={1.0 / rate_hz!r}"], scheduling=scheduling,
+                recorder_parameters=recorder_parameters))
             wall = time.monotonic() - started
             counts = bringup.count_check(outcome.reports)
     finally:
@@ -86,6 +86,7 @@ def _floor_run(duration: float, compose: bool, domain_id: int, rate_hz: float = 
     from vsc_ros import scenarios
     from vsc_ros.bench.echo import ECHO_NODE
     from vsc_ros.orchestration import bringup, plan
+    from vsc_ros.orchestration.graph import CpuMeter, Graph, isolated_environment, params_file
     from vsc_ros.ros.interface import CONTROLLER_NODES, PLANT_NODE
     from vsc_ros.ros.node_parameters import SCHEDULING
 
@@ -98,15 +99,15 @@ def _floor_run(duration: float, compose: bool, domain_id: int, rate_hz: float = 
     echo = {key: value for key, value in per_node[CONTROLLER_NODES[params["controller"]]].items() if key in SCHEDULING}
     with tempfile.TemporaryDirectory() as tmp:
         log_dir = Path(tmp)
-        graph = bringup.Graph(log_dir, bringup.isolated_environment(domain_id, log_dir))
-        meter = bringup.CpuMeter(graph)
+        graph = Graph(log_dir, isolated_environment(domain_id, log_dir))
+        meter = CpuMeter(graph)
         try:
             if compose:
-                path = bringup.params_file(params, log_dir / "params.yaml", {PLANT_NODE: plant, ECHO_NODE: echo})
+                path = params_file(params, log_dir / "params.yaml", {PLANT_NODE: plant, ECHO_NODE: echo})
                 graph.driver = "floor_container"
                 graph.start(graph.driver, path, module="vsc_ros.bench.echo", arguments=["composed"])
             else:
-                path = bringup.params_file(params, log_dir / "params.yaml")
+                path = params_file(params, log_dir / "params.yaml")
                 graph.start(ECHO_NODE, path, echo, module="vsc_ros.bench.echo")
                 graph.start(PLANT_NODE, path, plant)
             driver = graph.processes[graph.driver]
@@ -115,7 +116,7 @@ def _floor_run(duration: float, compose: bool, domain_id: int, rate_hz: float = 
                 meter.poll()
                 if time.monotonic() > deadline:
                     raise bringup.RunError(f"floor run did not end (logs: {graph.error_text(graph.driver)})")
-                time.sleep(bringup.CpuMeter.POLL_S)
+                time.sleep(CpuMeter.POLL_S)
             meter.poll()
         finally:
             graph.stop()

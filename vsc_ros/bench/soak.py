@@ -37,7 +37,8 @@ def process_rss_mb(pid: int) -> float | None:
 
 
 class RssSampler:
-    """``bringup.run(monitor=...)``: RSS of every node process while the plant's loop runs."""
+    """A ``monitor`` (:class:`vsc_ros.orchestration.bringup.RunOptions`): RSS of every node process while the
+    plant's loop runs."""
 
     def __init__(self, every_s: float = 1.0, series_every_s: float = 30.0):
         self.every_s = every_s
@@ -81,10 +82,9 @@ def soak(duration: float, out: str | None = None, max_bag_duration: float = 60.0
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="vsc_ros-soak-") as tmp:
         bag_dir = Path(out) if out else Path(tmp) / "bag"
-        outcome = bringup.run(SCENARIO, duration=duration, mode="realtime", out=str(bag_dir),
-                              domain_id=domain_id, monitor=sampler,
-                              recorder_parameters={"max_bag_duration": float(max_bag_duration),
-                                                   "max_bag_size": int(max_bag_size)})
+        outcome = bringup.run(bringup.RunOptions(
+            SCENARIO, duration=duration, mode="realtime", out=str(bag_dir), domain_id=domain_id, monitor=sampler,
+            recorder_parameters={"max_bag_duration": float(max_bag_duration), "max_bag_size": int(max_bag_size)}))
         counts = bringup.count_check(outcome.reports)
         bag = open_bag(outcome.bag)
         in_bag = {name: info.count for name, info in bag.topics.items()}

@@ -119,7 +119,7 @@ def cmd_params(args) -> int:
     if args.yaml:
         import yaml
 
-        from vsc_ros.orchestration.bringup import parameter_tree
+        from vsc_ros.orchestration.graph import parameter_tree
         print(yaml.safe_dump(parameter_tree(params), sort_keys=False), end="")
         return 0
     acting = acting_parameters(params)

@@ -7,10 +7,8 @@ localhost-only discovery. It waits for the graph to connect (the plant does), ru
 duration, stops every process with SIGINT (then SIGTERM, SIGKILL if a node hangs), and fails naming
 the node that failed, why, and where its logs are.
 
-The nodes' lives are tied to the bring-up: each gets the Linux parent-death signal (SIGTERM, which
-every node takes as an orderly shutdown, the recorder closing its bag) so that even a ``kill -9`` of
-``vsc-ros run`` leaves no node behind, and all run in one process group of their own (a terminal's
-Ctrl-C reaches the bring-up only, which stops them in order). Their logs (stdout, stderr and ROS's
+What to run comes as one :class:`RunOptions`. The node processes are a :class:`vsc_ros.orchestration.graph.Graph`,
+their lives tied to the bring-up's (the parent-death signal, one process group). Their logs (stdout, stderr and ROS's
 own log files, ``ROS_LOG_DIR``) go to ``<out>/log/`` next to the bag; a run without a bag keeps them
 in a temporary directory that is removed unless the run fails (the error names it). A refused run
 (bad parameters, output not empty, domain in use) creates nothing.
@@ -21,29 +19,23 @@ given the exact topic list, so it is ready only when it hears every one of them.
 """
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import signal
-import subprocess
-import sys
 import tempfile
 import time
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import psutil
-import yaml
+from typing import Callable, Sequence
 
 from vsc_ros import scenarios
 from vsc_ros.bag.writer import RUN_LOG_DIR
 from vsc_ros.orchestration import domain as ros_domain
 from vsc_ros.orchestration import plan
+from vsc_ros.orchestration.graph import CpuMeter, Graph, isolated_environment, params_file
 from vsc_ros.orchestration.supervisor import Supervisor, fault_message, fault_summary
 from vsc_ros.ros import interface as topics
-from vsc_ros.ros import protocol
-from vsc_ros.runtime.process import end_with_parent
 
 #: after a node died mid-run, the rest runs on this long past the plant's command timeout (the plant
 #: then applies zero effort, the controller its stale action), so the bag shows the fail-safe state
@@ -94,238 +86,6 @@ class RunOutcome:
         return self.reports.get(driver, {}).get("timing", {})
 
 
-def parameter_tree(params: dict) -> dict:
-    """Flattened parameters back in ROS 2 parameter-file form (nested groups under ``/**``)."""
-    tree: dict = {}
-    for name, value in params.items():
-        node = tree
-        parts = name.split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = value
-    return {"/**": {"ros__parameters": tree}}
-
-
-def params_file(params: dict, path: Path, per_node: dict | None = None) -> Path:
-    """Write flattened parameters as a ROS 2 parameter file (``/**``), then ``per_node`` sections."""
-    tree = parameter_tree(params)
-    for node, values in (per_node or {}).items():
-        tree[node] = {"ros__parameters": values}
-    path.write_text(yaml.safe_dump(tree, sort_keys=False))
-    return path
-
-
-def isolated_environment(domain_id: int, log_dir: Path, discovery_range: str = "LOCALHOST") -> dict:
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery_range
-    env["ROS_LOG_DIR"] = str(log_dir)  # rcl's own log files too, instead of ~/.ros/log
-    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
-
-
-def _tie_to(parent_pid: int, group: int):
-    """``preexec_fn`` of a node: SIGTERM when the bring-up dies, and the run's process group."""
-    def in_child() -> None:
-        end_with_parent(signal.SIGTERM)
-        if os.getppid() != parent_pid:  # the bring-up died before prctl took effect
-            os._exit(1)
-        try:
-            os.setpgid(0, group)
-        except OSError:  # the group's processes have all exited: start a new one
-            os.setpgid(0, 0)
-    return in_child
-
-
-def process_cpu_seconds(pid: int) -> float | None:
-    """User + system CPU seconds of a live process, ``None`` once it is gone."""
-    try:
-        times = psutil.Process(pid).cpu_times()
-    except psutil.Error:
-        return None
-    return times.user + times.system
-
-
-class Graph:
-    """The node processes of one run."""
-
-    def __init__(self, log_dir: Path, env: dict):
-        self.log_dir = log_dir
-        self.env = env
-        self.processes: dict[str, subprocess.Popen] = {}
-        self.dead: dict[str, subprocess.Popen] = {}   # ended mid-run, not restarted
-        self.driver = topics.PLANT_NODE   # the process whose output carries progress and loop marks
-        self.group = 0  # process group of the nodes: the first node's pid
-        self._launches: dict[str, dict] = {}
-        self._incarnation: dict[str, int] = {}
-
-    def start(self, name: str, params_path: Path, extra: dict | None = None, module: str | None = None,
-              arguments=(), prefix=()) -> None:
-        """Start one process; ``extra`` parameters go on its command line (``-p``), so ``ps`` shows them;
-        ``prefix`` goes before the command (as launch's ``prefix``: e.g. ``ip netns exec NAME``)."""
-        self._launches[name] = dict(params_path=params_path, extra=extra, module=module, arguments=arguments,
-                                    prefix=prefix)
-        spec = None if module else topics.spec_of(name)
-        command = [*prefix, sys.executable, "-m", module or spec.module, *arguments,
-                   "--ros-args", "--params-file", str(params_path)]
-        if spec is not None and name != spec.executable:   # a standby: its primary's executable, its own name
-            command += ["-r", f"__node:={name}"]
-        for key, value in (extra or {}).items():
-            text = json.dumps(value) if not isinstance(value, str) else value
-            command += ["-p", f"{key}:={text}"]
-        with open(self.log_dir / f"{name}.out", "w") as out, open(self.log_dir / f"{name}.err", "w") as err:
-            process = subprocess.Popen(command, stdout=out, stderr=err, env=self.env, stdin=subprocess.DEVNULL,
-                                       preexec_fn=_tie_to(os.getpid(), self.group))
-        self.processes[name] = process
-        self.group = self.group or process.pid
-
-    def restart(self, name: str) -> None:
-        """Start a node again with its command; the ended one's logs are kept as ``<name>.<n>.out/.err``."""
-        n = self._incarnation[name] = self._incarnation.get(name, 0) + 1
-        for suffix in (".out", ".err"):
-            (self.log_dir / f"{name}{suffix}").replace(self.log_dir / f"{name}.{n}{suffix}")
-        self.start(name, **self._launches[name])
-
-    def active_since(self, name: str) -> float | None:
-        """When the node's process first published (its ``VSC_ROS_ACTIVE`` line) or, a controller of a
-        hot-standby pair, first took a role (following the state, its ``VSC_ROS_ROLE`` line), on CLOCK_MONOTONIC."""
-        marks = [float(mark[0]) for mark in self._lines(name, protocol.ACTIVE)[:1]]
-        marks += [at for _, _, at in self.roles(name)[:1]]
-        return min(marks) if marks else None
-
-    def roles(self, name: str) -> list[tuple[str, int, float]]:
-        """The role changes of a controller of a hot-standby pair (:func:`vsc_ros.ros.protocol.roles`)."""
-        return protocol.roles((self.log_dir / f"{name}.out").read_text(errors="replace"))
-
-    def _lines(self, name: str, mark: str) -> list[list[str]]:
-        return protocol.fields((self.log_dir / f"{name}.out").read_text(errors="replace"), mark)
-
-    def failed(self) -> tuple[str, int] | None:
-        for node, process in self.processes.items():
-            code = process.poll()
-            if code not in (None, 0):
-                return node, code
-        return None
-
-    def stop(self, grace_s: float = 5.0) -> None:
-        """SIGINT in reverse start order, the recorder last so it sees every node's final messages."""
-        for node in reversed(list(self.processes)):
-            process = self.processes[node]
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-            try:
-                process.wait(timeout=grace_s)
-            except subprocess.TimeoutExpired:
-                process.terminate()
-                try:
-                    process.wait(timeout=2)
-                except subprocess.TimeoutExpired:
-                    process.kill()
-                    process.wait()
-        if self.group:
-            try:
-                os.killpg(self.group, signal.SIGKILL)  # anything a node left in the group
-            except (ProcessLookupError, PermissionError):
-                pass
-
-    def error_text(self, node: str, lines: int = 5) -> str:
-        text = (self.log_dir / f"{node}.err").read_text(errors="replace").strip().splitlines()
-        useful = [line for line in text if line.strip()][-lines:]
-        return " | ".join(useful) if useful else "(no error output)"
-
-    def reports(self) -> dict:
-        reports = {}
-        for node in self.processes:
-            for record in protocol.reports((self.log_dir / f"{node}.out").read_text(errors="replace")):
-                reports[record["node"]] = record
-        return reports
-
-    def _driver_lines(self, prefix: str) -> list[list[str]]:
-        return self._lines(self.driver, prefix)
-
-    def progress(self) -> tuple[float, float] | None:
-        lines = self._driver_lines(protocol.PROGRESS)
-        if not lines:
-            return None
-        now, total = lines[-1]
-        return float(now), float(total)
-
-    def failsafe_marks(self) -> list[tuple[str, float, float]]:
-        """The driver's fail-safe announcements: (action, simulated s, monotonic s), in order."""
-        return [(action, float(simulated), float(wall)) for action, simulated, wall in
-                self._driver_lines(protocol.FAILSAFE)]
-
-    def loop_marks(self) -> dict:
-        """The driver's loop start/end marks: event -> (its process CPU s, monotonic s)."""
-        return {event: (float(cpu), float(wall)) for event, cpu, wall in self._driver_lines(protocol.LOOP)}
-
-
-class CpuMeter:
-    """CPU seconds of every process of a run between the loop's start and end marks, per wall second.
-
-    The driver (plant or container) marks the loop with its own CPU time; the other processes are read
-    from ``/proc`` when the bring-up sees each mark (it polls every ``POLL_S``, so a mark is read late by
-    at most that, while the nodes are idle or steady).
-    """
-
-    POLL_S = 0.05
-
-    def __init__(self, graph: Graph):
-        self.graph = graph
-        self.others: dict[str, dict[str, float | None]] = {}
-        self.driver_threads: dict[str, dict[int, float] | None] = {}   # event -> thread id -> CPU s
-
-    def poll(self) -> None:
-        marks = self.graph.loop_marks()
-        for event in marks:
-            if event not in self.others:
-                self.others[event] = {name: process_cpu_seconds(process.pid)
-                                      for name, process in self.graph.processes.items() if name != self.graph.driver}
-                self.driver_threads[event] = thread_cpu_seconds(self.graph.processes[self.graph.driver].pid)
-
-    def cores(self) -> float | None:
-        used = self.per_process()
-        if not used:
-            return None
-        marks = self.graph.loop_marks()
-        wall = marks["end"][1] - marks["start"][1]
-        return sum(used.values()) / wall if wall > 0 else None
-
-    def per_process(self) -> dict[str, float]:
-        """CPU seconds of each process of the run over its loop (the driver's from its own marks)."""
-        marks = self.graph.loop_marks()
-        if not {"start", "end"} <= marks.keys() or not {"start", "end"} <= self.others.keys():
-            return {}
-        used = {self.graph.driver: marks["end"][0] - marks["start"][0]}
-        for name, start in self.others["start"].items():
-            end = self.others["end"].get(name)
-            if start is not None and end is not None:
-                used[name] = end - start
-        return used
-
-    def driver_thread_split(self) -> dict[str, float]:
-        """The driver process's CPU seconds over the loop by thread: ``executor_thread`` (its main thread,
-        which runs every composed node's callbacks and the plant's loop) and ``other_threads`` (DDS, the
-        recorder's writer), read from ``/proc`` at the polls that saw the loop marks."""
-        start, end = self.driver_threads.get("start"), self.driver_threads.get("end")
-        if not start or not end:
-            return {}
-        main = self.graph.processes[self.graph.driver].pid
-        split = {"executor_thread": 0.0, "other_threads": 0.0}
-        for tid, cpu in end.items():
-            split["executor_thread" if tid == main else "other_threads"] += cpu - start.get(tid, 0.0)
-        return split
-
-
-def thread_cpu_seconds(pid: int) -> dict[int, float] | None:
-    """User + system CPU seconds of each thread of a live process, ``None`` once it is gone."""
-    try:
-        return {t.id: t.user_time + t.system_time for t in psutil.Process(pid).threads()}
-    except psutil.Error:
-        return None
-
-
 def _check_run_dir(path: Path) -> None:
     """RunError unless ``path`` can become the run's directory (absent or empty, creatable)."""
     if path.exists() and not path.is_dir():
@@ -341,49 +101,79 @@ def _check_run_dir(path: Path) -> None:
         raise RunError(f"output {path}: cannot create it in {ancestor} (permission denied)")
 
 
-def run(scenario: str, duration: float | None = None, mode: str = "lockstep", out: str | None = None,
-        overrides=(), domain_id: int | None = None, record: bool = True, progress=None,
-        start_timeout: float = 30.0, compose: bool = False, warn=None, recorder_parameters: dict | None = None,
-        monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST",
-        respawn: bool = False, on_command_timeout: str | None = None, manager: dict | None = None,
-        standby: bool = False, scheduling: dict | None = None) -> RunOutcome:
-    """Run a scenario through ROS; returns the outcome or raises :class:`RunError`/``ScenarioError``.
+@dataclass
+class RunOptions:
+    """What :func:`run` runs and how: one options object, as rosbag2 takes its storage and record options.
 
-    ``domain_id``: see :func:`vsc_ros.orchestration.domain.reserved_domain`; ``warn(text)`` hears about a
-    requested domain that other processes use too. ``recorder_parameters``: more parameters of
-    ``mcap_recorder`` (``max_bag_size``, ``max_bag_duration``); ``monitor(graph)`` is called at every poll
-    of the running graph (every ``CpuMeter.POLL_S``); ``node_prefix``: node -> command prefix
-    (``["ip", "netns", "exec", "hostA"]`` puts it on another network); ``discovery_range``:
-    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` of every node (``SUBNET`` across hosts); ``respawn``: a controller
-    or trajectory node that dies mid-run is started again (:mod:`vsc_ros.orchestration.supervisor`);
-    ``on_command_timeout``: what the plant does when commands stop (zero | hold | brake; brake by default with
-    ``respawn``). Any other death mid-run
-    ends the run after the plant's command timeout (+ ``FAULT_GRACE_S``), with a :class:`RunError` naming
-    the node and the time (the bag is closed). ``manager``: run the one-thread ``vsc_manager`` instead of
-    plant, trajectory and controller nodes, with these of its parameters (``controllers``, ``switch_schedule``).
-    ``standby``: a hot-standby controller beside the primary (:mod:`vsc_ros.core.redundancy`; realtime, separate
-    processes): a controller's death is then covered while the other one lives, restarted with ``respawn``.
-    ``scheduling``: role -> thread_priority / cpu_affinity / lock_memory (:func:`plan.node_parameters`).
+    ``scenario``: a name (``config/NAME.yaml``) or a YAML file; ``duration`` (s), ``overrides``
+    (``NAME=VALUE``) on top of it; ``mode``: lockstep | realtime; ``out``: the run's directory (default
+    ``runs/<scenario>-<timestamp>/`` when recording); ``record``: start the recorder (a bag and figures).
+    ``domain_id``: see :func:`vsc_ros.orchestration.domain.reserved_domain`; ``start_timeout``: s the plant waits
+    for the graph. ``compose``: the nodes in one process; ``manager``: run the one-thread ``vsc_manager`` instead
+    of plant, trajectory and controller nodes, with these of its parameters (``controllers``,
+    ``switch_schedule``); ``standby``: a hot-standby controller beside the primary
+    (:mod:`vsc_ros.core.redundancy`; realtime, separate processes): a controller's death is then covered while
+    the other one lives, restarted with ``respawn``; ``respawn``: a controller or trajectory node that dies
+    mid-run is started again (:mod:`vsc_ros.orchestration.supervisor`); ``on_command_timeout``: what the plant
+    does when commands stop (zero | hold | brake; brake by default with ``respawn``); ``scheduling``: role ->
+    thread_priority / cpu_affinity / lock_memory (:func:`plan.node_parameters`); ``recorder_parameters``: more
+    parameters of ``mcap_recorder`` (``max_bag_size``, ``max_bag_duration``); ``node_prefix``: node -> command
+    prefix (``["ip", "netns", "exec", "hostA"]`` puts it on another network); ``discovery_range``:
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` of every node (``SUBNET`` across hosts).
+
+    Hooks: ``progress(now, total)`` as the run goes; ``warn(text)`` hears about a requested domain that other
+    processes use too; ``monitor(graph)`` is called at every poll of the running graph (every
+    ``CpuMeter.POLL_S``).
     """
+
+    scenario: str
+    duration: float | None = None
+    mode: str = "lockstep"
+    out: str | None = None
+    overrides: Sequence[str] = ()
+    record: bool = True
+    domain_id: int | None = None
+    start_timeout: float = 30.0
+    compose: bool = False
+    manager: dict | None = None
+    standby: bool = False
+    respawn: bool = False
+    on_command_timeout: str | None = None
+    scheduling: dict | None = None
+    recorder_parameters: dict | None = None
+    node_prefix: dict | None = None
+    discovery_range: str = "LOCALHOST"
+    progress: Callable | None = None
+    warn: Callable | None = None
+    monitor: Callable | None = None
+
+
+def run(options: RunOptions) -> RunOutcome:
+    """Run a scenario through ROS (:class:`RunOptions`); returns the outcome or raises :class:`RunError` /
+    ``ScenarioError``. Any death mid-run but those ``respawn`` or ``standby`` cover ends the run after the plant's
+    command timeout (+ ``FAULT_GRACE_S``), with a :class:`RunError` naming the node and the time (the bag is
+    closed).
+    """
+    mode, record = options.mode, options.record
     try:
         plan.check_mode(mode)
-        if standby:
-            plan.check_standby(mode, compose, manager is not None)
+        if options.standby:
+            plan.check_standby(mode, options.compose, options.manager is not None)
     except ValueError as error:
         raise scenarios.ScenarioError(str(error)) from None
-    params = scenarios.apply_overrides(scenarios.load(scenario), list(overrides))
-    if duration is not None:
-        params = scenarios.apply_overrides(params, [f"duration={float(duration)}"])
+    params = scenarios.apply_overrides(scenarios.load(options.scenario), list(options.overrides))
+    if options.duration is not None:
+        params = scenarios.apply_overrides(params, [f"duration={float(options.duration)}"])
     for name in ("urdf_file", "table.file"):  # the nodes may run elsewhere
         if params.get(name) and os.path.isfile(params[name]):
             params[name] = os.path.abspath(params[name])
     scenarios.build(params)  # every parameter error surfaces here, before any process starts
-    run_dir = Path(out) if out else (plan.default_bag_dir(params["scenario"]) if record else None)
+    run_dir = Path(options.out) if options.out else (plan.default_bag_dir(params["scenario"]) if record else None)
     if run_dir is not None:
         _check_run_dir(run_dir)
     with ExitStack() as stack:
         try:
-            domain = stack.enter_context(ros_domain.reserved_domain(domain_id, warn=warn))
+            domain = stack.enter_context(ros_domain.reserved_domain(options.domain_id, warn=options.warn))
         except ros_domain.DomainError as error:
             raise RunError(str(error)) from None
         try:
@@ -395,12 +185,7 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
         except OSError as error:
             raise RunError(f"cannot create the run directory {run_dir}: {error.strerror or error}") from None
         try:
-            outcome = _run_graph(params, mode, run_dir if record else None, log_dir, domain, progress,
-                                 start_timeout, compose,
-                                 recorder_parameters=recorder_parameters, monitor=monitor,
-                                 node_prefix=node_prefix, discovery_range=discovery_range, respawn=respawn,
-                                 on_command_timeout=on_command_timeout, manager=manager, standby=standby,
-                                 scheduling=scheduling)
+            outcome = _run_graph(params, options, run_dir if record else None, log_dir, domain)
         except RunError:
             raise  # the logs stay: the error names them
         except BaseException:
@@ -413,21 +198,19 @@ def run(scenario: str, duration: float | None = None, mode: str = "lockstep", ou
         return outcome
 
 
-def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain: int, progress,
-               start_timeout: float, compose: bool, recorder_parameters: dict | None = None,
-               monitor=None, node_prefix: dict | None = None, discovery_range: str = "LOCALHOST",
-               respawn: bool = False, on_command_timeout: str | None = None,
-               manager: dict | None = None, standby: bool = False,
-               scheduling: dict | None = None) -> RunOutcome:
+def _run_graph(params: dict, options: RunOptions, bag: Path | None, log_dir: Path, domain: int) -> RunOutcome:
+    mode, compose, manager, respawn = options.mode, options.compose, options.manager, options.respawn
     per_node = plan.node_parameters(params["controller"], mode, None if bag is None else bag.resolve(),
-                                    respawn=respawn, start_timeout=start_timeout, progress=True,
-                                    recorder_parameters=recorder_parameters, on_command_timeout=on_command_timeout,
-                                    manager=manager, allow_degraded=True, standby=standby,
-                                    scheduling=scheduling, compose=compose)
+                                    respawn=respawn, start_timeout=options.start_timeout, progress=True,
+                                    recorder_parameters=options.recorder_parameters,
+                                    on_command_timeout=options.on_command_timeout, manager=manager,
+                                    allow_degraded=True, standby=options.standby, scheduling=options.scheduling,
+                                    compose=compose)
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
-    environment = isolated_environment(domain, log_dir, discovery_range)
-    environment.update(plan.fault_tolerant_environment(respawn, standby, environment, profile_dir=log_dir))
+    environment = isolated_environment(domain, log_dir, options.discovery_range)
+    environment.update(plan.fault_tolerant_environment(respawn, options.standby, environment,
+                                                       profile_dir=log_dir))
     graph = Graph(log_dir, environment)
     meter = CpuMeter(graph)
     started = time.monotonic()
@@ -444,11 +227,11 @@ def _run_graph(params: dict, mode: str, bag: Path | None, log_dir: Path, domain:
             graph.start(graph.driver, path, module=topics.CONTAINER.module, arguments=list(per_node))
         else:
             for node in per_node:   # the node table's order: the recorder first, the plant last
-                graph.start(node, path, per_node[node], prefix=(node_prefix or {}).get(node, ()))
+                graph.start(node, path, per_node[node], prefix=(options.node_prefix or {}).get(node, ()))
         driver = graph.processes[graph.driver]
         supervisor = Supervisor(graph, respawn, respawnable=plan.respawnable(per_node),
                                 max_restarts=plan.MAX_RESTARTS, pair=plan.controller_pair(per_node))
-        fatal = _watch(graph, driver, supervisor, meter, monitor, progress)
+        fatal = _watch(graph, driver, supervisor, meter, options.monitor, options.progress)
         if fatal is not None and (fatal.event == "exited" and fatal.status != 0 or "start" not in graph.loop_marks()):
             raise failed(fatal.node, graph.dead[fatal.node].returncode)
         supervisor.poll(restart=False)

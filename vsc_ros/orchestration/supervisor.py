@@ -1,6 +1,6 @@
 """What happens to the node processes of a run while it runs: deaths, stalls, restarts (``vsc-ros run``).
 
-:class:`Supervisor` is polled by the bring-up (every ``bringup.CpuMeter.POLL_S``, 50 ms) and records a
+:class:`Supervisor` is polled by the bring-up (every ``graph.CpuMeter.POLL_S``, 50 ms) and records a
 :class:`Fault` for
 
 * a node process that ended before the run did (``event`` ``killed`` with the signal, or ``exited``
