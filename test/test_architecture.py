@@ -112,7 +112,7 @@ def test_every_package_says_what_it_is_for_and_what_it_may_import():
     "vsc_ros.scenarios",
     "vsc_ros.analysis.run_data, vsc_ros.analysis.metrics, vsc_ros.analysis.figures, vsc_ros.analysis.compare, "
     "vsc_ros.analysis.recorded, vsc_ros.analysis.fresh_periods, vsc_ros.analysis.command_stream",
-    "vsc_ros.bag.reader, vsc_ros.bag.writer, vsc_ros.bag.recover",
+    "vsc_ros.bag.reader, vsc_ros.bag.writer, vsc_ros.bag.recover, vsc_ros.bag.metadata, vsc_ros.bag.mcap_scan",
     "vsc_ros.studies.montecarlo, vsc_ros.studies.sweep, vsc_ros.studies.engine",
     "vsc_ros.runtime.loop_process, vsc_ros.runtime.liveness, vsc_ros.runtime.scheduling, vsc_ros.runtime.teardown",
     "vsc_ros.ros.reference_buffer",

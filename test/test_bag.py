@@ -28,7 +28,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from vsc_ros.bag import msgdefs
 from vsc_ros.bag.reader import BagError, open_bag
-from vsc_ros.bag.writer import BagWriter, qos_to_dict
+from vsc_ros.bag.metadata import qos_to_dict
+from vsc_ros.bag.writer import BagWriter
 
 REPO = Path(__file__).resolve().parents[1]
 

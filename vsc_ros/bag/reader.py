@@ -5,43 +5,25 @@ split into several files (``<name>_0.mcap``, ``<name>_1.mcap``, ...) reads as on
 A complete file is read through its summary and indexes (``mcap.reader.make_reader``); a file
 without a valid summary/footer (killed recorder, truncated copy) is read by a linear scan that
 stops cleanly at the last complete record, so every message of every complete chunk is
-recovered. Messages are decoded with ``mcap_ros2.decoder.DecoderFactory`` from the schemas in the
-file, so no ROS installation is needed to read.
+recovered (:mod:`vsc_ros.bag.mcap_scan`: the summary checks and the scan). Messages are decoded with
+``mcap_ros2.decoder.DecoderFactory`` from the schemas in the file, so no ROS installation is needed to read.
 """
 
 from __future__ import annotations
 
 import io
 import os
-import struct
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator
 
 import yaml
-from mcap.data_stream import ReadDataStream
-from mcap.opcode import Opcode
 from mcap.reader import make_reader
-from mcap.records import (
-    Channel,
-    Chunk,
-    DataEnd,
-    Footer,
-    Message,
-    Schema,
-)
-from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 
+from vsc_ros.bag.mcap_scan import MCAP_MAGIC, BagError, failed_chunks, one_line, read_summary, scan
+
 __all__ = ["Bag", "BagError", "McapFile", "TopicInfo", "open_bag", "path_inside", "split_order"]
-
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-_FOOTER_RECORD_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
-
-
-class BagError(ValueError):
-    """A bag cannot be opened or read. The message is one line naming the path and the cause."""
 
 
 @dataclass
@@ -65,11 +47,6 @@ class McapFile:
     # chunks failing their CRC (finished file: refused; else skipped)
     failed_chunks: list[str] = field(default_factory=list)
     chunk_count: int = 0
-
-
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 
 def open_bag(path: str | os.PathLike) -> "Bag":
@@ -194,9 +171,9 @@ class Bag:
                 except BagError:
                     raise
                 except Exception as exc:  # noqa: BLE001 - one clear error for any decode failure
-                    raise BagError(f"cannot read {f.path}: {_one_line(exc)}") from exc
+                    raise BagError(f"cannot read {f.path}: {one_line(exc)}") from exc
             else:
-                for schema, channel, msg in _scan(f.path)[0]:
+                for schema, channel, msg in scan(f.path)[0]:
                     if wanted is None or channel.topic in wanted:
                         yield channel.topic, msg.log_time, schema, channel, msg.data
 
@@ -207,9 +184,9 @@ class Bag:
             with open(meta_path, encoding="utf-8") as f:
                 doc = yaml.safe_load(f)
         except OSError as exc:
-            raise BagError(f"cannot read {meta_path}: {_one_line(exc)}") from exc
+            raise BagError(f"cannot read {meta_path}: {one_line(exc)}") from exc
         except yaml.YAMLError as exc:
-            raise BagError(f"{meta_path} is not valid YAML: {_one_line(exc)}") from exc
+            raise BagError(f"{meta_path} is not valid YAML: {one_line(exc)}") from exc
         if not isinstance(doc, dict) or not isinstance(doc.get("rosbag2_bagfile_information"), dict):
             raise BagError(f"{meta_path} has no rosbag2_bagfile_information mapping")
         return doc["rosbag2_bagfile_information"]
@@ -243,7 +220,7 @@ class Bag:
                 fh.seek(0, io.SEEK_END)
                 size = fh.tell()
         except OSError as exc:
-            raise BagError(f"cannot read {path}: {_one_line(exc)}") from exc
+            raise BagError(f"cannot read {path}: {one_line(exc)}") from exc
         if len(head) == 0:
             raise BagError(f"not an MCAP file (empty): {path}")
         if head != MCAP_MAGIC[: len(head)] or len(head) < 8:
@@ -251,9 +228,9 @@ class Bag:
                 return McapFile(path, indexed=False, stop_reason="file shorter than the magic")
             raise BagError(f"not an MCAP file (bad magic {head!r}): {path}")
 
-        summary = _read_summary(path, size)
+        summary = read_summary(path, size)
         if summary is not None:
-            info = McapFile(path, indexed=True, readable_bytes=size, failed_chunks=_failed_chunks(path, summary),
+            info = McapFile(path, indexed=True, readable_bytes=size, failed_chunks=failed_chunks(path, summary),
                             chunk_count=len(summary.chunk_indexes))
             stats = summary.statistics
             for cid, ch in summary.channels.items():
@@ -269,7 +246,7 @@ class Bag:
 
         # No valid summary: linear scan up to the last complete record.
         info = McapFile(path, indexed=False)
-        it, state = _scan(path)
+        it, state = scan(path)
         for schema, channel, msg in it:
             t = info.topics.get(channel.topic)
             if t is None:
@@ -296,61 +273,6 @@ def split_order(path: Path) -> tuple:
     return (stem, int(index)) if index.isdigit() else (path.stem, -1)
 
 
-def _read_summary(path: Path, size: int):
-    """The summary of a finished MCAP (valid footer, trailing magic, statistics), else ``None``."""
-    if size < 8 + _FOOTER_RECORD_SIZE + 8:
-        return None
-    try:
-        with open(path, "rb") as fh:
-            fh.seek(-8, io.SEEK_END)
-            if fh.read(8) != MCAP_MAGIC:
-                return None
-            fh.seek(-(8 + _FOOTER_RECORD_SIZE), io.SEEK_END)
-            rec = fh.read(_FOOTER_RECORD_SIZE)
-            if rec[0] != Opcode.FOOTER or struct.unpack_from("<Q", rec, 1)[0] != 20:
-                return None
-            summary_crc_ok = _summary_crc_ok(fh, rec, size)
-            fh.seek(0)
-            summary = make_reader(fh).get_summary()
-    except Exception:  # noqa: BLE001 - anything wrong with the tail means "not finished"
-        return None
-    if not summary_crc_ok:
-        raise BagError(f"{path}: its summary section fails its CRC check: the file is corrupt")
-    if summary is None or summary.statistics is None:
-        return None
-    return summary
-
-
-def _summary_crc_ok(fh, footer: bytes, size: int) -> bool:
-    """The footer's summary CRC (over summary start .. the footer's summary_offset_start) holds, or is 0 (none)."""
-    summary_start = struct.unpack_from("<Q", footer, 9)[0]
-    summary_crc = struct.unpack_from("<I", footer, 25)[0]
-    if summary_start == 0 or summary_crc == 0:
-        return True
-    end = size - 8 - 4
-    if not 8 <= summary_start <= end:
-        return False
-    fh.seek(summary_start)
-    return zlib.crc32(fh.read(end - summary_start)) == summary_crc
-
-
-def _failed_chunks(path: Path, summary) -> list[str]:
-    """Each chunk of a finished file read whole and its CRC checked: a description of each that fails."""
-    failed = []
-    with open(path, "rb") as fh:
-        for index in summary.chunk_indexes:
-            try:
-                fh.seek(index.chunk_start_offset)
-                opcode, _length = struct.unpack("<BQ", fh.read(9))
-                if opcode != Opcode.CHUNK:
-                    raise ValueError(f"opcode {opcode:#x} where the index has a chunk")
-                for _ in breakup_chunk(Chunk.read(ReadDataStream(fh)), validate_crc=True):
-                    pass
-            except Exception as exc:  # noqa: BLE001 - any failure means the chunk cannot be trusted
-                failed.append(f"chunk at byte {index.chunk_start_offset} ({_one_line(exc)})")
-    return failed
-
-
 def _refuse_failed_chunks(files: list[McapFile]) -> None:
     """One error naming the chunks of finished files that fail their CRC: their messages would be read wrong."""
     for f in files:
@@ -368,95 +290,3 @@ def path_inside(directory: Path, name: str, what: str) -> Path:
     if Path(name).is_absolute() or not candidate.resolve().is_relative_to(base):
         raise BagError(f"{what} {name}, which is outside the bag directory {directory}: refused")
     return candidate
-
-
-def _scan(path: Path):
-    """Linear, non-seeking read of an MCAP that may be cut anywhere.
-
-    Returns ``(iterator of (schema, channel, message), state)``; ``state`` is filled while
-    iterating: ``offset`` (end of the last complete record), ``reason`` (why it stopped, naming the
-    chunks skipped), ``schemas``, ``channels``, ``failed_chunks`` (complete chunks that fail their CRC:
-    skipped, the rest read on, as recovery keeps every message that can be trusted).
-
-    The top-level records come from ``mcap``'s :class:`~mcap.stream_reader.StreamReader` (chunks
-    emitted whole, split here with ``breakup_chunk`` and their CRC checked, so a chunk yields all its
-    messages or none). It reads exactly each record's bytes from the file, so ``fh.tell()`` after a
-    record is that record's end: the offset recovery keeps. A record cut short ends its read with
-    an error (``EndOfFile``, the reader reading the missing padding) before anything of it is yielded.
-    """
-    state: dict[str, Any] = {"offset": 0, "reason": "", "schemas": {}, "channels": {}, "failed_chunks": []}
-
-    def gen():
-        try:
-            fh = open(path, "rb")
-        except OSError as exc:
-            raise BagError(f"cannot read {path}: {_one_line(exc)}") from exc
-        with fh:
-            if fh.read(8) != MCAP_MAGIC:
-                state["reason"] = "file shorter than the magic"
-                return
-            state["offset"] = 8
-            try:
-                yield from _scan_records(fh, state)
-            finally:
-                if state["failed_chunks"]:
-                    state["reason"] += (f"; {len(state['failed_chunks'])} chunk(s) failed their CRC check and were "
-                                        f"skipped: {', '.join(state['failed_chunks'])}")
-
-    return gen(), state
-
-
-def _scan_records(fh, state: dict):
-    """The scan's loop: a complete chunk that fails its CRC is skipped and named in
-    ``state["failed_chunks"]``, the rest read on; a cut or corrupt record ends the scan."""
-    records = StreamReader(fh, skip_magic=True, emit_chunks=True).records
-    while True:
-        try:
-            record = next(records, None)
-        except Exception as exc:  # noqa: BLE001 - a cut or corrupt record ends the scan
-            state["reason"] = _stop_reason(fh, state["offset"], exc)
-            return
-        if record is None:
-            state["reason"] = "end of file"
-            return
-        try:
-            out = _messages_of(record, state)
-        except Exception as exc:  # noqa: BLE001 - complete but corrupt: a chunk is skipped, else the scan ends
-            if not isinstance(record, Chunk):
-                state["reason"] = _stop_reason(fh, state["offset"], exc)
-                return
-            state["failed_chunks"].append(f"chunk at byte {state['offset']} ({_one_line(exc)})")
-            out = []
-        state["offset"] = fh.tell()
-        if isinstance(record, (DataEnd, Footer)):  # the summary after DataEnd only repeats the data
-            state["reason"] = "footer" if isinstance(record, Footer) else "data end"
-            return
-        yield from out
-
-
-def _messages_of(record, state: dict) -> list:
-    """(schema, channel, message) of one top-level record; its schemas and channels go into ``state``."""
-    out: list = []
-    for rec in breakup_chunk(record, validate_crc=True) if isinstance(record, Chunk) else (record,):
-        if isinstance(rec, Schema):
-            state["schemas"][rec.id] = rec
-        elif isinstance(rec, Channel):
-            state["channels"][rec.id] = rec
-        elif isinstance(rec, Message):
-            ch = state["channels"].get(rec.channel_id)
-            if ch is None:
-                raise ValueError(f"message on unknown channel {rec.channel_id}")
-            out.append((state["schemas"].get(ch.schema_id), ch, rec))
-    return out
-
-
-def _stop_reason(fh, offset: int, exc: BaseException) -> str:
-    """Why the record starting at ``offset`` could not be read: cut short, or corrupt."""
-    size = os.fstat(fh.fileno()).st_size
-    if size - offset < 9:
-        return "end of file" if size == offset else "truncated record header"
-    fh.seek(offset)
-    opcode, length = struct.unpack("<BQ", fh.read(9))
-    if offset + 9 + length > size:
-        return f"truncated record (opcode {opcode:#x})"
-    return f"corrupt record (opcode {opcode:#x}): {_one_line(exc)}"

@@ -3,7 +3,7 @@
 A killed :class:`vsc_ros.bag.writer.BagWriter` leaves its last ``.mcap`` without summary and footer
 (rosbags: "File end magic is invalid"; ``ros2 bag info`` fails) and a provisional ``metadata.yaml``
 (``custom_data.closed: "false"``). :func:`recover_bag` rewrites each unfinished file: every message of
-every complete chunk (all that reached the file; :func:`vsc_ros.bag.reader._scan` stops at the last
+every complete chunk (all that reached the file; :func:`vsc_ros.bag.mcap_scan.scan` stops at the last
 complete record) goes, with its log time, publish time and sequence, into a new MCAP with the ros2
 profile, all schemas and channels, the rosbag2 metadata record, summary, indexes and footer. Then the
 final ``metadata.yaml`` (counts, times and files as found, QoS from the channels) says ``closed: "true"``.
@@ -25,17 +25,10 @@ import yaml
 from mcap.records import Schema
 
 from vsc_ros.bag import msgdefs
-from vsc_ros.bag.reader import BagError, _read_summary, _scan, open_bag
-from vsc_ros.bag.writer import (
-    DEFAULT_QOS,
-    LIBRARY,
-    FileRecord,
-    TopicRecord,
-    bag_info,
-    dump_yaml,
-    new_mcap_writer,
-    write_metadata_yaml,
-)
+from vsc_ros.bag.mcap_scan import BagError, read_summary, scan
+from vsc_ros.bag.reader import open_bag
+from vsc_ros.bag.metadata import DEFAULT_QOS, FileRecord, TopicRecord, bag_info, dump_yaml, write_metadata_yaml
+from vsc_ros.bag.writer import LIBRARY, new_mcap_writer
 
 __all__ = ["FileRecovery", "Recovery", "recover_bag", "BACKUP_SUFFIX"]
 
@@ -246,7 +239,7 @@ def _declared_topic(name: str, tm: dict) -> TopicRecord:
 def _take_finished(path: Path, size: int, record: FileRecord, topics: dict, declared: dict) -> None:
     """Counts and topics of a file that was finished (an earlier file of a split bag, or one already
     rewritten by an interrupted recovery)."""
-    summary = _read_summary(path, size)
+    summary = read_summary(path, size)
     stats = summary.statistics
     for cid, channel in summary.channels.items():
         t = topics.get(channel.topic)
@@ -272,7 +265,7 @@ def _rewrite(source: Path, target: Path, record: FileRecord, topics: dict, decla
 
 
 def _copy_messages(source, target, record, topics, declared, files, custom) -> dict:
-    messages, state = _scan(source)
+    messages, state = scan(source)
     for _ in messages:   # first pass: which schemas and channels the file holds
         pass
     in_file = {channel.topic: channel for channel in state["channels"].values()}
@@ -312,7 +305,7 @@ def _copy_messages(source, target, record, topics, declared, files, custom) -> d
             if name not in topics:
                 topics[name] = _topic(channel, state["schemas"].get(channel.schema_id), declared)
 
-        messages, state = _scan(source)
+        messages, state = scan(source)
         for _schema, channel, message in messages:
             writer.add_message(channel_id=channel_ids[channel.topic], log_time=message.log_time,
                                data=message.data, publish_time=message.publish_time, sequence=message.sequence)

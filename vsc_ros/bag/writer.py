@@ -20,7 +20,8 @@ its uncompressed size passes ``chunk_size`` bytes, when its log times span more 
 ``autoflush_period_s`` of wall time. A SIGKILL therefore loses at most the open chunk. A
 provisional ``metadata.yaml`` (``custom_data.closed: "false"``) is written at open and refreshed
 when topics are added, at chunk flushes and splits; the final one says ``closed: "true"``. A bag left
-unclosed is made whole again by :func:`vsc_ros.bag.recover.recover_bag` (``vsc-ros bag recover``).
+unclosed is made whole again by :func:`vsc_ros.bag.recover.recover_bag` (``vsc-ros bag recover``). The
+``metadata.yaml`` itself (topics, QoS profiles, files) is :mod:`vsc_ros.bag.metadata`'s.
 
 All public methods take one lock, so the writer may be used from several callback threads.
 """
@@ -33,110 +34,19 @@ import time
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
 from mcap.writer import LIBRARY_IDENTIFIER as _MCAP_LIBRARY
 from mcap.writer import CompressionType, IndexType, Writer
 
 from vsc_ros.bag import msgdefs
+from vsc_ros.bag.metadata import FileRecord, TopicRecord, bag_info, dump_yaml, qos_profiles, write_metadata_yaml
 
-__all__ = [
-    "BackgroundWriter",
-    "BagWriter",
-    "FileRecord",
-    "TopicRecord",
-    "bag_info",
-    "write_metadata_yaml",
-    "DEFAULT_QOS",
-    "METADATA_VERSION",
-    "ROS_DISTRO",
-    "qos_to_dict",
-    "LIBRARY",
-]
+__all__ = ["BackgroundWriter", "BagWriter", "LIBRARY", "RUN_LOG_DIR", "new_mcap_writer"]
 
-METADATA_VERSION = 9  # rosbag2 Jazzy
-ROS_DISTRO = "jazzy"
 LIBRARY = f"vsc_ros.bag/0.1 ({_MCAP_LIBRARY})"
 
 # Per-message record overhead inside a chunk: opcode 1 + length 8 + channel 2 + sequence 4 +
 # log_time 8 + publish_time 8.
 _MESSAGE_RECORD_OVERHEAD = 31
-
-_INFINITE = {"sec": 9223372036, "nsec": 854775807}  # RMW_DURATION_INFINITE as rosbag2 dumps it
-
-# What a default rclpy publisher (QoSProfile(depth=10)) offers as reported by rmw_fastrtps in Jazzy.
-DEFAULT_QOS: dict[str, Any] = {
-    "history": "keep_last",
-    "depth": 10,
-    "reliability": "reliable",
-    "durability": "volatile",
-    "deadline": dict(_INFINITE),
-    "lifespan": dict(_INFINITE),
-    "liveliness": "automatic",
-    "liveliness_lease_duration": dict(_INFINITE),
-    "avoid_ros_namespace_conventions": False,
-}
-
-_QOS_KEYS = tuple(DEFAULT_QOS)
-_POLICY_KEYS = ("history", "reliability", "durability", "liveliness")
-_DURATION_KEYS = ("deadline", "lifespan", "liveliness_lease_duration")
-
-
-def _duration_dict(value: Any) -> dict[str, int]:
-    if isinstance(value, Mapping):
-        return {"sec": int(value["sec"]), "nsec": int(value["nsec"])}
-    ns = getattr(value, "nanoseconds", None)  # rclpy.duration.Duration
-    if ns is None:
-        ns = int(value)  # plain nanoseconds
-    ns = int(ns)
-    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
-
-
-def _policy_str(value: Any) -> str:
-    if isinstance(value, str):
-        return value.lower()
-    name = getattr(value, "name", None)  # rclpy QoS*Policy enums
-    if name is not None:
-        return str(name).lower()
-    raise TypeError(f"cannot convert QoS policy {value!r} to a string")
-
-
-def qos_to_dict(qos: Any = None) -> dict[str, Any]:
-    """One QoS profile as rosbag2 (metadata version 9) serializes it.
-
-    ``qos`` may be ``None`` (:data:`DEFAULT_QOS`), a mapping with any subset of the keys of
-    :data:`DEFAULT_QOS` (durations as ``{sec, nsec}`` or nanoseconds), or an object with the
-    attributes of ``rclpy.qos.QoSProfile``.
-    """
-    out = dict(DEFAULT_QOS)
-    for k in _DURATION_KEYS:
-        out[k] = dict(out[k])
-    if qos is None:
-        return out
-    get = (lambda k: qos.get(k)) if isinstance(qos, Mapping) else (lambda k: getattr(qos, k, None))
-    if isinstance(qos, Mapping):
-        unknown = set(qos) - set(_QOS_KEYS)
-        if unknown:
-            raise ValueError(f"unknown QoS keys {sorted(unknown)}; expected some of {list(_QOS_KEYS)}")
-    for k in _QOS_KEYS:
-        v = get(k)
-        if v is None:
-            continue
-        if k in _POLICY_KEYS:
-            out[k] = _policy_str(v)
-        elif k in _DURATION_KEYS:
-            out[k] = _duration_dict(v)
-        elif k == "depth":
-            out[k] = int(v)
-        else:
-            out[k] = bool(v)
-    return out
-
-
-def _qos_list(qos: Any) -> list[dict[str, Any]]:
-    if qos is None or isinstance(qos, Mapping) or hasattr(qos, "reliability"):
-        return [qos_to_dict(qos)]
-    return [qos_to_dict(q) for q in qos]  # an iterable of profiles (one per publisher)
-
 
 _COMPRESSION = {
     "zstd": CompressionType.ZSTD,
@@ -145,108 +55,6 @@ _COMPRESSION = {
     "": CompressionType.NONE,
     None: CompressionType.NONE,
 }
-
-
-class TopicRecord:
-    """One topic of a bag as ``metadata.yaml`` lists it (and, in a writer, its MCAP channel)."""
-
-    __slots__ = ("name", "type", "qos", "type_hash", "count", "channel_id", "channel_metadata")
-
-    def __init__(self, name, type_name, qos, type_hash, count=0, channel_id=0, channel_metadata=None):
-        self.name = name
-        self.type = type_name
-        self.qos = qos                  # list of QoS dicts (qos_to_dict form)
-        self.type_hash = type_hash
-        self.count = count
-        self.channel_id = channel_id
-        self.channel_metadata = channel_metadata or {}
-
-
-class FileRecord:
-    """One ``.mcap`` file of a bag: its path relative to the bag directory and its messages' log times."""
-
-    __slots__ = ("relative", "start_ns", "end_ns", "count")
-
-    def __init__(self, relative, start_ns=None, end_ns=None, count=0):
-        self.relative = relative
-        self.start_ns = start_ns
-        self.end_ns = end_ns
-        self.count = count
-
-    def add(self, log_time_ns: int) -> None:
-        self.count += 1
-        if self.start_ns is None or log_time_ns < self.start_ns:
-            self.start_ns = log_time_ns
-        if self.end_ns is None or log_time_ns > self.end_ns:
-            self.end_ns = log_time_ns
-
-    @property
-    def duration_ns(self) -> int:
-        return (self.end_ns - self.start_ns) if self.count else 0
-
-
-def bag_info(topics, files, custom_data: Mapping[str, str] | None, closed: bool) -> dict[str, Any]:
-    """``rosbag2_bagfile_information`` (metadata version 9) of a bag made of ``files``.
-
-    :param topics: :class:`TopicRecord` per topic (``count`` = messages over all files).
-    :param files: :class:`FileRecord` per ``.mcap``, in split order (``relative_file_paths``).
-    """
-    files = list(files)
-    starts = [f.start_ns for f in files if f.count]
-    ends = [f.end_ns for f in files if f.count]
-    start = min(starts) if starts else 0
-    duration = (max(ends) - start) if starts else 0
-    custom = {str(k): str(v) for k, v in (custom_data or {}).items()}
-    custom["closed"] = "true" if closed else "false"
-    return {
-        "version": METADATA_VERSION,
-        "storage_identifier": "mcap",
-        "duration": {"nanoseconds": duration},
-        "starting_time": {"nanoseconds_since_epoch": start},
-        "message_count": sum(f.count for f in files),
-        "topics_with_message_count": [
-            {
-                "topic_metadata": {
-                    "name": t.name,
-                    "type": t.type,
-                    "serialization_format": "cdr",
-                    "offered_qos_profiles": t.qos,
-                    "type_description_hash": t.type_hash,
-                },
-                "message_count": t.count,
-            }
-            for t in topics
-        ],
-        # Chunk compression is MCAP storage-level; rosbag2 leaves these empty then.
-        "compression_format": "",
-        "compression_mode": "",
-        "relative_file_paths": [f.relative for f in files],
-        "files": [
-            {
-                "path": f.relative,
-                "starting_time": {"nanoseconds_since_epoch": f.start_ns if f.count else 0},
-                "duration": {"nanoseconds": f.duration_ns},
-                "message_count": f.count,
-            }
-            for f in files
-        ],
-        "custom_data": custom,
-        "ros_distro": ROS_DISTRO,
-    }
-
-
-def write_metadata_yaml(bag_dir: str | os.PathLike, info: Mapping[str, Any], fsync: bool = False) -> Path:
-    """Write ``bag_dir/metadata.yaml`` atomically (a temporary file, then ``os.replace``)."""
-    path = Path(bag_dir) / "metadata.yaml"
-    text = dump_yaml({"rosbag2_bagfile_information": dict(info)})
-    tmp = path.with_name("metadata.yaml.tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(text)
-        f.flush()
-        if fsync:
-            os.fsync(f.fileno())
-    os.replace(tmp, path)
-    return path
 
 
 def new_mcap_writer(stream, compression: str | None = "zstd", chunk_size: int = 2**62) -> Writer:
@@ -386,7 +194,7 @@ class BagWriter:
                 if t.type != full_type:
                     raise ValueError(f"topic {name} already added with type {t.type}, not {full_type}")
                 return t.channel_id
-            qos_list = _qos_list(qos)
+            qos_list = qos_profiles(qos)
             thash = msgdefs.type_hash(full_type)
             if full_type not in self._schemas:
                 text = msgdefs.full_definition(full_type).encode("utf-8")
@@ -575,10 +383,6 @@ class BagWriter:
     def _write_metadata_yaml(self, closed: bool) -> None:
         self._metadata_written = time.monotonic()
         write_metadata_yaml(self.bag_dir, self._bag_info(closed), fsync=self.fsync)
-
-
-def dump_yaml(obj: Any) -> str:
-    return yaml.safe_dump(obj, sort_keys=False, default_flow_style=False, allow_unicode=True)
 
 
 class BackgroundWriter:
