@@ -25,9 +25,9 @@ def _verify(args, report, base_name) -> list[dict]:
 
 def format_verification(studies: list[dict]) -> str:
     """Success share, p95 and max of the metric, and the p95 effort, per gain set and joint."""
-    from vsc_ros.studies import montecarlo
+    from vsc_ros.studies.montecarlo_outputs import format_comparison
 
-    lines = [montecarlo.format_comparison(studies), "", "| gains | joint | peak abs tau p95 | tau TV p95 |",
+    lines = [format_comparison(studies), "", "| gains | joint | peak abs tau p95 | tau TV p95 |",
              "| --- | --- | ---: | ---: |"]
     for study in studies:
         for joint in study["summary"]["joints"]:
@@ -63,7 +63,7 @@ def cmd_design(args) -> int:
         with atomic_output(out) as handle:
             handle.write(design.designed_scenario(scenarios.scenario_path(args.scenario), report))
     if args.json:
-        from vsc_ros.studies.montecarlo import without_trajectories
+        from vsc_ros.studies.montecarlo_outputs import without_trajectories
         print(json.dumps(dict(report, verification=[without_trajectories(s) for s in verification])))
         return 0
     print(design.format_report(report))

@@ -94,7 +94,7 @@ def _study_input(args) -> tuple[list[str], str | None, Path]:
 
 def cmd_montecarlo(args) -> int:
     from vsc_ros.cli.support import CliError
-    from vsc_ros.studies import montecarlo
+    from vsc_ros.studies import montecarlo, montecarlo_outputs
     from vsc_ros.studies.engine import EngineError
 
     names, metric, out = _study_input(args)
@@ -108,16 +108,16 @@ def cmd_montecarlo(args) -> int:
                     base_for_vary=args.scenario))
     except EngineError as error:
         raise CliError(str(error)) from None
-    written = montecarlo.write_outputs(studies, out, args.format, figures=not args.no_figures)
+    written = montecarlo_outputs.write_outputs(studies, out, args.format, figures=not args.no_figures)
     if args.json:
-        documents = [montecarlo.without_trajectories(s) for s in studies]
+        documents = [montecarlo_outputs.without_trajectories(s) for s in studies]
         print(json.dumps(documents[0] if len(documents) == 1 else {"studies": documents}))
         return 0
     for study in studies:
-        print(montecarlo.format_study(study))
+        print(montecarlo_outputs.format_study(study))
         print()
     if len(studies) > 1:
-        print(montecarlo.format_comparison(studies))
+        print(montecarlo_outputs.format_comparison(studies))
         print()
     print(f"written to {out}/: " + ", ".join(str(p.relative_to(out)) for p in written))
     return 0
