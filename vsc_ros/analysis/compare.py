@@ -136,8 +136,11 @@ def compare_runs(runs, labels=None, out_dir: str | os.PathLike = "compare"):
                      f"{len(run.t)} samples, {run.source or '?'}{closed}")
     md_path.write_text("\n".join(intro) + "\n\n" + table + "\n")
 
-    all_ivsc = all(r.controller == "ivsc" for r in runs)
-    unit, scale = ("rad", 1.0) if all_ivsc else ("deg", 180.0 / np.pi)
+    from vsc_ros.analysis.figures import law_paper
+
+    # paper 003's figures are in rad, paper 000's in degrees
+    in_radians = all(law_paper(r.controller) == "003" for r in runs)
+    unit, scale = ("rad", 1.0) if in_radians else ("deg", 180.0 / np.pi)
     figures = [
         _overlay(runs, labels, out_dir, "compare_joint_angles.png", "joint angles",
                  lambda r: r.q * scale, f"angle ({unit})", reference=lambda r: r.q_ref * scale),

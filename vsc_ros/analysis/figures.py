@@ -25,7 +25,7 @@ __all__ = ["write_figures", "ideal_step_response"]
 
 
 
-def _paper(kind: str) -> str | None:
+def law_paper(kind: str) -> str | None:
     """The paper whose figure counterparts a run of controller ``kind`` gets (its law's ``PAPER``)."""
     from vsc_ros.core.control import registry
 
@@ -209,7 +209,7 @@ def write_figures(run, out_dir: str | os.PathLike) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     out: list[Path] = []
     kind = run.controller
-    paper = _paper(kind)
+    paper = law_paper(kind)
     deg = 180.0 / np.pi
     if paper == "000":
         _angles(run, out_dir, out, "paper000_fig2_joint_angles.png",
