@@ -17,28 +17,28 @@ The rules (:class:`ControllerRole`, one per controller; :class:`CommandArbiter`,
    no two controllers ever share one). Both counts matter: the stamps, because a dead controller answers no
    state however slowly they come; the states received, because after a plant loop that skipped periods or
    stalled (no states at all) the first state's stamp is far ahead of the last one while the active
-   controller had no more states to answer than we had (with the stamps alone such a stall was a takeover:
-   2026-12-20, the start of every ``bench faults`` standby run). A
+   controller had no more states to answer than we had (with the stamps alone such a stall was a takeover).
+   A
    controller that has not seen any command yet waits ``JOIN_LISTEN_PERIODS`` first (at the run's start
    the primary's first answer may be slow; a restarted one may discover the active one's commands a few
    ms after the state), and so does one that started mid-run even once it has seen commands (a restarted
-   controller took over 6 periods after its first state while the survivor commanded on time: its command
-   input had just matched; its cold law stepped the effort by 18 N m, bench faults 2026-12-23), and up to
+   controller's command input may match only after its first states, and its cold law steps the effort), and
+   up to
    ``DISCOVERY_WAIT_PERIODS`` while another publisher of the command topic is known (its commands come once
    discovery has matched it to us: seconds on a loaded machine). Where the
    node tells when each state arrived (its own monotonic clock), the N periods must also have passed on that
    clock since the oldest unanswered state arrived: a controller that wakes from a stop is handed the states
    it missed as a burst (the reliable input's repairs), ahead of the commands sent for them; counted by stamp
-   alone, the burst was "41 periods without a command" after 2 ms, a takeover in term 3 from a stale view and
-   a 192 N m step (bench faults controller_stop, 2026-12-23).
+   alone, such a burst reads as dozens of periods without a command after 2 ms: a takeover from a stale view.
+   (The incidents behind each clause: docs/measurements/README.md, "Incidents behind the code".)
 2a. **A gone or stopped process.** Where the node can ask the kernel about the commanding controller's process
    (``peer_state``: :class:`vsc_ros.runtime.liveness.ProcessLiveness`, a lock it holds while it lives and its
    ``/proc`` stat; same host only), a passive controller that has seen that controller's commands asks on every
    state (a probe costs about 7 us) and takes over at the first state that finds the commander's process gone
    or stopped: no N periods, no listening, no hysteresis, and no unanswered state needed first. A controller
    SIGKILLed before a state came is thus replaced on that very state, one killed while it computed on the next:
-   0 or 1 periods without a command, where waiting for an unanswered state first cost 1-5 (2026-12-20: its
-   process was not yet seen gone that soon; the kernel now says so from the queued SIGKILL). A stopped one
+   0 or 1 periods without a command, where waiting for an unanswered state first cost 1-5 (the kernel says the
+   process is gone from the queued SIGKILL on). A stopped one
    (SIGSTOP, a tracer's stop) answers nothing until continued, then sees the newer term and yields (rule 3);
    its late commands are never applied (rule 4). A merely slow one runs and holds its lock: rule 2 decides, as
    for a controller of another host.

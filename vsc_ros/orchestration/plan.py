@@ -83,8 +83,8 @@ DEFAULT_SCHEDULING: dict[str, dict] = {}
 #: the recorder's niceness in realtime runs of separate processes: on 2 cores it woke with the controller on
 #: every state and took the CPU the answer needed (measured: docs/measurements/README.md; composed, one process: nothing
 #: to set apart). Not the trajectory node's: its reference is the controller's input, and at nice 10 beside
-#: other busy processes it fell behind its horizon (a bench faults run of 2026-12-20 next to a pip install:
-#: 943 states without a reference, zero effort, the arm 9.8 rad off); it costs 0.08 core
+#: other busy processes it fell behind its horizon (docs/measurements/README.md, "Incidents behind the code");
+#: it costs 0.08 core
 BACKGROUND_NICE = 10
 
 
@@ -134,8 +134,8 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
         "controller": {"mode": mode, "use_sim_time": sim_time, "command_interface": "stamped",
                        "signals_every": signals_every,
                        # a run that must outlive a death holds the reference's end while the trajectory node is
-                       # gone (about 2 s with its restart): with zero effort the arm fell 10-11 rad meanwhile
-                       # (bench faults trajectory_kill, 2026-12-23)
+                       # gone (about 2 s with its restart): with zero effort the arm falls meanwhile
+                       # (docs/measurements/README.md, "Incidents behind the code")
                        **({"stale_action": "hold"} if respawn or standby else {})},
         "trajectory": {"use_sim_time": sim_time},
         # the plant makes the time: on wall time in both modes
@@ -145,8 +145,8 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
                                       else PLANT_COMMAND_TIMEOUT_S),
                   "respawn_allowance": MAX_RESTARTS if respawn else 0,
                   # a restart takes longer than the command timeout: hold the arm meanwhile (issue 21); a pair
-                  # too: the plant's own loop stalled for 1-2 s after a SIGKILL in about 1 of 6 standby runs, and
-                  # its catch-up then ran the arm on a held effort for as long (22 and 118 rad off, 2026-12-20)
+                  # too: the plant's own loop can stall after a SIGKILL and catch up on a held effort
+                  # (docs/measurements/README.md, "Incidents behind the code")
                   "on_command_timeout": on_command_timeout or ("brake" if respawn or standby else "zero"),
                   "allow_degraded": allow_degraded, **({"standby": True} if standby else {})},
         # on wall time: its readiness timer must tick before the first /clock (the plant waits for it)
@@ -188,7 +188,7 @@ def _manager_parameters(controller, mode, bag_dir, start_timeout, progress, reco
 #: A Fast DDS participant profile (the default one of every participant that loads it): UDPv4 alone, on the
 #: loopback interface alone. What ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` means, without shared memory.
 #: And two timings a restarted node waits on, both Fast DDS's 3 s by default. A late joiner in a running
-#: ``--respawn`` graph (15 tries each, 2026-12-24, ``docs/measurements/late_joiner.py``; process start to its first
+#: ``--respawn`` graph (15 tries each, ``docs/measurements/late_joiner.py``; process start to its first
 #: /joint_states):
 #: 0.29-3.41 s as shipped by Fast DDS (it met the plant's participant only 2.1-3.3 s after its start in 4 of 15,
 #: at the plant's next announcement); 0.44-1.13 s with every participant announcing itself each 0.25 s (met
@@ -257,7 +257,8 @@ def fault_tolerant_environment(respawn: bool, standby: bool, environ=None,
     Why: on Fast DDS's shared-memory transport a SIGKILLed node leaves its port in shared memory, and a
     writer that delivers to it waits for the dead reader (the port's health check, ``healthy_check_timeout_ms``
     1,000 ms): after a controller's SIGKILL the plant's main thread, or the surviving controller's, sat in a
-    futex for 1.0 s (``/proc/PID/task/PID/stack``, 2026-12-23), 1,001-2,241 periods without a command.
+    futex for 1.0 s (``/proc/PID/task/PID/stack``; ``docs/measurements/kill_stacks.py``), 1,001-2,241 periods
+    without a command.
 
     How, per discovery range (``ROS_AUTOMATIC_DISCOVERY_RANGE`` of ``environ``):
 

@@ -203,10 +203,9 @@ def realtime_input_qos(depth: int = 1, reliable: bool = True):
 
     ``reliable=False`` (a pair's controllers' view of the command topic): best effort, so a controller that
     could not run for a while (SIGSTOP, a stall) gets the newest commands when it runs again, not the
-    writer's repairs of all it missed in order: woken after 0.2 s, a reliable input handed it the other's
-    commands of the last 0.3 s behind the states, and it took over from that stale view (bench faults
-    controller_stop, 2026-12-23). A best-effort reader of a reliable writer is compatible; the recorder's
-    readers stay reliable."""
+    writer's repairs of all it missed in order, behind the states, from which it would take over on a stale
+    view (the incident: docs/measurements/README.md, "Incidents behind the code"). A best-effort reader of a
+    reliable writer is compatible; the recorder's readers stay reliable."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,

@@ -9,10 +9,10 @@
 * rcutils' log call under rclpy's logger (``_rclpy.rclpy_logging_rcutils_log``), for :class:`LoopLogger`: rclpy's
   ``Logger.log`` finds its caller with ``inspect.getframeinfo`` on every call (source lines read, paths
   resolved): about 1 ms a call here, and the first call of a process walks every loaded module (42 ms quiet,
-  60-90 ms in a running graph). In a 1 kHz loop that is one to ninety lost periods per log line: the 60-90 ms
-  stall of both controllers and the plant at the start of every hot-standby run (2026-12-20) was their first
-  log line (the role and takeover lines). The same call with the caller taken from ``sys._getframe``: 27-68 us,
-console write included (``docs/measurements/log_cost.py``).
+  60-90 ms in a running graph). In a 1 kHz loop that is one to ninety lost periods per log line (a stall at the
+  start of every hot-standby run was this: docs/measurements/README.md, "Incidents behind the code"). The same
+  call with the caller taken from ``sys._getframe``: 27-68 us, console write included
+  (``docs/measurements/log_cost.py``).
 
 ``test_rclpy_compat.py`` checks both against a real node: a newer rclpy whose internals changed fails
 there, loudly, instead of every node quietly accepting misspelt parameters.

@@ -203,8 +203,8 @@ class McapRecorder(Node):
 
     def check_ready(self) -> None:
         # a hot-standby pair's both controllers (command_publishers 2) on the command topics: the plant starts once
-        # it sees both, and a bag that had matched only one missed the other's first term (CI, 2026-12-20: the
-        # primary's 150 ms of term-1 commands absent from the bag)
+        # it sees both, and a bag that had matched only one would miss the other's first term
+        # (docs/measurements/README.md, "Incidents behind the code")
         by_relative = {name: self.resolve_topic_name(name) for name, _ in
                        graph_topics(topics.CONTROLLER_NODES[self.get_parameter("controller").value])}
         commands = [by_relative[name] for name in (topics.EFFORT_COMMAND, topics.EFFORT_COMMANDS_ROS2_CONTROL)]
