@@ -31,6 +31,9 @@ SLIDING_MODE_PARAMETERS = (
                   minimum=0.0, maximum=MAX_VELOCITY, exclusive_minimum=True, default=[0.05], unit="rad/s"),
     velocity_source_spec("sliding_mode", "difference"),
 )
+#: the signals of a paper-000 sliding-mode law (TVSC, the full-model SMC) but its torque estimate
+SLIDING_MODE_SIGNALS = {"sliding_surface": "sigma = c e + e_dot (21) (rad/s)", "error": "e = q - q_d (rad)",
+                        "error_rate": "e_dot = q_dot - q_d_dot (rad/s)", "switching": "sat(sigma / Phi) (1)"}
 
 
 @dataclass

@@ -9,7 +9,7 @@
 """
 from __future__ import annotations
 
-from vsc_ros.core.control.base import (SLIDING_MODE_PARAMETERS, ControlStep, VelocityEstimate, per_joint,
+from vsc_ros.core.control.base import (SLIDING_MODE_PARAMETERS, SLIDING_MODE_SIGNALS, ControlStep, VelocityEstimate, per_joint,
                                        velocity_source_spec)
 from vsc_ros.core.control.law import ControlLaw
 from vsc_ros.core.control.switching import saturation
@@ -44,8 +44,7 @@ class ModelSMC(_NominalModelLaw):
     REACHING_BAND = "sliding_mode.boundary_layer"
     SWITCHING_GAINS = ("sliding_mode.beta",)
     PAPER = "000"
-    SIGNALS = {"sliding_surface": "sigma = c e + e_dot (21) (rad/s)", "error": "e = q - q_d (rad)",
-               "error_rate": "e_dot = q_dot - q_d_dot (rad/s)", "switching": "sat(sigma / Phi) (1)",
+    SIGNALS = {**SLIDING_MODE_SIGNALS,
                "table_torque": "model torque tau* of (9) at the current state (in place of TVSC's tau^) (N m)"}
 
     @classmethod

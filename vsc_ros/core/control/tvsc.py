@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vsc_ros.core.control.base import SLIDING_MODE_PARAMETERS, ControlStep, VelocityEstimate, per_joint
+from vsc_ros.core.control.base import SLIDING_MODE_PARAMETERS, SLIDING_MODE_SIGNALS, ControlStep, VelocityEstimate, per_joint
 from vsc_ros.core.control.law import ControlLaw
 from vsc_ros.core.control.switching import saturation
 from vsc_ros.core.control.tables import INTERPOLATIONS, TorqueTables, check_cells, grid_points
@@ -99,9 +99,7 @@ class TVSC(ControlLaw):
     REACHING_BAND = "sliding_mode.boundary_layer"
     SWITCHING_GAINS = ("sliding_mode.beta",)
     PAPER = "000"
-    SIGNALS = {"sliding_surface": "sigma = c e + e_dot (21) (rad/s)", "error": "e = q - q_d (rad)",
-               "error_rate": "e_dot = q_dot - q_d_dot (rad/s)", "switching": "sat(sigma / Phi) (1)",
-               "table_torque": "tau^: the table torque after the averaging (22) (N m)"}
+    SIGNALS = {**SLIDING_MODE_SIGNALS, "table_torque": "tau^: the table torque after the averaging (22) (N m)"}
 
     @classmethod
     def from_parameters(cls, params: dict, model, previous=None) -> "TVSC":
