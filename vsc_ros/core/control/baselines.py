@@ -9,8 +9,8 @@
 """
 from __future__ import annotations
 
-from vsc_ros.core.control.base import (SLIDING_MODE_PARAMETERS, SLIDING_MODE_SIGNALS, ControlStep, VelocityEstimate, per_joint,
-                                       velocity_source_spec)
+from vsc_ros.core.control.base import (SLIDING_MODE_PARAMETERS, SLIDING_MODE_SIGNALS, ControlStep, VelocityEstimate,
+                                       per_joint, velocity_source_spec)
 from vsc_ros.core.control.law import ControlLaw
 from vsc_ros.core.control.switching import saturation
 from vsc_ros.core.models.base import ArmModel, matvec

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vsc_ros.core.control.base import SLIDING_MODE_PARAMETERS, SLIDING_MODE_SIGNALS, ControlStep, VelocityEstimate, per_joint
+from vsc_ros.core.control.base import (SLIDING_MODE_PARAMETERS, SLIDING_MODE_SIGNALS, ControlStep, VelocityEstimate,
+                                       per_joint)
 from vsc_ros.core.control.law import ControlLaw
 from vsc_ros.core.control.switching import saturation
 from vsc_ros.core.control.tables import INTERPOLATIONS, TorqueTables, check_cells, grid_points
