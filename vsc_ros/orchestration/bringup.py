@@ -43,7 +43,8 @@ FAULT_GRACE_S = 0.5
 #: ... and when the dead node is a controller, until the plant says it entered its fail-safe action (its
 #: ``VSC_ROS_FAILSAFE`` line) and ``FAULT_GRACE_S`` after, but no longer than this past the timeout and grace: the
 #: plant's own loop stalled 1-2.3 s after a controller's SIGKILL on shared memory (plan.fault_tolerant_environment),
-#: and a fixed 2.5 s had stopped a run before the plant's first zeroed period (CI, 2026-12-20)
+#: and a fixed 2.5 s could stop a run before the plant's first zeroed period (docs/measurements/README.md,
+#: "Incidents behind the code")
 FAILSAFE_WAIT_S = 10.0
 
 

@@ -31,8 +31,8 @@ class PlantSafeStop:
         or the brakes (``brake``; returns None: no motor effort) once ``brake_timeout_periods`` periods went by
         without a fresh command *and* without any command: a controller whose answers come but late (each a
         period or two after its state, on a loaded machine) still drives the arm with its latest command; braking
-        on lateness alone engaged the brakes 1-31 times in every 8 s hot-standby run here and spoilt the tracking
-        (final |e| up to 0.31 rad, 2026-12-20). Once engaged, only a fresh command releases them."""
+        on lateness alone engaged the brakes in every hot-standby run and spoilt the tracking
+        (docs/measurements/README.md, "Incidents behind the code"). Once engaged, only a fresh command releases them."""
         if self.brake_due():
             if not self.braked:
                 self.engage_brakes()

@@ -57,9 +57,8 @@ class StandbyRole:
         """Subscribe to the command topic: the other controller's commands (and our own, heard back)."""
         # raw: only the header is read (the tag and stamp), not the whole message built at 1 kHz (every
         # command of the pair comes here, our own included). Best effort: the newest command is what the
-        # role needs; woken from a stop, a reliable input handed the controller the other's commands of the
-        # last 0.3 s in order, behind the states, and it took over from that stale view (439 "periods
-        # without a command" while the other commanded on time; bench faults controller_stop, 2026-12-23)
+        # role needs; woken from a stop, a reliable input hands the controller the other's missed commands in
+        # order, behind the states, and it would take over from that stale view (interface.realtime_input_qos)
         self.node.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_command_seen,
                                       topics.realtime_input_qos(reliable=False), raw=True)
 
@@ -101,8 +100,8 @@ class StandbyRole:
 
         Why: the states queued behind this one (it was busy or descheduled: the other's death costs a CPU for its
         teardown) go through the law first, unanswered, so that its memory spans one period at the newest. The
-        law's backward difference over a 4-period gap put a 13 N m step into a takeover (TVSC: beta / boundary
-        layer = 900 1/s on the velocity's error; bench faults, 2026-12-23), where over 1 period the step was 0.2 N m.
+        law's backward difference over a gap of several periods puts a step into a takeover (TVSC: beta / boundary
+        layer = 900 1/s on the velocity's error; docs/measurements/README.md, "Incidents behind the code").
         """
         backlog = [data]
         while len(backlog) < depth:

@@ -11,14 +11,15 @@ tell about it too.
 
 The lock alone is late, though: the kernel drops it only when the process's last thread has torn down its
 address space, 7.6-16.8 ms after a SIGKILL for an idle controller process here, about 20 ms in a running graph
-(2026-12-20; a Python process with rclpy, numpy and Pinocchio maps some 150 MB). The thread-group leader is
+(a Python process with rclpy, numpy and Pinocchio maps some 150 MB; docs/measurements/README.md). The
+thread-group leader is
 marked exiting (``PF_EXITING`` in ``/proc/PID/stat``) or a zombie within 0.4-5.7 ms of the signal
 (``docs/measurements/process_liveness.py``), but only once it runs: a killed process that waits for a CPU
 (a loaded 2-core machine) is neither for as long. Earlier still, ``kill(2)`` itself queues SIGKILL on
 every thread of the group before it returns (``complete_signal`` in kernel/signal.c, for any fatal signal):
 the leader's pending-signal word (field 31 of ``/proc/PID/stat``) has it 0.13-0.15 ms after the signal, while a
 starved victim (SCHED_IDLE beside a busy loop on its CPU) stayed unmarked for 2.9-3.8 ms
-(``docs/measurements/process_liveness.py``, 2026-12-23). So
+(``docs/measurements/process_liveness.py``). So
 the holder writes its PID and start time into its file, and a held lock whose holder is exiting or has SIGKILL
 pending counts as gone too. The start time guards against a reused PID (and a holder in another PID namespace:
 then only the lock tells); the holder's ``/proc/PID/stat`` is kept open, so a probe is one ``pread`` (about

@@ -59,10 +59,10 @@ def bounded_teardown(code: int, timeout_s: float = TEARDOWN_TIMEOUT_S,
                      exit_after_dump_s: float = TEARDOWN_EXIT_AFTER_DUMP_S):
     """The process ends with ``code`` soon after its nodes' reports even if rclpy's teardown hangs.
 
-    Why: in the fresh-clone rehearsals a node under ``ros2 launch`` (an ``ivsc_controller`` 2026-12-20, a
-    ``trajectory_publisher`` and a ``tvsc_controller`` 2026-12-24) printed its shutdown report on SIGINT and
-    then never exited, SIGTERM included, until launch's SIGKILL 15 s later. The one stack caught
-    (2026-12-24): the main thread inside rclpy's ``Node.destroy_node``, at ``destroy_when_not_in_use()`` of
+    Why: in fresh-clone rehearsals a node under ``ros2 launch`` printed its shutdown report on SIGINT and then
+    never exited, SIGTERM included, until launch's SIGKILL 15 s later (docs/measurements/README.md, "Incidents
+    behind the code"). The one stack caught: the main thread inside rclpy's ``Node.destroy_node``, at
+    ``destroy_when_not_in_use()`` of
     the node's handle (rcl/rmw's node teardown), holding the GIL, so no Python thread could run. Cause not
     found. The node's work is done by then (reports printed, the bag closed), so: after ``timeout_s``
     faulthandler dumps every thread's stack to stderr (C-level, no GIL needed; for whoever looks next), and

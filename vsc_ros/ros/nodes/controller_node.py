@@ -233,8 +233,8 @@ class ControllerNode(Node):
             return
         reference = self.reference_for(stamp)
         if reference is None and self.reference.trajectory is None:
-            # no reference yet (a restarted controller whose late-joiner chunks have not come: 2.8 s once,
-            # bench faults 2026-12-23): no command at all, so the plant keeps its command-timeout action (the
+            # no reference yet (a restarted controller whose late-joiner chunks have not come: seconds, at worst;
+            # docs/measurements/README.md): no command at all, so the plant keeps its command-timeout action (the
             # brakes of a --respawn run) instead of being released to a zero effort that drops the arm
             self.last_state_stamp = stamp   # counted in uncovered["none_yet"] (reference_for)
             return

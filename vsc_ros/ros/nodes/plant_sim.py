@@ -397,8 +397,8 @@ class PlantSim(PlantSafeStop, Node):
                 if remaining > 5e-4:
                     self.exclusive.check()  # at most once a second, and only with time to spare
                 # spin, not sleep, even once this period's command is in: composed, the other nodes' callbacks
-                # (the trajectory node's timer, the recorder) run only here (a sleep starved them: 264 states
-                # after the held reference's end in a composed realtime launch, 2026-12-19)
+                # (the trajectory node's timer, the recorder) run only here (a sleep starved them:
+                # docs/measurements/README.md, "Incidents behind the code")
                 self.loop_executor.spin_once(timeout_sec=remaining)
                 continue
             if not context.ok():   # once per tick: the check takes a lock, a few us
