@@ -711,8 +711,8 @@ def test_late_commands_do_not_brake_the_arm_missing_ones_do(ros):
     while time.monotonic() < until:
         k += 1
         link.send(late, k)
+        last_command = time.monotonic()   # when the last command left (the spin after it is not part of it)
         ros.spin_for(0.005)
-    last_command = time.monotonic()
     records = [m for t, m in link.applied if t <= last_command]
     first = next(i for i, m in enumerate(records) if np.array_equal(np.array(m.effort), late))
     during = records[first:]   # from the first period the late command took effect
@@ -728,8 +728,11 @@ def test_late_commands_do_not_brake_the_arm_missing_ones_do(ros):
         return zero[0] if zero and any(t > zero[0] + 0.05 for t, _ in records) else None
 
     first_braked = ros.spin_until(braked_after_stop, 5.0, "brakes engaged after the commands stopped")
-    # not before the 200 periods (0.2 s) without any command had gone by (delivery both ways only adds)
-    assert first_braked - last_command > 0.2, first_braked - last_command
+    # not before the 200 periods (0.2 s) without any command had gone by, counted from the send of the last one
+    # (delivery both ways only adds); the plant counts whole periods from the one the command arrived in, so the
+    # 200th ends up to one period less than 0.2 s after the arrival. Measured from the end of the harness's spin
+    # after the send (up to 5 ms later), this was 0.1983-0.1995 s in 3 of 3 runs of the untouched tree.
+    assert first_braked - last_command > 0.2 - PERIOD_NS / 1e9, first_braked - last_command
     after = [m for t, m in link.applied if t >= first_braked]
     assert all(np.all(np.array(m.effort) == 0.0) for m in after)
     positions = {tuple(m.position) for m in after}

@@ -219,10 +219,12 @@ def write_figures(run, out_dir: str | os.PathLike) -> list[Path]:
                      "counterpart of paper 000 Fig. 3: sliding variables sigma = c e + e_dot "
                      "(band: +/- Phi)", run.boundary_layer)
         if "table_torque" in run.signals:
-            meaning = _signal_label(kind, "table_torque", "table torque (N m)")
+            # the law's SIGNALS entry: "symbol: what it is (unit)"
+            symbol, _, meaning = _signal_label(kind, "table_torque", "tau: table torque (N m)").partition(": ")
+            what, _, unit = meaning.rpartition(" (")
             _per_joint(run, out_dir, out, "paper000_fig4_table_torque.png",
-                       f"counterpart of paper 000 Fig. 4: {meaning.rsplit(' (', 1)[0]}",
-                       run.signals["table_torque"], meaning.split(":")[0].split(" of ")[0] + " (N m)")
+                       f"counterpart of paper 000 Fig. 4: {what}", run.signals["table_torque"],
+                       f"{symbol} ({unit}")
         _per_joint(run, out_dir, out, "paper000_fig5_angular_errors.png",
                    "counterpart of paper 000 Fig. 5: angular errors e = q - q_d", run.error,
                    "error (deg)", scale=deg)

@@ -32,8 +32,8 @@ SLIDING_MODE_PARAMETERS = (
     velocity_source_spec("sliding_mode", "difference"),
 )
 #: the signals of a paper-000 sliding-mode law (TVSC, the full-model SMC) but its torque estimate
-SLIDING_MODE_SIGNALS = {"sliding_surface": "sigma = c e + e_dot (21) (rad/s)", "error": "e = q - q_d (rad)",
-                        "error_rate": "e_dot = q_dot - q_d_dot (rad/s)", "switching": "sat(sigma / Phi) (1)"}
+SLIDING_MODE_SIGNALS = {"sliding_surface": "sigma: c e + e_dot (21) (rad/s)", "error": "e: q - q_d (rad)",
+                        "error_rate": "e_dot: q_dot - q_d_dot (rad/s)", "switching": "sat: sat(sigma / Phi) (1)"}
 
 
 @dataclass

@@ -45,7 +45,7 @@ class ModelSMC(_NominalModelLaw):
     SWITCHING_GAINS = ("sliding_mode.beta",)
     PAPER = "000"
     SIGNALS = {**SLIDING_MODE_SIGNALS,
-               "table_torque": "model torque tau* of (9) at the current state (in place of TVSC's tau^) (N m)"}
+               "table_torque": "model torque tau*: model torque (full-model SMC, in place of tau^) (N m)"}
 
     @classmethod
     def from_parameters(cls, params: dict, model, previous=None) -> "ModelSMC":
@@ -91,7 +91,7 @@ class ComputedTorque(_NominalModelLaw):
                       exclusive_minimum=True, default=[40.0], unit="1/s"),
         velocity_source_spec("computed_torque", "measured"),
     )
-    SIGNALS = {"error": "e = q - q_d (rad)", "error_rate": "e_dot = q_dot - q_d_dot (rad/s)"}
+    SIGNALS = {"error": "e: q - q_d (rad)", "error_rate": "e_dot: q_dot - q_d_dot (rad/s)"}
 
     @classmethod
     def from_parameters(cls, params: dict, model, previous=None) -> "ComputedTorque":

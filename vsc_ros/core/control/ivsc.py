@@ -175,10 +175,11 @@ class IVSC(ControlLaw):
     REACHING_BAND = "ivsc.delta_constant"
     SWITCHING_GAINS = ("ivsc.position_gain", "ivsc.velocity_gain", "ivsc.constant_gain")
     PAPER = "003"
-    SIGNALS = {"sliding_surface": "sigma = C (theta - K_I z) + theta_dot (4b) (rad/s)",
-               "error": "theta - theta_d (rad)", "error_rate": "theta_dot - theta_d_dot (rad/s)",
-               "equivalent_control": "U_eq of (22) (N m)", "switching_torque": "M0 dtau of (17), (22) (N m)",
-               "integral_state": "z, z_dot = theta_d - theta (2) (rad s)"}
+    SIGNALS = {"sliding_surface": "sigma: C (theta - K_I z) + theta_dot (4b) (rad/s)",
+               "error": "e: theta - theta_d (rad)", "error_rate": "e_dot: theta_dot - theta_d_dot (rad/s)",
+               "equivalent_control": "U_eq: the equivalent control of (22) (N m)",
+               "switching_torque": "M0 dtau: the switching torque of (17), (22) (N m)",
+               "integral_state": "z: the integral state, z_dot = theta_d - theta (2) (rad s)"}
 
     @classmethod
     def from_parameters(cls, params: dict, model, previous=None) -> "IVSC":

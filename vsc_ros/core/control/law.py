@@ -18,8 +18,8 @@ A law is a class registered under the entry-point group ``vsc_ros.controllers``
 * ``PAPER``: the paper whose conditions (``vsc-ros design``) and figure counterparts (``vsc-ros analyze``) apply
   to it, ``"000"`` (Huang & Chang: sigma = c e + e_dot, an estimate tau^, mu^ of the equivalent control) or
   ``"003"`` (Chern & Wu: the integral plane); ``None`` for a law of neither;
-* ``SIGNALS``: what each of its ``ControlStep.signals`` means, with the unit (``docs/ros-interface.md``'s
-  ``~/signals``, the figures' labels).
+* ``SIGNALS``: what each of its ``ControlStep.signals`` is, as ``"symbol: what it is (unit)"``
+  (``docs/ros-interface.md``'s ``~/signals``, the figures' titles and axis labels).
 
 Per sample, a law takes one state (q of shape (n,)) or a batch of B states ((B, n)) and must broadcast
 over the leading axis (``vsc-ros montecarlo`` advances B plants at once through one law).

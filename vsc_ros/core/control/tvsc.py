@@ -100,7 +100,8 @@ class TVSC(ControlLaw):
     REACHING_BAND = "sliding_mode.boundary_layer"
     SWITCHING_GAINS = ("sliding_mode.beta",)
     PAPER = "000"
-    SIGNALS = {**SLIDING_MODE_SIGNALS, "table_torque": "tau^: the table torque after the averaging (22) (N m)"}
+    SIGNALS = {**SLIDING_MODE_SIGNALS,
+               "table_torque": "tau^: the value of tau^ (table torque after averaging (22)) (N m)"}
 
     @classmethod
     def from_parameters(cls, params: dict, model, previous=None) -> "TVSC":
