@@ -7,7 +7,15 @@
      inertias will refuse it). urdf/puma560_armstrong.urdf is a physical PUMA 560.
      effort="0" means no limit; position limits are placeholders. -->
 <robot name="puma560_3link">
-  <link name="base_link"/>
+  <material name="link"><color rgba="0.85 0.55 0.15 1"/></material>
+  <material name="joint"><color rgba="0.3 0.3 0.35 1"/></material>
+  <link name="base_link">
+    <visual>
+      <origin xyz="0 0 -0.3" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.1" length="0.6"/></geometry>
+      <material name="joint"/>
+    </visual>
+  </link>
   <joint name="puma_joint1" type="revolute">
     <parent link="base_link"/>
     <child link="puma_link1"/>
@@ -21,6 +29,11 @@
       <mass value="12.96"/>
       <inertia ixx="1.098092376" ixy="0" ixz="0" iyy="1.1112235776" iyz="-0.1556796672" izz="0.1773807984"/>
     </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.15"/></geometry>
+      <material name="joint"/>
+    </visual>
   </link>
   <joint name="puma_joint2" type="revolute">
     <parent link="puma_link1"/>
@@ -35,6 +48,16 @@
       <mass value="22.37"/>
       <inertia ixx="0.403567327199999" ixy="-0.036787465" ixz="-1.4994570734" iyy="0.9684051295" iyz="0.02279503" izz="0.9663793023"/>
     </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.15"/></geometry>
+      <material name="joint"/>
+    </visual>
+    <visual>
+      <origin xyz="0.2159 0 0" rpy="0 1.5707963267949 0"/>
+      <geometry><cylinder radius="0.05" length="0.4318"/></geometry>
+      <material name="link"/>
+    </visual>
   </link>
   <joint name="puma_joint3" type="revolute">
     <parent link="puma_link2"/>
@@ -49,6 +72,26 @@
       <mass value="5.01"/>
       <inertia ixx="0.0746420862" ixy="-0.0003781548" ixz="0.0014001948" iyy="0.0074957115" iyz="-0.000253956899999996" izz="0.0755014515"/>
     </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.15"/></geometry>
+      <material name="joint"/>
+    </visual>
+    <visual>
+      <origin xyz="0 0 0.07525" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.1505"/></geometry>
+      <material name="link"/>
+    </visual>
+    <visual>
+      <origin xyz="-0.00955 0 0.1505" rpy="0 1.5707963267949 0"/>
+      <geometry><cylinder radius="0.05" length="0.0191"/></geometry>
+      <material name="link"/>
+    </visual>
+    <visual>
+      <origin xyz="-0.0191 -0.2159 0.1505" rpy="1.5707963267949 0 0"/>
+      <geometry><cylinder radius="0.04" length="0.4318"/></geometry>
+      <material name="link"/>
+    </visual>
   </link>
   <vsc_ros_armature joint="puma_joint1" value="0.7766"/>
   <vsc_ros_armature joint="puma_joint2" value="2.3616"/>

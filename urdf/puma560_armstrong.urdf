@@ -4,7 +4,15 @@
      Corke's Robotics Toolbox mdl_puma560 (8/95); standard DH, base z up; armature = Jm G^2.
      effort="0" means no limit; position limits are placeholders. -->
 <robot name="puma560_armstrong_3link">
-  <link name="base_link"/>
+  <material name="link"><color rgba="0.85 0.55 0.15 1"/></material>
+  <material name="joint"><color rgba="0.3 0.3 0.35 1"/></material>
+  <link name="base_link">
+    <visual>
+      <origin xyz="0 0 -0.3" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.1" length="0.6"/></geometry>
+      <material name="joint"/>
+    </visual>
+  </link>
   <joint name="puma_joint1" type="revolute">
     <parent link="base_link"/>
     <child link="puma_link1"/>
@@ -18,6 +26,11 @@
       <mass value="0"/>
       <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0.35"/>
     </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.15"/></geometry>
+      <material name="joint"/>
+    </visual>
   </link>
   <joint name="puma_joint2" type="revolute">
     <parent link="puma_link1"/>
@@ -32,6 +45,16 @@
       <mass value="17.4"/>
       <inertia ixx="0.13" ixy="0" ixz="0" iyy="0.524" iyz="0" izz="0.539"/>
     </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.15"/></geometry>
+      <material name="joint"/>
+    </visual>
+    <visual>
+      <origin xyz="0.2159 0 0" rpy="0 1.5707963267949 0"/>
+      <geometry><cylinder radius="0.05" length="0.4318"/></geometry>
+      <material name="link"/>
+    </visual>
   </link>
   <joint name="puma_joint3" type="revolute">
     <parent link="puma_link2"/>
@@ -46,6 +69,26 @@
       <mass value="4.8"/>
       <inertia ixx="0.066" ixy="0" ixz="0" iyy="0.0125" iyz="0" izz="0.086"/>
     </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.15"/></geometry>
+      <material name="joint"/>
+    </visual>
+    <visual>
+      <origin xyz="0 0 0.075025" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.15005"/></geometry>
+      <material name="link"/>
+    </visual>
+    <visual>
+      <origin xyz="0.01015 0 0.15005" rpy="0 1.5707963267949 0"/>
+      <geometry><cylinder radius="0.05" length="0.0203"/></geometry>
+      <material name="link"/>
+    </visual>
+    <visual>
+      <origin xyz="0.0203 0.2159 0.15005" rpy="-1.5707963267949 0 0"/>
+      <geometry><cylinder radius="0.04" length="0.4318"/></geometry>
+      <material name="link"/>
+    </visual>
   </link>
   <vsc_ros_armature joint="puma_joint1" value="0.784029968642"/>
   <vsc_ros_armature joint="puma_joint2" value="2.324814845"/>

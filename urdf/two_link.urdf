@@ -14,9 +14,12 @@
   The inertia about the link's own long axis (ixx = 0.01) plays no role in the planar motion; it is
   only there to make each link a valid rigid body (triangle inequality: ixx + iyy >= izz etc.).
   Effort limit 200 N m and velocity limit 20 rad/s are not from the paper (it gives none).
-  Joint names must match vsc_ros.models.two_link.JOINT_NAMES.
+  Joint names must match vsc_ros.models.two_link.JOINT_NAMES. The <visual> elements (no <collision>)
+  only draw the arm; no dynamics reads them.
 -->
 <robot name="two_link">
+  <material name="link"><color rgba="0.85 0.55 0.15 1"/></material>
+  <material name="joint"><color rgba="0.3 0.3 0.35 1"/></material>
   <link name="base_link"/>
 
   <joint name="joint1" type="revolute">
@@ -33,6 +36,17 @@
       <mass value="2.0"/>
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.5" iyz="0" izz="0.5"/>
     </inertial>
+    <!-- drawn only (RViz, Foxglove): the link along +x to the next joint, a housing about the joint axis (y) -->
+    <visual>
+      <origin xyz="0 0 0" rpy="1.5707963267949 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.1"/></geometry>
+      <material name="joint"/>
+    </visual>
+    <visual>
+      <origin xyz="0.3 0 0" rpy="0 1.5707963267949 0"/>
+      <geometry><cylinder radius="0.03" length="0.6"/></geometry>
+      <material name="link"/>
+    </visual>
   </link>
 
   <joint name="joint2" type="revolute">
@@ -49,5 +63,16 @@
       <mass value="2.0"/>
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.5" iyz="0" izz="0.5"/>
     </inertial>
+    <!-- drawn only (RViz, Foxglove): the link along +x to the next joint, a housing about the joint axis (y) -->
+    <visual>
+      <origin xyz="0 0 0" rpy="1.5707963267949 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.1"/></geometry>
+      <material name="joint"/>
+    </visual>
+    <visual>
+      <origin xyz="0.3 0 0" rpy="0 1.5707963267949 0"/>
+      <geometry><cylinder radius="0.03" length="0.6"/></geometry>
+      <material name="link"/>
+    </visual>
   </link>
 </robot>

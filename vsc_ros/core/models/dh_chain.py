@@ -57,9 +57,41 @@ def _fmt(x: float) -> str:
     return "0" if abs(x) < 1e-12 else f"{x:.15g}"
 
 
+#: display sizes (m) of the ``<visual>`` geometry: link radius, base pedestal height
+_LINK_RADIUS = 0.05
+_PEDESTAL = 0.6
+_LINK_MATERIAL = ("link", "0.85 0.55 0.15 1")
+_JOINT_MATERIAL = ("joint", "0.3 0.3 0.35 1")
+
+
+def _visual(shape: str, size: str, xyz, rpy, material: str) -> list[str]:
+    return ["    <visual>", f'      <origin xyz="{" ".join(_fmt(v) for v in xyz)}" rpy="{" ".join(_fmt(v) for v in rpy)}"/>',
+            f"      <geometry><{shape} {size}/></geometry>", f'      <material name="{material}"/>', "    </visual>"]
+
+
+def _link_visuals(X: pin.SE3, forearm: float) -> list[str]:
+    """A link from its joint (frame origin, axis z) to the next: d along z, then a along x (``X`` = Tz(d) Tx(a)
+    Rx(alpha)); ``forearm`` > 0: a cylinder of that length along the next frame's z."""
+    r = _LINK_RADIUS
+    d, a = float(X.translation[2]), float(X.translation[0])
+    lines = _visual("cylinder", f'radius="{_fmt(1.4 * r)}" length="{_fmt(3 * r)}"', (0, 0, 0), (0, 0, 0),
+                    _JOINT_MATERIAL[0])
+    if abs(d) > 1e-9:
+        lines += _visual("cylinder", f'radius="{_fmt(r)}" length="{_fmt(abs(d))}"', (0, 0, d / 2), (0, 0, 0),
+                         _LINK_MATERIAL[0])
+    if abs(a) > 1e-9:
+        lines += _visual("cylinder", f'radius="{_fmt(r)}" length="{_fmt(abs(a))}"', (a / 2, 0, d),
+                         (0, math.pi / 2, 0), _LINK_MATERIAL[0])
+    if forearm > 0:
+        centre = X.translation + X.rotation[:, 2] * forearm / 2
+        lines += _visual("cylinder", f'radius="{_fmt(0.8 * r)}" length="{_fmt(forearm)}"', centre,
+                         pin.rpy.matrixToRpy(X.rotation), _LINK_MATERIAL[0])
+    return lines
+
+
 def dh_urdf(name: str, dh: Sequence[tuple[float, float, float]], inertias: Sequence[pin.Inertia],
             joint_names: Sequence[str], link_names: Sequence[str], armature: Sequence[float] | None,
-            comment: Sequence[str]) -> str:
+            comment: Sequence[str], forearm: float = 0.0) -> str:
     """The model of :func:`build_dh_model` as URDF text (``comment`` lines go in the header).
 
     Each DH link frame {i} becomes URDF link ``link_names[i]``; joint i (axis z of its frame) sits at
@@ -68,9 +100,19 @@ def dh_urdf(name: str, dh: Sequence[tuple[float, float, float]], inertias: Seque
     moved by Tz(d_i) Tx(a_i) Rx(alpha_i). Armature goes in this project's ``<vsc_ros_armature>``
     extension (read by :meth:`PinocchioArm.from_urdf`, ignored by other URDF tools). Effort ``0``
     means "no limit" (:class:`PinocchioArm` maps 0 to inf); position limits are +-2 pi placeholders.
+
+    ``<visual>`` only (no ``<collision>``: nothing here may change what a physics engine computes): a
+    pedestal under the base, per link a housing about its joint axis and cylinders along the DH offsets d
+    (along z) and a (along x) to the next joint, and ``forearm`` metres along the last frame's z (the
+    PUMA's d4, a link this model does not have) so the arm looks like one in RViz or Foxglove.
     """
     lines = ['<?xml version="1.0"?>', "<!-- " + "\n     ".join(comment) + " -->",
-             f'<robot name="{name}">', '  <link name="base_link"/>']
+             f'<robot name="{name}">', f'  <material name="{_LINK_MATERIAL[0]}"><color rgba="{_LINK_MATERIAL[1]}"/></material>',
+             f'  <material name="{_JOINT_MATERIAL[0]}"><color rgba="{_JOINT_MATERIAL[1]}"/></material>',
+             '  <link name="base_link">',
+             *_visual("cylinder", f'radius="{_fmt(2 * _LINK_RADIUS)}" length="{_fmt(_PEDESTAL)}"',
+                      (0.0, 0.0, -_PEDESTAL / 2), (0.0, 0.0, 0.0), _JOINT_MATERIAL[0]),
+             '  </link>']
     parent, placement = "base_link", pin.SE3.Identity()
     for i, ((alpha, a, d), body) in enumerate(zip(dh, inertias)):
         X = dh_transform(alpha, a, d)
@@ -94,6 +136,7 @@ def dh_urdf(name: str, dh: Sequence[tuple[float, float, float]], inertias: Seque
             f'      <inertia ixx="{_fmt(Ij[0, 0])}" ixy="{_fmt(Ij[0, 1])}" ixz="{_fmt(Ij[0, 2])}" '
             f'iyy="{_fmt(Ij[1, 1])}" iyz="{_fmt(Ij[1, 2])}" izz="{_fmt(Ij[2, 2])}"/>',
             "    </inertial>",
+            *_link_visuals(X, forearm if i == len(dh) - 1 else 0.0),
             "  </link>",
         ]
         parent, placement = link_names[i], X

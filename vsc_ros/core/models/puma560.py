@@ -76,6 +76,8 @@ DH = (
     (0.0, 0.4318, 0.0),
     (math.pi / 2, -0.0191, 0.1505),
 )
+#: the forearm's length to the wrist (m, DH d4; drawn only: the model ends at link 3)
+FOREARM = 0.4318
 #: Table 1: masses (kg)
 MASSES = (12.96, 22.37, 5.01)
 #: Table 1: centres of mass in the link frames (m)
@@ -214,4 +216,4 @@ def puma560_urdf(load_mass_3: float | None = None, gyration_scale_3: float = 1.0
                     "inertias will refuse it). urdf/puma560_armstrong.urdf is a physical PUMA 560."]
     comment.append("effort=\"0\" means no limit; position limits are placeholders.")
     return dh_urdf("puma560_3link", DH, link_inertias(load_mass_3, gyration_scale_3, inertia_reference),
-                   JOINT_NAMES, LINK_NAMES, armature, comment)
+                   JOINT_NAMES, LINK_NAMES, armature, comment, forearm=FOREARM)

@@ -33,7 +33,7 @@ import pinocchio as pin
 
 from vsc_ros.core.models.dh_chain import build_dh_model, dh_urdf
 from vsc_ros.core.models.pinocchio_arm import PinocchioArm
-from vsc_ros.core.models.puma560 import GRAVITY, JOINT_NAMES, LINK_NAMES, resolve_load
+from vsc_ros.core.models.puma560 import FOREARM, GRAVITY, JOINT_NAMES, LINK_NAMES, resolve_load
 
 #: standard DH rows (alpha rad, a m, d m), theta = q_i (Corke's mdl_puma560)
 DH = (
@@ -96,4 +96,5 @@ def puma560_armstrong_urdf(armature: Sequence[float] | None = ARMATURE) -> str:
         "Corke's Robotics Toolbox mdl_puma560 (8/95); standard DH, base z up; armature = Jm G^2.",
         "effort=\"0\" means no limit; position limits are placeholders.",
     ]
-    return dh_urdf("puma560_armstrong_3link", DH, link_inertias(), JOINT_NAMES, LINK_NAMES, armature, comment)
+    return dh_urdf("puma560_armstrong_3link", DH, link_inertias(), JOINT_NAMES, LINK_NAMES, armature, comment,
+                  forearm=FOREARM)
