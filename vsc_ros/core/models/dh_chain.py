@@ -65,7 +65,8 @@ _JOINT_MATERIAL = ("joint", "0.3 0.3 0.35 1")
 
 
 def _visual(shape: str, size: str, xyz, rpy, material: str) -> list[str]:
-    return ["    <visual>", f'      <origin xyz="{" ".join(_fmt(v) for v in xyz)}" rpy="{" ".join(_fmt(v) for v in rpy)}"/>',
+    origin = f'xyz="{" ".join(_fmt(v) for v in xyz)}" rpy="{" ".join(_fmt(v) for v in rpy)}"'
+    return ["    <visual>", f"      <origin {origin}/>",
             f"      <geometry><{shape} {size}/></geometry>", f'      <material name="{material}"/>', "    </visual>"]
 
 
@@ -107,8 +108,9 @@ def dh_urdf(name: str, dh: Sequence[tuple[float, float, float]], inertias: Seque
     PUMA's d4, a link this model does not have) so the arm looks like one in RViz or Foxglove.
     """
     lines = ['<?xml version="1.0"?>', "<!-- " + "\n     ".join(comment) + " -->",
-             f'<robot name="{name}">', f'  <material name="{_LINK_MATERIAL[0]}"><color rgba="{_LINK_MATERIAL[1]}"/></material>',
-             f'  <material name="{_JOINT_MATERIAL[0]}"><color rgba="{_JOINT_MATERIAL[1]}"/></material>',
+             f'<robot name="{name}">',
+             *(f'  <material name="{m}"><color rgba="{rgba}"/></material>' for m, rgba in (_LINK_MATERIAL,
+                                                                                        _JOINT_MATERIAL)),
              '  <link name="base_link">',
              *_visual("cylinder", f'radius="{_fmt(2 * _LINK_RADIUS)}" length="{_fmt(_PEDESTAL)}"',
                       (0.0, 0.0, -_PEDESTAL / 2), (0.0, 0.0, 0.0), _JOINT_MATERIAL[0]),
