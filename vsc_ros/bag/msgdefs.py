@@ -127,11 +127,22 @@ def find_msg_file(type_name: str, ext: str = ".msg") -> str:
     )
 
 
+#: interfaces whose package has no wheel here, as their upstream ``.msg`` files read (rosbag2 stores the
+#: text as is); an installed ``.msg`` file wins
+BUNDLED = {"tf2_msgs/TFMessage": "geometry_msgs/TransformStamped[] transforms\n"}
+
+
 @functools.lru_cache(maxsize=None)
 def _load(type_name: str) -> tuple[str, tuple[str, ...]]:
     """(text, sorted dependency names as written 'pkg/Name') of one message."""
-    package, _ = normalize_type(type_name)
-    path = find_msg_file(type_name)
+    package, name = normalize_type(type_name)
+    try:
+        path = find_msg_file(type_name)
+    except MessageDefinitionError:
+        if f"{package}/{name}" not in BUNDLED:
+            raise
+        text = BUNDLED[f"{package}/{name}"]
+        return text, tuple(sorted(_dependencies(text, package)))
     with open(path, encoding="utf-8") as f:
         text = f.read()
     return text, tuple(sorted(_dependencies(text, package)))

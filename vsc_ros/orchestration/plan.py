@@ -61,7 +61,7 @@ def run_nodes(controller: str, record: bool, manager: bool = False) -> list[str]
 def recorded_topics(mode: str, controller_node: str, signals_every: int, clock_every: int) -> list[str]:
     """What the graph of one run publishes (the recorder records, and waits for, exactly these)."""
     names = [interface.JOINT_STATES, interface.REFERENCE, interface.EFFORT_COMMAND, interface.APPLIED_EFFORT,
-             interface.RUN_INFO, interface.DIAGNOSTICS]
+             interface.RUN_INFO, interface.DIAGNOSTICS, interface.ROBOT_DESCRIPTION]
     if signals_every:
         names.append(interface.signals_topic(controller_node))
     if mode == "lockstep" and clock_every:

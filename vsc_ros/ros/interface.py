@@ -66,6 +66,10 @@ SIGNALS = "~/signals"
 RUN_INFO = "run_info"
 CLOCK = "/clock"
 DIAGNOSTICS = "/diagnostics"
+#: the URDF that draws the arm (plant, latched) and its link frames (the recorder, in the bag only:
+#: docs/ros-interface.md, "The arm on screen")
+ROBOT_DESCRIPTION = "robot_description"
+TF = "/tf"
 
 PACKAGE = "vsc_ros"
 #: how a graph is paced (the ``mode`` parameter of the nodes that take it, ``--mode``, ``mode:=``):

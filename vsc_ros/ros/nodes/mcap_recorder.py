@@ -3,24 +3,28 @@
 Raw (serialized) subscriptions: the CDR bytes go to :class:`vsc_ros.bag.writer.BagWriter` untouched,
 nothing is deserialized on the hot path, and through a :class:`~vsc_ros.bag.writer.BackgroundWriter`, so a
 callback never waits for a chunk to be compressed and written. Log time = receive time (wall clock); publish time = the
-message's header stamp where the type has one (read from the first 8 bytes after the CDR header),
-else the receive time. ``~/received`` (JSON, topic -> messages received) goes out every 20 ms while it
-changes (vsc_manager's lockstep paces itself by it). When every subscription it needs sees a publisher it publishes
-``~/ready`` (latched), which ``plant_sim`` can wait for so the first sample is recorded too: with ``topics`` given
-(``vsc-ros run`` gives the exact list of the run) every one of them but ``/diagnostics``; without, the
+send time as rosbag2 writes it (the middleware's source timestamp of a batched take; with ``take_interval`` 0,
+whose callbacks get no message info, the receive time). ``~/received`` (JSON, topic -> messages received) goes
+out every 20 ms while it changes (vsc_manager's lockstep paces itself by it). When every subscription it needs
+sees a publisher it publishes ``~/ready`` (latched), which ``plant_sim`` can wait for so the first sample is recorded
+too: with ``topics`` given (``vsc-ros run`` gives the exact list of the run) every one of them but ``/diagnostics``
+and the latched ``robot_description``; without, the
 loop's own (``joint_states``, ``reference``, ``run_info`` and one effort command form). ``max_bag_size``
 (bytes) and ``max_bag_duration`` (s) split the bag into several files as rosbag2's recorder does.
 
 ``take_interval`` (s, default 0.01): the subscriptions belong to a hidden node (``_mcap_recorder_inbox``) that no
 executor spins, so no message wakes the recorder; a timer takes everything received since the last take from
 each subscription's queue (depth ``SAMPLE_DEPTH``, 1 s at 1 kHz) and writes it in receive order, log time = the
-middleware's reception timestamp. On 2 cores a recorder woken by every state competes with the controller for
-the CPU at the moment the answer is due (issue 16); 0 gives rosbag2's callback per message.
+middleware's reception timestamp, publish time its source timestamp. On 2 cores a recorder woken by every state
+competes with the controller for the CPU at the moment the answer is due (issue 16); 0 gives rosbag2's callback per
+message.
+
+With ``robot_description`` and ``joint_states`` recorded, ``/tf`` is written too (:mod:`vsc_ros.ros.robot_description`:
+no tf2_msgs type support here, so the bag gets the link frames robot_state_publisher would have sent).
 """
 from __future__ import annotations
 
 import json
-import struct
 import time
 from operator import itemgetter
 
@@ -37,13 +41,12 @@ from vsc_ros.ros import interface as topics
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, report_counts
 from vsc_ros.ros.params import declare_own_parameters
 from vsc_ros.ros.rclpy_compat import LoopLogger
+from vsc_ros.ros.robot_description import BagTfWriter
 from vsc_ros.ros.runtime import run_node
 
 _TYPES = {JointState: "sensor_msgs/msg/JointState", JointTrajectory: "trajectory_msgs/msg/JointTrajectory",
           Float64MultiArray: "std_msgs/msg/Float64MultiArray", String: "std_msgs/msg/String",
           Clock: "rosgraph_msgs/msg/Clock", DiagnosticArray: "diagnostic_msgs/msg/DiagnosticArray"}
-# types whose serialized form starts with a builtin_interfaces/Time stamp (header.stamp or clock)
-_STAMPED = (JointState, JointTrajectory, Clock, DiagnosticArray)
 
 
 def graph_topics(controller_node: str) -> list[tuple[str, type]]:
@@ -52,6 +55,7 @@ def graph_topics(controller_node: str) -> list[tuple[str, type]]:
             (topics.EFFORT_COMMAND, JointState), (topics.EFFORT_COMMANDS_ROS2_CONTROL, Float64MultiArray),
             (topics.APPLIED_EFFORT, JointState), (topics.signals_topic(controller_node), JointState),
             (topics.RUN_INFO, String), (topics.CLOCK, Clock), (topics.DIAGNOSTICS, DiagnosticArray),
+            (topics.ROBOT_DESCRIPTION, String),
             # the one-thread manager's own (vsc-ros run --manager)
             (topics.signals_topic(topics.MANAGER_NODE), JointState),
             (f"{topics.MANAGER_NODE}/switches", String)]
@@ -89,14 +93,15 @@ class McapRecorder(Node):
             self.subscriptions_by_topic = {}
             self.take_interval = self.get_parameter("take_interval").value
             self.inbox = None   # the hidden node of the batched takes (take_interval > 0)
-            self._batched: list[tuple[str, object, bool]] = []   # (topic, subscription, stamped)
-            self._held: list[tuple[int, str, bytes, bool]] = []     # taken, for the next take to write
+            self._batched: list[tuple[str, object]] = []   # (topic, subscription)
+            self._held: list[tuple[int, str, bytes, int]] = []     # taken, for the next take to write
             if self.take_interval > 0:
                 # no node-specific remapping or namespace of ours may apply twice: it takes the resolved names
                 self.inbox = Node(f"_{self.get_name()}_inbox", namespace=self.get_namespace(), context=self.context,
                                   use_global_arguments=False, enable_rosout=False, start_parameter_services=False)
             for name, cls in available:
-                qos = {topics.RUN_INFO: topics.latched_qos(), topics.DIAGNOSTICS: 10,
+                qos = {topics.RUN_INFO: topics.latched_qos(), topics.ROBOT_DESCRIPTION: topics.latched_qos(),
+                       topics.DIAGNOSTICS: 10,
                        topics.REFERENCE: topics.reference_qos(topics.SAMPLE_DEPTH)}.get(name, topics.sample_qos())
                 resolved = self.resolve_topic_name(name)
                 self.writer.add_topic(resolved, _TYPES[cls], qos if not isinstance(qos, int) else None)
@@ -104,7 +109,7 @@ class McapRecorder(Node):
                 self.lost[resolved] = 0
                 events = SubscriptionEventCallbacks(message_lost=self._lost_callback(resolved))
                 if self.inbox is None:
-                    subscription = self.create_subscription(cls, name, self._callback(resolved, cls in _STAMPED),
+                    subscription = self.create_subscription(cls, name, self._callback(resolved),
                                                             qos, raw=True, event_callbacks=events)
                 else:
                     subscription = self.inbox.create_subscription(cls, resolved, _never_called, qos, raw=True,
@@ -112,8 +117,12 @@ class McapRecorder(Node):
                     for handler in subscription.event_handlers:   # lost-message reports still reach us
                         self.inbox.remove_waitable(handler)
                         self.add_waitable(handler)
-                    self._batched.append((resolved, subscription, cls in _STAMPED))
+                    self._batched.append((resolved, subscription))
                 self.subscriptions_by_topic[resolved] = subscription
+            self.frames_from = {self.resolve_topic_name(name): name for name in
+                                (topics.ROBOT_DESCRIPTION, topics.JOINT_STATES)}
+            self.tf = (BagTfWriter(self.writer, self.resolve_topic_name(topics.TF))
+                       if set(self.frames_from) <= set(self.received) else None)
             if self.inbox is not None:
                 self._empty_takes = 0
                 self.take_timer = self.create_timer(self.take_interval, self._on_take_timer)
@@ -137,19 +146,23 @@ class McapRecorder(Node):
             raise
         self.get_logger().info(f"recording {len(self.received)} topics to {bag_dir}")
 
-    def _record(self, topic: str, data: bytes, log_time: int, stamped: bool) -> None:
-        publish_time = log_time
-        if stamped and len(data) >= 12:
-            sec, nanosec = struct.unpack_from("<iI", data, 4)  # after the 4-byte CDR header
-            publish_time = sec * 1_000_000_000 + nanosec
+    def _record(self, topic: str, data: bytes, log_time: int, publish_time: int) -> None:
         self.writer.write(topic, data, log_time, publish_time)
         self.received[topic] += 1
+        if self.tf is not None and topic in self.frames_from:
+            if self.frames_from[topic] == topics.JOINT_STATES:
+                self.tf.on_joint_state(data, log_time, publish_time)
+            else:
+                self.tf.on_description(data)
+                if self.tf.error:
+                    self.loop_log.error(f"no /tf in the bag: {self.tf.error}")
 
-    def _callback(self, topic: str, stamped: bool):
+    def _callback(self, topic: str):
         record = self._record
 
         def on_message(data: bytes) -> None:
-            record(topic, data, time.time_ns(), stamped)
+            now = time.time_ns()
+            record(topic, data, now, now)
         return on_message
 
     def _on_take_timer(self) -> None:
@@ -176,7 +189,7 @@ class McapRecorder(Node):
         take, so each take writes only what was received before it started (``final``: everything)."""
         cutoff = time.time_ns()
         batch, self._held = self._held, []
-        for topic, subscription, stamped in self._batched:
+        for topic, subscription in self._batched:
             handle, msg_type = subscription.handle, subscription.msg_type
             with handle:
                 while True:
@@ -184,8 +197,9 @@ class McapRecorder(Node):
                     if taken is None:
                         break
                     data, info = taken
-                    # the middleware's reception time: the take itself is up to take_interval later
-                    batch.append((info.get("received_timestamp") or time.time_ns(), topic, data, stamped))
+                    # the middleware's reception time (the take itself is up to take_interval later) and send time
+                    received = info.get("received_timestamp") or time.time_ns()
+                    batch.append((received, topic, data, info.get("source_timestamp") or received))
         batch.sort(key=itemgetter(0))
         for item in batch:
             if item[0] >= cutoff and not final:
@@ -214,7 +228,9 @@ class McapRecorder(Node):
             return self.subscriptions_by_topic[topic].get_publisher_count() >= (wanted if topic in commands else 1)
 
         if self.explicit_topics:
-            ready = all(matched(t) for t in self.subscriptions_by_topic if not t.endswith(topics.DIAGNOSTICS))
+            # robot_description is latched (a late one is still recorded) and absent for an arm no URDF draws
+            optional = (self.resolve_topic_name(topics.DIAGNOSTICS), self.resolve_topic_name(topics.ROBOT_DESCRIPTION))
+            ready = all(matched(t) for t in self.subscriptions_by_topic if t not in optional)
         else:
             loop = [by_relative[name] for name in (topics.JOINT_STATES, topics.REFERENCE, topics.RUN_INFO)]
             ready = all(matched(t) for t in loop) and any(matched(t) for t in commands)
@@ -253,7 +269,7 @@ class McapRecorder(Node):
         that created them): give the handlers back first."""
         if getattr(self, "inbox", None) is None:
             return
-        for _, subscription, _ in self._batched:
+        for _, subscription in self._batched:
             for handler in subscription.event_handlers:
                 if handler in self.waitables:
                     self.remove_waitable(handler)
