@@ -1,0 +1,165 @@
+"""The arm on screen: ``/robot_description`` and ``/tf`` in the bag of a real ``vsc-ros run``, the send time as
+``publish_time``, the shipped URDFs' ``<visual>`` geometry and the Foxglove layout's topics.
+
+The link poses are checked twice over, from outside the code under test: against Pinocchio's forward kinematics
+of the URDF text found in the bag (this file's own, not vsc_ros.core.models.link_frames), and against the
+two-link arm's closed form (joint 2 at 0.6 m along the first link, both joints about -y).
+"""
+import json
+import re
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import helpers
+
+ROOT = Path(__file__).resolve().parents[1]
+LAYOUT = ROOT / "docs" / "foxglove" / "vsc_ros_layout.json"
+
+
+@pytest.fixture(scope="module")
+def run_bag(tmp_path_factory):
+    """``vsc-ros run tvsc_two_link --duration 1`` (what ``make run`` runs, shorter): the bag and the wall-clock
+    span (ns) of the run."""
+    bag = tmp_path_factory.mktemp("screen") / "bag"
+    start = time.time_ns()
+    result = helpers.vsc("run", "tvsc_two_link", "--duration", "1", "--out", str(bag), "--no-figures", "--json",
+                         timeout=300, env=helpers.without_domain_id())
+    end = time.time_ns()
+    assert result.returncode == 0, result.stderr
+    return bag, start, end
+
+
+def _messages(bag):
+    """(topic, log_time, publish_time, decoded message) of every message, read with rosbags."""
+    from rosbags.highlevel import AnyReader
+
+    out = []
+    with AnyReader([bag]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        for connection, log_time, raw in reader.messages():
+            out.append((connection.topic, log_time, reader.deserialize(raw, connection.msgtype)))
+    return types, out
+
+
+def _world_poses(transforms) -> dict[str, pin.SE3]:
+    """Each frame's pose in the tree's root, composed from parent -> child transforms (the way tf2 does)."""
+    edges = {t.child_frame_id: t for t in transforms}
+    roots = {t.header.frame_id for t in transforms} - set(edges)
+    assert len(roots) == 1, f"/tf is not one tree: roots {roots}"
+    poses = {roots.pop(): pin.SE3.Identity()}
+
+    def pose(frame):
+        if frame not in poses:
+            t = edges[frame].transform
+            q = t.rotation
+            local = pin.SE3(pin.Quaternion(q.w, q.x, q.y, q.z).matrix(),
+                            np.array([t.translation.x, t.translation.y, t.translation.z]))
+            poses[frame] = pose(edges[frame].header.frame_id) * local
+        return poses[frame]
+
+    for frame in edges:
+        pose(frame)
+    return poses
+
+
+@pytest.mark.ros
+def test_the_bag_holds_the_urdf_and_link_frames_that_match_pinocchio(run_bag):
+    bag, _, _ = run_bag
+    types, messages = _messages(bag)
+    assert types["/robot_description"] == "std_msgs/msg/String"
+    assert types["/tf"] == "tf2_msgs/msg/TFMessage"
+    descriptions = [m.data for topic, _, m in messages if topic == "/robot_description"]
+    assert descriptions == [(ROOT / "urdf" / "two_link.urdf").read_text()]   # the closed-form arm, drawn
+    import yaml
+
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    qos = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+           for t in info["topics_with_message_count"]}
+    assert qos["/robot_description"][0]["durability"] == "transient_local", qos["/robot_description"]
+    assert qos["/robot_description"][0]["reliability"] == "reliable"
+
+    model = pin.buildModelFromXML(descriptions[0])
+    data = model.createData()
+    links = [link.get("name") for link in ET.fromstring(descriptions[0]).iter("link")]
+    states = {(m.header.stamp.sec, m.header.stamp.nanosec): m for topic, _, m in messages if topic == "/joint_states"}
+    frames = [m for topic, _, m in messages if topic == "/tf"]
+    assert len(frames) >= len(states) // 10 - 1 > 50, (len(frames), len(states))
+    for message in frames:
+        stamps = {(t.header.stamp.sec, t.header.stamp.nanosec) for t in message.transforms}
+        assert len(stamps) == 1
+        state = states[stamps.pop()]
+        assert {t.child_frame_id for t in message.transforms} | {"base_link"} == set(links)
+        q = np.zeros(model.nq)
+        for name, value in zip(state.name, state.position):
+            q[model.joints[model.getJointId(name)].idx_q] = value
+        pin.framesForwardKinematics(model, data, q)
+        poses = _world_poses(message.transforms)
+        for link in links:
+            expected = data.oMf[model.getFrameId(link)]
+            np.testing.assert_allclose(poses[link].translation, expected.translation, atol=1e-9)
+            np.testing.assert_allclose(poses[link].rotation, expected.rotation, atol=1e-9)
+        q1, q2 = (state.position[list(state.name).index(j)] for j in ("joint1", "joint2"))
+        # the closed form: joint 2 sits 0.6 m along link 1, which is lifted by q1 about -y
+        np.testing.assert_allclose(poses["link2"].translation, [0.6 * np.cos(q1), 0.0, 0.6 * np.sin(q1)], atol=1e-9)
+        rotation_y = pin.utils.rotate("y", -(q1 + q2))
+        np.testing.assert_allclose(poses["link2"].rotation, rotation_y, atol=1e-9)
+
+
+@pytest.mark.ros
+def test_the_bag_reads_with_mcap_and_publish_time_is_the_send_time(run_bag):
+    """rosbag2 writes the send time as ``publish_time``: on the wall clock within the run's span, not the
+    message's header stamp (t_k, from 0 in lockstep); and no message is received before it was sent."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    bag, start, end = run_bag
+    seen = {}
+    for path in sorted(bag.glob("*.mcap")):
+        with open(path, "rb") as stream:
+            # decoded with the schemas stored in the bag
+            for _, channel, message, decoded in make_reader(stream, decoder_factories=[DecoderFactory()]) \
+                    .iter_decoded_messages():
+                topic = channel.topic
+                seen[topic] = seen.get(topic, 0) + 1
+                assert start <= message.publish_time <= end, (topic, message.publish_time, start, end)
+                assert message.publish_time <= message.log_time + 1_000_000, (topic, message.publish_time)
+                if topic == "/tf":
+                    assert decoded.transforms[-1].child_frame_id == "link2"
+    assert seen["/robot_description"] == 1 and seen["/tf"] > 50, seen
+
+
+@pytest.mark.ros
+def test_the_foxglove_layout_loads_topics_of_that_bag_by_name(run_bag):
+    bag, _, _ = run_bag
+    types, _ = _messages(bag)
+    layout = json.loads(LAYOUT.read_text())
+    text = json.dumps(layout["configById"])
+    scripts = layout.get("userNodes", {}).values()
+    outputs = {re.search(r'export const output = "([^"]+)"', s["sourceCode"]).group(1) for s in scripts}
+    inputs = {t for s in scripts for t in re.findall(r'"(/[\w/]+)"',
+                                                         re.search(r"export const inputs = \[([^\]]*)\]",
+                                                                   s["sourceCode"]).group(1))}
+    named = set(re.findall(r'"(?:value|topicPath|topic)": "(/[\w/]+)', text)) | set(layout["configById"]["3D!arm"]
+                                                                                    ["topics"])
+    assert {"/robot_description", "/tf", "/joint_states", "/effort_command", "/tvsc_controller/signals"} <= named
+    assert all(o.startswith("/studio_script/") for o in outputs)   # the layout's own script, not a bag topic
+    missing = sorted((named - outputs | inputs) - set(types))
+    assert missing == [], f"the layout names topics the bag of `make run` does not hold: {missing}"
+    assert layout["configById"]["3D!arm"]["followTf"] in {"base_link"}
+
+
+def test_every_shipped_urdf_draws_every_moving_link_and_collides_with_nothing():
+    """``<visual>`` only: a ``<collision>`` would let a physics engine (MuJoCo) compute contacts the papers' arms
+    do not have."""
+    for path in sorted((ROOT / "urdf").glob("*.urdf")):
+        root = ET.parse(path).getroot()
+        assert root.find(".//collision") is None, path.name
+        children = {joint.find("child").get("link") for joint in root.iter("joint")}
+        for link in root.iter("link"):
+            if link.get("name") in children:
+                assert link.find("visual/geometry") is not None, f"{path.name}: link {link.get('name')} is not drawn"
