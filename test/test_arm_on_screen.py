@@ -163,3 +163,19 @@ def test_every_shipped_urdf_draws_every_moving_link_and_collides_with_nothing():
         for link in root.iter("link"):
             if link.get("name") in children:
                 assert link.find("visual/geometry") is not None, f"{path.name}: link {link.get('name')} is not drawn"
+
+
+def test_the_interface_page_documents_each_laws_signals_and_the_arm_topics():
+    """docs/ros-interface.md: every registered law's signals with their meaning and unit as the law states them
+    (``SIGNALS``), and rows for ``robot_description`` and ``/tf`` there and in the README's table."""
+    from vsc_ros.core.control import registry
+    from vsc_ros.ros import interface
+
+    page = (ROOT / "docs" / "ros-interface.md").read_text()
+    readme = (ROOT / "README.md").read_text()
+    rows = {line.split("|")[1].strip(): line for line in page.splitlines() if line.startswith("| `")}
+    for name in registry.names():
+        for signal, meaning in registry.law(name).SIGNALS.items():
+            assert f"`{signal}` {meaning}" in rows[f"`{name}`"], (name, signal)
+    for topic in (interface.ROBOT_DESCRIPTION, interface.TF):
+        assert f"| `{topic}` |" in page and f"| `{topic}` |" in readme, topic
