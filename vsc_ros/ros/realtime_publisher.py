@@ -28,6 +28,7 @@ from trajectory_msgs.msg import JointTrajectory
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros.messages import ns_to_stamp, reference_chunk_bytes
 from vsc_ros.ros.rclpy_compat import LoopLogger
+from vsc_ros.ros.robot_description import publish_robot_description
 
 #: lockstep: periods the publisher may run ahead of what the recorder has received (half the topics' depth)
 RECORDER_WINDOW = topics.SAMPLE_DEPTH // 2
@@ -62,6 +63,7 @@ class ManagerPublisher:
         self.signals_pub = node.create_publisher(JointState, topics.SIGNALS, qos) if self.signals_every else None
         self.reference_pub = node.create_publisher(JointTrajectory, topics.REFERENCE, topics.reference_qos())
         self.info_pub = node.create_publisher(String, topics.RUN_INFO, topics.latched_qos())
+        self.description_pub = publish_robot_description(node, node.params)   # the arm for RViz / Foxglove
         self.applied_pub = node.create_publisher(JointState, topics.APPLIED_EFFORT, qos)
         self.switch_pub = node.create_publisher(String, topics.SWITCHES, qos)
         self.recorder_received = None   # joint_states the recorder reported received (lockstep flow control)
