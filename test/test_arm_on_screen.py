@@ -16,6 +16,7 @@ import pinocchio as pin
 import pytest
 
 import helpers
+from test_node_boundary import ros  # noqa: F401 - the fixture: one ROS domain, node processes, a test node
 
 ROOT = Path(__file__).resolve().parents[1]
 LAYOUT = ROOT / "docs" / "foxglove" / "vsc_ros_layout.json"
@@ -179,3 +180,44 @@ def test_the_interface_page_documents_each_laws_signals_and_the_arm_topics():
             assert f"`{signal}` {meaning}" in rows[f"`{name}`"], (name, signal)
     for topic in (interface.ROBOT_DESCRIPTION, interface.TF):
         assert f"| `{topic}` |" in page and f"| `{topic}` |" in readme, topic
+
+
+@pytest.mark.ros
+def test_the_recorder_shows_the_arm_live_as_markers_at_the_states_it_records(ros, tmp_path):  # noqa: F811
+    """Live (no tf2_msgs here): ``mcap_recorder/arm_markers`` places the URDF's visuals at the recorded state;
+    the link-2 cylinder's centre is 0.3 m along link 2 from joint 2 (the closed form), and the bag gets /tf."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+    from visualization_msgs.msg import MarkerArray
+
+    from vsc_ros.ros import interface as topics
+    from vsc_ros.ros.messages import ns_to_stamp
+
+    bag = tmp_path / "bag"
+    recorder = ros.start("mcap_recorder", "-p", f"bag_dir:={bag}", "-p", "topics:=[joint_states, robot_description]")
+    markers = ros.collect(MarkerArray, "/mcap_recorder/arm_markers", 10)
+    ready = ros.collect(String, "/mcap_recorder/ready", topics.latched_qos())
+    description = ros.node.create_publisher(String, "/robot_description", topics.latched_qos())
+    description.publish(String(data=(ROOT / "urdf" / "two_link.urdf").read_text()))
+    states = ros.node.create_publisher(JointState, topics.JOINT_STATES, topics.sample_qos())
+    ros.spin_until(lambda: ready, 20, "mcap_recorder/ready")
+    q1, q2 = 0.3, 0.5
+    for k in range(300):
+        msg = JointState(name=["joint1", "joint2"], position=[q1, q2], velocity=[0.0, 0.0])
+        ns_to_stamp(k * 1_000_000, msg.header.stamp)
+        states.publish(msg)
+        ros.spin_for(0.003)
+    ros.spin_until(lambda: markers, 10, "arm markers")
+    assert recorder.stop() is None
+    shown = markers[-1][1].markers
+    assert {m.header.frame_id for m in shown} == {"base_link"}
+    link2 = [m for m in shown if m.ns == "link2" and m.scale.z > 0.5]
+    assert len(link2) == 1 and link2[0].type == link2[0].CYLINDER
+    centre = np.array([0.6 * np.cos(q1), 0.0, 0.6 * np.sin(q1)]) + 0.3 * np.array([np.cos(q1 + q2), 0.0,
+                                                                                   np.sin(q1 + q2)])
+    p = link2[0].pose.position
+    np.testing.assert_allclose([p.x, p.y, p.z], centre, atol=1e-9)
+    np.testing.assert_allclose([link2[0].scale.x, link2[0].scale.z], [0.06, 0.6], atol=1e-12)
+    types, messages = _messages(bag)
+    assert types["/tf"] == "tf2_msgs/msg/TFMessage"
+    assert sum(topic == "/tf" for topic, _, _ in messages) == 30

@@ -12,23 +12,34 @@ robot_state_publisher would have sent it: every ``TF_EVERY``-th ``joint_states``
 publish time), serialized as CDR by the rosbags Jazzy type store and stored under the real type name, schema
 and type hash, so ``ros2 bag play``, RViz and Foxglove read it as ``/tf``. The forward kinematics run in the
 recorder's take, not on the plant's 1 kHz loop.
+
+Live, the recorder also publishes ``~/arm_markers`` (``visualization_msgs/MarkerArray``, at most every
+``LIVE_PERIOD_S`` of wall time): the URDF's primitive visuals posed in ``base_link`` at the newest of those
+states, which RViz (fixed frame ``base_link``) and Foxglove draw without any ``/tf``.
 """
 from __future__ import annotations
 
 import functools
+import time
 
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from visualization_msgs.msg import Marker, MarkerArray
 
 from vsc_ros.core.models.link_frames import LinkFrames, description_file
 from vsc_ros.ros import interface as topics
 
-__all__ = ["TF_EVERY", "TF_TYPE", "BagTfWriter", "publish_robot_description"]
+__all__ = ["ARM_MARKERS", "LIVE_PERIOD_S", "TF_EVERY", "TF_TYPE", "BagTfWriter", "arm_markers",
+           "publish_robot_description"]
 
 #: one ``/tf`` message per this many recorded states (1 kHz states: 100 Hz of frames)
 TF_EVERY = 10
 TF_TYPE = "tf2_msgs/msg/TFMessage"
+#: the live marker view: its topic (the recorder's) and at most one message per this many s of wall time
+ARM_MARKERS = "~/arm_markers"
+LIVE_PERIOD_S = 0.1
+_SHAPES = {"box": Marker.CUBE, "cylinder": Marker.CYLINDER, "sphere": Marker.SPHERE}
 
 
 def publish_robot_description(node, params: dict):
@@ -54,8 +65,9 @@ def _store():
 class BagTfWriter:
     """``/tf`` into a bag from the recorded ``robot_description`` and ``joint_states`` (CDR in, CDR out)."""
 
-    def __init__(self, writer, tf_topic: str = topics.TF, every: int = TF_EVERY):
+    def __init__(self, writer, tf_topic: str = topics.TF, every: int = TF_EVERY, live=None):
         self.writer, self.topic, self.every = writer, tf_topic, int(every)
+        self.live, self._live_sent = live, 0.0   # a MarkerArray publisher, or None
         self.frames: LinkFrames | None = None
         self.error = ""
         self.states = 0
@@ -75,6 +87,10 @@ class BagTfWriter:
         state = deserialize_message(data, JointState)
         self.writer.write(self.topic, self.encode(state), log_time, publish_time)
         self.written += 1
+        now = time.monotonic()
+        if self.live is not None and now - self._live_sent >= LIVE_PERIOD_S:
+            self._live_sent = now
+            self.live.publish(arm_markers(self.frames, state))
 
     def encode(self, state: JointState) -> bytes:
         store = _store()
@@ -89,3 +105,29 @@ class BagTfWriter:
                                                                w=float(r[3]))))
             for parent, child, p, r in self.frames.transforms(self.frames.q_of(state.name, state.position))]
         return bytes(store.serialize_cdr(T[TF_TYPE](transforms=transforms), TF_TYPE))
+
+
+def arm_markers(frames: LinkFrames, state: JointState) -> MarkerArray:
+    """The URDF's primitive visuals at ``state``'s joint angles, in the root link's frame (``base_link``)."""
+    markers = []
+    root = frames.edges[0][0] if frames.edges else "base_link"
+    for i, (visual, pose) in enumerate(frames.visual_poses(frames.q_of(state.name, state.position))):
+        marker = Marker(type=_SHAPES[visual.shape], action=Marker.ADD, id=i, ns=visual.link, frame_locked=False)
+        marker.header.frame_id = root
+        marker.header.stamp = state.header.stamp
+        x, y, z = (float(v) for v in pose.translation)
+        qx, qy, qz, qw = (float(v) for v in pin_quaternion(pose))
+        marker.pose.position.x, marker.pose.position.y, marker.pose.position.z = x, y, z
+        marker.pose.orientation.x, marker.pose.orientation.y = qx, qy
+        marker.pose.orientation.z, marker.pose.orientation.w = qz, qw
+        marker.scale.x, marker.scale.y, marker.scale.z = visual.scale
+        marker.color.r, marker.color.g, marker.color.b, marker.color.a = visual.rgba
+        markers.append(marker)
+    return MarkerArray(markers=markers)
+
+
+def pin_quaternion(pose) -> tuple[float, float, float, float]:
+    """x, y, z, w of a Pinocchio SE3's rotation."""
+    import pinocchio as pin
+
+    return tuple(pin.Quaternion(pose.rotation).coeffs())

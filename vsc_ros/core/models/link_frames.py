@@ -13,12 +13,13 @@ Appendix arm, no URDF of its own) is drawn with ``urdf/two_link.urdf``, the phys
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-__all__ = ["LinkFrames", "description_file"]
+__all__ = ["LinkFrames", "Visual", "description_file"]
 
 #: arm name -> the shipped URDF that draws it (``urdf`` arms: their own ``urdf_file``)
 _DRAWN_WITH = {"two_link": "two_link", "two_link_urdf": "two_link", "puma560": "puma560",
@@ -38,6 +39,51 @@ def description_file(arm: str, urdf_file: str = "") -> Path:
     return urdf_path(_DRAWN_WITH[arm])
 
 
+@dataclass(frozen=True)
+class Visual:
+    """One ``<visual>`` of a URDF link: a primitive (``box``, ``cylinder``, ``sphere``; meshes are left out), its
+    full extent along x, y, z in m (a cylinder's axis is z), its pose in the link frame and its colour."""
+    link: str
+    shape: str
+    scale: tuple[float, float, float]
+    origin: pin.SE3
+    rgba: tuple[float, float, float, float]
+
+
+def _origin(element) -> pin.SE3:
+    origin = element.find("origin") if element is not None else None
+    xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
+    rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
+    return pin.SE3(pin.rpy.rpyToMatrix(*rpy), np.array(xyz))
+
+
+def _visuals(root) -> list[Visual]:
+    colours = {m.get("name"): m.find("color").get("rgba") for m in root.findall("material")
+               if m.find("color") is not None}
+    out = []
+    for link in root.iter("link"):
+        for visual in link.findall("visual"):
+            geometry = visual.find("geometry")
+            shape = next(iter(geometry), None) if geometry is not None else None
+            if shape is None or shape.tag not in ("box", "cylinder", "sphere"):
+                continue
+            if shape.tag == "box":
+                scale = tuple(float(v) for v in shape.get("size").split())
+            elif shape.tag == "cylinder":
+                r = float(shape.get("radius"))
+                scale = (2 * r, 2 * r, float(shape.get("length")))
+            else:
+                scale = (2 * float(shape.get("radius")),) * 3
+            material = visual.find("material")
+            rgba = "0.7 0.7 0.7 1"
+            if material is not None:
+                colour = material.find("color")
+                rgba = colour.get("rgba") if colour is not None else colours.get(material.get("name"), rgba)
+            out.append(Visual(link.get("name"), shape.tag, scale, _origin(visual),
+                              tuple(float(v) for v in rgba.split())))
+    return out
+
+
 class LinkFrames:
     """Parent-to-child link transforms of a URDF at given joint angles (by joint name)."""
 
@@ -54,6 +100,8 @@ class LinkFrames:
             for link in (parent, child):
                 if link not in self._frame:
                     self._frame[link] = self.model.getFrameId(link, pin.FrameType.BODY)
+        #: the links' primitive ``<visual>`` geometry (what a live marker view draws)
+        self.visuals = _visuals(root)
         #: joint name -> index into Pinocchio's q (one-angle joints)
         self.q_index = {self.model.names[j]: self.model.joints[j].idx_q for j in range(1, self.model.njoints)}
 
@@ -75,3 +123,9 @@ class LinkFrames:
             out.append((parent, child, np.array(relative.translation),
                         np.array(pin.Quaternion(relative.rotation).coeffs())))   # coeffs(): x, y, z, w
         return out
+
+    def visual_poses(self, q) -> list[tuple[Visual, pin.SE3]]:
+        """Every visual with its pose in the root link's frame at ``q``."""
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return [(v, self.data.oMf[self.model.getFrameId(v.link, pin.FrameType.BODY)] * v.origin)
+                for v in self.visuals]

@@ -35,13 +35,14 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
 
 from vsc_ros.bag.writer import BackgroundWriter, BagWriter
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, report_counts
 from vsc_ros.ros.params import declare_own_parameters
 from vsc_ros.ros.rclpy_compat import LoopLogger
-from vsc_ros.ros.robot_description import BagTfWriter
+from vsc_ros.ros.robot_description import ARM_MARKERS, BagTfWriter
 from vsc_ros.ros.runtime import run_node
 
 _TYPES = {JointState: "sensor_msgs/msg/JointState", JointTrajectory: "trajectory_msgs/msg/JointTrajectory",
@@ -121,7 +122,8 @@ class McapRecorder(Node):
                 self.subscriptions_by_topic[resolved] = subscription
             self.frames_from = {self.resolve_topic_name(name): name for name in
                                 (topics.ROBOT_DESCRIPTION, topics.JOINT_STATES)}
-            self.tf = (BagTfWriter(self.writer, self.resolve_topic_name(topics.TF))
+            self.tf = (BagTfWriter(self.writer, self.resolve_topic_name(topics.TF),
+                                   live=self.create_publisher(MarkerArray, ARM_MARKERS, 1))
                        if set(self.frames_from) <= set(self.received) else None)
             if self.inbox is not None:
                 self._empty_takes = 0
