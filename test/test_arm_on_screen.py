@@ -221,3 +221,31 @@ def test_the_recorder_shows_the_arm_live_as_markers_at_the_states_it_records(ros
     types, messages = _messages(bag)
     assert types["/tf"] == "tf2_msgs/msg/TFMessage"
     assert sum(topic == "/tf" for topic, _, _ in messages) == 30
+
+
+def test_the_bag_types_tf_as_rosidl_would_from_tfmessage_msg(tmp_path):
+    """The bundled ``TFMessage.msg`` (tf2_msgs has no wheel here) and its type hash: rosidl's own generators
+    (rosidl_adapter .msg -> .idl, rosidl_generator_type_description) give the hash the bag stores."""
+    import sys
+
+    from rosidl_adapter.msg import convert_msg_to_idl
+    from rosidl_generator_type_description import generate_type_hash
+
+    from vsc_ros.bag import msgdefs
+
+    package = tmp_path / "tf2_msgs"
+    (package / "msg").mkdir(parents=True)
+    (package / "msg" / "TFMessage.msg").write_text(msgdefs.BUNDLED["tf2_msgs/TFMessage"])
+    convert_msg_to_idl(package, "tf2_msgs", Path("msg/TFMessage.msg"), package / "idl" / "msg")
+    share = Path(sys.prefix) / "share"
+    arguments = tmp_path / "arguments.json"
+    arguments.write_text(json.dumps({
+        "package_name": "tf2_msgs", "output_dir": str(tmp_path / "out"),
+        "idl_tuples": [f"{package / 'idl'}:msg/TFMessage.idl"],
+        "include_paths": [f"{p}:{share / p}" for p in ("geometry_msgs", "std_msgs", "builtin_interfaces")]}))
+    generate_type_hash(str(arguments))
+    rosidl = json.loads((tmp_path / "out" / "msg" / "TFMessage.json").read_text())["type_hashes"][0]
+    assert rosidl["type_name"] == "tf2_msgs/msg/TFMessage"
+    assert msgdefs.type_hash("tf2_msgs/msg/TFMessage") == rosidl["hash_string"]
+    assert msgdefs.full_definition("tf2_msgs/msg/TFMessage").startswith(
+        f"geometry_msgs/TransformStamped[] transforms\n\n{msgdefs.SEPARATOR}\nMSG: geometry_msgs/TransformStamped\n")
