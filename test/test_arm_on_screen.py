@@ -200,7 +200,10 @@ def test_the_recorder_shows_the_arm_live_as_markers_at_the_states_it_records(ros
     description = ros.node.create_publisher(String, "/robot_description", topics.latched_qos())
     description.publish(String(data=(ROOT / "urdf" / "two_link.urdf").read_text()))
     states = ros.node.create_publisher(JointState, topics.JOINT_STATES, topics.sample_qos())
+    received = ros.collect(String, "/mcap_recorder/received", 10)
     ros.spin_until(lambda: ready, 20, "mcap_recorder/ready")
+    ros.spin_until(lambda: any(json.loads(m.data).get("/robot_description") for _, m in received), 10,
+                   "the recorder to hold the URDF")
     q1, q2 = 0.3, 0.5
     for k in range(300):
         msg = JointState(name=["joint1", "joint2"], position=[q1, q2], velocity=[0.0, 0.0])

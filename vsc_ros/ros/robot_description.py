@@ -43,14 +43,15 @@ _SHAPES = {"box": Marker.CUBE, "cylinder": Marker.CYLINDER, "sphere": Marker.SPH
 
 
 def publish_robot_description(node, params: dict):
-    """Publish the URDF of ``params``' arm on ``robot_description`` (latched); the publisher, or None with a
-    warning when no URDF draws the arm (the run goes on without one)."""
+    """Publish the URDF of ``params``' arm on ``robot_description`` (latched) and return the publisher. It is
+    there even when no URDF draws the arm (a warning, nothing published): the recorder waits for a publisher of
+    every topic of the run, and it matching this one means the latched URDF reaches it before the first state."""
+    publisher = node.create_publisher(String, topics.ROBOT_DESCRIPTION, topics.latched_qos())
     try:
         text = description_file(params.get("arm", ""), params.get("urdf_file", "") or "").read_text()
     except (ValueError, OSError) as error:
         node.get_logger().warning(f"no robot_description: {error}")
-        return None
-    publisher = node.create_publisher(String, topics.ROBOT_DESCRIPTION, topics.latched_qos())
+        return publisher
     publisher.publish(String(data=text))
     return publisher
 

@@ -8,7 +8,7 @@ whose callbacks get no message info, the receive time). ``~/received`` (JSON, to
 out every 20 ms while it changes (vsc_manager's lockstep paces itself by it). When every subscription it needs
 sees a publisher it publishes ``~/ready`` (latched), which ``plant_sim`` can wait for so the first sample is recorded
 too: with ``topics`` given (``vsc-ros run`` gives the exact list of the run) every one of them but ``/diagnostics``
-and the latched ``robot_description``; without, the
+(so the latched ``robot_description`` is there before the first state); without, the
 loop's own (``joint_states``, ``reference``, ``run_info`` and one effort command form). ``max_bag_size``
 (bytes) and ``max_bag_duration`` (s) split the bag into several files as rosbag2's recorder does.
 
@@ -230,9 +230,7 @@ class McapRecorder(Node):
             return self.subscriptions_by_topic[topic].get_publisher_count() >= (wanted if topic in commands else 1)
 
         if self.explicit_topics:
-            # robot_description is latched (a late one is still recorded) and absent for an arm no URDF draws
-            optional = (self.resolve_topic_name(topics.DIAGNOSTICS), self.resolve_topic_name(topics.ROBOT_DESCRIPTION))
-            ready = all(matched(t) for t in self.subscriptions_by_topic if t not in optional)
+            ready = all(matched(t) for t in self.subscriptions_by_topic if not t.endswith(topics.DIAGNOSTICS))
         else:
             loop = [by_relative[name] for name in (topics.JOINT_STATES, topics.REFERENCE, topics.RUN_INFO)]
             ready = all(matched(t) for t in loop) and any(matched(t) for t in commands)
