@@ -5,7 +5,7 @@ description_file`), a ``std_msgs/String``, reliable + transient local, depth 1, 
 offers it: RViz's RobotModel and Foxglove's 3D panel read it, and a late joiner gets it.
 
 ``/tf`` (``tf2_msgs/msg/TFMessage``) has no Python type support here: ``tf2_msgs`` has no wheel, and building
-it needs the ament/rosidl CMake tool chain and a C compiler at install time. rclpy cannot publish a type
+it from its ``.msg`` is a CMake build (ament_cmake, rosidl, a C compiler) at install time. rclpy cannot publish a type
 without its type support, so no node here sends ``/tf`` live. The recorder writes it into the bag instead, as
 robot_state_publisher would have sent it: every ``TF_EVERY``-th ``joint_states`` it records becomes one
 ``TFMessage`` (the link frames at those joint angles, stamped with the state's stamp, the same log and
