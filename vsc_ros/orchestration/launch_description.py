@@ -17,6 +17,10 @@ Usage on a colcon install::
         [compose:=true|false] [respawn:=false|true] [standby:=false|true] [duration:=S]
     ros2 launch vsc_ros vsc_scenario.launch.py scenario:=ivsc_puma560 [mode:=...] [record:=...] [bag_dir:=...]
     ros2 launch vsc_ros vsc_scenario.launch.py scenario:=/path/to/my_arm.yaml [...]
+        [params_file:=FILE] [set:="sliding_mode.beta=[60.0,60.0];duration=2.0"] [manager:=true controllers:=A,B]
+
+``params_file:=`` and ``set:=`` go on top of the scenario file, in that order, checked before any node starts
+(:mod:`vsc_ros.orchestration.launch_overrides`); ``controllers:=`` is ``vsc_manager``'s list of loaded laws.
 
 ``standby:=true`` (realtime, separate processes) adds the hot-standby controller ``<controller>_standby`` (the
 same executable under its own node name, :mod:`vsc_ros.core.redundancy`), as ``vsc-ros run --standby``.
@@ -36,7 +40,7 @@ import os
 from pathlib import Path
 
 from vsc_ros import scenarios
-from vsc_ros.orchestration import plan
+from vsc_ros.orchestration import launch_overrides, plan
 from vsc_ros.ros import interface
 from vsc_ros.ros.interface import CONTAINER, DEFAULT_MODE, MODES, PACKAGE, PLANT_NODE
 
@@ -99,6 +103,20 @@ def _arguments(bag_dir_default: str) -> list:
             description="true: the plant exits 0 for a run that got to its end without being controlled "
                         "throughout (else exit status 3 with one line, as vsc-ros run)"),
         DeclareLaunchArgument(
+            "params_file", default_value="",
+            description="a ROS 2 parameter file given to every node after the scenario's (rcl: the later value "
+                        "wins); checked before any node starts"),
+        DeclareLaunchArgument(
+            "set", default_value="",
+            description="scenario parameters on top, NAME=VALUE separated by ';' (as vsc-ros run --set), e.g. "
+                        "set:=\"sliding_mode.beta=[60.0,60.0];duration=2.0\"; an unknown name or a bad value "
+                        "fails the launch with one line"),
+        DeclareLaunchArgument(
+            "controllers", default_value="",
+            description="manager:=true: the controllers vsc_manager loads, comma-separated (its 'controllers' "
+                        "parameter; the scenario's is always loaded), so that `ros2 param set /vsc_manager "
+                        "active_controller NAME` can switch to them"),
+        DeclareLaunchArgument(
             "bag_dir", default_value=bag_dir_default,
             description="bag directory mcap_recorder creates (must not exist or be empty)"
                         + ("" if bag_dir_default else "; empty: runs/<scenario>-<time> under the cwd")),
@@ -107,49 +125,62 @@ def _arguments(bag_dir_default: str) -> list:
 
 def run_parameters(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
                    respawn: bool = False, duration: str = "", manager: bool = False,
-                   allow_degraded: bool = False, standby: bool = False,
-                   compose: bool = False) -> tuple[str, dict[str, dict]]:
-    """The scenario file and node -> its run parameters (:func:`vsc_ros.orchestration.plan.node_parameters`).
+                   allow_degraded: bool = False, standby: bool = False, compose: bool = False,
+                   params_file: str = "", assignments=(), controllers: str = "") -> tuple[list[str], dict[str, dict]]:
+    """(the ROS arguments every node process gets first, node -> its run parameters
+    (:func:`vsc_ros.orchestration.plan.node_parameters`)): the scenario file, ``params_file``, then the ``set:=``
+    values as rules for every node (:func:`ros_arguments` puts the run parameters after them).
 
-    ``duration`` (s, as text; empty: the scenario's) is checked as ``vsc-ros run --duration`` checks it
-    (``ScenarioError``: not a number, or no whole number of control periods) and given to every node that
-    declares the scenario's parameters, as ``vsc-ros run`` writes it into their parameter file. ``standby``:
-    the hot-standby controller too (``ScenarioError`` in lockstep, composed or with the manager).
+    ``params_file``, ``assignments`` (``NAME=VALUE``, as ``vsc-ros run --set``) and ``duration`` (s, as text;
+    empty: the scenario's) are checked on the merged scenario as ``vsc-ros run`` checks its options
+    (``ScenarioError``, one line: an unknown name, a bad value, no whole number of control periods); the
+    controller executable is the merged scenario's. ``duration`` goes to every node that declares the scenario's
+    parameters, as ``vsc-ros run`` writes it into their parameter file. ``standby``: the hot-standby controller
+    too (``ScenarioError`` in lockstep, composed or with the manager). ``controllers`` (comma-separated, with
+    ``manager``): ``vsc_manager``'s ``controllers``.
     """
     parameter_file = scenario_parameter_file(scenario)
-    loaded = scenarios.load(parameter_file)
+    if duration:
+        assignments = [*assignments, f"duration={duration}"]
+    loaded, changed = launch_overrides.effective_scenario(parameter_file, params_file, assignments)
+    if controllers and not manager:
+        raise scenarios.ScenarioError("controllers:= is vsc_manager's: it needs manager:=true")
     try:
         if standby:
             plan.check_standby(mode, compose, manager)
-        per_node = plan.node_parameters(loaded["controller"], mode,
-                                        (bag_dir or default_bag_dir(scenario)) if record else None, respawn=respawn,
-                                        manager={} if manager else None, allow_degraded=allow_degraded,
-                                        standby=standby, compose=compose)
+        per_node = plan.node_parameters(
+            loaded["controller"], mode, (bag_dir or default_bag_dir(scenario)) if record else None, respawn=respawn,
+            manager=({"controllers": launch_overrides.manager_controllers(controllers, loaded["controller"])}
+                     if controllers else {}) if manager else None,
+            allow_degraded=allow_degraded, standby=standby, compose=compose)
     except ValueError as error:
+        if isinstance(error, scenarios.ScenarioError):
+            raise
         raise scenarios.ScenarioError(f"standby:=true: {error}" if standby else str(error)) from None
     if duration:
-        overridden = scenarios.apply_overrides(loaded, [f"duration={duration}"])
-        scenarios.sample_count(overridden)   # a whole number of control periods, or ScenarioError
-        checked = overridden["duration"]
+        changed.pop("duration", None)
         for name, values in per_node.items():
             if interface.spec_of(name).role != "recorder":
-                values["duration"] = float(checked)
-    return parameter_file, per_node
+                values["duration"] = float(loaded["duration"])
+    leading = ["--params-file", parameter_file, *(["--params-file", os.path.abspath(params_file)] if params_file
+                                                  else []), *launch_overrides.global_rules(changed)]
+    return leading, per_node
 
 
 def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
                    respawn: bool = False, duration: str = "", manager: bool = False,
-                   allow_degraded: bool = False, standby: bool = False) -> list:
+                   allow_degraded: bool = False, standby: bool = False, **layers) -> list:
     """The ``launch_ros`` Node actions of one scenario in the node table's start order, the plant last.
 
     Every node gets the scenario file, then its run parameters from :func:`run_parameters`
     (:func:`ros_arguments`), the very values ``vsc-ros run`` gives it (``mode`` only to the nodes that declare it;
-    ``use_sim_time`` only in lockstep, where the plant publishes ``/clock``).
+    ``use_sim_time`` only in lockstep, where the plant publishes ``/clock``). ``layers``: :func:`run_parameters`'s
+    ``params_file``, ``assignments`` and ``controllers``.
     """
     from launch_ros.actions import Node
 
     parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration, manager,
-                                              allow_degraded, standby)
+                                              allow_degraded, standby, **layers)
     restarted = set(plan.respawnable(per_node)) if respawn else set()
     environment = plan.fault_tolerant_environment(respawn, standby)
     # a standby runs its primary's executable under its own name (launch_ros remaps __node)
@@ -171,10 +202,11 @@ def _ends_the_launch(process) -> object:
 
 def scenario_actions(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
                      respawn: bool = False, duration: str = "", manager: bool = False,
-                     allow_degraded: bool = False, standby: bool = False) -> list:
+                     allow_degraded: bool = False, standby: bool = False, **layers) -> list:
     """The nodes of :func:`scenario_nodes` and the handler that ends the launch when the plant (or the
     manager) exits."""
-    nodes = scenario_nodes(scenario, mode, record, bag_dir, respawn, duration, manager, allow_degraded, standby)
+    nodes = scenario_nodes(scenario, mode, record, bag_dir, respawn, duration, manager, allow_degraded, standby,
+                           **layers)
     plant = nodes[-1]  # the node table starts the plant (the manager) last
     return [*nodes, _ends_the_launch(plant)]
 
@@ -196,19 +228,21 @@ def node_parameter_rules(per_node: dict[str, dict]) -> list[str]:
     return rules
 
 
-def ros_arguments(parameter_file: str, per_node: dict[str, dict]) -> list[str]:
-    """The ROS arguments of a node process: the scenario file, then the run parameters of its nodes.
+def ros_arguments(leading, per_node: dict[str, dict]) -> list[str]:
+    """The ROS arguments of a node process: ``leading`` (a scenario file's path, or :func:`run_parameters`'s
+    files and rules), then the run parameters of its nodes.
 
     rcl lets the later of two values of a parameter win, so the run parameters (a ``duration:=`` among
-    them) come after the file. As command-line rules rather than launch_ros ``parameters`` dicts, which
+    them) come after the files and the ``set:=`` rules. As command-line rules rather than launch_ros ``parameters`` dicts, which
     launch_ros writes to ``/tmp/launch_params_*`` files that nobody removes: this launch leaves no file.
     """
-    return ["--params-file", parameter_file, *node_parameter_rules(per_node)]
+    leading = ["--params-file", leading] if isinstance(leading, str) else list(leading)
+    return [*leading, *node_parameter_rules(per_node)]
 
 
 def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str, respawn: bool = False,
                      duration: str = "", manager: bool = False, allow_degraded: bool = False,
-                     standby: bool = False) -> list:
+                     standby: bool = False, **layers) -> list:
     """The scenario's nodes composed in one ``vsc_container`` process, and the handler that ends the launch.
 
     A node refuses a parameter it does not declare, so the per-node values (``mode`` for plant and
@@ -219,7 +253,7 @@ def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str, respa
     from launch_ros.actions import Node
 
     parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration, manager,
-                                              allow_degraded, standby, compose=True)
+                                              allow_degraded, standby, compose=True, **layers)
     container = Node(package=PACKAGE, executable=CONTAINER.executable, arguments=list(per_node), output="screen",
                      ros_arguments=ros_arguments(parameter_file, per_node))
     return [container, _ends_the_launch(container)]
@@ -238,9 +272,13 @@ def _actions_from_context(context, scenario: str | None = None) -> list:
     manager = LaunchConfiguration("manager").perform(context) == "true"
     allowed = LaunchConfiguration("allow_degraded").perform(context) == "true"
     standby = LaunchConfiguration("standby").perform(context) == "true"
+    layers = {"params_file": LaunchConfiguration("params_file").perform(context).strip(),
+              "assignments": launch_overrides.split_assignments(LaunchConfiguration("set").perform(context)),
+              "controllers": LaunchConfiguration("controllers").perform(context).strip()}
     if LaunchConfiguration("compose").perform(context) == "true":
-        return composed_actions(scenario, mode, record, bag_dir, respawn, duration, manager, allowed, standby)
-    return scenario_actions(scenario, mode, record, bag_dir, respawn, duration, manager, allowed, standby)
+        return composed_actions(scenario, mode, record, bag_dir, respawn, duration, manager, allowed, standby,
+                                **layers)
+    return scenario_actions(scenario, mode, record, bag_dir, respawn, duration, manager, allowed, standby, **layers)
 
 
 def scenario_launch_description(scenario: str):
