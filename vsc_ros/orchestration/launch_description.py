@@ -233,8 +233,9 @@ def ros_arguments(leading, per_node: dict[str, dict]) -> list[str]:
     files and rules), then the run parameters of its nodes.
 
     rcl lets the later of two values of a parameter win, so the run parameters (a ``duration:=`` among
-    them) come after the files and the ``set:=`` rules. As command-line rules rather than launch_ros ``parameters`` dicts, which
-    launch_ros writes to ``/tmp/launch_params_*`` files that nobody removes: this launch leaves no file.
+    them) come after the files and the ``set:=`` rules. As command-line rules rather than launch_ros
+    ``parameters`` dicts, which launch_ros writes to ``/tmp/launch_params_*`` files that nobody removes: this
+    launch leaves no file.
     """
     leading = ["--params-file", leading] if isinstance(leading, str) else list(leading)
     return [*leading, *node_parameter_rules(per_node)]
