@@ -163,6 +163,8 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
             by_role[role].update(values)
     if mode == "realtime" and not compose:
         by_role["recorder"]["nice"] = BACKGROUND_NICE
+    for role in ("controller", "trajectory", "recorder"):   # the run's starter stops them, the recorder last
+        by_role[role]["exit_with_plant"] = False
     per_node = {}
     for name in run_nodes(controller, record):
         per_node[name] = dict(by_role[interface.NODE[name].role])
@@ -181,6 +183,7 @@ def _manager_parameters(controller, mode, bag_dir, start_timeout, progress, reco
     if bag_dir is None:
         return parameters
     return {interface.RECORDER_NODE: {"bag_dir": str(bag_dir), "controller": controller, "use_sim_time": False,
+                                      "exit_with_plant": False,
                                       "topics": manager_topics(signals_every), **(recorder_parameters or {})},
             **parameters}
 

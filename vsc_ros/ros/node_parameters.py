@@ -52,6 +52,9 @@ _LOCK = _own("lock_memory", "bool", False, "mlockall the process's memory (contr
              read_only=True)
 #: the scheduling parameters of a loop node (plant, controller): vsc_ros.runtime.scheduling.apply_scheduling
 SCHEDULING = ("thread_priority", "cpu_affinity", "lock_memory")
+_EXIT_WITH_PLANT = _own("exit_with_plant", "bool", True, "end this process (status 0) once plant_sim has finished "
+                        "the run or is gone (nodes started by hand; vsc-ros run and ros2 launch stop the nodes "
+                        "themselves and set it false)", read_only=True)
 _NICE = _own("nice", "integer", 0, "niceness of the process's threads (0: as started; 1-19: yield the CPU to the "
              "loop's nodes when both want one; applied in a process of its own only: runtime.apply_niceness)",
              minimum=0, maximum=19, read_only=True)
@@ -61,7 +64,7 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {
     "controller": [
         _own("mode", "string", DEFAULT_MODE, "lockstep: answer each state once the reference covers it; "
              "realtime: answer each state at once", choices=MODES, read_only=True),
-        _PRIORITY, _AFFINITY, _LOCK,
+        _PRIORITY, _AFFINITY, _LOCK, _EXIT_WITH_PLANT,
         _own("stale_periods", "integer", 50, "state older than this many control periods (wall time) is stale",
              minimum=1, maximum=1_000_000),
         _own("stale_action", "string", "zero", "on stale state or a reference that does not cover the state: "
@@ -163,7 +166,7 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {
              read_only=True),
     ],
     "trajectory": [
-        _NICE,
+        _NICE, _EXIT_WITH_PLANT,
         _own("trajectory.horizon", "double", 0.5, "s of reference kept published ahead of the run's present",
              minimum=1e-3, maximum=60.0, read_only=True),
         _own("trajectory.points_per_message", "integer", 20, "control samples per reference chunk",
@@ -172,7 +175,7 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {
              read_only=True),
     ],
     "recorder": [
-        _NICE,
+        _NICE, _EXIT_WITH_PLANT,
         _own("bag_dir", "string", "", "bag directory to create (must not exist or be empty)", read_only=True),
         _own("controller", "string", "tvsc", "scenario controller: chooses the <controller>/signals topic",
              choices=CONTROLLER_KINDS, read_only=True),

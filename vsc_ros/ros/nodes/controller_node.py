@@ -41,6 +41,7 @@ from vsc_ros.ros.messages import JointStateCodec, ns_to_stamp, state_vectors
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
 from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.reference_buffer import ReferenceBuffer
+from vsc_ros.ros.run_end import PlantEndWatch
 from vsc_ros.ros.runtime import node_scheduling, steady_clock
 from vsc_ros.ros.standby import CATCH_UP_DEPTH, StandbyRole
 
@@ -85,6 +86,7 @@ class ControllerNode(Node):
         self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
         self.watchdog = None
         self.start_watchdog(self.get_parameter("stale_periods").value)
+        self.run_end = PlantEndWatch(self, "controller")
 
     def _create_interfaces(self) -> None:
         """Effort outputs per ``command_interface``, the inputs (state, reference chunks, run_info)."""

@@ -36,6 +36,7 @@ from vsc_ros.bag.writer import BackgroundWriter, BagWriter
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, report_counts
 from vsc_ros.ros.params import declare_own_parameters
+from vsc_ros.ros.run_end import PlantEndWatch
 from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.runtime import run_node
 
@@ -128,6 +129,7 @@ class McapRecorder(Node):
             self.ready = False
             self.ready_timer = self.create_timer(0.05, self.check_ready)
             self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
+            self.run_end = PlantEndWatch(self, "recorder")   # started by hand: the bag closes after the run
             self.exit_code = 0
         except BaseException:
             # a Ctrl-C during start-up (rclpy's handler invalidates the context: the next create_* raises) or any

@@ -45,6 +45,7 @@ from vsc_ros.ros.plant_report import judge_run, plant_diagnostics, plant_report
 from vsc_ros.ros.plant_safe_stop import PlantSafeStop
 from vsc_ros.ros.plant_start import PlantStart
 from vsc_ros.ros.rclpy_compat import LoopLogger
+from vsc_ros.ros.run_end import PlantEndAnnouncer
 from vsc_ros.ros.runtime import node_scheduling, run_node
 
 
@@ -80,6 +81,7 @@ class PlantSim(PlantSafeStop, Node):
         self._reset_counters()
         self.diagnostics = DiagnosticsPublisher(self, lambda: plant_diagnostics(self))
         self.publish_run_info()
+        self.run_end = PlantEndAnnouncer(self)   # plant_sim/finished for nodes started by hand (ros2 run)
         # one run: this plant, one controller, one trajectory node (a second is another run on the domain)
         # the plant's own topics stay at one: a second plant is a second run
         restartable = 1 + self.respawn_allowance + int(self.standby)
@@ -429,9 +431,11 @@ class PlantSim(PlantSafeStop, Node):
             self.run_lockstep()
         else:
             self.run_realtime()
+        self.run_end.announce()
         judge_run(self)
 
     def on_shutdown(self) -> None:
+        self.run_end.announce()   # also after a failure or a stop: the run is over either way
         report_counts(self.get_name(), self.published, self.received, plant_report(self))
 
 

@@ -38,6 +38,7 @@ from vsc_ros.ros.diagnostics import report_counts
 from vsc_ros.ros.interface import stamp_to_ns
 from vsc_ros.ros.messages import ns_to_stamp, reference_chunk_bytes
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, require
+from vsc_ros.ros.run_end import PlantEndWatch
 from vsc_ros.ros.runtime import run_node
 
 
@@ -76,6 +77,7 @@ class TrajectoryPublisher(Node):
         # would hold up a composed process's executor)
         self.create_timer(min(self.horizon / 4, self.chunk * self.period / 2), self.publish_ahead)
         self.add_on_set_parameters_callback(self.on_parameters)
+        self.run_end = PlantEndWatch(self, "trajectory")
 
     # --- inputs -----------------------------------------------------------------------------------
     def on_run_info(self, msg: String) -> None:
