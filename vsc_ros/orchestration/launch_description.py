@@ -128,8 +128,9 @@ def run_parameters(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
                    allow_degraded: bool = False, standby: bool = False, compose: bool = False,
                    params_file: str = "", assignments=(), controllers: str = "") -> tuple[list[str], dict[str, dict]]:
     """(the ROS arguments every node process gets first, node -> its run parameters
-    (:func:`vsc_ros.orchestration.plan.node_parameters`)): the scenario file, ``params_file``, then the ``set:=``
-    values as rules for every node (:func:`ros_arguments` puts the run parameters after them).
+    (:func:`vsc_ros.orchestration.plan.node_parameters`)): the scenario file and ``params_file``; the ``set:=``
+    values and ``duration`` are among the run parameters of every node but the recorder (:func:`ros_arguments`
+    puts them after the files).
 
     ``params_file``, ``assignments`` (``NAME=VALUE``, as ``vsc-ros run --set``) and ``duration`` (s, as text;
     empty: the scenario's) are checked on the merged scenario as ``vsc-ros run`` checks its options
@@ -157,13 +158,13 @@ def run_parameters(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
         if isinstance(error, scenarios.ScenarioError):
             raise
         raise scenarios.ScenarioError(f"standby:=true: {error}" if standby else str(error)) from None
-    if duration:
-        changed.pop("duration", None)
-        for name, values in per_node.items():
-            if interface.spec_of(name).role != "recorder":
-                values["duration"] = float(loaded["duration"])
+    # node-prefixed rules, as the run parameters: rcl (Jazzy) let a second --params-file beat a later global
+    # ``-p NAME:=[...]`` array rule (measured: rclpy.init with both files, the rule's array lost)
+    for name, values in per_node.items():
+        if interface.spec_of(name).role != "recorder":
+            values.update(changed)
     leading = ["--params-file", parameter_file, *(["--params-file", os.path.abspath(params_file)] if params_file
-                                                  else []), *launch_overrides.global_rules(changed)]
+                                                  else [])]
     return leading, per_node
 
 
@@ -233,7 +234,7 @@ def ros_arguments(leading, per_node: dict[str, dict]) -> list[str]:
     files and rules), then the run parameters of its nodes.
 
     rcl lets the later of two values of a parameter win, so the run parameters (a ``duration:=`` among
-    them) come after the files and the ``set:=`` rules. As command-line rules rather than launch_ros
+    them) come after the files. As command-line rules rather than launch_ros
     ``parameters`` dicts, which launch_ros writes to ``/tmp/launch_params_*`` files that nobody removes: this
     launch leaves no file.
     """

@@ -4,7 +4,7 @@ scenario parameters, ``NAME=VALUE`` separated by ``;``, as ``vsc-ros run --set``
 ``vsc_manager`` loads).
 
 The nodes apply them in rcl's order, the later value winning: the scenario file, the parameter file, then the
-``set:=`` values as ``-p NAME:=VALUE`` rules. Here the same values are merged the same way into one scenario and
+``set:=`` values as ``-p NODE:NAME:=VALUE`` rules. Here the same values are merged the same way into one scenario and
 built (:func:`vsc_ros.scenarios.build`), as ``vsc-ros run`` does, so an unknown name or a bad value ends the
 launch with one line (``ScenarioError``) rather than a node failing mid-start.
 """
@@ -85,12 +85,3 @@ def manager_controllers(text: str, scenario_controller: str) -> list[str]:
     if scenario_controller not in names:   # the manager starts with the scenario's: it must be loaded
         names.insert(0, scenario_controller)
     return names
-
-
-def global_rules(values: dict) -> list[str]:
-    """``values`` as rcl rules for every node of the process, ``-p NAME:=VALUE`` (VALUE as YAML)."""
-    rules = []
-    for name, value in values.items():
-        text = yaml.safe_dump(value, default_flow_style=True, width=float("inf")).strip()
-        rules += ["-p", f"{name}:={text.removesuffix('...').strip()}"]
-    return rules
