@@ -25,3 +25,8 @@ def pytest_configure(config):
         "markers",
         "ros: starts ROS processes (real rclpy nodes, `vsc-ros run`, ros2 / launch); "
         'deselect with -m "not ros" for the fast loop')
+
+
+# Tests that start node processes themselves read their protocol lines (VSC_ROS_REPORT ...) from stdout, as
+# `vsc-ros run` does (it sets this for its nodes); the test of what a person sees at `ros2 launch` unsets it.
+os.environ.setdefault("VSC_ROS_PROTOCOL", "stdout")

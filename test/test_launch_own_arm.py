@@ -157,3 +157,39 @@ def test_ros2_run_by_hand_every_process_ends_by_itself_with_the_plant(install, t
     assert codes == [0, 0, 0], {name: text[-2000:] for name, text in logs.items()}
     for name in names[:2]:
         assert "plant_sim finished the run: this node ends too" in logs[name], logs[name][-2000:]
+
+
+def test_a_person_at_ros2_launch_reads_one_line_per_node_and_the_summary(install, tmp_path, ur5_scenario):  # noqa: F811
+    """No protocol line on the screen (they go to <bag>/log/protocol.txt, where vsc-ros run's reader would find
+    them whole), a human line per node, and at the end the engine, the metrics table and the bag."""
+    bag, log = tmp_path / "bag", tmp_path / "launch.log"
+    process = start(install, f"ros2 launch vsc_ros vsc_scenario.launch.py scenario:={ur5_scenario} bag_dir:={bag}",
+                    log, VSC_ROS_PROTOCOL="")
+    try:
+        code = process.wait(timeout=LAUNCH_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        code = f"still running (stopped: {stop(process)})"
+    text = log.read_text()
+    assert code == 0 and "process has died" not in text, text[-4000:]
+    print("\n" + text[-2500:])
+    assert "VSC_ROS_" not in text, [line for line in text.splitlines() if "VSC_ROS_" in line][:3]
+    assert re.search(r"\[plant_sim-\d+\] plant_sim: done; 500 periods, fresh commands 100\.00%; published "
+                     r"joint_states 500", text), text[-3000:]
+    for node in ("tvsc_controller", "trajectory_publisher", "mcap_recorder"):
+        assert re.search(rf"\[{node}-\d+\] {node}: .*published|\[{node}-\d+\] {node}: .*received", text), node
+    assert f"vsc_ros: the run has ended; plant engine rk4; bag: {bag}" in text, text[-3000:]
+    table = text[text.index("vsc_ros: the run has ended"):]
+    assert "reach s" in table and "shoulder_pan_joint" in table and "wrist_3_joint" in table, table
+    from vsc_ros.ros.protocol import reports
+
+    written = reports((bag / "log" / "protocol.txt").read_text())
+    assert sorted(r["node"] for r in written) == ["mcap_recorder", "plant_sim", "trajectory_publisher",
+                                                  "tvsc_controller"]
+    assert vsc_json("analyze", str(bag), "--no-figures")["samples"] == 500
+
+
+def test_vsc_ros_run_names_the_plant_engine(tmp_path, ur5_scenario):
+    report = vsc_json("run", str(ur5_scenario), "--duration", "0.1", "--no-record")
+    assert report["plant_engine"] == "rk4"
+    text = vsc("run", str(ur5_scenario), "--duration", "0.1", "--no-record", timeout=300)
+    assert text.returncode == 0 and "plant engine rk4" in text.stdout.splitlines()[0], text.stdout + text.stderr

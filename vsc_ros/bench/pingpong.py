@@ -159,7 +159,7 @@ def _plant_with_echo(duration: float, domain_id: int, executor: str) -> dict:
     from vsc_ros.scenarios.files import scenario_path
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               VSC_ROS_EXECUTOR=executor)
+               VSC_ROS_EXECUTOR=executor, **{protocol.VARIABLE: protocol.STDOUT})   # reports read from stdout
     echo = subprocess.Popen([sys.executable, "-m", "vsc_ros.bench.pingpong", "echo-controller"], env=env)
     try:
         plant = subprocess.run([sys.executable, "-m", "vsc_ros.ros.nodes.plant_sim", "--ros-args", "--params-file",

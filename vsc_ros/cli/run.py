@@ -68,7 +68,7 @@ def _run_report(args, outcome) -> tuple[dict, list, object]:
     nodes' reports)."""
     from vsc_ros.orchestration import bringup
 
-    report = {"scenario": outcome.scenario, "joints": [],
+    report = {"scenario": outcome.scenario, "plant_engine": outcome.plant_engine, "joints": [],
               "layout": ("manager" if args.manager else "composed" if args.compose else "separate"),
               "timing": {**outcome.timing, "cpu_cores": outcome.cpu_cores}, "domain_id": outcome.domain_id,
               "faults": outcome.faults, "plant": _plant_safety(outcome.reports)}
@@ -126,7 +126,8 @@ def _print_run(outcome, report: dict, figures: list) -> None:
     if "dropped" in timing:   # a --manager run: the one loop thread's figures
         title = _manager_title(outcome, timing)
     else:
-        title = (f"{outcome.scenario}: ROS {timing.get('mode')} run (domain {outcome.domain_id}), "
+        title = (f"{outcome.scenario}: ROS {timing.get('mode')} run (domain {outcome.domain_id}, plant engine "
+                 f"{outcome.plant_engine}), "
                  f"{timing.get('steps')} periods in {outcome.wall_s:.1f} s wall; {periods_text(timing)}; "
                  f"state-to-command latency p50 {latency.get('p50') or 0:.2f} ms, p99 {latency.get('p99') or 0:.2f} ms")
     if report["joints"]:
@@ -181,7 +182,8 @@ def _manager_options(args) -> dict | None:
 
 def _manager_title(outcome, timing: dict) -> str:
     late = timing.get("tick_lateness_us") or {}
-    text = (f"{outcome.scenario}: vsc_manager {timing.get('mode')} run (domain {outcome.domain_id}), "
+    text = (f"{outcome.scenario}: vsc_manager {timing.get('mode')} run (domain {outcome.domain_id}, plant engine "
+            f"{outcome.plant_engine}), "
             f"{timing.get('steps')} periods in {outcome.wall_s:.1f} s wall; fresh commands "
             f"{timing.get('fresh_command_ratio', 0):.2%}, queue drops {timing.get('dropped')}, loop thread "
             f"{timing.get('loop_thread_cores') or 0:.2f} cores")

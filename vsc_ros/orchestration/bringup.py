@@ -66,6 +66,7 @@ class RunOutcome:
     domain_id: int | None = None
     faults: list = field(default_factory=list)   # Fault.to_dict() of each death, stall or restart
     fault_lines: list = field(default_factory=list)   # what happened, one line each, for the summary
+    plant_engine: str = "rk4"   # the plant's integrator (scenario parameter plant.engine)
 
     @property
     def restarted_nodes(self) -> set:
@@ -253,7 +254,7 @@ def _run_graph(params: dict, options: RunOptions, bag: Path | None, log_dir: Pat
     if diverged:
         raise RunError(f"{diverged} (bag: {bag}; ROS domain {domain}; logs in {log_dir})")
     outcome = RunOutcome(params["scenario"], mode, bag, graph.reports(), log_dir, time.monotonic() - started,
-                         domain_id=domain)
+                         domain_id=domain, plant_engine=params.get("plant.engine", "rk4"))
     outcome.cpu_cores = meter.cores()
     outcome.cpu_s_by_process = meter.per_process()
     outcome.driver_thread_cpu_s = meter.driver_thread_split()

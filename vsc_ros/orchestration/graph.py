@@ -52,6 +52,7 @@ def isolated_environment(domain_id: int, log_dir: Path, discovery_range: str = "
     env["ROS_LOG_DIR"] = str(log_dir)  # rcl's own log files too, instead of ~/.ros/log
     env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
     env["PYTHONUNBUFFERED"] = "1"
+    env[protocol.VARIABLE] = protocol.STDOUT   # the bring-up reads the nodes' protocol lines from their stdout
     return env
 
 

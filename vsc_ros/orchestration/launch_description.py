@@ -40,7 +40,7 @@ import os
 from pathlib import Path
 
 from vsc_ros import scenarios
-from vsc_ros.orchestration import launch_overrides, plan
+from vsc_ros.orchestration import launch_overrides, launch_summary, plan
 from vsc_ros.ros import interface
 from vsc_ros.ros.interface import CONTAINER, DEFAULT_MODE, MODES, PACKAGE, PLANT_NODE
 
@@ -183,7 +183,8 @@ def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
     parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration, manager,
                                               allow_degraded, standby, **layers)
     restarted = set(plan.respawnable(per_node)) if respawn else set()
-    environment = plan.fault_tolerant_environment(respawn, standby)
+    environment = {**plan.fault_tolerant_environment(respawn, standby),
+                   **launch_summary.protocol_environment(per_node.get(interface.RECORDER_NODE, {}).get("bag_dir"))}
     # a standby runs its primary's executable under its own name (launch_ros remaps __node)
     return [Node(package=PACKAGE, executable=interface.spec_of(name).executable, name=name, output="screen",
                  ros_arguments=ros_arguments(parameter_file, {name: values}), respawn=name in restarted,
@@ -209,7 +210,9 @@ def scenario_actions(scenario: str, mode: str = DEFAULT_MODE, record: bool = Tru
     nodes = scenario_nodes(scenario, mode, record, bag_dir, respawn, duration, manager, allow_degraded, standby,
                            **layers)
     plant = nodes[-1]  # the node table starts the plant (the manager) last
-    return [*nodes, _ends_the_launch(plant)]
+    # the recorder is first: the run's summary once it has closed the bag
+    summary = [launch_summary.summary_handler(nodes[0], bag_dir or default_bag_dir(scenario))] if record else []
+    return [*nodes, _ends_the_launch(plant), *summary]
 
 
 def node_parameter_rules(per_node: dict[str, dict]) -> list[str]:
@@ -256,9 +259,11 @@ def composed_actions(scenario: str, mode: str, record: bool, bag_dir: str, respa
 
     parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration, manager,
                                               allow_degraded, standby, compose=True, **layers)
+    bag = per_node.get(interface.RECORDER_NODE, {}).get("bag_dir")
     container = Node(package=PACKAGE, executable=CONTAINER.executable, arguments=list(per_node), output="screen",
-                     ros_arguments=ros_arguments(parameter_file, per_node))
-    return [container, _ends_the_launch(container)]
+                     ros_arguments=ros_arguments(parameter_file, per_node),
+                     additional_env=launch_summary.protocol_environment(bag) or None)
+    return [container, _ends_the_launch(container), *([launch_summary.summary_handler(container, bag)] if bag else [])]
 
 
 def _actions_from_context(context, scenario: str | None = None) -> list:

@@ -12,12 +12,16 @@ bring-up, :mod:`vsc_ros.orchestration.bringup`; the ping-pong bench) cannot drif
 * ``VSC_ROS_FAILSAFE <zero|hold|brake> <simulated s> <monotonic s>``: the plant entered its command-timeout
   action (once per outage).
 
-Plain text on stdout rather than a ROS topic: the reader must get it from a node that is shutting down
-or has just died, and from processes of another domain.
+Plain text rather than a ROS topic: the reader must get it from a node that is shutting down or has just
+died, and from processes of another domain. Where the lines go is the starter's choice, :data:`VARIABLE` in the
+node's environment: ``stdout`` (``vsc-ros run`` and the benches, which read them there); a file path (appended:
+``ros2 launch`` of a recorded run puts them in ``<bag_dir>/log/protocol.txt``); unset or empty (a person at
+``ros2 run``): none, and the shutdown report as one human line on stdout instead (:func:`human_report`).
 """
 from __future__ import annotations
 
 import json
+import os
 import time
 
 REPORT = "VSC_ROS_REPORT"
@@ -26,14 +30,50 @@ PROGRESS = "VSC_ROS_PROGRESS"
 LOOP = "VSC_ROS_LOOP"
 ROLE = "VSC_ROS_ROLE"
 FAILSAFE = "VSC_ROS_FAILSAFE"
+#: the environment variable that says where the lines go: ``stdout``, a file path, or nowhere (unset / empty)
+VARIABLE = "VSC_ROS_PROTOCOL"
+STDOUT = "stdout"
+
+
+def destination() -> str:
+    return os.environ.get(VARIABLE, "").strip()
 
 
 def _emit(mark: str, *fields) -> None:
-    print(" ".join([mark, *map(str, fields)]), flush=True)
+    line = " ".join([mark, *map(str, fields)])
+    where = destination()
+    if where == STDOUT:
+        print(line, flush=True)
+    elif where:
+        try:
+            with open(where, "a") as file:   # one write per line: the nodes of a launch share the file
+                file.write(line + "\n")
+        except OSError:
+            pass   # a protocol file that cannot be written costs the starter its figures, not the node its run
 
 
 def write_report(record: dict) -> None:
     _emit(REPORT, json.dumps(record))
+    if destination() != STDOUT:
+        print(human_report(record), flush=True)
+
+
+def human_report(record: dict) -> str:
+    """A shutdown report as one line for a person: ``plant_sim: done; 500 periods, fresh commands 100.00 %;
+    published joint_states 500, clock 50``."""
+    parts = [f"{record['status']}"] if record.get("status") else []
+    timing = record.get("timing") or {}
+    if timing.get("steps") is not None:
+        fresh = timing.get("fresh_command_ratio")
+        parts.append(f"{timing['steps']} periods" + (f", fresh commands {fresh:.2%}" if fresh is not None else ""))
+    for key in ("published", "received"):
+        counts = {name: count for name, count in (record.get(key) or {}).items() if count}
+        if counts:
+            parts.append(f"{key} " + ", ".join(f"{name.lstrip('/')} {count}" for name, count in counts.items()))
+    rejected = sum((record.get("rejected") or {}).values()) if isinstance(record.get("rejected"), dict) else 0
+    if rejected:
+        parts.append(f"rejected {rejected}")
+    return f"{record.get('node', '?')}: " + "; ".join(parts)
 
 
 def write_active() -> None:
