@@ -12,6 +12,9 @@ from __future__ import annotations
 
 import ast
 import importlib.util
+import os
+import re
+import subprocess
 import sys
 from pathlib import Path
 
@@ -140,3 +143,49 @@ def test_only_the_recorder_is_niced_and_only_in_a_realtime_graph_of_separate_pro
     for compose, mode in ((True, "realtime"), (False, "lockstep")):
         assert all("nice" not in values for values in
                    plan.node_parameters("tvsc", mode, "/tmp/bag", compose=compose).values()), (compose, mode)
+
+
+# --------------------------------------------------------------------------------------------------
+# params_file:= / set:= / controllers:=, and where the protocol lines go
+
+
+def test_launch_overrides_merge_in_rcl_order_and_refuse_bad_input_with_one_line(tmp_path):
+    from vsc_ros.orchestration import launch_description
+    from vsc_ros.scenarios import ScenarioError
+
+    gains = tmp_path / "gains.yaml"
+    gains.write_text("/**:\n  ros__parameters:\n    sliding_mode:\n      beta: [60.0, 60.0]\n      c: [5.0, 5.0]\n"
+                     "/tvsc_controller:\n  ros__parameters:\n    stale_action: hold\n")
+    leading, per_node = launch_description.run_parameters("tvsc_two_link", params_file=str(gains),
+                                                          assignments=["beta=[70.0,70.0]", "duration=0.5"])
+    assert leading == ["--params-file", str(CONFIG_DIR / "tvsc_two_link.yaml"), "--params-file", str(gains)]
+    for name, values in per_node.items():   # set:= after both files: node-prefixed rules, as the run parameters
+        expected = {} if name == "mcap_recorder" else {"sliding_mode.beta": [70.0, 70.0], "duration": 0.5}
+        assert {k: values[k] for k in expected} == expected and "sliding_mode.c" not in values, name
+    for kwargs, line in (({"assignments": ["betta=1"]}, "unknown parameter 'betta'"),
+                         ({"assignments": ["beta=[1,2,3]"]}, "beta needs 2 values"),
+                         ({"params_file": str(tmp_path / "none.yaml")}, "does not exist"),
+                         ({"manager": True, "controllers": "tvsc,nope"}, "nope: not a registered controller"),
+                         ({"controllers": "model_smc"}, "needs manager:=true")):
+        with pytest.raises(ScenarioError, match=re.escape(line)):
+            launch_description.run_parameters("tvsc_two_link", **kwargs)
+    gains.write_text("/**:\n  ros__parameters:\n    stale_actoin: hold\n")
+    with pytest.raises(ScenarioError, match="unknown parameter stale_actoin"):
+        launch_description.run_parameters("tvsc_two_link", params_file=str(gains))
+    _, managed = launch_description.run_parameters("tvsc_two_link", manager=True, controllers="model_smc")
+    assert managed["vsc_manager"]["controllers"] == ["tvsc", "model_smc"]   # the scenario's is always loaded
+
+
+@pytest.mark.parametrize("where", ["stdout", "file", ""])
+def test_protocol_lines_go_where_vsc_ros_protocol_says(tmp_path, where):
+    file = tmp_path / "protocol.txt"
+    env = {**os.environ, "VSC_ROS_PROTOCOL": {"stdout": "stdout", "file": str(file), "": ""}[where]}
+    code = ("from vsc_ros.ros import protocol; protocol.write_active(); protocol.write_report({'node': 'plant_sim', "
+            "'status': 'done', 'published': {'joint_states': 500, 'clock': 0}, 'timing': {'steps': 500, "
+            "'fresh_command_ratio': 1.0}})")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60).stdout
+    human = "plant_sim: done; 500 periods, fresh commands 100.00%; published joint_states 500"
+    machine = out if where == "stdout" else file.read_text() if where == "file" else ""
+    assert [line.split()[0] for line in machine.splitlines()] == (["VSC_ROS_ACTIVE", "VSC_ROS_REPORT"] if where
+                                                                   else [])
+    assert (human in out) == (where != "stdout") and ("VSC_ROS_" in out) == (where == "stdout"), out
