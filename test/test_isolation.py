@@ -328,7 +328,9 @@ def test_the_trajectory_follows_the_plants_run_length(tmp_path):
         assert report["timing"]["steps"] == 600
         assert "run length 0.6 s from the plant (own parameter 0.3 s): following the plant" \
             in trajectory.stderr()
-        assert controller.popen.poll() is None
+        # started by hand, the controller ends with the run (plant_sim/finished), status 0, not before
+        assert controller.popen.wait(timeout=30) == 0, controller.stderr()
+        assert "plant_sim finished the run: this node ends too" in controller.stderr()
     finally:
         complaints = harness.close()
     assert not complaints, complaints
