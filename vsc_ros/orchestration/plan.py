@@ -61,7 +61,7 @@ def run_nodes(controller: str, record: bool, manager: bool = False) -> list[str]
 def recorded_topics(mode: str, controller_node: str, signals_every: int, clock_every: int) -> list[str]:
     """What the graph of one run publishes (the recorder records, and waits for, exactly these)."""
     names = [interface.JOINT_STATES, interface.REFERENCE, interface.EFFORT_COMMAND, interface.APPLIED_EFFORT,
-             interface.RUN_INFO, interface.DIAGNOSTICS]
+             interface.RUN_INFO, interface.DIAGNOSTICS, interface.PARAMETER_EVENTS]
     if signals_every:
         names.append(interface.signals_topic(controller_node))
     if mode == "lockstep" and clock_every:
@@ -72,7 +72,8 @@ def recorded_topics(mode: str, controller_node: str, signals_every: int, clock_e
 def manager_topics(signals_every: int) -> list[str]:
     """What ``vsc_manager`` publishes in a run (the recorder records, and waits for, exactly these)."""
     names = [interface.JOINT_STATES, interface.REFERENCE, interface.EFFORT_COMMAND, interface.APPLIED_EFFORT,
-             interface.RUN_INFO, interface.DIAGNOSTICS, f"{interface.MANAGER_NODE}/switches"]
+             interface.RUN_INFO, interface.DIAGNOSTICS, interface.PARAMETER_EVENTS,
+             f"{interface.MANAGER_NODE}/switches"]
     if signals_every:
         names.append(interface.signals_topic(interface.MANAGER_NODE))
     return names

@@ -66,6 +66,7 @@ SIGNALS = "~/signals"
 RUN_INFO = "run_info"
 CLOCK = "/clock"
 DIAGNOSTICS = "/diagnostics"
+PARAMETER_EVENTS = "/parameter_events"   # every accepted parameter change (rcl_interfaces/msg/ParameterEvent)
 
 PACKAGE = "vsc_ros"
 #: how a graph is paced (the ``mode`` parameter of the nodes that take it, ``--mode``, ``mode:=``):

@@ -7,14 +7,14 @@ a value by hand.
 from __future__ import annotations
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from vsc_ros import scenarios
 from vsc_ros.ros import rclpy_compat
 from vsc_ros.ros.node_parameters import NODE_PARAMETERS
-from vsc_ros.scenarios.schema import PARAMETERS, ParameterSpec
+from vsc_ros.scenarios.schema import PARAMETERS, ParameterSpec, inert_reason
 
 _ROS_TYPES = {"double": ParameterType.PARAMETER_DOUBLE, "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY,
               "integer": ParameterType.PARAMETER_INTEGER, "string": ParameterType.PARAMETER_STRING,
@@ -70,6 +70,8 @@ def declare_own_parameters(node: Node, role: str, skip: tuple[str, ...] = ()) ->
 def own_change_error(role: str, changes) -> str | None:
     """Why a run-time change of a node's own parameters is refused (the schema's check), or ``None``."""
     for change in changes:
+        if change.name == "use_sim_time":
+            return USE_SIM_TIME_FIXED
         own = NODE_PARAMETERS[role].get(change.name)
         if own is None:
             continue
@@ -87,23 +89,50 @@ def parameter_overrides(node: Node) -> dict:
     return {name: parameter.value for name, parameter in rclpy_compat.parameter_overrides(node).items()}
 
 
+def empty_value(spec: ParameterSpec):
+    """The value of ``spec`` when it is unset: an empty string or array of its type (as ros2_controllers
+    declares an unset optional), ``None`` for a number or bool (they always have a default or a given value)."""
+    return {"string": "", "string_array": [], "double_array": []}.get(spec.kind)
+
+
+def is_empty(spec: ParameterSpec, value) -> bool:
+    """``value`` means "not set" for ``spec``: ``None``, or an empty string or array where the spec's own
+    default is empty too (an empty value of a parameter whose default is not empty is a value)."""
+    if value is None:
+        return True
+    if spec.kind not in ("string", "string_array", "double_array"):
+        return False
+    if isinstance(value, str):
+        empty = value == ""
+    else:
+        empty = not [v for v in value if v != ""]
+    default = spec.default
+    return empty and (default is None or not [v for v in ([default] if isinstance(default, str) else default) if v])
+
+
 def declare_checked(node: Node, spec: ParameterSpec, default=None):
     """Declare ``spec`` with its given value, checked and converted as the CLI converts it (``60`` for a
-    double is fine), else ``default``; returns the value. A given value of the wrong type or out of
-    range ends the node with one line naming the parameter (rclpy would raise InvalidParameterType)."""
-    value = default
+    double is fine), else ``default``, else the spec's default, else an empty value of its type
+    (:func:`empty_value`), so that every parameter has a value and ``ros2 param dump`` / ``get`` list it;
+    returns the value. A given value of the wrong type or out of range ends the
+    node with one line naming the parameter (rclpy would raise InvalidParameterType). A given empty value
+    (``''``, ``[]``: what a dump of an unset one holds) is unset, as if not given."""
+    value = spec.default if default is None else default
     given = parameter_overrides(node)
-    if spec.name in given:
-        value = given[spec.name]
-        if value is None and spec.kind.endswith("_array"):
-            value = []  # how rclpy reads `name: []` from a parameter file
+    if spec.name in given and not is_empty(spec, given[spec.name]):
         try:
-            value = spec.check(value)
+            value = spec.check(given[spec.name])
         except ValueError as error:
             raise SystemExit(f"{node.get_name()}: parameter {error}") from None
-    if value is None or (isinstance(value, list) and not value):  # empty list: no type to declare with
-        node.declare_parameter(spec.name, _RCLPY_TYPES[spec.kind], descriptor_for(spec), ignore_override=True)
-        return None
+    elif spec.kind == "string_array" and value is not None:
+        value = spec.check(value)   # [''] is an empty list
+    if is_empty(spec, value):
+        empty = empty_value(spec)
+        if empty is None:   # a number or bool without a value: the node requires it (params.require)
+            node.declare_parameter(spec.name, _RCLPY_TYPES[spec.kind], descriptor_for(spec), ignore_override=True)
+        else:
+            rclpy_compat.declare_typed(node, Parameter(spec.name, _RCLPY_TYPES[spec.kind], empty), descriptor_for(spec))
+        return empty
     node.declare_parameter(spec.name, value, descriptor_for(spec), ignore_override=True)
     return value
 
@@ -145,6 +174,7 @@ class ScenarioParameters:
             except rclpy.exceptions.ParameterUninitializedException:
                 missing.append(full)
         self.optional_missing = missing
+        watch_changes(node)
         try:
             _check_run_length(self.values())
         except scenarios.ScenarioError as error:
@@ -157,6 +187,8 @@ class ScenarioParameters:
                 value = self.node.get_parameter(full).value
             except rclpy.exceptions.ParameterUninitializedException:
                 continue
+            if is_empty(PARAMETERS[full], value):
+                continue   # unset (an empty value of its type): the run reads it as absent, as before it had one
             params[full] = list(value) if PARAMETERS[full].kind.endswith("_array") else value
         return params
 
@@ -171,9 +203,49 @@ class ScenarioParameters:
             if PARAMETERS[parameter.name].kind.endswith("_array"):
                 value = list(value)
             merged[parameter.name] = PARAMETERS[parameter.name].check(value)
+        for parameter in changes:
+            reason = inert_reason(parameter.name, merged)
+            if reason:   # accepted, it would be ignored
+                raise ValueError(f"{reason}: a change would not act")
         if any(p.name in ("duration", "control_period") for p in changes):
             _check_run_length(merged)
         return merged
+
+
+USE_SIM_TIME_FIXED = ("use_sim_time is fixed for the whole run at start (lockstep: every node on the plant's /clock; "
+                      "realtime: wall time): a change mid-run would put this node on another clock than the run's")
+
+
+def _text(value) -> str:
+    return repr(list(value)) if not isinstance(value, (str, bool, int, float, type(None))) else repr(value)
+
+
+def watch_changes(node: Node) -> None:
+    """Refuse a run-time change of ``use_sim_time`` (with the reason), and log every accepted change on /rosout,
+    one info line each: ``parameter NAME: OLD -> NEW`` (rclpy publishes it on /parameter_events, which the
+    recorder writes into the bag). Declarations pass through untouched."""
+    old: dict[str, object] = {}
+
+    def before(changes) -> SetParametersResult:
+        old.clear()
+        for change in changes:
+            if not node.has_parameter(change.name):
+                continue   # being declared
+            if change.name == "use_sim_time":
+                return SetParametersResult(successful=False, reason=USE_SIM_TIME_FIXED)
+            try:
+                old[change.name] = node.get_parameter(change.name).value
+            except rclpy.exceptions.ParameterUninitializedException:
+                old[change.name] = None
+        return SetParametersResult(successful=True)
+
+    def after(changes) -> None:
+        for change in changes:
+            if change.name in old:
+                node.get_logger().info(f"parameter {change.name}: {_text(old[change.name])} -> {_text(change.value)}")
+
+    node.add_on_set_parameters_callback(before)
+    node.add_post_set_parameters_callback(after)
 
 
 def _check_run_length(params: dict) -> None:

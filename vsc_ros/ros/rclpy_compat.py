@@ -92,3 +92,17 @@ class LoopLogger:
 
     def error(self, message: str, throttle_s: float | None = None) -> bool:
         return self._log(ERROR, message, throttle_s)
+
+
+def declare_typed(node, parameter, descriptor) -> None:
+    """Declare ``parameter`` (an ``rclpy.parameter.Parameter`` with its type) with ``descriptor``: what
+    ``declare_parameter`` does once it has inferred a type. rclpy 7.1 infers the type from the value and calls an
+    empty list a byte array (and takes no ``ParameterValue``), so an empty string or double array, read-only ones
+    included, can only be declared with its value through ``Node._declare_parameter_common`` (rclcpp declares
+    ``std::vector<double>{}`` directly)."""
+    try:
+        declare = node._declare_parameter_common
+    except AttributeError:  # pragma: no cover - only on an rclpy whose internals changed
+        raise RuntimeError("this rclpy has no Node._declare_parameter_common: update vsc_ros/ros/rclpy_compat.py"
+                           ) from None
+    declare([parameter], {parameter.name: descriptor})

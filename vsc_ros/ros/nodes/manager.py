@@ -73,7 +73,7 @@ class VscManager(LifecycleNode):
             self.loaded.insert(0, params["controller"])
         # active_controller's choices are the controllers loaded here (ros2 param describe lists them)
         spec = dataclasses.replace(NODE_PARAMETERS["manager"]["active_controller"].spec, choices=tuple(self.loaded))
-        self.own["active_controller"] = declare_checked(self, spec, "")
+        self.own["active_controller"] = declare_checked(self, spec, params["controller"])
         self.initial_controller = self.own["active_controller"] or params["controller"]
         try:
             self.schedule = parse_switch_schedule(self.own["switch_schedule"], self.period)
@@ -270,7 +270,7 @@ class VscManager(LifecycleNode):
                     self.loop.switch(change.value)
                 else:
                     self.initial_controller = change.value
-            elif change.name in self.params:
+            elif change.name in scenarios.PARAMETERS:
                 return SetParametersResult(successful=False, reason=(
                     f"{change.name}: the manager's scenario is fixed while it runs (cleanup, then configure)"))
         return SetParametersResult(successful=True)

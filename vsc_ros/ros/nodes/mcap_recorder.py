@@ -25,8 +25,10 @@ import time
 from operator import itemgetter
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterEvent
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
+from rclpy.qos import qos_profile_parameter_events
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -35,15 +37,16 @@ from trajectory_msgs.msg import JointTrajectory
 from vsc_ros.bag.writer import BackgroundWriter, BagWriter
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, report_counts
-from vsc_ros.ros.params import declare_own_parameters
+from vsc_ros.ros.params import declare_own_parameters, watch_changes
 from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.runtime import run_node
 
 _TYPES = {JointState: "sensor_msgs/msg/JointState", JointTrajectory: "trajectory_msgs/msg/JointTrajectory",
           Float64MultiArray: "std_msgs/msg/Float64MultiArray", String: "std_msgs/msg/String",
-          Clock: "rosgraph_msgs/msg/Clock", DiagnosticArray: "diagnostic_msgs/msg/DiagnosticArray"}
+          Clock: "rosgraph_msgs/msg/Clock", DiagnosticArray: "diagnostic_msgs/msg/DiagnosticArray",
+          ParameterEvent: "rcl_interfaces/msg/ParameterEvent"}
 # types whose serialized form starts with a builtin_interfaces/Time stamp (header.stamp or clock)
-_STAMPED = (JointState, JointTrajectory, Clock, DiagnosticArray)
+_STAMPED = (JointState, JointTrajectory, Clock, DiagnosticArray, ParameterEvent)
 
 
 def graph_topics(controller_node: str) -> list[tuple[str, type]]:
@@ -52,6 +55,7 @@ def graph_topics(controller_node: str) -> list[tuple[str, type]]:
             (topics.EFFORT_COMMAND, JointState), (topics.EFFORT_COMMANDS_ROS2_CONTROL, Float64MultiArray),
             (topics.APPLIED_EFFORT, JointState), (topics.signals_topic(controller_node), JointState),
             (topics.RUN_INFO, String), (topics.CLOCK, Clock), (topics.DIAGNOSTICS, DiagnosticArray),
+            (topics.PARAMETER_EVENTS, ParameterEvent),   # every accepted parameter change, for vsc-ros analyze
             # the one-thread manager's own (vsc-ros run --manager)
             (topics.signals_topic(topics.MANAGER_NODE), JointState),
             (f"{topics.MANAGER_NODE}/switches", String)]
@@ -63,6 +67,7 @@ class McapRecorder(Node):
         super().__init__(topics.RECORDER_NODE)
         self.loop_log = LoopLogger(self.get_logger())   # tens of us a line while the graph runs, not 1 ms
         declare_own_parameters(self, "recorder")
+        watch_changes(self)
         bag_dir = self.get_parameter("bag_dir").value
         max_bag_size = self.get_parameter("max_bag_size").value
         max_bag_duration = self.get_parameter("max_bag_duration").value
@@ -97,6 +102,7 @@ class McapRecorder(Node):
                                   use_global_arguments=False, enable_rosout=False, start_parameter_services=False)
             for name, cls in available:
                 qos = {topics.RUN_INFO: topics.latched_qos(), topics.DIAGNOSTICS: 10,
+                       topics.PARAMETER_EVENTS: qos_profile_parameter_events,
                        topics.REFERENCE: topics.reference_qos(topics.SAMPLE_DEPTH)}.get(name, topics.sample_qos())
                 resolved = self.resolve_topic_name(name)
                 self.writer.add_topic(resolved, _TYPES[cls], qos if not isinstance(qos, int) else None)
