@@ -60,6 +60,23 @@ def _save(fig, path: Path, out: list[Path]) -> None:
 
 def _title(fig, run, what: str) -> None:
     fig.suptitle(f"{what}\n{run.scenario} ({run.controller}, {_label(run)})", fontsize=10)
+    _mark_parameter_changes(fig, run)
+
+
+def _mark_parameter_changes(fig, run) -> None:
+    """A vertical line on every time axis at each run-time parameter change (``vsc-ros analyze`` lists them)."""
+    changes = getattr(run, "parameter_changes", None) or []
+    if not changes:
+        return
+    timed = {sibling for ax in fig.axes if ax.get_xlabel() == "time (s)"
+             for sibling in ax.get_shared_x_axes().get_siblings(ax)}
+    for ax in timed:
+        for change in changes:
+            ax.axvline(change["t_s"], color="tab:purple", ls=":", lw=1.0)
+    if timed:
+        first = min(timed, key=lambda ax: fig.axes.index(ax))
+        first.text(0.0, 1.0, "dotted: parameter changes (vsc-ros analyze lists them)", transform=first.transAxes,
+                   fontsize=7, color="tab:purple", va="bottom")
 
 
 def _label(run) -> str:

@@ -27,6 +27,7 @@ import numpy as np
 
 from vsc_ros.analysis.fresh_periods import fresh_periods
 from vsc_ros.analysis.metrics import joint_metrics
+from vsc_ros.analysis.parameter_changes import read_parameter_changes
 from vsc_ros.analysis.recorded import (AnalysisError, Recorded, flatten_params, in_order, joint_names_of,
                                        not_closed_warning, read_messages, required_topics, run_params,
                                        signals_topic)
@@ -70,6 +71,7 @@ class RunData:
     diagnostics: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     uncovered_states: int = 0   # recorded states the reference did not cover (dropped from the arrays)
     periods: dict | None = None   # realtime: health.period_counts from the bag alone (None: not derivable)
+    parameter_changes: list[dict] = field(default_factory=list)   # analysis.parameter_changes, in received order
 
     # ------------------------------------------------------------------ convenience
     @property
@@ -187,7 +189,10 @@ def load_run(bag_path: str | os.PathLike) -> RunData:
     if not joined:
         raise AnalysisError(f"{bag.path}: no state is covered by the reference and has a known applied "
                             f"effort (no samples to analyse)")
-    return _run_data(bag, recorded, joined, trajectory, joint_names, roles, params, warnings)
+    run = _run_data(bag, recorded, joined, trajectory, joint_names, roles, params, warnings)
+    t0_ns = int(run.stamps_ns[0]) - round(float(run.t[0]) * 1e9)
+    run.parameter_changes = read_parameter_changes(bag, params, t0_ns, roles[T.JOINT_STATES])
+    return run
 
 
 def _join_on_states(recorded: Recorded, trajectory, joint_names, roles: dict, warnings: list[str]) -> dict:

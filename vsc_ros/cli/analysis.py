@@ -93,7 +93,7 @@ def cmd_analyze(args) -> int:
                           "closed": run.closed, "warnings": run.warnings,
                           "controller": run.controller, "samples": int(len(run.t)),
                           "timing": timing, "periods": run.periods, "figures": [str(p) for p in figures],
-                          "degraded": health.reasons()}))
+                          "degraded": health.reasons(), "parameter_changes": run.parameter_changes}))
         return degraded_status("analyze", health, args.allow_degraded)
     duration = (run.t[-1] - run.t[0] + run.control_period) if len(run.t) else 0.0
     title = (f"{run.scenario} ({run.controller}) from {args.bag}: {len(run.t)} samples, "
@@ -107,6 +107,12 @@ def cmd_analyze(args) -> int:
         ambiguous = run.periods["ambiguous_periods"]
         print(f"realtime periods (from the bag): {run.periods['steps']}; {periods_text(run.periods)}"
               + (f"; {ambiguous} told apart by the recorder's receive order only" if ambiguous else ""))
+    if run.parameter_changes:
+        from vsc_ros.analysis.parameter_changes import change_line
+
+        print(f"parameter changes ({len(run.parameter_changes)}, from /parameter_events):")
+        for change in run.parameter_changes:
+            print(f"  {change_line(change)}")
     if figures:
         print(f"figures ({len(figures)}):")
         for path in figures:
