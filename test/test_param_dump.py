@@ -12,13 +12,13 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 import yaml
 
-from test_jazzy_install import install, params, ros, start, stop, wait_until  # noqa: F401 (install: a fixture)
+from test_jazzy_install import install  # noqa: F401  (the module's colcon build of vsc_ros)
+from test_jazzy_install import params, ros, start, stop, wait_until
 
 VSC_ROS = str(Path(sys.executable).parent / "vsc-ros")
 REPO = Path(__file__).resolve().parents[1]
@@ -38,8 +38,8 @@ def _listed(scenario: str) -> list[str]:
     return [line.split()[0] for line in result.stdout.splitlines() if line.strip()]
 
 
-def _dump(install, node: str) -> dict:
-    result = ros(install, f"ros2 param dump {node}")
+def _dump(base, node: str) -> dict:
+    result = ros(base, f"ros2 param dump {node}")
     assert result.returncode == 0, result.stdout + result.stderr
     document = yaml.safe_load(result.stdout)
     return document[node]["ros__parameters"]
@@ -57,7 +57,7 @@ def _flat(tree: dict, prefix: str = "") -> dict:
 
 
 @pytest.mark.ros
-def test_every_node_dumps_every_parameter_and_the_dump_starts_the_same_run(install, tmp_path):
+def test_every_node_dumps_every_parameter_and_the_dump_starts_the_same_run(install, tmp_path):  # noqa: F811
     run = f"--ros-args --params-file {params(install)} -p use_sim_time:=false -p duration:=60.0"
     realtime = "-p mode:=realtime"
     bag = tmp_path / "bag"
