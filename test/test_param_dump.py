@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -120,3 +121,101 @@ def test_every_node_dumps_every_parameter_and_the_dump_starts_the_same_run(insta
                 assert joint_b[key] == pytest.approx(value, abs=1e-9, rel=0), (key, joint_a, joint_b)
             else:
                 assert joint_b[key] == value, key
+
+
+def _jazzy(domain: int, command: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+    """``command`` with the real Jazzy ros2cli on ``domain`` (no vsc_ros needed: it talks to the run's nodes)."""
+    import os
+    import shlex
+
+    from test_jazzy_install import ROS2
+    prefix = Path(ROS2).parent
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "ROS_DOMAIN_ID")}
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", AMENT_PREFIX_PATH=str(prefix.parent),
+               PATH=os.pathsep.join([str(prefix), env.get("PATH", "")]))
+    return subprocess.run(shlex.split(command), capture_output=True, text=True, timeout=timeout, env=env)
+
+
+@pytest.mark.ros
+def test_a_gain_set_during_a_realtime_run_is_logged_recorded_and_analysed_and_a_wrong_one_refused(tmp_path):
+    import os
+    import re
+
+    import helpers
+    from rosbags.highlevel import AnyReader
+    from test_jazzy_install import pytestmark as needs_ros2  # noqa: F401 (skips where there is no ros2)
+
+    from vsc_ros.orchestration.domain import reserved_domain
+
+    with reserved_domain(environ=helpers.without_domain_id()) as domain:
+        pass   # a free domain, handed to the run (which reserves it again)
+    bag = tmp_path / "bag"
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    # 10 s, not 6: three ros2 CLIs (seconds each to start and find the node on 2 cores) before the run ends
+    run = subprocess.Popen([VSC_ROS, "run", SCENARIO, "--mode", "realtime", "--duration", "10", "--domain-id",
+                            str(domain), "--out", str(bag), "--no-figures",
+                            # three ros2 CLIs beside the graph on 2 cores may starve it: judged by what it records
+                            "--allow-degraded"], stdout=subprocess.PIPE,
+                           stderr=subprocess.STDOUT, text=True, env=env, cwd=REPO)
+    try:
+        # the progress line's "simulated   1.00 / 10.00 s": the arm is 1 s into the run; ros2 param set takes a
+        # second to find the node
+        seen = ""
+        while "simulated   1.00" not in seen:
+            char = run.stdout.read(1)
+            assert char, seen
+            seen += char
+        from concurrent.futures import ThreadPoolExecutor
+
+        before = time.time_ns()
+        accepted = _jazzy(domain, 'ros2 param set --no-daemon --timeout 10 /tvsc_controller sliding_mode.beta '
+                                  '"[60.0, 60.0]"')
+        after = time.time_ns()
+        assert "Set parameter successful" in accepted.stdout, accepted.stdout + accepted.stderr
+        # both refusals at once (a ros2 CLI takes seconds to start and find the node on 2 cores)
+        with ThreadPoolExecutor(2) as pool:
+            wrong, clock = pool.map(lambda command: _jazzy(domain, command), [
+                'ros2 param set --no-daemon --timeout 10 /tvsc_controller sliding_mode.beta "[1.0, 2.0, 3.0]"',
+                "ros2 param set --no-daemon --timeout 10 /tvsc_controller use_sim_time true"])
+        said = wrong.stdout + wrong.stderr
+        assert "Setting parameter failed: tvsc: beta needs 2 values (one per joint) or one, got 3" in said, said
+        said = clock.stdout + clock.stderr
+        assert "Setting parameter failed: use_sim_time is fixed for the whole run" in said, said
+        rest, _ = run.communicate(timeout=120)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    assert run.returncode == 0, seen + rest
+    # logged by the node: one info line, name, old -> new
+    logs = "".join(path.read_text(errors="replace") for path in (bag / "log").iterdir() if path.is_file())
+    lines = re.findall(r"\[INFO\] \[(\d+\.\d+)\] \[tvsc_controller\]: parameter sliding_mode\.beta: "
+                       r"\[45\.0, 45\.0\] -> \[60\.0, 60\.0\]", logs)
+    assert lines, logs[-3000:]
+    logged_ns = round(float(lines[0]) * 1e9)
+    assert before - 50_000_000 <= logged_ns <= after, (before, logged_ns, after)
+    assert "1.0, 2.0, 3.0" not in logs and "use_sim_time: False -> True" not in logs
+    # in the bag, read with rosbags: one change, on the controller, the new value; the refused ones left nothing
+    with AnyReader([bag]) as reader:
+        events = [reader.deserialize(raw, connection.msgtype) for connection, _, raw in
+                  reader.messages([c for c in reader.connections if c.topic == "/parameter_events"])]
+        states = [connection for connection in reader.connections if connection.topic == "/joint_states"]
+        first = next(reader.messages(states))
+        t0_ns = reader.deserialize(first[2], first[0].msgtype).header.stamp
+        t0_ns = t0_ns.sec * 1_000_000_000 + t0_ns.nanosec
+    changed = [(event.node, p.name, list(p.value.double_array_value)) for event in events
+               for p in event.changed_parameters]
+    assert changed == [("/tvsc_controller", "sliding_mode.beta", [60.0, 60.0])], changed
+    # analyze: the line, at the time it was set on the run's clock (the first state's stamp is t = 0)
+    analysed = _vsc_ros("analyze", str(bag), "--no-figures", "--allow-degraded")
+    assert analysed.returncode == 0, analysed.stderr
+    line = re.search(r"t = (\d+\.\d+) s /tvsc_controller sliding_mode\.beta \[45\.0, 45\.0\] -> \[60\.0, 60\.0\]",
+                     analysed.stdout)
+    assert line, analysed.stdout
+    set_at = (logged_ns - t0_ns) / 1e9
+    print(f"\nset at t = {set_at:.3f} s (node log), analyze: t = {line.group(1)} s")
+    assert abs(float(line.group(1)) - set_at) < 0.2
+    as_json = json.loads(_vsc_ros("analyze", str(bag), "--no-figures", "--json", "--allow-degraded").stdout)["parameter_changes"]
+    assert [(c["node"], c["name"], c["old"], c["new"]) for c in as_json] == [
+        ("/tvsc_controller", "sliding_mode.beta", [45.0, 45.0], [60.0, 60.0])]
+    assert abs(as_json[0]["t_s"] - set_at) < 0.2
