@@ -131,7 +131,8 @@ def _jazzy(domain: int, command: str, timeout: float = 60.0) -> subprocess.Compl
     from test_jazzy_install import ROS2
     prefix = Path(ROS2).parent
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "ROS_DOMAIN_ID")}
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", AMENT_PREFIX_PATH=str(prefix.parent),
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               AMENT_PREFIX_PATH=str(prefix.parent),
                PATH=os.pathsep.join([str(prefix), env.get("PATH", "")]))
     return subprocess.run(shlex.split(command), capture_output=True, text=True, timeout=timeout, env=env)
 
