@@ -134,7 +134,12 @@ def _jazzy(domain: int, command: str, timeout: float = 60.0) -> subprocess.Compl
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                AMENT_PREFIX_PATH=str(prefix.parent),
                PATH=os.pathsep.join([str(prefix), env.get("PATH", "")]))
-    return subprocess.run(shlex.split(command), capture_output=True, text=True, timeout=timeout, env=env)
+    for _attempt in range(3):
+        result = subprocess.run(shlex.split(command), capture_output=True, text=True, timeout=timeout, env=env)
+        # the CLI's own discovery, not the node's answer: on 2 cores under load it misses the node at times
+        if not any(miss in result.stderr + result.stdout for miss in ("Node not found", "Wait for service timed out")):
+            break
+    return result
 
 
 @pytest.mark.ros
@@ -169,15 +174,15 @@ def test_a_gain_set_during_a_realtime_run_is_logged_recorded_and_analysed_and_a_
         from concurrent.futures import ThreadPoolExecutor
 
         before = time.time_ns()
-        accepted = _jazzy(domain, 'ros2 param set --no-daemon --timeout 10 /tvsc_controller sliding_mode.beta '
+        accepted = _jazzy(domain, 'ros2 param set --no-daemon --timeout 5 /tvsc_controller sliding_mode.beta '
                                   '"[60.0, 60.0]"')
         after = time.time_ns()
         assert "Set parameter successful" in accepted.stdout, accepted.stdout + accepted.stderr
         # both refusals at once (a ros2 CLI takes seconds to start and find the node on 2 cores)
         with ThreadPoolExecutor(2) as pool:
             wrong, clock = pool.map(lambda command: _jazzy(domain, command), [
-                'ros2 param set --no-daemon --timeout 10 /tvsc_controller sliding_mode.beta "[1.0, 2.0, 3.0]"',
-                "ros2 param set --no-daemon --timeout 10 /tvsc_controller use_sim_time true"])
+                'ros2 param set --no-daemon --timeout 5 /tvsc_controller sliding_mode.beta "[1.0, 2.0, 3.0]"',
+                "ros2 param set --no-daemon --timeout 5 /tvsc_controller use_sim_time true"])
         said = wrong.stdout + wrong.stderr
         assert "Setting parameter failed: tvsc: beta needs 2 values (one per joint) or one, got 3" in said, said
         said = clock.stdout + clock.stderr
@@ -216,7 +221,8 @@ def test_a_gain_set_during_a_realtime_run_is_logged_recorded_and_analysed_and_a_
     set_at = (logged_ns - t0_ns) / 1e9
     print(f"\nset at t = {set_at:.3f} s (node log), analyze: t = {line.group(1)} s")
     assert abs(float(line.group(1)) - set_at) < 0.2
-    as_json = json.loads(_vsc_ros("analyze", str(bag), "--no-figures", "--json", "--allow-degraded").stdout)["parameter_changes"]
+    as_json = json.loads(_vsc_ros("analyze", str(bag), "--no-figures", "--json", "--allow-degraded").stdout)
+    as_json = as_json["parameter_changes"]
     assert [(c["node"], c["name"], c["old"], c["new"]) for c in as_json] == [
         ("/tvsc_controller", "sliding_mode.beta", [45.0, 45.0], [60.0, 60.0])]
     assert abs(as_json[0]["t_s"] - set_at) < 0.2
