@@ -14,8 +14,12 @@ HEADER = """# Parameters
 Generated from the parameter specs by `vsc-ros params --markdown > docs/parameters.md` (a test fails when this
 page is stale). Units are SI and radians inside; names ending in `_deg` are degrees in the files. A default of
 one value for a per-joint array (`[0.0]`) is used for every joint. "run time": the parameter may be changed
-with `ros2 param set` while a node runs; read-only ones are fixed at start. `vsc-ros params <scenario>` lists
-what one scenario uses, its own values and these defaults.
+with `ros2 param set` while a node runs; read-only ones are fixed at start, and a change that would not act
+(see "acts") or a per-joint array of neither one value nor one per joint is refused with the reason; an accepted
+change is logged, on `/parameter_events` in the bag and listed by `vsc-ros analyze`. A node declares every
+parameter with a value (`ros2 param dump` lists them all): the scenario's, else the default, else, for a string
+or array that the scenario leaves unset ("required" or an empty default), an empty one of its type, which counts
+as unset. `vsc-ros params <scenario>` lists what one scenario uses, its own values and these defaults.
 """
 
 
