@@ -90,3 +90,31 @@ def test_the_loop_logger_reaches_rosout_with_its_caller_severity_and_throttle():
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_declare_typed_gives_an_empty_array_its_type_and_keeps_read_only():
+    """rclpy's declare_parameter calls [] a byte array and takes no ParameterValue; declare_typed declares an empty
+    double or string array with its type (what ros2 param get/dump then show), read-only flag and all."""
+    from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node("declare_typed_probe", context=context)
+        try:
+            for name, kind, ros_type in (("empty_doubles", Parameter.Type.DOUBLE_ARRAY,
+                                          ParameterType.PARAMETER_DOUBLE_ARRAY),
+                                         ("empty_strings", Parameter.Type.STRING_ARRAY,
+                                          ParameterType.PARAMETER_STRING_ARRAY)):
+                rclpy_compat.declare_typed(node, Parameter(name, kind, []),
+                                           ParameterDescriptor(type=ros_type, read_only=True))
+                got = node.get_parameter(name)
+                assert got.type_ == kind and list(got.value) == []
+                assert node.get_parameters([name])[0].get_parameter_value().type == ros_type
+                assert node.describe_parameter(name).read_only
+                result = node.set_parameters([Parameter(name, kind, [])])[0]
+                assert not result.successful and "read-only" in result.reason
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
