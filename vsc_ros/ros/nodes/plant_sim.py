@@ -208,7 +208,7 @@ class PlantSim(PlantSafeStop, Node):
         if refused:
             return SetParametersResult(successful=False, reason=refused)
         plant_changes = [c for c in changes if c.name.startswith("plant.") or c.name == "duration"]
-        others = [c.name for c in changes if c.name in self.params and c not in plant_changes]
+        others = [c.name for c in changes if c.name in scenarios.PARAMETERS and c not in plant_changes]
         if others:
             return SetParametersResult(successful=False, reason=(
                 f"{', '.join(others)}: plant_sim only records these in run_info; set them on the node "
