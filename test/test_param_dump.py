@@ -226,3 +226,36 @@ def test_a_gain_set_during_a_realtime_run_is_logged_recorded_and_analysed_and_a_
     assert [(c["node"], c["name"], c["old"], c["new"]) for c in as_json] == [
         ("/tvsc_controller", "sliding_mode.beta", [45.0, 45.0], [60.0, 60.0])]
     assert abs(as_json[0]["t_s"] - set_at) < 0.2
+
+
+def test_a_change_that_would_not_act_is_refused_with_the_schema_reason():
+    """ScenarioParameters.merged, the check every node's parameter callback runs: ``table.step_deg`` while the
+    tables come from ``table.file`` and a step reference's angles on a sinusoid run would be accepted and ignored;
+    they are refused with the reason. One that acts (``table.step_deg`` with built tables) passes."""
+    from rclpy.parameter import Parameter
+
+    from vsc_ros import scenarios
+    from vsc_ros.ros.params import ScenarioParameters
+
+    params = scenarios.load(SCENARIO)
+    with_file = dict(params, **{"table.file": "/tmp/tables.npz"})
+    with pytest.raises(ValueError, match="the tables come from table.file /tmp/tables.npz: a change would not act"):
+        ScenarioParameters.merged(with_file, [Parameter("table.step_deg", Parameter.Type.DOUBLE, 5.0)])
+    with pytest.raises(ValueError, match="reference.initial_deg acts only with reference.type step"):
+        ScenarioParameters.merged(params, [Parameter("reference.initial_deg", Parameter.Type.DOUBLE_ARRAY,
+                                                     [1.0, 2.0])])
+    assert ScenarioParameters.merged(params, [Parameter("table.step_deg", Parameter.Type.DOUBLE, 5.0)])[
+        "table.step_deg"] == 5.0
+
+
+def test_an_empty_value_counts_as_unset_and_a_value_as_a_value():
+    """What a dump of an unset optional holds ('' or []) is unset when fed back; an empty value of a parameter
+    whose default is not empty is a value."""
+    from vsc_ros.ros.params import is_empty
+    from vsc_ros.scenarios.schema import PARAMETERS
+
+    assert is_empty(PARAMETERS["table.file"], "") and is_empty(PARAMETERS["table.joints"], [])
+    assert is_empty(PARAMETERS["table.joints"], [""]) and is_empty(PARAMETERS["sliding_mode.c"], [])
+    assert not is_empty(PARAMETERS["table.file"], "t.npz") and not is_empty(PARAMETERS["sliding_mode.c"], [4.0])
+    assert not is_empty(PARAMETERS["plant.engine"], "")   # default rk4: '' is a (wrong) value, checked as such
+    assert not is_empty(PARAMETERS["duration"], 0.0)      # numbers are never empty
