@@ -2,7 +2,8 @@
 
 1. ``ros2 param dump`` of every node of a run lists every parameter ``vsc-ros params`` lists for the node's
    groups (no node dumps empty), ``ros2 param get /vsc_manager active_controller`` reads back what is active,
-   and the plant's and controller's dumps, fed back as the scenario of a run, give the first run's metrics.
+   and the plant's and controller's dumps start those nodes again with every parameter as dumped (`--params-file`) and,
+   as the scenario of a lockstep run, give the first run's metrics.
 3. A run-time ``ros2 param set`` of a gain during a realtime run: logged by the node, on ``/parameter_events``
    in the bag (read back with rosbags, not the project's reader), in ``vsc-ros analyze``'s summary at the time
    it was set; a wrong length and ``use_sim_time`` are refused with the reason, and nothing is recorded.
@@ -77,11 +78,12 @@ def test_every_node_dumps_every_parameter_and_the_dump_starts_the_same_run(insta
     groups = {"/plant_sim": None, "/vsc_manager": None, "/tvsc_controller": {"sliding_mode", "table", "puma560"},
               "/trajectory_publisher": {"reference", "puma560"}, "/mcap_recorder": set()}
     try:
-        dumps = {}
+        dumps, raw_dumps = {}, {}
         for node in graph:
             wait_until(lambda n=node: ros(install, f"ros2 param list {n}").returncode == 0 and
                        ros(install, f"ros2 param list {n}").stdout.strip() != "", what=f"{node}'s parameters")
-            dumps[node] = _flat(_dump(install, node))
+            raw_dumps[node] = ros(install, f"ros2 param dump {node}").stdout
+            dumps[node] = _flat(yaml.safe_load(raw_dumps[node])[node]["ros__parameters"])
         got = ros(install, "ros2 param get /vsc_manager active_controller")
         assert "String value is: tvsc" in got.stdout, got.stdout + got.stderr
         unset = ros(install, "ros2 param get /tvsc_controller table.joints")
@@ -102,6 +104,21 @@ def test_every_node_dumps_every_parameter_and_the_dump_starts_the_same_run(insta
     assert {"bag_dir", "topics", "controller", "take_interval"} <= set(dumps["/mcap_recorder"])
     # unset optionals: an empty value of their type, not missing
     assert dumps["/tvsc_controller"]["table.file"] == "" and dumps["/tvsc_controller"]["table.joints"] == []
+
+    # the raw dumps as --params-file: each node starts with every parameter as dumped (own ones, empty ones too)
+    for node, executable in (("/plant_sim", "plant_sim"), ("/tvsc_controller", "tvsc_controller")):
+        dumped = tmp_path / f"{executable}_dump.yaml"
+        dumped.write_text(raw_dumps[node])
+        process = start(install, f"ros2 run vsc_ros {executable} --ros-args --params-file {dumped}",
+                        tmp_path / f"{executable}_again.log")
+        try:
+            wait_until(lambda n=node: ros(install, f"ros2 param list {n}").stdout.strip() != "",
+                       what=f"{node} started from its dump")
+            again = _flat(_dump(install, node))
+        finally:
+            stop(process)
+        assert again == dumps[node], {k: (dumps[node].get(k), again.get(k)) for k in set(again) | set(dumps[node])
+                                      if again.get(k) != dumps[node].get(k)}
 
     # the plant's and the controller's dumps as the scenario of a lockstep run: the same run
     from vsc_ros.scenarios.schema import PARAMETERS
