@@ -195,15 +195,19 @@ def test_a_gain_set_during_a_realtime_run_is_logged_recorded_and_analysed_and_a_
                                   '"[60.0, 60.0]"')
         after = time.time_ns()
         assert "Set parameter successful" in accepted.stdout, accepted.stdout + accepted.stderr
-        # both refusals at once (a ros2 CLI takes seconds to start and find the node on 2 cores)
-        with ThreadPoolExecutor(2) as pool:
-            wrong, clock = pool.map(lambda command: _jazzy(domain, command), [
+        # the refusals at once (a ros2 CLI takes seconds to start and find the node on 2 cores); duration: the
+        # plant owns the run length, the controller would ignore it
+        with ThreadPoolExecutor(3) as pool:
+            wrong, clock, length = pool.map(lambda command: _jazzy(domain, command), [
                 'ros2 param set --no-daemon --timeout 5 /tvsc_controller sliding_mode.beta "[1.0, 2.0, 3.0]"',
-                "ros2 param set --no-daemon --timeout 5 /tvsc_controller use_sim_time true"])
+                "ros2 param set --no-daemon --timeout 5 /tvsc_controller use_sim_time true",
+                "ros2 param set --no-daemon --timeout 5 /tvsc_controller duration 20.0"])
         said = wrong.stdout + wrong.stderr
         assert "Setting parameter failed: tvsc: beta needs 2 values (one per joint) or one, got 3" in said, said
         said = clock.stdout + clock.stderr
         assert "Setting parameter failed: use_sim_time is fixed for the whole run" in said, said
+        said = length.stdout + length.stderr
+        assert "Setting parameter failed: duration: the plant owns the run length" in said, said
         rest, _ = run.communicate(timeout=120)
     finally:
         if run.poll() is None:

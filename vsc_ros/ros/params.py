@@ -174,7 +174,8 @@ class ScenarioParameters:
             except rclpy.exceptions.ParameterUninitializedException:
                 missing.append(full)
         self.optional_missing = missing
-        watch_changes(node)
+        # the plant owns the run length (the others follow its run_info): a duration set elsewhere would not act
+        watch_changes(node, {} if "plant" in groups else {"duration": DURATION_OWNED})
         try:
             _check_run_length(self.values())
         except scenarios.ScenarioError as error:
@@ -220,10 +221,15 @@ def _text(value) -> str:
     return repr(list(value)) if not isinstance(value, (str, bool, int, float, type(None))) else repr(value)
 
 
-def watch_changes(node: Node) -> None:
+DURATION_OWNED = ("duration: the plant owns the run length (this node follows its run_info): set it on /plant_sim "
+                  "(/vsc_manager: fixed while it runs)")
+
+
+def watch_changes(node: Node, refused: dict[str, str] | None = None) -> None:
     """Refuse a run-time change of ``use_sim_time`` (with the reason), and log every accepted change on /rosout,
     one info line each: ``parameter NAME: OLD -> NEW`` (rclpy publishes it on /parameter_events, which the
-    recorder writes into the bag). Declarations pass through untouched."""
+    recorder writes into the bag); ``refused``: name -> why a change of it is refused on this node. Declarations
+    pass through untouched."""
     old: dict[str, object] = {}
 
     def before(changes) -> SetParametersResult:
@@ -233,6 +239,8 @@ def watch_changes(node: Node) -> None:
                 continue   # being declared
             if change.name == "use_sim_time":
                 return SetParametersResult(successful=False, reason=USE_SIM_TIME_FIXED)
+            if change.name in (refused or {}):
+                return SetParametersResult(successful=False, reason=refused[change.name])
             try:
                 old[change.name] = node.get_parameter(change.name).value
             except rclpy.exceptions.ParameterUninitializedException:
