@@ -68,6 +68,10 @@ def test_switch_at_1_5_s_is_recorded_bumpless_and_settles(tmp_path):
     bag = tmp_path / "bag"
     (switch,) = [json.loads(m.data) for m in _bag_messages(bag, "/vsc_manager/switches")]
     assert (switch["from"], switch["to"]) == ("tvsc", "model_smc") and switch["t_s"] == pytest.approx(1.5)
+    # active_controller follows the scheduled switch (written back: on /parameter_events like a ros2 param set)
+    changes = [(e.node, p.name, p.value.string_value) for e in _bag_messages(bag, "/parameter_events")
+               for p in e.changed_parameters]
+    assert changes == [("/vsc_manager", "active_controller", "model_smc")], changes
     commands = _bag_messages(bag, "/effort_command")
     stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in commands]
     effort = np.array([m.effort for m in commands])

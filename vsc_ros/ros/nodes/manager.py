@@ -39,6 +39,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
 from vsc_ros import scenarios
@@ -266,7 +267,7 @@ class VscManager(LifecycleNode):
                 if change.value not in self.loaded:
                     return SetParametersResult(successful=False, reason=(
                         f"active_controller {change.value!r} is not loaded (controllers: {', '.join(self.loaded)})"))
-                if self.loop is not None:
+                if self.loop is not None and change.value != self.loop.active:   # not the mirror's own write
                     self.loop.switch(change.value)
                 else:
                     self.initial_controller = change.value
@@ -274,6 +275,16 @@ class VscManager(LifecycleNode):
                 return SetParametersResult(successful=False, reason=(
                     f"{change.name}: the manager's scenario is fixed while it runs (cleanup, then configure)"))
         return SetParametersResult(successful=True)
+
+    def mirror_active_controller(self) -> None:
+        """``active_controller`` reads back what the loop runs: a switch it made (``switch_schedule``) is written
+        back, and so logged and on /parameter_events like a ``ros2 param set``."""
+        active = self.loop.active if self.loop is not None else None
+        if active is None or active == getattr(self, "_mirrored", None):
+            return
+        self._mirrored = active
+        if self.get_parameter("active_controller").value != active:
+            self.set_parameters([Parameter("active_controller", value=active)])
 
     def drive(self, executor) -> None:
         """The process's main thread: the executor (parameters, lifecycle services, diagnostics) in a
@@ -290,6 +301,7 @@ class VscManager(LifecycleNode):
         while rclpy.ok() and not (self.loop_finished() and self.own["autostart"]):
             executor.spin_once(timeout_sec=0.05)
             self.write_marks()
+            self.mirror_active_controller()
             if self.own["progress"] and self.loop is not None and time.monotonic() >= next_progress:
                 next_progress = time.monotonic() + 1.0
                 protocol.write_progress(self.loop.k * self.period, self.steps * self.period)
