@@ -231,6 +231,7 @@ def watch_changes(node: Node, refused: dict[str, str] | None = None) -> None:
     recorder writes into the bag); ``refused``: name -> why a change of it is refused on this node. Declarations
     pass through untouched."""
     old: dict[str, object] = {}
+    log = rclpy_compat.LoopLogger(node.get_logger())   # tens of us, not rclpy's 1 ms: the callback may hold the loop
 
     def before(changes) -> SetParametersResult:
         old.clear()
@@ -250,7 +251,7 @@ def watch_changes(node: Node, refused: dict[str, str] | None = None) -> None:
     def after(changes) -> None:
         for change in changes:
             if change.name in old:
-                node.get_logger().info(f"parameter {change.name}: {_text(old[change.name])} -> {_text(change.value)}")
+                log.info(f"parameter {change.name}: {_text(old[change.name])} -> {_text(change.value)}")
 
     node.add_on_set_parameters_callback(before)
     node.add_post_set_parameters_callback(after)
