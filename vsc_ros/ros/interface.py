@@ -70,6 +70,7 @@ DIAGNOSTICS = "/diagnostics"
 #: docs/ros-interface.md, "The arm on screen")
 ROBOT_DESCRIPTION = "robot_description"
 TF = "/tf"
+PARAMETER_EVENTS = "/parameter_events"   # every accepted parameter change (rcl_interfaces/msg/ParameterEvent)
 
 PACKAGE = "vsc_ros"
 #: how a graph is paced (the ``mode`` parameter of the nodes that take it, ``--mode``, ``mode:=``):
