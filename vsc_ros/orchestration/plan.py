@@ -72,8 +72,8 @@ def recorded_topics(mode: str, controller_node: str, signals_every: int, clock_e
 def manager_topics(signals_every: int) -> list[str]:
     """What ``vsc_manager`` publishes in a run (the recorder records, and waits for, exactly these)."""
     names = [interface.JOINT_STATES, interface.REFERENCE, interface.EFFORT_COMMAND, interface.APPLIED_EFFORT,
-             interface.RUN_INFO, interface.DIAGNOSTICS, interface.PARAMETER_EVENTS, f"{interface.MANAGER_NODE}/switches",
-             interface.ROBOT_DESCRIPTION]
+             interface.RUN_INFO, interface.DIAGNOSTICS, interface.PARAMETER_EVENTS,
+             f"{interface.MANAGER_NODE}/switches", interface.ROBOT_DESCRIPTION]
     if signals_every:
         names.append(interface.signals_topic(interface.MANAGER_NODE))
     return names
