@@ -13,15 +13,22 @@ from diagnostic_msgs.msg import DiagnosticStatus
 def controller_diagnostics(node):
     """(level, message, values) of the node's ``/diagnostics`` status."""
     elapsed = time.monotonic() - node.started_wall
+    grown = node.diagnostics.new_since_last
+    nonfinite = grown("nonfinite_efforts", node.nonfinite_efforts)
+    rejected = grown("rejected", node.rejects.total)
+    # states before any reference came are the start of a run (none_yet: counted, not a fault); states before the
+    # reference's start or past its end are a reference that does not span the run
+    missed = grown("uncovered", node.reference.uncovered["before_start"] + node.reference.uncovered["after_end"])
     level, message = DiagnosticStatus.OK, "running"
-    if node.stale:
-        level, message = DiagnosticStatus.WARN, "stale joint_states: not commanding the law's effort"
-    elif node.nonfinite_efforts:
-        level, message = DiagnosticStatus.ERROR, f"{node.nonfinite_efforts} non-finite efforts (sent zero)"
-    elif node.rejects.total:
-        level, message = DiagnosticStatus.WARN, f"{node.rejects.total} rejected messages"
-    if any(node.reference.uncovered.values()) and level == DiagnosticStatus.OK:
-        level, message = DiagnosticStatus.WARN, "states the reference did not cover"
+    if nonfinite:
+        level, message = DiagnosticStatus.ERROR, f"{nonfinite} non-finite efforts in the last second (sent zero)"
+    elif node.stale:
+        # no joint_states within the stale limit: the plant stopped (the end of a run) or the link broke
+        level, message = DiagnosticStatus.STALE, "no fresh joint_states: not commanding the law's effort"
+    elif rejected:
+        level, message = DiagnosticStatus.WARN, f"{rejected} rejected messages in the last second"
+    elif missed:
+        level, message = DiagnosticStatus.WARN, f"{missed} states the reference did not cover in the last second"
     return level, message, {
         "controller": node.params["controller"], "mode": node.mode,
         "rate_hz": node.compute.count / elapsed if elapsed > 0 else 0.0,

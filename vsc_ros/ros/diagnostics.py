@@ -109,14 +109,47 @@ class DurationStats:
         return summary(data, (50, 99), mean=True, suffix="_us") if data.size else {}
 
 
-class DiagnosticsPublisher:
-    """Publishes one DiagnosticStatus for the node on /diagnostics at 1 Hz (wall time)."""
+#: REP-107 levels as ``diagnostic_msgs/DiagnosticStatus`` holds them: one byte (rclpy's ``level`` is ``bytes``; an
+#: int put there is serialised as whatever byte its C conversion makes of it, which monitors show as '@' or '<')
+LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN, "ERROR": DiagnosticStatus.ERROR,
+          "STALE": DiagnosticStatus.STALE}
+LEVEL_NAMES = {value: name for name, value in LEVELS.items()}
 
-    def __init__(self, node: Node, collect, period_s: float = 1.0):
+
+def as_level(level) -> bytes:
+    """A REP-107 level as its byte: ``DiagnosticStatus.OK`` ... (bytes), 0-3 (int) or 'OK' ... (str)."""
+    if isinstance(level, str):
+        level = LEVELS.get(level.upper())
+    elif isinstance(level, int) and not isinstance(level, bool) and 0 <= level <= 3:
+        level = bytes([level])
+    if level not in LEVEL_NAMES:
+        raise ValueError(f"not a diagnostics level (OK, WARN, ERROR, STALE): {level!r}")
+    return level
+
+
+def hardware_id_of(node: Node) -> str:
+    """The status's ``hardware_id``: the arm the node serves (its ``arm`` parameter), else its scenario."""
+    for name in ("arm", "scenario"):
+        if node.has_parameter(name):
+            value = node.get_parameter(name).value
+            if isinstance(value, str) and value:
+                return value
+    return "vsc_ros"
+
+
+class DiagnosticsPublisher:
+    """Publishes one DiagnosticStatus for the node on /diagnostics at 1 Hz (wall time), per REP-107: ``name``
+    the node's fully qualified name, ``hardware_id`` the arm (:func:`hardware_id_of`), ``level`` one byte
+    (:func:`as_level`). ``collect`` returns (level, message, dict of key -> value); a status names what is
+    wrong *now* (WARN/ERROR/STALE), the values hold the run's counts so far."""
+
+    def __init__(self, node: Node, collect, period_s: float = 1.0, hardware_id: str | None = None):
         self.node = node
-        self.collect = collect  # () -> (level, message, dict of key -> value)
+        self.collect = collect
+        self.hardware_id = hardware_id or hardware_id_of(node)
         self.publisher = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.published = 0
+        self._seen: dict[str, float] = {}
         # the first conversion of a DiagnosticArray loads its type support (about 9 ms, measured): do it
         # now, not one second into the run
         from rclpy.serialization import serialize_message
@@ -124,10 +157,17 @@ class DiagnosticsPublisher:
         serialize_message(DiagnosticArray(status=[DiagnosticStatus(values=[KeyValue(key="k", value="v")])]))
         self.timer = node.create_timer(period_s, self.publish, clock=steady_clock())
 
+    def new_since_last(self, key: str, count: float) -> float:
+        """How much a running count grew since the previous status (a status reports what happens now)."""
+        seen = self._seen.get(key, 0)
+        grown = count - seen if count >= seen else count   # counts reset (a new run): all of it is new
+        self._seen[key] = count
+        return grown
+
     def publish(self) -> None:
         level, message, values = self.collect()
-        status = DiagnosticStatus(level=level, name=f"{self.node.get_fully_qualified_name()}",
-                                  message=message, hardware_id="vsc_ros")
+        status = DiagnosticStatus(level=as_level(level), name=f"{self.node.get_fully_qualified_name()}",
+                                  message=message, hardware_id=self.hardware_id)
         status.values = [KeyValue(key=str(k), value=_format_value(v)) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.node.get_clock().now().to_msg()

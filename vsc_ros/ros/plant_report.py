@@ -30,17 +30,39 @@ def plant_timing(plant) -> dict:
 
 def plant_diagnostics(plant):
     """(level, message, values) of the plant's ``/diagnostics`` status."""
-    level = DiagnosticStatus.OK
-    message = plant.status
-    if plant.rejects.total or plant.zeroed_samples:
-        level = DiagnosticStatus.WARN
-        message = f"{plant.status}; {plant.rejects.total} rejected commands, {plant.zeroed_samples} zeroed samples"
+    grown = plant.diagnostics.new_since_last
+    rejected = grown("rejected", plant.rejects.total)
+    # zero effort before the first command is the start of a realtime run (the controller not yet answering)
+    zeroed = grown("zeroed", plant.zeroed_samples - plant.zeroed_before_first_command)
+    braked = grown("braked", plant.brakes["samples"])
+    # realtime: the share of the last second's periods with a fresh command (not before the first command came)
+    periods = grown("periods", plant.integrator.step_index - plant.zeroed_before_first_command)
+    fresh = grown("fresh", plant.fresh_periods)
+    starved = plant.mode == "realtime" and periods > 0 and fresh / periods < health.FRESH_SHARE_FLOOR
+    level, message = DiagnosticStatus.OK, plant.status
+    if braked or plant.braked:
+        level, message = DiagnosticStatus.ERROR, (f"{plant.status}; no commands: brakes engaged "
+                                                  f"({braked} periods braked in the last second)")
+    elif zeroed:
+        level, message = DiagnosticStatus.ERROR, (f"{plant.status}; no commands within command_timeout: zero effort "
+                                                  f"({zeroed} periods in the last second)")
+    elif rejected:
+        level, message = DiagnosticStatus.WARN, f"{plant.status}; {rejected} rejected commands in the last second"
+    elif starved:
+        level, message = DiagnosticStatus.WARN, (f"{plant.status}; fresh commands {100 * fresh / periods:.0f} % of "
+                                                 f"the last second's periods")
+    elif plant.on_command_timeout == "hold" and plant.failsafe_for is not None \
+            and plant.failsafe_for == plant.latest_command_wall:
+        level, message = DiagnosticStatus.ERROR, f"{plant.status}; no commands within command_timeout: holding the last"
     return level, message, {
         "sim_time_s": plant.integrator.time, "steps": plant.integrator.step_index, "mode": plant.mode,
         "fresh_periods": plant.fresh_periods, "deadline_misses": plant.deadline_misses,
         "skipped_periods": plant.skipped_periods, "overruns": plant.overruns,
-        "effort_limited_samples": plant.integrator.limited_count,
-        "zero_effort_samples": plant.zeroed_samples, "rejected": dict(plant.rejects.counts),
+        "fresh_share": plant.fresh_periods / plant.integrator.step_index if plant.integrator.step_index else 0.0,
+        "effort_limited_samples": plant.integrator.limited_count, "zero_effort_samples": plant.zeroed_samples,
+        "zero_effort_before_first_command": plant.zeroed_before_first_command,
+        "braked_samples": plant.brakes["samples"],
+        "rejected_total": plant.rejects.total, "rejected": dict(plant.rejects.counts),
         "latency": plant.latency.summary()}
 
 

@@ -389,11 +389,13 @@ class VscManager(LifecycleNode):
         report = self._loop_report()
         counts, late = report["counts"], report["lateness_us"]
         recent = summary(late[-1000:], (50, 99), suffix="_us") if len(late) else {}
-        level = DiagnosticStatus.WARN if counts["dropped"] else DiagnosticStatus.OK
-        return level, self.status, {"periods": self.loop.k if self.loop else 0, "mode": self.mode,
-                                    "active_controller": self.loop.active if self.loop else "",
-                                    "queue_drops": counts["dropped"], "skipped_periods": counts["skipped"],
-                                    "tick_lateness": recent}
+        dropped = self.diagnostics.new_since_last("dropped", counts["dropped"])
+        level = DiagnosticStatus.WARN if dropped else DiagnosticStatus.OK
+        message = f"{self.status}; {dropped} samples dropped in the last second" if dropped else self.status
+        return level, message, {"periods": self.loop.k if self.loop else 0, "mode": self.mode,
+                                "active_controller": self.loop.active if self.loop else "",
+                                "queue_drops": counts["dropped"], "skipped_periods": counts["skipped"],
+                                "tick_lateness": recent}
 
 
 def main(args=None) -> int:

@@ -24,7 +24,7 @@ import struct
 import time
 from operator import itemgetter
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -127,7 +127,9 @@ class McapRecorder(Node):
                 self.received_timer = self.create_timer(0.02, self.publish_received)
             self.ready = False
             self.ready_timer = self.create_timer(0.05, self.check_ready)
-            self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
+            # its hardware is the bag it writes (it serves no arm of its own)
+            self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics,
+                                                    hardware_id=str(self.writer.bag_dir))
             self.exit_code = 0
         except BaseException:
             # a Ctrl-C during start-up (rclpy's handler invalidates the context: the next create_* raises) or any
@@ -230,9 +232,12 @@ class McapRecorder(Node):
 
     def collect_diagnostics(self):
         lost = {t: n for t, n in self.lost.items() if n}
-        level = 1 if lost else 0  # WARN when the middleware reported lost messages
-        return level, ("recording" if not lost else f"lost messages: {lost}"), {
-            "messages": self.writer.message_count, "ready": self.ready, "lost": lost}
+        newly_lost = self.diagnostics.new_since_last("lost", sum(lost.values()))
+        # WARN while the middleware reports lost messages (the bag misses them); the total stays in the values
+        level = DiagnosticStatus.WARN if newly_lost else DiagnosticStatus.OK
+        return level, (f"lost {newly_lost} messages in the last second: {lost}" if newly_lost else "recording"), {
+            "messages": self.writer.message_count, "ready": self.ready, "lost_total": sum(lost.values()),
+            "lost": lost, "bag": str(self.writer.bag_dir)}
 
     def on_shutdown(self) -> None:
         if self.inbox is not None:

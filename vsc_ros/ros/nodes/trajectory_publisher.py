@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -34,7 +35,7 @@ from vsc_ros import scenarios
 from vsc_ros.core.reference import reference_points
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
-from vsc_ros.ros.diagnostics import report_counts
+from vsc_ros.ros.diagnostics import DiagnosticsPublisher, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
 from vsc_ros.ros.messages import ns_to_stamp, reference_chunk_bytes
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, require
@@ -76,6 +77,7 @@ class TrajectoryPublisher(Node):
         # would hold up a composed process's executor)
         self.create_timer(min(self.horizon / 4, self.chunk * self.period / 2), self.publish_ahead)
         self.add_on_set_parameters_callback(self.on_parameters)
+        self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
 
     # --- inputs -----------------------------------------------------------------------------------
     def on_run_info(self, msg: String) -> None:
@@ -150,6 +152,20 @@ class TrajectoryPublisher(Node):
         ns_to_stamp(self.start_ns + k * self.period_ns, trajectory.header.stamp)
         self.sampled_publisher.publish(trajectory)
         self.published["sampled"] += 1
+
+    def collect_diagnostics(self):
+        """OK while the published reference reaches past the present (or the run's end); WARN when it fell behind
+        (the controller would meet states it has no reference for)."""
+        values = {"chunks": self.published["reference"], "points_published": self.next_sample,
+                  "samples": self.samples, "horizon_s": self.horizon, "run_info": self.start_ns is not None}
+        if self.start_ns is None:
+            return DiagnosticStatus.OK, "waiting for the plant's run_info", values
+        present = self.present_sample()
+        values["ahead_s"] = (self.next_sample - present) * self.period
+        if self.next_sample <= present < self.samples:
+            behind = (present - self.next_sample) * self.period
+            return DiagnosticStatus.WARN, f"reference behind the present by {behind:.3f} s", values
+        return DiagnosticStatus.OK, "publishing" if self.next_sample < self.samples else "reference complete", values
 
     def on_shutdown(self) -> None:
         report_counts(self.get_name(), dict(self.published))
