@@ -103,6 +103,7 @@ def run_params(bag, run_info_topic: str | None, warnings: list[str]) -> dict:
                         "(no boundary layer, no paper-specific figures)")
         return {}
     params: dict = {}
+    starts: list[int] = []   # distinct t_0 of the run_info messages, in recorded order
     for _topic, _lt, msg in bag.messages([run_info_topic]):
         try:
             doc = json.loads(msg.data)
@@ -110,6 +111,12 @@ def run_params(bag, run_info_topic: str | None, warnings: list[str]) -> dict:
             warnings.append(f"{run_info_topic}: not JSON ({exc}); parameters unknown")
             continue
         params = flatten_params(doc) if isinstance(doc, dict) else {}
+        start = params.get("start_time_ns")
+        if start is not None and start not in starts:
+            starts.append(start)
+    if len(starts) > 1:
+        raise AnalysisError(f"{bag.path}: holds {len(starts)} runs ({run_info_topic} with t_0 = "
+                            f"{', '.join(str(s) for s in starts)} ns): analyse a bag of one run")
     if not params:
         warnings.append(f"{run_info_topic} has no message: scenario parameters unknown")
     return params
@@ -143,6 +150,14 @@ class Recorded:
     state_log_ns: dict[int, int] = field(default_factory=dict)   # state stamp -> the recorder's receive time
     diagnostics: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     uncovered: int = 0   # states the spliced reference does not cover
+    #: /diagnostics: every status's level counted per node, and the non-OK ones (log time, status)
+    levels: dict[str, dict[str, int]] = field(default_factory=dict)
+    problems: list = field(default_factory=list)
+
+
+#: joint_states stamps that go back by more than this (in recorded order) are a second run in the bag (a lifecycle
+#: restart from t = 0); one publisher's samples arrive in order, so a reordering this large is no accident
+STAMPS_BACK_NS = 1_000_000_000
 
 
 def read_messages(bag, roles: dict, warnings: list[str], reference: bool = True) -> Recorded:
@@ -154,6 +169,7 @@ def read_messages(bag, roles: dict, warnings: list[str], reference: bool = True)
     by_stamp.pop(None, None)
     diag_topic = roles[T.DIAGNOSTICS]
     duplicates: dict[str, int] = {}
+    newest_state = -STAMPS_BACK_NS
     command_topic = roles.get(T.EFFORT_COMMAND)
     wanted = (list(by_stamp) + ([roles[T.REFERENCE]] if reference else []) + ([diag_topic] if diag_topic else [])
               + ([command_topic] if command_topic else []))
@@ -164,6 +180,7 @@ def read_messages(bag, roles: dict, warnings: list[str], reference: bool = True)
             recorded.commands.setdefault(T.stamp_to_ns(msg.header.stamp), []).append((msg, log_time))
         elif topic == diag_topic:
             collect_diagnostics(msg, recorded.diagnostics)
+            collect_levels(msg, log_time, recorded)
         elif reference and topic == roles[T.REFERENCE]:
             recorded.references.append(msg)
         elif topic in by_stamp:
@@ -171,6 +188,10 @@ def read_messages(bag, roles: dict, warnings: list[str], reference: bool = True)
             stamp = T.stamp_to_ns(msg.header.stamp)
             if target is recorded.states:
                 recorded.state_log_ns[stamp] = log_time
+                if stamp < newest_state - STAMPS_BACK_NS:
+                    raise AnalysisError(f"{bag.path}: holds more than one run ({topic} stamps go back from "
+                                        f"{newest_state / 1e9:.3f} s to {stamp / 1e9:.3f} s): analyse a bag of one run")
+                newest_state = max(newest_state, stamp)
             if stamp in target:
                 duplicates[topic] = duplicates.get(topic, 0) + 1
             target[stamp] = msg
@@ -204,6 +225,44 @@ def collect_diagnostics(msg, diag: dict) -> None:
                     stats["min"] = min(stats["min"], value)
                     stats["max"] = max(stats["max"], value)
                     stats["count"] += 1
+
+
+#: REP-107 levels (diagnostic_msgs/DiagnosticStatus: OK 0, WARN 1, ERROR 2, STALE 3)
+LEVEL_NAMES = ("OK", "WARN", "ERROR", "STALE")
+
+
+def level_name(level) -> str:
+    """The name of a status's level as a reader gives it (rosbags: an int; mcap-ros2 or rclpy: one byte)."""
+    if isinstance(level, (bytes, bytearray)) and len(level) == 1:
+        level = level[0]
+    if isinstance(level, int) and 0 <= level < len(LEVEL_NAMES):
+        return LEVEL_NAMES[level]
+    return f"invalid level {level!r}"
+
+
+def collect_levels(msg, log_time: int, recorded: Recorded) -> None:
+    for status in getattr(msg, "status", ()) or ():
+        name, level = str(status.name), level_name(status.level)
+        counts = recorded.levels.setdefault(name, {})
+        counts[level] = counts.get(level, 0) + 1
+        if level != "OK":
+            recorded.problems.append((log_time, name, level, str(status.message), str(status.hardware_id)))
+
+
+def status_problems(recorded: Recorded, t0_ns: int) -> list[dict]:
+    """The non-OK statuses with the run's time: that of the newest state recorded by then (the arm's time when
+    the status came; before the first state: the wall seconds before it, negative)."""
+    if not recorded.problems:
+        return []
+    stamps = np.array(sorted(recorded.state_log_ns), dtype=np.int64)
+    logs = np.maximum.accumulate(np.array([recorded.state_log_ns[s] for s in stamps], dtype=np.int64))
+    rows = []
+    for log_time, name, level, message, hardware_id in recorded.problems:
+        i = int(np.searchsorted(logs, log_time, side="right")) - 1
+        t = (stamps[i] - t0_ns) / 1e9 if i >= 0 else (log_time - logs[0]) / 1e9 + (stamps[0] - t0_ns) / 1e9
+        rows.append({"node": name, "time_s": round(float(t), 3), "level": level, "message": message,
+                     "hardware_id": hardware_id})
+    return rows
 
 
 def _numeric_items(key: str, text):

@@ -29,7 +29,7 @@ from vsc_ros.analysis.fresh_periods import fresh_periods
 from vsc_ros.analysis.metrics import joint_metrics
 from vsc_ros.analysis.recorded import (AnalysisError, Recorded, flatten_params, in_order, joint_names_of,
                                        not_closed_warning, read_messages, required_topics, run_params,
-                                       signals_topic)
+                                       signals_topic, status_problems)
 from vsc_ros.core.reference import SampledTrajectory
 from vsc_ros.core.statistics import summary
 from vsc_ros.ros import interface as T
@@ -70,6 +70,9 @@ class RunData:
     diagnostics: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     uncovered_states: int = 0   # recorded states the reference did not cover (dropped from the arrays)
     periods: dict | None = None   # realtime: health.period_counts from the bag alone (None: not derivable)
+    #: /diagnostics: levels counted per node, and the non-OK statuses (node, time_s, level, message)
+    status_levels: dict[str, dict[str, int]] = field(default_factory=dict)
+    status_problems: list[dict] = field(default_factory=list)
 
     # ------------------------------------------------------------------ convenience
     @property
@@ -264,6 +267,7 @@ def _run_data(bag, recorded: Recorded, joined: dict, trajectory, joint_names, ro
                 "run_info": roles[T.RUN_INFO] or "", "diagnostics": roles[T.DIAGNOSTICS] or ""},
         diagnostics=recorded.diagnostics, uncovered_states=recorded.uncovered,
         periods=_period_counts(recorded, params, joint_names),
+        status_levels=recorded.levels, status_problems=status_problems(recorded, t0),
     )
 
 

@@ -93,7 +93,8 @@ def cmd_analyze(args) -> int:
                           "closed": run.closed, "warnings": run.warnings,
                           "controller": run.controller, "samples": int(len(run.t)),
                           "timing": timing, "periods": run.periods, "figures": [str(p) for p in figures],
-                          "degraded": health.reasons()}))
+                          "degraded": health.reasons(),
+                          "diagnostics": {"levels": run.status_levels, "not_ok": run.status_problems}}))
         return degraded_status("analyze", health, args.allow_degraded)
     duration = (run.t[-1] - run.t[0] + run.control_period) if len(run.t) else 0.0
     title = (f"{run.scenario} ({run.controller}) from {args.bag}: {len(run.t)} samples, "
@@ -107,11 +108,30 @@ def cmd_analyze(args) -> int:
         ambiguous = run.periods["ambiguous_periods"]
         print(f"realtime periods (from the bag): {run.periods['steps']}; {periods_text(run.periods)}"
               + (f"; {ambiguous} told apart by the recorder's receive order only" if ambiguous else ""))
+    _print_statuses(run)
     if figures:
         print(f"figures ({len(figures)}):")
         for path in figures:
             print(f"  {path}")
     return degraded_status("analyze", health, args.allow_degraded)
+
+
+#: non-OK /diagnostics statuses listed in the text summary (the rest counted; --json lists all)
+STATUS_LINES = 12
+
+
+def _print_statuses(run) -> None:
+    """The bag's /diagnostics: which nodes reported, and each non-OK status (node, run time, level, message)."""
+    if not run.status_levels:
+        print("diagnostics: none recorded")
+        return
+    nodes = ", ".join(f"{name} {sum(levels.values())}" for name, levels in sorted(run.status_levels.items()))
+    problems = run.status_problems
+    print(f"diagnostics ({nodes} statuses): " + (f"{len(problems)} not OK" if problems else "all OK"))
+    for row in problems[:STATUS_LINES]:
+        print(f"  t = {row['time_s']:8.3f} s  {row['level']:<5}  {row['node']}: {row['message']}")
+    if len(problems) > STATUS_LINES:
+        print(f"  ... {len(problems) - STATUS_LINES} more (--json lists them all)")
 
 
 def cmd_compare(args) -> int:

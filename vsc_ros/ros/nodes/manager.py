@@ -88,6 +88,7 @@ class VscManager(LifecycleNode):
         self.publisher = None
         self.thread = None      # the loop thread (loop_process: false)
         self.started = False    # the loop was started (first activation)
+        self.ran_since = None   # t_0 of the run this process started (kept through cleanup: one run per process)
         self.stop_event = threading.Event()
         self.done = threading.Event()
         self.reported = False
@@ -102,6 +103,14 @@ class VscManager(LifecycleNode):
 
     # --- lifecycle ----------------------------------------------------------------------------------
     def on_configure(self, state) -> TransitionCallbackReturn:
+        if self.ran_since is not None:
+            # cleanup ended the arm of this run: a new configure would start another from t = 0 under the same
+            # run_info topic into the bag being recorded (two runs in one bag); a new run is a new process
+            self.get_logger().error(
+                f"configure refused: this process already ran its run (t_0 = {self.ran_since} ns) and cleanup "
+                f"ended it; a second run would be written into the same bag from t = 0: start a new run "
+                f"(vsc-ros run / ros2 launch, its own bag)")
+            return TransitionCallbackReturn.FAILURE
         build = functools.partial(scenarios.build_control_loop, dict(self.params), list(self.loaded),
                                   blend_time=self.own["blend_time"])
         try:
@@ -133,6 +142,7 @@ class VscManager(LifecycleNode):
             lead = self.own["start_lead"] if self.mode == "realtime" else 0.0
             self.start_ns = (self.get_clock().now().nanoseconds + int(lead * 1e9)) if self.mode == "realtime" else 0
             self.publisher.start(self.start_ns, self.params)
+            self.ran_since = self.start_ns
             first = time.monotonic() + lead
             if isinstance(self.loop, LoopProcess):
                 self.loop.start(first)
