@@ -39,10 +39,13 @@ def plant_diagnostics(plant):
     periods = grown("periods", plant.integrator.step_index - plant.zeroed_before_first_command)
     fresh = grown("fresh", plant.fresh_periods)
     starved = plant.mode == "realtime" and periods > 0 and fresh / periods < health.FRESH_SHARE_FLOOR
+    # in the fail-safe now: no command came since it was entered (command_timeout, or the brakes)
+    failsafe = plant.failsafe_for is not None and plant.failsafe_for == plant.latest_command_wall
     level, message = DiagnosticStatus.OK, plant.status
-    if braked or plant.braked:
-        level, message = DiagnosticStatus.ERROR, (f"{plant.status}; no commands: brakes engaged "
-                                                  f"({braked} periods braked in the last second)")
+    if failsafe or braked or plant.braked:
+        action = {"zero": "zero effort", "hold": "holding the last command", "brake": "brakes engaged"}
+        level, message = DiagnosticStatus.ERROR, (f"{plant.status}; no commands within command_timeout: "
+                                                  f"{action.get(plant.on_command_timeout, plant.on_command_timeout)}")
     elif zeroed:
         level, message = DiagnosticStatus.ERROR, (f"{plant.status}; no commands within command_timeout: zero effort "
                                                   f"({zeroed} periods in the last second)")
@@ -51,9 +54,6 @@ def plant_diagnostics(plant):
     elif starved:
         level, message = DiagnosticStatus.WARN, (f"{plant.status}; fresh commands {100 * fresh / periods:.0f} % of "
                                                  f"the last second's periods")
-    elif plant.on_command_timeout == "hold" and plant.failsafe_for is not None \
-            and plant.failsafe_for == plant.latest_command_wall:
-        level, message = DiagnosticStatus.ERROR, f"{plant.status}; no commands within command_timeout: holding the last"
     return level, message, {
         "sim_time_s": plant.integrator.time, "steps": plant.integrator.step_index, "mode": plant.mode,
         "fresh_periods": plant.fresh_periods, "deadline_misses": plant.deadline_misses,

@@ -51,6 +51,8 @@ class PlantSafeStop:
         """Tell the bring-up that the plant has entered its fail-safe action (after a controller's death it
         waits for this, not a fixed time: the plant's own loop can stall for seconds after a SIGKILL)."""
         self.failsafe_for = self.latest_command_wall
+        # the ERROR status at once, not up to a second later: the bring-up may end the run on the line below
+        self.diagnostics.publish()
         if self.progress:
             protocol.write_failsafe(action, self.integrator.time)
 
