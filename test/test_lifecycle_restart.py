@@ -1,0 +1,108 @@
+"""One run per bag: a lifecycle restart of ``vsc_manager`` (deactivate -> cleanup -> configure) is refused with
+its reason, through the real Jazzy ``ros2 lifecycle set`` on a running ``vsc-ros run --manager``; and ``vsc-ros
+analyze`` refuses a bag that holds two runs (two real runs' bags joined into one with the mcap library)."""
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from rosbags.highlevel import AnyReader
+
+from helpers import VSC, graph_env, vsc
+from test_manager import ROS2
+
+pytestmark = pytest.mark.ros
+DOMAIN = 177   # apart from the other tests' fixed domains (test_faults 102-115, test_isolation 175, 190-192)
+
+
+def _ros2(verb, *args):
+    for _ in range(3):   # "Node not found": discovery slower than the spin on a loaded machine, asked again
+        result = subprocess.run([ROS2, verb, *args[:1], "--no-daemon", "--spin-time", "3", *args[1:]],
+                                env=graph_env(DOMAIN), capture_output=True, text=True, timeout=60)
+        if "Node not found" not in result.stderr:
+            return result
+    return result
+
+
+def _read(bag: Path, topic: str) -> list:
+    with AnyReader([bag]) as reader:
+        connections = [c for c in reader.connections if c.topic == topic]
+        return [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=connections)]
+
+
+@pytest.mark.skipif(ROS2 is None, reason="no ros2 command: set VSC_ROS_JAZZY_ROS2 to a ros2 executable")
+def test_a_lifecycle_restart_is_refused_and_the_bag_holds_one_run(tmp_path):
+    bag = tmp_path / "bag"
+    run = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--manager", "--mode", "realtime", "--duration", "60",
+                                  "--domain-id", str(DOMAIN), "--out", str(bag), "--no-figures"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while "active [3]" not in (state := _ros2("lifecycle", "get", "/vsc_manager")).stdout:
+            assert run.poll() is None and time.monotonic() < deadline, state.stdout + state.stderr
+            time.sleep(0.5)
+        time.sleep(2.0)
+        for transition in ("deactivate", "cleanup"):
+            result = _ros2("lifecycle", "set", "/vsc_manager", transition)
+            assert "Transitioning successful" in result.stdout, result.stdout + result.stderr
+        refused = _ros2("lifecycle", "set", "/vsc_manager", "configure")
+        assert "Transitioning failed" in refused.stderr, refused.stdout + refused.stderr   # ros2cli: on stderr
+        assert "unconfigured" in _ros2("lifecycle", "get", "/vsc_manager").stdout
+        time.sleep(1.0)
+    finally:
+        run.send_signal(signal.SIGINT)
+        run.communicate(timeout=60)
+    logs = "".join(p.read_text(errors="replace") for p in (bag / "log").glob("*"))
+    assert "configure refused: this process already ran its run" in logs
+    starts = {json.loads(m.data).get("start_time_ns") for m in _read(bag, "/run_info")} - {None}
+    assert len(starts) == 1, starts
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in _read(bag, "/joint_states")]
+    assert len(stamps) > 1000 and all(b > a for a, b in zip(stamps, stamps[1:]))
+    analysed = vsc("analyze", str(bag), "--no-figures", "--json", "--allow-degraded")
+    assert analysed.returncode == 0, analysed.stderr
+
+
+def _join(bags: list[Path], out: Path) -> None:
+    """The bags' messages one after the other in one MCAP file (the second run's log times after the first's), as a
+    recorder that went on recording through a restart would write them."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    out.mkdir()
+    with open(out / "joined_0.mcap", "wb") as stream:
+        writer = Writer(stream)
+        writer.start(profile="ros2")
+        schemas, channels, offset = {}, {}, 0
+        for path in bags:
+            last = 0
+            with open(next(path.glob("*.mcap")), "rb") as source:
+                for schema, channel, message in make_reader(source).iter_messages(log_time_order=True):
+                    if schema.name not in schemas:
+                        schemas[schema.name] = writer.register_schema(schema.name, schema.encoding, schema.data)
+                    if channel.topic not in channels:
+                        channels[channel.topic] = writer.register_channel(
+                            channel.topic, channel.message_encoding, schemas[schema.name], channel.metadata)
+                    writer.add_message(channels[channel.topic], message.log_time + offset, message.data,
+                                       message.publish_time + offset)
+                    last = max(last, message.log_time + offset)
+            offset = last + 1   # the next run's messages after this one's
+        writer.finish()
+
+
+@pytest.mark.parametrize("mode, needle", [("lockstep", "stamps go back"), ("realtime", "holds 2 runs")])
+def test_analyze_refuses_a_bag_of_two_runs(tmp_path, mode, needle):
+    bags = []
+    for i in range(2):
+        bags.append(tmp_path / f"run{i}")
+        result = vsc("run", "tvsc_two_link", "--mode", mode, "--duration", "1.5", "--out", str(bags[-1]),
+                     "--no-figures")
+        assert result.returncode == 0, result.stderr
+    for one in bags:   # each alone is one run
+        assert vsc("analyze", str(one), "--no-figures").returncode == 0
+    _join(bags, tmp_path / "joined")
+    analysed = vsc("analyze", str(tmp_path / "joined"), "--no-figures")
+    assert analysed.returncode == 2, analysed.stdout + analysed.stderr
+    lines = [line for line in analysed.stderr.splitlines() if "warning" not in line]
+    assert len(lines) == 1 and needle in lines[0] and "analyse a bag of one run" in lines[0], analysed.stderr
