@@ -509,8 +509,8 @@ def test_stale_state_zero_or_hold(ros, action):
     assert first_stale_wall - link.last_sent > 0.02, "stale before 20 control periods"
 
     status, values = ros.wait_diagnostics(
-        "tvsc_controller", lambda s, v: s.level == DiagnosticStatus.WARN and "stale" in s.message,
-        after=stopped, timeout=5.0, what="WARN stale")
+        "tvsc_controller", lambda s, v: s.level == DiagnosticStatus.STALE and "stale" in s.message,
+        after=stopped, timeout=5.0, what="STALE")
     assert int(values["stale_events"]) >= 1
 
     # a fresh state is answered with the law again

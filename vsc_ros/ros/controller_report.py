@@ -20,15 +20,16 @@ def controller_diagnostics(node):
     # reference's start or past its end are a reference that does not span the run
     missed = grown("uncovered", node.reference.uncovered["before_start"] + node.reference.uncovered["after_end"])
     level, message = DiagnosticStatus.OK, "running"
+    # what happened in the last second first, then the standing condition (a stale input)
     if nonfinite:
         level, message = DiagnosticStatus.ERROR, f"{nonfinite} non-finite efforts in the last second (sent zero)"
-    elif node.stale:
-        # no joint_states within the stale limit: the plant stopped (the end of a run) or the link broke
-        level, message = DiagnosticStatus.STALE, "no fresh joint_states: not commanding the law's effort"
     elif rejected:
         level, message = DiagnosticStatus.WARN, f"{rejected} rejected messages in the last second"
     elif missed:
         level, message = DiagnosticStatus.WARN, f"{missed} states the reference did not cover in the last second"
+    elif node.stale:
+        # no joint_states within the stale limit: the plant stopped (the end of a run) or the link broke
+        level, message = DiagnosticStatus.STALE, "stale joint_states: not commanding the law's effort"
     return level, message, {
         "controller": node.params["controller"], "mode": node.mode,
         "rate_hz": node.compute.count / elapsed if elapsed > 0 else 0.0,
