@@ -134,19 +134,26 @@ def test_a_killed_controller_shows_as_error_where_it_happened_and_analyze_lists_
 
 
 @pytest.mark.skipif(ROS2 is None, reason="no ros2 command: set VSC_ROS_JAZZY_ROS2 to a ros2 executable")
-def test_ros2_topic_echo_shows_the_level_as_a_byte(tmp_path):
+@pytest.mark.parametrize("node", ["/mcap_recorder", "/plant_sim"])
+def test_ros2_topic_echo_shows_the_level_as_a_byte(tmp_path, node):
     domain = ECHO_DOMAIN
-    run = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--mode", "realtime", "--duration", "30", "--no-record",
-                                  "--domain-id", str(domain)],
+    run = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--mode", "realtime", "--duration", "60", "--out",
+                                  str(tmp_path / "bag"), "--no-figures", "--domain-id", str(domain)],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        echoed = subprocess.run([ROS2, "topic", "echo", "/diagnostics", "--once", "--no-daemon", "--spin-time", "5"],
-                                env=graph_env(domain), capture_output=True, text=True, timeout=90)
-    finally:
+        # the type given: echo does not wait for discovery to tell it
+        echoed = subprocess.run([ROS2, "topic", "echo", "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "--once",
+                                 "--filter", f"m.status[0].name == '{node}'", "--no-daemon", "--spin-time", "5"],
+                                env=graph_env(domain), capture_output=True, text=True, timeout=50)
+    except subprocess.TimeoutExpired:
         run.send_signal(signal.SIGINT)
-        run.communicate(timeout=60)
+        raise AssertionError(f"no /diagnostics message within 50 s; the run: {run.communicate(timeout=60)}") from None
+    finally:
+        if run.poll() is None:
+            run.send_signal(signal.SIGINT)
+            run.communicate(timeout=60)
     # ros2cli writes the byte as a YAML string: level: "\0" (OK); an int in the field came out as '@' or '<'
     assert 'level: "\\0"' in echoed.stdout or 'level: "\\x0' in echoed.stdout, echoed.stdout + echoed.stderr
     message = next(doc for doc in yaml.safe_load_all(echoed.stdout) if doc)
     assert {s["level"] for s in message["status"]} <= {"\x00", "\x01", "\x03"}, message
-    assert all(s["hardware_id"] and s["name"] for s in message["status"])
+    assert [s["name"] for s in message["status"]] == [node] and message["status"][0]["hardware_id"]
