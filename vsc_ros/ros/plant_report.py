@@ -35,10 +35,13 @@ def plant_diagnostics(plant):
     # zero effort before the first command is the start of a realtime run (the controller not yet answering)
     zeroed = grown("zeroed", plant.zeroed_samples - plant.zeroed_before_first_command)
     braked = grown("braked", plant.brakes["samples"])
-    # realtime: the share of the last second's periods with a fresh command (not before the first command came)
-    periods = grown("periods", plant.integrator.step_index - plant.zeroed_before_first_command)
+    # realtime: the share of the last second's periods with a fresh command, judged from the second after the one
+    # the first command came in (before it, the arm rests at the start under zero effort: every fail-safe mode)
+    periods = grown("periods", plant.integrator.step_index)
     fresh = grown("fresh", plant.fresh_periods)
-    starved = plant.mode == "realtime" and periods > 0 and fresh / periods < health.FRESH_SHARE_FLOOR
+    commanding = plant.latest_command_wall is not None
+    judged = commanding and grown("commanding", int(commanding)) == 0
+    starved = plant.mode == "realtime" and judged and periods > 0 and fresh / periods < health.FRESH_SHARE_FLOOR
     # in the fail-safe now: no command came since it was entered (command_timeout, or the brakes)
     failsafe = plant.failsafe_for is not None and plant.failsafe_for == plant.latest_command_wall
     level, message = DiagnosticStatus.OK, plant.status
