@@ -61,7 +61,7 @@ def run_nodes(controller: str, record: bool, manager: bool = False) -> list[str]
 def recorded_topics(mode: str, controller_node: str, signals_every: int, clock_every: int) -> list[str]:
     """What the graph of one run publishes (the recorder records, and waits for, exactly these)."""
     names = [interface.JOINT_STATES, interface.REFERENCE, interface.EFFORT_COMMAND, interface.APPLIED_EFFORT,
-             interface.RUN_INFO, interface.DIAGNOSTICS]
+             interface.RUN_INFO, interface.DIAGNOSTICS, interface.ROBOT_DESCRIPTION]
     if signals_every:
         names.append(interface.signals_topic(controller_node))
     if mode == "lockstep" and clock_every:
@@ -72,7 +72,8 @@ def recorded_topics(mode: str, controller_node: str, signals_every: int, clock_e
 def manager_topics(signals_every: int) -> list[str]:
     """What ``vsc_manager`` publishes in a run (the recorder records, and waits for, exactly these)."""
     names = [interface.JOINT_STATES, interface.REFERENCE, interface.EFFORT_COMMAND, interface.APPLIED_EFFORT,
-             interface.RUN_INFO, interface.DIAGNOSTICS, f"{interface.MANAGER_NODE}/switches"]
+             interface.RUN_INFO, interface.DIAGNOSTICS, f"{interface.MANAGER_NODE}/switches",
+             interface.ROBOT_DESCRIPTION]
     if signals_every:
         names.append(interface.signals_topic(interface.MANAGER_NODE))
     return names
@@ -163,6 +164,8 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
             by_role[role].update(values)
     if mode == "realtime" and not compose:
         by_role["recorder"]["nice"] = BACKGROUND_NICE
+    for role in ("controller", "trajectory", "recorder"):   # the run's starter stops them, the recorder last
+        by_role[role]["exit_with_plant"] = False
     per_node = {}
     for name in run_nodes(controller, record):
         per_node[name] = dict(by_role[interface.NODE[name].role])
@@ -181,6 +184,7 @@ def _manager_parameters(controller, mode, bag_dir, start_timeout, progress, reco
     if bag_dir is None:
         return parameters
     return {interface.RECORDER_NODE: {"bag_dir": str(bag_dir), "controller": controller, "use_sim_time": False,
+                                      "exit_with_plant": False,
                                       "topics": manager_topics(signals_every), **(recorder_parameters or {})},
             **parameters}
 

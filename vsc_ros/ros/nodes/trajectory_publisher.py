@@ -39,6 +39,7 @@ from vsc_ros.ros.diagnostics import DiagnosticsPublisher, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
 from vsc_ros.ros.messages import ns_to_stamp, reference_chunk_bytes
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, require
+from vsc_ros.ros.run_end import PlantEndWatch
 from vsc_ros.ros.runtime import run_node
 
 
@@ -78,6 +79,7 @@ class TrajectoryPublisher(Node):
         self.create_timer(min(self.horizon / 4, self.chunk * self.period / 2), self.publish_ahead)
         self.add_on_set_parameters_callback(self.on_parameters)
         self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
+        self.run_end = PlantEndWatch(self, "trajectory")
 
     # --- inputs -----------------------------------------------------------------------------------
     def on_run_info(self, msg: String) -> None:
