@@ -93,7 +93,8 @@ def cmd_analyze(args) -> int:
                           "closed": run.closed, "warnings": run.warnings,
                           "controller": run.controller, "samples": int(len(run.t)),
                           "timing": timing, "periods": run.periods, "figures": [str(p) for p in figures],
-                          "degraded": health.reasons(), "parameter_changes": run.parameter_changes}))
+                          "degraded": health.reasons(), "parameter_changes": run.parameter_changes,
+                          "diagnostics": {"levels": run.status_levels, "not_ok": run.status_problems}}))
         return degraded_status("analyze", health, args.allow_degraded)
     duration = (run.t[-1] - run.t[0] + run.control_period) if len(run.t) else 0.0
     title = (f"{run.scenario} ({run.controller}) from {args.bag}: {len(run.t)} samples, "
@@ -113,11 +114,30 @@ def cmd_analyze(args) -> int:
         print(f"parameter changes ({len(run.parameter_changes)}, from /parameter_events):")
         for change in run.parameter_changes:
             print(f"  {change_line(change)}")
+    _print_statuses(run)
     if figures:
         print(f"figures ({len(figures)}):")
         for path in figures:
             print(f"  {path}")
     return degraded_status("analyze", health, args.allow_degraded)
+
+
+#: non-OK /diagnostics statuses listed in the text summary (the rest counted; --json lists all)
+STATUS_LINES = 12
+
+
+def _print_statuses(run) -> None:
+    """The bag's /diagnostics: which nodes reported, and each non-OK status (node, run time, level, message)."""
+    if not run.status_levels:
+        print("diagnostics: none recorded")
+        return
+    nodes = ", ".join(f"{name} {sum(levels.values())}" for name, levels in sorted(run.status_levels.items()))
+    problems = run.status_problems
+    print(f"diagnostics ({nodes} statuses): " + (f"{len(problems)} not OK" if problems else "all OK"))
+    for row in problems[:STATUS_LINES]:
+        print(f"  t = {row['time_s']:8.3f} s  {row['level']:<5}  {row['node']}: {row['message']}")
+    if len(problems) > STATUS_LINES:
+        print(f"  ... {len(problems) - STATUS_LINES} more (--json lists them all)")
 
 
 def cmd_compare(args) -> int:

@@ -89,6 +89,7 @@ class VscManager(LifecycleNode):
         self.publisher = None
         self.thread = None      # the loop thread (loop_process: false)
         self.started = False    # the loop was started (first activation)
+        self.ran_since = None   # t_0 of the run this process started (kept through cleanup: one run per process)
         self.stop_event = threading.Event()
         self.done = threading.Event()
         self.reported = False
@@ -103,6 +104,14 @@ class VscManager(LifecycleNode):
 
     # --- lifecycle ----------------------------------------------------------------------------------
     def on_configure(self, state) -> TransitionCallbackReturn:
+        if self.ran_since is not None:
+            # cleanup ended the arm of this run: a new configure would start another from t = 0 under the same
+            # run_info topic into the bag being recorded (two runs in one bag); a new run is a new process
+            self.get_logger().error(
+                f"configure refused: this process already ran its run (t_0 = {self.ran_since} ns) and cleanup "
+                f"ended it; a second run would be written into the same bag from t = 0: start a new run "
+                f"(vsc-ros run / ros2 launch, its own bag)")
+            return TransitionCallbackReturn.FAILURE
         build = functools.partial(scenarios.build_control_loop, dict(self.params), list(self.loaded),
                                   blend_time=self.own["blend_time"])
         try:
@@ -134,6 +143,7 @@ class VscManager(LifecycleNode):
             lead = self.own["start_lead"] if self.mode == "realtime" else 0.0
             self.start_ns = (self.get_clock().now().nanoseconds + int(lead * 1e9)) if self.mode == "realtime" else 0
             self.publisher.start(self.start_ns, self.params)
+            self.ran_since = self.start_ns
             first = time.monotonic() + lead
             if isinstance(self.loop, LoopProcess):
                 self.loop.start(first)
@@ -401,11 +411,13 @@ class VscManager(LifecycleNode):
         report = self._loop_report()
         counts, late = report["counts"], report["lateness_us"]
         recent = summary(late[-1000:], (50, 99), suffix="_us") if len(late) else {}
-        level = DiagnosticStatus.WARN if counts["dropped"] else DiagnosticStatus.OK
-        return level, self.status, {"periods": self.loop.k if self.loop else 0, "mode": self.mode,
-                                    "active_controller": self.loop.active if self.loop else "",
-                                    "queue_drops": counts["dropped"], "skipped_periods": counts["skipped"],
-                                    "tick_lateness": recent}
+        dropped = self.diagnostics.new_since_last("dropped", counts["dropped"])
+        level = DiagnosticStatus.WARN if dropped else DiagnosticStatus.OK
+        message = f"{self.status}; {dropped} samples dropped in the last second" if dropped else self.status
+        return level, message, {"periods": self.loop.k if self.loop else 0, "mode": self.mode,
+                                "active_controller": self.loop.active if self.loop else "",
+                                "queue_drops": counts["dropped"], "skipped_periods": counts["skipped"],
+                                "tick_lateness": recent}
 
 
 def main(args=None) -> int:
