@@ -106,3 +106,60 @@ def test_analyze_refuses_a_bag_of_two_runs(tmp_path, mode, needle):
     assert analysed.returncode == 2, analysed.stdout + analysed.stderr
     lines = [line for line in analysed.stderr.splitlines() if "warning" not in line]
     assert len(lines) == 1 and needle in lines[0] and "analyse a bag of one run" in lines[0], analysed.stderr
+
+
+def _announce_earlier(bag: Path, out: Path, leads_s=(0.9, 0.3)) -> None:
+    """``bag`` with run_info messages announcing earlier t_0 (t_0 - each lead) put before its own, as the plant
+    writes them when a controller does not hold the reference by an announced t_0
+    (:meth:`vsc_ros.ros.plant_start.PlantStart.announce_t0`): the messages re-encoded with rosbags' CDR."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    String = store.types["std_msgs/msg/String"]
+    out.mkdir()
+    with open(out / "announced_0.mcap", "wb") as stream, open(next(bag.glob("*.mcap")), "rb") as source:
+        writer = Writer(stream)
+        writer.start(profile="ros2")
+        schemas, channels, announced = {}, {}, False
+        for schema, channel, message in make_reader(source).iter_messages(log_time_order=True):
+            if schema.name not in schemas:
+                schemas[schema.name] = writer.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.topic not in channels:
+                channels[channel.topic] = writer.register_channel(
+                    channel.topic, channel.message_encoding, schemas[schema.name], channel.metadata)
+            if channel.topic == "/run_info" and not announced:
+                doc = json.loads(store.deserialize_cdr(message.data, "std_msgs/msg/String").data)
+                if doc.get("start_time_ns") is not None:
+                    announced = True
+                    for i, lead in enumerate(leads_s):
+                        t_0 = doc["start_time_ns"] - int(lead * 1e9)
+                        earlier = String(data=json.dumps({**doc, "start_time_ns": t_0}))
+                        data = bytes(store.serialize_cdr(earlier, "std_msgs/msg/String"))
+                        writer.add_message(channels[channel.topic], message.log_time - len(leads_s) + i, data,
+                                           message.publish_time - len(leads_s) + i)
+            writer.add_message(channels[channel.topic], message.log_time, message.data, message.publish_time)
+        writer.finish()
+    assert announced, "no run_info with a t_0 in the bag"
+
+
+def test_analyze_takes_a_re_announced_t0_as_one_run(tmp_path):
+    """CI's failure of 2026-12-24 (a loaded machine: the plant announced 4 t_0 before the controller held the
+    reference, and analyze called the bag 4 runs): earlier announcements that no state is stamped from are not
+    runs; the analysis equals the original bag's."""
+    bag = tmp_path / "run"
+    result = vsc("run", "tvsc_two_link", "--mode", "realtime", "--duration", "1.5", "--out", str(bag),
+                 "--no-figures", "--allow-degraded")
+    assert result.returncode == 0, result.stderr
+    _announce_earlier(bag, tmp_path / "announced")
+    from mcap_ros2.reader import read_ros2_messages
+
+    starts = {json.loads(m.ros_msg.data).get("start_time_ns")
+              for m in read_ros2_messages(str(tmp_path / "announced" / "announced_0.mcap"), topics=["/run_info"])}
+    assert len(starts - {None}) == 3, starts
+    analysed = [vsc("analyze", str(b), "--no-figures", "--json", "--allow-degraded")
+                for b in (bag, tmp_path / "announced")]
+    assert [a.returncode for a in analysed] == [0, 0], analysed[1].stderr
+    original, announced = (json.loads(a.stdout) for a in analysed)
+    assert announced["joints"] == original["joints"] and announced["samples"] == original["samples"]

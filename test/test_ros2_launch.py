@@ -52,12 +52,14 @@ def vsc_json(*args) -> dict:
     return json.loads(result.stdout)
 
 
-def launch(install, tmp_path, scenario, mode, compose, duration=None, manager=False) -> tuple[Path, dict]:  # noqa: F811  (install: the fixture's value, given by each test)
-    """``ros2 launch vsc_ros <scenario>.launch.py``; the bag and node -> its shutdown report."""
+def launch(install, tmp_path, scenario, mode, compose, duration=None, manager=False, extra="") -> tuple[Path, dict]:  # noqa: F811  (install: the fixture's value, given by each test)
+    """``ros2 launch vsc_ros <scenario>.launch.py`` (+ ``extra`` launch arguments); the bag and node -> its
+    shutdown report; the launch's output in ``tmp_path / "launch.log"``."""
     bag, temporary, log = tmp_path / "bag", tmp_path / "tmp", tmp_path / "launch.log"
     temporary.mkdir()
     arguments = f"mode:={mode} compose:={compose} bag_dir:={bag}" + (f" duration:={duration}" if duration else "")
     arguments += " manager:=true" if manager else ""
+    arguments += f" {extra}" if extra else ""
     if mode == "realtime":   # a stall of the shared machine may degrade it: judged below from the bag
         arguments += " allow_degraded:=true"
     process = start(install, f"ros2 launch vsc_ros {scenario}.launch.py {arguments}", log, TMPDIR=str(temporary))
@@ -131,6 +133,34 @@ def test_launch_ends_by_itself_as_vsc_ros_run_would(install, tmp_path, scenario,
     else:   # an overrun skips periods: fewer states than steps, each one recorded
         assert analysis["samples"] <= reports["mcap_recorder"]["received"]["/joint_states"]
         assert_every_state_covered(reports, controller_node, analysis)
+
+
+def test_a_run_that_announced_a_later_t0_is_one_run(install, tmp_path):  # noqa: F811  (install: the fixture imported above)
+    """CI's failure of 2026-12-24: on a loaded machine the controller did not hold the reference by the announced
+    t_0, the plant announced later ones (as it should), and analyze called the bag one of 4 runs. Here
+    ``start_lead: 0`` makes the plant re-announce at least once (before the fix of the retry's lead it
+    re-announced at once until start_timeout): states are stamped from the last t_0 only, and the bag is one
+    run. The recorder may miss an announcement superseded at once (run_info keeps the last); a bag holding the
+    earlier ones: test_lifecycle_restart. The t_0 values are read back with rosbags, not vsc_ros's reader."""
+    from rosbags.highlevel import AnyReader
+
+    lead = tmp_path / "lead.yaml"
+    lead.write_text("plant_sim:\n  ros__parameters:\n    start_lead: 0.0\n")
+    bag, reports = launch(install, tmp_path, "tvsc_two_link", "realtime", "false", duration=SHORT_S,
+                          extra=f"params_file:={lead}")
+    assert "announcing a later t_0" in (tmp_path / "launch.log").read_text()
+    with AnyReader([bag]) as reader:
+        info = [c for c in reader.connections if c.topic == "/run_info"]
+        starts = {json.loads(reader.deserialize(raw, c.msgtype).data)["start_time_ns"]
+                  for c, _, raw in reader.messages(connections=info)} - {None}   # None: before any t_0
+        states = [c for c in reader.connections if c.topic == "/joint_states"]
+        first_state = min(reader.deserialize(raw, c.msgtype).header.stamp.sec * 10**9
+                          + reader.deserialize(raw, c.msgtype).header.stamp.nanosec
+                          for c, _, raw in reader.messages(connections=states))
+    assert starts and first_state >= max(starts), (sorted(starts), first_state)
+    analysis = vsc_json("analyze", str(bag), "--no-figures", "--allow-degraded")
+    assert 0 < analysis["samples"] <= reports["mcap_recorder"]["received"]["/joint_states"]
+    assert_every_state_covered(reports, "tvsc_controller", analysis)
 
 
 @pytest.mark.parametrize("compose", ["false", "true"])

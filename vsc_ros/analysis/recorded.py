@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+from bisect import bisect_left
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -103,7 +104,6 @@ def run_params(bag, run_info_topic: str | None, warnings: list[str]) -> dict:
                         "(no boundary layer, no paper-specific figures)")
         return {}
     params: dict = {}
-    starts: list[int] = []   # distinct t_0 of the run_info messages, in recorded order
     for _topic, _lt, msg in bag.messages([run_info_topic]):
         try:
             doc = json.loads(msg.data)
@@ -111,15 +111,38 @@ def run_params(bag, run_info_topic: str | None, warnings: list[str]) -> dict:
             warnings.append(f"{run_info_topic}: not JSON ({exc}); parameters unknown")
             continue
         params = flatten_params(doc) if isinstance(doc, dict) else {}
-        start = params.get("start_time_ns")
-        if start is not None and start not in starts:
-            starts.append(start)
-    if len(starts) > 1:
-        raise AnalysisError(f"{bag.path}: holds {len(starts)} runs ({run_info_topic} with t_0 = "
-                            f"{', '.join(str(s) for s in starts)} ns): analyse a bag of one run")
     if not params:
         warnings.append(f"{run_info_topic} has no message: scenario parameters unknown")
     return params
+
+
+def announced_start(msg) -> int | None:
+    """The t_0 (``start_time_ns``) a ``run_info`` message announces, or None."""
+    try:
+        doc = json.loads(msg.data)
+    except (json.JSONDecodeError, TypeError):
+        return None
+    start = flatten_params(doc).get("start_time_ns") if isinstance(doc, dict) else None
+    return start if isinstance(start, int) else None
+
+
+def check_one_run(bag, run_info_topic: str | None, starts: list[int], states: dict) -> None:
+    """AnalysisError when the bag holds more than one realtime run: states stamped from two announced t_0.
+
+    A t_0 that no state is stamped from (up to the next announced one) is not a run: the plant announces a
+    later t_0 when a controller does not hold the reference by the first one
+    (:meth:`vsc_ros.ros.plant_start.PlantStart.announce_t0`), so one run may announce several."""
+    bounds = sorted(set(starts))
+    stamps = sorted(states)
+    ran = []
+    for start, end in zip(bounds, bounds[1:] + [None]):
+        first = bisect_left(stamps, start)   # the first state stamped at or after this t_0
+        if first < len(stamps) and (end is None or stamps[first] < end):
+            ran.append(start)
+    if len(ran) > 1:
+        raise AnalysisError(f"{bag.path}: holds {len(ran)} runs ({run_info_topic} with t_0 = "
+                            f"{', '.join(str(s) for s in ran)} ns, states stamped from each): "
+                            f"analyse a bag of one run")
 
 
 def signals_topic(bag, controller, warnings: list[str]) -> str | None:
@@ -171,10 +194,16 @@ def read_messages(bag, roles: dict, warnings: list[str], reference: bool = True)
     duplicates: dict[str, int] = {}
     newest_state = -STAMPS_BACK_NS
     command_topic = roles.get(T.EFFORT_COMMAND)
+    info_topic = roles.get(T.RUN_INFO)
+    starts: list[int] = []   # every t_0 announced in run_info, in recorded order
     wanted = (list(by_stamp) + ([roles[T.REFERENCE]] if reference else []) + ([diag_topic] if diag_topic else [])
-              + ([command_topic] if command_topic else []))
+              + ([command_topic] if command_topic else []) + ([info_topic] if info_topic else []))
     for topic, log_time, msg in bag.messages(wanted):
-        if topic == command_topic:
+        if topic == info_topic:
+            start = announced_start(msg)
+            if start is not None:
+                starts.append(start)
+        elif topic == command_topic:
             # every command of a stamp: the answer, a re-send, the controller's stale-state effort, or the other
             # controller of a hot-standby pair's answer
             recorded.commands.setdefault(T.stamp_to_ns(msg.header.stamp), []).append((msg, log_time))
@@ -199,6 +228,7 @@ def read_messages(bag, roles: dict, warnings: list[str], reference: bool = True)
         warnings.append(f"{topic}: {count} duplicate stamp(s); the last message of each was used")
     if not recorded.states:
         raise AnalysisError(f"{bag.path}: no samples on {roles[T.JOINT_STATES]}")
+    check_one_run(bag, info_topic, starts, recorded.states)
     if reference and not recorded.references:
         raise AnalysisError(f"{bag.path}: no samples on {roles[T.REFERENCE]}")
     return recorded

@@ -14,6 +14,9 @@ from std_msgs.msg import String
 
 from vsc_ros.ros import interface as topics
 
+#: s: the least lead of a re-announced t_0 (twice the last lead, at least this)
+RETRY_LEAD_S = 0.1
+
 
 class PlantStart:
     """The start of ``plant``'s run (a :class:`vsc_ros.ros.nodes.plant_sim.PlantSim`), on its loop executor."""
@@ -104,7 +107,7 @@ class PlantStart:
     def announce_t0(self) -> float | None:
         """Realtime: announce t_0 a moment ahead (``start_lead``), so the reference around it is at the controller
         before state 0, and wait until every controller that says what it holds (its ``~/ready``) holds it; if one
-        does not by t_0, announce a later t_0 (twice the lead each time) rather than start with states it has no
+        does not by t_0, announce a later t_0 (twice the lead each time, at least ``RETRY_LEAD_S``) rather than start with states it has no
         reference for. Returns the first tick (monotonic s) once its time has come; None on shutdown."""
         plant = self.plant
         lead = plant.start_lead
@@ -127,7 +130,7 @@ class PlantStart:
                                  f"{self.missing_node_hint()}")
             plant.get_logger().warning(f"{', '.join(waiting)}: no reference from t_0 = {plant.start_ns / 1e9:.3f} s "
                                        f"after {lead:g} s; announcing a later t_0")
-            lead *= 2
+            lead = max(2 * lead, RETRY_LEAD_S)   # doubling a start_lead of 0 would retry at once forever
         while rclpy.ok() and time.monotonic() < first_tick:   # the rest of the lead: t_0 is the announced one
             plant.loop_executor.spin_once(timeout_sec=max(0.0, first_tick - time.monotonic()))
         return first_tick
