@@ -64,19 +64,18 @@ def test_a_lifecycle_restart_is_refused_and_the_bag_holds_one_run(tmp_path):
     assert analysed.returncode == 0, analysed.stderr
 
 
-def _join(bags: list[Path], out: Path) -> None:
-    """The bags' messages one after the other in one MCAP file (the second run's log times after the first's), as a
-    recorder that went on recording through a restart would write them."""
+def _rewrite(sources: list[Path], out_file: Path, edit) -> None:
+    """One MCAP file of the ``sources`` bags' messages (each in log-time order, one bag after the other), with the
+    mcap library: ``edit(index, channel, message)`` gives the (data, log_time, publish_time) to write for each."""
     from mcap.reader import make_reader
     from mcap.writer import Writer
 
-    out.mkdir()
-    with open(out / "joined_0.mcap", "wb") as stream:
+    out_file.parent.mkdir()
+    with open(out_file, "wb") as stream:
         writer = Writer(stream)
         writer.start(profile="ros2")
-        schemas, channels, offset = {}, {}, 0
-        for path in bags:
-            last = 0
+        schemas, channels = {}, {}
+        for index, path in enumerate(sources):
             with open(next(path.glob("*.mcap")), "rb") as source:
                 for schema, channel, message in make_reader(source).iter_messages(log_time_order=True):
                     if schema.name not in schemas:
@@ -84,11 +83,23 @@ def _join(bags: list[Path], out: Path) -> None:
                     if channel.topic not in channels:
                         channels[channel.topic] = writer.register_channel(
                             channel.topic, channel.message_encoding, schemas[schema.name], channel.metadata)
-                    writer.add_message(channels[channel.topic], message.log_time + offset, message.data,
-                                       message.publish_time + offset)
-                    last = max(last, message.log_time + offset)
-            offset = last + 1   # the next run's messages after this one's
+                    for data, log_time, publish_time in edit(index, channel, message):
+                        writer.add_message(channels[channel.topic], log_time, data, publish_time)
         writer.finish()
+
+
+def _join(bags: list[Path], out: Path) -> None:
+    """The bags' messages one after the other in one MCAP file (the second run's log times after the first's), as a
+    recorder that went on recording through a restart would write them."""
+    times = {"bag": 0, "offset": 0, "last": 0}
+
+    def after_the_last(index, _channel, message):
+        if index != times["bag"]:   # the next run's messages after this one's
+            times.update(bag=index, offset=times["last"] + 1)
+        times["last"] = max(times["last"], message.log_time + times["offset"])
+        return [(message.data, message.log_time + times["offset"], message.publish_time + times["offset"])]
+
+    _rewrite(bags, out / "joined_0.mcap", after_the_last)
 
 
 @pytest.mark.parametrize("mode, needle", [("lockstep", "stamps go back"), ("realtime", "holds 2 runs")])
@@ -96,13 +107,14 @@ def test_analyze_refuses_a_bag_of_two_runs(tmp_path, mode, needle):
     bags = []
     for i in range(2):
         bags.append(tmp_path / f"run{i}")
+        # --allow-degraded: what a loaded machine does to a realtime run's periods is not this test's matter
         result = vsc("run", "tvsc_two_link", "--mode", mode, "--duration", "1.5", "--out", str(bags[-1]),
-                     "--no-figures")
+                     "--no-figures", "--allow-degraded")
         assert result.returncode == 0, result.stderr
     for one in bags:   # each alone is one run
-        assert vsc("analyze", str(one), "--no-figures").returncode == 0
+        assert vsc("analyze", str(one), "--no-figures", "--allow-degraded").returncode == 0
     _join(bags, tmp_path / "joined")
-    analysed = vsc("analyze", str(tmp_path / "joined"), "--no-figures")
+    analysed = vsc("analyze", str(tmp_path / "joined"), "--no-figures", "--allow-degraded")
     assert analysed.returncode == 2, analysed.stdout + analysed.stderr
     lines = [line for line in analysed.stderr.splitlines() if "warning" not in line]
     assert len(lines) == 1 and needle in lines[0] and "analyse a bag of one run" in lines[0], analysed.stderr
@@ -112,35 +124,26 @@ def _announce_earlier(bag: Path, out: Path, leads_s=(0.9, 0.3)) -> None:
     """``bag`` with run_info messages announcing earlier t_0 (t_0 - each lead) put before its own, as the plant
     writes them when a controller does not hold the reference by an announced t_0
     (:meth:`vsc_ros.ros.plant_start.PlantStart.announce_t0`): the messages re-encoded with rosbags' CDR."""
-    from mcap.reader import make_reader
-    from mcap.writer import Writer
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_JAZZY)
     String = store.types["std_msgs/msg/String"]
-    out.mkdir()
-    with open(out / "announced_0.mcap", "wb") as stream, open(next(bag.glob("*.mcap")), "rb") as source:
-        writer = Writer(stream)
-        writer.start(profile="ros2")
-        schemas, channels, announced = {}, {}, False
-        for schema, channel, message in make_reader(source).iter_messages(log_time_order=True):
-            if schema.name not in schemas:
-                schemas[schema.name] = writer.register_schema(schema.name, schema.encoding, schema.data)
-            if channel.topic not in channels:
-                channels[channel.topic] = writer.register_channel(
-                    channel.topic, channel.message_encoding, schemas[schema.name], channel.metadata)
-            if channel.topic == "/run_info" and not announced:
-                doc = json.loads(store.deserialize_cdr(message.data, "std_msgs/msg/String").data)
-                if doc.get("start_time_ns") is not None:
-                    announced = True
-                    for i, lead in enumerate(leads_s):
-                        t_0 = doc["start_time_ns"] - int(lead * 1e9)
-                        earlier = String(data=json.dumps({**doc, "start_time_ns": t_0}))
-                        data = bytes(store.serialize_cdr(earlier, "std_msgs/msg/String"))
-                        writer.add_message(channels[channel.topic], message.log_time - len(leads_s) + i, data,
-                                           message.publish_time - len(leads_s) + i)
-            writer.add_message(channels[channel.topic], message.log_time, message.data, message.publish_time)
-        writer.finish()
+    announced = []
+
+    def with_earlier(_index, channel, message):
+        written = []
+        if channel.topic == "/run_info" and not announced:
+            doc = json.loads(store.deserialize_cdr(message.data, "std_msgs/msg/String").data)
+            if doc.get("start_time_ns") is not None:
+                announced.append(doc["start_time_ns"])
+                for i, lead in enumerate(leads_s):
+                    earlier = String(data=json.dumps({**doc, "start_time_ns": doc["start_time_ns"] - int(lead * 1e9)}))
+                    before = len(leads_s) - i   # ns before the message itself
+                    written.append((bytes(store.serialize_cdr(earlier, "std_msgs/msg/String")),
+                                    message.log_time - before, message.publish_time - before))
+        return written + [(message.data, message.log_time, message.publish_time)]
+
+    _rewrite([bag], out / "announced_0.mcap", with_earlier)
     assert announced, "no run_info with a t_0 in the bag"
 
 
@@ -153,10 +156,13 @@ def test_analyze_takes_a_re_announced_t0_as_one_run(tmp_path):
                  "--no-figures", "--allow-degraded")
     assert result.returncode == 0, result.stderr
     _announce_earlier(bag, tmp_path / "announced")
-    from mcap_ros2.reader import read_ros2_messages
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
 
-    starts = {json.loads(m.ros_msg.data).get("start_time_ns")
-              for m in read_ros2_messages(str(tmp_path / "announced" / "announced_0.mcap"), topics=["/run_info"])}
+    with open(tmp_path / "announced" / "announced_0.mcap", "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        starts = {json.loads(decoded.data).get("start_time_ns")
+                  for _, _, _, decoded in reader.iter_decoded_messages(topics=["/run_info"])}
     assert len(starts - {None}) == 3, starts
     analysed = [vsc("analyze", str(b), "--no-figures", "--json", "--allow-degraded")
                 for b in (bag, tmp_path / "announced")]
