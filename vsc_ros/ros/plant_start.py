@@ -107,8 +107,9 @@ class PlantStart:
     def announce_t0(self) -> float | None:
         """Realtime: announce t_0 a moment ahead (``start_lead``), so the reference around it is at the controller
         before state 0, and wait until every controller that says what it holds (its ``~/ready``) holds it; if one
-        does not by t_0, announce a later t_0 (twice the lead each time, at least ``RETRY_LEAD_S``) rather than start with states it has no
-        reference for. Returns the first tick (monotonic s) once its time has come; None on shutdown."""
+        does not by t_0, announce a later t_0 (twice the lead each time, at least ``RETRY_LEAD_S``) rather than start
+        with states it has no reference for. Returns the first tick (monotonic s) once its time has come; None on
+        shutdown."""
         plant = self.plant
         lead = plant.start_lead
         deadline = time.monotonic() + plant.get_parameter("start_timeout").value
