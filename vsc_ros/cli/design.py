@@ -49,7 +49,7 @@ def cmd_design(args) -> int:
     out = check_output_file(args.out, "--out") if args.out else None
     base = scenarios.apply_overrides(scenarios.load(args.scenario), list(args.set))
     report = design.design(base, args.vary, args.margin, args.samples, args.seed, args.tube_rad, args.tube_velocity,
-                           scale_layer=args.scale_layer, tube_samples=args.tube_samples)
+                           scale_layer=args.scale_layer, tube_samples=args.tube_samples, phi_from=args.phi_from)
     if out is not None and not design.gain_assignments(report, "proposed"):
         print(design.format_report(report))
         raise CliError(f"--out {args.out}: no gain satisfies the conditions over this box, nothing written")
@@ -99,6 +99,9 @@ def add_commands(subparsers) -> None:
                         help="also widen the boundary layer (Phi, IVSC delta_1) to the smallest one that keeps the "
                              "sampled loop's lambda Ts <= 1 with the proposed gains; a rule for the sampled loop, "
                              "not a paper's")
+    parser.add_argument("--phi-from", default="8", choices=design.PHI_FROM,
+                        help="IVSC: the proposed phi from (8) with the law or from (23c) as printed "
+                             "(default %(default)s)")
     parser.add_argument("--verify", type=int, metavar="K", help="K-sample Monte Carlo, current vs proposed gains")
     parser.add_argument("--tolerance", type=float, default=montecarlo.DEFAULT_TOLERANCE_RAD,
                         help="--verify success: metric <= this (rad)")

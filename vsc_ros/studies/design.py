@@ -29,12 +29,15 @@ from vsc_ros.studies import montecarlo
 from vsc_ros.studies.design_box import (PAPERS, TIME_POINTS, TUBE_SAMPLES, DesignError, box_columns, box_points,  # noqa: F401
                                         law_of, layer_of, paper_of, rows_for, variation_interval, visited_states)
 from vsc_ros.studies.design_report import designed_scenario, format_report, gain_assignments  # noqa: F401
+from vsc_ros.studies.design_sources import sources
 
 DEFAULT_MARGIN = 1.2
 DEFAULT_SAMPLES = 64
 DEFAULT_TUBE_RAD = 0.05
 DEFAULT_TUBE_VELOCITY = 0.5
 SEARCH_ROUNDS = 6
+#: where IVSC's proposed phi comes from: (8) with the law, or (23c) as printed
+PHI_FROM = ("8", "23c")
 # --- the conditions at one point of the box -------------------------------------------------------
 class ConditionEvaluator:
     """The condition terms of the scenario's law over the visited states, for one plant point at a time."""
@@ -198,12 +201,13 @@ IVSC_SEARCH = {"current": ("sliding_deficit", "position_term", "velocity_term", 
                "proposed": ("sliding_deficit", "sampled_gain", "layer_needed")}
 
 
-def _ivsc_conditions(evaluate, base, box, samples, seed, sup, current, margin, rounds) -> dict:
+def _ivsc_conditions(evaluate, base, box, samples, seed, sup, current, margin, rounds, phi_from="8") -> dict:
     """Paper 003: Psi and Phi from (23a), (23b); phi from (8) with the law (the smallest |phi| for which it
     holds with the margin, :func:`conditions.ivsc_constant_gain_from_sliding`), both at the proposed Psi,
     Phi; next to it (23c) as printed, whose bound on |g_i| holds the switching torque (and phi itself):
     |phi| = margin (A + D |phi|), A = sup |g_i| at phi = 0 (:func:`conditions.ivsc_constant_gain_bound`).
-    Then (8) and the sampled loop at the proposed gains."""
+    ``phi_from``: which of the two the proposal takes ("8" or "23c"). Then (8) and the sampled loop at the
+    proposed gains."""
     n = len(current[2])
     psi = _gain_row(current[0], sup["position_term"], margin, -1.0)
     velocity = _gain_row(current[1], sup["velocity_term"], margin, -1.0)
@@ -218,10 +222,10 @@ def _ivsc_conditions(evaluate, base, box, samples, seed, sup, current, margin, r
                                                       sup["inertia_deviation"], 1.0)
     needed = conditions.ivsc_constant_gain_from_sliding(at_zero["sliding_requirement_with_margin"],
                                                        at_zero["diagonal_loss"], sup["inertia_deviation"], margin)
+    from_8 = (-needed).tolist() if np.all(np.isfinite(needed)) else None
     constant = {"current": np.asarray(current[2], dtype=float).tolist(), "bound": bound.tolist(),
-                "satisfied": (sup["sliding_deficit"] <= 0).tolist(),
-                "proposed": (-needed).tolist() if np.all(np.isfinite(needed)) else None,
-                "condition_23c": printed}
+                "satisfied": (sup["sliding_deficit"] <= 0).tolist(), "proposed_from_8": from_8,
+                "proposed": printed["proposed"] if phi_from == "23c" else from_8, "condition_23c": printed}
     deficit = {"current": sup["sliding_deficit"].tolist(), "proposed": None}
     sampled = {"current": sup["sampled_gain"].tolist() if "sampled_gain" in sup else None, "proposed": None,
                "layer_needed": None}
@@ -234,7 +238,7 @@ def _ivsc_conditions(evaluate, base, box, samples, seed, sup, current, margin, r
             sampled.update(proposed=at_proposed["sampled_gain"].tolist(),
                            layer_needed=at_proposed["layer_needed"].tolist())
     return {"gains": {"ivsc.position_gain": psi, "ivsc.velocity_gain": velocity, "ivsc.constant_gain": constant},
-            "sliding_deficit": deficit, "sampled": sampled}
+            "sliding_deficit": deficit, "sampled": sampled, "phi_from": phi_from}
 
 
 def table_obstruction(base: dict, box: dict, states: dict, samples: int, seed: int) -> dict | None:
@@ -323,14 +327,20 @@ def nominal_effort(base: dict, assignments: list[str]) -> list[dict]:
 
 def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFAULT_SAMPLES, seed: int = 0,
            tube_rad: float = DEFAULT_TUBE_RAD, tube_velocity: float = DEFAULT_TUBE_VELOCITY,
-           rounds: int = SEARCH_ROUNDS, scale_layer: bool = False, tube_samples: int = TUBE_SAMPLES) -> dict:
-    """The report of ``vsc-ros design``: box, states, every term's sup and convergence, bounds and gains."""
+           rounds: int = SEARCH_ROUNDS, scale_layer: bool = False, tube_samples: int = TUBE_SAMPLES,
+           phi_from: str = "8") -> dict:
+    """The report of ``vsc-ros design``: box, states, every term's sup and convergence, bounds and gains, and
+    where each number comes from (:func:`vsc_ros.studies.design_sources.sources`).
+
+    ``phi_from``: IVSC's phi from (8) with the law ("8") or from (23c) as printed ("23c")."""
     law = law_of(base)
     if not law.SWITCHING_GAINS or law.PAPER not in PAPERS:
         what = ("has no switching gain (SWITCHING_GAINS)" if not law.SWITCHING_GAINS
                 else f"is of no paper here (PAPER {law.PAPER!r})")
         raise DesignError(f"controller {base['controller']!r} {what}: vsc-ros design evaluates paper 000 (11), (13) "
                           "and paper 003 (23), for laws that declare PAPER '000' or '003' and their SWITCHING_GAINS")
+    if phi_from not in PHI_FROM:
+        raise DesignError(f"--phi-from must be one of {', '.join(PHI_FROM)}, got {phi_from!r}")
     if not margin >= 1.0 or not math.isfinite(margin):
         raise DesignError(f"--margin must be a finite number >= 1 (the bound x margin), got {margin}")
     if samples < 0:
@@ -351,7 +361,8 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
                      search=IVSC_SEARCH["current"] if law.PAPER == "003" else None)
     sup = result["sup"]
     if law.PAPER == "003":
-        found = _ivsc_conditions(evaluate, base, box, samples, seed, sup, current_ivsc_gains(base, n), margin, rounds)
+        found = _ivsc_conditions(evaluate, base, box, samples, seed, sup, current_ivsc_gains(base, n), margin, rounds,
+                                 phi_from)
     else:
         found = _tvsc_conditions(sup, _vector(base, "sliding_mode.beta", n), margin, result["per_point"])
         if "table.step_deg" in {spec.name for spec in law.PARAMETERS} and not found["condition_11"]:
@@ -365,6 +376,7 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
               "states": len(states["q"]), "joints": list(evaluate.model.joint_names),
               "sup": {q: v.tolist() for q, v in sup.items()}, "worst": result["worst"],
               "convergence": result["convergence"], "conditions": found}
+    report["sources"] = sources(report)
     report["sampled_loop"] = sampled_loop(report, base)
     report["layer"] = scaled_layer(base, report) if scale_layer else None
     report["effort"] = {which: nominal_effort(base, gain_assignments(report, which))

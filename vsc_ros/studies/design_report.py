@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from vsc_ros.studies.design_box import layer_of, paper_of
+from vsc_ros.studies.design_sources import format_sources
 
 
 def gain_assignments(report: dict, which: str) -> list[str]:
@@ -83,6 +84,8 @@ def format_report(report: dict) -> str:
             proposed = None if row["proposed"] is None else row["proposed"][j]
             lines.append(f"{name:<22}{joint:<14}{_cells([row['bound'][j]])}{_cells([row['current'][j]])}"
                          f"{'yes' if row['satisfied'][j] else 'NO':>5}{_cells([proposed])}")
+    if report.get("sources"):
+        lines += format_sources(report["sources"], report["margin"])
     printed = found["gains"].get("ivsc.constant_gain", {}).get("condition_23c")
     if printed:
         lines.append("ivsc.constant_gain above: the smallest |phi| for (8) with the law (bound: margin 1; ok: (8)'s "
@@ -124,7 +127,11 @@ def designed_scenario(path, report: dict) -> str:
         group, key = name.split(".")
         tree[group][key] = yaml.safe_load(value)
     tree["scenario"] = f"{tree.get('scenario', 'scenario')}_designed"
-    source = "003 (23a-b), phi from (8)" if paper_of(report) == "003" else "000 (13)"
+    if paper_of(report) == "003":
+        source = f"003 (23a-b), phi from ({report['conditions'].get('phi_from', '8')})"
+    else:
+        source = "000 (15) per joint" if all(r["condition"] != "(13)" for r in report.get("sources", [])
+                                             if r["proposal_source"]) else "000 (13)"
     layer = f"; {report['layer']['name']} for the sampled loop (lambda Ts <= 1)" if report.get("layer") else ""
     header = (f"# Gains designed by vsc-ros design {report['scenario']} (box {', '.join(report['vary'])}, "
               f"margin {report['margin']:g}) from paper {source}{layer}\n")
