@@ -49,7 +49,8 @@ def cmd_design(args) -> int:
     out = check_output_file(args.out, "--out") if args.out else None
     base = scenarios.apply_overrides(scenarios.load(args.scenario), list(args.set))
     report = design.design(base, args.vary, args.margin, args.samples, args.seed, args.tube_rad, args.tube_velocity,
-                           scale_layer=args.scale_layer, tube_samples=args.tube_samples, phi_from=args.phi_from)
+                           scale_layer=args.scale_layer, tube_samples=args.tube_samples, phi_from=args.phi_from,
+                           keep_layer=args.keep_layer)
     if out is not None and not design.gain_assignments(report, "proposed"):
         print(design.format_report(report))
         raise CliError(f"--out {args.out}: no gain satisfies the conditions over this box, nothing written")
@@ -96,9 +97,12 @@ def add_commands(subparsers) -> None:
     parser.add_argument("--tube-samples", type=int, default=design.TUBE_SAMPLES,
                         help="random tube points per reference instant besides its centre (default %(default)s)")
     parser.add_argument("--scale-layer", action="store_true",
-                        help="also widen the boundary layer (Phi, IVSC delta_1) to the smallest one that keeps the "
-                             "sampled loop's lambda Ts <= 1 with the proposed gains; a rule for the sampled loop, "
-                             "not a paper's")
+                        help="widen the boundary layer (Phi, IVSC delta_1) to the smallest one that keeps the "
+                             "sampled loop's lambda Ts <= 1 with the proposed gains whenever it is above 1 (by "
+                             "default only when the loop cannot hold the gain, lambda Ts >= 2)")
+    parser.add_argument("--keep-layer", action="store_true",
+                        help="keep the scenario's boundary layer even when the sampled loop cannot hold the proposed "
+                             "gain with it (lambda Ts >= 2; by default the proposal widens it to lambda Ts = 1)")
     parser.add_argument("--phi-from", default="8", choices=design.PHI_FROM,
                         help="IVSC: the proposed phi from (8) with the law or from (23c) as printed "
                              "(default %(default)s)")

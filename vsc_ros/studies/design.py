@@ -29,6 +29,7 @@ from vsc_ros.studies import montecarlo
 from vsc_ros.studies.design_box import (PAPERS, TIME_POINTS, TUBE_SAMPLES, DesignError, box_columns, box_points,  # noqa: F401
                                         law_of, layer_of, paper_of, rows_for, variation_interval, visited_states)
 from vsc_ros.studies.design_report import designed_scenario, format_report, gain_assignments  # noqa: F401
+from vsc_ros.studies.design_discrete import sampled_loop, scaled_layer
 from vsc_ros.studies.design_sources import sources
 
 DEFAULT_MARGIN = 1.2
@@ -281,42 +282,6 @@ def grid_verdict(base: dict, box: dict, states: dict, samples: int, seed: int, r
 
 
 
-def sampled_loop(report: dict, base: dict) -> dict:
-    """lambda Ts per joint (:mod:`vsc_ros.core.control.conditions`, "the sampled loop") with the current and
-    the proposed gains, and the smallest layer (Phi, IVSC delta_1) that keeps it <= 1 with the proposed ones.
-
-    TVSC / SMC: sup K_ii beta Ts / Phi, layer K_ii beta Ts; IVSC: the sups over the box and the states."""
-    n = len(report["joints"])
-    found = report["conditions"]
-    if paper_of(base) == "003":
-        sampled = dict(found["sampled"])
-        sampled["layer_needed"] = (None if sampled["layer_needed"] is None else
-                                   np.maximum(np.asarray(sampled["layer_needed"]), 0.0).tolist())
-        return sampled
-    gain_diagonal = np.asarray(report["sup"]["gain_diagonal"])
-    period, layer = base["control_period"], _vector(base, "sliding_mode.boundary_layer", n)
-    row = found["gains"]["sliding_mode.beta"]
-    def per_sample(beta):
-        return (gain_diagonal * np.abs(beta) * period / layer).tolist()
-
-    return {"current": per_sample(np.asarray(row["current"])),
-            "proposed": None if row["proposed"] is None else per_sample(np.asarray(row["proposed"])),
-            "layer_needed": None if row["proposed"] is None else
-            (gain_diagonal * np.abs(np.asarray(row["proposed"])) * period).tolist()}
-
-
-def scaled_layer(base: dict, report: dict) -> dict | None:
-    """The boundary layer widened to the smallest one that keeps lambda Ts <= 1 with the proposed gains
-    (:func:`sampled_loop`), never narrowed: layer' = max(layer, needed). Not from the papers: a rule for the
-    sampled loop, applied only when asked (``--scale-layer``)."""
-    needed = report["sampled_loop"]["layer_needed"]
-    if needed is None:
-        return None
-    _, layer_name = layer_of(base)
-    layer = _vector(base, layer_name, len(report["joints"]))
-    return {"name": layer_name, "current": layer.tolist(), "proposed": np.maximum(layer, needed).tolist()}
-
-
 def nominal_effort(base: dict, assignments: list[str]) -> list[dict]:
     """Per joint the metrics (peak |tau|, total variation, final error) of the nominal run with the gains."""
     from vsc_ros.analysis.metrics import result_metrics
@@ -328,11 +293,13 @@ def nominal_effort(base: dict, assignments: list[str]) -> list[dict]:
 def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFAULT_SAMPLES, seed: int = 0,
            tube_rad: float = DEFAULT_TUBE_RAD, tube_velocity: float = DEFAULT_TUBE_VELOCITY,
            rounds: int = SEARCH_ROUNDS, scale_layer: bool = False, tube_samples: int = TUBE_SAMPLES,
-           phi_from: str = "8") -> dict:
+           phi_from: str = "8", keep_layer: bool = False) -> dict:
     """The report of ``vsc-ros design``: box, states, every term's sup and convergence, bounds and gains, and
     where each number comes from (:func:`vsc_ros.studies.design_sources.sources`).
 
-    ``phi_from``: IVSC's phi from (8) with the law ("8") or from (23c) as printed ("23c")."""
+    ``phi_from``: IVSC's phi from (8) with the law ("8") or from (23c) as printed ("23c"). The proposal's layer
+    is widened when the sampled loop cannot hold its gain (:func:`vsc_ros.studies.design_discrete.scaled_layer`;
+    ``scale_layer``: whenever lambda Ts > 1; ``keep_layer``: never)."""
     law = law_of(base)
     if not law.SWITCHING_GAINS or law.PAPER not in PAPERS:
         what = ("has no switching gain (SWITCHING_GAINS)" if not law.SWITCHING_GAINS
@@ -376,11 +343,14 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
               "states": len(states["q"]), "joints": list(evaluate.model.joint_names),
               "sup": {q: v.tolist() for q, v in sup.items()}, "worst": result["worst"],
               "convergence": result["convergence"], "conditions": found}
-    report["sources"] = sources(report)
     report["sampled_loop"] = sampled_loop(report, base)
-    report["layer"] = scaled_layer(base, report) if scale_layer else None
+    report["layer"] = None if keep_layer else scaled_layer(base, report, always=scale_layer)
+    report["sources"] = sources(report)
     report["effort"] = {which: nominal_effort(base, gain_assignments(report, which))
                         for which in ("current", "proposed") if gain_assignments(report, which)}
+    if report["layer"] is not None:     # what the gain costs with the scenario's layer, for comparison
+        report["effort"]["proposed, scenario's layer"] = nominal_effort(
+            base, gain_assignments(dict(report, layer=None), "proposed"))
     return report
 
 

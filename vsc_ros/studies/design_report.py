@@ -101,16 +101,17 @@ def format_report(report: dict) -> str:
     loop = report["sampled_loop"]
     for which in ("current", "proposed"):
         if loop.get(which) is not None:
-            lines.append(f"sampled loop (not a paper condition), sup lambda Ts with the {which} gains: "
-                         + " ".join(f"{v:.3g}" for v in loop[which])
-                         + ("  (> 1: sigma crosses the layer within one period, chattering; > 2: diverges inside it)"
-                            if max(loop[which]) > 1 else "  (<= 1: no sign flip per period)"))
+            lines.append(f"sampled loop (discrete limit, not a paper condition), sup lambda Ts with the {which} gains: "
+                         + " ".join(f"{v:.3g} ({w})" for v, w in zip(loop[which], loop[f"{which}_verdict"]))
+                         + f"  (stable inside the layer only below {loop['limit']:g}; sign kept up to "
+                         f"{loop['target']:g})")
     if loop.get("layer_needed") is not None:
         name = layer_of(report)[1]
-        lines.append(f"smallest {name} for lambda Ts <= 1 with the proposed gains: "
+        layer = report.get("layer")
+        lines.append(f"smallest {name} for lambda Ts <= {loop['target']:g} with the proposed gains: "
                      + " ".join(f"{v:.4g}" for v in loop["layer_needed"])
-                     + (" (applied: --scale-layer)" if report.get("layer")
-                        else " (not applied; --scale-layer applies it)"))
+                     + (f" (applied: {layer['reason']})" if layer else " (not applied: the sampled loop holds the "
+                        "proposed gain, or --keep-layer; --scale-layer applies it)"))
     if "proposed" not in report["effort"]:
         lines.append("no gain satisfies the conditions over this box: nothing proposed")
     return "\n".join(lines)

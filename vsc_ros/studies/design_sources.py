@@ -35,6 +35,12 @@ def _ratio(gain, bound):
 
 
 def _row(gain, joint, condition, bound, current, proposed, basis, source=False) -> dict:
+    if condition == "lTs<2":     # a layer: it holds the gain when it is at least the bound
+        return {"gain": gain, "joint": joint, "condition": condition, "bound": float(bound),
+                "current": current, "current_over_bound": None if current is None else current / bound,
+                "satisfied": None if current is None else current > bound, "proposed": proposed,
+                "proposed_over_bound": None if proposed is None else proposed / bound, "basis": basis,
+                "proposal_source": bool(source)}
     return {"gain": gain, "joint": joint, "condition": condition,
             "bound": None if bound is None or not math.isfinite(bound) else float(bound),
             "current": None if current is None else float(current),
@@ -75,6 +81,14 @@ def sources(report: dict) -> list[dict]:
             rows.append(_row("ivsc.constant_gain", joint, "(8)", constant["bound"][j], constant["current"][j],
                              None if constant["proposed_from_8"] is None else constant["proposed_from_8"][j],
                              "proof", source=not from_printed and constant["proposed_from_8"] is not None))
+    loop = report.get("sampled_loop") or {}
+    if "bound_13" in found and loop.get("layer_limit") is not None:
+        layer = report.get("layer")
+        current = layer["current"] if layer else None
+        for j, joint in enumerate(joints):
+            rows.append(_row("sliding_mode.boundary_layer", joint, "lTs<2", loop["layer_limit"][j],
+                             None if current is None else current[j],
+                             None if layer is None else layer["proposed"][j], "sampled", source=layer is not None))
     return rows
 
 
@@ -86,13 +100,16 @@ def format_sources(rows: list[dict], margin: float) -> list[str]:
     """The table of :func:`sources` as text lines."""
     lines = [f"where each number comes from (x/bound: |gain| over the bound; * = the condition the proposal is "
              f"margin {margin:g} x):",
-             f"  {'gain':<20}{'joint':<13}{'cond.':<7}{'bound':>10}{'current':>10}{'x/bound':>9}"
+             f"  {'gain':<28}{'joint':<13}{'cond.':<7}{'bound':>10}{'current':>10}{'x/bound':>9}"
              f"{'proposed':>10}{'x/bound':>9}  basis"]
     for r in rows:
-        lines.append(f"  {r['gain']:<20}{r['joint']:<13}{r['condition'] + ('*' if r['proposal_source'] else ''):<7}"
+        lines.append(f"  {r['gain']:<28}{r['joint']:<13}{r['condition'] + ('*' if r['proposal_source'] else ''):<7}"
                      f"{_number(r['bound']):>10}{_number(r['current']):>10}"
                      f"{_number(r['current_over_bound'], '{:.3g}'):>9}"
                      f"{_number(r['proposed']):>10}{_number(r['proposed_over_bound'], '{:.3g}'):>9}  {r['basis']}")
+    if any(r["condition"] == "lTs<2" for r in rows):
+        lines.append("  lTs<2: the boundary layer at which the sampled loop's lambda Ts = K_ii beta Ts / Phi reaches "
+                     "its limit 2 with the proposed beta (a layer must exceed it); the proposed layer is sized for 1")
     used = sorted({r["basis"] for r in rows})
     lines.append("  bases: " + "; ".join(f"{b}: {BASES[b]}" for b in used)
                  + f"; the proposal's factor {margin:g} over its bound is heuristic")
