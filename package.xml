@@ -33,6 +33,7 @@
   <exec_depend>python3-psutil</exec_depend>
   <exec_depend>python3-mujoco</exec_depend>
   <exec_depend>python3-pil</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <!-- the Dask studies (setup.py extra "studies") -->
   <exec_depend>python3-dask</exec_depend>
   <exec_depend>python3-distributed</exec_depend>

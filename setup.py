@@ -46,7 +46,7 @@ setup(
     # PyPI names of what the code imports (pinned versions: requirements.txt); the ROS 2 packages
     # (rclpy, the message packages, launch) come through package.xml, as on any ROS install
     install_requires=["setuptools", "numpy", "pin", "pyyaml", "matplotlib", "mcap", "mcap-ros2-support", "rosbags",
-                      "psutil", "mujoco", "pillow"],
+                      "psutil", "mujoco", "pillow", "scipy"],
     # the Monte Carlo and sweep studies on Dask (vsc-ros montecarlo / sweep)
     extras_require={"studies": ["dask", "distributed", "pyarrow"]},
     zip_safe=True,

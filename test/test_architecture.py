@@ -134,7 +134,7 @@ ROSDEP_KEY = {"numpy": "python3-numpy", "pyyaml": "python3-yaml", "matplotlib": 
               "pin": "pinocchio", "mcap": "python3-mcap", "mcap-ros2-support": "python3-mcap-ros2-support",
               "rosbags": "python3-rosbags", "dask": "python3-dask", "distributed": "python3-distributed",
               "pyarrow": "python3-pyarrow", "psutil": "python3-psutil", "mujoco": "python3-mujoco",
-              "pillow": "python3-pil"}
+              "pillow": "python3-pil", "scipy": "python3-scipy"}
 #: ROS packages that are not installable from PyPI (launch and launch_ros: ros2 launch brings them)
 ROS_ONLY = {"launch", "launch_ros"}
 

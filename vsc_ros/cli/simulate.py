@@ -13,12 +13,11 @@ from vsc_ros.cli.support import CliError, atomic_output, check_output_file, form
 
 
 # --- vsc-ros table ------------------------------------------------------------------------------
-def _build_tables(args):
-    """The TVSC tables of ``--arm`` with the ``--c``, ``--velocity`` and ``--step-deg`` overrides."""
+def _table_params(args):
+    """The ``tvsc_<arm>`` scenario with the ``--c``, ``--velocity`` and ``--step-deg`` overrides."""
     from vsc_ros import scenarios
 
     params = scenarios.load(f"tvsc_{args.arm}")
-    model = scenarios.build_arm(params, nominal=True)
     overrides = []
     if args.c:
         overrides.append(f"sliding_mode.c={list(args.c)}")
@@ -26,13 +25,27 @@ def _build_tables(args):
         overrides.append(f"table.mean_velocity={list(args.velocity)}")
     if args.step_deg is not None:
         overrides.append(f"table.step_deg={args.step_deg}")
-    params = scenarios.apply_overrides(params, overrides)
-    return scenarios.build_tables(params, model)
+    return scenarios.apply_overrides(params, overrides)
+
+
+def _build_tables(args):
+    """The TVSC tables of ``--arm`` with the ``--c``, ``--velocity`` and ``--step-deg`` overrides."""
+    from vsc_ros import scenarios
+
+    params = _table_params(args)
+    return scenarios.build_tables(params, scenarios.build_arm(params, nominal=True))
 
 
 def cmd_table(args) -> int:
     from vsc_ros.core.control.tables import TorqueTables
 
+    if args.robust:          # the LP tables over a box (vsc_ros.studies.design_lp)
+        from vsc_ros.cli.design_tables import cmd_robust_table
+        if args.load:
+            raise CliError("--robust builds tables; --load shows saved ones: give one of them")
+        return cmd_robust_table(args, _table_params(args))
+    if args.vary:
+        raise CliError("--vary is the box of --robust: give --robust too")
     out = check_output_file(args.out, "--out") if args.out else None
     if args.load:
         try:
@@ -158,6 +171,8 @@ def _add_table(subparsers) -> None:
     table.add_argument("--format", default="text", choices=("text", "csv", "json"))
     table.add_argument("--out", help="write to FILE (.npz: binary tables for table.file)")
     table.add_argument("--load", metavar="NPZ", help="show tables saved with --out FILE.npz")
+    from vsc_ros.cli.design_tables import add_table_options
+    add_table_options(table)
     table.set_defaults(func=cmd_table)
 
 

@@ -127,6 +127,9 @@ def designed_scenario(path, report: dict) -> str:
         name, value = assignment.split("=", 1)
         group, key = name.split(".")
         tree[group][key] = yaml.safe_load(value)
+    robust = report.get("robust_tables")
+    if robust and robust.get("file"):
+        tree.setdefault("table", {})["file"] = robust["file"]
     tree["scenario"] = f"{tree.get('scenario', 'scenario')}_designed"
     if paper_of(report) == "003":
         source = f"003 (23a-b), phi from ({report['conditions'].get('phi_from', '8')})"
@@ -134,6 +137,8 @@ def designed_scenario(path, report: dict) -> str:
         source = "000 (15) per joint" if all(r["condition"] != "(13)" for r in report.get("sources", [])
                                              if r["proposal_source"]) else "000 (13)"
     layer = f"; {report['layer']['name']} for the sampled loop (lambda Ts <= 1)" if report.get("layer") else ""
+    if robust and robust.get("file"):
+        layer += "; robust tables (table.file)"
     header = (f"# Gains designed by vsc-ros design {report['scenario']} (box {', '.join(report['vary'])}, "
               f"margin {report['margin']:g}) from paper {source}{layer}\n")
     return header + yaml.safe_dump(document, sort_keys=False)
