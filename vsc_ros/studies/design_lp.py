@@ -310,7 +310,8 @@ def format_reach(result: dict) -> str:
         cell = "(" + ", ".join(f"{v:.0f}" for v in b["cell_deg"]) + ") deg"
         if which == "any" and "plant_a" in b:
             why = (f"past it, at the cell {cell}: plant A ({_point(b['plant_a'])}) and plant B "
-                   f"({_point(b['plant_b'])}), row {b['joint']} of M_B^-1 M_A = (" + ", ".join(f"{v:.3g}" for v in b["row"]) + ")")
+                   f"({_point(b['plant_b'])}), row {b['joint']} of M_B^-1 M_A = ("
+                   + ", ".join(f"{v:.3g}" for v in b["row"]) + ")")
         elif which == "any":
             why = f"past it, at the cell {cell}: best worst row sum {r['worst_past']:.6f}"
         else:
