@@ -82,7 +82,7 @@ def _design(args, base, robust=None, table_file=None) -> int:
     out = check_output_file(args.out, "--out") if args.out else None
     report = design.design(base, args.vary, args.margin, args.samples, args.seed, args.tube_rad, args.tube_velocity,
                            scale_layer=args.scale_layer, tube_samples=args.tube_samples, phi_from=args.phi_from,
-                           keep_layer=args.keep_layer)
+                           keep_layer=args.keep_layer, layer_target=args.layer_target)
     report["robust_tables"] = robust
     if out is not None and not design.gain_assignments(report, "proposed"):
         print(design.format_report(report))
@@ -146,6 +146,9 @@ def add_commands(subparsers) -> None:
     parser.add_argument("--tables-out", metavar="FILE.npz", help="keep the --robust-tables tables in this file")
     parser.add_argument("--lp-points", type=int, default=design_lp.DEFAULT_POINTS,
                         help="plants per varied column in the LPs of --reach / --robust-tables (default %(default)s)")
+    parser.add_argument("--layer-target", type=float, default=1.0,
+                        help="TVSC: the lambda Ts the widened layer is sized for, in (0, 2) (default %(default)s: "
+                             "sigma keeps its sign; nearer 2 a thinner layer, less error inside it, less margin)")
     parser.add_argument("--keep-layer", action="store_true",
                         help="keep the scenario's boundary layer even when the sampled loop cannot hold the proposed "
                              "gain with it (lambda Ts >= 2; by default the proposal widens it to lambda Ts = 1)")

@@ -293,19 +293,22 @@ def nominal_effort(base: dict, assignments: list[str]) -> list[dict]:
 def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFAULT_SAMPLES, seed: int = 0,
            tube_rad: float = DEFAULT_TUBE_RAD, tube_velocity: float = DEFAULT_TUBE_VELOCITY,
            rounds: int = SEARCH_ROUNDS, scale_layer: bool = False, tube_samples: int = TUBE_SAMPLES,
-           phi_from: str = "8", keep_layer: bool = False) -> dict:
+           phi_from: str = "8", keep_layer: bool = False, layer_target: float = 1.0) -> dict:
     """The report of ``vsc-ros design``: box, states, every term's sup and convergence, bounds and gains, and
     where each number comes from (:func:`vsc_ros.studies.design_sources.sources`).
 
     ``phi_from``: IVSC's phi from (8) with the law ("8") or from (23c) as printed ("23c"). The proposal's layer
     is widened when the sampled loop cannot hold its gain (:func:`vsc_ros.studies.design_discrete.scaled_layer`;
-    ``scale_layer``: whenever lambda Ts > 1; ``keep_layer``: never)."""
+    ``scale_layer``: whenever lambda Ts > 1; ``keep_layer``: never), to lambda Ts = ``layer_target`` (TVSC)."""
     law = law_of(base)
     if not law.SWITCHING_GAINS or law.PAPER not in PAPERS:
         what = ("has no switching gain (SWITCHING_GAINS)" if not law.SWITCHING_GAINS
                 else f"is of no paper here (PAPER {law.PAPER!r})")
         raise DesignError(f"controller {base['controller']!r} {what}: vsc-ros design evaluates paper 000 (11), (13) "
                           "and paper 003 (23), for laws that declare PAPER '000' or '003' and their SWITCHING_GAINS")
+    if not 0.0 < layer_target < 2.0 or (law.PAPER == "003" and layer_target != 1.0):
+        raise DesignError(f"--layer-target must be in (0, 2) (the sampled loop's limit is 2), and 1 for IVSC, got "
+                          f"{layer_target}")
     if phi_from not in PHI_FROM:
         raise DesignError(f"--phi-from must be one of {', '.join(PHI_FROM)}, got {phi_from!r}")
     if not margin >= 1.0 or not math.isfinite(margin):
@@ -343,7 +346,7 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
               "states": len(states["q"]), "joints": list(evaluate.model.joint_names),
               "sup": {q: v.tolist() for q, v in sup.items()}, "worst": result["worst"],
               "convergence": result["convergence"], "conditions": found}
-    report["sampled_loop"] = sampled_loop(report, base)
+    report["sampled_loop"] = sampled_loop(report, base, layer_target)
     report["layer"] = None if keep_layer else scaled_layer(base, report, always=scale_layer)
     report["sources"] = sources(report)
     report["effort"] = {which: nominal_effort(base, gain_assignments(report, which))

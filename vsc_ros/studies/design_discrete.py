@@ -67,10 +67,10 @@ def _vector(params: dict, name: str, n: int) -> np.ndarray:
     return np.resize(np.asarray(params.get(name) or [0.0], dtype=float), n)
 
 
-def sampled_loop(report: dict, base: dict) -> dict:
+def sampled_loop(report: dict, base: dict, target: float = TARGET) -> dict:
     """lambda Ts per joint with the current and the proposed gains, their verdicts (:func:`verdict`), the
     layer at the limit (``layer_limit``, lambda Ts = 2) and the one sized for the target (``layer_needed``,
-    lambda Ts = 1) with the proposed gains.
+    lambda Ts = ``target``, TVSC; IVSC: 1) with the proposed gains.
 
     TVSC / SMC: sup K_ii beta Ts / Phi over the box and the states; IVSC: the sups of
     :func:`vsc_ros.core.control.conditions.ivsc_terms` (``layer_needed`` is there delta_1, net of delta_2's
@@ -90,12 +90,13 @@ def sampled_loop(report: dict, base: dict) -> dict:
         sampled = {"current": sampled_gain(gain_diagonal, row["current"], period, layer).tolist(),
                    "proposed": None if proposed is None else sampled_gain(gain_diagonal, proposed, period,
                                                                           layer).tolist(),
-                   "layer_needed": None if proposed is None else layer_for(gain_diagonal, proposed, period).tolist(),
+                   "layer_needed": None if proposed is None else layer_for(gain_diagonal, proposed, period,
+                                                                           target).tolist(),
                    "layer_limit": None if proposed is None else
                    layer_for(gain_diagonal, proposed, period, STABILITY_LIMIT).tolist()}
     sampled.update({f"{which}_verdict": None if sampled.get(which) is None else verdict(sampled[which])
                     for which in ("current", "proposed")})
-    sampled["limit"], sampled["target"] = STABILITY_LIMIT, TARGET
+    sampled["limit"], sampled["target"] = STABILITY_LIMIT, target
     return sampled
 
 

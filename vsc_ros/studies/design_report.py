@@ -136,7 +136,8 @@ def designed_scenario(path, report: dict) -> str:
     else:
         source = "000 (15) per joint" if all(r["condition"] != "(13)" for r in report.get("sources", [])
                                              if r["proposal_source"]) else "000 (13)"
-    layer = f"; {report['layer']['name']} for the sampled loop (lambda Ts <= 1)" if report.get("layer") else ""
+    layer = (f"; {report['layer']['name']} for the sampled loop (lambda Ts <= {report['sampled_loop']['target']:g})"
+             if report.get("layer") else "")
     if robust and robust.get("file"):
         layer += "; robust tables (table.file)"
     header = (f"# Gains designed by vsc-ros design {report['scenario']} (box {', '.join(report['vary'])}, "

@@ -109,7 +109,8 @@ def format_sources(rows: list[dict], margin: float) -> list[str]:
                      f"{_number(r['proposed']):>10}{_number(r['proposed_over_bound'], '{:.3g}'):>9}  {r['basis']}")
     if any(r["condition"] == "lTs<2" for r in rows):
         lines.append("  lTs<2: the boundary layer at which the sampled loop's lambda Ts = K_ii beta Ts / Phi reaches "
-                     "its limit 2 with the proposed beta (a layer must exceed it); the proposed layer is sized for 1")
+                     "its limit 2 with the proposed beta (a layer must exceed it); the proposed layer is sized for "
+                     "--layer-target (default 1)")
     used = sorted({r["basis"] for r in rows})
     lines.append("  bases: " + "; ".join(f"{b}: {BASES[b]}" for b in used)
                  + f"; the proposal's factor {margin:g} over its bound is heuristic")
