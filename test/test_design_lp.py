@@ -75,3 +75,30 @@ def test_robust_tables_widen_the_theorems_reach(tmp_path, k_high, issue_epsilon,
     report = design.design(params, vary, samples=8, tube_rad=0.0, tube_velocity=0.0, tube_samples=0)
     assert report["conditions"]["condition_11"]
     assert report["conditions"]["epsilon"] == pytest.approx(issue_epsilon, rel=rel)
+
+
+def test_design_with_robust_tables_verifies_three_gain_sets_and_keeps_the_tables(tmp_path):
+    """design --robust-tables --verify K: beta = 45 with the nominal tables, the designed gains with the nominal
+    tables and with the robust ones, on the same plants; the designed scenario loads the kept table file."""
+    import json
+
+    from test_design import _vsc
+
+    tables, out = tmp_path / "robust.npz", tmp_path / "designed.yaml"
+    result = _vsc("design", "tvsc_two_link", "--vary", M2, "--vary", "gyration_scale[2]=uniform(1,2)",
+                  "--samples", "2", "--robust-tables", "--tables-out", str(tables), "--out", str(out),
+                  "--verify", "2", "--workers", "1", "--set", "duration=0.5", "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    labels = [s["controller"] for s in report["verification"]]
+    assert labels == ["tvsc (current gains)", "tvsc (proposed gains, nominal tables)",
+                      "tvsc (proposed gains, robust tables)"]
+    runs = [[r["parameters"] for r in s["runs"]] for s in report["verification"]]
+    assert runs[0] == runs[1] == runs[2]
+    assert f"table.file={tables.resolve()}" in report["verification"][2]["set"]
+    assert not any(s.startswith("table.file") for s in report["verification"][1]["set"])
+    designed = scenarios.load(str(out))
+    assert designed["table.file"] == str(tables.resolve())
+    assert np.array_equal(TorqueTables.load(designed["table.file"]).mu, TorqueTables.load(tables).mu)
+    assert report["robust_tables"]["epsilon"] and report["conditions"]["condition_11"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["designed.yaml", "robust.npz"]
