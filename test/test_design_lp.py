@@ -102,3 +102,20 @@ def test_design_with_robust_tables_verifies_three_gain_sets_and_keeps_the_tables
     assert np.array_equal(TorqueTables.load(designed["table.file"]).mu, TorqueTables.load(tables).mu)
     assert report["robust_tables"]["epsilon"] and report["conditions"]["condition_11"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["designed.yaml", "robust.npz"]
+
+
+def test_the_table_term_lp_is_the_hand_computation():
+    # one joint, plants m = 1 with tau* = 0 and m = 3 with tau* = 6: max(|tau^|, |6 - tau^| / 3) is least at
+    # tau^ = 6 / 4 = 1.5, t = 1.5 (the nominal plant's tau^ = 0 would give 2)
+    t, tau = design_lp.min_worst_table_term(np.array([[[1.0]], [[1 / 3]]]), np.array([[0.0], [6.0]]))
+    assert tau == pytest.approx([1.5], abs=1e-7) and t == pytest.approx([1.5], abs=1e-7)
+
+
+def test_robust_tau_lowers_the_table_term_and_keeps_mu():
+    base = scenarios.apply_overrides(scenarios.load("tvsc_two_link"), ["table.step_deg=30"])  # 13 x 13 cells
+    vary = (M2, "gyration_scale[2]=uniform(1,1.5)")
+    plain, _ = design_lp.robust_tables(base, vary, points=3)
+    both, summary = design_lp.robust_tables(base, vary, points=3, tau=True)
+    assert np.array_equal(plain.mu, both.mu) and not np.array_equal(plain.tau, both.tau)
+    term = summary["table_term"]
+    assert all(r < n for r, n in zip(term["robust"], term["nominal"]))

@@ -68,6 +68,8 @@ def cmd_design(args) -> int:
         with robust_table_file(args, base) as (path, summary):
             return _design(args, scenarios.apply_overrides(base, [f"table.file={path}"]),
                            dict(summary, file=str(path) if args.tables_out else None), path)
+    if args.robust_tau:
+        raise CliError("--robust-tau is part of --robust-tables: give --robust-tables too")
     if args.tables_out:
         raise CliError("--tables-out is where --robust-tables writes its tables: give --robust-tables too")
     return _design(args, base)
@@ -143,6 +145,8 @@ def add_commands(subparsers) -> None:
     parser.add_argument("--robust-tables", action="store_true",
                         help="TVSC: design with mu^ per cell from the LP over the box (vsc-ros table --robust); "
                              "--verify then runs the proposed gains with the nominal and with the robust tables")
+    from vsc_ros.cli.design_tables import add_tau_option
+    add_tau_option(parser)
     parser.add_argument("--tables-out", metavar="FILE.npz", help="keep the --robust-tables tables in this file")
     parser.add_argument("--lp-points", type=int, default=design_lp.DEFAULT_POINTS,
                         help="plants per varied column in the LPs of --reach / --robust-tables (default %(default)s)")

@@ -18,14 +18,15 @@ def cmd_robust_table(args, params) -> int:
         raise CliError("--robust needs the box: --vary NAME=uniform(a,b) (as montecarlo's)")
     out = check_output_file(args.out, "--out") if args.out else None
     try:
-        tables, summary = design_lp.robust_tables(params, args.vary, args.lp_points)
+        tables, summary = design_lp.robust_tables(params, args.vary, args.lp_points, args.robust_tau)
     except StudyError as error:
         raise CliError(str(error)) from None
     if out is not None and out.suffix == ".npz":
         with atomic_output(out, "wb") as handle:
             tables.save(handle)
         print(design_lp.format_robust(summary))
-        print(f"tables saved to {args.out} (table.file loads them; tau* is the nominal table's)")
+        print(f"tables saved to {args.out} (table.file loads them; tau* "
+              f"{'from the LP too' if args.robust_tau else 'is the nominal table' + chr(39) + 's'})")
         return 0
     if args.format == "json":
         text = json.dumps(dict(tables.to_json_dict(), robust=summary))
@@ -61,7 +62,7 @@ def robust_table_file(args, base):
 
     terms = list(args.vary) or list(base.get("montecarlo.vary") or [])
     keep = check_output_file(args.tables_out, "--tables-out") if args.tables_out else None
-    tables, summary = design_lp.robust_tables(base, terms, args.lp_points)
+    tables, summary = design_lp.robust_tables(base, terms, args.lp_points, args.robust_tau)
     if keep is not None:
         with atomic_output(keep, "wb") as handle:
             tables.save(handle)
@@ -84,3 +85,11 @@ def add_table_options(parser) -> None:
                         help="with --robust: the box, as montecarlo's --vary")
     parser.add_argument("--lp-points", type=int, default=design_lp.DEFAULT_POINTS,
                         help="with --robust: plants per varied column in the LP (default %(default)s)")
+    add_tau_option(parser)
+
+
+def add_tau_option(parser) -> None:
+    """``--robust-tau``: tau^ per cell from an LP over the box too."""
+    parser.add_argument("--robust-tau", action="store_true",
+                        help="with robust tables: tau^ per cell from an LP minimising (13)'s table term over the "
+                             "box too (else tau* stays nominal)")

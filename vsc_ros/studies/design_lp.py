@@ -91,6 +91,28 @@ def min_worst_row_sum(inverses, prefer=None) -> tuple[float, np.ndarray]:
     return float(np.abs(inverses @ mu - np.eye(n)).sum(-1).max()), mu
 
 
+def min_worst_table_term(inverses, tau_star) -> tuple[np.ndarray, np.ndarray]:
+    """(t*, tau^) minimising sum_i t_i with |[M_p^-1 (tau*_p - tau^)]_i| <= t_i for every plant p, (13)'s table
+    term at one cell: ``inverses`` (P, n, n), ``tau_star`` (P, n) the plants' tau* of (9) at the cell's state
+    and the tables' mean velocity. The LP in (tau^, t): -s [M_p^-1]_i tau^ - t_i <= -s [M_p^-1 tau*_p]_i."""
+    inverses, tau_star = np.asarray(inverses, float), np.asarray(tau_star, float)
+    count, n = tau_star.shape
+    known = np.einsum("pij,pj->pi", inverses, tau_star)                              # [M_p^-1 tau*_p]_i
+    rows, bounds = [], []
+    for s in (1.0, -1.0):
+        for i in range(n):
+            picks = np.zeros((count, n))
+            picks[:, i] = -1.0
+            rows.append(np.hstack([-s * inverses[:, i, :], picks]))
+            bounds.append(-s * known[:, i])
+    cost = np.r_[np.zeros(n), np.ones(n)]
+    result = _linprog()(cost, A_ub=np.vstack(rows), b_ub=np.concatenate(bounds), bounds=[(None, None)] * (2 * n),
+                        method="highs")
+    if result.status != 0:
+        raise DesignError(f"the LP for tau^ did not solve: {result.message}")
+    return result.x[n:], result.x[:n]
+
+
 # --- the box's plants and the tables' cells ---------------------------------------------------------
 def plant_grid(base: dict, box: dict, points: int) -> tuple[list, list[dict]]:
     """The box's plants on a grid of ``points`` per column (its ends included): (models, points)."""
@@ -153,9 +175,12 @@ def worst_row_sum(inverses, mu) -> np.ndarray:
 
 
 # --- robust tables ----------------------------------------------------------------------------------
-def robust_tables(base: dict, vary, points: int = DEFAULT_POINTS):
-    """The scenario's tables with mu^ per cell from the LP over the box (tau* nominal) and a summary:
-    ``(tables, {"epsilon": (cells,) 1 - t*, "cells_deg": ..., "worst": ..., "nominal_epsilon": ...})``."""
+def robust_tables(base: dict, vary, points: int = DEFAULT_POINTS, tau: bool = False):
+    """The scenario's tables with mu^ per cell from the LP over the box and a summary:
+    ``(tables, {"epsilon": (cells,) 1 - t*, "cells_deg": ..., "worst": ..., "nominal_epsilon": ...})``.
+
+    ``tau``: tau^ per cell from :func:`min_worst_table_term` too (else tau* stays the nominal table's); the
+    summary then has the table term's worst sup per joint, robust and nominal."""
     from vsc_ros.core.control.tables import TorqueTables
     from vsc_ros.studies import montecarlo
 
@@ -172,7 +197,20 @@ def robust_tables(base: dict, vary, points: int = DEFAULT_POINTS):
     robust_mu = np.empty(shape)
     for c, cell in enumerate(cells):
         robust_mu[cell] = mu[c]
-    robust = TorqueTables(tables.axes, tables.grid, tables.tau, robust_mu, tables.joint_names, tables.c,
+    robust_tau, table_term = tables.tau, None
+    if tau:
+        robust_tau = np.empty(tables.tau.shape)
+        velocity = np.broadcast_to(tables.mean_velocity, states.shape)
+        star = np.stack([p.bias(states, velocity) - np.einsum("cij,cj->ci", p.mass_matrix(states),
+                                                               tables.c * velocity) for p in plants])   # (P, C, n)
+        terms, nominal_terms = [], []
+        for c, cell in enumerate(cells):
+            worst, robust_tau[cell] = min_worst_table_term(inverses[:, c], star[:, c])
+            terms.append(worst)
+            nominal_terms.append(np.abs(np.einsum("pij,pj->pi", inverses[:, c], star[:, c] - tables.tau[cell]))
+                                 .max(axis=0))
+        table_term = {"robust": np.max(terms, axis=0).tolist(), "nominal": np.max(nominal_terms, axis=0).tolist()}
+    robust = TorqueTables(tables.axes, tables.grid, robust_tau, robust_mu, tables.joint_names, tables.c,
                           tables.mean_velocity)
     nominal = 1.0 - worst_row_sum(inverses, nominal_mu).max(axis=0)
     epsilon = 1.0 - optimum
@@ -185,7 +223,7 @@ def robust_tables(base: dict, vary, points: int = DEFAULT_POINTS):
                     "axes": [tables.joint_names[a] for a in tables.axes],
                     "worst": {"cell_deg": np.degrees(states[worst, list(tables.axes)]).tolist(),
                               "epsilon": float(epsilon[worst]), "nominal_epsilon": float(nominal.min())},
-                    "seconds": time.monotonic() - started}
+                    "table_term": table_term, "seconds": time.monotonic() - started}
 
 
 def format_robust(summary: dict) -> str:
@@ -201,6 +239,11 @@ def format_robust(summary: dict) -> str:
              "  worst cells: " + "; ".join(
                  "(" + ", ".join(f"{a} {v:g}" for a, v in zip(axes, summary["cells_deg"][k])) + f") deg {eps[k]:.4g}"
                  f" ({nominal[k]:.4g})" for k in order[:4])]
+    if summary.get("table_term"):
+        term = summary["table_term"]
+        lines.append("  tau^ per cell from the LP too: worst table term of (13) at the cells' grid points "
+                     + " ".join(f"{v:.4g}" for v in term["robust"]) + " rad/s^2 (nominal tau*: "
+                     + " ".join(f"{v:.4g}" for v in term["nominal"]) + ")")
     return "\n".join(lines)
 
 
