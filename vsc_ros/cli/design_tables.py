@@ -80,7 +80,7 @@ def add_table_options(parser) -> None:
 
     parser.add_argument("--robust", action="store_true",
                         help="mu^ per cell from an LP minimising the worst row sum of paper 000 (11) over the "
-                             "--vary box (scipy HiGHS; tau* nominal)")
+                             "--vary box (scipy HiGHS; tau* nominal unless --robust-tau)")
     parser.add_argument("--vary", action="append", default=[], metavar="NAME=DIST",
                         help="with --robust: the box, as montecarlo's --vary")
     parser.add_argument("--lp-points", type=int, default=design_lp.DEFAULT_POINTS,

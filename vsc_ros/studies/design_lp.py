@@ -14,8 +14,10 @@ t* <= 1; (11) can hold at the cell with some table exactly when t* < 1, and epsi
 epsilon of (11)/(13) any table reaches there. Solved with scipy's HiGHS (``linprog(method="highs")``).
 Cells with the same plant inertias (the two-link arm's depend on q2 only) share one LP.
 
-The tau* table is kept nominal: (11) does not involve it, and (13)'s table term, which does, is a sup
-of a different quantity (at the tables' mean velocity); it is left to the design's report.
+(11) does not involve the tau* table. By default it stays nominal; with ``tau`` (``--robust-tau``) tau^ per
+cell is the LP minimiser of (13)'s table term sum_i sup_p |[M_p^-1 (tau*_p - tau^)]_i| over the box's plants
+at the cell's grid point and the tables' mean velocity (:func:`min_worst_table_term`), which lowers (13)'s
+bound and the drift the layer has to hold.
 
 **The reach.** For a box of the given shape, the upper ends of the chosen columns are scaled,
 hi(f) = lo + f (hi - lo), and f is bisected for the largest box on which max over the visited cells of
