@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from vsc_ros.studies.design_box import layer_of, paper_of
+from vsc_ros.studies.design_sources import format_sources
 
 
 def gain_assignments(report: dict, which: str) -> list[str]:
@@ -83,6 +84,8 @@ def format_report(report: dict) -> str:
             proposed = None if row["proposed"] is None else row["proposed"][j]
             lines.append(f"{name:<22}{joint:<14}{_cells([row['bound'][j]])}{_cells([row['current'][j]])}"
                          f"{'yes' if row['satisfied'][j] else 'NO':>5}{_cells([proposed])}")
+    if report.get("sources"):
+        lines += format_sources(report["sources"], report["margin"])
     printed = found["gains"].get("ivsc.constant_gain", {}).get("condition_23c")
     if printed:
         lines.append("ivsc.constant_gain above: the smallest |phi| for (8) with the law (bound: margin 1; ok: (8)'s "
@@ -98,16 +101,17 @@ def format_report(report: dict) -> str:
     loop = report["sampled_loop"]
     for which in ("current", "proposed"):
         if loop.get(which) is not None:
-            lines.append(f"sampled loop (not a paper condition), sup lambda Ts with the {which} gains: "
-                         + " ".join(f"{v:.3g}" for v in loop[which])
-                         + ("  (> 1: sigma crosses the layer within one period, chattering; > 2: diverges inside it)"
-                            if max(loop[which]) > 1 else "  (<= 1: no sign flip per period)"))
+            lines.append(f"sampled loop (discrete limit, not a paper condition), sup lambda Ts with the {which} gains: "
+                         + " ".join(f"{v:.3g} ({w})" for v, w in zip(loop[which], loop[f"{which}_verdict"]))
+                         + f"  (stable inside the layer only below {loop['limit']:g}; sign kept up to "
+                         f"{loop['target']:g})")
     if loop.get("layer_needed") is not None:
         name = layer_of(report)[1]
-        lines.append(f"smallest {name} for lambda Ts <= 1 with the proposed gains: "
+        layer = report.get("layer")
+        lines.append(f"smallest {name} for lambda Ts <= {loop['target']:g} with the proposed gains: "
                      + " ".join(f"{v:.4g}" for v in loop["layer_needed"])
-                     + (" (applied: --scale-layer)" if report.get("layer")
-                        else " (not applied; --scale-layer applies it)"))
+                     + (f" (applied: {layer['reason']})" if layer else " (not applied: the sampled loop holds the "
+                        "proposed gain, or --keep-layer; --scale-layer applies it)"))
     if "proposed" not in report["effort"]:
         lines.append("no gain satisfies the conditions over this box: nothing proposed")
     return "\n".join(lines)
@@ -123,9 +127,19 @@ def designed_scenario(path, report: dict) -> str:
         name, value = assignment.split("=", 1)
         group, key = name.split(".")
         tree[group][key] = yaml.safe_load(value)
+    robust = report.get("robust_tables")
+    if robust and robust.get("file"):
+        tree.setdefault("table", {})["file"] = robust["file"]
     tree["scenario"] = f"{tree.get('scenario', 'scenario')}_designed"
-    source = "003 (23a-b), phi from (8)" if paper_of(report) == "003" else "000 (13)"
-    layer = f"; {report['layer']['name']} for the sampled loop (lambda Ts <= 1)" if report.get("layer") else ""
+    if paper_of(report) == "003":
+        source = f"003 (23a-b), phi from ({report['conditions'].get('phi_from', '8')})"
+    else:
+        source = "000 (15) per joint" if all(r["condition"] != "(13)" for r in report.get("sources", [])
+                                             if r["proposal_source"]) else "000 (13)"
+    layer = (f"; {report['layer']['name']} for the sampled loop (lambda Ts <= {report['sampled_loop']['target']:g})"
+             if report.get("layer") else "")
+    if robust and robust.get("file"):
+        layer += "; robust tables (table.file)"
     header = (f"# Gains designed by vsc-ros design {report['scenario']} (box {', '.join(report['vary'])}, "
               f"margin {report['margin']:g}) from paper {source}{layer}\n")
     return header + yaml.safe_dump(document, sort_keys=False)
