@@ -55,6 +55,8 @@ def build_arm(params: dict, nominal: bool, uncertainties=None):
         options["inertia_reference"] = value(params, "puma560.inertia_reference")
     if name == "urdf":
         options["path"] = value(params, "urdf_file")
+        options["locked_joints"] = value(params, "urdf.locked_joints")
+        options["locked_positions"] = value(params, "urdf.locked_positions")
     try:
         arm = make_arm(name, **options)
         if nominal:

@@ -33,6 +33,12 @@ SCENARIO_PARAMETERS: tuple[ParameterSpec, ...] = (
     _p("arm", "string", "arm model (urdf: your own arm from urdf_file)", choices=ARM_NAMES, read_only=True),
     _p("urdf_file", "string", "arm: urdf: the URDF (a path, or the name of a file shipped in urdf/)",
        read_only=True, default="", acts_when=(("arm", ("urdf",)),)),
+    _p("urdf.locked_joints", "string_array", "arm: urdf: joints held at urdf.locked_positions and removed from the "
+       "model (Pinocchio's reduced model: a gripper's fingers); a prismatic joint must be locked",
+       read_only=True, default=[], acts_when=(("arm", ("urdf",)),)),
+    _p("urdf.locked_positions", "double_array", "arm: urdf: the locked joints' positions, one per locked joint or "
+       "one for all, in each joint's own unit (rad revolute, m prismatic), within its URDF limits",
+       read_only=True, default=[0.0], unit="rad or m", acts_when=(("arm", ("urdf",)),)),
     _p("controller", "string", "control law (one of the registered laws: vsc_ros.controllers entry points)",
        choices=registry.names(), read_only=True),
     _p("duration", "double", "run length", minimum=0.0, exclusive_minimum=True, unit="s"),

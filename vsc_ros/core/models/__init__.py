@@ -18,7 +18,8 @@ PACKAGE_NAME = "vsc_ros"
 _ARMS = {
     "two_link": ("paper 000's closed-form two-link arm (TwoLinkPaperArm)", ("coriolis_sign",)),
     "two_link_urdf": ("the same arm from urdf/two_link.urdf via Pinocchio", ()),
-    "urdf": ("your own arm: any fixed-base URDF with revolute joints, via Pinocchio", ("path",)),
+    "urdf": ("your own arm: any fixed-base URDF with revolute joints, via Pinocchio",
+             ("path", "locked_joints", "locked_positions")),
     "puma560": ("first three PUMA 560 links, paper 003 Table 1, via Pinocchio",
                 ("load", "load_mass_3", "gyration_scale_3", "inertia_reference", "effort_limits")),
     "puma560_armstrong": ("first three PUMA 560 links, Armstrong, Khatib & Burdick 1986 (Corke's mdl_puma560)",
@@ -63,7 +64,8 @@ def make_arm(name: str, **options) -> ArmModel:
 
     - ``two_link``: options ``coriolis_sign`` ('paper' or 'flipped', see two_link.py)
     - ``two_link_urdf``: no options
-    - ``urdf``: ``path`` of a URDF (or the name of one in ``urdf/``)
+    - ``urdf``: ``path`` of a URDF (or the name of one in ``urdf/``), ``locked_joints`` (names) held at
+      ``locked_positions`` (Pinocchio's reduced model, see locked_joints.py)
     - ``puma560``: ``load`` ('paper') or ``load_mass_3`` / ``gyration_scale_3``, ``inertia_reference``
       ('link_frame' or 'com', see puma560.py), ``effort_limits``
     - ``puma560_armstrong``: ``load`` ('paper': the same relative change) or ``load_mass_3`` /
@@ -91,7 +93,8 @@ def make_arm(name: str, **options) -> ArmModel:
             raise ValueError("arm 'urdf' needs a URDF file (parameter urdf_file)")
         if not os.path.isfile(path) and os.sep not in path:
             path = urdf_path(path)  # the name of a shipped file
-        return PinocchioArm.from_urdf(path)
+        return PinocchioArm.from_urdf(path, locked_joints=options.get("locked_joints") or (),
+                                      locked_positions=options.get("locked_positions"))
     if name == "puma560_armstrong":
         from vsc_ros.core.models.puma560_armstrong import make_puma560_armstrong
         return make_puma560_armstrong(**options)

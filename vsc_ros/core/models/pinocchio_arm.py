@@ -11,8 +11,9 @@ inertia is ``model.armature``: CRBA and ABA add it to the diagonal of M, i.e. th
 
 Only models whose every joint is revolute (one angle, with limits: not URDF ``continuous``, which
 Pinocchio stores as cos/sin) are accepted, so ``q`` and ``q_dot`` are plain joint-angle vectors in
-``joint_names`` order. Prismatic joints are refused: the rest of the project takes every joint as an
-angle (degrees in scenario files, 2 pi table wrap, radian metrics), which would be wrong in metres.
+``joint_names`` order. Prismatic joints are refused unless locked (``from_urdf(locked_joints=...)``): the
+rest of the project takes every joint as an angle (degrees in scenario files, 2 pi table wrap, radian
+metrics), which would be wrong in metres.
 
 Speed: every method makes one Pinocchio call on the model's own ``Data`` and returns the array
 Pinocchio's binding returns, which is already a fresh copy (the caller may keep it; it does not alias
@@ -35,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from vsc_ros.core.models.base import ArmModel
+from vsc_ros.core.models.locked_joints import reduce_model
 
 #: Pinocchio's one-angle revolute joints (about x, y, z, or any unit axis)
 _REVOLUTE = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
@@ -83,7 +85,7 @@ class PinocchioArm(ArmModel):
         for j, name in enumerate(names, start=1):
             kind = model.joints[j].shortname()
             if kind not in _REVOLUTE:
-                what = ("prismatic (it moves in metres)" if kind in _PRISMATIC
+                what = ("prismatic (it moves in metres; hold it with urdf.locked_joints)" if kind in _PRISMATIC
                         else "continuous (Pinocchio stores it as cos/sin; give it limits and type revolute)"
                         if kind.startswith("JointModelRUB") or "Unbounded" in kind else f"a {kind} joint")
                 raise ValueError(f"model {model.name!r}: joint {name!r} is {what}; vsc_ros drives revolute "
@@ -137,8 +139,12 @@ class PinocchioArm(ArmModel):
 
     @classmethod
     def from_urdf(cls, path: str | os.PathLike, armature: Sequence[float] | None = None,
-                  gravity: Sequence[float] | None = None, **kwargs) -> "PinocchioArm":
+                  gravity: Sequence[float] | None = None, locked_joints: Sequence[str] = (),
+                  locked_positions: Sequence[float] | None = None, **kwargs) -> "PinocchioArm":
         """Build from a URDF file (fixed base).
+
+        ``locked_joints`` (names) are held at ``locked_positions`` (one per locked joint or one for all,
+        default 0; rad or m) and removed from the model (:func:`vsc_ros.core.models.locked_joints.reduce_model`).
 
         ``armature`` (kg m^2 per joint) overrides the file; by default it is read from this project's
         ``<vsc_ros_armature>`` extension elements (zero for joints without one; plain URDF has no
@@ -148,11 +154,11 @@ class PinocchioArm(ArmModel):
         path = os.fspath(path)
         if not os.path.isfile(path):
             raise FileNotFoundError(f"URDF file not found: {path}")
-        model = pin.buildModelFromUrdf(path)
+        model = reduce_model(pin.buildModelFromUrdf(path), list(locked_joints), locked_positions)
         names = [model.names[j] for j in range(1, model.njoints)]
         if armature is None:
             from_file = read_urdf_armature(path)
-            unknown = sorted(set(from_file) - set(names))
+            unknown = sorted(set(from_file) - set(names) - set(locked_joints))
             if unknown:
                 raise ValueError(f"{path}: armature given for unknown joints {unknown}")
             if from_file:
