@@ -538,8 +538,8 @@ def _two_link_urdf_with(joint2_type: str, tmp_path: Path) -> Path:
     return path
 
 
-@pytest.mark.parametrize("joint2_type,needle", [("prismatic", "prismatic (it moves in metres; hold it with urdf.locked_joints)"),
-                                                ("continuous", "continuous")])
+@pytest.mark.parametrize("joint2_type,needle", [
+    ("prismatic", "prismatic (it moves in metres; hold it with urdf.locked_joints)"), ("continuous", "continuous")])
 def test_non_revolute_urdf_joints_are_refused_by_name(tmp_path, joint2_type, needle):
     """Issue 8, 4: a prismatic joint was run as if it were revolute (degrees, 2 pi wrap); now the arm, and
     `vsc-ros simulate` of a scenario on it, refuse it naming the joint."""
