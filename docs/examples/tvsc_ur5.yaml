@@ -18,8 +18,8 @@
       substeps: 1
       initial_position_deg: [0.0, -90.0, 90.0, -90.0, 0.0, 0.0]   # the reference's start
       initial_velocity: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]             # rad/s
-      # N m. The URDF's <limit effort="150"/"28"> are NOT applied by themselves: 0 here means unlimited.
-      # To clip to the URDF's values write them: [150.0, 150.0, 150.0, 28.0, 28.0, 28.0]
+      # N m. 0: the URDF's <limit effort="150"/"28">, which the plant applies (plant.urdf_effort_limits: true);
+      # a value > 0 replaces its joint's. The summary says how often each joint sat at its limit.
       effort_limit: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
       disturbance_constant: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
       disturbance_amplitude: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]

@@ -68,6 +68,8 @@ def _offer_recovery(args, run) -> bool:
 def cmd_analyze(args) -> int:
     from vsc_ros.analysis.run_data import default_figures_dir
     from vsc_ros.cli.support import CliError, format_summary
+    from vsc_ros.core.limits import limit_lines
+    from vsc_ros.scenarios.limits import run_limit_report
 
     run = _load(args.bag)
     _warn("analyze", run)
@@ -88,8 +90,9 @@ def cmd_analyze(args) -> int:
             raise CliError(f"cannot write figures to {out}: {error}") from None
     timing = run.timing()
     health = run.health()
+    limits = run_limit_report(run.params, run.joint_names, run.t, run.q, run.q_dot, run.effort)
     if args.json:
-        print(json.dumps({"scenario": run.scenario, "joints": joints, "bag": str(args.bag),
+        print(json.dumps({"scenario": run.scenario, "joints": joints, "limits": limits, "bag": str(args.bag),
                           "closed": run.closed, "warnings": run.warnings,
                           "controller": run.controller, "samples": int(len(run.t)),
                           "timing": timing, "periods": run.periods, "figures": [str(p) for p in figures],
@@ -100,6 +103,7 @@ def cmd_analyze(args) -> int:
     title = (f"{run.scenario} ({run.controller}) from {args.bag}: {len(run.t)} samples, "
              f"{duration:g} s" + ("" if run.closed else " [bag not closed]"))
     print(format_summary(title, joints))
+    print("\n".join(limit_lines(limits)))
     if timing:
         print(f"compute time per step: median {timing['median_us']:.1f} us, p99 {timing['p99_us']:.1f} us, "
               f"max {timing['max_us']:.1f} us, {timing['over_period']} of {timing['samples']} over the "

@@ -87,6 +87,10 @@ def _run_report(args, outcome) -> tuple[dict, list, object]:
         if run_data.periods is not None:   # the same figures read back from the bag alone
             report["timing"]["from_bag"] = run_data.periods
         report["joints"] = run_data.metrics()
+        from vsc_ros.scenarios.limits import run_limit_report
+
+        report["limits"] = run_limit_report(run_data.params, run_data.joint_names, run_data.t, run_data.q,
+                                            run_data.q_dot, run_data.effort)
         from vsc_ros.analysis.metrics import effort_step_at
 
         from vsc_ros.scenarios.factories import ideal_response
@@ -132,6 +136,9 @@ def _print_run(outcome, report: dict, figures: list) -> None:
                  f"state-to-command latency p50 {latency.get('p50') or 0:.2f} ms, p99 {latency.get('p99') or 0:.2f} ms")
     if report["joints"]:
         print(format_summary(title, report["joints"]))
+        if "limits" in report:
+            from vsc_ros.core.limits import limit_lines
+            print("\n".join(limit_lines(report["limits"])))
     else:
         print(title)
     for line in outcome.fault_lines:

@@ -76,6 +76,8 @@ def cmd_simulate(args) -> int:
 
     from vsc_ros import scenarios
     from vsc_ros.analysis.metrics import result_metrics
+    from vsc_ros.core.limits import limit_lines
+    from vsc_ros.scenarios.limits import run_limit_report
 
     params = scenarios.apply_overrides(scenarios.load(args.scenario), args.set)
     if args.duration is not None:
@@ -89,13 +91,15 @@ def cmd_simulate(args) -> int:
         raise CliError(str(error)) from None
     wall = time.perf_counter() - start
     joints = result_metrics(result)
+    limits = run_limit_report(params, result.joint_names, result.t, result.q, result.q_dot, result.effort)
     if csv_path:
         write_csv(csv_path, result)
     if args.json:
-        print(json.dumps({"scenario": scenario.name, "joints": joints}))
+        print(json.dumps({"scenario": scenario.name, "joints": joints, "limits": limits}))
     else:
         print(format_summary(f"{scenario.name}: {scenario.duration:g} s simulated in {wall:.2f} s "
                              f"({scenario.duration / wall:.1f} simulated s per wall s)", joints))
+        print("\n".join(limit_lines(limits)))
         if args.csv:
             print(f"samples written to {args.csv}")
     return 0

@@ -138,7 +138,7 @@ def declare_checked(node: Node, spec: ParameterSpec, default=None):
 
 
 #: parameter groups of the arm model itself, declared by every node with scenario parameters
-ARM_GROUPS = ("puma560",)
+ARM_GROUPS = ("puma560", "urdf")
 
 
 class ScenarioParameters:

@@ -151,7 +151,22 @@ def build_controller(params: dict, model, previous=None):
         raise ScenarioError(f"{kind}: {error}") from None
     if getattr(law, "reaching_band", None) is None:
         law.reaching_band = law_class.reaching_band_from(params, model.n_joints)
+    if value(params, "saturate_command"):
+        _saturating(law, np.asarray(model.effort_limits, dtype=float))
     return law
+
+
+def _saturating(law, limits: np.ndarray) -> None:
+    """``law`` clips its own command to +/- ``limits`` (``saturate_command``): its ``update`` wrapped on the
+    instance, so its memory (``state()``/``restore()``) and signals stay the law's own."""
+    update = law.update
+
+    def saturated_update(*args, **kwargs):
+        step = update(*args, **kwargs)
+        step.effort = np.minimum(np.maximum(step.effort, -limits), limits)
+        return step
+
+    law.update = saturated_update
 
 
 def _joint_vector(params, name, n, scale=1.0):
@@ -161,6 +176,17 @@ def _joint_vector(params, name, n, scale=1.0):
     if vector.shape != (n,):
         raise ScenarioError(f"{name} needs {n} values (one per joint), got {vector.size}")
     return vector
+
+
+def _effort_limits(params: dict, n: int) -> np.ndarray:
+    """What the plant saturates to (:func:`vsc_ros.scenarios.limits.effort_limits`), inf for none."""
+    from vsc_ros.scenarios.limits import effort_limits
+
+    _joint_vector(params, "plant.effort_limit", n)   # its length, said as for every per-joint array
+    try:
+        return effort_limits(params, n)
+    except (ValueError, FileNotFoundError) as error:
+        raise ScenarioError(str(error)) from None
 
 
 def plant_options(params: dict, n: int) -> dict:
@@ -173,7 +199,7 @@ def plant_options(params: dict, n: int) -> dict:
                 engine=value(params, "plant.engine"), joint_limits=value(params, "plant.joint_limits"),
                 initial_position=_joint_vector(params, "plant.initial_position_deg", n, scale=math.pi / 180),
                 initial_velocity=_joint_vector(params, "plant.initial_velocity", n),
-                effort_limits=_joint_vector(params, "plant.effort_limit", n),
+                effort_limits=_effort_limits(params, n),
                 disturbance=disturbance if disturbance.active else None)
 
 

@@ -88,8 +88,14 @@ SCENARIO_PARAMETERS: tuple[ParameterSpec, ...] = (
        unit="deg"),
     _p("plant.initial_velocity", "double_array", "initial joint velocities", read_only=True, default=[0.0],
        unit="rad/s"),
-    _p("plant.effort_limit", "double_array", "per-joint effort limit, 0 = unlimited", minimum=0.0, default=[0.0],
-       unit="N m"),
+    _p("plant.effort_limit", "double_array", "per-joint effort limit the plant saturates to, 0 = the arm's own "
+       "(arm urdf: the URDF's <limit effort>; the papers' arms: unlimited)", minimum=0.0, default=[0.0], unit="N m"),
+    _p("plant.urdf_effort_limits", "bool", "arm: urdf: the plant saturates each joint's effort at the URDF's "
+       "<limit effort> (as a JointGroupEffortController behind a real driver)", read_only=True, default=True,
+       acts_when=(("arm", ("urdf",)),)),
+    _p("saturate_command", "bool", "arm: urdf: the controller clips its own command to its model's effort limits "
+       "(the URDF's <limit effort>); off: the plant alone saturates", read_only=True, default=False,
+       acts_when=(("arm", ("urdf",)),)),
     _p("plant.disturbance_constant", "double_array", "constant disturbance torque", default=[0.0], unit="N m"),
     _p("plant.disturbance_amplitude", "double_array", "sinusoidal disturbance amplitude", default=[0.0],
        unit="N m"),
