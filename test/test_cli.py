@@ -120,7 +120,7 @@ def test_a_joint_that_never_settles_has_no_settling_time():
     assert [j["settling_time_s"] for j in joints] == [None, None]
     assert all(j["final_abs_error_rad"] > 0.01 for j in joints)
     text = vsc("simulate", "tvsc_two_link", "--duration", "0.5", "--set", "effort_limit=1").stdout
-    assert [line.split()[2] for line in text.splitlines()[2:]] == ["-", "-"]
+    assert [line.split()[2] for line in text.splitlines()[2:4]] == ["-", "-"]
     settled = json.loads(vsc("simulate", "tvsc_two_link", "--duration", "2", "--json").stdout)["joints"]
     assert all(0.5 < j["settling_time_s"] < 2.0 for j in settled)
 

@@ -203,7 +203,7 @@ def test_a_gain_set_during_a_realtime_run_is_logged_recorded_and_analysed_and_a_
                 "ros2 param set --no-daemon --timeout 5 /tvsc_controller use_sim_time true",
                 "ros2 param set --no-daemon --timeout 5 /tvsc_controller duration 20.0"])
         said = wrong.stdout + wrong.stderr
-        assert "Setting parameter failed: tvsc: beta needs 2 values (one per joint) or one, got 3" in said, said
+        assert "Setting parameter failed: sliding_mode.beta needs 2 values (one per joint) or one, got 3" in said, said
         said = clock.stdout + clock.stderr
         assert "Setting parameter failed: use_sim_time is fixed for the whole run" in said, said
         said = length.stdout + length.stderr

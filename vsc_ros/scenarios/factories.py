@@ -133,12 +133,23 @@ def ideal_response(params: dict, t, n: int):
         return None
 
 
+def check_joint_arrays(params: dict, n: int) -> None:
+    """ScenarioError listing every per-joint array of ``params`` whose length is neither 1 nor ``n``, by its full
+    name (:func:`vsc_ros.scenarios.checks.joint_array_errors`), in one line."""
+    from vsc_ros.scenarios.checks import joint_array_errors, refusal
+
+    errors = joint_array_errors(params, n)
+    if errors:
+        raise ScenarioError(refusal(f"scenario {params.get('scenario') or '?'!r}", errors))
+
+
 def build_controller(params: dict, model, previous=None):
     """The scenario's control law (its registered class's ``from_parameters``) around the nominal ``model``.
 
     ``previous``: the law it replaces at run time (its expensive parts may be reused, e.g. TVSC's tables)."""
     kind = _get(params, "controller")
     _get(params, "control_period")
+    check_joint_arrays(params, model.n_joints)
     try:
         law_class = registry.law(kind)
     except KeyError as error:
@@ -275,8 +286,9 @@ def check_engine(plant, options: dict) -> None:
 
 def build(params: dict) -> Scenario:
     sample_count(params)
-    plant = build_arm(params, nominal=False)
     model = build_arm(params, nominal=True)
+    check_joint_arrays(params, model.n_joints)
+    plant = build_arm(params, nominal=False)
     reference = build_reference(params, model.n_joints)
     controller = build_controller(params, model)
     options = plant_options(params, model.n_joints)
@@ -380,8 +392,9 @@ def build_control_loop(params: dict, controllers=None, blend_time: float = 0.05,
     if params["controller"] not in kinds:
         raise ScenarioError(f"the scenario's controller {params['controller']!r} is not among the loaded "
                             f"controllers {kinds}")
-    plant = build_arm(params, nominal=False)
     model = model if model is not None else build_arm(params, nominal=True)
+    check_joint_arrays(params, model.n_joints)
+    plant = build_arm(params, nominal=False)
     try:
         options = plant_options(params, model.n_joints)
         check_engine(plant, options)

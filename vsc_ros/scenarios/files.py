@@ -64,20 +64,36 @@ def flatten(tree: dict, prefix: str = "") -> dict:
 REQUIRED_PARAMETERS = ("arm", "controller", "duration", "control_period")
 
 
-def validate(params: dict) -> dict:
-    """Check every name and value against :data:`PARAMETERS`; return converted values."""
-    checked = {}
+def validate(params: dict, where: str = "scenario") -> dict:
+    """Check every name and value against :data:`PARAMETERS`; return converted values. Every error found is
+    in the one ScenarioError (with the per-joint arrays' length errors when the arm can be built: all of a
+    file's mistakes at once, :mod:`vsc_ros.scenarios.checks`)."""
+    checked, errors = {}, []
     for name, value in params.items():
         if name not in PARAMETERS:
-            raise ScenarioError(f"unknown parameter {name!r}")
+            errors.append(f"unknown parameter {name!r}")
+            continue
         try:
             checked[name] = PARAMETERS[name].check(value)
         except ValueError as error:
-            raise ScenarioError(str(error)) from None
-    for required in REQUIRED_PARAMETERS:
-        if required not in checked:
-            raise ScenarioError(f"scenario lacks the parameter {required!r}")
+            errors.append(str(error))
+    errors += [f"scenario lacks the parameter {required!r}" for required in REQUIRED_PARAMETERS
+               if required not in checked and required not in params]
+    if errors:
+        from vsc_ros.scenarios.checks import refusal
+        raise ScenarioError(refusal(where, errors + _length_errors(checked)))
     return checked
+
+
+def _length_errors(checked: dict) -> list[str]:
+    """The per-joint arrays' length errors of the values that passed, when their arm can be built (else none:
+    the other errors come first)."""
+    from vsc_ros.scenarios.checks import joint_array_errors, joint_count
+
+    try:
+        return joint_array_errors(checked, joint_count(checked))
+    except Exception:  # noqa: BLE001 - no arm to count joints on: the errors already found are the refusal
+        return []
 
 
 def load(name_or_path: str) -> dict:
@@ -89,7 +105,7 @@ def load(name_or_path: str) -> dict:
     except (yaml.YAMLError, KeyError, TypeError) as error:
         raise ScenarioError(f"{path} is not a ROS 2 parameter file with a '/**: ros__parameters' "
                             f"section ({error})") from None
-    params = validate(flatten(tree))
+    params = validate(flatten(tree), where=path.name)
     params.setdefault("scenario", path.stem)
     return params
 
