@@ -13,8 +13,9 @@ from vsc_ros.cli.support import CliError, atomic_output, check_output_file, form
 
 
 # --- vsc-ros table ------------------------------------------------------------------------------
-def _build_tables(args):
-    """The TVSC tables of ``--arm`` with the ``--c``, ``--velocity`` and ``--step-deg`` overrides."""
+def _table_scenario(args):
+    """The parameters and nominal model of ``--arm``'s TVSC scenario with the ``--c``, ``--velocity`` and
+    ``--step-deg`` overrides."""
     from vsc_ros import scenarios
 
     params = scenarios.load(f"tvsc_{args.arm}")
@@ -26,13 +27,66 @@ def _build_tables(args):
         overrides.append(f"table.mean_velocity={list(args.velocity)}")
     if args.step_deg is not None:
         overrides.append(f"table.step_deg={args.step_deg}")
-    params = scenarios.apply_overrides(params, overrides)
+    return scenarios.apply_overrides(params, overrides), model
+
+
+def _build_tables(args):
+    from vsc_ros import scenarios
+
+    params, model = _table_scenario(args)
     return scenarios.build_tables(params, model)
+
+
+def _table_stats(args) -> int:
+    """``vsc-ros table --stats``: the default tables of ``--arm`` built afresh (time, the process's peak memory),
+    then again from the cache, and their look-up error on the nominal arm."""
+    import resource
+    import time
+    import warnings
+
+    from vsc_ros.core.control.table_joints import lookup_accuracy
+    from vsc_ros.core.control.tvsc import tables_from_parameters
+    from vsc_ros.scenarios import ScenarioError
+
+    params, model = _table_scenario(args)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # MiB (Linux: KiB)
+    try:
+        tables = tables_from_parameters(params, model, read_cache=False)
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        start = time.perf_counter()
+        again = tables_from_parameters(params, model)
+        second = time.perf_counter() - start
+    except ValueError as error:
+        raise ScenarioError(str(error)) from None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # states outside a grid that does not wrap: answered from its edge
+        accuracy = lookup_accuracy(tables, model, params.get("table.interpolation", "nearest"))
+    info = tables.build_info
+    stats = {"arm": args.arm, **info, "build_s": info["seconds"], "peak_rss_mib": peak,
+             "rss_before_build_mib": before, "second_run": again.build_info["origin"], "second_run_s": second,
+             **accuracy}
+    if args.format == "json":
+        print(json.dumps(stats))
+        return 0
+    left = ", ".join(f"{name} {100 * share:.2g}%" for name, share in (info["left_out"] or {}).items())
+    print(f"tvsc_{args.arm} tables: {info['cells']:,} cells over {', '.join(info['joints'])} (steps "
+          f"{', '.join(f'{s:g}' for s in info['steps_deg'])} deg)"
+          + (f"; from the model, left out (change of mu*, tau*): {left}" if info["from_model"] else ""))
+    print(f"build {info['seconds']:.2f} s, peak memory {peak:.0f} MiB (process RSS; {before:.0f} MiB before the "
+          f"build); second run: {again.build_info['origin']} in {second:.3f} s")
+    print(f"look-up ({accuracy['interpolation']}) at {accuracy['samples']} random states of the nominal arm: "
+          f"worst |mu^ - M| {accuracy['mu_error_max']:.3g} kg m^2 ({100 * accuracy['mu_error_relative']:.2g}% of the "
+          f"largest entry), worst |tau~ - tau*| {accuracy['tau_error_max']:.3g} N m; eps of (11) "
+          f"{accuracy['epsilon_11']:.3g}" + (" (> 0: (11) holds there)" if accuracy["epsilon_11"] > 0
+                                             else " (<= 0: (11) fails at some state)"))
+    return 0
 
 
 def cmd_table(args) -> int:
     from vsc_ros.core.control.tables import TorqueTables
 
+    if args.stats:
+        return _table_stats(args)
     out = check_output_file(args.out, "--out") if args.out else None
     if args.load:
         try:
@@ -71,6 +125,16 @@ def write_csv(path, result) -> None:
                                              for i in range(len(names))])
 
 
+def _tables_text(info: dict | None) -> str:
+    """The title's note of the TVSC tables: where they came from, in how long, over which joints."""
+    if not info:
+        return ""
+    how = {"built": "built", "cache": "from the cache", "file": "from table.file"}[info["origin"]]
+    chosen = " (found from the model)" if info["from_model"] else ""
+    return (f"; TVSC tables {how} in {info['seconds']:.2f} s: {info['cells']:,} cells over "
+            f"{', '.join(info['joints'])}{chosen}")
+
+
 def cmd_simulate(args) -> int:
     import time
 
@@ -94,11 +158,14 @@ def cmd_simulate(args) -> int:
     limits = run_limit_report(params, result.joint_names, result.t, result.q, result.q_dot, result.effort)
     if csv_path:
         write_csv(csv_path, result)
+    tables = getattr(getattr(scenario.controller, "tables", None), "build_info", None)
     if args.json:
-        print(json.dumps({"scenario": scenario.name, "joints": joints, "limits": limits}))
+        print(json.dumps({"scenario": scenario.name, "joints": joints, "limits": limits, "tables": tables,
+                          "simulation_s": wall}))
     else:
         print(format_summary(f"{scenario.name}: {scenario.duration:g} s simulated in {wall:.2f} s "
-                             f"({scenario.duration / wall:.1f} simulated s per wall s)", joints))
+                             f"({scenario.duration / wall:.1f} simulated s per wall s)" + _tables_text(tables),
+                             joints))
         print("\n".join(limit_lines(limits)))
         if args.csv:
             print(f"samples written to {args.csv}")
@@ -155,7 +222,12 @@ def cmd_sweep(args) -> int:
 # --- parsers ------------------------------------------------------------------------------------
 def _add_table(subparsers) -> None:
     table = subparsers.add_parser("table", help="build and print the TVSC look-up tables (paper 000 Tables 1-2)")
-    table.add_argument("--arm", default="two_link", choices=("two_link", "puma560"))
+    from vsc_ros.scenarios.files import scenario_names
+
+    arms = [name[len("tvsc_"):] for name in scenario_names() if name.startswith("tvsc_")]
+    table.add_argument("--arm", default="two_link", choices=arms, help="the arm of scenario tvsc_ARM")
+    table.add_argument("--stats", action="store_true", help="build the tables afresh: build time, peak memory, the "
+                       "second (cached) run's time, look-up error and eps of paper 000's (11) on the nominal arm")
     table.add_argument("--c", type=float, nargs="+", help="sliding-surface slopes (default: the scenario's)")
     table.add_argument("--velocity", type=float, nargs="+", help="mean joint velocity (rad/s), default pi/2")
     table.add_argument("--step-deg", type=float, help="grid step (deg), default 10")

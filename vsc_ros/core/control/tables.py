@@ -120,8 +120,10 @@ class TorqueTables:
     # --- building ------------------------------------------------------------------------------
     @classmethod
     def build(cls, model: ArmModel, c, mean_velocity=math.pi / 2, step_deg: float = 10.0,
-              range_deg=(-180.0, 180.0), axes=None) -> "TorqueTables":
-        """Tabulate tau* and mu* of ``model`` (paper 000 (9)) every ``step_deg`` over ``range_deg``."""
+              range_deg=(-180.0, 180.0), axes=None, grids=None, progress=None) -> "TorqueTables":
+        """Tabulate tau* and mu* of ``model`` (paper 000 (9)) every ``step_deg`` over ``range_deg``, or over
+        ``grids`` (one radian array per axis: a step and range per joint). ``progress(done, total)`` is called
+        every 4096 cells."""
         n = model.n_joints
         c = per_joint(c, n, "c", positive=True)
         mean_velocity = per_joint(mean_velocity, n, "mean_velocity")
@@ -129,17 +131,25 @@ class TorqueTables:
         axes = tuple(model.configuration_joints if axes is None else axes)
         if any(not 0 <= a < n for a in axes) or len(set(axes)) != len(axes):
             raise ValueError(f"table axes {axes} must be distinct joint indices below {n}")
-        points = grid_points(step_deg, (lo, hi))
-        check_cells(points, [model.joint_names[a] for a in axes], n, TABLE_CELLS_MAX)   # before any allocation
-        axis_grid = np.radians(lo + step_deg * np.arange(points))
-        grid = [axis_grid] * len(axes)
+        if grids is None:
+            points = grid_points(step_deg, (lo, hi))
+            check_cells(points, [model.joint_names[a] for a in axes], n, TABLE_CELLS_MAX)   # before any allocation
+            grid = [np.radians(lo + step_deg * np.arange(points))] * len(axes)
+        else:
+            grid = [np.asarray(g, dtype=float) for g in grids]
+            if len(grid) != len(axes) or math.prod(len(g) for g in grid) > TABLE_CELLS_MAX:
+                raise ValueError(f"table grids {[len(g) for g in grid]} do not fit axes {axes} within "
+                                 f"{TABLE_CELLS_MAX:,} cells")
         shape = tuple(len(g) for g in grid)
         tau = np.empty(shape + (n,))
         mu = np.empty(shape + (n, n))
         q = np.zeros(n)
-        for cell in product(*(range(s) for s in shape)):
-            for axis, index in zip(axes, cell):
-                q[axis] = grid[0][index]
+        total = math.prod(shape)
+        for done, cell in enumerate(product(*(range(s) for s in shape))):
+            if progress is not None and done % 4096 == 0:
+                progress(done, total)
+            for i, (axis, index) in enumerate(zip(axes, cell)):
+                q[axis] = grid[i][index]
             inertia = model.mass_matrix(q)
             mu[cell] = inertia                                                   # (9): mu* = (alpha B)^-1
             tau[cell] = model.bias(q, mean_velocity) - inertia @ (c * mean_velocity)  # (9): tau*

@@ -12,13 +12,18 @@ alpha x_d-dot = C q_d_dot + q_d_ddot, which is what is implemented.
 """
 from __future__ import annotations
 
+import sys
+import time
+
 import numpy as np
 
 from vsc_ros.core.control.base import (SLIDING_MODE_PARAMETERS, SLIDING_MODE_SIGNALS, ControlStep, VelocityEstimate,
                                        per_joint)
 from vsc_ros.core.control.law import ControlLaw
+from vsc_ros.core.control import table_cache
 from vsc_ros.core.control.switching import saturation
-from vsc_ros.core.control.tables import INTERPOLATIONS, TorqueTables, check_cells, grid_points
+from vsc_ros.core.control.table_joints import default_grids
+from vsc_ros.core.control.tables import INTERPOLATIONS, TABLE_CELLS_MAX, TorqueTables, check_cells, grid_points
 from vsc_ros.core.models.base import joint_columns, joint_stack, matrix_entries
 from vsc_ros.core.parameters import ParameterSpec
 
@@ -29,9 +34,10 @@ LIVE_TABLE_CELLS_MAX = 40_000
 
 #: the parameters the tables are built from (their change means new tables)
 TABLE_PARAMETERS = ("sliding_mode.c", "table.step_deg", "table.min_deg", "table.max_deg", "table.mean_velocity",
-                    "table.joints", "table.file")
+                    "table.joints", "table.file", "table.dependence_tolerance")
 #: with ``table.file`` the grid and the velocity come from the file (its c must equal sliding_mode.c)
-FROM_TABLE_FILE = ("table.step_deg", "table.min_deg", "table.max_deg", "table.mean_velocity", "table.joints")
+FROM_TABLE_FILE = ("table.step_deg", "table.min_deg", "table.max_deg", "table.mean_velocity", "table.joints",
+                   "table.dependence_tolerance")
 
 PARAMETERS = SLIDING_MODE_PARAMETERS + (
     ParameterSpec("table.step_deg", "double", "table grid step", minimum=0.01, maximum=180.0, default=10.0,
@@ -44,48 +50,112 @@ PARAMETERS = SLIDING_MODE_PARAMETERS + (
                   default=[np.pi / 2], unit="rad/s"),
     ParameterSpec("table.interpolation", "string", "table pick-up", choices=INTERPOLATIONS, default="nearest"),
     ParameterSpec("table.averaging", "bool", "buffer averaging (22) of consecutive table torques", default=True),
-    ParameterSpec("table.joints", "string_array", "joints the tables span (empty: those M and h + g depend on)",
-                  read_only=True, default=[]),
+    ParameterSpec("table.joints", "string_array", "joints the tables span (empty: those M and h + g depend on; arm "
+                  "urdf: found from the model, table.dependence_tolerance)", read_only=True, default=[]),
+    ParameterSpec("table.dependence_tolerance", "double", "arm urdf, table.joints empty: a joint is spanned when moving "
+                  "it changes mu* or tau* by this share of their largest entry (table_joints.py)", minimum=0.0,
+                  maximum=1.0, read_only=True, default=0.01),
     ParameterSpec("table.file", "string", "load tables from this .npz (vsc-ros table --out) instead of building "
                   "them (empty: build)", read_only=True, default=""),
 )
 
 
-def tables_from_parameters(params: dict, model) -> TorqueTables:
-    """The TVSC tables of a scenario: loaded from ``table.file`` when set, else built from the nominal model
-    (Tables 1-2, eqs. 7-11). ValueError saying why not."""
+def tables_from_parameters(params: dict, model, progress=None, read_cache: bool = True) -> TorqueTables:
+    """The TVSC tables of a scenario: loaded from ``table.file`` when set, else from the cache or built from the
+    nominal model (Tables 1-2, eqs. 7-11; :mod:`vsc_ros.core.control.table_cache`). ``table.joints`` empty on a
+    URDF arm: the representation of :func:`vsc_ros.core.control.table_joints.default_grids`. The result's
+    ``build_info`` says where the tables came from, how long that took and what they span. ``read_cache``
+    false: built even when cached (and stored again). ValueError saying why not."""
     value = TVSC.parameter
+    start = time.perf_counter()
     if value(params, "table.file"):
-        path = params["table.file"]
-        tables = TorqueTables.load(path)
-        if tables.joint_names != model.joint_names:
-            raise ValueError(f"table file {path} is for joints {list(tables.joint_names)},"
-                             f" not {list(model.joint_names)}")
-        # tau* of (9) depends on c, and TVSC's sliding surface uses the tables' c: a different
-        # sliding_mode.c would be silently ignored
-        if "sliding_mode.c" in params:
-            wanted = np.resize(np.asarray(params["sliding_mode.c"], dtype=float), len(tables.c))
-            if not np.allclose(wanted, tables.c, rtol=1e-12, atol=0.0):
-                raise ValueError(f"table file {path} was built with c = {tables.c.tolist()}, but sliding_mode.c = "
-                                 f"{list(params['sliding_mode.c'])}: set sliding_mode.c to the file's c or rebuild "
-                                 "the file (vsc-ros table --c ...)")
+        tables = _tables_from_file(params, model)
+        tables.build_info = _info(tables, "file", start, None)
         return tables
-    axes = None
+    c, velocity = value(params, "sliding_mode.c"), value(params, "table.mean_velocity")
+    step, span = value(params, "table.step_deg"), (value(params, "table.min_deg"), value(params, "table.max_deg"))
+    chosen = None
     joints = value(params, "table.joints")
-    if joints:
-        try:
-            axes = [model.joint_names.index(j) for j in joints]
-        except ValueError:
-            raise ValueError(f"table.joints {joints} are not all joints of the arm "
-                             f"{list(model.joint_names)}") from None
     try:
-        return TorqueTables.build(model, c=value(params, "sliding_mode.c"),
-                                  mean_velocity=value(params, "table.mean_velocity"),
-                                  step_deg=value(params, "table.step_deg"),
-                                  range_deg=(value(params, "table.min_deg"), value(params, "table.max_deg")),
-                                  axes=axes)
+        if joints:
+            try:
+                axes = [model.joint_names.index(j) for j in joints]
+            except ValueError:
+                raise ValueError(f"table.joints {joints} are not all joints of the arm "
+                                 f"{list(model.joint_names)}") from None
+        elif params.get("arm") == "urdf":
+            grid_points(step, span)
+            axes, grids, chosen = default_grids(model, per_joint(c, model.n_joints, "sliding_mode.c", positive=True),
+                                                per_joint(velocity, model.n_joints, "table.mean_velocity"), step,
+                                                span, value(params, "table.dependence_tolerance"))
+        else:
+            axes = model.configuration_joints
+        if chosen is None:
+            points = grid_points(step, span)
+            check_cells(points, [model.joint_names[a] for a in axes], model.n_joints, TABLE_CELLS_MAX)
+            grids = [np.radians(span[0] + step * np.arange(points))] * len(axes)
+        n = model.n_joints
+        c, velocity = per_joint(c, n, "sliding_mode.c", positive=True), per_joint(velocity, n, "table.mean_velocity")
+        cells = int(np.prod([len(g) for g in grids]))
+        key = table_cache.cache_key(model, axes, grids, c, velocity) if cells >= table_cache.CACHE_MIN_CELLS else None
+        tables = (None if key is None or not read_cache
+                  else table_cache.cached_tables(key, model, axes, grids, c, velocity))
+        if tables is not None:
+            tables.build_info = _info(tables, "cache", start, chosen)
+            return tables
+        tables = TorqueTables.build(model, c=c, mean_velocity=velocity, axes=axes, grids=grids,
+                                    progress=progress if progress is not None else _stderr_progress(start))
     except ValueError as error:
         raise ValueError(f"table: {error}") from None
+    stored = None if key is None else table_cache.store(key, tables)
+    tables.build_info = _info(tables, "built", start, chosen, stored)
+    return tables
+
+
+def _tables_from_file(params: dict, model) -> TorqueTables:
+    path = params["table.file"]
+    tables = TorqueTables.load(path)
+    if tables.joint_names != model.joint_names:
+        raise ValueError(f"table file {path} is for joints {list(tables.joint_names)},"
+                         f" not {list(model.joint_names)}")
+    # tau* of (9) depends on c, and TVSC's sliding surface uses the tables' c: a different
+    # sliding_mode.c would be silently ignored
+    if "sliding_mode.c" in params:
+        wanted = np.resize(np.asarray(params["sliding_mode.c"], dtype=float), len(tables.c))
+        if not np.allclose(wanted, tables.c, rtol=1e-12, atol=0.0):
+            raise ValueError(f"table file {path} was built with c = {tables.c.tolist()}, but sliding_mode.c = "
+                             f"{list(params['sliding_mode.c'])}: set sliding_mode.c to the file's c or rebuild "
+                             "the file (vsc-ros table --c ...)")
+    return tables
+
+
+def _info(tables: TorqueTables, origin: str, start: float, chosen: dict | None, cache_file=None) -> dict:
+    """Where the tables came from (built, cache, file), in how long, over which joints and steps."""
+    return {"origin": origin, "seconds": time.perf_counter() - start,
+            "cells": int(np.prod([len(g) for g in tables.grid])),
+            "joints": [tables.joint_names[a] for a in tables.axes],
+            "steps_deg": [float(np.degrees(g[1] - g[0])) if len(g) > 1 else 0.0 for g in tables.grid],
+            "from_model": chosen is not None,
+            "left_out": None if chosen is None else {tables.joint_names[j]: chosen["influence"][j]
+                                                     for j in chosen["left_out"]},
+            "cache_file": None if cache_file is None else str(cache_file)}
+
+
+#: a build longer than this shows its progress on stderr, once per this many seconds
+PROGRESS_AFTER_S = 2.0
+
+
+def _stderr_progress(start: float):
+    """A ``progress(done, total)`` that writes one stderr line every :data:`PROGRESS_AFTER_S` of a long build."""
+    shown = [start]
+
+    def progress(done: int, total: int) -> None:
+        now = time.perf_counter()
+        if now - shown[0] >= PROGRESS_AFTER_S:
+            shown[0] = now
+            print(f"TVSC tables: {100 * done / total:.0f}% ({done:,} of {total:,} cells, {now - start:.0f} s)",
+                  file=sys.stderr, flush=True)
+    return progress
 
 
 def _table_key(params: dict) -> tuple:
