@@ -52,8 +52,8 @@ PARAMETERS = SLIDING_MODE_PARAMETERS + (
     ParameterSpec("table.averaging", "bool", "buffer averaging (22) of consecutive table torques", default=True),
     ParameterSpec("table.joints", "string_array", "joints the tables span (empty: those M and h + g depend on; arm "
                   "urdf: found from the model, table.dependence_tolerance)", read_only=True, default=[]),
-    ParameterSpec("table.dependence_tolerance", "double", "arm urdf, table.joints empty: a joint is spanned when moving "
-                  "it changes mu* or tau* by this share of their largest entry (table_joints.py)", minimum=0.0,
+    ParameterSpec("table.dependence_tolerance", "double", "arm urdf, table.joints empty: a joint is spanned when "
+                  "moving it changes mu* or tau* by this share of their largest entry (table_joints.py)", minimum=0.0,
                   maximum=1.0, read_only=True, default=0.01),
     ParameterSpec("table.file", "string", "load tables from this .npz (vsc-ros table --out) instead of building "
                   "them (empty: build)", read_only=True, default=""),
