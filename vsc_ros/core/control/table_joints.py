@@ -35,8 +35,9 @@ def _ranges(model) -> tuple[np.ndarray, np.ndarray]:
 
 def joint_influence(model, c, mean_velocity, samples: int = 48, seed: int = 0) -> dict:
     """Per joint, the largest change of mu* and of tau* (9) when that joint alone moves, relative to the
-    largest |entry| of each seen (``mu``, ``tau``: (n,) arrays), and the absolute changes (``mu_abs`` kg m^2,
-    ``tau_abs`` N m)."""
+    largest |entry| of each seen (``mu``, ``tau``: (n,) arrays), the absolute changes (``mu_abs`` kg m^2,
+    ``tau_abs`` N m), and the largest row sum of |M^-1 (M(q') - M(q))| (``row_sum_11``: what that change does to
+    paper 000's condition (11), where every row counts relative to its own joint's inertia)."""
     n = model.n_joints
     c = np.broadcast_to(np.asarray(c, dtype=float), (n,))
     velocity = np.broadcast_to(np.asarray(mean_velocity, dtype=float), (n,))
@@ -47,11 +48,12 @@ def joint_influence(model, c, mean_velocity, samples: int = 48, seed: int = 0) -
         inertia = model.mass_matrix(q)
         return inertia, model.bias(q, velocity) - inertia @ (c * velocity)
 
-    mu_change, tau_change = np.zeros(n), np.zeros(n)
+    mu_change, tau_change, row_sum = np.zeros(n), np.zeros(n), np.zeros(n)
     mu_scale = tau_scale = 0.0
     for _ in range(samples):
         q = rng.uniform(lower, upper)
         inertia, tau = terms(q)
+        inverse = np.linalg.inv(inertia)
         mu_scale, tau_scale = max(mu_scale, np.abs(inertia).max()), max(tau_scale, np.abs(tau).max())
         for j in range(n):
             moved = q.copy()
@@ -59,8 +61,9 @@ def joint_influence(model, c, mean_velocity, samples: int = 48, seed: int = 0) -
             other_inertia, other_tau = terms(moved)
             mu_change[j] = max(mu_change[j], np.abs(other_inertia - inertia).max())
             tau_change[j] = max(tau_change[j], np.abs(other_tau - tau).max())
+            row_sum[j] = max(row_sum[j], np.abs(inverse @ (other_inertia - inertia)).sum(axis=1).max())
     return {"mu": mu_change / (mu_scale or 1.0), "tau": tau_change / (tau_scale or 1.0),
-            "mu_abs": mu_change, "tau_abs": tau_change}
+            "mu_abs": mu_change, "tau_abs": tau_change, "row_sum_11": row_sum}
 
 
 def table_joints(model, c, mean_velocity, tolerance: float = 0.01) -> tuple[tuple[int, ...], dict]:
@@ -86,7 +89,7 @@ def default_grids(model, c, mean_velocity, step_deg: float, range_deg, tolerance
                   budget: int = DEFAULT_CELLS_BUDGET) -> tuple[tuple[int, ...], list[np.ndarray], dict]:
     """The default representation: the axes (:func:`table_joints`), each over ``range_deg`` cut to the joint's
     position limits, every ``step_deg``; while the grid has more than ``budget`` cells the step of the axis whose
-    estimated look-up error (relative influence x step) grows least is doubled. Returns the axes, their grids
+    estimated look-up error (its joint's influence on (11) x step) grows least is doubled. Returns the axes, their grids
     (rad) and what was chosen and why (``influence``, ``steps_deg``, ``left_out``)."""
     axes, influence = table_joints(model, c, mean_velocity, tolerance)
     lower, upper = _ranges(model)
@@ -104,11 +107,14 @@ def default_grids(model, c, mean_velocity, step_deg: float, range_deg, tolerance
     def cells():
         return math.prod(len(_axis_grid(s[0], s[1], st)) for s, st in zip(spans, steps))
 
+    # the look-up error an axis adds grows with its step and with what its joint does to (11): coarsen the axis
+    # whose (11) influence x doubled step is least (a wrist joint changes a small inertia by a large share)
+    weight = influence["row_sum_11"]
     while cells() > budget:
         growable = [i for i, (s, st) in enumerate(zip(spans, steps)) if 2 * st <= s[1] - s[0]]
         if not growable:
             break
-        i = min(growable, key=lambda i: (strength[axes[i]] * 2 * steps[i], -i))
+        i = min(growable, key=lambda i: (weight[axes[i]] * 2 * steps[i], -i))
         steps[i] *= 2
     grids = [_axis_grid(s[0], s[1], st) for s, st in zip(spans, steps)]
     left_out = [j for j in range(model.n_joints) if j not in axes]

@@ -231,8 +231,11 @@ class TorqueTables:
     # --- files -----------------------------------------------------------------------------------
     def save(self, path) -> None:
         """Write an ``.npz`` file (``path``: a file name or an open binary file) that :meth:`load` reads back."""
-        np.savez(path, axes=np.array(self.axes), grid=np.array(self.grid), tau=self.tau, mu=self.mu,
-                 joint_names=np.array(self.joint_names), c=self.c, mean_velocity=self.mean_velocity)
+        # one (axes, points) array when every axis has as many points, else one array per axis (a step per joint)
+        grids = ({"grid": np.array(self.grid)} if len({len(g) for g in self.grid}) <= 1
+                 else {f"grid_{i}": g for i, g in enumerate(self.grid)})
+        np.savez(path, axes=np.array(self.axes), tau=self.tau, mu=self.mu, joint_names=np.array(self.joint_names),
+                 c=self.c, mean_velocity=self.mean_velocity, **grids)
 
     @classmethod
     def load(cls, path) -> "TorqueTables":
@@ -240,7 +243,9 @@ class TorqueTables:
         try:
             _check_file_size(path)
             with np.load(path, allow_pickle=False) as data:
-                return cls(data["axes"], list(data["grid"]), data["tau"], data["mu"],
+                grid = (list(data["grid"]) if "grid" in data.files
+                        else [data[f"grid_{i}"] for i in range(len(data["axes"]))])
+                return cls(data["axes"], grid, data["tau"], data["mu"],
                            [str(n) for n in data["joint_names"]], data["c"], data["mean_velocity"])
         except FileNotFoundError:
             raise ValueError(f"table file {path} does not exist") from None

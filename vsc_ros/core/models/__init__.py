@@ -38,14 +38,25 @@ def _urdf_dirs() -> list[Path]:
         pass
     import sys
     dirs.append(Path(sys.prefix) / "share" / PACKAGE_NAME / "urdf")  # pip-installed data_files
+    dirs.extend(example_robot_data_dirs())
     return dirs
+
+
+def example_robot_data_dirs() -> list[Path]:
+    """The ``robots/*/urdf`` directories of example-robot-data (Pinocchio's robot models, pinned in
+    requirements.txt), where the shipped UR5 and Panda scenarios find ``ur5_robot.urdf`` and ``panda.urdf``."""
+    import sysconfig
+
+    robots = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+    return sorted(robots.glob("*/urdf")) if robots.is_dir() else []
 
 
 def urdf_path(name: str) -> Path:
     """Path of a shipped URDF, ``name`` with or without ``.urdf``.
 
     Looks in ``<repo>/urdf`` (source checkout), then ament's ``share/vsc_ros/urdf`` and
-    ``<sys.prefix>/share/vsc_ros/urdf``; raises ``FileNotFoundError`` listing where it looked.
+    ``<sys.prefix>/share/vsc_ros/urdf``, then example-robot-data's ``robots/*/urdf``; raises
+    ``FileNotFoundError`` listing where it looked.
     """
     fname = name if name.endswith(".urdf") else name + ".urdf"
     if os.sep in fname or (os.altsep and os.altsep in fname):
@@ -55,7 +66,9 @@ def urdf_path(name: str) -> Path:
         p = d / fname
         if p.is_file():
             return p
-        tried.append(str(d))
+        if d not in example_robot_data_dirs():
+            tried.append(str(d))
+    tried.append("example-robot-data's robots/*/urdf (pip install -r requirements.txt)")
     raise FileNotFoundError(f"URDF {fname!r} not found; looked in: {', '.join(tried)}")
 
 

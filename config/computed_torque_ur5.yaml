@@ -1,0 +1,32 @@
+# Computed torque (the baseline) on the UR5 of example-robot-data 6.0.0 (ur_description/urdf/ur5_robot.urdf; upstream ROS-Industrial universal_robot, BSD).
+# Joints, in the URDF's order: shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint, wrist_2_joint, wrist_3_joint. Its limits: effort 150 N m (first three), 28 N m (wrists); velocity 3.15 rad/s; position +/- 360 deg, elbow +/- 180;
+# the plant saturates at the URDF's effort limits (plant.urdf_effort_limits) and the summary says how often.
+# Gains, references and the final errors they give: docs/own-arm.md (section 'Shipped scenarios').
+/**:
+  ros__parameters:
+    scenario: computed_torque_ur5
+    arm: urdf
+    urdf_file: ur5_robot.urdf               # found in example-robot-data (requirements.txt)
+    controller: computed_torque
+    duration: 2.0                  # s
+    control_period: 0.001          # s
+    plant:
+      substeps: 1
+      initial_position_deg: [0.0, -90.0, 90.0, -90.0, 0.0, 0.0]   # at rest at the reference's start
+      initial_velocity: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      effort_limit: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # 0: the URDF's <limit effort>
+      disturbance_constant: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      disturbance_amplitude: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      disturbance_frequency: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    reference:
+      # paper 000's cosine per joint, q_d = pose + 20 deg (1 - cos(pi t)): from the pose at rest (no
+      # velocity step at t = 0) to pose + 40 deg and back, within every joint's limits; peak 1.1 rad/s
+      type: sinusoid
+      offset_deg: [20.0, -70.0, 110.0, -70.0, 20.0, 20.0]
+      amplitude_deg: [20.0, 20.0, 20.0, 20.0, 20.0, 20.0]
+      angular_frequency: [3.141592653589793, 3.141592653589793, 3.141592653589793, 3.141592653589793, 3.141592653589793, 3.141592653589793]
+      phase_deg: [180.0, 180.0, 180.0, 180.0, 180.0, 180.0]   # cos(w t + 180 deg) = -cos(w t)
+    computed_torque:
+      kp: [625.0, 625.0, 625.0, 625.0, 625.0, 625.0]    # 1/s^2: poles -25, -25 (critically damped), as on the PUMA 560
+      kd: [50.0, 50.0, 50.0, 50.0, 50.0, 50.0]       # 1/s
+      velocity_source: measured

@@ -1,0 +1,9 @@
+"""Scenario computed_torque_panda (config/computed_torque_panda.yaml): plant, reference, controller and recorder.
+
+    ros2 launch vsc_ros computed_torque_panda.launch.py [mode:=lockstep|realtime] [record:=true|false] [bag_dir:=DIR]
+"""
+from vsc_ros.orchestration.launch_description import scenario_launch_description
+
+
+def generate_launch_description():
+    return scenario_launch_description("computed_torque_panda")
