@@ -81,3 +81,20 @@ def test_the_default_tvsc_table_builds_within_30_s_and_500_mb_and_is_cached(arm)
     assert stats["from_model"] and stats["origin"] == "built"
     assert stats["build_s"] <= 30.0 and stats["peak_rss_mib"] <= 500.0, stats
     assert stats["second_run"] == "cache" and stats["second_run_s"] < 1.0, stats
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("name", ["ivsc_ur5", "tvsc_panda"])
+def test_a_lockstep_ros_run_equals_simulate_and_analyze_reads_it_back(name, tmp_path):
+    from helpers import without_domain_id
+    from test_ros_run import assert_metrics_equal
+
+    bag = tmp_path / "bag"
+    ran = vsc("run", name, "--duration", "0.3", "--out", bag, "--json", "--no-figures", timeout=300,
+              env=without_domain_id())
+    assert ran.returncode == 0, ran.stderr[-3000:]
+    simulated = json.loads(vsc("simulate", name, "--duration", "0.3", "--json", timeout=300).stdout)
+    assert_metrics_equal(json.loads(ran.stdout), simulated, rel=1e-9)
+    analysed = vsc("analyze", bag, "--json", "--no-figures", timeout=300)
+    assert analysed.returncode == 0, analysed.stderr[-3000:]
+    assert json.loads(analysed.stdout)["limits"] == simulated["limits"]
