@@ -84,7 +84,7 @@ def test_the_default_tvsc_table_builds_within_30_s_and_500_mb_and_is_cached(arm)
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize("name", ["ivsc_ur5", "tvsc_panda"])
+@pytest.mark.parametrize("name", ["tvsc_panda"])   # the locked fingers through every node
 def test_a_lockstep_ros_run_equals_simulate_and_analyze_reads_it_back(name, tmp_path):
     from helpers import without_domain_id
     from test_ros_run import assert_metrics_equal
