@@ -77,6 +77,6 @@ def run_limit_report(params: dict, joint_names, t, q, q_dot, effort) -> dict:
     n = len(joint_names)
     try:
         limits = scenario_limits(params, n)
-    except (ValueError, FileNotFoundError, OSError) as error:
+    except (ValueError, TypeError, KeyError, OSError) as error:   # a bag's run_info naming a URDF not here
         limits = JointLimits.none(n, f"not known here: {error}")
     return limit_report(joint_names, t, q, q_dot, effort, limits)
