@@ -60,11 +60,13 @@ def _table_stats(args) -> int:
         raise ScenarioError(str(error)) from None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")   # states outside a grid that does not wrap: answered from its edge
-        accuracy = lookup_accuracy(tables, model, params.get("table.interpolation", "nearest"))
+        interpolation = params.get("table.interpolation", "nearest")
+        accuracy = lookup_accuracy(tables, model, interpolation)
+        on_path = lookup_accuracy(tables, model, interpolation, states=_reference_states(params, model.n_joints))
     info = tables.build_info
     stats = {"arm": args.arm, **info, "build_s": info["seconds"], "peak_rss_mib": peak,
              "rss_before_build_mib": before, "second_run": again.build_info["origin"], "second_run_s": second,
-             **accuracy}
+             **accuracy, "on_reference": on_path}
     if args.format == "json":
         print(json.dumps(stats))
         return 0
@@ -79,7 +81,19 @@ def _table_stats(args) -> int:
           f"largest entry), worst |tau~ - tau*| {accuracy['tau_error_max']:.3g} N m; eps of (11) "
           f"{accuracy['epsilon_11']:.3g}" + (" (> 0: (11) holds there)" if accuracy["epsilon_11"] > 0
                                              else " (<= 0: (11) fails at some state)"))
+    print(f"on the scenario's reference path ({on_path['samples']} states): worst |mu^ - M| "
+          f"{on_path['mu_error_max']:.3g} kg m^2, eps of (11) {on_path['epsilon_11']:.3g}")
     return 0
+
+
+def _reference_states(params: dict, n: int):
+    """The scenario's reference angles every 10 ms over its duration (where its arm goes)."""
+    import numpy as np
+
+    from vsc_ros import scenarios
+
+    reference = scenarios.build_reference(params, n)
+    return np.array([reference(t)[0] for t in np.arange(0.0, params["duration"], 0.01)])
 
 
 def cmd_table(args) -> int:

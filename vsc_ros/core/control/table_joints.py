@@ -122,16 +122,19 @@ def default_grids(model, c, mean_velocity, step_deg: float, range_deg, tolerance
                          "tolerance": tolerance}
 
 
-def lookup_accuracy(tables, model, interpolation: str = "nearest", samples: int = 2000, seed: int = 1) -> dict:
+def lookup_accuracy(tables, model, interpolation: str = "nearest", samples: int = 2000, seed: int = 1,
+                    states=None) -> dict:
     """How well the tables stand for the nominal ``model`` at ``samples`` random states (every joint uniform in
     its position limits, or the circle; the velocity the tables assume): the worst |mu^ - M(q)| entry (kg m^2)
     and relative to the largest |M| entry, the worst |tau~ - tau*| (N m), and eps = 1 - max_i sum_j
     |[(mu*)^-1 (mu^ - mu*)]_ij| of paper 000's condition (11) (eps > 0: the condition holds at every state
-    drawn; :func:`vsc_ros.core.control.conditions.tvsc_terms`)."""
+    drawn; :func:`vsc_ros.core.control.conditions.tvsc_terms`). ``states``: these joint angles (S, n) instead."""
     from vsc_ros.core.control.conditions import tvsc_terms
 
     lower, upper = _ranges(model)
-    q = np.random.default_rng(seed).uniform(lower, upper, (samples, model.n_joints))
+    q = (np.random.default_rng(seed).uniform(lower, upper, (samples, model.n_joints)) if states is None
+         else np.asarray(states, dtype=float))
+    samples = len(q)
     velocity = np.broadcast_to(tables.mean_velocity, q.shape)
     tau_hat, mu_hat = zip(*(tables.lookup(row, interpolation) for row in q))
     tau_hat, mu_hat = np.array(tau_hat), np.array(mu_hat)
