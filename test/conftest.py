@@ -30,3 +30,14 @@ def pytest_configure(config):
 # Tests that start node processes themselves read their protocol lines (VSC_ROS_REPORT ...) from stdout, as
 # `vsc-ros run` does (it sets this for its nodes); the test of what a person sees at `ros2 launch` unsets it.
 os.environ.setdefault("VSC_ROS_PROTOCOL", "stdout")
+
+# The TVSC table cache of the session's runs in a directory of its own, removed at the end: tests write nothing
+# into the user's ~/.cache and do not start from what an earlier session left there.
+if "VSC_ROS_TABLE_CACHE" not in os.environ:
+    import atexit
+    import shutil
+    import tempfile
+
+    _TABLE_CACHE = tempfile.mkdtemp(prefix="vsc_ros-test-tables-")
+    os.environ["VSC_ROS_TABLE_CACHE"] = _TABLE_CACHE
+    atexit.register(shutil.rmtree, _TABLE_CACHE, True)
