@@ -28,6 +28,7 @@ import numpy as np
 from vsc_ros.analysis.fresh_periods import fresh_periods
 from vsc_ros.analysis.metrics import joint_metrics
 from vsc_ros.analysis.parameter_changes import read_parameter_changes
+from vsc_ros.analysis.run_length import short_bag, short_bag_text
 from vsc_ros.analysis.recorded import (AnalysisError, Recorded, flatten_params, in_order, joint_names_of,
                                        not_closed_warning, read_messages, required_topics, run_params,
                                        signals_topic, status_problems)
@@ -75,6 +76,7 @@ class RunData:
     #: /diagnostics: levels counted per node, and the non-OK statuses (node, time_s, level, message)
     status_levels: dict[str, dict[str, int]] = field(default_factory=dict)
     status_problems: list[dict] = field(default_factory=list)
+    short: dict | None = None   # the bag ends before the run's last period (analysis.run_length.short_bag)
 
     # ------------------------------------------------------------------ convenience
     @property
@@ -130,9 +132,11 @@ class RunData:
         the plant's command timeout), and the fresh periods (:attr:`periods`, from the stamps and efforts)."""
         active = np.flatnonzero(np.any(self.effort != 0.0, axis=1))
         zeroed = 0 if active.size == 0 else int(np.count_nonzero(~np.any(self.effort[active[0]:] != 0.0, axis=1)))
+        ended = short_bag_text(self.short) if self.short else None
         if self.periods is not None:
-            return RunHealth(self.periods["steps"], self.uncovered_states, zeroed, self.periods["fresh_periods"])
-        return RunHealth(len(self.t), self.uncovered_states, zeroed, None)
+            return RunHealth(self.periods["steps"], self.uncovered_states, zeroed, self.periods["fresh_periods"],
+                             ended_early=ended)
+        return RunHealth(len(self.t), self.uncovered_states, zeroed, None, ended_early=ended)
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -186,6 +190,9 @@ def load_run(bag_path: str | os.PathLike) -> RunData:
     params = run_params(bag, roles[T.RUN_INFO], warnings)
     roles["signals"] = signals_topic(bag, params.get("controller"), warnings)
     recorded = read_messages(bag, roles, warnings)
+    short = short_bag(list(recorded.states), params) if params else None
+    if short:
+        warnings.append(short_bag_text(short))
     joint_names = joint_names_of(recorded.states[min(recorded.states)])
     trajectory = _spliced_reference(recorded.references, joint_names, roles[T.REFERENCE])
     joined = _join_on_states(recorded, trajectory, joint_names, roles, warnings)
@@ -195,6 +202,7 @@ def load_run(bag_path: str | os.PathLike) -> RunData:
     run = _run_data(bag, recorded, joined, trajectory, joint_names, roles, params, warnings)
     t0_ns = int(run.stamps_ns[0]) - round(float(run.t[0]) * 1e9)
     run.parameter_changes = read_parameter_changes(bag, params, t0_ns, roles[T.JOINT_STATES])
+    run.short = short
     return run
 
 

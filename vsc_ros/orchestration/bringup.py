@@ -34,7 +34,7 @@ from vsc_ros.bag.writer import RUN_LOG_DIR
 from vsc_ros.orchestration import domain as ros_domain
 from vsc_ros.orchestration import plan
 from vsc_ros.orchestration.graph import CpuMeter, Graph, isolated_environment, params_file
-from vsc_ros.orchestration.supervisor import Supervisor, fault_message, fault_summary
+from vsc_ros.orchestration.supervisor import Supervisor, bag_state, ended_early, fault_message, fault_summary
 from vsc_ros.ros import interface as topics
 
 #: after a node died mid-run, the rest runs on this long past the plant's command timeout (the plant
@@ -240,10 +240,13 @@ def _run_graph(params: dict, options: RunOptions, bag: Path | None, log_dir: Pat
         meter.poll()
         if fatal is None and driver.returncode not in (None, 0):
             fatal = supervisor.driver_fault()
-            if fatal is None:
+            if fatal is None and not ended_early(graph.reports()):
                 raise failed(graph.driver, driver.returncode)
     finally:
         graph.stop()
+    early = ended_early(graph.reports()) if fatal is None else None
+    if early:   # the driver's loop died mid-run (vsc_manager's loop process): a failed run, never exit 0
+        raise RunError(f"{early}; {bag_state(bag)} (ROS domain {domain}; logs in {log_dir})")
     if fatal is not None:
         raise RunError(f"{fault_message(fatal, supervisor.faults, graph.reports(), bag)} "
                        f"(ROS domain {domain}; logs in {log_dir})")

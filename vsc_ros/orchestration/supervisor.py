@@ -214,18 +214,32 @@ def fault_summary(faults, reports: dict) -> list[str]:
 
 def fault_message(fatal: Fault, faults, reports: dict, bag) -> str:
     """The one-line error of a run that a fault ended."""
-    from vsc_ros.bag.reader import BagError, open_bag
-
     parts = [fatal.describe() + " (not restarted)" if fatal.event != "stopped" else fatal.describe()]
     parts += [fault.describe() for fault in faults if fault is not fatal]
     parts += consequences(reports)
     parts.append("the run was stopped")
     if bag is not None:
-        try:
-            closed = open_bag(bag).closed
-        except BagError as error:
-            parts.append(f"bag {bag} unreadable: {error}")
-        else:
-            parts.append(f"bag closed: {bag}" if closed else
-                         f"bag NOT closed: `vsc-ros bag recover {bag}` makes it whole")
+        parts.append(bag_state(bag))
     return "; ".join(parts)
+
+
+def bag_state(bag) -> str:
+    """Whether the run's bag was closed (or ``no bag``), in a few words for a run's error line."""
+    from vsc_ros.bag.reader import BagError, open_bag
+
+    if bag is None:
+        return "no bag"
+    try:
+        closed = open_bag(bag).closed
+    except BagError as error:
+        return f"bag {bag} unreadable: {error}"
+    return f"bag closed: {bag}" if closed else f"bag NOT closed: `vsc-ros bag recover {bag}` makes it whole"
+
+
+def ended_early(reports: dict) -> str | None:
+    """The line of a node whose loop died mid-run (``vsc_manager``'s ``loop_death``), or None."""
+    for report in reports.values():
+        death = report.get("loop_death")
+        if death:
+            return death.get("line") or f"{report.get('node')}: its control loop died mid-run"
+    return None

@@ -47,10 +47,11 @@ class RunHealth:
     uncovered_states: int = 0         # states without a reference, beyond the start
     zeroed_after_start: int = 0       # zero-effort samples after the first command
     fresh_commands: int | None = None  # fresh periods (:func:`period_counts`); None: not known
+    ended_early: str | None = None     # the bag stops before the run's last period (analysis.run_length)
 
     def reasons(self) -> list[str]:
         """Why the run was degraded, one phrase each; empty: it was controlled throughout."""
-        found = []
+        found = [self.ended_early] if self.ended_early else []
         if self.uncovered_states:
             found.append(f"{self.uncovered_states} state(s) had no reference (the controller's stale action)")
         if self.zeroed_after_start:

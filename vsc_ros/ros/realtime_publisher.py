@@ -35,6 +35,10 @@ RECORDER_WINDOW = topics.SAMPLE_DEPTH // 2
 #: s without the recorder's count moving before lockstep stops waiting for it (and says so)
 RECORDER_STALL_S = 10.0
 
+#: s a stopped publisher (the run interrupted) goes on publishing what the loop handed over before it
+#: discards the rest (counted): a lockstep ring holds up to ``queue_depth`` periods, seconds of publishing
+STOP_DRAIN_S = 0.3
+
 #: reference chunk size and how far ahead of the loop the chunks go (as trajectory_publisher's defaults)
 CHUNK_POINTS = 20
 HORIZON_S = 0.5
@@ -80,6 +84,8 @@ class ManagerPublisher:
         # other Python thread of the process, the loop thread too
         self.publish_max_s, self.publish_max_at = 0.0, None
         self._stopping = threading.Event()
+        self._discard_after = None   # monotonic s after which a stopped publisher discards what is left
+        self.discarded = 0           # periods handed over but not published (the run was interrupted)
         self._thread = None
         self._next_reference = 0
         self._switches_sent = 0
@@ -146,12 +152,16 @@ class ManagerPublisher:
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
-    def stop(self, spin=None, timeout: float = 30.0) -> None:
+    def stop(self, spin=None, timeout: float = 30.0, drain_s: float | None = None) -> None:
         """Publish what is queued, then end the thread. ``spin()``: one turn of the process's executor, called
         while the thread finishes. Lockstep needs it: the thread may be waiting for the recorder's counts, which
         arrive (and, composed, are even produced) only while the executor spins; a bare join then waited for
         them until RECORDER_STALL_S gave up on the recorder, and a composed recorder lost the periods published
-        after that (seen once the loop ran faster than its publishing: the loop ended first)."""
+        after that (seen once the loop ran faster than its publishing: the loop ended first). ``drain_s``: an
+        interrupted run publishes for that long at most, then discards what is left (``discarded``), so a stop
+        does not wait seconds for a full lockstep ring to go out; None: everything is published."""
+        if drain_s is not None and self._discard_after is None:
+            self._discard_after = time.monotonic() + drain_s
         self._stopping.set()
         if self._thread is not None:
             end = time.monotonic() + timeout
@@ -169,6 +179,9 @@ class ManagerPublisher:
                 self.loop.poll(0.0)       # the child's events: switch records (sent before the next period), the end
                 done = self.loop.done     # read before taking: what was written before the end is in the ring
                 periods = take()
+                if periods and self._discarding():
+                    self.discarded += len(periods)
+                    continue
                 if not periods:
                     if self._stopping.is_set() and done:
                         if len(self.loop.switches) > self._switches_sent:
@@ -177,7 +190,11 @@ class ManagerPublisher:
                     self.loop.poll(0.001)   # the child's events (switch records, the end report), or a pause
                     continue
                 self.high_water = max(self.high_water, len(periods))
-                yield from periods
+                for index, period in enumerate(periods):
+                    if self._discarding():   # stopped meanwhile: a batch can be a whole ring
+                        self.discarded += len(periods) - index
+                        break
+                    yield period
             else:
                 try:
                     period = self.queue.get(timeout=0.05)
@@ -186,7 +203,13 @@ class ManagerPublisher:
                         return
                     continue
                 self.high_water = max(self.high_water, self.queue.qsize() + 1)
+                if self._discarding():
+                    self.discarded += 1
+                    continue
                 yield period
+
+    def _discarding(self) -> bool:
+        return self._discard_after is not None and time.monotonic() > self._discard_after
 
     def _run(self) -> None:
         pace = time.monotonic()
@@ -278,4 +301,5 @@ class ManagerPublisher:
         ring = getattr(self.loop, "ring", None)
         return {"depth": ring.capacity if ring is not None else self.queue.maxsize,
                 "recorder_waits": self.recorder_waits, "high_water": self.high_water,
+                **({"discarded_at_stop": self.discarded} if self.discarded else {}),
                 "longest_period_publish_ms": self.publish_max_s * 1e3, "longest_publish_at": self.publish_max_at}

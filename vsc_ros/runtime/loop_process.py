@@ -45,10 +45,11 @@ from vsc_ros.core.control_loop import LoopRunner, Period, SwitchRecord
 from vsc_ros.runtime.process import end_with_parent, tight_timer_slack
 from vsc_ros.runtime.scheduling import apply_scheduling
 
-# header cells of the ring (int64): written by the child, except READ and COMMANDS (the parent's: how many
-# commands it sent, so the child's once-per-period check is one memory read, not a poll of the pipe)
-WRITTEN, READ, DROPPED, UPDATED, SKIPPED, K, ACTIVE, HOLDING, COMMANDS = range(9)
-_HEADER = 9
+# header cells of the ring (int64): written by the child, except READ, COMMANDS (the parent's: how many
+# commands it sent, so the child's once-per-period check is one memory read, not a poll of the pipe) and
+# STOP (the parent's: set before a stop is sent, so a lockstep loop waiting for space in a full ring sees it)
+WRITTEN, READ, DROPPED, UPDATED, SKIPPED, K, ACTIVE, HOLDING, COMMANDS, STOP = range(10)
+_HEADER = 10
 _SHM_DIR = "/dev/shm" if os.path.isdir("/dev/shm") else None
 
 
@@ -77,11 +78,14 @@ class PeriodRing:
 
     # --- the writer (loop) ---------------------------------------------------------------------------
     def write(self, period: Period, controller_index: int, wait: bool = False) -> bool:
-        """Put one period in; False (dropped, counted) when the ring is full and ``wait`` is False."""
+        """Put one period in; False (dropped, counted) when the ring is full and ``wait`` is False, or, waiting,
+        once the reader set STOP (it takes no more: waiting on would hold the stop up until the run's end)."""
         header = self.header
         while header[WRITTEN] - header[READ] >= self.capacity:
             if not wait:
                 header[DROPPED] += 1
+                return False
+            if header[STOP]:
                 return False
             time.sleep(1e-3)
         row = self.rows[header[WRITTEN] % self.capacity]
@@ -203,12 +207,14 @@ class LoopProcess:
 
     def stop_loop(self) -> None:
         """Ask the loop to end at its next period (its end report follows; :meth:`poll` reads it)."""
+        if self.ring is not None:
+            self.ring.header[STOP] = 1
         self._send(("stop",))
 
     def stop(self, timeout: float = 10.0) -> None:
         """Stop the loop (if it runs), wait for its report, end the child."""
         if self.alive:
-            self._send(("stop",))
+            self.stop_loop()
             end = time.monotonic() + timeout
             while self.result is None and self.error is None and time.monotonic() < end and self.alive:
                 self.poll(0.05)
@@ -254,6 +260,25 @@ class LoopProcess:
         """The loop ended: its end report (or an error) was read, or the child is gone. Every period it wrote
         before is in the ring by then."""
         return self.result is not None or self.error is not None or self._eof
+
+    def death(self) -> dict | None:
+        """The child's end when it died without its end report (killed, or exited on its own): ``pid`` and
+        ``signal`` (its name) or ``exit_code``; None while it runs or after a report (or an error) came."""
+        if not self._eof or self.result is not None or self.error is not None:
+            return None
+        try:
+            code = self.process.wait(timeout=1.0)
+        except subprocess.TimeoutExpired:
+            code = None   # its pipe closed, the process lingers: still no report, so it is dead to us
+        out = {"pid": self.process.pid}
+        if code is not None and code < 0:
+            try:
+                out["signal"] = signal.Signals(-code).name
+            except ValueError:
+                out["signal"] = f"signal {-code}"
+        else:
+            out["exit_code"] = code
+        return out
 
     def counts(self) -> dict:
         header = self.ring.header
@@ -403,7 +428,7 @@ def _child_main(conn) -> None:
         return written
 
     try:
-        runner.run(hand_over, stop=lambda: state["stop"], poll=poll)
+        runner.run(hand_over, stop=lambda: state["stop"] or bool(header[STOP]), poll=poll)
     except FloatingPointError as error:
         conn.send(("error", str(error)))
     header[K] = loop.k

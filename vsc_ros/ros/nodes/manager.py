@@ -51,8 +51,9 @@ from vsc_ros.ros import protocol
 from vsc_ros.ros.diagnostics import DiagnosticsPublisher, report_counts
 from vsc_ros.ros.node_parameters import NODE_PARAMETERS
 from vsc_ros.ros.params import ScenarioParameters, declare_checked, declare_own_parameters, own_change_error, require
-from vsc_ros.ros.realtime_publisher import ManagerPublisher
+from vsc_ros.ros.realtime_publisher import STOP_DRAIN_S, ManagerPublisher
 from vsc_ros.ros.runtime import run_node
+from vsc_ros.runtime.loop_death import LOOP_DEATH_EXIT, loop_death_line
 from vsc_ros.runtime.loop_process import LoopProcess
 from vsc_ros.runtime.scheduling import apply_scheduling
 
@@ -85,6 +86,7 @@ class VscManager(LifecycleNode):
                 raise SystemExit(f"{self.get_name()}: controller {name!r} is not loaded (controllers: "
                                  f"{', '.join(self.loaded)})")
         self.exit_code = 0
+        self.loop_death = None  # the loop process died without its end report: what, when (loop_death_line)
         self.loop = None
         self.publisher = None
         self.thread = None      # the loop thread (loop_process: false)
@@ -181,7 +183,8 @@ class VscManager(LifecycleNode):
             report_counts(self.get_name(), self.publisher.published if self.publisher else {}, {},
                           {"timing": self.timing(), "switches": [s.to_dict() for s in (self.loop.switches
                                                                                        if self.loop else [])],
-                           "status": self.status})
+                           "status": self.status,
+                           **({"loop_death": self.loop_death} if self.loop_death else {})})
         return None
 
     def stop_loop(self) -> None:
@@ -232,6 +235,14 @@ class VscManager(LifecycleNode):
         if "start" not in self.loop_cpu and loop.k > 0:
             self.loop_cpu["start"] = (0.0, time.monotonic(), self._processes_cpu())
         if not self.done.is_set() and loop.done:
+            death = loop.death()
+            if death is not None:
+                self.loop_death = {**death, "period": loop.k, "periods": self.steps}
+                self.loop_death["line"] = loop_death_line(self.loop_death)
+                self.get_logger().error(self.loop_death["line"])
+                self.exit_code = LOOP_DEATH_EXIT
+                self.status = self.loop_death["line"]
+                self.diagnostics.publish()   # now: the process ends before the next 1 Hz status
             if loop.error is not None:
                 self.get_logger().error(f"control loop: {loop.error}")
                 self.exit_code = 1
@@ -321,8 +332,10 @@ class VscManager(LifecycleNode):
             if isinstance(self.loop, LoopProcess):
                 self.loop.stop_loop()
         if self.publisher is not None:
-            # everything handed over is published before the process drains; the executor turns meanwhile
-            self.publisher.stop(spin=lambda: executor.spin_once(timeout_sec=0.01))
+            # everything handed over is published before the process drains (an interrupted run: for
+            # STOP_DRAIN_S at most, a lockstep ring can hold seconds of it); the executor turns meanwhile
+            self.publisher.stop(spin=lambda: executor.spin_once(timeout_sec=0.01),
+                                drain_s=None if self.done.is_set() else STOP_DRAIN_S)
         self.spin_until_idle(executor)
 
     @staticmethod
@@ -383,8 +396,9 @@ class VscManager(LifecycleNode):
         result = {"mode": self.mode, "steps": counts["periods"], **counts,
                   "loop": "process" if isinstance(self.loop, LoopProcess) else "thread",
                   "thread_priority": self.applied.get("thread_priority", 0),
-                  "fresh_command_ratio": counts["updated"] / max(1, ticks),
-                  "deadline_miss_ratio": counts["skipped"] / max(1, ticks)}
+                  # over the run's periods: a loop that ended early did not command the rest
+                  "fresh_command_ratio": counts["updated"] / max(1, ticks, self.steps),
+                  "deadline_miss_ratio": counts["skipped"] / max(1, ticks, self.steps)}
         late = report["lateness_us"]
         if len(late):
             result["tick_lateness_us"] = summary(late, (50, 99, 99.9), suffix="_us")
@@ -414,6 +428,8 @@ class VscManager(LifecycleNode):
         dropped = self.diagnostics.new_since_last("dropped", counts["dropped"])
         level = DiagnosticStatus.WARN if dropped else DiagnosticStatus.OK
         message = f"{self.status}; {dropped} samples dropped in the last second" if dropped else self.status
+        if self.loop_death is not None:
+            level, message = DiagnosticStatus.ERROR, self.loop_death["line"]
         return level, message, {"periods": self.loop.k if self.loop else 0, "mode": self.mode,
                                 "active_controller": self.loop.active if self.loop else "",
                                 "queue_drops": counts["dropped"], "skipped_periods": counts["skipped"],
