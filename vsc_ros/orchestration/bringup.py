@@ -218,8 +218,12 @@ def _run_graph(params: dict, options: RunOptions, bag: Path | None, log_dir: Pat
     started = time.monotonic()
 
     def failed(node: str, code: int, when: str = "") -> RunError:
-        return RunError(f"node {node} exited with status {code}{when}: {graph.error_text(node)} "
-                        f"(ROS domain {domain}; logs in {log_dir})")
+        how = f"was killed ({signal.Signals(-code).name})" if -code in signal.valid_signals() else \
+            f"exited with status {code}"
+        reached = graph.progress()   # how far the run got (the driver's last progress line)
+        if reached and not when:
+            when = f" at simulated t = {reached[0]:.2f} s of {reached[1]:g} s"
+        return RunError(f"node {node} {how}{when}: {graph.error_text(node)} (ROS domain {domain}; logs in {log_dir})")
 
     try:
         if manager is not None and not compose:

@@ -37,7 +37,7 @@ RECORDER_STALL_S = 10.0
 
 #: s a stopped publisher (the run interrupted) goes on publishing what the loop handed over before it
 #: discards the rest (counted): a lockstep ring holds up to ``queue_depth`` periods, seconds of publishing
-STOP_DRAIN_S = 0.3
+STOP_DRAIN_S = 0.1
 
 #: reference chunk size and how far ahead of the loop the chunks go (as trajectory_publisher's defaults)
 CHUNK_POINTS = 20

@@ -168,6 +168,7 @@ class LoopProcess:
         self.warnings: list[str] = []
         self.result: dict | None = None
         self.error: str | None = None
+        self.ended = False                # its end message came (a stop before the start reports None)
         self._eof = False                 # the child's end of the pipe closed (it exited, or was killed)
         self._poll_lock = threading.Lock()   # the publisher thread and the node's main thread both poll
         self._send_lock = threading.Lock()   # a command and its count go together
@@ -259,12 +260,12 @@ class LoopProcess:
     def done(self) -> bool:
         """The loop ended: its end report (or an error) was read, or the child is gone. Every period it wrote
         before is in the ring by then."""
-        return self.result is not None or self.error is not None or self._eof
+        return self.ended or self.result is not None or self.error is not None or self._eof
 
     def death(self) -> dict | None:
         """The child's end when it died without its end report (killed, or exited on its own): ``pid`` and
         ``signal`` (its name) or ``exit_code``; None while it runs or after a report (or an error) came."""
-        if not self._eof or self.result is not None or self.error is not None:
+        if not self._eof or self.ended or self.error is not None:
             return None
         try:
             code = self.process.wait(timeout=1.0)
@@ -297,7 +298,7 @@ class LoopProcess:
                 if kind == "switch":
                     self.switches.append(SwitchRecord(**payload[0]))
                 elif kind == "end":
-                    self.result = payload[0]
+                    self.result, self.ended = payload[0], True
                 elif kind == "error":
                     self.error = payload[0]
                 elif kind == "scheduling":

@@ -48,6 +48,7 @@ from vsc_ros.core.statistics import summary
 from vsc_ros.core.control import registry
 from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
+from vsc_ros.ros.lifecycle_guard import refuse_invalid_transitions
 from vsc_ros.ros.diagnostics import DiagnosticsPublisher, report_counts
 from vsc_ros.ros.node_parameters import NODE_PARAMETERS
 from vsc_ros.ros.params import ScenarioParameters, declare_checked, declare_own_parameters, own_change_error, require
@@ -102,6 +103,7 @@ class VscManager(LifecycleNode):
         self.start_ns = None
         self.status = "unconfigured"
         self.add_on_set_parameters_callback(self.on_parameters)
+        refuse_invalid_transitions(self)   # a transition the state has not: success=false, not a dead process
         self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
 
     # --- lifecycle ----------------------------------------------------------------------------------
@@ -242,7 +244,8 @@ class VscManager(LifecycleNode):
                 self.get_logger().error(self.loop_death["line"])
                 self.exit_code = LOOP_DEATH_EXIT
                 self.status = self.loop_death["line"]
-                self.diagnostics.publish()   # now: the process ends before the next 1 Hz status
+                if self.context.ok():
+                    self.diagnostics.publish()   # now: the process ends before the next 1 Hz status
             if loop.error is not None:
                 self.get_logger().error(f"control loop: {loop.error}")
                 self.exit_code = 1
