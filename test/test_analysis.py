@@ -291,10 +291,10 @@ def test_truncated_file_warns_and_analyses_the_part_present(runs, tmp_path, caps
     assert 0 < len(run.t) < len(result.t)
     np.testing.assert_array_equal(run.q, result.q[: len(run.t)])  # a prefix of the run, unchanged
     assert run.metrics()[0]["rms_error_rad"] > 0
-    assert run_cli(["analyze", str(bag), "--json", "--out", str(tmp_path / "f")]) == 0
+    assert run_cli(["analyze", str(bag), "--json", "--out", str(tmp_path / "f")]) == 3   # it ends early
     captured = capsys.readouterr()
     assert "Traceback" not in captured.err
-    assert "warning" in captured.err and "not closed" in captured.err
+    assert "warning" in captured.err and "not closed" in captured.err and "the bag ends early" in captured.err
     out = json.loads(captured.out)
     assert out["closed"] is False and any("not closed" in w for w in out["warnings"])
 
@@ -308,10 +308,12 @@ def test_unclosed_recording(runs, tmp_path, capsys):
     run = load_run(bag)
     assert not run.closed and len(run.t) == 200
     assert any("metadata.yaml says the recording was not closed" in x for x in run.warnings)
-    assert run_cli(["analyze", str(bag), "--no-figures"]) == 0
+    assert run_cli(["analyze", str(bag), "--no-figures"]) == 3   # 200 of the run's 300 periods: degraded
     captured = capsys.readouterr()
     assert "not closed" in captured.err and "Traceback" not in captured.err
     assert "[bag not closed]" in captured.out
+    assert "its states stop at period 200 of the run's 300" in captured.err
+    assert run_cli(["analyze", str(bag), "--no-figures", "--allow-degraded"]) == 0
 
 
 def _copy_bag_without(src_bag, bag, drop):

@@ -311,11 +311,11 @@ def test_analyze_reads_a_split_bag_as_one_and_offers_recovery(tmp_path, capsys):
     writer = write_simulation_bag(result, params, cut, stop_after=600, close=False, autoflush_period_s=None,
                                   max_bag_duration_ns=200_000_000)
     writer.flush()   # then abandoned, as a killed recorder's writer is
-    assert cli.main(["analyze", str(cut), "--json", "--no-figures"]) == 0
+    assert cli.main(["analyze", str(cut), "--json", "--no-figures"]) == 3   # 600 periods of the run's: short
     captured = capsys.readouterr()
-    assert not json.loads(captured.out)["closed"]
+    assert not json.loads(captured.out)["closed"] and "the bag ends early" in captured.err
     assert f"vsc-ros bag recover {cut}" in captured.err
-    assert cli.main(["analyze", str(cut), "--json", "--no-figures", "--recover"]) == 0
+    assert cli.main(["analyze", str(cut), "--json", "--no-figures", "--recover", "--allow-degraded"]) == 0
     captured = capsys.readouterr()
     report = json.loads(captured.out)
     assert report["closed"] and report["samples"] == 600 and "recovered" in captured.err

@@ -204,7 +204,8 @@ def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
     recorded = open_bag(bag)
     assert not recorded.closed
     analysis = vsc("analyze", str(bag), "--json")
-    assert analysis.returncode == 0, analysis.stderr
+    assert analysis.returncode == 3, analysis.stderr   # the bag ends before the run did: degraded
+    assert "the bag ends early" in analysis.stderr
     assert "not closed" in analysis.stderr.lower() or "not closed" in analysis.stdout.lower()
     report = json.loads(analysis.stdout)
     assert report["closed"] is False and report["joints"]
