@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 
 def _verify(args, report, base_name) -> list[dict]:
@@ -44,6 +45,8 @@ def cmd_design(args) -> int:
     from vsc_ros.studies import design
     from vsc_ros.studies.engine import EngineError
 
+    if not (math.isfinite(args.tolerance) and args.tolerance > 0):   # as montecarlo's: NaN is no JSON either
+        raise CliError(f"--tolerance must be a finite number > 0 (rad), got {args.tolerance}")
     if args.verify is not None and args.verify < 1:
         raise CliError(f"--verify must be >= 1 samples, got {args.verify}")
     out = check_output_file(args.out, "--out") if args.out else None

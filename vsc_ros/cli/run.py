@@ -201,7 +201,7 @@ def cmd_run(args) -> int:
             args.scenario, duration=args.duration, mode=args.mode, out=args.out, overrides=args.set,
             domain_id=args.domain_id, record=not args.no_record, progress=progress, compose=args.compose,
             warn=warner("run"), respawn=args.respawn, on_command_timeout=args.on_command_timeout,
-            manager=_manager_options(args), standby=args.standby, scheduling=scheduling_from_args(args)))
+            manager=_manager_options(args), standby=args.standby, scheduling=scheduling_from_args(args, args.mode)))
     except bringup.RunError as error:
         raise CliError(str(error)) from None
     finally:

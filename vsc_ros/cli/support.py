@@ -142,13 +142,21 @@ def add_scheduling_options(parser) -> None:
     parser.add_argument("--lock-memory", action="store_true", help="realtime: mlockall in the plant and the controller")
 
 
-def scheduling_from_args(args) -> dict | None:
+def scheduling_from_args(args, mode: str | None = None) -> dict | None:
     """The ``scheduling`` of :func:`vsc_ros.orchestration.plan.node_parameters` the options ask for (None: the
-    defaults); CliError naming a malformed one."""
+    defaults); CliError naming a malformed one, a priority outside 0-99, a CPU this process may not run on, or
+    any of them with ``mode`` lockstep (they act in realtime only: lockstep waits for every command)."""
     from vsc_ros.orchestration.plan import DEFAULT_SCHEDULING
+    from vsc_ros.runtime.scheduling import check_cpu_affinity
 
     if not (args.realtime_priority or args.cpu_affinity or args.lock_memory):
         return None
+    if mode == "lockstep":
+        given = next(flag for flag, value in (("--realtime-priority", args.realtime_priority),
+                                              ("--cpu-affinity", args.cpu_affinity),
+                                              ("--lock-memory", args.lock_memory)) if value)
+        raise CliError(f"{given} acts in realtime runs only (--mode realtime): lockstep waits for every command, "
+                       f"there is no deadline to schedule for")
     scheduling = {role: dict(values) for role, values in DEFAULT_SCHEDULING.items()}
     # --realtime-priority sets the nodes' thread_priority (ros2_control's name for it)
     for option, flag, key in ((args.realtime_priority, "--realtime-priority", "thread_priority"),
@@ -157,7 +165,15 @@ def scheduling_from_args(args) -> dict | None:
             role, _, value = item.partition("=")
             if role not in ("plant", "controller") or not value.lstrip("-").isdigit():
                 raise CliError(f"{flag} {item!r}: give ROLE=INTEGER, ROLE plant or controller")
-            scheduling.setdefault(role, {})[key] = int(value)
+            number = int(value)
+            if key == "thread_priority" and not 0 <= number <= 99:
+                raise CliError(f"{flag} {item!r}: a SCHED_FIFO priority is 1-99 (0: normal scheduling)")
+            if key == "cpu_affinity":
+                try:
+                    check_cpu_affinity(number)
+                except ValueError as error:
+                    raise CliError(f"{flag} {item!r}: {error}") from None
+            scheduling.setdefault(role, {})[key] = number
     if args.lock_memory:
         for role in ("plant", "controller"):
             scheduling.setdefault(role, {})["lock_memory"] = True

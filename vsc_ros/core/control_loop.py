@@ -251,9 +251,11 @@ def _period_of(loop: ControlLoop) -> float:
     return integrator.control_period if integrator is not None else float("nan")
 
 
-def parse_switch_schedule(entries, period: float) -> dict:
-    """``["1.5=model_smc", ...]`` -> {period index: controller}; ValueError with the entry on a bad one."""
-    schedule = {}
+def parse_switch_schedule(entries, period: float, steps: int | None = None) -> dict:
+    """``["1.5=model_smc", ...]`` -> {period index: controller}; ValueError with the entry on a bad one: not
+    TIME=CONTROLLER, at period 0 (the run starts with the scenario's ``controller``: give it there), two in one
+    period (one would silently replace the other), or, given the run's ``steps``, at or after its end."""
+    schedule, given = {}, {}
     for entry in entries:
         if not entry:
             continue
@@ -262,9 +264,19 @@ def parse_switch_schedule(entries, period: float) -> dict:
             t = float(at)
         except ValueError:
             t = math.nan
-        if not sep or not name or not math.isfinite(t) or t < 0:
+        if not sep or not name.strip() or not math.isfinite(t) or t < 0:
             raise ValueError(f"switch {entry!r}: needs TIME=CONTROLLER with TIME >= 0 s (e.g. 1.5=model_smc)")
-        schedule[int(round(t / period))] = name.strip()
+        k = int(round(t / period))
+        if k == 0:
+            raise ValueError(f"switch {entry!r}: at the run's start; the run starts with the scenario's controller: "
+                             f"give it as controller (--set controller={name.strip()}), not as a switch")
+        if steps is not None and k >= steps:
+            raise ValueError(f"switch {entry!r}: at or after the run's end ({steps * period:g} s): a switch must "
+                             f"fall inside the run")
+        if k in schedule:
+            raise ValueError(f"switches {given[k]!r} and {entry!r} fall in the same control period ({period:g} s): "
+                             f"one at a time")
+        schedule[k], given[k] = name.strip(), entry
     return schedule
 
 

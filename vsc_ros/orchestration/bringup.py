@@ -32,7 +32,7 @@ from typing import Callable, Sequence
 from vsc_ros import scenarios
 from vsc_ros.bag.writer import RUN_LOG_DIR
 from vsc_ros.orchestration import domain as ros_domain
-from vsc_ros.orchestration import plan
+from vsc_ros.orchestration import plan, preflight
 from vsc_ros.orchestration.graph import CpuMeter, Graph, isolated_environment, params_file
 from vsc_ros.orchestration.supervisor import Supervisor, bag_state, ended_early, fault_message, fault_summary
 from vsc_ros.ros import interface as topics
@@ -170,6 +170,10 @@ def run(options: RunOptions) -> RunOutcome:
         if params.get(name) and os.path.isfile(params[name]):
             params[name] = os.path.abspath(params[name])
     scenarios.build(params)  # every parameter error surfaces here, before any process starts
+    try:   # and the options that would be dropped or refused only once the nodes run
+        preflight.check_run(params, options.manager, options.respawn, options.scheduling)
+    except ValueError as error:
+        raise scenarios.ScenarioError(str(error)) from None
     run_dir = Path(options.out) if options.out else (plan.default_bag_dir(params["scenario"]) if record else None)
     if run_dir is not None:
         _check_run_dir(run_dir)

@@ -123,8 +123,9 @@ def ideal_response(params: dict, t, n: int):
         velocity0 = (_joint_vector(params, "plant.initial_velocity", n)
                      if value(params, "ivsc.velocity_source") == "measured" else np.zeros(n))
         integral0 = initial_integral_state(position0, velocity0, c, k, value(params, "ivsc.integral_start"))
-        return ideal_step_response(t, c, k, np.radians(_get(params, "reference.initial_deg")),
-                                   np.radians(_get(params, "reference.final_deg")),
+        # one value or one per joint, as the reference itself takes them (a one-value list stands for every joint)
+        return ideal_step_response(t, c, k, _joint_vector(params, "reference.initial_deg", n, scale=math.pi / 180),
+                                   _joint_vector(params, "reference.final_deg", n, scale=math.pi / 180),
                                    _get(params, "reference.step_time"),
                                    position0=position0, integral0=integral0)
     except (ScenarioError, ValueError):

@@ -7,6 +7,8 @@ flattened to dotted names (``sliding_mode.beta``), exactly the names the ROS nod
 """
 from __future__ import annotations
 
+import os
+
 from pathlib import Path
 
 import yaml
@@ -77,7 +79,20 @@ def validate(params: dict) -> dict:
     for required in REQUIRED_PARAMETERS:
         if required not in checked:
             raise ScenarioError(f"scenario lacks the parameter {required!r}")
+    if "scenario" in checked:
+        check_scenario_name(checked["scenario"])
     return checked
+
+
+def check_scenario_name(name: str) -> str:
+    """``name`` if it can name a run's directory (``runs/<scenario>-<time>``): one plain file-name component,
+    not empty, no ``/``, not ``.`` or ``..``, no NUL or other control character; else ScenarioError (a name
+    such as ``../../escape`` or ``/tmp/x`` would put the bag outside ``runs/``)."""
+    if (not name or name in (".", "..") or "/" in name or os.sep in name
+            or any(ord(c) < 32 or ord(c) == 127 for c in name)):
+        raise ScenarioError(f"scenario name {name!r} must be a plain file-name component (no '/', not '.' or "
+                            f"'..'): it names the run's directory under runs/")
+    return name
 
 
 def load(name_or_path: str) -> dict:
@@ -133,6 +148,8 @@ def apply_overrides(params: dict, assignments) -> dict:
             result[full] = spec.check(value)
         except ValueError as error:
             raise ScenarioError(f"--set {name}: {error}") from None
+        if full == "scenario":
+            check_scenario_name(result[full])
         changed.append((name, full))
     for name, full in changed:  # once all are in: --set controller=ivsc makes ivsc.* act
         reason = inert_reason(full, result)

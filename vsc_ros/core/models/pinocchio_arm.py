@@ -35,6 +35,7 @@ import numpy as np
 import pinocchio as pin
 
 from vsc_ros.core.models.base import ArmModel
+from vsc_ros.core.models.urdf_check import check_inertials
 
 #: Pinocchio's one-angle revolute joints (about x, y, z, or any unit axis)
 _REVOLUTE = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
@@ -148,6 +149,7 @@ class PinocchioArm(ArmModel):
         path = os.fspath(path)
         if not os.path.isfile(path):
             raise FileNotFoundError(f"URDF file not found: {path}")
+        check_inertials(ET.parse(path).getroot(), path)   # urdfdom drops an inertial it cannot read, silently
         model = pin.buildModelFromUrdf(path)
         names = [model.names[j] for j in range(1, model.njoints)]
         if armature is None:

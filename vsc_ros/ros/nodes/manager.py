@@ -79,7 +79,7 @@ class VscManager(LifecycleNode):
         self.own["active_controller"] = declare_checked(self, spec, params["controller"])
         self.initial_controller = self.own["active_controller"] or params["controller"]
         try:
-            self.schedule = parse_switch_schedule(self.own["switch_schedule"], self.period)
+            self.schedule = parse_switch_schedule(self.own["switch_schedule"], self.period, self.steps)
         except ValueError as error:
             raise SystemExit(f"{self.get_name()}: {error}") from None
         for name in [self.initial_controller, *self.schedule.values()]:
