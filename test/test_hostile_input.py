@@ -360,7 +360,7 @@ def test_an_unfinished_bag_with_a_corrupt_chunk_skips_it_by_name_and_recovers_th
 
     info = vsc("bag", "info", cut)
     assert info.returncode == 0 and f"skipped chunk at byte {offset}" in info.stdout, info.stdout + info.stderr
-    analyzed = vsc("analyze", cut, "--no-figures")
+    analyzed = vsc("analyze", cut, "--no-figures", "--allow-degraded")   # cut: it ends early (issue 30)
     assert analyzed.returncode == 0 and f"chunk at byte {offset}" in analyzed.stderr, analyzed.stderr
     recovered = vsc("bag", "recover", cut)
     assert recovered.returncode == 0, recovered.stderr
