@@ -71,6 +71,26 @@ def test_a_killed_loop_process_fails_the_run_and_analyze_calls_the_bag_short(tmp
     assert vsc("analyze", str(bag), "--no-figures", "--allow-degraded").returncode == 0
 
 
+@pytest.mark.parametrize("node", ["plant_sim", "tvsc_controller", "mcap_recorder"])
+def test_a_killed_node_of_the_separate_graph_fails_the_run(tmp_path, node):
+    bag = tmp_path / "bag"
+    run = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--duration", "60", "--out", str(bag), "--no-figures",
+                                  "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 90
+    while not (bag / "log").is_dir() or not any("VSC_ROS_PROGRESS" in p.read_text(errors="replace")
+                                                 for p in (bag / "log").glob("plant_sim.out")):
+        assert run.poll() is None and time.monotonic() < deadline, run.communicate()[1]
+        time.sleep(0.1)
+    time.sleep(2.0)
+    (victim,) = [p for p in psutil.Process(run.pid).children(recursive=True)
+                 if f"vsc_ros.ros.nodes.{node}" in " ".join(p.cmdline())]
+    victim.send_signal(signal.SIGKILL)
+    stdout, stderr = run.communicate(timeout=120)
+    assert run.returncode == 2, (stdout, stderr)
+    (line,) = stderr.strip().splitlines()
+    assert node in line and "SIGKILL" in line and "Traceback" not in stderr, line
+
+
 def test_sigint_of_a_lockstep_manager_run_stops_it_promptly_with_the_report(tmp_path):
     """The loop child used to wait for space in its full ring (lockstep) while the publisher had stopped: the
     stop took 7.2 s and the manager's report was lost to the bring-up's SIGKILL."""
