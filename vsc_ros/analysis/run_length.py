@@ -5,12 +5,16 @@ t_0 + k Ts (``run_info``'s ``start_time_ns``; 0 in lockstep, whose stamps are si
 state is period K - 1 < N - 1 ended early (a loop, plant or recorder that died, a run stopped by hand): its
 metrics describe K periods, not the run. ``vsc-ros analyze`` says so in one warning and counts it as degraded
 (:class:`vsc_ros.ros.health.RunHealth`, exit status 3 unless ``--allow-degraded``). Realtime may lose the last
-periods to an overrun of the loop (skipped: no state), so up to :data:`REALTIME_END_SLACK` missing at the end are
-no early end.
+periods to an overrun of the loop (skipped: no state) as it lost others before, so there the periods missing at
+the end make an early end only beyond :data:`REALTIME_END_SLACK` and twice the longest run of periods missing
+inside the bag (a loaded machine's overruns: 48 periods at the end of a 1.5 s run at load 11 here, with longer
+gaps before; a dead loop's end is thousands).
 """
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 #: realtime: periods missing at the end of a bag that are still a run to its end (a late last tick skips them)
 REALTIME_END_SLACK = 10
@@ -29,12 +33,16 @@ def short_bag(stamps_ns, params: dict) -> dict | None:
     if not stamps_ns or not (math.isfinite(duration) and math.isfinite(period) and period > 0):
         return None
     periods = int(round(duration / period))
-    first, last = min(stamps_ns), max(stamps_ns)
+    first = min(stamps_ns)
     start = params.get("start_time_ns")
     if start is None:
         start = 0 if first < _DAY_NS else first
-    recorded = int(round((last - int(start)) / (period * 1e9))) + 1   # periods up to the last state
-    slack = REALTIME_END_SLACK if params.get("mode") == "realtime" else 0
+    k = np.unique(np.rint((np.asarray(list(stamps_ns), dtype=np.float64) - int(start)) / (period * 1e9)))
+    recorded = int(k[-1]) + 1   # periods up to the last state
+    slack = 0
+    if params.get("mode") == "realtime":
+        inside = int((np.diff(k) - 1).max()) if k.size > 1 else 0
+        slack = max(REALTIME_END_SLACK, 2 * inside)
     if recorded >= periods - slack:
         return None
     return {"recorded": recorded, "periods": periods, "end_s": (recorded - 1) * period, "duration_s": duration}
