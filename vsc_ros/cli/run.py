@@ -246,6 +246,7 @@ def add_commands(subparsers) -> None:
     run.add_argument("--manager", action="store_true",
                      help="run arm, controllers and reference in one loop thread (vsc_manager, ros2_control style)")
     run.add_argument("--switch", action="append", default=[], metavar="TIME=CONTROLLER",
-                     help="with --manager: switch to CONTROLLER at TIME s of the run (e.g. 1.5=model_smc)")
+                     help="with --manager: switch to CONTROLLER at TIME s of the run (e.g. 1.5=model_smc; "
+                          "0 < TIME < duration, one per control period)")
     add_scheduling_options(run)
     run.set_defaults(func=cmd_run)
