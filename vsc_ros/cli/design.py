@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 
 def _verify(args, report, base_name, table_file=None) -> list[dict]:
@@ -50,6 +51,8 @@ def cmd_design(args) -> int:
     from vsc_ros import scenarios
     from vsc_ros.cli.support import CliError
 
+    if not (math.isfinite(args.tolerance) and args.tolerance > 0):   # as montecarlo's: NaN is no JSON either
+        raise CliError(f"--tolerance must be a finite number > 0 (rad), got {args.tolerance}")
     if args.verify is not None and args.verify < 1:
         raise CliError(f"--verify must be >= 1 samples, got {args.verify}")
     base = scenarios.apply_overrides(scenarios.load(args.scenario), list(args.set))

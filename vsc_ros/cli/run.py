@@ -208,7 +208,7 @@ def cmd_run(args) -> int:
             args.scenario, duration=args.duration, mode=args.mode, out=args.out, overrides=args.set,
             domain_id=args.domain_id, record=not args.no_record, progress=progress, compose=args.compose,
             warn=warner("run"), respawn=args.respawn, on_command_timeout=args.on_command_timeout,
-            manager=_manager_options(args), standby=args.standby, scheduling=scheduling_from_args(args)))
+            manager=_manager_options(args), standby=args.standby, scheduling=scheduling_from_args(args, args.mode)))
     except bringup.RunError as error:
         raise CliError(str(error)) from None
     finally:
@@ -253,6 +253,7 @@ def add_commands(subparsers) -> None:
     run.add_argument("--manager", action="store_true",
                      help="run arm, controllers and reference in one loop thread (vsc_manager, ros2_control style)")
     run.add_argument("--switch", action="append", default=[], metavar="TIME=CONTROLLER",
-                     help="with --manager: switch to CONTROLLER at TIME s of the run (e.g. 1.5=model_smc)")
+                     help="with --manager: switch to CONTROLLER at TIME s of the run (e.g. 1.5=model_smc; "
+                          "0 < TIME < duration, one per control period)")
     add_scheduling_options(run)
     run.set_defaults(func=cmd_run)

@@ -32,9 +32,9 @@ from typing import Callable, Sequence
 from vsc_ros import scenarios
 from vsc_ros.bag.writer import RUN_LOG_DIR
 from vsc_ros.orchestration import domain as ros_domain
-from vsc_ros.orchestration import plan
+from vsc_ros.orchestration import plan, preflight
 from vsc_ros.orchestration.graph import CpuMeter, Graph, isolated_environment, params_file
-from vsc_ros.orchestration.supervisor import Supervisor, fault_message, fault_summary
+from vsc_ros.orchestration.supervisor import Supervisor, bag_state, ended_early, fault_message, fault_summary
 from vsc_ros.ros import interface as topics
 
 #: after a node died mid-run, the rest runs on this long past the plant's command timeout (the plant
@@ -170,6 +170,10 @@ def run(options: RunOptions) -> RunOutcome:
         if params.get(name) and os.path.isfile(params[name]):
             params[name] = os.path.abspath(params[name])
     scenarios.build(params)  # every parameter error surfaces here, before any process starts
+    try:   # and the options that would be dropped or refused only once the nodes run
+        preflight.check_run(params, options.manager, options.respawn, options.scheduling)
+    except ValueError as error:
+        raise scenarios.ScenarioError(str(error)) from None
     run_dir = Path(options.out) if options.out else (plan.default_bag_dir(params["scenario"]) if record else None)
     if run_dir is not None:
         _check_run_dir(run_dir)
@@ -218,8 +222,12 @@ def _run_graph(params: dict, options: RunOptions, bag: Path | None, log_dir: Pat
     started = time.monotonic()
 
     def failed(node: str, code: int, when: str = "") -> RunError:
-        return RunError(f"node {node} exited with status {code}{when}: {graph.error_text(node)} "
-                        f"(ROS domain {domain}; logs in {log_dir})")
+        how = f"was killed ({signal.Signals(-code).name})" if -code in signal.valid_signals() else \
+            f"exited with status {code}"
+        reached = graph.progress()   # how far the run got (the driver's last progress line)
+        if reached and not when:
+            when = f" at simulated t = {reached[0]:.2f} s of {reached[1]:g} s"
+        return RunError(f"node {node} {how}{when}: {graph.error_text(node)} (ROS domain {domain}; logs in {log_dir})")
 
     try:
         if manager is not None and not compose:
@@ -240,10 +248,13 @@ def _run_graph(params: dict, options: RunOptions, bag: Path | None, log_dir: Pat
         meter.poll()
         if fatal is None and driver.returncode not in (None, 0):
             fatal = supervisor.driver_fault()
-            if fatal is None:
+            if fatal is None and not ended_early(graph.reports()):
                 raise failed(graph.driver, driver.returncode)
     finally:
         graph.stop()
+    early = ended_early(graph.reports()) if fatal is None else None
+    if early:   # the driver's loop died mid-run (vsc_manager's loop process): a failed run, never exit 0
+        raise RunError(f"{early}; {bag_state(bag)} (ROS domain {domain}; logs in {log_dir})")
     if fatal is not None:
         raise RunError(f"{fault_message(fatal, supervisor.faults, graph.reports(), bag)} "
                        f"(ROS domain {domain}; logs in {log_dir})")

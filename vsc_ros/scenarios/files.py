@@ -7,6 +7,8 @@ flattened to dotted names (``sliding_mode.beta``), exactly the names the ROS nod
 """
 from __future__ import annotations
 
+import os
+
 from pathlib import Path
 
 import yaml
@@ -79,6 +81,11 @@ def validate(params: dict, where: str = "scenario") -> dict:
             errors.append(str(error))
     errors += [f"scenario lacks the parameter {required!r}" for required in REQUIRED_PARAMETERS
                if required not in checked and required not in params]
+    if "scenario" in checked:
+        try:
+            check_scenario_name(checked["scenario"])
+        except ScenarioError as error:
+            errors.append(str(error))
     if errors:
         from vsc_ros.scenarios.checks import refusal
         raise ScenarioError(refusal(where, errors + _length_errors(checked)))
@@ -94,6 +101,17 @@ def _length_errors(checked: dict) -> list[str]:
         return joint_array_errors(checked, joint_count(checked))
     except Exception:  # noqa: BLE001 - no arm to count joints on: the errors already found are the refusal
         return []
+
+
+def check_scenario_name(name: str) -> str:
+    """``name`` if it can name a run's directory (``runs/<scenario>-<time>``): one plain file-name component,
+    not empty, no ``/``, not ``.`` or ``..``, no NUL or other control character; else ScenarioError (a name
+    such as ``../../escape`` or ``/tmp/x`` would put the bag outside ``runs/``)."""
+    if (not name or name in (".", "..") or "/" in name or os.sep in name
+            or any(ord(c) < 32 or ord(c) == 127 for c in name)):
+        raise ScenarioError(f"scenario name {name!r} must be a plain file-name component (no '/', not '.' or "
+                            f"'..'): it names the run's directory under runs/")
+    return name
 
 
 def load(name_or_path: str) -> dict:
@@ -149,6 +167,8 @@ def apply_overrides(params: dict, assignments) -> dict:
             result[full] = spec.check(value)
         except ValueError as error:
             raise ScenarioError(f"--set {name}: {error}") from None
+        if full == "scenario":
+            check_scenario_name(result[full])
         changed.append((name, full))
     for name, full in changed:  # once all are in: --set controller=ivsc makes ivsc.* act
         reason = inert_reason(full, result)

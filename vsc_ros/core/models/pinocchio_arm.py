@@ -37,6 +37,7 @@ import pinocchio as pin
 
 from vsc_ros.core.models.base import ArmModel
 from vsc_ros.core.models.locked_joints import reduce_model
+from vsc_ros.core.models.urdf_check import check_inertials
 
 #: Pinocchio's one-angle revolute joints (about x, y, z, or any unit axis)
 _REVOLUTE = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
@@ -154,6 +155,7 @@ class PinocchioArm(ArmModel):
         path = os.fspath(path)
         if not os.path.isfile(path):
             raise FileNotFoundError(f"URDF file not found: {path}")
+        check_inertials(ET.parse(path).getroot(), path)   # urdfdom drops an inertial it cannot read, silently
         model = reduce_model(pin.buildModelFromUrdf(path), list(locked_joints), locked_positions)
         names = [model.names[j] for j in range(1, model.njoints)]
         if armature is None:
