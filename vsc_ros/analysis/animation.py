@@ -23,6 +23,20 @@ from pathlib import Path
 import numpy as np
 
 FORMATS = (".gif", ".mp4", ".png")
+#: ``--fps`` at most (a GIF's frame delay is counted in 1/100 s; a video's rate beyond this shows nothing more)
+MAX_FPS = 120.0
+#: frames of one animation at most (about 25 fps over 10 minutes of run time), checked before any is drawn
+MAX_FRAMES = 15000
+#: frames of a PNG strip at most (each is 2.4 in wide)
+MAX_STRIP_FRAMES = 50
+
+
+def check_options(fps: float, strip_frames: int) -> None:
+    """ValueError naming an ``fps`` or ``strip_frames`` out of range (before anything is read or drawn)."""
+    if not (isinstance(fps, (int, float)) and 0 < fps <= MAX_FPS):   # also nan
+        raise ValueError(f"--fps {fps:g}: give frames per second > 0 and <= {MAX_FPS:g}")
+    if not 1 <= strip_frames <= MAX_STRIP_FRAMES:
+        raise ValueError(f"--frames {strip_frames}: give 1 to {MAX_STRIP_FRAMES} frames for the strip")
 
 
 def kinematic_arm(params: dict):
@@ -138,16 +152,32 @@ def animate_run(run, out: str | Path, fps: float = 25.0, strip_frames: int = 6, 
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+    from vsc_ros.core.output_files import staged_path
 
+    check_options(fps, strip_frames)
     out = Path(out)
     if out.suffix not in FORMATS:
         raise ValueError(f"{out}: the format is chosen by the extension, one of {', '.join(FORMATS)}")
     if out.suffix == ".mp4" and shutil.which("ffmpeg") is None:
         raise ValueError(f"{out}: mp4 needs ffmpeg on PATH, and there is none here: write a .gif instead")
+    if renderer == "mujoco" and out.suffix not in (".gif", ".png"):
+        raise ValueError(f"{out}: the MuJoCo renderer writes .gif or .png")
     if len(run.t) < 1:
         raise ValueError("the run has no samples to draw")
+    frames = int((run.t[-1] - run.t[0]) * fps) + 1
+    if out.suffix != ".png" and frames > MAX_FRAMES:
+        raise ValueError(f"--fps {fps:g}: {frames} frames over the run's {run.t[-1] - run.t[0]:g} s, more than the "
+                         f"{MAX_FRAMES} an animation may have: lower --fps")
+    with staged_path(out) as staged:   # only a regular file or a new one is replaced (vsc_ros.core.output_files)
+        _animate(run, staged, fps, strip_frames, dpi, renderer)
+    return out
+
+
+def _animate(run, out: Path, fps: float, strip_frames: int, dpi: int, renderer: str) -> None:
+    """:func:`animate_run` into ``out`` (the staged file: its extension chooses the format)."""
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+
     arm = kinematic_arm(run.params)
     actual, ghost = chain_points(arm, run.q), chain_points(arm, run.q_ref)
     planar = bool(np.all(np.abs(np.concatenate([actual, ghost])[:, :, 1]) < 1e-9))
@@ -156,7 +186,7 @@ def animate_run(run, out: str | Path, fps: float = 25.0, strip_frames: int = 6, 
         indices = (np.unique(np.linspace(0, len(run.t) - 1, max(strip_frames, 1)).round().astype(int))
                    if out.suffix == ".png" else frame_indices(run.t, fps))
         _save_images(mujoco_frames(arm, run.q, run.q_ref, indices, np.concatenate([actual, ghost])), out, fps)
-        return out
+        return
     if out.suffix == ".png":
         indices = np.unique(np.linspace(0, len(run.t) - 1, max(strip_frames, 1)).round().astype(int))
         figure = plt.figure(figsize=(2.4 * len(indices), 2.8))
@@ -166,7 +196,7 @@ def animate_run(run, out: str | Path, fps: float = 25.0, strip_frames: int = 6, 
         figure.tight_layout()
         figure.savefig(out, dpi=dpi)
         plt.close(figure)
-        return out
+        return
     indices = frame_indices(run.t, fps)
     figure = plt.figure(figsize=(4.5, 4.5))
     (ax,) = _axes_setup(figure, np.concatenate([actual, ghost]), planar, 1)
@@ -188,4 +218,3 @@ def animate_run(run, out: str | Path, fps: float = 25.0, strip_frames: int = 6, 
     writer = PillowWriter(fps=fps) if out.suffix == ".gif" else FFMpegWriter(fps=fps)
     animation.save(out, writer=writer, dpi=dpi)
     plt.close(figure)
-    return out

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from vsc_ros.analysis.run_data import AnalysisError
+from vsc_ros.core import output_files
 
 __all__ = ["compare_runs", "metrics_table", "METRICS"]
 
@@ -103,7 +104,8 @@ def _overlay(runs, labels, out_dir: Path, name: str, what: str, series, ylabel: 
     axes[-1, 0].set_xlabel("time (s)")
     fig.suptitle(f"{what}: " + " vs ".join(labels), fontsize=10)
     path = out_dir / name
-    fig.savefig(path, dpi=100)
+    with output_files.staged_path(path) as staged:
+        fig.savefig(staged, dpi=100)
     return path
 
 
@@ -117,13 +119,13 @@ def compare_runs(runs, labels=None, out_dir: str | os.PathLike = "compare"):
         raise AnalysisError("no runs to compare")
     labels = _unique_labels(runs, labels)
     _check_same_joints(runs, labels)
-    out_dir = Path(out_dir)
+    out_dir = output_files.check_output_directory(out_dir, empty=False)   # a symlink or a file: OutputError
     out_dir.mkdir(parents=True, exist_ok=True)
 
     header, rows = metrics_table(runs, labels)
     table = _markdown(header, rows)
     csv_path = out_dir / "metrics.csv"
-    with open(csv_path, "w", newline="") as handle:
+    with output_files.output_file(csv_path, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(header)
         for row in rows:
@@ -134,7 +136,8 @@ def compare_runs(runs, labels=None, out_dir: str | os.PathLike = "compare"):
         closed = "" if run.closed else " (bag not closed)"
         intro.append(f"- **{label}**: scenario `{run.scenario}`, controller `{run.controller}`, "
                      f"{len(run.t)} samples, {run.source or '?'}{closed}")
-    md_path.write_text("\n".join(intro) + "\n\n" + table + "\n")
+    with output_files.output_file(md_path) as handle:
+        handle.write("\n".join(intro) + "\n\n" + table + "\n")
 
     from vsc_ros.analysis.figures import law_paper
 

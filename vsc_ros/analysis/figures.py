@@ -54,7 +54,10 @@ def _figure(rows: int, cols: int = 1, width: float = 8.0, row_height: float = 2.
 
 
 def _save(fig, path: Path, out: list[Path]) -> None:
-    fig.savefig(path, dpi=DPI)
+    from vsc_ros.core.output_files import staged_path
+
+    with staged_path(path) as staged:   # never through a symlink or into a device planted at ``path``
+        fig.savefig(staged, dpi=DPI)
     out.append(path)
 
 
@@ -222,7 +225,9 @@ def _timing(run, out_dir, out):
 # ------------------------------------------------------------------------------ entry point
 def write_figures(run, out_dir: str | os.PathLike) -> list[Path]:
     """Write every figure that the run's data supports into ``out_dir``; return their paths."""
-    out_dir = Path(out_dir)
+    from vsc_ros.core.output_files import check_output_directory
+
+    out_dir = check_output_directory(out_dir, empty=False)   # a symlink or a file there: OutputError
     out_dir.mkdir(parents=True, exist_ok=True)
     out: list[Path] = []
     kind = run.controller

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import io
 import os
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator
@@ -47,6 +48,19 @@ class McapFile:
     # chunks failing their CRC (finished file: refused; else skipped)
     failed_chunks: list[str] = field(default_factory=list)
     chunk_count: int = 0
+
+
+def _refuse_non_regular(path: Path) -> None:
+    """BagError naming what ``path`` is (a FIFO, a directory, a device) unless it is a regular file."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError as exc:
+        raise BagError(f"cannot read {path}: {one_line(exc)}") from exc
+    if not stat.S_ISREG(mode):
+        kind = ("a FIFO" if stat.S_ISFIFO(mode) else "a directory" if stat.S_ISDIR(mode) else
+                "a character device" if stat.S_ISCHR(mode) else "a block device" if stat.S_ISBLK(mode) else
+                "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+        raise BagError(f"{path}: is {kind}, not a regular file (an MCAP file is read only from a regular file)")
 
 
 def open_bag(path: str | os.PathLike) -> "Bag":
@@ -202,11 +216,13 @@ class Bag:
                 if cand.suffix != ".mcap":
                     continue
                 if not cand.is_file():
+                    if os.path.lexists(cand):
+                        _refuse_non_regular(cand)
                     raise BagError(f"{d / 'metadata.yaml'} lists {rel}, which is missing from {d}")
                 listed.append(cand)
         if listed and self.metadata_closed:
             return listed
-        extra = [path_inside(d, x.name, "the bag holds") for x in d.glob("*.mcap") if x.is_file()]
+        extra = [path_inside(d, x.name, "the bag holds") for x in d.glob("*.mcap") if not x.is_dir()]  # a FIFO: refused
         extra = [x for x in extra if x not in listed]
         found = listed + sorted(extra, key=split_order)
         if not found:
@@ -214,6 +230,7 @@ class Bag:
         return found
 
     def _inspect(self, path: Path) -> McapFile:
+        _refuse_non_regular(path)   # a FIFO would block the open, a device be read without end
         try:
             with open(path, "rb") as fh:
                 head = fh.read(8)

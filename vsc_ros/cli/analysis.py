@@ -171,10 +171,15 @@ def cmd_compare(args) -> int:
 
 
 def cmd_animate(args) -> int:
-    from vsc_ros.analysis.animation import animate_run
+    from vsc_ros.analysis.animation import animate_run, check_options
     from vsc_ros.cli.support import CliError, check_output_file
+    from vsc_ros.core.output_files import OutputError
     from vsc_ros.scenarios.files import ScenarioError
 
+    try:
+        check_options(args.fps, args.frames)   # before the bag is read
+    except ValueError as error:
+        raise CliError(str(error)) from None
     if args.renderer == "mujoco":
         import os
         os.environ.setdefault("MUJOCO_GL", "egl")  # read when MuJoCo is imported: before any import of it
@@ -183,7 +188,7 @@ def cmd_animate(args) -> int:
     out = check_output_file(args.out or str(Path(args.bag.rstrip("/")).with_suffix("")) + "_arm.gif", "--out")
     try:
         written = animate_run(run, out, fps=args.fps, strip_frames=args.frames, renderer=args.renderer)
-    except (ValueError, ScenarioError) as error:
+    except (ValueError, ScenarioError, OutputError) as error:
         raise CliError(str(error)) from None
     except OSError as error:
         raise CliError(f"cannot write {out}: {error}") from None

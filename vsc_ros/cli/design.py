@@ -60,7 +60,7 @@ def cmd_design(args) -> int:
         except EngineError as error:
             raise CliError(str(error)) from None
     if out is not None:
-        with atomic_output(out) as handle:
+        with atomic_output(out, "w", "--out") as handle:
             handle.write(design.designed_scenario(scenarios.scenario_path(args.scenario), report))
     if args.json:
         from vsc_ros.studies.montecarlo_outputs import without_trajectories

@@ -36,6 +36,7 @@ def main(argv=None) -> int:
 
     try:   # the schema takes the registered laws' parameters when first imported (the parser imports it)
         parser = build_parser()
+        from vsc_ros.core.output_files import OutputError
         from vsc_ros.scenarios.files import ScenarioError
     except RegistryError as error:
         print(f"vsc-ros: error: {error}", file=sys.stderr)
@@ -46,7 +47,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, _interrupt)
     try:
         return args.func(args) or 0
-    except (CliError, ScenarioError, RegistryError) as error:
+    except (CliError, ScenarioError, RegistryError, OutputError) as error:
         print(f"vsc-ros {args.command}: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -42,13 +42,13 @@ def cmd_table(args) -> int:
     else:
         tables = _build_tables(args)
     if out and out.suffix == ".npz":
-        with atomic_output(out, "wb") as handle:
+        with atomic_output(out, "wb", "--out") as handle:
             tables.save(handle)
         print(f"tables saved to {args.out}")
         return 0
     text = {"text": tables.to_text, "csv": tables.to_csv, "json": tables.to_json}[args.format]()
     if out:
-        with atomic_output(out) as handle:
+        with atomic_output(out, "w", "--out") as handle:
             handle.write(text if text.endswith("\n") else text + "\n")
         print(f"tables written to {args.out}")
     else:
@@ -63,7 +63,7 @@ def write_csv(path, result) -> None:
     columns = [("q", result.q), ("q_ref", result.q_ref), ("effort", result.effort)]
     if "sliding_surface" in result.signals:
         columns.append(("sigma", result.signals["sliding_surface"]))
-    with atomic_output(Path(path), newline="") as handle:
+    with atomic_output(Path(path), "w", "--csv", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["t"] + [f"{label}.{j}" for label, _ in columns for j in names])
         for k, t in enumerate(result.t):

@@ -3,7 +3,8 @@
 Imported by every command group module (:mod:`vsc_ros.cli.simulate`, ``run``, ``bench``, ``analysis``,
 ``studies``) and by :mod:`vsc_ros.cli.main`; it imports none of them. Output files are checked before
 the work that fills them starts, and written through a temporary file renamed into place, so a
-failure never leaves a half-written file.
+failure never leaves a half-written file (:mod:`vsc_ros.core.output_files`: only a regular file or a new
+one is replaced, never a device, a FIFO, a directory or a symlink).
 """
 from __future__ import annotations
 
@@ -63,31 +64,27 @@ def format_summary(title: str, joints: list[dict]) -> str:
 
 
 def check_output_file(path: str, option: str) -> Path:
-    """``path`` if a file can be written there, else :class:`CliError` saying why (checked by writing a
-    probe file next to it, which also covers root on a read-only file system)."""
-    target = Path(path)
-    if target.is_dir():
-        raise CliError(f"{option} {path}: is a directory, not a file")
-    parent = target.parent
-    if not parent.is_dir():
-        what = "does not exist" if not parent.exists() else "is not a directory"
-        raise CliError(f"{option} {path}: directory {parent} {what}")
+    """``path`` if a file can be written there (a regular file or a new one:
+    :func:`vsc_ros.core.output_files.check_output_file`), else :class:`CliError` saying why."""
+    from vsc_ros.core.output_files import OutputError, check_output_file as check
+
     try:
-        with tempfile.NamedTemporaryFile(dir=parent, prefix=f".{target.name}.", suffix=".probe"):
-            pass
-        if target.exists() and not os.access(target, os.W_OK):
-            raise PermissionError(f"{target} is read-only")
-    except OSError as error:
-        raise CliError(f"{option} {path}: cannot write there ({error.strerror or error})") from None
-    return target
+        return check(path, option)
+    except OutputError as error:
+        raise CliError(str(error)) from None
 
 
 def check_output_dir(path: Path, option: str) -> Path:
-    """``path`` if it is an empty directory or can be created (its first existing ancestor is a directory
-    this process can write: probed by making and removing a directory there), else :class:`CliError`."""
+    """``path`` if it is an empty directory (not a symlink to one) or can be created (its first existing
+    ancestor is a directory this process can write: probed by making and removing a directory there), else
+    :class:`CliError`."""
+    from vsc_ros.core.output_files import OutputError, check_output_directory
+
     target = Path(path)
-    if target.exists() and (not target.is_dir() or any(target.iterdir())):
-        raise CliError(f"{option} {path}: exists and is not an empty directory")
+    try:
+        check_output_directory(target, option)
+    except OutputError as error:
+        raise CliError(str(error)) from None
     ancestor = target if target.exists() else target.parent
     while not ancestor.exists() and ancestor != ancestor.parent:
         ancestor = ancestor.parent
@@ -101,24 +98,17 @@ def check_output_dir(path: Path, option: str) -> Path:
 
 
 @contextmanager
-def atomic_output(path: Path, mode: str = "w", **open_args):
+def atomic_output(path: Path, mode: str = "w", option: str = "", **open_args):
     """An open temporary file next to ``path``, renamed to ``path`` when the block succeeds (removed when
-    it fails): readers never see a half-written file."""
-    handle = tempfile.NamedTemporaryFile(mode, dir=path.parent, prefix=f".{path.name}.", suffix=".part",
-                                         delete=False, **open_args)
+    it fails): readers never see a half-written file, and nothing but a regular file is replaced
+    (:func:`vsc_ros.core.output_files.output_file`; anything else: :class:`CliError`)."""
+    from vsc_ros.core.output_files import OutputError, output_file
+
     try:
-        with handle:
+        with output_file(path, mode, option, **open_args) as handle:
             yield handle
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(handle.name, 0o666 & ~umask)  # as open() would have made it, not the temp file's 0600
-        os.replace(handle.name, path)
-    except BaseException:
-        try:
-            os.unlink(handle.name)
-        except FileNotFoundError:
-            pass
-        raise
+    except OutputError as error:
+        raise CliError(str(error)) from None
 
 
 def periods_text(timing: dict) -> str:

@@ -74,9 +74,13 @@ def write_outputs(studies: list[dict], out: Path, table_format: str = "parquet",
 
     Everything goes to a temporary directory beside ``out``, renamed into place at the end.
     """
+    from vsc_ros.core.output_files import OutputError, check_output_directory
+
     out = Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise StudyError(f"--out {out}: exists and is not an empty directory")
+    try:
+        check_output_directory(out, "--out")   # a symlink to a directory is refused, not followed
+    except OutputError as error:
+        raise StudyError(str(error)) from None
     out.parent.mkdir(parents=True, exist_ok=True)
     remove_dead_staging(out.parent)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}{_STAGING}{os.getpid()}-", dir=out.parent))
@@ -99,6 +103,7 @@ def write_outputs(studies: list[dict], out: Path, table_format: str = "parquet",
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(staging, 0o777 & ~umask)  # as mkdir would have made it (a run folder), not mkdtemp's 0700
+        check_output_directory(out, "--out")   # planted meanwhile: refused (OutputError), the staging removed
         if out.exists():
             out.rmdir()
         os.replace(staging, out)
