@@ -109,6 +109,18 @@ def _check_run_dir(path: Path) -> None:
         raise RunError(f"output {path}: cannot create it in {ancestor} (permission denied)")
 
 
+def _check_standby_locks(domain: int, pair) -> None:
+    """RunError naming why the pair's liveness locks cannot be taken (:func:`vsc_ros.runtime.liveness.check_locks`)."""
+    from vsc_ros.runtime import liveness
+
+    try:
+        liveness.check_locks(liveness.liveness_directory(domain, "/"), pair)
+    except (liveness.LockHeld, liveness.UnsafeDirectory) as error:
+        raise RunError(f"standby: {error}") from None
+    except OSError as error:
+        raise RunError(f"standby: cannot open the liveness locks: {error.strerror or error}") from None
+
+
 @dataclass
 class RunOptions:
     """What :func:`run` runs and how: one options object, as rosbag2 takes its storage and record options.
@@ -214,6 +226,8 @@ def _run_graph(params: dict, options: RunOptions, bag: Path | None, log_dir: Pat
                                     on_command_timeout=options.on_command_timeout, manager=manager,
                                     allow_degraded=True, standby=options.standby, scheduling=options.scheduling,
                                     compose=compose)
+    if options.standby:   # a planted lock directory or a lock held by a foreign process: one line, no node started
+        _check_standby_locks(domain, plan.controller_pair(per_node))
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
     environment = isolated_environment(domain, log_dir, options.discovery_range)

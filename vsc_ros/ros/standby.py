@@ -42,7 +42,7 @@ class StandbyRole:
         directory = liveness_directory(node.context.get_domain_id(), node.get_namespace())
         try:
             self.liveness = ProcessLiveness(directory, name)
-        except RuntimeError as error:   # a second live controller of this name: not a pair of two
+        except RuntimeError as error:   # a second live controller of this name, or a directory planted by another user
             raise SystemExit(f"{name}: {error}") from None
         except OSError as error:
             node.get_logger().warning(f"no process liveness lock in {directory} ({error}): the other "

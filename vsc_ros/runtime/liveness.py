@@ -29,6 +29,11 @@ Why not DDS liveliness: a lease (``AUTOMATIC`` or ``MANUAL_BY_TOPIC``) expires f
 dead one, so it says no more than the missing commands, and a lease of a few periods costs an assertion a
 period; the kernel knows which of the two it is, for free.
 
+The directory is this user's own (:mod:`vsc_ros.runtime.private_directory`: every component below the temporary
+directory created 0700, owned by this user, writable by nobody else, never a symlink) and the lock files are
+opened without following a symlink: anything another user could have planted is refused (:class:`UnsafeDirectory`)
+rather than followed. :func:`check_locks` tries the pair's locks before a run starts its nodes.
+
 Lock files are never removed: a restarted controller locks the same inode again, and a peer's cached
 descriptor keeps pointing at it (checked against the path's inode before a process is called gone).
 """
@@ -41,6 +46,7 @@ import time
 from pathlib import Path
 
 from vsc_ros.core.redundancy import ALIVE, GONE, STOPPED   # what ProcessLiveness.state says of a peer
+from vsc_ros.runtime.private_directory import UnsafeDirectory, open_private_directory, open_private_file
 
 #: how long a starting controller tries to take its own lock (a peer's probe holds it for microseconds)
 OWN_LOCK_TIMEOUT_S = 0.5
@@ -77,6 +83,61 @@ def _dying(stat: tuple[str, int, int, int]) -> bool:
     return state in ("Z", "X") or bool(flags & PF_EXITING) or bool(pending & SIGKILL_PENDING)
 
 
+class LockHeld(RuntimeError):
+    """A controller's lock is held by another live process (a controller of that name runs already)."""
+
+
+def _split(directory: Path) -> tuple[Path, tuple[str, ...]]:
+    """(shared root, private parts) of a liveness directory: below the temporary directory everything is private
+    (created 0700, checked as this user's own); elsewhere the last component only."""
+    directory = Path(os.path.abspath(directory))
+    base = Path(os.path.abspath(tempfile.gettempdir()))
+    try:
+        return base, directory.relative_to(base).parts
+    except ValueError:
+        return directory.parent, (directory.name,)
+
+
+def open_directory(directory: Path) -> int:
+    """A descriptor of the liveness ``directory``, created and checked (:func:`open_private_directory`)."""
+    return open_private_directory(*_split(directory))
+
+
+def _holder_text(fd: int) -> str:
+    """``process PID (its command line)`` from a held lock file's word, or ``another process``."""
+    try:
+        pid = int(os.pread(fd, 64, 0).split()[0])
+    except (ValueError, IndexError, OSError):
+        return "another process"
+    try:
+        command = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
+    except OSError:
+        command = ""
+    command = " ".join(command.split())[:120]   # one line
+    return f"process {pid}" + (f" ({command})" if command else "")
+
+
+def check_locks(directory: Path, names) -> None:
+    """Before a run starts its pair: :class:`UnsafeDirectory` if the directory or a lock file is not safely this
+    user's, :class:`LockHeld` naming the lock and its holder's PID if a live process holds one of ``names``'s
+    locks already (the controllers would refuse to start, later and less clearly)."""
+    dir_fd = open_directory(directory)
+    try:
+        for name in names:
+            fd = open_private_file(dir_fd, f"{name}.lock", directory)
+            try:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    raise LockHeld(f"{directory / (name + '.lock')} is locked by {_holder_text(fd)}: a controller "
+                                   f"named {name!r} runs in this ROS domain and namespace already") from None
+                fcntl.flock(fd, fcntl.LOCK_UN)
+            finally:
+                os.close(fd)
+    finally:
+        os.close(dir_fd)
+
+
 def liveness_directory(domain_id: int, namespace: str) -> Path:
     """The lock files' directory of one ROS domain and namespace on this host (per user)."""
     parts = [part for part in namespace.split("/") if part]
@@ -88,9 +149,13 @@ class ProcessLiveness:
 
     def __init__(self, directory: Path, own_name: str):
         self.directory = Path(directory)
-        self.directory.mkdir(parents=True, exist_ok=True)
         self.own_name = own_name
-        self._own = os.open(self._path(own_name), os.O_RDWR | os.O_CREAT, 0o644)
+        self._dir = open_directory(self.directory)   # UnsafeDirectory: planted by another user, refused
+        try:
+            self._own = open_private_file(self._dir, self._name(own_name), self.directory)
+        except BaseException:
+            os.close(self._dir)
+            raise
         deadline = time.monotonic() + OWN_LOCK_TIMEOUT_S
         while True:
             try:
@@ -98,9 +163,11 @@ class ProcessLiveness:
                 break
             except BlockingIOError:
                 if time.monotonic() > deadline:
+                    holder = _holder_text(self._own)
                     os.close(self._own)
-                    raise RuntimeError(f"{self._path(own_name)} is locked by another live process: two "
-                                       f"controllers named {own_name!r} in one domain and namespace") from None
+                    os.close(self._dir)
+                    raise LockHeld(f"{self._path(own_name)} is locked by another live process ({holder}): two "
+                                   f"controllers named {own_name!r} in one domain and namespace") from None
                 time.sleep(0.005)
         own = _proc_stat(os.getpid())
         os.ftruncate(self._own, 0)
@@ -109,7 +176,11 @@ class ProcessLiveness:
         self._holders: dict[str, tuple[int, int, int]] = {}   # name -> (pid, start time, its /proc stat fd)
 
     def _path(self, name: str) -> Path:
-        return self.directory / f"{name}.lock"
+        return self.directory / self._name(name)
+
+    @staticmethod
+    def _name(name: str) -> str:
+        return f"{name}.lock"
 
     def is_gone(self, name: str) -> bool | None:
         """True: ``name``'s process ran on this host and has ended; False: it holds its lock (alive, perhaps
@@ -126,9 +197,9 @@ class ProcessLiveness:
         fd = self._peers.get(name)
         if fd is None:
             try:
-                fd = os.open(self._path(name), os.O_RDWR)
-            except FileNotFoundError:
-                return None
+                fd = open_private_file(self._dir, self._name(name), self.directory, create=False)
+            except (FileNotFoundError, UnsafeDirectory):
+                return None   # no lock file, or one not safely ours (a symlink...): unknown, as for another host
             self._peers[name] = fd
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -137,7 +208,7 @@ class ProcessLiveness:
         fcntl.flock(fd, fcntl.LOCK_UN)   # at once: a restarting peer must get it
         self._forget_holder(name)   # whoever locks it next writes its own PID
         try:
-            same_file = os.stat(self._path(name)).st_ino == os.fstat(fd).st_ino
+            same_file = os.stat(self._name(name), dir_fd=self._dir, follow_symlinks=False).st_ino == os.fstat(fd).st_ino
         except FileNotFoundError:
             same_file = False
         if not same_file:   # the file was replaced: probe the new one next time
@@ -185,3 +256,4 @@ class ProcessLiveness:
         if self._own is not None:
             os.close(self._own)
             self._own = None
+            os.close(self._dir)
