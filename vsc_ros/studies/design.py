@@ -32,6 +32,10 @@ from vsc_ros.studies.design_report import designed_scenario, format_report, gain
 
 DEFAULT_MARGIN = 1.2
 DEFAULT_SAMPLES = 64
+#: memory the design keeps per box draw (its validated parameter row and its terms, until the report is made;
+#: measured: peak RSS 110.7 MB at 4,000 draws and 160.8 MB at 16,000 on tvsc_two_link, 4.2 kB a draw, and about
+#: 4.8 kB on ivsc_puma560), checked against the memory available before anything is drawn
+DESIGN_BYTES_PER_SAMPLE = 6e3
 DEFAULT_TUBE_RAD = 0.05
 DEFAULT_TUBE_VELOCITY = 0.5
 SEARCH_ROUNDS = 6
@@ -335,6 +339,12 @@ def design(base: dict, vary, margin: float = DEFAULT_MARGIN, samples: int = DEFA
         raise DesignError(f"--margin must be a finite number >= 1 (the bound x margin), got {margin}")
     if samples < 0:
         raise DesignError(f"--samples must be >= 0, got {samples}")
+    if seed < 0:
+        raise DesignError(f"--seed must be >= 0 (numpy's Generator takes no negative seed), got {seed}")
+    try:
+        scenarios.check_fits(samples * DESIGN_BYTES_PER_SAMPLE, f"--samples {samples} box draws", "fewer --samples")
+    except scenarios.ScenarioError as error:
+        raise DesignError(str(error)) from None
     if tube_samples < 0:
         raise DesignError(f"--tube-samples must be >= 0, got {tube_samples}")
     for name, value in (("--tube-rad", tube_rad), ("--tube-velocity", tube_velocity)):

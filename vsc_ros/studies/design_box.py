@@ -55,7 +55,9 @@ def box_columns(base: dict, variations) -> dict[str, tuple[float, float, monteca
     n = scenarios.build_arm(base, nominal=True).n_joints
     box = {}
     for variation in variations:
-        size = 3 if variation.name == "plant.payload_position" else n
+        size = montecarlo._size(variation.name, n)   # noqa: SLF001  (the one rule of the two studies)
+        if variation.element is not None and variation.element >= size:
+            raise DesignError(f"--vary {variation.text!r}: the arm has {size} elements for {variation.name}")
         for column in variation.columns(size):
             if column in box:
                 raise DesignError(f"--vary {variation.text!r}: {column} is varied twice")
