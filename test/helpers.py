@@ -5,6 +5,7 @@ A plain module (``from helpers import vsc``): conftest.py puts test/ on ``sys.pa
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -14,6 +15,19 @@ from pathlib import Path
 VSC = [sys.executable, "-m", "vsc_ros"]
 #: the console script the install put beside this interpreter (as a user runs it)
 VSC_SCRIPT = [str(Path(sys.executable).parent / "vsc-ros")]
+
+
+def default_sigint() -> None:
+    """``preexec_fn`` of a child a test will stop with SIGINT: SIGINT's default action, whatever this process has.
+
+    Why: a process started with SIGINT ignored (a background job of a non-interactive shell, many CI runners)
+    hands the ignore on to its children, and Python then keeps SIGINT ignored: the test's SIGINT would do nothing
+    (``vsc-ros run`` keeps an ignored SIGINT as every Python program does; it still stops on SIGTERM)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+#: ``subprocess.Popen`` keyword arguments of such a child
+SIGINT_DEFAULT = {"preexec_fn": default_sigint}
 
 
 def vsc(*args, timeout: float = 120, env: dict | None = None, cwd=None, command: list[str] = VSC):

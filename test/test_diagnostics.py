@@ -16,7 +16,7 @@ import pytest
 import yaml
 from rosbags.highlevel import AnyReader
 
-from helpers import VSC, children, graph_env, vsc
+from helpers import SIGINT_DEFAULT, VSC, children, graph_env, vsc
 from test_manager import ROS2
 from vsc_ros.bag.reader import open_bag
 
@@ -139,7 +139,7 @@ def test_ros2_topic_echo_shows_the_level_as_a_byte(tmp_path, node):
     domain = ECHO_DOMAIN
     run = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--mode", "realtime", "--duration", "60", "--out",
                                   str(tmp_path / "bag"), "--no-figures", "--domain-id", str(domain)],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **SIGINT_DEFAULT)
     try:
         # the type given: echo does not wait for discovery to tell it
         echoed = subprocess.run([ROS2, "topic", "echo", "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "--once",

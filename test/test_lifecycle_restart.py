@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from rosbags.highlevel import AnyReader
 
-from helpers import VSC, graph_env, vsc
+from helpers import SIGINT_DEFAULT, VSC, graph_env, vsc
 from test_manager import ROS2
 
 pytestmark = pytest.mark.ros
@@ -37,7 +37,7 @@ def test_a_lifecycle_restart_is_refused_and_the_bag_holds_one_run(tmp_path):
     bag = tmp_path / "bag"
     run = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--manager", "--mode", "realtime", "--duration", "60",
                                   "--domain-id", str(DOMAIN), "--out", str(bag), "--no-figures"],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **SIGINT_DEFAULT)
     try:
         deadline = time.monotonic() + 60
         while "active [3]" not in (state := _ros2("lifecycle", "get", "/vsc_manager")).stdout:

@@ -170,7 +170,8 @@ def test_interrupt_stops_every_node_and_closes_the_bag(tmp_path, signum):
     bag = tmp_path / "interrupted"
     process = subprocess.Popen(VSC + ["run", "tvsc_two_link", "--duration", "60", "--out", str(bag),
                                       "--no-figures"],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
+                               **helpers.SIGINT_DEFAULT)   # the SIGINT below acts even if pytest's is ignored
     assert wait_for(lambda: (bag / "metadata.yaml").exists() and any(bag.glob("*.mcap"))
                      and any(bag.glob("*.mcap")).__bool__() and open_bag(bag).message_count > 500, 60)
     nodes = psutil.Process(process.pid).children(recursive=True)   # every node process of the run

@@ -29,9 +29,20 @@ def _interrupt(signum, frame):
 
 def main(argv=None) -> int:
     """Parse ``argv`` and run its command; the exit status: the command's, 2 for a user error (one line on
-    stderr), 130 when interrupted (Ctrl-C or SIGTERM)."""
+    stderr), 130 when interrupted (Ctrl-C or SIGTERM), also while the command's modules are still imported."""
     import signal
 
+    try:
+        # SIGTERM (a service manager, a CI timeout) stops a run as Ctrl-C does: every node, bag closed. First
+        # thing: the imports below take a second, and an interrupt then is an interrupt too, not a traceback
+        signal.signal(signal.SIGTERM, _interrupt)
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("vsc-ros: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv) -> int:
     from vsc_ros.core.control.registry import RegistryError
 
     try:   # the schema takes the registered laws' parameters when first imported (the parser imports it)
@@ -42,9 +53,6 @@ def main(argv=None) -> int:
         print(f"vsc-ros: error: {error}", file=sys.stderr)
         return 2
     args = parser.parse_args(argv)
-
-    # SIGTERM (a service manager, a CI timeout) stops a run as Ctrl-C does: every node, bag closed
-    signal.signal(signal.SIGTERM, _interrupt)
     try:
         return args.func(args) or 0
     except (CliError, ScenarioError, RegistryError, OutputError) as error:

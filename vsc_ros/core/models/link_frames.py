@@ -90,6 +90,9 @@ class LinkFrames:
     def __init__(self, urdf_text: str):
         import xml.etree.ElementTree as ET
 
+        from vsc_ros.core.models.pinocchio_arm import check_urdf_text
+
+        check_urdf_text(urdf_text, "robot_description")   # ValueError: a DOCTYPE or an ENTITY
         self.model = pin.buildModelFromXML(urdf_text)
         self.data = self.model.createData()
         root = ET.fromstring(urdf_text)

@@ -55,9 +55,46 @@ def _as_vec(x) -> np.ndarray:
     return np.asarray(x, dtype=np.float64)
 
 
-def read_urdf_armature(path: str | os.PathLike) -> dict[str, float]:
-    """Joint armature from this project's ``<vsc_ros_armature joint=... value=.../>`` URDF extension."""
-    root = ET.parse(os.fspath(path)).getroot()
+#: a URDF larger than this is refused before it is read (the PUMA 560's is 9 kB)
+MAX_URDF_BYTES = 16 * 2**20
+
+
+def check_urdf_text(text: str, source: str) -> str:
+    """``text`` unless it declares a document type or an entity (``<!DOCTYPE``, ``<!ENTITY``): ValueError, before
+    any XML parser reads it. urdfdom (TinyXML2) does not expand entities while Python's expat does, so the two
+    parsers would read different arms (or an entity expansion bomb); a URDF needs neither."""
+    lowered = text.lower()
+    for declaration in ("<!doctype", "<!entity"):
+        if declaration in lowered:
+            raise ValueError(f"{source}: a URDF with a {declaration[2:].upper()} declaration is refused (entities are "
+                             "expanded by one XML parser and not by another); remove it")
+    return text
+
+
+def read_urdf_text(path: str | os.PathLike) -> str:
+    """The text of the URDF file ``path``, checked (:func:`check_urdf_text`; a regular file of at most
+    :data:`MAX_URDF_BYTES`, UTF-8): ValueError or FileNotFoundError naming the file."""
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"URDF file not found: {path}")
+    if os.path.getsize(path) > MAX_URDF_BYTES:
+        raise ValueError(f"{path}: a URDF of {os.path.getsize(path)} bytes, more than {MAX_URDF_BYTES}")
+    try:
+        with open(path, "rb") as handle:
+            text = handle.read(MAX_URDF_BYTES + 1).decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{path}: not UTF-8 text ({error.reason} at byte {error.start})") from None
+    return check_urdf_text(text, path)
+
+
+def read_urdf_armature(source: str | os.PathLike, text: str | None = None) -> dict[str, float]:
+    """Joint armature from this project's ``<vsc_ros_armature joint=... value=.../>`` URDF extension (of the file
+    ``source``, or of its checked ``text``)."""
+    text = read_urdf_text(source) if text is None else text
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as error:
+        raise ValueError(f"{os.fspath(source)}: not well-formed XML ({error})") from None
     return {el.attrib["joint"]: float(el.attrib["value"]) for el in root.iter(ARMATURE_TAG)}
 
 
@@ -146,12 +183,11 @@ class PinocchioArm(ArmModel):
         arguments go to the constructor.
         """
         path = os.fspath(path)
-        if not os.path.isfile(path):
-            raise FileNotFoundError(f"URDF file not found: {path}")
-        model = pin.buildModelFromUrdf(path)
+        text = read_urdf_text(path)   # no DOCTYPE/ENTITY: checked before urdfdom or expat parse it
+        from_file = read_urdf_armature(path, text)   # also: not well-formed XML is one line, before urdfdom
+        model = pin.buildModelFromXML(text)
         names = [model.names[j] for j in range(1, model.njoints)]
         if armature is None:
-            from_file = read_urdf_armature(path)
             unknown = sorted(set(from_file) - set(names))
             if unknown:
                 raise ValueError(f"{path}: armature given for unknown joints {unknown}")
