@@ -17,6 +17,8 @@ from __future__ import annotations
 import logging
 import math
 import os
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass
 
@@ -166,6 +168,7 @@ class Engine:
         self.connect_timeout = connect_timeout
         self.client = None
         self.cluster = None
+        self.scratch = None
 
     def __enter__(self) -> "Engine":
         from dask.distributed import Client, LocalCluster
@@ -177,17 +180,34 @@ class Engine:
             except (OSError, TimeoutError, ValueError) as error:
                 raise EngineError(f"cannot reach the Dask scheduler at {self.scheduler}: {error}") from None
         else:
-            self.cluster = LocalCluster(n_workers=self.requested_workers, threads_per_worker=1, processes=True,
-                                        dashboard_address=":0", worker_dashboard_address=":0",
-                                        silence_logs=logging.ERROR)  # ":0": any free port, no clash
-            self.client = Client(self.cluster)
+            # the workers' scratch space in a directory of this run's, removed at the end (Dask's default,
+            # $TMPDIR/dask-scratch-space, stays behind)
+            import dask
+
+            self.scratch = tempfile.mkdtemp(prefix="vsc_ros-dask-")
+            self._config = dask.config.set({"temporary-directory": self.scratch})   # the scheduler's and nannies'
+            try:
+                self.cluster = LocalCluster(n_workers=self.requested_workers, threads_per_worker=1, processes=True,
+                                            dashboard_address=":0", worker_dashboard_address=":0",
+                                            local_directory=self.scratch,
+                                            silence_logs=logging.ERROR)  # ":0": any free port, no clash
+                self.client = Client(self.cluster)
+            except BaseException:
+                self.__exit__()
+                raise
         return self
 
     def __exit__(self, *exc) -> None:
-        if self.client is not None:
-            self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
+        try:
+            if self.client is not None:
+                self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
+        finally:
+            if self.scratch is not None:
+                self._config.__exit__(None, None, None)
+                shutil.rmtree(self.scratch, ignore_errors=True)
+                self.scratch = None
 
     @property
     def workers(self) -> int:
