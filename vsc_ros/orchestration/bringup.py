@@ -196,6 +196,9 @@ def run(options: RunOptions) -> RunOutcome:
             domain = stack.enter_context(ros_domain.reserved_domain(options.domain_id, warn=options.warn))
         except ros_domain.DomainError as error:
             raise RunError(str(error)) from None
+        if options.standby:   # a planted lock directory or a foreign holder: one line, before any node or log
+            node = topics.CONTROLLER_NODES.get(params["controller"])
+            _check_standby_locks(domain, [node, topics.standby_name(node)] if node else [])
         try:
             if run_dir is not None:
                 log_dir = run_dir / RUN_LOG_DIR
@@ -226,8 +229,6 @@ def _run_graph(params: dict, options: RunOptions, bag: Path | None, log_dir: Pat
                                     on_command_timeout=options.on_command_timeout, manager=manager,
                                     allow_degraded=True, standby=options.standby, scheduling=options.scheduling,
                                     compose=compose)
-    if options.standby:   # a planted lock directory or a lock held by a foreign process: one line, no node started
-        _check_standby_locks(domain, plan.controller_pair(per_node))
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
     environment = isolated_environment(domain, log_dir, options.discovery_range)
