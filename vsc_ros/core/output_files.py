@@ -44,7 +44,7 @@ def file_kind(mode: int) -> str:
 def _lstat(path: Path) -> os.stat_result | None:
     try:
         return os.lstat(path)
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):   # absent; a file on the way: the caller's checks name it
         return None
     except OSError as error:
         raise OutputError(f"{path}: cannot read it ({error.strerror or error})") from None
