@@ -90,12 +90,8 @@ class RunOutcome:
 
 def _check_run_dir(path: Path) -> None:
     """RunError unless ``path`` can become the run's directory (absent or empty, creatable; not a symlink)."""
-    from vsc_ros.core.output_files import OutputError, check_output_directory
-
-    try:
-        check_output_directory(path, "output", empty=False)
-    except OutputError as error:
-        raise RunError(str(error)) from None
+    if path.is_symlink():   # not followed: the bag would land wherever it points (vsc_ros.core.output_files)
+        raise RunError(f"output {path}: is a symlink, not a directory; nothing written")
     if path.exists() and not path.is_dir():
         raise RunError(f"output {path} exists and is not a directory")
     if path.is_dir() and any(path.iterdir()):
