@@ -238,3 +238,18 @@ def test_design_verify_leaves_no_dask_scratch_space(tmp_path):
                  env=dict(os.environ, TMPDIR=str(tmp)), timeout=300)
     assert result.returncode == 0, result.stderr
     assert list(tmp.iterdir()) == []
+
+
+def test_bag_recover_removes_planted_symlinks_at_its_temporary_names_and_writes_through_none(tmp_path):
+    from test_bag_recover import killed_bag
+
+    bag = killed_bag(tmp_path, 1.0)
+    mcap = next(bag.glob("*.mcap"))
+    (tmp_path / "mine.txt").write_text("mine\n")
+    for name in (mcap.name + ".recovering", "metadata.yaml.tmp"):
+        os.symlink(tmp_path / "mine.txt", bag / name)
+    result = vsc("bag", "recover", bag)
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "mine.txt").read_text() == "mine\n"
+    assert not any(p.is_symlink() for p in bag.iterdir()) and not list(bag.glob("*.recovering"))
+    assert vsc("bag", "info", bag).returncode == 0

@@ -184,7 +184,10 @@ def write_metadata_yaml(bag_dir: str | os.PathLike, info: Mapping[str, Any], fsy
     path = Path(bag_dir) / "metadata.yaml"
     text = dump_yaml({"rosbag2_bagfile_information": dict(info)})
     tmp = path.with_name("metadata.yaml.tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
+    if os.path.islink(tmp) or os.path.isfile(tmp):   # a leftover, or a symlink planted there: removed, not followed
+        os.unlink(tmp)
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666)
+    with open(fd, "w", encoding="utf-8") as f:
         f.write(text)
         f.flush()
         if fsync:

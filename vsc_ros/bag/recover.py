@@ -264,12 +264,20 @@ def _rewrite(source: Path, target: Path, record: FileRecord, topics: dict, decla
         raise
 
 
+def _new_file(path: Path) -> int:
+    """A descriptor of ``path`` created anew (``O_EXCL | O_NOFOLLOW``): a leftover of a killed recovery, or a
+    symlink planted under that name, is removed first, never written through."""
+    if os.path.islink(path) or (os.path.lexists(path) and not os.path.isdir(path)):
+        os.unlink(path)
+    return os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666)
+
+
 def _copy_messages(source, target, record, topics, declared, files, custom) -> dict:
     messages, state = scan(source)
     for _ in messages:   # first pass: which schemas and channels the file holds
         pass
     in_file = {channel.topic: channel for channel in state["channels"].values()}
-    with open(target, "wb") as stream:
+    with open(_new_file(target), "wb") as stream:
         writer = new_mcap_writer(stream, "zstd", chunk_size=_CHUNK_SIZE)
         writer.start(profile="ros2", library=LIBRARY)
         schema_ids: dict[tuple, int] = {}
