@@ -281,8 +281,11 @@ def fault_tolerant_environment(respawn: bool, standby: bool, environ=None,
                  or (not environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") and environ.get("ROS_LOCALHOST_ONLY") == "1"))
     if not localhost:
         return {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
-    if profile_dir is None:
+    if profile_dir is None:   # this user's own directory, checked (runtime.private_directory.UnsafeDirectory)
+        from vsc_ros.runtime.private_directory import open_private_directory
+
         profile_dir = Path(tempfile.gettempdir()) / f"vsc_ros-{os.getuid()}"
+        os.close(open_private_directory(profile_dir.parent, [profile_dir.name]))
     return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
             "FASTRTPS_DEFAULT_PROFILES_FILE": str(loopback_udp_profile(profile_dir))}
 
