@@ -253,3 +253,15 @@ def test_bag_recover_removes_planted_symlinks_at_its_temporary_names_and_writes_
     assert (tmp_path / "mine.txt").read_text() == "mine\n"
     assert not any(p.is_symlink() for p in bag.iterdir()) and not list(bag.glob("*.recovering"))
     assert vsc("bag", "info", bag).returncode == 0
+
+
+@pytest.mark.parametrize("command, words", [
+    (["table", "--load", "{fifo}.npz"], "table file"),
+    (["simulate", "tvsc_two_link", "--set", "table.file={fifo}.npz", "--duration", "0.1"], "table file"),
+    (["simulate", "{fifo}.yaml"], "scenario file"),
+    (["simulate", "tvsc_two_link_urdf", "--set", "urdf_file={fifo}.urdf", "--duration", "0.1"], "URDF file")])
+def test_an_input_file_that_is_a_fifo_is_called_so_and_never_blocks(tmp_path, command, words):
+    for suffix in (".npz", ".yaml", ".urdf"):
+        os.mkfifo(tmp_path / f"in{suffix}")
+    result = vsc(*[part.format(fifo=tmp_path / "in") for part in command], timeout=60)
+    assert_one_line_refusal(result, words, "is a FIFO, not a regular file")

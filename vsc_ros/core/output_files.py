@@ -61,6 +61,17 @@ def refuse_non_regular(path: str | os.PathLike, label: str = "") -> os.stat_resu
     return info
 
 
+def input_problem(path: str | os.PathLike) -> str | None:
+    """Why ``path`` cannot be read as an input file (``is a FIFO, not a regular file``; symlinks followed, as a
+    reader may), or None for a regular file or nothing there (the reader says "does not exist"). A FIFO would
+    block the reader, a device feed it without end."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return None
+    return None if stat.S_ISREG(mode) else f"is {file_kind(mode)}, not a regular file"
+
+
 def check_output_file(path: str | os.PathLike, label: str = "") -> Path:
     """``path`` if a file can be written there (absent or a regular file we may write; its directory exists and
     takes a new file: probed with a temporary file), else :class:`OutputError` saying why."""

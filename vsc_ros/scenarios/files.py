@@ -40,7 +40,9 @@ def scenario_path(name_or_path: str) -> Path:
     path = Path(name_or_path)
     if path.suffix in (".yaml", ".yml"):
         if not path.is_file():
-            raise ScenarioError(f"scenario file {path} does not exist")
+            from vsc_ros.core.output_files import input_problem
+
+            raise ScenarioError(f"scenario file {path} {input_problem(path) or 'does not exist'}")
         return path
     path = config_dir() / f"{name_or_path}.yaml"
     if not path.is_file():

@@ -76,6 +76,11 @@ def _check_file_size(path: Path) -> None:
     (read from the zip directory, before anything is unpacked)."""
     import zipfile
 
+    from vsc_ros.core.output_files import input_problem
+
+    problem = input_problem(path)
+    if problem:
+        raise ValueError(problem)
     if not zipfile.is_zipfile(path):
         return   # np.load says what it is not
     with zipfile.ZipFile(path) as archive:

@@ -74,7 +74,11 @@ def check_urdf_text(text: str, source: str) -> str:
 def read_urdf_text(path: str | os.PathLike) -> str:
     """The text of the URDF file ``path``, checked (:func:`check_urdf_text`; a regular file of at most
     :data:`MAX_URDF_BYTES`, UTF-8): ValueError or FileNotFoundError naming the file."""
+    from vsc_ros.core.output_files import input_problem
+
     path = os.fspath(path)
+    if input_problem(path):
+        raise ValueError(f"URDF file {path} {input_problem(path)}")
     if not os.path.isfile(path):
         raise FileNotFoundError(f"URDF file not found: {path}")
     if os.path.getsize(path) > MAX_URDF_BYTES:
