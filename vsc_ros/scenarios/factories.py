@@ -55,6 +55,8 @@ def build_arm(params: dict, nominal: bool, uncertainties=None):
         options["inertia_reference"] = value(params, "puma560.inertia_reference")
     if name == "urdf":
         options["path"] = value(params, "urdf_file")
+        options["locked_joints"] = value(params, "urdf.locked_joints")
+        options["locked_positions"] = value(params, "urdf.locked_positions")
     try:
         arm = make_arm(name, **options)
         if nominal:
@@ -131,12 +133,23 @@ def ideal_response(params: dict, t, n: int):
         return None
 
 
+def check_joint_arrays(params: dict, n: int) -> None:
+    """ScenarioError listing every per-joint array of ``params`` whose length is neither 1 nor ``n``, by its full
+    name (:func:`vsc_ros.scenarios.checks.joint_array_errors`), in one line."""
+    from vsc_ros.scenarios.checks import joint_array_errors, refusal
+
+    errors = joint_array_errors(params, n)
+    if errors:
+        raise ScenarioError(refusal(f"scenario {params.get('scenario') or '?'!r}", errors))
+
+
 def build_controller(params: dict, model, previous=None):
     """The scenario's control law (its registered class's ``from_parameters``) around the nominal ``model``.
 
     ``previous``: the law it replaces at run time (its expensive parts may be reused, e.g. TVSC's tables)."""
     kind = _get(params, "controller")
     _get(params, "control_period")
+    check_joint_arrays(params, model.n_joints)
     try:
         law_class = registry.law(kind)
     except KeyError as error:
@@ -149,7 +162,22 @@ def build_controller(params: dict, model, previous=None):
         raise ScenarioError(f"{kind}: {error}") from None
     if getattr(law, "reaching_band", None) is None:
         law.reaching_band = law_class.reaching_band_from(params, model.n_joints)
+    if value(params, "saturate_command"):
+        _saturating(law, np.asarray(model.effort_limits, dtype=float))
     return law
+
+
+def _saturating(law, limits: np.ndarray) -> None:
+    """``law`` clips its own command to +/- ``limits`` (``saturate_command``): its ``update`` wrapped on the
+    instance, so its memory (``state()``/``restore()``) and signals stay the law's own."""
+    update = law.update
+
+    def saturated_update(*args, **kwargs):
+        step = update(*args, **kwargs)
+        step.effort = np.minimum(np.maximum(step.effort, -limits), limits)
+        return step
+
+    law.update = saturated_update
 
 
 def _joint_vector(params, name, n, scale=1.0):
@@ -159,6 +187,17 @@ def _joint_vector(params, name, n, scale=1.0):
     if vector.shape != (n,):
         raise ScenarioError(f"{name} needs {n} values (one per joint), got {vector.size}")
     return vector
+
+
+def _effort_limits(params: dict, n: int) -> np.ndarray:
+    """What the plant saturates to (:func:`vsc_ros.scenarios.limits.effort_limits`), inf for none."""
+    from vsc_ros.scenarios.limits import effort_limits
+
+    _joint_vector(params, "plant.effort_limit", n)   # its length, said as for every per-joint array
+    try:
+        return effort_limits(params, n)
+    except (ValueError, FileNotFoundError) as error:
+        raise ScenarioError(str(error)) from None
 
 
 def plant_options(params: dict, n: int) -> dict:
@@ -171,7 +210,7 @@ def plant_options(params: dict, n: int) -> dict:
                 engine=value(params, "plant.engine"), joint_limits=value(params, "plant.joint_limits"),
                 initial_position=_joint_vector(params, "plant.initial_position_deg", n, scale=math.pi / 180),
                 initial_velocity=_joint_vector(params, "plant.initial_velocity", n),
-                effort_limits=_joint_vector(params, "plant.effort_limit", n),
+                effort_limits=_effort_limits(params, n),
                 disturbance=disturbance if disturbance.active else None)
 
 
@@ -247,8 +286,9 @@ def check_engine(plant, options: dict) -> None:
 
 def build(params: dict) -> Scenario:
     sample_count(params)
-    plant = build_arm(params, nominal=False)
     model = build_arm(params, nominal=True)
+    check_joint_arrays(params, model.n_joints)
+    plant = build_arm(params, nominal=False)
     reference = build_reference(params, model.n_joints)
     controller = build_controller(params, model)
     options = plant_options(params, model.n_joints)
@@ -352,8 +392,9 @@ def build_control_loop(params: dict, controllers=None, blend_time: float = 0.05,
     if params["controller"] not in kinds:
         raise ScenarioError(f"the scenario's controller {params['controller']!r} is not among the loaded "
                             f"controllers {kinds}")
-    plant = build_arm(params, nominal=False)
     model = model if model is not None else build_arm(params, nominal=True)
+    check_joint_arrays(params, model.n_joints)
+    plant = build_arm(params, nominal=False)
     try:
         options = plant_options(params, model.n_joints)
         check_engine(plant, options)
