@@ -89,7 +89,9 @@ class RunOutcome:
 
 
 def _check_run_dir(path: Path) -> None:
-    """RunError unless ``path`` can become the run's directory (absent or empty, creatable)."""
+    """RunError unless ``path`` can become the run's directory (absent or empty, creatable; not a symlink)."""
+    if path.is_symlink():   # not followed: the bag would land wherever it points (vsc_ros.core.output_files)
+        raise RunError(f"output {path}: is a symlink, not a directory; nothing written")
     if path.exists() and not path.is_dir():
         raise RunError(f"output {path} exists and is not a directory")
     if path.is_dir() and any(path.iterdir()):
@@ -101,6 +103,18 @@ def _check_run_dir(path: Path) -> None:
         raise RunError(f"output {path}: {ancestor} is not a directory")
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise RunError(f"output {path}: cannot create it in {ancestor} (permission denied)")
+
+
+def _check_standby_locks(domain: int, pair) -> None:
+    """RunError naming why the pair's liveness locks cannot be taken (:func:`vsc_ros.runtime.liveness.check_locks`)."""
+    from vsc_ros.runtime import liveness
+
+    try:
+        liveness.check_locks(liveness.liveness_directory(domain, "/"), pair)
+    except (liveness.LockHeld, liveness.UnsafeDirectory) as error:
+        raise RunError(f"standby: {error}") from None
+    except OSError as error:
+        raise RunError(f"standby: cannot open the liveness locks: {error.strerror or error}") from None
 
 
 @dataclass
@@ -182,6 +196,9 @@ def run(options: RunOptions) -> RunOutcome:
             domain = stack.enter_context(ros_domain.reserved_domain(options.domain_id, warn=options.warn))
         except ros_domain.DomainError as error:
             raise RunError(str(error)) from None
+        if options.standby:   # a planted lock directory or a foreign holder: one line, before any node or log
+            node = topics.CONTROLLER_NODES.get(params["controller"])
+            _check_standby_locks(domain, [node, topics.standby_name(node)] if node else [])
         try:
             if run_dir is not None:
                 log_dir = run_dir / RUN_LOG_DIR
