@@ -37,6 +37,20 @@ def _build_tables(args):
     return scenarios.build_tables(params, model)
 
 
+def _peak_rss_mib(resource) -> float:
+    """This process's peak resident memory (MiB): the kernel's ``VmHWM`` of its address space. Not
+    ``ru_maxrss``: Linux keeps that across ``execve``, so a process forked from a big one (a test run, a
+    notebook) reports its parent's size."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024   # kB
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # Linux: KiB
+
+
 def _table_stats(args) -> int:
     """``vsc-ros table --stats``: the default tables of ``--arm`` built afresh (time, the process's peak memory),
     then again from the cache, and their look-up error on the nominal arm."""
@@ -49,10 +63,10 @@ def _table_stats(args) -> int:
     from vsc_ros.scenarios import ScenarioError
 
     params, model = _table_scenario(args)
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # MiB (Linux: KiB)
+    before = _peak_rss_mib(resource)
     try:
         tables = tables_from_parameters(params, model, read_cache=False)
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        peak = _peak_rss_mib(resource)
         start = time.perf_counter()
         again = tables_from_parameters(params, model)
         second = time.perf_counter() - start
