@@ -57,7 +57,11 @@ def _study_input(args) -> tuple[list[str], str | None, Path]:
 
     names = [args.scenario]
     if args.controllers is not None:
-        arm = scenarios.load(args.scenario)["arm"]
+        loaded = scenarios.load(args.scenario)
+        arm = loaded["arm"]   # the papers' arms; a URDF arm's scenarios are named by their suffix (ivsc_ur5)
+        own, law = str(loaded.get("scenario", "")), str(loaded["controller"])
+        if arm == "urdf" and own.startswith(f"{law}_"):
+            arm = own[len(law) + 1:]
         names = [f"{controller.strip()}_{arm}" for controller in args.controllers.split(",") if controller.strip()]
         if not names:
             raise CliError(f"--controllers {args.controllers!r}: names no controller (e.g. tvsc,ivsc)")

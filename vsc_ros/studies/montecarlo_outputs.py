@@ -96,6 +96,8 @@ def write_outputs(studies: list[dict], out: Path, table_format: str = "parquet",
         if len(studies) > 1:
             (staging / "comparison.md").write_text(format_comparison(studies) + "\n")
             written.append(staging / "comparison.md")
+            from vsc_ros.studies.montecarlo_comparison import write_comparison
+            written += write_comparison(studies, staging, figures)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(staging, 0o777 & ~umask)  # as mkdir would have made it (a run folder), not mkdtemp's 0700
