@@ -64,7 +64,30 @@ def benchmark_controllers(arm: str = "two_link", samples: int = 2000, rounds: in
     report.update(tvsc_over_model_smc=per_step["tvsc"] / per_step["model_smc"], parts_us=parts,
                   ratio_with_free_lookup=(per_step["tvsc"] - parts["table_lookup"] - parts["averaging"])
                   / per_step["model_smc"])
+    report["model_us"] = _model_evaluation(controllers["model_smc"].model, states, rounds)
     return report
+
+
+def _model_evaluation(model, states, rounds: int) -> dict:
+    """Median per-call cost (us) of the model evaluations the model-based laws need, on the same states:
+    M(q) and h + g through the arm model, and for a Pinocchio arm the bare ``pin.crba`` and ``pin.rnea``
+    (q_ddot = 0) underneath, so the wrapper's own cost shows."""
+    parts = {"M(q)": lambda q, q_dot: model.mass_matrix(q), "h+g": lambda q, q_dot: model.bias(q, q_dot)}
+    if hasattr(model, "model") and hasattr(model, "data"):
+        import pinocchio as pin
+        zero = np.zeros(model.model.nv)
+        parts["pin.crba"] = lambda q, q_dot: pin.crba(model.model, model.data, q)
+        parts["pin.rnea"] = lambda q, q_dot: pin.rnea(model.model, model.data, q, q_dot, zero)
+    result = {}
+    for name, part in parts.items():
+        runs = []
+        for _ in range(rounds):
+            start = time.perf_counter()
+            for q, q_dot in states:
+                part(q, q_dot)
+            runs.append((time.perf_counter() - start) / len(states) * 1e6)
+        result[name] = float(np.median(runs))
+    return result
 
 
 def _law_parts(tvsc, model_smc, states, rounds: int) -> dict:
@@ -101,6 +124,8 @@ def format_controller_table(report: dict) -> str:
     lines.append(f"inside: table look-up {parts['table_lookup']:.1f} us + averaging {parts['averaging']:.1f} us "
                  f"replace the model's tau*, mu* ({parts['model_tau_mu']:.1f} us); the rest of the law is common, "
                  f"so a free look-up would still give {report['ratio_with_free_lookup']:.2f}")
+    lines.append("model evaluations, same states: " + ", ".join(f"{name} {value:.1f} us"
+                                                             for name, value in report["model_us"].items()))
     return "\n".join(lines)
 
 

@@ -214,7 +214,7 @@ def add_commands(subparsers) -> None:
     bench.add_argument("--max-bag-duration", type=float, default=60.0,
                        help="soak: split the bag every this many seconds (0: never)")
     bench.add_argument("--max-bag-size", type=int, default=0, help="soak: split the bag at this many bytes (0: never)")
-    bench.add_argument("--arm", default="two_link", choices=("two_link", "puma560"))
+    bench.add_argument("--arm", default="two_link", choices=("two_link", "puma560", "ur5", "panda"))
     bench.add_argument("--samples", type=int, default=2000, help="states per round")
     bench.add_argument("--rounds", type=int, default=7, help="interleaved rounds (median reported)")
     bench.add_argument("--rates", default="500,200",
