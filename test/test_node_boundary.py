@@ -9,6 +9,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -813,18 +814,24 @@ def test_lockstep_start_timeout_without_controller(ros):
 
 
 def test_thread_priority_puts_the_loop_on_sched_fifo(ros):
-    """ros2_control's thread_priority / cpu_affinity convention: the plant's process runs SCHED_FIFO, pinned,
-    when asked."""
+    """ros2_control's thread_priority / cpu_affinity convention, loop threads only: in a realtime plant started by
+    hand the thread that runs the loop (the main thread) and the middleware's receive threads that wake it
+    (Fast DDS ``dds.udp.<port>``, ``dds.shm.<port>``) run SCHED_FIFO 10, pinned; every other thread of the
+    process (rclpy's, the middleware's event and discovery threads) normal scheduling."""
     cpu = min(os.sched_getaffinity(0))
     process, _ = start_plant(ros, "-p", "thread_priority:=10", "-p", f"cpu_affinity:={cpu}")
     pid = process.popen.pid
-    # every thread the process has (the middleware's deliver the loop's messages), not only the loop's
-    threads = [int(tid) for tid in os.listdir(f"/proc/{pid}/task")]
-    assert len(threads) > 1
+    threads = {int(tid): open(f"/proc/{pid}/task/{tid}/comm").read().strip() for tid in os.listdir(f"/proc/{pid}/task")}
+    loop = {tid for tid, name in threads.items() if tid == pid or re.fullmatch(r"dds\.(udp|shm)\.\d+", name)}
+    assert len(threads) > len(loop) > 1, threads
     if os.geteuid() == 0:
         for tid in threads:
-            assert os.sched_getscheduler(tid) == os.SCHED_FIFO and os.sched_getparam(tid).sched_priority == 10, tid
-            assert os.sched_getaffinity(tid) == {cpu}, tid
+            policy = os.sched_getscheduler(tid) & ~os.SCHED_RESET_ON_FORK
+            if tid in loop:
+                assert (policy, os.sched_getparam(tid).sched_priority) == (os.SCHED_FIFO, 10), threads[tid]
+                assert os.sched_getaffinity(tid) == {cpu}, threads[tid]
+            else:
+                assert policy == os.SCHED_OTHER, threads[tid]
     else:  # without the right the node keeps running on normal scheduling and says so
         assert os.sched_getscheduler(pid) == os.SCHED_OTHER
     assert process.popen.poll() is None

@@ -7,6 +7,8 @@ failure never leaves a half-written file.
 """
 from __future__ import annotations
 
+import argparse
+
 import os
 import sys
 import tempfile
@@ -135,11 +137,13 @@ def add_scheduling_options(parser) -> None:
     """``--realtime-priority ROLE=P``, ``--cpu-affinity ROLE=CPU``, ``--lock-memory`` (``vsc-ros run``, ``bench
     ros``)."""
     parser.add_argument("--realtime-priority", action="append", default=[], metavar="ROLE=P",
-                        help="realtime: SCHED_FIFO priority 1-99 (0: normal) of the plant's or the controller's "
-                             "process (its thread_priority; ROLE plant or controller; e.g. plant=50)")
+                        help="realtime: SCHED_FIFO priority 1-99 of the plant's or the controller's loop threads "
+                             "(their thread_priority; ROLE plant or controller; default plant=60, controller=50; "
+                             "0: normal scheduling, e.g. plant=0)")
     parser.add_argument("--cpu-affinity", action="append", default=[], metavar="ROLE=CPU",
-                        help="realtime: pin the plant's or the controller's process to one CPU (-1: any)")
-    parser.add_argument("--lock-memory", action="store_true", help="realtime: mlockall in the plant and the controller")
+                        help="realtime: pin the plant's or the controller's loop thread to one CPU (-1: any)")
+    parser.add_argument("--lock-memory", action=argparse.BooleanOptionalAction, default=None,
+                        help="realtime: mlockall in the plant and the controller (default: on; --no-lock-memory: off)")
 
 
 def scheduling_from_args(args) -> dict | None:
@@ -147,7 +151,7 @@ def scheduling_from_args(args) -> dict | None:
     defaults); CliError naming a malformed one."""
     from vsc_ros.orchestration.plan import DEFAULT_SCHEDULING
 
-    if not (args.realtime_priority or args.cpu_affinity or args.lock_memory):
+    if not (args.realtime_priority or args.cpu_affinity or args.lock_memory is not None):
         return None
     scheduling = {role: dict(values) for role, values in DEFAULT_SCHEDULING.items()}
     # --realtime-priority sets the nodes' thread_priority (ros2_control's name for it)
@@ -158,7 +162,7 @@ def scheduling_from_args(args) -> dict | None:
             if role not in ("plant", "controller") or not value.lstrip("-").isdigit():
                 raise CliError(f"{flag} {item!r}: give ROLE=INTEGER, ROLE plant or controller")
             scheduling.setdefault(role, {})[key] = int(value)
-    if args.lock_memory:
+    if args.lock_memory is not None:
         for role in ("plant", "controller"):
-            scheduling.setdefault(role, {})["lock_memory"] = True
+            scheduling.setdefault(role, {})["lock_memory"] = args.lock_memory
     return scheduling

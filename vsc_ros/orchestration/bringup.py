@@ -32,7 +32,7 @@ from typing import Callable, Sequence
 from vsc_ros import scenarios
 from vsc_ros.bag.writer import RUN_LOG_DIR
 from vsc_ros.orchestration import domain as ros_domain
-from vsc_ros.orchestration import plan
+from vsc_ros.orchestration import plan, realtime
 from vsc_ros.orchestration.graph import CpuMeter, Graph, isolated_environment, params_file
 from vsc_ros.orchestration.supervisor import Supervisor, fault_message, fault_summary
 from vsc_ros.ros import interface as topics
@@ -202,11 +202,13 @@ def run(options: RunOptions) -> RunOutcome:
 
 def _run_graph(params: dict, options: RunOptions, bag: Path | None, log_dir: Path, domain: int) -> RunOutcome:
     mode, compose, manager, respawn = options.mode, options.compose, options.manager, options.respawn
+    # a machine that refuses SCHED_FIFO: one warning here, the nodes at normal priority
+    scheduling, manager = realtime.granted_scheduling(mode, options.scheduling, manager, options.warn)
     per_node = plan.node_parameters(params["controller"], mode, None if bag is None else bag.resolve(),
                                     respawn=respawn, start_timeout=options.start_timeout, progress=True,
                                     recorder_parameters=options.recorder_parameters,
                                     on_command_timeout=options.on_command_timeout, manager=manager,
-                                    allow_degraded=True, standby=options.standby, scheduling=options.scheduling,
+                                    allow_degraded=True, standby=options.standby, scheduling=scheduling,
                                     compose=compose)
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)

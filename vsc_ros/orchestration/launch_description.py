@@ -22,6 +22,11 @@ Usage on a colcon install::
 ``params_file:=`` and ``set:=`` go on top of the scenario file, in that order, checked before any node starts
 (:mod:`vsc_ros.orchestration.launch_overrides`); ``controllers:=`` is ``vsc_manager``'s list of loaded laws.
 
+``mode:=realtime`` puts the plant's and the controller's loop threads at SCHED_FIFO (their defaults,
+:data:`vsc_ros.runtime.scheduling.DEFAULT_THREAD_PRIORITY`) with locked memory; ``plant_priority:=P``,
+``controller_priority:=P`` (0: normal scheduling) and ``lock_memory:=false`` change that
+(:mod:`vsc_ros.orchestration.realtime`; refused by the machine: one warning, normal priority).
+
 ``standby:=true`` (realtime, separate processes) adds the hot-standby controller ``<controller>_standby`` (the
 same executable under its own node name, :mod:`vsc_ros.core.redundancy`), as ``vsc-ros run --standby``.
 
@@ -40,7 +45,7 @@ import os
 from pathlib import Path
 
 from vsc_ros import scenarios
-from vsc_ros.orchestration import launch_overrides, launch_summary, plan
+from vsc_ros.orchestration import launch_overrides, launch_summary, plan, realtime
 from vsc_ros.ros import interface
 from vsc_ros.ros.interface import CONTAINER, DEFAULT_MODE, MODES, PACKAGE, PLANT_NODE
 
@@ -116,6 +121,7 @@ def _arguments(bag_dir_default: str) -> list:
             description="manager:=true: the controllers vsc_manager loads, comma-separated (its 'controllers' "
                         "parameter; the scenario's is always loaded), so that `ros2 param set /vsc_manager "
                         "active_controller NAME` can switch to them"),
+        *realtime.launch_arguments(),
         DeclareLaunchArgument(
             "bag_dir", default_value=bag_dir_default,
             description="bag directory mcap_recorder creates (must not exist or be empty)"
@@ -126,7 +132,8 @@ def _arguments(bag_dir_default: str) -> list:
 def run_parameters(scenario: str, mode: str = DEFAULT_MODE, record: bool = True, bag_dir: str | None = None,
                    respawn: bool = False, duration: str = "", manager: bool = False,
                    allow_degraded: bool = False, standby: bool = False, compose: bool = False,
-                   params_file: str = "", assignments=(), controllers: str = "") -> tuple[list[str], dict[str, dict]]:
+                   params_file: str = "", assignments=(), controllers: str = "",
+                   scheduling: dict | None = None) -> tuple[list[str], dict[str, dict]]:
     """(the ROS arguments every node process gets first, node -> its run parameters
     (:func:`vsc_ros.orchestration.plan.node_parameters`)): the scenario file and ``params_file``; the ``set:=``
     values and ``duration`` are among the run parameters of every node but the recorder (:func:`ros_arguments`
@@ -138,7 +145,8 @@ def run_parameters(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
     controller executable is the merged scenario's. ``duration`` goes to every node that declares the scenario's
     parameters, as ``vsc-ros run`` writes it into their parameter file. ``standby``: the hot-standby controller
     too (``ScenarioError`` in lockstep, composed or with the manager). ``controllers`` (comma-separated, with
-    ``manager``): ``vsc_manager``'s ``controllers``.
+    ``manager``): ``vsc_manager``'s ``controllers``. ``scheduling``: the loop nodes' (``plant_priority:=``,
+    ``controller_priority:=``, ``lock_memory:=``; :func:`vsc_ros.orchestration.realtime.launch_scheduling`).
     """
     parameter_file = scenario_parameter_file(scenario)
     if duration:
@@ -153,7 +161,7 @@ def run_parameters(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
             loaded["controller"], mode, (bag_dir or default_bag_dir(scenario)) if record else None, respawn=respawn,
             manager=({"controllers": launch_overrides.manager_controllers(controllers, loaded["controller"])}
                      if controllers else {}) if manager else None,
-            allow_degraded=allow_degraded, standby=standby, compose=compose)
+            allow_degraded=allow_degraded, standby=standby, compose=compose, scheduling=scheduling)
     except ValueError as error:
         if isinstance(error, scenarios.ScenarioError):
             raise
@@ -282,6 +290,12 @@ def _actions_from_context(context, scenario: str | None = None) -> list:
     layers = {"params_file": LaunchConfiguration("params_file").perform(context).strip(),
               "assignments": launch_overrides.split_assignments(LaunchConfiguration("set").perform(context)),
               "controllers": LaunchConfiguration("controllers").perform(context).strip()}
+    try:
+        layers["scheduling"] = realtime.launch_scheduling(
+            {name: LaunchConfiguration(name).perform(context) for name in (*realtime.LAUNCH_ARGUMENTS, "lock_memory")},
+            mode)
+    except ValueError as error:
+        raise scenarios.ScenarioError(str(error)) from None
     if LaunchConfiguration("compose").perform(context) == "true":
         return composed_actions(scenario, mode, record, bag_dir, respawn, duration, manager, allowed, standby,
                                 **layers)

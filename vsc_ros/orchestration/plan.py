@@ -17,6 +17,7 @@ from pathlib import Path
 
 from vsc_ros.ros import interface
 from vsc_ros.ros.node_parameters import SCHEDULING
+from vsc_ros.runtime.scheduling import AUTO_PRIORITY, resolve_priority
 
 #: ``signals_every`` of the controller per mode: every sample in lockstep (the papers' figures), every
 #: 10th in realtime (at 1 kHz a signals message per sample costs as much as the loop's own messages)
@@ -87,6 +88,11 @@ DEFAULT_SCHEDULING: dict[str, dict] = {}
 #: other busy processes it fell behind its horizon (docs/measurements/README.md, "Incidents behind the code");
 #: it costs 0.08 core
 BACKGROUND_NICE = 10
+
+
+#: the recorder's ``thread_priority`` in realtime runs of separate processes (-1: its default,
+#: vsc_ros.runtime.scheduling.DEFAULT_THREAD_PRIORITY; measured: docs/measurements/2026-12-24-scheduling.md)
+RECORDER_PRIORITY = -1
 
 
 def check_standby(mode: str, compose: bool = False, manager: bool = False) -> None:
@@ -164,6 +170,12 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
             by_role[role].update(values)
     if mode == "realtime" and not compose:
         by_role["recorder"]["nice"] = BACKGROUND_NICE
+        # taking at a FIFO priority below the loop's: beside busy processes a normal one lost messages; never
+        # above a loop node (one at normal scheduling, or below it)
+        loop = [resolve_priority(by_role[role].get("thread_priority", AUTO_PRIORITY), role)
+                for role in ("plant", "controller")]
+        if min(loop) > resolve_priority(RECORDER_PRIORITY, "recorder"):
+            by_role["recorder"]["thread_priority"] = RECORDER_PRIORITY
     for role in ("controller", "trajectory", "recorder"):   # the run's starter stops them, the recorder last
         by_role[role]["exit_with_plant"] = False
     per_node = {}

@@ -16,6 +16,7 @@ from vsc_ros.core.control import registry
 from vsc_ros.core.parameters import ParameterSpec
 from vsc_ros.core.redundancy import DEFAULT_TAKEOVER_PERIODS, REDUNDANCY
 from vsc_ros.ros.interface import DEFAULT_MODE, MODES
+from vsc_ros.runtime.scheduling import AUTO_PRIORITY
 
 #: effort outputs of a controller node: the stamped JointState, ros2_control's Float64MultiArray, or both
 COMMAND_INTERFACES = ("stamped", "array", "both")
@@ -42,14 +43,16 @@ def _own(name, kind, default, description, **kw) -> NodeParameter:
     return NodeParameter(ParameterSpec(name, kind, description, default=default, **kw))
 
 
-_PRIORITY = _own("thread_priority", "integer", 0, "0: normal scheduling; 1-99: SCHED_FIFO priority of the "
-                 "process's threads (the loop's and the middleware's; ros2_control's thread_priority; one warning "
-                 "and normal scheduling where not permitted)", minimum=0, maximum=99, read_only=True)
-_AFFINITY = _own("cpu_affinity", "integer", -1, "-1: any CPU; else the CPU the process's threads are pinned to "
+_PRIORITY = _own("thread_priority", "integer", AUTO_PRIORITY, "realtime: SCHED_FIFO priority of the loop's thread "
+                 "and of the middleware's receive threads that wake it (ros2_control's thread_priority; rclpy's and "
+                 "the middleware's other threads stay at normal scheduling): -1: the role's default "
+                 "(runtime.scheduling.DEFAULT_THREAD_PRIORITY: plant 60, controller 50); 0: normal scheduling; 1-99: that priority; not permitted: one warning, normal "
+                 "scheduling; lockstep: never", minimum=-1, maximum=99, read_only=True)
+_AFFINITY = _own("cpu_affinity", "integer", -1, "realtime: -1: any CPU; else the CPU the loop's thread is pinned to "
                  "(controller_manager's cpu_affinity; a CPU this process may not use is refused)", minimum=-1,
                  maximum=1023, read_only=True)
-_LOCK = _own("lock_memory", "bool", False, "mlockall the process's memory (controller_manager's lock_memory)",
-             read_only=True)
+_LOCK = _own("lock_memory", "bool", True, "realtime: mlockall the process's memory, no page fault in the loop "
+             "(controller_manager's lock_memory; not permitted: one warning)", read_only=True)
 #: the scheduling parameters of a loop node (plant, controller): vsc_ros.runtime.scheduling.apply_scheduling
 SCHEDULING = ("thread_priority", "cpu_affinity", "lock_memory")
 _EXIT_WITH_PLANT = _own("exit_with_plant", "bool", True, "end this process (status 0) once plant_sim has finished "
@@ -138,9 +141,10 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {
              exclusive_minimum=True, maximum=10.0, read_only=True),
         _own("loop_process", "bool", True, "run the loop in a process of its own (no GIL shared with rclpy's "
              "publishing); false: a thread of this process", read_only=True),
-        _own("thread_priority", "integer", 50, "realtime: 0: normal scheduling; 1-99: SCHED_FIFO priority of the loop "
-             "(ros2_control controller_manager's thread_priority, 50 there too; not permitted: one warning, normal "
-             "scheduling)", minimum=0, maximum=99, read_only=True),
+        _own("thread_priority", "integer", AUTO_PRIORITY, "realtime: SCHED_FIFO priority of the loop (-1: the "
+             "manager's default, runtime.scheduling.DEFAULT_THREAD_PRIORITY: 50, ros2_control controller_manager's "
+             "too; 0: normal scheduling; 1-99: that priority; not permitted: one warning, normal scheduling)",
+             minimum=-1, maximum=99, read_only=True),
         _own("cpu_affinity", "integer", -1, "realtime: -1: any CPU; else the CPU the loop is pinned to "
              "(controller_manager's cpu_affinity)", minimum=-1, maximum=1023, read_only=True),
         _own("lock_memory", "bool", False, "realtime: mlockall the loop's memory (controller_manager's lock_memory)",
@@ -176,6 +180,11 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {
     ],
     "recorder": [
         _NICE, _EXIT_WITH_PLANT,
+        _own("thread_priority", "integer", 0, "SCHED_FIFO priority of the thread that takes the messages and the "
+             "middleware's threads that deliver them (the bag writer's stays at nice): 0: normal scheduling; -1: "
+             "the recorder's default (runtime.scheduling.DEFAULT_THREAD_PRIORITY: 10, below the loop nodes', above "
+             "every normal process: vsc-ros run and ros2 launch set it in realtime runs); 1-99: that priority; not "
+             "permitted: one warning", minimum=-1, maximum=99, read_only=True),
         _own("bag_dir", "string", "", "bag directory to create (must not exist or be empty)", read_only=True),
         _own("controller", "string", "tvsc", "scenario controller: chooses the <controller>/signals topic",
              choices=CONTROLLER_KINDS, read_only=True),

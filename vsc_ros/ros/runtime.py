@@ -16,26 +16,45 @@ from rclpy.node import Node
 
 from vsc_ros.ros.params import refuse_unknown_parameters
 from vsc_ros.runtime.process import process_threads, tight_timer_slack
-from vsc_ros.runtime.scheduling import apply_scheduling, check_cpu_affinity
+from vsc_ros.runtime.scheduling import apply_scheduling, check_cpu_affinity, delivery_threads, resolve_priority
 from vsc_ros.runtime.teardown import bounded_teardown
 
 
-def node_scheduling(node: Node, own: dict) -> dict:
+def node_scheduling(node: Node, own: dict, role: str) -> dict:
     """A loop node's scheduling parameters (``thread_priority``, ``cpu_affinity``, ``lock_memory``:
-    :func:`vsc_ros.runtime.scheduling.apply_scheduling`) for every thread its process has at that moment (the
-    executor's and the middleware's, which delivers the loop's messages; threads started later inherit them);
-    in a composed process the last node's settings win. A CPU this process may not run on is refused
-    (SystemExit, one line); a refusal by the kernel (no permission) is one warning, and the node runs on with
-    normal scheduling. Returns what was applied (the shutdown report's ``scheduling``).
+    :func:`vsc_ros.runtime.scheduling.apply_scheduling`) in a realtime run (``own["mode"]``; lockstep: none),
+    ``thread_priority`` -1 as ``role``'s default (:func:`~vsc_ros.runtime.scheduling.resolve_priority`). Called
+    from the thread that spins the executor (the loop's: the main thread), for that thread and the middleware's
+    threads that deliver its messages (:func:`~vsc_ros.runtime.scheduling.delivery_threads`): rclpy's and the
+    middleware's other threads, started before or later, stay at normal scheduling. In a composed
+    process the last node's settings win. A CPU this process may not run on is refused (SystemExit, one line); a
+    refusal by the kernel (no permission) is one warning, and the node runs on with normal scheduling. Returns
+    what was applied (the shutdown report's ``scheduling``).
     """
     name = node.get_name()
-    try:
+    try:   # a wrong value is wrong in either mode
         check_cpu_affinity(own.get("cpu_affinity", -1))
     except ValueError as error:
         raise SystemExit(f"{name}: {error}") from None
-    applied, warnings = apply_scheduling(own, process_threads())
+    if own.get("mode") != "realtime":
+        return apply_scheduling({})[0]
+    options = {**own, "thread_priority": resolve_priority(own.get("thread_priority", 0), role)}
+    # the loop's thread (this one) and the middleware's threads that deliver its messages (they wake it)
+    applied, warnings = apply_scheduling(options, (0, *delivery_threads()))
     for warning in warnings:
         node.get_logger().warning(f"{name}: {warning}")
+    return applied
+
+
+def taker_scheduling(node: Node, priority: int, role: str = "recorder") -> dict:
+    """A background node's ``thread_priority`` (the recorder's: -1 its default,
+    :data:`~vsc_ros.runtime.scheduling.DEFAULT_THREAD_PRIORITY`) for the calling thread (the one that takes its
+    messages) and the middleware's that deliver them; its other threads (the bag writer's) keep their niceness.
+    A refusal is one warning. Returns what was applied."""
+    applied, warnings = apply_scheduling({"thread_priority": resolve_priority(priority, role)},
+                                         (0, *delivery_threads()))
+    for warning in warnings:
+        node.get_logger().warning(f"{node.get_name()}: {warning}")
     return applied
 
 

@@ -1,22 +1,72 @@
 """Real-time scheduling, applied in one place: ros2_control controller_manager's ``thread_priority``
-(SCHED_FIFO 1-99; 0: normal scheduling), ``cpu_affinity`` (-1: any CPU) and ``lock_memory`` (mlockall).
+(SCHED_FIFO 1-99; 0: normal scheduling; -1: this role's default, :data:`DEFAULT_THREAD_PRIORITY`),
+``cpu_affinity`` (-1: any CPU) and ``lock_memory`` (mlockall).
 
-The nodes (plant, controller: every thread of their process, :func:`vsc_ros.ros.runtime.node_scheduling`), the
-manager's loop (its process, or its thread) and the benches all call :func:`apply_scheduling`.
+Realtime runs only: a lockstep loop waits on its readers, and at SCHED_FIFO its waiting would preempt the very
+processes it waits for. The priority goes to the thread that runs the loop alone (the caller of
+:func:`apply_scheduling`), with ``SCHED_RESET_ON_FORK``: a thread it starts later (rclpy's, the middleware's)
+runs at normal priority, as those started before it do. The plant and the controller nodes
+(:func:`vsc_ros.ros.runtime.node_scheduling`), the manager's loop (its process, or its thread), the recorder's
+taking thread and the benches all call :func:`apply_scheduling`; ``vsc-ros run`` and ``ros2 launch`` ask
+:func:`fifo_refusal` once before starting the nodes, so that a machine that refuses SCHED_FIFO gets one warning.
 """
 from __future__ import annotations
 
 import ctypes
 import os
+import re
+import resource
+import threading
 from typing import Iterable, Mapping
 
 from vsc_ros.runtime.process import LIBC
 
 #: the options, by controller_manager's names
 SCHEDULING_OPTIONS = ("thread_priority", "cpu_affinity", "lock_memory")
+#: ``thread_priority`` -1: the role's default below (realtime runs); 0: normal scheduling
+AUTO_PRIORITY = -1
+#: SCHED_FIFO priority of each role's loop thread in a realtime run, unless set: the plant above the controller
+#: (its tick is the run's clock, the controller answers the state the tick published, so on a shared core the
+#: tick must preempt a late answer, not wait behind it); the controller at controller_manager's 50; the
+#: manager's loop (plant and controller in one) at 50 too; the recorder's taking thread below both loop nodes
+#: (above every normal-priority process, so busy neighbours cannot starve it, below the loop so it never delays
+#: a period). Measured beside two busy loops: docs/measurements/2026-12-24-scheduling.md.
+DEFAULT_THREAD_PRIORITY = {"plant": 60, "controller": 50, "manager": 50, "recorder": 10}
 #: the CPUs this process may run on, as it started (a composed node pinning it first does not narrow the check)
 START_AFFINITY = tuple(sorted(os.sched_getaffinity(0)))
 _MCL_CURRENT_FUTURE = 3
+_CAP_SYS_NICE = 23
+#: how to grant SCHED_FIFO, in the warning
+GRANT = ("grant it with `@realtime - rtprio 98` and `@realtime - memlock unlimited` in "
+         "/etc/security/limits.d/99-realtime.conf (a user of group realtime, new login), or CAP_SYS_NICE "
+         "(`sudo setcap cap_sys_nice,cap_ipc_lock+ep $(readlink -f $(which python3))`, or a container's "
+         "--cap-add SYS_NICE)")
+
+
+#: the middleware's threads that deliver a node's messages (thread names, /proc/<pid>/task/<tid>/comm): Fast DDS's
+#: receive threads (``dds.udp.<port>``, ``dds.shm.<port>``; 2.13 and later), Cyclone DDS's (``recvUC``,
+#: ``recvMC``, ``recv``) and its user delivery queue (``dq.user``). They wake the loop's thread (the executor's
+#: events come from their listeners), so they are on the loop's path: at normal scheduling beside busy processes
+#: a state waited up to a scheduler slice (ms) before the controller saw it. Their event, discovery, watchdog
+#: and asynchronous-writer threads are not, and stay at normal scheduling.
+DELIVERY_THREADS = re.compile(r"^(dds\.(udp|shm)\.\d+|recvUC|recvMC|recv|dq\.user)$")
+
+
+def delivery_threads(pid: int | str = "self") -> list[int]:
+    """The thread ids of process ``pid`` that :data:`DELIVERY_THREADS` names (none where /proc is missing)."""
+    found = []
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return found
+    for tid in tids:
+        try:
+            with open(f"/proc/{pid}/task/{tid}/comm") as comm:
+                if DELIVERY_THREADS.match(comm.read().strip()):
+                    found.append(int(tid))
+        except OSError:   # the thread ended meanwhile
+            pass
+    return sorted(found)
 
 
 def check_cpu_affinity(cpu: int) -> None:
@@ -26,12 +76,68 @@ def check_cpu_affinity(cpu: int) -> None:
                          f"(allowed: {', '.join(map(str, START_AFFINITY))}; -1 for any)")
 
 
+def resolve_priority(value: int, role: str, realtime: bool = True) -> int:
+    """The SCHED_FIFO priority ``thread_priority`` ``value`` means for ``role``: -1 its
+    :data:`DEFAULT_THREAD_PRIORITY` (0 for a role without one), 0 none, 1-99 itself; always 0 in lockstep."""
+    if not realtime:
+        return 0
+    value = int(value)
+    return DEFAULT_THREAD_PRIORITY.get(role, 0) if value == AUTO_PRIORITY else value
+
+
+def has_cap_sys_nice() -> bool:
+    """Whether this process's effective capabilities hold CAP_SYS_NICE (Linux /proc; False elsewhere)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("CapEff:"):
+                    return bool(int(line.split()[1], 16) >> _CAP_SYS_NICE & 1)
+    except OSError:
+        pass
+    return False
+
+
+def what_is_missing() -> str:
+    """Why this process may not take SCHED_FIFO, in words: the capability and the rtprio limit it lacks."""
+    soft, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
+    missing = [] if has_cap_sys_nice() else ["no CAP_SYS_NICE"]
+    if soft != resource.RLIM_INFINITY and soft < 99:
+        missing.append(f"RLIMIT_RTPRIO {soft}")
+    return " and ".join(missing) or "refused by the kernel"
+
+
+def refusal_line(priority: int, error: OSError) -> str:
+    """The one warning line for a refused SCHED_FIFO ``priority``: what is missing, how to grant it."""
+    return (f"SCHED_FIFO {priority} refused ({os.strerror(error.errno or 1)}: {what_is_missing()}): the loop runs "
+            f"at normal priority; {GRANT}")
+
+
+def fifo_refusal(priority: int = max(DEFAULT_THREAD_PRIORITY.values())) -> str | None:
+    """None if this process may put a thread at SCHED_FIFO ``priority``, else :func:`refusal_line` (probed in a
+    thread of its own that ends at once: nothing here changes)."""
+    outcome: list = []
+
+    def probe() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+            outcome.append(None)
+        except OSError as error:
+            outcome.append(refusal_line(priority, error))
+
+    thread = threading.Thread(target=probe, name="fifo probe")
+    thread.start()
+    thread.join()
+    return outcome[0] if outcome else "SCHED_FIFO probe failed"
+
+
 def apply_scheduling(options: Mapping, threads: Iterable[int] = (0,)) -> tuple[dict, list[str]]:
-    """``options`` (:data:`SCHEDULING_OPTIONS`; missing ones: as the process is) for ``threads`` (thread ids; 0:
-    the calling thread; :func:`vsc_ros.runtime.process.process_threads`: every thread the process has now, and
-    those started later inherit it). ``lock_memory`` is the whole process's. What the kernel refuses (no
-    permission, a CPU not allowed) is a warning and the rest is applied: returns what was applied (every option,
-    as a shutdown report states it) and the warnings."""
+    """``options`` (:data:`SCHEDULING_OPTIONS`, ``thread_priority`` already resolved: :func:`resolve_priority`;
+    missing ones: as the process is) for ``threads`` (thread ids; 0: the calling thread, the loop's). The
+    priority carries ``SCHED_RESET_ON_FORK``: threads those start later run at normal scheduling. ``lock_memory``
+    is the whole process's. What the kernel refuses (no permission, a CPU not allowed) is a warning (one line
+    each; SCHED_FIFO's: :func:`refusal_line`) and the rest is applied: returns what was applied (every option, as
+    a shutdown report states it) and the warnings."""
     applied, warnings = {"thread_priority": 0, "cpu_affinity": -1, "lock_memory": False}, []
     threads = list(threads)
     cpu = int(options.get("cpu_affinity", -1))
@@ -46,13 +152,26 @@ def apply_scheduling(options: Mapping, threads: Iterable[int] = (0,)) -> tuple[d
     if priority > 0:
         try:
             for tid in threads:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+                os.sched_setscheduler(tid, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(priority))
             applied["thread_priority"] = priority
         except OSError as error:
-            warnings.append(f"thread_priority {priority} not applied (normal scheduling): {error}")
+            warnings.append(refusal_line(priority, error))
     if options.get("lock_memory"):
         if LIBC.mlockall(_MCL_CURRENT_FUTURE) != 0:
-            warnings.append(f"lock_memory not applied: {os.strerror(ctypes.get_errno())}")
+            warnings.append(f"lock_memory not applied: mlockall: {os.strerror(ctypes.get_errno())} (RLIMIT_MEMLOCK "
+                            f"{resource.getrlimit(resource.RLIMIT_MEMLOCK)[0]} B, no CAP_IPC_LOCK?)")
         else:
             applied["lock_memory"] = True
     return applied, warnings
+
+
+def thread_policies(pid: int) -> dict[int, tuple[int, int]]:
+    """tid -> (policy without SCHED_RESET_ON_FORK, priority) of every thread of process ``pid``, from the kernel."""
+    policies = {}
+    for tid in (int(name) for name in os.listdir(f"/proc/{pid}/task")):
+        try:
+            policy = os.sched_getscheduler(tid) & ~os.SCHED_RESET_ON_FORK
+            policies[tid] = (policy, os.sched_getparam(tid).sched_priority)
+        except OSError:   # the thread ended meanwhile
+            pass
+    return policies

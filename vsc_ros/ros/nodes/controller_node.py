@@ -59,7 +59,7 @@ class ControllerNode(Node):
         kinds = registry.names() if kinds is None else kinds
         self.scenario_parameters = ScenarioParameters(self, registry.groups(kinds))
         own = declare_own_parameters(self, "controller")
-        self.scheduling = node_scheduling(self, own)
+        self.scheduling = node_scheduling(self, own, "controller")
         self.mode, self.command_interface, self.signals_every = (
             own["mode"], own["command_interface"], own["signals_every"])
         params = self.scenario_parameters.values()

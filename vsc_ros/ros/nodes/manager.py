@@ -54,7 +54,7 @@ from vsc_ros.ros.params import ScenarioParameters, declare_checked, declare_own_
 from vsc_ros.ros.realtime_publisher import ManagerPublisher
 from vsc_ros.ros.runtime import run_node
 from vsc_ros.runtime.loop_process import LoopProcess
-from vsc_ros.runtime.scheduling import apply_scheduling
+from vsc_ros.runtime.scheduling import apply_scheduling, resolve_priority
 
 _OK = TransitionCallbackReturn.SUCCESS
 
@@ -198,7 +198,8 @@ class VscManager(LifecycleNode):
 
     # --- the loop ----------------------------------------------------------------------------------
     def _scheduling(self) -> dict:
-        return {key: self.own[key] for key in ("thread_priority", "cpu_affinity", "lock_memory")}
+        options = {key: self.own[key] for key in ("thread_priority", "cpu_affinity", "lock_memory")}
+        return {**options, "thread_priority": resolve_priority(options["thread_priority"], "manager")}
 
     def run_loop(self, first_tick: float) -> None:
         """``loop_process: false``: the loop in this thread, each period queued for the publisher thread."""

@@ -46,7 +46,7 @@ from vsc_ros.ros.params import declare_own_parameters, watch_changes
 from vsc_ros.ros.run_end import PlantEndWatch
 from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.robot_description import ARM_MARKERS, BagTfWriter
-from vsc_ros.ros.runtime import run_node
+from vsc_ros.ros.runtime import run_node, taker_scheduling
 
 _TYPES = {JointState: "sensor_msgs/msg/JointState", JointTrajectory: "trajectory_msgs/msg/JointTrajectory",
           Float64MultiArray: "std_msgs/msg/Float64MultiArray", String: "std_msgs/msg/String",
@@ -149,6 +149,7 @@ class McapRecorder(Node):
                                                     hardware_id=str(self.writer.bag_dir))
             self.run_end = PlantEndWatch(self, "recorder")   # started by hand: the bag closes after the run
             self.exit_code = 0
+            self.scheduling = taker_scheduling(self, self.get_parameter("thread_priority").value)
         except BaseException:
             # a Ctrl-C during start-up (rclpy's handler invalidates the context: the next create_* raises) or any
             # other failure here: the bag is already on disk, so close it rather than leave it open and empty

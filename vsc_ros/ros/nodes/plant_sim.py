@@ -57,7 +57,7 @@ class PlantSim(PlantSafeStop, Node):
         # all groups: run_info then documents the whole scenario for analysis from the bag alone
         self.scenario_parameters = ScenarioParameters(self, ("plant", "reference", *registry.groups()))
         own = declare_own_parameters(self, "plant")
-        self.scheduling = node_scheduling(self, own)
+        self.scheduling = node_scheduling(self, own, "plant")
         self.progress, self.clock_every, self.applied_effort_every = (
             own["progress"], own["clock_every"], own["applied_effort_every"])
         self.respawn_allowance, self.start_lead = own["respawn_allowance"], own["start_lead"]

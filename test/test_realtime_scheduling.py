@@ -1,0 +1,128 @@
+"""Realtime runs schedule their loop by default (issue 33): which threads the kernel runs at SCHED_FIFO, at which
+priority, that the recorder still gets every message, and one warning where the machine refuses.
+
+The priorities expected are the documented ones (docs/realtime-and-faults.md, "Scheduling": plant 60,
+controller 50, the recorder's taking thread 10), the policies read from the kernel (``os.sched_getscheduler`` of
+each thread id in /proc), the threads named by the kernel's /proc/<pid>/task/<tid>/comm.
+"""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+
+import pytest
+from helpers import VSC, children, clean_env, wait_for
+
+from vsc_ros.orchestration import realtime
+
+#: node module -> the SCHED_FIFO priority of its loop threads (docs/realtime-and-faults.md); absent: none at all
+DOCUMENTED = {"plant_sim": 60, "tvsc_controller": 50, "mcap_recorder": 10, "trajectory_publisher": None}
+#: what a loop thread is: the process's main thread (it spins the executor) and the middleware's receive threads
+RECEIVE = re.compile(r"dds\.(udp|shm)\.\d+")
+
+
+def _threads(pid: int) -> dict[int, tuple[str, int, int]]:
+    """tid -> (name, policy without SCHED_RESET_ON_FORK, priority), from the kernel."""
+    found = {}
+    for tid in map(int, os.listdir(f"/proc/{pid}/task")):
+        try:
+            name = open(f"/proc/{pid}/task/{tid}/comm").read().strip()
+            policy = os.sched_getscheduler(tid) & ~os.SCHED_RESET_ON_FORK
+            found[tid] = (name, policy, os.sched_getparam(tid).sched_priority)
+        except OSError:
+            pass
+    return found
+
+
+def _nodes(run_pid: int) -> dict[str, int]:
+    """node module name -> pid, of the run's node processes."""
+    found = {}
+    for pid, command in children(run_pid).items():
+        for module in DOCUMENTED:
+            if f"vsc_ros.ros.nodes.{module} " in command + " ":
+                found[module] = pid
+    return found
+
+
+def _fifo_main(pid: int) -> bool:
+    try:
+        return os.sched_getscheduler(pid) & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO
+    except OSError:
+        return False
+
+
+@pytest.mark.ros
+@pytest.mark.skipif(os.geteuid() != 0, reason="SCHED_FIFO needs root or CAP_SYS_NICE here")
+def test_a_realtime_run_puts_exactly_the_loop_threads_on_fifo_and_records_everything(tmp_path):
+    run = subprocess.Popen([*VSC, "run", "tvsc_two_link", "--mode", "realtime", "--duration", "2", "--no-figures",
+                            "--out", str(tmp_path / "bag")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True, env=clean_env())
+    try:
+        assert wait_for(lambda: len(_nodes(run.pid)) == 4 and all(
+            _fifo_main(pid) for module, pid in _nodes(run.pid).items() if DOCUMENTED[module]), timeout=60), \
+            f"the node processes did not all come up FIFO: {_nodes(run.pid)}"
+        snapshots = []
+        for _ in range(2):   # at the start of the loop and a second later: threads started meanwhile count too
+            snapshots.append({module: (pid, _threads(pid)) for module, pid in _nodes(run.pid).items()})
+            time.sleep(1.0)
+        out, err = run.communicate(timeout=120)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.communicate()
+    assert run.returncode == 0, err
+    for snapshot in snapshots:
+        for module, (pid, threads) in snapshot.items():
+            loop = {tid for tid, (name, _, _) in threads.items() if tid == pid or RECEIVE.fullmatch(name)}
+            assert len(loop) >= 3 and len(threads) > len(loop), (module, threads)
+            for tid, (name, policy, priority) in threads.items():
+                if DOCUMENTED[module] is not None and tid in loop:
+                    assert (policy, priority) == (os.SCHED_FIFO, DOCUMENTED[module]), (module, name, pid)
+                else:
+                    assert policy == os.SCHED_OTHER, (module, name, policy, priority)
+    assert "(every published message recorded)" in out, out
+    assert "warning" not in err, err
+
+
+@pytest.mark.ros
+@pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("setpriv") or not shutil.which("prlimit"),
+                    reason="needs root, setpriv and prlimit to take CAP_SYS_NICE away")
+def test_refused_fifo_is_one_warning_line_and_the_run_completes(tmp_path):
+    """Without CAP_SYS_NICE (dropped from the bounding set) and with RLIMIT_RTPRIO 0 the kernel refuses SCHED_FIFO
+    (EPERM): one warning naming both and how to grant them, the run at normal priority to its end, exit 0."""
+    probe = subprocess.run(["prlimit", "--rtprio=0", "setpriv", "--inh-caps=-sys_nice", "--bounding-set=-sys_nice",
+                            sys.executable, "-c", "import os; os.sched_setscheduler(0, os.SCHED_FIFO, "
+                            "os.sched_param(10))"], capture_output=True, text=True)
+    assert probe.returncode != 0 and "PermissionError" in probe.stderr, probe   # the premise: a real EPERM
+    done = subprocess.run(["prlimit", "--rtprio=0", "setpriv", "--inh-caps=-sys_nice", "--bounding-set=-sys_nice",
+                           *VSC, "run", "tvsc_two_link", "--mode", "realtime", "--duration", "1", "--no-figures",
+                           # at normal priority on a loaded machine the run can be degraded (12 % fresh seen beside
+                           # load 7): the point here is that it runs to its end
+                           "--allow-degraded", "--out", str(tmp_path / "bag")],
+                          capture_output=True, text=True, timeout=120, env=clean_env())
+    assert done.returncode == 0, done.stderr
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    warnings = [line for line in lines if "warning" in line and "degraded" not in line]
+    assert len(warnings) == 1, lines
+    for needed in ("SCHED_FIFO", "refused", "no CAP_SYS_NICE", "RLIMIT_RTPRIO 0", "/etc/security/limits.d", "setcap"):
+        assert needed in warnings[0], warnings[0]
+    assert "ROS realtime run" in done.stdout and "(every published message recorded)" in done.stdout, done.stdout
+    # the nodes were told: none of them tried (and warned) again
+    logs = "".join(path.read_text() for path in (tmp_path / "bag" / "log").glob("*.err"))
+    assert "SCHED_FIFO" not in logs, logs
+
+
+def test_launch_priorities_are_checked_and_passed_on():
+    """``plant_priority:=`` / ``controller_priority:=`` / ``lock_memory:=`` become the nodes' parameters; a bad
+    value is one line."""
+    scheduling = realtime.launch_scheduling({"plant_priority": "70", "controller_priority": "0",
+                                             "lock_memory": "false"}, "lockstep")
+    assert scheduling == {"plant": {"thread_priority": 70, "lock_memory": False},
+                          "controller": {"thread_priority": 0, "lock_memory": False}}
+    for bad in ("100", "-2", "high", "1.5"):
+        with pytest.raises(ValueError, match="plant_priority"):
+            realtime.launch_scheduling({"plant_priority": bad}, "realtime")
