@@ -37,7 +37,7 @@ class EchoController(Node):
         ScenarioParameters(self, ())   # takes the scenario file every node gets, uses none of it
         # the controller's scheduling parameters (bench ros gives it the controller's): it stands where it does
         own = declare_own_parameters(self, "controller")
-        self.scheduling = node_scheduling(self, own)
+        self.scheduling = node_scheduling(self, own, "controller")
         self._codec = JointStateCodec([])
         self.step_time = DurationStats()
         self.published = {"effort_command": 0}

@@ -39,6 +39,10 @@ def _graph_run(mode: str, duration: float, compose: bool, domain_id: int, rate_h
                 recorder_parameters=recorder_parameters))
             wall = time.monotonic() - started
             counts = bringup.count_check(outcome.reports)
+            from vsc_ros.analysis.run_data import load_run
+
+            # the effort's total variation per joint (N m), from the bag: chattering shows here first
+            effort_tv = [joint["effort_total_variation"] for joint in load_run(outcome.bag).metrics()]
     finally:
         if saved is None:
             os.environ.pop("VSC_ROS_EXECUTOR", None)
@@ -46,7 +50,8 @@ def _graph_run(mode: str, duration: float, compose: bool, domain_id: int, rate_h
             os.environ["VSC_ROS_EXECUTOR"] = saved
     entry = _timing_entry(outcome.timing, compose, executor, rate_hz, outcome.cpu_cores,
                           outcome.cpu_s_by_process, outcome.driver_thread_cpu_s)
-    entry.update(run_wall_s=wall, every_message_recorded=all(c["published"] == c["recorded"] for c in counts.values()))
+    entry.update(run_wall_s=wall, effort_tv=effort_tv,
+                 every_message_recorded=all(c["published"] == c["recorded"] for c in counts.values()))
     controller = next((r for name, r in outcome.reports.items() if name.endswith("_controller")), {})
     entry["controller_law_us"] = controller.get("compute_time", {})
     entry["controller_step_us"] = controller.get("step_time", {})
@@ -97,6 +102,7 @@ def _floor_run(duration: float, compose: bool, domain_id: int, rate_hz: float = 
     plant = per_node[PLANT_NODE]
     # the echo node stands where the controller does: its scheduling
     echo = {key: value for key, value in per_node[CONTROLLER_NODES[params["controller"]]].items() if key in SCHEDULING}
+    echo["mode"] = "realtime"   # its scheduling is a realtime run's (the mode changes nothing else in it)
     with tempfile.TemporaryDirectory() as tmp:
         log_dir = Path(tmp)
         graph = Graph(log_dir, isolated_environment(domain_id, log_dir))
@@ -142,10 +148,11 @@ def median_report(reports: list[dict]):
 
 def bench_ros(duration: float = 10.0, samples: int = 2000, rates=(500.0, 200.0), domain_id: int | None = None,
               progress=None, warn=None, repeat: int = 1, realtime_only: bool = False,
-              scheduling: dict | None = None, recorder_parameters: dict | None = None) -> dict:
+              scheduling: dict | None = None, recorder_parameters: dict | None = None, load: int = 0) -> dict:
     """Every figure of the module docstring; ``progress(text)`` is told what runs next. All parts run one
     after the other on one ROS domain, reserved for the whole benchmark (``domain_id``, else a free one:
-    :func:`vsc_ros.orchestration.domain.reserved_domain`; DomainError if it is taken)."""
+    :func:`vsc_ros.orchestration.domain.reserved_domain`; DomainError if it is taken). ``load``: that many busy
+    loops beside every entry, floors included (:func:`vsc_ros.bench.load.busy_loops`)."""
     from vsc_ros.orchestration.domain import reserved_domain
 
     with reserved_domain(domain_id, environ={}, warn=warn) as domain:
@@ -154,9 +161,10 @@ def bench_ros(duration: float = 10.0, samples: int = 2000, rates=(500.0, 200.0),
             if progress is not None and repeat > 1:
                 progress(f"repeat {index + 1} of {repeat}")
             runs.append(_bench_ros(duration, samples, rates, domain, progress, realtime_only, scheduling,
-                                   recorder_parameters))
+                                   recorder_parameters, load))
     report = median_report(runs)
-    report.update(repeat=repeat, domain_id=domain, scheduling=scheduling, recorder_parameters=recorder_parameters)
+    report.update(repeat=repeat, domain_id=domain, scheduling=scheduling, recorder_parameters=recorder_parameters,
+                  load=load)
     # each run's fresh-command ratio, next to the medians
     report["fresh_command_ratio_runs"] = {key: [run[key]["fresh_command_ratio"] for run in runs]
                                           for key in REALTIME_ENTRIES if key in runs[0]}
@@ -169,12 +177,22 @@ REALTIME_ENTRIES = ("floor_separate", "realtime", "floor_composed", "realtime_co
 
 
 def _bench_ros(duration: float, samples: int, rates, domain: int, progress, realtime_only: bool = False,
-               scheduling: dict | None = None, recorder_parameters: dict | None = None) -> dict:
-    from vsc_ros.bench.pingpong import measure
+               scheduling: dict | None = None, recorder_parameters: dict | None = None, load: int = 0) -> dict:
+    from vsc_ros.bench.load import busy_loops
+    from vsc_ros.bench.pingpong import measure as measure_pingpong
 
     def say(text):
         if progress is not None:
             progress(text)
+
+    def loaded(function):
+        """``function`` beside ``load`` busy loops of its own (each bounded: the run's longest wait and more)."""
+        def run(*args, **kwargs):
+            with busy_loops(load, limit_s=10 * duration + 600):
+                return function(*args, **kwargs)
+        return run
+
+    measure, _floor, _graph = loaded(measure_pingpong), loaded(_floor_run), loaded(_graph_run)
 
     domain_id = domain
     report = {"duration_s": duration, "domain_id": domain}
@@ -183,31 +201,33 @@ def _bench_ros(duration: float, samples: int, rates, domain: int, progress, real
     say("bare ping-pong (default executor)")
     report["pingpong_default_executor_ms"] = measure(samples, domain_id=domain_id, executor="single")
     say("floor: plant answered by the echo node, separate processes")
-    report["floor_separate"] = _floor_run(duration, False, domain_id, scheduling=scheduling)
+    report["floor_separate"] = _floor(duration, False, domain_id, scheduling=scheduling)
     say("realtime, separate processes")
-    report["realtime"] = _graph_run("realtime", duration, False, domain_id, scheduling=scheduling,
+    report["realtime"] = _graph("realtime", duration, False, domain_id, scheduling=scheduling,
                                     recorder_parameters=recorder_parameters)
     say("floor: plant answered by the echo node, composed")
-    report["floor_composed"] = _floor_run(duration, True, domain_id, scheduling=scheduling)
+    report["floor_composed"] = _floor(duration, True, domain_id, scheduling=scheduling)
     say("realtime, composed")
-    report["realtime_composed"] = _graph_run("realtime", duration, True, domain_id, scheduling=scheduling,
+    report["realtime_composed"] = _graph("realtime", duration, True, domain_id, scheduling=scheduling,
                                              recorder_parameters=recorder_parameters)
-    if realtime_only:
+    if realtime_only:   # and the lockstep run, the effort's reference without deadlines
+        say("lockstep, separate processes")
+        report["lockstep"] = _graph("lockstep", duration, False, domain_id)
         return report
     say("realtime, separate processes, default executor")
-    report["realtime_default_executor"] = _graph_run("realtime", duration, False, domain_id, executor="single")
+    report["realtime_default_executor"] = _graph("realtime", duration, False, domain_id, executor="single")
     report["realtime_composed_rates"] = {}
     for rate in rates:
         say(f"realtime, composed, {rate:g} Hz")
-        report["realtime_composed_rates"][f"{rate:g}"] = _graph_run("realtime", duration, True,
+        report["realtime_composed_rates"][f"{rate:g}"] = _graph("realtime", duration, True,
                                                                     domain_id, rate_hz=rate)
     say("lockstep, separate processes")
-    report["lockstep"] = _graph_run("lockstep", duration, False, domain_id)
+    report["lockstep"] = _graph("lockstep", duration, False, domain_id)
     say("lockstep, composed")
-    report["lockstep_composed"] = _graph_run("lockstep", duration, True, domain_id)
+    report["lockstep_composed"] = _graph("lockstep", duration, True, domain_id)
     from vsc_ros.bench.manager import bench_manager
 
-    report["manager"] = bench_manager(duration, domain_id, progress=progress)
+    report["manager"] = loaded(bench_manager)(duration, domain_id, progress=progress)
     return report
 
 
@@ -230,6 +250,7 @@ def format_bench_ros(report: dict) -> str:
     repeat = report.get("repeat", 1)
     lines = [f"ROS loop on tvsc_two_link, {report['duration_s']:g} s per run"
              + (f", medians of {repeat} runs" if repeat > 1 else "")
+             + (f", beside {report['load']} busy loops (bench ros --load)" if report.get("load") else "")
              + f", ROS domain {report['domain_id']}, load average {report.get('load_avg_1min', float('nan')):.2f} at "
              f"the end; latency = state published -> command received (ms); fresh = periods whose effort was computed "
              f"from the state published at their start; stale = deadline misses; skipped = no state (after an "
@@ -259,6 +280,12 @@ def format_bench_ros(report: dict) -> str:
         if entry and entry.get("per_node_cpu_us_per_step"):
             parts = ", ".join(f"{name} {us:.0f}" for name, us in entry["per_node_cpu_us_per_step"].items())
             lines.append(f"CPU us per period, {key}: {parts}")
+    tv = {key: (report.get(key) or {}).get("effort_tv") for key in ("realtime", "realtime_composed", "lockstep")}
+    if tv["lockstep"]:
+        lines.append("effort TV joint 1 (N m): " + ", ".join(
+            f"{key} {values[0]:.0f}"
+            + (f" = {values[0] / tv['lockstep'][0]:.2f}x lockstep" if key != "lockstep" else "")
+            for key, values in tv.items() if values))
     for key, floor_key in (("realtime", "floor_separate"), ("realtime_composed", "floor_composed")):
         entry, floor = report.get(key), report.get(floor_key)
         if not entry or not floor:

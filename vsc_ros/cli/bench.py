@@ -23,6 +23,7 @@ def bench_controllers(args) -> int:
 
 def bench_ros(args) -> int:
     """The ROS graph's timing next to a bare rclpy ping-pong measured in the same invocation."""
+    from vsc_ros.bench.load import busy_loops
     from vsc_ros.bench.ros import bench_ros as measure
     from vsc_ros.bench.ros import format_bench_ros
     from vsc_ros.orchestration import bringup
@@ -35,8 +36,10 @@ def bench_ros(args) -> int:
         from vsc_ros.bench.manager import bench_manager, format_bench_manager
 
         try:
-            with ros_domain.reserved_domain(args.domain_id, environ={}, warn=warner("bench")) as domain:
+            with ros_domain.reserved_domain(args.domain_id, environ={}, warn=warner("bench")) as domain, \
+                    busy_loops(args.load, limit_s=10 * _duration(args) * repeat + 600):
                 report = bench_manager(_duration(args), domain, progress=say, repeat=repeat)
+                report["load"] = args.load
         except (ros_domain.DomainError, bringup.RunError) as error:
             raise CliError(str(error)) from None
         print(json.dumps(report) if args.json else format_bench_manager(report))
@@ -45,13 +48,22 @@ def bench_ros(args) -> int:
         report = measure(_duration(args), samples=args.samples, rates=rates, domain_id=args.domain_id,
                          progress=None if args.json else lambda text: print(f"  running: {text}", file=sys.stderr),
                          warn=warner("bench"), repeat=repeat, realtime_only=args.realtime_only,
-                         scheduling=scheduling_from_args(args),
+                         scheduling=scheduling_from_args(args), load=args.load,
                          recorder_parameters=(None if args.recorder_take_interval is None
                                               else {"take_interval": args.recorder_take_interval}))
     except (ros_domain.DomainError, bringup.RunError) as error:
         raise CliError(str(error)) from None
     print(json.dumps(report) if args.json else format_bench_ros(report))
     return 0
+
+
+def _load(text: str) -> int:
+    """--load N: 0-64 busy loops."""
+    import argparse
+
+    if not text.isdigit() or int(text) > 64:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a whole number of busy loops, 0-64")
+    return int(text)
 
 
 def _repeat(args, default: int) -> int:
@@ -224,8 +236,12 @@ def add_commands(subparsers) -> None:
                        help="ros: only the one-thread vsc_manager (separate recorder, composed recorder, a subscriber "
                             "joining mid-run) next to a bare deadline loop")
     bench.add_argument("--realtime-only", action="store_true",
-                       help="ros: only the ping-pongs, the 1 kHz graph and its floors (separate, composed)")
+                       help="ros: only the ping-pongs, the 1 kHz graph and its floors (separate, composed) and "
+                            "the lockstep graph (the effort's reference)")
     add_scheduling_options(bench)
+    bench.add_argument("--load", type=_load, default=0, metavar="N",
+                       help="ros: N busy loops (normal priority) beside every entry, floors included, started and "
+                            "stopped by the bench (each ends by itself at the latest 10 durations + 600 s on)")
     bench.add_argument("--recorder-take-interval", type=_take_interval, metavar="S",
                        help="ros: the recorder's take_interval in the realtime graphs (s between batched takes; "
                             "0: a callback per message; default 0.01)")

@@ -46,7 +46,8 @@ def _own(name, kind, default, description, **kw) -> NodeParameter:
 _PRIORITY = _own("thread_priority", "integer", AUTO_PRIORITY, "realtime: SCHED_FIFO priority of the loop's thread "
                  "and of the middleware's receive threads that wake it (ros2_control's thread_priority; rclpy's and "
                  "the middleware's other threads stay at normal scheduling): -1: the role's default "
-                 "(runtime.scheduling.DEFAULT_THREAD_PRIORITY: plant 60, controller 50); 0: normal scheduling; 1-99: that priority; not permitted: one warning, normal "
+                 "(runtime.scheduling.DEFAULT_THREAD_PRIORITY: plant 60, controller 50); 0: normal scheduling; "
+                 "1-99: that priority; not permitted: one warning, normal "
                  "scheduling; lockstep: never", minimum=-1, maximum=99, read_only=True)
 _AFFINITY = _own("cpu_affinity", "integer", -1, "realtime: -1: any CPU; else the CPU the loop's thread is pinned to "
                  "(controller_manager's cpu_affinity; a CPU this process may not use is refused)", minimum=-1,
