@@ -55,3 +55,35 @@ def test_a_bad_load_is_one_line_and_exit_2(bad):
     errors = [line for line in result.stderr.splitlines() if line.startswith("vsc-ros bench: error:")]
     assert len(errors) == 1 and "--load" in errors[0] and "0-64" in errors[0], result.stderr   # after argparse's usage
     assert "Traceback" not in result.stderr
+
+
+@pytest.mark.ros
+def test_ctrl_c_during_a_loaded_bench_leaves_no_busy_loop():
+    """SIGINT to ``vsc-ros bench ros --load 2`` while its first entry runs: it ends (130, one line) and its busy
+    loops are gone with it."""
+    import signal
+    import subprocess
+
+    from helpers import VSC, children, clean_env, wait_for
+
+    bench = subprocess.Popen([*VSC, "bench", "ros", "--load", "2", "--realtime-only", "--duration", "2"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=clean_env(),
+                             # as a terminal's Ctrl-C finds it (a background job may have inherited SIGINT ignored)
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        def loops():
+            return [pid for pid, command in children(bench.pid).items() if "time.monotonic() < end" in command]
+
+        assert wait_for(lambda: len(loops()) == 2, timeout=30), children(bench.pid)
+        started = loops()
+        import time as clock
+
+        clock.sleep(3.0)   # inside the entry's run, not its start-up
+        bench.send_signal(signal.SIGINT)
+        _, err = bench.communicate(timeout=60)
+    finally:
+        if bench.poll() is None:
+            bench.kill()
+            bench.communicate()
+    assert bench.returncode == 130 and "interrupted" in err, err
+    assert all(_gone(pid) for pid in started), started
