@@ -126,3 +126,20 @@ def test_launch_priorities_are_checked_and_passed_on():
     for bad in ("100", "-2", "high", "1.5"):
         with pytest.raises(ValueError, match="plant_priority"):
             realtime.launch_scheduling({"plant_priority": bad}, "realtime")
+
+
+@pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("setpriv") or not shutil.which("prlimit"),
+                    reason="needs root, setpriv and prlimit to take CAP_SYS_NICE away")
+def test_a_launch_where_fifo_is_refused_warns_once_and_asks_for_normal_scheduling():
+    """What ``ros2 launch ... mode:=realtime`` does before starting the nodes, without CAP_SYS_NICE and with
+    RLIMIT_RTPRIO 0: one warning on stderr, the loop nodes told thread_priority 0 (they do not warn again)."""
+    code = ("from vsc_ros.orchestration.realtime import launch_scheduling; "
+            "print(launch_scheduling({}, 'realtime'))")
+    done = subprocess.run(["prlimit", "--rtprio=0", "setpriv", "--inh-caps=-sys_nice", "--bounding-set=-sys_nice",
+                           sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("vsc_ros launch: warning: SCHED_FIFO 60 refused"), done.stderr
+    assert "no CAP_SYS_NICE and RLIMIT_RTPRIO 0" in lines[0] and "/etc/security/limits.d" in lines[0]
+    assert done.stdout.strip() == str({"plant": {"thread_priority": 0, "lock_memory": True},
+                                       "controller": {"thread_priority": 0, "lock_memory": True}})
