@@ -8,6 +8,8 @@ one is replaced, never a device, a FIFO, a directory or a symlink).
 """
 from __future__ import annotations
 
+import argparse
+
 import os
 import sys
 import tempfile
@@ -125,11 +127,13 @@ def add_scheduling_options(parser) -> None:
     """``--realtime-priority ROLE=P``, ``--cpu-affinity ROLE=CPU``, ``--lock-memory`` (``vsc-ros run``, ``bench
     ros``)."""
     parser.add_argument("--realtime-priority", action="append", default=[], metavar="ROLE=P",
-                        help="realtime: SCHED_FIFO priority 1-99 (0: normal) of the plant's or the controller's "
-                             "process (its thread_priority; ROLE plant or controller; e.g. plant=50)")
+                        help="realtime: SCHED_FIFO priority 1-99 of the plant's or the controller's loop threads "
+                             "(their thread_priority; ROLE plant or controller; default plant=60, controller=50; "
+                             "0: normal scheduling, e.g. plant=0)")
     parser.add_argument("--cpu-affinity", action="append", default=[], metavar="ROLE=CPU",
-                        help="realtime: pin the plant's or the controller's process to one CPU (-1: any)")
-    parser.add_argument("--lock-memory", action="store_true", help="realtime: mlockall in the plant and the controller")
+                        help="realtime: pin the plant's or the controller's loop thread to one CPU (-1: any)")
+    parser.add_argument("--lock-memory", action=argparse.BooleanOptionalAction, default=None,
+                        help="realtime: mlockall in the plant and the controller (default: on; --no-lock-memory: off)")
 
 
 def scheduling_from_args(args, mode: str | None = None) -> dict | None:
@@ -139,12 +143,14 @@ def scheduling_from_args(args, mode: str | None = None) -> dict | None:
     from vsc_ros.orchestration.plan import DEFAULT_SCHEDULING
     from vsc_ros.runtime.scheduling import check_cpu_affinity
 
-    if not (args.realtime_priority or args.cpu_affinity or args.lock_memory):
+    if not (args.realtime_priority or args.cpu_affinity or args.lock_memory is not None):
         return None
     if mode == "lockstep":
-        given = next(flag for flag, value in (("--realtime-priority", args.realtime_priority),
-                                              ("--cpu-affinity", args.cpu_affinity),
-                                              ("--lock-memory", args.lock_memory)) if value)
+        given = next((flag for flag, value in (("--realtime-priority", args.realtime_priority),
+                                               ("--cpu-affinity", args.cpu_affinity),
+                                               ("--lock-memory", args.lock_memory)) if value), None)
+        if given is None:   # --no-lock-memory alone: nothing to turn off in lockstep
+            return None
         raise CliError(f"{given} acts in realtime runs only (--mode realtime): lockstep waits for every command, "
                        f"there is no deadline to schedule for")
     scheduling = {role: dict(values) for role, values in DEFAULT_SCHEDULING.items()}
@@ -164,7 +170,7 @@ def scheduling_from_args(args, mode: str | None = None) -> dict | None:
                 except ValueError as error:
                     raise CliError(f"{flag} {item!r}: {error}") from None
             scheduling.setdefault(role, {})[key] = number
-    if args.lock_memory:
+    if args.lock_memory is not None:
         for role in ("plant", "controller"):
-            scheduling.setdefault(role, {})["lock_memory"] = True
+            scheduling.setdefault(role, {})["lock_memory"] = args.lock_memory
     return scheduling
