@@ -78,6 +78,11 @@ def _model_evaluation(model, states, rounds: int) -> dict:
         zero = np.zeros(model.model.nv)
         parts["pin.crba"] = lambda q, q_dot: pin.crba(model.model, model.data, q)
         parts["pin.rnea"] = lambda q, q_dot: pin.rnea(model.model, model.data, q, q_dot, zero)
+    return _median_us(parts, states, rounds)
+
+
+def _median_us(parts: dict, states, rounds: int) -> dict:
+    """name -> the median over ``rounds`` of the mean cost (us) of ``part(q, q_dot)`` over ``states``."""
     result = {}
     for name, part in parts.items():
         runs = []
@@ -102,16 +107,7 @@ def _law_parts(tvsc, model_smc, states, rounds: int) -> dict:
     parts = {"table_lookup": lambda q, q_dot: tables.nearest(q),
              "averaging": lambda q, q_dot: 0.5 * (previous + previous),
              "model_tau_mu": model_terms}
-    result = {}
-    for name, part in parts.items():
-        runs = []
-        for _ in range(rounds):
-            start = time.perf_counter()
-            for q, q_dot in states:
-                part(q, q_dot)
-            runs.append((time.perf_counter() - start) / len(states) * 1e6)
-        result[name] = float(np.median(runs))
-    return result
+    return _median_us(parts, states, rounds)
 
 
 def format_controller_table(report: dict) -> str:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 def cmd_robust_table(args, params) -> int:
     """``vsc-ros table --robust --vary ...``: the LP tables over the box, the summary, the file (``--out``)."""
-    from vsc_ros.cli.support import CliError, atomic_output, check_output_file
+    from vsc_ros.cli.support import CliError, atomic_output, check_output_file, write_or_print
     from vsc_ros.studies import design_lp
     from vsc_ros.studies.montecarlo import StudyError
 
@@ -34,12 +34,7 @@ def cmd_robust_table(args, params) -> int:
         text = {"text": tables.to_text, "csv": tables.to_csv}[args.format]()
         if args.format == "text":
             text = design_lp.format_robust(summary) + "\n\n" + text
-    if out is not None:
-        with atomic_output(out) as handle:
-            handle.write(text if text.endswith("\n") else text + "\n")
-        print(f"tables written to {args.out}")
-    else:
-        print(text)
+    write_or_print(text, out, args.out)
     return 0
 
 

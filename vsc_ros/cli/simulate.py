@@ -9,7 +9,7 @@ import json
 import math
 from pathlib import Path
 
-from vsc_ros.cli.support import CliError, atomic_output, check_output_file, format_summary
+from vsc_ros.cli.support import CliError, atomic_output, check_output_file, format_summary, write_or_print
 
 
 # --- vsc-ros table ------------------------------------------------------------------------------
@@ -136,12 +136,7 @@ def cmd_table(args) -> int:
         print(f"tables saved to {args.out}")
         return 0
     text = {"text": tables.to_text, "csv": tables.to_csv, "json": tables.to_json}[args.format]()
-    if out:
-        with atomic_output(out, "w", "--out") as handle:
-            handle.write(text if text.endswith("\n") else text + "\n")
-        print(f"tables written to {args.out}")
-    else:
-        print(text)
+    write_or_print(text, out or None, args.out)
     return 0
 
 

@@ -113,6 +113,16 @@ def atomic_output(path: Path, mode: str = "w", option: str = "", **open_args):
         raise CliError(str(error)) from None
 
 
+def write_or_print(text: str, out: Path | None, shown: str, what: str = "tables") -> None:
+    """``text`` (one final newline) into ``out`` (:func:`atomic_output`) with a line saying so, or to stdout."""
+    if out is None:
+        print(text)
+        return
+    with atomic_output(out, "w", "--out") as handle:
+        handle.write(text if text.endswith("\n") else text + "\n")
+    print(f"{what} written to {shown}")
+
+
 def periods_text(timing: dict) -> str:
     """``fresh commands 97.12 % (stale 2.50 %, skipped 0.38 %, 12 overruns)``:
     :func:`vsc_ros.ros.health.period_counts`."""
