@@ -6,6 +6,7 @@ sleeps), and stops the processes with SIGINT at the end, checking that they exit
 """
 from __future__ import annotations
 
+import gc
 import itertools
 import json
 import os
@@ -708,12 +709,23 @@ def test_late_commands_do_not_brake_the_arm_missing_ones_do(ros):
     process, link = start_plant(ros, "-p", "on_command_timeout:=brake", "-p", "brake_timeout_periods:=200")
     late = np.array([1.0, -2.0])   # stamped k = 1, 2, ...: never the stamp of the period's state
     k = 0
-    until = time.monotonic() + 1.0   # 1,000 periods without a fresh command, 5 times the timeout
-    while time.monotonic() < until:
-        k += 1
-        link.send(late, k)
-        last_command = time.monotonic()   # when the last command left (the spin after it is not part of it)
-        ros.spin_for(0.005)
+    sent = []
+    # no garbage collection while sending: late in a full suite the test process is large and a full collection
+    # can pause it for a good part of the 0.2 s timeout (a full-suite rehearsal braked here once, 2026-12-24)
+    gc.collect()
+    gc.disable()
+    try:
+        until = time.monotonic() + 1.0   # 1,000 periods without a fresh command, 5 times the timeout
+        while time.monotonic() < until:
+            k += 1
+            link.send(late, k)
+            last_command = time.monotonic()   # when the last command left (the spin after it is not part of it)
+            sent.append(last_command)
+            ros.spin_for(0.005)
+    finally:
+        gc.enable()
+    # the harness's own pauses, apart: a gap this long between two sends is the harness, not the plant's rule
+    assert max(np.diff(sent)) < 0.1, f"the harness paused {max(np.diff(sent)):.3f} s between two commands"
     records = [m for t, m in link.applied if t <= last_command]
     first = next(i for i, m in enumerate(records) if np.array_equal(np.array(m.effort), late))
     during = records[first:]   # from the first period the late command took effect

@@ -174,14 +174,15 @@ def test_a_gain_set_during_a_realtime_run_is_logged_recorded_and_analysed_and_a_
         pass   # a free domain, handed to the run (which reserves it again)
     bag = tmp_path / "bag"
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    # 10 s, not 6: three ros2 CLIs (seconds each to start and find the node on 2 cores) before the run ends
-    run = subprocess.Popen([VSC_ROS, "run", SCENARIO, "--mode", "realtime", "--duration", "10", "--domain-id",
+    # 30 s: four ros2 CLIs (seconds each to start and find the node on 2 cores, asked again when they miss it)
+    # before the run ends; at 10 s a full-suite rehearsal once ran out (2026-12-24: "Node not found")
+    run = subprocess.Popen([VSC_ROS, "run", SCENARIO, "--mode", "realtime", "--duration", "30", "--domain-id",
                             str(domain), "--out", str(bag), "--no-figures",
                             # three ros2 CLIs beside the graph on 2 cores may starve it: judged by what it records
                             "--allow-degraded"], stdout=subprocess.PIPE,
                            stderr=subprocess.STDOUT, text=True, env=env, cwd=REPO)
     try:
-        # the progress line's "simulated   1.00 / 10.00 s": the arm is 1 s into the run; ros2 param set takes a
+        # the progress line's "simulated   1.00 / 30.00 s": the arm is 1 s into the run; ros2 param set takes a
         # second to find the node
         seen = ""
         while "simulated   1.00" not in seen:
@@ -191,17 +192,16 @@ def test_a_gain_set_during_a_realtime_run_is_logged_recorded_and_analysed_and_a_
         from concurrent.futures import ThreadPoolExecutor
 
         before = time.time_ns()
-        accepted = _jazzy(domain, 'ros2 param set --no-daemon --timeout 5 /tvsc_controller sliding_mode.beta '
-                                  '"[60.0, 60.0]"')
+        set_param = "ros2 param set --no-daemon --spin-time 3 --timeout 5 /tvsc_controller"
+        accepted = _jazzy(domain, f'{set_param} sliding_mode.beta "[60.0, 60.0]"')
         after = time.time_ns()
         assert "Set parameter successful" in accepted.stdout, accepted.stdout + accepted.stderr
         # the refusals at once (a ros2 CLI takes seconds to start and find the node on 2 cores); duration: the
         # plant owns the run length, the controller would ignore it
         with ThreadPoolExecutor(3) as pool:
             wrong, clock, length = pool.map(lambda command: _jazzy(domain, command), [
-                'ros2 param set --no-daemon --timeout 5 /tvsc_controller sliding_mode.beta "[1.0, 2.0, 3.0]"',
-                "ros2 param set --no-daemon --timeout 5 /tvsc_controller use_sim_time true",
-                "ros2 param set --no-daemon --timeout 5 /tvsc_controller duration 20.0"])
+                f'{set_param} sliding_mode.beta "[1.0, 2.0, 3.0]"', f"{set_param} use_sim_time true",
+                f"{set_param} duration 20.0"])
         said = wrong.stdout + wrong.stderr
         assert "Setting parameter failed: sliding_mode.beta needs 2 values (one per joint) or one, got 3" in said, said
         said = clock.stdout + clock.stderr
