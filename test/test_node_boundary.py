@@ -706,7 +706,11 @@ def test_late_commands_do_not_brake_the_arm_missing_ones_do(ros):
     as a loaded controller's are) hold the arm with the latest command past brake_timeout_periods; once they
     stop, the brakes engage after brake_timeout_periods (zero effort applied, zero velocity) and not before.
     The timeout is 200 periods so that this harness, sending every 5 ms, never pauses that long by itself."""
-    process, link = start_plant(ros, "-p", "on_command_timeout:=brake", "-p", "brake_timeout_periods:=200")
+    # thread_priority 0: this harness plays the controller at normal scheduling; beside the plant's default
+    # SCHED_FIFO 60 loop on 2 cores it lost whole periods late in the full suite (2 of 2 fresh-clone rehearsals
+    # of 2026-12-24, never alone) and the brakes engaged for the harness's pause, not for the plant's rule
+    process, link = start_plant(ros, "-p", "on_command_timeout:=brake", "-p", "brake_timeout_periods:=200",
+                                "-p", "thread_priority:=0")
     late = np.array([1.0, -2.0])   # stamped k = 1, 2, ...: never the stamp of the period's state
     k = 0
     sent = []
