@@ -7,20 +7,12 @@ from pathlib import Path
 
 import pytest
 
+from helpers import assert_one_line_refusal as refused
 from helpers import vsc
 
 ROOT = Path(__file__).resolve().parents[1]
 CPUS = sorted(os.sched_getaffinity(0))
 NOT_OURS = max(CPUS) + 1   # a CPU this process may not run on (on the 2-CPU machine here: 2)
-
-
-def refused(result, *words):
-    assert result.returncode == 2, (result.returncode, result.stdout, result.stderr)
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
-    for word in words:
-        assert word in lines[0], lines[0]
-    return lines[0]
 
 
 def scenario_file(path: Path, **values) -> Path:

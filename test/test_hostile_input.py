@@ -11,16 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from helpers import VSC, vsc
+from helpers import VSC, assert_one_line_refusal, vsc
 from test_node_boundary import ros  # noqa: F401  (the fixture: one ROS domain, real node processes)
-
-
-def assert_one_line_refusal(result, *words):
-    assert result.returncode == 2, (result.returncode, result.stdout, result.stderr)
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
-    for word in words:
-        assert word in lines[0], lines[0]
 
 
 def tree(path: Path) -> dict:
