@@ -705,12 +705,14 @@ def test_late_commands_do_not_brake_the_arm_missing_ones_do(ros):
     """on_command_timeout brake: commands that keep coming but never answer the period's state (each one late,
     as a loaded controller's are) hold the arm with the latest command past brake_timeout_periods; once they
     stop, the brakes engage after brake_timeout_periods (zero effort applied, zero velocity) and not before.
-    The timeout is 200 periods so that this harness, sending every 5 ms, never pauses that long by itself."""
-    # thread_priority 0: this harness plays the controller at normal scheduling; beside the plant's default
-    # SCHED_FIFO 60 loop on 2 cores it lost whole periods late in the full suite (2 of 2 fresh-clone rehearsals
-    # of 2026-12-24, never alone) and the brakes engaged for the harness's pause, not for the plant's rule
-    process, link = start_plant(ros, "-p", "on_command_timeout:=brake", "-p", "brake_timeout_periods:=200",
-                                "-p", "thread_priority:=0")
+    The timeout is 200 periods so that this harness, sending every 5 ms, never pauses that long by itself.
+
+    Records are told apart by their stamps (the start of their period, t_0 + k Ts on the system clock the
+    harness reads too), not by when the harness took them: late in a full suite this Python process takes
+    ~/applied_effort more slowly than 1 kHz, so by the last send it had not yet taken a single record of the
+    late command (2 of 2 fresh-clone rehearsals and CI of 2026-12-24 failed so, with the plant at SCHED_FIFO
+    and without)."""
+    process, link = start_plant(ros, "-p", "on_command_timeout:=brake", "-p", "brake_timeout_periods:=200")
     late = np.array([1.0, -2.0])   # stamped k = 1, 2, ...: never the stamp of the period's state
     k = 0
     sent = []
@@ -723,34 +725,42 @@ def test_late_commands_do_not_brake_the_arm_missing_ones_do(ros):
         while time.monotonic() < until:
             k += 1
             link.send(late, k)
-            last_command = time.monotonic()   # when the last command left (the spin after it is not part of it)
+            # when the last command left, on both clocks (the spin after it is not part of it)
+            last_command, last_command_ns = time.monotonic(), time.time_ns()
             sent.append(last_command)
             ros.spin_for(0.005)
     finally:
         gc.enable()
     # the harness's own pauses, apart: a gap this long between two sends is the harness, not the plant's rule
     assert max(np.diff(sent)) < 0.1, f"the harness paused {max(np.diff(sent)):.3f} s between two commands"
-    records = [m for t, m in link.applied if t <= last_command]
-    first = next(i for i, m in enumerate(records) if np.array_equal(np.array(m.effort), late))
+
+    def braked_after_stop():
+        """The first record of a period that began after the last send with zero effort and zero velocity,
+        once the records of 50 ms after it are in (and with them every record before it: reliable, in order)."""
+        later = [(t, m) for t, m in link.applied if stamp_ns(m) > last_command_ns]
+        zero = [(t, m) for t, m in later if np.all(np.array(m.effort) == 0.0) and np.all(np.array(m.velocity) == 0.0)]
+        return zero[0] if zero and stamp_ns(later[-1][1]) > stamp_ns(zero[0][1]) + 50_000_000 else None
+
+    braked_taken, braked = ros.spin_until(braked_after_stop, 10.0, "brakes engaged after the commands stopped")
+    records = [m for _, m in link.applied if stamp_ns(m) <= last_command_ns]   # periods begun before the last send
+    lag = max(t - stamp_ns(m) / 1e9 + (last_command_ns / 1e9 - last_command) for t, m in link.applied)
+    first = next((i for i, m in enumerate(records) if np.array_equal(np.array(m.effort), late)), None)
+    assert first is not None, (f"no period before the last send applied the late command ({len(records)} records, "
+                               f"efforts {sorted({tuple(m.effort) for m in records})}, harness lag up to {lag:.3f} s)")
     during = records[first:]   # from the first period the late command took effect
     assert len(during) > 100, len(during)
     # every period held the late command: none braked (the old rule, 200 periods without a fresh command,
     # braked from 0.2 s on)
     assert all(np.array_equal(np.array(m.effort), late) for m in during), \
         sorted({tuple(m.effort) for m in during})
-
-    def braked_after_stop():
-        records = [(t, m) for t, m in link.applied if t > last_command]
-        zero = [t for t, m in records if np.all(np.array(m.effort) == 0.0) and np.all(np.array(m.velocity) == 0.0)]
-        return zero[0] if zero and any(t > zero[0] + 0.05 for t, _ in records) else None
-
-    first_braked = ros.spin_until(braked_after_stop, 5.0, "brakes engaged after the commands stopped")
     # not before the 200 periods (0.2 s) without any command had gone by, counted from the send of the last one
     # (delivery both ways only adds); the plant counts whole periods from the one the command arrived in, so the
-    # 200th ends up to one period less than 0.2 s after the arrival. Measured from the end of the harness's spin
-    # after the send (up to 5 ms later), this was 0.1983-0.1995 s in 3 of 3 runs of the untouched tree.
-    assert first_braked - last_command > 0.2 - PERIOD_NS / 1e9, first_braked - last_command
-    after = [m for t, m in link.applied if t >= first_braked]
+    # 200th ends up to one period less than 0.2 s after the arrival. Measured on the harness's clock when it took
+    # the record (its lag only adds), this was 0.1983-0.1995 s in 3 of 3 runs of the untouched tree.
+    assert braked_taken - last_command > 0.2 - PERIOD_NS / 1e9, braked_taken - last_command
+    # and not long after: the period the brakes engaged in began within 0.2 s + delivery of the last send
+    assert stamp_ns(braked) - last_command_ns < 0.5e9, (stamp_ns(braked) - last_command_ns) / 1e9
+    after = [m for _, m in link.applied if stamp_ns(m) >= stamp_ns(braked)]
     assert all(np.all(np.array(m.effort) == 0.0) for m in after)
     positions = {tuple(m.position) for m in after}
     assert len(positions) == 1, "the arm moved while braked"
