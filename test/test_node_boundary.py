@@ -707,28 +707,41 @@ def test_late_commands_do_not_brake_the_arm_missing_ones_do(ros):
     stop, the brakes engage after brake_timeout_periods (zero effort applied, zero velocity) and not before.
     The timeout is 200 periods so that this harness, sending every 5 ms, never pauses that long by itself.
 
-    Records are told apart by their stamps (the start of their period, t_0 + k Ts on the system clock the
-    harness reads too), not by when the harness took them: late in a full suite this Python process takes
-    ~/applied_effort more slowly than 1 kHz, so by the last send it had not yet taken a single record of the
-    late command (2 of 2 fresh-clone rehearsals and CI of 2026-12-24 failed so, with the plant at SCHED_FIFO
-    and without)."""
-    process, link = start_plant(ros, "-p", "on_command_timeout:=brake", "-p", "brake_timeout_periods:=200")
+    The late commands go out from the moment the plant's command input is matched, before its loop starts: a
+    plant that got no command at all for 200 periods from its start brakes, as it should, and only a fresh
+    command releases it, which this harness never sends. (The test used to send its first command only after
+    ten records and a gc.collect(): late in a full suite that collection took longer than 0.2 s, so the plant
+    had braked at its start and applied zero to all 1,232 periods of the late commands: 3 of 3 fresh-clone runs
+    and CI of 2026-12-24, never alone.) Records are told apart by their stamps (the start of their period,
+    t_0 + k Ts on the system clock the harness reads too), not by when the harness took them."""
     late = np.array([1.0, -2.0])   # stamped k = 1, 2, ...: never the stamp of the period's state
     k = 0
     sent = []
     # no garbage collection while sending: late in a full suite the test process is large and a full collection
-    # can pause it for a good part of the 0.2 s timeout (a full-suite rehearsal braked here once, 2026-12-24)
+    # can pause it for a good part of the 0.2 s timeout (and did, before the first command: above)
     gc.collect()
     gc.disable()
     try:
-        until = time.monotonic() + 1.0   # 1,000 periods without a fresh command, 5 times the timeout
-        while time.monotonic() < until:
+        process = ros.start("plant_sim", "-p", "mode:=realtime", "-p", "duration:=30.0", "-p",
+                            "applied_effort_every:=1", "-p", "on_command_timeout:=brake", "-p",
+                            "brake_timeout_periods:=200")
+        link = PlantLink(ros)
+        ros.spin_until(lambda: (link.command_pub.get_subscription_count() >= 1
+                                and link.state_sub.get_publisher_count() >= 1),
+                       DISCOVERY_S + 10, "plant_sim's endpoints matched")
+        until = None   # 1,000 periods of late commands once the plant runs: 5 times the timeout
+        deadline = time.monotonic() + DISCOVERY_S
+        while until is None or time.monotonic() < until:
+            assert time.monotonic() < deadline, "plant_sim applying effort"
             k += 1
             link.send(late, k)
             # when the last command left, on both clocks (the spin after it is not part of it)
             last_command, last_command_ns = time.monotonic(), time.time_ns()
-            sent.append(last_command)
+            if until is not None:
+                sent.append(last_command)
             ros.spin_for(0.005)
+            if until is None and len(link.applied) > 10:
+                until = time.monotonic() + 1.0
     finally:
         gc.enable()
     # the harness's own pauses, apart: a gap this long between two sends is the harness, not the plant's rule
@@ -764,6 +777,34 @@ def test_late_commands_do_not_brake_the_arm_missing_ones_do(ros):
     assert all(np.all(np.array(m.effort) == 0.0) for m in after)
     positions = {tuple(m.position) for m in after}
     assert len(positions) == 1, "the arm moved while braked"
+    assert process.popen.poll() is None
+
+
+def test_a_command_before_the_realtime_start_is_refused_and_the_plant_runs_on(ros):
+    """A command that comes while the realtime plant still waits for its graph (no t_0 yet, so no state of the run
+    to answer) is refused with its reason and never applied; the plant starts once the graph is there. Such a
+    command used to end the plant with a TypeError traceback (its stamp_of before t_0)."""
+    process = ros.start("plant_sim", "-p", "mode:=realtime", "-p", "duration:=30.0", "-p", "applied_effort_every:=1")
+    qos = topics.sample_qos()
+    state_sub = ros.node.create_subscription(JointState, topics.JOINT_STATES, lambda _: None, qos)
+    command_pub = ros.node.create_publisher(JointState, topics.EFFORT_COMMAND, qos)
+    applied = ros.collect(JointState, topics.APPLIED_EFFORT,
+                          QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
+    ros.spin_until(lambda: command_pub.get_subscription_count() >= 1 and state_sub.get_publisher_count() >= 1,
+                   DISCOVERY_S + 10, "plant_sim's endpoints matched")
+    early = JointState(name=JOINTS, effort=[3.0, -4.0])   # no reference publisher yet: the plant cannot start
+    for k in range(1, 51):
+        early.header.stamp.nanosec = k * PERIOD_NS
+        command_pub.publish(early)
+        ros.spin_for(0.01)
+    assert process.popen.poll() is None, process.stderr()[-3000:]
+    assert not applied, "the plant ran without a reference publisher"
+    key = f"{topics.EFFORT_COMMAND}: a command before the run's start (no state to answer yet)"
+    ros.node.create_publisher(JointTrajectory, topics.REFERENCE, topics.reference_qos())   # now it can start
+    ros.wait_diagnostics("plant_sim", lambda s, v: json.loads(v["rejected"]).get(key, 0) >= 1, timeout=DISCOVERY_S,
+                         what=f"rejected[{key!r}] >= 1")
+    ros.spin_until(lambda: len(applied) > 100, DISCOVERY_S, "plant_sim applying effort")
+    assert all(np.all(np.array(m.effort) == 0.0) for _, m in applied), "a command from before the start was applied"
     assert process.popen.poll() is None
 
 

@@ -37,7 +37,7 @@ from vsc_ros.ros import protocol
 from vsc_ros.ros.controller_report import controller_diagnostics, controller_report
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, RejectCounter, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
-from vsc_ros.ros.messages import JointStateCodec, ns_to_stamp, state_vectors
+from vsc_ros.ros.messages import JointStateCodec, state_vectors
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
 from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.reference_buffer import ReferenceBuffer
@@ -157,7 +157,7 @@ class ControllerNode(Node):
         self._array.layout.dim = [MultiArrayDimension(label="joints", size=self.n, stride=self.n)]
         self.codec = JointStateCodec(self.joint_names)   # joint_states in, effort_command out, as CDR bytes
         self._zeros = [0.0] * self.n
-        self._signals: dict[tuple, JointState] = {}
+        self._signals: dict[tuple, tuple[JointStateCodec, list]] = {}   # per set of signal names: codec, zeros
         self.received = {"joint_states": 0, "reference": 0}
         self.started_wall = time.monotonic()
         self.arrived_ns: int | None = None   # when the states being handled arrived (on_state_bytes)
@@ -352,15 +352,15 @@ class ControllerNode(Node):
             return
         values, compute_us = signals
         layout = tuple(values)
-        message = self._signals.get(layout)
-        if message is None:   # one message per set of signal names, its names and padding built once
+        encoding = self._signals.get(layout)
+        if encoding is None:   # one codec per set of signal names: the names' CDR block built once
             names = [f"{name}.{joint}" for name in layout for joint in self.joint_names] + ["compute_time_us"]
-            message = JointState(name=names, velocity=[0.0] * len(names), effort=[0.0] * len(names))
-            self._signals[layout] = message
+            encoding = self._signals[layout] = (JointStateCodec(names), [0.0] * len(names))
+        codec, zeros = encoding
+        # the bytes rclpy would make of the message (a test holds them equal), without its conversion of a
+        # message object every period: that conversion was the larger part of the node's cost beyond the law
         data = np.concatenate([*values.values(), [compute_us]]).tolist()
-        message.position = data
-        ns_to_stamp(stamp, message.header.stamp)
-        self.signals_publisher.publish(message)
+        self.signals_publisher.publish(codec.encode(stamp, data, zeros, zeros))
         self.published["signals"] += 1
 
     # --- stale state ----------------------------------------------------------------------------

@@ -186,6 +186,8 @@ class PlantSim(PlantSafeStop, Node):
 
     def _accept(self, stamp_ns, effort) -> None:
         now = time.monotonic()
+        if self.start_ns is None:   # realtime before t_0: no state of this run to answer yet (it crashed stamp_of)
+            return self.rejects.reject(self.command_topic, "a command before the run's start (no state to answer yet)")
         if stamp_ns is None:  # ros2_control-style: answers the latest state, whichever it was
             self.fresh_array_command = True
             if self.state_sent_wall:
@@ -194,8 +196,7 @@ class PlantSim(PlantSafeStop, Node):
             if stamp_ns == self.last_applied_stamp:
                 return  # a second answer to a re-sent state: already applied
             sent = self.state_sent_wall.pop(stamp_ns, None)
-            current = self.stamp_of(self.integrator.step_index)
-            if sent is None and self.mode == "lockstep" and stamp_ns != current:
+            if sent is None and self.mode == "lockstep" and stamp_ns != self.stamp_of(self.integrator.step_index):
                 self.rejects.reject(topics.EFFORT_COMMAND, f"stale or unknown stamp: {stamp_ns} ns")
                 return
             if sent is not None:
