@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -57,8 +58,8 @@ sys.exit(runtime.run_node(Idle))
 """
 
 
-def _run_and_interrupt(how: str, domain: int) -> tuple[int, str, str, float]:
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+def _run_and_interrupt(how: str, domain: int, **extra: str) -> tuple[int, str, str, float]:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", **extra)
     process = subprocess.Popen([sys.executable, "-c", NODE, how], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True, env=env)
     try:
@@ -93,3 +94,28 @@ def test_a_node_whose_teardown_hangs_still_ends_after_its_report_with_its_own_st
     assert "Timeout (0:00:03)!" in stderr and re.search(r'File "<string>", line \d+ in hang', stderr), stderr
     assert "in run_nodes" in stderr, stderr
     assert TEARDOWN_TIMEOUT_S + TEARDOWN_EXIT_AFTER_DUMP_S <= took < 15.0, took   # launch's SIGKILL comes at 15 s
+
+
+def test_a_hung_teardown_prints_every_threads_native_stack_before_its_exit():
+    """The native stacks of the hung process, printed by a command that libc's ``system`` runs on a timer's
+    thread while the main thread holds the GIL: here a stand-in command that reads the process's own threads
+    from /proc (what it prints is the hung process's, not a copy's), and gdb's backtrace where gdb is installed
+    (.ci/run installs it)."""
+    from vsc_ros.runtime.teardown import NATIVE_STACKS_S, NATIVE_STACKS_VARIABLE, TEARDOWN_TIMEOUT_S
+
+    stand_in = "echo NATIVE-STACKS-OF {pid}: $(ls /proc/{pid}/task | wc -l) threads"
+    with reserved_domain(None, environ={}) as domain:
+        code, stdout, stderr, took = _run_and_interrupt("gil_held", domain, **{NATIVE_STACKS_VARIABLE: stand_in})
+    assert code == 0, (code, stderr)
+    found = re.search(r"NATIVE-STACKS-OF (\d+): (\d+) threads", stderr)
+    assert found and int(found[2]) > 1, stderr   # rclpy's and Fast DDS's threads beside the main one
+    assert stderr.index("Timeout (0:00:03)!") < found.start(), stderr   # after the Python stacks
+    assert TEARDOWN_TIMEOUT_S + NATIVE_STACKS_S <= took < 15.0, took
+    if shutil.which("gdb") is None:
+        return
+    with reserved_domain(None, environ={}) as domain:
+        code, stdout, stderr, took = _run_and_interrupt("gil_held", domain)
+    assert code == 0, (code, stderr)
+    # gdb's backtrace of the main thread names the C call it hangs in (libc's sleep, called with the GIL held)
+    assert re.search(r"Thread 1 .*\n(#\d+ .*\n)*#\d+ .*sleep", stderr), stderr[-4000:]
+    assert took < 15.0, took

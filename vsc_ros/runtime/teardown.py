@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import ctypes
 import faulthandler
+import os
+import shlex
+import shutil
 import sys
 from contextlib import contextmanager
 
@@ -17,6 +20,14 @@ from vsc_ros.runtime.process import LIBC
 TEARDOWN_TIMEOUT_S = 3.0
 #: from faulthandler's stack dump to the process's exit, when the teardown hangs
 TEARDOWN_EXIT_AFTER_DUMP_S = 0.3
+#: the time given to the native stacks' command (gdb attaching, every thread's backtrace) before the exit
+NATIVE_STACKS_S = 4.0
+#: the command that prints every thread's native stack when the teardown hangs ({pid}: this process);
+#: unset: gdb where installed; empty: none
+NATIVE_STACKS_VARIABLE = "VSC_ROS_NATIVE_STACKS"
+_GDB_STACKS = "{gdb} -p {pid} -batch -nx -ex 'info threads' -ex 'thread apply all bt'"
+#: the commands of armed timers, kept for the process's life: a timer that fired reads them on its own thread
+_COMMANDS: list = []
 
 
 class _Timespec(ctypes.Structure):
@@ -34,13 +45,13 @@ class _Sigevent(ctypes.Structure):
                 ("_pad", ctypes.c_byte * 32)]
 
 
-def _exit_timer(code: int, after_s: float):
-    """A POSIX timer whose expiry calls ``_exit(code)`` on a thread of its own (``SIGEV_THREAD``): it needs no
-    GIL, so it ends a process whose main thread hangs in a C call that holds it. The timer (``timer_delete``
-    disarms it), or None where the C library has none (then nothing is armed)."""
+def _c_call_timer(function, argument: int | None, after_s: float):
+    """A POSIX timer whose expiry calls the C ``function(argument)`` on a thread of its own (``SIGEV_THREAD``):
+    it needs no GIL, so it acts in a process whose main thread hangs in a C call that holds it. The timer
+    (``timer_delete`` disarms it), or None where the C library has none (then nothing is armed)."""
     try:
-        event = _Sigevent(sigev_value=code or None, sigev_notify=2,   # SIGEV_THREAD: call the function
-                          sigev_notify_function=ctypes.cast(LIBC._exit, ctypes.c_void_p).value)
+        event = _Sigevent(sigev_value=argument or None, sigev_notify=2,   # SIGEV_THREAD: call the function
+                          sigev_notify_function=ctypes.cast(function, ctypes.c_void_p).value)
         timer = ctypes.c_void_p()
         if LIBC.timer_create(1, ctypes.byref(event), ctypes.byref(timer)) != 0:   # CLOCK_MONOTONIC
             return None
@@ -54,6 +65,24 @@ def _exit_timer(code: int, after_s: float):
         return None
 
 
+def _exit_timer(code: int, after_s: float):
+    """``_exit(code)`` after ``after_s`` (:func:`_c_call_timer`)."""
+    return _c_call_timer(LIBC._exit, code, after_s)
+
+
+def native_stacks_command() -> str | None:
+    """The shell command that prints this process's native stacks to its stderr (``VSC_ROS_NATIVE_STACKS`` with
+    ``{pid}``; unset: gdb's backtrace of every thread where gdb is installed), or None."""
+    command = os.environ.get(NATIVE_STACKS_VARIABLE)
+    if command is None:
+        gdb = shutil.which("gdb")
+        command = _GDB_STACKS.format(gdb=shlex.quote(gdb), pid="{pid}") if gdb else ""
+    if not command.strip():
+        return None
+    # the command's own output to our stderr, its diagnostics (gdb's chatter) dropped
+    return f"( {command.format(pid=os.getpid())} ) 1>&2 2>/dev/null"
+
+
 @contextmanager
 def bounded_teardown(code: int, timeout_s: float = TEARDOWN_TIMEOUT_S,
                      exit_after_dump_s: float = TEARDOWN_EXIT_AFTER_DUMP_S):
@@ -65,8 +94,11 @@ def bounded_teardown(code: int, timeout_s: float = TEARDOWN_TIMEOUT_S,
     ``destroy_when_not_in_use()`` of
     the node's handle (rcl/rmw's node teardown), holding the GIL, so no Python thread could run. Cause not
     found. The node's work is done by then (reports printed, the bag closed), so: after ``timeout_s``
-    faulthandler dumps every thread's stack to stderr (C-level, no GIL needed; for whoever looks next), and
-    ``exit_after_dump_s`` later a POSIX timer's own thread calls ``_exit(code)``: the node's own status.
+    faulthandler dumps every thread's Python stack to stderr (no GIL needed), then the native stacks of every
+    thread (:func:`native_stacks_command`, run by libc's ``system`` on a timer's thread: the Python stacks end
+    in the C call that hangs, the native ones say on which lock and who holds it; for whoever looks next), and
+    ``exit_after_dump_s`` later (plus :data:`NATIVE_STACKS_S` with native stacks) a POSIX timer's own thread
+    calls ``_exit(code)``: the node's own status.
     """
     dumping = False
     try:
@@ -75,11 +107,18 @@ def bounded_teardown(code: int, timeout_s: float = TEARDOWN_TIMEOUT_S,
     # no stderr (a daemon, an embedding host): the exit alone
     except (AttributeError, OSError, RuntimeError, ValueError):
         pass
-    timer = _exit_timer(code, timeout_s + exit_after_dump_s)
+    command = native_stacks_command() if dumping else None
+    command_buffer = ctypes.create_string_buffer(command.encode()) if command else None
+    if command_buffer is not None:
+        _COMMANDS.append(command_buffer)
+    stacks_timer = (_c_call_timer(LIBC.system, ctypes.addressof(command_buffer), timeout_s + 0.05)
+                    if command_buffer is not None else None)
+    timer = _exit_timer(code, timeout_s + exit_after_dump_s + (NATIVE_STACKS_S if stacks_timer else 0.0))
     try:
         yield
     finally:
-        if timer is not None:
-            LIBC.timer_delete(timer)
+        for armed in (timer, stacks_timer):
+            if armed is not None:
+                LIBC.timer_delete(armed)
         if dumping:
             faulthandler.cancel_dump_traceback_later()
