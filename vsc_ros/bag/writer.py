@@ -124,9 +124,8 @@ class BagWriter:
     :param max_bag_duration_ns: split: start the next file before a message whose log time is more
         than this after the current file's first message (0: never), as ``--max-bag-duration``.
 
-    Every file of a split bag is a finished MCAP of its own (all schemas and channels, summary,
-    footer); ``metadata.yaml`` lists them in order, so rosbag2, rosbags and :mod:`vsc_ros.bag.reader`
-    read the bag as one.
+    Every file of a split bag is a finished MCAP of its own (all schemas and channels, summary, footer);
+    ``metadata.yaml`` lists them in order, so rosbag2, rosbags and :mod:`vsc_ros.bag.reader` read the bag as one.
     """
 
     def __init__(
@@ -385,6 +384,9 @@ class BagWriter:
         write_metadata_yaml(self.bag_dir, self._bag_info(closed), fsync=self.fsync)
 
 
+IDLE_DRAIN_S = 0.1   #: the background writer's wake period while nothing comes (s)
+
+
 class BackgroundWriter:
     """Hands messages to a :class:`BagWriter` on a thread of its own, in batches.
 
@@ -424,7 +426,10 @@ class BackgroundWriter:
                     self.error = error
 
     def _drain_loop(self) -> None:
-        while not self._stop.wait(self._period_s):
+        # idle (nothing came since the last wake), a wake every IDLE_DRAIN_S: 100 Hz wakes cost an idle recorder
+        period = self._period_s   # 0.012 core here, a third of its idle CPU; what comes meanwhile waits in memory
+        while not self._stop.wait(period):
+            period = self._period_s if self._pending else max(self._period_s, IDLE_DRAIN_S)
             self._drain()
 
     @property
