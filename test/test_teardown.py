@@ -96,11 +96,23 @@ def test_a_node_whose_teardown_hangs_still_ends_after_its_report_with_its_own_st
     assert TEARDOWN_TIMEOUT_S + TEARDOWN_EXIT_AFTER_DUMP_S <= took < 15.0, took   # launch's SIGKILL comes at 15 s
 
 
+def _gdb_attaches_to_its_parent() -> bool:
+    """gdb is installed and may attach to the process that started it (the hung node runs it through ``system``):
+    Yama's ptrace_scope 1 (Ubuntu's default) forbids that, a container without ptrace too."""
+    gdb = shutil.which("gdb")
+    if gdb is None:
+        return False
+    probe = ("import os, subprocess, sys; print(subprocess.run([sys.argv[1], '-p', str(os.getpid()), '-batch', "
+             "'-nx', '-ex', 'info threads'], capture_output=True, text=True, timeout=60).stdout)")
+    out = subprocess.run([sys.executable, "-c", probe, gdb], capture_output=True, text=True, timeout=90).stdout
+    return re.search(r"^\*?\s*1\s+Thread ", out, re.MULTILINE) is not None
+
+
 def test_a_hung_teardown_prints_every_threads_native_stack_before_its_exit():
     """The native stacks of the hung process, printed by a command that libc's ``system`` runs on a timer's
     thread while the main thread holds the GIL: here a stand-in command that reads the process's own threads
     from /proc (what it prints is the hung process's, not a copy's), and gdb's backtrace where gdb is installed
-    (.ci/run installs it)."""
+    (.ci/run installs it) and may attach."""
     from vsc_ros.runtime.teardown import NATIVE_STACKS_S, NATIVE_STACKS_VARIABLE, TEARDOWN_TIMEOUT_S
 
     stand_in = "echo NATIVE-STACKS-OF {pid}: $(ls /proc/{pid}/task | wc -l) threads"
@@ -111,7 +123,8 @@ def test_a_hung_teardown_prints_every_threads_native_stack_before_its_exit():
     assert found and int(found[2]) > 1, stderr   # rclpy's and Fast DDS's threads beside the main one
     assert stderr.index("Timeout (0:00:03)!") < found.start(), stderr   # after the Python stacks
     assert TEARDOWN_TIMEOUT_S + NATIVE_STACKS_S <= took < 15.0, took
-    if shutil.which("gdb") is None:
+    if not _gdb_attaches_to_its_parent():
+        print("\nno gdb here that may attach to its parent process: its backtrace not checked")
         return
     with reserved_domain(None, environ={}) as domain:
         code, stdout, stderr, took = _run_and_interrupt("gil_held", domain)
