@@ -358,7 +358,7 @@ class ControllerNode(Node):
             encoding = self._signals[layout] = (JointStateCodec(names), [0.0] * len(names))
         codec, zeros = encoding
         # the bytes rclpy would make of the message (a test holds them equal), without its conversion of a
-        # message object every period: that conversion was the larger part of the node's cost beyond the law
+        # message object every period (JointStateCodec: publishing bytes saves about a third of a publish's CPU)
         data = np.concatenate([*values.values(), [compute_us]]).tolist()
         self.signals_publisher.publish(codec.encode(stamp, data, zeros, zeros))
         self.published["signals"] += 1
