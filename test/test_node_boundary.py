@@ -527,7 +527,7 @@ class PlantLink:
     """What the realtime plant waits for (a joint_states listener, effort_command and reference talkers)
     and what it publishes."""
 
-    def __init__(self, ros: Harness, interface: str = "stamped"):
+    def __init__(self, ros: Harness, interface: str = "stamped", reference: bool = True):
         self.ros = ros
         self.interface = interface
         qos = topics.sample_qos()
@@ -539,17 +539,25 @@ class PlantLink:
         self.state_sub = ros.node.create_subscription(JointState, topics.JOINT_STATES, on_state, qos)
         self.command_pub = ros.node.create_publisher(JointState, topics.EFFORT_COMMAND, qos)
         self.array_pub = ros.node.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS_ROS2_CONTROL, qos)
-        self.reference_pub = ros.node.create_publisher(JointTrajectory, topics.REFERENCE, topics.reference_qos())
+        # without it the plant waits for its graph (it has not started before it is added: add_reference)
+        self.reference_pub = self.add_reference() if reference else None
         # every record kept by DDS until this process takes it (keep all): a test that counts them must not
         # lose any to a slow spin under load (the plant's depth is SAMPLE_DEPTH, 1 s at 1 kHz)
         self.applied = ros.collect(JointState, topics.APPLIED_EFFORT,
                                    QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
 
-    def wait_running(self) -> None:
+    def add_reference(self):
+        self.reference_pub = self.ros.node.create_publisher(JointTrajectory, topics.REFERENCE, topics.reference_qos())
+        return self.reference_pub
+
+    def wait_matched(self) -> None:
         command_pub = self.command_pub if self.interface == "stamped" else self.array_pub
         self.ros.spin_until(lambda: (command_pub.get_subscription_count() >= 1
                                      and self.state_sub.get_publisher_count() >= 1),
                             DISCOVERY_S + 10, "plant_sim's endpoints matched")
+
+    def wait_running(self) -> None:
+        self.wait_matched()
         self.ros.spin_until(lambda: len(self.applied) > 10, DISCOVERY_S, "plant_sim applying effort")
 
     def command(self, effort, k: int = 0) -> None:
@@ -726,9 +734,7 @@ def test_late_commands_do_not_brake_the_arm_missing_ones_do(ros):
                             "applied_effort_every:=1", "-p", "on_command_timeout:=brake", "-p",
                             "brake_timeout_periods:=200")
         link = PlantLink(ros)
-        ros.spin_until(lambda: (link.command_pub.get_subscription_count() >= 1
-                                and link.state_sub.get_publisher_count() >= 1),
-                       DISCOVERY_S + 10, "plant_sim's endpoints matched")
+        link.wait_matched()
         until = None   # 1,000 periods of late commands once the plant runs: 5 times the timeout
         deadline = time.monotonic() + DISCOVERY_S
         while until is None or time.monotonic() < until:
@@ -785,22 +791,16 @@ def test_a_command_before_the_realtime_start_is_refused_and_the_plant_runs_on(ro
     to answer) is refused with its reason and never applied; the plant starts once the graph is there. Such a
     command used to end the plant with a TypeError traceback (its stamp_of before t_0)."""
     process = ros.start("plant_sim", "-p", "mode:=realtime", "-p", "duration:=30.0", "-p", "applied_effort_every:=1")
-    qos = topics.sample_qos()
-    state_sub = ros.node.create_subscription(JointState, topics.JOINT_STATES, lambda _: None, qos)
-    command_pub = ros.node.create_publisher(JointState, topics.EFFORT_COMMAND, qos)
-    applied = ros.collect(JointState, topics.APPLIED_EFFORT,
-                          QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
-    ros.spin_until(lambda: command_pub.get_subscription_count() >= 1 and state_sub.get_publisher_count() >= 1,
-                   DISCOVERY_S + 10, "plant_sim's endpoints matched")
-    early = JointState(name=JOINTS, effort=[3.0, -4.0])   # no reference publisher yet: the plant cannot start
+    link = PlantLink(ros, reference=False)   # no reference publisher yet: the plant cannot start
+    applied = link.applied
+    link.wait_matched()
     for k in range(1, 51):
-        early.header.stamp.nanosec = k * PERIOD_NS
-        command_pub.publish(early)
+        link.command([3.0, -4.0], k)
         ros.spin_for(0.01)
     assert process.popen.poll() is None, process.stderr()[-3000:]
     assert not applied, "the plant ran without a reference publisher"
     key = f"{topics.EFFORT_COMMAND}: a command before the run's start (no state to answer yet)"
-    ros.node.create_publisher(JointTrajectory, topics.REFERENCE, topics.reference_qos())   # now it can start
+    link.add_reference()   # now it can start
     ros.wait_diagnostics("plant_sim", lambda s, v: json.loads(v["rejected"]).get(key, 0) >= 1, timeout=DISCOVERY_S,
                          what=f"rejected[{key!r}] >= 1")
     ros.spin_until(lambda: len(applied) > 100, DISCOVERY_S, "plant_sim applying effort")
