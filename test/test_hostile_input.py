@@ -54,9 +54,39 @@ def flipped_copy(good: Path, dest: Path, where) -> Path:
     return dest
 
 
+def _changes_the_chunk(record: bytes, at: int) -> bool:
+    """Flipping the byte ``at`` of a chunk record's content changes what it decompresses to, or breaks it.
+
+    Not every flip does: zstd ignores some bits (measured: 24 of 36,717 positions of one chunk decompress
+    to the same bytes), and a reader is right to read such a chunk as good. CI once drew one (stop 35).
+    The judge is ``zstandard`` itself, not the code under test."""
+    import zstandard
+
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Chunk
+
+    good = Chunk.read(ReadDataStream(io.BytesIO(record)))
+    bad = bytearray(record)
+    bad[at] ^= 0x10
+    try:
+        flipped = Chunk.read(ReadDataStream(io.BytesIO(bytes(bad))))
+        assert good.compression == "zstd", good.compression
+        plain = zstandard.ZstdDecompressor().decompress(good.data, max_output_size=good.uncompressed_size)
+        return zstandard.ZstdDecompressor().decompress(
+            flipped.data, max_output_size=good.uncompressed_size) != plain
+    except (zstandard.ZstdError, ValueError, struct.error):
+        return True
+
+
 def chunk_bytes(data):
-    """One byte inside the compressed data of every chunk, each one its own case."""
-    return [(start + end) // 2 for opcode, start, end in top_level_records(data) if opcode == 0x06]
+    """One byte inside the compressed data of every chunk whose flip changes the chunk, each one its own case:
+    the first from the middle of the chunk on."""
+    out = []
+    for opcode, start, end in top_level_records(data):
+        if opcode == 0x06:
+            at = next(i for i in range((start + end) // 2, end) if _changes_the_chunk(data[start:end], i - start))
+            out.append(at)
+    return out
 
 
 # -- 1. a corrupted bag is refused, naming the chunk, by every reader of bag bytes --------------------------
@@ -73,6 +103,18 @@ def test_a_bit_flipped_in_any_chunk_is_refused_by_analyze_info_and_recover(good_
         assert_one_line_refusal(result, "fail their CRC check", "chunk at byte")
         assert result.stdout == ""
     assert tree(tmp_path) == before   # no figures, no compare folder, the bag untouched
+
+
+def test_a_bit_flipped_that_zstd_ignores_reads_as_the_good_bag(good_bag, tmp_path):
+    """The other side of the case above: a flip that leaves every chunk's content as it was is no corruption."""
+    data = good_bag.joinpath("bag_0.mcap").read_bytes()
+    opcode, start, end = next(r for r in top_level_records(data) if r[0] == 0x06)
+    harmless = next(i for i in range(start + 64, end) if not _changes_the_chunk(data[start:end], i - start))
+    bad = flipped_copy(good_bag, tmp_path / "bad", lambda _data: harmless)
+    assert bad.joinpath("bag_0.mcap").read_bytes() != data
+    good_info, bad_info = vsc("bag", "info", good_bag), vsc("bag", "info", bad)
+    assert bad_info.returncode == 0, bad_info.stderr
+    assert bad_info.stdout.replace(str(bad), "") == good_info.stdout.replace(str(good_bag), "")
 
 
 def test_a_bit_flipped_in_the_summary_is_refused(good_bag, tmp_path):
