@@ -15,7 +15,7 @@ from rclpy.node import Node
 from vsc_ros.core.statistics import summary
 from vsc_ros.ros import protocol
 from vsc_ros.ros.rclpy_compat import LoopLogger
-from vsc_ros.ros.runtime import steady_clock
+from vsc_ros.ros.runtime import create_timer, steady_clock
 
 #: a repeated log line (same place in the code) at most once per this many seconds (wall time); the
 #: events themselves are counted in the node's diagnostics
@@ -155,7 +155,7 @@ class DiagnosticsPublisher:
         from rclpy.serialization import serialize_message
 
         serialize_message(DiagnosticArray(status=[DiagnosticStatus(values=[KeyValue(key="k", value="v")])]))
-        self.timer = node.create_timer(period_s, self.publish, clock=steady_clock())
+        self.timer = create_timer(node, period_s, self.publish, clock=steady_clock())
 
     def new_since_last(self, key: str, count: float) -> float:
         """How much a running count grew since the previous status (a status reports what happens now)."""

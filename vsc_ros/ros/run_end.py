@@ -21,7 +21,7 @@ from rclpy.duration import Duration
 from std_msgs.msg import Bool
 
 from vsc_ros.ros import interface as topics
-from vsc_ros.ros.runtime import steady_clock
+from vsc_ros.ros.runtime import create_timer, steady_clock
 
 FINISHED = f"{topics.PLANT_NODE}/finished"
 #: s a plant once seen may be missing from the graph before the node takes it for gone (a DDS liveliness blip
@@ -65,7 +65,7 @@ class PlantEndWatch:
         if not node.get_parameter("exit_with_plant").value:
             return
         node.create_subscription(Bool, FINISHED, self.on_finished, topics.latched_qos())
-        self.timer = node.create_timer(1.0, self.check_plant, clock=steady_clock())
+        self.timer = create_timer(node, 1.0, self.check_plant, clock=steady_clock())
 
     def on_finished(self, msg: Bool) -> None:
         if msg.data:
@@ -85,7 +85,7 @@ class PlantEndWatch:
         if self.leaving is not None:
             return
         self.node.get_logger().info(f"{why}: this node ends too (exit_with_plant)")
-        self.leaving = self.node.create_timer(self.grace_s, self._shut_down, clock=steady_clock())
+        self.leaving = create_timer(self.node, self.grace_s, self._shut_down, clock=steady_clock())
 
     def _shut_down(self) -> None:
         self.leaving.cancel()

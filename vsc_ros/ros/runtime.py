@@ -119,6 +119,30 @@ def make_executor(context=None):
     return rclpy.executors.SingleThreadedExecutor(context=context)
 
 
+def until_shutdown(node, callback):
+    """``callback`` of a timer or subscription of ``node``, ended quietly once the process shuts down.
+
+    rclpy's SIGINT/SIGTERM handler shuts the context down from its own thread, while the executor may be running
+    a callback it had dispatched: that callback's publish then raises RCLError ("publisher's context is
+    invalid"), which the EventsExecutor logs as FATAL with a traceback on a clean Ctrl-C (seen in 1 of 3
+    `ros2 launch ... mode:=realtime` runs here: the recorder's take timer). An error while the context is still
+    valid is raised as before. Every timer of the nodes is made by :func:`create_timer`, which applies this.
+    """
+    def guarded(*args):
+        try:
+            return callback(*args)
+        except Exception:
+            if node.context.ok():
+                raise
+            return None
+    return guarded
+
+
+def create_timer(node, period_s: float, callback, **kwargs):
+    """``node.create_timer`` with the callback :func:`until_shutdown` guards (the same timer object)."""
+    return node.create_timer(period_s, until_shutdown(node, callback), **kwargs)
+
+
 def spin_until_shutdown(executor, context=None, timeout_s: float = 0.1) -> None:
     """``spin_once`` until the context shuts down (SIGINT/SIGTERM, or a node's request)."""
     context = context or rclpy.get_default_context()

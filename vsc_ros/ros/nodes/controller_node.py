@@ -42,7 +42,7 @@ from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_c
 from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.reference_buffer import ReferenceBuffer
 from vsc_ros.ros.run_end import PlantEndWatch
-from vsc_ros.ros.runtime import node_scheduling, steady_clock
+from vsc_ros.ros.runtime import create_timer, node_scheduling, steady_clock, until_shutdown
 from vsc_ros.ros.standby import CATCH_UP_DEPTH, StandbyRole
 
 
@@ -106,8 +106,9 @@ class ControllerNode(Node):
         # survivor's law a gap, a 60 N m takeover step in 1 of 10 bench faults runs with best effort)
         inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos(max(1, self.catch_up_depth))
         # raw: the state's CDR bytes read by the loop's codec (JointStateCodec), not built into an rclpy message
-        self.state_subscription = self.create_subscription(JointState, topics.JOINT_STATES, self.on_state_bytes,
-                                                           inputs, raw=True)
+        # until_shutdown: a state answered while a Ctrl-C shuts the context down ends quietly (runtime.until_shutdown)
+        self.state_subscription = self.create_subscription(JointState, topics.JOINT_STATES,
+                                                           until_shutdown(self, self.on_state_bytes), inputs, raw=True)
         # raw: a chunk is only queued on arrival and taken in (deserialized, checked, spliced) right after the
         # next command went out, so its few hundred microseconds never sit between a state and its answer
         self.create_subscription(JointTrajectory, topics.REFERENCE, self.on_reference_bytes, topics.reference_qos(),
@@ -119,10 +120,10 @@ class ControllerNode(Node):
         # taking chunks in is a timer event of its own, a fifth of a period after an answer: in a composed
         # process the plant has taken the command by then, and the next state is most of a period away
         # (rclpy's EventsExecutor has no guard conditions)
-        self._take_timer = self.create_timer(self.period / 5, self._take_reference_once, clock=steady_clock())
+        self._take_timer = create_timer(self, self.period / 5, self._take_reference_once, clock=steady_clock())
         self._take_timer.cancel()
         # ... and in any case within 20 periods of arrival (nothing to do if an answer took it in first)
-        self._fallback_take_timer = self.create_timer(20 * self.period, self._take_reference_once,
+        self._fallback_take_timer = create_timer(self, 20 * self.period, self._take_reference_once,
                                                       clock=steady_clock())
         self._fallback_take_timer.cancel()
         self.create_subscription(String, topics.RUN_INFO, self.on_run_info, topics.latched_qos())
@@ -370,7 +371,7 @@ class ControllerNode(Node):
         if self.watchdog is not None:
             self.destroy_timer(self.watchdog)
         period = max(self.period, stale_periods * self.period / 4)
-        self.watchdog = self.create_timer(period, self.check_stale, clock=steady_clock())
+        self.watchdog = create_timer(self, period, self.check_stale, clock=steady_clock())
 
     def check_stale(self) -> None:
         self.reference.take(self.last_state_stamp)   # no states coming (yet): the chunks are still taken in

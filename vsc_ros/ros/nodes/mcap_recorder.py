@@ -46,7 +46,7 @@ from vsc_ros.ros.params import declare_own_parameters, watch_changes
 from vsc_ros.ros.run_end import PlantEndWatch
 from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.robot_description import ARM_MARKERS, BagTfWriter
-from vsc_ros.ros.runtime import run_node, taker_scheduling
+from vsc_ros.ros.runtime import create_timer, run_node, taker_scheduling
 
 _TYPES = {JointState: "sensor_msgs/msg/JointState", JointTrajectory: "trajectory_msgs/msg/JointTrajectory",
           Float64MultiArray: "std_msgs/msg/Float64MultiArray", String: "std_msgs/msg/String",
@@ -133,7 +133,7 @@ class McapRecorder(Node):
                        if set(self.frames_from) <= set(self.received) else None)
             if self.inbox is not None:
                 self._empty_takes = 0
-                self.take_timer = self.create_timer(self.take_interval, self._on_take_timer)
+                self.take_timer = create_timer(self, self.take_interval, self._on_take_timer)
             self.ready_publisher = self.create_publisher(String, "~/ready", topics.latched_qos())
             # what has arrived so far, per topic (JSON), every 20 ms (batched: after each take) while it changes: a
             # lockstep publisher that outruns us would lose samples beyond the topics' depth, so vsc_manager paces
@@ -141,9 +141,9 @@ class McapRecorder(Node):
             self.received_publisher = self.create_publisher(String, "~/received", 10)
             self._received_sent = None
             if self.inbox is None:
-                self.received_timer = self.create_timer(0.02, self.publish_received)
+                self.received_timer = create_timer(self, 0.02, self.publish_received)
             self.ready = False
-            self.ready_timer = self.create_timer(0.05, self.check_ready)
+            self.ready_timer = create_timer(self, 0.05, self.check_ready)
             # its hardware is the bag it writes (it serves no arm of its own)
             self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics,
                                                     hardware_id=str(self.writer.bag_dir))

@@ -40,7 +40,7 @@ from vsc_ros.ros.interface import stamp_to_ns
 from vsc_ros.ros.messages import ns_to_stamp, reference_chunk_bytes
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, require
 from vsc_ros.ros.run_end import PlantEndWatch
-from vsc_ros.ros.runtime import run_node
+from vsc_ros.ros.runtime import create_timer, run_node
 
 
 class TrajectoryPublisher(Node):
@@ -69,14 +69,14 @@ class TrajectoryPublisher(Node):
         self.sampled_publisher = None
         if publish_samples:
             self.sampled_publisher = self.create_publisher(JointTrajectory, "~/sampled", topics.sample_qos())
-            self.create_timer(self.period, self.publish_present_sample)
+            create_timer(self, self.period, self.publish_present_sample)
         self.create_subscription(String, topics.RUN_INFO, self.on_run_info, topics.latched_qos())
         self.lockstep = False
         self.plant_clock_ns = 0   # lockstep: the plant's time, from /clock
         self.create_subscription(Clock, topics.CLOCK, self.on_clock, 10)
         # check at half a chunk's duration, so each check publishes about one chunk (no bursts that
         # would hold up a composed process's executor)
-        self.create_timer(min(self.horizon / 4, self.chunk * self.period / 2), self.publish_ahead)
+        create_timer(self, min(self.horizon / 4, self.chunk * self.period / 2), self.publish_ahead)
         self.add_on_set_parameters_callback(self.on_parameters)
         self.diagnostics = DiagnosticsPublisher(self, self.collect_diagnostics)
         self.run_end = PlantEndWatch(self, "trajectory")
