@@ -16,6 +16,7 @@ import pytest
 
 import helpers
 from helpers import VSC, wait_for
+from vsc_ros.analysis.miss_causes import CAUSES
 from vsc_ros.bag.reader import open_bag
 
 ENV = helpers.without_domain_id()  # each run reserves a free domain
@@ -141,6 +142,14 @@ def test_realtime_run_measures_deadlines_and_latency(tmp_path, layout):
     if from_bag["ambiguous_periods"] == 0:
         assert {key: from_bag[key] for key in periods} == periods, (from_bag, timing)
     assert timing["latency_ms"]["p50"] > 0 and timing["latency_ms"]["p99"] >= timing["latency_ms"]["p50"]
+    # the stamps are on the ticks' wall time: the plant measures the offset of t_0 at its first tick (it was
+    # 300-500 us here while run_info went out between the two clock reads that set t_0 and the first tick)
+    assert abs(timing["t0_offset_us"]) < 50, timing
+    # where the missed periods went (analysis.miss_causes): every stale period in one cause, the skipped as counted
+    causes = timing["miss_causes"]
+    assert causes["stale"] == from_bag["stale_periods"] and causes["skipped"] == from_bag["skipped_periods"]
+    assert sum(causes[name] for name in CAUSES) == causes["stale"], causes
+    assert causes["out_leg_p50_us"]["fresh"] > 0 and causes["answer_leg_p50_us"]["fresh"] > 0, causes
     both = counts_by_both_readers(ros["bag"])
     for topic, count in ros["counts"].items():
         assert count["recorded"] == count["published"] == both[topic], topic

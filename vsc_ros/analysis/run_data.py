@@ -27,6 +27,7 @@ import numpy as np
 
 from vsc_ros.analysis.fresh_periods import fresh_periods
 from vsc_ros.analysis.metrics import joint_metrics
+from vsc_ros.analysis.miss_causes import miss_causes
 from vsc_ros.analysis.parameter_changes import read_parameter_changes
 from vsc_ros.analysis.run_length import short_bag, short_bag_text
 from vsc_ros.analysis.recorded import (AnalysisError, Recorded, flatten_params, in_order, joint_names_of,
@@ -72,6 +73,7 @@ class RunData:
     diagnostics: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     uncovered_states: int = 0   # recorded states the reference did not cover (dropped from the arrays)
     periods: dict | None = None   # realtime: health.period_counts from the bag alone (None: not derivable)
+    miss_causes: dict | None = None   # realtime: where the missed periods went (analysis.miss_causes)
     parameter_changes: list[dict] = field(default_factory=list)   # analysis.parameter_changes, in received order
     #: /diagnostics: levels counted per node, and the non-OK statuses (node, time_s, level, message)
     status_levels: dict[str, dict[str, int]] = field(default_factory=dict)
@@ -279,19 +281,22 @@ def _run_data(bag, recorded: Recorded, joined: dict, trajectory, joint_names, ro
                 "applied_effort": roles[T.APPLIED_EFFORT] or "", "signals": signals_topic or "",
                 "run_info": roles[T.RUN_INFO] or "", "diagnostics": roles[T.DIAGNOSTICS] or ""},
         diagnostics=recorded.diagnostics, uncovered_states=recorded.uncovered,
-        periods=_period_counts(recorded, params, joint_names),
+        **_period_verdicts(recorded, params, joint_names),
         status_levels=recorded.levels, status_problems=status_problems(recorded, t0),
     )
 
 
-def _period_counts(recorded: Recorded, params: dict, joint_names) -> dict | None:
-    """:func:`vsc_ros.ros.health.period_counts` of a realtime run from its bag alone
-    (:func:`vsc_ros.analysis.fresh_periods.fresh_periods`), or None (lockstep, no ``run_info`` t_0, no stamped
-    ``effort_command`` recorded)."""
+def _period_verdicts(recorded: Recorded, params: dict, joint_names) -> dict:
+    """``periods``, :func:`vsc_ros.ros.health.period_counts` of a realtime run from its bag alone
+    (:func:`vsc_ros.analysis.fresh_periods.fresh_periods`), and ``miss_causes``
+    (:func:`vsc_ros.analysis.miss_causes.miss_causes`); both None in lockstep, without a ``run_info`` t_0 or
+    without stamped ``effort_command``s."""
     if params.get("mode") != "realtime" or params.get("start_time_ns") is None or not recorded.commands:
-        return None
+        return {"periods": None, "miss_causes": None}
     verdict = fresh_periods(recorded, params, joint_names)
-    return None if verdict is None else verdict.counts()
+    if verdict is None:
+        return {"periods": None, "miss_causes": None}
+    return {"periods": verdict.counts(), "miss_causes": miss_causes(recorded, verdict)}
 
 
 def _spliced_reference(messages, joint_names, topic: str) -> SampledTrajectory:

@@ -41,8 +41,9 @@ def _graph_run(mode: str, duration: float, compose: bool, domain_id: int, rate_h
             counts = bringup.count_check(outcome.reports)
             from vsc_ros.analysis.run_data import load_run
 
+            run = load_run(outcome.bag)
             # the effort's total variation per joint (N m), from the bag: chattering shows here first
-            effort_tv = [joint["effort_total_variation"] for joint in load_run(outcome.bag).metrics()]
+            effort_tv = [joint["effort_total_variation"] for joint in run.metrics()]
     finally:
         if saved is None:
             os.environ.pop("VSC_ROS_EXECUTOR", None)
@@ -50,7 +51,7 @@ def _graph_run(mode: str, duration: float, compose: bool, domain_id: int, rate_h
             os.environ["VSC_ROS_EXECUTOR"] = saved
     entry = _timing_entry(outcome.timing, compose, executor, rate_hz, outcome.cpu_cores,
                           outcome.cpu_s_by_process, outcome.driver_thread_cpu_s)
-    entry.update(run_wall_s=wall, effort_tv=effort_tv,
+    entry.update(run_wall_s=wall, effort_tv=effort_tv, miss_causes=run.miss_causes,
                  every_message_recorded=all(c["published"] == c["recorded"] for c in counts.values()))
     controller = next((r for name, r in outcome.reports.items() if name.endswith("_controller")), {})
     entry["controller_law_us"] = controller.get("compute_time", {})
@@ -301,6 +302,12 @@ def format_bench_ros(report: dict) -> str:
                      f"{entry['controller_overhead_us'] / echo:.2f}x the echo "
                      f"node's {echo:.1f} us per state")
         lines.append(text)
+    for key in ("realtime", "realtime_composed"):   # where the misses went (analysis.miss_causes), from each bag
+        causes = (report.get(key) or {}).get("miss_causes")
+        if causes:
+            from vsc_ros.analysis.miss_causes import miss_causes_text
+
+            lines.append(f"{key}: {miss_causes_text(causes)}")
     runs = report.get("fresh_command_ratio_runs") or {}
     if repeat > 1 and runs:
         lines.append("fresh per run: " + "; ".join(f"{key} " + " / ".join(f"{v:.2%}" for v in values)

@@ -95,7 +95,8 @@ def cmd_analyze(args) -> int:
         print(json.dumps({"scenario": run.scenario, "joints": joints, "limits": limits, "bag": str(args.bag),
                           "closed": run.closed, "warnings": run.warnings,
                           "controller": run.controller, "samples": int(len(run.t)),
-                          "timing": timing, "periods": run.periods, "figures": [str(p) for p in figures],
+                          "timing": timing, "periods": run.periods, "miss_causes": run.miss_causes,
+                          "figures": [str(p) for p in figures],
                           "degraded": health.reasons(), "parameter_changes": run.parameter_changes,
                           "diagnostics": {"levels": run.status_levels, "not_ok": run.status_problems}}))
         return degraded_status("analyze", health, args.allow_degraded)
@@ -112,6 +113,10 @@ def cmd_analyze(args) -> int:
         ambiguous = run.periods["ambiguous_periods"]
         print(f"realtime periods (from the bag): {run.periods['steps']}; {periods_text(run.periods)}"
               + (f"; {ambiguous} told apart by the recorder's receive order only" if ambiguous else ""))
+    if run.miss_causes is not None:
+        from vsc_ros.analysis.miss_causes import miss_causes_text
+
+        print(miss_causes_text(run.miss_causes))
     if run.parameter_changes:
         from vsc_ros.analysis.parameter_changes import change_line
 

@@ -86,6 +86,7 @@ def _run_report(args, outcome) -> tuple[dict, list, object]:
         health = run_data.health()
         if run_data.periods is not None:   # the same figures read back from the bag alone
             report["timing"]["from_bag"] = run_data.periods
+            report["timing"]["miss_causes"] = run_data.miss_causes   # where the missed periods went
         report["joints"] = run_data.metrics()
         from vsc_ros.scenarios.limits import run_limit_report
 
@@ -141,6 +142,11 @@ def _print_run(outcome, report: dict, figures: list) -> None:
             print("\n".join(limit_lines(report["limits"])))
     else:
         print(title)
+    causes = report["timing"].get("miss_causes")
+    if causes and (causes["stale"] or causes["skipped"]):   # where the missed periods went, from the bag
+        from vsc_ros.analysis.miss_causes import miss_causes_text
+
+        print(miss_causes_text(causes))
     for line in outcome.fault_lines:
         print(f"fault: {line}")
     for takeover in report.get("takeovers", []):

@@ -25,7 +25,8 @@ def plant_timing(plant) -> dict:
     return {"mode": plant.mode, "steps": steps, **health.period_counts(
                 steps, plant.fresh_periods, plant.deadline_misses, plant.skipped_periods),
             "latency_ms": latency, **cpu,
-            **({"tick_lateness_us": lateness} if lateness else {})}
+            **({"tick_lateness_us": lateness} if lateness else {}),
+            **({"t0_offset_us": plant.handshake.t0_offset_us} if plant.handshake.t0_offset_us is not None else {})}
 
 
 def plant_diagnostics(plant):

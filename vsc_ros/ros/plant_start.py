@@ -25,6 +25,7 @@ class PlantStart:
         self.plant = plant
         self.controller_origin: dict[str, int | None] = {}   # a controller's ~/ready topic -> the t_0 it holds
         self.recorder_ready = True
+        self.t0_offset_us: float | None = None   # realtime: measured at the first tick (announce_t0)
 
     def listen(self, wait_for_recorder: bool) -> None:
         """With ``wait_for_recorder``, the run starts only once the recorder says it is ready (latched)."""
@@ -114,10 +115,12 @@ class PlantStart:
         lead = plant.start_lead
         deadline = time.monotonic() + plant.get_parameter("start_timeout").value
         while True:
+            # both clocks read together, before run_info goes out: state k's stamp t_0 + k Ts is then its tick's
+            # wall time (publishing run_info between the two reads put every stamp 0.3-0.5 ms before its tick)
+            first_tick = time.monotonic() + lead
             plant.start_ns = plant.get_clock().now().nanoseconds + int(lead * 1e9)
             plant.arbiter.start_ns = plant.start_ns
             plant.publish_run_info()
-            first_tick = time.monotonic() + lead
             waiting = self.controllers_without_reference()
             while waiting and rclpy.ok() and time.monotonic() < first_tick:
                 plant.loop_executor.spin_once(timeout_sec=max(0.0, min(0.01, first_tick - time.monotonic())))
@@ -134,4 +137,8 @@ class PlantStart:
             lead = max(2 * lead, RETRY_LEAD_S)   # doubling a start_lead of 0 would retry at once forever
         while rclpy.ok() and time.monotonic() < first_tick:   # the rest of the lead: t_0 is the announced one
             plant.loop_executor.spin_once(timeout_sec=max(0.0, first_tick - time.monotonic()))
+        # how far the stamps' clock is from the ticks' (us; the plant report's t0_offset_us): 0 when t_0 is
+        # the first tick's wall time; the ticks' own lateness is the same on both clocks and cancels
+        since_ros_ns = plant.get_clock().now().nanoseconds - plant.start_ns
+        self.t0_offset_us = (since_ros_ns - (time.monotonic() - first_tick) * 1e9) / 1e3
         return first_tick
