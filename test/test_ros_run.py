@@ -142,9 +142,10 @@ def test_realtime_run_measures_deadlines_and_latency(tmp_path, layout):
     if from_bag["ambiguous_periods"] == 0:
         assert {key: from_bag[key] for key in periods} == periods, (from_bag, timing)
     assert timing["latency_ms"]["p50"] > 0 and timing["latency_ms"]["p99"] >= timing["latency_ms"]["p50"]
-    # the stamps are on the ticks' wall time: the plant measures the offset of t_0 at its first tick (it was
-    # 300-500 us here while run_info went out between the two clock reads that set t_0 and the first tick)
-    assert abs(timing["t0_offset_us"]) < 50, timing
+    # the stamps are on the ticks' wall time: the plant measures the offset of t_0 at its first tick, within the
+    # bound its two clock reads allow (it was 300-500 us here while run_info went out between the two reads that
+    # set t_0 and the first tick; a rehearsal's loaded run read -58.7 us with one-sided reads, so the bound)
+    assert abs(timing["t0_offset_us"]) <= 20 + timing["t0_offset_bound_us"], timing
     # where the missed periods went (analysis.miss_causes): every stale period in one cause, the skipped as counted
     causes = timing["miss_causes"]
     assert causes["stale"] == from_bag["stale_periods"] and causes["skipped"] == from_bag["skipped_periods"]

@@ -26,7 +26,8 @@ def plant_timing(plant) -> dict:
                 steps, plant.fresh_periods, plant.deadline_misses, plant.skipped_periods),
             "latency_ms": latency, **cpu,
             **({"tick_lateness_us": lateness} if lateness else {}),
-            **({"t0_offset_us": plant.handshake.t0_offset_us} if plant.handshake.t0_offset_us is not None else {})}
+            **({"t0_offset_us": plant.handshake.t0_offset_us, "t0_offset_bound_us": plant.handshake.t0_offset_bound_us}
+               if plant.handshake.t0_offset_us is not None else {})}
 
 
 def plant_diagnostics(plant):

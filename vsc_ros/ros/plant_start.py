@@ -18,6 +18,16 @@ from vsc_ros.ros import interface as topics
 RETRY_LEAD_S = 0.1
 
 
+def ros_minus_monotonic_ns(node) -> tuple[int, int]:
+    """(the node's ROS clock minus the monotonic clock, ns; how long the read took, ns). The ROS clock read is
+    bracketed by two monotonic reads and set against their midpoint: rclpy's ``now()`` builds a Time object,
+    tens of microseconds on a loaded machine, which a read on one side would count as an offset."""
+    before = time.monotonic_ns()
+    ros_ns = node.get_clock().now().nanoseconds
+    after = time.monotonic_ns()
+    return ros_ns - (before + after) // 2, after - before
+
+
 class PlantStart:
     """The start of ``plant``'s run (a :class:`vsc_ros.ros.nodes.plant_sim.PlantSim`), on its loop executor."""
 
@@ -26,6 +36,8 @@ class PlantStart:
         self.controller_origin: dict[str, int | None] = {}   # a controller's ~/ready topic -> the t_0 it holds
         self.recorder_ready = True
         self.t0_offset_us: float | None = None   # realtime: measured at the first tick (announce_t0)
+        self.t0_offset_bound_us: float | None = None
+        self.offset_read_ns = 0
 
     def listen(self, wait_for_recorder: bool) -> None:
         """With ``wait_for_recorder``, the run starts only once the recorder says it is ready (latched)."""
@@ -115,10 +127,12 @@ class PlantStart:
         lead = plant.start_lead
         deadline = time.monotonic() + plant.get_parameter("start_timeout").value
         while True:
-            # both clocks read together, before run_info goes out: state k's stamp t_0 + k Ts is then its tick's
-            # wall time (publishing run_info between the two reads put every stamp 0.3-0.5 ms before its tick)
+            # t_0 is the first tick's wall time: the first tick on the monotonic clock, mapped by the ROS clock's
+            # offset read just now (publishing run_info between the two reads had put every stamp 0.3-0.5 ms
+            # before its tick)
             first_tick = time.monotonic() + lead
-            plant.start_ns = plant.get_clock().now().nanoseconds + int(lead * 1e9)
+            offset_ns, self.offset_read_ns = ros_minus_monotonic_ns(plant)
+            plant.start_ns = round(first_tick * 1e9) + offset_ns
             plant.arbiter.start_ns = plant.start_ns
             plant.publish_run_info()
             waiting = self.controllers_without_reference()
@@ -137,8 +151,9 @@ class PlantStart:
             lead = max(2 * lead, RETRY_LEAD_S)   # doubling a start_lead of 0 would retry at once forever
         while rclpy.ok() and time.monotonic() < first_tick:   # the rest of the lead: t_0 is the announced one
             plant.loop_executor.spin_once(timeout_sec=max(0.0, first_tick - time.monotonic()))
-        # how far the stamps' clock is from the ticks' (us; the plant report's t0_offset_us): 0 when t_0 is
-        # the first tick's wall time; the ticks' own lateness is the same on both clocks and cancels
-        since_ros_ns = plant.get_clock().now().nanoseconds - plant.start_ns
-        self.t0_offset_us = (since_ros_ns - (time.monotonic() - first_tick) * 1e9) / 1e3
+        # how far the stamps' clock is from the ticks' at the first tick (us; the plant report's t0_offset_us,
+        # within t0_offset_bound_us: half of each read's duration): 0 when t_0 is the first tick's wall time
+        offset_ns, read_ns = ros_minus_monotonic_ns(plant)
+        self.t0_offset_us = (offset_ns - (plant.start_ns - round(first_tick * 1e9))) / 1e3
+        self.t0_offset_bound_us = (self.offset_read_ns + read_ns) / 2e3
         return first_tick
