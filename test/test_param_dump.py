@@ -84,9 +84,9 @@ def test_every_node_dumps_every_parameter_and_the_dump_starts_the_same_run(insta
                        ros(install, f"ros2 param list {n}").stdout.strip() != "", what=f"{node}'s parameters")
             raw_dumps[node] = ros(install, f"ros2 param dump {node}").stdout
             dumps[node] = _flat(yaml.safe_load(raw_dumps[node])[node]["ros__parameters"])
-        got = ros(install, "ros2 param get /vsc_manager active_controller")
+        got = ros(install, "ros2 param get --no-daemon --spin-time 3 --timeout 5 /vsc_manager active_controller")
         assert "String value is: tvsc" in got.stdout, got.stdout + got.stderr
-        unset = ros(install, "ros2 param get /tvsc_controller table.joints")
+        unset = ros(install, "ros2 param get --no-daemon --spin-time 3 --timeout 5 /tvsc_controller table.joints")
         assert "String values are: []" in unset.stdout or "[]" in unset.stdout, unset.stdout + unset.stderr
     finally:
         for process in graph.values():
