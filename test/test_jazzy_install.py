@@ -44,6 +44,9 @@ pytestmark = pytest.mark.skipif(ROS2 is None, reason=f"no ros2: ${JAZZY_ROS2_VAR
                                                     "when .venv-jazzy exists, from ../shared/jazzy-tools) and "
                                                     "`ros2` not on PATH (source /opt/ros/jazzy/setup.bash)")
 REPO = Path(__file__).resolve().parents[1]
+# For the ros2 param verbs that name a node: their own discovery for 3 s rather than the daemon's graph cache,
+# which on a loaded machine has answered "Node not found" for a node that `ros2 param list` had just listed.
+PARAM_OPTIONS = "--no-daemon --spin-time 3 --timeout 5"
 #: the ROS domain of this module's graphs: reserved for the module by ``install`` (as ``vsc-ros run`` reserves one)
 DOMAIN = ""
 SCENARIO = "tvsc_two_link"
@@ -186,15 +189,15 @@ def test_topics_and_parameters_of_a_running_graph(install, tmp_path):
         # ros2 topic hz sees the states; at most 1 kHz (more would be states twice). How far below is this
         # machine's timing (bench ros); 6 s once gave no line at all here under load (discovery of the graph)
         assert rates and 0 < rates[-1] < 1100, hz.stdout
-        ok = ros(install, "ros2 param set /tvsc_controller stale_action hold")
+        ok = ros(install, f"ros2 param set {PARAM_OPTIONS} /tvsc_controller stale_action hold")
         assert "Set parameter successful" in ok.stdout, ok.stdout + ok.stderr
-        refused = ros(install, "ros2 param set /tvsc_controller stale_action sideways")
+        refused = ros(install, f"ros2 param set {PARAM_OPTIONS} /tvsc_controller stale_action sideways")
         said = refused.stdout + refused.stderr   # ros2param prints the refusal on stderr
         assert "Setting parameter failed: stale_action must be one of ['zero', 'hold'], got 'sideways'" in said, said
-        got = ros(install, "ros2 param get /tvsc_controller stale_action")
+        got = ros(install, f"ros2 param get {PARAM_OPTIONS} /tvsc_controller stale_action")
         assert "hold" in got.stdout, got.stdout
         # the descriptor's constraints, as ros2 param describe shows them (vsc_ros/ros/params.py)
-        described = ros(install, "ros2 param describe /tvsc_controller sliding_mode.beta stale_action")
+        described = ros(install, f"ros2 param describe {PARAM_OPTIONS} /tvsc_controller sliding_mode.beta stale_action")
         print("\n" + described.stdout)
         assert described.returncode == 0, described.stderr
         beta, stale = described.stdout.split("Parameter name: stale_action")

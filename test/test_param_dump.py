@@ -20,7 +20,7 @@ import pytest
 import yaml
 
 from test_jazzy_install import install  # noqa: F401  (the module's colcon build of vsc_ros)
-from test_jazzy_install import params, ros, start, stop, wait_until
+from test_jazzy_install import PARAM_OPTIONS, params, ros, start, stop, wait_until
 
 VSC_ROS = str(Path(sys.executable).parent / "vsc-ros")
 REPO = Path(__file__).resolve().parents[1]
@@ -41,7 +41,7 @@ def _listed(scenario: str) -> list[str]:
 
 
 def _dump(base, node: str) -> dict:
-    result = ros(base, f"ros2 param dump {node}")
+    result = ros(base, f"ros2 param dump {PARAM_OPTIONS} {node}")
     assert result.returncode == 0, result.stdout + result.stderr
     document = yaml.safe_load(result.stdout)
     return document[node]["ros__parameters"]
@@ -60,7 +60,9 @@ def _flat(tree: dict, prefix: str = "") -> dict:
 
 @pytest.mark.ros
 def test_every_node_dumps_every_parameter_and_the_dump_starts_the_same_run(install, tmp_path):  # noqa: F811
-    run = f"--ros-args --params-file {params(install)} -p use_sim_time:=false -p duration:=60.0"
+    # 600 s: the graph lives until stopped below. With 60 s it ended before the last CLI here (ten ros2 CLIs of
+    # seconds each beside a 1 kHz graph on 2 cores: "Node not found" for a controller that had ended with its plant)
+    run = f"--ros-args --params-file {params(install)} -p use_sim_time:=false -p duration:=600.0"
     realtime = "-p mode:=realtime"
     bag = tmp_path / "bag"
     graph = {"/tvsc_controller": start(install, f"ros2 run vsc_ros tvsc_controller {run} {realtime}",
@@ -82,11 +84,11 @@ def test_every_node_dumps_every_parameter_and_the_dump_starts_the_same_run(insta
         for node in graph:
             wait_until(lambda n=node: ros(install, f"ros2 param list {n}").returncode == 0 and
                        ros(install, f"ros2 param list {n}").stdout.strip() != "", what=f"{node}'s parameters")
-            raw_dumps[node] = ros(install, f"ros2 param dump {node}").stdout
+            raw_dumps[node] = ros(install, f"ros2 param dump {PARAM_OPTIONS} {node}").stdout
             dumps[node] = _flat(yaml.safe_load(raw_dumps[node])[node]["ros__parameters"])
-        got = ros(install, "ros2 param get --no-daemon --spin-time 3 --timeout 5 /vsc_manager active_controller")
+        got = ros(install, f"ros2 param get {PARAM_OPTIONS} /vsc_manager active_controller")
         assert "String value is: tvsc" in got.stdout, got.stdout + got.stderr
-        unset = ros(install, "ros2 param get --no-daemon --spin-time 3 --timeout 5 /tvsc_controller table.joints")
+        unset = ros(install, f"ros2 param get {PARAM_OPTIONS} /tvsc_controller table.joints")
         assert "String values are: []" in unset.stdout or "[]" in unset.stdout, unset.stdout + unset.stderr
     finally:
         for process in graph.values():
@@ -192,7 +194,7 @@ def test_a_gain_set_during_a_realtime_run_is_logged_recorded_and_analysed_and_a_
         from concurrent.futures import ThreadPoolExecutor
 
         before = time.time_ns()
-        set_param = "ros2 param set --no-daemon --spin-time 3 --timeout 5 /tvsc_controller"
+        set_param = f"ros2 param set {PARAM_OPTIONS} /tvsc_controller"
         accepted = _jazzy(domain, f'{set_param} sliding_mode.beta "[60.0, 60.0]"')
         after = time.time_ns()
         assert "Set parameter successful" in accepted.stdout, accepted.stdout + accepted.stderr

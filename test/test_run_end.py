@@ -138,6 +138,9 @@ def _service(env, transition: int) -> subprocess.CompletedProcess:
         return subprocess.CompletedProcess(command, -1, "", "no answer within 30 s")
 
 
+BURST = (4, 3, 4, 3, 3, 4, 3, 3)   # deactivate (4) / activate (3) at once, more activates than deactivates
+
+
 @pytest.mark.skipif(ROS2 is None, reason="no ros2 command: set VSC_ROS_JAZZY_ROS2 to a ros2 executable")
 def test_a_transition_the_state_has_not_is_answered_false_and_the_manager_runs_on():
     from vsc_ros.orchestration.domain import reserved_domain
@@ -159,10 +162,14 @@ def test_a_transition_the_state_has_not_is_answered_false_and_the_manager_runs_o
             burst = [subprocess.Popen([ROS2, "service", "call", "/vsc_manager/change_state",
                                        "lifecycle_msgs/srv/ChangeState", f"{{transition: {{id: {t}}}}}"],
                                       env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-                     for t in (4, 3, 4, 3, 3, 4, 4, 3)]   # deactivate / activate, some twice in a row
+                     for t in BURST]
             answers = [p.communicate(timeout=60)[0] for p in burst]
             assert all("success=" in text for text in answers), answers
-            assert any("success=False" in text for text in answers), answers   # a second activate at least
+            refused = sum("success=False" in text for text in answers)
+            # From active, the calls that succeed alternate deactivate, activate, ...: whatever order the burst
+            # arrives in, at most as many activates as deactivates succeed, so at least the surplus is refused.
+            # (With as many of each, an alternating arrival succeeds throughout: CI saw it once.)
+            assert refused >= BURST.count(3) - BURST.count(4), answers
             time.sleep(1.0)
             assert node.poll() is None   # before: an RCLError traceback ended the process (and its run)
             assert "success=" in _service(env, 99).stdout   # an id no state has: refused, still answering
