@@ -30,6 +30,14 @@ def default_sigint() -> None:
 SIGINT_DEFAULT = {"preexec_fn": default_sigint}
 
 
+def reap(process: subprocess.Popen) -> None:
+    """A test's child gone for good (a ``finally``): killed if it still runs, then waited for and its pipes
+    drained, so no test leaves a process or a zombie behind, whether it passed or failed."""
+    if process.poll() is None:
+        process.kill()
+    process.communicate()
+
+
 def vsc(*args, timeout: float = 120, env: dict | None = None, cwd=None, command: list[str] = VSC):
     """``vsc-ros ARGS`` in its own process, output captured as text; ``env`` None: this process's environment."""
     return subprocess.run(command + [str(a) for a in args], capture_output=True, text=True, timeout=timeout,

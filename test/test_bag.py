@@ -27,6 +27,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from vsc_ros.bag import msgdefs
+from helpers import reap
 from vsc_ros.bag.reader import BagError, open_bag
 from vsc_ros.bag.metadata import qos_to_dict
 from vsc_ros.bag.writer import BagWriter
@@ -550,8 +551,7 @@ def test_sigkill_loses_at_most_the_open_chunk(tmp_path):
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        reap(proc)
     assert proc.returncode == -signal.SIGKILL
 
     b = open_bag(bag)

@@ -22,6 +22,7 @@ from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
 
+from helpers import reap
 from vsc_ros.cli import main as cli
 from vsc_ros.bag import recover as recover_module
 from vsc_ros.bag.reader import open_bag
@@ -101,9 +102,7 @@ def killed_bag(tmp_path: Path, seconds: float, split_ns: int = 0, while_running=
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        reap(proc)
     assert proc.returncode == -signal.SIGKILL
     return bag
 

@@ -64,7 +64,7 @@ def test_ctrl_c_during_a_loaded_bench_leaves_no_busy_loop():
     import signal
     import subprocess
 
-    from helpers import VSC, children, clean_env, wait_for
+    from helpers import VSC, children, clean_env, reap, wait_for
 
     bench = subprocess.Popen([*VSC, "bench", "ros", "--load", "2", "--realtime-only", "--duration", "2"],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=clean_env(),
@@ -82,8 +82,6 @@ def test_ctrl_c_during_a_loaded_bench_leaves_no_busy_loop():
         bench.send_signal(signal.SIGINT)
         _, err = bench.communicate(timeout=60)
     finally:
-        if bench.poll() is None:
-            bench.kill()
-            bench.communicate()
+        reap(bench)
     assert bench.returncode == 130 and "interrupted" in err, err
     assert all(_gone(pid) for pid in started), started

@@ -22,7 +22,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 
 import helpers
-from helpers import VSC, clean_env, graph_env, wait_for
+from helpers import VSC, clean_env, graph_env, reap, wait_for
 from test_node_boundary import CONFIG, DISCOVERY_S, ControllerLink, Harness, moving_q, state_msg
 from vsc_ros.orchestration import domain as ros_domain
 from vsc_ros.ros import interface as topics
@@ -383,9 +383,7 @@ def test_kill_9_of_vsc_ros_run_takes_every_node_with_it(tmp_path):
         for pid in nodes:  # never leave a node behind, even when the test fails
             if _alive(pid):
                 os.kill(pid, signal.SIGKILL)
-        if run.poll() is None:
-            run.kill()
-        run.communicate()
+        reap(run)
     recorded = open_bag(bag)
     assert recorded.closed  # the recorder took the parent-death SIGTERM as an orderly shutdown
     assert recorded.topics["/joint_states"].count > 100

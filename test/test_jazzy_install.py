@@ -128,6 +128,19 @@ def stop(process: subprocess.Popen, timeout: float = 15.0) -> int:
     return process.returncode
 
 
+#: s a ``ros2 launch`` of a short run may take to end by itself (a colcon-installed graph on a loaded 2-core machine)
+LAUNCH_TIMEOUT_S = 180
+
+
+def ended(process: subprocess.Popen, timeout: float = LAUNCH_TIMEOUT_S) -> int | str:
+    """``process``'s exit status once it ends by itself, or, stopped (:func:`stop`) after ``timeout`` s, a line
+    saying so (never equal to an exit status: a test's ``assert code == 0`` shows it)."""
+    try:
+        return process.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return f"still running after {timeout:g} s (stopped with SIGINT: {stop(process)})"
+
+
 def wait_until(predicate, timeout: float = 60.0, what: str = "") -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -171,7 +184,9 @@ def test_ros2_run_each_node(install, tmp_path, executable, extra, names):
 
 @pytest.mark.ros
 def test_topics_and_parameters_of_a_running_graph(install, tmp_path):
-    run = f"--ros-args --params-file {params(install)} -p use_sim_time:=false -p duration:=60.0"
+    # 600 s: the graph lives until stopped below, however long the CLIs beside it take (test_param_dump's 60 s
+    # graph once ended before its last CLI)
+    run = f"--ros-args --params-file {params(install)} -p use_sim_time:=false -p duration:=600.0"
     realtime = "-p mode:=realtime"   # only the plant and the controller declare mode (the others refuse it)
     graph = [start(install, f"ros2 run vsc_ros tvsc_controller {run} {realtime}", tmp_path / "tvsc_controller.log"),
              start(install, f"ros2 run vsc_ros trajectory_publisher {run}", tmp_path / "trajectory_publisher.log"),

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 import yaml
 from helpers import vsc
-from test_jazzy_install import install, ros, start, stop  # noqa: F401  (install: the module's colcon build)
+from test_jazzy_install import LAUNCH_TIMEOUT_S, ended, install, ros, start, stop  # noqa: F401  (install: the module's colcon build)
 from test_jazzy_install import pytestmark as needs_ros2
 from test_ros_run import assert_metrics_equal
 
@@ -28,7 +28,6 @@ pytestmark = [pytest.mark.ros, needs_ros2]
 
 REPO = Path(__file__).resolve().parents[1]
 UR5 = "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
-LAUNCH_TIMEOUT_S = 180
 SIX = 6
 
 
@@ -54,11 +53,7 @@ def vsc_json(*args) -> dict:
 
 
 def launched(install, command: str, log: Path) -> str:  # noqa: F811  (install: the fixture's value)
-    process = start(install, command, log)
-    try:
-        code = process.wait(timeout=LAUNCH_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        code = f"still running after {LAUNCH_TIMEOUT_S} s (stopped: {stop(process)})"
+    code = ended(start(install, command, log))
     text = log.read_text()
     assert code == 0, text[-4000:]
     assert "process has died" not in text, text[-4000:]
@@ -165,10 +160,7 @@ def test_a_person_at_ros2_launch_reads_one_line_per_node_and_the_summary(install
     bag, log = tmp_path / "bag", tmp_path / "launch.log"
     process = start(install, f"ros2 launch vsc_ros vsc_scenario.launch.py scenario:={ur5_scenario} bag_dir:={bag}",
                     log, VSC_ROS_PROTOCOL="")
-    try:
-        code = process.wait(timeout=LAUNCH_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        code = f"still running (stopped: {stop(process)})"
+    code = ended(process)
     text = log.read_text()
     assert code == 0 and "process has died" not in text, text[-4000:]
     print("\n" + text[-2500:])

@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from helpers import reap
 from test_jazzy_install import install  # noqa: F401  (the module's colcon build of vsc_ros)
 from test_jazzy_install import PARAM_OPTIONS, params, ros, start, stop, wait_until
 
@@ -212,9 +213,7 @@ def test_a_gain_set_during_a_realtime_run_is_logged_recorded_and_analysed_and_a_
         assert "Setting parameter failed: duration: the plant owns the run length" in said, said
         rest, _ = run.communicate(timeout=120)
     finally:
-        if run.poll() is None:
-            run.kill()
-            run.wait()
+        reap(run)
     assert run.returncode == 0, seen + rest
     # logged by the node: one info line, name, old -> new
     logs = "".join(path.read_text(errors="replace") for path in (bag / "log").iterdir() if path.is_file())

@@ -15,7 +15,7 @@ import sys
 import time
 
 import pytest
-from helpers import VSC, children, clean_env, wait_for
+from helpers import VSC, children, clean_env, reap, wait_for
 
 from vsc_ros.orchestration import realtime
 
@@ -71,9 +71,7 @@ def test_a_realtime_run_puts_exactly_the_loop_threads_on_fifo_and_records_everyt
             time.sleep(1.0)
         out, err = run.communicate(timeout=120)
     finally:
-        if run.poll() is None:
-            run.kill()
-            run.communicate()
+        reap(run)
     assert run.returncode == 0, err
     for snapshot in snapshots:
         for module, (pid, threads) in snapshot.items():

@@ -22,13 +22,12 @@ import json
 import os
 import re
 import signal
-import subprocess
 import time
 from pathlib import Path
 
 import pytest
 from helpers import vsc
-from test_jazzy_install import install, start, stop  # noqa: F401  (install: the module's colcon build)
+from test_jazzy_install import LAUNCH_TIMEOUT_S, ended, install, start, stop  # noqa: F401  (install: the module's colcon build)
 from test_jazzy_install import pytestmark as needs_ros2
 from test_ros_run import assert_metrics_equal, counts_by_both_readers
 from test_standby import fast_dds_shared_memory
@@ -43,7 +42,6 @@ COMBINATIONS = [("lockstep", "false"), ("realtime", "true"), ("lockstep", "true"
 #: every scenario in one combination (cycling), every combination on tvsc_two_link
 CASES = sorted({(name, *COMBINATIONS[i % 4]) for i, name in enumerate(scenarios.scenario_names())}
                | {("tvsc_two_link", mode, compose) for mode, compose in COMBINATIONS})
-LAUNCH_TIMEOUT_S = 180
 
 
 def vsc_json(*args) -> dict:
@@ -63,10 +61,7 @@ def launch(install, tmp_path, scenario, mode, compose, duration=None, manager=Fa
     if mode == "realtime":   # a stall of the shared machine may degrade it: judged below from the bag
         arguments += " allow_degraded:=true"
     process = start(install, f"ros2 launch vsc_ros {scenario}.launch.py {arguments}", log, TMPDIR=str(temporary))
-    try:
-        code = process.wait(timeout=LAUNCH_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        code = f"still running after {LAUNCH_TIMEOUT_S} s (stopped with SIGINT: {stop(process)})"
+    code = ended(process)
     text = log.read_text()
     assert code == 0, text[-4000:]
     # ros2 launch exits 0 whatever its processes did: the plant (or the container holding it) must have

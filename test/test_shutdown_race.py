@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 import helpers
-from helpers import default_sigint
+from helpers import default_sigint, reap
 from vsc_ros.orchestration.domain import reserved_domain
 
 pytestmark = pytest.mark.ros
@@ -69,9 +69,7 @@ def _stopped(script: Path, how: str, env: dict):
         process.send_signal(signal.SIGINT)
         out, err = process.communicate(timeout=30)
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
+        reap(process)
     return process.returncode, first + out, err
 
 

@@ -23,7 +23,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 import helpers
-from helpers import VSC, children, vsc
+from helpers import VSC, children, reap, vsc
 from vsc_ros.core.redundancy import CommandArbiter, ControllerRole, command_tag, parse_tag
 
 MS = 1_000_000   # one 1 kHz period, ns
@@ -361,8 +361,7 @@ def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_pa
         killed_wall_ns = time.time_ns()
         stdout, stderr = process.communicate(timeout=120)
     finally:
-        if process.poll() is None:
-            process.kill()
+        reap(process)
     assert process.returncode == 0, stderr
     report = json.loads(stdout)
     print(f"\nkilled {killed}; takeovers: {report['takeovers']}\nfaults: {report['faults']}\n"
@@ -541,8 +540,7 @@ def _shared_memory_probe(tmp_path: Path, base: dict) -> None:
     finally:
         talker.kill()
         talker.wait()
-        if listener.poll() is None:
-            listener.kill()
+        reap(listener)
     assert out.strip() == "over udp"
 
 
@@ -597,9 +595,7 @@ def test_the_kernel_says_at_once_that_a_killed_process_is_gone_and_a_stopped_one
             restarted.wait(timeout=10)
         assert observer.is_gone("primary") is True
     finally:
-        if holder.poll() is None:
-            holder.kill()
-            holder.wait(timeout=10)
+        reap(holder)
         observer.close()
 
 

@@ -20,6 +20,7 @@ import time
 
 import pytest
 
+from helpers import reap
 from vsc_ros.orchestration.domain import reserved_domain
 
 pytestmark = pytest.mark.ros   # real rclpy node processes
@@ -70,9 +71,7 @@ def _run_and_interrupt(how: str, domain: int, **extra: str) -> tuple[int, str, s
         stdout, stderr = process.communicate(timeout=30)   # launch would SIGKILL at 15 s
         return process.returncode, line + stdout, stderr, time.monotonic() - interrupted
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
+        reap(process)
 
 
 @pytest.mark.parametrize("how", ["none", "gil_free", "gil_held"])

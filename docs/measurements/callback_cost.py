@@ -2,7 +2,7 @@
 
     PYTHONPATH=. python docs/measurements/callback_cost.py           # back to back: callback, law, echo (us)
     PYTHONPATH=. python docs/measurements/callback_cost.py gap       # a 0.8 ms sleep before each state, as in a run
-    PYTHONPATH=. python docs/measurements/callback_cost.py profile   # cProfile of 3,000 callbacks
+    PYTHONPATH=. python docs/measurements/callback_cost.py profile [tottime]   # cProfile of 3,000 callbacks
 
 The real ``tvsc_controller`` (realtime, ``signals_every`` 10, normal scheduling) and the bench's echo node are
 built from the shipped ``tvsc_two_link`` parameters; each state's CDR bytes go straight into their callbacks
@@ -61,7 +61,7 @@ def main(which: str) -> None:
         for data in states[:STATES]:
             node.on_state_bytes(data)
         profile.disable()
-        pstats.Stats(profile).sort_stats("cumulative").print_stats(20)
+        pstats.Stats(profile).sort_stats(sys.argv[2] if len(sys.argv) > 2 else "cumulative").print_stats(30)
         return
     gap = 8e-4 if which == "gap" else 0.0
     controller = median_us(node.on_state_bytes, states[:STATES], gap)

@@ -287,6 +287,29 @@ class JointStateCodec:
         return view
 
 
+class EffortArrayCodec:
+    """std_msgs/Float64MultiArray of one dimension (``label``, size = stride = ``n``, data_offset 0): the
+    ros2_control command on ``effort_controller/commands``, as CDR bytes (what ``rclpy.serialization`` makes of
+    it; a test holds them equal) without rclpy's conversion of a message object every period (measured here
+    3.0 us of the controller's 4.5 us publish of one; docs/measurements/2026-12-25-misses.md)."""
+
+    def __init__(self, label: str, n: int):
+        self.n = n
+        raw = label.encode() + b"\x00"
+        # layout.dim: a sequence of one MultiArrayDimension (label, size, stride), then layout.data_offset, then
+        # data's length; offsets count from the end of the encapsulation header, as CDR alignment does
+        head = struct.pack("<II", 1, len(raw)) + raw
+        head += b"\x00" * (-len(head) % 4)
+        head += struct.pack("<IIII", n, n, 0, n)
+        head += b"\x00" * (-len(head) % 8 if n else 0)
+        self._head = _CDR_LE + head
+        self._data = struct.Struct(f"<{n}d")
+
+    def encode(self, values) -> bytes:
+        """The CDR bytes of the array holding ``values`` (``n`` floats)."""
+        return self._head + self._data.pack(*values)
+
+
 # --- trajectory_msgs/JointTrajectory as CDR bytes: the trajectory node's chunks, the controller's take ----------
 _POINT_FORMATS: dict[tuple[int, int], struct.Struct] = {}
 

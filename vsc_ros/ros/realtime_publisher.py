@@ -22,13 +22,14 @@ import time
 
 import numpy as np
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros.ros import interface as topics
-from vsc_ros.ros.messages import ns_to_stamp, reference_chunk_bytes
+from vsc_ros.ros.messages import EffortArrayCodec, ns_to_stamp, reference_chunk_bytes
 from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.robot_description import publish_robot_description
+from vsc_ros.ros.runtime import shutting_down
 
 #: lockstep: periods the publisher may run ahead of what the recorder has received (half the topics' depth)
 RECORDER_WINDOW = topics.SAMPLE_DEPTH // 2
@@ -92,8 +93,7 @@ class ManagerPublisher:
         self._previous_applied = np.zeros(self.n)
         self._state = JointState(name=self.joint_names)
         self._command = JointState(name=self.joint_names)
-        self._array = Float64MultiArray()
-        self._array.layout.dim = [MultiArrayDimension(label="joints", size=self.n, stride=self.n)]
+        self._array = EffortArrayCodec("joints", self.n)
         self._signals: dict[tuple, JointState] = {}
 
     def _on_recorder_received(self, message: String) -> None:
@@ -124,7 +124,7 @@ class ManagerPublisher:
                 return
 
     def _abandoned(self) -> bool:
-        return not self.node.context.ok()
+        return shutting_down(self.node)
 
     # --- the loop's side -------------------------------------------------------------------------
     def hand_over(self, period, wait: bool = False) -> bool:
@@ -221,7 +221,7 @@ class ManagerPublisher:
                 if took > self.publish_max_s:
                     self.publish_max_s, self.publish_max_at = took, began
             except Exception:   # noqa: BLE001 - rclpy's RCLError / InvalidHandle once the process shuts down
-                if self.node.context.ok():
+                if not shutting_down(self.node):
                     raise
                 return
             if self.lockstep and self.recorder_received is None:   # no recorder to pace us: at most lockstep_rate
@@ -251,8 +251,7 @@ class ManagerPublisher:
             self.command_pub.publish(self._command)
             self.published["effort_command"] += 1
         if self.array_pub is not None:
-            self._array.data = effort
-            self.array_pub.publish(self._array)
+            self.array_pub.publish(self._array.encode(effort))
             self.published["effort_controller/commands"] += 1
         if self.signals_pub is not None and period.k % self.signals_every == 0:
             self.publish_signals(stamp, period.signals)

@@ -132,10 +132,16 @@ def until_shutdown(node, callback):
         try:
             return callback(*args)
         except Exception:
-            if node.context.ok():
+            if not shutting_down(node):
                 raise
             return None
     return guarded
+
+
+def shutting_down(node) -> bool:
+    """Whether an error just caught in ``node``'s callback or thread comes from the process's shutdown: its
+    context is no longer valid (a publish then raises RCLError or InvalidHandle). Otherwise it is a real error."""
+    return not node.context.ok()
 
 
 def create_timer(node, period_s: float, callback, **kwargs):

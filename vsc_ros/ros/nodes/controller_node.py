@@ -27,7 +27,7 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
 from vsc_ros import scenarios
@@ -37,7 +37,7 @@ from vsc_ros.ros import protocol
 from vsc_ros.ros.controller_report import controller_diagnostics, controller_report
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, RejectCounter, report_counts
 from vsc_ros.ros.interface import stamp_to_ns
-from vsc_ros.ros.messages import JointStateCodec, state_vectors
+from vsc_ros.ros.messages import EffortArrayCodec, JointStateCodec, state_vectors
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
 from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.reference_buffer import ReferenceBuffer
@@ -152,11 +152,9 @@ class ControllerNode(Node):
                                          lambda origin: self.ready_publisher.publish(String(data=str(origin))))
         self.published = {"effort_command": 0, "effort_controller/commands": 0, "signals": 0}
         self.first_command_sent = False
-        # one message of each form, refilled per sample: building a rosidl message runs its property
-        # setters' checks for every field (measured here: a third of the node's per-state overhead)
-        self._array = Float64MultiArray()
-        self._array.layout.dim = [MultiArrayDimension(label="joints", size=self.n, stride=self.n)]
-        self.codec = JointStateCodec(self.joint_names)   # joint_states in, effort_command out, as CDR bytes
+        # both commands as CDR bytes: a rosidl message object is converted field by field at every publish
+        self.codec = JointStateCodec(self.joint_names)   # joint_states in, effort_command out
+        self.array_codec = EffortArrayCodec("joints", self.n)   # effort_controller/commands out
         self._zeros = [0.0] * self.n
         self._signals: dict[tuple, tuple[JointStateCodec, list]] = {}   # per set of signal names: codec, zeros
         self.received = {"joint_states": 0, "reference": 0}
@@ -345,8 +343,7 @@ class ControllerNode(Node):
                                                              self.role.tag if self.role is not None else ""))
             self.published["effort_command"] += 1
         if self.array_publisher is not None:
-            self._array.data = values
-            self.array_publisher.publish(self._array)
+            self.array_publisher.publish(self.array_codec.encode(values))
             self.published["effort_controller/commands"] += 1
         self.last_effort = effort
         if signals is None or self.signals_publisher is None:
