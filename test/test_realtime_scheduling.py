@@ -16,6 +16,7 @@ import time
 
 import pytest
 from helpers import VSC, children, clean_env, reap, wait_for
+from test_standby import fast_dds_shared_memory
 
 from vsc_ros.orchestration import realtime
 
@@ -68,6 +69,10 @@ def test_a_realtime_run_puts_exactly_the_loop_threads_on_fifo_and_records_everyt
         snapshots = []
         for _ in range(2):   # at the start of the loop and a second later: threads started meanwhile count too
             snapshots.append({module: (pid, _threads(pid)) for module, pid in _nodes(run.pid).items()})
+            # and off Fast DDS's shared memory, whose port lock a normal-priority thread can hold against the loop
+            # (plan.transport_environment)
+            mapped = {module: fast_dds_shared_memory(pid) for module, pid in _nodes(run.pid).items()}
+            assert not any(mapped.values()), mapped
             time.sleep(1.0)
         out, err = run.communicate(timeout=120)
     finally:

@@ -265,7 +265,7 @@ def test_standby_takes_over_a_killed_controller_and_the_launch_still_ends(instal
         assert len(active) == 1, last
         pids = dict(started.findall(log.read_text()))
         assert len(pids) == 2, pids   # primary and standby: two processes of the one executable
-        for pid in pids.values():   # standby:=true keeps Fast DDS off shared memory (plan.fault_tolerant_environment)
+        for pid in pids.values():   # standby:=true keeps Fast DDS off shared memory (plan.transport_environment)
             assert not fast_dds_shared_memory(int(pid)), (pid, fast_dds_shared_memory(int(pid))[:3])
         os.kill(int(pids[active[0]]), signal.SIGKILL)
         code = process.wait(timeout=LAUNCH_TIMEOUT_S)

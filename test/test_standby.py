@@ -346,7 +346,7 @@ def test_standby_takes_over_a_killed_active_controller_and_the_bag_agrees(tmp_pa
         time.sleep(1.5)
         pids = _controller_pids(process.pid)
         assert set(pids) == {"tvsc_controller", "tvsc_controller_standby"}, children(process.pid)
-        # a run that must outlive a death keeps Fast DDS off shared memory (plan.fault_tolerant_environment): no
+        # a run that must outlive a death keeps Fast DDS off shared memory (plan.transport_environment): no
         # node maps a Fast DDS segment (the environment variable alone did not do it: rmw under LOCALHOST adds it)
         for node, pid in {**pids, **_node_pids(process.pid)}.items():
             assert not fast_dds_shared_memory(pid), (node, fast_dds_shared_memory(pid))
@@ -463,18 +463,24 @@ def test_launch_and_run_plan_the_standby_alike_and_refuse_it_where_it_cannot_wor
 def test_fault_tolerant_runs_keep_fast_dds_off_shared_memory_unless_the_user_chose(tmp_path):
     import xml.etree.ElementTree as ElementTree
 
-    from vsc_ros.orchestration.plan import fault_tolerant_environment
+    from vsc_ros.orchestration.plan import transport_environment
 
     localhost = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    assert fault_tolerant_environment(False, False, localhost) == {}
-    assert fault_tolerant_environment(True, False, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}) == \
+    assert transport_environment(False, False, localhost) == {}
+    assert transport_environment(True, False, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}) == \
         {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
-    assert fault_tolerant_environment(False, True, {}) == {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+    assert transport_environment(False, True, {}) == {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+    # a realtime run of separate processes too (the shared-memory port lock: plan.transport_environment)
+    assert transport_environment(False, False, {}, realtime_separate=True) == {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+    assert set(transport_environment(False, False, localhost, profile_dir=tmp_path, realtime_separate=True)) == {
+        "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"}
+    assert transport_environment(False, False, {**localhost, "FASTDDS_BUILTIN_TRANSPORTS": "DEFAULT"},
+                                 realtime_separate=True) == {}
     for chosen in ("FASTDDS_BUILTIN_TRANSPORTS", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
-        assert fault_tolerant_environment(True, True, {**localhost, chosen: "x"}) == {}
+        assert transport_environment(True, True, {**localhost, chosen: "x"}) == {}
     # LOCALHOST (every vsc-ros run): SUBNET discovery over a profile of UDPv4 on the loopback interface alone
     for environ in (localhost, {"ROS_LOCALHOST_ONLY": "1"}):
-        env = fault_tolerant_environment(False, True, environ, profile_dir=tmp_path)
+        env = transport_environment(False, True, environ, profile_dir=tmp_path)
         assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET" and set(env) == {
             "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"}
     namespace = {"dds": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
@@ -495,7 +501,7 @@ _MAPS_SHARED_MEMORY = ("import rclpy; from std_msgs.msg import String; rclpy.ini
 
 
 @pytest.mark.ros
-def test_a_rclpy_process_under_the_fault_tolerant_environment_maps_no_fast_dds_shared_memory(tmp_path):
+def test_a_rclpy_process_under_the_transport_environment_maps_no_fast_dds_shared_memory(tmp_path):
     """The real effect, in a real rclpy process: the old environment (LOCALHOST + ``FASTDDS_BUILTIN_TRANSPORTS=
     UDPv4``) still mapped Fast DDS's shared memory (rmw_fastrtps 8.4 adds it under LOCALHOST); the new one does
     not, and two such processes still talk."""
@@ -506,7 +512,7 @@ def test_a_rclpy_process_under_the_fault_tolerant_environment_maps_no_fast_dds_s
 
 
 def _shared_memory_probe(tmp_path: Path, base: dict) -> None:
-    from vsc_ros.orchestration.plan import fault_tolerant_environment
+    from vsc_ros.orchestration.plan import transport_environment
 
     for key in ("FASTDDS_BUILTIN_TRANSPORTS", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
         base.pop(key, None)
@@ -522,8 +528,8 @@ def _shared_memory_probe(tmp_path: Path, base: dict) -> None:
 
     assert maps_shared_memory(dict(base, FASTDDS_BUILTIN_TRANSPORTS="UDPv4")), \
         ("rmw_fastrtps now honours FASTDDS_BUILTIN_TRANSPORTS under LOCALHOST: "
-         "plan.fault_tolerant_environment's why is stale")
-    env = dict(base, **fault_tolerant_environment(True, True, base, profile_dir=tmp_path))
+         "plan.transport_environment's why is stale")
+    env = dict(base, **transport_environment(True, True, base, profile_dir=tmp_path))
     assert not maps_shared_memory(env)
     # and a graph still forms on it: a message from one such process to another
     listener = subprocess.Popen([sys.executable, "-c", (

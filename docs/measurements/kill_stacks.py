@@ -5,7 +5,7 @@ state (``R``/``S``/``D``) and, when asleep, the kernel stack (``/proc/PID/task/P
 threads are pickled into OUT/dumps.pkl; the takeover the plant logged is printed. Found: both in ``futex_wait``
 from 7 ms to 1.004 s after the kill, woken together (Fast DDS's shared-memory port health check of the dead
 reader, 1,000 ms; the runs were on shared memory although they set ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``, see
-``vsc_ros/orchestration/plan.py`` ``fault_tolerant_environment``). Two ``python3 -c "while True: pass"`` beside it
+``vsc_ros/orchestration/plan.py`` ``transport_environment``). Two ``python3 -c "while True: pass"`` beside it
 made the delay show in about 1 of 8 runs.
 
     .venv/bin/python docs/measurements/kill_stacks.py OUT_DIR

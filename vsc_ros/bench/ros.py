@@ -106,7 +106,11 @@ def _floor_run(duration: float, compose: bool, domain_id: int, rate_hz: float = 
     echo["mode"] = "realtime"   # its scheduling is a realtime run's (the mode changes nothing else in it)
     with tempfile.TemporaryDirectory() as tmp:
         log_dir = Path(tmp)
-        graph = Graph(log_dir, isolated_environment(domain_id, log_dir))
+        environment = isolated_environment(domain_id, log_dir)
+        # the transport the graph's run has (plan.transport_environment): two processes, loopback UDP
+        environment.update(plan.transport_environment(False, False, environment, profile_dir=log_dir,
+                                                      realtime_separate=not compose))
+        graph = Graph(log_dir, environment)
         meter = CpuMeter(graph)
         try:
             if compose:

@@ -42,7 +42,7 @@ from vsc_ros.ros import interface as topics
 FAULT_GRACE_S = 0.5
 #: ... and when the dead node is a controller, until the plant says it entered its fail-safe action (its
 #: ``VSC_ROS_FAILSAFE`` line) and ``FAULT_GRACE_S`` after, but no longer than this past the timeout and grace: the
-#: plant's own loop stalled 1-2.3 s after a controller's SIGKILL on shared memory (plan.fault_tolerant_environment),
+#: plant's own loop stalled 1-2.3 s after a controller's SIGKILL on shared memory (plan.transport_environment),
 #: and a fixed 2.5 s could stop a run before the plant's first zeroed period (docs/measurements/README.md,
 #: "Incidents behind the code")
 FAILSAFE_WAIT_S = 10.0
@@ -234,8 +234,8 @@ def _run_graph(params: dict, options: RunOptions, bag: Path | None, log_dir: Pat
     # composed: one process, so the per-node values go into per-node sections of its parameter file
     path = params_file(params, log_dir / "params.yaml", per_node if compose else None)
     environment = isolated_environment(domain, log_dir, options.discovery_range)
-    environment.update(plan.fault_tolerant_environment(respawn, options.standby, environment,
-                                                       profile_dir=log_dir))
+    environment.update(plan.transport_environment(respawn, options.standby, environment, profile_dir=log_dir,
+                                                  realtime_separate=mode == "realtime" and not (compose or manager)))
     graph = Graph(log_dir, environment)
     meter = CpuMeter(graph)
     started = time.monotonic()

@@ -213,8 +213,9 @@ def _manager_parameters(controller, mode, bag_dir, start_timeout, progress, reco
 #: state <= 0.09 s after the match). Cost: a few hundred small packets a second. Only this profile has them:
 #: a run on another discovery range keeps Fast DDS's timings.
 LOOPBACK_UDP_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
-<!-- written by vsc_ros (vsc_ros/orchestration/plan.py, fault_tolerant_environment): a run that must outlive
-     a node's death keeps Fast DDS off shared memory; UDPv4 on 127.0.0.1 only keeps its graph on this host -->
+<!-- written by vsc_ros (vsc_ros/orchestration/plan.py, transport_environment): a realtime run of separate
+     processes, or one that must outlive a node's death, keeps Fast DDS off shared memory; UDPv4 on 127.0.0.1
+     only keeps its graph on this host -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
     <transport_descriptors>
@@ -265,16 +266,26 @@ def loopback_udp_profile(directory: Path) -> Path:
     return path
 
 
-def fault_tolerant_environment(respawn: bool, standby: bool, environ=None,
-                               profile_dir: Path | None = None) -> dict[str, str]:
+def transport_environment(respawn: bool, standby: bool, environ=None, profile_dir: Path | None = None,
+                          realtime_separate: bool = False) -> dict[str, str]:
     """Environment variables for the nodes of a run that must outlive a node's death (``respawn``,
-    ``standby``): Fast DDS on UDP alone, unless the user chose its transports (:data:`USER_TRANSPORT_VARIABLES`).
+    ``standby``) or that runs its 1 kHz loop across processes in real time (``realtime_separate``: ``--mode
+    realtime``, neither composed nor the manager): Fast DDS on UDP alone, unless the user chose its transports
+    (:data:`USER_TRANSPORT_VARIABLES`; ``FASTDDS_BUILTIN_TRANSPORTS=DEFAULT`` gives Fast DDS's own, shared memory
+    included).
 
-    Why: on Fast DDS's shared-memory transport a SIGKILLed node leaves its port in shared memory, and a
+    Why, a death: on Fast DDS's shared-memory transport a SIGKILLed node leaves its port in shared memory, and a
     writer that delivers to it waits for the dead reader (the port's health check, ``healthy_check_timeout_ms``
     1,000 ms): after a controller's SIGKILL the plant's main thread, or the surviving controller's, sat in a
     futex for 1.0 s (``/proc/PID/task/PID/stack``; ``docs/measurements/kill_stacks.py``), 1,001-2,241 periods
     without a command.
+
+    Why, real time: a write into another process's shared-memory port takes that port's interprocess mutex
+    (boost's, without priority inheritance), which every process writing to that reader takes too. A
+    normal-priority thread holding it when other work preempts it holds the plant's SCHED_FIFO loop thread with
+    it: perf stacks of a run beside two busy loops, 61 waits in ``interprocess_mutex::lock`` under
+    ``SharedMemManager::Port::try_push`` in 6 s, up to 5.4 ms, none on UDP; interleaved runs, fresh periods
+    93.7-97.5 % on shared memory against 96.3-99.5 % on UDP, 3 of 3 pairs (docs/measurements/2026-12-25-misses.md).
 
     How, per discovery range (``ROS_AUTOMATIC_DISCOVERY_RANGE`` of ``environ``):
 
@@ -287,7 +298,7 @@ def fault_tolerant_environment(respawn: bool, standby: bool, environ=None,
     * any other range: ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``, which Fast DDS honours there (``SUBNET``: two hosts).
     """
     environ = os.environ if environ is None else environ
-    if not (respawn or standby) or any(environ.get(name) for name in USER_TRANSPORT_VARIABLES):
+    if not (respawn or standby or realtime_separate) or any(environ.get(name) for name in USER_TRANSPORT_VARIABLES):
         return {}
     localhost = (environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
                  or (not environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") and environ.get("ROS_LOCALHOST_ONLY") == "1"))
