@@ -269,10 +269,10 @@ def loopback_udp_profile(directory: Path) -> Path:
 def transport_environment(respawn: bool, standby: bool, environ=None, profile_dir: Path | None = None,
                           realtime_separate: bool = False) -> dict[str, str]:
     """Environment variables for the nodes of a run that must outlive a node's death (``respawn``,
-    ``standby``) or that runs its 1 kHz loop across processes in real time (``realtime_separate``: ``--mode
-    realtime``, neither composed nor the manager): Fast DDS on UDP alone, unless the user chose its transports
-    (:data:`USER_TRANSPORT_VARIABLES`; ``FASTDDS_BUILTIN_TRANSPORTS=DEFAULT`` gives Fast DDS's own, shared memory
-    included).
+    ``standby``) or that runs its 1 kHz loop across processes in real time (``realtime_separate``: ``vsc-ros run
+    --mode realtime``, neither composed nor the manager; launch does not ask for it): Fast DDS on UDP alone,
+    unless the user chose its transports (:data:`USER_TRANSPORT_VARIABLES`; ``FASTDDS_BUILTIN_TRANSPORTS=DEFAULT``
+    gives Fast DDS's own, shared memory included).
 
     Why, a death: on Fast DDS's shared-memory transport a SIGKILLed node leaves its port in shared memory, and a
     writer that delivers to it waits for the dead reader (the port's health check, ``healthy_check_timeout_ms``
