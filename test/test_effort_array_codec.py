@@ -23,14 +23,14 @@ def rclpy_bytes(label, values):
 def test_the_bytes_are_rclpys_but_for_padding(label, values):
     """Byte for byte, but Fast CDR leaves its padding bytes as they were in memory (seen: 0x5f, 0x013af103),
     where the codec writes zeros; the next test reads every field back."""
-    ours, theirs = EffortArrayCodec(label, len(values)).encode(values), rclpy_bytes(label, values)
+    ours, theirs = EffortArrayCodec(len(values), label).encode(values), rclpy_bytes(label, values)
     assert len(ours) == len(theirs)
     assert all(a == b or a == 0 for a, b in zip(ours, theirs)), (ours.hex(), theirs.hex())
 
 
 @pytest.mark.parametrize("label,values", CASES)
 def test_rclpy_reads_every_field_back(label, values):
-    decoded = deserialize_message(EffortArrayCodec(label, len(values)).encode(values), Float64MultiArray)
+    decoded = deserialize_message(EffortArrayCodec(len(values), label).encode(values), Float64MultiArray)
     assert [(d.label, d.size, d.stride) for d in decoded.layout.dim] == [(label, len(values), len(values))]
     assert decoded.layout.data_offset == 0
     assert [v.hex() for v in decoded.data] == [v.hex() for v in values]   # NaN != NaN: compared by bits
@@ -38,4 +38,4 @@ def test_rclpy_reads_every_field_back(label, values):
 
 def test_a_wrong_number_of_values_is_refused():
     with pytest.raises(Exception):
-        EffortArrayCodec("joints", 2).encode([1.0])
+        EffortArrayCodec(2).encode([1.0])

@@ -285,7 +285,7 @@ def transport_environment(respawn: bool, standby: bool, environ=None, profile_di
     normal-priority thread holding it when other work preempts it holds the plant's SCHED_FIFO loop thread with
     it: perf stacks of a run beside two busy loops, 61 waits in ``interprocess_mutex::lock`` under
     ``SharedMemManager::Port::try_push`` in 6 s, up to 5.4 ms, none on UDP; interleaved runs, fresh periods
-    93.7-97.5 % on shared memory against 96.3-99.5 % on UDP, 3 of 3 pairs (docs/measurements/2026-12-25-misses.md).
+    93.7-98.8 % on shared memory against 96.3-99.5 % on UDP, 6 of 6 pairs (docs/measurements/2026-12-25-misses.md).
 
     How, per discovery range (``ROS_AUTOMATIC_DISCOVERY_RANGE`` of ``environ``):
 

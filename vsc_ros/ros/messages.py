@@ -290,11 +290,11 @@ class JointStateCodec:
 class EffortArrayCodec:
     """std_msgs/Float64MultiArray of one dimension (``label``, size = stride = ``n``, data_offset 0): the
     ros2_control command on ``effort_controller/commands``, as CDR bytes (what ``rclpy.serialization`` makes of
-    it; a test holds them equal) without rclpy's conversion of a message object every period (measured here
-    3.0 us of the controller's 4.5 us publish of one; docs/measurements/2026-12-25-misses.md)."""
+    it; a test holds them equal but for padding, which Fast CDR leaves uninitialised) without rclpy's conversion
+    of a message object every period (measured here 3.0 us of the controller's 4.5 us publish of one;
+    docs/measurements/2026-12-25-misses.md)."""
 
-    def __init__(self, label: str, n: int):
-        self.n = n
+    def __init__(self, n: int, label: str = "joints"):
         raw = label.encode() + b"\x00"
         # layout.dim: a sequence of one MultiArrayDimension (label, size, stride), then layout.data_offset, then
         # data's length; offsets count from the end of the encapsulation header, as CDR alignment does

@@ -93,7 +93,7 @@ class ManagerPublisher:
         self._previous_applied = np.zeros(self.n)
         self._state = JointState(name=self.joint_names)
         self._command = JointState(name=self.joint_names)
-        self._array = EffortArrayCodec("joints", self.n)
+        self._array_codec = EffortArrayCodec(self.n)
         self._signals: dict[tuple, JointState] = {}
 
     def _on_recorder_received(self, message: String) -> None:
@@ -251,7 +251,7 @@ class ManagerPublisher:
             self.command_pub.publish(self._command)
             self.published["effort_command"] += 1
         if self.array_pub is not None:
-            self.array_pub.publish(self._array.encode(effort))
+            self.array_pub.publish(self._array_codec.encode(effort))
             self.published["effort_controller/commands"] += 1
         if self.signals_pub is not None and period.k % self.signals_every == 0:
             self.publish_signals(stamp, period.signals)

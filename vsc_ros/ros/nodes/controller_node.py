@@ -154,7 +154,7 @@ class ControllerNode(Node):
         self.first_command_sent = False
         # both commands as CDR bytes: a rosidl message object is converted field by field at every publish
         self.codec = JointStateCodec(self.joint_names)   # joint_states in, effort_command out
-        self.array_codec = EffortArrayCodec("joints", self.n)   # effort_controller/commands out
+        self.array_codec = EffortArrayCodec(self.n)   # effort_controller/commands out
         self._zeros = [0.0] * self.n
         self._signals: dict[tuple, tuple[JointStateCodec, list]] = {}   # per set of signal names: codec, zeros
         self.received = {"joint_states": 0, "reference": 0}
