@@ -49,7 +49,9 @@ setup(
                       "psutil", "mujoco", "pillow", "scipy"],
     # the Monte Carlo and sweep studies on Dask (vsc-ros montecarlo / sweep)
     extras_require={"studies": ["dask", "distributed", "pyarrow"]},
-    zip_safe=True,
+    # the Fast DDS profile ros2 launch and vsc-ros run point the nodes at (vsc_ros/orchestration/plan.py): a file
+    package_data={"vsc_ros.orchestration": ["fastdds_udpv4_loopback.xml"]},
+    zip_safe=False,
     maintainer="vsc_ros developers",
     maintainer_email="vsc_ros@example.org",
     description="Table look-up (TVSC) and integral (IVSC) variable structure control for robot arms, on ROS 2",

@@ -50,9 +50,11 @@ def vsc_json(*args) -> dict:
     return json.loads(result.stdout)
 
 
-def launch(install, tmp_path, scenario, mode, compose, duration=None, manager=False, extra="") -> tuple[Path, dict]:  # noqa: F811  (install: the fixture's value, given by each test)
+def launch(install, tmp_path, scenario, mode, compose, duration=None, manager=False, extra="",  # noqa: F811  (install: the fixture's value, given by each test)
+           while_running=None) -> tuple[Path, dict]:
     """``ros2 launch vsc_ros <scenario>.launch.py`` (+ ``extra`` launch arguments); the bag and node -> its
-    shutdown report; the launch's output in ``tmp_path / "launch.log"``."""
+    shutdown report; the launch's output in ``tmp_path / "launch.log"``. ``while_running(process, log)`` is
+    called once the launch has started."""
     bag, temporary, log = tmp_path / "bag", tmp_path / "tmp", tmp_path / "launch.log"
     temporary.mkdir()
     arguments = f"mode:={mode} compose:={compose} bag_dir:={bag}" + (f" duration:={duration}" if duration else "")
@@ -61,6 +63,12 @@ def launch(install, tmp_path, scenario, mode, compose, duration=None, manager=Fa
     if mode == "realtime":   # a stall of the shared machine may degrade it: judged below from the bag
         arguments += " allow_degraded:=true"
     process = start(install, f"ros2 launch vsc_ros {scenario}.launch.py {arguments}", log, TMPDIR=str(temporary))
+    if while_running is not None:
+        try:
+            while_running(process, log)
+        except BaseException:
+            stop(process)
+            raise
     code = ended(process)
     text = log.read_text()
     assert code == 0, text[-4000:]
@@ -73,6 +81,26 @@ def launch(install, tmp_path, scenario, mode, compose, duration=None, manager=Fa
     reports = shutdown_reports(text)
     assert reports["vsc_manager" if manager else "plant_sim"]["status"] == "done", text[-4000:]
     return bag, reports
+
+
+def transports(process, log: Path, nodes=("plant_sim", "tvsc_controller")) -> dict[str, tuple[list, list]]:
+    """node -> (the Fast DDS shared memory its process maps, its shared-memory receive threads), read from the
+    kernel once its participant is up (a ``dds.udp.<port>`` receive thread exists), while the launch runs."""
+    started = re.compile(r"\[(\w+)-\d+\]: process started with pid \[(\d+)\]")
+    seen, deadline = {}, time.monotonic() + 90
+    while len(seen) < len(nodes) and process.poll() is None and time.monotonic() < deadline:
+        for name, pid in started.findall(log.read_text()):
+            if name in nodes and name not in seen:
+                try:
+                    threads = [Path(f"/proc/{pid}/task/{tid}/comm").read_text().strip()
+                               for tid in os.listdir(f"/proc/{pid}/task")]
+                    if any(re.fullmatch(r"dds\.udp\.\d+", thread) for thread in threads):
+                        seen[name] = (fast_dds_shared_memory(int(pid)),
+                                      [thread for thread in threads if thread.startswith("dds.shm")])
+                except OSError:   # a thread ended meanwhile: look again
+                    pass
+        time.sleep(0.05)
+    return seen
 
 
 def shutdown_reports(text: str) -> dict:
@@ -161,7 +189,13 @@ def test_a_run_that_announced_a_later_t0_is_one_run(install, tmp_path):  # noqa:
 @pytest.mark.parametrize("compose", ["false", "true"])
 def test_realtime_launch_tracks_the_paper_000_path(install, tmp_path, compose):  # noqa: F811  (install: the fixture imported above)
     """The issue's case, over the scenario's whole 3 s: covered, and within 0.01 rad at the end."""
-    bag, reports = launch(install, tmp_path, "tvsc_two_link", "realtime", compose)
+    seen = {}
+    bag, reports = launch(install, tmp_path, "tvsc_two_link", "realtime", compose,
+                          while_running=(lambda process, log: seen.update(transports(process, log)))
+                          if compose == "false" else None)
+    if compose == "false":   # the loop's processes on loopback UDP, as vsc-ros run's (plan.transport_environment)
+        assert sorted(seen) == ["plant_sim", "tvsc_controller"] and seen == {
+            "plant_sim": ([], []), "tvsc_controller": ([], [])}, seen
     assert_everything_recorded(bag, reports, "tvsc_controller", "realtime")
     analysis = vsc_json("analyze", str(bag), "--no-figures", "--allow-degraded")
     assert_every_state_covered(reports, "tvsc_controller", analysis)

@@ -191,9 +191,9 @@ def scenario_nodes(scenario: str, mode: str = DEFAULT_MODE, record: bool = True,
     parameter_file, per_node = run_parameters(scenario, mode, record, bag_dir, respawn, duration, manager,
                                               allow_degraded, standby, **layers)
     restarted = set(plan.respawnable(per_node)) if respawn else set()
-    # realtime alone stays on Fast DDS's transports here: the profile would be one more file written at launch
-    # (into $TMPDIR, left behind); vsc-ros run writes it into its run's log/ (plan.transport_environment)
-    environment = {**plan.transport_environment(respawn, standby),
+    # separate processes in realtime on loopback UDP, as vsc-ros run's (plan.transport_environment; the
+    # shipped profile: nothing written at launch)
+    environment = {**plan.transport_environment(respawn, standby, realtime_separate=mode == "realtime" and not manager),
                    **launch_summary.protocol_environment(per_node.get(interface.RECORDER_NODE, {}).get("bag_dir"))}
     # a standby runs its primary's executable under its own name (launch_ros remaps __node)
     return [Node(package=PACKAGE, executable=interface.spec_of(name).executable, name=name, output="screen",

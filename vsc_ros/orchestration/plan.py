@@ -10,7 +10,6 @@ plant publishes ``/clock``); realtime puts every node on wall time and nothing p
 from __future__ import annotations
 
 import os
-import tempfile
 
 from datetime import datetime
 from pathlib import Path
@@ -212,44 +211,10 @@ def _manager_parameters(controller, mode, bag_dir, start_timeout, progress, reco
 #: takes a writer's samples from its first heartbeat on); 0.32-0.66 s with a heartbeat each 0.1 s too (first
 #: state <= 0.09 s after the match). Cost: a few hundred small packets a second. Only this profile has them:
 #: a run on another discovery range keeps Fast DDS's timings.
-LOOPBACK_UDP_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
-<!-- written by vsc_ros (vsc_ros/orchestration/plan.py, transport_environment): a realtime run of separate
-     processes, or one that must outlive a node's death, keeps Fast DDS off shared memory; UDPv4 on 127.0.0.1
-     only keeps its graph on this host -->
-<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <profiles>
-    <transport_descriptors>
-      <transport_descriptor>
-        <transport_id>vsc_ros_udpv4_loopback</transport_id>
-        <type>UDPv4</type>
-        <interfaceWhiteList>
-          <address>127.0.0.1</address>
-        </interfaceWhiteList>
-      </transport_descriptor>
-    </transport_descriptors>
-    <participant profile_name="vsc_ros_udpv4_loopback" is_default_profile="true">
-      <rtps>
-        <userTransports>
-          <transport_id>vsc_ros_udpv4_loopback</transport_id>
-        </userTransports>
-        <useBuiltinTransports>false</useBuiltinTransports>
-        <builtin>
-          <discovery_config>
-            <!-- a restarted node finds the graph within a period of this (Fast DDS's default 3 s) -->
-            <leaseAnnouncement><sec>0</sec><nanosec>250000000</nanosec></leaseAnnouncement>
-          </discovery_config>
-        </builtin>
-      </rtps>
-    </participant>
-    <data_writer profile_name="vsc_ros_writer" is_default_profile="true">
-      <!-- a new reader gets a reliable writer's samples from its first heartbeat on (default each 3 s) -->
-      <times>
-        <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
-      </times>
-    </data_writer>
-  </profiles>
-</dds>
-"""
+#: the Fast DDS profile of :func:`transport_environment`, shipped as package data (``ros2 launch`` points at this
+#: file: nothing written at launch); ``vsc-ros run`` copies it into its run's ``log/``
+LOOPBACK_UDP_PROFILE_FILE = Path(__file__).with_name("fastdds_udpv4_loopback.xml")
+LOOPBACK_UDP_PROFILE = LOOPBACK_UDP_PROFILE_FILE.read_text()
 #: the variables by which a user chooses Fast DDS's transports; a run leaves them alone
 USER_TRANSPORT_VARIABLES = ("FASTDDS_BUILTIN_TRANSPORTS", "FASTRTPS_DEFAULT_PROFILES_FILE",
                             "FASTDDS_DEFAULT_PROFILES_FILE")
@@ -270,7 +235,7 @@ def transport_environment(respawn: bool, standby: bool, environ=None, profile_di
                           realtime_separate: bool = False) -> dict[str, str]:
     """Environment variables for the nodes of a run that must outlive a node's death (``respawn``,
     ``standby``) or that runs its 1 kHz loop across processes in real time (``realtime_separate``: ``vsc-ros run
-    --mode realtime``, neither composed nor the manager; launch does not ask for it): Fast DDS on UDP alone,
+    --mode realtime`` or ``ros2 launch ... mode:=realtime``, neither composed nor the manager): Fast DDS on UDP alone,
     unless the user chose its transports (:data:`USER_TRANSPORT_VARIABLES`; ``FASTDDS_BUILTIN_TRANSPORTS=DEFAULT``
     gives Fast DDS's own, shared memory included).
 
@@ -292,7 +257,7 @@ def transport_environment(respawn: bool, standby: bool, environ=None, profile_di
     * ``LOCALHOST`` (what ``vsc-ros run`` gives every graph): rmw_fastrtps 8.4 then builds its own transports,
       UDP on the loopback *and shared memory*, and ignores ``FASTDDS_BUILTIN_TRANSPORTS`` (measured: the
       processes of such a "UDP" run mapped ``/dev/shm/fastrtps_*``). So the range becomes ``SUBNET`` and the
-      transports come from :data:`LOOPBACK_UDP_PROFILE` (written into ``profile_dir``): UDPv4 on 127.0.0.1
+      transports come from :data:`LOOPBACK_UDP_PROFILE_FILE` (a copy in ``profile_dir`` if given): UDPv4 on 127.0.0.1
       alone, still this host alone; nodes started with ``LOCALHOST`` elsewhere (``ros2 topic echo``) meet it
       over loopback UDP.
     * any other range: ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``, which Fast DDS honours there (``SUBNET``: two hosts).
@@ -304,13 +269,9 @@ def transport_environment(respawn: bool, standby: bool, environ=None, profile_di
                  or (not environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") and environ.get("ROS_LOCALHOST_ONLY") == "1"))
     if not localhost:
         return {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
-    if profile_dir is None:   # this user's own directory, checked (runtime.private_directory.UnsafeDirectory)
-        from vsc_ros.runtime.private_directory import open_private_directory
-
-        profile_dir = Path(tempfile.gettempdir()) / f"vsc_ros-{os.getuid()}"
-        os.close(open_private_directory(profile_dir.parent, [profile_dir.name]))
-    return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
-            "FASTRTPS_DEFAULT_PROFILES_FILE": str(loopback_udp_profile(profile_dir))}
+    # launch: the shipped file (nothing written); vsc-ros run: a copy in its log/, the profile the run ran with
+    path = LOOPBACK_UDP_PROFILE_FILE if profile_dir is None else loopback_udp_profile(profile_dir)
+    return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "FASTRTPS_DEFAULT_PROFILES_FILE": str(path)}
 
 
 def respawnable(names) -> list[str]:
