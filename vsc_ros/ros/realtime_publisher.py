@@ -76,6 +76,7 @@ class ManagerPublisher:
             self.recorder_received = 0
             node.create_subscription(String, f"{topics.RECORDER_NODE}/received", self._on_recorder_received, 10)
         self.recorder_waits = 0
+        self.final_recorder_wait_s = 0.0   # after the last period, for the recorder to have every state (lockstep)
         self.queue: queue.Queue = queue.Queue(maxsize=own["queue_depth"])
         self.published = {"joint_states": 0, "effort_command": 0, "effort_controller/commands": 0, "signals": 0,
                           "reference": 0, "applied_effort": 0, "switches": 0}
@@ -231,6 +232,18 @@ class ManagerPublisher:
                     time.sleep(ahead)
                 else:
                     pace = time.monotonic()
+        if self.lockstep and self._discard_after is None:   # the run's end, not an interrupted run's stop
+            self._wait_for_recorder_to_have_everything()
+
+    def _wait_for_recorder_to_have_everything(self) -> None:
+        """Lockstep, after the last period: wait until the recorder has every state (``RECORDER_STALL_S`` at most,
+        as :meth:`_wait_for_recorder`). Why: a fresh-clone rehearsal (2026-12-25 08:30) recorded 727 of a 1 s
+        ``--manager --switch`` run's 1,000 states, the last 273 missing, while all 1,000 commands arrived; the
+        manager had ended 0.5 s after its last publish. A reliable writer resends what a reader missed only after
+        its next heartbeat (Fast DDS's default: every 3 s), so a manager that ends first loses it for good."""
+        began = time.monotonic()
+        self._wait_for_recorder(self.published["joint_states"] + RECORDER_WINDOW)
+        self.final_recorder_wait_s = time.monotonic() - began
 
     def publish_period(self, period) -> None:
         if self.lockstep:
@@ -299,6 +312,7 @@ class ManagerPublisher:
     def queue_report(self) -> dict:
         ring = getattr(self.loop, "ring", None)
         return {"depth": ring.capacity if ring is not None else self.queue.maxsize,
-                "recorder_waits": self.recorder_waits, "high_water": self.high_water,
+                "recorder_waits": self.recorder_waits, "final_recorder_wait_s": round(self.final_recorder_wait_s, 3),
+                "high_water": self.high_water,
                 **({"discarded_at_stop": self.discarded} if self.discarded else {}),
                 "longest_period_publish_ms": self.publish_max_s * 1e3, "longest_publish_at": self.publish_max_at}
