@@ -146,3 +146,39 @@ def test_a_launch_where_fifo_is_refused_warns_once_and_asks_for_normal_schedulin
     assert "no CAP_SYS_NICE and RLIMIT_RTPRIO 0" in lines[0] and "/etc/security/limits.d" in lines[0]
     assert done.stdout.strip() == str({"plant": {"thread_priority": 0, "lock_memory": True},
                                        "controller": {"thread_priority": 0, "lock_memory": True}})
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="SCHED_FIFO needs root or CAP_SYS_NICE here")
+def test_a_delivery_thread_started_after_the_node_gets_the_loop_priority_where_the_graph_is_up():
+    """``runtime.schedule_late_delivery_threads``: a thread that the kernel names as Fast DDS names its receive
+    threads (``dds.udp.<port>``, set with prctl), started after the scheduling was applied, is at normal scheduling
+    until the call and at the applied priority after; a thread of another name stays as it is. Run in a child
+    process (the FIFO priority must not stay on pytest's threads)."""
+    code = r'''
+import ctypes, json, os, threading
+from vsc_ros.ros.runtime import schedule_late_delivery_threads
+libc = ctypes.CDLL(None)
+ready, done, tids = threading.Event(), threading.Event(), {}
+def thread(name):
+    libc.prctl(15, name.encode(), 0, 0, 0)   # PR_SET_NAME: what /proc/<pid>/task/<tid>/comm shows
+    tids[name] = threading.get_native_id()
+    if len(tids) == 2:
+        ready.set()
+    done.wait()
+for name in ("dds.udp.7411", "dds.ev.0"):
+    threading.Thread(target=thread, args=(name,), daemon=True).start()
+ready.wait(10)
+policy = lambda tid: (os.sched_getscheduler(tid) & ~os.SCHED_RESET_ON_FORK, os.sched_getparam(tid).sched_priority)
+before = {name: policy(tid) for name, tid in tids.items()}
+moved = schedule_late_delivery_threads(None, {"thread_priority": 37})
+print(json.dumps([before, {name: policy(tid) for name, tid in tids.items()}, moved == [tids["dds.udp.7411"]]]))
+done.set()
+'''
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=clean_env())
+    assert done.returncode == 0, done.stderr
+    import json
+
+    before, after, moved = json.loads(done.stdout)
+    assert before == {"dds.udp.7411": [os.SCHED_OTHER, 0], "dds.ev.0": [os.SCHED_OTHER, 0]}
+    assert after == {"dds.udp.7411": [os.SCHED_FIFO, 37], "dds.ev.0": [os.SCHED_OTHER, 0]}
+    assert moved is True

@@ -237,10 +237,9 @@ class ManagerPublisher:
 
     def _wait_for_recorder_to_have_everything(self) -> None:
         """Lockstep, after the last period: wait until the recorder has every state (``RECORDER_STALL_S`` at most,
-        as :meth:`_wait_for_recorder`). Why: a fresh-clone rehearsal (2026-12-25 08:30) recorded 727 of a 1 s
-        ``--manager --switch`` run's 1,000 states, the last 273 missing, while all 1,000 commands arrived; the
-        manager had ended 0.5 s after its last publish. A reliable writer resends what a reader missed only after
-        its next heartbeat (Fast DDS's default: every 3 s), so a manager that ends first loses it for good."""
+        as :meth:`_wait_for_recorder`). Why: a reliable writer resends what a reader missed only after its next
+        heartbeat (Fast DDS's default: every 3 s), so a manager that ends right after its last publish can lose a
+        run's last states for good (docs/measurements/README.md, "Incidents behind the code")."""
         began = time.monotonic()
         self._wait_for_recorder(self.published["joint_states"] + RECORDER_WINDOW)
         self.final_recorder_wait_s = time.monotonic() - began

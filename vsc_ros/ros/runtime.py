@@ -46,6 +46,29 @@ def node_scheduling(node: Node, own: dict, role: str) -> dict:
     return applied
 
 
+def schedule_late_delivery_threads(node: Node, applied: dict) -> list[int]:
+    """The priority :func:`node_scheduling` (or :func:`taker_scheduling`) applied (``applied``, its return) for the
+    middleware's delivery threads started since, where the graph is up (the plant at its loop's start, the
+    controller at ``run_info``, the recorder once ready). Why: Fast DDS can open a receive thread after the node's
+    constructor; a fresh-clone rehearsal found the plant's ``dds.udp.<port>`` at normal scheduling in its loop.
+    Returns the thread ids moved (a refusal: one warning)."""
+    priority = applied.get("thread_priority", 0)
+    if priority <= 0:
+        return []
+    late = []
+    for tid in delivery_threads():
+        try:
+            if os.sched_getscheduler(tid) & ~os.SCHED_RESET_ON_FORK != os.SCHED_FIFO:
+                late.append(tid)
+        except OSError:   # the thread ended meanwhile
+            pass
+    if late:
+        _, warnings = apply_scheduling({"thread_priority": priority}, late)
+        for warning in warnings:
+            node.get_logger().warning(f"{node.get_name()}: {warning}")
+    return late
+
+
 def taker_scheduling(node: Node, priority: int, role: str = "recorder") -> dict:
     """A background node's ``thread_priority`` (the recorder's: -1 its default,
     :data:`~vsc_ros.runtime.scheduling.DEFAULT_THREAD_PRIORITY`) for the calling thread (the one that takes its

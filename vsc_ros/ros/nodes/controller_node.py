@@ -42,7 +42,8 @@ from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_c
 from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.reference_buffer import ReferenceBuffer
 from vsc_ros.ros.run_end import PlantEndWatch
-from vsc_ros.ros.runtime import create_timer, node_scheduling, steady_clock, until_shutdown
+from vsc_ros.ros.runtime import (create_timer, node_scheduling, schedule_late_delivery_threads, steady_clock,
+                                 until_shutdown)
 from vsc_ros.ros.standby import CATCH_UP_DEPTH, StandbyRole
 
 
@@ -171,6 +172,7 @@ class ControllerNode(Node):
             return
         if self.role is not None and isinstance(info.get("start_time_ns"), int):
             self.role.start_ns = info["start_time_ns"]
+        schedule_late_delivery_threads(self, self.scheduling)   # the run starts: the graph is up
         if period != self.period:
             raise SystemExit(f"{self.get_name()}: {topics.PLANT_NODE} runs at control_period {period:g} s, this "
                              f"controller was built for {self.period:g} s: give both the same scenario file")

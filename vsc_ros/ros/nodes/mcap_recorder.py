@@ -46,7 +46,7 @@ from vsc_ros.ros.params import declare_own_parameters, watch_changes
 from vsc_ros.ros.run_end import PlantEndWatch
 from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.robot_description import ARM_MARKERS, BagTfWriter
-from vsc_ros.ros.runtime import create_timer, run_node, taker_scheduling
+from vsc_ros.ros.runtime import create_timer, run_node, schedule_late_delivery_threads, taker_scheduling
 
 _TYPES = {JointState: "sensor_msgs/msg/JointState", JointTrajectory: "trajectory_msgs/msg/JointTrajectory",
           Float64MultiArray: "std_msgs/msg/Float64MultiArray", String: "std_msgs/msg/String",
@@ -246,6 +246,7 @@ class McapRecorder(Node):
             ready = all(matched(t) for t in loop) and any(matched(t) for t in commands)
         if ready:
             self.ready = True
+            schedule_late_delivery_threads(self, self.scheduling)   # the graph is up
             self.ready_publisher.publish(String(data="ready"))
             self.ready_timer.cancel()
 

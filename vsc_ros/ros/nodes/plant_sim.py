@@ -47,7 +47,7 @@ from vsc_ros.ros.plant_start import PlantStart
 from vsc_ros.ros.rclpy_compat import LoopLogger
 from vsc_ros.ros.robot_description import publish_robot_description
 from vsc_ros.ros.run_end import PlantEndAnnouncer
-from vsc_ros.ros.runtime import node_scheduling, run_node
+from vsc_ros.ros.runtime import node_scheduling, run_node, schedule_late_delivery_threads
 
 
 class PlantSim(PlantSafeStop, Node):
@@ -341,6 +341,7 @@ class PlantSim(PlantSafeStop, Node):
         period runs, and every call it would be split into costs a Python call per period at 1 kHz.
         """
         self.handshake.wait_for_graph()
+        schedule_late_delivery_threads(self, self.scheduling)
         self.status = "running"
         timeout = self.get_parameter("command_timeout").value
         period = self.period_ns / 1e9
