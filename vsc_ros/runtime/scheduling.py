@@ -17,6 +17,7 @@ import os
 import re
 import resource
 import threading
+import time
 from typing import Iterable, Mapping
 
 from vsc_ros.runtime.process import LIBC
@@ -52,8 +53,34 @@ GRANT = ("grant it with `@realtime - rtprio 98` and `@realtime - memlock unlimit
 DELIVERY_THREADS = re.compile(r"^(dds\.(udp|shm)\.\d+|recvUC|recvMC|recv|dq\.user)$")
 
 
+def _wait_until_every_thread_ran(pid: int | str, timeout_s: float = 0.5) -> None:
+    """Wait (``timeout_s`` at most) until every thread of ``pid`` has been switched out once (``/proc`` status's
+    context switches). Why: Fast DDS's threads name themselves once they first run, so a thread just created,
+    still waiting for a CPU on a loaded machine, shows the process's name and was missed (a fresh-clone
+    rehearsal found the plant's ``dds.udp.<port>`` at normal scheduling in its loop)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        try:
+            tids = os.listdir(f"/proc/{pid}/task")
+        except OSError:
+            return
+        waiting = False
+        for tid in tids:
+            try:
+                with open(f"/proc/{pid}/task/{tid}/status") as status:
+                    switches = sum(int(line.split()[1]) for line in status if "ctxt_switches" in line)
+            except (OSError, ValueError, IndexError):   # the thread ended meanwhile
+                continue
+            waiting = waiting or switches == 0
+        if not waiting:
+            return
+        time.sleep(0.002)
+
+
 def delivery_threads(pid: int | str = "self") -> list[int]:
-    """The thread ids of process ``pid`` that :data:`DELIVERY_THREADS` names (none where /proc is missing)."""
+    """The thread ids of process ``pid`` that :data:`DELIVERY_THREADS` names (none where /proc is missing), once
+    every thread has run (:func:`_wait_until_every_thread_ran`)."""
+    _wait_until_every_thread_ran(pid)
     found = []
     try:
         tids = os.listdir(f"/proc/{pid}/task")
