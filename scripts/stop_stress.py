@@ -12,8 +12,8 @@ exits 0 when every stop was good, 1 otherwise.
 
 Layout ``launch``: ``ros2 launch vsc_ros tvsc_two_link.launch.py`` of a colcon install (``--install``, its
 ``local_setup.sh`` sourced; ``ros2`` from ``PATH``), the signal sent to its whole process group as a terminal's
-Ctrl-C is (each node gets it, and launch's own SIGINT after; a SIGTERM sent to launch alone leaves its nodes
-running, launch's documented behaviour). The loop is taken as running at the controller's first command
+Ctrl-C is (each node gets it, and launch's own SIGINT after; a SIGTERM sent to launch alone ended launch at once
+and left its nodes running). The loop is taken as running at the controller's first command
 (``VSC_ROS_ACTIVE`` in the bag's ``log/protocol.txt``); the stop lasts until the last of the processes has ended.
 Good: launch exits 0 (SIGINT) or by the SIGTERM, within the limit, the bag closed, nothing left, and no node's
 teardown dump in the output (``runtime.bounded_teardown``: a node whose rclpy teardown hangs prints every thread's
@@ -114,8 +114,8 @@ def one_stop(mode: str, layout: str, signame: str, after: float, duration: float
         closed = open_bag(bag).closed
     except (BagError, OSError) as error:
         closed, err = False, f"{err} bag: {error}"
-    # launch: 0 on SIGINT; SIGTERM it cancels itself at once (launch's LaunchService: "using SIGTERM can result in
-    # orphaned processes"), so its status is -15 and the nodes end by their own SIGTERM
+    # launch: 0 on SIGINT; on SIGTERM the Jazzy launch here ends at once (-15, nothing logged; sent to it alone, its
+    # nodes ran on), so its status is -15 and the nodes end by their own SIGTERM
     expected = (0 if signame == "SIGINT" else -signal.SIGTERM) if launched else 130
     note = "" if run.returncode == expected else err.strip()[-200:]
     if launched and TEARDOWN_DUMP in output.read_text(errors="replace"):
