@@ -118,9 +118,14 @@ def one_stop(mode: str, layout: str, signame: str, after: float, duration: float
     # nodes ran on), so its status is -15 and the nodes end by their own SIGTERM
     expected = (0 if signame == "SIGINT" else -signal.SIGTERM) if launched else 130
     note = "" if run.returncode == expected else err.strip()[-200:]
-    if launched and TEARDOWN_DUMP in output.read_text(errors="replace"):
-        note = f"a node's teardown dump (its stacks: {output})"
-        shutil.copy(output, Path(tempfile.gettempdir()) / f"stop_stress-dump-{bag.name}.out")
+    # a node's teardown dump: in launch's output, or in the node's .err under the run's log/ (vsc-ros run)
+    dumped = [output] if launched else sorted((bag / "log").glob("*.err")) if (bag / "log").is_dir() else []
+    dumped = [path for path in dumped if TEARDOWN_DUMP in path.read_text(errors="replace")]
+    if dumped:
+        kept = [Path(tempfile.gettempdir()) / f"stop_stress-dump-{bag.name}-{path.name}" for path in dumped]
+        for path, copy in zip(dumped, kept):
+            shutil.copy(path, copy)
+        note = "a node's teardown dump (its stacks: " + ", ".join(map(str, kept)) + ")"
     return {"mode": mode, "layout": layout, "signal": signame, "status": run.returncode, "stop_s": took,
             "closed": closed, "left": left, "note": note, "good_status": expected}
 
