@@ -7,6 +7,7 @@ The fast loop, every test that starts no ROS process (about 2 minutes; the READM
 ``-m ros`` runs only the others; no ``-m`` runs everything (``make test``, CI).
 """
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -41,3 +42,30 @@ if "VSC_ROS_TABLE_CACHE" not in os.environ:
     _TABLE_CACHE = tempfile.mkdtemp(prefix="vsc_ros-test-tables-")
     os.environ["VSC_ROS_TABLE_CACHE"] = _TABLE_CACHE
     atexit.register(shutil.rmtree, _TABLE_CACHE, True)
+
+
+# A node whose rclpy teardown hangs still ends (vsc_ros.runtime.teardown.bounded_teardown), so the test that started
+# it can pass: the stacks it dumped would go unseen. Every node output a test kept as a file (launch logs, a run's
+# log/*.err) is read at the end of the session; each dump is named in the summary (docs/known-limits.md).
+#: faulthandler's first line (under launch each line begins with the process's "[name] ")
+_TEARDOWN_DUMP = re.compile(r"^(?:\[[^\]\n]+\] )?Timeout \(\d+:\d\d:\d\d(?:\.\d+)?\)!$", re.MULTILINE)
+_NODE_OUTPUT_SUFFIXES = (".log", ".err", ".out")
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    factory = getattr(config, "_tmp_path_factory", None)
+    try:
+        base = factory.getbasetemp() if factory is not None else None
+    except (OSError, ValueError):
+        base = None
+    if base is None or not base.is_dir():
+        return
+    dumps = []
+    for path in sorted(base.rglob("*")):
+        if path.suffix not in _NODE_OUTPUT_SUFFIXES or path.is_symlink() or not path.is_file():
+            continue
+        if path.stat().st_size <= 20_000_000 and _TEARDOWN_DUMP.search(path.read_text(errors="replace")):
+            dumps.append(path)
+    terminalreporter.write_sep("-", f"teardown dumps in the nodes' outputs: {len(dumps)}")
+    for path in dumps:
+        terminalreporter.write_line(f"a node's teardown hung (its Python and native stacks): {path}")

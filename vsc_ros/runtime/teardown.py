@@ -26,6 +26,8 @@ NATIVE_STACKS_S = 4.0
 #: unset: gdb where installed; empty: none
 NATIVE_STACKS_VARIABLE = "VSC_ROS_NATIVE_STACKS"
 _GDB_STACKS = "{gdb} -p {pid} -batch -nx -ex 'info threads' -ex 'thread apply all bt'"
+#: <linux/prctl.h>: who may ptrace this process under Yama's ptrace_scope 1 (Ubuntu's default); ANY: any of its user's
+_PR_SET_PTRACER, _PR_SET_PTRACER_ANY = 0x59616D61, ctypes.c_ulong(-1).value
 #: the commands of armed timers, kept for the process's life: a timer that fired reads them on its own thread
 _COMMANDS: list = []
 
@@ -83,6 +85,17 @@ def native_stacks_command() -> str | None:
     return f"( {command.format(pid=os.getpid())} ) 1>&2 2>/dev/null"
 
 
+def _let_the_stacks_command_attach() -> None:
+    """gdb, run by this process (a descendant), may attach to it under Yama's ptrace_scope 1, which otherwise lets
+    a process be traced by its ancestors only: the native stacks would be empty where they are needed most (CI
+    machines). For the teardown only (seconds before the exit); what any process of the same user may do under the
+    kernel's default ptrace_scope 0 anyway. A kernel without Yama refuses the call (EINVAL): nothing to allow."""
+    try:
+        LIBC.prctl(_PR_SET_PTRACER, ctypes.c_ulong(_PR_SET_PTRACER_ANY), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
 @contextmanager
 def bounded_teardown(code: int, timeout_s: float = TEARDOWN_TIMEOUT_S,
                      exit_after_dump_s: float = TEARDOWN_EXIT_AFTER_DUMP_S):
@@ -111,6 +124,7 @@ def bounded_teardown(code: int, timeout_s: float = TEARDOWN_TIMEOUT_S,
     command_buffer = ctypes.create_string_buffer(command.encode()) if command else None
     if command_buffer is not None:
         _COMMANDS.append(command_buffer)
+        _let_the_stacks_command_attach()
     stacks_timer = (_c_call_timer(LIBC.system, ctypes.addressof(command_buffer), timeout_s + 0.05)
                     if command_buffer is not None else None)
     timer = _exit_timer(code, timeout_s + exit_after_dump_s + (NATIVE_STACKS_S if stacks_timer else 0.0))
