@@ -119,8 +119,8 @@ def one_stop(mode: str, layout: str, signame: str, after: float, duration: float
     expected = (0 if signame == "SIGINT" else -signal.SIGTERM) if launched else 130
     note = "" if run.returncode == expected else err.strip()[-200:]
     # a node's teardown dump: in launch's output, or in the node's .err under the run's log/ (vsc-ros run)
-    dumped = [output] if launched else sorted((bag / "log").glob("*.err")) if (bag / "log").is_dir() else []
-    dumped = [path for path in dumped if TEARDOWN_DUMP in path.read_text(errors="replace")]
+    outputs = [output] if launched else sorted((bag / "log").glob("*.err"))
+    dumped = [path for path in outputs if TEARDOWN_DUMP in path.read_text(errors="replace")]
     if dumped:
         kept = [Path(tempfile.gettempdir()) / f"stop_stress-dump-{bag.name}-{path.name}" for path in dumped]
         for path, copy in zip(dumped, kept):

@@ -27,7 +27,7 @@ NATIVE_STACKS_S = 4.0
 NATIVE_STACKS_VARIABLE = "VSC_ROS_NATIVE_STACKS"
 _GDB_STACKS = "{gdb} -p {pid} -batch -nx -ex 'info threads' -ex 'thread apply all bt'"
 #: <linux/prctl.h>: who may ptrace this process under Yama's ptrace_scope 1 (Ubuntu's default); ANY: any of its user's
-_PR_SET_PTRACER, _PR_SET_PTRACER_ANY = 0x59616D61, ctypes.c_ulong(-1).value
+_PR_SET_PTRACER, _PR_SET_PTRACER_ANY = 0x59616D61, ctypes.c_ulong(-1)
 #: the commands of armed timers, kept for the process's life: a timer that fired reads them on its own thread
 _COMMANDS: list = []
 
@@ -91,7 +91,7 @@ def _let_the_stacks_command_attach() -> None:
     machines). For the teardown only (seconds before the exit); what any process of the same user may do under the
     kernel's default ptrace_scope 0 anyway. A kernel without Yama refuses the call (EINVAL): nothing to allow."""
     try:
-        LIBC.prctl(_PR_SET_PTRACER, ctypes.c_ulong(_PR_SET_PTRACER_ANY), 0, 0, 0)
+        LIBC.prctl(_PR_SET_PTRACER, _PR_SET_PTRACER_ANY, 0, 0, 0)
     except (OSError, AttributeError):
         pass
 
