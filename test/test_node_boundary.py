@@ -808,6 +808,32 @@ def test_a_command_before_the_realtime_start_is_refused_and_the_plant_runs_on(ro
     assert process.popen.poll() is None
 
 
+def _subscription_qos(ros: Harness, topic: str, node_name: str):
+    """The reliability of ``node_name``'s subscription to ``topic``, as the ROS graph (rcl) reports it (the graph
+    carries no history depth: DDS discovery does not announce it)."""
+    def found():
+        return [info for info in ros.node.get_subscriptions_info_by_topic(topic) if info.node_name == node_name]
+
+    (info,) = ros.spin_until(found, DISCOVERY_S, f"{node_name}'s subscription to {topic}")
+    return info.qos_profile.reliability
+
+
+@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
+def test_realtime_loop_inputs_are_best_effort_and_lockstep_ones_reliable(ros, mode):
+    """The loop's inputs in realtime: newest wins, no repairs that would come after their period (ROS's
+    sensor-data convention); lockstep must lose no state or command. The writers stay reliable, so a reliable
+    reader (the recorder) still gets every message."""
+    ros.start("plant_sim", "-p", f"mode:={mode}", "-p", "duration:=30.0")
+    ros.start("tvsc_controller", "-p", f"mode:={mode}")
+    expected = ReliabilityPolicy.BEST_EFFORT if mode == "realtime" else ReliabilityPolicy.RELIABLE
+    assert _subscription_qos(ros, "/" + topics.EFFORT_COMMAND, "plant_sim") == expected
+    assert _subscription_qos(ros, "/" + topics.JOINT_STATES, "tvsc_controller") == expected
+    publishers = {info.node_name: info.qos_profile.reliability
+                  for topic in (topics.JOINT_STATES, topics.EFFORT_COMMAND)
+                  for info in ros.node.get_publishers_info_by_topic("/" + topic)}
+    assert publishers == {"plant_sim": ReliabilityPolicy.RELIABLE, "tvsc_controller": ReliabilityPolicy.RELIABLE}
+
+
 def test_plant_effort_limit(ros):
     process, link = start_plant(ros, "-p", "plant.effort_limit:=[5.0,5.0]")
     since = len(link.applied)

@@ -202,15 +202,24 @@ def sample_qos():
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
-def realtime_input_qos(depth: int = 1, reliable: bool = True):
+def realtime_input_qos(depth: int = 1, reliable: bool = False):
     """Inputs of a real-time loop: newest sample wins (depth 1), so a late node never works off a backlog
     (a hot-standby pair's controllers keep a few more and feed them to the law's memory, not to answers).
 
-    ``reliable=False`` (a pair's controllers' view of the command topic): best effort, so a controller that
-    could not run for a while (SIGSTOP, a stall) gets the newest commands when it runs again, not the
-    writer's repairs of all it missed in order, behind the states, from which it would take over on a stale
-    view (the incident: docs/measurements/README.md, "Incidents behind the code"). A best-effort reader of a
-    reliable writer is compatible; the recorder's readers stay reliable."""
+    Best effort by default, ROS's sensor-data convention for a loop's inputs: a repair of a lost sample would
+    come after the period it was for, and a reliable reader costs its process Fast DDS's acknowledgement work
+    (event-thread jobs at normal priority, under the reader's lock the loop's take waits for: a priority
+    inversion beside busy work). Measured here, 10 interleaved pairs of 8 s realtime runs beside two busy loops:
+    best effort better in 8 (docs/measurements/2026-12-25-misses.md, "Best-effort loop inputs"). A best-effort
+    reader of a reliable writer is compatible; the writers and the recorder's readers stay reliable, so the bag
+    still holds every message.
+
+    ``reliable=True``: a hot-standby pair's controllers' view of the states (states lost for good while the
+    other's death costs a CPU left the survivor's law a gap: a 60 N m takeover step in 1 of 10 ``bench faults``
+    runs with best effort). The pair's view of the command topic stays best effort, so a controller that could
+    not run for a while (SIGSTOP, a stall) gets the newest commands when it runs again, not the writer's repairs
+    of all it missed in order, behind the states, from which it would take over on a stale view (the incident:
+    docs/measurements/README.md, "Incidents behind the code")."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,

@@ -103,9 +103,9 @@ class ControllerNode(Node):
         # realtime: the newest state wins (depth 1); a pair's controller keeps CATCH_UP_DEPTH and feeds the states
         # that queued up behind the newest to its law before answering that one (on_state_bytes)
         self.catch_up_depth = CATCH_UP_DEPTH if self.role is not None and self.mode == "realtime" else 0
-        # (reliable even in a pair: states lost for good while the other's death costs a CPU left the
-        # survivor's law a gap, a 60 N m takeover step in 1 of 10 bench faults runs with best effort)
-        inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos(max(1, self.catch_up_depth))
+        # realtime: best effort (a repair comes after its period), but in a pair (interface.realtime_input_qos)
+        inputs = qos if self.mode == "lockstep" else topics.realtime_input_qos(max(1, self.catch_up_depth),
+                                                                               reliable=self.catch_up_depth > 0)
         # raw: the state's CDR bytes read by the loop's codec (JointStateCodec), not built into an rclpy message
         # until_shutdown: a state answered while a Ctrl-C shuts the context down ends quietly (runtime.until_shutdown)
         self.state_subscription = self.create_subscription(JointState, topics.JOINT_STATES,
