@@ -121,6 +121,25 @@ def test_table_save_load_and_formats(tmp_path, paper_tables):
         TorqueTables.load(tmp_path / "missing.npz")
 
 
+def test_tvsc_signals_read_late_are_the_signals_of_their_own_sample():
+    """TVSC builds its signals when they are read (the node reads them every signals_every-th sample): a step's
+    signals read after later samples must be what that sample computed, by hand from (21) and its inputs."""
+    params = scenarios.load("tvsc_two_link")
+    model = scenarios.build_arm(params, nominal=True)
+    controller = scenarios.build_controller(params, model)
+    c = np.asarray(params["sliding_mode.c"], dtype=float) * np.ones(2)
+    q_ref, zero = np.array([0.5, -0.3]), np.zeros(2)
+    states = [np.array([0.1, 0.2]), np.array([0.102, 0.199]), np.array([0.105, 0.197])]
+    steps = [controller.update(q, None, q_ref, zero, zero) for q in states]
+    for k in (1, 2):
+        error = states[k] - q_ref
+        error_rate = (states[k] - states[k - 1]) / params["control_period"]   # the backward difference
+        np.testing.assert_allclose(steps[k].signals["error"], error, rtol=1e-12)
+        np.testing.assert_allclose(steps[k].signals["error_rate"], error_rate, rtol=1e-9)
+        np.testing.assert_allclose(steps[k].signals["sliding_surface"], c * error + error_rate, rtol=1e-9)
+    assert steps[1].signals is steps[1].signals   # built once
+
+
 def test_switching_functions():
     sigma = np.array([-1.0, -0.01, 0.0, 0.02, 3.0])
     np.testing.assert_allclose(saturation(sigma, 0.05), [-1, -0.2, 0, 0.4, 1])

@@ -5,7 +5,7 @@ broadcasting over the leading axis, advances B controllers at once (each row kee
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -36,16 +36,29 @@ SLIDING_MODE_SIGNALS = {"sliding_surface": "sigma: c e + e_dot (21) (rad/s)", "e
                         "error_rate": "e_dot: q_dot - q_d_dot (rad/s)", "switching": "sat: sat(sigma / Phi) (1)"}
 
 
-@dataclass
 class ControlStep:
     """One sample of a controller: the effort to apply and the internal signals behind it.
 
     ``signals`` maps a name (``sliding_surface``, ``error``, ``error_rate``, ``table_torque``, ...)
-    to a per-joint array; these are what the papers' figures plot.
+    to a per-joint array; these are what the papers' figures plot. A law may give them as a function that
+    builds that mapping: it runs on the first read of ``signals`` only, so a caller that reads ``effort`` alone
+    (the controller node between its ``signals_every``-th samples) does not pay for them.
     """
 
-    effort: np.ndarray
-    signals: dict[str, np.ndarray] = field(default_factory=dict)
+    __slots__ = ("effort", "_signals")
+
+    def __init__(self, effort: np.ndarray, signals: dict[str, np.ndarray] | Callable[[], dict] | None = None):
+        self.effort = effort
+        self._signals = {} if signals is None else signals
+
+    @property
+    def signals(self) -> dict[str, np.ndarray]:
+        if callable(self._signals):
+            self._signals = self._signals()
+        return self._signals
+
+    def __repr__(self) -> str:
+        return f"ControlStep(effort={self.effort!r}, signals={self.signals!r})"
 
 
 class VelocityEstimate:

@@ -273,7 +273,8 @@ class TVSC(ControlLaw):
             for j in range(1, len(row)):
                 weighted = weighted + row[j] * correction[j]
             effort.append(averaged_torque[i] + weighted)                      # (23)
-        return ControlStep(joint_stack(effort), {
+        # the signals stacked only when read: the node reads them every signals_every-th sample
+        return ControlStep(joint_stack(effort), lambda: {
             "sliding_surface": joint_stack(sliding_surface),
             "error": joint_stack(error),
             "error_rate": joint_stack(error_rate),
