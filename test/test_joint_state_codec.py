@@ -52,6 +52,29 @@ def test_decoding_rclpy_bytes_gives_every_field(names, position, velocity, effor
             assert [v.hex() for v in getattr(view, field)] == [v.hex() for v in values], field
 
 
+def test_one_codec_reads_a_stream_of_states_as_rclpy_does():
+    """decode keeps the layout of the last state of its names (its one-unpack path): a stream that keeps the
+    layout, then changes size, frame_id, names or stamp, read by one codec, field for field as rclpy reads it."""
+    codec = JointStateCodec(["joint1", "joint2"])
+    stream = [(["joint1", "joint2"], [0.1, 0.2], [1.5, -2.0], [3.0, 4.0], ""),
+              (["joint1", "joint2"], [0.3, math.nan], [1.0, 2.0], [-1.0, 5e-324], ""),   # the same layout
+              (["joint1", "joint2"], [0.3, 0.4], [1.0, 2.0], [], ""),                     # no effort
+              (["joint1", "joint2"], [0.3, 0.4], [1.0, 2.0], [7.0, 8.0], "base_link"),
+              (["joint2", "joint1"], [0.5, 0.6], [1.0, 2.0], [7.0, 8.0], ""),             # same length, order
+              (["joint1", "joint2"], [0.3, 0.4], [1.0, 2.0], [], ""),                     # back to a known one
+              (["joint1", "joint2"], [0.3, 0.4], [], [1.0, 2.0], "")]                     # sizes moved, same length
+    for k, (names, position, velocity, effort, frame_id) in enumerate(stream * 2):
+        msg = message(names, position, velocity, effort, frame_id)
+        msg.header.stamp.sec = 1797706680 + k
+        view = codec.decode(serialize_message(msg))
+        expected = deserialize_message(serialize_message(msg), JointState)
+        assert list(view.name) == list(expected.name) and view.header.frame_id == expected.header.frame_id, k
+        assert (view.header.stamp.sec, view.header.stamp.nanosec) == (expected.header.stamp.sec,
+                                                                      expected.header.stamp.nanosec), k
+        for field in ("position", "velocity", "effort"):
+            assert [v.hex() for v in getattr(view, field)] == [v.hex() for v in getattr(expected, field)], (k, field)
+
+
 def test_bytes_that_are_no_joint_state_are_refused():
     good = serialize_message(message(["joint1"], [1.0], [2.0], [3.0]))
     for bad in (b"", b"\x00\x01\x00\x00\x01", good[:30], b"\x00\x00\x00\x00" + good[4:]):

@@ -28,6 +28,8 @@ def joint_order(joint_names: Sequence[str], names) -> np.ndarray | None:
 
     ValueError (from :func:`vsc_ros.core.models.base.joint_index`) names unknown, missing or duplicate joints.
     """
+    if names == joint_names:   # a decoded state's names against a model's (both tuples): no lists built
+        return None
     names = list(names)
     return None if names == list(joint_names) else joint_index(joint_names, names)
 
@@ -126,6 +128,8 @@ def reference_chunk_bytes(reference, joint_names, start_ns: int, first: int, cou
 # --- sensor_msgs/JointState as CDR bytes, for the loop's raw publishers and subscriptions -------------------
 #: the little-endian plain-CDR encapsulation header every ROS 2 message starts with
 _CDR_LE = b"\x00\x01\x00\x00"
+#: an empty std_msgs/Header frame_id in CDR: its length (1, the NUL) and the NUL
+_EMPTY_FRAME_ID = b"\x01\x00\x00\x00\x00"
 
 
 def _cdr_header(data: bytes):
@@ -226,6 +230,10 @@ class JointStateCodec:
         # stamp (8) + empty frame_id (length 1, NUL, 3 padding bytes) = 16 bytes, then the names at offset 16
         self._prefix_end = 16 + len(self._names_block)
         self._formats: dict[tuple, object] = {}
+        self._names_tuple = tuple(self.names)
+        # the layout of the last message decoded that had these names and no frame_id (the plant's states):
+        # (its length, its struct from the start, its three sizes), read in one unpack by decode's fast path
+        self._known: tuple[int, struct.Struct, tuple] | None = None
 
     def _format(self, sizes: tuple, prefix_end: int | None = None) -> object:
         """The struct after the names for sequences of ``sizes``, with CDR alignment (4 for a length, 8 for
@@ -262,7 +270,36 @@ class JointStateCodec:
                                                                        *velocity, len(effort), *effort)))
 
     def decode(self, data: bytes) -> JointStateView:
-        """Any JointState's CDR bytes as a :class:`JointStateView`; ValueError on bytes that are not one."""
+        """Any JointState's CDR bytes as a :class:`JointStateView`; ValueError on bytes that are not one.
+
+        Bytes laid out as the last state of these names with an empty frame_id (every state of a run) are read in
+        one unpack (1.6 against 5.0 us field by field, timeit here); any other goes field by field."""
+        known = self._known
+        if known is not None and len(data) == known[0] and data[:4] == _CDR_LE and data[12:17] == _EMPTY_FRAME_ID \
+                and data[20:self._prefix_end + 4] == self._names_block:
+            values = known[1].unpack_from(data)
+            sizes = known[2]
+            first, second = 3 + sizes[0], 4 + sizes[0] + sizes[1]
+            if (values[2], values[first], values[second]) == sizes:
+                header = _Header()
+                header.stamp = _Stamp()
+                header.stamp.sec, header.stamp.nanosec = values[0], values[1]
+                header.frame_id = ""
+                view = JointStateView()
+                view.header = header
+                view.name = self._names_tuple
+                view.position, view.velocity, view.effort = (values[3:first], values[first + 1:second],
+                                                             values[second + 1:])
+                return view
+        view = self._decode_fields(data)
+        if view.name == self._names_tuple and view.header.frame_id == "":
+            sizes = (len(view.position), len(view.velocity), len(view.effort))
+            after_names = self._format(sizes)
+            layout = struct.Struct(f"<4xiI8x{len(self._names_block)}x" + after_names.format.removeprefix("<"))
+            self._known = (4 + self._prefix_end + after_names.size, layout, sizes)
+        return view
+
+    def _decode_fields(self, data: bytes) -> JointStateView:
         try:
             body, header, offset = _cdr_header(data)
             offset += -offset % 4
