@@ -231,6 +231,7 @@ class JointStateCodec:
         self._prefix_end = 16 + len(self._names_block)
         self._formats: dict[tuple, object] = {}
         self._names_tuple = tuple(self.names)
+        self._whole: dict[tuple, struct.Struct] = {}   # sizes -> the struct of a whole message without frame_id
         # the layout of the last message decoded that had these names and no frame_id (the plant's states):
         # (its length, its struct from the start, its three sizes), read in one unpack by decode's fast path
         self._known: tuple[int, struct.Struct, tuple] | None = None
@@ -263,9 +264,13 @@ class JointStateCodec:
             header = struct.pack("<iII", sec, nanosec, len(raw)) + raw
             header += b"\x00" * (-len(header) % 4)
             fmt = self._format(sizes, len(header) + len(self._names_block))
-        else:
-            header = struct.pack("<iII", sec, nanosec, 1) + b"\x00\x00\x00\x00"
-            fmt = self._format(sizes)
+        else:   # the loop's case: the whole message in one pack (encapsulation, stamp, empty frame_id, names, data)
+            whole = self._whole.get(sizes)
+            if whole is None:
+                whole = self._whole[sizes] = struct.Struct(
+                    f"<4siII4x{len(self._names_block)}s" + self._format(sizes).format.removeprefix("<"))
+            return whole.pack(_CDR_LE, sec, nanosec, 1, self._names_block, sizes[0], *position, sizes[1], *velocity,
+                              sizes[2], *effort)
         return b"".join((_CDR_LE, header, self._names_block, fmt.pack(len(position), *position, len(velocity),
                                                                        *velocity, len(effort), *effort)))
 

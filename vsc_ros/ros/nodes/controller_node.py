@@ -36,7 +36,6 @@ from vsc_ros.ros import interface as topics
 from vsc_ros.ros import protocol
 from vsc_ros.ros.controller_report import controller_diagnostics, controller_report
 from vsc_ros.ros.diagnostics import LOG_THROTTLE_S, DiagnosticsPublisher, DurationStats, RejectCounter, report_counts
-from vsc_ros.ros.interface import stamp_to_ns
 from vsc_ros.ros.messages import EffortArrayCodec, JointStateCodec, state_vectors
 from vsc_ros.ros.params import ScenarioParameters, declare_own_parameters, own_change_error, require
 from vsc_ros.ros.rclpy_compat import LoopLogger
@@ -76,6 +75,7 @@ class ControllerNode(Node):
         self.joint_names = list(self.model.joint_names)
         self.n = len(self.joint_names)
         self.period = params["control_period"]
+        self.period_ns = round(self.period * 1e9)
         self.exit_code = 0
         # a hot-standby pair's controller: its role (the core's rules), its liveness lock, the commands it hears
         self.standby = None if own["redundancy"] == "none" else StandbyRole(self, own, self.period)
@@ -179,9 +179,10 @@ class ControllerNode(Node):
 
     def on_state_bytes(self, data: bytes) -> None:
         entered = time.perf_counter()
-        # when these states arrived, on our own clock (rule 2 of a pair waits N periods on it too: a burst of
-        # states missed while stopped is not N periods without a command)
-        self.arrived_ns = time.monotonic_ns()
+        if self.role is not None:
+            # when these states arrived, on our own clock (rule 2 of a pair waits N periods on it too: a burst of
+            # states missed while stopped is not N periods without a command)
+            self.arrived_ns = time.monotonic_ns()
         if self.catch_up_depth:   # a pair's controller: the states queued behind this one first, unanswered
             backlog = self.standby.backlog(data, self.state_subscription, self.catch_up_depth)
             for older in backlog[:-1]:
@@ -203,7 +204,8 @@ class ControllerNode(Node):
         state taken behind a newer one)."""
         entered = time.perf_counter() if entered is None else entered
         self.received["joint_states"] += 1
-        stamp = stamp_to_ns(msg.header.stamp)
+        header_stamp = msg.header.stamp   # the codec's view: ints already
+        stamp = header_stamp.sec * 1_000_000_000 + header_stamp.nanosec
         try:
             q, q_dot = state_vectors(msg, self.model.joint_names)
             if stamp == self.last_state_stamp and self.last_answer is not None:
@@ -298,10 +300,9 @@ class ControllerNode(Node):
         # a real-time loop may skip states: then the backward difference and the integral must span the
         # time actually elapsed, not one period (lockstep never skips: elapsed stays None)
         elapsed = None
-        if self.last_state_stamp >= 0:
-            periods = round((stamp - self.last_state_stamp) / (self.period * 1e9))
-            if periods > 1:
-                elapsed = periods * self.period
+        gap_ns = stamp - self.last_state_stamp
+        if self.last_state_stamp >= 0 and 2 * gap_ns >= 3 * self.period_ns:   # round(gap / period) > 1
+            elapsed = round(gap_ns / self.period_ns) * self.period
         start = time.perf_counter()
         try:
             result = self.controller.update(q, q_dot, *reference, elapsed=elapsed)
