@@ -39,6 +39,22 @@ def _threads(pid: int) -> dict[int, tuple[str, int, int]]:
     return found
 
 
+#: the CPUs this machine gives the run, and where the loop nodes' threads go (docs: the last two, one each)
+ALLOWED = sorted(os.sched_getaffinity(0))
+PINNED = {"plant_sim": {ALLOWED[-2]}, "tvsc_controller": {ALLOWED[-1]}} if len(ALLOWED) >= 2 else {}
+
+
+def _affinities(pid: int) -> dict[int, set]:
+    """tid -> the CPUs the kernel lets it run on."""
+    found = {}
+    for tid in map(int, os.listdir(f"/proc/{pid}/task")):
+        try:
+            found[tid] = os.sched_getaffinity(tid)
+        except OSError:
+            pass
+    return found
+
+
 def _nodes(run_pid: int) -> dict[str, int]:
     """node module name -> pid, of the run's node processes."""
     found = {}
@@ -69,6 +85,7 @@ def test_a_realtime_run_puts_exactly_the_loop_threads_on_fifo_and_records_everyt
         snapshots = []
         for _ in range(2):   # at the start of the loop and a second later: threads started meanwhile count too
             snapshots.append({module: (pid, _threads(pid)) for module, pid in _nodes(run.pid).items()})
+            affinities = {module: _affinities(pid) for module, pid in _nodes(run.pid).items()}
             # and off Fast DDS's shared memory, whose port lock a normal-priority thread can hold against the loop
             # (plan.transport_environment)
             mapped = {module: fast_dds_shared_memory(pid) for module, pid in _nodes(run.pid).items()}
@@ -87,6 +104,14 @@ def test_a_realtime_run_puts_exactly_the_loop_threads_on_fifo_and_records_everyt
                     assert (policy, priority) == (os.SCHED_FIFO, DOCUMENTED[module]), (module, name, pid)
                 else:
                     assert policy == os.SCHED_OTHER, (module, name, policy, priority)
+            # the loop's threads on the CPU of their own; a thread the node starts after the pinning inherits it
+            # (the kernel's rule, as in the runs measured), the other nodes' threads are free
+            for tid, cpus in affinities[module].items():
+                if module in PINNED:
+                    assert cpus == PINNED[module] if tid in loop else cpus in (PINNED[module], set(ALLOWED)), \
+                        (module, threads.get(tid), cpus)
+                else:
+                    assert cpus == set(ALLOWED), (module, threads.get(tid), cpus)
     assert "(every published message recorded)" in out, out
     assert "warning" not in err, err
 
@@ -129,6 +154,35 @@ def test_launch_priorities_are_checked_and_passed_on():
     for bad in ("100", "-2", "high", "1.5"):
         with pytest.raises(ValueError, match="plant_priority"):
             realtime.launch_scheduling({"plant_priority": bad}, "realtime")
+    allowed = sorted(os.sched_getaffinity(0))
+    pinned = realtime.launch_scheduling({"plant_cpu": "-1", "controller_cpu": str(allowed[0])}, "lockstep")
+    assert (pinned["plant"]["cpu_affinity"], pinned["controller"]["cpu_affinity"]) == (-1, allowed[0])
+    assert "cpu_affinity" not in realtime.launch_scheduling({"plant_cpu": "auto"}, "lockstep")["plant"]
+    for bad in ("two", str(max(allowed) + 1), "1.0"):
+        with pytest.raises(ValueError, match="controller_cpu"):
+            realtime.launch_scheduling({"controller_cpu": bad}, "realtime")
+
+
+def test_each_loop_node_gets_a_cpu_of_its_own_by_default_in_realtime_separate_runs():
+    """The documented rule (docs/realtime-and-faults.md): the plant on the next-to-last CPU this process may use,
+    the controller on the last; not in lockstep, composed, with a hot standby, or where it was set; none on one
+    CPU."""
+    from vsc_ros.orchestration import plan
+    from vsc_ros.runtime.scheduling import default_cpu_affinity
+
+    assert default_cpu_affinity([0, 1]) == {"plant": 0, "controller": 1}
+    assert default_cpu_affinity([5, 2, 7, 3]) == {"plant": 5, "controller": 7}
+    assert default_cpu_affinity([3]) == {}
+    allowed = sorted(os.sched_getaffinity(0))
+
+    def cpus(**options):
+        nodes = plan.node_parameters("tvsc", options.pop("mode", "realtime"), "/tmp/bag", **options)
+        return nodes["plant_sim"].get("cpu_affinity"), nodes["tvsc_controller"].get("cpu_affinity")
+
+    expected = (allowed[-2], allowed[-1]) if len(allowed) >= 2 else (None, None)
+    assert cpus() == expected
+    assert cpus(mode="lockstep") == cpus(compose=True) == cpus(standby=True) == (None, None)
+    assert cpus(scheduling={"plant": {"cpu_affinity": -1}}) == (-1, expected[1])
 
 
 @pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("setpriv") or not shutil.which("prlimit"),
@@ -149,7 +203,7 @@ def test_a_launch_where_fifo_is_refused_warns_once_and_asks_for_normal_schedulin
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="SCHED_FIFO needs root or CAP_SYS_NICE here")
-def test_a_delivery_thread_started_after_the_node_gets_the_loop_priority_where_the_graph_is_up():
+def test_a_delivery_thread_started_after_the_node_gets_the_loop_priority_and_cpu_where_the_graph_is_up():
     """``runtime.schedule_late_delivery_threads``: a thread that the kernel names as Fast DDS names its receive
     threads (``dds.udp.<port>``, set with prctl), started after the scheduling was applied, is at normal scheduling
     until the call and at the applied priority after; a thread of another name stays as it is. Run in a child
@@ -170,15 +224,19 @@ for name in ("dds.udp.7411", "dds.ev.0"):
 ready.wait(10)
 policy = lambda tid: (os.sched_getscheduler(tid) & ~os.SCHED_RESET_ON_FORK, os.sched_getparam(tid).sched_priority)
 before = {name: policy(tid) for name, tid in tids.items()}
-moved = schedule_late_delivery_threads(None, {"thread_priority": 37})
-print(json.dumps([before, {name: policy(tid) for name, tid in tids.items()}, moved == [tids["dds.udp.7411"]]]))
+cpu = max(os.sched_getaffinity(0))
+moved = schedule_late_delivery_threads(None, {"thread_priority": 37, "cpu_affinity": cpu})
+cpus = {name: sorted(os.sched_getaffinity(tid)) for name, tid in tids.items()}
+print(json.dumps([before, {name: policy(tid) for name, tid in tids.items()}, moved == [tids["dds.udp.7411"]], cpus,
+                  sorted(os.sched_getaffinity(0)), cpu]))
 done.set()
 '''
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=clean_env())
     assert done.returncode == 0, done.stderr
     import json
 
-    before, after, moved = json.loads(done.stdout)
+    before, after, moved, cpus, allowed, cpu = json.loads(done.stdout)
     assert before == {"dds.udp.7411": [os.SCHED_OTHER, 0], "dds.ev.0": [os.SCHED_OTHER, 0]}
     assert after == {"dds.udp.7411": [os.SCHED_FIFO, 37], "dds.ev.0": [os.SCHED_OTHER, 0]}
+    assert cpus == {"dds.udp.7411": [cpu], "dds.ev.0": allowed}   # the loop's CPU too, the other one untouched
     assert moved is True

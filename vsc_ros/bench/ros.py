@@ -99,7 +99,7 @@ def _floor_run(duration: float, compose: bool, domain_id: int, rate_hz: float = 
     params = scenarios.apply_overrides(scenarios.load("tvsc_two_link"),
                                        [f"duration={float(duration)}", f"control_period={1.0 / rate_hz!r}"])
     per_node = plan.node_parameters(params["controller"], "realtime", None, progress=True, allow_degraded=True,
-                                    scheduling=scheduling)
+                                    scheduling=scheduling, compose=compose)
     plant = per_node[PLANT_NODE]
     # the echo node stands where the controller does: its scheduling
     echo = {key: value for key, value in per_node[CONTROLLER_NODES[params["controller"]]].items() if key in SCHEDULING}

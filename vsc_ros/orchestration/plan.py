@@ -16,7 +16,7 @@ from pathlib import Path
 
 from vsc_ros.ros import interface
 from vsc_ros.ros.node_parameters import SCHEDULING
-from vsc_ros.runtime.scheduling import AUTO_PRIORITY, resolve_priority
+from vsc_ros.runtime.scheduling import AUTO_PRIORITY, default_cpu_affinity, resolve_priority
 
 #: ``signals_every`` of the controller per mode: every sample in lockstep (the papers' figures), every
 #: 10th in realtime (at 1 kHz a signals message per sample costs as much as the loop's own messages)
@@ -167,6 +167,9 @@ def node_parameters(controller: str, mode: str, bag_dir: str | None, respawn: bo
                              f"{', '.join(SCHEDULING)}")
         if mode == "realtime":   # lockstep waits for every command: no deadline to schedule for
             by_role[role].update(values)
+    if mode == "realtime" and not compose and not standby:
+        for role, cpu in default_cpu_affinity().items():   # each loop node on a CPU of its own, unless told
+            by_role[role].setdefault("cpu_affinity", cpu)
     if mode == "realtime" and not compose:
         by_role["recorder"]["nice"] = BACKGROUND_NICE
         # taking at a FIFO priority below the loop's: beside busy processes a normal one lost messages; never

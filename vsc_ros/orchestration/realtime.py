@@ -1,6 +1,6 @@
 """A realtime run's scheduling, as ``vsc-ros run`` and ``ros2 launch`` start it: one check that the machine grants
 SCHED_FIFO (one warning line if not, and the nodes told to run at normal priority, so that they do not each warn
-again), and the launch arguments that set or turn off each loop node's priority and locked memory.
+again), and the launch arguments that set or turn off each loop node's priority, CPU and locked memory.
 
 The priorities themselves are :data:`vsc_ros.runtime.scheduling.DEFAULT_THREAD_PRIORITY` (the nodes'
 ``thread_priority`` -1); here only what a run passes on top.
@@ -9,13 +9,18 @@ from __future__ import annotations
 
 from typing import Callable
 
-from vsc_ros.runtime.scheduling import AUTO_PRIORITY, DEFAULT_THREAD_PRIORITY, fifo_refusal, resolve_priority
+from vsc_ros.runtime.scheduling import (AUTO_PRIORITY, DEFAULT_THREAD_PRIORITY, check_cpu_affinity, fifo_refusal,
+                                       resolve_priority)
 
 #: the loop nodes whose priority a run sets (the manager's is the manager's parameter)
 LOOP_ROLES = ("plant", "controller")
 #: launch argument -> (role, node parameter)
 LAUNCH_ARGUMENTS = {"plant_priority": ("plant", "thread_priority"),
                     "controller_priority": ("controller", "thread_priority")}
+#: launch argument -> role whose ``cpu_affinity`` it sets: ``auto`` (default: each loop node on a CPU of its own,
+#: :func:`vsc_ros.runtime.scheduling.default_cpu_affinity`), -1 (any CPU) or a CPU
+AFFINITY_ARGUMENTS = {"plant_cpu": "plant", "controller_cpu": "controller"}
+AUTO_AFFINITY = "auto"
 
 
 def granted_scheduling(mode: str, scheduling: dict | None, manager: dict | None,
@@ -46,7 +51,8 @@ def granted_scheduling(mode: str, scheduling: dict | None, manager: dict | None,
 
 
 def launch_arguments() -> list:
-    """``plant_priority``, ``controller_priority`` (-1 default, 0 off, 1-99) and ``lock_memory`` (true | false)."""
+    """``plant_priority``, ``controller_priority`` (-1 default, 0 off, 1-99), ``plant_cpu``, ``controller_cpu``
+    (auto | -1 | CPU) and ``lock_memory`` (true | false)."""
     from launch.actions import DeclareLaunchArgument
 
     priority = ("mode:=realtime: SCHED_FIFO priority of the {role}'s loop thread (its thread_priority): -1: "
@@ -54,6 +60,11 @@ def launch_arguments() -> list:
     return [*(DeclareLaunchArgument(name, default_value=str(AUTO_PRIORITY),
                                     description=priority.format(role=role, default=DEFAULT_THREAD_PRIORITY[role]))
               for name, (role, _) in LAUNCH_ARGUMENTS.items()),
+            *(DeclareLaunchArgument(name, default_value=AUTO_AFFINITY,
+                                    description=f"mode:=realtime: the CPU the {role}'s loop threads are pinned to "
+                                                f"(its cpu_affinity): auto: the plant and the controller each on a "
+                                                f"CPU of its own, the last two this machine gives; -1: any CPU")
+              for name, role in AFFINITY_ARGUMENTS.items()),
             DeclareLaunchArgument("lock_memory", default_value="true", choices=["true", "false"],
                                   description="mode:=realtime: mlockall in the plant and the controller")]
 
@@ -70,6 +81,17 @@ def launch_scheduling(values: dict[str, str], mode: str) -> dict:
         if not text.lstrip("-").isdigit() or not AUTO_PRIORITY <= int(text) <= 99:
             raise ValueError(f"{name}:={text!r}: give an integer, -1 (default), 0 (normal scheduling) or 1-99")
         scheduling[role][key] = int(text)
+    for name, role in AFFINITY_ARGUMENTS.items():
+        text = values.get(name, AUTO_AFFINITY).strip()
+        if text == AUTO_AFFINITY:
+            continue   # plan.node_parameters gives the default
+        if not text.lstrip("-").isdigit():
+            raise ValueError(f"{name}:={text!r}: give auto, -1 (any CPU) or a CPU number")
+        try:
+            check_cpu_affinity(int(text))
+        except ValueError as error:
+            raise ValueError(f"{name}:={text}: {error}") from None
+        scheduling[role]["cpu_affinity"] = int(text)
     for role in LOOP_ROLES:
         scheduling[role]["lock_memory"] = values.get("lock_memory", "true") == "true"
     scheduling, _ = granted_scheduling(mode, scheduling, None,

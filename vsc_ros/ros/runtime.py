@@ -47,23 +47,24 @@ def node_scheduling(node: Node, own: dict, role: str) -> dict:
 
 
 def schedule_late_delivery_threads(node: Node, applied: dict) -> list[int]:
-    """The priority :func:`node_scheduling` (or :func:`taker_scheduling`) applied (``applied``, its return) for the
-    middleware's delivery threads started since, where the graph is up (the plant at its loop's start, the
+    """The priority and CPU :func:`node_scheduling` (or :func:`taker_scheduling`) applied (``applied``, its return)
+    for the middleware's delivery threads started since, where the graph is up (the plant at its loop's start, the
     controller at ``run_info``, the recorder once ready). Why: Fast DDS can open a receive thread after the node's
     constructor; a fresh-clone rehearsal found the plant's ``dds.udp.<port>`` at normal scheduling in its loop.
-    Returns the thread ids moved (a refusal: one warning)."""
-    priority = applied.get("thread_priority", 0)
-    if priority <= 0:
+    Returns the thread ids moved (a refusal: one warning); their CPU too where the loop's is pinned."""
+    priority, cpu = applied.get("thread_priority", 0), applied.get("cpu_affinity", -1)
+    if priority <= 0 and cpu < 0:
         return []
     late = []
     for tid in delivery_threads():
         try:
-            if os.sched_getscheduler(tid) & ~os.SCHED_RESET_ON_FORK != os.SCHED_FIFO:
+            if (priority > 0 and os.sched_getscheduler(tid) & ~os.SCHED_RESET_ON_FORK != os.SCHED_FIFO
+                    or cpu >= 0 and os.sched_getaffinity(tid) != {cpu}):
                 late.append(tid)
         except OSError:   # the thread ended meanwhile
             pass
     if late:
-        _, warnings = apply_scheduling({"thread_priority": priority}, late)
+        _, warnings = apply_scheduling({"thread_priority": priority, "cpu_affinity": cpu}, late)
         for warning in warnings:
             node.get_logger().warning(f"{node.get_name()}: {warning}")
     return late

@@ -35,6 +35,18 @@ AUTO_PRIORITY = -1
 DEFAULT_THREAD_PRIORITY = {"plant": 60, "controller": 50, "manager": 50, "recorder": 10}
 #: the CPUs this process may run on, as it started (a composed node pinning it first does not narrow the check)
 START_AFFINITY = tuple(sorted(os.sched_getaffinity(0)))
+
+
+def default_cpu_affinity(cpus: Iterable[int] = START_AFFINITY) -> dict[str, int]:
+    """role -> the CPU a realtime run of separate processes (``vsc-ros run``, ``ros2 launch``) pins that loop
+    node's threads to unless told otherwise (``cpu_affinity``): the plant and the controller each on a CPU of its
+    own, the last two of ``cpus`` (those this process may use); none with fewer than two. Why: unpinned, the two
+    loop threads moved between the cores beside busy work and found their caches cold; measured beside two busy
+    loops on 2 cores, 10 interleaved pairs of 8 s runs: pinned 99.62-99.91 % fresh (10 of 10 at >= 99.5 %), unpinned
+    99.05-99.94 % (8 of 10), fewer overruns in 6 (docs/measurements/2026-12-25-misses.md, "Each loop node on a CPU
+    of its own"). Not for a hot-standby pair (two controllers; not measured) nor a composed process (one thread)."""
+    cpus = sorted(cpus)
+    return {"plant": cpus[-2], "controller": cpus[-1]} if len(cpus) >= 2 else {}
 _MCL_CURRENT_FUTURE = 3
 _CAP_SYS_NICE = 23
 #: how to grant SCHED_FIFO, in the warning
