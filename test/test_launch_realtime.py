@@ -21,15 +21,15 @@ ALLOWED = sorted(os.sched_getaffinity(0))
 PLANT_CPU, CONTROLLER_CPU = (ALLOWED[-2], ALLOWED[-1]) if len(ALLOWED) >= 2 else (-1, -1)
 
 
-@pytest.mark.parametrize("extra, plant, controller, locked, cpus", [
-    ("", 60, 50, True, (PLANT_CPU, CONTROLLER_CPU)),
+@pytest.mark.parametrize("extra, plant, controller, locked, cpus, latency", [
+    ("", 60, 50, True, (PLANT_CPU, CONTROLLER_CPU), 0),
     ("plant_priority:=70 controller_priority:=0 lock_memory:=false "
-     f"plant_cpu:=-1 controller_cpu:={ALLOWED[0]}", 70, 0, False, (-1, ALLOWED[0])),
+     f"plant_cpu:=-1 controller_cpu:={ALLOWED[0]} cpu_dma_latency:=-1", 70, 0, False, (-1, ALLOWED[0]), -1),
 ])
 def test_a_realtime_launch_schedules_the_loop_as_its_arguments_say(install, tmp_path, extra, plant, controller,  # noqa: F811
-                                                                   locked, cpus):
+                                                                   locked, cpus, latency):
     _, reports = launch(install, tmp_path, "tvsc_two_link", "realtime", "false", duration="1.0", extra=extra)
     assert reports["plant_sim"]["scheduling"] == {"thread_priority": plant, "cpu_affinity": cpus[0],
-                                                  "lock_memory": locked}
+                                                  "lock_memory": locked, "cpu_dma_latency": latency}
     assert reports["tvsc_controller"]["scheduling"] == {"thread_priority": controller, "cpu_affinity": cpus[1],
-                                                        "lock_memory": locked}
+                                                        "lock_memory": locked, "cpu_dma_latency": latency}

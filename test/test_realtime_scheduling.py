@@ -75,6 +75,8 @@ def _fifo_main(pid: int) -> bool:
 @pytest.mark.ros
 @pytest.mark.skipif(os.geteuid() != 0, reason="SCHED_FIFO needs root or CAP_SYS_NICE here")
 def test_a_realtime_run_puts_exactly_the_loop_threads_on_fifo_and_records_everything(tmp_path):
+    before = _cpu_dma_latency()
+    assert before > 0, before   # the premise: nothing else holds the idle CPUs at 0 here
     run = subprocess.Popen([*VSC, "run", "tvsc_two_link", "--mode", "realtime", "--duration", "2", "--no-figures",
                             "--out", str(tmp_path / "bag")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                            text=True, env=clean_env())
@@ -86,6 +88,11 @@ def test_a_realtime_run_puts_exactly_the_loop_threads_on_fifo_and_records_everyt
         for _ in range(2):   # at the start of the loop and a second later: threads started meanwhile count too
             snapshots.append({module: (pid, _threads(pid)) for module, pid in _nodes(run.pid).items()})
             affinities = {module: _affinities(pid) for module, pid in _nodes(run.pid).items()}
+            # the idle CPUs' wake-up latency: 0 while the loop nodes hold it (the kernel's PM QoS target)
+            held = {module for module, pid in _nodes(run.pid).items()
+                    if "/dev/cpu_dma_latency" in {os.path.realpath(f"/proc/{pid}/fd/{fd}")
+                                                  for fd in os.listdir(f"/proc/{pid}/fd")}}
+            assert held == {"plant_sim", "tvsc_controller"} and _cpu_dma_latency() == 0, (held, _cpu_dma_latency())
             # and off Fast DDS's shared memory, whose port lock a normal-priority thread can hold against the loop
             # (plan.transport_environment)
             mapped = {module: fast_dds_shared_memory(pid) for module, pid in _nodes(run.pid).items()}
@@ -114,6 +121,15 @@ def test_a_realtime_run_puts_exactly_the_loop_threads_on_fifo_and_records_everyt
                     assert cpus == set(ALLOWED), (module, threads.get(tid), cpus)
     assert "(every published message recorded)" in out, out
     assert "warning" not in err, err
+    assert wait_for(lambda: _cpu_dma_latency() == before, timeout=10), (_cpu_dma_latency(), before)   # let go
+
+
+def _cpu_dma_latency() -> int:
+    """The kernel's present PM QoS target for the CPUs' wake-up latency (us): reading the file gives it."""
+    import struct
+
+    with open("/dev/cpu_dma_latency", "rb") as qos:
+        return struct.unpack("i", qos.read(4))[0]
 
 
 @pytest.mark.ros
@@ -149,8 +165,12 @@ def test_launch_priorities_are_checked_and_passed_on():
     value is one line."""
     scheduling = realtime.launch_scheduling({"plant_priority": "70", "controller_priority": "0",
                                              "lock_memory": "false"}, "lockstep")
-    assert scheduling == {"plant": {"thread_priority": 70, "lock_memory": False},
-                          "controller": {"thread_priority": 0, "lock_memory": False}}
+    assert scheduling == {"plant": {"thread_priority": 70, "lock_memory": False, "cpu_dma_latency": 0},
+                          "controller": {"thread_priority": 0, "lock_memory": False, "cpu_dma_latency": 0}}
+    assert realtime.launch_scheduling({"cpu_dma_latency": "-1"}, "lockstep")["plant"]["cpu_dma_latency"] == -1
+    for bad in ("-2", "none", "0.5"):
+        with pytest.raises(ValueError, match="cpu_dma_latency"):
+            realtime.launch_scheduling({"cpu_dma_latency": bad}, "realtime")
     for bad in ("100", "-2", "high", "1.5"):
         with pytest.raises(ValueError, match="plant_priority"):
             realtime.launch_scheduling({"plant_priority": bad}, "realtime")
@@ -198,8 +218,9 @@ def test_a_launch_where_fifo_is_refused_warns_once_and_asks_for_normal_schedulin
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("vsc_ros launch: warning: SCHED_FIFO 60 refused"), done.stderr
     assert "no CAP_SYS_NICE and RLIMIT_RTPRIO 0" in lines[0] and "/etc/security/limits.d" in lines[0]
-    assert done.stdout.strip() == str({"plant": {"thread_priority": 0, "lock_memory": True},
-                                       "controller": {"thread_priority": 0, "lock_memory": True}})
+    assert done.stdout.strip() == str({"plant": {"thread_priority": 0, "lock_memory": True, "cpu_dma_latency": 0},
+                                       "controller": {"thread_priority": 0, "lock_memory": True,
+                                                      "cpu_dma_latency": 0}})
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="SCHED_FIFO needs root or CAP_SYS_NICE here")

@@ -144,6 +144,9 @@ def add_scheduling_options(parser) -> None:
                         help="realtime: pin the plant's or the controller's loop thread to one CPU (-1: any)")
     parser.add_argument("--lock-memory", action=argparse.BooleanOptionalAction, default=None,
                         help="realtime: mlockall in the plant and the controller (default: on; --no-lock-memory: off)")
+    parser.add_argument("--cpu-dma-latency", type=int, default=None, metavar="US",
+                        help="realtime: the idle CPUs' longest wake-up (us) the plant and the controller hold while "
+                             "they run (default 0: idle CPUs poll; -1: the machine's own)")
 
 
 def scheduling_from_args(args, mode: str | None = None) -> dict | None:
@@ -153,12 +156,14 @@ def scheduling_from_args(args, mode: str | None = None) -> dict | None:
     from vsc_ros.orchestration.plan import DEFAULT_SCHEDULING
     from vsc_ros.runtime.scheduling import check_cpu_affinity
 
-    if not (args.realtime_priority or args.cpu_affinity or args.lock_memory is not None):
+    latency = getattr(args, "cpu_dma_latency", None)
+    if not (args.realtime_priority or args.cpu_affinity or args.lock_memory is not None or latency is not None):
         return None
     if mode == "lockstep":
         given = next((flag for flag, value in (("--realtime-priority", args.realtime_priority),
                                                ("--cpu-affinity", args.cpu_affinity),
-                                               ("--lock-memory", args.lock_memory)) if value), None)
+                                               ("--lock-memory", args.lock_memory),
+                                               ("--cpu-dma-latency", latency is not None)) if value), None)
         if given is None:   # --no-lock-memory alone: nothing to turn off in lockstep
             return None
         raise CliError(f"{given} acts in realtime runs only (--mode realtime): lockstep waits for every command, "
@@ -183,4 +188,9 @@ def scheduling_from_args(args, mode: str | None = None) -> dict | None:
     if args.lock_memory is not None:
         for role in ("plant", "controller"):
             scheduling.setdefault(role, {})["lock_memory"] = args.lock_memory
+    if latency is not None:
+        if latency < -1:
+            raise CliError(f"--cpu-dma-latency {latency}: give -1 (the machine's own) or microseconds >= 0")
+        for role in ("plant", "controller"):
+            scheduling.setdefault(role, {})["cpu_dma_latency"] = latency
     return scheduling

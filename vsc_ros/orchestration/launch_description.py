@@ -24,10 +24,10 @@ Usage on a colcon install::
 
 ``mode:=realtime`` puts the plant's and the controller's loop threads at SCHED_FIFO (their defaults,
 :data:`vsc_ros.runtime.scheduling.DEFAULT_THREAD_PRIORITY`), each on a CPU of its own
-(:func:`vsc_ros.runtime.scheduling.default_cpu_affinity`), with locked memory; ``plant_priority:=P``,
-``controller_priority:=P`` (0: normal scheduling), ``plant_cpu:=N`` / ``controller_cpu:=N`` (-1: any CPU) and
-``lock_memory:=false`` change that (:mod:`vsc_ros.orchestration.realtime`; refused by the machine: one warning,
-normal priority).
+(:func:`vsc_ros.runtime.scheduling.default_cpu_affinity`), with locked memory and idle CPUs that poll
+(``cpu_dma_latency`` 0); ``plant_priority:=P``, ``controller_priority:=P`` (0: normal scheduling),
+``plant_cpu:=N`` / ``controller_cpu:=N`` (-1: any CPU), ``lock_memory:=false`` and ``cpu_dma_latency:=-1`` change
+that (:mod:`vsc_ros.orchestration.realtime`; refused by the machine: one warning, normal priority).
 
 ``standby:=true`` (realtime, separate processes) adds the hot-standby controller ``<controller>_standby`` (the
 same executable under its own node name, :mod:`vsc_ros.core.redundancy`), as ``vsc-ros run --standby``.
@@ -295,7 +295,7 @@ def _actions_from_context(context, scenario: str | None = None) -> list:
               "assignments": launch_overrides.split_assignments(LaunchConfiguration("set").perform(context)),
               "controllers": LaunchConfiguration("controllers").perform(context).strip()}
     try:
-        names = (*realtime.LAUNCH_ARGUMENTS, *realtime.AFFINITY_ARGUMENTS, "lock_memory")
+        names = (*realtime.LAUNCH_ARGUMENTS, *realtime.AFFINITY_ARGUMENTS, "lock_memory", "cpu_dma_latency")
         layers["scheduling"] = realtime.launch_scheduling(
             {name: LaunchConfiguration(name).perform(context) for name in names}, mode)
     except ValueError as error:

@@ -52,7 +52,7 @@ def granted_scheduling(mode: str, scheduling: dict | None, manager: dict | None,
 
 def launch_arguments() -> list:
     """``plant_priority``, ``controller_priority`` (-1 default, 0 off, 1-99), ``plant_cpu``, ``controller_cpu``
-    (auto | -1 | CPU) and ``lock_memory`` (true | false)."""
+    (auto | -1 | CPU), ``lock_memory`` (true | false) and ``cpu_dma_latency`` (us; -1 off)."""
     from launch.actions import DeclareLaunchArgument
 
     priority = ("mode:=realtime: SCHED_FIFO priority of the {role}'s loop thread (its thread_priority): -1: "
@@ -66,7 +66,11 @@ def launch_arguments() -> list:
                                                 f"CPU of its own, the last two this machine gives; -1: any CPU")
               for name, role in AFFINITY_ARGUMENTS.items()),
             DeclareLaunchArgument("lock_memory", default_value="true", choices=["true", "false"],
-                                  description="mode:=realtime: mlockall in the plant and the controller")]
+                                  description="mode:=realtime: mlockall in the plant and the controller"),
+            DeclareLaunchArgument("cpu_dma_latency", default_value="0",
+                                  description="mode:=realtime: the idle CPUs' longest wake-up (us) the plant and the "
+                                              "controller hold while they run (their cpu_dma_latency); -1: the "
+                                              "machine's own")]
 
 
 def launch_scheduling(values: dict[str, str], mode: str) -> dict:
@@ -92,8 +96,12 @@ def launch_scheduling(values: dict[str, str], mode: str) -> dict:
         except ValueError as error:
             raise ValueError(f"{name}:={text}: {error}") from None
         scheduling[role]["cpu_affinity"] = int(text)
+    latency = values.get("cpu_dma_latency", "0").strip()
+    if not latency.lstrip("-").isdigit() or int(latency) < -1:
+        raise ValueError(f"cpu_dma_latency:={latency!r}: give -1 (the machine's own) or microseconds >= 0")
     for role in LOOP_ROLES:
         scheduling[role]["lock_memory"] = values.get("lock_memory", "true") == "true"
+        scheduling[role]["cpu_dma_latency"] = int(latency)
     scheduling, _ = granted_scheduling(mode, scheduling, None,
                                        lambda text: print(f"vsc_ros launch: warning: {text}", file=sys.stderr,
                                                           flush=True))

@@ -16,7 +16,7 @@ from vsc_ros.core.control import registry
 from vsc_ros.core.parameters import ParameterSpec
 from vsc_ros.core.redundancy import DEFAULT_TAKEOVER_PERIODS, REDUNDANCY
 from vsc_ros.ros.interface import DEFAULT_MODE, MODES
-from vsc_ros.runtime.scheduling import AUTO_PRIORITY
+from vsc_ros.runtime.scheduling import AUTO_PRIORITY, SCHEDULING_OPTIONS
 
 #: effort outputs of a controller node: the stamped JointState, ros2_control's Float64MultiArray, or both
 COMMAND_INTERFACES = ("stamped", "array", "both")
@@ -54,8 +54,12 @@ _AFFINITY = _own("cpu_affinity", "integer", -1, "realtime: -1: any CPU; else the
                  maximum=1023, read_only=True)
 _LOCK = _own("lock_memory", "bool", True, "realtime: mlockall the process's memory, no page fault in the loop "
              "(controller_manager's lock_memory; not permitted: one warning)", read_only=True)
+_DMA_LATENCY = _own("cpu_dma_latency", "integer", 0, "realtime: the longest wake-up (us) the machine's idle CPUs "
+                    "may take while this node runs (Linux PM QoS, /dev/cpu_dma_latency, held as cyclictest does): "
+                    "0: they poll instead of halting; -1: the machine's own setting; not permitted: one warning",
+                    minimum=-1, maximum=2_000_000_000, read_only=True)
 #: the scheduling parameters of a loop node (plant, controller): vsc_ros.runtime.scheduling.apply_scheduling
-SCHEDULING = ("thread_priority", "cpu_affinity", "lock_memory")
+SCHEDULING = SCHEDULING_OPTIONS
 _EXIT_WITH_PLANT = _own("exit_with_plant", "bool", True, "end this process (status 0) once plant_sim has finished "
                         "the run or is gone (nodes started by hand; vsc-ros run and ros2 launch stop the nodes "
                         "themselves and set it false)", read_only=True)
@@ -68,7 +72,7 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {
     "controller": [
         _own("mode", "string", DEFAULT_MODE, "lockstep: answer each state once the reference covers it; "
              "realtime: answer each state at once", choices=MODES, read_only=True),
-        _PRIORITY, _AFFINITY, _LOCK, _EXIT_WITH_PLANT,
+        _PRIORITY, _AFFINITY, _LOCK, _DMA_LATENCY, _EXIT_WITH_PLANT,
         _own("stale_periods", "integer", 50, "state older than this many control periods (wall time) is stale",
              minimum=1, maximum=1_000_000),
         _own("stale_action", "string", "zero", "on stale state or a reference that does not cover the state: "
@@ -106,7 +110,7 @@ NODE_PARAMETERS: dict[str, dict[str, NodeParameter]] = {
              minimum=0.0, exclusive_minimum=True, maximum=60.0, read_only=True),
         _own("start_timeout", "double", 20.0, "s to wait for the controller and trajectory nodes at start",
              minimum=0.0, exclusive_minimum=True, maximum=3600.0, read_only=True),
-        _PRIORITY, _AFFINITY, _LOCK,
+        _PRIORITY, _AFFINITY, _LOCK, _DMA_LATENCY,
         _own("command_interface", "string", "stamped", "stamped: effort_command (JointState); array: "
              "effort_controller/commands (Float64MultiArray, ros2_control style, realtime only)",
              choices=("stamped", "array"), read_only=True),

@@ -1,6 +1,7 @@
 """Real-time scheduling, applied in one place: ros2_control controller_manager's ``thread_priority``
 (SCHED_FIFO 1-99; 0: normal scheduling; -1: this role's default, :data:`DEFAULT_THREAD_PRIORITY`),
-``cpu_affinity`` (-1: any CPU) and ``lock_memory`` (mlockall).
+``cpu_affinity`` (-1: any CPU) and ``lock_memory`` (mlockall); and ``cpu_dma_latency`` (the idle CPUs' wake-up
+latency a loop node holds while it runs, -1: the machine's own).
 
 Realtime runs only: a lockstep loop waits on its readers, and at SCHED_FIFO its waiting would preempt the very
 processes it waits for. The priority goes to the thread that runs the loop alone (the caller of
@@ -16,14 +17,18 @@ import ctypes
 import os
 import re
 import resource
+import struct
 import threading
 import time
 from typing import Iterable, Mapping
 
 from vsc_ros.runtime.process import LIBC
 
-#: the options, by controller_manager's names
-SCHEDULING_OPTIONS = ("thread_priority", "cpu_affinity", "lock_memory")
+#: the options, by controller_manager's names, and the idle CPUs' wake-up latency a loop node holds (cyclictest's)
+SCHEDULING_OPTIONS = ("thread_priority", "cpu_affinity", "lock_memory", "cpu_dma_latency")
+#: Linux PM QoS: while a process keeps this file open with a value written, no CPU enters an idle state slower to
+#: wake from than that many microseconds; the kernel drops the request when the file is closed (the process ends)
+CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
 #: ``thread_priority`` -1: the role's default below (realtime runs); 0: normal scheduling
 AUTO_PRIORITY = -1
 #: SCHED_FIFO priority of each role's loop thread in a realtime run, unless set: the plant above the controller
@@ -177,7 +182,7 @@ def apply_scheduling(options: Mapping, threads: Iterable[int] = (0,)) -> tuple[d
     is the whole process's. What the kernel refuses (no permission, a CPU not allowed) is a warning (one line
     each; SCHED_FIFO's: :func:`refusal_line`) and the rest is applied: returns what was applied (every option, as
     a shutdown report states it) and the warnings."""
-    applied, warnings = {"thread_priority": 0, "cpu_affinity": -1, "lock_memory": False}, []
+    applied, warnings = {"thread_priority": 0, "cpu_affinity": -1, "lock_memory": False, "cpu_dma_latency": -1}, []
     threads = list(threads)
     cpu = int(options.get("cpu_affinity", -1))
     if cpu >= 0:
@@ -195,6 +200,13 @@ def apply_scheduling(options: Mapping, threads: Iterable[int] = (0,)) -> tuple[d
             applied["thread_priority"] = priority
         except OSError as error:
             warnings.append(refusal_line(priority, error))
+    latency = int(options.get("cpu_dma_latency", -1))
+    if latency >= 0:
+        refusal = hold_cpu_dma_latency(latency)
+        if refusal is None:
+            applied["cpu_dma_latency"] = latency
+        else:
+            warnings.append(refusal)
     if options.get("lock_memory"):
         if LIBC.mlockall(_MCL_CURRENT_FUTURE) != 0:
             warnings.append(f"lock_memory not applied: mlockall: {os.strerror(ctypes.get_errno())} (RLIMIT_MEMLOCK "
@@ -202,6 +214,29 @@ def apply_scheduling(options: Mapping, threads: Iterable[int] = (0,)) -> tuple[d
         else:
             applied["lock_memory"] = True
     return applied, warnings
+
+
+_held_latency: list[int] = []   # the open CPU_DMA_LATENCY file, for the process's life
+
+
+def hold_cpu_dma_latency(microseconds: int) -> str | None:
+    """Ask that no CPU take longer than ``microseconds`` to wake from idle, for the rest of this process's life (Linux
+    PM QoS, :data:`CPU_DMA_LATENCY`, as cyclictest holds it); None, or the one warning line when refused. Once per
+    process (a composed one: the first node's). Why: on a virtual machine an idle CPU halts, and waking it for the
+    next state or command costs the period; measured quiet here, 4 interleaved pairs of 8 s realtime runs: 99.39-99.65
+    % fresh periods with 0 held against 94.94-99.02 % without (docs/measurements/2026-12-25-misses.md, "Idle CPUs
+    that halt"). The price: idle CPUs poll (power) while a realtime run is up."""
+    if _held_latency:
+        return None
+    try:
+        descriptor = os.open(CPU_DMA_LATENCY, os.O_WRONLY | os.O_CLOEXEC)
+    except OSError as error:
+        return (f"cpu_dma_latency {microseconds} us not held ({CPU_DMA_LATENCY}: {os.strerror(error.errno or 1)}; "
+                f"root's by default): idle CPUs may halt between periods; run as root or let the realtime group "
+                f"write it (a udev rule: KERNEL==\"cpu_dma_latency\", GROUP=\"realtime\", MODE=\"0660\")")
+    os.write(descriptor, struct.pack("i", microseconds))
+    _held_latency.append(descriptor)
+    return None
 
 
 def thread_policies(pid: int) -> dict[int, tuple[int, int]]:
