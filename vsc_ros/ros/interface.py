@@ -208,11 +208,11 @@ def realtime_input_qos(depth: int = 1, reliable: bool = False):
 
     Best effort by default, ROS's sensor-data convention for a loop's inputs: a repair of a lost sample would
     come after the period it was for, and a reliable reader costs its process Fast DDS's acknowledgement work
-    (event-thread jobs at normal priority, under the reader's lock the loop's take waits for: a priority
-    inversion beside busy work). Measured here, 10 interleaved pairs of 8 s realtime runs beside two busy loops:
-    best effort better in 8 (docs/measurements/2026-12-25-misses.md, "Best-effort loop inputs"). A best-effort
-    reader of a reliable writer is compatible; the writers and the recorder's readers stay reliable, so the bag
-    still holds every message.
+    (the reasoning, not shown by perf stacks: event-thread jobs at normal priority, under the reader's lock the
+    loop's take waits for, a priority inversion beside busy work). Measured here, 10 interleaved pairs of 8 s
+    realtime runs beside two busy loops: best effort better in 8 (docs/measurements/2026-12-25-misses.md,
+    "Best-effort loop inputs"). A best-effort reader of a reliable writer is compatible; the writers and the
+    recorder's readers stay reliable, so the bag still holds every message.
 
     ``reliable=True``: a hot-standby pair's controllers' view of the states (states lost for good while the
     other's death costs a CPU left the survivor's law a gap: a 60 N m takeover step in 1 of 10 ``bench faults``
